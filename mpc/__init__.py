@@ -1,0 +1,1 @@
+"""LTV model predictive controllers for path following (no MuJoCo, no rcvsim imports)."""

@@ -1,0 +1,244 @@
+"""Discrete bicycle models of the thesis (eq 4.1, 4.2, 4.8-4.11) with analytic Jacobians.
+
+Both models are forward-Euler discretisations z(k+1) = z(k) + Ts * f(z(k), u(k)) of the
+continuous equations, with the corrections listed in DESIGN.md:
+
+* rear steering is measured like the front (positive turns the wheel left), so yaw rate is
+  vx (tan df - tan dr) / L and the rear lateral force enters the longitudinal balance as
+  -Fr sin(dr);
+* the dynamic model integrates heading from its yaw-rate state, psi(k+1) = psi(k) + r Ts;
+* rolling resistance carries sign(vx) and drag uses vx|vx| (still air).
+
+State vectors are ordered as the thesis orders them (``state_names``); inputs are
+[ax, delta_f] for 2WS and [ax, delta_f, delta_r] for 4WS (``input_names``). All functions take
+batches: z has shape (..., nz) and u shape (..., nu).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mpc.params import VehicleParams
+from mpc.types import RoadFeel, VehicleState
+
+KINEMATIC_STATES = ("vx_mps", "yaw_rad", "x_m", "y_m")
+DYNAMIC_STATES = ("vx_mps", "yaw_rad", "x_m", "y_m", "vy_mps", "yaw_rate_radps")
+INPUTS_2WS = ("ax_mps2", "steer_front_rad")
+INPUTS_4WS = ("ax_mps2", "steer_front_rad", "steer_rear_rad")
+
+
+def _inputs(u: np.ndarray, four_wheel_steering: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ax = u[..., 0]
+    delta_f = u[..., 1]
+    delta_r = u[..., 2] if four_wheel_steering else np.zeros_like(delta_f)
+    return ax, delta_f, delta_r
+
+
+@dataclasses.dataclass(frozen=True)
+class KinematicBicycle:
+    """Kinematic bicycle (eq 4.1): no side slip; the point it describes is the rear axle's."""
+
+    params: VehicleParams
+    four_wheel_steering: bool = False
+
+    kind = "kinematic"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return KINEMATIC_STATES
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
+
+    def derivatives(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Continuous-time f(z, u), shape like z."""
+        vx, yaw = z[..., 0], z[..., 1]
+        ax, delta_f, delta_r = _inputs(u, self.four_wheel_steering)
+        yaw_rate = vx * (np.tan(delta_f) - np.tan(delta_r)) / self.params.wheelbase_m
+        return np.stack([ax, yaw_rate, vx * np.cos(yaw), vx * np.sin(yaw)], axis=-1)
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
+        return z + ts_s * self.derivatives(z, u)
+
+    def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A = d step / dz, shape (..., 4, 4); B = d step / du, shape (..., 4, nu)."""
+        vx, yaw = z[..., 0], z[..., 1]
+        _, delta_f, delta_r = _inputs(u, self.four_wheel_steering)
+        wheelbase = self.params.wheelbase_m
+        batch = z.shape[:-1]
+        a = np.zeros(batch + (4, 4))
+        a[..., 1, 0] = (np.tan(delta_f) - np.tan(delta_r)) / wheelbase
+        a[..., 2, 0] = np.cos(yaw)
+        a[..., 2, 1] = -vx * np.sin(yaw)
+        a[..., 3, 0] = np.sin(yaw)
+        a[..., 3, 1] = vx * np.cos(yaw)
+        b = np.zeros(batch + (4, len(self.input_names)))
+        b[..., 0, 0] = 1.0
+        b[..., 1, 1] = vx / (wheelbase * np.cos(delta_f) ** 2)
+        if self.four_wheel_steering:
+            b[..., 1, 2] = -vx / (wheelbase * np.cos(delta_r) ** 2)
+        a *= ts_s
+        a += np.eye(4)
+        b *= ts_s
+        return a, b
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m])
+
+
+@dataclasses.dataclass(frozen=True)
+class DynamicBicycle:
+    """Dynamic bicycle with linear tyres (eq 4.2) plus bank and slope forces (eq 4.8-4.11).
+
+    mass_kg defaults to params.mass_kg; the reproduction plant passes params.thesis_mass_kg
+    (m + mj, as printed in eq 4.2). printed_heading=True integrates heading with the kinematic
+    relation of eq 4.2b as printed, instead of from the yaw-rate state (the correction of
+    DESIGN.md); it exists only to reproduce the thesis's numbers.
+    """
+
+    params: VehicleParams
+    four_wheel_steering: bool = False
+    mass_kg: float | None = None
+    printed_heading: bool = False
+
+    kind = "dynamic"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return DYNAMIC_STATES
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
+
+    @property
+    def model_mass_kg(self) -> float:
+        return self.params.mass_kg if self.mass_kg is None else self.mass_kg
+
+    def _tyre_forces(self, vx, vy, yaw_rate, delta_f, delta_r):
+        p = self.params
+        alpha_f = np.arctan2(vy + p.lf_m * yaw_rate, vx) - delta_f
+        alpha_r = np.arctan2(vy - p.lr_m * yaw_rate, vx) - delta_r
+        return -p.cornering_stiffness_front_npr * alpha_f, -p.cornering_stiffness_rear_npr * alpha_r
+
+    def resistance_n(self, vx: np.ndarray) -> np.ndarray:
+        """Fa + Fm (eq 3.5) opposing the motion, with still air."""
+        p = self.params
+        drag = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * vx * np.abs(vx)
+        rolling = self.model_mass_kg * p.gravity_mps2 * p.rolling_resistance_coeff * np.sign(vx)
+        return drag + rolling
+
+    def derivatives(self, z: np.ndarray, u: np.ndarray, *, feel: RoadFeel | None = None) -> np.ndarray:
+        """Continuous-time f(z, u) including road forces; shape like z."""
+        p = self.params
+        m = self.model_mass_kg
+        vx, yaw, vy, yaw_rate = z[..., 0], z[..., 1], z[..., 4], z[..., 5]
+        ax, delta_f, delta_r = _inputs(u, self.four_wheel_steering)
+        force_f, force_r = self._tyre_forces(vx, vy, yaw_rate, delta_f, delta_r)
+        slope_n = m * p.gravity_mps2 * np.sin(feel.grade_rad) if feel else 0.0
+        bank_n = m * p.gravity_mps2 * np.sin(feel.bank_rad) if feel else 0.0
+        vx_dot = ax + (-force_f * np.sin(delta_f) - force_r * np.sin(delta_r)
+                       - self.resistance_n(vx) - slope_n) / m + yaw_rate * vy
+        vy_dot = (force_f * np.cos(delta_f) + force_r * np.cos(delta_r) + bank_n) / m - yaw_rate * vx
+        yaw_acc = (p.lf_m * force_f * np.cos(delta_f) - p.lr_m * force_r * np.cos(delta_r)) / p.yaw_inertia_kgm2
+        x_dot = vx * np.cos(yaw) - vy * np.sin(yaw)
+        y_dot = vx * np.sin(yaw) + vy * np.cos(yaw)
+        if self.printed_heading:
+            heading_rate = vx * (np.tan(delta_f) - np.tan(delta_r)) / p.wheelbase_m
+        else:
+            heading_rate = yaw_rate
+        return np.stack([vx_dot, heading_rate, x_dot, y_dot, vy_dot, yaw_acc], axis=-1)
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, feel: RoadFeel | None = None) -> np.ndarray:
+        return z + ts_s * self.derivatives(z, u, feel=feel)
+
+    def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A = d step / dz, shape (..., 6, 6); B = d step / du, shape (..., 6, nu).
+
+        Road forces are constant in z and u, so they drop out of the Jacobians.
+        """
+        p = self.params
+        m = self.model_mass_kg
+        cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
+        lf, lr, jz = p.lf_m, p.lr_m, p.yaw_inertia_kgm2
+        vx, yaw, vy, yaw_rate = z[..., 0], z[..., 1], z[..., 4], z[..., 5]
+        _, delta_f, delta_r = _inputs(u, self.four_wheel_steering)
+        force_f, force_r = self._tyre_forces(vx, vy, yaw_rate, delta_f, delta_r)
+
+        # d(atan2(w, vx)) for the front (w = vy + lf r) and rear (w = vy - lr r) slip directions.
+        wf = vy + lf * yaw_rate
+        wr = vy - lr * yaw_rate
+        nf = vx ** 2 + wf ** 2
+        nr = vx ** 2 + wr ** 2
+        # Partials of Ff = -Cf (atan2(wf, vx) - df) with respect to vx, vy, r.
+        dff_dvx, dff_dvy, dff_dr = cf * wf / nf, -cf * vx / nf, -cf * lf * vx / nf
+        dfr_dvx, dfr_dvy, dfr_dr = cr * wr / nr, -cr * vx / nr, cr * lr * vx / nr
+        sf, cosf = np.sin(delta_f), np.cos(delta_f)
+        sr, cosr = np.sin(delta_r), np.cos(delta_r)
+        drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * np.abs(vx)
+
+        batch = z.shape[:-1]
+        a = np.zeros(batch + (6, 6))
+        # vx_dot
+        a[..., 0, 0] = (-sf * dff_dvx - sr * dfr_dvx - drag_slope) / m
+        a[..., 0, 4] = (-sf * dff_dvy - sr * dfr_dvy) / m + yaw_rate
+        a[..., 0, 5] = (-sf * dff_dr - sr * dfr_dr) / m + vy
+        if self.printed_heading:
+            a[..., 1, 0] = (np.tan(delta_f) - np.tan(delta_r)) / p.wheelbase_m
+        else:
+            a[..., 1, 5] = 1.0
+        # x_dot, y_dot
+        a[..., 2, 0] = np.cos(yaw)
+        a[..., 2, 1] = -vx * np.sin(yaw) - vy * np.cos(yaw)
+        a[..., 2, 4] = -np.sin(yaw)
+        a[..., 3, 0] = np.sin(yaw)
+        a[..., 3, 1] = vx * np.cos(yaw) - vy * np.sin(yaw)
+        a[..., 3, 4] = np.cos(yaw)
+        # vy_dot
+        a[..., 4, 0] = (cosf * dff_dvx + cosr * dfr_dvx) / m - yaw_rate
+        a[..., 4, 4] = (cosf * dff_dvy + cosr * dfr_dvy) / m
+        a[..., 4, 5] = (cosf * dff_dr + cosr * dfr_dr) / m - vx
+        # yaw_acc
+        a[..., 5, 0] = (lf * cosf * dff_dvx - lr * cosr * dfr_dvx) / jz
+        a[..., 5, 4] = (lf * cosf * dff_dvy - lr * cosr * dfr_dvy) / jz
+        a[..., 5, 5] = (lf * cosf * dff_dr - lr * cosr * dfr_dr) / jz
+
+        b = np.zeros(batch + (6, len(self.input_names)))
+        b[..., 0, 0] = 1.0
+        # dFf/d(df) = Cf, dFr/d(dr) = Cr.
+        b[..., 0, 1] = (-cf * sf - force_f * cosf) / m
+        b[..., 4, 1] = (cf * cosf - force_f * sf) / m
+        b[..., 5, 1] = lf * (cf * cosf - force_f * sf) / jz
+        if self.printed_heading:
+            b[..., 1, 1] = vx / (p.wheelbase_m * cosf ** 2)
+        if self.four_wheel_steering:
+            b[..., 0, 2] = (-cr * sr - force_r * cosr) / m
+            b[..., 4, 2] = (cr * cosr - force_r * sr) / m
+            b[..., 5, 2] = -lr * (cr * cosr - force_r * sr) / jz
+            if self.printed_heading:
+                b[..., 1, 2] = -vx / (p.wheelbase_m * cosr ** 2)
+        a *= ts_s
+        a += np.eye(6)
+        b *= ts_s
+        return a, b
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
+                         state.vy_mps, state.yaw_rate_radps])
+
+
+PredictionModel = KinematicBicycle | DynamicBicycle
+
+
+def make_model(kind: str, *, params: VehicleParams, four_wheel_steering: bool,
+               mass_kg: float | None = None, printed_heading: bool = False) -> PredictionModel:
+    """Build a prediction model by kind: "kinematic" or "dynamic"."""
+    if kind == "kinematic":
+        return KinematicBicycle(params=params, four_wheel_steering=four_wheel_steering)
+    if kind == "dynamic":
+        return DynamicBicycle(params=params, four_wheel_steering=four_wheel_steering,
+                              mass_kg=mass_kg, printed_heading=printed_heading)
+    raise ValueError(f"model kind: unknown {kind!r}; accepted: kinematic, dynamic")

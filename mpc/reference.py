@@ -1,0 +1,172 @@
+"""Reference generation of thesis §4.1.4.
+
+A ReferencePath holds the offline part: reference points [Xr, Yr] spaced `spacing_m` apart,
+their headings (atan2 of successive points, unwrapped, eq 4.3 corrected) and the heading
+increments from which yaw-rate (eq 4.4) and steering (eq 4.5, 4.6) references follow. The
+ReferenceGenerator does the online part each control step: find the closest reference point
+(a windowed search around the previous one, so a 100k-point path costs no more than a short
+one), pick every zeta-th point ahead (eq 4.7, clamped to >= 1) and assemble the state and input
+references over the horizon.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mpc.types import VehicleState
+
+
+class ReferenceError(ValueError):
+    """The reference path or generator settings are invalid."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ReferencePath:
+    """Reference points and their per-point headings.
+
+    points_xy: (N, 2) [m]; heading_rad: (N,) unwrapped heading of each point (for the last
+    point, the heading of the last segment); heading_step_rad: (N,) psi_r(n+1) - psi_r(n)
+    (0 for the last point).
+    """
+
+    points_xy: np.ndarray
+    spacing_m: float
+    heading_rad: np.ndarray
+    heading_step_rad: np.ndarray
+
+    @classmethod
+    def from_points(cls, points_xy: np.ndarray, *, spacing_m: float,
+                    heading_rad: np.ndarray | None = None) -> "ReferencePath":
+        """Build from points; headings from atan2 of successive points unless given."""
+        points = np.asarray(points_xy, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
+            raise ReferenceError(f"points_xy: expected shape (N >= 2, 2), got {points.shape}")
+        if not np.all(np.isfinite(points)):
+            raise ReferenceError("points_xy: contains NaN or infinite values")
+        if not (spacing_m > 0.0 and math.isfinite(spacing_m)):
+            raise ReferenceError(f"spacing_m: must be positive, got {spacing_m!r}")
+        if heading_rad is None:
+            deltas = np.diff(points, axis=0)
+            segment_heading = np.unwrap(np.arctan2(deltas[:, 1], deltas[:, 0]))
+            heading = np.append(segment_heading, segment_heading[-1])
+        else:
+            heading = np.unwrap(np.asarray(heading_rad, dtype=float))
+            if heading.shape != (len(points),):
+                raise ReferenceError(
+                    f"heading_rad: expected shape ({len(points)},), got {heading.shape}")
+        step = np.append(np.diff(heading), 0.0)
+        return cls(points_xy=points, spacing_m=float(spacing_m), heading_rad=heading,
+                   heading_step_rad=step)
+
+    def __len__(self) -> int:
+        return len(self.points_xy)
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """References over one horizon.
+
+    states: (hp + 1, nz) — row 0 is the reference for the current state, rows 1..hp for the
+    predicted ones; inputs: (hp, nu) for the inputs applied at steps 0..hp-1. Column order is the
+    prediction model's (see mpc.models). indices: (hp + 1,) reference-point indices used.
+    """
+
+    states: np.ndarray
+    inputs: np.ndarray
+    indices: np.ndarray
+    closest_index: int
+    zeta: int
+    distance_m: float
+
+
+class ReferenceGenerator:
+    """Online part of §4.1.4 for one prediction model kind.
+
+    dynamic=False produces [vx, psi, X, Y] states, dynamic=True [vx, psi, X, Y, vy, r].
+    rear_steer_reference: "zero" (the thesis's choice for its 4WS MPCs) or "counter_phase"
+    (delta_r = -delta_f with eq 4.6).
+    """
+
+    def __init__(self, path: ReferencePath, *, wheelbase_m: float, ts_s: float, horizon: int,
+                 speed_mps: float, dynamic: bool, four_wheel_steering: bool,
+                 rear_steer_reference: str = "zero", search_window_m: float = 10.0) -> None:
+        if horizon < 1:
+            raise ReferenceError(f"horizon: must be >= 1, got {horizon}")
+        if rear_steer_reference not in ("zero", "counter_phase"):
+            raise ReferenceError(
+                f"rear_steer_reference: unknown {rear_steer_reference!r}; accepted: zero, counter_phase")
+        self._path = path
+        self._wheelbase_m = wheelbase_m
+        self._ts_s = ts_s
+        self._horizon = horizon
+        self._speed_mps = speed_mps
+        self._dynamic = dynamic
+        self._four_wheel_steering = four_wheel_steering
+        self._counter_phase = rear_steer_reference == "counter_phase"
+        self._window_points = max(int(math.ceil(search_window_m / path.spacing_m)), 4)
+        self._last_index: int | None = None
+
+    @property
+    def path(self) -> ReferencePath:
+        return self._path
+
+    def reset(self) -> None:
+        self._last_index = None
+
+    def closest_index(self, x_m: float, y_m: float) -> int:
+        """Index of the closest reference point, searched near the previous one."""
+        points = self._path.points_xy
+        if self._last_index is None:
+            d2 = (points[:, 0] - x_m) ** 2 + (points[:, 1] - y_m) ** 2
+            index = int(np.argmin(d2))
+        else:
+            index = self._last_index
+            while True:
+                lo = max(index - self._window_points // 4, 0)
+                hi = min(index + self._window_points, len(points))
+                window = points[lo:hi]
+                d2 = (window[:, 0] - x_m) ** 2 + (window[:, 1] - y_m) ** 2
+                found = lo + int(np.argmin(d2))
+                # The vehicle moved past the window's far edge: slide on.
+                if found == hi - 1 and hi < len(points):
+                    index = found
+                    continue
+                index = found
+                break
+        self._last_index = index
+        return index
+
+    def generate(self, measured: VehicleState) -> Reference:
+        path = self._path
+        n = self.closest_index(measured.x_m, measured.y_m)
+        zeta = max(int(math.ceil(measured.vx_mps * self._ts_s / path.spacing_m)), 1)
+        last = len(path) - 1
+        indices = np.minimum(n + zeta * np.arange(self._horizon + 1), last)
+
+        heading = path.heading_rad[indices]
+        # Unwrap the references onto the measured heading so errors lie in (-pi, pi].
+        offset = 2.0 * math.pi * round((measured.yaw_rad - heading[0]) / (2.0 * math.pi))
+        heading = heading + offset
+        # Beyond the path's end the heading step is zero: the references hold straight on.
+        curvature = path.heading_step_rad[indices] / path.spacing_m
+        speed = np.full(len(indices), self._speed_mps)
+        xy = path.points_xy[indices]
+        columns = [speed, heading, xy[:, 0], xy[:, 1]]
+        if self._dynamic:
+            columns += [np.zeros(len(indices)), curvature * speed]          # eq 4.4
+        states = np.stack(columns, axis=-1)
+
+        if self._counter_phase:
+            steer_front = np.arctan(self._wheelbase_m * curvature / 2.0)    # eq 4.6
+        else:
+            steer_front = np.arctan(self._wheelbase_m * curvature)          # eq 4.5
+        inputs = [np.zeros(len(indices)), steer_front]
+        if self._four_wheel_steering:
+            inputs.append(-steer_front if self._counter_phase else np.zeros(len(indices)))
+        inputs_arr = np.stack(inputs, axis=-1)[: self._horizon]
+        distance = float(np.hypot(xy[0, 0] - measured.x_m, xy[0, 1] - measured.y_m))
+        return Reference(states=states, inputs=inputs_arr, indices=indices, closest_index=n,
+                         zeta=zeta, distance_m=distance)

@@ -1,0 +1,156 @@
+"""QP solver backends with one interface: set up once, update and warm-start each step.
+
+A backend solves min 1/2 x'Hx + f'x s.t. lower <= A x <= upper for a fixed sparse A and a
+dense H whose values (not sparsity) change every call. Every solve returns a QpSolution whose
+status must be checked: an unsolved problem's x is not to be used.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+
+class QpStatus(enum.Enum):
+    SOLVED = "solved"
+    SOLVED_INACCURATE = "solved_inaccurate"
+    MAX_ITERATIONS = "max_iterations"
+    INFEASIBLE = "infeasible"
+    NUMERICAL_ERROR = "numerical_error"
+
+
+@dataclasses.dataclass(frozen=True)
+class QpSolution:
+    x: np.ndarray | None
+    status: QpStatus
+    iterations: int
+    solve_time_s: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status is QpStatus.SOLVED and self.x is not None and bool(np.all(np.isfinite(self.x)))
+
+
+class UnknownSolverError(ValueError):
+    pass
+
+
+@dataclasses.dataclass(frozen=True)
+class OsqpSettings:
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 10000
+    polishing: bool = False
+
+
+class OsqpBackend:
+    """OSQP 1.x, set up on the first call with the full upper-triangle pattern of H."""
+
+    name = "osqp"
+
+    def __init__(self, constraint_matrix: sp.csc_matrix, *, settings: OsqpSettings = OsqpSettings()) -> None:
+        import osqp  # noqa: PLC0415 - imported lazily so other backends need not install it
+
+        self._osqp = osqp
+        self._a = sp.csc_matrix(constraint_matrix)
+        n = self._a.shape[1]
+        cols, rows = np.meshgrid(np.arange(n), np.arange(n))
+        upper = rows <= cols
+        # CSC order of the upper triangle: column by column, rows ascending.
+        self._rows = rows.T[upper.T]
+        self._cols = cols.T[upper.T]
+        self._indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
+        self._settings = settings
+        self._solver = None
+
+    def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray) -> QpSolution:
+        values = hessian[self._rows, self._cols]
+        start = time.perf_counter()
+        if self._solver is None:
+            n = len(gradient)
+            p = sp.csc_matrix((values, self._rows, self._indptr), shape=(n, n))
+            self._solver = self._osqp.OSQP()
+            s = self._settings
+            self._solver.setup(p, gradient, self._a, lower, upper, verbose=False,
+                               warm_starting=True, polishing=s.polishing, eps_abs=s.eps_abs,
+                               eps_rel=s.eps_rel, max_iter=s.max_iter)
+        else:
+            self._solver.update(Px=values, q=gradient, l=lower, u=upper)
+        result = self._solver.solve(raise_error=False)
+        elapsed = time.perf_counter() - start
+        status = _OSQP_STATUS.get(int(result.info.status_val), QpStatus.NUMERICAL_ERROR)
+        x = None if result.x is None else np.array(result.x)
+        return QpSolution(x=x, status=status, iterations=int(result.info.iter), solve_time_s=elapsed)
+
+
+_OSQP_STATUS = {  # osqp.SolverStatus values in OSQP 1.x
+    1: QpStatus.SOLVED,
+    2: QpStatus.SOLVED_INACCURATE,
+    3: QpStatus.INFEASIBLE,
+    4: QpStatus.INFEASIBLE,
+    5: QpStatus.INFEASIBLE,
+    6: QpStatus.INFEASIBLE,
+    7: QpStatus.MAX_ITERATIONS,
+    8: QpStatus.MAX_ITERATIONS,
+}
+
+
+class DaqpBackend:
+    """DAQP, a dual active-set solver: exact on small dense QPs, warm-started from the
+    previous active set. Rows of A that are identity rows are passed as simple bounds."""
+
+    name = "daqp"
+
+    def __init__(self, constraint_matrix: sp.csc_matrix) -> None:
+        import daqp  # noqa: PLC0415
+
+        self._daqp = daqp
+        a = sp.csr_matrix(constraint_matrix)
+        n = a.shape[1]
+        if a.shape[0] < n or (a[:n] != sp.eye(n)).nnz:
+            raise ValueError("daqp backend expects the constraint matrix [I; A_general]")
+        self._general = np.ascontiguousarray(a[n:].toarray())
+        self._sense = np.zeros(a.shape[0], dtype=np.int32)
+
+    def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray) -> QpSolution:
+        start = time.perf_counter()
+        x, _, exitflag, info = self._daqp.solve(
+            np.ascontiguousarray(hessian), np.ascontiguousarray(gradient), self._general,
+            np.ascontiguousarray(upper), np.ascontiguousarray(lower), self._sense)
+        elapsed = time.perf_counter() - start
+        status = _DAQP_STATUS.get(int(exitflag), QpStatus.NUMERICAL_ERROR)
+        if status is QpStatus.SOLVED:
+            # Keep the active set as the next warm start (1 marks an active inequality).
+            self._sense = np.where(np.abs(info["lam"]) > 0.0, 1, 0).astype(np.int32)
+        else:
+            self._sense[:] = 0
+        return QpSolution(x=np.array(x) if x is not None else None, status=status,
+                          iterations=int(info.get("iterations", 0)), solve_time_s=elapsed)
+
+
+_DAQP_STATUS = {  # DAQP exit flags
+    1: QpStatus.SOLVED,
+    2: QpStatus.SOLVED,            # soft constraints violated / optimal
+    -1: QpStatus.INFEASIBLE,
+    -4: QpStatus.MAX_ITERATIONS,
+    -2: QpStatus.NUMERICAL_ERROR,  # cycling
+    -3: QpStatus.NUMERICAL_ERROR,  # unbounded
+    -5: QpStatus.NUMERICAL_ERROR,  # non-convex
+}
+
+SOLVERS = ("osqp", "daqp")
+
+
+def make_backend(name: str, constraint_matrix: sp.csc_matrix):
+    """Backend by name; raises UnknownSolverError listing the accepted names."""
+    if name == "osqp":
+        return OsqpBackend(constraint_matrix)
+    if name == "daqp":
+        return DaqpBackend(constraint_matrix)
+    raise UnknownSolverError(f"solver: unknown {name!r}; accepted: {', '.join(SOLVERS)}")

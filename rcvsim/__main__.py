@@ -1,0 +1,5 @@
+import sys
+
+from rcvsim.cli import main
+
+sys.exit(main())

@@ -1,0 +1,123 @@
+"""Command line: `python -m rcvsim list | run | reproduce`.
+
+Exit codes: 0 when the work ran and its files are written (whatever the simulated outcome),
+2 for bad input (one line on stderr), 1 for anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path as FilePath
+from typing import Sequence
+
+from mpc.params import ParameterError
+from rcvsim.config import ScenarioError
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class BadInput(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        raise BadInput(f"{self.prog}: {message}")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from rcvsim.scenario import CONTROLLER_NAMES, PLANT_NAMES
+
+    parser = _Parser(prog="rcvsim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, required=True)
+    sub.add_parser("list", help="list scenarios, controllers and plants")
+    run = sub.add_parser("run", help="run one scenario")
+    run.add_argument("scenario", help="scenario name (see `list`) or path to a YAML file")
+    run.add_argument("--controller", choices=CONTROLLER_NAMES, help="default: the scenario's first tuning")
+    run.add_argument("--plant", choices=PLANT_NAMES, help="default: the scenario's (mujoco)")
+    run.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
+    run.add_argument("--out", type=FilePath, help="run directory (default runs/<scenario>-<controller>-<plant>-<time>/)")
+    run.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out directory")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario value, e.g. speed_mps=8 or mpc.hp=10 (repeatable)")
+    run.add_argument("--quiet", action="store_true", help="no progress output")
+    rep = sub.add_parser("reproduce", help="reproduce thesis Tables 4.2 and 4.3")
+    rep.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="bicycle")
+    rep.add_argument("--out", type=FilePath, default=FilePath("runs/reproduction"))
+    rep.add_argument("--quiet", action="store_true")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = _build_parser().parse_args(argv)
+        if args.command == "list":
+            return _cmd_list()
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "reproduce":
+            from rcvsim.reproduce import run_reproduction
+
+            run_reproduction(plant=args.plant, out_dir=args.out, quiet=args.quiet)
+            return EXIT_OK
+    except (BadInput, ScenarioError, ParameterError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_FAILURE
+
+
+def _cmd_list() -> int:
+    from rcvsim.controllers import DESCRIPTIONS as CONTROLLERS
+    from rcvsim.plants.registry import DESCRIPTIONS as PLANTS
+    from rcvsim.scenario import load_scenario, scenario_names
+
+    print("scenarios:")
+    for name in scenario_names():
+        print(f"  {name:18s} {load_scenario(name).description}")
+    print("controllers:")
+    for name, text in CONTROLLERS.items():
+        print(f"  {name:18s} {text}")
+    print("plants:")
+    for name, text in PLANTS.items():
+        print(f"  {name:18s} {text}")
+    return EXIT_OK
+
+
+def _cmd_run(args) -> int:
+    from rcvsim.progress import ProgressBar
+    from rcvsim.scenario import load_scenario
+    from rcvsim.session import default_run_dir, prepare_run_dir, simulate, write_run
+
+    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    controller = args.controller or scenario.default_controller
+    scenario.controller_config(controller)      # fail before any work if it has no tuning
+    plant = args.plant or scenario.default_plant
+    run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
+                              overwrite=args.overwrite)
+    bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
+    try:
+        result = simulate(scenario=scenario, controller=controller, plant=plant, seed=args.seed,
+                          progress=bar.update)
+    finally:
+        bar.close()
+    write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant, seed=args.seed)
+    m = result.metrics
+    print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']})")
+    print(f"  max deviation ε      {m['max_deviation_m']:.3f} m   (rms {m['rms_deviation_m']:.3f} m)")
+    print(f"  max |ay| (true)      {m['max_abs_ay_mps2']:.2f} m/s²")
+    print(f"  max |v̇y| (thesis ay) {m['max_abs_vy_dot_mps2']:.2f} m/s²")
+    print(f"  max |lateral jerk|   {m['max_abs_lat_jerk_mps3']:.2f} m/s³")
+    if "any_tyre_saturated" in m:
+        worst = max(m["tyre_saturated_fraction"].values())
+        print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "
+              f"(worst wheel saturated {100 * worst:.1f} % of steps)")
+    st = m["solve_time_ms"]
+    print(f"  controller step      median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, max {st['max']:.2f} ms; "
+          f"QP failures {m['qp_failures']}")
+    print(f"  simulated {m['simulated_time_s']:.1f} s at {m['realtime_factor']:.1f}x real time")
+    print(f"  wrote {run_dir}/ (metrics.json, trace.csv, summary.png)")
+    return EXIT_OK

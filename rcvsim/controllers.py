@@ -1,0 +1,30 @@
+"""The controller registry: names users type, mapped to configured controllers."""
+
+from __future__ import annotations
+
+from mpc.controller import Controller, MpcController
+from mpc.params import VehicleParams
+from rcvsim.config import ScenarioError
+from rcvsim.path import Path
+from rcvsim.scenario import CONTROLLER_NAMES, Scenario
+from rcvsim.world import reference_path
+
+DESCRIPTIONS = {
+    "kinematic-2ws": "LTV MPC, kinematic bicycle prediction model, front-wheel steering",
+    "dynamic-2ws": "LTV MPC, dynamic bicycle prediction model, front-wheel steering",
+    "kinematic-4ws": "LTV MPC, kinematic bicycle prediction model, four-wheel steering",
+    "dynamic-4ws": "LTV MPC, dynamic bicycle prediction model, four-wheel steering",
+}
+
+
+def make_controller(name: str, *, scenario: Scenario, params: VehicleParams, path: Path) -> Controller:
+    if name not in CONTROLLER_NAMES:
+        raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(CONTROLLER_NAMES)}")
+    model, steering = name.split("-")
+    printed = scenario.equations == "printed"
+    return MpcController(model=model, steering=steering, params=params,
+                         config=scenario.controller_config(name), path=reference_path(path),
+                         speed_mps=scenario.speed_mps,
+                         # The printed equations divide by m + mj; prediction and plant then agree.
+                         model_mass_kg=params.thesis_mass_kg if printed else None,
+                         printed_heading=printed)

@@ -1,0 +1,62 @@
+"""Run metrics (DESIGN.md "Metrics"), computed from a trace."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rcvsim.trace import Trace
+
+STATUSES = ("completed", "off_road", "diverged", "timeout", "interrupted")
+
+
+def _stats_ms(values_ms: np.ndarray) -> dict[str, float]:
+    if len(values_ms) == 0:
+        return {"median": float("nan"), "p95": float("nan"), "max": float("nan")}
+    return {"median": float(np.median(values_ms)), "p95": float(np.percentile(values_ms, 95)),
+            "max": float(np.max(values_ms))}
+
+
+def _max_abs(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(np.max(np.abs(finite))) if len(finite) else float("nan")
+
+
+def compute_metrics(trace: Trace, *, status: str, status_reason: str, ts_s: float,
+                    wall_time_s: float) -> dict:
+    if status not in STATUSES:
+        raise ValueError(f"status: unknown {status!r}; accepted: {', '.join(STATUSES)}")
+    deviation = trace.column("deviation_m")
+    ay = trace.column("ay_mps2")
+    vy_dot = trace.column("vy_dot_mps2")
+    time_s = trace.column("time_s")
+    statuses = trace.column("solver_status")
+    sim_time = float(time_s[-1] + ts_s) if len(time_s) else 0.0
+    jerk = np.diff(ay) / ts_s if len(ay) > 1 else np.zeros(0)
+    wheels = np.array(trace.wheel_rows) if trace.wheel_rows else None
+    metrics = {
+        "status": status,
+        "status_reason": status_reason,
+        "completed": status == "completed",
+        "simulated_time_s": sim_time,
+        "steps": len(trace),
+        "max_deviation_m": _max_abs(deviation),
+        "rms_deviation_m": float(np.sqrt(np.mean(deviation ** 2))) if len(deviation) else float("nan"),
+        "max_abs_ay_mps2": _max_abs(ay),
+        "max_abs_vy_dot_mps2": _max_abs(vy_dot),
+        "max_abs_lat_jerk_mps3": _max_abs(jerk),
+        "max_abs_steer_front_rad": _max_abs(trace.column("applied_steer_front_rad")),
+        "max_abs_steer_rear_rad": _max_abs(trace.column("applied_steer_rear_rad")),
+        "max_vx_mps": _max_abs(trace.column("vx_mps")),
+        "solve_time_ms": _stats_ms(trace.column("step_time_ms")),
+        "qp_solve_time_ms": _stats_ms(trace.column("solve_time_ms")),
+        "qp_failures": int(np.sum(statuses != "solved")),
+        "fallbacks": int(np.sum(trace.column("fallback"))),
+        "realtime_factor": sim_time / wall_time_s if wall_time_s > 0 else float("inf"),
+        "wall_time_s": wall_time_s,
+    }
+    if wheels is not None and len(wheels):
+        saturated = wheels[:, :, 3] > 0.5
+        metrics["tyre_saturated_fraction"] = {
+            name: float(np.mean(saturated[:, i])) for i, name in enumerate(trace.wheel_names)}
+        metrics["any_tyre_saturated"] = bool(np.any(saturated))
+    return metrics

@@ -1,0 +1,1 @@
+"""Plants: the simulated vehicles a controller drives."""

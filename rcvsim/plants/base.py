@@ -1,0 +1,67 @@
+"""The plant interface every simulated vehicle implements.
+
+The runner only sees this interface: it resets a plant, holds a Command for one control
+period with `advance`, and reads back a PlantObservation. A plant never imports a controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from typing import Protocol
+
+from mpc.types import Command, VehicleState
+
+
+class PlantStatus(enum.Enum):
+    OK = "ok"
+    OFF_ROAD = "off_road"
+    DIVERGED = "diverged"
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class WheelObservation:
+    """One corner's tyre state. Order of a plant's wheels: FL, FR, RL, RR."""
+
+    name: str
+    slip_angle_rad: float
+    slip_ratio: float
+    normal_load_n: float
+    in_contact: bool
+    saturated: bool
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class PlantObservation:
+    """Ground truth after a reset or an advance.
+
+    ay_mps2 is the true lateral acceleration of the CoG in the vehicle frame (kinematic,
+    gravity excluded); vy_dot_mps2 is d(vy)/dt, the thesis's "ay". `applied` is the steering
+    and ax the actuators actually achieved (a plant may lag or saturate).
+    """
+
+    time_s: float
+    state: VehicleState
+    ay_mps2: float
+    vy_dot_mps2: float
+    grade_rad: float
+    bank_rad: float
+    applied: Command
+    status: PlantStatus = PlantStatus.OK
+    status_reason: str = ""
+    wheels: tuple[WheelObservation, ...] = ()
+
+
+class Plant(Protocol):
+    """A simulated vehicle on a road."""
+
+    name: str
+
+    def reset(self, *, initial_state: VehicleState) -> PlantObservation:
+        """Place the vehicle at initial_state (at rest if vx is 0) and return the observation."""
+
+    def advance(self, command: Command, *, duration_s: float) -> PlantObservation:
+        """Hold `command` (zero-order hold) for duration_s of simulated time."""
+
+    def close(self) -> None:
+        """Release resources (renderers, files)."""

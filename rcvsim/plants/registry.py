@@ -1,0 +1,33 @@
+"""The plant registry: `bicycle` (the thesis's simulator) and `mujoco` (the RCV model)."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from mpc.params import VehicleParams
+from rcvsim.config import Fields, ScenarioError
+from rcvsim.plants.base import Plant
+from rcvsim.road.road import Road
+from rcvsim.scenario import PLANT_NAMES, Scenario
+
+DESCRIPTIONS = {
+    "bicycle": "the thesis's simulator: kinematic below 5 m/s, dynamic bicycle with road forces above",
+    "mujoco": "MuJoCo RCV: sprung chassis, suspension, steering servos, in-wheel motors, friction-limited tyres",
+}
+
+
+def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehicleParams) -> Plant:
+    if name not in PLANT_NAMES:
+        raise ScenarioError(f"plant: unknown {name!r}; accepted: {', '.join(PLANT_NAMES)}")
+    options: Mapping[str, Any] = scenario.plant_options.get(name, {})
+    where = f"{scenario.source.name}: plant.{name}"
+    if name == "bicycle":
+        f = Fields(options, where, accepted=("step_s", "switch_speed_mps"))
+        from rcvsim.plants.bicycle import BicyclePlant
+
+        return BicyclePlant(params=params, road=road, step_s=f.number("step_s", 0.01, positive=True, maximum=1.0),
+                            switch_speed_mps=f.number("switch_speed_mps", 5.0, minimum=0.0),
+                            printed_heading=scenario.equations == "printed")
+    from rcvsim.plants.mujoco.plant import make_mujoco_plant
+
+    return make_mujoco_plant(road=road, params=params, options=options, where=where)

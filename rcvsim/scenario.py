@@ -1,0 +1,306 @@
+"""Scenarios: a validated, frozen description of one test, loaded from YAML.
+
+A scenario names the path (u-turn, segment chain or CSV recording), the road surface and
+width, the speed reference, sensor noise, time limit, the common MPC settings and each
+controller's tuning. `load_scenario` accepts a registered name (a file in `scenarios/`) or a
+path, applies `--set KEY=VALUE` overrides to the raw YAML, and validates everything; every
+error is a ScenarioError whose message names the file and field.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from pathlib import Path as FilePath
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+from mpc.controller import MpcConfig, ConfigError
+from rcvsim.config import Fields, ScenarioError, check_number
+
+SCENARIO_DIR = FilePath(__file__).resolve().parent.parent / "scenarios"
+CONTROLLER_NAMES = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
+PLANT_NAMES = ("bicycle", "mujoco")
+SURFACE_TYPES = ("flat", "inclined_plane", "profile")
+SEGMENT_TYPES = ("straight", "arc", "clothoid")
+
+_TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
+             "duration_s", "equations", "start", "mpc", "controllers", "plant", "notes")
+_MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
+             "rear_steer_reference")
+_TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
+# Table 4.1 plus the network-RTK bound on X and Y.
+THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
+                      "vy_mps": 0.1, "yaw_rate_radps": 0.018}
+THESIS_RTK_M = 0.025
+
+
+@dataclasses.dataclass(frozen=True)
+class NoiseSpec:
+    """Gaussian measurement noise (standard deviations) plus a uniform RTK error on X and Y."""
+
+    enabled: bool = False
+    sigma: Mapping[str, float] = dataclasses.field(default_factory=lambda: dict(THESIS_NOISE_SIGMA))
+    rtk_m: float = THESIS_RTK_M
+
+
+@dataclasses.dataclass(frozen=True)
+class PathSpec:
+    kind: str                        # "uturn", "segments" or "csv"
+    spacing_m: float
+    start_xy_m: tuple[float, float]
+    start_heading_rad: float
+    uturn: Mapping[str, float] | None = None
+    segments: tuple[Mapping[str, Any], ...] = ()
+    csv_file: FilePath | None = None
+    csv_columns: str = "xy"
+    heading_window: int = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class RoadSpec:
+    width_m: float = 7.0
+    shoulder_m: float = 1.5
+    friction: float = 0.9
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    source: FilePath
+    path: PathSpec
+    surface: Mapping[str, Any]
+    road: RoadSpec
+    speed_mps: float
+    seed: int
+    noise: NoiseSpec
+    duration_s: float
+    equations: str
+    start_lateral_offset_m: float
+    start_heading_offset_rad: float
+    default_controller: str
+    default_plant: str
+    controllers: Mapping[str, MpcConfig]
+    plant_options: Mapping[str, Mapping[str, Any]]
+    raw: Mapping[str, Any]
+
+    def controller_config(self, name: str) -> MpcConfig:
+        if name not in CONTROLLER_NAMES:
+            raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(CONTROLLER_NAMES)}")
+        if name not in self.controllers:
+            raise ScenarioError(f"{self.source.name}: controllers.{name}: no tuning in this scenario; "
+                                f"tuned: {', '.join(self.controllers)}")
+        return self.controllers[name]
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def resolve_scenario_file(name_or_path: str) -> FilePath:
+    candidate = FilePath(name_or_path)
+    if candidate.suffix in (".yaml", ".yml") or "/" in name_or_path:
+        if not candidate.is_file():
+            raise ScenarioError(f"{name_or_path}: scenario file not found")
+        return candidate
+    registered = SCENARIO_DIR / f"{name_or_path}.yaml"
+    if not registered.is_file():
+        raise ScenarioError(f"scenario: unknown {name_or_path!r}; accepted: {', '.join(scenario_names())} "
+                            "or a path to a .yaml file")
+    return registered
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """'a.b=VALUE' -> (['a', 'b'], parsed VALUE) with VALUE read as YAML."""
+    if "=" not in text:
+        raise ScenarioError(f"--set {text}: expected KEY=VALUE, e.g. speed_mps=8")
+    key, value_text = text.split("=", 1)
+    keys = key.strip().split(".")
+    if not all(keys):
+        raise ScenarioError(f"--set {text}: empty key")
+    try:
+        value = yaml.safe_load(value_text) if value_text.strip() else None
+    except yaml.YAMLError:
+        raise ScenarioError(f"--set {text}: value is not valid YAML") from None
+    return keys, value
+
+
+def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
+    data = copy.deepcopy(data)
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = data
+        for depth, key in enumerate(keys[:-1]):
+            child = node.get(key)
+            if child is None:
+                child = node[key] = {}
+            if not isinstance(child, dict):
+                raise ScenarioError(f"--set {text}: {'.'.join(keys[:depth + 1])} is not a mapping")
+            node = child
+        node[keys[-1]] = value
+    return data
+
+
+def load_scenario(name_or_path: str, *, overrides: Sequence[str] = ()) -> Scenario:
+    source = resolve_scenario_file(name_or_path)
+    try:
+        data = yaml.safe_load(source.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark else ""
+        raise ScenarioError(f"{source.name}: not valid YAML{line}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read ({exc.strerror})") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source.name}: expected a mapping at the top level")
+    data = apply_overrides(data, overrides)
+    try:
+        return _parse(data, source)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source.name}: {exc}") from None
+
+
+def _parse(data: dict, source: FilePath) -> Scenario:
+    top = Fields(data, "", accepted=_TOP_KEYS)
+    name = top.string("name", source.stem)
+    description = top.string("description", "")
+    path = _parse_path(top.section("path", accepted=("spacing_m", "start", "uturn", "segments", "csv")), source)
+    surface = top.raw("surface", {"type": "flat"})
+    if not isinstance(surface, Mapping) or surface.get("type") not in SURFACE_TYPES:
+        kind = surface.get("type") if isinstance(surface, Mapping) else surface
+        raise ScenarioError(f"surface.type: unknown {kind!r}; accepted: {', '.join(SURFACE_TYPES)}")
+    road_f = top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={})
+    road = RoadSpec(width_m=road_f.number("width_m", 7.0, positive=True),
+                    shoulder_m=road_f.number("shoulder_m", 1.5, minimum=0.0),
+                    friction=road_f.number("friction", 0.9, positive=True, maximum=2.0))
+    speed = top.number("speed_mps", positive=True, maximum=60.0)
+    seed = top.integer("seed", 0, minimum=0)
+    noise = _parse_noise(top.raw("noise", {"enabled": False}))
+    duration = top.number("duration_s", 120.0, positive=True)
+    equations = top.string("equations", "corrected", choices=("corrected", "printed"))
+    start = top.section("start", accepted=("lateral_offset_m", "heading_offset_rad"), default={})
+    mpc_f = top.section("mpc", accepted=_MPC_KEYS, default={})
+    common = {
+        "ts_s": mpc_f.number("ts_s", 0.03, positive=True, maximum=1.0),
+        "hp": mpc_f.integer("hp", 24, minimum=1),
+        "hc": mpc_f.integer("hc", 19, minimum=1),
+        "ax_max_mps2": mpc_f.number("ax_max_mps2", 2.45, positive=True),
+        "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", 0.9, positive=True),
+        "steer_max_rad": mpc_f.number("steer_max_rad", 0.24, positive=True),
+        "solver": mpc_f.string("solver", "osqp", choices=("osqp", "daqp")),
+        "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
+                                             choices=("zero", "counter_phase")),
+    }
+    tunings = top.raw("controllers")
+    if not isinstance(tunings, Mapping) or not tunings:
+        raise ScenarioError(f"controllers: expected a mapping from controller names "
+                            f"({', '.join(CONTROLLER_NAMES)}) to tunings")
+    controllers = {}
+    for ctrl_name, tuning in tunings.items():
+        if ctrl_name not in CONTROLLER_NAMES:
+            raise ScenarioError(f"controllers.{ctrl_name}: unknown controller; accepted: {', '.join(CONTROLLER_NAMES)}")
+        t = Fields(tuning, f"controllers.{ctrl_name}", accepted=_TUNING_KEYS)
+        settings = dict(common)
+        for key in ("hp", "hc"):
+            if t.has(key):
+                settings[key] = t.integer(key, minimum=1)
+        if t.has("ts_s"):
+            settings["ts_s"] = t.number("ts_s", positive=True)
+        try:
+            controllers[ctrl_name] = MpcConfig(
+                q=t.numbers("q", positive=True), r=t.numbers("r", positive=True),
+                p=t.numbers("p", None, positive=True),
+                steer_rate_max_radps=t.number("steer_rate_max_radps", positive=True),
+                rear_steer_rate_max_radps=t.number("rear_steer_rate_max_radps", None, positive=True)
+                if t.has("rear_steer_rate_max_radps") else None,
+                **settings)
+        except ConfigError as exc:
+            raise ScenarioError(str(exc).replace("controller.", f"controllers.{ctrl_name}.", 1)) from None
+        _check_weight_count(ctrl_name, controllers[ctrl_name])
+    plant_f = top.section("plant", accepted=("default", "bicycle", "mujoco"), default={})
+    default_plant = plant_f.string("default", "mujoco", choices=PLANT_NAMES)
+    plant_options = {}
+    for plant_name in PLANT_NAMES:
+        options = plant_f.raw(plant_name, {})
+        if not isinstance(options, Mapping):
+            raise ScenarioError(f"plant.{plant_name}: expected a mapping of plant options")
+        plant_options[plant_name] = dict(options)
+    default_controller = next(iter(controllers))
+    return Scenario(
+        name=name, description=description, source=source, path=path, surface=dict(surface),
+        road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
+        equations=equations,
+        start_lateral_offset_m=start.number("lateral_offset_m", 0.0),
+        start_heading_offset_rad=start.number("heading_offset_rad", 0.0, minimum=-3.2, maximum=3.2),
+        default_controller=default_controller, default_plant=default_plant,
+        controllers=controllers, plant_options=plant_options, raw=data)
+
+
+def _check_weight_count(name: str, config: MpcConfig) -> None:
+    model, steering = name.split("-")
+    nz = 4 if model == "kinematic" else 6
+    nu = 2 if steering == "2ws" else 3
+    for label, values, size in (("q", config.q, nz), ("p", config.p, nz), ("r", config.r, nu)):
+        if values is not None and len(values) != size:
+            raise ScenarioError(f"controllers.{name}.{label}: expected {size} weights, got {len(values)}")
+
+
+def _parse_path(f: Fields, source: FilePath) -> PathSpec:
+    spacing = f.number("spacing_m", 0.01, positive=True, maximum=10.0)
+    start = f.section("start", accepted=("x_m", "y_m", "heading_rad"), default={})
+    common = dict(spacing_m=spacing, start_xy_m=(start.number("x_m", 0.0), start.number("y_m", 0.0)),
+                  start_heading_rad=start.number("heading_rad", 0.0))
+    kinds = [k for k in ("uturn", "segments", "csv") if f.has(k)]
+    if len(kinds) != 1:
+        raise ScenarioError("path: needs exactly one of uturn, segments, csv")
+    kind = kinds[0]
+    if kind == "uturn":
+        u = f.section("uturn", accepted=("steer_fraction", "lead_in_m", "lead_out_m", "transition_m", "turn"))
+        uturn = {"steer_fraction": u.number("steer_fraction", positive=True, maximum=1.0),
+                 "lead_in_m": u.number("lead_in_m", positive=True),
+                 "lead_out_m": u.number("lead_out_m", positive=True),
+                 "transition_m": u.number("transition_m", 0.0, minimum=0.0),
+                 "turn": u.string("turn", "left", choices=("left", "right"))}
+        return PathSpec(kind=kind, uturn=uturn, **common)
+    if kind == "segments":
+        raw = f.raw("segments")
+        if not isinstance(raw, list) or not raw:
+            raise ScenarioError("path.segments: expected a non-empty list of segments")
+        segments = []
+        for i, seg in enumerate(raw):
+            where = f"path.segments[{i}]"
+            if not isinstance(seg, Mapping) or seg.get("type") not in SEGMENT_TYPES:
+                kind_value = seg.get("type") if isinstance(seg, Mapping) else seg
+                raise ScenarioError(f"{where}.type: unknown {kind_value!r}; accepted: {', '.join(SEGMENT_TYPES)}")
+            accepted = {"straight": ("type", "length_m"), "arc": ("type", "radius_m", "angle_rad"),
+                        "clothoid": ("type", "length_m", "curvature_end_1pm")}[seg["type"]]
+            s = Fields(seg, where, accepted=accepted)
+            values = {"type": seg["type"]}
+            for key in accepted[1:]:
+                values[key] = s.number(key, positive=key in ("length_m", "radius_m"))
+            segments.append(values)
+        return PathSpec(kind=kind, segments=tuple(segments), **common)
+    c = f.section("csv", accepted=("file", "columns", "heading_window"))
+    file_name = c.string("file")
+    csv_file = (source.parent / file_name).resolve()
+    if not csv_file.is_file():
+        raise ScenarioError(f"path.csv.file: {file_name} not found (relative to {source.parent})")
+    window = c.integer("heading_window", 1, minimum=1)
+    if window % 2 == 0:
+        raise ScenarioError(f"path.csv.heading_window: must be odd, got {window}")
+    return PathSpec(kind=kind, csv_file=csv_file, csv_columns=c.string("columns", "xy", choices=("xy", "latlon")),
+                    heading_window=window, **common)
+
+
+def _parse_noise(raw: Any) -> NoiseSpec:
+    f = Fields(raw, "noise", accepted=("enabled", "sigma", "rtk_m"))
+    sigma_raw = f.raw("sigma", {})
+    s = Fields(sigma_raw, "noise.sigma", accepted=tuple(THESIS_NOISE_SIGMA))
+    sigma = {k: s.number(k, v, minimum=0.0) for k, v in THESIS_NOISE_SIGMA.items()}
+    return NoiseSpec(enabled=f.boolean("enabled", False), sigma=sigma,
+                     rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0))
+
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_names", "check_number"]

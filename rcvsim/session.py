@@ -1,0 +1,89 @@
+"""One run from names to files: build the world, run the loop, write the run directory."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+from pathlib import Path as FilePath
+from typing import Callable, Sequence
+
+from mpc.params import VehicleParams, load_vehicle_params
+from rcvsim.config import ScenarioError
+from rcvsim.controllers import make_controller
+from rcvsim.files import write_json_atomic
+from rcvsim.plants.registry import make_plant
+from rcvsim.runner import RunResult, StepObserver, run_closed_loop
+from rcvsim.scenario import Scenario
+from rcvsim.world import make_path, make_road
+
+
+@dataclasses.dataclass
+class RunOutcome:
+    result: RunResult
+    run_dir: FilePath | None
+    scenario: Scenario
+    controller: str
+    plant: str
+
+
+def default_run_dir(scenario: Scenario, controller: str, plant: str, *, root: FilePath = FilePath("runs")) -> FilePath:
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = root / f"{scenario.name}-{controller}-{plant}-{stamp}"
+    candidate, n = base, 1
+    while candidate.exists():
+        n += 1
+        candidate = base.with_name(f"{base.name}-{n}")
+    return candidate
+
+
+def prepare_run_dir(path: FilePath, *, overwrite: bool) -> FilePath:
+    if path.exists() and not path.is_dir():
+        raise ScenarioError(f"--out {path}: exists and is not a directory")
+    if path.is_dir() and any(path.iterdir()) and not overwrite:
+        raise ScenarioError(f"--out {path}: directory exists and is not empty (pass --overwrite to reuse it)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(f"--out {path}: cannot create directory ({exc.strerror})") from None
+    return path
+
+
+def simulate(*, scenario: Scenario, controller: str, plant: str, params: VehicleParams | None = None,
+             seed: int | None = None, observers: Sequence[StepObserver] = (),
+             progress: Callable[[float], None] | None = None) -> RunResult:
+    params = params or load_vehicle_params()
+    path = make_path(scenario, params)
+    road = make_road(scenario, path)
+    ctrl = make_controller(controller, scenario=scenario, params=params, path=path)
+    plant_obj = make_plant(plant, scenario=scenario, road=road, params=params)
+    try:
+        return run_closed_loop(scenario=scenario, controller=ctrl, plant=plant_obj, road=road,
+                               params=params, seed=seed, observers=tuple(observers), progress=progress)
+    finally:
+        plant_obj.close()
+
+
+def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, controller: str, plant: str,
+              seed: int | None) -> None:
+    metrics = dict(result.metrics)
+    metrics.update({"scenario": scenario.name, "controller": controller, "plant": plant,
+                    "seed": scenario.seed if seed is None else seed})
+    result.trace.write_csv(run_dir / "trace.csv")
+    write_json_atomic(run_dir / "metrics.json", _jsonable(metrics))
+    from rcvsim.plots import write_summary_plot  # matplotlib is imported only when writing
+
+    write_summary_plot(result.trace, run_dir / "summary.png", scenario=scenario, controller=controller,
+                       plant=plant, metrics=metrics)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, float) and value != value:
+        return None
+    return value
+
+
+def load_metrics(run_dir: FilePath) -> dict:
+    return json.loads((run_dir / "metrics.json").read_text())

@@ -1,0 +1,20 @@
+name: downhill_uturn
+description: "Thesis 10 % downhill u-turn at 50 kph on an inclined plane (bank and grade vary with heading)"
+notes: >
+  Thesis Figures 4.32-4.33: a u-turn with linearly changing curvature on a plane inclined 10 %,
+  entered downhill; the grade and bank the vehicle feels vary with its heading. rcvsim's
+  geometry: the clothoid u-turn of uturn_clothoid (R 18.45 m, 20 m transitions) on a plane
+  falling 10 % along +X (the entry direction). At 50 kph this turn needs ~10.5 m/s^2 of true
+  lateral acceleration: more than a tyre with mu 0.9 can give (see DESIGN.md); the bicycle
+  plant's linear tyres make it anyway, the MuJoCo car cannot.
+path:
+  spacing_m: 0.01
+  uturn: {steer_fraction: 0.45, lead_in_m: 150.0, lead_out_m: 60.0, transition_m: 20.0}
+surface: {type: inclined_plane, grade: 0.10, downhill_heading_rad: 0.0}
+speed_mps: 13.89
+duration_s: 60.0
+controllers:
+  dynamic-4ws:   {q: [1, 100, 100, 100, 10, 0.1], r: [1, 1, 1], steer_rate_max_radps: 0.12}
+  kinematic-2ws: {q: [1, 100, 100, 100], r: [1, 1], steer_rate_max_radps: 0.12}
+  dynamic-2ws:   {q: [1, 100, 100, 100, 10, 0.1], r: [1, 1], steer_rate_max_radps: 0.12}
+  kinematic-4ws: {q: [1, 100, 100, 100], r: [1, 1, 1], steer_rate_max_radps: 0.12}
