@@ -1,0 +1,187 @@
+"""`python -m rcvsim reproduce`: thesis Tables 4.2 and 4.3 on rcvsim's plants.
+
+Each cell of the tables is run with the thesis's settings (scenarios/*.yaml). On the bicycle
+plant both the plant and the MPC use the equations as printed (`equations: printed`: mass
+m + mj, heading integrated with eq 4.2b), since that is what produced the thesis's numbers; the
+MuJoCo plant is physics, so there the MPC uses the corrected model. The u-turn row searches
+the sharpest steering fraction p (step 0.01) for which max deviation <= 0.3 m and max |v̇y|
+<= 1.47 m/s², as the thesis did.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path as FilePath
+from typing import Callable
+
+from mpc.params import load_vehicle_params
+from rcvsim.files import write_json_atomic, write_text_atomic
+from rcvsim.path import uturn_radius_m
+from rcvsim.scenario import CONTROLLER_NAMES, load_scenario
+from rcvsim.session import simulate
+
+DEVIATION_LIMIT_M = 0.3
+VY_DOT_LIMIT_MPS2 = 1.47
+# Thesis Tables 4.2 / 4.3: (deviation m, "ay" = v̇y m/s²) per test and controller; u-turn: (p, R).
+THESIS = {
+    "uturn_search": {"kinematic-2ws": (0.25, 1.46, 0.45, 18.45), "dynamic-2ws": (0.30, 1.34, 0.47, 17.66),
+                     "kinematic-4ws": (0.26, 1.47, 0.55, 15.07), "dynamic-4ws": (0.26, 1.32, 0.67, 12.33)},
+    "sturn": {"kinematic-2ws": (0.04, 0.79), "dynamic-2ws": (0.03, 0.51),
+              "kinematic-4ws": (0.04, 0.63), "dynamic-4ws": (0.01, 0.36)},
+    "sturn_noisy": {"kinematic-2ws": (0.26, 0.87), "dynamic-2ws": (0.29, 0.79),
+                    "kinematic-4ws": (0.20, 1.38), "dynamic-4ws": (0.23, 1.38)},
+    "downhill_uturn": {"kinematic-2ws": (0.05, 0.94), "dynamic-2ws": (0.04, 0.38),
+                       "kinematic-4ws": (0.05, 0.63), "dynamic-4ws": (0.02, 0.60)},
+}
+TESTS = tuple(THESIS)
+
+
+@dataclasses.dataclass
+class Cell:
+    test: str
+    controller: str
+    plant: str
+    max_deviation_m: float
+    max_abs_vy_dot_mps2: float
+    max_abs_ay_mps2: float
+    status: str
+    steer_fraction: float | None = None
+    radius_m: float | None = None
+
+    def row(self) -> dict:
+        thesis = THESIS[self.test][self.controller]
+        row = {"test": self.test, "controller": self.controller, "plant": self.plant,
+               "max_deviation_m": self.max_deviation_m, "max_abs_vy_dot_mps2": self.max_abs_vy_dot_mps2,
+               "max_abs_ay_mps2": self.max_abs_ay_mps2, "status": self.status,
+               "thesis_deviation_m": thesis[0], "thesis_ay_mps2": thesis[1]}
+        if self.test == "uturn_search":
+            row.update({"steer_fraction": self.steer_fraction, "radius_m": self.radius_m,
+                        "thesis_steer_fraction": thesis[2], "thesis_radius_m": thesis[3]})
+        return row
+
+
+def _overrides(plant: str) -> list[str]:
+    return ["equations=printed"] if plant == "bicycle" else []
+
+
+def _run_cell(test: str, controller: str, plant: str, extra: list[str] = ()) -> dict:
+    scenario = load_scenario(test, overrides=_overrides(plant) + list(extra))
+    return simulate(scenario=scenario, controller=controller, plant=plant).metrics
+
+
+def _passes(metrics: dict) -> bool:
+    return (metrics["status"] == "completed" and metrics["max_deviation_m"] <= DEVIATION_LIMIT_M
+            and metrics["max_abs_vy_dot_mps2"] <= VY_DOT_LIMIT_MPS2)
+
+
+def search_uturn(controller: str, plant: str, *, log: Callable[[str], None]) -> Cell:
+    """Sharpest p (0.01 steps) passing both limits, starting from the thesis's p."""
+    cache: dict[int, dict] = {}
+
+    def run(p_centi: int) -> dict:
+        if p_centi not in cache:
+            cache[p_centi] = _run_cell("uturn", controller, plant, [f"path.uturn.steer_fraction={p_centi / 100}"])
+            m = cache[p_centi]
+            log(f"    p {p_centi / 100:.2f}: ε {m['max_deviation_m']:.3f} m, |v̇y| "
+                f"{m['max_abs_vy_dot_mps2']:.2f} m/s², {m['status']} -> {'pass' if _passes(m) else 'fail'}")
+        return cache[p_centi]
+
+    p = int(round(THESIS["uturn_search"][controller][2] * 100))
+    if _passes(run(p)):
+        while p < 100 and _passes(run(p + 1)):
+            p += 1
+    else:
+        while p > 1 and not _passes(run(p)):
+            p -= 1
+    m = run(p)
+    params = load_vehicle_params()
+    radius = uturn_radius_m(steer_fraction=p / 100, wheelbase_m=params.wheelbase_m, steer_max_rad=params.steer_max_rad)
+    return Cell("uturn_search", controller, plant, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
+                m["max_abs_ay_mps2"], m["status"], steer_fraction=p / 100, radius_m=radius)
+
+
+def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False) -> list[dict]:
+    plants = ("bicycle", "mujoco") if plant == "both" else (plant,)
+    log = (lambda text: None) if quiet else (lambda text: print(text, flush=True))
+    rows = []
+    for plant_name in plants:
+        for test in TESTS:
+            for controller in CONTROLLER_NAMES:
+                log(f"{test} · {controller} · {plant_name}")
+                if test == "uturn_search":
+                    cell = search_uturn(controller, plant_name, log=log)
+                else:
+                    m = _run_cell(test, controller, plant_name)
+                    cell = Cell(test, controller, plant_name, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
+                                m["max_abs_ay_mps2"], m["status"])
+                row = cell.row()
+                rows.append(row)
+                log("  " + _describe(row))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out_dir / "reproduction.json", {"rows": rows})
+    write_text_atomic(out_dir / "reproduction.md", render_markdown(rows))
+    try:
+        from rcvsim.review.figures import write_reproduction_figures
+    except ImportError:
+        pass
+    else:
+        write_reproduction_figures(rows, out_dir)
+    log(f"wrote {out_dir}/reproduction.json and reproduction.md")
+    return rows
+
+
+def _describe(row: dict) -> str:
+    text = (f"ε {row['max_deviation_m']:.3f} m (thesis {row['thesis_deviation_m']:.2f}), "
+            f"|v̇y| {row['max_abs_vy_dot_mps2']:.2f} m/s² (thesis 'ay' {row['thesis_ay_mps2']:.2f}), "
+            f"true |ay| {row['max_abs_ay_mps2']:.2f} m/s², {row['status']}")
+    if row["test"] == "uturn_search":
+        text = f"R {row['radius_m']:.2f} m, p {row['steer_fraction']:.2f} (thesis R {row['thesis_radius_m']:.2f} m); " + text
+    return text
+
+
+def render_markdown(rows: list[dict]) -> str:
+    plants = sorted({r["plant"] for r in rows}, key=lambda p: ("bicycle", "mujoco").index(p))
+    by = {(r["test"], r["controller"], r["plant"]): r for r in rows}
+    lines = ["# Reproduction of thesis Tables 4.2 and 4.3", "",
+             "Generated by `python -m rcvsim reproduce`. Thesis \"ay\" is v̇y (DESIGN.md); true lateral "
+             "acceleration is shown beside it. Bicycle plant: equations as printed (m + mj, heading from "
+             "eq 4.2b); MuJoCo plant: physics, MPC with the corrected model.", ""]
+    head = "| test | controller | thesis | " + " | ".join(plants) + " |"
+    lines += [head, "|" + " --- |" * (3 + len(plants))]
+    for test in TESTS:
+        for controller in CONTROLLER_NAMES:
+            thesis = THESIS[test][controller]
+            if test == "uturn_search":
+                thesis_text = f"R {thesis[3]:.2f} m (p {thesis[2]:.2f}), ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f}"
+            else:
+                thesis_text = f"ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f}"
+            cells = []
+            for plant in plants:
+                r = by.get((test, controller, plant))
+                if r is None:
+                    cells.append("—")
+                    continue
+                text = (f"ε {r['max_deviation_m']:.3f}, v̇y {r['max_abs_vy_dot_mps2']:.2f}, "
+                        f"ay {r['max_abs_ay_mps2']:.2f}")
+                if test == "uturn_search":
+                    text = f"R {r['radius_m']:.2f} m (p {r['steer_fraction']:.2f}), " + text
+                if r["status"] != "completed":
+                    text += f" **{r['status']}**"
+                cells.append(text)
+            lines.append(f"| {test} | {controller} | {thesis_text} | " + " | ".join(cells) + " |")
+    lines += ["", "## Notes", "", NOTES]
+    return "\n".join(lines) + "\n"
+
+
+NOTES = """\
+* Geometry is rcvsim's where the thesis gives none (see each scenario's `notes`): the u-turn has
+  a 150 m lead-in so the speed has settled before the turn; the s-turn is a 198 m x -62 m chain
+  of 30 m clothoids and 15 m arcs of radius 50 m; the downhill u-turn is a clothoid u-turn
+  (R 18.45 m, 20 m transitions) on a plane falling 10 % along the entry direction.
+* Equations: on the bicycle plant the tables are reproduced with the printed equations. With the
+  corrected heading (psi integrated from the yaw-rate state, DESIGN.md) the kinematic MPCs, whose
+  model responds to steering without yaw lag, enter a steering limit cycle at the thesis's rate
+  limits; `python -m rcvsim run uturn --plant bicycle --controller kinematic-2ws` shows it.
+* ε is the distance from the CoG to the reference polyline, v̇y and ay are sampled every control
+  step (Ts = 0.03 s) and the plant integrates at 0.01 s, three sub-steps per control period.
+"""

@@ -1,0 +1,74 @@
+"""A road: centre line, surface, paved width, shoulders and tyre-road friction."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from rcvsim.path import Path, Projection
+from rcvsim.road.surface import RoadSurface
+
+
+class RoadError(ValueError):
+    """A road definition is invalid; the message names the field."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Road:
+    """The road a plant drives on.
+
+    width_m: paved width centred on the centre line; shoulder_m: drivable margin on each side
+    beyond the paved edge (and the run-off allowed past either end of the path); friction:
+    peak tyre-road friction coefficient (0.9 is dry asphalt).
+    """
+
+    centreline: Path
+    surface: RoadSurface
+    width_m: float = 7.0
+    shoulder_m: float = 1.5
+    friction: float = 0.9
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.centreline, Path):
+            raise RoadError(f"centreline: expected a rcvsim.path.Path, got "
+                            f"{type(self.centreline).__name__}")
+        for name, lower, inclusive in (("width_m", 0.0, False), ("shoulder_m", 0.0, True),
+                                       ("friction", 0.0, False)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+                raise RoadError(f"{name}: expected a number, got {value!r}")
+            ok = math.isfinite(value) and (value >= lower if inclusive else value > lower)
+            if not ok:
+                bound = ">= 0" if inclusive else "> 0"
+                raise RoadError(f"{name}: must be a finite number {bound}, got {value!r}")
+            object.__setattr__(self, name, float(value))
+
+    @property
+    def half_width_m(self) -> float:
+        return 0.5 * self.width_m
+
+    def lateral_offset_m(self, x_m: float, y_m: float, *,
+                         hint_index: int | None = None) -> Projection:
+        """Projection of (x, y) on the centre line (signed lateral offset, left positive)."""
+        return self.centreline.project(x_m, y_m, hint_index=hint_index)
+
+    def is_on_road(self, x_m: float, y_m: float, *, hint_index: int | None = None) -> bool:
+        """Within width/2 + shoulder of the centre line and at most shoulder past either end
+        (measured along the end tangent; the lateral limit is then perpendicular to it)."""
+        path = self.centreline
+        proj = path.project(x_m, y_m, hint_index=hint_index)
+        limit = self.half_width_m + self.shoulder_m
+        for at_end, index, sign in ((proj.s_m <= 0.0, 0, -1.0),
+                                    (proj.s_m >= path.length_m, path.num_points - 1, 1.0)):
+            if not at_end:
+                continue
+            heading = float(path.heading_rad[index])
+            tx, ty = math.cos(heading), math.sin(heading)
+            rx = x_m - float(path.points_xy[index, 0])
+            ry = y_m - float(path.points_xy[index, 1])
+            along = sign * (rx * tx + ry * ty)
+            if along > 0.0:
+                return along <= self.shoulder_m and abs(tx * ry - ty * rx) <= limit
+        return proj.distance_m <= limit
