@@ -46,6 +46,9 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="bicycle")
     rep.add_argument("--out", type=FilePath, default=FilePath("runs/reproduction"))
     rep.add_argument("--quiet", action="store_true")
+    bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
+    bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
+    bench.add_argument("--out", type=FilePath, help="also write the results as JSON")
     return parser
 
 
@@ -60,6 +63,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             from rcvsim.reproduce import run_reproduction
 
             run_reproduction(plant=args.plant, out_dir=args.out, quiet=args.quiet)
+            return EXIT_OK
+        if args.command == "bench":
+            from rcvsim.bench import run_bench
+
+            plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
+            run_bench(out=args.out, plants=plants)
             return EXIT_OK
     except (BadInput, ScenarioError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
