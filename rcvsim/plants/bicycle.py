@@ -2,7 +2,8 @@
 
 Below `switch_speed_mps` (5 m/s) the vehicle follows the kinematic model (eq 4.1), above it the
 dynamic model with bank and slope forces (eq 4.2, 4.8-4.11, corrected as in DESIGN.md), both
-forward Euler at `step_s`, held for each control period. Mass is m + mj as printed in eq 4.2.
+forward Euler at `step_s`, held for each control period. step_s defaults to the control period:
+the thesis simulated its discrete models at Ts (its v̇y values are reproduced only that way). Mass is m + mj as printed in eq 4.2.
 
 printed_heading=True integrates heading with eq 4.2b as printed (kinematic relation) instead
 of from the yaw-rate state; the thesis's tables come from that version, so `reproduce` uses it.
@@ -29,10 +30,10 @@ VX, YAW, X, Y, VY, YAW_RATE = range(6)   # dynamic state layout of mpc.models, p
 class BicyclePlant:
     name = "bicycle"
 
-    def __init__(self, *, params: VehicleParams, road, step_s: float = 0.01,
+    def __init__(self, *, params: VehicleParams, road, step_s: float | None = None,
                  switch_speed_mps: float = 5.0, mass_kg: float | None = None,
                  printed_heading: bool = False) -> None:
-        if not (step_s > 0 and math.isfinite(step_s)):
+        if step_s is not None and not (step_s > 0 and math.isfinite(step_s)):
             raise ValueError(f"plant.step_s: must be a positive number, got {step_s!r}")
         self._params = params
         self._road = road
@@ -63,7 +64,8 @@ class BicyclePlant:
         return self._road.surface.feel(x_m=float(z[X]), y_m=float(z[Y]), yaw_rad=float(z[YAW]))
 
     def advance(self, command: Command, *, duration_s: float) -> PlantObservation:
-        n_steps = max(int(round(duration_s / self._step_s)), 1)
+        step_s = duration_s if self._step_s is None else self._step_s
+        n_steps = max(int(round(duration_s / step_s)), 1)
         dt = duration_s / n_steps
         u = np.array([command.ax_mps2, command.steer_front_rad, command.steer_rear_rad])
         wheelbase = self._params.wheelbase_m

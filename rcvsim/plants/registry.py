@@ -25,7 +25,7 @@ def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehiclePara
         f = Fields(options, where, accepted=("step_s", "switch_speed_mps"))
         from rcvsim.plants.bicycle import BicyclePlant
 
-        return BicyclePlant(params=params, road=road, step_s=f.number("step_s", 0.01, positive=True, maximum=1.0),
+        return BicyclePlant(params=params, road=road, step_s=f.number("step_s", positive=True, maximum=1.0) if f.has("step_s") else None,
                             switch_speed_mps=f.number("switch_speed_mps", 5.0, minimum=0.0),
                             printed_heading=scenario.equations == "printed")
     from rcvsim.plants.mujoco.plant import make_mujoco_plant
