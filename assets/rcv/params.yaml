@@ -32,7 +32,7 @@ vehicle:
 # from `vehicle:` above (one source of numbers); the chassis inertial is solved so that chassis +
 # four corners have the total mass, CoG and yaw inertia of Table 3.1.
 mujoco:
-  timestep_s: 0.004                     # 250 Hz physics: >= 2x below the fastest explicit mode (wheel spin vs tyre spring, ~110 rad/s); 7.5 sub-steps per 0.03 s control step is rounded up per call
+  timestep_s: 0.005                     # 200 Hz physics: 6 sub-steps per 0.03 s control step, 10 per 0.05 s; the fastest explicit mode (wheel spin vs tyre spring, ~140 rad/s) has omega dt ~0.7 < 2
   chassis_roll_inertia_kgm2: 250.0      # sprung body about its CoM; radius of gyration ~0.7 m over 500 kg (occupants near the axis)
   chassis_pitch_inertia_kgm2: 900.0     # sprung body about its CoM; ~0.8 of Jz, usual for a short car
   chassis_length_m: 2.6                 # visual/collision box of the body shell (RCV is ~2.6 m long)
@@ -43,9 +43,11 @@ mujoco:
   wheel_width_m: 0.2                    # visual tyre width (low-profile 195-205 tyre)
   suspension_frequency_hz: 1.8          # sprung ride frequency per corner; springs sized per axle so the static sag is equal front/rear
   suspension_damping_ratio: 0.35        # of critical, per corner; a usual comfort/handling compromise
+  anti_roll_front_npm: 0.0              # no front bar
+  anti_roll_rear_npm: 30000.0           # rear bar, N per m of left-right travel difference (roll stiffness k t^2 = 68 kN m/rad; with the springs 85 % of the car's 103 kN m/rad is at the rear): the lightly loaded front axle (45 %) would otherwise saturate first and cap the steady lateral acceleration at ~0.9 mu g
   suspension_travel_m: 0.1              # bump/rebound stop, each way from ride height (>= static sag so the droop stop holds a lifted wheel)
-  steer_servo_time_constant_s: 0.05     # first-order lag of each corner's steering servo (tau = kv/kp); a typical electric steer actuator
-  steer_servo_damping_nmsprad: 400.0    # kv of the steering position servo; kp = kv/tau. Large vs the steer inertia (~0.3 kg m^2) so the lag is first order
+  steer_servo_time_constant_s: 0.03     # first-order lag of each corner servo (tau = kv/kp): ~5 Hz bandwidth, usual for a steer-by-wire corner actuator. The MPC does not model it; sturn dynamic-4ws max deviation is 0.03/0.11/0.14/0.31 m at tau 0.01/0.02/0.03/0.05 s
+  steer_servo_damping_nmsprad: 400.0    # kv of the steering position servo; kp = kv/tau. Large vs the steer inertia (~0.4 kg m^2) so the lag is first order
   steer_joint_limit_rad: 0.26           # mechanical stop just beyond vehicle.steer_max_rad; the command is clipped at steer_max_rad
   motor_torque_max_nm: 300.0            # per in-wheel motor, drive and regenerative braking; 4 x 300 / 0.3 m / 600 kg = 6.7 m/s^2, above the MPC's 2.45
   contact_timeconst_s: 0.02             # MuJoCo solref time constant of wheel contacts (>= 2 timesteps); acts as the tyre's vertical compliance
@@ -56,8 +58,8 @@ mujoco:
   tyre:
     shape_factor: 1.3                   # Magic Formula C (lateral, passenger car ~1.3); B is set so the peak is at normalised slip 1
     longitudinal_stiffness_per_load: 25.0   # C_kappa / Fz, per unit slip ratio (passenger tyres 20-30); peak slip ratio ~0.12 at mu 0.9
-    cornering_load_sensitivity: 2.0     # C_alpha(Fz) ~ sin(2 atan(Fz / (c2 Fz0))): c2 = 2 puts the stiffness maximum at twice the static load
-    friction_load_sensitivity: -0.1     # mu(Fz) = mu (1 + p (Fz - Fz0)/Fz0), like Pacejka's pDy2
+    cornering_load_sensitivity: 4.0     # C_alpha(Fz) ~ sin(2 atan(Fz / (c2 Fz0))): c2 = 4 puts the stiffness maximum at 4x the static load (1.43x stiffness at 1.55x load)
+    friction_load_sensitivity: -0.05    # mu(Fz) = mu (1 + p (Fz - Fz0)/Fz0), like Pacejka's pDy2; mild: ~1.5 % of grip lost to load transfer at 0.9 g
     lateral_relaxation_length_m: 0.4    # sigma_alpha, ~ tyre radius for passenger tyres
     longitudinal_relaxation_length_m: 0.3  # sigma_kappa; long enough that the wheel-spin / tyre-spring mode stays explicit-stable at timestep_s
     low_speed_damping_ratio: 0.5        # damping of the tyre-deflection spring at standstill (fades out by low_speed_mps)

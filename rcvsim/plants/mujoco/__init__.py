@@ -1,0 +1,1 @@
+"""The MuJoCo RCV plant: MJCF built from params.yaml, tyre model, actuation, the Plant."""

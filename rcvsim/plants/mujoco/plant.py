@@ -1,0 +1,610 @@
+"""MujocoPlant: the RCV in MuJoCo with tyre forces from tyre.TyreModel.
+
+One physics sub-step (timestep_s):
+  1. slew the steering set-points, set the motor torques (zero-order hold of the command);
+  2. mj_step1: kinematics, collisions, velocities of the current state;
+  3. per wheel: contact point and normal from its (condim 1) contact, the contact-patch
+     velocity of the knuckle (non-spinning) in the tyre frame, the spin rate; the normal load
+     is the contact force MuJoCo solved on the previous sub-step (one sub-step of lag: the
+     constraint forces of this step do not exist before mj_step2);
+  4. tyre forces applied at the contact point (xfrc_applied on the wheel body, with the
+     moment about its CoM), rolling resistance as a spin-axis moment (qfrc_applied), aero drag
+     at the CoG (xfrc_applied on the chassis);
+  5. mj_step2: constraint solve and integration (implicitfast).
+
+State reported (at the chassis-frame origin, which is the car's design CoG): X, Y of that point;
+yaw of the body x axis projected on the horizontal; vx, vy along the body x, y axes; yaw rate
+about body z. ay is the body-frame y component of the kinematic acceleration of that point,
+from an accelerometer site with gravity removed. Slip angle / slip ratio per wheel are the
+relaxed (force-producing) values of the tyre model, signed as the force they make (slip angle
+> 0: lateral force to the wheel's left; slip ratio > 0: drive). Grade and bank: see _road_feel.
+Outcomes: OFF_ROAD when road.is_on_road fails (checked every 0.1 s of simulated time), a wheel
+has no contact for > wheel_lift_timeout_s, or roll/pitch exceed rollover_angle_rad; DIVERGED on
+any MuJoCo warning (MuJoCo then resets its data, so the last good observation is returned) or
+non-finite qpos/qvel. After an outcome, advance() returns it again without stepping.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping
+
+import mujoco
+import numpy as np
+
+from mpc.params import VehicleParams
+from mpc.types import Command, VehicleState
+from rcvsim.config import Fields
+from rcvsim.plants.base import PlantObservation, PlantStatus, WheelObservation
+from rcvsim.plants.mujoco import model as mjmodel
+from rcvsim.plants.mujoco.actuation import SteeringSlew, check_command, wheel_torque_nm
+from rcvsim.plants.mujoco.params import MujocoParams, load_mujoco_params
+from rcvsim.plants.mujoco.tyre import TyreModel, rolling_resistance_torque_nm
+from rcvsim.road.mjcf import add_road_to_spec
+
+
+_ROAD_CHECK_PERIOD_S = 0.1
+
+
+class MujocoPlantError(ValueError):
+    """Bad constructor or call argument for MujocoPlant."""
+
+
+@dataclasses.dataclass(frozen=True)
+class WheelPose:
+    """World pose of a wheel body: position_m (3,), rotation (3, 3) with columns = body axes."""
+
+    name: str
+    position_m: np.ndarray
+    rotation: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class TyreForce:
+    """Force the road applies to one tyre: at point_m (3,), force_n (3,), both world frame."""
+
+    name: str
+    point_m: np.ndarray
+    force_n: np.ndarray
+
+
+_WARNING_NAMES = {int(w): name for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"}
+
+
+def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    start = int(indices[0])
+    if np.array_equal(indices, np.arange(start, start + len(indices))):
+        return slice(start, start + len(indices))
+    return indices
+
+
+class MujocoPlant:
+    """The RCV on a road in MuJoCo; implements rcvsim.plants.base.Plant."""
+
+    name = "mujoco"
+
+    def __init__(
+        self,
+        *,
+        road,
+        params: VehicleParams,
+        mujoco_params: MujocoParams | None = None,
+        timestep_s: float | None = None,
+        friction: float | None = None,
+        visual_road: bool = True,
+    ) -> None:
+        """road: rcvsim.road.Road; params: the vehicle (shared with the MPC).
+
+        mujoco_params: defaults to the `mujoco:` section of assets/rcv/params.yaml;
+        timestep_s overrides its timestep; friction overrides road.friction (peak mu);
+        visual_road: add the road's visual mesh (needed for rendering only).
+        """
+        if not isinstance(params, VehicleParams):
+            raise MujocoPlantError(f"params: expected VehicleParams, got {type(params).__name__}")
+        mj = mujoco_params if mujoco_params is not None else load_mujoco_params()
+        if timestep_s is not None:
+            if isinstance(timestep_s, bool) or not isinstance(timestep_s, (int, float)) \
+                    or not 0.0 < timestep_s <= 0.01:
+                raise MujocoPlantError(f"timestep_s: must be in (0, 0.01] s, got {timestep_s!r}")
+            mj = mj.replace(timestep_s=float(timestep_s),
+                            contact_timeconst_s=max(mj.contact_timeconst_s, 2.0 * float(timestep_s)))
+        mu = road.friction if friction is None else friction
+        if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not 0.0 < mu <= 2.0:
+            raise MujocoPlantError(f"friction: must be in (0, 2], got {mu!r}")
+        self._road = road
+        self._vehicle = params
+        self._mj = mj
+        self._friction = float(mu)
+        self._dt = mj.timestep_s
+
+        spec = mjmodel.build_vehicle_spec(params, mj)
+        mjmodel.add_scene_extras(spec)
+        # Wheel geoms have priority 1 and condim 1, so wheel-road contacts are normal-force only
+        # whatever the road's condim; the road keeps condim 3 so the body shell scrapes with
+        # friction after a rollover.
+        add_road_to_spec(spec, road, condim=3, visual=visual_road)
+        self._model = spec.compile()
+        self._data = mujoco.MjData(self._model)
+        self._init_indices()
+
+        corners = mjmodel.corner_layouts(params, mj)
+        axle_stiffness = [params.cornering_stiffness_front_npr] * 2 + [params.cornering_stiffness_rear_npr] * 2
+        self._tyre = TyreModel(
+            params=mj.tyre,
+            nominal_load_n=np.array([c.static_load_n for c in corners]),
+            cornering_stiffness_npr=0.5 * np.array(axle_stiffness),
+            wheel_radius_m=params.wheel_radius_m,
+            wheel_spin_inertia_kgm2=mj.wheel_spin_inertia_kgm2,
+            gravity_mps2=params.gravity_mps2,
+        )
+        self._slew = SteeringSlew(steer_max_rad=params.steer_max_rad,
+                                  steer_rate_max_radps=params.steer_rate_max_radps)
+        self._drag_coeff = 0.5 * params.air_density_kgpm3 * params.drag_coefficient * params.frontal_area_m2
+        self._normal_load = [0.0] * 4
+        self._in_contact = [False] * 4
+        self._no_contact_s = [0.0] * 4
+        self._wheel_wrench = [[0.0] * 6 for _ in range(4)]
+        self._rolling_torque = [0.0] * 4
+        self._wheel_of_contact: list[tuple[int, int]] = []
+        self._last_normals: list[list[float]] = [[0.0, 0.0, 1.0] for _ in range(4)]
+        self._last_points: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
+        self._warning_base = [0] * len(_WARNING_NAMES)
+        self._torque_nm = 0.0
+        self._last: PlantObservation | None = None
+        self._status = PlantStatus.OK
+        self._status_reason = ""
+        self._target_time_s = 0.0
+        self._next_road_check_s = 0.0
+        self._road_hint: int | None = None
+
+    # ---- read-only views ------------------------------------------------------------------
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self._model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self._data
+
+    @property
+    def friction(self) -> float:
+        return self._friction
+
+    @property
+    def tyre(self) -> TyreModel:
+        return self._tyre
+
+    def wheel_poses(self) -> tuple[WheelPose, ...]:
+        """World position and rotation of each wheel body (spinning), order FL, FR, RL, RR."""
+        d = self._data
+        return tuple(
+            WheelPose(name=corner, position_m=d.xpos[b].copy(), rotation=d.xmat[b].reshape(3, 3).copy())
+            for corner, b in zip(mjmodel.CORNERS, self._wheel_body))
+
+    def tyre_forces(self) -> tuple[TyreForce, ...]:
+        """Tyre forces of the last sub-step in world coordinates, order FL, FR, RL, RR."""
+        return tuple(
+            TyreForce(name=corner, point_m=np.array(self._last_points[w]),
+                      force_n=np.array(self._wheel_wrench[w][0:3]))
+            for w, corner in enumerate(mjmodel.CORNERS))
+
+    # ---- setup ----------------------------------------------------------------------------
+
+    def _init_indices(self) -> None:
+        m = self._model
+
+        def ident(kind, name):
+            index = mujoco.mj_name2id(m, kind, name)
+            if index < 0:
+                raise MujocoPlantError(f"model has no {kind.name} named {name!r}")
+            return index
+
+        obj = mujoco.mjtObj
+        self._chassis = ident(obj.mjOBJ_BODY, mjmodel.CHASSIS_BODY)
+        root = ident(obj.mjOBJ_JOINT, mjmodel.ROOT_JOINT)
+        self._root_qpos = int(m.jnt_qposadr[root])
+        self._root_dof = int(m.jnt_dofadr[root])
+        corners = mjmodel.CORNERS
+        self._knuckle = np.array([ident(obj.mjOBJ_BODY, mjmodel.knuckle_body(c)) for c in corners])
+        self._wheel_body = np.array([ident(obj.mjOBJ_BODY, mjmodel.wheel_body(c)) for c in corners])
+        spin = [ident(obj.mjOBJ_JOINT, mjmodel.spin_joint(c)) for c in corners]
+        steer = [ident(obj.mjOBJ_JOINT, mjmodel.steer_joint(c)) for c in corners]
+        susp = [ident(obj.mjOBJ_JOINT, mjmodel.suspension_joint(c)) for c in corners]
+        self._spin_dof = np.array([m.jnt_dofadr[j] for j in spin])
+        self._spin_qpos = np.array([m.jnt_qposadr[j] for j in spin])
+        self._steer_qpos = np.array([m.jnt_qposadr[j] for j in steer])
+        self._steer_dof = np.array([m.jnt_dofadr[j] for j in steer])
+        self._susp_qpos = np.array([m.jnt_qposadr[j] for j in susp])
+        self._steer_act = np.array([ident(obj.mjOBJ_ACTUATOR, mjmodel.steer_actuator(c)) for c in corners])
+        self._motor_act = np.array([ident(obj.mjOBJ_ACTUATOR, mjmodel.motor_actuator(c)) for c in corners])
+        # Slices when the actuators are contiguous (they are, see model.py): cheaper per sub-step.
+        self._steer_ctrl = _as_slice(self._steer_act)
+        self._motor_ctrl = _as_slice(self._motor_act)
+        self._geom_wheel = [-1] * m.ngeom
+        for i, c in enumerate(corners):
+            self._geom_wheel[ident(obj.mjOBJ_GEOM, mjmodel.wheel_geom(c))] = i
+        sensor = ident(obj.mjOBJ_SENSOR, mjmodel.ACCELEROMETER)
+        self._acc_adr = int(m.sensor_adr[sensor])
+
+    # ---- Plant protocol -------------------------------------------------------------------
+
+    def reset(self, *, initial_state: VehicleState) -> PlantObservation:
+        """Place the car on the road at initial_state, settled on its suspension.
+
+        The car is put on the surface tangent plane at (X, Y) 5 mm above ride height and
+        settles for settle_time_s with zero command while held in x, y and yaw (tangential
+        chassis velocity, yaw rate and wheel spin are zeroed after every sub-step; the tyre
+        deflections build up the static side forces). Then X, Y are restored exactly (moving
+        along the surface), the requested velocities are set (wheels spinning at free
+        rolling), and time restarts at 0.
+        """
+        s = initial_state
+        for field in ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps"):
+            if not math.isfinite(getattr(s, field)):
+                raise MujocoPlantError(f"initial_state.{field}: must be finite, got {getattr(s, field)!r}")
+        m, d, v = self._model, self._data, self._vehicle
+        mujoco.mj_resetData(m, d)
+        normal = np.asarray(self._road.surface.normal(s.x_m, s.y_m), dtype=float).reshape(3)
+        normal /= np.linalg.norm(normal)
+        height = float(np.asarray(self._road.surface.height_m(s.x_m, s.y_m)).reshape(()))
+        # Body x in the surface plane with its horizontal projection along the requested yaw.
+        c, si = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        x_axis = np.array([c, si, -(normal[0] * c + normal[1] * si) / normal[2]])
+        x_axis /= np.linalg.norm(x_axis)
+        y_axis = np.cross(normal, x_axis)
+        rotation = np.column_stack([x_axis, y_axis, normal])
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, rotation.ravel())
+        origin = np.array([s.x_m, s.y_m, height]) + normal * (v.cog_height_m + 0.005)
+        q0 = self._root_qpos
+        d.qpos[q0:q0 + 3] = origin
+        d.qpos[q0 + 3:q0 + 7] = quat
+        self._tyre.reset()
+        self._slew.reset()
+        self._torque_nm = 0.0
+        d.ctrl[:] = 0.0
+        self._normal_load[:] = [0.0] * 4
+        self._no_contact_s[:] = [0.0] * 4
+        self._status = PlantStatus.OK
+        self._status_reason = ""
+        self._next_road_check_s = 0.0
+        self._road_hint = None
+        mujoco.mj_forward(m, d)
+
+        dof = self._root_dof
+        for _ in range(int(round(self._mj.settle_time_s / self._dt))):
+            self._substep()
+            lin = d.qvel[dof:dof + 3]
+            lin[:] = normal * float(lin @ normal)
+            d.qvel[dof + 5] = 0.0  # free-joint angular velocity is in the body frame: z = yaw
+            d.qvel[self._spin_dof] = 0.0
+
+        # Restore X, Y exactly, moving in the surface plane.
+        delta = np.array([s.x_m, s.y_m]) - d.qpos[q0:q0 + 2]
+        d.qpos[q0:q0 + 2] += delta
+        d.qpos[q0 + 2] -= (normal[0] * delta[0] + normal[1] * delta[1]) / normal[2]
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        body_rot = d.xmat[self._chassis].reshape(3, 3)
+        d.qvel[dof:dof + 3] = s.vx_mps * body_rot[:, 0] + s.vy_mps * body_rot[:, 1]
+        d.qvel[dof + 5] = s.yaw_rate_radps
+        for i, corner in enumerate(mjmodel.corner_layouts(v, self._mj)):
+            x_i, y_i, _ = corner.wheel_centre_m
+            d.qvel[self._spin_dof[i]] = (s.vx_mps - s.yaw_rate_radps * y_i) / v.wheel_radius_m
+        d.time = 0.0
+        self._target_time_s = 0.0
+        self._no_contact_s[:] = [0.0] * 4
+        mujoco.mj_forward(m, d)
+        self._last = self._observe()
+        # A settle that blew up (e.g. a start pose inside road geometry) is reported, not raised.
+        self._warning_base[:] = [0] * len(_WARNING_NAMES)
+        if not self._healthy():
+            self._last = dataclasses.replace(self._last, status=self._status, status_reason=self._status_reason)
+        self._warning_base[:] = d.warning.number.tolist()[:len(_WARNING_NAMES)]
+        return self._last
+
+    def advance(self, command: Command, *, duration_s: float) -> PlantObservation:
+        """Hold command for duration_s; sub-steps run until the plant time reaches the target
+        time to within half a sub-step, so the average step is exact for any duration."""
+        if self._last is None:
+            raise MujocoPlantError("advance() called before reset()")
+        if isinstance(duration_s, bool) or not isinstance(duration_s, (int, float)) \
+                or not math.isfinite(duration_s) or duration_s <= 0.0:
+            raise MujocoPlantError(f"duration_s: must be a positive finite number, got {duration_s!r}")
+        check_command(command)
+        if self._status is not PlantStatus.OK:
+            return self._last
+        v = self._vehicle
+        self._slew.set_target(command)
+        self._torque_nm = wheel_torque_nm(ax_mps2=command.ax_mps2, mass_kg=v.mass_kg,
+                                          wheel_radius_m=v.wheel_radius_m,
+                                          torque_max_nm=self._mj.motor_torque_max_nm)
+        self._target_time_s += duration_s
+        d = self._data
+        previous = self._last
+        while d.time < self._target_time_s - 0.5 * self._dt:
+            self._substep()
+            if not self._healthy(check_state=False):
+                break
+        if self._status is PlantStatus.OK:
+            self._healthy()  # also catches a non-finite state MuJoCo did not warn about
+        if self._status is not PlantStatus.OK:
+            self._last = dataclasses.replace(previous, time_s=float(d.time), status=self._status,
+                                             status_reason=self._status_reason)
+            return self._last
+        self._last = self._observe()
+        return self._last
+
+    def close(self) -> None:
+        """Nothing to release (no renderer is owned here)."""
+
+    # ---- physics --------------------------------------------------------------------------
+
+    def _substep(self) -> None:
+        # Plain floats throughout: for 4 wheels, numpy's per-call overhead would dominate.
+        m, d, v = self._model, self._data, self._vehicle
+        dt = self._dt
+        radius = v.wheel_radius_m
+        d.ctrl[self._steer_ctrl] = self._slew.advance(dt)
+        d.ctrl[self._motor_ctrl] = self._torque_nm
+        mujoco.mj_step1(m, d)
+
+        # Wheel contacts: geometry from the deepest contact of each wheel sphere (normal out of
+        # the road); the load from all of them (a wheel over a prism seam touches two).
+        contact_index = [-1, -1, -1, -1]
+        wheel_of_contact = self._wheel_of_contact
+        wheel_of_contact.clear()
+        contact_normal = [None, None, None, None]
+        contact_point = [None, None, None, None]
+        ncon = d.ncon
+        if ncon:
+            contact = d.contact
+            geoms = contact.geom[:ncon].tolist()
+            dist = contact.dist[:ncon].tolist()
+            geom_wheel = self._geom_wheel
+            for ci in range(ncon):
+                g1, g2 = geoms[ci]
+                w = geom_wheel[g2]
+                flip = False
+                if w < 0:
+                    w = geom_wheel[g1]
+                    flip = True
+                if w < 0:
+                    continue
+                wheel_of_contact.append((ci, w))
+                best = contact_index[w]
+                if best < 0 or dist[ci] < dist[best]:
+                    contact_index[w] = ci
+                    contact_normal[w] = flip
+            frames = contact.frame
+            positions = contact.pos
+            for w in range(4):
+                ci = contact_index[w]
+                if ci >= 0:
+                    n = frames[ci, 0:3].tolist()
+                    if contact_normal[w]:  # the wheel is geom1: the frame normal points into the road
+                        n = [-n[0], -n[1], -n[2]]
+                    contact_normal[w] = n
+                    contact_point[w] = positions[ci].tolist()
+
+        knuckle_rot = d.xmat[self._knuckle].tolist()
+        centres = d.xpos[self._wheel_body].tolist()
+        cvel = d.cvel[self._knuckle].tolist()
+        cx, cy, cz = d.subtree_com[self._chassis].tolist()
+        spin = d.qvel[self._spin_dof].tolist()
+        loads = self._normal_load
+        tyre = self._tyre
+        mu = self._friction
+        fr = v.rolling_resistance_coeff
+        blend = self._mj.tyre.rolling_resistance_blend_mps
+        wrench = self._wheel_wrench
+        rolling_torque = self._rolling_torque
+        for w in range(4):
+            r = knuckle_rot[w]
+            ax_, ay_, az_ = r[1], r[4], r[7]  # spin axis: knuckle y
+            in_contact = contact_index[w] >= 0
+            self._in_contact[w] = in_contact
+            centre = centres[w]
+            if in_contact:
+                self._last_normals[w] = contact_normal[w]
+                nx, ny, nz = contact_normal[w]
+                px, py, pz = contact_point[w]
+            else:
+                nx, ny, nz = r[2], r[5], r[8]
+                px, py, pz = centre[0] - radius * nx, centre[1] - radius * ny, centre[2] - radius * nz
+            # Tyre x = spin axis x normal (heading on the road), tyre y = normal x tyre x.
+            lx, ly, lz = ay_ * nz - az_ * ny, az_ * nx - ax_ * nz, ax_ * ny - ay_ * nx
+            norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+            lx, ly, lz = lx / norm, ly / norm, lz / norm
+            tx, ty, tz = ny * lz - nz * ly, nz * lx - nx * lz, nx * ly - ny * lx
+            # Velocity of the contact point moving with the knuckle (cvel is about the root's
+            # subtree CoM).
+            wx, wy, wz, vx0, vy0, vz0 = cvel[w]
+            rx, ry, rz = px - cx, py - cy, pz - cz
+            velx = vx0 + wy * rz - wz * ry
+            vely = vy0 + wz * rx - wx * rz
+            velz = vz0 + wx * ry - wy * rx
+            v_long = velx * lx + vely * ly + velz * lz
+            v_lat = velx * tx + vely * ty + velz * tz
+            rolling = spin[w] * radius
+            load = loads[w] if in_contact else 0.0
+            fx, fy = tyre.step_wheel(w, vx_mps=v_long, vy_mps=v_lat, rolling_speed_mps=rolling,
+                                     normal_load_n=load, in_contact=in_contact,
+                                     road_friction=mu, dt_s=dt)
+            fwx, fwy, fwz = fx * lx + fy * tx, fx * ly + fy * ty, fx * lz + fy * tz
+            # Moment about the wheel CoM (= wheel centre) of the force at the contact point.
+            ox, oy, oz = px - centre[0], py - centre[1], pz - centre[2]
+            self._last_points[w] = (px, py, pz)
+            row = wrench[w]
+            row[0], row[1], row[2] = fwx, fwy, fwz
+            row[3], row[4], row[5] = oy * fwz - oz * fwy, oz * fwx - ox * fwz, ox * fwy - oy * fwx
+            rolling_torque[w] = rolling_resistance_torque_nm(
+                normal_load_n=load, rolling_speed_mps=rolling, coefficient=fr,
+                wheel_radius_m=radius, blend_mps=blend)
+        d.xfrc_applied[self._wheel_body] = wrench
+        d.qfrc_applied[self._spin_dof] = rolling_torque
+
+        # Aerodynamic drag at the CoG (still air): Fa = 0.5 rho Cd Af vx |vx| along body -x.
+        c = self._chassis
+        rot = d.xmat[c].tolist()
+        bx, by, bz = rot[0], rot[3], rot[6]
+        gx, gy, gz = d.xpos[c].tolist()
+        wx, wy, wz, vx0, vy0, vz0 = d.cvel[c].tolist()
+        rx, ry, rz = gx - cx, gy - cy, gz - cz
+        speed_x = ((vx0 + wy * rz - wz * ry) * bx + (vy0 + wz * rx - wx * rz) * by
+                   + (vz0 + wx * ry - wy * rx) * bz)
+        f = -self._drag_coeff * speed_x * abs(speed_x)
+        dx, dy, dz = f * bx, f * by, f * bz
+        ix, iy, iz = d.xipos[c].tolist()
+        ox, oy, oz = gx - ix, gy - iy, gz - iz
+        d.xfrc_applied[c] = (dx, dy, dz, oy * dz - oz * dy, oz * dx - ox * dz, ox * dy - oy * dx)
+
+        mujoco.mj_step2(m, d)
+
+        # Normal loads for the next sub-step: this step's contact forces (condim 1: one row).
+        loads[:] = [0.0] * 4
+        if wheel_of_contact:
+            efc_address = d.contact.efc_address[:ncon].tolist()
+            efc_force = d.efc_force
+            for ci, w in wheel_of_contact:
+                if efc_address[ci] >= 0:
+                    loads[w] += float(efc_force[efc_address[ci]])
+        no_contact = self._no_contact_s
+        for w in range(4):
+            no_contact[w] = 0.0 if contact_index[w] >= 0 else no_contact[w] + dt
+
+    def _healthy(self, *, check_state: bool = True) -> bool:
+        """False (and status DIVERGED) after a new MuJoCo warning or, with check_state, on a
+        non-finite qpos/qvel. Per sub-step the warnings suffice: MuJoCo flags NaN/huge qpos,
+        qvel (BADQPOS/BADQVEL) and qacc (BADQACC) itself."""
+        d = self._data
+        numbers = d.warning.number.tolist()
+        for i, base in enumerate(self._warning_base):
+            if numbers[i] > base:
+                self._status = PlantStatus.DIVERGED
+                self._status_reason = f"MuJoCo warning {_WARNING_NAMES.get(i, i)} at t = {d.time:.3f} s"
+                return False
+        if check_state and not (math.isfinite(float(np.sum(d.qpos))) and math.isfinite(float(np.sum(d.qvel)))):
+            self._status = PlantStatus.DIVERGED
+            self._status_reason = f"non-finite qpos/qvel at t = {d.time:.3f} s"
+            return False
+        return True
+
+    # ---- observation ----------------------------------------------------------------------
+
+    def _observe(self) -> PlantObservation:
+        m, d, v = self._model, self._data, self._vehicle
+        c = self._chassis
+        rot = d.xmat[c].reshape(3, 3)
+        pos = d.xpos[c]
+        dof = self._root_dof
+        lin = d.qvel[dof:dof + 3]
+        x_m, y_m = float(pos[0]), float(pos[1])
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        vx = float(lin @ rot[:, 0])
+        vy = float(lin @ rot[:, 1])
+        yaw_rate = float(d.qvel[dof + 5])
+        # Accelerometer reads a - g in the body frame; add g back (g = (0, 0, -g) in world).
+        ay = float(d.sensordata[self._acc_adr + 1]) - v.gravity_mps2 * float(rot[2, 1])
+        grade_rad, bank_rad = self._road_feel(x_m=x_m, y_m=y_m, yaw_rad=yaw)
+        steer = d.qpos[self._steer_qpos]
+        applied_torque = d.actuator_force[self._motor_act]
+        applied = Command(
+            ax_mps2=float(np.sum(applied_torque)) / (v.wheel_radius_m * v.mass_kg),
+            steer_front_rad=float(0.5 * (steer[0] + steer[1])),
+            steer_rear_rad=float(0.5 * (steer[2] + steer[3])),
+        )
+        tyre = self._tyre
+        wheels = tuple(
+            WheelObservation(
+                name=corner,
+                slip_angle_rad=float(tyre.slip_angle_rad[i]),
+                slip_ratio=float(tyre.slip_ratio[i]),
+                normal_load_n=float(self._normal_load[i]),
+                in_contact=bool(self._in_contact[i]),
+                saturated=bool(tyre.saturated[i]),
+            )
+            for i, corner in enumerate(mjmodel.CORNERS))
+        self._update_status(x_m=x_m, y_m=y_m, rot=rot)
+        return PlantObservation(
+            time_s=float(d.time),
+            state=VehicleState(x_m=x_m, y_m=y_m, yaw_rad=yaw, vx_mps=vx, vy_mps=vy,
+                               yaw_rate_radps=yaw_rate),
+            ay_mps2=ay,
+            vy_dot_mps2=ay - yaw_rate * vx,
+            grade_rad=grade_rad,
+            bank_rad=bank_rad,
+            applied=applied,
+            status=self._status,
+            status_reason=self._status_reason,
+            wheels=wheels,
+        )
+
+    def _road_feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> tuple[float, float]:
+        """Grade and bank felt at the CoG pose.
+
+        Planar roads: road.surface.feel, exact and cheap. Other surfaces: from the mean contact
+        normal of the wheels (the plane the car stands on; surface.feel of a path-profile road
+        projects onto the path, ~1 ms per call, too slow for every control step).
+        """
+        surface = self._road.surface
+        normals = [n for n, touching in zip(self._last_normals, self._in_contact) if touching]
+        if surface.is_planar or not normals:
+            feel = surface.feel(x_m=x_m, y_m=y_m, yaw_rad=yaw_rad)
+            return feel.grade_rad, feel.bank_rad
+        nx = sum(n[0] for n in normals)
+        ny = sum(n[1] for n in normals)
+        nz = sum(n[2] for n in normals)
+        # Surface gradient from the normal (-gx, -gy, 1) / norm, then as RoadFeel defines it.
+        gx, gy = -nx / nz, -ny / nz
+        c, si = math.cos(yaw_rad), math.sin(yaw_rad)
+        return math.atan(gx * c + gy * si), math.atan(gx * si - gy * c)
+
+    def _update_status(self, *, x_m: float, y_m: float, rot: np.ndarray) -> None:
+        if self._status is not PlantStatus.OK:
+            return
+        mj = self._mj
+        up = rot[:, 2]
+        roll = math.atan2(rot[2, 1], rot[2, 2])
+        pitch = math.asin(max(-1.0, min(1.0, -rot[2, 0])))
+        if up[2] < math.cos(mj.rollover_angle_rad) or abs(roll) > mj.rollover_angle_rad \
+                or abs(pitch) > mj.rollover_angle_rad:
+            self._status = PlantStatus.OFF_ROAD
+            self._status_reason = (f"rollover: roll {math.degrees(roll):.0f} deg, pitch "
+                                   f"{math.degrees(pitch):.0f} deg at t = {self._data.time:.3f} s")
+            return
+        lifted = [w for w in range(4) if self._no_contact_s[w] > mj.wheel_lift_timeout_s]
+        if lifted:
+            self._status = PlantStatus.OFF_ROAD
+            self._status_reason = (f"wheel {mjmodel.CORNERS[lifted[0]]} without contact for "
+                                   f"{self._no_contact_s[lifted[0]]:.2f} s at t = {self._data.time:.3f} s")
+            return
+        # The road projection costs ~0.1 ms; checking every 0.1 s of simulated time is plenty
+        # (the car moves < 2 m between checks, within the road's shoulder).
+        if self._data.time < self._next_road_check_s:
+            return
+        self._next_road_check_s = self._data.time + _ROAD_CHECK_PERIOD_S
+        # A windowed projection from the last index keeps this cheap on long, finely sampled paths.
+        self._road_hint = self._road.centreline.project(x_m, y_m, hint_index=self._road_hint).index
+        if not self._road.is_on_road(x_m, y_m, hint_index=self._road_hint):
+            self._status = PlantStatus.OFF_ROAD
+            self._status_reason = f"left the road at ({x_m:.2f}, {y_m:.2f}) m at t = {self._data.time:.3f} s"
+
+
+PLANT_OPTIONS = ("timestep_s", "friction", "visual_road")
+
+
+def make_mujoco_plant(*, road, params: VehicleParams, options: Mapping[str, Any], where: str) -> MujocoPlant:
+    """MujocoPlant from a scenario's `plant: mujoco:` options (keys: PLANT_OPTIONS).
+
+    timestep_s: physics step (default params.yaml's); friction: peak mu overriding the road's;
+    visual_road: build the road's visual mesh (default true; only rendering needs it).
+    Errors are ScenarioErrors naming `where.key`.
+    """
+    fields = Fields(options, where, accepted=PLANT_OPTIONS)
+    timestep = fields.number("timestep_s", positive=True, maximum=0.01) if fields.has("timestep_s") else None
+    friction = fields.number("friction", positive=True, maximum=2.0) if fields.has("friction") else None
+    return MujocoPlant(road=road, params=params, timestep_s=timestep, friction=friction,
+                       visual_road=fields.boolean("visual_road", True))

@@ -1,0 +1,241 @@
+"""Combined-slip Magic Formula tyre with relaxation-length (deflection) dynamics.
+
+One model object holds the n wheels of a car, each calibrated at its own static load; the
+per-wheel methods work on plain floats because they run four times per physics sub-step (small
+numpy arrays cost ~1 us per operation, far more than the arithmetic). No MuJoCo here: the plant
+feeds in contact-patch velocities and normal loads and applies the returned forces.
+
+Sign conventions (per wheel, tyre frame on the road surface): x along the wheel heading, y to
+the wheel's left. slip_ratio kappa > 0 when the wheel turns faster than it rolls (drive force
++x); slip angle alpha > 0 when the lateral force is +y, i.e. alpha = -atan(vy / |vx|) in steady
+state (Pacejka's sign, Fy = C_alpha * alpha for small slip).
+
+Model.
+* Stiffness at load Fz (Fz0 = the wheel's static load, which is where calibration holds):
+  C_alpha(Fz) = C_alpha0 sin(2 atan(Fz / (c2 Fz0))) / sin(2 atan(1 / c2))  (load sensitivity);
+  C_kappa(Fz) = k_kappa Fz;  mu(Fz) = mu_road (1 + p (Fz - Fz0) / Fz0).
+* Combined slip by normalised slip (Pacejka's similarity method): the peak slips are
+  kappa_pk = mu Fz B C / C_kappa and alpha_pk = mu Fz B C / C_alpha; s = |(kappa/kappa_pk,
+  tan(alpha)/alpha_pk)|; |F| = mu Fz sin(C atan(B s)), directed along the normalised slip
+  vector. B = tan(pi / (2C)) puts the peak (|F| = mu Fz) at s = 1, so for small slip
+  Fx = C_kappa kappa and Fy = C_alpha alpha exactly, and the friction circle |F| <= mu Fz
+  always holds.
+* Relaxation: the slips are tyre deflections u over relaxation lengths sigma,
+  kappa = u_x / sigma_x, tan(alpha) = u_y / sigma_y, with du/dt = -v_slip - |vx| u / sigma
+  (Pacejka, Tire and Vehicle Dynamics, ch. 7). At speed this is a first-order lag of
+  sigma/|vx| behind the kinematic slip; at standstill u integrates the sliding velocity, so
+  the tyre is a spring (k = C / sigma) and a parked car holds on a slope. A damper
+  2 zeta sqrt(k m) on the slip velocity blends in below low_speed_mps so that spring does not
+  ring. Deflections are clipped at normalised slip max_normalised_slip (sliding: no wind-up).
+  A tyre without contact makes no force and its deflection decays (relaxation at >= 1 m/s).
+  The update is exact for inputs held over the step (exponential, not Euler).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from rcvsim.plants.mujoco.params import TyreParams
+
+
+_AIRBORNE_RELAX_SPEED_MPS = 1.0
+
+
+class TyreInputError(ValueError):
+    """Bad calibration input for the tyre model."""
+
+
+class TyreModel:
+    """n tyres sharing TyreParams; wheel i is calibrated at nominal_load_n[i]."""
+
+    def __init__(
+        self,
+        *,
+        params: TyreParams,
+        nominal_load_n: Sequence[float],
+        cornering_stiffness_npr: Sequence[float],
+        wheel_radius_m: float,
+        wheel_spin_inertia_kgm2: float,
+        gravity_mps2: float,
+    ) -> None:
+        """nominal_load_n, cornering_stiffness_npr: length n, per wheel (an axle's C / 2)."""
+        fz0 = [float(f) for f in nominal_load_n]
+        c_alpha0 = [float(c) for c in cornering_stiffness_npr]
+        if len(fz0) != len(c_alpha0) or not fz0:
+            raise TyreInputError(
+                f"nominal_load_n and cornering_stiffness_npr must have equal non-zero length, "
+                f"got {len(fz0)} and {len(c_alpha0)}")
+        for name, values in (("nominal_load_n", fz0), ("cornering_stiffness_npr", c_alpha0)):
+            if not all(math.isfinite(x) and x > 0.0 for x in values):
+                raise TyreInputError(f"{name}: must be finite and positive, got {values!r}")
+        self.params = params
+        self.n = len(fz0)
+        self.nominal_load_n = tuple(fz0)
+        self.cornering_stiffness0_npr = tuple(c_alpha0)
+        self.shape_c = params.shape_factor
+        self.shape_b = math.tan(math.pi / (2.0 * params.shape_factor))
+        self._bc = self.shape_b * self.shape_c
+        self._c2 = params.cornering_load_sensitivity
+        self._c_alpha_norm = math.sin(2.0 * math.atan(1.0 / self._c2))
+        self._k_kappa = params.longitudinal_stiffness_per_load
+        self._p_mu = params.friction_load_sensitivity
+        self._sigma_x = params.longitudinal_relaxation_length_m
+        self._sigma_y = params.lateral_relaxation_length_m
+        self._s_max = params.max_normalised_slip
+        self._v_low = params.low_speed_mps
+        # Standstill dampers: lateral against the corner's share of the car, longitudinal against
+        # the wheel's spin inertia seen at the contact patch (the lighter of the two masses in
+        # series, so the one that rings).
+        zeta = params.low_speed_damping_ratio
+        self._damp_y = tuple(
+            2.0 * zeta * math.sqrt(c / self._sigma_y * f / gravity_mps2) for c, f in zip(c_alpha0, fz0))
+        self._damp_x = tuple(
+            2.0 * zeta * math.sqrt(self._k_kappa * f / self._sigma_x * wheel_spin_inertia_kgm2 / wheel_radius_m**2)
+            for f in fz0)
+        self.deflection_x_m = [0.0] * self.n
+        self.deflection_y_m = [0.0] * self.n
+        # Outputs of the last step_wheel per wheel.
+        self.fx_n = [0.0] * self.n
+        self.fy_n = [0.0] * self.n
+        self.slip_ratio = [0.0] * self.n
+        self.slip_angle_rad = [0.0] * self.n
+        self.saturated = [False] * self.n
+
+    def reset(self) -> None:
+        for values in (self.deflection_x_m, self.deflection_y_m, self.fx_n, self.fy_n,
+                       self.slip_ratio, self.slip_angle_rad):
+            values[:] = [0.0] * self.n
+        self.saturated[:] = [False] * self.n
+
+    def cornering_stiffness_npr(self, wheel: int, normal_load_n: float) -> float:
+        """C_alpha of wheel at the given load (N/rad)."""
+        fz = max(normal_load_n, 0.0)
+        return (self.cornering_stiffness0_npr[wheel]
+                * math.sin(2.0 * math.atan(fz / (self._c2 * self.nominal_load_n[wheel])))
+                / self._c_alpha_norm)
+
+    def longitudinal_stiffness_n(self, normal_load_n: float) -> float:
+        """C_kappa (N per unit slip ratio) at the given load."""
+        return self._k_kappa * max(normal_load_n, 0.0)
+
+    def friction_coefficient(self, wheel: int, normal_load_n: float, road_friction: float) -> float:
+        """Load-sensitive peak friction coefficient of wheel."""
+        fz0 = self.nominal_load_n[wheel]
+        dfz = (max(normal_load_n, 0.0) - fz0) / fz0
+        return road_friction * max(1.0 + self._p_mu * dfz, 0.1)
+
+    def _peak_slips(self, wheel: int, fz: float, mu: float) -> tuple[float, float]:
+        # Floor the load so the peak slips stay finite as a wheel unloads (the force -> 0 anyway).
+        fz_safe = max(fz, 1e-3 * self.nominal_load_n[wheel])
+        f_peak = mu * fz_safe * self._bc
+        return (f_peak / self.longitudinal_stiffness_n(fz_safe),
+                f_peak / self.cornering_stiffness_npr(wheel, fz_safe))
+
+    def _per_slip(self, s: float, f_max: float) -> float:
+        """|F| / s of the Magic Formula; finite at s -> 0 (limit f_max B C)."""
+        if s < 1e-12:
+            return f_max * self._bc
+        return f_max * math.sin(self.shape_c * math.atan(self.shape_b * s)) / s
+
+    def steady_force(
+        self, wheel: int, *, slip_ratio: float, tan_slip_angle: float, normal_load_n: float,
+        road_friction: float,
+    ) -> tuple[float, float]:
+        """(Fx, Fy) in N of wheel at given slips and load: no dynamics, no damping."""
+        fz = max(normal_load_n, 0.0)
+        mu = self.friction_coefficient(wheel, fz, road_friction)
+        kappa_pk, alpha_pk = self._peak_slips(wheel, fz, mu)
+        sx = slip_ratio / kappa_pk
+        sy = tan_slip_angle / alpha_pk
+        per_slip = self._per_slip(math.hypot(sx, sy), mu * fz)
+        return per_slip * sx, per_slip * sy
+
+    def step_wheel(
+        self,
+        wheel: int,
+        *,
+        vx_mps: float,
+        vy_mps: float,
+        rolling_speed_mps: float,
+        normal_load_n: float,
+        in_contact: bool,
+        road_friction: float,
+        dt_s: float,
+    ) -> tuple[float, float]:
+        """Advance wheel's deflections over dt_s and return its (Fx, Fy) in N.
+
+        vx_mps, vy_mps: velocity of the contact point moving with the (non-spinning) knuckle,
+        along the tyre's x and y; rolling_speed_mps: spin rate times wheel radius. The slips,
+        forces and saturation flag are also kept in the per-wheel output lists.
+        """
+        speed = abs(vx_mps)
+        if not in_contact:
+            # An airborne tyre makes no force; its deflection relaxes as if rolling at >= 1 m/s
+            # (not at once: a wheel skipping over a seam for one sub-step keeps its slip).
+            decay = math.exp(-max(speed, _AIRBORNE_RELAX_SPEED_MPS) * dt_s / self._sigma_y)
+            self.deflection_x_m[wheel] *= decay
+            self.deflection_y_m[wheel] *= decay
+            self.fx_n[wheel] = self.fy_n[wheel] = 0.0
+            self.slip_ratio[wheel] = self.deflection_x_m[wheel] / self._sigma_x
+            self.slip_angle_rad[wheel] = math.atan(self.deflection_y_m[wheel] / self._sigma_y)
+            self.saturated[wheel] = False
+            return 0.0, 0.0
+        slip_x = vx_mps - rolling_speed_mps  # longitudinal sliding velocity of the patch
+        z_x = speed * dt_s / self._sigma_x
+        z_y = speed * dt_s / self._sigma_y
+        # Exact update for inputs held over dt: u e^-z - v_slip dt (1 - e^-z) / z.
+        gain_x = -math.expm1(-z_x) / z_x * dt_s if z_x > 1e-9 else dt_s
+        gain_y = -math.expm1(-z_y) / z_y * dt_s if z_y > 1e-9 else dt_s
+        u_x = self.deflection_x_m[wheel] * math.exp(-z_x) - slip_x * gain_x
+        u_y = self.deflection_y_m[wheel] * math.exp(-z_y) - vy_mps * gain_y
+
+        fz = max(normal_load_n, 0.0)
+        mu = self.friction_coefficient(wheel, fz, road_friction)
+        f_max = mu * fz
+        kappa_pk, alpha_pk = self._peak_slips(wheel, fz, mu)
+        sx = u_x / (self._sigma_x * kappa_pk)
+        sy = u_y / (self._sigma_y * alpha_pk)
+        s = math.hypot(sx, sy)
+        if s > self._s_max:
+            # Sliding: cap the deflection so there is no wind-up to unwind later.
+            scale = self._s_max / s
+            u_x *= scale
+            u_y *= scale
+            sx *= scale
+            sy *= scale
+            s = self._s_max
+        self.deflection_x_m[wheel] = u_x
+        self.deflection_y_m[wheel] = u_y
+        per_slip = self._per_slip(s, f_max)
+        fx = per_slip * sx
+        fy = per_slip * sy
+        blend = 1.0 - speed / self._v_low
+        if blend > 0.0:
+            fx -= self._damp_x[wheel] * blend * slip_x
+            fy -= self._damp_y[wheel] * blend * vy_mps
+        magnitude = math.hypot(fx, fy)
+        if magnitude > f_max:
+            cap = f_max / magnitude
+            fx *= cap
+            fy *= cap
+            magnitude = f_max
+        self.fx_n[wheel] = fx
+        self.fy_n[wheel] = fy
+        self.slip_ratio[wheel] = u_x / self._sigma_x
+        self.slip_angle_rad[wheel] = math.atan(u_y / self._sigma_y)
+        self.saturated[wheel] = f_max > 0.0 and (s >= 1.0 or magnitude >= 0.95 * f_max)
+        return fx, fy
+
+
+def rolling_resistance_torque_nm(
+    *, normal_load_n: float, rolling_speed_mps: float, coefficient: float,
+    wheel_radius_m: float, blend_mps: float,
+) -> float:
+    """Spin-axis torque of rolling resistance: -fr Fz r sign(v), the sign smoothed over blend_mps.
+
+    Applied as a moment on the wheel (as the offset normal force acts), so the ground force
+    -fr Fz that decelerates the car arises through the tyre, as on a real free-rolling wheel.
+    """
+    sign = max(-1.0, min(1.0, rolling_speed_mps / blend_mps))
+    return -coefficient * max(normal_load_n, 0.0) * wheel_radius_m * sign
