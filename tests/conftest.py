@@ -1,0 +1,37 @@
+"""Shared fixtures for the foundation tests (MPC, bicycle plant, scenarios, CLI)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpc.params import VehicleParams, load_vehicle_params
+from rcvsim.road.surface import FlatSurface
+
+
+class OpenRoad:
+    """A road with no edges: only what BicyclePlant asks of a road (surface + is_on_road)."""
+
+    def __init__(self, surface=None) -> None:
+        self.surface = surface if surface is not None else FlatSurface()
+
+    def is_on_road(self, x_m: float, y_m: float, *, hint_index: int | None = None) -> bool:
+        return True
+
+
+@pytest.fixture(scope="session")
+def params() -> VehicleParams:
+    """The RCV parameters of assets/rcv/params.yaml (Table 3.1 plus stated assumptions)."""
+    return load_vehicle_params()
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A fixed-seed generator, fresh per test, so each test's random draws are reproducible."""
+    return np.random.default_rng(20150601)
+
+
+@pytest.fixture
+def make_open_road():
+    """Factory: make_open_road(surface=None) -> an edgeless road on `surface` (flat by default)."""
+    return OpenRoad

@@ -1,0 +1,144 @@
+"""Reference generation (mpc.reference, thesis §4.1.4 with the atan2/unwrap correction)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc.reference import ReferenceError, ReferenceGenerator, ReferencePath
+from mpc.types import VehicleState
+
+TS_S = 0.03
+SPACING_M = 0.01
+WHEELBASE_M = 2.0
+
+
+def _circle(radius_m: float, laps: float, *, spacing_m: float = SPACING_M) -> ReferencePath:
+    """Counter-clockwise circle centred at the origin, starting at (0, -R) heading +X."""
+    n = int(round(laps * 2 * math.pi * radius_m / spacing_m))
+    theta = -math.pi / 2 + np.arange(n + 1) * spacing_m / radius_m
+    points = radius_m * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    return ReferencePath.from_points(points, spacing_m=spacing_m)
+
+
+def _wrap(angle: float) -> float:
+    """Into (-pi, pi]."""
+    wrapped = math.remainder(angle, 2 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+@pytest.mark.parametrize("measured_heading", ["wrapped", "unwrapped"])
+@pytest.mark.parametrize("dynamic", [False, True])
+def test_heading_references_stay_continuous_through_two_laps(measured_heading, dynamic):
+    radius, speed = 20.0, 10.0
+    path = _circle(radius, 2.0)
+    gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=speed,
+                             dynamic=dynamic, four_wheel_steering=False)
+    yaw_offset = 0.05      # the vehicle points 0.05 rad left of the tangent
+    s_m, lap_length = 0.0, 2 * math.pi * radius
+    steps = 0
+    while s_m < 2 * lap_length - 10.0:
+        theta = -math.pi / 2 + s_m / radius
+        tangent = theta + math.pi / 2          # unwrapped: grows past 2 pi on the second lap
+        yaw = tangent + yaw_offset
+        if measured_heading == "wrapped":
+            yaw = _wrap(yaw)
+        state = VehicleState(x_m=radius * math.cos(theta), y_m=radius * math.sin(theta), yaw_rad=yaw,
+                             vx_mps=speed)
+        ref = gen.generate(state)
+        heading = ref.states[:, 1]
+        # Steps over the horizon are zeta points of spacing / R each: no 2 pi jumps anywhere.
+        expected_step = ref.zeta * SPACING_M / radius
+        jumps = np.abs(np.diff(heading))
+        assert np.max(jumps) <= expected_step + 1e-9, (s_m, np.max(jumps))
+        # The heading error the MPC sees is the true small one, never off by 2 pi.
+        error = yaw - heading[0]
+        assert -math.pi < error <= math.pi
+        assert error == pytest.approx(yaw_offset, abs=SPACING_M / radius + 1e-9)
+        # The closest point follows the vehicle around both laps.
+        assert ref.closest_index == pytest.approx(s_m / SPACING_M, abs=1.0)
+        s_m += speed * TS_S
+        steps += 1
+    assert steps > 800   # two laps at 0.3 m per step
+
+
+def test_yaw_rate_and_steering_references_on_an_arc():
+    """Eq 4.4 r_ref = v / R, eq 4.5 delta_ref = atan(L / R); counter-phase eq 4.6 atan(L / 2R)."""
+    radius, speed = 25.0, 8.0
+    path = _circle(radius, 0.5)
+    state = VehicleState(x_m=0.0, y_m=-radius, yaw_rad=0.0, vx_mps=speed)
+    dyn = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
+                             dynamic=True, four_wheel_steering=False)
+    ref = dyn.generate(state)
+    assert ref.states.shape == (11, 6) and ref.inputs.shape == (10, 2)
+    np.testing.assert_allclose(ref.states[:, 0], speed)                       # vx ref
+    np.testing.assert_allclose(ref.states[:, 4], 0.0)                         # vy ref
+    np.testing.assert_allclose(ref.states[:, 5], speed / radius, rtol=1e-6)   # eq 4.4
+    np.testing.assert_allclose(ref.inputs[:, 0], 0.0)                         # ax ref
+    np.testing.assert_allclose(ref.inputs[:, 1], math.atan(WHEELBASE_M / radius), rtol=1e-6)
+    counter = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
+                                 dynamic=False, four_wheel_steering=True, rear_steer_reference="counter_phase")
+    cref = counter.generate(state)
+    assert cref.states.shape == (11, 4) and cref.inputs.shape == (10, 3)
+    np.testing.assert_allclose(cref.inputs[:, 1], math.atan(WHEELBASE_M / (2 * radius)), rtol=1e-6)
+    np.testing.assert_allclose(cref.inputs[:, 2], -cref.inputs[:, 1])
+    zero = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
+                              dynamic=False, four_wheel_steering=True).generate(state)
+    np.testing.assert_allclose(zero.inputs[:, 2], 0.0)
+
+
+def test_point_skipping_zeta():
+    """Eq 4.7: zeta = ceil(vx Ts / spacing), clamped to >= 1 at standstill; indices clamp at the end."""
+    x = np.arange(0.0, 10.0 + SPACING_M / 2, SPACING_M)
+    path = ReferencePath.from_points(np.stack([x, 0 * x], axis=-1), spacing_m=SPACING_M)
+    gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=5.0,
+                             dynamic=False, four_wheel_steering=False)
+    still = gen.generate(VehicleState(x_m=1.0, y_m=0.0, yaw_rad=0.0, vx_mps=0.0))
+    assert still.zeta == 1
+    np.testing.assert_array_equal(np.diff(still.indices), 1)
+    gen.reset()
+    moving = gen.generate(VehicleState(x_m=1.0, y_m=0.0, yaw_rad=0.0, vx_mps=5.0))
+    assert moving.zeta == 15                    # 5 m/s * 0.03 s / 0.01 m
+    assert moving.indices[0] == 100
+    np.testing.assert_array_equal(np.diff(moving.indices), moving.zeta)
+    gen.reset()
+    near_end = gen.generate(VehicleState(x_m=9.9, y_m=0.0, yaw_rad=0.0, vx_mps=5.0))
+    assert near_end.indices[-1] == len(path) - 1
+    assert np.all(np.diff(near_end.indices) >= 0)
+    np.testing.assert_allclose(near_end.inputs[:, 1], 0.0)   # straight on beyond the end
+
+
+def test_windowed_search_matches_brute_force_on_a_long_path(rng):
+    """A 100k-point winding path: the windowed closest point equals a full scan at every step."""
+    s = np.arange(100_001) * SPACING_M
+    points = np.stack([s, 5.0 * np.sin(s / 30.0)], axis=-1)
+    path = ReferencePath.from_points(points, spacing_m=SPACING_M)
+    gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=14.0,
+                             dynamic=True, four_wheel_steering=True)
+    position = 0.0
+    while position < s[-1] - 20.0:
+        i = int(position / SPACING_M)
+        x, y = points[i] + rng.normal(0.0, 0.3, 2)
+        found = gen.closest_index(float(x), float(y))
+        # The true closest point lies within ~1 m of point i (0.3 m noise, gentle curve), so a
+        # +-30 m slice is a full scan for this query at 1/30 of the cost.
+        lo, hi = max(i - 3000, 0), i + 3000
+        d2 = np.sum((points[lo:hi] - [x, y]) ** 2, axis=1)
+        assert lo <= found < hi
+        assert np.sum((points[found] - [x, y]) ** 2) == pytest.approx(float(np.min(d2)), abs=1e-12)
+        position += rng.uniform(0.0, 2.0)   # up to 2 m per step (67 m/s at Ts 0.03 s)
+
+
+def test_bad_paths_are_rejected():
+    with pytest.raises(ReferenceError, match=r"^points_xy: expected shape \(N >= 2, 2\), got \(1, 2\)$"):
+        ReferencePath.from_points(np.zeros((1, 2)), spacing_m=0.01)
+    with pytest.raises(ReferenceError, match=r"^points_xy: contains NaN or infinite values$"):
+        ReferencePath.from_points(np.array([[0.0, 0.0], [np.nan, 1.0]]), spacing_m=0.01)
+    with pytest.raises(ReferenceError, match=r"^spacing_m: must be positive, got 0\.0$"):
+        ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=0.0)
+    path = ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=1.0)
+    with pytest.raises(ReferenceError, match=r"^rear_steer_reference: unknown 'in_phase'; accepted: zero, counter_phase$"):
+        ReferenceGenerator(path, wheelbase_m=2.0, ts_s=0.03, horizon=5, speed_mps=1.0, dynamic=False,
+                           four_wheel_steering=True, rear_steer_reference="in_phase")

@@ -1,0 +1,252 @@
+"""Scenario loading (rcvsim.scenario): exact error messages for bad keys, values and files;
+the registered scenarios carry the thesis's settings (DESIGN.md table); --set overrides."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mpc.params import ParameterError, VehicleParams, load_params_file, load_vehicle_params
+from rcvsim.config import ScenarioError
+from rcvsim.scenario import CONTROLLER_NAMES, load_scenario, scenario_names
+
+BASE = {
+    "name": "tiny",
+    "path": {"spacing_m": 0.1, "segments": [{"type": "straight", "length_m": 50.0}]},
+    "speed_mps": 5.0,
+    "duration_s": 5.0,
+    "controllers": {"kinematic-2ws": {"q": [1, 100, 100, 100], "r": [1, 1], "steer_rate_max_radps": 0.12}},
+}
+
+
+def _write(tmp_path: Path, name: str, change=None) -> Path:
+    data = copy.deepcopy(BASE)
+    if change is not None:
+        change(data)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _message(path: Path, **kwargs) -> str:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(path), **kwargs)
+    return str(info.value)
+
+
+def test_base_scenario_loads(tmp_path):
+    scenario = load_scenario(str(_write(tmp_path, "tiny")))
+    assert scenario.name == "tiny" and scenario.speed_mps == 5.0
+    config = scenario.controller_config("kinematic-2ws")
+    assert config.q == (1.0, 100.0, 100.0, 100.0) and config.p is None
+    assert (config.ts_s, config.hp, config.hc) == (0.03, 24, 19)   # thesis defaults
+    assert (config.ax_max_mps2, config.ax_rate_max_mps3, config.steer_max_rad) == (2.45, 0.9, 0.24)
+
+
+BAD = [
+    pytest.param("badkey", lambda d: d.update(speed=5),
+                 "badkey.yaml: speed: unknown key; accepted: name, description, path, surface, road, "
+                 "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, plant, notes",
+                 id="unknown-top-key"),
+    pytest.param("nested", lambda d: d["controllers"]["kinematic-2ws"].update(qq=[1]),
+                 "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
+                 "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s",
+                 id="unknown-tuning-key"),
+    pytest.param("negative", lambda d: d.update(speed_mps=-3),
+                 "negative.yaml: speed_mps: must be > 0, got -3", id="negative-speed"),
+    pytest.param("text", lambda d: d.update(speed_mps="fast"),
+                 "text.yaml: speed_mps: expected a number, got 'fast'", id="text-speed"),
+    pytest.param("weight", lambda d: d["controllers"]["kinematic-2ws"].update(q=[1, 0, 100, 100]),
+                 "weight.yaml: controllers.kinematic-2ws.q[1]: must be > 0, got 0", id="zero-weight"),
+    pytest.param("count", lambda d: d["controllers"]["kinematic-2ws"].update(q=[1, 100, 100]),
+                 "count.yaml: controllers.kinematic-2ws.q: expected 4 weights, got 3", id="weight-count"),
+    pytest.param("segment", lambda d: d["path"]["segments"].append({"type": "spiral"}),
+                 "segment.yaml: path.segments[1].type: unknown 'spiral'; accepted: straight, arc, clothoid",
+                 id="segment-type"),
+    pytest.param("controller", lambda d: d["controllers"].update({"magic-2ws": {}}),
+                 "controller.yaml: controllers.magic-2ws: unknown controller; accepted: kinematic-2ws, "
+                 "dynamic-2ws, kinematic-4ws, dynamic-4ws", id="controller-name"),
+    pytest.param("surface", lambda d: d.update(surface={"type": "moon"}),
+                 "surface.yaml: surface.type: unknown 'moon'; accepted: flat, inclined_plane, profile",
+                 id="surface-type"),
+    pytest.param("twopaths", lambda d: d["path"].update(uturn={"steer_fraction": 0.4}),
+                 "twopaths.yaml: path: needs exactly one of uturn, segments, csv", id="two-path-kinds"),
+    pytest.param("fraction", lambda d: d.update(path={"uturn": {"steer_fraction": 1.5, "lead_in_m": 10,
+                                                                "lead_out_m": 10}}),
+                 "fraction.yaml: path.uturn.steer_fraction: must be <= 1, got 1.5", id="steer-fraction"),
+    pytest.param("equations", lambda d: d.update(equations="thesis"),
+                 "equations.yaml: equations: unknown 'thesis'; accepted: corrected, printed", id="equations"),
+]
+
+
+@pytest.mark.parametrize("name,change,expected", BAD)
+def test_bad_scenarios_fail_with_exact_message(name, change, expected, tmp_path):
+    assert _message(_write(tmp_path, name, change)) == expected
+
+
+def test_missing_csv_file_fails_with_exact_message(tmp_path):
+    path = _write(tmp_path, "csv", lambda d: d.update(path={"spacing_m": 0.1, "csv": {"file": "nope.csv"}}))
+    assert _message(path) == f"csv.yaml: path.csv.file: nope.csv not found (relative to {tmp_path})"
+
+
+def test_present_csv_file_loads(tmp_path):
+    (tmp_path / "track.csv").write_text("x_m,y_m\n0,0\n10,0\n20,1\n30,3\n")
+    path = _write(tmp_path, "csv", lambda d: d.update(path={"spacing_m": 0.1, "csv": {"file": "track.csv"}}))
+    scenario = load_scenario(str(path))
+    assert scenario.path.kind == "csv" and scenario.path.csv_file == (tmp_path / "track.csv").resolve()
+
+
+def test_missing_scenario_file_and_name(tmp_path):
+    assert _message(tmp_path / "absent.yaml") == f"{tmp_path / 'absent.yaml'}: scenario file not found"
+    assert _message(Path("nosuch")) == (
+        "scenario: unknown 'nosuch'; accepted: " + ", ".join(scenario_names()) + " or a path to a .yaml file")
+
+
+def test_invalid_yaml_names_the_line(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("name: x\nspeed_mps: [1, 2\nduration_s: 3\n")
+    assert _message(path).startswith("broken.yaml: not valid YAML at line ")
+
+
+def test_common_horizon_error_names_the_mpc_section(tmp_path):
+    path = _write(tmp_path, "hc", lambda d: d.update(mpc={"hp": 10, "hc": 12}))
+    assert _message(path).startswith("hc.yaml: mpc.hc: ")
+
+
+def test_cli_help_example_override_loads():
+    scenario = load_scenario("sturn", overrides=["mpc.hp=10"])
+    config = scenario.controller_config("dynamic-4ws")
+    assert config.hp == 10 and config.hc <= 10
+
+
+def test_overrides_apply_to_the_raw_yaml(tmp_path):
+    path = _write(tmp_path, "tiny")
+    scenario = load_scenario(str(path), overrides=["speed_mps=8", "mpc.hp=10", "mpc.hc=10",
+                                                   "controllers.kinematic-2ws.r=[2, 3]"])
+    config = scenario.controller_config("kinematic-2ws")
+    assert scenario.speed_mps == 8.0 and (config.hp, config.hc) == (10, 10) and config.r == (2.0, 3.0)
+    assert BASE["speed_mps"] == 5.0   # the raw data of the file is not mutated
+
+
+@pytest.mark.parametrize("override,expected", [
+    ("speed", "--set speed: expected KEY=VALUE, e.g. speed_mps=8"),
+    ("=3", "--set =3: empty key"),
+    ("speed_mps=[1", "--set speed_mps=[1: value is not valid YAML"),
+    ("speed_mps.x=3", "--set speed_mps.x=3: speed_mps is not a mapping"),
+    ("duration_s=abc", "tiny.yaml: duration_s: expected a number, got 'abc'"),
+    ("nosuch_key=1", "tiny.yaml: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
+                     "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, plant, notes"),
+])
+def test_bad_overrides_fail_with_exact_message(override, expected, tmp_path):
+    assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected
+
+
+def test_scenario_without_the_requested_tuning(tmp_path):
+    scenario = load_scenario(str(_write(tmp_path, "tiny")))
+    with pytest.raises(ScenarioError, match=r"^tiny\.yaml: controllers\.dynamic-4ws: no tuning in this "
+                                            r"scenario; tuned: kinematic-2ws$"):
+        scenario.controller_config("dynamic-4ws")
+    with pytest.raises(ScenarioError, match=r"^controller: unknown 'pid'; accepted: "):
+        scenario.controller_config("pid")
+
+
+# --- the registered scenarios carry the thesis's settings ------------------------------------
+
+# DESIGN.md "Thesis tests": (q, r, steering rate limit) per test and controller.
+K, D = (1, 100, 100, 100), (1, 100, 100, 100, 10, 0.1)
+THESIS_TUNINGS = {
+    "uturn": {"kinematic-2ws": ((1, 2000, 100, 100), (1, 1), 0.15),
+              "dynamic-2ws": ((1, 2000, 100, 100, 10, 0.1), (1, 1), 0.14),
+              "kinematic-4ws": ((1, 500, 100, 100), (1, 1, 10000), 0.18),
+              "dynamic-4ws": ((1, 2000, 100, 100, 10, 0.1), (1, 1, 10000), 0.21)},
+    "sturn": {"kinematic-2ws": (K, (1, 1), 0.12), "dynamic-2ws": (D, (1, 1), 0.12),
+              "kinematic-4ws": (K, (1, 1, 1), 0.12), "dynamic-4ws": (D, (1, 1, 1), 0.12)},
+    "sturn_noisy": {"kinematic-2ws": (K, (1, 1), 0.11), "dynamic-2ws": (D, (1, 1), 0.10),
+                    "kinematic-4ws": (K, (1, 1, 1000), 0.10), "dynamic-4ws": (D, (1, 1, 1), 0.12)},
+    "downhill_uturn": {"kinematic-2ws": (K, (1, 1), 0.12), "dynamic-2ws": (D, (1, 1), 0.12),
+                       "kinematic-4ws": (K, (1, 1, 1), 0.12), "dynamic-4ws": (D, (1, 1, 1), 0.12)},
+}
+
+
+def test_every_registered_scenario_loads():
+    names = scenario_names()
+    assert set(names) >= {"uturn", "uturn_clothoid", "sturn", "sturn_noisy", "downhill_uturn",
+                          "rcv_track_10kph", "rcv_track_15kph"}
+    for name in names:
+        scenario = load_scenario(name)
+        assert scenario.description and scenario.controllers
+
+
+@pytest.mark.parametrize("scenario_name", list(THESIS_TUNINGS))
+def test_thesis_scenarios_use_the_thesis_settings(scenario_name):
+    scenario = load_scenario(scenario_name)
+    assert scenario.speed_mps == pytest.approx(13.89)
+    assert set(scenario.controllers) == set(CONTROLLER_NAMES)
+    assert scenario.noise.enabled == (scenario_name == "sturn_noisy")
+    if scenario_name == "uturn":
+        assert scenario.path.uturn["steer_fraction"] == 0.45 and scenario.path.uturn["transition_m"] == 0.0
+    for name, (q, r, rate) in THESIS_TUNINGS[scenario_name].items():
+        config = scenario.controller_config(name)
+        assert (config.q, config.r, config.p) == (q, r, None), name
+        assert config.steer_rate_max_radps == rate, name
+        assert (config.ts_s, config.hp, config.hc) == (0.03, 24, 19), name
+        assert (config.ax_max_mps2, config.ax_rate_max_mps3, config.steer_max_rad) == (2.45, 0.9, 0.24), name
+
+
+@pytest.mark.parametrize("scenario_name,speed", [("rcv_track_10kph", 2.778), ("rcv_track_15kph", 4.167)])
+def test_real_vehicle_scenarios_use_section_4_7_settings(scenario_name, speed):
+    scenario = load_scenario(scenario_name)
+    config = scenario.controller_config("kinematic-2ws")
+    assert scenario.speed_mps == pytest.approx(speed, abs=1e-3)
+    assert (config.ts_s, config.hp, config.hc) == (0.05, 5, 4)
+    assert config.q == (1, 1, 5, 5) and config.r == (1, 1) and config.steer_rate_max_radps == 0.48
+    assert scenario.start_lateral_offset_m == 3.0
+
+
+def test_sturn_noisy_uses_table_4_1_noise():
+    noise = load_scenario("sturn_noisy").noise
+    assert noise.enabled and noise.rtk_m == 0.025
+    assert dict(noise.sigma) == {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
+                                 "vy_mps": 0.1, "yaw_rate_radps": 0.018}
+
+
+# --- the vehicle parameter file (mpc.params), the other YAML the runs read ---------------------
+
+def test_parameter_file_is_table_3_1(params):
+    """Table 3.1 values; the bicycle plant's mass is m + mj = 625 kg as printed in eq 4.2."""
+    assert (params.mass_kg, params.unsprung_mass_kg, params.yaw_inertia_kgm2) == (600.0, 25.0, 1181.0)
+    assert (params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr) == (50000.0, 50000.0)
+    assert (params.lf_m, params.lr_m, params.wheelbase_m, params.thesis_mass_kg) == (1.1, 0.9, 2.0, 625.0)
+    assert (params.rolling_resistance_coeff, params.frontal_area_m2, params.drag_coefficient) == (0.0175, 2.25, 1.3)
+    assert (params.steer_max_rad, params.steer_rate_max_radps) == (0.24, 0.8)
+
+
+@pytest.mark.parametrize("change,expected", [
+    (lambda v: v.update(masss=1.0), "vehicle.masss: unknown parameter; accepted: mass_kg, unsprung_mass_kg, "
+     "yaw_inertia_kgm2, cornering_stiffness_front_npr, cornering_stiffness_rear_npr, lf_m, lr_m, "
+     "rolling_resistance_coeff, frontal_area_m2, drag_coefficient, steer_max_rad, steer_rate_max_radps, "
+     "air_density_kgpm3, gravity_mps2, track_width_m, cog_height_m, wheel_radius_m"),
+    (lambda v: v.pop("lf_m"), "vehicle.lf_m: missing parameter"),
+    (lambda v: v.update(lf_m=-1.0), "vehicle.lf_m: must be a positive finite number, got -1.0"),
+    (lambda v: v.update(lf_m=True), "vehicle.lf_m: expected a number, got True"),
+], ids=["unknown", "missing", "negative", "bool"])
+def test_bad_vehicle_parameters_fail_with_exact_message(change, expected):
+    vehicle = dict(load_params_file()["vehicle"])
+    change(vehicle)
+    with pytest.raises(ParameterError) as info:
+        VehicleParams.from_mapping(vehicle)
+    assert str(info.value) == expected
+
+
+def test_bad_parameter_files_fail_with_exact_message(tmp_path):
+    with pytest.raises(ParameterError) as info:
+        load_vehicle_params(tmp_path / "absent.yaml")
+    assert str(info.value) == f"{tmp_path / 'absent.yaml'}: cannot read parameter file (No such file or directory)"
+    no_section = tmp_path / "novehicle.yaml"
+    no_section.write_text("mujoco: {}\n")
+    with pytest.raises(ParameterError) as info:
+        load_vehicle_params(no_section)
+    assert str(info.value) == f"{no_section}: missing section 'vehicle'"
