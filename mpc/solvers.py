@@ -83,11 +83,15 @@ class OsqpBackend:
             self._solver.update(Px=values, q=gradient, l=lower, u=upper)
         result = self._solver.solve(raise_error=False)
         elapsed = time.perf_counter() - start
+        if int(result.info.status_val) == _OSQP_SIGINT:
+            # OSQP catches SIGINT while it solves; hand the interrupt back to Python.
+            raise KeyboardInterrupt
         status = _OSQP_STATUS.get(int(result.info.status_val), QpStatus.NUMERICAL_ERROR)
         x = None if result.x is None else np.array(result.x)
         return QpSolution(x=x, status=status, iterations=int(result.info.iter), solve_time_s=elapsed)
 
 
+_OSQP_SIGINT = 10
 _OSQP_STATUS = {  # osqp.SolverStatus values in OSQP 1.x
     1: QpStatus.SOLVED,
     2: QpStatus.SOLVED_INACCURATE,
@@ -126,8 +130,10 @@ class DaqpBackend:
         elapsed = time.perf_counter() - start
         status = _DAQP_STATUS.get(int(exitflag), QpStatus.NUMERICAL_ERROR)
         if status is QpStatus.SOLVED:
-            # Keep the active set as the next warm start (1 marks an active inequality).
-            self._sense = np.where(np.abs(info["lam"]) > 0.0, 1, 0).astype(np.int32)
+            # Keep the active set as the next warm start: bit 1 marks an active inequality,
+            # bit 2 that it is active at its lower bound (negative multiplier).
+            lam = np.asarray(info["lam"])
+            self._sense = np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).astype(np.int32)
         else:
             self._sense[:] = 0
         return QpSolution(x=np.array(x) if x is not None else None, status=status,

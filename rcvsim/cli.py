@@ -7,6 +7,7 @@ Exit codes: 0 when the work ran and its files are written (whatever the simulate
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path as FilePath
 from typing import Sequence
@@ -79,6 +80,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     return EXIT_FAILURE
 
 
+def _raise_interrupt(signum, frame) -> None:
+    # SIGTERM ends a run like Ctrl-C: the runner keeps the trace and metrics simulated so far.
+    raise KeyboardInterrupt
+
+
 def _cmd_list() -> int:
     from rcvsim.controllers import DESCRIPTIONS as CONTROLLERS
     from rcvsim.plants.registry import DESCRIPTIONS as PLANTS
@@ -99,19 +105,24 @@ def _cmd_list() -> int:
 def _cmd_run(args) -> int:
     from rcvsim.progress import ProgressBar
     from rcvsim.scenario import load_scenario
-    from rcvsim.session import default_run_dir, prepare_run_dir, simulate, write_run
+    from rcvsim.session import build_world, default_run_dir, prepare_run_dir, write_run
 
+    if args.seed is not None and args.seed < 0:
+        raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     controller = args.controller or scenario.default_controller
     scenario.controller_config(controller)      # fail before any work if it has no tuning
     plant = args.plant or scenario.default_plant
+    # Build everything that can reject the input before the run directory exists.
+    world = build_world(scenario=scenario, controller=controller, plant=plant)
     run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
                               overwrite=args.overwrite)
     bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
+    previous_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        result = simulate(scenario=scenario, controller=controller, plant=plant, seed=args.seed,
-                          progress=bar.update)
+        result = world.run(seed=args.seed, progress=bar.update)
     finally:
+        signal.signal(signal.SIGTERM, previous_sigterm)
         bar.close()
     write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant, seed=args.seed)
     m = result.metrics
@@ -120,6 +131,9 @@ def _cmd_run(args) -> int:
     print(f"  max |ay| (true)      {m['max_abs_ay_mps2']:.2f} m/s²")
     print(f"  max |v̇y| (thesis ay) {m['max_abs_vy_dot_mps2']:.2f} m/s²")
     print(f"  max |lateral jerk|   {m['max_abs_lat_jerk_mps3']:.2f} m/s³")
+    verdict = "beyond the friction limit" if m["beyond_friction_limit"] else "within the friction limit"
+    print(f"  path at {scenario.speed_mps:g} m/s needs {m['required_lateral_accel_mps2']:.2f} m/s² lateral; "
+          f"μg = {m['friction_limit_mps2']:.2f} m/s²: {verdict}")
     if "any_tyre_saturated" in m:
         worst = max(m["tyre_saturated_fraction"].values())
         print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "

@@ -22,6 +22,8 @@ from rcvsim.session import simulate
 
 DEVIATION_LIMIT_M = 0.3
 VY_DOT_LIMIT_MPS2 = 1.47
+MAX_STEER_CENTI = 100
+COARSE_STEP_CENTI = 5
 # Thesis Tables 4.2 / 4.3: (deviation m, "ay" = v̇y m/s²) per test and controller; u-turn: (p, R).
 THESIS = {
     "uturn_search": {"kinematic-2ws": (0.25, 1.46, 0.45, 18.45), "dynamic-2ws": (0.30, 1.34, 0.47, 17.66),
@@ -88,11 +90,18 @@ def search_uturn(controller: str, plant: str, *, log: Callable[[str], None]) -> 
 
     p = int(round(THESIS["uturn_search"][controller][2] * 100))
     if _passes(run(p)):
-        while p < 100 and _passes(run(p + 1)):
+        while p < MAX_STEER_CENTI and _passes(run(p + 1)):
             p += 1
     else:
-        while p > 1 and not _passes(run(p)):
-            p -= 1
+        # Coarse steps down to a passing p (or give up at the floor), then refine upward.
+        while p > COARSE_STEP_CENTI and not _passes(run(p)):
+            p -= COARSE_STEP_CENTI
+        if not _passes(run(p)):
+            m = run(p)
+            return Cell("uturn_search", controller, plant, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
+                        m["max_abs_ay_mps2"], "no_passing_radius", steer_fraction=None, radius_m=None)
+        while p < MAX_STEER_CENTI and _passes(run(p + 1)):
+            p += 1
     m = run(p)
     params = load_vehicle_params()
     radius = uturn_radius_m(steer_fraction=p / 100, wheelbase_m=params.wheelbase_m, steer_max_rad=params.steer_max_rad)
@@ -134,7 +143,7 @@ def _describe(row: dict) -> str:
     text = (f"ε {row['max_deviation_m']:.3f} m (thesis {row['thesis_deviation_m']:.2f}), "
             f"|v̇y| {row['max_abs_vy_dot_mps2']:.2f} m/s² (thesis 'ay' {row['thesis_ay_mps2']:.2f}), "
             f"true |ay| {row['max_abs_ay_mps2']:.2f} m/s², {row['status']}")
-    if row["test"] == "uturn_search":
+    if row["test"] == "uturn_search" and row["radius_m"] is not None:
         text = f"R {row['radius_m']:.2f} m, p {row['steer_fraction']:.2f} (thesis R {row['thesis_radius_m']:.2f} m); " + text
     return text
 
@@ -163,8 +172,10 @@ def render_markdown(rows: list[dict]) -> str:
                     continue
                 text = (f"ε {r['max_deviation_m']:.3f}, v̇y {r['max_abs_vy_dot_mps2']:.2f}, "
                         f"ay {r['max_abs_ay_mps2']:.2f}")
-                if test == "uturn_search":
+                if test == "uturn_search" and r["radius_m"] is not None:
                     text = f"R {r['radius_m']:.2f} m (p {r['steer_fraction']:.2f}), " + text
+                elif test == "uturn_search":
+                    text = f"no p >= {COARSE_STEP_CENTI / 100:.2f} passes; at p {COARSE_STEP_CENTI / 100:.2f}: " + text
                 if r["status"] != "completed":
                     text += f" **{r['status']}**"
                 cells.append(text)

@@ -185,7 +185,6 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     common = {
         "ts_s": mpc_f.number("ts_s", 0.03, positive=True, maximum=1.0),
         "hp": mpc_f.integer("hp", 24, minimum=1),
-        "hc": mpc_f.integer("hc", 19, minimum=1),
         "ax_max_mps2": mpc_f.number("ax_max_mps2", 2.45, positive=True),
         "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", 0.9, positive=True),
         "steer_max_rad": mpc_f.number("steer_max_rad", 0.24, positive=True),
@@ -193,6 +192,10 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
                                              choices=("zero", "counter_phase")),
     }
+    # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
+    common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
+    if common["hc"] > common["hp"]:
+        raise ScenarioError(f"mpc.hc: must satisfy 1 <= hc <= hp ({common['hp']}), got {common['hc']}")
     tunings = top.raw("controllers")
     if not isinstance(tunings, Mapping) or not tunings:
         raise ScenarioError(f"controllers: expected a mapping from controller names "
@@ -203,9 +206,11 @@ def _parse(data: dict, source: FilePath) -> Scenario:
             raise ScenarioError(f"controllers.{ctrl_name}: unknown controller; accepted: {', '.join(CONTROLLER_NAMES)}")
         t = Fields(tuning, f"controllers.{ctrl_name}", accepted=_TUNING_KEYS)
         settings = dict(common)
-        for key in ("hp", "hc"):
-            if t.has(key):
-                settings[key] = t.integer(key, minimum=1)
+        if t.has("hp"):
+            settings["hp"] = t.integer("hp", minimum=1)
+            settings["hc"] = min(settings["hc"], settings["hp"])
+        if t.has("hc"):
+            settings["hc"] = t.integer("hc", minimum=1)
         if t.has("ts_s"):
             settings["ts_s"] = t.number("ts_s", positive=True)
         try:

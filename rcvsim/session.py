@@ -8,6 +8,8 @@ import json
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
 
+import numpy as np
+
 from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.config import ScenarioError
 from rcvsim.controllers import make_controller
@@ -49,19 +51,56 @@ def prepare_run_dir(path: FilePath, *, overwrite: bool) -> FilePath:
     return path
 
 
-def simulate(*, scenario: Scenario, controller: str, plant: str, params: VehicleParams | None = None,
-             seed: int | None = None, observers: Sequence[StepObserver] = (),
-             progress: Callable[[float], None] | None = None) -> RunResult:
+@dataclasses.dataclass
+class World:
+    """Everything one run needs, built (and validated) before anything is simulated."""
+
+    scenario: Scenario
+    params: VehicleParams
+    path: object
+    road: object
+    controller: object
+    plant: object
+
+    def run(self, *, seed: int | None = None, observers: Sequence[StepObserver] = (),
+            progress: Callable[[float], None] | None = None) -> RunResult:
+        try:
+            result = run_closed_loop(scenario=self.scenario, controller=self.controller, plant=self.plant,
+                                     road=self.road, params=self.params, seed=seed,
+                                     observers=tuple(observers), progress=progress)
+        finally:
+            self.plant.close()
+        result.metrics.update(friction_budget(path=self.path, road=self.road, speed_mps=self.scenario.speed_mps,
+                                              gravity_mps2=self.params.gravity_mps2))
+        return result
+
+
+def build_world(*, scenario: Scenario, controller: str, plant: str,
+                params: VehicleParams | None = None) -> World:
     params = params or load_vehicle_params()
     path = make_path(scenario, params)
     road = make_road(scenario, path)
     ctrl = make_controller(controller, scenario=scenario, params=params, path=path)
     plant_obj = make_plant(plant, scenario=scenario, road=road, params=params)
-    try:
-        return run_closed_loop(scenario=scenario, controller=ctrl, plant=plant_obj, road=road,
-                               params=params, seed=seed, observers=tuple(observers), progress=progress)
-    finally:
-        plant_obj.close()
+    return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj)
+
+
+def simulate(*, scenario: Scenario, controller: str, plant: str, params: VehicleParams | None = None,
+             seed: int | None = None, observers: Sequence[StepObserver] = (),
+             progress: Callable[[float], None] | None = None) -> RunResult:
+    world = build_world(scenario=scenario, controller=controller, plant=plant, params=params)
+    return world.run(seed=seed, observers=observers, progress=progress)
+
+
+def friction_budget(*, path, road, speed_mps: float, gravity_mps2: float) -> dict:
+    """What the path asks of the tyres at the reference speed against what friction allows.
+
+    required: v_ref^2 * max|curvature| (steady cornering on the level); available: mu * g.
+    """
+    required = speed_mps ** 2 * float(np.max(np.abs(path.curvature_1pm)))
+    available = road.friction * gravity_mps2
+    return {"required_lateral_accel_mps2": required, "friction_limit_mps2": available,
+            "beyond_friction_limit": bool(required > available)}
 
 
 def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, controller: str, plant: str,
