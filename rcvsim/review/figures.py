@@ -1,0 +1,245 @@
+"""Thesis-style figures of a run (the layout of Belvén 2015, Figures 4.5-4.13) and of `reproduce`.
+
+Every figure is its own PNG, as in the thesis, so a reader can hold them side by side with the
+printed ones. matplotlib's Agg backend: no display needed. The thesis's "ay" is v̇y (see
+DESIGN.md); the lateral-acceleration figure shows both, labelled so.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path as FilePath
+from typing import Any, Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rcvsim.trace import COLUMNS, Trace  # noqa: E402
+
+COMFORT_LIMIT_MPS2 = 1.47     # thesis §4.6: the passenger-comfort bound drawn on the ay figures
+VY_DOT_LABEL = "v̇y (thesis 'ay')"
+_DPI = 100
+_FIGSIZE_IN = (6.4, 4.0)
+
+
+class FigureError(ValueError):
+    """Bad input for a figure writer; the message names the field."""
+
+
+def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str, controller: str,
+                         plant: str, path_xy: np.ndarray | None = None) -> list[FilePath]:
+    """Write the nine run figures of thesis Figures 4.5-4.13 into out_dir; return their paths.
+
+    path_xy: optional (N, 2) centre line of the road, drawn under the path figure; [Xr, Yr]
+    there are the reference points the MPC tracked at each step (trace ref_x_m, ref_y_m).
+
+    Files (in the thesis's order): fig4_05_path.png, fig4_06_lateral_acceleration.png,
+    fig4_07_deviation.png, fig4_08_ax.png, fig4_09_steering.png, fig4_10_vx.png,
+    fig4_11_heading.png, fig4_12_vy.png, fig4_13_yaw_rate.png. An empty trace raises FigureError.
+    """
+    if len(trace) == 0:
+        raise FigureError("trace: has no rows; nothing to plot")
+    centre = None if path_xy is None else np.asarray(path_xy, dtype=float)
+    if centre is not None and (centre.ndim != 2 or centre.shape[1] != 2):
+        raise FigureError(f"path_xy: expected an (N, 2) array of X, Y, got shape {centre.shape}")
+    out_dir = FilePath(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tag = f"{scenario_name} · {controller} · {plant}"
+    t = trace.column("time_s")
+    col = trace.column
+    written: list[FilePath] = []
+
+    def save(fig, name: str) -> None:
+        written.append(_save(fig, out_dir / name))
+
+    fig, ax = _new(f"Driven path [X, Y] over the reference [Xr, Yr] — {tag}")
+    if centre is not None:
+        ax.plot(centre[:, 0], centre[:, 1], color="0.7", lw=3.0, label="centre line")
+    ax.plot(col("ref_x_m"), col("ref_y_m"), "k--", lw=1.0, label="[Xr, Yr]")
+    ax.plot(col("x_m"), col("y_m"), "C0", lw=1.5, label="[X, Y]")
+    ax.set_xlabel("X [m]"); ax.set_ylabel("Y [m]"); ax.set_aspect("equal", adjustable="datalim")
+    _finish_axes(ax)
+    save(fig, "fig4_05_path.png")
+
+    fig, ax = _new(f"Lateral acceleration — {tag}")
+    ax.plot(t, col("ay_mps2"), "C0", label="ay (true)")
+    ax.plot(t, col("vy_dot_mps2"), "C1", label=VY_DOT_LABEL)
+    for sign in (1.0, -1.0):
+        ax.axhline(sign * COMFORT_LIMIT_MPS2, color="k", ls=":", lw=1.0)
+    ax.set_xlabel("t [s]"); ax.set_ylabel("[m/s²]")
+    _finish_axes(ax)
+    save(fig, "fig4_06_lateral_acceleration.png")
+
+    fig, ax = _new(f"Deviation ε — {tag}")
+    ax.plot(t, col("deviation_m"), "C3", label="ε")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("ε [m]")
+    _finish_axes(ax)
+    save(fig, "fig4_07_deviation.png")
+
+    fig, ax = _new(f"Longitudinal acceleration ax with reference — {tag}")
+    ax.plot(t, col("cmd_ax_mps2"), "C0", label="ax (commanded)")
+    if "ref_ax_mps2" in COLUMNS:    # the reference input ax_r is recorded only by newer traces
+        ax.plot(t, col("ref_ax_mps2"), "k--", lw=1.0, label="ax_r")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("ax [m/s²]")
+    _finish_axes(ax)
+    save(fig, "fig4_08_ax.png")
+
+    fig, ax = _new(f"Steering angles with references — {tag}")
+    ax.plot(t, col("applied_steer_front_rad"), "C0", label="δf")
+    ax.plot(t, col("ref_steer_front_rad"), "C0--", lw=1.0, label="δf_r")
+    rear = col("applied_steer_rear_rad")
+    rear_ref = col("ref_steer_rear_rad")
+    if np.any(np.abs(np.nan_to_num(rear)) > 1e-9) or np.any(np.abs(np.nan_to_num(rear_ref)) > 1e-9):
+        ax.plot(t, rear, "C2", label="δr")
+        ax.plot(t, rear_ref, "C2--", lw=1.0, label="δr_r")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("[rad]")
+    _finish_axes(ax)
+    save(fig, "fig4_09_steering.png")
+
+    fig, ax = _new(f"Longitudinal velocity vx with reference — {tag}")
+    ax.plot(t, col("vx_mps"), "C0", label="vx")
+    ax.plot(t, col("ref_vx_mps"), "k--", lw=1.0, label="vx_r")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("vx [m/s]")
+    _finish_axes(ax)
+    save(fig, "fig4_10_vx.png")
+
+    fig, ax = _new(f"Heading ψ with reference — {tag}")
+    ax.plot(t, _unwrap(col("yaw_rad")), "C0", label="ψ")
+    ax.plot(t, _unwrap(col("ref_yaw_rad")), "k--", lw=1.0, label="ψ_r")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("ψ [rad]")
+    _finish_axes(ax)
+    save(fig, "fig4_11_heading.png")
+
+    fig, ax = _new(f"Lateral velocity vy with reference — {tag}")
+    ax.plot(t, col("vy_mps"), "C0", label="vy")
+    ax.plot(t, np.zeros_like(t), "k--", lw=1.0, label="vy_r = 0")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("vy [m/s]")
+    _finish_axes(ax)
+    save(fig, "fig4_12_vy.png")
+
+    fig, ax = _new(f"Yaw rate ψ̇ with reference — {tag}")
+    ax.plot(t, col("yaw_rate_radps"), "C0", label="ψ̇")
+    ax.plot(t, col("ref_yaw_rate_radps"), "k--", lw=1.0, label="ψ̇_r")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("ψ̇ [rad/s]")
+    _finish_axes(ax)
+    save(fig, "fig4_13_yaw_rate.png")
+    return written
+
+
+_REQUIRED_ROW_KEYS = ("test", "controller", "plant", "max_deviation_m", "max_abs_vy_dot_mps2",
+                      "thesis_deviation_m", "thesis_ay_mps2")
+_PLANTS = ("bicycle", "mujoco")
+
+
+def write_reproduction_figures(rows: Sequence[Mapping[str, Any]], out_dir: FilePath) -> list[FilePath]:
+    """Grouped bar charts thesis vs bicycle vs mujoco, one group per (test, controller) cell.
+
+    rows: dicts with keys test, controller, plant ("bicycle" | "mujoco"), max_deviation_m,
+    max_abs_vy_dot_mps2, thesis_deviation_m, thesis_ay_mps2 (the thesis's "ay", i.e. v̇y) and,
+    for u-turn rows, radius_m and thesis_radius_m. A missing or None/NaN value leaves its bar out.
+    Writes reproduction_deviation.png, reproduction_vy_dot.png and, when any row has
+    radius_m, reproduction_radius.png; returns their paths.
+    """
+    if not rows:
+        raise FigureError("rows: empty; nothing to plot")
+    for i, row in enumerate(rows):
+        missing = [k for k in _REQUIRED_ROW_KEYS if k not in row]
+        if missing:
+            raise FigureError(f"rows[{i}].{missing[0]}: missing; each row needs {', '.join(_REQUIRED_ROW_KEYS)}")
+        if row["plant"] not in _PLANTS:
+            raise FigureError(f"rows[{i}].plant: must be one of {', '.join(_PLANTS)}, got {row['plant']!r}")
+    out_dir = FilePath(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = [
+        _bar_chart(rows, value_key="max_deviation_m", thesis_key="thesis_deviation_m",
+                   ylabel="max ε [m]", title="Maximum deviation ε: thesis vs rcvsim",
+                   path=out_dir / "reproduction_deviation.png"),
+        _bar_chart(rows, value_key="max_abs_vy_dot_mps2", thesis_key="thesis_ay_mps2",
+                   ylabel=f"max |{VY_DOT_LABEL}| [m/s²]",
+                   title="Maximum |v̇y| (the thesis's 'ay'): thesis vs rcvsim",
+                   path=out_dir / "reproduction_vy_dot.png"),
+    ]
+    radius_rows = [r for r in rows if _number(r.get("radius_m")) is not None
+                   or _number(r.get("thesis_radius_m")) is not None]
+    if radius_rows:
+        written.append(_bar_chart(radius_rows, value_key="radius_m", thesis_key="thesis_radius_m",
+                                  ylabel="smallest u-turn radius [m]",
+                                  title="Sharpest u-turn driven: thesis vs rcvsim",
+                                  path=out_dir / "reproduction_radius.png"))
+    return written
+
+
+def _bar_chart(rows, *, value_key: str, thesis_key: str, ylabel: str, title: str, path: FilePath) -> FilePath:
+    cells: list[tuple[str, str]] = []
+    for row in rows:
+        cell = (str(row["test"]), str(row["controller"]))
+        if cell not in cells:
+            cells.append(cell)
+    series = {name: [math.nan] * len(cells) for name in ("thesis",) + _PLANTS}
+    for row in rows:
+        i = cells.index((str(row["test"]), str(row["controller"])))
+        value, thesis = _number(row.get(value_key)), _number(row.get(thesis_key))
+        if value is not None:
+            series[row["plant"]][i] = value
+        if thesis is not None:
+            series["thesis"][i] = thesis
+    width = 0.27
+    x = np.arange(len(cells))
+    fig, ax = plt.subplots(figsize=(max(6.4, 0.75 * len(cells) + 2.0), 4.5), constrained_layout=True)
+    colours = {"thesis": "0.55", "bicycle": "C0", "mujoco": "C3"}
+    for j, (name, values) in enumerate(series.items()):
+        heights = np.asarray(values, dtype=float)
+        if np.all(np.isnan(heights)):
+            continue
+        bars = ax.bar(x + (j - 1) * width, np.nan_to_num(heights), width, label=name, color=colours[name])
+        for bar, h in zip(bars, heights):
+            if np.isnan(h):
+                bar.set_visible(False)
+    ax.set_xticks(x, [f"{test}\n{ctrl}" for test, ctrl in cells], rotation=45, ha="right", fontsize=8)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def _number(value) -> float | None:
+    if value is None or isinstance(value, bool):
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _unwrap(angle_rad: np.ndarray) -> np.ndarray:
+    """Unwrap along time, leaving NaN gaps (steps without a reference) as NaN."""
+    out = np.full_like(angle_rad, np.nan)
+    finite = np.isfinite(angle_rad)
+    out[finite] = np.unwrap(angle_rad[finite])
+    return out
+
+
+def _new(title: str):
+    fig, ax = plt.subplots(figsize=_FIGSIZE_IN, constrained_layout=True)
+    ax.set_title(title, fontsize=9)
+    return fig, ax
+
+
+def _finish_axes(ax) -> None:
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def _save(fig, path: FilePath) -> FilePath:
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=_DPI)
+    finally:
+        plt.close(fig)
+    tmp.replace(path)
+    return path

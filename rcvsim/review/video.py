@@ -1,0 +1,358 @@
+"""Headless MP4 video of a run, rendered with MuJoCo's OpenGL renderer (a StepObserver).
+
+Both plants are drawn from the same MJCF car (rcvsim.plants.mujoco.model): the MuJoCo plant's
+own model and data are rendered as simulated; for a plant without a MuJoCo model (the bicycle)
+a scene of that car on the road's visual mesh is built here and its free joint is posed from
+the state each frame (on the road surface, wheels steered by the applied steering).
+
+Frames are sampled by simulated time: frame j shows time j / fps and is rendered from the
+control step that holds over it (zero-order hold, as the controller's command), so a run of
+T simulated seconds has ceil(T * fps) frames (= T * fps when that is whole).
+
+OpenGL: MUJOCO_GL selects the platform ("egl", "osmesa", "glfw"); when unset it is set to "egl"
+(headless, works with Mesa's software renderer). The context is created here with MuJoCo's
+low-level mjr_* API, so the choice does not depend on when `mujoco` was first imported. No
+usable platform raises VideoUnavailable with a one-line message.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path as FilePath
+
+import numpy as np
+
+from mpc.params import VehicleParams
+from rcvsim.review.car_geometry import chassis_pose_on_surface
+
+DEFAULT_WIDTH_PX = 640
+DEFAULT_HEIGHT_PX = 480
+DEFAULT_FPS = 30.0
+_MAX_SIDE_PX = 4096
+_TOP_VIEW_FRACTION = 0.36       # inset size relative to the frame
+_TOP_VIEW_DISTANCE_M = 45.0
+_CHASE_CAMERA = "chase"
+
+
+class VideoError(ValueError):
+    """Bad argument for a VideoRecorder; the message names the argument."""
+
+
+class VideoUnavailable(RuntimeError):
+    """No OpenGL platform for headless rendering; the message says what to install or set."""
+
+
+def _check_positive_int(name: str, value, *, even: bool) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= _MAX_SIDE_PX:
+        raise VideoError(f"{name}: must be an integer in [16, {_MAX_SIDE_PX}], got {value!r}")
+    if even and value % 2:
+        raise VideoError(f"{name}: must be even (H.264 yuv420p), got {value!r}")
+    return int(value)
+
+
+def _gl_context(width: int, height: int):
+    """Create and make current an offscreen OpenGL context of MUJOCO_GL's platform."""
+    backend = os.environ.setdefault("MUJOCO_GL", "egl").strip().lower()
+    hint = "install EGL (libegl1, Mesa) or OSMesa (libosmesa6) and set MUJOCO_GL=egl or osmesa"
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        elif backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        elif backend == "glfw":
+            from mujoco.glfw import GLContext
+        else:
+            raise VideoUnavailable(f"video: MUJOCO_GL={backend!r} is not a headless platform; "
+                                   f"use egl or osmesa")
+        context = GLContext(width, height)
+        context.make_current()
+    except VideoUnavailable:
+        raise
+    except Exception as exc:  # the GL bindings raise ImportError, OSError, RuntimeError or their own
+        first_line = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise VideoUnavailable(f"video: no OpenGL platform (MUJOCO_GL={backend}: {first_line}); {hint}") from None
+    return context
+
+
+class VideoRecorder:
+    """StepObserver writing an MP4 (H.264) of the run; call `finish()` after the run.
+
+    road: rcvsim.road.Road; params: the vehicle; path: the .mp4 to write; ts_s: the control
+    period (frames are held over each step); width_px/height_px: frame size (even);
+    fps: frames per simulated second; top_view: add a top-down inset following the car.
+    """
+
+    def __init__(self, *, road, params: VehicleParams, path: FilePath, ts_s: float,
+                 width_px: int = DEFAULT_WIDTH_PX, height_px: int = DEFAULT_HEIGHT_PX,
+                 fps: float = DEFAULT_FPS, top_view: bool = False) -> None:
+        self._width = _check_positive_int("width_px", width_px, even=True)
+        self._height = _check_positive_int("height_px", height_px, even=True)
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 1.0 <= fps <= 240.0:
+            raise VideoError(f"fps: must be a number in [1, 240], got {fps!r}")
+        if isinstance(ts_s, bool) or not isinstance(ts_s, (int, float)) or not 0.0 < ts_s <= 1.0:
+            raise VideoError(f"ts_s: must be a control period in (0, 1] s, got {ts_s!r}")
+        self._path = FilePath(path)
+        if self._path.suffix != ".mp4":
+            raise VideoError(f"path: must end in .mp4, got {str(self._path)!r}")
+        if not self._path.parent.is_dir():
+            raise VideoError(f"path: directory {str(self._path.parent)!r} does not exist")
+        self._partial = self._path.with_name(f".{self._path.name}.partial.mp4")
+        self._fps = float(fps)
+        self._ts = float(ts_s)
+        self._top_view = bool(top_view)
+        self._road = road
+        self._params = params
+        self._t0: float | None = None
+        self._next_frame = 0
+        self._hint: int | None = None
+        self._spin_rad = 0.0
+        self._last_t = 0.0
+        self._writer = None
+        self._gl = None              # created on the first step: the plant decides the model
+        self._finished = False
+        # Fail early (before a long run) when there is no OpenGL platform.
+        self._context = _gl_context(self._width, self._height)
+        self._own_scene = None
+        self._font = None
+
+    @property
+    def frames_written(self) -> int:
+        return self._next_frame
+
+    # ---- StepObserver ----------------------------------------------------------------------
+
+    def on_step(self, *, index: int, observation, step, plant) -> None:
+        if self._t0 is None:
+            self._t0 = observation.time_s
+        t = observation.time_s - self._t0
+        # Wheel spin of the kinematically posed car (bicycle plant), integrated every step.
+        self._spin_rad += observation.state.vx_mps * (t - self._last_t) / self._params.wheel_radius_m
+        self._last_t = t
+        end = t + self._ts - 1e-9
+        if self._next_frame / self._fps >= end:
+            return
+        model, data = self._pose_scene(observation, plant)
+        overlay = self._overlay_text(observation, t)
+        while self._next_frame / self._fps < end:
+            self._write(self._render(model, data, overlay))
+            self._next_frame += 1
+
+    def finish(self) -> FilePath | None:
+        """Close the MP4 and move it in place; returns its path (None if no frame was rendered)."""
+        if self._finished:
+            raise VideoError("finish: already called")
+        self._finished = True
+        self._release_gl()
+        if self._writer is None:
+            return None
+        self._writer.close()
+        self._writer = None
+        os.replace(self._partial, self._path)
+        return self._path
+
+    def abort(self) -> None:
+        """Stop and remove the partial file (the run failed before `finish`)."""
+        if self._finished:
+            return
+        self._finished = True
+        self._release_gl()
+        if self._writer is not None:
+            try:
+                self._writer.close()
+            except Exception:  # a broken ffmpeg pipe must not hide the original failure
+                pass
+            self._writer = None
+        if self._partial.exists():
+            self._partial.unlink()
+
+    # ---- scene -----------------------------------------------------------------------------
+
+    def _pose_scene(self, observation, plant):
+        if hasattr(plant, "model") and hasattr(plant, "data"):
+            return plant.model, plant.data
+        if self._own_scene is None:
+            self._own_scene = _CarScene(road=self._road, params=self._params,
+                                        width_px=self._width, height_px=self._height)
+        state = observation.state
+        chassis = chassis_pose_on_surface(x_m=state.x_m, y_m=state.y_m, yaw_rad=state.yaw_rad,
+                                          surface=self._road.surface, cog_height_m=self._params.cog_height_m)
+        scene = self._own_scene
+        scene.set_pose(chassis, steer_front_rad=observation.applied.steer_front_rad,
+                       steer_rear_rad=observation.applied.steer_rear_rad, spin_rad=self._spin_rad)
+        return scene.model, scene.data
+
+    def _overlay_text(self, observation, t: float) -> list[str]:
+        state = observation.state
+        projection = self._road.centreline.project(state.x_m, state.y_m, hint_index=self._hint)
+        self._hint = projection.index
+        return [f"t  {t:6.2f} s",
+                f"v  {state.vx_mps:5.2f} m/s ({3.6 * state.vx_mps:5.1f} km/h)",
+                f"ε  {projection.distance_m:5.3f} m",
+                f"ay {observation.ay_mps2:+5.2f} m/s² (true)"]
+
+    # ---- rendering -------------------------------------------------------------------------
+
+    def _render(self, model, data, overlay: list[str]) -> np.ndarray:
+        import mujoco
+
+        if self._gl is None or self._gl.model is not model:
+            self._gl = _GlScene(model, width_px=self._width, height_px=self._height)
+        gl = self._gl
+        full = mujoco.MjrRect(0, 0, self._width, self._height)
+        gl.camera_chase(model)
+        gl.render(data, full)
+        if self._top_view:
+            w = int(self._width * _TOP_VIEW_FRACTION)
+            h = int(self._height * _TOP_VIEW_FRACTION)
+            margin = 8
+            inset = mujoco.MjrRect(self._width - w - margin, self._height - h - margin, w, h)
+            from rcvsim.plants.mujoco.model import CHASSIS_BODY
+
+            chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, CHASSIS_BODY)
+            gl.camera_top(data.xpos[max(chassis, 0)])
+            gl.render(data, inset)
+        frame = gl.read(full)
+        if self._font is None:
+            self._font = _overlay_font(max(10, self._height // 30))
+        return _draw_overlay(frame, overlay, self._font)
+
+    def _write(self, frame: np.ndarray) -> None:
+        if self._writer is None:
+            import imageio_ffmpeg
+
+            self._writer = imageio_ffmpeg.write_frames(
+                str(self._partial), (self._width, self._height), fps=self._fps, codec="libx264",
+                pix_fmt_in="rgb24", pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error")
+            self._writer.send(None)
+        self._writer.send(np.ascontiguousarray(frame).tobytes())
+
+    def _release_gl(self) -> None:
+        self._gl = None
+        if self._context is not None:
+            try:
+                self._context.free()
+            except Exception:  # freeing a context at shutdown is best effort
+                pass
+            self._context = None
+
+
+class _GlScene:
+    """mjv scene + mjr context of one model, rendering into the current offscreen buffer."""
+
+    def __init__(self, model, *, width_px: int, height_px: int) -> None:
+        import mujoco
+
+        self.model = model
+        # The offscreen buffer is sized from the model's visual settings at context creation.
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width_px)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height_px)
+        self._scene = mujoco.MjvScene(model, maxgeom=max(1000, 4 * model.ngeom))
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._option = mujoco.MjvOption()
+        self._perturb = mujoco.MjvPerturb()
+        self._camera = mujoco.MjvCamera()
+        self._pixels = np.empty((height_px, width_px, 3), dtype=np.uint8)
+
+    def camera_chase(self, model) -> None:
+        import mujoco
+
+        cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, _CHASE_CAMERA)
+        if cam_id >= 0:
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self._camera.fixedcamid = cam_id
+        else:   # a car model without the chase camera: a free camera behind and above
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self._camera.distance = 10.0
+            self._camera.elevation = -20.0
+
+    def camera_top(self, lookat_m: np.ndarray) -> None:
+        import mujoco
+
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self._camera.lookat[:] = lookat_m
+        self._camera.distance = _TOP_VIEW_DISTANCE_M
+        self._camera.elevation = -89.9      # straight down; -90 exactly has no defined "up"
+        self._camera.azimuth = 90.0         # screen up = world +Y
+
+    def render(self, data, viewport) -> None:
+        import mujoco
+
+        mujoco.mjv_updateScene(self.model, data, self._option, self._perturb, self._camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        mujoco.mjr_render(viewport, self._scene, self._context)
+
+    def read(self, viewport) -> np.ndarray:
+        import mujoco
+
+        mujoco.mjr_readPixels(self._pixels, None, viewport, self._context)
+        return np.flipud(self._pixels)   # OpenGL rows start at the bottom
+
+
+class _CarScene:
+    """The MJCF car on the road's visual mesh, posed kinematically (no physics is stepped)."""
+
+    def __init__(self, *, road, params: VehicleParams, width_px: int, height_px: int) -> None:
+        import mujoco
+
+        from rcvsim.plants.mujoco import model as mjmodel
+        from rcvsim.plants.mujoco.params import load_mujoco_params
+        from rcvsim.road.mjcf import add_road_to_spec
+
+        spec = mjmodel.build_vehicle_spec(params, load_mujoco_params())
+        mjmodel.add_scene_extras(spec)
+        spec.visual.global_.offwidth = max(width_px, spec.visual.global_.offwidth)
+        spec.visual.global_.offheight = max(height_px, spec.visual.global_.offheight)
+        add_road_to_spec(spec, road, condim=1, visual=True)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+
+        def qpos(joint: str) -> int:
+            return int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)])
+
+        self._root = qpos(mjmodel.ROOT_JOINT)
+        self._steer = {c: qpos(mjmodel.steer_joint(c)) for c in mjmodel.CORNERS}
+        self._spin = {c: qpos(mjmodel.spin_joint(c)) for c in mjmodel.CORNERS}
+        self._quat = np.zeros(4)
+
+    def set_pose(self, chassis, *, steer_front_rad: float, steer_rear_rad: float, spin_rad: float) -> None:
+        import mujoco
+
+        q = self.data.qpos
+        q[self._root:self._root + 3] = chassis.position_m
+        mujoco.mju_mat2Quat(self._quat, np.ascontiguousarray(chassis.rotation, dtype=float).ravel())
+        q[self._root + 3:self._root + 7] = self._quat
+        for corner, adr in self._steer.items():
+            q[adr] = steer_front_rad if corner[0] == "F" else steer_rear_rad
+        for adr in self._spin.values():
+            q[adr] = math.remainder(spin_rad, 2.0 * math.pi)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+
+
+def _overlay_font(size: int):
+    """DejaVu Sans from matplotlib's data (has ε, ², ψ); Pillow's own font lacks them."""
+    from PIL import ImageFont
+
+    try:
+        import matplotlib
+
+        return ImageFont.truetype(str(FilePath(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"), size)
+    except (ImportError, OSError):
+        return ImageFont.load_default()
+
+
+def _draw_overlay(frame: np.ndarray, lines: list[str], font) -> np.ndarray:
+    """Text box in the top-left corner of an (H, W, 3) uint8 frame."""
+    from PIL import Image, ImageDraw
+
+    image = Image.fromarray(frame)
+    draw = ImageDraw.Draw(image, "RGBA")
+    line_h = int(1.3 * getattr(font, "size", 12))
+    width = max(int(draw.textlength(line, font=font)) for line in lines) + 12
+    draw.rectangle([4, 4, 4 + width, 8 + line_h * len(lines)], fill=(0, 0, 0, 150))
+    for i, line in enumerate(lines):
+        draw.text((10, 6 + i * line_h), line, fill=(255, 255, 255, 255), font=font)
+    return np.asarray(image)
