@@ -43,6 +43,17 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario value, e.g. speed_mps=8 or mpc.hp=10 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress output")
+    run.add_argument("--rerun", nargs="?", const=True, type=FilePath, metavar="PATH",
+                     help="write a Rerun recording (default PATH: <run dir>/run.rrd)")
+    run.add_argument("--rerun-connect", metavar="ADDR",
+                     help="also stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    run.add_argument("--video", nargs="?", const=True, type=FilePath, metavar="PATH",
+                     help="render an MP4 headless (default PATH: <run dir>/run.mp4)")
+    run.add_argument("--video-size", type=_video_size, default=(640, 480), metavar="WxH",
+                     help="video resolution in pixels (default 640x480)")
+    run.add_argument("--video-fps", type=int, default=30, choices=range(1, 121), metavar="FPS",
+                     help="video frame rate (default 30)")
+    run.add_argument("--video-top", action="store_true", help="add a top-view inset to the video")
     rep = sub.add_parser("reproduce", help="reproduce thesis Tables 4.2 and 4.3")
     rep.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="bicycle")
     rep.add_argument("--out", type=FilePath, default=FilePath("runs/reproduction"))
@@ -51,6 +62,26 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
     bench.add_argument("--out", type=FilePath, help="also write the results as JSON")
     return parser
+
+
+def _review_input_errors() -> tuple[type[Exception], ...]:
+    """Bad-input errors of the review outputs, without importing them for a plain run."""
+    errors = []
+    for module, name in (("rcvsim.review.video", "VideoError"), ("rcvsim.review.recording", "RecordingError"),
+                         ("rcvsim.review.figures", "FigureError")):
+        loaded = sys.modules.get(module)
+        if loaded is not None:
+            errors.append(getattr(loaded, name))
+    return tuple(errors)
+
+
+def _VideoUnavailable() -> type[Exception]:
+    loaded = sys.modules.get("rcvsim.review.video")
+    return loaded.VideoUnavailable if loaded is not None else _NeverRaised
+
+
+class _NeverRaised(Exception):
+    pass
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -71,9 +102,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
             run_bench(out=args.out, plants=plants)
             return EXIT_OK
-    except (BadInput, ScenarioError, ParameterError) as exc:
+    except (BadInput, ScenarioError, ParameterError, *_review_input_errors()) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except _VideoUnavailable() as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return EXIT_FAILURE
@@ -102,8 +136,43 @@ def _cmd_list() -> int:
     return EXIT_OK
 
 
+def _video_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}") from None
+    if not (16 <= width <= 4096 and 16 <= height <= 4096):
+        raise argparse.ArgumentTypeError(f"width and height must lie in 16..4096 pixels, got {text!r}")
+    return width, height
+
+
+def _make_observers(args, *, world, run_dir: FilePath, controller: str) -> list:
+    """Recorders asked for on the command line; nothing is imported when none is."""
+    observers = []
+    if args.rerun is not None or args.rerun_connect:
+        from rcvsim.review.recording import RerunRecorder
+
+        rrd = None
+        if args.rerun is not None:
+            rrd = run_dir / "run.rrd" if args.rerun is True else args.rerun
+        observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
+                                       connect=args.rerun_connect,
+                                       scenario_text=world.scenario.source.read_text()))
+    if args.video is not None:
+        from rcvsim.review.video import VideoRecorder
+
+        width, height = args.video_size
+        observers.append(VideoRecorder(road=world.road, params=world.params,
+                                       path=run_dir / "run.mp4" if args.video is True else args.video,
+                                       ts_s=world.scenario.controller_config(controller).ts_s,
+                                       width_px=width, height_px=height, fps=args.video_fps,
+                                       top_view=args.video_top))
+    return observers
+
+
 def _cmd_run(args) -> int:
     from rcvsim.progress import ProgressBar
+    from rcvsim.review.figures import write_thesis_figures
     from rcvsim.scenario import load_scenario
     from rcvsim.session import build_world, default_run_dir, prepare_run_dir, write_run
 
@@ -117,15 +186,42 @@ def _cmd_run(args) -> int:
     world = build_world(scenario=scenario, controller=controller, plant=plant)
     run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
                               overwrite=args.overwrite)
+    try:
+        observers = _make_observers(args, world=world, run_dir=run_dir, controller=controller)
+    except Exception:
+        if not any(run_dir.iterdir()):
+            run_dir.rmdir()
+        raise
     bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        result = world.run(seed=args.seed, progress=bar.update)
+        result = world.run(seed=args.seed, progress=bar.update, observers=observers)
+    except BaseException:
+        for observer in observers:
+            observer.abort()
+        raise
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)
         bar.close()
     write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant, seed=args.seed)
-    m = result.metrics
+    write_thesis_figures(result.trace, run_dir, scenario_name=scenario.name, controller=controller,
+                         plant=plant, path_xy=world.road.centreline.points_xy)
+    written = ["metrics.json", "trace.csv", "summary.png", "fig4_*.png"]
+    for observer in observers:
+        if type(observer).__name__ == "RerunRecorder":
+            target = observer.finish(result.trace, result.metrics)
+        else:
+            target = observer.finish()
+        for warning in getattr(observer, "warnings", ()):
+            print(f"warning: {warning}", file=sys.stderr)
+        if target is not None:
+            written.append(str(target))
+    _print_summary(result.metrics, scenario=scenario, controller=controller, plant=plant)
+    print(f"  wrote {run_dir}/ ({', '.join(written)})")
+    return EXIT_OK
+
+
+def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']})")
     print(f"  max deviation ε      {m['max_deviation_m']:.3f} m   (rms {m['rms_deviation_m']:.3f} m)")
     print(f"  max |ay| (true)      {m['max_abs_ay_mps2']:.2f} m/s²")
@@ -142,5 +238,3 @@ def _cmd_run(args) -> int:
     print(f"  controller step      median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, max {st['max']:.2f} ms; "
           f"QP failures {m['qp_failures']}")
     print(f"  simulated {m['simulated_time_s']:.1f} s at {m['realtime_factor']:.1f}x real time")
-    print(f"  wrote {run_dir}/ (metrics.json, trace.csv, summary.png)")
-    return EXIT_OK

@@ -5,6 +5,7 @@ stderr without traceback); the rest call rcvsim.cli.main in-process, which is fa
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -105,7 +106,10 @@ def short_run(tmp_path_factory):
 def test_short_run_writes_metrics_trace_and_plot(short_run):
     code, out = short_run
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "summary.png", "trace.csv"]
+    figures = ["fig4_05_path.png", "fig4_06_lateral_acceleration.png", "fig4_07_deviation.png",
+               "fig4_08_ax.png", "fig4_09_steering.png", "fig4_10_vx.png", "fig4_11_heading.png",
+               "fig4_12_vy.png", "fig4_13_yaw_rate.png"]
+    assert sorted(p.name for p in out.iterdir()) == figures + ["metrics.json", "summary.png", "trace.csv"]
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("max_deviation_m", "rms_deviation_m", "max_abs_ay_mps2", "max_abs_vy_dot_mps2",
                 "max_abs_lat_jerk_mps3", "completed", "status", "realtime_factor", "qp_failures"):
@@ -222,3 +226,25 @@ def test_sigint_stops_the_run_and_keeps_valid_outputs(tmp_path):
 
 def test_sigterm_stops_the_run_and_keeps_valid_outputs(tmp_path):
     _check_interrupted_run(*_interrupt_run(tmp_path, signal.SIGTERM))
+
+
+def test_run_with_rerun_and_video_writes_both(tmp_path):
+    import imageio_ffmpeg
+
+    out = tmp_path / "run"
+    argv = ["run", "sturn", "--plant", "bicycle", "--out", str(out), "--quiet", "--set", "duration_s=1",
+            "--rerun", "--video", "--video-fps", "10", "--video-size", "320x240"]
+    assert main(argv) == 0
+    assert (out / "run.rrd").stat().st_size > 0
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(out / "run.mp4"))
+    simulated_s = json.loads((out / "metrics.json").read_text())["simulated_time_s"]
+    assert simulated_s == pytest.approx(1.02)       # 34 control steps of 0.03 s
+    assert frames == math.ceil(simulated_s * 10 - 1e-9)
+
+
+def test_bad_video_size_exits_2(tmp_path, capsys):
+    argv = ["run", "sturn", "--plant", "bicycle", "--out", str(tmp_path / "run"), "--video-size", "10x10"]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == (
+        "error: rcvsim run: argument --video-size: width and height must lie in 16..4096 pixels, got '10x10'\n")
+    assert not (tmp_path / "run").exists()

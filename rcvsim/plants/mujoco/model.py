@@ -327,6 +327,10 @@ def add_scene_extras(spec: mujoco.MjSpec) -> None:
     spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
     spec.worldbody.add_light(name="sun", pos=[0.0, 0.0, 50.0], dir=[0.3, 0.3, -1.0],
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False)
+    # A sky so rendered frames have a horizon instead of a black background.
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.7, 0.9],
+                     rgb2=[0.95, 0.95, 1.0], width=256, height=1536)
 
 
 def vehicle_xml(vehicle: VehicleParams, mj: MujocoParams) -> str:
