@@ -24,6 +24,7 @@ DEVIATION_LIMIT_M = 0.3
 VY_DOT_LIMIT_MPS2 = 1.47
 MAX_STEER_CENTI = 100
 COARSE_STEP_CENTI = 5
+FINE_STEPS_DOWN = 5
 # Thesis Tables 4.2 / 4.3: (deviation m, "ay" = v̇y m/s²) per test and controller; u-turn: (p, R).
 THESIS = {
     "uturn_search": {"kinematic-2ws": (0.25, 1.46, 0.45, 18.45), "dynamic-2ws": (0.30, 1.34, 0.47, 17.66),
@@ -93,14 +94,18 @@ def search_uturn(controller: str, plant: str, *, log: Callable[[str], None]) -> 
         while p < MAX_STEER_CENTI and _passes(run(p + 1)):
             p += 1
     else:
-        # Coarse steps down to a passing p (or give up at the floor), then refine upward.
+        # Fine steps down first (the thesis's p is usually close), then coarse ones; give up at
+        # the floor; refine upward again after a coarse step.
+        fine_steps = 0
         while p > COARSE_STEP_CENTI and not _passes(run(p)):
-            p -= COARSE_STEP_CENTI
+            step = 1 if fine_steps < FINE_STEPS_DOWN else COARSE_STEP_CENTI
+            fine_steps += 1
+            p -= step
         if not _passes(run(p)):
             m = run(p)
             return Cell("uturn_search", controller, plant, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
                         m["max_abs_ay_mps2"], "no_passing_radius", steer_fraction=None, radius_m=None)
-        while p < MAX_STEER_CENTI and _passes(run(p + 1)):
+        while p < MAX_STEER_CENTI and p + 1 not in cache and _passes(run(p + 1)):
             p += 1
     m = run(p)
     params = load_vehicle_params()

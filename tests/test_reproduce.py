@@ -1,0 +1,67 @@
+"""`reproduce`: the table's shape, the u-turn search, and the files written."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import rcvsim.reproduce as reproduce
+from rcvsim.cli import main
+
+ROW_KEYS = {"test", "controller", "plant", "max_deviation_m", "max_abs_vy_dot_mps2", "max_abs_ay_mps2",
+            "thesis_deviation_m", "thesis_ay_mps2"}
+UTURN_KEYS = ROW_KEYS | {"steer_fraction", "radius_m", "thesis_radius_m"}
+
+
+@pytest.fixture
+def one_controller(monkeypatch):
+    """Reproduce only the dynamic-4ws column of the u-turn and downhill rows (fast)."""
+    monkeypatch.setattr(reproduce, "TESTS", ("uturn_search", "downhill_uturn"))
+    monkeypatch.setattr(reproduce, "CONTROLLER_NAMES", ("dynamic-4ws",))
+
+
+def test_reproduce_bicycle_writes_json_and_markdown(tmp_path, one_controller, capsys):
+    assert main(["reproduce", "--plant", "bicycle", "--out", str(tmp_path), "--quiet"]) == 0
+    rows = json.loads((tmp_path / "reproduction.json").read_text())["rows"]
+    assert [(r["test"], r["controller"], r["plant"]) for r in rows] == [
+        ("uturn_search", "dynamic-4ws", "bicycle"), ("downhill_uturn", "dynamic-4ws", "bicycle")]
+    assert set(rows[0]) >= UTURN_KEYS and set(rows[1]) >= ROW_KEYS
+    uturn = rows[0]
+    # Thesis Table 4.3: the dynamic 4WS MPC's sharpest u-turn is 12.33 m (p 0.67); within 10 %.
+    assert uturn["thesis_radius_m"] == 12.33
+    assert uturn["radius_m"] == pytest.approx(12.33, rel=0.10)
+    # The searched radius satisfies both of the thesis's limits.
+    assert uturn["max_deviation_m"] <= 0.3 and uturn["max_abs_vy_dot_mps2"] <= 1.47
+    assert rows[1]["max_deviation_m"] < 0.1
+    text = (tmp_path / "reproduction.md").read_text()
+    assert "| uturn_search | dynamic-4ws | R 12.33 m (p 0.67), ε 0.26, v̇y 1.32 |" in text
+    assert (tmp_path / "reproduction_radius.png").is_file()
+
+
+def test_search_stops_at_the_floor_when_nothing_passes(monkeypatch):
+    calls = []
+
+    def never_passes(test, controller, plant, extra=()):
+        calls.append(extra[0])
+        return {"status": "off_road", "max_deviation_m": 5.0, "max_abs_vy_dot_mps2": 3.0, "max_abs_ay_mps2": 9.0}
+
+    monkeypatch.setattr(reproduce, "_run_cell", never_passes)
+    cell = reproduce.search_uturn("kinematic-2ws", "mujoco", log=lambda text: None)
+    assert cell.status == "no_passing_radius" and cell.radius_m is None
+    # 0.45 down by 0.01 five times, then by 0.05 to the floor.
+    expected = [45, 44, 43, 42, 41, 40, 35, 30, 25, 20, 15, 10, 5]
+    assert calls == [f"path.uturn.steer_fraction={p / 100}" for p in expected]
+
+
+def test_search_goes_sharper_while_the_limits_hold(monkeypatch):
+    def passes_up_to_p50(test, controller, plant, extra=()):
+        p = float(extra[0].split("=")[1])
+        ok = p <= 0.50 + 1e-9
+        return {"status": "completed", "max_deviation_m": 0.2 if ok else 0.4,
+                "max_abs_vy_dot_mps2": 1.0, "max_abs_ay_mps2": 9.0}
+
+    monkeypatch.setattr(reproduce, "_run_cell", passes_up_to_p50)
+    cell = reproduce.search_uturn("kinematic-2ws", "bicycle", log=lambda text: None)
+    assert cell.steer_fraction == 0.50
+    assert cell.radius_m == pytest.approx(2.0 / __import__("math").tan(0.5 * 0.24))
