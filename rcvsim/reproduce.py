@@ -190,14 +190,44 @@ def render_markdown(rows: list[dict]) -> str:
 
 
 NOTES = """\
-* Geometry is rcvsim's where the thesis gives none (see each scenario's `notes`): the u-turn has
-  a 150 m lead-in so the speed has settled before the turn; the s-turn is a 198 m x -62 m chain
-  of 30 m clothoids and 15 m arcs of radius 50 m; the downhill u-turn is a clothoid u-turn
-  (R 18.45 m, 20 m transitions) on a plane falling 10 % along the entry direction.
-* Equations: on the bicycle plant the tables are reproduced with the printed equations. With the
-  corrected heading (psi integrated from the yaw-rate state, DESIGN.md) the kinematic MPCs, whose
-  model responds to steering without yaw lag, enter a steering limit cycle at the thesis's rate
-  limits; `python -m rcvsim run uturn --plant bicycle --controller kinematic-2ws` shows it.
-* ε is the distance from the CoG to the reference polyline, v̇y and ay are sampled every control
-  step (Ts = 0.03 s) and the plant integrates at 0.01 s, three sub-steps per control period.
+How to read this table, and why cells differ from the thesis:
+
+* Equations. On the bicycle plant the thesis's tables are reproduced with its equations as
+  printed: mass m + mj = 625 kg and heading integrated with the kinematic relation eq 4.2b, in
+  the plant and in the dynamic MPC alike, forward Euler at Ts = 0.03 s. Only this version
+  reproduces the thesis's u-turn v̇y values (1.29-1.46 m/s² against its 1.32-1.47). With the
+  corrected heading (integrated from the yaw-rate state, DESIGN.md) the kinematic MPCs, whose
+  model turns the heading with the steering instantly, enter a steering limit cycle at the
+  thesis's rate limits (`python -m rcvsim run uturn --plant bicycle --controller kinematic-2ws`).
+* Geometry is rcvsim's where the thesis gives none (each scenario file's `notes` says what and
+  why). Every test starts at rest, as the thesis's did; the straights before the curves are long
+  enough (120-200 m) for the speed to settle after the overshoot the 0.72 s horizon and the
+  0.9 m/s³ jerk limit cause, because otherwise the deviation depends mostly on where in that
+  overshoot the curve begins. The u-turn is a step-curvature half circle after 150 m; the s-turn
+  two 50 m-radius curves with 30 m clothoids (the extent of thesis Figure 4.14); the downhill
+  u-turn a clothoid u-turn (R 18.45 m, 20 m transitions) on a plane falling 10 % along the entry.
+* s-turn v̇y is 3-7x below the thesis's: v̇y scales with how fast the curvature changes, which
+  the thesis does not give; tighter curves (R 30 m, 20 m clothoids) bring v̇y within ~2x but
+  push the deviations 2-3x above the thesis's. The u-turn cells, where the geometry is fully
+  specified, match v̇y closely.
+* Dynamic 2WS u-turn: its sharpest radius is ~12 % larger than the thesis's and larger than the
+  kinematic 2WS one, so claim 1 holds for 4WS only. At the thesis's p = 0.47 its v̇y matches
+  (1.34 m/s²) but ε is ~0.45 m: the turn-in overshoots after the 0.14 rad/s rate-limited
+  steering ramp, and in the arc the MPC keeps a ~0.13 m offset because its references (vy = 0,
+  heading = path tangent) contradict steady cornering with side slip, which the position weight
+  trades against.
+* Sensor noise: the MPCs get the noisy state directly (no estimator, as in the thesis). Heading
+  noise (sigma 0.018 rad) is what hurts: with the printed equations the dynamic 2WS MPC at
+  0.10 rad/s drifts into growing oscillations (ε > 1 m for this seed, 0.36-5 m over seeds 1-3);
+  on plants with yaw dynamics (corrected bicycle, MuJoCo) all four leave the road. Claim 4
+  (with noise the kinematic MPC keeps ε lower than the dynamic) holds for 2WS on the printed
+  bicycle plant.
+* MuJoCo column: the same controllers, tunings and corrected prediction models on the MuJoCo
+  RCV with friction-limited tyres (mu 0.9). The 50 kph u-turns of the thesis need 10.5-16 m/s²
+  of lateral acceleration, beyond mu g = 8.8 m/s², so no tyre can make them; the u-turn search
+  therefore ends at radii of ~50 m, where max |v̇y| <= 1.47 m/s² holds. The kinematic MPCs leave
+  the road in every MuJoCo test (their limit cycle, see above); the dynamic ones complete the
+  clean s-turn.
+* ε is the distance from the CoG to the reference polyline; v̇y and the true ay are sampled every
+  control step.
 """

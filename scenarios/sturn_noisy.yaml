@@ -2,23 +2,24 @@ name: sturn_noisy
 description: "Thesis s-turn with sensor noise (Table 4.1 sigma plus +-0.025 m RTK on X, Y), 50 kph"
 notes: >
   Thesis Figure 4.14 shows an s-turn with linearly changing curvature spanning ~200 m in X and
-  -60 m in Y; its exact geometry is not given. rcvsim's: a 120 m straight (the car starts at
-  rest; with a shorter one it enters the first clothoid while its speed still overshoots the
-  reference, which then dominates the deviation), a 20 m clothoid to 1/30 1/m (right), a 0.3 rad
-  arc of radius 30 m, a 20 m clothoid back to 0, the mirror image to the left, a 35 m straight
-  (the curves span 117 m in X and -43 m in Y). The tighter radius than the figure's suggests
-  brings max |v̇y| within about a factor 2 of the thesis's; with radius 50 m and 30 m clothoids it
-  is 4-7x lower while the deviations match better.
+  -60 m in Y; its exact geometry is not given. rcvsim's curves follow the figure's extent: a
+  30 m clothoid to 1/50 1/m (right), a 0.3 rad arc of radius 50 m, a 30 m clothoid back to 0,
+  the mirror image to the left, a 35 m straight (the curves span 163 m in X and -62 m in Y).
+  They are preceded by a 120 m straight: the car starts at rest, and with a shorter straight it
+  enters the first clothoid while its speed still overshoots the reference, which then
+  dominates the deviation. Max |v̇y| here is 3-7x below the thesis's 0.36-0.79 m/s²; it scales
+  with how fast curvature changes, which the figure does not pin down (with radius 30 m and
+  20 m clothoids it comes within ~2x, but the deviations then exceed the thesis's by more).
 path:
   spacing_m: 0.01
   segments:
     - {type: straight, length_m: 120.0}
-    - {type: clothoid, length_m: 20.0, curvature_end_1pm: -0.0333333333333333}
-    - {type: arc, radius_m: 30.0, angle_rad: -0.3}
-    - {type: clothoid, length_m: 20.0, curvature_end_1pm: 0.0}
-    - {type: clothoid, length_m: 20.0, curvature_end_1pm: 0.0333333333333333}
-    - {type: arc, radius_m: 30.0, angle_rad: 0.3}
-    - {type: clothoid, length_m: 20.0, curvature_end_1pm: 0.0}
+    - {type: clothoid, length_m: 30.0, curvature_end_1pm: -0.02}
+    - {type: arc, radius_m: 50.0, angle_rad: -0.3}
+    - {type: clothoid, length_m: 30.0, curvature_end_1pm: 0.0}
+    - {type: clothoid, length_m: 30.0, curvature_end_1pm: 0.02}
+    - {type: arc, radius_m: 50.0, angle_rad: 0.3}
+    - {type: clothoid, length_m: 30.0, curvature_end_1pm: 0.0}
     - {type: straight, length_m: 35.0}
 speed_mps: 13.89
 duration_s: 60.0
