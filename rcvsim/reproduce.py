@@ -134,12 +134,9 @@ def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False) -> l
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out_dir / "reproduction.json", {"rows": rows})
     write_text_atomic(out_dir / "reproduction.md", render_markdown(rows))
-    try:
-        from rcvsim.review.figures import write_reproduction_figures
-    except ImportError:
-        pass
-    else:
-        write_reproduction_figures(rows, out_dir)
+    from rcvsim.review.figures import write_reproduction_figures  # matplotlib only when writing
+
+    write_reproduction_figures(rows, out_dir)
     log(f"wrote {out_dir}/reproduction.json and reproduction.md")
     return rows
 
@@ -218,7 +215,8 @@ How to read this table, and why cells differ from the thesis:
   trades against.
 * Sensor noise: the MPCs get the noisy state directly (no estimator, as in the thesis). Heading
   noise (sigma 0.018 rad) is what hurts: with the printed equations the dynamic 2WS MPC at
-  0.10 rad/s drifts into growing oscillations (ε > 1 m for this seed, 0.36-5 m over seeds 1-3);
+  0.10 rad/s drifts into growing oscillations (with the scenario's seed it leaves the road;
+  with heading noise alone too, with every other noise source alone it does not);
   on plants with yaw dynamics (corrected bicycle, MuJoCo) all four leave the road. Claim 4
   (with noise the kinematic MPC keeps ε lower than the dynamic) holds for 2WS on the printed
   bicycle plant.
