@@ -154,8 +154,8 @@ def test_rollover_is_off_road(plant):
     assert obs.status_reason.startswith("rollover: roll 9")
 
 
-def test_non_finite_state_is_diverged_not_an_exception(plant, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # MuJoCo logs the warning to ./MUJOCO_LOG.TXT
+def test_non_finite_state_is_diverged_not_an_exception(plant, tmp_path, monkeypatch, capfd):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default handler would log to ./MUJOCO_LOG.TXT
     plant.reset(initial_state=VehicleState(0.0, 0.0, 0.0, 5.0))
     before = plant.advance(Command(0.0, 0.0), duration_s=TS)
     plant.data.qvel[0] = float("nan")
@@ -166,6 +166,9 @@ def test_non_finite_state_is_diverged_not_an_exception(plant, tmp_path, monkeypa
     assert plant.advance(Command(0.0, 0.0), duration_s=TS).status is PlantStatus.DIVERGED
     # A reset recovers.
     assert plant.reset(initial_state=VehicleState(0.0, 0.0, 0.0, 0.0)).status is PlantStatus.OK
+    # The warning reached the status, not the terminal or a log file in the user's directory.
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert "WARNING" not in capfd.readouterr().out
 
 
 def test_same_inputs_give_identical_results(params):

@@ -26,6 +26,7 @@ non-finite qpos/qvel. After an outcome, advance() returns it again without stepp
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from typing import Any, Mapping
@@ -70,6 +71,23 @@ class TyreForce:
 
 
 _WARNING_NAMES = {int(w): name for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"}
+
+
+@contextlib.contextmanager
+def _warnings_kept_in_data():
+    """While stepping, MuJoCo's warning text goes nowhere: the plant reads data.warning and
+    reports DIVERGED with the warning's name, and MuJoCo's default handler would print to
+    stdout and write MUJOCO_LOG.TXT into the user's working directory."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_ignore_warning_text)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _ignore_warning_text(text: str) -> None:
+    pass
 
 
 def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
@@ -324,10 +342,11 @@ class MujocoPlant:
         self._target_time_s += duration_s
         d = self._data
         previous = self._last
-        while d.time < self._target_time_s - 0.5 * self._dt:
-            self._substep()
-            if not self._healthy(check_state=False):
-                break
+        with _warnings_kept_in_data():
+            while d.time < self._target_time_s - 0.5 * self._dt:
+                self._substep()
+                if not self._healthy(check_state=False):
+                    break
         if self._status is PlantStatus.OK:
             self._healthy()  # also catches a non-finite state MuJoCo did not warn about
         if self._status is not PlantStatus.OK:
