@@ -222,8 +222,13 @@ def _cmd_run(args) -> int:
 
 
 def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
+    from rcvsim.metrics import CAPTURE_DEVIATION_M, CAPTURE_HOLD_S
+
     print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']})")
     print(f"  max deviation ε      {m['max_deviation_m']:.3f} m   (rms {m['rms_deviation_m']:.3f} m)")
+    if scenario.start_lateral_offset_m or scenario.start_heading_offset_rad:
+        print(f"  ε after capture      {m['max_deviation_after_capture_m']:.3f} m   (once within "
+              f"{CAPTURE_DEVIATION_M} m of the path for {CAPTURE_HOLD_S:g} s; thesis §4.7.3 quotes this)")
     print(f"  max |ay| (true)      {m['max_abs_ay_mps2']:.2f} m/s²")
     print(f"  max |v̇y| (thesis ay) {m['max_abs_vy_dot_mps2']:.2f} m/s²")
     print(f"  max |lateral jerk|   {m['max_abs_lat_jerk_mps3']:.2f} m/s³")

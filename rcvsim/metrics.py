@@ -7,6 +7,22 @@ import numpy as np
 from rcvsim.trace import Trace
 
 STATUSES = ("completed", "off_road", "diverged", "timeout", "interrupted")
+# A run that starts off the path (the thesis's RCV test starts ~3 m away) is "captured" once
+# its deviation has stayed below CAPTURE_DEVIATION_M for CAPTURE_HOLD_S; the thesis quotes the
+# deviation without that approach (§4.7.3), so metrics report the maximum from then on too.
+CAPTURE_DEVIATION_M = 0.1
+CAPTURE_HOLD_S = 2.0
+
+
+def max_deviation_after_capture_m(deviation_m: np.ndarray, *, ts_s: float) -> float:
+    """Max deviation from the capture on (see above); NaN if the run is never captured."""
+    hold = max(int(np.ceil(CAPTURE_HOLD_S / ts_s)), 1)
+    below = (deviation_m < CAPTURE_DEVIATION_M).astype(int)
+    if len(below) < hold:
+        return float("nan")
+    runs = np.convolve(below, np.ones(hold, dtype=int), mode="valid")   # window sums
+    captured = np.flatnonzero(runs == hold)
+    return float(np.max(deviation_m[captured[0]:])) if len(captured) else float("nan")
 
 
 def _stats_ms(values_ms: np.ndarray) -> dict[str, float]:
@@ -41,6 +57,7 @@ def compute_metrics(trace: Trace, *, status: str, status_reason: str, ts_s: floa
         "steps": len(trace),
         "max_deviation_m": _max_abs(deviation),
         "rms_deviation_m": float(np.sqrt(np.mean(deviation ** 2))) if len(deviation) else float("nan"),
+        "max_deviation_after_capture_m": max_deviation_after_capture_m(deviation, ts_s=ts_s),
         "max_abs_ay_mps2": _max_abs(ay),
         "max_abs_vy_dot_mps2": _max_abs(vy_dot),
         "max_abs_lat_jerk_mps3": _max_abs(jerk),

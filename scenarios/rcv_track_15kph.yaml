@@ -5,11 +5,14 @@ notes: >
   recording resembling Figure 4.82 (see scenarios/data/README.md), read as latitude/longitude
   with eq 4.12-4.15 and headings averaged over 13 samples (six behind to six ahead, §4.7.2).
   The 2.2 % bank of the DRIVELAB maneuver court is modelled as a plane falling 2.2 % toward +Y.
+  The real car measured its state with the sensors of Table 4.1, so their noise is on.
 path:
   spacing_m: 0.05
   csv: {file: data/rcv_track.csv, columns: latlon, heading_window: 13}
 surface: {type: inclined_plane, grade: 0.022, downhill_heading_rad: 1.5707963267948966}
 start: {lateral_offset_m: 3.0}
+noise: {enabled: true}
+seed: 4
 speed_mps: 4.167
 duration_s: 120.0
 mpc: {ts_s: 0.05, hp: 5, hc: 4}

@@ -248,3 +248,13 @@ def test_bad_video_size_exits_2(tmp_path, capsys):
     assert capsys.readouterr().err == (
         "error: rcvsim run: argument --video-size: width and height must lie in 16..4096 pixels, got '10x10'\n")
     assert not (tmp_path / "run").exists()
+
+
+def test_deviation_after_capture_ignores_the_initial_offset():
+    from rcvsim.metrics import max_deviation_after_capture_m
+
+    # ts 1 s, so capture needs 2 consecutive samples below 0.1 m: the first crossing (0.05 at
+    # index 3) is not yet captured; from index 5 on it is, and the later 0.3 counts.
+    deviation = np.array([3.0, 2.0, 1.0, 0.05, 0.6, 0.09, 0.05, 0.3, 0.08])
+    assert max_deviation_after_capture_m(deviation, ts_s=1.0) == 0.3
+    assert np.isnan(max_deviation_after_capture_m(np.array([3.0, 0.05, 1.0, 0.05]), ts_s=1.0))
