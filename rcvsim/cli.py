@@ -64,24 +64,8 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _review_input_errors() -> tuple[type[Exception], ...]:
-    """Bad-input errors of the review outputs, without importing them for a plain run."""
-    errors = []
-    for module, name in (("rcvsim.review.video", "VideoError"), ("rcvsim.review.recording", "RecordingError"),
-                         ("rcvsim.review.figures", "FigureError")):
-        loaded = sys.modules.get(module)
-        if loaded is not None:
-            errors.append(getattr(loaded, name))
-    return tuple(errors)
-
-
-def _VideoUnavailable() -> type[Exception]:
-    loaded = sys.modules.get("rcvsim.review.video")
-    return loaded.VideoUnavailable if loaded is not None else _NeverRaised
-
-
-class _NeverRaised(Exception):
-    pass
+class OutputUnavailable(Exception):
+    """An output the user asked for cannot be made on this machine (e.g. no OpenGL)."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -102,12 +86,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
             run_bench(out=args.out, plants=plants)
             return EXIT_OK
-    except (BadInput, ScenarioError, ParameterError, *_review_input_errors()) as exc:
+    except (BadInput, ScenarioError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except _VideoUnavailable() as exc:
+    except OutputUnavailable as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    except RuntimeError as exc:
+        # mujoco refuses to import at all with an unknown MUJOCO_GL.
+        if "MUJOCO_GL" not in str(exc):
+            raise
+        print(f"error: MUJOCO_GL: {exc}; unset it or use egl or osmesa", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return EXIT_FAILURE
@@ -147,27 +137,46 @@ def _video_size(text: str) -> tuple[int, int]:
 
 
 def _make_observers(args, *, world, run_dir: FilePath, controller: str) -> list:
-    """Recorders asked for on the command line; nothing is imported when none is."""
-    observers = []
+    """Recorders asked for on the command line; nothing is imported when none is. If one cannot
+    be made, those already made are aborted (their partial files removed)."""
+    observers: list = []
+    try:
+        _add_observers(args, observers, world=world, run_dir=run_dir, controller=controller)
+    except BaseException:
+        for observer in observers:
+            observer.abort()
+        raise
+    return observers
+
+
+def _add_observers(args, observers: list, *, world, run_dir: FilePath, controller: str) -> None:
     if args.rerun is not None or args.rerun_connect:
-        from rcvsim.review.recording import RerunRecorder
+        from rcvsim.review.recording import RecordingError, RerunRecorder
 
         rrd = None
         if args.rerun is not None:
             rrd = run_dir / "run.rrd" if args.rerun is True else args.rerun
-        observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
-                                       connect=args.rerun_connect,
-                                       scenario_text=world.scenario.source.read_text()))
+        try:
+            observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
+                                           connect=args.rerun_connect,
+                                           scenario_text=world.scenario.source.read_text()))
+        except RecordingError as exc:
+            text = str(exc)
+            raise BadInput("--rerun-" + text if text.startswith("connect:") else text) from None
     if args.video is not None:
-        from rcvsim.review.video import VideoRecorder
+        from rcvsim.review.video import VideoError, VideoRecorder, VideoUnavailable
 
         width, height = args.video_size
-        observers.append(VideoRecorder(road=world.road, params=world.params,
-                                       path=run_dir / "run.mp4" if args.video is True else args.video,
-                                       ts_s=world.scenario.controller_config(controller).ts_s,
-                                       width_px=width, height_px=height, fps=args.video_fps,
-                                       top_view=args.video_top))
-    return observers
+        try:
+            observers.append(VideoRecorder(road=world.road, params=world.params,
+                                           path=run_dir / "run.mp4" if args.video is True else args.video,
+                                           ts_s=world.scenario.controller_config(controller).ts_s,
+                                           width_px=width, height_px=height, fps=args.video_fps,
+                                           top_view=args.video_top))
+        except VideoError as exc:
+            raise BadInput(str(exc)) from None
+        except VideoUnavailable as exc:
+            raise OutputUnavailable(str(exc)) from None
 
 
 def _cmd_run(args) -> int:
@@ -188,7 +197,7 @@ def _cmd_run(args) -> int:
                               overwrite=args.overwrite)
     try:
         observers = _make_observers(args, world=world, run_dir=run_dir, controller=controller)
-    except Exception:
+    except BaseException:
         if not any(run_dir.iterdir()):
             run_dir.rmdir()
         raise

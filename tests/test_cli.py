@@ -258,3 +258,21 @@ def test_deviation_after_capture_ignores_the_initial_offset():
     deviation = np.array([3.0, 2.0, 1.0, 0.05, 0.6, 0.09, 0.05, 0.3, 0.08])
     assert max_deviation_after_capture_m(deviation, ts_s=1.0) == 0.3
     assert np.isnan(max_deviation_after_capture_m(np.array([3.0, 0.05, 1.0, 0.05]), ts_s=1.0))
+
+
+def test_bad_rerun_address_exits_2_and_writes_nothing(tmp_path, capsys):
+    argv = ["run", "sturn", "--plant", "bicycle", "--out", str(tmp_path / "run"), "--quiet",
+            "--rerun", "--rerun-connect", "bad addr"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('error: --rerun-connect: invalid endpoint "bad addr"') and err.count("\n") == 1
+    assert not (tmp_path / "run").exists()
+
+
+def test_unknown_mujoco_gl_exits_2_without_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "rcvsim", "run", "sturn", "--plant", "mujoco", "--quiet",
+                           "--out", str(tmp_path / "run")], capture_output=True, text=True,
+                          env={**__import__("os").environ, "MUJOCO_GL": "nonesuch"})
+    assert proc.returncode == 2
+    assert proc.stderr == ("error: MUJOCO_GL: invalid value for environment variable MUJOCO_GL: nonesuch; "
+                           "unset it or use egl or osmesa\n")

@@ -123,7 +123,10 @@ class RerunRecorder:
             self._partial = self._path.with_name(f".{self._path.name}.partial")
             sinks.append(rr.FileSink(str(self._partial)))
         if connect is not None:
-            sinks.append(rr.GrpcSink(connect))
+            try:
+                sinks.append(rr.GrpcSink(connect))
+            except RuntimeError as exc:   # rerun rejects a malformed address here
+                raise RecordingError(f"connect: {exc}") from None
         self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._t0: float | None = None
         self._trail: list[np.ndarray] = []
