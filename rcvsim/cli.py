@@ -51,7 +51,7 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="render an MP4 headless (default PATH: <run dir>/run.mp4)")
     run.add_argument("--video-size", type=_video_size, default=(640, 480), metavar="WxH",
                      help="video resolution in pixels (default 640x480)")
-    run.add_argument("--video-fps", type=int, default=30, choices=range(1, 121), metavar="FPS",
+    run.add_argument("--video-fps", type=_positive_int, default=30, metavar="FPS",
                      help="video frame rate (default 30)")
     run.add_argument("--video-top", action="store_true", help="add a top-view inset to the video")
     rep = sub.add_parser("reproduce", help="reproduce thesis Tables 4.2 and 4.3")
@@ -136,6 +136,22 @@ def _video_size(text: str) -> tuple[int, int]:
     return width, height
 
 
+def _flag_message(text: str, flags: dict[str, str]) -> str:
+    """Name the command-line flag instead of the library argument a message starts with."""
+    field, sep, rest = text.partition(":")
+    return f"{flags[field]}:{rest}" if sep and field in flags else text
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= value <= 240:
+        raise argparse.ArgumentTypeError(f"must lie in 1..240, got {value}")
+    return value
+
+
 def _make_observers(args, *, world, run_dir: FilePath, controller: str) -> list:
     """Recorders asked for on the command line; nothing is imported when none is. If one cannot
     be made, those already made are aborted (their partial files removed)."""
@@ -161,8 +177,7 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
                                            connect=args.rerun_connect,
                                            scenario_text=world.scenario.source.read_text()))
         except RecordingError as exc:
-            text = str(exc)
-            raise BadInput("--rerun-" + text if text.startswith("connect:") else text) from None
+            raise BadInput(_flag_message(str(exc), {"connect": "--rerun-connect", "path": "--rerun"})) from None
     if args.video is not None:
         from rcvsim.review.video import VideoError, VideoRecorder, VideoUnavailable
 
@@ -174,7 +189,8 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
                                            width_px=width, height_px=height, fps=args.video_fps,
                                            top_view=args.video_top))
         except VideoError as exc:
-            raise BadInput(str(exc)) from None
+            raise BadInput(_flag_message(str(exc), {"path": "--video", "width_px": "--video-size",
+                                                    "height_px": "--video-size", "fps": "--video-fps"})) from None
         except VideoUnavailable as exc:
             raise OutputUnavailable(str(exc)) from None
 

@@ -15,6 +15,7 @@ from pathlib import Path as FilePath
 from typing import Callable
 
 from mpc.params import load_vehicle_params
+from rcvsim.config import ScenarioError
 from rcvsim.files import write_json_atomic, write_text_atomic
 from rcvsim.path import uturn_radius_m
 from rcvsim.scenario import CONTROLLER_NAMES, load_scenario
@@ -117,6 +118,10 @@ def search_uturn(controller: str, plant: str, *, log: Callable[[str], None]) -> 
 def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False) -> list[dict]:
     plants = ("bicycle", "mujoco") if plant == "both" else (plant,)
     log = (lambda text: None) if quiet else (lambda text: print(text, flush=True))
+    try:   # before minutes of simulation, not after
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(f"--out {out_dir}: cannot create directory ({exc.strerror})") from None
     rows = []
     for plant_name in plants:
         for test in TESTS:
@@ -131,7 +136,6 @@ def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False) -> l
                 row = cell.row()
                 rows.append(row)
                 log("  " + _describe(row))
-    out_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out_dir / "reproduction.json", {"rows": rows})
     write_text_atomic(out_dir / "reproduction.md", render_markdown(rows))
     from rcvsim.review.figures import write_reproduction_figures  # matplotlib only when writing

@@ -276,3 +276,22 @@ def test_unknown_mujoco_gl_exits_2_without_traceback(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr == ("error: MUJOCO_GL: invalid value for environment variable MUJOCO_GL: nonesuch; "
                            "unset it or use egl or osmesa\n")
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (["--video", "/nonexistent/x.mp4"], "error: --video: directory '/nonexistent' does not exist\n"),
+    (["--rerun", "/nonexistent/x.rrd"], "error: --rerun: directory '/nonexistent' does not exist\n"),
+    (["--video", "--video-size", "641x480"], "error: --video-size: must be even (H.264 yuv420p), got 641\n"),
+    (["--video-fps", "0"], "error: rcvsim run: argument --video-fps: must lie in 1..240, got 0\n"),
+])
+def test_bad_review_arguments_name_the_flag(tmp_path, capsys, args, expected):
+    argv = ["run", "sturn", "--plant", "bicycle", "--out", str(tmp_path / "run"), "--quiet", *args]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == expected
+    assert not (tmp_path / "run").exists()
+
+
+def test_reproduce_into_an_uncreatable_directory_fails_before_simulating(capsys):
+    assert main(["reproduce", "--plant", "bicycle", "--out", "/proc/rcvsim-x", "--quiet"]) == 2
+    assert capsys.readouterr().err == (
+        "error: --out /proc/rcvsim-x: cannot create directory (No such file or directory)\n")
