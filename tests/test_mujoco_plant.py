@@ -251,3 +251,16 @@ def test_reset_forgets_the_previous_command(plant):
     assert obs.applied.steer_rear_rad == pytest.approx(0.0, abs=1e-6)
     assert obs.applied.ax_mps2 == 0.0
     assert obs.state.yaw_rad == pytest.approx(0.0, abs=1e-6)
+
+
+def test_car_starts_on_a_prism_chain_road_with_all_wheels_down():
+    """banked_sturn is not planar: the road is a prism chain. The car starts at the path's first
+    point, its rear axle 0.9 m before it; all four wheels must touch the road from the start."""
+    from rcvsim.scenario import load_scenario
+    from rcvsim.session import simulate
+
+    scenario = load_scenario("banked_sturn", overrides=["duration_s=3"])
+    result = simulate(scenario=scenario, controller="dynamic-4ws", plant="mujoco")
+    assert result.status == "timeout", result.status_reason
+    loads = np.array(result.trace.wheel_rows)[:, :, 2]
+    assert np.all(loads > 500.0)

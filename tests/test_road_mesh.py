@@ -27,12 +27,13 @@ from rcvsim.road.collision import (
     RoadCollisionError,
     build_collision,
 )
-from rcvsim.road.mesh import RoadMeshError, build_road_mesh, export_road_mesh
+from rcvsim.road.mesh import RoadMeshError, build_road_mesh, export_road_mesh, run_off_m
 from rcvsim.road.mjcf import (
     ROAD_COLLISION_GROUP,
     ROAD_VISUAL_GROUP,
     RoadSpecError,
     add_road_to_spec,
+    collision_geomgroup,
     measure_collision_error,
 )
 
@@ -94,11 +95,12 @@ def test_visual_mesh_spans_paved_width_and_shoulders(profile_road):
     road = profile_road
     for include, half in ((True, 3.5 + 1.5), (False, 3.5)):
         mesh = build_road_mesh(road, station_m=1.0, include_shoulders=include)
-        s, lateral, _ = road.centreline.project_many(mesh.vertices[:, :2])
-        # Polyline projection vs interpolated heading differ by well under a millimetre.
+        s, lateral = road.centreline.frenet_many(mesh.vertices[:, :2])
+        # Curvilinear coordinates vs interpolated heading differ by well under a millimetre.
         assert np.max(np.abs(lateral)) == pytest.approx(half, abs=1e-3)
-        assert s.min() == pytest.approx(0.0, abs=1e-9)
-        assert s.max() == pytest.approx(road.centreline.length_m, abs=1e-6)
+        # The surface continues straight past both ends by the run-off (shoulder + overhang).
+        assert s.min() == pytest.approx(-run_off_m(road), abs=1e-6)
+        assert s.max() == pytest.approx(road.centreline.length_m + run_off_m(road), abs=1e-6)
 
 
 def test_two_km_road_mesh_builds_fast():
@@ -211,7 +213,9 @@ def test_sagging_cross_section_is_reported_not_hidden():
     collision = build_collision(road, lateral_strips=1, lateral_samples=3)
     # Upper hull of 3 samples over +-5.05 m is their chord: 0.002 * 5.05^2 above the centre.
     assert collision.max_error_estimate_m == pytest.approx(0.002 * 5.05**2, rel=1e-6)
-    assert collision.n_prisms == 1  # the error does not shrink with length: no refinement
+    # The error does not shrink with length: no refinement, only the 25 m maximum splits the
+    # 20 m road plus its run-off at both ends (4.5 m each) in two.
+    assert collision.n_prisms == 2
     model = _compiled(road, collision=collision, visual=False)
     errors = measure_collision_error(model, road, rng=np.random.default_rng(5), n_points=500)
     assert np.nanmax(errors) == pytest.approx(0.002 * 5.05**2, rel=0.05)
@@ -221,7 +225,7 @@ def test_sagging_cross_section_is_reported_not_hidden():
     # Strips do: each spans half the width, a quarter of the sag.
     split = build_collision(road, lateral_strips=2, lateral_samples=3)
     assert split.max_error_estimate_m == pytest.approx(0.002 * 2.525**2, rel=1e-6)
-    assert split.n_prisms == 2 and split.n_strips == 2
+    assert split.n_prisms == 4 and split.n_strips == 2
 
 
 def test_strips_lengthen_prisms_where_the_cross_slope_changes():
@@ -250,7 +254,8 @@ def test_adaptive_prisms_are_long_on_straights_and_short_in_curves():
     lengths = np.diff(collision.station_s_m)
     mid = 0.5 * (collision.station_s_m[1:] + collision.station_s_m[:-1])
     assert np.all(lengths[mid < 190.0] == pytest.approx(25.0))
-    assert np.all(lengths[mid > 275.0] == pytest.approx(25.0))
+    # ... up to the end of the run-off, which takes what is left of the last 25 m.
+    assert np.all(lengths[mid > 275.0][:-1] == pytest.approx(25.0)) and lengths[-1] <= 25.0
     # Twist g / R = 1e-3 1/m over the 10 m width allows ~0.8 m for 2 mm.
     assert np.max(lengths[(mid > 205.0) & (mid < 245.0)]) <= 1.0
 
@@ -403,3 +408,25 @@ def test_long_s_curve_compiles_cleanly_and_steps(capfd):
         f"{1e3 * collision.max_error_estimate_m:.2f} mm, build+compile {build_s:.2f} s, "
         f"{steps_per_s:.0f} steps/s with a 4-sphere body"
     )
+
+
+def test_car_at_the_path_start_has_road_under_all_wheels(profile_road):
+    """The rear axle of a car placed at s = 0 sits ~0.9 m before the path: the prism chain
+    continues straight past both ends, so a ray from above hits the road there too."""
+    collision = build_collision(profile_road)
+    assert collision.station_s_m[0] <= -run_off_m(profile_road) + 1e-9
+    assert collision.station_s_m[-1] >= profile_road.centreline.length_m + run_off_m(profile_road) - 1e-9
+    model = _compiled(profile_road, collision=collision, visual=False)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    path = profile_road.centreline
+    for end, beyond_m in ((0, -2.0), (-1, 2.0)):
+        tangent = np.array([math.cos(path.heading_rad[end]), math.sin(path.heading_rad[end])])
+        left = np.array([-tangent[1], tangent[0]])
+        xy = path.points_xy[end] + beyond_m * tangent + 0.75 * left   # a left wheel's track
+        z_true = float(profile_road.surface.height_m(xy[0], xy[1]))
+        geomid = np.array([-1], dtype=np.int32)
+        distance = mujoco.mj_ray(model, data, np.array([xy[0], xy[1], z_true + 1.0]), np.array([0.0, 0.0, -1.0]),
+                                 collision_geomgroup(), 1, -1, geomid)
+        assert geomid[0] >= 0
+        assert z_true + 1.0 - distance == pytest.approx(z_true, abs=0.005)

@@ -67,8 +67,8 @@ import numpy as np
 from rcvsim.road.mesh import (
     check_offsets_fit_path,
     road_half_width_m,
+    road_stations,
     sample_road_points,
-    station_grid,
 )
 
 
@@ -188,7 +188,7 @@ def build_collision(
     offsets = np.linspace(-half_width, half_width, lateral_strips * (n - 1) + 1)
     strip_columns = [j * (n - 1) + np.arange(n) for j in range(lateral_strips)]
     if adaptive:
-        s_m = station_grid(road.centreline.length_m, station_m=station_m)
+        s_m = road_stations(road, station_m=station_m)
         samples = _sample(road, s_m=s_m, offsets_m=offsets, strip_columns=strip_columns)
         # Where even one candidate step is too coarse (fast change of cross slope, grade on a
         # tight curve), subdivide it; the twist error is proportional to the step length. The
@@ -213,8 +213,8 @@ def build_collision(
         )
     else:
         # Fixed prisms of station_m; samples in between (every quarter) only feed the estimate.
-        n_intervals = station_grid(road.centreline.length_m, station_m=station_m).shape[0] - 1
-        s_m = np.linspace(0.0, road.centreline.length_m, _FIXED_ESTIMATE_SPLIT * n_intervals + 1)
+        stations = road_stations(road, station_m=station_m)
+        s_m = np.linspace(stations[0], stations[-1], _FIXED_ESTIMATE_SPLIT * (stations.shape[0] - 1) + 1)
         samples = _sample(road, s_m=s_m, offsets_m=offsets, strip_columns=strip_columns)
         boundaries = np.arange(0, s_m.shape[0], _FIXED_ESTIMATE_SPLIT)
         errors = [_span_error(samples, i, j)[0] for i, j in zip(boundaries[:-1], boundaries[1:])]

@@ -29,6 +29,8 @@ PAINT_RGBA = (236, 236, 230, 255)
 
 EDGE_LINE_WIDTH_M = 0.15
 CENTRE_LINE_WIDTH_M = 0.12
+# Beyond the shoulder-long run-off Road.is_on_road allows past each end: the car overhang.
+RUN_OFF_EXTRA_M = 3.0
 
 
 class RoadMeshError(ValueError):
@@ -76,6 +78,31 @@ def check_offsets_fit_path(road, *, half_width_m: float) -> None:
         )
 
 
+def run_off_m(road) -> float:
+    """How far the road surface continues past either end of its centre line: the shoulder
+    (what Road.is_on_road allows past an end) plus room for the car's overhang, so a car that
+    starts at the path's first point has all four wheels on the road."""
+    return road.shoulder_m + RUN_OFF_EXTRA_M
+
+
+def road_stations(road, *, station_m: float) -> np.ndarray:
+    """Stations from -run_off_m to length_m + run_off_m, spacing at most station_m, shape (S,)."""
+    extra = run_off_m(road)
+    return station_grid(road.centreline.length_m + 2.0 * extra, station_m=station_m) - extra
+
+
+def centre_line_at(path, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre-line points (S, 2) and headings (S,) at s_m, continued straight along the end
+    tangents for s_m < 0 and s_m > length_m."""
+    s_m = np.asarray(s_m, dtype=float)
+    clamped = np.clip(s_m, 0.0, path.length_m)
+    xy = np.asarray(path.point_at(clamped), dtype=float).reshape(s_m.shape[0], 2)
+    heading = np.asarray(path.heading_at(clamped), dtype=float).reshape(s_m.shape[0])
+    beyond = s_m - clamped
+    xy = xy + beyond[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    return xy, heading
+
+
 def sample_road_points(road, *, s_m: np.ndarray, lateral_offsets_m: np.ndarray) -> np.ndarray:
     """Points on the road surface at stations s_m and lateral offsets (positive left).
 
@@ -84,8 +111,7 @@ def sample_road_points(road, *, s_m: np.ndarray, lateral_offsets_m: np.ndarray) 
     """
     s_m = np.asarray(s_m, dtype=float)
     offsets = np.asarray(lateral_offsets_m, dtype=float)
-    centre_xy = np.asarray(road.centreline.point_at(s_m), dtype=float).reshape(s_m.shape[0], 2)
-    heading = np.asarray(road.centreline.heading_at(s_m), dtype=float).reshape(s_m.shape[0])
+    centre_xy, heading = centre_line_at(road.centreline, s_m)
     left_xy = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
     xy = centre_xy[:, None, :] + offsets[None, :, None] * left_xy[:, None, :]
     z = np.asarray(road.surface.height_m(xy[..., 0], xy[..., 1]), dtype=float)
@@ -142,7 +168,7 @@ def build_road_mesh(
         raise RoadMeshError(f"lateral_samples must be an integer >= 2, got {lateral_samples!r}")
     half_width = road_half_width_m(road, include_shoulders=include_shoulders)
     check_offsets_fit_path(road, half_width_m=half_width)
-    s_m = station_grid(road.centreline.length_m, station_m=station_m)
+    s_m = road_stations(road, station_m=station_m)
 
     half = 0.5 * road.width_m
     paved_offsets = np.linspace(-half, half, lateral_samples)
