@@ -56,7 +56,9 @@ class Controller(Protocol):
 class MpcConfig:
     """Tuning and limits of one MPC. Rates are per second; q, p, r are diagonals.
 
-    p = None uses p = q (the thesis's Q = P).
+    p = None uses p = q (the thesis's Q = P). reference_differences: where eq 4.3-4.6 take
+    their differences, "horizon" (between the selected points) or "path" (between neighbouring
+    path points; keeps a recorded path's averaged headings), see mpc.reference.
     """
 
     q: tuple[float, ...]
@@ -71,6 +73,7 @@ class MpcConfig:
     steer_rate_max_radps: float = 0.8
     rear_steer_rate_max_radps: float | None = None
     rear_steer_reference: str = "zero"
+    reference_differences: str = "horizon"
     solver: str = "osqp"
 
     def __post_init__(self) -> None:
@@ -136,7 +139,8 @@ class MpcController:
         self._reference = ReferenceGenerator(
             path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
             speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
-            rear_steer_reference=config.rear_steer_reference)
+            rear_steer_reference=config.rear_steer_reference,
+            differences=config.reference_differences)
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)
         self._backend = make_backend(config.solver, self._a_constraints)

@@ -7,6 +7,19 @@ ReferenceGenerator does the online part each control step: find the closest refe
 (a windowed search around the previous one, so a 100k-point path costs no more than a short
 one), pick every zeta-th point ahead (eq 4.7, clamped to >= 1) and assemble the state and input
 references over the horizon.
+
+Where the differences of eq 4.3-4.6 are taken is an implementation choice. §4.1.4 says the
+selected points [Xr(n + xi), Yr(n + xi)] "are used to calculate references ... with (4.3) -
+(4.6)", so by default (differences="horizon") the heading is the chord heading from one selected
+point to the next and the yaw-rate and steering references come from the heading change between
+successive chords over their arc length zeta * spacing. A curvature step then shows up in the
+steering reference as a two-sample ramp whose timing follows where the step lies between the
+samples, and the heading reference leads the tangent by half a step. differences="path" takes the
+differences between neighbouring path points (spacing_m apart) instead: the steering reference is
+then a one-sample step at the first selected point inside the curve, up to one control period
+late, and u-turn results jump with the sub-step position of the curve start (dynamic 2WS at
+p = 0.47: max deviation 0.42-0.66 m for lead-ins 150.00-150.40 m, against 0.30-0.33 m with
+"horizon").
 """
 
 from __future__ import annotations
@@ -82,22 +95,31 @@ class Reference:
     distance_m: float
 
 
+DIFFERENCES = ("horizon", "path")
+
+
 class ReferenceGenerator:
     """Online part of §4.1.4 for one prediction model kind.
 
     dynamic=False produces [vx, psi, X, Y] states, dynamic=True [vx, psi, X, Y, vy, r].
     rear_steer_reference: "zero" (the thesis's choice for its 4WS MPCs) or "counter_phase"
-    (delta_r = -delta_f with eq 4.6).
+    (delta_r = -delta_f with eq 4.6). differences: "horizon" (eq 4.3-4.6 between the selected
+    points, the default) or "path" (between neighbouring path points); see the module docstring.
     """
 
     def __init__(self, path: ReferencePath, *, wheelbase_m: float, ts_s: float, horizon: int,
                  speed_mps: float, dynamic: bool, four_wheel_steering: bool,
-                 rear_steer_reference: str = "zero", search_window_m: float = 10.0) -> None:
+                 rear_steer_reference: str = "zero", differences: str = "horizon",
+                 search_window_m: float = 10.0) -> None:
         if horizon < 1:
             raise ReferenceError(f"horizon: must be >= 1, got {horizon}")
         if rear_steer_reference not in ("zero", "counter_phase"):
             raise ReferenceError(
                 f"rear_steer_reference: unknown {rear_steer_reference!r}; accepted: zero, counter_phase")
+        if differences not in DIFFERENCES:
+            raise ReferenceError(
+                f"differences: unknown {differences!r}; accepted: {', '.join(DIFFERENCES)}")
+        self._differences = differences
         self._path = path
         self._wheelbase_m = wheelbase_m
         self._ts_s = ts_s
@@ -146,12 +168,15 @@ class ReferenceGenerator:
         last = len(path) - 1
         indices = np.minimum(n + zeta * np.arange(self._horizon + 1), last)
 
-        heading = path.heading_rad[indices]
+        if self._differences == "horizon":
+            heading, curvature = self._chord_references(n, zeta)
+        else:
+            heading = path.heading_rad[indices]
+            # Beyond the path's end the heading step is zero: the references hold straight on.
+            curvature = path.heading_step_rad[indices] / path.spacing_m
         # Unwrap the references onto the measured heading so errors lie in (-pi, pi].
         offset = 2.0 * math.pi * round((measured.yaw_rad - heading[0]) / (2.0 * math.pi))
         heading = heading + offset
-        # Beyond the path's end the heading step is zero: the references hold straight on.
-        curvature = path.heading_step_rad[indices] / path.spacing_m
         speed = np.full(len(indices), self._speed_mps)
         xy = path.points_xy[indices]
         columns = [speed, heading, xy[:, 0], xy[:, 1]]
@@ -170,3 +195,24 @@ class ReferenceGenerator:
         distance = float(np.hypot(xy[0, 0] - measured.x_m, xy[0, 1] - measured.y_m))
         return Reference(states=states, inputs=inputs_arr, indices=indices, closest_index=n,
                          zeta=zeta, distance_m=distance)
+
+    def _chord_references(self, n: int, zeta: int) -> tuple[np.ndarray, np.ndarray]:
+        """Eq 4.3 and the curvature of eq 4.4/4.5 between the selected points.
+
+        Returns heading (hp + 1,) [rad], unwrapped along the horizon, and curvature (hp + 1,)
+        [1/m]. One more point than the horizon is selected so that the last row has a chord.
+        """
+        path = self._path
+        last = len(path) - 1
+        indices = np.minimum(n + zeta * np.arange(self._horizon + 3), last)
+        chord = np.diff(path.points_xy[indices], axis=0)                 # (hp + 2, 2)
+        length_m = np.diff(indices) * path.spacing_m
+        # Past the path's end the selected points coincide: keep the last path heading there,
+        # so the references hold straight on.
+        heading = np.where(length_m > 0.0, np.arctan2(chord[:, 1], chord[:, 0]),
+                           path.heading_rad[indices[:-1]])
+        heading = np.unwrap(heading)
+        step_length_m = length_m[:-1]
+        curvature = np.divide(np.diff(heading), step_length_m, out=np.zeros(len(step_length_m)),
+                              where=step_length_m > 0.0)
+        return heading[: self._horizon + 1], curvature[: self._horizon + 1]

@@ -211,12 +211,24 @@ How to read this table, and why cells differ from the thesis:
   the thesis does not give; tighter curves (R 30 m, 20 m clothoids) bring v̇y within ~2x but
   push the deviations 2-3x above the thesis's. The u-turn cells, where the geometry is fully
   specified, match v̇y closely.
-* Dynamic 2WS u-turn: its sharpest radius is ~12 % larger than the thesis's and larger than the
-  kinematic 2WS one, so claim 1 holds for 4WS only. At the thesis's p = 0.47 its v̇y matches
-  (1.34 m/s²) but ε is ~0.45 m: the turn-in overshoots after the 0.14 rad/s rate-limited
-  steering ramp, and in the arc the MPC keeps a ~0.13 m offset because its references (vy = 0,
-  heading = path tangent) contradict steady cornering with side slip, which the position weight
-  trades against.
+* Reference generation. §4.1.4 applies eq 4.3-4.6 to the selected points (every zeta-th, eq
+  4.7), so the heading reference is the chord to the next selected point and the yaw-rate and
+  steering references come from the heading change between successive chords
+  (mpc.reference, differences="horizon"). A curvature step then reaches the MPC as a two-sample
+  ramp placed by where the step lies between the samples. Taking the differences between
+  neighbouring 0.01 m path points instead makes the steering reference a step up to one control
+  period late, and the u-turn results jump with the sub-step (0.41 m) position of the curve
+  start: moving the curve start by 0.05-0.40 m changed the dynamic 2WS deviation at p = 0.47
+  between 0.42 and 0.66 m and the 4WS v̇y between 1.07 and 1.92 m/s²; with the chord references
+  the same shifts move ε by < 0.04 m and v̇y by < 0.08 m/s².
+* 2WS u-turns: the kinematic 2WS MPC now passes up to p 0.50 (thesis 0.45): at the thesis's p
+  its ε matches (0.250 m) but its v̇y is 1.32 m/s² against the thesis's 1.46, so the v̇y limit
+  binds later. The dynamic 2WS MPC passes up to p 0.46 (thesis 0.47), so claim 1 (dynamic
+  sharper than kinematic) still holds for 4WS only. What limits the dynamic 2WS turn is the
+  turn-in: the 0.14 rad/s steering ramp takes 0.8 s, longer than the 0.72 s horizon, and the
+  side slip building up in the turn carries the car outwards (Hp 60 instead of 24, a test only,
+  brings ε at p 0.47 from 0.31 to 0.20 m); in the arc a ~0.06 m offset remains because the
+  references (vy = 0, heading along the path) contradict steady cornering with side slip.
 * Sensor noise: the MPCs get the noisy state directly (no estimator, as in the thesis). Heading
   noise (sigma 0.018 rad) is what hurts: with the printed equations the dynamic 2WS MPC at
   0.10 rad/s drifts into growing oscillations (with the scenario's seed it leaves the road;

@@ -16,7 +16,8 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-from mpc.controller import MpcConfig, ConfigError
+from mpc.controller import ConfigError, MpcConfig
+from mpc.reference import DIFFERENCES
 from rcvsim.config import Fields, ScenarioError, check_number
 
 SCENARIO_DIR = FilePath(__file__).resolve().parent.parent / "scenarios"
@@ -28,7 +29,7 @@ SEGMENT_TYPES = ("straight", "arc", "clothoid")
 _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
              "duration_s", "equations", "start", "mpc", "controllers", "plant", "notes")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "rear_steer_reference")
+             "rear_steer_reference", "reference_differences")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
@@ -191,6 +192,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         "solver": mpc_f.string("solver", "osqp", choices=("osqp", "daqp")),
         "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
                                              choices=("zero", "counter_phase")),
+        "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
     }
     # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)

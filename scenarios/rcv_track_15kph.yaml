@@ -5,6 +5,9 @@ notes: >
   recording resembling Figure 4.82 (see scenarios/data/README.md), read as latitude/longitude
   with eq 4.12-4.15 and headings averaged over 13 samples (six behind to six ahead, §4.7.2).
   The 2.2 % bank of the DRIVELAB maneuver court is modelled as a plane falling 2.2 % toward +Y.
+  The references take their differences between neighbouring path points
+  (reference_differences: path), so the averaged headings are the ones tracked, as in §4.7.2
+  where all references were generated offline from the recorded points.
   The real car measured its state with the sensors of Table 4.1, so their noise is on.
 path:
   spacing_m: 0.05
@@ -15,6 +18,6 @@ noise: {enabled: true}
 seed: 4
 speed_mps: 4.167
 duration_s: 120.0
-mpc: {ts_s: 0.05, hp: 5, hc: 4}
+mpc: {ts_s: 0.05, hp: 5, hc: 4, reference_differences: path}
 controllers:
   kinematic-2ws: {q: [1, 1, 5, 5], r: [1, 1], steer_rate_max_radps: 0.48}

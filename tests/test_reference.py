@@ -29,13 +29,14 @@ def _wrap(angle: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
+@pytest.mark.parametrize("differences", ["horizon", "path"])
 @pytest.mark.parametrize("measured_heading", ["wrapped", "unwrapped"])
 @pytest.mark.parametrize("dynamic", [False, True])
-def test_heading_references_stay_continuous_through_two_laps(measured_heading, dynamic):
+def test_heading_references_stay_continuous_through_two_laps(measured_heading, dynamic, differences):
     radius, speed = 20.0, 10.0
     path = _circle(radius, 2.0)
     gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=speed,
-                             dynamic=dynamic, four_wheel_steering=False)
+                             dynamic=dynamic, four_wheel_steering=False, differences=differences)
     yaw_offset = 0.05      # the vehicle points 0.05 rad left of the tangent
     s_m, lap_length = 0.0, 2 * math.pi * radius
     steps = 0
@@ -56,7 +57,9 @@ def test_heading_references_stay_continuous_through_two_laps(measured_heading, d
         # The heading error the MPC sees is the true small one, never off by 2 pi.
         error = yaw - heading[0]
         assert -math.pi < error <= math.pi
-        assert error == pytest.approx(yaw_offset, abs=SPACING_M / radius + 1e-9)
+        # "horizon": the chord to the next selected point leads the tangent by half a step.
+        lead = expected_step / 2.0 if differences == "horizon" else 0.0
+        assert error == pytest.approx(yaw_offset - lead, abs=SPACING_M / radius + 1e-9)
         # The closest point follows the vehicle around both laps.
         assert ref.closest_index == pytest.approx(s_m / SPACING_M, abs=1.0)
         s_m += speed * TS_S
@@ -64,13 +67,14 @@ def test_heading_references_stay_continuous_through_two_laps(measured_heading, d
     assert steps > 800   # two laps at 0.3 m per step
 
 
-def test_yaw_rate_and_steering_references_on_an_arc():
+@pytest.mark.parametrize("differences", ["horizon", "path"])
+def test_yaw_rate_and_steering_references_on_an_arc(differences):
     """Eq 4.4 r_ref = v / R, eq 4.5 delta_ref = atan(L / R); counter-phase eq 4.6 atan(L / 2R)."""
     radius, speed = 25.0, 8.0
     path = _circle(radius, 0.5)
     state = VehicleState(x_m=0.0, y_m=-radius, yaw_rad=0.0, vx_mps=speed)
     dyn = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
-                             dynamic=True, four_wheel_steering=False)
+                             dynamic=True, four_wheel_steering=False, differences=differences)
     ref = dyn.generate(state)
     assert ref.states.shape == (11, 6) and ref.inputs.shape == (10, 2)
     np.testing.assert_allclose(ref.states[:, 0], speed)                       # vx ref
@@ -79,14 +83,61 @@ def test_yaw_rate_and_steering_references_on_an_arc():
     np.testing.assert_allclose(ref.inputs[:, 0], 0.0)                         # ax ref
     np.testing.assert_allclose(ref.inputs[:, 1], math.atan(WHEELBASE_M / radius), rtol=1e-6)
     counter = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
-                                 dynamic=False, four_wheel_steering=True, rear_steer_reference="counter_phase")
+                                 dynamic=False, four_wheel_steering=True, rear_steer_reference="counter_phase",
+                                 differences=differences)
     cref = counter.generate(state)
     assert cref.states.shape == (11, 4) and cref.inputs.shape == (10, 3)
     np.testing.assert_allclose(cref.inputs[:, 1], math.atan(WHEELBASE_M / (2 * radius)), rtol=1e-6)
     np.testing.assert_allclose(cref.inputs[:, 2], -cref.inputs[:, 1])
     zero = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
-                              dynamic=False, four_wheel_steering=True).generate(state)
+                              dynamic=False, four_wheel_steering=True, differences=differences).generate(state)
     np.testing.assert_allclose(zero.inputs[:, 2], 0.0)
+
+
+def _step_curvature_path(radius_m: float) -> ReferencePath:
+    """A 20 m straight along +X, then a left arc of radius_m (a curvature step at x = 20 m)."""
+    straight = np.arange(0.0, 20.0, SPACING_M)
+    theta = np.arange(0.0, 0.5 * math.pi, SPACING_M / radius_m)
+    arc = np.stack([20.0 + radius_m * np.sin(theta), radius_m * (1.0 - np.cos(theta))], axis=-1)
+    points = np.vstack([np.stack([straight, 0.0 * straight], axis=-1), arc])
+    return ReferencePath.from_points(points, spacing_m=SPACING_M)
+
+
+@pytest.mark.parametrize("start_x_m", [16.0, 16.17, 16.35])
+def test_horizon_differences_turn_a_curvature_step_into_a_two_sample_ramp(start_x_m):
+    """Eq 4.3-4.6 on the selected points: the steering reference ramps over the two samples
+    around the step, by how far into each step's chords the arc reaches; "path" steps at the
+    first selected point past the curve start."""
+    radius, speed = 20.0, 10.0
+    path = _step_curvature_path(radius)
+    state = VehicleState(x_m=start_x_m, y_m=0.0, yaw_rad=0.0, vx_mps=speed)
+    full = math.atan(WHEELBASE_M / radius)
+    refs = {}
+    for differences in ("horizon", "path"):
+        gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=speed,
+                                 dynamic=True, four_wheel_steering=False, differences=differences)
+        refs[differences] = gen.generate(state)
+    ref = refs["horizon"]
+    zeta_m = ref.zeta * SPACING_M
+    s_points = ref.indices[:-1] * SPACING_M - 20.0        # along-path distance past the step
+    # Chord i spans [s_i, s_i + h] (h = zeta spacing) and points along the mean tangent over it,
+    # so the heading change between chords i and i+1 divided by h is the curvature step
+    # smoothed by a triangle 2h wide: 0 up to s_i = -2h, x^2/2 and 1 - (2 - x)^2/2 on the way
+    # (x = (s_i + 2h) / h), full from s_i = 0 on.
+    x = np.clip((s_points + 2.0 * zeta_m) / zeta_m, 0.0, 2.0)
+    fraction = np.where(x <= 1.0, x ** 2 / 2.0, 1.0 - (2.0 - x) ** 2 / 2.0)
+    assert np.any((fraction > 0.05) & (fraction < 0.95))     # the horizon does sample the ramp
+    np.testing.assert_allclose(np.tan(ref.inputs[:, 1]) / math.tan(full), fraction, atol=0.01)
+    np.testing.assert_allclose(ref.states[:-1, 5], speed * np.tan(ref.inputs[:, 1]) / WHEELBASE_M, rtol=1e-9)
+    step = refs["path"].inputs[:, 1]
+    np.testing.assert_allclose(step, np.where(s_points >= 0.0, full, 0.0), atol=1e-6)
+
+
+def test_unknown_differences_is_rejected():
+    path = ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=1.0)
+    with pytest.raises(ReferenceError, match=r"^differences: unknown 'centre'; accepted: horizon, path$"):
+        ReferenceGenerator(path, wheelbase_m=2.0, ts_s=0.03, horizon=5, speed_mps=1.0, dynamic=False,
+                           four_wheel_steering=False, differences="centre")
 
 
 def test_point_skipping_zeta():
