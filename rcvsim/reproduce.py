@@ -207,10 +207,13 @@ How to read this table, and why cells differ from the thesis:
   overshoot the curve begins. The u-turn is a step-curvature half circle after 150 m; the s-turn
   two 50 m-radius curves with 30 m clothoids (the extent of thesis Figure 4.14); the downhill
   u-turn a clothoid u-turn (R 18.45 m, 20 m transitions) on a plane falling 10 % along the entry.
-* s-turn v̇y is 3-7x below the thesis's: v̇y scales with how fast the curvature changes, which
-  the thesis does not give; tighter curves (R 30 m, 20 m clothoids) bring v̇y within ~2x but
-  push the deviations 2-3x above the thesis's. The u-turn cells, where the geometry is fully
-  specified, match v̇y closely.
+* s-turn: ε and v̇y are 2-7x below the thesis's. Both scale with how fast the curvature
+  changes, which the thesis does not give; rcvsim keeps the extent of Figure 4.14 (R 50 m,
+  30 m clothoids). With R 25 m and 15 m clothoids all eight values come within ~2x of the
+  thesis's (ε 0.021-0.055 m, v̇y 0.17-0.70 m/s²), but that s-turn asks 8.3 m/s² of lateral
+  acceleration at 50 kph (0.94 mu g), which is no comfort test and no fair test of a
+  friction-limited car. The u-turn cells, where the geometry is fully specified, match v̇y
+  closely.
 * Reference generation. §4.1.4 applies eq 4.3-4.6 to the selected points (every zeta-th, eq
   4.7), so the heading reference is the chord to the next selected point and the yaw-rate and
   steering references come from the heading change between successive chords

@@ -7,9 +7,9 @@ notes: >
   the mirror image to the left, a 35 m straight (the curves span 163 m in X and -62 m in Y).
   They are preceded by a 120 m straight: the car starts at rest, and with a shorter straight it
   enters the first clothoid while its speed still overshoots the reference, which then
-  dominates the deviation. Max |v̇y| here is 3-7x below the thesis's 0.36-0.79 m/s²; it scales
-  with how fast curvature changes, which the figure does not pin down (with radius 30 m and
-  20 m clothoids it comes within ~2x, but the deviations then exceed the thesis's by more).
+  dominates the deviation. Deviation and max |v̇y| here are 2-7x below the thesis's; both scale
+  with how fast curvature changes, which the figure does not pin down (with radius 25 m and
+  15 m clothoids they come within ~2x, but that s-turn needs 0.94 mu g at 50 kph).
 path:
   spacing_m: 0.01
   segments:
