@@ -58,6 +58,10 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="bicycle")
     rep.add_argument("--out", type=FilePath, default=FilePath("runs/reproduction"))
     rep.add_argument("--quiet", action="store_true")
+    road = sub.add_parser("road", help="export a scenario's road as a mesh (.obj, .ply, .stl, .glb)")
+    road.add_argument("scenario", help="scenario name or path to a YAML file")
+    road.add_argument("--out", type=FilePath, required=True, help="mesh file; the suffix picks the format")
+    road.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
     bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
     bench.add_argument("--out", type=FilePath, help="also write the results as JSON")
@@ -80,6 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             run_reproduction(plant=args.plant, out_dir=args.out, quiet=args.quiet)
             return EXIT_OK
+        if args.command == "road":
+            return _cmd_road(args)
         if args.command == "bench":
             from rcvsim.bench import run_bench
 
@@ -107,6 +113,34 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _raise_interrupt(signum, frame) -> None:
     # SIGTERM ends a run like Ctrl-C: the runner keeps the trace and metrics simulated so far.
     raise KeyboardInterrupt
+
+
+def _cmd_road(args) -> int:
+    from mpc.params import load_vehicle_params
+    from rcvsim.road.collision import PlaneCollision, build_collision
+    from rcvsim.road.mesh import EXPORT_SUFFIXES, build_road_mesh, export_road_mesh
+    from rcvsim.scenario import load_scenario
+    from rcvsim.world import make_path, make_road
+
+    if args.out.suffix.lower() not in EXPORT_SUFFIXES:
+        raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
+    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    road = make_road(scenario, make_path(scenario, load_vehicle_params()))
+    mesh = build_road_mesh(road)
+    try:
+        written = export_road_mesh(mesh, args.out)
+    except OSError as exc:
+        raise BadInput(f"--out {args.out}: cannot write ({exc.strerror})") from None
+    collision = build_collision(road)
+    if isinstance(collision, PlaneCollision):
+        physics = "MuJoCo collides with one exact tilted plane"
+    else:
+        physics = (f"MuJoCo collides with {collision.n_prisms} convex prisms "
+                   f"(surface error <= {1000 * collision.max_error_estimate_m:.1f} mm)")
+    print(f"{scenario.name}: road {road.centreline.length_m:.1f} m long, {road.width_m:g} m paved + "
+          f"{road.shoulder_m:g} m shoulders; {len(mesh.vertices)} vertices, {len(mesh.faces)} faces; {physics}")
+    print(f"  wrote {written}")
+    return EXIT_OK
 
 
 def _cmd_list() -> int:

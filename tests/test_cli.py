@@ -295,3 +295,18 @@ def test_reproduce_into_an_uncreatable_directory_fails_before_simulating(capsys)
     assert main(["reproduce", "--plant", "bicycle", "--out", "/proc/rcvsim-x", "--quiet"]) == 2
     assert capsys.readouterr().err == (
         "error: --out /proc/rcvsim-x: cannot create directory (No such file or directory)\n")
+
+
+def test_road_export_writes_a_mesh_and_rejects_unknown_formats(tmp_path, capsys):
+    import trimesh
+
+    out = tmp_path / "road.ply"
+    assert main(["road", "banked_sturn", "--out", str(out)]) == 0
+    assert "convex prisms" in capsys.readouterr().out
+    mesh = trimesh.load(out)
+    assert len(mesh.faces) > 1000
+    # The banked s-turn's road rises 4 % and is superelevated: not flat.
+    assert np.ptp(mesh.vertices[:, 2]) > 1.0
+    assert main(["road", "sturn", "--out", str(tmp_path / "road.xyz")]) == 2
+    assert capsys.readouterr().err == (
+        f"error: --out {tmp_path / 'road.xyz'}: the suffix must be one of .obj, .ply, .stl, .glb\n")

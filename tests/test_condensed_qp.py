@@ -142,7 +142,7 @@ def _straight_line_model(kind, four_ws, params):
 
 def _full_p_qp(a, b, *, q, p_full, r, z0):
     """H, f and the constant of 1/2 U'HU + f'U + c for Hc = Hp with a full terminal matrix P."""
-    hp, nz, nu = HP, a.shape[0], b.shape[1]
+    hp = HP
     phi, gamma = condense_prediction(np.repeat(a[None], hp, 0), np.repeat(b[None], hp, 0), hc=hp)
     qbar = scipy.linalg.block_diag(*([np.diag(q)] * (hp - 1) + [p_full]))
     hessian = 2.0 * (gamma.T @ qbar @ gamma + np.kron(np.eye(hp), np.diag(r)))

@@ -16,10 +16,11 @@ from __future__ import annotations
 import dataclasses
 import os
 import pathlib
-import tempfile
 
 import numpy as np
 import trimesh
+
+from rcvsim.files import write_bytes_atomic
 
 EXPORT_SUFFIXES = (".obj", ".ply", ".stl", ".glb")
 
@@ -226,12 +227,5 @@ def export_road_mesh(mesh: trimesh.Trimesh, path: str | os.PathLike) -> pathlib.
     data = mesh.export(file_type=suffix[1:])
     payload = data.encode("utf-8") if isinstance(data, str) else data
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(payload)
-        os.replace(tmp_name, target)
-    except BaseException:
-        pathlib.Path(tmp_name).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(target, payload)
     return target

@@ -514,7 +514,7 @@ class MujocoPlant:
     # ---- observation ----------------------------------------------------------------------
 
     def _observe(self) -> PlantObservation:
-        m, d, v = self._model, self._data, self._vehicle
+        d, v = self._data, self._vehicle
         c = self._chassis
         rot = d.xmat[c].reshape(3, 3)
         pos = d.xpos[c]
