@@ -29,6 +29,14 @@ class FigureError(ValueError):
     """Bad input for a figure writer; the message names the field."""
 
 
+_STATE_FIGURES = (   # title, trace column, reference column, symbol, unit, file
+    ("Longitudinal velocity vx", "vx_mps", "ref_vx_mps", "vx", "m/s", "fig4_10_vx.png"),
+    ("Heading ψ", "yaw_rad", "ref_yaw_rad", "ψ", "rad", "fig4_11_heading.png"),
+    ("Lateral velocity vy", "vy_mps", "ref_vy_mps", "vy", "m/s", "fig4_12_vy.png"),
+    ("Yaw rate ψ̇", "yaw_rate_radps", "ref_yaw_rate_radps", "ψ̇", "rad/s", "fig4_13_yaw_rate.png"),
+)
+
+
 def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str, controller: str,
                          plant: str, path_xy: np.ndarray | None = None) -> list[FilePath]:
     """Write the nine run figures of thesis Figures 4.5-4.13 into out_dir; return their paths.
@@ -99,33 +107,15 @@ def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str,
     _finish_axes(ax)
     save(fig, "fig4_09_steering.png")
 
-    fig, ax = _new(f"Longitudinal velocity vx with reference — {tag}")
-    ax.plot(t, col("vx_mps"), "C0", label="vx")
-    ax.plot(t, col("ref_vx_mps"), "k--", lw=1.0, label="vx_r")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("vx [m/s]")
-    _finish_axes(ax)
-    save(fig, "fig4_10_vx.png")
-
-    fig, ax = _new(f"Heading ψ with reference — {tag}")
-    ax.plot(t, _unwrap(col("yaw_rad")), "C0", label="ψ")
-    ax.plot(t, _unwrap(col("ref_yaw_rad")), "k--", lw=1.0, label="ψ_r")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("ψ [rad]")
-    _finish_axes(ax)
-    save(fig, "fig4_11_heading.png")
-
-    fig, ax = _new(f"Lateral velocity vy with reference — {tag}")
-    ax.plot(t, col("vy_mps"), "C0", label="vy")
-    ax.plot(t, np.zeros_like(t), "k--", lw=1.0, label="vy_r = 0")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("vy [m/s]")
-    _finish_axes(ax)
-    save(fig, "fig4_12_vy.png")
-
-    fig, ax = _new(f"Yaw rate ψ̇ with reference — {tag}")
-    ax.plot(t, col("yaw_rate_radps"), "C0", label="ψ̇")
-    ax.plot(t, col("ref_yaw_rate_radps"), "k--", lw=1.0, label="ψ̇_r")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("ψ̇ [rad/s]")
-    _finish_axes(ax)
-    save(fig, "fig4_13_yaw_rate.png")
+    # Thesis Figures 4.10-4.13: each state against its reference.
+    for title, column, ref_column, label, unit, name in _STATE_FIGURES:
+        fig, ax = _new(f"{title} with reference — {tag}")
+        unwrap = _unwrap if column == "yaw_rad" else (lambda values: values)
+        ax.plot(t, unwrap(col(column)), "C0", label=label)
+        ax.plot(t, unwrap(col(ref_column)), "k--", lw=1.0, label=f"{label}_r")
+        ax.set_xlabel("t [s]"); ax.set_ylabel(f"{label} [{unit}]")
+        _finish_axes(ax)
+        save(fig, name)
     return written
 
 
