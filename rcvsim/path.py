@@ -208,14 +208,6 @@ class Path:
         s, lat, dist, _ = self._project_global(pts)
         return s, lat, dist
 
-    def project_many_indexed(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                               np.ndarray]:
-        """As project_many, plus the (M,) index of the vertex closest to each foot point."""
-        pts = np.asarray(xy, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 2:
-            raise PathError(f"xy: expected shape (M, 2), got {pts.shape}")
-        return self._project_global(pts)
-
     def frenet_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Smooth curvilinear coordinates of (M, 2) positions: (s_m (M,), lateral_m (M,)).
 

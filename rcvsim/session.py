@@ -4,29 +4,23 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import json
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
 
 import numpy as np
 
+from mpc.controller import Controller
 from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.config import ScenarioError
 from rcvsim.controllers import make_controller
 from rcvsim.files import write_json_atomic
+from rcvsim.path import Path
+from rcvsim.plants.base import Plant
 from rcvsim.plants.registry import make_plant
+from rcvsim.road.road import Road
 from rcvsim.runner import RunResult, StepObserver, run_closed_loop
 from rcvsim.scenario import Scenario
 from rcvsim.world import make_path, make_road
-
-
-@dataclasses.dataclass
-class RunOutcome:
-    result: RunResult
-    run_dir: FilePath | None
-    scenario: Scenario
-    controller: str
-    plant: str
 
 
 def default_run_dir(scenario: Scenario, controller: str, plant: str, *, root: FilePath = FilePath("runs")) -> FilePath:
@@ -57,10 +51,10 @@ class World:
 
     scenario: Scenario
     params: VehicleParams
-    path: object
-    road: object
-    controller: object
-    plant: object
+    path: Path
+    road: Road
+    controller: Controller
+    plant: Plant
 
     def run(self, *, seed: int | None = None, observers: Sequence[StepObserver] = (),
             progress: Callable[[float], None] | None = None) -> RunResult:
@@ -122,7 +116,3 @@ def _jsonable(value):
     if isinstance(value, float) and value != value:
         return None
     return value
-
-
-def load_metrics(run_dir: FilePath) -> dict:
-    return json.loads((run_dir / "metrics.json").read_text())
