@@ -17,6 +17,14 @@ from mpc.solvers import QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
 
+def clip_to_limits(u: np.ndarray, *, u_prev: np.ndarray, u_max: np.ndarray,
+                   rate_max_per_step: np.ndarray) -> np.ndarray:
+    """Clip u to |u| <= u_max and |u - u_prev| <= rate_max_per_step, elementwise."""
+    lo = np.maximum(-u_max, u_prev - rate_max_per_step)
+    hi = np.minimum(u_max, u_prev + rate_max_per_step)
+    return np.clip(u, lo, hi)
+
+
 class ConfigError(ValueError):
     """A controller configuration value is invalid; the message names the field."""
 
@@ -164,9 +172,7 @@ class MpcController:
         self._backend = make_backend(self._backend_name, self._a_constraints)
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
-        lo = np.maximum(-self._u_max, self._u_prev - self._rate_max_step)
-        hi = np.minimum(self._u_max, self._u_prev + self._rate_max_step)
-        return np.clip(u, lo, hi)
+        return clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
 
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()

@@ -98,6 +98,42 @@ class Reference:
 DIFFERENCES = ("horizon", "path")
 
 
+class PathCursor:
+    """Closest reference point to a moving vehicle: a full search the first time, then a
+    window around the previous point (a quarter behind, the rest ahead) that slides on while
+    the closest point sits at its far edge, so a 100k-point path costs no more than a short
+    one and the other leg of a hairpin is never picked."""
+
+    def __init__(self, path: ReferencePath, *, search_window_m: float = 10.0) -> None:
+        self._points = path.points_xy
+        self._window_points = max(int(math.ceil(search_window_m / path.spacing_m)), 4)
+        self._last_index: int | None = None
+
+    def reset(self) -> None:
+        self._last_index = None
+
+    def closest_index(self, x_m: float, y_m: float) -> int:
+        points = self._points
+        if self._last_index is None:
+            d2 = (points[:, 0] - x_m) ** 2 + (points[:, 1] - y_m) ** 2
+            index = int(np.argmin(d2))
+        else:
+            index = self._last_index
+            while True:
+                lo = max(index - self._window_points // 4, 0)
+                hi = min(index + self._window_points, len(points))
+                window = points[lo:hi]
+                d2 = (window[:, 0] - x_m) ** 2 + (window[:, 1] - y_m) ** 2
+                found = lo + int(np.argmin(d2))
+                if found == hi - 1 and hi < len(points):
+                    index = found
+                    continue
+                index = found
+                break
+        self._last_index = index
+        return index
+
+
 class ReferenceGenerator:
     """Online part of §4.1.4 for one prediction model kind.
 
@@ -128,38 +164,18 @@ class ReferenceGenerator:
         self._dynamic = dynamic
         self._four_wheel_steering = four_wheel_steering
         self._counter_phase = rear_steer_reference == "counter_phase"
-        self._window_points = max(int(math.ceil(search_window_m / path.spacing_m)), 4)
-        self._last_index: int | None = None
+        self._cursor = PathCursor(path, search_window_m=search_window_m)
 
     @property
     def path(self) -> ReferencePath:
         return self._path
 
     def reset(self) -> None:
-        self._last_index = None
+        self._cursor.reset()
 
     def closest_index(self, x_m: float, y_m: float) -> int:
         """Index of the closest reference point, searched near the previous one."""
-        points = self._path.points_xy
-        if self._last_index is None:
-            d2 = (points[:, 0] - x_m) ** 2 + (points[:, 1] - y_m) ** 2
-            index = int(np.argmin(d2))
-        else:
-            index = self._last_index
-            while True:
-                lo = max(index - self._window_points // 4, 0)
-                hi = min(index + self._window_points, len(points))
-                window = points[lo:hi]
-                d2 = (window[:, 0] - x_m) ** 2 + (window[:, 1] - y_m) ** 2
-                found = lo + int(np.argmin(d2))
-                # The vehicle moved past the window's far edge: slide on.
-                if found == hi - 1 and hi < len(points):
-                    index = found
-                    continue
-                index = found
-                break
-        self._last_index = index
-        return index
+        return self._cursor.closest_index(x_m, y_m)
 
     def generate(self, measured: VehicleState) -> Reference:
         path = self._path

@@ -28,14 +28,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from rcvsim.scenario import CONTROLLER_NAMES, PLANT_NAMES
+    from rcvsim.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES
 
     parser = _Parser(prog="rcvsim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, required=True)
     sub.add_parser("list", help="list scenarios, controllers and plants")
     run = sub.add_parser("run", help="run one scenario")
     run.add_argument("scenario", help="scenario name (see `list`) or path to a YAML file")
-    run.add_argument("--controller", choices=CONTROLLER_NAMES, help="default: the scenario's first tuning")
+    run.add_argument("--controller", choices=ALL_CONTROLLER_NAMES, help="default: the scenario's first tuning")
     run.add_argument("--plant", choices=PLANT_NAMES, help="default: the scenario's (mujoco)")
     run.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
     run.add_argument("--out", type=FilePath, help="run directory (default runs/<scenario>-<controller>-<plant>-<time>/)")

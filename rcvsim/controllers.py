@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from mpc.baselines import BASELINE_NAMES, GeometricController
 from mpc.controller import Controller, MpcController
 from mpc.params import VehicleParams
 from rcvsim.config import ScenarioError
 from rcvsim.path import Path
-from rcvsim.scenario import CONTROLLER_NAMES, Scenario
+from rcvsim.scenario import ALL_CONTROLLER_NAMES, Scenario
 from rcvsim.world import reference_path
 
 DESCRIPTIONS = {
@@ -14,12 +15,17 @@ DESCRIPTIONS = {
     "dynamic-2ws": "LTV MPC, dynamic bicycle prediction model, front-wheel steering",
     "kinematic-4ws": "LTV MPC, kinematic bicycle prediction model, four-wheel steering",
     "dynamic-4ws": "LTV MPC, dynamic bicycle prediction model, four-wheel steering",
+    "pure-pursuit": "baseline: pure pursuit (rear axle aimed at a speed-scaled look-ahead point), 2WS",
+    "stanley": "baseline: Stanley (heading error + front-axle cross-track term), 2WS",
 }
 
 
 def make_controller(name: str, *, scenario: Scenario, params: VehicleParams, path: Path) -> Controller:
-    if name not in CONTROLLER_NAMES:
-        raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(CONTROLLER_NAMES)}")
+    if name not in ALL_CONTROLLER_NAMES:
+        raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
+    if name in BASELINE_NAMES:
+        return GeometricController(name=name, params=params, config=scenario.baselines,
+                                   path=reference_path(path), speed_mps=scenario.speed_mps)
     model, steering = name.split("-")
     printed = scenario.equations == "printed"
     return MpcController(model=model, steering=steering, params=params,

@@ -66,7 +66,7 @@ def compute_metrics(trace: Trace, *, status: str, status_reason: str, ts_s: floa
         "max_vx_mps": _max_abs(trace.column("vx_mps")),
         "solve_time_ms": _stats_ms(trace.column("step_time_ms")),
         "qp_solve_time_ms": _stats_ms(trace.column("solve_time_ms")),
-        "qp_failures": int(np.sum(statuses != "solved")),
+        "qp_failures": int(np.sum((statuses != "solved") & (statuses != "no_qp"))),
         "fallbacks": int(np.sum(trace.column("fallback"))),
         "realtime_factor": sim_time / wall_time_s if wall_time_s > 0 else float("inf"),
         "wall_time_s": wall_time_s,

@@ -16,18 +16,22 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import ConfigError, MpcConfig
 from mpc.reference import DIFFERENCES
 from rcvsim.config import Fields, ScenarioError, check_number
 
 SCENARIO_DIR = FilePath(__file__).resolve().parent.parent / "scenarios"
 CONTROLLER_NAMES = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
+ALL_CONTROLLER_NAMES = CONTROLLER_NAMES + BASELINE_NAMES
 PLANT_NAMES = ("bicycle", "mujoco")
 SURFACE_TYPES = ("flat", "inclined_plane", "profile")
 SEGMENT_TYPES = ("straight", "arc", "clothoid")
 
 _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
-             "duration_s", "equations", "start", "mpc", "controllers", "plant", "notes")
+             "duration_s", "equations", "start", "mpc", "controllers", "baselines", "plant", "notes")
+_BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
+                  "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
              "rear_steer_reference", "reference_differences")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
@@ -84,12 +88,15 @@ class Scenario:
     default_controller: str
     default_plant: str
     controllers: Mapping[str, MpcConfig]
+    baselines: BaselineConfig
     plant_options: Mapping[str, Mapping[str, Any]]
     raw: Mapping[str, Any]
 
-    def controller_config(self, name: str) -> MpcConfig:
+    def controller_config(self, name: str) -> MpcConfig | BaselineConfig:
+        if name in BASELINE_NAMES:
+            return self.baselines
         if name not in CONTROLLER_NAMES:
-            raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(CONTROLLER_NAMES)}")
+            raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
         if name not in self.controllers:
             raise ScenarioError(f"{self.source.name}: controllers.{name}: no tuning in this scenario; "
                                 f"tuned: {', '.join(self.controllers)}")
@@ -226,6 +233,15 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         except ConfigError as exc:
             raise ScenarioError(str(exc).replace("controller.", f"controllers.{ctrl_name}.", 1)) from None
         _check_weight_count(ctrl_name, controllers[ctrl_name])
+    b = top.section("baselines", accepted=_BASELINE_KEYS, default={})
+    defaults = BaselineConfig()
+    try:
+        baselines = BaselineConfig(
+            ts_s=common["ts_s"], ax_max_mps2=common["ax_max_mps2"],
+            ax_rate_max_mps3=common["ax_rate_max_mps3"], steer_max_rad=common["steer_max_rad"],
+            **{key: b.number(key, getattr(defaults, key), positive=True) for key in _BASELINE_KEYS})
+    except ConfigError as exc:
+        raise ScenarioError(str(exc).replace("controller.", "baselines.", 1)) from None
     plant_f = top.section("plant", accepted=("default", "bicycle", "mujoco"), default={})
     default_plant = plant_f.string("default", "mujoco", choices=PLANT_NAMES)
     plant_options = {}
@@ -242,7 +258,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         start_lateral_offset_m=start.number("lateral_offset_m", 0.0),
         start_heading_offset_rad=start.number("heading_offset_rad", 0.0, minimum=-3.2, maximum=3.2),
         default_controller=default_controller, default_plant=default_plant,
-        controllers=controllers, plant_options=plant_options, raw=data)
+        controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data)
 
 
 def _check_weight_count(name: str, config: MpcConfig) -> None:

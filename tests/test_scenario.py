@@ -49,7 +49,7 @@ def test_base_scenario_loads(tmp_path):
 BAD = [
     pytest.param("badkey", lambda d: d.update(speed=5),
                  "badkey.yaml: speed: unknown key; accepted: name, description, path, surface, road, "
-                 "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, plant, notes",
+                 "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes",
                  id="unknown-top-key"),
     pytest.param("nested", lambda d: d["controllers"]["kinematic-2ws"].update(qq=[1]),
                  "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
@@ -138,7 +138,7 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
     ("speed_mps.x=3", "--set speed_mps.x=3: speed_mps is not a mapping"),
     ("duration_s=abc", "tiny.yaml: duration_s: expected a number, got 'abc'"),
     ("nosuch_key=1", "tiny.yaml: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
-                     "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, plant, notes"),
+                     "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes"),
 ])
 def test_bad_overrides_fail_with_exact_message(override, expected, tmp_path):
     assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected
