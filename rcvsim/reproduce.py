@@ -236,7 +236,8 @@ How to read this table, and why cells differ from the thesis:
   noise (sigma 0.018 rad) is what hurts: with the printed equations the dynamic 2WS MPC at
   0.10 rad/s drifts into growing oscillations (with the scenario's seed it leaves the road;
   with heading noise alone too, with every other noise source alone it does not);
-  on plants with yaw dynamics (corrected bicycle, MuJoCo) all four leave the road. Claim 4
+  on plants with yaw dynamics they leave the road (corrected bicycle: all but the dynamic
+  4WS MPC, which keeps ε 0.26 m; MuJoCo: all four). Claim 4
   (with noise the kinematic MPC keeps ε lower than the dynamic) holds for 2WS on the printed
   bicycle plant.
 * MuJoCo column: the same controllers, tunings and corrected prediction models on the MuJoCo
