@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from mpc.controller import ConfigError, ControllerStep, clip_to_limits
+from mpc.controller import ConfigError, ControllerStep, check_positive_fields, clip_to_limits
 from mpc.params import VehicleParams
 from mpc.reference import PathCursor, ReferencePath
 from mpc.types import Command, VehicleState
@@ -50,11 +50,7 @@ class BaselineConfig:
     steer_rate_max_radps: float = 0.8
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-                    or value <= 0:
-                raise ConfigError(f"controller.{field.name}: must be a positive number, got {value!r}")
+        check_positive_fields(self, [field.name for field in dataclasses.fields(self)])
 
 
 class GeometricController:

@@ -29,6 +29,15 @@ class ConfigError(ValueError):
     """A controller configuration value is invalid; the message names the field."""
 
 
+def check_positive_fields(config, names) -> None:
+    """Raise ConfigError naming the first field of `names` that is not a positive finite number."""
+    for name in names:
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                or value <= 0:
+            raise ConfigError(f"controller.{name}: must be a positive number, got {value!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class ControllerStep:
     """What a controller returns each control period.
@@ -85,10 +94,8 @@ class MpcConfig:
     solver: str = "osqp"
 
     def __post_init__(self) -> None:
-        for name in ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "steer_rate_max_radps"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"controller.{name}: must be a positive number, got {value!r}")
+        check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
+                                     "steer_rate_max_radps"))
         if self.rear_steer_rate_max_radps is not None and not self.rear_steer_rate_max_radps > 0:
             raise ConfigError(f"controller.rear_steer_rate_max_radps: must be a positive number, "
                               f"got {self.rear_steer_rate_max_radps!r}")
