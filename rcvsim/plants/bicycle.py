@@ -45,7 +45,6 @@ class BicyclePlant:
         self._kinematic = KinematicBicycle(params=params, four_wheel_steering=True)
         self._z = np.zeros(6)
         self._time_s = 0.0
-        self._last = None
 
     @property
     def mass_kg(self) -> float:
@@ -55,7 +54,6 @@ class BicyclePlant:
         s = initial_state
         self._z = np.array([s.vx_mps, s.yaw_rad, s.x_m, s.y_m, s.vy_mps, s.yaw_rate_radps], dtype=float)
         self._time_s = 0.0
-        self._on_road_hint = None
         return self._observe(Command(0.0, 0.0, 0.0), vy_dot=0.0, ay=0.0,
                              feel=self._feel())
 
