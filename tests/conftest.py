@@ -6,17 +6,18 @@ import numpy as np
 import pytest
 
 from mpc.params import VehicleParams, load_vehicle_params
+from rcvsim.path import Projection
 from rcvsim.road.surface import FlatSurface
 
 
 class OpenRoad:
-    """A road with no edges: only what BicyclePlant asks of a road (surface + is_on_road)."""
+    """A road with no edges: only what BicyclePlant asks of a road (surface + locate)."""
 
     def __init__(self, surface=None) -> None:
         self.surface = surface if surface is not None else FlatSurface()
 
-    def is_on_road(self, x_m: float, y_m: float, *, hint_index: int | None = None) -> bool:
-        return True
+    def locate(self, x_m: float, y_m: float, *, hint_index: int | None = None) -> tuple[bool, Projection]:
+        return True, Projection(index=0, s_m=0.0, lateral_offset_m=0.0, distance_m=0.0)
 
 
 @pytest.fixture(scope="session")

@@ -208,3 +208,17 @@ def test_road_errors(straight, kwargs, message):
     with pytest.raises(RoadError) as info:
         Road(**args)
     assert str(info.value) == message
+
+
+def test_locate_with_hint_agrees_with_global_search_along_a_uturn():
+    # The bicycle plant passes the last projection's index as a hint every step; on a u-turn
+    # whose straights are 2R apart the windowed answer must equal the global one.
+    path = build_path([Straight(40.0), Arc(radius_m=10.0, angle_rad=math.pi), Straight(40.0)], spacing_m=0.01)
+    road = Road(centreline=path, surface=FlatSurface(), width_m=7.0, shoulder_m=1.5)
+    hint = None
+    for s in np.linspace(0.0, path.length_m, 400):
+        x, y = path.point_at(s)
+        x, y = x + 0.3, y - 4.0
+        on_road, proj = road.locate(x, y, hint_index=hint)
+        assert (on_road, proj.index) == (road.is_on_road(x, y), road.locate(x, y)[1].index)
+        hint = proj.index

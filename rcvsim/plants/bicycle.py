@@ -45,6 +45,7 @@ class BicyclePlant:
         self._kinematic = KinematicBicycle(params=params, four_wheel_steering=True)
         self._z = np.zeros(6)
         self._time_s = 0.0
+        self._road_hint: int | None = None  # centre-line index of the last projection
 
     @property
     def mass_kg(self) -> float:
@@ -54,6 +55,7 @@ class BicyclePlant:
         s = initial_state
         self._z = np.array([s.vx_mps, s.yaw_rad, s.x_m, s.y_m, s.vy_mps, s.yaw_rate_radps], dtype=float)
         self._time_s = 0.0
+        self._road_hint = None
         return self._observe(Command(0.0, 0.0, 0.0), vy_dot=0.0, ay=0.0,
                              feel=self._feel())
 
@@ -93,8 +95,11 @@ class BicyclePlant:
         status, reason = PlantStatus.OK, ""
         if not np.all(np.isfinite(z)):
             status, reason = PlantStatus.DIVERGED, "non-finite state"
-        elif not self._road.is_on_road(float(z[X]), float(z[Y])):
-            status, reason = PlantStatus.OFF_ROAD, "CoG left the road"
+        else:
+            on_road, projection = self._road.locate(float(z[X]), float(z[Y]), hint_index=self._road_hint)
+            self._road_hint = projection.index
+            if not on_road:
+                status, reason = PlantStatus.OFF_ROAD, "CoG left the road"
         state = VehicleState(x_m=float(z[X]), y_m=float(z[Y]), yaw_rad=float(z[YAW]),
                              vx_mps=float(z[VX]), vy_mps=float(z[VY]), yaw_rate_radps=float(z[YAW_RATE]))
         return PlantObservation(time_s=self._time_s, state=state, ay_mps2=float(ay),

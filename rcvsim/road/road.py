@@ -57,6 +57,12 @@ class Road:
     def is_on_road(self, x_m: float, y_m: float, *, hint_index: int | None = None) -> bool:
         """Within width/2 + shoulder of the centre line and at most shoulder past either end
         (measured along the end tangent; the lateral limit is then perpendicular to it)."""
+        return self.locate(x_m, y_m, hint_index=hint_index)[0]
+
+    def locate(self, x_m: float, y_m: float, *,
+               hint_index: int | None = None) -> tuple[bool, Projection]:
+        """(is_on_road, projection on the centre line); pass the last projection's index as
+        hint_index to search only near it, as a plant tracking its car does every step."""
         path = self.centreline
         proj = path.project(x_m, y_m, hint_index=hint_index)
         limit = self.half_width_m + self.shoulder_m
@@ -70,5 +76,5 @@ class Road:
             ry = y_m - float(path.points_xy[index, 1])
             along = sign * (rx * tx + ry * ty)
             if along > 0.0:
-                return along <= self.shoulder_m and abs(tx * ry - ty * rx) <= limit
-        return proj.distance_m <= limit
+                return along <= self.shoulder_m and abs(tx * ry - ty * rx) <= limit, proj
+        return proj.distance_m <= limit, proj
