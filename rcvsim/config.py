@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping, Sequence
+
+from rcvsim.numbers import real_number
 
 
 class ScenarioError(ValueError):
@@ -76,18 +77,8 @@ class Fields:
 
 def check_number(value: Any, where: str, *, minimum: float | None = None,
                  maximum: float | None = None, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ScenarioError(f"{where}: must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ScenarioError(f"{where}: must be > 0, got {value:g}")
-    if minimum is not None and value < minimum:
-        raise ScenarioError(f"{where}: must be >= {minimum:g}, got {value:g}")
-    if maximum is not None and value > maximum:
-        raise ScenarioError(f"{where}: must be <= {maximum:g}, got {value:g}")
-    return value
+    return real_number(value, name=where, error=ScenarioError, positive=positive,
+                       minimum=minimum, maximum=maximum)
 
 
 def _join(where: str, key: str) -> str:

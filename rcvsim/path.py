@@ -16,6 +16,8 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from rcvsim.numbers import real_number
+
 _SPACING_MAX_M = 10.0
 # Gauss-Legendre nodes per quadrature sub-interval; with sub-intervals of at most 0.25 m and
 # 0.05 rad of heading change the clothoid position error is far below 1e-12 m per step.
@@ -349,14 +351,7 @@ def _check_spacing(spacing_m) -> float:
 
 
 def _check_number(value, *, name: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise PathError(f"{name}: expected a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise PathError(f"{name}: must be finite, got {value!r}")
-    if positive and number <= 0.0:
-        raise PathError(f"{name}: must be > 0, got {value!r}")
-    return number
+    return real_number(value, name=name, error=PathError, positive=positive)
 
 
 def _uniform_grid(length_m: float, spacing_m: float) -> tuple[np.ndarray, float]:

@@ -137,10 +137,10 @@ def test_export_rejects_unknown_suffix(profile_road, tmp_path):
 def test_mesh_bad_input_messages(profile_road):
     with pytest.raises(RoadMeshError) as err:
         build_road_mesh(profile_road, lateral_samples=1)
-    assert str(err.value) == "lateral_samples must be an integer >= 2, got 1"
+    assert str(err.value) == "lateral_samples: must be an integer >= 2, got 1"
     with pytest.raises(RoadMeshError) as err:
         build_road_mesh(profile_road, station_m=0.0)
-    assert str(err.value) == "station_m must be a finite positive number, got 0.0"
+    assert str(err.value) == "station_m: must be > 0, got 0.0"
     tight = Road(build_path([Arc(4.0, 1.0)], spacing_m=0.05), FlatSurface())
     with pytest.raises(RoadMeshError) as err:
         build_road_mesh(tight)
@@ -263,19 +263,19 @@ def test_adaptive_prisms_are_long_on_straights_and_short_in_curves():
 def test_collision_bad_input_messages(profile_road):
     with pytest.raises(RoadCollisionError) as err:
         build_collision(profile_road, thickness_m=0.0)
-    assert str(err.value) == "thickness_m must be a finite positive number, got 0.0"
+    assert str(err.value) == "thickness_m: must be > 0, got 0.0"
     with pytest.raises(RoadCollisionError) as err:
         build_collision(profile_road, lateral_samples=1)
-    assert str(err.value) == "lateral_samples must be an integer >= 2, got 1"
+    assert str(err.value) == "lateral_samples: must be an integer >= 2, got 1"
     with pytest.raises(RoadCollisionError) as err:
         build_collision(profile_road, lateral_strips=0)
-    assert str(err.value) == "lateral_strips must be an integer >= 1, got 0"
+    assert str(err.value) == "lateral_strips: must be an integer >= 1, got 0"
     with pytest.raises(RoadCollisionError) as err:
         build_collision(profile_road, max_error_m="2 mm")
-    assert str(err.value) == "max_error_m must be a finite positive number, got '2 mm'"
+    assert str(err.value) == "max_error_m: expected a number, got '2 mm'"
     with pytest.raises(RoadCollisionError) as err:
         build_collision(profile_road, station_m=2.0, max_station_m=1.0)
-    assert str(err.value) == "max_station_m must be >= station_m (2.0 m), got 1.0"
+    assert str(err.value) == "max_station_m: must be >= station_m (2.0 m), got 1.0"
 
 
 # ---- MjSpec -------------------------------------------------------------------------------
@@ -307,11 +307,11 @@ def test_spec_bad_input_messages(profile_road):
     collision = build_collision(profile_road, max_error_m=0.01)
     with pytest.raises(RoadSpecError) as err:
         add_road_to_spec(mujoco.MjSpec(), profile_road, collision=collision, condim=2)
-    assert str(err.value) == "condim must be one of 1, 3, 4, 6, got 2"
+    assert str(err.value) == "condim: must be one of 1, 3, 4, 6, got 2"
     with pytest.raises(RoadSpecError) as err:
         add_road_to_spec(mujoco.MjSpec(), profile_road, collision=collision, friction=(1.0, 0.0))
     assert str(err.value) == (
-        "friction must be three finite non-negative numbers (sliding, torsional, rolling), got (1.0, 0.0)"
+        "friction: must be three finite non-negative numbers (sliding, torsional, rolling), got (1.0, 0.0)"
     )
     spec = mujoco.MjSpec()
     add_road_to_spec(spec, profile_road, collision=collision, visual=False)

@@ -198,8 +198,8 @@ def test_road_run_off_past_end_of_curved_path():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"width_m": 0.0}, "width_m: must be a finite number > 0, got 0.0"),
-    ({"shoulder_m": -1.0}, "shoulder_m: must be a finite number >= 0, got -1.0"),
+    ({"width_m": 0.0}, "width_m: must be > 0, got 0.0"),
+    ({"shoulder_m": -1.0}, "shoulder_m: must be >= 0, got -1.0"),
     ({"friction": "dry"}, "friction: expected a number, got 'dry'"),
     ({"centreline": None}, "centreline: expected a rcvsim.path.Path, got NoneType"),
 ])

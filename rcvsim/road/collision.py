@@ -64,6 +64,7 @@ import dataclasses
 
 import numpy as np
 
+from rcvsim.numbers import real_number
 from rcvsim.road.mesh import (
     check_offsets_fit_path,
     road_half_width_m,
@@ -120,14 +121,7 @@ RoadCollision = PlaneCollision | PrismChainCollision
 
 
 def _check_positive(name: str, value: float) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float, np.integer, np.floating))
-        or not np.isfinite(value)
-        or value <= 0.0
-    ):
-        raise RoadCollisionError(f"{name} must be a finite positive number, got {value!r}")
-    return float(value)
+    return real_number(value, name=name, error=RoadCollisionError, positive=True)
 
 
 def build_collision(
@@ -165,16 +159,16 @@ def build_collision(
         or not isinstance(lateral_samples, (int, np.integer))
         or lateral_samples < 2
     ):
-        raise RoadCollisionError(f"lateral_samples must be an integer >= 2, got {lateral_samples!r}")
+        raise RoadCollisionError(f"lateral_samples: must be an integer >= 2, got {lateral_samples!r}")
     if (
         isinstance(lateral_strips, bool)
         or not isinstance(lateral_strips, (int, np.integer))
         or lateral_strips < 1
     ):
-        raise RoadCollisionError(f"lateral_strips must be an integer >= 1, got {lateral_strips!r}")
+        raise RoadCollisionError(f"lateral_strips: must be an integer >= 1, got {lateral_strips!r}")
     if max_station_m < station_m:
         raise RoadCollisionError(
-            f"max_station_m must be >= station_m ({station_m} m), got {max_station_m!r}"
+            f"max_station_m: must be >= station_m ({station_m} m), got {max_station_m!r}"
         )
 
     if road.surface.is_planar:

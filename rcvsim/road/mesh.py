@@ -21,6 +21,7 @@ import numpy as np
 import trimesh
 
 from rcvsim.files import write_bytes_atomic
+from rcvsim.numbers import real_number
 
 EXPORT_SUFFIXES = (".obj", ".ply", ".stl", ".glb")
 
@@ -55,13 +56,7 @@ def road_half_width_m(road, *, include_shoulders: bool = True) -> float:
 
 def station_grid(length_m: float, *, station_m: float) -> np.ndarray:
     """Evenly spaced stations covering [0, length_m] with spacing at most station_m, shape (S,)."""
-    if (
-        isinstance(station_m, bool)
-        or not isinstance(station_m, (int, float, np.integer, np.floating))
-        or not np.isfinite(station_m)
-        or station_m <= 0.0
-    ):
-        raise RoadMeshError(f"station_m must be a finite positive number, got {station_m!r}")
+    station_m = real_number(station_m, name="station_m", error=RoadMeshError, positive=True)
     n_intervals = max(1, int(np.ceil(length_m / station_m - 1e-9)))
     return np.linspace(0.0, length_m, n_intervals + 1)
 
@@ -164,9 +159,9 @@ def build_road_mesh(
     (normals point up) and `visual.vertex_colors` (S*C, 4) uint8.
     """
     if isinstance(lateral_samples, bool) or not isinstance(lateral_samples, (int, np.integer)):
-        raise RoadMeshError(f"lateral_samples must be an integer >= 2, got {lateral_samples!r}")
+        raise RoadMeshError(f"lateral_samples: must be an integer >= 2, got {lateral_samples!r}")
     if lateral_samples < 2:
-        raise RoadMeshError(f"lateral_samples must be an integer >= 2, got {lateral_samples!r}")
+        raise RoadMeshError(f"lateral_samples: must be an integer >= 2, got {lateral_samples!r}")
     half_width = road_half_width_m(road, include_shoulders=include_shoulders)
     check_offsets_fit_path(road, half_width_m=half_width)
     s_m = road_stations(road, station_m=station_m)

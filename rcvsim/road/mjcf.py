@@ -52,7 +52,7 @@ def _friction_triple(road, friction) -> list[float]:
     values = np.asarray(friction, dtype=float)
     if values.shape != (3,) or not np.all(np.isfinite(values)) or np.any(values < 0.0):
         raise RoadSpecError(
-            f"friction must be three finite non-negative numbers (sliding, torsional, rolling), "
+            f"friction: must be three finite non-negative numbers (sliding, torsional, rolling), "
             f"got {friction!r}"
         )
     return values.tolist()
@@ -61,7 +61,7 @@ def _friction_triple(road, friction) -> list[float]:
 def _rgba(rgba) -> list[float]:
     values = np.asarray(rgba, dtype=float)
     if values.shape != (4,) or not np.all((values >= 0.0) & (values <= 1.0)):
-        raise RoadSpecError(f"rgba must be four numbers in [0, 1], got {rgba!r}")
+        raise RoadSpecError(f"rgba: must be four numbers in [0, 1], got {rgba!r}")
     return values.tolist()
 
 
@@ -106,16 +106,16 @@ def add_road_to_spec(
     Geom and asset names start with name_prefix. One road per spec (one "road" class).
     """
     if condim not in (1, 3, 4, 6):
-        raise RoadSpecError(f"condim must be one of 1, 3, 4, 6, got {condim!r}")
+        raise RoadSpecError(f"condim: must be one of 1, 3, 4, 6, got {condim!r}")
     if not name_prefix or not isinstance(name_prefix, str):
-        raise RoadSpecError(f"name_prefix must be a non-empty string, got {name_prefix!r}")
+        raise RoadSpecError(f"name_prefix: must be a non-empty string, got {name_prefix!r}")
     friction_values = _friction_triple(road, friction)
     rgba_values = None if rgba is None else _rgba(rgba)
     if collision is None:
         collision = build_collision(road)
     if not isinstance(collision, (PlaneCollision, PrismChainCollision)):
         raise RoadSpecError(
-            f"collision must be a PlaneCollision or PrismChainCollision, "
+            f"collision: must be a PlaneCollision or PrismChainCollision, "
             f"got {type(collision).__name__}"
         )
     default = _road_default(spec, friction=friction_values, condim=condim)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import numpy as np
 
+from rcvsim.numbers import real_number
 from rcvsim.path import Path, Projection
 from rcvsim.road.surface import RoadSurface
 
@@ -34,16 +34,10 @@ class Road:
         if not isinstance(self.centreline, Path):
             raise RoadError(f"centreline: expected a rcvsim.path.Path, got "
                             f"{type(self.centreline).__name__}")
-        for name, lower, inclusive in (("width_m", 0.0, False), ("shoulder_m", 0.0, True),
-                                       ("friction", 0.0, False)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-                raise RoadError(f"{name}: expected a number, got {value!r}")
-            ok = math.isfinite(value) and (value >= lower if inclusive else value > lower)
-            if not ok:
-                bound = ">= 0" if inclusive else "> 0"
-                raise RoadError(f"{name}: must be a finite number {bound}, got {value!r}")
-            object.__setattr__(self, name, float(value))
+        for name, positive in (("width_m", True), ("shoulder_m", False), ("friction", True)):
+            value = real_number(getattr(self, name), name=name, error=RoadError,
+                                positive=positive, nonnegative=not positive)
+            object.__setattr__(self, name, value)
 
     @property
     def half_width_m(self) -> float:

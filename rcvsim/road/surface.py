@@ -15,6 +15,7 @@ from typing import Mapping, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from mpc.types import RoadFeel
+from rcvsim.numbers import real_number
 from rcvsim.path import Path
 
 # Central-difference step for gradients of surfaces without a closed form. Heights are
@@ -57,12 +58,7 @@ def _feel_from_gradient(gx: float, gy: float, yaw_rad: float) -> RoadFeel:
 
 
 def _number(value, *, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise SurfaceConfigError(f"{name}: expected a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise SurfaceConfigError(f"{name}: must be finite, got {value!r}")
-    return number
+    return real_number(value, name=name, error=SurfaceConfigError)
 
 
 class FlatSurface:

@@ -1,0 +1,45 @@
+"""One check for every real-number argument and scenario field in rcvsim.
+
+Each caller raises its own error class (PathError, ScenarioError, ...) so that a user's
+`except` stays specific, but the messages are the same everywhere:
+
+    <name>: expected a number, got '5'
+    <name>: must be finite, got nan
+    <name>: must be > 0, got -1.0          (positive=True)
+    <name>: must be >= 0, got -1.0         (nonnegative=True, or minimum=0)
+    <name>: must be <= 1, got 1.5          (maximum=1)
+
+The offending value is shown as given (repr), so a YAML integer reads back as written.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def real_number(value: Any, *, name: str, error: type[Exception], positive: bool = False,
+                nonnegative: bool = False, minimum: float | None = None,
+                maximum: float | None = None) -> float:
+    """float(value) if it is a finite real number within the bounds, else raise error(message).
+
+    Booleans are rejected (YAML reads `yes` as True); numpy scalars are accepted.
+    """
+    if isinstance(value, (np.integer, np.floating)):
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise error(f"{name}: expected a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise error(f"{name}: must be finite, got {value!r}")
+    if positive and number <= 0.0:
+        raise error(f"{name}: must be > 0, got {value!r}")
+    if nonnegative and number < 0.0:
+        raise error(f"{name}: must be >= 0, got {value!r}")
+    if minimum is not None and number < minimum:
+        raise error(f"{name}: must be >= {minimum:g}, got {value!r}")
+    if maximum is not None and number > maximum:
+        raise error(f"{name}: must be <= {maximum:g}, got {value!r}")
+    return number
