@@ -51,6 +51,9 @@ class Cell:
     status: str
     steer_fraction: float | None = None
     radius_m: float | None = None
+    # uturn_search only: the same controller at the thesis's own p, where ε and v̇y compare
+    # directly with the thesis's (the searched p may differ).
+    at_thesis_p: dict | None = None
 
     def row(self) -> dict:
         thesis = THESIS[self.test][self.controller]
@@ -59,8 +62,12 @@ class Cell:
                "max_abs_ay_mps2": self.max_abs_ay_mps2, "status": self.status,
                "thesis_deviation_m": thesis[0], "thesis_ay_mps2": thesis[1]}
         if self.test == "uturn_search":
+            at = self.at_thesis_p or {}
             row.update({"steer_fraction": self.steer_fraction, "radius_m": self.radius_m,
-                        "thesis_steer_fraction": thesis[2], "thesis_radius_m": thesis[3]})
+                        "thesis_steer_fraction": thesis[2], "thesis_radius_m": thesis[3],
+                        "thesis_p_max_deviation_m": at.get("max_deviation_m"),
+                        "thesis_p_max_abs_vy_dot_mps2": at.get("max_abs_vy_dot_mps2"),
+                        "thesis_p_status": at.get("status")})
         return row
 
 
@@ -91,7 +98,8 @@ def search_uturn(controller: str, plant: str, *, log: Callable[[str], None]) -> 
         return cache[p_centi]
 
     p = int(round(THESIS["uturn_search"][controller][2] * 100))
-    if _passes(run(p)):
+    at_thesis_p = run(p)
+    if _passes(at_thesis_p):
         while p < MAX_STEER_CENTI and _passes(run(p + 1)):
             p += 1
     else:
@@ -105,14 +113,16 @@ def search_uturn(controller: str, plant: str, *, log: Callable[[str], None]) -> 
         if not _passes(run(p)):
             m = run(p)
             return Cell("uturn_search", controller, plant, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
-                        m["max_abs_ay_mps2"], "no_passing_radius", steer_fraction=None, radius_m=None)
+                        m["max_abs_ay_mps2"], "no_passing_radius", steer_fraction=None, radius_m=None,
+                        at_thesis_p=at_thesis_p)
         while p < MAX_STEER_CENTI and p + 1 not in cache and _passes(run(p + 1)):
             p += 1
     m = run(p)
     params = load_vehicle_params()
     radius = uturn_radius_m(steer_fraction=p / 100, wheelbase_m=params.wheelbase_m, steer_max_rad=params.steer_max_rad)
     return Cell("uturn_search", controller, plant, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
-                m["max_abs_ay_mps2"], m["status"], steer_fraction=p / 100, radius_m=radius)
+                m["max_abs_ay_mps2"], m["status"], steer_fraction=p / 100, radius_m=radius,
+                at_thesis_p=at_thesis_p)
 
 
 def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False) -> list[dict]:
@@ -186,6 +196,24 @@ def render_markdown(rows: list[dict]) -> str:
                     text += f" **{r['status']}**"
                 cells.append(text)
             lines.append(f"| {test} | {controller} | {thesis_text} | " + " | ".join(cells) + " |")
+    lines += ["", "## U-turn at the thesis's p", "",
+              "The search above may stop at another p than the thesis's; at the thesis's own p the "
+              "numbers compare directly.", "",
+              "| controller | p | thesis | " + " | ".join(plants) + " |", "|" + " --- |" * (3 + len(plants))]
+    for controller in CONTROLLER_NAMES:
+        thesis = THESIS["uturn_search"][controller]
+        cells = []
+        for plant in plants:
+            r = by.get(("uturn_search", controller, plant))
+            if r is None or r.get("thesis_p_max_deviation_m") is None:
+                cells.append("—")
+                continue
+            text = f"ε {r['thesis_p_max_deviation_m']:.3f}, v̇y {r['thesis_p_max_abs_vy_dot_mps2']:.2f}"
+            if r["thesis_p_status"] != "completed":
+                text += f" **{r['thesis_p_status']}**"
+            cells.append(text)
+        lines.append(f"| {controller} | {thesis[2]:.2f} | ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f} | "
+                     + " | ".join(cells) + " |")
     lines += ["", "## Notes", "", NOTES]
     return "\n".join(lines) + "\n"
 
@@ -196,10 +224,11 @@ How to read this table, and why cells differ from the thesis:
 * Equations. On the bicycle plant the thesis's tables are reproduced with its equations as
   printed: mass m + mj = 625 kg and heading integrated with the kinematic relation eq 4.2b, in
   the plant and in the dynamic MPC alike, forward Euler at Ts = 0.03 s. Only this version
-  reproduces the thesis's u-turn v̇y values (1.29-1.46 m/s² against its 1.32-1.47). With the
-  corrected heading (integrated from the yaw-rate state, DESIGN.md) the kinematic MPCs, whose
-  model turns the heading with the steering instantly, enter a steering limit cycle at the
-  thesis's rate limits (`python -m rcvsim run uturn --plant bicycle --controller kinematic-2ws`).
+  reproduces the thesis's u-turn v̇y values (at the thesis's p the dynamic MPCs come within
+  0.04 m/s²). With the corrected heading (integrated from the yaw-rate state, DESIGN.md) the
+  kinematic MPCs, whose model turns the heading with the steering instantly, enter a steering
+  limit cycle at the thesis's rate limits
+  (`python -m rcvsim run uturn --plant bicycle --controller kinematic-2ws`).
 * Geometry is rcvsim's where the thesis gives none (each scenario file's `notes` says what and
   why). Every test starts at rest, as the thesis's did; the straights before the curves are long
   enough (120-200 m) for the speed to settle after the overshoot the 0.72 s horizon and the
@@ -224,14 +253,33 @@ How to read this table, and why cells differ from the thesis:
   start: moving the curve start by 0.05-0.40 m changed the dynamic 2WS deviation at p = 0.47
   between 0.42 and 0.66 m and the 4WS v̇y between 1.07 and 1.92 m/s²; with the chord references
   the same shifts move ε by < 0.04 m and v̇y by < 0.08 m/s².
-* 2WS u-turns: the kinematic 2WS MPC now passes up to p 0.50 (thesis 0.45): at the thesis's p
-  its ε matches (0.250 m) but its v̇y is 1.32 m/s² against the thesis's 1.46, so the v̇y limit
-  binds later. The dynamic 2WS MPC passes up to p 0.46 (thesis 0.47), so claim 1 (dynamic
-  sharper than kinematic) still holds for 4WS only. What limits the dynamic 2WS turn is the
-  turn-in: the 0.14 rad/s steering ramp takes 0.8 s, longer than the 0.72 s horizon, and the
-  side slip building up in the turn carries the car outwards (Hp 60 instead of 24, a test only,
-  brings ε at p 0.47 from 0.31 to 0.20 m); in the arc a ~0.06 m offset remains because the
-  references (vy = 0, heading along the path) contradict steady cornering with side slip.
+* U-turns and claim 1. At the thesis's p (table above) the dynamic MPCs match the thesis
+  (dynamic 2WS ε 0.311 m against 0.30, v̇y 1.34 against 1.34; dynamic 4WS 0.242 against 0.26,
+  1.30 against 1.32), but at matching ε the kinematic MPCs' v̇y is 10-18 % lower (2WS 1.32
+  against 1.46, 4WS 1.20 against 1.47), so their v̇y limit binds later. The kinematic 2WS MPC
+  passes up to p 0.50, R 16.59 m, 10.1 % below the thesis's 18.45 m; the dynamic 2WS one, whose
+  ε crosses 0.3 m between p 0.46 and 0.47, stops at 0.46; so claim 1 (dynamic sharper than
+  kinematic) holds for 4WS only. The kinematic peak comes at turn-in, where the steering,
+  ramping at its rate limit, overshoots the reference and reverses. One rate-limited step
+  (4.5 mrad at 0.15 rad/s) is worth 0.36 m/s² of v̇y (Cf / m = 80 m/s² per rad), so the
+  thesis's 1.46 is about one steering increment from rcvsim's 1.32, and the peak is not
+  monotonic in the rate limit (kinematic 2WS at p 0.45: 1.32, 1.43, 1.48, 1.34, 1.39 m/s² at
+  0.15, 0.16, 0.17, 0.18, 0.20 rad/s) nor in p (a second reversal after the turn switches on
+  at p 0.47). About 65 other readings of the thesis were run and measured; none closes the gap
+  without spoiling the dynamic MPCs' match. MPC side: linearisation point and speed, the initial
+  error from the closest 0.01 m point or an exact projection, the rate bounds of eq 2.7/2.21
+  read five ways, the input after Hc (held error, held input, zero error), cost bounds, affine
+  terms, reference lags and zeta rounding, references between neighbouring path points, OSQP
+  against DAQP. Plant side: which yaw rate enters eq 4.2a/4.2e and the slip angles, psi(k) or
+  psi(k+1) in eq 4.2c/d, in-place sequential updates, drag and rolling resistance, the 5 m/s
+  hand-over, a finer integration step, a one-period input delay. Geometry and measurement:
+  lead-ins of 90-250 m including Figure 4.3's ~90/90 m, sub-metre shifts of the curve start, a
+  30 m/s³ jerk limit, which sample's v̇y is recorded. The dynamic 2WS pass at 0.30 m is close
+  to chance: shifting the curve start by up to 0.4 m moves its ε at p 0.47 between 0.297 and
+  0.336 m. Its turn-in is what limits it: the 0.14 rad/s steering ramp takes 0.8 s, longer
+  than the 0.72 s horizon (Hp 60 instead of 24, a test only, brings ε at p 0.47 from 0.31 to
+  0.20 m), and in the arc a ~0.06 m offset remains because the references (vy = 0, heading
+  along the path) contradict steady cornering with side slip.
 * Sensor noise: the MPCs get the noisy state directly (no estimator, as in the thesis). Heading
   noise (sigma 0.018 rad) is what hurts: with the printed equations the dynamic 2WS MPC at
   0.10 rad/s drifts into growing oscillations (with the scenario's seed it leaves the road;

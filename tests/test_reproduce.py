@@ -11,7 +11,8 @@ from rcvsim.cli import main
 
 ROW_KEYS = {"test", "controller", "plant", "max_deviation_m", "max_abs_vy_dot_mps2", "max_abs_ay_mps2",
             "thesis_deviation_m", "thesis_ay_mps2"}
-UTURN_KEYS = ROW_KEYS | {"steer_fraction", "radius_m", "thesis_radius_m"}
+UTURN_KEYS = ROW_KEYS | {"steer_fraction", "radius_m", "thesis_radius_m", "thesis_p_max_deviation_m",
+                         "thesis_p_max_abs_vy_dot_mps2", "thesis_p_status"}
 
 
 @pytest.fixture
@@ -36,6 +37,11 @@ def test_reproduce_bicycle_writes_json_and_markdown(tmp_path, one_controller, ca
     assert rows[1]["max_deviation_m"] < 0.1
     text = (tmp_path / "reproduction.md").read_text()
     assert "| uturn_search | dynamic-4ws | R 12.33 m (p 0.67), ε 0.26, v̇y 1.32 |" in text
+    # At the thesis's own p the dynamic 4WS MPC is within 0.03 m and 0.1 m/s² of Table 4.3.
+    assert uturn["thesis_p_max_deviation_m"] == pytest.approx(0.26, abs=0.03)
+    assert uturn["thesis_p_max_abs_vy_dot_mps2"] == pytest.approx(1.32, abs=0.1)
+    assert (f"| dynamic-4ws | 0.67 | ε 0.26, v̇y 1.32 | ε {uturn['thesis_p_max_deviation_m']:.3f}, "
+            f"v̇y {uturn['thesis_p_max_abs_vy_dot_mps2']:.2f} |") in text
     assert (tmp_path / "reproduction_radius.png").is_file()
 
 
@@ -64,4 +70,5 @@ def test_search_goes_sharper_while_the_limits_hold(monkeypatch):
     monkeypatch.setattr(reproduce, "_run_cell", passes_up_to_p50)
     cell = reproduce.search_uturn("kinematic-2ws", "bicycle", log=lambda text: None)
     assert cell.steer_fraction == 0.50
+    assert cell.at_thesis_p["max_deviation_m"] == 0.2   # the run at the thesis's p 0.45
     assert cell.radius_m == pytest.approx(2.0 / __import__("math").tan(0.5 * 0.24))
