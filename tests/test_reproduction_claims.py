@@ -71,3 +71,20 @@ def test_true_lateral_acceleration_is_far_above_the_thesis_ay(table):
     """The lateral-acceleration finding: a 50 kph u-turn of ~18 m needs ~10 m/s², not 1.5."""
     row = table[("uturn_search", "kinematic-2ws")]
     assert row["max_abs_ay_mps2"] > 9.0 > 1.5 > row["max_abs_vy_dot_mps2"]
+
+
+@pytest.mark.parametrize("controller", ["dynamic-2ws", "dynamic-4ws"])
+def test_dynamic_mpcs_match_the_thesis_at_its_p(table, controller):
+    """At the thesis's own p the dynamic MPCs reproduce Tables 4.2/4.3 within 0.03 m and 0.05 m/s²."""
+    row = table[("uturn_search", controller)]
+    assert row["thesis_p_max_deviation_m"] == pytest.approx(row["thesis_deviation_m"], abs=0.03)
+    assert row["thesis_p_max_abs_vy_dot_mps2"] == pytest.approx(row["thesis_ay_mps2"], abs=0.05)
+
+
+@pytest.mark.parametrize("controller", ["kinematic-2ws", "kinematic-4ws"])
+def test_kinematic_mpcs_have_less_vy_dot_than_the_thesis_at_its_p(table, controller):
+    """The unexplained gap of docs/reproduction.md: 10-18 % less v̇y at the thesis's p, at an ε
+    within 0.05 m of the thesis's. Pinned so a change that closes (or widens) it shows up."""
+    row = table[("uturn_search", controller)]
+    assert row["thesis_p_max_deviation_m"] == pytest.approx(row["thesis_deviation_m"], abs=0.05)
+    assert 0.80 * row["thesis_ay_mps2"] < row["thesis_p_max_abs_vy_dot_mps2"] < 0.92 * row["thesis_ay_mps2"]
