@@ -51,10 +51,9 @@ def test_reset_places_car_at_requested_state(params):
     assert all(w.in_contact for w in obs.wheels)
     assert sum(w.normal_load_n for w in obs.wheels) == pytest.approx(
         params.mass_kg * params.gravity_mps2 * math.cos(math.atan(0.10)), rel=0.03)
-    # Wheel-road contacts are normal-force only (condim 1): the tyre model makes every
-    # tangential force, MuJoCo's Coulomb friction none.
-    data = plant.data
-    assert data.ncon == 4 and data.contact.dim[:4].tolist() == [1, 1, 1, 1]
+    # The plant makes every wheel-road force itself (ray-cast tyre spring and tyre model):
+    # MuJoCo has no wheel contacts, so neither its Coulomb friction nor seam edges act.
+    assert plant.data.ncon == 0
 
 
 def test_advance_holds_time_and_reports_applied_command(plant, params):
@@ -210,6 +209,7 @@ def test_banked_curve_on_prism_chain_road_drives_cleanly(params):
     # Start 5 m in: the prism chain ends at s = 0, under the rear axle of a car whose CoG is there.
     obs = plant.reset(initial_state=VehicleState(5.0, 0.0, 0.0, 8.0))
     max_bank, contacts, samples = 0.0, 0, 0
+    loads, load_steps = [], []
     for _ in range(int(13.0 / TS)):
         s = obs.state
         proj = path.project(s.x_m, s.y_m)
@@ -221,13 +221,20 @@ def test_banked_curve_on_prism_chain_road_drives_cleanly(params):
         max_bank = max(max_bank, obs.bank_rad)
         contacts += sum(w.in_contact for w in obs.wheels)
         samples += 4
+        now = [w.normal_load_n for w in obs.wheels]
+        if loads:
+            load_steps.append(max(abs(a - b) for a, b in zip(now, loads)))
+        loads = now
         if proj.s_m > path.length_m - 10.0:
             break
     assert proj.s_m > path.length_m - 10.0  # it got round the curve
     assert max_bank == pytest.approx(math.atan(0.05), abs=0.005)
-    # The prism hull tops have sub-mm ridges where the cross slope changes; at 8 m/s a wheel
-    # skips a sub-step now and then, but not more than 5 % of the time.
-    assert contacts / samples > 0.95
+    # Wheels ray-cast the continuous surface mesh, not the prism hulls (whose tops step by up
+    # to ~1 mm at seams and, as MuJoCo contacts, kicked a wheel off the road for a sub-step
+    # about every seam): every wheel touches the road at every step, and no wheel's load jumps
+    # by more than 10 % of its static share (~1.5 kN) between two 0.03 s steps.
+    assert contacts == samples
+    assert max(load_steps) < 150.0
     assert plant.data.warning.number.tolist() == [0] * len(plant.data.warning.number)
 
 

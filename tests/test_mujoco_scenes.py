@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import mujoco
@@ -126,6 +128,10 @@ def test_unknown_and_inconsistent_mujoco_params_are_rejected(params, mj):
         mjmodel.mass_layout(params, mj.replace(wheel_mass_kg=20.0))
     with pytest.raises(ParameterError, match=r"^mujoco\.contact_timeconst_s: must be >= 2 \* timestep_s"):
         mj.replace(contact_timeconst_s=0.001)
+    # 25 kg corner on a 2.5 MN/m tyre: omega = 316 rad/s, omega dt = 1.58 at 5 ms.
+    with pytest.raises(ParameterError, match=r"^mujoco\.tyre\.vertical_stiffness_npm: wheel-hop mode too stiff "
+                                             r"for timestep_s \(omega dt = 1\.58 > 1\), got 2500000\.0$"):
+        mj.replace(tyre=dataclasses.replace(mj.tyre, vertical_stiffness_npm=2.5e6))
     tyre = dict(load_params_file()["mujoco"]["tyre"])
     tyre["shape_factor"] = 2.5
     with pytest.raises(ParameterError, match=r"^mujoco\.tyre\.shape_factor: must be in \(1, 2\)"):

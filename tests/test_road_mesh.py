@@ -31,10 +31,12 @@ from rcvsim.road.mesh import RoadMeshError, build_road_mesh, export_road_mesh, r
 from rcvsim.road.mjcf import (
     ROAD_COLLISION_GROUP,
     ROAD_VISUAL_GROUP,
+    ROAD_WHEEL_SURFACE_GROUP,
     RoadSpecError,
     add_road_to_spec,
     collision_geomgroup,
     measure_collision_error,
+    wheel_surface_geomgroup,
 )
 
 # s-curve: straight, clothoid into a left arc, reversing clothoids, right arc, out, straight.
@@ -301,6 +303,58 @@ def test_spec_classes_groups_and_friction(profile_road):
     ids = [i for i in range(custom.ngeom) if custom.geom(i).name.startswith("road_prism_")]
     np.testing.assert_allclose(custom.geom_friction[ids], [[0.05, 0.0, 0.0]] * len(ids))
     assert np.all(custom.geom_condim[ids] == 1)
+
+
+def _ray_heights(model: mujoco.MjModel, road: Road, groups: np.ndarray, s_m: np.ndarray,
+                 lateral_m: float) -> np.ndarray:
+    """Heights (S,) where vertical rays at (s_m, lateral_m) hit geoms of `groups`, NaN on a miss."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    path = road.centreline
+    centre = np.asarray(path.point_at(s_m), dtype=float).reshape(-1, 2)
+    heading = np.asarray(path.heading_at(s_m), dtype=float).reshape(-1)
+    xy = centre + lateral_m * np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
+    top = 10.0 + float(np.max(road.surface.height_m(xy[:, 0], xy[:, 1])))
+    geom = np.zeros(1, dtype=np.int32)
+    heights = np.full(len(s_m), np.nan)
+    for k, (x, y) in enumerate(xy):
+        distance = mujoco.mj_ray(model, data, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]), groups, 1, -1, geom)
+        if distance >= 0.0:
+            heights[k] = top - distance
+    return heights
+
+
+def test_wheel_surface_follows_the_surface_continuously(profile_road):
+    # Both sides of the centre line over the superelevation ramp into the left curve, every 5 mm.
+    model = _compiled(profile_road, visual=False, wheel_surface=True)
+    surface_geom = model.geom("road_wheel_surface")
+    assert surface_geom.group[0] == ROAD_WHEEL_SURFACE_GROUP
+    assert surface_geom.contype[0] == 0 and surface_geom.conaffinity[0] == 0
+    path = profile_road.centreline
+    s_m = np.arange(60.0, 100.0, 0.005)
+    for lateral_m in (-3.0, 0.75):
+        xy = np.asarray(path.point_at(s_m)).reshape(-1, 2)
+        heading = np.asarray(path.heading_at(s_m)).reshape(-1)
+        xy = xy + lateral_m * np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
+        truth = np.asarray(profile_road.surface.height_m(xy[:, 0], xy[:, 1])).reshape(-1)
+        error = _ray_heights(model, profile_road, wheel_surface_geomgroup(), s_m, lateral_m) - truth
+        # Within 0.05 mm of the true surface, with no step above 0.02 mm between rays 5 mm
+        # apart (the prism hulls are off by up to ~3 mm and rays can fall through their seams).
+        assert np.max(np.abs(error)) < 5e-5
+        assert np.max(np.abs(np.diff(error))) < 2e-5
+
+
+def test_wheel_surface_of_a_planar_road_is_its_plane(incline_road):
+    model = _compiled(incline_road, visual=False, wheel_surface=True)
+    assert model.geom("road_wheel_surface").type[0] == mujoco.mjtGeom.mjGEOM_PLANE
+    s_m = np.linspace(1.0, incline_road.centreline.length_m - 1.0, 50)
+    heights = _ray_heights(model, incline_road, wheel_surface_geomgroup(), s_m, 1.0)
+    path = incline_road.centreline
+    xy = np.asarray(path.point_at(s_m)).reshape(-1, 2)
+    heading = np.asarray(path.heading_at(s_m)).reshape(-1)
+    xy = xy + 1.0 * np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
+    np.testing.assert_allclose(heights, np.asarray(incline_road.surface.height_m(xy[:, 0], xy[:, 1])).reshape(-1),
+                               atol=1e-9)
 
 
 def test_spec_bad_input_messages(profile_road):

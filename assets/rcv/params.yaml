@@ -50,8 +50,8 @@ mujoco:
   steer_servo_damping_nmsprad: 400.0    # kv of the steering position servo; kp = kv/tau. Large vs the steer inertia (~0.4 kg m^2) so the lag is first order
   steer_joint_limit_rad: 0.26           # mechanical stop just beyond vehicle.steer_max_rad; the command is clipped at steer_max_rad
   motor_torque_max_nm: 300.0            # per in-wheel motor, drive and regenerative braking; 4 x 300 / 0.3 m / 600 kg = 6.7 m/s^2, above the MPC's 2.45
-  contact_timeconst_s: 0.02             # MuJoCo solref time constant of wheel contacts (>= 2 timesteps); acts as the tyre's vertical compliance
-  contact_dampratio: 1.0                # MuJoCo solref damping ratio of wheel contacts
+  contact_timeconst_s: 0.02             # MuJoCo solref time constant of the tyre spheres' contacts in the standalone scene.xml (>= 2 timesteps); the plant uses tyre.vertical_* instead
+  contact_dampratio: 1.0                # MuJoCo solref damping ratio of those contacts
   settle_time_s: 0.6                    # reset: car held in x/y/yaw while the suspension settles (~2.5 suspension decay times)
   wheel_lift_timeout_s: 0.5             # a wheel without contact for longer ends the run (off_road)
   rollover_angle_rad: 1.05              # |roll| or |pitch| beyond ~60 deg ends the run (off_road)
@@ -66,3 +66,5 @@ mujoco:
     low_speed_mps: 2.0                  # below this speed the standstill damping blends in linearly
     max_normalised_slip: 3.0            # deflection states are clipped here (sliding), so a sliding tyre at standstill has no wind-up
     rolling_resistance_blend_mps: 0.1   # sign(vx) of the rolling resistance is smoothed over +-this wheel speed
+    vertical_stiffness_npm: 250000.0    # radial tyre spring (passenger tyres 200-300 kN/m): ~6 mm static deflection, wheel hop ~16 Hz on the 25 kg corner
+    vertical_damping_nspm: 1500.0       # radial tyre damping, ~0.3 of critical for the corner on the tyre spring (the suspension damper adds more)

@@ -19,12 +19,13 @@ sagitta in plan below `max_sagitta_m` and the length below `max_station_m`. Stra
 constant-grade stretches become long prisms; curves and changes of grade or cross slope get
 short ones. This keeps the number of geoms (MuJoCo's per-step cost grows with it) small.
 
-Seams: where a wheel crosses from one prism to the next it briefly touches both (and the
+Seams: where a sphere crosses from one prism to the next it briefly touches both (and the
 next one's edge); measured with a 150 kg sphere wheel at 8 m/s that is a normal-force spike
 of up to ~4.6x static for a few 2 ms steps and about one step without any contact per seam.
-Fewer seams is the remedy available here: strips make prisms longer where the twist limits
-them (on a ramp of 0 -> 5 % cross slope in 20 m: 1 strip 0.31 m, 2 strips 0.57 m, 4 strips
-1 m), which cut the RCV plant's wheel-periods without contact there from 21 to 5 of 1332.
+Strips make prisms longer where the twist limits them (on a ramp of 0 -> 5 % cross slope in
+20 m: 1 strip 0.31 m, 2 strips 0.57 m, 4 strips 1 m). The RCV plant therefore does not roll
+its wheels on the prisms: it ray-casts them onto a continuous surface mesh
+(`mjcf.add_road_to_spec(wheel_surface=True)`); the prisms carry the body shell only.
 
 The error estimate, per prism, adds three terms (all vertical, metres); the first two shrink
 with the prism length and drive the station choice, the third does not and is only reported:

@@ -6,7 +6,7 @@ Contact conventions (what the vehicle model can rely on):
   MuJoCo defaults), so any geom left at MuJoCo's default contype/conaffinity — e.g. the wheels
   — touches the road with nothing else to set. To keep a geom off the road give it
   contype = conaffinity = 0, or put it on other bits (e.g. 2/2) that do not overlap bit 0.
-  The collision geoms are in geom group `ROAD_COLLISION_GROUP` (3), hidden by the default
+  The collision geoms are in geom group `ROAD_COLLISION_GROUP` (4), hidden by the default
   renderer/viewer options; the visual mesh is in group `ROAD_VISUAL_GROUP` (0) with
   contype = conaffinity = 0, so it never collides and ray casts can tell the two apart.
 * Friction: geom friction is (sliding, torsional, rolling); by default
@@ -36,8 +36,13 @@ from rcvsim.road.mesh import build_road_mesh, road_half_width_m
 ROAD_CLASS = "road"
 ROAD_CONTYPE = 1
 ROAD_CONAFFINITY = 1
-ROAD_COLLISION_GROUP = 3
+ROAD_COLLISION_GROUP = 4  # alone in its group: the car's collision geoms are in 3, and ray casts must see only the road
 ROAD_VISUAL_GROUP = 0
+ROAD_WHEEL_SURFACE_GROUP = 5
+# Cross-section spacing of the wheel-surface mesh. Its facets are chords of the surface: at
+# 0.5 m (the visual mesh) they ripple by ~0.2-0.4 mm, which a tyre at 14 m/s feels as a 28 Hz
+# washboard (+-0.15 m/s^2 of ay); at 0.1 m the ripple is 25x smaller.
+WHEEL_SURFACE_STATION_M = 0.1
 _TORSIONAL_FRICTION = 0.005
 _ROLLING_FRICTION = 0.0001
 
@@ -91,6 +96,7 @@ def add_road_to_spec(
     friction: tuple[float, float, float] | None = None,
     condim: int = 3,
     name_prefix: str = "road",
+    wheel_surface: bool = False,
 ) -> None:
     """Add road collision geoms (and, if visual, its visual mesh) to spec.worldbody.
 
@@ -103,6 +109,12 @@ def add_road_to_spec(
     friction: geom friction (sliding, torsional, rolling); None uses road.friction (see module
         docstring on how MuJoCo combines it with the wheels').
     condim: contact dimensionality of road geoms, one of 1, 3, 4, 6.
+    wheel_surface: also add f"{name_prefix}_wheel_surface", the surface a plant ray-casts its
+        wheels onto (group ROAD_WHEEL_SURFACE_GROUP, never colliding): the exact plane for a
+        planar road, else the triangulated surface of build_road_mesh at
+        WHEEL_SURFACE_STATION_M (every vertex on the surface, shared between neighbouring
+        sections, so heights are continuous, unlike the hull tops of a prism chain, which step
+        by up to ~1 mm at seams).
     Geom and asset names start with name_prefix. One road per spec (one "road" class).
     """
     if condim not in (1, 3, 4, 6):
@@ -128,6 +140,28 @@ def add_road_to_spec(
     if visual:
         mesh = visual_mesh if visual_mesh is not None else build_road_mesh(road)
         _add_visual_mesh(spec, mesh, rgba=rgba_values, name=f"{name_prefix}_visual")
+    if wheel_surface:
+        surface_mesh = None
+        if isinstance(collision, PrismChainCollision):
+            surface_mesh = build_road_mesh(road, station_m=WHEEL_SURFACE_STATION_M)
+        _add_wheel_surface(spec, collision, surface_mesh, name=f"{name_prefix}_wheel_surface")
+
+
+def _add_wheel_surface(spec: mujoco.MjSpec, collision: RoadCollision, mesh: trimesh.Trimesh | None, *,
+                       name: str) -> None:
+    # Not fully transparent: mj_ray skips geoms with alpha 0. Group 5 is hidden by default.
+    hidden = {"contype": 0, "conaffinity": 0, "group": ROAD_WHEEL_SURFACE_GROUP, "rgba": [0.3, 0.6, 0.9, 0.3]}
+    if isinstance(collision, PlaneCollision):
+        quat = np.zeros(4)
+        mujoco.mju_quatZ2Vec(quat, np.asarray(collision.normal, dtype=float))
+        spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0],
+                                pos=np.asarray(collision.point_m, dtype=float).tolist(),
+                                quat=quat.tolist(), **hidden)
+        return
+    asset = spec.add_mesh(name=name, uservert=np.asarray(mesh.vertices, dtype=float).ravel().tolist(),
+                          userface=np.asarray(mesh.faces, dtype=np.int64).ravel().tolist())
+    asset.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+    spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **hidden)
 
 
 def _add_plane(spec: mujoco.MjSpec, plane: PlaneCollision, *, default, name: str) -> None:
@@ -195,6 +229,13 @@ def _add_visual_part(
         group=ROAD_VISUAL_GROUP,
         rgba=rgba,
     )
+
+
+def wheel_surface_geomgroup() -> np.ndarray:
+    """mj_ray geomgroup mask (6,) uint8 that sees only the wheel-surface geom's group."""
+    mask = np.zeros(6, dtype=np.uint8)
+    mask[ROAD_WHEEL_SURFACE_GROUP] = 1
+    return mask
 
 
 def collision_geomgroup() -> np.ndarray:

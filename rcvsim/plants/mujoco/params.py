@@ -64,6 +64,8 @@ class TyreParams:
     low_speed_mps: float
     max_normalised_slip: float
     rolling_resistance_blend_mps: float
+    vertical_stiffness_npm: float
+    vertical_damping_nspm: float
 
     def __post_init__(self) -> None:
         _check_numbers(self, where="mujoco.tyre")
@@ -115,6 +117,14 @@ class MujocoParams:
         if not isinstance(self.tyre, TyreParams):
             raise ParameterError(f"mujoco.tyre: expected TyreParams, got {type(self.tyre).__name__}")
         _check_numbers(self, where="mujoco")
+        # The tyre's vertical spring acts explicitly (one force per sub-step) on the unsprung
+        # mass; omega * dt must stay well inside the explicit stability limit of 2.
+        unsprung_kg = self.knuckle_mass_kg + self.wheel_mass_kg
+        hop_omega_dt = math.sqrt(self.tyre.vertical_stiffness_npm / unsprung_kg) * self.timestep_s
+        if hop_omega_dt > 1.0:
+            raise ParameterError(
+                f"mujoco.tyre.vertical_stiffness_npm: wheel-hop mode too stiff for timestep_s "
+                f"(omega dt = {hop_omega_dt:.2f} > 1), got {self.tyre.vertical_stiffness_npm!r}")
         if self.contact_timeconst_s < 2.0 * self.timestep_s:
             raise ParameterError(
                 f"mujoco.contact_timeconst_s: must be >= 2 * timestep_s ({2.0 * self.timestep_s}), "

@@ -3,14 +3,26 @@
 One physics sub-step (timestep_s):
   1. slew the steering set-points, set the motor torques (zero-order hold of the command);
   2. mj_step1: kinematics, collisions, velocities of the current state;
-  3. per wheel: contact point and normal from its (condim 1) contact, the contact-patch
-     velocity of the knuckle (non-spinning) in the tyre frame, the spin rate; the normal load
-     is the contact force MuJoCo solved on the previous sub-step (one sub-step of lag: the
-     constraint forces of this step do not exist before mj_step2);
-  4. tyre forces applied at the contact point (xfrc_applied on the wheel body, with the
-     moment about its CoM), rolling resistance as a spin-axis moment (qfrc_applied), aero drag
-     at the CoG (xfrc_applied on the chassis);
+  3. per wheel: the road under the wheel centre by a vertical ray cast onto the road's wheel
+     surface (rcvsim.road.mjcf, wheel_surface: the exact plane, or a triangulated surface mesh
+     with 0.1 m sections), giving the face normal and the centre's distance from the face; the
+     normal load from the tyre's radial spring and damper on that deflection
+     (tyre.vertical_stiffness_npm, vertical_damping_nspm); the contact-patch velocity of the
+     knuckle (non-spinning) in the tyre frame; the spin rate;
+  4. normal load and tyre forces applied at the contact point (xfrc_applied on the wheel body,
+     with the moment about its CoM), rolling resistance as a spin-axis moment (qfrc_applied),
+     aero drag at the CoG (xfrc_applied on the chassis);
   5. mj_step2: constraint solve and integration (implicitfast).
+
+Why a ray cast and not MuJoCo's sphere-road contact: MuJoCo collides with convex shapes, so a
+non-planar road is a chain of convex prisms. A sphere rolling onto the next prism first touches
+its edge, with a contact normal tilted by ~0.05 rad; at 14 m/s the contact damping sees
+~0.7 m/s of approach speed and kicks the wheel off the road for ~10 ms at a seam, and the hull
+tops are off the surface by up to ~3 mm with steep ramps at seams (banked_sturn, dynamic-4ws:
+lateral jerk up to 88 m/s^3, max ay 6.7 m/s^2 where 3.9 are needed). The wheel surface is
+within 0.05 mm of the true surface and continuous, so the load is too (same run: 23 m/s^3,
+5.5 m/s^2). The prisms stay for the body shell. The MJCF's tyre spheres keep their MuJoCo
+contacts, so scene.xml stands on its own in MuJoCo's viewer; the plant switches them off.
 
 State reported (at the chassis-frame origin, which is the car's design CoG): X, Y of that point;
 yaw of the body x axis projected on the horizontal; vx, vy along the body x, y axes; yaw rate
@@ -42,10 +54,11 @@ from rcvsim.plants.mujoco import model as mjmodel
 from rcvsim.plants.mujoco.actuation import SteeringSlew, check_command, wheel_torque_nm
 from rcvsim.plants.mujoco.params import MujocoParams, load_mujoco_params
 from rcvsim.plants.mujoco.tyre import TyreModel, rolling_resistance_torque_nm
-from rcvsim.road.mjcf import add_road_to_spec
+from rcvsim.road.mjcf import add_road_to_spec, wheel_surface_geomgroup
 
 
 _ROAD_CHECK_PERIOD_S = 0.1
+_DOWN = np.array([0.0, 0.0, -1.0])
 
 
 class MujocoPlantError(ValueError):
@@ -138,11 +151,14 @@ class MujocoPlant:
 
         spec = mjmodel.build_vehicle_spec(params, mj)
         mjmodel.add_scene_extras(spec)
-        # Wheel geoms have priority 1 and condim 1, so wheel-road contacts are normal-force only
-        # whatever the road's condim; the road keeps condim 3 so the body shell scrapes with
-        # friction after a rollover.
-        add_road_to_spec(spec, road, condim=3, visual=visual_road)
+        # The road keeps condim 3 so the body shell scrapes with friction after a rollover; the
+        # tyre spheres do not touch it (wheel contact is the plant's ray cast, see the module doc).
+        add_road_to_spec(spec, road, condim=3, visual=visual_road, wheel_surface=True)
         self._model = spec.compile()
+        for corner in mjmodel.CORNERS:
+            tyre_geom = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_GEOM, mjmodel.wheel_geom(corner))
+            self._model.geom_contype[tyre_geom] = 0
+            self._model.geom_conaffinity[tyre_geom] = 0
         self._data = mujoco.MjData(self._model)
         self._init_indices()
 
@@ -164,7 +180,11 @@ class MujocoPlant:
         self._no_contact_s = [0.0] * 4
         self._wheel_wrench = [[0.0] * 6 for _ in range(4)]
         self._rolling_torque = [0.0] * 4
-        self._wheel_of_contact: list[tuple[int, int]] = []
+        self._ray_origin = np.zeros(3)
+        self._ray_normal = np.zeros(3)
+        self._ray_geom = np.zeros(1, dtype=np.int32)
+        self._road_groups = wheel_surface_geomgroup()
+        self._deflection_m: list[float | None] = [None] * 4   # last sub-step's, None off the road
         self._last_normals: list[list[float]] = [[0.0, 0.0, 1.0] for _ in range(4)]
         self._last_points: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
         self._warning_base = [0] * len(_WARNING_NAMES)
@@ -240,9 +260,6 @@ class MujocoPlant:
         # Slices when the actuators are contiguous (they are, see model.py): cheaper per sub-step.
         self._steer_ctrl = _as_slice(self._steer_act)
         self._motor_ctrl = _as_slice(self._motor_act)
-        self._geom_wheel = [-1] * m.ngeom
-        for i, c in enumerate(corners):
-            self._geom_wheel[ident(obj.mjOBJ_GEOM, mjmodel.wheel_geom(c))] = i
         sensor = ident(obj.mjOBJ_SENSOR, mjmodel.ACCELEROMETER)
         self._acc_adr = int(m.sensor_adr[sensor])
 
@@ -284,6 +301,7 @@ class MujocoPlant:
         self._torque_nm = 0.0
         d.ctrl[:] = 0.0
         self._normal_load[:] = [0.0] * 4
+        self._deflection_m[:] = [None] * 4
         self._no_contact_s[:] = [0.0] * 4
         self._status = PlantStatus.OK
         self._status_reason = ""
@@ -314,6 +332,7 @@ class MujocoPlant:
         d.time = 0.0
         self._target_time_s = 0.0
         self._no_contact_s[:] = [0.0] * 4
+        self._deflection_m[:] = [None] * 4   # the car moved: no deflection rate across the jump
         mujoco.mj_forward(m, d)
         self._last = self._observe()
         # A settle that blew up (e.g. a start pose inside road geometry) is reported, not raised.
@@ -370,46 +389,10 @@ class MujocoPlant:
         d.ctrl[self._motor_ctrl] = self._torque_nm
         mujoco.mj_step1(m, d)
 
-        # Wheel contacts: geometry from the deepest contact of each wheel sphere (normal out of
-        # the road); the load from all of them (a wheel over a prism seam touches two).
-        contact_index = [-1, -1, -1, -1]
-        wheel_of_contact = self._wheel_of_contact
-        wheel_of_contact.clear()
-        contact_normal = [None, None, None, None]
-        contact_point = [None, None, None, None]
-        ncon = d.ncon
-        if ncon:
-            contact = d.contact
-            geoms = contact.geom[:ncon].tolist()
-            dist = contact.dist[:ncon].tolist()
-            geom_wheel = self._geom_wheel
-            for ci in range(ncon):
-                g1, g2 = geoms[ci]
-                w = geom_wheel[g2]
-                flip = False
-                if w < 0:
-                    w = geom_wheel[g1]
-                    flip = True
-                if w < 0:
-                    continue
-                wheel_of_contact.append((ci, w))
-                best = contact_index[w]
-                if best < 0 or dist[ci] < dist[best]:
-                    contact_index[w] = ci
-                    contact_normal[w] = flip
-            frames = contact.frame
-            positions = contact.pos
-            for w in range(4):
-                ci = contact_index[w]
-                if ci >= 0:
-                    n = frames[ci, 0:3].tolist()
-                    if contact_normal[w]:  # the wheel is geom1: the frame normal points into the road
-                        n = [-n[0], -n[1], -n[2]]
-                    contact_normal[w] = n
-                    contact_point[w] = positions[ci].tolist()
-
         knuckle_rot = d.xmat[self._knuckle].tolist()
         centres = d.xpos[self._wheel_body].tolist()
+        stiffness = self._mj.tyre.vertical_stiffness_npm
+        damping = self._mj.tyre.vertical_damping_nspm
         cvel = d.cvel[self._knuckle].tolist()
         cx, cy, cz = d.subtree_com[self._chassis].tolist()
         spin = d.qvel[self._spin_dof].tolist()
@@ -423,16 +406,16 @@ class MujocoPlant:
         for w in range(4):
             r = knuckle_rot[w]
             ax_, ay_, az_ = r[1], r[4], r[7]  # spin axis: knuckle y
-            in_contact = contact_index[w] >= 0
-            self._in_contact[w] = in_contact
             centre = centres[w]
+            found, nx, ny, nz, height = self._road_under(centre)
+            in_contact = found and height < radius
             if in_contact:
-                self._last_normals[w] = contact_normal[w]
-                nx, ny, nz = contact_normal[w]
-                px, py, pz = contact_point[w]
+                px, py, pz = centre[0] - height * nx, centre[1] - height * ny, centre[2] - height * nz
+                self._last_normals[w] = [nx, ny, nz]
             else:
                 nx, ny, nz = r[2], r[5], r[8]
                 px, py, pz = centre[0] - radius * nx, centre[1] - radius * ny, centre[2] - radius * nz
+            self._in_contact[w] = in_contact
             # Tyre x = spin axis x normal (heading on the road), tyre y = normal x tyre x.
             lx, ly, lz = ay_ * nz - az_ * ny, az_ * nx - ax_ * nz, ax_ * ny - ay_ * nx
             norm = math.sqrt(lx * lx + ly * ly + lz * lz)
@@ -448,11 +431,26 @@ class MujocoPlant:
             v_long = velx * lx + vely * ly + velz * lz
             v_lat = velx * tx + vely * ty + velz * tz
             rolling = spin[w] * radius
-            load = loads[w] if in_contact else 0.0
+            load = 0.0
+            if in_contact:
+                # Radial spring and damper, pushing only. The damper takes the deflection's rate
+                # from successive sub-steps, not the centre's speed along the face normal: at a
+                # prism seam that normal tilts by ~0.015 rad for one sub-step, which at 14 m/s
+                # would read as ~0.2 m/s of vertical speed.
+                deflection = radius - height
+                previous = self._deflection_m[w]
+                rate = 0.0 if previous is None else (deflection - previous) / dt
+                self._deflection_m[w] = deflection
+                load = max(stiffness * deflection + damping * rate, 0.0)
+            else:
+                self._deflection_m[w] = None
+            loads[w] = load
             fx, fy = tyre.step_wheel(w, vx_mps=v_long, vy_mps=v_lat, rolling_speed_mps=rolling,
                                      normal_load_n=load, in_contact=in_contact,
                                      road_friction=mu, dt_s=dt)
-            fwx, fwy, fwz = fx * lx + fy * tx, fx * ly + fy * ty, fx * lz + fy * tz
+            fwx = fx * lx + fy * tx + load * nx
+            fwy = fx * ly + fy * ty + load * ny
+            fwz = fx * lz + fy * tz + load * nz
             # Moment about the wheel CoM (= wheel centre) of the force at the contact point.
             ox, oy, oz = px - centre[0], py - centre[1], pz - centre[2]
             self._last_points[w] = (px, py, pz)
@@ -482,17 +480,27 @@ class MujocoPlant:
 
         mujoco.mj_step2(m, d)
 
-        # Normal loads for the next sub-step: this step's contact forces (condim 1: one row).
-        loads[:] = [0.0] * 4
-        if wheel_of_contact:
-            efc_address = d.contact.efc_address[:ncon].tolist()
-            efc_force = d.efc_force
-            for ci, w in wheel_of_contact:
-                if efc_address[ci] >= 0:
-                    loads[w] += float(efc_force[efc_address[ci]])
         no_contact = self._no_contact_s
         for w in range(4):
-            no_contact[w] = 0.0 if contact_index[w] >= 0 else no_contact[w] + dt
+            no_contact[w] = 0.0 if self._in_contact[w] else no_contact[w] + dt
+
+    def _road_under(self, centre: list[float]) -> tuple[bool, float, float, float, float]:
+        """(found, nx, ny, nz, height) of the road below a wheel centre: the upward unit normal
+        of the face a vertical ray hits and the centre's distance from that face's plane; found
+        is False off the road geometry. The ray starts one radius above the centre, so a
+        deflected tyre still sees the road."""
+        m, d = self._model, self._data
+        origin, groups, geom = self._ray_origin, self._road_groups, self._ray_geom
+        lift = self._vehicle.wheel_radius_m
+        cx, cy, cz = centre
+        origin[0], origin[1], origin[2] = cx, cy, cz + lift
+        dist = mujoco.mj_ray(m, d, origin, _DOWN, groups, 1, -1, geom, self._ray_normal)
+        if dist < 0.0:
+            return False, 0.0, 0.0, 1.0, 0.0
+        nx, ny, nz = self._ray_normal.tolist()
+        if nz < 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        return True, nx, ny, nz, (dist - lift) * nz
 
     def _healthy(self, *, check_state: bool = True) -> bool:
         """False (and status DIVERGED) after a new MuJoCo warning or, with check_state, on a
