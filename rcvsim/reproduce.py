@@ -293,7 +293,13 @@ How to read this table, and why cells differ from the thesis:
   of lateral acceleration, beyond mu g = 8.8 m/s², so no tyre can make them; the u-turn search
   therefore ends at radii of ~50 m, where max |v̇y| <= 1.47 m/s² holds. The kinematic MPCs leave
   the road in every MuJoCo test (their limit cycle, see above); the dynamic ones complete the
-  clean s-turn.
+  clean s-turn. No prediction model has the tyres' lateral relaxation length (0.4 m, a lag of
+  ~0.03 s at 14 m/s), and with the s-turn tuning (rear-steer weight 1) the dynamic 4WS MPC is
+  only marginally stable against it: started 5 cm off a straight it settles into a 3 Hz steering
+  limit cycle of +-25 mrad at its 0.12 rad/s rate limit (`run sturn --plant mujoco --controller
+  dynamic-4ws --set start.lateral_offset_m=0.05`); with a 0.05 m relaxation length, or with the
+  u-turn tuning's rear-steer weight 10000, the offset decays. The clean s-turn never excites it
+  because the car starts exactly on a straight path.
 * ε is the distance from the CoG to the reference polyline; v̇y and the true ay are sampled every
   control step.
 """
