@@ -7,6 +7,7 @@ Exit codes: 0 when the work ran and its files are written (whatever the simulate
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from pathlib import Path as FilePath
@@ -263,9 +264,14 @@ def _cmd_run(args) -> int:
         signal.signal(signal.SIGTERM, previous_sigterm)
         bar.close()
     write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant, seed=args.seed)
-    write_thesis_figures(result.trace, run_dir, scenario_name=scenario.name, controller=controller,
-                         plant=plant, path_xy=world.road.centreline.points_xy)
-    written = ["metrics.json", "trace.csv", "summary.png", "fig4_*.png"]
+    written = ["metrics.json", "trace.csv", "summary.png"]
+    if len(result.trace):
+        write_thesis_figures(result.trace, run_dir, scenario_name=scenario.name, controller=controller,
+                             plant=plant, path_xy=world.road.centreline.points_xy)
+        written.append("fig4_*.png")
+    else:   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
+        print(f"warning: no figures: the run ended before its first step ({result.status}: "
+              f"{result.status_reason})", file=sys.stderr)
     for observer in observers:
         if type(observer).__name__ == "RerunRecorder":
             target = observer.finish(result.trace, result.metrics)
@@ -286,7 +292,9 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']})")
     print(f"  max deviation ε      {m['max_deviation_m']:.3f} m   (rms {m['rms_deviation_m']:.3f} m)")
     if scenario.start_lateral_offset_m or scenario.start_heading_offset_rad:
-        print(f"  ε after capture      {m['max_deviation_after_capture_m']:.3f} m   (once within "
+        after = m["max_deviation_after_capture_m"]
+        value = "never captured" if after is None or math.isnan(after) else f"{after:.3f} m"
+        print(f"  ε after capture      {value}   (once within "
               f"{CAPTURE_DEVIATION_M} m of the path for {CAPTURE_HOLD_S:g} s; thesis §4.7.3 quotes this)")
     print(f"  max |ay| (true)      {m['max_abs_ay_mps2']:.2f} m/s²")
     print(f"  max |v̇y| (thesis ay) {m['max_abs_vy_dot_mps2']:.2f} m/s²")

@@ -255,7 +255,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         name=name, description=description, source=source, path=path, surface=dict(surface),
         road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
         equations=equations,
-        start_lateral_offset_m=start.number("lateral_offset_m", 0.0),
+        start_lateral_offset_m=_start_offset(start, road),
         start_heading_offset_rad=start.number("heading_offset_rad", 0.0, minimum=-3.2, maximum=3.2),
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data)
@@ -327,3 +327,13 @@ def _parse_noise(raw: Any) -> NoiseSpec:
 
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_names", "check_number"]
+
+
+def _start_offset(start: Fields, road: RoadSpec) -> float:
+    """start.lateral_offset_m, which must leave the CoG on the road (paved width + shoulders)."""
+    offset = start.number("lateral_offset_m", 0.0)
+    limit = 0.5 * road.width_m + road.shoulder_m
+    if abs(offset) >= limit:
+        raise ScenarioError(f"{start.at('lateral_offset_m')}: must put the car on the road, "
+                            f"|offset| < {limit:g} m (road.width_m / 2 + road.shoulder_m), got {offset:g}")
+    return offset

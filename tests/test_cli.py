@@ -65,6 +65,9 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(args, expected, tmp_pa
     (["--controller", "dynamic-4ws", "--set", "controllers={kinematic-2ws: {q: [1, 1, 1, 1], r: [1, 1], "
       "steer_rate_max_radps: 0.1}}"],
      "error: sturn.yaml: controllers.dynamic-4ws: no tuning in this scenario; tuned: kinematic-2ws"),
+    (["--set", "start.lateral_offset_m=-5"],
+     "error: sturn.yaml: start.lateral_offset_m: must put the car on the road, |offset| < 5 m "
+     "(road.width_m / 2 + road.shoulder_m), got -5"),
 ])
 def test_bad_values_exit_2_in_process(args, expected, tmp_path, capsys):
     # A repeated --plant overrides the first, so "--plant lego" is what argparse checks.
@@ -126,6 +129,24 @@ def test_short_run_writes_metrics_trace_and_plot(short_run):
     assert metrics["max_deviation_m"] == pytest.approx(float(np.max(np.abs(trace["deviation_m"]))), rel=1e-6)
     assert trace["vx_mps"][-1] > 1.0                               # it drove off from rest
     assert (out / "summary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_that_ends_at_reset_still_writes_metrics_and_trace(tmp_path, capsys, monkeypatch):
+    # A plant that reports off_road before the first step (as MuJoCo does for a start pose it
+    # cannot settle in): exit 0, metrics, an empty trace and the summary plot written, no thesis
+    # figures, a warning.
+    from rcvsim.road.road import Road
+
+    real_locate = Road.locate
+    monkeypatch.setattr(Road, "locate", lambda self, x, y, **kw: (False, real_locate(self, x, y, **kw)[1]))
+    out = tmp_path / "run"
+    assert main(["run", "sturn", "--plant", "bicycle", "--out", str(out), "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ("warning: no figures: the run ended before its first step "
+                            "(off_road: CoG left the road)\n")
+    assert "sturn · dynamic-4ws · bicycle: off_road (CoG left the road)" in captured.out
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "summary.png", "trace.csv"]
+    assert json.loads((out / "metrics.json").read_text())["steps"] == 0
 
 
 def test_out_into_non_empty_dir_needs_overwrite(short_run, capsys):
