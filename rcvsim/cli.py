@@ -307,6 +307,9 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
         print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "
               f"(worst wheel saturated {100 * worst:.1f} % of steps)")
     st = m["solve_time_ms"]
-    print(f"  controller step      median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, max {st['max']:.2f} ms; "
-          f"QP failures {m['qp_failures']}")
+    if m["steps"]:
+        print(f"  controller step      median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
+              f"max {st['max']:.2f} ms; QP failures {m['qp_failures']}")
+    else:
+        print("  controller step      none (the run ended before its first step)")
     print(f"  simulated {m['simulated_time_s']:.1f} s at {m['realtime_factor']:.1f}x real time")

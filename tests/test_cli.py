@@ -145,6 +145,7 @@ def test_run_that_ends_at_reset_still_writes_metrics_and_trace(tmp_path, capsys,
     assert captured.err == ("warning: no figures: the run ended before its first step "
                             "(off_road: CoG left the road)\n")
     assert "sturn · dynamic-4ws · bicycle: off_road (CoG left the road)" in captured.out
+    assert "  controller step      none (the run ended before its first step)\n" in captured.out
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "summary.png", "trace.csv"]
     assert json.loads((out / "metrics.json").read_text())["steps"] == 0
 
