@@ -30,7 +30,7 @@ about body z. ay is the body-frame y component of the kinematic acceleration of 
 from an accelerometer site with gravity removed. Slip angle / slip ratio per wheel are the
 relaxed (force-producing) values of the tyre model, signed as the force they make (slip angle
 > 0: lateral force to the wheel's left; slip ratio > 0: drive). Grade and bank: see _road_feel.
-Outcomes: OFF_ROAD when road.is_on_road fails (checked every 0.1 s of simulated time), a wheel
+Outcomes: OFF_ROAD when road.locate finds the CoG off the road (checked every 0.1 s of simulated time), a wheel
 has no contact for > wheel_lift_timeout_s, or roll/pitch exceed rollover_angle_rad; DIVERGED on
 any MuJoCo warning (MuJoCo then resets its data, so the last good observation is returned) or
 non-finite qpos/qvel. After an outcome, advance() returns it again without stepping.
@@ -614,8 +614,9 @@ class MujocoPlant:
             return
         self._next_road_check_s = self._data.time + _ROAD_CHECK_PERIOD_S
         # A windowed projection from the last index keeps this cheap on long, finely sampled paths.
-        self._road_hint = self._road.centreline.project(x_m, y_m, hint_index=self._road_hint).index
-        if not self._road.is_on_road(x_m, y_m, hint_index=self._road_hint):
+        on_road, projection = self._road.locate(x_m, y_m, hint_index=self._road_hint)
+        self._road_hint = projection.index
+        if not on_road:
             self._status = PlantStatus.OFF_ROAD
             self._status_reason = f"left the road at ({x_m:.2f}, {y_m:.2f}) m at t = {self._data.time:.3f} s"
 
