@@ -32,9 +32,9 @@ relaxed (force-producing) values of the tyre model, signed as the force they mak
 > 0: lateral force to the wheel's left; slip ratio > 0: drive). Grade and bank: see _road_feel.
 Outcomes: OFF_ROAD when road.locate finds the CoG off the road (checked every 0.1 s of
 simulated time), a wheel has no contact for > wheel_lift_timeout_s, or roll/pitch exceed
-rollover_angle_rad; DIVERGED on
-any MuJoCo warning (MuJoCo then resets its data, so the last good observation is returned) or
-non-finite qpos/qvel. After an outcome, advance() returns it again without stepping.
+rollover_angle_rad; DIVERGED on any MuJoCo warning (MuJoCo then resets its data, so the last
+good observation is returned) or non-finite qpos/qvel. After an outcome, advance() returns it
+again without stepping.
 """
 
 from __future__ import annotations
