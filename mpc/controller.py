@@ -69,6 +69,9 @@ class Controller(Protocol):
         """Compute the command for the coming control period from the measured state."""
 
 
+KINEMATIC_POINTS = ("cog", "rear_axle")
+
+
 @dataclasses.dataclass(frozen=True)
 class MpcConfig:
     """Tuning and limits of one MPC. Rates are per second; q, p, r are diagonals.
@@ -76,6 +79,7 @@ class MpcConfig:
     p = None uses p = q (the thesis's Q = P). reference_differences: where eq 4.3-4.6 take
     their differences, "horizon" (between the selected points) or "path" (between neighbouring
     path points; keeps a recorded path's averaged headings), see mpc.reference.
+    kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
     """
 
     q: tuple[float, ...]
@@ -91,6 +95,7 @@ class MpcConfig:
     rear_steer_rate_max_radps: float | None = None
     rear_steer_reference: str = "zero"
     reference_differences: str = "horizon"
+    kinematic_point: str = "cog"
     solver: str = "osqp"
 
     def __post_init__(self) -> None:
@@ -99,6 +104,9 @@ class MpcConfig:
         if self.rear_steer_rate_max_radps is not None and not self.rear_steer_rate_max_radps > 0:
             raise ConfigError(f"controller.rear_steer_rate_max_radps: must be a positive number, "
                               f"got {self.rear_steer_rate_max_radps!r}")
+        if self.kinematic_point not in KINEMATIC_POINTS:
+            raise ConfigError(f"controller.kinematic_point: unknown {self.kinematic_point!r}; "
+                              f"accepted: {', '.join(KINEMATIC_POINTS)}")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
@@ -121,6 +129,13 @@ class MpcController:
     The first input of the optimal sequence is applied. If the QP is not solved, the
     controller applies the shifted remainder of its last good plan (clipped to the limits) and
     counts the event in `fallback_count`; it never returns NaN or an out-of-bound command.
+
+    config.kinematic_point: the body point a kinematic model's X, Y describe, "cog" (the thesis)
+    or "rear_axle" (DESIGN.md: of a 2WS car only the rear axle moves along the heading).
+    With "rear_axle" the measured CoG state is converted to the rear axle and the reference
+    positions are put lr behind the path points along the reference heading, so the CoG is
+    still what follows the path; predictions are reported for the CoG. The closest reference
+    point is found from the CoG either way.
     """
 
     def __init__(self, *, model: str, steering: str, params: VehicleParams, config: MpcConfig,
@@ -132,8 +147,12 @@ class MpcController:
             raise ConfigError(f"controller steering: unknown {steering!r}; accepted: {', '.join(STEERING_KINDS)}")
         self.name = f"{model}-{steering}"
         four_ws = steering == "4ws"
+        # Body point of the model's X, Y, metres behind the CoG (0 for dynamic models).
+        self._point_behind_cog_m = (params.lr_m if model == "kinematic" and config.kinematic_point == "rear_axle"
+                                    else 0.0)
         self._model = make_model(model, params=params, four_wheel_steering=four_ws,
-                                 mass_kg=model_mass_kg, printed_heading=printed_heading)
+                                 mass_kg=model_mass_kg, printed_heading=printed_heading,
+                                 point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
         nz, nu = len(self._model.state_names), len(self._model.input_names)
         p = config.q if config.p is None else config.p
@@ -185,6 +204,10 @@ class MpcController:
         start = time.perf_counter()
         cfg = self._config
         ref = self._reference.generate(measured)
+        cog_reference_states = ref.states
+        if self._point_behind_cog_m:
+            ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
+                ref.states, distance_m=-self._point_behind_cog_m))
         z_now = self._model.state_vector(measured)
         z_error = z_now - ref.states[0]
         a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
@@ -201,6 +224,8 @@ class MpcController:
             u = self._plan[0]
             predicted = np.vstack([z_now, ref.states[1:] + (qp.phi @ z_error + qp.gamma @ solution.x
                                                              ).reshape(cfg.hp, -1)])
+            if self._point_behind_cog_m:
+                predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
             fallback = False
         else:
             self.fallback_count += 1
@@ -220,7 +245,7 @@ class MpcController:
             step_time_s=time.perf_counter() - start, fallback=fallback,
             qp_iterations=solution.iterations, reference_index=ref.closest_index,
             state_names=self._model.state_names, predicted_states=predicted,
-            reference_states=ref.states, reference_inputs=ref.inputs)
+            reference_states=cog_reference_states, reference_inputs=ref.inputs)
 
 
 __all__ = ["Controller", "ControllerStep", "MpcConfig", "MpcController", "ConfigError", "QpStatus"]

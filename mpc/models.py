@@ -17,6 +17,7 @@ batches: z has shape (..., nz) and u shape (..., nu).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -38,10 +39,16 @@ def _inputs(u: np.ndarray, four_wheel_steering: bool) -> tuple[np.ndarray, np.nd
 
 @dataclasses.dataclass(frozen=True)
 class KinematicBicycle:
-    """Kinematic bicycle (eq 4.1): no side slip; the point it describes is the rear axle's."""
+    """Kinematic bicycle (eq 4.1): the point (X, Y) moves along the heading, without side slip.
+
+    Of a 2WS car that holds for the rear axle, not the CoG, which slips sideways in a turn
+    (DESIGN.md). point_behind_cog_m says which body point X, Y are: 0 takes the CoG as the
+    thesis does, params.lr_m the rear axle. state_vector converts a CoG state to that point.
+    """
 
     params: VehicleParams
     four_wheel_steering: bool = False
+    point_behind_cog_m: float = 0.0
 
     kind = "kinematic"
 
@@ -86,7 +93,16 @@ class KinematicBicycle:
         return a, b
 
     def state_vector(self, state: VehicleState) -> np.ndarray:
-        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m])
+        back = self.point_behind_cog_m
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m - back * math.cos(state.yaw_rad),
+                         state.y_m - back * math.sin(state.yaw_rad)])
+
+    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
+        """Copy of states (..., 4) with X, Y moved distance_m along each row's heading."""
+        out = np.array(states, dtype=float)
+        out[..., 2] += distance_m * np.cos(out[..., 1])
+        out[..., 3] += distance_m * np.sin(out[..., 1])
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,10 +250,12 @@ PredictionModel = KinematicBicycle | DynamicBicycle
 
 
 def make_model(kind: str, *, params: VehicleParams, four_wheel_steering: bool,
-               mass_kg: float | None = None, printed_heading: bool = False) -> PredictionModel:
-    """Build a prediction model by kind: "kinematic" or "dynamic"."""
+               mass_kg: float | None = None, printed_heading: bool = False,
+               point_behind_cog_m: float = 0.0) -> PredictionModel:
+    """Build a prediction model by kind: "kinematic" or "dynamic" (point_behind_cog_m: kinematic only)."""
     if kind == "kinematic":
-        return KinematicBicycle(params=params, four_wheel_steering=four_wheel_steering)
+        return KinematicBicycle(params=params, four_wheel_steering=four_wheel_steering,
+                                point_behind_cog_m=point_behind_cog_m)
     if kind == "dynamic":
         return DynamicBicycle(params=params, four_wheel_steering=four_wheel_steering,
                               mass_kg=mass_kg, printed_heading=printed_heading)

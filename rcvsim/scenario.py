@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
-from mpc.controller import ConfigError, MpcConfig
+from mpc.controller import KINEMATIC_POINTS, ConfigError, MpcConfig
 from mpc.reference import DIFFERENCES
 from rcvsim.config import Fields, ScenarioError, check_number
 
@@ -33,7 +33,7 @@ _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "see
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "rear_steer_reference", "reference_differences")
+             "rear_steer_reference", "reference_differences", "kinematic_point")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
@@ -200,6 +200,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
                                              choices=("zero", "counter_phase")),
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
+        "kinematic_point": mpc_f.string("kinematic_point", "cog", choices=KINEMATIC_POINTS),
     }
     # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)

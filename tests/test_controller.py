@@ -235,3 +235,41 @@ def test_bad_config_values_are_rejected():
         MpcConfig(q=(1, 1, 1, 1), r=(1, 1), ts_s=-0.03)
     with pytest.raises(ConfigError, match=r"^controller\.r: weights must be positive numbers, got \[1, 0\]$"):
         MpcConfig(q=(1, 1, 1, 1), r=(1, 0))
+
+
+def test_bad_kinematic_point_is_rejected():
+    with pytest.raises(ConfigError, match=r"^controller\.kinematic_point: unknown 'front'; accepted: cog, rear_axle$"):
+        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), kinematic_point="front")
+
+
+@pytest.mark.parametrize("point,behind_m", [("cog", 0.0), ("rear_axle", 0.9)])
+def test_kinematic_point_moves_state_and_references_but_reports_the_cog(point, behind_m, params):
+    # On the path, heading along it at the reference speed: whichever body point the model
+    # describes, its error is zero, so the MPC does not steer; the model state is that point,
+    # while references and predictions come back for the CoG.
+    q, r = TUNINGS["kinematic-2ws"]
+    ctrl = MpcController(model="kinematic", steering="2ws", params=params,
+                         config=MpcConfig(q=q, r=r, solver="daqp", kinematic_point=point),
+                         path=_straight_path(), speed_mps=SPEED_MPS)
+    state = VehicleState(x_m=50.0, y_m=0.0, yaw_rad=0.0, vx_mps=SPEED_MPS)
+    assert behind_m == pytest.approx(params.lr_m if point == "rear_axle" else 0.0)
+    np.testing.assert_allclose(ctrl.model.state_vector(state), [SPEED_MPS, 0.0, 50.0 - behind_m, 0.0])
+    turned = VehicleState(x_m=50.0, y_m=0.0, yaw_rad=0.5, vx_mps=SPEED_MPS)
+    np.testing.assert_allclose(ctrl.model.state_vector(turned)[2:],
+                               [50.0 - behind_m * np.cos(0.5), -behind_m * np.sin(0.5)], atol=1e-12)
+    step = ctrl.step(state, time_s=0.0)
+    assert abs(step.command.steer_front_rad) < 1e-9
+    np.testing.assert_allclose(step.predicted_states[0, 2:4], [50.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(step.predicted_states[1:, 3], 0.0, atol=1e-9)
+    assert step.reference_states[0, 2] == pytest.approx(50.0, abs=0.01)
+
+
+def test_rear_axle_point_stops_the_kinematic_limit_cycle_on_the_corrected_bicycle():
+    # The kinematic 2WS MPC on a plant whose CoG slips sideways: taking its X, Y for the CoG it
+    # ends the s-turn in a steering limit cycle (max deviation ~1.5 m); for the rear axle,
+    # which moves along the heading as the model says, it follows within centimetres.
+    deviation = {}
+    for point in ("cog", "rear_axle"):
+        scenario = load_scenario("sturn", overrides=[f"mpc.kinematic_point={point}"])
+        deviation[point] = simulate(scenario=scenario, controller="kinematic-2ws", plant="bicycle").metrics["max_deviation_m"]
+    assert deviation["cog"] > 0.5 and deviation["rear_axle"] < 0.05

@@ -137,6 +137,7 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
     ("speed_mps=[1", "--set speed_mps=[1: value is not valid YAML"),
     ("speed_mps.x=3", "--set speed_mps.x=3: speed_mps is not a mapping"),
     ("duration_s=abc", "tiny.yaml: duration_s: expected a number, got 'abc'"),
+    ("mpc.kinematic_point=front", "tiny.yaml: mpc.kinematic_point: unknown 'front'; accepted: cog, rear_axle"),
     ("nosuch_key=1", "tiny.yaml: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
                      "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes"),
 ])
