@@ -327,9 +327,6 @@ def _parse_noise(raw: Any) -> NoiseSpec:
                      rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0))
 
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_names", "check_number"]
-
-
 def _start_offset(start: Fields, road: RoadSpec) -> float:
     """start.lateral_offset_m, which must leave the CoG on the road (paved width + shoulders)."""
     offset = start.number("lateral_offset_m", 0.0)
@@ -338,3 +335,6 @@ def _start_offset(start: Fields, road: RoadSpec) -> float:
         raise ScenarioError(f"{start.at('lateral_offset_m')}: must put the car on the road, "
                             f"|offset| < {limit:g} m (road.width_m / 2 + road.shoulder_m), got {offset:g}")
     return offset
+
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_names", "check_number"]

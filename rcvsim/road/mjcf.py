@@ -147,34 +147,32 @@ def add_road_to_spec(
         _add_wheel_surface(spec, collision, surface_mesh, name=f"{name_prefix}_wheel_surface")
 
 
+# Not fully transparent: mj_ray skips geoms with alpha 0. Group 5 is hidden by default.
+_WHEEL_SURFACE_RGBA = [0.3, 0.6, 0.9, 0.3]
+
+
 def _add_wheel_surface(spec: mujoco.MjSpec, collision: RoadCollision, mesh: trimesh.Trimesh | None, *,
                        name: str) -> None:
-    # Not fully transparent: mj_ray skips geoms with alpha 0. Group 5 is hidden by default.
-    hidden = {"contype": 0, "conaffinity": 0, "group": ROAD_WHEEL_SURFACE_GROUP, "rgba": [0.3, 0.6, 0.9, 0.3]}
     if isinstance(collision, PlaneCollision):
-        quat = np.zeros(4)
-        mujoco.mju_quatZ2Vec(quat, np.asarray(collision.normal, dtype=float))
-        spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0],
-                                pos=np.asarray(collision.point_m, dtype=float).tolist(),
-                                quat=quat.tolist(), **hidden)
+        _add_plane(spec, collision, name=name, contype=0, conaffinity=0,
+                   group=ROAD_WHEEL_SURFACE_GROUP, rgba=_WHEEL_SURFACE_RGBA)
         return
-    asset = spec.add_mesh(name=name, uservert=np.asarray(mesh.vertices, dtype=float).ravel().tolist(),
-                          userface=np.asarray(mesh.faces, dtype=np.int64).ravel().tolist())
-    asset.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
-    spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **hidden)
+    _add_surface_part(spec, np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int64),
+                     rgba=_WHEEL_SURFACE_RGBA, name=name, group=ROAD_WHEEL_SURFACE_GROUP)
 
 
-def _add_plane(spec: mujoco.MjSpec, plane: PlaneCollision, *, default, name: str) -> None:
+def _add_plane(spec: mujoco.MjSpec, plane: PlaneCollision, *, name: str, **geom_attributes) -> None:
+    """An infinite plane geom through plane.point_m; geom_attributes: default, contype, ... ."""
     quat = np.zeros(4)
     mujoco.mju_quatZ2Vec(quat, np.asarray(plane.normal, dtype=float))
     # size (0, 0, spacing): an infinite plane; the spacing only affects how it is drawn.
     spec.worldbody.add_geom(
-        default=default,
         name=name,
         type=mujoco.mjtGeom.mjGEOM_PLANE,
         size=[0.0, 0.0, 1.0],
         pos=np.asarray(plane.point_m, dtype=float).tolist(),
         quat=quat.tolist(),
+        **geom_attributes,
     )
 
 
@@ -197,14 +195,14 @@ def _add_visual_mesh(
     vertices = np.asarray(mesh.vertices, dtype=float)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if rgba is not None:
-        _add_visual_part(spec, vertices, faces, rgba=rgba, name=name)
+        _add_surface_part(spec, vertices, faces, rgba=rgba, name=name)
         return
     face_rgba = np.asarray(mesh.visual.vertex_colors, dtype=np.uint8)[faces[:, 0]]
     colours, face_colour = np.unique(face_rgba, axis=0, return_inverse=True)
     for k, colour in enumerate(colours):
         part = faces[face_colour.reshape(-1) == k]
         used, local = np.unique(part, return_inverse=True)
-        _add_visual_part(
+        _add_surface_part(
             spec,
             vertices[used],
             local.reshape(part.shape),
@@ -213,10 +211,11 @@ def _add_visual_mesh(
         )
 
 
-def _add_visual_part(
-    spec: mujoco.MjSpec, vertices: np.ndarray, faces: np.ndarray, *, rgba: list[float], name: str
+def _add_surface_part(
+    spec: mujoco.MjSpec, vertices: np.ndarray, faces: np.ndarray, *, rgba: list[float], name: str,
+    group: int = ROAD_VISUAL_GROUP,
 ) -> None:
-    """One visual mesh geom: vertices (V, 3), faces (F, 3), never colliding."""
+    """One mesh geom that never collides: vertices (V, 3), faces (F, 3)."""
     asset = spec.add_mesh(name=name, uservert=vertices.ravel().tolist(), userface=faces.ravel().tolist())
     # An open ribbon has no volume; shell inertia keeps the compiler from rejecting it.
     asset.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
@@ -226,23 +225,25 @@ def _add_visual_part(
         meshname=name,
         contype=0,
         conaffinity=0,
-        group=ROAD_VISUAL_GROUP,
+        group=group,
         rgba=rgba,
     )
 
 
+def _geomgroup(group: int) -> np.ndarray:
+    mask = np.zeros(6, dtype=np.uint8)
+    mask[group] = 1
+    return mask
+
+
 def wheel_surface_geomgroup() -> np.ndarray:
     """mj_ray geomgroup mask (6,) uint8 that sees only the wheel-surface geom's group."""
-    mask = np.zeros(6, dtype=np.uint8)
-    mask[ROAD_WHEEL_SURFACE_GROUP] = 1
-    return mask
+    return _geomgroup(ROAD_WHEEL_SURFACE_GROUP)
 
 
 def collision_geomgroup() -> np.ndarray:
     """mj_ray geomgroup mask (6,) uint8 that sees only the road collision geoms' group."""
-    mask = np.zeros(6, dtype=np.uint8)
-    mask[ROAD_COLLISION_GROUP] = 1
-    return mask
+    return _geomgroup(ROAD_COLLISION_GROUP)
 
 
 def measure_collision_error(

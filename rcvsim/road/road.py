@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-
 from rcvsim.numbers import real_number
 from rcvsim.path import Path, Projection
 from rcvsim.road.surface import RoadSurface

@@ -183,7 +183,6 @@ class MujocoPlant:
         self._rolling_torque = [0.0] * 4
         self._ray_origin = np.zeros(3)
         self._ray_normal = np.zeros(3)
-        self._ray_geom = np.zeros(1, dtype=np.int32)
         self._road_groups = wheel_surface_geomgroup()
         self._deflection_m: list[float | None] = [None] * 4   # last sub-step's, None off the road
         self._last_normals: list[list[float]] = [[0.0, 0.0, 1.0] for _ in range(4)]
@@ -491,11 +490,11 @@ class MujocoPlant:
         is False off the road geometry. The ray starts one radius above the centre, so a
         deflected tyre still sees the road."""
         m, d = self._model, self._data
-        origin, groups, geom = self._ray_origin, self._road_groups, self._ray_geom
+        origin, groups = self._ray_origin, self._road_groups
         lift = self._vehicle.wheel_radius_m
         cx, cy, cz = centre
         origin[0], origin[1], origin[2] = cx, cy, cz + lift
-        dist = mujoco.mj_ray(m, d, origin, _DOWN, groups, 1, -1, geom, self._ray_normal)
+        dist = mujoco.mj_ray(m, d, origin, _DOWN, groups, 1, -1, None, self._ray_normal)
         if dist < 0.0:
             return False, 0.0, 0.0, 1.0, 0.0
         nx, ny, nz = self._ray_normal.tolist()
