@@ -118,7 +118,10 @@ class GeometricController:
         else:
             steer, target = self._steer_stanley(measured)
             closest = target
-        ax = self._config.speed_gain_1ps * (self._speed_mps - measured.vx_mps)
+        # The path's speed profile when it has one (plus its rate as a feed-forward), else the
+        # constant reference.
+        speed_ref = self._path.speed_at(closest, self._speed_mps)
+        ax = self._path.accel_at(closest) + self._config.speed_gain_1ps * (speed_ref - measured.vx_mps)
         u = clip_to_limits(np.array([ax, steer]), u_prev=self._u_prev, u_max=self._u_max,
                            rate_max_per_step=self._rate_max_step)
         self._u_prev = u
@@ -126,9 +129,12 @@ class GeometricController:
         offset = 2.0 * math.pi * round((measured.yaw_rad - heading) / (2.0 * math.pi))
         curvature = float(self._path.heading_step_rad[closest]) / self._path.spacing_m
         here, aim = self._point(closest), self._point(target)
-        reference_states = np.array([[self._speed_mps, heading + offset, here[0], here[1]],
-                                     [self._speed_mps, heading + offset, aim[0], aim[1]]])
-        reference_inputs = np.array([[0.0, math.atan(self._params.wheelbase_m * curvature)]])
+        reference_states = np.array([[speed_ref, heading + offset, here[0], here[1]],
+                                     [self._path.speed_at(min(target, len(self._path) - 1), self._speed_mps),
+                                      heading + offset,
+                                      aim[0], aim[1]]])
+        reference_inputs = np.array([[self._path.accel_at(closest),
+                                      math.atan(self._params.wheelbase_m * curvature)]])
         return ControllerStep(
             command=Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]), steer_rear_rad=0.0),
             solver_status=NO_QP, solve_time_s=0.0, step_time_s=time.perf_counter() - start,

@@ -175,6 +175,7 @@ class MpcController:
             speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
             rear_steer_reference=config.rear_steer_reference,
             differences=config.reference_differences)
+        self._vx_column = self._model.state_names.index("vx_mps")
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)
         self._backend = make_backend(config.solver, self._a_constraints)
@@ -196,6 +197,14 @@ class MpcController:
         self.fallback_count = 0
         self._reference.reset()
         self._backend = make_backend(self._backend_name, self._a_constraints)
+
+    def _no_reverse_floor(self, measured: VehicleState, *, reference_speed_mps: float) -> float:
+        """Lowest ax that keeps vx >= 0 over the coming period while the reference speed is
+        positive: a plan linearised far from the car's state (e.g. at rest on a noisy path) must
+        not brake it into reverse. It overrides the ax rate limit, which exists for comfort."""
+        if reference_speed_mps <= 0.0:
+            return -math.inf
+        return -max(measured.vx_mps, 0.0) / self._config.ts_s
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
         return clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
@@ -237,6 +246,7 @@ class MpcController:
             predicted = np.empty((0, len(z_now)))
             fallback = True
         u = self._clip(u)
+        u[0] = max(u[0], self._no_reverse_floor(measured, reference_speed_mps=float(ref.states[0, self._vx_column])))
         self._u_prev = u
         command = Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)

@@ -35,6 +35,7 @@ class VehicleParams:
     track_width_m: float
     cog_height_m: float
     wheel_radius_m: float
+    width_m: float
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):

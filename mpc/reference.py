@@ -42,17 +42,22 @@ class ReferencePath:
 
     points_xy: (N, 2) [m]; heading_rad: (N,) unwrapped heading of each point (for the last
     point, the heading of the last segment); heading_step_rad: (N,) psi_r(n+1) - psi_r(n)
-    (0 for the last point).
+    (0 for the last point). speed_mps, accel_mps2: (N,) a speed profile over the points
+    (speed and its time derivative along the path), or None for the controller's constant
+    speed reference.
     """
 
     points_xy: np.ndarray
     spacing_m: float
     heading_rad: np.ndarray
     heading_step_rad: np.ndarray
+    speed_mps: np.ndarray | None = None
+    accel_mps2: np.ndarray | None = None
 
     @classmethod
     def from_points(cls, points_xy: np.ndarray, *, spacing_m: float,
-                    heading_rad: np.ndarray | None = None) -> "ReferencePath":
+                    heading_rad: np.ndarray | None = None, speed_mps: np.ndarray | None = None,
+                    accel_mps2: np.ndarray | None = None) -> "ReferencePath":
         """Build from points; headings from atan2 of successive points unless given."""
         points = np.asarray(points_xy, dtype=float)
         if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
@@ -71,8 +76,26 @@ class ReferencePath:
                 raise ReferenceError(
                     f"heading_rad: expected shape ({len(points)},), got {heading.shape}")
         step = np.append(np.diff(heading), 0.0)
+        profile = []
+        for name, values in (("speed_mps", speed_mps), ("accel_mps2", accel_mps2)):
+            if values is not None:
+                values = np.asarray(values, dtype=float)
+                if values.shape != (len(points),) or not np.all(np.isfinite(values)):
+                    raise ReferenceError(f"{name}: expected ({len(points)},) finite values, got shape {values.shape}")
+            profile.append(values)
+        if (profile[0] is None) != (profile[1] is None):
+            raise ReferenceError("speed_mps, accel_mps2: give both or neither")
+        if profile[0] is not None and np.any(profile[0] < 0.0):
+            raise ReferenceError("speed_mps: must be >= 0 everywhere")
         return cls(points_xy=points, spacing_m=float(spacing_m), heading_rad=heading,
-                   heading_step_rad=step)
+                   heading_step_rad=step, speed_mps=profile[0], accel_mps2=profile[1])
+
+    def speed_at(self, index: int, default_mps: float) -> float:
+        """Profile speed at a point, or the constant reference when there is no profile."""
+        return default_mps if self.speed_mps is None else float(self.speed_mps[index])
+
+    def accel_at(self, index: int) -> float:
+        return 0.0 if self.accel_mps2 is None else float(self.accel_mps2[index])
 
     def __len__(self) -> int:
         return len(self.points_xy)
@@ -182,7 +205,8 @@ class ReferenceGenerator:
         n = self.closest_index(measured.x_m, measured.y_m)
         zeta = max(int(math.ceil(measured.vx_mps * self._ts_s / path.spacing_m)), 1)
         last = len(path) - 1
-        indices = np.minimum(n + zeta * np.arange(self._horizon + 1), last)
+        wanted = n + zeta * np.arange(self._horizon + 1)
+        indices = np.minimum(wanted, last)
 
         if self._differences == "horizon":
             heading, curvature = self._chord_references(n, zeta)
@@ -193,8 +217,18 @@ class ReferenceGenerator:
         # Unwrap the references onto the measured heading so errors lie in (-pi, pi].
         offset = 2.0 * math.pi * round((measured.yaw_rad - heading[0]) / (2.0 * math.pi))
         heading = heading + offset
-        speed = np.full(len(indices), self._speed_mps)
+        if path.speed_mps is None:
+            speed = np.full(len(indices), self._speed_mps)
+            accel = np.zeros(len(indices))
+        else:
+            speed, accel = path.speed_mps[indices], path.accel_mps2[indices]
         xy = path.points_xy[indices]
+        if wanted[-1] > last:
+            # Past the path's end the references hold straight on (as the heading does), so a
+            # car reaching the end is not asked to stop on its last point.
+            beyond_m = np.maximum(wanted - last, 0) * path.spacing_m
+            end_heading = path.heading_rad[last]
+            xy = xy + beyond_m[:, None] * np.array([math.cos(end_heading), math.sin(end_heading)])
         columns = [speed, heading, xy[:, 0], xy[:, 1]]
         if self._dynamic:
             columns += [np.zeros(len(indices)), curvature * speed]          # eq 4.4
@@ -204,7 +238,7 @@ class ReferenceGenerator:
             steer_front = np.arctan(self._wheelbase_m * curvature / 2.0)    # eq 4.6
         else:
             steer_front = np.arctan(self._wheelbase_m * curvature)          # eq 4.5
-        inputs = [np.zeros(len(indices)), steer_front]
+        inputs = [accel, steer_front]
         if self._four_wheel_steering:
             inputs.append(-steer_front if self._counter_phase else np.zeros(len(indices)))
         inputs_arr = np.stack(inputs, axis=-1)[: self._horizon]

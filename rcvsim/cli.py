@@ -126,7 +126,10 @@ def _cmd_road(args) -> int:
     if args.out.suffix.lower() not in EXPORT_SUFFIXES:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
-    road = make_road(scenario, make_path(scenario, load_vehicle_params()))
+    warnings: list[str] = []
+    road = make_road(scenario, make_path(scenario, load_vehicle_params()), warnings=warnings)
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     mesh = build_road_mesh(road)
     try:
         written = export_road_mesh(mesh, args.out)
@@ -252,6 +255,8 @@ def _cmd_run(args) -> int:
         if not any(run_dir.iterdir()):
             run_dir.rmdir()
         raise
+    for warning in world.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
@@ -289,7 +294,18 @@ def _cmd_run(args) -> int:
 def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     from rcvsim.metrics import CAPTURE_DEVIATION_M, CAPTURE_HOLD_S
 
-    print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']})")
+    lane = (f"; LEFT ITS LANE at t = {m['left_lane_time_s']:.2f} s (ε > {m['lane_limit_m']:.2f} m)"
+            if m.get("left_lane") else "")
+    print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']}){lane}")
+    if scenario.tuning_source(controller) == "default":
+        print("  tuning               default (assets/rcv/tuning.yaml; the scenario tunes none for this controller)")
+    if m.get("path_conditioning") == "spline":
+        print(f"  recorded path        spline fit for {m['path_noise_m']:g} m noise: residual rms "
+              f"{m['path_fit_residual_rms_m']:.3f} m, max {m['path_fit_residual_max_m']:.3f} m; "
+              f"max |κ| {m['path_max_abs_curvature_1pm']:.3f} 1/m; {m['path_length_m']:.1f} m long "
+              f"(recorded polyline {m['path_recorded_length_m']:.1f} m){'; closed loop' if m['path_closed'] else ''}")
+    elif m.get("path_conditioning") == "thesis":
+        print(f"  recorded path        thesis heading averaging: max |κ| {m['path_max_abs_curvature_1pm']:.3f} 1/m")
     print(f"  max deviation ε      {m['max_deviation_m']:.3f} m   (rms {m['rms_deviation_m']:.3f} m)")
     if scenario.start_lateral_offset_m or scenario.start_heading_offset_rad:
         after = m["max_deviation_after_capture_m"]
@@ -302,6 +318,13 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     verdict = "beyond the friction limit" if m["beyond_friction_limit"] else "within the friction limit"
     print(f"  path at {scenario.speed_mps:g} m/s needs {m['required_lateral_accel_mps2']:.2f} m/s² lateral; "
           f"μg = {m['friction_limit_mps2']:.2f} m/s²: {verdict}")
+    if m.get("speed_profile") == "limit":
+        verdict = ("beyond the friction limit" if m["profile_beyond_friction_limit"]
+                   else "within the friction limit")
+        print(f"  speed profile        limit: needs {m['profile_required_lateral_accel_mps2']:.2f} m/s² lateral "
+              f"(cap {m['profile_lateral_accel_max_mps2']:.2f}), slowest {m['profile_min_speed_mps']:.2f} m/s: {verdict}")
+    elif m["beyond_friction_limit"]:
+        print("  (--set speed_profile.kind=limit slows the car where the path asks more than the tyres give)")
     if "any_tyre_saturated" in m:
         worst = max(m["tyre_saturated_fraction"].values())
         print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "

@@ -8,6 +8,7 @@ from mpc.params import VehicleParams
 from rcvsim.config import ScenarioError
 from rcvsim.path import Path
 from rcvsim.scenario import ALL_CONTROLLER_NAMES, Scenario
+from rcvsim.speed_profile import SpeedProfile
 from rcvsim.world import reference_path
 
 DESCRIPTIONS = {
@@ -20,16 +21,19 @@ DESCRIPTIONS = {
 }
 
 
-def make_controller(name: str, *, scenario: Scenario, params: VehicleParams, path: Path) -> Controller:
+def make_controller(name: str, *, scenario: Scenario, params: VehicleParams, path: Path,
+                    speed_profile: SpeedProfile | None = None) -> Controller:
+    """The named controller on `path`, following `speed_profile` if it varies (else the
+    scenario's constant speed)."""
     if name not in ALL_CONTROLLER_NAMES:
         raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
     if name in BASELINE_NAMES:
         return GeometricController(name=name, params=params, config=scenario.baselines,
-                                   path=reference_path(path), speed_mps=scenario.speed_mps)
+                                   path=reference_path(path, speed_profile), speed_mps=scenario.speed_mps)
     model, steering = name.split("-")
     printed = scenario.equations == "printed"
     return MpcController(model=model, steering=steering, params=params,
-                         config=scenario.controller_config(name), path=reference_path(path),
+                         config=scenario.controller_config(name), path=reference_path(path, speed_profile),
                          speed_mps=scenario.speed_mps,
                          # The printed equations divide by m + mj; prediction and plant then agree.
                          model_mass_kg=params.thesis_mass_kg if printed else None,

@@ -25,6 +25,17 @@ def max_deviation_after_capture_m(deviation_m: np.ndarray, *, ts_s: float) -> fl
     return float(np.max(deviation_m[captured[0]:])) if len(captured) else float("nan")
 
 
+def lane_metrics(trace: Trace, *, road, params, ts_s: float) -> dict:
+    """Whether the car left its lane: ε beyond half the paved width minus half the car's width
+    (DESIGN.md), and when it first did (None if never). A run can complete and still have."""
+    limit = 0.5 * road.width_m - 0.5 * params.width_m
+    deviation = trace.column("deviation_m")
+    beyond = np.flatnonzero(deviation > limit) if len(deviation) else np.zeros(0, dtype=int)
+    first = float(trace.column("time_s")[beyond[0]]) if len(beyond) else None
+    return {"left_lane": bool(len(beyond)), "left_lane_time_s": first, "lane_limit_m": float(limit),
+            "min_vx_mps": float(np.min(trace.column("vx_mps"))) if len(trace) else float("nan")}
+
+
 def _stats_ms(values_ms: np.ndarray) -> dict[str, float]:
     if len(values_ms) == 0:
         return {"median": float("nan"), "p95": float("nan"), "max": float("nan")}

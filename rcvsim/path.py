@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -82,6 +82,8 @@ class Path:
     Arc length is that of the generating geometry (build_path) or of the input polyline
     (path_from_points); the chords between points are shorter by ~spacing^3 kappa^2 / 24,
     which is negligible at the spacings used.
+
+    fit: for a recorded path, how it was conditioned (rcvsim.path_fit.FitReport); else None.
     """
 
     points_xy: np.ndarray
@@ -89,6 +91,7 @@ class Path:
     heading_rad: np.ndarray
     curvature_1pm: np.ndarray
     spacing_m: float
+    fit: Any = None
 
     def __post_init__(self) -> None:
         points = np.array(self.points_xy, dtype=float)
@@ -354,7 +357,7 @@ def _check_number(value, *, name: str, positive: bool = False) -> float:
     return real_number(value, name=name, error=PathError, positive=positive)
 
 
-def _uniform_grid(length_m: float, spacing_m: float) -> tuple[np.ndarray, float]:
+def uniform_grid(length_m: float, spacing_m: float) -> tuple[np.ndarray, float]:
     """Arc-length grid from 0 to length_m inclusive, step <= spacing_m, uniform.
 
     The step is shrunk (by less than spacing/length relative) so the end lies on the grid.
@@ -470,7 +473,7 @@ def build_path(segments: Sequence[Segment], *, start_xy_m: Sequence[float] = (0.
         curvature = piece.curvature1_1pm
         s0 += piece.length_m
 
-    s, step = _uniform_grid(s0, spacing)
+    s, step = uniform_grid(s0, spacing)
     starts = np.array([p.s0_m for p in pieces])
     owner = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(pieces) - 1)
     points = np.empty((len(s), 2))
@@ -549,7 +552,7 @@ def path_from_points(points_xy: np.ndarray, *, spacing_m: float,
     else:
         h_raw = np.unwrap(given[keep])
     k_raw = np.gradient(h_raw, s_raw)
-    s, step = _uniform_grid(float(s_raw[-1]), spacing)
+    s, step = uniform_grid(float(s_raw[-1]), spacing)
     points = np.stack([np.interp(s, s_raw, pts[:, 0]), np.interp(s, s_raw, pts[:, 1])], axis=1)
     points[-1] = pts[-1]
     return Path(points_xy=points, s_m=s, heading_rad=np.interp(s, s_raw, h_raw),

@@ -1,77 +1,186 @@
 """Reference paths recorded as CSV files (local metres or GPS latitude/longitude).
 
-Following thesis section 4.7.2, the heading of each recorded sample is averaged over a window
-of samples centred on it (13 on the RCV: six behind to six ahead), which suppresses GPS noise
-before the heading is used for the steering references. The window runs over the recorded
-samples (the rows of the file, after dropping repeated positions), which are the thesis's
-reference points; the averaged headings are then interpolated onto the resampled path.
+Columns are found by name (case-insensitive, common aliases accepted, see POSITION_ALIASES) or
+named explicitly with a mapping. Two conditionings:
+
+* "spline" (default): a smoothing-spline fit with a stated position noise (rcvsim.path_fit);
+  heading, curvature and arc length come from the fitted curve.
+* "thesis": thesis section 4.7.2 — the heading of each recorded sample is averaged over a
+  window of samples centred on it (13 on the RCV: six behind to six ahead); positions are the
+  recorded ones. The window runs over the recorded samples (the rows of the file, after
+  dropping repeated positions), which are the thesis's reference points; the averaged headings
+  are then interpolated onto the resampled path. Kept for the §4.7 scenarios.
+
+A recorded heading column is used only when the column mapping names it (`heading: NAME`);
+a heading-like column that is not named is reported in the notes, not silently dropped.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import pathlib
+import re
+from typing import Any, Mapping
 
 import numpy as np
 
-from rcvsim.geodesy import latlon_to_local_xy
+from rcvsim.geodesy import GeodesyError, latlon_to_local_xy
 from rcvsim.path import Path, PathError, dedupe_points, path_from_points, vertex_headings_rad
+from rcvsim.path_fit import FitReport, PathFitError, fit_recorded_path
 
-# Accepted header pairs per `columns` value, matched case-insensitively.
-ACCEPTED_HEADERS: dict[str, tuple[tuple[str, str], ...]] = {
-    "xy": (("x", "y"), ("x_m", "y_m")),
-    "latlon": (("lat", "lon"), ("latitude", "longitude")),
+CONDITIONINGS = ("spline", "thesis")
+COLUMN_KINDS = ("xy", "latlon")
+HEADING_UNITS = ("rad", "deg")
+# enu: counter-clockwise from east (the path's own heading); compass: clockwise from north.
+HEADING_CONVENTIONS = ("enu", "compass")
+# Accepted names of each coordinate, matched case-insensitively after stripping blanks.
+POSITION_ALIASES: dict[str, tuple[str, ...]] = {
+    "x": ("x", "x_m", "east", "east_m", "easting", "easting_m"),
+    "y": ("y", "y_m", "north", "north_m", "northing", "northing_m"),
+    "lat": ("lat", "lat_deg", "latitude", "latitude_deg"),
+    "lon": ("lon", "lon_deg", "lng", "long", "longitude", "longitude_deg"),
 }
+KIND_AXES = {"xy": ("x", "y"), "latlon": ("lat", "lon")}
+_HEADING_LIKE = ("heading", "heading_rad", "heading_deg", "yaw", "yaw_rad", "yaw_deg", "course",
+                 "course_deg", "psi")
+_MAPPING_KEYS = ("x", "y", "lat", "lon", "heading", "heading_unit", "heading_convention")
+# A plain decimal or exponent number: Python's float() would also take '2_6', 'inf', 'nan'.
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_ECHO_MAX = 80
 
 
 class CsvPathError(ValueError):
     """A path CSV file cannot be used; the message names the file and the problem."""
 
 
-def _accepted_text(columns: str) -> str:
-    names = {"xy": ("X,Y", "x_m,y_m"), "latlon": ("lat,lon", "latitude,longitude")}[columns]
-    return " or ".join(names)
+@dataclasses.dataclass(frozen=True)
+class CsvColumns:
+    """Which columns hold the positions (and optionally the heading) and what they mean.
+
+    kind: "xy" (metres, X east, Y north) or "latlon" (WGS-84 degrees). first / second: the
+    header names of x / y or lat / lon, or None to find them by POSITION_ALIASES.
+    heading: header name of a recorded heading to use, or None.
+    """
+
+    kind: str
+    first: str | None = None
+    second: str | None = None
+    heading: str | None = None
+    heading_unit: str = "rad"
+    heading_convention: str = "enu"
+
+    @classmethod
+    def parse(cls, value: Any, *, where: str = "columns") -> "CsvColumns":
+        """From `xy`, `latlon` or a mapping {x: NAME, y: NAME} / {lat: NAME, lon: NAME} with
+        optional heading: NAME, heading_unit: rad|deg, heading_convention: enu|compass."""
+        if isinstance(value, CsvColumns):
+            return value
+        if isinstance(value, str):
+            if value not in COLUMN_KINDS:
+                raise CsvPathError(f"{where}: unknown {value!r}; accepted: xy, latlon, or a mapping "
+                                   f"{{x: NAME, y: NAME}} / {{lat: NAME, lon: NAME}}")
+            return cls(kind=value)
+        if not isinstance(value, Mapping):
+            raise CsvPathError(f"{where}: expected xy, latlon or a mapping of column names, got {value!r}")
+        unknown = [k for k in value if k not in _MAPPING_KEYS]
+        if unknown:
+            raise CsvPathError(f"{where}.{unknown[0]}: unknown key; accepted: {', '.join(_MAPPING_KEYS)}")
+        kinds = [kind for kind, axes in KIND_AXES.items() if any(a in value for a in axes)]
+        if len(kinds) != 1 or not all(a in value for a in KIND_AXES[kinds[0]]):
+            raise CsvPathError(f"{where}: name either both of x, y or both of lat, lon")
+        names = {}
+        for key in (*KIND_AXES[kinds[0]], "heading"):
+            if key in value:
+                if not isinstance(value[key], str) or not value[key].strip():
+                    raise CsvPathError(f"{where}.{key}: expected a column name, got {value[key]!r}")
+                names[key] = value[key].strip()
+        unit = value.get("heading_unit", "rad")
+        convention = value.get("heading_convention", "enu")
+        for key, got, accepted in (("heading_unit", unit, HEADING_UNITS),
+                                   ("heading_convention", convention, HEADING_CONVENTIONS)):
+            if got not in accepted:
+                raise CsvPathError(f"{where}.{key}: unknown {got!r}; accepted: {', '.join(accepted)}")
+        a, b = KIND_AXES[kinds[0]]
+        return cls(kind=kinds[0], first=names[a], second=names[b], heading=names.get("heading"),
+                   heading_unit=unit, heading_convention=convention)
 
 
-def _read_columns(path: pathlib.Path, columns: str) -> tuple[np.ndarray, np.ndarray]:
+def accepted_names_text(kind: str) -> str:
+    return "; ".join(f"{axis}: {', '.join(POSITION_ALIASES[axis])}" for axis in KIND_AXES[kind])
+
+
+def _echo(text: str) -> str:
+    return text if len(text) <= _ECHO_MAX else text[: _ECHO_MAX - 3] + "..."
+
+
+def _find_column(header: list[str], name: str | None, axis: str, *, path: pathlib.Path,
+                 raw_header: str, kind: str) -> int:
+    lowered = [h.lower() for h in header]
+    if name is not None:
+        if name.lower() not in lowered:
+            raise CsvPathError(f"{path}: column {name!r} not in header {_echo(raw_header)!r}")
+        return lowered.index(name.lower())
+    for alias in POSITION_ALIASES[axis]:
+        if alias in lowered:
+            return lowered.index(alias)
+    raise CsvPathError(f"{path}: no {axis} column in header {_echo(raw_header)!r}; accepted names: "
+                       f"{accepted_names_text(kind)}; or map them with columns: "
+                       f"{{{KIND_AXES[kind][0]}: NAME, {KIND_AXES[kind][1]}: NAME}}")
+
+
+def _parse_value(text: str, *, path: pathlib.Path, line_no: int, name: str) -> float:
+    if not _NUMBER.fullmatch(text):
+        kind = "non-finite" if text.lower().lstrip("+-") in ("nan", "inf", "infinity") else "non-numeric"
+        raise CsvPathError(f"{path}: row {line_no}: {kind} value {_echo(text)!r} in column {name}")
+    value = float(text)
+    if not math.isfinite(value):
+        raise CsvPathError(f"{path}: row {line_no}: non-finite value {_echo(text)!r} in column {name}")
+    return value
+
+
+def _read_columns(path: pathlib.Path, columns: CsvColumns) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray | None, tuple[str, ...]]:
+    """(first (N,), second (N,), heading (N,) or None, notes)."""
     try:
-        with path.open(newline="") as handle:
+        with path.open(newline="", encoding="utf-8") as handle:
             rows = list(csv.reader(handle))
     except FileNotFoundError:
         raise CsvPathError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise CsvPathError(f"{path}: cannot read file ({exc.__class__.__name__})") from None
     header_line = next((i for i, row in enumerate(rows) if any(c.strip() for c in row)), None)
     if header_line is None:
         raise CsvPathError(f"{path}: empty file, expected a header row with "
-                           f"{_accepted_text(columns)}")
-    header = [c.strip().lower() for c in rows[header_line]]
-    pair = next((p for p in ACCEPTED_HEADERS[columns] if p[0] in header and p[1] in header), None)
-    if pair is None:
-        raise CsvPathError(f"{path}: missing position columns; accepted headers: "
-                           f"{_accepted_text(columns)}")
-    col_a, col_b = header.index(pair[0]), header.index(pair[1])
-    names = (rows[header_line][col_a].strip(), rows[header_line][col_b].strip())
-    first, second = [], []
+                           f"{accepted_names_text(columns.kind)}")
+    raw_header = ",".join(rows[header_line])
+    header = [c.strip() for c in rows[header_line]]
+    where = dict(path=path, raw_header=raw_header, kind=columns.kind)
+    a, b = KIND_AXES[columns.kind]
+    wanted = [(_find_column(header, columns.first, a, **where), None),
+              (_find_column(header, columns.second, b, **where), None)]
+    heading_col = None
+    if columns.heading is not None:
+        heading_col = _find_column(header, columns.heading, "heading", **where)
+        wanted.append((heading_col, None))
+    notes = []
+    if columns.heading is None:
+        unused = [h for h in header if h.lower() in _HEADING_LIKE]
+        if unused:
+            notes.append(f"column {unused[0]!r} is not used (the heading comes from the positions); "
+                         f"name it with path.csv.columns: {{..., heading: {unused[0]}}} to use it")
+    indices = [col for col, _ in wanted]
+    names = [header[col] for col in indices]
+    values: list[list[float]] = [[] for _ in indices]
     for line_no, row in enumerate(rows[header_line + 1:], start=header_line + 2):
         if not any(c.strip() for c in row):
             continue
-        values = []
-        for col, name in ((col_a, names[0]), (col_b, names[1])):
+        for slot, (col, name) in enumerate(zip(indices, names)):
             text = row[col].strip() if col < len(row) else ""
-            try:
-                value = float(text)
-            except ValueError:
-                raise CsvPathError(f"{path}: row {line_no}: non-numeric value {text!r} in "
-                                   f"column {name}") from None
-            if not math.isfinite(value):
-                raise CsvPathError(f"{path}: row {line_no}: non-finite value {text!r} in "
-                                   f"column {name}")
-            values.append(value)
-        first.append(values[0])
-        second.append(values[1])
-    return np.array(first), np.array(second)
+            values[slot].append(_parse_value(text, path=path, line_no=line_no, name=name))
+    heading = np.array(values[2]) if heading_col is not None else None
+    return np.array(values[0]), np.array(values[1]), heading, tuple(notes)
 
 
 def average_headings_rad(heading_rad: np.ndarray, *, window: int) -> np.ndarray:
@@ -88,35 +197,63 @@ def average_headings_rad(heading_rad: np.ndarray, *, window: int) -> np.ndarray:
     return (csum[hi] - csum[lo]) / (hi - lo)
 
 
-def load_path_csv(path: pathlib.Path, *, columns: str, spacing_m: float,
-                  heading_window: int = 1) -> Path:
-    """Read a recorded path and resample it to spacing_m.
+def _heading_to_enu_rad(heading: np.ndarray, columns: CsvColumns) -> np.ndarray:
+    rad = np.radians(heading) if columns.heading_unit == "deg" else heading
+    return 0.5 * math.pi - rad if columns.heading_convention == "compass" else rad
 
-    columns: "xy" (header X,Y or x_m,y_m, metres) or "latlon" (header lat,lon or
-    latitude,longitude, degrees; converted with eq 4.12-4.15, origin = first row). Other
-    columns are ignored. heading_window: odd number of samples averaged per heading (1 = none,
-    13 in the thesis).
+
+def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, spacing_m: float,
+                  conditioning: str = "spline", noise_m: float = 0.025, heading_window: int = 1,
+                  closed: bool | None = None) -> Path:
+    """Read a recorded path, condition it and resample it to spacing_m.
+
+    The returned Path's `fit` is the FitReport (method, residuals, max curvature, notes such
+    as an unused heading column).
+
+    columns: "xy" (metres), "latlon" (degrees; converted with eq 4.12-4.15, origin = first
+    row) or a mapping naming the columns (see CsvColumns.parse). Other columns are ignored.
+    conditioning: "spline" (noise_m: position noise std per coordinate [m]; closed: None
+    detects a loop) or "thesis" (heading_window: odd number of samples averaged per heading,
+    1 = none, 13 in the thesis).
     """
     path = pathlib.Path(path)
-    if columns not in ACCEPTED_HEADERS:
-        raise CsvPathError(f"{path}: columns must be 'xy' or 'latlon', got {columns!r}")
+    spec = CsvColumns.parse(columns)
+    if conditioning not in CONDITIONINGS:
+        raise CsvPathError(f"{path}: conditioning must be one of {', '.join(CONDITIONINGS)}, got {conditioning!r}")
     if (isinstance(heading_window, bool) or not isinstance(heading_window, (int, np.integer))
             or heading_window < 1 or heading_window % 2 == 0):
         raise CsvPathError(f"{path}: heading_window must be a positive odd integer, got "
                            f"{heading_window!r}")
-    a, b = _read_columns(path, columns)
-    if columns == "latlon":
-        if a.size and (np.any(np.abs(a) > 90.0) or np.any(np.abs(b) > 180.0)):
-            raise CsvPathError(f"{path}: latitude must lie in [-90, 90] and longitude in "
+    a, b, recorded_heading, notes = _read_columns(path, spec)
+    if spec.kind == "latlon":
+        if a.size and (np.any(np.abs(a) >= 90.0) or np.any(np.abs(b) > 180.0)):
+            raise CsvPathError(f"{path}: latitude must lie in (-90, 90) and longitude in "
                                f"[-180, 180] degrees")
-        xy = latlon_to_local_xy(a, b) if a.size else np.zeros((0, 2))
+        try:
+            xy = latlon_to_local_xy(a, b) if a.size else np.zeros((0, 2))
+        except GeodesyError as exc:
+            raise CsvPathError(f"{path}: {exc}") from None
     else:
         xy = np.stack([a, b], axis=1) if a.size else np.zeros((0, 2))
     if xy.shape[0] < 2 or dedupe_points(xy).size < 2:
         raise CsvPathError(f"{path}: fewer than 2 distinct points")
-    xy = xy[dedupe_points(xy)]
-    heading = average_headings_rad(vertex_headings_rad(xy), window=int(heading_window))
+    heading_enu = None if recorded_heading is None else _heading_to_enu_rad(recorded_heading, spec)
     try:
-        return path_from_points(xy, spacing_m=spacing_m, heading_rad=heading)
-    except PathError as exc:
+        if conditioning == "spline":
+            fitted, report = fit_recorded_path(xy, spacing_m=spacing_m, noise_m=noise_m, closed=closed,
+                                               heading_rad=heading_enu)
+            return dataclasses.replace(fitted, fit=dataclasses.replace(report, notes=notes))
+        keep = dedupe_points(xy)
+        heading = (np.unwrap(heading_enu[keep]) if heading_enu is not None
+                   else vertex_headings_rad(xy[keep]))
+        heading = average_headings_rad(heading, window=int(heading_window))
+        resampled = path_from_points(xy[keep], spacing_m=spacing_m, heading_rad=heading)
+    except (PathError, PathFitError) as exc:
         raise CsvPathError(f"{path}: {exc}") from None
+    recorded_length = float(np.sum(np.hypot(*np.diff(xy[keep], axis=0).T)))
+    report = FitReport(method="thesis", noise_m=0.0, closed=False, points=int(len(keep)),
+                       residual_rms_m=0.0, residual_max_m=0.0,
+                       max_abs_curvature_1pm=float(np.max(np.abs(resampled.curvature_1pm))),
+                       recorded_length_m=recorded_length, fitted_length_m=resampled.length_m,
+                       notes=notes)
+    return dataclasses.replace(resampled, fit=report)

@@ -20,8 +20,14 @@ from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import KINEMATIC_POINTS, ConfigError, MpcConfig
 from mpc.reference import DIFFERENCES
 from rcvsim.config import Fields, ScenarioError, check_number
+from rcvsim.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
+from rcvsim.speed_profile import KINDS as SPEED_PROFILE_KINDS, SpeedProfileSpec
 
 SCENARIO_DIR = FilePath(__file__).resolve().parent.parent / "scenarios"
+# Default tunings of the four MPCs, used where a scenario gives none (see the file's notes).
+DEFAULT_TUNING_FILE = FilePath(__file__).resolve().parent.parent / "assets" / "rcv" / "tuning.yaml"
+# The controller a scenario without a `controllers:` section runs by default.
+DEFAULT_CONTROLLER = "dynamic-2ws"
 CONTROLLER_NAMES = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
 ALL_CONTROLLER_NAMES = CONTROLLER_NAMES + BASELINE_NAMES
 PLANT_NAMES = ("bicycle", "mujoco")
@@ -29,12 +35,16 @@ SURFACE_TYPES = ("flat", "inclined_plane", "profile")
 SEGMENT_TYPES = ("straight", "arc", "clothoid")
 
 _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
-             "duration_s", "equations", "start", "mpc", "controllers", "baselines", "plant", "notes")
+             "duration_s", "equations", "start", "mpc", "controllers", "baselines", "plant", "notes",
+             "speed_profile")
+_SPEED_PROFILE_KEYS = ("kind", "lateral_accel_max_mps2", "accel_max_mps2", "decel_max_mps2")
+_CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "closed")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
              "rear_steer_reference", "reference_differences", "kinematic_point")
-_TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
+_TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
+                "ax_rate_max_mps3", "kinematic_point")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
@@ -59,7 +69,10 @@ class PathSpec:
     uturn: Mapping[str, float] | None = None
     segments: tuple[Mapping[str, Any], ...] = ()
     csv_file: FilePath | None = None
-    csv_columns: str = "xy"
+    csv_columns: CsvColumns = CsvColumns(kind="xy")
+    csv_conditioning: str = "spline"
+    csv_noise_m: float = THESIS_RTK_M
+    csv_closed: bool | None = None       # None: detect a closed loop
     heading_window: int = 1
 
 
@@ -91,15 +104,21 @@ class Scenario:
     baselines: BaselineConfig
     plant_options: Mapping[str, Mapping[str, Any]]
     raw: Mapping[str, Any]
+    speed_profile: SpeedProfileSpec = SpeedProfileSpec()
+    # Controllers whose tuning came from DEFAULT_TUNING_FILE, not from the scenario.
+    default_tuned: frozenset[str] = frozenset()
+
+    def tuning_source(self, name: str) -> str:
+        """'scenario', 'default' (assets/rcv/tuning.yaml) or 'baselines' for pure pursuit/Stanley."""
+        if name in BASELINE_NAMES:
+            return "baselines"
+        return "default" if name in self.default_tuned else "scenario"
 
     def controller_config(self, name: str) -> MpcConfig | BaselineConfig:
         if name in BASELINE_NAMES:
             return self.baselines
         if name not in CONTROLLER_NAMES:
             raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
-        if name not in self.controllers:
-            raise ScenarioError(f"{self.source.name}: controllers.{name}: no tuning in this scenario; "
-                                f"tuned: {', '.join(self.controllers)}")
         return self.controllers[name]
 
 
@@ -206,41 +225,29 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
     if common["hc"] > common["hp"]:
         raise ScenarioError(f"mpc.hc: must satisfy 1 <= hc <= hp ({common['hp']}), got {common['hc']}")
-    tunings = top.raw("controllers")
-    if not isinstance(tunings, Mapping) or not tunings:
+    scenario_tunings = top.raw("controllers", None)
+    if scenario_tunings is not None and (not isinstance(scenario_tunings, Mapping) or not scenario_tunings):
         raise ScenarioError(f"controllers: expected a mapping from controller names "
                             f"({', '.join(CONTROLLER_NAMES)}) to tunings")
-    controllers = {}
-    for ctrl_name, tuning in tunings.items():
+    scenario_tunings = dict(scenario_tunings or {})
+    for ctrl_name in scenario_tunings:
         if ctrl_name not in CONTROLLER_NAMES:
             raise ScenarioError(f"controllers.{ctrl_name}: unknown controller; accepted: {', '.join(CONTROLLER_NAMES)}")
-        t = Fields(tuning, f"controllers.{ctrl_name}", accepted=_TUNING_KEYS)
-        settings = dict(common)
-        if t.has("hp"):
-            settings["hp"] = t.integer("hp", minimum=1)
-            settings["hc"] = min(settings["hc"], settings["hp"])
-        if t.has("hc"):
-            settings["hc"] = t.integer("hc", minimum=1)
-        if t.has("ts_s"):
-            settings["ts_s"] = t.number("ts_s", positive=True)
-        try:
-            controllers[ctrl_name] = MpcConfig(
-                q=t.numbers("q", positive=True), r=t.numbers("r", positive=True),
-                p=t.numbers("p", None, positive=True),
-                steer_rate_max_radps=t.number("steer_rate_max_radps", positive=True),
-                rear_steer_rate_max_radps=t.number("rear_steer_rate_max_radps", None, positive=True)
-                if t.has("rear_steer_rate_max_radps") else None,
-                **settings)
-        except ConfigError as exc:
-            raise ScenarioError(str(exc).replace("controller.", f"controllers.{ctrl_name}.", 1)) from None
-        _check_weight_count(ctrl_name, controllers[ctrl_name])
+    defaults = default_tunings()
+    controllers = {}
+    for ctrl_name in (*scenario_tunings, *(n for n in CONTROLLER_NAMES if n not in scenario_tunings)):
+        from_scenario = ctrl_name in scenario_tunings
+        tuning = scenario_tunings[ctrl_name] if from_scenario else defaults[ctrl_name]
+        where = f"controllers.{ctrl_name}" if from_scenario else f"{DEFAULT_TUNING_FILE.name}: {ctrl_name}"
+        controllers[ctrl_name] = _parse_tuning(ctrl_name, tuning, where=where, common=common)
+    default_tuned = frozenset(n for n in CONTROLLER_NAMES if n not in scenario_tunings)
     b = top.section("baselines", accepted=_BASELINE_KEYS, default={})
-    defaults = BaselineConfig()
+    baseline_defaults = BaselineConfig()
     try:
         baselines = BaselineConfig(
             ts_s=common["ts_s"], ax_max_mps2=common["ax_max_mps2"],
             ax_rate_max_mps3=common["ax_rate_max_mps3"], steer_max_rad=common["steer_max_rad"],
-            **{key: b.number(key, getattr(defaults, key), positive=True) for key in _BASELINE_KEYS})
+            **{key: b.number(key, getattr(baseline_defaults, key), positive=True) for key in _BASELINE_KEYS})
     except ConfigError as exc:
         raise ScenarioError(str(exc).replace("controller.", "baselines.", 1)) from None
     plant_f = top.section("plant", accepted=("default", "bicycle", "mujoco"), default={})
@@ -251,7 +258,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         if not isinstance(options, Mapping):
             raise ScenarioError(f"plant.{plant_name}: expected a mapping of plant options")
         plant_options[plant_name] = dict(options)
-    default_controller = next(iter(controllers))
+    default_controller = next(iter(scenario_tunings), DEFAULT_CONTROLLER)
+    speed_profile = _parse_speed_profile(top.section("speed_profile", accepted=_SPEED_PROFILE_KEYS, default={}))
     return Scenario(
         name=name, description=description, source=source, path=path, surface=dict(surface),
         road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
@@ -259,16 +267,70 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         start_lateral_offset_m=_start_offset(start, road),
         start_heading_offset_rad=start.number("heading_offset_rad", 0.0, minimum=-3.2, maximum=3.2),
         default_controller=default_controller, default_plant=default_plant,
-        controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data)
+        controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
+        speed_profile=speed_profile, default_tuned=default_tuned)
 
 
-def _check_weight_count(name: str, config: MpcConfig) -> None:
+def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any]) -> MpcConfig:
+    t = Fields(tuning, where, accepted=_TUNING_KEYS)
+    settings = dict(common)
+    if t.has("hp"):
+        settings["hp"] = t.integer("hp", minimum=1)
+        settings["hc"] = min(settings["hc"], settings["hp"])
+    if t.has("hc"):
+        settings["hc"] = t.integer("hc", minimum=1)
+    if t.has("ts_s"):
+        settings["ts_s"] = t.number("ts_s", positive=True)
+    if t.has("ax_rate_max_mps3"):
+        settings["ax_rate_max_mps3"] = t.number("ax_rate_max_mps3", positive=True)
+    if t.has("kinematic_point"):
+        if not name.startswith("kinematic"):
+            raise ScenarioError(f"{t.at('kinematic_point')}: only used by the kinematic MPCs")
+        settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
+    try:
+        config = MpcConfig(
+            q=t.numbers("q", positive=True), r=t.numbers("r", positive=True),
+            p=t.numbers("p", None, positive=True),
+            steer_rate_max_radps=t.number("steer_rate_max_radps", positive=True),
+            rear_steer_rate_max_radps=t.number("rear_steer_rate_max_radps", None, positive=True)
+            if t.has("rear_steer_rate_max_radps") else None,
+            **settings)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc).replace("controller.", f"{where}.", 1)) from None
+    _check_weight_count(name, config, where=where)
+    return config
+
+
+def default_tunings() -> dict[str, Mapping[str, Any]]:
+    """The raw default tuning of each MPC from DEFAULT_TUNING_FILE."""
+    try:
+        data = yaml.safe_load(DEFAULT_TUNING_FILE.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ScenarioError(f"{DEFAULT_TUNING_FILE}: cannot read default tunings ({exc.__class__.__name__})") from None
+    section = data.get("controllers") if isinstance(data, Mapping) else None
+    if not isinstance(section, Mapping) or set(section) != set(CONTROLLER_NAMES):
+        raise ScenarioError(f"{DEFAULT_TUNING_FILE}: controllers: expected a tuning for each of "
+                            f"{', '.join(CONTROLLER_NAMES)}")
+    return dict(section)
+
+
+def _parse_speed_profile(f: Fields) -> SpeedProfileSpec:
+    kind = f.string("kind", "constant", choices=SPEED_PROFILE_KINDS)
+    limits = {key: f.number(key, positive=True, maximum=50.0) if f.has(key) else None
+              for key in _SPEED_PROFILE_KEYS[1:]}
+    if kind == "constant" and any(v is not None for v in limits.values()):
+        given = next(k for k, v in limits.items() if v is not None)
+        raise ScenarioError(f"speed_profile.{given}: only used with kind: limit")
+    return SpeedProfileSpec(kind=kind, **limits)
+
+
+def _check_weight_count(name: str, config: MpcConfig, *, where: str) -> None:
     model, steering = name.split("-")
     nz = 4 if model == "kinematic" else 6
     nu = 2 if steering == "2ws" else 3
     for label, values, size in (("q", config.q, nz), ("p", config.p, nz), ("r", config.r, nu)):
         if values is not None and len(values) != size:
-            raise ScenarioError(f"controllers.{name}.{label}: expected {size} weights, got {len(values)}")
+            raise ScenarioError(f"{where}.{label}: expected {size} weights, got {len(values)}")
 
 
 def _parse_path(f: Fields, source: FilePath) -> PathSpec:
@@ -306,15 +368,31 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
                 values[key] = s.number(key, positive=key in ("length_m", "radius_m"))
             segments.append(values)
         return PathSpec(kind=kind, segments=tuple(segments), **common)
-    c = f.section("csv", accepted=("file", "columns", "heading_window"))
+    c = f.section("csv", accepted=_CSV_KEYS)
     file_name = c.string("file")
     csv_file = (source.parent / file_name).resolve()
     if not csv_file.is_file():
         raise ScenarioError(f"path.csv.file: {file_name} not found (relative to {source.parent})")
+    try:
+        columns = CsvColumns.parse(c.raw("columns", "xy"), where=c.at("columns"))
+    except CsvPathError as exc:
+        raise ScenarioError(str(exc)) from None
+    conditioning = c.string("conditioning", "spline", choices=CONDITIONINGS)
+    if conditioning == "spline" and c.has("heading_window"):
+        raise ScenarioError("path.csv.heading_window: only used with conditioning: thesis "
+                            "(the spline fit takes its smoothing from noise_m)")
+    if conditioning == "thesis" and (c.has("noise_m") or c.has("closed")):
+        given = "noise_m" if c.has("noise_m") else "closed"
+        raise ScenarioError(f"path.csv.{given}: only used with conditioning: spline")
     window = c.integer("heading_window", 1, minimum=1)
     if window % 2 == 0:
         raise ScenarioError(f"path.csv.heading_window: must be odd, got {window}")
-    return PathSpec(kind=kind, csv_file=csv_file, csv_columns=c.string("columns", "xy", choices=("xy", "latlon")),
+    closed_text = c.raw("closed", "auto")
+    if closed_text not in ("auto", True, False):
+        raise ScenarioError(f"path.csv.closed: expected auto, true or false, got {closed_text!r}")
+    return PathSpec(kind=kind, csv_file=csv_file, csv_columns=columns, csv_conditioning=conditioning,
+                    csv_noise_m=c.number("noise_m", THESIS_RTK_M, positive=True, maximum=5.0),
+                    csv_closed=None if closed_text == "auto" else closed_text,
                     heading_window=window, **common)
 
 

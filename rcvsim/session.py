@@ -20,7 +20,9 @@ from rcvsim.plants.registry import make_plant
 from rcvsim.road.road import Road
 from rcvsim.runner import RunResult, StepObserver, run_closed_loop
 from rcvsim.scenario import Scenario
-from rcvsim.world import make_path, make_road
+from rcvsim.metrics import lane_metrics
+from rcvsim.speed_profile import SpeedProfile
+from rcvsim.world import make_path, make_road, make_speed_profile
 
 
 def default_run_dir(scenario: Scenario, controller: str, plant: str, *, root: FilePath = FilePath("runs")) -> FilePath:
@@ -55,6 +57,10 @@ class World:
     road: Road
     controller: Controller
     plant: Plant
+    speed_profile: SpeedProfile | None = None
+    # One line each, for the user: what was changed or ignored while building (e.g. a shoulder
+    # narrowed to fit the tightest turn, an unused heading column).
+    warnings: tuple[str, ...] = ()
 
     def run(self, *, seed: int | None = None, observers: Sequence[StepObserver] = (),
             progress: Callable[[float], None] | None = None) -> RunResult:
@@ -65,7 +71,11 @@ class World:
         finally:
             self.plant.close()
         result.metrics.update(friction_budget(path=self.path, road=self.road, speed_mps=self.scenario.speed_mps,
-                                              gravity_mps2=self.params.gravity_mps2))
+                                              gravity_mps2=self.params.gravity_mps2, profile=self.speed_profile))
+        if self.path.fit is not None:
+            result.metrics.update(self.path.fit.as_metrics())
+        result.metrics.update(lane_metrics(result.trace, road=self.road, params=self.params,
+                                           ts_s=self.controller.config.ts_s))
         return result
 
 
@@ -73,10 +83,13 @@ def build_world(*, scenario: Scenario, controller: str, plant: str,
                 params: VehicleParams | None = None) -> World:
     params = params or load_vehicle_params()
     path = make_path(scenario, params)
-    road = make_road(scenario, path)
-    ctrl = make_controller(controller, scenario=scenario, params=params, path=path)
+    warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
+    road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
+    profile = make_speed_profile(scenario, path, road, params)
+    ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile)
     plant_obj = make_plant(plant, scenario=scenario, road=road, params=params)
-    return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj)
+    return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj,
+                 speed_profile=profile, warnings=tuple(warnings))
 
 
 def simulate(*, scenario: Scenario, controller: str, plant: str, params: VehicleParams | None = None,
@@ -86,15 +99,22 @@ def simulate(*, scenario: Scenario, controller: str, plant: str, params: Vehicle
     return world.run(seed=seed, observers=observers, progress=progress)
 
 
-def friction_budget(*, path, road, speed_mps: float, gravity_mps2: float) -> dict:
-    """What the path asks of the tyres at the reference speed against what friction allows.
+def friction_budget(*, path, road, speed_mps: float, gravity_mps2: float,
+                    profile: SpeedProfile | None = None) -> dict:
+    """What the path asks of the tyres against what friction allows.
 
-    required: v_ref^2 * max|curvature| (steady cornering on the level); available: mu * g.
+    required: v_ref^2 * max|curvature| at the constant top speed (steady cornering on the
+    level); available: mu * g. With a speed profile, also what the profile asks
+    (max v(s)^2 |curvature(s)|) and whether that is beyond the limit.
     """
     required = speed_mps ** 2 * float(np.max(np.abs(path.curvature_1pm)))
     available = road.friction * gravity_mps2
-    return {"required_lateral_accel_mps2": required, "friction_limit_mps2": available,
-            "beyond_friction_limit": bool(required > available)}
+    budget = {"required_lateral_accel_mps2": required, "friction_limit_mps2": available,
+              "beyond_friction_limit": bool(required > available)}
+    if profile is not None:
+        budget.update(profile.as_metrics(path))
+        budget["profile_beyond_friction_limit"] = bool(budget["profile_required_lateral_accel_mps2"] > available)
+    return budget
 
 
 def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, controller: str, plant: str,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from mpc.params import VehicleParams
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
@@ -13,6 +15,7 @@ from rcvsim.path_csv import CsvPathError, load_path_csv
 from rcvsim.road.road import Road, RoadError
 from rcvsim.road.surface import SurfaceConfigError, surface_from_config
 from rcvsim.scenario import Scenario
+from rcvsim.speed_profile import SpeedProfile, SpeedProfileError, make_speed_profile as make_profile
 
 _SEGMENT_TYPES = {"straight": Straight, "arc": Arc, "clothoid": Clothoid}
 
@@ -22,7 +25,8 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
     try:
         if spec.kind == "csv":
             return load_path_csv(spec.csv_file, columns=spec.csv_columns, spacing_m=spec.spacing_m,
-                                 heading_window=spec.heading_window)
+                                 conditioning=spec.csv_conditioning, noise_m=spec.csv_noise_m,
+                                 closed=spec.csv_closed, heading_window=spec.heading_window)
         if spec.kind == "uturn":
             u = spec.uturn
             radius = uturn_radius_m(steer_fraction=u["steer_fraction"], wheelbase_m=params.wheelbase_m,
@@ -38,18 +42,70 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
         raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
 
 
-def make_road(scenario: Scenario, path: Path) -> Road:
+# A cross-section must end this far inside the tightest turn's centre of curvature.
+_CURVE_CLEARANCE_M = 0.5
+
+
+def fitting_shoulder_m(scenario: Scenario, path: Path) -> tuple[float, str | None]:
+    """The shoulder width the path's tightest turn leaves room for, and a warning if it had
+    to be narrowed. A road's cross-section cannot reach past the centre of curvature of its
+    centre line (the surface would fold over itself); the paved width must fit, or the scenario
+    is an error."""
+    max_curvature = float(np.max(np.abs(path.curvature_1pm), initial=0.0))
+    if max_curvature <= 0.0:
+        return scenario.road.shoulder_m, None
+    radius = 1.0 / max_curvature
+    half_paved = 0.5 * scenario.road.width_m
+    room = radius - _CURVE_CLEARANCE_M - half_paved
+    if room <= 0.0:
+        hint = (" (the thesis's heading averaging keeps the recording's noise in the curvature; "
+                "path.csv.conditioning: spline removes it)"
+                if path.fit is not None and path.fit.method == "thesis" else "")
+        raise ScenarioError(f"{scenario.source.name}: road.width_m: half the paved width ({half_paved:g} m) "
+                            f"must be less than the tightest turn radius of the path ({radius:.2f} m) "
+                            f"minus {_CURVE_CLEARANCE_M:g} m{hint}")
+    if scenario.road.shoulder_m <= room:
+        return scenario.road.shoulder_m, None
+    return room, (f"road.shoulder_m: narrowed from {scenario.road.shoulder_m:g} m to {room:.2f} m, "
+                  f"the room the path's tightest turn (R {radius:.2f} m) leaves")
+
+
+def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = None,
+              surface_mesh: bool = True) -> Road:
+    """The scenario's road on `path`. surface_mesh: the road will be built as a surface (the
+    MuJoCo plant, the road export): a shoulder too wide for the tightest turn is then narrowed
+    and the reason appended to `warnings`. Without it (the bicycle plant needs only the centre
+    line and the widths) the shoulder stays as given."""
+    shoulder = scenario.road.shoulder_m
+    if surface_mesh:
+        shoulder, warning = fitting_shoulder_m(scenario, path)
+        if warning is not None and warnings is not None:
+            warnings.append(warning)
     try:
         surface = surface_from_config(scenario.surface, path=path)
         return Road(centreline=path, surface=surface, width_m=scenario.road.width_m,
-                    shoulder_m=scenario.road.shoulder_m, friction=scenario.road.friction)
+                    shoulder_m=shoulder, friction=scenario.road.friction)
     except (SurfaceConfigError, RoadError) as exc:
         text = str(exc)
         raise ScenarioError(f"{scenario.source.name}: {text if text.startswith('surface') else 'road.' + text}") from None
 
 
-def reference_path(path: Path) -> ReferencePath:
-    return ReferencePath.from_points(path.points_xy, spacing_m=path.spacing_m, heading_rad=path.heading_rad)
+def make_speed_profile(scenario: Scenario, path: Path, road: Road, params: VehicleParams) -> SpeedProfile:
+    """The scenario's speed profile over the path (constant: the thesis's one speed)."""
+    try:
+        return make_profile(scenario.speed_profile, path=path, top_speed_mps=scenario.speed_mps,
+                            friction=scenario.road.friction, gravity_mps2=params.gravity_mps2,
+                            ax_max_mps2=scenario.baselines.ax_max_mps2, surface=road.surface)
+    except SpeedProfileError as exc:
+        raise ScenarioError(f"{scenario.source.name}: {exc}") from None
+
+
+def reference_path(path: Path, profile: SpeedProfile | None = None) -> ReferencePath:
+    """The controllers' view of the path; a varying speed profile travels with it as data."""
+    varying = profile is not None and profile.kind != "constant"
+    return ReferencePath.from_points(path.points_xy, spacing_m=path.spacing_m, heading_rad=path.heading_rad,
+                                     speed_mps=profile.speed_mps if varying else None,
+                                     accel_mps2=profile.accel_mps2 if varying else None)
 
 
 def start_state(scenario: Scenario, path: Path) -> VehicleState:

@@ -11,7 +11,7 @@ notes: >
   The real car measured its state with the sensors of Table 4.1, so their noise is on.
 path:
   spacing_m: 0.05
-  csv: {file: data/rcv_track.csv, columns: latlon, heading_window: 13}
+  csv: {file: data/rcv_track.csv, columns: latlon, conditioning: thesis, heading_window: 13}
 surface: {type: inclined_plane, grade: 0.022, downhill_heading_rad: 1.5707963267948966}
 start: {lateral_offset_m: 3.0}
 noise: {enabled: true}

@@ -62,9 +62,9 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(args, expected, tmp_pa
     (["--set", "mpc.solver=cvx"], "error: sturn.yaml: mpc.solver: unknown 'cvx'; accepted: osqp, daqp"),
     (["--seed", "x"], "error: rcvsim run: argument --seed: invalid int value: 'x'"),
     (["--plant", "lego"], "error: rcvsim run: argument --plant: invalid choice: 'lego' (choose from 'bicycle', 'mujoco')"),
-    (["--controller", "dynamic-4ws", "--set", "controllers={kinematic-2ws: {q: [1, 1, 1, 1], r: [1, 1], "
+    (["--controller", "dynamic-4ws", "--set", "controllers={kinematic-2ws: {q: [1, 1, 1], r: [1, 1], "
       "steer_rate_max_radps: 0.1}}"],
-     "error: sturn.yaml: controllers.dynamic-4ws: no tuning in this scenario; tuned: kinematic-2ws"),
+     "error: sturn.yaml: controllers.kinematic-2ws.q: expected 4 weights, got 3"),
     (["--set", "start.lateral_offset_m=-5"],
      "error: sturn.yaml: start.lateral_offset_m: must put the car on the road, |offset| < 5 m "
      "(road.width_m / 2 + road.shoulder_m), got -5"),

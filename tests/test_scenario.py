@@ -11,7 +11,7 @@ import yaml
 
 from mpc.params import ParameterError, VehicleParams, load_params_file, load_vehicle_params
 from rcvsim.config import ScenarioError
-from rcvsim.scenario import CONTROLLER_NAMES, load_scenario, scenario_names
+from rcvsim.scenario import CONTROLLER_NAMES, DEFAULT_CONTROLLER, default_tunings, load_scenario, scenario_names
 
 BASE = {
     "name": "tiny",
@@ -49,11 +49,13 @@ def test_base_scenario_loads(tmp_path):
 BAD = [
     pytest.param("badkey", lambda d: d.update(speed=5),
                  "badkey.yaml: speed: unknown key; accepted: name, description, path, surface, road, "
-                 "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes",
+                 "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
+                 "speed_profile",
                  id="unknown-top-key"),
     pytest.param("nested", lambda d: d["controllers"]["kinematic-2ws"].update(qq=[1]),
                  "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
-                 "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s",
+                 "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s, ax_rate_max_mps3, "
+                 "kinematic_point",
                  id="unknown-tuning-key"),
     pytest.param("negative", lambda d: d.update(speed_mps=-3),
                  "negative.yaml: speed_mps: must be > 0, got -3", id="negative-speed"),
@@ -139,19 +141,35 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
     ("duration_s=abc", "tiny.yaml: duration_s: expected a number, got 'abc'"),
     ("mpc.kinematic_point=front", "tiny.yaml: mpc.kinematic_point: unknown 'front'; accepted: cog, rear_axle"),
     ("nosuch_key=1", "tiny.yaml: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
-                     "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes"),
+                     "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
+                     "speed_profile"),
 ])
 def test_bad_overrides_fail_with_exact_message(override, expected, tmp_path):
     assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected
 
 
-def test_scenario_without_the_requested_tuning(tmp_path):
+def test_controllers_the_scenario_does_not_tune_take_the_default_tuning(tmp_path):
     scenario = load_scenario(str(_write(tmp_path, "tiny")))
-    with pytest.raises(ScenarioError, match=r"^tiny\.yaml: controllers\.dynamic-4ws: no tuning in this "
-                                            r"scenario; tuned: kinematic-2ws$"):
-        scenario.controller_config("dynamic-4ws")
+    defaults = default_tunings()
+    config = scenario.controller_config("dynamic-4ws")
+    assert config.q == tuple(defaults["dynamic-4ws"]["q"]) and config.r == tuple(defaults["dynamic-4ws"]["r"])
+    # The vehicle's own steering rate, not the thesis's 50 kph 0.12 rad/s.
+    assert config.steer_rate_max_radps == load_vehicle_params().steer_rate_max_radps
+    assert (scenario.tuning_source("dynamic-4ws"), scenario.tuning_source("kinematic-2ws"),
+            scenario.tuning_source("stanley")) == ("default", "scenario", "baselines")
+    assert scenario.default_controller == "kinematic-2ws"      # the first one the scenario tunes
     with pytest.raises(ScenarioError, match=r"^controller: unknown 'pid'; accepted: "):
         scenario.controller_config("pid")
+
+
+def test_a_scenario_with_only_a_path_and_a_speed_runs_every_controller(tmp_path):
+    source = tmp_path / "bare.yaml"
+    source.write_text("path: {segments: [{type: straight, length_m: 20}]}\nspeed_mps: 5\n")
+    scenario = load_scenario(str(source))
+    assert set(scenario.controllers) == set(CONTROLLER_NAMES)
+    assert scenario.default_tuned == frozenset(CONTROLLER_NAMES)
+    assert scenario.default_controller == DEFAULT_CONTROLLER
+    assert scenario.speed_profile.kind == "constant"
 
 
 # --- the registered scenarios carry the thesis's settings ------------------------------------
@@ -229,7 +247,7 @@ def test_parameter_file_is_table_3_1(params):
     (lambda v: v.update(masss=1.0), "vehicle.masss: unknown parameter; accepted: mass_kg, unsprung_mass_kg, "
      "yaw_inertia_kgm2, cornering_stiffness_front_npr, cornering_stiffness_rear_npr, lf_m, lr_m, "
      "rolling_resistance_coeff, frontal_area_m2, drag_coefficient, steer_max_rad, steer_rate_max_radps, "
-     "air_density_kgpm3, gravity_mps2, track_width_m, cog_height_m, wheel_radius_m"),
+     "air_density_kgpm3, gravity_mps2, track_width_m, cog_height_m, wheel_radius_m, width_m"),
     (lambda v: v.pop("lf_m"), "vehicle.lf_m: missing parameter"),
     (lambda v: v.update(lf_m=-1.0), "vehicle.lf_m: must be a positive finite number, got -1.0"),
     (lambda v: v.update(lf_m=True), "vehicle.lf_m: expected a number, got True"),

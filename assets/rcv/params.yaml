@@ -26,6 +26,7 @@ vehicle:
   track_width_m: 1.5                    # assumption: RCV is ~1.6 m wide; wheel centres 1.5 m apart
   cog_height_m: 0.45                    # assumption: low floor-mounted battery packs, two seated occupants
   wheel_radius_m: 0.3                   # assumption: 15-inch rim with a low-profile tyre
+  width_m: 1.7                          # assumption: outside of the tyres, track_width_m + one tyre width (mujoco.wheel_width_m); used for the lane check
 
 # MuJoCo model of the RCV (rcvsim/plants/mujoco). The thesis gives none of these; each value is
 # an assumption with its reason. Mass, CoG, Jz, lf/lr, track, CoG height and wheel radius come

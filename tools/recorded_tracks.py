@@ -1,0 +1,128 @@
+"""Regenerate docs/recorded_tracks.md: every controller on generated GNSS recordings.
+
+Tracks come from rcvsim.track_generator in two sets: the "tuning" tracks the default tunings
+(assets/rcv/tuning.yaml) and the speed-profile defaults were chosen on, and the "check" tracks
+they were not (other shapes, radii, sampling, noise and seeds). Each track is written as a CSV
+with a minimal scenario (path and top speed only, `speed_profile: {kind: limit}`), and run with
+each controller on each plant at each top speed through the same code path as `rcvsim run`.
+
+Usage: python tools/recorded_tracks.py [--out docs/recorded_tracks.md] [--plants bicycle mujoco]
+       [--speeds 5 10] [--workers 2] [--set KEY=VALUE ...] [--tracks tuning check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+from rcvsim.track_generator import TrackSpec, scenario_text, write_track
+
+TUNING_TRACKS = (
+    TrackSpec(shape="hairpin", seed=1, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025, fmt="latlon"),
+    TrackSpec(shape="chicane", seed=2, radius_m=12.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy"),
+    TrackSpec(shape="mixed", seed=3, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025, fmt="latlon"),
+)
+CHECK_TRACKS = (
+    TrackSpec(shape="sbend", seed=21, radius_m=10.0, sample_spacing_m=0.2, noise_m=0.03, fmt="latlon"),
+    TrackSpec(shape="loop", seed=22, radius_m=15.0, sample_spacing_m=0.3, noise_m=0.01, fmt="xy"),
+    TrackSpec(shape="random", seed=23, radius_m=10.0, sample_spacing_m=0.25, noise_m=0.04, fmt="latlon"),
+    TrackSpec(shape="hairpin", seed=24, radius_m=10.0, sample_spacing_m=0.4, noise_m=0.02, fmt="xy"),
+)
+CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws", "pure-pursuit", "stanley")
+# Acceptance of issue 8 per plant: max deviation [m].
+DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
+
+
+def _run_one(job: dict) -> dict:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from rcvsim.scenario import load_scenario
+    from rcvsim.session import simulate
+
+    scenario = load_scenario(job["scenario"], overrides=[f"speed_mps={job['speed']}", *job["overrides"]])
+    start = time.perf_counter()
+    result = simulate(scenario=scenario, controller=job["controller"], plant=job["plant"])
+    m = result.metrics
+    return {**{k: job[k] for k in ("set", "track", "controller", "plant", "speed")},
+            "status": m["status"], "max_deviation_m": m["max_deviation_m"], "rms_deviation_m": m["rms_deviation_m"],
+            "max_abs_ay_mps2": m["max_abs_ay_mps2"], "left_lane": m["left_lane"], "min_vx_mps": m["min_vx_mps"],
+            "profile_min_speed_mps": m.get("profile_min_speed_mps"), "wall_s": time.perf_counter() - start}
+
+
+def _passes(row: dict) -> bool:
+    """Completed in its lane; the MPCs also within the plant's deviation limit (the baselines
+    are there for comparison and only need to complete)."""
+    done = row["status"] == "completed" and not row["left_lane"]
+    if row["controller"] in ("pure-pursuit", "stanley"):
+        return done
+    return done and row["max_deviation_m"] <= DEVIATION_LIMIT_M[row["plant"]]
+
+
+def _table(rows: list[dict]) -> list[str]:
+    lines = ["| track | controller | plant | top speed m/s | ε max m | ε rms m | max ay m/s² | slowest m/s | status | holds |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        holds = "yes" if _passes(r) else "**no**"
+        lines.append(f"| {r['track']} | {r['controller']} | {r['plant']} | {r['speed']:g} | {r['max_deviation_m']:.3f} | "
+                     f"{r['rms_deviation_m']:.3f} | {r['max_abs_ay_mps2']:.2f} | {r['profile_min_speed_mps']:.2f} | "
+                     f"{r['status']}{' (left lane)' if r['left_lane'] else ''} | {holds} |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("docs/recorded_tracks.md"))
+    parser.add_argument("--plants", nargs="+", default=["bicycle", "mujoco"], choices=["bicycle", "mujoco"])
+    parser.add_argument("--speeds", nargs="+", type=float, default=[5.0, 10.0])
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    parser.add_argument("--tracks", nargs="+", default=["tuning", "check"], choices=["tuning", "check"])
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    args = parser.parse_args(argv)
+    sets = {"tuning": TUNING_TRACKS, "check": CHECK_TRACKS}
+    with tempfile.TemporaryDirectory(prefix="rcvsim-tracks-") as tmp:
+        jobs = []
+        for set_name in args.tracks:
+            for spec in sets[set_name]:
+                csv_path = write_track(spec, pathlib.Path(tmp) / f"{spec.name}.csv")
+                scenario = pathlib.Path(tmp) / f"{spec.name}.yaml"
+                scenario.write_text(scenario_text(spec, csv_name=csv_path.name, speed_mps=args.speeds[0]))
+                for plant in args.plants:
+                    for speed in args.speeds:
+                        for controller in args.controllers:
+                            jobs.append({"set": set_name, "track": spec.name, "scenario": str(scenario),
+                                         "controller": controller, "plant": plant, "speed": speed,
+                                         "overrides": args.overrides})
+        with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
+            rows = list(pool.map(_run_one, jobs))
+    holding = sum(_passes(r) for r in rows)
+    lines = ["# Recorded tracks: every controller on GNSS recordings it was not tuned for", "",
+             "Regenerate with `python tools/recorded_tracks.py` (all rows below; "
+             f"{len(rows)} runs). Tracks are generated by `rcvsim.track_generator` "
+             "(`tools/make_test_tracks.py` writes them as files); each runs from a scenario that gives only "
+             "the recorded path (conditioned by the default spline fit with the track's noise) and the top "
+             "speed, with `speed_profile: {kind: limit}` and the default tunings of `assets/rcv/tuning.yaml`. "
+             "The default tunings were chosen on the *tuning* tracks and are checked on the *check* tracks. "
+             "'holds' means: completed, never left the lane, max ε ≤ 0.2 m on the bicycle plant and "
+             "≤ 0.3 m on MuJoCo. 'slowest' is the profile's lowest speed.", "",
+             f"Overrides: {' '.join(args.overrides) or 'none'}. {holding} of {len(rows)} runs hold.", ""]
+    for set_name in args.tracks:
+        lines += [f"## {set_name.capitalize()} tracks", ""]
+        for spec in sets[set_name]:
+            lines.append(f"* `{spec.name}`: {spec.shape}, tightest R {spec.radius_m:g} m, sampled every "
+                         f"{spec.sample_spacing_m:g} m, noise {100 * spec.noise_m:g} cm, {spec.fmt}")
+        lines += ["", *_table([r for r in rows if r["set"] == set_name]), ""]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines))
+    args.out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
+    print(f"wrote {args.out} ({holding}/{len(rows)} hold)")
+    return 0 if holding == len(rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
