@@ -49,7 +49,7 @@ class TrackSpec:
         if self.fmt not in FORMATS:
             raise TrackError(f"fmt: unknown {self.fmt!r}; accepted: {', '.join(FORMATS)}")
         for name, low, high in (("radius_m", 5.0, 500.0), ("sample_spacing_m", 0.01, 5.0),
-                                ("noise_m", 0.0, 1.0)):
+                                ("noise_m", 0.0005, 1.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and low <= value <= high):
                 raise TrackError(f"{name}: must lie in [{low:g}, {high:g}], got {value!r}")
@@ -57,6 +57,21 @@ class TrackSpec:
     @property
     def name(self) -> str:
         return f"{self.shape}-r{self.radius_m:g}-s{self.seed}"
+
+
+# Defaults (tunings, speed profile) are chosen on TUNING_TRACKS and checked on CHECK_TRACKS,
+# which differ in shape, tightest radius, sampling, noise, format and seed.
+TUNING_TRACKS = (
+    TrackSpec(shape="hairpin", seed=1, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025, fmt="latlon"),
+    TrackSpec(shape="chicane", seed=2, radius_m=12.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy"),
+    TrackSpec(shape="mixed", seed=3, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025, fmt="latlon"),
+)
+CHECK_TRACKS = (
+    TrackSpec(shape="sbend", seed=21, radius_m=10.0, sample_spacing_m=0.2, noise_m=0.03, fmt="latlon"),
+    TrackSpec(shape="loop", seed=22, radius_m=15.0, sample_spacing_m=0.3, noise_m=0.01, fmt="xy"),
+    TrackSpec(shape="random", seed=23, radius_m=10.0, sample_spacing_m=0.25, noise_m=0.04, fmt="latlon"),
+    TrackSpec(shape="hairpin", seed=24, radius_m=10.0, sample_spacing_m=0.4, noise_m=0.02, fmt="xy"),
+)
 
 
 def _bend(radius_m: float, angle_rad: float, transition_m: float) -> list:

@@ -21,21 +21,10 @@ import sys
 import tempfile
 import time
 
-from rcvsim.track_generator import TrackSpec, scenario_text, write_track
+from rcvsim.track_generator import CHECK_TRACKS, TUNING_TRACKS, scenario_text, write_track
 
-TUNING_TRACKS = (
-    TrackSpec(shape="hairpin", seed=1, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025, fmt="latlon"),
-    TrackSpec(shape="chicane", seed=2, radius_m=12.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy"),
-    TrackSpec(shape="mixed", seed=3, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025, fmt="latlon"),
-)
-CHECK_TRACKS = (
-    TrackSpec(shape="sbend", seed=21, radius_m=10.0, sample_spacing_m=0.2, noise_m=0.03, fmt="latlon"),
-    TrackSpec(shape="loop", seed=22, radius_m=15.0, sample_spacing_m=0.3, noise_m=0.01, fmt="xy"),
-    TrackSpec(shape="random", seed=23, radius_m=10.0, sample_spacing_m=0.25, noise_m=0.04, fmt="latlon"),
-    TrackSpec(shape="hairpin", seed=24, radius_m=10.0, sample_spacing_m=0.4, noise_m=0.02, fmt="xy"),
-)
 CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws", "pure-pursuit", "stanley")
-# Acceptance of issue 8 per plant: max deviation [m].
+# Acceptance of issue 8 per plant: max deviation [m] of the MPCs.
 DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
 
 
