@@ -91,23 +91,44 @@ def test_dynamic_regime_holds_the_linear_steady_state_circle(speed_mps, steer_fr
 
 
 @pytest.mark.parametrize("steer_front,steer_rear", [(0.2, 0.0), (0.1, -0.1), (0.15, 0.05)])
-def test_kinematic_regime_drives_radius_l_over_tan_delta(steer_front, steer_rear, params, make_open_road):
-    """Below 5 m/s: R = L / (tan df - tan dr) (eq 4.1), within 0.5 % (forward Euler adds only ~(r dt)^2 / 24)."""
+def test_low_speed_regime_holds_the_lateral_equilibrium(steer_front, steer_rear, params, make_open_road):
+    """Below 5 m/s vy and r sit where the dynamic model's v̇y and ṙ vanish (residual < 1e-9:
+    Newton converged), vx is held (no resistance in eq 4.1), and the CoG drives a circle of
+    radius V / r, V = |(vx, vy)|, within 0.5 % (forward Euler adds only ~(r dt)^2 / 24)."""
     plant = BicyclePlant(params=params, road=make_open_road())
     speed = 3.0
-    start = VehicleState(x_m=5.0, y_m=-2.0, yaw_rad=0.7, vx_mps=speed)
-    obs = plant.reset(initial_state=start)
+    u = np.array([0.0, steer_front, steer_rear])
+    obs = plant.reset(initial_state=VehicleState(x_m=5.0, y_m=-2.0, yaw_rad=0.7, vx_mps=speed))
+    model = DynamicBicycle(params=params, four_wheel_steering=True, mass_kg=plant.mass_kg)
     xs, ys = [], []
     for _ in range(400):
         obs = plant.advance(Command(0.0, steer_front, steer_rear), duration_s=TS_S)
         xs.append(obs.state.x_m)
         ys.append(obs.state.y_m)
-        assert obs.state.vy_mps == 0.0 and obs.vy_dot_mps2 == 0.0
-    assert obs.state.vx_mps == pytest.approx(speed, rel=1e-12)   # no resistance in eq 4.1
+        s = obs.state
+        z = np.array([s.vx_mps, s.yaw_rad, s.x_m, s.y_m, s.vy_mps, s.yaw_rate_radps])
+        assert np.max(np.abs(model.derivatives(z, u)[4:])) < 1e-9
+    assert obs.state.vx_mps == pytest.approx(speed, rel=1e-12)
     _, _, radius = _fit_circle(np.array(xs), np.array(ys))
-    expected = params.wheelbase_m / (math.tan(steer_front) - math.tan(steer_rear))
+    expected = math.hypot(speed, obs.state.vy_mps) / obs.state.yaw_rate_radps
     assert radius == pytest.approx(expected, rel=0.005)
-    assert obs.ay_mps2 == pytest.approx(speed ** 2 / expected, rel=0.005)
+    assert obs.ay_mps2 == pytest.approx(speed * obs.state.yaw_rate_radps, rel=1e-9)
+
+
+@pytest.mark.parametrize("steer_front,steer_rear", [(0.2, 0.0), (0.1, -0.1)])
+def test_low_speed_regime_tends_to_the_kinematic_bicycle_at_the_cog(steer_front, steer_rear, params,
+                                                                    make_open_road):
+    """At 1 m/s the tyres carry only m vx r (~60 N), so the equilibrium is the kinematic
+    bicycle at the CoG: r = vx (tan df - tan dr) / L and vy = vx (lr tan df + lf tan dr) / L,
+    within 1 % (the slip the tyres need, m vx^2 lf / (L Cr) relative to lr, is 0.7 %)."""
+    plant = BicyclePlant(params=params, road=make_open_road())
+    speed, L = 1.0, params.wheelbase_m
+    plant.reset(initial_state=VehicleState(x_m=0.0, y_m=0.0, yaw_rad=0.0, vx_mps=speed))
+    obs = plant.advance(Command(0.0, steer_front, steer_rear), duration_s=TS_S)
+    tf, tr = math.tan(steer_front), math.tan(steer_rear)
+    assert obs.state.yaw_rate_radps == pytest.approx(speed * (tf - tr) / L, rel=0.01)
+    vy_kinematic = speed * (params.lr_m * tf + params.lf_m * tr) / L
+    assert obs.state.vy_mps == pytest.approx(vy_kinematic, rel=0.01, abs=1e-3)
 
 
 def test_printed_heading_drives_the_kinematic_radius_at_speed(params, make_open_road):
@@ -148,32 +169,45 @@ def test_coast_down_and_grade_acceleration(params, make_open_road):
     assert final_speed[0.10, 0.0] > 12.0 > final_speed[0.0, 0.0] > final_speed[0.10, math.pi]
 
 
-@pytest.mark.parametrize("step_s", [None, 0.01], ids=["step-Ts", "step-0.01"])
-def test_handover_at_5_mps_is_continuous(step_s, params, make_open_road):
-    """Accelerating through 5 m/s with constant steering: at the switch vy starts at 0 and the
-    yaw rate at its kinematic value, so r does not jump (per 0.03 s step: |dr| < 0.01 rad/s,
-    against r ~ 0.13 rad/s; resetting it to 0 or to a stale value would jump by ~0.1); vy then
-    settles within ~0.1 s (the lateral mode's time constant m vx / (Cf + Cr) is ~0.03 s) to the
-    linear model's quasi-steady side slip. Both at the default step (the control period) and 0.01 s."""
-    plant = BicyclePlant(params=params, road=make_open_road(), step_s=step_s)
-    obs = plant.reset(initial_state=VehicleState(x_m=0.0, y_m=0.0, yaw_rad=0.0, vx_mps=4.0))
-    states = [obs.state]
-    for _ in range(100):     # 1 m/s^2 for 3 s: 4 -> ~7 m/s
-        obs = plant.advance(Command(1.0, 0.05, 0.0), duration_s=TS_S)
-        states.append(obs.state)
+def _through_5_mps(plant: BicyclePlant, *, start_mps: float, ax_mps2: float, steer) -> np.ndarray:
+    """Hold the steering for 1 s at ax = 0, then apply ax_mps2 for 4 s; rows (vx, vy, r, v̇y, ay)
+    of the observations while 4 < vx < 6 m/s (the switch at 5 m/s and a second either side)."""
+    plant.reset(initial_state=VehicleState(x_m=0.0, y_m=0.0, yaw_rad=0.0, vx_mps=start_mps))
+    rows = []
+    for k in range(int(round(5.0 / TS_S))):
+        obs = plant.advance(Command(0.0 if k * TS_S < 1.0 else ax_mps2, *steer), duration_s=TS_S)
         assert obs.status is PlantStatus.OK
-    vx = np.array([s.vx_mps for s in states])
-    r = np.array([s.yaw_rate_radps for s in states])
-    vy = np.array([s.vy_mps for s in states])
-    assert vx[0] < 5.0 < vx[-1]
-    assert np.all(vy[vx < 5.0 - 0.05] == 0.0)
-    # r[0] is the reset state (r = 0); from the first step on, r is the kinematic value.
-    assert r[1] == pytest.approx(vx[1] * math.tan(0.05) / params.wheelbase_m, rel=1e-12)
-    assert np.max(np.abs(np.diff(r[1:]))) < 0.01
-    # Quasi-steady side slip of the linear bicycle (rear axle balance, Fr = m vx r lf / L).
-    m, L = plant.mass_kg, params.wheelbase_m
-    quasi_steady = r[-1] * (params.lr_m - m * vx[-1] ** 2 * params.lf_m / (L * params.cornering_stiffness_rear_npr))
-    assert vy[-1] == pytest.approx(quasi_steady, rel=0.05)
+        s = obs.state
+        rows.append((s.vx_mps, s.vy_mps, s.yaw_rate_radps, obs.vy_dot_mps2, obs.ay_mps2))
+    rows = np.array(rows)
+    window = (rows[:, 0] > 4.0) & (rows[:, 0] < 6.0)
+    assert window[0] == window[-1] == False      # noqa: E712 -- the window lies inside the run
+    return rows[window]
+
+
+@pytest.mark.parametrize("step_s", [None, 0.01], ids=["step-Ts", "step-0.01"])
+@pytest.mark.parametrize("steer", [(0.2, 0.0), (0.1, -0.1)], ids=["2ws", "counter-phase"])
+@pytest.mark.parametrize("start_mps,ax_mps2", [(3.0, 1.0), (7.0, -1.0)], ids=["accelerating", "braking"])
+def test_handover_at_5_mps_keeps_vy_r_and_ay_continuous(start_mps, ax_mps2, steer, step_s, params,
+                                                        make_open_road):
+    """Through the switch, both ways, with the steering held: the lateral state only drifts with
+    the speed. Below 5 m/s v̇y is that quasi-steady drift, ax d(vy_ss)/d(vx) (<= 0.09 m/s² here);
+    above, the dynamic state starts at its equilibrium (v̇y = 0) and then trails the moving
+    equilibrium by its ~0.03 s time constant, so at the switch v̇y and ay step by about that
+    drift, and switching down vy steps by the trailing offset (0.006 m/s braking with
+    counter-phase steering). Bounds, each ~2x what is seen: |v̇y| <= 0.3 m/s²; per 0.03 s step
+    |Δvy| <= 0.01 m/s, |Δr| <= 0.015 rad/s (r ~ 0.5 rad/s changes by ax r / vx dt = 0.003) and
+    |Δay| <= 0.2 m/s² (ay = vx r changes by ~2 ax r dt = 0.03). Starting the dynamic model from
+    vy = 0 at the switch, as the plant did, made vy jump by 0.18 m/s in one step here
+    (|v̇y| 5.9 m/s², ay 1.26 -> 7.18 m/s²)."""
+    plant = BicyclePlant(params=params, road=make_open_road(), step_s=step_s)
+    rows = _through_5_mps(plant, start_mps=start_mps, ax_mps2=ax_mps2, steer=steer)
+    vx, vy, r, vy_dot, ay = rows.T
+    assert np.max(np.abs(vy_dot)) <= 0.3
+    assert np.max(np.abs(np.diff(vy))) <= 0.01
+    assert np.max(np.abs(np.diff(r))) <= 0.015
+    assert np.max(np.abs(np.diff(ay))) <= 0.2
+    assert np.all(np.abs(ay - vx * r) <= 0.3)         # ay = v̇y + r vx
 
 
 def test_divergence_is_a_status_not_an_exception(params, make_open_road):

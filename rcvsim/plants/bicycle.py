@@ -1,16 +1,28 @@
 """The thesis's own simulator (§4.6) as a plant.
 
-Below `switch_speed_mps` (5 m/s) the vehicle follows the kinematic model (eq 4.1), above it the
-dynamic model with bank and slope forces (eq 4.2, 4.8-4.11, corrected as in DESIGN.md), both
-forward Euler at `step_s`, held for each control period. step_s defaults to the control period:
+Below `switch_speed_mps` (5 m/s) the vehicle follows a kinematic model (eq 4.1, with the side
+slip of the CoG, see below), above it the dynamic model with bank and slope forces (eq 4.2,
+4.8-4.11, corrected as in DESIGN.md), both forward Euler at `step_s`, held for each control period. step_s defaults to the control period:
 the thesis simulated its discrete models at Ts (its v̇y values are reproduced only that way). Mass is m + mj as printed in eq 4.2.
 
 printed_heading=True integrates heading with eq 4.2b as printed (kinematic relation) instead
 of from the yaw-rate state; the thesis's tables come from that version, so `reproduce` uses it.
 
-Hand-over: the kinematic model has no side slip, so while it drives, vy = 0 and the yaw rate
-is the kinematic one, vx (tan df - tan dr) / L. On switching to the dynamic model these are
-its initial vy and yaw rate; switching back simply drops the side slip.
+Low-speed regime and hand-over: below the switch speed the lateral modes of the dynamic model
+are faster than the step (time constant ~m vx / (Cf + Cr), 0.03 s at 5 m/s), which is why
+forward Euler at Ts diverges there. The plant then keeps them at their equilibrium (a
+quasi-steady, singular-perturbation reduction): vy and the yaw rate r are the values at which
+the dynamic model's v̇y and ṙ vanish for the current vx, steering and bank (the linear
+steady-state bicycle, refined by Newton steps on the nonlinear model). vx follows eq 4.1
+(v̇x = ax, no resistance), heading the dynamic model's heading rate at that equilibrium (r, or
+the kinematic relation with printed_heading), and X, Y the CoG velocity including the side slip.
+As vx -> 0 this tends to the kinematic bicycle at the CoG: r = vx (tan df - tan dr) / L and
+vy = vx (lr tan df + lf tan dr) / L.
+Switching up, the dynamic model therefore starts at its own equilibrium (v̇y = ṙ = 0 for a
+held command), so vy, r and ay = v̇y + r vx are continuous; switching down, vy and r are set to
+the equilibrium, which the dynamic state has converged to within its ~0.03 s time constant.
+(Starting the dynamic model from vy = 0 and the kinematic r, as before, made vy jump by its
+whole side slip in one step: 0.38 m/s, |v̇y| 12.7 m/s² on a recorded track at 5 m/s.)
 """
 
 from __future__ import annotations
@@ -19,12 +31,14 @@ import math
 
 import numpy as np
 
-from mpc.models import DynamicBicycle, KinematicBicycle
+from mpc.models import DynamicBicycle
 from mpc.params import VehicleParams
 from mpc.types import Command, RoadFeel, VehicleState
 from rcvsim.plants.base import PlantObservation, PlantStatus
 
 VX, YAW, X, Y, VY, YAW_RATE = range(6)   # dynamic state layout of mpc.models, private here
+NEWTON_STEPS = 3                # from the linear solution: quadratic convergence, residual ~1e-12
+NEWTON_MIN_SPEED_MPS = 0.1
 
 
 class BicyclePlant:
@@ -42,7 +56,6 @@ class BicyclePlant:
         mass = params.thesis_mass_kg if mass_kg is None else mass_kg
         self._dynamic = DynamicBicycle(params=params, four_wheel_steering=True, mass_kg=mass,
                                        printed_heading=printed_heading)
-        self._kinematic = KinematicBicycle(params=params, four_wheel_steering=True)
         self._z = np.zeros(6)
         self._time_s = 0.0
         self._road_hint: int | None = None  # centre-line index of the last projection
@@ -75,11 +88,12 @@ class BicyclePlant:
             z = self._z
             feel = self._feel()
             if z[VX] < self._switch_speed_mps:
-                kin = self._kinematic.step(z[:4], u, ts_s=dt)
-                yaw_rate = kin[VX] * (math.tan(u[1]) - math.tan(u[2])) / wheelbase
-                self._z = np.concatenate([kin, [0.0, yaw_rate]])
-                vy_dot = 0.0
-                ay = yaw_rate * kin[VX]
+                z_eq = self._with_lateral_equilibrium(z, u, feel)
+                derivative = self._dynamic.derivatives(z_eq, u, feel=feel)
+                derivative[VX] = u[0]          # eq 4.1: no resistance below the switch speed
+                self._z = self._with_lateral_equilibrium(z_eq + dt * derivative, u, feel)
+                vy_dot = float((self._z[VY] - z[VY]) / dt)
+                ay = vy_dot + z_eq[YAW_RATE] * z_eq[VX]
             else:
                 derivative = self._dynamic.derivatives(z, u, feel=feel)
                 self._z = z + dt * derivative
@@ -89,6 +103,33 @@ class BicyclePlant:
             if not np.all(np.isfinite(self._z)):
                 break
         return self._observe(command, vy_dot=vy_dot, ay=ay, feel=feel)
+
+    def _with_lateral_equilibrium(self, z: np.ndarray, u: np.ndarray, feel: RoadFeel) -> np.ndarray:
+        """Copy of z (6,) with vy, r at the dynamic model's equilibrium for z's vx, inputs u (3,)
+        and the road feel: v̇y = ṙ = 0, to ~1e-9 m/s² after the Newton steps."""
+        p = self._params
+        m = self._dynamic.model_mass_kg
+        vx = float(z[VX])
+        delta_f, delta_r = float(u[1]), float(u[2])
+        cf, cr, lf, lr, wheelbase = (p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr,
+                                     p.lf_m, p.lr_m, p.wheelbase_m)
+        # Linear bicycle in steady state: yaw balance lf Ff = lr Fr, lateral balance
+        # Ff + Fr + Fb = m vx r, slip angles (vy + lf r) / vx - df and (vy - lr r) / vx - dr.
+        bank_n = m * p.gravity_mps2 * math.sin(feel.bank_rad)
+        understeer = m / wheelbase * (lr / cf - lf / cr)
+        yaw_rate = vx * (delta_f - delta_r + understeer * bank_n / m) / (wheelbase + understeer * vx * vx)
+        rear_force = lf * (m * vx * yaw_rate - bank_n) / wheelbase
+        vy = vx * (delta_r - rear_force / cr) + lr * yaw_rate
+        out = np.array(z, dtype=float)
+        out[VY], out[YAW_RATE] = vy, yaw_rate
+        if vx < NEWTON_MIN_SPEED_MPS:     # slip angles are 0/0 at rest; the linear values are ~0 there
+            return out
+        for _ in range(NEWTON_STEPS):     # the nonlinear model: atan slip angles, cos(delta) projections
+            residual = self._dynamic.derivatives(out, u, feel=feel)[[VY, YAW_RATE]]
+            a, _ = self._dynamic.jacobians(out, u, ts_s=1.0)
+            jacobian = a[[VY, YAW_RATE]][:, [VY, YAW_RATE]] - np.eye(2)
+            out[[VY, YAW_RATE]] -= np.linalg.solve(jacobian, residual)
+        return out
 
     def _observe(self, applied: Command, *, vy_dot: float, ay: float, feel: RoadFeel) -> PlantObservation:
         z = self._z
