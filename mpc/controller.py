@@ -10,6 +10,7 @@ from typing import Protocol
 import numpy as np
 
 from mpc.condensed import build_qp, constraint_matrix
+from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
 from mpc.models import make_model
 from mpc.params import VehicleParams
 from mpc.reference import ReferenceGenerator, ReferencePath
@@ -70,6 +71,9 @@ class Controller(Protocol):
 
 
 KINEMATIC_POINTS = ("cog", "rear_axle")
+DELAY_COMPENSATIONS = ("none", "predict")
+# A known delay beyond this is no car's (their sensor + actuation delays are 0.02-0.3 s).
+COMPENSATED_DELAY_MAX_S = 2.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +84,9 @@ class MpcConfig:
     their differences, "horizon" (between the selected points) or "path" (between neighbouring
     path points; keeps a recorded path's averaged headings), see mpc.reference.
     kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
+    delay_compensation: "predict" steps the measured state through compensated_delay_s (the
+    known sensor latency + actuation dead time) with the prediction model and the commands sent
+    in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
     """
 
     q: tuple[float, ...]
@@ -97,6 +104,8 @@ class MpcConfig:
     reference_differences: str = "horizon"
     kinematic_point: str = "cog"
     solver: str = "osqp"
+    delay_compensation: str = "none"
+    compensated_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -107,6 +116,14 @@ class MpcConfig:
         if self.kinematic_point not in KINEMATIC_POINTS:
             raise ConfigError(f"controller.kinematic_point: unknown {self.kinematic_point!r}; "
                               f"accepted: {', '.join(KINEMATIC_POINTS)}")
+        if self.delay_compensation not in DELAY_COMPENSATIONS:
+            raise ConfigError(f"controller.delay_compensation: unknown {self.delay_compensation!r}; "
+                              f"accepted: {', '.join(DELAY_COMPENSATIONS)}")
+        delay = self.compensated_delay_s
+        if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not math.isfinite(delay) \
+                or not 0.0 <= delay <= COMPENSATED_DELAY_MAX_S:
+            raise ConfigError(f"controller.compensated_delay_s: must be a number in [0, "
+                              f"{COMPENSATED_DELAY_MAX_S:g}] s, got {delay!r}")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
@@ -178,6 +195,9 @@ class MpcController:
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)
         self._backend = make_backend(config.solver, self._a_constraints)
+        delay_periods = (periods_spanned(delay_s=config.compensated_delay_s, ts_s=config.ts_s)
+                         if config.delay_compensation == "predict" else 0)
+        self._sent = CommandHistory(nu=nu, length=delay_periods)
         self.reset()
 
     @property
@@ -195,6 +215,7 @@ class MpcController:
         self._plan_age = 0
         self.fallback_count = 0
         self._reference.reset()
+        self._sent.reset()
         self._backend = make_backend(self._backend_name, self._a_constraints)
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
@@ -203,6 +224,12 @@ class MpcController:
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()
         cfg = self._config
+        if len(self._sent):
+            # Plan from the state the new command will meet, not the one measured (mpc.delay).
+            z_ahead = predict_through_delay(self._model, self._model.state_vector(measured),
+                                            inputs=self._sent.recent(), delay_s=cfg.compensated_delay_s,
+                                            ts_s=cfg.ts_s)
+            measured = vehicle_state(self._model, z_ahead, like=measured)
         ref = self._reference.generate(measured)
         cog_reference_states = ref.states
         if self._point_behind_cog_m:
@@ -238,6 +265,7 @@ class MpcController:
             fallback = True
         u = self._clip(u)
         self._u_prev = u
+        self._sent.push(u)
         command = Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(

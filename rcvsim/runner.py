@@ -1,7 +1,8 @@
 """The closed loop: the only place where plant, sensors and controller meet.
 
-Every Ts: read the plant's true state, measure it through the sensors, ask the controller for
-a command, record a trace row, hold the command on the plant for Ts. The loop ends when the
+Every Ts: read the plant's true state, measure it through the sensors (noise, latency), ask the
+controller for a command, record a trace row, hold the command on the plant for Ts (after the
+scenario's actuation dead time, rcvsim.dead_time). The loop ends when the
 vehicle reaches the end of the path (`completed`), the plant reports `off_road` or `diverged`,
 the scenario's time limit passes (`timeout`) or the user interrupts (`interrupted`). It never
 raises for what the simulation does; the trace so far is always returned.
@@ -18,6 +19,7 @@ import numpy as np
 
 from mpc.controller import Controller, ControllerStep
 from mpc.params import VehicleParams
+from rcvsim.dead_time import DeadTime
 from rcvsim.metrics import compute_metrics
 from rcvsim.path import Path
 from rcvsim.plants.base import Plant, PlantObservation, PlantStatus
@@ -53,7 +55,8 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
     path: Path = road.centreline
     ts_s = controller.config.ts_s
     rng = np.random.default_rng(scenario.seed if seed is None else seed)
-    sensors = Sensors(scenario.noise, rng=rng)
+    sensors = Sensors(scenario.noise, rng=rng, ts_s=ts_s)
+    dead_time = DeadTime(delay_s=scenario.noise.actuation_delay_s, ts_s=ts_s)
     trace = Trace()
     controller.reset()
     observation = plant.reset(initial_state=start_state(scenario, path))
@@ -114,7 +117,10 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
                          reference_xy=_xy(ref_states, names), wheels=wheel_array)
             for observer in observers:
                 observer.on_step(index=k, observation=observation, step=step, plant=plant)
-            observation = plant.advance(step.command, duration_s=ts_s)
+            for command, duration_s in dead_time.segments(step.command):
+                observation = plant.advance(command, duration_s=duration_s)
+                if observation.status is not PlantStatus.OK:
+                    break
             if progress is not None:
                 progress(min(projection.s_m / path.length_m, 1.0))
     except KeyboardInterrupt:

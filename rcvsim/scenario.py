@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
-from mpc.controller import KINEMATIC_POINTS, ConfigError, MpcConfig
+from mpc.controller import DELAY_COMPENSATIONS, KINEMATIC_POINTS, ConfigError, MpcConfig
 from mpc.reference import DIFFERENCES
 from rcvsim.config import Fields, ScenarioError, check_number
 
@@ -33,21 +33,34 @@ _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "see
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "rear_steer_reference", "reference_differences", "kinematic_point")
+             "rear_steer_reference", "reference_differences", "kinematic_point", "delay_compensation")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
 THESIS_RTK_M = 0.025
+# Sensor latency and actuation dead time: a car's are 0.02-0.2 s; a value beyond 1 s is a typo.
+DELAY_MAX_S = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
 class NoiseSpec:
-    """Gaussian measurement noise (standard deviations) plus a uniform RTK error on X and Y."""
+    """Gaussian measurement noise (standard deviations) plus a uniform RTK error on X and Y,
+    sensor latency per state channel and actuation dead time (rcvsim.sensors, rcvsim.dead_time).
+
+    `enabled` switches the random errors only; latency and dead time apply whenever nonzero.
+    """
 
     enabled: bool = False
     sigma: Mapping[str, float] = dataclasses.field(default_factory=lambda: dict(THESIS_NOISE_SIGMA))
     rtk_m: float = THESIS_RTK_M
+    latency_s: Mapping[str, float] = dataclasses.field(default_factory=lambda: dict.fromkeys(THESIS_NOISE_SIGMA, 0.0))
+    actuation_delay_s: float = 0.0
+
+    def uniform_latency_s(self) -> float | None:
+        """The latency if every channel has the same one, else None."""
+        values = set(self.latency_s.values())
+        return values.pop() if len(values) == 1 else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,7 +214,10 @@ def _parse(data: dict, source: FilePath) -> Scenario:
                                              choices=("zero", "counter_phase")),
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
         "kinematic_point": mpc_f.string("kinematic_point", "cog", choices=KINEMATIC_POINTS),
+        "delay_compensation": mpc_f.string("delay_compensation", "none", choices=DELAY_COMPENSATIONS),
     }
+    common["compensated_delay_s"] = _compensated_delay_s(common["delay_compensation"], noise,
+                                                         where=mpc_f.at("delay_compensation"))
     # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
     if common["hc"] > common["hp"]:
@@ -319,12 +335,31 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
 
 
 def _parse_noise(raw: Any) -> NoiseSpec:
-    f = Fields(raw, "noise", accepted=("enabled", "sigma", "rtk_m"))
+    f = Fields(raw, "noise", accepted=("enabled", "sigma", "rtk_m", "latency_s", "actuation_delay_s"))
     sigma_raw = f.raw("sigma", {})
     s = Fields(sigma_raw, "noise.sigma", accepted=tuple(THESIS_NOISE_SIGMA))
     sigma = {k: s.number(k, v, minimum=0.0) for k, v in THESIS_NOISE_SIGMA.items()}
+    latency_raw = f.raw("latency_s", 0.0)
+    if isinstance(latency_raw, Mapping):
+        lat = Fields(latency_raw, "noise.latency_s", accepted=tuple(THESIS_NOISE_SIGMA))
+        latency = {k: lat.number(k, 0.0, minimum=0.0, maximum=DELAY_MAX_S) for k in THESIS_NOISE_SIGMA}
+    else:
+        figure = check_number(latency_raw, f.at("latency_s"), minimum=0.0, maximum=DELAY_MAX_S)
+        latency = dict.fromkeys(THESIS_NOISE_SIGMA, figure)
     return NoiseSpec(enabled=f.boolean("enabled", False), sigma=sigma,
-                     rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0))
+                     rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0), latency_s=latency,
+                     actuation_delay_s=f.number("actuation_delay_s", 0.0, minimum=0.0, maximum=DELAY_MAX_S))
+
+
+def _compensated_delay_s(mode: str, noise: NoiseSpec, *, where: str) -> float:
+    """The delay the MPC predicts through: sensor latency + dead time (0 without compensation)."""
+    if mode == "none":
+        return 0.0
+    latency = noise.uniform_latency_s()
+    if latency is None:
+        raise ScenarioError(f"{where}: {mode} needs one noise.latency_s for every channel, "
+                            f"got {', '.join(f'{k} {v:g}' for k, v in noise.latency_s.items())}")
+    return latency + noise.actuation_delay_s
 
 
 def _start_offset(start: Fields, road: RoadSpec) -> float:
