@@ -214,7 +214,8 @@ def render_markdown(rows: list[dict]) -> str:
             cells.append(text)
         lines.append(f"| {controller} | {thesis[2]:.2f} | ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f} | "
                      + " | ".join(cells) + " |")
-    lines += ["", "## Notes", "", NOTES]
+    lines += ["", "## Notes", "", NOTES.rstrip("\n"), "", "## Real vehicle with delays (Table 4.4, claim 5)", "",
+              REAL_VEHICLE_NOTES]
     return "\n".join(lines) + "\n"
 
 
@@ -285,9 +286,25 @@ How to read this table, and why cells differ from the thesis:
   0.10 rad/s drifts into growing oscillations (with the scenario's seed it leaves the road;
   with heading noise alone too, with every other noise source alone it does not);
   on plants with yaw dynamics they leave the road (corrected bicycle: all but the dynamic
-  4WS MPC, which keeps ε 0.26 m; MuJoCo: all four). Claim 4
+  4WS MPC, which keeps ε 0.27 m; MuJoCo: all four). Claim 4
   (with noise the kinematic MPC keeps ε lower than the dynamic) holds for 2WS on the printed
   bicycle plant.
+* Bicycle plant below 5 m/s (a plant fix that moved the sensor-noise row). The plant used to
+  drive eq 4.1 below 5 m/s with vy = 0 and hand the dynamic model vy = 0 at the switch, so vy
+  jumped by the whole side slip in one step (0.18 m/s at δf 0.1, 5 m/s; `rcv_track_15kph` at
+  5 m/s: max |v̇y| 13.8 m/s², off road, now 1.9 m/s², completed). Below 5 m/s vy and r now
+  sit at the dynamic model's equilibrium (its lateral modes, time constant m vx / (Cf + Cr)
+  <= 0.03 s, are faster than the step there; this tends to the kinematic bicycle at the CoG as
+  vx -> 0), so the hand-over is continuous both ways (rcvsim/plants/bicycle.py). Every test
+  starts at rest on a straight, so the clean cells, which do not steer below 5 m/s, are
+  unchanged to the last digit. With sensor noise the MPCs steer
+  during the 3.4 s start-up, the plant now moves differently there, and the noisy closed loop
+  then follows another realisation: ε of the scenario's seed before -> after, kinematic 2WS
+  0.367 -> 0.170, kinematic 4WS 0.102 -> 0.105, dynamic 4WS 0.166 -> 0.153 m (v̇y 1.12 -> 1.07,
+  1.31 -> 1.45, 1.70 -> 1.52), dynamic 2WS off road either way. Over seeds 0-7 the spread is
+  larger than the change: kinematic 2WS ε 0.20-0.46 m (mean 0.31) before, 0.17-0.32 (0.25)
+  after; kinematic 4WS 0.075-0.148 (0.117) and 0.105-0.167 (0.133); dynamic 4WS 0.120-0.190
+  (0.154) and 0.117-0.199 (0.156); dynamic 2WS off road with 8 and 7 of the 8 seeds.
 * MuJoCo column: the same controllers, tunings and corrected prediction models on the MuJoCo
   RCV with friction-limited tyres (mu 0.9). The 50 kph u-turns of the thesis need 10.5-16 m/s²
   of lateral acceleration, beyond mu g = 8.8 m/s², so no tyre can make them; the u-turn search
@@ -302,4 +319,66 @@ How to read this table, and why cells differ from the thesis:
   because the car starts exactly on a straight path.
 * ε is the distance from the CoG to the reference polyline; v̇y and the true ay are sampled every
   control step.
+"""
+
+
+REAL_VEHICLE_NOTES = """\
+Table 4.4 (K2WS on the RCV, Ts 0.05 s, Hp 5, Hc 4: ε 0.50 m at 10 kph, 1.20 m at 15 kph, a
+ratio of 2.4, "the RCV oscillates around the path" at 15 kph) and claim 5 (Hp 5 oscillates at
+15 kph; longer horizons remove it) come from a car with delays the simulation had not: GNSS
+latency, CAN and actuator dead time. `noise.latency_s` and `noise.actuation_delay_s` add them;
+`python tools/real_vehicle_delays.py [--plant mujoco]` runs `rcv_track_10kph` and
+`rcv_track_15kph` (sensor noise on, start 3 m off) at Hp 5, 10 and 20 (Hc = Hp - 1, the
+thesis's weights) for a sensor-latency sweep and for one stated car, and writes
+docs/real_vehicle_delays.md (bicycle plant) and docs/real_vehicle_delays_mujoco.md. The stated
+car: GNSS 0.10 s (RTK receivers deliver 10-20 Hz fixes 0.05-0.2 s old; the middle) plus 0.05 s
+from the steering command to the corner actuator (CAN cycle and actuator response, 0.02-0.1 s;
+the middle), 0.15 s in all. ε is the max deviation from path s >= 50 m (after the 3 m approach,
+which the thesis leaves out too); oscillation is the amplitude of the largest 0.1-2 Hz sinusoid
+of δf - δf_ref (rcvsim.oscillation), since the rms δf rate (0.3-0.45 rad/s in every run, near
+the 0.48 rad/s limit) is sensor-noise chatter.
+
+ε at 10 / 15 kph [m] and the 15 kph oscillation [mrad], bicycle plant:
+
+| delay | Hp 5 | Hp 10 | Hp 20 |
+| --- | --- | --- | --- |
+| none | 0.07 / 0.08, 11 | 0.08 / 0.08, 31 | 0.11 / 0.11, 43 |
+| latency 0.05 s | 0.08 / 0.08, 12 | 0.08 / 0.81, 232 | 0.12 / 0.30, 58 |
+| latency 0.10 s | 0.07 / 0.08, 17 | 0.07 / 2.30, 272 | 0.24 / 0.46, 144 |
+| latency 0.15 s | 0.07 / 0.23, 24 | 0.10 / 3.35, 284 | 0.29 / 0.79, 221 |
+| latency 0.17 s | 0.07 / 2.08, 261 | 0.10 / 4.24, 275 | 0.30 / 1.04, 241 |
+| latency 0.20 s | 0.07 / 4.97 off road | 0.47 / 4.97 off road | 0.47 / 1.45, 265 |
+| car (0.10 + 0.05 s) | 0.07 / 0.09, 23 | 0.10 / 3.32, 274 | 0.27 / 0.80, 239 |
+| car, delay_compensation: predict | 0.09 / 0.11, 17 | 0.10 / 0.67, 102 | 0.17 / 0.23, 68 |
+
+* Claim 5, first half (Hp 5 oscillates at 15 kph): reproduces with a latency at the top of the
+  GNSS range, not below. Without delay nothing oscillates. At Hp 5 the 15 kph loop loses
+  stability between 0.16 s (ε 0.37 m) and 0.17 s of latency (ε 2.08 m, 261 mrad at 0.22 Hz,
+  the steering swinging between its limits) while the 10 kph loop keeps ε 0.07 m up to 0.2 s.
+  On MuJoCo the threshold lies between 0.17 s (ε 0.16 m) and 0.20 s (2.09 m, 256 mrad). With
+  the stated car's 0.15 s Hp 5 does not oscillate on either plant (ε 0.09 / 0.16 m at 15 kph).
+  The oscillation a latency produces is a limit cycle of ~2 m, not the thesis's 1.2 m.
+* Claim 5, second half (longer horizons remove it): does not reproduce; the opposite holds.
+  With the thesis's weights the longer horizons oscillate at smaller latencies: at 15 kph Hp 10
+  from 0.05 s, Hp 20 from 0.10 s, and on MuJoCo (whose steering servo lag and tyre relaxation
+  no prediction model has) both already without delay (ε 1.09 and 0.51 m, 142 and 190 mrad;
+  Hp 5 0.11 m, 14 mrad). Part of it is the larger summed position weight: with q scaled by
+  5/20, Hp 20 at 0.10 s drops from 144 to 39 mrad (Hp 5: 17), at 0.15 s it does not (212
+  against 221). What lets a long horizon work is predicting through the known delay: with the
+  stated car Hp 20 goes from ε 0.80 to 0.23 m on the bicycle plant and from 1.70 to 0.72 m on
+  MuJoCo, where the unmodelled lags remain.
+* Table 4.4's 2.4 ratio: not reproduced. At Hp 5 the ratio goes from 1.0 (no delay) through 1.2
+  (0.10 s) and 3.4 (0.15 s) to 29 (0.17 s): it passes 2.4 between 0.10 and 0.15 s only as the
+  15 kph ε grows from 0.08 to ~0.2 m while the 10 kph ε stays at 0.07 m. No latency up to
+  0.2 s moves the 10 kph ε above 0.08 m at Hp 5 on either plant, against the thesis's 0.50 m
+  (and its 0.25 and 0.15 m on the straights, which read as steady offsets: a steering offset,
+  the bank on a kinematic model, recording error; a delay makes none). Hp 20 gives like
+  magnitudes (bicycle 0.29 / 0.79 m at 0.15 s, ratio 2.7; MuJoCo 0.56 / 1.71 m, 3.1), but the
+  thesis ran Hp 5.
+* Lateral acceleration: at Hp 5 with the stated car max |true ay| is 1.20 / 2.72 m/s² (bicycle)
+  and 0.99 / 2.18 (MuJoCo) against Table 4.4's 1.02 / 2.75; the noise chatter sets it in every
+  row (without delay 1.14 / 2.02 and 1.01 / 1.75).
+* So the two rcv_track scenarios keep no latency by default (none reproduces Table 4.4);
+  `--set noise.latency_s=0.1 --set noise.actuation_delay_s=0.05` runs the stated car. The
+  MuJoCo numbers predate the fix of its one-sub-step-late pose report (issue 9).
 """

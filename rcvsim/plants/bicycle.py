@@ -22,7 +22,8 @@ Switching up, the dynamic model therefore starts at its own equilibrium (v̇y = 
 held command), so vy, r and ay = v̇y + r vx are continuous; switching down, vy and r are set to
 the equilibrium, which the dynamic state has converged to within its ~0.03 s time constant.
 (Starting the dynamic model from vy = 0 and the kinematic r, as before, made vy jump by its
-whole side slip in one step: 0.38 m/s, |v̇y| 12.7 m/s² on a recorded track at 5 m/s.)
+whole side slip in one step: rcv_track_15kph at 5 m/s had max |v̇y| 13.8 m/s² and left the
+road; now 1.9 m/s², completed.)
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ from rcvsim.road.road import Road
 from rcvsim.scenario import PLANT_NAMES, Scenario
 
 DESCRIPTIONS = {
-    "bicycle": "the thesis's simulator: kinematic below 5 m/s, dynamic bicycle with road forces above",
+    "bicycle": "the thesis's simulator: kinematic below 5 m/s (side slip at the dynamic model's equilibrium), dynamic bicycle with road forces above",
     "mujoco": "MuJoCo RCV: sprung chassis, suspension, steering servos, in-wheel motors, friction-limited tyres",
 }
 
