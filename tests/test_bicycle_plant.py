@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mpc.models import DynamicBicycle
-from mpc.types import Command, VehicleState
+from mpc.types import Command, RoadFeel, VehicleState
 from rcvsim.plants.base import PlantStatus
 from rcvsim.path import Straight, build_path
 from rcvsim.plants.bicycle import BicyclePlant
@@ -129,6 +129,33 @@ def test_low_speed_regime_tends_to_the_kinematic_bicycle_at_the_cog(steer_front,
     assert obs.state.yaw_rate_radps == pytest.approx(speed * (tf - tr) / L, rel=0.01)
     vy_kinematic = speed * (params.lr_m * tf + params.lf_m * tr) / L
     assert obs.state.vy_mps == pytest.approx(vy_kinematic, rel=0.01, abs=1e-3)
+
+
+def test_low_speed_equilibrium_holds_the_car_on_a_bank(params, make_open_road):
+    """2.2 % bank falling to the left, wheels straight, 3 m/s: the equilibrium includes the bank
+    force (residual of v̇y and ṙ with that road feel < 1e-9), so the car slips downhill (vy > 0)
+    as the linear steady-state bicycle with a side force Fb = m g sin(bank) at the CoG does:
+    r = vx K Fb / m / (L + K vx^2), K = m / L (lr / Cf - lf / Cr), rear force
+    Fr = lf (m vx r - Fb) / L, vy = -vx Fr / Cr + lr r; within 1 % (slip angles ~1e-3 rad)."""
+    road = make_open_road(InclinedPlane(grade=0.022, downhill_heading_rad=math.pi / 2))
+    plant = BicyclePlant(params=params, road=road)
+    reset = plant.reset(initial_state=VehicleState(x_m=0.0, y_m=0.0, yaw_rad=0.0, vx_mps=3.0))
+    assert reset.bank_rad > 0.0
+    obs = plant.advance(Command(0.0, 0.0, 0.0), duration_s=TS_S)
+    s = obs.state
+    z = np.array([s.vx_mps, s.yaw_rad, s.x_m, s.y_m, s.vy_mps, s.yaw_rate_radps])
+    model = DynamicBicycle(params=params, four_wheel_steering=True, mass_kg=plant.mass_kg)
+    feel = RoadFeel(grade_rad=reset.grade_rad, bank_rad=reset.bank_rad)
+    assert np.max(np.abs(model.derivatives(z, np.zeros(3), feel=feel)[4:])) < 1e-9
+    bank_n = plant.mass_kg * params.gravity_mps2 * math.sin(reset.bank_rad)
+    m, L, vx = plant.mass_kg, params.wheelbase_m, 3.0
+    cf, cr = params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr
+    k_us = m / L * (params.lr_m / cf - params.lf_m / cr)
+    yaw_rate = vx * k_us * bank_n / m / (L + k_us * vx ** 2)
+    rear_force = params.lf_m * (m * vx * yaw_rate - bank_n) / L
+    assert s.yaw_rate_radps == pytest.approx(yaw_rate, rel=0.01)
+    assert s.vy_mps == pytest.approx(-vx * rear_force / cr + params.lr_m * yaw_rate, rel=0.01)
+    assert s.vy_mps > 0.0
 
 
 def test_printed_heading_drives_the_kinematic_radius_at_speed(params, make_open_road):
