@@ -2,10 +2,10 @@
 
 Every Ts: read the plant's true state, measure it through the sensors (noise, latency), ask the
 controller for a command, record a trace row, hold the command on the plant for Ts (after the
-scenario's actuation dead time, rcvsim.dead_time). The loop ends when the
-vehicle reaches the end of the path (`completed`), the plant reports `off_road` or `diverged`,
-the scenario's time limit passes (`timeout`) or the user interrupts (`interrupted`). It never
-raises for what the simulation does; the trace so far is always returned.
+scenario's actuation dead time, rcvsim.dead_time). The loop ends when the vehicle reaches the
+end of the path (`completed`), the plant reports `off_road` or `diverged`, the scenario's time
+limit passes (`timeout`) or the user interrupts (`interrupted`). It never raises for what the
+simulation does; the trace so far is always returned.
 """
 
 from __future__ import annotations
