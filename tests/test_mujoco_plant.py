@@ -271,3 +271,35 @@ def test_car_starts_on_a_prism_chain_road_with_all_wheels_down():
     assert result.status == "timeout", result.status_reason
     loads = np.array(result.trace.wheel_rows)[:, :, 2]
     assert np.all(loads > 500.0)
+
+
+def test_observed_pose_is_the_integral_of_the_observed_velocities(plant):
+    """Pose and velocities describe the same instant. MuJoCo's semi-implicit Euler moves qpos by
+    dt * qvel(t + dt) each sub-step, so from the exact reset pose the observed pose at t is the
+    trapezoidal integral of the observed velocities (world X, Y rates and yaw rate, sampled every
+    0.03 s) plus dt/2 (v(t) - v(0)). At 13.89 m/s in a gentle turn (delta 0.01, r ~0.08 rad/s)
+    the quadrature error is ~1e-7 m a period; a pose one 5 ms sub-step old is 69 mm behind and
+    r dt = 4e-4 rad off in yaw."""
+    dt = load_mujoco_params().timestep_s
+    obs = plant.reset(initial_state=VehicleState(0.0, 0.0, 0.0, 13.89))
+
+    def rates(o):
+        s = o.state
+        c, si = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        return np.array([s.vx_mps * c - s.vy_mps * si, s.vx_mps * si + s.vy_mps * c, s.yaw_rate_radps])
+
+    pose = np.array([obs.state.x_m, obs.state.y_m, obs.state.yaw_rad])
+    first = previous = rates(obs)
+    worst_m = worst_rad = 0.0
+    for _ in range(100):
+        obs = plant.advance(Command(0.75, 0.01), duration_s=TS)   # ax ~ drag + rolling resistance
+        current = rates(obs)
+        pose = pose + 0.5 * TS * (previous + current)
+        previous = current
+        expected = pose + 0.5 * dt * (current - first)
+        worst_m = max(worst_m, math.hypot(obs.state.x_m - expected[0], obs.state.y_m - expected[1]))
+        worst_rad = max(worst_rad, abs(obs.state.yaw_rad - expected[2]))
+    assert obs.state.vx_mps == pytest.approx(13.89, abs=0.1)
+    assert obs.state.yaw_rate_radps > 0.05   # it is turning, so yaw and sideslip are exercised
+    assert worst_m <= 1e-3
+    assert worst_rad <= 5e-5

@@ -372,6 +372,11 @@ class MujocoPlant:
             self._last = dataclasses.replace(previous, time_s=float(d.time), status=self._status,
                                              status_reason=self._status_reason)
             return self._last
+        # mj_step2 integrated qpos but the body poses (xpos, xmat) are still those mj_step1
+        # computed before that sub-step: without this the observation's pose would be one
+        # sub-step (V dt = 69 mm at 13.89 m/s) older than its velocities. The next sub-step's
+        # mj_step1 recomputes them anyway, so the physics is unchanged.
+        mujoco.mj_kinematics(self._model, d)
         self._last = self._observe()
         return self._last
 
