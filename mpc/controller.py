@@ -10,8 +10,9 @@ from typing import Protocol
 import numpy as np
 
 from mpc.condensed import build_qp, constraint_matrix
+from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
-from mpc.params import VehicleParams
+from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import ReferenceGenerator, ReferencePath
 from mpc.solvers import QpStatus, make_backend
 from mpc.types import Command, VehicleState
@@ -80,6 +81,9 @@ class MpcConfig:
     their differences, "horizon" (between the selected points) or "path" (between neighbouring
     path points; keeps a recorded path's averaged headings), see mpc.reference.
     kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
+    actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (dynamic
+    models only: the steering servo's lag and the tyres' relaxation are predicted, see
+    mpc.lag_model and MpcController).
     """
 
     q: tuple[float, ...]
@@ -97,6 +101,7 @@ class MpcConfig:
     reference_differences: str = "horizon"
     kinematic_point: str = "cog"
     solver: str = "osqp"
+    actuator_model: str = "none"
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -107,6 +112,9 @@ class MpcConfig:
         if self.kinematic_point not in KINEMATIC_POINTS:
             raise ConfigError(f"controller.kinematic_point: unknown {self.kinematic_point!r}; "
                               f"accepted: {', '.join(KINEMATIC_POINTS)}")
+        if self.actuator_model not in ACTUATOR_MODELS:
+            raise ConfigError(f"controller.actuator_model: unknown {self.actuator_model!r}; "
+                              f"accepted: {', '.join(ACTUATOR_MODELS)}")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
@@ -136,11 +144,22 @@ class MpcController:
     positions are put lr behind the path points along the reference heading, so the CoG is
     still what follows the path; predictions are reported for the CoG. The closest reference
     point is found from the CoG either way.
+
+    config.actuator_model = "lag" (dynamic models only) predicts with
+    mpc.lag_model.LaggedDynamicBicycle, whose servo and slip states come from lag_params
+    (default: assets/rcv/params.yaml, the file the MJCF is made from). Their references are
+    their steady states along the reference (servo at the steering reference, slip at the
+    kinematic slip of the reference motion). They carry no weight: q, p and r keep their
+    meaning (the six physical states and the inputs), so a tuning means the same with either
+    model and only the prediction differs. Their current values are estimated, not measured
+    (mpc.lag_model.LagStateEstimator): the servo angles exactly, by running the servo lag on the
+    commands this controller issued; the slip angles by the model's slip dynamics from the
+    previous measured state.
     """
 
     def __init__(self, *, model: str, steering: str, params: VehicleParams, config: MpcConfig,
                  path: ReferencePath, speed_mps: float, model_mass_kg: float | None = None,
-                 printed_heading: bool = False) -> None:
+                 printed_heading: bool = False, lag_params: LagParams | None = None) -> None:
         if model not in MODEL_KINDS:
             raise ConfigError(f"controller model: unknown {model!r}; accepted: {', '.join(MODEL_KINDS)}")
         if steering not in STEERING_KINDS:
@@ -150,19 +169,33 @@ class MpcController:
         # Body point of the model's X, Y, metres behind the CoG (0 for dynamic models).
         self._point_behind_cog_m = (params.lr_m if model == "kinematic" and config.kinematic_point == "rear_axle"
                                     else 0.0)
-        self._model = make_model(model, params=params, four_wheel_steering=four_ws,
-                                 mass_kg=model_mass_kg, printed_heading=printed_heading,
-                                 point_behind_cog_m=self._point_behind_cog_m)
+        self._lag_estimator: LagStateEstimator | None = None
+        if config.actuator_model == "lag":
+            if model != "dynamic":
+                raise ConfigError(f"controller.actuator_model: 'lag' is for the dynamic models; "
+                                  f"{self.name} takes 'none'")
+            if printed_heading:
+                raise ConfigError("controller.actuator_model: 'lag' needs the corrected equations "
+                                  "(equations: corrected)")
+            self._model = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
+                                               four_wheel_steering=four_ws, mass_kg=model_mass_kg)
+            self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
+        else:
+            self._model = make_model(model, params=params, four_wheel_steering=four_ws,
+                                     mass_kg=model_mass_kg, printed_heading=printed_heading,
+                                     point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
-        nz, nu = len(self._model.state_names), len(self._model.input_names)
+        # The weights cover the physical states; lag states (if any) follow with weight 0.
+        n_lag = len(self._model.state_names) - self._model.n_physical if self._lag_estimator else 0
+        nz, nu = len(self._model.state_names) - n_lag, len(self._model.input_names)
         p = config.q if config.p is None else config.p
         for label, values, size in (("q", config.q, nz), ("p", p, nz), ("r", config.r, nu)):
             if len(values) != size:
                 raise ConfigError(f"controller.{label}: {self.name} needs {size} weights "
-                                  f"({', '.join(self._model.input_names if label == 'r' else self._model.state_names)}), "
+                                  f"({', '.join(self._model.input_names if label == 'r' else self._model.state_names[:nz])}), "
                                   f"got {len(values)}")
-        self._q = np.asarray(config.q, dtype=float)
-        self._p = np.asarray(p, dtype=float)
+        self._q = np.concatenate([np.asarray(config.q, dtype=float), np.zeros(n_lag)])
+        self._p = np.concatenate([np.asarray(p, dtype=float), np.zeros(n_lag)])
         self._r = np.asarray(config.r, dtype=float)
         steer_max = min(config.steer_max_rad, params.steer_max_rad)
         rear_rate = config.rear_steer_rate_max_radps or config.steer_rate_max_radps
@@ -195,6 +228,8 @@ class MpcController:
         self._plan_age = 0
         self.fallback_count = 0
         self._reference.reset()
+        if self._lag_estimator is not None:
+            self._lag_estimator.reset()
         self._backend = make_backend(self._backend_name, self._a_constraints)
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
@@ -208,7 +243,13 @@ class MpcController:
         if self._point_behind_cog_m:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
-        z_now = self._model.state_vector(measured)
+        z_measured = self._model.state_vector(measured)
+        if self._lag_estimator is not None:
+            z_now = self._lag_estimator.augmented(z_measured)
+            ref = dataclasses.replace(ref, states=self._model.reference_states(ref.states, ref.inputs))
+            cog_reference_states = ref.states
+        else:
+            z_now = z_measured
         z_error = z_now - ref.states[0]
         a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
         qp = build_qp(a=a, b=b, z0_error=z_error, hc=cfg.hc, q_diag=self._q, p_diag=self._p,
@@ -238,6 +279,8 @@ class MpcController:
             fallback = True
         u = self._clip(u)
         self._u_prev = u
+        if self._lag_estimator is not None:
+            self._lag_estimator.advance(z_measured, u)
         command = Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(

@@ -97,3 +97,46 @@ def load_vehicle_params(path: Path | str = DEFAULT_PARAMS_PATH) -> VehicleParams
     if "vehicle" not in data:
         raise ParameterError(f"{path}: missing section 'vehicle'")
     return VehicleParams.from_mapping(data["vehicle"])
+
+
+@dataclasses.dataclass(frozen=True)
+class LagParams:
+    """The two lags between a steering command and the tyre force (SI units).
+
+    steer_servo_time_constant_s: first-order lag of each corner's steering servo;
+    lateral_relaxation_length_m: the tyre's relaxation length sigma, so the force-producing slip
+    angle lags the kinematic one with the time constant sigma / vx. Both are read from the
+    `mujoco:` section of the parameter file the MJCF is generated from, so the lag-aware
+    prediction models (mpc.lag_model) and the MuJoCo car cannot disagree.
+    """
+
+    steer_servo_time_constant_s: float
+    lateral_relaxation_length_m: float
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value <= 0.0:
+                raise ParameterError(f"{LAG_PARAM_KEYS[field.name]}: must be a positive finite number, "
+                                     f"got {value!r}")
+            object.__setattr__(self, field.name, float(value))
+
+
+# Where each LagParams field lives in the parameter file.
+LAG_PARAM_KEYS = {"steer_servo_time_constant_s": "mujoco.steer_servo_time_constant_s",
+                  "lateral_relaxation_length_m": "mujoco.tyre.lateral_relaxation_length_m"}
+
+
+def load_lag_params(path: Path | str = DEFAULT_PARAMS_PATH) -> LagParams:
+    """Load LagParams from a parameter file (keys: LAG_PARAM_KEYS)."""
+    data = load_params_file(path)
+    values = {}
+    for name, key in LAG_PARAM_KEYS.items():
+        node: Any = data
+        for part in key.split("."):
+            if not isinstance(node, Mapping) or part not in node:
+                raise ParameterError(f"{path}: {key}: missing parameter")
+            node = node[part]
+        values[name] = node
+    return LagParams(**values)

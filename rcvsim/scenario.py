@@ -18,6 +18,7 @@ import yaml
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import KINEMATIC_POINTS, ConfigError, MpcConfig
+from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES
 from rcvsim.config import Fields, ScenarioError, check_number
 
@@ -33,8 +34,9 @@ _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "see
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "rear_steer_reference", "reference_differences", "kinematic_point")
-_TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
+             "rear_steer_reference", "reference_differences", "kinematic_point", "actuator_model")
+_TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
+                "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
@@ -201,6 +203,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
                                              choices=("zero", "counter_phase")),
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
         "kinematic_point": mpc_f.string("kinematic_point", "cog", choices=KINEMATIC_POINTS),
+        # "none" everywhere by default: the thesis's scenarios must not move (README).
+        "actuator_model": mpc_f.string("actuator_model", "none", choices=ACTUATOR_MODELS),
     }
     # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
@@ -223,6 +227,18 @@ def _parse(data: dict, source: FilePath) -> Scenario:
             settings["hc"] = t.integer("hc", minimum=1)
         if t.has("ts_s"):
             settings["ts_s"] = t.number("ts_s", positive=True)
+        if t.has("actuator_model"):
+            settings["actuator_model"] = t.string("actuator_model", choices=ACTUATOR_MODELS)
+        lag_key = t.at("actuator_model") if t.has("actuator_model") else "mpc.actuator_model"
+        if settings["actuator_model"] == "lag":
+            # mpc.actuator_model is for the dynamic MPCs; the kinematic ones have no lag model.
+            if ctrl_name.startswith("kinematic"):
+                if t.has("actuator_model"):
+                    raise ScenarioError(f"{lag_key}: 'lag' is for the dynamic models; "
+                                        f"{ctrl_name} takes 'none'")
+                settings["actuator_model"] = "none"
+            elif equations == "printed":
+                raise ScenarioError(f"{lag_key}: 'lag' needs the corrected equations (equations: corrected)")
         try:
             controllers[ctrl_name] = MpcConfig(
                 q=t.numbers("q", positive=True), r=t.numbers("r", positive=True),

@@ -1,0 +1,262 @@
+"""Dynamic bicycle with steering-servo lag and tyre relaxation as augmented states.
+
+The plain dynamic bicycle (mpc.models.DynamicBicycle) turns a steering command into tyre force
+at once. A real corner module does not: its servo follows the command with a first-order lag
+(time constant tau), and the tyre builds its side force over a relaxation length sigma, so the
+force-producing slip angle lags the kinematic one with the time constant sigma / vx (Pacejka,
+*Tire and Vehicle Dynamics*, ch. 7). At 13.89 m/s with tau 0.03 s and sigma 0.4 m the two lags
+add ~60 ms, which at 1-3 Hz is 25-60 degrees of phase the plain model does not see.
+
+State (``state_names``): the six of the dynamic bicycle [vx, psi, X, Y, vy, r], then the
+actual steering angle of each steered axle (delta_f, and delta_r for 4WS), then the relaxed
+slip angles alpha_f, alpha_r (same sign convention as DynamicBicycle: alpha = atan2(vy + l r,
+vx) - delta, axle force F = -C alpha). Inputs are the commanded steering angles, as before.
+
+One step of Ts (all functions take batches, z (..., nz), u (..., nu)):
+
+* vehicle rows: forward Euler of eq 4.2 (heading from r, DESIGN.md), with the axle forces from
+  the slip states and the force directions from the actual steering angles;
+* servo rows, exact for a command held over the step: delta+ = a delta + (1 - a) delta_cmd,
+  a = exp(-Ts / tau);
+* slip rows, exponential in sigma / |vx| (stable at any speed, unlike Euler once
+  Ts |vx| / sigma > 2): alpha+ = k + E (alpha - k), E = exp(-Ts |vx| / sigma), driven by the
+  kinematic slip k = atan2(vy + lf r, vx) - delta_mean with the vehicle's motion held over the
+  step and delta_mean the servo angle's mean over the step, c delta + (1 - c) delta_cmd with
+  c = (tau / Ts)(1 - a).
+
+The MPC cannot measure the augmented states; LagStateEstimator says how it knows them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mpc.models import DYNAMIC_STATES, INPUTS_2WS, INPUTS_4WS
+from mpc.params import LagParams, VehicleParams
+from mpc.types import RoadFeel, VehicleState
+
+ACTUATOR_MODELS = ("none", "lag")
+
+
+@dataclasses.dataclass(frozen=True)
+class LaggedDynamicBicycle:
+    """DynamicBicycle plus servo and tyre-relaxation states; see the module docstring."""
+
+    params: VehicleParams
+    lag: LagParams
+    four_wheel_steering: bool = False
+    mass_kg: float | None = None
+
+    kind = "dynamic"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        steer = ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if self.four_wheel_steering else ())
+        return DYNAMIC_STATES + steer + ("slip_front_rad", "slip_rear_rad")
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
+
+    @property
+    def model_mass_kg(self) -> float:
+        return self.params.mass_kg if self.mass_kg is None else self.mass_kg
+
+    @property
+    def n_physical(self) -> int:
+        """Number of leading states that are the dynamic bicycle's own (measured) ones."""
+        return len(DYNAMIC_STATES)
+
+    # Column indices of the augmented states.
+    @property
+    def _i_df(self) -> int:
+        return 6
+
+    @property
+    def _i_af(self) -> int:
+        return 8 if self.four_wheel_steering else 7
+
+    def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
+        """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
+        a = math.exp(-ts_s / self.lag.steer_servo_time_constant_s)
+        return a, self.lag.steer_servo_time_constant_s / ts_s * (1.0 - a)
+
+    def _unpack(self, z: np.ndarray, u: np.ndarray):
+        vx, yaw, vy, r = z[..., 0], z[..., 1], z[..., 4], z[..., 5]
+        delta_f = z[..., self._i_df]
+        alpha_f, alpha_r = z[..., self._i_af], z[..., self._i_af + 1]
+        cmd_f = u[..., 1]
+        if self.four_wheel_steering:
+            delta_r, cmd_r = z[..., 7], u[..., 2]
+        else:
+            delta_r = cmd_r = np.zeros_like(delta_f)
+        return vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, feel: RoadFeel | None = None) -> np.ndarray:
+        """z(k+1) from z(k) (..., nz) and u(k) (..., nu), road forces included."""
+        p = self.params
+        m = self.model_mass_kg
+        vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
+        force_f = -p.cornering_stiffness_front_npr * alpha_f
+        force_r = -p.cornering_stiffness_rear_npr * alpha_r
+        slope_n = m * p.gravity_mps2 * np.sin(feel.grade_rad) if feel else 0.0
+        bank_n = m * p.gravity_mps2 * np.sin(feel.bank_rad) if feel else 0.0
+        drag = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * vx * np.abs(vx)
+        resistance = drag + m * p.gravity_mps2 * p.rolling_resistance_coeff * np.sign(vx)
+        vx_dot = u[..., 0] + (-force_f * np.sin(delta_f) - force_r * np.sin(delta_r)
+                              - resistance - slope_n) / m + r * vy
+        vy_dot = (force_f * np.cos(delta_f) + force_r * np.cos(delta_r) + bank_n) / m - r * vx
+        yaw_acc = (p.lf_m * force_f * np.cos(delta_f) - p.lr_m * force_r * np.cos(delta_r)) / p.yaw_inertia_kgm2
+        x_dot = vx * np.cos(yaw) - vy * np.sin(yaw)
+        y_dot = vx * np.sin(yaw) + vy * np.cos(yaw)
+        physical = z[..., :6] + ts_s * np.stack([vx_dot, r, x_dot, y_dot, vy_dot, yaw_acc], axis=-1)
+
+        a, c = self._servo_coefficients(ts_s)
+        decay = np.exp(-ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m)
+        kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        columns = [a * delta_f + (1.0 - a) * cmd_f]
+        if self.four_wheel_steering:
+            columns.append(a * delta_r + (1.0 - a) * cmd_r)
+        columns += [kin_f + decay * (alpha_f - kin_f), kin_r + decay * (alpha_r - kin_r)]
+        return np.concatenate([physical, np.stack(columns, axis=-1)], axis=-1)
+
+    def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu).
+
+        Road forces are constant in z and u, so they drop out.
+        """
+        p = self.params
+        m = self.model_mass_kg
+        cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
+        lf, lr, jz = p.lf_m, p.lr_m, p.yaw_inertia_kgm2
+        sigma = self.lag.lateral_relaxation_length_m
+        vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
+        force_f, force_r = -cf * alpha_f, -cr * alpha_r
+        sf, cosf = np.sin(delta_f), np.cos(delta_f)
+        sr, cosr = np.sin(delta_r), np.cos(delta_r)
+        drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * np.abs(vx)
+        nz, nu = len(self.state_names), len(self.input_names)
+        i_df, i_af = self._i_df, self._i_af
+        i_ar = i_af + 1
+        four_ws = self.four_wheel_steering
+
+        batch = z.shape[:-1]
+        a = np.zeros(batch + (nz, nz))
+        # Vehicle rows, continuous-time partials (scaled by Ts below).
+        a[..., 0, 0] = -drag_slope / m
+        a[..., 0, 4] = r
+        a[..., 0, 5] = vy
+        a[..., 0, i_df] = -force_f * cosf / m
+        a[..., 0, i_af] = cf * sf / m
+        a[..., 0, i_ar] = cr * sr / m
+        a[..., 1, 5] = 1.0
+        a[..., 2, 0] = np.cos(yaw)
+        a[..., 2, 1] = -vx * np.sin(yaw) - vy * np.cos(yaw)
+        a[..., 2, 4] = -np.sin(yaw)
+        a[..., 3, 0] = np.sin(yaw)
+        a[..., 3, 1] = vx * np.cos(yaw) - vy * np.sin(yaw)
+        a[..., 3, 4] = np.cos(yaw)
+        a[..., 4, 0] = -r
+        a[..., 4, 5] = -vx
+        a[..., 4, i_df] = -force_f * sf / m
+        a[..., 4, i_af] = -cf * cosf / m
+        a[..., 4, i_ar] = -cr * cosr / m
+        a[..., 5, i_df] = -lf * force_f * sf / jz
+        a[..., 5, i_af] = -lf * cf * cosf / jz
+        a[..., 5, i_ar] = lr * cr * cosr / jz
+        if four_ws:
+            a[..., 0, 7] = -force_r * cosr / m
+            a[..., 4, 7] = -force_r * sr / m
+            a[..., 5, 7] = lr * force_r * sr / jz
+        a[..., :6, :] *= ts_s
+        a[..., :6, :6] += np.eye(6)
+
+        servo, c = self._servo_coefficients(ts_s)
+        a[..., i_df, i_df] = servo
+        if four_ws:
+            a[..., 7, 7] = servo
+        # Slip rows: alpha+ = (1 - E) k + E alpha.
+        decay = np.exp(-ts_s * np.abs(vx) / sigma)
+        d_decay_dvx = -ts_s / sigma * np.sign(vx) * decay
+        wf, wr = vy + lf * r, vy - lr * r
+        nf, nr = vx ** 2 + wf ** 2, vx ** 2 + wr ** 2
+        kin_f = np.arctan2(wf, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(wr, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        for row, w, n, lever, kin, alpha in ((i_af, wf, nf, lf, kin_f, alpha_f),
+                                             (i_ar, wr, nr, -lr, kin_r, alpha_r)):
+            a[..., row, 0] = (1.0 - decay) * (-w / n) + (alpha - kin) * d_decay_dvx
+            a[..., row, 4] = (1.0 - decay) * vx / n
+            a[..., row, 5] = (1.0 - decay) * lever * vx / n
+            a[..., row, row] = decay
+        a[..., i_af, i_df] = -(1.0 - decay) * c
+        if four_ws:
+            a[..., i_ar, 7] = -(1.0 - decay) * c
+
+        b = np.zeros(batch + (nz, nu))
+        b[..., 0, 0] = ts_s
+        b[..., i_df, 1] = 1.0 - servo
+        b[..., i_af, 1] = -(1.0 - decay) * (1.0 - c)
+        if four_ws:
+            b[..., 7, 2] = 1.0 - servo
+            b[..., i_ar, 2] = -(1.0 - decay) * (1.0 - c)
+        return a, b
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        """The six measured states; the augmented ones come from LagStateEstimator."""
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
+                         state.vy_mps, state.yaw_rate_radps])
+
+    def reference_states(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """Augmented references (hp + 1, nz) from the dynamic references (hp + 1, 6), (hp, nu).
+
+        Each row's lag states are their steady state under that row's inputs: the servo at the
+        steering reference, the slip at the kinematic slip of the reference motion (the last
+        row takes the last inputs).
+        """
+        p = self.params
+        steer = np.vstack([inputs, inputs[-1:]])[:, 1:]                  # (hp + 1, 1 or 2)
+        vx, vy, r = states[:, 0], states[:, 4], states[:, 5]
+        rear = steer[:, 1] if self.four_wheel_steering else np.zeros(len(states))
+        slip_f = np.arctan2(vy + p.lf_m * r, vx) - steer[:, 0]
+        slip_r = np.arctan2(vy - p.lr_m * r, vx) - rear
+        return np.column_stack([states, steer, slip_f, slip_r])
+
+
+class LagStateEstimator:
+    """What the MPC knows of the lag states it cannot measure.
+
+    Servo angles: exactly, by running the servo's first-order lag on the commands the
+    controller itself issued (the servo starts at rest, straight ahead, like the car at reset).
+    Slip angles: propagated by the model's slip rows from the measured vehicle state of the
+    previous step and the estimated servo angle, starting from zero (a car at rest has no slip).
+    So after each step, `advance` moves the estimate one control period on.
+    """
+
+    def __init__(self, model: LaggedDynamicBicycle, *, ts_s: float) -> None:
+        self._model = model
+        self._ts_s = ts_s
+        self.reset()
+
+    def reset(self) -> None:
+        self._lag_states = np.zeros(len(self._model.state_names) - self._model.n_physical)
+
+    @property
+    def lag_states(self) -> np.ndarray:
+        """Current estimate of the augmented states, in state_names order after the first six."""
+        return self._lag_states.copy()
+
+    def augmented(self, measured: np.ndarray) -> np.ndarray:
+        """The full model state (nz,) from the six measured states (6,)."""
+        return np.concatenate([measured, self._lag_states])
+
+    def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
+        """Move the estimate on by one control period in which `command` (nu,) was applied."""
+        n = self._model.n_physical
+        self._lag_states = self._model.step(self.augmented(measured), command, ts_s=self._ts_s)[n:]
+
+
+__all__ = ["ACTUATOR_MODELS", "LaggedDynamicBicycle", "LagStateEstimator"]
