@@ -273,3 +273,40 @@ def test_rear_axle_point_stops_the_kinematic_limit_cycle_on_the_corrected_bicycl
         scenario = load_scenario("sturn", overrides=[f"mpc.kinematic_point={point}"])
         deviation[point] = simulate(scenario=scenario, controller="kinematic-2ws", plant="bicycle").metrics["max_deviation_m"]
     assert deviation["cog"] > 0.5 and deviation["rear_axle"] < 0.05
+
+
+def test_lag_model_is_for_the_dynamic_mpcs_only(params):
+    config = MpcConfig(q=TUNINGS["kinematic-2ws"][0], r=TUNINGS["kinematic-2ws"][1], actuator_model="lag")
+    with pytest.raises(ConfigError, match=r"^controller\.actuator_model: 'lag' is for the dynamic models; "
+                                          r"kinematic-2ws takes 'none'$"):
+        MpcController(model="kinematic", steering="2ws", params=params, config=config,
+                      path=_straight_path(), speed_mps=SPEED_MPS)
+    with pytest.raises(ConfigError, match=r"^controller\.actuator_model: unknown 'servo'; accepted: none, lag$"):
+        MpcConfig(q=(1,) * 6, r=(1, 1), actuator_model="servo")
+
+
+def test_lag_aware_mpc_predicts_its_servo_from_the_commands_it_issued(params):
+    """Started 0.5 m left of a straight path the lag-aware dynamic-4ws MPC steers right; its
+    prediction carries the lag states, row 0 the servo angles the issued commands give through
+    the first-order lag exp(-Ts / tau) of assets/rcv/params.yaml."""
+    from mpc.params import load_lag_params
+
+    q, r = TUNINGS["dynamic-4ws"]
+    config = MpcConfig(q=q, r=r, hp=24, hc=19, solver="daqp", actuator_model="lag")
+    ctrl = MpcController(model="dynamic", steering="4ws", params=params, config=config,
+                         path=_straight_path(), speed_mps=SPEED_MPS)
+    names = ctrl.model.state_names
+    assert names[6:] == ("steer_front_actual_rad", "steer_rear_actual_rad", "slip_front_rad", "slip_rear_rad")
+    a = np.exp(-config.ts_s / load_lag_params().steer_servo_time_constant_s)
+    servo = np.zeros(2)
+    for k in range(5):
+        step = ctrl.step(VehicleState(x_m=1.0 + SPEED_MPS * 0.03 * k, y_m=0.5, yaw_rad=0.0, vx_mps=SPEED_MPS),
+                         time_s=0.03 * k)
+        assert step.predicted_states.shape == (25, 10) and step.reference_states.shape == (25, 10)
+        np.testing.assert_allclose(step.predicted_states[0, 6:8], servo, rtol=1e-12, atol=1e-15)
+        command = np.array([step.command.steer_front_rad, step.command.steer_rear_rad])
+        servo = a * servo + (1.0 - a) * command
+    assert step.command.steer_front_rad < 0.0
+    ctrl.reset()
+    first = ctrl.step(VehicleState(x_m=1.0, y_m=0.5, yaw_rad=0.0, vx_mps=SPEED_MPS), time_s=0.0)
+    np.testing.assert_array_equal(first.predicted_states[0, 6:], np.zeros(4))

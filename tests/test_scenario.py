@@ -53,7 +53,7 @@ BAD = [
                  id="unknown-top-key"),
     pytest.param("nested", lambda d: d["controllers"]["kinematic-2ws"].update(qq=[1]),
                  "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
-                 "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s",
+                 "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s, actuator_model",
                  id="unknown-tuning-key"),
     pytest.param("negative", lambda d: d.update(speed_mps=-3),
                  "negative.yaml: speed_mps: must be > 0, got -3", id="negative-speed"),
@@ -251,3 +251,39 @@ def test_bad_parameter_files_fail_with_exact_message(tmp_path):
     with pytest.raises(ParameterError) as info:
         load_vehicle_params(no_section)
     assert str(info.value) == f"{no_section}: missing section 'vehicle'"
+
+
+_DYNAMIC_TUNING = {"q": [1, 100, 100, 100, 10, 0.1], "r": [1, 1, 1], "steer_rate_max_radps": 0.12}
+
+
+def test_actuator_model_defaults_to_none_and_lag_applies_to_the_dynamic_mpcs(tmp_path):
+    path = _write(tmp_path, "lag", lambda d: d["controllers"].update({"dynamic-4ws": dict(_DYNAMIC_TUNING)}))
+    plain = load_scenario(str(path))
+    assert {plain.controller_config(n).actuator_model for n in ("kinematic-2ws", "dynamic-4ws")} == {"none"}
+    lagged = load_scenario(str(path), overrides=["mpc.actuator_model=lag"])
+    # The kinematic MPCs have no lag model: the scenario-wide switch leaves them as they are.
+    assert lagged.controller_config("kinematic-2ws").actuator_model == "none"
+    assert lagged.controller_config("dynamic-4ws").actuator_model == "lag"
+    one = load_scenario(str(path), overrides=["controllers.dynamic-4ws.actuator_model=lag"])
+    assert one.controller_config("dynamic-4ws").actuator_model == "lag"
+    # Every registered scenario keeps the thesis's models.
+    for name in scenario_names():
+        scenario = load_scenario(name)
+        assert {scenario.controller_config(n).actuator_model for n in scenario.controllers} == {"none"}
+
+
+@pytest.mark.parametrize("override,expected", [
+    ("mpc.actuator_model=servo", "tiny.yaml: mpc.actuator_model: unknown 'servo'; accepted: none, lag"),
+    ("controllers.kinematic-2ws.actuator_model=lag",
+     "tiny.yaml: controllers.kinematic-2ws.actuator_model: 'lag' is for the dynamic models; "
+     "kinematic-2ws takes 'none'"),
+])
+def test_bad_actuator_models_fail_with_exact_message(override, expected, tmp_path):
+    assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected
+
+
+def test_lag_model_needs_the_corrected_equations(tmp_path):
+    path = _write(tmp_path, "printed", lambda d: (d.update(equations="printed"),
+                                                  d["controllers"].update({"dynamic-4ws": dict(_DYNAMIC_TUNING)})))
+    assert _message(path, overrides=["mpc.actuator_model=lag"]) == (
+        "printed.yaml: mpc.actuator_model: 'lag' needs the corrected equations (equations: corrected)")
