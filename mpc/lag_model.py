@@ -15,14 +15,19 @@ vx) - delta, axle force F = -C alpha). Inputs are the commanded steering angles,
 One step of Ts (all functions take batches, z (..., nz), u (..., nu)):
 
 * vehicle rows: forward Euler of eq 4.2 (heading from r, DESIGN.md), with the axle forces from
-  the slip states and the force directions from the actual steering angles;
+  the slip angles' mean over the step (below) and the force directions from the actual
+  steering angles at its start;
 * servo rows, exact for a command held over the step: delta+ = a delta + (1 - a) delta_cmd,
   a = exp(-Ts / tau);
 * slip rows, exponential in sigma / |vx| (stable at any speed, unlike Euler once
   Ts |vx| / sigma > 2): alpha+ = k + E (alpha - k), E = exp(-Ts |vx| / sigma), driven by the
   kinematic slip k = atan2(vy + lf r, vx) - delta_mean with the vehicle's motion held over the
   step and delta_mean the servo angle's mean over the step, c delta + (1 - c) delta_cmd with
-  c = (tau / Ts)(1 - a).
+  c = (tau / Ts)(1 - a). The slip's mean over the step is k + g (alpha - k), g = (1 - E) / x,
+  x = Ts |vx| / sigma. Taking the forces from the mean, not from alpha at the step's start,
+  matters: the start value makes each step's force one step's worth of relaxation late, an extra
+  ~Ts/2 of delay, and on the MuJoCo car the dynamic-2WS MPC then chatters at ~10 Hz on the
+  straight after the s-turn (rms steering rate 0.086 rad/s, against 0.015 with the mean).
 
 The MPC cannot measure the augmented states; LagStateEstimator says how it knows them.
 """
@@ -79,6 +84,19 @@ class LaggedDynamicBicycle:
     def _i_af(self) -> int:
         return 8 if self.four_wheel_steering else 7
 
+    def _relaxation(self, vx: np.ndarray, ts_s: float):
+        """(E, dE/dvx, g, dg/dvx): the slip's step factor exp(-x) and mean factor (1 - E) / x
+        with x = Ts |vx| / sigma, and their derivatives."""
+        dx_dvx = ts_s / self.lag.lateral_relaxation_length_m * np.sign(vx)
+        x = ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m
+        decay = np.exp(-x)
+        small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
+        safe = np.where(small, 1.0, x)
+        mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
+        d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
+                          (decay * (1.0 + safe) - 1.0) / (safe * safe))
+        return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
+
     def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
         """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
         a = math.exp(-ts_s / self.lag.steer_servo_time_constant_s)
@@ -100,8 +118,12 @@ class LaggedDynamicBicycle:
         p = self.params
         m = self.model_mass_kg
         vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
-        force_f = -p.cornering_stiffness_front_npr * alpha_f
-        force_r = -p.cornering_stiffness_rear_npr * alpha_r
+        a, c = self._servo_coefficients(ts_s)
+        decay, _, mean, _ = self._relaxation(vx, ts_s)
+        kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        force_f = -p.cornering_stiffness_front_npr * (kin_f + mean * (alpha_f - kin_f))
+        force_r = -p.cornering_stiffness_rear_npr * (kin_r + mean * (alpha_r - kin_r))
         slope_n = m * p.gravity_mps2 * np.sin(feel.grade_rad) if feel else 0.0
         bank_n = m * p.gravity_mps2 * np.sin(feel.bank_rad) if feel else 0.0
         drag = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * vx * np.abs(vx)
@@ -114,10 +136,6 @@ class LaggedDynamicBicycle:
         y_dot = vx * np.sin(yaw) + vy * np.cos(yaw)
         physical = z[..., :6] + ts_s * np.stack([vx_dot, r, x_dot, y_dot, vy_dot, yaw_acc], axis=-1)
 
-        a, c = self._servo_coefficients(ts_s)
-        decay = np.exp(-ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m)
-        kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
-        kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
         columns = [a * delta_f + (1.0 - a) * cmd_f]
         if self.four_wheel_steering:
             columns.append(a * delta_r + (1.0 - a) * cmd_r)
@@ -133,9 +151,15 @@ class LaggedDynamicBicycle:
         m = self.model_mass_kg
         cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
         lf, lr, jz = p.lf_m, p.lr_m, p.yaw_inertia_kgm2
-        sigma = self.lag.lateral_relaxation_length_m
         vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
-        force_f, force_r = -cf * alpha_f, -cr * alpha_r
+        servo, c = self._servo_coefficients(ts_s)
+        decay, d_decay, mean, d_mean = self._relaxation(vx, ts_s)
+        wf, wr = vy + lf * r, vy - lr * r
+        nf, nr = vx ** 2 + wf ** 2, vx ** 2 + wr ** 2
+        kin_f = np.arctan2(wf, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(wr, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        force_f = -cf * (kin_f + mean * (alpha_f - kin_f))
+        force_r = -cr * (kin_r + mean * (alpha_r - kin_r))
         sf, cosf = np.sin(delta_f), np.cos(delta_f)
         sr, cosr = np.sin(delta_r), np.cos(delta_r)
         drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * np.abs(vx)
@@ -143,16 +167,15 @@ class LaggedDynamicBicycle:
         i_df, i_af = self._i_df, self._i_af
         i_ar = i_af + 1
         four_ws = self.four_wheel_steering
-
         batch = z.shape[:-1]
+
+        # Vehicle rows, continuous-time partials (scaled by Ts below): first the direct ones...
         a = np.zeros(batch + (nz, nz))
-        # Vehicle rows, continuous-time partials (scaled by Ts below).
+        b = np.zeros(batch + (nz, nu))
         a[..., 0, 0] = -drag_slope / m
         a[..., 0, 4] = r
         a[..., 0, 5] = vy
         a[..., 0, i_df] = -force_f * cosf / m
-        a[..., 0, i_af] = cf * sf / m
-        a[..., 0, i_ar] = cr * sr / m
         a[..., 1, 5] = 1.0
         a[..., 2, 0] = np.cos(yaw)
         a[..., 2, 1] = -vx * np.sin(yaw) - vy * np.cos(yaw)
@@ -163,45 +186,51 @@ class LaggedDynamicBicycle:
         a[..., 4, 0] = -r
         a[..., 4, 5] = -vx
         a[..., 4, i_df] = -force_f * sf / m
-        a[..., 4, i_af] = -cf * cosf / m
-        a[..., 4, i_ar] = -cr * cosr / m
         a[..., 5, i_df] = -lf * force_f * sf / jz
-        a[..., 5, i_af] = -lf * cf * cosf / jz
-        a[..., 5, i_ar] = lr * cr * cosr / jz
         if four_ws:
             a[..., 0, 7] = -force_r * cosr / m
             a[..., 4, 7] = -force_r * sr / m
             a[..., 5, 7] = lr * force_r * sr / jz
+        b[..., 0, 0] = 1.0
+        # ...then those through each axle's mean slip: d rate / d mean slip times d mean slip / d(z, u).
+        zero = np.zeros_like(vx)
+        per_axle = (
+            (np.stack([cf * sf / m, zero, zero, zero, -cf * cosf / m, -lf * cf * cosf / jz], axis=-1),
+             wf, nf, lf, kin_f, alpha_f, i_df, i_af, 1),
+            (np.stack([cr * sr / m, zero, zero, zero, -cr * cosr / m, lr * cr * cosr / jz], axis=-1),
+             wr, nr, -lr, kin_r, alpha_r, 7 if four_ws else None, i_ar, 2 if four_ws else None),
+        )
+        for rate_per_slip, w, n, lever, kin, alpha, i_steer, i_slip, i_cmd in per_axle:
+            slip_z = np.zeros(batch + (nz,))
+            slip_z[..., 0] = (1.0 - mean) * (-w / n) + (alpha - kin) * d_mean
+            slip_z[..., 4] = (1.0 - mean) * vx / n
+            slip_z[..., 5] = (1.0 - mean) * lever * vx / n
+            slip_z[..., i_slip] = mean
+            if i_steer is not None:
+                slip_z[..., i_steer] = -(1.0 - mean) * c
+            a[..., :6, :] += rate_per_slip[..., :, None] * slip_z[..., None, :]
+            if i_cmd is not None:
+                b[..., :6, i_cmd] += rate_per_slip * (-(1.0 - mean) * (1.0 - c))[..., None]
         a[..., :6, :] *= ts_s
         a[..., :6, :6] += np.eye(6)
+        b[..., :6, :] *= ts_s
 
-        servo, c = self._servo_coefficients(ts_s)
         a[..., i_df, i_df] = servo
+        b[..., i_df, 1] = 1.0 - servo
         if four_ws:
             a[..., 7, 7] = servo
+            b[..., 7, 2] = 1.0 - servo
         # Slip rows: alpha+ = (1 - E) k + E alpha.
-        decay = np.exp(-ts_s * np.abs(vx) / sigma)
-        d_decay_dvx = -ts_s / sigma * np.sign(vx) * decay
-        wf, wr = vy + lf * r, vy - lr * r
-        nf, nr = vx ** 2 + wf ** 2, vx ** 2 + wr ** 2
-        kin_f = np.arctan2(wf, vx) - (c * delta_f + (1.0 - c) * cmd_f)
-        kin_r = np.arctan2(wr, vx) - (c * delta_r + (1.0 - c) * cmd_r)
         for row, w, n, lever, kin, alpha in ((i_af, wf, nf, lf, kin_f, alpha_f),
                                              (i_ar, wr, nr, -lr, kin_r, alpha_r)):
-            a[..., row, 0] = (1.0 - decay) * (-w / n) + (alpha - kin) * d_decay_dvx
+            a[..., row, 0] = (1.0 - decay) * (-w / n) + (alpha - kin) * d_decay
             a[..., row, 4] = (1.0 - decay) * vx / n
             a[..., row, 5] = (1.0 - decay) * lever * vx / n
             a[..., row, row] = decay
         a[..., i_af, i_df] = -(1.0 - decay) * c
-        if four_ws:
-            a[..., i_ar, 7] = -(1.0 - decay) * c
-
-        b = np.zeros(batch + (nz, nu))
-        b[..., 0, 0] = ts_s
-        b[..., i_df, 1] = 1.0 - servo
         b[..., i_af, 1] = -(1.0 - decay) * (1.0 - c)
         if four_ws:
-            b[..., 7, 2] = 1.0 - servo
+            a[..., i_ar, 7] = -(1.0 - decay) * c
             b[..., i_ar, 2] = -(1.0 - decay) * (1.0 - c)
         return a, b
 

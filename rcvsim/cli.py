@@ -1,4 +1,4 @@
-"""Command line: `python -m rcvsim list | run | reproduce`.
+"""Command line: `python -m rcvsim list | run | reproduce | road | gap | bench`.
 
 Exit codes: 0 when the work ran and its files are written (whatever the simulated outcome),
 2 for bad input (one line on stderr), 1 for anything else.
@@ -29,7 +29,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from rcvsim.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES
+    from rcvsim.scenario import ALL_CONTROLLER_NAMES, CONTROLLER_NAMES, PLANT_NAMES
 
     parser = _Parser(prog="rcvsim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, required=True)
@@ -63,6 +63,15 @@ def _build_parser() -> argparse.ArgumentParser:
     road.add_argument("scenario", help="scenario name or path to a YAML file")
     road.add_argument("--out", type=FilePath, required=True, help="mesh file; the suffix picks the format")
     road.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    gap = sub.add_parser("gap", help="run a scenario's MPCs on both plants, with and without the lag model")
+    gap.add_argument("scenario", help="scenario name (see `list`) or path to a YAML file")
+    gap.add_argument("--controller", dest="controllers", action="append", default=[], choices=CONTROLLER_NAMES,
+                     help="only this MPC (repeatable; default: every MPC the scenario tunes)")
+    gap.add_argument("--out", type=FilePath, help="output directory (default runs/gap-<scenario>-<time>/)")
+    gap.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out directory")
+    gap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario value for every run, e.g. duration_s=20 (repeatable)")
+    gap.add_argument("--quiet", action="store_true", help="no progress output")
     bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
     bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
     bench.add_argument("--out", type=FilePath, help="also write the results as JSON")
@@ -87,6 +96,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_OK
         if args.command == "road":
             return _cmd_road(args)
+        if args.command == "gap":
+            return _cmd_gap(args)
         if args.command == "bench":
             from rcvsim.bench import run_bench
 
@@ -228,6 +239,25 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
                                                     "height_px": "--video-size", "fps": "--video-fps"})) from None
         except VideoUnavailable as exc:
             raise OutputUnavailable(str(exc)) from None
+
+
+def _cmd_gap(args) -> int:
+    import datetime
+
+    from rcvsim.gap import run_gap
+    from rcvsim.scenario import load_scenario
+    from rcvsim.session import prepare_run_dir
+
+    scenario = load_scenario(args.scenario, overrides=args.overrides)   # bad input fails before any work
+    for name in args.controllers:
+        scenario.controller_config(name)
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = prepare_run_dir(args.out or FilePath("runs") / f"gap-{scenario.name}-{stamp}", overwrite=args.overwrite)
+    log = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
+    run_gap(scenario_name=args.scenario, out_dir=out, overrides=args.overrides,
+            controllers=args.controllers, log=log)
+    print(f"wrote {out}/ (gap.md, gap.json, gap.png)")
+    return EXIT_OK
 
 
 def _cmd_run(args) -> int:

@@ -36,7 +36,7 @@ def test_downhill_straight_is_quiet_only_with_the_lag_model(model):
     assert trace.column("path_s_m")[window].max() < 200.0          # still on the straight
     steer_mrad = 1e3 * np.max(np.abs(trace.column("cmd_steer_front_rad")[window]))
     ay = np.max(np.abs(trace.column("ay_mps2")[window]))
-    if model == "lag":      # measured 0.6 mrad, 0.01 m/s^2
+    if model == "lag":      # measured 0.56 mrad, 0.015 m/s^2
         assert steer_mrad <= 3.0 and ay <= 0.3
     else:                   # measured 26 mrad, 2.6 m/s^2: the ~1 Hz cycle of issue 9
         assert steer_mrad >= 15.0 and ay >= 1.5
@@ -50,7 +50,7 @@ def test_sturn_offset_decays_without_a_cycle_only_with_the_lag_model(model):
     last = (t >= end - 5.0) & (t < end)
     rms_mrad = 1e3 * np.sqrt(np.mean(trace.column("cmd_steer_front_rad")[last] ** 2))
     deviation = np.max(trace.column("deviation_m")[last])
-    if model == "lag":      # measured 0.24 mrad, 0.2 mm
+    if model == "lag":      # measured 0.32 mrad, 0.26 mm
         assert rms_mrad <= 1.0 and deviation <= 0.005
     else:                   # measured 15 mrad rms and 42 mm: a sustained ~3 Hz cycle
         assert rms_mrad >= 8.0 and deviation >= 0.02

@@ -75,6 +75,15 @@ def test_jacobians_match_central_differences(four_ws, params, lag, rng):
         b_fd = _central_difference(lambda uu: model.step(z, uu, ts_s=TS_S), u)
         np.testing.assert_allclose(a - np.eye(nz), a_fd, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(b, b_fd, rtol=RTOL, atol=ATOL)
+    # Near standstill the slip's mean factor takes its series branch (Ts |vx| / sigma < 1e-3).
+    z = _random_state(rng, four_ws)
+    z[0] = 0.004
+    u = np.full(nu, 0.01)
+    a, b = model.jacobians(z, u, ts_s=TS_S)
+    np.testing.assert_allclose(a - np.eye(nz), _central_difference(lambda zz: model.step(zz, u, ts_s=TS_S) - zz, z),
+                               rtol=1e-5, atol=ATOL)
+    np.testing.assert_allclose(b, _central_difference(lambda uu: model.step(z, uu, ts_s=TS_S), u),
+                               rtol=1e-5, atol=ATOL)
     # Batches give the same Jacobians as one state at a time.
     zs = np.stack([_random_state(rng, four_ws) for _ in range(4)])
     us = rng.uniform(-0.2, 0.2, size=(4, nu))
@@ -140,3 +149,19 @@ def test_estimator_runs_the_servo_on_the_issued_commands(params, lag):
         np.testing.assert_allclose(estimator.lag_states[:2], np.array([0.02, -0.01]) * (1.0 - a ** k), rtol=1e-12)
     estimator.reset()
     np.testing.assert_array_equal(estimator.lag_states, np.zeros(4))
+
+
+def test_vanishing_lags_give_the_plain_dynamic_model(params, rng):
+    """tau -> 0, sigma -> 0: the servo follows at once and the mean slip over the step is the
+    kinematic slip, so the vehicle rows are DynamicBicycle's (the mean, not the start-of-step
+    slip, is what keeps the discretisation from adding a step of delay). Residual: the mean
+    factor (1 - e^-x) / x ~ 1e-4 of the slip at x = Ts vx / sigma ~ 1e4."""
+    tiny = LagParams(steer_servo_time_constant_s=1e-6, lateral_relaxation_length_m=1e-4)
+    model = LaggedDynamicBicycle(params=params, lag=tiny, four_wheel_steering=True)
+    plain = DynamicBicycle(params=params, four_wheel_steering=True)
+    for _ in range(10):
+        z = _random_state(rng, True)
+        u = np.array([rng.uniform(-2.0, 2.0), *rng.uniform(-0.2, 0.2, size=2)])
+        z[6:8] = u[1:]           # the servo already at the command (it gets there within the step)
+        np.testing.assert_allclose(model.step(z, u, ts_s=TS_S)[:6] - z[:6],
+                                   plain.step(z[:6], u, ts_s=TS_S) - z[:6], rtol=1e-3, atol=1e-6)
