@@ -332,3 +332,41 @@ def test_road_export_writes_a_mesh_and_rejects_unknown_formats(tmp_path, capsys)
     assert main(["road", "sturn", "--out", str(tmp_path / "road.xyz")]) == 2
     assert capsys.readouterr().err == (
         f"error: --out {tmp_path / 'road.xyz'}: the suffix must be one of .obj, .ply, .stl, .glb\n")
+
+
+def test_gap_with_a_bad_scenario_exits_2_with_one_line(tmp_path):
+    done = _cli("gap", "nosuch", "--out", str(tmp_path / "gap"), cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr == ("error: scenario: unknown 'nosuch'; accepted: " + ", ".join(scenario_names())
+                           + " or a path to a .yaml file\n")
+    assert done.stdout == "" and not (tmp_path / "gap").exists()
+
+
+def test_gap_writes_the_table_and_figure(tmp_path, capsys):
+    out = tmp_path / "gap"
+    code = main(["gap", "sturn", "--controller", "dynamic-4ws", "--controller", "kinematic-2ws",
+                 "--set", "duration_s=1.5", "--quiet", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["gap.json", "gap.md", "gap.png"]
+    report = json.loads((out / "gap.json").read_text())
+    cells = [(r["controller"], r["plant"], r["variant"]) for r in report["rows"]]
+    # A kinematic MPC has no lag model: plain only, on both plants.
+    assert cells == [("dynamic-4ws", "bicycle", "plain"), ("dynamic-4ws", "bicycle", "lag"),
+                     ("dynamic-4ws", "mujoco", "plain"), ("dynamic-4ws", "mujoco", "lag"),
+                     ("kinematic-2ws", "bicycle", "plain"), ("kinematic-2ws", "mujoco", "plain")]
+    assert {r["status"] for r in report["rows"]} == {"timeout"}
+    for row in report["rows"]:
+        assert row["rms_steer_rate_front_radps"] >= 0.0 and row["max_deviation_m"] >= 0.0
+        assert (row["rms_steer_rate_rear_radps"] is None) == (row["controller"] == "kinematic-2ws")
+    changes = {(e["controller"], e["change"]) for e in report["effects"]}
+    assert changes == {("dynamic-4ws", "plant bicycle → mujoco (plain)"),
+                       ("dynamic-4ws", "plant bicycle → mujoco (lag)"),
+                       ("dynamic-4ws", "prediction plain → lag (bicycle)"),
+                       ("dynamic-4ws", "prediction plain → lag (mujoco)"),
+                       ("kinematic-2ws", "plant bicycle → mujoco (plain)")}
+    text = (out / "gap.md").read_text()
+    assert text.startswith("# Model-plant gap: sturn\n")
+    assert "| dynamic-4ws | mujoco | lag | timeout |" in text
+    assert main(["gap", "sturn", "--controller", "dynamic-4ws", "--set", "duration_s=1.5", "--quiet",
+                 "--out", str(out)]) == 2
+    assert "directory exists and is not empty" in capsys.readouterr().err
