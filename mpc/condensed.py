@@ -78,10 +78,17 @@ def build_qp(*, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, hc: int,
     hp, nz, nu = b.shape
     phi, gamma = condense_prediction(a, b, hc=hc)
     weights = np.concatenate([np.tile(q_diag, hp - 1), p_diag])
-    weighted_gamma = weights[:, None] * gamma
-    hessian = 2.0 * (gamma.T @ weighted_gamma)
+    # Rows of states without weight (e.g. a lag model's augmented states) add nothing to the cost.
+    if np.all(weights != 0.0):
+        weighted_gamma = weights[:, None] * gamma
+        cost_gamma, cost_phi = gamma, phi
+    else:
+        costed = weights != 0.0
+        cost_gamma, cost_phi = gamma[costed], phi[costed]
+        weighted_gamma = weights[costed, None] * cost_gamma
+    hessian = 2.0 * (cost_gamma.T @ weighted_gamma)
     hessian[np.diag_indices_from(hessian)] += 2.0 * np.tile(r_diag, hc)
-    gradient = 2.0 * (weighted_gamma.T @ (phi @ z0_error))
+    gradient = 2.0 * (weighted_gamma.T @ (cost_phi @ z0_error))
 
     ref = u_ref[:hc]
     bound_lo = (u_min - ref).ravel()

@@ -91,10 +91,14 @@ class LaggedDynamicBicycle:
         x = ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m
         decay = np.exp(-x)
         small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
-        safe = np.where(small, 1.0, x)
-        mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
-        d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
-                          (decay * (1.0 + safe) - 1.0) / (safe * safe))
+        if np.any(small):
+            safe = np.where(small, 1.0, x)
+            mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
+            d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
+                              (decay * (1.0 + safe) - 1.0) / (safe * safe))
+        else:
+            mean = -np.expm1(-x) / x
+            d_mean = (decay * (1.0 + x) - 1.0) / (x * x)
         return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
 
     def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
@@ -142,10 +146,28 @@ class LaggedDynamicBicycle:
         columns += [kin_f + decay * (alpha_f - kin_f), kin_r + decay * (alpha_r - kin_r)]
         return np.concatenate([physical, np.stack(columns, axis=-1)], axis=-1)
 
+    def lag_step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
+        """The augmented part of step(z, u) alone (..., nz - 6): what the estimator needs each
+        control period, without the vehicle rows."""
+        p = self.params
+        vx, _, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
+        a, c = self._servo_coefficients(ts_s)
+        decay = np.exp(-ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m)
+        kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        columns = [a * delta_f + (1.0 - a) * cmd_f]
+        if self.four_wheel_steering:
+            columns.append(a * delta_r + (1.0 - a) * cmd_r)
+        columns += [kin_f + decay * (alpha_f - kin_f), kin_r + decay * (alpha_r - kin_r)]
+        return np.stack(columns, axis=-1)
+
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu).
 
-        Road forces are constant in z and u, so they drop out.
+        Road forces are constant in z and u, so they drop out. The entries are written into
+        (nz, nz, ...) arrays, where each is one contiguous write, and moved to the batch-first
+        layout at the end: the MPC calls this every step on a horizon of 24, and strided
+        per-entry writes would cost more than the arithmetic.
         """
         p = self.params
         m = self.model_mass_kg
@@ -155,84 +177,88 @@ class LaggedDynamicBicycle:
         servo, c = self._servo_coefficients(ts_s)
         decay, d_decay, mean, d_mean = self._relaxation(vx, ts_s)
         wf, wr = vy + lf * r, vy - lr * r
-        nf, nr = vx ** 2 + wf ** 2, vx ** 2 + wr ** 2
+        inv_nf, inv_nr = 1.0 / (vx ** 2 + wf ** 2), 1.0 / (vx ** 2 + wr ** 2)
         kin_f = np.arctan2(wf, vx) - (c * delta_f + (1.0 - c) * cmd_f)
         kin_r = np.arctan2(wr, vx) - (c * delta_r + (1.0 - c) * cmd_r)
         force_f = -cf * (kin_f + mean * (alpha_f - kin_f))
         force_r = -cr * (kin_r + mean * (alpha_r - kin_r))
         sf, cosf = np.sin(delta_f), np.cos(delta_f)
         sr, cosr = np.sin(delta_r), np.cos(delta_r)
+        sy, cy = np.sin(yaw), np.cos(yaw)
         drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * np.abs(vx)
         nz, nu = len(self.state_names), len(self.input_names)
         i_df, i_af = self._i_df, self._i_af
         i_ar = i_af + 1
         four_ws = self.four_wheel_steering
         batch = z.shape[:-1]
+        a = np.zeros((nz, nz) + batch)
+        b = np.zeros((nz, nu) + batch)
 
-        # Vehicle rows, continuous-time partials (scaled by Ts below): first the direct ones...
-        a = np.zeros(batch + (nz, nz))
-        b = np.zeros(batch + (nz, nu))
-        a[..., 0, 0] = -drag_slope / m
-        a[..., 0, 4] = r
-        a[..., 0, 5] = vy
-        a[..., 0, i_df] = -force_f * cosf / m
-        a[..., 1, 5] = 1.0
-        a[..., 2, 0] = np.cos(yaw)
-        a[..., 2, 1] = -vx * np.sin(yaw) - vy * np.cos(yaw)
-        a[..., 2, 4] = -np.sin(yaw)
-        a[..., 3, 0] = np.sin(yaw)
-        a[..., 3, 1] = vx * np.cos(yaw) - vy * np.sin(yaw)
-        a[..., 3, 4] = np.cos(yaw)
-        a[..., 4, 0] = -r
-        a[..., 4, 5] = -vx
-        a[..., 4, i_df] = -force_f * sf / m
-        a[..., 5, i_df] = -lf * force_f * sf / jz
+        # Vehicle rows, continuous-time partials (times Ts below): first the direct ones...
+        a[0, 0] = -drag_slope / m
+        a[0, 4] = r
+        a[0, 5] = vy
+        a[0, i_df] = -force_f * cosf / m
+        a[1, 5] = 1.0
+        a[2, 0] = cy
+        a[2, 1] = -vx * sy - vy * cy
+        a[2, 4] = -sy
+        a[3, 0] = sy
+        a[3, 1] = vx * cy - vy * sy
+        a[3, 4] = cy
+        a[4, 0] = -r
+        a[4, 5] = -vx
+        a[4, i_df] = -force_f * sf / m
+        a[5, i_df] = -lf * force_f * sf / jz
         if four_ws:
-            a[..., 0, 7] = -force_r * cosr / m
-            a[..., 4, 7] = -force_r * sr / m
-            a[..., 5, 7] = lr * force_r * sr / jz
-        b[..., 0, 0] = 1.0
-        # ...then those through each axle's mean slip: d rate / d mean slip times d mean slip / d(z, u).
-        zero = np.zeros_like(vx)
-        per_axle = (
-            (np.stack([cf * sf / m, zero, zero, zero, -cf * cosf / m, -lf * cf * cosf / jz], axis=-1),
-             wf, nf, lf, kin_f, alpha_f, i_df, i_af, 1),
-            (np.stack([cr * sr / m, zero, zero, zero, -cr * cosr / m, lr * cr * cosr / jz], axis=-1),
-             wr, nr, -lr, kin_r, alpha_r, 7 if four_ws else None, i_ar, 2 if four_ws else None),
-        )
-        for rate_per_slip, w, n, lever, kin, alpha, i_steer, i_slip, i_cmd in per_axle:
-            slip_z = np.zeros(batch + (nz,))
-            slip_z[..., 0] = (1.0 - mean) * (-w / n) + (alpha - kin) * d_mean
-            slip_z[..., 4] = (1.0 - mean) * vx / n
-            slip_z[..., 5] = (1.0 - mean) * lever * vx / n
-            slip_z[..., i_slip] = mean
+            a[0, 7] = -force_r * cosr / m
+            a[4, 7] = -force_r * sr / m
+            a[5, 7] = lr * force_r * sr / jz
+        b[0, 0] = 1.0
+        # ...then those through each axle's mean slip: d rate / d mean slip (rows vx, vy, r)
+        # times d mean slip / d(vx, vy, r, slip, steering) and / d command.
+        keep = 1.0 - mean
+        for per_slip, w, inv_n, lever, kin, alpha, i_slip, i_steer, i_cmd in (
+                ((cf * sf / m, -cf * cosf / m, -lf * cf * cosf / jz), wf, inv_nf, lf, kin_f, alpha_f,
+                 i_af, i_df, 1),
+                ((cr * sr / m, -cr * cosr / m, lr * cr * cosr / jz), wr, inv_nr, -lr, kin_r, alpha_r,
+                 i_ar, 7 if four_ws else None, 2 if four_ws else None)):
+            cols = [0, 4, 5, i_slip] + ([] if i_steer is None else [i_steer])
+            partials = np.empty((len(cols),) + batch)
+            partials[0] = -keep * w * inv_n + (alpha - kin) * d_mean
+            partials[1] = keep * vx * inv_n
+            partials[2] = lever * partials[1]
+            partials[3] = mean
             if i_steer is not None:
-                slip_z[..., i_steer] = -(1.0 - mean) * c
-            a[..., :6, :] += rate_per_slip[..., :, None] * slip_z[..., None, :]
-            if i_cmd is not None:
-                b[..., :6, i_cmd] += rate_per_slip * (-(1.0 - mean) * (1.0 - c))[..., None]
-        a[..., :6, :] *= ts_s
-        a[..., :6, :6] += np.eye(6)
-        b[..., :6, :] *= ts_s
+                partials[4] = -keep * c
+            for row, rate in zip((0, 4, 5), per_slip):
+                a[row, cols] += rate * partials
+                if i_cmd is not None:
+                    b[row, i_cmd] = rate * (-keep * (1.0 - c))
+        a[:6] *= ts_s
+        b[:6] *= ts_s
+        for i in range(6):
+            a[i, i] += 1.0
 
-        a[..., i_df, i_df] = servo
-        b[..., i_df, 1] = 1.0 - servo
+        # Servo rows, then slip rows: alpha+ = (1 - E) k + E alpha.
+        relax = 1.0 - decay
+        a[i_df, i_df] = servo
+        b[i_df, 1] = 1.0 - servo
         if four_ws:
-            a[..., 7, 7] = servo
-            b[..., 7, 2] = 1.0 - servo
-        # Slip rows: alpha+ = (1 - E) k + E alpha.
-        for row, w, n, lever, kin, alpha in ((i_af, wf, nf, lf, kin_f, alpha_f),
-                                             (i_ar, wr, nr, -lr, kin_r, alpha_r)):
-            a[..., row, 0] = (1.0 - decay) * (-w / n) + (alpha - kin) * d_decay
-            a[..., row, 4] = (1.0 - decay) * vx / n
-            a[..., row, 5] = (1.0 - decay) * lever * vx / n
-            a[..., row, row] = decay
-        a[..., i_af, i_df] = -(1.0 - decay) * c
-        b[..., i_af, 1] = -(1.0 - decay) * (1.0 - c)
-        if four_ws:
-            a[..., i_ar, 7] = -(1.0 - decay) * c
-            b[..., i_ar, 2] = -(1.0 - decay) * (1.0 - c)
-        return a, b
+            a[7, 7] = servo
+            b[7, 2] = 1.0 - servo
+        for row, w, inv_n, lever, kin, alpha, i_steer, i_cmd in (
+                (i_af, wf, inv_nf, lf, kin_f, alpha_f, i_df, 1),
+                (i_ar, wr, inv_nr, -lr, kin_r, alpha_r, 7 if four_ws else None, 2 if four_ws else None)):
+            a[row, 0] = -relax * w * inv_n + (alpha - kin) * d_decay
+            a[row, 4] = relax * vx * inv_n
+            a[row, 5] = relax * lever * vx * inv_n
+            a[row, row] = decay
+            if i_steer is not None:
+                a[row, i_steer] = -relax * c
+                b[row, i_cmd] = -relax * (1.0 - c)
+        axes = tuple(range(2, a.ndim)) + (0, 1)
+        return a.transpose(axes).copy(), b.transpose(axes).copy()
 
     def state_vector(self, state: VehicleState) -> np.ndarray:
         """The six measured states; the augmented ones come from LagStateEstimator."""
@@ -247,12 +273,15 @@ class LaggedDynamicBicycle:
         row takes the last inputs).
         """
         p = self.params
-        steer = np.vstack([inputs, inputs[-1:]])[:, 1:]                  # (hp + 1, 1 or 2)
+        n, n_steer = len(states), inputs.shape[1] - 1
+        out = np.empty((n, 6 + n_steer + 2))
+        out[:, :6] = states
+        out[:-1, 6:6 + n_steer] = inputs[:, 1:]
+        out[-1, 6:6 + n_steer] = inputs[-1, 1:]
         vx, vy, r = states[:, 0], states[:, 4], states[:, 5]
-        rear = steer[:, 1] if self.four_wheel_steering else np.zeros(len(states))
-        slip_f = np.arctan2(vy + p.lf_m * r, vx) - steer[:, 0]
-        slip_r = np.arctan2(vy - p.lr_m * r, vx) - rear
-        return np.column_stack([states, steer, slip_f, slip_r])
+        out[:, -2] = np.arctan2(vy + p.lf_m * r, vx) - out[:, 6]
+        out[:, -1] = np.arctan2(vy - p.lr_m * r, vx) - (out[:, 7] if self.four_wheel_steering else 0.0)
+        return out
 
 
 class LagStateEstimator:
@@ -283,9 +312,23 @@ class LagStateEstimator:
         return np.concatenate([measured, self._lag_states])
 
     def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
-        """Move the estimate on by one control period in which `command` (nu,) was applied."""
-        n = self._model.n_physical
-        self._lag_states = self._model.step(self.augmented(measured), command, ts_s=self._ts_s)[n:]
+        """Move the estimate on by one control period in which `command` (nu,) was applied:
+        LaggedDynamicBicycle.lag_step on plain floats (numpy's per-call overhead would cost
+        more than the MPC's whole linearisation of these rows)."""
+        model = self._model
+        p, ts_s = model.params, self._ts_s
+        vx, vy, r = float(measured[0]), float(measured[4]), float(measured[5])
+        a, c = model._servo_coefficients(ts_s)
+        decay = math.exp(-ts_s * abs(vx) / model.lag.lateral_relaxation_length_m)
+        n_steer = len(command) - 1
+        steer = [float(x) for x in self._lag_states[:n_steer]]
+        commands = [float(x) for x in command[1:]]
+        mean_steer = [c * s + (1.0 - c) * u for s, u in zip(steer, commands)] + [0.0]
+        slip = [float(x) for x in self._lag_states[n_steer:]]
+        kin_f = math.atan2(vy + p.lf_m * r, vx) - mean_steer[0]
+        kin_r = math.atan2(vy - p.lr_m * r, vx) - mean_steer[1]
+        self._lag_states = np.array([a * s + (1.0 - a) * u for s, u in zip(steer, commands)]
+                                    + [kin_f + decay * (slip[0] - kin_f), kin_r + decay * (slip[1] - kin_r)])
 
 
 __all__ = ["ACTUATOR_MODELS", "LaggedDynamicBicycle", "LagStateEstimator"]

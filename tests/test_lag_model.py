@@ -151,6 +151,22 @@ def test_estimator_runs_the_servo_on_the_issued_commands(params, lag):
     np.testing.assert_array_equal(estimator.lag_states, np.zeros(4))
 
 
+@pytest.mark.parametrize("four_ws", [False, True], ids=["2ws", "4ws"])
+def test_estimator_propagates_the_lag_states_like_the_model(four_ws, params, lag, rng):
+    """The estimator's float arithmetic is the model's lag rows: same numbers as step()."""
+    model = LaggedDynamicBicycle(params=params, lag=lag, four_wheel_steering=four_ws)
+    estimator = LagStateEstimator(model, ts_s=TS_S)
+    nu = len(model.input_names)
+    for _ in range(10):
+        z = _random_state(rng, four_ws)
+        z[6:] = estimator.lag_states
+        u = np.array([rng.uniform(-2.0, 2.0), *rng.uniform(-0.2, 0.2, size=nu - 1)])
+        expected = model.step(z, u, ts_s=TS_S)[6:]
+        np.testing.assert_allclose(model.lag_step(z, u, ts_s=TS_S), expected, rtol=1e-13, atol=1e-16)
+        estimator.advance(z[:6], u)
+        np.testing.assert_allclose(estimator.lag_states, expected, rtol=1e-13, atol=1e-16)
+
+
 def test_vanishing_lags_give_the_plain_dynamic_model(params, rng):
     """tau -> 0, sigma -> 0: the servo follows at once and the mean slip over the step is the
     kinematic slip, so the vehicle rows are DynamicBicycle's (the mean, not the start-of-step
