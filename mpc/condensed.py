@@ -43,15 +43,15 @@ def condense_prediction(a: np.ndarray, b: np.ndarray, *, hc: int) -> tuple[np.nd
         raise ValueError(f"hc: must satisfy 1 <= hc <= hp ({hp}), got {hc}")
     phi = np.empty((hp, nz, nz))
     gamma = np.zeros((hp, nz, hc * nu))
-    phi_prev = np.eye(nz)
-    gamma_prev = np.zeros((nz, hc * nu))
-    for i in range(hp):
-        phi_prev = a[i] @ phi_prev
-        gamma_prev = a[i] @ gamma_prev
+    phi[0] = a[0]
+    gamma[0, :, :nu] = b[0]
+    for i in range(1, hp):
+        np.matmul(a[i], phi[i - 1], out=phi[i])
         j = min(i, hc - 1)
-        gamma_prev[:, j * nu:(j + 1) * nu] += b[i]
-        phi[i] = phi_prev
-        gamma[i] = gamma_prev
+        # Row block i depends on inputs 0..j only; the later columns stay zero.
+        width = (j + 1) * nu
+        gamma[i, :, :width] = a[i] @ gamma[i - 1, :, :width]
+        gamma[i, :, j * nu:width] += b[i]
     return phi.reshape(hp * nz, nz), gamma.reshape(hp * nz, hc * nu)
 
 
@@ -83,8 +83,8 @@ def build_qp(*, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, hc: int,
         weighted_gamma = weights[:, None] * gamma
         cost_gamma, cost_phi = gamma, phi
     else:
-        costed = weights != 0.0
-        cost_gamma, cost_phi = gamma[costed], phi[costed]
+        costed = np.flatnonzero(weights)
+        cost_gamma, cost_phi = gamma.take(costed, axis=0), phi.take(costed, axis=0)
         weighted_gamma = weights[costed, None] * cost_gamma
     hessian = 2.0 * (cost_gamma.T @ weighted_gamma)
     hessian[np.diag_indices_from(hessian)] += 2.0 * np.tile(r_diag, hc)
