@@ -5,7 +5,7 @@ at once. A real corner module does not: its servo follows the command with a fir
 (time constant tau), and the tyre builds its side force over a relaxation length sigma, so the
 force-producing slip angle lags the kinematic one with the time constant sigma / vx (Pacejka,
 *Tire and Vehicle Dynamics*, ch. 7). At 13.89 m/s with tau 0.03 s and sigma 0.4 m the two lags
-add ~60 ms, which at 1-3 Hz is 25-60 degrees of phase the plain model does not see.
+add ~60 ms, which at 1-3 Hz is 20-60 degrees of phase the plain model does not see.
 
 State (``state_names``): the six of the dynamic bicycle [vx, psi, X, Y, vy, r], then the
 actual steering angle of each steered axle (delta_f, and delta_r for 4WS), then the relaxed
@@ -27,7 +27,8 @@ One step of Ts (all functions take batches, z (..., nz), u (..., nu)):
   x = Ts |vx| / sigma. Taking the forces from the mean, not from alpha at the step's start,
   matters: the start value makes each step's force one step's worth of relaxation late, an extra
   ~Ts/2 of delay, and on the MuJoCo car the dynamic-2WS MPC then chatters at ~10 Hz on the
-  straight after the s-turn (rms steering rate 0.086 rad/s, against 0.015 with the mean).
+  straight after the s-turn (rms steering rate over its last 3 s 0.086 rad/s, against 0.018
+  with the mean).
 
 The MPC cannot measure the augmented states; LagStateEstimator says how it knows them.
 """
@@ -122,8 +123,8 @@ class LaggedDynamicBicycle:
         p = self.params
         m = self.model_mass_kg
         vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
-        a, c = self._servo_coefficients(ts_s)
-        decay, _, mean, _ = self._relaxation(vx, ts_s)
+        _, c = self._servo_coefficients(ts_s)
+        _, _, mean, _ = self._relaxation(vx, ts_s)
         kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
         kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
         force_f = -p.cornering_stiffness_front_npr * (kin_f + mean * (alpha_f - kin_f))
@@ -139,16 +140,10 @@ class LaggedDynamicBicycle:
         x_dot = vx * np.cos(yaw) - vy * np.sin(yaw)
         y_dot = vx * np.sin(yaw) + vy * np.cos(yaw)
         physical = z[..., :6] + ts_s * np.stack([vx_dot, r, x_dot, y_dot, vy_dot, yaw_acc], axis=-1)
-
-        columns = [a * delta_f + (1.0 - a) * cmd_f]
-        if self.four_wheel_steering:
-            columns.append(a * delta_r + (1.0 - a) * cmd_r)
-        columns += [kin_f + decay * (alpha_f - kin_f), kin_r + decay * (alpha_r - kin_r)]
-        return np.concatenate([physical, np.stack(columns, axis=-1)], axis=-1)
+        return np.concatenate([physical, self.lag_step(z, u, ts_s=ts_s)], axis=-1)
 
     def lag_step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
-        """The augmented part of step(z, u) alone (..., nz - 6): what the estimator needs each
-        control period, without the vehicle rows."""
+        """The augmented part of step(z, u) alone (..., nz - 6): servo and slip rows."""
         p = self.params
         vx, _, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
         a, c = self._servo_coefficients(ts_s)
@@ -313,8 +308,8 @@ class LagStateEstimator:
 
     def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
         """Move the estimate on by one control period in which `command` (nu,) was applied:
-        LaggedDynamicBicycle.lag_step on plain floats (numpy's per-call overhead would cost
-        more than the MPC's whole linearisation of these rows)."""
+        LaggedDynamicBicycle.lag_step on plain floats (on one-element arrays numpy's per-call
+        overhead cost ~60 us a control step, a tenth of the plain MPC's whole step)."""
         model = self._model
         p, ts_s = model.params, self._ts_s
         vx, vy, r = float(measured[0]), float(measured[4]), float(measured[5])
