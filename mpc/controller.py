@@ -11,8 +11,9 @@ import numpy as np
 
 from mpc.condensed import build_qp, constraint_matrix
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
+from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
-from mpc.params import VehicleParams
+from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import ReferenceGenerator, ReferencePath
 from mpc.solvers import QpStatus, make_backend
 from mpc.types import Command, VehicleState
@@ -87,6 +88,9 @@ class MpcConfig:
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
+    actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (dynamic
+    models only: the steering servo's lag and the tyres' relaxation are predicted, see
+    mpc.lag_model and MpcController).
     """
 
     q: tuple[float, ...]
@@ -106,6 +110,7 @@ class MpcConfig:
     solver: str = "osqp"
     delay_compensation: str = "none"
     compensated_delay_s: float = 0.0
+    actuator_model: str = "none"
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -124,6 +129,14 @@ class MpcConfig:
                 or not 0.0 <= delay <= COMPENSATED_DELAY_MAX_S:
             raise ConfigError(f"controller.compensated_delay_s: must be a number in [0, "
                               f"{COMPENSATED_DELAY_MAX_S:g}] s, got {delay!r}")
+        if self.actuator_model not in ACTUATOR_MODELS:
+            raise ConfigError(f"controller.actuator_model: unknown {self.actuator_model!r}; "
+                              f"accepted: {', '.join(ACTUATOR_MODELS)}")
+        if self.actuator_model == "lag" and self.delay_compensation == "predict":
+            # The delay predictor steps the physical model only; the lag model's servo and slip
+            # states would need predicting through the delay as well.
+            raise ConfigError("controller.delay_compensation: 'predict' cannot be combined with "
+                              "actuator_model 'lag' yet; use one of them")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
@@ -153,11 +166,22 @@ class MpcController:
     positions are put lr behind the path points along the reference heading, so the CoG is
     still what follows the path; predictions are reported for the CoG. The closest reference
     point is found from the CoG either way.
+
+    config.actuator_model = "lag" (dynamic models only) predicts with
+    mpc.lag_model.LaggedDynamicBicycle, whose servo and slip states come from lag_params
+    (default: assets/rcv/params.yaml, the file the MJCF is made from). Their references are
+    their steady states along the reference (servo at the steering reference, slip at the
+    kinematic slip of the reference motion). They carry no weight: q, p and r keep their
+    meaning (the six physical states and the inputs), so a tuning means the same with either
+    model and only the prediction differs. Their current values are estimated, not measured
+    (mpc.lag_model.LagStateEstimator): the servo angles exactly, by running the servo lag on the
+    commands this controller issued; the slip angles by the model's slip dynamics from the
+    previous measured state.
     """
 
     def __init__(self, *, model: str, steering: str, params: VehicleParams, config: MpcConfig,
                  path: ReferencePath, speed_mps: float, model_mass_kg: float | None = None,
-                 printed_heading: bool = False) -> None:
+                 printed_heading: bool = False, lag_params: LagParams | None = None) -> None:
         if model not in MODEL_KINDS:
             raise ConfigError(f"controller model: unknown {model!r}; accepted: {', '.join(MODEL_KINDS)}")
         if steering not in STEERING_KINDS:
@@ -167,19 +191,33 @@ class MpcController:
         # Body point of the model's X, Y, metres behind the CoG (0 for dynamic models).
         self._point_behind_cog_m = (params.lr_m if model == "kinematic" and config.kinematic_point == "rear_axle"
                                     else 0.0)
-        self._model = make_model(model, params=params, four_wheel_steering=four_ws,
-                                 mass_kg=model_mass_kg, printed_heading=printed_heading,
-                                 point_behind_cog_m=self._point_behind_cog_m)
+        self._lag_estimator: LagStateEstimator | None = None
+        if config.actuator_model == "lag":
+            if model != "dynamic":
+                raise ConfigError(f"controller.actuator_model: 'lag' is for the dynamic models; "
+                                  f"{self.name} takes 'none'")
+            if printed_heading:
+                raise ConfigError("controller.actuator_model: 'lag' needs the corrected equations "
+                                  "(equations: corrected)")
+            self._model = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
+                                               four_wheel_steering=four_ws, mass_kg=model_mass_kg)
+            self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
+        else:
+            self._model = make_model(model, params=params, four_wheel_steering=four_ws,
+                                     mass_kg=model_mass_kg, printed_heading=printed_heading,
+                                     point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
-        nz, nu = len(self._model.state_names), len(self._model.input_names)
+        # The weights cover the physical states; lag states (if any) follow with weight 0.
+        n_lag = len(self._model.state_names) - self._model.n_physical if self._lag_estimator else 0
+        nz, nu = len(self._model.state_names) - n_lag, len(self._model.input_names)
         p = config.q if config.p is None else config.p
         for label, values, size in (("q", config.q, nz), ("p", p, nz), ("r", config.r, nu)):
             if len(values) != size:
                 raise ConfigError(f"controller.{label}: {self.name} needs {size} weights "
-                                  f"({', '.join(self._model.input_names if label == 'r' else self._model.state_names)}), "
+                                  f"({', '.join(self._model.input_names if label == 'r' else self._model.state_names[:nz])}), "
                                   f"got {len(values)}")
-        self._q = np.asarray(config.q, dtype=float)
-        self._p = np.asarray(p, dtype=float)
+        self._q = np.concatenate([np.asarray(config.q, dtype=float), np.zeros(n_lag)])
+        self._p = np.concatenate([np.asarray(p, dtype=float), np.zeros(n_lag)])
         self._r = np.asarray(config.r, dtype=float)
         steer_max = min(config.steer_max_rad, params.steer_max_rad)
         rear_rate = config.rear_steer_rate_max_radps or config.steer_rate_max_radps
@@ -217,6 +255,8 @@ class MpcController:
         self.fallback_count = 0
         self._reference.reset()
         self._sent.reset()
+        if self._lag_estimator is not None:
+            self._lag_estimator.reset()
         self._backend = make_backend(self._backend_name, self._a_constraints)
 
     def _no_reverse_floor(self, measured: VehicleState, *, reference_speed_mps: float) -> float:
@@ -244,7 +284,13 @@ class MpcController:
         if self._point_behind_cog_m:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
-        z_now = self._model.state_vector(measured)
+        z_measured = self._model.state_vector(measured)
+        if self._lag_estimator is not None:
+            z_now = self._lag_estimator.augmented(z_measured)
+            ref = dataclasses.replace(ref, states=self._model.reference_states(ref.states, ref.inputs))
+            cog_reference_states = ref.states
+        else:
+            z_now = z_measured
         z_error = z_now - ref.states[0]
         a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
         qp = build_qp(a=a, b=b, z0_error=z_error, hc=cfg.hc, q_diag=self._q, p_diag=self._p,
@@ -276,6 +322,8 @@ class MpcController:
         u[0] = max(u[0], self._no_reverse_floor(measured, reference_speed_mps=float(ref.states[0, self._vx_column])))
         self._u_prev = u
         self._sent.push(u)
+        if self._lag_estimator is not None:
+            self._lag_estimator.advance(z_measured, u)
         command = Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(

@@ -18,6 +18,7 @@ import yaml
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import DELAY_COMPENSATIONS, KINEMATIC_POINTS, ConfigError, MpcConfig
+from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES
 from rcvsim.config import Fields, ScenarioError, check_number
 from rcvsim.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
@@ -42,9 +43,10 @@ _CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "cl
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "rear_steer_reference", "reference_differences", "kinematic_point", "delay_compensation")
+             "rear_steer_reference", "reference_differences", "kinematic_point", "delay_compensation",
+             "actuator_model")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
-                "ax_rate_max_mps3", "kinematic_point")
+                "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
@@ -234,6 +236,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
         "kinematic_point": mpc_f.string("kinematic_point", "cog", choices=KINEMATIC_POINTS),
         "delay_compensation": mpc_f.string("delay_compensation", "none", choices=DELAY_COMPENSATIONS),
+        # "none" everywhere by default: the thesis's scenarios must not move (README).
+        "actuator_model": mpc_f.string("actuator_model", "none", choices=ACTUATOR_MODELS),
     }
     common["compensated_delay_s"] = _compensated_delay_s(common["delay_compensation"], noise,
                                                          where=mpc_f.at("delay_compensation"))
@@ -255,7 +259,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         from_scenario = ctrl_name in scenario_tunings
         tuning = scenario_tunings[ctrl_name] if from_scenario else defaults[ctrl_name]
         where = f"controllers.{ctrl_name}" if from_scenario else f"{DEFAULT_TUNING_FILE.name}: {ctrl_name}"
-        controllers[ctrl_name] = _parse_tuning(ctrl_name, tuning, where=where, common=common)
+        controllers[ctrl_name] = _parse_tuning(ctrl_name, tuning, where=where, common=common,
+                                                  equations=equations)
     default_tuned = frozenset(n for n in CONTROLLER_NAMES if n not in scenario_tunings)
     b = top.section("baselines", accepted=_BASELINE_KEYS, default={})
     baseline_defaults = BaselineConfig()
@@ -287,7 +292,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         speed_profile=speed_profile, default_tuned=default_tuned)
 
 
-def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any]) -> MpcConfig:
+def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str) -> MpcConfig:
     t = Fields(tuning, where, accepted=_TUNING_KEYS)
     settings = dict(common)
     if t.has("hp"):
@@ -303,6 +308,17 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
         if not name.startswith("kinematic"):
             raise ScenarioError(f"{t.at('kinematic_point')}: only used by the kinematic MPCs")
         settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
+    if t.has("actuator_model"):
+        settings["actuator_model"] = t.string("actuator_model", choices=ACTUATOR_MODELS)
+    lag_key = t.at("actuator_model") if t.has("actuator_model") else "mpc.actuator_model"
+    if settings["actuator_model"] == "lag":
+        # mpc.actuator_model is for the dynamic MPCs; the kinematic ones have no lag model.
+        if name.startswith("kinematic"):
+            if t.has("actuator_model"):
+                raise ScenarioError(f"{lag_key}: 'lag' is for the dynamic models; {name} takes 'none'")
+            settings["actuator_model"] = "none"
+        elif equations == "printed":
+            raise ScenarioError(f"{lag_key}: 'lag' needs the corrected equations (equations: corrected)")
     try:
         config = MpcConfig(
             q=t.numbers("q", positive=True), r=t.numbers("r", positive=True),

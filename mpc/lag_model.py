@@ -1,0 +1,329 @@
+"""Dynamic bicycle with steering-servo lag and tyre relaxation as augmented states.
+
+The plain dynamic bicycle (mpc.models.DynamicBicycle) turns a steering command into tyre force
+at once. A real corner module does not: its servo follows the command with a first-order lag
+(time constant tau), and the tyre builds its side force over a relaxation length sigma, so the
+force-producing slip angle lags the kinematic one with the time constant sigma / vx (Pacejka,
+*Tire and Vehicle Dynamics*, ch. 7). At 13.89 m/s with tau 0.03 s and sigma 0.4 m the two lags
+add ~60 ms, which at 1-3 Hz is 20-60 degrees of phase the plain model does not see.
+
+State (``state_names``): the six of the dynamic bicycle [vx, psi, X, Y, vy, r], then the
+actual steering angle of each steered axle (delta_f, and delta_r for 4WS), then the relaxed
+slip angles alpha_f, alpha_r (same sign convention as DynamicBicycle: alpha = atan2(vy + l r,
+vx) - delta, axle force F = -C alpha). Inputs are the commanded steering angles, as before.
+
+One step of Ts (all functions take batches, z (..., nz), u (..., nu)):
+
+* vehicle rows: forward Euler of eq 4.2 (heading from r, DESIGN.md), with the axle forces from
+  the slip angles' mean over the step (below) and the force directions from the actual
+  steering angles at its start;
+* servo rows, exact for a command held over the step: delta+ = a delta + (1 - a) delta_cmd,
+  a = exp(-Ts / tau);
+* slip rows, exponential in sigma / |vx| (stable at any speed, unlike Euler once
+  Ts |vx| / sigma > 2): alpha+ = k + E (alpha - k), E = exp(-Ts |vx| / sigma), driven by the
+  kinematic slip k = atan2(vy + lf r, vx) - delta_mean with the vehicle's motion held over the
+  step and delta_mean the servo angle's mean over the step, c delta + (1 - c) delta_cmd with
+  c = (tau / Ts)(1 - a). The slip's mean over the step is k + g (alpha - k), g = (1 - E) / x,
+  x = Ts |vx| / sigma. Taking the forces from the mean, not from alpha at the step's start,
+  matters: the start value makes each step's force one step's worth of relaxation late, an extra
+  ~Ts/2 of delay, and on the MuJoCo car the dynamic-2WS MPC then chatters at ~10 Hz on the
+  straight after the s-turn (rms steering rate over its last 3 s 0.086 rad/s, against 0.018
+  with the mean).
+
+The MPC cannot measure the augmented states; LagStateEstimator says how it knows them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mpc.models import DYNAMIC_STATES, INPUTS_2WS, INPUTS_4WS
+from mpc.params import LagParams, VehicleParams
+from mpc.types import RoadFeel, VehicleState
+
+ACTUATOR_MODELS = ("none", "lag")
+
+
+@dataclasses.dataclass(frozen=True)
+class LaggedDynamicBicycle:
+    """DynamicBicycle plus servo and tyre-relaxation states; see the module docstring."""
+
+    params: VehicleParams
+    lag: LagParams
+    four_wheel_steering: bool = False
+    mass_kg: float | None = None
+
+    kind = "dynamic"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        steer = ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if self.four_wheel_steering else ())
+        return DYNAMIC_STATES + steer + ("slip_front_rad", "slip_rear_rad")
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
+
+    @property
+    def model_mass_kg(self) -> float:
+        return self.params.mass_kg if self.mass_kg is None else self.mass_kg
+
+    @property
+    def n_physical(self) -> int:
+        """Number of leading states that are the dynamic bicycle's own (measured) ones."""
+        return len(DYNAMIC_STATES)
+
+    # Column indices of the augmented states.
+    @property
+    def _i_df(self) -> int:
+        return 6
+
+    @property
+    def _i_af(self) -> int:
+        return 8 if self.four_wheel_steering else 7
+
+    def _relaxation(self, vx: np.ndarray, ts_s: float):
+        """(E, dE/dvx, g, dg/dvx): the slip's step factor exp(-x) and mean factor (1 - E) / x
+        with x = Ts |vx| / sigma, and their derivatives."""
+        dx_dvx = ts_s / self.lag.lateral_relaxation_length_m * np.sign(vx)
+        x = ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m
+        decay = np.exp(-x)
+        small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
+        if np.any(small):
+            safe = np.where(small, 1.0, x)
+            mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
+            d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
+                              (decay * (1.0 + safe) - 1.0) / (safe * safe))
+        else:
+            mean = -np.expm1(-x) / x
+            d_mean = (decay * (1.0 + x) - 1.0) / (x * x)
+        return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
+
+    def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
+        """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
+        a = math.exp(-ts_s / self.lag.steer_servo_time_constant_s)
+        return a, self.lag.steer_servo_time_constant_s / ts_s * (1.0 - a)
+
+    def _unpack(self, z: np.ndarray, u: np.ndarray):
+        vx, yaw, vy, r = z[..., 0], z[..., 1], z[..., 4], z[..., 5]
+        delta_f = z[..., self._i_df]
+        alpha_f, alpha_r = z[..., self._i_af], z[..., self._i_af + 1]
+        cmd_f = u[..., 1]
+        if self.four_wheel_steering:
+            delta_r, cmd_r = z[..., 7], u[..., 2]
+        else:
+            delta_r = cmd_r = np.zeros_like(delta_f)
+        return vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, feel: RoadFeel | None = None) -> np.ndarray:
+        """z(k+1) from z(k) (..., nz) and u(k) (..., nu), road forces included."""
+        p = self.params
+        m = self.model_mass_kg
+        vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
+        _, c = self._servo_coefficients(ts_s)
+        _, _, mean, _ = self._relaxation(vx, ts_s)
+        kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        force_f = -p.cornering_stiffness_front_npr * (kin_f + mean * (alpha_f - kin_f))
+        force_r = -p.cornering_stiffness_rear_npr * (kin_r + mean * (alpha_r - kin_r))
+        slope_n = m * p.gravity_mps2 * np.sin(feel.grade_rad) if feel else 0.0
+        bank_n = m * p.gravity_mps2 * np.sin(feel.bank_rad) if feel else 0.0
+        drag = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * vx * np.abs(vx)
+        resistance = drag + m * p.gravity_mps2 * p.rolling_resistance_coeff * np.sign(vx)
+        vx_dot = u[..., 0] + (-force_f * np.sin(delta_f) - force_r * np.sin(delta_r)
+                              - resistance - slope_n) / m + r * vy
+        vy_dot = (force_f * np.cos(delta_f) + force_r * np.cos(delta_r) + bank_n) / m - r * vx
+        yaw_acc = (p.lf_m * force_f * np.cos(delta_f) - p.lr_m * force_r * np.cos(delta_r)) / p.yaw_inertia_kgm2
+        x_dot = vx * np.cos(yaw) - vy * np.sin(yaw)
+        y_dot = vx * np.sin(yaw) + vy * np.cos(yaw)
+        physical = z[..., :6] + ts_s * np.stack([vx_dot, r, x_dot, y_dot, vy_dot, yaw_acc], axis=-1)
+        return np.concatenate([physical, self.lag_step(z, u, ts_s=ts_s)], axis=-1)
+
+    def lag_step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
+        """The augmented part of step(z, u) alone (..., nz - 6): servo and slip rows."""
+        p = self.params
+        vx, _, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
+        a, c = self._servo_coefficients(ts_s)
+        decay = np.exp(-ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m)
+        kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        columns = [a * delta_f + (1.0 - a) * cmd_f]
+        if self.four_wheel_steering:
+            columns.append(a * delta_r + (1.0 - a) * cmd_r)
+        columns += [kin_f + decay * (alpha_f - kin_f), kin_r + decay * (alpha_r - kin_r)]
+        return np.stack(columns, axis=-1)
+
+    def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu).
+
+        Road forces are constant in z and u, so they drop out. The entries are written into
+        (nz, nz, ...) arrays, where each is one contiguous write, and moved to the batch-first
+        layout at the end: the MPC calls this every step on a horizon of 24, and strided
+        per-entry writes would cost more than the arithmetic.
+        """
+        p = self.params
+        m = self.model_mass_kg
+        cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
+        lf, lr, jz = p.lf_m, p.lr_m, p.yaw_inertia_kgm2
+        vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
+        servo, c = self._servo_coefficients(ts_s)
+        decay, d_decay, mean, d_mean = self._relaxation(vx, ts_s)
+        wf, wr = vy + lf * r, vy - lr * r
+        inv_nf, inv_nr = 1.0 / (vx ** 2 + wf ** 2), 1.0 / (vx ** 2 + wr ** 2)
+        kin_f = np.arctan2(wf, vx) - (c * delta_f + (1.0 - c) * cmd_f)
+        kin_r = np.arctan2(wr, vx) - (c * delta_r + (1.0 - c) * cmd_r)
+        force_f = -cf * (kin_f + mean * (alpha_f - kin_f))
+        force_r = -cr * (kin_r + mean * (alpha_r - kin_r))
+        sf, cosf = np.sin(delta_f), np.cos(delta_f)
+        sr, cosr = np.sin(delta_r), np.cos(delta_r)
+        sy, cy = np.sin(yaw), np.cos(yaw)
+        drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * np.abs(vx)
+        nz, nu = len(self.state_names), len(self.input_names)
+        i_df, i_af = self._i_df, self._i_af
+        i_ar = i_af + 1
+        four_ws = self.four_wheel_steering
+        batch = z.shape[:-1]
+        a = np.zeros((nz, nz) + batch)
+        b = np.zeros((nz, nu) + batch)
+
+        # Vehicle rows, continuous-time partials (times Ts below): first the direct ones...
+        a[0, 0] = -drag_slope / m
+        a[0, 4] = r
+        a[0, 5] = vy
+        a[0, i_df] = -force_f * cosf / m
+        a[1, 5] = 1.0
+        a[2, 0] = cy
+        a[2, 1] = -vx * sy - vy * cy
+        a[2, 4] = -sy
+        a[3, 0] = sy
+        a[3, 1] = vx * cy - vy * sy
+        a[3, 4] = cy
+        a[4, 0] = -r
+        a[4, 5] = -vx
+        a[4, i_df] = -force_f * sf / m
+        a[5, i_df] = -lf * force_f * sf / jz
+        if four_ws:
+            a[0, 7] = -force_r * cosr / m
+            a[4, 7] = -force_r * sr / m
+            a[5, 7] = lr * force_r * sr / jz
+        b[0, 0] = 1.0
+        # ...then those through each axle's mean slip: d rate / d mean slip (rows vx, vy, r)
+        # times d mean slip / d(vx, vy, r, slip, steering) and / d command.
+        keep = 1.0 - mean
+        for per_slip, w, inv_n, lever, kin, alpha, i_slip, i_steer, i_cmd in (
+                ((cf * sf / m, -cf * cosf / m, -lf * cf * cosf / jz), wf, inv_nf, lf, kin_f, alpha_f,
+                 i_af, i_df, 1),
+                ((cr * sr / m, -cr * cosr / m, lr * cr * cosr / jz), wr, inv_nr, -lr, kin_r, alpha_r,
+                 i_ar, 7 if four_ws else None, 2 if four_ws else None)):
+            cols = [0, 4, 5, i_slip] + ([] if i_steer is None else [i_steer])
+            partials = np.empty((len(cols),) + batch)
+            partials[0] = -keep * w * inv_n + (alpha - kin) * d_mean
+            partials[1] = keep * vx * inv_n
+            partials[2] = lever * partials[1]
+            partials[3] = mean
+            if i_steer is not None:
+                partials[4] = -keep * c
+            for row, rate in zip((0, 4, 5), per_slip):
+                a[row, cols] += rate * partials
+                if i_cmd is not None:
+                    b[row, i_cmd] = rate * (-keep * (1.0 - c))
+        a[:6] *= ts_s
+        b[:6] *= ts_s
+        for i in range(6):
+            a[i, i] += 1.0
+
+        # Servo rows, then slip rows: alpha+ = (1 - E) k + E alpha.
+        relax = 1.0 - decay
+        a[i_df, i_df] = servo
+        b[i_df, 1] = 1.0 - servo
+        if four_ws:
+            a[7, 7] = servo
+            b[7, 2] = 1.0 - servo
+        for row, w, inv_n, lever, kin, alpha, i_steer, i_cmd in (
+                (i_af, wf, inv_nf, lf, kin_f, alpha_f, i_df, 1),
+                (i_ar, wr, inv_nr, -lr, kin_r, alpha_r, 7 if four_ws else None, 2 if four_ws else None)):
+            a[row, 0] = -relax * w * inv_n + (alpha - kin) * d_decay
+            a[row, 4] = relax * vx * inv_n
+            a[row, 5] = relax * lever * vx * inv_n
+            a[row, row] = decay
+            if i_steer is not None:
+                a[row, i_steer] = -relax * c
+                b[row, i_cmd] = -relax * (1.0 - c)
+        axes = tuple(range(2, a.ndim)) + (0, 1)
+        return a.transpose(axes).copy(), b.transpose(axes).copy()
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        """The six measured states; the augmented ones come from LagStateEstimator."""
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
+                         state.vy_mps, state.yaw_rate_radps])
+
+    def reference_states(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """Augmented references (hp + 1, nz) from the dynamic references (hp + 1, 6), (hp, nu).
+
+        Each row's lag states are their steady state under that row's inputs: the servo at the
+        steering reference, the slip at the kinematic slip of the reference motion (the last
+        row takes the last inputs).
+        """
+        p = self.params
+        n, n_steer = len(states), inputs.shape[1] - 1
+        out = np.empty((n, 6 + n_steer + 2))
+        out[:, :6] = states
+        out[:-1, 6:6 + n_steer] = inputs[:, 1:]
+        out[-1, 6:6 + n_steer] = inputs[-1, 1:]
+        vx, vy, r = states[:, 0], states[:, 4], states[:, 5]
+        out[:, -2] = np.arctan2(vy + p.lf_m * r, vx) - out[:, 6]
+        out[:, -1] = np.arctan2(vy - p.lr_m * r, vx) - (out[:, 7] if self.four_wheel_steering else 0.0)
+        return out
+
+
+class LagStateEstimator:
+    """What the MPC knows of the lag states it cannot measure.
+
+    Servo angles: exactly, by running the servo's first-order lag on the commands the
+    controller itself issued (the servo starts at rest, straight ahead, like the car at reset).
+    Slip angles: propagated by the model's slip rows from the measured vehicle state of the
+    previous step and the estimated servo angle, starting from zero (a car at rest has no slip).
+    So after each step, `advance` moves the estimate one control period on.
+    """
+
+    def __init__(self, model: LaggedDynamicBicycle, *, ts_s: float) -> None:
+        self._model = model
+        self._ts_s = ts_s
+        self.reset()
+
+    def reset(self) -> None:
+        self._lag_states = np.zeros(len(self._model.state_names) - self._model.n_physical)
+
+    @property
+    def lag_states(self) -> np.ndarray:
+        """Current estimate of the augmented states, in state_names order after the first six."""
+        return self._lag_states.copy()
+
+    def augmented(self, measured: np.ndarray) -> np.ndarray:
+        """The full model state (nz,) from the six measured states (6,)."""
+        return np.concatenate([measured, self._lag_states])
+
+    def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
+        """Move the estimate on by one control period in which `command` (nu,) was applied:
+        LaggedDynamicBicycle.lag_step on plain floats (on one-element arrays numpy's per-call
+        overhead cost ~60 us a control step, a tenth of the plain MPC's whole step)."""
+        model = self._model
+        p, ts_s = model.params, self._ts_s
+        vx, vy, r = float(measured[0]), float(measured[4]), float(measured[5])
+        a, c = model._servo_coefficients(ts_s)
+        decay = math.exp(-ts_s * abs(vx) / model.lag.lateral_relaxation_length_m)
+        n_steer = len(command) - 1
+        steer = [float(x) for x in self._lag_states[:n_steer]]
+        commands = [float(x) for x in command[1:]]
+        mean_steer = [c * s + (1.0 - c) * u for s, u in zip(steer, commands)] + [0.0]
+        slip = [float(x) for x in self._lag_states[n_steer:]]
+        kin_f = math.atan2(vy + p.lf_m * r, vx) - mean_steer[0]
+        kin_r = math.atan2(vy - p.lr_m * r, vx) - mean_steer[1]
+        self._lag_states = np.array([a * s + (1.0 - a) * u for s, u in zip(steer, commands)]
+                                    + [kin_f + decay * (slip[0] - kin_f), kin_r + decay * (slip[1] - kin_r)])
+
+
+__all__ = ["ACTUATOR_MODELS", "LaggedDynamicBicycle", "LagStateEstimator"]
