@@ -13,7 +13,7 @@ from mpc.condensed import build_qp, constraint_matrix
 from mpc.models import make_model
 from mpc.params import VehicleParams
 from mpc.reference import ReferenceGenerator, ReferencePath
-from mpc.solvers import QpStatus, make_backend
+from mpc.solvers import QpSolution, QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
 
@@ -51,6 +51,10 @@ class ControllerStep:
     solve_time_s: float
     step_time_s: float
     fallback: bool = False
+    # The controller has given up (see MpcController, "safe stop"): it brakes to a standstill
+    # and wants the run ended once the car is at rest; failure_reason says why.
+    stopping: bool = False
+    failure_reason: str = ""
     qp_iterations: int = 0
     reference_index: int = 0
     state_names: tuple[str, ...] = ()
@@ -70,6 +74,10 @@ class Controller(Protocol):
 
 
 KINEMATIC_POINTS = ("cog", "rear_axle")
+# Below this |vx| a stopping controller stops braking (and the runner calls the car at rest).
+STOP_SPEED_MPS = 0.1
+# solver_status of a step on which a stopping controller solved no QP.
+STOPPING_STATUS = "stopping"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +88,8 @@ class MpcConfig:
     their differences, "horizon" (between the selected points) or "path" (between neighbouring
     path points; keeps a recorded path's averaged headings), see mpc.reference.
     kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
+    failure_streak_max: failed QP steps in a row after which the controller stops the car
+        (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
     """
 
     q: tuple[float, ...]
@@ -97,6 +107,7 @@ class MpcConfig:
     reference_differences: str = "horizon"
     kinematic_point: str = "cog"
     solver: str = "osqp"
+    failure_streak_max: int | None = None
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -111,6 +122,11 @@ class MpcConfig:
             raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
             raise ConfigError(f"controller.hc: must be an integer with 1 <= hc <= hp ({self.hp}), got {self.hc!r}")
+        streak = self.failure_streak_max
+        if streak is not None and (isinstance(streak, bool) or not isinstance(streak, int)
+                                   or not 1 <= streak <= self.hp):
+            raise ConfigError(f"controller.failure_streak_max: must be an integer with "
+                              f"1 <= failure_streak_max <= hp ({self.hp}), got {streak!r}")
         for name in ("q", "r", "p"):
             values = getattr(self, name)
             if values is None:
@@ -126,9 +142,17 @@ STEERING_KINDS = ("2ws", "4ws")
 class MpcController:
     """LTV MPC of thesis §4.1: linearise along the references, solve the condensed QP.
 
-    The first input of the optimal sequence is applied. If the QP is not solved, the
-    controller applies the shifted remainder of its last good plan (clipped to the limits) and
-    counts the event in `fallback_count`; it never returns NaN or an out-of-bound command.
+    The first input of the optimal sequence is applied. If the QP is not solved — a status
+    other than solved, a non-finite solution, or a backend that raises — the controller applies
+    the shifted remainder of its last good plan (clipped to the limits) and counts the event in
+    `fallback_count`; it never returns NaN or an out-of-bound command.
+
+    Safe stop: after config.failure_streak_max failed steps in a row (default hc: the plan has
+    run out) it gives up for the rest of the run. It then solves no more QPs and brakes: ax
+    goes to -ax_max_mps2 (against the measured vx; 0 once |vx| <= STOP_SPEED_MPS) at no more
+    than ax_rate_max_mps3, while the steering follows the last good plan to its end and then
+    holds. Its steps say `stopping` with a failure_reason (streak length, time of the first
+    failure, last solver status) and the runner ends the run `controller_failed` at rest.
 
     config.kinematic_point: the body point a kinematic model's X, Y describe, "cog" (the thesis)
     or "rear_axle" (DESIGN.md: of a 2WS car only the rear axle moves along the heading).
@@ -194,6 +218,11 @@ class MpcController:
         self._plan: np.ndarray | None = None     # (hc, nu) absolute inputs of the last good plan
         self._plan_age = 0
         self.fallback_count = 0
+        self._streak = 0
+        self._streak_start_s = 0.0
+        self._streak_status = ""
+        self._failure_reason = ""          # non-empty once the controller has given up
+        self._last_exception = ""
         self._reference.reset()
         self._backend = make_backend(self._backend_name, self._a_constraints)
 
@@ -209,43 +238,96 @@ class MpcController:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
         z_now = self._model.state_vector(measured)
-        z_error = z_now - ref.states[0]
-        a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
-        qp = build_qp(a=a, b=b, z0_error=z_error, hc=cfg.hc, q_diag=self._q, p_diag=self._p,
-                      r_diag=self._r, u_ref=ref.inputs, u_prev=self._u_prev,
-                      u_min=-self._u_max, u_max=self._u_max,
-                      rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
-        solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
         nu = len(self._model.input_names)
-        if solution.ok:
-            u_error = solution.x.reshape(cfg.hc, nu)
-            self._plan = u_error + ref.inputs[: cfg.hc]
-            self._plan_age = 0
-            u = self._plan[0]
-            predicted = np.vstack([z_now, ref.states[1:] + (qp.phi @ z_error + qp.gamma @ solution.x
-                                                             ).reshape(cfg.hp, -1)])
-            if self._point_behind_cog_m:
-                predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
-            fallback = False
-        else:
-            self.fallback_count += 1
+        predicted = np.empty((0, len(z_now)))
+        fallback = False
+        iterations, solve_time_s = 0, 0.0
+        if self._failure_reason:
+            status = STOPPING_STATUS
             self._plan_age += 1
-            if self._plan is None:
-                u = self._u_prev.copy()
+            u = self._braking_input(measured)
+        else:
+            z_error = z_now - ref.states[0]
+            solution, qp, status = self._solve(ref, z_error)
+            iterations, solve_time_s = solution.iterations, solution.solve_time_s
+            if status == QpStatus.SOLVED.value:
+                u_error = solution.x.reshape(cfg.hc, nu)
+                self._plan = u_error + ref.inputs[: cfg.hc]
+                self._plan_age = 0
+                self._streak = 0
+                u = self._plan[0]
+                predicted = np.vstack([z_now, ref.states[1:] + (qp.phi @ z_error + qp.gamma @ solution.x
+                                                                 ).reshape(cfg.hp, -1)])
+                if self._point_behind_cog_m:
+                    predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
             else:
-                u = self._plan[min(self._plan_age, cfg.hc - 1)]
-            predicted = np.empty((0, len(z_now)))
-            fallback = True
+                self.fallback_count += 1
+                self._plan_age += 1
+                if self._streak == 0:
+                    self._streak_start_s = time_s
+                self._streak += 1
+                self._streak_status = (f"{status}, {self._last_exception}" if status == QpStatus.BACKEND_ERROR.value
+                                       else status)
+                streak_max = cfg.hc if cfg.failure_streak_max is None else cfg.failure_streak_max
+                if self._streak >= streak_max:
+                    self._failure_reason = (f"{self._streak} failed QP steps in a row from "
+                                            f"t = {self._streak_start_s:.2f} s (last solver status "
+                                            f"{self._streak_status})")
+                    u = self._braking_input(measured)
+                else:
+                    fallback = True
+                    u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
+        if not np.all(np.isfinite(u)):
+            u = self._u_prev.copy()
         u = self._clip(u)
         self._u_prev = u
         command = Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(
-            command=command, solver_status=solution.status.value, solve_time_s=solution.solve_time_s,
+            command=command, solver_status=status, solve_time_s=solve_time_s,
             step_time_s=time.perf_counter() - start, fallback=fallback,
-            qp_iterations=solution.iterations, reference_index=ref.closest_index,
+            stopping=bool(self._failure_reason), failure_reason=self._failure_reason,
+            qp_iterations=iterations, reference_index=ref.closest_index,
             state_names=self._model.state_names, predicted_states=predicted,
             reference_states=cog_reference_states, reference_inputs=ref.inputs)
 
+    def _solve(self, ref, z_error: np.ndarray):
+        """(solution, qp, status name) of this step's QP; never raises for what the numbers do.
 
-__all__ = ["Controller", "ControllerStep", "MpcConfig", "MpcController", "ConfigError", "QpStatus"]
+        A backend exception (OSQP raises on, e.g., a non-convex P from extreme settings) is a
+        failed step; the backend is rebuilt so the next step starts clean. A "solved" status
+        with a NaN/inf x is reported as non_finite, so it counts as a failure too.
+        """
+        cfg = self._config
+        try:
+            with np.errstate(all="ignore"):
+                a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
+                qp = build_qp(a=a, b=b, z0_error=z_error, hc=cfg.hc, q_diag=self._q, p_diag=self._p,
+                              r_diag=self._r, u_ref=ref.inputs, u_prev=self._u_prev,
+                              u_min=-self._u_max, u_max=self._u_max,
+                              rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
+                solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
+        except Exception as exc:  # noqa: BLE001 - whatever a third-party backend raises is a failed step
+            self._backend = make_backend(self._backend_name, self._a_constraints)
+            self._last_exception = f"{type(exc).__name__}: {exc}"[:100]
+            failed = QpSolution(x=None, status=QpStatus.BACKEND_ERROR, iterations=0, solve_time_s=0.0)
+            return failed, None, QpStatus.BACKEND_ERROR.value
+        if solution.ok:
+            return solution, qp, QpStatus.SOLVED.value
+        if solution.status is QpStatus.SOLVED:
+            return solution, qp, QpStatus.NON_FINITE.value
+        return solution, qp, solution.status.value
+
+    def _braking_input(self, measured: VehicleState) -> np.ndarray:
+        """The safe-stop target (nu,) before the rate limits: full braking against vx and the
+        last good plan's steering (held after its end); see the class docstring."""
+        u = self._u_prev.copy()
+        vx = measured.vx_mps
+        u[0] = -math.copysign(self._config.ax_max_mps2, vx) if abs(vx) > STOP_SPEED_MPS else 0.0
+        if self._plan is not None:
+            u[1:] = self._plan[min(self._plan_age, self._config.hc - 1), 1:]
+        return u
+
+
+__all__ = ["Controller", "ControllerStep", "MpcConfig", "MpcController", "ConfigError", "QpStatus",
+           "STOP_SPEED_MPS", "STOPPING_STATUS"]

@@ -21,6 +21,10 @@ class QpStatus(enum.Enum):
     MAX_ITERATIONS = "max_iterations"
     INFEASIBLE = "infeasible"
     NUMERICAL_ERROR = "numerical_error"
+    # Not returned by a backend: the controller's names for a step whose solver reported
+    # "solved" with a NaN/inf x, and for a backend that raised instead of returning.
+    NON_FINITE = "non_finite"
+    BACKEND_ERROR = "backend_error"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -309,7 +309,8 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     st = m["solve_time_ms"]
     if m["steps"]:
         print(f"  controller step      median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
-              f"max {st['max']:.2f} ms; QP failures {m['qp_failures']}")
+              f"max {st['max']:.2f} ms; QP failures {m['qp_failures']} "
+              f"({m['fallbacks']} fallback steps)")
     else:
         print("  controller step      none (the run ended before its first step)")
     print(f"  simulated {m['simulated_time_s']:.1f} s at {m['realtime_factor']:.1f}x real time")

@@ -6,7 +6,9 @@ import numpy as np
 
 from rcvsim.trace import Trace
 
-STATUSES = ("completed", "off_road", "diverged", "timeout", "interrupted")
+STATUSES = ("completed", "off_road", "diverged", "timeout", "interrupted", "controller_failed")
+# solver_status values of steps that made no solver call (baselines; a controller stopping).
+NO_SOLVER_CALL = ("no_qp", "stopping")
 # A run that starts off the path (the thesis's RCV test starts ~3 m away) is "captured" once
 # its deviation has stayed below CAPTURE_DEVIATION_M for CAPTURE_HOLD_S; the thesis quotes the
 # deviation without that approach (§4.7.3), so metrics report the maximum from then on too.
@@ -66,7 +68,9 @@ def compute_metrics(trace: Trace, *, status: str, status_reason: str, ts_s: floa
         "max_vx_mps": _max_abs(trace.column("vx_mps")),
         "solve_time_ms": _stats_ms(trace.column("step_time_ms")),
         "qp_solve_time_ms": _stats_ms(trace.column("solve_time_ms")),
-        "qp_failures": int(np.sum((statuses != "solved") & (statuses != "no_qp"))),
+        # Every solver call that did not give an optimal, finite solution (mpc.controller names
+        # a "solved" status with a NaN/inf x non_finite, a raising backend backend_error).
+        "qp_failures": int(np.sum((statuses != "solved") & ~np.isin(statuses, NO_SOLVER_CALL))),
         "fallbacks": int(np.sum(trace.column("fallback"))),
         "realtime_factor": sim_time / wall_time_s if wall_time_s > 0 else float("inf"),
         "wall_time_s": wall_time_s,

@@ -3,8 +3,11 @@
 Every Ts: read the plant's true state, measure it through the sensors, ask the controller for
 a command, record a trace row, hold the command on the plant for Ts. The loop ends when the
 vehicle reaches the end of the path (`completed`), the plant reports `off_road` or `diverged`,
-the scenario's time limit passes (`timeout`) or the user interrupts (`interrupted`). It never
-raises for what the simulation does; the trace so far is always returned.
+the scenario's time limit passes (`timeout`), the user interrupts (`interrupted`) or the
+controller gives up and has braked the car to rest (`controller_failed`: its steps say
+`stopping`; the run goes on, braking, until |vx| <= STOP_SPEED_MPS or vx changes sign, and a
+car that reaches the end of the path while braking is not `completed`). It never raises for
+what the simulation does; the trace so far is always returned.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from mpc.controller import Controller, ControllerStep
+from mpc.controller import STOP_SPEED_MPS, Controller, ControllerStep
 from mpc.params import VehicleParams
 from rcvsim.metrics import compute_metrics
 from rcvsim.path import Path
@@ -59,6 +62,8 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
     observation = plant.reset(initial_state=start_state(scenario, path))
     status, reason = "timeout", f"time limit {scenario.duration_s:g} s reached"
     hint: int | None = None
+    stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
+    failure_reason = ""
     max_steps = int(math.ceil(scenario.duration_s / ts_s))
     wall_start = time.perf_counter()
     try:
@@ -69,8 +74,10 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
             hint = projection.index
             if observation.status is not PlantStatus.OK:
                 status, reason = observation.status.value, observation.status_reason
+                if failure_reason:
+                    reason += f" (while braking to a stop: {failure_reason})"
                 break
-            if projection.s_m >= path.length_m - END_TOLERANCE_M:
+            if stop_from_vx_mps is None and projection.s_m >= path.length_m - END_TOLERANCE_M:
                 status, reason = "completed", "reached the end of the path"
                 break
             measured = sensors.measure(true)
@@ -114,9 +121,19 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
                          reference_xy=_xy(ref_states, names), wheels=wheel_array)
             for observer in observers:
                 observer.on_step(index=k, observation=observation, step=step, plant=plant)
+            if step.stopping:
+                failure_reason = step.failure_reason
+                if stop_from_vx_mps is None:
+                    stop_from_vx_mps = true.vx_mps
+                if abs(true.vx_mps) <= STOP_SPEED_MPS or true.vx_mps * stop_from_vx_mps <= 0.0:
+                    status, reason = "controller_failed", f"{failure_reason}; braked to a stop at t = {t:.2f} s"
+                    break
             observation = plant.advance(step.command, duration_s=ts_s)
             if progress is not None:
                 progress(min(projection.s_m / path.length_m, 1.0))
+        else:
+            if failure_reason:
+                reason += f" while braking to a stop ({failure_reason})"
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by the user"
     wall = time.perf_counter() - wall_start

@@ -33,7 +33,7 @@ _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "see
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "rear_steer_reference", "reference_differences", "kinematic_point")
+             "rear_steer_reference", "reference_differences", "kinematic_point", "failure_streak_max")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
@@ -206,6 +206,12 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
     if common["hc"] > common["hp"]:
         raise ScenarioError(f"mpc.hc: must satisfy 1 <= hc <= hp ({common['hp']}), got {common['hc']}")
+    # Failed QP steps in a row before the MPC brakes to a stop; default hc (its plan runs out).
+    common["failure_streak_max"] = (mpc_f.integer("failure_streak_max", minimum=1)
+                                    if mpc_f.has("failure_streak_max") else None)
+    if (common["failure_streak_max"] or 0) > common["hp"]:
+        raise ScenarioError(f"mpc.failure_streak_max: must satisfy 1 <= failure_streak_max <= hp "
+                            f"({common['hp']}), got {common['failure_streak_max']}")
     tunings = top.raw("controllers")
     if not isinstance(tunings, Mapping) or not tunings:
         raise ScenarioError(f"controllers: expected a mapping from controller names "
