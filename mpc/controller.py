@@ -151,8 +151,11 @@ class MpcController:
     run out) it gives up for the rest of the run. It then solves no more QPs and brakes: ax
     goes to -ax_max_mps2 (against the measured vx; 0 once |vx| <= STOP_SPEED_MPS) at no more
     than ax_rate_max_mps3, while the steering follows the last good plan to its end and then
-    holds. Its steps say `stopping` with a failure_reason (streak length, time of the first
-    failure, last solver status) and the runner ends the run `controller_failed` at rest.
+    the reference's steering (the path's curvature at the car, open loop: no feedback, but
+    unlike a held angle it follows a clothoid; on the s-turn a stop begun anywhere at 50 kph
+    then ends on the road, where a held angle left it). Its steps say `stopping` with a
+    failure_reason (streak length, time of the first failure, last solver status) and the
+    runner ends the run `controller_failed` at rest.
 
     config.kinematic_point: the body point a kinematic model's X, Y describe, "cog" (the thesis)
     or "rear_axle" (DESIGN.md: of a 2WS car only the rear axle moves along the heading).
@@ -245,7 +248,7 @@ class MpcController:
         if self._failure_reason:
             status = STOPPING_STATUS
             self._plan_age += 1
-            u = self._braking_input(measured)
+            u = self._braking_input(measured, ref)
         else:
             z_error = z_now - ref.states[0]
             solution, qp, status = self._solve(ref, z_error)
@@ -273,7 +276,7 @@ class MpcController:
                     self._failure_reason = (f"{self._streak} failed QP steps in a row from "
                                             f"t = {self._streak_start_s:.2f} s (last solver status "
                                             f"{self._streak_status})")
-                    u = self._braking_input(measured)
+                    u = self._braking_input(measured, ref)
                 else:
                     fallback = True
                     u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
@@ -318,14 +321,17 @@ class MpcController:
             return solution, qp, QpStatus.NON_FINITE.value
         return solution, qp, solution.status.value
 
-    def _braking_input(self, measured: VehicleState) -> np.ndarray:
+    def _braking_input(self, measured: VehicleState, ref) -> np.ndarray:
         """The safe-stop target (nu,) before the rate limits: full braking against vx and the
-        last good plan's steering (held after its end); see the class docstring."""
+        last good plan's steering; after its end the reference's steering (the path's
+        curvature ahead of the car, no feedback); see the class docstring."""
         u = self._u_prev.copy()
         vx = measured.vx_mps
         u[0] = -math.copysign(self._config.ax_max_mps2, vx) if abs(vx) > STOP_SPEED_MPS else 0.0
-        if self._plan is not None:
-            u[1:] = self._plan[min(self._plan_age, self._config.hc - 1), 1:]
+        if self._plan is not None and self._plan_age < self._config.hc:
+            u[1:] = self._plan[self._plan_age, 1:]
+        else:
+            u[1:] = ref.inputs[0, 1:]
         return u
 
 

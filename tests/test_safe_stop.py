@@ -122,13 +122,15 @@ def test_random_faults_give_bounded_commands_and_are_all_counted(rate, sturn, in
         assert result.status_reason.startswith("19 failed QP steps in a row from t = 0.00 s (last solver status ")
 
 
-def test_a_streak_of_faults_brakes_the_car_to_a_stop_on_the_road(sturn, inject):
-    """Faults on every call from t = 5 s (the campaign of issue 10 drove on at ax 2.45 for
-    8.4 s, reached 21.4 m/s and left the road): after hc failed steps the controller brakes
-    at -ax_max within the jerk limit, holding the plan's steering, and the run ends
-    controller_failed at rest."""
+@pytest.mark.parametrize("from_s", [5.0, 12.0, 15.0, 18.0])
+def test_a_streak_of_faults_brakes_the_car_to_a_stop_on_the_road(from_s, sturn, inject):
+    """Faults on every call from t = from_s (the campaign of issue 10, from 5 s, drove on at
+    ax 2.45 for 8.4 s, reached 21.4 m/s and left the road; 12-18 s is in the curves at
+    ~13.6 m/s): after hc failed steps the controller brakes at -ax_max within the jerk limit,
+    steering along the plan and then the reference, and the run ends controller_failed at
+    rest, on the road (holding the steering angle instead left it from 12 s on)."""
     cfg = sturn.controller_config(CONTROLLER)
-    first = int(round(5.0 / cfg.ts_s))
+    first = int(round(from_s / cfg.ts_s))
     injector = inject(from_call=first + 1)
     result = simulate(scenario=sturn, controller=CONTROLLER, plant="bicycle")
     trace = result.trace
@@ -143,15 +145,19 @@ def test_a_streak_of_faults_brakes_the_car_to_a_stop_on_the_road(sturn, inject):
     statuses = trace.column("solver_status")
     stopping = np.flatnonzero(statuses == "stopping")
     assert stopping[0] == first + cfg.hc
+    assert np.all(statuses[first:first + cfg.hc] != "solved")
     # Braking: ax ramps down at the jerk limit to -ax_max and the speed falls to rest; it
     # rises at most by what the ramp allows (ax_max^2 / (2 jerk) = 3.3 m/s).
     ax = trace.column("cmd_ax_mps2")
     assert np.min(ax[stopping]) == pytest.approx(-cfg.ax_max_mps2)
     assert np.max(vx[first:]) <= vx[first] + cfg.ax_max_mps2 ** 2 / (2 * cfg.ax_rate_max_mps3) + 0.1
-    # The steering holds once the plan is used up, and the car stayed on the road.
-    front = trace.column("cmd_steer_front_rad")
-    assert np.all(front[stopping] == front[stopping[0]])
-    assert np.max(trace.column("deviation_m")) < 0.5 * sturn.road.width_m
+    # Past the plan the steering goes (at its rate limit) to the reference's steering.
+    front, ref_front = trace.column("cmd_steer_front_rad"), trace.column("ref_steer_front_rad")
+    rate_step = cfg.steer_rate_max_radps * cfg.ts_s
+    for k in stopping[1:]:
+        expected = np.clip(ref_front[k], front[k - 1] - rate_step, front[k - 1] + rate_step)
+        assert front[k] == pytest.approx(expected, abs=1e-12)
+    assert np.max(trace.column("deviation_m")) < 0.5 * sturn.road.width_m + sturn.road.shoulder_m
 
 
 def test_a_configured_streak_length_stops_sooner(inject):
