@@ -97,3 +97,44 @@ def load_vehicle_params(path: Path | str = DEFAULT_PARAMS_PATH) -> VehicleParams
     if "vehicle" not in data:
         raise ParameterError(f"{path}: missing section 'vehicle'")
     return VehicleParams.from_mapping(data["vehicle"])
+
+
+@dataclasses.dataclass(frozen=True)
+class VehicleLimits:
+    """What the vehicle can do, for bounding what a scenario may ask (rcvsim.bounds).
+
+    motor_ax_max_mps2: all four in-wheel motors at full torque over the wheel radius and the
+    mass; physics_timestep_s: the MuJoCo model's physics step.
+    """
+
+    steer_max_rad: float
+    steer_rate_max_radps: float
+    motor_torque_max_nm: float
+    wheel_radius_m: float
+    mass_kg: float
+    gravity_mps2: float
+    physics_timestep_s: float
+
+    @property
+    def motor_ax_max_mps2(self) -> float:
+        return 4.0 * self.motor_torque_max_nm / self.wheel_radius_m / self.mass_kg
+
+
+def load_vehicle_limits(path: Path | str = DEFAULT_PARAMS_PATH) -> VehicleLimits:
+    """The limits of the `vehicle:` and `mujoco:` sections of a parameter file."""
+    data = load_params_file(path)
+    vehicle = load_vehicle_params(path)
+    mujoco = data.get("mujoco")
+    if not isinstance(mujoco, dict):
+        raise ParameterError(f"{path}: missing section 'mujoco'")
+    values = {}
+    for key in ("motor_torque_max_nm", "timestep_s"):
+        value = mujoco.get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                or value <= 0:
+            raise ParameterError(f"mujoco.{key}: must be a positive finite number, got {value!r}")
+        values[key] = float(value)
+    return VehicleLimits(steer_max_rad=vehicle.steer_max_rad, steer_rate_max_radps=vehicle.steer_rate_max_radps,
+                         motor_torque_max_nm=values["motor_torque_max_nm"], wheel_radius_m=vehicle.wheel_radius_m,
+                         mass_kg=vehicle.mass_kg, gravity_mps2=vehicle.gravity_mps2,
+                         physics_timestep_s=values["timestep_s"])

@@ -19,6 +19,7 @@ import yaml
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import KINEMATIC_POINTS, ConfigError, MpcConfig
 from mpc.reference import DIFFERENCES
+from rcvsim.bounds import check_scenario_bounds
 from rcvsim.config import Fields, ScenarioError, check_number
 
 SCENARIO_DIR = FilePath(__file__).resolve().parent.parent / "scenarios"
@@ -182,8 +183,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     road_f = top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={})
     road = RoadSpec(width_m=road_f.number("width_m", 7.0, positive=True),
                     shoulder_m=road_f.number("shoulder_m", 1.5, minimum=0.0),
-                    friction=road_f.number("friction", 0.9, positive=True, maximum=2.0))
-    speed = top.number("speed_mps", positive=True, maximum=60.0)
+                    friction=road_f.number("friction", 0.9, positive=True))
+    speed = top.number("speed_mps", positive=True)
     seed = top.integer("seed", 0, minimum=0)
     noise = _parse_noise(top.raw("noise", {"enabled": False}))
     duration = top.number("duration_s", 120.0, positive=True)
@@ -191,7 +192,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     start = top.section("start", accepted=("lateral_offset_m", "heading_offset_rad"), default={})
     mpc_f = top.section("mpc", accepted=_MPC_KEYS, default={})
     common = {
-        "ts_s": mpc_f.number("ts_s", 0.03, positive=True, maximum=1.0),
+        "ts_s": mpc_f.number("ts_s", 0.03, positive=True),
         "hp": mpc_f.integer("hp", 24, minimum=1),
         "ax_max_mps2": mpc_f.number("ax_max_mps2", 2.45, positive=True),
         "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", 0.9, positive=True),
@@ -258,14 +259,17 @@ def _parse(data: dict, source: FilePath) -> Scenario:
             raise ScenarioError(f"plant.{plant_name}: expected a mapping of plant options")
         plant_options[plant_name] = dict(options)
     default_controller = next(iter(controllers))
-    return Scenario(
+    scenario = Scenario(
         name=name, description=description, source=source, path=path, surface=dict(surface),
         road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
         equations=equations,
         start_lateral_offset_m=_start_offset(start, road),
-        start_heading_offset_rad=start.number("heading_offset_rad", 0.0, minimum=-3.2, maximum=3.2),
+        start_heading_offset_rad=start.number("heading_offset_rad", 0.0),
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data)
+    # What the vehicle can do and the other stated ranges (docs/bounds.md).
+    check_scenario_bounds(scenario)
+    return scenario
 
 
 def _check_weight_count(name: str, config: MpcConfig) -> None:
