@@ -127,12 +127,19 @@ def _cmd_road(args) -> int:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     road = make_road(scenario, make_path(scenario, load_vehicle_params()))
-    mesh = build_road_mesh(road)
+    from rcvsim.road.budget import RoadBudgetError
+    from rcvsim.road.collision import RoadCollisionError
+    from rcvsim.road.mesh import RoadMeshError
+
+    try:
+        mesh = build_road_mesh(road)
+        collision = build_collision(road)
+    except (RoadMeshError, RoadCollisionError, RoadBudgetError) as exc:
+        raise BadInput(f"{scenario.source.name}: road: {exc}") from None
     try:
         written = export_road_mesh(mesh, args.out)
     except OSError as exc:
         raise BadInput(f"--out {args.out}: cannot write ({exc.strerror})") from None
-    collision = build_collision(road)
     if isinstance(collision, PlaneCollision):
         physics = "MuJoCo collides with one exact tilted plane"
     else:
@@ -243,7 +250,11 @@ def _cmd_run(args) -> int:
     scenario.controller_config(controller)      # fail before any work if it has no tuning
     plant = args.plant or scenario.default_plant
     # Build everything that can reject the input before the run directory exists.
-    world = build_world(scenario=scenario, controller=controller, plant=plant)
+    setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
+    try:
+        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_bar.update)
+    finally:
+        setup_bar.close()
     run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
                               overwrite=args.overwrite)
     try:

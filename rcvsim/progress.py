@@ -13,6 +13,7 @@ class ProgressBar:
         self._label = label
         self._width = width
         self._last_draw = 0.0
+        self._drawn = False
         self._start = time.perf_counter()
 
     def update(self, fraction: float) -> None:
@@ -22,12 +23,13 @@ class ProgressBar:
         if now - self._last_draw < 0.1 and fraction < 1.0:
             return
         self._last_draw = now
+        self._drawn = True
         filled = int(round(self._width * min(max(fraction, 0.0), 1.0)))
         bar = "#" * filled + "-" * (self._width - filled)
         self._stream.write(f"\r{self._label} [{bar}] {100 * fraction:5.1f}% {now - self._start:6.1f} s")
         self._stream.flush()
 
     def close(self) -> None:
-        if self._enabled:
+        if self._enabled and self._drawn:
             self._stream.write("\n")
             self._stream.flush()

@@ -70,12 +70,14 @@ class World:
 
 
 def build_world(*, scenario: Scenario, controller: str, plant: str,
-                params: VehicleParams | None = None) -> World:
+                params: VehicleParams | None = None,
+                progress: Callable[[float], None] | None = None) -> World:
+    """progress: called with the fraction of the set-up done (a long MuJoCo road takes seconds)."""
     params = params or load_vehicle_params()
     path = make_path(scenario, params)
     road = make_road(scenario, path)
     ctrl = make_controller(controller, scenario=scenario, params=params, path=path)
-    plant_obj = make_plant(plant, scenario=scenario, road=road, params=params)
+    plant_obj = make_plant(plant, scenario=scenario, road=road, params=params, progress=progress)
     return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj)
 
 

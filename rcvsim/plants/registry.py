@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from mpc.params import VehicleParams
 from rcvsim.config import Fields, ScenarioError
@@ -16,7 +16,9 @@ DESCRIPTIONS = {
 }
 
 
-def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehicleParams) -> Plant:
+def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehicleParams,
+               progress: Callable[[float], None] | None = None) -> Plant:
+    """The named plant on road; progress: called with the fraction of a long set-up done (MuJoCo)."""
     if name not in PLANT_NAMES:
         raise ScenarioError(f"plant: unknown {name!r}; accepted: {', '.join(PLANT_NAMES)}")
     options: Mapping[str, Any] = scenario.plant_options.get(name, {})
@@ -29,5 +31,14 @@ def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehiclePara
                             switch_speed_mps=f.number("switch_speed_mps", 5.0, minimum=0.0),
                             printed_heading=scenario.equations == "printed")
     from rcvsim.plants.mujoco.plant import make_mujoco_plant
+    from rcvsim.road.budget import RoadBudgetError
+    from rcvsim.road.collision import RoadCollisionError
+    from rcvsim.road.mesh import RoadMeshError
 
-    return make_mujoco_plant(road=road, params=params, options=options, where=where)
+    try:
+        return make_mujoco_plant(road=road, params=params, options=options, where=where, progress=progress)
+    except RoadBudgetError as exc:
+        raise ScenarioError(f"{scenario.source.name}: road: {exc}") from None
+    except (RoadMeshError, RoadCollisionError) as exc:
+        # The road's geometry cannot be meshed (e.g. wider than its tightest turn).
+        raise ScenarioError(f"{scenario.source.name}: road.width_m: {exc}; narrow the road or widen the turns") from None

@@ -66,10 +66,13 @@ import dataclasses
 import numpy as np
 
 from rcvsim.numbers import real_number
+from rcvsim.road.budget import MAX_COLLISION_CANDIDATES, MAX_PRISMS, check_budget
 from rcvsim.road.mesh import (
     check_offsets_fit_path,
+    defined_along_centreline,
     road_half_width_m,
     road_stations,
+    run_off_m,
     sample_road_points,
 )
 
@@ -182,19 +185,25 @@ def build_collision(
     n = lateral_samples
     offsets = np.linspace(-half_width, half_width, lateral_strips * (n - 1) + 1)
     strip_columns = [j * (n - 1) + np.arange(n) for j in range(lateral_strips)]
+    length = road.centreline.length_m + 2.0 * run_off_m(road)
+    check_budget(what="prism-chain candidate sections",
+                 needed=int(np.ceil(length / station_m)) * (1 if adaptive else _FIXED_ESTIMATE_SPLIT) + 1,
+                 budget=MAX_COLLISION_CANDIDATES, detail=f"{length / 1e3:.1f} km at {station_m:g} m")
     if adaptive:
         s_m = road_stations(road, station_m=station_m)
         samples = _sample(road, s_m=s_m, offsets_m=offsets, strip_columns=strip_columns)
         # Where even one candidate step is too coarse (fast change of cross slope, grade on a
         # tight curve), subdivide it; the twist error is proportional to the step length. The
         # pieces are 4x finer than needed so the greedy merge can land close to the limit.
-        step_error = np.array([_span_error(samples, i, i + 1)[0] for i in range(s_m.shape[0] - 1)])
+        step_error = _step_twists(samples)
         split = np.where(
             step_error > max_error_m,
             np.clip(np.ceil(_REFINE_OVERSAMPLING * step_error / max_error_m), 1, _MAX_STEP_SPLIT),
             1,
         ).astype(int)
         if np.any(split > 1):
+            check_budget(what="prism-chain candidate sections", needed=int(np.sum(split)) + 1,
+                         budget=MAX_COLLISION_CANDIDATES, detail="after refining steep changes of the surface")
             pieces = [
                 np.linspace(s_m[k], s_m[k + 1], split[k] + 1)[:-1] for k in range(split.shape[0])
             ]
@@ -221,6 +230,8 @@ def build_collision(
         error + float(np.max(samples.section_error[i : j + 1]))
         for error, i, j in zip(errors, boundaries[:-1], boundaries[1:])
     ]
+    check_budget(what="collision prisms", needed=(len(boundaries) - 1) * int(lateral_strips), budget=MAX_PRISMS,
+                 detail=f"{len(boundaries) - 1:,} sections x {lateral_strips} strips")
     tops = samples.points[boundaries]  # (S+1, C, 3)
     prisms = []
     for columns in strip_columns:
@@ -260,7 +271,10 @@ class _Samples:
 def _sample(road, *, s_m: np.ndarray, offsets_m: np.ndarray, strip_columns: list) -> _Samples:
     """Sample the surface at stations s_m (S,) and lateral offsets_m (C,)."""
     points = sample_road_points(road, s_m=s_m, lateral_offsets_m=offsets_m)
-    normals = np.asarray(road.surface.normal(points[..., 0], points[..., 1]), dtype=float)
+    if defined_along_centreline(road):
+        normals = np.asarray(road.surface.normal_on_path(s_m[:, None], offsets_m[None, :]), dtype=float)
+    else:
+        normals = np.asarray(road.surface.normal(points[..., 0], points[..., 1]), dtype=float)
     gradient_xy = -normals[..., :2] / normals[..., 2:3]
     section_error = np.max(
         [_section_hull_error(offsets_m[c], points[:, c, 2]) for c in strip_columns], axis=0
@@ -345,6 +359,41 @@ def _span_error(samples: _Samples, i: int, j: int) -> tuple[float, float]:
     return vertical, sagitta
 
 
+def _step_twists(samples: _Samples) -> np.ndarray:
+    """_span_error(samples, i, i + 1)[0] for every candidate step i at once, (S-1,)."""
+    a, b = samples.pair_a, samples.pair_b
+    p_i, p_j = samples.points[:-1], samples.points[1:]                  # (S-1, C, 3)
+    normal = np.cross(p_i[:, b] - p_i[:, a], p_j[:, a] - p_i[:, a])    # (S-1, K, 3)
+    offset = np.einsum("ski,ski->sk", normal, p_j[:, b] - p_i[:, a])
+    return np.max(np.abs(offset / normal[..., 2]), axis=1) / 4.0
+
+
+def _span_errors_from(samples: _Samples, i: int, last: int) -> tuple[np.ndarray, np.ndarray]:
+    """_span_error(samples, i, j) for j = i+1 .. last at once: (vertical (M,), sagitta (M,))."""
+    points, gradient_xy, s_m = samples.points, samples.gradient_xy, samples.s_m
+    a, b = samples.pair_a, samples.pair_b
+    p_i = points[i]                                                      # (C, 3)
+    p_j = points[i + 1:last + 1]                                         # (M, C, 3)
+    m = p_j.shape[0]
+    normal = np.cross((p_i[b] - p_i[a])[None], p_j[:, a] - p_i[a][None])  # (M, K, 3)
+    offset = np.einsum("mki,mki->mk", normal, p_j[:, b] - p_i[a][None])
+    vertical = np.max(np.abs(offset / normal[..., 2]), axis=1) / 4.0     # (M,)
+    sagitta = np.zeros(m)
+    if m > 1:
+        # Intermediate candidates k (i < k < j) of every span j: (M, M) with k < j valid.
+        inner = points[i + 1:last]                                       # (M-1, C, 3)
+        t = (s_m[i + 1:last][None, :] - s_m[i]) / (s_m[i + 1:last + 1][:, None] - s_m[i])  # (M, M-1)
+        valid = np.arange(m - 1)[None, :] < np.arange(m)[:, None]        # k index < j index
+        interpolated = (1.0 - t)[..., None, None] * p_i[None, None] + t[..., None, None] * p_j[:, None]
+        plan_offset = inner[None, ..., :2] - interpolated[..., :2]       # (M, M-1, C, 2)
+        ruled_z = interpolated[..., 2] + np.sum(gradient_xy[i + 1:last][None] * plan_offset, axis=-1)
+        ruled = np.where(valid, np.max(np.abs(inner[None, ..., 2] - ruled_z), axis=-1), 0.0)
+        plan = np.where(valid, np.max(np.linalg.norm(plan_offset, axis=-1), axis=-1), 0.0)
+        vertical = vertical + np.max(ruled, axis=1)
+        sagitta = np.max(plan, axis=1)
+    return vertical, sagitta
+
+
 def _adaptive_boundaries(
     samples: _Samples,
     *,
@@ -361,16 +410,31 @@ def _adaptive_boundaries(
     boundaries = [0]
     errors: list[float] = []
     i = 0
+    # Spans are evaluated in blocks (all candidates up to the length limit would cost
+    # O(span^2) at once on long refined stretches); the first failing candidate ends the span.
+    block = 24
     while i < last:
+        reach = int(np.searchsorted(s_m, s_m[i] + max_length_m + 1e-9, side="right")) - 1
+        reach = max(min(reach, last), i + 1)
         best_j = i + 1
-        best_error = _span_error(samples, i, i + 1)[0]
-        j = i + 2
-        while j <= last and s_m[j] - s_m[i] <= max_length_m + 1e-9:
-            error, sagitta = _span_error(samples, i, j)
-            if error > max_error_m or sagitta > max_sagitta_m:
+        best_error = None
+        start = i + 1
+        while start <= reach:
+            stop = min(start + block - 1, reach)
+            vertical, sagitta = _span_errors_from(samples, i, stop)
+            vertical, sagitta = vertical[start - i - 1:], sagitta[start - i - 1:]
+            if best_error is None:
+                best_error = float(vertical[0])
+            bad = (vertical > max_error_m) | (sagitta > max_sagitta_m)
+            if start == i + 1:
+                bad[0] = False          # one candidate step is always taken
+            fails = np.flatnonzero(bad)
+            if fails.size:
+                if fails[0] > 0:
+                    best_j, best_error = start + int(fails[0]) - 1, float(vertical[fails[0] - 1])
                 break
-            best_j, best_error = j, error
-            j += 1
+            best_j, best_error = stop, float(vertical[-1])
+            start = stop + 1
         boundaries.append(best_j)
         errors.append(best_error)
         i = best_j

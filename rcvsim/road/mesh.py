@@ -110,8 +110,18 @@ def sample_road_points(road, *, s_m: np.ndarray, lateral_offsets_m: np.ndarray) 
     centre_xy, heading = centre_line_at(road.centreline, s_m)
     left_xy = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
     xy = centre_xy[:, None, :] + offsets[None, :, None] * left_xy[:, None, :]
-    z = np.asarray(road.surface.height_m(xy[..., 0], xy[..., 1]), dtype=float)
+    if defined_along_centreline(road):
+        z = np.asarray(road.surface.height_on_path_m(s_m[:, None], offsets[None, :]), dtype=float)
+    else:
+        z = np.asarray(road.surface.height_m(xy[..., 0], xy[..., 1]), dtype=float)
     return np.concatenate([xy, z.reshape(xy.shape[:2])[..., None]], axis=-1)
+
+
+def defined_along_centreline(road) -> bool:
+    """True when the road's surface is given in the centre line's own (s, n) coordinates
+    (PathProfileSurface on road.centreline): sample points then need no projection."""
+    return (hasattr(road.surface, "height_on_path_m")
+            and getattr(road.surface, "path", None) is road.centreline)
 
 
 def _bands(road, *, include_shoulders: bool) -> list[_Band]:
@@ -141,17 +151,51 @@ def _band_offsets(band: _Band, *, paved_offsets_m: np.ndarray, step_m: float) ->
     return np.concatenate([[band.left_m], inside, [band.right_m]])
 
 
+def build_surface_grid(road, *, stations_s_m: np.ndarray, lateral_offsets_m: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """An uncoloured surface mesh on a grid: vertices (S*C, 3) at every station and lateral
+    offset (increasing, right to left) on the surface, faces (2 (S-1)(C-1), 3) wound
+    counter-clockwise seen from above, each quad split along the same diagonal as
+    build_road_mesh's."""
+    offsets = np.asarray(lateral_offsets_m, dtype=float)
+    points = sample_road_points(road, s_m=np.asarray(stations_s_m, dtype=float), lateral_offsets_m=offsets)
+    n_stations, n_columns = points.shape[:2]
+    v00 = (np.arange(n_stations - 1)[:, None] * n_columns + np.arange(n_columns - 1)[None, :]).ravel()
+    v01, v10 = v00 + 1, v00 + n_columns
+    v11 = v10 + 1
+    faces = np.concatenate([np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=0)
+    return points.reshape(-1, 3), faces
+
+
+def road_mesh_columns(road, *, lateral_samples: int = 9, include_shoulders: bool = True) -> int:
+    """Vertices per cross-section of build_road_mesh (band edges are duplicated)."""
+    half = 0.5 * road.width_m
+    paved_offsets = np.linspace(-half, half, lateral_samples)
+    step = road.width_m / (lateral_samples - 1)
+    return sum(_band_offsets(b, paved_offsets_m=paved_offsets, step_m=step).shape[0]
+               for b in _bands(road, include_shoulders=include_shoulders))
+
+
+def lateral_step_m(road, *, lateral_samples: int = 9) -> float:
+    """Largest gap between neighbouring columns of build_road_mesh (paved samples; the
+    shoulders are sampled as finely, the paint bands finer)."""
+    return road.width_m / (lateral_samples - 1)
+
+
 def build_road_mesh(
     road,
     *,
     station_m: float = 0.5,
     lateral_samples: int = 9,
     include_shoulders: bool = True,
+    stations_s_m: np.ndarray | None = None,
 ) -> trimesh.Trimesh:
     """Triangle ribbon of the road surface with per-vertex colours.
 
     road: a `rcvsim.road.road.Road` (centre line `Path`, `RoadSurface`, width_m, shoulder_m).
     station_m: largest spacing of cross-sections along the centre line.
+    stations_s_m: (S,) increasing arc lengths of the cross-sections instead (e.g.
+        rcvsim.road.stations.adaptive_stations); station_m is then not used.
     lateral_samples: evenly spaced samples across the paved width (>= 2); paint edges and
         shoulders add their own samples so colour boundaries are exact.
     Returns a `trimesh.Trimesh` (not processed: duplicated band-edge vertices are kept) with
@@ -164,7 +208,7 @@ def build_road_mesh(
         raise RoadMeshError(f"lateral_samples: must be an integer >= 2, got {lateral_samples!r}")
     half_width = road_half_width_m(road, include_shoulders=include_shoulders)
     check_offsets_fit_path(road, half_width_m=half_width)
-    s_m = road_stations(road, station_m=station_m)
+    s_m = road_stations(road, station_m=station_m) if stations_s_m is None else np.asarray(stations_s_m, float)
 
     half = 0.5 * road.width_m
     paved_offsets = np.linspace(-half, half, lateral_samples)

@@ -21,17 +21,21 @@ Contact conventions (what the vehicle model can rely on):
 
 from __future__ import annotations
 
+from typing import Callable
+
 import mujoco
 import numpy as np
 import trimesh
 
+from rcvsim.road.budget import MAX_MESH_VERTICES, check_budget
 from rcvsim.road.collision import (
     PlaneCollision,
     PrismChainCollision,
     RoadCollision,
     build_collision,
 )
-from rcvsim.road.mesh import build_road_mesh, road_half_width_m
+from rcvsim.road.mesh import build_road_mesh, build_surface_grid, lateral_step_m, road_half_width_m, road_mesh_columns
+from rcvsim.road.stations import adaptive_stations
 
 ROAD_CLASS = "road"
 ROAD_CONTYPE = 1
@@ -39,10 +43,26 @@ ROAD_CONAFFINITY = 1
 ROAD_COLLISION_GROUP = 4  # alone in its group: the car's collision geoms are in 3, and ray casts must see only the road
 ROAD_VISUAL_GROUP = 0
 ROAD_WHEEL_SURFACE_GROUP = 5
-# Cross-section spacing of the wheel-surface mesh. Its facets are chords of the surface: at
-# 0.5 m (the visual mesh) they ripple by ~0.2-0.4 mm, which a tyre at 14 m/s feels as a 28 Hz
-# washboard (+-0.15 m/s^2 of ay); at 0.1 m the ripple is 25x smaller.
-WHEEL_SURFACE_STATION_M = 0.1
+# Cross-sections of the wheel-surface mesh. Its facets are chords of the surface: 0.5 m apart
+# (the visual mesh) they ripple by ~0.2-0.4 mm on a 3D road, which a tyre at 14 m/s feels as a
+# 28 Hz washboard (+-0.15 m/s^2 of ay); 0.1 m apart the ripple is 25x smaller. The stations are
+# adaptive (rcvsim.road.stations): as close as an estimated 0.03 mm error needs (ray casts
+# measure <= 0.05 mm), from WHEEL_SURFACE_MIN_STATION_M on cross-slope ramps to
+# WHEEL_SURFACE_MAX_STATION_M on straight constant-slope stretches, so the mesh grows with
+# how much the surface bends and twists, not with the road's length.
+WHEEL_SURFACE_MAX_ERROR_M = 3e-5
+WHEEL_SURFACE_MIN_STATION_M = 0.02
+WHEEL_SURFACE_MAX_STATION_M = 5.0
+# Columns: the sections of rcvsim's surfaces are straight, so the lateral step only scales the
+# twist error (a quad's non-planarity grows with its area); 0.875 m is the 7 m road's paved step
+# in the visual mesh, which the wheel surface used before it was a plain grid.
+WHEEL_SURFACE_LATERAL_STEP_M = 0.875
+# The visual mesh: adaptive too, looser (no eye sees 1 mm or a 2 cm chord on a curve), never
+# finer than the 0.5 m it had when it was uniform.
+VISUAL_MAX_ERROR_M = 1e-3
+VISUAL_MAX_PLAN_ERROR_M = 0.02
+VISUAL_MIN_STATION_M = 0.5
+VISUAL_MAX_STATION_M = 10.0
 _TORSIONAL_FRICTION = 0.005
 _ROLLING_FRICTION = 0.0001
 
@@ -97,11 +117,12 @@ def add_road_to_spec(
     condim: int = 3,
     name_prefix: str = "road",
     wheel_surface: bool = False,
+    progress: Callable[[float], None] | None = None,
 ) -> None:
     """Add road collision geoms (and, if visual, its visual mesh) to spec.worldbody.
 
     collision: prebuilt `build_collision(road)` result; built with defaults when None.
-    visual_mesh: prebuilt `build_road_mesh(road)`; built with defaults when None and visual.
+    visual_mesh: prebuilt `build_road_mesh(road)`; built on visual_stations when None and visual.
     rgba: None draws the mesh in its own colours: MuJoCo meshes carry no vertex colours, so
         the faces are split by colour (asphalt, paint, shoulders) into one mesh geom each,
         named f"{name_prefix}_visual_{k}". Given rgba, one geom f"{name_prefix}_visual" in
@@ -111,12 +132,16 @@ def add_road_to_spec(
     condim: contact dimensionality of road geoms, one of 1, 3, 4, 6.
     wheel_surface: also add f"{name_prefix}_wheel_surface", the surface a plant ray-casts its
         wheels onto (group ROAD_WHEEL_SURFACE_GROUP, never colliding): the exact plane for a
-        planar road, else the triangulated surface of build_road_mesh at
-        WHEEL_SURFACE_STATION_M (every vertex on the surface, shared between neighbouring
+        planar road, else a triangulated surface grid (build_surface_grid) at
+        wheel_surface_stations and wheel_surface_offsets (every vertex on the surface, shared between neighbouring
         sections, so heights are continuous, unlike the hull tops of a prism chain, which step
         by up to ~1 mm at seams).
+    progress: called with the fraction (0-1) of the work done after each part (a long road
+        takes seconds: rcvsim.progress.ProgressBar.update).
     Geom and asset names start with name_prefix. One road per spec (one "road" class).
     """
+    report = progress or (lambda fraction: None)
+    report(0.0)
     if condim not in (1, 3, 4, 6):
         raise RoadSpecError(f"condim: must be one of 1, 3, 4, 6, got {condim!r}")
     if not name_prefix or not isinstance(name_prefix, str):
@@ -125,6 +150,7 @@ def add_road_to_spec(
     rgba_values = None if rgba is None else _rgba(rgba)
     if collision is None:
         collision = build_collision(road)
+    report(0.4)
     if not isinstance(collision, (PlaneCollision, PrismChainCollision)):
         raise RoadSpecError(
             f"collision: must be a PlaneCollision or PrismChainCollision, "
@@ -136,29 +162,66 @@ def add_road_to_spec(
         _add_plane(spec, collision, default=default, name=f"{name_prefix}_plane")
     else:
         _add_prisms(spec, collision, default=default, name_prefix=name_prefix)
+    report(0.5)
 
     if visual:
-        mesh = visual_mesh if visual_mesh is not None else build_road_mesh(road)
+        if visual_mesh is None:
+            stations = visual_stations(road)
+            columns = road_mesh_columns(road)
+            check_budget(what="visual mesh vertices", needed=len(stations) * columns, budget=MAX_MESH_VERTICES,
+                         detail=f"{len(stations):,} sections x {columns} columns; or set plant.mujoco.visual_road: "
+                                f"false when not rendering")
+            visual_mesh = build_road_mesh(road, stations_s_m=stations)
+        mesh = visual_mesh
         _add_visual_mesh(spec, mesh, rgba=rgba_values, name=f"{name_prefix}_visual")
+    report(0.6)
     if wheel_surface:
         surface_mesh = None
         if isinstance(collision, PrismChainCollision):
-            surface_mesh = build_road_mesh(road, station_m=WHEEL_SURFACE_STATION_M)
+            offsets = wheel_surface_offsets(road)
+            stations = wheel_surface_stations(road)
+            check_budget(what="wheel-surface mesh vertices", needed=len(stations) * len(offsets),
+                         budget=MAX_MESH_VERTICES, detail=f"{len(stations):,} sections x {len(offsets)} columns")
+            surface_mesh = build_surface_grid(road, stations_s_m=stations, lateral_offsets_m=offsets)
         _add_wheel_surface(spec, collision, surface_mesh, name=f"{name_prefix}_wheel_surface")
+    report(1.0)
+
+
+def wheel_surface_offsets(road) -> np.ndarray:
+    """Lateral offsets (C,) of the wheel-surface mesh's columns: even, across paved width and
+    shoulders, at most WHEEL_SURFACE_LATERAL_STEP_M apart."""
+    half = road_half_width_m(road)
+    n = int(np.ceil(2.0 * half / WHEEL_SURFACE_LATERAL_STEP_M - 1e-9)) + 1
+    return np.linspace(-half, half, max(n, 2))
+
+
+def wheel_surface_stations(road) -> np.ndarray:
+    """Cross-section arc lengths (S,) of the wheel-surface mesh; see WHEEL_SURFACE_MAX_ERROR_M."""
+    offsets = wheel_surface_offsets(road)
+    return adaptive_stations(road, half_width_m=road_half_width_m(road), lateral_step_m=float(offsets[1] - offsets[0]),
+                             max_error_m=WHEEL_SURFACE_MAX_ERROR_M, min_station_m=WHEEL_SURFACE_MIN_STATION_M,
+                             max_station_m=WHEEL_SURFACE_MAX_STATION_M)
+
+
+def visual_stations(road) -> np.ndarray:
+    """Cross-section arc lengths (S,) of the visual mesh add_road_to_spec builds."""
+    return adaptive_stations(road, half_width_m=road_half_width_m(road), lateral_step_m=lateral_step_m(road),
+                             max_error_m=VISUAL_MAX_ERROR_M, max_plan_error_m=VISUAL_MAX_PLAN_ERROR_M,
+                             min_station_m=VISUAL_MIN_STATION_M, max_station_m=VISUAL_MAX_STATION_M)
 
 
 # Not fully transparent: mj_ray skips geoms with alpha 0. Group 5 is hidden by default.
 _WHEEL_SURFACE_RGBA = [0.3, 0.6, 0.9, 0.3]
 
 
-def _add_wheel_surface(spec: mujoco.MjSpec, collision: RoadCollision, mesh: trimesh.Trimesh | None, *,
-                       name: str) -> None:
+def _add_wheel_surface(spec: mujoco.MjSpec, collision: RoadCollision,
+                       mesh: tuple[np.ndarray, np.ndarray] | None, *, name: str) -> None:
     if isinstance(collision, PlaneCollision):
         _add_plane(spec, collision, name=name, contype=0, conaffinity=0,
                    group=ROAD_WHEEL_SURFACE_GROUP, rgba=_WHEEL_SURFACE_RGBA)
         return
-    _add_surface_part(spec, np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int64),
-                     rgba=_WHEEL_SURFACE_RGBA, name=name, group=ROAD_WHEEL_SURFACE_GROUP)
+    vertices, faces = mesh
+    _add_surface_part(spec, vertices, faces, rgba=_WHEEL_SURFACE_RGBA, name=name, group=ROAD_WHEEL_SURFACE_GROUP)
 
 
 def _add_plane(spec: mujoco.MjSpec, plane: PlaneCollision, *, name: str, **geom_attributes) -> None:

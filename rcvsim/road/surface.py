@@ -208,6 +208,44 @@ class PathProfileSurface:
         h = self.centre_height_m(s) - self.cross_slope_at(s) * n
         return h.reshape(x.shape)
 
+    def breakpoints_s_m(self) -> np.ndarray:
+        """(K,) arc lengths where the profiles have knots: the cross slope (so the height away
+        from the centre line) has a kink there and the grade a kink in its derivative. A
+        surface mesh keeps a cross-section at each one (rcvsim.road.stations)."""
+        return np.unique(np.concatenate([self._grade_s, self._cross_s]))
+
+    def height_on_path_m(self, s_m, lateral_m) -> np.ndarray:
+        """Height of the point lateral_m left of self.path at arc length s_m (the point
+        rcvsim.road.mesh.centre_line_at(s) + lateral * left normal, continued straight past the
+        ends); shapes broadcast. frenet_many maps that point back to (s_m, lateral_m), so this
+        is height_m there (to ~1e-10 m) without the projection, which costs ~10 us a point."""
+        s, n = np.broadcast_arrays(np.asarray(s_m, dtype=float), np.asarray(lateral_m, dtype=float))
+        return self.centre_height_m(s) - self.cross_slope_at(s) * n
+
+    def gradient_on_path(self, s_m, lateral_m) -> tuple[np.ndarray, np.ndarray]:
+        """(dh/dx, dh/dy) at the points of height_on_path_m, from dh/ds (along the tangent,
+        stretched by 1 / (1 - n kappa)) and dh/dn = -cross_slope (along the left normal);
+        kappa and d cross_slope / ds by central differences over 0.05 m, like gradient()."""
+        s, n = np.broadcast_arrays(np.asarray(s_m, dtype=float), np.asarray(lateral_m, dtype=float))
+        d = _FD_STEP_M
+        path = self.path
+        inside = np.clip(s, 0.0, path.length_m)
+        heading = np.asarray(path.heading_at(inside.reshape(-1)), dtype=float).reshape(s.shape)
+        kappa = (np.asarray(path.heading_at(np.clip(s + d, 0.0, path.length_m).reshape(-1))).reshape(s.shape)
+                 - np.asarray(path.heading_at(np.clip(s - d, 0.0, path.length_m).reshape(-1))).reshape(s.shape)
+                 ) / (2.0 * d)
+        dc_ds = (self.cross_slope_at(s + d) - self.cross_slope_at(s - d)) / (2.0 * d)
+        dh_ds = (self.centre_height_m(s + d) - self.centre_height_m(s - d)) / (2.0 * d) - dc_ds * n
+        dh_dn = -self.cross_slope_at(s)
+        along = dh_ds / (1.0 - n * kappa)
+        c, sn = np.cos(heading), np.sin(heading)
+        return along * c - dh_dn * sn, along * sn + dh_dn * c
+
+    def normal_on_path(self, s_m, lateral_m) -> np.ndarray:
+        """(..., 3) unit upward normal at the points of height_on_path_m."""
+        gx, gy = self.gradient_on_path(s_m, lateral_m)
+        return _normal_from_gradient(gx, gy)
+
     def gradient(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """(dh/dx, dh/dy) by central differences of height_m, step 0.05 m; same shape."""
         x, y = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))

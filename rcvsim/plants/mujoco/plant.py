@@ -42,7 +42,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import mujoco
 import numpy as np
@@ -125,12 +125,14 @@ class MujocoPlant:
         timestep_s: float | None = None,
         friction: float | None = None,
         visual_road: bool = True,
+        progress: Callable[[float], None] | None = None,
     ) -> None:
         """road: rcvsim.road.Road; params: the vehicle (shared with the MPC).
 
         mujoco_params: defaults to the `mujoco:` section of assets/rcv/params.yaml;
         timestep_s overrides its timestep; friction overrides road.friction (peak mu);
         visual_road: add the road's visual mesh (needed for rendering only).
+        progress: called with the fraction of the set-up done (road parts, then the compile).
         """
         if not isinstance(params, VehicleParams):
             raise MujocoPlantError(f"params: expected VehicleParams, got {type(params).__name__}")
@@ -154,8 +156,11 @@ class MujocoPlant:
         mjmodel.add_scene_extras(spec)
         # The road keeps condim 3 so the body shell scrapes with friction after a rollover; the
         # tyre spheres do not touch it (wheel contact is the plant's ray cast, see the module doc).
-        add_road_to_spec(spec, road, condim=3, visual=visual_road, wheel_surface=True)
+        road_progress = None if progress is None else (lambda fraction: progress(0.7 * fraction))
+        add_road_to_spec(spec, road, condim=3, visual=visual_road, wheel_surface=True, progress=road_progress)
         self._model = spec.compile()
+        if progress is not None:
+            progress(1.0)
         for corner in mjmodel.CORNERS:
             tyre_geom = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_GEOM, mjmodel.wheel_geom(corner))
             self._model.geom_contype[tyre_geom] = 0
@@ -624,7 +629,8 @@ class MujocoPlant:
 PLANT_OPTIONS = ("timestep_s", "friction", "visual_road")
 
 
-def make_mujoco_plant(*, road, params: VehicleParams, options: Mapping[str, Any], where: str) -> MujocoPlant:
+def make_mujoco_plant(*, road, params: VehicleParams, options: Mapping[str, Any], where: str,
+                      progress: Callable[[float], None] | None = None) -> MujocoPlant:
     """MujocoPlant from a scenario's `plant: mujoco:` options (keys: PLANT_OPTIONS).
 
     timestep_s: physics step (default params.yaml's); friction: peak mu overriding the road's;
@@ -635,4 +641,4 @@ def make_mujoco_plant(*, road, params: VehicleParams, options: Mapping[str, Any]
     timestep = fields.number("timestep_s", positive=True, maximum=0.01) if fields.has("timestep_s") else None
     friction = fields.number("friction", positive=True, maximum=2.0) if fields.has("friction") else None
     return MujocoPlant(road=road, params=params, timestep_s=timestep, friction=friction,
-                       visual_road=fields.boolean("visual_road", True))
+                       visual_road=fields.boolean("visual_road", True), progress=progress)
