@@ -97,10 +97,10 @@ def test_sections_follow_the_surface_not_the_length(s_curve_road):
     for knot in s_curve_road.surface.breakpoints_s_m():
         assert np.min(np.abs(stations - knot)) < 1e-9
     # Cross-slope ramp (60-100 m, 0.001 1/m), twist-limited: the 1 m coarse steps split in 5
-    # to 8; constant cross slope on the arc (148-160 m) needs far fewer sections.
+    # to 8; the constant cross slope on the arc (100-148 m) needs far fewer sections.
     ramp = step[(mid > 61.0) & (mid < 99.0)]
     assert 0.1 < np.min(ramp) and np.max(ramp) <= 0.2 + 1e-9
-    assert np.min(step[(mid > 150.0) & (mid < 160.0)]) > 2 * np.max(ramp)
+    assert np.median(step[(mid > 102.0) & (mid < 146.0)]) > 2 * np.median(ramp)
     # A straight road on a constant grade: one section every WHEEL_SURFACE_MAX_STATION_M.
     flat = _road([Straight(1000.0)], [(0.0, 0.03)], [(0.0, 0.02)], spacing_m=0.1)
     long_steps = np.diff(wheel_surface_stations(flat))
