@@ -46,7 +46,7 @@ _REFERENCE_PATH_STEP_M = 0.25
 _TRAIL_EVERY_STEPS = 3      # the trail is re-logged every few steps (a growing strip every step is O(n²))
 _TRAIL_MAX_POINTS = 600
 SOLVER_STATUS_CODES = {"solved": 0, "solved_inaccurate": 1, "max_iterations": 2, "infeasible": 3,
-                       "numerical_error": 4, "no_qp": 5}
+                       "numerical_error": 4, "no_qp": 5, "non_finite": 6, "backend_error": 7, "stopping": 8}
 UNKNOWN_STATUS_CODE = 9
 VY_DOT_LABEL = "v̇y (thesis 'ay')"
 FLUSH_TIMEOUT_S = 10.0

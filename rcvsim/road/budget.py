@@ -4,9 +4,10 @@ What a road costs grows with its length and with how much its surface bends and 
 coarse samples for the adaptive stations and the collision candidates grow with length, the
 wheel-surface and visual meshes and the prism chain with length times surface variation.
 Measured on this machine, a 20.6 km road with 22 superelevated curves and rolling grades
-(33k wheel-surface sections, 6.4k prisms) builds in ~10 s with a peak of ~1 GB for the whole
-run; MuJoCo's compile costs ~5 us and ~1 kB per mesh vertex. The budgets below allow about
-twice that road; beyond them the build is refused with a line that says what to change.
+(tests/test_road_long.py: 33k wheel-surface sections = 430k vertices, 6.4k prisms, 580k mesh
+vertices in all) builds in ~10 s with a peak of ~1 GB for the whole run; MuJoCo's compile
+alone took ~2.5 s for a 430k-vertex mesh. The budgets below allow about twice that road;
+beyond them the build is refused with a line that says what to change.
 """
 
 from __future__ import annotations
