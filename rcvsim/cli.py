@@ -141,12 +141,19 @@ def _cmd_road(args) -> int:
     road = make_road(scenario, make_path(scenario, load_vehicle_params()), warnings=warnings)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    mesh = build_road_mesh(road)
+    from rcvsim.road.budget import RoadBudgetError
+    from rcvsim.road.collision import RoadCollisionError
+    from rcvsim.road.mesh import RoadMeshError
+
+    try:
+        mesh = build_road_mesh(road)
+        collision = build_collision(road)
+    except (RoadMeshError, RoadCollisionError, RoadBudgetError) as exc:
+        raise BadInput(f"{scenario.source.name}: road: {exc}") from None
     try:
         written = export_road_mesh(mesh, args.out)
     except OSError as exc:
         raise BadInput(f"--out {args.out}: cannot write ({exc.strerror})") from None
-    collision = build_collision(road)
     if isinstance(collision, PlaneCollision):
         physics = "MuJoCo collides with one exact tilted plane"
     else:
@@ -276,7 +283,11 @@ def _cmd_run(args) -> int:
     scenario.controller_config(controller)      # fail before any work if it has no tuning
     plant = args.plant or scenario.default_plant
     # Build everything that can reject the input before the run directory exists.
-    world = build_world(scenario=scenario, controller=controller, plant=plant)
+    setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
+    try:
+        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_bar.update)
+    finally:
+        setup_bar.close()
     run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
                               overwrite=args.overwrite)
     try:
@@ -362,7 +373,8 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     st = m["solve_time_ms"]
     if m["steps"]:
         print(f"  controller step      median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
-              f"max {st['max']:.2f} ms; QP failures {m['qp_failures']}")
+              f"max {st['max']:.2f} ms; QP failures {m['qp_failures']} "
+              f"({m['fallbacks']} fallback steps)")
     else:
         print("  controller step      none (the run ended before its first step)")
     print(f"  simulated {m['simulated_time_s']:.1f} s at {m['realtime_factor']:.1f}x real time")

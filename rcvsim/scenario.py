@@ -20,6 +20,7 @@ from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import DELAY_COMPENSATIONS, KINEMATIC_POINTS, ConfigError, MpcConfig
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES
+from rcvsim.bounds import check_scenario_bounds
 from rcvsim.config import Fields, ScenarioError, check_number
 from rcvsim.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
 from rcvsim.speed_profile import KINDS as SPEED_PROFILE_KINDS, SpeedProfileSpec
@@ -44,7 +45,7 @@ _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanle
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
              "rear_steer_reference", "reference_differences", "kinematic_point", "delay_compensation",
-             "actuator_model")
+             "actuator_model", "failure_streak_max")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -216,8 +217,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     road_f = top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={})
     road = RoadSpec(width_m=road_f.number("width_m", 7.0, positive=True),
                     shoulder_m=road_f.number("shoulder_m", 1.5, minimum=0.0),
-                    friction=road_f.number("friction", 0.9, positive=True, maximum=2.0))
-    speed = top.number("speed_mps", positive=True, maximum=60.0)
+                    friction=road_f.number("friction", 0.9, positive=True))
+    speed = top.number("speed_mps", positive=True)
     seed = top.integer("seed", 0, minimum=0)
     noise = _parse_noise(top.raw("noise", {"enabled": False}))
     duration = top.number("duration_s", 120.0, positive=True)
@@ -225,7 +226,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     start = top.section("start", accepted=("lateral_offset_m", "heading_offset_rad"), default={})
     mpc_f = top.section("mpc", accepted=_MPC_KEYS, default={})
     common = {
-        "ts_s": mpc_f.number("ts_s", 0.03, positive=True, maximum=1.0),
+        "ts_s": mpc_f.number("ts_s", 0.03, positive=True),
         "hp": mpc_f.integer("hp", 24, minimum=1),
         "ax_max_mps2": mpc_f.number("ax_max_mps2", 2.45, positive=True),
         "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", 0.9, positive=True),
@@ -245,6 +246,12 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
     if common["hc"] > common["hp"]:
         raise ScenarioError(f"mpc.hc: must satisfy 1 <= hc <= hp ({common['hp']}), got {common['hc']}")
+    # Failed QP steps in a row before the MPC brakes to a stop; default hc (its plan runs out).
+    common["failure_streak_max"] = (mpc_f.integer("failure_streak_max", minimum=1)
+                                    if mpc_f.has("failure_streak_max") else None)
+    if (common["failure_streak_max"] or 0) > common["hp"]:
+        raise ScenarioError(f"mpc.failure_streak_max: must satisfy 1 <= failure_streak_max <= hp "
+                            f"({common['hp']}), got {common['failure_streak_max']}")
     scenario_tunings = top.raw("controllers", None)
     if scenario_tunings is not None and (not isinstance(scenario_tunings, Mapping) or not scenario_tunings):
         raise ScenarioError(f"controllers: expected a mapping from controller names "
@@ -281,15 +288,18 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         plant_options[plant_name] = dict(options)
     default_controller = next(iter(scenario_tunings), DEFAULT_CONTROLLER)
     speed_profile = _parse_speed_profile(top.section("speed_profile", accepted=_SPEED_PROFILE_KEYS, default={}))
-    return Scenario(
+    scenario = Scenario(
         name=name, description=description, source=source, path=path, surface=dict(surface),
         road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
         equations=equations,
         start_lateral_offset_m=_start_offset(start, road),
-        start_heading_offset_rad=start.number("heading_offset_rad", 0.0, minimum=-3.2, maximum=3.2),
+        start_heading_offset_rad=start.number("heading_offset_rad", 0.0),
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
         speed_profile=speed_profile, default_tuned=default_tuned)
+    # What the vehicle can do and the other stated ranges (docs/bounds.md).
+    check_scenario_bounds(scenario)
+    return scenario
 
 
 def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str) -> MpcConfig:
