@@ -169,10 +169,27 @@ class DynamicBicycle:
         return np.stack([vx_dot, heading_rate, x_dot, y_dot, vy_dot, yaw_acc], axis=-1)
 
     def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, feel: RoadFeel | None = None) -> np.ndarray:
-        return z + ts_s * self.derivatives(z, u, feel=feel)
+        """One period: forward Euler in `substeps` sub-steps (one from ~5 m/s up)."""
+        n = int(np.max(self.substeps(z[..., 0], ts_s=ts_s)))
+        h = ts_s / n
+        for _ in range(n):
+            z = z + h * self.derivatives(z, u, feel=feel)
+        return z
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """A = d step / dz, shape (..., 6, 6); B = d step / du, shape (..., 6, nu).
+        """A = d step / dz, shape (..., 6, 6); B = d step / du, shape (..., 6, nu), of `step`
+        with the linearisation point held over its sub-steps (exact for one sub-step)."""
+        a, b = self.continuous_jacobians(z, u)
+        substeps = self.substeps(z[..., 0], ts_s=ts_s)
+        if np.all(substeps == 1):
+            a *= ts_s
+            a += np.eye(6)
+            b *= ts_s
+            return a, b
+        return _substepped(a, b, substeps=substeps, ts_s=ts_s)
+
+    def continuous_jacobians(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """d f / dz, shape (..., 6, 6), and d f / du, shape (..., 6, nu), of `derivatives`.
 
         Road forces are constant in z and u, so they drop out of the Jacobians.
         """
@@ -236,14 +253,52 @@ class DynamicBicycle:
             b[..., 5, 2] = -lr * (cr * cosr - force_r * sr) / jz
             if self.printed_heading:
                 b[..., 1, 2] = -vx / (p.wheelbase_m * cosr ** 2)
-        a *= ts_s
-        a += np.eye(6)
-        b *= ts_s
         return a, b
+
+    def substeps(self, vx_mps: np.ndarray, *, ts_s: float) -> np.ndarray:
+        """Euler sub-steps per period at each linearisation speed, shape like vx_mps.
+
+        The lateral modes decay with time constants ~ m vx / (Cf + Cr) and Jz vx / (Cf lf^2 +
+        Cr lr^2); forward Euler over a period longer than twice that is unstable (below ~2.2 m/s
+        at Ts = 0.03 s, DESIGN.md), and a prediction model that diverges cannot steer. So the
+        period is split into sub-steps no longer than the faster time constant; from ~5 m/s up
+        (the thesis's speeds) it is one step, the thesis's discretisation.
+        """
+        p = self.params
+        c = p.cornering_stiffness_front_npr + p.cornering_stiffness_rear_npr
+        c_yaw = p.cornering_stiffness_front_npr * p.lf_m ** 2 + p.cornering_stiffness_rear_npr * p.lr_m ** 2
+        speed = np.maximum(np.abs(np.asarray(vx_mps, dtype=float)), MIN_LINEARISATION_SPEED_MPS)
+        tau = np.minimum(self.model_mass_kg * speed / c, p.yaw_inertia_kgm2 * speed / c_yaw)
+        return np.maximum(np.ceil(ts_s / tau - 1e-9), 1).astype(int)
 
     def state_vector(self, state: VehicleState) -> np.ndarray:
         return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
                          state.vy_mps, state.yaw_rate_radps])
+
+
+# Below this speed the sub-step count is held (a car at rest has no lateral dynamics to resolve).
+MIN_LINEARISATION_SPEED_MPS = 0.5
+
+
+def _substepped(a_c: np.ndarray, b_c: np.ndarray, *, substeps: np.ndarray,
+                ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete A, B of n Euler sub-steps of h = ts / n at a fixed linearisation point:
+    A = (I + h Ac)^n, B = sum_{i<n} (I + h Ac)^i h Bc. a_c, b_c: (..., nz, nz), (..., nz, nu)."""
+    nz = a_c.shape[-1]
+    eye = np.eye(nz)
+    a_out = np.empty_like(a_c)
+    b_out = np.empty_like(b_c)
+    flat_a, flat_b = a_c.reshape(-1, nz, nz), b_c.reshape(-1, nz, b_c.shape[-1])
+    out_a, out_b = a_out.reshape(flat_a.shape), b_out.reshape(flat_b.shape)
+    for k, n in enumerate(np.broadcast_to(substeps, a_c.shape[:-2]).reshape(-1)):
+        h = ts_s / n
+        step_a = eye + h * flat_a[k]
+        power, acc = eye, np.zeros_like(flat_b[k])
+        for _ in range(int(n)):
+            acc = acc + power @ (h * flat_b[k])
+            power = power @ step_a
+        out_a[k], out_b[k] = power, acc
+    return a_out, b_out
 
 
 PredictionModel = KinematicBicycle | DynamicBicycle

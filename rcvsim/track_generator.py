@@ -161,4 +161,9 @@ def scenario_text(spec: TrackSpec, *, csv_name: str, speed_mps: float, extra: st
             f"path:\n  spacing_m: 0.05\n  csv: {{file: {csv_name}, columns: {columns}, noise_m: {spec.noise_m:g}}}\n"
             f"speed_mps: {speed_mps:g}\n"
             f"speed_profile: {{kind: limit}}\n"
-            f"duration_s: 200\n" + extra)
+            f"duration_s: {_duration_s(spec, speed_mps):.0f}\n" + extra)
+
+
+def _duration_s(spec: TrackSpec, speed_mps: float) -> float:
+    """Twice the time the track takes at the top speed, plus a minute for the start."""
+    return 2.0 * true_path(spec).length_m / speed_mps + 60.0

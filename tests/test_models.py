@@ -142,3 +142,34 @@ def test_dynamic_resistance_and_grade(params):
 def test_unknown_model_kind_is_rejected(params):
     with pytest.raises(ValueError, match=r"^model kind: unknown 'magic'; accepted: kinematic, dynamic$"):
         make_model("magic", params=params, four_wheel_steering=False)
+
+
+@pytest.mark.parametrize("vx_mps", [2.0, 3.0, 4.0])
+def test_dynamic_model_substeps_below_the_euler_limit(vx_mps, params):
+    """Forward Euler of the lateral modes is unstable at Ts = 0.03 s below ~2.2 m/s (DESIGN.md);
+    the prediction model sub-steps there, so its lateral block stays a contraction, and its
+    Jacobians still match finite differences of its step (the linearisation point is held over
+    the sub-steps, which leaves ~0.006 in A and ~0.02 in B at these speeds, mostly in the
+    second-order coupling of steering into vx; exact for one sub-step)."""
+    model = DynamicBicycle(params=params, four_wheel_steering=True)
+    z = np.array([vx_mps, 0.3, 1.0, 2.0, 0.01 * vx_mps, 0.02 * vx_mps])
+    u = np.array([0.5, 0.05, -0.02])
+    ts = 0.03
+    assert model.substeps(np.array(vx_mps), ts_s=ts) >= 2
+    a, b = model.jacobians(z, u, ts_s=ts)
+    eps = 1e-6
+    fd_a = np.stack([(model.step(z + eps * e, u, ts_s=ts) - model.step(z - eps * e, u, ts_s=ts)) / (2 * eps)
+                     for e in np.eye(6)], axis=1)
+    fd_b = np.stack([(model.step(z, u + eps * e, ts_s=ts) - model.step(z, u - eps * e, ts_s=ts)) / (2 * eps)
+                     for e in np.eye(3)], axis=1)
+    assert np.max(np.abs(a - fd_a)) < 1e-2 and np.max(np.abs(b - fd_b)) < 2.5e-2
+    lateral = a[np.ix_([4, 5], [4, 5])]
+    assert np.max(np.abs(np.linalg.eigvals(lateral))) < 1.0
+    single = np.eye(2) + ts * model.continuous_jacobians(z, u)[0][np.ix_([4, 5], [4, 5])]
+    if vx_mps < 2.2:
+        assert np.max(np.abs(np.linalg.eigvals(single))) > 1.0
+
+
+def test_dynamic_model_keeps_one_euler_step_at_the_thesis_speeds(params):
+    model = DynamicBicycle(params=params)
+    assert np.all(model.substeps(np.array([5.1, 8.0, 13.89, 30.0]), ts_s=0.03) == 1)

@@ -127,8 +127,8 @@ class BicyclePlant:
             return out
         for _ in range(NEWTON_STEPS):     # the nonlinear model: atan slip angles, cos(delta) projections
             residual = self._dynamic.derivatives(out, u, feel=feel)[[VY, YAW_RATE]]
-            a, _ = self._dynamic.jacobians(out, u, ts_s=1.0)
-            jacobian = a[[VY, YAW_RATE]][:, [VY, YAW_RATE]] - np.eye(2)
+            a, _ = self._dynamic.continuous_jacobians(out, u)
+            jacobian = a[[VY, YAW_RATE]][:, [VY, YAW_RATE]]
             out[[VY, YAW_RATE]] -= np.linalg.solve(jacobian, residual)
         return out
 
