@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
+from mpc.strict_yaml import YamlError, read_yaml_file
 
 
 class ParameterError(ValueError):
@@ -79,13 +79,9 @@ def load_params_file(path: Path | str = DEFAULT_PARAMS_PATH) -> dict[str, Any]:
     """Read a parameter YAML file into a mapping; raise ParameterError on unreadable files."""
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read parameter file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
+        data = read_yaml_file(path, kind="parameter file")
+    except YamlError as exc:
+        raise ParameterError(str(exc)) from None
     if not isinstance(data, dict):
         raise ParameterError(f"{path}: expected a mapping at the top level")
     return data

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
-from rcvsim.numbers import real_number
+from rcvsim.numbers import cut, real_number, shown
 
 
 class ScenarioError(ValueError):
@@ -19,7 +19,7 @@ class Fields:
             raise ScenarioError(f"{where}: expected a mapping with keys {', '.join(accepted)}")
         unknown = [k for k in data if k not in accepted]
         if unknown:
-            raise ScenarioError(f"{_join(where, str(unknown[0]))}: unknown key; accepted: {', '.join(accepted)}")
+            raise ScenarioError(f"{_join(where, cut(str(unknown[0])))}: unknown key; accepted: {', '.join(accepted)}")
         self._data = data
         self.where = where
 
@@ -44,7 +44,7 @@ class Fields:
     def integer(self, key: str, default: Any = ..., *, minimum: int | None = None) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{self.at(key)}: expected an integer, got {value!r}")
+            raise ScenarioError(f"{self.at(key)}: expected an integer, got {shown(value)}")
         if minimum is not None and value < minimum:
             raise ScenarioError(f"{self.at(key)}: must be >= {minimum}, got {value}")
         return value
@@ -52,15 +52,15 @@ class Fields:
     def string(self, key: str, default: Any = ..., *, choices: Sequence[str] | None = None) -> str:
         value = self.raw(key, default)
         if not isinstance(value, str):
-            raise ScenarioError(f"{self.at(key)}: expected a string, got {value!r}")
+            raise ScenarioError(f"{self.at(key)}: expected a string, got {shown(value)}")
         if choices is not None and value not in choices:
-            raise ScenarioError(f"{self.at(key)}: unknown {value!r}; accepted: {', '.join(choices)}")
+            raise ScenarioError(f"{self.at(key)}: unknown {shown(value)}; accepted: {', '.join(choices)}")
         return value
 
     def boolean(self, key: str, default: Any = ...) -> bool:
         value = self.raw(key, default)
         if not isinstance(value, bool):
-            raise ScenarioError(f"{self.at(key)}: expected true or false, got {value!r}")
+            raise ScenarioError(f"{self.at(key)}: expected true or false, got {shown(value)}")
         return value
 
     def numbers(self, key: str, default: Any = ..., *, positive: bool = False) -> tuple[float, ...]:
@@ -68,7 +68,7 @@ class Fields:
         if value is None:
             return None
         if not isinstance(value, (list, tuple)) or not value:
-            raise ScenarioError(f"{self.at(key)}: expected a list of numbers, got {value!r}")
+            raise ScenarioError(f"{self.at(key)}: expected a list of numbers, got {shown(value)}")
         return tuple(check_number(v, f"{self.at(key)}[{i}]", positive=positive) for i, v in enumerate(value))
 
     def section(self, key: str, *, accepted: Sequence[str], default: Any = ...) -> "Fields":

@@ -9,7 +9,8 @@ Each caller raises its own error class (PathError, ScenarioError, ...) so that a
     <name>: must be >= 0, got -1.0         (nonnegative=True, or minimum=0)
     <name>: must be <= 1, got 1.5          (maximum=1)
 
-The offending value is shown as given (repr), so a YAML integer reads back as written.
+The offending value is shown as given (repr, cut to SHOWN_CHARS_MAX characters), so a YAML
+integer reads back as written.
 """
 
 from __future__ import annotations
@@ -18,6 +19,22 @@ import math
 from typing import Any
 
 import numpy as np
+
+
+# Echoed user values and file names are cut here so every message stays one short line.
+SHOWN_CHARS_MAX = 60
+PATH_CHARS_MAX = 160
+
+
+def shown(value: Any) -> str:
+    """repr(value), cut to SHOWN_CHARS_MAX characters (with an ellipsis)."""
+    return cut(repr(value))
+
+
+def cut(text: str, *, limit: int = SHOWN_CHARS_MAX) -> str:
+    """text cut to `limit` characters (with an ellipsis), line breaks escaped."""
+    text = text if len(text) <= limit else text[:limit] + "…"
+    return text.replace("\r", "\\r").replace("\n", "\\n")
 
 
 def real_number(value: Any, *, name: str, error: type[Exception], positive: bool = False,
@@ -30,16 +47,16 @@ def real_number(value: Any, *, name: str, error: type[Exception], positive: bool
     if isinstance(value, (np.integer, np.floating)):
         value = value.item()
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise error(f"{name}: expected a number, got {value!r}")
+        raise error(f"{name}: expected a number, got {shown(value)}")
     number = float(value)
     if not math.isfinite(number):
-        raise error(f"{name}: must be finite, got {value!r}")
+        raise error(f"{name}: must be finite, got {shown(value)}")
     if positive and number <= 0.0:
-        raise error(f"{name}: must be > 0, got {value!r}")
+        raise error(f"{name}: must be > 0, got {shown(value)}")
     if nonnegative and number < 0.0:
-        raise error(f"{name}: must be >= 0, got {value!r}")
+        raise error(f"{name}: must be >= 0, got {shown(value)}")
     if minimum is not None and number < minimum:
-        raise error(f"{name}: must be >= {minimum:g}, got {value!r}")
+        raise error(f"{name}: must be >= {minimum:g}, got {shown(value)}")
     if maximum is not None and number > maximum:
-        raise error(f"{name}: must be <= {maximum:g}, got {value!r}")
+        raise error(f"{name}: must be <= {maximum:g}, got {shown(value)}")
     return number

@@ -12,10 +12,12 @@ from __future__ import annotations
 import csv
 import math
 import pathlib
+import stat
 
 import numpy as np
 
-from rcvsim.geodesy import latlon_to_local_xy
+from rcvsim.geodesy import GeodesyError, latlon_to_local_xy
+from rcvsim.numbers import cut, shown
 from rcvsim.path import Path, PathError, dedupe_points, path_from_points, vertex_headings_rad
 
 # Accepted header pairs per `columns` value, matched case-insensitively.
@@ -23,6 +25,10 @@ ACCEPTED_HEADERS: dict[str, tuple[tuple[str, str], ...]] = {
     "xy": (("x", "y"), ("x_m", "y_m")),
     "latlon": (("lat", "lon"), ("latitude", "longitude")),
 }
+
+
+# A recorded row is ~20 bytes and costs ~200 bytes while parsed: 64 MiB is ~3e6 rows, ~0.7 GB.
+CSV_BYTES_MAX = 64 << 20
 
 
 class CsvPathError(ValueError):
@@ -36,11 +42,24 @@ def _accepted_text(columns: str) -> str:
 
 def _read_columns(path: pathlib.Path, columns: str) -> tuple[np.ndarray, np.ndarray]:
     try:
-        with path.open(newline="") as handle:
+        info = path.stat()
+    except FileNotFoundError:
+        raise CsvPathError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise CsvPathError(f"{path}: cannot read file ({exc.strerror})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise CsvPathError(f"{path}: not a regular file")
+    if info.st_size > CSV_BYTES_MAX:
+        raise CsvPathError(f"{path}: {info.st_size} bytes, over the budget of {CSV_BYTES_MAX} "
+                           f"(~3 million rows); thin the recording")
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
             rows = list(csv.reader(handle))
     except FileNotFoundError:
         raise CsvPathError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
+        raise CsvPathError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except (OSError, csv.Error) as exc:
         raise CsvPathError(f"{path}: cannot read file ({exc.__class__.__name__})") from None
     header_line = next((i for i, row in enumerate(rows) if any(c.strip() for c in row)), None)
     if header_line is None:
@@ -61,13 +80,16 @@ def _read_columns(path: pathlib.Path, columns: str) -> tuple[np.ndarray, np.ndar
         for col, name in ((col_a, names[0]), (col_b, names[1])):
             text = row[col].strip() if col < len(row) else ""
             try:
+                # Python's float() also reads '2_6' as 26; a recording never means that.
+                if "_" in text:
+                    raise ValueError(text)
                 value = float(text)
             except ValueError:
-                raise CsvPathError(f"{path}: row {line_no}: non-numeric value {text!r} in "
-                                   f"column {name}") from None
+                raise CsvPathError(f"{path}: row {line_no}: non-numeric value {shown(text)} in "
+                                   f"column {cut(name)}") from None
             if not math.isfinite(value):
-                raise CsvPathError(f"{path}: row {line_no}: non-finite value {text!r} in "
-                                   f"column {name}")
+                raise CsvPathError(f"{path}: row {line_no}: non-finite value {shown(text)} in "
+                                   f"column {cut(name)}")
             values.append(value)
         first.append(values[0])
         second.append(values[1])
@@ -109,7 +131,10 @@ def load_path_csv(path: pathlib.Path, *, columns: str, spacing_m: float,
         if a.size and (np.any(np.abs(a) > 90.0) or np.any(np.abs(b) > 180.0)):
             raise CsvPathError(f"{path}: latitude must lie in [-90, 90] and longitude in "
                                f"[-180, 180] degrees")
-        xy = latlon_to_local_xy(a, b) if a.size else np.zeros((0, 2))
+        try:
+            xy = latlon_to_local_xy(a, b) if a.size else np.zeros((0, 2))
+        except GeodesyError as exc:
+            raise CsvPathError(f"{path}: {exc}") from None
     else:
         xy = np.stack([a, b], axis=1) if a.size else np.zeros((0, 2))
     if xy.shape[0] < 2 or dedupe_points(xy).size < 2:

@@ -14,12 +14,12 @@ import dataclasses
 from pathlib import Path as FilePath
 from typing import Any, Mapping, Sequence
 
-import yaml
-
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import KINEMATIC_POINTS, ConfigError, MpcConfig
 from mpc.reference import DIFFERENCES
+from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.config import Fields, ScenarioError, check_number
+from rcvsim.numbers import PATH_CHARS_MAX, cut, shown
 
 SCENARIO_DIR = FilePath(__file__).resolve().parent.parent / "scenarios"
 CONTROLLER_NAMES = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
@@ -110,12 +110,23 @@ def scenario_names() -> list[str]:
 def resolve_scenario_file(name_or_path: str) -> FilePath:
     candidate = FilePath(name_or_path)
     if candidate.suffix in (".yaml", ".yml") or "/" in name_or_path:
-        if not candidate.is_file():
-            raise ScenarioError(f"{name_or_path}: scenario file not found")
+        try:
+            exists, regular = candidate.exists(), candidate.is_file()
+        except (OSError, ValueError) as exc:   # a name too long for the file system, a NUL byte
+            raise ScenarioError(f"{cut(name_or_path, limit=PATH_CHARS_MAX)}: cannot read scenario file "
+                                f"({getattr(exc, 'strerror', None) or exc})") from None
+        if not exists:
+            raise ScenarioError(f"{cut(name_or_path, limit=PATH_CHARS_MAX)}: scenario file not found")
+        if not regular:
+            raise ScenarioError(f"{cut(name_or_path, limit=PATH_CHARS_MAX)}: not a regular file (a scenario is a .yaml file)")
         return candidate
     registered = SCENARIO_DIR / f"{name_or_path}.yaml"
-    if not registered.is_file():
-        raise ScenarioError(f"scenario: unknown {name_or_path!r}; accepted: {', '.join(scenario_names())} "
+    try:
+        known = registered.is_file()
+    except OSError:   # a name too long for the file system is no registered scenario either
+        known = False
+    if not known:
+        raise ScenarioError(f"scenario: unknown {shown(name_or_path)}; accepted: {', '.join(scenario_names())} "
                             "or a path to a .yaml file")
     return registered
 
@@ -123,15 +134,16 @@ def resolve_scenario_file(name_or_path: str) -> FilePath:
 def parse_override(text: str) -> tuple[list[str], Any]:
     """'a.b=VALUE' -> (['a', 'b'], parsed VALUE) with VALUE read as YAML."""
     if "=" not in text:
-        raise ScenarioError(f"--set {text}: expected KEY=VALUE, e.g. speed_mps=8")
+        raise ScenarioError(f"--set {cut(text)}: expected KEY=VALUE, e.g. speed_mps=8")
     key, value_text = text.split("=", 1)
     keys = key.strip().split(".")
     if not all(keys):
-        raise ScenarioError(f"--set {text}: empty key")
+        raise ScenarioError(f"--set {cut(text)}: empty key")
     try:
-        value = yaml.safe_load(value_text) if value_text.strip() else None
-    except yaml.YAMLError:
-        raise ScenarioError(f"--set {text}: value is not valid YAML") from None
+        value = load_yaml_text(value_text, where="value") if value_text.strip() else None
+    except YamlError as exc:
+        problem = "is not valid YAML" if exc.problem.startswith("not valid YAML") else f"refused: {exc.problem}"
+        raise ScenarioError(f"--set {cut(text)}: value {problem}") from None
     return keys, value
 
 
@@ -145,7 +157,7 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
             if child is None:
                 child = node[key] = {}
             if not isinstance(child, dict):
-                raise ScenarioError(f"--set {text}: {'.'.join(keys[:depth + 1])} is not a mapping")
+                raise ScenarioError(f"--set {cut(text)}: {cut('.'.join(keys[:depth + 1]))} is not a mapping")
             node = child
         node[keys[-1]] = value
     return data
@@ -154,13 +166,9 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
 def load_scenario(name_or_path: str, *, overrides: Sequence[str] = ()) -> Scenario:
     source = resolve_scenario_file(name_or_path)
     try:
-        data = yaml.safe_load(source.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" at line {mark.line + 1}" if mark else ""
-        raise ScenarioError(f"{source.name}: not valid YAML{line}") from None
-    except OSError as exc:
-        raise ScenarioError(f"{source}: cannot read ({exc.strerror})") from None
+        data = read_yaml_file(source, where=cut(source.name, limit=PATH_CHARS_MAX), kind="scenario file")
+    except YamlError as exc:
+        raise ScenarioError(str(exc)) from None
     if not isinstance(data, dict):
         raise ScenarioError(f"{source.name}: expected a mapping at the top level")
     data = apply_overrides(data, overrides)
@@ -178,7 +186,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     surface = top.raw("surface", {"type": "flat"})
     if not isinstance(surface, Mapping) or surface.get("type") not in SURFACE_TYPES:
         kind = surface.get("type") if isinstance(surface, Mapping) else surface
-        raise ScenarioError(f"surface.type: unknown {kind!r}; accepted: {', '.join(SURFACE_TYPES)}")
+        raise ScenarioError(f"surface.type: unknown {shown(kind)}; accepted: {', '.join(SURFACE_TYPES)}")
     road_f = top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={})
     road = RoadSpec(width_m=road_f.number("width_m", 7.0, positive=True),
                     shoulder_m=road_f.number("shoulder_m", 1.5, minimum=0.0),
@@ -297,7 +305,7 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
             where = f"path.segments[{i}]"
             if not isinstance(seg, Mapping) or seg.get("type") not in SEGMENT_TYPES:
                 kind_value = seg.get("type") if isinstance(seg, Mapping) else seg
-                raise ScenarioError(f"{where}.type: unknown {kind_value!r}; accepted: {', '.join(SEGMENT_TYPES)}")
+                raise ScenarioError(f"{where}.type: unknown {shown(kind_value)}; accepted: {', '.join(SEGMENT_TYPES)}")
             accepted = {"straight": ("type", "length_m"), "arc": ("type", "radius_m", "angle_rad"),
                         "clothoid": ("type", "length_m", "curvature_end_1pm")}[seg["type"]]
             s = Fields(seg, where, accepted=accepted)
@@ -308,9 +316,16 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
         return PathSpec(kind=kind, segments=tuple(segments), **common)
     c = f.section("csv", accepted=("file", "columns", "heading_window"))
     file_name = c.string("file")
-    csv_file = (source.parent / file_name).resolve()
-    if not csv_file.is_file():
-        raise ScenarioError(f"path.csv.file: {file_name} not found (relative to {source.parent})")
+    try:
+        csv_file = (source.parent / file_name).resolve()
+        exists, regular = csv_file.exists(), csv_file.is_file()
+    except (OSError, ValueError) as exc:   # too long a name, a NUL byte
+        raise ScenarioError(f"path.csv.file: {cut(file_name, limit=PATH_CHARS_MAX)}: cannot be opened "
+                            f"({getattr(exc, 'strerror', None) or exc})") from None
+    if not exists:
+        raise ScenarioError(f"path.csv.file: {cut(file_name, limit=PATH_CHARS_MAX)} not found (relative to {source.parent})")
+    if not regular:
+        raise ScenarioError(f"path.csv.file: {cut(file_name, limit=PATH_CHARS_MAX)} is not a regular file")
     window = c.integer("heading_window", 1, minimum=1)
     if window % 2 == 0:
         raise ScenarioError(f"path.csv.heading_window: must be odd, got {window}")
@@ -324,7 +339,8 @@ def _parse_noise(raw: Any) -> NoiseSpec:
     s = Fields(sigma_raw, "noise.sigma", accepted=tuple(THESIS_NOISE_SIGMA))
     sigma = {k: s.number(k, v, minimum=0.0) for k, v in THESIS_NOISE_SIGMA.items()}
     return NoiseSpec(enabled=f.boolean("enabled", False), sigma=sigma,
-                     rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0))
+                     # A uniform draw over more than ~1e308 overflows; 1 km is already meaningless.
+                     rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0, maximum=1000.0))
 
 
 def _start_offset(start: Fields, road: RoadSpec) -> float:

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
-
 from mpc.params import VehicleParams
-from rcvsim.config import Fields, ScenarioError
+from rcvsim.config import ScenarioError
 from rcvsim.plants.base import Plant
+from rcvsim.plants.options import plant_kwargs
 from rcvsim.road.road import Road
 from rcvsim.scenario import PLANT_NAMES, Scenario
 
@@ -19,15 +18,15 @@ DESCRIPTIONS = {
 def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehicleParams) -> Plant:
     if name not in PLANT_NAMES:
         raise ScenarioError(f"plant: unknown {name!r}; accepted: {', '.join(PLANT_NAMES)}")
-    options: Mapping[str, Any] = scenario.plant_options.get(name, {})
-    where = f"{scenario.source.name}: plant.{name}"
+    # Every plant's options are checked, not only those of the plant that runs.
+    kwargs = {plant: plant_kwargs(plant, scenario.plant_options.get(plant, {}),
+                                  where=f"{scenario.source.name}: plant.{plant}")
+              for plant in PLANT_NAMES}
     if name == "bicycle":
-        f = Fields(options, where, accepted=("step_s", "switch_speed_mps"))
         from rcvsim.plants.bicycle import BicyclePlant
 
-        return BicyclePlant(params=params, road=road, step_s=f.number("step_s", positive=True, maximum=1.0) if f.has("step_s") else None,
-                            switch_speed_mps=f.number("switch_speed_mps", 5.0, minimum=0.0),
-                            printed_heading=scenario.equations == "printed")
-    from rcvsim.plants.mujoco.plant import make_mujoco_plant
+        return BicyclePlant(params=params, road=road, printed_heading=scenario.equations == "printed",
+                            **kwargs["bicycle"])
+    from rcvsim.plants.mujoco.plant import MujocoPlant
 
-    return make_mujoco_plant(road=road, params=params, options=options, where=where)
+    return MujocoPlant(road=road, params=params, **kwargs["mujoco"])

@@ -49,12 +49,12 @@ import numpy as np
 
 from mpc.params import VehicleParams
 from mpc.types import Command, VehicleState
-from rcvsim.config import Fields
 from rcvsim.plants.base import PlantObservation, PlantStatus, WheelObservation
 from rcvsim.plants.mujoco import model as mjmodel
 from rcvsim.plants.mujoco.actuation import SteeringSlew, check_command, wheel_torque_nm
 from rcvsim.plants.mujoco.params import MujocoParams, load_mujoco_params
 from rcvsim.plants.mujoco.tyre import TyreModel, rolling_resistance_torque_nm
+from rcvsim.plants.options import MUJOCO_OPTIONS, plant_kwargs
 from rcvsim.road.mjcf import add_road_to_spec, wheel_surface_geomgroup
 
 
@@ -621,7 +621,7 @@ class MujocoPlant:
             self._status_reason = f"left the road at ({x_m:.2f}, {y_m:.2f}) m at t = {self._data.time:.3f} s"
 
 
-PLANT_OPTIONS = ("timestep_s", "friction", "visual_road")
+PLANT_OPTIONS = MUJOCO_OPTIONS
 
 
 def make_mujoco_plant(*, road, params: VehicleParams, options: Mapping[str, Any], where: str) -> MujocoPlant:
@@ -631,8 +631,4 @@ def make_mujoco_plant(*, road, params: VehicleParams, options: Mapping[str, Any]
     visual_road: build the road's visual mesh (default true; only rendering needs it).
     Errors are ScenarioErrors naming `where.key`.
     """
-    fields = Fields(options, where, accepted=PLANT_OPTIONS)
-    timestep = fields.number("timestep_s", positive=True, maximum=0.01) if fields.has("timestep_s") else None
-    friction = fields.number("friction", positive=True, maximum=2.0) if fields.has("friction") else None
-    return MujocoPlant(road=road, params=params, timestep_s=timestep, friction=friction,
-                       visual_road=fields.boolean("visual_road", True))
+    return MujocoPlant(road=road, params=params, **plant_kwargs("mujoco", options, where=where))

@@ -1,0 +1,133 @@
+"""One strict YAML reader for every file and value a user hands to rcvsim or mpc.
+
+It lives in `mpc` because `mpc` must not import `rcvsim`; rcvsim's scenario loader imports it.
+On top of PyYAML's safe loader it:
+
+* refuses anchors and aliases (an alias bomb would otherwise expand to gigabytes);
+* refuses duplicate mapping keys (PyYAML keeps the last one silently);
+* caps nesting at MAX_DEPTH levels (deeper documents overflow the recursive composer);
+* reads numbers in YAML 1.2 form too: `1e1`, `8e0`, `3e-2`, `1.0e5` are floats (under PyYAML's
+  YAML 1.1 resolver they are strings);
+* reads files as UTF-8 only, at most MAX_FILE_BYTES, and only regular files.
+
+Every error is a YamlError whose message is one line: `<where>: <problem>[ at line N]`.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import stat
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+MAX_DEPTH = 64
+MAX_FILE_BYTES = 1 << 20   # scenario and parameter files are a few kB
+
+# YAML 1.2 core-schema floats that PyYAML's 1.1 resolver leaves as strings: an exponent without
+# a dot in the mantissa (`1e1`) or without a sign (`1.0e5`).
+_FLOAT_1_2 = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
+
+
+class YamlError(ValueError):
+    """A YAML text or file is unusable; str(error) is one line `<where>: <problem>[ at line N]`,
+    `problem` the part after `where`."""
+
+    def __init__(self, where: str, problem: str) -> None:
+        super().__init__(f"{where}: {problem}")
+        self.problem = problem
+
+
+class _Refusal(yaml.YAMLError):
+    def __init__(self, problem: str, mark) -> None:
+        super().__init__(problem)
+        self.problem = problem
+        self.problem_mark = mark
+
+
+class _StrictLoader(yaml.SafeLoader):
+    def __init__(self, stream) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            raise _Refusal(f"aliases (*{_short(event.anchor)}) are not accepted", event.start_mark)
+        anchor = getattr(event, "anchor", None)
+        if anchor is not None:
+            raise _Refusal(f"anchors (&{_short(anchor)}) are not accepted", event.start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise _Refusal(f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                if isinstance(key_node, yaml.ScalarNode):
+                    key = self.construct_object(key_node, deep=True)
+                    try:
+                        duplicate = key in seen
+                        seen.add(key)
+                    except TypeError:    # an unhashable key; the base class reports it
+                        continue
+                    if duplicate:
+                        raise _Refusal(f"duplicate key {_short(repr(key))}", key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_1_2, list("-+0123456789."))
+
+
+def load_yaml_text(text: str, *, where: str) -> Any:
+    """Parse one YAML document; raise YamlError('<where>: ...') if it is not acceptable."""
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except _Refusal as exc:
+        raise YamlError(where, f"{exc.problem}{_line(exc.problem_mark)}") from None
+    except yaml.YAMLError as exc:
+        raise YamlError(where, f"not valid YAML{_line(getattr(exc, 'problem_mark', None))}") from None
+
+
+def read_yaml_file(path: Path | str, *, where: str | None = None, kind: str = "file") -> Any:
+    """Read a regular UTF-8 file of at most MAX_FILE_BYTES and parse it with load_yaml_text.
+
+    kind names the file in the "cannot read" message (e.g. "parameter file").
+    """
+    path = Path(path)
+    where = where or str(path)
+    try:
+        info = os.stat(path)
+    except OSError as exc:
+        raise YamlError(where, f"cannot read {kind} ({exc.strerror})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise YamlError(where, "not a regular file")
+    if info.st_size > MAX_FILE_BYTES:
+        raise YamlError(where, f"{info.st_size} bytes; at most {MAX_FILE_BYTES} are read")
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise YamlError(where, f"cannot read {kind} ({exc.strerror})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise YamlError(where, f"more than {MAX_FILE_BYTES} bytes; at most {MAX_FILE_BYTES} are read")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise YamlError(where, f"not UTF-8 text (byte {exc.start})") from None
+    return load_yaml_text(text, where=where)
+
+
+def _line(mark) -> str:
+    return f" at line {mark.line + 1}" if mark is not None else ""
+
+
+def _short(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[:limit] + "…"
