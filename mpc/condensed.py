@@ -19,6 +19,18 @@ import dataclasses
 import numpy as np
 import scipy.sparse as sp
 
+# The dense matrices of one step (Phi, Gamma and its weighted copy, H and the solver's copy of
+# its pattern) must fit in this many bytes; checked before any of them is allocated.
+QP_BYTES_MAX = 512 << 20
+
+
+def condensed_qp_bytes(*, hp: int, hc: int, nz: int, nu: int) -> int:
+    """Estimated peak bytes of one step's condensed QP: Phi (hp nz, nz), Gamma and its weighted
+    copy and a working row block (3 x (hp nz, hc nu)), H plus the backend's index arrays of its
+    upper triangle (~4 x (hc nu)^2), all 8-byte numbers."""
+    n = hc * nu
+    return 8 * (hp * nz * nz + 3 * hp * nz * n + 4 * n * n)
+
 
 @dataclasses.dataclass(frozen=True)
 class CondensedQp:

@@ -9,7 +9,7 @@ from typing import Protocol
 
 import numpy as np
 
-from mpc.condensed import build_qp, constraint_matrix
+from mpc.condensed import QP_BYTES_MAX, build_qp, condensed_qp_bytes, constraint_matrix
 from mpc.models import make_model
 from mpc.params import VehicleParams
 from mpc.reference import ReferenceGenerator, ReferencePath
@@ -155,6 +155,11 @@ class MpcController:
                                  point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
         nz, nu = len(self._model.state_names), len(self._model.input_names)
+        qp_bytes = condensed_qp_bytes(hp=config.hp, hc=config.hc, nz=nz, nu=nu)
+        if qp_bytes > QP_BYTES_MAX:   # refuse before anything of that size is allocated
+            raise ConfigError(f"controller.hp: the condensed QP of hp {config.hp}, hc {config.hc} needs "
+                              f"~{qp_bytes / 2**20:.0f} MiB, over the budget of {QP_BYTES_MAX >> 20} MiB; "
+                              f"lower hp or hc")
         p = config.q if config.p is None else config.p
         for label, values, size in (("q", config.q, nz), ("p", p, nz), ("r", config.r, nu)):
             if len(values) != size:

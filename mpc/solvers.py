@@ -7,9 +7,12 @@ status must be checked: an unsolved problem's x is not to be used.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
+import signal
 import time
+from typing import Iterator
 
 import numpy as np
 import scipy.sparse as sp
@@ -81,10 +84,11 @@ class OsqpBackend:
                                eps_rel=s.eps_rel, max_iter=s.max_iter)
         else:
             self._solver.update(Px=values, q=gradient, l=lower, u=upper)
-        result = self._solver.solve(raise_error=False)
+        with _sigint_held():
+            result = self._solver.solve(raise_error=False)
         elapsed = time.perf_counter() - start
         if int(result.info.status_val) == _OSQP_SIGINT:
-            # OSQP catches SIGINT while it solves; hand the interrupt back to Python.
+            # Another thread took the SIGINT during the solve; hand the interrupt back to Python.
             raise KeyboardInterrupt
         status = _OSQP_STATUS.get(int(result.info.status_val), QpStatus.NUMERICAL_ERROR)
         x = None if result.x is None else np.array(result.x)
@@ -92,6 +96,25 @@ class OsqpBackend:
 
 
 _OSQP_SIGINT = 10
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Block SIGINT in this thread for one OSQP solve.
+
+    OSQP installs its own SIGINT handler while it solves: it swallows the signal, prints
+    "Solver interrupted" on stdout (whatever `verbose` says) and returns a status. Held blocked,
+    the signal stays pending and reaches Python's handler right after the solve (which lasts
+    at most max_iter iterations), so the caller's policy (e.g. the CLI's) applies.
+    """
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 _OSQP_STATUS = {  # osqp.SolverStatus values in OSQP 1.x
     1: QpStatus.SOLVED,
     2: QpStatus.SOLVED_INACCURATE,

@@ -15,6 +15,8 @@ from typing import Sequence
 
 from mpc.params import ParameterError
 from rcvsim.config import ScenarioError
+from rcvsim.files import OutputError
+from rcvsim.signals import Interrupted, RunSignals, exit_code
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -94,11 +96,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_bench(out=args.out, plants=plants)
             return EXIT_OK
     except (BadInput, ScenarioError, ParameterError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        _error(exc)
         return EXIT_BAD_INPUT
-    except OutputUnavailable as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (OutputUnavailable, OutputError) as exc:
+        _error(exc)
         return EXIT_FAILURE
+    except Interrupted as exc:
+        _error(f"interrupted by {exc} during start-up; nothing was written")
+        return exit_code(exc.signum)
     except RuntimeError as exc:
         # mujoco refuses to import at all with an unknown MUJOCO_GL.
         if "MUJOCO_GL" not in str(exc):
@@ -111,9 +116,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     return EXIT_FAILURE
 
 
-def _raise_interrupt(signum, frame) -> None:
-    # SIGTERM ends a run like Ctrl-C: the runner keeps the trace and metrics simulated so far.
-    raise KeyboardInterrupt
+MESSAGE_CHARS_MAX = 300
+
+
+def _error(message) -> None:
+    """Print `error: <message>` as one line of at most MESSAGE_CHARS_MAX characters."""
+    text = " ".join(f"error: {message}".split())
+    if len(text) > MESSAGE_CHARS_MAX:
+        text = text[:MESSAGE_CHARS_MAX - 1] + "…"
+    print(text, file=sys.stderr)
 
 
 def _cmd_road(args) -> int:
@@ -231,8 +242,14 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
 
 
 def _cmd_run(args) -> int:
+    signals = RunSignals()
+    with signals.installed():
+        return _run_with_signals(args, signals)
+
+
+def _run_with_signals(args, signals: RunSignals) -> int:
+    """Start-up, run, write (rcvsim.signals says what a signal does in each phase)."""
     from rcvsim.progress import ProgressBar
-    from rcvsim.review.figures import write_thesis_figures
     from rcvsim.scenario import load_scenario
     from rcvsim.session import build_world, default_run_dir, prepare_run_dir, write_run
 
@@ -249,41 +266,64 @@ def _cmd_run(args) -> int:
     try:
         observers = _make_observers(args, world=world, run_dir=run_dir, controller=controller)
     except BaseException:
-        if not any(run_dir.iterdir()):
-            run_dir.rmdir()
+        _remove_if_empty(run_dir)
         raise
     bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
-    previous_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        result = world.run(seed=args.seed, progress=bar.update, observers=observers)
+        signals.phase = signals.RUNNING
+        result = world.run(seed=args.seed, progress=bar.update, observers=observers,
+                           stop_requested=signals.stop_requested)
+    except BaseException:
+        signals.phase = signals.WRITING
+        for observer in observers:
+            observer.abort()
+        _remove_if_empty(run_dir)
+        raise
+    finally:
+        bar.close()
+    signals.phase = signals.WRITING
+    try:
+        written, warnings = write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant,
+                                      seed=args.seed, path_xy=world.road.centreline.points_xy,
+                                      before_metrics=[_finisher(o, result) for o in observers])
     except BaseException:
         for observer in observers:
             observer.abort()
         raise
-    finally:
-        signal.signal(signal.SIGTERM, previous_sigterm)
-        bar.close()
-    write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant, seed=args.seed)
-    written = ["metrics.json", "trace.csv", "summary.png"]
-    if len(result.trace):
-        write_thesis_figures(result.trace, run_dir, scenario_name=scenario.name, controller=controller,
-                             plant=plant, path_xy=world.road.centreline.points_xy)
-        written.append("fig4_*.png")
-    else:   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
-        print(f"warning: no figures: the run ended before its first step ({result.status}: "
-              f"{result.status_reason})", file=sys.stderr)
     for observer in observers:
-        if type(observer).__name__ == "RerunRecorder":
-            target = observer.finish(result.trace, result.metrics)
-        else:
-            target = observer.finish()
-        for warning in getattr(observer, "warnings", ()):
-            print(f"warning: {warning}", file=sys.stderr)
-        if target is not None:
-            written.append(str(target))
+        warnings.extend(getattr(observer, "warnings", ()))
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     _print_summary(result.metrics, scenario=scenario, controller=controller, plant=plant)
     print(f"  wrote {run_dir}/ ({', '.join(written)})")
+    if signals.received is not None and result.status != "interrupted":
+        name = signal.Signals(signals.received).name
+        _error(f"interrupted by {name} after the run; its files are complete in {run_dir}/")
+        return exit_code(signals.received)
     return EXIT_OK
+
+
+def _finisher(observer, result):
+    """A before-metrics writer that closes one recorder and returns the name it wrote."""
+    def finish() -> str | None:
+        try:
+            if type(observer).__name__ == "RerunRecorder":
+                target = observer.finish(result.trace, result.metrics)
+            else:
+                target = observer.finish()
+        except OSError as exc:
+            raise OutputError(f"{type(observer).__name__}: recording not written "
+                              f"({exc.strerror or exc.__class__.__name__})") from None
+        return None if target is None else str(target)
+    return finish
+
+
+def _remove_if_empty(run_dir: FilePath) -> None:
+    try:
+        if run_dir.is_dir() and not any(run_dir.iterdir()):
+            run_dir.rmdir()
+    except OSError:
+        pass
 
 
 def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:

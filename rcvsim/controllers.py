@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from mpc.baselines import BASELINE_NAMES, GeometricController
-from mpc.controller import Controller, MpcController
+from mpc.controller import ConfigError, Controller, MpcController
 from mpc.params import VehicleParams
 from rcvsim.config import ScenarioError
 from rcvsim.path import Path
@@ -28,9 +28,13 @@ def make_controller(name: str, *, scenario: Scenario, params: VehicleParams, pat
                                    path=reference_path(path), speed_mps=scenario.speed_mps)
     model, steering = name.split("-")
     printed = scenario.equations == "printed"
-    return MpcController(model=model, steering=steering, params=params,
-                         config=scenario.controller_config(name), path=reference_path(path),
-                         speed_mps=scenario.speed_mps,
-                         # The printed equations divide by m + mj; prediction and plant then agree.
-                         model_mass_kg=params.thesis_mass_kg if printed else None,
-                         printed_heading=printed)
+    try:
+        return MpcController(model=model, steering=steering, params=params,
+                             config=scenario.controller_config(name), path=reference_path(path),
+                             speed_mps=scenario.speed_mps,
+                             # The printed equations divide by m + mj; prediction and plant then agree.
+                             model_mass_kg=params.thesis_mass_kg if printed else None,
+                             printed_heading=printed)
+    except ConfigError as exc:
+        raise ScenarioError(f"{scenario.source.name}: "
+                            f"{str(exc).replace('controller.', f'controllers.{name}.', 1)}") from None

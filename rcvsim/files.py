@@ -1,25 +1,44 @@
-"""Atomic file writes: a reader never sees a half-written output file."""
+"""Atomic file writes: a reader never sees a half-written output file.
+
+Each file is written to a hidden temporary file next to it and moved in place with one
+os.replace, so an interruption at any point leaves the previous file (or none) or the complete
+new one; the temporary file is removed on every error. Any OSError (a full disk, a vanished
+directory, a permission) becomes an OutputError whose one-line message names the file.
+"""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
 from pathlib import Path as FilePath
 from typing import Any
 
+TEMP_SUFFIX = ".tmp"
+
+
+class OutputError(Exception):
+    """An output file could not be written; str(error) is one line naming the file."""
+
 
 def write_bytes_atomic(path: FilePath, data: bytes) -> None:
     path = FilePath(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
         os.chmod(tmp, 0o644)  # mkstemp makes files private; outputs are ordinary files
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    except BaseException as exc:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        if isinstance(exc, OSError):
+            raise OutputError(_lost(path, exc)) from None
         raise
 
 
@@ -29,3 +48,16 @@ def write_text_atomic(path: FilePath, text: str) -> None:
 
 def write_json_atomic(path: FilePath, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+def save_figure_atomic(fig, path: FilePath, *, dpi: int) -> None:
+    """Render a matplotlib figure in memory (format from the suffix) and write it atomically."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=FilePath(path).suffix.lstrip(".") or "png", dpi=dpi)
+    write_bytes_atomic(path, buffer.getvalue())
+
+
+def _lost(path: FilePath, exc: OSError) -> str:
+    if not path.parent.is_dir():
+        return f"{path}: not written: its directory {path.parent} no longer exists"
+    return f"{path}: not written ({exc.strerror or exc.__class__.__name__})"

@@ -24,6 +24,11 @@ _SPACING_MAX_M = 10.0
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _QUAD_SUB_LEN_MAX_M = 0.25
 _QUAD_SUB_TURN_MAX_RAD = 0.05
+# Budgets, checked before anything is allocated (README "Budgets"). A path point costs ~100
+# bytes across the path, its k-d tree and the road built on it: 5e6 points (50 km at 1 cm) is
+# ~0.5 GB. Clothoid quadrature nodes are 8-byte floats in a few arrays of that many.
+PATH_POINTS_MAX = 5_000_000
+QUAD_NODES_MAX = 20_000_000
 
 
 class PathError(ValueError):
@@ -354,11 +359,20 @@ def _check_number(value, *, name: str, positive: bool = False) -> float:
     return real_number(value, name=name, error=PathError, positive=positive)
 
 
+def check_point_budget(*, length_m: float, spacing_m: float) -> None:
+    """Refuse a path of more than PATH_POINTS_MAX points before any of them is allocated."""
+    points = length_m / spacing_m   # inf for an overflowing length: refused too
+    if not points <= PATH_POINTS_MAX:
+        raise PathError(f"spacing_m: {length_m:.4g} m of path at {spacing_m:g} m spacing is {points:.3g} "
+                        f"points, over the budget of {PATH_POINTS_MAX:.3g}; raise spacing_m or shorten the path")
+
+
 def _uniform_grid(length_m: float, spacing_m: float) -> tuple[np.ndarray, float]:
     """Arc-length grid from 0 to length_m inclusive, step <= spacing_m, uniform.
 
     The step is shrunk (by less than spacing/length relative) so the end lies on the grid.
     """
+    check_point_budget(length_m=length_m, spacing_m=spacing_m)
     n_steps = max(1, int(math.ceil(length_m / spacing_m - 1e-9)))
     step = length_m / n_steps
     s = np.arange(n_steps + 1, dtype=float) * step
@@ -410,7 +424,12 @@ class _Piece:
         gaps = np.diff(edges)
         k_max = max(abs(self.curvature0_1pm), abs(self.curvature1_1pm), 1e-12)
         sub_max = min(_QUAD_SUB_LEN_MAX_M, _QUAD_SUB_TURN_MAX_RAD / k_max)
-        n_sub = max(1, int(math.ceil(float(np.max(gaps, initial=0.0)) / sub_max)))
+        sub_intervals = float(np.max(gaps, initial=0.0)) / sub_max
+        if sub_intervals * len(gaps) * len(_GAUSS_NODES) > QUAD_NODES_MAX:
+            raise PathError(f"clothoid: {self.length_m:.4g} m turning to curvature {self.curvature1_1pm:.4g} 1/m "
+                            f"needs {sub_intervals * len(gaps) * len(_GAUSS_NODES):.3g} quadrature nodes, over "
+                            f"the budget of {QUAD_NODES_MAX:.3g}; shorten it or lower |curvature_end_1pm|")
+        n_sub = max(1, int(math.ceil(sub_intervals)))
         frac = (np.arange(n_sub)[:, np.newaxis] + 0.5 * (_GAUSS_NODES[np.newaxis, :] + 1.0)) / n_sub
         nodes = edges[:-1, np.newaxis, np.newaxis] + gaps[:, np.newaxis, np.newaxis] * frac
         weights = (0.5 * _GAUSS_WEIGHTS / n_sub)[np.newaxis, np.newaxis, :] * gaps[:, None, None]
@@ -463,8 +482,12 @@ def build_path(segments: Sequence[Segment], *, start_xy_m: Sequence[float] = (0.
         else:
             raise PathError(f"{where}: expected Straight, Arc or Clothoid, got "
                             f"{type(seg).__name__}")
+        check_point_budget(length_m=s0 + piece.length_m, spacing_m=spacing)
         pieces.append(piece)
-        end_xy = piece.position(np.array([piece.length_m]))[0]
+        try:
+            end_xy = piece.position(np.array([piece.length_m]))[0]
+        except PathError as exc:
+            raise PathError(f"{where}.{exc}") from None
         x0, y0 = float(end_xy[0]), float(end_xy[1])
         heading = float(piece.heading(np.array(piece.length_m)))
         curvature = piece.curvature1_1pm
@@ -481,7 +504,10 @@ def build_path(segments: Sequence[Segment], *, start_xy_m: Sequence[float] = (0.
         if sel.size == 0:
             continue
         u = np.clip(s[sel] - piece.s0_m, 0.0, piece.length_m)
-        points[sel] = piece.position(u)
+        try:
+            points[sel] = piece.position(u)
+        except PathError as exc:
+            raise PathError(f"segments[{j}].{exc}") from None
         headings[sel] = piece.heading(u)
         curvatures[sel] = piece.curvature(u)
     # The last point is the analytic end state (avoids round-off in s[-1] - s0).

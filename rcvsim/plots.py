@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from rcvsim.files import save_figure_atomic  # noqa: E402
 from rcvsim.trace import Trace  # noqa: E402
 
 
@@ -39,7 +40,7 @@ def write_summary_plot(trace: Trace, path: FilePath, *, scenario, controller: st
     fig.suptitle(f"{scenario.name} · {controller} · {plant} — status {metrics['status']}, "
                  f"max ε {metrics['max_deviation_m']:.3f} m, max |ay| {metrics['max_abs_ay_mps2']:.2f}, "
                  f"max |v̇y| {metrics['max_abs_vy_dot_mps2']:.2f} m/s²")
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        save_figure_atomic(fig, path, dpi=90)
+    finally:
+        plt.close(fig)

@@ -48,8 +48,13 @@ class RunResult:
 def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant, road: Road,
                     params: VehicleParams, seed: int | None = None,
                     observers: tuple[StepObserver, ...] = (),
-                    progress: Callable[[float], None] | None = None) -> RunResult:
-    """Drive `plant` with `controller` along the scenario's road; see the module docstring."""
+                    progress: Callable[[float], None] | None = None,
+                    stop_requested: Callable[[], bool] | None = None) -> RunResult:
+    """Drive `plant` with `controller` along the scenario's road; see the module docstring.
+
+    stop_requested: polled before every step; True ends the run `interrupted` (the CLI's
+    signal handlers set it instead of raising, so no interrupt can land outside the loop).
+    """
     path: Path = road.centreline
     ts_s = controller.config.ts_s
     rng = np.random.default_rng(scenario.seed if seed is None else seed)
@@ -72,6 +77,9 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
                 break
             if projection.s_m >= path.length_m - END_TOLERANCE_M:
                 status, reason = "completed", "reached the end of the path"
+                break
+            if stop_requested is not None and stop_requested():
+                status, reason = "interrupted", "interrupted by the user"
                 break
             measured = sensors.measure(true)
             step = controller.step(measured, time_s=t)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import math
+import re
+import warnings
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
 
@@ -11,9 +14,11 @@ import numpy as np
 
 from mpc.controller import Controller
 from mpc.params import VehicleParams, load_vehicle_params
+from rcvsim.budgets import check_run_budget
 from rcvsim.config import ScenarioError
 from rcvsim.controllers import make_controller
-from rcvsim.files import write_json_atomic
+from rcvsim.files import OutputError, write_json_atomic
+from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.path import Path
 from rcvsim.plants.base import Plant
 from rcvsim.plants.registry import make_plant
@@ -23,9 +28,20 @@ from rcvsim.scenario import Scenario
 from rcvsim.world import make_path, make_road
 
 
+RUN_NAME_CHARS_MAX = 64
+
+
+def run_name_slug(name: str) -> str:
+    """A scenario name as one safe directory-name part: letters, digits, '.', '_' and '-' only,
+    no leading dot or dash, at most RUN_NAME_CHARS_MAX characters ('scenario' if nothing is
+    left). `../../x` becomes `x`, `/etc` becomes `etc`: a name can never leave runs/."""
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._-")[:RUN_NAME_CHARS_MAX].rstrip("._-")
+    return slug or "scenario"
+
+
 def default_run_dir(scenario: Scenario, controller: str, plant: str, *, root: FilePath = FilePath("runs")) -> FilePath:
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = root / f"{scenario.name}-{controller}-{plant}-{stamp}"
+    base = root / f"{run_name_slug(scenario.name)}-{controller}-{plant}-{stamp}"
     candidate, n = base, 1
     while candidate.exists():
         n += 1
@@ -34,15 +50,34 @@ def default_run_dir(scenario: Scenario, controller: str, plant: str, *, root: Fi
 
 
 def prepare_run_dir(path: FilePath, *, overwrite: bool) -> FilePath:
-    if path.exists() and not path.is_dir():
-        raise ScenarioError(f"--out {path}: exists and is not a directory")
-    if path.is_dir() and any(path.iterdir()) and not overwrite:
-        raise ScenarioError(f"--out {path}: directory exists and is not empty (pass --overwrite to reuse it)")
+    shown = cut(str(path), limit=PATH_CHARS_MAX)
+    try:
+        is_file = path.exists() and not path.is_dir()
+        non_empty = not is_file and path.is_dir() and any(path.iterdir())
+        if not is_file and not (non_empty and not overwrite):
+            _make_dirs(path)
+    except (OSError, ValueError) as exc:   # too long a name, no permission, a NUL byte
+        raise ScenarioError(f"--out {shown}: cannot create directory "
+                            f"({getattr(exc, 'strerror', None) or exc})") from None
+    if is_file:
+        raise ScenarioError(f"--out {shown}: exists and is not a directory")
+    if non_empty and not overwrite:
+        raise ScenarioError(f"--out {shown}: directory exists and is not empty (pass --overwrite to reuse it)")
+    return path
+
+
+def _make_dirs(path: FilePath) -> None:
+    """mkdir -p that leaves nothing behind when it fails (e.g. the last name is too long)."""
+    missing = [p for p in (path, *path.parents) if not p.exists()]
     try:
         path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError(f"--out {path}: cannot create directory ({exc.strerror})") from None
-    return path
+    except BaseException:
+        for created in missing:            # deepest first
+            try:
+                created.rmdir()
+            except OSError:
+                pass
+        raise
 
 
 @dataclasses.dataclass
@@ -57,11 +92,13 @@ class World:
     plant: Plant
 
     def run(self, *, seed: int | None = None, observers: Sequence[StepObserver] = (),
-            progress: Callable[[float], None] | None = None) -> RunResult:
+            progress: Callable[[float], None] | None = None,
+            stop_requested: Callable[[], bool] | None = None) -> RunResult:
         try:
             result = run_closed_loop(scenario=self.scenario, controller=self.controller, plant=self.plant,
                                      road=self.road, params=self.params, seed=seed,
-                                     observers=tuple(observers), progress=progress)
+                                     observers=tuple(observers), progress=progress,
+                                     stop_requested=stop_requested)
         finally:
             self.plant.close()
         result.metrics.update(friction_budget(path=self.path, road=self.road, speed_mps=self.scenario.speed_mps,
@@ -71,6 +108,7 @@ class World:
 
 def build_world(*, scenario: Scenario, controller: str, plant: str,
                 params: VehicleParams | None = None) -> World:
+    check_run_budget(scenario=scenario, controller=controller, plant=plant)
     params = params or load_vehicle_params()
     path = make_path(scenario, params)
     road = make_road(scenario, path)
@@ -98,21 +136,69 @@ def friction_budget(*, path, road, speed_mps: float, gravity_mps2: float) -> dic
 
 
 def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, controller: str, plant: str,
-              seed: int | None) -> None:
+              seed: int | None, path_xy: np.ndarray | None = None,
+              before_metrics: Sequence[Callable[[], str | None]] = ()) -> tuple[list[str], list[str]]:
+    """Write a finished run into run_dir; return (names written, warnings).
+
+    Order: trace.csv, summary.png, fig4_*.png, then each `before_metrics` writer (recordings;
+    each returns the name it wrote or None), then metrics.json LAST, so a metrics.json on disk
+    means every other file is complete. Each file is atomic (rcvsim.files). A figure that
+    cannot be drawn (e.g. coordinates that overflow the plot) is a warning, never a lost run;
+    a file that cannot be written is an OutputError naming it.
+    """
+    if not run_dir.is_dir():
+        raise OutputError(f"{cut(str(run_dir), limit=PATH_CHARS_MAX)}: the run directory vanished during the "
+                          f"run; trace.csv and metrics.json were not written")
     metrics = dict(result.metrics)
     metrics.update({"scenario": scenario.name, "controller": controller, "plant": plant,
                     "seed": scenario.seed if seed is None else seed})
+    written, warnings = ["trace.csv"], []
     result.trace.write_csv(run_dir / "trace.csv")
-    write_json_atomic(run_dir / "metrics.json", _jsonable(metrics))
     from rcvsim.plots import write_summary_plot  # matplotlib is imported only when writing
 
-    write_summary_plot(result.trace, run_dir / "summary.png", scenario=scenario, controller=controller,
-                       plant=plant, metrics=metrics)
+    if _drawn(warnings, "summary.png", lambda: write_summary_plot(
+            result.trace, run_dir / "summary.png", scenario=scenario, controller=controller,
+            plant=plant, metrics=metrics)):
+        written.append("summary.png")
+    if len(result.trace):
+        from rcvsim.review.figures import write_thesis_figures
+
+        if _drawn(warnings, "fig4_*.png", lambda: write_thesis_figures(
+                result.trace, run_dir, scenario_name=scenario.name, controller=controller, plant=plant,
+                path_xy=path_xy)):
+            written.append("fig4_*.png")
+    else:   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
+        warnings.append(f"no figures: the run ended before its first step ({result.status}: "
+                        f"{result.status_reason})")
+    for writer in before_metrics:
+        name = writer()
+        if name is not None:
+            written.append(name)
+    write_json_atomic(run_dir / "metrics.json", _jsonable(metrics))
+    written.insert(0, "metrics.json")
+    return written, warnings
+
+
+def _drawn(notes: list[str], name: str, draw: Callable[[], object]) -> bool:
+    """Run a figure writer; a drawing failure becomes a note, a write failure stays an error.
+    Numerical warnings while drawing (overflowing axis limits) are the failure's, not news."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            draw()
+    except OutputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - matplotlib raises many kinds on absurd data
+        notes.append(f"{name}: not drawn ({exc.__class__.__name__}: {cut(str(exc))})")
+        return False
+    return True
 
 
 def _jsonable(value):
     if isinstance(value, dict):
         return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, float) and value != value:
-        return None
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None   # JSON has no NaN or infinity
     return value

@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from rcvsim.files import save_figure_atomic  # noqa: E402
 from rcvsim.trace import COLUMNS, Trace  # noqa: E402
 
 COMFORT_LIMIT_MPS2 = 1.47     # thesis §4.6: the passenger-comfort bound drawn on the ay figures
@@ -226,10 +227,8 @@ def _finish_axes(ax) -> None:
 
 
 def _save(fig, path: FilePath) -> FilePath:
-    tmp = path.with_name(f".{path.name}.tmp.png")
     try:
-        fig.savefig(tmp, dpi=_DPI)
+        save_figure_atomic(fig, path, dpi=_DPI)
     finally:
         plt.close(fig)
-    tmp.replace(path)
     return path

@@ -1,0 +1,62 @@
+"""What SIGINT and SIGTERM do to one `rcvsim run`, by phase.
+
+* start-up (loading, building the world): the signal raises Interrupted, which the CLI turns
+  into one line and exit code 128 + signal number (130 for SIGINT, 143 for SIGTERM); nothing
+  is written (an empty run directory is removed).
+* running: the first signal only sets a flag; the runner polls it before every step and ends
+  the run `interrupted`, whose files are then written as for any finished run (exit 0).
+* writing: signals are recorded, never raised, so every file is completed (metrics.json last);
+  a signal that the run did not consume then ends the command with 128 + its number after the
+  files are complete.
+
+No phase raises a second time: a second Ctrl-C 30 ms after the first is recorded, not a
+traceback. Handlers are installed for the command and restored afterwards.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+from typing import Iterator
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(BaseException):
+    """A signal arrived during start-up (a BaseException so no `except Exception` eats it)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class RunSignals:
+    STARTUP, RUNNING, WRITING = "start-up", "running", "writing"
+
+    def __init__(self) -> None:
+        self.phase = self.STARTUP
+        self.received: int | None = None    # first signal after start-up
+
+    def stop_requested(self) -> bool:
+        return self.received is not None
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator["RunSignals"]:
+        previous = {sig: signal.signal(sig, self._handle) for sig in HANDLED}
+        try:
+            yield self
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+    def _handle(self, signum, frame) -> None:
+        if self.phase == self.STARTUP:
+            self.phase = self.WRITING     # nothing more may raise while start-up unwinds
+            raise Interrupted(signum)
+        if self.received is None:
+            self.received = signum
+
+
+def exit_code(signum: int) -> int:
+    """The shell's convention for a command ended by a signal."""
+    return 128 + int(signum)
