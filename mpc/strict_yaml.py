@@ -94,6 +94,9 @@ def load_yaml_text(text: str, *, where: str) -> Any:
         raise YamlError(where, f"{exc.problem}{_line(exc.problem_mark)}") from None
     except yaml.YAMLError as exc:
         raise YamlError(where, f"not valid YAML{_line(getattr(exc, 'problem_mark', None))}") from None
+    except (ValueError, OverflowError, TypeError) as exc:
+        # A scalar PyYAML's constructors cannot build: a 5000-digit integer, 2001-13-45.
+        raise YamlError(where, f"not valid YAML ({exc.__class__.__name__}: {_short(str(exc))})") from None
 
 
 def read_yaml_file(path: Path | str, *, where: str | None = None, kind: str = "file") -> Any:

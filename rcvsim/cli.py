@@ -16,7 +16,7 @@ from typing import Sequence
 from mpc.params import ParameterError
 from rcvsim.config import ScenarioError
 from rcvsim.files import OutputError
-from rcvsim.signals import Interrupted, RunSignals, exit_code
+from rcvsim.signals import Interrupted, RunSignals, exit_code, raise_interrupted
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -78,6 +78,12 @@ class OutputUnavailable(Exception):
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _build_parser().parse_args(argv)
+        if args.command != "run":
+            # Only `run` defers signals (rcvsim.signals); the others get Python's defaults back
+            # from the start-up handler `python -m rcvsim` installed.
+            for sig, default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL)):
+                if signal.getsignal(sig) is raise_interrupted:
+                    signal.signal(sig, default)
         if args.command == "list":
             return _cmd_list()
         if args.command == "run":

@@ -28,7 +28,11 @@ PATH_CHARS_MAX = 160
 
 def shown(value: Any) -> str:
     """repr(value), cut to SHOWN_CHARS_MAX characters (with an ellipsis)."""
-    return cut(repr(value))
+    try:
+        text = repr(value)
+    except ValueError:   # an integer beyond Python's 4300-digit str() limit
+        text = f"<an integer of {value.bit_length()} bits>" if isinstance(value, int) else "<unprintable>"
+    return cut(text)
 
 
 def cut(text: str, *, limit: int = SHOWN_CHARS_MAX) -> str:
@@ -48,7 +52,10 @@ def real_number(value: Any, *, name: str, error: type[Exception], positive: bool
         value = value.item()
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise error(f"{name}: expected a number, got {shown(value)}")
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:   # an integer beyond the float range
+        raise error(f"{name}: must be finite, got {shown(value)}") from None
     if not math.isfinite(number):
         raise error(f"{name}: must be finite, got {shown(value)}")
     if positive and number <= 0.0:

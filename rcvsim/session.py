@@ -152,6 +152,15 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
     metrics = dict(result.metrics)
     metrics.update({"scenario": scenario.name, "controller": controller, "plant": plant,
                     "seed": scenario.seed if seed is None else seed})
+    try:
+        return _write_files(result, run_dir, metrics=metrics, scenario=scenario, controller=controller,
+                            plant=plant, path_xy=path_xy, before_metrics=before_metrics)
+    except OutputError as exc:
+        raise OutputError(f"{exc}; metrics.json not written: the run directory is incomplete") from None
+
+
+def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenario: Scenario, controller: str,
+                 plant: str, path_xy, before_metrics) -> tuple[list[str], list[str]]:
     written, warnings = ["trace.csv"], []
     result.trace.write_csv(run_dir / "trace.csv")
     from rcvsim.plots import write_summary_plot  # matplotlib is imported only when writing

@@ -57,6 +57,11 @@ class RunSignals:
             self.received = signum
 
 
+def raise_interrupted(signum, frame) -> None:
+    """Start-up handler (`python -m rcvsim` installs it before importing anything heavy)."""
+    raise Interrupted(signum)
+
+
 def exit_code(signum: int) -> int:
     """The shell's convention for a command ended by a signal."""
     return 128 + int(signum)
