@@ -269,14 +269,18 @@ def _run_with_signals(args, signals: RunSignals) -> int:
     world = build_world(scenario=scenario, controller=controller, plant=plant)
     run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
                               overwrite=args.overwrite)
+    observers: list = []
     try:
         observers = _make_observers(args, world=world, run_dir=run_dir, controller=controller)
+        bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
+        signals.phase = signals.RUNNING
     except BaseException:
+        signals.phase = signals.WRITING
+        for observer in observers:
+            observer.abort()
         _remove_if_empty(run_dir)
         raise
-    bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
     try:
-        signals.phase = signals.RUNNING
         result = world.run(seed=args.seed, progress=bar.update, observers=observers,
                            stop_requested=signals.stop_requested)
     except BaseException:

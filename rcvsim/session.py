@@ -153,6 +153,13 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
     metrics.update({"scenario": scenario.name, "controller": controller, "plant": plant,
                     "seed": scenario.seed if seed is None else seed})
     try:
+        # A reused (--overwrite) directory loses its old metrics.json first: metrics.json on disk
+        # always describes the files beside it.
+        (run_dir / "metrics.json").unlink(missing_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{cut(str(run_dir / 'metrics.json'), limit=PATH_CHARS_MAX)}: cannot replace "
+                          f"({exc.strerror})") from None
+    try:
         return _write_files(result, run_dir, metrics=metrics, scenario=scenario, controller=controller,
                             plant=plant, path_xy=path_xy, before_metrics=before_metrics)
     except OutputError as exc:

@@ -204,7 +204,8 @@ def test_sigint_is_held_during_an_osqp_solve():
     previous = signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
     try:
         with _sigint_held():
-            os.kill(os.getpid(), signal.SIGINT)
+            # Directed at this thread: other threads of the test process do not block SIGINT.
+            signal.pthread_kill(threading.get_ident(), signal.SIGINT)
             time.sleep(0.01)
             assert seen == []
         time.sleep(0.01)
@@ -215,8 +216,10 @@ def test_sigint_is_held_during_an_osqp_solve():
 
 @pytest.mark.slow
 def test_sigint_during_an_osqp_run_prints_nothing_on_stdout_under_quiet(tmp_path):
+    """With a second OpenBLAS thread (idle on these tiny matrices) a process-directed SIGINT
+    could reach OSQP's handler through it unless that thread blocks SIGINT too."""
     out = tmp_path / "run"
-    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    env = dict(os.environ, OMP_NUM_THREADS="2", OPENBLAS_NUM_THREADS="2")
     proc = subprocess.Popen([sys.executable, "-m", "rcvsim", "run", "uturn", "--plant", "bicycle", "--quiet",
                              "--set", "speed_mps=2", "--set", "duration_s=600", "--out", str(out)],
                             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
