@@ -105,7 +105,9 @@ def _sigint_held() -> Iterator[None]:
     OSQP installs its own SIGINT handler while it solves: it swallows the signal, prints
     "Solver interrupted" on stdout (whatever `verbose` says) and returns a status. Held blocked,
     the signal stays pending and reaches Python's handler right after the solve (which lasts
-    at most max_iter iterations), so the caller's policy (e.g. the CLI's) applies.
+    at most max_iter iterations), so the caller's policy (e.g. the CLI's) applies. Only this
+    thread is masked: a process-directed SIGINT can still reach OSQP through a thread that does
+    not block it (`python -m rcvsim` blocks SIGINT in every thread it starts while importing).
     """
     if not hasattr(signal, "pthread_sigmask"):
         yield
