@@ -168,23 +168,23 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
 
 def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenario: Scenario, controller: str,
                  plant: str, path_xy, before_metrics) -> tuple[list[str], list[str]]:
-    written, warnings = ["trace.csv"], []
+    written, notes = ["trace.csv"], []
     result.trace.write_csv(run_dir / "trace.csv")
     from rcvsim.plots import write_summary_plot  # matplotlib is imported only when writing
 
-    if _drawn(warnings, "summary.png", lambda: write_summary_plot(
+    if _drawn(notes, "summary.png", lambda: write_summary_plot(
             result.trace, run_dir / "summary.png", scenario=scenario, controller=controller,
             plant=plant, metrics=metrics)):
         written.append("summary.png")
     if len(result.trace):
         from rcvsim.review.figures import write_thesis_figures
 
-        if _drawn(warnings, "fig4_*.png", lambda: write_thesis_figures(
+        if _drawn(notes, "fig4_*.png", lambda: write_thesis_figures(
                 result.trace, run_dir, scenario_name=scenario.name, controller=controller, plant=plant,
                 path_xy=path_xy)):
             written.append("fig4_*.png")
     else:   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
-        warnings.append(f"no figures: the run ended before its first step ({result.status}: "
+        notes.append(f"no figures: the run ended before its first step ({result.status}: "
                         f"{result.status_reason})")
     for writer in before_metrics:
         name = writer()
@@ -192,7 +192,7 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
             written.append(name)
     write_json_atomic(run_dir / "metrics.json", _jsonable(metrics))
     written.insert(0, "metrics.json")
-    return written, warnings
+    return written, notes
 
 
 def _drawn(notes: list[str], name: str, draw: Callable[[], object]) -> bool:
