@@ -1,3 +1,4 @@
+import os
 import signal
 import sys
 
@@ -19,4 +20,10 @@ except Interrupted as _exc:
     print(f"error: interrupted by {_exc} during start-up; nothing was written", file=sys.stderr)
     sys.exit(exit_code(_exc.signum))
 
-sys.exit(main())
+try:
+    sys.exit(main())
+except BrokenPipeError:
+    # The reader of stdout went away (`python -m rcvsim list | head`): stop quietly, and keep
+    # Python's own flush at exit from raising the same error again.
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    sys.exit(1)
