@@ -1,7 +1,9 @@
 """Command line: `python -m rcvsim list | run | reproduce`.
 
 Exit codes: 0 when the work ran and its files are written (whatever the simulated outcome),
-2 for bad input (one line on stderr), 1 for anything else.
+2 for bad input (one line on stderr), 128 + signum for a signal during a run's start-up or while
+its files are written (rcvsim.signals), 1 for anything else (an output that cannot be written
+is one line naming the file).
 """
 
 from __future__ import annotations
