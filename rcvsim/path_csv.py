@@ -50,8 +50,8 @@ def _read_columns(path: pathlib.Path, columns: str) -> tuple[np.ndarray, np.ndar
     if not stat.S_ISREG(info.st_mode):
         raise CsvPathError(f"{path}: not a regular file")
     if info.st_size > CSV_BYTES_MAX:
-        raise CsvPathError(f"{path}: {info.st_size} bytes, over the budget of {CSV_BYTES_MAX} "
-                           f"(~3 million rows); thin the recording")
+        raise CsvPathError(f"{path}: {info.st_size} bytes, over the budget of {CSV_BYTES_MAX} bytes; "
+                           f"thin the recording (fewer rows)")
     try:
         with path.open(newline="", encoding="utf-8") as handle:
             rows = list(csv.reader(handle))

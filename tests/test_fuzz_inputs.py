@@ -55,7 +55,8 @@ NOT_A_BOOL = ("1", "'yes please'", "[true]", "{a: 1}", "2.0")
 OVER_BUDGET = ("path.spacing_m=1e-9", "duration_s=1e308", "duration_s=1e7", "mpc.ts_s=1e-6",
                "mpc.ts_s=1e-7", "mpc.hp=1000000", "controllers.dynamic-4ws.hp=400000",
                "plant.mujoco.timestep_s=1e-9", "plant.bicycle.step_s=1e-9", "noise.rtk_m=1e308",
-               "plant.bicycle.step_s=0.05")
+               "plant.bicycle.step_s=0.05", "path.uturn.lead_in_m=1e30", "path.uturn.transition_m=1e12",
+               "path.uturn.lead_out_m=1e308")
 
 
 def _set(*pairs: str) -> list[str]:

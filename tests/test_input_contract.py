@@ -127,6 +127,17 @@ def test_csv_rejects_underscores_and_reports_poles_in_one_line(tmp_path):
                                f"the budget of 5e+06; raise spacing_m or shorten the path")
 
 
+def test_csv_size_is_capped_before_reading(tmp_path, monkeypatch):
+    import rcvsim.path_csv
+
+    path = tmp_path / "p.csv"
+    path.write_text("x,y\n0,0\n1,0\n")
+    monkeypatch.setattr(rcvsim.path_csv, "CSV_BYTES_MAX", 8)
+    with pytest.raises(CsvPathError) as info:
+        load_path_csv(path, columns="xy", spacing_m=0.1)
+    assert str(info.value) == f"{path}: 12 bytes, over the budget of 8 bytes; thin the recording (fewer rows)"
+
+
 def test_csv_target_that_is_not_a_regular_file(tmp_path):
     (tmp_path / "d.csv").mkdir()
     path = tmp_path / "s.yaml"
