@@ -323,9 +323,9 @@ def _finisher(observer, result):
                 target = observer.finish(result.trace, result.metrics)
             else:
                 target = observer.finish()
-        except OSError as exc:
-            raise OutputError(f"{type(observer).__name__}: recording not written "
-                              f"({exc.strerror or exc.__class__.__name__})") from None
+        except OSError as exc:   # os.replace names the destination second
+            target = exc.filename2 or exc.filename or type(observer).__name__
+            raise OutputError(f"{target}: not written ({exc.strerror or exc.__class__.__name__})") from None
         return None if target is None else str(target)
     return finish
 

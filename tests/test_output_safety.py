@@ -240,3 +240,22 @@ def test_sigint_during_an_osqp_run_prints_nothing_on_stdout_under_quiet(tmp_path
     assert "Solver interrupted" not in stdout.decode() and "Traceback" not in stderr.decode()
     assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
     assert proc.returncode in (0, 130)     # 130 when the second Ctrl-C came while writing
+
+
+@pytest.mark.slow
+def test_recording_that_cannot_be_moved_in_place_leaves_no_partial_file(tmp_path, monkeypatch, capsys):
+    import rcvsim.review.recording
+
+    original = os.replace
+
+    def replace(src, dst):
+        if Path(dst).name == "run.rrd":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(src), None, str(dst))
+        original(src, dst)
+
+    monkeypatch.setattr(rcvsim.review.recording.os, "replace", replace)
+    out = tmp_path / "run"
+    assert main(["run", "uturn", *SHORT, "--rerun", "--out", str(out)]) == 1
+    assert capsys.readouterr().err == (f"error: {out}/run.rrd: not written (No space left on device); "
+                                       f"metrics.json not written: the run directory is incomplete\n")
+    assert _files(out) == FILES - {"metrics.json"}

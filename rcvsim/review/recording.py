@@ -209,7 +209,11 @@ class RerunRecorder:
                                  f"within {FLUSH_TIMEOUT_S:g} s ({exc})")
         rec.disconnect()
         if self._partial is not None and self._path is not None:
-            os.replace(self._partial, self._path)
+            try:
+                os.replace(self._partial, self._path)
+            except OSError:   # no partial file may outlive a failed finish
+                self._partial.unlink(missing_ok=True)
+                raise
         return self._path
 
     def abort(self) -> None:

@@ -148,7 +148,11 @@ class VideoRecorder:
             return None
         self._writer.close()
         self._writer = None
-        os.replace(self._partial, self._path)
+        try:
+            os.replace(self._partial, self._path)
+        except OSError:   # no partial file may outlive a failed finish
+            self._partial.unlink(missing_ok=True)
+            raise
         return self._path
 
     def abort(self) -> None:
