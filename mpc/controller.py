@@ -158,7 +158,7 @@ class MpcController:
         qp_bytes = condensed_qp_bytes(hp=config.hp, hc=config.hc, nz=nz, nu=nu)
         if qp_bytes > QP_BYTES_MAX:   # refuse before anything of that size is allocated
             raise ConfigError(f"controller.hp: the condensed QP of hp {config.hp}, hc {config.hc} needs "
-                              f"~{qp_bytes / 2**20:.0f} MiB, over the budget of {QP_BYTES_MAX >> 20} MiB; "
+                              f"~{qp_bytes / 2**20:.4g} MiB, over the budget of {QP_BYTES_MAX / 2**20:.4g} MiB; "
                               f"lower hp or hc")
         p = config.q if config.p is None else config.p
         for label, values, size in (("q", config.q, nz), ("p", p, nz), ("r", config.r, nu)):

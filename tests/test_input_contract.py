@@ -162,12 +162,10 @@ def test_every_plants_options_are_checked_on_any_plant():
      "uturn.yaml: plant.bicycle.step_s: must be <= the control period ts_s = 0.03 s, got 0.05"),
     ("duration_s=1e308", "uturn.yaml: duration_s / ts_s = 1e+308 s / 0.03 s is inf control steps, over the "
                          "budget of 2e+05; lower duration_s or raise the controller's ts_s"),
-    ("mpc.ts_s=1e-6", "uturn.yaml: duration_s / ts_s = 60 s / 1e-06 s is 6e+07 control steps, over the "
-                      "budget of 2e+05; lower duration_s or raise the controller's ts_s"),
+    ("duration_s=1e7", "uturn.yaml: duration_s / ts_s = 1e+07 s / 0.03 s is 3.33e+08 control steps, over the "
+                       "budget of 2e+05; lower duration_s or raise the controller's ts_s"),
     ("path.spacing_m=1e-9", "uturn.yaml: path: spacing_m: 150 m of path at 1e-09 m spacing is 1.5e+11 points, "
                             "over the budget of 5e+06; raise spacing_m or shorten the path"),
-    ("mpc.hp=1000000", "uturn.yaml: controllers.dynamic-4ws.hp: the condensed QP of hp 1000000, hc 19 needs "
-                       "~8103 MiB, over the budget of 512 MiB; lower hp or hc"),
     ("noise.rtk_m=1e308", "uturn.yaml: noise.rtk_m: must be <= 1000, got 1e+308"),
 ])
 def test_budgets_are_refused_before_work(override, expected):
@@ -176,6 +174,20 @@ def test_budgets_are_refused_before_work(override, expected):
         build_world(scenario=load_scenario("uturn", overrides=[override]), controller="dynamic-4ws", plant=plant)
     assert str(info.value) == expected
     assert CONTROL_STEPS_MAX == 200_000 and PATH_POINTS_MAX == 5_000_000 and QP_BYTES_MAX == 512 << 20
+
+
+def test_condensed_qp_beyond_its_budget_is_refused_before_allocation(monkeypatch):
+    """The thesis's hp 24, hc 19 against a budget lowered to 64 KiB (a horizon range may refuse
+    a huge hp first; the memory check holds whatever that range is)."""
+    import mpc.controller
+
+    monkeypatch.setattr(mpc.controller, "QP_BYTES_MAX", 64 << 10)
+    monkeypatch.setattr(mpc.controller, "build_qp", None)   # never reached
+    with pytest.raises(ScenarioError) as info:
+        build_world(scenario=load_scenario("uturn"), controller="dynamic-4ws", plant="bicycle")
+    assert str(info.value) == ("uturn.yaml: controllers.dynamic-4ws.hp: the condensed QP of hp 24, hc 19 needs "
+                               "~0.2936 MiB, over the budget of 0.0625 MiB; lower hp or hc")
+    assert condensed_qp_bytes(hp=10**6, hc=19, nz=6, nu=3) > QP_BYTES_MAX   # the issue's mpc.hp=1000000
 
 
 def test_huge_segments_are_refused_before_allocation(tmp_path):

@@ -18,7 +18,6 @@ import pytest
 
 import rcvsim.files
 import rcvsim.session
-import rcvsim.trace
 from mpc.solvers import _sigint_held
 from rcvsim.cli import main
 from rcvsim.session import run_name_slug
