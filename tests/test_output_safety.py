@@ -258,3 +258,27 @@ def test_recording_that_cannot_be_moved_in_place_leaves_no_partial_file(tmp_path
     assert capsys.readouterr().err == (f"error: {out}/run.rrd: not written (No space left on device); "
                                        f"metrics.json not written: the run directory is incomplete\n")
     assert _files(out) == FILES - {"metrics.json"}
+
+
+def test_two_sigints_mid_run_end_it_interrupted_without_a_traceback(tmp_path, monkeypatch, capsys):
+    """The second Ctrl-C, right after the first, is only recorded: the run ends `interrupted`
+    at the next step and its files are written (exit 0)."""
+    import rcvsim.runner
+
+    class InterruptedSensors(rcvsim.runner.Sensors):
+        calls = 0
+
+        def measure(self, state):
+            InterruptedSensors.calls += 1
+            if InterruptedSensors.calls == 5:
+                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), signal.SIGINT)
+            return super().measure(state)
+
+    monkeypatch.setattr(rcvsim.runner, "Sensors", InterruptedSensors)
+    out = tmp_path / "run"
+    assert main(["run", "uturn", *SHORT, "--out", str(out)]) == 0
+    assert capsys.readouterr().err == ""
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["steps"] == 5
+    assert _files(out) == FILES
