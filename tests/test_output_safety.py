@@ -166,16 +166,19 @@ def test_run_directory_deleted_during_the_run(tmp_path, monkeypatch, capsys):
 
 def test_figure_that_cannot_be_drawn_is_a_warning_not_a_lost_run(tmp_path, monkeypatch, capsys):
     import rcvsim.plots
+    import rcvsim.review.figures
 
     def overflowing(*args, **kwargs):
         raise ValueError("Axis limits cannot be NaN or Inf")
 
     monkeypatch.setattr(rcvsim.plots, "write_summary_plot", overflowing)
+    monkeypatch.setattr(rcvsim.review.figures, "write_thesis_figures", overflowing)
     out = tmp_path / "run"
     assert main(["run", "uturn", *SHORT, "--out", str(out)]) == 0
-    assert capsys.readouterr().err == ("warning: summary.png: not drawn (ValueError: Axis limits cannot be "
-                                       "NaN or Inf)\n")
-    assert _files(out) == FILES - {"summary.png"}
+    assert capsys.readouterr().err == (
+        "warning: summary.png: not drawn (ValueError: Axis limits cannot be NaN or Inf)\n"
+        "warning: fig4_*.png: not drawn (ValueError: Axis limits cannot be NaN or Inf)\n")
+    assert _files(out) == {"metrics.json", "trace.csv"}
 
 
 def test_long_out_name_is_one_line_and_creates_nothing(tmp_path, capsys):
