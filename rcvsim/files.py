@@ -59,5 +59,5 @@ def save_figure_atomic(fig, path: FilePath, *, dpi: int) -> None:
 
 def _lost(path: FilePath, exc: OSError) -> str:
     if not path.parent.is_dir():
-        return f"{path}: not written: its directory {path.parent} no longer exists"
+        return f"{path}: not written: its directory {path.parent} does not exist"
     return f"{path}: not written ({exc.strerror or exc.__class__.__name__})"
