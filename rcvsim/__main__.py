@@ -2,20 +2,14 @@ import os
 import signal
 import sys
 
-from rcvsim.signals import HANDLED, Interrupted, exit_code, raise_interrupted
+from rcvsim.signals import HANDLED, Interrupted, exit_code, raise_interrupted, route_signals_to_main_thread
 
 # A signal while the (slow) imports run is one line and exit 128 + signum, not a traceback.
 for _sig in HANDLED:
     signal.signal(_sig, raise_interrupted)
-# Threads started while importing (OpenBLAS's pool) inherit a mask that blocks SIGINT and
-# SIGTERM, so only the main thread ever takes them: held there during an OSQP solve
-# (mpc.solvers), they cannot reach OSQP's own SIGINT handler through another thread.
-signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
+route_signals_to_main_thread()
 try:
-    try:
-        from rcvsim.cli import main
-    finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, HANDLED)   # a pending signal is raised here
+    from rcvsim.cli import main
 except Interrupted as _exc:
     print(f"error: interrupted by {_exc} during start-up; nothing was written", file=sys.stderr)
     sys.exit(exit_code(_exc.signum))

@@ -81,11 +81,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         if args.command != "run":
-            # Only `run` defers signals (rcvsim.signals); the others get Python's defaults back
-            # from the start-up handler `python -m rcvsim` installed.
-            for sig, default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL)):
+            # Only `run` defers signals (rcvsim.signals); in the others SIGINT and SIGTERM are
+            # Ctrl-C (KeyboardInterrupt), replacing the start-up handler `python -m rcvsim` set.
+            for sig in (signal.SIGINT, signal.SIGTERM):
                 if signal.getsignal(sig) is raise_interrupted:
-                    signal.signal(sig, default)
+                    signal.signal(sig, signal.default_int_handler)
         if args.command == "list":
             return _cmd_list()
         if args.command == "run":

@@ -10,13 +10,18 @@
   files are complete.
 
 No phase raises a second time: a second Ctrl-C 30 ms after the first is recorded, not a
-traceback. Handlers are installed for the command and restored afterwards.
+traceback. Handlers are installed for the command and restored afterwards. Under
+`python -m rcvsim` the signals are blocked in every thread and taken by one watcher thread
+that hands them to these handlers (route_signals_to_main_thread), so no C library's own
+handler (OSQP's) ever sees them.
 """
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import signal
+import threading
 from typing import Iterator
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
@@ -55,6 +60,25 @@ class RunSignals:
             raise Interrupted(signum)
         if self.received is None:
             self.received = signum
+
+
+def route_signals_to_main_thread() -> None:
+    """Block SIGINT and SIGTERM in every thread and take them with one watcher thread, which
+    hands each to the main thread's Python handler (`_thread.interrupt_main`).
+
+    Call it first thing in the main thread: threads started later (OpenBLAS and OpenMP pools,
+    some only on first use) inherit the block, so no thread ever runs a C library's own
+    handler. OSQP installs one for SIGINT while it solves, swallows the signal and prints
+    "Solver interrupted" on stdout whatever `verbose` says; measured with two BLAS threads and
+    hp = hc = 60, 6 of 8 interrupted runs printed it when only the solving thread held SIGINT.
+    """
+    signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
+
+    def watch() -> None:
+        while True:
+            _thread.interrupt_main(signal.sigwait(HANDLED))
+
+    threading.Thread(target=watch, name="rcvsim-signals", daemon=True).start()
 
 
 def raise_interrupted(signum, frame) -> None:

@@ -218,12 +218,14 @@ def test_sigint_is_held_during_an_osqp_solve():
 
 @pytest.mark.slow
 def test_sigint_during_an_osqp_run_prints_nothing_on_stdout_under_quiet(tmp_path):
-    """With a second OpenBLAS thread (idle on these tiny matrices) a process-directed SIGINT
-    could reach OSQP's handler through it unless that thread blocks SIGINT too."""
+    """With two BLAS/OpenMP threads and a horizon whose solves fill much of each step, a
+    process-directed SIGINT reaches OSQP's own handler through a thread that does not block
+    it (6 of 8 runs printed 'Solver interrupted' with only the solving thread masked)."""
     out = tmp_path / "run"
     env = dict(os.environ, OMP_NUM_THREADS="2", OPENBLAS_NUM_THREADS="2")
     proc = subprocess.Popen([sys.executable, "-m", "rcvsim", "run", "uturn", "--plant", "bicycle", "--quiet",
-                             "--set", "speed_mps=2", "--set", "duration_s=600", "--out", str(out)],
+                             "--set", "speed_mps=2", "--set", "duration_s=600", "--set", "mpc.hp=60",
+                             "--set", "mpc.hc=60", "--out", str(out)],
                             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 30.0
