@@ -9,7 +9,7 @@ from typing import Protocol
 
 import numpy as np
 
-from mpc.condensed import build_qp, constraint_matrix
+from mpc.condensed import QP_BYTES_MAX, build_qp, condensed_qp_bytes, constraint_matrix
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
@@ -237,6 +237,11 @@ class MpcController:
         # The weights cover the physical states; lag states (if any) follow with weight 0.
         n_lag = len(self._model.state_names) - self._model.n_physical if self._lag_estimator else 0
         nz, nu = len(self._model.state_names) - n_lag, len(self._model.input_names)
+        qp_bytes = condensed_qp_bytes(hp=config.hp, hc=config.hc, nz=nz + n_lag, nu=nu)
+        if qp_bytes > QP_BYTES_MAX:   # refuse before anything of that size is allocated
+            raise ConfigError(f"controller.hp: the condensed QP of hp {config.hp}, hc {config.hc} needs "
+                              f"~{qp_bytes / 2**20:.4g} MiB, over the budget of {QP_BYTES_MAX / 2**20:.4g} MiB; "
+                              f"lower hp or hc")
         p = config.q if config.p is None else config.p
         for label, values, size in (("q", config.q, nz), ("p", p, nz), ("r", config.r, nu)):
             if len(values) != size:

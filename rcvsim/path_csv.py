@@ -22,11 +22,13 @@ import dataclasses
 import math
 import pathlib
 import re
+import stat
 from typing import Any, Mapping
 
 import numpy as np
 
 from rcvsim.geodesy import GeodesyError, latlon_to_local_xy
+from rcvsim.numbers import cut, shown
 from rcvsim.path import Path, PathError, dedupe_points, path_from_points, vertex_headings_rad
 from rcvsim.path_fit import FitReport, PathFitError, fit_recorded_path
 
@@ -48,7 +50,10 @@ _HEADING_LIKE = ("heading", "heading_rad", "heading_deg", "yaw", "yaw_rad", "yaw
 _MAPPING_KEYS = ("x", "y", "lat", "lon", "heading", "heading_unit", "heading_convention")
 # A plain decimal or exponent number: Python's float() would also take '2_6', 'inf', 'nan'.
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
-_ECHO_MAX = 80
+
+
+# A recorded row is ~20 bytes and costs ~200 bytes while parsed: 64 MiB is ~3e6 rows, ~0.7 GB.
+CSV_BYTES_MAX = 64 << 20
 
 
 class CsvPathError(ValueError):
@@ -111,21 +116,17 @@ def accepted_names_text(kind: str) -> str:
     return "; ".join(f"{axis}: {', '.join(POSITION_ALIASES[axis])}" for axis in KIND_AXES[kind])
 
 
-def _echo(text: str) -> str:
-    return text if len(text) <= _ECHO_MAX else text[: _ECHO_MAX - 3] + "..."
-
-
 def _find_column(header: list[str], name: str | None, axis: str, *, path: pathlib.Path,
                  raw_header: str, kind: str) -> int:
     lowered = [h.lower() for h in header]
     if name is not None:
         if name.lower() not in lowered:
-            raise CsvPathError(f"{path}: column {name!r} not in header {_echo(raw_header)!r}")
+            raise CsvPathError(f"{path}: column {name!r} not in header {shown(raw_header)}")
         return lowered.index(name.lower())
     for alias in POSITION_ALIASES[axis]:
         if alias in lowered:
             return lowered.index(alias)
-    raise CsvPathError(f"{path}: no {axis} column in header {_echo(raw_header)!r}; accepted names: "
+    raise CsvPathError(f"{path}: no {axis} column in header {shown(raw_header)}; accepted names: "
                        f"{accepted_names_text(kind)}; or map them with columns: "
                        f"{{{KIND_AXES[kind][0]}: NAME, {KIND_AXES[kind][1]}: NAME}}")
 
@@ -133,10 +134,10 @@ def _find_column(header: list[str], name: str | None, axis: str, *, path: pathli
 def _parse_value(text: str, *, path: pathlib.Path, line_no: int, name: str) -> float:
     if not _NUMBER.fullmatch(text):
         kind = "non-finite" if text.lower().lstrip("+-") in ("nan", "inf", "infinity") else "non-numeric"
-        raise CsvPathError(f"{path}: row {line_no}: {kind} value {_echo(text)!r} in column {name}")
+        raise CsvPathError(f"{path}: row {line_no}: {kind} value {shown(text)} in column {name}")
     value = float(text)
     if not math.isfinite(value):
-        raise CsvPathError(f"{path}: row {line_no}: non-finite value {_echo(text)!r} in column {name}")
+        raise CsvPathError(f"{path}: row {line_no}: non-finite value {shown(text)} in column {name}")
     return value
 
 
@@ -144,11 +145,24 @@ def _read_columns(path: pathlib.Path, columns: CsvColumns) -> tuple[np.ndarray, 
                                                                    np.ndarray | None, tuple[str, ...]]:
     """(first (N,), second (N,), heading (N,) or None, notes)."""
     try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise CsvPathError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise CsvPathError(f"{path}: cannot read file ({exc.strerror})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise CsvPathError(f"{path}: not a regular file")
+    if info.st_size > CSV_BYTES_MAX:
+        raise CsvPathError(f"{path}: {info.st_size} bytes, over the budget of {CSV_BYTES_MAX} bytes; "
+                           f"thin the recording (fewer rows)")
+    try:
         with path.open(newline="", encoding="utf-8") as handle:
             rows = list(csv.reader(handle))
     except FileNotFoundError:
         raise CsvPathError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+    except UnicodeDecodeError as exc:
+        raise CsvPathError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except (OSError, csv.Error) as exc:
         raise CsvPathError(f"{path}: cannot read file ({exc.__class__.__name__})") from None
     header_line = next((i for i, row in enumerate(rows) if any(c.strip() for c in row)), None)
     if header_line is None:

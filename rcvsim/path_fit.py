@@ -23,7 +23,7 @@ import dataclasses
 import numpy as np
 from scipy.interpolate import splev, splprep
 
-from rcvsim.path import Path, PathError, dedupe_points, uniform_grid
+from rcvsim.path import Path, PathError, check_point_budget, dedupe_points, uniform_grid
 
 SPLINE_DEGREE = 5
 # FITPACK allocates knots and work arrays per point; beyond this many points the recording is
@@ -31,6 +31,7 @@ SPLINE_DEGREE = 5
 MAX_FIT_POINTS = 20_000
 # Points per output spacing at which the fitted curve is integrated for its arc length.
 _ARC_LENGTH_OVERSAMPLING = 8
+_ARC_LENGTH_SAMPLES_MAX = 1_000_000
 _PARAMETER_AVERAGING = 5
 
 
@@ -131,10 +132,14 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
     keep = dedupe_points(pts) if len(pts) >= 2 else np.arange(len(pts))
     pts = pts[keep]
     recorded_heading = None if heading_rad is None else np.unwrap(np.asarray(heading_rad, float)[keep])
+    recorded_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) >= 2 else 0.0
+    try:
+        check_point_budget(length_m=recorded_length, spacing_m=spacing_m)
+    except PathError as exc:
+        raise PathFitError(str(exc)) from None
     if len(pts) < SPLINE_DEGREE + 2:
         raise PathFitError(f"need at least {SPLINE_DEGREE + 2} distinct points for the smoothing fit, "
                            f"got {len(pts)} (use conditioning: thesis for very short recordings)")
-    recorded_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
     if closed is None:
         closed = is_closed_loop(pts, tolerance_m=closure_tolerance_m(pts, noise_m=noise_m))
     noise = float(noise_m)
@@ -161,7 +166,11 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
     except (ValueError, TypeError) as exc:
         raise PathFitError(f"smoothing fit failed ({exc})") from None
 
-    dense_u = np.linspace(0.0, 1.0, max(int(np.ceil(recorded_length / spacing_m)) * _ARC_LENGTH_OVERSAMPLING, 64) + 1)
+    n_out = int(np.ceil(recorded_length / spacing_m))
+    # The integrand |r'(u)| is smooth: a few samples per output point are plenty, and a long
+    # path (up to the point budget) needs no more than one.
+    dense = max(min(n_out * _ARC_LENGTH_OVERSAMPLING, n_out + _ARC_LENGTH_SAMPLES_MAX), 64)
+    dense_u = np.linspace(0.0, 1.0, dense + 1)
     dx, dy = splev(dense_u, tck, der=1)
     speed = np.hypot(dx, dy)
     arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(dense_u))])

@@ -5,8 +5,9 @@ from __future__ import annotations
 from typing import Any, Callable, Mapping
 
 from mpc.params import VehicleParams
-from rcvsim.config import Fields, ScenarioError
+from rcvsim.config import ScenarioError
 from rcvsim.plants.base import Plant
+from rcvsim.plants.options import plant_kwargs
 from rcvsim.road.road import Road
 from rcvsim.scenario import PLANT_NAMES, Scenario
 
@@ -21,22 +22,23 @@ def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehiclePara
     """The named plant on road; progress: called with the fraction of a long set-up done (MuJoCo)."""
     if name not in PLANT_NAMES:
         raise ScenarioError(f"plant: unknown {name!r}; accepted: {', '.join(PLANT_NAMES)}")
-    options: Mapping[str, Any] = scenario.plant_options.get(name, {})
-    where = f"{scenario.source.name}: plant.{name}"
+    # Every plant's options are checked, not only those of the plant that runs.
+    kwargs = {plant: plant_kwargs(plant, scenario.plant_options.get(plant, {}),
+                                  where=f"{scenario.source.name}: plant.{plant}")
+              for plant in PLANT_NAMES}
     if name == "bicycle":
-        f = Fields(options, where, accepted=("step_s", "switch_speed_mps"))
         from rcvsim.plants.bicycle import BicyclePlant
 
-        return BicyclePlant(params=params, road=road, step_s=f.number("step_s", positive=True, maximum=1.0) if f.has("step_s") else None,
-                            switch_speed_mps=f.number("switch_speed_mps", 5.0, minimum=0.0),
-                            printed_heading=scenario.equations == "printed")
+        return BicyclePlant(params=params, road=road, printed_heading=scenario.equations == "printed",
+                            **kwargs["bicycle"])
     from rcvsim.plants.mujoco.plant import make_mujoco_plant
     from rcvsim.road.budget import RoadBudgetError
     from rcvsim.road.collision import RoadCollisionError
     from rcvsim.road.mesh import RoadMeshError
 
     try:
-        return make_mujoco_plant(road=road, params=params, options=options, where=where, progress=progress)
+        return make_mujoco_plant(road=road, params=params, options=scenario.plant_options.get("mujoco", {}),
+                                 where=f"{scenario.source.name}: plant.mujoco", progress=progress)
     except RoadBudgetError as exc:
         raise ScenarioError(f"{scenario.source.name}: road: {exc}") from None
     except (RoadMeshError, RoadCollisionError) as exc:
