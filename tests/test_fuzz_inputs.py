@@ -1,18 +1,21 @@
 """Seeded fuzz of the input contract: every malformed input is exit 2, one line on stderr, no
 traceback, and nothing written where --out points.
 
-The inputs are generated from one seed across six families: scenario fields (wrong types,
+The inputs are generated from one seed across eight families: scenario fields (wrong types,
 unknown keys, values beyond the budgets), scenario structure, raw files (binary, non-UTF-8,
 anchors and aliases, duplicate keys, deep nesting, huge numbers, syntax errors), `--set`
 texts, path CSVs and command-line flags. Every case is malformed by construction (none is a
 random mutation that might happen to be valid). They run in-process through `main(argv)` on the
-bicycle plant; a handful also run as real subprocesses. Physical bounds of limits, weights,
-noise sigma, road width, start coordinates and horizon ranges are checked elsewhere.
+bicycle plant; a handful also run as real subprocesses. Two more families: just beyond either
+end of every row of the bounds table (docs/bounds.md: vehicle limits, weights, noise, road
+width, start coordinates, horizons), and the recorded-road options (speed profile, CSV
+conditioning, column mappings).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -21,6 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mpc.params import load_vehicle_limits
+from rcvsim.bounds import scenario_bounds
 from rcvsim.cli import main
 from rcvsim.scenario import SCENARIO_DIR
 
@@ -221,10 +226,69 @@ def _flag_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]:
     ]
 
 
+def _bound_cases(rng: np.random.Generator) -> list[list[str]]:
+    """Just beyond either end of every row of the bounds table (docs/bounds.md), with the
+    controller and list-element placeholders filled in."""
+    limits = load_vehicle_limits()
+    cases = []
+    for bound in scenario_bounds(limits).values():
+        for field in bound.fields:
+            key = field.replace("<c>", "dynamic-4ws").replace("[i]", "")
+            if key.endswith((".q", ".r", ".p")) or key.startswith("baselines.") and "steer" not in key:
+                continue    # weights: the whole list is replaced below
+            above = bound.maximum * (1.5 if bound.maximum > 0 else 0.5) + (1 if bound.integer else 0)
+            values = [int(above) if bound.integer else above]
+            if math.isfinite(bound.minimum):
+                below = bound.minimum - (1 if bound.integer else max(abs(bound.minimum), 1e-3) * 0.5)
+                values.append(int(below) if bound.integer else below)
+            for value in values:
+                if key.endswith(".hc") and value > 0:
+                    continue    # hc beyond hp is its own (relative) bound, tested below
+                cases.append(_set(f"{key}={value!r}"))
+    for weight in ("1e9", "1e-7", "1e300"):
+        cases.append(_set(f"controllers.dynamic-4ws.q=[{weight}, 100, 100, 100, 10, 0.1]"))
+    cases += [_set("mpc.hc=30"), _set("mpc.failure_streak_max=30"), _set("start.lateral_offset_m=5")]
+    return cases
+
+
+def _recorded_road_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]:
+    """Recorded-road options (issue 8): speed profile, CSV conditioning and column mappings."""
+    rows = "\n".join(f"{x:.3f},{0.01 * math.sin(x):.3f}" for x in np.arange(0.0, 60.0, 0.2))
+    (tmp_path / "track.csv").write_text("x_m,y_m\n" + rows + "\n")
+    csv_line = "  uturn: {steer_fraction: 0.45, lead_in_m: 150.0, lead_out_m: 60.0}\n"
+    variants = [
+        "{file: track.csv, columns: xy, heading_window: 13}",          # window without thesis
+        "{file: track.csv, columns: xy, conditioning: thesis, noise_m: 0.02}",
+        "{file: track.csv, columns: xy, conditioning: kalman}",
+        "{file: track.csv, columns: xy, noise_m: 0}", "{file: track.csv, columns: xy, noise_m: -1}",
+        "{file: track.csv, columns: xy, noise_m: 99}", "{file: track.csv, columns: xy, closed: maybe}",
+        "{file: track.csv, columns: {x: x_m}}", "{file: track.csv, columns: {x: x_m, lat: y_m}}",
+        "{file: track.csv, columns: {x: x_m, y: nope}}", "{file: track.csv, columns: {x: x_m, y: y_m, h: 1}}",
+        "{file: track.csv, columns: {x: x_m, y: y_m, heading: y_m, heading_unit: grad}}",
+        "{file: track.csv, columns: {x: 5, y: y_m}}", "{file: track.csv, columns: latlon}",
+        "{file: track.csv, columns: [x_m, y_m]}",
+    ]
+    cases = []
+    for i, variant in enumerate(variants):
+        scenario = tmp_path / f"recorded_{i}.yaml"
+        scenario.write_text(UTURN.replace(csv_line, f"  csv: {variant}\n"))
+        cases.append(["run", str(scenario)])
+    for text in ("speed_profile.kind=fast", "speed_profile.lateral_accel_max_mps2=0",
+                 "speed_profile.accel_max_mps2=-1", "speed_profile.decel_max_mps2=1e9",
+                 "speed_profile.bogus=1", "speed_profile=5", "speed_profile.accel_max_mps2=abc",
+                 "controllers.kinematic-2ws.kinematic_point=nose", "controllers.dynamic-2ws.kinematic_point=cog",
+                 "controllers.kinematic-2ws.ax_rate_max_mps3=-1"):
+        cases.append(_set(text))
+    # --set speed_profile.lateral_accel_max_mps2=3 without kind: limit is a constant profile's option.
+    cases.append(_set("speed_profile.lateral_accel_max_mps2=3"))
+    return cases
+
+
 def malformed_inputs(tmp_path: Path, *, seed: int) -> list[list[str]]:
     rng = np.random.default_rng(seed)
     cases = (_field_cases(rng) + _structure_cases(tmp_path, rng) + _raw_file_cases(tmp_path, rng)
-             + _set_text_cases(rng) + _csv_cases(tmp_path, rng) + _flag_cases(tmp_path, rng))
+             + _set_text_cases(rng) + _csv_cases(tmp_path, rng) + _flag_cases(tmp_path, rng)
+             + _bound_cases(rng) + _recorded_road_cases(tmp_path, rng))
     return cases
 
 
@@ -262,7 +326,7 @@ def _run_fuzz(tmp_path: Path, capsys, *, seed: int, minimum: int) -> None:
 
 
 def test_fuzzed_malformed_inputs_are_one_line_exit_2(tmp_path, capsys):
-    _run_fuzz(tmp_path, capsys, seed=SEED, minimum=300)
+    _run_fuzz(tmp_path, capsys, seed=SEED, minimum=400)
 
 
 @pytest.mark.slow
