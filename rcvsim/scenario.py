@@ -145,15 +145,10 @@ def scenario_names() -> list[str]:
 def resolve_scenario_file(name_or_path: str) -> FilePath:
     candidate = FilePath(name_or_path)
     if candidate.suffix in (".yaml", ".yml") or "/" in name_or_path:
-        try:
-            exists, regular = candidate.exists(), candidate.is_file()
-        except (OSError, ValueError) as exc:   # a name too long for the file system, a NUL byte
-            raise ScenarioError(f"{cut(name_or_path, limit=PATH_CHARS_MAX)}: cannot read scenario file "
-                                f"({getattr(exc, 'strerror', None) or exc})") from None
-        if not exists:
-            raise ScenarioError(f"{cut(name_or_path, limit=PATH_CHARS_MAX)}: scenario file not found")
-        if not regular:
-            raise ScenarioError(f"{cut(name_or_path, limit=PATH_CHARS_MAX)}: not a regular file (a scenario is a .yaml file)")
+        shown_name = cut(name_or_path, limit=PATH_CHARS_MAX)
+        _check_regular_file(candidate, cannot=f"{shown_name}: cannot read scenario file",
+                            missing=f"{shown_name}: scenario file not found",
+                            irregular=f"{shown_name}: not a regular file (a scenario is a .yaml file)")
         return candidate
     registered = SCENARIO_DIR / f"{name_or_path}.yaml"
     try:
@@ -164,6 +159,20 @@ def resolve_scenario_file(name_or_path: str) -> FilePath:
         raise ScenarioError(f"scenario: unknown {shown(name_or_path)}; accepted: {', '.join(scenario_names())} "
                             "or a path to a .yaml file")
     return registered
+
+
+def _check_regular_file(path: FilePath, *, cannot: str, missing: str, irregular: str) -> FilePath:
+    """path resolved, or a ScenarioError with the message for what is wrong with it."""
+    try:
+        resolved = path.resolve()
+        exists, regular = resolved.exists(), resolved.is_file()
+    except (OSError, ValueError) as exc:   # a name too long for the file system, a NUL byte
+        raise ScenarioError(f"{cannot} ({getattr(exc, 'strerror', None) or exc})") from None
+    if not exists:
+        raise ScenarioError(missing)
+    if not regular:
+        raise ScenarioError(irregular)
+    return resolved
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -420,16 +429,10 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
         return PathSpec(kind=kind, segments=tuple(segments), **common)
     c = f.section("csv", accepted=_CSV_KEYS)
     file_name = c.string("file")
-    try:
-        csv_file = (source.parent / file_name).resolve()
-        exists, regular = csv_file.exists(), csv_file.is_file()
-    except (OSError, ValueError) as exc:   # too long a name, a NUL byte
-        raise ScenarioError(f"path.csv.file: {cut(file_name, limit=PATH_CHARS_MAX)}: cannot be opened "
-                            f"({getattr(exc, 'strerror', None) or exc})") from None
-    if not exists:
-        raise ScenarioError(f"path.csv.file: {cut(file_name, limit=PATH_CHARS_MAX)} not found (relative to {source.parent})")
-    if not regular:
-        raise ScenarioError(f"path.csv.file: {cut(file_name, limit=PATH_CHARS_MAX)} is not a regular file")
+    shown_name = cut(file_name, limit=PATH_CHARS_MAX)
+    csv_file = _check_regular_file(source.parent / file_name, cannot=f"path.csv.file: {shown_name}: cannot be opened",
+                                   missing=f"path.csv.file: {shown_name} not found (relative to {source.parent})",
+                                   irregular=f"path.csv.file: {shown_name} is not a regular file")
     try:
         columns = CsvColumns.parse(c.raw("columns", "xy"), where=c.at("columns"))
     except CsvPathError as exc:

@@ -36,3 +36,20 @@ def rng() -> np.random.Generator:
 def make_open_road():
     """Factory: make_open_road(surface=None) -> an edgeless road on `surface` (flat by default)."""
     return OpenRoad
+
+
+def _central_difference(fun, x: np.ndarray) -> np.ndarray:
+    """d fun / d x by central differences, shape (len(fun(x)), len(x)); steps 1e-6 relative."""
+    columns = []
+    for j in range(len(x)):
+        h = 1e-6 * max(1.0, abs(x[j]))
+        e = np.zeros_like(x)
+        e[j] = h
+        columns.append((fun(x + e) - fun(x - e)) / (2.0 * h))
+    return np.stack(columns, axis=-1)
+
+
+@pytest.fixture(scope="session")
+def central_difference():
+    """central_difference(fun, x) -> d fun / d x, the finite-difference reference for Jacobians."""
+    return _central_difference

@@ -35,14 +35,6 @@ def _random_state(rng: np.random.Generator, four_ws: bool) -> np.ndarray:
     return np.array(vehicle + steer + slip)
 
 
-def _central_difference(fun, x: np.ndarray) -> np.ndarray:
-    columns = []
-    for j in range(len(x)):
-        h = 1e-6 * max(1.0, abs(x[j]))
-        e = np.zeros_like(x)
-        e[j] = h
-        columns.append((fun(x + e) - fun(x - e)) / (2.0 * h))
-    return np.stack(columns, axis=-1)
 
 
 def test_lag_values_come_from_the_mjcf_parameter_file(lag):
@@ -62,7 +54,7 @@ def test_lag_params_reject_bad_files(tmp_path):
 
 
 @pytest.mark.parametrize("four_ws", [False, True], ids=["2ws", "4ws"])
-def test_jacobians_match_central_differences(four_ws, params, lag, rng):
+def test_jacobians_match_central_differences(four_ws, params, lag, rng, central_difference):
     model = LaggedDynamicBicycle(params=params, lag=lag, four_wheel_steering=four_ws)
     nz, nu = len(model.state_names), len(model.input_names)
     assert nz == (10 if four_ws else 9)
@@ -71,8 +63,8 @@ def test_jacobians_match_central_differences(four_ws, params, lag, rng):
         u = np.array([rng.uniform(-2.45, 2.45), *rng.uniform(-0.24, 0.24, size=nu - 1)])
         a, b = model.jacobians(z, u, ts_s=TS_S)
         assert a.shape == (nz, nz) and b.shape == (nz, nu)
-        a_fd = _central_difference(lambda zz: model.step(zz, u, ts_s=TS_S) - zz, z)
-        b_fd = _central_difference(lambda uu: model.step(z, uu, ts_s=TS_S), u)
+        a_fd = central_difference(lambda zz: model.step(zz, u, ts_s=TS_S) - zz, z)
+        b_fd = central_difference(lambda uu: model.step(z, uu, ts_s=TS_S), u)
         np.testing.assert_allclose(a - np.eye(nz), a_fd, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(b, b_fd, rtol=RTOL, atol=ATOL)
     # Near standstill the slip's mean factor takes its series branch (Ts |vx| / sigma < 1e-3).
@@ -80,9 +72,9 @@ def test_jacobians_match_central_differences(four_ws, params, lag, rng):
     z[0] = 0.004
     u = np.full(nu, 0.01)
     a, b = model.jacobians(z, u, ts_s=TS_S)
-    np.testing.assert_allclose(a - np.eye(nz), _central_difference(lambda zz: model.step(zz, u, ts_s=TS_S) - zz, z),
+    np.testing.assert_allclose(a - np.eye(nz), central_difference(lambda zz: model.step(zz, u, ts_s=TS_S) - zz, z),
                                rtol=1e-5, atol=ATOL)
-    np.testing.assert_allclose(b, _central_difference(lambda uu: model.step(z, uu, ts_s=TS_S), u),
+    np.testing.assert_allclose(b, central_difference(lambda uu: model.step(z, uu, ts_s=TS_S), u),
                                rtol=1e-5, atol=ATOL)
     # Batches give the same Jacobians as one state at a time.
     zs = np.stack([_random_state(rng, four_ws) for _ in range(4)])

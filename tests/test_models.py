@@ -31,15 +31,6 @@ def _random_input(rng: np.random.Generator, nu: int) -> np.ndarray:
     return np.array([rng.uniform(-2.45, 2.45), rng.uniform(-0.24, 0.24), rng.uniform(-0.24, 0.24)])[:nu]
 
 
-def _central_difference(fun, x: np.ndarray) -> np.ndarray:
-    """d fun / d x by central differences, shape (len(fun(x)), len(x))."""
-    columns = []
-    for j in range(len(x)):
-        h = 1e-6 * max(1.0, abs(x[j]))
-        e = np.zeros_like(x)
-        e[j] = h
-        columns.append((fun(x + e) - fun(x - e)) / (2.0 * h))
-    return np.stack(columns, axis=-1)
 
 
 MODELS = [
@@ -54,7 +45,7 @@ MODELS = [
 
 
 @pytest.mark.parametrize("spec", MODELS)
-def test_jacobians_match_central_differences(spec, params, rng):
+def test_jacobians_match_central_differences(spec, params, rng, central_difference):
     options = dict(spec)
     model = make_model(options.pop("kind"), params=params, **options)
     nz, nu = len(model.state_names), len(model.input_names)
@@ -65,14 +56,14 @@ def test_jacobians_match_central_differences(spec, params, rng):
         # step(z) = z + Ts f(z) (asserted below), so A - I = Ts df/dz. Differencing Ts f rather
         # than step avoids the round-off of X, Y ~ 50 m swamping increments of ~1e-4.
         np.testing.assert_array_equal(model.step(z, u, ts_s=TS_S), z + TS_S * model.derivatives(z, u))
-        a_fd = _central_difference(lambda zz: TS_S * model.derivatives(zz, u), z)
-        b_fd = _central_difference(lambda uu: TS_S * model.derivatives(z, uu), u)
+        a_fd = central_difference(lambda zz: TS_S * model.derivatives(zz, u), z)
+        b_fd = central_difference(lambda uu: TS_S * model.derivatives(z, uu), u)
         np.testing.assert_allclose(a - np.eye(nz), a_fd, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(b, b_fd, rtol=RTOL, atol=ATOL)
 
 
 @pytest.mark.parametrize("four_ws", [False, True], ids=["2ws", "4ws"])
-def test_dynamic_jacobians_of_continuous_dynamics_on_a_banked_slope(four_ws, params, rng):
+def test_dynamic_jacobians_of_continuous_dynamics_on_a_banked_slope(four_ws, params, rng, central_difference):
     """Road forces are constant in z and u: (A - I)/Ts must match d f/d z with feel applied."""
     model = DynamicBicycle(params=params, four_wheel_steering=four_ws)
     nu = len(model.input_names)
@@ -80,8 +71,8 @@ def test_dynamic_jacobians_of_continuous_dynamics_on_a_banked_slope(four_ws, par
     for _ in range(10):
         z, u = _random_state(rng, 6), _random_input(rng, nu)
         a, b = model.jacobians(z, u, ts_s=TS_S)
-        fz = _central_difference(lambda zz: model.derivatives(zz, u, feel=feel), z)
-        fu = _central_difference(lambda uu: model.derivatives(z, uu, feel=feel), u)
+        fz = central_difference(lambda zz: model.derivatives(zz, u, feel=feel), z)
+        fu = central_difference(lambda uu: model.derivatives(z, uu, feel=feel), u)
         np.testing.assert_allclose((a - np.eye(6)) / TS_S, fz, rtol=RTOL, atol=ATOL / TS_S)
         np.testing.assert_allclose(b / TS_S, fu, rtol=RTOL, atol=ATOL / TS_S)
 
