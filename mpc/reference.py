@@ -119,6 +119,9 @@ class Reference:
 
 
 DIFFERENCES = ("horizon", "path")
+# A start from rest: below this speed chord references span at least START_CHORD_M.
+START_SPEED_MPS = 1.0
+START_CHORD_M = 1.0
 
 
 class PathCursor:
@@ -209,7 +212,15 @@ class ReferenceGenerator:
         indices = np.minimum(wanted, last)
 
         if self._differences == "horizon":
-            heading, curvature = self._chord_references(n, zeta)
+            # At (near) standstill the selected points are one spacing apart, and the chord
+            # between two points 1-5 cm apart on a recorded path points anywhere (2.5 cm of
+            # noise gives +-0.4 rad): the MPC then plans to reverse. Below START_SPEED_MPS the
+            # chords are at least START_CHORD_M long. On an exact straight start (the thesis's
+            # paths) the headings are the same either way.
+            chord_zeta = zeta
+            if measured.vx_mps < START_SPEED_MPS:
+                chord_zeta = max(zeta, int(math.ceil(START_CHORD_M / path.spacing_m)))
+            heading, curvature = self._chord_references(n, chord_zeta)
         else:
             heading = path.heading_rad[indices]
             # Beyond the path's end the heading step is zero: the references hold straight on.

@@ -111,16 +111,20 @@ def test_a_scenario_with_only_path_and_speed_runs_every_controller(tmp_path, con
 def test_a_noisy_path_from_rest_never_drives_backwards(tmp_path):
     """The issue's case: thesis conditioning (13 samples, noisy headings) with chord references
     drove backwards from rest (vx -2.07 m/s at t 2.1 s) and left the road behind the start."""
-    source = _track_scenario(tmp_path, extra="mpc: {reference_differences: horizon}\n")
+    mixed = TrackSpec(shape="mixed", seed=3, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025)
+    source = _track_scenario(tmp_path, mixed, extra="mpc: {reference_differences: horizon}\n")
     text = source.read_text().replace("noise_m: 0.025", "conditioning: thesis, heading_window: 13")
     text = text.replace("speed_profile: {kind: limit}", "speed_profile: {kind: constant}")
-    text += ("controllers:\n  dynamic-4ws: {q: [1, 100, 100, 100, 10, 0.1], r: [1, 1, 1], "
+    text += ("controllers:\n  dynamic-2ws: {q: [1, 100, 100, 100, 10, 0.1], r: [1, 1], "
              "steer_rate_max_radps: 0.12}\n")
     source.write_text(text)
     scenario = load_scenario(str(source), overrides=["duration_s=4"])
-    result = simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle")
+    result = simulate(scenario=scenario, controller="dynamic-2ws", plant="bicycle")
+    # Before, this run reached vx -2.07 m/s and ended off_road behind the start; with only the
+    # no-reverse floor it stayed at rest. The chords of at least 1 m at standstill get it going.
+    s = result.trace.column("path_s_m")
     assert result.metrics["min_vx_mps"] >= 0.0
-    assert np.all(np.diff(result.trace.column("path_s_m")[:60]) >= -1e-9)
+    assert np.all(np.diff(s) >= -1e-9) and s[-1] > 5.0
 
 
 # --- honest outcomes ----------------------------------------------------------------------------
