@@ -317,6 +317,14 @@ How to read this table, and why cells differ from the thesis:
   dynamic-4ws --set start.lateral_offset_m=0.05`); with a 0.05 m relaxation length, or with the
   u-turn tuning's rear-steer weight 10000, the offset decays. The clean s-turn never excites it
   because the car starts exactly on a straight path.
+* MuJoCo plant fixes (they moved the MuJoCo column, every status and searched p unchanged).
+  The observation used to report x, y and yaw from before the last 5 ms physics sub-step with
+  the velocities from after it (0.07 m of position at 13.89 m/s); it now reports the post-step
+  pose. The wheel-surface mesh the tyres ray-cast is now sectioned by how the surface bends
+  rather than every 0.1 m (within 0.03 mm of the surface). The completed cells moved by ~0.01 m:
+  u-turn search dynamic 2WS ε 0.255 -> 0.241, dynamic 4WS 0.179 -> 0.168, s-turn dynamic 2WS
+  0.008 -> 0.011, dynamic 4WS 0.069 -> 0.060 m; the off-road cells report the deviation when
+  the car left the road, which moves by up to ~0.7 m from run to run of a change like this.
 * ε is the distance from the CoG to the reference polyline; v̇y and the true ay are sampled every
   control step.
 """
