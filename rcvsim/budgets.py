@@ -17,10 +17,11 @@ from rcvsim.scenario import Scenario
 CONTROL_STEPS_MAX = 200_000
 
 
-def check_run_budget(*, scenario: Scenario, controller: str, plant: str) -> None:
+def check_run_budget(*, scenario: Scenario, controller: str, plant: str, ts_s: float | None = None) -> None:
     """Refuse a run whose control steps exceed CONTROL_STEPS_MAX, or whose physics step is
-    longer than its control period, before the world is built."""
-    ts_s = scenario.controller_config(controller).ts_s
+    longer than its control period, before the world is built. ts_s: the control period when
+    the controller is no built-in (a plug-in's; default: the named controller's)."""
+    ts_s = scenario.controller_config(controller).ts_s if ts_s is None else ts_s
     where = scenario.source.name
     steps = scenario.duration_s / ts_s   # a float: 1e308 / 0.03 is inf, refused too
     if not steps <= CONTROL_STEPS_MAX:

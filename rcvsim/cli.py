@@ -18,6 +18,7 @@ from typing import Sequence
 from mpc.params import ParameterError
 from rcvsim.config import ScenarioError
 from rcvsim.files import OutputError
+from rcvsim.numbers import cut
 from rcvsim.signals import Interrupted, RunSignals, exit_code, raise_interrupted
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
@@ -33,14 +34,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from rcvsim.scenario import ALL_CONTROLLER_NAMES, CONTROLLER_NAMES, PLANT_NAMES
+    from rcvsim.scenario import CONTROLLER_NAMES, PLANT_NAMES
 
     parser = _Parser(prog="rcvsim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, required=True)
     sub.add_parser("list", help="list scenarios, controllers and plants")
     run = sub.add_parser("run", help="run one scenario")
     run.add_argument("scenario", help="scenario name (see `list`) or path to a YAML file")
-    run.add_argument("--controller", choices=ALL_CONTROLLER_NAMES, help="default: the scenario's first tuning")
+    run.add_argument("--controller", type=_controller_arg,
+                     help="a built-in (see `list`; default: the scenario's first tuning) or a plug-in, "
+                          "package.module:Name or path/to/file.py:Name (README \"Your own controller\")")
     run.add_argument("--plant", choices=PLANT_NAMES, help="default: the scenario's (mujoco)")
     run.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
     run.add_argument("--out", type=FilePath, help="run directory (default runs/<scenario>-<controller>-<plant>-<time>/)")
@@ -217,6 +220,18 @@ def _flag_message(text: str, flags: dict[str, str]) -> str:
     return f"{flags[field]}:{rest}" if sep and field in flags else text
 
 
+def _controller_arg(text: str) -> str:
+    """A built-in controller's name or a plug-in spec (rcvsim.plugins; loaded by build_world)."""
+    from rcvsim.plugins import is_plugin_spec
+    from rcvsim.scenario import ALL_CONTROLLER_NAMES
+
+    if text in ALL_CONTROLLER_NAMES or is_plugin_spec(text):
+        return text
+    choices = ", ".join(repr(name) for name in ALL_CONTROLLER_NAMES)
+    raise argparse.ArgumentTypeError(f"invalid choice: {cut(repr(text))} (choose from {choices}, "
+                                     f"or MODULE:NAME / FILE.py:NAME for a plug-in)")
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -260,7 +275,7 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
         try:
             observers.append(VideoRecorder(road=world.road, params=world.params,
                                            path=run_dir / "run.mp4" if args.video is True else args.video,
-                                           ts_s=world.scenario.controller_config(controller).ts_s,
+                                           ts_s=world.controller.config.ts_s,
                                            width_px=width, height_px=height, fps=args.video_fps,
                                            top_view=args.video_top))
         except VideoError as exc:
@@ -297,15 +312,18 @@ def _cmd_run(args) -> int:
 
 def _run_with_signals(args, signals: RunSignals) -> int:
     """Start-up, run, write (rcvsim.signals says what a signal does in each phase)."""
+    from rcvsim.controllers import is_builtin
     from rcvsim.progress import ProgressBar
     from rcvsim.scenario import load_scenario
-    from rcvsim.session import build_world, default_run_dir, prepare_run_dir, write_run
+    from rcvsim.session import build_world, default_run_dir, observer_finisher, prepare_run_dir, write_run
 
     if args.seed is not None and args.seed < 0:
         raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     controller = args.controller or scenario.default_controller
-    scenario.controller_config(controller)      # fail before any work if it has no tuning
+    builtin = is_builtin(controller)
+    if builtin:
+        scenario.controller_config(controller)      # fail before any work if it has no tuning
     plant = args.plant or scenario.default_plant
     # Build everything that can reject the input before the run directory exists.
     setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
@@ -313,6 +331,8 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_bar.update)
     finally:
         setup_bar.close()
+    if not builtin:
+        controller = world.controller.name      # the plug-in's name, in files and the summary
     run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
                               overwrite=args.overwrite)
     observers: list = []
@@ -343,13 +363,17 @@ def _run_with_signals(args, signals: RunSignals) -> int:
     try:
         written, warnings = write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant,
                                       seed=args.seed, path_xy=world.road.centreline.points_xy,
-                                      before_metrics=[_finisher(o, result) for o in observers])
+                                      before_metrics=[observer_finisher(o, result) for o in observers])
     except BaseException:
         for observer in observers:
             observer.abort()
         raise
     for observer in observers:
         warnings.extend(getattr(observer, "warnings", ()))
+    clipped = getattr(world.controller, "clipped_steps", 0)
+    if clipped:
+        warnings.append(f"controller {controller}: {clipped} of {len(result.trace)} commands clipped to the "
+                        f"vehicle's limits (steering angle and rate, ax)")
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     _print_summary(result.metrics, scenario=scenario, controller=controller, plant=plant)
@@ -359,21 +383,6 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         _error(f"interrupted by {name} after the run; its files are complete in {run_dir}/")
         return exit_code(signals.received)
     return EXIT_OK
-
-
-def _finisher(observer, result):
-    """A before-metrics writer that closes one recorder and returns the name it wrote."""
-    def finish() -> str | None:
-        try:
-            if type(observer).__name__ == "RerunRecorder":
-                target = observer.finish(result.trace, result.metrics)
-            else:
-                target = observer.finish()
-        except OSError as exc:   # os.replace names the destination second
-            target = exc.filename2 or exc.filename or type(observer).__name__
-            raise OutputError(f"{target}: not written ({exc.strerror or exc.__class__.__name__})") from None
-        return None if target is None else str(target)
-    return finish
 
 
 def _remove_if_empty(run_dir: FilePath) -> None:

@@ -7,9 +7,10 @@ from mpc.controller import ConfigError, Controller, MpcController
 from mpc.params import VehicleParams
 from rcvsim.config import ScenarioError
 from rcvsim.path import Path
+from rcvsim.plugins import is_plugin_spec, make_plugin
 from rcvsim.scenario import ALL_CONTROLLER_NAMES, Scenario
 from rcvsim.speed_profile import SpeedProfile
-from rcvsim.world import reference_path
+from rcvsim.world import reference_path, start_state
 
 DESCRIPTIONS = {
     "kinematic-2ws": "LTV MPC, kinematic bicycle prediction model, front-wheel steering",
@@ -21,10 +22,19 @@ DESCRIPTIONS = {
 }
 
 
-def make_controller(name: str, *, scenario: Scenario, params: VehicleParams, path: Path,
+def is_builtin(controller: object) -> bool:
+    """A built-in controller's name (anything else is a plug-in, rcvsim.plugins)."""
+    return isinstance(controller, str) and not is_plugin_spec(controller)
+
+
+def make_controller(name: str | object, *, scenario: Scenario, params: VehicleParams, path: Path,
                     speed_profile: SpeedProfile | None = None) -> Controller:
     """The named controller on `path`, following `speed_profile` if it varies (else the
-    scenario's constant speed)."""
+    scenario's constant speed). A plug-in (`module:Name`, `file.py:Name`, a class, factory or
+    object; rcvsim.plugins) is constructed, probed at the start pose and wrapped."""
+    if not is_builtin(name):
+        return make_plugin(name, scenario=scenario, params=params, path=reference_path(path, speed_profile),
+                           start=start_state(scenario, path))
     if name not in ALL_CONTROLLER_NAMES:
         raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
     if name in BASELINE_NAMES:

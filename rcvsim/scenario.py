@@ -213,6 +213,22 @@ def load_scenario(name_or_path: str, *, overrides: Sequence[str] = ()) -> Scenar
         raise ScenarioError(f"{source.name}: {exc}") from None
 
 
+def scenario_from_mapping(data: Mapping[str, Any], *, source_name: str, overrides: Sequence[str] = ()) -> Scenario:
+    """A scenario from an in-memory mapping (the YAML file's content). source_name stands in
+    for the file name in every error message; a relative path.csv.file is read relative to
+    source_name's directory (the current directory for a bare name)."""
+    if not isinstance(source_name, str) or not source_name.strip():
+        raise ScenarioError(f"source_name: expected a non-empty name for error messages, got {shown(source_name)}")
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"{cut(source_name)}: expected a mapping at the top level")
+    data = apply_overrides(dict(data), overrides)
+    source = FilePath(source_name)
+    try:
+        return _parse(data, source)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{cut(source_name)}: {exc}") from None
+
+
 def _parse(data: dict, source: FilePath) -> Scenario:
     top = Fields(data, "", accepted=_TOP_KEYS)
     name = top.string("name", source.stem)

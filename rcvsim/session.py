@@ -16,7 +16,7 @@ from mpc.controller import Controller
 from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.budgets import check_run_budget
 from rcvsim.config import ScenarioError
-from rcvsim.controllers import make_controller
+from rcvsim.controllers import is_builtin, make_controller
 from rcvsim.files import OutputError, write_json_atomic
 from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.path import Path
@@ -43,7 +43,7 @@ def run_name_slug(name: str) -> str:
 
 def default_run_dir(scenario: Scenario, controller: str, plant: str, *, root: FilePath = FilePath("runs")) -> FilePath:
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = root / f"{run_name_slug(scenario.name)}-{controller}-{plant}-{stamp}"
+    base = root / f"{run_name_slug(scenario.name)}-{run_name_slug(controller)}-{plant}-{stamp}"
     candidate, n = base, 1
     while candidate.exists():
         n += 1
@@ -116,11 +116,13 @@ class World:
         return result
 
 
-def build_world(*, scenario: Scenario, controller: str, plant: str,
+def build_world(*, scenario: Scenario, controller: str | object, plant: str,
                 params: VehicleParams | None = None,
                 progress: Callable[[float], None] | None = None) -> World:
-    """progress: called with the fraction of the set-up done (a long MuJoCo road takes seconds)."""
-    check_run_budget(scenario=scenario, controller=controller, plant=plant)
+    """progress: called with the fraction of the set-up done (a long MuJoCo road takes seconds).
+    controller: a built-in name or a plug-in (rcvsim.plugins: a spec, class, factory or object)."""
+    check_run_budget(scenario=scenario, controller=controller, plant=plant,
+                     ts_s=None if is_builtin(controller) else scenario.baselines.ts_s)
     params = params or load_vehicle_params()
     path = make_path(scenario, params)
     warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
@@ -215,6 +217,22 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
     write_json_atomic(run_dir / "metrics.json", _jsonable(metrics))
     written.insert(0, "metrics.json")
     return written, notes
+
+
+def observer_finisher(observer, result: RunResult) -> Callable[[], str | None]:
+    """A before-metrics writer (write_run) that closes one recorder (Rerun, video) and returns
+    the name it wrote."""
+    def finish() -> str | None:
+        try:
+            if type(observer).__name__ == "RerunRecorder":
+                target = observer.finish(result.trace, result.metrics)
+            else:
+                target = observer.finish()
+        except OSError as exc:   # os.replace names the destination second
+            target = exc.filename2 or exc.filename or type(observer).__name__
+            raise OutputError(f"{target}: not written ({exc.strerror or exc.__class__.__name__})") from None
+        return None if target is None else str(target)
+    return finish
 
 
 def _drawn(notes: list[str], name: str, draw: Callable[[], object]) -> bool:

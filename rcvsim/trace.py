@@ -63,6 +63,10 @@ class Trace:
             return np.array(values, dtype=object)
         return np.array(values, dtype=float)
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every column by name: (steps,) float arrays, object arrays for the text columns."""
+        return {name: self.column(name) for name in COLUMNS}
+
     def to_csv_text(self) -> str:
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")

@@ -47,7 +47,8 @@ def test_list_exits_0_and_lists_every_scenario():
      "error: --set speed: expected KEY=VALUE, e.g. speed_mps=8"),
     (("run", "sturn", "--plant", "bicycle", "--controller", "pid"),
      "error: rcvsim run: argument --controller: invalid choice: 'pid' (choose from 'kinematic-2ws', "
-     "'dynamic-2ws', 'kinematic-4ws', 'dynamic-4ws', 'pure-pursuit', 'stanley')"),
+     "'dynamic-2ws', 'kinematic-4ws', 'dynamic-4ws', 'pure-pursuit', 'stanley', "
+     "or MODULE:NAME / FILE.py:NAME for a plug-in)"),
 ], ids=["bad-scenario", "bad-set", "bad-controller"])
 def test_bad_input_exits_2_with_one_line_and_no_traceback(args, expected, tmp_path):
     done = _cli(*args, "--out", str(tmp_path / "run"), cwd=tmp_path)

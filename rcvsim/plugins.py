@@ -1,0 +1,244 @@
+"""Plug-in controllers: a user's controller behind the testbed's one contract.
+
+A plug-in is named `package.module:Name` (imported from sys.path) or `path/to/file.py:Name`
+(loaded from that file). `Name` is a class or a factory function; the testbed calls it with
+keyword arguments only, the ones the built-in controllers get:
+
+    Name(scenario=Scenario, params=VehicleParams, path=ReferencePath, speed_mps=float, ts_s=float)
+
+path is the reference path with its speed profile (rcvsim.world.reference_path: points_xy
+(N, 2) m, heading_rad (N,), speed_at(i, speed_mps), accel_at(i)); speed_mps is the scenario's
+top (constant) speed; ts_s the control period (the scenario's mpc.ts_s, as for the baselines).
+It returns an object with `reset()` and `step(measured: VehicleState, *, time_s: float)`;
+step returns a ControllerStep (mpc.controller) or a bare Command (mpc.types). An object with
+reset/step may also be given directly (the Python API).
+
+Units and frames: SI; the measured state is at the CoG, world pose, body-frame velocities
+(ISO 8855); steering angles are positive to the left; ax_mps2 is propulsive force over mass.
+
+What the testbed does with a command (PluginController): every command is clipped to the
+vehicle's limits before it reaches the plant, |steer| <= params.steer_max_rad, |steer change|
+<= params.steer_rate_max_radps * ts_s per period (front and rear), |ax| <= the scenario's
+ax_max_mps2; the trace's cmd_* columns hold the clipped command and `clipped_steps` counts the
+steps that needed it. A non-finite command, a step that raises, or one that returns neither a
+ControllerStep nor a Command ends the plug-in's driving: from then on the testbed brakes the car
+to a stop at -ax_max_mps2 with the steering held (the MPC's safe stop) and the run ends
+`controller_failed` with the reason. Before any run the plug-in is probed once (reset, one
+step at the start pose, reset again), so a spec that cannot work fails with one line first.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+
+from mpc.baselines import NO_QP
+from mpc.controller import STOPPING_STATUS, ControllerStep, clip_to_limits
+from mpc.params import VehicleParams
+from mpc.reference import ReferencePath
+from mpc.types import Command, VehicleState
+from rcvsim.config import ScenarioError
+from rcvsim.numbers import cut
+from rcvsim.scenario import Scenario
+
+SEPARATOR = ":"
+_NAME_CHARS_MAX = 64
+
+
+class PluginError(ScenarioError):
+    """A plug-in spec or object that cannot be used; str(error) is one line."""
+
+
+def is_plugin_spec(text: str) -> bool:
+    """True for `module:Name` / `file.py:Name` (no built-in controller name has a colon)."""
+    return SEPARATOR in text
+
+
+@dataclasses.dataclass(frozen=True)
+class PluginConfig:
+    """The limits the testbed holds a plug-in's commands to (see the module docstring)."""
+
+    ts_s: float
+    ax_max_mps2: float
+    steer_max_rad: float
+    steer_rate_max_radps: float
+
+
+def load_factory(spec: str) -> Any:
+    """The class or factory `spec` names; PluginError (one line) when it cannot be found."""
+    where, _, attribute = spec.rpartition(SEPARATOR)
+    if not where or not attribute.isidentifier():
+        raise PluginError(f"controller {cut(spec)}: expected MODULE:NAME or FILE.py:NAME")
+    if where.endswith(".py") or "/" in where or "\\" in where:
+        module = _module_from_file(spec, FilePath(where))
+    else:
+        try:
+            module = importlib.import_module(where)
+        except ModuleNotFoundError as exc:
+            raise PluginError(f"controller {cut(spec)}: module not found: {exc.name or where}") from None
+        except Exception as exc:  # noqa: BLE001 - the user's module may raise anything on import
+            raise PluginError(f"controller {cut(spec)}: importing {where} raised {_one_line(exc)}") from None
+    if not hasattr(module, attribute):
+        raise PluginError(f"controller {cut(spec)}: {cut(where)} has no attribute {attribute!r}")
+    factory = getattr(module, attribute)
+    if not callable(factory):
+        raise PluginError(f"controller {cut(spec)}: {attribute} is not a class or function")
+    return factory
+
+
+def _module_from_file(spec: str, file: FilePath):
+    try:
+        found = file.is_file()
+    except (OSError, ValueError):
+        found = False
+    if not found:
+        raise PluginError(f"controller {cut(spec)}: file not found: {cut(str(file))}")
+    # A name of its own per file, so two plug-ins called controller.py never share a module.
+    digest = hashlib.sha1(str(file.resolve()).encode()).hexdigest()[:12]
+    name = f"rcvsim_plugin_{digest}"
+    loader_spec = importlib.util.spec_from_file_location(name, file)
+    module = importlib.util.module_from_spec(loader_spec)
+    sys.modules[name] = module       # dataclasses and pickling look the module up by name
+    try:
+        loader_spec.loader.exec_module(module)
+    except Exception as exc:  # noqa: BLE001
+        del sys.modules[name]
+        raise PluginError(f"controller {cut(spec)}: importing {cut(str(file))} raised {_one_line(exc)}") from None
+    return module
+
+
+def make_plugin(controller: Any, *, scenario: Scenario, params: VehicleParams, path: ReferencePath,
+                start: VehicleState, label: str | None = None) -> "PluginController":
+    """A plug-in (a spec string, a class/factory, or an object with reset/step) constructed,
+    probed and wrapped; PluginError names what is wrong."""
+    ts_s = scenario.baselines.ts_s
+    if isinstance(controller, str):
+        label = label or controller
+        factory = load_factory(controller)
+    elif isinstance(controller, type) or (callable(controller) and not hasattr(controller, "step")):
+        factory = controller
+        label = label or getattr(controller, "__name__", type(controller).__name__)
+    else:
+        factory = None
+        label = label or type(controller).__name__
+    shown = cut(label)
+    if factory is not None:
+        try:
+            controller = factory(scenario=scenario, params=params, path=path, speed_mps=scenario.speed_mps,
+                                 ts_s=ts_s)
+        except Exception as exc:  # noqa: BLE001
+            raise PluginError(f"controller {shown}: constructing it raised {_one_line(exc)}") from None
+    for method in ("reset", "step"):
+        if not callable(getattr(controller, method, None)):
+            raise PluginError(f"controller {shown}: does not satisfy the Controller protocol "
+                              f"(no {method}() method)")
+    config = PluginConfig(ts_s=ts_s, ax_max_mps2=scenario.baselines.ax_max_mps2,
+                          steer_max_rad=params.steer_max_rad, steer_rate_max_radps=params.steer_rate_max_radps)
+    name = getattr(controller, "name", None)
+    if not isinstance(name, str) or not name.strip():
+        name = label.rpartition(SEPARATOR)[2] or label
+    wrapped = PluginController(controller, name=name[:_NAME_CHARS_MAX], config=config)
+    wrapped.probe(start, where=f"controller {shown}")
+    return wrapped
+
+
+class PluginController:
+    """A user's controller with the testbed's command contract (module docstring)."""
+
+    def __init__(self, inner: Any, *, name: str, config: PluginConfig) -> None:
+        self.inner = inner
+        self.name = name
+        self._config = config
+        self._u_max = np.array([config.ax_max_mps2, config.steer_max_rad, config.steer_max_rad])
+        # ax has no rate limit of the vehicle's; only the steering's slew is physical.
+        self._rate_max_step = np.array([math.inf, config.steer_rate_max_radps * config.ts_s,
+                                        config.steer_rate_max_radps * config.ts_s])
+        self._u_prev = np.zeros(3)
+        self._failure = ""
+        self.clipped_steps = 0
+
+    @property
+    def config(self) -> PluginConfig:
+        return self._config
+
+    def probe(self, start: VehicleState, *, where: str) -> None:
+        """reset, one step at `start`, reset: a plug-in that cannot step fails here, with one line."""
+        try:
+            self.inner.reset()
+            out = self.inner.step(start, time_s=0.0)
+        except Exception as exc:  # noqa: BLE001
+            raise PluginError(f"{where}: probing it at the start pose raised {_one_line(exc)}") from None
+        problem = _problem(out)
+        if problem:
+            raise PluginError(f"{where}: {problem}")
+        self.reset()
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._u_prev = np.zeros(3)
+        self._failure = ""
+        self.clipped_steps = 0
+
+    def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
+        start = time.perf_counter()
+        if self._failure:
+            return self._braking(start)
+        try:
+            out = self.inner.step(measured, time_s=time_s)
+        except Exception as exc:  # noqa: BLE001 - the run records it instead of dying with it
+            self._failure = f"plug-in step raised {_one_line(exc)}"
+            return self._braking(start)
+        problem = _problem(out)
+        if problem:
+            self._failure = f"plug-in {problem}"
+            return self._braking(start)
+        step = out if isinstance(out, ControllerStep) else ControllerStep(
+            command=out, solver_status=NO_QP, solve_time_s=0.0, step_time_s=0.0)
+        command = step.command
+        u = np.array([command.ax_mps2, command.steer_front_rad, command.steer_rear_rad], dtype=float)
+        clipped = clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
+        self._u_prev = clipped
+        if not np.array_equal(clipped, u):
+            self.clipped_steps += 1
+            command = Command(ax_mps2=float(clipped[0]), steer_front_rad=float(clipped[1]),
+                              steer_rear_rad=float(clipped[2]))
+        return dataclasses.replace(step, command=command,
+                                   step_time_s=max(step.step_time_s, time.perf_counter() - start))
+
+    def _braking(self, start: float) -> ControllerStep:
+        u = clip_to_limits(np.array([-self._config.ax_max_mps2, self._u_prev[1], self._u_prev[2]]),
+                           u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
+        self._u_prev = u
+        return ControllerStep(command=Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
+                                              steer_rear_rad=float(u[2])),
+                              solver_status=STOPPING_STATUS, solve_time_s=0.0,
+                              step_time_s=time.perf_counter() - start, stopping=True,
+                              failure_reason=self._failure)
+
+
+def _problem(out: Any) -> str:
+    """What is wrong with a step's return value, or ''."""
+    command = out.command if isinstance(out, ControllerStep) else out
+    if not isinstance(command, Command):
+        got = type(command).__name__ if isinstance(out, ControllerStep) else type(out).__name__
+        return f"step returned {got}, expected a ControllerStep or a Command"
+    for field in ("ax_mps2", "steer_front_rad", "steer_rear_rad"):
+        value = getattr(command, field)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                or not math.isfinite(value):
+            return f"step returned a command with {field} = {cut(repr(value))}, expected a finite number"
+    return ""
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {cut(text)}" if text else type(exc).__name__
