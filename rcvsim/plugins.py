@@ -158,11 +158,11 @@ class PluginController:
         self.inner = inner
         self.name = name
         self._config = config
-        self._u_max = np.array([config.ax_max_mps2, config.steer_max_rad, config.steer_max_rad])
+        self._u_max = (config.ax_max_mps2, config.steer_max_rad, config.steer_max_rad)
         # ax has no rate limit of the vehicle's; only the steering's slew is physical.
-        self._rate_max_step = np.array([math.inf, config.steer_rate_max_radps * config.ts_s,
-                                        config.steer_rate_max_radps * config.ts_s])
-        self._u_prev = np.zeros(3)
+        self._rate_max_step = (math.inf, config.steer_rate_max_radps * config.ts_s,
+                               config.steer_rate_max_radps * config.ts_s)
+        self._u_prev = (0.0, 0.0, 0.0)
         self._failure = ""
         self.clipped_steps = 0
 
@@ -184,7 +184,7 @@ class PluginController:
 
     def reset(self) -> None:
         self.inner.reset()
-        self._u_prev = np.zeros(3)
+        self._u_prev = (0.0, 0.0, 0.0)
         self._failure = ""
         self.clipped_steps = 0
 
@@ -204,20 +204,22 @@ class PluginController:
         step = out if isinstance(out, ControllerStep) else ControllerStep(
             command=out, solver_status=NO_QP, solve_time_s=0.0, step_time_s=0.0)
         command = step.command
-        u = np.array([command.ax_mps2, command.steer_front_rad, command.steer_rear_rad], dtype=float)
-        clipped = clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
+        u = (float(command.ax_mps2), float(command.steer_front_rad), float(command.steer_rear_rad))
+        # clip_to_limits on floats: this runs every period of every env step (rcvsim.gym).
+        clipped = tuple(min(max(value, -limit, prev - rate), limit, prev + rate)
+                        for value, prev, limit, rate in zip(u, self._u_prev, self._u_max, self._rate_max_step))
         self._u_prev = clipped
-        if not np.array_equal(clipped, u):
+        if clipped != u:
             self.clipped_steps += 1
-            command = Command(ax_mps2=float(clipped[0]), steer_front_rad=float(clipped[1]),
-                              steer_rear_rad=float(clipped[2]))
+            command = Command(ax_mps2=clipped[0], steer_front_rad=clipped[1], steer_rear_rad=clipped[2])
         return dataclasses.replace(step, command=command,
                                    step_time_s=max(step.step_time_s, time.perf_counter() - start))
 
     def _braking(self, start: float) -> ControllerStep:
         u = clip_to_limits(np.array([-self._config.ax_max_mps2, self._u_prev[1], self._u_prev[2]]),
-                           u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
-        self._u_prev = u
+                           u_prev=np.array(self._u_prev), u_max=np.array(self._u_max),
+                           rate_max_per_step=np.array(self._rate_max_step))
+        self._u_prev = tuple(float(v) for v in u)
         return ControllerStep(command=Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
                                               steer_rear_rad=float(u[2])),
                               solver_status=STOPPING_STATUS, solve_time_s=0.0,

@@ -21,10 +21,11 @@ from typing import Callable, Protocol
 import numpy as np
 
 from mpc.controller import STOP_SPEED_MPS, Controller, ControllerStep
+from mpc.types import VehicleState
 from mpc.params import VehicleParams
 from rcvsim.dead_time import DeadTime
 from rcvsim.metrics import compute_metrics
-from rcvsim.path import Path
+from rcvsim.path import Path, Projection
 from rcvsim.plants.base import Plant, PlantObservation, PlantStatus
 from rcvsim.road.road import Road
 from rcvsim.scenario import Scenario
@@ -50,6 +51,135 @@ class RunResult:
     status_reason: str
 
 
+class ClosedLoop:
+    """The loop's state between control periods, one step at a time: run_closed_loop drives it
+    with a controller, rcvsim.gym with an agent's actions. Per period: `check_end()` (the
+    plant's status, the end of the path, the user), `measure()`, the controller's step,
+    `apply(step)` (trace row, observers, safe stop, the command held on the plant)."""
+
+    def __init__(self, *, scenario: Scenario, plant: Plant, road: Road, params: VehicleParams, ts_s: float,
+                 seed: int | None = None, observers: tuple[StepObserver, ...] = ()) -> None:
+        self.scenario = scenario
+        self.plant = plant
+        self.path: Path = road.centreline
+        self.params = params
+        self.ts_s = ts_s
+        self.observers = observers
+        self.max_steps = int(math.ceil(scenario.duration_s / ts_s))
+        rng = np.random.default_rng(scenario.seed if seed is None else seed)
+        self.sensors = Sensors(scenario.noise, rng=rng, ts_s=ts_s)
+        self._dead_time = DeadTime(delay_s=scenario.noise.actuation_delay_s, ts_s=ts_s)
+        self.trace = Trace()
+        self.k = 0
+        self.observation: PlantObservation | None = None
+        self.projection: Projection | None = None
+        self.measured: VehicleState | None = None
+        self.status, self.reason = "timeout", f"time limit {scenario.duration_s:g} s reached"
+        self._hint: int | None = None
+        self._stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
+        self.failure_reason = ""
+
+    @property
+    def time_s(self) -> float:
+        return self.k * self.ts_s
+
+    def start(self) -> None:
+        self.observation = self.plant.reset(initial_state=start_state(self.scenario, self.path))
+
+    def check_end(self, stop_requested: Callable[[], bool] | None = None) -> bool:
+        """Project the true state on the path; True (status and reason set) if the run ends here."""
+        observation = self.observation
+        true = observation.state
+        self.projection = projection = self.path.project(true.x_m, true.y_m, hint_index=self._hint)
+        self._hint = projection.index
+        if observation.status is not PlantStatus.OK:
+            self.status, self.reason = observation.status.value, observation.status_reason
+            if self.failure_reason:
+                self.reason += f" (while braking to a stop: {self.failure_reason})"
+            return True
+        if self._stop_from_vx_mps is None and projection.s_m >= self.path.length_m - END_TOLERANCE_M:
+            self.status, self.reason = "completed", "reached the end of the path"
+            return True
+        if stop_requested is not None and stop_requested():
+            self.status, self.reason = "interrupted", "interrupted by the user"
+            return True
+        return False
+
+    def measure(self) -> VehicleState:
+        self.measured = self.sensors.measure(self.observation.state)
+        return self.measured
+
+    def apply(self, step: ControllerStep) -> bool:
+        """Record step k, hold its command on the plant for Ts; True if the run ends at once
+        (a stopping controller has braked the car to rest)."""
+        observation, true, measured, projection = self.observation, self.observation.state, self.measured, \
+            self.projection
+        params, trace, t = self.params, self.trace, self.time_s
+        ref_states = step.reference_states
+        names = step.state_names
+        ref0 = dict(zip(names, ref_states[0])) if len(ref_states) else {}
+        ref_u = step.reference_inputs[0] if len(step.reference_inputs) else np.zeros(3)
+        wheels = observation.wheels
+        row = {
+            "time_s": t,
+            "x_m": true.x_m, "y_m": true.y_m, "yaw_rad": true.yaw_rad, "vx_mps": true.vx_mps,
+            "vy_mps": true.vy_mps, "yaw_rate_radps": true.yaw_rate_radps,
+            "meas_x_m": measured.x_m, "meas_y_m": measured.y_m, "meas_yaw_rad": measured.yaw_rad,
+            "meas_vx_mps": measured.vx_mps, "meas_vy_mps": measured.vy_mps,
+            "meas_yaw_rate_radps": measured.yaw_rate_radps,
+            "cmd_ax_mps2": step.command.ax_mps2, "cmd_steer_front_rad": step.command.steer_front_rad,
+            "cmd_steer_rear_rad": step.command.steer_rear_rad,
+            "applied_steer_front_rad": observation.applied.steer_front_rad,
+            "applied_steer_rear_rad": observation.applied.steer_rear_rad,
+            "ref_x_m": ref0.get("x_m", math.nan), "ref_y_m": ref0.get("y_m", math.nan),
+            "ref_yaw_rad": ref0.get("yaw_rad", math.nan), "ref_vx_mps": ref0.get("vx_mps", math.nan),
+            "ref_vy_mps": ref0.get("vy_mps", 0.0),
+            "ref_ax_mps2": float(ref_u[0]) if len(ref_u) else math.nan,
+            "ref_yaw_rate_radps": ref0.get("yaw_rate_radps", _kinematic_yaw_rate(ref0, ref_u, params)),
+            "ref_steer_front_rad": float(ref_u[1]) if len(ref_u) > 1 else math.nan,
+            "ref_steer_rear_rad": float(ref_u[2]) if len(ref_u) > 2 else 0.0,
+            "deviation_m": projection.distance_m, "path_s_m": projection.s_m,
+            "ay_mps2": observation.ay_mps2, "vy_dot_mps2": observation.vy_dot_mps2,
+            "grade_rad": observation.grade_rad, "bank_rad": observation.bank_rad,
+            "solve_time_ms": 1e3 * step.solve_time_s, "step_time_ms": 1e3 * step.step_time_s,
+            "qp_iterations": step.qp_iterations, "solver_status": step.solver_status,
+            "fallback": step.fallback,
+            "saturated_wheels": sum(w.saturated for w in wheels),
+        }
+        if wheels and not trace.wheel_names:
+            trace.wheel_names = tuple(w.name for w in wheels)
+        wheel_array = (np.array([[w.slip_angle_rad, w.slip_ratio, w.normal_load_n, float(w.saturated)]
+                                 for w in wheels]) if wheels else None)
+        trace.append(row, prediction_xy=_xy(step.predicted_states, names),
+                     reference_xy=_xy(ref_states, names), wheels=wheel_array)
+        for observer in self.observers:
+            observer.on_step(index=self.k, observation=observation, step=step, plant=self.plant)
+        if step.stopping:
+            self.failure_reason = step.failure_reason
+            if self._stop_from_vx_mps is None:
+                self._stop_from_vx_mps = true.vx_mps
+            if abs(true.vx_mps) <= STOP_SPEED_MPS or true.vx_mps * self._stop_from_vx_mps <= 0.0:
+                self.status = "controller_failed"
+                self.reason = f"{self.failure_reason}; braked to a stop at t = {t:.2f} s"
+                return True
+        for command, duration_s in self._dead_time.segments(step.command):
+            observation = self.plant.advance(command, duration_s=duration_s)
+            if observation.status is not PlantStatus.OK:
+                break
+        self.observation = observation
+        self.k += 1
+        return False
+
+    def time_limit_reached(self) -> None:
+        """The loop ran max_steps periods: status timeout (with the safe stop's reason, if any)."""
+        if self.failure_reason:
+            self.reason += f" while braking to a stop ({self.failure_reason})"
+
+    def metrics(self, *, wall_time_s: float) -> dict:
+        return compute_metrics(self.trace, status=self.status, status_reason=self.reason, ts_s=self.ts_s,
+                               wall_time_s=wall_time_s)
+
+
 def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant, road: Road,
                     params: VehicleParams, seed: int | None = None,
                     observers: tuple[StepObserver, ...] = (),
@@ -60,99 +190,26 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
     stop_requested: polled before every step; True ends the run `interrupted` (the CLI's
     signal handlers set it instead of raising, so no interrupt can land outside the loop).
     """
-    path: Path = road.centreline
-    ts_s = controller.config.ts_s
-    rng = np.random.default_rng(scenario.seed if seed is None else seed)
-    sensors = Sensors(scenario.noise, rng=rng, ts_s=ts_s)
-    dead_time = DeadTime(delay_s=scenario.noise.actuation_delay_s, ts_s=ts_s)
-    trace = Trace()
+    loop = ClosedLoop(scenario=scenario, plant=plant, road=road, params=params, ts_s=controller.config.ts_s,
+                      seed=seed, observers=observers)
     controller.reset()
-    observation = plant.reset(initial_state=start_state(scenario, path))
-    status, reason = "timeout", f"time limit {scenario.duration_s:g} s reached"
-    hint: int | None = None
-    stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
-    failure_reason = ""
-    max_steps = int(math.ceil(scenario.duration_s / ts_s))
+    loop.start()
     wall_start = time.perf_counter()
     try:
-        for k in range(max_steps):
-            t = k * ts_s
-            true = observation.state
-            projection = path.project(true.x_m, true.y_m, hint_index=hint)
-            hint = projection.index
-            if observation.status is not PlantStatus.OK:
-                status, reason = observation.status.value, observation.status_reason
-                if failure_reason:
-                    reason += f" (while braking to a stop: {failure_reason})"
+        for _ in range(loop.max_steps):
+            if loop.check_end(stop_requested):
                 break
-            if stop_from_vx_mps is None and projection.s_m >= path.length_m - END_TOLERANCE_M:
-                status, reason = "completed", "reached the end of the path"
+            step = controller.step(loop.measure(), time_s=loop.time_s)
+            if loop.apply(step):
                 break
-            if stop_requested is not None and stop_requested():
-                status, reason = "interrupted", "interrupted by the user"
-                break
-            measured = sensors.measure(true)
-            step = controller.step(measured, time_s=t)
-            ref_states = step.reference_states
-            names = step.state_names
-            ref0 = dict(zip(names, ref_states[0])) if len(ref_states) else {}
-            ref_u = step.reference_inputs[0] if len(step.reference_inputs) else np.zeros(3)
-            wheels = observation.wheels
-            row = {
-                "time_s": t,
-                "x_m": true.x_m, "y_m": true.y_m, "yaw_rad": true.yaw_rad, "vx_mps": true.vx_mps,
-                "vy_mps": true.vy_mps, "yaw_rate_radps": true.yaw_rate_radps,
-                "meas_x_m": measured.x_m, "meas_y_m": measured.y_m, "meas_yaw_rad": measured.yaw_rad,
-                "meas_vx_mps": measured.vx_mps, "meas_vy_mps": measured.vy_mps,
-                "meas_yaw_rate_radps": measured.yaw_rate_radps,
-                "cmd_ax_mps2": step.command.ax_mps2, "cmd_steer_front_rad": step.command.steer_front_rad,
-                "cmd_steer_rear_rad": step.command.steer_rear_rad,
-                "applied_steer_front_rad": observation.applied.steer_front_rad,
-                "applied_steer_rear_rad": observation.applied.steer_rear_rad,
-                "ref_x_m": ref0.get("x_m", math.nan), "ref_y_m": ref0.get("y_m", math.nan),
-                "ref_yaw_rad": ref0.get("yaw_rad", math.nan), "ref_vx_mps": ref0.get("vx_mps", math.nan),
-                "ref_vy_mps": ref0.get("vy_mps", 0.0),
-                "ref_ax_mps2": float(ref_u[0]) if len(ref_u) else math.nan,
-                "ref_yaw_rate_radps": ref0.get("yaw_rate_radps", _kinematic_yaw_rate(ref0, ref_u, params)),
-                "ref_steer_front_rad": float(ref_u[1]) if len(ref_u) > 1 else math.nan,
-                "ref_steer_rear_rad": float(ref_u[2]) if len(ref_u) > 2 else 0.0,
-                "deviation_m": projection.distance_m, "path_s_m": projection.s_m,
-                "ay_mps2": observation.ay_mps2, "vy_dot_mps2": observation.vy_dot_mps2,
-                "grade_rad": observation.grade_rad, "bank_rad": observation.bank_rad,
-                "solve_time_ms": 1e3 * step.solve_time_s, "step_time_ms": 1e3 * step.step_time_s,
-                "qp_iterations": step.qp_iterations, "solver_status": step.solver_status,
-                "fallback": step.fallback,
-                "saturated_wheels": sum(w.saturated for w in wheels),
-            }
-            if wheels and not trace.wheel_names:
-                trace.wheel_names = tuple(w.name for w in wheels)
-            wheel_array = (np.array([[w.slip_angle_rad, w.slip_ratio, w.normal_load_n, float(w.saturated)]
-                                     for w in wheels]) if wheels else None)
-            trace.append(row, prediction_xy=_xy(step.predicted_states, names),
-                         reference_xy=_xy(ref_states, names), wheels=wheel_array)
-            for observer in observers:
-                observer.on_step(index=k, observation=observation, step=step, plant=plant)
-            if step.stopping:
-                failure_reason = step.failure_reason
-                if stop_from_vx_mps is None:
-                    stop_from_vx_mps = true.vx_mps
-                if abs(true.vx_mps) <= STOP_SPEED_MPS or true.vx_mps * stop_from_vx_mps <= 0.0:
-                    status, reason = "controller_failed", f"{failure_reason}; braked to a stop at t = {t:.2f} s"
-                    break
-            for command, duration_s in dead_time.segments(step.command):
-                observation = plant.advance(command, duration_s=duration_s)
-                if observation.status is not PlantStatus.OK:
-                    break
             if progress is not None:
-                progress(min(projection.s_m / path.length_m, 1.0))
+                progress(min(loop.projection.s_m / loop.path.length_m, 1.0))
         else:
-            if failure_reason:
-                reason += f" while braking to a stop ({failure_reason})"
+            loop.time_limit_reached()
     except KeyboardInterrupt:
-        status, reason = "interrupted", "interrupted by the user"
-    wall = time.perf_counter() - wall_start
-    metrics = compute_metrics(trace, status=status, status_reason=reason, ts_s=ts_s, wall_time_s=wall)
-    return RunResult(trace=trace, metrics=metrics, status=status, status_reason=reason)
+        loop.status, loop.reason = "interrupted", "interrupted by the user"
+    metrics = loop.metrics(wall_time_s=time.perf_counter() - wall_start)
+    return RunResult(trace=loop.trace, metrics=metrics, status=loop.status, status_reason=loop.reason)
 
 
 def _xy(states: np.ndarray, names: tuple[str, ...]) -> np.ndarray:

@@ -1,0 +1,259 @@
+"""A Gymnasium environment: path following on the testbed's roads, plants and sensors.
+
+Importing this module registers `rcvsim/PathFollowing-v0`:
+
+    import gymnasium, rcvsim.gym
+    env = gymnasium.make("rcvsim/PathFollowing-v0", scenario="sturn", plant="mujoco")
+
+It drives the World that `rcvsim.run` builds (same path, road, speed profile, plant) through
+the runner's own ClosedLoop (same sensors, dead time, trace, end conditions), so an episode is
+a run: the agent's action takes the place of the controller's step.
+
+Action (physical units, float32 Box within the vehicle's limits): [ax_mps2, steer_front_rad]
+(steering="2ws") or [ax_mps2, steer_front_rad, steer_rear_rad] ("4ws"); |ax| <= the scenario's
+mpc.ax_max_mps2, |steer| <= steer_max_rad. Every action passes the plug-in contract
+(rcvsim.plugins): the steering change is also clipped to steer_rate_max_radps * ts_s per
+period, and a non-finite action brakes the car to a stop (`controller_failed`). For actions in
+[-1, 1]: gymnasium.wrappers.RescaleAction(env, -1.0, 1.0).
+
+Observation (float32, 7 + 2 N values, N = preview_points), from the *measured* state (the
+scenario's sensor noise and latency) relative to the path point closest to it:
+    [0] lateral error e_m (> 0 left of the path)   [1] heading error (yaw - path heading) rad
+    [2] vx_mps  [3] vy_mps  [4] yaw_rate_radps      [5] applied front, [6] rear steering rad
+    [7 : 7+N]  path curvature 1/m at d_i = i * preview_m / N ahead (i = 0 .. N-1)
+    [7+N : 7+2N] the speed profile's reference speed m/s at the same points
+
+Reward per period, after the action is held for ts_s (the true state):
+    r = ds / (v_top ts) - w_deviation (eps / 1 m)^2 - w_lateral (ay / (mu g))^2
+        - w_steer_rate (d steer_front / (steer_rate_max ts))^2
+ds the progress along the path, eps the distance to it, ay the true lateral acceleration; an
+episode that ends off_road, diverged or controller_failed also gets -w_failure.
+
+terminated: the run's end statuses completed, off_road, diverged, controller_failed;
+truncated: the scenario's duration_s (status timeout). info: status, status_reason (at the
+end), time_s, s_m, deviation_m, measured (the VehicleState a controller would get; what
+ExpertPolicy uses). reset(seed=s) seeds the sensor noise with s (None: a seed drawn from the
+env's generator), so the same seed gives the same episode. The episode's trace and metrics:
+env.unwrapped.result().
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from mpc.types import Command, VehicleState
+from rcvsim.api import build_world, load_scenario
+from rcvsim.controllers import make_controller
+from rcvsim.runner import ClosedLoop, RunResult
+from rcvsim.scenario import Scenario
+
+ENV_ID = "rcvsim/PathFollowing-v0"
+STEERINGS = ("2ws", "4ws")
+FAILED_STATUSES = ("off_road", "diverged", "controller_failed")
+_BASE_FEATURES = 7
+# The measured pose is projected within this arc length of the true pose's foot.
+_MEASURED_WINDOW_M = 5.0
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    deviation: float = 1.0
+    lateral: float = 0.1
+    steer_rate: float = 0.01
+    failure: float = 100.0
+
+
+class _ActionPort:
+    """The env's controller: it returns the action the agent set (the World needs one)."""
+
+    name = "gym-agent"
+
+    def __init__(self) -> None:
+        self.command = Command(0.0, 0.0, 0.0)
+
+    def reset(self) -> None:
+        self.command = Command(0.0, 0.0, 0.0)
+
+    def step(self, measured: VehicleState, *, time_s: float) -> Command:
+        return self.command
+
+
+class PathFollowingEnv(gymnasium.Env):
+    """See the module docstring. scenario: a name, YAML path or Scenario; overrides: `--set`
+    strings; preview_points N >= 1 over preview_m > 0 metres ahead."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, *, scenario: str | Scenario = "sturn", plant: str = "mujoco", steering: str = "2ws",
+                 overrides: Sequence[str] = (), preview_points: int = 10, preview_m: float = 30.0,
+                 reward_weights: RewardWeights = RewardWeights()) -> None:
+        if steering not in STEERINGS:
+            raise ValueError(f"steering: unknown {steering!r}; accepted: {', '.join(STEERINGS)}")
+        if isinstance(preview_points, bool) or not isinstance(preview_points, int) or preview_points < 1:
+            raise ValueError(f"preview_points: must be an integer >= 1, got {preview_points!r}")
+        if not (isinstance(preview_m, (int, float)) and math.isfinite(preview_m) and preview_m > 0.0):
+            raise ValueError(f"preview_m: must be a positive number, got {preview_m!r}")
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides=overrides)
+        self._port = _ActionPort()
+        self.world = build_world(self.scenario, controller=self._port, plant=plant)
+        self._controller = self.world.controller      # the plug-in contract around the port
+        self._steering = steering
+        self._weights = reward_weights
+        cfg = self._controller.config
+        self._ts_s = cfg.ts_s
+        n_u = 2 if steering == "2ws" else 3
+        high = np.array([cfg.ax_max_mps2] + [cfg.steer_max_rad] * (n_u - 1), dtype=np.float32)
+        self.action_space = spaces.Box(low=-high, high=high, dtype=np.float32)
+        n_obs = _BASE_FEATURES + 2 * preview_points
+        self.observation_space = spaces.Box(low=-np.inf, high=np.inf, shape=(n_obs,), dtype=np.float32)
+        path = self.world.path
+        self._preview_steps = np.round(np.arange(preview_points) * (preview_m / preview_points)
+                                       / path.spacing_m).astype(int)
+        self._speed_mps = np.asarray(self.world.speed_profile.speed_mps, dtype=float)
+        self._lateral_scale_mps2 = self.scenario.road.friction * self.world.params.gravity_mps2
+        self._loop: ClosedLoop | None = None
+        self._ended = False
+        self._last_steer_rad = 0.0
+
+    # ---- Gymnasium interface -----------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        noise_seed = seed if seed is not None else int(self.np_random.integers(2 ** 31))
+        self._loop = ClosedLoop(scenario=self.scenario, plant=self.world.plant, road=self.world.road,
+                                params=self.world.params, ts_s=self._ts_s, seed=noise_seed)
+        self._controller.reset()
+        self._last_steer_rad = 0.0
+        self._loop.start()
+        self._ended = self._loop.check_end()
+        self._loop.measure()
+        return self._observe(), self._info()
+
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self._loop is None or self._ended:
+            raise RuntimeError("step() called before reset() or after the episode ended")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action: expected shape {self.action_space.shape}, got {np.shape(action)}")
+        loop = self._loop
+        self._port.command = Command(ax_mps2=float(a[0]), steer_front_rad=float(a[1]),
+                                     steer_rear_rad=float(a[2]) if len(a) > 2 else 0.0)
+        step = self._controller.step(loop.measured, time_s=loop.time_s)
+        s_before = loop.projection.s_m
+        terminated = truncated = False
+        if loop.apply(step):
+            terminated = True
+        elif loop.k >= loop.max_steps:
+            loop.time_limit_reached()
+            truncated = True
+            true = loop.observation.state
+            loop.projection = loop.path.project(true.x_m, true.y_m, hint_index=loop.projection.index)
+        else:
+            terminated = loop.check_end()
+        self._ended = terminated or truncated
+        loop.measure()
+        reward = self._reward(progress_m=loop.projection.s_m - s_before,
+                              steer_change_rad=step.command.steer_front_rad - self._last_steer_rad)
+        self._last_steer_rad = step.command.steer_front_rad
+        if terminated and loop.status in FAILED_STATUSES:
+            reward -= self._weights.failure
+        return self._observe(), float(reward), terminated, truncated, self._info()
+
+    def close(self) -> None:
+        self.world.plant.close()
+
+    # ---- the episode as a run -----------------------------------------------------------------
+
+    def result(self) -> RunResult:
+        """The episode so far as `rcvsim.run` reports it (trace, metrics, status)."""
+        loop = self._loop
+        if loop is None:
+            raise RuntimeError("result() called before reset()")
+        metrics = loop.metrics(wall_time_s=math.nan)
+        return RunResult(trace=loop.trace, metrics=metrics, status=loop.status, status_reason=loop.reason)
+
+    @property
+    def measured(self) -> VehicleState:
+        return self._loop.measured
+
+    # ---- internals ------------------------------------------------------------------------------
+
+    def _observe(self) -> np.ndarray:
+        loop = self._loop
+        path = self.world.path
+        m = loop.measured
+        obs = np.zeros(self.observation_space.shape, dtype=np.float64)
+        if m is loop.observation.state:       # no noise or latency: the runner's projection is it
+            foot = loop.projection
+        elif all(math.isfinite(v) for v in (m.x_m, m.y_m)):
+            # Noise and latency move the measured pose centimetres to metres from the true one.
+            foot = path.project(m.x_m, m.y_m, hint_index=loop.projection.index, window_m=_MEASURED_WINDOW_M)
+        else:
+            foot = None
+        if foot is not None:
+            index = foot.index
+            obs[0] = foot.lateral_offset_m
+            obs[1] = math.remainder(m.yaw_rad - float(path.heading_rad[index]), 2.0 * math.pi)
+        else:
+            index = loop.projection.index
+        obs[2:5] = (m.vx_mps, m.vy_mps, m.yaw_rate_radps)
+        obs[5:7] = (loop.observation.applied.steer_front_rad, loop.observation.applied.steer_rear_rad)
+        ahead = np.minimum(index + self._preview_steps, len(path.curvature_1pm) - 1)
+        n = len(ahead)
+        obs[_BASE_FEATURES:_BASE_FEATURES + n] = path.curvature_1pm[ahead]
+        obs[_BASE_FEATURES + n:] = self._speed_mps[ahead]
+        # A diverged plant's last state may be non-finite; the episode has ended then.
+        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+
+    def _reward(self, *, progress_m: float, steer_change_rad: float) -> float:
+        w = self._weights
+        loop = self._loop
+        deviation = loop.projection.distance_m
+        ay = loop.observation.ay_mps2
+        rate_step = self._controller.config.steer_rate_max_radps * self._ts_s
+        reward = (progress_m / (self.scenario.speed_mps * self._ts_s) - w.deviation * deviation ** 2
+                  - w.lateral * (ay / self._lateral_scale_mps2) ** 2
+                  - w.steer_rate * (steer_change_rad / rate_step) ** 2)
+        return reward if math.isfinite(reward) else -w.failure
+
+    def _info(self) -> dict[str, Any]:
+        loop = self._loop
+        info = {"time_s": loop.time_s, "s_m": loop.projection.s_m, "deviation_m": loop.projection.distance_m,
+                "measured": loop.measured}
+        if self._ended:
+            info.update(status=loop.status, status_reason=loop.reason)
+        return info
+
+
+class ExpertPolicy:
+    """A built-in controller (e.g. the thesis's MPC) as a policy on a PathFollowingEnv: it sees
+    what it sees in `rcvsim.run` (info["measured"], info["time_s"]) and returns the env's
+    action. Call reset() with every env.reset()."""
+
+    def __init__(self, env: gymnasium.Env, *, controller: str = "dynamic-2ws") -> None:
+        base: PathFollowingEnv = env.unwrapped
+        world = base.world
+        self.controller = make_controller(controller, scenario=base.scenario, params=world.params, path=world.path,
+                                          speed_profile=world.speed_profile)
+        if self.controller.config.ts_s != base._ts_s:
+            raise ValueError(f"controller {controller}: its ts_s {self.controller.config.ts_s:g} s is not the "
+                             f"env's control period {base._ts_s:g} s")
+        self._rear = base.action_space.shape[0] == 3
+        self.reset()
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def __call__(self, info: dict) -> np.ndarray:
+        command = self.controller.step(info["measured"], time_s=info["time_s"]).command
+        values = [command.ax_mps2, command.steer_front_rad] + ([command.steer_rear_rad] if self._rear else [])
+        return np.array(values, dtype=float)
+
+
+gymnasium.register(id=ENV_ID, entry_point="rcvsim.gym:PathFollowingEnv")

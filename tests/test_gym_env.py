@@ -1,0 +1,147 @@
+"""The Gymnasium environment (rcvsim.gym): Gymnasium's own checker on both plants, a vector
+env, seeded determinism, a random policy, and the MPC as a policy giving the same run as
+`rcvsim.run`."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+import rcvsim  # noqa: E402
+from rcvsim.gym import ENV_ID, ExpertPolicy, PathFollowingEnv  # noqa: E402
+
+# 20 m straight then a 15 m arc of radius 30 m: a few seconds of driving.
+SHORT = ("path.segments=[{type: straight, length_m: 20}, {type: arc, radius_m: 30, angle_rad: 0.5}]",)
+NOISY = SHORT + ("noise.enabled=true", "noise.latency_s=0.03")
+
+
+# By design: actions in physical units (RescaleAction normalises them), unbounded features.
+@pytest.mark.filterwarnings("ignore:.*For Box action spaces, we recommend using a symmetric")
+@pytest.mark.filterwarnings("ignore:.*A Box observation space m..imum value is")
+@pytest.mark.parametrize("plant", ["bicycle", "mujoco"])
+def test_gymnasium_env_checker_passes(plant):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make(ENV_ID, scenario="sturn", plant=plant, overrides=SHORT)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_spaces_follow_the_vehicle_limits():
+    env = PathFollowingEnv(scenario="sturn", plant="bicycle", steering="4ws", overrides=SHORT, preview_points=5)
+    params = env.world.params
+    assert env.action_space.shape == (3,)
+    np.testing.assert_array_equal(env.action_space.high, np.float32([env.scenario.baselines.ax_max_mps2,
+                                                                      params.steer_max_rad, params.steer_max_rad]))
+    assert env.observation_space.shape == (7 + 2 * 5,)
+    obs, info = env.reset(seed=0)
+    # At rest on the path's start: no errors; curvature at 0, 6, 12, 18 m on the straight, at
+    # 24 m on the left arc of radius 30 m; the top speed ahead.
+    np.testing.assert_array_equal(obs[:11], 0.0)
+    assert obs[11] == pytest.approx(1.0 / 30.0, rel=1e-6)
+    np.testing.assert_allclose(obs[12:], env.scenario.speed_mps, rtol=1e-6)
+
+
+def _episode(env, seed: int, steps: int):
+    env.action_space.seed(seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        out.append(np.append(obs, reward))
+        if terminated or truncated:
+            break
+    return out
+
+
+def test_the_same_seed_gives_the_same_episode():
+    env = gymnasium.make(ENV_ID, scenario="sturn", plant="mujoco", overrides=NOISY)
+    first, second = _episode(env, 7, 40), _episode(env, 7, 40)
+    other = _episode(env, 8, 40)
+    assert len(first) == len(second) == 41
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(first[5], other[5])   # the noise differs with the seed
+    env.close()
+
+
+def test_a_random_policy_runs_to_the_end_of_an_episode():
+    env = gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=SHORT + ("duration_s=3",))
+    env.action_space.seed(1)
+    env.reset(seed=1)
+    steps, total = 0, 0.0
+    while True:
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        steps += 1
+        total += reward
+        if terminated or truncated:
+            break
+    assert truncated and info["status"] == "timeout" and steps == 100
+    assert math.isfinite(total)
+    assert env.unwrapped.result().metrics["steps"] == steps
+
+
+def test_async_vector_env_with_two_copies_steps():
+    envs = gymnasium.vector.AsyncVectorEnv(
+        [lambda: gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=SHORT)] * 2)
+    try:
+        obs, _ = envs.reset(seed=[3, 4])
+        assert obs.shape == (2, 27)
+        for _ in range(5):
+            obs, reward, terminated, truncated, _ = envs.step(np.array([[1.0, 0.01], [1.0, -0.01]]))
+        assert obs.shape == (2, 27) and reward.shape == (2,)
+        assert obs[0, 2] > 0.0 and obs[0, 0] > 0.0 > obs[1, 0]    # both moving, steered apart
+    finally:
+        envs.close()
+
+
+@pytest.mark.parametrize("plant,controller,overrides", [
+    ("bicycle", "dynamic-2ws", NOISY + ("duration_s=4",)),
+    ("mujoco", "kinematic-4ws", SHORT + ("duration_s=1.5",)),
+])
+def test_the_mpc_as_a_policy_drives_the_run_rcvsim_run_drives(plant, controller, overrides):
+    steering = controller.rpartition("-")[2]
+    env = gymnasium.make(ENV_ID, scenario="sturn", plant=plant, steering=steering, overrides=overrides)
+    expert = ExpertPolicy(env, controller=controller)
+    scenario = env.unwrapped.scenario
+    _, info = env.reset(seed=scenario.seed)
+    while True:
+        _, _, terminated, truncated, info = env.step(expert(info))
+        if terminated or truncated:
+            break
+    ours = env.unwrapped.result()
+    theirs = rcvsim.run(scenario, controller=controller, plant=plant)
+    assert ours.status == theirs.status
+    for name in ("x_m", "y_m", "vx_mps", "cmd_steer_front_rad", "cmd_steer_rear_rad", "meas_y_m"):
+        np.testing.assert_array_equal(ours.trace.column(name), theirs.trace.column(name), err_msg=name)
+    for key in ("max_deviation_m", "rms_deviation_m", "max_abs_ay_mps2", "max_abs_lat_jerk_mps3", "steps"):
+        assert ours.metrics[key] == theirs.metrics[key], key
+    env.close()
+
+
+def test_rescale_action_maps_the_unit_box_onto_the_vehicle_limits():
+    env = gymnasium.wrappers.RescaleAction(
+        gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=SHORT), -1.0, 1.0)
+    env.reset(seed=0)
+    env.step(np.array([1.0, -1.0], dtype=np.float32))
+    trace = env.unwrapped.result().trace
+    # ax at its limit; the steering toward -steer_max, one period's rate limit at a time.
+    assert trace.column("cmd_ax_mps2")[0] == pytest.approx(env.unwrapped.scenario.baselines.ax_max_mps2)
+    params = env.unwrapped.world.params
+    assert trace.column("cmd_steer_front_rad")[0] == pytest.approx(
+        -params.steer_rate_max_radps * env.unwrapped.scenario.baselines.ts_s)
+
+
+def test_readme_gym_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    block = re.search(r"### Gymnasium environment.*?```python\n(.*?)\n```", text, flags=re.S).group(1)
+    exec(compile(block, "README.md", "exec"), {"__name__": "readme_gym_example"})
+    status, deviation = capsys.readouterr().out.split()
+    assert status == "completed" and float(deviation) < 0.2
