@@ -198,6 +198,7 @@ def _cmd_list() -> int:
     print("controllers:")
     for name, text in CONTROLLERS.items():
         print(f"  {name:18s} {text}")
+    print(f"  {'MODULE:NAME':18s} a plug-in: your controller, also as FILE.py:NAME (README \"Your own controller\")")
     print("plants:")
     for name, text in PLANTS.items():
         print(f"  {name:18s} {text}")

@@ -34,7 +34,8 @@ truncated: the scenario's duration_s (status timeout). info: status, status_reas
 end), time_s, s_m, deviation_m, measured (the VehicleState a controller would get; what
 ExpertPolicy uses). reset(seed=s) seeds the sensor noise with s (None: a seed drawn from the
 env's generator), so the same seed gives the same episode. The episode's trace and metrics:
-env.unwrapped.result().
+env.unwrapped.result(). render_mode="rgb_array": env.render() returns the car's current
+frame from MuJoCo's renderer (chase camera, both plants; render_size_px=(width, height)).
 """
 
 from __future__ import annotations
@@ -88,11 +89,18 @@ class PathFollowingEnv(gymnasium.Env):
     """See the module docstring. scenario: a name, YAML path or Scenario; overrides: `--set`
     strings; preview_points N >= 1 over preview_m > 0 metres ahead."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, *, scenario: str | Scenario = "sturn", plant: str = "mujoco", steering: str = "2ws",
                  overrides: Sequence[str] = (), preview_points: int = 10, preview_m: float = 30.0,
-                 reward_weights: RewardWeights = RewardWeights()) -> None:
+                 reward_weights: RewardWeights = RewardWeights(), render_mode: str | None = None,
+                 render_size_px: tuple[int, int] = (640, 480)) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode: unknown {render_mode!r}; accepted: None, "
+                             f"{', '.join(self.metadata['render_modes'])}")
+        self.render_mode = render_mode
+        self._render_size_px = render_size_px
+        self._renderer = None
         if steering not in STEERINGS:
             raise ValueError(f"steering: unknown {steering!r}; accepted: {', '.join(STEERINGS)}")
         if isinstance(preview_points, bool) or not isinstance(preview_points, int) or preview_points < 1:
@@ -107,6 +115,7 @@ class PathFollowingEnv(gymnasium.Env):
         self._weights = reward_weights
         cfg = self._controller.config
         self._ts_s = cfg.ts_s
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / cfg.ts_s))}   # one frame a period
         n_u = 2 if steering == "2ws" else 3
         high = np.array([cfg.ax_max_mps2] + [cfg.steer_max_rad] * (n_u - 1), dtype=np.float32)
         self.action_space = spaces.Box(low=-high, high=high, dtype=np.float32)
@@ -120,6 +129,7 @@ class PathFollowingEnv(gymnasium.Env):
         self._loop: ClosedLoop | None = None
         self._ended = False
         self._last_steer_rad = 0.0
+        self._spin_rad = 0.0
 
     # ---- Gymnasium interface -----------------------------------------------------------------
 
@@ -130,6 +140,7 @@ class PathFollowingEnv(gymnasium.Env):
                                 params=self.world.params, ts_s=self._ts_s, seed=noise_seed)
         self._controller.reset()
         self._last_steer_rad = 0.0
+        self._spin_rad = 0.0
         self._loop.start()
         self._ended = self._loop.check_end()
         self._loop.measure()
@@ -157,6 +168,7 @@ class PathFollowingEnv(gymnasium.Env):
         else:
             terminated = loop.check_end()
         self._ended = terminated or truncated
+        self._spin_rad += loop.observation.state.vx_mps * self._ts_s / self.world.params.wheel_radius_m
         loop.measure()
         reward = self._reward(progress_m=loop.projection.s_m - s_before,
                               steer_change_rad=step.command.steer_front_rad - self._last_steer_rad)
@@ -165,7 +177,25 @@ class PathFollowingEnv(gymnasium.Env):
             reward -= self._weights.failure
         return self._observe(), float(reward), terminated, truncated, self._info()
 
+    def render(self) -> np.ndarray | None:
+        """render_mode "rgb_array": the car now, (height, width, 3) uint8, from MuJoCo's renderer
+        with the chase camera (rcvsim.review.video.FrameRenderer; both plants)."""
+        if self.render_mode is None or self._loop is None:
+            return None
+        if self._renderer is None:
+            from rcvsim.review.video import FrameRenderer
+
+            width, height = self._render_size_px
+            self._renderer = FrameRenderer(road=self.world.road, params=self.world.params,
+                                           width_px=width, height_px=height)
+        loop = self._loop
+        return self._renderer.frame(loop.observation, self.world.plant, t_s=loop.time_s,
+                                    spin_rad=self._spin_rad)
+
     def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
         self.world.plant.close()
 
     # ---- the episode as a run -----------------------------------------------------------------

@@ -47,7 +47,7 @@ from mpc.params import VehicleParams
 from mpc.reference import ReferencePath
 from mpc.types import Command, VehicleState
 from rcvsim.config import ScenarioError
-from rcvsim.numbers import cut
+from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.scenario import Scenario
 
 SEPARATOR = ":"
@@ -77,21 +77,21 @@ def load_factory(spec: str) -> Any:
     """The class or factory `spec` names; PluginError (one line) when it cannot be found."""
     where, _, attribute = spec.rpartition(SEPARATOR)
     if not where or not attribute.isidentifier():
-        raise PluginError(f"controller {cut(spec)}: expected MODULE:NAME or FILE.py:NAME")
+        raise PluginError(f"controller {_spec(spec)}: expected MODULE:NAME or FILE.py:NAME")
     if where.endswith(".py") or "/" in where or "\\" in where:
         module = _module_from_file(spec, FilePath(where))
     else:
         try:
             module = importlib.import_module(where)
         except ModuleNotFoundError as exc:
-            raise PluginError(f"controller {cut(spec)}: module not found: {exc.name or where}") from None
+            raise PluginError(f"controller {_spec(spec)}: module not found: {exc.name or where}") from None
         except Exception as exc:  # noqa: BLE001 - the user's module may raise anything on import
-            raise PluginError(f"controller {cut(spec)}: importing {where} raised {_one_line(exc)}") from None
+            raise PluginError(f"controller {_spec(spec)}: importing {where} raised {_one_line(exc)}") from None
     if not hasattr(module, attribute):
-        raise PluginError(f"controller {cut(spec)}: {cut(where)} has no attribute {attribute!r}")
+        raise PluginError(f"controller {_spec(spec)}: {_spec(where)} has no attribute {attribute!r}")
     factory = getattr(module, attribute)
     if not callable(factory):
-        raise PluginError(f"controller {cut(spec)}: {attribute} is not a class or function")
+        raise PluginError(f"controller {_spec(spec)}: {attribute} is not a class or function")
     return factory
 
 
@@ -101,7 +101,7 @@ def _module_from_file(spec: str, file: FilePath):
     except (OSError, ValueError):
         found = False
     if not found:
-        raise PluginError(f"controller {cut(spec)}: file not found: {cut(str(file))}")
+        raise PluginError(f"controller {_spec(spec)}: file not found: {_spec(str(file))}")
     # A name of its own per file, so two plug-ins called controller.py never share a module.
     digest = hashlib.sha1(str(file.resolve()).encode()).hexdigest()[:12]
     name = f"rcvsim_plugin_{digest}"
@@ -112,7 +112,7 @@ def _module_from_file(spec: str, file: FilePath):
         loader_spec.loader.exec_module(module)
     except Exception as exc:  # noqa: BLE001
         del sys.modules[name]
-        raise PluginError(f"controller {cut(spec)}: importing {cut(str(file))} raised {_one_line(exc)}") from None
+        raise PluginError(f"controller {_spec(spec)}: importing {_spec(str(file))} raised {_one_line(exc)}") from None
     return module
 
 
@@ -130,7 +130,7 @@ def make_plugin(controller: Any, *, scenario: Scenario, params: VehicleParams, p
     else:
         factory = None
         label = label or type(controller).__name__
-    shown = cut(label)
+    shown = _spec(label)
     if factory is not None:
         try:
             controller = factory(scenario=scenario, params=params, path=path, speed_mps=scenario.speed_mps,
@@ -239,6 +239,10 @@ def _problem(out: Any) -> str:
                 or not math.isfinite(value):
             return f"step returned a command with {field} = {cut(repr(value))}, expected a finite number"
     return ""
+
+
+def _spec(text: str) -> str:
+    return cut(text, limit=PATH_CHARS_MAX)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -13,6 +13,7 @@ gymnasium = pytest.importorskip("gymnasium")
 
 import rcvsim  # noqa: E402
 from rcvsim.gym import ENV_ID, ExpertPolicy, PathFollowingEnv  # noqa: E402
+from rcvsim.review.video import VideoUnavailable  # noqa: E402
 
 # 20 m straight then a 15 m arc of radius 30 m: a few seconds of driving.
 SHORT = ("path.segments=[{type: straight, length_m: 20}, {type: arc, radius_m: 30, angle_rad: 0.5}]",)
@@ -26,9 +27,15 @@ NOISY = SHORT + ("noise.enabled=true", "noise.latency_s=0.03")
 def test_gymnasium_env_checker_passes(plant):
     from gymnasium.utils.env_checker import check_env
 
-    env = gymnasium.make(ENV_ID, scenario="sturn", plant=plant, overrides=SHORT)
-    check_env(env.unwrapped, skip_render_check=True)
-    env.close()
+    # The render check on one plant (test_rgb_array_render_draws_the_car renders both).
+    render = {"render_mode": "rgb_array", "render_size_px": (32, 24)} if plant == "bicycle" else {}
+    env = gymnasium.make(ENV_ID, scenario="sturn", plant=plant, overrides=SHORT, **render)
+    try:
+        check_env(env.unwrapped)
+    except VideoUnavailable as exc:     # a machine without OpenGL
+        pytest.skip(str(exc))
+    finally:
+        env.close()
 
 
 def test_spaces_follow_the_vehicle_limits():
@@ -136,6 +143,7 @@ def test_rescale_action_maps_the_unit_box_onto_the_vehicle_limits():
         -params.steer_rate_max_radps * env.unwrapped.scenario.baselines.ts_s)
 
 
+@pytest.mark.slow
 def test_readme_gym_example_runs(capsys):
     import re
     from pathlib import Path
@@ -145,3 +153,20 @@ def test_readme_gym_example_runs(capsys):
     exec(compile(block, "README.md", "exec"), {"__name__": "readme_gym_example"})
     status, deviation = capsys.readouterr().out.split()
     assert status == "completed" and float(deviation) < 0.2
+
+
+@pytest.mark.parametrize("plant", ["bicycle", "mujoco"])
+def test_rgb_array_render_draws_the_car(plant):
+    env = gymnasium.make(ENV_ID, scenario="sturn", plant=plant, overrides=SHORT, render_mode="rgb_array",
+                         render_size_px=(64, 48))
+    try:
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step(np.array([1.0, 0.0]))
+        frame = env.render()
+    except VideoUnavailable as exc:     # a machine without OpenGL
+        pytest.skip(str(exc))
+    finally:
+        env.close()
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5.0        # road, sky and car, not a blank buffer

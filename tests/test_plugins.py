@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -35,7 +37,7 @@ def _write(tmp_path: Path, body: str, name: str = "plug.py") -> Path:
 def test_example_completes_the_sturn_with_figures_rerun_and_video(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(["run", "sturn", "--controller", f"{EXAMPLE}:Controller", "--plant", "bicycle", "--quiet",
-                 "--out", str(out), "--rerun", "--video", "--video-size", "32x24", "--video-fps", "2"])
+                 "--out", str(out), "--rerun", "--video", "--video-size", "32x24", "--video-fps", "1"])
     assert code == 0, capsys.readouterr().err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "completed"
@@ -98,6 +100,17 @@ def test_a_broken_plugin_exits_2_with_one_line_before_any_output(case, tmp_path,
     code = main(["run", "sturn", "--plant", "bicycle", "--controller", spec, "--quiet", "--out", "run"])
     assert code == 2
     assert capsys.readouterr().err == expected + "\n"
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_real_entry_point_prints_one_line_for_a_broken_plugin(tmp_path):
+    plugin = _write(tmp_path, "class Controller:\n    def __init__(self, **kwargs):\n        1 / 0\n")
+    done = subprocess.run([sys.executable, "-m", "rcvsim", "run", "sturn", "--plant", "bicycle", "--controller",
+                           f"{plugin}:Controller", "--out", str(tmp_path / "run")],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr == (f"error: controller {plugin}:Controller: constructing it raised "
+                           f"ZeroDivisionError: division by zero\n")
     assert not (tmp_path / "run").exists()
 
 

@@ -75,6 +75,92 @@ def _gl_context(width: int, height: int):
     return context
 
 
+class FrameRenderer:
+    """One frame of a plant's current state, rendered offscreen: (height_px, width_px, 3) uint8
+    RGB with the chase camera, the optional top-view inset and the t/v/ε/ay overlay. Used by
+    VideoRecorder and by rcvsim.gym's render(). Creates its OpenGL context at once (so a
+    missing platform fails before a run: VideoUnavailable); `close()` frees it."""
+
+    def __init__(self, *, road, params: VehicleParams, width_px: int = DEFAULT_WIDTH_PX,
+                 height_px: int = DEFAULT_HEIGHT_PX, top_view: bool = False) -> None:
+        self.width_px = _check_positive_int("width_px", width_px, even=True)
+        self.height_px = _check_positive_int("height_px", height_px, even=True)
+        self._top_view = bool(top_view)
+        self._road = road
+        self._params = params
+        self._hint: int | None = None
+        self._gl = None              # created on the first frame: the plant decides the model
+        self._context = _gl_context(self.width_px, self.height_px)
+        self._own_scene = None
+        self._font = None
+
+    def frame(self, observation, plant, *, t_s: float, spin_rad: float) -> np.ndarray:
+        """observation: the plant's PlantObservation; spin_rad: wheel angle for a plant without
+        a MuJoCo model (posed kinematically)."""
+        if self._context is None:
+            raise VideoError("frame: the renderer is closed")
+        self._context.make_current()    # several renderers may share the thread
+        model, data = self._pose_scene(observation, plant, spin_rad=spin_rad)
+        return self._render(model, data, self._overlay_text(observation, t_s))
+
+    def close(self) -> None:
+        self._gl = None
+        if self._context is not None:
+            try:
+                self._context.free()
+            except Exception:  # freeing a context at shutdown is best effort
+                pass
+            self._context = None
+
+    def _pose_scene(self, observation, plant, *, spin_rad: float):
+        if hasattr(plant, "model") and hasattr(plant, "data"):
+            return plant.model, plant.data
+        if self._own_scene is None:
+            self._own_scene = _CarScene(road=self._road, params=self._params,
+                                        width_px=self.width_px, height_px=self.height_px)
+        state = observation.state
+        chassis = chassis_pose_on_surface(x_m=state.x_m, y_m=state.y_m, yaw_rad=state.yaw_rad,
+                                          surface=self._road.surface, cog_height_m=self._params.cog_height_m)
+        scene = self._own_scene
+        scene.set_pose(chassis, steer_front_rad=observation.applied.steer_front_rad,
+                       steer_rear_rad=observation.applied.steer_rear_rad, spin_rad=spin_rad)
+        return scene.model, scene.data
+
+    def _overlay_text(self, observation, t: float) -> list[str]:
+        state = observation.state
+        projection = self._road.centreline.project(state.x_m, state.y_m, hint_index=self._hint)
+        self._hint = projection.index
+        return [f"t  {t:6.2f} s",
+                f"v  {state.vx_mps:5.2f} m/s ({3.6 * state.vx_mps:5.1f} km/h)",
+                f"ε  {projection.distance_m:5.3f} m",
+                f"ay {observation.ay_mps2:+5.2f} m/s² (true)"]
+
+    def _render(self, model, data, overlay: list[str]) -> np.ndarray:
+        import mujoco
+
+        width, height = self.width_px, self.height_px
+        if self._gl is None or self._gl.model is not model:
+            self._gl = _GlScene(model, width_px=width, height_px=height)
+        gl = self._gl
+        full = mujoco.MjrRect(0, 0, width, height)
+        gl.camera_chase(model)
+        gl.render(data, full)
+        if self._top_view:
+            w = int(width * _TOP_VIEW_FRACTION)
+            h = int(height * _TOP_VIEW_FRACTION)
+            margin = 8
+            inset = mujoco.MjrRect(width - w - margin, height - h - margin, w, h)
+            from rcvsim.plants.mujoco.model import CHASSIS_BODY
+
+            chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, CHASSIS_BODY)
+            gl.camera_top(data.xpos[max(chassis, 0)])
+            gl.render(data, inset)
+        frame = gl.read(full)
+        if self._font is None:
+            self._font = _overlay_font(max(10, height // 30))
+        return _draw_overlay(frame, overlay, self._font)
+
+
 class VideoRecorder:
     """StepObserver writing an MP4 (H.264) of the run; call `finish()` after the run.
 
@@ -100,21 +186,16 @@ class VideoRecorder:
         self._partial = self._path.with_name(f".{self._path.name}.partial.mp4")
         self._fps = float(fps)
         self._ts = float(ts_s)
-        self._top_view = bool(top_view)
-        self._road = road
         self._params = params
         self._t0: float | None = None
         self._next_frame = 0
-        self._hint: int | None = None
         self._spin_rad = 0.0
         self._last_t = 0.0
         self._writer = None
-        self._gl = None              # created on the first step: the plant decides the model
         self._finished = False
         # Fail early (before a long run) when there is no OpenGL platform.
-        self._context = _gl_context(self._width, self._height)
-        self._own_scene = None
-        self._font = None
+        self._frames = FrameRenderer(road=road, params=params, width_px=self._width, height_px=self._height,
+                                     top_view=top_view)
 
     @property
     def frames_written(self) -> int:
@@ -132,10 +213,10 @@ class VideoRecorder:
         end = t + self._ts - 1e-9
         if self._next_frame / self._fps >= end:
             return
-        model, data = self._pose_scene(observation, plant)
-        overlay = self._overlay_text(observation, t)
+        # Every frame within this step shows the same held state: rendered once.
+        frame = self._frames.frame(observation, plant, t_s=t, spin_rad=self._spin_rad)
         while self._next_frame / self._fps < end:
-            self._write(self._render(model, data, overlay))
+            self._write(frame)
             self._next_frame += 1
 
     def finish(self) -> FilePath | None:
@@ -143,7 +224,7 @@ class VideoRecorder:
         if self._finished:
             raise VideoError("finish: already called")
         self._finished = True
-        self._release_gl()
+        self._frames.close()
         if self._writer is None:
             return None
         self._writer.close()
@@ -160,7 +241,7 @@ class VideoRecorder:
         if self._finished:
             return
         self._finished = True
-        self._release_gl()
+        self._frames.close()
         if self._writer is not None:
             try:
                 self._writer.close()
@@ -169,57 +250,6 @@ class VideoRecorder:
             self._writer = None
         if self._partial.exists():
             self._partial.unlink()
-
-    # ---- scene -----------------------------------------------------------------------------
-
-    def _pose_scene(self, observation, plant):
-        if hasattr(plant, "model") and hasattr(plant, "data"):
-            return plant.model, plant.data
-        if self._own_scene is None:
-            self._own_scene = _CarScene(road=self._road, params=self._params,
-                                        width_px=self._width, height_px=self._height)
-        state = observation.state
-        chassis = chassis_pose_on_surface(x_m=state.x_m, y_m=state.y_m, yaw_rad=state.yaw_rad,
-                                          surface=self._road.surface, cog_height_m=self._params.cog_height_m)
-        scene = self._own_scene
-        scene.set_pose(chassis, steer_front_rad=observation.applied.steer_front_rad,
-                       steer_rear_rad=observation.applied.steer_rear_rad, spin_rad=self._spin_rad)
-        return scene.model, scene.data
-
-    def _overlay_text(self, observation, t: float) -> list[str]:
-        state = observation.state
-        projection = self._road.centreline.project(state.x_m, state.y_m, hint_index=self._hint)
-        self._hint = projection.index
-        return [f"t  {t:6.2f} s",
-                f"v  {state.vx_mps:5.2f} m/s ({3.6 * state.vx_mps:5.1f} km/h)",
-                f"ε  {projection.distance_m:5.3f} m",
-                f"ay {observation.ay_mps2:+5.2f} m/s² (true)"]
-
-    # ---- rendering -------------------------------------------------------------------------
-
-    def _render(self, model, data, overlay: list[str]) -> np.ndarray:
-        import mujoco
-
-        if self._gl is None or self._gl.model is not model:
-            self._gl = _GlScene(model, width_px=self._width, height_px=self._height)
-        gl = self._gl
-        full = mujoco.MjrRect(0, 0, self._width, self._height)
-        gl.camera_chase(model)
-        gl.render(data, full)
-        if self._top_view:
-            w = int(self._width * _TOP_VIEW_FRACTION)
-            h = int(self._height * _TOP_VIEW_FRACTION)
-            margin = 8
-            inset = mujoco.MjrRect(self._width - w - margin, self._height - h - margin, w, h)
-            from rcvsim.plants.mujoco.model import CHASSIS_BODY
-
-            chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, CHASSIS_BODY)
-            gl.camera_top(data.xpos[max(chassis, 0)])
-            gl.render(data, inset)
-        frame = gl.read(full)
-        if self._font is None:
-            self._font = _overlay_font(max(10, self._height // 30))
-        return _draw_overlay(frame, overlay, self._font)
 
     def _write(self, frame: np.ndarray) -> None:
         if self._writer is None:
@@ -230,15 +260,6 @@ class VideoRecorder:
                 pix_fmt_in="rgb24", pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error")
             self._writer.send(None)
         self._writer.send(np.ascontiguousarray(frame).tobytes())
-
-    def _release_gl(self) -> None:
-        self._gl = None
-        if self._context is not None:
-            try:
-                self._context.free()
-            except Exception:  # freeing a context at shutdown is best effort
-                pass
-            self._context = None
 
 
 class _GlScene:
