@@ -164,7 +164,8 @@ class PathFollowingEnv(gymnasium.Env):
             loop.time_limit_reached()
             truncated = True
             true = loop.observation.state
-            loop.projection = loop.path.project(true.x_m, true.y_m, hint_index=loop.projection.index)
+            if math.isfinite(true.x_m) and math.isfinite(true.y_m):   # (the runner stops here unprojected)
+                loop.projection = loop.path.project(true.x_m, true.y_m, hint_index=loop.projection.index)
         else:
             terminated = loop.check_end()
         self._ended = terminated or truncated
