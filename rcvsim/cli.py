@@ -1,4 +1,4 @@
-"""Command line: `python -m rcvsim list | run | reproduce | road | gap | bench`.
+"""Command line: `python -m rcvsim list | run | reproduce | road | gap | sweep | bench`.
 
 Exit codes: 0 when the work ran and its files are written (whatever the simulated outcome),
 2 for bad input (one line on stderr), 128 + signum for a signal during a run's start-up or while
@@ -76,6 +76,16 @@ def _build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario value for every run, e.g. duration_s=20 (repeatable)")
     gap.add_argument("--quiet", action="store_true", help="no progress output")
+    sweep = sub.add_parser("sweep", help="run every combination of a spec's axes (rcvsim.sweep_spec)")
+    sweep.add_argument("spec", type=FilePath, help="sweep spec (YAML)")
+    sweep.add_argument("--out", type=FilePath, required=True,
+                       help="output directory; the same --out again runs only the missing rows")
+    sweep.add_argument("--workers", type=_positive_int, help="parallel runs (default: the cores)")
+    sweep.add_argument("--engine", choices=("local", "ray"), default="local",
+                       help="local: a process pool (default); ray: Ray tasks")
+    sweep.add_argument("--address", help="--engine ray: a running cluster, e.g. ray://head:10001 "
+                                          "(default: start a local Ray)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress output and no closing line")
     bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
     bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
     bench.add_argument("--out", type=FilePath, help="also write the results as JSON")
@@ -108,6 +118,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_road(args)
         if args.command == "gap":
             return _cmd_gap(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
         if args.command == "bench":
             from rcvsim.bench import run_bench
 
@@ -286,6 +298,59 @@ def _cmd_gap(args) -> int:
     run_gap(scenario_name=args.scenario, out_dir=out, overrides=args.overrides,
             controllers=args.controllers, log=log)
     print(f"wrote {out}/ (gap.md, gap.json, gap.png)")
+    return EXIT_OK
+
+
+def _cmd_sweep(args) -> int:
+    """SIGINT and SIGTERM stop the sweep (the finished rows stay; the same command finishes it)
+    with 128 + signum."""
+    import os
+
+    from rcvsim.sweep import SweepProgress, run_sweep
+    from rcvsim.sweep_engines import EngineError
+    from rcvsim.sweep_spec import load_sweep_spec
+
+    if args.address and args.engine != "ray":
+        raise BadInput("--address: only with --engine ray")
+    spec = load_sweep_spec(args.spec)
+    workers = args.workers or os.cpu_count() or 1
+    received: list[int] = []
+
+    def stop(signum, frame) -> None:
+        if not received:
+            received.append(signum)
+            raise KeyboardInterrupt
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # Children (pool workers, Ray's processes) inherit this thread's signal mask: unblocked, so
+    # the sweep's own kill and Ray's shutdown reach them (under `python -m rcvsim` the main
+    # thread blocks both, rcvsim.signals).
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
+    bar = SweepProgress(enabled=not args.quiet)
+    try:
+        report = run_sweep(spec, out_dir=args.out, engine=args.engine, workers=workers,
+                           address=args.address, progress=bar.update)
+    except KeyboardInterrupt:
+        bar.close()
+        name = signal.Signals(received[0]).name if received else "SIGINT"
+        _error(f"interrupted by {name}; the finished rows are in {args.out}/rows/, "
+               f"the same command runs the rest")
+        return exit_code(received[0] if received else signal.SIGINT)
+    except EngineError as exc:
+        bar.close()
+        _error(f"{exc}; the finished rows are in {args.out}/rows/, the same command runs the rest")
+        return EXIT_FAILURE
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    bar.close()
+    if not args.quiet:
+        counts: dict[str, int] = {}
+        for row in report["rows"]:
+            counts[row["status"]] = counts.get(row["status"], 0) + 1
+        statuses = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
+        print(f"{spec.source.name}: {len(report['rows'])} rows ({report['ran']} run now): {statuses}")
+        print(f"  wrote {args.out}/ ({', '.join(report['written'])})")
     return EXIT_OK
 
 

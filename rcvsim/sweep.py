@@ -1,0 +1,188 @@
+"""`python -m rcvsim sweep SPEC.yaml --out DIR`: every combination of a spec's axes, one run each.
+
+Files in DIR:
+
+* sweep.json: the spec's fingerprint (rcvsim.sweep_spec.SweepSpec.fingerprint) and row count;
+  a restart with a spec whose scenario, base overrides or axes differ is refused;
+* rows/NNNNNN.json: one file per finished row (its settings, status, error, wall time and the
+  run's whole metrics.json), written atomically as the row finishes, so a sweep stopped at any
+  point keeps every finished row and a restart runs only the missing ones;
+* results.csv: one line per combination in index order (rcvsim.sweep_spec), the columns
+  `index`, each axis (named as in the spec), `status`, each listed metric, `left_lane`,
+  `wall_time_s`, `error`; written when every row is in;
+* summary.csv, summary.md and figures (rcvsim.sweep_report).
+
+A row's `status` is the run's (completed, timeout, off_road, diverged, controller_failed) or
+`error` when the combination was rejected or the run raised; `error` holds the one-line message.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import sys
+import time
+from pathlib import Path as FilePath
+from typing import Any, Callable, Sequence
+
+from rcvsim.config import ScenarioError
+from rcvsim.files import write_json_atomic, write_text_atomic
+from rcvsim.numbers import PATH_CHARS_MAX, cut
+from rcvsim.sweep_engines import run_rows
+from rcvsim.sweep_spec import Combination, SweepSpec
+
+STATE_FILE = "sweep.json"
+ROWS_DIR = "rows"
+RESULTS_FILE = "results.csv"
+
+
+def run_sweep(spec: SweepSpec, *, out_dir: FilePath, engine: str = "local", workers: int = 1,
+              address: str | None = None, progress: Callable[[dict], None] | None = None) -> dict:
+    """Run the missing rows of `spec` into out_dir and write the table and summary.
+
+    progress: called with {"done", "failed", "running", "total", "left_s"} after each row.
+    Returns {"rows": [row records in index order], "ran": rows run now, "written": file names}.
+    """
+    combinations = spec.combinations()
+    rows_dir = _prepare(out_dir, spec=spec, total=len(combinations))
+    finished = _finished_rows(rows_dir, combinations)
+    missing = [c for c in combinations if c.index not in finished]
+    by_index = {c.index: c for c in combinations}
+    started, failed_now = time.perf_counter(), 0
+
+    def on_result(result: dict) -> None:
+        nonlocal failed_now
+        combination = by_index[result["index"]]
+        record = {"index": combination.index, "settings": dict(combination.settings),
+                  "controller": combination.controller, "plant": combination.plant,
+                  "seed": combination.seed, "overrides": list(combination.overrides), **result}
+        write_json_atomic(rows_dir / _row_name(combination.index), record)
+        finished[combination.index] = record
+        failed_now += record["status"] == "error"
+        if progress is not None:
+            ran = len(finished) - (len(combinations) - len(missing))
+            left = len(combinations) - len(finished)
+            elapsed = time.perf_counter() - started
+            progress({"done": len(finished), "failed": sum(r["status"] == "error" for r in finished.values()),
+                      "running": min(workers, left), "total": len(combinations),
+                      "left_s": elapsed / ran * left if ran else float("nan")})
+
+    run_rows(engine, missing, workers=workers, on_result=on_result, address=address)
+    rows = [finished[c.index] for c in combinations]
+    write_text_atomic(out_dir / RESULTS_FILE, results_csv(rows, spec=spec))
+    from rcvsim.sweep_report import write_report
+
+    written = [RESULTS_FILE, *write_report(rows, spec=spec, out_dir=out_dir)]
+    return {"rows": rows, "ran": len(missing), "written": written}
+
+
+def _prepare(out_dir: FilePath, *, spec: SweepSpec, total: int) -> FilePath:
+    """Create out_dir, or check that it holds this spec's sweep; return the rows directory."""
+    shown = cut(str(out_dir), limit=PATH_CHARS_MAX)
+    state_path = out_dir / STATE_FILE
+    state = {"fingerprint": spec.fingerprint(), "spec": str(spec.source), "combinations": total}
+    try:
+        if out_dir.exists() and not out_dir.is_dir():
+            raise ScenarioError(f"--out {shown}: exists and is not a directory")
+        if state_path.is_file():
+            try:
+                previous = json.loads(state_path.read_text())
+            except (OSError, ValueError):
+                raise ScenarioError(f"--out {shown}: {STATE_FILE} is unreadable; use another --out") from None
+            if previous.get("fingerprint") != state["fingerprint"]:
+                raise ScenarioError(f"--out {shown}: holds a sweep of another spec (its scenario, set or axes "
+                                    f"differ); use another --out")
+        elif out_dir.is_dir() and any(out_dir.iterdir()):
+            raise ScenarioError(f"--out {shown}: directory is not empty and holds no sweep ({STATE_FILE})")
+        (out_dir / ROWS_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(f"--out {shown}: cannot create directory ({exc.strerror or exc})") from None
+    write_json_atomic(state_path, state)
+    return out_dir / ROWS_DIR
+
+
+def _row_name(index: int) -> str:
+    return f"{index:06d}.json"
+
+
+def _finished_rows(rows_dir: FilePath, combinations: Sequence[Combination]) -> dict[int, dict]:
+    """Rows on disk that belong to these combinations; an unreadable one is run again."""
+    found = {}
+    for combination in combinations:
+        path = rows_dir / _row_name(combination.index)
+        if not path.is_file():
+            continue
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if record.get("index") == combination.index and record.get("overrides") == list(combination.overrides):
+            found[combination.index] = record
+    return found
+
+
+def table_columns(spec: SweepSpec) -> list[str]:
+    extra = [name for name in ("left_lane",) if name not in spec.metrics]
+    return ["index", *spec.axis_names, "status", *spec.metrics, *extra, "wall_time_s", "error"]
+
+
+def table_rows(rows: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]:
+    """One dict per row with the table's columns, values as Python objects (None: empty)."""
+    out = []
+    for record in rows:
+        metrics = record["metrics"]
+        line = {"index": record["index"], **record["settings"], "status": record["status"]}
+        for name in table_columns(spec)[len(line):-2]:
+            line[name] = metrics.get(name)
+        line["wall_time_s"] = record["wall_time_s"]
+        line["error"] = record["error"]
+        out.append(line)
+    return out
+
+
+def results_csv(rows: Sequence[dict], *, spec: SweepSpec) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    columns = table_columns(spec)
+    writer.writerow(columns)
+    for line in table_rows(rows, spec=spec):
+        writer.writerow([cell(line[c]) for c in columns])
+    return buffer.getvalue()
+
+
+def cell(value: Any) -> str:
+    """repr for floats, so a table read back gives the same numbers bit for bit."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, dict)):
+        return json.dumps(value)
+    return str(value)
+
+
+class SweepProgress:
+    """One line on a terminal (stderr): rows done, failed, running, time left; silent otherwise."""
+
+    def __init__(self, *, enabled: bool, stream=None) -> None:
+        self._stream = stream or sys.stderr
+        self._enabled = enabled and hasattr(self._stream, "isatty") and self._stream.isatty()
+        self._drawn = False
+
+    def update(self, state: dict) -> None:
+        if not self._enabled:
+            return
+        left = state["left_s"]
+        eta = "" if left != left else f", ~{left:.0f} s left"
+        self._stream.write(f"\rsweep: {state['done']}/{state['total']} done, {state['failed']} failed, "
+                           f"{state['running']} running{eta}   ")
+        self._stream.flush()
+        self._drawn = True
+
+    def close(self) -> None:
+        if self._drawn:
+            self._stream.write("\n")
+            self._stream.flush()

@@ -1,0 +1,83 @@
+"""One sweep row in a worker process: the same path as `rcvsim run`, returning a plain dict.
+
+The module imports only the standard library at the top, so `init_worker` (a pool's
+initializer) sets the BLAS thread counts before numpy or any BLAS is loaded: on a machine with
+N cores, N workers with N BLAS threads each would oversubscribe it N-fold.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+
+# Every BLAS/OpenMP runtime numpy, scipy, OSQP or MuJoCo may load reads one of these.
+BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+            "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+ERROR_CHARS_MAX = 300
+
+
+def init_worker() -> None:
+    """Pool initializer. SIGINT stays blocked in every thread: Ctrl-C on a terminal reaches the
+    whole process group, and the parent decides what an interruption does (it kills the workers;
+    no C library's own handler, e.g. OSQP's, may turn it into a wrong row). SIGTERM and SIGKILL
+    end a worker at once."""
+    os.environ.update(BLAS_ENV)
+    signal.pthread_sigmask(signal.SIG_SETMASK, {signal.SIGINT})
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def run_row(combination) -> dict:
+    """Run one combination; never raises an Exception: a rejected input or a failing run is a
+    row with status "error" and a one-line message.
+
+    Returns {"index", "status", "error", "wall_time_s", "metrics"} with metrics as in the run's
+    metrics.json (scenario, controller, plant, seed included), {} for an error row.
+    """
+    start = time.perf_counter()
+    try:
+        metrics = _simulate(combination)
+        status, error = metrics["status"], ""
+    except Exception as exc:  # noqa: BLE001 - every failure of one row is that row's, not the sweep's
+        metrics, status, error = {}, "error", one_line(exc)
+    return {"index": combination.index, "status": status, "error": error,
+            "wall_time_s": time.perf_counter() - start, "metrics": metrics}
+
+
+def _simulate(combination) -> dict:
+    from rcvsim.scenario import load_scenario
+    from rcvsim.session import build_world
+
+    scenario = load_scenario(combination.scenario, overrides=combination.overrides)
+    scenario.controller_config(combination.controller)
+    world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
+    result = world.run(seed=combination.seed)
+    metrics = _jsonable(dict(result.metrics))
+    metrics.update({"scenario": scenario.name, "controller": combination.controller,
+                    "plant": combination.plant,
+                    "seed": scenario.seed if combination.seed is None else combination.seed})
+    return metrics
+
+
+def one_line(exc: BaseException) -> str:
+    """The message users see for `rcvsim run`'s bad input (ScenarioError, ParameterError) as it
+    is; anything else prefixed with its class; one line, at most ERROR_CHARS_MAX characters."""
+    from mpc.params import ParameterError
+    from rcvsim.config import ScenarioError
+
+    text = str(exc) if isinstance(exc, (ScenarioError, ParameterError)) else f"{type(exc).__name__}: {exc}"
+    text = " ".join(text.split()) or type(exc).__name__
+    return text if len(text) <= ERROR_CHARS_MAX else text[:ERROR_CHARS_MAX - 1] + "…"
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None   # as in metrics.json
+    if hasattr(value, "item"):      # a numpy scalar
+        return value.item()
+    return value

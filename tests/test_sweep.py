@@ -1,0 +1,236 @@
+"""`rcvsim sweep`: spec expansion, one-line errors, identical tables on every engine and worker
+count, failing rows recorded, and a sweep killed with SIGTERM finished by a restart."""
+
+from __future__ import annotations
+
+import concurrent.futures as futures
+import csv
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rcvsim.cli import main
+from rcvsim.scenario import load_scenario
+from rcvsim.sweep import run_sweep
+from rcvsim.sweep_spec import METRIC_NAMES, load_sweep_spec
+from rcvsim.sweep_worker import init_worker, run_row
+
+REPO = Path(__file__).resolve().parent.parent
+# Two seconds of the noisy s-turn on the bicycle: ~0.2 s a row. speed -1 is rejected by the
+# scenario, so 4 of the 8 rows are errors; the seeds make the others differ.
+SMALL_SPEC = """\
+scenario: sturn_noisy
+plant: bicycle
+set: {duration_s: 2.0}
+axes:
+  controller: [kinematic-2ws, dynamic-4ws]
+  seed: [3, 17]
+  speed_mps: [-1.0, 12.0]
+metrics: [max_deviation_m, max_abs_ay_mps2]
+"""
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def _table(out: Path) -> list[dict]:
+    """results.csv without the machine's wall time."""
+    with open(out / "results.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        assert float(row.pop("wall_time_s")) > 0
+    return rows
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, list[dict], dict]:
+    """The small sweep on one local worker: (spec file, table, run_sweep's report)."""
+    root = tmp_path_factory.mktemp("sweep")
+    spec_path = _write(root / "small.yaml", SMALL_SPEC)
+    report = run_sweep(load_sweep_spec(spec_path), out_dir=root / "one", workers=1)
+    return spec_path, _table(root / "one"), report
+
+
+def test_the_table_has_a_column_per_axis_and_metric_and_records_rejected_rows(reference):
+    _, table, _ = reference
+    assert list(table[0]) == ["index", "controller", "seed", "speed_mps", "status", "max_deviation_m",
+                              "max_abs_ay_mps2", "left_lane", "error"]
+    assert [r["index"] for r in table] == [str(i) for i in range(8)]
+    # The last axis varies fastest.
+    assert [(r["controller"], r["seed"], r["speed_mps"]) for r in table[:3]] == [
+        ("kinematic-2ws", "3", "-1.0"), ("kinematic-2ws", "3", "12.0"), ("kinematic-2ws", "17", "-1.0")]
+    for row in table:
+        if row["speed_mps"] == "-1.0":
+            assert row["status"] == "error"
+            assert row["error"] == "sturn_noisy.yaml: speed_mps: must be > 0, got -1.0"
+            assert row["max_deviation_m"] == ""
+        else:
+            assert row["status"] == "timeout" and row["error"] == ""     # 2 s: the run is cut short
+            assert 0 < float(row["max_deviation_m"]) < 0.1
+    # The noise seed matters: the same controller and speed give other numbers with another seed.
+    assert table[1]["max_abs_ay_mps2"] != table[3]["max_abs_ay_mps2"]
+
+
+def test_listed_metric_names_are_in_a_real_runs_metrics(reference):
+    _, _, report = reference
+    ran = [r for r in report["rows"] if r["status"] != "error"]
+    missing = [m for m in METRIC_NAMES if m not in ran[0]["metrics"]]
+    assert missing == []
+
+
+def test_summary_groups_over_seeds(reference, tmp_path):
+    spec_path, table, _ = reference
+    out = spec_path.parent / "one"
+    with open(out / "summary.csv", newline="") as handle:
+        summary = list(csv.DictReader(handle))
+    assert [(g["controller"], g["speed_mps"], g["runs"]) for g in summary] == [
+        ("kinematic-2ws", "-1.0", "2"), ("kinematic-2ws", "12.0", "2"),
+        ("dynamic-4ws", "-1.0", "2"), ("dynamic-4ws", "12.0", "2")]
+    group = summary[1]
+    values = [float(r["max_deviation_m"]) for r in table if r["controller"] == "kinematic-2ws"
+              and r["speed_mps"] == "12.0"]
+    mean = sum(values) / 2
+    assert float(group["max_deviation_m_mean"]) == pytest.approx(mean, rel=1e-12)
+    assert float(group["max_deviation_m_std"]) == pytest.approx(abs(values[0] - values[1]) / 2 ** 0.5, rel=1e-9)
+    assert float(group["max_deviation_m_min"]) == min(values)
+    assert (group["error_share"], summary[0]["error_share"]) == ("0.0", "1.0")
+    assert "| kinematic-2ws | 12 | 2 | 0 % | 0 % | 0 % | 0 % |" in (out / "summary.md").read_text()
+    assert (out / "max_deviation_m_vs_speed_mps.png").stat().st_size > 1000
+
+
+def test_two_workers_give_the_same_table(reference, tmp_path):
+    spec_path, table, _ = reference
+    run_sweep(load_sweep_spec(spec_path), out_dir=tmp_path / "two", workers=2)
+    assert _table(tmp_path / "two") == table
+
+
+def test_ray_gives_the_same_table(reference, tmp_path):
+    pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
+    spec_path, table, _ = reference
+    run_sweep(load_sweep_spec(spec_path), out_dir=tmp_path / "ray", workers=2, engine="ray")
+    assert _table(tmp_path / "ray") == table
+
+
+def test_sigterm_midway_then_restart_runs_only_the_missing_rows(reference, tmp_path):
+    spec_path, table, _ = reference
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    command = [sys.executable, "-m", "rcvsim", "sweep", str(spec_path), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 60
+    # The four error rows take milliseconds; stop once a simulated row is in too.
+    while len(list((out / "rows").glob("*.json"))) < 5 if (out / "rows").is_dir() else True:
+        assert time.monotonic() < deadline and proc.poll() is None, "the sweep ended before it could be stopped"
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 143, stderr
+    assert stderr == (f"error: interrupted by SIGTERM; the finished rows are in {out}/rows/, "
+                      f"the same command runs the rest\n")
+    kept = {p.name: p.read_bytes() for p in (out / "rows").glob("*.json")}
+    assert 5 <= len(kept) < 8 and not (out / "results.csv").exists()
+    assert not list(out.glob("**/.*.tmp"))              # no half-written row file
+    done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[0] == f"small.yaml: 8 rows ({8 - len(kept)} run now): 4 error, 4 timeout"
+    assert {name: (out / "rows" / name).read_bytes() for name in kept} == kept   # not run again
+    assert _table(out) == table
+
+
+def test_a_row_that_raises_is_an_error_row(monkeypatch, reference):
+    spec_path, _, _ = reference
+    combination = load_sweep_spec(spec_path).combinations()[1]
+
+    def explode(_):
+        raise RuntimeError("solver\nexploded")
+    monkeypatch.setattr("rcvsim.sweep_worker._simulate", explode)
+    row = run_row(combination)
+    assert (row["index"], row["status"], row["error"], row["metrics"]) == (
+        1, "error", "RuntimeError: solver exploded", {})
+
+
+def test_workers_run_blas_on_one_thread(monkeypatch):
+    monkeypatch.setenv("OMP_NUM_THREADS", "4")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
+    with futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                                     initializer=init_worker) as pool:
+        seen = pool.submit(os.getenv, "OMP_NUM_THREADS").result(), \
+            pool.submit(os.getenv, "OPENBLAS_NUM_THREADS").result()
+    assert seen == ("1", "1")
+
+
+def test_generated_axes(tmp_path):
+    spec = load_sweep_spec(_write(tmp_path / "s.yaml", """\
+scenario: sturn
+plant: bicycle
+axes:
+  mpc.hp: {start: 10, stop: 30, step: 10}
+  speed_mps: {start: 0.1, stop: 0.35, step: 0.1}
+  road.friction: {linspace: [0.5, 1.0, 6]}
+  noise.sigma.x_m: {uniform: [0.01, 0.02], n: 3, seed: 4}
+  seed: {integers: [0, 99], n: 2, seed: 1}
+metrics: [max_deviation_m]
+"""))
+    axes = dict(spec.axes)
+    assert axes["mpc.hp"] == (10, 20, 30)
+    assert axes["speed_mps"] == (0.1, 0.2, 0.3)
+    assert axes["road.friction"] == (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+    draws = axes["noise.sigma.x_m"]
+    assert len(draws) == 3 and all(0.01 <= v < 0.02 for v in draws)
+    assert draws == dict(load_sweep_spec(tmp_path / "s.yaml").axes)["noise.sigma.x_m"]   # seeded
+    assert len(set(axes["seed"])) == 2 and all(0 <= s <= 99 for s in axes["seed"])
+    assert spec.group_by == ("mpc.hp", "speed_mps", "road.friction", "noise.sigma.x_m")
+    combos = spec.combinations()
+    assert len(combos) == 3 * 3 * 6 * 3 * 2
+    assert combos[0].overrides == ("mpc.hp=10", "speed_mps=0.1", "road.friction=0.5",
+                                   f"noise.sigma.x_m={draws[0]!r}")
+    # No controller axis: the scenario's default (its first tuning), as `run` picks it.
+    assert (combos[0].controller, combos[0].plant, combos[0].seed) == (
+        load_scenario("sturn").default_controller, "bicycle", axes["seed"][0])
+
+
+@pytest.mark.parametrize("body,expected", [
+    ("scenario: sturn\naxes: {speed_mps: [8]}\nmetrics: [max_deviation_m]\nworkers: 2\n",
+     "s.yaml: workers: unknown key; accepted: scenario, plant, controller, set, axes, metrics, group_by, figures"),
+    ("scenario: sturn\naxes: {speed_mps: [8]}\nmetrics: [max_dev]\n",
+     "s.yaml: metrics[0]: unknown metric 'max_dev'; accepted: " + ", ".join(METRIC_NAMES)),
+    ("scenario: sturn\naxes: {speed_mps: {start: 8, stop: 4, step: 1}}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: axes.speed_mps.step: must step from start towards stop, got 1"),
+    ("scenario: sturn\naxes: {controller: [lqr]}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: axes.controller[0]: unknown 'lqr'; accepted: kinematic-2ws, dynamic-2ws, kinematic-4ws, "
+     "dynamic-4ws, pure-pursuit, stanley"),
+    ("scenario: sturn\naxes: {seed: [1, 1]}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: axes.seed: 1 is listed twice"),
+    ("scenario: sturn\nset: {speed_mps: -3}\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: sturn.yaml: speed_mps: must be > 0, got -3"),
+    ("scenario: nosuch.yaml\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: {dir}/nosuch.yaml: scenario file not found"),
+], ids=["unknown-key", "unknown-metric", "bad-range", "bad-controller", "duplicate", "bad-base", "no-scenario"])
+def test_bad_spec_is_one_line_and_exit_2(body, expected, tmp_path, capsys):
+    spec = _write(tmp_path / "s.yaml", body)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    line = f"error: {expected.format(dir=tmp_path)}"
+    assert err == (line if len(line) <= 300 else line[:299] + "…") + "\n"     # the CLI's line limit
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_changed_spec_is_refused_on_restart(tmp_path, capsys):
+    out = tmp_path / "out"
+    first = "scenario: sturn\nplant: bicycle\nset: {duration_s: 0.1}\naxes: {seed: [1]}\nmetrics: [steps]\n"
+    spec = _write(tmp_path / "s.yaml", first)
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert capsys.readouterr() == ("", "")      # --quiet
+    _write(spec, first.replace("[1]", "[1, 2]"))
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 2
+    assert capsys.readouterr().err == (f"error: --out {out}: holds a sweep of another spec (its scenario, "
+                                       f"set or axes differ); use another --out\n")
