@@ -12,6 +12,8 @@ from __future__ import annotations
 import concurrent.futures as futures
 import multiprocessing
 import os
+import signal
+import threading
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
 
@@ -93,11 +95,19 @@ def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: On
     # when it is not installed (a checkout on PYTHONPATH). A cluster needs rcvsim installed.
     package_root = str(FilePath(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH", "")) if p)
+    # ray.init installs its own C-level SIGTERM handler (it logs a stack and exits 1); the
+    # caller's handlers come back afterwards, so SIGTERM stops a Ray sweep as a local one.
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False, configure_logging=False, runtime_env={"env_vars": env})
     except Exception as exc:  # noqa: BLE001 - Ray raises several kinds for a missing cluster
         raise EngineError(f"--engine ray: cannot start or reach Ray ({' '.join(str(exc).split())[:200]})") from None
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            for sig, handler in handlers.items():
+                if handler is not None:
+                    signal.signal(sig, handler)
     remote = ray.remote(num_cpus=1, max_retries=0)(run_row)
     queue = list(reversed(combinations))
     window = 2 * workers
