@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-slow reproduce bench clean
+.PHONY: run test test-slow reproduce bench studies clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,10 @@ reproduce: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m rcvsim bench
+
+# The built-in studies (docs/studies.md); a stopped one resumes where it stopped.
+studies: $(STAMP)
+	$(PY) -m rcvsim sweep scenarios/sweeps/sturn_noisy_seeds.yaml --out runs/studies/sturn_noisy_seeds
 
 clean:
 	rm -rf $(VENV) runs

@@ -122,9 +122,13 @@ def _finished_rows(rows_dir: FilePath, combinations: Sequence[Combination]) -> d
     return found
 
 
+def _metric_columns(spec: SweepSpec) -> list[str]:
+    """The listed metrics, then left_lane (the summary's share needs it) unless listed."""
+    return [*spec.metrics, *(name for name in ("left_lane",) if name not in spec.metrics)]
+
+
 def table_columns(spec: SweepSpec) -> list[str]:
-    extra = [name for name in ("left_lane",) if name not in spec.metrics]
-    return ["index", *spec.axis_names, "status", *spec.metrics, *extra, "wall_time_s", "error"]
+    return ["index", *spec.axis_names, "status", *_metric_columns(spec), "wall_time_s", "error"]
 
 
 def table_rows(rows: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]:
@@ -133,7 +137,7 @@ def table_rows(rows: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]
     for record in rows:
         metrics = record["metrics"]
         line = {"index": record["index"], **record["settings"], "status": record["status"]}
-        for name in table_columns(spec)[len(line):-2]:
+        for name in _metric_columns(spec):
             line[name] = metrics.get(name)
         line["wall_time_s"] = record["wall_time_s"]
         line["error"] = record["error"]

@@ -107,7 +107,9 @@ class SweepSpec:
     def fingerprint(self) -> str:
         """What decides every row's result: the scenario file, base overrides and the axes.
         Metrics, grouping and figures only shape the report, so they may change on a restart."""
-        what = {"scenario": self.scenario, "scenario_text": self.scenario_text,
+        # The scenario by file name and content: the same spec run from another directory
+        # (another relative path to the same file) is the same sweep.
+        what = {"scenario": FilePath(self.scenario).name, "scenario_text": self.scenario_text,
                 "set": list(self.base_overrides), "controller": self.controller, "plant": self.plant,
                 "axes": [[name, list(values)] for name, values in self.axes]}
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures as futures
 import csv
+import io
 import multiprocessing
 import os
 import signal
@@ -17,7 +18,7 @@ import pytest
 
 from rcvsim.cli import main
 from rcvsim.scenario import load_scenario
-from rcvsim.sweep import run_sweep
+from rcvsim.sweep import SweepProgress, run_sweep
 from rcvsim.sweep_spec import METRIC_NAMES, load_sweep_spec
 from rcvsim.sweep_worker import init_worker, run_row
 
@@ -234,3 +235,17 @@ def test_a_changed_spec_is_refused_on_restart(tmp_path, capsys):
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 2
     assert capsys.readouterr().err == (f"error: --out {out}: holds a sweep of another spec (its scenario, "
                                        f"set or axes differ); use another --out\n")
+
+
+def test_progress_on_a_terminal_only():
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+    state = {"done": 3, "failed": 1, "running": 2, "total": 8, "left_s": 12.4}
+    shown, hidden = Terminal(), io.StringIO()
+    for stream in (shown, hidden):
+        bar = SweepProgress(enabled=True, stream=stream)
+        bar.update(state)
+        bar.close()
+    assert shown.getvalue() == "\rsweep: 3/8 done, 1 failed, 2 running, ~12 s left   \n"
+    assert hidden.getvalue() == ""
