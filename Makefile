@@ -31,6 +31,7 @@ bench: $(STAMP)
 # The built-in studies (docs/studies.md); a stopped one resumes where it stopped.
 studies: $(STAMP)
 	$(PY) -m rcvsim sweep scenarios/sweeps/sturn_noisy_seeds.yaml --out runs/studies/sturn_noisy_seeds
+	$(PY) -m rcvsim sweep scenarios/sweeps/friction_map.yaml --out runs/studies/friction_map
 
 clean:
 	rm -rf $(VENV) runs
