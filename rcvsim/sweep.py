@@ -7,6 +7,7 @@ Files in DIR:
 * rows/NNNNNN.json: one file per finished row (its settings, status, error, wall time and the
   run's whole metrics.json), written atomically as the row finishes, so a sweep stopped at any
   point keeps every finished row and a restart runs only the missing ones;
+* runs/NNNNNN/ (spec `write_runs: true`): each run's directory as `rcvsim run --out` writes it;
 * results.csv: one line per combination in index order (rcvsim.sweep_spec), the columns
   `index`, each axis (named as in the spec), `status`, each listed metric, `left_lane`,
   `wall_time_s`, `error`; written when every row is in;
@@ -34,6 +35,7 @@ from rcvsim.sweep_spec import Combination, SweepSpec
 
 STATE_FILE = "sweep.json"
 ROWS_DIR = "rows"
+RUNS_DIR = "runs"
 RESULTS_FILE = "results.csv"
 
 
@@ -68,7 +70,8 @@ def run_sweep(spec: SweepSpec, *, out_dir: FilePath, engine: str = "local", work
                       "running": min(workers, left), "total": len(combinations),
                       "left_s": elapsed / ran * left if ran else float("nan")})
 
-    run_rows(engine, missing, workers=workers, on_result=on_result, address=address)
+    run_root = str(out_dir / RUNS_DIR) if spec.write_runs else None
+    run_rows(engine, missing, workers=workers, on_result=on_result, address=address, run_root=run_root)
     rows = [finished[c.index] for c in combinations]
     write_text_atomic(out_dir / RESULTS_FILE, results_csv(rows, spec=spec))
     from rcvsim.sweep_report import write_report

@@ -35,18 +35,20 @@ OnResult = Callable[[dict], None]
 
 
 def run_rows(engine: str, combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
-             address: str | None = None) -> None:
+             address: str | None = None, run_root: str | None = None) -> None:
+    """run_root: passed to every run_row (where run directories go; None: none written)."""
     if not combinations:
         return
     if engine == "local":
-        _run_local(combinations, workers=workers, on_result=on_result)
+        _run_local(combinations, workers=workers, on_result=on_result, run_root=run_root)
     elif engine == "ray":
-        _run_ray(combinations, workers=workers, on_result=on_result, address=address)
+        _run_ray(combinations, workers=workers, on_result=on_result, address=address, run_root=run_root)
     else:
         raise ValueError(f"engine: unknown {engine!r}; accepted: {', '.join(ENGINES)}")
 
 
-def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: OnResult) -> None:
+def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
+               run_root: str | None) -> None:
     # spawn: a fresh interpreter per worker, so no lock or thread state of the parent (BLAS
     # pools, the signal watcher) is copied half-way as with fork.
     pool = futures.ProcessPoolExecutor(max_workers=min(workers, len(combinations)),
@@ -59,7 +61,7 @@ def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: 
         while queue or pending:
             while queue and len(pending) < window:
                 combination = queue.pop()
-                pending[pool.submit(run_row, combination)] = combination
+                pending[pool.submit(run_row, combination, run_root)] = combination
             done, _ = futures.wait(pending, timeout=POLL_S, return_when=futures.FIRST_COMPLETED)
             for future in sorted(done, key=lambda f: pending[f].index):
                 combination = pending.pop(future)
@@ -85,7 +87,7 @@ def _kill_workers() -> None:
 
 
 def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
-             address: str | None) -> None:
+             address: str | None, run_root: str | None) -> None:
     try:
         import ray
     except ImportError:
@@ -116,7 +118,7 @@ def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: On
         while queue or pending:
             while queue and len(pending) < window:
                 combination = queue.pop()
-                pending[remote.remote(combination)] = combination
+                pending[remote.remote(combination, run_root)] = combination
             done, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_S)
             for ref in done:
                 combination = pending.pop(ref)

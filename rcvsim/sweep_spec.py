@@ -10,6 +10,8 @@
       road.friction: {uniform: [0.5, 1.0], n: 4, seed: 1}
     metrics: [max_deviation_m, max_abs_ay_mps2]
     group_by: [controller, speed_mps]  # optional; default every axis but seed
+    write_runs: false                  # true: each run's directory (as `run --out` writes it)
+                                       # under DIR/runs/NNNNNN/, trace.csv and figures included
     figures:                           # optional; default one line plot per metric
       - {metric: max_deviation_m, x: speed_mps}
       - {metric: max_deviation_m, x: speed_mps, y: road.friction}   # a heat map
@@ -40,7 +42,7 @@ from rcvsim.config import Fields, ScenarioError, check_number
 from rcvsim.numbers import PATH_CHARS_MAX, cut, shown
 from rcvsim.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario, resolve_scenario_file
 
-_TOP_KEYS = ("scenario", "plant", "controller", "set", "axes", "metrics", "group_by", "figures")
+_TOP_KEYS = ("scenario", "plant", "controller", "set", "axes", "metrics", "group_by", "figures", "write_runs")
 SPECIAL_AXES = ("controller", "plant", "seed")
 # Scalar entries of metrics.json that a summary can average (rcvsim.metrics, rcvsim.session,
 # rcvsim.path_fit); tests check each is in a real run's metrics.json.
@@ -86,6 +88,7 @@ class SweepSpec:
     figures: tuple[Figure, ...]
     controller: str
     plant: str
+    write_runs: bool = False
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -111,6 +114,7 @@ class SweepSpec:
         # (another relative path to the same file) is the same sweep.
         what = {"scenario": FilePath(self.scenario).name, "scenario_text": self.scenario_text,
                 "set": list(self.base_overrides), "controller": self.controller, "plant": self.plant,
+                "write_runs": self.write_runs,
                 "axes": [[name, list(values)] for name, values in self.axes]}
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
@@ -163,7 +167,7 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     figures = _figures(top, metrics=metrics, axes=axes)
     return SweepSpec(source=source, scenario=scenario_name, scenario_text=scenario_text, base_overrides=base,
                      axes=axes, metrics=metrics, group_by=group_by, figures=figures,
-                     controller=controller, plant=plant)
+                     controller=controller, plant=plant, write_runs=top.boolean("write_runs", False))
 
 
 def _base_overrides(top: Fields) -> tuple[str, ...]:

@@ -28,16 +28,18 @@ def init_worker() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def run_row(combination) -> dict:
+def run_row(combination, run_root: str | None = None) -> dict:
     """Run one combination; never raises an Exception: a rejected input or a failing run is a
     row with status "error" and a one-line message.
 
+    run_root: when given, the run's directory is written as `rcvsim run --out` writes it, to
+    run_root/NNNNNN/ (the combination's index), replacing what an interrupted attempt left.
     Returns {"index", "status", "error", "wall_time_s", "metrics"} with metrics as in the run's
     metrics.json (scenario, controller, plant, seed included), {} for an error row.
     """
     start = time.perf_counter()
     try:
-        metrics = _simulate(combination)
+        metrics = _simulate(combination, run_root=run_root)
         status, error = metrics["status"], ""
     except Exception as exc:  # noqa: BLE001 - every failure of one row is that row's, not the sweep's
         metrics, status, error = {}, "error", one_line(exc)
@@ -45,14 +47,20 @@ def run_row(combination) -> dict:
             "wall_time_s": time.perf_counter() - start, "metrics": metrics}
 
 
-def _simulate(combination) -> dict:
+def _simulate(combination, *, run_root: str | None) -> dict:
+    from pathlib import Path
+
     from rcvsim.scenario import load_scenario
-    from rcvsim.session import build_world
+    from rcvsim.session import build_world, prepare_run_dir, write_run
 
     scenario = load_scenario(combination.scenario, overrides=combination.overrides)
     scenario.controller_config(combination.controller)
     world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
     result = world.run(seed=combination.seed)
+    if run_root is not None:
+        run_dir = prepare_run_dir(Path(run_root) / f"{combination.index:06d}", overwrite=True)
+        write_run(result, run_dir, scenario=scenario, controller=combination.controller,
+                  plant=combination.plant, seed=combination.seed, path_xy=world.road.centreline.points_xy)
     metrics = _jsonable(dict(result.metrics))
     metrics.update({"scenario": scenario.name, "controller": combination.controller,
                     "plant": combination.plant,

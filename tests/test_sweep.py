@@ -151,7 +151,7 @@ def test_a_row_that_raises_is_an_error_row(monkeypatch, reference):
     spec_path, _, _ = reference
     combination = load_sweep_spec(spec_path).combinations()[1]
 
-    def explode(_):
+    def explode(_, *, run_root):
         raise RuntimeError("solver\nexploded")
     monkeypatch.setattr("rcvsim.sweep_worker._simulate", explode)
     row = run_row(combination)
@@ -201,7 +201,8 @@ metrics: [max_deviation_m]
 
 @pytest.mark.parametrize("body,expected", [
     ("scenario: sturn\naxes: {speed_mps: [8]}\nmetrics: [max_deviation_m]\nworkers: 2\n",
-     "s.yaml: workers: unknown key; accepted: scenario, plant, controller, set, axes, metrics, group_by, figures"),
+     "s.yaml: workers: unknown key; accepted: scenario, plant, controller, set, axes, metrics, group_by, figures, "
+     "write_runs"),
     ("scenario: sturn\naxes: {speed_mps: [8]}\nmetrics: [max_dev]\n",
      "s.yaml: metrics[0]: unknown metric 'max_dev'; accepted: " + ", ".join(METRIC_NAMES)),
     ("scenario: sturn\naxes: {speed_mps: {start: 8, stop: 4, step: 1}}\nmetrics: [max_deviation_m]\n",
@@ -249,3 +250,23 @@ def test_progress_on_a_terminal_only():
         bar.close()
     assert shown.getvalue() == "\rsweep: 3/8 done, 1 failed, 2 running, ~12 s left   \n"
     assert hidden.getvalue() == ""
+
+
+def test_write_runs_gives_each_run_the_directory_of_run(tmp_path):
+    import json
+
+    spec = load_sweep_spec(_write(tmp_path / "s.yaml", """\
+scenario: sturn
+plant: bicycle
+set: {duration_s: 0.5}
+axes: {speed_mps: [-1.0, 10.0]}
+metrics: [max_deviation_m]
+write_runs: true
+"""))
+    assert spec.write_runs
+    rows = [run_row(c, str(tmp_path / "runs")) for c in spec.combinations()]   # as a worker runs them
+    assert [r["status"] for r in rows] == ["error", "timeout"]
+    run_dir = tmp_path / "runs" / "000001"
+    assert json.loads((run_dir / "metrics.json").read_text()) == rows[1]["metrics"]
+    assert (run_dir / "trace.csv").is_file()
+    assert not (tmp_path / "runs" / "000000").exists()      # the rejected row ran nothing
