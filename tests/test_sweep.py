@@ -270,3 +270,20 @@ write_runs: true
     assert json.loads((run_dir / "metrics.json").read_text()) == rows[1]["metrics"]
     assert (run_dir / "trace.csv").is_file()
     assert not (tmp_path / "runs" / "000000").exists()      # the rejected row ran nothing
+
+
+def test_a_lost_worker_stops_the_sweep_and_a_restart_finishes_it(reference, tmp_path):
+    from rcvsim.sweep_engines import EngineError
+
+    spec_path, table, _ = reference
+    spec = load_sweep_spec(spec_path)
+
+    def kill_a_worker(state: dict) -> None:
+        if state["done"] == 2:
+            multiprocessing.active_children()[0].kill()
+    with pytest.raises(EngineError, match=r"^a worker process died while running row \d \(killed, or out of memory\)$"):
+        run_sweep(spec, out_dir=tmp_path / "lost", workers=1, progress=kill_a_worker)
+    kept = len(list((tmp_path / "lost" / "rows").glob("*.json")))
+    assert 2 <= kept < 8
+    assert run_sweep(spec, out_dir=tmp_path / "lost", workers=1)["ran"] == 8 - kept
+    assert _table(tmp_path / "lost") == table
