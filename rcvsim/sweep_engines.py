@@ -79,7 +79,8 @@ def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: 
 
 
 def _kill_workers() -> None:
-    """SIGKILL the pool's processes (they block SIGINT, see init_worker); they hold no files."""
+    """SIGKILL the pool's processes (they block SIGINT, see init_worker); they hold no files.
+    multiprocessing lists every child it started in this process: during a sweep only the pool's."""
     for process in multiprocessing.active_children():
         process.kill()
     for process in multiprocessing.active_children():

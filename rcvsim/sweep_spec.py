@@ -278,7 +278,10 @@ def _generated(raw: dict, where: str) -> list:
         if not low < high:
             raise ScenarioError(f"{f.at(kind)}: low must be below high, got {shown(bounds)}")
         return [float(v) for v in rng.uniform(low, high, count)]
-    low, high = (Fields({"v": b}, f"{f.at(kind)}[{i}]", accepted=("v",)).integer("v") for i, b in enumerate(bounds))
+    for i, bound in enumerate(bounds):
+        if isinstance(bound, bool) or not isinstance(bound, int):
+            raise ScenarioError(f"{f.at(kind)}[{i}]: expected an integer, got {shown(bound)}")
+    low, high = bounds
     if high - low + 1 < count:
         raise ScenarioError(f"{f.at(kind)}: {count} distinct integers do not fit in [{low}, {high}]")
     # Distinct draws: an axis lists each value once.

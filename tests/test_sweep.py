@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from rcvsim.cli import main
+from rcvsim.config import ScenarioError
 from rcvsim.scenario import load_scenario
 from rcvsim.sweep import SweepProgress, run_sweep
 from rcvsim.sweep_spec import METRIC_NAMES, load_sweep_spec
@@ -287,3 +288,23 @@ def test_a_lost_worker_stops_the_sweep_and_a_restart_finishes_it(reference, tmp_
     assert 2 <= kept < 8
     assert run_sweep(spec, out_dir=tmp_path / "lost", workers=1)["ran"] == 8 - kept
     assert _table(tmp_path / "lost") == table
+
+
+@pytest.mark.parametrize("args,expected", [
+    (("--address", "127.0.0.1:6379"), "error: --address: only with --engine ray"),
+    (("--workers", "0"), "error: rcvsim sweep: argument --workers: must lie in 1..240, got 0"),
+    (("--engine", "dask"), "error: rcvsim sweep: argument --engine: invalid choice: 'dask' (choose from 'local', 'ray')"),
+], ids=["address-without-ray", "no-workers", "bad-engine"])
+def test_bad_sweep_flags_are_one_line_and_exit_2(args, expected, tmp_path, capsys):
+    spec = _write(tmp_path / "s.yaml", "scenario: sturn\naxes: {seed: [1]}\nmetrics: [steps]\n")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), *args]) == 2
+    assert capsys.readouterr().err == expected + "\n"
+    assert not (tmp_path / "out").exists()
+
+
+def test_integer_draws_need_integer_bounds(tmp_path):
+    spec = _write(tmp_path / "s.yaml", "scenario: sturn\naxes: {seed: {integers: [0, 9.5], n: 2, seed: 1}}\n"
+                                       "metrics: [steps]\n")
+    with pytest.raises(ScenarioError) as error:
+        load_sweep_spec(spec)
+    assert str(error.value) == "s.yaml: axes.seed.integers[1]: expected an integer, got 9.5"
