@@ -40,6 +40,7 @@ import numpy as np
 from mpc.strict_yaml import YamlError, read_yaml_file
 from rcvsim.config import Fields, ScenarioError, check_number
 from rcvsim.numbers import PATH_CHARS_MAX, cut, shown
+from rcvsim.plugins import PluginError, is_plugin_spec, load_factory
 from rcvsim.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario, resolve_scenario_file
 
 _TOP_KEYS = ("scenario", "plant", "controller", "set", "axes", "metrics", "group_by", "figures", "write_runs")
@@ -159,7 +160,8 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     for key in ("controller", "plant"):
         if top.has(key) and key in names:
             raise ScenarioError(f"{key}: given both at the top and as an axis; keep one")
-    controller = top.string("controller", scenario.default_controller, choices=ALL_CONTROLLER_NAMES)
+    controller = top.string("controller", scenario.default_controller)
+    _check_controller(controller, top.at("controller"))
     plant = top.string("plant", scenario.default_plant, choices=PLANT_NAMES)
     metrics = _names(top, "metrics", choices=METRIC_NAMES, what="metric")
     group_by = _names(top, "group_by", choices=names, what="axis",
@@ -228,9 +230,22 @@ def _axis_values(name: str, raw: Any) -> tuple[Any, ...]:
     return tuple(values)
 
 
+def _check_controller(value: Any, where: str) -> None:
+    """A built-in name or a plug-in spec (MODULE:NAME / FILE.py:NAME), found before any row runs."""
+    if isinstance(value, str) and is_plugin_spec(value):
+        try:
+            load_factory(value)
+        except PluginError as exc:
+            raise ScenarioError(f"{where}: {exc}") from None
+        return
+    if value not in ALL_CONTROLLER_NAMES:
+        raise ScenarioError(f"{where}: unknown {shown(value)}; accepted: {', '.join(ALL_CONTROLLER_NAMES)} "
+                            f"or MODULE:NAME / FILE.py:NAME for a plug-in")
+
+
 def _check_special(name: str, value: Any, where: str) -> None:
-    if name == "controller" and value not in ALL_CONTROLLER_NAMES:
-        raise ScenarioError(f"{where}: unknown {shown(value)}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
+    if name == "controller":
+        _check_controller(value, where)
     if name == "plant" and value not in PLANT_NAMES:
         raise ScenarioError(f"{where}: unknown {shown(value)}; accepted: {', '.join(PLANT_NAMES)}")
     if name == "seed" and (isinstance(value, bool) or not isinstance(value, int) or value < 0):

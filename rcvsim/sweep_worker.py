@@ -53,8 +53,11 @@ def _simulate(combination, *, run_root: str | None) -> dict:
     from rcvsim.scenario import load_scenario
     from rcvsim.session import build_world, prepare_run_dir, write_run
 
+    from rcvsim.plugins import is_plugin_spec
+
     scenario = load_scenario(combination.scenario, overrides=combination.overrides)
-    scenario.controller_config(combination.controller)
+    if not is_plugin_spec(combination.controller):   # a plug-in is loaded and probed by build_world
+        scenario.controller_config(combination.controller)
     world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
     result = world.run(seed=combination.seed)
     if run_root is not None:

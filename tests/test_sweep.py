@@ -210,7 +210,7 @@ metrics: [max_deviation_m]
      "s.yaml: axes.speed_mps.step: must step from start towards stop, got 1"),
     ("scenario: sturn\naxes: {controller: [lqr]}\nmetrics: [max_deviation_m]\n",
      "s.yaml: axes.controller[0]: unknown 'lqr'; accepted: kinematic-2ws, dynamic-2ws, kinematic-4ws, "
-     "dynamic-4ws, pure-pursuit, stanley"),
+     "dynamic-4ws, pure-pursuit, stanley or MODULE:NAME / FILE.py:NAME for a plug-in"),
     ("scenario: sturn\naxes: {seed: [1, 1]}\nmetrics: [max_deviation_m]\n",
      "s.yaml: axes.seed: 1 is listed twice"),
     ("scenario: sturn\nset: {speed_mps: -3}\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
@@ -308,3 +308,24 @@ def test_integer_draws_need_integer_bounds(tmp_path):
     with pytest.raises(ScenarioError) as error:
         load_sweep_spec(spec)
     assert str(error.value) == "s.yaml: axes.seed.integers[1]: expected an integer, got 9.5"
+
+
+def test_a_plug_in_controller_is_an_axis_value_like_a_built_in(tmp_path):
+    """A sweep runs a user's controller (issue 13) by its MODULE:NAME / FILE.py:NAME spec; a spec
+    that cannot be loaded is refused before any row runs."""
+    example = REPO / "examples" / "my_controller.py"
+    spec_path = _write(tmp_path / "plugin.yaml", f"""\
+scenario: sturn
+plant: bicycle
+set: {{duration_s: 1.0}}
+axes:
+  controller: [pure-pursuit, '{example}:Controller']
+metrics: [max_deviation_m]
+""")
+    run_sweep(load_sweep_spec(spec_path), out_dir=tmp_path / "out", workers=1)
+    rows = _table(tmp_path / "out")
+    assert [row["status"] for row in rows] == ["timeout", "timeout"]
+    assert rows[1]["controller"] == f"{example}:Controller" and rows[1]["error"] == ""
+    bad = _write(tmp_path / "bad.yaml", spec_path.read_text().replace(":Controller", ":Missing"))
+    with pytest.raises(ScenarioError, match=r"^bad\.yaml: axes\.controller\[1\]: controller .*: .* has no attribute 'Missing'$"):
+        load_sweep_spec(bad)
