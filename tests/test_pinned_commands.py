@@ -1,0 +1,40 @@
+"""The commands of short closed-loop runs stay those recorded before the controller step was
+optimised (issue 11): tests/data/pinned_commands.npz, written by tools/record_pinned_commands.py.
+
+DAQP is an active-set solver: the same QP to rounding gives the same active set and the same
+solution, so its commands must agree to 1e-9. OSQP stops at its tolerance (eps 1e-5 scaled),
+so a rounding-level change of H or f can move its answer by up to ~1e-5 a step.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path as FilePath
+
+import numpy as np
+import pytest
+
+ROOT = FilePath(__file__).resolve().parents[1]
+PINNED = np.load(ROOT / "tests" / "data" / "pinned_commands.npz")
+TOLERANCE = {"daqp": 1e-9, "osqp": 1e-5}
+
+
+def _recorder():
+    spec = importlib.util.spec_from_file_location("record_pinned_commands",
+                                                  ROOT / "tools" / "record_pinned_commands.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+RECORDER = _recorder()
+
+
+@pytest.mark.parametrize("solver", RECORDER.SOLVERS)
+@pytest.mark.parametrize("case", sorted(RECORDER.CASES))
+def test_commands_match_the_recording(case, solver):
+    expected = PINNED[f"{case}__{solver}"]
+    assert expected.shape == (RECORDER.STEPS, 3)
+    commands = RECORDER.record(case, solver)
+    assert commands.shape == expected.shape
+    np.testing.assert_allclose(commands, expected, rtol=0.0, atol=TOLERANCE[solver])
