@@ -86,29 +86,87 @@ def build_qp(*, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, hc: int,
 
     a (hp, nz, nz), b (hp, nz, nu), z0_error (nz,), u_ref (hp, nu) input references;
     u_prev, u_min, u_max, rate_*_per_step: (nu,) — rates already multiplied by Ts.
+    One call of QpBuilder; a controller keeps one QpBuilder and calls its build every step.
     """
     hp, nz, nu = b.shape
-    phi, gamma = condense_prediction(a, b, hc=hc)
-    weights = np.concatenate([np.tile(q_diag, hp - 1), p_diag])
-    # Rows of states without weight (e.g. a lag model's augmented states) add nothing to the cost.
-    if np.all(weights != 0.0):
-        weighted_gamma = weights[:, None] * gamma
-        cost_gamma, cost_phi = gamma, phi
-    else:
-        costed = np.flatnonzero(weights)
-        cost_gamma, cost_phi = gamma.take(costed, axis=0), phi.take(costed, axis=0)
-        weighted_gamma = weights[costed, None] * cost_gamma
-    hessian = 2.0 * (cost_gamma.T @ weighted_gamma)
-    hessian[np.diag_indices_from(hessian)] += 2.0 * np.tile(r_diag, hc)
-    gradient = 2.0 * (weighted_gamma.T @ (cost_phi @ z0_error))
+    if not 1 <= hc <= hp:
+        raise ValueError(f"hc: must satisfy 1 <= hc <= hp ({hp}), got {hc}")
+    builder = QpBuilder(hp=hp, hc=hc, q_diag=q_diag, p_diag=p_diag, r_diag=r_diag, u_min=u_min, u_max=u_max,
+                        rate_min_per_step=rate_min_per_step, rate_max_per_step=rate_max_per_step)
+    return builder.build(a=a, b=b, z0_error=z0_error, u_ref=u_ref, u_prev=u_prev)
 
-    ref = u_ref[:hc]
-    bound_lo = (u_min - ref).ravel()
-    bound_hi = (u_max - ref).ravel()
-    ref_step = np.diff(np.vstack([u_prev, ref]), axis=0)   # u_r(j) - u_r(j-1); u_r(-1) = u_prev
-    rate_lo = (rate_min_per_step - ref_step).ravel()
-    rate_hi = (rate_max_per_step - ref_step).ravel()
-    return CondensedQp(hessian=hessian, gradient=gradient,
-                       lower=np.concatenate([bound_lo, rate_lo]),
-                       upper=np.concatenate([bound_hi, rate_hi]),
-                       phi=phi, gamma=gamma)
+
+class QpBuilder:
+    """build_qp for one controller: what does not change between steps (the weights, the
+    rows that carry cost, the R diagonal, the input limits) is computed once, and every array
+    of a step is written into buffers allocated once.
+
+    The arrays of the CondensedQp returned by build are those buffers: they hold until the
+    next call of build (the controller uses them within the step; backends copy what they keep).
+    q_diag, p_diag (nz,), r_diag (nu,); u_min, u_max, rate_*_per_step (nu,), rates times Ts.
+    """
+
+    def __init__(self, *, hp: int, hc: int, q_diag: np.ndarray, p_diag: np.ndarray, r_diag: np.ndarray,
+                 u_min: np.ndarray, u_max: np.ndarray, rate_min_per_step: np.ndarray,
+                 rate_max_per_step: np.ndarray) -> None:
+        q_diag, p_diag, r_diag = (np.asarray(v, dtype=float) for v in (q_diag, p_diag, r_diag))
+        nz, nu = len(q_diag), len(r_diag)
+        n = hc * nu
+        self._hp, self._hc, self._nz, self._nu = hp, hc, nz, nu
+        weights = np.concatenate([np.tile(q_diag, hp - 1), p_diag])
+        # Rows of states without weight (e.g. a lag model's augmented states) add nothing to the cost.
+        self._costed = None if np.all(weights != 0.0) else np.flatnonzero(weights)
+        costed_weights = weights if self._costed is None else weights[self._costed]
+        self._weights = costed_weights[:, None]
+        self._r_term = 2.0 * np.tile(r_diag, hc)
+        self._u_min, self._u_max = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
+        self._rate_min = np.asarray(rate_min_per_step, dtype=float)
+        self._rate_max = np.asarray(rate_max_per_step, dtype=float)
+        # Phi and Gamma side by side, so one matmul a stage propagates both.
+        self._stacked = np.zeros((hp, nz, nz + n))
+        self._weighted_gamma = np.empty((len(costed_weights), n))
+        self._hessian = np.empty((n, n))
+        self._hessian_diagonal = self._hessian.reshape(-1)[:: n + 1]   # a view: H's diagonal
+        self._lower = np.empty(2 * n)
+        self._upper = np.empty(2 * n)
+
+    def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
+              u_prev: np.ndarray) -> CondensedQp:
+        """This step's QP from a (hp, nz, nz), b (hp, nz, nu), z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
+        hp, hc, nz, nu = self._hp, self._hc, self._nz, self._nu
+        if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
+            raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
+        stacked = self._stacked
+        stacked[0, :, :nz] = a[0]
+        stacked[0, :, nz:nz + nu] = b[0]
+        for i in range(1, hp):
+            # Row block i depends on inputs 0..min(i, hc-1) only; the later columns are a @ 0 = 0.
+            np.matmul(a[i], stacked[i - 1], out=stacked[i])
+            j = nz + min(i, hc - 1) * nu
+            stacked[i, :, j:j + nu] += b[i]
+        phi = stacked[:, :, :nz].reshape(hp * nz, nz)         # views: the row blocks are evenly strided
+        gamma = stacked[:, :, nz:].reshape(hp * nz, hc * nu)
+        if self._costed is None:
+            cost_gamma, cost_phi = gamma, phi
+        else:
+            cost_gamma, cost_phi = gamma.take(self._costed, axis=0), phi.take(self._costed, axis=0)
+        weighted_gamma = np.multiply(self._weights, cost_gamma, out=self._weighted_gamma)
+        hessian = np.matmul(cost_gamma.T, weighted_gamma, out=self._hessian)
+        hessian *= 2.0
+        self._hessian_diagonal += self._r_term
+        gradient = 2.0 * (weighted_gamma.T @ (cost_phi @ z0_error))
+
+        n = hc * nu
+        ref = u_ref[:hc]
+        lower, upper = self._lower, self._upper
+        np.subtract(self._u_min, ref, out=lower[:n].reshape(hc, nu))
+        np.subtract(self._u_max, ref, out=upper[:n].reshape(hc, nu))
+        # u_r(j) - u_r(j-1) with u_r(-1) = u_prev, subtracted from the rate limits.
+        rate_lo, rate_hi = lower[n:].reshape(hc, nu), upper[n:].reshape(hc, nu)
+        np.subtract(self._rate_min, ref[0] - u_prev, out=rate_lo[0])
+        np.subtract(self._rate_max, ref[0] - u_prev, out=rate_hi[0])
+        if hc > 1:
+            ref_step = ref[1:] - ref[:-1]
+            np.subtract(self._rate_min, ref_step, out=rate_lo[1:])
+            np.subtract(self._rate_max, ref_step, out=rate_hi[1:])
+        return CondensedQp(hessian=hessian, gradient=gradient, lower=lower, upper=upper, phi=phi, gamma=gamma)

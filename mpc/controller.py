@@ -9,7 +9,7 @@ from typing import Protocol
 
 import numpy as np
 
-from mpc.condensed import QP_BYTES_MAX, build_qp, condensed_qp_bytes, constraint_matrix
+from mpc.condensed import QP_BYTES_MAX, QpBuilder, condensed_qp_bytes, constraint_matrix
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
@@ -257,6 +257,9 @@ class MpcController:
         rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
         self._u_max = np.asarray(u_max)
         self._rate_max_step = np.asarray(rate_max) * config.ts_s
+        self._qp_builder = QpBuilder(hp=config.hp, hc=config.hc, q_diag=self._q, p_diag=self._p, r_diag=self._r,
+                                     u_min=-self._u_max, u_max=self._u_max,
+                                     rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
         self._reference = ReferenceGenerator(
             path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
             speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
@@ -398,10 +401,7 @@ class MpcController:
         try:
             with np.errstate(all="ignore"):
                 a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
-                qp = build_qp(a=a, b=b, z0_error=z_error, hc=cfg.hc, q_diag=self._q, p_diag=self._p,
-                              r_diag=self._r, u_ref=ref.inputs, u_prev=self._u_prev,
-                              u_min=-self._u_max, u_max=self._u_max,
-                              rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
+                qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
                 solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
         except Exception as exc:  # noqa: BLE001 - whatever a third-party backend raises is a failed step
             self._backend = make_backend(self._backend_name, self._a_constraints)

@@ -182,7 +182,7 @@ def test_condensed_qp_beyond_its_budget_is_refused_before_allocation(monkeypatch
     import mpc.controller
 
     monkeypatch.setattr(mpc.controller, "QP_BYTES_MAX", 64 << 10)
-    monkeypatch.setattr(mpc.controller, "build_qp", None)   # never reached
+    monkeypatch.setattr(mpc.controller, "QpBuilder", None)   # never reached: it allocates the buffers
     with pytest.raises(ScenarioError) as info:
         build_world(scenario=load_scenario("uturn"), controller="dynamic-4ws", plant="bicycle")
     assert str(info.value) == ("uturn.yaml: controllers.dynamic-4ws.hp: the condensed QP of hp 24, hc 19 needs "
