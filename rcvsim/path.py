@@ -202,10 +202,7 @@ class Path:
         half_seg = 0.5 * float(np.max(self._segment_lengths_m[lo:hi])) * (1.0 + 1e-9) + 1e-12
         near = lo + np.flatnonzero(d2 <= np.min(d2) + half_seg ** 2)
         segs = np.unique(np.clip(np.concatenate([near - 1, near]), lo, hi - 1))
-        p = np.array([[x_m, y_m]], dtype=float)
-        s, lat, dist, idx = self._best_on_segments(p, segs[np.newaxis, :])
-        return Projection(index=int(idx[0]), s_m=float(s[0]),
-                          lateral_offset_m=float(lat[0]), distance_m=float(dist[0]))
+        return self._best_on_segments_scalar(float(x_m), float(y_m), segs)
 
     def project_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Global nearest polyline points for (M, 2) positions.
@@ -318,6 +315,32 @@ class Path:
             if dm[0] < dist[m]:
                 s[m], lat[m], dist[m], idx[m] = sm[0], lm[0], dm[0], im[0]
         return s, lat, dist, idx
+
+    def _best_on_segments_scalar(self, x_m: float, y_m: float, segs: np.ndarray) -> Projection:
+        """_best_on_segments for one point and a few sorted candidate segments (K,), in Python
+        floats: the same operations in the same order (so the same numbers), without numpy's
+        per-call overhead on arrays of one point, which dominated a hinted projection."""
+        first = int(segs[0])
+        xy = self.points_xy[first:int(segs[-1]) + 2].tolist()
+        best = None
+        for seg in segs.tolist():
+            ax, ay = xy[seg - first]
+            bx, by = xy[seg - first + 1]
+            dx, dy = bx - ax, by - ay
+            len2 = dx * dx + dy * dy
+            t = ((x_m - ax) * dx + (y_m - ay) * dy) / (len2 if len2 > 0.0 else 1.0)
+            t = min(max(t, 0.0), 1.0)
+            diff_x, diff_y = x_m - (ax + t * dx), y_m - (ay + t * dy)
+            dist2 = diff_x * diff_x + diff_y * diff_y
+            if best is None or dist2 < best[0]:      # the first of equals, as argmin picks
+                best = (dist2, seg, t, dx * diff_y - dy * diff_x)
+        dist2, seg, t, cross = best
+        dist = math.sqrt(dist2)
+        s_here, s_next = float(self.s_m[seg]), float(self.s_m[seg + 1])
+        # Exact end values when the foot is clamped, so callers can test s == length_m.
+        s = s_next if t >= 1.0 else s_here + t * (s_next - s_here)
+        return Projection(index=seg + (t >= 0.5), s_m=s, lateral_offset_m=-dist if cross < 0.0 else dist,
+                          distance_m=dist)
 
     def _best_on_segments(self, pts: np.ndarray, segs: np.ndarray):
         """Nearest foot among candidate segments. pts (M, 2), segs (M, K) segment indices."""

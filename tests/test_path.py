@@ -146,6 +146,24 @@ def test_windowed_projection_equals_global_near_hint(uturn_path):
         assert local.index == full.index
 
 
+def test_hinted_projection_returns_the_numbers_of_the_vectorised_search(uturn_path):
+    """The hinted projection's scalar refinement does numpy's operations in Python floats: the
+    same numbers to the last bit, on the curve, near vertices, off both ends and on the path."""
+    rng = np.random.default_rng(11)
+    s0 = np.concatenate([rng.uniform(0.0, uturn_path.length_m, 200), [0.0, uturn_path.length_m]])
+    points = [uturn_path.point_at(s) + rng.normal(0.0, 0.5, 2) for s in s0]
+    points += [uturn_path.points_xy[k] for k in (0, 1, 1234, uturn_path.num_points - 1)]
+    points += [uturn_path.points_xy[-1] + np.array([3.0, -0.1]), uturn_path.points_xy[0] - np.array([2.0, 0.4])]
+    for p in points:
+        hint = int(np.argmin(np.hypot(*(uturn_path.points_xy - p).T)))
+        local = uturn_path.project(*p, hint_index=hint)
+        segs = np.arange(max(hint - 3, 0), min(hint + 3, uturn_path.num_points - 1))
+        fast = uturn_path._best_on_segments_scalar(float(p[0]), float(p[1]), segs)
+        s, lat, dist, idx = uturn_path._best_on_segments(np.asarray([p], dtype=float), segs[np.newaxis, :])
+        assert (fast.s_m, fast.lateral_offset_m, fast.distance_m, fast.index) == (s[0], lat[0], dist[0], idx[0])
+        assert type(fast.index) is int and local.distance_m <= fast.distance_m
+
+
 def test_windowed_projection_only_searches_the_window(uturn_path):
     # A point on the return leg, hinted at the start: the window keeps it on the first leg.
     p = uturn_path.point_at(uturn_path.length_m - 1.0)
