@@ -191,6 +191,8 @@ class ReferenceGenerator:
         self._four_wheel_steering = four_wheel_steering
         self._counter_phase = rear_steer_reference == "counter_phase"
         self._cursor = PathCursor(path, search_window_m=search_window_m)
+        self._steps = np.arange(horizon + 1)
+        self._chord_steps = np.arange(horizon + 3)
 
     @property
     def path(self) -> ReferencePath:
@@ -208,7 +210,7 @@ class ReferenceGenerator:
         n = self.closest_index(measured.x_m, measured.y_m)
         zeta = max(int(math.ceil(measured.vx_mps * self._ts_s / path.spacing_m)), 1)
         last = len(path) - 1
-        wanted = n + zeta * np.arange(self._horizon + 1)
+        wanted = n + zeta * self._steps
         indices = np.minimum(wanted, last)
 
         if self._differences == "horizon":
@@ -227,34 +229,42 @@ class ReferenceGenerator:
             curvature = path.heading_step_rad[indices] / path.spacing_m
         # Unwrap the references onto the measured heading so errors lie in (-pi, pi].
         offset = 2.0 * math.pi * round((measured.yaw_rad - heading[0]) / (2.0 * math.pi))
-        heading = heading + offset
+        rows = len(indices)
+        # Fresh arrays every step: the runner's trace keeps views of them.
+        states = np.empty((rows, 6 if self._dynamic else 4))
+        np.add(heading, offset, out=states[:, 1])
         if path.speed_mps is None:
-            speed = np.full(len(indices), self._speed_mps)
-            accel = np.zeros(len(indices))
+            states[:, 0] = self._speed_mps
+            accel = 0.0
         else:
-            speed, accel = path.speed_mps[indices], path.accel_mps2[indices]
-        xy = path.points_xy[indices]
+            path.speed_mps.take(indices, out=states[:, 0])
+            accel = path.accel_mps2[indices[: self._horizon]]
+        xy = states[:, 2:4]
+        path.points_xy.take(indices, axis=0, out=xy)
         if wanted[-1] > last:
             # Past the path's end the references hold straight on (as the heading does), so a
             # car reaching the end is not asked to stop on its last point.
             beyond_m = np.maximum(wanted - last, 0) * path.spacing_m
             end_heading = path.heading_rad[last]
-            xy = xy + beyond_m[:, None] * np.array([math.cos(end_heading), math.sin(end_heading)])
-        columns = [speed, heading, xy[:, 0], xy[:, 1]]
+            xy += beyond_m[:, None] * np.array([math.cos(end_heading), math.sin(end_heading)])
         if self._dynamic:
-            columns += [np.zeros(len(indices)), curvature * speed]          # eq 4.4
-        states = np.stack(columns, axis=-1)
+            states[:, 4] = 0.0
+            np.multiply(curvature, states[:, 0], out=states[:, 5])           # eq 4.4
 
+        inputs = np.empty((self._horizon, 3 if self._four_wheel_steering else 2))
+        inputs[:, 0] = accel
+        wheelbase_curvature = self._wheelbase_m * curvature[: self._horizon]
         if self._counter_phase:
-            steer_front = np.arctan(self._wheelbase_m * curvature / 2.0)    # eq 4.6
+            np.arctan(wheelbase_curvature / 2.0, out=inputs[:, 1])             # eq 4.6
         else:
-            steer_front = np.arctan(self._wheelbase_m * curvature)          # eq 4.5
-        inputs = [accel, steer_front]
+            np.arctan(wheelbase_curvature, out=inputs[:, 1])                   # eq 4.5
         if self._four_wheel_steering:
-            inputs.append(-steer_front if self._counter_phase else np.zeros(len(indices)))
-        inputs_arr = np.stack(inputs, axis=-1)[: self._horizon]
+            if self._counter_phase:
+                np.negative(inputs[:, 1], out=inputs[:, 2])
+            else:
+                inputs[:, 2] = 0.0
         distance = float(np.hypot(xy[0, 0] - measured.x_m, xy[0, 1] - measured.y_m))
-        return Reference(states=states, inputs=inputs_arr, indices=indices, closest_index=n,
+        return Reference(states=states, inputs=inputs, indices=indices, closest_index=n,
                          zeta=zeta, distance_m=distance)
 
     def _chord_references(self, n: int, zeta: int) -> tuple[np.ndarray, np.ndarray]:
@@ -265,15 +275,28 @@ class ReferenceGenerator:
         """
         path = self._path
         last = len(path) - 1
-        indices = np.minimum(n + zeta * np.arange(self._horizon + 3), last)
-        chord = np.diff(path.points_xy[indices], axis=0)                 # (hp + 2, 2)
-        length_m = np.diff(indices) * path.spacing_m
-        # Past the path's end the selected points coincide: keep the last path heading there,
-        # so the references hold straight on.
-        heading = np.where(length_m > 0.0, np.arctan2(chord[:, 1], chord[:, 0]),
-                           path.heading_rad[indices[:-1]])
-        heading = np.unwrap(heading)
+        indices = np.minimum(n + zeta * self._chord_steps, last)
+        points = path.points_xy[indices]
+        chord = points[1:] - points[:-1]                                   # (hp + 2, 2)
+        length_m = (indices[1:] - indices[:-1]) * path.spacing_m
+        heading = np.arctan2(chord[:, 1], chord[:, 0])
+        if indices[-1] == last:
+            # Past the path's end the selected points coincide: keep the last path heading there,
+            # so the references hold straight on.
+            heading = np.where(length_m > 0.0, heading, path.heading_rad[indices[:-1]])
+        heading = _unwrapped(heading)
         step_length_m = length_m[:-1]
-        curvature = np.divide(np.diff(heading), step_length_m, out=np.zeros(len(step_length_m)),
+        curvature = np.divide(heading[1:] - heading[:-1], step_length_m, out=np.zeros(len(step_length_m)),
                               where=step_length_m > 0.0)
         return heading[: self._horizon + 1], curvature[: self._horizon + 1]
+
+
+def _unwrapped(angles_rad: np.ndarray) -> np.ndarray:
+    """np.unwrap(angles_rad), with its result to the bit, skipping its work when no step
+    reaches pi (the usual case: successive chords of a horizon turn by far less)."""
+    steps = angles_rad[1:] - angles_rad[:-1]
+    if np.abs(steps).max(initial=0.0) < math.pi:
+        out = angles_rad.copy()
+        out[1:] += 0.0     # what np.unwrap's zero corrections do (-0.0 becomes 0.0)
+        return out
+    return np.unwrap(angles_rad)
