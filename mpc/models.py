@@ -180,13 +180,13 @@ class DynamicBicycle:
         """A = d step / dz, shape (..., 6, 6); B = d step / du, shape (..., 6, nu), of `step`
         with the linearisation point held over its sub-steps (exact for one sub-step)."""
         a, b = self.continuous_jacobians(z, u)
-        substeps = self.substeps(z[..., 0], ts_s=ts_s)
-        if np.all(substeps == 1):
+        # The sub-step count falls with speed, so one at the lowest speed is one everywhere.
+        if self._substeps_at(float(np.min(np.abs(z[..., 0]))), ts_s=ts_s) == 1:
             a *= ts_s
-            a += np.eye(6)
+            a += _EYE6
             b *= ts_s
             return a, b
-        return _substepped(a, b, substeps=substeps, ts_s=ts_s)
+        return _substepped(a, b, substeps=self.substeps(z[..., 0], ts_s=ts_s), ts_s=ts_s)
 
     def continuous_jacobians(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """d f / dz, shape (..., 6, 6), and d f / du, shape (..., 6, nu), of `derivatives`.
@@ -204,8 +204,9 @@ class DynamicBicycle:
         # d(atan2(w, vx)) for the front (w = vy + lf r) and rear (w = vy - lr r) slip directions.
         wf = vy + lf * yaw_rate
         wr = vy - lr * yaw_rate
-        nf = vx ** 2 + wf ** 2
-        nr = vx ** 2 + wr ** 2
+        vx2 = vx ** 2
+        nf = vx2 + wf ** 2
+        nr = vx2 + wr ** 2
         # Partials of Ff = -Cf (atan2(wf, vx) - df) with respect to vx, vy, r.
         dff_dvx, dff_dvy, dff_dr = cf * wf / nf, -cf * vx / nf, -cf * lf * vx / nf
         dfr_dvx, dfr_dvy, dfr_dr = cr * wr / nr, -cr * vx / nr, cr * lr * vx / nr
@@ -224,12 +225,13 @@ class DynamicBicycle:
         else:
             a[..., 1, 5] = 1.0
         # x_dot, y_dot
-        a[..., 2, 0] = np.cos(yaw)
-        a[..., 2, 1] = -vx * np.sin(yaw) - vy * np.cos(yaw)
-        a[..., 2, 4] = -np.sin(yaw)
-        a[..., 3, 0] = np.sin(yaw)
-        a[..., 3, 1] = vx * np.cos(yaw) - vy * np.sin(yaw)
-        a[..., 3, 4] = np.cos(yaw)
+        cos_yaw, sin_yaw = np.cos(yaw), np.sin(yaw)
+        a[..., 2, 0] = cos_yaw
+        a[..., 2, 1] = -vx * sin_yaw - vy * cos_yaw
+        a[..., 2, 4] = -sin_yaw
+        a[..., 3, 0] = sin_yaw
+        a[..., 3, 1] = vx * cos_yaw - vy * sin_yaw
+        a[..., 3, 4] = cos_yaw
         # vy_dot
         a[..., 4, 0] = (cosf * dff_dvx + cosr * dfr_dvx) / m - yaw_rate
         a[..., 4, 4] = (cosf * dff_dvy + cosr * dfr_dvy) / m
@@ -243,14 +245,16 @@ class DynamicBicycle:
         b[..., 0, 0] = 1.0
         # dFf/d(df) = Cf, dFr/d(dr) = Cr.
         b[..., 0, 1] = (-cf * sf - force_f * cosf) / m
-        b[..., 4, 1] = (cf * cosf - force_f * sf) / m
-        b[..., 5, 1] = lf * (cf * cosf - force_f * sf) / jz
+        front = cf * cosf - force_f * sf
+        b[..., 4, 1] = front / m
+        b[..., 5, 1] = lf * front / jz
         if self.printed_heading:
             b[..., 1, 1] = vx / (p.wheelbase_m * cosf ** 2)
         if self.four_wheel_steering:
             b[..., 0, 2] = (-cr * sr - force_r * cosr) / m
-            b[..., 4, 2] = (cr * cosr - force_r * sr) / m
-            b[..., 5, 2] = -lr * (cr * cosr - force_r * sr) / jz
+            rear = cr * cosr - force_r * sr
+            b[..., 4, 2] = rear / m
+            b[..., 5, 2] = -lr * rear / jz
             if self.printed_heading:
                 b[..., 1, 2] = -vx / (p.wheelbase_m * cosr ** 2)
         return a, b
@@ -271,10 +275,22 @@ class DynamicBicycle:
         tau = np.minimum(self.model_mass_kg * speed / c, p.yaw_inertia_kgm2 * speed / c_yaw)
         return np.maximum(np.ceil(ts_s / tau - 1e-9), 1).astype(int)
 
+    def _substeps_at(self, speed_mps: float, *, ts_s: float) -> int:
+        """substeps for one speed >= 0 in Python floats (the same operations, the same count)."""
+        p = self.params
+        c = p.cornering_stiffness_front_npr + p.cornering_stiffness_rear_npr
+        c_yaw = p.cornering_stiffness_front_npr * p.lf_m ** 2 + p.cornering_stiffness_rear_npr * p.lr_m ** 2
+        speed = max(speed_mps, MIN_LINEARISATION_SPEED_MPS)
+        tau = min(self.model_mass_kg * speed / c, p.yaw_inertia_kgm2 * speed / c_yaw)
+        return max(math.ceil(ts_s / tau - 1e-9), 1)
+
     def state_vector(self, state: VehicleState) -> np.ndarray:
         return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
                          state.vy_mps, state.yaw_rate_radps])
 
+
+_EYE6 = np.eye(6)
+_EYE6.flags.writeable = False
 
 # Below this speed the sub-step count is held (a car at rest has no lateral dynamics to resolve).
 MIN_LINEARISATION_SPEED_MPS = 0.5

@@ -164,3 +164,14 @@ def test_dynamic_model_substeps_below_the_euler_limit(vx_mps, params):
 def test_dynamic_model_keeps_one_euler_step_at_the_thesis_speeds(params):
     model = DynamicBicycle(params=params)
     assert np.all(model.substeps(np.array([5.1, 8.0, 13.89, 30.0]), ts_s=0.03) == 1)
+
+
+def test_the_single_speed_substep_count_is_the_arrays(params):
+    """jacobians decides "one sub-step everywhere" from the lowest speed in Python floats:
+    that count is the array version's at every speed, across the 1-to-2 sub-step edge."""
+    model = DynamicBicycle(params=params, four_wheel_steering=True)
+    speeds = np.concatenate([np.linspace(0.0, 8.0, 2001), [0.5, 4.999, 5.0, 5.001]])
+    for ts in (0.01, 0.03, 0.05):
+        expected = model.substeps(speeds, ts_s=ts)
+        assert [model._substeps_at(float(v), ts_s=ts) for v in speeds] == expected.tolist()
+        assert expected.max() >= 2 and (ts > 0.03 or expected.min() == 1)
