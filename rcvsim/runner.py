@@ -22,6 +22,7 @@ import numpy as np
 
 from mpc.controller import STOP_SPEED_MPS, Controller, ControllerStep
 from mpc.params import VehicleParams
+from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.dead_time import DeadTime
 from rcvsim.metrics import compute_metrics
 from rcvsim.path import Path
@@ -73,6 +74,7 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
     stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
     failure_reason = ""
     max_steps = int(math.ceil(scenario.duration_s / ts_s))
+    blas = single_threaded_blas()   # restored when the loop ends, however it ends
     wall_start = time.perf_counter()
     try:
         for k in range(max_steps):
@@ -150,6 +152,8 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
                 reason += f" while braking to a stop ({failure_reason})"
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by the user"
+    finally:
+        blas.restore_original_limits()
     wall = time.perf_counter() - wall_start
     metrics = compute_metrics(trace, status=status, status_reason=reason, ts_s=ts_s, wall_time_s=wall)
     return RunResult(trace=trace, metrics=metrics, status=status, status_reason=reason)

@@ -1,0 +1,33 @@
+"""BLAS runs single-threaded inside the closed loop (issue 11's threading trap) and gets its
+limits back afterwards."""
+
+from __future__ import annotations
+
+from threadpoolctl import threadpool_info, threadpool_limits
+
+import mpc.controller
+from rcvsim.scenario import load_scenario
+from rcvsim.session import simulate
+
+
+def _blas_threads() -> list[int]:
+    return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+
+def test_controller_steps_see_one_blas_thread_and_the_limits_come_back(monkeypatch):
+    seen: list[list[int]] = []
+    original_step = mpc.controller.MpcController.step
+
+    def step(self, measured, *, time_s):
+        seen.append(_blas_threads())
+        return original_step(self, measured, time_s=time_s)
+
+    monkeypatch.setattr(mpc.controller.MpcController, "step", step)
+    scenario = load_scenario("uturn", overrides=["duration_s=0.3"])
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = _blas_threads()
+        simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle")
+        after = _blas_threads()
+    assert before and all(n == 2 for n in before)   # numpy's BLAS is there and can take 2
+    assert len(seen) == 10 and all(threads == [1] * len(before) for threads in seen)
+    assert after == before
