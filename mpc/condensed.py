@@ -133,6 +133,11 @@ class QpBuilder:
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray) -> CondensedQp:
         """This step's QP from a (hp, nz, nz), b (hp, nz, nu), z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
+        phi, gamma = self.propagate(a=a, b=b)
+        return self.assemble(phi=phi, gamma=gamma, z0_error=z0_error, u_ref=u_ref, u_prev=u_prev)
+
+    def propagate(self, *, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Phi (hp*nz, nz) and Gamma (hp*nz, hc*nu), views of this builder's buffer."""
         hp, hc, nz, nu = self._hp, self._hc, self._nz, self._nu
         if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
             raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
@@ -146,6 +151,12 @@ class QpBuilder:
             stacked[i, :, j:j + nu] += b[i]
         phi = stacked[:, :, :nz].reshape(hp * nz, nz)         # views: the row blocks are evenly strided
         gamma = stacked[:, :, nz:].reshape(hp * nz, hc * nu)
+        return phi, gamma
+
+    def assemble(self, *, phi: np.ndarray, gamma: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
+                 u_prev: np.ndarray) -> CondensedQp:
+        """H, f and the bounds from propagate's Phi, Gamma; z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
+        hc, nu = self._hc, self._nu
         if self._costed is None:
             cost_gamma, cost_phi = gamma, phi
         else:

@@ -1,22 +1,47 @@
-"""`python -m rcvsim bench`: closed-loop speed of the controllers and plants on this machine.
+"""`python -m rcvsim bench`: how fast the controllers and plants are on this machine.
 
-Each case runs a whole scenario and reports the controller step time (median, p95) and the
-real-time factor (simulated seconds per wall-clock second, one core). The baseline is the
-first case, `downhill_uturn` · dynamic-4ws · bicycle with OSQP, measured in the same
-invocation, so ratios are comparable across noisy machines. The lag-aware cases
-(mpc.actuator_model lag, mpc.lag_model) repeat a plain case with the lag model; their
-`step_vs_plain` is the ratio of the controller step medians, lag over plain, same invocation.
+Everything is measured in one invocation, so ratios between its figures hold on a noisy
+machine where absolute times do not:
+
+* closed loop: each case runs a whole scenario and reports the controller step time (median,
+  p95) and the real-time factor (simulated seconds per wall-clock second, one core). The
+  baseline is the first case, `downhill_uturn` · dynamic-4ws · bicycle with OSQP. The lag-aware
+  cases (mpc.actuator_model lag) report `step_vs_plain`, lag over plain step medians.
+* step parts: the states of one closed-loop run replayed through each MPC at Hp 24 / Hc 19
+  with each backend, the step split into reference, linearise, condense (Phi, Gamma), build
+  (H, f, bounds), solve (the backend's update and solve) and the rest.
+* horizon: the dynamic-4ws step from Hp 5 to 60 with Hc = Hp - 5 (at least 1) and the fitted
+  exponent of the median over Hp 12-60.
+* backends: the QPs of one replay solved by every backend, their answers compared, and the
+  same QPs through cvxpy (compiled once with Parameters, and rebuilt every step as tutorials
+  do) when cvxpy is installed (`pip install -e '.[bench]'`).
+* a whole `python -m rcvsim run sturn --plant bicycle` split into start-up, loop and output.
+
+BLAS is held to one thread throughout (rcvsim.blas_threads), as in the closed loop.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
+import json
+import math
 import os
 import platform
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
 from pathlib import Path as FilePath
 
+import numpy as np
+
+from mpc.condensed import constraint_matrix
+from mpc.solvers import SOLVERS, make_backend
+from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.files import write_json_atomic
 from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.session import build_world, simulate
 
 CASES = (   # scenario, controller, plant, QP solver, actuator model
     ("downhill_uturn", "dynamic-4ws", "bicycle", "osqp", "none"),
@@ -26,6 +51,14 @@ CASES = (   # scenario, controller, plant, QP solver, actuator model
     ("downhill_uturn", "dynamic-4ws", "mujoco", "osqp", "lag"),
     ("downhill_uturn", "dynamic-4ws", "mujoco", "daqp", "lag"),
 )
+MPC_NAMES = ("kinematic-2ws", "kinematic-4ws", "dynamic-2ws", "dynamic-4ws")
+PARTS = ("reference", "linearise", "condense", "build", "solve")
+HORIZONS = (5, 8, 12, 16, 24, 32, 40, 48, 60)
+HORIZONS_QUICK = (5, 12, 24, 48, 60)
+FIT_HP_MIN = 12
+SCENARIO = "downhill_uturn"
+QUICK_STATES = 300
+PACKAGES = ("numpy", "scipy", "osqp", "daqp", "mujoco", "threadpoolctl", "cvxpy", "clarabel")
 
 
 def machine_description() -> str:
@@ -40,13 +73,32 @@ def machine_description() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}"
 
 
-def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mujoco")) -> list[dict]:
+def package_versions() -> dict[str, str | None]:
+    versions: dict[str, str | None] = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def _ms(values) -> dict[str, float]:
+    """median, p95, p99 and max of times in seconds, in ms."""
+    a = 1e3 * np.asarray(values, dtype=float)
+    return {"median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)),
+            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(np.max(a))}
+
+
+# ---- closed loop ---------------------------------------------------------------------------
+
+
+def closed_loop_rows(*, plants: tuple[str, ...], quick: bool) -> list[dict]:
     rows = []
     baseline = None
     plain: dict[tuple[str, str, str, str], dict] = {}
-    print(f"machine: {machine_description()}")
     for scenario_name, controller, plant, solver, actuator_model in CASES:
-        if plant not in plants:
+        if plant not in plants or (quick and actuator_model != "none"):
             continue
         scenario = load_scenario(scenario_name, overrides=[f"mpc.solver={solver}",
                                                            f"mpc.actuator_model={actuator_model}"])
@@ -69,6 +121,274 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
               f"{row['realtime_factor']:.1f}x real time, "
               f"step median {row['step_median_ms']:.2f} ms (QP {row['qp_median_ms']:.2f} ms), "
               f"p95 {row['step_p95_ms']:.2f} ms, {row['speed_vs_baseline']:.2f}x baseline{versus}, {row['status']}")
-    if out is not None:
-        write_json_atomic(out, {"machine": machine_description(), "rows": rows})
     return rows
+
+
+# ---- the step replayed, in parts -----------------------------------------------------------
+
+
+class _StateRecorder:
+    def __init__(self) -> None:
+        self.states = []
+
+    def on_step(self, *, index, observation, step, plant) -> None:
+        self.states.append(observation.state)
+
+
+def recorded_states(*, duration_s: float | None = None):
+    """The true states of the bicycle downhill_uturn run with dynamic-4ws (DAQP), one a period;
+    duration_s: the scenario's (the whole run) unless given."""
+    recorder = _StateRecorder()
+    overrides = ["mpc.solver=daqp"] + ([] if duration_s is None else [f"duration_s={duration_s:g}"])
+    simulate(scenario=load_scenario(SCENARIO, overrides=overrides), controller="dynamic-4ws",
+             plant="bicycle", observers=(recorder,))
+    return recorder.states
+
+
+def _timed(function, times: dict, part: str):
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        result = function(*args, **kwargs)
+        times[part] += time.perf_counter() - start
+        return result
+    return timed
+
+
+class _TimedModel:
+    """A prediction model whose jacobians are timed; everything else is the model's."""
+
+    def __init__(self, model, times: dict) -> None:
+        self._model = model
+        self.jacobians = _timed(model.jacobians, times, "linearise")
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+
+def replay(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19,
+           capture: list | None = None) -> dict:
+    """The states through one MPC, its step split into PARTS and `rest`; times in ms.
+
+    capture: if given, each step's QP (H, f, lower, upper) is appended as copies.
+    """
+    scenario = load_scenario(SCENARIO, overrides=[f"mpc.solver={solver}", f"mpc.hp={hp}", f"mpc.hc={hc}"])
+    ctrl = build_world(scenario=scenario, controller=controller, plant="bicycle").controller
+    ctrl.reset()
+    times = dict.fromkeys(PARTS, 0.0)
+    # The step's parts are timed by wrapping the objects it calls (private to the controller:
+    # this is a measurement, not an interface).
+    ctrl._reference.generate = _timed(ctrl._reference.generate, times, "reference")
+    ctrl._model = _TimedModel(ctrl._model, times)
+    ctrl._qp_builder.propagate = _timed(ctrl._qp_builder.propagate, times, "condense")
+    ctrl._qp_builder.assemble = _timed(ctrl._qp_builder.assemble, times, "build")
+    solve = ctrl._backend.solve
+    if capture is not None:
+        def solve(hessian, gradient, lower, upper, _solve=solve):
+            capture.append((hessian.copy(), gradient.copy(), lower.copy(), upper.copy()))
+            return _solve(hessian, gradient, lower, upper)
+    ctrl._backend.solve = _timed(solve, times, "solve")
+    per_part = {part: [] for part in PARTS}
+    whole, rest = [], []
+    ts_s = ctrl.config.ts_s
+    for k, state in enumerate(states):
+        for part in PARTS:
+            times[part] = 0.0
+        step = ctrl.step(state, time_s=k * ts_s)
+        whole.append(step.step_time_s)
+        for part in PARTS:
+            per_part[part].append(times[part])
+        rest.append(step.step_time_s - sum(times.values()))
+    result = {f"{part}_median_ms": 1e3 * float(np.median(per_part[part])) for part in PARTS}
+    result["rest_median_ms"] = 1e3 * float(np.median(rest))
+    result.update({f"step_{key}": value for key, value in _ms(whole).items()})
+    result["steps"] = len(states)
+    result["fallbacks"] = ctrl.fallback_count
+    return result
+
+
+def step_parts(*, states) -> dict[str, dict]:
+    out = {}
+    for controller in MPC_NAMES:
+        for solver in SOLVERS:
+            r = replay(controller=controller, solver=solver, states=states)
+            out[f"{controller}/{solver}"] = r
+            print(f"step at Hp 24 / Hc 19, {controller} · {solver}: median {r['step_median_ms']:.3f} ms, "
+                  f"p95 {r['step_p95_ms']:.3f}, p99 {r['step_p99_ms']:.3f} = "
+                  + ", ".join(f"{part} {r[f'{part}_median_ms']:.3f}" for part in (*PARTS, "rest")))
+    return out
+
+
+def horizon_sweep(*, states, horizons) -> dict:
+    out: dict = {"controller": "dynamic-4ws"}
+    for solver in SOLVERS:
+        rows = []
+        for hp in horizons:
+            hc = max(hp - 5, 1)
+            r = replay(controller="dynamic-4ws", solver=solver, states=states, hp=hp, hc=hc)
+            rows.append({"hp": hp, "hc": hc, "step_median_ms": r["step_median_ms"], "step_p95_ms": r["step_p95_ms"],
+                         "solve_median_ms": r["solve_median_ms"]})
+        fit = [row for row in rows if row["hp"] >= FIT_HP_MIN]
+        exponent = float(np.polyfit(np.log([row["hp"] for row in fit]),
+                                    np.log([row["step_median_ms"] for row in fit]), 1)[0])
+        out[solver] = rows
+        out[f"{solver}_exponent_hp{FIT_HP_MIN}_{max(horizons)}"] = exponent
+        print(f"horizon sweep, dynamic-4ws · {solver}: "
+              + ", ".join(f"Hp {row['hp']} {row['step_median_ms']:.3f} ms" for row in rows)
+              + f"; step ~ Hp^{exponent:.2f} over Hp {FIT_HP_MIN}-{max(horizons)}")
+    return out
+
+
+# ---- backends and cvxpy on identical problems ----------------------------------------------
+
+
+def _solve_all(backend, problems) -> tuple[list[np.ndarray | None], list[float]]:
+    xs, times = [], []
+    for h, f, lo, hi in problems:
+        start = time.perf_counter()
+        solution = backend.solve(h, f, lo, hi)
+        times.append(time.perf_counter() - start)
+        xs.append(solution.x if solution.ok else None)
+    return xs, times
+
+
+def _max_difference(xs, ys, *, nu: int) -> tuple[float, float, int]:
+    """max |x - y| over the first input and over all of U, and how many pairs were both solved."""
+    first, whole, pairs = 0.0, 0.0, 0
+    for x, y in zip(xs, ys):
+        if x is None or y is None:
+            continue
+        pairs += 1
+        first = max(first, float(np.max(np.abs(x[:nu] - y[:nu]))))
+        whole = max(whole, float(np.max(np.abs(x - y))))
+    return first, whole, pairs
+
+
+def compare_backends(*, problems, hc: int, nu: int, cvxpy_steps: int, rcvsim_step_ms: float) -> dict:
+    a = constraint_matrix(hc=hc, nu=nu)
+    out: dict = {"problems": len(problems), "controller": "dynamic-4ws", "hp": 24, "hc": hc}
+    answers = {}
+    for name in SOLVERS:
+        xs, times = _solve_all(make_backend(name, a), problems)
+        answers[name] = xs
+        out[f"{name}_solve_median_ms"] = 1e3 * float(np.median(times))
+        out[f"{name}_solve_p95_ms"] = 1e3 * float(np.percentile(times, 95))
+        out[f"{name}_unsolved"] = sum(x is None for x in xs)
+    du0, dx, pairs = _max_difference(answers["osqp"], answers["daqp"], nu=nu)
+    out.update({"max_abs_du0_osqp_vs_daqp": du0, "max_abs_dU_osqp_vs_daqp": dx, "pairs_compared": pairs})
+    print(f"backends on the same {len(problems)} QPs (dynamic-4ws, Hp 24 / Hc {hc}): "
+          + ", ".join(f"{name} solve median {out[f'{name}_solve_median_ms']:.3f} ms" for name in SOLVERS)
+          + f"; max |du(0)| OSQP vs DAQP {du0:.2e}, max |dU| {dx:.2e}")
+    out.update(_cvxpy_section(problems=problems[:cvxpy_steps], a=a, daqp=answers["daqp"], nu=nu,
+                              rcvsim_step_ms=rcvsim_step_ms))
+    return out
+
+
+def _cvxpy_section(*, problems, a, daqp, nu: int, rcvsim_step_ms: float) -> dict:
+    try:
+        import cvxpy as cp  # noqa: PLC0415 - a benchmark extra, not a dependency
+    except ImportError:
+        print("cvxpy: not installed, section skipped (pip install -e '.[bench]')")
+        return {"cvxpy": None}
+    n, m = a.shape[1], a.shape[0]
+    a_dense = a.toarray()
+    # Compiled once: 1/2 x'Hx = 1/2 |C x|^2 with C the Cholesky factor, a Parameter (DPP).
+    x = cp.Variable(n)
+    factor, gradient = cp.Parameter((n, n)), cp.Parameter(n)
+    lower, upper = cp.Parameter(m), cp.Parameter(m)
+    compiled = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(factor @ x) + gradient @ x),
+                          [a_dense @ x >= lower, a_dense @ x <= upper])
+    compiled_x, compiled_t, rebuilt_x, rebuilt_t = [], [], [], []
+    # The same solver both ways, cvxpy's own pick for a QP; its "may be inaccurate" warnings
+    # are counted instead of printed.
+    solver = cp.OSQP if cp.OSQP in cp.installed_solvers() else None
+    inaccurate = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for h, f, lo, hi in problems:
+            start = time.perf_counter()
+            factor.value = np.linalg.cholesky(h).T
+            gradient.value, lower.value, upper.value = f, lo, hi
+            compiled.solve(solver=solver)
+            compiled_t.append(time.perf_counter() - start)
+            compiled_x.append(None if x.value is None else np.array(x.value))
+            start = time.perf_counter()
+            xr = cp.Variable(n)
+            rebuilt = cp.Problem(cp.Minimize(0.5 * cp.quad_form(xr, cp.psd_wrap(h)) + f @ xr),
+                                 [a_dense @ xr >= lo, a_dense @ xr <= hi])
+            rebuilt.solve(solver=solver)
+            rebuilt_t.append(time.perf_counter() - start)
+            rebuilt_x.append(None if xr.value is None else np.array(xr.value))
+            inaccurate += (compiled.status != cp.OPTIMAL) + (rebuilt.status != cp.OPTIMAL)
+    solver_name = compiled.solver_stats.solver_name
+    compiled_ms = 1e3 * float(np.median(compiled_t))
+    rebuilt_ms = 1e3 * float(np.median(rebuilt_t))
+    du0_c, dx_c, _ = _max_difference(compiled_x, daqp, nu=nu)
+    du0_r, dx_r, _ = _max_difference(rebuilt_x, daqp, nu=nu)
+    out = {"cvxpy": {"solver": solver_name, "steps": len(problems), "not_optimal": inaccurate,
+                     "compiled_once_step_median_ms": compiled_ms, "rebuilt_step_median_ms": rebuilt_ms,
+                     "max_abs_du0_compiled_vs_daqp": du0_c, "max_abs_du0_rebuilt_vs_daqp": du0_r,
+                     "max_abs_dU_compiled_vs_daqp": dx_c, "max_abs_dU_rebuilt_vs_daqp": dx_r,
+                     "rcvsim_step_median_ms": rcvsim_step_ms,
+                     "speedup_vs_compiled_once": compiled_ms / rcvsim_step_ms,
+                     "speedup_vs_rebuilt": rebuilt_ms / rcvsim_step_ms}}
+    c = out["cvxpy"]
+    print(f"cvxpy ({solver_name}) on {len(problems)} of the same QPs: compiled once {compiled_ms:.2f} ms a step, "
+          f"rebuilt {rebuilt_ms:.2f} ms; rcvsim's whole step (default backend) {rcvsim_step_ms:.3f} ms: "
+          f"{c['speedup_vs_compiled_once']:.0f}x and {c['speedup_vs_rebuilt']:.0f}x faster; "
+          f"max |du(0)| vs DAQP {du0_c:.1e} / {du0_r:.1e}")
+    return out
+
+
+# ---- a whole run from the command line -----------------------------------------------------
+
+
+def whole_run() -> dict:
+    """Wall time of `python -m rcvsim run sturn --plant bicycle` and of its imports alone."""
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import rcvsim.cli, rcvsim.session, rcvsim.plots"], check=True, env=env)
+    import_s = time.perf_counter() - start
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = FilePath(tmp) / "run"
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "rcvsim", "run", "sturn", "--plant", "bicycle", "--out",
+                        str(run_dir), "--quiet"], check=True, env=env, stdout=subprocess.DEVNULL)
+        total_s = time.perf_counter() - start
+        loop_s = float(json.loads((run_dir / "metrics.json").read_text())["wall_time_s"])
+    out = {"command": "python -m rcvsim run sturn --plant bicycle", "total_wall_s": total_s,
+           "imports_s": import_s, "loop_s": loop_s, "setup_and_output_s": total_s - import_s - loop_s}
+    print(f"{out['command']}: {total_s:.2f} s wall = imports {import_s:.2f} s + loop {loop_s:.2f} s "
+          f"+ set-up and output {out['setup_and_output_s']:.2f} s")
+    return out
+
+
+def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mujoco"),
+              quick: bool = False) -> dict:
+    """Every section in order; the JSON (out) has one key a section, times in ms unless _s."""
+    print(f"machine: {machine_description()}")
+    versions = package_versions()
+    print("versions: " + ", ".join(f"{k} {v or 'missing'}" for k, v in versions.items()))
+    started = time.perf_counter()
+    with single_threaded_blas():
+        results: dict = {"machine": machine_description(), "versions": versions, "quick": quick,
+                         "closed_loop": closed_loop_rows(plants=plants, quick=quick)}
+        states = recorded_states()
+        if quick:
+            # Consecutive states (warm starts as in the loop) from the straight into the turn.
+            states = states[len(states) // 3: len(states) // 3 + QUICK_STATES]
+        parts = step_parts(states=states)
+        results["step_parts_hp24_hc19"] = parts
+        results["horizon_sweep"] = horizon_sweep(states=states[: QUICK_STATES // 2 if quick else len(states) // 2],
+                                                 horizons=HORIZONS_QUICK if quick else HORIZONS)
+        problems: list = []
+        replay(controller="dynamic-4ws", solver="daqp", states=states, capture=problems)
+        default_step_ms = parts["dynamic-4ws/osqp"]["step_median_ms"]   # OSQP is the default backend
+        results["backends_same_problems"] = compare_backends(problems=problems, hc=19, nu=3,
+                                                             cvxpy_steps=30 if quick else 150,
+                                                             rcvsim_step_ms=default_step_ms)
+    results["whole_run"] = whole_run()
+    results["bench_wall_s"] = time.perf_counter() - started
+    print(f"bench: {results['bench_wall_s']:.1f} s")
+    if out is not None:
+        write_json_atomic(out, results)
+    return results

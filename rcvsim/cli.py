@@ -78,7 +78,8 @@ def _build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--quiet", action="store_true", help="no progress output")
     bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
     bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
-    bench.add_argument("--out", type=FilePath, help="also write the results as JSON")
+    bench.add_argument("--out", type=FilePath, help="also write the results as JSON (bench.json)")
+    bench.add_argument("--quick", action="store_true", help="fewer cases and steps: under a minute")
     return parser
 
 
@@ -112,7 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from rcvsim.bench import run_bench
 
             plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
-            run_bench(out=args.out, plants=plants)
+            run_bench(out=args.out, plants=plants, quick=args.quick)
             return EXIT_OK
     except (BadInput, ScenarioError, ParameterError) as exc:
         _error(exc)

@@ -1,0 +1,33 @@
+"""The benchmark's measuring parts: the step split adds up, and the backends (and cvxpy, when
+installed) agree on the same QPs to their tolerances. No timing is asserted."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+
+from rcvsim.bench import PARTS, compare_backends, recorded_states, replay
+
+
+def test_replayed_step_parts_and_the_backends_on_the_same_problems():
+    states = recorded_states(duration_s=1.5)
+    assert len(states) == 50
+    problems: list = []
+    r = replay(controller="dynamic-4ws", solver="daqp", states=states, capture=problems)
+    assert r["steps"] == 50 and r["fallbacks"] == 0 and len(problems) == 50
+    assert all(r[f"{part}_median_ms"] > 0.0 for part in PARTS) and r["rest_median_ms"] > 0.0
+    assert sum(r[f"{part}_median_ms"] for part in PARTS) <= r["step_p99_ms"]
+    h, f, lower, upper = problems[-1]
+    assert h.shape == (57, 57) and f.shape == (57,) and lower.shape == upper.shape == (114,)
+
+    out = compare_backends(problems=problems, hc=19, nu=3, cvxpy_steps=2, rcvsim_step_ms=r["step_median_ms"])
+    assert out["pairs_compared"] == 50 and out["osqp_unsolved"] == out["daqp_unsolved"] == 0
+    # OSQP stops at eps 1e-5 (scaled); DAQP is exact: their first inputs agree to ~1e-4.
+    assert out["max_abs_du0_osqp_vs_daqp"] < 1e-3
+    if importlib.util.find_spec("cvxpy") is None:
+        assert out["cvxpy"] is None
+    else:
+        c = out["cvxpy"]
+        assert c["steps"] == 2 and c["max_abs_du0_compiled_vs_daqp"] < 1e-3 and c["max_abs_du0_rebuilt_vs_daqp"] < 1e-3
+        assert np.isclose(c["speedup_vs_rebuilt"] * r["step_median_ms"], c["rebuilt_step_median_ms"])
