@@ -129,6 +129,15 @@ class QpBuilder:
         self._hessian_diagonal = self._hessian.reshape(-1)[:: n + 1]   # a view: H's diagonal
         self._lower = np.empty(2 * n)
         self._upper = np.empty(2 * n)
+        # Views made once: per stage the previous and this row block and where B enters, and
+        # the bound rows by input step; indexing costs as much as a 6 x 6 product here.
+        self._stages = [(stacked_prev, stacked_here, stacked_here[:, nz + min(i, hc - 1) * nu:][:, :nu])
+                        for i, (stacked_prev, stacked_here) in enumerate(zip(self._stacked[:-1], self._stacked[1:]),
+                                                                          start=1)]
+        self._bound_rows = (self._lower[:n].reshape(hc, nu), self._upper[:n].reshape(hc, nu),
+                            self._lower[n:].reshape(hc, nu), self._upper[n:].reshape(hc, nu))
+        self._phi = self._stacked[:, :, :nz].reshape(hp * nz, nz)   # views: evenly strided row blocks
+        self._gamma = self._stacked[:, :, nz:].reshape(hp * nz, n)
 
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray) -> CondensedQp:
@@ -144,14 +153,11 @@ class QpBuilder:
         stacked = self._stacked
         stacked[0, :, :nz] = a[0]
         stacked[0, :, nz:nz + nu] = b[0]
-        for i in range(1, hp):
-            # Row block i depends on inputs 0..min(i, hc-1) only; the later columns are a @ 0 = 0.
-            np.matmul(a[i], stacked[i - 1], out=stacked[i])
-            j = nz + min(i, hc - 1) * nu
-            stacked[i, :, j:j + nu] += b[i]
-        phi = stacked[:, :, :nz].reshape(hp * nz, nz)         # views: the row blocks are evenly strided
-        gamma = stacked[:, :, nz:].reshape(hp * nz, hc * nu)
-        return phi, gamma
+        # Row block i depends on inputs 0..min(i, hc-1) only; the later columns are a @ 0 = 0.
+        for a_i, b_i, (previous, here, b_columns) in zip(a[1:], b[1:], self._stages):
+            np.matmul(a_i, previous, out=here)
+            b_columns += b_i
+        return self._phi, self._gamma
 
     def assemble(self, *, phi: np.ndarray, gamma: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
                  u_prev: np.ndarray) -> CondensedQp:
@@ -167,17 +173,16 @@ class QpBuilder:
         self._hessian_diagonal += self._r_term
         gradient = 2.0 * (weighted_gamma.T @ (cost_phi @ z0_error))
 
-        n = hc * nu
         ref = u_ref[:hc]
-        lower, upper = self._lower, self._upper
-        np.subtract(self._u_min, ref, out=lower[:n].reshape(hc, nu))
-        np.subtract(self._u_max, ref, out=upper[:n].reshape(hc, nu))
+        bound_lo, bound_hi, rate_lo, rate_hi = self._bound_rows
+        np.subtract(self._u_min, ref, out=bound_lo)
+        np.subtract(self._u_max, ref, out=bound_hi)
         # u_r(j) - u_r(j-1) with u_r(-1) = u_prev, subtracted from the rate limits.
-        rate_lo, rate_hi = lower[n:].reshape(hc, nu), upper[n:].reshape(hc, nu)
         np.subtract(self._rate_min, ref[0] - u_prev, out=rate_lo[0])
         np.subtract(self._rate_max, ref[0] - u_prev, out=rate_hi[0])
         if hc > 1:
             ref_step = ref[1:] - ref[:-1]
             np.subtract(self._rate_min, ref_step, out=rate_lo[1:])
             np.subtract(self._rate_max, ref_step, out=rate_hi[1:])
-        return CondensedQp(hessian=hessian, gradient=gradient, lower=lower, upper=upper, phi=phi, gamma=gamma)
+        return CondensedQp(hessian=hessian, gradient=gradient, lower=self._lower, upper=self._upper, phi=phi,
+                           gamma=gamma)
