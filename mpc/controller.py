@@ -24,7 +24,7 @@ def clip_to_limits(u: np.ndarray, *, u_prev: np.ndarray, u_max: np.ndarray,
     """Clip u to |u| <= u_max and |u - u_prev| <= rate_max_per_step, elementwise."""
     lo = np.maximum(-u_max, u_prev - rate_max_per_step)
     hi = np.minimum(u_max, u_prev + rate_max_per_step)
-    return np.clip(u, lo, hi)
+    return np.minimum(np.maximum(u, lo), hi)   # np.clip's result without its wrapper's cost
 
 
 class ConfigError(ValueError):
@@ -349,8 +349,10 @@ class MpcController:
                 self._plan_age = 0
                 self._streak = 0
                 u = self._plan[0]
-                predicted = np.vstack([z_now, ref.states[1:] + (qp.phi @ z_error + qp.gamma @ solution.x
-                                                                 ).reshape(cfg.hp, -1)])
+                predicted = np.empty((cfg.hp + 1, len(z_now)))
+                predicted[0] = z_now
+                np.add(ref.states[1:], (qp.phi @ z_error + qp.gamma @ solution.x).reshape(cfg.hp, -1),
+                       out=predicted[1:])
                 if self._point_behind_cog_m:
                     predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
             else:
