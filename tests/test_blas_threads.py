@@ -28,6 +28,7 @@ def test_controller_steps_see_one_blas_thread_and_the_limits_come_back(monkeypat
         before = _blas_threads()
         simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle")
         after = _blas_threads()
-    assert before and all(n == 2 for n in before)   # numpy's BLAS is there and can take 2
+    # numpy's BLAS is there and takes 2 (a BLAS another test loaded may be single-threaded).
+    assert 2 in before
     assert len(seen) == 10 and all(threads == [1] * len(before) for threads in seen)
     assert after == before
