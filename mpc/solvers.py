@@ -71,12 +71,13 @@ class OsqpBackend:
         self._rows = rows.T[upper.T]
         self._cols = cols.T[upper.T]
         self._indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
+        self._flat_upper = self._rows * n + self._cols   # H.ravel() positions of those entries
         self._settings = settings
         self._solver = None
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
               upper: np.ndarray) -> QpSolution:
-        values = hessian[self._rows, self._cols]
+        values = hessian.reshape(-1).take(self._flat_upper)
         start = time.perf_counter()
         if self._solver is None:
             n = len(gradient)
