@@ -9,7 +9,7 @@ from typing import Protocol
 
 import numpy as np
 
-from mpc.condensed import QP_BYTES_MAX, build_qp, condensed_qp_bytes, constraint_matrix
+from mpc.condensed import QP_BYTES_MAX, QpBuilder, condensed_qp_bytes, constraint_matrix
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
@@ -24,7 +24,7 @@ def clip_to_limits(u: np.ndarray, *, u_prev: np.ndarray, u_max: np.ndarray,
     """Clip u to |u| <= u_max and |u - u_prev| <= rate_max_per_step, elementwise."""
     lo = np.maximum(-u_max, u_prev - rate_max_per_step)
     hi = np.minimum(u_max, u_prev + rate_max_per_step)
-    return np.clip(u, lo, hi)
+    return np.minimum(np.maximum(u, lo), hi)   # np.clip's result without its wrapper's cost
 
 
 class ConfigError(ValueError):
@@ -257,6 +257,9 @@ class MpcController:
         rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
         self._u_max = np.asarray(u_max)
         self._rate_max_step = np.asarray(rate_max) * config.ts_s
+        self._qp_builder = QpBuilder(hp=config.hp, hc=config.hc, q_diag=self._q, p_diag=self._p, r_diag=self._r,
+                                     u_min=-self._u_max, u_max=self._u_max,
+                                     rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
         self._reference = ReferenceGenerator(
             path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
             speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
@@ -346,8 +349,10 @@ class MpcController:
                 self._plan_age = 0
                 self._streak = 0
                 u = self._plan[0]
-                predicted = np.vstack([z_now, ref.states[1:] + (qp.phi @ z_error + qp.gamma @ solution.x
-                                                                 ).reshape(cfg.hp, -1)])
+                predicted = np.empty((cfg.hp + 1, len(z_now)))
+                predicted[0] = z_now
+                np.add(ref.states[1:], (qp.phi @ z_error + qp.gamma @ solution.x).reshape(cfg.hp, -1),
+                       out=predicted[1:])
                 if self._point_behind_cog_m:
                     predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
             else:
@@ -398,10 +403,7 @@ class MpcController:
         try:
             with np.errstate(all="ignore"):
                 a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
-                qp = build_qp(a=a, b=b, z0_error=z_error, hc=cfg.hc, q_diag=self._q, p_diag=self._p,
-                              r_diag=self._r, u_ref=ref.inputs, u_prev=self._u_prev,
-                              u_min=-self._u_max, u_max=self._u_max,
-                              rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
+                qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
                 solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
         except Exception as exc:  # noqa: BLE001 - whatever a third-party backend raises is a failed step
             self._backend = make_backend(self._backend_name, self._a_constraints)

@@ -23,6 +23,7 @@ import numpy as np
 from mpc.controller import STOP_SPEED_MPS, Controller, ControllerStep
 from mpc.types import VehicleState
 from mpc.params import VehicleParams
+from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.dead_time import DeadTime
 from rcvsim.metrics import compute_metrics
 from rcvsim.path import Path, Projection
@@ -194,6 +195,7 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
                       seed=seed, observers=observers)
     controller.reset()
     loop.start()
+    blas = single_threaded_blas()   # restored when the loop ends, however it ends
     wall_start = time.perf_counter()
     try:
         for _ in range(loop.max_steps):
@@ -208,6 +210,8 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
             loop.time_limit_reached()
     except KeyboardInterrupt:
         loop.status, loop.reason = "interrupted", "interrupted by the user"
+    finally:
+        blas.restore_original_limits()
     metrics = loop.metrics(wall_time_s=time.perf_counter() - wall_start)
     return RunResult(trace=loop.trace, metrics=metrics, status=loop.status, status_reason=loop.reason)
 
