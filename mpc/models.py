@@ -299,22 +299,24 @@ MIN_LINEARISATION_SPEED_MPS = 0.5
 def _substepped(a_c: np.ndarray, b_c: np.ndarray, *, substeps: np.ndarray,
                 ts_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Discrete A, B of n Euler sub-steps of h = ts / n at a fixed linearisation point:
-    A = (I + h Ac)^n, B = sum_{i<n} (I + h Ac)^i h Bc. a_c, b_c: (..., nz, nz), (..., nz, nu)."""
-    nz = a_c.shape[-1]
-    eye = np.eye(nz)
-    a_out = np.empty_like(a_c)
-    b_out = np.empty_like(b_c)
-    flat_a, flat_b = a_c.reshape(-1, nz, nz), b_c.reshape(-1, nz, b_c.shape[-1])
-    out_a, out_b = a_out.reshape(flat_a.shape), b_out.reshape(flat_b.shape)
-    for k, n in enumerate(np.broadcast_to(substeps, a_c.shape[:-2]).reshape(-1)):
+    A = (I + h Ac)^n, B = sum_{i<n} (I + h Ac)^i h Bc. a_c, b_c: (..., nz, nz), (..., nz, nu).
+    Stages with the same n are stepped together, so the cost is one batched matmul per
+    sub-step of each distinct n, not a Python loop per stage."""
+    nz, nu = a_c.shape[-1], b_c.shape[-1]
+    flat_a, flat_b = a_c.reshape(-1, nz, nz), b_c.reshape(-1, nz, nu)
+    counts = np.broadcast_to(substeps, a_c.shape[:-2]).reshape(-1)
+    out_a, out_b = np.empty_like(flat_a), np.empty_like(flat_b)
+    for n in np.unique(counts):
+        rows = np.flatnonzero(counts == n)
         h = ts_s / n
-        step_a = eye + h * flat_a[k]
-        power, acc = eye, np.zeros_like(flat_b[k])
+        step_a = np.eye(nz) + h * flat_a[rows]
+        step_b = h * flat_b[rows]
+        power, acc = np.broadcast_to(np.eye(nz), step_a.shape).copy(), np.zeros_like(step_b)
         for _ in range(int(n)):
-            acc = acc + power @ (h * flat_b[k])
+            acc += power @ step_b
             power = power @ step_a
-        out_a[k], out_b[k] = power, acc
-    return a_out, b_out
+        out_a[rows], out_b[rows] = power, acc
+    return out_a.reshape(a_c.shape), out_b.reshape(b_c.shape)
 
 
 PredictionModel = KinematicBicycle | DynamicBicycle
