@@ -149,11 +149,15 @@ def table_rows(rows: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]
 
 
 def results_csv(rows: Sequence[dict], *, spec: SweepSpec) -> str:
+    return csv_text(table_columns(spec), table_rows(rows, spec=spec))
+
+
+def csv_text(columns: Sequence[str], lines: Sequence[dict]) -> str:
+    """A CSV of `columns`, one row per mapping in `lines`, numbers written exactly (cell)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    columns = table_columns(spec)
     writer.writerow(columns)
-    for line in table_rows(rows, spec=spec):
+    for line in lines:
         writer.writerow([cell(line[c]) for c in columns])
     return buffer.getvalue()
 

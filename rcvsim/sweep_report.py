@@ -8,8 +8,6 @@ with one panel per controller.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path as FilePath
 from typing import Any, Sequence
@@ -17,7 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rcvsim.files import save_figure_atomic, write_text_atomic
-from rcvsim.sweep import cell, table_rows
+from rcvsim.sweep import csv_text, table_rows
 from rcvsim.sweep_spec import Figure, SweepSpec
 
 STATS = ("mean", "std", "min", "max")
@@ -70,13 +68,7 @@ def summary_columns(spec: SweepSpec) -> list[str]:
 
 
 def summary_csv(summary: Sequence[dict], *, spec: SweepSpec) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    columns = summary_columns(spec)
-    writer.writerow(columns)
-    for group in summary:
-        writer.writerow([cell(group[c]) for c in columns])
-    return buffer.getvalue()
+    return csv_text(summary_columns(spec), summary)
 
 
 def _fmt(value: Any, digits: int = 4) -> str:
