@@ -66,6 +66,11 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="bicycle")
     rep.add_argument("--out", type=FilePath, default=FilePath("runs/reproduction"))
     rep.add_argument("--quiet", action="store_true")
+    rep.add_argument("--workers", type=_positive_int, default=1,
+                     help="cells run in parallel on the sweep engine (default 1: in sequence)")
+    rep.add_argument("--engine", choices=("local", "ray"), default="local",
+                     help="local: a process pool; ray: Ray tasks (as for sweep)")
+    rep.add_argument("--address", help="--engine ray: a running cluster (default: start a local Ray)")
     road = sub.add_parser("road", help="export a scenario's road as a mesh (.obj, .ply, .stl, .glb)")
     road.add_argument("scenario", help="scenario name or path to a YAML file")
     road.add_argument("--out", type=FilePath, required=True, help="mesh file; the suffix picks the format")
@@ -116,7 +121,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "reproduce":
             from rcvsim.reproduce import run_reproduction
 
-            run_reproduction(plant=args.plant, out_dir=args.out, quiet=args.quiet)
+            from rcvsim.sweep_engines import EngineError
+
+            if args.address and args.engine != "ray":
+                raise BadInput("--address: only with --engine ray")
+            try:
+                run_reproduction(plant=args.plant, out_dir=args.out, quiet=args.quiet, workers=args.workers,
+                                 engine=args.engine, address=args.address)
+            except EngineError as exc:
+                raise OutputUnavailable(str(exc)) from None
             return EXIT_OK
         if args.command == "road":
             return _cmd_road(args)

@@ -125,27 +125,60 @@ def search_uturn(controller: str, plant: str, *, log: Callable[[str], None]) -> 
                 at_thesis_p=at_thesis_p)
 
 
-def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False) -> list[dict]:
+@dataclasses.dataclass(frozen=True)
+class CellJob:
+    """One cell of the tables, as a task for the sweep engines (rcvsim.sweep_engines)."""
+
+    index: int
+    test: str
+    controller: str
+    plant: str
+
+
+def _cell(job: CellJob, *, log: Callable[[str], None]) -> dict:
+    if job.test == "uturn_search":
+        return search_uturn(job.controller, job.plant, log=log).row()
+    m = _run_cell(job.test, job.controller, job.plant)
+    return Cell(job.test, job.controller, job.plant, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
+                m["max_abs_ay_mps2"], m["status"]).row()
+
+
+def run_cell_job(job: CellJob, run_root: str | None = None) -> dict:
+    """A worker's task: {"index", "row"}; run_root is unused (reproduce writes no run directories)."""
+    return {"index": job.index, "row": _cell(job, log=lambda text: None)}
+
+
+def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False, workers: int = 1,
+                     engine: str = "local", address: str | None = None) -> list[dict]:
+    """Every cell, in the tables' order. workers > 1 or engine "ray": the cells run on the sweep
+    engines (each u-turn search stays one task, it is sequential); the numbers are the same,
+    each cell being the same deterministic run wherever it runs."""
     plants = ("bicycle", "mujoco") if plant == "both" else (plant,)
     log = (lambda text: None) if quiet else (lambda text: print(text, flush=True))
     try:   # before minutes of simulation, not after
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ScenarioError(f"--out {out_dir}: cannot create directory ({exc.strerror})") from None
-    rows = []
-    for plant_name in plants:
-        for test in TESTS:
-            for controller in CONTROLLER_NAMES:
-                log(f"{test} · {controller} · {plant_name}")
-                if test == "uturn_search":
-                    cell = search_uturn(controller, plant_name, log=log)
-                else:
-                    m = _run_cell(test, controller, plant_name)
-                    cell = Cell(test, controller, plant_name, m["max_deviation_m"], m["max_abs_vy_dot_mps2"],
-                                m["max_abs_ay_mps2"], m["status"])
-                row = cell.row()
-                rows.append(row)
-                log("  " + _describe(row))
+    cells = [(test, controller, plant_name) for plant_name in plants for test in TESTS
+             for controller in CONTROLLER_NAMES]
+    jobs = [CellJob(i, *cell) for i, cell in enumerate(cells)]
+    if workers == 1 and engine == "local":
+        rows = []
+        for job in jobs:
+            log(f"{job.test} · {job.controller} · {job.plant}")
+            rows.append(_cell(job, log=log))
+            log("  " + _describe(rows[-1]))
+    else:
+        from rcvsim.sweep_engines import run_rows
+
+        finished: dict[int, dict] = {}
+
+        def collect(result: dict) -> None:
+            row = finished[result["index"]] = result["row"]
+            log(f"{row['test']} · {row['controller']} · {row['plant']}: {_describe(row)}")
+
+        run_rows(engine, jobs, workers=workers, on_result=collect, address=address, task=run_cell_job)
+        rows = [finished[job.index] for job in jobs]
     write_json_atomic(out_dir / "reproduction.json", {"rows": rows})
     write_text_atomic(out_dir / "reproduction.md", render_markdown(rows))
     from rcvsim.review.figures import write_reproduction_figures  # matplotlib only when writing

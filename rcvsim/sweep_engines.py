@@ -32,23 +32,28 @@ class EngineError(Exception):
 
 
 OnResult = Callable[[dict], None]
+Task = Callable[..., dict]
 
 
 def run_rows(engine: str, combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
-             address: str | None = None, run_root: str | None = None) -> None:
-    """run_root: passed to every run_row (where run directories go; None: none written)."""
+             address: str | None = None, run_root: str | None = None, task: Task = run_row) -> None:
+    """run_root: passed to every task call (where run directories go; None: none written).
+
+    task: what runs one item, task(item, run_root) -> dict, a module-level function (workers
+    import it); items have an `index`. Sweeps run run_row; `reproduce` its table cells."""
     if not combinations:
         return
     if engine == "local":
-        _run_local(combinations, workers=workers, on_result=on_result, run_root=run_root)
+        _run_local(combinations, workers=workers, on_result=on_result, run_root=run_root, task=task)
     elif engine == "ray":
-        _run_ray(combinations, workers=workers, on_result=on_result, address=address, run_root=run_root)
+        _run_ray(combinations, workers=workers, on_result=on_result, address=address, run_root=run_root,
+                 task=task)
     else:
         raise ValueError(f"engine: unknown {engine!r}; accepted: {', '.join(ENGINES)}")
 
 
 def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
-               run_root: str | None) -> None:
+               run_root: str | None, task: Task) -> None:
     # spawn: a fresh interpreter per worker, so no lock or thread state of the parent (BLAS
     # pools, the signal watcher) is copied half-way as with fork.
     pool = futures.ProcessPoolExecutor(max_workers=min(workers, len(combinations)),
@@ -61,7 +66,7 @@ def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: 
         while queue or pending:
             while queue and len(pending) < window:
                 combination = queue.pop()
-                pending[pool.submit(run_row, combination, run_root)] = combination
+                pending[pool.submit(task, combination, run_root)] = combination
             done, _ = futures.wait(pending, timeout=POLL_S, return_when=futures.FIRST_COMPLETED)
             for future in sorted(done, key=lambda f: pending[f].index):
                 combination = pending.pop(future)
@@ -88,7 +93,7 @@ def _kill_workers() -> None:
 
 
 def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
-             address: str | None, run_root: str | None) -> None:
+             address: str | None, run_root: str | None, task: Task) -> None:
     try:
         import ray
     except ImportError:
@@ -111,7 +116,7 @@ def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: On
             for sig, handler in handlers.items():
                 if handler is not None:
                     signal.signal(sig, handler)
-    remote = ray.remote(num_cpus=1, max_retries=0)(run_row)
+    remote = ray.remote(num_cpus=1, max_retries=0)(task)
     queue = list(reversed(combinations))
     window = 2 * workers
     pending: dict = {}

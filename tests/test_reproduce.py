@@ -72,3 +72,31 @@ def test_search_goes_sharper_while_the_limits_hold(monkeypatch):
     assert cell.steer_fraction == 0.50
     assert cell.at_thesis_p["max_deviation_m"] == 0.2   # the run at the thesis's p 0.45
     assert cell.radius_m == pytest.approx(2.0 / __import__("math").tan(0.5 * 0.24))
+
+
+def test_cells_run_on_the_sweep_engine_give_the_table_s_numbers():
+    """`reproduce --workers N` runs cells as tasks of the sweep engines; each cell is the same
+    deterministic run, so the numbers are those of docs/reproduction.json (bicycle s-turn)."""
+    from pathlib import Path
+
+    from rcvsim.sweep_engines import run_rows
+
+    table = json.loads((Path(__file__).resolve().parent.parent / "docs" / "reproduction.json").read_text())
+    expected = {(r["test"], r["controller"], r["plant"]): r for r in table["rows"]}
+    jobs = [reproduce.CellJob(0, "sturn", "kinematic-2ws", "bicycle"),
+            reproduce.CellJob(1, "sturn", "dynamic-4ws", "bicycle")]
+    rows: dict[int, dict] = {}
+    run_rows("local", jobs, workers=2, on_result=lambda r: rows.update({r["index"]: r["row"]}),
+             task=reproduce.run_cell_job)
+    for job in jobs:
+        assert rows[job.index] == expected[(job.test, job.controller, job.plant)]
+
+
+@pytest.mark.slow
+def test_reproduce_on_two_workers_gives_the_committed_bicycle_table(tmp_path):
+    from pathlib import Path
+
+    assert main(["reproduce", "--plant", "bicycle", "--workers", "2", "--out", str(tmp_path), "--quiet"]) == 0
+    table = json.loads((Path(__file__).resolve().parent.parent / "docs" / "reproduction.json").read_text())
+    committed = [r for r in table["rows"] if r["plant"] == "bicycle"]
+    assert json.loads((tmp_path / "reproduction.json").read_text())["rows"] == committed
