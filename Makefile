@@ -32,6 +32,8 @@ bench: $(STAMP)
 studies: $(STAMP)
 	$(PY) -m rcvsim sweep scenarios/sweeps/sturn_noisy_seeds.yaml --out runs/studies/sturn_noisy_seeds
 	$(PY) -m rcvsim sweep scenarios/sweeps/friction_map.yaml --out runs/studies/friction_map
+	$(PY) -m rcvsim sweep scenarios/sweeps/uturn_sharpness_bicycle.yaml --out runs/studies/uturn_sharpness_bicycle
+	$(PY) -m rcvsim sweep scenarios/sweeps/uturn_sharpness_mujoco.yaml --out runs/studies/uturn_sharpness_mujoco
 
 clean:
 	rm -rf $(VENV) runs

@@ -1,5 +1,5 @@
-# The u-turn sharpness search of thesis Tables 4.2/4.3 as a sweep, on the MuJoCo car (the corrected prediction models,
-# as `reproduce` runs it): every steering fraction p from 0.10 to 0.70 in
+# The u-turn sharpness search of thesis Tables 4.2/4.3 as a sweep, on the MuJoCo car (corrected
+# prediction models, as `reproduce` runs it): every steering fraction p from 0.10 to 0.70 in
 # 0.02 steps for each MPC. docs/studies.md reads the sharpest p that keeps max ε <= 0.3 m with
 # the thesis's criterion (max |v̇y| <= 1.47 m/s²) and with the true lateral acceleration instead.
 scenario: uturn
