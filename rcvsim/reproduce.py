@@ -350,14 +350,29 @@ How to read this table, and why cells differ from the thesis:
   dynamic-4ws --set start.lateral_offset_m=0.05`); with a 0.05 m relaxation length, or with the
   u-turn tuning's rear-steer weight 10000, the offset decays. The clean s-turn never excites it
   because the car starts exactly on a straight path.
-* MuJoCo plant fixes (they moved the MuJoCo column, every status and searched p unchanged).
-  The observation used to report x, y and yaw from before the last 5 ms physics sub-step with
-  the velocities from after it (0.07 m of position at 13.89 m/s); it now reports the post-step
-  pose. The wheel-surface mesh the tyres ray-cast is now sectioned by how the surface bends
-  rather than every 0.1 m (within 0.03 mm of the surface). The completed cells moved by ~0.01 m:
-  u-turn search dynamic 2WS ε 0.255 -> 0.241, dynamic 4WS 0.179 -> 0.168, s-turn dynamic 2WS
-  0.008 -> 0.011, dynamic 4WS 0.069 -> 0.060 m; the off-road cells report the deviation when
-  the car left the road, which moves by up to ~0.7 m from run to run of a change like this.
+* What moved since the previous table (commit 7c8c2d3), and why. The thesis's scenarios keep
+  the thesis's settings: constant speed (`speed_profile` stays `constant`), their own tunings
+  (the default tunings of assets/rcv/tuning.yaml reach no thesis cell), `actuator_model` and
+  `delay_compensation` off, no latency; the RCV track scenarios state `conditioning: thesis`.
+  None of these options moves a cell (checked: the bicycle column with the new code before the
+  plant fixes was identical to the last digit). Two plant fixes moved 20 of the 32 cells; every
+  status and every searched p is unchanged:
+  - The bicycle plant's hand-over below 5 m/s (see the note above) moved the sensor-noise row
+    only, the one row whose MPCs steer during the start-up: kinematic 2WS ε 0.367 -> 0.170 m
+    (v̇y 1.12 -> 1.07), kinematic 4WS 0.102 -> 0.105 (1.31 -> 1.45), dynamic 4WS 0.166 ->
+    0.153 (1.70 -> 1.52), dynamic 2WS off road either way (4.83 -> 4.96 at departure).
+  - The MuJoCo observation's pose, which used to be read before the last 5 ms physics sub-step
+    while the velocities were read after it (0.07 m of position at 13.89 m/s; now both after),
+    moved every MuJoCo cell. It alone did: the MuJoCo table measured right after that fix is
+    identical, cell for cell and digit for digit, to this one, so the later adaptive
+    wheel-surface mesh (sectioned by how the surface bends, within 0.03 mm) moved nothing.
+    Completed cells: u-turn search dynamic 2WS ε 0.255 -> 0.241 m (v̇y 1.43 -> 1.41), dynamic
+    4WS 0.179 -> 0.168 (1.39 -> 1.42); s-turn dynamic 2WS 0.008 -> 0.011 (0.19 both), dynamic
+    4WS 0.069 -> 0.060 (1.17 -> 1.21). The off-road cells (the kinematic MPCs everywhere, every
+    MPC with noise or on the downhill u-turn) report ε and v̇y up to the moment the car left the
+    road, which shift with any change of the trajectory: ε by 0.01-0.74 m (s-turn kinematic
+    2WS 4.88 -> 5.46 m the most) and v̇y by up to 2.1 m/s² (u-turn kinematic 4WS 10.26 ->
+    12.37).
 * ε is the distance from the CoG to the reference polyline; v̇y and the true ay are sampled every
   control step.
 """
