@@ -27,15 +27,14 @@ def max_deviation_after_capture_m(deviation_m: np.ndarray, *, ts_s: float) -> fl
     return float(np.max(deviation_m[captured[0]:])) if len(captured) else float("nan")
 
 
-def lane_metrics(trace: Trace, *, road, params, ts_s: float) -> dict:
+def lane_metrics(trace: Trace, *, road, params) -> dict:
     """Whether the car left its lane: ε beyond half the paved width minus half the car's width
     (DESIGN.md), and when it first did (None if never). A run can complete and still have."""
     limit = 0.5 * road.width_m - 0.5 * params.width_m
     deviation = trace.column("deviation_m")
     beyond = np.flatnonzero(deviation > limit) if len(deviation) else np.zeros(0, dtype=int)
     first = float(trace.column("time_s")[beyond[0]]) if len(beyond) else None
-    return {"left_lane": bool(len(beyond)), "left_lane_time_s": first, "lane_limit_m": float(limit),
-            "min_vx_mps": float(np.min(trace.column("vx_mps"))) if len(trace) else float("nan")}
+    return {"left_lane": bool(len(beyond)), "left_lane_time_s": first, "lane_limit_m": float(limit)}
 
 
 def _stats_ms(values_ms: np.ndarray) -> dict[str, float]:
@@ -77,6 +76,8 @@ def compute_metrics(trace: Trace, *, status: str, status_reason: str, ts_s: floa
         "max_abs_steer_front_rad": _max_abs(trace.column("applied_steer_front_rad")),
         "max_abs_steer_rear_rad": _max_abs(trace.column("applied_steer_rear_rad")),
         "max_vx_mps": _max_abs(trace.column("vx_mps")),
+        # Signed: below 0 the car drove backwards.
+        "min_vx_mps": float(np.min(trace.column("vx_mps"))) if len(trace) else float("nan"),
         "solve_time_ms": _stats_ms(trace.column("step_time_ms")),
         "qp_solve_time_ms": _stats_ms(trace.column("solve_time_ms")),
         # Every solver call that did not give an optimal, finite solution (mpc.controller names

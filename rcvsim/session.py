@@ -111,8 +111,7 @@ class World:
                                               gravity_mps2=self.params.gravity_mps2, profile=self.speed_profile))
         if self.path.fit is not None:
             result.metrics.update(self.path.fit.as_metrics())
-        result.metrics.update(lane_metrics(result.trace, road=self.road, params=self.params,
-                                           ts_s=self.controller.config.ts_s))
+        result.metrics.update(lane_metrics(result.trace, road=self.road, params=self.params))
         return result
 
 

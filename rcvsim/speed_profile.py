@@ -19,6 +19,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d
 
 from rcvsim.path import Path
 
@@ -88,8 +89,6 @@ class SpeedProfile:
 def _windowed_max(values: np.ndarray, *, half_width: int) -> np.ndarray:
     if half_width <= 0:
         return values
-    from scipy.ndimage import maximum_filter1d
-
     return maximum_filter1d(values, size=2 * half_width + 1, mode="nearest")
 
 

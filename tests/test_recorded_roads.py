@@ -146,10 +146,10 @@ def _trace(deviation_m):
 
 def test_left_lane_is_reported_with_the_time_it_first_happened(params):
     # Lane: 7 m paved, 1.7 m car: |ε| may reach 3.5 - 0.85 = 2.65 m.
-    inside = lane_metrics(_trace([0.1, 2.6, 0.2]), road=_Road(), params=params, ts_s=0.03)
+    inside = lane_metrics(_trace([0.1, 2.6, 0.2]), road=_Road(), params=params)
     assert inside["left_lane"] is False and inside["left_lane_time_s"] is None
     assert inside["lane_limit_m"] == pytest.approx(2.65)
-    out = lane_metrics(_trace([0.1, 0.2, 2.7, 3.0, 0.1]), road=_Road(), params=params, ts_s=0.03)
+    out = lane_metrics(_trace([0.1, 0.2, 2.7, 3.0, 0.1]), road=_Road(), params=params)
     assert out["left_lane"] is True and out["left_lane_time_s"] == pytest.approx(0.06)
 
 

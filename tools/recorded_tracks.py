@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import json
-import os
 import pathlib
 import sys
 import tempfile
@@ -29,7 +28,6 @@ DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
 
 
 def _run_one(job: dict) -> dict:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     from rcvsim.scenario import load_scenario
     from rcvsim.session import simulate
 
