@@ -74,6 +74,11 @@ CHECK_TRACKS = (
 )
 
 
+# What a default must hold on every one of these tracks (issue 8): max deviation [m] of the
+# MPCs per plant, besides completing in the lane; tools/recorded_tracks.py and the slow tests.
+DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
+
+
 def _bend(radius_m: float, angle_rad: float, transition_m: float) -> list:
     """Clothoid in, arc, clothoid out: a bend turning angle_rad (sign = direction)."""
     sign = 1.0 if angle_rad > 0 else -1.0

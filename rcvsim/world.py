@@ -95,6 +95,7 @@ def make_speed_profile(scenario: Scenario, path: Path, road: Road, params: Vehic
     try:
         return make_profile(scenario.speed_profile, path=path, top_speed_mps=scenario.speed_mps,
                             friction=scenario.road.friction, gravity_mps2=params.gravity_mps2,
+                            # The mpc: section's |ax| limit, which the baselines share.
                             ax_max_mps2=scenario.baselines.ax_max_mps2, surface=road.surface)
     except SpeedProfileError as exc:
         raise ScenarioError(f"{scenario.source.name}: {exc}") from None

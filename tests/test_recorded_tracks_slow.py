@@ -7,15 +7,11 @@ import pytest
 
 from rcvsim.scenario import load_scenario
 from rcvsim.session import simulate
-from rcvsim.track_generator import CHECK_TRACKS, scenario_text, write_track
+from rcvsim.track_generator import CHECK_TRACKS, DEVIATION_LIMIT_M, scenario_text, write_track
 
 pytestmark = pytest.mark.slow
 
 MPCS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
-
-
-# The acceptance limits of issue 8 (as in tools/recorded_tracks.py): max deviation [m].
-DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
 
 
 @pytest.mark.parametrize("plant", ["bicycle", "mujoco"])

@@ -20,11 +20,9 @@ import sys
 import tempfile
 import time
 
-from rcvsim.track_generator import CHECK_TRACKS, TUNING_TRACKS, scenario_text, write_track
+from rcvsim.track_generator import CHECK_TRACKS, DEVIATION_LIMIT_M, TUNING_TRACKS, scenario_text, write_track
 
 CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws", "pure-pursuit", "stanley")
-# Acceptance of issue 8 per plant: max deviation [m] of the MPCs.
-DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
 
 
 def _run_one(job: dict) -> dict:
