@@ -139,7 +139,7 @@ class Path:
 
     @functools.cached_property
     def _segment_lengths_m(self) -> np.ndarray:
-        return np.hypot(*np.diff(self.points_xy, axis=0).T)
+        return chord_lengths_m(self.points_xy)
 
     # ---- interpolation -------------------------------------------------------------------
 
@@ -548,9 +548,14 @@ def build_path(segments: Sequence[Segment], *, start_xy_m: Sequence[float] = (0.
 # ---- paths from recorded points -----------------------------------------------------------
 
 
+def chord_lengths_m(points_xy: np.ndarray) -> np.ndarray:
+    """(N - 1,) lengths of the chords of an (N, 2) polyline."""
+    return np.hypot(*np.diff(points_xy, axis=0).T)
+
+
 def dedupe_points(points_xy: np.ndarray, *, tol_m: float = 1e-9) -> np.ndarray:
     """Indices of the points kept after dropping those within tol_m of their predecessor."""
-    steps = np.hypot(*np.diff(points_xy, axis=0).T)
+    steps = chord_lengths_m(points_xy)
     return np.concatenate([[0], np.flatnonzero(steps > tol_m) + 1])
 
 
@@ -595,7 +600,7 @@ def path_from_points(points_xy: np.ndarray, *, spacing_m: float,
     if keep.size < 2:
         raise PathError("points_xy: need at least 2 distinct points")
     pts = pts[keep]
-    s_raw = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    s_raw = np.concatenate([[0.0], np.cumsum(chord_lengths_m(pts))])
     if heading_rad is None:
         h_raw = vertex_headings_rad(pts)
     else:

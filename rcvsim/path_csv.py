@@ -29,7 +29,7 @@ import numpy as np
 
 from rcvsim.geodesy import GeodesyError, latlon_to_local_xy
 from rcvsim.numbers import cut, shown
-from rcvsim.path import Path, PathError, dedupe_points, path_from_points, vertex_headings_rad
+from rcvsim.path import Path, PathError, chord_lengths_m, dedupe_points, path_from_points, vertex_headings_rad
 from rcvsim.path_fit import FitReport, PathFitError, fit_recorded_path
 
 CONDITIONINGS = ("spline", "thesis")
@@ -264,7 +264,7 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
         resampled = path_from_points(xy[keep], spacing_m=spacing_m, heading_rad=heading)
     except (PathError, PathFitError) as exc:
         raise CsvPathError(f"{path}: {exc}") from None
-    recorded_length = float(np.sum(np.hypot(*np.diff(xy[keep], axis=0).T)))
+    recorded_length = float(np.sum(chord_lengths_m(xy[keep])))
     report = FitReport(method="thesis", noise_m=0.0, closed=False, points=int(len(keep)),
                        residual_rms_m=0.0, residual_max_m=0.0,
                        max_abs_curvature_1pm=float(np.max(np.abs(resampled.curvature_1pm))),

@@ -23,7 +23,7 @@ import dataclasses
 import numpy as np
 from scipy.interpolate import splev, splprep
 
-from rcvsim.path import Path, PathError, check_point_budget, dedupe_points, uniform_grid
+from rcvsim.path import Path, PathError, check_point_budget, chord_lengths_m, dedupe_points, uniform_grid
 
 SPLINE_DEGREE = 5
 # FITPACK allocates knots and work arrays per point; beyond this many points the recording is
@@ -71,14 +71,14 @@ def is_closed_loop(points_xy: np.ndarray, *, tolerance_m: float) -> bool:
     """True when the last point lies within tolerance_m of the first and the path is longer
     than a few tolerances (so two nearby points are not a loop)."""
     gap = float(np.hypot(*(points_xy[-1] - points_xy[0])))
-    length = float(np.sum(np.hypot(*np.diff(points_xy, axis=0).T)))
+    length = float(np.sum(chord_lengths_m(points_xy)))
     return gap <= tolerance_m and length > 10.0 * max(tolerance_m, gap)
 
 
 def closure_tolerance_m(points_xy: np.ndarray, *, noise_m: float) -> float:
     """Gap below which a recording counts as closed: three median sample steps, at least six
     noise standard deviations."""
-    steps = np.hypot(*np.diff(points_xy, axis=0).T)
+    steps = chord_lengths_m(points_xy)
     return max(3.0 * float(np.median(steps)), 6.0 * noise_m)
 
 
@@ -105,7 +105,7 @@ def _ordering_parameter(points_xy: np.ndarray, *, closed: bool) -> np.ndarray:
         kernel = np.ones(k) / k
         smooth = np.stack([np.convolve(points_xy[:, i], kernel, mode="same") /
                            np.convolve(np.ones(len(points_xy)), kernel, mode="same") for i in (0, 1)], axis=1)
-    chord = np.hypot(*np.diff(smooth, axis=0).T)
+    chord = chord_lengths_m(smooth)
     # Averaging can collapse neighbours; a strictly increasing parameter needs positive steps.
     chord = np.maximum(chord, 1e-6 * max(float(np.mean(chord)), 1e-9))
     u = np.concatenate([[0.0], np.cumsum(chord)])
@@ -132,7 +132,7 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
     keep = dedupe_points(pts) if len(pts) >= 2 else np.arange(len(pts))
     pts = pts[keep]
     recorded_heading = None if heading_rad is None else np.unwrap(np.asarray(heading_rad, float)[keep])
-    recorded_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) >= 2 else 0.0
+    recorded_length = float(np.sum(chord_lengths_m(pts)))
     try:
         check_point_budget(length_m=recorded_length, spacing_m=spacing_m)
     except PathError as exc:
@@ -152,7 +152,7 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         # A recording that ends where it started repeats its first point (plus noise): drop the
         # samples closer to the start than half a step, or the seam gets a kink. A periodic fit
         # then ignores its last point and closes the curve onto the first.
-        half_step = 0.5 * float(np.median(np.hypot(*np.diff(fit_pts, axis=0).T)))
+        half_step = 0.5 * float(np.median(chord_lengths_m(fit_pts)))
         end = len(fit_pts)
         while end > SPLINE_DEGREE + 2 and np.hypot(*(fit_pts[end - 1] - fit_pts[0])) < half_step:
             end -= 1
