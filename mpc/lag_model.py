@@ -40,7 +40,7 @@ import math
 
 import numpy as np
 
-from mpc.models import DYNAMIC_STATES, INPUTS_2WS, INPUTS_4WS
+from mpc.models import DYNAMIC_STATES, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
 from mpc.types import RoadFeel, VehicleState
 
@@ -48,7 +48,7 @@ ACTUATOR_MODELS = ("none", "lag")
 
 
 @dataclasses.dataclass(frozen=True)
-class LaggedDynamicBicycle:
+class LaggedDynamicBicycle(SteeredBicycle):
     """DynamicBicycle plus servo and tyre-relaxation states; see the module docstring."""
 
     params: VehicleParams
@@ -63,13 +63,7 @@ class LaggedDynamicBicycle:
         steer = ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if self.four_wheel_steering else ())
         return DYNAMIC_STATES + steer + ("slip_front_rad", "slip_rear_rad")
 
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
 
-    @property
-    def model_mass_kg(self) -> float:
-        return self.params.mass_kg if self.mass_kg is None else self.mass_kg
 
     @property
     def n_physical(self) -> int:

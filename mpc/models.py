@@ -37,8 +37,21 @@ def _inputs(u: np.ndarray, four_wheel_steering: bool) -> tuple[np.ndarray, np.nd
     return ax, delta_f, delta_r
 
 
+class SteeredBicycle:
+    """What every bicycle prediction model derives from its fields: its inputs from
+    `four_wheel_steering` and, for those with a `mass_kg` override, the mass it divides by."""
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
+
+    @property
+    def model_mass_kg(self) -> float:
+        return self.params.mass_kg if getattr(self, "mass_kg", None) is None else self.mass_kg
+
+
 @dataclasses.dataclass(frozen=True)
-class KinematicBicycle:
+class KinematicBicycle(SteeredBicycle):
     """Kinematic bicycle (eq 4.1): the point (X, Y) moves along the heading, without side slip.
 
     Of a 2WS car that holds for the rear axle, not the CoG, which slips sideways in a turn
@@ -56,9 +69,6 @@ class KinematicBicycle:
     def state_names(self) -> tuple[str, ...]:
         return KINEMATIC_STATES
 
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
 
     def derivatives(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Continuous-time f(z, u), shape like z."""
@@ -106,7 +116,7 @@ class KinematicBicycle:
 
 
 @dataclasses.dataclass(frozen=True)
-class DynamicBicycle:
+class DynamicBicycle(SteeredBicycle):
     """Dynamic bicycle with linear tyres (eq 4.2) plus bank and slope forces (eq 4.8-4.11).
 
     mass_kg defaults to params.mass_kg; the reproduction plant passes params.thesis_mass_kg
@@ -126,13 +136,7 @@ class DynamicBicycle:
     def state_names(self) -> tuple[str, ...]:
         return DYNAMIC_STATES
 
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        return INPUTS_4WS if self.four_wheel_steering else INPUTS_2WS
 
-    @property
-    def model_mass_kg(self) -> float:
-        return self.params.mass_kg if self.mass_kg is None else self.mass_kg
 
     def _tyre_forces(self, vx, vy, yaw_rate, delta_f, delta_r):
         p = self.params
