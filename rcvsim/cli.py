@@ -73,7 +73,9 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--address", help="--engine ray: a running cluster (default: start a local Ray)")
     road = sub.add_parser("road", help="export a scenario's road as a mesh (.obj, .ply, .stl, .glb)")
     road.add_argument("scenario", help="scenario name or path to a YAML file")
-    road.add_argument("--out", type=FilePath, required=True, help="mesh file; the suffix picks the format")
+    road.add_argument("--out", type=FilePath, help="mesh file; the suffix picks the format")
+    road.add_argument("--centreline", type=FilePath, metavar="FILE.csv",
+                      help="also (or instead) write s, x, y, z, heading, curvature, grade, bank at the path spacing")
     road.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     gap = sub.add_parser("gap", help="run a scenario's MPCs on both plants, with and without the lag model")
     gap.add_argument("scenario", help="scenario name (see `list`) or path to a YAML file")
@@ -182,13 +184,26 @@ def _cmd_road(args) -> int:
     from rcvsim.scenario import load_scenario
     from rcvsim.world import make_path, make_road
 
-    if args.out.suffix.lower() not in EXPORT_SUFFIXES:
+    if args.out is None and args.centreline is None:
+        raise BadInput("road: give --out MESH, --centreline FILE.csv or both")
+    if args.out is not None and args.out.suffix.lower() not in EXPORT_SUFFIXES:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     warnings: list[str] = []
     road = make_road(scenario, make_path(scenario, load_vehicle_params()), warnings=warnings)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    if args.centreline is not None:
+        from rcvsim.road.centreline import write_centreline_csv
+
+        try:
+            write_centreline_csv(road, args.centreline)
+        except OSError as exc:
+            raise BadInput(f"--centreline {args.centreline}: cannot write ({exc.strerror})") from None
+        print(f"{scenario.name}: centre line {road.centreline.length_m:.1f} m, {road.centreline.num_points} points")
+        print(f"  wrote {args.centreline}")
+        if args.out is None:
+            return EXIT_OK
     from rcvsim.road.budget import RoadBudgetError
     from rcvsim.road.collision import RoadCollisionError
     from rcvsim.road.mesh import RoadMeshError

@@ -1,6 +1,6 @@
 """Scenarios: a validated, frozen description of one test, loaded from YAML.
 
-A scenario names the path (u-turn, segment chain or CSV recording), the road surface and
+A scenario names the path (u-turn, segment chain, CSV recording or OpenDRIVE road), the road surface and
 width, the speed reference, sensor noise, time limit, the common MPC settings and each
 controller's tuning. `load_scenario` accepts a registered name (a file in `scenarios/`) or a
 path, applies `--set KEY=VALUE` overrides to the raw YAML, and validates everything; every
@@ -33,7 +33,7 @@ DEFAULT_CONTROLLER = "dynamic-2ws"
 CONTROLLER_NAMES = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
 ALL_CONTROLLER_NAMES = CONTROLLER_NAMES + BASELINE_NAMES
 PLANT_NAMES = ("bicycle", "mujoco")
-SURFACE_TYPES = ("flat", "inclined_plane", "profile")
+SURFACE_TYPES = ("flat", "inclined_plane", "profile", "opendrive")
 SEGMENT_TYPES = ("straight", "arc", "clothoid")
 
 _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
@@ -41,6 +41,7 @@ _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "see
              "speed_profile")
 _SPEED_PROFILE_KEYS = ("kind", "lateral_accel_max_mps2", "accel_max_mps2", "decel_max_mps2")
 _CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "closed")
+_OPENDRIVE_KEYS = ("file", "road", "lane")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
@@ -78,7 +79,7 @@ class NoiseSpec:
 
 @dataclasses.dataclass(frozen=True)
 class PathSpec:
-    kind: str                        # "uturn", "segments" or "csv"
+    kind: str                        # "uturn", "segments", "csv" or "opendrive"
     spacing_m: float
     start_xy_m: tuple[float, float]
     start_heading_rad: float
@@ -90,6 +91,9 @@ class PathSpec:
     csv_noise_m: float = THESIS_RTK_M
     csv_closed: bool | None = None       # None: detect a closed loop
     heading_window: int = 1
+    opendrive_file: FilePath | None = None
+    opendrive_roads: tuple[str, ...] = ()   # road ids, driven in this order
+    opendrive_lane: int | None = None       # None: the first right-hand driving lane
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,11 +246,17 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     top = Fields(data, "", accepted=_TOP_KEYS)
     name = top.string("name", source.stem)
     description = top.string("description", "")
-    path = _parse_path(top.section("path", accepted=("spacing_m", "start", "uturn", "segments", "csv")), source)
-    surface = top.raw("surface", {"type": "flat"})
+    path = _parse_path(top.section("path", accepted=("spacing_m", "start", "uturn", "segments", "csv", "opendrive")),
+                       source)
+    # An OpenDRIVE road brings its own surface (elevation and superelevation); `surface:` overrides it.
+    surface = top.raw("surface", {"type": "opendrive" if path.kind == "opendrive" else "flat"})
     if not isinstance(surface, Mapping) or surface.get("type") not in SURFACE_TYPES:
         kind = surface.get("type") if isinstance(surface, Mapping) else surface
         raise ScenarioError(f"surface.type: unknown {shown(kind)}; accepted: {', '.join(SURFACE_TYPES)}")
+    if surface.get("type") == "opendrive":
+        if path.kind != "opendrive":
+            raise ScenarioError("surface.type: opendrive needs path.opendrive (the surface comes from the file)")
+        Fields(surface, "surface", accepted=("type",))
     road_f = top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={})
     road = RoadSpec(width_m=road_f.number("width_m", 7.0, positive=True),
                     shoulder_m=road_f.number("shoulder_m", 1.5, minimum=0.0),
@@ -413,10 +423,12 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
     start = f.section("start", accepted=("x_m", "y_m", "heading_rad"), default={})
     common = dict(spacing_m=spacing, start_xy_m=(start.number("x_m", 0.0), start.number("y_m", 0.0)),
                   start_heading_rad=start.number("heading_rad", 0.0))
-    kinds = [k for k in ("uturn", "segments", "csv") if f.has(k)]
+    kinds = [k for k in ("uturn", "segments", "csv", "opendrive") if f.has(k)]
     if len(kinds) != 1:
-        raise ScenarioError("path: needs exactly one of uturn, segments, csv")
+        raise ScenarioError("path: needs exactly one of uturn, segments, csv, opendrive")
     kind = kinds[0]
+    if kind == "opendrive":
+        return _parse_opendrive(f, source, common)
     if kind == "uturn":
         u = f.section("uturn", accepted=("steer_fraction", "lead_in_m", "lead_out_m", "transition_m", "turn"))
         uturn = {"steer_fraction": u.number("steer_fraction", positive=True, maximum=1.0),
@@ -470,6 +482,25 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
                     csv_noise_m=c.number("noise_m", THESIS_RTK_M, positive=True, maximum=5.0),
                     csv_closed=None if closed_text == "auto" else closed_text,
                     heading_window=window, **common)
+
+
+def _parse_opendrive(f: Fields, source: FilePath, common: Mapping[str, Any]) -> PathSpec:
+    if f.has("start"):
+        raise ScenarioError("path.start: not used with path.opendrive (the file places the road)")
+    o = f.section("opendrive", accepted=_OPENDRIVE_KEYS)
+    file_name = o.string("file")
+    shown_name = cut(file_name, limit=PATH_CHARS_MAX)
+    odr_file = _check_regular_file(source.parent / file_name,
+                                   cannot=f"path.opendrive.file: {shown_name}: cannot be opened",
+                                   missing=f"path.opendrive.file: {shown_name} not found (relative to {source.parent})",
+                                   irregular=f"path.opendrive.file: {shown_name} is not a regular file")
+    raw_road = o.raw("road")
+    roads = raw_road if isinstance(raw_road, list) else [raw_road]
+    if not roads or any(isinstance(r, bool) or not isinstance(r, (str, int)) for r in roads):
+        raise ScenarioError(f"path.opendrive.road: expected a road id or a list of road ids, got {shown(raw_road)}")
+    lane = o.integer("lane") if o.has("lane") else None
+    return PathSpec(kind="opendrive", opendrive_file=odr_file, opendrive_roads=tuple(str(r) for r in roads),
+                    opendrive_lane=lane, **common)
 
 
 def _parse_noise(raw: Any) -> NoiseSpec:

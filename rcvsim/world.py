@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from mpc.params import VehicleParams
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.config import ScenarioError
+from rcvsim.opendrive import ChainError, OpenDriveError, OpenDriveSurface, load_opendrive_path
 from rcvsim.path import Arc, Clothoid, Path, PathError, Straight, build_path, uturn_radius_m, uturn_segments
 from rcvsim.path_csv import CsvPathError, load_path_csv
 from rcvsim.road.road import Road, RoadError
@@ -23,6 +25,9 @@ _SEGMENT_TYPES = {"straight": Straight, "arc": Arc, "clothoid": Clothoid}
 def make_path(scenario: Scenario, params: VehicleParams) -> Path:
     spec = scenario.path
     try:
+        if spec.kind == "opendrive":
+            return load_opendrive_path(spec.opendrive_file, road_ids=spec.opendrive_roads, lane=spec.opendrive_lane,
+                                       spacing_m=spec.spacing_m)
         if spec.kind == "csv":
             return load_path_csv(spec.csv_file, columns=spec.csv_columns, spacing_m=spec.spacing_m,
                                  conditioning=spec.csv_conditioning, noise_m=spec.csv_noise_m,
@@ -40,6 +45,8 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
                           spacing_m=spec.spacing_m)
     except (PathError, CsvPathError) as exc:
         raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
+    except (OpenDriveError, ChainError) as exc:
+        raise ScenarioError(f"{scenario.source.name}: path.opendrive: {exc}") from None
 
 
 # A cross-section must end this far inside the tightest turn's centre of curvature.
@@ -75,19 +82,37 @@ def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = No
     """The scenario's road on `path`. surface_mesh: the road will be built as a surface (the
     MuJoCo plant, the road export): a shoulder too wide for the tightest turn is then narrowed
     and the reason appended to `warnings`. Without it (the bicycle plant needs only the centre
-    line and the widths) the shoulder stays as given."""
+    line and the widths) the shoulder stays as given. An OpenDRIVE road's paved width is the
+    file's (OpenDriveImport.paved_width_m) unless the scenario gives road.width_m."""
+    scenario = _with_file_width(scenario, path)
     shoulder = scenario.road.shoulder_m
     if surface_mesh:
         shoulder, warning = fitting_shoulder_m(scenario, path)
         if warning is not None and warnings is not None:
             warnings.append(warning)
     try:
-        surface = surface_from_config(scenario.surface, path=path)
+        if scenario.surface.get("type") == "opendrive":
+            surface = OpenDriveSurface(path=path)
+        else:
+            surface = surface_from_config(scenario.surface, path=path)
         return Road(centreline=path, surface=surface, width_m=scenario.road.width_m,
                     shoulder_m=shoulder, friction=scenario.road.friction)
     except (SurfaceConfigError, RoadError) as exc:
         text = str(exc)
         raise ScenarioError(f"{scenario.source.name}: {text if text.startswith('surface') else 'road.' + text}") from None
+
+
+def _with_file_width(scenario: Scenario, path: Path) -> Scenario:
+    """scenario with road.width_m from the OpenDRIVE file, unless the scenario sets it."""
+    road_section = scenario.raw.get("road")
+    given = isinstance(road_section, dict) and "width_m" in road_section
+    if scenario.path.kind != "opendrive" or given:
+        return scenario
+    width = path.fit.paved_width_m
+    if not width > 0.0:
+        raise ScenarioError(f"{scenario.source.name}: road.width_m: lane {path.fit.lane_id} is at the edge of "
+                            f"the road in {path.fit.file_name}; set road.width_m")
+    return dataclasses.replace(scenario, road=dataclasses.replace(scenario.road, width_m=width))
 
 
 def make_speed_profile(scenario: Scenario, path: Path, road: Road, params: VehicleParams) -> SpeedProfile:
