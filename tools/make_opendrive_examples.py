@@ -134,21 +134,23 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--long", type=float, metavar="KM", help="write a long benchmark road instead")
     parser.add_argument("--out", type=pathlib.Path, help="with --long: the file to write")
+    parser.add_argument("--data", type=pathlib.Path, default=DATA, help="directory of the example roads")
     args = parser.parse_args(argv)
+    data = args.data
     if args.long is not None:
         out = args.out or pathlib.Path(f"long_{args.long:g}km.xodr")
         out.write_text(opendrive_xml([long_road(args.long)], comment=f"rcvsim benchmark road, {args.long:g} km"))
         print(f"wrote {out}")
         return 0
     note = "written by tools/make_opendrive_examples.py; do not edit by hand"
-    (DATA / "opendrive_hill.xodr").write_text(opendrive_xml([hill_road()], comment=note))
+    (data / "opendrive_hill.xodr").write_text(opendrive_xml([hill_road()], comment=note))
     road_marks = '<roadMark sOffset="0.0" type="solid" weight="standard" color="standard" width="0.12"/>'
     text = opendrive_xml([geometry_road()], extra_roads={"7": _GEOMETRY_EXTRAS}, comment=note,
                          extra_top='<controller id="1" name="unused"/>')
     # A road mark on the driving lanes (ignored by rcvsim, counted in its warning).
     text = text.replace('type="driving" level="false">', 'type="driving" level="false">' + road_marks)
-    (DATA / "opendrive_geometry.xodr").write_text(text)
-    print(f"wrote {DATA / 'opendrive_hill.xodr'} and {DATA / 'opendrive_geometry.xodr'}")
+    (data / "opendrive_geometry.xodr").write_text(text)
+    print(f"wrote {data / 'opendrive_hill.xodr'} and {data / 'opendrive_geometry.xodr'}")
     return 0
 
 

@@ -25,6 +25,9 @@ from rcvsim.road.mesh import centre_line_at
 from rcvsim.road.surface import _feel_from_gradient, _normal_from_gradient
 
 _NEWTON_STEPS = 4
+# Foot-point residual along the tangent at which Newton stops: the height moves by it times
+# the grade (~1e-11 m), the foot by its square times the curvature.
+_CONVERGED_M = 1e-9
 
 
 class OpenDriveSurface:
@@ -53,15 +56,17 @@ class OpenDriveSurface:
         """(s, t, heading, curvature) of world points (1-D) on the reference line."""
         chain = self.chain
         s = np.asarray(s_guess, dtype=float).copy()
-        for _ in range(_NEWTON_STEPS):
+        for step in range(_NEWTON_STEPS + 1):
             rx, ry, hdg, k = chain.pose(s)
             dx, dy = x_m - rx, y_m - ry
-            along = dx * np.cos(hdg) + dy * np.sin(hdg)
-            t = -dx * np.sin(hdg) + dy * np.cos(hdg)
+            c, sn = np.cos(hdg), np.sin(hdg)
+            along = dx * c + dy * sn
+            t = -dx * sn + dy * c
+            # The guess from the driven path is usually that close already (one pose, no step).
+            if step == _NEWTON_STEPS or np.max(np.abs(along), initial=0.0) < _CONVERGED_M:
+                return s + along, t, hdg, k
             s = s + along / (1.0 - k * t)
-        rx, ry, hdg, k = chain.pose(s)
-        dx, dy = x_m - rx, y_m - ry
-        return s, -dx * np.sin(hdg) + dy * np.cos(hdg), hdg, k
+        raise AssertionError("unreachable")
 
     def _height_and_gradient(self, x, y, s_guess):
         s, t, hdg, k = self.reference_coordinates(x, y, s_guess)
