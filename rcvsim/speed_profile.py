@@ -99,10 +99,15 @@ def _road_angles(path: Path, surface) -> tuple[np.ndarray, np.ndarray]:
         return zeros, zeros
     step = max(int(round(_FEEL_STEP_M / path.spacing_m)), 1)
     idx = np.unique(np.append(np.arange(0, path.num_points, step), path.num_points - 1))
-    feels = [surface.feel(x_m=float(path.points_xy[i, 0]), y_m=float(path.points_xy[i, 1]),
-                          yaw_rad=float(path.heading_rad[i])) for i in idx]
-    grade = np.interp(path.s_m, path.s_m[idx], [f.grade_rad for f in feels])
-    bank = np.interp(path.s_m, path.s_m[idx], [f.bank_rad for f in feels])
+    if getattr(surface, "path", None) is path and hasattr(surface, "feel_on_path"):
+        # All at once (an OpenDRIVE surface: one call per point would take ~1 ms each).
+        grade_at, bank_at = surface.feel_on_path(path.s_m[idx])
+    else:
+        feels = [surface.feel(x_m=float(path.points_xy[i, 0]), y_m=float(path.points_xy[i, 1]),
+                              yaw_rad=float(path.heading_rad[i])) for i in idx]
+        grade_at, bank_at = [f.grade_rad for f in feels], [f.bank_rad for f in feels]
+    grade = np.interp(path.s_m, path.s_m[idx], grade_at)
+    bank = np.interp(path.s_m, path.s_m[idx], bank_at)
     return grade, bank
 
 

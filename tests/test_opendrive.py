@@ -282,3 +282,47 @@ def test_example_files_are_what_the_generator_writes(tmp_path):
         assert (tmp_path / name).read_bytes() == (DATA / name).read_bytes()
     long_path = load_opendrive_path(tmp_path / "long.xodr", road_ids=("1",), lane=0, spacing_m=0.1)
     assert long_path.length_m == pytest.approx(600.0, rel=1e-6)
+
+
+def test_speed_profile_feel_on_path_is_feel_at_the_path_points():
+    path = load_opendrive_path(GEOMETRY, road_ids=("7",), lane=-1, spacing_m=0.05)
+    surface = OpenDriveSurface(path=path)
+    s = np.linspace(0.0, path.length_m, 37)
+    grade, bank = surface.feel_on_path(s)
+    for k in range(len(s)):
+        x, y = path.point_at(s[k])
+        feel = surface.feel(x_m=float(x), y_m=float(y), yaw_rad=float(path.heading_at(s[k])))
+        assert (grade[k], bank[k]) == pytest.approx((feel.grade_rad, feel.bank_rad), abs=1e-9)
+
+
+def test_mujoco_wheel_surface_follows_the_file_within_0_05_mm():
+    import mujoco
+    from rcvsim.road.mjcf import add_road_to_spec, wheel_surface_geomgroup
+
+    scenario = load_scenario("opendrive_hill", overrides=["path.spacing_m=0.05"])
+    road = make_road(scenario, make_path(scenario, load_vehicle_params()))
+    spec = mujoco.MjSpec()
+    add_road_to_spec(spec, road, visual=False, wheel_surface=True)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    rng = np.random.default_rng(14)
+    path = road.centreline
+    s = rng.uniform(0.0, path.length_m, 400)
+    n = rng.uniform(-0.5 * road.width_m, 0.5 * road.width_m, 400)
+    heading = path.heading_at(s)
+    xy = path.point_at(s) + n[:, None] * np.stack([-np.sin(heading), np.cos(heading)], axis=1)
+    truth = road.surface.height_m(xy[:, 0], xy[:, 1])
+    errors = []
+    for (x, y), z in zip(xy, truth):
+        distance = mujoco.mj_ray(model, data, np.array([x, y, z + 5.0]), np.array([0.0, 0.0, -1.0]),
+                                 wheel_surface_geomgroup(), 1, -1, None)
+        errors.append(5.0 - distance)
+    assert np.max(np.abs(errors)) < 5e-5
+
+
+def test_road_command_says_once_what_the_file_has_that_is_not_read(tmp_path, capsys):
+    argv = ["road", "opendrive_geometry", "--set", "path.spacing_m=0.5", "--centreline", str(tmp_path / "g.csv")]
+    assert main(argv) == 0
+    assert capsys.readouterr().err == ("warning: opendrive_geometry.xodr: not read: objects (1), signals (1), "
+                                       "lane/roadMark (2), controller (1)\n")

@@ -72,10 +72,10 @@ BAD = [
                  "controller.yaml: controllers.magic-2ws: unknown controller; accepted: kinematic-2ws, "
                  "dynamic-2ws, kinematic-4ws, dynamic-4ws", id="controller-name"),
     pytest.param("surface", lambda d: d.update(surface={"type": "moon"}),
-                 "surface.yaml: surface.type: unknown 'moon'; accepted: flat, inclined_plane, profile",
+                 "surface.yaml: surface.type: unknown 'moon'; accepted: flat, inclined_plane, profile, opendrive",
                  id="surface-type"),
     pytest.param("twopaths", lambda d: d["path"].update(uturn={"steer_fraction": 0.4}),
-                 "twopaths.yaml: path: needs exactly one of uturn, segments, csv", id="two-path-kinds"),
+                 "twopaths.yaml: path: needs exactly one of uturn, segments, csv, opendrive", id="two-path-kinds"),
     pytest.param("fraction", lambda d: d.update(path={"uturn": {"steer_fraction": 1.5, "lead_in_m": 10,
                                                                 "lead_out_m": 10}}),
                  "fraction.yaml: path.uturn.steer_fraction: must be <= 1, got 1.5", id="steer-fraction"),

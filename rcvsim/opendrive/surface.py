@@ -124,6 +124,15 @@ class OpenDriveSurface:
         gx, gy = self.gradient(np.array([x_m]), np.array([y_m]))
         return _feel_from_gradient(float(gx[0]), float(gy[0]), yaw_rad)
 
+    def feel_on_path(self, s_m) -> tuple[np.ndarray, np.ndarray]:
+        """(grade_rad, bank_rad) felt on the path at arc lengths s_m (1-D), heading along it:
+        feel() at those points, vectorised."""
+        s = np.asarray(s_m, dtype=float)
+        gx, gy = self.gradient_on_path(s, np.zeros_like(s))
+        heading = np.asarray(self.path.heading_at(np.clip(s, 0.0, self.path.length_m)), dtype=float)
+        c, sn = np.cos(heading), np.sin(heading)
+        return np.arctan(gx * c + gy * sn), np.arctan(gx * sn - gy * c)
+
     def breakpoints_s_m(self) -> np.ndarray:
         """Path arc lengths of every record start of the file (geometry, profiles, lanes):
         the surface's derivatives may jump there (rcvsim.road.stations keeps a section at each)."""
