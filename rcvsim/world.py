@@ -11,7 +11,6 @@ from mpc.params import VehicleParams
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.config import ScenarioError
-from rcvsim.opendrive import ChainError, OpenDriveError, OpenDriveSurface, load_opendrive_path
 from rcvsim.path import Arc, Clothoid, Path, PathError, Straight, build_path, uturn_radius_m, uturn_segments
 from rcvsim.path_csv import CsvPathError, load_path_csv
 from rcvsim.road.road import Road, RoadError
@@ -24,10 +23,9 @@ _SEGMENT_TYPES = {"straight": Straight, "arc": Arc, "clothoid": Clothoid}
 
 def make_path(scenario: Scenario, params: VehicleParams) -> Path:
     spec = scenario.path
+    if spec.kind == "opendrive":
+        return _opendrive_path(scenario)
     try:
-        if spec.kind == "opendrive":
-            return load_opendrive_path(spec.opendrive_file, road_ids=spec.opendrive_roads, lane=spec.opendrive_lane,
-                                       spacing_m=spec.spacing_m)
         if spec.kind == "csv":
             return load_path_csv(spec.csv_file, columns=spec.csv_columns, spacing_m=spec.spacing_m,
                                  conditioning=spec.csv_conditioning, noise_m=spec.csv_noise_m,
@@ -45,7 +43,17 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
                           spacing_m=spec.spacing_m)
     except (PathError, CsvPathError) as exc:
         raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
-    except (OpenDriveError, ChainError) as exc:
+
+
+def _opendrive_path(scenario: Scenario) -> Path:
+    # Imported here: the reader (and the mesh helpers its surface uses) only for OpenDRIVE roads.
+    from rcvsim.opendrive import ChainError, OpenDriveError, load_opendrive_path
+
+    spec = scenario.path
+    try:
+        return load_opendrive_path(spec.opendrive_file, road_ids=spec.opendrive_roads, lane=spec.opendrive_lane,
+                                   spacing_m=spec.spacing_m)
+    except (OpenDriveError, ChainError, PathError) as exc:
         raise ScenarioError(f"{scenario.source.name}: path.opendrive: {exc}") from None
 
 
@@ -92,6 +100,8 @@ def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = No
             warnings.append(warning)
     try:
         if scenario.surface.get("type") == "opendrive":
+            from rcvsim.opendrive import OpenDriveSurface
+
             surface = OpenDriveSurface(path=path)
         else:
             surface = surface_from_config(scenario.surface, path=path)
