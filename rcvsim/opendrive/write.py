@@ -16,8 +16,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from rcvsim.opendrive.geometry import Record
-from rcvsim.opendrive.records import (Arc, Cubic, Geometry, LaneSection, Line, Link, ParamPoly3, Poly3, RoadRecord,
-                                      Shape, Spiral)
+from rcvsim.opendrive.records import Arc, Cubic, Geometry, Line, Link, Poly3, RoadRecord, Shape, Spiral
 
 
 def plan_view(pieces: Sequence[tuple[Shape, float]], *, x_m: float = 0.0, y_m: float = 0.0,
@@ -138,5 +137,4 @@ def vertical_curves(pieces: Sequence[tuple[float, float, float]], *, s_m: float 
     return tuple(out)
 
 
-__all__ = ["plan_view", "opendrive_xml", "road_xml", "constant", "smooth_step", "vertical_curves",
-           "Arc", "Line", "Spiral", "Poly3", "ParamPoly3", "Cubic", "LaneSection", "RoadRecord", "Link"]
+__all__ = ["plan_view", "opendrive_xml", "road_xml", "constant", "smooth_step", "vertical_curves"]
