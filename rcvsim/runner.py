@@ -25,6 +25,9 @@ from mpc.types import VehicleState
 from mpc.params import VehicleParams
 from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.dead_time import DeadTime
+from rcvsim.estimation.consistency import estimation_metrics
+from rcvsim.estimation.ekf import Estimate
+from rcvsim.estimation.loop import ESTIMATION_COLUMNS, Estimation
 from rcvsim.metrics import compute_metrics
 from rcvsim.path import Path, Projection
 from rcvsim.plants.base import Plant, PlantObservation, PlantStatus
@@ -70,7 +73,13 @@ class ClosedLoop:
         rng = np.random.default_rng(scenario.seed if seed is None else seed)
         self.sensors = Sensors(scenario.noise, rng=rng, ts_s=ts_s)
         self._dead_time = DeadTime(delay_s=scenario.noise.actuation_delay_s, ts_s=ts_s)
-        self.trace = Trace()
+        # estimator: ekf: the car's channels and the EKF replace the thesis's sensors for the
+        # controller (self.sensors then draws nothing); `estimate` is the EKF's latest output.
+        self.estimation = (Estimation(scenario.noise.channels, rng=rng, ts_s=ts_s, params=params)
+                           if scenario.estimator == "ekf" else None)
+        self.estimate: Estimate | None = None
+        self._estimation_row: dict = {}
+        self.trace = Trace(extra_columns=ESTIMATION_COLUMNS if self.estimation is not None else ())
         self.k = 0
         self.observation: PlantObservation | None = None
         self.projection: Projection | None = None
@@ -107,6 +116,10 @@ class ClosedLoop:
         return False
 
     def measure(self) -> VehicleState:
+        """The state the controller gets: the sensors' measurement, or the EKF's estimate."""
+        if self.estimation is not None:
+            self.estimate, self.measured, self._estimation_row = self.estimation.measure(self.observation)
+            return self.estimate.state
         self.measured = self.sensors.measure(self.observation.state)
         return self.measured
 
@@ -147,6 +160,7 @@ class ClosedLoop:
             "fallback": step.fallback,
             "saturated_wheels": sum(w.saturated for w in wheels),
         }
+        row.update(self._estimation_row)
         if wheels and not trace.wheel_names:
             trace.wheel_names = tuple(w.name for w in wheels)
         wheel_array = (np.array([[w.slip_angle_rad, w.slip_ratio, w.normal_load_n, float(w.saturated)]
@@ -177,8 +191,13 @@ class ClosedLoop:
             self.reason += f" while braking to a stop ({self.failure_reason})"
 
     def metrics(self, *, wall_time_s: float) -> dict:
-        return compute_metrics(self.trace, status=self.status, status_reason=self.reason, ts_s=self.ts_s,
-                               wall_time_s=wall_time_s)
+        metrics = compute_metrics(self.trace, status=self.status, status_reason=self.reason, ts_s=self.ts_s,
+                                  wall_time_s=wall_time_s)
+        if self.estimation is not None:
+            metrics["estimator"] = "ekf"
+            metrics.update(estimation_metrics(self.trace.arrays(), ts_s=self.ts_s))
+            metrics["gnss_fixes_dropped"] = self.estimation.ekf.stale_fixes
+        return metrics
 
 
 def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant, road: Road,

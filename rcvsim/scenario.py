@@ -21,6 +21,7 @@ from mpc.reference import DIFFERENCES
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.bounds import check_scenario_bounds
 from rcvsim.config import Fields, ScenarioError, check_number
+from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, parse_estimator
 from rcvsim.numbers import PATH_CHARS_MAX, cut, shown
 from rcvsim.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
 from rcvsim.speed_profile import KINDS as SPEED_PROFILE_KINDS, SpeedProfileSpec
@@ -38,7 +39,7 @@ SEGMENT_TYPES = ("straight", "arc", "clothoid")
 
 _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
              "duration_s", "equations", "start", "mpc", "controllers", "baselines", "plant", "notes",
-             "speed_profile")
+             "speed_profile", "estimator")
 _SPEED_PROFILE_KEYS = ("kind", "lateral_accel_max_mps2", "accel_max_mps2", "decel_max_mps2")
 _CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "closed")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
@@ -69,6 +70,8 @@ class NoiseSpec:
     rtk_m: float = THESIS_RTK_M
     latency_s: Mapping[str, float] = dataclasses.field(default_factory=lambda: dict.fromkeys(THESIS_NOISE_SIGMA, 0.0))
     actuation_delay_s: float = 0.0
+    # The car's channels that `estimator: ekf` fuses (rcvsim.estimation.config); unused otherwise.
+    channels: ChannelSpec = ChannelSpec()
 
     def uniform_latency_s(self) -> float | None:
         """The latency if every channel has the same one, else None."""
@@ -123,6 +126,8 @@ class Scenario:
     speed_profile: SpeedProfileSpec = SpeedProfileSpec()
     # Controllers whose tuning came from DEFAULT_TUNING_FILE, not from the scenario.
     default_tuned: frozenset[str] = frozenset()
+    # "none": the controller gets the sensors' measurements (the thesis); "ekf": rcvsim.estimation.
+    estimator: str = "none"
 
     def tuning_source(self, name: str) -> str:
         """'scenario', 'default' (assets/rcv/tuning.yaml) or 'baselines' for pure pursuit/Stanley."""
@@ -329,7 +334,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         start_heading_offset_rad=start.number("heading_offset_rad", 0.0),
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
-        speed_profile=speed_profile, default_tuned=default_tuned)
+        speed_profile=speed_profile, default_tuned=default_tuned,
+        estimator=parse_estimator(top.raw("estimator", "none")))
     # What the vehicle can do and the other stated ranges (docs/bounds.md).
     check_scenario_bounds(scenario)
     return scenario
@@ -473,7 +479,8 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
 
 
 def _parse_noise(raw: Any) -> NoiseSpec:
-    f = Fields(raw, "noise", accepted=("enabled", "sigma", "rtk_m", "latency_s", "actuation_delay_s"))
+    f = Fields(raw, "noise", accepted=("enabled", "sigma", "rtk_m", "latency_s", "actuation_delay_s",
+                                       *CHANNEL_KEYS))
     sigma_raw = f.raw("sigma", {})
     s = Fields(sigma_raw, "noise.sigma", accepted=tuple(THESIS_NOISE_SIGMA))
     sigma = {k: s.number(k, v, minimum=0.0) for k, v in THESIS_NOISE_SIGMA.items()}
@@ -484,7 +491,8 @@ def _parse_noise(raw: Any) -> NoiseSpec:
     else:
         figure = check_number(latency_raw, f.at("latency_s"), minimum=0.0, maximum=DELAY_MAX_S)
         latency = dict.fromkeys(THESIS_NOISE_SIGMA, figure)
-    return NoiseSpec(enabled=f.boolean("enabled", False), sigma=sigma,
+    enabled = f.boolean("enabled", False)
+    return NoiseSpec(enabled=enabled, sigma=sigma, channels=parse_channels(f, enabled=enabled),
                      # A uniform draw over more than ~1e308 overflows; 1 km is already meaningless.
                      rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0, maximum=1000.0), latency_s=latency,
                      actuation_delay_s=f.number("actuation_delay_s", 0.0, minimum=0.0, maximum=DELAY_MAX_S))

@@ -34,7 +34,9 @@ class Trace:
     references[k]: (hp + 1, 2) the reference points tracked at step k.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, *, extra_columns: tuple[str, ...] = ()) -> None:
+        # Columns beyond COLUMNS that every row carries (the estimator's, rcvsim.estimation.loop).
+        self.columns = COLUMNS + tuple(extra_columns)
         self._rows: list[dict[str, Any]] = []
         self.predictions: list[np.ndarray] = []
         self.references: list[np.ndarray] = []
@@ -43,7 +45,7 @@ class Trace:
 
     def append(self, row: dict[str, Any], *, prediction_xy: np.ndarray, reference_xy: np.ndarray,
                wheels: np.ndarray | None = None) -> None:
-        missing = set(COLUMNS) - set(row)
+        missing = set(self.columns) - set(row)
         if missing:
             raise KeyError(f"trace row lacks {sorted(missing)}")
         self._rows.append(row)
@@ -56,7 +58,7 @@ class Trace:
         return len(self._rows)
 
     def column(self, name: str) -> np.ndarray:
-        if name not in COLUMNS:
+        if name not in self.columns:
             raise KeyError(f"trace column: unknown {name!r}")
         values = [row[name] for row in self._rows]
         if name in _TEXT_COLUMNS:
@@ -65,14 +67,14 @@ class Trace:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Every column by name: (steps,) float arrays, object arrays for the text columns."""
-        return {name: self.column(name) for name in COLUMNS}
+        return {name: self.column(name) for name in self.columns}
 
     def to_csv_text(self) -> str:
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")
-        writer.writerow(COLUMNS)
+        writer.writerow(self.columns)
         for row in self._rows:
-            writer.writerow([_format(row[c]) for c in COLUMNS])
+            writer.writerow([_format(row[c]) for c in self.columns])
         return buffer.getvalue()
 
     def write_csv(self, path: FilePath) -> None:
@@ -88,11 +90,14 @@ def _format(value: Any) -> str:
 
 
 def read_trace_csv(path: FilePath) -> dict[str, np.ndarray]:
-    """Read a trace.csv back into columns (numeric columns as float arrays)."""
+    """Read a trace.csv back into columns (numeric columns as float arrays), extra columns
+    (an estimator's) included."""
     with open(path, newline="") as handle:
-        rows = list(csv.DictReader(handle))
+        reader = csv.DictReader(handle)
+        rows = list(reader)
+        header = tuple(reader.fieldnames or ())
     out = {}
-    for name in COLUMNS:
+    for name in COLUMNS + tuple(n for n in header if n not in COLUMNS):
         values = [r[name] for r in rows]
         out[name] = np.array(values, dtype=object if name in _TEXT_COLUMNS else float)
     return out

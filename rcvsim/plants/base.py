@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from typing import Protocol
 
 from mpc.types import Command, VehicleState
@@ -29,6 +30,7 @@ class WheelObservation:
     normal_load_n: float
     in_contact: bool
     saturated: bool
+    spin_radps: float = math.nan   # wheel spin rate (the wheel-speed sensor); NaN if not simulated
 
 
 @dataclasses.dataclass(frozen=True, slots=True)

@@ -562,6 +562,7 @@ class MujocoPlant:
                 normal_load_n=float(self._normal_load[i]),
                 in_contact=bool(self._in_contact[i]),
                 saturated=bool(tyre.saturated[i]),
+                spin_radps=float(d.qvel[self._spin_dof[i]]),
             )
             for i, corner in enumerate(mjmodel.CORNERS))
         self._update_status(x_m=x_m, y_m=y_m, rot=rot)

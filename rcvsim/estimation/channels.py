@@ -1,0 +1,157 @@
+"""The car's sensors for the estimator: GNSS, IMU and wheel speeds (configured in noise:, see
+rcvsim.estimation.config).
+
+Sampling: the plant is read once a control period, so every channel samples at control steps.
+The IMU and the wheel-speed sensors sample every step. The gyro reads the yaw rate of that
+instant; the accelerometer, like a real IMU's delta-velocity output, the mean body-frame
+specific force over the period that just ended (from the change of vx and vy and the yaw rate
+at both ends; gravity compensated: a flat-road IMU). Wheel speeds: the MuJoCo wheels' spin
+times the nominal radius, or on a plant without wheels (the bicycle) the CoG velocity carried to
+each wheel and projected on its heading (rcvsim.estimation.model.wheel_speed).
+A GNSS epoch is the first step at or after each tick of rate_hz (so the mean rate is exact);
+its fix (position, dual-antenna heading, Doppler velocity in the world frame) reaches the
+filter latency_s later, at the first step at or after that time, tagged with the step it was
+sampled at. No epoch inside an outage window. At step 0 the car stands still, so the first
+epoch's fix is handed over at once (the receiver has had it for longer than its latency).
+
+Errors: Gaussian with the channel's sigma, the GNSS position also uniform within +-rtk_m, the
+IMU's turn-on biases drawn once at the start. Draw order is fixed: the biases, then per step the
+gyro, the accelerometer (2), the wheels (4), and at an epoch position (2), RTK (2), heading,
+velocity (2), so a seed gives the same run every time. With noise.enabled false nothing is
+drawn and every channel is exact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mpc.types import VehicleState
+from rcvsim.estimation import model
+from rcvsim.estimation.config import ChannelSpec
+
+# A latency within this many periods of a whole number is that whole number (float rounding).
+_WHOLE_TOLERANCE = 1e-9
+
+
+@dataclasses.dataclass(frozen=True)
+class GnssFix:
+    sample_step: int
+    position_m: tuple[float, float]
+    heading_rad: float | None          # None: no dual antenna
+    velocity_mps: tuple[float, float] | None   # world frame; None: not used
+
+
+@dataclasses.dataclass(frozen=True)
+class Readings:
+    """What the sensors hand over at one control step."""
+
+    step: int
+    yaw_rate_radps: float
+    ax_mps2: float                      # mean over the step that just ended (0 at step 0)
+    ay_mps2: float
+    wheel_speeds_mps: tuple[float, ...]   # FL, FR, RL, RR
+    steer_front_rad: float
+    steer_rear_rad: float
+    fixes: tuple[GnssFix, ...] = ()     # delivered at this step (sampled earlier)
+
+
+class CarSensors:
+    def __init__(self, channels: ChannelSpec, *, rng: np.random.Generator, ts_s: float,
+                 wheel_positions_m: tuple[tuple[float, float], ...], wheel_radius_m: float) -> None:
+        self._spec = channels
+        self._rng = rng
+        self._ts_s = ts_s
+        self._wheels = wheel_positions_m
+        self._radius_m = wheel_radius_m
+        imu = channels.imu
+        if channels.enabled:
+            draws = rng.normal(0.0, [imu.yaw_rate_bias_sigma_radps, imu.accel_bias_sigma_mps2,
+                                     imu.accel_bias_sigma_mps2])
+            self.biases = (float(draws[0]), float(draws[1]), float(draws[2]))
+        else:
+            self.biases = (0.0, 0.0, 0.0)   # yaw rate [rad/s], ax, ay [m/s^2]
+        periods = channels.gnss.latency_s / ts_s
+        whole = round(periods)
+        self.latency_steps = int(whole if abs(periods - whole) < _WHOLE_TOLERANCE else math.ceil(periods))
+        self._pending: list[tuple[int, GnssFix]] = []
+        self._previous: VehicleState | None = None
+        self._step = 0
+
+    def read(self, state: VehicleState, *, steer_front_rad: float, steer_rear_rad: float,
+             spins_radps: tuple[float, ...] = ()) -> Readings:
+        """The readings of the true `state` at this step; spins_radps: the wheels' spin rates
+        (FL, FR, RL, RR), empty for a plant without wheels."""
+        k, spec, rng = self._step, self._spec, self._rng
+        on = spec.enabled
+        imu = spec.imu
+        previous = self._previous
+        if previous is None:
+            ax = ay = 0.0
+        else:
+            dt = self._ts_s
+            ax = ((state.vx_mps - previous.vx_mps) / dt
+                  - 0.5 * (state.yaw_rate_radps * state.vy_mps + previous.yaw_rate_radps * previous.vy_mps))
+            ay = ((state.vy_mps - previous.vy_mps) / dt
+                  + 0.5 * (state.yaw_rate_radps * state.vx_mps + previous.yaw_rate_radps * previous.vx_mps))
+        gyro = state.yaw_rate_radps
+        if spins_radps and all(math.isfinite(w) for w in spins_radps):
+            wheels = [w * self._radius_m for w in spins_radps]
+        else:
+            s = _state_vector(state)
+            steers = (steer_front_rad, steer_front_rad, steer_rear_rad, steer_rear_rad)
+            wheels = [float(model.wheel_speed(s, x_m=x, y_m=y, steer_rad=d)[0][0])
+                      for (x, y), d in zip(self._wheels, steers)]
+        if on:
+            bias_r, bias_ax, bias_ay = self.biases
+            gyro += bias_r + rng.normal(0.0, imu.yaw_rate_sigma_radps)
+            noise = rng.normal(0.0, imu.accel_sigma_mps2, size=2)
+            ax += bias_ax + noise[0]
+            ay += bias_ay + noise[1]
+            wheels = list(np.asarray(wheels) + rng.normal(0.0, spec.wheels.speed_sigma_mps, size=4))
+        fixes = []
+        if self._epoch(k) and not spec.gnss.in_outage(k * self._ts_s):
+            fix = self._fix(state, k)
+            if k == 0:
+                fixes.append(fix)
+            else:
+                self._pending.append((k + self.latency_steps, fix))
+        due = [fix for at, fix in self._pending if at <= k]
+        self._pending = [(at, fix) for at, fix in self._pending if at > k]
+        self._previous = state
+        self._step += 1
+        return Readings(step=k, yaw_rate_radps=float(gyro), ax_mps2=float(ax), ay_mps2=float(ay),
+                        wheel_speeds_mps=tuple(float(w) for w in wheels), steer_front_rad=steer_front_rad,
+                        steer_rear_rad=steer_rear_rad, fixes=tuple(fixes + due))
+
+    def _epoch(self, k: int) -> bool:
+        if k == 0:
+            return True
+        rate_ts = self._spec.gnss.rate_hz * self._ts_s
+        return math.floor(k * rate_ts + _WHOLE_TOLERANCE) > math.floor((k - 1) * rate_ts + _WHOLE_TOLERANCE)
+
+    def _fix(self, state: VehicleState, k: int) -> GnssFix:
+        g = self._spec.gnss
+        x, y, psi = state.x_m, state.y_m, state.yaw_rad
+        c, s = math.cos(psi), math.sin(psi)
+        vel = [state.vx_mps * c - state.vy_mps * s, state.vx_mps * s + state.vy_mps * c]
+        if self._spec.enabled:
+            rng = self._rng
+            noise = rng.normal(0.0, g.position_sigma_m, size=2)
+            rtk = rng.uniform(-g.rtk_m, g.rtk_m, size=2)
+            x += noise[0] + rtk[0]
+            y += noise[1] + rtk[1]
+            psi += rng.normal(0.0, g.heading_sigma_rad)
+            v_noise = rng.normal(0.0, g.velocity_sigma_mps, size=2)
+            vel = [vel[0] + v_noise[0], vel[1] + v_noise[1]]
+        return GnssFix(sample_step=k, position_m=(float(x), float(y)),
+                       heading_rad=float(psi) if g.heading else None,
+                       velocity_mps=(float(vel[0]), float(vel[1])) if g.velocity else None)
+
+
+def _state_vector(state: VehicleState) -> np.ndarray:
+    s = np.zeros(model.STATE_SIZE)
+    s[:6] = (state.x_m, state.y_m, state.yaw_rad, state.vx_mps, state.vy_mps, state.yaw_rate_radps)
+    return s

@@ -1,0 +1,238 @@
+"""The extended Kalman filter between the car's sensors and the controllers.
+
+Per control step k: propagate the state with the accelerometer (rcvsim.estimation.model), then
+update sequentially with step k's measurements: GNSS position, heading and velocity first (so a
+heading is fixed before the heading-dependent velocity is used), then the gyro and the four
+wheel speeds. Updates use the Joseph form, which keeps P symmetric and positive with the tiny
+variances of exact channels.
+
+GNSS latency by buffering and re-propagating: each step's prior, accelerometer input and
+measurements are kept for the last latency + 2 steps. A fix sampled at step j < k is added to
+step j's measurements and the filter is run again from step j's prior to step k: the result is
+the estimate the filter would have had with the fix on time. A fix older than the buffer is
+dropped (counted in `stale_fixes`).
+
+Noise: R of each channel is its configured variance (GNSS position: sigma^2 plus the RTK
+uniform's rtk^2/3); with noise off every R is 0, floored at R_FLOOR so each update stays a
+division by a positive number; then the updated states equal the measurements to ~1e-9.
+Q: the accelerometer's noise through the input Jacobian, a random walk on the yaw rate (the
+model has no steering dynamics), slow random walks on the biases, and a small model-error
+noise on position and velocity (EkfTuning).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+
+import numpy as np
+
+from mpc.types import VehicleState
+from rcvsim.estimation import model
+from rcvsim.estimation.channels import GnssFix, Readings
+from rcvsim.estimation.config import ChannelSpec
+
+R_FLOOR = 1e-14
+# Without a dual antenna the filter starts with this heading uncertainty (a compass-grade guess).
+INITIAL_HEADING_SIGMA_RAD = 0.1
+# Side slip at rest is zero, known to this standard deviation.
+INITIAL_VY_SIGMA_MPS = 0.01
+
+
+@dataclasses.dataclass(frozen=True)
+class EkfTuning:
+    # Yaw acceleration as white noise [rad/s^2 per sqrt(Hz)]: the s-turn at 50 kph needs ~0.13 rad/s^2
+    # from the curvature ramps, steering corrections more.
+    yaw_accel_density: float = 0.1
+    # Bias instability [unit/s per sqrt(Hz)] as a fraction of the turn-on bias sigma: the bias
+    # may drift by ~this share of its spread in a second.
+    bias_drift_fraction: float = 0.01
+    # What the model leaves out (chassis roll and pitch moving the GNSS antenna and the IMU, the
+    # discretisation) as white noise on the position [m per sqrt(s)] and velocity
+    # [m/s per sqrt(s)]. Never zero: with exact channels it keeps P well above R_FLOOR, so each
+    # update takes the measurement whole.
+    position_density: float = 0.001
+    velocity_density: float = 0.005
+    # The wheels' slip k_w: its spread at the start and how fast it changes [1 per sqrt(s)]
+    # (it follows the drive force).
+    wheel_slip_sigma: float = 0.01
+    wheel_slip_density: float = 0.002
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """The filter's output at one step: the state the controllers get, with covariance."""
+
+    state: VehicleState
+    covariance: np.ndarray          # (6, 6) over x, y, psi, vx, vy, r (model.OUTPUT order)
+    full_state: np.ndarray          # (10,), biases and wheel slip included (rcvsim.estimation.model)
+    full_covariance: np.ndarray     # (10, 10)
+
+
+@dataclasses.dataclass
+class _Step:
+    k: int
+    accel: tuple[float, float]      # the accelerometer's input into this step
+    prior: np.ndarray
+    prior_cov: np.ndarray
+    measurements: list
+    post: np.ndarray | None = None
+    post_cov: np.ndarray | None = None
+
+
+class Ekf:
+    def __init__(self, channels: ChannelSpec, *, ts_s: float, wheel_positions_m: tuple[tuple[float, float], ...],
+                 latency_steps: int, tuning: EkfTuning = EkfTuning()) -> None:
+        self._spec = channels
+        self._ts_s = ts_s
+        self._wheels = wheel_positions_m
+        self._tuning = tuning
+        self._steps: collections.deque[_Step] = collections.deque(maxlen=latency_steps + 2)
+        self.stale_fixes = 0
+        on = channels.enabled
+        g, imu, w = channels.gnss, channels.imu, channels.wheels
+
+        def var(sigma: float) -> float:
+            return max(sigma * sigma, R_FLOOR) if on else R_FLOOR
+
+        self._r_position = max(var(g.position_sigma_m) + (g.rtk_m ** 2 / 3.0 if on else 0.0), R_FLOOR)
+        self._r_heading = var(g.heading_sigma_rad)
+        self._r_velocity = var(g.velocity_sigma_mps)
+        self._r_gyro = var(imu.yaw_rate_sigma_radps)
+        self._r_wheel = var(w.speed_sigma_mps)
+        self._accel_var = imu.accel_sigma_mps2 ** 2 if on else 0.0
+        bias_sigma = (imu.yaw_rate_bias_sigma_radps, imu.accel_bias_sigma_mps2, imu.accel_bias_sigma_mps2)
+        self._bias_var = np.array([s * s for s in bias_sigma]) if on else np.zeros(3)
+        drift = tuning.bias_drift_fraction
+        self._bias_q = self._bias_var * drift * drift * ts_s
+        self._q_yaw_rate = tuning.yaw_accel_density ** 2 * ts_s
+        self._q_model = np.zeros(model.STATE_SIZE)
+        self._q_model[[model.X, model.Y]] = tuning.position_density ** 2 * ts_s
+        self._q_model[[model.VX, model.VY]] = tuning.velocity_density ** 2 * ts_s
+        self._q_model[model.K_W] = tuning.wheel_slip_density ** 2 * ts_s
+
+    def step(self, readings: Readings) -> Estimate:
+        measurements = self._imu_measurements(readings)
+        if not self._steps:
+            prior, prior_cov = self._initial(readings)
+            measurements = []   # the initial state is made from this step's readings
+        else:
+            last = self._steps[-1]
+            prior, prior_cov = self._predict(last.post, last.post_cov, readings)
+        current = _Step(k=readings.step, accel=(readings.ax_mps2, readings.ay_mps2), prior=prior,
+                        prior_cov=prior_cov, measurements=measurements)
+        self._steps.append(current)
+        first = len(self._steps) - 1
+        for fix in readings.fixes:
+            if fix.sample_step == readings.step and len(self._steps) == 1:
+                continue   # the initial fix, already in the initial state
+            index = fix.sample_step - self._steps[0].k
+            if index < 0:
+                self.stale_fixes += 1
+                continue
+            self._steps[index].measurements[:0] = self._gnss_measurements(fix)
+            first = min(first, index)
+        self._refilter(first)
+        return self._estimate(current)
+
+    # -- the filter ------------------------------------------------------------------------
+
+    def _refilter(self, first: int) -> None:
+        steps = self._steps
+        for i in range(first, len(steps)):
+            step = steps[i]
+            if i > first:
+                before = steps[i - 1]
+                step.prior, step.prior_cov = self._propagate(before.post, before.post_cov, step.accel)
+            s, p = step.prior.copy(), step.prior_cov.copy()
+            for kind, z, h_of, r in sorted(step.measurements, key=lambda m: _ORDER[m[0]]):
+                s, p = _update(s, p, z=z, h_of=h_of, r=r, angle=kind == "heading")
+            step.post, step.post_cov = s, p
+
+    def _predict(self, s: np.ndarray, p: np.ndarray, readings: Readings) -> tuple[np.ndarray, np.ndarray]:
+        return self._propagate(s, p, (readings.ax_mps2, readings.ay_mps2))
+
+    def _propagate(self, s: np.ndarray, p: np.ndarray, accel: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+        dt = self._ts_s
+        ax, ay = accel
+        jac = model.propagate_jacobian(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt)
+        g = model.input_jacobian(s, dt_s=dt)
+        q = self._accel_var * (g @ g.T)
+        q[np.diag_indices(model.STATE_SIZE)] += self._q_model
+        q[model.R, model.R] += self._q_yaw_rate
+        q[model.B_R:model.K_W, model.B_R:model.K_W] += np.diag(self._bias_q)
+        out = model.propagate(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt)
+        cov = jac @ p @ jac.T + q
+        return out, 0.5 * (cov + cov.T)
+
+    def _initial(self, readings: Readings) -> tuple[np.ndarray, np.ndarray]:
+        """From the first readings: the car stands still at step 0."""
+        fix = next((f for f in readings.fixes if f.sample_step == readings.step), None)
+        if fix is None:
+            raise ValueError("the first readings carry no GNSS fix: the filter cannot start")
+        s = np.zeros(model.STATE_SIZE)
+        var = np.zeros(model.STATE_SIZE)
+        s[model.X], s[model.Y] = fix.position_m
+        var[model.X] = var[model.Y] = self._r_position
+        if fix.heading_rad is not None:
+            s[model.PSI], var[model.PSI] = fix.heading_rad, self._r_heading
+        else:
+            var[model.PSI] = INITIAL_HEADING_SIGMA_RAD ** 2
+        s[model.VX] = float(np.mean(readings.wheel_speeds_mps))
+        var[model.VX] = self._r_wheel / len(readings.wheel_speeds_mps)
+        var[model.VY] = INITIAL_VY_SIGMA_MPS ** 2 if self._spec.enabled else 0.0
+        s[model.R] = readings.yaw_rate_radps
+        var[model.R] = self._r_gyro + self._bias_var[0]
+        var[model.B_R:model.K_W] = self._bias_var
+        var[model.K_W] = self._tuning.wheel_slip_sigma ** 2
+        cov = np.diag(var)
+        cov[model.R, model.B_R] = cov[model.B_R, model.R] = -self._bias_var[0]   # r = gyro - bias
+        return s, cov
+
+    # -- measurements ------------------------------------------------------------------------
+
+    def _gnss_measurements(self, fix: GnssFix) -> list:
+        out = [("position", np.array(fix.position_m), model.position, self._r_position * np.eye(2))]
+        if fix.heading_rad is not None:
+            out.append(("heading", np.array([fix.heading_rad]), model.heading, np.array([[self._r_heading]])))
+        if fix.velocity_mps is not None:
+            out.append(("velocity", np.array(fix.velocity_mps), model.world_velocity,
+                        self._r_velocity * np.eye(2)))
+        return out
+
+    def _imu_measurements(self, readings: Readings) -> list:
+        out = [("gyro", np.array([readings.yaw_rate_radps]), model.gyro, np.array([[self._r_gyro]]))]
+        steers = (readings.steer_front_rad, readings.steer_front_rad, readings.steer_rear_rad,
+                  readings.steer_rear_rad)
+        for (x, y), steer, speed in zip(self._wheels, steers, readings.wheel_speeds_mps):
+            def h_of(s, x=x, y=y, steer=steer):
+                return model.wheel_speed(s, x_m=x, y_m=y, steer_rad=steer)
+            out.append(("wheel", np.array([speed]), h_of, np.array([[self._r_wheel]])))
+        return out
+
+    def _estimate(self, step: _Step) -> Estimate:
+        s, p = step.post, step.post_cov
+        idx = list(model.OUTPUT)
+        state = VehicleState(x_m=float(s[model.X]), y_m=float(s[model.Y]), yaw_rad=float(s[model.PSI]),
+                             vx_mps=float(s[model.VX]), vy_mps=float(s[model.VY]),
+                             yaw_rate_radps=float(s[model.R]))
+        return Estimate(state=state, covariance=p[np.ix_(idx, idx)].copy(), full_state=s.copy(),
+                        full_covariance=p.copy())
+
+
+_ORDER = {"position": 0, "heading": 1, "velocity": 2, "gyro": 3, "wheel": 4}
+
+
+def _update(s: np.ndarray, p: np.ndarray, *, z: np.ndarray, h_of, r: np.ndarray,
+            angle: bool) -> tuple[np.ndarray, np.ndarray]:
+    predicted, h = h_of(s)
+    innovation = z - predicted
+    if angle:
+        innovation = np.array([math.remainder(float(v), 2.0 * math.pi) for v in innovation])
+    ph = p @ h.T
+    gain = np.linalg.solve(h @ ph + r, ph.T).T
+    s = s + gain @ innovation
+    a = np.eye(len(s)) - gain @ h
+    p = a @ p @ a.T + gain @ r @ gain.T
+    return s, 0.5 * (p + p.T)
