@@ -39,6 +39,7 @@ import numpy as np
 
 from mpc.strict_yaml import YamlError, read_yaml_file
 from rcvsim.config import Fields, ScenarioError, check_number
+from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.numbers import PATH_CHARS_MAX, cut, shown
 from rcvsim.plugins import PluginError, is_plugin_spec, load_factory
 from rcvsim.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario, resolve_scenario_file
@@ -163,7 +164,8 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     controller = top.string("controller", scenario.default_controller)
     _check_controller(controller, top.at("controller"))
     plant = top.string("plant", scenario.default_plant, choices=PLANT_NAMES)
-    metrics = _names(top, "metrics", choices=METRIC_NAMES, what="metric")
+    # The estimation metrics exist in runs with `estimator: ekf` only (empty cells otherwise).
+    metrics = _names(top, "metrics", choices=METRIC_NAMES + ESTIMATION_METRIC_NAMES, what="metric")
     group_by = _names(top, "group_by", choices=names, what="axis",
                       default=[n for n in names if n != "seed"], allow_empty=True)
     figures = _figures(top, metrics=metrics, axes=axes)

@@ -20,6 +20,7 @@ from rcvsim.cli import main
 from rcvsim.config import ScenarioError
 from rcvsim.scenario import load_scenario
 from rcvsim.sweep import SweepProgress, run_sweep
+from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.sweep_spec import METRIC_NAMES, load_sweep_spec
 from rcvsim.sweep_worker import init_worker, run_row
 
@@ -205,7 +206,7 @@ metrics: [max_deviation_m]
      "s.yaml: workers: unknown key; accepted: scenario, plant, controller, set, axes, metrics, group_by, figures, "
      "write_runs"),
     ("scenario: sturn\naxes: {speed_mps: [8]}\nmetrics: [max_dev]\n",
-     "s.yaml: metrics[0]: unknown metric 'max_dev'; accepted: " + ", ".join(METRIC_NAMES)),
+     "s.yaml: metrics[0]: unknown metric 'max_dev'; accepted: " + ", ".join(METRIC_NAMES + ESTIMATION_METRIC_NAMES)),
     ("scenario: sturn\naxes: {speed_mps: {start: 8, stop: 4, step: 1}}\nmetrics: [max_deviation_m]\n",
      "s.yaml: axes.speed_mps.step: must step from start towards stop, got 1"),
     ("scenario: sturn\naxes: {controller: [lqr]}\nmetrics: [max_deviation_m]\n",

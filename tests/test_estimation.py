@@ -1,0 +1,241 @@
+"""The EKF of issue 15 (rcvsim.estimation): model Jacobians against finite differences, the
+car's channels, latency by re-propagation, exactness without noise, dead reckoning through a
+GNSS outage, the scenario keys and the consistency figures."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from mpc.types import VehicleState
+from rcvsim.config import ScenarioError
+from rcvsim.estimation import model
+from rcvsim.estimation.channels import CarSensors
+from rcvsim.estimation.config import ChannelSpec, GnssSpec
+from rcvsim.estimation.consistency import nees_band
+from rcvsim.estimation.ekf import Ekf
+from rcvsim.estimation.loop import ESTIMATION_COLUMNS
+from rcvsim.scenario import load_scenario
+from rcvsim.session import simulate
+from rcvsim.trace import COLUMNS, read_trace_csv
+
+TS_S = 0.03
+WHEELS = model.wheel_positions_m(lf_m=1.1, lr_m=0.9, track_width_m=1.5)
+OUT_NAMES = model.STATE_NAMES[:6]
+# Central differences with step 1e-6 on functions with O(1) second derivatives: ~1e-10 truncation.
+JACOBIAN_TOLERANCE = 1e-7
+
+
+def _state(seed: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    s = rng.normal(0.0, 1.0, model.STATE_SIZE)
+    s[model.VX] = 12.0 + s[model.VX]
+    s[model.PSI] = 2.5                    # far from 0: sin and cos both matter
+    s[model.K_W] = 0.01 * s[model.K_W]
+    return s
+
+
+def _numeric_jacobian(f, s: np.ndarray, *, step: float = 1e-6) -> np.ndarray:
+    columns = []
+    for i in range(len(s)):
+        up, down = s.copy(), s.copy()
+        up[i] += step
+        down[i] -= step
+        columns.append((np.atleast_1d(f(up)) - np.atleast_1d(f(down))) / (2.0 * step))
+    return np.array(columns).T
+
+
+def test_propagation_jacobian_matches_finite_differences():
+    s = _state()
+    kwargs = dict(ax_mps2=1.3, ay_mps2=-2.1, dt_s=0.05)
+    analytic = model.propagate_jacobian(s, **kwargs)
+    numeric = _numeric_jacobian(lambda z: model.propagate(z, **kwargs), s)
+    np.testing.assert_allclose(analytic, numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
+
+
+def test_input_jacobian_matches_finite_differences():
+    s = _state(5)
+    numeric = _numeric_jacobian(lambda u: model.propagate(s, ax_mps2=u[0], ay_mps2=u[1], dt_s=0.05),
+                                np.array([0.7, -0.4]))
+    np.testing.assert_allclose(model.input_jacobian(s, dt_s=0.05), numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
+
+
+@pytest.mark.parametrize("name", ["position", "heading", "world_velocity", "gyro", "wheel"])
+def test_measurement_jacobians_match_finite_differences(name):
+    s = _state(11)
+    if name == "wheel":
+        def h_of(z):
+            return model.wheel_speed(z, x_m=1.1, y_m=-0.75, steer_rad=0.2)
+    else:
+        h_of = getattr(model, name)
+    analytic = h_of(s)[1]
+    numeric = _numeric_jacobian(lambda z: h_of(z)[0], s)
+    np.testing.assert_allclose(analytic, numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
+
+
+def test_the_model_propagates_a_steady_turn_along_its_circle():
+    """A steady turn (constant speed and yaw rate, the accelerometer reading the centripetal
+    r vx) stays on its circle: the midpoint rule's error is O(dt^3) per step, so over 100 steps
+    of 0.03 s at 10 m/s and R 20 m the position is right within 1 mm."""
+    vx, r = 10.0, 0.5
+    s = np.zeros(model.STATE_SIZE)
+    s[model.VX], s[model.R] = vx, r
+    for _ in range(100):
+        s = model.propagate(s, ax_mps2=0.0, ay_mps2=r * vx, dt_s=TS_S)
+    psi = r * 100 * TS_S
+    radius = vx / r
+    assert s[model.PSI] == pytest.approx(psi, abs=1e-12)
+    assert s[model.VX] == pytest.approx(vx, abs=1e-12) and s[model.VY] == pytest.approx(0.0, abs=1e-12)
+    assert math.hypot(s[model.X] - radius * math.sin(psi), s[model.Y] - radius * (1 - math.cos(psi))) < 1e-3
+
+
+def _truth(n: int) -> list[VehicleState]:
+    """A car accelerating into a turn: every channel changes from step to step."""
+    out = []
+    x = y = psi = 0.0
+    for k in range(n):
+        t = k * TS_S
+        vx, vy, r = 5.0 + 0.5 * t, 0.05 * math.sin(t), 0.2 * math.sin(0.5 * t)
+        out.append(VehicleState(x_m=x, y_m=y, yaw_rad=psi, vx_mps=vx, vy_mps=vy, yaw_rate_radps=r))
+        x += TS_S * (vx * math.cos(psi) - vy * math.sin(psi))
+        y += TS_S * (vx * math.sin(psi) + vy * math.cos(psi))
+        psi += TS_S * r
+    return out
+
+
+def _readings(channels: ChannelSpec, truth: list[VehicleState], *, seed: int = 4):
+    sensors = CarSensors(channels, rng=np.random.default_rng(seed), ts_s=TS_S, wheel_positions_m=WHEELS,
+                         wheel_radius_m=0.3)
+    return sensors, [sensors.read(s, steer_front_rad=0.02, steer_rear_rad=0.0) for s in truth]
+
+
+def test_channels_are_seeded_and_gnss_comes_at_its_rate_and_latency():
+    channels = ChannelSpec(enabled=True, gnss=GnssSpec(rate_hz=10.0, latency_s=0.1))
+    truth = _truth(100)
+    sensors, first = _readings(channels, truth)
+    _, again = _readings(channels, truth)
+    _, other = _readings(channels, truth, seed=5)
+    assert first == again and first != other
+    assert sensors.latency_steps == 4                     # 0.1 s at 0.03 s: the fourth step after
+    samples = [f.sample_step for r in first for f in r.fixes]
+    delivered = [r.step for r in first for f in r.fixes]
+    assert samples[0] == 0 and delivered[0] == 0          # the standing start's fix at once
+    assert [d - s for s, d in zip(samples[1:], delivered[1:])] == [4] * (len(samples) - 1)
+    # 10 Hz on a 0.03 s grid: epochs at the first step at or after each 0.1 s tick.
+    assert samples[:6] == [0, 4, 7, 10, 14, 17]
+
+
+def test_a_late_fix_gives_the_estimate_the_filter_would_have_had_on_time():
+    """Buffer and re-propagate: a filter whose fixes arrive 3 steps late equals, once a fix has
+    arrived and no newer one is pending, the filter that got every fix at its sample step."""
+    truth = _truth(120)
+    on_time = ChannelSpec(enabled=True, gnss=GnssSpec(latency_s=0.0))
+    late = dataclasses.replace(on_time, gnss=GnssSpec(latency_s=3 * TS_S))
+    sensors_a, readings_a = _readings(on_time, truth)
+    sensors_b, readings_b = _readings(late, truth)
+    ekf_a = Ekf(on_time, ts_s=TS_S, wheel_positions_m=WHEELS, latency_steps=sensors_a.latency_steps)
+    ekf_b = Ekf(late, ts_s=TS_S, wheel_positions_m=WHEELS, latency_steps=sensors_b.latency_steps)
+    samples = {f.sample_step for r in readings_a for f in r.fixes}
+    compared = 0
+    for ra, rb in zip(readings_a, readings_b):
+        a, b = ekf_a.step(ra), ekf_b.step(rb)
+        if not any(k in samples for k in range(ra.step - 2, ra.step + 1)):   # nothing in flight
+            np.testing.assert_allclose(b.full_state, a.full_state, rtol=0.0, atol=1e-9)
+            np.testing.assert_allclose(b.full_covariance, a.full_covariance, rtol=0.0, atol=1e-12)
+            compared += 1
+    assert compared >= 10 and ekf_b.stale_fixes == 0
+
+
+def _run(overrides: list[str], *, duration_s: float):
+    scenario = load_scenario("sturn_noisy", overrides=["estimator=ekf", f"duration_s={duration_s}", *overrides])
+    return simulate(scenario=scenario, controller="dynamic-2ws", plant="bicycle")
+
+
+def test_without_noise_the_estimate_is_the_truth():
+    """Noise off, GNSS at every step without latency: each step's updates with exact channels
+    (R floored at 1e-14) take the measurements whole, so the estimate equals the true state; the
+    filter still predicts and updates every step."""
+    result = _run(["noise.enabled=false", "noise.gnss.rate_hz=100", "noise.gnss.latency_s=0"], duration_s=8.0)
+    trace = result.trace
+    assert len(trace) == int(round(8.0 / TS_S))
+    assert np.max(trace.column("vx_mps")) > 5.0           # the car is moving, not standing
+    for name in OUT_NAMES:
+        error = np.abs(trace.column(name) - trace.column(f"est_{name}"))
+        assert np.max(error) < 1e-6, name
+
+
+def test_through_a_two_second_gnss_outage_the_filter_dead_reckons_and_its_covariance_grows(tmp_path):
+    start, end = 4.0, 6.0
+    result = _run([f"noise.gnss.outage={{start_s: {start}, duration_s: {end - start}}}"], duration_s=8.0)
+    trace = result.trace
+    assert result.status == "timeout" and len(trace) == int(round(8.0 / TS_S))   # the run went on
+    t = trace.column("time_s")
+    sample_t = trace.column("gnss_sample_time_s")
+    assert not np.any((sample_t >= start) & (sample_t < end))
+    sd_x = trace.column("est_sd_x_m")
+    delivered = np.flatnonzero(np.isfinite(sample_t))
+    last_before = delivered[sample_t[delivered] < start][-1]
+    first_after = delivered[sample_t[delivered] >= end][0]
+    blind = sd_x[last_before:first_after]                 # from the last fix to the next one
+    assert np.all(np.diff(blind) > 0.0)                    # dead reckoning: P grows every step
+    assert blind[-1] > 3.0 * blind[0]
+    assert sd_x[first_after + 30] < 0.5 * blind[-1]        # and shrinks once fixes come back
+    inside = (t >= start) & (t < end + 0.2)
+    error = np.hypot(trace.column("x_m") - trace.column("est_x_m"), trace.column("y_m") - trace.column("est_y_m"))
+    assert np.max(error[inside]) < 0.3
+    assert result.metrics["max_deviation_m"] < 0.3
+    # The estimator's columns travel with trace.csv.
+    trace.write_csv(tmp_path / "trace.csv")
+    back = read_trace_csv(tmp_path / "trace.csv")
+    assert set(ESTIMATION_COLUMNS) <= set(back)
+    np.testing.assert_allclose(back["est_sd_x_m"], sd_x, rtol=1e-8)
+
+
+def test_without_an_estimator_the_trace_and_metrics_are_the_thesis_ones():
+    scenario = load_scenario("sturn_noisy", overrides=["duration_s=1"])
+    assert scenario.estimator == "none"
+    result = simulate(scenario=scenario, controller="dynamic-2ws", plant="bicycle")
+    assert result.trace.columns == COLUMNS
+    assert "nees_mean" not in result.metrics
+
+
+def test_estimation_metrics_of_a_noisy_run():
+    result = _run([], duration_s=8.0)
+    m = result.metrics
+    assert m["estimator"] == "ekf" and m["nees_dof"] == 6
+    assert m["nees_step_band"] == pytest.approx([1.2373, 14.4494], abs=1e-4)
+    assert 0.0 < m["est_rms_error_yaw_rad"] < m["est_max_error_yaw_rad"]
+    assert m["raw_heading_rms_error_rad"] == pytest.approx(0.018, rel=0.3)   # Table 4.1's sigma, ~80 fixes
+
+
+def test_nees_band_is_the_chi_square_interval_of_the_mean():
+    # chi2(0.025; 120) = 91.573, chi2(0.975; 120) = 152.211 (tables), over 20 samples of 6 dof.
+    low, high = nees_band(dof=6, samples=20)
+    assert low == pytest.approx(91.573 / 20, abs=1e-3) and high == pytest.approx(152.211 / 20, abs=1e-3)
+
+
+@pytest.mark.parametrize("override,message", [
+    ("estimator=kalman", "sturn_noisy.yaml: estimator: unknown 'kalman'; accepted: none, ekf"),
+    ("noise.gnss.rate_hz=0", "sturn_noisy.yaml: noise.gnss.rate_hz: must be > 0, got 0"),
+    ("noise.gnss.latency_s=2", "sturn_noisy.yaml: noise.gnss.latency_s: must be <= 1, got 2"),
+    ("noise.gnss.outage=3", "sturn_noisy.yaml: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
+    ("noise.gnss.outage=[{start_s: 1}]", "sturn_noisy.yaml: noise.gnss.outage[0].duration_s: missing"),
+    ("noise.imu.gyro=1", "sturn_noisy.yaml: noise.imu.gyro: unknown key; accepted: yaw_rate_sigma_radps, "
+                         "accel_sigma_mps2, yaw_rate_bias_sigma_radps, accel_bias_sigma_mps2"),
+])
+def test_bad_estimation_settings_are_one_line_errors(override, message):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("sturn_noisy", overrides=[override])
+    assert str(info.value) == message
+
+
+def test_outage_windows_parse_as_one_or_a_list():
+    one = load_scenario("sturn_noisy", overrides=["noise.gnss.outage={start_s: 3, duration_s: 2}"])
+    two = load_scenario("sturn_noisy", overrides=["noise.gnss.outage=[{start_s: 3, duration_s: 2}, "
+                                                  "{start_s: 10, duration_s: 0.5}]"])
+    assert one.noise.channels.gnss.outages_s == ((3.0, 5.0),)
+    assert two.noise.channels.gnss.outages_s == ((3.0, 5.0), (10.0, 10.5))
+    assert two.noise.channels.gnss.in_outage(10.2) and not two.noise.channels.gnss.in_outage(5.0)
