@@ -91,7 +91,7 @@ def rerun_recorder(world: World, *, path: str | os.PathLike | None = None, conne
     source = world.scenario.source
     text = source.read_text() if source.is_file() else yaml.safe_dump(dict(world.scenario.raw), sort_keys=False)
     return RerunRecorder(road=world.road, params=world.params, path=None if path is None else FilePath(path),
-                         connect=connect, scenario_text=text)
+                         connect=connect, scenario_text=text, estimation=world.scenario.estimator != "none")
 
 
 def video_recorder(world: World, *, path: str | os.PathLike, width_px: int = 640, height_px: int = 480,

@@ -292,7 +292,8 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
         try:
             observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
                                            connect=args.rerun_connect,
-                                           scenario_text=world.scenario.source.read_text()))
+                                           scenario_text=world.scenario.source.read_text(),
+                                           estimation=world.scenario.estimator != "none"))
         except RecordingError as exc:
             raise BadInput(_flag_message(str(exc), {"connect": "--rerun-connect", "path": "--rerun"})) from None
     if args.video is not None:

@@ -163,7 +163,7 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
               before_metrics: Sequence[Callable[[], str | None]] = ()) -> tuple[list[str], list[str]]:
     """Write a finished run into run_dir; return (names written, warnings).
 
-    Order: trace.csv, summary.png, fig4_*.png, then each `before_metrics` writer (recordings;
+    Order: trace.csv, summary.png, fig4_*.png, estimation.png (with an estimator), then each `before_metrics` writer (recordings;
     each returns the name it wrote or None), then metrics.json LAST, so a metrics.json on disk
     means every other file is complete. Each file is atomic (rcvsim.files). A figure that
     cannot be drawn (e.g. coordinates that overflow the plot) is a warning, never a lost run;
@@ -206,6 +206,12 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
                 result.trace, run_dir, scenario_name=scenario.name, controller=controller, plant=plant,
                 path_xy=path_xy)):
             written.append("fig4_*.png")
+        if "est_x_m" in result.trace.columns:
+            from rcvsim.review.estimation_figure import write_estimation_figure
+
+            if _drawn(notes, "estimation.png", lambda: write_estimation_figure(
+                    result.trace, run_dir / "estimation.png", tag=f"{scenario.name} · {controller} · {plant}")):
+                written.append("estimation.png")
     else:   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
         notes.append(f"no figures: the run ended before its first step ({result.status}: "
                         f"{result.status_reason})")

@@ -42,8 +42,10 @@ INITIAL_VY_SIGMA_MPS = 0.01
 
 @dataclasses.dataclass(frozen=True)
 class EkfTuning:
-    # Yaw acceleration as white noise [rad/s^2 per sqrt(Hz)]: the s-turn at 50 kph needs ~0.13 rad/s^2
-    # from the curvature ramps, steering corrections more.
+    # Yaw acceleration as white noise [rad/s^2 per sqrt(Hz)]. The s-turn at 50 kph needs ~0.13 rad/s^2
+    # from its curvature ramps; the dynamic MPCs' corrections on the MuJoCo car more. Tuned on
+    # sturn_noisy (seeds 1-3, 7; docs/estimation.md): 0.05 fits dynamic-2ws (NEES of r ~1 a dof)
+    # but is overconfident with dynamic-4ws (~2.5), 0.3 and more leave the gyro unfiltered.
     yaw_accel_density: float = 0.1
     # Bias instability [unit/s per sqrt(Hz)] as a fraction of the turn-on bias sigma: the bias
     # may drift by ~this share of its spread in a second.

@@ -10,6 +10,12 @@ Entities (one timeline, `sim_time`, simulated seconds from the first control ste
   world/mpc/prediction               LineStrips3D of the MPC's predicted X, Y at each step
   world/mpc/reference                Points3D of the reference points tracked at each step
   plots/<group>/<series>             Scalars, sent in bulk by `finish` with send_columns
+With an estimator (`estimation=True`, rcvsim.estimation), `finish` adds from the trace:
+  world/estimate/position            Points3D of the EKF's X, Y (every _ESTIMATE_EVERY_STEPS steps)
+  world/estimate/covariance          LineStrips3D: the 95 % ellipse of X, Y, magnified ELLIPSE_MAGNIFICATION x
+  world/gnss/fix                     Points3D of the GNSS fix delivered at that step
+  plots/estimation/<state>/<series>  true, estimate, measured (and ±2 sigma) of x, y, psi, vx, vy, r
+  plots/estimation/nees/<series>     NEES and its 95 % per-step band
   info/scenario, info/metrics        TextDocument (static)
 
 The recording stream is an explicit rr.RecordingStream (never the global one). The file is
@@ -50,6 +56,13 @@ SOLVER_STATUS_CODES = {"solved": 0, "solved_inaccurate": 1, "max_iterations": 2,
 UNKNOWN_STATUS_CODE = 9
 VY_DOT_LABEL = "v̇y (thesis 'ay')"
 FLUSH_TIMEOUT_S = 10.0
+_ESTIMATE_EVERY_STEPS = 3
+# A centimetre ellipse is invisible beside a car: drawn this many times its size (say so in the name).
+ELLIPSE_MAGNIFICATION = 20.0
+_ELLIPSE_POINTS = 48
+CHI2_2DOF_95 = 5.991464547107979   # the 95 % quantile of chi-square with 2 dof: the ellipse's size
+ESTIMATED_STATES = (("x_m", "X [m]"), ("y_m", "Y [m]"), ("yaw_rad", "ψ [rad]"), ("vx_mps", "vx [m/s]"),
+                    ("vy_mps", "vy [m/s]"), ("yaw_rate_radps", "r [rad/s]"))
 
 
 class RecordingError(ValueError):
@@ -88,6 +101,26 @@ def series_paths(wheel_names: tuple[str, ...] = ()) -> list[str]:
             + [f"{SATURATION_PREFIX}{name}" for name in wheel_names])
 
 
+def estimation_series_paths() -> list[str]:
+    """The time-series entities `finish` adds for an estimator's trace."""
+    out = []
+    for state, _ in ESTIMATED_STATES:
+        out += [f"plots/estimation/{state}/{series}" for series in ("true", "estimate", "measured", "low", "high")]
+    return out + ["plots/estimation/nees/nees", "plots/estimation/nees/band_low", "plots/estimation/nees/band_high"]
+
+
+def covariance_ellipse_xy(*, centre_xy: tuple[float, float], sd_x: float, sd_y: float, corr_xy: float,
+                          scale: float, points: int = _ELLIPSE_POINTS) -> np.ndarray:
+    """(points + 1, 2) closed outline of {p : p' P^-1 p = scale^2} around centre_xy, P from the
+    standard deviations and correlation of X and Y."""
+    cov = np.array([[sd_x * sd_x, corr_xy * sd_x * sd_y], [corr_xy * sd_x * sd_y, sd_y * sd_y]])
+    values, vectors = np.linalg.eigh(cov)
+    angle = np.linspace(0.0, 2.0 * math.pi, points + 1)
+    circle = np.stack([np.cos(angle), np.sin(angle)])
+    outline = vectors @ (scale * np.sqrt(np.clip(values, 0.0, None))[:, None] * circle)
+    return outline.T + np.asarray(centre_xy, dtype=float)
+
+
 class RerunRecorder:
     """StepObserver writing a Rerun recording; call `finish(trace, metrics)` after the run.
 
@@ -98,7 +131,7 @@ class RerunRecorder:
     """
 
     def __init__(self, *, road, params: VehicleParams, path: FilePath | None = None,
-                 connect: str | None = None, scenario_text: str) -> None:
+                 connect: str | None = None, scenario_text: str, estimation: bool = False) -> None:
         if path is None and connect is None:
             raise RecordingError("path/connect: give an .rrd path, a viewer address, or both")
         if connect is not None and (not isinstance(connect, str) or not connect.strip()):
@@ -113,6 +146,7 @@ class RerunRecorder:
             if not self._path.parent.is_dir():
                 raise RecordingError(f"path: directory {str(self._path.parent)!r} does not exist")
         self._road = road
+        self._estimation = estimation
         self._geometry: CarGeometry = car_geometry(params)
         self._wheel_radius_m = params.wheel_radius_m
         self._rec = rr.RecordingStream(APPLICATION_ID, make_default=False, make_thread_default=False)
@@ -198,6 +232,8 @@ class RerunRecorder:
             wheels = np.array(trace.wheel_rows)      # (steps, n_wheels, 4); column 3 = saturated flag
             for i, name in enumerate(trace.wheel_names):
                 self._send(f"{SATURATION_PREFIX}{name}", t[:len(wheels)], wheels[:, i, 3], f"{name} saturated")
+        if self._estimation and len(trace) and "est_x_m" in trace.columns:
+            self._log_estimation(trace)
         rec.log("info/metrics", rr.TextDocument(_metrics_markdown(metrics), media_type=rr.MediaType.MARKDOWN),
                 static=True)
         # A viewer that is not (or no longer) listening must not hang the run's end, nor cost
@@ -240,6 +276,44 @@ class RerunRecorder:
             stride = int(math.ceil(len(points) / _TRAIL_MAX_POINTS))
             points = np.vstack([points[::stride], points[-1:]])
         self._rec.log("world/trail", rr.LineStrips3D([self._lift(points)], colors=[[30, 110, 230]], radii=[0.05]))
+
+    def _log_estimation(self, trace: Trace) -> None:
+        """The estimate on the map (point, magnified 95 % ellipse, GNSS fixes) and against the
+        truth and the measurement over time."""
+        rec = self._rec
+        c = {name: trace.column(name) for name in trace.columns if name != "solver_status"}
+        t = c["time_s"] - c["time_s"][0]
+        scale = math.sqrt(CHI2_2DOF_95) * ELLIPSE_MAGNIFICATION
+        fixes = np.flatnonzero(np.isfinite(c["gnss_x_m"]))
+        for k in range(0, len(t), _ESTIMATE_EVERY_STEPS):
+            rec.set_time(TIMELINE, duration=float(t[k]))
+            centre = (float(c["est_x_m"][k]), float(c["est_y_m"][k]))
+            rec.log("world/estimate/position", rr.Points3D(self._lift(np.array([centre])), colors=[[250, 170, 20]],
+                                                           radii=[0.12]))
+            outline = covariance_ellipse_xy(centre_xy=centre, sd_x=float(c["est_sd_x_m"][k]),
+                                            sd_y=float(c["est_sd_y_m"][k]), corr_xy=float(c["est_corr_xy"][k]),
+                                            scale=scale)
+            rec.log("world/estimate/covariance",
+                    rr.LineStrips3D([self._lift(outline)], colors=[[250, 170, 20]], radii=[0.03],
+                                    labels=[f"95 % ellipse x{ELLIPSE_MAGNIFICATION:g}"]))
+        for k in fixes:
+            rec.set_time(TIMELINE, duration=float(t[k]))
+            rec.log("world/gnss/fix", rr.Points3D(self._lift(np.array([[c["gnss_x_m"][k], c["gnss_y_m"][k]]])),
+                                                  colors=[[200, 40, 200]], radii=[0.1]))
+        for state, label in ESTIMATED_STATES:
+            root = f"plots/estimation/{state}"
+            est, sd = c[f"est_{state}"], c[f"est_sd_{state}"]
+            self._send(f"{root}/true", t, c[state], f"{label} true")
+            self._send(f"{root}/estimate", t, est, f"{label} EKF")
+            self._send(f"{root}/measured", t, c[f"meas_{state}"], f"{label} measured")
+            self._send(f"{root}/low", t, est - 2.0 * sd, f"{label} EKF - 2σ")
+            self._send(f"{root}/high", t, est + 2.0 * sd, f"{label} EKF + 2σ")
+        from rcvsim.estimation.consistency import NEES_DOF, nees_band
+
+        low, high = nees_band(dof=NEES_DOF, samples=1)
+        self._send("plots/estimation/nees/nees", t, c["nees"], f"NEES ({NEES_DOF} dof)")
+        self._send("plots/estimation/nees/band_low", t, np.full(len(t), low), "95 % band, low")
+        self._send("plots/estimation/nees/band_high", t, np.full(len(t), high), "95 % band, high")
 
     def _send(self, entity: str, t: np.ndarray, values: np.ndarray, label: str) -> None:
         values = np.asarray(values, dtype=float)
@@ -301,6 +375,10 @@ class RerunRecorder:
             rrb.TimeSeriesView(origin="plots/tyre_saturation", name="tyre saturation"),
             rrb.TimeSeriesView(origin="plots/solver", name="solver: time, status"),
         ]
+        if self._estimation:
+            plots += [rrb.TimeSeriesView(origin=f"plots/estimation/{state}", name=f"EKF: {label}")
+                      for state, label in ESTIMATED_STATES]
+            plots.append(rrb.TimeSeriesView(origin="plots/estimation/nees", name="EKF: NEES"))
         return rrb.Blueprint(
             rrb.Horizontal(
                 rrb.Vertical(
