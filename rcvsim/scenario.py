@@ -326,6 +326,10 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         plant_options[plant_name] = dict(options)
     default_controller = next(iter(scenario_tunings), DEFAULT_CONTROLLER)
     speed_profile = _parse_speed_profile(top.section("speed_profile", accepted=_SPEED_PROFILE_KEYS, default={}))
+    estimator = parse_estimator(top.raw("estimator", "none"))
+    if estimator != "none" and any(v > 0.0 for v in noise.latency_s.values()):
+        raise ScenarioError(f"noise.latency_s: not used with estimator: {estimator} (its GNSS has "
+                            f"noise.gnss.latency_s); leave it 0")
     scenario = Scenario(
         name=name, description=description, source=source, path=path, surface=dict(surface),
         road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
@@ -335,7 +339,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
         speed_profile=speed_profile, default_tuned=default_tuned,
-        estimator=parse_estimator(top.raw("estimator", "none")))
+        estimator=estimator)
     # What the vehicle can do and the other stated ranges (docs/bounds.md).
     check_scenario_bounds(scenario)
     return scenario

@@ -223,12 +223,14 @@ def test_nees_band_is_the_chi_square_interval_of_the_mean():
     ("noise.gnss.latency_s=2", "sturn_noisy.yaml: noise.gnss.latency_s: must be <= 1, got 2"),
     ("noise.gnss.outage=3", "sturn_noisy.yaml: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
     ("noise.gnss.outage=[{start_s: 1}]", "sturn_noisy.yaml: noise.gnss.outage[0].duration_s: missing"),
+    ("noise.latency_s=0.1", "sturn_noisy.yaml: noise.latency_s: not used with estimator: ekf (its GNSS has "
+                            "noise.gnss.latency_s); leave it 0"),
     ("noise.imu.gyro=1", "sturn_noisy.yaml: noise.imu.gyro: unknown key; accepted: yaw_rate_sigma_radps, "
                          "accel_sigma_mps2, yaw_rate_bias_sigma_radps, accel_bias_sigma_mps2"),
 ])
 def test_bad_estimation_settings_are_one_line_errors(override, message):
     with pytest.raises(ScenarioError) as info:
-        load_scenario("sturn_noisy", overrides=[override])
+        load_scenario("sturn_noisy", overrides=["estimator=ekf", override])
     assert str(info.value) == message
 
 
@@ -239,3 +241,42 @@ def test_outage_windows_parse_as_one_or_a_list():
     assert one.noise.channels.gnss.outages_s == ((3.0, 5.0),)
     assert two.noise.channels.gnss.outages_s == ((3.0, 5.0), (10.0, 10.5))
     assert two.noise.channels.gnss.in_outage(10.2) and not two.noise.channels.gnss.in_outage(5.0)
+
+
+def test_ellipse_outline_is_the_covariance_contour():
+    """Every outline point p satisfies p' P^-1 p = scale^2 (the contour of that Mahalanobis distance)."""
+    from rcvsim.review.recording import covariance_ellipse_xy
+
+    sd_x, sd_y, corr = 0.02, 0.05, -0.6
+    outline = covariance_ellipse_xy(centre_xy=(3.0, -1.0), sd_x=sd_x, sd_y=sd_y, corr_xy=corr, scale=2.0)
+    cov = np.array([[sd_x ** 2, corr * sd_x * sd_y], [corr * sd_x * sd_y, sd_y ** 2]])
+    offsets = outline - np.array([3.0, -1.0])
+    distances = np.einsum("ij,jk,ik->i", offsets, np.linalg.inv(cov), offsets)
+    np.testing.assert_allclose(distances, 4.0, rtol=1e-9)
+    np.testing.assert_allclose(outline[0], outline[-1], atol=1e-12)    # closed
+
+
+def test_rerun_recording_carries_the_estimate_and_its_ellipse(tmp_path):
+    rerun_chunk = pytest.importorskip("rerun.chunk")
+    from mpc.params import load_vehicle_params
+    from rcvsim.review.recording import RerunRecorder, estimation_series_paths
+    from rcvsim.world import make_path, make_road
+
+    scenario = load_scenario("sturn_noisy", overrides=["estimator=ekf", "duration_s=2"])
+    params = load_vehicle_params()
+    road = make_road(scenario, make_path(scenario, params))
+    recorder = RerunRecorder(road=road, params=params, path=tmp_path / "run.rrd", scenario_text="x",
+                             estimation=True)
+    result = simulate(scenario=scenario, controller="dynamic-2ws", plant="bicycle", observers=[recorder])
+    written = recorder.finish(result.trace, result.metrics)
+    reader = rerun_chunk.RrdReader(str(written))
+    entities = {chunk.entity_path for chunk in reader.stream()}
+    expected = {"/world/estimate/position", "/world/estimate/covariance", "/world/gnss/fix",
+                *(f"/{e}" for e in estimation_series_paths())}
+    assert expected <= entities
+    views = set()
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:space_origin" in batch.schema.names:
+            views.add(batch.column("ViewBlueprint:space_origin").to_pylist()[0][0])
+    assert {"plots/estimation/yaw_rad", "plots/estimation/nees"} <= views
