@@ -280,3 +280,19 @@ def test_rerun_recording_carries_the_estimate_and_its_ellipse(tmp_path):
         if "ViewBlueprint:space_origin" in batch.schema.names:
             views.add(batch.column("ViewBlueprint:space_origin").to_pylist()[0][0])
     assert {"plots/estimation/yaw_rad", "plots/estimation/nees"} <= views
+
+
+@pytest.mark.slow
+def test_the_ekf_keeps_the_dynamic_mpc_on_the_noisy_s_turn_on_mujoco():
+    """Seed 7 of sturn_noisy on the MuJoCo car with the lag-aware dynamic-2ws: raw measurements
+    take it off the road, the EKF's estimate keeps it within 0.1 m, consistently (docs/estimation.md)."""
+    runs = {}
+    for estimator in ("none", "ekf"):
+        scenario = load_scenario("sturn_noisy", overrides=[f"estimator={estimator}", "mpc.actuator_model=lag"])
+        runs[estimator] = simulate(scenario=scenario, controller="dynamic-2ws", plant="mujoco", seed=7)
+    assert runs["none"].status == "off_road"
+    ekf = runs["ekf"].metrics
+    assert runs["ekf"].status == "completed" and ekf["max_deviation_m"] < 0.1
+    low, high = nees_band(dof=6, samples=1)
+    assert low < ekf["nees_mean"] < high and ekf["nees_fraction_in_band"] > 0.85
+    assert ekf["heading_error_ratio"] > 3.0
