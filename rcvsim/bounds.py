@@ -98,6 +98,20 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
                             "a GNSS fix without corrections is off by 1-5 m"),
         "sigma_yaw_rate_radps": Bound(("noise.sigma.yaw_rate_radps",), 0.0, 1.0, sigma_why),
         "rtk_m": Bound(("noise.rtk_m",), 0.0, 10.0, "a GNSS fix without corrections is off by 1-5 m"),
+        # The estimator's channels (rcvsim.estimation.config).
+        "gnss_rate_hz": Bound(("noise.gnss.rate_hz",), 0.0, 100.0, "GNSS receivers deliver 1-100 Hz",
+                              min_exclusive=True),
+        "gnss_latency_s": Bound(("noise.gnss.latency_s",), 0.0, 1.0,
+                                "a receiver's fix is 20-200 ms old; beyond 1 s a typo"),
+        "gnss_xy_m": Bound(("noise.gnss.position_sigma_m", "noise.gnss.rtk_m"), 0.0, 10.0,
+                           "a GNSS fix without corrections is off by 1-5 m"),
+        "gnss_heading_rad": Bound(("noise.gnss.heading_sigma_rad",), 0.0, 0.5, sigma_why),
+        "gnss_velocity_mps": Bound(("noise.gnss.velocity_sigma_mps", "noise.wheels.speed_sigma_mps"), 0.0, 5.0,
+                                   sigma_why),
+        "imu_yaw_rate_radps": Bound(("noise.imu.yaw_rate_sigma_radps", "noise.imu.yaw_rate_bias_sigma_radps"),
+                                    0.0, 1.0, sigma_why),
+        "imu_accel_mps2": Bound(("noise.imu.accel_sigma_mps2", "noise.imu.accel_bias_sigma_mps2"), 0.0, 5.0,
+                                sigma_why),
         "width_m": Bound(("road.width_m",), 0.0, 50.0, "twice a six-lane motorway", min_exclusive=True),
         "shoulder_m": Bound(("road.shoulder_m",), 0.0, 20.0, "a run-off area, not a second road"),
         "friction": Bound(("road.friction",), 0.0, 2.0, "racing slicks on a dry track reach ~1.7",
@@ -156,6 +170,20 @@ def _values(scenario) -> Iterator[tuple[str, str, float]]:
                        ("x_m", "sigma_xy_m"), ("y_m", "sigma_xy_m"), ("yaw_rate_radps", "sigma_yaw_rate_radps")):
         yield bound, f"noise.sigma.{key}", sigma[key]
     yield "rtk_m", "noise.rtk_m", scenario.noise.rtk_m
+    channels = scenario.noise.channels
+    for bound, key, value in (
+            ("gnss_rate_hz", "gnss.rate_hz", channels.gnss.rate_hz),
+            ("gnss_latency_s", "gnss.latency_s", channels.gnss.latency_s),
+            ("gnss_xy_m", "gnss.position_sigma_m", channels.gnss.position_sigma_m),
+            ("gnss_xy_m", "gnss.rtk_m", channels.gnss.rtk_m),
+            ("gnss_heading_rad", "gnss.heading_sigma_rad", channels.gnss.heading_sigma_rad),
+            ("gnss_velocity_mps", "gnss.velocity_sigma_mps", channels.gnss.velocity_sigma_mps),
+            ("gnss_velocity_mps", "wheels.speed_sigma_mps", channels.wheels.speed_sigma_mps),
+            ("imu_yaw_rate_radps", "imu.yaw_rate_sigma_radps", channels.imu.yaw_rate_sigma_radps),
+            ("imu_yaw_rate_radps", "imu.yaw_rate_bias_sigma_radps", channels.imu.yaw_rate_bias_sigma_radps),
+            ("imu_accel_mps2", "imu.accel_sigma_mps2", channels.imu.accel_sigma_mps2),
+            ("imu_accel_mps2", "imu.accel_bias_sigma_mps2", channels.imu.accel_bias_sigma_mps2)):
+        yield bound, f"noise.{key}", value
     for key in ("width_m", "shoulder_m", "friction"):
         yield key, f"road.{key}", getattr(scenario.road, key)
     yield "start_xy_m", "path.start.x_m", scenario.path.start_xy_m[0]

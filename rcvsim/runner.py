@@ -83,7 +83,8 @@ class ClosedLoop:
         self.k = 0
         self.observation: PlantObservation | None = None
         self.projection: Projection | None = None
-        self.measured: VehicleState | None = None
+        self.measured: VehicleState | None = None     # what the controller gets
+        self._raw_measured: VehicleState | None = None
         self.status, self.reason = "timeout", f"time limit {scenario.duration_s:g} s reached"
         self._hint: int | None = None
         self._stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
@@ -118,15 +119,17 @@ class ClosedLoop:
     def measure(self) -> VehicleState:
         """The state the controller gets: the sensors' measurement, or the EKF's estimate."""
         if self.estimation is not None:
-            self.estimate, self.measured, self._estimation_row = self.estimation.measure(self.observation)
-            return self.estimate.state
-        self.measured = self.sensors.measure(self.observation.state)
+            self.estimate, self._raw_measured, self._estimation_row = self.estimation.measure(self.observation)
+            self.measured = self.estimate.state
+            return self.measured
+        self.measured = self._raw_measured = self.sensors.measure(self.observation.state)
         return self.measured
 
     def apply(self, step: ControllerStep) -> bool:
         """Record step k, hold its command on the plant for Ts; True if the run ends at once
         (a stopping controller has braked the car to rest)."""
-        observation, true, measured, projection = self.observation, self.observation.state, self.measured, \
+        # The trace's meas_ columns are the sensors' readings (the estimate has its own columns).
+        observation, true, measured, projection = self.observation, self.observation.state, self._raw_measured, \
             self.projection
         params, trace, t = self.params, self.trace, self.time_s
         ref_states = step.reference_states

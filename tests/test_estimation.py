@@ -220,7 +220,9 @@ def test_nees_band_is_the_chi_square_interval_of_the_mean():
 @pytest.mark.parametrize("override,message", [
     ("estimator=kalman", "sturn_noisy.yaml: estimator: unknown 'kalman'; accepted: none, ekf"),
     ("noise.gnss.rate_hz=0", "sturn_noisy.yaml: noise.gnss.rate_hz: must be > 0, got 0"),
-    ("noise.gnss.latency_s=2", "sturn_noisy.yaml: noise.gnss.latency_s: must be <= 1, got 2"),
+    ("noise.gnss.latency_s=2", "sturn_noisy.yaml: noise.gnss.latency_s: must be <= 1 (a receiver's fix is "
+                               "20-200 ms old; beyond 1 s a typo), got 2"),
+    ("noise.imu.accel_sigma_mps2=-1", "sturn_noisy.yaml: noise.imu.accel_sigma_mps2: must be >= 0, got -1"),
     ("noise.gnss.outage=3", "sturn_noisy.yaml: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
     ("noise.gnss.outage=[{start_s: 1}]", "sturn_noisy.yaml: noise.gnss.outage[0].duration_s: missing"),
     ("noise.latency_s=0.1", "sturn_noisy.yaml: noise.latency_s: not used with estimator: ekf (its GNSS has "

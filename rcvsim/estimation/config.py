@@ -21,7 +21,8 @@
 
 These channels exist only for `estimator: ekf`; with `estimator: none` the thesis's channels
 (noise.sigma, noise.rtk_m, noise.latency_s; rcvsim.sensors) feed the controller as before.
-Values not in Table 4.1 are typical automotive figures (docs/estimation.md states why).
+Values not in Table 4.1 are typical automotive figures (docs/estimation.md states why); their
+ranges are rcvsim.bounds's (docs/bounds.md).
 """
 
 from __future__ import annotations
@@ -33,9 +34,6 @@ from rcvsim.config import Fields, ScenarioError
 from rcvsim.numbers import shown
 
 ESTIMATORS = ("none", "ekf")
-# GNSS receivers deliver 1-100 Hz; latency and outages beyond these are typos, not sensors.
-GNSS_RATE_MAX_HZ = 100.0
-GNSS_LATENCY_MAX_S = 1.0
 _GNSS_KEYS = ("rate_hz", "latency_s", "position_sigma_m", "rtk_m", "heading", "heading_sigma_rad",
               "velocity", "velocity_sigma_mps", "outage")
 _IMU_KEYS = ("yaw_rate_sigma_radps", "accel_sigma_mps2", "yaw_rate_bias_sigma_radps", "accel_bias_sigma_mps2")
@@ -87,23 +85,24 @@ def parse_channels(noise: Fields, *, enabled: bool) -> ChannelSpec:
     """noise.gnss, noise.imu and noise.wheels of an already opened `noise:` section."""
     g = noise.section("gnss", accepted=_GNSS_KEYS, default={})
     defaults = GnssSpec()
+    # The ranges of these values are rcvsim.bounds's (docs/bounds.md), checked on the parsed scenario;
+    # only the RTK's uniform draw needs a bound here (beyond ~1e308 it overflows).
     gnss = GnssSpec(
-        rate_hz=g.number("rate_hz", defaults.rate_hz, positive=True, maximum=GNSS_RATE_MAX_HZ),
-        latency_s=g.number("latency_s", defaults.latency_s, minimum=0.0, maximum=GNSS_LATENCY_MAX_S),
-        position_sigma_m=g.number("position_sigma_m", defaults.position_sigma_m, minimum=0.0, maximum=100.0),
-        rtk_m=g.number("rtk_m", defaults.rtk_m, minimum=0.0, maximum=100.0),
+        rate_hz=g.number("rate_hz", defaults.rate_hz, positive=True),
+        latency_s=g.number("latency_s", defaults.latency_s, minimum=0.0),
+        position_sigma_m=g.number("position_sigma_m", defaults.position_sigma_m, minimum=0.0),
+        rtk_m=g.number("rtk_m", defaults.rtk_m, minimum=0.0, maximum=1000.0),
         heading=g.boolean("heading", defaults.heading),
-        heading_sigma_rad=g.number("heading_sigma_rad", defaults.heading_sigma_rad, minimum=0.0, maximum=1.0),
+        heading_sigma_rad=g.number("heading_sigma_rad", defaults.heading_sigma_rad, minimum=0.0),
         velocity=g.boolean("velocity", defaults.velocity),
-        velocity_sigma_mps=g.number("velocity_sigma_mps", defaults.velocity_sigma_mps, minimum=0.0, maximum=10.0),
+        velocity_sigma_mps=g.number("velocity_sigma_mps", defaults.velocity_sigma_mps, minimum=0.0),
         outages_s=_outages(g.raw("outage", []), where=g.at("outage")))
     i = noise.section("imu", accepted=_IMU_KEYS, default={})
     imu_defaults = ImuSpec()
-    imu = ImuSpec(**{key: i.number(key, getattr(imu_defaults, key), minimum=0.0, maximum=10.0)
-                     for key in _IMU_KEYS})
+    imu = ImuSpec(**{key: i.number(key, getattr(imu_defaults, key), minimum=0.0) for key in _IMU_KEYS})
     w = noise.section("wheels", accepted=_WHEEL_KEYS, default={})
     wheels = WheelSpeedSpec(speed_sigma_mps=w.number("speed_sigma_mps", WheelSpeedSpec().speed_sigma_mps,
-                                                     minimum=0.0, maximum=10.0))
+                                                     minimum=0.0))
     return ChannelSpec(enabled=enabled, gnss=gnss, imu=imu, wheels=wheels)
 
 

@@ -121,7 +121,7 @@ class Ekf:
             measurements = []   # the initial state is made from this step's readings
         else:
             last = self._steps[-1]
-            prior, prior_cov = self._predict(last.post, last.post_cov, readings)
+            prior, prior_cov = self._propagate(last.post, last.post_cov, (readings.ax_mps2, readings.ay_mps2))
         current = _Step(k=readings.step, accel=(readings.ax_mps2, readings.ay_mps2), prior=prior,
                         prior_cov=prior_cov, measurements=measurements)
         self._steps.append(current)
@@ -151,9 +151,6 @@ class Ekf:
             for kind, z, h_of, r in sorted(step.measurements, key=lambda m: _ORDER[m[0]]):
                 s, p = _update(s, p, z=z, h_of=h_of, r=r, angle=kind == "heading")
             step.post, step.post_cov = s, p
-
-    def _predict(self, s: np.ndarray, p: np.ndarray, readings: Readings) -> tuple[np.ndarray, np.ndarray]:
-        return self._propagate(s, p, (readings.ax_mps2, readings.ay_mps2))
 
     def _propagate(self, s: np.ndarray, p: np.ndarray, accel: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         dt = self._ts_s
