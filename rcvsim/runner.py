@@ -25,6 +25,9 @@ from mpc.types import VehicleState
 from mpc.params import VehicleParams
 from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.dead_time import DeadTime
+from rcvsim.estimation.consistency import estimation_metrics
+from rcvsim.estimation.ekf import Estimate
+from rcvsim.estimation.loop import ESTIMATION_COLUMNS, Estimation
 from rcvsim.metrics import compute_metrics
 from rcvsim.path import Path, Projection
 from rcvsim.plants.base import Plant, PlantObservation, PlantStatus
@@ -70,11 +73,18 @@ class ClosedLoop:
         rng = np.random.default_rng(scenario.seed if seed is None else seed)
         self.sensors = Sensors(scenario.noise, rng=rng, ts_s=ts_s)
         self._dead_time = DeadTime(delay_s=scenario.noise.actuation_delay_s, ts_s=ts_s)
-        self.trace = Trace()
+        # estimator: ekf: the car's channels and the EKF replace the thesis's sensors for the
+        # controller (self.sensors then draws nothing); `estimate` is the EKF's latest output.
+        self.estimation = (Estimation(scenario.noise.channels, rng=rng, ts_s=ts_s, params=params)
+                           if scenario.estimator == "ekf" else None)
+        self.estimate: Estimate | None = None
+        self._estimation_row: dict = {}
+        self.trace = Trace(extra_columns=ESTIMATION_COLUMNS if self.estimation is not None else ())
         self.k = 0
         self.observation: PlantObservation | None = None
         self.projection: Projection | None = None
-        self.measured: VehicleState | None = None
+        self.measured: VehicleState | None = None     # what the controller gets
+        self._raw_measured: VehicleState | None = None
         self.status, self.reason = "timeout", f"time limit {scenario.duration_s:g} s reached"
         self._hint: int | None = None
         self._stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
@@ -107,13 +117,19 @@ class ClosedLoop:
         return False
 
     def measure(self) -> VehicleState:
-        self.measured = self.sensors.measure(self.observation.state)
+        """The state the controller gets: the sensors' measurement, or the EKF's estimate."""
+        if self.estimation is not None:
+            self.estimate, self._raw_measured, self._estimation_row = self.estimation.measure(self.observation)
+            self.measured = self.estimate.state
+            return self.measured
+        self.measured = self._raw_measured = self.sensors.measure(self.observation.state)
         return self.measured
 
     def apply(self, step: ControllerStep) -> bool:
         """Record step k, hold its command on the plant for Ts; True if the run ends at once
         (a stopping controller has braked the car to rest)."""
-        observation, true, measured, projection = self.observation, self.observation.state, self.measured, \
+        # The trace's meas_ columns are the sensors' readings (the estimate has its own columns).
+        observation, true, measured, projection = self.observation, self.observation.state, self._raw_measured, \
             self.projection
         params, trace, t = self.params, self.trace, self.time_s
         ref_states = step.reference_states
@@ -147,6 +163,7 @@ class ClosedLoop:
             "fallback": step.fallback,
             "saturated_wheels": sum(w.saturated for w in wheels),
         }
+        row.update(self._estimation_row)
         if wheels and not trace.wheel_names:
             trace.wheel_names = tuple(w.name for w in wheels)
         wheel_array = (np.array([[w.slip_angle_rad, w.slip_ratio, w.normal_load_n, float(w.saturated)]
@@ -177,8 +194,13 @@ class ClosedLoop:
             self.reason += f" while braking to a stop ({self.failure_reason})"
 
     def metrics(self, *, wall_time_s: float) -> dict:
-        return compute_metrics(self.trace, status=self.status, status_reason=self.reason, ts_s=self.ts_s,
-                               wall_time_s=wall_time_s)
+        metrics = compute_metrics(self.trace, status=self.status, status_reason=self.reason, ts_s=self.ts_s,
+                                  wall_time_s=wall_time_s)
+        if self.estimation is not None:
+            metrics["estimator"] = "ekf"
+            metrics.update(estimation_metrics(self.trace.arrays(), ts_s=self.ts_s))
+            metrics["gnss_fixes_dropped"] = self.estimation.ekf.stale_fixes
+        return metrics
 
 
 def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant, road: Road,
