@@ -138,6 +138,15 @@ class Path:
         return cKDTree(self.points_xy)
 
     @functools.cached_property
+    def _x_m(self) -> np.ndarray:
+        """Contiguous copy of the X column (a strided column costs the hinted projection more)."""
+        return np.ascontiguousarray(self.points_xy[:, 0])
+
+    @functools.cached_property
+    def _y_m(self) -> np.ndarray:
+        return np.ascontiguousarray(self.points_xy[:, 1])
+
+    @functools.cached_property
     def _segment_lengths_m(self) -> np.ndarray:
         return chord_lengths_m(self.points_xy)
 
@@ -181,9 +190,22 @@ class Path:
 
         With hint_index only the segments within +-window_m of arc length around the hint are
         searched (cost O(window), for tracking a moving vehicle); otherwise the global nearest.
+
+        The last call's answer is kept: a plant and the runner project the same state with the
+        same hint every period (the plant to check the road, the runner for the deviation), and
+        the second call then costs nothing. The answer is a function of the arguments alone.
         """
         if not (math.isfinite(x_m) and math.isfinite(y_m)):
             raise PathError(f"x_m, y_m: must be finite, got ({x_m!r}, {y_m!r})")
+        key = (x_m, y_m, hint_index, window_m)
+        last = self.__dict__.get("_last_projection")
+        if last is not None and last[0] == key:
+            return last[1]
+        projection = self._project_one(x_m, y_m, hint_index=hint_index, window_m=window_m)
+        self.__dict__["_last_projection"] = (key, projection)   # frozen: cached like _kdtree
+        return projection
+
+    def _project_one(self, x_m: float, y_m: float, *, hint_index: int | None, window_m: float) -> Projection:
         if hint_index is None:
             s, lat, dist, idx = self._project_global(np.array([[x_m, y_m]], dtype=float))
             return Projection(index=int(idx[0]), s_m=float(s[0]),
@@ -196,12 +218,17 @@ class Path:
         lo, hi = max(hint - half, 0), min(hint + half, n_seg)
         hi = max(hi, lo + 1)
         # Only segments with an endpoint within sqrt(d_min^2 + (h/2)^2) of the point can hold
-        # the foot (see _project_global), so refine just those.
-        verts = self.points_xy[lo:hi + 1]
-        d2 = (verts[:, 0] - x_m) ** 2 + (verts[:, 1] - y_m) ** 2
-        half_seg = 0.5 * float(np.max(self._segment_lengths_m[lo:hi])) * (1.0 + 1e-9) + 1e-12
-        near = lo + np.flatnonzero(d2 <= np.min(d2) + half_seg ** 2)
-        segs = np.unique(np.clip(np.concatenate([near - 1, near]), lo, hi - 1))
+        # the foot (see _project_global), so refine just those. Few numpy calls (their per-call
+        # overhead, not the window's length, is the cost); the same d2 = dx*dx + dy*dy per vertex.
+        d2 = self._x_m[lo:hi + 1] - x_m
+        d2 *= d2
+        dy2 = self._y_m[lo:hi + 1] - y_m
+        dy2 *= dy2
+        d2 += dy2
+        half_seg = 0.5 * float(self._segment_lengths_m[lo:hi].max()) * (1.0 + 1e-9) + 1e-12
+        near = np.flatnonzero(d2 <= d2.min() + half_seg ** 2).tolist()
+        last = hi - 1
+        segs = sorted({min(max(lo + v + d, lo), last) for v in near for d in (-1, 0)})
         return self._best_on_segments_scalar(float(x_m), float(y_m), segs)
 
     def project_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -319,11 +346,13 @@ class Path:
     def _best_on_segments_scalar(self, x_m: float, y_m: float, segs: np.ndarray) -> Projection:
         """_best_on_segments for one point and a few sorted candidate segments (K,), in Python
         floats: the same operations in the same order (so the same numbers), without numpy's
-        per-call overhead on arrays of one point, which dominated a hinted projection."""
+        per-call overhead on arrays of one point, which dominated a hinted projection.
+        segs: an int array or a list of ints."""
+        segs = segs.tolist() if isinstance(segs, np.ndarray) else segs
         first = int(segs[0])
         xy = self.points_xy[first:int(segs[-1]) + 2].tolist()
         best = None
-        for seg in segs.tolist():
+        for seg in segs:
             ax, ay = xy[seg - first]
             bx, by = xy[seg - first + 1]
             dx, dy = bx - ax, by - ay

@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.interpolate import splev, splprep
 
 from rcvsim.path import Path, PathError, check_point_budget, chord_lengths_m, dedupe_points, uniform_grid
 
@@ -157,6 +156,9 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         while end > SPLINE_DEGREE + 2 and np.hypot(*(fit_pts[end - 1] - fit_pts[0])) < half_step:
             end -= 1
         fit_pts = np.vstack([fit_pts[:end], fit_pts[:1]])
+    # scipy.interpolate costs ~75 ms to import: only recorded paths need it.
+    from scipy.interpolate import splev, splprep  # noqa: PLC0415
+
     u = _ordering_parameter(fit_pts, closed=closed)
     m = len(fit_pts)
     weights = np.full(m, 1.0 / noise)

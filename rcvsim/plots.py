@@ -1,4 +1,8 @@
-"""Summary figure of a run (matplotlib, headless Agg backend)."""
+"""Summary figure of a run (matplotlib, headless Agg backend).
+
+A bare matplotlib Figure (no pyplot: nothing registered globally, nothing to close) with fixed
+margins: constrained layout measured every text twice and cost ~40 % of the drawing.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +11,21 @@ from pathlib import Path as FilePath
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from rcvsim.files import save_figure_atomic  # noqa: E402
 from rcvsim.trace import Trace  # noqa: E402
+
+# Margins and gaps (figure fractions) with room for the tick labels, axis labels, the twin
+# axis's label on the right and the one-line suptitle at 12 x 8 in.
+_MARGINS = {"left": 0.06, "right": 0.94, "bottom": 0.07, "top": 0.93, "wspace": 0.22, "hspace": 0.2}
 
 
 def write_summary_plot(trace: Trace, path: FilePath, *, scenario, controller: str, plant: str,
                        metrics: dict) -> None:
     t = trace.column("time_s")
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8), constrained_layout=True)
+    fig = Figure(figsize=(12, 8))
+    axes = fig.subplots(2, 2, gridspec_kw=_MARGINS)
     ax = axes[0, 0]
     ax.plot(trace.column("ref_x_m"), trace.column("ref_y_m"), "k--", lw=1, label="[Xr, Yr]")
     ax.plot(trace.column("x_m"), trace.column("y_m"), "C0", lw=1.5, label="[X, Y]")
@@ -40,7 +49,4 @@ def write_summary_plot(trace: Trace, path: FilePath, *, scenario, controller: st
     fig.suptitle(f"{scenario.name} · {controller} · {plant} — status {metrics['status']}, "
                  f"max ε {metrics['max_deviation_m']:.3f} m, max |ay| {metrics['max_abs_ay_mps2']:.2f}, "
                  f"max |v̇y| {metrics['max_abs_vy_dot_mps2']:.2f} m/s²")
-    try:
-        save_figure_atomic(fig, path, dpi=90)
-    finally:
-        plt.close(fig)
+    save_figure_atomic(fig, path, dpi=90)

@@ -19,7 +19,6 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d
 
 from rcvsim.path import Path
 
@@ -89,6 +88,9 @@ class SpeedProfile:
 def _windowed_max(values: np.ndarray, *, half_width: int) -> np.ndarray:
     if half_width <= 0:
         return values
+    # scipy.ndimage costs ~45 ms to import: only scenarios with a speed profile need it.
+    from scipy.ndimage import maximum_filter1d  # noqa: PLC0415
+
     return maximum_filter1d(values, size=2 * half_width + 1, mode="nearest")
 
 

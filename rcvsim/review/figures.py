@@ -1,7 +1,9 @@
 """Thesis-style figures of a run (the layout of Belvén 2015, Figures 4.5-4.13) and of `reproduce`.
 
 Every figure is its own PNG, as in the thesis, so a reader can hold them side by side with the
-printed ones. matplotlib's Agg backend: no display needed. The thesis's "ay" is v̇y (see
+printed ones. matplotlib's Agg backend: no display needed; bare Figures (no pyplot registry, so
+nothing to close), the run figures with fixed margins (constrained layout measured every text
+twice: ~40 % of the drawing time). The thesis's "ay" is v̇y (see
 DESIGN.md); the lateral-acceleration figure shows both, labelled so.
 """
 
@@ -14,8 +16,8 @@ from typing import Any, Mapping, Sequence
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from rcvsim.files import save_figure_atomic  # noqa: E402
 from rcvsim.trace import COLUMNS, Trace  # noqa: E402
@@ -24,6 +26,9 @@ COMFORT_LIMIT_MPS2 = 1.47     # thesis §4.6: the passenger-comfort bound drawn 
 VY_DOT_LABEL = "v̇y (thesis 'ay')"
 _DPI = 100
 _FIGSIZE_IN = (6.4, 4.0)
+# Room (figure fractions at _FIGSIZE_IN) for tick labels of up to ~7 characters, the axis
+# labels and the title (offset texts such as "1e-3" sit between the axes and the title).
+_MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.91}
 
 
 class FigureError(ValueError):
@@ -179,7 +184,8 @@ def _bar_chart(rows, *, value_key: str, thesis_key: str, ylabel: str, title: str
             series["thesis"][i] = thesis
     width = 0.27
     x = np.arange(len(cells))
-    fig, ax = plt.subplots(figsize=(max(6.4, 0.75 * len(cells) + 2.0), 4.5), constrained_layout=True)
+    fig = Figure(figsize=(max(6.4, 0.75 * len(cells) + 2.0), 4.5), layout="constrained")
+    ax = fig.subplots()
     colours = {"thesis": "0.55", "bicycle": "C0", "mujoco": "C3"}
     for j, (name, values) in enumerate(series.items()):
         heights = np.asarray(values, dtype=float)
@@ -216,7 +222,8 @@ def _unwrap(angle_rad: np.ndarray) -> np.ndarray:
 
 
 def _new(title: str):
-    fig, ax = plt.subplots(figsize=_FIGSIZE_IN, constrained_layout=True)
+    fig = Figure(figsize=_FIGSIZE_IN)
+    ax = fig.subplots(gridspec_kw=_MARGINS)
     ax.set_title(title, fontsize=9)
     return fig, ax
 
@@ -227,8 +234,5 @@ def _finish_axes(ax) -> None:
 
 
 def _save(fig, path: FilePath) -> FilePath:
-    try:
-        save_figure_atomic(fig, path, dpi=_DPI)
-    finally:
-        plt.close(fig)
+    save_figure_atomic(fig, path, dpi=_DPI)
     return path
