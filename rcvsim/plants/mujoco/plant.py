@@ -166,6 +166,7 @@ class MujocoPlant:
             self._model.geom_contype[tyre_geom] = 0
             self._model.geom_conaffinity[tyre_geom] = 0
         self._data = mujoco.MjData(self._model)
+        self._warning_counts = self._data.warning.number   # a live view: read every sub-step
         self._init_indices()
 
         corners = mjmodel.corner_layouts(params, mj)
@@ -252,6 +253,8 @@ class MujocoPlant:
         corners = mjmodel.CORNERS
         self._knuckle = np.array([ident(obj.mjOBJ_BODY, mjmodel.knuckle_body(c)) for c in corners])
         self._wheel_body = np.array([ident(obj.mjOBJ_BODY, mjmodel.wheel_body(c)) for c in corners])
+        self._knuckle_ids = self._knuckle.tolist()       # plain ints for the per-sub-step lists
+        self._wheel_body_ids = self._wheel_body.tolist()
         spin = [ident(obj.mjOBJ_JOINT, mjmodel.spin_joint(c)) for c in corners]
         steer = [ident(obj.mjOBJ_JOINT, mjmodel.steer_joint(c)) for c in corners]
         susp = [ident(obj.mjOBJ_JOINT, mjmodel.suspension_joint(c)) for c in corners]
@@ -399,11 +402,13 @@ class MujocoPlant:
         d.ctrl[self._motor_ctrl] = self._torque_nm
         mujoco.mj_step1(m, d)
 
-        knuckle_rot = d.xmat[self._knuckle].tolist()
-        centres = d.xpos[self._wheel_body].tolist()
+        # Whole arrays to lists once (10 bodies): cheaper than a fancy index per body set.
+        xmat = d.xmat.tolist()
+        xpos = d.xpos.tolist()
+        cvel_all = d.cvel.tolist()
+        knuckles, wheel_bodies = self._knuckle_ids, self._wheel_body_ids
         stiffness = self._mj.tyre.vertical_stiffness_npm
         damping = self._mj.tyre.vertical_damping_nspm
-        cvel = d.cvel[self._knuckle].tolist()
         cx, cy, cz = d.subtree_com[self._chassis].tolist()
         spin = d.qvel[self._spin_dof].tolist()
         loads = self._normal_load
@@ -414,9 +419,9 @@ class MujocoPlant:
         wrench = self._wheel_wrench
         rolling_torque = self._rolling_torque
         for w in range(4):
-            r = knuckle_rot[w]
+            r = xmat[knuckles[w]]
             ax_, ay_, az_ = r[1], r[4], r[7]  # spin axis: knuckle y
-            centre = centres[w]
+            centre = xpos[wheel_bodies[w]]
             found, nx, ny, nz, height = self._road_under(centre)
             in_contact = found and height < radius
             if in_contact:
@@ -433,7 +438,7 @@ class MujocoPlant:
             tx, ty, tz = ny * lz - nz * ly, nz * lx - nx * lz, nx * ly - ny * lx
             # Velocity of the contact point moving with the knuckle (cvel is about the root's
             # subtree CoM).
-            wx, wy, wz, vx0, vy0, vz0 = cvel[w]
+            wx, wy, wz, vx0, vy0, vz0 = cvel_all[knuckles[w]]
             rx, ry, rz = px - cx, py - cy, pz - cz
             velx = vx0 + wy * rz - wz * ry
             vely = vy0 + wz * rx - wx * rz
@@ -475,10 +480,10 @@ class MujocoPlant:
 
         # Aerodynamic drag at the CoG (still air): Fa = 0.5 rho Cd Af vx |vx| along body -x.
         c = self._chassis
-        rot = d.xmat[c].tolist()
+        rot = xmat[c]
         bx, by, bz = rot[0], rot[3], rot[6]
-        gx, gy, gz = d.xpos[c].tolist()
-        wx, wy, wz, vx0, vy0, vz0 = d.cvel[c].tolist()
+        gx, gy, gz = xpos[c]
+        wx, wy, wz, vx0, vy0, vz0 = cvel_all[c]
         rx, ry, rz = gx - cx, gy - cy, gz - cz
         speed_x = ((vx0 + wy * rz - wz * ry) * bx + (vy0 + wz * rx - wx * rz) * by
                    + (vz0 + wx * ry - wy * rx) * bz)
@@ -517,7 +522,7 @@ class MujocoPlant:
         non-finite qpos/qvel. Per sub-step the warnings suffice: MuJoCo flags NaN/huge qpos,
         qvel (BADQPOS/BADQVEL) and qacc (BADQACC) itself."""
         d = self._data
-        numbers = d.warning.number.tolist()
+        numbers = self._warning_counts.tolist()
         for i, base in enumerate(self._warning_base):
             if numbers[i] > base:
                 self._status = PlantStatus.DIVERGED

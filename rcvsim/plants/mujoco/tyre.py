@@ -191,9 +191,18 @@ class TyreModel:
         u_y = self.deflection_y_m[wheel] * math.exp(-z_y) - vy_mps * gain_y
 
         fz = max(normal_load_n, 0.0)
-        mu = self.friction_coefficient(wheel, fz, road_friction)
+        # friction_coefficient, _peak_slips and cornering_stiffness_npr written out: the same
+        # operations in the same order (so the same numbers) without four calls per wheel per
+        # sub-step. fz >= 0 and fz_safe > 0 already, so their max(., 0) are left out.
+        fz0 = self.nominal_load_n[wheel]
+        mu = road_friction * max(1.0 + self._p_mu * ((fz - fz0) / fz0), 0.1)
         f_max = mu * fz
-        kappa_pk, alpha_pk = self._peak_slips(wheel, fz, mu)
+        fz_safe = max(fz, 1e-3 * fz0)
+        f_peak = mu * fz_safe * self._bc
+        kappa_pk = f_peak / (self._k_kappa * fz_safe)
+        alpha_pk = f_peak / (self.cornering_stiffness0_npr[wheel]
+                             * math.sin(2.0 * math.atan(fz_safe / (self._c2 * fz0)))
+                             / self._c_alpha_norm)
         sx = u_x / (self._sigma_x * kappa_pk)
         sy = u_y / (self._sigma_y * alpha_pk)
         s = math.hypot(sx, sy)
@@ -207,7 +216,8 @@ class TyreModel:
             s = self._s_max
         self.deflection_x_m[wheel] = u_x
         self.deflection_y_m[wheel] = u_y
-        per_slip = self._per_slip(s, f_max)
+        # _per_slip written out.
+        per_slip = f_max * self._bc if s < 1e-12 else f_max * math.sin(self.shape_c * math.atan(self.shape_b * s)) / s
         fx = per_slip * sx
         fy = per_slip * sy
         blend = 1.0 - speed / self._v_low
