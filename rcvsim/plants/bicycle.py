@@ -101,7 +101,7 @@ class BicyclePlant:
                 vy_dot = float(derivative[VY])
                 ay = vy_dot + z[YAW_RATE] * z[VX]
             self._time_s += dt
-            if not np.all(np.isfinite(self._z)):
+            if not np.isfinite(self._z).all():
                 break
         return self._observe(command, vy_dot=vy_dot, ay=ay, feel=feel)
 
@@ -133,17 +133,17 @@ class BicyclePlant:
         return out
 
     def _observe(self, applied: Command, *, vy_dot: float, ay: float, feel: RoadFeel) -> PlantObservation:
-        z = self._z
+        z = self._z.tolist()
         status, reason = PlantStatus.OK, ""
-        if not np.all(np.isfinite(z)):
+        if not all(map(math.isfinite, z)):
             status, reason = PlantStatus.DIVERGED, "non-finite state"
         else:
-            on_road, projection = self._road.locate(float(z[X]), float(z[Y]), hint_index=self._road_hint)
+            on_road, projection = self._road.locate(z[X], z[Y], hint_index=self._road_hint)
             self._road_hint = projection.index
             if not on_road:
                 status, reason = PlantStatus.OFF_ROAD, "CoG left the road"
-        state = VehicleState(x_m=float(z[X]), y_m=float(z[Y]), yaw_rad=float(z[YAW]),
-                             vx_mps=float(z[VX]), vy_mps=float(z[VY]), yaw_rate_radps=float(z[YAW_RATE]))
+        state = VehicleState(x_m=z[X], y_m=z[Y], yaw_rad=z[YAW], vx_mps=z[VX], vy_mps=z[VY],
+                             yaw_rate_radps=z[YAW_RATE])
         return PlantObservation(time_s=self._time_s, state=state, ay_mps2=float(ay),
                                 vy_dot_mps2=float(vy_dot), grade_rad=feel.grade_rad,
                                 bank_rad=feel.bank_rad, applied=applied, status=status,
