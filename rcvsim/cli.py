@@ -9,6 +9,7 @@ is one line naming the file).
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import signal
 import sys
@@ -411,6 +412,9 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_bar.update)
     finally:
         setup_bar.close()
+    # What exists now (the modules, the world) lives until the process ends: the garbage
+    # collector need not walk it again in every full collection of the run nor at exit.
+    gc.freeze()
     if not builtin:
         controller = world.controller.name      # the plug-in's name, in files and the summary
     run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),

@@ -1,5 +1,6 @@
 """Path geometry: analytic segments, joins, projection, resampling, u-turn helpers."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -281,3 +282,24 @@ def test_error_messages(call, message):
     with pytest.raises(PathError) as info:
         call()
     assert str(info.value) == message
+
+
+def test_projection_keeps_only_an_answer_for_the_same_arguments(uturn_path):
+    """project() keeps its last answer (a plant and the runner project the same state each
+    period): repeated calls return it, any other argument is projected afresh, and every answer
+    equals the uncached projection of a path that has answered nothing yet."""
+    fresh = dataclasses.replace(uturn_path)
+    rng = np.random.default_rng(5)
+    calls = []
+    for s in rng.uniform(0.0, uturn_path.length_m, 30):
+        x, y = (uturn_path.point_at(s) + rng.normal(0.0, 0.5, 2)).tolist()
+        hint = int(s / uturn_path.spacing_m)
+        calls += [(x, y, hint, 20.0), (x, y, hint, 20.0), (x, y, hint + 40, 20.0), (x, y, hint, 0.5),
+                  (x, y, None, 20.0), (x, y, None, 20.0), (x + 1e-9, y, hint, 20.0)]
+    previous = None
+    for x, y, hint, window in calls:
+        got = uturn_path.project(x, y, hint_index=hint, window_m=window)
+        assert got == fresh._project_one(x, y, hint_index=hint, window_m=window)
+        if previous is not None and previous[0] == (x, y, hint, window):
+            assert got is previous[1]
+        previous = ((x, y, hint, window), got)

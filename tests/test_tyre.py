@@ -151,3 +151,24 @@ def test_bad_calibration_is_rejected(mj):
     with pytest.raises(TyreInputError, match="equal non-zero length"):
         TyreModel(params=mj.tyre, nominal_load_n=[1.0, 2.0], cornering_stiffness_npr=[1.0],
                   wheel_radius_m=0.3, wheel_spin_inertia_kgm2=0.6, gravity_mps2=9.81)
+
+
+@pytest.mark.parametrize("load_n", [0.5, 900.0, 1500.0, 2600.0])
+@pytest.mark.parametrize("wheel", [0, 3])
+def test_step_wheel_forces_are_the_steady_forces_of_its_slips(tyre, wheel, load_n):
+    """step_wheel writes the stiffness, friction and peak-slip formulas out (it runs for every
+    wheel every sub-step); at speed, with no low-speed damping, its force is the steady force of
+    the slips it reports, which steady_force computes through the helper methods: equal to
+    rounding (1e-12), at a floored load (0.5 N < 1e-3 Fz0) too."""
+    rng = np.random.default_rng(wheel)
+    for _ in range(20):
+        tyre.reset()
+        vx = rng.uniform(5.0, 20.0)
+        fx, fy = tyre.step_wheel(wheel, vx_mps=vx, vy_mps=rng.uniform(-0.4, 0.4),
+                                 rolling_speed_mps=vx * (1.0 + rng.uniform(-0.05, 0.05)),
+                                 normal_load_n=load_n, in_contact=True, road_friction=MU, dt_s=0.005)
+        steady = tyre.steady_force(wheel, slip_ratio=tyre.slip_ratio[wheel],
+                                   tan_slip_angle=math.tan(tyre.slip_angle_rad[wheel]),
+                                   normal_load_n=load_n, road_friction=MU)
+        assert (fx, fy) == pytest.approx(steady, rel=1e-12, abs=1e-12 * load_n)
+        assert fx != 0.0 and fy != 0.0
