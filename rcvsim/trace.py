@@ -25,7 +25,6 @@ COLUMNS = (
     "saturated_wheels",
 )
 _TEXT_COLUMNS = ("solver_status",)
-_COLUMN_SET = frozenset(COLUMNS)
 
 
 class Trace:
@@ -44,8 +43,9 @@ class Trace:
 
     def append(self, row: dict[str, Any], *, prediction_xy: np.ndarray, reference_xy: np.ndarray,
                wheels: np.ndarray | None = None) -> None:
-        if not row.keys() >= _COLUMN_SET:    # a set comparison in C: this runs every step
-            raise KeyError(f"trace row lacks {sorted(_COLUMN_SET - set(row))}")
+        missing = set(COLUMNS) - set(row)
+        if missing:
+            raise KeyError(f"trace row lacks {sorted(missing)}")
         self._rows.append(row)
         self.predictions.append(prediction_xy)
         self.references.append(reference_xy)
