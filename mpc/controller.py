@@ -15,7 +15,7 @@ from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimat
 from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import ReferenceGenerator, ReferencePath
-from mpc.solvers import QpSolution, QpStatus, make_backend
+from mpc.solvers import DEFAULT_SOLVER, QpSolution, QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
 
@@ -117,7 +117,7 @@ class MpcConfig:
     rear_steer_reference: str = "zero"
     reference_differences: str = "horizon"
     kinematic_point: str = "cog"
-    solver: str = "osqp"
+    solver: str = DEFAULT_SOLVER
     delay_compensation: str = "none"
     compensated_delay_s: float = 0.0
     actuator_model: str = "none"

@@ -182,6 +182,9 @@ _DAQP_STATUS = {  # DAQP exit flags
 }
 
 SOLVERS = ("osqp", "daqp")
+# The backend a controller uses unless told: DAQP solved every QP OSQP solved and the hard ones
+# OSQP gave up on (max_iter), exactly, in a third of the time (BENCHMARKS.md, issue 11).
+DEFAULT_SOLVER = "daqp"
 
 
 def make_backend(name: str, constraint_matrix: sp.csc_matrix):

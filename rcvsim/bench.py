@@ -37,7 +37,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from mpc.condensed import constraint_matrix
-from mpc.solvers import SOLVERS, make_backend
+from mpc.solvers import DEFAULT_SOLVER, SOLVERS, make_backend
 from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.files import write_json_atomic
 from rcvsim.scenario import load_scenario
@@ -382,7 +382,7 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
                                                  horizons=HORIZONS_QUICK if quick else HORIZONS)
         problems: list = []
         replay(controller="dynamic-4ws", solver="daqp", states=states, capture=problems)
-        default_step_ms = parts["dynamic-4ws/osqp"]["step_median_ms"]   # OSQP is the default backend
+        default_step_ms = parts[f"dynamic-4ws/{DEFAULT_SOLVER}"]["step_median_ms"]
         results["backends_same_problems"] = compare_backends(problems=problems, hc=19, nu=3,
                                                              cvxpy_steps=30 if quick else 150,
                                                              rcvsim_step_ms=default_step_ms)

@@ -18,6 +18,7 @@ from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import DELAY_COMPENSATIONS, KINEMATIC_POINTS, ConfigError, MpcConfig
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES
+from mpc.solvers import DEFAULT_SOLVER, SOLVERS
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.bounds import check_scenario_bounds
 from rcvsim.config import Fields, ScenarioError, check_number
@@ -264,7 +265,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         "ax_max_mps2": mpc_f.number("ax_max_mps2", 2.45, positive=True),
         "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", 0.9, positive=True),
         "steer_max_rad": mpc_f.number("steer_max_rad", 0.24, positive=True),
-        "solver": mpc_f.string("solver", "osqp", choices=("osqp", "daqp")),
+        "solver": mpc_f.string("solver", DEFAULT_SOLVER, choices=SOLVERS),
         "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
                                              choices=("zero", "counter_phase")),
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),

@@ -38,3 +38,15 @@ def test_commands_match_the_recording(case, solver):
     commands = RECORDER.record(case, solver)
     assert commands.shape == expected.shape
     np.testing.assert_allclose(commands, expected, rtol=0.0, atol=TOLERANCE[solver])
+
+
+def test_the_default_backend_is_daqp_for_configs_and_scenarios():
+    """DAQP is the default (issue 11: exact, faster, and it solved the hard QPs OSQP gave up on);
+    a scenario that names no solver gets the same backend as a bare MpcConfig."""
+    from mpc.controller import MpcConfig
+    from rcvsim.scenario import load_scenario
+
+    assert MpcConfig(q=(1.0,) * 4, r=(1.0,) * 2).solver == "daqp"
+    scenario = load_scenario("sturn")
+    assert {scenario.controller_config(name).solver for name in ("kinematic-2ws", "dynamic-4ws")} == {"daqp"}
+    assert load_scenario("sturn", overrides=["mpc.solver=osqp"]).controller_config("dynamic-4ws").solver == "osqp"
