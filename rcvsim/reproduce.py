@@ -288,10 +288,10 @@ How to read this table, and why cells differ from the thesis:
   between 0.42 and 0.66 m and the 4WS v̇y between 1.07 and 1.92 m/s²; with the chord references
   the same shifts move ε by < 0.04 m and v̇y by < 0.08 m/s².
 * U-turns and claim 1. At the thesis's p (table above) the dynamic MPCs match the thesis
-  (dynamic 2WS ε 0.311 m against 0.30, v̇y 1.34 against 1.34; dynamic 4WS 0.242 against 0.26,
-  1.30 against 1.32), but at matching ε the kinematic MPCs' v̇y is 10-18 % lower (2WS 1.32
-  against 1.46, 4WS 1.20 against 1.47), so their v̇y limit binds later. The kinematic 2WS MPC
-  passes up to p 0.50, R 16.59 m, 10.1 % below the thesis's 18.45 m; the dynamic 2WS one, whose
+  (dynamic 2WS ε 0.312 m against 0.30, v̇y 1.33 against 1.34; dynamic 4WS 0.240 against 0.26,
+  1.27 against 1.32), but at matching ε the kinematic MPCs' v̇y is 10-18 % lower (2WS 1.31
+  against 1.46, 4WS 1.21 against 1.47), so their v̇y limit binds later. The kinematic 2WS MPC
+  passes up to p 0.48, R 17.28 m, 6.3 % below the thesis's 18.45 m; the dynamic 2WS one, whose
   ε crosses 0.3 m between p 0.46 and 0.47, stops at 0.46; so claim 1 (dynamic sharper than
   kinematic) holds for 4WS only. The kinematic peak comes at turn-in, where the steering,
   ramping at its rate limit, overshoots the reference and reverses. One rate-limited step
@@ -350,7 +350,7 @@ How to read this table, and why cells differ from the thesis:
   dynamic-4ws --set start.lateral_offset_m=0.05`); with a 0.05 m relaxation length, or with the
   u-turn tuning's rear-steer weight 10000, the offset decays. The clean s-turn never excites it
   because the car starts exactly on a straight path.
-* What moved since the previous table (commit 7c8c2d3), and why. The thesis's scenarios keep
+* What moved from commit 7c8c2d3 to b3d0f84 (both OSQP), and why. The thesis's scenarios keep
   the thesis's settings: constant speed (`speed_profile` stays `constant`), their own tunings
   (the default tunings of assets/rcv/tuning.yaml reach no thesis cell), `actuator_model` and
   `delay_compensation` off, no latency; the RCV track scenarios state `conditioning: thesis`.
@@ -373,6 +373,29 @@ How to read this table, and why cells differ from the thesis:
     road, which shift with any change of the trajectory: ε by 0.01-0.74 m (s-turn kinematic
     2WS 4.88 -> 5.46 m the most) and v̇y by up to 2.1 m/s² (u-turn kinematic 4WS 10.26 ->
     12.37).
+* What moved when DAQP became the default QP solver (issue 11; the tables up to b3d0f84 were
+  solved by OSQP, which stops at eps 1e-5, DAQP solves each QP exactly). OSQP's and DAQP's
+  commands differ by up to ~2e-3 (rad, m/s²) a step, and the closed loop carries that on. No
+  status moved; two searched p moved by one step, to where the exact QP solution puts them:
+  - u-turn search, bicycle: kinematic 2WS p 0.50 -> 0.48 (R 16.59 -> 17.28 m; at p 0.49 ε is
+    0.251 m with OSQP and 0.305 m with DAQP, over the 0.3 m limit) and dynamic 4WS p 0.69 ->
+    0.70 (R 11.97 -> 11.79 m; at p 0.70 v̇y 1.475 with OSQP, over 1.47, and 1.427 with DAQP).
+    OSQP at eps 1e-9 gives DAQP's numbers on these runs (ε 0.3053 and 0.2327 m, v̇y 1.416 and
+    1.427 m/s², equal to 1e-4): the old cells were OSQP's tolerance, not the controller.
+  - sensor-noise s-turn, bicycle: kinematic 2WS ε 0.170 -> 0.262 m, kinematic 4WS 0.105 ->
+    0.111, dynamic 4WS 0.153 -> 0.169 (v̇y 1.52 -> 1.48). These runs follow any change of the
+    commands at rounding level (OSQP at eps 1e-9 gives kinematic 2WS 0.381 m, dynamic 4WS
+    0.168): like the spread over seeds above, the kinematic 2WS cell is a sample from
+    ~0.17-0.38 m, and claim 4 holds across it.
+  - the other completed bicycle cells: ε by at most 0.003 m (u-turn kinematic 4WS 0.228 ->
+    0.225), v̇y by at most 0.16 m/s² (downhill u-turn kinematic 2WS 0.59 -> 0.76; u-turn
+    kinematic 4WS 1.18 -> 1.06, dynamic 2WS 1.16 -> 1.20); at the thesis's p ε by <= 0.002 m
+    and v̇y by <= 0.03 m/s².
+  - MuJoCo, completed cells: u-turn search dynamic 2WS and 4WS and s-turn dynamic 2WS unchanged
+    to the printed digit, s-turn dynamic 4WS ε 0.060 -> 0.061 m (ay 5.54 -> 5.38). The
+    off-road cells report the run up to the departure and move as any trajectory change moves
+    them: ε by up to 0.99 m (sensor-noise kinematic 4WS 4.74 -> 5.73), v̇y by up to 3.0 m/s²
+    (s-turn kinematic 4WS 8.79 -> 11.81).
 * ε is the distance from the CoG to the reference polyline; v̇y and the true ay are sampled every
   control step.
 """

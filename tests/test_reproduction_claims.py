@@ -31,8 +31,8 @@ def test_sharpest_radius_within_10_percent(table, controller):
 
 
 def test_kinematic_2ws_turns_sharper_than_the_thesis(table):
-    """Its v̇y at the thesis's p is 1.32 against 1.46, so the limit binds later: p 0.50, R 16.6 m
-    (-10.1 %). Pinned so a change that moves it shows up."""
+    """Its v̇y at the thesis's p is 1.31 against 1.46, so the limit binds later: p 0.48, R 17.3 m
+    (-6.3 %). Pinned so a change that moves it shows up."""
     row = table[("uturn_search", "kinematic-2ws")]
     assert 0.85 * row["thesis_radius_m"] < row["radius_m"] < row["thesis_radius_m"]
 
