@@ -25,11 +25,12 @@ QP_BYTES_MAX = 512 << 20
 
 
 def condensed_qp_bytes(*, hp: int, hc: int, nz: int, nu: int) -> int:
-    """Estimated peak bytes of one step's condensed QP: Phi (hp nz, nz), Gamma and its weighted
-    copy and a working row block (3 x (hp nz, hc nu)), H plus the backend's index arrays of its
-    upper triangle (~4 x (hc nu)^2), all 8-byte numbers."""
+    """Estimated peak bytes of one step's condensed QP: QpBuilder's propagation buffer
+    (hp (nz + nu), nz + hc nu) and [A B] (hp nz, nz + nu), Phi (hp nz, nz), Gamma and its
+    weighted copy and a working row block (3 x (hp nz, hc nu)), H plus the backend's index
+    arrays of its upper triangle (~4 x (hc nu)^2), all 8-byte numbers."""
     n = hc * nu
-    return 8 * (hp * nz * nz + 3 * hp * nz * n + 4 * n * n)
+    return 8 * (hp * (nz + nu) * (nz + n) + hp * nz * (nz + nu) + hp * nz * nz + 3 * hp * nz * n + 4 * n * n)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +66,38 @@ def condense_prediction(a: np.ndarray, b: np.ndarray, *, hc: int) -> tuple[np.nd
         gamma[i, :, :width] = a[i] @ gamma[i - 1, :, :width]
         gamma[i, :, j * nu:width] += b[i]
     return phi.reshape(hp * nz, nz), gamma.reshape(hp * nz, hc * nu)
+
+
+# Stages of Gamma's rows taken together in one product of H (see _hessian_chunks), from a
+# control horizon of HESSIAN_CHUNK_MIN_HC on; below it one product over all rows costs less
+# (measured on one core, dynamic 4WS: the H, f and bounds step at Hp 24 / Hc 19 40.7 us in one
+# product, 43.4 in chunks; Hp 32: 90 -> 76 us, Hp 48: 258 -> 198, Hp 60: 514 -> 345).
+HESSIAN_CHUNK_STAGES = 8
+HESSIAN_CHUNK_MIN_HC = 25
+
+
+def _hessian_chunks(*, hp: int, hc: int, nz: int, nu: int, costed_rows: np.ndarray,
+                    chunk_stages: int | None) -> list[tuple[int, int, int]]:
+    """(first row, end row, columns) of the row chunks of the costed Gamma whose products make H.
+
+    The first chunk holds the stages from hc - 1 on (every input block, the full width) and
+    starts H; the others hold chunk_stages earlier stages each and reach only the input
+    blocks up to their last stage's. Row numbers count the costed rows (costed_rows: their
+    indices among the hp nz rows).
+    """
+    def first_row(stage: int) -> int:
+        return int(np.searchsorted(costed_rows, stage * nz))
+
+    n_rows, n = len(costed_rows), hc * nu
+    if chunk_stages is None:
+        return [(0, n_rows, n)]
+    chunks = [(first_row(hc - 1), n_rows, n)]
+    stop = hc - 1
+    while stop > 0:
+        start = max(stop - chunk_stages, 0)
+        chunks.append((first_row(start), first_row(stop), stop * nu))   # stage stop - 1 reaches block stop - 1
+        stop = start
+    return chunks
 
 
 def rate_matrix(*, hc: int, nu: int) -> sp.csc_matrix:
@@ -118,26 +151,36 @@ class QpBuilder:
         self._costed = None if np.all(weights != 0.0) else np.flatnonzero(weights)
         costed_weights = weights if self._costed is None else weights[self._costed]
         self._weights = costed_weights[:, None]
+        costed_rows = np.arange(hp * nz) if self._costed is None else self._costed
+        self._hessian_chunks = _hessian_chunks(
+            hp=hp, hc=hc, nz=nz, nu=nu, costed_rows=costed_rows,
+            chunk_stages=HESSIAN_CHUNK_STAGES if hc >= HESSIAN_CHUNK_MIN_HC else None)
         self._r_term = 2.0 * np.tile(r_diag, hc)
         self._u_min, self._u_max = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
         self._rate_min = np.asarray(rate_min_per_step, dtype=float)
         self._rate_max = np.asarray(rate_max_per_step, dtype=float)
-        # Phi and Gamma side by side, so one matmul a stage propagates both.
-        self._stacked = np.zeros((hp, nz, nz + n))
+        # Stage i's row block [Phi_i  Gamma_i] is [A_i  B_i] @ [[Phi_{i-1}  Gamma_{i-1}]; S_i],
+        # S_i (nu, nz + n) the constant selector of the input block B_i acts on (min(i, hc-1)):
+        # one matmul a stage, B included. Block i-1 carries S_i in its last nu rows.
+        self._ab = np.empty((hp, nz, nz + nu))
+        self._stacked = np.zeros((hp, nz + nu, nz + n))
+        for i in range(1, hp):
+            block = nz + min(i, hc - 1) * nu
+            self._stacked[i - 1, nz:, block:block + nu] = np.eye(nu)
+        self._stages = list(zip(self._ab[1:], self._stacked[:-1], self._stacked[1:, :nz]))
+        self._phi_blocks = np.empty((hp, nz, nz))
+        self._gamma_blocks = np.empty((hp, nz, n))
         self._weighted_gamma = np.empty((len(costed_weights), n))
         self._hessian = np.empty((n, n))
         self._hessian_diagonal = self._hessian.reshape(-1)[:: n + 1]   # a view: H's diagonal
         self._lower = np.empty(2 * n)
         self._upper = np.empty(2 * n)
-        # Views made once: per stage the previous and this row block and where B enters, and
-        # the bound rows by input step; indexing costs as much as a 6 x 6 product here.
-        self._stages = [(stacked_prev, stacked_here, stacked_here[:, nz + min(i, hc - 1) * nu:][:, :nu])
-                        for i, (stacked_prev, stacked_here) in enumerate(zip(self._stacked[:-1], self._stacked[1:]),
-                                                                          start=1)]
+        # Views made once: the bound rows by input step; indexing costs as much as a 6 x 6
+        # product here.
         self._bound_rows = (self._lower[:n].reshape(hc, nu), self._upper[:n].reshape(hc, nu),
                             self._lower[n:].reshape(hc, nu), self._upper[n:].reshape(hc, nu))
-        self._phi = self._stacked[:, :, :nz].reshape(hp * nz, nz)   # views: evenly strided row blocks
-        self._gamma = self._stacked[:, :, nz:].reshape(hp * nz, n)
+        self._phi = self._phi_blocks.reshape(hp * nz, nz)
+        self._gamma = self._gamma_blocks.reshape(hp * nz, n)
 
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray) -> CondensedQp:
@@ -150,13 +193,16 @@ class QpBuilder:
         hp, hc, nz, nu = self._hp, self._hc, self._nz, self._nu
         if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
             raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
-        stacked = self._stacked
-        stacked[0, :, :nz] = a[0]
-        stacked[0, :, nz:nz + nu] = b[0]
+        stacked, ab = self._stacked, self._ab
+        ab[:, :, :nz] = a
+        ab[:, :, nz:] = b
+        stacked[0, :nz, :nz] = a[0]
+        stacked[0, :nz, nz:nz + nu] = b[0]
         # Row block i depends on inputs 0..min(i, hc-1) only; the later columns are a @ 0 = 0.
-        for a_i, b_i, (previous, here, b_columns) in zip(a[1:], b[1:], self._stages):
-            np.matmul(a_i, previous, out=here)
-            b_columns += b_i
+        for ab_i, previous, here in self._stages:
+            np.matmul(ab_i, previous, out=here)
+        self._phi_blocks[...] = stacked[:, :nz, :nz]
+        self._gamma_blocks[...] = stacked[:, :nz, nz:]
         return self._phi, self._gamma
 
     def assemble(self, *, phi: np.ndarray, gamma: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
@@ -168,7 +214,13 @@ class QpBuilder:
         else:
             cost_gamma, cost_phi = gamma.take(self._costed, axis=0), phi.take(self._costed, axis=0)
         weighted_gamma = np.multiply(self._weights, cost_gamma, out=self._weighted_gamma)
-        hessian = np.matmul(cost_gamma.T, weighted_gamma, out=self._hessian)
+        hessian = self._hessian
+        # Gamma is block lower triangular: the rows of stage i reach input blocks 0..min(i, hc-1)
+        # only, so each chunk of rows adds to the top-left corner of H its columns span.
+        (full_from, _, _), *partial = self._hessian_chunks
+        np.matmul(cost_gamma[full_from:].T, weighted_gamma[full_from:], out=hessian)
+        for start, stop, width in partial:
+            hessian[:width, :width] += cost_gamma[start:stop, :width].T @ weighted_gamma[start:stop, :width]
         hessian *= 2.0
         self._hessian_diagonal += self._r_term
         gradient = 2.0 * (weighted_gamma.T @ (cost_phi @ z0_error))

@@ -211,7 +211,7 @@ class ReferenceGenerator:
         zeta = max(int(math.ceil(measured.vx_mps * self._ts_s / path.spacing_m)), 1)
         last = len(path) - 1
         wanted = n + zeta * self._steps
-        indices = np.minimum(wanted, last)
+        points = None
 
         if self._differences == "horizon":
             # At (near) standstill the selected points are one spacing apart, and the chord
@@ -222,8 +222,13 @@ class ReferenceGenerator:
             chord_zeta = zeta
             if measured.vx_mps < START_SPEED_MPS:
                 chord_zeta = max(zeta, int(math.ceil(START_CHORD_M / path.spacing_m)))
-            heading, curvature = self._chord_references(n, chord_zeta)
+            heading, curvature, chord_indices, chord_points = self._chord_references(n, chord_zeta)
+            if chord_zeta == zeta:   # the chords' first hp + 1 points are the selected ones
+                indices, points = chord_indices[: self._horizon + 1], chord_points[: self._horizon + 1]
+            else:
+                indices = np.minimum(wanted, last)
         else:
+            indices = np.minimum(wanted, last)
             heading = path.heading_rad[indices]
             # Beyond the path's end the heading step is zero: the references hold straight on.
             curvature = path.heading_step_rad[indices] / path.spacing_m
@@ -240,7 +245,10 @@ class ReferenceGenerator:
             path.speed_mps.take(indices, out=states[:, 0])
             accel = path.accel_mps2[indices[: self._horizon]]
         xy = states[:, 2:4]
-        path.points_xy.take(indices, axis=0, out=xy)
+        if points is None:
+            path.points_xy.take(indices, axis=0, out=xy)
+        else:
+            xy[...] = points
         if wanted[-1] > last:
             # Past the path's end the references hold straight on (as the heading does), so a
             # car reaching the end is not asked to stop on its last point.
@@ -267,28 +275,32 @@ class ReferenceGenerator:
         return Reference(states=states, inputs=inputs, indices=indices, closest_index=n,
                          zeta=zeta, distance_m=distance)
 
-    def _chord_references(self, n: int, zeta: int) -> tuple[np.ndarray, np.ndarray]:
+    def _chord_references(self, n: int, zeta: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Eq 4.3 and the curvature of eq 4.4/4.5 between the selected points.
 
-        Returns heading (hp + 1,) [rad], unwrapped along the horizon, and curvature (hp + 1,)
-        [1/m]. One more point than the horizon is selected so that the last row has a chord.
+        Returns heading (hp + 1,) [rad], unwrapped along the horizon, curvature (hp + 1,)
+        [1/m], and the chords' points' indices (hp + 3,) and points (hp + 3, 2). One more
+        point than the horizon is selected so that the last row has a chord.
         """
         path = self._path
         last = len(path) - 1
         indices = np.minimum(n + zeta * self._chord_steps, last)
         points = path.points_xy[indices]
         chord = points[1:] - points[:-1]                                   # (hp + 2, 2)
-        length_m = (indices[1:] - indices[:-1]) * path.spacing_m
         heading = np.arctan2(chord[:, 1], chord[:, 0])
-        if indices[-1] == last:
+        if indices[-1] < last:
+            # Every chord spans zeta spacings: the arc lengths are one number.
+            heading = _unwrapped(heading)
+            curvature = (heading[1:] - heading[:-1]) / (zeta * path.spacing_m)
+        else:
+            length_m = (indices[1:] - indices[:-1]) * path.spacing_m
             # Past the path's end the selected points coincide: keep the last path heading there,
             # so the references hold straight on.
-            heading = np.where(length_m > 0.0, heading, path.heading_rad[indices[:-1]])
-        heading = _unwrapped(heading)
-        step_length_m = length_m[:-1]
-        curvature = np.divide(heading[1:] - heading[:-1], step_length_m, out=np.zeros(len(step_length_m)),
-                              where=step_length_m > 0.0)
-        return heading[: self._horizon + 1], curvature[: self._horizon + 1]
+            heading = _unwrapped(np.where(length_m > 0.0, heading, path.heading_rad[indices[:-1]]))
+            step_length_m = length_m[:-1]
+            curvature = np.divide(heading[1:] - heading[:-1], step_length_m, out=np.zeros(len(step_length_m)),
+                                  where=step_length_m > 0.0)
+        return heading[: self._horizon + 1], curvature[: self._horizon + 1], indices, points
 
 
 def _unwrapped(angles_rad: np.ndarray) -> np.ndarray:

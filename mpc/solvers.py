@@ -137,27 +137,61 @@ _OSQP_STATUS = {  # osqp.SolverStatus values in OSQP 1.x
 
 class DaqpBackend:
     """DAQP, a dual active-set solver: exact on small dense QPs, warm-started from the
-    previous active set. Rows of A that are identity rows are passed as simple bounds."""
+    previous active set.
+
+    DAQP solves a dense QP as the least-distance problem min 1/2 |v|^2 with v = R x, H = R'R,
+    and its own setup of that (Cholesky factor, its inverse, A R^-1, in plain C loops) was
+    ~80 % of a call at Hp 24. The backend does the setup with LAPACK instead (R, R^-1) and
+    passes DAQP the least-distance problem itself: H = I, f_v = R^-T f, the constraint rows
+    A R^-1 with A = [I; A_general]; then x = R^-1 v. Same optimum and multipliers (the
+    constraints are the same rows in other coordinates), so the active set still warm-starts
+    the next call. When A_general is a difference matrix (u(j) - u(j-k), the rate rows), A R^-1
+    is a subtraction of R^-1's rows.
+    """
 
     name = "daqp"
 
     def __init__(self, constraint_matrix: sp.csc_matrix) -> None:
         import daqp  # noqa: PLC0415
+        from scipy.linalg import lapack  # noqa: PLC0415
 
         self._daqp = daqp
+        self._potrf, self._trtri = lapack.dpotrf, lapack.dtrtri
         a = sp.csr_matrix(constraint_matrix)
         n = a.shape[1]
         if a.shape[0] < n or (a[:n] != sp.eye(n)).nnz:
             raise ValueError("daqp backend expects the constraint matrix [I; A_general]")
         self._general = np.ascontiguousarray(a[n:].toarray())
+        self._n = n
+        self._difference_lag = _difference_lag(self._general)
+        self._identity = np.eye(n)
+        self._rows = np.empty((a.shape[0], n))     # A R^-1, rewritten every call
         self._sense = np.zeros(a.shape[0], dtype=np.int32)
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
               upper: np.ndarray) -> QpSolution:
         start = time.perf_counter()
-        x, _, exitflag, info = self._daqp.solve(
-            np.ascontiguousarray(hessian), np.ascontiguousarray(gradient), self._general,
-            np.ascontiguousarray(upper), np.ascontiguousarray(lower), self._sense)
+        factor, info = self._potrf(hessian, lower=0, clean=1)      # H = R'R, R upper
+        # A non-finite H either stops the factorisation (info > 0) or leaves an inf or NaN on
+        # R's diagonal (an inf entry of row i makes r_jj NaN for j > i).
+        if info == 0 and np.isfinite(factor.diagonal()).all():
+            inverse, info = self._trtri(factor, lower=0)
+        else:
+            info = info or -1
+        if info != 0:   # H not positive definite to working precision: no least-distance form
+            self._sense[:] = 0
+            return QpSolution(x=None, status=QpStatus.NUMERICAL_ERROR, iterations=0,
+                              solve_time_s=time.perf_counter() - start)
+        n, rows, lag = self._n, self._rows, self._difference_lag
+        rows[:n] = inverse
+        if lag is None:
+            np.matmul(self._general, inverse, out=rows[n:])
+        else:
+            rows[n:n + lag] = inverse[:lag]
+            np.subtract(inverse[lag:], inverse[:-lag], out=rows[n + lag:])
+        v, _, exitflag, info = self._daqp.solve(self._identity, inverse.T @ gradient, rows,
+                                                np.ascontiguousarray(upper), np.ascontiguousarray(lower),
+                                                self._sense)
         elapsed = time.perf_counter() - start
         status = _DAQP_STATUS.get(int(exitflag), QpStatus.NUMERICAL_ERROR)
         if status is QpStatus.SOLVED:
@@ -167,8 +201,19 @@ class DaqpBackend:
             self._sense = np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).astype(np.int32)
         else:
             self._sense[:] = 0
-        return QpSolution(x=np.array(x) if x is not None else None, status=status,
-                          iterations=int(info.get("iterations", 0)), solve_time_s=elapsed)
+        x = None if v is None else inverse @ np.asarray(v)
+        return QpSolution(x=x, status=status, iterations=int(info.get("iterations", 0)), solve_time_s=elapsed)
+
+
+def _difference_lag(general: np.ndarray) -> int | None:
+    """k if general (n, n) is I minus the identity shifted k rows down (row j: x_j - x_{j-k}),
+    else None."""
+    n = general.shape[1]
+    minus_ones = np.argwhere(general == -1.0)
+    if general.shape != (n, n) or not len(minus_ones):
+        return None
+    lag = int(minus_ones[0, 0] - minus_ones[0, 1])
+    return lag if lag >= 1 and np.array_equal(general, np.eye(n) - np.eye(n, k=-lag)) else None
 
 
 _DAQP_STATUS = {  # DAQP exit flags

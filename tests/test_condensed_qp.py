@@ -16,6 +16,7 @@ import time
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.sparse as sp
 
 from mpc.condensed import build_qp, condense_prediction, constraint_matrix
 from mpc.models import make_model
@@ -75,11 +76,15 @@ def _bounds_kwargs(nu):
                 rate_min_per_step=-np.ones(nu), rate_max_per_step=np.ones(nu))
 
 
-def test_qp_cost_equals_the_summed_cost(rng):
-    """1/2 U'HU + f'U + J(0) == J(U) for random U, with Q on steps 1..hp-1 and P on step hp."""
-    hp, hc, nz, nu = 12, 8, 6, 3
+@pytest.mark.parametrize("hp,hc,unweighted", [(12, 8, 0), (40, 35, 0), (60, 26, 0), (60, 55, 2), (12, 8, 2)])
+def test_qp_cost_equals_the_summed_cost(hp, hc, unweighted, rng):
+    """1/2 U'HU + f'U + J(0) == J(U) for random U, with Q on steps 1..hp-1 and P on step hp;
+    from hc 25 on H is summed over row chunks (mpc.condensed.HESSIAN_CHUNK_MIN_HC), and the
+    last `unweighted` states carry no weight (a lag model's states: those rows are left out)."""
+    nz, nu = 6, 3
     a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
     q, p, r = rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nu)
+    q[nz - unweighted:], p[nz - unweighted:] = 0.0, 0.0
     z0 = rng.standard_normal(nz)
     kw = _bounds_kwargs(nu)
     kw["u_ref"] = np.zeros((hp, nu))
@@ -225,6 +230,31 @@ def test_infeasible_qp_is_reported_not_solved(solver):
     sol = make_backend(solver, rows).solve(np.eye(2), np.zeros(2), lower, upper)
     assert sol.status is QpStatus.INFEASIBLE
     assert not sol.ok
+
+
+def test_daqp_with_a_general_constraint_block_matches_osqp(rng):
+    """The least-distance form (mpc.solvers.DaqpBackend) with rows [I; G], G dense and not a
+    difference matrix (A R^-1 by a product, not a subtraction): the same optimum as OSQP."""
+    n = 6
+    m = rng.standard_normal((n, n))
+    hessian = m @ m.T + np.eye(n)
+    gradient = rng.standard_normal(n) * 5.0
+    general = rng.standard_normal((3, n))
+    rows = sp.csc_matrix(np.vstack([np.eye(n), general]))
+    lower = np.concatenate([-np.ones(n), -0.5 * np.ones(3)])
+    upper = np.concatenate([np.ones(n), 0.5 * np.ones(3)])
+    exact = make_backend("daqp", rows).solve(hessian, gradient, lower, upper)
+    osqp = OsqpBackend(rows, settings=OsqpSettings(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000, polishing=True))
+    reference = osqp.solve(hessian, gradient, lower, upper)
+    assert exact.ok and reference.ok
+    np.testing.assert_allclose(exact.x, reference.x, atol=1e-7)
+
+
+@pytest.mark.parametrize("hessian", [np.diag([1.0, -1.0, 1.0, 1.0]), np.diag([1.0, np.inf, 1.0, 1.0]),
+                                     np.full((4, 4), np.nan)], ids=["indefinite", "inf", "nan"])
+def test_daqp_reports_a_hessian_it_cannot_factor(hessian):
+    sol = make_backend("daqp", constraint_matrix(hc=2, nu=2)).solve(hessian, np.ones(4), -np.ones(8), np.ones(8))
+    assert sol.status is QpStatus.NUMERICAL_ERROR and not sol.ok
 
 
 def test_unknown_solver_message():

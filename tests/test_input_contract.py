@@ -186,7 +186,7 @@ def test_condensed_qp_beyond_its_budget_is_refused_before_allocation(monkeypatch
     with pytest.raises(ScenarioError) as info:
         build_world(scenario=load_scenario("uturn"), controller="dynamic-4ws", plant="bicycle")
     assert str(info.value) == ("uturn.yaml: controllers.dynamic-4ws.hp: the condensed QP of hp 24, hc 19 needs "
-                               "~0.2936 MiB, over the budget of 0.0625 MiB; lower hp or hc")
+                               "~0.4073 MiB, over the budget of 0.0625 MiB; lower hp or hc")
     assert condensed_qp_bytes(hp=10**6, hc=19, nz=6, nu=3) > QP_BYTES_MAX   # the mpc.hp=1000000
 
 

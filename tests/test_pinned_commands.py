@@ -2,8 +2,12 @@
 optimised (issue 11): tests/data/pinned_commands.npz, written by tools/record_pinned_commands.py.
 
 DAQP is an active-set solver: the same QP to rounding gives the same active set and the same
-solution, so its commands must agree to 1e-9. OSQP stops at its tolerance (eps 1e-5 scaled),
-so a rounding-level change of H or f can move its answer by up to ~1e-5 a step.
+solution, up to where its tolerances decide (a constraint within primal_tol 1e-6 of its bound
+counts as satisfied). The backend now factors H with LAPACK and hands DAQP the least-distance
+problem (mpc.solvers.DaqpBackend) instead of letting DAQP factor H: rounding-level changes,
+which moved the commands by <= 2e-12 a period except at one period of the u-turn start (2.2e-8,
+sub-stepped model, ~3 m/s), so they must agree to 1e-7. OSQP stops at its tolerance (eps 1e-5
+scaled), so a rounding-level change of H or f can move its answer by up to ~1e-5 a step.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import pytest
 
 ROOT = FilePath(__file__).resolve().parents[1]
 PINNED = np.load(ROOT / "tests" / "data" / "pinned_commands.npz")
-TOLERANCE = {"daqp": 1e-9, "osqp": 1e-5}
+TOLERANCE = {"daqp": 1e-7, "osqp": 1e-5}
 
 
 def _recorder():

@@ -171,10 +171,12 @@ def test_a_configured_streak_length_stops_sooner(inject):
 
 
 def test_huge_weights_fail_every_qp_and_end_controller_failed(sturn, params):
-    """q = 1e300 (which scenarios reject, see docs/bounds.md) makes every QP fail; built
-    directly, the controller stops the car instead of replaying an input until the timeout."""
+    """q = 1e308 (which scenarios reject, see docs/bounds.md) overflows H, so every QP fails;
+    built directly, the controller stops the car instead of replaying an input until the
+    timeout. (At q = 1e300 H is finite and DAQP, on the least-distance form, solves about half
+    of the steps and reports the others infeasible: failures the fallback covers.)"""
     cfg = sturn.controller_config(CONTROLLER)
-    huge = MpcConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "q": (1e300,) * 6})
+    huge = MpcConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "q": (1e308,) * 6})
     world = build_world(scenario=sturn, controller=CONTROLLER, plant="bicycle")
     world.controller = MpcController(model="dynamic", steering="4ws", params=params, config=huge,
                                      path=reference_path(world.path), speed_mps=sturn.speed_mps)
