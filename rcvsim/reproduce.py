@@ -392,10 +392,14 @@ How to read this table, and why cells differ from the thesis:
     kinematic 4WS 1.18 -> 1.06, dynamic 2WS 1.16 -> 1.20); at the thesis's p ε by <= 0.002 m
     and v̇y by <= 0.03 m/s².
   - MuJoCo, completed cells: u-turn search dynamic 2WS and 4WS and s-turn dynamic 2WS unchanged
-    to the printed digit, s-turn dynamic 4WS ε 0.060 -> 0.061 m (ay 5.54 -> 5.38). The
-    off-road cells report the run up to the departure and move as any trajectory change moves
-    them: ε by up to 0.99 m (sensor-noise kinematic 4WS 4.74 -> 5.73), v̇y by up to 3.0 m/s²
-    (s-turn kinematic 4WS 8.79 -> 11.81).
+    to the printed digit; s-turn dynamic 4WS ε 0.060 -> 0.064 m (v̇y 1.21 -> 1.29, ay 5.54 ->
+    5.60). That MPC is only marginally stable against the tyres' relaxation there (above) and
+    follows rounding-level changes: DAQP with its own factorisation of H gave 0.061 m (v̇y 1.21),
+    the backend's LAPACK factorisation (mpc.solvers.DaqpBackend; commands within 2e-12 a
+    period, 2e-8 at single periods) 0.064. The bicycle column is the same to the printed digit either way. The off-road cells
+    report the run up to the departure and move as any trajectory change moves them: ε by up
+    to 0.99 m (sensor-noise kinematic 4WS 4.74 -> 5.73), v̇y by up to 4.9 m/s² (s-turn
+    kinematic 4WS 8.79 -> 3.86).
 * ε is the distance from the CoG to the reference polyline; v̇y and the true ay are sampled every
   control step.
 """

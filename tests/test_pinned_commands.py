@@ -5,8 +5,8 @@ DAQP is an active-set solver: the same QP to rounding gives the same active set 
 solution, up to where its tolerances decide (a constraint within primal_tol 1e-6 of its bound
 counts as satisfied). The backend now factors H with LAPACK and hands DAQP the least-distance
 problem (mpc.solvers.DaqpBackend) instead of letting DAQP factor H: rounding-level changes,
-which moved the commands by <= 2e-12 a period except at one period of the u-turn start (2.2e-8,
-sub-stepped model, ~3 m/s), so they must agree to 1e-7. OSQP stops at its tolerance (eps 1e-5
+which moved the commands by <= 2e-12 a period except at one period of the u-turn's start from
+rest (2.2e-8), so they must agree to 1e-7. OSQP stops at its tolerance (eps 1e-5
 scaled), so a rounding-level change of H or f can move its answer by up to ~1e-5 a step.
 """
 
