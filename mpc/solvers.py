@@ -147,6 +147,11 @@ class DaqpBackend:
     constraints are the same rows in other coordinates), so the active set still warm-starts
     the next call. When A_general is a difference matrix (u(j) - u(j-k), the rate rows), A R^-1
     is a subtraction of R^-1's rows.
+
+    A nearly singular H (condition ~1e15, e.g. weights 1e8 beside 1e-6) can make the
+    least-distance rows too badly scaled for DAQP's absolute tolerances, or fail the
+    factorisation; a call that does not solve is then repeated with DAQP's own setup (which
+    regularises such an H), from the same warm start, so no QP fails that DAQP alone solves.
     """
 
     name = "daqp"
@@ -171,17 +176,23 @@ class DaqpBackend:
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
               upper: np.ndarray) -> QpSolution:
         start = time.perf_counter()
+        upper, lower = np.ascontiguousarray(upper), np.ascontiguousarray(lower)
+        warm_start = self._sense.copy()
+        x, status, iterations = self._solve_least_distance(hessian, gradient, lower, upper)
+        if status is not QpStatus.SOLVED:
+            self._sense = warm_start
+            x, status, iterations = self._solve_as_given(hessian, gradient, lower, upper)
+        return QpSolution(x=x, status=status, iterations=iterations, solve_time_s=time.perf_counter() - start)
+
+    def _solve_least_distance(self, hessian, gradient, lower, upper):
         factor, info = self._potrf(hessian, lower=0, clean=1)      # H = R'R, R upper
         # A non-finite H either stops the factorisation (info > 0) or leaves an inf or NaN on
         # R's diagonal (an inf entry of row i makes r_jj NaN for j > i).
-        if info == 0 and np.isfinite(factor.diagonal()).all():
-            inverse, info = self._trtri(factor, lower=0)
-        else:
-            info = info or -1
-        if info != 0:   # H not positive definite to working precision: no least-distance form
-            self._sense[:] = 0
-            return QpSolution(x=None, status=QpStatus.NUMERICAL_ERROR, iterations=0,
-                              solve_time_s=time.perf_counter() - start)
+        if info != 0 or not np.isfinite(factor.diagonal()).all():
+            return None, QpStatus.NUMERICAL_ERROR, 0
+        inverse, info = self._trtri(factor, lower=0)
+        if info != 0:
+            return None, QpStatus.NUMERICAL_ERROR, 0
         n, rows, lag = self._n, self._rows, self._difference_lag
         rows[:n] = inverse
         if lag is None:
@@ -189,10 +200,18 @@ class DaqpBackend:
         else:
             rows[n:n + lag] = inverse[:lag]
             np.subtract(inverse[lag:], inverse[:-lag], out=rows[n + lag:])
-        v, _, exitflag, info = self._daqp.solve(self._identity, inverse.T @ gradient, rows,
-                                                np.ascontiguousarray(upper), np.ascontiguousarray(lower),
+        v, _, exitflag, info = self._daqp.solve(self._identity, inverse.T @ gradient, rows, upper, lower,
                                                 self._sense)
-        elapsed = time.perf_counter() - start
+        status = self._keep_active_set(exitflag, info)
+        return (None if v is None else inverse @ np.asarray(v)), status, int(info.get("iterations", 0))
+
+    def _solve_as_given(self, hessian, gradient, lower, upper):
+        x, _, exitflag, info = self._daqp.solve(np.ascontiguousarray(hessian), np.ascontiguousarray(gradient),
+                                                self._general, upper, lower, self._sense)
+        status = self._keep_active_set(exitflag, info)
+        return (None if x is None else np.array(x)), status, int(info.get("iterations", 0))
+
+    def _keep_active_set(self, exitflag, info) -> QpStatus:
         status = _DAQP_STATUS.get(int(exitflag), QpStatus.NUMERICAL_ERROR)
         if status is QpStatus.SOLVED:
             # Keep the active set as the next warm start: bit 1 marks an active inequality,
@@ -201,8 +220,7 @@ class DaqpBackend:
             self._sense = np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).astype(np.int32)
         else:
             self._sense[:] = 0
-        x = None if v is None else inverse @ np.asarray(v)
-        return QpSolution(x=x, status=status, iterations=int(info.get("iterations", 0)), solve_time_s=elapsed)
+        return status
 
 
 def _difference_lag(general: np.ndarray) -> int | None:

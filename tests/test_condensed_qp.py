@@ -252,9 +252,12 @@ def test_daqp_with_a_general_constraint_block_matches_osqp(rng):
 
 @pytest.mark.parametrize("hessian", [np.diag([1.0, -1.0, 1.0, 1.0]), np.diag([1.0, np.inf, 1.0, 1.0]),
                                      np.full((4, 4), np.nan)], ids=["indefinite", "inf", "nan"])
-def test_daqp_reports_a_hessian_it_cannot_factor(hessian):
+def test_daqp_gives_no_usable_solution_for_a_hessian_it_cannot_factor(hessian):
+    """Neither the least-distance form nor DAQP's own setup (the retry) solves these: the
+    status is an error, or "solved" with a NaN x, which the controller counts as non_finite."""
     sol = make_backend("daqp", constraint_matrix(hc=2, nu=2)).solve(hessian, np.ones(4), -np.ones(8), np.ones(8))
-    assert sol.status is QpStatus.NUMERICAL_ERROR and not sol.ok
+    assert not sol.ok
+    assert sol.status is QpStatus.NUMERICAL_ERROR or not np.all(np.isfinite(sol.x))
 
 
 def test_unknown_solver_message():
