@@ -246,7 +246,8 @@ _DAQP_STATUS = {  # DAQP exit flags
 
 SOLVERS = ("osqp", "daqp")
 # The backend a controller uses unless told: DAQP solved every QP OSQP solved and the hard ones
-# OSQP gave up on (max_iter), exactly, in a third of the time (BENCHMARKS.md, issue 11).
+# OSQP gave up on (max_iter), exactly, in about a sixth of OSQP's solve time (BENCHMARKS.md,
+# issue 11).
 DEFAULT_SOLVER = "daqp"
 
 
