@@ -11,6 +11,7 @@ import numpy as np
 
 from mpc.condensed import QP_BYTES_MAX, QpBuilder, condensed_qp_bytes, constraint_matrix
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
+from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
@@ -220,15 +221,18 @@ class MpcController:
                                     else 0.0)
         self._lag_estimator: LagStateEstimator | None = None
         if config.actuator_model == "lag":
-            if model != "dynamic":
-                raise ConfigError(f"controller.actuator_model: 'lag' is for the dynamic models; "
-                                  f"{self.name} takes 'none'")
             if printed_heading:
                 raise ConfigError("controller.actuator_model: 'lag' needs the corrected equations "
                                   "(equations: corrected)")
-            self._model = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
-                                               four_wheel_steering=four_ws, mass_kg=model_mass_kg)
-            self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
+            if model == "kinematic":
+                self._model = LaggedKinematicBicycle(params=params, lag=lag_params or load_lag_params(),
+                                                     four_wheel_steering=four_ws,
+                                                     point_behind_cog_m=self._point_behind_cog_m)
+                self._lag_estimator = KinematicLagStateEstimator(self._model, ts_s=config.ts_s)
+            else:
+                self._model = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
+                                                   four_wheel_steering=four_ws, mass_kg=model_mass_kg)
+                self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
         else:
             self._model = make_model(model, params=params, four_wheel_steering=four_ws,
                                      mass_kg=model_mass_kg, printed_heading=printed_heading,

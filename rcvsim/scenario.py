@@ -375,12 +375,7 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
         settings["actuator_model"] = t.string("actuator_model", choices=ACTUATOR_MODELS)
     lag_key = t.at("actuator_model") if t.has("actuator_model") else "mpc.actuator_model"
     if settings["actuator_model"] == "lag":
-        # mpc.actuator_model is for the dynamic MPCs; the kinematic ones have no lag model.
-        if name.startswith("kinematic"):
-            if t.has("actuator_model"):
-                raise ScenarioError(f"{lag_key}: 'lag' is for the dynamic models; {name} takes 'none'")
-            settings["actuator_model"] = "none"
-        elif equations == "printed":
+        if equations == "printed":
             raise ScenarioError(f"{lag_key}: 'lag' needs the corrected equations (equations: corrected)")
     try:
         config = MpcConfig(

@@ -275,12 +275,18 @@ def test_rear_axle_point_stops_the_kinematic_limit_cycle_on_the_corrected_bicycl
     assert deviation["cog"] > 0.5 and deviation["rear_axle"] < 0.05
 
 
-def test_lag_model_is_for_the_dynamic_mpcs_only(params):
+def test_lag_model_of_a_kinematic_mpc_is_the_lagged_kinematic_bicycle(params):
+    """A kinematic MPC with actuator_model lag predicts with mpc.kinematic_lag; its tuning still
+    weighs the four kinematic states."""
     config = MpcConfig(q=TUNINGS["kinematic-2ws"][0], r=TUNINGS["kinematic-2ws"][1], actuator_model="lag")
-    with pytest.raises(ConfigError, match=r"^controller\.actuator_model: 'lag' is for the dynamic models; "
-                                          r"kinematic-2ws takes 'none'$"):
-        MpcController(model="kinematic", steering="2ws", params=params, config=config,
-                      path=_straight_path(), speed_mps=SPEED_MPS)
+    ctrl = MpcController(model="kinematic", steering="2ws", params=params, config=config,
+                         path=_straight_path(), speed_mps=SPEED_MPS)
+    assert ctrl.model.state_names == ("vx_mps", "yaw_rad", "x_m", "y_m", "steer_front_actual_rad",
+                                      "yaw_rate_radps")
+    with pytest.raises(ConfigError, match=r"^controller\.q: kinematic-2ws needs 4 weights "
+                                          r"\(vx_mps, yaw_rad, x_m, y_m\), got 6$"):
+        MpcController(model="kinematic", steering="2ws", params=params, path=_straight_path(),
+                      speed_mps=SPEED_MPS, config=MpcConfig(q=(1,) * 6, r=(1, 1), actuator_model="lag"))
     with pytest.raises(ConfigError, match=r"^controller\.actuator_model: unknown 'servo'; accepted: none, lag$"):
         MpcConfig(q=(1,) * 6, r=(1, 1), actuator_model="servo")
 

@@ -274,13 +274,13 @@ def test_bad_parameter_files_fail_with_exact_message(tmp_path):
 _DYNAMIC_TUNING = {"q": [1, 100, 100, 100, 10, 0.1], "r": [1, 1, 1], "steer_rate_max_radps": 0.12}
 
 
-def test_actuator_model_defaults_to_none_and_lag_applies_to_the_dynamic_mpcs(tmp_path):
+def test_actuator_model_defaults_to_none_and_lag_applies_to_every_mpc(tmp_path):
     path = _write(tmp_path, "lag", lambda d: d["controllers"].update({"dynamic-4ws": dict(_DYNAMIC_TUNING)}))
     plain = load_scenario(str(path))
     assert {plain.controller_config(n).actuator_model for n in ("kinematic-2ws", "dynamic-4ws")} == {"none"}
     lagged = load_scenario(str(path), overrides=["mpc.actuator_model=lag"])
-    # The kinematic MPCs have no lag model: the scenario-wide switch leaves them as they are.
-    assert lagged.controller_config("kinematic-2ws").actuator_model == "none"
+    # The kinematic MPCs take it too (mpc.kinematic_lag).
+    assert lagged.controller_config("kinematic-2ws").actuator_model == "lag"
     assert lagged.controller_config("dynamic-4ws").actuator_model == "lag"
     one = load_scenario(str(path), overrides=["controllers.dynamic-4ws.actuator_model=lag"])
     assert one.controller_config("dynamic-4ws").actuator_model == "lag"
@@ -292,9 +292,8 @@ def test_actuator_model_defaults_to_none_and_lag_applies_to_the_dynamic_mpcs(tmp
 
 @pytest.mark.parametrize("override,expected", [
     ("mpc.actuator_model=servo", "tiny.yaml: mpc.actuator_model: unknown 'servo'; accepted: none, lag"),
-    ("controllers.kinematic-2ws.actuator_model=lag",
-     "tiny.yaml: controllers.kinematic-2ws.actuator_model: 'lag' is for the dynamic models; "
-     "kinematic-2ws takes 'none'"),
+    ("controllers.kinematic-2ws.actuator_model=servo",
+     "tiny.yaml: controllers.kinematic-2ws.actuator_model: unknown 'servo'; accepted: none, lag"),
 ])
 def test_bad_actuator_models_fail_with_exact_message(override, expected, tmp_path):
     assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected

@@ -1,0 +1,264 @@
+"""Kinematic bicycle with steering-servo lag and a first-order yaw-rate response.
+
+The plain kinematic bicycle (mpc.models.KinematicBicycle) turns a steering angle into the yaw
+rate vx tan(delta) / L at once. A real car does not: its servo follows the command with a
+first-order lag (tau), and its yaw rate builds up through the side-slip and yaw dynamics of the
+tyres. On the MuJoCo car at 13.89 m/s the two together are ~0.25 s of lag, which the plain
+kinematic MPC, planning for an instant response, feeds back as a growing ~0.5-1 Hz
+steering / yaw-rate oscillation on the s-turn (it leaves the road by t = 20 s).
+
+This model keeps the kinematic bicycle's steady state (no slip at the reference point, yaw
+rate vx (tan df - tan dr) / L) and adds the lags, with every number from params.yaml:
+
+* servo: delta+ = a delta + (1 - a) delta_cmd, a = exp(-Ts / tau), exact for a command held
+  over the step (tau = mujoco.steer_servo_time_constant_s, as mpc.lag_model);
+* yaw rate: dr/dt = (k - r) / T(vx), k = vx (tan df - tan dr) / L from the servo angles, so
+  r+ = k + E (r - k), E = exp(-Ts / T), with k from the servo angle's mean over the step
+  (c delta + (1 - c) delta_cmd, c = (tau / Ts)(1 - a));
+* heading from the yaw rate's mean over the step, psi+ = psi + Ts (k + g (r - k)),
+  g = (1 - E) / x, x = Ts / T (the start value would add another ~Ts/2 of delay, see
+  mpc.lag_model); vx and X, Y as in the kinematic bicycle.
+
+The time constant T(vx) is derived, not fitted. The linear dynamic bicycle (eq 4.2: mass m,
+yaw inertia Jz, axle stiffnesses Cf, Cr at lf, lr, L = lf + lr) has the steering-to-yaw-rate
+transfer function G(s) = (b s + n) / (s^2 + t s + d) with
+
+    t = (Cs Jz + Cq m) / (m Jz v),   d = (Cf Cr L^2 / (m v^2) - Cd) / Jz,
+    n = Cf Cr L / (m Jz v),          b = Cf lf / Jz,
+    Cs = Cf + Cr,  Cd = Cf lf - Cr lr,  Cq = Cf lf^2 + Cr lr^2.
+
+The first-order lag with the same mean delay (the first moment of the impulse response,
+-G'(0) / G(0)) has T_yaw(v) = t / d - b / n = v (Cs Jz + Cq m) / (Cf Cr L^2 - Cd m v^2)
+- m lf v / (Cr L). The tyres' relaxation length sigma lags the front force by sigma / v more
+(mpc.lag_model), and mean delays of lags in series add: T(v) = T_yaw(v) + sigma / v. For the
+RCV (params.yaml) that is 0.189 + 0.029 = 0.218 s at 13.89 m/s and 0.124 + 0.040 s at 10 m/s.
+The model's gain stays the kinematic one: it is what the kinematic reference's steering
+(atan(L kappa)) is in steady state with, and the RCV's understeer gradient changes it by only
+~13 % at 50 kph (the lag, not the gain, is what destabilises the loop).
+
+The formula holds below the dynamic bicycle's critical speed sqrt(Cf Cr L^2 / (Cd m)) of an
+oversteering car (40.8 m/s for the RCV); above SPEED_CAP_FRACTION of it, T is held at its
+value there rather than growing without bound.
+
+State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y], then the actual steering
+angle of each steered axle (delta_f, and delta_r for 4WS), then the yaw rate r. The car measures
+the yaw rate, so state_vector returns it with the four (``n_physical`` = 4 are weighted);
+KinematicLagStateEstimator supplies the servo angles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mpc.models import KINEMATIC_STATES, SteeredBicycle
+from mpc.params import LagParams, VehicleParams
+from mpc.types import VehicleState
+
+# Fraction of the critical speed above which the yaw time constant is held (module docstring).
+SPEED_CAP_FRACTION = 0.9
+
+
+def yaw_time_constant_s(params: VehicleParams, lag: LagParams, speed_mps):
+    """(T, dT/dv): the yaw-rate response's time constant at speed_mps (any shape) and its
+    derivative, T = T_yaw(|v|) + sigma / |v| (module docstring); T is inf at v = 0."""
+    p = params
+    cf, cr, lf, lr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr, p.lf_m, p.lr_m
+    m, jz, wheelbase = p.mass_kg, p.yaw_inertia_kgm2, p.wheelbase_m
+    big_p = (cf + cr) * jz + (cf * lf ** 2 + cr * lr ** 2) * m
+    big_q = cf * cr * wheelbase ** 2
+    big_r = (cf * lf - cr * lr) * m
+    s = m * lf / (cr * wheelbase)
+    speed = np.abs(np.asarray(speed_mps, dtype=float))
+    sign = np.sign(np.asarray(speed_mps, dtype=float))
+    if big_r > 0.0:
+        cap = SPEED_CAP_FRACTION * math.sqrt(big_q / big_r)
+        held = speed > cap
+        v = np.minimum(speed, cap)
+    else:
+        held = np.zeros(speed.shape, dtype=bool)
+        v = speed
+    denom = big_q - big_r * v * v
+    t_yaw = v * big_p / denom - s * v
+    d_t_yaw = np.where(held, 0.0, big_p * (big_q + big_r * v * v) / denom ** 2 - s)
+    sigma = lag.lateral_relaxation_length_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relax = sigma / speed
+        slope = np.where(speed > 0.0, sign * (d_t_yaw - sigma / speed ** 2), 0.0)
+    return t_yaw + relax, slope
+
+
+@dataclasses.dataclass(frozen=True)
+class LaggedKinematicBicycle(SteeredBicycle):
+    """KinematicBicycle plus servo and yaw-rate states; see the module docstring."""
+
+    params: VehicleParams
+    lag: LagParams
+    four_wheel_steering: bool = False
+    point_behind_cog_m: float = 0.0
+
+    kind = "kinematic"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        steer = ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if self.four_wheel_steering else ())
+        return KINEMATIC_STATES + steer + ("yaw_rate_radps",)
+
+    @property
+    def n_physical(self) -> int:
+        """Number of leading states that carry the kinematic tuning's weights."""
+        return len(KINEMATIC_STATES)
+
+    @property
+    def _i_r(self) -> int:
+        return 6 if self.four_wheel_steering else 5
+
+    def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
+        """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
+        a = math.exp(-ts_s / self.lag.steer_servo_time_constant_s)
+        return a, self.lag.steer_servo_time_constant_s / ts_s * (1.0 - a)
+
+    def _response(self, vx: np.ndarray, ts_s: float):
+        """(E, dE/dvx, g, dg/dvx): the yaw rate's step factor exp(-x) and mean factor
+        (1 - E) / x with x = Ts / T(vx), and their derivatives."""
+        t, d_t = yaw_time_constant_s(self.params, self.lag, vx)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = ts_s / t
+            dx_dvx = np.where(np.isfinite(t), -ts_s * d_t / (t * t), 0.0)
+        decay = np.exp(-x)
+        small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
+        safe = np.where(small, 1.0, x)
+        mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
+        d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
+                          (decay * (1.0 + safe) - 1.0) / (safe * safe))
+        return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
+
+    def _unpack(self, z: np.ndarray, u: np.ndarray):
+        vx, yaw, r = z[..., 0], z[..., 1], z[..., self._i_r]
+        delta_f, cmd_f = z[..., 4], u[..., 1]
+        if self.four_wheel_steering:
+            delta_r, cmd_r = z[..., 5], u[..., 2]
+        else:
+            delta_r = cmd_r = np.zeros_like(delta_f)
+        return vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
+        """z(k+1) from z(k) (..., nz) and u(k) (..., nu)."""
+        vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
+        a, c = self._servo_coefficients(ts_s)
+        decay, _, mean, _ = self._response(vx, ts_s)
+        steady = vx * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
+                       - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
+        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)),
+                   z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw),
+                   a * delta_f + (1.0 - a) * cmd_f]
+        if self.four_wheel_steering:
+            columns.append(a * delta_r + (1.0 - a) * cmd_r)
+        columns.append(steady + decay * (r - steady))
+        return np.stack(columns, axis=-1)
+
+    def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
+        vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
+        wheelbase = self.params.wheelbase_m
+        servo, c = self._servo_coefficients(ts_s)
+        decay, d_decay, mean, d_mean = self._response(vx, ts_s)
+        mean_f = c * delta_f + (1.0 - c) * cmd_f
+        mean_r = c * delta_r + (1.0 - c) * cmd_r
+        tan_diff = np.tan(mean_f) - np.tan(mean_r)
+        steady = vx * tan_diff / wheelbase
+        # d steady / d (vx, front servo angle mean, rear servo angle mean)
+        dk_dvx = tan_diff / wheelbase
+        dk_df = vx / (wheelbase * np.cos(mean_f) ** 2)
+        dk_dr = -vx / (wheelbase * np.cos(mean_r) ** 2)
+        nz, nu = len(self.state_names), len(self.input_names)
+        i_r = self._i_r
+        batch = z.shape[:-1]
+        a = np.zeros(batch + (nz, nz))
+        b = np.zeros(batch + (nz, nu))
+        a[..., 0, 0] = 1.0
+        b[..., 0, 0] = ts_s
+        a[..., 2, 0] = ts_s * np.cos(yaw)
+        a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
+        a[..., 3, 0] = ts_s * np.sin(yaw)
+        a[..., 3, 1] = ts_s * vx * np.cos(yaw)
+        a[..., 2, 2] = a[..., 3, 3] = 1.0
+        a[..., 4, 4] = servo
+        b[..., 4, 1] = 1.0 - servo
+        if self.four_wheel_steering:
+            a[..., 5, 5] = servo
+            b[..., 5, 2] = 1.0 - servo
+        # Heading (through the yaw rate's mean, factor g) and yaw rate (factor E) rows.
+        for row, factor, d_factor, scale in ((1, mean, d_mean, ts_s), (i_r, decay, d_decay, 1.0)):
+            keep = scale * (1.0 - factor)
+            a[..., row, 0] = keep * dk_dvx + scale * (r - steady) * d_factor
+            a[..., row, i_r] = scale * factor
+            a[..., row, 4] = keep * dk_df * c
+            b[..., row, 1] = keep * dk_df * (1.0 - c)
+            if self.four_wheel_steering:
+                a[..., row, 5] = keep * dk_dr * c
+                b[..., row, 2] = keep * dk_dr * (1.0 - c)
+        a[..., 1, 1] = 1.0
+        return a, b
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        """The measured states (5,): the kinematic four at the model's point, then the yaw rate;
+        the servo angles come from KinematicLagStateEstimator."""
+        back = self.point_behind_cog_m
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m - back * math.cos(state.yaw_rad),
+                         state.y_m - back * math.sin(state.yaw_rad), state.yaw_rate_radps])
+
+    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
+        """Copy of states (..., nz) with X, Y moved distance_m along each row's heading."""
+        out = np.array(states, dtype=float)
+        out[..., 2] += distance_m * np.cos(out[..., 1])
+        out[..., 3] += distance_m * np.sin(out[..., 1])
+        return out
+
+    def reference_states(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """Augmented references (hp + 1, nz) from the kinematic references (hp + 1, 4), (hp, nu).
+
+        Each row's lag states are their steady state under that row's inputs: the servo at the
+        steering reference, the yaw rate at vx (tan df - tan dr) / L (the last row takes the
+        last inputs).
+        """
+        n, n_steer = len(states), inputs.shape[1] - 1
+        out = np.empty((n, 4 + n_steer + 1))
+        out[:, :4] = states
+        out[:-1, 4:4 + n_steer] = inputs[:, 1:]
+        out[-1, 4:4 + n_steer] = inputs[-1, 1:]
+        rear = out[:, 5] if self.four_wheel_steering else 0.0
+        out[:, -1] = states[:, 0] * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
+        return out
+
+
+class KinematicLagStateEstimator:
+    """What the kinematic lag MPC knows of its servo states: it runs the servo's first-order
+    lag on the commands the controller itself issued (from rest, straight ahead, like the car at
+    reset). The yaw rate is measured (LaggedKinematicBicycle.state_vector)."""
+
+    def __init__(self, model: LaggedKinematicBicycle, *, ts_s: float) -> None:
+        self._n_steer = len(model.input_names) - 1
+        self._servo, _ = model._servo_coefficients(ts_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._steer = np.zeros(self._n_steer)
+
+    @property
+    def lag_states(self) -> np.ndarray:
+        """Current estimate of the servo angles (n_steer,)."""
+        return self._steer.copy()
+
+    def augmented(self, measured: np.ndarray) -> np.ndarray:
+        """The full model state (nz,) from the measured states (5,) of state_vector."""
+        return np.concatenate([measured[:4], self._steer, measured[4:]])
+
+    def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
+        """Move the servo estimate on by one control period in which `command` (nu,) was applied."""
+        self._steer = self._servo * self._steer + (1.0 - self._servo) * np.asarray(command[1:], dtype=float)
+
+
+__all__ = ["KinematicLagStateEstimator", "LaggedKinematicBicycle", "SPEED_CAP_FRACTION", "yaw_time_constant_s"]
