@@ -40,10 +40,15 @@ The formula holds below the dynamic bicycle's critical speed sqrt(Cf Cr L^2 / (C
 oversteering car (40.8 m/s for the RCV); above SPEED_CAP_FRACTION of it, T is held at its
 value there rather than growing without bound.
 
-State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y], then the actual steering
-angle of each steered axle (delta_f, and delta_r for 4WS), then the yaw rate r. The car measures
-the yaw rate, so state_vector returns it with the four (``n_physical`` = 4 are weighted);
-KinematicLagStateEstimator supplies the servo angles.
+State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y] (measured, weighted by
+the tuning: ``n_physical`` = 4), then the actual steering angle of each steered axle (delta_f,
+and delta_r for 4WS), then the model's yaw rate r. KinematicLagStateEstimator supplies the last
+ones from the commands, not from the car's yaw-rate sensor: r here is the state of a first-order
+stand-in for the car's second-order yaw / side-slip response, and the measured yaw rate is not
+that state (it carries the fast mode and the zero the equivalent lag averages out). Set from the
+measurement, the thesis-tuned kinematic-2ws MPC on the MuJoCo s-turn keeps a ~1 Hz steering
+cycle (rms steering rate 0.083 rad/s, max deviation 0.095 m); with the model's own r it does not
+(0.032 rad/s, 0.008 m; the lag-aware dynamic-2ws MPC: 0.014 rad/s, 0.011 m).
 """
 
 from __future__ import annotations
@@ -204,11 +209,11 @@ class LaggedKinematicBicycle(SteeredBicycle):
         return a, b
 
     def state_vector(self, state: VehicleState) -> np.ndarray:
-        """The measured states (5,): the kinematic four at the model's point, then the yaw rate;
-        the servo angles come from KinematicLagStateEstimator."""
+        """The measured states (4,), those of the kinematic bicycle at the model's point; the lag
+        states come from KinematicLagStateEstimator."""
         back = self.point_behind_cog_m
         return np.array([state.vx_mps, state.yaw_rad, state.x_m - back * math.cos(state.yaw_rad),
-                         state.y_m - back * math.sin(state.yaw_rad), state.yaw_rate_radps])
+                         state.y_m - back * math.sin(state.yaw_rad)])
 
     def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
         """Copy of states (..., nz) with X, Y moved distance_m along each row's heading."""
@@ -235,30 +240,33 @@ class LaggedKinematicBicycle(SteeredBicycle):
 
 
 class KinematicLagStateEstimator:
-    """What the kinematic lag MPC knows of its servo states: it runs the servo's first-order
-    lag on the commands the controller itself issued (from rest, straight ahead, like the car at
-    reset). The yaw rate is measured (LaggedKinematicBicycle.state_vector)."""
+    """What the kinematic lag MPC knows of its lag states: it runs the model's servo and
+    yaw-rate rows on the commands the controller itself issued and the measured speed, from rest
+    (straight ahead, no yaw rate, like the car at reset). So after each step, `advance` moves the
+    estimate one control period on."""
 
     def __init__(self, model: LaggedKinematicBicycle, *, ts_s: float) -> None:
-        self._n_steer = len(model.input_names) - 1
-        self._servo, _ = model._servo_coefficients(ts_s)
+        self._model = model
+        self._ts_s = ts_s
         self.reset()
 
     def reset(self) -> None:
-        self._steer = np.zeros(self._n_steer)
+        self._lag_states = np.zeros(len(self._model.state_names) - self._model.n_physical)
 
     @property
     def lag_states(self) -> np.ndarray:
-        """Current estimate of the servo angles (n_steer,)."""
-        return self._steer.copy()
+        """Current estimate of the lag states (servo angles, yaw rate), in state_names order."""
+        return self._lag_states.copy()
 
     def augmented(self, measured: np.ndarray) -> np.ndarray:
-        """The full model state (nz,) from the measured states (5,) of state_vector."""
-        return np.concatenate([measured[:4], self._steer, measured[4:]])
+        """The full model state (nz,) from the measured states (4,) of state_vector."""
+        return np.concatenate([measured, self._lag_states])
 
     def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
-        """Move the servo estimate on by one control period in which `command` (nu,) was applied."""
-        self._steer = self._servo * self._steer + (1.0 - self._servo) * np.asarray(command[1:], dtype=float)
+        """Move the estimate on by one control period in which `command` (nu,) was applied: the
+        model's own step from the augmented state (its lag rows use only vx of the measured)."""
+        z = self._model.step(self.augmented(measured), np.asarray(command, dtype=float), ts_s=self._ts_s)
+        self._lag_states = z[self._model.n_physical:]
 
 
 __all__ = ["KinematicLagStateEstimator", "LaggedKinematicBicycle", "SPEED_CAP_FRACTION", "yaw_time_constant_s"]

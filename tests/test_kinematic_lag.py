@@ -131,16 +131,22 @@ def test_step_response_of_the_yaw_rate_is_first_order_with_the_time_constant(par
     assert rates[k - 1] / steady == pytest.approx(1.0 - math.exp(-k * TS_S / t_s), rel=1e-12)
 
 
-def test_estimator_runs_the_servo_lag_on_the_issued_commands(params, lag):
+def test_estimator_runs_the_models_lag_rows_on_the_issued_commands(params, lag):
+    """Servo: first-order lag of the commands from rest. Yaw rate: the model's yaw-rate row on
+    the estimated servo and the measured vx, whatever the measured heading and position."""
     model = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=True)
     estimator = KinematicLagStateEstimator(model, ts_s=TS_S)
     a = math.exp(-TS_S / lag.steer_servo_time_constant_s)
-    measured = np.array([10.0, 0.1, 1.0, 2.0, 0.05])
-    for _ in range(3):
-        estimator.advance(measured, np.array([0.5, 0.04, -0.02]))
-    expected = (1.0 - a ** 3) * np.array([0.04, -0.02])
+    command = np.array([0.5, 0.04, -0.02])
+    expected = np.zeros(3)
+    for k in range(3):
+        measured = np.array([10.0, 0.1 * k, 1.0 + k, 2.0])
+        expected = model.step(np.concatenate([[10.0, 0.0, 0.0, 0.0], expected]), command, ts_s=TS_S)[4:]
+        estimator.advance(measured, command)
+    np.testing.assert_allclose(estimator.lag_states[:2], (1.0 - a ** 3) * command[1:], rtol=1e-12)
     np.testing.assert_allclose(estimator.lag_states, expected, rtol=1e-12)
-    np.testing.assert_allclose(estimator.augmented(measured),
-                               [10.0, 0.1, 1.0, 2.0, expected[0], expected[1], 0.05], rtol=1e-12)
+    assert 0.0 < estimator.lag_states[2] < 10.0 * (math.tan(0.04) + math.tan(0.02)) / params.wheelbase_m
+    measured = np.array([10.0, 0.3, 4.0, 2.0])
+    np.testing.assert_allclose(estimator.augmented(measured), np.concatenate([measured, expected]), rtol=1e-12)
     estimator.reset()
-    np.testing.assert_array_equal(estimator.lag_states, [0.0, 0.0])
+    np.testing.assert_array_equal(estimator.lag_states, [0.0, 0.0, 0.0])
