@@ -97,9 +97,9 @@ class MpcConfig:
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
-    actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (dynamic
-    models only: the steering servo's lag and the tyres' relaxation are predicted, see
-    mpc.lag_model and MpcController).
+    actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (the
+    steering servo's lag and the tyres' relaxation are predicted, see mpc.lag_model,
+    mpc.kinematic_lag and MpcController).
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
     """
@@ -195,7 +195,10 @@ class MpcController:
     still what follows the path; predictions are reported for the CoG. The closest reference
     point is found from the CoG either way.
 
-    config.actuator_model = "lag" (dynamic models only) predicts with
+    config.actuator_model = "lag" makes a kinematic MPC predict with
+    mpc.kinematic_lag.LaggedKinematicBicycle (servo lag and a first-order yaw-rate response
+    derived from params; its servo and yaw-rate states run on the commands this controller
+    issued, KinematicLagStateEstimator) and a dynamic MPC with
     mpc.lag_model.LaggedDynamicBicycle, whose servo and slip states come from lag_params
     (default: assets/rcv/params.yaml, the file the MJCF is made from). Their references are
     their steady states along the reference (servo at the steering reference, slip at the

@@ -7,38 +7,44 @@ tyres. On the MuJoCo car at 13.89 m/s the two together are ~0.25 s of lag, which
 kinematic MPC, planning for an instant response, feeds back as a growing ~0.5-1 Hz
 steering / yaw-rate oscillation on the s-turn (it leaves the road by t = 20 s).
 
-This model keeps the kinematic bicycle's steady state (no slip at the reference point, yaw
-rate vx (tan df - tan dr) / L) and adds the lags, with every number from params.yaml:
+This model keeps the kinematic bicycle's geometry (no slip at the reference point: X, Y move
+along the heading) and adds, with every number from params.yaml:
 
 * servo: delta+ = a delta + (1 - a) delta_cmd, a = exp(-Ts / tau), exact for a command held
   over the step (tau = mujoco.steer_servo_time_constant_s, as mpc.lag_model);
-* yaw rate: dr/dt = (k - r) / T(vx), k = vx (tan df - tan dr) / L from the servo angles, so
-  r+ = k + E (r - k), E = exp(-Ts / T), with k from the servo angle's mean over the step
-  (c delta + (1 - c) delta_cmd, c = (tau / Ts)(1 - a));
+* yaw rate: dr/dt = (k - r) / T(vx) towards the steady-state yaw rate
+  k = G(vx) (tan df - tan dr) / L of the servo angles, so r+ = k + E (r - k), E = exp(-Ts / T),
+  with k from the servo angle's mean over the step (c delta + (1 - c) delta_cmd,
+  c = (tau / Ts)(1 - a));
 * heading from the yaw rate's mean over the step, psi+ = psi + Ts (k + g (r - k)),
   g = (1 - E) / x, x = Ts / T (the start value would add another ~Ts/2 of delay, see
   mpc.lag_model); vx and X, Y as in the kinematic bicycle.
 
-The time constant T(vx) is derived, not fitted. The linear dynamic bicycle (eq 4.2: mass m,
-yaw inertia Jz, axle stiffnesses Cf, Cr at lf, lr, L = lf + lr) has the steering-to-yaw-rate
-transfer function G(s) = (b s + n) / (s^2 + t s + d) with
+Gain and time constant come from the linear dynamic bicycle (eq 4.2: mass m, yaw inertia Jz,
+axle stiffnesses Cf, Cr at lf, lr, L = lf + lr), not from a fit. Its steering-to-yaw-rate
+transfer function is G(s) = (b s + n) / (s^2 + t s + d) with
 
     t = (Cs Jz + Cq m) / (m Jz v),   d = (Cf Cr L^2 / (m v^2) - Cd) / Jz,
     n = Cf Cr L / (m Jz v),          b = Cf lf / Jz,
     Cs = Cf + Cr,  Cd = Cf lf - Cr lr,  Cq = Cf lf^2 + Cr lr^2.
 
-The first-order lag with the same mean delay (the first moment of the impulse response,
--G'(0) / G(0)) has T_yaw(v) = t / d - b / n = v (Cs Jz + Cq m) / (Cf Cr L^2 - Cd m v^2)
-- m lf v / (Cr L). The tyres' relaxation length sigma lags the front force by sigma / v more
-(mpc.lag_model), and mean delays of lags in series add: T(v) = T_yaw(v) + sigma / v. For the
-RCV (params.yaml) that is 0.189 + 0.029 = 0.218 s at 13.89 m/s and 0.124 + 0.040 s at 10 m/s.
-The model's gain stays the kinematic one: it is what the kinematic reference's steering
-(atan(L kappa)) is in steady state with, and the RCV's understeer gradient changes it by only
-~13 % at 50 kph (the lag, not the gain, is what destabilises the loop).
+Steady state: G(0) = v / (L + Ku v^2) with the understeer gradient Ku = -m Cd / (Cf Cr L), so
+G(v) = v / (1 + Ku v^2 / L) (v at small angles, the kinematic gain times the understeer
+factor). The RCV (lf > lr, Cf = Cr) oversteers: Ku = -0.0012 s^2/m, 1.13x the kinematic yaw
+rate at 13.89 m/s, which the MuJoCo car shows in the s-turn's arcs (1.1-1.2x). Leaving the
+factor out keeps the s-turn noise-free but not with the EKF's estimate: kinematic-2ws leaves
+the road on sturn_noisy seeds 20-22 (with it, it completes).
 
-The formula holds below the dynamic bicycle's critical speed sqrt(Cf Cr L^2 / (Cd m)) of an
-oversteering car (40.8 m/s for the RCV); above SPEED_CAP_FRACTION of it, T is held at its
-value there rather than growing without bound.
+Time constant: the first-order lag with the same mean delay (the first moment of the impulse
+response, -G'(0) / G(0)) has T_yaw(v) = t / d - b / n = v (Cs Jz + Cq m) / (Cf Cr L^2 -
+Cd m v^2) - m lf v / (Cr L). The tyres' relaxation length sigma lags the front force by
+sigma / v more (mpc.lag_model), and mean delays of lags in series add: T(v) = T_yaw(v) +
+sigma / v. For the RCV (params.yaml) that is 0.189 + 0.029 = 0.218 s at 13.89 m/s and
+0.124 + 0.040 s at 10 m/s.
+
+Both formulas hold below an oversteering car's critical speed sqrt(Cf Cr L^2 / (Cd m)) (40.8
+m/s for the RCV), where the gain grows without bound; above SPEED_CAP_FRACTION of it, T_yaw
+and the understeer factor are held at their values there.
 
 State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y] (measured, weighted by
 the tuning: ``n_physical`` = 4), then the actual steering angle of each steered axle (delta_f,
@@ -46,9 +52,10 @@ and delta_r for 4WS), then the model's yaw rate r. KinematicLagStateEstimator su
 ones from the commands, not from the car's yaw-rate sensor: r here is the state of a first-order
 stand-in for the car's second-order yaw / side-slip response, and the measured yaw rate is not
 that state (it carries the fast mode and the zero the equivalent lag averages out). Set from the
-measurement, the thesis-tuned kinematic-2ws MPC on the MuJoCo s-turn keeps a ~1 Hz steering
-cycle (rms steering rate 0.083 rad/s, max deviation 0.095 m); with the model's own r it does not
-(0.032 rad/s, 0.008 m; the lag-aware dynamic-2ws MPC: 0.014 rad/s, 0.011 m).
+measurement (measured with the kinematic gain G = v), the thesis-tuned kinematic-2ws MPC on the
+MuJoCo s-turn keeps a ~1 Hz steering cycle (rms steering rate 0.083 rad/s, max deviation
+0.095 m); with the model's own r it does not (0.032 rad/s, 0.008 m; with G as above 0.022 rad/s,
+0.008 m; the lag-aware dynamic-2ws MPC: 0.014 rad/s, 0.011 m).
 """
 
 from __future__ import annotations
@@ -62,7 +69,7 @@ from mpc.models import KINEMATIC_STATES, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
 from mpc.types import VehicleState
 
-# Fraction of the critical speed above which the yaw time constant is held (module docstring).
+# Fraction of the critical speed above which T_yaw and the understeer factor are held (module docstring).
 SPEED_CAP_FRACTION = 0.9
 
 
@@ -93,6 +100,24 @@ def yaw_time_constant_s(params: VehicleParams, lag: LagParams, speed_mps):
         relax = sigma / speed
         slope = np.where(speed > 0.0, sign * (d_t_yaw - sigma / speed ** 2), 0.0)
     return t_yaw + relax, slope
+
+
+def steady_yaw_gain(params: VehicleParams, speed_mps):
+    """(G, dG/dv): the steady-state yaw rate per unit (tan df - tan dr) / L at speed_mps (any
+    shape), G = v / (1 + Ku v^2 / L), and its derivative (module docstring)."""
+    p = params
+    cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
+    understeer = -p.mass_kg * (cf * p.lf_m - cr * p.lr_m) / (cf * cr * p.wheelbase_m)
+    v = np.asarray(speed_mps, dtype=float)
+    speed = np.abs(v)
+    held = np.zeros(speed.shape, dtype=bool)
+    if understeer < 0.0:
+        cap = SPEED_CAP_FRACTION * math.sqrt(p.wheelbase_m / -understeer)
+        held = speed > cap
+        speed = np.minimum(speed, cap)
+    factor = 1.0 / (1.0 + understeer * speed * speed / p.wheelbase_m)
+    d_factor = np.where(held, 0.0, -2.0 * understeer * speed / p.wheelbase_m * factor * factor)
+    return v * factor, factor + v * np.sign(v) * d_factor
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,8 +179,9 @@ class LaggedKinematicBicycle(SteeredBicycle):
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         a, c = self._servo_coefficients(ts_s)
         decay, _, mean, _ = self._response(vx, ts_s)
-        steady = vx * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
-                       - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
+        gain, _ = steady_yaw_gain(self.params, vx)
+        steady = gain * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
+                         - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
         columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)),
                    z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw),
                    a * delta_f + (1.0 - a) * cmd_f]
@@ -173,11 +199,12 @@ class LaggedKinematicBicycle(SteeredBicycle):
         mean_f = c * delta_f + (1.0 - c) * cmd_f
         mean_r = c * delta_r + (1.0 - c) * cmd_r
         tan_diff = np.tan(mean_f) - np.tan(mean_r)
-        steady = vx * tan_diff / wheelbase
+        gain, d_gain = steady_yaw_gain(self.params, vx)
+        steady = gain * tan_diff / wheelbase
         # d steady / d (vx, front servo angle mean, rear servo angle mean)
-        dk_dvx = tan_diff / wheelbase
-        dk_df = vx / (wheelbase * np.cos(mean_f) ** 2)
-        dk_dr = -vx / (wheelbase * np.cos(mean_r) ** 2)
+        dk_dvx = d_gain * tan_diff / wheelbase
+        dk_df = gain / (wheelbase * np.cos(mean_f) ** 2)
+        dk_dr = -gain / (wheelbase * np.cos(mean_r) ** 2)
         nz, nu = len(self.state_names), len(self.input_names)
         i_r = self._i_r
         batch = z.shape[:-1]
@@ -226,7 +253,7 @@ class LaggedKinematicBicycle(SteeredBicycle):
         """Augmented references (hp + 1, nz) from the kinematic references (hp + 1, 4), (hp, nu).
 
         Each row's lag states are their steady state under that row's inputs: the servo at the
-        steering reference, the yaw rate at vx (tan df - tan dr) / L (the last row takes the
+        steering reference, the yaw rate at G(vx) (tan df - tan dr) / L (the last row takes the
         last inputs).
         """
         n, n_steer = len(states), inputs.shape[1] - 1
@@ -235,7 +262,8 @@ class LaggedKinematicBicycle(SteeredBicycle):
         out[:-1, 4:4 + n_steer] = inputs[:, 1:]
         out[-1, 4:4 + n_steer] = inputs[-1, 1:]
         rear = out[:, 5] if self.four_wheel_steering else 0.0
-        out[:, -1] = states[:, 0] * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
+        gain, _ = steady_yaw_gain(self.params, states[:, 0])
+        out[:, -1] = gain * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
         return out
 
 
@@ -269,4 +297,5 @@ class KinematicLagStateEstimator:
         self._lag_states = z[self._model.n_physical:]
 
 
-__all__ = ["KinematicLagStateEstimator", "LaggedKinematicBicycle", "SPEED_CAP_FRACTION", "yaw_time_constant_s"]
+__all__ = ["KinematicLagStateEstimator", "LaggedKinematicBicycle", "SPEED_CAP_FRACTION", "steady_yaw_gain",
+           "yaw_time_constant_s"]

@@ -11,8 +11,8 @@ Prediction variants (VARIANTS) are scenario overrides, so a new one is one more 
 
 * "plain": the thesis's models (mpc.actuator_model none);
 * "lag": mpc.actuator_model lag, the steering servo and tyre relaxation predicted
-  (mpc.lag_model). It exists for the dynamic MPCs only; a kinematic MPC has no lag model and
-  gets no "lag" row.
+  (mpc.lag_model for the dynamic MPCs; mpc.kinematic_lag, the servo and a first-order yaw-rate
+  response, for the kinematic ones).
 
 Delay compensation (mpc.delay_compensation, issue 9, another branch) is not in this code; once
 it is, it is one more VARIANTS entry with its overrides (and the dead time it compensates),
@@ -51,8 +51,7 @@ class Variant:
 
 VARIANTS = (
     Variant("plain", ("mpc.actuator_model=none",), "the thesis's prediction models"),
-    Variant("lag", ("mpc.actuator_model=lag",), "steering servo lag and tyre relaxation predicted",
-            dynamic_only=True),
+    Variant("lag", ("mpc.actuator_model=lag",), "steering servo lag and tyre relaxation predicted"),
 )
 _METRICS = ("max_deviation_m", "rms_deviation_m", "max_deviation_after_capture_m", "max_abs_ay_mps2",
             "rms_steer_rate_front_radps", "rms_steer_rate_rear_radps")

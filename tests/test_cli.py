@@ -351,10 +351,10 @@ def test_gap_writes_the_table_and_figure(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["gap.json", "gap.md", "gap.png"]
     report = json.loads((out / "gap.json").read_text())
     cells = [(r["controller"], r["plant"], r["variant"]) for r in report["rows"]]
-    # A kinematic MPC has no lag model: plain only, on both plants.
     assert cells == [("dynamic-4ws", "bicycle", "plain"), ("dynamic-4ws", "bicycle", "lag"),
                      ("dynamic-4ws", "mujoco", "plain"), ("dynamic-4ws", "mujoco", "lag"),
-                     ("kinematic-2ws", "bicycle", "plain"), ("kinematic-2ws", "mujoco", "plain")]
+                     ("kinematic-2ws", "bicycle", "plain"), ("kinematic-2ws", "bicycle", "lag"),
+                     ("kinematic-2ws", "mujoco", "plain"), ("kinematic-2ws", "mujoco", "lag")]
     assert {r["status"] for r in report["rows"]} == {"timeout"}
     for row in report["rows"]:
         assert row["rms_steer_rate_front_radps"] >= 0.0 and row["max_deviation_m"] >= 0.0
@@ -364,7 +364,10 @@ def test_gap_writes_the_table_and_figure(tmp_path, capsys):
                        ("dynamic-4ws", "plant bicycle → mujoco (lag)"),
                        ("dynamic-4ws", "prediction plain → lag (bicycle)"),
                        ("dynamic-4ws", "prediction plain → lag (mujoco)"),
-                       ("kinematic-2ws", "plant bicycle → mujoco (plain)")}
+                       ("kinematic-2ws", "plant bicycle → mujoco (plain)"),
+                       ("kinematic-2ws", "plant bicycle → mujoco (lag)"),
+                       ("kinematic-2ws", "prediction plain → lag (bicycle)"),
+                       ("kinematic-2ws", "prediction plain → lag (mujoco)")}
     text = (out / "gap.md").read_text()
     assert text.startswith("# Model-plant gap: sturn\n")
     assert "| dynamic-4ws | mujoco | lag | timeout |" in text

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mpc.kinematic_lag import (SPEED_CAP_FRACTION, KinematicLagStateEstimator, LaggedKinematicBicycle,
-                               yaw_time_constant_s)
+                               steady_yaw_gain, yaw_time_constant_s)
 from mpc.params import load_lag_params, load_vehicle_params
 
 TS_S = 0.03
@@ -57,9 +57,10 @@ def test_jacobians_match_finite_differences(params, lag, four_ws):
     np.testing.assert_allclose(b, b_fd, atol=1e-7)
 
 
-def _dynamic_bicycle_mean_delay_s(params, speed_mps: float) -> float:
-    """-G'(0) / G(0) of the linear dynamic bicycle's steering-to-yaw-rate G(s) = C (sI - A)^-1 B,
-    from its state-space matrices (states vy, r), independently of the closed form."""
+def _dynamic_bicycle_transfer_at_zero(params, speed_mps: float) -> tuple[float, float]:
+    """(G(0), -G'(0) / G(0)) of the linear dynamic bicycle's steering-to-yaw-rate
+    G(s) = C (sI - A)^-1 B, from its state-space matrices (states vy, r), independently of the
+    closed forms."""
     p = params
     cf, cr, lf, lr, m, jz = (p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr, p.lf_m, p.lr_m,
                              p.mass_kg, p.yaw_inertia_kgm2)
@@ -71,14 +72,25 @@ def _dynamic_bicycle_mean_delay_s(params, speed_mps: float) -> float:
     inv = np.linalg.inv(a)
     gain = -c @ inv @ b            # G(0)
     slope = -c @ inv @ inv @ b     # G'(0)
-    return -slope / gain
+    return gain, -slope / gain
 
 
 @pytest.mark.parametrize("speed_mps", [5.0, 10.0, 13.89, 15.0, 25.0])
-def test_time_constant_is_the_dynamic_bicycles_mean_delay_plus_relaxation(params, lag, speed_mps):
+def test_gain_and_time_constant_are_the_dynamic_bicycles(params, lag, speed_mps):
+    """Steady gain G(0) (per unit steering angle, small angles) and mean delay plus relaxation."""
+    gain, mean_delay = _dynamic_bicycle_transfer_at_zero(params, speed_mps)
+    assert steady_yaw_gain(params, speed_mps)[0] / params.wheelbase_m == pytest.approx(gain, rel=1e-9)
     t, _ = yaw_time_constant_s(params, lag, speed_mps)
-    expected = _dynamic_bicycle_mean_delay_s(params, speed_mps) + lag.lateral_relaxation_length_m / speed_mps
-    assert t == pytest.approx(expected, rel=1e-9)
+    assert t == pytest.approx(mean_delay + lag.lateral_relaxation_length_m / speed_mps, rel=1e-9)
+
+
+def test_gain_derivative_and_cap(params):
+    speeds = np.array([-12.0, 0.0, 3.0, 13.89, 36.0, 50.0])
+    h = 1e-6
+    numeric = (steady_yaw_gain(params, speeds + h)[0] - steady_yaw_gain(params, speeds - h)[0]) / (2 * h)
+    np.testing.assert_allclose(steady_yaw_gain(params, speeds)[1], numeric, rtol=1e-6)
+    # The RCV oversteers: 1.13x the kinematic yaw rate at 50 kph.
+    assert steady_yaw_gain(params, 13.89)[0] / 13.89 == pytest.approx(1.131, abs=1e-3)
 
 
 def test_time_constant_of_the_rcv_and_its_cap(params, lag):
@@ -106,7 +118,8 @@ def test_reference_states_are_steady_states(params, lag, four_ws):
     inputs = np.array([[0.0, 0.03] + ([-0.01] if four_ws else [])] * 2)
     states = np.array([[12.0, 0.2, 5.0, -3.0]] * 3)
     ref = model.reference_states(states, inputs)
-    expected_rate = 12.0 * (math.tan(0.03) - (math.tan(-0.01) if four_ws else 0.0)) / params.wheelbase_m
+    gain = steady_yaw_gain(params, 12.0)[0]
+    expected_rate = gain * (math.tan(0.03) - (math.tan(-0.01) if four_ws else 0.0)) / params.wheelbase_m
     assert ref[0, -1] == pytest.approx(expected_rate, rel=1e-12)
     nxt = model.step(ref[0], inputs[0], ts_s=TS_S)
     np.testing.assert_allclose(nxt[4:], ref[0, 4:], rtol=0, atol=1e-15)
@@ -115,7 +128,7 @@ def test_reference_states_are_steady_states(params, lag, four_ws):
 
 def test_step_response_of_the_yaw_rate_is_first_order_with_the_time_constant(params, lag):
     """A steering step at 13.89 m/s with the servo already there: r reaches 1 - 1/e of its
-    steady value after T (to the step's resolution) and settles at vx tan(delta) / L."""
+    steady value after T (to the step's resolution) and settles at G(vx) tan(delta) / L."""
     model = LaggedKinematicBicycle(params=params, lag=lag)
     vx, delta = 13.89, 0.02
     t_s, _ = yaw_time_constant_s(params, lag, vx)
@@ -125,7 +138,7 @@ def test_step_response_of_the_yaw_rate_is_first_order_with_the_time_constant(par
     for _ in range(200):
         z = model.step(z, u, ts_s=TS_S)
         rates.append(z[-1])
-    steady = vx * math.tan(delta) / params.wheelbase_m
+    steady = steady_yaw_gain(params, vx)[0] * math.tan(delta) / params.wheelbase_m
     assert rates[-1] == pytest.approx(steady, rel=1e-9)
     k = int(round(t_s / TS_S))
     assert rates[k - 1] / steady == pytest.approx(1.0 - math.exp(-k * TS_S / t_s), rel=1e-12)
@@ -145,7 +158,8 @@ def test_estimator_runs_the_models_lag_rows_on_the_issued_commands(params, lag):
         estimator.advance(measured, command)
     np.testing.assert_allclose(estimator.lag_states[:2], (1.0 - a ** 3) * command[1:], rtol=1e-12)
     np.testing.assert_allclose(estimator.lag_states, expected, rtol=1e-12)
-    assert 0.0 < estimator.lag_states[2] < 10.0 * (math.tan(0.04) + math.tan(0.02)) / params.wheelbase_m
+    assert 0.0 < estimator.lag_states[2] < steady_yaw_gain(params, 10.0)[0] * (math.tan(0.04) + math.tan(0.02)) \
+        / params.wheelbase_m
     measured = np.array([10.0, 0.3, 4.0, 2.0])
     np.testing.assert_allclose(estimator.augmented(measured), np.concatenate([measured, expected]), rtol=1e-12)
     estimator.reset()

@@ -1,8 +1,8 @@
 # Issue 15: what the EKF buys on the noisy s-turn on the MuJoCo car. sturn_noisy (Table 4.1
 # noise + RTK, 50 kph) with the raw measurements (estimator: none, the thesis) and with the EKF
 # on the car's channels (estimator: ekf, noise.gnss/imu/wheels at their defaults), the four MPCs,
-# seeds 20-39: 160 runs. The dynamic MPCs predict the servo lag and tyre relaxation
-# (mpc.actuator_model: lag; the kinematic MPCs have no lag model and keep theirs). `make
+# seeds 20-39: 160 runs. Every MPC predicts the servo lag and tyre relaxation
+# (mpc.actuator_model: lag; mpc.lag_model, and mpc.kinematic_lag for the kinematic MPCs). `make
 # estimation` runs it and writes docs/estimation_table.md (tools/estimation_table.py).
 scenario: sturn_noisy
 plant: mujoco
