@@ -11,6 +11,7 @@ import numpy as np
 
 from mpc.condensed import QP_BYTES_MAX, QpBuilder, condensed_qp_bytes, constraint_matrix
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
+from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
@@ -96,9 +97,9 @@ class MpcConfig:
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
-    actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (dynamic
-    models only: the steering servo's lag and the tyres' relaxation are predicted, see
-    mpc.lag_model and MpcController).
+    actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (the
+    steering servo's lag and the tyres' relaxation are predicted, see mpc.lag_model,
+    mpc.kinematic_lag and MpcController).
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
     """
@@ -194,7 +195,10 @@ class MpcController:
     still what follows the path; predictions are reported for the CoG. The closest reference
     point is found from the CoG either way.
 
-    config.actuator_model = "lag" (dynamic models only) predicts with
+    config.actuator_model = "lag" makes a kinematic MPC predict with
+    mpc.kinematic_lag.LaggedKinematicBicycle (servo lag and a first-order yaw-rate response
+    derived from params; its servo and yaw-rate states run on the commands this controller
+    issued, KinematicLagStateEstimator) and a dynamic MPC with
     mpc.lag_model.LaggedDynamicBicycle, whose servo and slip states come from lag_params
     (default: assets/rcv/params.yaml, the file the MJCF is made from). Their references are
     their steady states along the reference (servo at the steering reference, slip at the
@@ -220,15 +224,18 @@ class MpcController:
                                     else 0.0)
         self._lag_estimator: LagStateEstimator | None = None
         if config.actuator_model == "lag":
-            if model != "dynamic":
-                raise ConfigError(f"controller.actuator_model: 'lag' is for the dynamic models; "
-                                  f"{self.name} takes 'none'")
             if printed_heading:
                 raise ConfigError("controller.actuator_model: 'lag' needs the corrected equations "
                                   "(equations: corrected)")
-            self._model = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
-                                               four_wheel_steering=four_ws, mass_kg=model_mass_kg)
-            self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
+            if model == "kinematic":
+                self._model = LaggedKinematicBicycle(params=params, lag=lag_params or load_lag_params(),
+                                                     four_wheel_steering=four_ws,
+                                                     point_behind_cog_m=self._point_behind_cog_m)
+                self._lag_estimator = KinematicLagStateEstimator(self._model, ts_s=config.ts_s)
+            else:
+                self._model = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
+                                                   four_wheel_steering=four_ws, mass_kg=model_mass_kg)
+                self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
         else:
             self._model = make_model(model, params=params, four_wheel_steering=four_ws,
                                      mass_kg=model_mass_kg, printed_heading=printed_heading,

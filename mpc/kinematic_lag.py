@@ -1,0 +1,301 @@
+"""Kinematic bicycle with steering-servo lag and a first-order yaw-rate response.
+
+The plain kinematic bicycle (mpc.models.KinematicBicycle) turns a steering angle into the yaw
+rate vx tan(delta) / L at once. A real car does not: its servo follows the command with a
+first-order lag (tau), and its yaw rate builds up through the side-slip and yaw dynamics of the
+tyres. On the MuJoCo car at 13.89 m/s the two together are ~0.25 s of lag, which the plain
+kinematic MPC, planning for an instant response, feeds back as a growing ~0.5-1 Hz
+steering / yaw-rate oscillation on the s-turn (it leaves the road by t = 20 s).
+
+This model keeps the kinematic bicycle's geometry (no slip at the reference point: X, Y move
+along the heading) and adds, with every number from params.yaml:
+
+* servo: delta+ = a delta + (1 - a) delta_cmd, a = exp(-Ts / tau), exact for a command held
+  over the step (tau = mujoco.steer_servo_time_constant_s, as mpc.lag_model);
+* yaw rate: dr/dt = (k - r) / T(vx) towards the steady-state yaw rate
+  k = G(vx) (tan df - tan dr) / L of the servo angles, so r+ = k + E (r - k), E = exp(-Ts / T),
+  with k from the servo angle's mean over the step (c delta + (1 - c) delta_cmd,
+  c = (tau / Ts)(1 - a));
+* heading from the yaw rate's mean over the step, psi+ = psi + Ts (k + g (r - k)),
+  g = (1 - E) / x, x = Ts / T (the start value would add another ~Ts/2 of delay, see
+  mpc.lag_model); vx and X, Y as in the kinematic bicycle.
+
+Gain and time constant come from the linear dynamic bicycle (eq 4.2: mass m, yaw inertia Jz,
+axle stiffnesses Cf, Cr at lf, lr, L = lf + lr), not from a fit. Its steering-to-yaw-rate
+transfer function is G(s) = (b s + n) / (s^2 + t s + d) with
+
+    t = (Cs Jz + Cq m) / (m Jz v),   d = (Cf Cr L^2 / (m v^2) - Cd) / Jz,
+    n = Cf Cr L / (m Jz v),          b = Cf lf / Jz,
+    Cs = Cf + Cr,  Cd = Cf lf - Cr lr,  Cq = Cf lf^2 + Cr lr^2.
+
+Steady state: G(0) = v / (L + Ku v^2) with the understeer gradient Ku = -m Cd / (Cf Cr L), so
+G(v) = v / (1 + Ku v^2 / L) (v at small angles, the kinematic gain times the understeer
+factor). The RCV (lf > lr, Cf = Cr) oversteers: Ku = -0.0012 s^2/m, 1.13x the kinematic yaw
+rate at 13.89 m/s, which the MuJoCo car shows in the s-turn's arcs (1.1-1.2x). Leaving the
+factor out keeps the s-turn noise-free but not with the EKF's estimate: kinematic-2ws leaves
+the road on sturn_noisy seeds 20-22 (with it, it completes).
+
+Time constant: the first-order lag with the same mean delay (the first moment of the impulse
+response, -G'(0) / G(0)) has T_yaw(v) = t / d - b / n = v (Cs Jz + Cq m) / (Cf Cr L^2 -
+Cd m v^2) - m lf v / (Cr L). The tyres' relaxation length sigma lags the front force by
+sigma / v more (mpc.lag_model), and mean delays of lags in series add: T(v) = T_yaw(v) +
+sigma / v. For the RCV (params.yaml) that is 0.189 + 0.029 = 0.218 s at 13.89 m/s and
+0.124 + 0.040 s at 10 m/s.
+
+Both formulas hold below an oversteering car's critical speed sqrt(Cf Cr L^2 / (Cd m)) (40.8
+m/s for the RCV), where the gain grows without bound; above SPEED_CAP_FRACTION of it, T_yaw
+and the understeer factor are held at their values there.
+
+State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y] (measured, weighted by
+the tuning: ``n_physical`` = 4), then the actual steering angle of each steered axle (delta_f,
+and delta_r for 4WS), then the model's yaw rate r. KinematicLagStateEstimator supplies the last
+ones from the commands, not from the car's yaw-rate sensor: r here is the state of a first-order
+stand-in for the car's second-order yaw / side-slip response, and the measured yaw rate is not
+that state (it carries the fast mode and the zero the equivalent lag averages out). Set from the
+measurement (measured with the kinematic gain G = v), the thesis-tuned kinematic-2ws MPC on the
+MuJoCo s-turn keeps a ~1 Hz steering cycle (rms steering rate 0.083 rad/s, max deviation
+0.095 m); with the model's own r it does not (0.032 rad/s, 0.008 m; with G as above 0.022 rad/s,
+0.008 m; the lag-aware dynamic-2ws MPC: 0.014 rad/s, 0.011 m).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mpc.models import KINEMATIC_STATES, SteeredBicycle
+from mpc.params import LagParams, VehicleParams
+from mpc.types import VehicleState
+
+# Fraction of the critical speed above which T_yaw and the understeer factor are held (module docstring).
+SPEED_CAP_FRACTION = 0.9
+
+
+def yaw_time_constant_s(params: VehicleParams, lag: LagParams, speed_mps):
+    """(T, dT/dv): the yaw-rate response's time constant at speed_mps (any shape) and its
+    derivative, T = T_yaw(|v|) + sigma / |v| (module docstring); T is inf at v = 0."""
+    p = params
+    cf, cr, lf, lr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr, p.lf_m, p.lr_m
+    m, jz, wheelbase = p.mass_kg, p.yaw_inertia_kgm2, p.wheelbase_m
+    big_p = (cf + cr) * jz + (cf * lf ** 2 + cr * lr ** 2) * m
+    big_q = cf * cr * wheelbase ** 2
+    big_r = (cf * lf - cr * lr) * m
+    s = m * lf / (cr * wheelbase)
+    speed = np.abs(np.asarray(speed_mps, dtype=float))
+    sign = np.sign(np.asarray(speed_mps, dtype=float))
+    if big_r > 0.0:
+        cap = SPEED_CAP_FRACTION * math.sqrt(big_q / big_r)
+        held = speed > cap
+        v = np.minimum(speed, cap)
+    else:
+        held = np.zeros(speed.shape, dtype=bool)
+        v = speed
+    denom = big_q - big_r * v * v
+    t_yaw = v * big_p / denom - s * v
+    d_t_yaw = np.where(held, 0.0, big_p * (big_q + big_r * v * v) / denom ** 2 - s)
+    sigma = lag.lateral_relaxation_length_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relax = sigma / speed
+        slope = np.where(speed > 0.0, sign * (d_t_yaw - sigma / speed ** 2), 0.0)
+    return t_yaw + relax, slope
+
+
+def steady_yaw_gain(params: VehicleParams, speed_mps):
+    """(G, dG/dv): the steady-state yaw rate per unit (tan df - tan dr) / L at speed_mps (any
+    shape), G = v / (1 + Ku v^2 / L), and its derivative (module docstring)."""
+    p = params
+    cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
+    understeer = -p.mass_kg * (cf * p.lf_m - cr * p.lr_m) / (cf * cr * p.wheelbase_m)
+    v = np.asarray(speed_mps, dtype=float)
+    speed = np.abs(v)
+    held = np.zeros(speed.shape, dtype=bool)
+    if understeer < 0.0:
+        cap = SPEED_CAP_FRACTION * math.sqrt(p.wheelbase_m / -understeer)
+        held = speed > cap
+        speed = np.minimum(speed, cap)
+    factor = 1.0 / (1.0 + understeer * speed * speed / p.wheelbase_m)
+    d_factor = np.where(held, 0.0, -2.0 * understeer * speed / p.wheelbase_m * factor * factor)
+    return v * factor, factor + v * np.sign(v) * d_factor
+
+
+@dataclasses.dataclass(frozen=True)
+class LaggedKinematicBicycle(SteeredBicycle):
+    """KinematicBicycle plus servo and yaw-rate states; see the module docstring."""
+
+    params: VehicleParams
+    lag: LagParams
+    four_wheel_steering: bool = False
+    point_behind_cog_m: float = 0.0
+
+    kind = "kinematic"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        steer = ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if self.four_wheel_steering else ())
+        return KINEMATIC_STATES + steer + ("yaw_rate_radps",)
+
+    @property
+    def n_physical(self) -> int:
+        """Number of leading states that carry the kinematic tuning's weights."""
+        return len(KINEMATIC_STATES)
+
+    @property
+    def _i_r(self) -> int:
+        return 6 if self.four_wheel_steering else 5
+
+    def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
+        """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
+        a = math.exp(-ts_s / self.lag.steer_servo_time_constant_s)
+        return a, self.lag.steer_servo_time_constant_s / ts_s * (1.0 - a)
+
+    def _response(self, vx: np.ndarray, ts_s: float):
+        """(E, dE/dvx, g, dg/dvx): the yaw rate's step factor exp(-x) and mean factor
+        (1 - E) / x with x = Ts / T(vx), and their derivatives."""
+        t, d_t = yaw_time_constant_s(self.params, self.lag, vx)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = ts_s / t
+            dx_dvx = np.where(np.isfinite(t), -ts_s * d_t / (t * t), 0.0)
+        decay = np.exp(-x)
+        small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
+        safe = np.where(small, 1.0, x)
+        mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
+        d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
+                          (decay * (1.0 + safe) - 1.0) / (safe * safe))
+        return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
+
+    def _unpack(self, z: np.ndarray, u: np.ndarray):
+        vx, yaw, r = z[..., 0], z[..., 1], z[..., self._i_r]
+        delta_f, cmd_f = z[..., 4], u[..., 1]
+        if self.four_wheel_steering:
+            delta_r, cmd_r = z[..., 5], u[..., 2]
+        else:
+            delta_r = cmd_r = np.zeros_like(delta_f)
+        return vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
+        """z(k+1) from z(k) (..., nz) and u(k) (..., nu)."""
+        vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
+        a, c = self._servo_coefficients(ts_s)
+        decay, _, mean, _ = self._response(vx, ts_s)
+        gain, _ = steady_yaw_gain(self.params, vx)
+        steady = gain * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
+                         - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
+        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)),
+                   z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw),
+                   a * delta_f + (1.0 - a) * cmd_f]
+        if self.four_wheel_steering:
+            columns.append(a * delta_r + (1.0 - a) * cmd_r)
+        columns.append(steady + decay * (r - steady))
+        return np.stack(columns, axis=-1)
+
+    def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
+        vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
+        wheelbase = self.params.wheelbase_m
+        servo, c = self._servo_coefficients(ts_s)
+        decay, d_decay, mean, d_mean = self._response(vx, ts_s)
+        mean_f = c * delta_f + (1.0 - c) * cmd_f
+        mean_r = c * delta_r + (1.0 - c) * cmd_r
+        tan_diff = np.tan(mean_f) - np.tan(mean_r)
+        gain, d_gain = steady_yaw_gain(self.params, vx)
+        steady = gain * tan_diff / wheelbase
+        # d steady / d (vx, front servo angle mean, rear servo angle mean)
+        dk_dvx = d_gain * tan_diff / wheelbase
+        dk_df = gain / (wheelbase * np.cos(mean_f) ** 2)
+        dk_dr = -gain / (wheelbase * np.cos(mean_r) ** 2)
+        nz, nu = len(self.state_names), len(self.input_names)
+        i_r = self._i_r
+        batch = z.shape[:-1]
+        a = np.zeros(batch + (nz, nz))
+        b = np.zeros(batch + (nz, nu))
+        a[..., 0, 0] = 1.0
+        b[..., 0, 0] = ts_s
+        a[..., 2, 0] = ts_s * np.cos(yaw)
+        a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
+        a[..., 3, 0] = ts_s * np.sin(yaw)
+        a[..., 3, 1] = ts_s * vx * np.cos(yaw)
+        a[..., 2, 2] = a[..., 3, 3] = 1.0
+        a[..., 4, 4] = servo
+        b[..., 4, 1] = 1.0 - servo
+        if self.four_wheel_steering:
+            a[..., 5, 5] = servo
+            b[..., 5, 2] = 1.0 - servo
+        # Heading (through the yaw rate's mean, factor g) and yaw rate (factor E) rows.
+        for row, factor, d_factor, scale in ((1, mean, d_mean, ts_s), (i_r, decay, d_decay, 1.0)):
+            keep = scale * (1.0 - factor)
+            a[..., row, 0] = keep * dk_dvx + scale * (r - steady) * d_factor
+            a[..., row, i_r] = scale * factor
+            a[..., row, 4] = keep * dk_df * c
+            b[..., row, 1] = keep * dk_df * (1.0 - c)
+            if self.four_wheel_steering:
+                a[..., row, 5] = keep * dk_dr * c
+                b[..., row, 2] = keep * dk_dr * (1.0 - c)
+        a[..., 1, 1] = 1.0
+        return a, b
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        """The measured states (4,), those of the kinematic bicycle at the model's point; the lag
+        states come from KinematicLagStateEstimator."""
+        back = self.point_behind_cog_m
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m - back * math.cos(state.yaw_rad),
+                         state.y_m - back * math.sin(state.yaw_rad)])
+
+    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
+        """Copy of states (..., nz) with X, Y moved distance_m along each row's heading."""
+        out = np.array(states, dtype=float)
+        out[..., 2] += distance_m * np.cos(out[..., 1])
+        out[..., 3] += distance_m * np.sin(out[..., 1])
+        return out
+
+    def reference_states(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """Augmented references (hp + 1, nz) from the kinematic references (hp + 1, 4), (hp, nu).
+
+        Each row's lag states are their steady state under that row's inputs: the servo at the
+        steering reference, the yaw rate at G(vx) (tan df - tan dr) / L (the last row takes the
+        last inputs).
+        """
+        n, n_steer = len(states), inputs.shape[1] - 1
+        out = np.empty((n, 4 + n_steer + 1))
+        out[:, :4] = states
+        out[:-1, 4:4 + n_steer] = inputs[:, 1:]
+        out[-1, 4:4 + n_steer] = inputs[-1, 1:]
+        rear = out[:, 5] if self.four_wheel_steering else 0.0
+        gain, _ = steady_yaw_gain(self.params, states[:, 0])
+        out[:, -1] = gain * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
+        return out
+
+
+class KinematicLagStateEstimator:
+    """What the kinematic lag MPC knows of its lag states: it runs the model's servo and
+    yaw-rate rows on the commands the controller itself issued and the measured speed, from rest
+    (straight ahead, no yaw rate, like the car at reset). So after each step, `advance` moves the
+    estimate one control period on."""
+
+    def __init__(self, model: LaggedKinematicBicycle, *, ts_s: float) -> None:
+        self._model = model
+        self._ts_s = ts_s
+        self.reset()
+
+    def reset(self) -> None:
+        self._lag_states = np.zeros(len(self._model.state_names) - self._model.n_physical)
+
+    @property
+    def lag_states(self) -> np.ndarray:
+        """Current estimate of the lag states (servo angles, yaw rate), in state_names order."""
+        return self._lag_states.copy()
+
+    def augmented(self, measured: np.ndarray) -> np.ndarray:
+        """The full model state (nz,) from the measured states (4,) of state_vector."""
+        return np.concatenate([measured, self._lag_states])
+
+    def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
+        """Move the estimate on by one control period in which `command` (nu,) was applied: the
+        model's own step from the augmented state (its lag rows use only vx of the measured)."""
+        z = self._model.step(self.augmented(measured), np.asarray(command, dtype=float), ts_s=self._ts_s)
+        self._lag_states = z[self._model.n_physical:]
+
+
+__all__ = ["KinematicLagStateEstimator", "LaggedKinematicBicycle", "SPEED_CAP_FRACTION", "steady_yaw_gain",
+           "yaw_time_constant_s"]
