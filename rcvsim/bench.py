@@ -16,6 +16,8 @@ machine where absolute times do not:
   same QPs through cvxpy (compiled once with Parameters, and rebuilt every step as tutorials
   do) when cvxpy is installed (`pip install -e '.[bench]'`).
 * a whole `python -m rcvsim run sturn --plant bicycle` split into start-up, loop and output.
+* with the MuJoCo plant: a 5 km OpenDRIVE road read, its lane path, surface and speed profile
+  built, and its MuJoCo road compiled (opendrive_import).
 
 BLAS is held to one thread throughout (rcvsim.blas_threads), as in the closed loop.
 """
@@ -362,6 +364,47 @@ def whole_run() -> dict:
     return out
 
 
+# ---- a long OpenDRIVE road: import and MuJoCo road build ------------------------------------
+
+
+def opendrive_import(*, length_km: float = 5.0) -> dict:
+    """Seconds to read a length_km OpenDRIVE road (rcvsim.opendrive.examples.long_road) and
+    build its lane path, road surface, speed profile and MuJoCo plant with its road (prism
+    chain, wheel-surface and visual meshes, compile): what a run costs before its first step
+    (issue 14's target: under 10 s for 5 km). Python's imports excluded."""
+    from mpc.params import load_vehicle_params
+    from rcvsim.opendrive.examples import long_road
+    from rcvsim.opendrive.write import opendrive_xml
+    from rcvsim.plants.registry import make_plant
+    from rcvsim.world import make_path, make_road, make_speed_profile
+
+    params = load_vehicle_params()
+    with tempfile.TemporaryDirectory(prefix="rcvsim-odr-") as tmp:
+        folder = FilePath(tmp)
+        (folder / "long.xodr").write_text(opendrive_xml([long_road(length_km)]))
+        (folder / "long.yaml").write_text("path:\n  spacing_m: 0.01\n  opendrive: {file: long.xodr, road: 1}\n"
+                                          "speed_mps: 10.0\nspeed_profile: {kind: limit}\n")
+        out: dict = {"length_km": length_km}
+        start = time.perf_counter()
+        scenario = load_scenario(str(folder / "long.yaml"))
+        path = make_path(scenario, params)
+        out["read_and_lane_path_s"] = time.perf_counter() - start
+        mark = time.perf_counter()
+        road = make_road(scenario, path)
+        make_speed_profile(scenario, path, road, params)
+        out["surface_and_speed_profile_s"] = time.perf_counter() - mark
+        mark = time.perf_counter()
+        plant = make_plant("mujoco", scenario=scenario, road=road, params=params)
+        out["mujoco_road_s"] = time.perf_counter() - mark
+        plant.close()
+        out["total_s"] = time.perf_counter() - start
+        out["path_points"] = path.num_points
+    print(f"{length_km:g} km OpenDRIVE road ({out['path_points']:,} points): {out['total_s']:.2f} s = read and lane "
+          f"path {out['read_and_lane_path_s']:.2f} + surface and speed profile {out['surface_and_speed_profile_s']:.2f}"
+          f" + MuJoCo road {out['mujoco_road_s']:.2f} s")
+    return out
+
+
 def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mujoco"),
               quick: bool = False) -> dict:
     """Every section in order; the JSON (out) has one key a section, times in ms unless _s."""
@@ -387,6 +430,8 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
                                                              cvxpy_steps=30 if quick else 150,
                                                              rcvsim_step_ms=default_step_ms)
     results["whole_run"] = whole_run()
+    if "mujoco" in plants:
+        results["opendrive_import"] = opendrive_import(length_km=5.0)
     results["bench_wall_s"] = time.perf_counter() - started
     print(f"bench: {results['bench_wall_s']:.1f} s")
     if out is not None:

@@ -31,3 +31,13 @@ def test_replayed_step_parts_and_the_backends_on_the_same_problems():
         c = out["cvxpy"]
         assert c["steps"] == 2 and c["max_abs_du0_compiled_vs_daqp"] < 1e-3 and c["max_abs_du0_rebuilt_vs_daqp"] < 1e-3
         assert np.isclose(c["speedup_vs_rebuilt"] * r["step_median_ms"], c["rebuilt_step_median_ms"])
+
+
+def test_opendrive_import_section_builds_the_road_it_times():
+    from rcvsim.bench import opendrive_import
+
+    out = opendrive_import(length_km=0.5)
+    # 500 m at 0.01 m spacing, the lane centre of a road that curves both ways: about as long.
+    assert abs(out["path_points"] - 50_001) < 500
+    parts = ("read_and_lane_path_s", "surface_and_speed_profile_s", "mujoco_road_s")
+    assert all(out[p] > 0.0 for p in parts) and sum(out[p] for p in parts) <= out["total_s"]

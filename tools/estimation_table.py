@@ -18,15 +18,13 @@ import argparse
 import csv
 import math
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))   # this checkout's rcvsim, also when run as a script
 
-from rcvsim.estimation.consistency import NEES_DOF, nees_band  # noqa: E402
+from rcvsim.estimation.consistency import NEES_DOF, nees_band
 CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
 STATES = (("x_m", "x [m]"), ("y_m", "y [m]"), ("yaw_rad", "ψ [rad]"), ("vx_mps", "vx [m/s]"),
           ("vy_mps", "vy [m/s]"), ("yaw_rate_radps", "r [rad/s]"))

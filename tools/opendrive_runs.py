@@ -7,12 +7,7 @@ The table in docs/opendrive.md is this script's output (rcvsim.opendrive.runs).
 
 from __future__ import annotations
 
-import pathlib
-import sys
-
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
-
-from rcvsim.opendrive.runs import DEVIATION_LIMIT_M, FEEL_LIMIT_PCT, opendrive_runs  # noqa: E402
+from rcvsim.opendrive.runs import DEVIATION_LIMIT_M, FEEL_LIMIT_PCT, opendrive_runs
 
 
 def main() -> int:

@@ -24,18 +24,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from pathlib import Path
 
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
 
-from rcvsim.files import write_json_atomic, write_text_atomic  # noqa: E402
-from rcvsim.oscillation import dominant_oscillation  # noqa: E402
-from rcvsim.scenario import load_scenario  # noqa: E402
-from rcvsim.session import simulate  # noqa: E402
+from rcvsim.files import write_json_atomic, write_text_atomic
+from rcvsim.oscillation import dominant_oscillation
+from rcvsim.scenario import load_scenario
+from rcvsim.session import simulate
 
 SCENARIOS = {"10 kph": "rcv_track_10kph", "15 kph": "rcv_track_15kph"}
 THESIS_EPS_M = {"10 kph": 0.50, "15 kph": 1.20}     # Table 4.4
