@@ -132,7 +132,8 @@ def test_the_mpc_as_a_policy_drives_the_run_rcvsim_run_drives(plant, controller,
 
 def test_rescale_action_maps_the_unit_box_onto_the_vehicle_limits():
     env = gymnasium.wrappers.RescaleAction(
-        gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=SHORT), -1.0, 1.0)
+        gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=SHORT),
+        np.float32(-1.0), np.float32(1.0))   # float32 bounds like the env's, so the wrapper does not cast
     env.reset(seed=0)
     env.step(np.array([1.0, -1.0], dtype=np.float32))
     trace = env.unwrapped.result().trace
