@@ -36,6 +36,7 @@ The MPC cannot measure the augmented states; LagStateEstimator says how it knows
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -45,6 +46,10 @@ from mpc.params import LagParams, VehicleParams
 from mpc.types import RoadFeel, VehicleState
 
 ACTUATOR_MODELS = ("none", "lag")
+# Index arrays of LaggedDynamicBicycle.jacobians: the rows of vx, vy and r, and the first six
+# states' diagonal.
+_VEHICLE_ROWS = np.array([0, 4, 5])
+_DIAGONAL6 = np.arange(6)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,7 +91,7 @@ class LaggedDynamicBicycle(SteeredBicycle):
         x = ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m
         decay = np.exp(-x)
         small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
-        if np.any(small):
+        if small.any():
             safe = np.where(small, 1.0, x)
             mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
             d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
@@ -206,28 +211,33 @@ class LaggedDynamicBicycle(SteeredBicycle):
         b[0, 0] = 1.0
         # ...then those through each axle's mean slip: d rate / d mean slip (rows vx, vy, r)
         # times d mean slip / d(vx, vy, r, slip, steering) and / d command.
+        # Each axle's 3 x 5 block of terms is one broadcast product added with one fancy index
+        # (np.ix_ pairs, built once a model), not 3 row by row: the same sums, a third the calls.
         keep = 1.0 - mean
-        for per_slip, w, inv_n, lever, kin, alpha, i_slip, i_steer, i_cmd in (
-                ((cf * sf / m, -cf * cosf / m, -lf * cf * cosf / jz), wf, inv_nf, lf, kin_f, alpha_f,
-                 i_af, i_df, 1),
-                ((cr * sr / m, -cr * cosr / m, lr * cr * cosr / jz), wr, inv_nr, -lr, kin_r, alpha_r,
-                 i_ar, 7 if four_ws else None, 2 if four_ws else None)):
-            cols = [0, 4, 5, i_slip] + ([] if i_steer is None else [i_steer])
-            partials = np.empty((len(cols),) + batch)
+        rows_cols = self._slip_blocks
+        for (cf_sin, cf_cos, lever_cos), w, inv_n, lever, kin, alpha, axle in (
+                ((cf * sf, -cf * cosf, -lf * cf * cosf), wf, inv_nf, lf, kin_f, alpha_f, 0),
+                ((cr * sr, -cr * cosr, lr * cr * cosr), wr, inv_nr, -lr, kin_r, alpha_r, 1)):
+            index, i_cmd = rows_cols[axle]
+            rates = np.empty((3, 1) + batch)
+            rates[0, 0] = cf_sin / m
+            rates[1, 0] = cf_cos / m
+            rates[2, 0] = lever_cos / jz
+            partials = np.empty((len(index[1][0]),) + batch)
             partials[0] = -keep * w * inv_n + (alpha - kin) * d_mean
             partials[1] = keep * vx * inv_n
             partials[2] = lever * partials[1]
             partials[3] = mean
-            if i_steer is not None:
+            if i_cmd is not None:
                 partials[4] = -keep * c
-            for row, rate in zip((0, 4, 5), per_slip):
-                a[row, cols] += rate * partials
-                if i_cmd is not None:
-                    b[row, i_cmd] = rate * (-keep * (1.0 - c))
+                keep_cmd = -keep * (1.0 - c)
+                b[0, i_cmd] = rates[0, 0] * keep_cmd
+                b[4, i_cmd] = rates[1, 0] * keep_cmd
+                b[5, i_cmd] = rates[2, 0] * keep_cmd
+            a[index] += rates * partials
         a[:6] *= ts_s
         b[:6] *= ts_s
-        for i in range(6):
-            a[i, i] += 1.0
+        a[_DIAGONAL6, _DIAGONAL6] += 1.0
 
         # Servo rows, then slip rows: alpha+ = (1 - E) k + E alpha.
         relax = 1.0 - decay
@@ -248,6 +258,15 @@ class LaggedDynamicBicycle(SteeredBicycle):
                 b[row, i_cmd] = -relax * (1.0 - c)
         axes = tuple(range(2, a.ndim)) + (0, 1)
         return a.transpose(axes).copy(), b.transpose(axes).copy()
+
+    @functools.cached_property
+    def _slip_blocks(self) -> tuple[tuple[tuple[np.ndarray, np.ndarray], int | None], ...]:
+        """Per axle (front, rear): the np.ix_ index of the rows vx, vy, r by the columns its
+        mean slip moves (vx, vy, r, its slip, its steering if steered), and its command's input
+        column (None for a 2WS rear axle)."""
+        front = np.ix_(_VEHICLE_ROWS, [0, 4, 5, self._i_af, self._i_df])
+        rear_cols = [0, 4, 5, self._i_af + 1] + ([7] if self.four_wheel_steering else [])
+        return (front, 1), (np.ix_(_VEHICLE_ROWS, rear_cols), 2 if self.four_wheel_steering else None)
 
     def state_vector(self, state: VehicleState) -> np.ndarray:
         """The six measured states; the augmented ones come from LagStateEstimator."""
