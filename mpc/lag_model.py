@@ -325,14 +325,14 @@ class LagStateEstimator:
         overhead cost ~60 us a control step, a tenth of the plain MPC's whole step)."""
         model = self._model
         p, ts_s = model.params, self._ts_s
-        vx, vy, r = float(measured[0]), float(measured[4]), float(measured[5])
+        vx, _, _, _, vy, r = measured.tolist()
         a, c = model._servo_coefficients(ts_s)
         decay = math.exp(-ts_s * abs(vx) / model.lag.lateral_relaxation_length_m)
+        lag_states = self._lag_states.tolist()
         n_steer = len(command) - 1
-        steer = [float(x) for x in self._lag_states[:n_steer]]
-        commands = [float(x) for x in command[1:]]
+        steer, slip = lag_states[:n_steer], lag_states[n_steer:]
+        commands = command.tolist()[1:]
         mean_steer = [c * s + (1.0 - c) * u for s, u in zip(steer, commands)] + [0.0]
-        slip = [float(x) for x in self._lag_states[n_steer:]]
         kin_f = math.atan2(vy + p.lf_m * r, vx) - mean_steer[0]
         kin_r = math.atan2(vy - p.lr_m * r, vx) - mean_steer[1]
         self._lag_states = np.array([a * s + (1.0 - a) * u for s, u in zip(steer, commands)]
