@@ -65,9 +65,9 @@ import math
 
 import numpy as np
 
-from mpc.models import KINEMATIC_STATES, SteeredBicycle
+from mpc.models import KINEMATIC_STATES, KinematicPoint, SteeredBicycle
+from mpc.lag_model import LagStates
 from mpc.params import LagParams, VehicleParams
-from mpc.types import VehicleState
 
 # Fraction of the critical speed above which T_yaw and the understeer factor are held (module docstring).
 SPEED_CAP_FRACTION = 0.9
@@ -121,8 +121,10 @@ def steady_yaw_gain(params: VehicleParams, speed_mps):
 
 
 @dataclasses.dataclass(frozen=True)
-class LaggedKinematicBicycle(SteeredBicycle):
-    """KinematicBicycle plus servo and yaw-rate states; see the module docstring."""
+class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
+    """KinematicBicycle plus servo and yaw-rate states; see the module docstring. Its measured
+    states (state_vector) are the kinematic bicycle's; the lag states come from
+    KinematicLagStateEstimator."""
 
     params: VehicleParams
     lag: LagParams
@@ -235,19 +237,6 @@ class LaggedKinematicBicycle(SteeredBicycle):
         a[..., 1, 1] = 1.0
         return a, b
 
-    def state_vector(self, state: VehicleState) -> np.ndarray:
-        """The measured states (4,), those of the kinematic bicycle at the model's point; the lag
-        states come from KinematicLagStateEstimator."""
-        back = self.point_behind_cog_m
-        return np.array([state.vx_mps, state.yaw_rad, state.x_m - back * math.cos(state.yaw_rad),
-                         state.y_m - back * math.sin(state.yaw_rad)])
-
-    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
-        """Copy of states (..., nz) with X, Y moved distance_m along each row's heading."""
-        out = np.array(states, dtype=float)
-        out[..., 2] += distance_m * np.cos(out[..., 1])
-        out[..., 3] += distance_m * np.sin(out[..., 1])
-        return out
 
     def reference_states(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Augmented references (hp + 1, nz) from the kinematic references (hp + 1, 4), (hp, nu).
@@ -267,28 +256,11 @@ class LaggedKinematicBicycle(SteeredBicycle):
         return out
 
 
-class KinematicLagStateEstimator:
+class KinematicLagStateEstimator(LagStates):
     """What the kinematic lag MPC knows of its lag states: it runs the model's servo and
     yaw-rate rows on the commands the controller itself issued and the measured speed, from rest
     (straight ahead, no yaw rate, like the car at reset). So after each step, `advance` moves the
     estimate one control period on."""
-
-    def __init__(self, model: LaggedKinematicBicycle, *, ts_s: float) -> None:
-        self._model = model
-        self._ts_s = ts_s
-        self.reset()
-
-    def reset(self) -> None:
-        self._lag_states = np.zeros(len(self._model.state_names) - self._model.n_physical)
-
-    @property
-    def lag_states(self) -> np.ndarray:
-        """Current estimate of the lag states (servo angles, yaw rate), in state_names order."""
-        return self._lag_states.copy()
-
-    def augmented(self, measured: np.ndarray) -> np.ndarray:
-        """The full model state (nz,) from the measured states (4,) of state_vector."""
-        return np.concatenate([measured, self._lag_states])
 
     def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
         """Move the estimate on by one control period in which `command` (nu,) was applied: the

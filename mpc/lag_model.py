@@ -292,17 +292,12 @@ class LaggedDynamicBicycle(SteeredBicycle):
         return out
 
 
-class LagStateEstimator:
-    """What the MPC knows of the lag states it cannot measure.
+class LagStates:
+    """The lag states a lag-aware MPC cannot measure, kept beside the measured ones: zero at
+    reset (the car at rest, straight ahead), moved on by the subclass's `advance(measured,
+    command)` after each control step."""
 
-    Servo angles: exactly, by running the servo's first-order lag on the commands the
-    controller itself issued (the servo starts at rest, straight ahead, like the car at reset).
-    Slip angles: propagated by the model's slip rows from the measured vehicle state of the
-    previous step and the estimated servo angle, starting from zero (a car at rest has no slip).
-    So after each step, `advance` moves the estimate one control period on.
-    """
-
-    def __init__(self, model: LaggedDynamicBicycle, *, ts_s: float) -> None:
+    def __init__(self, model, *, ts_s: float) -> None:
         self._model = model
         self._ts_s = ts_s
         self.reset()
@@ -312,12 +307,23 @@ class LagStateEstimator:
 
     @property
     def lag_states(self) -> np.ndarray:
-        """Current estimate of the augmented states, in state_names order after the first six."""
+        """Current estimate of the lag states, in state_names order after the measured ones."""
         return self._lag_states.copy()
 
     def augmented(self, measured: np.ndarray) -> np.ndarray:
-        """The full model state (nz,) from the six measured states (6,)."""
+        """The full model state (nz,) from the measured states (n_physical,) of state_vector."""
         return np.concatenate([measured, self._lag_states])
+
+
+class LagStateEstimator(LagStates):
+    """What the MPC knows of the lag states it cannot measure.
+
+    Servo angles: exactly, by running the servo's first-order lag on the commands the
+    controller itself issued (the servo starts at rest, straight ahead, like the car at reset).
+    Slip angles: propagated by the model's slip rows from the measured vehicle state of the
+    previous step and the estimated servo angle, starting from zero (a car at rest has no slip).
+    So after each step, `advance` moves the estimate one control period on.
+    """
 
     def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
         """Move the estimate on by one control period in which `command` (nu,) was applied:
@@ -339,4 +345,4 @@ class LagStateEstimator:
                                     + [kin_f + decay * (slip[0] - kin_f), kin_r + decay * (slip[1] - kin_r)])
 
 
-__all__ = ["ACTUATOR_MODELS", "LaggedDynamicBicycle", "LagStateEstimator"]
+__all__ = ["ACTUATOR_MODELS", "LaggedDynamicBicycle", "LagStateEstimator", "LagStates"]

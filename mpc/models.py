@@ -50,8 +50,26 @@ class SteeredBicycle:
         return self.params.mass_kg if getattr(self, "mass_kg", None) is None else self.mass_kg
 
 
+class KinematicPoint:
+    """The measured states of a kinematic bicycle whose X, Y are the body point
+    `point_behind_cog_m` behind the CoG, and the move of a state's X, Y along its heading."""
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        """(4,): vx, yaw, and X, Y of the model's point."""
+        back = self.point_behind_cog_m
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m - back * math.cos(state.yaw_rad),
+                         state.y_m - back * math.sin(state.yaw_rad)])
+
+    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
+        """Copy of states (..., nz) with X, Y moved distance_m along each row's heading."""
+        out = np.array(states, dtype=float)
+        out[..., 2] += distance_m * np.cos(out[..., 1])
+        out[..., 3] += distance_m * np.sin(out[..., 1])
+        return out
+
+
 @dataclasses.dataclass(frozen=True)
-class KinematicBicycle(SteeredBicycle):
+class KinematicBicycle(KinematicPoint, SteeredBicycle):
     """Kinematic bicycle (eq 4.1): the point (X, Y) moves along the heading, without side slip.
 
     Of a 2WS car that holds for the rear axle, not the CoG, which slips sideways in a turn
@@ -102,17 +120,6 @@ class KinematicBicycle(SteeredBicycle):
         b *= ts_s
         return a, b
 
-    def state_vector(self, state: VehicleState) -> np.ndarray:
-        back = self.point_behind_cog_m
-        return np.array([state.vx_mps, state.yaw_rad, state.x_m - back * math.cos(state.yaw_rad),
-                         state.y_m - back * math.sin(state.yaw_rad)])
-
-    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
-        """Copy of states (..., 4) with X, Y moved distance_m along each row's heading."""
-        out = np.array(states, dtype=float)
-        out[..., 2] += distance_m * np.cos(out[..., 1])
-        out[..., 3] += distance_m * np.sin(out[..., 1])
-        return out
 
 
 @dataclasses.dataclass(frozen=True)
