@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpc.types import RoadFeel
 from rcvsim.opendrive.lane_path import OpenDriveImport
 from rcvsim.path import Path
 from rcvsim.road.mesh import centre_line_at
-from rcvsim.road.surface import _feel_from_gradient, _normal_from_gradient
+from rcvsim.road.surface import GradientSurface
 
 _NEWTON_STEPS = 4
 # Foot-point residual along the tangent at which Newton stops: the height moves by it times
@@ -30,7 +29,7 @@ _NEWTON_STEPS = 4
 _CONVERGED_M = 1e-9
 
 
-class OpenDriveSurface:
+class OpenDriveSurface(GradientSurface):
     """path: the driven Path whose fit is the OpenDriveImport it was read with."""
 
     def __init__(self, *, path: Path) -> None:
@@ -98,10 +97,6 @@ class OpenDriveSurface:
         _, gx, gy = self._height_and_gradient(x, y, guess)
         return gx.reshape(shape), gy.reshape(shape)
 
-    def normal_on_path(self, s_m, lateral_m) -> np.ndarray:
-        gx, gy = self.gradient_on_path(s_m, lateral_m)
-        return _normal_from_gradient(gx, gy)
-
     def _world(self, x_m, y_m):
         x, y = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
         fx, fy = x.reshape(-1), y.reshape(-1)
@@ -116,13 +111,6 @@ class OpenDriveSurface:
         (_, gx, gy), shape = self._world(x_m, y_m)
         return gx.reshape(shape), gy.reshape(shape)
 
-    def normal(self, x_m, y_m) -> np.ndarray:
-        gx, gy = self.gradient(x_m, y_m)
-        return _normal_from_gradient(gx, gy)
-
-    def feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> RoadFeel:
-        gx, gy = self.gradient(np.array([x_m]), np.array([y_m]))
-        return _feel_from_gradient(float(gx[0]), float(gy[0]), yaw_rad)
 
     def feel_on_path(self, s_m) -> tuple[np.ndarray, np.ndarray]:
         """(grade_rad, bank_rad) felt on the path at arc lengths s_m (1-D), heading along it:

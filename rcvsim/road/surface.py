@@ -57,6 +57,25 @@ def _feel_from_gradient(gx: float, gy: float, yaw_rad: float) -> RoadFeel:
     return RoadFeel(grade_rad=math.atan(along), bank_rad=math.atan(-left))
 
 
+class GradientSurface:
+    """What a surface with `gradient` (and, along a path, `gradient_on_path`) derives from
+    them: its normals and the grade and bank a vehicle feels."""
+
+    def normal(self, x_m, y_m) -> np.ndarray:
+        """(..., 3) unit upward normal at world (x, y)."""
+        gx, gy = self.gradient(x_m, y_m)
+        return _normal_from_gradient(gx, gy)
+
+    def normal_on_path(self, s_m, lateral_m) -> np.ndarray:
+        """(..., 3) unit upward normal at the points of height_on_path_m."""
+        gx, gy = self.gradient_on_path(s_m, lateral_m)
+        return _normal_from_gradient(gx, gy)
+
+    def feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> RoadFeel:
+        gx, gy = self.gradient(np.array([x_m]), np.array([y_m]))
+        return _feel_from_gradient(float(gx[0]), float(gy[0]), yaw_rad)
+
+
 def _number(value, *, name: str) -> float:
     return real_number(value, name=name, error=SurfaceConfigError)
 
@@ -144,7 +163,7 @@ def _knots(profile, *, name: str) -> tuple[np.ndarray, np.ndarray]:
     return s_arr, v_arr
 
 
-class PathProfileSurface:
+class PathProfileSurface(GradientSurface):
     """A road surface defined along a path by grade and cross-slope profiles.
 
     grade_profile, cross_slope_profile: (s_m, value) knots in rise/run, linearly interpolated
@@ -241,11 +260,6 @@ class PathProfileSurface:
         c, sn = np.cos(heading), np.sin(heading)
         return along * c - dh_dn * sn, along * sn + dh_dn * c
 
-    def normal_on_path(self, s_m, lateral_m) -> np.ndarray:
-        """(..., 3) unit upward normal at the points of height_on_path_m."""
-        gx, gy = self.gradient_on_path(s_m, lateral_m)
-        return _normal_from_gradient(gx, gy)
-
     def gradient(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """(dh/dx, dh/dy) by central differences of height_m, step 0.05 m; same shape."""
         x, y = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
@@ -258,13 +272,6 @@ class PathProfileSurface:
         gy = (h[2] - h[3]) / (2.0 * d)
         return gx.reshape(x.shape), gy.reshape(x.shape)
 
-    def normal(self, x_m, y_m) -> np.ndarray:
-        gx, gy = self.gradient(x_m, y_m)
-        return _normal_from_gradient(gx, gy)
-
-    def feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> RoadFeel:
-        gx, gy = self.gradient(np.array([x_m]), np.array([y_m]))
-        return _feel_from_gradient(float(gx[0]), float(gy[0]), yaw_rad)
 
 
 _ACCEPTED_KEYS: dict[str, tuple[str, ...]] = {
