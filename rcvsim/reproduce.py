@@ -390,9 +390,12 @@ How to read this table, and why cells differ from the thesis:
   - the other completed bicycle cells: ε by at most 0.003 m (u-turn kinematic 4WS 0.228 ->
     0.225), v̇y by at most 0.16 m/s² (downhill u-turn kinematic 2WS 0.59 -> 0.76; u-turn
     kinematic 4WS 1.18 -> 1.06, dynamic 2WS 1.16 -> 1.20); at the thesis's p ε by <= 0.002 m
-    and v̇y by <= 0.03 m/s².
+    and v̇y by <= 0.03 m/s². The true ay (max |ay|) of those cells by at most 0.7 m/s² (u-turn
+    kinematic 2WS 13.77 -> 13.07, at its new p), of the sensor-noise s-turn by up to 0.44 m/s²
+    (kinematic 2WS 5.81 -> 6.25); its off-road dynamic 2WS cell ε 4.96 -> 4.92 m, ay 6.5 ->
+    12.0 m/s² (a sample of the departure).
   - MuJoCo, completed cells: u-turn search dynamic 2WS and 4WS and s-turn dynamic 2WS unchanged
-    to the printed digit; s-turn dynamic 4WS ε 0.060 -> 0.064 m (v̇y 1.21 -> 1.29, ay 5.54 ->
+    to the printed digit (at the thesis's p, where both leave the road, ε by <= 0.004 m); s-turn dynamic 4WS ε 0.060 -> 0.064 m (v̇y 1.21 -> 1.29, ay 5.54 ->
     5.60). That MPC is only marginally stable against the tyres' relaxation there (above) and
     follows rounding-level changes: DAQP with its own factorisation of H gave 0.061 m (v̇y 1.21),
     the backend's LAPACK factorisation (mpc.solvers.DaqpBackend; commands within 2e-12 a
