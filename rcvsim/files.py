@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path as FilePath
@@ -48,6 +49,20 @@ def write_text_atomic(path: FilePath, text: str) -> None:
 
 def write_json_atomic(path: FilePath, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+def jsonable(value):
+    """value as plain JSON data: dict keys as str, tuples as lists, numpy scalars as Python
+    numbers, and a non-finite float as None (JSON has no NaN or infinity)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if hasattr(value, "item"):      # a numpy scalar
+        return value.item()
+    return value
 
 
 def save_figure_atomic(fig, path: FilePath, *, dpi: int) -> None:

@@ -30,7 +30,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from rcvsim.files import write_json_atomic, write_text_atomic
+from rcvsim.files import jsonable, write_json_atomic, write_text_atomic
 from rcvsim.scenario import CONTROLLER_NAMES, PLANT_NAMES, Scenario, load_scenario
 from rcvsim.session import simulate
 from rcvsim.trace import Trace
@@ -104,7 +104,7 @@ def run_gap(*, scenario_name: str, out_dir: FilePath, overrides: Sequence[str] =
     report = {"scenario": base.name, "overrides": list(overrides),
               "variants": {v.name: {"overrides": list(v.overrides), "description": v.description}
                            for v in VARIANTS},
-              "rows": [_jsonable(r) for r in rows], "effects": [_jsonable(e) for e in effects(rows)]}
+              "rows": [jsonable(r) for r in rows], "effects": [jsonable(e) for e in effects(rows)]}
     write_json_atomic(out_dir / "gap.json", report)
     write_text_atomic(out_dir / "gap.md", render_markdown(report))
     write_gap_figure(rows, out_dir / "gap.png", title=f"{base.name}: model-plant gap")
@@ -219,12 +219,3 @@ def write_gap_figure(rows: Sequence[dict], path: FilePath, *, title: str) -> Fil
     tmp.replace(path)
     return path
 
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

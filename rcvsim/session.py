@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import math
 import re
 import warnings
 from pathlib import Path as FilePath
@@ -17,7 +16,7 @@ from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.budgets import check_run_budget
 from rcvsim.config import ScenarioError
 from rcvsim.controllers import is_builtin, make_controller
-from rcvsim.files import OutputError, write_json_atomic
+from rcvsim.files import OutputError, jsonable, write_json_atomic
 from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.path import Path
 from rcvsim.plants.base import Plant
@@ -172,9 +171,7 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
     if not run_dir.is_dir():
         raise OutputError(f"{cut(str(run_dir), limit=PATH_CHARS_MAX)}: the run directory vanished during the "
                           f"run; trace.csv and metrics.json were not written")
-    metrics = dict(result.metrics)
-    metrics.update({"scenario": scenario.name, "controller": controller, "plant": plant,
-                    "seed": scenario.seed if seed is None else seed})
+    metrics = run_metrics(result, scenario=scenario, controller=controller, plant=plant, seed=seed)
     try:
         # A reused (--overwrite) directory loses its old metrics.json first: metrics.json on disk
         # always describes the files beside it.
@@ -187,6 +184,16 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
                             plant=plant, path_xy=path_xy, before_metrics=before_metrics)
     except OutputError as exc:
         raise OutputError(f"{exc}; metrics.json not written: the run directory is incomplete") from None
+
+
+def run_metrics(result: RunResult, *, scenario: Scenario, controller: str, plant: str,
+                seed: int | None) -> dict:
+    """What metrics.json holds (before jsonable): the run's metrics, then what ran (the
+    scenario's name, controller, plant and the noise seed used)."""
+    metrics = dict(result.metrics)
+    metrics.update({"scenario": scenario.name, "controller": controller, "plant": plant,
+                    "seed": scenario.seed if seed is None else seed})
+    return metrics
 
 
 def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenario: Scenario, controller: str,
@@ -219,7 +226,7 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
         name = writer()
         if name is not None:
             written.append(name)
-    write_json_atomic(run_dir / "metrics.json", _jsonable(metrics))
+    write_json_atomic(run_dir / "metrics.json", jsonable(metrics))
     written.insert(0, "metrics.json")
     return written, notes
 
@@ -254,12 +261,3 @@ def _drawn(notes: list[str], name: str, draw: Callable[[], object]) -> bool:
         return False
     return True
 
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None   # JSON has no NaN or infinity
-    return value
