@@ -38,15 +38,11 @@ from rcvsim.trace import Trace
 
 @dataclasses.dataclass(frozen=True)
 class Variant:
-    """A prediction variant: the scenario overrides that make it and the MPCs it applies to."""
+    """A prediction variant: the scenario overrides that make it (every MPC runs each)."""
 
     name: str
     overrides: tuple[str, ...]
     description: str
-    dynamic_only: bool = False
-
-    def applies_to(self, controller: str) -> bool:
-        return not (self.dynamic_only and controller.startswith("kinematic"))
 
 
 VARIANTS = (
@@ -86,8 +82,6 @@ def run_gap(*, scenario_name: str, out_dir: FilePath, overrides: Sequence[str] =
     for controller in names:
         for plant in PLANT_NAMES:
             for variant in VARIANTS:
-                if not variant.applies_to(controller):
-                    continue
                 scenario = scenarios[variant.name]
                 result = simulate(scenario=scenario, controller=controller, plant=plant)
                 m = result.metrics
