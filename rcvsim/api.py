@@ -16,7 +16,6 @@ import yaml
 
 from mpc.params import VehicleParams
 from rcvsim.config import ScenarioError
-from rcvsim.controllers import is_builtin
 from rcvsim.runner import RunResult, StepObserver
 from rcvsim.scenario import Scenario, load_scenario as _load_named, scenario_from_mapping
 from rcvsim.session import World, build_world as _build_world, observer_finisher, prepare_run_dir, write_run
@@ -51,8 +50,6 @@ def build_world(scenario: Scenario, *, controller: ControllerLike = None, plant:
     simulated yet. controller: None for the scenario's default; plant: "bicycle" or "mujoco"
     (None: the scenario's). Call `.run()` on the result once (the plant is closed after)."""
     controller = scenario.default_controller if controller is None else controller
-    if is_builtin(controller):
-        scenario.controller_config(controller)      # one line if the scenario cannot tune it
     return _build_world(scenario=scenario, controller=controller, plant=plant or scenario.default_plant,
                         params=params)
 

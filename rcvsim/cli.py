@@ -19,7 +19,7 @@ from typing import Sequence
 from mpc.params import ParameterError
 from rcvsim.config import ScenarioError
 from rcvsim.files import OutputError
-from rcvsim.numbers import cut
+from rcvsim.numbers import cut, one_line
 from rcvsim.signals import Interrupted, RunSignals, exit_code, raise_interrupted
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
@@ -167,15 +167,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     return EXIT_FAILURE
 
 
-MESSAGE_CHARS_MAX = 300
-
-
 def _error(message) -> None:
-    """Print `error: <message>` as one line of at most MESSAGE_CHARS_MAX characters."""
-    text = " ".join(f"error: {message}".split())
-    if len(text) > MESSAGE_CHARS_MAX:
-        text = text[:MESSAGE_CHARS_MAX - 1] + "…"
-    print(text, file=sys.stderr)
+    """Print `error: <message>` as one line (rcvsim.numbers.one_line)."""
+    print(one_line(f"error: {message}"), file=sys.stderr)
 
 
 def _cmd_road(args) -> int:
@@ -421,8 +415,6 @@ def _run_with_signals(args, signals: RunSignals) -> int:
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     controller = args.controller or scenario.default_controller
     builtin = is_builtin(controller)
-    if builtin:
-        scenario.controller_config(controller)      # fail before any work if it has no tuning
     plant = args.plant or scenario.default_plant
     # Build everything that can reject the input before the run directory exists.
     setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)

@@ -24,6 +24,7 @@ import numpy as np
 # Echoed user values and file names are cut here so every message stays one short line.
 SHOWN_CHARS_MAX = 60
 PATH_CHARS_MAX = 160
+MESSAGE_CHARS_MAX = 300     # a whole error message on a terminal or in a sweep row
 
 
 def shown(value: Any) -> str:
@@ -39,6 +40,13 @@ def cut(text: str, *, limit: int = SHOWN_CHARS_MAX) -> str:
     """text cut to `limit` characters (with an ellipsis), line breaks escaped."""
     text = text if len(text) <= limit else text[:limit] + "…"
     return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
+def one_line(text: str, *, limit: int = MESSAGE_CHARS_MAX) -> str:
+    """text with every run of whitespace (line breaks too) as one space, cut to `limit`
+    characters (the last one an ellipsis)."""
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
 def real_number(value: Any, *, name: str, error: type[Exception], positive: bool = False,

@@ -7,7 +7,6 @@ N cores, N workers with N BLAS threads each would oversubscribe it N-fold.
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import time
@@ -15,7 +14,6 @@ import time
 # Every BLAS/OpenMP runtime numpy, scipy, OSQP or MuJoCo may load reads one of these.
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
             "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
-ERROR_CHARS_MAX = 300
 
 
 def init_worker() -> None:
@@ -42,7 +40,7 @@ def run_row(combination, run_root: str | None = None) -> dict:
         metrics = _simulate(combination, run_root=run_root)
         status, error = metrics["status"], ""
     except Exception as exc:  # noqa: BLE001 - every failure of one row is that row's, not the sweep's
-        metrics, status, error = {}, "error", one_line(exc)
+        metrics, status, error = {}, "error", row_error(exc)
     return {"index": combination.index, "status": status, "error": error,
             "wall_time_s": time.perf_counter() - start, "metrics": metrics}
 
@@ -50,45 +48,28 @@ def run_row(combination, run_root: str | None = None) -> dict:
 def _simulate(combination, *, run_root: str | None) -> dict:
     from pathlib import Path
 
+    from rcvsim.files import jsonable
     from rcvsim.scenario import load_scenario
-    from rcvsim.session import build_world, prepare_run_dir, write_run
-
-    from rcvsim.plugins import is_plugin_spec
+    from rcvsim.session import build_world, prepare_run_dir, run_metrics, write_run
 
     scenario = load_scenario(combination.scenario, overrides=combination.overrides)
-    if not is_plugin_spec(combination.controller):   # a plug-in is loaded and probed by build_world
-        scenario.controller_config(combination.controller)
     world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
     result = world.run(seed=combination.seed)
     if run_root is not None:
         run_dir = prepare_run_dir(Path(run_root) / f"{combination.index:06d}", overwrite=True)
         write_run(result, run_dir, scenario=scenario, controller=combination.controller,
                   plant=combination.plant, seed=combination.seed, path_xy=world.road.centreline.points_xy)
-    metrics = _jsonable(dict(result.metrics))
-    metrics.update({"scenario": scenario.name, "controller": combination.controller,
-                    "plant": combination.plant,
-                    "seed": scenario.seed if combination.seed is None else combination.seed})
-    return metrics
+    return jsonable(run_metrics(result, scenario=scenario, controller=combination.controller,
+                                plant=combination.plant, seed=combination.seed))
 
 
-def one_line(exc: BaseException) -> str:
+def row_error(exc: BaseException) -> str:
     """The message users see for `rcvsim run`'s bad input (ScenarioError, ParameterError) as it
-    is; anything else prefixed with its class; one line, at most ERROR_CHARS_MAX characters."""
+    is; anything else prefixed with its class; one line, at most MESSAGE_CHARS_MAX characters."""
     from mpc.params import ParameterError
     from rcvsim.config import ScenarioError
+    from rcvsim.numbers import one_line
 
     text = str(exc) if isinstance(exc, (ScenarioError, ParameterError)) else f"{type(exc).__name__}: {exc}"
-    text = " ".join(text.split()) or type(exc).__name__
-    return text if len(text) <= ERROR_CHARS_MAX else text[:ERROR_CHARS_MAX - 1] + "…"
+    return one_line(text) or one_line(type(exc).__name__)
 
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None   # as in metrics.json
-    if hasattr(value, "item"):      # a numpy scalar
-        return value.item()
-    return value
