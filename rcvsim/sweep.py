@@ -51,32 +51,35 @@ def run_sweep(spec: SweepSpec, *, out_dir: FilePath, engine: str = "local", work
     finished = _finished_rows(rows_dir, combinations)
     missing = [c for c in combinations if c.index not in finished]
     by_index = {c.index: c for c in combinations}
-    started, failed_now = time.perf_counter(), 0
+    started = time.perf_counter()
+    # Counted as rows come in (the finished rows on disk once), not over every row per result.
+    ran, failed = 0, sum(r["status"] == "error" for r in finished.values())
 
     def on_result(result: dict) -> None:
-        nonlocal failed_now
+        nonlocal ran, failed
         combination = by_index[result["index"]]
         record = {"index": combination.index, "settings": dict(combination.settings),
                   "controller": combination.controller, "plant": combination.plant,
                   "seed": combination.seed, "overrides": list(combination.overrides), **result}
         write_json_atomic(rows_dir / _row_name(combination.index), record)
         finished[combination.index] = record
-        failed_now += record["status"] == "error"
+        ran += 1
+        failed += record["status"] == "error"
         if progress is not None:
-            ran = len(finished) - (len(combinations) - len(missing))
             left = len(combinations) - len(finished)
             elapsed = time.perf_counter() - started
-            progress({"done": len(finished), "failed": sum(r["status"] == "error" for r in finished.values()),
+            progress({"done": len(finished), "failed": failed,
                       "running": min(workers, left), "total": len(combinations),
                       "left_s": elapsed / ran * left if ran else float("nan")})
 
     run_root = str(out_dir / RUNS_DIR) if spec.write_runs else None
     run_rows(engine, missing, workers=workers, on_result=on_result, address=address, run_root=run_root)
     rows = [finished[c.index] for c in combinations]
-    write_text_atomic(out_dir / RESULTS_FILE, results_csv(rows, spec=spec))
+    lines = table_rows(rows, spec=spec)
+    write_text_atomic(out_dir / RESULTS_FILE, csv_text(table_columns(spec), lines))
     from rcvsim.sweep_report import write_report
 
-    written = [RESULTS_FILE, *write_report(rows, spec=spec, out_dir=out_dir)]
+    written = [RESULTS_FILE, *write_report(lines, spec=spec, out_dir=out_dir)]
     return {"rows": rows, "ran": len(missing), "written": written}
 
 
@@ -146,10 +149,6 @@ def table_rows(rows: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]
         line["error"] = record["error"]
         out.append(line)
     return out
-
-
-def results_csv(rows: Sequence[dict], *, spec: SweepSpec) -> str:
-    return csv_text(table_columns(spec), table_rows(rows, spec=spec))
 
 
 def csv_text(columns: Sequence[str], lines: Sequence[dict]) -> str:

@@ -15,17 +15,17 @@ from typing import Any, Sequence
 import numpy as np
 
 from rcvsim.files import save_figure_atomic, write_text_atomic
-from rcvsim.sweep import csv_text, table_rows
+from rcvsim.sweep import csv_text
 from rcvsim.sweep_spec import Figure, SweepSpec
 
 STATS = ("mean", "std", "min", "max")
 SHARES = ("completed", "left_lane", "off_road", "error")
 
 
-def summarise(rows: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]:
-    """One dict per group, groups in order of their first row."""
+def summarise(lines: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]:
+    """One dict per group, groups in order of their first row; lines: rcvsim.sweep.table_rows."""
     groups: dict[tuple, list[dict]] = {}
-    for line in table_rows(rows, spec=spec):
+    for line in lines:
         groups.setdefault(tuple(_key(line[a]) for a in spec.group_by), []).append(line)
     out = []
     for lines in groups.values():
@@ -37,7 +37,7 @@ def summarise(rows: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]:
         summary["off_road_share"] = sum(line["status"] == "off_road" for line in lines) / n
         summary["error_share"] = sum(line["status"] == "error" for line in lines) / n
         for metric in spec.metrics:
-            values = _finite([line[metric] for line in lines if line["status"] != "error"])
+            values = _values(lines, metric)
             summary.update(zip((f"{metric}_{s}" for s in STATS), _stats(values)))
             summary[f"{metric}_n"] = len(values)
         out.append(summary)
@@ -98,13 +98,13 @@ def summary_markdown(summary: Sequence[dict], *, spec: SweepSpec, total: int) ->
     return "\n".join(lines) + "\n"
 
 
-def write_report(rows: Sequence[dict], *, spec: SweepSpec, out_dir: FilePath) -> list[str]:
-    """Write summary.csv, summary.md and the spec's figures; return the names written."""
-    summary = summarise(rows, spec=spec)
+def write_report(lines: Sequence[dict], *, spec: SweepSpec, out_dir: FilePath) -> list[str]:
+    """Write summary.csv, summary.md and the spec's figures from the table's lines
+    (rcvsim.sweep.table_rows, one a row); return the names written."""
+    summary = summarise(lines, spec=spec)
     write_text_atomic(out_dir / "summary.csv", summary_csv(summary, spec=spec))
-    write_text_atomic(out_dir / "summary.md", summary_markdown(summary, spec=spec, total=len(rows)))
+    write_text_atomic(out_dir / "summary.md", summary_markdown(summary, spec=spec, total=len(lines)))
     written = ["summary.csv", "summary.md"]
-    lines = table_rows(rows, spec=spec)
     for figure in spec.figures:
         name = (f"heat_{figure.metric}_{figure.x}_{figure.y}.png" if figure.y
                 else f"{figure.metric}_vs_{figure.x}.png")
@@ -134,6 +134,15 @@ def _values(lines: Sequence[dict], metric: str) -> np.ndarray:
     return _finite([line[metric] for line in lines if line["status"] != "error"])
 
 
+def _cells(lines: Sequence[dict], figure: Figure, spec: SweepSpec) -> dict[tuple, list[dict]]:
+    """The lines by (controller, x, y) (y None for a line figure), each cell's in table order."""
+    cells: dict[tuple, list[dict]] = {}
+    for line in lines:
+        y = None if figure.y is None else _key(line[figure.y])
+        cells.setdefault((_controller_of(line, spec), _key(line[figure.x]), y), []).append(line)
+    return cells
+
+
 def write_figure(lines: Sequence[dict], figure: Figure, path: FilePath, *, spec: SweepSpec) -> None:
     import matplotlib
 
@@ -144,13 +153,13 @@ def write_figure(lines: Sequence[dict], figure: Figure, path: FilePath, *, spec:
     xs = _axis_order(spec, figure.x)
     numeric_x = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xs)
     positions = xs if numeric_x else list(range(len(xs)))
+    cells = _cells(lines, figure, spec)
     if figure.y is None:
         fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
         for i, controller in enumerate(controllers):
             means, stds = [], []
             for x in xs:
-                values = _values([ln for ln in lines if _key(ln[figure.x]) == _key(x)
-                                  and _controller_of(ln, spec) == controller], figure.metric)
+                values = _values(cells.get((controller, _key(x), None), []), figure.metric)
                 means.append(float(np.mean(values)) if len(values) else math.nan)
                 stds.append(float(np.std(values, ddof=1)) if len(values) > 1 else 0.0)
             ax.errorbar(positions, means, yerr=stds, marker="o", capsize=3, color=f"C{i}", label=controller)
@@ -169,9 +178,7 @@ def write_figure(lines: Sequence[dict], figure: Figure, path: FilePath, *, spec:
             grid = np.full((len(ys), len(xs)), math.nan)
             for r, y in enumerate(ys):
                 for c, x in enumerate(xs):
-                    values = _values([ln for ln in lines if _key(ln[figure.x]) == _key(x)
-                                      and _key(ln[figure.y]) == _key(y)
-                                      and _controller_of(ln, spec) == controller], figure.metric)
+                    values = _values(cells.get((controller, _key(x), _key(y)), []), figure.metric)
                     if len(values):
                         grid[r, c] = float(np.mean(values))
             grids.append(grid)
