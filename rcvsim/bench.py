@@ -408,12 +408,13 @@ def opendrive_import(*, length_km: float = 5.0) -> dict:
 def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mujoco"),
               quick: bool = False) -> dict:
     """Every section in order; the JSON (out) has one key a section, times in ms unless _s."""
-    print(f"machine: {machine_description()}")
+    machine = machine_description()
+    print(f"machine: {machine}")
     versions = package_versions()
     print("versions: " + ", ".join(f"{k} {v or 'missing'}" for k, v in versions.items()))
     started = time.perf_counter()
     with single_threaded_blas():
-        results: dict = {"machine": machine_description(), "versions": versions, "quick": quick,
+        results: dict = {"machine": machine, "versions": versions, "quick": quick,
                          "closed_loop": closed_loop_rows(plants=plants, quick=quick)}
         states = recorded_states()
         if quick:

@@ -42,7 +42,7 @@ from rcvsim.config import Fields, ScenarioError, check_number
 from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.numbers import PATH_CHARS_MAX, cut, shown
 from rcvsim.plugins import PluginError, is_plugin_spec, load_factory
-from rcvsim.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario, resolve_scenario_file
+from rcvsim.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario
 
 _TOP_KEYS = ("scenario", "plant", "controller", "set", "axes", "metrics", "group_by", "figures", "write_runs")
 SPECIAL_AXES = ("controller", "plant", "seed")
@@ -149,7 +149,7 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
         scenario_name = str(candidate)       # a path is read relative to the spec file
     base = _base_overrides(top)
     scenario = load_scenario(scenario_name, overrides=base)   # a bad base fails here, in one line
-    scenario_text = resolve_scenario_file(scenario_name).read_text(encoding="utf-8", errors="replace")
+    scenario_text = scenario.source.read_text(encoding="utf-8", errors="replace")   # the file it was read from
     axes_raw = top.raw("axes")
     if not isinstance(axes_raw, dict) or not axes_raw:
         raise ScenarioError(f"axes: expected a mapping of axis names to values, got {shown(axes_raw)}")

@@ -20,13 +20,12 @@ import sys
 import tempfile
 import time
 
+from mpc.baselines import BASELINE_NAMES
+from rcvsim.scenario import ALL_CONTROLLER_NAMES, CONTROLLER_NAMES, load_scenario
 from rcvsim.track_generator import CHECK_TRACKS, DEVIATION_LIMIT_M, TUNING_TRACKS, scenario_text, write_track
-
-CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws", "pure-pursuit", "stanley")
 
 
 def _run_one(job: dict) -> dict:
-    from rcvsim.scenario import load_scenario
     from rcvsim.session import simulate
 
     scenario = load_scenario(job["scenario"], overrides=[f"speed_mps={job['speed']}", *job["overrides"]])
@@ -43,7 +42,7 @@ def _passes(row: dict) -> bool:
     """Completed in its lane; the MPCs also within the plant's deviation limit (the baselines
     are there for comparison and only need to complete)."""
     done = row["status"] == "completed" and not row["left_lane"]
-    if row["controller"] in ("pure-pursuit", "stanley"):
+    if row["controller"] in BASELINE_NAMES:
         return done
     return done and row["max_deviation_m"] <= DEVIATION_LIMIT_M[row["plant"]]
 
@@ -64,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("docs/recorded_tracks.md"))
     parser.add_argument("--plants", nargs="+", default=["bicycle", "mujoco"], choices=["bicycle", "mujoco"])
     parser.add_argument("--speeds", nargs="+", type=float, default=[2.0, 5.0, 10.0, 15.0])
-    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    parser.add_argument("--controllers", nargs="+", default=list(ALL_CONTROLLER_NAMES),
+                        choices=ALL_CONTROLLER_NAMES)
     parser.add_argument("--tracks", nargs="+", default=["tuning", "check"], choices=["tuning", "check"])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     per_speed = []
     for speed in args.speeds:
         at = [r for r in rows if r["speed"] == speed]
-        for group, names in (("MPCs", CONTROLLERS[:4]), ("baselines", CONTROLLERS[4:])):
+        for group, names in (("MPCs", CONTROLLER_NAMES), ("baselines", BASELINE_NAMES)):
             sel = [r for r in at if r["controller"] in names]
             if sel:
                 per_speed.append(f"{sum(_passes(r) for r in sel)}/{len(sel)} {group} at {speed:g} m/s")
