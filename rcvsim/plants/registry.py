@@ -31,14 +31,14 @@ def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehiclePara
 
         return BicyclePlant(params=params, road=road, printed_heading=scenario.equations == "printed",
                             **kwargs["bicycle"])
-    from rcvsim.plants.mujoco.plant import make_mujoco_plant
+    from rcvsim.plants.mujoco.plant import MujocoPlant
     from rcvsim.road.budget import RoadBudgetError
     from rcvsim.road.collision import RoadCollisionError
     from rcvsim.road.mesh import RoadMeshError
 
     try:
-        return make_mujoco_plant(road=road, params=params, options=scenario.plant_options.get("mujoco", {}),
-                                 where=f"{scenario.source.name}: plant.mujoco", progress=progress)
+        # The options parsed above, not again (make_mujoco_plant is for a bare options mapping).
+        return MujocoPlant(road=road, params=params, progress=progress, **kwargs["mujoco"])
     except RoadBudgetError as exc:
         raise ScenarioError(f"{scenario.source.name}: road: {exc}") from None
     except (RoadMeshError, RoadCollisionError) as exc:
