@@ -66,7 +66,7 @@ import math
 import numpy as np
 
 from mpc.models import KINEMATIC_STATES, KinematicPoint, SteeredBicycle
-from mpc.lag_model import LagStates
+from mpc.lag_model import LagStates, exponential_factors, servo_coefficients, servo_state_names
 from mpc.params import LagParams, VehicleParams
 
 # Fraction of the critical speed above which T_yaw and the understeer factor are held (module docstring).
@@ -135,8 +135,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        steer = ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if self.four_wheel_steering else ())
-        return KINEMATIC_STATES + steer + ("yaw_rate_radps",)
+        return KINEMATIC_STATES + servo_state_names(four_wheel_steering=self.four_wheel_steering) + ("yaw_rate_radps",)
 
     @property
     def n_physical(self) -> int:
@@ -147,11 +146,6 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     def _i_r(self) -> int:
         return 6 if self.four_wheel_steering else 5
 
-    def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
-        """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
-        a = math.exp(-ts_s / self.lag.steer_servo_time_constant_s)
-        return a, self.lag.steer_servo_time_constant_s / ts_s * (1.0 - a)
-
     def _response(self, vx: np.ndarray, ts_s: float):
         """(E, dE/dvx, g, dg/dvx): the yaw rate's step factor exp(-x) and mean factor
         (1 - E) / x with x = Ts / T(vx), and their derivatives."""
@@ -159,13 +153,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         with np.errstate(divide="ignore", invalid="ignore"):
             x = ts_s / t
             dx_dvx = np.where(np.isfinite(t), -ts_s * d_t / (t * t), 0.0)
-        decay = np.exp(-x)
-        small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
-        safe = np.where(small, 1.0, x)
-        mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
-        d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
-                          (decay * (1.0 + safe) - 1.0) / (safe * safe))
-        return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
+        return exponential_factors(x, dx_dvx=dx_dvx)
 
     def _unpack(self, z: np.ndarray, u: np.ndarray):
         vx, yaw, r = z[..., 0], z[..., 1], z[..., self._i_r]
@@ -179,7 +167,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
         """z(k+1) from z(k) (..., nz) and u(k) (..., nu)."""
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
-        a, c = self._servo_coefficients(ts_s)
+        a, c = servo_coefficients(self.lag, ts_s=ts_s)
         decay, _, mean, _ = self._response(vx, ts_s)
         gain, _ = steady_yaw_gain(self.params, vx)
         steady = gain * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
@@ -196,7 +184,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         wheelbase = self.params.wheelbase_m
-        servo, c = self._servo_coefficients(ts_s)
+        servo, c = servo_coefficients(self.lag, ts_s=ts_s)
         decay, d_decay, mean, d_mean = self._response(vx, ts_s)
         mean_f = c * delta_f + (1.0 - c) * cmd_f
         mean_r = c * delta_r + (1.0 - c) * cmd_r

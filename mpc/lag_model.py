@@ -52,6 +52,34 @@ _VEHICLE_ROWS = np.array([0, 4, 5])
 _DIAGONAL6 = np.arange(6)
 
 
+def servo_state_names(*, four_wheel_steering: bool) -> tuple[str, ...]:
+    """Names of a lag model's servo states: the actual angle of each steered axle."""
+    return ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if four_wheel_steering else ())
+
+
+def servo_coefficients(lag: LagParams, *, ts_s: float) -> tuple[float, float]:
+    """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
+    a = math.exp(-ts_s / lag.steer_servo_time_constant_s)
+    return a, lag.steer_servo_time_constant_s / ts_s * (1.0 - a)
+
+
+def exponential_factors(x: np.ndarray, *, dx_dvx: np.ndarray):
+    """(E, dE/dvx, g, dg/dvx): a first-order lag's step factor E = exp(-x) and the mean factor
+    g = (1 - E) / x of its state over the step (x: the step over the time constant), and their
+    derivatives through dx/dvx."""
+    decay = np.exp(-x)
+    small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
+    if small.any():
+        safe = np.where(small, 1.0, x)
+        mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
+        d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
+                          (decay * (1.0 + safe) - 1.0) / (safe * safe))
+    else:
+        mean = -np.expm1(-x) / x
+        d_mean = (decay * (1.0 + x) - 1.0) / (x * x)
+    return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
+
+
 @dataclasses.dataclass(frozen=True)
 class LaggedDynamicBicycle(SteeredBicycle):
     """DynamicBicycle plus servo and tyre-relaxation states; see the module docstring."""
@@ -65,10 +93,8 @@ class LaggedDynamicBicycle(SteeredBicycle):
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        steer = ("steer_front_actual_rad",) + (("steer_rear_actual_rad",) if self.four_wheel_steering else ())
-        return DYNAMIC_STATES + steer + ("slip_front_rad", "slip_rear_rad")
-
-
+        return (DYNAMIC_STATES + servo_state_names(four_wheel_steering=self.four_wheel_steering)
+                + ("slip_front_rad", "slip_rear_rad"))
 
     @property
     def n_physical(self) -> int:
@@ -89,22 +115,7 @@ class LaggedDynamicBicycle(SteeredBicycle):
         with x = Ts |vx| / sigma, and their derivatives."""
         dx_dvx = ts_s / self.lag.lateral_relaxation_length_m * np.sign(vx)
         x = ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m
-        decay = np.exp(-x)
-        small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
-        if small.any():
-            safe = np.where(small, 1.0, x)
-            mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
-            d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
-                              (decay * (1.0 + safe) - 1.0) / (safe * safe))
-        else:
-            mean = -np.expm1(-x) / x
-            d_mean = (decay * (1.0 + x) - 1.0) / (x * x)
-        return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
-
-    def _servo_coefficients(self, ts_s: float) -> tuple[float, float]:
-        """(a, c): the servo's step factor exp(-Ts/tau) and its mean-angle weight (tau/Ts)(1 - a)."""
-        a = math.exp(-ts_s / self.lag.steer_servo_time_constant_s)
-        return a, self.lag.steer_servo_time_constant_s / ts_s * (1.0 - a)
+        return exponential_factors(x, dx_dvx=dx_dvx)
 
     def _unpack(self, z: np.ndarray, u: np.ndarray):
         vx, yaw, vy, r = z[..., 0], z[..., 1], z[..., 4], z[..., 5]
@@ -122,7 +133,7 @@ class LaggedDynamicBicycle(SteeredBicycle):
         p = self.params
         m = self.model_mass_kg
         vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
-        _, c = self._servo_coefficients(ts_s)
+        _, c = servo_coefficients(self.lag, ts_s=ts_s)
         _, _, mean, _ = self._relaxation(vx, ts_s)
         kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
         kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
@@ -145,7 +156,7 @@ class LaggedDynamicBicycle(SteeredBicycle):
         """The augmented part of step(z, u) alone (..., nz - 6): servo and slip rows."""
         p = self.params
         vx, _, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
-        a, c = self._servo_coefficients(ts_s)
+        a, c = servo_coefficients(self.lag, ts_s=ts_s)
         decay = np.exp(-ts_s * np.abs(vx) / self.lag.lateral_relaxation_length_m)
         kin_f = np.arctan2(vy + p.lf_m * r, vx) - (c * delta_f + (1.0 - c) * cmd_f)
         kin_r = np.arctan2(vy - p.lr_m * r, vx) - (c * delta_r + (1.0 - c) * cmd_r)
@@ -168,7 +179,7 @@ class LaggedDynamicBicycle(SteeredBicycle):
         cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
         lf, lr, jz = p.lf_m, p.lr_m, p.yaw_inertia_kgm2
         vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
-        servo, c = self._servo_coefficients(ts_s)
+        servo, c = servo_coefficients(self.lag, ts_s=ts_s)
         decay, d_decay, mean, d_mean = self._relaxation(vx, ts_s)
         wf, wr = vy + lf * r, vy - lr * r
         inv_nf, inv_nr = 1.0 / (vx ** 2 + wf ** 2), 1.0 / (vx ** 2 + wr ** 2)
@@ -332,7 +343,7 @@ class LagStateEstimator(LagStates):
         model = self._model
         p, ts_s = model.params, self._ts_s
         vx, _, _, _, vy, r = measured.tolist()
-        a, c = model._servo_coefficients(ts_s)
+        a, c = servo_coefficients(model.lag, ts_s=ts_s)
         decay = math.exp(-ts_s * abs(vx) / model.lag.lateral_relaxation_length_m)
         lag_states = self._lag_states.tolist()
         n_steer = len(command) - 1
@@ -345,4 +356,5 @@ class LagStateEstimator(LagStates):
                                     + [kin_f + decay * (slip[0] - kin_f), kin_r + decay * (slip[1] - kin_r)])
 
 
-__all__ = ["ACTUATOR_MODELS", "LaggedDynamicBicycle", "LagStateEstimator", "LagStates"]
+__all__ = ["ACTUATOR_MODELS", "LaggedDynamicBicycle", "LagStateEstimator", "LagStates", "exponential_factors",
+           "servo_coefficients", "servo_state_names"]
