@@ -90,10 +90,22 @@ def load_params_file(path: Path | str = DEFAULT_PARAMS_PATH) -> dict[str, Any]:
 
 def load_vehicle_params(path: Path | str = DEFAULT_PARAMS_PATH) -> VehicleParams:
     """Load the `vehicle:` section of a parameter file."""
-    data = load_params_file(path)
+    return _vehicle_params(load_params_file(path), path=path)
+
+
+def _vehicle_params(data: Mapping[str, Any], *, path: Path | str) -> VehicleParams:
+    """The `vehicle:` section of the parameter file `path` read into `data`."""
     if "vehicle" not in data:
         raise ParameterError(f"{path}: missing section 'vehicle'")
     return VehicleParams.from_mapping(data["vehicle"])
+
+
+def _positive_finite(value: Any, *, key: str) -> float:
+    """value as a float; ParameterError naming `key` unless it is a positive finite number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value <= 0.0:
+        raise ParameterError(f"{key}: must be a positive finite number, got {value!r}")
+    return float(value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,12 +124,8 @@ class LagParams:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value <= 0.0:
-                raise ParameterError(f"{LAG_PARAM_KEYS[field.name]}: must be a positive finite number, "
-                                     f"got {value!r}")
-            object.__setattr__(self, field.name, float(value))
+            object.__setattr__(self, field.name,
+                               _positive_finite(getattr(self, field.name), key=LAG_PARAM_KEYS[field.name]))
 
 
 # Where each LagParams field lives in the parameter file.
@@ -163,17 +171,12 @@ class VehicleLimits:
 def load_vehicle_limits(path: Path | str = DEFAULT_PARAMS_PATH) -> VehicleLimits:
     """The limits of the `vehicle:` and `mujoco:` sections of a parameter file."""
     data = load_params_file(path)
-    vehicle = load_vehicle_params(path)
+    vehicle = _vehicle_params(data, path=path)
     mujoco = data.get("mujoco")
     if not isinstance(mujoco, dict):
         raise ParameterError(f"{path}: missing section 'mujoco'")
-    values = {}
-    for key in ("motor_torque_max_nm", "timestep_s"):
-        value = mujoco.get(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-                or value <= 0:
-            raise ParameterError(f"mujoco.{key}: must be a positive finite number, got {value!r}")
-        values[key] = float(value)
+    values = {key: _positive_finite(mujoco.get(key), key=f"mujoco.{key}")
+              for key in ("motor_torque_max_nm", "timestep_s")}
     return VehicleLimits(steer_max_rad=vehicle.steer_max_rad, steer_rate_max_radps=vehicle.steer_rate_max_radps,
                          motor_torque_max_nm=values["motor_torque_max_nm"], wheel_radius_m=vehicle.wheel_radius_m,
                          mass_kg=vehicle.mass_kg, gravity_mps2=vehicle.gravity_mps2,
