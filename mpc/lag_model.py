@@ -41,9 +41,9 @@ import math
 
 import numpy as np
 
-from mpc.models import DYNAMIC_STATES, SteeredBicycle
+from mpc.models import DYNAMIC_STATES, DynamicPoint, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
-from mpc.types import RoadFeel, VehicleState
+from mpc.types import RoadFeel
 
 ACTUATOR_MODELS = ("none", "lag")
 # Index arrays of LaggedDynamicBicycle.jacobians: the rows of vx, vy and r, and the first six
@@ -81,8 +81,10 @@ def exponential_factors(x: np.ndarray, *, dx_dvx: np.ndarray):
 
 
 @dataclasses.dataclass(frozen=True)
-class LaggedDynamicBicycle(SteeredBicycle):
-    """DynamicBicycle plus servo and tyre-relaxation states; see the module docstring."""
+class LaggedDynamicBicycle(DynamicPoint, SteeredBicycle):
+    """DynamicBicycle plus servo and tyre-relaxation states; see the module docstring. Its
+    measured states (state_vector) are the dynamic bicycle's six; the augmented ones come from
+    LagStateEstimator."""
 
     params: VehicleParams
     lag: LagParams
@@ -278,11 +280,6 @@ class LaggedDynamicBicycle(SteeredBicycle):
         front = np.ix_(_VEHICLE_ROWS, [0, 4, 5, self._i_af, self._i_df])
         rear_cols = [0, 4, 5, self._i_af + 1] + ([7] if self.four_wheel_steering else [])
         return (front, 1), (np.ix_(_VEHICLE_ROWS, rear_cols), 2 if self.four_wheel_steering else None)
-
-    def state_vector(self, state: VehicleState) -> np.ndarray:
-        """The six measured states; the augmented ones come from LagStateEstimator."""
-        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
-                         state.vy_mps, state.yaw_rate_radps])
 
     def reference_states(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Augmented references (hp + 1, nz) from the dynamic references (hp + 1, 6), (hp, nu).

@@ -68,6 +68,15 @@ class KinematicPoint:
         return out
 
 
+class DynamicPoint:
+    """The measured states of a dynamic bicycle, whose X, Y are the CoG's."""
+
+    def state_vector(self, state: VehicleState) -> np.ndarray:
+        """(6,): vx, yaw, X, Y, vy, yaw rate."""
+        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
+                         state.vy_mps, state.yaw_rate_radps])
+
+
 @dataclasses.dataclass(frozen=True)
 class KinematicBicycle(KinematicPoint, SteeredBicycle):
     """Kinematic bicycle (eq 4.1): the point (X, Y) moves along the heading, without side slip.
@@ -123,7 +132,7 @@ class KinematicBicycle(KinematicPoint, SteeredBicycle):
 
 
 @dataclasses.dataclass(frozen=True)
-class DynamicBicycle(SteeredBicycle):
+class DynamicBicycle(DynamicPoint, SteeredBicycle):
     """Dynamic bicycle with linear tyres (eq 4.2) plus bank and slope forces (eq 4.8-4.11).
 
     mass_kg defaults to params.mass_kg; the reproduction plant passes params.thesis_mass_kg
@@ -294,10 +303,6 @@ class DynamicBicycle(SteeredBicycle):
         speed = max(speed_mps, MIN_LINEARISATION_SPEED_MPS)
         tau = min(self.model_mass_kg * speed / c, p.yaw_inertia_kgm2 * speed / c_yaw)
         return max(math.ceil(ts_s / tau - 1e-9), 1)
-
-    def state_vector(self, state: VehicleState) -> np.ndarray:
-        return np.array([state.vx_mps, state.yaw_rad, state.x_m, state.y_m,
-                         state.vy_mps, state.yaw_rate_radps])
 
 
 _EYE6 = np.eye(6)
