@@ -227,13 +227,14 @@ class MpcController:
             if printed_heading:
                 raise ConfigError("controller.actuator_model: 'lag' needs the corrected equations "
                                   "(equations: corrected)")
+            lag = lag_params or load_lag_params()
             if model == "kinematic":
-                self._model = LaggedKinematicBicycle(params=params, lag=lag_params or load_lag_params(),
+                self._model = LaggedKinematicBicycle(params=params, lag=lag,
                                                      four_wheel_steering=four_ws,
                                                      point_behind_cog_m=self._point_behind_cog_m)
                 self._lag_estimator = KinematicLagStateEstimator(self._model, ts_s=config.ts_s)
             else:
-                self._model = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
+                self._model = LaggedDynamicBicycle(params=params, lag=lag,
                                                    four_wheel_steering=four_ws, mass_kg=model_mass_kg)
                 self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
         else:
@@ -241,20 +242,22 @@ class MpcController:
                                      mass_kg=model_mass_kg, printed_heading=printed_heading,
                                      point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
+        nz, nu = len(self._model.state_names), len(self._model.input_names)
         # The weights cover the physical states; lag states (if any) follow with weight 0.
-        n_lag = len(self._model.state_names) - self._model.n_physical if self._lag_estimator else 0
-        nz, nu = len(self._model.state_names) - n_lag, len(self._model.input_names)
-        qp_bytes = condensed_qp_bytes(hp=config.hp, hc=config.hc, nz=nz + n_lag, nu=nu)
+        n_weighted = self._model.n_physical if self._lag_estimator else nz
+        n_lag = nz - n_weighted
+        qp_bytes = condensed_qp_bytes(hp=config.hp, hc=config.hc, nz=nz, nu=nu)
         if qp_bytes > QP_BYTES_MAX:   # refuse before anything of that size is allocated
             raise ConfigError(f"controller.hp: the condensed QP of hp {config.hp}, hc {config.hc} needs "
                               f"~{qp_bytes / 2**20:.4g} MiB, over the budget of {QP_BYTES_MAX / 2**20:.4g} MiB; "
                               f"lower hp or hc")
         p = config.q if config.p is None else config.p
-        for label, values, size in (("q", config.q, nz), ("p", p, nz), ("r", config.r, nu)):
-            if len(values) != size:
-                raise ConfigError(f"controller.{label}: {self.name} needs {size} weights "
-                                  f"({', '.join(self._model.input_names if label == 'r' else self._model.state_names[:nz])}), "
-                                  f"got {len(values)}")
+        weighted = self._model.state_names[:n_weighted]
+        for label, values, names in (("q", config.q, weighted), ("p", p, weighted),
+                                     ("r", config.r, self._model.input_names)):
+            if len(values) != len(names):
+                raise ConfigError(f"controller.{label}: {self.name} needs {len(names)} weights "
+                                  f"({', '.join(names)}), got {len(values)}")
         self._q = np.concatenate([np.asarray(config.q, dtype=float), np.zeros(n_lag)])
         self._p = np.concatenate([np.asarray(p, dtype=float), np.zeros(n_lag)])
         self._r = np.asarray(config.r, dtype=float)
@@ -279,6 +282,7 @@ class MpcController:
         delay_periods = (periods_spanned(delay_s=config.compensated_delay_s, ts_s=config.ts_s)
                          if config.delay_compensation == "predict" else 0)
         self._sent = CommandHistory(nu=nu, length=delay_periods)
+        self._streak_max = config.hc if config.failure_streak_max is None else config.failure_streak_max
         self.reset()
 
     @property
@@ -297,7 +301,6 @@ class MpcController:
         self.fallback_count = 0
         self._streak = 0
         self._streak_start_s = 0.0
-        self._streak_status = ""
         self._failure_reason = ""          # non-empty once the controller has given up
         self._last_exception = ""
         self._reference.reset()
@@ -368,13 +371,12 @@ class MpcController:
                 if self._streak == 0:
                     self._streak_start_s = time_s
                 self._streak += 1
-                self._streak_status = (f"{status}, {self._last_exception}" if status == QpStatus.BACKEND_ERROR.value
-                                       else status)
-                streak_max = cfg.hc if cfg.failure_streak_max is None else cfg.failure_streak_max
-                if self._streak >= streak_max:
+                if self._streak >= self._streak_max:
+                    last_status = (f"{status}, {self._last_exception}" if status == QpStatus.BACKEND_ERROR.value
+                                   else status)
                     self._failure_reason = (f"{self._streak} failed QP steps in a row from "
                                             f"t = {self._streak_start_s:.2f} s (last solver status "
-                                            f"{self._streak_status})")
+                                            f"{last_status})")
                     u = self._braking_input(measured, ref)
                 else:
                     fallback = True

@@ -220,6 +220,38 @@ def test_failed_qp_falls_back_within_bounds(good, params, monkeypatch):
     assert ctrl.fallback_count == 10 - good
 
 
+class _ScriptedBackend:
+    """Solves, fails (infeasible) or raises as `script` says, call by call ("ok", "fail", "raise")."""
+
+    def __init__(self, real, script: list[str]) -> None:
+        self._real, self._script = real, script
+
+    def solve(self, hessian, gradient, lower, upper):
+        what = self._script.pop(0)
+        if what == "raise":
+            raise RuntimeError("scripted fault")
+        if what == "fail":
+            return QpSolution(x=None, status=QpStatus.INFEASIBLE, iterations=0, solve_time_s=0.0)
+        return self._real.solve(hessian, gradient, lower, upper)
+
+
+@pytest.mark.parametrize(("script", "last_status"), [
+    (["ok", "fail", "raise", "fail", "raise"], "backend_error, RuntimeError: scripted fault"),
+    (["ok", "raise", "fail", "raise", "fail"], "infeasible"),
+])
+def test_failure_reason_names_the_streak_start_and_its_last_status(script, last_status, params, monkeypatch):
+    real_make = controller_module.make_backend
+    monkeypatch.setattr(controller_module, "make_backend",
+                        lambda name, rows: _ScriptedBackend(real_make(name, rows), script))
+    q, r = TUNINGS["dynamic-4ws"]
+    ctrl = MpcController(model="dynamic", steering="4ws", params=params, path=_straight_path(),
+                         speed_mps=SPEED_MPS, config=MpcConfig(q=q, r=r, solver="daqp", failure_streak_max=4))
+    states = [VehicleState(x_m=20.0 + 0.4 * k, y_m=0.5, yaw_rad=0.0, vx_mps=SPEED_MPS) for k in range(6)]
+    reasons = [ctrl.step(state, time_s=0.03 * k).failure_reason for k, state in enumerate(states)]
+    assert reasons[:4] == [""] * 4
+    assert reasons[4] == reasons[5] == f"4 failed QP steps in a row from t = 0.03 s (last solver status {last_status})"
+
+
 def test_weight_count_mismatch_is_a_config_error(params):
     config = MpcConfig(q=(1, 2000, 100, 100), r=(1, 1))
     with pytest.raises(ConfigError, match=r"^controller\.q: dynamic-2ws needs 6 weights "
