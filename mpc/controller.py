@@ -330,17 +330,16 @@ class MpcController:
                                             ts_s=cfg.ts_s)
             measured = vehicle_state(self._model, z_ahead, like=measured)
         ref = self._reference.generate(measured)
+        if self._lag_estimator is not None:
+            # Lag references first: they depend on speed and inputs, not on the point, and the
+            # step reports the CoG's references.
+            ref = dataclasses.replace(ref, states=self._model.reference_states(ref.states, ref.inputs))
         cog_reference_states = ref.states
         if self._point_behind_cog_m:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
         z_measured = self._model.state_vector(measured)
-        if self._lag_estimator is not None:
-            z_now = self._lag_estimator.augmented(z_measured)
-            ref = dataclasses.replace(ref, states=self._model.reference_states(ref.states, ref.inputs))
-            cog_reference_states = ref.states
-        else:
-            z_now = z_measured
+        z_now = z_measured if self._lag_estimator is None else self._lag_estimator.augmented(z_measured)
         nu = len(self._model.input_names)
         predicted = np.empty((0, len(z_now)))
         fallback = False

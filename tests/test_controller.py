@@ -296,6 +296,35 @@ def test_kinematic_point_moves_state_and_references_but_reports_the_cog(point, b
     assert step.reference_states[0, 2] == pytest.approx(50.0, abs=0.01)
 
 
+def test_a_lag_aware_rear_axle_mpc_reports_the_cogs_references(params):
+    """kinematic-2ws with actuator_model lag and kinematic_point rear_axle (the scenarios'
+    tuning) reports its references for the CoG, as the plain model and the CoG point do: the
+    same rows as a lag-aware CoG-point MPC's, whose X, Y are the plain MPC's (the point shift
+    moves only the QP's references). On an arc, so both X and Y would show a shift."""
+    radius_m, spacing_m = 60.0, 0.01
+    angle = np.arange(0.0, 150.0 / radius_m, spacing_m / radius_m)
+    arc = ReferencePath.from_points(np.stack([radius_m * np.sin(angle), radius_m * (1.0 - np.cos(angle))], axis=-1),
+                                    spacing_m=spacing_m)
+    q, r = TUNINGS["kinematic-2ws"]
+
+    def controller(point, actuator_model):
+        config = MpcConfig(q=q, r=r, solver="daqp", kinematic_point=point, actuator_model=actuator_model)
+        return MpcController(model="kinematic", steering="2ws", params=params, config=config, path=arc,
+                             speed_mps=SPEED_MPS)
+
+    lag_rear, lag_cog = controller("rear_axle", "lag"), controller("cog", "lag")
+    plain_rear = controller("rear_axle", "none")
+    heading = 20.0 / radius_m
+    state = VehicleState(x_m=radius_m * np.sin(heading), y_m=radius_m * (1.0 - np.cos(heading)) + 0.3,
+                         yaw_rad=heading, vx_mps=SPEED_MPS)
+    step = lag_rear.step(state, time_s=0.0)
+    np.testing.assert_array_equal(step.reference_states, lag_cog.step(state, time_s=0.0).reference_states)
+    np.testing.assert_array_equal(step.reference_states[:, :4], plain_rear.step(state, time_s=0.0).reference_states)
+    # The CoG on the arc, not lr behind it (as the rear-axle references would be).
+    np.testing.assert_allclose(np.hypot(step.reference_states[:, 2], step.reference_states[:, 3] - radius_m),
+                               radius_m, atol=1e-3)
+
+
 def test_rear_axle_point_stops_the_kinematic_limit_cycle_on_the_corrected_bicycle():
     # The kinematic 2WS MPC on a plant whose CoG slips sideways: taking its X, Y for the CoG it
     # ends the s-turn in a steering limit cycle (max deviation ~1.5 m); for the rear axle,
