@@ -74,7 +74,7 @@ def exponential_factors(x: np.ndarray, *, dx_dvx: np.ndarray):
         mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
         d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
                           (decay * (1.0 + safe) - 1.0) / (safe * safe))
-    else:
+    else:   # the usual case: the same values without the np.where copies, on every MPC step
         mean = -np.expm1(-x) / x
         d_mean = (decay * (1.0 + x) - 1.0) / (x * x)
     return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
