@@ -220,6 +220,38 @@ def test_failed_qp_falls_back_within_bounds(good, params, monkeypatch):
     assert ctrl.fallback_count == 10 - good
 
 
+class _ScriptedBackend:
+    """Solves, fails (infeasible) or raises as `script` says, call by call ("ok", "fail", "raise")."""
+
+    def __init__(self, real, script: list[str]) -> None:
+        self._real, self._script = real, script
+
+    def solve(self, hessian, gradient, lower, upper):
+        what = self._script.pop(0)
+        if what == "raise":
+            raise RuntimeError("scripted fault")
+        if what == "fail":
+            return QpSolution(x=None, status=QpStatus.INFEASIBLE, iterations=0, solve_time_s=0.0)
+        return self._real.solve(hessian, gradient, lower, upper)
+
+
+@pytest.mark.parametrize(("script", "last_status"), [
+    (["ok", "fail", "raise", "fail", "raise"], "backend_error, RuntimeError: scripted fault"),
+    (["ok", "raise", "fail", "raise", "fail"], "infeasible"),
+])
+def test_failure_reason_names_the_streak_start_and_its_last_status(script, last_status, params, monkeypatch):
+    real_make = controller_module.make_backend
+    monkeypatch.setattr(controller_module, "make_backend",
+                        lambda name, rows: _ScriptedBackend(real_make(name, rows), script))
+    q, r = TUNINGS["dynamic-4ws"]
+    ctrl = MpcController(model="dynamic", steering="4ws", params=params, path=_straight_path(),
+                         speed_mps=SPEED_MPS, config=MpcConfig(q=q, r=r, solver="daqp", failure_streak_max=4))
+    states = [VehicleState(x_m=20.0 + 0.4 * k, y_m=0.5, yaw_rad=0.0, vx_mps=SPEED_MPS) for k in range(6)]
+    reasons = [ctrl.step(state, time_s=0.03 * k).failure_reason for k, state in enumerate(states)]
+    assert reasons[:4] == [""] * 4
+    assert reasons[4] == reasons[5] == f"4 failed QP steps in a row from t = 0.03 s (last solver status {last_status})"
+
+
 def test_weight_count_mismatch_is_a_config_error(params):
     config = MpcConfig(q=(1, 2000, 100, 100), r=(1, 1))
     with pytest.raises(ConfigError, match=r"^controller\.q: dynamic-2ws needs 6 weights "
@@ -262,6 +294,35 @@ def test_kinematic_point_moves_state_and_references_but_reports_the_cog(point, b
     np.testing.assert_allclose(step.predicted_states[0, 2:4], [50.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(step.predicted_states[1:, 3], 0.0, atol=1e-9)
     assert step.reference_states[0, 2] == pytest.approx(50.0, abs=0.01)
+
+
+def test_a_lag_aware_rear_axle_mpc_reports_the_cogs_references(params):
+    """kinematic-2ws with actuator_model lag and kinematic_point rear_axle (the scenarios'
+    tuning) reports its references for the CoG, as the plain model and the CoG point do: the
+    same rows as a lag-aware CoG-point MPC's, whose X, Y are the plain MPC's (the point shift
+    moves only the QP's references). On an arc, so both X and Y would show a shift."""
+    radius_m, spacing_m = 60.0, 0.01
+    angle = np.arange(0.0, 150.0 / radius_m, spacing_m / radius_m)
+    arc = ReferencePath.from_points(np.stack([radius_m * np.sin(angle), radius_m * (1.0 - np.cos(angle))], axis=-1),
+                                    spacing_m=spacing_m)
+    q, r = TUNINGS["kinematic-2ws"]
+
+    def controller(point, actuator_model):
+        config = MpcConfig(q=q, r=r, solver="daqp", kinematic_point=point, actuator_model=actuator_model)
+        return MpcController(model="kinematic", steering="2ws", params=params, config=config, path=arc,
+                             speed_mps=SPEED_MPS)
+
+    lag_rear, lag_cog = controller("rear_axle", "lag"), controller("cog", "lag")
+    plain_rear = controller("rear_axle", "none")
+    heading = 20.0 / radius_m
+    state = VehicleState(x_m=radius_m * np.sin(heading), y_m=radius_m * (1.0 - np.cos(heading)) + 0.3,
+                         yaw_rad=heading, vx_mps=SPEED_MPS)
+    step = lag_rear.step(state, time_s=0.0)
+    np.testing.assert_array_equal(step.reference_states, lag_cog.step(state, time_s=0.0).reference_states)
+    np.testing.assert_array_equal(step.reference_states[:, :4], plain_rear.step(state, time_s=0.0).reference_states)
+    # The CoG on the arc, not lr behind it (as the rear-axle references would be).
+    np.testing.assert_allclose(np.hypot(step.reference_states[:, 2], step.reference_states[:, 3] - radius_m),
+                               radius_m, atol=1e-3)
 
 
 def test_rear_axle_point_stops_the_kinematic_limit_cycle_on_the_corrected_bicycle():
