@@ -18,16 +18,22 @@ import numpy as np
 
 from mpc.types import VehicleState
 
-# A delay within this many periods of a whole number of periods is that whole number.
-_WHOLE_TOLERANCE = 1e-9
+# A delay within this many periods of a whole number of periods is that whole number, so float
+# rounding (0.15 / 0.05 = 2.9999999999999996) never adds a period or splits one into a 1e-16 s
+# piece. Shared by every delay of the testbed (sensor latency, dead time, GNSS latency).
+WHOLE_TOLERANCE = 1e-9
+
+
+def whole_rounded_periods(*, delay_s: float, ts_s: float) -> float:
+    """delay_s / ts_s, made the whole number it is within WHOLE_TOLERANCE of."""
+    periods = delay_s / ts_s
+    whole = round(periods)
+    return float(whole) if abs(periods - whole) < WHOLE_TOLERANCE else periods
 
 
 def periods_spanned(*, delay_s: float, ts_s: float) -> int:
     """How many sent commands act within delay_s: ceil(delay_s / ts_s), float rounding aside."""
-    periods = delay_s / ts_s
-    if abs(periods - round(periods)) < _WHOLE_TOLERANCE:
-        return int(round(periods))
-    return int(math.ceil(periods))
+    return int(math.ceil(whole_rounded_periods(delay_s=delay_s, ts_s=ts_s)))
 
 
 class CommandHistory:

@@ -3,7 +3,7 @@
 Exact, by sub-stepping: with delay_s = (n + f) Ts (n whole, 0 <= f < 1) the plant holds, over
 the control period starting at t_k, the command issued at t_(k-n-1) for f Ts and then the one
 issued at t_(k-n) for (1 - f) Ts. A whole number of periods (f = 0) is one hold per period, as
-without delay. Before the first command arrives the plant holds `initial` (zero: coasting,
+without delay. Before the first command arrives the plant holds the zero command (coasting,
 wheels straight, which is what a plant reports as applied after reset).
 """
 
@@ -12,23 +12,20 @@ from __future__ import annotations
 import collections
 import math
 
+from mpc.delay import whole_rounded_periods
 from mpc.types import Command
-
-# Fractions of a period closer than this to a whole number are that whole number (float
-# rounding of delay_s / ts_s must not split a period into a 1e-16 s piece).
-_WHOLE_TOLERANCE = 1e-9
 
 
 class DeadTime:
-    def __init__(self, *, delay_s: float, ts_s: float, initial: Command = Command(0.0, 0.0, 0.0)) -> None:
-        periods = delay_s / ts_s
-        if abs(periods - round(periods)) < _WHOLE_TOLERANCE:
-            periods = float(round(periods))
+    def __init__(self, *, delay_s: float, ts_s: float) -> None:
+        # Whole-rounded: float rounding of delay_s / ts_s must not split a period into a 1e-16 s piece.
+        periods = whole_rounded_periods(delay_s=delay_s, ts_s=ts_s)
         self._whole = int(math.floor(periods))
         self._fraction = periods - self._whole
         self._ts_s = ts_s
-        # Oldest first: the commands issued at t_(k-n-1) .. t_k once the current one is pushed.
-        self._queue = collections.deque([initial] * (self._whole + 1), maxlen=self._whole + 2)
+        # Oldest first: the commands issued at t_(k-n-1) .. t_k once the current one is pushed;
+        # zero ones stand for those before the first.
+        self._queue = collections.deque([Command(0.0, 0.0, 0.0)] * (self._whole + 1), maxlen=self._whole + 2)
 
     def segments(self, command: Command) -> list[tuple[Command, float]]:
         """Issue `command` now; the (command, duration_s) holds of the coming period, in order."""

@@ -18,23 +18,19 @@ import math
 
 import numpy as np
 
+from mpc.delay import whole_rounded_periods
 from mpc.types import VehicleState
 from rcvsim.scenario import NoiseSpec
 
 CHANNELS = ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps")
-# A latency within this many periods of a whole number of periods is that whole number, so
-# float rounding (0.15 / 0.05 = 2.9999999999999996) never turns an exact shift into a blend.
-_WHOLE_TOLERANCE = 1e-9
 
 
 class Sensors:
     def __init__(self, noise: NoiseSpec, *, rng: np.random.Generator, ts_s: float) -> None:
         self._noise = noise
         self._rng = rng
-        lags = {}
-        for name in CHANNELS:
-            periods = noise.latency_s[name] / ts_s
-            lags[name] = float(round(periods)) if abs(periods - round(periods)) < _WHOLE_TOLERANCE else periods
+        # Whole-rounded, so float rounding never turns an exact shift into a blend.
+        lags = {name: whole_rounded_periods(delay_s=noise.latency_s[name], ts_s=ts_s) for name in CHANNELS}
         self._lag_periods = lags
         self._delayed = any(lag > 0.0 for lag in lags.values())
         # Newest sample first; two beyond the longest lag so its interpolation has both ends.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpc.controller import ConfigError, MpcConfig, MpcController
-from mpc.delay import CommandHistory, periods_spanned, predict_through_delay
+from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, whole_rounded_periods
 from mpc.models import DynamicBicycle, KinematicBicycle
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
@@ -20,6 +20,11 @@ def test_periods_spanned_rounds_float_noise_and_counts_a_partial_period():
     assert periods_spanned(delay_s=0.0, ts_s=TS_S) == 0
     assert periods_spanned(delay_s=0.15, ts_s=TS_S) == 3        # 0.15 / 0.05 = 2.9999999999999996
     assert periods_spanned(delay_s=0.12, ts_s=TS_S) == 3
+
+
+def test_whole_rounded_periods_keeps_a_fraction_and_rounds_float_noise():
+    assert whole_rounded_periods(delay_s=0.15, ts_s=TS_S) == 3.0   # not 2.9999999999999996
+    assert whole_rounded_periods(delay_s=0.12, ts_s=TS_S) == 0.12 / TS_S
 
 
 def test_command_history_is_oldest_first_with_zeros_before_the_first():

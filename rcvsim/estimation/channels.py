@@ -28,12 +28,10 @@ import math
 
 import numpy as np
 
+from mpc.delay import WHOLE_TOLERANCE, periods_spanned
 from mpc.types import VehicleState
 from rcvsim.estimation import model
 from rcvsim.estimation.config import ChannelSpec
-
-# A latency within this many periods of a whole number is that whole number (float rounding).
-_WHOLE_TOLERANCE = 1e-9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,9 +71,7 @@ class CarSensors:
             self.biases = (float(draws[0]), float(draws[1]), float(draws[2]))
         else:
             self.biases = (0.0, 0.0, 0.0)   # yaw rate [rad/s], ax, ay [m/s^2]
-        periods = channels.gnss.latency_s / ts_s
-        whole = round(periods)
-        self.latency_steps = int(whole if abs(periods - whole) < _WHOLE_TOLERANCE else math.ceil(periods))
+        self.latency_steps = periods_spanned(delay_s=channels.gnss.latency_s, ts_s=ts_s)
         self._pending: list[tuple[int, GnssFix]] = []
         self._previous: VehicleState | None = None
         self._step = 0
@@ -130,7 +126,7 @@ class CarSensors:
         if k == 0:
             return True
         rate_ts = self._spec.gnss.rate_hz * self._ts_s
-        return math.floor(k * rate_ts + _WHOLE_TOLERANCE) > math.floor((k - 1) * rate_ts + _WHOLE_TOLERANCE)
+        return math.floor(k * rate_ts + WHOLE_TOLERANCE) > math.floor((k - 1) * rate_ts + WHOLE_TOLERANCE)
 
     def _fix(self, state: VehicleState, k: int) -> GnssFix:
         g = self._spec.gnss
