@@ -42,3 +42,20 @@ def test_a_bicycle_run_with_its_files_imports_no_heavy_module(tmp_path):
         "assert 'fig4_*.png' in written and 'summary.png' in written, written\n"
     )
     assert _imported(code) == []
+
+
+def test_an_ekf_run_draws_its_estimation_figure_without_pyplot(tmp_path):
+    # The estimator's NEES band needs scipy.stats, which brings scipy.interpolate and
+    # scipy.ndimage along; the estimation figure, like the others, is a bare Figure.
+    code = (
+        "from pathlib import Path\n"
+        "from rcvsim.scenario import load_scenario\n"
+        "from rcvsim.session import build_world, write_run\n"
+        "scenario = load_scenario('sturn_noisy', overrides=['duration_s=0.3', 'estimator=ekf'])\n"
+        "world = build_world(scenario=scenario, controller='dynamic-4ws', plant='bicycle')\n"
+        "result = world.run()\n"
+        f"written, _ = write_run(result, Path({str(tmp_path)!r}), scenario=scenario, controller='dynamic-4ws',"
+        " plant='bicycle', seed=None, path_xy=world.road.centreline.points_xy)\n"
+        "assert 'estimation.png' in written, written\n"
+    )
+    assert "matplotlib.pyplot" not in _imported(code)

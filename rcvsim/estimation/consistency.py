@@ -26,6 +26,11 @@ ESTIMATION_METRIC_NAMES = (
 )
 
 
+def wrapped_error_rad(error_rad: np.ndarray) -> np.ndarray:
+    """An angle difference [rad] in [-pi, pi): a heading error across the +-pi seam is small."""
+    return np.remainder(error_rad + math.pi, 2.0 * math.pi) - math.pi
+
+
 def nees_band(*, dof: int, samples: int, probability: float = 0.95) -> tuple[float, float]:
     """The two-sided interval holding the mean of `samples` chi-square(dof) values with that probability."""
     from scipy.stats import chi2   # scipy only when a run has an estimator
@@ -42,7 +47,7 @@ def estimation_metrics(columns: dict[str, np.ndarray], *, ts_s: float) -> dict:
     for name in _OUT:
         error = columns[name] - columns[f"est_{name}"]
         if name == "yaw_rad":
-            error = np.remainder(error + math.pi, 2.0 * math.pi) - math.pi
+            error = wrapped_error_rad(error)
         out[f"est_rms_error_{name}"] = float(np.sqrt(np.mean(error ** 2))) if steps else math.nan
         out[f"est_max_error_{name}"] = float(np.max(np.abs(error))) if steps else math.nan
     values = columns["nees"]
@@ -67,6 +72,5 @@ def _raw_heading_rms(columns: dict[str, np.ndarray], *, ts_s: float) -> float:
     if not np.any(got):
         return math.nan
     rows = np.rint(sample_t[got] / ts_s).astype(int)
-    error = columns["gnss_yaw_rad"][got] - columns["yaw_rad"][rows]
-    error = np.remainder(error + math.pi, 2.0 * math.pi) - math.pi
+    error = wrapped_error_rad(columns["gnss_yaw_rad"][got] - columns["yaw_rad"][rows])
     return float(np.sqrt(np.mean(error ** 2)))

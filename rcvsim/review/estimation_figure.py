@@ -15,10 +15,10 @@ from pathlib import Path as FilePath
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
-from rcvsim.estimation.consistency import NEES_DOF, nees_band  # noqa: E402
+from rcvsim.estimation.consistency import NEES_DOF, nees_band, wrapped_error_rad  # noqa: E402
 from rcvsim.files import save_figure_atomic  # noqa: E402
 from rcvsim.trace import Trace  # noqa: E402
 
@@ -27,14 +27,12 @@ _PANELS = (("x_m", "x", "m"), ("y_m", "y", "m"), ("yaw_rad", "ψ", "rad"), ("vx_
 _FIX_COLUMNS = {"x_m": "gnss_x_m", "y_m": "gnss_y_m", "yaw_rad": "gnss_yaw_rad"}
 
 
-def _wrapped(angle_rad: np.ndarray) -> np.ndarray:
-    return np.remainder(angle_rad + math.pi, 2.0 * math.pi) - math.pi
-
-
 def write_estimation_figure(trace: Trace, path: FilePath, *, tag: str) -> FilePath:
-    c = {name: trace.column(name) for name in trace.columns if name != "solver_status"}
+    c = trace.arrays()
     t = c["time_s"]
-    fig, axes = plt.subplots(4, 2, figsize=(11, 10), constrained_layout=True, sharex=True)
+    # A bare Figure, as the run's other figures (rcvsim.review.figures): no pyplot, nothing to close.
+    fig = Figure(figsize=(11, 10), layout="constrained")
+    axes = fig.subplots(4, 2, sharex=True)
     sample_t = c["gnss_sample_time_s"]
     fixes = np.isfinite(sample_t)
     fix_rows = np.rint(sample_t[fixes] / (t[1] - t[0])).astype(int) if len(t) > 1 else np.zeros(0, dtype=int)
@@ -50,7 +48,7 @@ def write_estimation_figure(trace: Trace, path: FilePath, *, tag: str) -> FilePa
             meas_label = {"vx_mps": "mean wheel speed", "vy_mps": "GNSS velocity, body frame",
                           "yaw_rate_radps": "gyro"}[state]
         if state == "yaw_rad":
-            est_error, meas_error = _wrapped(est_error), _wrapped(meas_error)
+            est_error, meas_error = wrapped_error_rad(est_error), wrapped_error_rad(meas_error)
         sd = c[f"est_sd_{state}"]
         ax.plot(meas_t, meas_error, ".", color="0.6", markersize=2, label=meas_label)
         ax.fill_between(t, -2.0 * sd, 2.0 * sd, color="C1", alpha=0.25, label="EKF ±2σ")
@@ -86,8 +84,5 @@ def write_estimation_figure(trace: Trace, path: FilePath, *, tag: str) -> FilePa
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=3)
     fig.suptitle(f"{tag}: EKF and measurements against the truth", fontsize=10)
-    try:
-        save_figure_atomic(fig, path, dpi=100)
-    finally:
-        plt.close(fig)
+    save_figure_atomic(fig, path, dpi=100)
     return path

@@ -281,7 +281,7 @@ class RerunRecorder:
         """The estimate on the map (point, magnified 95 % ellipse, GNSS fixes) and against the
         truth and the measurement over time."""
         rec = self._rec
-        c = {name: trace.column(name) for name in trace.columns if name != "solver_status"}
+        c = trace.arrays()
         t = c["time_s"] - c["time_s"][0]
         scale = math.sqrt(CHI2_2DOF_95) * ELLIPSE_MAGNIFICATION
         fixes = np.flatnonzero(np.isfinite(c["gnss_x_m"]))
