@@ -9,7 +9,7 @@ random walk that the gyro and the heading observe. One step of dt: the velocitie
 the pose at the interval's midpoint (heading psi + r dt/2, velocity half-way), which keeps the
 position's discretisation error at O(dt^3) per step.
 
-Measurements (each h(s) with its Jacobian H (m, 9)): GNSS position (x, y) at the CoG, GNSS
+Measurements (each h(s) with its Jacobian H (m, 10)): GNSS position (x, y) at the CoG, GNSS
 heading psi, GNSS velocity in the world frame, the gyro r + b_r, and each wheel's speed
 (1 + k_w) times its rolling speed: the CoG velocity carried to the wheel centre and projected
 on the wheel's heading (steering angle from the steering-angle sensor, taken as exact).
@@ -28,8 +28,11 @@ STATE_NAMES = ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps",
                "yaw_rate_bias_radps", "ax_bias_mps2", "ay_bias_mps2", "wheel_slip")
 
 
-def propagate(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float) -> np.ndarray:
-    """s (9,) one step of dt_s on, with the accelerometer's mean specific force over the step."""
+def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float,
+                             dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One step of dt_s with the accelerometer's mean specific force over the step: the state
+    propagated (10,), d propagate / d s (10, 10) and d propagate / d (ax, ay) (10, 2), which share
+    the step's accelerations and midpoint (the filter needs all three every step)."""
     psi, vx, vy, r = s[PSI], s[VX], s[VY], s[R]
     ax = ax_mps2 - s[B_AX] + r * vy
     ay = ay_mps2 - s[B_AY] - r * vx
@@ -42,49 +45,50 @@ def propagate(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float) -> 
     out[PSI] = psi + dt_s * r
     out[VX] = vx + dt_s * ax
     out[VY] = vy + dt_s * ay
-    return out
 
-
-def propagate_jacobian(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float) -> np.ndarray:
-    """d propagate / d s, (9, 9)."""
-    psi, vx, vy, r = s[PSI], s[VX], s[VY], s[R]
     n = STATE_SIZE
     # Rows of d(ax)/ds and d(ay)/ds (the accelerations of the step).
     d_ax = np.zeros(n)
     d_ax[R], d_ax[VY], d_ax[B_AX] = vy, r, -1.0
     d_ay = np.zeros(n)
     d_ay[R], d_ay[VX], d_ay[B_AY] = -vx, -r, -1.0
-    ax = ax_mps2 - s[B_AX] + r * vy
-    ay = ay_mps2 - s[B_AY] - r * vx
     d_vx_m = 0.5 * dt_s * d_ax
     d_vx_m[VX] += 1.0
     d_vy_m = 0.5 * dt_s * d_ay
     d_vy_m[VY] += 1.0
     d_psi_m = np.zeros(n)
     d_psi_m[PSI], d_psi_m[R] = 1.0, 0.5 * dt_s
-    psi_m = psi + 0.5 * dt_s * r
-    vx_m, vy_m = vx + 0.5 * dt_s * ax, vy + 0.5 * dt_s * ay
-    c, sn = math.cos(psi_m), math.sin(psi_m)
     jac = np.eye(n)
     jac[X] += dt_s * (c * d_vx_m - sn * d_vy_m - (vx_m * sn + vy_m * c) * d_psi_m)
     jac[Y] += dt_s * (sn * d_vx_m + c * d_vy_m + (vx_m * c - vy_m * sn) * d_psi_m)
     jac[PSI, R] += dt_s
     jac[VX] += dt_s * d_ax
     jac[VY] += dt_s * d_ay
-    return jac
+
+    # How the accelerometer's noise enters.
+    half = 0.5 * dt_s * dt_s
+    input_jac = np.zeros((n, 2))
+    input_jac[X] = half * c, -half * sn
+    input_jac[Y] = half * sn, half * c
+    input_jac[VX, 0] = dt_s
+    input_jac[VY, 1] = dt_s
+    return out, jac, input_jac
+
+
+def propagate(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float) -> np.ndarray:
+    """s (10,) one step of dt_s on, with the accelerometer's mean specific force over the step."""
+    return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s)[0]
+
+
+def propagate_jacobian(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float) -> np.ndarray:
+    """d propagate / d s, (10, 10)."""
+    return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s)[1]
 
 
 def input_jacobian(s: np.ndarray, *, dt_s: float) -> np.ndarray:
-    """d propagate / d (ax, ay) of the accelerometer, (9, 2): how its noise enters."""
-    psi_m = s[PSI] + 0.5 * dt_s * s[R]
-    c, sn = math.cos(psi_m), math.sin(psi_m)
-    half = 0.5 * dt_s * dt_s
-    jac = np.zeros((STATE_SIZE, 2))
-    jac[X] = half * c, -half * sn
-    jac[Y] = half * sn, half * c
-    jac[VX, 0] = dt_s
-    jac[VY, 1] = dt_s
-    return jac
+    """d propagate / d (ax, ay) of the accelerometer, (10, 2): how its noise enters (the same
+    for any specific force)."""
+    return propagate_with_jacobians(s, ax_mps2=0.0, ay_mps2=0.0, dt_s=dt_s)[2]
 
 
 def position(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
