@@ -76,9 +76,12 @@ class Estimate:
 class _Step:
     k: int
     accel: tuple[float, float]      # the accelerometer's input into this step
-    prior: np.ndarray
-    prior_cov: np.ndarray
+    # In update order: the GNSS fix sampled at this step first (at most one: one epoch a step),
+    # position, heading, velocity, so the heading is fixed before the heading-dependent velocity
+    # is used; then the gyro and the wheels.
     measurements: list
+    prior: np.ndarray | None = None   # None: not propagated yet (the newest step, see Ekf.step)
+    prior_cov: np.ndarray | None = None
     post: np.ndarray | None = None
     post_cov: np.ndarray | None = None
 
@@ -98,7 +101,7 @@ class Ekf:
         def var(sigma: float) -> float:
             return max(sigma * sigma, R_FLOOR) if on else R_FLOOR
 
-        self._r_position = max(var(g.position_sigma_m) + (g.rtk_m ** 2 / 3.0 if on else 0.0), R_FLOOR)
+        self._r_position = var(g.position_sigma_m) + (g.rtk_m ** 2 / 3.0 if on else 0.0)
         self._r_heading = var(g.heading_sigma_rad)
         self._r_velocity = var(g.velocity_sigma_mps)
         self._r_gyro = var(imu.yaw_rate_sigma_radps)
@@ -107,23 +110,25 @@ class Ekf:
         bias_sigma = (imu.yaw_rate_bias_sigma_radps, imu.accel_bias_sigma_mps2, imu.accel_bias_sigma_mps2)
         self._bias_var = np.array([s * s for s in bias_sigma]) if on else np.zeros(3)
         drift = tuning.bias_drift_fraction
-        self._bias_q = self._bias_var * drift * drift * ts_s
-        self._q_yaw_rate = tuning.yaw_accel_density ** 2 * ts_s
-        self._q_model = np.zeros(model.STATE_SIZE)
-        self._q_model[[model.X, model.Y]] = tuning.position_density ** 2 * ts_s
-        self._q_model[[model.VX, model.VY]] = tuning.velocity_density ** 2 * ts_s
-        self._q_model[model.K_W] = tuning.wheel_slip_density ** 2 * ts_s
+        # The constant part of Q, all on its diagonal (each entry from one source): the model
+        # error, the yaw rate's and the biases' random walks.
+        self._q_diagonal = np.zeros(model.STATE_SIZE)
+        self._q_diagonal[[model.X, model.Y]] = tuning.position_density ** 2 * ts_s
+        self._q_diagonal[[model.VX, model.VY]] = tuning.velocity_density ** 2 * ts_s
+        self._q_diagonal[model.R] = tuning.yaw_accel_density ** 2 * ts_s
+        self._q_diagonal[model.B_R:model.K_W] = self._bias_var * drift * drift * ts_s
+        self._q_diagonal[model.K_W] = tuning.wheel_slip_density ** 2 * ts_s
 
     def step(self, readings: Readings) -> Estimate:
-        measurements = self._imu_measurements(readings)
+        accel = (readings.ax_mps2, readings.ay_mps2)
         if not self._steps:
             prior, prior_cov = self._initial(readings)
-            measurements = []   # the initial state is made from this step's readings
+            # The initial state is made from this step's readings.
+            current = _Step(k=readings.step, accel=accel, measurements=[], prior=prior, prior_cov=prior_cov)
         else:
-            last = self._steps[-1]
-            prior, prior_cov = self._propagate(last.post, last.post_cov, (readings.ax_mps2, readings.ay_mps2))
-        current = _Step(k=readings.step, accel=(readings.ax_mps2, readings.ay_mps2), prior=prior,
-                        prior_cov=prior_cov, measurements=measurements)
+            # Its prior comes in _refilter, once, from the posterior before it as it stands
+            # after a late fix has been filtered in.
+            current = _Step(k=readings.step, accel=accel, measurements=self._imu_measurements(readings))
         self._steps.append(current)
         first = len(self._steps) - 1
         for fix in readings.fixes:
@@ -144,24 +149,20 @@ class Ekf:
         steps = self._steps
         for i in range(first, len(steps)):
             step = steps[i]
-            if i > first:
+            if i > first or step.prior is None:
                 before = steps[i - 1]
                 step.prior, step.prior_cov = self._propagate(before.post, before.post_cov, step.accel)
             s, p = step.prior.copy(), step.prior_cov.copy()
-            for kind, z, h_of, r in sorted(step.measurements, key=lambda m: _ORDER[m[0]]):
+            for kind, z, h_of, r in step.measurements:
                 s, p = _update(s, p, z=z, h_of=h_of, r=r, angle=kind == "heading")
             step.post, step.post_cov = s, p
 
     def _propagate(self, s: np.ndarray, p: np.ndarray, accel: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         dt = self._ts_s
         ax, ay = accel
-        jac = model.propagate_jacobian(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt)
-        g = model.input_jacobian(s, dt_s=dt)
+        out, jac, g = model.propagate_with_jacobians(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt)
         q = self._accel_var * (g @ g.T)
-        q[np.diag_indices(model.STATE_SIZE)] += self._q_model
-        q[model.R, model.R] += self._q_yaw_rate
-        q[model.B_R:model.K_W, model.B_R:model.K_W] += np.diag(self._bias_q)
-        out = model.propagate(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt)
+        q[np.diag_indices(model.STATE_SIZE)] += self._q_diagonal
         cov = jac @ p @ jac.T + q
         return out, 0.5 * (cov + cov.T)
 
@@ -218,9 +219,6 @@ class Ekf:
                              yaw_rate_radps=float(s[model.R]))
         return Estimate(state=state, covariance=p[np.ix_(idx, idx)].copy(), full_state=s.copy(),
                         full_covariance=p.copy())
-
-
-_ORDER = {"position": 0, "heading": 1, "velocity": 2, "gyro": 3, "wheel": 4}
 
 
 def _update(s: np.ndarray, p: np.ndarray, *, z: np.ndarray, h_of, r: np.ndarray,
