@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from mpc.baselines import NO_QP
-from mpc.controller import STOPPING_STATUS, ControllerStep, clip_to_limits
+from mpc.controller import STOPPING_STATUS, ControllerStep
 from mpc.params import VehicleParams
 from mpc.reference import ReferencePath
 from mpc.types import Command, VehicleState
@@ -205,9 +205,7 @@ class PluginController:
             command=out, solver_status=NO_QP, solve_time_s=0.0, step_time_s=0.0)
         command = step.command
         u = (float(command.ax_mps2), float(command.steer_front_rad), float(command.steer_rear_rad))
-        # clip_to_limits on floats: this runs every period of every env step (rcvsim.gym).
-        clipped = tuple(min(max(value, -limit, prev - rate), limit, prev + rate)
-                        for value, prev, limit, rate in zip(u, self._u_prev, self._u_max, self._rate_max_step))
+        clipped = self._clip(u)
         self._u_prev = clipped
         if clipped != u:
             self.clipped_steps += 1
@@ -215,10 +213,14 @@ class PluginController:
         return dataclasses.replace(step, command=command,
                                    step_time_s=max(step.step_time_s, time.perf_counter() - start))
 
+    def _clip(self, u: tuple[float, float, float]) -> tuple[float, ...]:
+        """mpc.controller.clip_to_limits on floats against the previous command: this runs every
+        period of every env step (rcvsim.gym)."""
+        return tuple(min(max(value, -limit, prev - rate), limit, prev + rate)
+                     for value, prev, limit, rate in zip(u, self._u_prev, self._u_max, self._rate_max_step))
+
     def _braking(self, start: float) -> ControllerStep:
-        u = clip_to_limits(np.array([-self._config.ax_max_mps2, self._u_prev[1], self._u_prev[2]]),
-                           u_prev=np.array(self._u_prev), u_max=np.array(self._u_max),
-                           rate_max_per_step=np.array(self._rate_max_step))
+        u = self._clip((-float(self._config.ax_max_mps2), self._u_prev[1], self._u_prev[2]))
         self._u_prev = tuple(float(v) for v in u)
         return ControllerStep(command=Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
                                               steer_rear_rad=float(u[2])),
