@@ -86,16 +86,21 @@ class OpenDriveSurface(GradientSurface):
         y = xy[:, 1] + flat_n * np.cos(heading)
         return x, y, self._s_guess(flat_s), s.shape
 
+    def height_and_gradient_on_path(self, s_m, lateral_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(height, dh/dx, dh/dy) at the points of height_on_path_m from one Newton solve:
+        the collision and centre-line code need both."""
+        x, y, guess, shape = self._on_path_points(s_m, lateral_m)
+        h, gx, gy = self._height_and_gradient(x, y, guess)
+        return h.reshape(shape), gx.reshape(shape), gy.reshape(shape)
+
     def height_on_path_m(self, s_m, lateral_m) -> np.ndarray:
         """Height at the point lateral_m left of the path at its arc length s_m (the point of
         rcvsim.road.mesh.centre_line_at(s) + lateral * left normal); shapes broadcast."""
-        x, y, guess, shape = self._on_path_points(s_m, lateral_m)
-        return self._height_and_gradient(x, y, guess)[0].reshape(shape)
+        return self.height_and_gradient_on_path(s_m, lateral_m)[0]
 
     def gradient_on_path(self, s_m, lateral_m) -> tuple[np.ndarray, np.ndarray]:
-        x, y, guess, shape = self._on_path_points(s_m, lateral_m)
-        _, gx, gy = self._height_and_gradient(x, y, guess)
-        return gx.reshape(shape), gy.reshape(shape)
+        _, gx, gy = self.height_and_gradient_on_path(s_m, lateral_m)
+        return gx, gy
 
     def _world(self, x_m, y_m):
         x, y = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))

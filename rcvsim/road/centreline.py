@@ -15,6 +15,7 @@ import numpy as np
 
 from rcvsim.files import write_text_atomic
 from rcvsim.road.mesh import defined_along_centreline
+from rcvsim.road.surface import normal_from_gradient
 
 COLUMNS = ("s_m", "x_m", "y_m", "z_m", "heading_rad", "curvature_1pm", "grade_rad", "bank_rad")
 
@@ -25,8 +26,9 @@ def centreline_table(road) -> dict[str, np.ndarray]:
     x, y = path.points_xy[:, 0], path.points_xy[:, 1]
     if defined_along_centreline(road):
         zero = np.zeros(path.num_points)
-        z = np.asarray(surface.height_on_path_m(path.s_m, zero), dtype=float)
-        normal = np.asarray(surface.normal_on_path(path.s_m, zero), dtype=float)
+        z, gx, gy = surface.height_and_gradient_on_path(path.s_m, zero)
+        z = np.asarray(z, dtype=float)
+        normal = normal_from_gradient(np.asarray(gx, dtype=float), np.asarray(gy, dtype=float))
     else:
         z = np.asarray(surface.height_m(x, y), dtype=float)
         normal = np.asarray(surface.normal(x, y), dtype=float)

@@ -69,11 +69,10 @@ from rcvsim.numbers import real_number
 from rcvsim.road.budget import MAX_COLLISION_CANDIDATES, MAX_PRISMS, check_budget
 from rcvsim.road.mesh import (
     check_offsets_fit_path,
-    defined_along_centreline,
     road_half_width_m,
     road_stations,
     run_off_m,
-    sample_road_points,
+    sample_road_points_and_normals,
 )
 
 
@@ -270,11 +269,7 @@ class _Samples:
 
 def _sample(road, *, s_m: np.ndarray, offsets_m: np.ndarray, strip_columns: list) -> _Samples:
     """Sample the surface at stations s_m (S,) and lateral offsets_m (C,)."""
-    points = sample_road_points(road, s_m=s_m, lateral_offsets_m=offsets_m)
-    if defined_along_centreline(road):
-        normals = np.asarray(road.surface.normal_on_path(s_m[:, None], offsets_m[None, :]), dtype=float)
-    else:
-        normals = np.asarray(road.surface.normal(points[..., 0], points[..., 1]), dtype=float)
+    points, normals = sample_road_points_and_normals(road, s_m=s_m, lateral_offsets_m=offsets_m)
     gradient_xy = -normals[..., :2] / normals[..., 2:3]
     section_error = np.max(
         [_section_hull_error(offsets_m[c], points[:, c, 2]) for c in strip_columns], axis=0

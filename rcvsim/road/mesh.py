@@ -22,6 +22,7 @@ import trimesh
 
 from rcvsim.files import write_bytes_atomic
 from rcvsim.numbers import real_number
+from rcvsim.road.surface import normal_from_gradient
 
 EXPORT_SUFFIXES = (".obj", ".ply", ".stl", ".glb")
 
@@ -105,15 +106,37 @@ def sample_road_points(road, *, s_m: np.ndarray, lateral_offsets_m: np.ndarray) 
     s_m: (S,) arc lengths along the centre line; lateral_offsets_m: (L,).
     Returns (S, L, 3) world points [x, y, z] with z = road.surface.height_m(x, y).
     """
-    s_m = np.asarray(s_m, dtype=float)
-    offsets = np.asarray(lateral_offsets_m, dtype=float)
-    centre_xy, heading = centre_line_at(road.centreline, s_m)
-    left_xy = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
-    xy = centre_xy[:, None, :] + offsets[None, :, None] * left_xy[:, None, :]
+    s_m, offsets, xy = _section_xy(road, s_m=s_m, lateral_offsets_m=lateral_offsets_m)
     if defined_along_centreline(road):
         z = np.asarray(road.surface.height_on_path_m(s_m[:, None], offsets[None, :]), dtype=float)
     else:
         z = np.asarray(road.surface.height_m(xy[..., 0], xy[..., 1]), dtype=float)
+    return _with_height(xy, z)
+
+
+def sample_road_points_and_normals(road, *, s_m: np.ndarray, lateral_offsets_m: np.ndarray
+                                   ) -> tuple[np.ndarray, np.ndarray]:
+    """sample_road_points and the (S, L, 3) unit upward surface normals there; a surface
+    given along the centre line yields both from one evaluation (height_and_gradient_on_path)."""
+    s_m, offsets, xy = _section_xy(road, s_m=s_m, lateral_offsets_m=lateral_offsets_m)
+    if defined_along_centreline(road):
+        z, gx, gy = road.surface.height_and_gradient_on_path(s_m[:, None], offsets[None, :])
+        points = _with_height(xy, np.asarray(z, dtype=float))
+        return points, normal_from_gradient(np.asarray(gx, dtype=float), np.asarray(gy, dtype=float))
+    points = _with_height(xy, np.asarray(road.surface.height_m(xy[..., 0], xy[..., 1]), dtype=float))
+    return points, np.asarray(road.surface.normal(points[..., 0], points[..., 1]), dtype=float)
+
+
+def _section_xy(road, *, s_m, lateral_offsets_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(s_m (S,), offsets (L,), plan points (S, L, 2)) of the cross-sections."""
+    s_m = np.asarray(s_m, dtype=float)
+    offsets = np.asarray(lateral_offsets_m, dtype=float)
+    centre_xy, heading = centre_line_at(road.centreline, s_m)
+    left_xy = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
+    return s_m, offsets, centre_xy[:, None, :] + offsets[None, :, None] * left_xy[:, None, :]
+
+
+def _with_height(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.concatenate([xy, z.reshape(xy.shape[:2])[..., None]], axis=-1)
 
 

@@ -45,7 +45,7 @@ class RoadSurface(Protocol):
         """Grade and bank felt by a vehicle at (x, y) heading yaw_rad."""
 
 
-def _normal_from_gradient(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+def normal_from_gradient(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
     n = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
@@ -64,12 +64,12 @@ class GradientSurface:
     def normal(self, x_m, y_m) -> np.ndarray:
         """(..., 3) unit upward normal at world (x, y)."""
         gx, gy = self.gradient(x_m, y_m)
-        return _normal_from_gradient(gx, gy)
+        return normal_from_gradient(gx, gy)
 
     def normal_on_path(self, s_m, lateral_m) -> np.ndarray:
         """(..., 3) unit upward normal at the points of height_on_path_m."""
         gx, gy = self.gradient_on_path(s_m, lateral_m)
-        return _normal_from_gradient(gx, gy)
+        return normal_from_gradient(gx, gy)
 
     def feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> RoadFeel:
         gx, gy = self.gradient(np.array([x_m]), np.array([y_m]))
@@ -91,7 +91,7 @@ class FlatSurface:
 
     def normal(self, x_m, y_m) -> np.ndarray:
         x, _ = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
-        return _normal_from_gradient(np.zeros(x.shape), np.zeros(x.shape))
+        return normal_from_gradient(np.zeros(x.shape), np.zeros(x.shape))
 
     def feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> RoadFeel:
         return RoadFeel(grade_rad=0.0, bank_rad=0.0)
@@ -133,7 +133,7 @@ class InclinedPlane:
 
     def normal(self, x_m, y_m) -> np.ndarray:
         x, _ = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
-        return _normal_from_gradient(np.full(x.shape, self._gx), np.full(x.shape, self._gy))
+        return normal_from_gradient(np.full(x.shape, self._gx), np.full(x.shape, self._gy))
 
     def feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> RoadFeel:
         return _feel_from_gradient(self._gx, self._gy, yaw_rad)
@@ -259,6 +259,12 @@ class PathProfileSurface(GradientSurface):
         along = dh_ds / (1.0 - n * kappa)
         c, sn = np.cos(heading), np.sin(heading)
         return along * c - dh_dn * sn, along * sn + dh_dn * c
+
+    def height_and_gradient_on_path(self, s_m, lateral_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(height_on_path_m, *gradient_on_path): the same call as OpenDriveSurface's, which
+        solves for both at once."""
+        gx, gy = self.gradient_on_path(s_m, lateral_m)
+        return self.height_on_path_m(s_m, lateral_m), gx, gy
 
     def gradient(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """(dh/dx, dh/dy) by central differences of height_m, step 0.05 m; same shape."""
