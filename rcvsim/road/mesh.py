@@ -183,20 +183,34 @@ def build_surface_grid(road, *, stations_s_m: np.ndarray, lateral_offsets_m: np.
     offsets = np.asarray(lateral_offsets_m, dtype=float)
     points = sample_road_points(road, s_m=np.asarray(stations_s_m, dtype=float), lateral_offsets_m=offsets)
     n_stations, n_columns = points.shape[:2]
-    v00 = (np.arange(n_stations - 1)[:, None] * n_columns + np.arange(n_columns - 1)[None, :]).ravel()
-    v01, v10 = v00 + 1, v00 + n_columns
+    return points.reshape(-1, 3), _grid_faces(n_stations=n_stations, n_columns=n_columns,
+                                              quad_columns=np.arange(n_columns - 1))
+
+
+def _grid_faces(*, n_stations: int, n_columns: int, quad_columns: np.ndarray) -> np.ndarray:
+    """Faces (2 (S-1) Q, 3) of the quads between neighbouring stations whose right column is
+    one of quad_columns (Q,), counter-clockwise seen from above: first every quad's
+    (v00, v10, v11) triangle, then every quad's (v00, v11, v01)."""
+    v00 = (np.arange(n_stations - 1)[:, None] * n_columns + quad_columns[None, :]).ravel()
+    v01 = v00 + 1  # one column to the left
+    v10 = v00 + n_columns  # next station
     v11 = v10 + 1
-    faces = np.concatenate([np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=0)
-    return points.reshape(-1, 3), faces
+    return np.concatenate([np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=0)
+
+
+def _mesh_offsets(road, *, lateral_samples: int, include_shoulders: bool) -> tuple[list[_Band], list[np.ndarray]]:
+    """build_road_mesh's cross-section bands (right to left) and each one's lateral offsets."""
+    half = 0.5 * road.width_m
+    paved_offsets = np.linspace(-half, half, lateral_samples)
+    step = lateral_step_m(road, lateral_samples=lateral_samples)
+    bands = _bands(road, include_shoulders=include_shoulders)
+    return bands, [_band_offsets(b, paved_offsets_m=paved_offsets, step_m=step) for b in bands]
 
 
 def road_mesh_columns(road, *, lateral_samples: int = 9, include_shoulders: bool = True) -> int:
     """Vertices per cross-section of build_road_mesh (band edges are duplicated)."""
-    half = 0.5 * road.width_m
-    paved_offsets = np.linspace(-half, half, lateral_samples)
-    step = road.width_m / (lateral_samples - 1)
-    return sum(_band_offsets(b, paved_offsets_m=paved_offsets, step_m=step).shape[0]
-               for b in _bands(road, include_shoulders=include_shoulders))
+    _, band_offsets = _mesh_offsets(road, lateral_samples=lateral_samples, include_shoulders=include_shoulders)
+    return sum(o.shape[0] for o in band_offsets)
 
 
 def lateral_step_m(road, *, lateral_samples: int = 9) -> float:
@@ -233,12 +247,7 @@ def build_road_mesh(
     check_offsets_fit_path(road, half_width_m=half_width)
     s_m = road_stations(road, station_m=station_m) if stations_s_m is None else np.asarray(stations_s_m, float)
 
-    half = 0.5 * road.width_m
-    paved_offsets = np.linspace(-half, half, lateral_samples)
-    step = road.width_m / (lateral_samples - 1)
-    bands = _bands(road, include_shoulders=include_shoulders)
-    band_offsets = [_band_offsets(b, paved_offsets_m=paved_offsets, step_m=step) for b in bands]
-
+    bands, band_offsets = _mesh_offsets(road, lateral_samples=lateral_samples, include_shoulders=include_shoulders)
     offsets = np.concatenate(band_offsets)
     n_columns = offsets.shape[0]
     n_stations = s_m.shape[0]
@@ -256,14 +265,7 @@ def build_road_mesh(
     quad_columns = np.concatenate(
         [start + np.arange(o.shape[0] - 1) for start, o in zip(band_start, band_offsets)]
     )
-    station_idx = np.arange(n_stations - 1)
-    v00 = (station_idx[:, None] * n_columns + quad_columns[None, :]).ravel()
-    v01 = v00 + 1  # one column to the left
-    v10 = v00 + n_columns  # next station
-    v11 = v10 + 1
-    faces = np.concatenate(
-        [np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=0
-    )
+    faces = _grid_faces(n_stations=n_stations, n_columns=n_columns, quad_columns=quad_columns)
     vertex_rgba = np.tile(column_rgba, (n_stations, 1))
     return trimesh.Trimesh(
         vertices=points.reshape(-1, 3),
