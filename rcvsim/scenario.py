@@ -462,11 +462,7 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
             segments.append(values)
         return PathSpec(kind=kind, segments=tuple(segments), **common)
     c = f.section("csv", accepted=_CSV_KEYS)
-    file_name = c.string("file")
-    shown_name = cut(file_name, limit=PATH_CHARS_MAX)
-    csv_file = _check_regular_file(source.parent / file_name, cannot=f"path.csv.file: {shown_name}: cannot be opened",
-                                   missing=f"path.csv.file: {shown_name} not found (relative to {source.parent})",
-                                   irregular=f"path.csv.file: {shown_name} is not a regular file")
+    csv_file = _data_file(c, source)
     try:
         columns = CsvColumns.parse(c.raw("columns", "xy"), where=c.at("columns"))
     except CsvPathError as exc:
@@ -490,16 +486,21 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
                     heading_window=window, **common)
 
 
+def _data_file(section: Fields, source: FilePath) -> FilePath:
+    """The regular file section.file names, relative to the scenario file `source`, resolved."""
+    where = section.at("file")
+    file_name = section.string("file")
+    shown_name = cut(file_name, limit=PATH_CHARS_MAX)
+    return _check_regular_file(source.parent / file_name, cannot=f"{where}: {shown_name}: cannot be opened",
+                               missing=f"{where}: {shown_name} not found (relative to {source.parent})",
+                               irregular=f"{where}: {shown_name} is not a regular file")
+
+
 def _parse_opendrive(f: Fields, source: FilePath, common: Mapping[str, Any]) -> PathSpec:
     if f.has("start"):
         raise ScenarioError("path.start: not used with path.opendrive (the file places the road)")
     o = f.section("opendrive", accepted=_OPENDRIVE_KEYS)
-    file_name = o.string("file")
-    shown_name = cut(file_name, limit=PATH_CHARS_MAX)
-    odr_file = _check_regular_file(source.parent / file_name,
-                                   cannot=f"path.opendrive.file: {shown_name}: cannot be opened",
-                                   missing=f"path.opendrive.file: {shown_name} not found (relative to {source.parent})",
-                                   irregular=f"path.opendrive.file: {shown_name} is not a regular file")
+    odr_file = _data_file(o, source)
     raw_road = o.raw("road")
     roads = raw_road if isinstance(raw_road, list) else [raw_road]
     if not roads or any(isinstance(r, bool) or not isinstance(r, (str, int)) for r in roads):
