@@ -83,11 +83,10 @@ def load_opendrive_path(file: pathlib.Path, *, road_ids: tuple[str, ...], lane: 
     s_ref[-1] = chain.length_m
     x, y, hdg, k, t, a, b, ddt = _lane_geometry(chain, s_ref)
     dk = chain.curvature_slope(s_ref)
-    _, dt, _ = chain.lane_t(s_ref)
     left_x, left_y = -np.sin(hdg), np.cos(hdg)
     points = np.stack([x + t * left_x, y + t * left_y], axis=1)
     heading = hdg + np.arctan2(b, a)
-    da = -(dk * t + k * dt)
+    da = -(dk * t + k * b)   # b = dt/ds
     speed = np.hypot(a, b)
     curvature = (k + (a * ddt - b * da) / speed ** 2) / speed
     notes = (f"{odr.name}: not read: {', '.join(odr.ignored)}",) if odr.ignored else ()
