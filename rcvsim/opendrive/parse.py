@@ -16,7 +16,7 @@ import math
 import pathlib
 import xml.etree.ElementTree as ET
 
-from rcvsim.numbers import cut
+from rcvsim.numbers import cut, shown
 from rcvsim.opendrive.records import (Arc, Cubic, Geometry, Lane, LaneSection, Line, Link, OpenDriveFile,
                                       ParamPoly3, Poly3, RoadRecord, Spiral)
 
@@ -57,9 +57,9 @@ def _number(node: ET.Element, name: str, where: _Where, default: float | None = 
     try:
         value = float(text)
     except ValueError:
-        raise where.error(f"attribute '{name}' is not a number: {cut(repr(text))}") from None
+        raise where.error(f"attribute '{name}' is not a number: {shown(text)}") from None
     if not math.isfinite(value):
-        raise where.error(f"attribute '{name}' must be finite, got {cut(repr(text))}")
+        raise where.error(f"attribute '{name}' must be finite, got {shown(text)}")
     return value
 
 
@@ -105,7 +105,7 @@ def _geometry(node: ET.Element, where: _Where) -> Geometry:
     elif child.tag == "paramPoly3":
         p_range = _text(child, "pRange", at, "normalized")
         if p_range not in P_RANGES:
-            raise at.error(f"attribute 'pRange': unknown {cut(repr(p_range))}; accepted: {', '.join(P_RANGES)}")
+            raise at.error(f"attribute 'pRange': unknown {shown(p_range)}; accepted: {', '.join(P_RANGES)}")
         shape = ParamPoly3(u=tuple(_number(child, f"{c}U", at) for c in "abcd"),
                            v=tuple(_number(child, f"{c}V", at) for c in "abcd"), p_range=p_range)
     else:
@@ -119,10 +119,10 @@ def _link(node: ET.Element | None, where: _Where) -> Link | None:
         return None
     element_type = _text(node, "elementType", where)
     if element_type not in ("road", "junction"):
-        raise where.error(f"attribute 'elementType': unknown {cut(repr(element_type))}; accepted: road, junction")
+        raise where.error(f"attribute 'elementType': unknown {shown(element_type)}; accepted: road, junction")
     contact = node.get("contactPoint")
     if element_type == "road" and contact not in ("start", "end"):
-        raise where.error(f"attribute 'contactPoint': expected start or end for a road, got {cut(repr(contact))}")
+        raise where.error(f"attribute 'contactPoint': expected start or end for a road, got {shown(contact)}")
     return Link(element_type=element_type, element_id=_text(node, "elementId", where),
                 contact_point=contact if element_type == "road" else None)
 
@@ -143,7 +143,7 @@ def _lane_section(node: ET.Element, where: _Where, ignored: collections.Counter)
             try:
                 lane_id = int(lane_id_text)
             except ValueError:
-                raise lane_where.error(f"attribute 'id' is not an integer: {cut(repr(lane_id_text))}") from None
+                raise lane_where.error(f"attribute 'id' is not an integer: {shown(lane_id_text)}") from None
             lane_where = where.at(f"{side.tag}/lane[id={lane_id}]")
             expected = {"left": lane_id > 0, "center": lane_id == 0, "right": lane_id < 0}[side.tag]
             if not expected:
