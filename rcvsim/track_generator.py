@@ -19,6 +19,7 @@ import pathlib
 
 import numpy as np
 
+from rcvsim.files import write_text_atomic
 from rcvsim.geodesy import local_xy_to_latlon
 from rcvsim.path import Arc, Clothoid, Path, Straight, build_path
 
@@ -151,19 +152,16 @@ def write_track(spec: TrackSpec, out: pathlib.Path) -> pathlib.Path:
     """Write the recording as CSV to `out` (a file path); returns it."""
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(csv_text(spec))
-    tmp.replace(out)
+    write_text_atomic(out, csv_text(spec))
     return out
 
 
 def scenario_text(spec: TrackSpec, *, csv_name: str, speed_mps: float, extra: str = "") -> str:
     """A minimal scenario for a recorded track: path and top speed only, everything else default."""
-    columns = "latlon" if spec.fmt == "latlon" else "xy"
     return (f"name: {spec.name}\n"
             f"description: \"generated recorded track ({spec.shape}, R {spec.radius_m:g} m, "
             f"{spec.sample_spacing_m:g} m sampling, {100 * spec.noise_m:g} cm noise, seed {spec.seed})\"\n"
-            f"path:\n  spacing_m: 0.05\n  csv: {{file: {csv_name}, columns: {columns}, noise_m: {spec.noise_m:g}}}\n"
+            f"path:\n  spacing_m: 0.05\n  csv: {{file: {csv_name}, columns: {spec.fmt}, noise_m: {spec.noise_m:g}}}\n"
             f"speed_mps: {speed_mps:g}\n"
             f"speed_profile: {{kind: limit}}\n"
             f"duration_s: {_duration_s(spec, speed_mps):.0f}\n" + extra)
