@@ -15,6 +15,8 @@ import dataclasses
 
 import numpy as np
 
+from rcvsim.road.surface import slopes_along
+
 MOVING_MPS = 1.0
 
 
@@ -37,9 +39,7 @@ def feel_follow(*, trace: dict[str, np.ndarray], surface) -> FeelFollow:
     x, y = np.asarray(trace["x_m"])[moving], np.asarray(trace["y_m"])[moving]
     yaw = np.asarray(trace["yaw_rad"])[moving]
     gx, gy = surface.gradient(x, y)
-    c, s = np.cos(yaw), np.sin(yaw)
-    file_grade = gx * c + gy * s                       # tan(grade): rise along the heading
-    file_bank = -(-gx * s + gy * c)                    # tan(bank): fall to the left
+    file_grade, file_bank = slopes_along(gx, gy, yaw)   # tan(grade), tan(bank)
     run_grade = np.tan(np.asarray(trace["grade_rad"])[moving])
     run_bank = np.tan(np.asarray(trace["bank_rad"])[moving])
     if not np.any(moving):

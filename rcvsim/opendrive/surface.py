@@ -21,7 +21,7 @@ import numpy as np
 from rcvsim.opendrive.lane_path import OpenDriveImport
 from rcvsim.path import Path
 from rcvsim.road.mesh import centre_line_at
-from rcvsim.road.surface import GradientSurface
+from rcvsim.road.surface import GradientSurface, slopes_along
 
 _NEWTON_STEPS = 4
 # Foot-point residual along the tangent at which Newton stops: the height moves by it times
@@ -123,8 +123,8 @@ class OpenDriveSurface(GradientSurface):
         s = np.asarray(s_m, dtype=float)
         gx, gy = self.gradient_on_path(s, np.zeros_like(s))
         heading = np.asarray(self.path.heading_at(np.clip(s, 0.0, self.path.length_m)), dtype=float)
-        c, sn = np.cos(heading), np.sin(heading)
-        return np.arctan(gx * c + gy * sn), np.arctan(gx * sn - gy * c)
+        tan_grade, tan_bank = slopes_along(gx, gy, heading)
+        return np.arctan(tan_grade), np.arctan(tan_bank)
 
     def breakpoints_s_m(self) -> np.ndarray:
         """Path arc lengths of every record start of the file (geometry, profiles, lanes):

@@ -15,7 +15,7 @@ import numpy as np
 
 from rcvsim.files import write_text_atomic
 from rcvsim.road.mesh import defined_along_centreline
-from rcvsim.road.surface import normal_from_gradient
+from rcvsim.road.surface import normal_from_gradient, slopes_along
 
 COLUMNS = ("s_m", "x_m", "y_m", "z_m", "heading_rad", "curvature_1pm", "grade_rad", "bank_rad")
 
@@ -33,10 +33,10 @@ def centreline_table(road) -> dict[str, np.ndarray]:
         z = np.asarray(surface.height_m(x, y), dtype=float)
         normal = np.asarray(surface.normal(x, y), dtype=float)
     gx, gy = -normal[:, 0] / normal[:, 2], -normal[:, 1] / normal[:, 2]
-    c, s = np.cos(path.heading_rad), np.sin(path.heading_rad)
+    tan_grade, tan_bank = slopes_along(gx, gy, path.heading_rad)
     return {"s_m": path.s_m, "x_m": x, "y_m": y, "z_m": z, "heading_rad": path.heading_rad,
-            "curvature_1pm": path.curvature_1pm, "grade_rad": np.arctan(gx * c + gy * s),
-            "bank_rad": np.arctan(gx * s - gy * c)}
+            "curvature_1pm": path.curvature_1pm, "grade_rad": np.arctan(tan_grade),
+            "bank_rad": np.arctan(tan_bank)}
 
 
 def write_centreline_csv(road, target: pathlib.Path) -> pathlib.Path:

@@ -50,6 +50,14 @@ def normal_from_gradient(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
 
+def slopes_along(gx: np.ndarray, gy: np.ndarray, heading_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(tan grade, tan bank) felt heading heading_rad where the gradient is (gx, gy): the rise
+    along the heading and the fall to its left; arrays broadcast (_feel_from_gradient for one
+    point, in math's scalar functions)."""
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    return gx * c + gy * s, gx * s - gy * c
+
+
 def _feel_from_gradient(gx: float, gy: float, yaw_rad: float) -> RoadFeel:
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     along = gx * c + gy * s
