@@ -28,7 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from rcvsim.geodesy import GeodesyError, latlon_to_local_xy
-from rcvsim.numbers import cut, shown
+from rcvsim.numbers import shown
 from rcvsim.path import Path, PathError, chord_lengths_m, dedupe_points, path_from_points, vertex_headings_rad
 from rcvsim.path_fit import FitReport, PathFitError, fit_recorded_path
 
@@ -172,19 +172,15 @@ def _read_columns(path: pathlib.Path, columns: CsvColumns) -> tuple[np.ndarray, 
     header = [c.strip() for c in rows[header_line]]
     where = dict(path=path, raw_header=raw_header, kind=columns.kind)
     a, b = KIND_AXES[columns.kind]
-    wanted = [(_find_column(header, columns.first, a, **where), None),
-              (_find_column(header, columns.second, b, **where), None)]
-    heading_col = None
+    indices = [_find_column(header, columns.first, a, **where), _find_column(header, columns.second, b, **where)]
     if columns.heading is not None:
-        heading_col = _find_column(header, columns.heading, "heading", **where)
-        wanted.append((heading_col, None))
+        indices.append(_find_column(header, columns.heading, "heading", **where))
     notes = []
     if columns.heading is None:
         unused = [h for h in header if h.lower() in _HEADING_LIKE]
         if unused:
             notes.append(f"column {unused[0]!r} is not used (the heading comes from the positions); "
                          f"name it with path.csv.columns: {{..., heading: {unused[0]}}} to use it")
-    indices = [col for col, _ in wanted]
     names = [header[col] for col in indices]
     values: list[list[float]] = [[] for _ in indices]
     for line_no, row in enumerate(rows[header_line + 1:], start=header_line + 2):
@@ -193,7 +189,7 @@ def _read_columns(path: pathlib.Path, columns: CsvColumns) -> tuple[np.ndarray, 
         for slot, (col, name) in enumerate(zip(indices, names)):
             text = row[col].strip() if col < len(row) else ""
             values[slot].append(_parse_value(text, path=path, line_no=line_no, name=name))
-    heading = np.array(values[2]) if heading_col is not None else None
+    heading = np.array(values[2]) if columns.heading is not None else None
     return np.array(values[0]), np.array(values[1]), heading, tuple(notes)
 
 
@@ -249,7 +245,8 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
             raise CsvPathError(f"{path}: {exc}") from None
     else:
         xy = np.stack([a, b], axis=1) if a.size else np.zeros((0, 2))
-    if xy.shape[0] < 2 or dedupe_points(xy).size < 2:
+    keep = dedupe_points(xy)
+    if xy.shape[0] < 2 or keep.size < 2:
         raise CsvPathError(f"{path}: fewer than 2 distinct points")
     heading_enu = None if recorded_heading is None else _heading_to_enu_rad(recorded_heading, spec)
     try:
@@ -257,7 +254,6 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
             fitted, report = fit_recorded_path(xy, spacing_m=spacing_m, noise_m=noise_m, closed=closed,
                                                heading_rad=heading_enu)
             return dataclasses.replace(fitted, fit=dataclasses.replace(report, notes=notes))
-        keep = dedupe_points(xy)
         heading = (np.unwrap(heading_enu[keep]) if heading_enu is not None
                    else vertex_headings_rad(xy[keep]))
         heading = average_headings_rad(heading, window=int(heading_window))

@@ -98,7 +98,7 @@ _GEOMETRY_EXTRAS = ('<objects><object id="1" type="pole" s="20.0" t="-6.0" zOffs
 
 def long_road(length_km: float) -> RoadRecord:
     """Straights, spirals and superelevated R 150 m arcs alternating left and right, rolling grades."""
-    pieces, sup, lateral = [], [constant(0.0, 0.0)], 0.0
+    pieces, sup = [], [constant(0.0, 0.0)]
     s, side, r = 0.0, 1.0, 150.0
     target = 1000.0 * length_km
     while s < target - 400.0:
@@ -110,7 +110,7 @@ def long_road(length_km: float) -> RoadRecord:
         side = -side
     pieces.append((Line(), target - s))
     geometries = plan_view(pieces)
-    grades, g, z = [], 0.0, 0.0
+    grades, g = [], 0.0
     for k in range(int(target // 200.0)):
         g1 = 0.04 * math.sin(0.7 * (k + 1))
         grades.append((200.0, g, g1))
