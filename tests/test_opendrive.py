@@ -88,16 +88,16 @@ def test_reference_line_length_equals_the_road_length():
     assert path.fit.chain.length_m == 340.0
 
 
-def _chain_file(tmp_path, *, link_second=True):
+def _chain_file(tmp_path, *, link_second=True, shift_m=0.0):
     first = RoadRecord(id="10", length_m=50.0, geometries=plan_view([(Line(), 50.0)]),
                        elevation=vertical_curves([(50.0, 0.0, 0.02)]), superelevation=(constant(0.0, 0.03),),
                        lane_offsets=(), lane_sections=_lanes(),
                        successor=Link("road", "20", "end") if link_second else Link("junction", "5", None))
     # Road 20 runs from the far end back to road 10's end: it is driven against its s.
-    geoms = plan_view([(Arc(-1.0 / 40.0), 40.0)], x_m=50.0 + 40.0 * math.sin(1.0), y_m=40.0 * (1 - math.cos(1.0)),
+    geoms = plan_view([(Arc(-1.0 / 40.0), 40.0)], x_m=50.0 + 40.0 * math.sin(1.0) + shift_m, y_m=40.0 * (1 - math.cos(1.0)),
                       hdg_rad=math.pi + 1.0)
     end = [float(v[0]) for v in Record(geoms[0]).evaluate(np.array([40.0]))]
-    assert math.hypot(end[0] - 50.0, end[1]) < 1e-9
+    assert math.hypot(end[0] - 50.0 - shift_m, end[1]) < 1e-9
     z_end = 0.5 * 0.02 * 50.0
     second = RoadRecord(id="20", length_m=40.0, geometries=geoms,
                         elevation=vertical_curves([(40.0, -0.02, -0.02)], z_m=z_end + 0.02 * 40.0),
@@ -227,6 +227,14 @@ def test_bad_scenario_keys_are_one_pinned_line(tmp_path):
                                             r"comes from the file\)$"):
         scenario_from_mapping({"path": {"uturn": {"steer_fraction": 0.5, "lead_in_m": 5, "lead_out_m": 5}},
                                "surface": {"type": "opendrive"}, "speed_mps": 1}, source_name="s.yaml")
+
+
+def test_a_gap_between_chained_roads_is_one_line(tmp_path):
+    chain = _chain_file(tmp_path, shift_m=0.2)
+    with pytest.raises(ChainError) as info:
+        load_opendrive_path(chain, road_ids=("10", "20"), lane=None, spacing_m=0.1)
+    assert str(info.value) == ("chain.xodr: road 20 starts 0.200 m and 0 rad from where road 10 ends; the tolerance "
+                               "is 0.01 m, 0.001 rad")
 
 
 def test_unlinked_roads_and_junctions_are_one_line(tmp_path):

@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 
-from rcvsim.opendrive.geometry import GAP_TOLERANCE_M, HEADING_TOLERANCE_RAD, GeometryError, PlanView
+from rcvsim.opendrive.geometry import GAP_TOLERANCE_M, HEADING_TOLERANCE_RAD, GeometryError, PlanView, join_offset
 from rcvsim.opendrive.lanes import LaneError, RoadLanes
-from rcvsim.opendrive.profiles import PiecewiseCubic
+from rcvsim.opendrive.profiles import PiecewiseCubic, record_groups
 from rcvsim.opendrive.records import OpenDriveFile, RoadRecord
 
 
@@ -129,11 +129,10 @@ class Chain:
             prev = out[-1]
             ex, ey, eh, _ = (float(v[0]) for v in self._piece_pose(prev, np.array([prev.start_m + prev.length_m])))
             sx, sy, sh, _ = (float(v[0]) for v in self._piece_pose(piece, np.array([piece.start_m])))
-            offset = 2.0 * math.pi * round((eh - sh) / (2.0 * math.pi))
-            gap = math.hypot(sx - ex, sy - ey)
-            if gap > GAP_TOLERANCE_M or abs(sh + offset - eh) > HEADING_TOLERANCE_RAD:
+            offset, gap, miss = join_offset(end=(ex, ey, eh), start=(sx, sy, sh))
+            if gap > GAP_TOLERANCE_M or miss > HEADING_TOLERANCE_RAD:
                 raise ChainError(f"{self.file_name}: road {piece.road.id} starts {gap:.3f} m and "
-                                 f"{abs(sh + offset - eh):.2g} rad from where road {prev.road.id} ends; the "
+                                 f"{miss:.2g} rad from where road {prev.road.id} ends; the "
                                  f"tolerance is {GAP_TOLERANCE_M:g} m, {HEADING_TOLERANCE_RAD:g} rad")
             out.append(dataclasses.replace(piece, hdg_offset_rad=offset))
         return tuple(out)
@@ -143,8 +142,7 @@ class Chain:
         return tuple(p.road.id for p in self.pieces)
 
     def _groups(self, s: np.ndarray):
-        j = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self.pieces) - 1)
-        return [(self.pieces[k], np.nonzero(j == k)[0]) for k in np.unique(j)]
+        return [(self.pieces[k], idx) for k, idx in record_groups(self._starts, s)]
 
     @staticmethod
     def _piece_pose(piece: Piece, s: np.ndarray):

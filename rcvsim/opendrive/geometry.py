@@ -22,6 +22,7 @@ import math
 import numpy as np
 from scipy.special import fresnel
 
+from rcvsim.opendrive.profiles import record_groups
 from rcvsim.opendrive.records import Arc, Geometry, Line, ParamPoly3, Poly3, Spiral
 
 # A record may start this far from where the previous one ends (position, heading). Tools
@@ -194,6 +195,17 @@ class Record:
         return (self.evaluate(b)[3] - self.evaluate(a)[3]) / (b - a)
 
 
+def join_offset(*, end: tuple[float, float, float], start: tuple[float, float, float]
+                ) -> tuple[float, float, float]:
+    """How a piece starting at pose `start` (x, y, heading) continues one ending at `end`:
+    (heading offset, the multiple of 2 pi that keeps the heading unwrapped across the join;
+    plan gap [m]; heading miss [rad] left after the offset). The caller judges the tolerances."""
+    ex, ey, eh = end
+    sx, sy, sh = start
+    offset = 2.0 * math.pi * round((eh - sh) / (2.0 * math.pi))
+    return offset, math.hypot(sx - ex, sy - ey), abs(sh + offset - eh)
+
+
 class PlanView:
     """A road's reference line: s in [0, length_m] -> position, heading (unwrapped), curvature."""
 
@@ -213,13 +225,12 @@ class PlanView:
             ex, ey, eh, _ = (float(v[0]) for v in prev.evaluate(np.array([prev.g.length_m])))
             start = Record(g)
             sx, sy, sh, _ = (float(v[0]) for v in start.evaluate(np.array([0.0])))
-            offset = 2.0 * math.pi * round((eh - sh) / (2.0 * math.pi))
-            gap = math.hypot(sx - ex, sy - ey)
+            offset, gap, miss = join_offset(end=(ex, ey, eh), start=(sx, sy, sh))
             if gap > GAP_TOLERANCE_M:
                 raise GeometryError(f"planView/geometry[{i}]: starts {gap:.3f} m from where geometry[{i - 1}] "
                                     f"({prev.g.kind}) ends (x {ex:.3f}, y {ey:.3f}); the tolerance is "
                                     f"{GAP_TOLERANCE_M:g} m")
-            if abs(sh + offset - eh) > HEADING_TOLERANCE_RAD:
+            if miss > HEADING_TOLERANCE_RAD:
                 raise GeometryError(f"planView/geometry[{i}]: starts at heading {sh:.6f} rad, geometry[{i - 1}] "
                                     f"({prev.g.kind}) ends at {eh - offset:.6f} rad; the tolerance is "
                                     f"{HEADING_TOLERANCE_RAD:g} rad")
@@ -232,17 +243,12 @@ class PlanView:
         self.length_m = float(length_m)
         self._starts = np.array([r.g.s_m for r in records])
 
-    def _split(self, s: np.ndarray):
-        j = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self.records) - 1)
-        return j, [np.nonzero(j == k)[0] for k in np.unique(j)]
-
     def evaluate(self, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, heading, curvature), each shaped like s_m; s_m clipped into each record."""
         s = np.asarray(s_m, dtype=float).reshape(-1)
         out = np.empty((4, s.size))
-        j, groups = self._split(s)
-        for idx in groups:
-            record = self.records[j[idx[0]]]
+        for k, idx in record_groups(self._starts, s):
+            record = self.records[k]
             u = np.clip(s[idx] - record.g.s_m, 0.0, record.g.length_m)
             out[:, idx] = np.stack(record.evaluate(u))
         shape = np.shape(s_m)
@@ -251,9 +257,8 @@ class PlanView:
     def curvature_slope(self, s_m: np.ndarray) -> np.ndarray:
         s = np.asarray(s_m, dtype=float).reshape(-1)
         out = np.empty(s.size)
-        j, groups = self._split(s)
-        for idx in groups:
-            record = self.records[j[idx[0]]]
+        for k, idx in record_groups(self._starts, s):
+            record = self.records[k]
             out[idx] = record.curvature_slope(np.clip(s[idx] - record.g.s_m, 0.0, record.g.length_m))
         return out.reshape(np.shape(s_m))
 

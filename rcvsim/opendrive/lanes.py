@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rcvsim.opendrive.profiles import PiecewiseCubic
+from rcvsim.opendrive.profiles import PiecewiseCubic, record_groups
 from rcvsim.opendrive.records import RoadRecord
 
 
@@ -48,16 +48,12 @@ class RoadLanes:
                 raise LaneError(f"lanes/laneSection[{k}] (s {self.sections[k].s_m:g}): no lane {lane_id}; "
                                 f"lanes: {ids}")
 
-    def _groups(self, s: np.ndarray):
-        j = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self.sections) - 1)
-        return [(k, np.nonzero(j == k)[0]) for k in np.unique(j)]
-
     def centre_t(self, lane_id: int, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t, dt/ds, d2t/ds2) of lane lane_id's centre at s_m (1-D)."""
         s = np.asarray(s_m, dtype=float)
         out = np.stack(self.offset.evaluate(s))
         side = int(np.sign(lane_id))
-        for k, idx in self._groups(s):
+        for k, idx in record_groups(self._starts, s):
             widths = self._widths[k]
             for other in range(side, lane_id + side, side) if side else ():
                 weight = 0.5 if other == lane_id else 1.0
@@ -69,7 +65,7 @@ class RoadLanes:
         s = np.asarray(s_m, dtype=float)
         base = self.offset.value(s)
         left, right = base.copy(), base.copy()
-        for k, idx in self._groups(s):
+        for k, idx in record_groups(self._starts, s):
             for lane_id, width in self._widths[k].items():
                 (left if lane_id > 0 else right)[idx] += np.sign(lane_id) * width.value(s[idx])
         return left, right

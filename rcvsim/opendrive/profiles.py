@@ -12,6 +12,14 @@ import numpy as np
 from rcvsim.opendrive.records import Cubic
 
 
+def record_groups(starts_s_m: np.ndarray, s: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """(k, indices of the s in record k) for each record k some s falls in. Record k holds from
+    starts_s_m[k] (increasing) to the next start; an s before the first start goes to the first
+    record, one past the last start to the last."""
+    j = np.clip(np.searchsorted(starts_s_m, s, side="right") - 1, 0, len(starts_s_m) - 1)
+    return [(int(k), np.nonzero(j == k)[0]) for k in np.unique(j)]
+
+
 class PiecewiseCubic:
     def __init__(self, records: tuple[Cubic, ...] = ()) -> None:
         self.records = tuple(records)
