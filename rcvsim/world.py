@@ -99,12 +99,7 @@ def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = No
         if warning is not None and warnings is not None:
             warnings.append(warning)
     try:
-        if scenario.surface.get("type") == "opendrive":
-            from rcvsim.opendrive import OpenDriveSurface
-
-            surface = OpenDriveSurface(path=path)
-        else:
-            surface = surface_from_config(scenario.surface, path=path)
+        surface = surface_from_config(scenario.surface, path=path)
         return Road(centreline=path, surface=surface, width_m=scenario.road.width_m,
                     shoulder_m=shoulder, friction=scenario.road.friction)
     except (SurfaceConfigError, RoadError) as exc:

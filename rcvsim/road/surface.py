@@ -300,11 +300,18 @@ def surface_from_config(config: Mapping, *, path: Path) -> RoadSurface:
 
     {type: flat} | {type: inclined_plane, grade: 0.1, downhill_heading_rad: 0.0,
     [origin_xy_m: [x, y]]} | {type: profile, [grade: [[s, g], ...]], [cross_slope: [[s, c],
-    ...]]} (profiles default to [[0, 0]]).
+    ...]]} (profiles default to [[0, 0]]) | {type: opendrive} (the OpenDriveSurface of a path
+    read from an OpenDRIVE file).
     """
     if not isinstance(config, Mapping):
         raise SurfaceConfigError(f"surface: expected a mapping with a 'type', got {config!r}")
     kind = config.get("type")
+    if kind == "opendrive":
+        # Imported here: rcvsim.opendrive builds on this module. Its one key is checked by the
+        # scenario (rcvsim.scenario), which also requires path.opendrive.
+        from rcvsim.opendrive import OpenDriveSurface
+
+        return OpenDriveSurface(path=path)
     if kind not in _ACCEPTED_KEYS:
         raise SurfaceConfigError(f"surface.type: unknown surface type {kind!r}; accepted: "
                                  f"{', '.join(_ACCEPTED_KEYS)}")
