@@ -22,6 +22,7 @@ import trimesh
 
 from rcvsim.files import write_bytes_atomic
 from rcvsim.numbers import real_number
+from rcvsim.road.surface import normal_from_gradient
 
 EXPORT_SUFFIXES = (".obj", ".ply", ".stl", ".glb")
 
@@ -105,15 +106,37 @@ def sample_road_points(road, *, s_m: np.ndarray, lateral_offsets_m: np.ndarray) 
     s_m: (S,) arc lengths along the centre line; lateral_offsets_m: (L,).
     Returns (S, L, 3) world points [x, y, z] with z = road.surface.height_m(x, y).
     """
-    s_m = np.asarray(s_m, dtype=float)
-    offsets = np.asarray(lateral_offsets_m, dtype=float)
-    centre_xy, heading = centre_line_at(road.centreline, s_m)
-    left_xy = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
-    xy = centre_xy[:, None, :] + offsets[None, :, None] * left_xy[:, None, :]
+    s_m, offsets, xy = _section_xy(road, s_m=s_m, lateral_offsets_m=lateral_offsets_m)
     if defined_along_centreline(road):
         z = np.asarray(road.surface.height_on_path_m(s_m[:, None], offsets[None, :]), dtype=float)
     else:
         z = np.asarray(road.surface.height_m(xy[..., 0], xy[..., 1]), dtype=float)
+    return _with_height(xy, z)
+
+
+def sample_road_points_and_normals(road, *, s_m: np.ndarray, lateral_offsets_m: np.ndarray
+                                   ) -> tuple[np.ndarray, np.ndarray]:
+    """sample_road_points and the (S, L, 3) unit upward surface normals there; a surface
+    given along the centre line yields both from one evaluation (height_and_gradient_on_path)."""
+    s_m, offsets, xy = _section_xy(road, s_m=s_m, lateral_offsets_m=lateral_offsets_m)
+    if defined_along_centreline(road):
+        z, gx, gy = road.surface.height_and_gradient_on_path(s_m[:, None], offsets[None, :])
+        points = _with_height(xy, np.asarray(z, dtype=float))
+        return points, normal_from_gradient(np.asarray(gx, dtype=float), np.asarray(gy, dtype=float))
+    points = _with_height(xy, np.asarray(road.surface.height_m(xy[..., 0], xy[..., 1]), dtype=float))
+    return points, np.asarray(road.surface.normal(points[..., 0], points[..., 1]), dtype=float)
+
+
+def _section_xy(road, *, s_m, lateral_offsets_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(s_m (S,), offsets (L,), plan points (S, L, 2)) of the cross-sections."""
+    s_m = np.asarray(s_m, dtype=float)
+    offsets = np.asarray(lateral_offsets_m, dtype=float)
+    centre_xy, heading = centre_line_at(road.centreline, s_m)
+    left_xy = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
+    return s_m, offsets, centre_xy[:, None, :] + offsets[None, :, None] * left_xy[:, None, :]
+
+
+def _with_height(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.concatenate([xy, z.reshape(xy.shape[:2])[..., None]], axis=-1)
 
 
@@ -160,20 +183,34 @@ def build_surface_grid(road, *, stations_s_m: np.ndarray, lateral_offsets_m: np.
     offsets = np.asarray(lateral_offsets_m, dtype=float)
     points = sample_road_points(road, s_m=np.asarray(stations_s_m, dtype=float), lateral_offsets_m=offsets)
     n_stations, n_columns = points.shape[:2]
-    v00 = (np.arange(n_stations - 1)[:, None] * n_columns + np.arange(n_columns - 1)[None, :]).ravel()
-    v01, v10 = v00 + 1, v00 + n_columns
+    return points.reshape(-1, 3), _grid_faces(n_stations=n_stations, n_columns=n_columns,
+                                              quad_columns=np.arange(n_columns - 1))
+
+
+def _grid_faces(*, n_stations: int, n_columns: int, quad_columns: np.ndarray) -> np.ndarray:
+    """Faces (2 (S-1) Q, 3) of the quads between neighbouring stations whose right column is
+    one of quad_columns (Q,), counter-clockwise seen from above: first every quad's
+    (v00, v10, v11) triangle, then every quad's (v00, v11, v01)."""
+    v00 = (np.arange(n_stations - 1)[:, None] * n_columns + quad_columns[None, :]).ravel()
+    v01 = v00 + 1  # one column to the left
+    v10 = v00 + n_columns  # next station
     v11 = v10 + 1
-    faces = np.concatenate([np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=0)
-    return points.reshape(-1, 3), faces
+    return np.concatenate([np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=0)
+
+
+def _mesh_offsets(road, *, lateral_samples: int, include_shoulders: bool) -> tuple[list[_Band], list[np.ndarray]]:
+    """build_road_mesh's cross-section bands (right to left) and each one's lateral offsets."""
+    half = 0.5 * road.width_m
+    paved_offsets = np.linspace(-half, half, lateral_samples)
+    step = lateral_step_m(road, lateral_samples=lateral_samples)
+    bands = _bands(road, include_shoulders=include_shoulders)
+    return bands, [_band_offsets(b, paved_offsets_m=paved_offsets, step_m=step) for b in bands]
 
 
 def road_mesh_columns(road, *, lateral_samples: int = 9, include_shoulders: bool = True) -> int:
     """Vertices per cross-section of build_road_mesh (band edges are duplicated)."""
-    half = 0.5 * road.width_m
-    paved_offsets = np.linspace(-half, half, lateral_samples)
-    step = road.width_m / (lateral_samples - 1)
-    return sum(_band_offsets(b, paved_offsets_m=paved_offsets, step_m=step).shape[0]
-               for b in _bands(road, include_shoulders=include_shoulders))
+    _, band_offsets = _mesh_offsets(road, lateral_samples=lateral_samples, include_shoulders=include_shoulders)
+    return sum(o.shape[0] for o in band_offsets)
 
 
 def lateral_step_m(road, *, lateral_samples: int = 9) -> float:
@@ -210,12 +247,7 @@ def build_road_mesh(
     check_offsets_fit_path(road, half_width_m=half_width)
     s_m = road_stations(road, station_m=station_m) if stations_s_m is None else np.asarray(stations_s_m, float)
 
-    half = 0.5 * road.width_m
-    paved_offsets = np.linspace(-half, half, lateral_samples)
-    step = road.width_m / (lateral_samples - 1)
-    bands = _bands(road, include_shoulders=include_shoulders)
-    band_offsets = [_band_offsets(b, paved_offsets_m=paved_offsets, step_m=step) for b in bands]
-
+    bands, band_offsets = _mesh_offsets(road, lateral_samples=lateral_samples, include_shoulders=include_shoulders)
     offsets = np.concatenate(band_offsets)
     n_columns = offsets.shape[0]
     n_stations = s_m.shape[0]
@@ -233,14 +265,7 @@ def build_road_mesh(
     quad_columns = np.concatenate(
         [start + np.arange(o.shape[0] - 1) for start, o in zip(band_start, band_offsets)]
     )
-    station_idx = np.arange(n_stations - 1)
-    v00 = (station_idx[:, None] * n_columns + quad_columns[None, :]).ravel()
-    v01 = v00 + 1  # one column to the left
-    v10 = v00 + n_columns  # next station
-    v11 = v10 + 1
-    faces = np.concatenate(
-        [np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=0
-    )
+    faces = _grid_faces(n_stations=n_stations, n_columns=n_columns, quad_columns=quad_columns)
     vertex_rgba = np.tile(column_rgba, (n_stations, 1))
     return trimesh.Trimesh(
         vertices=points.reshape(-1, 3),
