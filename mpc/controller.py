@@ -283,6 +283,8 @@ class MpcController:
                          if config.delay_compensation == "predict" else 0)
         self._sent = CommandHistory(nu=nu, length=delay_periods)
         self._streak_max = config.hc if config.failure_streak_max is None else config.failure_streak_max
+        # Load the model's compiled kernels (mpc.compiled) now, not in the first step's timing.
+        self._model.jacobians(np.ones((1, nz)), np.zeros((1, nu)), ts_s=config.ts_s)
         self.reset()
 
     @property

@@ -41,15 +41,13 @@ import math
 
 import numpy as np
 
+from mpc.lag_jacobians import CONSTANT_NAMES as LAG_CONSTANT_NAMES
+from mpc.lag_jacobians import lag_jacobians, mean_factors
 from mpc.models import DYNAMIC_STATES, DynamicPoint, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
 from mpc.types import RoadFeel
 
 ACTUATOR_MODELS = ("none", "lag")
-# Index arrays of LaggedDynamicBicycle.jacobians: the rows of vx, vy and r, and the first six
-# states' diagonal.
-_VEHICLE_ROWS = np.array([0, 4, 5])
-_DIAGONAL6 = np.arange(6)
 
 
 def servo_state_names(*, four_wheel_steering: bool) -> tuple[str, ...]:
@@ -65,18 +63,13 @@ def servo_coefficients(lag: LagParams, *, ts_s: float) -> tuple[float, float]:
 
 def exponential_factors(x: np.ndarray, *, dx_dvx: np.ndarray):
     """(E, dE/dvx, g, dg/dvx): a first-order lag's step factor E = exp(-x) and the mean factor
-    g = (1 - E) / x of its state over the step (x: the step over the time constant), and their
+    g = (1 - E) / x of its state over the step (x: the step over the time constant; a series
+    where (1 - e^-x) / x would lose its digits, mpc.lag_jacobians.mean_factor), and their
     derivatives through dx/dvx."""
+    x = np.asarray(x, dtype=float)
     decay = np.exp(-x)
-    small = x < 1e-3     # series: (1 - e^-x) / x loses its digits to cancellation there
-    if small.any():
-        safe = np.where(small, 1.0, x)
-        mean = np.where(small, 1.0 - x / 2.0 + x * x / 6.0, -np.expm1(-safe) / safe)
-        d_mean = np.where(small, -0.5 + x / 3.0 - x * x / 8.0,
-                          (decay * (1.0 + safe) - 1.0) / (safe * safe))
-    else:   # the usual case: the same values without the np.where copies, on every MPC step
-        mean = -np.expm1(-x) / x
-        d_mean = (decay * (1.0 + x) - 1.0) / (x * x)
+    mean, d_mean = np.empty_like(decay), np.empty_like(decay)
+    mean_factors(x.reshape(-1), np.expm1(-x).reshape(-1), decay.reshape(-1), mean.reshape(-1), d_mean.reshape(-1))
     return decay, -dx_dvx * decay, mean, d_mean * dx_dvx
 
 
@@ -169,117 +162,32 @@ class LaggedDynamicBicycle(DynamicPoint, SteeredBicycle):
         return np.stack(columns, axis=-1)
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu).
+        """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)
+        (mpc.lag_jacobians). Road forces are constant in z and u, so they drop out."""
+        return lag_jacobians(z, u, constants=self._jacobian_constants(ts_s), i_df=self._i_df, i_af=self._i_af,
+                             four_wheel_steering=self.four_wheel_steering, ts_s=ts_s)
 
-        Road forces are constant in z and u, so they drop out. The entries are written into
-        (nz, nz, ...) arrays, where each is one contiguous write, and moved to the batch-first
-        layout at the end: the MPC calls this every step on a horizon of 24, and strided
-        per-entry writes would cost more than the arithmetic.
-        """
+    def _jacobian_constants(self, ts_s: float) -> np.ndarray:
+        """mpc.lag_jacobians.CONSTANT_NAMES' values for this model and period (kept: the MPC
+        asks every step)."""
+        known = self._constants_by_period.get(ts_s)
+        if known is not None:
+            return known
         p = self.params
-        m = self.model_mass_kg
-        cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
-        lf, lr, jz = p.lf_m, p.lr_m, p.yaw_inertia_kgm2
-        vx, yaw, vy, r, delta_f, delta_r, alpha_f, alpha_r, cmd_f, cmd_r = self._unpack(z, u)
         servo, c = servo_coefficients(self.lag, ts_s=ts_s)
-        decay, d_decay, mean, d_mean = self._relaxation(vx, ts_s)
-        wf, wr = vy + lf * r, vy - lr * r
-        inv_nf, inv_nr = 1.0 / (vx ** 2 + wf ** 2), 1.0 / (vx ** 2 + wr ** 2)
-        kin_f = np.arctan2(wf, vx) - (c * delta_f + (1.0 - c) * cmd_f)
-        kin_r = np.arctan2(wr, vx) - (c * delta_r + (1.0 - c) * cmd_r)
-        force_f = -cf * (kin_f + mean * (alpha_f - kin_f))
-        force_r = -cr * (kin_r + mean * (alpha_r - kin_r))
-        sf, cosf = np.sin(delta_f), np.cos(delta_f)
-        sr, cosr = np.sin(delta_r), np.cos(delta_r)
-        sy, cy = np.sin(yaw), np.cos(yaw)
-        drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * np.abs(vx)
-        nz, nu = len(self.state_names), len(self.input_names)
-        i_df, i_af = self._i_df, self._i_af
-        i_ar = i_af + 1
-        four_ws = self.four_wheel_steering
-        batch = z.shape[:-1]
-        a = np.zeros((nz, nz) + batch)
-        b = np.zeros((nz, nu) + batch)
-
-        # Vehicle rows, continuous-time partials (times Ts below): first the direct ones...
-        a[0, 0] = -drag_slope / m
-        a[0, 4] = r
-        a[0, 5] = vy
-        a[0, i_df] = -force_f * cosf / m
-        a[1, 5] = 1.0
-        a[2, 0] = cy
-        a[2, 1] = -vx * sy - vy * cy
-        a[2, 4] = -sy
-        a[3, 0] = sy
-        a[3, 1] = vx * cy - vy * sy
-        a[3, 4] = cy
-        a[4, 0] = -r
-        a[4, 5] = -vx
-        a[4, i_df] = -force_f * sf / m
-        a[5, i_df] = -lf * force_f * sf / jz
-        if four_ws:
-            a[0, 7] = -force_r * cosr / m
-            a[4, 7] = -force_r * sr / m
-            a[5, 7] = lr * force_r * sr / jz
-        b[0, 0] = 1.0
-        # ...then those through each axle's mean slip: d rate / d mean slip (rows vx, vy, r)
-        # times d mean slip / d(vx, vy, r, slip, steering) and / d command.
-        # Each axle's 3 x 5 block of terms is one broadcast product added with one fancy index
-        # (np.ix_ pairs, built once a model), not 3 row by row: the same sums, a third the calls.
-        keep = 1.0 - mean
-        rows_cols = self._slip_blocks
-        for (cf_sin, cf_cos, lever_cos), w, inv_n, lever, kin, alpha, axle in (
-                ((cf * sf, -cf * cosf, -lf * cf * cosf), wf, inv_nf, lf, kin_f, alpha_f, 0),
-                ((cr * sr, -cr * cosr, lr * cr * cosr), wr, inv_nr, -lr, kin_r, alpha_r, 1)):
-            index, i_cmd = rows_cols[axle]
-            rates = np.empty((3, 1) + batch)
-            rates[0, 0] = cf_sin / m
-            rates[1, 0] = cf_cos / m
-            rates[2, 0] = lever_cos / jz
-            partials = np.empty((len(index[1][0]),) + batch)
-            partials[0] = -keep * w * inv_n + (alpha - kin) * d_mean
-            partials[1] = keep * vx * inv_n
-            partials[2] = lever * partials[1]
-            partials[3] = mean
-            if i_cmd is not None:
-                partials[4] = -keep * c
-                keep_cmd = -keep * (1.0 - c)
-                b[0, i_cmd] = rates[0, 0] * keep_cmd
-                b[4, i_cmd] = rates[1, 0] * keep_cmd
-                b[5, i_cmd] = rates[2, 0] * keep_cmd
-            a[index] += rates * partials
-        a[:6] *= ts_s
-        b[:6] *= ts_s
-        a[_DIAGONAL6, _DIAGONAL6] += 1.0
-
-        # Servo rows, then slip rows: alpha+ = (1 - E) k + E alpha.
-        relax = 1.0 - decay
-        a[i_df, i_df] = servo
-        b[i_df, 1] = 1.0 - servo
-        if four_ws:
-            a[7, 7] = servo
-            b[7, 2] = 1.0 - servo
-        for row, w, inv_n, lever, kin, alpha, i_steer, i_cmd in (
-                (i_af, wf, inv_nf, lf, kin_f, alpha_f, i_df, 1),
-                (i_ar, wr, inv_nr, -lr, kin_r, alpha_r, 7 if four_ws else None, 2 if four_ws else None)):
-            a[row, 0] = -relax * w * inv_n + (alpha - kin) * d_decay
-            a[row, 4] = relax * vx * inv_n
-            a[row, 5] = relax * lever * vx * inv_n
-            a[row, row] = decay
-            if i_steer is not None:
-                a[row, i_steer] = -relax * c
-                b[row, i_cmd] = -relax * (1.0 - c)
-        axes = tuple(range(2, a.ndim)) + (0, 1)
-        return a.transpose(axes).copy(), b.transpose(axes).copy()
+        values = {"mass_kg": self.model_mass_kg, "cornering_stiffness_front_npr": p.cornering_stiffness_front_npr,
+                  "cornering_stiffness_rear_npr": p.cornering_stiffness_rear_npr, "lf_m": p.lf_m, "lr_m": p.lr_m,
+                  "yaw_inertia_kgm2": p.yaw_inertia_kgm2,
+                  # multiplied left to right, as the expression it replaced did
+                  "drag_slope_nspm": p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2,
+                  "servo_factor": servo, "servo_mean_weight": c,
+                  "relaxation_length_m": self.lag.lateral_relaxation_length_m}
+        self._constants_by_period[ts_s] = np.array([values[name] for name in LAG_CONSTANT_NAMES])
+        return self._constants_by_period[ts_s]
 
     @functools.cached_property
-    def _slip_blocks(self) -> tuple[tuple[tuple[np.ndarray, np.ndarray], int | None], ...]:
-        """Per axle (front, rear): the np.ix_ index of the rows vx, vy, r by the columns its
-        mean slip moves (vx, vy, r, its slip, its steering if steered), and its command's input
-        column (None for a 2WS rear axle)."""
-        front = np.ix_(_VEHICLE_ROWS, [0, 4, 5, self._i_af, self._i_df])
-        rear_cols = [0, 4, 5, self._i_af + 1] + ([7] if self.four_wheel_steering else [])
-        return (front, 1), (np.ix_(_VEHICLE_ROWS, rear_cols), 2 if self.four_wheel_steering else None)
+    def _constants_by_period(self) -> dict[float, np.ndarray]:
+        return {}
 
     def reference_states(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Augmented references (hp + 1, nz) from the dynamic references (hp + 1, 6), (hp, nu).

@@ -17,10 +17,12 @@ batches: z has shape (..., nz) and u shape (..., nu).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
 
+from mpc.dynamic_jacobians import CONSTANT_NAMES, dynamic_jacobians
 from mpc.params import VehicleParams
 from mpc.types import RoadFeel, VehicleState
 
@@ -199,85 +201,35 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., 6, 6); B = d step / du, shape (..., 6, nu), of `step`
         with the linearisation point held over its sub-steps (exact for one sub-step)."""
-        a, b = self.continuous_jacobians(z, u)
         # The sub-step count falls with speed, so one at the lowest speed is one everywhere.
-        if self._substeps_at(float(np.min(np.abs(z[..., 0]))), ts_s=ts_s) == 1:
-            a *= ts_s
-            a += _EYE6
-            b *= ts_s
+        a, b, discretised = dynamic_jacobians(
+            z, u, constants=self._jacobian_constants, four_wheel_steering=self.four_wheel_steering,
+            printed_heading=self.printed_heading, ts_s=ts_s,
+            substeps_of=functools.partial(self._substeps_at, ts_s=ts_s))
+        if discretised:
             return a, b
         return _substepped(a, b, substeps=self.substeps(z[..., 0], ts_s=ts_s), ts_s=ts_s)
 
     def continuous_jacobians(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """d f / dz, shape (..., 6, 6), and d f / du, shape (..., 6, nu), of `derivatives`.
-
-        Road forces are constant in z and u, so they drop out of the Jacobians.
-        """
-        p = self.params
-        m = self.model_mass_kg
-        cf, cr = p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr
-        lf, lr, jz = p.lf_m, p.lr_m, p.yaw_inertia_kgm2
-        vx, yaw, vy, yaw_rate = z[..., 0], z[..., 1], z[..., 4], z[..., 5]
-        _, delta_f, delta_r = _inputs(u, self.four_wheel_steering)
-        force_f, force_r = self._tyre_forces(vx, vy, yaw_rate, delta_f, delta_r)
-
-        # d(atan2(w, vx)) for the front (w = vy + lf r) and rear (w = vy - lr r) slip directions.
-        wf = vy + lf * yaw_rate
-        wr = vy - lr * yaw_rate
-        vx2 = vx ** 2
-        nf = vx2 + wf ** 2
-        nr = vx2 + wr ** 2
-        # Partials of Ff = -Cf (atan2(wf, vx) - df) with respect to vx, vy, r.
-        dff_dvx, dff_dvy, dff_dr = cf * wf / nf, -cf * vx / nf, -cf * lf * vx / nf
-        dfr_dvx, dfr_dvy, dfr_dr = cr * wr / nr, -cr * vx / nr, cr * lr * vx / nr
-        sf, cosf = np.sin(delta_f), np.cos(delta_f)
-        sr, cosr = np.sin(delta_r), np.cos(delta_r)
-        drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * np.abs(vx)
-
-        batch = z.shape[:-1]
-        a = np.zeros(batch + (6, 6))
-        # vx_dot
-        a[..., 0, 0] = (-sf * dff_dvx - sr * dfr_dvx - drag_slope) / m
-        a[..., 0, 4] = (-sf * dff_dvy - sr * dfr_dvy) / m + yaw_rate
-        a[..., 0, 5] = (-sf * dff_dr - sr * dfr_dr) / m + vy
-        if self.printed_heading:
-            a[..., 1, 0] = (np.tan(delta_f) - np.tan(delta_r)) / p.wheelbase_m
-        else:
-            a[..., 1, 5] = 1.0
-        # x_dot, y_dot
-        cos_yaw, sin_yaw = np.cos(yaw), np.sin(yaw)
-        a[..., 2, 0] = cos_yaw
-        a[..., 2, 1] = -vx * sin_yaw - vy * cos_yaw
-        a[..., 2, 4] = -sin_yaw
-        a[..., 3, 0] = sin_yaw
-        a[..., 3, 1] = vx * cos_yaw - vy * sin_yaw
-        a[..., 3, 4] = cos_yaw
-        # vy_dot
-        a[..., 4, 0] = (cosf * dff_dvx + cosr * dfr_dvx) / m - yaw_rate
-        a[..., 4, 4] = (cosf * dff_dvy + cosr * dfr_dvy) / m
-        a[..., 4, 5] = (cosf * dff_dr + cosr * dfr_dr) / m - vx
-        # yaw_acc
-        a[..., 5, 0] = (lf * cosf * dff_dvx - lr * cosr * dfr_dvx) / jz
-        a[..., 5, 4] = (lf * cosf * dff_dvy - lr * cosr * dfr_dvy) / jz
-        a[..., 5, 5] = (lf * cosf * dff_dr - lr * cosr * dfr_dr) / jz
-
-        b = np.zeros(batch + (6, len(self.input_names)))
-        b[..., 0, 0] = 1.0
-        # dFf/d(df) = Cf, dFr/d(dr) = Cr.
-        b[..., 0, 1] = (-cf * sf - force_f * cosf) / m
-        front = cf * cosf - force_f * sf
-        b[..., 4, 1] = front / m
-        b[..., 5, 1] = lf * front / jz
-        if self.printed_heading:
-            b[..., 1, 1] = vx / (p.wheelbase_m * cosf ** 2)
-        if self.four_wheel_steering:
-            b[..., 0, 2] = (-cr * sr - force_r * cosr) / m
-            rear = cr * cosr - force_r * sr
-            b[..., 4, 2] = rear / m
-            b[..., 5, 2] = -lr * rear / jz
-            if self.printed_heading:
-                b[..., 1, 2] = -vx / (p.wheelbase_m * cosr ** 2)
+        """d f / dz, shape (..., 6, 6), and d f / du, shape (..., 6, nu), of `derivatives`
+        (mpc.dynamic_jacobians). Road forces are constant in z and u, so they drop out."""
+        a, b, _ = dynamic_jacobians(z, u, constants=self._jacobian_constants,
+                                    four_wheel_steering=self.four_wheel_steering,
+                                    printed_heading=self.printed_heading)
         return a, b
+
+    @functools.cached_property
+    def _jacobian_constants(self) -> np.ndarray:
+        """mpc.dynamic_jacobians.CONSTANT_NAMES' values for this model."""
+        p = self.params
+        # The drag's slope d(0.5 rho cd A vx|vx|)/dvx = rho cd A |vx|: its factor multiplied
+        # left to right, as the expression it replaces did.
+        drag_slope = p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2
+        values = {"mass_kg": self.model_mass_kg, "cornering_stiffness_front_npr": p.cornering_stiffness_front_npr,
+                  "cornering_stiffness_rear_npr": p.cornering_stiffness_rear_npr, "lf_m": p.lf_m, "lr_m": p.lr_m,
+                  "yaw_inertia_kgm2": p.yaw_inertia_kgm2, "drag_slope_nspm": drag_slope,
+                  "wheelbase_m": p.wheelbase_m}
+        return np.array([values[name] for name in CONSTANT_NAMES])
 
     def substeps(self, vx_mps: np.ndarray, *, ts_s: float) -> np.ndarray:
         """Euler sub-steps per period at each linearisation speed, shape like vx_mps.
@@ -304,9 +256,6 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
         tau = min(self.model_mass_kg * speed / c, p.yaw_inertia_kgm2 * speed / c_yaw)
         return max(math.ceil(ts_s / tau - 1e-9), 1)
 
-
-_EYE6 = np.eye(6)
-_EYE6.flags.writeable = False
 
 # Below this speed the sub-step count is held (a car at rest has no lateral dynamics to resolve).
 MIN_LINEARISATION_SPEED_MPS = 0.5

@@ -1,0 +1,137 @@
+"""The dynamic bicycle's Jacobians (eq 4.2 with linear tyres), compiled.
+
+d f / dz and d f / du of mpc.models.DynamicBicycle.derivatives, or the one-step Euler
+discretisation I + Ts df/dz, Ts df/du, for a batch of linearisation points. numpy gives the
+sines, cosines, tangents and slip directions (atan2), a kernel the rest (see mpc.compiled for
+why the split keeps the results to the bit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpc.compiled import kernel
+
+# Rows of the work array: the angles whose sin/cos/tan are taken, then the slip directions'
+# numerators (vy + lf r, vy - lr r), then vx (their common denominator).
+_ANGLES = slice(0, 3)        # yaw, delta_f, delta_r
+_NUMERATORS = slice(3, 5)
+_VX = 5
+_ROWS = 6
+
+# Order of the constants array (DynamicBicycle._jacobian_constants).
+CONSTANT_NAMES = ("mass_kg", "cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "lf_m", "lr_m",
+                  "yaw_inertia_kgm2", "drag_slope_nspm", "wheelbase_m")
+
+
+@kernel
+def _prepare(z, u, lf, lr, four_wheel_steering, work):
+    """Fill work (6, n) from z (n, 6), u (n, nu); return min |vx| (the sub-step count's speed)."""
+    lowest = np.inf
+    for k in range(z.shape[0]):
+        vx, vy, r = z[k, 0], z[k, 4], z[k, 5]
+        work[0, k] = z[k, 1]
+        work[1, k] = u[k, 1]
+        work[2, k] = u[k, 2] if four_wheel_steering else 0.0
+        work[3, k] = vy + lf * r
+        work[4, k] = vy - lr * r
+        work[5, k] = vx
+        lowest = min(lowest, abs(vx))
+    for k in range(z.shape[0]):
+        if np.isnan(z[k, 0]):
+            return np.nan    # as np.min: a NaN speed is the minimum
+    return lowest
+
+
+@kernel
+def _fill(z, u, sines, cosines, tangents, slip_directions, constants, four_wheel_steering, printed_heading,
+          ts_s, a, b):
+    """a (n, 6, 6), b (n, 6, nu): the continuous Jacobians, or I + Ts a, Ts b if ts_s > 0.
+
+    Each entry is DynamicBicycle's expression, operation for operation (the tyre force
+    F = -C (atan2(w, vx) - delta) and its partials through w = vy +- l r and vx).
+    """
+    m, cf, cr, lf, lr, jz, drag_k, wheelbase = (constants[0], constants[1], constants[2], constants[3],
+                                                constants[4], constants[5], constants[6], constants[7])
+    a[...] = 0.0
+    b[...] = 0.0
+    for k in range(z.shape[0]):
+        vx, vy, yaw_rate = z[k, 0], z[k, 4], z[k, 5]
+        sin_yaw, sf, sr = sines[0, k], sines[1, k], sines[2, k]
+        cos_yaw, cosf, cosr = cosines[0, k], cosines[1, k], cosines[2, k]
+        force_f = -cf * (slip_directions[0, k] - u[k, 1])
+        force_r = -cr * (slip_directions[1, k] - (u[k, 2] if four_wheel_steering else 0.0))
+        a_k, b_k = a[k], b[k]
+        wf = vy + lf * yaw_rate
+        wr = vy - lr * yaw_rate
+        vx2 = vx ** 2
+        nf = vx2 + wf ** 2
+        nr = vx2 + wr ** 2
+        dff_dvx, dff_dvy, dff_dr = cf * wf / nf, -cf * vx / nf, -cf * lf * vx / nf
+        dfr_dvx, dfr_dvy, dfr_dr = cr * wr / nr, -cr * vx / nr, cr * lr * vx / nr
+        a_k[0, 0] = (-sf * dff_dvx - sr * dfr_dvx - drag_k * abs(vx)) / m
+        a_k[0, 4] = (-sf * dff_dvy - sr * dfr_dvy) / m + yaw_rate
+        a_k[0, 5] = (-sf * dff_dr - sr * dfr_dr) / m + vy
+        if printed_heading:
+            a_k[1, 0] = (tangents[0, k] - tangents[1, k]) / wheelbase
+        else:
+            a_k[1, 5] = 1.0
+        a_k[2, 0] = cos_yaw
+        a_k[2, 1] = -vx * sin_yaw - vy * cos_yaw
+        a_k[2, 4] = -sin_yaw
+        a_k[3, 0] = sin_yaw
+        a_k[3, 1] = vx * cos_yaw - vy * sin_yaw
+        a_k[3, 4] = cos_yaw
+        a_k[4, 0] = (cosf * dff_dvx + cosr * dfr_dvx) / m - yaw_rate
+        a_k[4, 4] = (cosf * dff_dvy + cosr * dfr_dvy) / m
+        a_k[4, 5] = (cosf * dff_dr + cosr * dfr_dr) / m - vx
+        a_k[5, 0] = (lf * cosf * dff_dvx - lr * cosr * dfr_dvx) / jz
+        a_k[5, 4] = (lf * cosf * dff_dvy - lr * cosr * dfr_dvy) / jz
+        a_k[5, 5] = (lf * cosf * dff_dr - lr * cosr * dfr_dr) / jz
+        b_k[0, 0] = 1.0
+        b_k[0, 1] = (-cf * sf - force_f * cosf) / m
+        front = cf * cosf - force_f * sf
+        b_k[4, 1] = front / m
+        b_k[5, 1] = lf * front / jz
+        if printed_heading:
+            b_k[1, 1] = vx / (wheelbase * cosf ** 2)
+        if four_wheel_steering:
+            b_k[0, 2] = (-cr * sr - force_r * cosr) / m
+            rear = cr * cosr - force_r * sr
+            b_k[4, 2] = rear / m
+            b_k[5, 2] = -lr * rear / jz
+            if printed_heading:
+                b_k[1, 2] = -vx / (wheelbase * cosr ** 2)
+        if ts_s > 0.0:
+            # numpy's a * ts + I adds 0.0 off the diagonal too, which turns -0.0 into 0.0.
+            for i in range(a_k.shape[0]):
+                for j in range(a_k.shape[1]):
+                    a_k[i, j] = a_k[i, j] * ts_s + (1.0 if i == j else 0.0)
+                for j in range(b_k.shape[1]):
+                    b_k[i, j] *= ts_s
+
+
+def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, four_wheel_steering: bool,
+                      printed_heading: bool, ts_s: float | None = None,
+                      substeps_of=None) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(A, B, discretised) at z (..., 6), u (..., nu); A (..., 6, 6), B (..., 6, nu).
+
+    ts_s None: the continuous Jacobians. Otherwise the one-step Euler I + Ts A, Ts B, unless
+    substeps_of(min |vx|) says more than one sub-step: then the continuous ones are returned
+    and discretised is False (the caller sub-steps them).
+    constants: CONSTANT_NAMES' values.
+    """
+    batch, nu = z.shape[:-1], u.shape[-1]
+    z2, u2 = z.reshape(-1, 6), u.reshape(-1, nu)
+    n = len(z2)
+    work = np.empty((_ROWS, n))
+    lowest_speed = _prepare(z2, u2, constants[3], constants[4], four_wheel_steering, work)
+    angles = work[_ANGLES]
+    sines, cosines = np.sin(angles), np.cos(angles)
+    slip_directions = np.arctan2(work[_NUMERATORS], work[_VX])
+    tangents = np.tan(angles[1:]) if printed_heading else sines
+    discretised = ts_s is not None and substeps_of(lowest_speed) == 1
+    a, b = np.empty((n, 6, 6)), np.empty((n, 6, nu))
+    _fill(z2, u2, sines, cosines, tangents, slip_directions, constants, four_wheel_steering, printed_heading,
+          ts_s if discretised else 0.0, a, b)
+    return a.reshape(batch + (6, 6)), b.reshape(batch + (6, nu)), discretised

@@ -1,0 +1,117 @@
+"""The compiled kernels (mpc.compiled): their settings, and numpy's semantics where the
+arithmetic has no number to give. Their values are checked against finite differences in
+test_models, test_lag_model and test_kinematic_lag."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mpc.controller
+import mpc.dynamic_jacobians
+import mpc.lag_jacobians
+import mpc.reference_kernels
+import mpc.solvers
+from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
+from mpc.models import DynamicBicycle
+from mpc.params import load_lag_params, load_vehicle_params
+
+KERNEL_MODULES = (mpc.dynamic_jacobians, mpc.lag_jacobians, mpc.reference_kernels, mpc.solvers, mpc.controller)
+
+
+def _kernels():
+    return [(module.__name__, name, value) for module in KERNEL_MODULES for name, value in vars(module).items()
+            if hasattr(value, "targetoptions")]
+
+
+def test_every_kernel_is_cached_with_numpy_errors_and_no_fastmath():
+    kernels = _kernels()
+    assert len(kernels) >= 15
+    for module, name, kernel in kernels:
+        options = kernel.targetoptions
+        assert kernel.stats.cache_path is not None, (module, name)
+        assert options.get("error_model") == "numpy", (module, name)
+        assert not options.get("fastmath"), (module, name)
+
+
+@pytest.mark.parametrize("four_wheel_steering", [False, True])
+def test_jacobians_at_rest_are_nan_where_numpy_divides_zero_by_zero(four_wheel_steering):
+    """At vx = vy = r = 0 the slip partials are 0/0: NaN, as numpy gives, not an exception;
+    the kinematic rows need no division and stay numbers."""
+    params = load_vehicle_params()
+    dynamic = DynamicBicycle(params=params, four_wheel_steering=four_wheel_steering)
+    lagged = LaggedDynamicBicycle(params=params, lag=load_lag_params(), four_wheel_steering=four_wheel_steering)
+    with np.errstate(all="ignore"):
+        cases = [(dynamic.continuous_jacobians(np.zeros((3, 6)), np.zeros((3, len(dynamic.input_names)))), 1.0),
+                 (lagged.jacobians(np.zeros((3, len(lagged.state_names))), np.zeros((3, len(lagged.input_names))),
+                                   ts_s=0.03), 0.03)]
+    for (a, b), x_per_vx in cases:
+        assert a.shape[0] == 3 and b.shape[0] == 3
+        assert np.isnan(a[:, 0, 0]).all()
+        np.testing.assert_array_equal(a[:, 2, 0], np.full(3, x_per_vx))
+
+
+def test_single_and_batched_points_give_the_same_bits():
+    params = load_vehicle_params()
+    model = DynamicBicycle(params=params, four_wheel_steering=True)
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=(7, 6)) + np.array([12.0, 0, 0, 0, 0, 0])
+    u = rng.normal(size=(7, 3)) * 0.05
+    a, b = model.jacobians(z, u, ts_s=0.03)
+    for k in range(7):
+        a_k, b_k = model.jacobians(z[k], u[k], ts_s=0.03)
+        assert a_k.shape == (6, 6) and b_k.shape == (6, 3)
+        assert np.array_equal(a_k, a[k]) and np.array_equal(b_k, b[k])
+
+
+def test_exponential_factors_use_the_series_below_its_threshold():
+    """g = (1 - e^-x) / x and dg/dx: the series below SERIES_BELOW, the closed form above,
+    continuous across it to 1e-9 and exact at x -> 0 (g -> 1, dg/dx -> -1/2)."""
+    edge = mpc.lag_jacobians.SERIES_BELOW
+    x = np.array([0.0, edge * (1 - 1e-9), edge * (1 + 1e-9), 0.5])
+    decay, d_decay, mean, d_mean = exponential_factors(x, dx_dvx=np.ones(4))
+    np.testing.assert_array_equal(decay, np.exp(-x))
+    np.testing.assert_array_equal(d_decay, -np.exp(-x))
+    assert mean[0] == 1.0 and d_mean[0] == -0.5
+    assert abs(mean[1] - mean[2]) < 1e-9 and abs(d_mean[1] - d_mean[2]) < 1e-9
+    assert mean[3] == pytest.approx((1 - np.exp(-0.5)) / 0.5, rel=1e-15)
+    assert d_mean[3] == pytest.approx((np.exp(-0.5) * 1.5 - 1) / 0.25, rel=1e-12)
+
+
+def _same_bits(x, y) -> bool:
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    return x.shape == y.shape and bool(np.all((x.view(np.uint64) == y.view(np.uint64)) | (np.isnan(x) & np.isnan(y))))
+
+
+def test_clip_is_numpys_maximum_and_minimum_to_the_bit():
+    """Signed zeros and NaN included: numpy's maximum gives the second of two equal zeros."""
+    rng = np.random.default_rng(11)
+    values = np.concatenate([rng.normal(size=300), [0.0, -0.0, np.nan, np.inf, -np.inf, 0.5]])
+    for _ in range(300):
+        u, u_prev, u_max, rate = (rng.choice(values, size=3) for _ in range(4))
+        expected = np.minimum(np.maximum(u, np.maximum(-u_max, u_prev - rate)), np.minimum(u_max, u_prev + rate))
+        assert _same_bits(mpc.controller.clip_to_limits(u, u_prev=u_prev, u_max=u_max, rate_max_per_step=rate),
+                          expected)
+
+
+def test_closest_index_is_numpys_argmin_first_minimum_and_first_nan():
+    rng = np.random.default_rng(12)
+    points = np.round(rng.normal(size=(200, 2)), 1)          # rounded: many ties
+    for x, y in rng.normal(size=(100, 2)):
+        d2 = (points[:, 0] - x) ** 2 + (points[:, 1] - y) ** 2
+        assert mpc.reference_kernels.closest_index(points, x, y, -1, 8) == int(np.argmin(d2))
+    points[[50, 70]] = np.nan
+    assert mpc.reference_kernels.closest_index(points, 0.0, 0.0, -1, 8) == 50
+
+
+def test_daqp_rows_and_warm_start_are_numpys():
+    rng = np.random.default_rng(13)
+    inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
+    rows = np.empty((24, 12))
+    mpc.solvers._difference_rows(inverse, lag, rows)
+    expected = np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]])
+    assert _same_bits(rows, expected)
+    lam = np.array([1e-300, -1e-300, 0.0, -0.0, np.nan, 2.0, -3.0])
+    sense = np.full(7, 9, dtype=np.int32)
+    mpc.solvers._active_set(lam, sense)
+    assert sense.tolist() == np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).tolist()
