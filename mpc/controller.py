@@ -9,6 +9,7 @@ from typing import Protocol
 
 import numpy as np
 
+from mpc.compiled import kernel
 from mpc.condensed import QP_BYTES_MAX, QpBuilder, condensed_qp_bytes, constraint_matrix
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
 from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
@@ -20,12 +21,41 @@ from mpc.solvers import DEFAULT_SOLVER, QpSolution, QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
 
+@kernel
+def _maximum(a, b):
+    """np.maximum of two floats: NaN if either is, else b unless a > b (so (-0.0, 0.0) gives 0.0)."""
+    if np.isnan(a) or np.isnan(b):
+        return np.nan
+    return a if a > b else b
+
+
+@kernel
+def _minimum(a, b):
+    """np.minimum of two floats: NaN if either is, else b unless a < b."""
+    if np.isnan(a) or np.isnan(b):
+        return np.nan
+    return a if a < b else b
+
+
+@kernel
+def _clipped(u, u_prev, u_max, rate_max_per_step, out):
+    for i in range(u.shape[0]):
+        lo = _maximum(-u_max[i], u_prev[i] - rate_max_per_step[i])
+        hi = _minimum(u_max[i], u_prev[i] + rate_max_per_step[i])
+        out[i] = _minimum(_maximum(u[i], lo), hi)
+
+
 def clip_to_limits(u: np.ndarray, *, u_prev: np.ndarray, u_max: np.ndarray,
                    rate_max_per_step: np.ndarray) -> np.ndarray:
-    """Clip u to |u| <= u_max and |u - u_prev| <= rate_max_per_step, elementwise."""
-    lo = np.maximum(-u_max, u_prev - rate_max_per_step)
-    hi = np.minimum(u_max, u_prev + rate_max_per_step)
-    return np.minimum(np.maximum(u, lo), hi)   # np.clip's result without its wrapper's cost
+    """Clip u to |u| <= u_max and |u - u_prev| <= rate_max_per_step, elementwise (nu,).
+
+    np.minimum(np.maximum(u, lo), hi) with lo = max(-u_max, u_prev - rate), hi = min(u_max,
+    u_prev + rate), to the bit, in one compiled call (mpc.compiled).
+    """
+    out = np.empty(len(u))
+    _clipped(np.asarray(u, dtype=float), np.asarray(u_prev, dtype=float), np.asarray(u_max, dtype=float),
+             np.asarray(rate_max_per_step, dtype=float), out)
+    return out
 
 
 class ConfigError(ValueError):
@@ -382,7 +412,7 @@ class MpcController:
                 else:
                     fallback = True
                     u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             u = self._u_prev.copy()
         u = self._clip(u)
         if not self._failure_reason:   # a safe stop brakes within the rate limits and ends at rest

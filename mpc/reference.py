@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from mpc.reference_kernels import chords, closest_index, fill_references, unwrapped_curvature
 from mpc.types import VehicleState
 
 
@@ -139,23 +140,8 @@ class PathCursor:
         self._last_index = None
 
     def closest_index(self, x_m: float, y_m: float) -> int:
-        points = self._points
-        if self._last_index is None:
-            d2 = (points[:, 0] - x_m) ** 2 + (points[:, 1] - y_m) ** 2
-            index = int(np.argmin(d2))
-        else:
-            index = self._last_index
-            while True:
-                lo = max(index - self._window_points // 4, 0)
-                hi = min(index + self._window_points, len(points))
-                window = points[lo:hi]
-                d2 = (window[:, 0] - x_m) ** 2 + (window[:, 1] - y_m) ** 2
-                found = lo + int(np.argmin(d2))
-                if found == hi - 1 and hi < len(points):
-                    index = found
-                    continue
-                index = found
-                break
+        index = closest_index(self._points, x_m, y_m, -1 if self._last_index is None else self._last_index,
+                              self._window_points)
         self._last_index = index
         return index
 
@@ -192,7 +178,9 @@ class ReferenceGenerator:
         self._counter_phase = rear_steer_reference == "counter_phase"
         self._cursor = PathCursor(path, search_window_m=search_window_m)
         self._steps = np.arange(horizon + 1)
-        self._chord_steps = np.arange(horizon + 3)
+        empty = np.empty(0)
+        self._speed_profile = empty if path.speed_mps is None else path.speed_mps
+        self._accel_profile = empty if path.accel_mps2 is None else path.accel_mps2
 
     @property
     def path(self) -> ReferencePath:
@@ -234,38 +222,21 @@ class ReferenceGenerator:
             curvature = path.heading_step_rad[indices] / path.spacing_m
         # Unwrap the references onto the measured heading so errors lie in (-pi, pi].
         offset = 2.0 * math.pi * round((measured.yaw_rad - heading[0]) / (2.0 * math.pi))
-        rows = len(indices)
-        # Fresh arrays every step: the runner's trace keeps views of them.
-        states = np.empty((rows, 6 if self._dynamic else 4))
-        np.add(heading, offset, out=states[:, 1])
-        if path.speed_mps is None:
-            states[:, 0] = self._speed_mps
-            accel = 0.0
-        else:
-            path.speed_mps.take(indices, out=states[:, 0])
-            accel = path.accel_mps2[indices[: self._horizon]]
-        xy = states[:, 2:4]
         if points is None:
-            path.points_xy.take(indices, axis=0, out=xy)
-        else:
-            xy[...] = points
+            points = path.points_xy[indices]
+        # Fresh arrays every step: the runner's trace keeps views of them.
+        states = np.empty((len(indices), 6 if self._dynamic else 4))
+        inputs = np.empty((self._horizon, 3 if self._four_wheel_steering else 2))
+        fill_references(heading, offset, self._speed_mps, self._speed_profile, self._accel_profile, indices,
+                        points, curvature, self._wheelbase_m, self._counter_phase, states, inputs)
+        xy = states[:, 2:4]
         if wanted[-1] > last:
             # Past the path's end the references hold straight on (as the heading does), so a
             # car reaching the end is not asked to stop on its last point.
             beyond_m = np.maximum(wanted - last, 0) * path.spacing_m
             end_heading = path.heading_rad[last]
             xy += beyond_m[:, None] * np.array([math.cos(end_heading), math.sin(end_heading)])
-        if self._dynamic:
-            states[:, 4] = 0.0
-            np.multiply(curvature, states[:, 0], out=states[:, 5])           # eq 4.4
-
-        inputs = np.empty((self._horizon, 3 if self._four_wheel_steering else 2))
-        inputs[:, 0] = accel
-        wheelbase_curvature = self._wheelbase_m * curvature[: self._horizon]
-        if self._counter_phase:
-            np.arctan(wheelbase_curvature / 2.0, out=inputs[:, 1])             # eq 4.6
-        else:
-            np.arctan(wheelbase_curvature, out=inputs[:, 1])                   # eq 4.5
+        np.arctan(inputs[:, 1], out=inputs[:, 1])                           # eq 4.5, 4.6
         if self._four_wheel_steering:
             if self._counter_phase:
                 np.negative(inputs[:, 1], out=inputs[:, 2])
@@ -284,14 +255,16 @@ class ReferenceGenerator:
         """
         path = self._path
         last = len(path) - 1
-        indices = np.minimum(n + zeta * self._chord_steps, last)
-        points = path.points_xy[indices]
-        chord = points[1:] - points[:-1]                                   # (hp + 2, 2)
-        heading = np.arctan2(chord[:, 1], chord[:, 0])
+        count = self._horizon + 3
+        indices, points, chord = np.empty(count, dtype=np.int64), np.empty((count, 2)), np.empty((2, count - 1))
+        chords(path.points_xy, n, zeta, last, indices, points, chord)
+        heading = np.arctan2(chord[1], chord[0])
         if indices[-1] < last:
             # Every chord spans zeta spacings: the arc lengths are one number.
-            heading = _unwrapped(heading)
-            curvature = (heading[1:] - heading[:-1]) / (zeta * path.spacing_m)
+            curvature = np.empty(self._horizon + 1)
+            if not unwrapped_curvature(heading, zeta * path.spacing_m, self._horizon + 1, curvature):
+                heading = np.unwrap(heading)
+                curvature = (heading[1:] - heading[:-1]) / (zeta * path.spacing_m)
         else:
             length_m = (indices[1:] - indices[:-1]) * path.spacing_m
             # Past the path's end the selected points coincide: keep the last path heading there,

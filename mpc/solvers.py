@@ -17,6 +17,8 @@ from typing import Iterator
 import numpy as np
 import scipy.sparse as sp
 
+from mpc.compiled import kernel
+
 
 class QpStatus(enum.Enum):
     SOLVED = "solved"
@@ -39,7 +41,7 @@ class QpSolution:
 
     @property
     def ok(self) -> bool:
-        return self.status is QpStatus.SOLVED and self.x is not None and bool(np.all(np.isfinite(self.x)))
+        return self.status is QpStatus.SOLVED and self.x is not None and bool(np.isfinite(self.x).all())
 
 
 class UnknownSolverError(ValueError):
@@ -188,18 +190,17 @@ class DaqpBackend:
         factor, info = self._potrf(hessian, lower=0, clean=1)      # H = R'R, R upper
         # A non-finite H either stops the factorisation (info > 0) or leaves an inf or NaN on
         # R's diagonal (an inf entry of row i makes r_jj NaN for j > i).
-        if info != 0 or not np.isfinite(factor.diagonal()).all():
+        if info != 0 or not _finite_diagonal(factor):
             return None, QpStatus.NUMERICAL_ERROR, 0
         inverse, info = self._trtri(factor, lower=0)
         if info != 0:
             return None, QpStatus.NUMERICAL_ERROR, 0
         n, rows, lag = self._n, self._rows, self._difference_lag
-        rows[:n] = inverse
         if lag is None:
+            rows[:n] = inverse
             np.matmul(self._general, inverse, out=rows[n:])
         else:
-            rows[n:n + lag] = inverse[:lag]
-            np.subtract(inverse[lag:], inverse[:-lag], out=rows[n + lag:])
+            _difference_rows(inverse, lag, rows)
         v, _, exitflag, info = self._daqp.solve(self._identity, inverse.T @ gradient, rows, upper, lower,
                                                 self._sense)
         status = self._keep_active_set(exitflag, info)
@@ -216,11 +217,41 @@ class DaqpBackend:
         if status is QpStatus.SOLVED:
             # Keep the active set as the next warm start: bit 1 marks an active inequality,
             # bit 2 that it is active at its lower bound (negative multiplier).
-            lam = np.asarray(info["lam"])
-            self._sense = np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).astype(np.int32)
+            _active_set(np.asarray(info["lam"], dtype=float), self._sense)
         else:
             self._sense[:] = 0
         return status
+
+
+@kernel
+def _finite_diagonal(matrix):
+    """np.isfinite(matrix.diagonal()).all() of a square matrix."""
+    for i in range(matrix.shape[0]):
+        if not np.isfinite(matrix[i, i]):
+            return False
+    return True
+
+
+@kernel
+def _difference_rows(inverse, lag, rows):
+    """rows = [R^-1; D R^-1] for D the difference matrix of lag k: R^-1's first k rows, then
+    row j minus row j - k (the same subtractions as numpy's)."""
+    n = inverse.shape[0]
+    for i in range(n):
+        for j in range(n):
+            rows[i, j] = inverse[i, j]
+    for i in range(n):
+        for j in range(n):
+            rows[n + i, j] = inverse[i, j] if i < lag else inverse[i, j] - inverse[i - lag, j]
+
+
+@kernel
+def _active_set(multipliers, sense):
+    """DAQP's warm start from the multipliers: 1 for an active upper bound (lam > 0), 3 for an
+    active lower bound (lam < 0), 0 for an inactive or NaN one; written into sense."""
+    for i in range(multipliers.shape[0]):
+        lam = multipliers[i]
+        sense[i] = 1 if lam > 0.0 else (3 if lam < 0.0 else 0)
 
 
 def _difference_lag(general: np.ndarray) -> int | None:
