@@ -19,6 +19,8 @@ import dataclasses
 import numpy as np
 import scipy.sparse as sp
 
+from mpc.compiled import kernel
+
 # The dense matrices of one step (Phi, Gamma and its weighted copy, H and the solver's copy of
 # its pattern) must fit in this many bytes; checked before any of them is allocated.
 QP_BYTES_MAX = 512 << 20
@@ -129,6 +131,19 @@ def build_qp(*, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, hc: int,
     return builder.build(a=a, b=b, z0_error=z0_error, u_ref=u_ref, u_prev=u_prev)
 
 
+@kernel
+def _input_error_bounds(u_ref, u_prev, u_min, u_max, rate_min, rate_max, bound_lo, bound_hi, rate_lo, rate_hi):
+    """The bounds on the input errors u~(j) = u(j) - u_r(j), (hc, nu) each: u_min - u_r(j) and
+    u_max - u_r(j), and the rate limits less u_r(j) - u_r(j-1), with u_r(-1) = u_prev."""
+    for j in range(bound_lo.shape[0]):
+        for i in range(bound_lo.shape[1]):
+            bound_lo[j, i] = u_min[i] - u_ref[j, i]
+            bound_hi[j, i] = u_max[i] - u_ref[j, i]
+            step = u_ref[j, i] - (u_prev[i] if j == 0 else u_ref[j - 1, i])
+            rate_lo[j, i] = rate_min[i] - step
+            rate_hi[j, i] = rate_max[i] - step
+
+
 class QpBuilder:
     """build_qp for one controller: what does not change between steps (the weights, the
     rows that carry cost, the R diagonal, the input limits) is computed once, and every array
@@ -208,7 +223,6 @@ class QpBuilder:
     def assemble(self, *, phi: np.ndarray, gamma: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
                  u_prev: np.ndarray) -> CondensedQp:
         """H, f and the bounds from propagate's Phi, Gamma; z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
-        hc, nu = self._hc, self._nu
         if self._costed is None:
             cost_gamma, cost_phi = gamma, phi
         else:
@@ -225,16 +239,7 @@ class QpBuilder:
         self._hessian_diagonal += self._r_term
         gradient = 2.0 * (weighted_gamma.T @ (cost_phi @ z0_error))
 
-        ref = u_ref[:hc]
-        bound_lo, bound_hi, rate_lo, rate_hi = self._bound_rows
-        np.subtract(self._u_min, ref, out=bound_lo)
-        np.subtract(self._u_max, ref, out=bound_hi)
-        # u_r(j) - u_r(j-1) with u_r(-1) = u_prev, subtracted from the rate limits.
-        np.subtract(self._rate_min, ref[0] - u_prev, out=rate_lo[0])
-        np.subtract(self._rate_max, ref[0] - u_prev, out=rate_hi[0])
-        if hc > 1:
-            ref_step = ref[1:] - ref[:-1]
-            np.subtract(self._rate_min, ref_step, out=rate_lo[1:])
-            np.subtract(self._rate_max, ref_step, out=rate_hi[1:])
+        _input_error_bounds(u_ref, u_prev, self._u_min, self._u_max, self._rate_min, self._rate_max,
+                            *self._bound_rows)
         return CondensedQp(hessian=hessian, gradient=gradient, lower=self._lower, upper=self._upper, phi=phi,
                            gamma=gamma)
