@@ -1,9 +1,9 @@
-"""The dynamic bicycle's Jacobians (eq 4.2 with linear tyres), compiled.
+"""The dynamic bicycle's derivatives and Jacobians (eq 4.2 with linear tyres), compiled.
 
-d f / dz and d f / du of mpc.models.DynamicBicycle.derivatives, or the one-step Euler
-discretisation I + Ts df/dz, Ts df/du, for a batch of linearisation points. numpy gives the
-sines, cosines, tangents and slip directions (atan2), a kernel the rest (see mpc.compiled for
-why the split keeps the results to the bit).
+f(z, u) of mpc.models.DynamicBicycle.derivatives, its d f / dz and d f / du, or the one-step
+Euler discretisation I + Ts df/dz, Ts df/du, for a batch of points. numpy gives the sines,
+cosines, tangents and slip directions (atan2), a kernel the rest (see mpc.compiled for why the
+split keeps the results to the bit).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ _ROWS = 6
 
 # Order of the constants array (DynamicBicycle._jacobian_constants).
 CONSTANT_NAMES = ("mass_kg", "cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "lf_m", "lr_m",
-                  "yaw_inertia_kgm2", "drag_slope_nspm", "wheelbase_m")
+                  "yaw_inertia_kgm2", "drag_slope_nspm", "wheelbase_m", "drag_force_nps2pm2", "rolling_force_n")
 
 
 @kernel
@@ -111,6 +111,59 @@ def _fill(z, u, sines, cosines, tangents, slip_directions, constants, four_wheel
                     b_k[i, j] *= ts_s
 
 
+@kernel
+def _fill_derivatives(z, u, sines, cosines, tangents, slip_directions, constants, slope_n, bank_n,
+                      four_wheel_steering, printed_heading, out):
+    """out (n, 6): f(z, u) with the road's slope and bank forces, DynamicBicycle.derivatives'
+    expressions operation for operation."""
+    m, cf, cr, lf, lr, jz, wheelbase = (constants[0], constants[1], constants[2], constants[3], constants[4],
+                                        constants[5], constants[7])
+    drag_k, rolling_k = constants[8], constants[9]
+    for k in range(z.shape[0]):
+        vx, vy, yaw_rate = z[k, 0], z[k, 4], z[k, 5]
+        force_f = -cf * (slip_directions[0, k] - u[k, 1])
+        force_r = -cr * (slip_directions[1, k] - (u[k, 2] if four_wheel_steering else 0.0))
+        sin_yaw, sf, sr = sines[0, k], sines[1, k], sines[2, k]
+        cos_yaw, cosf, cosr = cosines[0, k], cosines[1, k], cosines[2, k]
+        sign = 1.0 if vx > 0.0 else (-1.0 if vx < 0.0 else (0.0 if vx == 0.0 else vx))   # np.sign
+        resistance = drag_k * vx * abs(vx) + rolling_k * sign
+        out[k, 0] = u[k, 0] + (-force_f * sf - force_r * sr - resistance - slope_n) / m + yaw_rate * vy
+        if printed_heading:
+            out[k, 1] = vx * (tangents[0, k] - tangents[1, k]) / wheelbase
+        else:
+            out[k, 1] = yaw_rate
+        out[k, 2] = vx * cos_yaw - vy * sin_yaw
+        out[k, 3] = vx * sin_yaw + vy * cos_yaw
+        out[k, 4] = (force_f * cosf + force_r * cosr + bank_n) / m - yaw_rate * vx
+        out[k, 5] = (lf * force_f * cosf - lr * force_r * cosr) / jz
+
+
+def _transcendentals(z2: np.ndarray, u2: np.ndarray, *, constants: np.ndarray, four_wheel_steering: bool,
+                     printed_heading: bool):
+    """(min |vx|, sines, cosines, tangents, slip directions) of flat z (n, 6), u (n, nu): the
+    numpy part of the derivatives and Jacobians."""
+    work = np.empty((_ROWS, len(z2)))
+    lowest_speed = _prepare(z2, u2, constants[3], constants[4], four_wheel_steering, work)
+    angles = work[_ANGLES]
+    sines, cosines = np.sin(angles), np.cos(angles)
+    tangents = np.tan(angles[1:]) if printed_heading else sines
+    return lowest_speed, sines, cosines, tangents, np.arctan2(work[_NUMERATORS], work[_VX])
+
+
+def dynamic_derivatives(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, four_wheel_steering: bool,
+                        printed_heading: bool, slope_n: float, bank_n: float) -> np.ndarray:
+    """f(z, u), shape of z and u broadcast (..., 6); slope_n, bank_n: the road's forces."""
+    batch = np.broadcast_shapes(z.shape[:-1], u.shape[:-1])
+    z2 = np.broadcast_to(z, batch + (6,)).reshape(-1, 6)
+    u2 = np.broadcast_to(u, batch + u.shape[-1:]).reshape(-1, u.shape[-1])
+    _, sines, cosines, tangents, slip_directions = _transcendentals(
+        z2, u2, constants=constants, four_wheel_steering=four_wheel_steering, printed_heading=printed_heading)
+    out = np.empty((len(z2), 6))
+    _fill_derivatives(z2, u2, sines, cosines, tangents, slip_directions, constants, float(slope_n), float(bank_n),
+                      four_wheel_steering, printed_heading, out)
+    return out.reshape(batch + (6,))
+
+
 def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, four_wheel_steering: bool,
                       printed_heading: bool, ts_s: float | None = None,
                       substeps_of=None) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -124,12 +177,8 @@ def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, fo
     batch, nu = z.shape[:-1], u.shape[-1]
     z2, u2 = z.reshape(-1, 6), u.reshape(-1, nu)
     n = len(z2)
-    work = np.empty((_ROWS, n))
-    lowest_speed = _prepare(z2, u2, constants[3], constants[4], four_wheel_steering, work)
-    angles = work[_ANGLES]
-    sines, cosines = np.sin(angles), np.cos(angles)
-    slip_directions = np.arctan2(work[_NUMERATORS], work[_VX])
-    tangents = np.tan(angles[1:]) if printed_heading else sines
+    lowest_speed, sines, cosines, tangents, slip_directions = _transcendentals(
+        z2, u2, constants=constants, four_wheel_steering=four_wheel_steering, printed_heading=printed_heading)
     discretised = ts_s is not None and substeps_of(lowest_speed) == 1
     a, b = np.empty((n, 6, 6)), np.empty((n, 6, nu))
     _fill(z2, u2, sines, cosines, tangents, slip_directions, constants, four_wheel_steering, printed_heading,

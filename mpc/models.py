@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from mpc.dynamic_jacobians import CONSTANT_NAMES, dynamic_jacobians
+from mpc.dynamic_jacobians import CONSTANT_NAMES, dynamic_derivatives, dynamic_jacobians
 from mpc.params import VehicleParams
 from mpc.types import RoadFeel, VehicleState
 
@@ -154,41 +154,15 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
     def state_names(self) -> tuple[str, ...]:
         return DYNAMIC_STATES
 
-
-
-    def _tyre_forces(self, vx, vy, yaw_rate, delta_f, delta_r):
-        p = self.params
-        alpha_f = np.arctan2(vy + p.lf_m * yaw_rate, vx) - delta_f
-        alpha_r = np.arctan2(vy - p.lr_m * yaw_rate, vx) - delta_r
-        return -p.cornering_stiffness_front_npr * alpha_f, -p.cornering_stiffness_rear_npr * alpha_r
-
-    def resistance_n(self, vx: np.ndarray) -> np.ndarray:
-        """Fa + Fm (eq 3.5) opposing the motion, with still air."""
-        p = self.params
-        drag = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * vx * np.abs(vx)
-        rolling = self.model_mass_kg * p.gravity_mps2 * p.rolling_resistance_coeff * np.sign(vx)
-        return drag + rolling
-
     def derivatives(self, z: np.ndarray, u: np.ndarray, *, feel: RoadFeel | None = None) -> np.ndarray:
-        """Continuous-time f(z, u) including road forces; shape like z."""
+        """Continuous-time f(z, u) including road forces; shape like z (mpc.dynamic_jacobians)."""
         p = self.params
         m = self.model_mass_kg
-        vx, yaw, vy, yaw_rate = z[..., 0], z[..., 1], z[..., 4], z[..., 5]
-        ax, delta_f, delta_r = _inputs(u, self.four_wheel_steering)
-        force_f, force_r = self._tyre_forces(vx, vy, yaw_rate, delta_f, delta_r)
         slope_n = m * p.gravity_mps2 * np.sin(feel.grade_rad) if feel else 0.0
         bank_n = m * p.gravity_mps2 * np.sin(feel.bank_rad) if feel else 0.0
-        vx_dot = ax + (-force_f * np.sin(delta_f) - force_r * np.sin(delta_r)
-                       - self.resistance_n(vx) - slope_n) / m + yaw_rate * vy
-        vy_dot = (force_f * np.cos(delta_f) + force_r * np.cos(delta_r) + bank_n) / m - yaw_rate * vx
-        yaw_acc = (p.lf_m * force_f * np.cos(delta_f) - p.lr_m * force_r * np.cos(delta_r)) / p.yaw_inertia_kgm2
-        x_dot = vx * np.cos(yaw) - vy * np.sin(yaw)
-        y_dot = vx * np.sin(yaw) + vy * np.cos(yaw)
-        if self.printed_heading:
-            heading_rate = vx * (np.tan(delta_f) - np.tan(delta_r)) / p.wheelbase_m
-        else:
-            heading_rate = yaw_rate
-        return np.stack([vx_dot, heading_rate, x_dot, y_dot, vy_dot, yaw_acc], axis=-1)
+        return dynamic_derivatives(z, u, constants=self._jacobian_constants,
+                                   four_wheel_steering=self.four_wheel_steering,
+                                   printed_heading=self.printed_heading, slope_n=slope_n, bank_n=bank_n)
 
     def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, feel: RoadFeel | None = None) -> np.ndarray:
         """One period: forward Euler in `substeps` sub-steps (one from ~5 m/s up)."""
@@ -228,7 +202,10 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
         values = {"mass_kg": self.model_mass_kg, "cornering_stiffness_front_npr": p.cornering_stiffness_front_npr,
                   "cornering_stiffness_rear_npr": p.cornering_stiffness_rear_npr, "lf_m": p.lf_m, "lr_m": p.lr_m,
                   "yaw_inertia_kgm2": p.yaw_inertia_kgm2, "drag_slope_nspm": drag_slope,
-                  "wheelbase_m": p.wheelbase_m}
+                  "wheelbase_m": p.wheelbase_m,
+                  # resistance_n's factors, multiplied left to right as there
+                  "drag_force_nps2pm2": 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2,
+                  "rolling_force_n": self.model_mass_kg * p.gravity_mps2 * p.rolling_resistance_coeff}
         return np.array([values[name] for name in CONSTANT_NAMES])
 
     def substeps(self, vx_mps: np.ndarray, *, ts_s: float) -> np.ndarray:
