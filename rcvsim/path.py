@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rcvsim.numbers import real_number
+from rcvsim.path_projection import project_in_window
 
 _SPACING_MAX_M = 10.0
 # Gauss-Legendre nodes per quadrature sub-interval; with sub-intervals of at most 0.25 m and
@@ -218,18 +219,11 @@ class Path:
         lo, hi = max(hint - half, 0), min(hint + half, n_seg)
         hi = max(hi, lo + 1)
         # Only segments with an endpoint within sqrt(d_min^2 + (h/2)^2) of the point can hold
-        # the foot (see _project_global), so refine just those. Few numpy calls (their per-call
-        # overhead, not the window's length, is the cost); the same d2 = dx*dx + dy*dy per vertex.
-        d2 = self._x_m[lo:hi + 1] - x_m
-        d2 *= d2
-        dy2 = self._y_m[lo:hi + 1] - y_m
-        dy2 *= dy2
-        d2 += dy2
-        half_seg = 0.5 * float(self._segment_lengths_m[lo:hi].max()) * (1.0 + 1e-9) + 1e-12
-        near = np.flatnonzero(d2 <= d2.min() + half_seg ** 2).tolist()
-        last = hi - 1
-        segs = sorted({min(max(lo + v + d, lo), last) for v in near for d in (-1, 0)})
-        return self._best_on_segments_scalar(float(x_m), float(y_m), segs)
+        # the foot (see _project_global), so just those are refined (rcvsim.path_projection).
+        seg, t, dist, cross, s = project_in_window(self.points_xy, self.s_m, self._segment_lengths_m,
+                                                   float(x_m), float(y_m), lo, hi)
+        return Projection(index=seg + (t >= 0.5), s_m=s, lateral_offset_m=-dist if cross < 0.0 else dist,
+                          distance_m=dist)
 
     def project_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Global nearest polyline points for (M, 2) positions.
@@ -342,34 +336,6 @@ class Path:
             if dm[0] < dist[m]:
                 s[m], lat[m], dist[m], idx[m] = sm[0], lm[0], dm[0], im[0]
         return s, lat, dist, idx
-
-    def _best_on_segments_scalar(self, x_m: float, y_m: float, segs: np.ndarray) -> Projection:
-        """_best_on_segments for one point and a few sorted candidate segments (K,), in Python
-        floats: the same operations in the same order (so the same numbers), without numpy's
-        per-call overhead on arrays of one point, which dominated a hinted projection.
-        segs: an int array or a list of ints."""
-        segs = segs.tolist() if isinstance(segs, np.ndarray) else segs
-        first = int(segs[0])
-        xy = self.points_xy[first:int(segs[-1]) + 2].tolist()
-        best = None
-        for seg in segs:
-            ax, ay = xy[seg - first]
-            bx, by = xy[seg - first + 1]
-            dx, dy = bx - ax, by - ay
-            len2 = dx * dx + dy * dy
-            t = ((x_m - ax) * dx + (y_m - ay) * dy) / (len2 if len2 > 0.0 else 1.0)
-            t = min(max(t, 0.0), 1.0)
-            diff_x, diff_y = x_m - (ax + t * dx), y_m - (ay + t * dy)
-            dist2 = diff_x * diff_x + diff_y * diff_y
-            if best is None or dist2 < best[0]:      # the first of equals, as argmin picks
-                best = (dist2, seg, t, dx * diff_y - dy * diff_x)
-        dist2, seg, t, cross = best
-        dist = math.sqrt(dist2)
-        s_here, s_next = float(self.s_m[seg]), float(self.s_m[seg + 1])
-        # Exact end values when the foot is clamped, so callers can test s == length_m.
-        s = s_next if t >= 1.0 else s_here + t * (s_next - s_here)
-        return Projection(index=seg + (t >= 0.5), s_m=s, lateral_offset_m=-dist if cross < 0.0 else dist,
-                          distance_m=dist)
 
     def _best_on_segments(self, pts: np.ndarray, segs: np.ndarray):
         """Nearest foot among candidate segments. pts (M, 2), segs (M, K) segment indices."""

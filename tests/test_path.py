@@ -148,8 +148,8 @@ def test_windowed_projection_equals_global_near_hint(uturn_path):
 
 
 def test_hinted_projection_returns_the_numbers_of_the_vectorised_search(uturn_path):
-    """The hinted projection's scalar refinement does numpy's operations in Python floats: the
-    same numbers to the last bit, on the curve, near vertices, off both ends and on the path."""
+    """The hinted projection's compiled refinement does numpy's operations in the same order:
+    the same numbers to the last bit, on the curve, near vertices, off both ends and on the path."""
     rng = np.random.default_rng(11)
     s0 = np.concatenate([rng.uniform(0.0, uturn_path.length_m, 200), [0.0, uturn_path.length_m]])
     points = [uturn_path.point_at(s) + rng.normal(0.0, 0.5, 2) for s in s0]
@@ -159,10 +159,10 @@ def test_hinted_projection_returns_the_numbers_of_the_vectorised_search(uturn_pa
         hint = int(np.argmin(np.hypot(*(uturn_path.points_xy - p).T)))
         local = uturn_path.project(*p, hint_index=hint)
         segs = np.arange(max(hint - 3, 0), min(hint + 3, uturn_path.num_points - 1))
-        fast = uturn_path._best_on_segments_scalar(float(p[0]), float(p[1]), segs)
         s, lat, dist, idx = uturn_path._best_on_segments(np.asarray([p], dtype=float), segs[np.newaxis, :])
-        assert (fast.s_m, fast.lateral_offset_m, fast.distance_m, fast.index) == (s[0], lat[0], dist[0], idx[0])
-        assert type(fast.index) is int and local.distance_m <= fast.distance_m
+        # The compiled hinted search (rcvsim.path_projection) finds the same foot to the bit.
+        assert (local.s_m, local.lateral_offset_m, local.distance_m, local.index) == (s[0], lat[0], dist[0], idx[0])
+        assert type(local.index) is int
 
 
 def test_windowed_projection_only_searches_the_window(uturn_path):
