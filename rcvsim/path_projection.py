@@ -40,27 +40,30 @@ def project_in_window(points_xy, s_m, segment_lengths_m, x_m, y_m, lo, hi):
     half_seg = 0.5 * longest * (1.0 + 1e-9) + 1e-12
     limit = nearest + half_seg ** 2
     last = hi - 1
-    candidate = np.zeros(hi - lo, dtype=np.bool_)
-    for k in range(count):
-        if d2[k] <= limit:
-            for d in (-1, 0):
-                candidate[min(max(lo + k + d, lo), last) - lo] = True
+    # The candidates in ascending order, each once: vertex k brings segments k - 1 and k, and
+    # these never decrease with k.
     best_d2, best_seg, best_t, best_cross = np.inf, -1, 0.0, 0.0
-    for seg in range(lo, hi):
-        if not candidate[seg - lo]:
+    done = lo - 1
+    for k in range(count):
+        if not d2[k] <= limit:
             continue
-        ax, ay = points_xy[seg, 0], points_xy[seg, 1]
-        dx, dy = points_xy[seg + 1, 0] - ax, points_xy[seg + 1, 1] - ay
-        len2 = dx * dx + dy * dy
-        t = ((x_m - ax) * dx + (y_m - ay) * dy) / (len2 if len2 > 0.0 else 1.0)
-        if 0.0 > t:             # min(max(t, 0), 1) as Python evaluates it
-            t = 0.0
-        if 1.0 < t:
-            t = 1.0
-        diff_x, diff_y = x_m - (ax + t * dx), y_m - (ay + t * dy)
-        dist2 = diff_x * diff_x + diff_y * diff_y
-        if best_seg < 0 or dist2 < best_d2:      # the first of equals, as argmin picks
-            best_d2, best_seg, best_t, best_cross = dist2, seg, t, dx * diff_y - dy * diff_x
+        for d in (-1, 0):
+            seg = min(max(lo + k + d, lo), last)
+            if seg <= done:
+                continue
+            done = seg
+            ax, ay = points_xy[seg, 0], points_xy[seg, 1]
+            dx, dy = points_xy[seg + 1, 0] - ax, points_xy[seg + 1, 1] - ay
+            len2 = dx * dx + dy * dy
+            t = ((x_m - ax) * dx + (y_m - ay) * dy) / (len2 if len2 > 0.0 else 1.0)
+            if 0.0 > t:             # min(max(t, 0), 1) as Python evaluates it
+                t = 0.0
+            if 1.0 < t:
+                t = 1.0
+            diff_x, diff_y = x_m - (ax + t * dx), y_m - (ay + t * dy)
+            dist2 = diff_x * diff_x + diff_y * diff_y
+            if best_seg < 0 or dist2 < best_d2:      # the first of equals, as argmin picks
+                best_d2, best_seg, best_t, best_cross = dist2, seg, t, dx * diff_y - dy * diff_x
     s_here, s_next = s_m[best_seg], s_m[best_seg + 1]
     # Exact end values when the foot is clamped, so callers can test s == length_m.
     s = s_next if best_t >= 1.0 else s_here + best_t * (s_next - s_here)
