@@ -44,6 +44,18 @@ def _prepare(z, u, lf, lr, four_wheel_steering, work):
 
 
 @kernel
+def position_rows(a_k, vx, vy, sin_yaw, cos_yaw):
+    """The rows of X and Y (2, 3) in a_k: d(vx cos psi - vy sin psi, vx sin psi + vy cos psi) /
+    d(vx, psi, vy); the other entries of those rows are left as they are."""
+    a_k[2, 0] = cos_yaw
+    a_k[2, 1] = -vx * sin_yaw - vy * cos_yaw
+    a_k[2, 4] = -sin_yaw
+    a_k[3, 0] = sin_yaw
+    a_k[3, 1] = vx * cos_yaw - vy * sin_yaw
+    a_k[3, 4] = cos_yaw
+
+
+@kernel
 def _fill(z, u, sines, cosines, tangents, slip_directions, constants, four_wheel_steering, printed_heading,
           ts_s, a, b):
     """a (n, 6, 6), b (n, 6, nu): the continuous Jacobians, or I + Ts a, Ts b if ts_s > 0.
@@ -76,12 +88,7 @@ def _fill(z, u, sines, cosines, tangents, slip_directions, constants, four_wheel
             a_k[1, 0] = (tangents[0, k] - tangents[1, k]) / wheelbase
         else:
             a_k[1, 5] = 1.0
-        a_k[2, 0] = cos_yaw
-        a_k[2, 1] = -vx * sin_yaw - vy * cos_yaw
-        a_k[2, 4] = -sin_yaw
-        a_k[3, 0] = sin_yaw
-        a_k[3, 1] = vx * cos_yaw - vy * sin_yaw
-        a_k[3, 4] = cos_yaw
+        position_rows(a_k, vx, vy, sin_yaw, cos_yaw)
         a_k[4, 0] = (cosf * dff_dvx + cosr * dfr_dvx) / m - yaw_rate
         a_k[4, 4] = (cosf * dff_dvy + cosr * dfr_dvy) / m
         a_k[4, 5] = (cosf * dff_dr + cosr * dfr_dr) / m - vx

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from mpc.compiled import kernel
+from mpc.dynamic_jacobians import position_rows
 
 # Below this step-over-time-constant x the mean factor (1 - e^-x) / x loses its digits to
 # cancellation: its series is used there.
@@ -105,12 +106,7 @@ def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, deca
         a_k[0, 5] = vy
         a_k[0, i_df] = -force_f * cosf / m
         a_k[1, 5] = 1.0
-        a_k[2, 0] = cy
-        a_k[2, 1] = -vx * sy - vy * cy
-        a_k[2, 4] = -sy
-        a_k[3, 0] = sy
-        a_k[3, 1] = vx * cy - vy * sy
-        a_k[3, 4] = cy
+        position_rows(a_k, vx, vy, sy, cy)
         a_k[4, 0] = -r
         a_k[4, 5] = -vx
         a_k[4, i_df] = -force_f * sf / m
