@@ -115,3 +115,47 @@ def test_daqp_rows_and_warm_start_are_numpys():
     sense = np.full(7, 9, dtype=np.int32)
     mpc.solvers._active_set(lam, sense)
     assert sense.tolist() == np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).tolist()
+
+
+def _interpreted(monkeypatch) -> int:
+    """Replace every compiled kernel, wherever mpc and rcvsim modules hold one, by its Python
+    source (numba's py_func): the same code run by the interpreter, in IEEE doubles."""
+    import sys
+
+    from numba.core.registry import CPUDispatcher
+
+    replaced = 0
+    for name, module in list(sys.modules.items()):
+        if module is None or not name.startswith(("mpc.", "rcvsim.")):
+            continue
+        for attribute, value in list(vars(module).items()):
+            if isinstance(value, CPUDispatcher):
+                monkeypatch.setattr(module, attribute, value.py_func)
+                replaced += 1
+    return replaced
+
+
+def _trace_bits(scenario: str, controller: str, plant: str, overrides: list[str]) -> dict[str, np.ndarray]:
+    from rcvsim.scenario import load_scenario
+    from rcvsim.session import simulate
+
+    result = simulate(scenario=load_scenario(scenario, overrides=overrides), controller=controller, plant=plant)
+    return {name: np.asarray(column) for name, column in result.trace.arrays().items()
+            if np.asarray(column).dtype.kind == "f" and not name.endswith("time_ms")}
+
+
+@pytest.mark.parametrize("controller, overrides", [
+    ("dynamic-4ws", ["duration_s=1.5"]),
+    ("dynamic-2ws", ["duration_s=1.5", "mpc.actuator_model=lag"]),
+    ("kinematic-4ws", ["duration_s=1.5", "mpc.actuator_model=lag"]),
+    ("dynamic-4ws", ["duration_s=1.5", "equations=printed", "speed_mps=3"]),
+])
+def test_compiled_runs_equal_the_kernels_python_source_to_the_bit(monkeypatch, controller, overrides):
+    """The compiler neither reorders nor fuses an operation (no fastmath, no FMA contraction):
+    a run whose kernels are interpreted from their source gives the same trace, bit for bit."""
+    compiled = _trace_bits("sturn", controller, "bicycle", overrides)
+    assert _interpreted(monkeypatch) >= 15
+    interpreted = _trace_bits("sturn", controller, "bicycle", overrides)
+    assert compiled.keys() == interpreted.keys() and len(compiled["x_m"]) > 40
+    for name, values in compiled.items():
+        assert _same_bits(values, interpreted[name]), name
