@@ -3,8 +3,9 @@
 Everything is measured in one invocation, so ratios between its figures hold on a noisy
 machine where absolute times do not:
 
-* closed loop: each case runs a whole scenario and reports the controller step time (median,
-  p95) and the real-time factor (simulated seconds per wall-clock second, one core). The
+* closed loop: each case runs a whole scenario, three times in turn with the other cases (once
+  with --quick), and reports the medians of the controller step time (median, p95) and of the
+  real-time factor (simulated seconds per wall-clock second, one core), and that factor's range. The
   baseline is the first case, `downhill_uturn` · dynamic-4ws · bicycle with OSQP. The lag-aware
   cases (mpc.actuator_model lag) report `step_vs_plain`, lag over plain step medians.
 * step parts: the states of one closed-loop run replayed through each MPC at Hp 24 / Hc 19
@@ -60,6 +61,9 @@ HORIZONS_QUICK = (5, 12, 24, 48, 60)
 FIT_HP_MIN = 12
 SCENARIO = "downhill_uturn"
 QUICK_STATES = 300
+# Whole closed-loop runs per case (the median is reported): one run of this shared 2-core
+# machine can be slowed by a third by a burst of load elsewhere.
+CLOSED_LOOP_REPEATS = 3
 PACKAGES = ("numpy", "scipy", "osqp", "daqp", "mujoco", "threadpoolctl", "cvxpy", "clarabel")
 
 
@@ -95,21 +99,40 @@ def _ms(values) -> dict[str, float]:
 # ---- closed loop ---------------------------------------------------------------------------
 
 
-def closed_loop_rows(*, plants: tuple[str, ...], quick: bool) -> list[dict]:
+def _closed_loop_once(scenario_name: str, controller: str, plant: str, solver: str, actuator_model: str) -> dict:
+    scenario = load_scenario(scenario_name, overrides=[f"mpc.solver={solver}", f"mpc.actuator_model={actuator_model}"])
+    m = simulate(scenario=scenario, controller=controller, plant=plant).metrics
+    return {"status": m["status"], "simulated_time_s": m["simulated_time_s"], "wall_time_s": m["wall_time_s"],
+            "realtime_factor": m["realtime_factor"], "step_median_ms": m["solve_time_ms"]["median"],
+            "step_p95_ms": m["solve_time_ms"]["p95"], "qp_median_ms": m["qp_solve_time_ms"]["median"]}
+
+
+def closed_loop_rows(*, plants: tuple[str, ...], quick: bool, repeats: int | None = None) -> list[dict]:
+    """Each case's whole run, `repeats` times (default CLOSED_LOOP_REPEATS, 1 with quick), the
+    cases taken in turn so that a burst of load on this shared machine slows one repeat of
+    several cases, not every repeat of one. Each figure is the median over the repeats; the
+    real-time factor also has its range (realtime_factor_min / _max)."""
+    repeats = repeats or (1 if quick else CLOSED_LOOP_REPEATS)
+    cases = [case for case in CASES if case[2] in plants and not (quick and case[4] != "none")]
+    runs = {case: [] for case in cases}
+    for _ in range(repeats):
+        for case in cases:
+            runs[case].append(_closed_loop_once(*case))
     rows = []
     baseline = None
     plain: dict[tuple[str, str, str, str], dict] = {}
-    for scenario_name, controller, plant, solver, actuator_model in CASES:
-        if plant not in plants or (quick and actuator_model != "none"):
-            continue
-        scenario = load_scenario(scenario_name, overrides=[f"mpc.solver={solver}",
-                                                           f"mpc.actuator_model={actuator_model}"])
-        m = simulate(scenario=scenario, controller=controller, plant=plant).metrics
+    for case in cases:
+        scenario_name, controller, plant, solver, actuator_model = case
+        repeated = runs[case]
+        factors = [run["realtime_factor"] for run in repeated]
         row = {"scenario": scenario_name, "controller": controller, "plant": plant, "solver": solver,
-               "actuator_model": actuator_model, "status": m["status"], "simulated_time_s": m["simulated_time_s"],
-               "wall_time_s": m["wall_time_s"], "realtime_factor": m["realtime_factor"],
-               "step_median_ms": m["solve_time_ms"]["median"], "step_p95_ms": m["solve_time_ms"]["p95"],
-               "qp_median_ms": m["qp_solve_time_ms"]["median"]}
+               "actuator_model": actuator_model, "status": repeated[0]["status"], "repeats": repeats}
+        for key in ("simulated_time_s", "wall_time_s", "realtime_factor", "step_median_ms", "step_p95_ms",
+                    "qp_median_ms"):
+            row[key] = float(np.median([run[key] for run in repeated]))
+        row["realtime_factor_min"], row["realtime_factor_max"] = min(factors), max(factors)
+        if any(run["status"] != row["status"] for run in repeated):
+            row["status"] = "/".join(run["status"] for run in repeated)   # a benchmark run must not hide it
         baseline = baseline or row
         row["speed_vs_baseline"] = row["realtime_factor"] / baseline["realtime_factor"]
         key = (scenario_name, controller, plant, solver)
@@ -119,8 +142,10 @@ def closed_loop_rows(*, plants: tuple[str, ...], quick: bool) -> list[dict]:
             row["step_vs_plain"] = row["step_median_ms"] / plain[key]["step_median_ms"]
         rows.append(row)
         versus = f", step {row['step_vs_plain']:.2f}x plain" if "step_vs_plain" in row else ""
+        spread = (f" ({row['realtime_factor_min']:.1f}-{row['realtime_factor_max']:.1f}x over {repeats})"
+                  if repeats > 1 else "")
         print(f"{scenario_name} · {controller} · {plant} · {solver} · {actuator_model}: "
-              f"{row['realtime_factor']:.1f}x real time, "
+              f"{row['realtime_factor']:.1f}x real time{spread}, "
               f"step median {row['step_median_ms']:.2f} ms (QP {row['qp_median_ms']:.2f} ms), "
               f"p95 {row['step_p95_ms']:.2f} ms, {row['speed_vs_baseline']:.2f}x baseline{versus}, {row['status']}")
     return rows

@@ -41,3 +41,25 @@ def test_opendrive_import_section_builds_the_road_it_times():
     assert abs(out["path_points"] - 50_001) < 500
     parts = ("read_and_lane_path_s", "surface_and_speed_profile_s", "mujoco_road_s")
     assert all(out[p] > 0.0 for p in parts) and sum(out[p] for p in parts) <= out["total_s"]
+
+
+def test_closed_loop_rows_repeat_each_case_and_report_the_median_and_range(monkeypatch):
+    import rcvsim.bench as bench
+
+    factors = iter([10.0, 20.0, 30.0, 12.0, 18.0, 40.0])
+    calls = []
+
+    def once(*case):
+        calls.append(case)
+        return {"status": "completed", "simulated_time_s": 1.0, "wall_time_s": 0.1, "realtime_factor": next(factors),
+                "step_median_ms": 0.2, "step_p95_ms": 0.3, "qp_median_ms": 0.1}
+
+    monkeypatch.setattr(bench, "_closed_loop_once", once)
+    rows = bench.closed_loop_rows(plants=("bicycle",), quick=False, repeats=3)
+    # Two bicycle cases, taken in turn: A B A B A B.
+    assert [c[3] for c in calls] == ["osqp", "daqp"] * 3
+    # A ran at 10, 30, 18x; B at 20, 12, 40x.
+    assert [row["realtime_factor"] for row in rows] == [18.0, 20.0]
+    assert (rows[0]["realtime_factor_min"], rows[0]["realtime_factor_max"]) == (10.0, 30.0)
+    assert (rows[1]["realtime_factor_min"], rows[1]["realtime_factor_max"]) == (12.0, 40.0)
+    assert rows[1]["speed_vs_baseline"] == 20.0 / 18.0 and rows[0]["repeats"] == 3
