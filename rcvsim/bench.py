@@ -50,8 +50,8 @@ CASES = (   # scenario, controller, plant, QP solver, actuator model
     ("downhill_uturn", "dynamic-4ws", "bicycle", "osqp", "none"),
     ("downhill_uturn", "dynamic-4ws", "bicycle", "daqp", "none"),
     ("downhill_uturn", "dynamic-4ws", "mujoco", "osqp", "none"),
+    ("downhill_uturn", "dynamic-4ws", "mujoco", "osqp", "lag"),     # each lag case right after its plain one
     ("downhill_uturn", "dynamic-4ws", "mujoco", "daqp", "none"),
-    ("downhill_uturn", "dynamic-4ws", "mujoco", "osqp", "lag"),
     ("downhill_uturn", "dynamic-4ws", "mujoco", "daqp", "lag"),
 )
 MPC_NAMES = ("kinematic-2ws", "kinematic-4ws", "dynamic-2ws", "dynamic-4ws")
@@ -111,7 +111,8 @@ def closed_loop_rows(*, plants: tuple[str, ...], quick: bool, repeats: int | Non
     """Each case's whole run, `repeats` times (default CLOSED_LOOP_REPEATS, 1 with quick), the
     cases taken in turn so that a burst of load on this shared machine slows one repeat of
     several cases, not every repeat of one. Each figure is the median over the repeats; the
-    real-time factor also has its range (realtime_factor_min / _max)."""
+    real-time factor also has its range (realtime_factor_min / _max); a lag case's
+    step_vs_plain is the median of its per-repeat ratios to the plain case run just before."""
     repeats = repeats or (1 if quick else CLOSED_LOOP_REPEATS)
     cases = [case for case in CASES if case[2] in plants and not (quick and case[4] != "none")]
     runs = {case: [] for case in cases}
@@ -121,6 +122,7 @@ def closed_loop_rows(*, plants: tuple[str, ...], quick: bool, repeats: int | Non
     rows = []
     baseline = None
     plain: dict[tuple[str, str, str, str], dict] = {}
+    plain_runs: dict[tuple[str, str, str, str], list[dict]] = {}
     for case in cases:
         scenario_name, controller, plant, solver, actuator_model = case
         repeated = runs[case]
@@ -138,8 +140,12 @@ def closed_loop_rows(*, plants: tuple[str, ...], quick: bool, repeats: int | Non
         key = (scenario_name, controller, plant, solver)
         if actuator_model == "none":
             plain[key] = row
+            plain_runs[key] = repeated
         elif key in plain:
-            row["step_vs_plain"] = row["step_median_ms"] / plain[key]["step_median_ms"]
+            # Per repeat (the two runs back to back), then the median: load that slows one run
+            # and not the other moves one ratio, not the figure.
+            row["step_vs_plain"] = float(np.median([run["step_median_ms"] / other["step_median_ms"]
+                                                    for run, other in zip(repeated, plain_runs[key])]))
         rows.append(row)
         versus = f", step {row['step_vs_plain']:.2f}x plain" if "step_vs_plain" in row else ""
         spread = (f" ({row['realtime_factor_min']:.1f}-{row['realtime_factor_max']:.1f}x over {repeats})"

@@ -63,3 +63,20 @@ def test_closed_loop_rows_repeat_each_case_and_report_the_median_and_range(monke
     assert (rows[0]["realtime_factor_min"], rows[0]["realtime_factor_max"]) == (10.0, 30.0)
     assert (rows[1]["realtime_factor_min"], rows[1]["realtime_factor_max"]) == (12.0, 40.0)
     assert rows[1]["speed_vs_baseline"] == 20.0 / 18.0 and rows[0]["repeats"] == 3
+
+
+def test_a_lag_case_is_compared_with_its_plain_run_repeat_by_repeat(monkeypatch):
+    import rcvsim.bench as bench
+
+    steps = iter([0.2, 0.24, 0.4, 0.44, 0.2, 0.26])     # plain, lag, plain, lag, ... (mujoco, daqp)
+    monkeypatch.setattr(bench, "CASES", (("downhill_uturn", "dynamic-4ws", "mujoco", "daqp", "none"),
+                                         ("downhill_uturn", "dynamic-4ws", "mujoco", "daqp", "lag")))
+
+    def once(*case):
+        return {"status": "off_road", "simulated_time_s": 1.0, "wall_time_s": 0.1, "realtime_factor": 30.0,
+                "step_median_ms": next(steps), "step_p95_ms": 0.5, "qp_median_ms": 0.1}
+
+    monkeypatch.setattr(bench, "_closed_loop_once", once)
+    plain, lag = bench.closed_loop_rows(plants=("mujoco",), quick=False, repeats=3)
+    # Ratios 1.2, 1.1, 1.3: median 1.2 (the ratio of the medians would be 0.26 / 0.2 = 1.3).
+    assert abs(lag["step_vs_plain"] - 1.2) < 1e-12 and "step_vs_plain" not in plain
