@@ -9,7 +9,7 @@ machine where absolute times do not:
   baseline is the first case, `downhill_uturn` · dynamic-4ws · bicycle with OSQP. The lag-aware
   cases (mpc.actuator_model lag) report `step_vs_plain`, lag over plain step medians.
 * step parts: the states of one closed-loop run replayed through each MPC at Hp 24 / Hc 19
-  with each backend, the step split into reference, linearise, condense (Phi, Gamma), build
+  with each backend (three rounds in turn, medians reported; one with --quick), the step split into reference, linearise, condense (Phi, Gamma), build
   (H, f, bounds), solve (the backend's update and solve) and the rest.
 * horizon: the dynamic-4ws step from Hp 5 to 60 with Hc = Hp - 5 (at least 1) and the fitted
   exponent of the median over Hp 12-60.
@@ -64,6 +64,7 @@ QUICK_STATES = 300
 # Whole closed-loop runs per case (the median is reported): one run of this shared 2-core
 # machine can be slowed by a third by a burst of load elsewhere.
 CLOSED_LOOP_REPEATS = 3
+STEP_REPEATS = 3         # replays of the step-parts section, likewise
 PACKAGES = ("numpy", "scipy", "osqp", "daqp", "mujoco", "threadpoolctl", "cvxpy", "clarabel")
 
 
@@ -239,15 +240,22 @@ def replay(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19,
     return result
 
 
-def step_parts(*, states) -> dict[str, dict]:
+def step_parts(*, states, repeats: int = 1) -> dict[str, dict]:
+    """Each MPC with each backend replayed over the states, `repeats` rounds in turn; each
+    figure is its median over the rounds (a round slowed by load elsewhere moves one of them)."""
+    rounds = [{f"{controller}/{solver}": replay(controller=controller, solver=solver, states=states)
+               for controller in MPC_NAMES for solver in SOLVERS} for _ in range(repeats)]
     out = {}
-    for controller in MPC_NAMES:
-        for solver in SOLVERS:
-            r = replay(controller=controller, solver=solver, states=states)
-            out[f"{controller}/{solver}"] = r
-            print(f"step at Hp 24 / Hc 19, {controller} · {solver}: median {r['step_median_ms']:.3f} ms, "
-                  f"p95 {r['step_p95_ms']:.3f}, p99 {r['step_p99_ms']:.3f} = "
-                  + ", ".join(f"{part} {r[f'{part}_median_ms']:.3f}" for part in (*PARTS, "rest")))
+    for name, first in rounds[0].items():
+        r = {key: float(np.median([round_[name][key] for round_ in rounds])) if isinstance(value, float) else value
+             for key, value in first.items()}
+        r["repeats"] = repeats
+        out[name] = r
+        controller, solver = name.split("/")
+        print(f"step at Hp 24 / Hc 19, {controller} · {solver}: median {r['step_median_ms']:.3f} ms, "
+              f"p95 {r['step_p95_ms']:.3f}, p99 {r['step_p99_ms']:.3f} = "
+              + ", ".join(f"{part} {r[f'{part}_median_ms']:.3f}" for part in (*PARTS, "rest"))
+              + (f" (medians of {repeats} replays)" if repeats > 1 else ""))
     return out
 
 
@@ -451,7 +459,7 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
         if quick:
             # Consecutive states (warm starts as in the loop) from the straight into the turn.
             states = states[len(states) // 3: len(states) // 3 + QUICK_STATES]
-        parts = step_parts(states=states)
+        parts = step_parts(states=states, repeats=1 if quick else STEP_REPEATS)
         results["step_parts_hp24_hc19"] = parts
         results["horizon_sweep"] = horizon_sweep(states=states[: QUICK_STATES // 2 if quick else len(states) // 2],
                                                  horizons=HORIZONS_QUICK if quick else HORIZONS)

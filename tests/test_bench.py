@@ -80,3 +80,21 @@ def test_a_lag_case_is_compared_with_its_plain_run_repeat_by_repeat(monkeypatch)
     plain, lag = bench.closed_loop_rows(plants=("mujoco",), quick=False, repeats=3)
     # Ratios 1.2, 1.1, 1.3: median 1.2 (the ratio of the medians would be 0.26 / 0.2 = 1.3).
     assert abs(lag["step_vs_plain"] - 1.2) < 1e-12 and "step_vs_plain" not in plain
+
+
+def test_step_parts_report_the_median_of_their_rounds(monkeypatch):
+    import rcvsim.bench as bench
+
+    medians = iter([0.3, 0.2, 0.9] * 8)   # three rounds of the 8 MPC/backend pairs, one at a time
+
+    def replay(*, controller, solver, states):
+        return {"step_median_ms": next(medians), "step_p95_ms": 1.0, "step_p99_ms": 1.0, "steps": 5,
+                "fallbacks": 0, **{f"{part}_median_ms": 0.01 for part in (*bench.PARTS, "rest")}}
+
+    monkeypatch.setattr(bench, "replay", replay)
+    out = bench.step_parts(states=[], repeats=3)
+    assert len(out) == 8 and all(r["repeats"] == 3 and r["steps"] == 5 for r in out.values())
+    # Round by round, pair by pair: pair k gets values k, k + 8, k + 16 of the sequence.
+    sequence = [0.3, 0.2, 0.9] * 8
+    for k, r in enumerate(out.values()):
+        assert r["step_median_ms"] == float(np.median(sequence[k::8]))
