@@ -104,6 +104,36 @@ def test_closest_index_is_numpys_argmin_first_minimum_and_first_nan():
     assert mpc.reference_kernels.closest_index(points, 0.0, 0.0, -1, 8) == 50
 
 
+def _windowed_argmin(points, x, y, last, window):
+    """The windowed search as numpy code (what the kernel replaced)."""
+    index = last
+    while True:
+        lo, hi = max(index - window // 4, 0), min(index + window, len(points))
+        found = lo + int(np.argmin((points[lo:hi, 0] - x) ** 2 + (points[lo:hi, 1] - y) ** 2))
+        if found == hi - 1 and hi < len(points):
+            index = found
+            continue
+        return found
+
+
+def test_the_window_search_slides_and_picks_as_the_numpy_search_did():
+    """A noisy recorded hairpin (legs 3 m apart, 1 cm points) and points around it, off it and
+    far from it, from hints anywhere: the index the numpy window search gives."""
+    rng = np.random.default_rng(14)
+    s = np.arange(0.0, 60.0, 0.01)
+    leg = np.where(s < 25.0, s, np.where(s < 25.0 + np.pi * 1.5, 25.0, 25.0 - (s - 25.0 - np.pi * 1.5)))
+    angle = np.clip((s - 25.0) / 1.5, 0.0, np.pi)
+    points = np.column_stack([np.where(s < 25.0, s, np.where(angle < np.pi, 25.0 + 1.5 * np.sin(angle), leg)),
+                              np.where(s < 25.0, 0.0, 1.5 - 1.5 * np.cos(angle))])
+    points += rng.normal(0.0, 0.01, points.shape)
+    for _ in range(400):
+        last = int(rng.integers(0, len(points)))
+        x, y = points[last] + rng.normal(0.0, rng.choice([0.05, 1.0, 5.0, 50.0]), 2)
+        window = int(rng.choice([4, 40, 1000]))
+        expected = _windowed_argmin(points, x, y, last, window)
+        assert mpc.reference_kernels.closest_index(points, x, y, last, window) == expected
+
+
 def test_daqp_rows_and_warm_start_are_numpys():
     rng = np.random.default_rng(13)
     inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
