@@ -106,6 +106,15 @@ class Controller(Protocol):
         """Compute the command for the coming control period from the measured state."""
 
 
+class _Unsolved:
+    """A QP backend that solves nothing (MpcController's kernel warm-up step)."""
+
+    def solve(self, hessian, gradient, lower, upper) -> QpSolution:
+        return QpSolution(x=None, status=QpStatus.NUMERICAL_ERROR, iterations=0, solve_time_s=0.0)
+
+
+_UNSOLVED = _Unsolved()
+
 KINEMATIC_POINTS = ("cog", "rear_axle")
 DELAY_COMPENSATIONS = ("none", "predict")
 # A known delay beyond this is no car's (their sensor + actuation delays are 0.02-0.3 s).
@@ -313,8 +322,15 @@ class MpcController:
                          if config.delay_compensation == "predict" else 0)
         self._sent = CommandHistory(nu=nu, length=delay_periods)
         self._streak_max = config.hc if config.failure_streak_max is None else config.failure_streak_max
-        # Load the model's compiled kernels (mpc.compiled) now, not in the first step's timing.
-        self._model.jacobians(np.ones((1, nz)), np.zeros((1, nu)), ts_s=config.ts_s)
+        self.reset()
+        # Load the compiled kernels a step uses (mpc.compiled) now, not in the first step's
+        # timing: one step on the path's first point with a stand-in for the QP solver (the
+        # backend loads its own kernels when it is made), then forgotten; reset() makes the
+        # real backend again.
+        self._backend = _UNSOLVED
+        start_xy = path.points_xy[0]
+        self.step(VehicleState(x_m=float(start_xy[0]), y_m=float(start_xy[1]), yaw_rad=float(path.heading_rad[0]),
+                               vx_mps=float(speed_mps)), time_s=0.0)
         self.reset()
 
     @property

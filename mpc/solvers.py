@@ -174,6 +174,10 @@ class DaqpBackend:
         self._identity = np.eye(n)
         self._rows = np.empty((a.shape[0], n))     # A R^-1, rewritten every call
         self._sense = np.zeros(a.shape[0], dtype=np.int32)
+        # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: a
+        # trivial QP, then the cold warm start again.
+        self._solve_least_distance(self._identity, np.zeros(n), np.full(a.shape[0], -1.0), np.full(a.shape[0], 1.0))
+        self._sense[:] = 0
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
               upper: np.ndarray) -> QpSolution:
