@@ -41,8 +41,8 @@ import math
 
 import numpy as np
 
-from mpc.lag_jacobians import CONSTANT_NAMES as LAG_CONSTANT_NAMES
-from mpc.lag_jacobians import lag_jacobians, mean_factors
+from mpc.lag_kernels import CONSTANT_NAMES as LAG_CONSTANT_NAMES
+from mpc.lag_kernels import lag_jacobians, mean_factors
 from mpc.models import DYNAMIC_STATES, DynamicPoint, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
 from mpc.types import RoadFeel
@@ -64,7 +64,7 @@ def servo_coefficients(lag: LagParams, *, ts_s: float) -> tuple[float, float]:
 def exponential_factors(x: np.ndarray, *, dx_dvx: np.ndarray):
     """(E, dE/dvx, g, dg/dvx): a first-order lag's step factor E = exp(-x) and the mean factor
     g = (1 - E) / x of its state over the step (x: the step over the time constant; a series
-    where (1 - e^-x) / x would lose its digits, mpc.lag_jacobians.mean_factor), and their
+    where (1 - e^-x) / x would lose its digits, mpc.lag_kernels.mean_factor), and their
     derivatives through dx/dvx."""
     x = np.asarray(x, dtype=float)
     decay = np.exp(-x)
@@ -163,12 +163,12 @@ class LaggedDynamicBicycle(DynamicPoint, SteeredBicycle):
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)
-        (mpc.lag_jacobians). Road forces are constant in z and u, so they drop out."""
+        (mpc.lag_kernels). Road forces are constant in z and u, so they drop out."""
         return lag_jacobians(z, u, constants=self._jacobian_constants(ts_s), i_df=self._i_df, i_af=self._i_af,
                              four_wheel_steering=self.four_wheel_steering, ts_s=ts_s)
 
     def _jacobian_constants(self, ts_s: float) -> np.ndarray:
-        """mpc.lag_jacobians.CONSTANT_NAMES' values for this model and period (kept: the MPC
+        """mpc.lag_kernels.CONSTANT_NAMES' values for this model and period (kept: the MPC
         asks every step)."""
         known = self._constants_by_period.get(ts_s)
         if known is not None:

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from mpc.dynamic_jacobians import CONSTANT_NAMES, dynamic_derivatives, dynamic_jacobians
+from mpc.dynamic_kernels import CONSTANT_NAMES, dynamic_derivatives, dynamic_jacobians
 from mpc.params import VehicleParams
 from mpc.types import RoadFeel, VehicleState
 
@@ -155,7 +155,7 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
         return DYNAMIC_STATES
 
     def derivatives(self, z: np.ndarray, u: np.ndarray, *, feel: RoadFeel | None = None) -> np.ndarray:
-        """Continuous-time f(z, u) including road forces; shape like z (mpc.dynamic_jacobians)."""
+        """Continuous-time f(z, u) including road forces; shape like z (mpc.dynamic_kernels)."""
         p = self.params
         m = self.model_mass_kg
         slope_n = m * p.gravity_mps2 * np.sin(feel.grade_rad) if feel else 0.0
@@ -186,7 +186,7 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
 
     def continuous_jacobians(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """d f / dz, shape (..., 6, 6), and d f / du, shape (..., 6, nu), of `derivatives`
-        (mpc.dynamic_jacobians). Road forces are constant in z and u, so they drop out."""
+        (mpc.dynamic_kernels). Road forces are constant in z and u, so they drop out."""
         a, b, _ = dynamic_jacobians(z, u, constants=self._jacobian_constants,
                                     four_wheel_steering=self.four_wheel_steering,
                                     printed_heading=self.printed_heading)
@@ -194,7 +194,7 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
 
     @functools.cached_property
     def _jacobian_constants(self) -> np.ndarray:
-        """mpc.dynamic_jacobians.CONSTANT_NAMES' values for this model."""
+        """mpc.dynamic_kernels.CONSTANT_NAMES' values for this model."""
         p = self.params
         # The drag's slope d(0.5 rho cd A vx|vx|)/dvx = rho cd A |vx|: its factor multiplied
         # left to right, as the expression it replaces did.

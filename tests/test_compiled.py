@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 import mpc.controller
-import mpc.dynamic_jacobians
-import mpc.lag_jacobians
+import mpc.dynamic_kernels
+import mpc.lag_kernels
 import mpc.reference_kernels
 import mpc.solvers
 from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
 from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
-KERNEL_MODULES = (mpc.dynamic_jacobians, mpc.lag_jacobians, mpc.reference_kernels, mpc.solvers, mpc.controller)
+KERNEL_MODULES = (mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels, mpc.solvers, mpc.controller)
 
 
 def _kernels():
@@ -67,7 +67,7 @@ def test_single_and_batched_points_give_the_same_bits():
 def test_exponential_factors_use_the_series_below_its_threshold():
     """g = (1 - e^-x) / x and dg/dx: the series below SERIES_BELOW, the closed form above,
     continuous across it to 1e-9 and exact at x -> 0 (g -> 1, dg/dx -> -1/2)."""
-    edge = mpc.lag_jacobians.SERIES_BELOW
+    edge = mpc.lag_kernels.SERIES_BELOW
     x = np.array([0.0, edge * (1 - 1e-9), edge * (1 + 1e-9), 0.5])
     decay, d_decay, mean, d_mean = exponential_factors(x, dx_dvx=np.ones(4))
     np.testing.assert_array_equal(decay, np.exp(-x))

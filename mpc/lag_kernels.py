@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from mpc.compiled import kernel
-from mpc.dynamic_jacobians import position_rows
+from mpc.dynamic_kernels import position_rows
 
 # Below this step-over-time-constant x the mean factor (1 - e^-x) / x loses its digits to
 # cancellation: its series is used there.
