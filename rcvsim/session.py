@@ -127,9 +127,20 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
     profile = make_speed_profile(scenario, path, road, params)
     ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile)
+    warnings += _gnss_rate_warnings(scenario, ts_s=ctrl.config.ts_s)
     plant_obj = make_plant(plant, scenario=scenario, road=road, params=params, progress=progress)
     return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj,
                  speed_profile=profile, warnings=tuple(warnings))
+
+
+def _gnss_rate_warnings(scenario: Scenario, *, ts_s: float) -> list[str]:
+    """The EKF takes at most one GNSS fix a control period (rcvsim.estimation.channels): a
+    faster receiver is said so, not silently slowed."""
+    rate_hz = scenario.noise.channels.gnss.rate_hz
+    if scenario.estimator != "ekf" or rate_hz * ts_s <= 1.0 + 1e-9:
+        return []
+    return [f"noise.gnss.rate_hz: {rate_hz:g} Hz is above the control rate ({1.0 / ts_s:.4g} Hz); "
+            f"the EKF fuses one fix a control period"]
 
 
 def simulate(*, scenario: Scenario, controller: str, plant: str, params: VehicleParams | None = None,

@@ -298,3 +298,18 @@ def test_the_ekf_keeps_the_dynamic_mpc_on_the_noisy_s_turn_on_mujoco():
     low, high = nees_band(dof=6, samples=1)
     assert low < ekf["nees_mean"] < high and ekf["nees_fraction_in_band"] > 0.85
     assert ekf["heading_error_ratio"] > 3.0
+
+
+def test_a_gnss_faster_than_the_control_rate_is_said_not_silently_slowed():
+    from rcvsim.scenario import load_scenario
+    from rcvsim.session import build_world
+
+    def warnings(rate_hz: float, estimator: str = "ekf") -> list[str]:
+        scenario = load_scenario("sturn_noisy", overrides=[f"estimator={estimator}", f"noise.gnss.rate_hz={rate_hz}"])
+        return [w for w in build_world(scenario=scenario, controller="dynamic-4ws", plant="bicycle").warnings
+                if "gnss" in w]
+
+    assert warnings(50) == ["noise.gnss.rate_hz: 50 Hz is above the control rate (33.33 Hz); "
+                            "the EKF fuses one fix a control period"]
+    assert warnings(100 / 3) == [] and warnings(10) == []
+    assert warnings(50, estimator="none") == []      # no EKF, no GNSS channel
