@@ -157,12 +157,20 @@ def _transcendentals(z2: np.ndarray, u2: np.ndarray, *, constants: np.ndarray, f
     return lowest_speed, sines, cosines, tangents, np.arctan2(work[_NUMERATORS], work[_VX])
 
 
+def flat_points(z: np.ndarray, u: np.ndarray) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
+    """(batch, z (n, nz), u (n, nu)): z (..., nz) and u (..., nu) broadcast against each other
+    over their batch dimensions and flattened, as the kernels take them."""
+    batch = z.shape[:-1]
+    if u.shape[:-1] != batch:
+        batch = np.broadcast_shapes(batch, u.shape[:-1])
+        z, u = np.broadcast_to(z, batch + z.shape[-1:]), np.broadcast_to(u, batch + u.shape[-1:])
+    return batch, z.reshape(-1, z.shape[-1]), u.reshape(-1, u.shape[-1])
+
+
 def dynamic_derivatives(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, four_wheel_steering: bool,
                         printed_heading: bool, slope_n: float, bank_n: float) -> np.ndarray:
     """f(z, u), shape of z and u broadcast (..., 6); slope_n, bank_n: the road's forces."""
-    batch = np.broadcast_shapes(z.shape[:-1], u.shape[:-1])
-    z2 = np.broadcast_to(z, batch + (6,)).reshape(-1, 6)
-    u2 = np.broadcast_to(u, batch + u.shape[-1:]).reshape(-1, u.shape[-1])
+    batch, z2, u2 = flat_points(z, u)
     _, sines, cosines, tangents, slip_directions = _transcendentals(
         z2, u2, constants=constants, four_wheel_steering=four_wheel_steering, printed_heading=printed_heading)
     out = np.empty((len(z2), 6))
@@ -181,8 +189,8 @@ def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, fo
     and discretised is False (the caller sub-steps them).
     constants: CONSTANT_NAMES' values.
     """
-    batch, nu = z.shape[:-1], u.shape[-1]
-    z2, u2 = z.reshape(-1, 6), u.reshape(-1, nu)
+    nu = u.shape[-1]
+    batch, z2, u2 = flat_points(z, u)
     n = len(z2)
     lowest_speed, sines, cosines, tangents, slip_directions = _transcendentals(
         z2, u2, constants=constants, four_wheel_steering=four_wheel_steering, printed_heading=printed_heading)

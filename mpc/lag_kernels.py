@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from mpc.compiled import kernel
-from mpc.dynamic_kernels import position_rows
+from mpc.dynamic_kernels import flat_points, position_rows
 
 # Below this step-over-time-constant x the mean factor (1 - e^-x) / x loses its digits to
 # cancellation: its series is used there.
@@ -177,8 +177,8 @@ def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, deca
 def lag_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, i_df: int, i_af: int,
                   four_wheel_steering: bool, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
     """A (..., nz, nz), B (..., nz, nu) at z (..., nz), u (..., nu); constants: CONSTANT_NAMES'."""
-    batch, nz, nu = z.shape[:-1], z.shape[-1], u.shape[-1]
-    z2, u2 = z.reshape(-1, nz), u.reshape(-1, nu)
+    nz, nu = z.shape[-1], u.shape[-1]
+    batch, z2, u2 = flat_points(z, u)
     n = len(z2)
     work = np.empty((7, n))
     _prepare(z2, constants[3], constants[4], i_df, four_wheel_steering, ts_s, constants[9], work)

@@ -189,3 +189,19 @@ def test_compiled_runs_equal_the_kernels_python_source_to_the_bit(monkeypatch, c
     assert compiled.keys() == interpreted.keys() and len(compiled["x_m"]) > 40
     for name, values in compiled.items():
         assert _same_bits(values, interpreted[name]), name
+
+
+def test_one_input_broadcasts_over_a_batch_of_states_as_in_numpy():
+    params = load_vehicle_params()
+    rng = np.random.default_rng(15)
+    for model in (DynamicBicycle(params=params, four_wheel_steering=True),
+                  LaggedDynamicBicycle(params=params, lag=load_lag_params(), four_wheel_steering=True)):
+        nz = len(model.state_names)
+        z = rng.normal(size=(5, nz)) + np.eye(nz)[0] * 12.0
+        u = rng.normal(size=3) * 0.05
+        a, b = model.jacobians(z, u, ts_s=0.03)
+        a_each, b_each = model.jacobians(z, np.tile(u, (5, 1)), ts_s=0.03)
+        assert a.shape == (5, nz, nz) and np.array_equal(a, a_each) and np.array_equal(b, b_each)
+    dynamic = DynamicBicycle(params=params, four_wheel_steering=True)
+    z = rng.normal(size=(4, 6)) + np.eye(6)[0] * 12.0
+    assert np.array_equal(dynamic.derivatives(z, np.zeros(3)), dynamic.derivatives(z, np.zeros((4, 3))))
