@@ -30,5 +30,7 @@ def test_controller_steps_see_one_blas_thread_and_the_limits_come_back(monkeypat
         after = _blas_threads()
     # numpy's BLAS is there and takes 2 (a BLAS another test loaded may be single-threaded).
     assert 2 in before
-    assert len(seen) == 10 and all(threads == [1] * len(before) for threads in seen)
+    # The first step is the controller's kernel warm-up when it is built, before the loop;
+    # the loop's 10 steps run on one BLAS thread.
+    assert len(seen) == 11 and all(threads == [1] * len(before) for threads in seen[1:])
     assert after == before
