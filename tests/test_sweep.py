@@ -30,7 +30,7 @@ REPO = Path(__file__).resolve().parent.parent
 SMALL_SPEC = """\
 scenario: sturn_noisy
 plant: bicycle
-set: {duration_s: 1.0}
+set: {duration_s: 5.0}
 axes:
   controller: [kinematic-2ws, dynamic-4ws]
   seed: [3, 17]
@@ -76,7 +76,7 @@ def test_the_table_has_a_column_per_axis_and_metric_and_records_rejected_rows(re
             assert row["error"] == "sturn_noisy.yaml: speed_mps: must be > 0, got -1.0"
             assert row["max_deviation_m"] == ""
         else:
-            assert row["status"] == "timeout" and row["error"] == ""     # 1 s: the run is cut short
+            assert row["status"] == "timeout" and row["error"] == ""     # 5 s: the run is cut short
             assert 0 < float(row["max_deviation_m"]) < 0.1
     # The noise seed matters: the same controller and speed give other numbers with another seed.
     assert table[1]["max_abs_ay_mps2"] != table[3]["max_abs_ay_mps2"]
