@@ -205,7 +205,7 @@ class QpBuilder:
 
     def propagate(self, *, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Phi (hp*nz, nz) and Gamma (hp*nz, hc*nu), views of this builder's buffer."""
-        hp, hc, nz, nu = self._hp, self._hc, self._nz, self._nu
+        hp, nz, nu = self._hp, self._nz, self._nu
         if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
             raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
         stacked, ab = self._stacked, self._ab

@@ -36,10 +36,9 @@ def _prepare(z, u, lf, lr, four_wheel_steering, work):
         work[3, k] = vy + lf * r
         work[4, k] = vy - lr * r
         work[5, k] = vx
-        lowest = min(lowest, abs(vx))
-    for k in range(z.shape[0]):
-        if np.isnan(z[k, 0]):
-            return np.nan    # as np.min: a NaN speed is the minimum
+        # As np.min: a NaN speed is the minimum, and stays it.
+        if not np.isnan(lowest) and not abs(vx) >= lowest:
+            lowest = abs(vx)
     return lowest
 
 

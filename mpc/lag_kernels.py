@@ -79,7 +79,7 @@ def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, deca
     rates = np.empty(3)
     partials = np.empty(5)
     for k in range(z.shape[0]):
-        vx, yaw, vy, r = z[k, 0], z[k, 1], z[k, 4], z[k, 5]
+        vx, vy, r = z[k, 0], z[k, 4], z[k, 5]
         delta_f, alpha_f, alpha_r, cmd_f = z[k, i_df], z[k, i_af], z[k, i_ar], u[k, 1]
         delta_r = z[k, 7] if four_wheel_steering else 0.0
         cmd_r = u[k, 2] if four_wheel_steering else 0.0
