@@ -317,17 +317,16 @@ class MpcController:
         self._vx_column = self._model.state_names.index("vx_mps")
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)
-        self._backend = make_backend(config.solver, self._a_constraints)
         delay_periods = (periods_spanned(delay_s=config.compensated_delay_s, ts_s=config.ts_s)
                          if config.delay_compensation == "predict" else 0)
         self._sent = CommandHistory(nu=nu, length=delay_periods)
         self._streak_max = config.hc if config.failure_streak_max is None else config.failure_streak_max
-        self.reset()
         # Load the compiled kernels a step uses (mpc.compiled) now, not in the first step's
         # timing: one step on the path's first point with a stand-in for the QP solver (the
         # backend loads its own kernels when it is made), then forgotten; reset() makes the
-        # real backend again.
+        # real backend.
         self._backend = _UNSOLVED
+        self._forget()
         start_xy = path.points_xy[0]
         self.step(VehicleState(x_m=float(start_xy[0]), y_m=float(start_xy[1]), yaw_rad=float(path.heading_rad[0]),
                                vx_mps=float(speed_mps)), time_s=0.0)
@@ -342,6 +341,11 @@ class MpcController:
         return self._config
 
     def reset(self) -> None:
+        self._forget()
+        self._backend = make_backend(self._backend_name, self._a_constraints)
+
+    def _forget(self) -> None:
+        """Everything of a previous run but the QP backend: plan, streaks, references, delays."""
         nu = len(self._model.input_names)
         self._u_prev = np.zeros(nu)
         self._plan: np.ndarray | None = None     # (hc, nu) absolute inputs of the last good plan
@@ -355,7 +359,6 @@ class MpcController:
         self._sent.reset()
         if self._lag_estimator is not None:
             self._lag_estimator.reset()
-        self._backend = make_backend(self._backend_name, self._a_constraints)
 
     def _no_reverse_floor(self, measured: VehicleState, *, reference_speed_mps: float) -> float:
         """Lowest ax that keeps vx >= 0 over the coming period while the reference speed is
