@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from mpc.reference_kernels import chords, closest_index, fill_references, unwrapped_curvature
+from mpc.reference_kernels import chords, closest_index, fill_references, unwrapped_curvature, unwrapped_in_place
 from mpc.types import VehicleState
 
 
@@ -279,9 +279,5 @@ class ReferenceGenerator:
 def _unwrapped(angles_rad: np.ndarray) -> np.ndarray:
     """np.unwrap(angles_rad), with its result to the bit, skipping its work when no step
     reaches pi (the usual case: successive chords of a horizon turn by far less)."""
-    steps = angles_rad[1:] - angles_rad[:-1]
-    if np.abs(steps).max(initial=0.0) < math.pi:
-        out = angles_rad.copy()
-        out[1:] += 0.0     # what np.unwrap's zero corrections do (-0.0 becomes 0.0)
-        return out
-    return np.unwrap(angles_rad)
+    out = np.array(angles_rad, dtype=float)
+    return out if unwrapped_in_place(out) else np.unwrap(angles_rad)

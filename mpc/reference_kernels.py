@@ -63,15 +63,24 @@ def chords(points_xy, first, step, last, indices, points, chord_xy):
 
 
 @kernel
-def unwrapped_curvature(heading, length_m, rows, curvature):
-    """If no step of heading reaches pi: heading as np.unwrap gives it (0.0 added to all but
-    the first, which turns -0.0 into 0.0), in place, and curvature[:rows] = its steps over
-    length_m; returns whether it did (else np.unwrap is needed)."""
+def unwrapped_in_place(heading):
+    """If no step of heading reaches pi (or is NaN): make heading what np.unwrap gives, 0.0
+    added to all but the first, which turns -0.0 into 0.0, and return True; else leave it as it
+    is and return False (np.unwrap's corrections are needed)."""
     for k in range(heading.shape[0] - 1):
         if not abs(heading[k + 1] - heading[k]) < math.pi:
             return False
     for k in range(1, heading.shape[0]):
         heading[k] += 0.0
+    return True
+
+
+@kernel
+def unwrapped_curvature(heading, length_m, rows, curvature):
+    """unwrapped_in_place(heading), and if it did, curvature[:rows] = its steps over length_m;
+    returns whether it did."""
+    if not unwrapped_in_place(heading):
+        return False
     for k in range(rows):
         curvature[k] = (heading[k + 1] - heading[k]) / length_m
     return True
