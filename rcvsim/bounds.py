@@ -70,7 +70,7 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
                            "bound on what a path-following test means", min_exclusive=True),
         "ts_s": Bound(("mpc.ts_s", "controllers.<c>.ts_s"), limits.physics_timestep_s, 1.0,
                       "the prediction models are forward Euler; at 1 s a step spans 14 m at 50 kph",
-                      why_min=f"one MuJoCo physics step, params.yaml mujoco.timestep_s"),
+                      why_min="one MuJoCo physics step, params.yaml mujoco.timestep_s"),
         "hp": Bound(("mpc.hp", "controllers.<c>.hp"), 1, MAX_HORIZON,
                     "QP cost grows ~hp^3: dynamic-4ws median step 6 ms at hp = hc = 50, 89 ms at 100, "
                     "0.5 s at 200", integer=True),

@@ -82,7 +82,6 @@ class BicyclePlant:
         n_steps = max(int(round(duration_s / step_s)), 1)
         dt = duration_s / n_steps
         u = np.array([command.ax_mps2, command.steer_front_rad, command.steer_rear_rad])
-        wheelbase = self._params.wheelbase_m
         vy_dot = ay = 0.0
         feel = RoadFeel()
         for _ in range(n_steps):

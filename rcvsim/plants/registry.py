@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+from typing import Callable
 
 from mpc.params import VehicleParams
 from rcvsim.config import ScenarioError
