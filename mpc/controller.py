@@ -17,7 +17,7 @@ from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimat
 from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import ReferenceGenerator, ReferencePath
-from mpc.solvers import DEFAULT_SOLVER, QpSolution, QpStatus, make_backend
+from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
 
@@ -119,6 +119,10 @@ KINEMATIC_POINTS = ("cog", "rear_axle")
 DELAY_COMPENSATIONS = ("none", "predict")
 # A known delay beyond this is no car's (their sensor + actuation delays are 0.02-0.3 s).
 COMPENSATED_DELAY_MAX_S = 2.0
+# OSQP's tolerance: below 1e-12 it cannot converge in double precision; above 1e-2 the commands
+# are off by more than the steering's resolution.
+OSQP_EPS_MIN = 1e-12
+OSQP_EPS_MAX = 1e-2
 # Below this |vx| a stopping controller stops braking (and the runner calls the car at rest).
 STOP_SPEED_MPS = 0.1
 # solver_status of a step on which a stopping controller solved no QP.
@@ -158,6 +162,11 @@ class MpcConfig:
     reference_differences: str = "horizon"
     kinematic_point: str = "cog"
     solver: str = DEFAULT_SOLVER
+    # OSQP's eps_abs and eps_rel (its stopping tolerance), and its polishing (a solve of the
+    # detected active set's KKT system, which makes a tight-tolerance answer exact); DAQP,
+    # exact by construction, ignores both.
+    osqp_eps: float = OsqpSettings.eps_abs
+    osqp_polish: bool = OsqpSettings.polishing
     delay_compensation: str = "none"
     compensated_delay_s: float = 0.0
     actuator_model: str = "none"
@@ -169,6 +178,12 @@ class MpcConfig:
         if self.rear_steer_rate_max_radps is not None and not self.rear_steer_rate_max_radps > 0:
             raise ConfigError(f"controller.rear_steer_rate_max_radps: must be a positive number, "
                               f"got {self.rear_steer_rate_max_radps!r}")
+        eps = self.osqp_eps
+        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not OSQP_EPS_MIN <= eps <= OSQP_EPS_MAX:
+            raise ConfigError(f"controller.osqp_eps: must be a number in [{OSQP_EPS_MIN:g}, {OSQP_EPS_MAX:g}], "
+                              f"got {eps!r}")
+        if not isinstance(self.osqp_polish, bool):
+            raise ConfigError(f"controller.osqp_polish: expected true or false, got {self.osqp_polish!r}")
         if self.kinematic_point not in KINEMATIC_POINTS:
             raise ConfigError(f"controller.kinematic_point: unknown {self.kinematic_point!r}; "
                               f"accepted: {', '.join(KINEMATIC_POINTS)}")
@@ -228,7 +243,7 @@ class MpcController:
     runner ends the run `controller_failed` at rest.
 
     config.kinematic_point: the body point a kinematic model's X, Y describe, "cog" (the thesis)
-    or "rear_axle" (DESIGN.md: of a 2WS car only the rear axle moves along the heading).
+    or "rear_axle" (docs/design.md: of a 2WS car only the rear axle moves along the heading).
     With "rear_axle" the measured CoG state is converted to the rear axle and the reference
     positions are put lr behind the path points along the reference heading, so the CoG is
     still what follows the path; predictions are reported for the CoG. The closest reference
@@ -340,9 +355,14 @@ class MpcController:
     def config(self) -> MpcConfig:
         return self._config
 
+    def _make_backend(self):
+        eps = float(self._config.osqp_eps)
+        return make_backend(self._backend_name, self._a_constraints,
+                            osqp_settings=OsqpSettings(eps_abs=eps, eps_rel=eps, polishing=self._config.osqp_polish))
+
     def reset(self) -> None:
         self._forget()
-        self._backend = make_backend(self._backend_name, self._a_constraints)
+        self._backend = self._make_backend()
 
     def _forget(self) -> None:
         """Everything of a previous run but the QP backend: plan, streaks, references, delays."""
@@ -465,7 +485,7 @@ class MpcController:
                 qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
                 solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
         except Exception as exc:  # noqa: BLE001 - whatever a third-party backend raises is a failed step
-            self._backend = make_backend(self._backend_name, self._a_constraints)
+            self._backend = self._make_backend()
             self._last_exception = f"{type(exc).__name__}: {exc}"[:100]
             failed = QpSolution(x=None, status=QpStatus.BACKEND_ERROR, iterations=0, solve_time_s=0.0)
             return failed, None, QpStatus.BACKEND_ERROR.value

@@ -286,10 +286,13 @@ SOLVERS = ("osqp", "daqp")
 DEFAULT_SOLVER = "daqp"
 
 
-def make_backend(name: str, constraint_matrix: sp.csc_matrix):
-    """Backend by name; raises UnknownSolverError listing the accepted names."""
+def make_backend(name: str, constraint_matrix: sp.csc_matrix, *, osqp_settings: OsqpSettings = OsqpSettings()):
+    """Backend by name; raises UnknownSolverError listing the accepted names.
+
+    osqp_settings: OSQP's stopping tolerances and iteration cap (ignored by DAQP, which is exact).
+    """
     if name == "osqp":
-        return OsqpBackend(constraint_matrix)
+        return OsqpBackend(constraint_matrix, settings=osqp_settings)
     if name == "daqp":
         return DaqpBackend(constraint_matrix)
     raise UnknownSolverError(f"solver: unknown {name!r}; accepted: {', '.join(SOLVERS)}")

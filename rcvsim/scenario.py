@@ -15,10 +15,11 @@ from pathlib import Path as FilePath
 from typing import Any, Mapping, Sequence
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
-from mpc.controller import DELAY_COMPENSATIONS, KINEMATIC_POINTS, ConfigError, MpcConfig
+from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX, OSQP_EPS_MIN, ConfigError,
+                            MpcConfig)
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES
-from mpc.solvers import DEFAULT_SOLVER, SOLVERS
+from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.bounds import check_scenario_bounds
 from rcvsim.config import Fields, ScenarioError, check_number
@@ -47,8 +48,8 @@ _OPENDRIVE_KEYS = ("file", "road", "lane")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "rear_steer_reference", "reference_differences", "kinematic_point", "delay_compensation",
-             "actuator_model", "failure_streak_max")
+             "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "kinematic_point",
+             "delay_compensation", "actuator_model", "failure_streak_max")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -281,6 +282,8 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", 0.9, positive=True),
         "steer_max_rad": mpc_f.number("steer_max_rad", 0.24, positive=True),
         "solver": mpc_f.string("solver", DEFAULT_SOLVER, choices=SOLVERS),
+        "osqp_eps": mpc_f.number("osqp_eps", OsqpSettings.eps_abs, minimum=OSQP_EPS_MIN, maximum=OSQP_EPS_MAX),
+        "osqp_polish": mpc_f.boolean("osqp_polish", OsqpSettings.polishing),
         "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
                                              choices=("zero", "counter_phase")),
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),

@@ -20,7 +20,7 @@ from mpc.types import VehicleState
 from rcvsim.scenario import load_scenario
 from rcvsim.session import simulate
 
-TUNINGS = {  # the thesis's u-turn tunings (DESIGN.md table)
+TUNINGS = {  # the thesis's u-turn tunings (docs/design.md table)
     "kinematic-2ws": ((1, 2000, 100, 100), (1, 1)),
     "dynamic-2ws": ((1, 2000, 100, 100, 10, 0.1), (1, 1)),
     "kinematic-4ws": ((1, 500, 100, 100), (1, 1, 10000)),
@@ -202,7 +202,7 @@ class _FailingBackend:
 def test_failed_qp_falls_back_within_bounds(good, params, monkeypatch):
     real_make = controller_module.make_backend
     monkeypatch.setattr(controller_module, "make_backend",
-                        lambda name, rows: _FailingBackend(real_make(name, rows), good))
+                        lambda name, rows, **settings: _FailingBackend(real_make(name, rows, **settings), good))
     ctrl = _controller("dynamic-4ws", params, hc=19, limits="thesis")
     cfg = ctrl.config
     state = VehicleState(x_m=20.0, y_m=1.0, yaw_rad=0.2, vx_mps=10.0)
@@ -242,7 +242,7 @@ class _ScriptedBackend:
 def test_failure_reason_names_the_streak_start_and_its_last_status(script, last_status, params, monkeypatch):
     real_make = controller_module.make_backend
     monkeypatch.setattr(controller_module, "make_backend",
-                        lambda name, rows: _ScriptedBackend(real_make(name, rows), script))
+                        lambda name, rows, **settings: _ScriptedBackend(real_make(name, rows, **settings), script))
     q, r = TUNINGS["dynamic-4ws"]
     ctrl = MpcController(model="dynamic", steering="4ws", params=params, path=_straight_path(),
                          speed_mps=SPEED_MPS, config=MpcConfig(q=q, r=r, solver="daqp", failure_streak_max=4))

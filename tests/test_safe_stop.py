@@ -74,7 +74,7 @@ def inject(monkeypatch):
     def install(**kwargs) -> _Injector:
         injector = _Injector(**kwargs)
         monkeypatch.setattr(controller_module, "make_backend",
-                            lambda name, rows: _FaultyBackend(real_make(name, rows), injector))
+                            lambda name, rows, **settings: _FaultyBackend(real_make(name, rows, **settings), injector))
         return injector
 
     return install

@@ -2,9 +2,10 @@
 
 The file written (tests/data/pinned_commands.npz) holds, for each case in CASES, the commands
 (steps, 3) [ax, steer_front, steer_rear] of the first STEPS control periods on the bicycle
-plant. It was generated from the code before the controller step was optimised (issue 11), so
-the test checks that the optimisations return the same commands. Regenerate it only when a
-change of results is intended, and say so in the commit message:
+plant with the exact QP solver (DAQP). It was generated from the code before the controller
+step was optimised (issue 11), on an Intel Xeon, so the test checks that the optimisations
+return the same commands on any machine. Regenerate it only when a change of results is
+intended, and say so in the commit message:
 
     OMP_NUM_THREADS=1 python tools/record_pinned_commands.py
 """
@@ -28,7 +29,8 @@ CASES = {
     "downhill_uturn_dynamic_4ws": ("downhill_uturn", "dynamic-4ws", ["path.uturn.lead_in_m=15"]),
     "sturn_kinematic_2ws": ("sturn", "kinematic-2ws", ["start.lateral_offset_m=1.0"]),
 }
-SOLVERS = ("osqp", "daqp")
+# The recorded solver: exact, so a recording made on one CPU holds on another (see the test).
+RECORDED_SOLVER = "daqp"
 DEFAULT_OUT = FilePath(__file__).resolve().parents[1] / "tests" / "data" / "pinned_commands.npz"
 
 
@@ -43,21 +45,24 @@ class CommandRecorder:
         self.commands.append((c.ax_mps2, c.steer_front_rad, c.steer_rear_rad))
 
 
-def record(case: str, solver: str, *, steps: int = STEPS) -> np.ndarray:
-    """Commands (steps, 3) of one case with one QP solver on the bicycle plant."""
-    scenario_name, controller, overrides = CASES[case]
-    scenario = load_scenario(scenario_name, overrides=[*overrides, f"mpc.solver={solver}",
+def record(case: str, solver: str, *, steps: int = STEPS, overrides: tuple[str, ...] = ()):
+    """(commands (steps, 3), RunResult) of one case with one QP solver on the bicycle plant.
+
+    overrides: more scenario overrides (e.g. OSQP's tolerance), after the case's own.
+    """
+    scenario_name, controller, case_overrides = CASES[case]
+    scenario = load_scenario(scenario_name, overrides=[*case_overrides, f"mpc.solver={solver}", *overrides,
                                                        f"duration_s={steps * TS_S:.6f}"])
     recorder = CommandRecorder()
-    simulate(scenario=scenario, controller=controller, plant="bicycle", observers=(recorder,))
-    return np.asarray(recorder.commands[:steps])
+    result = simulate(scenario=scenario, controller=controller, plant="bicycle", observers=(recorder,))
+    return np.asarray(recorder.commands[:steps]), result
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=FilePath, default=DEFAULT_OUT)
     args = parser.parse_args()
-    arrays = {f"{case}__{solver}": record(case, solver) for case in CASES for solver in SOLVERS}
+    arrays = {f"{case}__{RECORDED_SOLVER}": record(case, RECORDED_SOLVER)[0] for case in CASES}
     np.savez_compressed(args.out, **arrays)
     for name, commands in arrays.items():
         print(f"{name}: {commands.shape}, max |steer_front| {np.max(np.abs(commands[:, 1])):.4f} rad")
