@@ -53,3 +53,101 @@ def _central_difference(fun, x: np.ndarray) -> np.ndarray:
 def central_difference():
     """central_difference(fun, x) -> d fun / d x, the finite-difference reference for Jacobians."""
     return _central_difference
+
+
+# Numbers recorded on another machine (docs/*.json) are compared to this relative tolerance.
+# The runs are deterministic on one machine; across CPUs, OpenBLAS picks another kernel and the
+# products round differently in the last bit. Through DAQP (exact) and a closed loop of ~1000
+# periods that moves the committed metrics by 2e-12 to 6e-12 relative (measured on five kernels
+# against a recording from an Intel Xeon); 1e-9 leaves over 100x. Strings, booleans and
+# integers (statuses, searched indices) must be equal.
+RECORDED_RTOL = 1e-9
+
+
+def _assert_recorded_row(actual: dict, expected: dict, *, rtol: float = RECORDED_RTOL) -> None:
+    assert set(actual) == set(expected), sorted(set(actual) ^ set(expected))
+    for key, want in expected.items():
+        got = actual[key]
+        if isinstance(want, float) and not isinstance(got, bool) and isinstance(got, (int, float)):
+            assert got == pytest.approx(want, rel=rtol, abs=0.0), (key, got, want)
+        else:
+            assert got == want, (key, got, want)
+
+
+@pytest.fixture
+def assert_recorded_row():
+    """assert_recorded_row(actual, expected, *, rtol=RECORDED_RTOL): a result row equals one
+    recorded on another machine, floats to rtol (see RECORDED_RTOL), everything else exactly."""
+    return _assert_recorded_row
+
+
+def _processes(where) -> list[tuple[int, str]]:
+    """(pid, command) of the live processes whose /proc/PID/stat fields satisfy where(pgrp, ppid)."""
+    import os
+    from pathlib import Path
+
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
+            continue
+        # Fields after the command name (which may hold spaces) in parentheses: state ppid pgrp.
+        state, ppid, pgrp = stat[stat.rindex(")") + 2:].split()[:3]
+        if state != "Z" and where(int(pgrp), int(ppid)):
+            found.append((int(entry.name), command))
+    return found
+
+
+@pytest.fixture
+def processes_in_group():
+    """processes_in_group(pgid) -> [(pid, command)] of the live processes in that process group."""
+    return lambda pgid: _processes(lambda pgrp, ppid: pgrp == pgid)
+
+
+def _ancestors() -> set[int]:
+    import os
+
+    pids, pid = set(), os.getppid()
+    while pid > 1 and pid not in pids:
+        pids.add(pid)
+        try:
+            stat = open(f"/proc/{pid}/stat").read()
+        except OSError:
+            break
+        pid = int(stat[stat.rindex(")") + 2:].split()[1])
+    return pids
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_process_outlives_the_suite():
+    """The suite's own children must be gone when it ends: a process in pytest's process group
+    (tests start subprocesses in it unless they give them a session of their own) whose parent
+    is pytest, or init (an orphan: its parent, a test's child, ended without it), was left
+    behind by a test. It is killed and reported. Pytest's ancestors and the other commands of
+    its pipeline share the group but have other parents; multiprocessing's resource tracker is
+    pytest's child by design and ends when pytest does (at the end of its pipe)."""
+    import os
+    import signal
+    import time
+
+    yield
+    ancestors, group, pytest_pid = _ancestors(), os.getpgrp(), os.getpid()
+
+    def strays():
+        return [(pid, cmd) for pid, cmd in _processes(lambda pgrp, ppid: pgrp == group and ppid in (pytest_pid, 1))
+                if pid not in ancestors and "multiprocessing.resource_tracker" not in cmd]
+
+    deadline = time.monotonic() + 5.0   # a child that is exiting gets a moment to finish
+    while strays() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = strays()
+    for pid, _ in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert left == [], f"processes the tests started are still running: {left}"

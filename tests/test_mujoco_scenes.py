@@ -37,9 +37,41 @@ def test_there_are_scenes():
     assert {"rcv.xml", "scene.xml"} <= names
 
 
-def test_committed_xml_matches_generator(params, mj):
+# MuJoCo's XML writer prints numbers to 6 significant digits (gainprm="13333.3"), and its text
+# changes between versions (4.2 stopped writing mass="0"); so the committed file is checked by
+# what it compiles to. 6 digits round by at most 5e-6 relative.
+XML_WRITER_RTOL = 1e-5
+# What the plant relies on: sizes, tree, masses and inertias, joints, actuators, contact geoms.
+COMPILED_FIELDS = ("nq", "nv", "nu", "nbody", "njnt", "ngeom", "nsite", "nkey",
+                   "body_parentid", "body_pos", "body_quat", "body_ipos", "body_iquat", "body_mass",
+                   "body_inertia", "jnt_type", "jnt_bodyid", "jnt_axis", "jnt_pos", "jnt_range",
+                   "jnt_limited", "jnt_stiffness", "qpos_spring", "dof_damping", "dof_armature",
+                   "dof_frictionloss", "actuator_trntype", "actuator_trnid", "actuator_gear",
+                   "actuator_ctrlrange", "actuator_ctrllimited", "actuator_gainprm", "actuator_biasprm",
+                   "actuator_biastype", "actuator_forcerange", "geom_type", "geom_bodyid", "geom_size",
+                   "geom_pos", "geom_quat", "geom_friction", "geom_contype", "geom_conaffinity",
+                   "geom_condim", "geom_priority", "key_qpos", "opt.timestep", "opt.gravity",
+                   "opt.integrator", "opt.cone")
+
+
+def _field(model: mujoco.MjModel, name: str):
+    value = model
+    for part in name.split("."):
+        value = getattr(value, part)
+    return np.asarray(value)
+
+
+def test_committed_xml_compiles_to_the_generator_s_model(params, mj):
     # tools/generate_rcv_mjcf.py writes these; regenerate after editing params.yaml.
-    assert (ASSETS / "rcv" / "rcv.xml").read_text() == mjmodel.vehicle_xml(params, mj)
+    committed = mujoco.MjModel.from_xml_path(str(ASSETS / "rcv" / "rcv.xml"))
+    generated = mjmodel.build_vehicle_spec(params, mj).compile()
+    for name in COMPILED_FIELDS:
+        np.testing.assert_allclose(_field(committed, name), _field(generated, name), rtol=XML_WRITER_RTOL,
+                                   atol=1e-12, err_msg=name)
+    for obj, count in ((mujoco.mjtObj.mjOBJ_BODY, "nbody"), (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),
+                       (mujoco.mjtObj.mjOBJ_ACTUATOR, "nu"), (mujoco.mjtObj.mjOBJ_GEOM, "ngeom")):
+        assert [mujoco.mj_id2name(committed, obj, i) for i in range(getattr(committed, count))] == \
+            [mujoco.mj_id2name(generated, obj, i) for i in range(getattr(generated, count))], count
     assert (ASSETS / "rcv" / "scene.xml").read_text() == mjmodel.scene_xml()
 
 

@@ -74,7 +74,7 @@ def test_search_goes_sharper_while_the_limits_hold(monkeypatch):
     assert cell.radius_m == pytest.approx(2.0 / __import__("math").tan(0.5 * 0.24))
 
 
-def test_cells_run_on_the_sweep_engine_give_the_table_s_numbers():
+def test_cells_run_on_the_sweep_engine_give_the_table_s_numbers(assert_recorded_row):
     """`reproduce --workers N` runs cells as tasks of the sweep engines; each cell is the same
     deterministic run, so the numbers are those of docs/reproduction.json (bicycle s-turn)."""
     from pathlib import Path
@@ -89,14 +89,17 @@ def test_cells_run_on_the_sweep_engine_give_the_table_s_numbers():
     run_rows("local", jobs, workers=2, on_result=lambda r: rows.update({r["index"]: r["row"]}),
              task=reproduce.run_cell_job)
     for job in jobs:
-        assert rows[job.index] == expected[(job.test, job.controller, job.plant)]
+        assert_recorded_row(rows[job.index], expected[(job.test, job.controller, job.plant)])
 
 
 @pytest.mark.slow
-def test_reproduce_on_two_workers_gives_the_committed_bicycle_table(tmp_path):
+def test_reproduce_on_two_workers_gives_the_committed_bicycle_table(tmp_path, assert_recorded_row):
     from pathlib import Path
 
     assert main(["reproduce", "--plant", "bicycle", "--workers", "2", "--out", str(tmp_path), "--quiet"]) == 0
     table = json.loads((Path(__file__).resolve().parent.parent / "docs" / "reproduction.json").read_text())
     committed = [r for r in table["rows"] if r["plant"] == "bicycle"]
-    assert json.loads((tmp_path / "reproduction.json").read_text())["rows"] == committed
+    rows = json.loads((tmp_path / "reproduction.json").read_text())["rows"]
+    assert len(rows) == len(committed)
+    for row, want in zip(rows, committed):
+        assert_recorded_row(row, want)

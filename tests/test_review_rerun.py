@@ -186,13 +186,17 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def test_streams_to_a_running_viewer(tmp_path):
+def test_streams_to_a_running_viewer(tmp_path, processes_in_group):
     rerun_exe = Path(sys.executable).with_name("rerun")
     if not rerun_exe.exists():
         pytest.skip("no rerun executable next to the Python interpreter")
     port = _free_port()
+    # The `rerun` launcher starts the viewer binary as its child; terminating the launcher alone
+    # left the viewer running (re-parented to init, listening on its port) after the suite. In a
+    # session of its own, the whole group can be ended and checked.
     server = subprocess.Popen([str(rerun_exe), "--serve-grpc", "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                              start_new_session=True)
     try:
         _wait_listening(port)
         scenario = load_scenario("uturn", overrides=["duration_s=0.6"])
@@ -204,8 +208,28 @@ def test_streams_to_a_running_viewer(tmp_path):
         assert recorder.finish(result.trace, result.metrics) == tmp_path / "run.rrd"
         assert recorder.warnings == []
     finally:
-        server.terminate()
-        server.wait(timeout=10)
+        _end_process_group(server, members=lambda: processes_in_group(server.pid))
+    assert processes_in_group(server.pid) == []
+
+
+def _end_process_group(process: subprocess.Popen, *, members, timeout_s: float = 10.0) -> None:
+    """SIGTERM the process's group, then SIGKILL what is left; members() lists the group."""
+    import os
+    import signal
+    import time
+
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(process.pid, sig)
+        except ProcessLookupError:
+            break
+        deadline = time.monotonic() + timeout_s
+        while members() and time.monotonic() < deadline:
+            process.poll()
+            time.sleep(0.05)
+        if not members():
+            break
+    process.wait(timeout=timeout_s)
 
 
 def _wait_listening(port: int, *, timeout_s: float = 10.0) -> None:
