@@ -1,35 +1,66 @@
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed
+# Exact versions of everything installed (tools/lock.py); `make lock` refreshes it.
+LOCK := requirements/lock.txt
+PIP_LOCKED := $(PY) -m pip install --quiet -c $(LOCK)
+RUN_STAMP := $(VENV)/.installed-run
+TEST_STAMP := $(VENV)/.installed-test
+# `make test-latest` and `make lock`: the newest versions pyproject.toml allows, in a venv of their own.
+LATEST := .venv-latest
+LATEST_PY := $(LATEST)/bin/python
+# The generated documents, by the target that regenerates each (docs/README.md lists them).
+# They run two at a time (one core each); docs-bench runs after them, alone, since it times.
+DOCS := docs-reproduction docs-delays-bicycle docs-delays-mujoco docs-recorded-tracks docs-opendrive \
+        docs-estimation docs-studies docs-bounds
+STUDIES := sturn_noisy_seeds friction_map uturn_sharpness_bicycle uturn_sharpness_mujoco
 
-.PHONY: run test test-slow reproduce bench studies estimation clean
+.PHONY: run test test-slow test-latest lock reproduce bench studies estimation docs $(DOCS) docs-bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
-	touch $(STAMP)
+# What running needs: the runtime dependencies only (no test extra, no Ray).
+$(RUN_STAMP): $(PY) pyproject.toml $(LOCK)
+	$(PIP_LOCKED) --upgrade pip
+	$(PIP_LOCKED) -e .
+	touch $(RUN_STAMP)
 
-run: $(STAMP)
+$(TEST_STAMP): $(RUN_STAMP)
+	$(PIP_LOCKED) -e '.[test]'
+	touch $(TEST_STAMP)
+
+run: $(RUN_STAMP)
 	$(PY) -m rcvsim run downhill_uturn
 
-test: $(STAMP)
+test: $(TEST_STAMP)
 	$(PY) -m pytest -q
 
-test-slow: $(STAMP)
+test-slow: $(TEST_STAMP)
 	$(PY) -m pytest -q -m slow
 
-reproduce: $(STAMP)
+# The fast suite on the newest versions the ranges allow, without the lock: a registry change
+# shows here, named (tools/lock.py diff prints what moved), before users meet it.
+test-latest:
+	rm -rf $(LATEST)
+	$(PYTHON) -m venv $(LATEST)
+	$(LATEST_PY) -m pip install --quiet --upgrade pip
+	$(LATEST_PY) -m pip install --quiet -e '.[test,bench]'
+	$(LATEST_PY) tools/lock.py diff --python $(LATEST_PY) --lock $(LOCK)
+	$(LATEST_PY) -m pytest -q
+
+# Refresh the lock, only when the fast suite passes on the newest versions.
+lock: test-latest
+	$(LATEST_PY) tools/lock.py write --python $(LATEST_PY) --out $(LOCK)
+
+reproduce: $(TEST_STAMP)
 	$(PY) -m rcvsim reproduce --plant both
 
-bench: $(STAMP)
+bench: $(TEST_STAMP)
 	$(PY) -m rcvsim bench
 
 # The built-in studies (docs/studies.md); a stopped one resumes where it stopped.
-studies: $(STAMP)
+studies: $(TEST_STAMP)
 	$(PY) -m rcvsim sweep scenarios/sweeps/sturn_noisy_seeds.yaml --out runs/studies/sturn_noisy_seeds
 	$(PY) -m rcvsim sweep scenarios/sweeps/friction_map.yaml --out runs/studies/friction_map
 	$(PY) -m rcvsim sweep scenarios/sweeps/uturn_sharpness_bicycle.yaml --out runs/studies/uturn_sharpness_bicycle
@@ -37,9 +68,51 @@ studies: $(STAMP)
 
 # Issue 15: the EKF against the raw measurements on the noisy s-turn (docs/estimation.md); resumes
 # where it stopped, then writes docs/estimation_table.md.
-estimation: $(STAMP)
+estimation: $(TEST_STAMP)
 	OMP_NUM_THREADS=1 $(PY) -m rcvsim sweep scenarios/sweeps/sturn_noisy_ekf.yaml --out runs/studies/sturn_noisy_ekf --workers 1
 	$(PY) tools/estimation_table.py
 
+# Every generated document, made anew from this checkout (commit first: each names its commit).
+docs: $(TEST_STAMP)
+	$(MAKE) -j2 $(DOCS)
+	$(MAKE) docs-bench
+
+docs-reproduction: $(TEST_STAMP)
+	$(PY) -m rcvsim reproduce --plant both --out docs --quiet
+
+docs-delays-bicycle: $(TEST_STAMP)
+	$(PY) tools/real_vehicle_delays.py
+
+docs-delays-mujoco: $(TEST_STAMP)
+	$(PY) tools/real_vehicle_delays.py --plant mujoco
+
+docs-recorded-tracks: $(TEST_STAMP)
+	$(PY) tools/recorded_tracks.py --workers 1
+
+docs-opendrive: $(TEST_STAMP)
+	OMP_NUM_THREADS=1 $(PY) tools/opendrive_runs.py
+
+# The EKF study from scratch (a resumed sweep could keep rows of older code), then its table.
+docs-estimation: $(TEST_STAMP)
+	rm -rf runs/docs/sturn_noisy_ekf
+	OMP_NUM_THREADS=1 $(PY) -m rcvsim sweep scenarios/sweeps/sturn_noisy_ekf.yaml --out runs/docs/sturn_noisy_ekf --workers 1 --quiet
+	$(PY) tools/estimation_table.py --sweep runs/docs/sturn_noisy_ekf
+
+# The studies from scratch, their tables and figures copied into docs/studies/<name>/.
+docs-studies: $(TEST_STAMP)
+	for study in $(STUDIES); do \
+	  rm -rf runs/docs/$$study && \
+	  $(PY) -m rcvsim sweep scenarios/sweeps/$$study.yaml --out runs/docs/$$study --workers 1 --quiet && \
+	  mkdir -p docs/studies/$$study && \
+	  cp runs/docs/$$study/results.csv runs/docs/$$study/summary.csv runs/docs/$$study/summary.md \
+	     runs/docs/$$study/*.png docs/studies/$$study/ || exit 1; \
+	done
+
+docs-bounds: $(TEST_STAMP)
+	$(PY) -m rcvsim.bounds > docs/bounds.md.tmp && mv docs/bounds.md.tmp docs/bounds.md
+
+docs-bench: $(TEST_STAMP)
+	$(PY) -m rcvsim bench --out docs/bench.json
+
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) $(LATEST) runs
