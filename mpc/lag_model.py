@@ -14,7 +14,7 @@ vx) - delta, axle force F = -C alpha). Inputs are the commanded steering angles,
 
 One step of Ts (all functions take batches, z (..., nz), u (..., nu)):
 
-* vehicle rows: forward Euler of eq 4.2 (heading from r, DESIGN.md), with the axle forces from
+* vehicle rows: forward Euler of eq 4.2 (heading from r, docs/design.md), with the axle forces from
   the slip angles' mean over the step (below) and the force directions from the actual
   steering angles at its start;
 * servo rows, exact for a command held over the step: delta+ = a delta + (1 - a) delta_cmd,

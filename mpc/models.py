@@ -1,7 +1,7 @@
 """Discrete bicycle models of the thesis (eq 4.1, 4.2, 4.8-4.11) with analytic Jacobians.
 
 Both models are forward-Euler discretisations z(k+1) = z(k) + Ts * f(z(k), u(k)) of the
-continuous equations, with the corrections listed in DESIGN.md:
+continuous equations, with the corrections listed in docs/design.md:
 
 * rear steering is measured like the front (positive turns the wheel left), so yaw rate is
   vx (tan df - tan dr) / L and the rear lateral force enters the longitudinal balance as
@@ -84,7 +84,7 @@ class KinematicBicycle(KinematicPoint, SteeredBicycle):
     """Kinematic bicycle (eq 4.1): the point (X, Y) moves along the heading, without side slip.
 
     Of a 2WS car that holds for the rear axle, not the CoG, which slips sideways in a turn
-    (DESIGN.md). point_behind_cog_m says which body point X, Y are: 0 takes the CoG as the
+    (docs/design.md). point_behind_cog_m says which body point X, Y are: 0 takes the CoG as the
     thesis does, params.lr_m the rear axle. state_vector converts a CoG state to that point.
     """
 
@@ -140,7 +140,7 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
     mass_kg defaults to params.mass_kg; the reproduction plant passes params.thesis_mass_kg
     (m + mj, as printed in eq 4.2). printed_heading=True integrates heading with the kinematic
     relation of eq 4.2b as printed, instead of from the yaw-rate state (the correction of
-    DESIGN.md); it exists only to reproduce the thesis's numbers.
+    docs/design.md); it exists only to reproduce the thesis's numbers.
     """
 
     params: VehicleParams
@@ -213,7 +213,7 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
 
         The lateral modes decay with time constants ~ m vx / (Cf + Cr) and Jz vx / (Cf lf^2 +
         Cr lr^2); forward Euler over a period longer than twice that is unstable (below ~2.2 m/s
-        at Ts = 0.03 s, DESIGN.md), and a prediction model that diverges cannot steer. So the
+        at Ts = 0.03 s, docs/design.md), and a prediction model that diverges cannot steer. So the
         period is split into sub-steps no longer than the faster time constant; from ~5 m/s up
         (the thesis's speeds) it is one step, the thesis's discretisation.
         """

@@ -42,6 +42,7 @@ from mpc.condensed import constraint_matrix
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, make_backend
 from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.files import write_json_atomic
+from rcvsim.provenance import provenance
 from rcvsim.scenario import load_scenario
 from rcvsim.session import build_world, simulate
 
@@ -474,5 +475,7 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
     results["bench_wall_s"] = time.perf_counter() - started
     print(f"bench: {results['bench_wall_s']:.1f} s")
     if out is not None:
-        write_json_atomic(out, results)
+        command = (f"python -m rcvsim bench --out {out}" + (f" --plant {plants[0]}" if len(plants) == 1 else "")
+                   + (" --quick" if quick else ""))
+        write_json_atomic(out, {"provenance": provenance(command), **results})
     return results

@@ -1,4 +1,4 @@
-"""Run metrics (DESIGN.md "Metrics"), computed from a trace."""
+"""Run metrics (docs/design.md "Metrics"), computed from a trace."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def max_deviation_after_capture_m(deviation_m: np.ndarray, *, ts_s: float) -> fl
 
 def lane_metrics(trace: Trace, *, road, params) -> dict:
     """Whether the car left its lane: ε beyond half the paved width minus half the car's width
-    (DESIGN.md), and when it first did (None if never). A run can complete and still have."""
+    (docs/design.md), and when it first did (None if never). A run can complete and still have."""
     limit = 0.5 * road.width_m - 0.5 * params.width_m
     deviation = trace.column("deviation_m")
     beyond = np.flatnonzero(deviation > limit) if len(deviation) else np.zeros(0, dtype=int)

@@ -9,7 +9,7 @@ changes within stated acceleration and deceleration limits:
   the inside of the turn helps), within lateral_accel_max * cos(bank) cos(grade);
 * longitudinal: accelerating uphill and braking downhill cost g sin(grade) of the ax budget.
 
-The profile is computed once from the road and handed to the controllers as data (DESIGN.md):
+The profile is computed once from the road and handed to the controllers as data (docs/design.md):
 speed and its rate of change along the path, one value per path point.
 """
 

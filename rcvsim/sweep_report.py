@@ -15,6 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rcvsim.files import save_figure_atomic, write_text_atomic
+from rcvsim.provenance import provenance_line
 from rcvsim.sweep import csv_text
 from rcvsim.sweep_spec import Figure, SweepSpec
 
@@ -79,8 +80,9 @@ def _fmt(value: Any, digits: int = 4) -> str:
     return str(value)
 
 
-def summary_markdown(summary: Sequence[dict], *, spec: SweepSpec, total: int) -> str:
-    lines = [f"# Sweep of {FilePath(spec.scenario).name}", "",
+def summary_markdown(summary: Sequence[dict], *, spec: SweepSpec, total: int, command: str) -> str:
+    """summary.md; command: the sweep's command line (its provenance line)."""
+    lines = [f"# Sweep of {FilePath(spec.scenario).name}", "", provenance_line(command), "",
              f"{total} runs; axes: {', '.join(f'{n} ({len(v)})' for n, v in spec.axes)}; "
              f"grouped by {', '.join(spec.group_by) or 'nothing (one group)'}. "
              f"Each metric: mean ± std (sample) [min, max] over the runs that produced it.", ""]
@@ -103,7 +105,8 @@ def write_report(lines: Sequence[dict], *, spec: SweepSpec, out_dir: FilePath) -
     (rcvsim.sweep.table_rows, one a row); return the names written."""
     summary = summarise(lines, spec=spec)
     write_text_atomic(out_dir / "summary.csv", summary_csv(summary, spec=spec))
-    write_text_atomic(out_dir / "summary.md", summary_markdown(summary, spec=spec, total=len(lines)))
+    command = f"python -m rcvsim sweep {_shown_path(spec.source)} --out {_shown_path(out_dir)}"
+    write_text_atomic(out_dir / "summary.md", summary_markdown(summary, spec=spec, total=len(lines), command=command))
     written = ["summary.csv", "summary.md"]
     for figure in spec.figures:
         name = (f"heat_{figure.metric}_{figure.x}_{figure.y}.png" if figure.y
@@ -111,6 +114,14 @@ def write_report(lines: Sequence[dict], *, spec: SweepSpec, out_dir: FilePath) -
         write_figure(lines, figure, out_dir / name, spec=spec)
         written.append(name)
     return written
+
+
+def _shown_path(path: FilePath) -> str:
+    """The path relative to the working directory where it lies below it (as a user typed it)."""
+    try:
+        return str(FilePath(path).resolve().relative_to(FilePath.cwd()))
+    except ValueError:
+        return str(path)
 
 
 def _controllers(lines: Sequence[dict], spec: SweepSpec) -> list[str]:

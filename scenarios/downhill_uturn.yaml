@@ -8,7 +8,7 @@ notes: >
   rest, the speed overshoots to ~16.6 m/s on the slope and has settled (13.95 m/s, slope and
   drag balanced) only after ~180 m; with shorter straights the deviation depends mostly on
   where in that overshoot the turn begins (0.06-0.37 m for 60-150 m). At 50 kph this turn needs ~10.5 m/s^2 of true
-  lateral acceleration: more than a tyre with mu 0.9 can give (see DESIGN.md); the bicycle
+  lateral acceleration: more than a tyre with mu 0.9 can give (see docs/design.md); the bicycle
   plant's linear tyres make it anyway, the MuJoCo car cannot.
 path:
   spacing_m: 0.01

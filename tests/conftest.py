@@ -64,7 +64,8 @@ def central_difference():
 RECORDED_RTOL = 1e-9
 
 
-def _assert_recorded_row(actual: dict, expected: dict, *, rtol: float = RECORDED_RTOL) -> None:
+def _assert_recorded_row(actual: dict, expected: dict, *, rtol: float | None = None) -> None:
+    rtol = RECORDED_RTOL if rtol is None else rtol
     assert set(actual) == set(expected), sorted(set(actual) ^ set(expected))
     for key, want in expected.items():
         got = actual[key]
@@ -76,8 +77,8 @@ def _assert_recorded_row(actual: dict, expected: dict, *, rtol: float = RECORDED
 
 @pytest.fixture
 def assert_recorded_row():
-    """assert_recorded_row(actual, expected, *, rtol=RECORDED_RTOL): a result row equals one
-    recorded on another machine, floats to rtol (see RECORDED_RTOL), everything else exactly."""
+    """assert_recorded_row(actual, expected, *, rtol=None): a result row equals one recorded on
+    another machine, floats to rtol (None: RECORDED_RTOL), everything else exactly."""
     return _assert_recorded_row
 
 

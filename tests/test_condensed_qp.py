@@ -2,7 +2,7 @@
 
 Prediction matrices against stepping the error model forward; the QP cost against the cost
 summed directly; the constraint rows against the input and rate limits; and the known answer
-of DESIGN.md: unconstrained, with Hc = Hp and a DARE terminal cost, the MPC's first move is the
+of docs/design.md: unconstrained, with Hc = Hp and a DARE terminal cost, the MPC's first move is the
 LQR gain's and its optimal cost is the LQR cost.
 """
 

@@ -1,5 +1,5 @@
 """Prediction models (mpc.models): analytic Jacobians against central finite differences,
-plus the sign conventions of DESIGN.md the Jacobians rest on."""
+plus the sign conventions of docs/design.md the Jacobians rest on."""
 
 from __future__ import annotations
 
@@ -93,7 +93,7 @@ def test_jacobians_accept_batches(kind, params, rng):
 
 
 def test_kinematic_yaw_rate_sign_convention(params):
-    """DESIGN.md: yaw rate = vx (tan df - tan dr) / L; counter-phase dr = -df doubles it."""
+    """docs/design.md: yaw rate = vx (tan df - tan dr) / L; counter-phase dr = -df doubles it."""
     model = KinematicBicycle(params=params, four_wheel_steering=True)
     z = np.array([10.0, 0.3, 1.0, 2.0])
     front_only = model.derivatives(z, np.array([0.0, 0.1, 0.0]))
@@ -106,7 +106,7 @@ def test_kinematic_yaw_rate_sign_convention(params):
 
 
 def test_dynamic_heading_integrates_the_yaw_rate_state(params):
-    """DESIGN.md correction: psi_dot = r (the state), not the kinematic vx tan(df) / L."""
+    """docs/design.md correction: psi_dot = r (the state), not the kinematic vx tan(df) / L."""
     corrected = DynamicBicycle(params=params)
     printed = DynamicBicycle(params=params, printed_heading=True)
     z = np.array([12.0, 0.0, 0.0, 0.0, 0.2, 0.4])
@@ -137,7 +137,7 @@ def test_unknown_model_kind_is_rejected(params):
 
 @pytest.mark.parametrize("vx_mps", [2.0, 3.0, 4.0])
 def test_dynamic_model_substeps_below_the_euler_limit(vx_mps, params):
-    """Forward Euler of the lateral modes is unstable at Ts = 0.03 s below ~2.2 m/s (DESIGN.md);
+    """Forward Euler of the lateral modes is unstable at Ts = 0.03 s below ~2.2 m/s (docs/design.md);
     the prediction model sub-steps there, so its lateral block stays a contraction, and its
     Jacobians still match finite differences of its step (the linearisation point is held over
     the sub-steps, which leaves ~0.006 in A and ~0.02 in B at these speeds, mostly in the

@@ -102,4 +102,6 @@ def test_reproduce_on_two_workers_gives_the_committed_bicycle_table(tmp_path, as
     rows = json.loads((tmp_path / "reproduction.json").read_text())["rows"]
     assert len(rows) == len(committed)
     for row, want in zip(rows, committed):
-        assert_recorded_row(row, want)
+        # The sensor-noise row follows near-ties of DAQP's active set, which the BLAS kernel's
+        # rounding can tip: measured 1.6e-5 relative between an Intel Xeon and an AMD EPYC.
+        assert_recorded_row(row, want, rtol=1e-3 if row["test"] == "sturn_noisy" else None)

@@ -1,5 +1,5 @@
 """Scenario loading (rcvsim.scenario): exact error messages for bad keys, values and files;
-the registered scenarios carry the thesis's settings (DESIGN.md table); --set overrides."""
+the registered scenarios carry the thesis's settings (docs/design.md table); --set overrides."""
 
 from __future__ import annotations
 
@@ -174,7 +174,7 @@ def test_a_scenario_with_only_a_path_and_a_speed_runs_every_controller(tmp_path)
 
 # --- the registered scenarios carry the thesis's settings ------------------------------------
 
-# DESIGN.md "Thesis tests": (q, r, steering rate limit) per test and controller.
+# docs/design.md "Thesis tests": (q, r, steering rate limit) per test and controller.
 K, D = (1, 100, 100, 100), (1, 100, 100, 100, 10, 0.1)
 THESIS_TUNINGS = {
     "uturn": {"kinematic-2ws": ((1, 2000, 100, 100), (1, 1), 0.15),

@@ -25,6 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 from rcvsim.estimation.consistency import NEES_DOF, nees_band
+from rcvsim.provenance import provenance_line
 CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
 STATES = (("x_m", "x [m]"), ("y_m", "y [m]"), ("yaw_rad", "ψ [rad]"), ("vx_mps", "vx [m/s]"),
           ("vy_mps", "vy [m/s]"), ("yaw_rate_radps", "r [rad/s]"))
@@ -103,8 +104,8 @@ def main() -> None:
     args = parser.parse_args()
     rows = _rows(args.sweep / "results.csv")
     seeds = sorted({int(r["seed"]) for r in rows})
-    text = ["<!-- Written by tools/estimation_table.py from scenarios/sweeps/sturn_noisy_ekf.yaml "
-            "(`make estimation`); do not edit. -->", "",
+    text = ["# The EKF against the raw measurements on the noisy s-turn", "",
+            provenance_line("make estimation"), "",
             f"sturn_noisy on MuJoCo, seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), each MPC without an "
             f"estimator and with the EKF ({len(rows)} runs). Means over the seeds; the NEES band is that of "
             f"the mean of M = {len(seeds)} runs' average NEES ({NEES_DOF} dof).", "",

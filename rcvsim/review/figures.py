@@ -4,7 +4,7 @@ Every figure is its own PNG, as in the thesis, so a reader can hold them side by
 printed ones. matplotlib's Agg backend: no display needed; bare Figures (no pyplot registry, so
 nothing to close), the run figures with fixed margins (constrained layout measured every text
 twice: ~40 % of the drawing time). The thesis's "ay" is v̇y (see
-DESIGN.md); the lateral-acceleration figure shows both, labelled so.
+docs/design.md); the lateral-acceleration figure shows both, labelled so.
 """
 
 from __future__ import annotations
