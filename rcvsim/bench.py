@@ -41,7 +41,8 @@ import numpy as np
 from mpc.condensed import constraint_matrix
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, make_backend
 from rcvsim.blas_threads import single_threaded_blas
-from rcvsim.files import write_json_atomic
+from rcvsim.bench_report import render_markdown
+from rcvsim.files import write_json_atomic, write_text_atomic
 from rcvsim.provenance import provenance
 from rcvsim.scenario import load_scenario
 from rcvsim.session import build_world, simulate
@@ -478,4 +479,5 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
         command = (f"python -m rcvsim bench --out {out}" + (f" --plant {plants[0]}" if len(plants) == 1 else "")
                    + (" --quick" if quick else ""))
         write_json_atomic(out, {"provenance": provenance(command), **results})
+        write_text_atomic(out.with_suffix(".md"), render_markdown(results, command=command))
     return results

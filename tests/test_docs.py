@@ -16,7 +16,7 @@ from rcvsim.provenance import PROVENANCE_PREFIX
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 GENERATED_MARKDOWN = ("reproduction.md", "real_vehicle_delays.md", "real_vehicle_delays_mujoco.md",
-                      "recorded_tracks.md", "opendrive_runs.md", "estimation_table.md",
+                      "recorded_tracks.md", "opendrive_runs.md", "estimation_table.md", "bench.md",
                       *sorted(str(p.relative_to(DOCS)) for p in DOCS.glob("studies/*/summary.md")))
 GENERATED_JSON = ("reproduction.json", "real_vehicle_delays.json", "real_vehicle_delays_mujoco.json",
                   "recorded_tracks.json", "bench.json")
@@ -74,7 +74,8 @@ def test_every_relative_link_resolves(document):
 @needs_git
 def test_no_file_cites_a_design_document_outside_the_repository():
     tracked = _git("ls-files").stdout.split()
-    citing = [name for name in tracked if (ROOT / name).is_file() and name != "tests/test_docs.py"
-              and "DESIGN.md" in (ROOT / name).read_text(encoding="utf-8", errors="ignore")]
+    outside = "DESIGN" + ".md"   # the background notes the project started from, not in the repository
+    citing = [name for name in tracked if (ROOT / name).is_file()
+              and outside in (ROOT / name).read_text(encoding="utf-8", errors="ignore")]
     assert citing == []
     assert (DOCS / "design.md").is_file()
