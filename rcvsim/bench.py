@@ -25,7 +25,6 @@ BLAS is held to one thread throughout (rcvsim.blas_threads), as in the closed lo
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import os
 import platform
@@ -43,7 +42,7 @@ from mpc.solvers import DEFAULT_SOLVER, SOLVERS, make_backend
 from rcvsim.blas_threads import single_threaded_blas
 from rcvsim.bench_report import render_markdown
 from rcvsim.files import write_json_atomic, write_text_atomic
-from rcvsim.provenance import provenance
+from rcvsim.provenance import machine, package_versions, provenance
 from rcvsim.scenario import load_scenario
 from rcvsim.session import build_world, simulate
 
@@ -70,25 +69,7 @@ PACKAGES = ("numpy", "scipy", "osqp", "daqp", "mujoco", "threadpoolctl", "cvxpy"
 
 
 def machine_description() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in FilePath("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}"
-
-
-def package_versions() -> dict[str, str | None]:
-    versions: dict[str, str | None] = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
+    return f"{machine()}, Python {platform.python_version()}, {platform.system()}"
 
 
 def _ms(values) -> dict[str, float]:
@@ -450,7 +431,7 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
     """Every section in order; the JSON (out) has one key a section, times in ms unless _s."""
     machine = machine_description()
     print(f"machine: {machine}")
-    versions = package_versions()
+    versions = package_versions(PACKAGES)
     print("versions: " + ", ".join(f"{k} {v or 'missing'}" for k, v in versions.items()))
     started = time.perf_counter()
     with single_threaded_blas():

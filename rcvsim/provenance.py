@@ -34,13 +34,14 @@ def commit() -> str:
     return head + ("+changes" if dirty else "")
 
 
-def _versions() -> dict[str, str]:
-    found = {}
-    for name in VERSIONED_PACKAGES:
+def package_versions(names=VERSIONED_PACKAGES) -> dict[str, str | None]:
+    """{name: installed version, or None where the package is not installed}."""
+    found: dict[str, str | None] = {}
+    for name in names:
         try:
             found[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
-            continue
+            found[name] = None
     return found
 
 
@@ -65,7 +66,8 @@ def provenance(command: str) -> dict:
     """{"command", "commit", "date", "machine", "python", "versions"} of a document made by
     `command` now."""
     return {"command": command, "commit": commit(), "date": datetime.date.today().isoformat(),
-            "machine": machine(), "python": platform.python_version(), "versions": _versions()}
+            "machine": machine(), "python": platform.python_version(),
+            "versions": {name: v for name, v in package_versions().items() if v is not None}}
 
 
 def provenance_line(command: str) -> str:
