@@ -167,6 +167,26 @@ def test_without_noise_the_estimate_is_the_truth():
         assert np.max(error) < 1e-6, name
 
 
+@pytest.mark.parametrize("plant", ["bicycle", "mujoco"])
+def test_with_noise_off_and_the_default_gnss_the_filter_follows_the_car(plant):
+    """Noise off, GNSS at its default 10 Hz with 0.1 s latency: the channels are exact but their
+    models are not (one slip for four wheels, an instantaneous gyro against the heading's mean
+    rate), and a filter that took them as exact lost the car on MuJoCo (vx error rms 583 m/s,
+    off the road at 9 s). Measured over these 20 s: rms errors vx <= 0.2 mm/s, vy 2.3 / 13 mm/s,
+    heading <= 1.2 mrad, position 3 / 0.8 mm (bicycle / MuJoCo); ε 0.0026 -> 0.0081 m on the
+    bicycle (the filter's midpoint propagation against the plant's forward Euler between fixes
+    0.1 s old) and 0.053 -> 0.093 m on MuJoCo. Issue 23 asks for 10 %; this pins the repair."""
+    runs = {}
+    for estimator in ("none", "ekf"):
+        scenario = load_scenario("sturn", overrides=[f"estimator={estimator}", "noise.enabled=false", "duration_s=20"])
+        runs[estimator] = simulate(scenario=scenario, controller="dynamic-4ws", plant=plant)
+    ekf = runs["ekf"].metrics
+    assert runs["ekf"].status == runs["none"].status == "timeout"      # on the road at 20 s, both
+    assert ekf["est_rms_error_vx_mps"] < 0.01 and ekf["est_rms_error_vy_mps"] < 0.05
+    assert ekf["est_rms_error_yaw_rad"] < 0.005 and ekf["est_rms_error_x_m"] < 0.01
+    assert ekf["max_deviation_m"] < 2.0 * runs["none"].metrics["max_deviation_m"] + 0.01
+
+
 def test_through_a_two_second_gnss_outage_the_filter_dead_reckons_and_its_covariance_grows(tmp_path):
     start, end = 4.0, 6.0
     result = _run([f"noise.gnss.outage={{start_s: {start}, duration_s: {end - start}}}"], duration_s=8.0)

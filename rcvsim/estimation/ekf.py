@@ -13,8 +13,10 @@ the estimate the filter would have had with the fix on time. A fix older than th
 dropped (counted in `stale_fixes`).
 
 Noise: R of each channel is its configured variance (GNSS position: sigma^2 plus the RTK
-uniform's rtk^2/3); with noise off every R is 0, floored at R_FLOOR so each update stays a
-division by a positive number; then the updated states equal the measurements to ~1e-9.
+uniform's rtk^2/3) plus what its measurement model leaves out: nothing for GNSS and the gyro,
+which measure states, but the wheel-speed model's error for the wheels (EkfTuning). With noise
+off the sensor variances are 0, floored at R_FLOOR so each update stays a division by a
+positive number; then GNSS and gyro updates take their readings whole.
 Q: the accelerometer's noise through the input Jacobian, a random walk on the yaw rate (the
 model has no steering dynamics), slow random walks on the biases, and a small model-error
 noise on position and velocity (EkfTuning).
@@ -60,6 +62,24 @@ class EkfTuning:
     # (it follows the drive force).
     wheel_slip_sigma: float = 0.01
     wheel_slip_density: float = 0.002
+    # What the wheel-speed model leaves out, whatever the sensor's noise: the model has one slip
+    # k_w for all four wheels, but each wheel slips by its own load and drive force, and its
+    # rolling radius moves with its load. Measured on the MuJoCo car (noise off, sturn and
+    # downhill_uturn, dynamic MPCs): wheel against model 0.01-0.03 m/s at a start from rest,
+    # 0.3-0.5 % of the speed in the turns. As the sensor's noise it is [m/s] plus a share of
+    # the measured speed. Never zero: with noise off the other wheels' and the GNSS's exact
+    # readings contradict a wheel's model by this much, and a filter that took all of them as
+    # exact diverged (vx error rms 583 m/s on the s-turn).
+    wheel_model_sigma_mps: float = 0.02
+    wheel_model_speed_fraction: float = 0.005
+    # The gyro reads the chassis's yaw rate at one instant; the heading's change over a period
+    # is the mean rate, and the chassis yaws at frequencies above the control rate (suspension,
+    # tyres): measured on the MuJoCo car in the s-turn, the two differ by up to 1-2 % of the
+    # rate (~2e-3 rad/s). As a gyro model error [rad/s] and a heading random walk
+    # [rad per sqrt(s)]: with noise off they keep P of r and psi above what the gyro and GNSS
+    # heading contradict each other by, so a heading fix still corrects psi.
+    gyro_model_sigma_radps: float = 0.002
+    heading_density: float = 0.002
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +124,7 @@ class Ekf:
         self._r_position = var(g.position_sigma_m) + (g.rtk_m ** 2 / 3.0 if on else 0.0)
         self._r_heading = var(g.heading_sigma_rad)
         self._r_velocity = var(g.velocity_sigma_mps)
-        self._r_gyro = var(imu.yaw_rate_sigma_radps)
+        self._r_gyro = var(imu.yaw_rate_sigma_radps) + tuning.gyro_model_sigma_radps ** 2
         self._r_wheel = var(w.speed_sigma_mps)
         self._accel_var = imu.accel_sigma_mps2 ** 2 if on else 0.0
         bias_sigma = (imu.yaw_rate_bias_sigma_radps, imu.accel_bias_sigma_mps2, imu.accel_bias_sigma_mps2)
@@ -116,6 +136,7 @@ class Ekf:
         self._q_diagonal[[model.X, model.Y]] = tuning.position_density ** 2 * ts_s
         self._q_diagonal[[model.VX, model.VY]] = tuning.velocity_density ** 2 * ts_s
         self._q_diagonal[model.R] = tuning.yaw_accel_density ** 2 * ts_s
+        self._q_diagonal[model.PSI] = tuning.heading_density ** 2 * ts_s
         self._q_diagonal[model.B_R:model.K_W] = self._bias_var * drift * drift * ts_s
         self._q_diagonal[model.K_W] = tuning.wheel_slip_density ** 2 * ts_s
 
@@ -180,7 +201,7 @@ class Ekf:
         else:
             var[model.PSI] = INITIAL_HEADING_SIGMA_RAD ** 2
         s[model.VX] = float(np.mean(readings.wheel_speeds_mps))
-        var[model.VX] = self._r_wheel / len(readings.wheel_speeds_mps)
+        var[model.VX] = self._wheel_variance(float(np.mean(readings.wheel_speeds_mps))) / len(readings.wheel_speeds_mps)
         var[model.VY] = INITIAL_VY_SIGMA_MPS ** 2 if self._spec.enabled else 0.0
         s[model.R] = readings.yaw_rate_radps
         var[model.R] = self._r_gyro + self._bias_var[0]
@@ -208,8 +229,14 @@ class Ekf:
         for (x, y), steer, speed in zip(self._wheels, steers, readings.wheel_speeds_mps):
             def h_of(s, x=x, y=y, steer=steer):
                 return model.wheel_speed(s, x_m=x, y_m=y, steer_rad=steer)
-            out.append(("wheel", np.array([speed]), h_of, np.array([[self._r_wheel]])))
+            out.append(("wheel", np.array([speed]), h_of, np.array([[self._wheel_variance(speed)]])))
         return out
+
+    def _wheel_variance(self, speed_mps: float) -> float:
+        """The sensor's variance plus the wheel-speed model's own error at this speed."""
+        t = self._tuning
+        model_sigma = t.wheel_model_sigma_mps + t.wheel_model_speed_fraction * abs(speed_mps)
+        return self._r_wheel + model_sigma * model_sigma
 
     def _estimate(self, step: _Step) -> Estimate:
         s, p = step.post, step.post_cov
