@@ -22,13 +22,20 @@ VERSIONED_PACKAGES = ("mujoco", "numpy", "scipy", "osqp", "daqp", "numba")
 PROVENANCE_PREFIX = "_Made by `"
 
 
+# What a document generator writes, and so may differ from HEAD while `make docs` runs without
+# the code it describes having changed.
+GENERATED_PATHS = ("docs", "BENCHMARKS.md")
+
+
 def commit() -> str:
-    """HEAD's short hash, with "+changes" if tracked files differ from it; "unknown" outside git."""
+    """HEAD's short hash, with "+changes" if tracked files other than the documents differ from
+    it; "unknown" outside git."""
+    excluded = [f":(exclude){path}" for path in GENERATED_PATHS]
     try:
         head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"], check=True,
                               capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-                               check=True, capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no",
+                                "--", ".", *excluded], check=True, capture_output=True, text=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + ("+changes" if dirty else "")

@@ -79,3 +79,24 @@ def test_no_file_cites_a_design_document_outside_the_repository():
               and outside in (ROOT / name).read_text(encoding="utf-8", errors="ignore")]
     assert citing == []
     assert (DOCS / "design.md").is_file()
+
+
+def test_a_document_being_regenerated_does_not_mark_the_commit_changed(tmp_path, monkeypatch):
+    """make docs writes document after document; the ones written first must not make the later
+    ones name "+changes": only the code can."""
+    import rcvsim.provenance as provenance
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "table.md").write_text("old\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "one")
+    monkeypatch.setattr(provenance, "ROOT", tmp_path)
+    (tmp_path / "docs" / "table.md").write_text("new\n")
+    assert not provenance.commit().endswith("+changes")
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert provenance.commit().endswith("+changes")
