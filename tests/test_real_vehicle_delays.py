@@ -36,7 +36,7 @@ def test_without_delay_hp5_follows_the_path_at_both_speeds():
 
 
 def test_hp5_oscillates_at_15_kph_but_not_at_10_kph_with_a_0_17_s_latency():
-    """Measured: 15 kph ε 2.08 m, 261 mrad at 0.22 Hz; 10 kph ε 0.07 m, 4 mrad."""
+    """docs/real_vehicle_delays.md: 15 kph ε 1.86 m, 268 mrad at 0.22 Hz; 10 kph ε 0.07 m, 4 mrad."""
     fast, slow = _run("15 kph", 5, 0.17), _run("10 kph", 5, 0.17)
     assert fast["eps_m"] > 1.0 and fast["osc_mrad"] > 100
     assert slow["eps_m"] < 0.15 and slow["osc_mrad"] < 20
@@ -44,14 +44,15 @@ def test_hp5_oscillates_at_15_kph_but_not_at_10_kph_with_a_0_17_s_latency():
 
 
 def test_longer_horizons_oscillate_at_a_smaller_latency():
-    """0.10 s at 15 kph, measured: Hp 5 17 mrad (ε 0.08 m), Hp 10 272 mrad (ε 2.30 m), Hp 20
-    144 mrad (ε 0.46 m)."""
+    """0.10 s at 15 kph (docs/real_vehicle_delays.md): Hp 5 17 mrad (ε 0.08 m), Hp 10 271 mrad
+    (ε 2.10 m), Hp 20 157 mrad (ε 0.51 m)."""
     osc = {hp: _run("15 kph", hp, 0.10)["osc_mrad"] for hp in (5, 10, 20)}
     assert osc[10] > 3 * osc[5] and osc[20] > 3 * osc[5]
 
 
 def test_compensating_the_car_delay_removes_most_of_the_long_horizon_oscillation():
-    """GNSS 0.10 s + actuator 0.05 s, Hp 20 at 15 kph, measured: ε 0.80 -> 0.23 m, osc 239 -> 68 mrad."""
+    """GNSS 0.10 s + actuator 0.05 s, Hp 20 at 15 kph (docs/real_vehicle_delays.md): ε 0.92 -> 0.18 m,
+    osc 220 -> 70 mrad."""
     plain = _run("15 kph", 20, 0.10, dead_time_s=0.05)
     compensated = _run("15 kph", 20, 0.10, dead_time_s=0.05, compensation="predict")
     assert compensated["eps_m"] < 0.5 * plain["eps_m"]
