@@ -170,12 +170,12 @@ def test_without_noise_the_estimate_is_the_truth():
 @pytest.mark.parametrize("plant", ["bicycle", "mujoco"])
 def test_with_noise_off_and_the_default_gnss_the_filter_follows_the_car(plant):
     """Noise off, GNSS at its default 10 Hz with 0.1 s latency: the channels are exact but their
-    models are not (one slip for four wheels, an instantaneous gyro against the heading's mean
-    rate), and a filter that took them as exact lost the car on MuJoCo (vx error rms 583 m/s,
-    off the road at 9 s). Measured over these 20 s: rms errors vx <= 0.2 mm/s, vy 2.3 / 13 mm/s,
-    heading <= 1.2 mrad, position 3 / 0.8 mm (bicycle / MuJoCo); ε 0.0026 -> 0.0081 m on the
-    bicycle (the filter's midpoint propagation against the plant's forward Euler between fixes
-    0.1 s old) and 0.053 -> 0.093 m on MuJoCo. Issue 23 asks for 10 %; this pins the repair."""
+    models are not (one slip for four wheels, the heading turned by the gyro's rate at the start
+    of each period), and a filter that took them as exact lost the car on MuJoCo (vx error rms
+    583 m/s, off the road at 9 s). Measured over these 20 s: rms errors vx <= 0.3 mm/s, vy 2.3 /
+    13 mm/s, heading <= 1.1 mrad, position 3 / 0.7 mm (bicycle / MuJoCo); ε 0.0026 -> 0.0081 m
+    on the bicycle (the filter's midpoint propagation against the plant's forward Euler between
+    fixes 0.1 s old) and 0.053 -> 0.082 m on MuJoCo. Issue 23 asks for 10 %; this pins the repair."""
     runs = {}
     for estimator in ("none", "ekf"):
         scenario = load_scenario("sturn", overrides=[f"estimator={estimator}", "noise.enabled=false", "duration_s=20"])

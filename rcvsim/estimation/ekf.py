@@ -14,12 +14,12 @@ dropped (counted in `stale_fixes`).
 
 Noise: R of each channel is its configured variance (GNSS position: sigma^2 plus the RTK
 uniform's rtk^2/3) plus what its measurement model leaves out: nothing for GNSS and the gyro,
-which measure states, but the wheel-speed model's error for the wheels (EkfTuning). With noise
-off the sensor variances are 0, floored at R_FLOOR so each update stays a division by a
-positive number; then GNSS and gyro updates take their readings whole.
+which measure states; the wheel-speed model's error for the wheels. With noise off the sensor
+variances are 0, floored at R_FLOOR so each update stays a division by a positive number; GNSS
+and gyro updates then take their readings whole.
 Q: the accelerometer's noise through the input Jacobian, a random walk on the yaw rate (the
-model has no steering dynamics), slow random walks on the biases, and a small model-error
-noise on position and velocity (EkfTuning).
+model has no steering dynamics), slow random walks on the biases, and small model-error noises
+on position, heading and velocity (EkfTuning).
 """
 
 from __future__ import annotations
@@ -63,23 +63,19 @@ class EkfTuning:
     wheel_slip_sigma: float = 0.01
     wheel_slip_density: float = 0.002
     # What the wheel-speed model leaves out, whatever the sensor's noise: the model has one slip
-    # k_w for all four wheels, but each wheel slips by its own load and drive force, and its
-    # rolling radius moves with its load. Measured on the MuJoCo car (noise off, sturn and
-    # downhill_uturn, dynamic MPCs): wheel against model 0.01-0.03 m/s at a start from rest,
-    # 0.3-0.5 % of the speed in the turns. As the sensor's noise it is [m/s] plus a share of
-    # the measured speed. Never zero: with noise off the other wheels' and the GNSS's exact
-    # readings contradict a wheel's model by this much, and a filter that took all of them as
-    # exact diverged (vx error rms 583 m/s on the s-turn).
-    wheel_model_sigma_mps: float = 0.02
-    wheel_model_speed_fraction: float = 0.005
-    # The gyro reads the chassis's yaw rate at one instant; the heading's change over a period
-    # is the mean rate, and the chassis yaws at frequencies above the control rate (suspension,
-    # tyres): measured on the MuJoCo car in the s-turn, the two differ by up to 1-2 % of the
-    # rate (~2e-3 rad/s). As a gyro model error [rad/s] and a heading random walk
-    # [rad per sqrt(s)]: with noise off they keep P of r and psi above what the gyro and GNSS
-    # heading contradict each other by, so a heading fix still corrects psi.
-    gyro_model_sigma_radps: float = 0.002
-    heading_density: float = 0.002
+    # k_w for all four wheels, but each wheel slips by its own load and drive force. Measured on
+    # the MuJoCo car (sturn, noise off, dynamic-4ws): a wheel against the model with the common
+    # slip fitted, rms 0.0145 m/s = 0.14 % of its speed (p99 0.35 %); below 1 m/s at most
+    # 0.007 m/s. As a sigma [m/s] plus a share of the measured speed. Never zero: with noise off
+    # four exact wheels contradicted each other and the GNSS by this much, P collapsed, and the
+    # filter lost the car (vx error rms 583 m/s on the s-turn).
+    wheel_model_sigma_mps: float = 0.005
+    wheel_model_speed_fraction: float = 0.0015
+    # The heading's model error [rad per sqrt(s)]: the filter turns psi by the gyro's rate at
+    # the start of each period, the chassis by its mean rate over it. Measured on the MuJoCo car
+    # (the same run): 2.3e-4 rad rms a 0.03 s step, i.e. 1.3e-3 rad/sqrt(s). With noise off it
+    # keeps P of psi above zero, so a GNSS heading fix still corrects psi.
+    heading_density: float = 0.0013
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,7 +120,7 @@ class Ekf:
         self._r_position = var(g.position_sigma_m) + (g.rtk_m ** 2 / 3.0 if on else 0.0)
         self._r_heading = var(g.heading_sigma_rad)
         self._r_velocity = var(g.velocity_sigma_mps)
-        self._r_gyro = var(imu.yaw_rate_sigma_radps) + tuning.gyro_model_sigma_radps ** 2
+        self._r_gyro = var(imu.yaw_rate_sigma_radps)
         self._r_wheel = var(w.speed_sigma_mps)
         self._accel_var = imu.accel_sigma_mps2 ** 2 if on else 0.0
         bias_sigma = (imu.yaw_rate_bias_sigma_radps, imu.accel_bias_sigma_mps2, imu.accel_bias_sigma_mps2)
