@@ -487,12 +487,33 @@ def _remove_if_empty(run_dir: FilePath) -> None:
         pass
 
 
+def friction_finding(m: dict, *, speed_mps: float, plant: str) -> str:
+    """One plain line when a constant speed asks more of the tyres than friction gives (the
+    thesis's 50 kph u-turns): an off-road end is then the finding the scenario shows, not a
+    broken install, and the speed profile is the option that completes it. '' otherwise."""
+    if not m.get("beyond_friction_limit") or m.get("speed_profile") == "limit":
+        return ""
+    need = (f"at a constant {speed_mps:g} m/s this path needs {m['required_lateral_accel_mps2']:.2f} m/s² of "
+            f"lateral acceleration, more than any tyre on this road gives (μg = {m['friction_limit_mps2']:.2f} m/s²)")
+    if m["status"] in ("off_road", "diverged") or m.get("left_lane"):
+        return (f"this is the expected finding, not a fault: {need}, and the MPC's bicycle model with its linear "
+                f"tyres cannot know it; --set speed_profile.kind=limit slows the car where the path asks more "
+                f"than the tyres give and completes the run")
+    if plant == "bicycle":
+        return (f"note: {need}; the bicycle plant's linear tyres give it anyway, the MuJoCo car's do not "
+                f"(--plant mujoco shows it, --set speed_profile.kind=limit avoids it)")
+    return f"note: {need}; --set speed_profile.kind=limit slows the car where the path asks more than the tyres give"
+
+
 def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     from rcvsim.metrics import CAPTURE_DEVIATION_M, CAPTURE_HOLD_S
 
     lane = (f"; LEFT ITS LANE at t = {m['left_lane_time_s']:.2f} s (ε > {m['lane_limit_m']:.2f} m)"
             if m.get("left_lane") else "")
     print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']}){lane}")
+    finding = friction_finding(m, speed_mps=scenario.speed_mps, plant=plant)
+    if finding:
+        print(f"  {finding}")
     if scenario.tuning_source(controller) == "default":
         print("  tuning               default (assets/rcv/tuning.yaml; the scenario tunes none for this controller)")
     if m.get("path_conditioning") == "spline":
@@ -519,8 +540,6 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
                    else "within the friction limit")
         print(f"  speed profile        limit: needs {m['profile_required_lateral_accel_mps2']:.2f} m/s² lateral "
               f"(cap {m['profile_lateral_accel_max_mps2']:.2f}), slowest {m['profile_min_speed_mps']:.2f} m/s: {verdict}")
-    elif m["beyond_friction_limit"]:
-        print("  (--set speed_profile.kind=limit slows the car where the path asks more than the tyres give)")
     if "any_tyre_saturated" in m:
         worst = max(m["tyre_saturated_fraction"].values())
         print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "

@@ -1,0 +1,69 @@
+"""What a new user meets in the first hour (issue 28): the headline run tells its story, the
+summary figure shows where the car went wrong, and messages point at the cause."""
+
+from __future__ import annotations
+
+import pytest
+
+import rcvsim
+from rcvsim.cli import _print_summary, friction_finding
+from rcvsim.plots import summary_figure
+
+HEADLINE_FINDING = (
+    "this is the expected finding, not a fault: at a constant 13.89 m/s this path needs 10.46 m/s² of lateral "
+    "acceleration, more than any tyre on this road gives (μg = 8.83 m/s²), and the MPC's bicycle model with its "
+    "linear tyres cannot know it; --set speed_profile.kind=limit slows the car where the path asks more than the "
+    "tyres give and completes the run")
+
+
+@pytest.fixture(scope="module")
+def headline():
+    """`python -m rcvsim run downhill_uturn`: MuJoCo, the thesis's constant 50 km/h, off the road."""
+    scenario = rcvsim.load_scenario("downhill_uturn")
+    world = rcvsim.build_world(scenario)
+    return scenario, world, world.run()
+
+
+def test_the_headline_run_says_it_is_the_finding_and_what_completes_it(headline, capsys):
+    scenario, world, result = headline
+    assert result.status == "off_road"
+    _print_summary(result.metrics, scenario=scenario, controller="dynamic-4ws", plant="mujoco")
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("downhill_uturn · dynamic-4ws · mujoco: off_road (left the road at ")
+    assert lines[1] == "  " + HEADLINE_FINDING
+
+
+def test_the_headline_figure_zooms_on_where_the_car_left_the_road(headline):
+    scenario, world, result = headline
+    fig = summary_figure(result.trace, scenario=scenario, controller="dynamic-4ws", plant="mujoco",
+                         metrics=result.metrics, path_xy=world.road.centreline.points_xy)
+    path_ax, deviation_ax, accel_ax, steer_ax = fig.axes[:4]
+    x_end, y_end = result.trace.column("x_m")[-1], result.trace.column("y_m")[-1]
+    (x0, x1), (y0, y1) = path_ax.get_xlim(), path_ax.get_ylim()
+    assert x0 < x_end < x1 and y0 < y_end < y1
+    assert x1 - x0 < 80.0          # the whole run spans 230 m: zoomed on the u-turn
+    labels = [t.get_text() for t in path_ax.get_legend().get_texts()]
+    assert labels == ["path (centre line)", "paved edge (±3.5 m)", "[X, Y] driven", "left its lane (t = 19.83 s)",
+                      "left the road (t = 21.09 s)"]
+    assert [t.get_text() for t in accel_ax.get_legend().get_texts()] == [
+        "true ay", "v̇y (thesis 'ay')", "±1.47 m/s² thesis comfort bound", "±μg 8.83 m/s² (tyre grip)"]
+    assert [t.get_text() for t in steer_ax.get_legend().get_texts()] == [
+        "δf", "δf ref", "δr", "ax command (right axis)"]
+    assert [t.get_text() for t in deviation_ax.get_legend().get_texts()] == [
+        "ε (distance to the path)", "lane limit 2.65 m"]
+    assert fig._suptitle.get_text().splitlines()[1] == (
+        "at a constant 13.89 m/s the path needs 10.46 m/s² lateral, beyond μg 8.83 m/s² "
+        "(--set speed_profile.kind=limit slows the car)")
+
+
+@pytest.mark.parametrize("metrics,plant,expected", [
+    ({"beyond_friction_limit": False, "status": "off_road"}, "mujoco", ""),
+    ({"beyond_friction_limit": True, "speed_profile": "limit", "status": "off_road"}, "mujoco", ""),
+    ({"beyond_friction_limit": True, "status": "completed", "left_lane": False, "required_lateral_accel_mps2": 10.46,
+      "friction_limit_mps2": 8.83}, "bicycle",
+     "note: at a constant 13.89 m/s this path needs 10.46 m/s² of lateral acceleration, more than any tyre on this "
+     "road gives (μg = 8.83 m/s²); the bicycle plant's linear tyres give it anyway, the MuJoCo car's do not "
+     "(--plant mujoco shows it, --set speed_profile.kind=limit avoids it)"),
+])
+def test_the_friction_line_only_where_the_constant_speed_is_beyond_the_tyres(metrics, plant, expected):
+    assert friction_finding(metrics, speed_mps=13.89, plant=plant) == expected
