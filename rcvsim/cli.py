@@ -464,12 +464,16 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         raise
     for observer in observers:
         warnings.extend(getattr(observer, "warnings", ()))
-    clipped = getattr(world.controller, "clipped_steps", 0)
-    if clipped:
-        warnings.append(f"controller {controller}: {clipped} of {len(result.trace)} commands clipped to the "
-                        f"vehicle's limits (steering angle and rate, ax)")
+    clipping = getattr(world.controller, "clipping_summary", None)
+    if clipping is not None and clipping(len(result.trace)):
+        warnings.append(f"controller {controller}: {clipping(len(result.trace))}")
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    if result.controller_error:
+        # The plug-in's own traceback: the one-line reason in the summary says what, this says where.
+        print(f"controller {controller}: its step raised {result.controller_error.rstrip()}\n"
+              f"(the car was braked to a stop; this traceback is also in {run_dir}/controller_error.txt)",
+              file=sys.stderr)
     _print_summary(result.metrics, scenario=scenario, controller=controller, plant=plant)
     print(f"  wrote {run_dir}/ ({', '.join(written)})")
     if signals.received is not None and result.status != "interrupted":

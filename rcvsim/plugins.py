@@ -19,8 +19,9 @@ Units and frames: SI; the measured state is at the CoG, world pose, body-frame v
 What the testbed does with a command (PluginController): every command is clipped to the
 vehicle's limits before it reaches the plant, |steer| <= params.steer_max_rad, |steer change|
 <= params.steer_rate_max_radps * ts_s per period (front and rear), |ax| <= the scenario's
-ax_max_mps2; the trace's cmd_* columns hold the clipped command and `clipped_steps` counts the
-steps that needed it. A non-finite command, a step that raises, or one that returns neither a
+ax_max_mps2; the trace's cmd_* columns hold the clipped command, `clipped_steps` counts the
+steps that needed it and `clip_counts` the steps each limit (ax, steering angle, steering rate)
+bound on. A non-finite command, a step that raises, or one that returns neither a
 ControllerStep nor a Command ends the plug-in's driving: from then on the testbed brakes the car
 to a stop at -ax_max_mps2 with the steering held (the MPC's safe stop) and the run ends
 `controller_failed` with the reason. Before any run the plug-in is probed once (reset, one
@@ -35,7 +36,9 @@ import importlib
 import importlib.util
 import math
 import sys
+import sysconfig
 import time
+import traceback
 from pathlib import Path as FilePath
 from typing import Any
 
@@ -51,6 +54,8 @@ from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.scenario import Scenario
 
 SEPARATOR = ":"
+# The limits a plug-in's command is clipped to, in the order the run's warning lists them.
+CLIP_LIMITS = ("ax", "steering angle", "steering rate")
 _NAME_CHARS_MAX = 64
 
 
@@ -86,7 +91,7 @@ def load_factory(spec: str) -> Any:
         except ModuleNotFoundError as exc:
             raise PluginError(f"controller {_spec(spec)}: module not found: {exc.name or where}") from None
         except Exception as exc:  # noqa: BLE001 - the user's module may raise anything on import
-            raise PluginError(f"controller {_spec(spec)}: importing {where} raised {_one_line(exc)}") from None
+            raise PluginError(f"controller {_spec(spec)}: importing {where} raised {_one_line(exc, located=True)}") from None
     if not hasattr(module, attribute):
         raise PluginError(f"controller {_spec(spec)}: {_spec(where)} has no attribute {attribute!r}")
     factory = getattr(module, attribute)
@@ -112,7 +117,7 @@ def _module_from_file(spec: str, file: FilePath):
         loader_spec.loader.exec_module(module)
     except Exception as exc:  # noqa: BLE001
         del sys.modules[name]
-        raise PluginError(f"controller {_spec(spec)}: importing {_spec(str(file))} raised {_one_line(exc)}") from None
+        raise PluginError(f"controller {_spec(spec)}: importing {_spec(str(file))} raised {_one_line(exc, located=True)}") from None
     return module
 
 
@@ -136,7 +141,7 @@ def make_plugin(controller: Any, *, scenario: Scenario, params: VehicleParams, p
             controller = factory(scenario=scenario, params=params, path=path, speed_mps=scenario.speed_mps,
                                  ts_s=ts_s)
         except Exception as exc:  # noqa: BLE001
-            raise PluginError(f"controller {shown}: constructing it raised {_one_line(exc)}") from None
+            raise PluginError(f"controller {shown}: constructing it raised {_one_line(exc, located=True)}") from None
     for method in ("reset", "step"):
         if not callable(getattr(controller, method, None)):
             raise PluginError(f"controller {shown}: does not satisfy the Controller protocol "
@@ -164,7 +169,9 @@ class PluginController:
                                config.steer_rate_max_radps * config.ts_s)
         self._u_prev = (0.0, 0.0, 0.0)
         self._failure = ""
+        self.failure_traceback = ""
         self.clipped_steps = 0
+        self.clip_counts = dict.fromkeys(CLIP_LIMITS, 0)
 
     @property
     def config(self) -> PluginConfig:
@@ -176,7 +183,7 @@ class PluginController:
             self.inner.reset()
             out = self.inner.step(start, time_s=0.0)
         except Exception as exc:  # noqa: BLE001
-            raise PluginError(f"{where}: probing it at the start pose raised {_one_line(exc)}") from None
+            raise PluginError(f"{where}: probing it at the start pose raised {_one_line(exc, located=True)}") from None
         problem = _problem(out)
         if problem:
             raise PluginError(f"{where}: {problem}")
@@ -186,7 +193,9 @@ class PluginController:
         self.inner.reset()
         self._u_prev = (0.0, 0.0, 0.0)
         self._failure = ""
+        self.failure_traceback = ""
         self.clipped_steps = 0
+        self.clip_counts = dict.fromkeys(CLIP_LIMITS, 0)
 
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()
@@ -196,6 +205,9 @@ class PluginController:
             out = self.inner.step(measured, time_s=time_s)
         except Exception as exc:  # noqa: BLE001 - the run records it instead of dying with it
             self._failure = f"plug-in step raised {_one_line(exc)}"
+            # The whole traceback, for the user to debug with: the run prints it, writes it to
+            # controller_error.txt and puts it on RunResult.controller_error.
+            self.failure_traceback = f"at t = {time_s:.2f} s: {traceback.format_exc()}"
             return self._braking(start)
         problem = _problem(out)
         if problem:
@@ -206,12 +218,40 @@ class PluginController:
         command = step.command
         u = (float(command.ax_mps2), float(command.steer_front_rad), float(command.steer_rear_rad))
         clipped = self._clip(u)
+        if clipped != u:
+            self._count_clipping(u, clipped)
         self._u_prev = clipped
         if clipped != u:
             self.clipped_steps += 1
             command = Command(ax_mps2=clipped[0], steer_front_rad=clipped[1], steer_rear_rad=clipped[2])
         return dataclasses.replace(step, command=command,
                                    step_time_s=max(step.step_time_s, time.perf_counter() - start))
+
+    def _count_clipping(self, u: tuple[float, float, float], clipped: tuple[float, ...]) -> None:
+        """Which limits this step's command met (each counted once a step, front and rear
+        together): the angle where the command was beyond ±steer_max, the rate where the
+        angle-limited command still moved too far from the previous one."""
+        met = set()
+        if clipped[0] != u[0]:
+            met.add("ax")
+        for k in (1, 2):
+            angle_limited = min(max(u[k], -self._u_max[k]), self._u_max[k])
+            if angle_limited != u[k]:
+                met.add("steering angle")
+            if clipped[k] != angle_limited:
+                met.add("steering rate")
+        for limit in met:
+            self.clip_counts[limit] += 1
+
+    def clipping_summary(self, steps: int) -> str:
+        """'172 of 868 commands clipped to the vehicle's limits: ax 172 (|ax| <= 2.45 m/s²)', or ''."""
+        if not self.clipped_steps:
+            return ""
+        c = self._config
+        bounds = {"ax": f"|ax| <= {c.ax_max_mps2:g} m/s²", "steering angle": f"|δ| <= {c.steer_max_rad:g} rad",
+                  "steering rate": f"|δ̇| <= {c.steer_rate_max_radps:g} rad/s"}
+        met = ", ".join(f"{limit} {n} ({bounds[limit]})" for limit, n in self.clip_counts.items() if n)
+        return f"{self.clipped_steps} of {steps} commands clipped to the vehicle's limits: {met}"
 
     def _clip(self, u: tuple[float, float, float]) -> tuple[float, ...]:
         """mpc.controller.clip_to_limits on floats against the previous command: this runs every
@@ -247,6 +287,33 @@ def _spec(text: str) -> str:
     return cut(text, limit=PATH_CHARS_MAX)
 
 
-def _one_line(exc: BaseException) -> str:
+# A user's exception text in full up to this (the keyword a TypeError names comes last); the
+# whole error line is still held to rcvsim.numbers.MESSAGE_CHARS_MAX.
+_EXCEPTION_CHARS_MAX = 200
+# Frames in these are not the user's: rcvsim, mpc, the standard library and installed packages.
+_NOT_USER_CODE = tuple({str(FilePath(__file__).resolve().parent), str(FilePath(__file__).resolve().parent.parent / "mpc"),
+                        *(sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib"))})
+
+
+def _one_line(exc: BaseException, *, located: bool = False) -> str:
+    """`Type: message`, and with `located` where in the user's code it was raised (the exit-2
+    errors of construction and probing have no traceback to show it)."""
     text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {cut(text)}" if text else type(exc).__name__
+    where = _raised_at(exc) if located else ""
+    said = f"{type(exc).__name__}: {cut(text, limit=_EXCEPTION_CHARS_MAX)}" if text else type(exc).__name__
+    return f"{said} ({where})" if where else said
+
+
+def _raised_at(exc: BaseException) -> str:
+    """'plug.py line 3 in __init__': the innermost frame of the user's code, '' when the
+    exception was raised in rcvsim's own (a call with the wrong keywords)."""
+    frame = None
+    tb = exc.__traceback__
+    while tb is not None:
+        if not tb.tb_frame.f_code.co_filename.startswith(_NOT_USER_CODE):
+            frame = tb
+        tb = tb.tb_next
+    if frame is None:
+        return ""
+    code = frame.tb_frame.f_code
+    return f"{FilePath(code.co_filename).name} line {frame.tb_lineno} in {code.co_name}"

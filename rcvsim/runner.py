@@ -53,6 +53,8 @@ class RunResult:
     metrics: dict
     status: str
     status_reason: str
+    # A plug-in whose step raised: the full traceback ("at t = ... s: Traceback ..."), else "".
+    controller_error: str = ""
 
 
 class ClosedLoop:
@@ -235,7 +237,8 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
     finally:
         blas.restore_original_limits()
     metrics = loop.metrics(wall_time_s=time.perf_counter() - wall_start)
-    return RunResult(trace=loop.trace, metrics=metrics, status=loop.status, status_reason=loop.reason)
+    return RunResult(trace=loop.trace, metrics=metrics, status=loop.status, status_reason=loop.reason,
+                     controller_error=getattr(controller, "failure_traceback", ""))
 
 
 def _xy(states: np.ndarray, names: tuple[str, ...]) -> np.ndarray:

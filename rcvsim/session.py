@@ -16,7 +16,7 @@ from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.budgets import check_run_budget
 from rcvsim.config import ScenarioError
 from rcvsim.controllers import is_builtin, make_controller
-from rcvsim.files import OutputError, jsonable, write_json_atomic
+from rcvsim.files import OutputError, jsonable, write_json_atomic, write_text_atomic
 from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.path import Path
 from rcvsim.plants.base import Plant
@@ -30,6 +30,8 @@ from rcvsim.world import make_path, make_road, make_speed_profile
 
 
 RUN_NAME_CHARS_MAX = 64
+# A plug-in's traceback when its step raised (RunResult.controller_error).
+CONTROLLER_ERROR_FILE = "controller_error.txt"
 
 
 def run_name_slug(name: str) -> str:
@@ -173,7 +175,8 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
               before_metrics: Sequence[Callable[[], str | None]] = ()) -> tuple[list[str], list[str]]:
     """Write a finished run into run_dir; return (names written, warnings).
 
-    Order: trace.csv, summary.png, fig4_*.png, estimation.png (with an estimator), then each `before_metrics` writer (recordings;
+    Order: trace.csv, summary.png, fig4_*.png, estimation.png (with an estimator),
+    controller_error.txt (a plug-in whose step raised), then each `before_metrics` writer (recordings;
     each returns the name it wrote or None), then metrics.json LAST, so a metrics.json on disk
     means every other file is complete. Each file is atomic (rcvsim.files). A figure that
     cannot be drawn (e.g. coordinates that overflow the plot) is a warning, never a lost run;
@@ -215,7 +218,7 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
 
     if _drawn(notes, "summary.png", lambda: write_summary_plot(
             result.trace, run_dir / "summary.png", scenario=scenario, controller=controller,
-            plant=plant, metrics=metrics)):
+            plant=plant, metrics=metrics, path_xy=path_xy)):
         written.append("summary.png")
     if len(result.trace):
         from rcvsim.review.figures import write_thesis_figures
@@ -233,6 +236,9 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
     else:   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
         notes.append(f"no figures: the run ended before its first step ({result.status}: "
                         f"{result.status_reason})")
+    if result.controller_error:
+        write_text_atomic(run_dir / CONTROLLER_ERROR_FILE, result.controller_error)
+        written.append(CONTROLLER_ERROR_FILE)
     for writer in before_metrics:
         name = writer()
         if name is not None:

@@ -79,14 +79,30 @@ BAD_PLUGINS = {
         class C:
             def __init__(self, *, scenario, params, path, speed_mps, ts_s):
                 raise ValueError("gain must be positive")
-        """, "error: controller plug.py:C: constructing it raised ValueError: gain must be positive"),
+        """, "error: controller plug.py:C: constructing it raised ValueError: gain must be positive "
+             "(plug.py line 4 in __init__)"),
     "wrong-keywords": ("plug.py:C", """
         class C:
             def __init__(self, *, road): pass
         """, "error: controller plug.py:C: constructing it raised TypeError: "
              "C.__init__() got an unexpected keyword argument 'scenario'"),
+    # The argument's name comes last in a TypeError's text: it is kept, not cut short.
+    "positional-constructor": ("plug.py:PositionalCtor", """
+        class PositionalCtor:
+            def __init__(self, scenario_file, gains): pass
+        """, "error: controller plug.py:PositionalCtor: constructing it raised TypeError: "
+             "PositionalCtor.__init__() got an unexpected keyword argument 'scenario'"),
+    "step-raises-at-probe": ("plug.py:C", """
+        class C:
+            def __init__(self, **kwargs): pass
+            def reset(self): pass
+            def step(self, measured, *, time_s):
+                return {}["ax"]
+        """, "error: controller plug.py:C: probing it at the start pose raised KeyError: 'ax' "
+             "(plug.py line 6 in step)"),
     "import-raises": ("plug.py:C", "raise RuntimeError('broken')\n",
-                      "error: controller plug.py:C: importing plug.py raised RuntimeError: broken"),
+                      "error: controller plug.py:C: importing plug.py raised RuntimeError: broken "
+                      "(plug.py line 1 in <module>)"),
     "no-name": ("plug.py:", "", "error: controller plug.py:: expected MODULE:NAME or FILE.py:NAME"),
 }
 
@@ -110,7 +126,7 @@ def test_the_real_entry_point_prints_one_line_for_a_broken_plugin(tmp_path):
                           cwd=REPO, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert done.stderr == (f"error: controller {plugin}:Controller: constructing it raised "
-                           f"ZeroDivisionError: division by zero\n")
+                           f"ZeroDivisionError: division by zero ({plugin.name} line 3 in __init__)\n")
     assert not (tmp_path / "run").exists()
 
 
@@ -161,6 +177,59 @@ def test_commands_are_clipped_to_angle_rate_and_ax_limits():
     third = wrapped.step(STATE, time_s=0.2).command        # within every limit: passed on exactly
     assert (third.ax_mps2, third.steer_front_rad, third.steer_rear_rad) == (1.0, 0.1, -0.05)
     assert wrapped.clipped_steps == 2
+    # Which limit bound: ax, the angle (1.0 and 0.3 rad are beyond 0.24) and the rate on both.
+    assert wrapped.clip_counts == {"ax": 2, "steering angle": 2, "steering rate": 2}
+    assert wrapped.clipping_summary(3) == (
+        "2 of 3 commands clipped to the vehicle's limits: ax 2 (|ax| <= 2 m/s²), steering angle 2 "
+        "(|δ| <= 0.24 rad), steering rate 2 (|δ̇| <= 0.8 rad/s)")
+
+
+def test_the_clipping_line_names_only_the_limits_met(tmp_path, capsys):
+    plugin = _write(tmp_path, """
+        from mpc.types import Command
+        class FullThrottle:
+            def __init__(self, **kwargs): pass
+            def reset(self): pass
+            def step(self, measured, *, time_s): return Command(9.0, 0.0)
+        """)
+    code = main(["run", "sturn", "--plant", "bicycle", "--controller", f"{plugin}:FullThrottle", "--quiet",
+                 "--set", "duration_s=1.5", "--out", str(tmp_path / "run")])
+    assert code == 0
+    assert ("warning: controller FullThrottle: 50 of 50 commands clipped to the vehicle's limits: "
+            "ax 50 (|ax| <= 2.45 m/s²)\n") in capsys.readouterr().err
+
+
+def test_a_step_that_raises_leaves_its_traceback_on_stderr_in_the_run_dir_and_on_the_result(tmp_path, capsys):
+    plugin = _write(tmp_path, """
+        from mpc.types import Command
+        class Fragile:
+            def __init__(self, **kwargs): pass
+            def reset(self): pass
+            def step(self, measured, *, time_s):
+                if time_s > 0.5:
+                    return self.gain(time_s)
+                return Command(1.0, 0.0)
+            def gain(self, time_s):
+                return 1 / 0
+        """)
+    out = tmp_path / "run"
+    code = main(["run", "sturn", "--plant", "bicycle", "--controller", f"{plugin}:Fragile", "--quiet",
+                 "--set", "duration_s=3", "--out", str(out)])
+    assert code == 0
+    err = capsys.readouterr().err
+    saved = (out / "controller_error.txt").read_text()
+    assert saved.startswith("at t = 0.51 s: Traceback (most recent call last):\n")
+    assert f'File "{plugin}", line 8, in step' in saved and f'File "{plugin}", line 11, in gain' in saved
+    assert saved.endswith("ZeroDivisionError: division by zero\n")
+    assert err.startswith(f"controller Fragile: its step raised {saved.rstrip()}\n(the car was braked to a stop; "
+                          f"this traceback is also in {out}/controller_error.txt)\n")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status_reason"].startswith("plug-in step raised ZeroDivisionError: division by zero;")
+    # The API: the same traceback on the result.
+    factory = load_factory(f"{plugin}:Fragile")
+    result = build_world(scenario=load_scenario("sturn", overrides=["duration_s=3"]), controller=factory,
+                         plant="bicycle").run()
+    assert result.controller_error == saved
 
 
 @pytest.mark.parametrize("bad,reason", [
