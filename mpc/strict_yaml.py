@@ -10,7 +10,8 @@ On top of PyYAML's safe loader it:
   YAML 1.1 resolver they are strings);
 * reads files as UTF-8 only, at most MAX_FILE_BYTES, and only regular files.
 
-Every error is a YamlError whose message is one line: `<where>: <problem>[ at line N]`.
+Every error is a YamlError whose message is one line: `<where>: <problem>[ at line N]`; a
+syntax error says where (line and column) and the parser's reason.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ def load_yaml_text(text: str, *, where: str) -> Any:
     except _Refusal as exc:
         raise YamlError(where, f"{exc.problem}{_line(exc.problem_mark)}") from None
     except yaml.YAMLError as exc:
-        raise YamlError(where, f"not valid YAML{_line(getattr(exc, 'problem_mark', None))}") from None
+        raise YamlError(where, _syntax_error(exc, text)) from None
     except (ValueError, OverflowError, TypeError) as exc:
         # A scalar PyYAML's constructors cannot build: a 5000-digit integer, 2001-13-45.
         raise YamlError(where, f"not valid YAML ({exc.__class__.__name__}: {_short(str(exc))})") from None
@@ -126,6 +127,24 @@ def read_yaml_file(path: Path | str, *, where: str | None = None, kind: str = "f
     except UnicodeDecodeError as exc:
         raise YamlError(where, f"not UTF-8 text (byte {exc.start})") from None
     return load_yaml_text(text, where=where)
+
+
+def _syntax_error(exc: yaml.YAMLError, text: str) -> str:
+    """'not valid YAML at line 2, column 11: a tab ...': where the parser stopped and why, in
+    its own words (a tab gets a plain one). A problem found past the last line (a quote or
+    bracket never closed) is 'at the end of the file', with the line where that construct began."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    if mark is None or not problem:
+        return "not valid YAML"
+    if "'\\t'" in problem:
+        problem = "a tab, which YAML does not allow here (indent with spaces)"
+    lines = text.count("\n") + (0 if text.endswith("\n") or not text else 1)
+    where = "at the end of the file" if mark.line >= lines else f"at line {mark.line + 1}, column {mark.column + 1}"
+    context, context_mark = getattr(exc, "context", None), getattr(exc, "context_mark", None)
+    if context and context_mark is not None and context_mark.line != mark.line:
+        problem += f" ({context} that starts at line {context_mark.line + 1})"
+    return f"not valid YAML {where}: {_short(problem, 120)}"
 
 
 def _line(mark) -> str:

@@ -28,9 +28,12 @@ def check_run_budget(*, scenario: Scenario, controller: str, plant: str, ts_s: f
         raise ScenarioError(f"{where}: duration_s / ts_s = {scenario.duration_s:.4g} s / {ts_s:g} s is "
                             f"{steps:.3g} control steps, over the budget of {CONTROL_STEPS_MAX:.3g}; "
                             f"lower duration_s or raise the controller's ts_s")
-    kwargs = plant_kwargs(plant, scenario.plant_options.get(plant, {}), where=f"{where}: plant.{plant}")
+    try:
+        kwargs = plant_kwargs(plant, scenario.plant_options.get(plant, {}), where=f"plant.{plant}")
+    except ScenarioError as exc:
+        raise ScenarioError(scenario.blamed(str(exc))) from None
     step = physics_step_s(kwargs)
     if step is not None and step > ts_s:
         key = "step_s" if plant == "bicycle" else "timestep_s"
-        raise ScenarioError(f"{where}: plant.{plant}.{key}: must be <= the control period ts_s = {ts_s:g} s, "
-                            f"got {step:g}")
+        raise ScenarioError(scenario.blamed(f"plant.{plant}.{key}: must be <= the control period ts_s = {ts_s:g} s, "
+                                            f"got {step:g}"))

@@ -50,5 +50,4 @@ def make_controller(name: str | object, *, scenario: Scenario, params: VehiclePa
                              model_mass_kg=params.thesis_mass_kg if printed else None,
                              printed_heading=printed)
     except ConfigError as exc:
-        raise ScenarioError(f"{scenario.source.name}: "
-                            f"{str(exc).replace('controller.', f'controllers.{name}.', 1)}") from None
+        raise ScenarioError(scenario.blamed(str(exc).replace('controller.', f'controllers.{name}.', 1))) from None

@@ -110,6 +110,24 @@ class RoadSpec:
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
+    """One validated scenario (frozen). What a plug-in controller usually reads:
+
+    name, description   the scenario's name and one-line description
+    source              the YAML file it came from (a stand-in path for a mapping)
+    speed_mps           the top speed [m/s] (the constant reference without a speed profile)
+    duration_s          the time limit of a run [s]
+    road                RoadSpec: width_m (paved), shoulder_m, friction (μ)
+    baselines           BaselineConfig: ts_s (a plug-in's control period), ax_max_mps2 (its ax
+                        limit), steer_max_rad, steer_rate_max_radps and the baselines' tuning
+    controllers         name -> MpcConfig of each MPC the scenario (or assets/rcv/tuning.yaml) tunes
+    noise               NoiseSpec: sensor noise, latency_s and actuation_delay_s the plug-in sees
+    estimator           "none" or "ekf" (the measured state is then the EKF's estimate)
+    speed_profile       SpeedProfileSpec: kind "constant" or "limit" (the path's speed_at/accel_at
+                        already follow it)
+    path, surface       the path and surface as specified (the geometry is the `path` argument)
+    raw                 the YAML mapping after --set overrides, for anything else
+    """
+
     name: str
     description: str
     source: FilePath
@@ -134,6 +152,14 @@ class Scenario:
     default_tuned: frozenset[str] = frozenset()
     # "none": the controller gets the sensors' measurements (the thesis); "ekf": rcvsim.estimation.
     estimator: str = "none"
+    # The `--set KEY=VALUE` texts applied to the file's data (raw): errors found later (budgets,
+    # plant options, the road) are blamed on the override that put the field there.
+    overrides: tuple[str, ...] = ()
+
+    def blamed(self, message: str) -> str:
+        """`message` ('field: problem') prefixed with the `--set` that put the field there, else
+        with the scenario file's name."""
+        return _blamed(ScenarioError(message), source_name=self.source.name, overrides=self.overrides)
 
     def tuning_source(self, name: str) -> str:
         """'scenario', 'default' (assets/rcv/tuning.yaml) or 'baselines' for pure pursuit/Stanley."""
@@ -164,8 +190,13 @@ def resolve_scenario_file(name_or_path: str) -> FilePath:
     registered = SCENARIO_DIR / f"{name_or_path}.yaml"
     try:
         known = registered.is_file()
-    except OSError:   # a name too long for the file system is no registered scenario either
-        known = False
+        # Not a name but a file that exists (`prose.txt`, `my_scenario`): read it as the file it
+        # is, so what is wrong with it is said, not that no scenario has that name.
+        existing = not known and candidate.is_file()
+    except (OSError, ValueError):   # a name too long for the file system, a NUL byte: no scenario either
+        known = existing = False
+    if existing:
+        return candidate.resolve()
     if not known:
         raise ScenarioError(f"scenario: unknown {shown(name_or_path)}; accepted: {', '.join(scenario_names())} "
                             "or a path to a .yaml file")
@@ -223,14 +254,16 @@ def load_scenario(name_or_path: str, *, overrides: Sequence[str] = ()) -> Scenar
     try:
         data = read_yaml_file(source, where=cut(source.name, limit=PATH_CHARS_MAX), kind="scenario file")
     except YamlError as exc:
-        raise ScenarioError(str(exc)) from None
+        hint = "" if source.suffix in (".yaml", ".yml") else "; a scenario file is YAML (see scenarios/sturn.yaml)"
+        raise ScenarioError(f"{exc}{hint}") from None
     if not isinstance(data, dict):
-        raise ScenarioError(f"{source.name}: expected a mapping at the top level")
+        raise ScenarioError(f"{source.name}: expected a mapping at the top level (keys such as name, path, "
+                            f"speed_mps; see scenarios/sturn.yaml), got {_yaml_kind(data)}")
     data = apply_overrides(data, overrides)
     try:
-        return _parse(data, source)
+        return _parse(data, source, overrides=tuple(overrides))
     except ScenarioError as exc:
-        raise ScenarioError(f"{source.name}: {exc}") from None
+        raise ScenarioError(_blamed(exc, source_name=source.name, overrides=overrides)) from None
 
 
 def scenario_from_mapping(data: Mapping[str, Any], *, source_name: str, overrides: Sequence[str] = ()) -> Scenario:
@@ -244,12 +277,34 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source_name: str, override
     data = apply_overrides(dict(data), overrides)
     source = FilePath(source_name)
     try:
-        return _parse(data, source)
+        return _parse(data, source, overrides=tuple(overrides))
     except ScenarioError as exc:
-        raise ScenarioError(f"{cut(source_name)}: {exc}") from None
+        raise ScenarioError(_blamed(exc, source_name=cut(source_name), overrides=overrides)) from None
 
 
-def _parse(data: dict, source: FilePath) -> Scenario:
+def _blamed(exc: ScenarioError, *, source_name: str, overrides: Sequence[str]) -> str:
+    """The error prefixed with what it is about: the `--set KEY=VALUE` that put the field there
+    (its key the field or within it, the field within its key: `--set speed_mp=8` is the
+    override's mistake, not the file's), else the file. The last such override wins, as it
+    did when applied."""
+    message = str(exc)
+    field = message.partition(": ")[0]
+    for text in reversed(overrides):
+        key = text.partition("=")[0].strip()
+        if key and (field == key or field.startswith((f"{key}.", f"{key}[")) or key.startswith(f"{field}.")):
+            return f"--set {cut(text)}: {message}"
+    return f"{source_name}: {message}"
+
+
+def _yaml_kind(data: Any) -> str:
+    if isinstance(data, str):
+        return "text"
+    if data is None:
+        return "an empty file"
+    return {list: "a list"}.get(type(data), f"a {type(data).__name__}")
+
+
+def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> Scenario:
     top = Fields(data, "", accepted=_TOP_KEYS)
     name = top.string("name", source.stem)
     description = top.string("description", "")
@@ -353,7 +408,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
         speed_profile=speed_profile, default_tuned=default_tuned,
-        estimator=estimator)
+        estimator=estimator, overrides=overrides)
     # What the vehicle can do and the other stated ranges (docs/bounds.md).
     check_scenario_bounds(scenario)
     return scenario

@@ -83,12 +83,12 @@ def test_baseline_tuning_comes_from_the_scenario():
     assert scenario.controller_config("stanley").ts_s == 0.03
     with pytest.raises(ScenarioError) as err:
         load_scenario("sturn", overrides=["baselines.lookahead=3"])
-    assert str(err.value) == ("sturn.yaml: baselines.lookahead: unknown key; accepted: lookahead_time_s, "
+    assert str(err.value) == ("--set baselines.lookahead=3: baselines.lookahead: unknown key; accepted: lookahead_time_s, "
                               "lookahead_min_m, stanley_gain, stanley_softening_mps, speed_gain_1ps, "
                               "steer_rate_max_radps")
     with pytest.raises(ScenarioError) as err:
         load_scenario("sturn", overrides=["baselines.stanley_gain=0"])
-    assert str(err.value) == "sturn.yaml: baselines.stanley_gain: must be > 0, got 0"
+    assert str(err.value) == "--set baselines.stanley_gain=0: baselines.stanley_gain: must be > 0, got 0"
 
 
 def test_bad_baseline_config_names_the_field():

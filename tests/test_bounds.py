@@ -10,6 +10,7 @@ import pytest
 from mpc.params import load_vehicle_limits
 from rcvsim.bounds import bounds_markdown, scenario_bounds
 from rcvsim.config import ScenarioError
+from rcvsim.numbers import cut
 from rcvsim.scenario import SCENARIO_DIR, load_scenario, scenario_names
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "bounds.md"
@@ -61,6 +62,11 @@ def _override(field: str, value: float) -> list[str]:
     return [f"{field}={_yaml(value)}"]
 
 
+def _blame(field: str, value: float) -> str:
+    """What a bound's message starts with: the `--set` that put the value there (issue 28)."""
+    return f"--set {cut(_override(field, value)[-1])}"
+
+
 def _rows():
     for key, bound in scenario_bounds(load_vehicle_limits()).items():
         for field in bound.fields:
@@ -78,37 +84,37 @@ def test_every_row_is_enforced_with_its_exact_message(bound, field):
             assert message.endswith(f"<= hp (100), got {above}")
             return
         assert _message(_override(field, above)) == (
-            f"sturn.yaml: {where}: must be <= {bound.maximum:g} ({bound.why_max}), got {above}")
+            f"{_blame(field, above)}: {where}: must be <= {bound.maximum:g} ({bound.why_max}), got {above}")
         return
     above = bound.maximum * 1.5 if bound.maximum > 0 else bound.maximum + 1.0
     where_written = where.replace("[i]", "[0]")
     assert _message(_override(field, above)) == (
-        f"sturn.yaml: {where_written}: must be <= {bound.maximum:g} ({bound.why_max}), got {above:g}")
+        f"{_blame(field, above)}: {where_written}: must be <= {bound.maximum:g} ({bound.why_max}), got {above:g}")
     # The value at the maximum is accepted.
     load_scenario("sturn", overrides=_override(field, bound.maximum))
     if bound.minimum != 0.0:
         below = bound.minimum * 1.5 if bound.minimum < 0 else bound.minimum / 2
         reason = bound.why_max if bound.why_min == "same reason" else bound.why_min
         assert _message(_override(field, below)) == (
-            f"sturn.yaml: {where_written}: must be >= {bound.minimum:g} ({reason}), got {below:g}")
+            f"{_blame(field, below)}: {where_written}: must be >= {bound.minimum:g} ({reason}), got {below:g}")
 
 
 @pytest.mark.parametrize("override,expected", [
     ("controllers.dynamic-2ws.steer_rate_max_radps=5",
-     "sturn.yaml: controllers.dynamic-2ws.steer_rate_max_radps: must be <= 0.8 "
+     "--set controllers.dynamic-2ws.steer_rate_max_radps=5: controllers.dynamic-2ws.steer_rate_max_radps: must be <= 0.8 "
      "(vehicle steer_rate_max_radps, params.yaml), got 5"),
-    ("mpc.steer_max_rad=0.3", "sturn.yaml: mpc.steer_max_rad: must be <= 0.24 (vehicle steer_max_rad, params.yaml), "
+    ("mpc.steer_max_rad=0.3", "--set mpc.steer_max_rad=0.3: mpc.steer_max_rad: must be <= 0.24 (vehicle steer_max_rad, params.yaml), "
                               "got 0.3"),
     ("controllers.dynamic-4ws.ts_s=5",
-     "sturn.yaml: controllers.dynamic-4ws.ts_s: must be <= 1 (the prediction models are forward Euler; at 1 s a "
+     "--set controllers.dynamic-4ws.ts_s=5: controllers.dynamic-4ws.ts_s: must be <= 1 (the prediction models are forward Euler; at 1 s a "
      "step spans 14 m at 50 kph), got 5"),
-    ("mpc.ts_s=0.001", "sturn.yaml: mpc.ts_s: must be >= 0.005 (one MuJoCo physics step, params.yaml "
+    ("mpc.ts_s=0.001", "--set mpc.ts_s=0.001: mpc.ts_s: must be >= 0.005 (one MuJoCo physics step, params.yaml "
                        "mujoco.timestep_s), got 0.001"),
-    ("mpc.hp=200", "sturn.yaml: mpc.hp: must be <= 100 (QP cost grows ~hp^3: dynamic-4ws median step 6 ms at "
+    ("mpc.hp=200", "--set mpc.hp=200: mpc.hp: must be <= 100 (QP cost grows ~hp^3: dynamic-4ws median step 6 ms at "
                    "hp = hc = 50, 89 ms at 100, 0.5 s at 200), got 200"),
-    ("mpc.ax_max_mps2=7", "sturn.yaml: mpc.ax_max_mps2: must be <= 6.66667 (vehicle motors: 4 x 300 N m / 0.3 m / "
+    ("mpc.ax_max_mps2=7", "--set mpc.ax_max_mps2=7: mpc.ax_max_mps2: must be <= 6.66667 (vehicle motors: 4 x 300 N m / 0.3 m / "
                           "600 kg = 6.67 m/s^2, params.yaml; also <= road.friction x g), got 7"),
-    ("road.width_m=1000000", "sturn.yaml: road.width_m: must be <= 50 (twice a six-lane motorway), got 1e+06"),
+    ("road.width_m=1000000", "--set road.width_m=1000000: road.width_m: must be <= 50 (twice a six-lane motorway), got 1e+06"),
 ])
 def test_issue_10_examples(override, expected):
     assert _message([override]) == expected
@@ -116,19 +122,19 @@ def test_issue_10_examples(override, expected):
 
 def test_ax_limit_follows_the_road_friction():
     assert _message(["road.friction=0.2", "mpc.ax_max_mps2=2.45"]) == (
-        "sturn.yaml: mpc.ax_max_mps2: must be <= 1.962 (road.friction 0.2 x g = 1.96 m/s^2, less than the "
+        "--set mpc.ax_max_mps2=2.45: mpc.ax_max_mps2: must be <= 1.962 (road.friction 0.2 x g = 1.96 m/s^2, less than the "
         "motors give), got 2.45")
     load_scenario("sturn", overrides=["road.friction=0.3", "mpc.ax_max_mps2=2.45"])
 
 
 def test_huge_weights_are_refused():
     assert _message(["controllers.dynamic-4ws.q=[1.0e+300, 1, 1, 1, 1, 1]"]).startswith(
-        "sturn.yaml: controllers.dynamic-4ws.q[0]: must be <= 1e+08 (")
+        "--set controllers.dynamic-4ws.q=[1.0e+300, 1, 1, 1, 1, 1]: controllers.dynamic-4ws.q[0]: must be <= 1e+08 (")
 
 
 def test_start_offset_is_relative_to_the_road():
     assert _message(["start.lateral_offset_m=5"]) == (
-        "sturn.yaml: start.lateral_offset_m: must put the car on the road, |offset| < 5 m "
+        "--set start.lateral_offset_m=5: start.lateral_offset_m: must put the car on the road, |offset| < 5 m "
         "(road.width_m / 2 + road.shoulder_m), got 5")
 
 

@@ -59,15 +59,16 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(args, expected, tmp_pa
 
 
 @pytest.mark.parametrize("args,expected", [
-    (["--set", "speed_mps=-1"], "error: sturn.yaml: speed_mps: must be > 0, got -1"),
-    (["--set", "mpc.solver=cvx"], "error: sturn.yaml: mpc.solver: unknown 'cvx'; accepted: osqp, daqp"),
+    (["--set", "speed_mps=-1"], "error: --set speed_mps=-1: speed_mps: must be > 0, got -1"),
+    (["--set", "mpc.solver=cvx"], "error: --set mpc.solver=cvx: mpc.solver: unknown 'cvx'; accepted: osqp, daqp"),
     (["--seed", "x"], "error: rcvsim run: argument --seed: invalid int value: 'x'"),
     (["--plant", "lego"], "error: rcvsim run: argument --plant: invalid choice: 'lego' (choose from 'bicycle', 'mujoco')"),
     (["--controller", "dynamic-4ws", "--set", "controllers={kinematic-2ws: {q: [1, 1, 1], r: [1, 1], "
       "steer_rate_max_radps: 0.1}}"],
-     "error: sturn.yaml: controllers.kinematic-2ws.q: expected 4 weights, got 3"),
+     "error: --set controllers={kinematic-2ws: {q: [1, 1, 1], r: [1, 1], steer_…: "
+     "controllers.kinematic-2ws.q: expected 4 weights, got 3"),
     (["--set", "start.lateral_offset_m=-5"],
-     "error: sturn.yaml: start.lateral_offset_m: must put the car on the road, |offset| < 5 m "
+     "error: --set start.lateral_offset_m=-5: start.lateral_offset_m: must put the car on the road, |offset| < 5 m "
      "(road.width_m / 2 + road.shoulder_m), got -5"),
 ])
 def test_bad_values_exit_2_in_process(args, expected, tmp_path, capsys):
@@ -89,7 +90,8 @@ def test_bad_path_found_while_building_exits_2(tmp_path, capsys):
     argv = ["run", "sturn", "--plant", "bicycle", "--out", str(tmp_path / "run"), "--quiet",
             "--set", "path.segments=[{type: arc, radius_m: 10.0, angle_rad: 0.0}]"]
     assert main(argv) == 2
-    assert capsys.readouterr().err == "error: sturn.yaml: path: segments[0].angle_rad: must be non-zero, got 0.0\n"
+    assert capsys.readouterr().err == ("error: --set path.segments=[{type: arc, radius_m: 10.0, angle_rad: 0.0}]: "
+                                       "path: segments[0].angle_rad: must be non-zero, got 0.0\n")
 
 
 def test_bad_path_found_while_building_leaves_no_run_directory(tmp_path):

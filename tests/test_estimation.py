@@ -218,16 +218,16 @@ def test_nees_band_is_the_chi_square_interval_of_the_mean():
 
 
 @pytest.mark.parametrize("override,message", [
-    ("estimator=kalman", "sturn_noisy.yaml: estimator: unknown 'kalman'; accepted: none, ekf"),
-    ("noise.gnss.rate_hz=0", "sturn_noisy.yaml: noise.gnss.rate_hz: must be > 0, got 0"),
-    ("noise.gnss.latency_s=2", "sturn_noisy.yaml: noise.gnss.latency_s: must be <= 1 (a receiver's fix is "
+    ("estimator=kalman", "--set estimator=kalman: estimator: unknown 'kalman'; accepted: none, ekf"),
+    ("noise.gnss.rate_hz=0", "--set noise.gnss.rate_hz=0: noise.gnss.rate_hz: must be > 0, got 0"),
+    ("noise.gnss.latency_s=2", "--set noise.gnss.latency_s=2: noise.gnss.latency_s: must be <= 1 (a receiver's fix is "
                                "20-200 ms old; beyond 1 s a typo), got 2"),
-    ("noise.imu.accel_sigma_mps2=-1", "sturn_noisy.yaml: noise.imu.accel_sigma_mps2: must be >= 0, got -1"),
-    ("noise.gnss.outage=3", "sturn_noisy.yaml: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
-    ("noise.gnss.outage=[{start_s: 1}]", "sturn_noisy.yaml: noise.gnss.outage[0].duration_s: missing"),
-    ("noise.latency_s=0.1", "sturn_noisy.yaml: noise.latency_s: not used with estimator: ekf (its GNSS has "
+    ("noise.imu.accel_sigma_mps2=-1", "--set noise.imu.accel_sigma_mps2=-1: noise.imu.accel_sigma_mps2: must be >= 0, got -1"),
+    ("noise.gnss.outage=3", "--set noise.gnss.outage=3: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
+    ("noise.gnss.outage=[{start_s: 1}]", "--set noise.gnss.outage=[{start_s: 1}]: noise.gnss.outage[0].duration_s: missing"),
+    ("noise.latency_s=0.1", "--set noise.latency_s=0.1: noise.latency_s: not used with estimator: ekf (its GNSS has "
                             "noise.gnss.latency_s); leave it 0"),
-    ("noise.imu.gyro=1", "sturn_noisy.yaml: noise.imu.gyro: unknown key; accepted: yaw_rate_sigma_radps, "
+    ("noise.imu.gyro=1", "--set noise.imu.gyro=1: noise.imu.gyro: unknown key; accepted: yaw_rate_sigma_radps, "
                          "accel_sigma_mps2, yaw_rate_bias_sigma_radps, accel_bias_sigma_mps2"),
 ])
 def test_bad_estimation_settings_are_one_line_errors(override, message):

@@ -105,9 +105,10 @@ def test_vehicle_params_use_the_same_reader(tmp_path):
 def test_echoed_values_are_cut():
     assert shown("x" * 500) == "'" + "x" * (SHOWN_CHARS_MAX - 1) + "…"
     message = _scenario_error("uturn", overrides=[f"speed_mps={'a' * 5000}"])
-    assert message == f"uturn.yaml: speed_mps: expected a number, got '{'a' * (SHOWN_CHARS_MAX - 1)}…"
+    assert message == (f"--set speed_mps={'a' * (SHOWN_CHARS_MAX - 10)}…: speed_mps: expected a number, "
+                       f"got '{'a' * (SHOWN_CHARS_MAX - 1)}…")
     assert _scenario_error("uturn", overrides=["duration_s=" + "9" * 400]).startswith(
-        "uturn.yaml: duration_s: must be finite, got 9999")
+        "--set duration_s=" + "9" * 49 + "…: duration_s: must be finite, got 9999")
 
 
 def test_csv_rejects_underscores_and_reports_poles_in_one_line(tmp_path):
@@ -151,22 +152,22 @@ def test_every_plants_options_are_checked_on_any_plant():
         scenario = load_scenario("uturn", overrides=["plant.mujoco.tyres=1"])
         with pytest.raises(ScenarioError) as info:
             build_world(scenario=scenario, controller="dynamic-4ws", plant=plant)
-        assert str(info.value) == ("uturn.yaml: plant.mujoco.tyres: unknown key; "
+        assert str(info.value) == ("--set plant.mujoco.tyres=1: plant.mujoco.tyres: unknown key; "
                                    "accepted: timestep_s, friction, visual_road")
 
 
 @pytest.mark.parametrize(("override", "expected"), [
-    ("plant.mujoco.timestep_s=1e-9", "uturn.yaml: plant.mujoco.timestep_s: must be >= 0.0001, got 1e-09"),
-    ("plant.bicycle.step_s=1e-9", "uturn.yaml: plant.bicycle.step_s: must be >= 0.0001, got 1e-09"),
+    ("plant.mujoco.timestep_s=1e-9", "--set plant.mujoco.timestep_s=1e-9: plant.mujoco.timestep_s: must be >= 0.0001, got 1e-09"),
+    ("plant.bicycle.step_s=1e-9", "--set plant.bicycle.step_s=1e-9: plant.bicycle.step_s: must be >= 0.0001, got 1e-09"),
     ("plant.bicycle.step_s=0.05",
-     "uturn.yaml: plant.bicycle.step_s: must be <= the control period ts_s = 0.03 s, got 0.05"),
+     "--set plant.bicycle.step_s=0.05: plant.bicycle.step_s: must be <= the control period ts_s = 0.03 s, got 0.05"),
     ("duration_s=1e308", "uturn.yaml: duration_s / ts_s = 1e+308 s / 0.03 s is inf control steps, over the "
                          "budget of 2e+05; lower duration_s or raise the controller's ts_s"),
     ("duration_s=1e7", "uturn.yaml: duration_s / ts_s = 1e+07 s / 0.03 s is 3.33e+08 control steps, over the "
                        "budget of 2e+05; lower duration_s or raise the controller's ts_s"),
-    ("path.spacing_m=1e-9", "uturn.yaml: path: spacing_m: 150 m of path at 1e-09 m spacing is 1.5e+11 points, "
+    ("path.spacing_m=1e-9", "--set path.spacing_m=1e-9: path: spacing_m: 150 m of path at 1e-09 m spacing is 1.5e+11 points, "
                             "over the budget of 5e+06; raise spacing_m or shorten the path"),
-    ("noise.rtk_m=1e308", "uturn.yaml: noise.rtk_m: must be <= 1000, got 1e+308"),
+    ("noise.rtk_m=1e308", "--set noise.rtk_m=1e308: noise.rtk_m: must be <= 1000, got 1e+308"),
 ])
 def test_budgets_are_refused_before_work(override, expected):
     plant = "mujoco" if "mujoco" in override else "bicycle"

@@ -11,7 +11,8 @@ import yaml
 
 from mpc.params import ParameterError, VehicleParams, load_params_file, load_vehicle_params
 from rcvsim.config import ScenarioError
-from rcvsim.scenario import CONTROLLER_NAMES, DEFAULT_CONTROLLER, default_tunings, load_scenario, scenario_names
+from rcvsim.scenario import (CONTROLLER_NAMES, DEFAULT_CONTROLLER, SCENARIO_DIR, default_tunings, load_scenario,
+                             scenario_names)
 
 BASE = {
     "name": "tiny",
@@ -110,7 +111,34 @@ def test_missing_scenario_file_and_name(tmp_path):
 def test_invalid_yaml_names_the_line(tmp_path):
     path = tmp_path / "broken.yaml"
     path.write_text("name: x\nspeed_mps: [1, 2\nduration_s: 3\n")
-    assert _message(path).startswith("broken.yaml: not valid YAML at line ")
+    assert _message(path) == ("broken.yaml: not valid YAML at line 3, column 11: expected ',' or ']', but got ':' "
+                              "(while parsing a flow sequence that starts at line 2)")
+
+
+@pytest.mark.parametrize("text,expected", [
+    ("name: x\n\tspeed_mps: 3\n",
+     "t.yaml: not valid YAML at line 2, column 1: a tab, which YAML does not allow here (indent with spaces)"),
+    # A quote never closed: the parser stops past the last line; the message says where it began.
+    ('name: x\nspeed_mps: "13\n', "t.yaml: not valid YAML at the end of the file: found unexpected end of stream "
+                                  "(while scanning a quoted scalar that starts at line 2)"),
+    ("", "t.yaml: expected a mapping at the top level (keys such as name, path, speed_mps; see scenarios/sturn.yaml), "
+         "got an empty file"),
+])
+def test_yaml_errors_keep_the_parsers_reason_and_the_right_line(text, expected, tmp_path):
+    (tmp_path / "t.yaml").write_text(text)
+    assert _message(tmp_path / "t.yaml") == expected
+
+
+def test_an_existing_file_is_read_as_a_file_not_taken_for_a_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("prose.txt").write_text("We drive the s-turn.\nThen: we stop.\n")
+    assert _message(Path("prose.txt")) == ("prose.txt: not valid YAML at line 2, column 5: mapping values are not "
+                                           "allowed here; a scenario file is YAML (see scenarios/sturn.yaml)")
+    Path("words.txt").write_text("just words\n")
+    assert _message(Path("words.txt")) == ("words.txt: expected a mapping at the top level (keys such as name, path, "
+                                           "speed_mps; see scenarios/sturn.yaml), got text")
+    Path("mine").write_text((SCENARIO_DIR / "sturn.yaml").read_text())
+    assert load_scenario("mine").name == "sturn"        # a file without a suffix is read too
 
 
 def test_common_horizon_error_names_the_mpc_section(tmp_path):
@@ -138,9 +166,12 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
     ("=3", "--set =3: empty key"),
     ("speed_mps=[1", "--set speed_mps=[1: value is not valid YAML"),
     ("speed_mps.x=3", "--set speed_mps.x=3: speed_mps is not a mapping"),
-    ("duration_s=abc", "tiny.yaml: duration_s: expected a number, got 'abc'"),
-    ("mpc.kinematic_point=front", "tiny.yaml: mpc.kinematic_point: unknown 'front'; accepted: cog, rear_axle"),
-    ("nosuch_key=1", "tiny.yaml: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
+    # A value an override put there is the override's mistake, not the file's (issue 28).
+    ("duration_s=abc", "--set duration_s=abc: duration_s: expected a number, got 'abc'"),
+    ("mpc.kinematic_point=front",
+     "--set mpc.kinematic_point=front: mpc.kinematic_point: unknown 'front'; accepted: cog, rear_axle"),
+    ("mpc={hp: 0}", "--set mpc={hp: 0}: mpc.hp: must be >= 1, got 0"),
+    ("nosuch_key=1", "--set nosuch_key=1: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
                      "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
                      "speed_profile, estimator"),
 ])
@@ -291,9 +322,9 @@ def test_actuator_model_defaults_to_none_and_lag_applies_to_every_mpc(tmp_path):
 
 
 @pytest.mark.parametrize("override,expected", [
-    ("mpc.actuator_model=servo", "tiny.yaml: mpc.actuator_model: unknown 'servo'; accepted: none, lag"),
+    ("mpc.actuator_model=servo", "--set mpc.actuator_model=servo: mpc.actuator_model: unknown 'servo'; accepted: none, lag"),
     ("controllers.kinematic-2ws.actuator_model=servo",
-     "tiny.yaml: controllers.kinematic-2ws.actuator_model: unknown 'servo'; accepted: none, lag"),
+     "--set controllers.kinematic-2ws.actuator_model=servo: controllers.kinematic-2ws.actuator_model: unknown 'servo'; accepted: none, lag"),
 ])
 def test_bad_actuator_models_fail_with_exact_message(override, expected, tmp_path):
     assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected
@@ -303,4 +334,4 @@ def test_lag_model_needs_the_corrected_equations(tmp_path):
     path = _write(tmp_path, "printed", lambda d: (d.update(equations="printed"),
                                                   d["controllers"].update({"dynamic-4ws": dict(_DYNAMIC_TUNING)})))
     assert _message(path, overrides=["mpc.actuator_model=lag"]) == (
-        "printed.yaml: mpc.actuator_model: 'lag' needs the corrected equations (equations: corrected)")
+        "--set mpc.actuator_model=lag: mpc.actuator_model: 'lag' needs the corrected equations (equations: corrected)")

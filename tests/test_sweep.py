@@ -73,7 +73,7 @@ def test_the_table_has_a_column_per_axis_and_metric_and_records_rejected_rows(re
     for row in table:
         if row["speed_mps"] == "-1.0":
             assert row["status"] == "error"
-            assert row["error"] == "sturn_noisy.yaml: speed_mps: must be > 0, got -1.0"
+            assert row["error"] == "--set speed_mps=-1.0: speed_mps: must be > 0, got -1.0"
             assert row["max_deviation_m"] == ""
         else:
             assert row["status"] == "timeout" and row["error"] == ""     # 5 s: the run is cut short
@@ -215,7 +215,7 @@ metrics: [max_deviation_m]
     ("scenario: sturn\naxes: {seed: [1, 1]}\nmetrics: [max_deviation_m]\n",
      "s.yaml: axes.seed: 1 is listed twice"),
     ("scenario: sturn\nset: {speed_mps: -3}\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
-     "s.yaml: sturn.yaml: speed_mps: must be > 0, got -3"),
+     "s.yaml: --set speed_mps=-3: speed_mps: must be > 0, got -3"),
     ("scenario: nosuch.yaml\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
      "s.yaml: {dir}/nosuch.yaml: scenario file not found"),
 ], ids=["unknown-key", "unknown-metric", "bad-range", "bad-controller", "duplicate", "bad-base", "no-scenario"])

@@ -23,9 +23,11 @@ def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehiclePara
     if name not in PLANT_NAMES:
         raise ScenarioError(f"plant: unknown {name!r}; accepted: {', '.join(PLANT_NAMES)}")
     # Every plant's options are checked, not only those of the plant that runs.
-    kwargs = {plant: plant_kwargs(plant, scenario.plant_options.get(plant, {}),
-                                  where=f"{scenario.source.name}: plant.{plant}")
-              for plant in PLANT_NAMES}
+    try:
+        kwargs = {plant: plant_kwargs(plant, scenario.plant_options.get(plant, {}), where=f"plant.{plant}")
+                  for plant in PLANT_NAMES}
+    except ScenarioError as exc:
+        raise ScenarioError(scenario.blamed(str(exc))) from None
     if name == "bicycle":
         from rcvsim.plants.bicycle import BicyclePlant
 
@@ -43,4 +45,4 @@ def make_plant(name: str, *, scenario: Scenario, road: Road, params: VehiclePara
         raise ScenarioError(f"{scenario.source.name}: road: {exc}") from None
     except (RoadMeshError, RoadCollisionError) as exc:
         # The road's geometry cannot be meshed (e.g. wider than its tightest turn).
-        raise ScenarioError(f"{scenario.source.name}: road.width_m: {exc}; narrow the road or widen the turns") from None
+        raise ScenarioError(scenario.blamed(f"road.width_m: {exc}; narrow the road or widen the turns")) from None
