@@ -1,6 +1,6 @@
 """A sweep's summary: per group (the spec's group_by axes), the number of runs, the share that
-completed, left the lane (metrics.json `left_lane`), went off road (status off_road) or failed
-(status error), and mean, std (sample, n - 1), min and max of each listed metric over the runs
+left the lane (metrics.json `left_lane`) and the share of each status (completed, off_road,
+diverged, timeout, interrupted, controller_failed, and error for a row that could not run), and mean, std (sample, n - 1), min and max of each listed metric over the runs
 that produced it; as summary.csv and summary.md. Figures (matplotlib, Agg): a metric's mean ± std
 against one axis with one line per controller, and a metric's mean as a heat map over two axes
 with one panel per controller.
@@ -15,12 +15,17 @@ from typing import Any, Sequence
 import numpy as np
 
 from rcvsim.files import save_figure_atomic, write_text_atomic
+from rcvsim.metrics import STATUSES
 from rcvsim.provenance import provenance_line
 from rcvsim.sweep import csv_text
 from rcvsim.sweep_spec import Figure, SweepSpec
 
 STATS = ("mean", "std", "min", "max")
-SHARES = ("completed", "left_lane", "off_road", "error")
+# Every run status (rcvsim.metrics.STATUSES, then a row that could not run: error) has its own
+# column, so the status columns of a group add up to 100 %; left_lane is not a status (a run can
+# complete and still have left its lane) and sits beside completed.
+STATUS_SHARES = (*STATUSES, "error")
+SHARES = ("completed", "left_lane", *(s for s in STATUS_SHARES if s != "completed"))
 
 
 def summarise(lines: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]:
@@ -33,10 +38,9 @@ def summarise(lines: Sequence[dict], *, spec: SweepSpec) -> list[dict[str, Any]]
         n = len(lines)
         summary = {a: lines[0][a] for a in spec.group_by}
         summary["runs"] = n
-        summary["completed_share"] = sum(line["status"] == "completed" for line in lines) / n
-        summary["left_lane_share"] = sum(bool(line["left_lane"]) for line in lines) / n
-        summary["off_road_share"] = sum(line["status"] == "off_road" for line in lines) / n
-        summary["error_share"] = sum(line["status"] == "error" for line in lines) / n
+        for share in SHARES:
+            summary[f"{share}_share"] = (sum(bool(line["left_lane"]) for line in lines) / n if share == "left_lane"
+                                         else sum(line["status"] == share for line in lines) / n)
         for metric in spec.metrics:
             values = _values(lines, metric)
             summary.update(zip((f"{metric}_{s}" for s in STATS), _stats(values)))
@@ -85,8 +89,10 @@ def summary_markdown(summary: Sequence[dict], *, spec: SweepSpec, total: int, co
     lines = [f"# Sweep of {FilePath(spec.scenario).name}", "", provenance_line(command), "",
              f"{total} runs; axes: {', '.join(f'{n} ({len(v)})' for n, v in spec.axes)}; "
              f"grouped by {', '.join(spec.group_by) or 'nothing (one group)'}. "
+             f"Per status the share of the group's runs (the status columns add up to 100 %; "
+             f"left lane: ε beyond the lane, whatever the status). "
              f"Each metric: mean ± std (sample) [min, max] over the runs that produced it.", ""]
-    head = [*spec.group_by, "runs", "completed", "left lane", "off road", "error", *spec.metrics]
+    head = [*spec.group_by, "runs", *(s.replace("_", " ") for s in SHARES), *spec.metrics]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" * len(head))
     for group in summary:

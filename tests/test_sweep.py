@@ -105,7 +105,13 @@ def test_summary_groups_over_seeds(reference, tmp_path):
     assert float(group["max_deviation_m_std"]) == pytest.approx(abs(values[0] - values[1]) / 2 ** 0.5, rel=1e-9)
     assert float(group["max_deviation_m_min"]) == min(values)
     assert (group["error_share"], summary[0]["error_share"]) == ("0.0", "1.0")
-    assert "| kinematic-2ws | 12 | 2 | 0 % | 0 % | 0 % | 0 % |" in (out / "summary.md").read_text()
+    # A column per status: these short runs time out, and say so (issue 28: they showed 0 % everywhere).
+    assert group["timeout_share"] == "1.0"
+    markdown = (out / "summary.md").read_text()
+    assert ("| controller | speed_mps | runs | completed | left lane | off road | diverged | timeout | interrupted | "
+            "controller failed | error | max_deviation_m |") in markdown
+    assert "| kinematic-2ws | 12 | 2 | 0 % | 0 % | 0 % | 0 % | 100 % | 0 % | 0 % | 0 % |" in markdown
+    assert "| kinematic-2ws | -1 | 2 | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 100 % |" in markdown
     assert (out / "max_deviation_m_vs_speed_mps.png").stat().st_size > 1000
 
 
