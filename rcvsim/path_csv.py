@@ -126,7 +126,11 @@ def _find_column(header: list[str], name: str | None, axis: str, *, path: pathli
     for alias in POSITION_ALIASES[axis]:
         if alias in lowered:
             return lowered.index(alias)
-    raise CsvPathError(f"{path}: no {axis} column in header {shown(raw_header)}; accepted names: "
+    # A header of the other kind (lat, lon under columns: xy) is the likelier mistake: say so first.
+    other = next((k for k in KIND_AXES if k != kind and all(
+        any(a in lowered for a in POSITION_ALIASES[ax]) for ax in KIND_AXES[k])), None)
+    hint = f" (it has {' and '.join(KIND_AXES[other])} columns: columns: {other}?)" if other else ""
+    raise CsvPathError(f"{path}: no {axis} column in header {shown(raw_header)}{hint}; accepted names: "
                        f"{accepted_names_text(kind)}; or map them with columns: "
                        f"{{{KIND_AXES[kind][0]}: NAME, {KIND_AXES[kind][1]}: NAME}}")
 

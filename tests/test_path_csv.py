@@ -103,8 +103,14 @@ LATLON_NAMES = "lat: lat, lat_deg, latitude, latitude_deg; lon: lon, lon_deg, ln
     ("", {}, "{f}: empty file, expected a header row with " + XY_NAMES),
     ("a,b\n1,2\n", {}, "{f}: no x column in header 'a,b'; accepted names: " + XY_NAMES
      + "; or map them with columns: {{x: NAME, y: NAME}}"),
-    ("X,Y\n1,2\n", {"columns": "latlon"}, "{f}: no lat column in header 'X,Y'; accepted names: "
+    ("X,Y\n1,2\n", {"columns": "latlon"}, "{f}: no lat column in header 'X,Y' (it has x and y columns: "
+     "columns: xy?); accepted names: "
      + LATLON_NAMES + "; or map them with columns: {{lat: NAME, lon: NAME}}"),
+    # The other kind's header: the message suggests the kind it is (issue 28).
+    ("lat,lon\n59.3,18.0\n", {"columns": "xy"}, "{f}: no x column in header 'lat,lon' (it has lat and lon "
+     "columns: columns: latlon?); accepted names: " + XY_NAMES + "; or map them with columns: {{x: NAME, y: NAME}}"),
+    ("east,north\n1,2\n", {"columns": "latlon"}, "{f}: no lat column in header 'east,north' (it has x and y "
+     "columns: columns: xy?); accepted names: " + LATLON_NAMES + "; or map them with columns: {{lat: NAME, lon: NAME}}"),
     ("e,n\n1,2\n", {"columns": {"x": "e", "y": "north"}}, "{f}: column 'north' not in header 'e,n'"),
     ("X,Y\n1,2\n3,abc\n", {}, "{f}: row 3: non-numeric value 'abc' in column Y"),
     ("X,Y\n1,2\n3\n", {}, "{f}: row 3: non-numeric value '' in column Y"),
