@@ -198,7 +198,8 @@ def _cmd_road(args) -> int:
         except OSError as exc:
             raise BadInput(f"--centreline {args.centreline}: cannot write ({exc.strerror})") from None
         print(f"{scenario.name}: centre line {road.centreline.length_m:.1f} m, {road.centreline.num_points} points")
-        print(f"  wrote {args.centreline}")
+        print(f"  wrote {args.centreline} ({_size(args.centreline)}; one row per path point: s, x, y, z, heading, "
+              f"curvature, grade, bank)")
         if args.out is None:
             return EXIT_OK
     from rcvsim.road.budget import RoadBudgetError
@@ -221,8 +222,17 @@ def _cmd_road(args) -> int:
                    f"(surface error <= {1000 * collision.max_error_estimate_m:.1f} mm)")
     print(f"{scenario.name}: road {road.centreline.length_m:.1f} m long, {road.width_m:g} m paved + "
           f"{road.shoulder_m:g} m shoulders; {len(mesh.vertices)} vertices, {len(mesh.faces)} faces; {physics}")
-    print(f"  wrote {written}")
+    print(f"  wrote {written} ({_size(FilePath(written))}, {FilePath(written).suffix.lstrip('.').upper()} "
+          f"mesh of the paved road and shoulders)")
     return EXIT_OK
+
+
+def _size(file: FilePath) -> str:
+    try:
+        size = file.stat().st_size
+    except OSError:
+        return "size unknown"
+    return f"{size / 1e6:.1f} MB" if size >= 100_000 else f"{size / 1e3:.1f} kB"
 
 
 def _cmd_list() -> int:
@@ -442,6 +452,9 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         raise
     for warning in world.warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    for observer in observers:
+        for note in getattr(observer, "startup_notes", ()):
+            print(f"note: {note}", file=sys.stderr, flush=True)
     try:
         result = world.run(seed=args.seed, progress=bar.update, observers=observers,
                            stop_requested=signals.stop_requested)

@@ -67,3 +67,60 @@ def test_the_headline_figure_zooms_on_where_the_car_left_the_road(headline):
 ])
 def test_the_friction_line_only_where_the_constant_speed_is_beyond_the_tyres(metrics, plant, expected):
     assert friction_finding(metrics, speed_mps=13.89, plant=plant) == expected
+
+
+def test_a_mistyped_set_key_is_blamed_on_the_set(tmp_path, capsys):
+    from rcvsim.cli import main
+
+    assert main(["run", "sturn", "--plant", "bicycle", "--set", "speed_mp=8", "--out", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err == (
+        "error: --set speed_mp=8: speed_mp: unknown key; accepted: name, description, path, surface, road, "
+        "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
+        "speed_profile, estimator\n")
+
+
+def test_road_says_what_it_wrote(tmp_path, capsys):
+    from rcvsim.cli import main
+
+    mesh, centreline = tmp_path / "road.obj", tmp_path / "centre.csv"
+    assert main(["road", "sturn", "--out", str(mesh), "--centreline", str(centreline)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    size = lambda p: f"{p.stat().st_size / 1e6:.1f} MB"   # noqa: E731 - both are over 100 kB
+    assert lines == [
+        "sturn: centre line 305.0 m, 30501 points",
+        f"  wrote {centreline} ({size(centreline)}; one row per path point: s, x, y, z, heading, curvature, "
+        f"grade, bank)",
+        "sturn: road 305.0 m long, 7 m paved + 1.5 m shoulders; 14467 vertices, 20096 faces; MuJoCo collides with "
+        "one exact tilted plane",
+        f"  wrote {mesh} ({size(mesh)}, OBJ mesh of the paved road and shoulders)"]
+
+
+@pytest.mark.parametrize("platform,renderer,expected", [
+    ("egl", "llvmpipe (LLVM 15.0.6, 256 bits)",
+     "--video: rendering in software (MUJOCO_GL=egl, llvmpipe (LLVM 15.0.6, 256 bits)): expect the run at "
+     "~0.2-0.5x real time; a smaller --video-size or --video-fps is faster"),
+    ("osmesa", "", "--video: rendering in software (MUJOCO_GL=osmesa): expect the run at ~0.2-0.5x real time; "
+                   "a smaller --video-size or --video-fps is faster"),
+    ("egl", "NVIDIA GeForce RTX 3060/PCIe/SSE2", ""),
+])
+def test_software_rendering_is_recognised(platform, renderer, expected):
+    from rcvsim.review.video import software_rendering_note
+
+    assert software_rendering_note(platform, renderer) == expected
+
+
+def test_video_says_before_the_run_when_it_renders_in_software(tmp_path, capsys, monkeypatch):
+    import rcvsim.review.video as video
+    from rcvsim.cli import main
+
+    # Whatever this machine has: a software renderer as Mesa names it.
+    monkeypatch.setattr(video, "_renderer_name", lambda: "llvmpipe (LLVM 15.0.6, 256 bits)")
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    code = main(["run", "sturn", "--plant", "bicycle", "--quiet", "--set", "duration_s=0.3", "--video",
+                 "--video-size", "32x24", "--video-fps", "1", "--out", str(tmp_path / "r")])
+    if code == 1:
+        pytest.skip("no OpenGL platform on this machine")
+    assert code == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == ("note: --video: rendering in software (MUJOCO_GL=egl, llvmpipe (LLVM 15.0.6, 256 bits)): "
+                      "expect the run at ~0.2-0.5x real time; a smaller --video-size or --video-fps is faster")

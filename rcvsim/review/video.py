@@ -67,12 +67,38 @@ def _gl_context(width: int, height: int):
                                    f"use egl or osmesa")
         context = GLContext(width, height)
         context.make_current()
+        context.rcvsim_platform = backend
     except VideoUnavailable:
         raise
     except Exception as exc:  # the GL bindings raise ImportError, OSError, RuntimeError or their own
         first_line = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise VideoUnavailable(f"video: no OpenGL platform (MUJOCO_GL={backend}: {first_line}); {hint}") from None
     return context
+
+
+# GL_RENDERER names of Mesa's software rasterisers (and OSMesa, always software): rendering on
+# the CPU, a 640x480 video runs at ~0.2-0.5x real time on two cores (issue 28).
+_SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "swr", "software")
+
+
+def software_rendering_note(platform: str, renderer: str) -> str:
+    """One line to say before a run that the video is rendered on the CPU, or '' (a GPU)."""
+    if platform != "osmesa" and not any(name in renderer.lower() for name in _SOFTWARE_RENDERERS):
+        return ""
+    shown = f"MUJOCO_GL={platform}" + (f", {renderer}" if renderer else "")
+    return (f"--video: rendering in software ({shown}): expect the run at ~0.2-0.5x real time; "
+            f"a smaller --video-size or --video-fps is faster")
+
+
+def _renderer_name() -> str:
+    """GL_RENDERER of the current context ('' if PyOpenGL cannot say)."""
+    try:
+        from OpenGL import GL
+
+        name = GL.glGetString(GL.GL_RENDERER)
+    except Exception:  # noqa: BLE001 - only a note depends on it
+        return ""
+    return name.decode(errors="replace") if isinstance(name, bytes) else str(name or "")
 
 
 class FrameRenderer:
@@ -91,6 +117,7 @@ class FrameRenderer:
         self._hint: int | None = None
         self._gl = None              # created on the first frame: the plant decides the model
         self._context = _gl_context(self.width_px, self.height_px)
+        self.software_note = software_rendering_note(getattr(self._context, "rcvsim_platform", ""), _renderer_name())
         self._own_scene = None
         self._font = None
 
@@ -196,6 +223,8 @@ class VideoRecorder:
         # Fail early (before a long run) when there is no OpenGL platform.
         self._frames = FrameRenderer(road=road, params=params, width_px=self._width, height_px=self._height,
                                      top_view=top_view)
+        # Said before the run (rcvsim.cli): software rendering makes a run several times slower.
+        self.startup_notes = [self._frames.software_note] if self._frames.software_note else []
 
     @property
     def frames_written(self) -> int:
