@@ -122,6 +122,10 @@ def closed_loop_rows(*, plants: tuple[str, ...], quick: bool, repeats: int | Non
             runs[case].append(_closed_loop_once(*case))
     rows = []
     baseline = None
+    print(f"closed loop, each case a whole run ({'once' if repeats == 1 else f'medians of {repeats} runs'}): "
+          f"scenario · controller · plant · QP solver · actuator model (none: the plain prediction model, "
+          f"lag: mpc.actuator_model lag); speed as the real-time factor (simulated s per wall-clock s) and as "
+          f"a multiple of the first case's (\"x baseline\")")
     plain: dict[tuple[str, str, str, str], dict] = {}
     plain_runs: dict[tuple[str, str, str, str], list[dict]] = {}
     for case in cases:
@@ -151,10 +155,11 @@ def closed_loop_rows(*, plants: tuple[str, ...], quick: bool, repeats: int | Non
         versus = f", step {row['step_vs_plain']:.2f}x plain" if "step_vs_plain" in row else ""
         spread = (f" ({row['realtime_factor_min']:.1f}-{row['realtime_factor_max']:.1f}x over {repeats})"
                   if repeats > 1 else "")
-        print(f"{scenario_name} · {controller} · {plant} · {solver} · {actuator_model}: "
+        print(f"  {scenario_name} · {controller} · {plant} · {solver} · {actuator_model}: "
               f"{row['realtime_factor']:.1f}x real time{spread}, "
               f"step median {row['step_median_ms']:.2f} ms (QP {row['qp_median_ms']:.2f} ms), "
-              f"p95 {row['step_p95_ms']:.2f} ms, {row['speed_vs_baseline']:.2f}x baseline{versus}, {row['status']}")
+              f"p95 {row['step_p95_ms']:.2f} ms, {row['speed_vs_baseline']:.2f}x baseline{versus}, "
+              f"run {row['status']}")
     return rows
 
 
@@ -245,6 +250,10 @@ def step_parts(*, states, repeats: int = 1) -> dict[str, dict]:
     figure is its median over the rounds (a round slowed by load elsewhere moves one of them)."""
     rounds = [{f"{controller}/{solver}": replay(controller=controller, solver=solver, states=states)
                for controller in MPC_NAMES for solver in SOLVERS} for _ in range(repeats)]
+    print(f"step parts, the states of one run replayed through each MPC: median ms of the whole step = "
+          f"reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), solve "
+          f"(the QP backend), rest (what the step does besides: the command's limits, the fallback plan, "
+          f"bookkeeping)")
     out = {}
     for name, first in rounds[0].items():
         r = {key: float(np.median([round_[name][key] for round_ in rounds])) if isinstance(value, float) else value
@@ -252,31 +261,77 @@ def step_parts(*, states, repeats: int = 1) -> dict[str, dict]:
         r["repeats"] = repeats
         out[name] = r
         controller, solver = name.split("/")
-        print(f"step at Hp 24 / Hc 19, {controller} · {solver}: median {r['step_median_ms']:.3f} ms, "
+        print(f"  Hp 24 / Hc 19, {controller} · {solver}: median {r['step_median_ms']:.3f} ms, "
               f"p95 {r['step_p95_ms']:.3f}, p99 {r['step_p99_ms']:.3f} = "
               + ", ".join(f"{part} {r[f'{part}_median_ms']:.3f}" for part in (*PARTS, "rest"))
               + (f" (medians of {repeats} replays)" if repeats > 1 else ""))
     return out
 
 
-def horizon_sweep(*, states, horizons) -> dict:
-    out: dict = {"controller": "dynamic-4ws"}
+def horizon_sweep(*, states, horizons, repeats: int = 1) -> dict:
+    """The dynamic-4ws step over the same states at each Hp (Hc = Hp - 5), `repeats` rounds in
+    turn (medians reported, and their range). A shorter horizon measured slower than a longer
+    one is said so with what it means (out_of_order): at short horizons the step's fixed costs
+    dominate and the difference is within the machine's run-to-run spread."""
+    out: dict = {"controller": "dynamic-4ws", "repeats": repeats}
+    print(f"horizon sweep, dynamic-4ws over the same {len(states)} states at each Hp (Hc = Hp - 5, at least 1), "
+          f"median step ({'one replay each' if repeats == 1 else f'medians of {repeats} replays in turn'}):")
     for solver in SOLVERS:
+        # The first replay of a series times slower (caches and allocator still cold); it would
+        # land on the shortest horizon and make it look slower than the next. Run and discard one.
+        replay(controller="dynamic-4ws", solver=solver, states=states, hp=horizons[0], hc=max(horizons[0] - 5, 1))
+        rounds = [[replay(controller="dynamic-4ws", solver=solver, states=states, hp=hp, hc=max(hp - 5, 1))
+                   for hp in horizons] for _ in range(repeats)]
         rows = []
-        for hp in horizons:
-            hc = max(hp - 5, 1)
-            r = replay(controller="dynamic-4ws", solver=solver, states=states, hp=hp, hc=hc)
-            rows.append({"hp": hp, "hc": hc, "step_median_ms": r["step_median_ms"], "step_p95_ms": r["step_p95_ms"],
-                         "solve_median_ms": r["solve_median_ms"]})
+        for k, hp in enumerate(horizons):
+            medians = [round_[k]["step_median_ms"] for round_ in rounds]
+            rows.append({"hp": hp, "hc": max(hp - 5, 1), "step_median_ms": float(np.median(medians)),
+                         "step_median_min_ms": min(medians), "step_median_max_ms": max(medians),
+                         "step_p95_ms": float(np.median([round_[k]["step_p95_ms"] for round_ in rounds])),
+                         "solve_median_ms": float(np.median([round_[k]["solve_median_ms"] for round_ in rounds]))})
         fit = [row for row in rows if row["hp"] >= FIT_HP_MIN]
         exponent = float(np.polyfit(np.log([row["hp"] for row in fit]),
                                     np.log([row["step_median_ms"] for row in fit]), 1)[0])
         out[solver] = rows
         out[f"{solver}_exponent_hp{FIT_HP_MIN}_{max(horizons)}"] = exponent
-        print(f"horizon sweep, dynamic-4ws · {solver}: "
+        disorder = out_of_order(rows)
+        out[f"{solver}_out_of_order"] = disorder
+        print(f"  {solver}: "
               + ", ".join(f"Hp {row['hp']} {row['step_median_ms']:.3f} ms" for row in rows)
               + f"; step ~ Hp^{exponent:.2f} over Hp {FIT_HP_MIN}-{max(horizons)}")
+        if disorder:
+            print(f"    {out_of_order_note(rows, disorder, repeats=repeats)}")
     return out
+
+
+def out_of_order(rows: list[dict]) -> list[list[int]]:
+    """[shorter Hp, longer Hp] pairs whose shorter horizon was measured slower."""
+    return [[a["hp"], b["hp"]] for i, a in enumerate(rows) for b in rows[i + 1:]
+            if a["step_median_ms"] > b["step_median_ms"]]
+
+
+def out_of_order_note(rows: list[dict], disorder: list[list[int]], *, repeats: int) -> str:
+    """Why a shorter horizon can time slower: what the sweep measures, and how much a median
+    moves on this machine (the spread of the repeated medians; none with one replay)."""
+    by_hp = {row["hp"]: row for row in rows}
+    short, long_ = disorder[0]
+    a, b = by_hp[short], by_hp[long_]
+    if repeats > 1:
+        spread = (f"its medians over {repeats} replays ranged {a['step_median_min_ms']:.3f}-"
+                  f"{a['step_median_max_ms']:.3f} ms")
+    else:
+        spread = "each measured once (--quick), so a load burst elsewhere moves it"
+    more = f" ({len(disorder)} such pairs)" if len(disorder) > 1 else ""
+    if repeats > 1 and a["step_median_min_ms"] > b["step_median_max_ms"]:
+        # Repeated medians that do not overlap: not noise; say it as measured, without a cause.
+        return (f"Hp {short} timed slower than Hp {long_} ({a['step_median_ms']:.3f} > {b['step_median_ms']:.3f} ms)"
+                f"{more} in every replay (Hp {short} {a['step_median_min_ms']:.3f}-{a['step_median_max_ms']:.3f} ms, "
+                f"Hp {long_} {b['step_median_min_ms']:.3f}-{b['step_median_max_ms']:.3f} ms): on these states the "
+                f"shorter horizon costs more; the fit starts at Hp {FIT_HP_MIN}")
+    return (f"Hp {short} timed slower than Hp {long_} ({a['step_median_ms']:.3f} > {b['step_median_ms']:.3f} ms)"
+            f"{more}: the sweep measures wall-clock step time on the same states, and at short horizons the "
+            f"step's fixed costs (reference, bookkeeping) outweigh what Hp adds, so the difference is within "
+            f"the run-to-run spread ({spread}); the fit starts at Hp {FIT_HP_MIN} for this reason")
 
 
 # ---- backends and cvxpy on identical problems ----------------------------------------------
@@ -462,7 +517,8 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
         parts = step_parts(states=states, repeats=1 if quick else STEP_REPEATS)
         results["step_parts_hp24_hc19"] = parts
         results["horizon_sweep"] = horizon_sweep(states=states[: QUICK_STATES // 2 if quick else len(states) // 2],
-                                                 horizons=HORIZONS_QUICK if quick else HORIZONS)
+                                                 horizons=HORIZONS_QUICK if quick else HORIZONS,
+                                                 repeats=1 if quick else STEP_REPEATS)
         problems: list = []
         replay(controller="dynamic-4ws", solver="daqp", states=states, capture=problems)
         default_step_ms = parts[f"dynamic-4ws/{DEFAULT_SOLVER}"]["step_median_ms"]

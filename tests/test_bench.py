@@ -98,3 +98,48 @@ def test_step_parts_report_the_median_of_their_rounds(monkeypatch):
     sequence = [0.3, 0.2, 0.9] * 8
     for k, r in enumerate(out.values()):
         assert r["step_median_ms"] == float(np.median(sequence[k::8]))
+
+
+def test_the_closed_loop_output_labels_its_columns(monkeypatch, capsys):
+    import rcvsim.bench as bench
+
+    def once(*case):
+        return {"status": "completed", "simulated_time_s": 1.0, "wall_time_s": 0.1, "realtime_factor": 10.0,
+                "step_median_ms": 0.2, "step_p95_ms": 0.3, "qp_median_ms": 0.1}
+
+    monkeypatch.setattr(bench, "_closed_loop_once", once)
+    bench.closed_loop_rows(plants=("bicycle",), quick=True)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == ("closed loop, each case a whole run (once): scenario · controller · plant · QP solver · "
+                        "actuator model (none: the plain prediction model, lag: mpc.actuator_model lag); speed as "
+                        "the real-time factor (simulated s per wall-clock s) and as a multiple of the first case's "
+                        "(\"x baseline\")")
+    assert lines[1] == ("  downhill_uturn · dynamic-4ws · bicycle · osqp · none: 10.0x real time, step median 0.20 ms "
+                        "(QP 0.10 ms), p95 0.30 ms, 1.00x baseline, run completed")
+
+
+def test_a_horizon_timed_out_of_order_is_said_with_what_the_sweep_measures():
+    import rcvsim.bench as bench
+
+    rows = [{"hp": hp, "step_median_ms": ms, "step_median_min_ms": low, "step_median_max_ms": high}
+            for hp, ms, low, high in ((5, 0.29, 0.2, 0.31), (12, 0.23, 0.22, 0.4), (24, 0.38, 0.37, 0.39))]
+    disorder = bench.out_of_order(rows)
+    assert disorder == [[5, 12]]
+    assert bench.out_of_order_note(rows, disorder, repeats=3) == (
+        "Hp 5 timed slower than Hp 12 (0.290 > 0.230 ms): the sweep measures wall-clock step time on the same "
+        "states, and at short horizons the step's fixed costs (reference, bookkeeping) outweigh what Hp adds, so "
+        "the difference is within the run-to-run spread (its medians over 3 replays ranged 0.200-0.310 ms); the "
+        "fit starts at Hp 12 for this reason")
+    assert "(each measured once (--quick), so a load burst elsewhere moves it)" in bench.out_of_order_note(
+        rows, disorder, repeats=1)
+    assert bench.out_of_order([dict(r, step_median_ms=v) for r, v in zip(rows, (0.1, 0.2, 0.3))]) == []
+
+
+def test_a_horizon_slower_in_every_replay_is_not_called_noise():
+    import rcvsim.bench as bench
+
+    rows = [{"hp": 5, "step_median_ms": 0.5, "step_median_min_ms": 0.45, "step_median_max_ms": 0.55},
+            {"hp": 12, "step_median_ms": 0.3, "step_median_min_ms": 0.28, "step_median_max_ms": 0.32}]
+    assert bench.out_of_order_note(rows, [[5, 12]], repeats=3) == (
+        "Hp 5 timed slower than Hp 12 (0.500 > 0.300 ms) in every replay (Hp 5 0.450-0.550 ms, Hp 12 0.280-0.320 ms): "
+        "on these states the shorter horizon costs more; the fit starts at Hp 12")
