@@ -16,7 +16,30 @@ class ParameterError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class VehicleParams:
-    """Physical parameters shared by every prediction model and plant (SI units)."""
+    """Physical parameters shared by every prediction model and plant (SI units), read from
+    assets/rcv/params.yaml `vehicle:` (the values in brackets; each is explained there).
+
+    mass_kg                       total mass with two passengers, m [600]
+    unsprung_mass_kg              mj [25]: per corner in MuJoCo; added once only by the printed eq 4.2
+    yaw_inertia_kgm2              Jz about the CoG [1181]
+    cornering_stiffness_front_npr Cf, per axle, N/rad [50000]
+    cornering_stiffness_rear_npr  Cr, per axle, N/rad [50000]
+    lf_m, lr_m                    CoG to the front / rear axle [1.1, 0.9]
+    rolling_resistance_coeff      fr [0.0175]
+    frontal_area_m2               Af [2.25]
+    drag_coefficient              Cd [1.3]
+    steer_max_rad                 |δf|, |δr| limit [0.24]; a plug-in's commands are clipped to it
+    steer_rate_max_radps          |dδ/dt| limit [0.8]; likewise
+    air_density_kgpm3             ρ [1.225]
+    gravity_mps2                  g [9.81]
+    track_width_m                 wheel centre to wheel centre across an axle [1.5]
+    cog_height_m                  CoG above the road [0.45]
+    wheel_radius_m                [0.3]
+    width_m                       outside of the tyres [1.7]; the lane check uses it
+
+    Derived (properties): wheelbase_m = lf_m + lr_m [2.0]; thesis_mass_kg = mass_kg +
+    unsprung_mass_kg [625], used only by the bicycle plant's printed equations.
+    """
 
     mass_kg: float
     unsprung_mass_kg: float
@@ -48,6 +71,7 @@ class VehicleParams:
 
     @property
     def wheelbase_m(self) -> float:
+        """lf_m + lr_m: the axles' distance (a property, not a field of params.yaml)."""
         return self.lf_m + self.lr_m
 
     @property

@@ -96,6 +96,7 @@ class ReferencePath:
         return default_mps if self.speed_mps is None else float(self.speed_mps[index])
 
     def accel_at(self, index: int) -> float:
+        """Profile acceleration along the path at a point [m/s²], 0 without a profile."""
         return 0.0 if self.accel_mps2 is None else float(self.accel_mps2[index])
 
     def __len__(self) -> int:

@@ -7,7 +7,13 @@ import dataclasses
 
 @dataclasses.dataclass(frozen=True, slots=True)
 class VehicleState:
-    """Planar vehicle state at the CoG: world pose and body-frame velocities (ISO 8855)."""
+    """Planar vehicle state at the CoG: world pose and body-frame velocities (ISO 8855).
+
+    x_m, y_m        CoG position in the world frame (X east, Y north on a recorded road) [m]
+    yaw_rad         heading of the body's x axis, counter-clockwise from world X [rad]
+    vx_mps, vy_mps  CoG velocity along the body's x (forward) and y (left) axes [m/s]
+    yaw_rate_radps  dψ/dt, positive turning left [rad/s]
+    """
 
     x_m: float
     y_m: float
@@ -21,8 +27,9 @@ class VehicleState:
 class Command:
     """What a controller asks of the vehicle for one control period.
 
-    ax_mps2 is the thesis's control input: propulsive force over mass. Steering angles follow
-    the convention that positive turns the wheel left, front and rear alike.
+    ax_mps2 is the thesis's control input: propulsive force over mass [m/s²] (negative brakes).
+    steer_front_rad, steer_rear_rad: road-wheel angles [rad]; positive turns the wheel left,
+    front and rear alike; a front-steered (2WS) controller leaves the rear at 0.
     """
 
     ax_mps2: float
