@@ -32,11 +32,12 @@ def test_readme_api_example_runs(capsys):
     exec(compile(_readme_example(), str(REPO / "README.md"), "exec"), {"__name__": "readme_example"})
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 3
-    # The path is 60 m long; 6 s at <= 5 m/s does not reach its end.
-    assert lines[0] == "timeout max deviation 0.50 m"     # the start offset
+    # The first output a reader sees is a completed run (issue 28: it was a timeout): 60 m at
+    # 5 m/s within 30 s; the 0.5 m start offset is the max deviation, pure pursuit holds 0.1 m.
+    assert lines[0] == "completed max deviation 0.50 m (the start offset), 0.094 m once captured"
     status, _, rest = lines[1].partition(" ")
-    assert status == "timeout"
-    # The proportional law pulls the 0.5 m start offset in: below 5 cm after 6 s.
+    assert status == "completed"
+    # The proportional law pulls the 0.5 m start offset in: below 5 cm by the end.
     assert float(rest.split()[2]) < 0.05
     written = ast.literal_eval(lines[2])     # the list write_run_dir returned
     assert written[:4] == ["metrics.json", "trace.csv", "summary.png", "fig4_*.png"]

@@ -124,3 +124,42 @@ def test_video_says_before_the_run_when_it_renders_in_software(tmp_path, capsys,
     err = capsys.readouterr().err.splitlines()
     assert err[0] == ("note: --video: rendering in software (MUJOCO_GL=egl, llvmpipe (LLVM 15.0.6, 256 bits)): "
                       "expect the run at ~0.2-0.5x real time; a smaller --video-size or --video-fps is faster")
+
+
+def _readme_block(marker: str) -> str:
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    found = re.search(rf"<!-- {marker} -->\n *```python\n(.*?)\n *```", text, flags=re.S)
+    assert found, f"README.md: no ```python block after <!-- {marker} -->"
+    import textwrap
+
+    return textwrap.dedent(found.group(1))
+
+
+def test_a_recording_is_checked_and_read_without_a_display_as_the_readme_says(tmp_path, monkeypatch, capsys):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from rcvsim.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "sturn", "--plant", "bicycle", "--quiet", "--set", "duration_s=3", "--rerun",
+                 "--out", "runs/sturn"]) == 0
+    capsys.readouterr()
+    rerun_cli = Path(sys.executable).parent / "rerun"
+    if not rerun_cli.exists():
+        rerun_cli = Path(shutil.which("rerun") or "rerun")
+    verified = subprocess.run([str(rerun_cli), "rrd", "verify", "runs/sturn/run.rrd"], capture_output=True,
+                              text=True, timeout=120)
+    assert verified.returncode == 0 and "1 file verified without error." in verified.stdout + verified.stderr
+    stats = subprocess.run([str(rerun_cli), "rrd", "stats", "runs/sturn/run.rrd"], capture_output=True, text=True,
+                           timeout=120)
+    assert stats.returncode == 0 and "num_chunks = " in stats.stdout
+    exec(compile(_readme_block("rrd-example"), "README.md", "exec"), {"__name__": "readme_rrd"})
+    out = capsys.readouterr().out.splitlines()
+    assert "/info/metrics rows=1 static=True timelines=[] cols=['TextDocument:media_type', 'TextDocument:text']" in out
+    assert out[-1] == "100 steps, max ε 0.000 m"     # 3 s at 30 ms on the s-turn's straight start
