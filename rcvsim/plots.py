@@ -108,7 +108,7 @@ def _path_panel(ax, trace: Trace, *, scenario, metrics: dict, path_xy: np.ndarra
     x, y = trace.column("x_m"), trace.column("y_m")
     if path_xy is not None and len(path_xy) > 1:
         ax.plot(path_xy[:, 0], path_xy[:, 1], "k--", lw=1, label="path (centre line)")
-        for k, (left, right) in enumerate(_edges(path_xy, 0.5 * scenario.road.width_m)):
+        for k, (left, right) in enumerate(road_edges(path_xy, 0.5 * scenario.road.width_m)):
             ax.plot(left[:, 0], left[:, 1], color="0.55", lw=1,
                     label=f"paved edge (±{0.5 * scenario.road.width_m:g} m)" if k == 0 else None)
             ax.plot(right[:, 0], right[:, 1], color="0.55", lw=1)
@@ -208,7 +208,7 @@ def _events(trace: Trace, metrics: dict) -> list:
     return events
 
 
-def _edges(path_xy: np.ndarray, offset_m: float):
+def road_edges(path_xy: np.ndarray, offset_m: float):
     """The paved edges, offset_m either side of the centre line (as one piece each)."""
     d = np.gradient(path_xy, axis=0)
     norm = np.hypot(d[:, 0], d[:, 1])
