@@ -504,7 +504,7 @@ def _remove_if_empty(run_dir: FilePath) -> None:
         pass
 
 
-def friction_finding(m: dict, *, speed_mps: float, plant: str) -> str:
+def friction_finding(m: dict, *, speed_mps: float, plant: str, controller: str = "dynamic-4ws") -> str:
     """One plain line when a constant speed asks more of the tyres than friction gives (the
     thesis's 50 kph u-turns): an off-road end is then the finding the scenario shows, not a
     broken install, and the speed profile is the option that completes it. '' otherwise."""
@@ -513,9 +513,12 @@ def friction_finding(m: dict, *, speed_mps: float, plant: str) -> str:
     need = (f"at a constant {speed_mps:g} m/s this path needs {m['required_lateral_accel_mps2']:.2f} m/s² of "
             f"lateral acceleration, more than any tyre on this road gives (μg = {m['friction_limit_mps2']:.2f} m/s²)")
     if m["status"] in ("off_road", "diverged") or m.get("left_lane"):
-        return (f"this is the expected finding, not a fault: {need}, and the MPC's bicycle model with its linear "
-                f"tyres cannot know it; --set speed_profile.kind=limit slows the car where the path asks more "
-                f"than the tyres give and completes the run")
+        from rcvsim.scenario import CONTROLLER_NAMES
+
+        blind = ("the MPC's bicycle model with its linear tyres cannot know it" if controller in CONTROLLER_NAMES
+                 else "the controller holds the speed anyway")
+        return (f"this is the expected finding, not a fault: {need}, and {blind}; --set speed_profile.kind=limit "
+                f"slows the car where the path asks more than the tyres give and completes the run")
     if plant == "bicycle":
         return (f"note: {need}; the bicycle plant's linear tyres give it anyway, the MuJoCo car's do not "
                 f"(--plant mujoco shows it, --set speed_profile.kind=limit avoids it)")
@@ -528,7 +531,7 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     lane = (f"; LEFT ITS LANE at t = {m['left_lane_time_s']:.2f} s (ε > {m['lane_limit_m']:.2f} m)"
             if m.get("left_lane") else "")
     print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']}){lane}")
-    finding = friction_finding(m, speed_mps=scenario.speed_mps, plant=plant)
+    finding = friction_finding(m, speed_mps=scenario.speed_mps, plant=plant, controller=controller)
     if finding:
         print(f"  {finding}")
     if scenario.tuning_source(controller) == "default":

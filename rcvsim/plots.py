@@ -57,7 +57,10 @@ def summary_figure(trace: Trace, *, scenario, controller: str, plant: str, metri
     ax = axes[0, 1]
     ax.plot(t, trace.column("deviation_m"), "C3", label="ε (distance to the path)")
     lane = metrics.get("lane_limit_m")
-    if lane is not None and math.isfinite(lane):
+    deviation = trace.column("deviation_m")
+    peak = float(np.nanmax(deviation)) if len(deviation) and np.any(np.isfinite(deviation)) else 0.0
+    # The lane limit only where the run came near it: a 2.65 m line would flatten a 5 cm track.
+    if lane is not None and math.isfinite(lane) and peak > 0.5 * lane:
         ax.axhline(lane, color="k", ls="--", lw=1, label=f"lane limit {lane:.2f} m")
     ax.set_xlabel("t [s]"); ax.set_ylabel("ε [m]"); ax.legend(loc="upper left"); ax.grid(alpha=0.3)
     ax = axes[1, 0]

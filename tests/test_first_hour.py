@@ -56,6 +56,16 @@ def test_the_headline_figure_zooms_on_where_the_car_left_the_road(headline):
         "(--set speed_profile.kind=limit slows the car)")
 
 
+def test_a_baseline_off_the_road_is_not_said_to_have_a_bicycle_model():
+    metrics = {"beyond_friction_limit": True, "status": "off_road", "required_lateral_accel_mps2": 10.46,
+               "friction_limit_mps2": 8.83}
+    assert friction_finding(metrics, speed_mps=13.89, plant="mujoco", controller="stanley") == (
+        "this is the expected finding, not a fault: at a constant 13.89 m/s this path needs 10.46 m/s² of lateral "
+        "acceleration, more than any tyre on this road gives (μg = 8.83 m/s²), and the controller holds the speed "
+        "anyway; --set speed_profile.kind=limit slows the car where the path asks more than the tyres give and "
+        "completes the run")
+
+
 @pytest.mark.parametrize("metrics,plant,expected", [
     ({"beyond_friction_limit": False, "status": "off_road"}, "mujoco", ""),
     ({"beyond_friction_limit": True, "speed_profile": "limit", "status": "off_road"}, "mujoco", ""),
@@ -163,3 +173,20 @@ def test_a_recording_is_checked_and_read_without_a_display_as_the_readme_says(tm
     out = capsys.readouterr().out.splitlines()
     assert "/info/metrics rows=1 static=True timelines=[] cols=['TextDocument:media_type', 'TextDocument:text']" in out
     assert out[-1] == "100 steps, max ε 0.000 m"     # 3 s at 30 ms on the s-turn's straight start
+
+
+def test_every_field_a_plugin_gets_is_documented_in_the_docstrings_and_the_readme():
+    import dataclasses
+    from pathlib import Path
+
+    from mpc.params import VehicleParams
+    from mpc.types import Command, VehicleState
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    table = readme[readme.index("**What a plug-in gets**"):readme.index("What the testbed does with the command")]
+    for cls in (VehicleParams, VehicleState, Command):
+        for field in dataclasses.fields(cls):
+            short = field.name.replace("cornering_stiffness_rear_npr", "_rear_npr")
+            assert field.name in cls.__doc__, f"{cls.__name__}.{field.name}: not in its docstring"
+            assert f"`{short}`" in table, f"{cls.__name__}.{field.name}: not in the README's plug-in table"
+    assert "wheelbase_m" in VehicleParams.__doc__ and "`wheelbase_m`" in table
