@@ -147,19 +147,14 @@ class Scenario:
     baselines: BaselineConfig
     plant_options: Mapping[str, Mapping[str, Any]]
     raw: Mapping[str, Any]
+    # The `--set KEY=VALUE` texts applied to the file's data (raw): errors found later (budgets,
+    # plant options, the road) are blamed on the override that put the field there.
+    overrides: tuple[str, ...] = ()
     speed_profile: SpeedProfileSpec = SpeedProfileSpec()
     # Controllers whose tuning came from DEFAULT_TUNING_FILE, not from the scenario.
     default_tuned: frozenset[str] = frozenset()
     # "none": the controller gets the sensors' measurements (the thesis); "ekf": rcvsim.estimation.
     estimator: str = "none"
-    # The `--set KEY=VALUE` texts applied to the file's data (raw): errors found later (budgets,
-    # plant options, the road) are blamed on the override that put the field there.
-    overrides: tuple[str, ...] = ()
-
-    def blamed(self, message: str) -> str:
-        """`message` ('field: problem') prefixed with the `--set` that put the field there, else
-        with the scenario file's name."""
-        return _blamed(ScenarioError(message), source_name=self.source.name, overrides=self.overrides)
 
     def tuning_source(self, name: str) -> str:
         """'scenario', 'default' (assets/rcv/tuning.yaml) or 'baselines' for pure pursuit/Stanley."""
@@ -173,6 +168,15 @@ class Scenario:
         if name not in CONTROLLER_NAMES:
             raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
         return self.controllers[name]
+
+    def blamed(self, message: str) -> str:
+        """`message` ('field: problem') prefixed with the `--set` that put the field there, else
+        with the scenario file's name. A message already prefixed with the file's name (the
+        path and road builders') is re-blamed the same way."""
+        prefix = f"{self.source.name}: "
+        if message.startswith(prefix):
+            message = message[len(prefix):]
+        return _blamed(ScenarioError(message), source_name=self.source.name, overrides=self.overrides)
 
 
 def scenario_names() -> list[str]:

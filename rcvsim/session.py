@@ -124,9 +124,13 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     check_run_budget(scenario=scenario, controller=controller, plant=plant,
                      ts_s=None if is_builtin(controller) else scenario.baselines.ts_s)
     params = params or load_vehicle_params()
-    path = make_path(scenario, params)
-    warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
-    road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
+    try:
+        path = make_path(scenario, params)
+        warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
+        road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
+    except ScenarioError as exc:
+        # The path and road builders name the file; a field a --set put there is the --set's.
+        raise ScenarioError(scenario.blamed(str(exc))) from None
     profile = make_speed_profile(scenario, path, road, params)
     ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile)
     warnings += _gnss_rate_warnings(scenario, ts_s=ctrl.config.ts_s)

@@ -42,7 +42,7 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
         return build_path(segments, start_xy_m=spec.start_xy_m, start_heading_rad=spec.start_heading_rad,
                           spacing_m=spec.spacing_m)
     except (PathError, CsvPathError) as exc:
-        raise ScenarioError(scenario.blamed(f"path: {exc}")) from None
+        raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
 
 
 def _opendrive_path(scenario: Scenario) -> Path:
@@ -76,9 +76,9 @@ def fitting_shoulder_m(scenario: Scenario, path: Path) -> tuple[float, str | Non
         hint = (" (the thesis's heading averaging keeps the recording's noise in the curvature; "
                 "path.csv.conditioning: spline removes it)"
                 if path.fit is not None and path.fit.method == "thesis" else "")
-        raise ScenarioError(scenario.blamed(f"road.width_m: half the paved width ({half_paved:g} m) "
-                                            f"must be less than the tightest turn radius of the path ({radius:.2f} m) "
-                                            f"minus {_CURVE_CLEARANCE_M:g} m{hint}"))
+        raise ScenarioError(f"{scenario.source.name}: road.width_m: half the paved width ({half_paved:g} m) "
+                            f"must be less than the tightest turn radius of the path ({radius:.2f} m) "
+                            f"minus {_CURVE_CLEARANCE_M:g} m{hint}")
     if scenario.road.shoulder_m <= room:
         return scenario.road.shoulder_m, None
     return room, (f"road.shoulder_m: narrowed from {scenario.road.shoulder_m:g} m to {room:.2f} m, "
@@ -104,7 +104,7 @@ def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = No
                     shoulder_m=shoulder, friction=scenario.road.friction)
     except (SurfaceConfigError, RoadError) as exc:
         text = str(exc)
-        raise ScenarioError(scenario.blamed(text if text.startswith('surface') else 'road.' + text)) from None
+        raise ScenarioError(f"{scenario.source.name}: {text if text.startswith('surface') else 'road.' + text}") from None
 
 
 def _with_file_width(scenario: Scenario, path: Path) -> Scenario:
