@@ -184,10 +184,13 @@ def _cmd_road(args) -> int:
     if args.out is not None and args.out.suffix.lower() not in EXPORT_SUFFIXES:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
-    path = make_path(scenario, load_vehicle_params())
-    # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
-    warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
-    road = make_road(scenario, path, warnings=warnings)
+    try:
+        path = make_path(scenario, load_vehicle_params())
+        # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
+        warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
+        road = make_road(scenario, path, warnings=warnings)
+    except ScenarioError as exc:
+        raise ScenarioError(scenario.blamed(str(exc))) from None   # a --set's field is the --set's
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if args.centreline is not None:

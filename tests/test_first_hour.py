@@ -190,3 +190,12 @@ def test_every_field_a_plugin_gets_is_documented_in_the_docstrings_and_the_readm
             assert field.name in cls.__doc__, f"{cls.__name__}.{field.name}: not in its docstring"
             assert f"`{short}`" in table, f"{cls.__name__}.{field.name}: not in the README's plug-in table"
     assert "wheelbase_m" in VehicleParams.__doc__ and "`wheelbase_m`" in table
+
+
+def test_a_road_the_set_made_too_wide_is_blamed_on_the_set(tmp_path, capsys):
+    from rcvsim.cli import main
+
+    assert main(["road", "uturn", "--out", str(tmp_path / "r.obj"), "--set", "road.width_m=45"]) == 2
+    assert capsys.readouterr().err == (
+        "error: --set road.width_m=45: road.width_m: half the paved width (22.5 m) must be less than the tightest "
+        "turn radius of the path (18.45 m) minus 0.5 m\n")
