@@ -57,7 +57,8 @@ def build_world(scenario: Scenario, *, controller: ControllerLike = None, plant:
 def run(scenario: Scenario, *, controller: ControllerLike = None, plant: str | None = None,
         seed: int | None = None, observers: Sequence[StepObserver] = ()) -> RunResult:
     """Build a world and run it: result.status / .status_reason, result.metrics (the
-    metrics.json values), result.trace (rows; `.arrays()` gives every column as numpy arrays).
+    metrics.json values), result.trace (rows; `.arrays()` gives every column as numpy arrays),
+    result.controller_error (a plug-in whose step raised: its traceback; else "").
     seed: the sensor-noise seed (None: the scenario's)."""
     world = build_world(scenario, controller=controller, plant=plant)
     return world.run(seed=seed, observers=observers)

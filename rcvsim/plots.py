@@ -104,7 +104,8 @@ def _finding(metrics: dict, scenario) -> str:
     if metrics.get("beyond_friction_limit"):
         return (f"at a constant {scenario.speed_mps:g} m/s the path needs {required:.2f} m/s² lateral, beyond "
                 f"μg {available:.2f} m/s² (--set speed_profile.kind=limit slows the car)")
-    return f"at {scenario.speed_mps:g} m/s the path needs {required:.2f} m/s² lateral, within μg {available:.2f} m/s²"
+    return (f"at {scenario.speed_mps:g} m/s the path needs {required:.2f} m/s² lateral, "
+            f"within μg {available:.2f} m/s²")
 
 
 def _path_panel(ax, trace: Trace, *, scenario, metrics: dict, path_xy: np.ndarray | None) -> None:

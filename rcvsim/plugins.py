@@ -24,8 +24,12 @@ steps that needed it and `clip_counts` the steps each limit (ax, steering angle,
 bound on. A non-finite command, a step that raises, or one that returns neither a
 ControllerStep nor a Command ends the plug-in's driving: from then on the testbed brakes the car
 to a stop at -ax_max_mps2 with the steering held (the MPC's safe stop) and the run ends
-`controller_failed` with the reason. Before any run the plug-in is probed once (reset, one
-step at the start pose, reset again), so a spec that cannot work fails with one line first.
+`controller_failed` with the reason; a step that raised keeps its traceback
+(`failure_traceback`, with the step's time), which the run prints, writes to
+controller_error.txt and puts on RunResult.controller_error. Before any run the plug-in is
+probed once (reset, one step at the start pose, reset again), so a spec that cannot work fails
+with one line first, which keeps the exception's message whole and says where in the user's
+code it was raised.
 """
 
 from __future__ import annotations
@@ -91,7 +95,8 @@ def load_factory(spec: str) -> Any:
         except ModuleNotFoundError as exc:
             raise PluginError(f"controller {_spec(spec)}: module not found: {exc.name or where}") from None
         except Exception as exc:  # noqa: BLE001 - the user's module may raise anything on import
-            raise PluginError(f"controller {_spec(spec)}: importing {where} raised {_one_line(exc, located=True)}") from None
+            raise PluginError(f"controller {_spec(spec)}: importing {where} raised "
+                              f"{_one_line(exc, located=True)}") from None
     if not hasattr(module, attribute):
         raise PluginError(f"controller {_spec(spec)}: {_spec(where)} has no attribute {attribute!r}")
     factory = getattr(module, attribute)
@@ -117,7 +122,8 @@ def _module_from_file(spec: str, file: FilePath):
         loader_spec.loader.exec_module(module)
     except Exception as exc:  # noqa: BLE001
         del sys.modules[name]
-        raise PluginError(f"controller {_spec(spec)}: importing {_spec(str(file))} raised {_one_line(exc, located=True)}") from None
+        raise PluginError(f"controller {_spec(spec)}: importing {_spec(str(file))} raised "
+                          f"{_one_line(exc, located=True)}") from None
     return module
 
 
@@ -183,7 +189,8 @@ class PluginController:
             self.inner.reset()
             out = self.inner.step(start, time_s=0.0)
         except Exception as exc:  # noqa: BLE001
-            raise PluginError(f"{where}: probing it at the start pose raised {_one_line(exc, located=True)}") from None
+            raise PluginError(f"{where}: probing it at the start pose raised "
+                              f"{_one_line(exc, located=True)}") from None
         problem = _problem(out)
         if problem:
             raise PluginError(f"{where}: {problem}")
@@ -218,10 +225,9 @@ class PluginController:
         command = step.command
         u = (float(command.ax_mps2), float(command.steer_front_rad), float(command.steer_rear_rad))
         clipped = self._clip(u)
-        if clipped != u:
-            self._count_clipping(u, clipped)
         self._u_prev = clipped
         if clipped != u:
+            self._count_clipping(u, clipped)
             self.clipped_steps += 1
             command = Command(ax_mps2=clipped[0], steer_front_rad=clipped[1], steer_rear_rad=clipped[2])
         return dataclasses.replace(step, command=command,
@@ -291,7 +297,8 @@ def _spec(text: str) -> str:
 # whole error line is still held to rcvsim.numbers.MESSAGE_CHARS_MAX.
 _EXCEPTION_CHARS_MAX = 200
 # Frames in these are not the user's: rcvsim, mpc, the standard library and installed packages.
-_NOT_USER_CODE = tuple({str(FilePath(__file__).resolve().parent), str(FilePath(__file__).resolve().parent.parent / "mpc"),
+_HERE = FilePath(__file__).resolve().parent
+_NOT_USER_CODE = tuple({str(_HERE), str(_HERE.parent / "mpc"),
                         *(sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib"))})
 
 

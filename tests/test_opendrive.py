@@ -252,7 +252,7 @@ def test_unlinked_roads_and_junctions_are_one_line(tmp_path):
 def test_cli_exits_2_on_a_bad_road_id(tmp_path, capsys):
     argv = ["road", "opendrive_hill", "--set", "path.opendrive.road=5", "--centreline", str(tmp_path / "c.csv")]
     assert main(argv) == 2
-    assert capsys.readouterr().err == ("error: opendrive_hill.yaml: path.opendrive: opendrive_hill.xodr: no road 5; "
+    assert capsys.readouterr().err == ("error: --set path.opendrive.road=5: path.opendrive: opendrive_hill.xodr: no road 5; "
                                        "roads in the file: 1\n")
     assert not (tmp_path / "c.csv").exists()
 

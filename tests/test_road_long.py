@@ -158,7 +158,7 @@ def test_a_road_wider_than_its_turns_is_one_scenario_error():
         build_world(scenario=scenario, controller="dynamic-4ws", plant="mujoco")
     # The paved width is checked (and a too-wide shoulder narrowed) before any mesh is built.
     assert str(info.value) == (
-        "uturn.yaml: road.width_m: half the paved width (20 m) must be less than the tightest turn "
+        "--set road.width_m=40: road.width_m: half the paved width (20 m) must be less than the tightest turn "
         "radius of the path (18.45 m) minus 0.5 m")
 
 
