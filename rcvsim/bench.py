@@ -252,8 +252,8 @@ def step_parts(*, states, repeats: int = 1) -> dict[str, dict]:
                for controller in MPC_NAMES for solver in SOLVERS} for _ in range(repeats)]
     print(f"step parts, the states of one run replayed through each MPC: median ms of the whole step = "
           f"reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), solve "
-          f"(the QP backend), rest (what the step does besides: the command's limits, the fallback plan, "
-          f"bookkeeping)")
+          f"(the QP backend), rest (the rest of the step: the predicted states the recording draws, the "
+          f"command's limits, bookkeeping)")
     out = {}
     for name, first in rounds[0].items():
         r = {key: float(np.median([round_[name][key] for round_ in rounds])) if isinstance(value, float) else value

@@ -143,3 +143,19 @@ def test_a_horizon_slower_in_every_replay_is_not_called_noise():
     assert bench.out_of_order_note(rows, [[5, 12]], repeats=3) == (
         "Hp 5 timed slower than Hp 12 (0.500 > 0.300 ms) in every replay (Hp 5 0.450-0.550 ms, Hp 12 0.280-0.320 ms): "
         "on these states the shorter horizon costs more; the fit starts at Hp 12")
+
+
+def test_the_step_parts_say_what_rest_is(monkeypatch, capsys):
+    import rcvsim.bench as bench
+
+    parts = {f"{p}_median_ms": 0.01 for p in (*bench.PARTS, "rest")}
+    monkeypatch.setattr(bench, "replay", lambda **kwargs: {**parts, "step_median_ms": 0.1, "step_p95_ms": 0.2,
+                                                           "step_p99_ms": 0.3})
+    bench.step_parts(states=[], repeats=1)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == ("step parts, the states of one run replayed through each MPC: median ms of the whole step = "
+                        "reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), "
+                        "solve (the QP backend), rest (the rest of the step: the predicted states the recording "
+                        "draws, the command's limits, bookkeeping)")
+    assert lines[1] == ("  Hp 24 / Hc 19, kinematic-2ws · osqp: median 0.100 ms, p95 0.200, p99 0.300 = reference 0.010, "
+                        "linearise 0.010, condense 0.010, build 0.010, solve 0.010, rest 0.010")
