@@ -232,7 +232,12 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     try:
         value = load_yaml_text(value_text, where="value") if value_text.strip() else None
     except YamlError as exc:
-        problem = "is not valid YAML" if exc.problem.startswith("not valid YAML") else f"refused: {exc.problem}"
+        if exc.problem.startswith("not valid YAML"):
+            # The parser's reason, without "at line 1, column N": the value is one line.
+            reason = exc.problem.partition(": ")[2]
+            problem = f"is not valid YAML ({reason})" if reason else "is not valid YAML"
+        else:
+            problem = f"refused: {exc.problem}"
         raise ScenarioError(f"--set {cut(text)}: value {problem}") from None
     return keys, value
 

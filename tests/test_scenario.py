@@ -164,7 +164,9 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
 @pytest.mark.parametrize("override,expected", [
     ("speed", "--set speed: expected KEY=VALUE, e.g. speed_mps=8"),
     ("=3", "--set =3: empty key"),
-    ("speed_mps=[1", "--set speed_mps=[1: value is not valid YAML"),
+    ("speed_mps=[1", "--set speed_mps=[1: value is not valid YAML (expected ',' or ']', but got '<stream end>')"),
+    ("speed_mps=\t8", "--set speed_mps=\t8: value is not valid YAML (a tab, which YAML does not allow here "
+                      "(indent with spaces))"),
     ("speed_mps.x=3", "--set speed_mps.x=3: speed_mps is not a mapping"),
     # A value an override put there is the override's mistake, not the file's (issue 28).
     ("duration_s=abc", "--set duration_s=abc: duration_s: expected a number, got 'abc'"),
