@@ -184,10 +184,13 @@ def _cmd_road(args) -> int:
     if args.out is not None and args.out.suffix.lower() not in EXPORT_SUFFIXES:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
-    path = make_path(scenario, load_vehicle_params())
-    # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
-    warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
-    road = make_road(scenario, path, warnings=warnings)
+    try:
+        path = make_path(scenario, load_vehicle_params())
+        # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
+        warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
+        road = make_road(scenario, path, warnings=warnings)
+    except ScenarioError as exc:
+        raise ScenarioError(scenario.blamed(str(exc))) from None   # a --set's field is the --set's
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if args.centreline is not None:
@@ -198,7 +201,8 @@ def _cmd_road(args) -> int:
         except OSError as exc:
             raise BadInput(f"--centreline {args.centreline}: cannot write ({exc.strerror})") from None
         print(f"{scenario.name}: centre line {road.centreline.length_m:.1f} m, {road.centreline.num_points} points")
-        print(f"  wrote {args.centreline}")
+        print(f"  wrote {args.centreline} ({_size(args.centreline)}; one row per path point: s, x, y, z, heading, "
+              f"curvature, grade, bank)")
         if args.out is None:
             return EXIT_OK
     from rcvsim.road.budget import RoadBudgetError
@@ -221,8 +225,17 @@ def _cmd_road(args) -> int:
                    f"(surface error <= {1000 * collision.max_error_estimate_m:.1f} mm)")
     print(f"{scenario.name}: road {road.centreline.length_m:.1f} m long, {road.width_m:g} m paved + "
           f"{road.shoulder_m:g} m shoulders; {len(mesh.vertices)} vertices, {len(mesh.faces)} faces; {physics}")
-    print(f"  wrote {written}")
+    print(f"  wrote {written} ({_size(FilePath(written))}, {FilePath(written).suffix.lstrip('.').upper()} "
+          f"mesh of the paved road and shoulders)")
     return EXIT_OK
+
+
+def _size(file: FilePath) -> str:
+    try:
+        size = file.stat().st_size
+    except OSError:
+        return "size unknown"
+    return f"{size / 1e6:.1f} MB" if size >= 100_000 else f"{size / 1e3:.1f} kB"
 
 
 def _cmd_list() -> int:
@@ -442,6 +455,9 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         raise
     for warning in world.warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    for observer in observers:
+        for note in getattr(observer, "startup_notes", ()):
+            print(f"note: {note}", file=sys.stderr, flush=True)
     try:
         result = world.run(seed=args.seed, progress=bar.update, observers=observers,
                            stop_requested=signals.stop_requested)
@@ -464,12 +480,16 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         raise
     for observer in observers:
         warnings.extend(getattr(observer, "warnings", ()))
-    clipped = getattr(world.controller, "clipped_steps", 0)
-    if clipped:
-        warnings.append(f"controller {controller}: {clipped} of {len(result.trace)} commands clipped to the "
-                        f"vehicle's limits (steering angle and rate, ax)")
+    clipping = getattr(world.controller, "clipping_summary", None)
+    if clipping is not None and clipping(len(result.trace)):
+        warnings.append(f"controller {controller}: {clipping(len(result.trace))}")
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    if result.controller_error:
+        # The plug-in's own traceback: the one-line reason in the summary says what, this says where.
+        print(f"controller {controller}: its step raised {result.controller_error.rstrip()}\n"
+              f"(the car was braked to a stop; this traceback is also in {run_dir}/controller_error.txt)",
+              file=sys.stderr)
     _print_summary(result.metrics, scenario=scenario, controller=controller, plant=plant)
     print(f"  wrote {run_dir}/ ({', '.join(written)})")
     if signals.received is not None and result.status != "interrupted":
@@ -487,12 +507,36 @@ def _remove_if_empty(run_dir: FilePath) -> None:
         pass
 
 
+def friction_finding(m: dict, *, speed_mps: float, plant: str, controller: str = "dynamic-4ws") -> str:
+    """One plain line when a constant speed asks more of the tyres than friction gives (the
+    thesis's 50 kph u-turns): an off-road end is then the finding the scenario shows, not a
+    broken install, and the speed profile is the option that completes it. '' otherwise."""
+    if not m.get("beyond_friction_limit") or m.get("speed_profile") == "limit":
+        return ""
+    need = (f"at a constant {speed_mps:g} m/s this path needs {m['required_lateral_accel_mps2']:.2f} m/s² of "
+            f"lateral acceleration, more than any tyre on this road gives (μg = {m['friction_limit_mps2']:.2f} m/s²)")
+    if m["status"] in ("off_road", "diverged") or m.get("left_lane"):
+        from rcvsim.scenario import CONTROLLER_NAMES
+
+        blind = ("the MPC's bicycle model with its linear tyres cannot know it" if controller in CONTROLLER_NAMES
+                 else "the controller holds the speed anyway")
+        return (f"this is the expected finding, not a fault: {need}, and {blind}; --set speed_profile.kind=limit "
+                f"slows the car where the path asks more than the tyres give and completes the run")
+    if plant == "bicycle":
+        return (f"note: {need}; the bicycle plant's linear tyres give it anyway, the MuJoCo car's do not "
+                f"(--plant mujoco shows it, --set speed_profile.kind=limit avoids it)")
+    return f"note: {need}; --set speed_profile.kind=limit slows the car where the path asks more than the tyres give"
+
+
 def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     from rcvsim.metrics import CAPTURE_DEVIATION_M, CAPTURE_HOLD_S
 
     lane = (f"; LEFT ITS LANE at t = {m['left_lane_time_s']:.2f} s (ε > {m['lane_limit_m']:.2f} m)"
             if m.get("left_lane") else "")
     print(f"{scenario.name} · {controller} · {plant}: {m['status']} ({m['status_reason']}){lane}")
+    finding = friction_finding(m, speed_mps=scenario.speed_mps, plant=plant, controller=controller)
+    if finding:
+        print(f"  {finding}")
     if scenario.tuning_source(controller) == "default":
         print("  tuning               default (assets/rcv/tuning.yaml; the scenario tunes none for this controller)")
     if m.get("path_conditioning") == "spline":
@@ -519,8 +563,6 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
                    else "within the friction limit")
         print(f"  speed profile        limit: needs {m['profile_required_lateral_accel_mps2']:.2f} m/s² lateral "
               f"(cap {m['profile_lateral_accel_max_mps2']:.2f}), slowest {m['profile_min_speed_mps']:.2f} m/s: {verdict}")
-    elif m["beyond_friction_limit"]:
-        print("  (--set speed_profile.kind=limit slows the car where the path asks more than the tyres give)")
     if "any_tyre_saturated" in m:
         worst = max(m["tyre_saturated_fraction"].values())
         print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "

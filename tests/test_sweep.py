@@ -73,7 +73,7 @@ def test_the_table_has_a_column_per_axis_and_metric_and_records_rejected_rows(re
     for row in table:
         if row["speed_mps"] == "-1.0":
             assert row["status"] == "error"
-            assert row["error"] == "sturn_noisy.yaml: speed_mps: must be > 0, got -1.0"
+            assert row["error"] == "--set speed_mps=-1.0: speed_mps: must be > 0, got -1.0"
             assert row["max_deviation_m"] == ""
         else:
             assert row["status"] == "timeout" and row["error"] == ""     # 5 s: the run is cut short
@@ -105,7 +105,13 @@ def test_summary_groups_over_seeds(reference, tmp_path):
     assert float(group["max_deviation_m_std"]) == pytest.approx(abs(values[0] - values[1]) / 2 ** 0.5, rel=1e-9)
     assert float(group["max_deviation_m_min"]) == min(values)
     assert (group["error_share"], summary[0]["error_share"]) == ("0.0", "1.0")
-    assert "| kinematic-2ws | 12 | 2 | 0 % | 0 % | 0 % | 0 % |" in (out / "summary.md").read_text()
+    # A column per status: these short runs time out, and say so (issue 28: they showed 0 % everywhere).
+    assert group["timeout_share"] == "1.0"
+    markdown = (out / "summary.md").read_text()
+    assert ("| controller | speed_mps | runs | completed | left lane | off road | diverged | timeout | interrupted | "
+            "controller failed | error | max_deviation_m |") in markdown
+    assert "| kinematic-2ws | 12 | 2 | 0 % | 0 % | 0 % | 0 % | 100 % | 0 % | 0 % | 0 % |" in markdown
+    assert "| kinematic-2ws | -1 | 2 | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 100 % |" in markdown
     assert (out / "max_deviation_m_vs_speed_mps.png").stat().st_size > 1000
 
 
@@ -215,7 +221,7 @@ metrics: [max_deviation_m]
     ("scenario: sturn\naxes: {seed: [1, 1]}\nmetrics: [max_deviation_m]\n",
      "s.yaml: axes.seed: 1 is listed twice"),
     ("scenario: sturn\nset: {speed_mps: -3}\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
-     "s.yaml: sturn.yaml: speed_mps: must be > 0, got -3"),
+     "s.yaml: --set speed_mps=-3: speed_mps: must be > 0, got -3"),
     ("scenario: nosuch.yaml\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
      "s.yaml: {dir}/nosuch.yaml: scenario file not found"),
 ], ids=["unknown-key", "unknown-metric", "bad-range", "bad-controller", "duplicate", "bad-base", "no-scenario"])
