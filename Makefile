@@ -12,7 +12,7 @@ LATEST_PY := $(LATEST)/bin/python
 # The generated documents, by the target that regenerates each (docs/README.md lists them).
 # They run two at a time (one core each); docs-bench runs after them, alone, since it times.
 DOCS := docs-reproduction docs-delays-bicycle docs-delays-mujoco docs-recorded-tracks docs-opendrive \
-        docs-estimation docs-studies docs-bounds
+        docs-estimation docs-studies docs-bounds docs-headline
 STUDIES := sturn_noisy_seeds friction_map uturn_sharpness_bicycle uturn_sharpness_mujoco
 
 .PHONY: run test test-slow test-latest lock reproduce bench studies estimation docs $(DOCS) docs-bench clean
@@ -107,6 +107,9 @@ docs-studies: $(TEST_STAMP)
 	  cp runs/docs/$$study/results.csv runs/docs/$$study/summary.csv runs/docs/$$study/summary.md \
 	     runs/docs/$$study/*.png docs/studies/$$study/ || exit 1; \
 	done
+
+docs-headline: $(TEST_STAMP)
+	$(PY) tools/headline_figure.py
 
 docs-bounds: $(TEST_STAMP)
 	$(PY) -m rcvsim.bounds > docs/bounds.md.tmp && mv docs/bounds.md.tmp docs/bounds.md
