@@ -35,7 +35,19 @@ class TrackError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class TrackSpec:
-    """One recorded track. radius_m sets the tightest turn of the shape (ignored by random)."""
+    """One recorded track. radius_m sets the tightest turn of the shape (ignored by random).
+
+    Logger faults (all off by default; seeded like the noise):
+    jitter: each step is sample_spacing_m x (1 + U(-jitter, jitter)) (a logger at a fixed rate
+    while the speed varies). gaps / gap_m: that many steps of gap_m (fix to fix) with no fix between, centred on
+    the tightest turns first (where a dropped fix hurts most). repeats: fixes written twice
+    (same time, same position). swaps: adjacent rows written in the wrong order (their time
+    column stays right). outlier_fraction / outlier_m: that share of fixes jumps by outlier_m
+    (x U(0.6, 1.4)) in a random direction (multipath). stationary_fixes: fixes logged at the
+    start before the car moves. grade_max: the road climbs and falls with a grade profile
+    grade_max sin(2 pi s / grade_wave_m) (0: flat, no altitude column) and the recorded altitude
+    carries altitude_noise_m. noise_stated: the scenario states noise_m (False: auto).
+    """
 
     shape: str
     seed: int = 0
@@ -43,6 +55,18 @@ class TrackSpec:
     sample_spacing_m: float = 0.1
     noise_m: float = 0.025
     fmt: str = "latlon"
+    jitter: float = 0.0
+    gaps: int = 0
+    gap_m: float = 0.0
+    repeats: int = 0
+    swaps: int = 0
+    outlier_fraction: float = 0.0
+    outlier_m: float = 4.0
+    stationary_fixes: int = 0
+    grade_max: float = 0.0
+    grade_wave_m: float = 150.0
+    altitude_noise_m: float = 0.05
+    noise_stated: bool = True
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPES:
@@ -50,14 +74,26 @@ class TrackSpec:
         if self.fmt not in FORMATS:
             raise TrackError(f"fmt: unknown {self.fmt!r}; accepted: {', '.join(FORMATS)}")
         for name, low, high in (("radius_m", 5.0, 500.0), ("sample_spacing_m", 0.01, 5.0),
-                                ("noise_m", 0.0005, 1.0)):
+                                ("noise_m", 0.0005, 1.0), ("jitter", 0.0, 0.5), ("gaps", 0, 50),
+                                ("gap_m", 0.0, 20.0), ("repeats", 0, 1000), ("swaps", 0, 1000),
+                                ("outlier_fraction", 0.0, 0.1), ("outlier_m", 0.0, 50.0),
+                                ("stationary_fixes", 0, 10_000), ("grade_max", 0.0, 0.3),
+                                ("grade_wave_m", 10.0, 10_000.0), ("altitude_noise_m", 0.0, 1.0)):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and low <= value <= high):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and low <= value <= high):
                 raise TrackError(f"{name}: must lie in [{low:g}, {high:g}], got {value!r}")
 
     @property
     def name(self) -> str:
-        return f"{self.shape}-r{self.radius_m:g}-s{self.seed}"
+        faults = "".join(tag for tag, on in (("-j", self.jitter), ("-g", self.gaps), ("-o", self.outlier_fraction),
+                                             ("-st", self.stationary_fixes), ("-z", self.grade_max),
+                                             ("-rep", self.repeats or self.swaps)) if on)
+        return f"{self.shape}-r{self.radius_m:g}-s{self.seed}{faults}"
+
+    @property
+    def has_faults(self) -> bool:
+        return bool(self.jitter or self.gaps or self.repeats or self.swaps or self.outlier_fraction
+                    or self.stationary_fixes)
 
 
 # Defaults (tunings, speed profile) are chosen on TUNING_TRACKS and checked on CHECK_TRACKS,
@@ -126,26 +162,134 @@ def true_path(spec: TrackSpec) -> Path:
                       start_heading_rad=float(np.random.default_rng(spec.seed + 1).uniform(-math.pi, math.pi)))
 
 
-def record(spec: TrackSpec) -> tuple[np.ndarray, Path]:
-    """(noisy local X/Y samples (N, 2) [m], true centre line). Samples start at the path's
-    start; a closed shape's last sample lies on its first point's position plus noise."""
+@dataclasses.dataclass(frozen=True)
+class Recording:
+    """What a logger wrote, row by row (file order), and the truth it was made from.
+
+    xy: (N, 2) local fixes [m]; time_s: (N,); z_m: (N,) recorded altitude or None;
+    true_s_m: (N,) arc length of each fix's true position (stationary fixes at 0, outliers at
+    the fix they replaced); outlier: (N,) True where the fix jumped.
+    """
+
+    xy: np.ndarray
+    time_s: np.ndarray
+    z_m: np.ndarray | None
+    true_s_m: np.ndarray
+    outlier: np.ndarray
+    truth: Path
+
+
+def true_height_m(grade_max: float, wave_m: float, s_m) -> np.ndarray:
+    """Height of a road with grade grade_max sin(2 pi s / wave_m), 0 at s = 0."""
+    s = np.asarray(s_m, dtype=float)
+    return grade_max * wave_m / (2.0 * math.pi) * (1.0 - np.cos(2.0 * math.pi * s / wave_m))
+
+
+def true_grade(grade_max: float, wave_m: float, s_m) -> np.ndarray:
+    return grade_max * np.sin(2.0 * math.pi * np.asarray(s_m, dtype=float) / wave_m)
+
+
+def _sample_s(spec: TrackSpec, truth: Path, rng: np.random.Generator) -> np.ndarray:
+    if spec.jitter == 0.0:
+        n = max(int(round(truth.length_m / spec.sample_spacing_m)), 2)
+        return np.linspace(0.0, truth.length_m, n + 1)
+    n = int(truth.length_m / spec.sample_spacing_m * 1.5) + 10
+    steps = spec.sample_spacing_m * (1.0 + rng.uniform(-spec.jitter, spec.jitter, n))
+    s = np.concatenate([[0.0], np.cumsum(steps)])
+    s = s[s < truth.length_m]
+    return np.append(s, truth.length_m)
+
+
+def _drop_gaps(spec: TrackSpec, truth: Path, s: np.ndarray) -> np.ndarray:
+    """Remove the fixes of spec.gaps stretches of gap_m, at the tightest turns first (one per
+    stretch of 3 gap lengths), never the first or last fix."""
+    if spec.gaps == 0 or spec.gap_m <= 0.0:
+        return s
+    kappa = np.abs(truth.curvature_at(s))
+    order = np.argsort(-kappa, kind="stable")
+    centres: list[float] = []
+    for i in order:
+        if len(centres) == spec.gaps:
+            break
+        c = float(s[i])
+        if c - spec.gap_m < 1.0 or c + spec.gap_m > truth.length_m - 1.0:
+            continue
+        if all(abs(c - other) > 3.0 * spec.gap_m for other in centres):
+            centres.append(c)
+    # gap_m is the step across the gap (fix to fix), so one spacing of it is not missing.
+    hole = max(spec.gap_m - spec.sample_spacing_m, 0.0)
+    keep = np.ones(len(s), dtype=bool)
+    for c in centres:
+        keep &= ~((s > c - 0.5 * hole) & (s < c + 0.5 * hole))
+    return s[keep]
+
+
+def recording(spec: TrackSpec) -> Recording:
+    """The rows a logger with spec's faults writes for spec's track (seeded)."""
     truth = true_path(spec)
     rng = np.random.default_rng(spec.seed)
-    n = max(int(round(truth.length_m / spec.sample_spacing_m)), 2)
-    s = np.linspace(0.0, truth.length_m, n + 1)
+    s = _sample_s(spec, truth, rng)
+    s = _drop_gaps(spec, truth, s)
     xy = truth.point_at(s) + rng.normal(0.0, spec.noise_m, (len(s), 2))
-    return xy, truth
+    faulty = spec.has_faults or spec.grade_max
+    frng = np.random.default_rng(spec.seed + 7919) if faulty else None
+    outlier = np.zeros(len(s), dtype=bool)
+    if spec.outlier_fraction > 0.0:
+        count = max(int(round(spec.outlier_fraction * len(s))), 1)
+        picked = frng.choice(np.arange(2, len(s) - 2), size=count, replace=False)
+        angle = frng.uniform(-math.pi, math.pi, count)
+        size = spec.outlier_m * frng.uniform(0.6, 1.4, count)
+        xy[picked] += np.stack([np.cos(angle), np.sin(angle)], axis=1) * size[:, None]
+        outlier[picked] = True
+    dt = 0.1
+    time_s = np.arange(len(s)) * dt
+    if spec.stationary_fixes:
+        still = truth.point_at(np.zeros(spec.stationary_fixes)) + frng.normal(0.0, spec.noise_m,
+                                                                              (spec.stationary_fixes, 2))
+        xy = np.vstack([still, xy])
+        s = np.concatenate([np.zeros(spec.stationary_fixes), s])
+        outlier = np.concatenate([np.zeros(spec.stationary_fixes, dtype=bool), outlier])
+        time_s = np.arange(len(s)) * dt
+    z = None
+    if spec.grade_max > 0.0:
+        # 12 m above the datum: a logger's altitude does not start at zero.
+        z = (true_height_m(spec.grade_max, spec.grade_wave_m, s) + 12.0
+             + frng.normal(0.0, spec.altitude_noise_m, len(s)))
+    order = np.arange(len(s))
+    if spec.swaps:
+        for i in frng.choice(np.arange(1, len(s) - 2), size=min(spec.swaps, len(s) - 3), replace=False):
+            order[i], order[i + 1] = order[i + 1], order[i]
+    if spec.repeats:
+        doubled = np.sort(frng.choice(np.arange(1, len(s) - 1), size=min(spec.repeats, len(s) - 2),
+                                      replace=False))
+        # Each doubled fix is written again right after itself.
+        where = np.array([int(np.flatnonzero(order == d)[0]) for d in doubled])
+        order = np.insert(order, where + 1, doubled)
+    return Recording(xy=xy[order], time_s=time_s[order], z_m=None if z is None else z[order],
+                     true_s_m=s[order], outlier=outlier[order], truth=truth)
+
+
+def record(spec: TrackSpec) -> tuple[np.ndarray, Path]:
+    """(noisy local X/Y fixes (N, 2) [m] in file order, true centre line). Fixes start at the
+    path's start; a closed shape's last fix lies on its first point's position plus noise."""
+    rec = recording(spec)
+    return rec.xy, rec.truth
 
 
 def csv_text(spec: TrackSpec) -> str:
-    xy, _ = record(spec)
-    t = np.arange(len(xy)) * 0.1
+    rec = recording(spec)
+    xy, t = rec.xy, rec.time_s
+    alt = rec.z_m
     if spec.fmt == "xy":
+        head = "time_s,x_m,y_m" + (",altitude_m" if alt is not None else "")
         rows = [f"{a:.2f},{x:.4f},{y:.4f}" for a, (x, y) in zip(t, xy)]
-        return "time_s,x_m,y_m\n" + "\n".join(rows) + "\n"
-    lat, lon = local_xy_to_latlon(xy, origin_lat_deg=ORIGIN_LAT_DEG, origin_lon_deg=ORIGIN_LON_DEG)
-    rows = [f"{a:.2f},{b:.9f},{c:.9f}" for a, b, c in zip(t, lat, lon)]
-    return "time_s,lat_deg,lon_deg\n" + "\n".join(rows) + "\n"
+    else:
+        lat, lon = local_xy_to_latlon(xy, origin_lat_deg=ORIGIN_LAT_DEG, origin_lon_deg=ORIGIN_LON_DEG)
+        head = "time_s,lat_deg,lon_deg" + (",altitude_m" if alt is not None else "")
+        rows = [f"{a:.2f},{b:.9f},{c:.9f}" for a, b, c in zip(t, lat, lon)]
+    if alt is not None:
+        rows = [f"{r},{z:.3f}" for r, z in zip(rows, alt)]
+    return head + "\n" + "\n".join(rows) + "\n"
 
 
 def write_track(spec: TrackSpec, out: pathlib.Path) -> pathlib.Path:
@@ -161,7 +305,8 @@ def scenario_text(spec: TrackSpec, *, csv_name: str, speed_mps: float, extra: st
     return (f"name: {spec.name}\n"
             f"description: \"generated recorded track ({spec.shape}, R {spec.radius_m:g} m, "
             f"{spec.sample_spacing_m:g} m sampling, {100 * spec.noise_m:g} cm noise, seed {spec.seed})\"\n"
-            f"path:\n  spacing_m: 0.05\n  csv: {{file: {csv_name}, columns: {spec.fmt}, noise_m: {spec.noise_m:g}}}\n"
+            f"path:\n  spacing_m: 0.05\n  csv: {{file: {csv_name}, columns: {spec.fmt}"
+            f"{f', noise_m: {spec.noise_m:g}' if spec.noise_stated else ''}}}\n"
             f"speed_mps: {speed_mps:g}\n"
             f"speed_profile: {{kind: limit}}\n"
             f"duration_s: {_duration_s(spec, speed_mps):.0f}\n" + extra)
