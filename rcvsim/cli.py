@@ -496,10 +496,23 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
     if scenario.tuning_source(controller) == "default":
         print("  tuning               default (assets/rcv/tuning.yaml; the scenario tunes none for this controller)")
     if m.get("path_conditioning") == "spline":
-        print(f"  recorded path        spline fit for {m['path_noise_m']:g} m noise: residual rms "
+        source = ("estimated from the recording" if m.get("path_noise_source") == "auto"
+                  else f"stated; the recording scatters by {m['path_noise_estimated_m']:.3f} m")
+        print(f"  recorded path        spline fit for {m['path_noise_m']:.3f} m noise ({source}): residual rms "
               f"{m['path_fit_residual_rms_m']:.3f} m, max {m['path_fit_residual_max_m']:.3f} m; "
               f"max |κ| {m['path_max_abs_curvature_1pm']:.3f} 1/m; {m['path_length_m']:.1f} m long "
               f"(recorded polyline {m['path_recorded_length_m']:.1f} m){'; closed loop' if m['path_closed'] else ''}")
+        faults = [f"{m[key]} {what}" for key, what in (
+            ("path_outliers_dropped", "jumps dropped"), ("path_repeated_fixes", "repeated fixes dropped"),
+            ("path_out_of_order_fixes", "out-of-order fixes re-placed"),
+            ("path_stationary_fixes", "stationary fixes"), ("path_gaps", "gaps")) if m.get(key)]
+        if m.get("path_gaps"):
+            faults[-1] += f" (longest {m['path_largest_gap_m']:.1f} m)"
+        if faults:
+            print(f"  recording faults     {', '.join(faults)} (of {m['path_fixes']} fixes)")
+        if m.get("path_total_climb_m") is not None:
+            print(f"  recorded height      climbs {m['path_total_climb_m']:.1f} m in total, max grade "
+                  f"{100 * m['path_max_grade']:.1f} % (height noise {m['path_elevation_noise_m']:.3f} m)")
     elif m.get("path_conditioning") == "thesis":
         print(f"  recorded path        thesis heading averaging: max |κ| {m['path_max_abs_curvature_1pm']:.3f} 1/m")
     print(f"  max deviation ε      {m['max_deviation_m']:.3f} m   (rms {m['rms_deviation_m']:.3f} m)")

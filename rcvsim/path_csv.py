@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import datetime
 import math
 import pathlib
 import re
@@ -30,7 +31,7 @@ import numpy as np
 from rcvsim.geodesy import GeodesyError, latlon_to_local_xy
 from rcvsim.numbers import shown
 from rcvsim.path import Path, PathError, chord_lengths_m, dedupe_points, path_from_points, vertex_headings_rad
-from rcvsim.path_fit import FitReport, PathFitError, fit_recorded_path
+from rcvsim.path_fit import FitReport, PathFitError, elevation_report, fit_recorded_path
 
 CONDITIONINGS = ("spline", "thesis")
 COLUMN_KINDS = ("xy", "latlon")
@@ -47,7 +48,12 @@ POSITION_ALIASES: dict[str, tuple[str, ...]] = {
 KIND_AXES = {"xy": ("x", "y"), "latlon": ("lat", "lon")}
 _HEADING_LIKE = ("heading", "heading_rad", "heading_deg", "yaw", "yaw_rad", "yaw_deg", "course",
                  "course_deg", "psi")
-_MAPPING_KEYS = ("x", "y", "lat", "lon", "heading", "heading_unit", "heading_convention")
+_MAPPING_KEYS = ("x", "y", "lat", "lon", "z", "time", "heading", "heading_unit", "heading_convention")
+# A height column (metres) found by itself when the mapping does not name one, and a time
+# column (seconds, or ISO 8601 date-times) that orders the fixes.
+HEIGHT_ALIASES = tuple(n + suffix for n in ("z", "alt", "altitude", "height", "ele", "elevation")
+                       for suffix in ("", "_m"))
+TIME_ALIASES = ("t", "t_s", "time", "time_s", "timestamp", "gps_time", "utc", "datetime")
 # A plain decimal or exponent number: Python's float() would also take '2_6', 'inf', 'nan'.
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
@@ -67,6 +73,8 @@ class CsvColumns:
     kind: "xy" (metres, X east, Y north) or "latlon" (WGS-84 degrees). first / second: the
     header names of x / y or lat / lon, or None to find them by POSITION_ALIASES.
     heading: header name of a recorded heading to use, or None.
+    z / time: header names of the height [m] and time columns, or None to find them by
+    HEIGHT_ALIASES / TIME_ALIASES (none found: a flat road, fixes in file order).
     """
 
     kind: str
@@ -75,11 +83,14 @@ class CsvColumns:
     heading: str | None = None
     heading_unit: str = "rad"
     heading_convention: str = "enu"
+    z: str | None = None
+    time: str | None = None
 
     @classmethod
     def parse(cls, value: Any, *, where: str = "columns") -> "CsvColumns":
         """From `xy`, `latlon` or a mapping {x: NAME, y: NAME} / {lat: NAME, lon: NAME} with
-        optional heading: NAME, heading_unit: rad|deg, heading_convention: enu|compass."""
+        optional z: NAME (height, m), time: NAME, heading: NAME, heading_unit: rad|deg,
+        heading_convention: enu|compass."""
         if isinstance(value, CsvColumns):
             return value
         if isinstance(value, str):
@@ -96,7 +107,7 @@ class CsvColumns:
         if len(kinds) != 1 or not all(a in value for a in KIND_AXES[kinds[0]]):
             raise CsvPathError(f"{where}: name either both of x, y or both of lat, lon")
         names = {}
-        for key in (*KIND_AXES[kinds[0]], "heading"):
+        for key in (*KIND_AXES[kinds[0]], "heading", "z", "time"):
             if key in value:
                 if not isinstance(value[key], str) or not value[key].strip():
                     raise CsvPathError(f"{where}.{key}: expected a column name, got {value[key]!r}")
@@ -109,7 +120,7 @@ class CsvColumns:
                 raise CsvPathError(f"{where}.{key}: unknown {got!r}; accepted: {', '.join(accepted)}")
         a, b = KIND_AXES[kinds[0]]
         return cls(kind=kinds[0], first=names[a], second=names[b], heading=names.get("heading"),
-                   heading_unit=unit, heading_convention=convention)
+                   heading_unit=unit, heading_convention=convention, z=names.get("z"), time=names.get("time"))
 
 
 def accepted_names_text(kind: str) -> str:
@@ -141,9 +152,46 @@ def _parse_value(text: str, *, path: pathlib.Path, line_no: int, name: str) -> f
     return value
 
 
-def _read_columns(path: pathlib.Path, columns: CsvColumns) -> tuple[np.ndarray, np.ndarray,
-                                                                   np.ndarray | None, tuple[str, ...]]:
-    """(first (N,), second (N,), heading (N,) or None, notes)."""
+@dataclasses.dataclass(frozen=True)
+class _Table:
+    """The columns read from a recording: (N,) arrays, optional ones None; rows: each value's
+    row in the file (the header is row 1 when it is the first line)."""
+
+    first: np.ndarray
+    second: np.ndarray
+    heading: np.ndarray | None
+    z: np.ndarray | None
+    time: np.ndarray | None
+    rows: np.ndarray
+    notes: tuple[str, ...]
+    z_name: str | None = None
+
+
+def _optional_column(header: list[str], name: str | None, aliases: tuple[str, ...], *, path, raw_header) -> int | None:
+    lowered = [h.lower() for h in header]
+    if name is not None:
+        if name.lower() not in lowered:
+            raise CsvPathError(f"{path}: column {name!r} not in header {shown(raw_header)}")
+        return lowered.index(name.lower())
+    return next((lowered.index(a) for a in aliases if a in lowered), None)
+
+
+def _parse_time(text: str, *, path: pathlib.Path, line_no: int, name: str) -> float:
+    """Seconds: a plain number, or an ISO 8601 date-time (seconds since the epoch, UTC if it
+    names no zone)."""
+    if _NUMBER.fullmatch(text):
+        return float(text)
+    try:
+        stamp = datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise CsvPathError(f"{path}: row {line_no}: {shown(text)} in column {name} is neither seconds nor an "
+                           f"ISO 8601 date-time") from None
+    if stamp.tzinfo is None:
+        stamp = stamp.replace(tzinfo=datetime.timezone.utc)
+    return stamp.timestamp()
+
+
+def _read_columns(path: pathlib.Path, columns: CsvColumns) -> _Table:
     try:
         info = path.stat()
     except FileNotFoundError:
@@ -175,6 +223,8 @@ def _read_columns(path: pathlib.Path, columns: CsvColumns) -> tuple[np.ndarray, 
     indices = [_find_column(header, columns.first, a, **where), _find_column(header, columns.second, b, **where)]
     if columns.heading is not None:
         indices.append(_find_column(header, columns.heading, "heading", **where))
+    z_col = _optional_column(header, columns.z, HEIGHT_ALIASES, path=path, raw_header=raw_header)
+    time_col = _optional_column(header, columns.time, TIME_ALIASES, path=path, raw_header=raw_header)
     notes = []
     if columns.heading is None:
         unused = [h for h in header if h.lower() in _HEADING_LIKE]
@@ -183,14 +233,41 @@ def _read_columns(path: pathlib.Path, columns: CsvColumns) -> tuple[np.ndarray, 
                          f"name it with path.csv.columns: {{..., heading: {unused[0]}}} to use it")
     names = [header[col] for col in indices]
     values: list[list[float]] = [[] for _ in indices]
+    z_values: list[float] = []
+    time_values: list[float] = []
+    line_numbers: list[int] = []
     for line_no, row in enumerate(rows[header_line + 1:], start=header_line + 2):
         if not any(c.strip() for c in row):
             continue
+        line_numbers.append(line_no)
         for slot, (col, name) in enumerate(zip(indices, names)):
             text = row[col].strip() if col < len(row) else ""
             values[slot].append(_parse_value(text, path=path, line_no=line_no, name=name))
+        if z_col is not None:
+            text = row[z_col].strip() if z_col < len(row) else ""
+            z_values.append(_parse_value(text, path=path, line_no=line_no, name=header[z_col]))
+        if time_col is not None:
+            text = row[time_col].strip() if time_col < len(row) else ""
+            time_values.append(_parse_time(text, path=path, line_no=line_no, name=header[time_col]))
     heading = np.array(values[2]) if columns.heading is not None else None
-    return np.array(values[0]), np.array(values[1]), heading, tuple(notes)
+    return _Table(first=np.array(values[0]), second=np.array(values[1]), heading=heading,
+                  z=np.array(z_values) if z_col is not None else None,
+                  time=np.array(time_values) if time_col is not None else None,
+                  rows=np.array(line_numbers, dtype=int), notes=tuple(notes),
+                  z_name=header[z_col] if z_col is not None else None)
+
+
+def _time_order(table: _Table, xy: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """(row order to fit in, out-of-order fixes, repeated fixes): sorted by the time column
+    (stable), a fix repeating the time and position of the one before it dropped."""
+    n = len(xy)
+    if table.time is None or n < 2:
+        return np.arange(n), 0, 0
+    t = table.time
+    out_of_order = int(np.sum(t[1:] < np.maximum.accumulate(t)[:-1]))
+    order = np.argsort(t, kind="stable")
+    same = np.concatenate([[False], (np.diff(t[order]) == 0.0) & np.all(np.diff(xy[order], axis=0) == 0.0, axis=1)])
+    return order[~same], out_of_order, int(np.sum(same))
 
 
 def average_headings_rad(heading_rad: np.ndarray, *, window: int) -> np.ndarray:
@@ -213,7 +290,7 @@ def _heading_to_enu_rad(heading: np.ndarray, columns: CsvColumns) -> np.ndarray:
 
 
 def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, spacing_m: float,
-                  conditioning: str = "spline", noise_m: float = 0.025, heading_window: int = 1,
+                  conditioning: str = "spline", noise_m: float | str = "auto", heading_window: int = 1,
                   closed: bool | None = None) -> Path:
     """Read a recorded path, condition it and resample it to spacing_m.
 
@@ -222,9 +299,10 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
 
     columns: "xy" (metres), "latlon" (degrees; converted with eq 4.12-4.15, origin = first
     row) or a mapping naming the columns (see CsvColumns.parse). Other columns are ignored.
-    conditioning: "spline" (noise_m: position noise std per coordinate [m]; closed: None
-    detects a loop) or "thesis" (heading_window: odd number of samples averaged per heading,
-    1 = none, 13 in the thesis).
+    conditioning: "spline" (noise_m: position noise std per coordinate [m], or "auto" to
+    estimate it; closed: None detects a loop; fixes are ordered by a time column when there is
+    one; a height column makes the report's grade profile) or "thesis" (heading_window: odd
+    number of samples averaged per heading, 1 = none, 13 in the thesis; file order, flat).
     """
     path = pathlib.Path(path)
     spec = CsvColumns.parse(columns)
@@ -234,7 +312,8 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
             or heading_window < 1 or heading_window % 2 == 0):
         raise CsvPathError(f"{path}: heading_window must be a positive odd integer, got "
                            f"{heading_window!r}")
-    a, b, recorded_heading, notes = _read_columns(path, spec)
+    table = _read_columns(path, spec)
+    a, b, recorded_heading, notes = table.first, table.second, table.heading, table.notes
     if spec.kind == "latlon":
         if a.size and (np.any(np.abs(a) >= 90.0) or np.any(np.abs(b) > 180.0)):
             raise CsvPathError(f"{path}: latitude must lie in (-90, 90) and longitude in "
@@ -251,9 +330,18 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
     heading_enu = None if recorded_heading is None else _heading_to_enu_rad(recorded_heading, spec)
     try:
         if conditioning == "spline":
-            fitted, report = fit_recorded_path(xy, spacing_m=spacing_m, noise_m=noise_m, closed=closed,
-                                               heading_rad=heading_enu)
-            return dataclasses.replace(fitted, fit=dataclasses.replace(report, notes=notes))
+            order, out_of_order, repeated = _time_order(table, xy)
+            fitted, report = fit_recorded_path(xy[order], spacing_m=spacing_m, noise_m=noise_m, closed=closed,
+                                               heading_rad=None if heading_enu is None else heading_enu[order],
+                                               rows=table.rows[order], repeated_fixes=repeated,
+                                               out_of_order_fixes=out_of_order)
+            if table.z is not None:
+                z_of_row = dict(zip(table.rows.tolist(), table.z.tolist()))
+                report = elevation_report(report, np.array([z_of_row[r] for r in report.rows.tolist()]),
+                                          length_m=fitted.length_m)
+                notes = (*notes, f"height from column {table.z_name!r}")
+            report = dataclasses.replace(report, notes=notes)
+            return dataclasses.replace(fitted, fit=report)
         heading = (np.unwrap(heading_enu[keep]) if heading_enu is not None
                    else vertex_headings_rad(xy[keep]))
         heading = average_headings_rad(heading, window=int(heading_window))

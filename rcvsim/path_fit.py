@@ -100,6 +100,8 @@ class FitSettings:
     residual_floor_m: float = 0.05
     noise_window_m: float = 2.0
     gap_factor: float = 3.0
+    # Largest noise-induced std of the grade from a height column (rise/run).
+    grade_noise: float = 0.002
     # Floor of an estimated noise (a perfectly clean recording still has round-off).
     noise_floor_m: float = 0.001
 
@@ -638,6 +640,39 @@ def _stationary_fixes(pts, s_fix, noise_m, spacing_med) -> int:
         if run > 3.0 * expected + 3.0:
             total += run - 1
     return total
+
+
+def elevation_report(report: FitReport, z_m: np.ndarray, *, length_m: float,
+                     settings: FitSettings = DEFAULT_SETTINGS) -> FitReport:
+    """The report with the road's grade profile from recorded heights z_m (one per kept fix,
+    at report.row_s_m): a smoothing spline of height against arc length, its noise estimated
+    the same way as the positions' and its bandwidth the smallest that keeps the grade's
+    noise std within settings.grade_noise. Knots every half bandwidth (0.5-5 m)."""
+    from scipy.interpolate import make_smoothing_spline  # noqa: PLC0415
+
+    s = np.asarray(report.row_s_m, dtype=float)
+    z = np.asarray(z_m, dtype=float)
+    order = np.argsort(s, kind="stable")
+    s, z = s[order], z[order]
+    noise = estimate_noise_m(np.stack([s, z], axis=1), settings=settings)
+    su, zu, w = _merge_ties(s, z[:, None].repeat(2, axis=1), np.ones(len(s)), 1e-6 * max(length_m, 1.0))
+    if len(su) < 5:
+        raise PathFitError(f"height: need at least 5 fixes at distinct places, got {len(su)}")
+    steps = np.diff(su)
+    step = float(np.median(steps))
+    b = max((_C_HEADING * noise * math.sqrt(step) / settings.grade_noise) ** (2.0 / 3.0),
+            settings.min_bandwidth_m, 0.5 * step)
+    spline = make_smoothing_spline(su, zu[:, 0], w=w, lam=b ** 4 / step)
+    knot_step = min(max(0.5 * b, 0.5), 5.0)
+    knots = np.linspace(0.0, length_m, max(int(math.ceil(length_m / knot_step)), 1) + 1)
+    inside = np.clip(knots, su[0], su[-1])
+    grade = spline.derivative(1)(inside)
+    grade = np.where((knots < su[0]) | (knots > su[-1]), 0.0, grade)
+    height = spline(inside)
+    climb = float(np.sum(np.maximum(np.diff(height), 0.0)))
+    return dataclasses.replace(report, total_climb_m=climb, max_grade=float(np.max(np.abs(grade))),
+                               elevation_noise_m=float(noise),
+                               grade_knots=tuple((float(a), float(g)) for a, g in zip(knots, grade)))
 
 
 def min_turn_radius_m(*, wheelbase_m: float, steer_max_rad: float, rear_steer_max_rad: float | None = None) -> float:

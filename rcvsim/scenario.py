@@ -92,7 +92,7 @@ class PathSpec:
     csv_file: FilePath | None = None
     csv_columns: CsvColumns = CsvColumns(kind="xy")
     csv_conditioning: str = "spline"
-    csv_noise_m: float = THESIS_RTK_M
+    csv_noise_m: float | str = "auto"   # a number [m] or "auto" (estimated from the recording)
     csv_closed: bool | None = None       # None: detect a closed loop
     heading_window: int = 1
     opendrive_file: FilePath | None = None
@@ -481,9 +481,19 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
     if closed_text not in ("auto", True, False):
         raise ScenarioError(f"path.csv.closed: expected auto, true or false, got {closed_text!r}")
     return PathSpec(kind=kind, csv_file=csv_file, csv_columns=columns, csv_conditioning=conditioning,
-                    csv_noise_m=c.number("noise_m", THESIS_RTK_M, positive=True, maximum=5.0),
+                    csv_noise_m=_csv_noise(c),
                     csv_closed=None if closed_text == "auto" else closed_text,
                     heading_window=window, **common)
+
+
+def _csv_noise(c: Fields) -> float | str:
+    """path.csv.noise_m: auto (the default: estimated from the recording) or a stated noise std
+    per coordinate in (0, 5] m."""
+    if c.raw("noise_m", "auto") == "auto":
+        return "auto"
+    if isinstance(c.raw("noise_m"), str):
+        raise ScenarioError(f"{c.at('noise_m')}: expected auto or a number of metres, got {shown(c.raw('noise_m'))}")
+    return c.number("noise_m", positive=True, maximum=5.0)
 
 
 def _data_file(section: Fields, source: FilePath) -> FilePath:

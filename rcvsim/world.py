@@ -7,14 +7,15 @@ import math
 
 import numpy as np
 
-from mpc.params import VehicleParams
+from mpc.params import VehicleParams, load_vehicle_params
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.config import ScenarioError
 from rcvsim.path import Arc, Clothoid, Path, PathError, Straight, build_path, uturn_radius_m, uturn_segments
 from rcvsim.path_csv import CsvPathError, load_path_csv
+from rcvsim.path_fit import PathFitError, check_drivable, min_turn_radius_m
 from rcvsim.road.road import Road, RoadError
-from rcvsim.road.surface import SurfaceConfigError, surface_from_config
+from rcvsim.road.surface import PathProfileSurface, SurfaceConfigError, surface_from_config
 from rcvsim.scenario import Scenario
 from rcvsim.speed_profile import SpeedProfile, SpeedProfileError, make_speed_profile as make_profile
 
@@ -27,9 +28,12 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
         return _opendrive_path(scenario)
     try:
         if spec.kind == "csv":
-            return load_path_csv(spec.csv_file, columns=spec.csv_columns, spacing_m=spec.spacing_m,
+            path = load_path_csv(spec.csv_file, columns=spec.csv_columns, spacing_m=spec.spacing_m,
                                  conditioning=spec.csv_conditioning, noise_m=spec.csv_noise_m,
                                  closed=spec.csv_closed, heading_window=spec.heading_window)
+            # Nothing drives on a fit the car cannot turn through, or one made of noise.
+            check_drivable(path, min_radius_m=car_min_turn_radius_m(params), what="the RCV")
+            return path
         if spec.kind == "uturn":
             u = spec.uturn
             radius = uturn_radius_m(steer_fraction=u["steer_fraction"], wheelbase_m=params.wheelbase_m,
@@ -43,6 +47,15 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
                           spacing_m=spec.spacing_m)
     except (PathError, CsvPathError) as exc:
         raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
+    except PathFitError as exc:
+        raise ScenarioError(f"{scenario.source.name}: path.csv: {spec.csv_file.name}: {exc}") from None
+
+
+def car_min_turn_radius_m(params: VehicleParams) -> float:
+    """The RCV's tightest turn at full lock, rear wheels steering against the front (it has
+    four-wheel steering; a two-wheel-steering controller cannot reach it)."""
+    return min_turn_radius_m(wheelbase_m=params.wheelbase_m, steer_max_rad=params.steer_max_rad,
+                             rear_steer_max_rad=params.steer_max_rad)
 
 
 def _opendrive_path(scenario: Scenario) -> Path:
@@ -76,6 +89,16 @@ def fitting_shoulder_m(scenario: Scenario, path: Path) -> tuple[float, str | Non
         hint = (" (the thesis's heading averaging keeps the recording's noise in the curvature; "
                 "path.csv.conditioning: spline removes it)"
                 if path.fit is not None and path.fit.method == "thesis" else "")
+        car_radius = car_min_turn_radius_m(load_vehicle_params())
+        if radius < car_radius:
+            # No width fits a turn the car cannot drive: it is the path that is wrong there.
+            peak = int(np.argmax(np.abs(path.curvature_1pm)))
+            row = path.fit.row_at(float(path.s_m[peak])) if path.fit is not None and hasattr(path.fit, "row_at") else None
+            hint += (f"; the path's radius, not the width, is the cause: R {radius:.2f} m at s "
+                     f"{path.s_m[peak]:.1f} m{f' (near recorded row {row})' if row is not None else ''} is tighter "
+                     f"than the RCV turns (R {car_radius:.2f} m)")
+        else:
+            hint += f"; a paved width below {2.0 * (radius - _CURVE_CLEARANCE_M):.2f} m fits"
         raise ScenarioError(f"{scenario.source.name}: road.width_m: half the paved width ({half_paved:g} m) "
                             f"must be less than the tightest turn radius of the path ({radius:.2f} m) "
                             f"minus {_CURVE_CLEARANCE_M:g} m{hint}")
@@ -99,12 +122,21 @@ def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = No
         if warning is not None and warnings is not None:
             warnings.append(warning)
     try:
-        surface = surface_from_config(scenario.surface, path=path)
+        surface = _recorded_surface(scenario, path) or surface_from_config(scenario.surface, path=path)
         return Road(centreline=path, surface=surface, width_m=scenario.road.width_m,
                     shoulder_m=shoulder, friction=scenario.road.friction)
     except (SurfaceConfigError, RoadError) as exc:
         text = str(exc)
         raise ScenarioError(f"{scenario.source.name}: {text if text.startswith('surface') else 'road.' + text}") from None
+
+
+def _recorded_surface(scenario: Scenario, path: Path):
+    """A recording with a height column drives its own grade when the scenario's surface is
+    the (default) flat one: a profile surface whose grade follows the smoothed heights."""
+    knots = getattr(path.fit, "grade_knots", None)
+    if not knots or scenario.surface.get("type") != "flat":
+        return None
+    return PathProfileSurface(path=path, grade_profile=knots, cross_slope_profile=[(0.0, 0.0)])
 
 
 def _with_file_width(scenario: Scenario, path: Path) -> Scenario:

@@ -159,7 +159,9 @@ def test_spline_fit_recovers_the_recorded_geometry(tmp_path, shape, sampling_m, 
     assert path.fit.max_abs_curvature_1pm == pytest.approx(true_kmax, rel=0.15)
     k_error = path.curvature_1pm - truth.curvature_at(s)
     assert np.sqrt(np.mean(k_error ** 2)) < max(0.06 * true_kmax, 0.008)
-    assert path.fit.residual_rms_m == pytest.approx(np.sqrt(2.0) * noise_m, rel=0.2)
+    # The residual is the distance to the fit's foot point (across the track): one coordinate's
+    # noise, where the FITPACK fit's parameter-point residual carried both (sqrt 2 x).
+    assert path.fit.residual_rms_m == pytest.approx(noise_m, rel=0.2)
     assert path.fit.method == "spline" and not path.fit.closed
 
 

@@ -181,8 +181,20 @@ def test_a_paved_width_beyond_the_tightest_turn_is_one_line(tmp_path):
     scenario = load_scenario(str(_track_scenario(tmp_path, spec, extra="road: {width_m: 12.0}\n")))
     with pytest.raises(ScenarioError, match=r"^hairpin-r5\.5-s3\.yaml: road\.width_m: half the paved width "
                                             r"\(6 m\) must be less than the tightest turn radius of the path "
-                                            r"\(5\.\d\d m\) minus 0\.5 m$"):
+                                            r"\(5\.\d\d m\) minus 0\.5 m; a paved width below 9\.\d\d m fits$"):
         build_world(scenario=scenario, controller="pure-pursuit", plant="mujoco")
+
+
+def test_a_turn_tighter_than_the_car_names_the_path_not_the_width(tmp_path):
+    """Issue 21: MuJoCo said the width was too wide for a 0.05 m 'turn' of a folded fit."""
+    source = tmp_path / "tight.yaml"
+    source.write_text("path: {segments: [{type: straight, length_m: 20}, {type: arc, radius_m: 2.0, "
+                      "angle_rad: 1.0}, {type: straight, length_m: 20}]}\nspeed_mps: 3\n")
+    with pytest.raises(ScenarioError, match=r"^tight\.yaml: road\.width_m: half the paved width \(3\.5 m\) must be "
+                                            r"less than the tightest turn radius of the path \(2\.00 m\) minus 0\.5 m; "
+                                            r"the path's radius, not the width, is the cause: R 2\.00 m at s 2\d\.\d m "
+                                            r"is tighter than the RCV turns \(R 4\.09 m\)$"):
+        build_world(scenario=load_scenario(str(source)), controller="pure-pursuit", plant="mujoco")
 
 
 def test_the_noisy_hairpin_builds_on_mujoco(tmp_path):
