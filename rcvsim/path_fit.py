@@ -66,6 +66,9 @@ _ARC_LENGTH_SAMPLES_MAX = 1_000_000
 _C_HEADING = 0.36
 _C_CURVATURE = 0.36
 _C_POSITION = 0.52
+# Largest pull of the fit off a clothoid-eased turn per b^4 kappa^3 (measured on noise-free
+# R 11 m hairpins with 5.5 m clothoids, b 1-2 m: 4-6).
+_C_BIAS = 5.0
 # Noise scale of a normal distribution from its median absolute deviation.
 _MAD_TO_SIGMA = 1.4826
 
@@ -350,7 +353,7 @@ def _bias_bandwidth_m(curve: "_Curve", noise_m: float, settings: FitSettings) ->
     k = float(np.max(median_filter(kappa, size=width, mode="nearest")))
     if k <= 0.0:
         return math.inf
-    return max((settings.bias_noise_ratio * noise_m / k ** 3) ** 0.25, settings.min_bandwidth_m)
+    return max((settings.bias_noise_ratio * noise_m / (_C_BIAS * k ** 3)) ** 0.25, settings.min_bandwidth_m)
 
 
 def _coverage_weights(u: np.ndarray, step_m: float, *, closed: bool, period: float) -> np.ndarray:
@@ -482,6 +485,10 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
     repeated = int(repeated_fixes) + (len(pts) - len(keep))
     pts, row_numbers = pts[keep], row_numbers[keep]
     recorded_heading = None if heading_rad is None else np.asarray(heading_rad, float)[keep]
+    try:
+        check_point_budget(length_m=float(np.sum(chord_lengths_m(pts))), spacing_m=spacing_m)
+    except PathError as exc:
+        raise PathFitError(str(exc)) from None
     if len(pts) < MIN_FIT_POINTS:
         raise PathFitError(f"need at least {MIN_FIT_POINTS} distinct points for the smoothing fit, "
                            f"got {len(pts)} (use conditioning: thesis for very short recordings)")
@@ -539,10 +546,10 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
             # Bounded below: a kink in a first fit (a jump not yet dropped) must not talk the
             # smoothing out of its noise bound.
             b = max(min(b, _bias_bandwidth_m(curve, fit_noise, settings)), 0.6 * b)
-        # Coarse to fine: the first fits are stiffer (3 b, 2 b), so a fix placed wrongly along
+        # Coarse to fine: the first fits are stiffer (2 b, 1.5 b), so a fix placed wrongly along
         # the track (a jump along it, a swapped pair) is projected to its place instead of
         # being followed.
-        b_round = b * max(1.0, 3.0 - rounds) if not closed else b
+        b_round = b * (2.0, 1.5)[rounds] if rounds < 2 and not closed else b
         lam = b_round ** 4 / step_med
         pad = min(0.5 * period, 12.0 * b + 10.0 * step_med)
         weights = _coverage_weights(u, step_med, closed=closed, period=period)
