@@ -503,6 +503,8 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         recorded_heading = recorded_heading[good]
     if outliers:
         estimated = estimate_noise_m(pts, settings=settings)
+    pts, row_numbers, recorded_heading, stationary = _collapse_stationary(pts, row_numbers, estimated,
+                                                                          recorded_heading)
     recorded_length = float(np.sum(chord_lengths_m(pts)))
     try:
         check_point_budget(length_m=recorded_length, spacing_m=spacing_m)
@@ -600,7 +602,6 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         heading = _recorded_heading_on_fit(pts, np.unwrap(recorded_heading), points)
     residual = np.hypot(*(curve.spline(foot) - fit_pts).T)
     gaps, largest_gap = _gaps(s_fix, spacing_med, settings, closed=closed, length_m=length)
-    stationary = _stationary_fixes(fit_pts, s_fix, fit_estimated, spacing_med)
     order_fault = int(out_of_order_fixes) + int(np.sum(np.diff(s_fix) < -max(3.0 * fit_estimated, 0.5 * spacing_med)))
     root = fit_estimated * math.sqrt(spacing_med)
     peak = int(np.argmax(np.abs(curvature)))
@@ -633,20 +634,30 @@ def _gaps(s_fix, spacing_med, settings, *, closed, length_m):
     return int(np.sum(steps > limit)), float(np.max(steps, initial=0.0))
 
 
-def _stationary_fixes(pts, s_fix, noise_m, spacing_med) -> int:
-    """Fixes that add nothing along the track at either end: a run, in recording order, of
-    more fixes within a few noise sigmas of the end than moving at the median spacing gives."""
-    tol = max(3.0 * noise_m, 0.05)
-    total = 0
-    for order in (s_fix, s_fix[::-1]):
-        end = order[0]
-        run = 0
-        while run < len(order) and abs(order[run] - end) <= tol:
-            run += 1
-        expected = tol / max(spacing_med, 1e-6) + 1.0
-        if run > 3.0 * expected + 3.0:
-            total += run - 1
-    return total
+def _collapse_stationary(pts: np.ndarray, rows: np.ndarray, noise_m: float, heading):
+    """A run of fixes at either end logged while the car stood (more within a few noise sigmas
+    of the end's median than moving at the median spacing would give) becomes one fix, their
+    mean. Left in, a loop's seam or an open end gets a knot of noise. Returns the fixes, their
+    rows, the recorded headings (or None) and how many fixes were merged."""
+    tol = max(4.0 * noise_m, 0.05)
+    spacing = float(np.median(chord_lengths_m(pts)))
+    merged = 0
+    for end in ("start", "end"):
+        seq = pts if end == "start" else pts[::-1]
+        anchor = np.median(seq[: min(5, len(seq))], axis=0)
+        inside = np.hypot(*(seq - anchor).T) <= tol
+        run = int(np.argmin(inside)) if not np.all(inside) else len(seq)
+        if run <= 3.0 * (tol / max(spacing, 1e-6) + 1.0) + 3.0 or len(pts) - run < MIN_FIT_POINTS:
+            continue
+        mean = seq[:run].mean(axis=0)
+        if end == "start":
+            pts, rows = np.vstack([mean, pts[run:]]), np.concatenate([rows[:1], rows[run:]])
+            heading = None if heading is None else np.concatenate([heading[:1], heading[run:]])
+        else:
+            pts, rows = np.vstack([pts[:-run], mean]), np.concatenate([rows[:-run], rows[-1:]])
+            heading = None if heading is None else np.concatenate([heading[:-run], heading[-1:]])
+        merged += run - 1
+    return pts, rows, heading, merged
 
 
 def elevation_report(report: FitReport, z_m: np.ndarray, *, length_m: float,
@@ -710,8 +721,7 @@ def check_drivable(path: Path, *, min_radius_m: float, what: str = "the car") ->
         raise PathFitError(
             f"spline fit for {fit.noise_m:g} m noise ({fit.noise_source}): radius {1.0 / curvature[peak]:.2f} m at "
             f"{place} is tighter than {what} can turn (R {min_radius_m:.2f} m at full lock); check the "
-            f"recording there (a jump or a doubled-back stretch), state a larger noise_m, or drive it slower "
-            f"with a car that turns tighter")
+            f"recording there (a jump, a doubled-back stretch) or state a larger noise_m")
 
 
 def _recorded_heading_on_fit(recorded_xy: np.ndarray, recorded_heading: np.ndarray,

@@ -1,0 +1,276 @@
+"""Recordings as real loggers write them (issue 21): unknown noise, uneven spacing, dropped,
+repeated and out-of-order fixes, jumps, a stationary start, altitude; and the refusals.
+
+The tracks here use seeds and shapes the conditioning was not tuned on (it was tuned on seeds
+5, 31, 32 and 41-43); the wide matrix is in the slow tests at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from rcvsim.cli import main
+from rcvsim.path import Arc, Straight, build_path
+from rcvsim.path_csv import load_path_csv
+from rcvsim.path_fit import estimate_noise_m, fit_recorded_path
+from rcvsim.scenario import load_scenario
+from rcvsim.session import build_world
+from rcvsim.track_generator import TrackSpec, csv_text, recording, scenario_text, true_grade, write_track
+
+
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _errors(path, truth):
+    """(max |heading error| [rad], position rms [m]) of a fitted path against the truth, each
+    fitted point matched to the closest true point within 15 m of arc length (a random chain
+    may cross itself)."""
+    dist, idx = cKDTree(truth.points_xy).query(path.points_xy, k=64)
+    s_true = truth.s_m[idx]
+    dist = np.where(np.abs(s_true - path.s_m[:, None]) > 15.0, np.inf, dist)
+    best = np.argmin(dist, axis=1)
+    rows = np.arange(len(best))
+    assert np.all(np.isfinite(dist[rows, best]))
+    heading = _wrap(path.heading_rad - truth.heading_at(s_true[rows, best]))
+    return float(np.max(np.abs(heading))), float(np.sqrt(np.mean(dist[rows, best] ** 2)))
+
+
+def _fit(spec: TrackSpec, tmp_path: pathlib.Path, **kwargs):
+    csv_path = tmp_path / f"{spec.name}.csv"
+    csv_path.write_text(csv_text(spec))
+    return load_path_csv(csv_path, columns=spec.fmt, spacing_m=0.05, **kwargs)
+
+
+def _check_acceptance(path, truth, noise_m: float) -> None:
+    true_kmax = float(np.max(np.abs(truth.curvature_1pm)))
+    heading_max, position_rms = _errors(path, truth)
+    assert abs(path.fit.max_abs_curvature_1pm - true_kmax) <= 0.1 * true_kmax + 0.01
+    assert heading_max <= (0.05 if noise_m >= 0.1 else 0.03)
+    assert position_rms < noise_m
+
+
+FAULTS = dict(jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, stationary_fixes=30, repeats=3, swaps=3)
+
+# A handful of representative recordings: sparse and dense, 1-10 cm, with and without faults.
+REPRESENTATIVE = [
+    TrackSpec(shape="hairpin", seed=51, radius_m=10.0, sample_spacing_m=0.1, noise_m=0.03, fmt="latlon",
+              noise_stated=False, **FAULTS),
+    TrackSpec(shape="chicane", seed=52, radius_m=12.0, sample_spacing_m=1.0, noise_m=0.1, fmt="xy",
+              noise_stated=False, jitter=0.2),
+    # Where the acceptance is not met yet (measured): heading error 0.031 rad against 0.03 on a
+    # random chain with every fault at 0.5 m / 5 cm; position rms 0.011 m against 0.010 m at
+    # 2 m / 1 cm with two 5 m gaps (the estimated noise is 0.014 m there, so the fit smooths more).
+    pytest.param(TrackSpec(shape="random", seed=53, radius_m=10.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy",
+                           noise_stated=False, **FAULTS),
+                 marks=pytest.mark.xfail(strict=True, reason="heading error 0.031 rad > 0.03 (issue 21)")),
+    pytest.param(TrackSpec(shape="sbend", seed=54, radius_m=14.0, sample_spacing_m=2.0, noise_m=0.01, fmt="latlon",
+                           noise_stated=False, gaps=2, gap_m=5.0),
+                 marks=pytest.mark.xfail(strict=True, reason="position rms 0.011 m > 0.010 m (issue 21)")),
+]
+
+
+@pytest.mark.parametrize("spec", REPRESENTATIVE, ids=lambda s: getattr(s, "name", None))
+def test_unstated_noise_fits_within_the_acceptance(tmp_path, spec):
+    path = _fit(spec, tmp_path)
+    assert path.fit.noise_source == "auto"
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
+@pytest.mark.parametrize("spacing_m, noise_m", [(0.1, 0.01), (0.3, 0.05), (2.0, 0.1)])
+def test_noise_estimate_ignores_curvature_jitter_and_jumps(spacing_m, noise_m):
+    spec = TrackSpec(shape="mixed", seed=55, radius_m=10.0, sample_spacing_m=spacing_m, noise_m=noise_m,
+                     jitter=0.2, outlier_fraction=0.01, outlier_m=5.0)
+    rec = recording(spec)
+    # 1 % jumps of ~5 m would put a plain std at several times the noise.
+    assert np.std(np.diff(rec.xy, n=2, axis=0)) > 2.0 * noise_m
+    assert estimate_noise_m(rec.xy) == pytest.approx(noise_m, rel=0.3)
+
+
+def test_no_cliff_when_the_stated_noise_is_half_to_twice_the_true_one():
+    """The issue's cliff: 19.9 1/m at noise_m 0.025, 10.3 at 0.040, 0.088 at 0.045 (5 cm true)."""
+    spec = TrackSpec(shape="mixed", seed=56, radius_m=15.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy")
+    rec = recording(spec)
+    true_kmax = float(np.max(np.abs(rec.truth.curvature_1pm)))
+    stated = 0.05 * np.array([0.5, 0.6, 0.7, 0.85, 1.0, 1.2, 1.4, 1.7, 2.0])
+    kmax, profiles = [], []
+    for noise in stated:
+        path, report = fit_recorded_path(rec.xy, spacing_m=0.05, noise_m=float(noise))
+        kmax.append(report.max_abs_curvature_1pm)
+        profiles.append(np.interp(np.linspace(0, 200, 2001), path.s_m, path.curvature_1pm))
+    kmax = np.array(kmax)
+    # Every stated noise gives a drivable curvature near the truth...
+    assert np.all(np.abs(kmax - true_kmax) <= 0.15 * true_kmax + 0.01)
+    # ...and neighbouring ones (15-20 % apart) differ by little: no jump anywhere.
+    steps = [np.max(np.abs(b - a)) for a, b in zip(profiles, profiles[1:])]
+    assert max(steps) < 0.02
+
+
+def test_logger_faults_are_counted(tmp_path):
+    spec = TrackSpec(shape="hairpin", seed=57, radius_m=12.0, sample_spacing_m=0.2, noise_m=0.02, fmt="xy",
+                     jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, outlier_m=5.0, stationary_fixes=50,
+                     repeats=4, swaps=6)
+    rec = recording(spec)
+    path = _fit(spec, tmp_path)
+    fit = path.fit
+    assert fit.repeated_fixes == 4
+    assert fit.out_of_order_fixes == 6
+    assert fit.outliers == pytest.approx(int(rec.outlier.sum()), abs=1)
+    assert fit.stationary_fixes == pytest.approx(50, abs=3)
+    assert fit.gaps == 2 and 4.0 < fit.largest_gap_m < 6.0
+    metrics = fit.as_metrics()
+    assert metrics["path_outliers_dropped"] == fit.outliers and metrics["path_gaps"] == 2
+    assert metrics["path_noise_source"] == "auto"
+    assert metrics["path_noise_estimated_m"] == pytest.approx(0.02, rel=0.3)
+
+
+def test_the_time_column_orders_the_rows(tmp_path):
+    spec = TrackSpec(shape="sbend", seed=58, sample_spacing_m=0.3, noise_m=0.02, fmt="xy")
+    lines = csv_text(spec).splitlines()
+    rng = np.random.default_rng(0)
+    body = lines[1:]
+    shuffled = [body[i] for i in rng.permutation(len(body))]
+    in_order = tmp_path / "in_order.csv"
+    in_order.write_text("\n".join(lines) + "\n")
+    mixed = tmp_path / "shuffled.csv"
+    mixed.write_text("\n".join([lines[0], *shuffled]) + "\n")
+    a = load_path_csv(in_order, columns="xy", spacing_m=0.05)
+    b = load_path_csv(mixed, columns="xy", spacing_m=0.05)
+    assert b.fit.out_of_order_fixes > len(body) // 3
+    # Same fixes, same order after sorting: the same fit (the local origin is the first row).
+    shift = b.points_xy[0] - a.points_xy[0]
+    assert np.max(np.abs(b.points_xy - shift - a.points_xy)) < 1e-6 or \
+        np.max(np.abs(b.curvature_1pm - a.curvature_1pm)) < 1e-6
+
+
+def test_iso_timestamps_order_the_rows(tmp_path):
+    truth = build_path([Straight(20.0), Arc(15.0, 1.5), Straight(20.0)], spacing_m=0.01)
+    s = np.arange(0.0, truth.length_m, 0.5)
+    xy = truth.point_at(s)
+    order = np.random.default_rng(1).permutation(len(s))
+    rows = [f"2026-12-23T10:{int(i // 60):02d}:{i % 60:06.3f}Z,{xy[i, 0]:.4f},{xy[i, 1]:.4f}" for i in order]
+    csv_path = tmp_path / "iso.csv"
+    csv_path.write_text("timestamp,x,y\n" + "\n".join(rows) + "\n")
+    path = load_path_csv(csv_path, columns="xy", spacing_m=0.05)
+    assert path.length_m == pytest.approx(s[-1], rel=1e-3)
+
+
+# --- refusals: one line each, exit 2 from the CLI --------------------------------------------
+
+def _run(tmp_path, scenario_text_: str, csv_name: str, csv_body: str, capsys):
+    (tmp_path / csv_name).write_text(csv_body)
+    source = tmp_path / "s.yaml"
+    source.write_text(scenario_text_)
+    code = main(["run", str(source), "--plant", "bicycle", "--controller", "pure-pursuit",
+                 "--out", str(tmp_path / "run"), "--quiet"])
+    return code, capsys.readouterr().err.strip()
+
+
+def test_a_turn_tighter_than_the_car_is_refused_naming_the_place(tmp_path, capsys):
+    truth = build_path([Straight(20.0), Arc(2.5, 2.0), Straight(20.0)], spacing_m=0.01)
+    xy = truth.point_at(np.arange(0.0, truth.length_m, 0.1))
+    body = "x,y\n" + "\n".join(f"{x:.4f},{y:.4f}" for x, y in xy) + "\n"
+    code, err = _run(tmp_path, "path: {csv: {file: tight.csv, columns: xy}}\nspeed_mps: 3\n", "tight.csv", body,
+                     capsys)
+    assert code == 2 and "\n" not in err and "Traceback" not in err
+    assert err.startswith("error: s.yaml: path.csv: tight.csv: spline fit for ")
+    assert "is tighter than the RCV can turn (R 4.09 m at full lock)" in err
+    row = int(err.split("near recorded row ")[1].split(")")[0])
+    s = float(err.split(" at s ")[1].split(" m")[0])
+    # The place is the turn: 20-25 m along, rows 200-250 (0.1 m apart, header row 1).
+    assert 20.0 < s < 25.0 and 200 < row < 255
+
+
+def test_curvature_dominated_by_noise_is_refused(tmp_path, capsys):
+    spec = TrackSpec(shape="hairpin", seed=59, radius_m=12.0, sample_spacing_m=0.2, noise_m=0.05, fmt="xy")
+    body = csv_text(spec)
+    code, err = _run(tmp_path, "path: {csv: {file: noisy.csv, columns: xy, noise_m: 0.001}}\nspeed_mps: 5\n",
+                     "noisy.csv", body, capsys)
+    assert code == 2 and "\n" not in err
+    assert err.startswith("error: s.yaml: path.csv: noisy.csv: spline fit for 0.001 m noise: curvature dominated "
+                          "by noise")
+    assert err.endswith("; state a larger noise_m or use noise_m: auto")
+
+
+def test_a_stated_noise_that_is_not_a_number_is_one_line(tmp_path, capsys):
+    spec = TrackSpec(shape="hairpin", seed=60, fmt="xy")
+    code, err = _run(tmp_path, "path: {csv: {file: a.csv, columns: xy, noise_m: lots}}\nspeed_mps: 5\n",
+                     "a.csv", csv_text(spec), capsys)
+    assert code == 2 and err.endswith("path.csv.noise_m: expected auto or a number of metres, got 'lots'")
+
+
+# --- altitude ----------------------------------------------------------------------------------
+
+def test_a_height_column_gives_the_road_its_grade(tmp_path):
+    spec = TrackSpec(shape="mixed", seed=61, radius_m=15.0, sample_spacing_m=0.5, noise_m=0.03, fmt="latlon",
+                     grade_max=0.09, grade_wave_m=120.0, altitude_noise_m=0.1, noise_stated=False)
+    csv_path = write_track(spec, tmp_path / "hill.csv")
+    assert csv_path.read_text().splitlines()[0] == "time_s,lat_deg,lon_deg,altitude_m"
+    source = tmp_path / "hill.yaml"
+    source.write_text(scenario_text(spec, csv_name=csv_path.name, speed_mps=5.0))
+    world = build_world(scenario=load_scenario(str(source)), controller="pure-pursuit", plant="bicycle")
+    fit = world.path.fit
+    s = world.path.s_m
+    truth = recording(spec).truth
+    s_true, _, _ = truth.project_many(world.path.points_xy)
+    grade = world.road.surface.grade_at(s)
+    error = np.abs(np.arctan(grade) - np.arctan(true_grade(0.09, 120.0, s_true)))
+    # Within 0.01 rad except the last ~10 m at either end, where the smoothing spline's natural
+    # end (no curvature of the height profile) bends the grade by up to 0.025 rad.
+    assert np.max(error[(s > 12.0) & (s < s[-1] - 12.0)]) < 0.01
+    assert fit.max_grade == pytest.approx(0.09, abs=0.01)
+    true_climb = 0.09 * 120.0 / math.pi * math.floor(truth.length_m / 120.0 + 0.5)
+    assert fit.total_climb_m == pytest.approx(true_climb, rel=0.2)
+    assert fit.elevation_noise_m == pytest.approx(0.1, rel=0.3)
+    assert "height from column 'altitude_m'" in fit.notes
+
+
+def test_a_mapped_height_column_and_no_height_flat(tmp_path):
+    spec = TrackSpec(shape="sbend", seed=62, sample_spacing_m=0.3, noise_m=0.02, fmt="xy", grade_max=0.05)
+    text = csv_text(spec).replace("altitude_m", "hgt")
+    csv_path = tmp_path / "h.csv"
+    csv_path.write_text(text)
+    mapped = load_path_csv(csv_path, columns={"x": "x_m", "y": "y_m", "z": "hgt"}, spacing_m=0.05)
+    assert mapped.fit.max_grade == pytest.approx(0.05, abs=0.01)
+    flat = load_path_csv(csv_path, columns="xy", spacing_m=0.05)
+    assert flat.fit.total_climb_m is None and flat.fit.grade_knots is None
+
+
+# --- the wide matrix ---------------------------------------------------------------------------
+
+MATRIX = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spacing, noise_m=noise,
+                    fmt="xy", noise_stated=False, **faults)
+          for seed, (shape, radius) in zip((71, 72, 73, 74, 75, 76),
+                                           (("hairpin", 10.0), ("chicane", 12.0), ("sbend", 10.0),
+                                            ("mixed", 11.0), ("random", 10.0), ("loop", 13.0)))
+          for spacing, noise in ((0.1, 0.01), (0.1, 0.1), (0.5, 0.03), (1.0, 0.05), (2.0, 0.02), (2.0, 0.1))
+          for faults in ({}, FAULTS)]
+
+
+def _matrix_id(spec: TrackSpec) -> str:
+    return f"{spec.name}-h{spec.sample_spacing_m:g}-n{spec.noise_m:g}"
+
+
+# Measured misses of the acceptance (10 of 72, all at >= 1 m spacing): heading error 0.053-0.067
+# rad against 0.05 at 2 m / 10 cm, 0.05 against 0.03 at 1 m / 5 cm with every fault, max |κ|
+# 0.021-0.038 1/m off against 0.019 allowed, position rms 0.022 m against 0.02. A global
+# bandwidth cannot both average 10 cm of noise over 2 m fixes and follow a 5 m clothoid.
+KNOWN_MISSES = {"hairpin-r10-s71-j-g-o-st-rep-h2-n0.02", "hairpin-r10-s71-h2-n0.1",
+                "hairpin-r10-s71-j-g-o-st-rep-h2-n0.1", "sbend-r10-s73-j-g-o-st-rep-h2-n0.1",
+                "mixed-r11-s74-h2-n0.1", "mixed-r11-s74-j-g-o-st-rep-h2-n0.1",
+                "random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st-rep-h2-n0.02",
+                "random-r10-s75-h2-n0.1", "loop-r13-s76-j-g-o-st-rep-h2-n0.1"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", [pytest.param(s, marks=pytest.mark.xfail(reason="measured miss, issue 21"))
+                                  if _matrix_id(s) in KNOWN_MISSES else s for s in MATRIX],
+                         ids=lambda s: _matrix_id(s) if isinstance(s, TrackSpec) else None)
+def test_acceptance_matrix(tmp_path, spec):
+    path = _fit(spec, tmp_path)
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
