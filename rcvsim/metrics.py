@@ -6,7 +6,7 @@ import numpy as np
 
 from rcvsim.trace import Trace
 
-STATUSES = ("completed", "off_road", "diverged", "timeout", "interrupted", "controller_failed")
+STATUSES = ("completed", "off_road", "diverged", "timeout", "stalled", "interrupted", "controller_failed")
 # solver_status values of steps that made no solver call (baselines; a controller stopping).
 NO_SOLVER_CALL = ("no_qp", "stopping")
 # A run that starts off the path (the thesis's RCV test starts ~3 m away) is "captured" once

@@ -4,7 +4,9 @@ Every Ts: read the plant's true state, measure it through the sensors (noise, la
 controller for a command, record a trace row, hold the command on the plant for Ts (after the
 scenario's actuation dead time, rcvsim.dead_time). The loop ends when the vehicle reaches the
 end of the path (`completed`), the plant reports `off_road` or `diverged`, the scenario's time
-limit passes (`timeout`), the user interrupts (`interrupted`) or the controller gives up and has
+limit passes (`timeout`), the car stops making progress along the path for STALL_WINDOW_S while
+its reference asks it to move (`stalled`, with where and why), the user interrupts
+(`interrupted`) or the controller gives up and has
 braked the car to rest (`controller_failed`: its steps say `stopping`; the run goes on, braking,
 until |vx| <= STOP_SPEED_MPS or vx changes sign, and a car that reaches the end of the path while
 braking is not `completed`). It never raises for what the simulation does; the trace so far is
@@ -38,6 +40,12 @@ from rcvsim.trace import Trace
 from rcvsim.world import start_state
 
 END_TOLERANCE_M = 0.5
+# A car that gains less than STALL_PROGRESS_M along the path in STALL_WINDOW_S while its
+# reference speed is above STALL_REFERENCE_MPS is stalled: it would only sit out the time limit
+# (the issue-21 runs that braked to rest before a kink and waited 120 s as `timeout`).
+STALL_WINDOW_S = 10.0
+STALL_PROGRESS_M = 0.5
+STALL_REFERENCE_MPS = 0.5
 
 
 class StepObserver(Protocol):
@@ -89,6 +97,8 @@ class ClosedLoop:
         self._hint: int | None = None
         self._stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
         self.failure_reason = ""
+        # (time, path s, reference speed) of each step, for the stall test.
+        self._progress: list[tuple[float, float, float]] = []
 
     @property
     def time_s(self) -> float:
@@ -172,6 +182,8 @@ class ClosedLoop:
                      reference_xy=_xy(ref_states, names), wheels=wheel_array)
         for observer in self.observers:
             observer.on_step(index=self.k, observation=observation, step=step, plant=self.plant)
+        if not step.stopping and self._stalled(t, projection.s_m, row["ref_vx_mps"], true.vx_mps):
+            return True
         if step.stopping:
             self.failure_reason = step.failure_reason
             if self._stop_from_vx_mps is None:
@@ -187,6 +199,29 @@ class ClosedLoop:
         self.observation = observation
         self.k += 1
         return False
+
+    def _stalled(self, t: float, s_m: float, ref_vx_mps: float, vx_mps: float) -> bool:
+        """True (status stalled, reason set) when the last STALL_WINDOW_S gained less than
+        STALL_PROGRESS_M of path while the reference asked for more than STALL_REFERENCE_MPS
+        throughout. A controller without a speed reference (NaN) is asked for the top speed."""
+        ref = self.scenario.speed_mps if math.isnan(ref_vx_mps) else ref_vx_mps
+        self._progress.append((t, s_m, ref))
+        start = self._progress[0]
+        if t - start[0] < STALL_WINDOW_S:
+            return False
+        while len(self._progress) > 1 and t - self._progress[1][0] >= STALL_WINDOW_S:
+            self._progress.pop(0)
+        window = self._progress
+        gained = s_m - min(p[1] for p in window)
+        lowest_ref = min(p[2] for p in window)
+        if gained >= STALL_PROGRESS_M or lowest_ref <= STALL_REFERENCE_MPS:
+            return False
+        back = max(p[1] for p in window) - s_m
+        motion = (f"rolled back {back:.1f} m" if back > STALL_PROGRESS_M else f"stood at {vx_mps:+.2f} m/s")
+        self.status = "stalled"
+        self.reason = (f"no progress for {STALL_WINDOW_S:g} s at s = {s_m:.1f} m of {self.path.length_m:.1f} m "
+                       f"(t = {t:.1f} s): the reference asks at least {lowest_ref:.1f} m/s, the car {motion}")
+        return True
 
     def time_limit_reached(self) -> None:
         """The loop ran max_steps periods: status timeout (with the safe stop's reason, if any)."""

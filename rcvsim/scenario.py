@@ -133,6 +133,9 @@ class Scenario:
     default_tuned: frozenset[str] = frozenset()
     # "none": the controller gets the sensors' measurements (the thesis); "ekf": rcvsim.estimation.
     estimator: str = "none"
+    # False: duration_s was not stated; the run's limit then follows from the path's length and
+    # speed profile (rcvsim.session.default_duration_s), and duration_s is only the budget check's.
+    duration_stated: bool = True
 
     def tuning_source(self, name: str) -> str:
         """'scenario', 'default' (assets/rcv/tuning.yaml) or 'baselines' for pure pursuit/Stanley."""
@@ -344,6 +347,7 @@ def _parse(data: dict, source: FilePath) -> Scenario:
     scenario = Scenario(
         name=name, description=description, source=source, path=path, surface=dict(surface),
         road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
+        duration_stated=top.has("duration_s"),
         equations=equations,
         start_lateral_offset_m=_start_offset(start, road),
         start_heading_offset_rad=start.number("heading_offset_rad", 0.0),

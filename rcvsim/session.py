@@ -126,11 +126,28 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
     road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
     profile = make_speed_profile(scenario, path, road, params)
+    if not scenario.duration_stated:
+        scenario = dataclasses.replace(scenario, duration_s=default_duration_s(path, profile))
     ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile)
     warnings += _gnss_rate_warnings(scenario, ts_s=ctrl.config.ts_s)
     plant_obj = make_plant(plant, scenario=scenario, road=road, params=params, progress=progress)
     return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj,
                  speed_profile=profile, warnings=tuple(warnings))
+
+
+# The default time limit: this many times the profile's travel time, plus a start allowance.
+DURATION_MARGIN = 1.5
+DURATION_START_S = 30.0
+
+
+def default_duration_s(path, profile) -> float:
+    """Time limit of a scenario that states none: DURATION_MARGIN x the time the speed profile
+    takes over the path (at least 1 m/s anywhere) plus DURATION_START_S. A fixed 120 s ended a
+    1464 m road at 10 m/s as `timeout` while the car was driving it well."""
+    speed = np.maximum(np.asarray(profile.speed_mps, dtype=float), 1.0)
+    ds = np.diff(path.s_m)
+    travel = float(np.sum(ds / (0.5 * (speed[1:] + speed[:-1])))) if len(ds) else 0.0
+    return DURATION_MARGIN * travel + DURATION_START_S
 
 
 def _gnss_rate_warnings(scenario: Scenario, *, ts_s: float) -> list[str]:

@@ -274,3 +274,45 @@ KNOWN_MISSES = {"hairpin-r10-s71-j-g-o-st-rep-h2-n0.02", "hairpin-r10-s71-h2-n0.
 def test_acceptance_matrix(tmp_path, spec):
     path = _fit(spec, tmp_path)
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
+# --- honest outcomes -----------------------------------------------------------------------------
+
+def test_a_car_that_stops_while_asked_to_move_ends_stalled_not_timeout(tmp_path):
+    """The issue's mountain road: controllers braked to 0 m/s before a kink and sat out the
+    120 s limit, reported as `timeout`."""
+    from mpc.types import Command
+
+    class DrivesThenParks:
+        def __init__(self, **kwargs):
+            pass
+
+        def reset(self):
+            pass
+
+        def step(self, measured, *, time_s):
+            # 1 m/s² for 3 s, then brakes and holds at rest.
+            if time_s < 3.0:
+                return Command(1.0, 0.0)
+            return Command(-2.0 if measured.vx_mps > 0.05 else 0.0, 0.0)
+
+    source = tmp_path / "long.yaml"
+    source.write_text("path: {segments: [{type: straight, length_m: 300}]}\nspeed_mps: 8\nduration_s: 60\n")
+    result = build_world(scenario=load_scenario(str(source)), controller=DrivesThenParks, plant="bicycle").run()
+    assert result.status == "stalled"
+    assert result.status_reason.startswith("no progress for 10 s at s = ")
+    assert "the reference asks at least 8.0 m/s, the car stood at" in result.status_reason
+    t = result.trace.column("time_s")
+    assert 13.0 < t[-1] < 20.0      # ~5 s to stop, then 10 s without progress
+
+
+def test_the_default_duration_follows_the_path_and_profile(tmp_path):
+    long_road = tmp_path / "long.yaml"
+    long_road.write_text("path: {segments: [{type: straight, length_m: 1464}]}\nspeed_mps: 10\n")
+    world = build_world(scenario=load_scenario(str(long_road)), controller="pure-pursuit", plant="bicycle")
+    # 1.5 x 146.4 s + 30 s: the fixed 120 s ended such a road as `timeout`.
+    assert world.scenario.duration_s == pytest.approx(1.5 * 146.4 + 30.0, rel=1e-3)
+    stated = tmp_path / "stated.yaml"
+    stated.write_text("path: {segments: [{type: straight, length_m: 1464}]}\nspeed_mps: 10\nduration_s: 50\n")
+    world = build_world(scenario=load_scenario(str(stated)), controller="pure-pursuit", plant="bicycle")
+    assert world.scenario.duration_s == 50.0
