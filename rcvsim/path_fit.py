@@ -31,11 +31,15 @@ level nobody states. The conditioning here is built for that:
    curvature with it, without a cliff; FITPACK's knot placement (the previous method) jumps
    from 51 to 188 knots when the smoothing budget runs out and folds the curve.
 
-What was compared (docs/recorded_tracks.md, "Conditioning"): the previous quintic FITPACK
-splprep with s = 2 m (and with the parametrisation fixed), GCV-chosen lambda, and this rule.
-FITPACK has the cliff above at any parametrisation; GCV picks lambda by position error, which
-leaves the curvature noise free (0.02-0.08 1/m at 1 cm noise and 0.1 m spacing). The rule
-above is the one that bounds curvature and heading directly.
+What was compared (docs/recorded_conditioning.md, tools/conditioning_comparison.py): the
+previous FITPACK splprep (quintic, s = 2 m, chord-of-a-moving-average parameter), cubic
+splines with lambda from GCV in this module's parametrisation, and this rule, on eight
+recordings. FITPACK folded on six (max |κ| 0.6-4700 1/m against 0.03-0.1 true). GCV and this
+rule are close (curvature error rms 0.0006-0.0044 1/m against 0.0019-0.0038, heading error
+max 0.004-0.031 against 0.005-0.024 rad), neither better everywhere: the gain is the
+parametrisation and the fault handling. This rule is kept because it also works from a stated
+noise (no cliff), reports the noise it leaves in heading and curvature (which the
+noise-dominated check uses), and does not assume errors independent from fix to fix.
 
 Closed loops are fitted on the loop with a wrap-around copy of the fixes on either side, so
 heading and curvature are continuous across the seam. The ends of an open fit are natural
