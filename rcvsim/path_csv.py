@@ -3,8 +3,10 @@
 Columns are found by name (case-insensitive, common aliases accepted, see POSITION_ALIASES) or
 named explicitly with a mapping. Two conditionings:
 
-* "spline" (default): a smoothing-spline fit with a stated position noise (rcvsim.path_fit);
-  heading, curvature and arc length come from the fitted curve.
+* "spline" (default): a smoothing-spline fit (rcvsim.path_fit) with the position noise the
+  scenario states or, by default, estimated from the recording; heading, curvature and arc
+  length come from the fitted curve. A time column orders the fixes (rows logged out of order,
+  a fix repeated with its time dropped); a height column gives the road's grade profile.
 * "thesis": thesis section 4.7.2 — the heading of each recorded sample is averaged over a
   window of samples centred on it (13 on the RCV: six behind to six ahead); positions are the
   recorded ones. The window runs over the recorded samples (the rows of the file, after

@@ -56,8 +56,7 @@ import numpy as np
 
 from rcvsim.path import Path, PathError, check_point_budget, chord_lengths_m, dedupe_points, uniform_grid
 
-# FITPACK-era name kept: the smoothing needs at least this many distinct fixes.
-SPLINE_DEGREE = 3
+# The smoothing needs at least this many distinct fixes.
 MIN_FIT_POINTS = 7
 # Memory and time grow linearly with the fixes; beyond this many the recording is first
 # averaged in consecutive groups (which also lowers the noise by sqrt(group size)).
@@ -66,10 +65,10 @@ MAX_FIT_POINTS = 40_000
 _ARC_LENGTH_OVERSAMPLING = 8
 _ARC_LENGTH_SAMPLES_MAX = 1_000_000
 # Noise of a smoothing spline's derivatives per unit noise: std f' = C1 sigma sqrt(h) b^-1.5,
-# std f'' = C2 sigma sqrt(h) b^-2.5 (measured on white noise, h 0.1-2 m, b 1-6 m: 0.26-0.39).
+# std f'' = C2 sigma sqrt(h) b^-2.5 (measured on white noise, h 0.1-2 m, b 1-6 m: 0.26-0.39;
+# f itself 0.5 sigma sqrt(h / b)).
 _C_HEADING = 0.36
 _C_CURVATURE = 0.36
-_C_POSITION = 0.52
 # Largest pull of the fit off a clothoid-eased turn per b^4 kappa^3 (measured on noise-free
 # R 11 m hairpins with 5.5 m clothoids, b 1-2 m: 4-6).
 _C_BIAS = 5.0
@@ -106,7 +105,7 @@ class FitSettings:
     outlier_floor_m: float = 0.5
     residual_floor_m: float = 0.05
     noise_window_m: float = 2.0
-    gap_factor: float = 3.0
+    gap_factor: float = 2.0
     # Largest noise-induced std of the grade from a height column (rise/run).
     grade_noise: float = 0.002
     # Floor of an estimated noise (a perfectly clean recording still has round-off).
@@ -188,18 +187,6 @@ class FitReport:
             out.update(path_total_climb_m=self.total_climb_m, path_max_grade=self.max_grade,
                        path_elevation_noise_m=self.elevation_noise_m)
         return out
-
-    def faults_text(self) -> str:
-        """One line of the logger faults found, or '' when there were none."""
-        parts = []
-        for count, what in ((self.outliers, "outliers dropped"), (self.repeated_fixes, "repeated fixes dropped"),
-                            (self.out_of_order_fixes, "out-of-order fixes re-placed"),
-                            (self.stationary_fixes, "stationary fixes"), (self.gaps, "gaps")):
-            if count:
-                parts.append(f"{count} {what}")
-        if self.gaps:
-            parts[-1] += f" (longest {self.largest_gap_m:.1f} m)"
-        return ", ".join(parts)
 
 
 def is_closed_loop(points_xy: np.ndarray, *, tolerance_m: float) -> bool:
@@ -458,7 +445,8 @@ def _fit_curve(pts, u, weights, *, lam, closed, period, pad, dense):
     if len(uu) < 5:
         raise PathFitError(f"need at least {MIN_FIT_POINTS} distinct fixes along the path for the "
                            f"smoothing fit, got {len(uu)}")
-    return _Curve(uu, pp, ww, lam, 0.0, period if closed else float(uu[-1]), dense)
+    # An open curve runs from its first fix to its last (no extrapolation past them).
+    return _Curve(uu, pp, ww, lam, 0.0 if closed else float(uu[0]), period if closed else float(uu[-1]), dense)
 
 
 def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float | str = AUTO,
@@ -537,7 +525,6 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
     n_out = int(np.ceil(max(recorded_length, spacing_m) / spacing_m))
     dense = max(min(n_out * _ARC_LENGTH_OVERSAMPLING, n_out + _ARC_LENGTH_SAMPLES_MAX), 256)
     curve = None
-    spacing_med = step_med = float("nan")
     for rounds in range(settings.reparametrisations + 1):
         if closed:
             closing = float(np.hypot(*(fit_pts[-1] - fit_pts[0])))
@@ -566,8 +553,8 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
             if isinstance(exc, PathFitError):
                 raise
             raise PathFitError(f"smoothing fit failed ({exc})") from None
-        hi = period if closed else float(np.max(u))
-        foot = curve.project(fit_pts, u, -pad if closed else 0.0, hi + (pad if closed else 0.0), max_step=2.0 * b)
+        lo, hi = (-pad, period + pad) if closed else (float(curve.u[0]), float(curve.u[-1]))
+        foot = curve.project(fit_pts, np.clip(u, lo, hi), lo, hi, max_step=2.0 * b)
         if closed:
             foot = np.mod(foot, period)
         s_fix = curve.s_of_u(foot)
@@ -639,18 +626,21 @@ def _gaps(s_fix, spacing_med, settings, *, closed, length_m):
 
 
 def _collapse_stationary(pts: np.ndarray, rows: np.ndarray, noise_m: float, heading):
-    """A run of fixes at either end logged while the car stood (more within a few noise sigmas
-    of the end's median than moving at the median spacing would give) becomes one fix, their
+    """A run of fixes at either end logged while the car stood (more within five noise sigmas
+    of the median of the end's first five than moving at the median spacing would give) becomes one fix, their
     mean. Left in, a loop's seam or an open end gets a knot of noise. Returns the fixes, their
     rows, the recorded headings (or None) and how many fixes were merged."""
-    tol = max(4.0 * noise_m, 0.05)
+    tol = max(5.0 * noise_m, 0.05)
     spacing = float(np.median(chord_lengths_m(pts)))
     merged = 0
     for end in ("start", "end"):
         seq = pts if end == "start" else pts[::-1]
         anchor = np.median(seq[: min(5, len(seq))], axis=0)
         inside = np.hypot(*(seq - anchor).T) <= tol
-        run = int(np.argmin(inside)) if not np.all(inside) else len(seq)
+        # The run ends where two fixes in a row are outside: one stray fix of the cloud (the
+        # noise's tail) does not end it.
+        leaving = np.flatnonzero(~inside[:-1] & ~inside[1:])
+        run = int(leaving[0]) if leaving.size else len(seq)
         if run <= 3.0 * (tol / max(spacing, 1e-6) + 1.0) + 3.0 or len(pts) - run < MIN_FIT_POINTS:
             continue
         mean = seq[:run].mean(axis=0)

@@ -111,6 +111,19 @@ CHECK_TRACKS = (
 )
 
 
+# Recordings as loggers write them (issue 21), radius >= 10 m, noise unstated unless a logger
+# would state it: none of them was used to choose a default.
+LOGGER_TRACKS = (
+    TrackSpec(shape="random", seed=91, radius_m=10.0, sample_spacing_m=1.0, noise_m=0.10, fmt="latlon",
+              jitter=0.15, gaps=3, gap_m=4.0, repeats=5, grade_max=0.09, grade_wave_m=200.0,
+              altitude_noise_m=0.15),
+    TrackSpec(shape="hairpin", seed=92, radius_m=12.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy",
+              noise_stated=False, outlier_fraction=0.01, outlier_m=4.0, stationary_fixes=40, swaps=5),
+    TrackSpec(shape="chicane", seed=93, radius_m=12.0, sample_spacing_m=2.0, noise_m=0.05, fmt="latlon",
+              noise_stated=False, jitter=0.2, gaps=2, gap_m=5.0),
+)
+
+
 # What a default must hold on every one of these tracks (issue 8): max deviation [m] of the
 # MPCs per plant, besides completing in the lane; tools/recorded_tracks.py and the slow tests.
 DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
@@ -304,7 +317,9 @@ def scenario_text(spec: TrackSpec, *, csv_name: str, speed_mps: float, extra: st
     """A minimal scenario for a recorded track: path and top speed only, everything else default."""
     return (f"name: {spec.name}\n"
             f"description: \"generated recorded track ({spec.shape}, R {spec.radius_m:g} m, "
-            f"{spec.sample_spacing_m:g} m sampling, {100 * spec.noise_m:g} cm noise, seed {spec.seed})\"\n"
+            f"{spec.sample_spacing_m:g} m sampling, {100 * spec.noise_m:g} cm noise"
+            f"{'' if spec.noise_stated else ' (not stated)'}{', logger faults' if spec.has_faults else ''}"
+            f"{f', grade ±{100 * spec.grade_max:g} %' if spec.grade_max else ''}, seed {spec.seed})\"\n"
             f"path:\n  spacing_m: 0.05\n  csv: {{file: {csv_name}, columns: {spec.fmt}"
             f"{f', noise_m: {spec.noise_m:g}' if spec.noise_stated else ''}}}\n"
             f"speed_mps: {speed_mps:g}\n"
