@@ -316,3 +316,25 @@ def test_the_default_duration_follows_the_path_and_profile(tmp_path):
     stated.write_text("path: {segments: [{type: straight, length_m: 1464}]}\nspeed_mps: 10\nduration_s: 50\n")
     world = build_world(scenario=load_scenario(str(stated)), controller="pure-pursuit", plant="bicycle")
     assert world.scenario.duration_s == 50.0
+
+
+@pytest.mark.slow
+def test_the_mujoco_car_drives_the_recorded_grade(tmp_path):
+    """Acceptance: a recording with ±9 % grades drives on MuJoCo with the recorded grade (the
+    trace's grade follows the truth within 0.01 rad)."""
+    spec = TrackSpec(shape="sbend", seed=63, radius_m=12.0, sample_spacing_m=0.5, noise_m=0.03, fmt="latlon",
+                     grade_max=0.09, grade_wave_m=120.0, altitude_noise_m=0.1, noise_stated=False)
+    csv_path = write_track(spec, tmp_path / "hill.csv")
+    source = tmp_path / "hill.yaml"
+    source.write_text(scenario_text(spec, csv_name=csv_path.name, speed_mps=5.0))
+    result = build_world(scenario=load_scenario(str(source)), controller="dynamic-4ws", plant="mujoco").run()
+    assert result.status == "completed"
+    trace = result.trace
+    truth = recording(spec).truth
+    s_true, _, _ = truth.project_many(np.stack([trace.column("x_m"), trace.column("y_m")], axis=1))
+    expected = np.arctan(true_grade(0.09, 120.0, s_true))
+    # Away from the ends (the height spline's natural end) and the first seconds (the car
+    # settling on its springs).
+    inside = (s_true > 12.0) & (s_true < truth.length_m - 12.0) & (trace.column("time_s") > 3.0)
+    assert np.max(np.abs(trace.column("grade_rad")[inside] - expected[inside])) < 0.01
+    assert np.max(np.abs(expected[inside])) > 0.08

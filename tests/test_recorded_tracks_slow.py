@@ -7,7 +7,8 @@ import pytest
 
 from rcvsim.scenario import load_scenario
 from rcvsim.session import simulate
-from rcvsim.track_generator import CHECK_TRACKS, DEVIATION_LIMIT_M, scenario_text, write_track
+from mpc.baselines import BASELINE_NAMES
+from rcvsim.track_generator import CHECK_TRACKS, DEVIATION_LIMIT_M, LOGGER_TRACKS, scenario_text, write_track
 
 pytestmark = pytest.mark.slow
 
@@ -26,6 +27,24 @@ def test_default_tunings_hold_on_tracks_they_were_not_chosen_on(tmp_path, track,
         m = simulate(scenario=scenario, controller=controller, plant=plant).metrics
         assert m["status"] == "completed" and not m["left_lane"], (controller, m["status"])
         assert m["max_deviation_m"] <= DEVIATION_LIMIT_M[plant], (controller, m["max_deviation_m"])
+
+
+@pytest.mark.parametrize("plant", ["bicycle", "mujoco"])
+@pytest.mark.parametrize("speed_mps", [5.0, 10.0])
+@pytest.mark.parametrize("track", LOGGER_TRACKS, ids=lambda s: s.name)
+def test_every_controller_completes_on_recordings_as_loggers_write_them(tmp_path, track, speed_mps, plant):
+    """Issue 21's acceptance: on logger-fault recordings (radius >= 10 m) every MPC and both
+    baselines complete in their lane on both plants at 5 and 10 m/s with the defaults; MPC ε
+    within the plant's limit."""
+    csv_path = write_track(track, tmp_path / f"{track.name}.csv")
+    source = tmp_path / f"{track.name}.yaml"
+    source.write_text(scenario_text(track, csv_name=csv_path.name, speed_mps=speed_mps))
+    scenario = load_scenario(str(source))
+    for controller in (*MPCS, *BASELINE_NAMES):
+        m = simulate(scenario=scenario, controller=controller, plant=plant).metrics
+        assert m["status"] == "completed" and not m["left_lane"], (controller, m["status"], m["status_reason"])
+        if controller in MPCS:
+            assert m["max_deviation_m"] <= DEVIATION_LIMIT_M[plant], (controller, m["max_deviation_m"])
 
 
 def test_downhill_uturn_with_the_limit_profile_completes_on_mujoco():

@@ -156,10 +156,11 @@ def test_a_road_wider_than_its_turns_is_one_scenario_error():
     scenario = load_scenario("uturn", overrides=["road.width_m=40"])
     with pytest.raises(ScenarioError) as info:
         build_world(scenario=scenario, controller="dynamic-4ws", plant="mujoco")
-    # The paved width is checked (and a too-wide shoulder narrowed) before any mesh is built.
+    # The paved width is checked (and a too-wide shoulder narrowed) before any mesh is built;
+    # the turn is one the car can drive, so the message says which width fits (issue 21).
     assert str(info.value) == (
         "uturn.yaml: road.width_m: half the paved width (20 m) must be less than the tightest turn "
-        "radius of the path (18.45 m) minus 0.5 m")
+        "radius of the path (18.45 m) minus 0.5 m; a paved width below 35.89 m fits")
 
 
 def long_road_scenario(length_m: float) -> dict:
