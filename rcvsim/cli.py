@@ -511,8 +511,9 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
         if faults:
             print(f"  recording faults     {', '.join(faults)} (of {m['path_fixes']} fixes)")
         if m.get("path_total_climb_m") is not None:
-            print(f"  recorded height      climbs {m['path_total_climb_m']:.1f} m in total, max grade "
-                  f"{100 * m['path_max_grade']:.1f} % (height noise {m['path_elevation_noise_m']:.3f} m)")
+            print(f"  recorded height      column {m['path_height_column']}: climbs {m['path_total_climb_m']:.1f} m "
+                  f"in total, max grade {100 * m['path_max_grade']:.1f} % (height noise "
+                  f"{m['path_elevation_noise_m']:.3f} m)")
     elif m.get("path_conditioning") == "thesis":
         print(f"  recorded path        thesis heading averaging: max |κ| {m['path_max_abs_curvature_1pm']:.3f} 1/m")
     print(f"  max deviation ε      {m['max_deviation_m']:.3f} m   (rms {m['rms_deviation_m']:.3f} m)")

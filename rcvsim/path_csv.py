@@ -340,8 +340,7 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
             if table.z is not None:
                 z_of_row = dict(zip(table.rows.tolist(), table.z.tolist()))
                 report = elevation_report(report, np.array([z_of_row[r] for r in report.rows.tolist()]),
-                                          length_m=fitted.length_m)
-                notes = (*notes, f"height from column {table.z_name!r}")
+                                          length_m=fitted.length_m, column=table.z_name)
             report = dataclasses.replace(report, notes=notes)
             return dataclasses.replace(fitted, fit=report)
         heading = (np.unwrap(heading_enu[keep]) if heading_enu is not None

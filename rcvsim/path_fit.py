@@ -157,6 +157,7 @@ class FitReport:
     total_climb_m: float | None = None
     max_grade: float | None = None
     elevation_noise_m: float | None = None
+    height_column: str | None = None
     row_s_m: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
     rows: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
     grade_knots: tuple[tuple[float, float], ...] | None = dataclasses.field(default=None, repr=False,
@@ -185,7 +186,7 @@ class FitReport:
                "path_largest_gap_m": self.largest_gap_m}
         if self.total_climb_m is not None:
             out.update(path_total_climb_m=self.total_climb_m, path_max_grade=self.max_grade,
-                       path_elevation_noise_m=self.elevation_noise_m)
+                       path_elevation_noise_m=self.elevation_noise_m, path_height_column=self.height_column)
         return out
 
 
@@ -654,7 +655,7 @@ def _collapse_stationary(pts: np.ndarray, rows: np.ndarray, noise_m: float, head
     return pts, rows, heading, merged
 
 
-def elevation_report(report: FitReport, z_m: np.ndarray, *, length_m: float,
+def elevation_report(report: FitReport, z_m: np.ndarray, *, length_m: float, column: str | None = None,
                      settings: FitSettings = DEFAULT_SETTINGS) -> FitReport:
     """The report with the road's grade profile from recorded heights z_m (one per kept fix,
     at report.row_s_m): a smoothing spline of height against arc length, its noise estimated
@@ -683,7 +684,7 @@ def elevation_report(report: FitReport, z_m: np.ndarray, *, length_m: float,
     height = spline(inside)
     climb = float(np.sum(np.maximum(np.diff(height), 0.0)))
     return dataclasses.replace(report, total_climb_m=climb, max_grade=float(np.max(np.abs(grade))),
-                               elevation_noise_m=float(noise),
+                               elevation_noise_m=float(noise), height_column=column,
                                grade_knots=tuple((float(a), float(g)) for a, g in zip(knots, grade)))
 
 

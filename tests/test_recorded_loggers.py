@@ -227,7 +227,7 @@ def test_a_height_column_gives_the_road_its_grade(tmp_path):
     true_climb = 0.09 * 120.0 / math.pi * math.floor(truth.length_m / 120.0 + 0.5)
     assert fit.total_climb_m == pytest.approx(true_climb, rel=0.2)
     assert fit.elevation_noise_m == pytest.approx(0.1, rel=0.3)
-    assert "height from column 'altitude_m'" in fit.notes
+    assert fit.height_column == "altitude_m" and fit.as_metrics()["path_height_column"] == "altitude_m"
 
 
 def test_a_mapped_height_column_and_no_height_flat(tmp_path):
