@@ -29,7 +29,9 @@ Reward per period, after the action is held for ts_s (the true state):
 ds the progress along the path, eps the distance to it, ay the true lateral acceleration; an
 episode that ends off_road, diverged or controller_failed also gets -w_failure.
 
-terminated: the run's end statuses completed, off_road, diverged, controller_failed;
+terminated: the run's end statuses completed, off_road, diverged, controller_failed, stalled
+(10 s without progress while the reference asks to move; no failure penalty: the lost progress
+reward is the cost);
 truncated: the scenario's duration_s (status timeout). info: status, status_reason (at the
 end), time_s, s_m, deviation_m, measured (the VehicleState a controller would get; what
 ExpertPolicy uses). reset(seed=s) seeds the sensor noise with s (None: a seed drawn from the
