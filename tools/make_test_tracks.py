@@ -5,8 +5,14 @@ lat/lon or X/Y; sampling 0.1-0.5 m; noise 1-5 cm; seeded, so the same arguments 
 files. Each CSV gets a minimal scenario beside it (path and top speed only, speed_profile
 limit), runnable with `python -m rcvsim run OUT/NAME.yaml`.
 
+Logger faults (issue 21; off by default): --jitter F (spacing x (1 +- F)), --gaps N --gap-m G,
+--repeats N, --swaps N, --outliers F (share of fixes jumping --outlier-m), --stationary N
+(fixes at the start), --grade G (an altitude column, grade +-G), --noise-unstated (the
+scenario leaves noise_m to be estimated).
+
 Usage: python tools/make_test_tracks.py --out DIR [--shape hairpin ...] [--seed N ...]
        [--radius-m R] [--sampling-m S] [--noise-m N] [--format latlon|xy] [--speed-mps V]
+       [fault options]
 """
 
 from __future__ import annotations
@@ -28,12 +34,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise-m", type=float, default=0.025, help="noise std per coordinate (default 0.025)")
     parser.add_argument("--format", default="latlon", choices=FORMATS)
     parser.add_argument("--speed-mps", type=float, default=10.0, help="top speed of the scenarios (default 10)")
+    parser.add_argument("--jitter", type=float, default=0.0)
+    parser.add_argument("--gaps", type=int, default=0)
+    parser.add_argument("--gap-m", type=float, default=5.0)
+    parser.add_argument("--repeats", type=int, default=0)
+    parser.add_argument("--swaps", type=int, default=0)
+    parser.add_argument("--outliers", type=float, default=0.0)
+    parser.add_argument("--outlier-m", type=float, default=4.0)
+    parser.add_argument("--stationary", type=int, default=0)
+    parser.add_argument("--grade", type=float, default=0.0)
+    parser.add_argument("--noise-unstated", action="store_true")
     args = parser.parse_args(argv)
     for shape in args.shape:
         for seed in args.seed:
             try:
                 spec = TrackSpec(shape=shape, seed=seed, radius_m=args.radius_m, sample_spacing_m=args.sampling_m,
-                                 noise_m=args.noise_m, fmt=args.format)
+                                 noise_m=args.noise_m, fmt=args.format, jitter=args.jitter, gaps=args.gaps,
+                                 gap_m=args.gap_m if args.gaps else 0.0, repeats=args.repeats, swaps=args.swaps,
+                                 outlier_fraction=args.outliers, outlier_m=args.outlier_m,
+                                 stationary_fixes=args.stationary, grade_max=args.grade,
+                                 noise_stated=not args.noise_unstated)
             except TrackError as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
