@@ -338,3 +338,66 @@ def test_the_mujoco_car_drives_the_recorded_grade(tmp_path):
     inside = (s_true > 12.0) & (s_true < truth.length_m - 12.0) & (trace.column("time_s") > 3.0)
     assert np.max(np.abs(trace.column("grade_rad")[inside] - expected[inside])) < 0.01
     assert np.max(np.abs(expected[inside])) > 0.08
+
+
+# --- the generator makes what loggers make -------------------------------------------------------
+
+def test_the_generator_writes_each_logger_fault():
+    spec = TrackSpec(shape="chicane", seed=64, sample_spacing_m=0.5, noise_m=0.02, fmt="xy", jitter=0.2, gaps=2,
+                     gap_m=5.0, repeats=4, swaps=3, outlier_fraction=0.01, outlier_m=4.0, stationary_fixes=25,
+                     grade_max=0.06)
+    rec = recording(spec)
+    clean = recording(TrackSpec(shape="chicane", seed=64, sample_spacing_m=0.5, noise_m=0.02, fmt="xy"))
+    order = np.argsort(rec.time_s, kind="stable")
+    s = rec.true_s_m[order]
+    steps = np.diff(s[25:])
+    moving = steps[steps > 0.0]
+    # Jitter: steps spread over 0.5 m +- 20 %; two 5 m gaps; 25 fixes at the start.
+    assert 0.38 < np.percentile(moving, 1) < 0.45 and 0.55 < np.percentile(moving, 99) < 0.62
+    # (A gap's step is 5 m give or take a jittered step: the hole is 4.5 m.)
+    assert np.sum(moving > 4.0) == 2 and 4.5 < np.max(moving) < 5.7
+    # (25 stationary fixes and the first moving one, which starts there too, plus any repeat.)
+    assert 26 <= np.sum(s == 0.0) <= 26 + 4 and np.all(s[:26] == 0.0)
+    # Repeats: rows written twice with their time; swaps: rows out of time order.
+    times = rec.time_s
+    assert np.sum(np.diff(times) == 0.0) == 4
+    assert np.sum(np.diff(times) < 0.0) == 3
+    # Jumps: 1 % of the fixes, 2.4-5.6 m off their true place.
+    off = np.hypot(*(rec.xy - rec.truth.point_at(rec.true_s_m)).T)
+    assert rec.outlier.sum() == round(0.01 * (len(times) - 25 - 4))
+    assert np.all((off[rec.outlier] > 2.3) & (off[rec.outlier] < 5.7)) and np.all(off[~rec.outlier] < 0.15)
+    # Altitude with its own noise; a flat spec writes none.
+    assert rec.z_m is not None and clean.z_m is None
+    assert "altitude_m" in csv_text(spec).splitlines()[0]
+
+
+def test_a_scenario_states_the_noise_only_when_asked():
+    stated = TrackSpec(shape="hairpin", seed=65, noise_m=0.03)
+    unstated = TrackSpec(shape="hairpin", seed=65, noise_m=0.03, noise_stated=False)
+    assert "noise_m: 0.03" in scenario_text(stated, csv_name="a.csv", speed_mps=5.0)
+    assert "noise_m" not in scenario_text(unstated, csv_name="a.csv", speed_mps=5.0).split("path:")[1]
+
+
+@pytest.mark.parametrize("columns, message", [
+    ({"x": "x", "y": "y", "z": ""}, "columns.z: expected a column name, got ''"),
+    ({"x": "x", "y": "y", "z": "hgt"}, "{f}: column 'hgt' not in header 'x,y,t'"),
+    ({"x": "x", "y": "y", "time": "when"}, "{f}: column 'when' not in header 'x,y,t'"),
+])
+def test_height_and_time_columns_are_checked_in_one_line(tmp_path, columns, message):
+    from rcvsim.path_csv import CsvPathError
+
+    csv_path = tmp_path / "p.csv"
+    csv_path.write_text("x,y,t\n" + "\n".join(f"{i},{0.1 * i},{i}" for i in range(10)) + "\n")
+    with pytest.raises(CsvPathError) as info:
+        load_path_csv(csv_path, columns=columns, spacing_m=0.1)
+    assert str(info.value) == message.format(f=csv_path)
+
+
+def test_a_time_that_is_not_a_time_names_the_row(tmp_path):
+    from rcvsim.path_csv import CsvPathError
+
+    csv_path = tmp_path / "p.csv"
+    csv_path.write_text("x,y,time\n0,0,0\n1,0,1\n2,0,noon\n")
+    with pytest.raises(CsvPathError) as info:
+        load_path_csv(csv_path, columns="xy", spacing_m=0.1)
+    assert str(info.value) == f"{csv_path}: row 4: 'noon' in column time is neither seconds nor an ISO 8601 date-time"
