@@ -12,24 +12,38 @@ level nobody states. The conditioning here is built for that:
    only, so jittered spacing along the track does not count as noise; a cubic, so a constant
    or linearly changing curvature leaves no miss; the median, so outliers, clothoid joins and
    a stationary cloud (under half the fixes) do not inflate it.
-2. **Outliers** (multipath jumps) are fixes whose leave-one-out miss exceeds many noise
-   sigmas and at least `FitSettings.outlier_floor_m`; they are dropped (largest first, one
-   per neighbourhood, until none is left), and again after the fit by their distance to it.
+2. **Outliers** (multipath jumps) are fixes whose leave-one-out miss across the track exceeds
+   max(8 noise sigmas, 1 m), or which lie beyond the median of their three neighbours on
+   either side along it by more than max(1 m, 1.5 median steps); they are dropped (largest
+   first, one per neighbourhood, until none is left), and again after the fit when further
+   than max(8 sigmas, 5 cm) from it. A run of fixes within 5 sigmas of the first (or last)
+   ones, longer than moving at the median spacing allows, is a stationary start (end) and
+   becomes one fix.
 3. **The fit**: x(u) and y(u) are cubic smoothing splines (scipy's make_smoothing_spline,
    penalty lambda * integral of the second derivative squared, knots at every fix) in a
    parameter u that is the arc length of the previous fit at each fix's foot point: start
-   from the chord length of the fixes thinned to steps of a few noise sigmas (a stationary
-   cloud collapses to one place), fit, project every fix onto the fit, re-parametrise, refit
-   (`FitSettings.reparametrisations` times). A fix misplaced along the track (jitter, a gap,
-   an out-of-order fix) then sits at its true arc length instead of bending the curve.
+   from the chord length of the fixes thinned to steps of four noise sigmas, fit, project
+   every fix onto the fit, re-parametrise, refit (`FitSettings.reparametrisations` times; the
+   first two fits stiffer, 2 b and 1.5 b). A fix misplaced along the track (jitter, a gap, an
+   out-of-order fix) then sits at its true arc length instead of bending the curve. Each fix
+   is weighted by the length of track it stands for, so a gap does not let the penalty cut
+   the corner and a cloud of fixes counts once.
 4. **The smoothing criterion bounds what a controller reads.** The spline is a linear smoother
-   of bandwidth b = (lambda rho)^(1/4) (rho: fixes per metre); its noise-induced error in
-   heading and curvature is C1 sigma sqrt(h) b^-1.5 and C2 sigma sqrt(h) b^-2.5 (h the median
-   spacing; C1 ~ C2 ~ 0.33, measured on white noise). b is the smallest that keeps both below
-   `FitSettings.heading_noise_rad` and `curvature_noise_1pm`. lambda is therefore a power law
-   of the noise (b ~ sigma^0.4): halving or doubling the noise moves b by -24 / +32 % and the
-   curvature with it, without a cliff; FITPACK's knot placement (the previous method) jumps
-   from 51 to 188 knots when the smoothing budget runs out and folds the curve.
+   of bandwidth b = (lambda h)^(1/4) (h the median spacing); its noise-induced error in
+   heading and curvature is C1 sigma sqrt(h) b^-1.5 and C2 sigma sqrt(h) b^-2.5 (C1 ~ C2 ~
+   0.36, measured on white noise). b is the smallest that keeps both below
+   `FitSettings.heading_noise_rad` and `curvature_noise_1pm`, and at most the bandwidth that
+   pulls the tightest turn of the previous fit by half a noise sigma (~5 b^4 kappa^3; not below
+   0.6 of the noise bound). lambda is therefore a power law of the noise (b ~ sigma^0.4):
+   halving or doubling the noise moves b by -24 / +32 % and the curvature with it, without a
+   cliff; FITPACK's knot placement (the previous method) went from 51 to 188 knots when its
+   smoothing budget ran out and folded the curve (issue 21).
+
+Where it falls short of issue 21's acceptance (tests/test_recorded_loggers.py, the slow
+matrix: 62 of 72 hold): at >= 1 m spacing with 5-10 cm noise the heading error reaches
+0.05-0.07 rad (0.03-0.05 allowed). One bandwidth for the whole road cannot both average
+10 cm of noise over 2 m fixes and follow a 5 m clothoid; a bandwidth varying along the road
+would be the next step.
 
 What was compared (docs/recorded_conditioning.md, tools/conditioning_comparison.py): the
 previous FITPACK splprep (quintic, s = 2 m, chord-of-a-moving-average parameter), cubic
