@@ -198,4 +198,4 @@ def test_a_road_the_set_made_too_wide_is_blamed_on_the_set(tmp_path, capsys):
     assert main(["road", "uturn", "--out", str(tmp_path / "r.obj"), "--set", "road.width_m=45"]) == 2
     assert capsys.readouterr().err == (
         "error: --set road.width_m=45: road.width_m: half the paved width (22.5 m) must be less than the tightest "
-        "turn radius of the path (18.45 m) minus 0.5 m\n")
+        "turn radius of the path (18.45 m) minus 0.5 m; a paved width below 35.89 m fits\n")

@@ -108,10 +108,10 @@ def test_summary_groups_over_seeds(reference, tmp_path):
     # A column per status: these short runs time out, and say so (issue 28: they showed 0 % everywhere).
     assert group["timeout_share"] == "1.0"
     markdown = (out / "summary.md").read_text()
-    assert ("| controller | speed_mps | runs | completed | left lane | off road | diverged | timeout | interrupted | "
-            "controller failed | error | max_deviation_m |") in markdown
-    assert "| kinematic-2ws | 12 | 2 | 0 % | 0 % | 0 % | 0 % | 100 % | 0 % | 0 % | 0 % |" in markdown
-    assert "| kinematic-2ws | -1 | 2 | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 100 % |" in markdown
+    assert ("| controller | speed_mps | runs | completed | left lane | off road | diverged | timeout | stalled | "
+            "interrupted | controller failed | error | max_deviation_m |") in markdown
+    assert "| kinematic-2ws | 12 | 2 | 0 % | 0 % | 0 % | 0 % | 100 % | 0 % | 0 % | 0 % | 0 % |" in markdown
+    assert "| kinematic-2ws | -1 | 2 | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 0 % | 100 % |" in markdown
     assert (out / "max_deviation_m_vs_speed_mps.png").stat().st_size > 1000
 
 
