@@ -245,6 +245,9 @@ def test_nees_band_is_the_chi_square_interval_of_the_mean():
     ("noise.imu.accel_sigma_mps2=-1", "--set noise.imu.accel_sigma_mps2=-1: noise.imu.accel_sigma_mps2: must be >= 0, got -1"),
     ("noise.gnss.outage=3", "--set noise.gnss.outage=3: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
     ("noise.gnss.outage=[{start_s: 1}]", "--set noise.gnss.outage=[{start_s: 1}]: noise.gnss.outage[0].duration_s: missing"),
+    ("noise.gnss.outage={start_s: 0, duration_s: 0.2}", "--set noise.gnss.outage={start_s: 0, duration_s: 0.2}: "
+     "noise.gnss.outage.start_s: must be > 0: the filter starts from the first fix, at t = 0 (an outage from the "
+     "start leaves it none), got 0"),
     ("noise.latency_s=0.1", "--set noise.latency_s=0.1: noise.latency_s: not used with estimator: ekf (its GNSS has "
                             "noise.gnss.latency_s); leave it 0"),
     ("noise.imu.gyro=1", "--set noise.imu.gyro=1: noise.imu.gyro: unknown key; accepted: yaw_rate_sigma_radps, "

@@ -115,6 +115,11 @@ def _outages(raw: Any, *, where: str) -> tuple[tuple[float, float], ...]:
         at = f"{where}[{n}]" if isinstance(raw, list) else where
         f = Fields(window, at, accepted=("start_s", "duration_s"))
         start = f.number("start_s", minimum=0.0)
+        if start == 0.0:
+            # The EKF starts from the fix of step 0 (the car at rest, the receiver locked); a
+            # window from 0 takes it away and leaves the filter nothing to start from.
+            raise ScenarioError(f"{f.at('start_s')}: must be > 0: the filter starts from the first fix, at t = 0 "
+                                f"(an outage from the start leaves it none), got 0")
         duration = f.number("duration_s", positive=True)
         out.append((start, start + duration))
     return tuple(out)
