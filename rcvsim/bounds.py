@@ -87,6 +87,19 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
                                        "controllers.<c>.rear_steer_rate_max_radps",
                                        "baselines.steer_rate_max_radps"),
                                       0.0, limits.steer_rate_max_radps, servo, min_exclusive=True),
+        # The baselines' own gains (mpc.baselines): a value far beyond these is a typo, and 1e308
+        # overflowed mid-run instead of being refused.
+        "lookahead_time_s": Bound(("baselines.lookahead_time_s",), 0.0, 10.0,
+                                  "pure pursuit previews 0.5-2 s at road speeds; 10 s is 140 m at 50 kph",
+                                  min_exclusive=True),
+        "lookahead_min_m": Bound(("baselines.lookahead_min_m",), 0.0, 100.0,
+                                 "a look-ahead beyond 100 m cuts every corner of a road", min_exclusive=True),
+        "baseline_gain": Bound(("baselines.stanley_gain", "baselines.speed_gain_1ps"), 0.0, 100.0,
+                               "gains of 0.5-5 are used; at 100 the steering bangs between its limits",
+                               min_exclusive=True),
+        "stanley_softening_mps": Bound(("baselines.stanley_softening_mps",), 0.0, 20.0,
+                                       "0.5-2 m/s is used; beyond 20 m/s it drowns the speed term at road speeds",
+                                       min_exclusive=True),
         "weight": Bound(("controllers.<c>.q[i]", "controllers.<c>.r[i]", "controllers.<c>.p[i]"),
                         WEIGHT_MIN, WEIGHT_MAX,
                         "OSQP solves the s-turn at q or r of 1e8 or 1e-6; far beyond, the QP's "
@@ -165,6 +178,11 @@ def _values(scenario) -> Iterator[tuple[str, str, float]]:
             for i, weight in enumerate(getattr(cfg, label) or ()):
                 yield "weight", f"controllers.{name}.{label}[{i}]", weight
     yield "steer_rate_max_radps", "baselines.steer_rate_max_radps", scenario.baselines.steer_rate_max_radps
+    b = scenario.baselines
+    for bound, key in (("lookahead_time_s", "lookahead_time_s"), ("lookahead_min_m", "lookahead_min_m"),
+                       ("baseline_gain", "stanley_gain"), ("baseline_gain", "speed_gain_1ps"),
+                       ("stanley_softening_mps", "stanley_softening_mps")):
+        yield bound, f"baselines.{key}", getattr(b, key)
     sigma = scenario.noise.sigma
     for key, bound in (("vx_mps", "sigma_vx_mps"), ("vy_mps", "sigma_vx_mps"), ("yaw_rad", "sigma_yaw_rad"),
                        ("x_m", "sigma_xy_m"), ("y_m", "sigma_xy_m"), ("yaw_rate_radps", "sigma_yaw_rate_radps")):
