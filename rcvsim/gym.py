@@ -60,16 +60,30 @@ ENV_ID = "rcvsim/PathFollowing-v0"
 STEERINGS = ("2ws", "4ws")
 FAILED_STATUSES = ("off_road", "diverged", "controller_failed")
 _BASE_FEATURES = 7
+# The preview's bounds: 1000 points make an observation of 2007 values, and 1 km ahead covers
+# 70 s at 50 kph; beyond either the request is a typo (10**9 points asked 16 GB, 1e20 m
+# overflowed the path index).
+PREVIEW_POINTS_MAX = 1000
+PREVIEW_M_MAX = 1000.0
 # The measured pose is projected within this arc length of the true pose's foot.
 _MEASURED_WINDOW_M = 5.0
 
 
 @dataclasses.dataclass(frozen=True)
 class RewardWeights:
+    """The reward's weights (module docstring): each a finite number >= 0."""
+
     deviation: float = 1.0
     lateral: float = 0.1
     steer_rate: float = 0.01
     failure: float = 100.0
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value < 0.0:
+                raise ValueError(f"reward_weights.{field.name}: must be a finite number >= 0, got {value!r}")
 
 
 class _ActionPort:
@@ -105,10 +119,15 @@ class PathFollowingEnv(gymnasium.Env):
         self._renderer = None
         if steering not in STEERINGS:
             raise ValueError(f"steering: unknown {steering!r}; accepted: {', '.join(STEERINGS)}")
-        if isinstance(preview_points, bool) or not isinstance(preview_points, int) or preview_points < 1:
-            raise ValueError(f"preview_points: must be an integer >= 1, got {preview_points!r}")
-        if not (isinstance(preview_m, (int, float)) and math.isfinite(preview_m) and preview_m > 0.0):
-            raise ValueError(f"preview_m: must be a positive number, got {preview_m!r}")
+        if isinstance(preview_points, bool) or not isinstance(preview_points, int) \
+                or not 1 <= preview_points <= PREVIEW_POINTS_MAX:
+            raise ValueError(f"preview_points: must be an integer in [1, {PREVIEW_POINTS_MAX}], got {preview_points!r}")
+        if isinstance(preview_m, bool) or not (isinstance(preview_m, (int, float)) and math.isfinite(preview_m)
+                                               and 0.0 < preview_m <= PREVIEW_M_MAX):
+            raise ValueError(f"preview_m: must be a number in (0, {PREVIEW_M_MAX:g}] m, got {preview_m!r}")
+        if not isinstance(reward_weights, RewardWeights):
+            raise ValueError(f"reward_weights: expected a RewardWeights, got {type(reward_weights).__name__} "
+                             f"(RewardWeights(deviation=..., lateral=..., steer_rate=..., failure=...))")
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides=overrides)
         self._port = _ActionPort()
         self.world = build_world(self.scenario, controller=self._port, plant=plant)

@@ -12,7 +12,7 @@ import pytest
 gymnasium = pytest.importorskip("gymnasium")
 
 import rcvsim  # noqa: E402
-from rcvsim.gym import ENV_ID, ExpertPolicy, PathFollowingEnv  # noqa: E402
+from rcvsim.gym import ENV_ID, ExpertPolicy, PathFollowingEnv, RewardWeights  # noqa: E402
 from rcvsim.review.video import VideoUnavailable  # noqa: E402
 
 # 20 m straight then a 15 m arc of radius 30 m: a few seconds of driving.
@@ -171,3 +171,23 @@ def test_rgb_array_render_draws_the_car(plant):
         env.close()
     assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
     assert frame.std() > 5.0        # road, sky and car, not a blank buffer
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"preview_points": 10**9}, "preview_points: must be an integer in [1, 1000], got 1000000000"),
+    ({"preview_points": 0}, "preview_points: must be an integer in [1, 1000], got 0"),
+    ({"preview_m": 1e20}, "preview_m: must be a number in (0, 1000] m, got 1e+20"),
+    ({"preview_m": float("nan")}, "preview_m: must be a number in (0, 1000] m, got nan"),
+    ({"reward_weights": {"deviation": 1.0}}, "reward_weights: expected a RewardWeights, got dict "
+                                             "(RewardWeights(deviation=..., lateral=..., steer_rate=..., failure=...))"),
+])
+def test_bad_env_options_are_one_line_errors_before_anything_is_built(kwargs, message):
+    with pytest.raises(ValueError) as info:
+        PathFollowingEnv(plant="bicycle", **kwargs)
+    assert str(info.value) == message
+
+
+@pytest.mark.parametrize("field,value", [("deviation", float("nan")), ("failure", -1.0), ("lateral", float("inf"))])
+def test_reward_weights_must_be_finite_and_not_negative(field, value):
+    with pytest.raises(ValueError, match=rf"^reward_weights\.{field}: must be a finite number >= 0, got "):
+        RewardWeights(**{field: value})
