@@ -94,7 +94,7 @@ def load_factory(spec: str) -> Any:
             module = importlib.import_module(where)
         except ModuleNotFoundError as exc:
             raise PluginError(f"controller {_spec(spec)}: module not found: {exc.name or where}") from None
-        except Exception as exc:  # noqa: BLE001 - the user's module may raise anything on import
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - the user's module may raise anything on import
             raise PluginError(f"controller {_spec(spec)}: importing {where} raised "
                               f"{_one_line(exc, located=True)}") from None
     if not hasattr(module, attribute):
@@ -112,6 +112,9 @@ def _module_from_file(spec: str, file: FilePath):
         found = False
     if not found:
         raise PluginError(f"controller {_spec(spec)}: file not found: {_spec(str(file))}")
+    if file.suffix != ".py":
+        raise PluginError(f"controller {_spec(spec)}: {_spec(str(file))} is not a Python file; a plug-in is a "
+                          f"module (.py) or an importable module name, then :ClassName")
     # A name of its own per file, so two plug-ins called controller.py never share a module.
     digest = hashlib.sha1(str(file.resolve()).encode()).hexdigest()[:12]
     name = f"rcvsim_plugin_{digest}"
@@ -120,7 +123,7 @@ def _module_from_file(spec: str, file: FilePath):
     sys.modules[name] = module       # dataclasses and pickling look the module up by name
     try:
         loader_spec.loader.exec_module(module)
-    except Exception as exc:  # noqa: BLE001
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plug-in's sys.exit() is its failure, not the CLI's
         del sys.modules[name]
         raise PluginError(f"controller {_spec(spec)}: importing {_spec(str(file))} raised "
                           f"{_one_line(exc, located=True)}") from None

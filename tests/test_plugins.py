@@ -104,6 +104,9 @@ BAD_PLUGINS = {
                       "error: controller plug.py:C: importing plug.py raised RuntimeError: broken "
                       "(plug.py line 1 in <module>)"),
     "no-name": ("plug.py:", "", "error: controller plug.py:: expected MODULE:NAME or FILE.py:NAME"),
+    # A plug-in's sys.exit() is its failure, not the CLI's exit code (issue 24).
+    "import-exits": ("plug.py:C", "import sys\nsys.exit(3)\n",
+                     "error: controller plug.py:C: importing plug.py raised SystemExit: 3 (plug.py line 2 in <module>)"),
 }
 
 
@@ -117,6 +120,14 @@ def test_a_broken_plugin_exits_2_with_one_line_before_any_output(case, tmp_path,
     assert code == 2
     assert capsys.readouterr().err == expected + "\n"
     assert not (tmp_path / "run").exists()
+
+
+def test_a_file_that_is_not_python_is_refused_by_name(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("class C: pass\n")
+    assert main(["run", "sturn", "--plant", "bicycle", "--controller", "./notes.txt:C", "--quiet"]) == 2
+    assert capsys.readouterr().err == ("error: controller ./notes.txt:C: notes.txt is not a Python file; a plug-in "
+                                       "is a module (.py) or an importable module name, then :ClassName\n")
 
 
 def test_the_real_entry_point_prints_one_line_for_a_broken_plugin(tmp_path):
