@@ -129,12 +129,27 @@ def accepted_names_text(kind: str) -> str:
     return "; ".join(f"{axis}: {', '.join(POSITION_ALIASES[axis])}" for axis in KIND_AXES[kind])
 
 
+# What a header cell may look like to be quoted in a message: a column name, not a line of a file
+# that is no CSV (a user's typo of the path, e.g. /etc/passwd, must not come back in the error).
+_HEADER_CELL = re.compile(r"[A-Za-z_][A-Za-z0-9_ .()\[\]/%-]{0,39}")
+_HEADER_SHOWN_MAX = 120
+
+
+def _header_phrase(raw_header: str) -> str:
+    """'header 'x,y'' when the first line reads as CSV column names; otherwise it is not shown."""
+    cells = [c.strip() for c in raw_header.split(",")]
+    if len(raw_header) <= _HEADER_SHOWN_MAX and all(_HEADER_CELL.fullmatch(c) for c in cells) \
+            and (len(cells) > 1 or "/" not in raw_header):
+        return f"header {shown(raw_header)}"
+    return "its first line, which is not a CSV header of column names (not shown)"
+
+
 def _find_column(header: list[str], name: str | None, axis: str, *, path: pathlib.Path,
                  raw_header: str, kind: str) -> int:
     lowered = [h.lower() for h in header]
     if name is not None:
         if name.lower() not in lowered:
-            raise CsvPathError(f"{path}: column {name!r} not in header {shown(raw_header)}")
+            raise CsvPathError(f"{path}: column {name!r} not in {_header_phrase(raw_header)}")
         return lowered.index(name.lower())
     for alias in POSITION_ALIASES[axis]:
         if alias in lowered:
@@ -143,7 +158,7 @@ def _find_column(header: list[str], name: str | None, axis: str, *, path: pathli
     other = next((k for k in KIND_AXES if k != kind and all(
         any(a in lowered for a in POSITION_ALIASES[ax]) for ax in KIND_AXES[k])), None)
     hint = f" (it has {' and '.join(KIND_AXES[other])} columns: columns: {other}?)" if other else ""
-    raise CsvPathError(f"{path}: no {axis} column in header {shown(raw_header)}{hint}; accepted names: "
+    raise CsvPathError(f"{path}: no {axis} column in {_header_phrase(raw_header)}{hint}; accepted names: "
                        f"{accepted_names_text(kind)}; or map them with columns: "
                        f"{{{KIND_AXES[kind][0]}: NAME, {KIND_AXES[kind][1]}: NAME}}")
 
@@ -177,7 +192,7 @@ def _optional_column(header: list[str], name: str | None, aliases: tuple[str, ..
     lowered = [h.lower() for h in header]
     if name is not None:
         if name.lower() not in lowered:
-            raise CsvPathError(f"{path}: column {name!r} not in header {shown(raw_header)}")
+            raise CsvPathError(f"{path}: column {name!r} not in {_header_phrase(raw_header)}")
         return lowered.index(name.lower())
     return next((lowered.index(a) for a in aliases if a in lowered), None)
 

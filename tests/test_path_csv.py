@@ -112,6 +112,12 @@ LATLON_NAMES = "lat: lat, lat_deg, latitude, latitude_deg; lon: lon, lon_deg, ln
     ("east,north\n1,2\n", {"columns": "latlon"}, "{f}: no lat column in header 'east,north' (it has x and y "
      "columns: columns: xy?); accepted names: " + LATLON_NAMES + "; or map them with columns: {{lat: NAME, lon: NAME}}"),
     ("e,n\n1,2\n", {"columns": {"x": "e", "y": "north"}}, "{f}: column 'north' not in header 'e,n'"),
+    # A file that is no CSV (a mistyped path, /etc/passwd) does not come back in the message (issue 24).
+    ("root:x:0:0:root:/root:/bin/bash\nbin:x:1:1::/:\n", {}, "{f}: no x column in its first line, which is not a "
+     "CSV header of column names (not shown); accepted names: " + XY_NAMES + "; or map them with columns: "
+     "{{x: NAME, y: NAME}}"),
+    ("PATH=/usr/bin\x00HOME=/root\n1,2\n", {}, "{f}: no x column in its first line, which is not a CSV header of "
+     "column names (not shown); accepted names: " + XY_NAMES + "; or map them with columns: {{x: NAME, y: NAME}}"),
     ("X,Y\n1,2\n3,abc\n", {}, "{f}: row 3: non-numeric value 'abc' in column Y"),
     ("X,Y\n1,2\n3\n", {}, "{f}: row 3: non-numeric value '' in column Y"),
     ("X,Y\n1,2\n2_6,2\n", {}, "{f}: row 3: non-numeric value '2_6' in column X"),
