@@ -215,6 +215,8 @@ def _check_regular_file(path: FilePath, *, cannot: str, missing: str, irregular:
     try:
         resolved = path.resolve()
         exists, regular = resolved.exists(), resolved.is_file()
+    except RuntimeError:   # pathlib's word for a symbolic link that leads back to itself
+        raise ScenarioError(f"{cannot} (a symbolic link that loops back on itself)") from None
     except (OSError, ValueError) as exc:   # a name too long for the file system, a NUL byte
         raise ScenarioError(f"{cannot} ({getattr(exc, 'strerror', None) or exc})") from None
     if not exists:

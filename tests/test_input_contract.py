@@ -219,3 +219,20 @@ def test_condensed_qp_estimate_bounds_the_arrays_it_allocates(rng):
         built = qp.phi.nbytes + 2 * qp.gamma.nbytes + qp.hessian.nbytes
         estimate = condensed_qp_bytes(hp=hp, hc=hc, nz=nz, nu=nu)
         assert built <= estimate <= 4 * built
+
+
+def test_a_symbolic_link_loop_is_one_line_for_a_scenario_and_its_data_file(tmp_path):
+    """pathlib raises RuntimeError on a link that leads back to itself (issue 24: a traceback)."""
+    from rcvsim.scenario import load_scenario
+
+    loop = tmp_path / "loop.yaml"
+    loop.symlink_to(loop)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(loop))
+    assert str(info.value) == f"{loop}: cannot read scenario file (a symbolic link that loops back on itself)"
+    scenario = tmp_path / "uses_loop.yaml"
+    scenario.write_text("name: t\nspeed_mps: 5\npath:\n  csv: {file: loop.yaml}\n")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(scenario))
+    assert str(info.value) == ("uses_loop.yaml: path.csv.file: loop.yaml: cannot be opened "
+                               "(a symbolic link that loops back on itself)")
