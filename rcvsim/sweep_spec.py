@@ -55,6 +55,11 @@ METRIC_NAMES = ("max_deviation_m", "rms_deviation_m", "max_deviation_after_captu
                 "required_lateral_accel_mps2", "friction_limit_mps2", "beyond_friction_limit")
 COMBINATIONS_MAX = 100_000
 AXIS_VALUES_MAX = 10_000
+# A generated axis's numbers: no scenario field takes a value beyond 1e12 (the bounds table's
+# widest is 1e8), and beyond it the generators overflow (a step of 1e-320, a stop of 1e308).
+AXIS_NUMBER_ABS_MAX = 1e12
+# integers: [lo, hi] draws from the span's integers, held in memory: 10**6 of them is 8 MB.
+INTEGER_SPAN_MAX = 10**6
 _KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 
 
@@ -266,10 +271,13 @@ def _generated(raw: dict, where: str) -> list:
     kind = kinds[0]
     if kind == "start":
         f = Fields(raw, where, accepted=("start", "stop", "step"))
-        start, stop, step = f.number("start"), f.number("stop"), f.number("step")
+        start, stop, step = (_axis_number(f.raw(k), f.at(k)) for k in ("start", "stop", "step"))
         if step == 0 or (stop - start) / step < 0:
             raise ScenarioError(f"{f.at('step')}: must step from start towards stop, got {step:g}")
-        count = math.floor((stop - start) / step * (1 + 1e-12) + 1e-9) + 1
+        span = (stop - start) / step
+        if not span < AXIS_VALUES_MAX:   # also inf, for a step near the smallest float
+            raise ScenarioError(f"{where}: more than {AXIS_VALUES_MAX} values ({span:.3g} steps)")
+        count = math.floor(span * (1 + 1e-12) + 1e-9) + 1
         if count > AXIS_VALUES_MAX:
             raise ScenarioError(f"{where}: {count} values; at most {AXIS_VALUES_MAX}")
         if all(isinstance(raw[k], int) and not isinstance(raw[k], bool) for k in ("start", "stop", "step")):
@@ -280,8 +288,8 @@ def _generated(raw: dict, where: str) -> list:
         bounds = raw["linspace"]
         if not isinstance(bounds, list) or len(bounds) != 3:
             raise ScenarioError(f"{f.at('linspace')}: expected [first, last, count], got {shown(bounds)}")
-        first = check_number(bounds[0], f"{f.at('linspace')}[0]")
-        last = check_number(bounds[1], f"{f.at('linspace')}[1]")
+        first = _axis_number(bounds[0], f"{f.at('linspace')}[0]")
+        last = _axis_number(bounds[1], f"{f.at('linspace')}[1]")
         count = _count(bounds[2], f"{f.at('linspace')}[2]")
         return [_tidy(v) for v in np.linspace(first, last, count)]
     f = Fields(raw, where, accepted=(kind, "n", "seed"))
@@ -291,18 +299,26 @@ def _generated(raw: dict, where: str) -> list:
     count = _count(f.raw("n"), f.at("n"))
     rng = np.random.default_rng(f.integer("seed", minimum=0))
     if kind == "uniform":
-        low, high = (check_number(b, f"{f.at(kind)}[{i}]") for i, b in enumerate(bounds))
+        low, high = (_axis_number(b, f"{f.at(kind)}[{i}]") for i, b in enumerate(bounds))
         if not low < high:
             raise ScenarioError(f"{f.at(kind)}: low must be below high, got {shown(bounds)}")
         return [float(v) for v in rng.uniform(low, high, count)]
     for i, bound in enumerate(bounds):
         if isinstance(bound, bool) or not isinstance(bound, int):
             raise ScenarioError(f"{f.at(kind)}[{i}]: expected an integer, got {shown(bound)}")
+        _axis_number(bound, f"{f.at(kind)}[{i}]")
     low, high = bounds
+    if high - low + 1 > INTEGER_SPAN_MAX:
+        raise ScenarioError(f"{f.at(kind)}: spans {high - low + 1} integers; at most {INTEGER_SPAN_MAX} "
+                            f"(they are drawn from a list held in memory)")
     if high - low + 1 < count:
         raise ScenarioError(f"{f.at(kind)}: {count} distinct integers do not fit in [{low}, {high}]")
     # Distinct draws: an axis lists each value once.
     return [int(v) for v in rng.choice(np.arange(low, high + 1), size=count, replace=False)]
+
+
+def _axis_number(value: Any, where: str) -> float:
+    return check_number(value, where, minimum=-AXIS_NUMBER_ABS_MAX, maximum=AXIS_NUMBER_ABS_MAX)
 
 
 def _count(value: Any, where: str) -> int:

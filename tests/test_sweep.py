@@ -224,7 +224,18 @@ metrics: [max_deviation_m]
      "s.yaml: --set speed_mps=-3: speed_mps: must be > 0, got -3"),
     ("scenario: nosuch.yaml\naxes: {seed: [1]}\nmetrics: [max_deviation_m]\n",
      "s.yaml: {dir}/nosuch.yaml: scenario file not found"),
-], ids=["unknown-key", "unknown-metric", "bad-range", "bad-controller", "duplicate", "bad-base", "no-scenario"])
+    # Generated axes that overflowed or tried to allocate terabytes (issue 24).
+    ("scenario: sturn\naxes: {speed_mps: {start: 0, stop: 1, step: 1.0e-320}}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: axes.speed_mps: more than 10000 values (inf steps)"),
+    ("scenario: sturn\naxes: {speed_mps: {linspace: [-1.0e+308, 1.0e+308, 3]}}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: axes.speed_mps.linspace[0]: must be >= -1e+12, got -1e+308"),
+    ("scenario: sturn\naxes: {speed_mps: {uniform: [1, 1.0e+308], n: 3, seed: 1}}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: axes.speed_mps.uniform[1]: must be <= 1e+12, got 1e+308"),
+    ("scenario: sturn\naxes: {seed: {integers: [0, 1000000000000], n: 3, seed: 1}}\nmetrics: [max_deviation_m]\n",
+     "s.yaml: axes.seed.integers: spans 1000000000001 integers; at most 1000000 (they are drawn from a list "
+     "held in memory)"),
+], ids=["unknown-key", "unknown-metric", "bad-range", "bad-controller", "duplicate", "bad-base", "no-scenario",
+        "tiny-step", "huge-linspace", "huge-uniform", "huge-integers"])
 def test_bad_spec_is_one_line_and_exit_2(body, expected, tmp_path, capsys):
     spec = _write(tmp_path / "s.yaml", body)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
