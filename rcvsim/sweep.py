@@ -29,11 +29,14 @@ from typing import Any, Callable, Sequence
 
 from rcvsim.config import ScenarioError
 from rcvsim.files import write_json_atomic, write_text_atomic
+from rcvsim.metrics import STATUSES
 from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.sweep_engines import run_rows
 from rcvsim.sweep_spec import Combination, SweepSpec
 
 STATE_FILE = "sweep.json"
+# A row's status: a run's, or error (the row could not run).
+ROW_STATUSES = (*STATUSES, "error")
 ROWS_DIR = "rows"
 RUNS_DIR = "runs"
 RESULTS_FILE = "results.csv"
@@ -96,6 +99,9 @@ def _prepare(out_dir: FilePath, *, spec: SweepSpec, total: int) -> FilePath:
                 previous = json.loads(state_path.read_text())
             except (OSError, ValueError):
                 raise ScenarioError(f"--out {shown}: {STATE_FILE} is unreadable; use another --out") from None
+            if not isinstance(previous, dict):
+                raise ScenarioError(f"--out {shown}: {STATE_FILE} is not a sweep's state (a JSON object); "
+                                    f"use another --out")
             if previous.get("fingerprint") != state["fingerprint"]:
                 raise ScenarioError(f"--out {shown}: holds a sweep of another spec (its scenario, set or axes "
                                     f"differ); use another --out")
@@ -113,19 +119,34 @@ def _row_name(index: int) -> str:
 
 
 def _finished_rows(rows_dir: FilePath, combinations: Sequence[Combination]) -> dict[int, dict]:
-    """Rows on disk that belong to these combinations; an unreadable one is run again."""
+    """Rows on disk that belong to these combinations; one that is unreadable, of another
+    combination or not a complete row record is run again (nothing on disk is trusted)."""
     found = {}
     for combination in combinations:
         path = rows_dir / _row_name(combination.index)
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise ScenarioError(f"--out {cut(str(rows_dir.parent), limit=PATH_CHARS_MAX)}: {ROWS_DIR}/{path.name} "
+                                f"is not a regular file; remove it (the row runs again) or use another --out")
         if not path.is_file():
             continue
         try:
             record = json.loads(path.read_text())
         except (OSError, ValueError):
             continue
-        if record.get("index") == combination.index and record.get("overrides") == list(combination.overrides):
+        if _is_row_of(record, combination):
             found[combination.index] = record
     return found
+
+
+def _is_row_of(record: Any, combination: Combination) -> bool:
+    """A row record as on_result writes it, for this combination."""
+    if not isinstance(record, dict):
+        return False
+    wall = record.get("wall_time_s")
+    return (record.get("index") == combination.index and record.get("overrides") == list(combination.overrides)
+            and record.get("settings") == dict(combination.settings) and record.get("status") in ROW_STATUSES
+            and isinstance(record.get("metrics"), dict) and isinstance(record.get("error"), str)
+            and isinstance(wall, (int, float)) and not isinstance(wall, bool))
 
 
 def _metric_columns(spec: SweepSpec) -> list[str]:

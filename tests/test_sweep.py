@@ -6,6 +6,7 @@ from __future__ import annotations
 import concurrent.futures as futures
 import csv
 import io
+import json
 import multiprocessing
 import os
 import signal
@@ -126,6 +127,44 @@ def test_ray_gives_the_same_table(reference, tmp_path):
     spec_path, table, _ = reference
     run_sweep(load_sweep_spec(spec_path), out_dir=tmp_path / "ray", workers=2, engine="ray")
     assert _table(tmp_path / "ray") == table
+
+
+def test_resume_trusts_no_row_file_it_cannot_read_as_a_row_of_this_sweep(reference, tmp_path):
+    """Row files holding [], null, no status or metrics: null used to stop the restart with an
+    AttributeError or KeyError (issue 24); they are run again and the table is the same."""
+    import shutil
+
+    spec_path, table, _ = reference
+    out = tmp_path / "tampered"
+    shutil.copytree(spec_path.parent / "one", out)
+    rows = sorted((out / "rows").glob("*.json"))
+    for path, text in zip(rows, ("[]", "null", '{"index": 2}', None)):
+        if text is None:
+            record = json.loads(path.read_text())
+            path.write_text(json.dumps({**record, "metrics": None}))
+        else:
+            path.write_text(text)
+    report = run_sweep(load_sweep_spec(spec_path), out_dir=out, workers=1)
+    assert report["ran"] == 4 and _table(out) == table
+
+
+def test_resume_refuses_a_state_file_or_row_that_is_not_one(reference, tmp_path):
+    import shutil
+
+    spec_path, _, _ = reference
+    spec = load_sweep_spec(spec_path)
+    out = tmp_path / "bad_state"
+    shutil.copytree(spec_path.parent / "one", out)
+    (out / "sweep.json").write_text("[]")
+    with pytest.raises(ScenarioError, match=r"sweep.json is not a sweep's state \(a JSON object\); use another --out$"):
+        run_sweep(spec, out_dir=out, workers=1)
+    out = tmp_path / "dir_row"
+    shutil.copytree(spec_path.parent / "one", out)
+    (out / "rows" / "000000.json").unlink()
+    (out / "rows" / "000000.json").mkdir()
+    with pytest.raises(ScenarioError, match=r"rows/000000.json is not a regular file; remove it \(the row runs "
+                                            r"again\) or use another --out$"):
+        run_sweep(spec, out_dir=out, workers=1)
 
 
 def test_sigterm_midway_then_restart_runs_only_the_missing_rows(reference, tmp_path):
