@@ -211,6 +211,13 @@ def _replace_in(tmp_path, old, new, name="opendrive_geometry.xodr"):
      "s.yaml: path.opendrive: opendrive_hill.xodr: no road 7; roads in the file: 1"),
     (lambda tmp: {"file": "opendrive_hill.xodr", "road": 1, "lane": 1.5},
      "s.yaml: path.opendrive.lane: expected an integer, got 1.5"),
+    # Numbers that overflowed or allocated without bound (issue 24).
+    (lambda tmp: _replace_in(tmp, 'curvEnd="0.022222222222222223"', 'curvEnd="1e300"'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: planView/geometry[1]/spiral: attribute 'curvEnd' must be within "
+     "+-10, got '1e300'"),
+    (lambda tmp: _replace_in(tmp, '<geometry s="0.0" x="0.0"', '<geometry s="0.0" x="1e9"'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: planView/geometry[0]: attribute 'x' must be within +-1e+06, "
+     "got '1e9'"),
 ])
 def test_bad_input_is_one_pinned_line(tmp_path, make, expected):
     with pytest.raises(ScenarioError) as info:

@@ -48,7 +48,16 @@ class _Where:
         return OpenDriveError(": ".join(parts + [problem]))
 
 
-def _number(node: ET.Element, name: str, where: _Where, default: float | None = None) -> float:
+# Every number of a file: positions, lengths and coefficients beyond 1e6 are no road (the
+# scenario's own path.start is bounded by +-1e6 m, where float32 resolves 0.06 m), and they
+# overflowed or allocated without bound (a spiral's curvEnd of 1e300).
+NUMBER_ABS_MAX = 1e6
+# A curvature beyond 10 1/m (a 0.1 m radius) is no road either: the car turns no tighter than 4 m.
+CURVATURE_ABS_MAX_1PM = 10.0
+
+
+def _number(node: ET.Element, name: str, where: _Where, default: float | None = None,
+            abs_max: float = NUMBER_ABS_MAX) -> float:
     text = node.get(name)
     if text is None:
         if default is not None:
@@ -60,6 +69,8 @@ def _number(node: ET.Element, name: str, where: _Where, default: float | None = 
         raise where.error(f"attribute '{name}' is not a number: {shown(text)}") from None
     if not math.isfinite(value):
         raise where.error(f"attribute '{name}' must be finite, got {shown(text)}")
+    if abs(value) > abs_max:
+        raise where.error(f"attribute '{name}' must be within +-{abs_max:g}, got {shown(text)}")
     return value
 
 
@@ -97,9 +108,10 @@ def _geometry(node: ET.Element, where: _Where) -> Geometry:
     if child.tag == "line":
         shape = Line()
     elif child.tag == "arc":
-        shape = Arc(curvature_1pm=_number(child, "curvature", at))
+        shape = Arc(curvature_1pm=_number(child, "curvature", at, abs_max=CURVATURE_ABS_MAX_1PM))
     elif child.tag == "spiral":
-        shape = Spiral(curv_start_1pm=_number(child, "curvStart", at), curv_end_1pm=_number(child, "curvEnd", at))
+        shape = Spiral(curv_start_1pm=_number(child, "curvStart", at, abs_max=CURVATURE_ABS_MAX_1PM),
+                       curv_end_1pm=_number(child, "curvEnd", at, abs_max=CURVATURE_ABS_MAX_1PM))
     elif child.tag == "poly3":
         shape = Poly3(*(_number(child, name, at) for name in "abcd"))
     elif child.tag == "paramPoly3":
