@@ -24,6 +24,11 @@ DEFAULT_FRICTION = 0.9
 MAX_HORIZON = 100
 WEIGHT_MIN, WEIGHT_MAX = 1e-6, 1e8
 SAME_REASON = "same reason"   # why_min of a range whose two ends have one reason
+# The Gymnasium environment's preview (rcvsim.gym): 1000 points make an observation of 2007
+# values, and 1 km ahead covers 70 s at 50 kph; beyond either the request is a typo (10**9
+# points asked 16 GB, 1e20 m overflowed the path index).
+PREVIEW_POINTS_MAX = 1000
+PREVIEW_M_MAX = 1000.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -243,10 +248,32 @@ def bounds_markdown(limits: VehicleLimits | None = None) -> str:
               "| --- | --- | --- | --- |"]
     for fields, low, high, why in RELATIVE_BOUNDS:
         lines.append(f"| `{fields}` | {low} | {high} | {why} |")
+    lines += _other_inputs()
     lines += ["", "Sizes (path points, steps, file sizes) are budgeted where they are built; the MuJoCo",
               "road's wheel-surface mesh and prism chain refuse a road beyond their stated budgets",
               "(rcvsim/road/budget.py).", ""]
     return "\n".join(lines)
+
+
+def _other_inputs() -> list[str]:
+    """The rows of the inputs that are not scenario fields: OpenDRIVE files, sweep axes, the env."""
+    from rcvsim.opendrive.parse import CURVATURE_ABS_MAX_1PM, NUMBER_ABS_MAX   # noqa: PLC0415 - they import scenario
+    from rcvsim.sweep_spec import AXIS_NUMBER_ABS_MAX, AXIS_VALUES_MAX, INTEGER_SPAN_MAX   # noqa: PLC0415
+
+    return ["", "Other inputs:", "", "| input | range | why |", "| --- | --- | --- |",
+            f"| an OpenDRIVE file's numbers (positions, lengths, coefficients) | within ±{NUMBER_ABS_MAX:g} | "
+            "no road; beyond, they overflowed or allocated without bound |",
+            f"| an OpenDRIVE arc's or spiral's curvature | within ±{CURVATURE_ABS_MAX_1PM:g} 1/m | a 0.1 m radius; "
+            "the car turns no tighter than 4 m |",
+            f"| a sweep axis's generated numbers (range, linspace, uniform, integers) | within ±{AXIS_NUMBER_ABS_MAX:g} | "
+            "no scenario field takes more; beyond, the generators overflow |",
+            f"| a sweep axis's values | at most {AXIS_VALUES_MAX} | a sweep of more is a typo |",
+            f"| a sweep `integers` draw's span | at most {INTEGER_SPAN_MAX} integers | drawn from a list held in "
+            "memory |",
+            f"| the Gymnasium env's `preview_points` | 1 to {PREVIEW_POINTS_MAX} | an observation of "
+            f"{7 + 2 * PREVIEW_POINTS_MAX} values |",
+            f"| the Gymnasium env's `preview_m` | > 0 to {PREVIEW_M_MAX:g} m | 70 s ahead at 50 kph |",
+            "| the Gymnasium env's `reward_weights` | each finite and >= 0 | a RewardWeights |"]
 
 
 if __name__ == "__main__":

@@ -52,6 +52,7 @@ from gymnasium import spaces
 
 from mpc.types import Command, VehicleState
 from rcvsim.api import build_world, load_scenario
+from rcvsim.bounds import PREVIEW_M_MAX, PREVIEW_POINTS_MAX
 from rcvsim.controllers import make_controller
 from rcvsim.runner import ClosedLoop, RunResult
 from rcvsim.scenario import Scenario
@@ -60,11 +61,6 @@ ENV_ID = "rcvsim/PathFollowing-v0"
 STEERINGS = ("2ws", "4ws")
 FAILED_STATUSES = ("off_road", "diverged", "controller_failed")
 _BASE_FEATURES = 7
-# The preview's bounds: 1000 points make an observation of 2007 values, and 1 km ahead covers
-# 70 s at 50 kph; beyond either the request is a typo (10**9 points asked 16 GB, 1e20 m
-# overflowed the path index).
-PREVIEW_POINTS_MAX = 1000
-PREVIEW_M_MAX = 1000.0
 # The measured pose is projected within this arc length of the true pose's foot.
 _MEASURED_WINDOW_M = 5.0
 
