@@ -23,8 +23,32 @@ which would let the compiler reorder or fuse (FMA) the operations.
 
 from __future__ import annotations
 
+import sys
+
 import numba
 
-kernel = numba.njit(cache=True, error_model="numpy", nogil=True)
+_OPTIONS = dict(error_model="numpy", nogil=True)
+_cached = numba.njit(cache=True, **_OPTIONS)
+_uncached = numba.njit(cache=False, **_OPTIONS)
+# numba's words when neither the package's __pycache__ nor the user's cache folder is writable
+# (an install owned by another user, a read-only home).
+_NO_LOCATOR = "no locator available"
+_said_uncached: list[bool] = []
+
+
+def kernel(function):
+    """numba.njit with the settings above; where no cache folder is writable, the kernel is
+    compiled in every process instead (a few seconds at the first run's start), said once."""
+    try:
+        return _cached(function)
+    except RuntimeError as exc:
+        if _NO_LOCATOR not in str(exc):
+            raise
+    if not _said_uncached:
+        _said_uncached.append(True)
+        sys.stderr.write("note: no writable cache folder for the compiled MPC kernels (set NUMBA_CACHE_DIR to "
+                         "one); they are compiled anew in each process\n")
+    return _uncached(function)
+
 
 __all__ = ["kernel"]

@@ -205,3 +205,25 @@ def test_one_input_broadcasts_over_a_batch_of_states_as_in_numpy():
     dynamic = DynamicBicycle(params=params, four_wheel_steering=True)
     z = rng.normal(size=(4, 6)) + np.eye(6)[0] * 12.0
     assert np.array_equal(dynamic.derivatives(z, np.zeros(3)), dynamic.derivatives(z, np.zeros((4, 3))))
+
+
+def test_without_a_writable_cache_folder_the_kernels_compile_uncached_and_say_so_once(monkeypatch, capsys):
+    """A read-only install (another user's, a read-only home) made numba refuse to cache:
+    RuntimeError: cannot cache function ...: no locator available (issue 24)."""
+    import mpc.compiled as compiled
+
+    def refuse(function):
+        raise RuntimeError(f"cannot cache function {function.__name__!r}: no locator available for file 'x.py'")
+
+    monkeypatch.setattr(compiled, "_cached", refuse)
+    monkeypatch.setattr(compiled, "_said_uncached", [])
+
+    def twice(x):
+        return 2.0 * x
+
+    def thrice(x):
+        return 3.0 * x
+
+    assert compiled.kernel(twice)(1.5) == 3.0 and compiled.kernel(thrice)(1.5) == 4.5
+    assert capsys.readouterr().err == ("note: no writable cache folder for the compiled MPC kernels (set "
+                                       "NUMBA_CACHE_DIR to one); they are compiled anew in each process\n")
