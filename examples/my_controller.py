@@ -10,7 +10,7 @@ error dynamics s^2 + 2 zeta omega s + omega^2, so they are chosen from a natural
 a damping ratio and scaled with the speed: k_e = L omega^2 / v^2, k_psi = 2 zeta omega L / v.
 Speed: ax = a_ref + k_v (v_ref - vx) along the path's speed profile.
 
-The testbed constructs it with keyword arguments (README "Your own controller") and clips its
+The testbed constructs it with keyword arguments (docs/api.md, "Your own controller") and clips its
 commands to the vehicle's limits; this controller clips nothing itself.
 """
 

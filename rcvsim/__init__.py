@@ -1,6 +1,6 @@
 """rcvsim: a testbed for MPC path following with the KTH Research Concept Vehicle.
 
-The public API (README "Python API") is exported here lazily, so `python -m rcvsim` and the
+The public API (docs/api.md, "Python API") is exported here lazily, so `python -m rcvsim` and the
 light modules do not import MuJoCo, Rerun or matplotlib until they are used.
 """
 

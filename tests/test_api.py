@@ -1,4 +1,4 @@
-"""The public API (rcvsim top level, rcvsim.api): the README's example runs as written, and
+"""The public API (rcvsim top level, rcvsim.api): docs/api.md's example runs as written, and
 each entry point agrees with the command line's code path."""
 
 from __future__ import annotations
@@ -21,15 +21,15 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def _readme_example() -> str:
-    text = (REPO / "README.md").read_text()
+    text = (REPO / "docs" / "api.md").read_text()
     found = re.search(r"<!-- api-example -->\n```python\n(.*?)\n```", text, flags=re.S)
-    assert found, "README.md: no ```python block after <!-- api-example -->"
+    assert found, "docs/api.md: no ```python block after <!-- api-example -->"
     return found.group(1)
 
 
 def test_readme_api_example_runs(capsys):
-    """The block is compiled and executed from the README text itself."""
-    exec(compile(_readme_example(), str(REPO / "README.md"), "exec"), {"__name__": "readme_example"})
+    """The block is compiled and executed from the text of docs/api.md itself."""
+    exec(compile(_readme_example(), str(REPO / "docs" / "api.md"), "exec"), {"__name__": "readme_example"})
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 3
     # The first output a reader sees is a completed run (issue 28: it was a timeout): 60 m at

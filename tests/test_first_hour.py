@@ -140,9 +140,9 @@ def _readme_block(marker: str) -> str:
     import re
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (Path(__file__).resolve().parent.parent / "docs" / "cli.md").read_text()
     found = re.search(rf"<!-- {marker} -->\n *```python\n(.*?)\n *```", text, flags=re.S)
-    assert found, f"README.md: no ```python block after <!-- {marker} -->"
+    assert found, f"docs/cli.md: no ```python block after <!-- {marker} -->"
     import textwrap
 
     return textwrap.dedent(found.group(1))
@@ -169,7 +169,7 @@ def test_a_recording_is_checked_and_read_without_a_display_as_the_readme_says(tm
     stats = subprocess.run([str(rerun_cli), "rrd", "stats", "runs/sturn/run.rrd"], capture_output=True, text=True,
                            timeout=120)
     assert stats.returncode == 0 and "num_chunks = " in stats.stdout
-    exec(compile(_readme_block("rrd-example"), "README.md", "exec"), {"__name__": "readme_rrd"})
+    exec(compile(_readme_block("rrd-example"), "docs/cli.md", "exec"), {"__name__": "readme_rrd"})
     out = capsys.readouterr().out.splitlines()
     assert "/info/metrics rows=1 static=True timelines=[] cols=['TextDocument:media_type', 'TextDocument:text']" in out
     assert out[-1] == "100 steps, max ε 0.000 m"     # 3 s at 30 ms on the s-turn's straight start
@@ -182,13 +182,13 @@ def test_every_field_a_plugin_gets_is_documented_in_the_docstrings_and_the_readm
     from mpc.params import VehicleParams
     from mpc.types import Command, VehicleState
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    readme = (Path(__file__).resolve().parent.parent / "docs" / "api.md").read_text()
     table = readme[readme.index("**What a plug-in gets**"):readme.index("What the testbed does with the command")]
     for cls in (VehicleParams, VehicleState, Command):
         for field in dataclasses.fields(cls):
             short = field.name.replace("cornering_stiffness_rear_npr", "_rear_npr")
             assert field.name in cls.__doc__, f"{cls.__name__}.{field.name}: not in its docstring"
-            assert f"`{short}`" in table, f"{cls.__name__}.{field.name}: not in the README's plug-in table"
+            assert f"`{short}`" in table, f"{cls.__name__}.{field.name}: not in docs/api.md's plug-in table"
     assert "wheelbase_m" in VehicleParams.__doc__ and "`wheelbase_m`" in table
 
 

@@ -56,7 +56,7 @@ NOT_A_NUMBER = ("abc", "'5'", "[1, 2]", "{a: 1}", "true", "no", ".nan", ".inf", 
 NOT_AN_INTEGER = ("1.5", "abc", "[1]", "{a: 1}", "true", "1e1", ".nan", "~", "-1")
 NOT_A_STRING = ("1", "[a]", "{a: b}", "true", "1.5")
 NOT_A_BOOL = ("1", "'yes please'", "[true]", "{a: 1}", "2.0")
-# Values beyond the budgets (README "Budgets"): each is refused before any work.
+# Values beyond the budgets (docs/opendrive_roads.md, "Input rules and budgets"): each is refused before any work.
 OVER_BUDGET = ("path.spacing_m=1e-9", "duration_s=1e308", "duration_s=1e7", "mpc.ts_s=1e-6",
                "mpc.ts_s=1e-7", "mpc.hp=1000000", "controllers.dynamic-4ws.hp=400000",
                "plant.mujoco.timestep_s=1e-9", "plant.bicycle.step_s=1e-9", "noise.rtk_m=1e308",

@@ -149,9 +149,9 @@ def test_readme_gym_example_runs(capsys):
     import re
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (Path(__file__).resolve().parent.parent / "docs" / "api.md").read_text()
     block = re.search(r"### Gymnasium environment.*?```python\n(.*?)\n```", text, flags=re.S).group(1)
-    exec(compile(block, "README.md", "exec"), {"__name__": "readme_gym_example"})
+    exec(compile(block, "docs/api.md", "exec"), {"__name__": "readme_gym_example"})
     status, deviation = capsys.readouterr().out.split()
     assert status == "completed" and float(deviation) < 0.2
 
