@@ -250,6 +250,7 @@ def render_markdown(rows: list[dict], *, command: str) -> str:
             cells.append(text)
         lines.append(f"| {controller} | {thesis[2]:.2f} | ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f} | "
                      + " | ".join(cells) + " |")
-    lines += ["", "Why cells differ from the thesis, and the real vehicle with delays (Table 4.4, claim 5): "
+    lines += ["", "Why cells differ from the thesis, which change moved which cell each time this table changed "
+              "(its section \"What moved\"), and the real vehicle with delays (Table 4.4, claim 5): "
               "[reproduction_notes.md](reproduction_notes.md)."]
     return "\n".join(lines) + "\n"
