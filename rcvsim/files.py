@@ -1,9 +1,12 @@
-"""Atomic file writes: a reader never sees a half-written output file.
+"""Atomic, durable file writes: a reader never sees a half-written output file.
 
 Each file is written to a hidden temporary file next to it and moved in place with one
 os.replace, so an interruption at any point leaves the previous file (or none) or the complete
-new one; the temporary file is removed on every error. Any OSError (a full disk, a vanished
-directory, a permission) becomes an OutputError whose one-line message names the file.
+new one; the temporary file is removed on every error. Before the rename publishes it the file's
+data is flushed to the disk (fsync), and the directory is flushed after it: without that, a
+power loss can leave a renamed but empty file, since the rename may reach the disk before the
+data. Any OSError (a full disk, a vanished directory, a permission) becomes an OutputError whose
+one-line message names the file.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ def write_bytes_atomic(path: FilePath, data: bytes) -> None:
         os.chmod(tmp, 0o644)  # mkstemp makes files private; outputs are ordinary files
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
-        os.replace(tmp, path)
+        publish(FilePath(tmp), path)
     except BaseException as exc:
         if tmp is not None:
             try:
@@ -41,6 +44,32 @@ def write_bytes_atomic(path: FilePath, data: bytes) -> None:
         if isinstance(exc, OSError):
             raise OutputError(_lost(path, exc)) from None
         raise
+
+
+def publish(partial: FilePath, path: FilePath) -> None:
+    """Move a complete file written at `partial` (another name in the same directory) to `path`,
+    durably: the data is on the disk before the rename, and the rename before this returns.
+    OSError propagates (the caller decides what an unpublished file means)."""
+    with open(partial, "rb") as handle:
+        os.fsync(handle.fileno())
+    os.replace(partial, path)
+    _fsync_directory(FilePath(path).parent)
+
+
+def _fsync_directory(directory: FilePath) -> None:
+    # A directory's entry (the rename) is only durable once the directory itself is flushed.
+    # Some file systems cannot open or fsync a directory (EINVAL/EBADF/EACCES): the data is
+    # then as durable as that file system makes renames.
+    try:
+        fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_text_atomic(path: FilePath, text: str) -> None:

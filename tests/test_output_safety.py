@@ -199,6 +199,27 @@ def test_atomic_writes_leave_the_previous_file_on_failure(tmp_path, monkeypatch)
     assert json.loads(target.read_text()) == {"a": 1} and _files(tmp_path) == {"metrics.json"}
 
 
+def test_a_published_file_is_on_the_disk_before_its_rename_and_the_rename_after(tmp_path, monkeypatch):
+    """Durability: without the fsyncs a power loss can leave a renamed but empty metrics.json
+    (the rename may reach the disk before the data)."""
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd):
+        events.append(("fsync", "dir" if os.path.isdir(f"/proc/self/fd/{fd}") else "file"))
+        real_fsync(fd)
+
+    def replace(src, dst):
+        events.append(("replace", Path(dst).name))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(rcvsim.files.os, "fsync", fsync)
+    monkeypatch.setattr(rcvsim.files.os, "replace", replace)
+    rcvsim.files.write_json_atomic(tmp_path / "metrics.json", {"a": 1})
+    assert events == [("fsync", "file"), ("replace", "metrics.json"), ("fsync", "dir")]
+    assert json.loads((tmp_path / "metrics.json").read_text()) == {"a": 1}
+
+
 def test_sigint_is_held_during_an_osqp_solve():
     """OSQP swallows SIGINT and prints 'Solver interrupted'; blocked during the solve, the
     signal reaches Python's handler only after it."""
@@ -257,7 +278,7 @@ def test_recording_that_cannot_be_moved_in_place_leaves_no_partial_file(tmp_path
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(src), None, str(dst))
         original(src, dst)
 
-    monkeypatch.setattr(rcvsim.review.recording.os, "replace", replace)
+    monkeypatch.setattr(rcvsim.files.os, "replace", replace)
     out = tmp_path / "run"
     assert main(["run", "uturn", *SHORT, "--rerun", "--out", str(out)]) == 1
     assert capsys.readouterr().err == (f"error: {out}/run.rrd: not written (No space left on device); "

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -35,6 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mpc.params import VehicleParams
+from rcvsim.files import publish
 from rcvsim.review.car_geometry import (
     CORNERS,
     CarGeometry,
@@ -246,7 +246,7 @@ class RerunRecorder:
         rec.disconnect()
         if self._partial is not None and self._path is not None:
             try:
-                os.replace(self._partial, self._path)
+                publish(self._partial, self._path)
             except OSError:   # no partial file may outlive a failed finish
                 self._partial.unlink(missing_ok=True)
                 raise

@@ -24,6 +24,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from mpc.params import VehicleParams
+from rcvsim.files import publish
 from rcvsim.review.car_geometry import chassis_pose_on_surface
 
 DEFAULT_WIDTH_PX = 640
@@ -259,7 +260,7 @@ class VideoRecorder:
         self._writer.close()
         self._writer = None
         try:
-            os.replace(self._partial, self._path)
+            publish(self._partial, self._path)
         except OSError:   # no partial file may outlive a failed finish
             self._partial.unlink(missing_ok=True)
             raise
