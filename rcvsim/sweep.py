@@ -32,7 +32,7 @@ from rcvsim.files import write_json_atomic, write_text_atomic
 from rcvsim.metrics import STATUSES
 from rcvsim.numbers import PATH_CHARS_MAX, cut
 from rcvsim.sweep_engines import run_rows
-from rcvsim.sweep_spec import Combination, SweepSpec
+from rcvsim.sweep_spec import Combination, SweepSpec, file_digest
 
 STATE_FILE = "sweep.json"
 # A row's status: a run's, or error (the row could not run).
@@ -90,7 +90,8 @@ def _prepare(out_dir: FilePath, *, spec: SweepSpec, total: int) -> FilePath:
     """Create out_dir, or check that it holds this spec's sweep; return the rows directory."""
     shown = cut(str(out_dir), limit=PATH_CHARS_MAX)
     state_path = out_dir / STATE_FILE
-    state = {"fingerprint": spec.fingerprint(), "spec": str(spec.source), "combinations": total}
+    state = {"fingerprint": spec.fingerprint(), "spec": str(spec.source), "combinations": total,
+             "inputs": _input_digests(spec, shown_out=shown)}
     try:
         if out_dir.exists() and not out_dir.is_dir():
             raise ScenarioError(f"--out {shown}: exists and is not a directory")
@@ -105,6 +106,7 @@ def _prepare(out_dir: FilePath, *, spec: SweepSpec, total: int) -> FilePath:
             if previous.get("fingerprint") != state["fingerprint"]:
                 raise ScenarioError(f"--out {shown}: holds a sweep of another spec (its scenario, set or axes "
                                     f"differ); use another --out")
+            _check_inputs_unchanged(previous.get("inputs"), state["inputs"], shown_out=shown)
         elif out_dir.is_dir() and any(out_dir.iterdir()):
             raise ScenarioError(f"--out {shown}: directory is not empty and holds no sweep ({STATE_FILE})")
         (out_dir / ROWS_DIR).mkdir(parents=True, exist_ok=True)
@@ -112,6 +114,35 @@ def _prepare(out_dir: FilePath, *, spec: SweepSpec, total: int) -> FilePath:
         raise ScenarioError(f"--out {shown}: cannot create directory ({exc.strerror or exc})") from None
     write_json_atomic(state_path, state)
     return out_dir / ROWS_DIR
+
+
+def _input_digests(spec: SweepSpec, *, shown_out: str) -> dict[str, str]:
+    """{file path: sha256} of every file the rows read (SweepSpec.input_files)."""
+    digests = {}
+    for path in spec.input_files:
+        try:
+            digests[str(path)] = file_digest(path)
+        except OSError as exc:
+            raise ScenarioError(f"--out {shown_out}: cannot read the sweep's input {cut(str(path), limit=PATH_CHARS_MAX)} "
+                                f"({exc.strerror or exc.__class__.__name__})") from None
+    return digests
+
+
+def _check_inputs_unchanged(previous: Any, current: dict[str, str], *, shown_out: str) -> None:
+    """Rows already on disk were made from the inputs sweep.json recorded: a restart after a
+    recording or a plug-in changed would mix rows of two inputs in one table."""
+    if not isinstance(previous, dict):
+        raise ScenarioError(f"--out {shown_out}: {STATE_FILE} records no input hashes (a sweep begun by an older "
+                            f"rcvsim); use another --out")
+    for path, digest in current.items():
+        if path in previous and previous[path] != digest:
+            raise ScenarioError(f"--out {shown_out}: {cut(path, limit=PATH_CHARS_MAX)} changed since this sweep "
+                                f"began (its content hash differs); restore it, or use another --out for the new "
+                                f"content")
+    if set(previous) != set(current):
+        changed = sorted(set(previous) ^ set(current))
+        raise ScenarioError(f"--out {shown_out}: the sweep now reads other input files than when it began "
+                            f"({cut(changed[0], limit=PATH_CHARS_MAX)}); use another --out")
 
 
 def _row_name(index: int) -> str:

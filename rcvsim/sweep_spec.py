@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.util
 import itertools
 import json
 import math
@@ -96,6 +97,10 @@ class SweepSpec:
     controller: str
     plant: str
     write_runs: bool = False
+    # Every file a row reads besides the scenario (recorded paths, OpenDRIVE roads, plug-in
+    # sources), resolved: a restart checks their content (rcvsim.sweep), since a row's result
+    # depends on them as much as on the scenario's text.
+    input_files: tuple[FilePath, ...] = ()
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -174,9 +179,52 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     group_by = _names(top, "group_by", choices=names, what="axis",
                       default=[n for n in names if n != "seed"], allow_empty=True)
     figures = _figures(top, metrics=metrics, axes=axes)
+    input_files = _input_files(scenario_name, base=base, scenario=scenario, controller=controller, axes=axes)
     return SweepSpec(source=source, scenario=scenario_name, scenario_text=scenario_text, base_overrides=base,
                      axes=axes, metrics=metrics, group_by=group_by, figures=figures,
-                     controller=controller, plant=plant, write_runs=top.boolean("write_runs", False))
+                     controller=controller, plant=plant, write_runs=top.boolean("write_runs", False),
+                     input_files=input_files)
+
+
+def _input_files(scenario_name: str, *, base: tuple[str, ...], scenario, controller: str,
+                 axes: tuple[tuple[str, tuple[Any, ...]], ...]) -> tuple[FilePath, ...]:
+    """The data files of the base scenario and of every path axis value, and the plug-ins'
+    sources, in a stable order without repeats."""
+    files = list(_data_files(scenario))
+    controllers = [controller]
+    for name, values in axes:
+        if name == "controller":
+            controllers += list(values)
+        elif name.startswith("path."):     # an axis may switch the recording or the road file
+            for value in values:
+                files += _data_files(load_scenario(scenario_name, overrides=base + (override_text(name, value),)))
+    files += [f for f in (_plugin_source(c) for c in controllers) if f is not None]
+    return tuple(dict.fromkeys(f.resolve() for f in files))
+
+
+def _data_files(scenario) -> list[FilePath]:
+    return [f for f in (scenario.path.csv_file, scenario.path.opendrive_file) if f is not None]
+
+
+def _plugin_source(controller: str) -> FilePath | None:
+    """The source file of a plug-in spec (FILE.py:NAME, or MODULE:NAME's module file); None for
+    a built-in controller. _check_controller has imported it already."""
+    if not is_plugin_spec(controller):
+        return None
+    where = controller.rpartition(":")[0]
+    if where.endswith(".py") or "/" in where or "\\" in where:
+        return FilePath(where)
+    found = importlib.util.find_spec(where)
+    return FilePath(found.origin) if found is not None and found.origin not in (None, "built-in", "frozen") else None
+
+
+def file_digest(path: FilePath) -> str:
+    """sha256 of a file's content, read in blocks (a recording may be large)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _base_overrides(top: Fields) -> tuple[str, ...]:

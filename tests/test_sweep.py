@@ -296,6 +296,40 @@ def test_a_changed_spec_is_refused_on_restart(tmp_path, capsys):
                                        f"set or axes differ); use another --out\n")
 
 
+def test_a_changed_data_file_or_plug_in_is_refused_on_restart(tmp_path, capsys):
+    """Issue 24: a restart after the scenario's CSV changed mixed rows of two inputs in one table."""
+    import math
+
+    out = tmp_path / "out"
+    _write(tmp_path / "drive.csv", "x,y\n" + "".join(f"{0.5 * i},{2.0 * math.sin(0.01 * i)}\n" for i in range(120)))
+    _write(tmp_path / "road.yaml", "path: {csv: {file: drive.csv, columns: xy}}\nspeed_mps: 5\n")
+    _write(tmp_path / "ctl.py", (REPO / "examples" / "my_controller.py").read_text())
+    spec = _write(tmp_path / "s.yaml", "scenario: road.yaml\nplant: bicycle\nset: {duration_s: 0.1}\n"
+                                       "controller: ctl.py:Controller\naxes: {seed: [1]}\nmetrics: [steps]\n")
+    command = ["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]
+    cwd = os.getcwd()
+    os.chdir(tmp_path)       # the plug-in file is relative to the working directory
+    try:
+        assert main(command) == 0
+        inputs = json.loads((out / "sweep.json").read_text())["inputs"]
+        assert sorted(Path(p).name for p in inputs) == ["ctl.py", "drive.csv"]
+        assert main(command) == 0                  # unchanged: the restart reuses the row
+        with open(tmp_path / "drive.csv", "a") as handle:
+            handle.write("60.5,0.2\n")
+        assert main(command) == 2
+        assert capsys.readouterr().err == (f"error: --out {out}: {(tmp_path / 'drive.csv').resolve()} changed since "
+                                           f"this sweep began (its content hash differs); restore it, or use another "
+                                           f"--out for the new content\n")
+        state = json.loads((out / "sweep.json").read_text())
+        del state["inputs"]
+        (out / "sweep.json").write_text(json.dumps(state))
+        assert main(command) == 2
+        assert capsys.readouterr().err == (f"error: --out {out}: sweep.json records no input hashes (a sweep begun "
+                                           f"by an older rcvsim); use another --out\n")
+    finally:
+        os.chdir(cwd)
+
+
 def test_progress_on_a_terminal_only():
     class Terminal(io.StringIO):
         def isatty(self) -> bool:
