@@ -142,3 +142,41 @@ def test_piecewise_cubic_values_and_derivatives():
     assert v == pytest.approx([1.0, 1.5, 2.0 + 0.2 - 0.04 + 0.008])
     assert d == pytest.approx([0.0, 0.1, 0.1 - 0.04 + 0.012])
     assert dd == pytest.approx([0.0, 0.0, -0.02 + 0.012])
+
+
+def test_a_plan_view_evaluates_every_record_as_the_record_itself_does():
+    """The batched line/arc evaluation (a road of 100 000 records built in minutes with a call
+    per record) against Record.evaluate per record, on a mixed plan view with heading offsets
+    (headings crossing ±pi). Tolerance 1e-9 m / rad: the two differ only in numpy's vector
+    sin/cos against the scalar ones (a few ulps of a ~1 rad argument, times 1/k up to 1e3 m)."""
+    from rcvsim.opendrive.write import plan_view
+
+    pieces = [(Line(), 7.0), (Arc(0.05), 40.0), (Spiral(0.05, -0.02), 15.0), (Arc(-0.02), 90.0),
+              (Arc(0.0), 5.0), (Poly3(0.0, 0.0, 0.002, -0.00001), 20.0), (Arc(0.1), 70.0), (Line(), 3.0)]
+    geometries = plan_view(pieces, x_m=10.0, y_m=-4.0, hdg_rad=3.0)
+    view = PlanView(geometries, length_m=sum(length for _, length in pieces))
+    s = np.linspace(-1.0, view.length_m + 1.0, 4001)
+    batched = np.stack(view.evaluate(s))
+    starts = view.record_starts_s_m()
+    j = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(starts) - 1)
+    each = np.empty_like(batched)
+    for i, value in enumerate(s):
+        record = view.records[j[i]]
+        u = np.clip(value - record.g.s_m, 0.0, record.g.length_m)
+        each[:, i] = [float(v[0]) for v in record.evaluate(np.array([u]))]
+    assert np.max(np.abs(batched - each)) < 1e-9
+    assert np.allclose(view.curvature_slope(s)[j == 2], (-0.02 - 0.05) / 15.0)
+    assert np.all(view.curvature_slope(s)[np.isin(j, [0, 1, 3, 4, 6, 7])] == 0.0)
+
+
+def test_record_groups_match_a_mask_per_record():
+    from rcvsim.opendrive.profiles import record_groups
+
+    rng = np.random.default_rng(3)
+    starts = np.cumsum(rng.uniform(0.1, 3.0, 200))
+    s = rng.uniform(-5.0, starts[-1] + 5.0, 3000)
+    j = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(starts) - 1)
+    expected = [(int(k), np.nonzero(j == k)[0]) for k in np.unique(j)]
+    got = record_groups(starts, s)
+    assert [k for k, _ in got] == [k for k, _ in expected]
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(got, expected))

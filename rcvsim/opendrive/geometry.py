@@ -18,6 +18,7 @@ GAP_TOLERANCE_M and HEADING_TOLERANCE_RAD) and that the records cover the road's
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 from scipy.special import fresnel
@@ -195,6 +196,48 @@ class Record:
         return (self.evaluate(b)[3] - self.evaluate(a)[3]) / (b - a)
 
 
+class _SimpleRecords:
+    """The line and arc records of a plan view as arrays, evaluated for many records at once
+    (a road may hold 100 000 records; a Python call per record cost most of its set-up)."""
+
+    def __init__(self, records: Sequence[Record]) -> None:
+        self.is_simple = np.array([isinstance(r.g.shape, (Line, Arc)) for r in records])
+        self.x_m = np.array([r.g.x_m for r in records])
+        self.y_m = np.array([r.g.y_m for r in records])
+        self.hdg_rad = np.array([r.g.hdg_rad + r.hdg_offset_rad for r in records])
+        # cos and sin of each start heading as Record.evaluate computes them (math, per record)
+        self.cos_hdg = np.array([math.cos(h) for h in self.hdg_rad])
+        self.sin_hdg = np.array([math.sin(h) for h in self.hdg_rad])
+        self.curvature_1pm = np.array([r.g.shape.curvature_1pm if isinstance(r.g.shape, Arc) else 0.0
+                                       for r in records])
+        self.length_m = np.array([r.g.length_m for r in records])
+
+    def evaluate(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(4, M) x, y, heading, curvature of line/arc records k (M,) at u (M,) from their
+        starts (clipped into each record), with Record.evaluate's formulas."""
+        u = np.clip(u, 0.0, self.length_m[k])
+        h, curv = self.hdg_rad[k], self.curvature_1pm[k]
+        x = self.x_m[k] + self.cos_hdg[k] * u
+        y = self.y_m[k] + self.sin_hdg[k] * u
+        bent = curv != 0.0
+        if np.any(bent):
+            kb, hb, ub = curv[bent], h[bent], u[bent]
+            x[bent] = self.x_m[k][bent] + (np.sin(hb + kb * ub) - self.sin_hdg[k][bent]) / kb
+            y[bent] = self.y_m[k][bent] - (np.cos(hb + kb * ub) - self.cos_hdg[k][bent]) / kb
+        return np.stack([x, y, h + curv * u, curv])
+
+
+def _simple_or_each(records: Sequence[Record], u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y, heading) of each record at its own u (one value per record)."""
+    simple = _SimpleRecords(records)
+    out = np.empty((4, len(records)))
+    at = np.nonzero(simple.is_simple)[0]
+    out[:, at] = simple.evaluate(at, u[at])
+    for i in np.nonzero(~simple.is_simple)[0]:
+        out[:, i] = [float(v[0]) for v in records[i].evaluate(np.array([u[i]]))]
+    return out[0], out[1], out[2]
+
+
 def join_offset(*, end: tuple[float, float, float], start: tuple[float, float, float]
                 ) -> tuple[float, float, float]:
     """How a piece starting at pose `start` (x, y, heading) continues one ending at `end`:
@@ -210,21 +253,26 @@ class PlanView:
     """A road's reference line: s in [0, length_m] -> position, heading (unwrapped), curvature."""
 
     def __init__(self, geometries: tuple[Geometry, ...], *, length_m: float) -> None:
+        raw = [Record(g) for g in geometries]
+        # Each record's pose at its start and its end, without heading offsets, in one batch:
+        # a road of 100 000 records spent most of its set-up in two calls per record.
+        starts = _simple_or_each(raw, np.zeros(len(raw)))
+        ends = _simple_or_each(raw, np.array([g.length_m for g in geometries]))
         records: list[Record] = []
+        offset = 0.0
         for i, g in enumerate(geometries):
             if i == 0:
                 if abs(g.s_m) > S_TOLERANCE_M:
                     raise GeometryError(f"planView/geometry[0]: attribute 's' must be 0, got {g.s_m:g}")
-                records.append(Record(g))
+                records.append(raw[0])
                 continue
             prev = records[-1]
             end_s = prev.g.s_m + prev.g.length_m
             if abs(g.s_m - end_s) > S_TOLERANCE_M:
                 raise GeometryError(f"planView/geometry[{i}]: attribute 's' is {g.s_m:.6g} but geometry[{i - 1}] "
                                     f"ends at s {end_s:.6g}")
-            ex, ey, eh, _ = (float(v[0]) for v in prev.evaluate(np.array([prev.g.length_m])))
-            start = Record(g)
-            sx, sy, sh, _ = (float(v[0]) for v in start.evaluate(np.array([0.0])))
+            ex, ey, eh = ends[0][i - 1], ends[1][i - 1], ends[2][i - 1] + prev.hdg_offset_rad
+            sx, sy, sh = starts[0][i], starts[1][i], starts[2][i]
             offset, gap, miss = join_offset(end=(ex, ey, eh), start=(sx, sy, sh))
             if gap > GAP_TOLERANCE_M:
                 raise GeometryError(f"planView/geometry[{i}]: starts {gap:.3f} m from where geometry[{i - 1}] "
@@ -234,7 +282,7 @@ class PlanView:
                 raise GeometryError(f"planView/geometry[{i}]: starts at heading {sh:.6f} rad, geometry[{i - 1}] "
                                     f"({prev.g.kind}) ends at {eh - offset:.6f} rad; the tolerance is "
                                     f"{HEADING_TOLERANCE_RAD:g} rad")
-            records.append(Record(g, hdg_offset_rad=offset))
+            records.append(raw[i] if offset == 0.0 else Record(g, hdg_offset_rad=offset))
         end_s = records[-1].g.s_m + records[-1].g.length_m
         if abs(end_s - length_m) > S_TOLERANCE_M:
             raise GeometryError(f"planView: the geometry records end at s {end_s:.6g}, the road's length "
@@ -242,24 +290,35 @@ class PlanView:
         self.records = tuple(records)
         self.length_m = float(length_m)
         self._starts = np.array([r.g.s_m for r in records])
+        self._simple = _SimpleRecords(records)
 
     def evaluate(self, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, heading, curvature), each shaped like s_m; s_m clipped into each record."""
         s = np.asarray(s_m, dtype=float).reshape(-1)
         out = np.empty((4, s.size))
-        for k, idx in record_groups(self._starts, s):
-            record = self.records[k]
-            u = np.clip(s[idx] - record.g.s_m, 0.0, record.g.length_m)
-            out[:, idx] = np.stack(record.evaluate(u))
+        j = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self.records) - 1)
+        simple = self._simple.is_simple[j]
+        if np.any(simple):
+            at = np.nonzero(simple)[0]
+            out[:, at] = self._simple.evaluate(j[at], s[at] - self._starts[j[at]])
+        if not np.all(simple):
+            rest = np.nonzero(~simple)[0]
+            for k, idx in record_groups(self._starts, s[rest]):
+                record = self.records[k]
+                u = np.clip(s[rest[idx]] - record.g.s_m, 0.0, record.g.length_m)
+                out[:, rest[idx]] = np.stack(record.evaluate(u))
         shape = np.shape(s_m)
         return tuple(row.reshape(shape) for row in out)
 
     def curvature_slope(self, s_m: np.ndarray) -> np.ndarray:
         s = np.asarray(s_m, dtype=float).reshape(-1)
-        out = np.empty(s.size)
-        for k, idx in record_groups(self._starts, s):
+        out = np.zeros(s.size)        # lines and arcs: constant curvature
+        j = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self.records) - 1)
+        rest = np.nonzero(~self._simple.is_simple[j])[0]
+        for k, idx in record_groups(self._starts, s[rest]):
             record = self.records[k]
-            out[idx] = record.curvature_slope(np.clip(s[idx] - record.g.s_m, 0.0, record.g.length_m))
+            at = rest[idx]
+            out[at] = record.curvature_slope(np.clip(s[at] - record.g.s_m, 0.0, record.g.length_m))
         return out.reshape(np.shape(s_m))
 
     def record_starts_s_m(self) -> np.ndarray:

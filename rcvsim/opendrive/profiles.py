@@ -17,7 +17,11 @@ def record_groups(starts_s_m: np.ndarray, s: np.ndarray) -> list[tuple[int, np.n
     starts_s_m[k] (increasing) to the next start; an s before the first start goes to the first
     record, one past the last start to the last."""
     j = np.clip(np.searchsorted(starts_s_m, s, side="right") - 1, 0, len(starts_s_m) - 1)
-    return [(int(k), np.nonzero(j == k)[0]) for k in np.unique(j)]
+    # One stable sort, then split: a mask per record (j == k) cost records x points, minutes
+    # for a road of 100 000 records.
+    order = np.argsort(j, kind="stable")
+    records, first = np.unique(j[order], return_index=True)
+    return [(int(k), group) for k, group in zip(records, np.split(order, first[1:]))]
 
 
 class PiecewiseCubic:
