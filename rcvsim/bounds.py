@@ -258,6 +258,7 @@ def bounds_markdown(limits: VehicleLimits | None = None) -> str:
 def _other_inputs() -> list[str]:
     """The rows of the inputs that are not scenario fields: OpenDRIVE files, sweep axes, the env."""
     from rcvsim.opendrive.parse import CURVATURE_ABS_MAX_1PM, NUMBER_ABS_MAX   # noqa: PLC0415 - they import scenario
+    from rcvsim.opendrive.value_bounds import PROFILE_BOUNDS   # noqa: PLC0415
     from rcvsim.sweep_spec import AXIS_NUMBER_ABS_MAX, AXIS_VALUES_MAX, INTEGER_SPAN_MAX   # noqa: PLC0415
 
     return ["", "Other inputs:", "", "| input | range | why |", "| --- | --- | --- |",
@@ -265,6 +266,8 @@ def _other_inputs() -> list[str]:
             "no road; beyond, they overflowed or allocated without bound |",
             f"| an OpenDRIVE arc's or spiral's curvature | within ±{CURVATURE_ABS_MAX_1PM:g} 1/m | a 0.1 m radius; "
             "the car turns no tighter than 4 m |",
+            *(f"| an OpenDRIVE road's {b.what} (the cubic's extremes over each record) | {b.low:g} to {b.high:g} | "
+              f"{b.why} |" for b in PROFILE_BOUNDS),
             f"| a sweep axis's generated numbers (range, linspace, uniform, integers) | within ±{AXIS_NUMBER_ABS_MAX:g} | "
             "no scenario field takes more; beyond, the generators overflow |",
             f"| a sweep axis's values | at most {AXIS_VALUES_MAX} | a sweep of more is a typo |",

@@ -22,6 +22,7 @@ from rcvsim.cli import main
 from rcvsim.config import ScenarioError
 from rcvsim.opendrive import ChainError, OpenDriveError, OpenDriveSurface, load_opendrive_path
 from rcvsim.opendrive.geometry import Record
+from rcvsim.opendrive.parse import read_opendrive
 from rcvsim.opendrive.records import Arc, Lane, LaneSection, Line, Link, RoadRecord
 from rcvsim.opendrive.write import constant, opendrive_xml, plan_view, vertical_curves
 from rcvsim.road.centreline import COLUMNS
@@ -218,11 +219,28 @@ def _replace_in(tmp_path, old, new, name="opendrive_geometry.xodr"):
     (lambda tmp: _replace_in(tmp, '<geometry s="0.0" x="0.0"', '<geometry s="0.0" x="1e9"'),
      "s.yaml: path.opendrive: bad.xodr: road 7: planView/geometry[0]: attribute 'x' must be within +-1e+06, "
      "got '1e9'"),
+    # Profiles whose numbers are small but whose cubics are no road (issue 24).
+    (lambda tmp: _replace_in(tmp, '<width sOffset="0.0" a="3.5" b="0.0" c="0.0" d="0.0"/>',
+                             '<width sOffset="0.0" a="3.5" b="0.0" c="0.0" d="1e-4"/>'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: lanes/laneSection[0]/lane[id=1]/width[0]: lane width reaches "
+     "{width} over s 0 to {length}; allowed -0.001 to 20 (a 5 m lane is wide; 20 m is no lane)"),
+    (lambda tmp: _replace_in(tmp, '<laneOffset s="0.0" a="0.25"', '<laneOffset s="0.0" a="1e6"'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: lanes/laneOffset[0]: laneOffset reaches 1e+06 over s 0 to "
+     "{length}; allowed -100 to 100 (the lanes' shift from the reference line)"),
+    (lambda tmp: _replace_in(tmp, '<elevation s="60.0" a="0.44999999999999996" b="0.03"',
+                             '<elevation s="60.0" a="0.44999999999999996" b="100"'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: elevationProfile/elevation[2]: elevation slope (grade) reaches 100 "
+     "over s 60 to 120; allowed -0.5 to 0.5 (the steepest public roads are ~40 %)"),
+    (lambda tmp: _replace_in(tmp, '<superelevation s="70.0" a="-0.04"', '<superelevation s="70.0" a="-1.5"'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: lateralProfile/superelevation[2]: superelevation reaches -1.5 over "
+     "s 70 to 105; allowed -0.6 to 0.6 (banked race tracks reach 0.58 rad (33 deg))"),
 ])
 def test_bad_input_is_one_pinned_line(tmp_path, make, expected):
     with pytest.raises(ScenarioError) as info:
         make_path(_scenario(tmp_path, make(tmp_path)), load_vehicle_params())
-    assert str(info.value) == expected.format(tmp=tmp_path)
+    length = read_opendrive(DATA / "opendrive_geometry.xodr").roads["7"].length_m
+    assert str(info.value) == expected.format(tmp=tmp_path, length=f"{length:g}",
+                                              width=f"{3.5 + 1e-4 * length ** 3:.6g}")
 
 
 def test_bad_scenario_keys_are_one_pinned_line(tmp_path):

@@ -180,3 +180,23 @@ def test_record_groups_match_a_mask_per_record():
     got = record_groups(starts, s)
     assert [k for k, _ in got] == [k for k, _ in expected]
     assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(got, expected))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_cubic_range_is_the_dense_sampling_extremes(seed):
+    """The exact extremes of a cubic (and of its slope) over a stretch against 20 001 samples
+    (which can only be inside the exact range, by at most the sampling's error ~ slope x 1e-4 L)."""
+    from rcvsim.opendrive.records import Cubic
+    from rcvsim.opendrive.value_bounds import cubic_range
+
+    rng = np.random.default_rng(seed)
+    record = Cubic(s_m=5.0, a=rng.normal(), b=rng.normal(), c=rng.normal() * 0.1, d=rng.normal() * 0.01)
+    length = float(rng.uniform(1.0, 30.0))
+    t = np.linspace(0.0, length, 20001)
+    value = record.a + t * (record.b + t * (record.c + t * record.d))
+    slope = record.b + t * (2.0 * record.c + 3.0 * t * record.d)
+    for derivative, sampled in ((False, value), (True, slope)):
+        low, high = cubic_range(record, length_m=length, derivative=derivative)
+        step = np.max(np.abs(np.diff(sampled)))
+        assert low <= sampled.min() + 1e-12 and high >= sampled.max() - 1e-12
+        assert sampled.min() - low <= step and high - sampled.max() <= step

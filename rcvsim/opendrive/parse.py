@@ -19,6 +19,7 @@ import xml.etree.ElementTree as ET
 from rcvsim.numbers import cut, shown
 from rcvsim.opendrive.records import (Arc, Cubic, Geometry, Lane, LaneSection, Line, Link, OpenDriveFile,
                                       ParamPoly3, Poly3, RoadRecord, Spiral)
+from rcvsim.opendrive.value_bounds import check_road_profiles
 
 # A 5 km road with lanes and profiles is ~0.1 MB; CARLA's largest town maps are ~30 MB.
 XODR_BYTES_MAX = 256 << 20
@@ -218,13 +219,15 @@ def _road(node: ET.Element, file_name: str, ignored: collections.Counter) -> Roa
     for i in range(1, len(sections)):
         if sections[i].s_m < sections[i - 1].s_m:
             raise where.error(f"lanes/laneSection[{i}]: starts at s {sections[i].s_m:g}, before the previous one")
-    return RoadRecord(
+    road = RoadRecord(
         id=road_id, length_m=length, geometries=geometries,
         elevation=_sorted_records(elevation, where.at("elevationProfile")),
         superelevation=_sorted_records(superelevation, where.at("lateralProfile")),
         lane_offsets=_sorted_records(lane_offsets, where.at("lanes/laneOffset")), lane_sections=sections,
         predecessor=_link(link.find("predecessor") if link is not None else None, where.at("link/predecessor")),
         successor=_link(link.find("successor") if link is not None else None, where.at("link/successor")))
+    check_road_profiles(road, error=lambda element, problem: where.at(element).error(problem))
+    return road
 
 
 def read_opendrive(path: pathlib.Path) -> OpenDriveFile:
