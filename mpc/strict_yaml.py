@@ -3,7 +3,9 @@
 It lives in `mpc` because `mpc` must not import `rcvsim`; rcvsim's scenario loader imports it.
 On top of PyYAML's safe loader it:
 
-* refuses anchors and aliases (an alias bomb would otherwise expand to gigabytes);
+* accepts anchors, aliases and merge keys (`<<: *base`), but refuses a document that expands
+  to more than MAX_EXPANDED_NODES values or MAX_DEPTH levels once every alias is replaced by
+  what it names (an alias bomb of ten lines expands to 10^10 values), and a recursive alias;
 * refuses duplicate mapping keys (PyYAML keeps the last one silently);
 * caps nesting at MAX_DEPTH levels (deeper documents overflow the recursive composer);
 * reads numbers in YAML 1.2 form too: `1e1`, `8e0`, `3e-2`, `1.0e5` are floats (under PyYAML's
@@ -25,6 +27,8 @@ from typing import Any
 import yaml
 
 MAX_DEPTH = 64
+# A scenario is a few hundred values; 100 000 is far beyond any and still small to walk.
+MAX_EXPANDED_NODES = 100_000
 MAX_FILE_BYTES = 1 << 20   # scenario and parameter files are a few kB
 
 # YAML 1.2 core-schema floats that PyYAML's 1.1 resolver leaves as strings: an exponent without
@@ -56,10 +60,7 @@ class _StrictLoader(yaml.SafeLoader):
     def compose_node(self, parent, index):
         event = self.peek_event()
         if isinstance(event, yaml.AliasEvent):
-            raise _Refusal(f"aliases (*{_short(event.anchor)}) are not accepted", event.start_mark)
-        anchor = getattr(event, "anchor", None)
-        if anchor is not None:
-            raise _Refusal(f"anchors (&{_short(anchor)}) are not accepted", event.start_mark)
+            return super().compose_node(parent, index)
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
@@ -68,11 +69,17 @@ class _StrictLoader(yaml.SafeLoader):
         finally:
             self._depth -= 1
 
+    def compose_document(self):
+        node = super().compose_document()
+        if node is not None:
+            _check_expansion(node)
+        return node
+
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
             seen = set()
             for key_node, _ in node.value:
-                if isinstance(key_node, yaml.ScalarNode):
+                if isinstance(key_node, yaml.ScalarNode) and key_node.tag != "tag:yaml.org,2002:merge":
                     key = self.construct_object(key_node, deep=True)
                     try:
                         duplicate = key in seen
@@ -84,13 +91,62 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def _check_expansion(root: yaml.Node) -> None:
+    """Refuse a composed document whose aliases expand beyond MAX_EXPANDED_NODES values or
+    MAX_DEPTH levels, or refer to a node that contains them. An alias is the node it names,
+    so the graph is walked once per distinct node (iteratively: its depth is not yet known)."""
+    size: dict[int, tuple[int, int]] = {}       # id(node) -> (expanded values, expanded depth)
+    open_nodes: set[int] = set()
+    stack = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        key = id(node)
+        children = _children(node)
+        if children_done:
+            open_nodes.discard(key)
+            values = 1 + sum(size[id(c)][0] for c in children)
+            depth = 1 + max((size[id(c)][1] for c in children), default=0)
+            if values > MAX_EXPANDED_NODES:
+                raise _Refusal(f"aliases expand it to more than {MAX_EXPANDED_NODES} values", node.start_mark)
+            if depth > MAX_DEPTH:
+                raise _Refusal(f"aliases nest it deeper than {MAX_DEPTH} levels", node.start_mark)
+            size[key] = (values, depth)
+            continue
+        if key in size:
+            continue
+        if key in open_nodes:
+            raise _Refusal("a recursive alias (a node that contains itself)", node.start_mark)
+        open_nodes.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in children if id(c) not in size)
+
+
+def _unshared(value: Any) -> Any:
+    """value with every mapping and list copied: PyYAML builds an aliased node once and puts
+    the same object at each alias, so a `--set` on one place would change the others. The
+    expansion is bounded by _check_expansion."""
+    if isinstance(value, dict):
+        return {k: _unshared(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_unshared(v) for v in value]
+    return value
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
 _StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_1_2, list("-+0123456789."))
 
 
 def load_yaml_text(text: str, *, where: str) -> Any:
     """Parse one YAML document; raise YamlError('<where>: ...') if it is not acceptable."""
     try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        return _unshared(yaml.load(text, Loader=_StrictLoader))  # noqa: S506 - a SafeLoader subclass
     except _Refusal as exc:
         raise YamlError(where, f"{exc.problem}{_line(exc.problem_mark)}") from None
     except yaml.YAMLError as exc:

@@ -3,7 +3,7 @@ traceback, and nothing written where --out points.
 
 The inputs are generated from one seed across eight families: scenario fields (wrong types,
 unknown keys, values beyond the budgets), scenario structure, raw files (binary, non-UTF-8,
-anchors and aliases, duplicate keys, deep nesting, huge numbers, syntax errors), `--set`
+alias bombs, recursive and undefined aliases, duplicate keys, deep nesting, huge numbers, syntax errors), `--set`
 texts, path CSVs and command-line flags. Every case is malformed by construction (none is a
 random mutation that might happen to be valid). They run in-process through `main(argv)` on the
 bicycle plant; a handful also run as real subprocesses. Two more families: just beyond either
@@ -137,8 +137,8 @@ def _raw_file_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]
     bomb += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 10)]
     for field in ("description", "name", "speed_mps", "controllers"):
         blobs.append((UTURN + "\n".join(bomb) + f"\n{field}_x: *a9\n").encode())
-    for field in ("speed_mps", "name"):
-        blobs.append(UTURN.replace(f"{field}: ", f"{field}: &anchor ", 1).encode())
+    for field in ("speed_mps", "description"):     # an anchor is valid YAML; a node holding itself is not
+        blobs.append(UTURN.replace(f"{field}: ", f"{field}: &anchor [*anchor] #", 1).encode())
     blobs.append((UTURN.replace("speed_mps: 13.89", "speed_mps: &s 13.89") + "other: *s\n").encode())
     blobs.append((UTURN + "road: {width_m: 7.0}\n").encode())                    # duplicate section
     blobs.append(UTURN.replace("hp: 24,", "hp: 24, hp: 12,").encode())            # duplicate in flow
@@ -166,7 +166,7 @@ def _raw_file_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]
 
 def _set_text_cases(rng: np.random.Generator) -> list[list[str]]:
     texts = ["speed_mps", "=5", "speed_mps..x=1", ".speed_mps=1", "speed_mps.=1", "speed_mps=[1",
-             "speed_mps={a: 1, a: 2}", "speed_mps=&a 1", "speed_mps=*a", "speed_mps=[" * 70 + "]" * 70,
+             "speed_mps={a: 1, a: 2}", "speed_mps=&a [*a]", "speed_mps=*a", "speed_mps=[" * 70 + "]" * 70,
              "name.x=1", "mpc.hp.x=1", "speed_mps=1\t: x", "speed_mps=\xff", "speed_mps=a: b: c",
              "speed_mps=!!python/object/apply:os.system [ls]", "speed_mps=" + "9" * 5000,
              "controllers.dynamic-4ws=5", "controllers=[]", "controllers={}", "path.uturn=~",

@@ -10,7 +10,7 @@ import pytest
 
 from mpc.condensed import QP_BYTES_MAX, build_qp, condensed_qp_bytes
 from mpc.params import ParameterError, load_vehicle_params
-from mpc.strict_yaml import MAX_DEPTH, YamlError, load_yaml_text, read_yaml_file
+from mpc.strict_yaml import MAX_DEPTH, MAX_EXPANDED_NODES, YamlError, load_yaml_text, read_yaml_file
 from rcvsim.budgets import CONTROL_STEPS_MAX
 from rcvsim.config import ScenarioError
 from rcvsim.numbers import SHOWN_CHARS_MAX, shown
@@ -57,14 +57,30 @@ def test_duplicate_keys_are_refused_with_key_and_line(tmp_path):
         "--set road={a: 1, a: 2}: value refused: duplicate key 'a' at line 1"
 
 
-def test_anchors_and_aliases_are_refused_before_any_expansion(tmp_path):
-    assert _yaml_error("a: &x 1\nb: *x\n") == "f.yaml: anchors (&x) are not accepted at line 1"
-    assert _yaml_error("b: *x\n") == "f.yaml: aliases (*x) are not accepted at line 1"
+def test_anchors_aliases_and_merge_keys_are_read_as_yaml_defines_them(tmp_path):
+    """Issue 24: a merge key `<<` was refused although valid YAML."""
+    assert load_yaml_text("a: &x 1\nb: *x\n", where="f") == {"a": 1, "b": 1}
+    data = load_yaml_text("base: &b {speed_mps: 5, duration_s: 3}\nrun: {<<: *b, duration_s: 4}\n", where="f")
+    assert data == {"base": {"speed_mps": 5, "duration_s": 3}, "run": {"speed_mps": 5, "duration_s": 4}}
+    shared = load_yaml_text("a: &t {q: [1, 2]}\nb: *t\n", where="f")
+    shared["a"]["q"].append(3)          # each alias is its own copy: a --set on one leaves the other
+    assert shared["b"] == {"q": [1, 2]}
+    path = tmp_path / "merged.yaml"
+    path.write_text("path:\n  segments:\n    - &straight {type: straight, length_m: 40}\n    - *straight\n"
+                    "speed_mps: 5\n")
+    assert load_scenario(str(path)).path.segments == ({"type": "straight", "length_m": 40},) * 2
+
+
+def test_alias_bombs_and_recursive_aliases_are_refused_before_any_expansion(tmp_path):
+    assert _yaml_error("b: *x\n") == "f.yaml: not valid YAML at line 1, column 4: found undefined alias 'x'"
+    assert _yaml_error("a: &a [*a]\n") == "f.yaml: a recursive alias (a node that contains itself) at line 1"
     bomb = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
     bomb += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 10)]
     path = tmp_path / "bomb.yaml"
     path.write_text("\n".join(bomb) + "\ndescription: *a9\n")   # 10^10 strings if expanded
-    assert _scenario_error(str(path)) == "bomb.yaml: anchors (&a0) are not accepted at line 1"
+    assert _scenario_error(str(path)) == f"bomb.yaml: aliases expand it to more than {MAX_EXPANDED_NODES} values at line 5"
+    chain = ["a0: &a0 " + "[" * 40 + "]" * 40] + [f"a{i}: &a{i} [[*a{i - 1}]]" for i in range(1, 20)]
+    assert _yaml_error("\n".join(chain) + "\n") == f"f.yaml: aliases nest it deeper than {MAX_DEPTH} levels at line 14"
 
 
 def test_nesting_is_capped_instead_of_a_recursion_error():
