@@ -109,6 +109,10 @@ def _prepare(out_dir: FilePath, *, spec: SweepSpec, total: int) -> FilePath:
             _check_inputs_unchanged(previous.get("inputs"), state["inputs"], shown_out=shown)
         elif out_dir.is_dir() and any(out_dir.iterdir()):
             raise ScenarioError(f"--out {shown}: directory is not empty and holds no sweep ({STATE_FILE})")
+        for name in (ROWS_DIR, RUNS_DIR):
+            if (out_dir / name).is_symlink():
+                raise ScenarioError(f"--out {shown}: {name} is a symbolic link; a sweep writes only inside --out "
+                                    f"(replace it by a directory, or use another --out)")
         (out_dir / ROWS_DIR).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ScenarioError(f"--out {shown}: cannot create directory ({exc.strerror or exc})") from None

@@ -56,7 +56,10 @@ def _simulate(combination, *, run_root: str | None) -> dict:
     world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
     result = world.run(seed=combination.seed)
     if run_root is not None:
-        run_dir = prepare_run_dir(Path(run_root) / f"{combination.index:06d}", overwrite=True)
+        run_dir = Path(run_root) / f"{combination.index:06d}"
+        if run_dir.is_symlink():   # the sweep owns --out: a link there must not send the run elsewhere
+            run_dir.unlink()
+        run_dir = prepare_run_dir(run_dir, overwrite=True)
         write_run(result, run_dir, scenario=scenario, controller=combination.controller,
                   plant=combination.plant, seed=combination.seed, path_xy=world.road.centreline.points_xy)
     return jsonable(run_metrics(result, scenario=scenario, controller=combination.controller,

@@ -330,6 +330,31 @@ def test_a_changed_data_file_or_plug_in_is_refused_on_restart(tmp_path, capsys):
         os.chdir(cwd)
 
 
+def test_a_restart_writes_nothing_through_a_symbolic_link_in_out(tmp_path, capsys):
+    """Issue 24: a runs/000000 replaced by a link to a folder outside --out was written through."""
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    outside.mkdir()
+    spec = _write(tmp_path / "s.yaml", "scenario: sturn\nplant: bicycle\ncontroller: pure-pursuit\n"
+                                       "set: {duration_s: 0.1}\naxes: {seed: [1, 2]}\nmetrics: [steps]\n"
+                                       "write_runs: true\n")
+    command = ["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]
+    assert main(command) == 0
+    (out / "rows" / "000000.json").unlink()
+    for f in (out / "runs" / "000000").iterdir():
+        f.unlink()
+    (out / "runs" / "000000").rmdir()
+    (out / "runs" / "000000").symlink_to(outside, target_is_directory=True)
+    assert main(command) == 0
+    assert list(outside.iterdir()) == [] and (out / "runs" / "000000" / "metrics.json").is_file()
+    assert not (out / "runs" / "000000").is_symlink()
+    (out / "runs").rename(tmp_path / "runs_before")
+    (out / "runs").symlink_to(outside, target_is_directory=True)
+    assert main(command) == 2
+    assert capsys.readouterr().err == (f"error: --out {out}: runs is a symbolic link; a sweep writes only inside "
+                                       f"--out (replace it by a directory, or use another --out)\n")
+    assert list(outside.iterdir()) == []
+
+
 def test_progress_on_a_terminal_only():
     class Terminal(io.StringIO):
         def isatty(self) -> bool:
