@@ -219,6 +219,17 @@ def _replace_in(tmp_path, old, new, name="opendrive_geometry.xodr"):
     (lambda tmp: _replace_in(tmp, '<geometry s="0.0" x="0.0"', '<geometry s="0.0" x="1e9"'),
      "s.yaml: path.opendrive: bad.xodr: road 7: planView/geometry[0]: attribute 'x' must be within +-1e+06, "
      "got '1e9'"),
+    # A paramPoly3 that does not move, or stops: no heading (issue 24: a NaN traceback).
+    (lambda tmp: _replace_in(tmp, 'bU="35.0" cU="-0.8780449496582605" dU="-0.12195505034173948" aV="0.0" bV="0.0" '
+                                  'cV="5.998576739059203" dV="0.0014232609407969221"',
+                             'bU="0.0" cU="0.0" dU="0.0" aV="0.0" bV="0.0" cV="0.0" dV="0.0"'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: planView/geometry[6]/paramPoly3: its curve has no length (every "
+     "coefficient but a is zero)"),
+    (lambda tmp: _replace_in(tmp, 'bU="35.0" cU="-0.8780449496582605" dU="-0.12195505034173948" aV="0.0" bV="0.0" '
+                                  'cV="5.998576739059203" dV="0.0014232609407969221"',
+                             'bU="0.0" cU="34.0" dU="0.0" aV="0.0" bV="0.0" cV="0.0" dV="1.0"'),
+     "s.yaml: path.opendrive: bad.xodr: road 7: planView/geometry[6]/paramPoly3: its curve stands still at p = 0 "
+     "(du/dp = dv/dp = 0): no heading there"),
     # Profiles whose numbers are small but whose cubics are no road (issue 24).
     (lambda tmp: _replace_in(tmp, '<width sOffset="0.0" a="3.5" b="0.0" c="0.0" d="0.0"/>',
                              '<width sOffset="0.0" a="3.5" b="0.0" c="0.0" d="1e-4"/>'),

@@ -101,6 +101,17 @@ class _Cubic2D:
         self.table_s = np.concatenate([[0.0], np.cumsum(self._integral(self.table_p[:-1], self.table_p[1:]))])
         self.true_length_m = float(self.table_s[-1])
 
+    def degenerate(self) -> str | None:
+        """Why the curve has no heading somewhere (it stands still: du/dp = dv/dp = 0), or None."""
+        p = np.linspace(0.0, self.p_end, 1025)
+        speed = self._speed(p)
+        if not np.all(np.isfinite(speed)) or self.true_length_m <= 1e-9 or not self.p_end > 0.0:
+            return "its curve has no length (every coefficient but a is zero)"
+        stop = int(np.argmin(speed))
+        if speed[stop] <= 1e-9 * float(np.max(speed)):
+            return f"its curve stands still at p = {p[stop]:.6g} (du/dp = dv/dp = 0): no heading there"
+        return None
+
     def _speed(self, p):
         return np.hypot(self.du(p), self.dv(p))
 
@@ -155,6 +166,9 @@ class Record:
         elif isinstance(shape, ParamPoly3):
             p_end = geometry.length_m if shape.p_range == "arcLength" else 1.0
             self._curve = _Cubic2D(shape.u, shape.v, p_end=p_end, length_m=geometry.length_m)
+        problem = self._curve.degenerate() if self._curve is not None else None
+        if problem is not None:
+            raise GeometryError(f"{geometry.kind}: {problem}")
 
     def evaluate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, heading, curvature) at u (M,), u within [0, length_m]."""
@@ -253,7 +267,12 @@ class PlanView:
     """A road's reference line: s in [0, length_m] -> position, heading (unwrapped), curvature."""
 
     def __init__(self, geometries: tuple[Geometry, ...], *, length_m: float) -> None:
-        raw = [Record(g) for g in geometries]
+        raw = []
+        for i, g in enumerate(geometries):
+            try:
+                raw.append(Record(g))
+            except GeometryError as exc:
+                raise GeometryError(f"planView/geometry[{i}]/{exc}") from None
         # Each record's pose at its start and its end, without heading offsets, in one batch:
         # a road of 100 000 records spent most of its set-up in two calls per record.
         starts = _simple_or_each(raw, np.zeros(len(raw)))
