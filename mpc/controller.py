@@ -16,7 +16,7 @@ from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
-from mpc.reference import ReferenceGenerator, ReferencePath
+from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
@@ -136,6 +136,9 @@ class MpcConfig:
     p = None uses p = q (the thesis's Q = P). reference_differences: where eq 4.3-4.6 take
     their differences, "horizon" (between the selected points) or "path" (between neighbouring
     path points; keeps a recorded path's averaged headings), see mpc.reference.
+    reference_step: "interpolated" (fractional steps of vx Ts along the path from the car's
+    projection; no speed makes the reference jump) or "thesis" (every zeta-th point, eq 4.7,
+    zeta = ceil(vx Ts / spacing); the thesis's scenarios use it), see mpc.reference.
     kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
@@ -160,6 +163,7 @@ class MpcConfig:
     rear_steer_rate_max_radps: float | None = None
     rear_steer_reference: str = "zero"
     reference_differences: str = "horizon"
+    reference_step: str = "interpolated"
     kinematic_point: str = "cog"
     solver: str = DEFAULT_SOLVER
     # OSQP's eps_abs and eps_rel (its stopping tolerance), and its polishing (a solve of the
@@ -187,6 +191,9 @@ class MpcConfig:
         if self.kinematic_point not in KINEMATIC_POINTS:
             raise ConfigError(f"controller.kinematic_point: unknown {self.kinematic_point!r}; "
                               f"accepted: {', '.join(KINEMATIC_POINTS)}")
+        if self.reference_step not in REFERENCE_STEPS:
+            raise ConfigError(f"controller.reference_step: unknown {self.reference_step!r}; "
+                              f"accepted: {', '.join(REFERENCE_STEPS)}")
         if self.delay_compensation not in DELAY_COMPENSATIONS:
             raise ConfigError(f"controller.delay_compensation: unknown {self.delay_compensation!r}; "
                               f"accepted: {', '.join(DELAY_COMPENSATIONS)}")
@@ -328,7 +335,7 @@ class MpcController:
             path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
             speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
             rear_steer_reference=config.rear_steer_reference,
-            differences=config.reference_differences)
+            differences=config.reference_differences, step=config.reference_step)
         self._vx_column = self._model.state_names.index("vx_mps")
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)

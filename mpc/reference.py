@@ -20,6 +20,14 @@ then a one-sample step at the first selected point inside the curve, up to one c
 late, and u-turn results jump with the sub-step position of the curve start (dynamic 2WS at
 p = 0.47: max deviation 0.42-0.66 m for lead-ins 150.00-150.40 m, against 0.30-0.33 m with
 "horizon").
+
+How far apart the selected points are (reference_step): "thesis" takes every zeta-th point,
+zeta = ceil(vx Ts / spacing) (eq 4.7), so the reference's step length jumps by one spacing
+where vx Ts crosses a multiple of it (at 5 m/s on a 0.05 m path zeta goes 3 -> 4, and the
+MPCs answered with a full rate-limit step of the front steering). "interpolated" (the default
+outside the thesis's scenarios) starts at the car's projection onto the path and steps exactly
+vx Ts along it, interpolating positions, headings, curvature and the speed profile between
+points, so the references move continuously with speed and position.
 """
 
 from __future__ import annotations
@@ -29,7 +37,9 @@ import math
 
 import numpy as np
 
-from mpc.reference_kernels import chords, closest_index, fill_references, unwrapped_curvature, unwrapped_in_place
+from mpc.reference_kernels import (chords, closest_index, fill_references, fractional_position,
+                                   sample_mean_headings, sample_positions, sample_values, unwrapped_curvature, unwrapped_headings_curvature,
+                                   unwrapped_in_place)
 from mpc.types import VehicleState
 
 
@@ -118,12 +128,24 @@ class Reference:
     closest_index: int
     zeta: int
     distance_m: float
+    # Reference step in path points: zeta ("thesis") or the fractional vx Ts / spacing
+    # ("interpolated", where zeta is 0).
+    step_points: float = 0.0
 
 
 DIFFERENCES = ("horizon", "path")
+REFERENCE_STEPS = ("thesis", "interpolated")
 # A start from rest: below this speed chord references span at least START_CHORD_M.
 START_SPEED_MPS = 1.0
 START_CHORD_M = 1.0
+
+
+def start_chord_m(vx_mps: float) -> float:
+    """Shortest chord of the interpolated reference at speed vx [m]: START_CHORD_M up to
+    START_SPEED_MPS, then linearly down to 0 at twice that speed, so the chord length (and the
+    reference heading with it) has no jump at any speed."""
+    fade = (2.0 * START_SPEED_MPS - vx_mps) / START_SPEED_MPS
+    return START_CHORD_M * min(max(fade, 0.0), 1.0)
 
 
 class PathCursor:
@@ -153,13 +175,15 @@ class ReferenceGenerator:
     dynamic=False produces [vx, psi, X, Y] states, dynamic=True [vx, psi, X, Y, vy, r].
     rear_steer_reference: "zero" (the thesis's choice for its 4WS MPCs) or "counter_phase"
     (delta_r = -delta_f with eq 4.6). differences: "horizon" (eq 4.3-4.6 between the selected
-    points, the default) or "path" (between neighbouring path points); see the module docstring.
+    points, the default) or "path" (between neighbouring path points); step: "interpolated"
+    (fractional steps of vx Ts along the path, the default) or "thesis" (every zeta-th point,
+    eq 4.7); see the module docstring.
     """
 
     def __init__(self, path: ReferencePath, *, wheelbase_m: float, ts_s: float, horizon: int,
                  speed_mps: float, dynamic: bool, four_wheel_steering: bool,
                  rear_steer_reference: str = "zero", differences: str = "horizon",
-                 search_window_m: float = 10.0) -> None:
+                 step: str = "interpolated", search_window_m: float = 10.0) -> None:
         if horizon < 1:
             raise ReferenceError(f"horizon: must be >= 1, got {horizon}")
         if rear_steer_reference not in ("zero", "counter_phase"):
@@ -168,7 +192,22 @@ class ReferenceGenerator:
         if differences not in DIFFERENCES:
             raise ReferenceError(
                 f"differences: unknown {differences!r}; accepted: {', '.join(DIFFERENCES)}")
+        if step not in REFERENCE_STEPS:
+            raise ReferenceError(f"step: unknown {step!r}; accepted: {', '.join(REFERENCE_STEPS)}")
         self._differences = differences
+        self._interpolated = step == "interpolated"
+        # The interpolated references' tangent: the segments' headings (unwrapped), linear
+        # between the segments' middles, and its integral at the middles (points x rad), for
+        # mpc.reference_kernels.sample_mean_headings; straight on before the first point and
+        # past the last one.
+        deltas = np.diff(path.points_xy, axis=0)
+        self._segment_heading = np.unwrap(np.arctan2(deltas[:, 1], deltas[:, 0]))
+        self._knot_integral = np.concatenate([[0.5 * self._segment_heading[0]], 0.5 * self._segment_heading[0]
+                                              + np.cumsum(0.5 * (self._segment_heading[1:]
+                                                                 + self._segment_heading[:-1]))])
+        ends = self._segment_heading[[0, -1]]
+        self._start_dir = np.array([math.cos(ends[0]), math.sin(ends[0])])
+        self._end_dir = np.array([math.cos(ends[1]), math.sin(ends[1])])
         self._path = path
         self._wheelbase_m = wheelbase_m
         self._ts_s = ts_s
@@ -197,6 +236,8 @@ class ReferenceGenerator:
     def generate(self, measured: VehicleState) -> Reference:
         path = self._path
         n = self.closest_index(measured.x_m, measured.y_m)
+        if self._interpolated:
+            return self._generate_interpolated(measured, n)
         zeta = max(int(math.ceil(measured.vx_mps * self._ts_s / path.spacing_m)), 1)
         last = len(path) - 1
         wanted = n + zeta * self._steps
@@ -245,7 +286,59 @@ class ReferenceGenerator:
                 inputs[:, 2] = 0.0
         distance = float(np.hypot(xy[0, 0] - measured.x_m, xy[0, 1] - measured.y_m))
         return Reference(states=states, inputs=inputs, indices=indices, closest_index=n,
-                         zeta=zeta, distance_m=distance)
+                         zeta=zeta, distance_m=distance, step_points=float(zeta))
+
+    def _generate_interpolated(self, measured: VehicleState, n: int) -> Reference:
+        """The references at fractional steps of vx Ts along the path from the car's
+        projection (reference_step "interpolated"), see the module docstring.
+
+        Row k's point lies at s_k = s_0 + k vx Ts / spacing points. Its heading is the mean of the
+        path's segment headings over the chord ahead ("horizon": the chord of eq 4.3 is the step,
+        but at least one spacing and, near standstill, start_chord_m; on the polygon of path
+        points the mean heading is the chord heading of the curve through them) or the path's
+        heading interpolated ("path"); its curvature is the heading change to the point h =
+        max(step, 1 spacing) further over h.
+        """
+        path = self._path
+        rows = self._horizon + 1
+        step = max(measured.vx_mps, 0.0) * self._ts_s / path.spacing_m
+        s0 = fractional_position(path.points_xy, n, measured.x_m, measured.y_m)
+        ahead = max(step, 1.0)
+        points = np.empty((1, rows, 2))
+        sample_positions(path.points_xy, self._start_dir, self._end_dir, path.spacing_m, s0, step,
+                         np.zeros(1), points)
+        points = points[0]
+        heading, heading_ahead = np.empty(rows), np.empty(rows)
+        if self._differences == "horizon":
+            chord = max(step, start_chord_m(measured.vx_mps) / path.spacing_m, 1.0)
+            sample_mean_headings(self._knot_integral, self._segment_heading, s0, step, 0.0, chord, heading)
+            sample_mean_headings(self._knot_integral, self._segment_heading, s0, step, ahead, chord, heading_ahead)
+        else:
+            sample_values(path.heading_rad, s0, step, 0.0, heading)
+            sample_values(path.heading_rad, s0, step, ahead, heading_ahead)
+        curvature = np.empty(rows)
+        unwrapped_headings_curvature(heading, heading_ahead, ahead * path.spacing_m, curvature)
+        offset = 2.0 * math.pi * round((measured.yaw_rad - heading[0]) / (2.0 * math.pi))
+        speed_profile, accel_profile = self._speed_profile, self._accel_profile
+        if len(speed_profile):
+            speed_profile, accel_profile = np.empty(rows), np.empty(rows)
+            sample_values(self._speed_profile, s0, step, 0.0, speed_profile)
+            sample_values(self._accel_profile, s0, step, 0.0, accel_profile)
+        states = np.empty((rows, 6 if self._dynamic else 4))
+        inputs = np.empty((self._horizon, 3 if self._four_wheel_steering else 2))
+        # fill_references reads the profiles at `indices`: here they are already per row.
+        fill_references(heading, offset, self._speed_mps, speed_profile, accel_profile, self._steps,
+                        points, curvature, self._wheelbase_m, self._counter_phase, states, inputs)
+        np.arctan(inputs[:, 1], out=inputs[:, 1])                           # eq 4.5, 4.6
+        if self._four_wheel_steering:
+            if self._counter_phase:
+                np.negative(inputs[:, 1], out=inputs[:, 2])
+            else:
+                inputs[:, 2] = 0.0
+        indices = np.clip((s0 + step * self._steps).astype(np.int64), 0, len(path) - 1)
+        distance = float(np.hypot(points[0, 0] - measured.x_m, points[0, 1] - measured.y_m))
+        return Reference(states=states, inputs=inputs, indices=indices, closest_index=n, zeta=0,
+                         distance_m=distance, step_points=step)
 
     def _chord_references(self, n: int, zeta: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Eq 4.3 and the curvature of eq 4.4/4.5 between the selected points.

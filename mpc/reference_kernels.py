@@ -108,3 +108,115 @@ def fill_references(heading, offset_rad, speed_mps, speed_profile, accel_profile
         inputs[k, 0] = accel_profile[indices[k]] if profiled else 0.0
         steering = wheelbase_m * curvature[k]
         inputs[k, 1] = steering / 2.0 if counter_phase else steering
+
+
+# The interpolated reference (mpc.reference, reference_step "interpolated"): positions, values
+# and headings at fractional positions along the path. A fractional position s counts points:
+# s = 2.25 lies a quarter of the way from point 2 to point 3.
+
+
+@kernel
+def fractional_position(points, index, x_m, y_m):
+    """Where (x, y) projects onto the path next to its closest point `index`: index + t on
+    the segment ahead if the projection falls there (t in [0, 1]), else index - 1 + t on the
+    one behind (t in [0, 1]), else index. points (N, 2)."""
+    count = points.shape[0]
+    if index + 1 < count:
+        dx, dy = points[index + 1, 0] - points[index, 0], points[index + 1, 1] - points[index, 1]
+        length2 = dx * dx + dy * dy
+        if length2 > 0.0:
+            t = ((x_m - points[index, 0]) * dx + (y_m - points[index, 1]) * dy) / length2
+            if t >= 0.0:
+                return index + min(t, 1.0)
+    if index >= 1:
+        dx, dy = points[index, 0] - points[index - 1, 0], points[index, 1] - points[index - 1, 1]
+        length2 = dx * dx + dy * dy
+        if length2 > 0.0:
+            t = ((x_m - points[index - 1, 0]) * dx + (y_m - points[index - 1, 1]) * dy) / length2
+            return index - 1 + min(max(t, 0.0), 1.0)
+    return float(index)
+
+
+@kernel
+def sample_positions(points, start_dir, end_dir, spacing_m, s0, step, offsets, out):
+    """Path positions at s0 + k step + offsets[j] into out[j, k] (len(offsets), rows, 2): linear
+    between neighbouring points; before the first point and past the last the path goes on
+    straight along start_dir / end_dir (unit vectors (2,)), spacing_m per point."""
+    last = points.shape[0] - 1
+    for j in range(offsets.shape[0]):
+        for k in range(out.shape[1]):
+            s = s0 + k * step + offsets[j]
+            if s >= last:
+                beyond_m = (s - last) * spacing_m
+                out[j, k, 0] = points[last, 0] + beyond_m * end_dir[0]
+                out[j, k, 1] = points[last, 1] + beyond_m * end_dir[1]
+            elif s <= 0.0:
+                out[j, k, 0] = points[0, 0] + s * spacing_m * start_dir[0]
+                out[j, k, 1] = points[0, 1] + s * spacing_m * start_dir[1]
+            else:
+                i = int(s)
+                t = s - i
+                out[j, k, 0] = points[i, 0] + t * (points[i + 1, 0] - points[i, 0])
+                out[j, k, 1] = points[i, 1] + t * (points[i + 1, 1] - points[i, 1])
+
+
+@kernel
+def sample_values(values, s0, step, offset, out):
+    """values (N,) at s0 + k step + offset into out (rows,): linear between neighbouring
+    points, held at the first / last value outside the path."""
+    last = values.shape[0] - 1
+    for k in range(out.shape[0]):
+        s = s0 + k * step + offset
+        if s >= last:
+            out[k] = values[last]
+        elif s <= 0.0:
+            out[k] = values[0]
+        else:
+            i = int(s)
+            out[k] = values[i] + (s - i) * (values[i + 1] - values[i])
+
+
+@kernel
+def unwrapped_headings_curvature(heading, heading_ahead, length_m, curvature):
+    """Unwrap heading (rows,) in place, each within pi of the one before, and heading_ahead
+    (rows,) onto heading row by row; curvature (rows,) = (heading_ahead - heading) / length_m."""
+    two_pi = 2.0 * math.pi
+    for k in range(heading.shape[0]):
+        if k > 0:
+            while heading[k] - heading[k - 1] > math.pi:
+                heading[k] -= two_pi
+            while heading[k] - heading[k - 1] < -math.pi:
+                heading[k] += two_pi
+        while heading_ahead[k] - heading[k] > math.pi:
+            heading_ahead[k] -= two_pi
+        while heading_ahead[k] - heading[k] < -math.pi:
+            heading_ahead[k] += two_pi
+        curvature[k] = (heading_ahead[k] - heading[k]) / length_m
+
+
+@kernel
+def _heading_integral_at(knot_integral, segment_heading, s):
+    """The integral over [0, s] (in points x rad) of the path's tangent heading: linear between
+    the segment headings segment_heading (M,), each at its segment's middle (i + 0.5), constant
+    before the first middle and past the last; knot_integral (M,) holds the integral at the
+    middles."""
+    last = segment_heading.shape[0] - 1
+    if s <= 0.5:
+        return s * segment_heading[0]
+    if s >= last + 0.5:
+        return knot_integral[last] + (s - (last + 0.5)) * segment_heading[last]
+    i = int(s - 0.5)
+    t = s - 0.5 - i
+    return knot_integral[i] + t * segment_heading[i] + 0.5 * t * t * (segment_heading[i + 1] - segment_heading[i])
+
+
+@kernel
+def sample_mean_headings(knot_integral, segment_heading, s0, step, offset, width, out):
+    """The mean tangent heading over [s, s + width] (width > 0 points), s = s0 + k step + offset,
+    into out (rows,). The tangent is linear between the segments' middles, so on an arc the
+    mean is the chord heading of the arc and moves continuously with s (the chord between
+    points interpolated on the polygon would turn by up to spacing / R within a spacing)."""
+    for k in range(out.shape[0]):
+        s = s0 + k * step + offset
+        out[k] = (_heading_integral_at(knot_integral, segment_heading, s + width)
+                  - _heading_integral_at(knot_integral, segment_heading, s)) / width

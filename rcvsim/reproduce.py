@@ -73,7 +73,8 @@ class Cell:
 
 
 def _overrides(plant: str) -> list[str]:
-    return ["equations=printed"] if plant == "bicycle" else []
+    # The thesis's reference step (eq 4.7) whatever a scenario file says: the table is the thesis's.
+    return (["equations=printed"] if plant == "bicycle" else []) + ["mpc.reference_step=thesis"]
 
 
 def _run_cell(test: str, controller: str, plant: str, extra: list[str] = ()) -> dict:

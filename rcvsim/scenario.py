@@ -18,7 +18,7 @@ from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX, OSQP_EPS_MIN, ConfigError,
                             MpcConfig)
 from mpc.lag_model import ACTUATOR_MODELS
-from mpc.reference import DIFFERENCES
+from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.bounds import check_scenario_bounds
@@ -48,8 +48,8 @@ _OPENDRIVE_KEYS = ("file", "road", "lane")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "kinematic_point",
-             "delay_compensation", "actuator_model", "failure_streak_max")
+             "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "reference_step",
+             "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -356,6 +356,8 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
                                              choices=("zero", "counter_phase")),
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
+        # The thesis's scenarios (scenarios/*.yaml) say "thesis", so the reproduction keeps eq 4.7.
+        "reference_step": mpc_f.string("reference_step", "interpolated", choices=REFERENCE_STEPS),
         "kinematic_point": mpc_f.string("kinematic_point", "cog", choices=KINEMATIC_POINTS),
         "delay_compensation": mpc_f.string("delay_compensation", "none", choices=DELAY_COMPENSATIONS),
         # "none" everywhere by default: the thesis's scenarios must not move (README).

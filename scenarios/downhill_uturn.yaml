@@ -15,6 +15,8 @@ path:
   uturn: {steer_fraction: 0.45, lead_in_m: 200.0, lead_out_m: 60.0, transition_m: 20.0}
 surface: {type: inclined_plane, grade: 0.10, downhill_heading_rad: 0.0}
 speed_mps: 13.89
+# The thesis's reference step (eq 4.7, every zeta-th point), as the reproduction was recorded.
+mpc: {reference_step: thesis}
 duration_s: 60.0
 controllers:
   dynamic-4ws:   {q: [1, 100, 100, 100, 10, 0.1], r: [1, 1, 1], steer_rate_max_radps: 0.12}

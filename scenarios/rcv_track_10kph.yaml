@@ -18,6 +18,6 @@ noise: {enabled: true}
 seed: 4
 speed_mps: 2.778
 duration_s: 120.0
-mpc: {ts_s: 0.05, hp: 5, hc: 4, reference_differences: path}
+mpc: {ts_s: 0.05, hp: 5, hc: 4, reference_differences: path, reference_step: thesis}
 controllers:
   kinematic-2ws: {q: [1, 1, 5, 5], r: [1, 1], steer_rate_max_radps: 0.48}

@@ -22,6 +22,8 @@ path:
     - {type: clothoid, length_m: 30.0, curvature_end_1pm: 0.0}
     - {type: straight, length_m: 35.0}
 speed_mps: 13.89
+# The thesis's reference step (eq 4.7, every zeta-th point), as the reproduction was recorded.
+mpc: {reference_step: thesis}
 duration_s: 60.0
 noise: {enabled: true}
 seed: 7

@@ -14,7 +14,8 @@ path:
 speed_mps: 13.89
 duration_s: 60.0
 road: {width_m: 7.0, shoulder_m: 1.5, friction: 0.9}
-mpc: {ts_s: 0.03, hp: 24, hc: 19, ax_max_mps2: 2.45, ax_rate_max_mps3: 0.9, steer_max_rad: 0.24}
+mpc: {ts_s: 0.03, hp: 24, hc: 19, ax_max_mps2: 2.45, ax_rate_max_mps3: 0.9, steer_max_rad: 0.24,
+      reference_step: thesis}
 controllers:
   dynamic-4ws:   {q: [1, 2000, 100, 100, 10, 0.1], r: [1, 1, 10000], steer_rate_max_radps: 0.21}
   kinematic-2ws: {q: [1, 2000, 100, 100], r: [1, 1], steer_rate_max_radps: 0.15}

@@ -29,14 +29,15 @@ def _wrap(angle: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
+@pytest.mark.parametrize("step", ["thesis", "interpolated"])
 @pytest.mark.parametrize("differences", ["horizon", "path"])
 @pytest.mark.parametrize("measured_heading", ["wrapped", "unwrapped"])
 @pytest.mark.parametrize("dynamic", [False, True])
-def test_heading_references_stay_continuous_through_two_laps(measured_heading, dynamic, differences):
+def test_heading_references_stay_continuous_through_two_laps(measured_heading, dynamic, differences, step):
     radius, speed = 20.0, 10.0
     path = _circle(radius, 2.0)
     gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=speed,
-                             dynamic=dynamic, four_wheel_steering=False, differences=differences)
+                             dynamic=dynamic, four_wheel_steering=False, differences=differences, step=step)
     yaw_offset = 0.05      # the vehicle points 0.05 rad left of the tangent
     s_m, lap_length = 0.0, 2 * math.pi * radius
     steps = 0
@@ -50,8 +51,9 @@ def test_heading_references_stay_continuous_through_two_laps(measured_heading, d
                              vx_mps=speed)
         ref = gen.generate(state)
         heading = ref.states[:, 1]
-        # Steps over the horizon are zeta points of spacing / R each: no 2 pi jumps anywhere.
-        expected_step = ref.zeta * SPACING_M / radius
+        # Steps over the horizon are zeta (thesis) or vx Ts / spacing (interpolated) points of
+        # spacing / R each: no 2 pi jumps anywhere.
+        expected_step = ref.step_points * SPACING_M / radius
         jumps = np.abs(np.diff(heading))
         assert np.max(jumps) <= expected_step + 1e-9, (s_m, np.max(jumps))
         # The heading error the MPC sees is the true small one, never off by 2 pi.
@@ -67,14 +69,18 @@ def test_heading_references_stay_continuous_through_two_laps(measured_heading, d
     assert steps > 800   # two laps at 0.3 m per step
 
 
+@pytest.mark.parametrize("step", ["thesis", "interpolated"])
 @pytest.mark.parametrize("differences", ["horizon", "path"])
-def test_yaw_rate_and_steering_references_on_an_arc(differences):
+def test_yaw_rate_and_steering_references_on_an_arc(differences, step):
     """Eq 4.4 r_ref = v / R, eq 4.5 delta_ref = atan(L / R); counter-phase eq 4.6 atan(L / 2R)."""
     radius, speed = 25.0, 8.0
     path = _circle(radius, 0.5)
-    state = VehicleState(x_m=0.0, y_m=-radius, yaw_rad=0.0, vx_mps=speed)
+    # 1 m into the arc: before the first point the path goes on straight, and the interpolated
+    # tangent is the first segment's up to its middle (half a spacing).
+    theta = 1.0 / radius
+    state = VehicleState(x_m=radius * math.sin(theta), y_m=-radius * math.cos(theta), yaw_rad=theta, vx_mps=speed)
     dyn = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
-                             dynamic=True, four_wheel_steering=False, differences=differences)
+                             dynamic=True, four_wheel_steering=False, differences=differences, step=step)
     ref = dyn.generate(state)
     assert ref.states.shape == (11, 6) and ref.inputs.shape == (10, 2)
     np.testing.assert_allclose(ref.states[:, 0], speed)                       # vx ref
@@ -84,13 +90,14 @@ def test_yaw_rate_and_steering_references_on_an_arc(differences):
     np.testing.assert_allclose(ref.inputs[:, 1], math.atan(WHEELBASE_M / radius), rtol=1e-6)
     counter = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
                                  dynamic=False, four_wheel_steering=True, rear_steer_reference="counter_phase",
-                                 differences=differences)
+                                 differences=differences, step=step)
     cref = counter.generate(state)
     assert cref.states.shape == (11, 4) and cref.inputs.shape == (10, 3)
     np.testing.assert_allclose(cref.inputs[:, 1], math.atan(WHEELBASE_M / (2 * radius)), rtol=1e-6)
     np.testing.assert_allclose(cref.inputs[:, 2], -cref.inputs[:, 1])
     zero = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=10, speed_mps=speed,
-                              dynamic=False, four_wheel_steering=True, differences=differences).generate(state)
+                              dynamic=False, four_wheel_steering=True, differences=differences,
+                              step=step).generate(state)
     np.testing.assert_allclose(zero.inputs[:, 2], 0.0)
 
 
@@ -115,7 +122,7 @@ def test_horizon_differences_turn_a_curvature_step_into_a_two_sample_ramp(start_
     refs = {}
     for differences in ("horizon", "path"):
         gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=speed,
-                                 dynamic=True, four_wheel_steering=False, differences=differences)
+                                 dynamic=True, four_wheel_steering=False, differences=differences, step="thesis")
         refs[differences] = gen.generate(state)
     ref = refs["horizon"]
     zeta_m = ref.zeta * SPACING_M
@@ -145,7 +152,7 @@ def test_point_skipping_zeta():
     x = np.arange(0.0, 10.0 + SPACING_M / 2, SPACING_M)
     path = ReferencePath.from_points(np.stack([x, 0 * x], axis=-1), spacing_m=SPACING_M)
     gen = ReferenceGenerator(path, wheelbase_m=WHEELBASE_M, ts_s=TS_S, horizon=24, speed_mps=5.0,
-                             dynamic=False, four_wheel_steering=False)
+                             dynamic=False, four_wheel_steering=False, step="thesis")
     still = gen.generate(VehicleState(x_m=1.0, y_m=0.0, yaw_rad=0.0, vx_mps=0.0))
     assert still.zeta == 1
     np.testing.assert_array_equal(np.diff(still.indices), 1)

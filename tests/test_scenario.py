@@ -173,6 +173,8 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
     ("mpc.kinematic_point=front",
      "--set mpc.kinematic_point=front: mpc.kinematic_point: unknown 'front'; accepted: cog, rear_axle"),
     ("mpc={hp: 0}", "--set mpc={hp: 0}: mpc.hp: must be >= 1, got 0"),
+    ("mpc.reference_step=ceil",
+     "--set mpc.reference_step=ceil: mpc.reference_step: unknown 'ceil'; accepted: thesis, interpolated"),
     ("nosuch_key=1", "--set nosuch_key=1: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
                      "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
                      "speed_profile, estimator"),
