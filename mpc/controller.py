@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import time
@@ -145,7 +146,8 @@ class MpcConfig:
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
     actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (the
     steering servo's lag and the tyres' relaxation are predicted, see mpc.lag_model,
-    mpc.kinematic_lag and MpcController).
+    mpc.kinematic_lag and MpcController). The two combine: with both, the lag model's servo and
+    slip (or yaw-rate) states are predicted through the delay with the physical ones.
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
     """
@@ -205,11 +207,6 @@ class MpcConfig:
         if self.actuator_model not in ACTUATOR_MODELS:
             raise ConfigError(f"controller.actuator_model: unknown {self.actuator_model!r}; "
                               f"accepted: {', '.join(ACTUATOR_MODELS)}")
-        if self.actuator_model == "lag" and self.delay_compensation == "predict":
-            # The delay predictor steps the physical model only; the lag model's servo and slip
-            # states would need predicting through the delay as well.
-            raise ConfigError("controller.delay_compensation: 'predict' cannot be combined with "
-                              "actuator_model 'lag' yet; use one of them")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
@@ -269,6 +266,13 @@ class MpcController:
     (mpc.lag_model.LagStateEstimator): the servo angles exactly, by running the servo lag on the
     commands this controller issued; the slip angles by the model's slip dynamics from the
     previous measured state.
+
+    Lag model with delay compensation: the measurement is compensated_delay_s older than the
+    moment the new command starts to act, so the lag states it goes with are the estimate of
+    that many periods ago (kept in a history; a fraction of a period is stepped on with the
+    command then acting). The augmented state, measured plus those lag states, is predicted
+    through the delay with the lag-augmented model and the commands sent in it; the plan starts
+    from the predicted augmented state, and the estimator moves on from it.
     """
 
     def __init__(self, *, model: str, steering: str, params: VehicleParams, config: MpcConfig,
@@ -342,6 +346,9 @@ class MpcController:
         delay_periods = (periods_spanned(delay_s=config.compensated_delay_s, ts_s=config.ts_s)
                          if config.delay_compensation == "predict" else 0)
         self._sent = CommandHistory(nu=nu, length=delay_periods)
+        # The lag estimates of the last delay_periods steps, oldest first (lag model + delay
+        # compensation): the measurement is that old.
+        self._lag_history: collections.deque[np.ndarray] = collections.deque(maxlen=max(delay_periods, 1))
         self._streak_max = config.hc if config.failure_streak_max is None else config.failure_streak_max
         # Load the compiled kernels a step uses (mpc.compiled) now, not in the first step's
         # timing: one step on the path's first point with a stand-in for the QP solver (the
@@ -386,6 +393,21 @@ class MpcController:
         self._sent.reset()
         if self._lag_estimator is not None:
             self._lag_estimator.reset()
+            self._lag_history.clear()
+            self._lag_history.extend([self._lag_estimator.lag_states] * len(self._sent))
+
+    def _lag_at_measurement(self, z_measured: np.ndarray) -> np.ndarray:
+        """The lag states at the time of the measurement: the estimate of delay_periods steps
+        ago, stepped on over the part of its period that had passed by then (a delay that is
+        not a whole number of periods) with the command then acting, from the measured state."""
+        cfg = self._config
+        lag = self._lag_history[0]
+        n = len(self._sent)
+        elapsed_s = n * cfg.ts_s - cfg.compensated_delay_s
+        if elapsed_s > 1e-12:
+            z = self._model.step(np.concatenate([z_measured, lag]), self._sent.recent()[0], ts_s=elapsed_s)
+            lag = z[self._model.n_physical:]
+        return lag
 
     def _no_reverse_floor(self, measured: VehicleState, *, reference_speed_mps: float) -> float:
         """Lowest ax that keeps vx >= 0 over the coming period while the reference speed is
@@ -401,11 +423,17 @@ class MpcController:
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()
         cfg = self._config
+        lag_ahead = None
         if len(self._sent):
             # Plan from the state the new command will meet, not the one measured (mpc.delay).
-            z_ahead = predict_through_delay(self._model, self._model.state_vector(measured),
-                                            inputs=self._sent.recent(), delay_s=cfg.compensated_delay_s,
-                                            ts_s=cfg.ts_s)
+            z_then = self._model.state_vector(measured)
+            if self._lag_estimator is not None:
+                z_then = np.concatenate([z_then, self._lag_at_measurement(z_then)])
+            z_ahead = predict_through_delay(self._model, z_then, inputs=self._sent.recent(),
+                                            delay_s=cfg.compensated_delay_s, ts_s=cfg.ts_s)
+            if self._lag_estimator is not None:
+                n_physical = self._model.n_physical
+                z_ahead, lag_ahead = z_ahead[:n_physical], z_ahead[n_physical:]
             measured = vehicle_state(self._model, z_ahead, like=measured)
         ref = self._reference.generate(measured)
         if self._lag_estimator is not None:
@@ -417,7 +445,13 @@ class MpcController:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
         z_measured = self._model.state_vector(measured)
-        z_now = z_measured if self._lag_estimator is None else self._lag_estimator.augmented(z_measured)
+        if self._lag_estimator is not None:
+            if lag_ahead is not None:
+                self._lag_estimator.set_lag_states(lag_ahead)
+                self._lag_history.append(lag_ahead)
+            z_now = self._lag_estimator.augmented(z_measured)
+        else:
+            z_now = z_measured
         nu = len(self._model.input_names)
         predicted = np.empty((0, len(z_now)))
         fallback = False

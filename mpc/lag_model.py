@@ -226,6 +226,10 @@ class LagStates:
         """Current estimate of the lag states, in state_names order after the measured ones."""
         return self._lag_states.copy()
 
+    def set_lag_states(self, lag_states: np.ndarray) -> None:
+        """Replace the estimate (a delay-compensating MPC's prediction through its delay)."""
+        self._lag_states = np.array(lag_states, dtype=float)
+
     def augmented(self, measured: np.ndarray) -> np.ndarray:
         """The full model state (nz,) from the measured states (n_physical,) of state_vector."""
         return np.concatenate([measured, self._lag_states])

@@ -78,7 +78,7 @@ def _build_parser() -> argparse.ArgumentParser:
     road.add_argument("--centreline", type=FilePath, metavar="FILE.csv",
                       help="also (or instead) write s, x, y, z, heading, curvature, grade, bank at the path spacing")
     road.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    gap = sub.add_parser("gap", help="run a scenario's MPCs on both plants, with and without the lag model")
+    gap = sub.add_parser("gap", help="run a scenario's MPCs on both plants with each prediction variant (lag model, delay compensation), with a friction verdict")
     gap.add_argument("scenario", help="scenario name (see `list`) or path to a YAML file")
     gap.add_argument("--controller", dest="controllers", action="append", default=[], choices=CONTROLLER_NAMES,
                      help="only this MPC (repeatable; default: every MPC the scenario tunes)")
