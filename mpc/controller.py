@@ -126,6 +126,8 @@ OSQP_EPS_MIN = 1e-12
 OSQP_EPS_MAX = 1e-2
 # Below this |vx| a stopping controller stops braking (and the runner calls the car at rest).
 STOP_SPEED_MPS = 0.1
+# MpcConfig's production-toolbox options (docs/production_toolbox.md), None = off.
+TOOLBOX_FIELDS = ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m")
 # solver_status of a step on which a stopping controller solved no QP.
 STOPPING_STATUS = "stopping"
 
@@ -150,6 +152,15 @@ class MpcConfig:
     slip (or yaw-rate) states are predicted through the delay with the physical ones.
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
+
+    The production toolbox (docs/production_toolbox.md), each off by default (None), so the
+    thesis's controllers and every recorded number stay as they were:
+    command_filter_hz: cut-off of a first-order low-pass on the steering commands [Hz]
+        (after the QP, before the limits; the QP's rate limits then act on what is sent).
+    stop_hold_speed_mps: below this |vx| the steering is held at its last command (a car at
+        rest does not steer: no tyre scrub, no servo work on noise); ax is the QP's.
+    safety_cutoff_m: a distance from the reference [m] beyond which the controller gives up:
+        the safe stop (below) with the error in failure_reason.
     """
 
     q: tuple[float, ...]
@@ -177,6 +188,9 @@ class MpcConfig:
     compensated_delay_s: float = 0.0
     actuator_model: str = "none"
     failure_streak_max: int | None = None
+    command_filter_hz: float | None = None
+    stop_hold_speed_mps: float | None = None
+    safety_cutoff_m: float | None = None
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -216,6 +230,14 @@ class MpcConfig:
                                    or not 1 <= streak <= self.hp):
             raise ConfigError(f"controller.failure_streak_max: must be an integer with "
                               f"1 <= failure_streak_max <= hp ({self.hp}), got {streak!r}")
+        for name in TOOLBOX_FIELDS:
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                      or not math.isfinite(value) or value <= 0):
+                raise ConfigError(f"controller.{name}: must be a positive number or null (off), got {value!r}")
+        if self.command_filter_hz is not None and self.command_filter_hz * self.ts_s > 0.5:
+            raise ConfigError(f"controller.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
+                              f"{0.5 / self.ts_s:g} Hz, got {self.command_filter_hz!r}")
         for name in ("q", "r", "p"):
             values = getattr(self, name)
             if values is None:
@@ -350,6 +372,9 @@ class MpcController:
         # compensation): the measurement is that old.
         self._lag_history: collections.deque[np.ndarray] = collections.deque(maxlen=max(delay_periods, 1))
         self._streak_max = config.hc if config.failure_streak_max is None else config.failure_streak_max
+        # The low-pass's share of the previous command per period, exp(-2 pi f Ts); None: off.
+        self._filter_keep = (None if config.command_filter_hz is None
+                             else math.exp(-2.0 * math.pi * config.command_filter_hz * config.ts_s))
         # Load the compiled kernels a step uses (mpc.compiled) now, not in the first step's
         # timing: one step on the path's first point with a stand-in for the QP solver (the
         # backend loads its own kernels when it is made), then forgotten; reset() makes the
@@ -456,6 +481,9 @@ class MpcController:
         predicted = np.empty((0, len(z_now)))
         fallback = False
         iterations, solve_time_s = 0, 0.0
+        if not self._failure_reason and cfg.safety_cutoff_m is not None and ref.distance_m > cfg.safety_cutoff_m:
+            self._failure_reason = (f"{ref.distance_m:.2f} m from the reference at t = {time_s:.2f} s, over "
+                                    f"safety_cutoff_m {cfg.safety_cutoff_m:g} m")
         if self._failure_reason:
             status = STOPPING_STATUS
             self._plan_age += 1
@@ -494,6 +522,13 @@ class MpcController:
                     u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
         if not np.isfinite(u).all():
             u = self._u_prev.copy()
+        if self._filter_keep is not None and not self._failure_reason:
+            # First-order low-pass on the steering (ax has its own rate limit).
+            u = u.copy()
+            u[1:] = self._filter_keep * self._u_prev[1:] + (1.0 - self._filter_keep) * u[1:]
+        if cfg.stop_hold_speed_mps is not None and abs(measured.vx_mps) < cfg.stop_hold_speed_mps:
+            u = u.copy()
+            u[1:] = self._u_prev[1:]
         u = self._clip(u)
         if not self._failure_reason:   # a safe stop brakes within the rate limits and ends at rest
             u[0] = max(u[0], self._no_reverse_floor(measured,

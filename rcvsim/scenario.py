@@ -49,7 +49,8 @@ _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanle
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
              "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "reference_step",
-             "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max")
+             "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max",
+             "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -372,6 +373,12 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
     # Failed QP steps in a row before the MPC brakes to a stop; default hc (its plan runs out).
     common["failure_streak_max"] = (mpc_f.integer("failure_streak_max", minimum=1)
                                     if mpc_f.has("failure_streak_max") else None)
+    # The production toolbox (docs/production_toolbox.md): each off unless given.
+    for key in ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m"):
+        common[key] = mpc_f.number(key, positive=True) if mpc_f.has(key) else None
+    if common["command_filter_hz"] is not None and common["command_filter_hz"] * common["ts_s"] > 0.5:
+        raise ScenarioError(f"mpc.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
+                            f"{0.5 / common['ts_s']:g} Hz, got {common['command_filter_hz']:g}")
     if (common["failure_streak_max"] or 0) > common["hp"]:
         raise ScenarioError(f"mpc.failure_streak_max: must satisfy 1 <= failure_streak_max <= hp "
                             f"({common['hp']}), got {common['failure_streak_max']}")
