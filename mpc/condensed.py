@@ -172,8 +172,8 @@ class QpBuilder:
             chunk_stages=HESSIAN_CHUNK_STAGES if hc >= HESSIAN_CHUNK_MIN_HC else None)
         self._r_term = 2.0 * np.tile(r_diag, hc)
         self._u_min, self._u_max = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
-        self._rate_min = np.asarray(rate_min_per_step, dtype=float)
-        self._rate_max = np.asarray(rate_max_per_step, dtype=float)
+        self._rate_min = np.array(rate_min_per_step, dtype=float)
+        self._rate_max = np.array(rate_max_per_step, dtype=float)
         # Stage i's row block [Phi_i  Gamma_i] is [A_i  B_i] @ [[Phi_{i-1}  Gamma_{i-1}]; S_i],
         # S_i (nu, nz + n) the constant selector of the input block B_i acts on (min(i, hc-1)):
         # one matmul a stage, B included. Block i-1 carries S_i in its last nu rows.
@@ -196,6 +196,11 @@ class QpBuilder:
                             self._lower[n:].reshape(hc, nu), self._upper[n:].reshape(hc, nu))
         self._phi = self._phi_blocks.reshape(hp * nz, nz)
         self._gamma = self._gamma_blocks.reshape(hp * nz, n)
+
+    def set_rate_limits(self, *, rate_min_per_step: np.ndarray, rate_max_per_step: np.ndarray) -> None:
+        """New rate limits (nu,) for the following builds (a rate limit scheduled by speed)."""
+        self._rate_min[...] = rate_min_per_step
+        self._rate_max[...] = rate_max_per_step
 
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray) -> CondensedQp:

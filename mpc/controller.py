@@ -72,6 +72,32 @@ def check_positive_fields(config, names) -> None:
             raise ConfigError(f"controller.{name}: must be a positive number, got {value!r}")
 
 
+def check_rate_table(table, *, where: str, column: str) -> None:
+    """Raise ConfigError unless table is None or ((x, rate_radps), ...) with x >= 0 increasing and
+    rates positive: one line naming `where` and what is allowed."""
+    if table is None:
+        return
+    allowed = f"expected a list of [{column}, rate_radps] pairs, {column} >= 0 increasing, rates > 0"
+
+    def number(v):
+        return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+    try:
+        pairs = [tuple(pair) for pair in table]
+    except TypeError:
+        raise ConfigError(f"{where}: {allowed}, got {table!r}") from None
+    if (not pairs or any(len(p) != 2 or not all(number(v) for v in p) for p in pairs)
+            or any(p[0] < 0 or p[1] <= 0 for p in pairs)
+            or any(b[0] <= a[0] for a, b in zip(pairs, pairs[1:]))):
+        raise ConfigError(f"{where}: {allowed}, got {[list(p) for p in pairs]!r}")
+
+
+def scheduled_rate(table, x: float) -> float:
+    """A rate table's rate at x: linear between breakpoints, held beyond the ends."""
+    xs, rates = zip(*table)
+    return float(np.interp(x, xs, rates))
+
+
 @dataclasses.dataclass(frozen=True)
 class ControllerStep:
     """What a controller returns each control period.
@@ -161,6 +187,12 @@ class MpcConfig:
         rest does not steer: no tyre scrub, no servo work on noise); ax is the QP's.
     safety_cutoff_m: a distance from the reference [m] beyond which the controller gives up:
         the safe stop (below) with the error in failure_reason.
+    steer_rate_by_speed / steer_rate_by_curvature: ((speed_mps, rate_radps), ...) /
+        ((curvature_1pm, rate_radps), ...), breakpoints in increasing order; the steering rate
+        limit of a step is the least of steer_rate_max_radps and the tables, each interpolated
+        linearly (held beyond its ends) at the measured |vx| and at the largest |curvature| of
+        the horizon's reference. It applies to the rear axle too unless
+        rear_steer_rate_max_radps is given.
     """
 
     q: tuple[float, ...]
@@ -191,6 +223,8 @@ class MpcConfig:
     command_filter_hz: float | None = None
     stop_hold_speed_mps: float | None = None
     safety_cutoff_m: float | None = None
+    steer_rate_by_speed: tuple[tuple[float, float], ...] | None = None
+    steer_rate_by_curvature: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -238,6 +272,8 @@ class MpcConfig:
         if self.command_filter_hz is not None and self.command_filter_hz * self.ts_s > 0.5:
             raise ConfigError(f"controller.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
                               f"{0.5 / self.ts_s:g} Hz, got {self.command_filter_hz!r}")
+        for name, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
+            check_rate_table(getattr(self, name), where=f"controller.{name}", column=column)
         for name in ("q", "r", "p"):
             values = getattr(self, name)
             if values is None:
@@ -329,6 +365,7 @@ class MpcController:
                                      mass_kg=model_mass_kg, printed_heading=printed_heading,
                                      point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
+        self._wheelbase_m = params.wheelbase_m
         nz, nu = len(self._model.state_names), len(self._model.input_names)
         # The weights cover the physical states; lag states (if any) follow with weight 0.
         n_weighted = self._model.n_physical if self._lag_estimator else nz
@@ -354,6 +391,10 @@ class MpcController:
         rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
         self._u_max = np.asarray(u_max)
         self._rate_max_step = np.asarray(rate_max) * config.ts_s
+        self._rate_max_base = self._rate_max_step.copy()
+        # Which inputs a scheduled steering rate limit applies to (the rear unless it has its own).
+        self._scheduled_inputs = [1] + ([2] if four_ws and config.rear_steer_rate_max_radps is None else [])
+        self._scheduled = config.steer_rate_by_speed is not None or config.steer_rate_by_curvature is not None
         self._qp_builder = QpBuilder(hp=config.hp, hc=config.hc, q_diag=self._q, p_diag=self._p, r_diag=self._r,
                                      u_min=-self._u_max, u_max=self._u_max,
                                      rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
@@ -421,6 +462,23 @@ class MpcController:
             self._lag_history.clear()
             self._lag_history.extend([self._lag_estimator.lag_states] * len(self._sent))
 
+    def _schedule_rate_limits(self, measured: VehicleState, ref) -> None:
+        """This step's steering rate limit from the speed and curvature tables (MpcConfig)."""
+        cfg = self._config
+        rate = cfg.steer_rate_max_radps
+        if cfg.steer_rate_by_speed is not None:
+            rate = min(rate, scheduled_rate(cfg.steer_rate_by_speed, abs(measured.vx_mps)))
+        if cfg.steer_rate_by_curvature is not None:
+            # The reference steering is atan(L kappa) (atan(L kappa / 2) counter-phase): the
+            # largest over the horizon, so the limit opens before a curve, not in it.
+            steer = float(np.max(np.abs(ref.inputs[:, 1])))
+            kappa = math.tan(steer) / self._wheelbase_m * (2.0 if cfg.rear_steer_reference == "counter_phase" else 1.0)
+            rate = min(rate, scheduled_rate(cfg.steer_rate_by_curvature, kappa))
+        limits = self._rate_max_base.copy()
+        limits[self._scheduled_inputs] = rate * cfg.ts_s
+        self._rate_max_step = limits
+        self._qp_builder.set_rate_limits(rate_min_per_step=-limits, rate_max_per_step=limits)
+
     def _lag_at_measurement(self, z_measured: np.ndarray) -> np.ndarray:
         """The lag states at the time of the measurement: the estimate of delay_periods steps
         ago, stepped on over the part of its period that had passed by then (a delay that is
@@ -469,6 +527,8 @@ class MpcController:
         if self._point_behind_cog_m:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
+        if self._scheduled:
+            self._schedule_rate_limits(measured, ref)
         z_measured = self._model.state_vector(measured)
         if self._lag_estimator is not None:
             if lag_ahead is not None:

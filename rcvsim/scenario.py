@@ -16,7 +16,7 @@ from typing import Any, Mapping, Sequence
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX, OSQP_EPS_MIN, ConfigError,
-                            MpcConfig)
+                            MpcConfig, check_rate_table)
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
@@ -50,7 +50,8 @@ _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanle
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
              "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "reference_step",
              "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max",
-             "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m")
+             "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_rate_by_speed",
+             "steer_rate_by_curvature")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -379,6 +380,15 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
     if common["command_filter_hz"] is not None and common["command_filter_hz"] * common["ts_s"] > 0.5:
         raise ScenarioError(f"mpc.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
                             f"{0.5 / common['ts_s']:g} Hz, got {common['command_filter_hz']:g}")
+    for key, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
+        table = mpc_f.raw(key, None)
+        if table is not None:
+            try:
+                check_rate_table(table, where=mpc_f.at(key), column=column)
+            except ConfigError as exc:
+                raise ScenarioError(str(exc)) from None
+            table = tuple((float(x), float(rate)) for x, rate in table)
+        common[key] = table
     if (common["failure_streak_max"] or 0) > common["hp"]:
         raise ScenarioError(f"mpc.failure_streak_max: must satisfy 1 <= failure_streak_max <= hp "
                             f"({common['hp']}), got {common['failure_streak_max']}")

@@ -101,3 +101,58 @@ def test_command_filter_smooths_the_steering_on_noisy_measurements():
     assert plain["status"] == filtered["status"] == "completed"
     assert filtered_rate < 0.85 * plain_rate
     assert filtered["max_deviation_m"] < 1.3 * plain["max_deviation_m"]
+
+
+def _first_steer_rate_radps(ctrl: MpcController, state: VehicleState) -> float:
+    return abs(ctrl.step(state, time_s=0.0).command.steer_front_rad) / ctrl.config.ts_s
+
+
+def test_steer_rate_limit_scheduled_by_speed(params):
+    """1 m left of a straight the MPC steers at its rate limit at once: 0.8 rad/s unscheduled;
+    with [[0, 0.8], [10, 0.1]] 0.45 rad/s at 5 m/s and 0.1 rad/s from 10 m/s on (held)."""
+    table = ((0.0, 0.8), (10.0, 0.1))
+    for vx, expected in ((5.0, 0.45), (10.0, 0.1), (20.0, 0.1)):
+        state = VehicleState(x_m=5.0, y_m=1.0, yaw_rad=0.0, vx_mps=vx)
+        assert _first_steer_rate_radps(_controller(params), state) == pytest.approx(0.8, rel=1e-9)
+        scheduled = _controller(params, steer_rate_by_speed=table)
+        assert _first_steer_rate_radps(scheduled, state) == pytest.approx(expected, rel=1e-9)
+
+
+def test_steer_rate_limit_scheduled_by_curvature(params):
+    """[[0, 0.1], [0.05, 0.8]]: on a straight 0.1 rad/s; where the horizon reaches an R 20 m arc
+    (0.05 1/m) the full 0.8 rad/s."""
+    straight = np.arange(0.0, 30.0, 0.05)
+    theta = np.arange(0.0, 1.5, 0.05 / 20.0)
+    arc = np.stack([30.0 + 20.0 * np.sin(theta), 20.0 * (1.0 - np.cos(theta))], axis=-1)
+    path = ReferencePath.from_points(np.vstack([np.stack([straight, 0 * straight], axis=-1), arc]), spacing_m=0.05)
+    config = MpcConfig(q=Q_DYN, r=R_2WS, solver="daqp", steer_rate_by_curvature=((0.0, 0.1), (0.05, 0.8)))
+
+    def rate(x_m: float) -> float:
+        ctrl = MpcController(model="dynamic", steering="2ws", params=params, config=config, path=path, speed_mps=5.0)
+        return _first_steer_rate_radps(ctrl, VehicleState(x_m=x_m, y_m=1.0, yaw_rad=0.0, vx_mps=5.0))
+
+    assert rate(5.0) == pytest.approx(0.1, rel=1e-9)        # the horizon (3.6 m) sees no curve
+    assert rate(28.0) == pytest.approx(0.8, rel=1e-6)       # it reaches into the arc
+
+
+@pytest.mark.parametrize("table,message", [
+    ([[0, 0.8], [0, 0.5]], "controller.steer_rate_by_speed: expected a list of [speed_mps, rate_radps] pairs, "
+                           "speed_mps >= 0 increasing, rates > 0, got [[0, 0.8], [0, 0.5]]"),
+    ([[0, -0.8]], "controller.steer_rate_by_speed: expected a list of [speed_mps, rate_radps] pairs, "
+                  "speed_mps >= 0 increasing, rates > 0, got [[0, -0.8]]"),
+])
+def test_bad_rate_tables_fail_with_exact_message(table, message):
+    with pytest.raises(ConfigError) as info:
+        MpcConfig(q=Q_DYN, r=R_2WS, steer_rate_by_speed=table)
+    assert str(info.value) == message
+
+
+def test_a_bad_rate_table_in_a_scenario_names_its_key():
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("sturn", overrides=["mpc.steer_rate_by_curvature=[[0.1, 0.5], [0.05, 0.8]]"])
+    assert str(info.value) == ("--set mpc.steer_rate_by_curvature=[[0.1, 0.5], [0.05, 0.8]]: "
+                               "mpc.steer_rate_by_curvature: expected a list of [curvature_1pm, rate_radps] pairs, "
+                               "curvature_1pm >= 0 increasing, rates > 0, got [[0.1, 0.5], [0.05, 0.8]]")
+    config = load_scenario("sturn", overrides=["mpc.steer_rate_by_speed=[[0, 0.8], [10, 0.1]]"]).controller_config(
+        "dynamic-2ws")
+    assert config.steer_rate_by_speed == ((0.0, 0.8), (10.0, 0.1))
