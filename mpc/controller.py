@@ -153,7 +153,14 @@ OSQP_EPS_MAX = 1e-2
 # Below this |vx| a stopping controller stops braking (and the runner calls the car at rest).
 STOP_SPEED_MPS = 0.1
 # MpcConfig's production-toolbox options (docs/production_toolbox.md), None = off.
-TOOLBOX_FIELDS = ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m")
+TOOLBOX_FIELDS = ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_offset_time_constant_s")
+# Steering-offset estimation (MpcConfig.steer_offset_time_constant_s): only near straight
+# driving, where the kinematic relation r = vx tan(delta) / L holds within the RCV's understeer
+# (1.13x at 50 kph: 0.13 x 0.02 rad = 2.6 mrad at the most), and above walking speed, where r
+# carries a signal above the gyro's noise.
+OFFSET_MIN_SPEED_MPS = 3.0
+OFFSET_STRAIGHT_RAD = 0.02
+OFFSET_MAX_RAD = 0.05
 # solver_status of a step on which a stopping controller solved no QP.
 STOPPING_STATUS = "stopping"
 
@@ -193,6 +200,13 @@ class MpcConfig:
         linearly (held beyond its ends) at the measured |vx| and at the largest |curvature| of
         the horizon's reference. It applies to the rear axle too unless
         rear_steer_rate_max_radps is given.
+    steer_offset_time_constant_s: estimate a constant offset of the front steering (a
+        misaligned wheel: the car turns as if steered by command + offset) and send the MPC's
+        angle less the estimate. While driving near straight (|vx| >= OFFSET_MIN_SPEED_MPS, the
+        reference's and the command's steering within OFFSET_STRAIGHT_RAD), the estimate follows
+        atan(L r / vx) - command (the steering the measured yaw rate says the wheels have, less
+        what was sent) through a first-order filter of this time constant [s]; elsewhere it is
+        held. Within +-OFFSET_MAX_RAD.
     """
 
     q: tuple[float, ...]
@@ -225,6 +239,7 @@ class MpcConfig:
     safety_cutoff_m: float | None = None
     steer_rate_by_speed: tuple[tuple[float, float], ...] | None = None
     steer_rate_by_curvature: tuple[tuple[float, float], ...] | None = None
+    steer_offset_time_constant_s: float | None = None
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -455,12 +470,33 @@ class MpcController:
         self._streak_start_s = 0.0
         self._failure_reason = ""          # non-empty once the controller has given up
         self._last_exception = ""
+        self._steer_offset_rad = 0.0
+        self._last_sent_front_rad = 0.0      # the front steering command last sent
         self._reference.reset()
         self._sent.reset()
         if self._lag_estimator is not None:
             self._lag_estimator.reset()
             self._lag_history.clear()
             self._lag_history.extend([self._lag_estimator.lag_states] * len(self._sent))
+
+    def _estimate_steer_offset(self, measured: VehicleState, ref) -> None:
+        """Move the steering-offset estimate on by one period (MpcConfig); measured is the state
+        as measured (yaw rate included), ref this step's reference."""
+        vx = measured.vx_mps
+        sent = self._last_sent_front_rad
+        if (vx < OFFSET_MIN_SPEED_MPS or abs(sent + self._steer_offset_rad) > OFFSET_STRAIGHT_RAD
+                or float(np.max(np.abs(ref.inputs[:, 1]))) > OFFSET_STRAIGHT_RAD
+                or not math.isfinite(measured.yaw_rate_radps)):
+            return
+        seen = math.atan(self._wheelbase_m * measured.yaw_rate_radps / vx) - sent
+        share = self._config.ts_s / (self._config.steer_offset_time_constant_s + self._config.ts_s)
+        estimate = self._steer_offset_rad + share * (seen - self._steer_offset_rad)
+        self._steer_offset_rad = min(max(estimate, -OFFSET_MAX_RAD), OFFSET_MAX_RAD)
+
+    @property
+    def steer_offset_rad(self) -> float:
+        """The steering-offset estimate [rad] (0 unless steer_offset_time_constant_s is set)."""
+        return self._steer_offset_rad
 
     def _schedule_rate_limits(self, measured: VehicleState, ref) -> None:
         """This step's steering rate limit from the speed and curvature tables (MpcConfig)."""
@@ -507,6 +543,7 @@ class MpcController:
         start = time.perf_counter()
         cfg = self._config
         lag_ahead = None
+        raw_measured = measured
         if len(self._sent):
             # Plan from the state the new command will meet, not the one measured (mpc.delay).
             z_then = self._model.state_vector(measured)
@@ -597,7 +634,13 @@ class MpcController:
         self._sent.push(u)
         if self._lag_estimator is not None:
             self._lag_estimator.advance(z_measured, u)
-        command = Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
+        steer_front = float(u[1])
+        if cfg.steer_offset_time_constant_s is not None:
+            self._estimate_steer_offset(raw_measured, ref)
+            # The MPC plans the wheels' angle; the servo is sent that less the offset.
+            steer_front = min(max(steer_front - self._steer_offset_rad, -float(self._u_max[1])), float(self._u_max[1]))
+            self._last_sent_front_rad = steer_front
+        command = Command(ax_mps2=float(u[0]), steer_front_rad=steer_front,
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(
             command=command, solver_status=status, solve_time_s=solve_time_s,

@@ -51,7 +51,7 @@ _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_r
              "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "reference_step",
              "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max",
              "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_rate_by_speed",
-             "steer_rate_by_curvature")
+             "steer_rate_by_curvature", "steer_offset_time_constant_s")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -375,7 +375,7 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
     common["failure_streak_max"] = (mpc_f.integer("failure_streak_max", minimum=1)
                                     if mpc_f.has("failure_streak_max") else None)
     # The production toolbox (docs/production_toolbox.md): each off unless given.
-    for key in ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m"):
+    for key in ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_offset_time_constant_s"):
         common[key] = mpc_f.number(key, positive=True) if mpc_f.has(key) else None
     if common["command_filter_hz"] is not None and common["command_filter_hz"] * common["ts_s"] > 0.5:
         raise ScenarioError(f"mpc.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "

@@ -11,6 +11,7 @@ import pytest
 from mpc.controller import ConfigError, MpcConfig, MpcController
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
+from rcvsim.api import load_scenario as load_scenario_mapping
 from rcvsim.scenario import ScenarioError, load_scenario
 from rcvsim.session import simulate
 
@@ -30,7 +31,8 @@ def _controller(params, **options) -> MpcController:
 
 def test_every_option_is_off_by_default():
     config = MpcConfig(q=Q_DYN, r=R_2WS)
-    assert (config.command_filter_hz, config.stop_hold_speed_mps, config.safety_cutoff_m) == (None, None, None)
+    assert (config.command_filter_hz, config.stop_hold_speed_mps, config.safety_cutoff_m, config.steer_rate_by_speed,
+            config.steer_rate_by_curvature, config.steer_offset_time_constant_s) == (None,) * 6
     scenario = load_scenario("sturn")
     assert all(getattr(scenario.controller_config(n), key) is None
                for n in scenario.controllers for key in ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m"))
@@ -51,6 +53,8 @@ def test_bad_options_fail_with_exact_message(field, value, message):
 
 @pytest.mark.parametrize("override,message", [
     ("mpc.safety_cutoff_m=-1", "--set mpc.safety_cutoff_m=-1: mpc.safety_cutoff_m: must be > 0, got -1"),
+    ("mpc.steer_offset_time_constant_s=0",
+     "--set mpc.steer_offset_time_constant_s=0: mpc.steer_offset_time_constant_s: must be > 0, got 0"),
     ("mpc.command_filter_hz=40", "--set mpc.command_filter_hz=40: mpc.command_filter_hz: must be at most the "
                                  "Nyquist rate 1 / (2 ts_s) = 16.6667 Hz, got 40"),
 ])
@@ -58,6 +62,14 @@ def test_bad_scenario_options_fail_with_exact_message(override, message):
     with pytest.raises(ScenarioError) as info:
         load_scenario("sturn", overrides=[override])
     assert str(info.value) == message
+
+
+def test_the_bicycle_plants_steering_offset_is_validated():
+    from rcvsim.plants.options import plant_kwargs
+
+    with pytest.raises(ScenarioError) as info:
+        plant_kwargs("bicycle", {"steer_offset_rad": 0.1}, where="plant.bicycle")
+    assert str(info.value) == "plant.bicycle.steer_offset_rad: must be <= 0.05, got 0.1"
 
 
 def test_stop_state_holds_the_steering_while_the_car_is_at_rest(params):
@@ -156,3 +168,27 @@ def test_a_bad_rate_table_in_a_scenario_names_its_key():
     config = load_scenario("sturn", overrides=["mpc.steer_rate_by_speed=[[0, 0.8], [10, 0.1]]"]).controller_config(
         "dynamic-2ws")
     assert config.steer_rate_by_speed == ((0.0, 0.8), (10.0, 0.1))
+
+
+@pytest.mark.parametrize("controller", ["kinematic-2ws", "dynamic-2ws"])
+def test_steering_offset_estimation_removes_the_steady_error_of_a_misaligned_wheel(controller):
+    """A 400 m straight at 10 m/s on the bicycle plant whose front wheels stand 0.01 rad left of
+    the command. Without estimation the MPC (no integral action) holds a steady offset (measured
+    16.7 mm kinematic-2ws, 9.5 mm dynamic-2ws over the last 5 s); with a 1 s time constant it
+    goes (< 0.1 mm) and the command sent settles at -0.01 rad, the wheels straight."""
+    def run(*extra):
+        scenario = load_scenario_mapping({
+            "name": "misaligned", "description": "400 m straight, front wheels 0.01 rad off",
+            "path": {"spacing_m": 0.05, "segments": [{"type": "straight", "length_m": 400.0}]},
+            "speed_mps": 10.0, "duration_s": 30.0,
+            "plant": {"default": "bicycle", "bicycle": {"steer_offset_rad": 0.01}}},
+            source_name="misaligned", overrides=list(extra))
+        trace = simulate(scenario=scenario, controller=controller, plant="bicycle").trace
+        last = trace.column("time_s") > 25.0
+        return np.max(trace.column("deviation_m")[last]), np.mean(trace.column("cmd_steer_front_rad")[last])
+
+    plain_m, _ = run()
+    estimated_m, sent_rad = run("mpc.steer_offset_time_constant_s=1.0")
+    assert plain_m > 0.005
+    assert estimated_m < 1e-4
+    assert sent_rad == pytest.approx(-0.01, abs=5e-4)

@@ -5,6 +5,10 @@ slip of the CoG, see below), above it the dynamic model with bank and slope forc
 4.8-4.11, corrected as in docs/design.md), both forward Euler at `step_s`, held for each control period. step_s defaults to the control period:
 the thesis simulated its discrete models at Ts (its v̇y values are reproduced only that way). Mass is m + mj as printed in eq 4.2.
 
+steer_offset_rad: the front wheels stand this much left of what is commanded (a misaligned
+steering, for the MPCs' steering-offset estimation, mpc.steer_offset_time_constant_s); 0 by
+default.
+
 printed_heading=True integrates heading with eq 4.2b as printed (kinematic relation) instead
 of from the yaw-rate state; the thesis's tables come from that version, so `reproduce` uses it.
 
@@ -47,13 +51,14 @@ class BicyclePlant:
 
     def __init__(self, *, params: VehicleParams, road, step_s: float | None = None,
                  switch_speed_mps: float = 5.0, mass_kg: float | None = None,
-                 printed_heading: bool = False) -> None:
+                 printed_heading: bool = False, steer_offset_rad: float = 0.0) -> None:
         if step_s is not None and not (step_s > 0 and math.isfinite(step_s)):
             raise ValueError(f"plant.step_s: must be a positive number, got {step_s!r}")
         self._params = params
         self._road = road
         self._step_s = step_s
         self._switch_speed_mps = switch_speed_mps
+        self._steer_offset_rad = steer_offset_rad
         mass = params.thesis_mass_kg if mass_kg is None else mass_kg
         self._dynamic = DynamicBicycle(params=params, four_wheel_steering=True, mass_kg=mass,
                                        printed_heading=printed_heading)
@@ -81,7 +86,7 @@ class BicyclePlant:
         step_s = duration_s if self._step_s is None else self._step_s
         n_steps = max(int(round(duration_s / step_s)), 1)
         dt = duration_s / n_steps
-        u = np.array([command.ax_mps2, command.steer_front_rad, command.steer_rear_rad])
+        u = np.array([command.ax_mps2, command.steer_front_rad + self._steer_offset_rad, command.steer_rear_rad])
         vy_dot = ay = 0.0
         feel = RoadFeel()
         for _ in range(n_steps):
