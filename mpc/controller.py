@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import time
@@ -16,7 +17,7 @@ from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
-from mpc.reference import ReferenceGenerator, ReferencePath
+from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
@@ -69,6 +70,32 @@ def check_positive_fields(config, names) -> None:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                 or value <= 0:
             raise ConfigError(f"controller.{name}: must be a positive number, got {value!r}")
+
+
+def check_rate_table(table, *, where: str, column: str) -> None:
+    """Raise ConfigError unless table is None or ((x, rate_radps), ...) with x >= 0 increasing and
+    rates positive: one line naming `where` and what is allowed."""
+    if table is None:
+        return
+    allowed = f"expected a list of [{column}, rate_radps] pairs, {column} >= 0 increasing, rates > 0"
+
+    def number(v):
+        return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+    try:
+        pairs = [tuple(pair) for pair in table]
+    except TypeError:
+        raise ConfigError(f"{where}: {allowed}, got {table!r}") from None
+    if (not pairs or any(len(p) != 2 or not all(number(v) for v in p) for p in pairs)
+            or any(p[0] < 0 or p[1] <= 0 for p in pairs)
+            or any(b[0] <= a[0] for a, b in zip(pairs, pairs[1:]))):
+        raise ConfigError(f"{where}: {allowed}, got {[list(p) for p in pairs]!r}")
+
+
+def scheduled_rate(table, x: float) -> float:
+    """A rate table's rate at x: linear between breakpoints, held beyond the ends."""
+    xs, rates = zip(*table)
+    return float(np.interp(x, xs, rates))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +152,15 @@ OSQP_EPS_MIN = 1e-12
 OSQP_EPS_MAX = 1e-2
 # Below this |vx| a stopping controller stops braking (and the runner calls the car at rest).
 STOP_SPEED_MPS = 0.1
+# MpcConfig's production-toolbox options (docs/production_toolbox.md), None = off.
+TOOLBOX_FIELDS = ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_offset_time_constant_s")
+# Steering-offset estimation (MpcConfig.steer_offset_time_constant_s): only near straight
+# driving, where the kinematic relation r = vx tan(delta) / L holds within the RCV's understeer
+# (1.13x at 50 kph: 0.13 x 0.02 rad = 2.6 mrad at the most), and above walking speed, where r
+# carries a signal above the gyro's noise.
+OFFSET_MIN_SPEED_MPS = 3.0
+OFFSET_STRAIGHT_RAD = 0.02
+OFFSET_MAX_RAD = 0.05
 # solver_status of a step on which a stopping controller solved no QP.
 STOPPING_STATUS = "stopping"
 
@@ -136,15 +172,41 @@ class MpcConfig:
     p = None uses p = q (the thesis's Q = P). reference_differences: where eq 4.3-4.6 take
     their differences, "horizon" (between the selected points) or "path" (between neighbouring
     path points; keeps a recorded path's averaged headings), see mpc.reference.
+    reference_step: "interpolated" (fractional steps of vx Ts along the path from the car's
+    projection; no speed makes the reference jump) or "thesis" (every zeta-th point, eq 4.7,
+    zeta = ceil(vx Ts / spacing); the thesis's scenarios use it), see mpc.reference.
     kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
     actuator_model: "none" (the thesis's models: a command acts at once) or "lag" (the
     steering servo's lag and the tyres' relaxation are predicted, see mpc.lag_model,
-    mpc.kinematic_lag and MpcController).
+    mpc.kinematic_lag and MpcController). The two combine: with both, the lag model's servo and
+    slip (or yaw-rate) states are predicted through the delay with the physical ones.
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
+
+    The production toolbox (docs/production_toolbox.md), each off by default (None), so the
+    thesis's controllers and every recorded number stay as they were:
+    command_filter_hz: cut-off of a first-order low-pass on the steering commands [Hz]
+        (after the QP, before the limits; the QP's rate limits then act on what is sent).
+    stop_hold_speed_mps: below this |vx| the steering is held at its last command (a car at
+        rest does not steer: no tyre scrub, no servo work on noise); ax is the QP's.
+    safety_cutoff_m: a distance from the reference [m] beyond which the controller gives up:
+        the safe stop (below) with the error in failure_reason.
+    steer_rate_by_speed / steer_rate_by_curvature: ((speed_mps, rate_radps), ...) /
+        ((curvature_1pm, rate_radps), ...), breakpoints in increasing order; the steering rate
+        limit of a step is the least of steer_rate_max_radps and the tables, each interpolated
+        linearly (held beyond its ends) at the measured |vx| and at the largest |curvature| of
+        the horizon's reference. It applies to the rear axle too unless
+        rear_steer_rate_max_radps is given.
+    steer_offset_time_constant_s: estimate a constant offset of the front steering (a
+        misaligned wheel: the car turns as if steered by command + offset) and send the MPC's
+        angle less the estimate. While driving near straight (|vx| >= OFFSET_MIN_SPEED_MPS, the
+        reference's and the command's steering within OFFSET_STRAIGHT_RAD), the estimate follows
+        atan(L r / vx) - command (the steering the measured yaw rate says the wheels have, less
+        what was sent) through a first-order filter of this time constant [s]; elsewhere it is
+        held. Within +-OFFSET_MAX_RAD.
     """
 
     q: tuple[float, ...]
@@ -160,6 +222,7 @@ class MpcConfig:
     rear_steer_rate_max_radps: float | None = None
     rear_steer_reference: str = "zero"
     reference_differences: str = "horizon"
+    reference_step: str = "interpolated"
     kinematic_point: str = "cog"
     solver: str = DEFAULT_SOLVER
     # OSQP's eps_abs and eps_rel (its stopping tolerance), and its polishing (a solve of the
@@ -171,6 +234,12 @@ class MpcConfig:
     compensated_delay_s: float = 0.0
     actuator_model: str = "none"
     failure_streak_max: int | None = None
+    command_filter_hz: float | None = None
+    stop_hold_speed_mps: float | None = None
+    safety_cutoff_m: float | None = None
+    steer_rate_by_speed: tuple[tuple[float, float], ...] | None = None
+    steer_rate_by_curvature: tuple[tuple[float, float], ...] | None = None
+    steer_offset_time_constant_s: float | None = None
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -187,6 +256,9 @@ class MpcConfig:
         if self.kinematic_point not in KINEMATIC_POINTS:
             raise ConfigError(f"controller.kinematic_point: unknown {self.kinematic_point!r}; "
                               f"accepted: {', '.join(KINEMATIC_POINTS)}")
+        if self.reference_step not in REFERENCE_STEPS:
+            raise ConfigError(f"controller.reference_step: unknown {self.reference_step!r}; "
+                              f"accepted: {', '.join(REFERENCE_STEPS)}")
         if self.delay_compensation not in DELAY_COMPENSATIONS:
             raise ConfigError(f"controller.delay_compensation: unknown {self.delay_compensation!r}; "
                               f"accepted: {', '.join(DELAY_COMPENSATIONS)}")
@@ -198,11 +270,6 @@ class MpcConfig:
         if self.actuator_model not in ACTUATOR_MODELS:
             raise ConfigError(f"controller.actuator_model: unknown {self.actuator_model!r}; "
                               f"accepted: {', '.join(ACTUATOR_MODELS)}")
-        if self.actuator_model == "lag" and self.delay_compensation == "predict":
-            # The delay predictor steps the physical model only; the lag model's servo and slip
-            # states would need predicting through the delay as well.
-            raise ConfigError("controller.delay_compensation: 'predict' cannot be combined with "
-                              "actuator_model 'lag' yet; use one of them")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
@@ -212,6 +279,16 @@ class MpcConfig:
                                    or not 1 <= streak <= self.hp):
             raise ConfigError(f"controller.failure_streak_max: must be an integer with "
                               f"1 <= failure_streak_max <= hp ({self.hp}), got {streak!r}")
+        for name in TOOLBOX_FIELDS:
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                      or not math.isfinite(value) or value <= 0):
+                raise ConfigError(f"controller.{name}: must be a positive number or null (off), got {value!r}")
+        if self.command_filter_hz is not None and self.command_filter_hz * self.ts_s > 0.5:
+            raise ConfigError(f"controller.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
+                              f"{0.5 / self.ts_s:g} Hz, got {self.command_filter_hz!r}")
+        for name, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
+            check_rate_table(getattr(self, name), where=f"controller.{name}", column=column)
         for name in ("q", "r", "p"):
             values = getattr(self, name)
             if values is None:
@@ -262,6 +339,13 @@ class MpcController:
     (mpc.lag_model.LagStateEstimator): the servo angles exactly, by running the servo lag on the
     commands this controller issued; the slip angles by the model's slip dynamics from the
     previous measured state.
+
+    Lag model with delay compensation: the measurement is compensated_delay_s older than the
+    moment the new command starts to act, so the lag states it goes with are the estimate of
+    that many periods ago (kept in a history; a fraction of a period is stepped on with the
+    command then acting). The augmented state, measured plus those lag states, is predicted
+    through the delay with the lag-augmented model and the commands sent in it; the plan starts
+    from the predicted augmented state, and the estimator moves on from it.
     """
 
     def __init__(self, *, model: str, steering: str, params: VehicleParams, config: MpcConfig,
@@ -296,6 +380,7 @@ class MpcController:
                                      mass_kg=model_mass_kg, printed_heading=printed_heading,
                                      point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
+        self._wheelbase_m = params.wheelbase_m
         nz, nu = len(self._model.state_names), len(self._model.input_names)
         # The weights cover the physical states; lag states (if any) follow with weight 0.
         n_weighted = self._model.n_physical if self._lag_estimator else nz
@@ -321,6 +406,10 @@ class MpcController:
         rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
         self._u_max = np.asarray(u_max)
         self._rate_max_step = np.asarray(rate_max) * config.ts_s
+        self._rate_max_base = self._rate_max_step.copy()
+        # Which inputs a scheduled steering rate limit applies to (the rear unless it has its own).
+        self._scheduled_inputs = [1] + ([2] if four_ws and config.rear_steer_rate_max_radps is None else [])
+        self._scheduled = config.steer_rate_by_speed is not None or config.steer_rate_by_curvature is not None
         self._qp_builder = QpBuilder(hp=config.hp, hc=config.hc, q_diag=self._q, p_diag=self._p, r_diag=self._r,
                                      u_min=-self._u_max, u_max=self._u_max,
                                      rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
@@ -328,14 +417,20 @@ class MpcController:
             path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
             speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
             rear_steer_reference=config.rear_steer_reference,
-            differences=config.reference_differences)
+            differences=config.reference_differences, step=config.reference_step)
         self._vx_column = self._model.state_names.index("vx_mps")
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)
         delay_periods = (periods_spanned(delay_s=config.compensated_delay_s, ts_s=config.ts_s)
                          if config.delay_compensation == "predict" else 0)
         self._sent = CommandHistory(nu=nu, length=delay_periods)
+        # The lag estimates of the last delay_periods steps, oldest first (lag model + delay
+        # compensation): the measurement is that old.
+        self._lag_history: collections.deque[np.ndarray] = collections.deque(maxlen=max(delay_periods, 1))
         self._streak_max = config.hc if config.failure_streak_max is None else config.failure_streak_max
+        # The low-pass's share of the previous command per period, exp(-2 pi f Ts); None: off.
+        self._filter_keep = (None if config.command_filter_hz is None
+                             else math.exp(-2.0 * math.pi * config.command_filter_hz * config.ts_s))
         # Load the compiled kernels a step uses (mpc.compiled) now, not in the first step's
         # timing: one step on the path's first point with a stand-in for the QP solver (the
         # backend loads its own kernels when it is made), then forgotten; reset() makes the
@@ -375,10 +470,63 @@ class MpcController:
         self._streak_start_s = 0.0
         self._failure_reason = ""          # non-empty once the controller has given up
         self._last_exception = ""
+        self._steer_offset_rad = 0.0
+        self._last_sent_front_rad = 0.0      # the front steering command last sent
         self._reference.reset()
         self._sent.reset()
         if self._lag_estimator is not None:
             self._lag_estimator.reset()
+            self._lag_history.clear()
+            self._lag_history.extend([self._lag_estimator.lag_states] * len(self._sent))
+
+    def _estimate_steer_offset(self, measured: VehicleState, ref) -> None:
+        """Move the steering-offset estimate on by one period (MpcConfig); measured is the state
+        as measured (yaw rate included), ref this step's reference."""
+        vx = measured.vx_mps
+        sent = self._last_sent_front_rad
+        if (vx < OFFSET_MIN_SPEED_MPS or abs(sent + self._steer_offset_rad) > OFFSET_STRAIGHT_RAD
+                or float(np.max(np.abs(ref.inputs[:, 1]))) > OFFSET_STRAIGHT_RAD
+                or not math.isfinite(measured.yaw_rate_radps)):
+            return
+        seen = math.atan(self._wheelbase_m * measured.yaw_rate_radps / vx) - sent
+        share = self._config.ts_s / (self._config.steer_offset_time_constant_s + self._config.ts_s)
+        estimate = self._steer_offset_rad + share * (seen - self._steer_offset_rad)
+        self._steer_offset_rad = min(max(estimate, -OFFSET_MAX_RAD), OFFSET_MAX_RAD)
+
+    @property
+    def steer_offset_rad(self) -> float:
+        """The steering-offset estimate [rad] (0 unless steer_offset_time_constant_s is set)."""
+        return self._steer_offset_rad
+
+    def _schedule_rate_limits(self, measured: VehicleState, ref) -> None:
+        """This step's steering rate limit from the speed and curvature tables (MpcConfig)."""
+        cfg = self._config
+        rate = cfg.steer_rate_max_radps
+        if cfg.steer_rate_by_speed is not None:
+            rate = min(rate, scheduled_rate(cfg.steer_rate_by_speed, abs(measured.vx_mps)))
+        if cfg.steer_rate_by_curvature is not None:
+            # The reference steering is atan(L kappa) (atan(L kappa / 2) counter-phase): the
+            # largest over the horizon, so the limit opens before a curve, not in it.
+            steer = float(np.max(np.abs(ref.inputs[:, 1])))
+            kappa = math.tan(steer) / self._wheelbase_m * (2.0 if cfg.rear_steer_reference == "counter_phase" else 1.0)
+            rate = min(rate, scheduled_rate(cfg.steer_rate_by_curvature, kappa))
+        limits = self._rate_max_base.copy()
+        limits[self._scheduled_inputs] = rate * cfg.ts_s
+        self._rate_max_step = limits
+        self._qp_builder.set_rate_limits(rate_min_per_step=-limits, rate_max_per_step=limits)
+
+    def _lag_at_measurement(self, z_measured: np.ndarray) -> np.ndarray:
+        """The lag states at the time of the measurement: the estimate of delay_periods steps
+        ago, stepped on over the part of its period that had passed by then (a delay that is
+        not a whole number of periods) with the command then acting, from the measured state."""
+        cfg = self._config
+        lag = self._lag_history[0]
+        n = len(self._sent)
+        elapsed_s = n * cfg.ts_s - cfg.compensated_delay_s
+        if elapsed_s > 1e-12:
+            z = self._model.step(np.concatenate([z_measured, lag]), self._sent.recent()[0], ts_s=elapsed_s)
+            lag = z[self._model.n_physical:]
+        return lag
 
     def _no_reverse_floor(self, measured: VehicleState, *, reference_speed_mps: float) -> float:
         """Lowest ax that keeps vx >= 0 over the coming period while the reference speed is
@@ -394,11 +542,18 @@ class MpcController:
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()
         cfg = self._config
+        lag_ahead = None
+        raw_measured = measured
         if len(self._sent):
             # Plan from the state the new command will meet, not the one measured (mpc.delay).
-            z_ahead = predict_through_delay(self._model, self._model.state_vector(measured),
-                                            inputs=self._sent.recent(), delay_s=cfg.compensated_delay_s,
-                                            ts_s=cfg.ts_s)
+            z_then = self._model.state_vector(measured)
+            if self._lag_estimator is not None:
+                z_then = np.concatenate([z_then, self._lag_at_measurement(z_then)])
+            z_ahead = predict_through_delay(self._model, z_then, inputs=self._sent.recent(),
+                                            delay_s=cfg.compensated_delay_s, ts_s=cfg.ts_s)
+            if self._lag_estimator is not None:
+                n_physical = self._model.n_physical
+                z_ahead, lag_ahead = z_ahead[:n_physical], z_ahead[n_physical:]
             measured = vehicle_state(self._model, z_ahead, like=measured)
         ref = self._reference.generate(measured)
         if self._lag_estimator is not None:
@@ -409,12 +564,23 @@ class MpcController:
         if self._point_behind_cog_m:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
+        if self._scheduled:
+            self._schedule_rate_limits(measured, ref)
         z_measured = self._model.state_vector(measured)
-        z_now = z_measured if self._lag_estimator is None else self._lag_estimator.augmented(z_measured)
+        if self._lag_estimator is not None:
+            if lag_ahead is not None:
+                self._lag_estimator.set_lag_states(lag_ahead)
+                self._lag_history.append(lag_ahead)
+            z_now = self._lag_estimator.augmented(z_measured)
+        else:
+            z_now = z_measured
         nu = len(self._model.input_names)
         predicted = np.empty((0, len(z_now)))
         fallback = False
         iterations, solve_time_s = 0, 0.0
+        if not self._failure_reason and cfg.safety_cutoff_m is not None and ref.distance_m > cfg.safety_cutoff_m:
+            self._failure_reason = (f"{ref.distance_m:.2f} m from the reference at t = {time_s:.2f} s, over "
+                                    f"safety_cutoff_m {cfg.safety_cutoff_m:g} m")
         if self._failure_reason:
             status = STOPPING_STATUS
             self._plan_age += 1
@@ -453,6 +619,13 @@ class MpcController:
                     u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
         if not np.isfinite(u).all():
             u = self._u_prev.copy()
+        if self._filter_keep is not None and not self._failure_reason:
+            # First-order low-pass on the steering (ax has its own rate limit).
+            u = u.copy()
+            u[1:] = self._filter_keep * self._u_prev[1:] + (1.0 - self._filter_keep) * u[1:]
+        if cfg.stop_hold_speed_mps is not None and abs(measured.vx_mps) < cfg.stop_hold_speed_mps:
+            u = u.copy()
+            u[1:] = self._u_prev[1:]
         u = self._clip(u)
         if not self._failure_reason:   # a safe stop brakes within the rate limits and ends at rest
             u[0] = max(u[0], self._no_reverse_floor(measured,
@@ -461,7 +634,13 @@ class MpcController:
         self._sent.push(u)
         if self._lag_estimator is not None:
             self._lag_estimator.advance(z_measured, u)
-        command = Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
+        steer_front = float(u[1])
+        if cfg.steer_offset_time_constant_s is not None:
+            self._estimate_steer_offset(raw_measured, ref)
+            # The MPC plans the wheels' angle; the servo is sent that less the offset.
+            steer_front = min(max(steer_front - self._steer_offset_rad, -float(self._u_max[1])), float(self._u_max[1]))
+            self._last_sent_front_rad = steer_front
+        command = Command(ax_mps2=float(u[0]), steer_front_rad=steer_front,
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(
             command=command, solver_status=status, solve_time_s=solve_time_s,

@@ -16,9 +16,9 @@ from typing import Any, Mapping, Sequence
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
 from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX, OSQP_EPS_MIN, ConfigError,
-                            MpcConfig)
+                            MpcConfig, check_rate_table)
 from mpc.lag_model import ACTUATOR_MODELS
-from mpc.reference import DIFFERENCES
+from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.bounds import check_scenario_bounds
@@ -48,8 +48,10 @@ _OPENDRIVE_KEYS = ("file", "road", "lane")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
-             "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "kinematic_point",
-             "delay_compensation", "actuator_model", "failure_streak_max")
+             "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "reference_step",
+             "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max",
+             "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_rate_by_speed",
+             "steer_rate_by_curvature", "steer_offset_time_constant_s")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -356,6 +358,8 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
                                              choices=("zero", "counter_phase")),
         "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
+        # The thesis's scenarios (scenarios/*.yaml) say "thesis", so the reproduction keeps eq 4.7.
+        "reference_step": mpc_f.string("reference_step", "interpolated", choices=REFERENCE_STEPS),
         "kinematic_point": mpc_f.string("kinematic_point", "cog", choices=KINEMATIC_POINTS),
         "delay_compensation": mpc_f.string("delay_compensation", "none", choices=DELAY_COMPENSATIONS),
         # "none" everywhere by default: the thesis's scenarios must not move (README).
@@ -370,6 +374,21 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
     # Failed QP steps in a row before the MPC brakes to a stop; default hc (its plan runs out).
     common["failure_streak_max"] = (mpc_f.integer("failure_streak_max", minimum=1)
                                     if mpc_f.has("failure_streak_max") else None)
+    # The production toolbox (docs/production_toolbox.md): each off unless given.
+    for key in ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_offset_time_constant_s"):
+        common[key] = mpc_f.number(key, positive=True) if mpc_f.has(key) else None
+    if common["command_filter_hz"] is not None and common["command_filter_hz"] * common["ts_s"] > 0.5:
+        raise ScenarioError(f"mpc.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
+                            f"{0.5 / common['ts_s']:g} Hz, got {common['command_filter_hz']:g}")
+    for key, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
+        table = mpc_f.raw(key, None)
+        if table is not None:
+            try:
+                check_rate_table(table, where=mpc_f.at(key), column=column)
+            except ConfigError as exc:
+                raise ScenarioError(str(exc)) from None
+            table = tuple((float(x), float(rate)) for x, rate in table)
+        common[key] = table
     if (common["failure_streak_max"] or 0) > common["hp"]:
         raise ScenarioError(f"mpc.failure_streak_max: must satisfy 1 <= failure_streak_max <= hp "
                             f"({common['hp']}), got {common['failure_streak_max']}")
