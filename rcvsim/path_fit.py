@@ -1,4 +1,4 @@
-"""Conditioning of recorded paths: a penalised smoothing spline in the arc length of its own fit.
+"""Conditioning of recorded paths: a penalised spline in the arc length of its own fit.
 
 A GNSS recording carries its noise into anything differentiated from it: chord headings of
 points 0.1 m apart with 2.5 cm noise swing by ~0.3 rad, curvature by ~0.1 1/m, and the polyline
@@ -19,41 +19,47 @@ level nobody states. The conditioning here is built for that:
    than max(8 sigmas, 5 cm) from it. A run of fixes within 5 sigmas of the first (or last)
    ones, longer than moving at the median spacing allows, is a stationary start (end) and
    becomes one fix.
-3. **The fit**: x(u) and y(u) are cubic smoothing splines (scipy's make_smoothing_spline,
-   penalty lambda * integral of the second derivative squared, knots at every fix) in a
-   parameter u that is the arc length of the previous fit at each fix's foot point: start
-   from the chord length of the fixes thinned to steps of four noise sigmas, fit, project
-   every fix onto the fit, re-parametrise, refit (`FitSettings.reparametrisations` times; the
-   first two fits stiffer, 2 b and 1.5 b). A fix misplaced along the track (jitter, a gap, an
+3. **The fit**: x(u) and y(u) are cubic B-splines (knots a quarter bandwidth apart, at most
+   one median step) minimising the weighted squared misses plus lambda * integral of the
+   *third* derivative squared (`FitSettings.penalty_order` 3; a P-spline, the integral as a
+   difference penalty on the coefficients), with zero curvature at the first and last fix.
+   Penalising the rate of change of curvature, not curvature, leaves lines, arcs and (nearly)
+   clothoids unpenalised: the fit pulls an arc of curvature kappa inward by ~b^6 kappa^5
+   instead of a cubic smoothing spline's ~5 b^4 kappa^3, so it can average more fixes in a
+   turn. u is the arc length of the previous fit at each fix's foot point: start from the
+   chord length of the fixes thinned to steps of four noise sigmas, fit, project every fix
+   onto the fit, re-parametrise, refit (`FitSettings.reparametrisations` times; the first
+   two fits stiffer, 2 b and 1.5 b). A fix misplaced along the track (jitter, a gap, an
    out-of-order fix) then sits at its true arc length instead of bending the curve. Each fix
    is weighted by the length of track it stands for, so a gap does not let the penalty cut
    the corner and a cloud of fixes counts once.
 4. **The smoothing criterion bounds what a controller reads.** The spline is a linear smoother
-   of bandwidth b = (lambda h)^(1/4) (h the median spacing); its noise-induced error in
-   heading and curvature is C1 sigma sqrt(h) b^-1.5 and C2 sigma sqrt(h) b^-2.5 (C1 ~ C2 ~
-   0.36, measured on white noise). b is the smallest that keeps both below
+   of bandwidth b = (lambda h)^(1/6) (h the median spacing); its noise-induced error in
+   heading and curvature is C1 sigma sqrt(h) b^-1.5 and C2 sigma sqrt(h) b^-2.5 (C1 0.28,
+   C2 0.23, measured on white noise). b is the smallest that keeps both below
    `FitSettings.heading_noise_rad` and `curvature_noise_1pm`, and at most the bandwidth that
-   pulls the tightest turn of the previous fit by half a noise sigma (~5 b^4 kappa^3; not below
-   0.6 of the noise bound). lambda is therefore a power law of the noise (b ~ sigma^0.4):
-   halving or doubling the noise moves b by -24 / +32 % and the curvature with it, without a
-   cliff; FITPACK's knot placement (the previous method) went from 51 to 188 knots when its
-   smoothing budget ran out and folded the curve (issue 21).
+   pulls the tightest turn of the previous fit by half a noise sigma (~b^4 kappa^3 for short
+   turns; not below 0.6 of the noise bound). b is a power law of the noise (b ~ sigma^0.4-0.67):
+   halving or doubling the noise moves b and the curvature smoothly, without a cliff;
+   FITPACK's knot placement (the method before issue 21) went from 51 to 188 knots when its
+   smoothing budget ran out and folded the curve.
 
-Where it falls short of issue 21's acceptance (tests/test_recorded_loggers.py, the slow
-matrix: 62 of 72 hold): at >= 1 m spacing with 5-10 cm noise the heading error reaches
-0.05-0.07 rad (0.03-0.05 allowed). One bandwidth for the whole road cannot both average
-10 cm of noise over 2 m fixes and follow a 5 m clothoid; a bandwidth varying along the road
-would be the next step.
+Where it falls short of issue 21's acceptance (tests/test_recorded_loggers.py, slow): 4 of
+the 72 tuning-matrix recordings and 4 of the 72 held-out ones, all at 1-2 m spacing: the
+heading error reaches 0.031-0.036 rad (0.03 allowed) in R 10 m turns, and a turn of
+11 m radius with 5.6 m clothoids and 3 m of arc sampled every 2 m with 10 cm noise comes out
+with 0.08-0.09 rad and its peak curvature 0.023-0.026 1/m low. Such a turn holds two or three
+fixes: a curvature from three fixes 2 m apart has a noise std of ~0.06 1/m, so no local
+smoother resolves it; only a fit of the whole bend as a clothoid-arc-clothoid model would.
 
 What was compared (docs/recorded_conditioning.md, tools/conditioning_comparison.py): the
 previous FITPACK splprep (quintic, s = 2 m, chord-of-a-moving-average parameter), cubic
-splines with lambda from GCV in this module's parametrisation, and this rule, on eight
-recordings. FITPACK folded on six (max |κ| 0.6-4700 1/m against 0.03-0.1 true). GCV and this
-rule are close (curvature error rms 0.0006-0.0044 1/m against 0.0019-0.0038, heading error
-max 0.004-0.031 against 0.005-0.024 rad), neither better everywhere: the gain is the
-parametrisation and the fault handling. This rule is kept because it also works from a stated
-noise (no cliff), reports the noise it leaves in heading and curvature (which the
-noise-dominated check uses), and does not assume errors independent from fix to fix.
+smoothing splines (penalty order 2) with lambda from GCV and from this bandwidth rule in this
+module's parametrisation, and this rule with penalty order 3. FITPACK folded on six of eight
+recordings. Order 3 against order 2 on the acceptance matrices: 4 against 10 misses of 72 on
+the tuning matrix, 4 against 9 on the held-out one. A bandwidth varying along the road (by
+weights, from a local pull/noise trade-off) was tried on the order-2 spline and did not
+help (9-13 misses of 76 against 12).
 
 Closed loops are fitted on the loop with a wrap-around copy of the fixes on either side, so
 heading and curvature are continuous across the seam. The ends of an open fit are natural
@@ -78,14 +84,16 @@ MAX_FIT_POINTS = 40_000
 # Points per output spacing at which the fitted curve is integrated for its arc length.
 _ARC_LENGTH_OVERSAMPLING = 8
 _ARC_LENGTH_SAMPLES_MAX = 1_000_000
-# Noise of a smoothing spline's derivatives per unit noise: std f' = C1 sigma sqrt(h) b^-1.5,
-# std f'' = C2 sigma sqrt(h) b^-2.5 (measured on white noise, h 0.1-2 m, b 1-6 m: 0.26-0.39;
-# f itself 0.5 sigma sqrt(h / b)).
-_C_HEADING = 0.36
-_C_CURVATURE = 0.36
-# Largest pull of the fit off a clothoid-eased turn per b^4 kappa^3 (measured on noise-free
-# R 11 m hairpins with 5.5 m clothoids, b 1-2 m: 4-6).
-_C_BIAS = 5.0
+# Noise of a smoothing spline's derivatives per unit noise, by penalty order m (the derivative
+# whose square is penalised): std f' = C1 sigma sqrt(h) b^-1.5, std f'' = C2 sigma sqrt(h) b^-2.5,
+# the bandwidth being b = (lambda h)^(1 / 2m). Measured on white noise, h 0.1-2 m, b 1-4 m
+# (m = 2: 0.26-0.39 for both; m = 3: C1 0.26-0.30, C2 0.21-0.24; f itself ~0.5 sigma sqrt(h / b)).
+_C_NOISE = {2: (0.36, 0.36), 3: (0.28, 0.23)}
+# Largest pull of the fit off a clothoid-eased turn per b^4 kappa^3, by penalty order. m = 2:
+# measured on noise-free R 11 m hairpins with 5.5 m clothoids, b 1-2 m: 4-6. m = 3 pulls an
+# arc by ~b^6 kappa^5 only, but a short turn (clothoid in, a short arc, clothoid out) is
+# still rounded off; its constant is tuned (seeds 71-76, 51-54: 1.0 against 1.8 and 3.0).
+_C_BIAS = {2: 5.0, 3: 1.0}
 # Noise scale of a normal distribution from its median absolute deviation.
 _MAD_TO_SIGMA = 1.4826
 
@@ -113,6 +121,11 @@ class FitSettings:
     heading_noise_rad: float = 0.006
     curvature_noise_1pm: float = 0.003
     min_bandwidth_m: float = 0.2
+    # The derivative whose square the smoothing penalises: 3 (the rate of change of curvature,
+    # a penalised cubic B-spline) or 2 (curvature, scipy's cubic smoothing spline).
+    penalty_order: int = 3
+    # Knots of the penalised B-spline: a quarter bandwidth apart, at most one median step.
+    knot_step_per_bandwidth: float = 0.25
     reparametrisations: int = 5
     bias_noise_ratio: float = 0.5
     outlier_sigmas: float = 8.0
@@ -124,6 +137,10 @@ class FitSettings:
     grade_noise: float = 0.002
     # Floor of an estimated noise (a perfectly clean recording still has round-off).
     noise_floor_m: float = 0.001
+
+    def __post_init__(self) -> None:
+        if self.penalty_order not in _C_NOISE:
+            raise ValueError(f"penalty_order: must be one of {sorted(_C_NOISE)}, got {self.penalty_order!r}")
 
 
 DEFAULT_SETTINGS = FitSettings()
@@ -336,8 +353,9 @@ def bandwidth_m(noise_m: float, spacing_m: float, settings: FitSettings = DEFAUL
     """Smallest bandwidth whose noise-induced heading and curvature errors stay within the
     settings' bounds, for noise_m per coordinate at a median spacing of spacing_m."""
     root = noise_m * math.sqrt(spacing_m)
-    b_heading = (_C_HEADING * root / settings.heading_noise_rad) ** (2.0 / 3.0)
-    b_curvature = (_C_CURVATURE * root / settings.curvature_noise_1pm) ** 0.4
+    c_heading, c_curvature = _C_NOISE[settings.penalty_order]
+    b_heading = (c_heading * root / settings.heading_noise_rad) ** (2.0 / 3.0)
+    b_curvature = (c_curvature * root / settings.curvature_noise_1pm) ** 0.4
     return max(b_heading, b_curvature, settings.min_bandwidth_m, 0.5 * spacing_m)
 
 
@@ -359,7 +377,7 @@ def _bias_bandwidth_m(curve: "_Curve", noise_m: float, settings: FitSettings) ->
     k = float(np.max(median_filter(kappa, size=width, mode="nearest")))
     if k <= 0.0:
         return math.inf
-    return max((settings.bias_noise_ratio * noise_m / (_C_BIAS * k ** 3)) ** 0.25, settings.min_bandwidth_m)
+    return max((settings.bias_noise_ratio * noise_m / (_C_BIAS[settings.penalty_order] * k ** 3)) ** 0.25, settings.min_bandwidth_m)
 
 
 def _coverage_weights(u: np.ndarray, step_m: float, *, closed: bool, period: float) -> np.ndarray:
@@ -421,10 +439,13 @@ def _initial_parameter(pts: np.ndarray, noise_m: float) -> np.ndarray:
 class _Curve:
     """x(u), y(u) smoothing splines and the arc-length table of the part [u0, u1]."""
 
-    def __init__(self, u, xy, w, lam, u0, u1, dense):
-        from scipy.interpolate import make_smoothing_spline  # noqa: PLC0415  (~75 ms import)
+    def __init__(self, u, xy, w, lam, u0, u1, dense, penalty_order=2, knot_step=1.0):
+        if penalty_order == 2:
+            from scipy.interpolate import make_smoothing_spline  # noqa: PLC0415  (~75 ms import)
 
-        self.spline = make_smoothing_spline(u, xy, w=w, lam=lam)
+            self.spline = make_smoothing_spline(u, xy, w=w, lam=lam)
+        else:
+            self.spline = _penalised_bspline(u, xy, w, lam=lam, penalty_order=penalty_order, knot_step=knot_step)
         self.d1 = self.spline.derivative(1)
         self.d2 = self.spline.derivative(2)
         self.u = np.linspace(u0, u1, dense + 1)
@@ -447,7 +468,49 @@ class _Curve:
         return np.interp(u, self.u, self.arc)
 
 
-def _fit_curve(pts, u, weights, *, lam, closed, period, pad, dense):
+def _penalised_bspline(u, xy, w, *, lam, penalty_order, knot_step, degree=3, natural_ends=True):
+    """Cubic B-spline with uniform knots knot_step apart minimising sum w_i |xy_i - f(u_i)|^2
+    + lam * integral of |f^(m)|^2 (m = penalty_order, as a difference penalty on the
+    coefficients: Eilers and Marx's P-spline). u sorted, (N,) ; xy (N, 2)."""
+    import scipy.sparse as sparse  # noqa: PLC0415
+    from scipy.interpolate import BSpline  # noqa: PLC0415
+    from scipy.linalg import solveh_banded  # noqa: PLC0415
+
+    u0, u1 = float(u[0]), float(u[-1])
+    n_int = max(int(math.ceil((u1 - u0) / knot_step)), 1)
+    step = (u1 - u0) / n_int
+    # Knots continued evenly past the ends (not repeated): the difference penalty then
+    # vanishes on polynomials of degree < m everywhere, the ends included.
+    t = u0 + step * np.arange(-degree, n_int + degree + 1)
+    t[degree], t[-degree - 1] = u0, u1
+    n_coef = len(t) - degree - 1
+    design = BSpline.design_matrix(np.clip(u, u0, u1), t, degree)
+    diff = sparse.identity(n_coef, format="csr")
+    for _ in range(penalty_order):
+        diff = diff[1:] - diff[:-1]
+    system = (design.T @ sparse.diags(w) @ design + (diff.T @ diff) * (lam / step ** (2 * penalty_order - 1))).tocsr()
+    if natural_ends:
+        # Zero curvature at the first and last fix (the natural end a cubic smoothing spline
+        # has by itself; a higher penalty order leaves the ends free to bend).
+        scale = 1e3 * float(system.diagonal().max()) * step ** 4
+        ends = sparse.lil_matrix((2, n_coef))
+        for row, (at, cols) in enumerate(((u0, np.arange(degree + 1)),
+                                          (u1, np.arange(n_coef - degree - 1, n_coef)))):
+            block = np.zeros((n_coef, degree + 1))
+            block[cols, np.arange(degree + 1)] = 1.0
+            ends[row, cols] = BSpline(t, block, degree).derivative(2)(at)
+        ends = ends.tocsr()
+        system = system + (ends.T @ ends) * scale
+    system = system.tocoo()
+    band = max(degree, penalty_order)
+    banded = np.zeros((band + 1, n_coef))
+    lower = (system.row >= system.col) & (system.row - system.col <= band)
+    np.add.at(banded, (system.row[lower] - system.col[lower], system.col[lower]), system.data[lower])
+    coef = solveh_banded(banded, design.T @ (w[:, None] * xy), lower=True)
+    return BSpline(t, coef, degree, extrapolate=True)
+
+
+def _fit_curve(pts, u, weights, *, lam, closed, period, pad, dense, penalty_order=2, knot_step=1.0):
     if closed:
         lead = u > period - pad
         tail = u < pad
@@ -461,7 +524,8 @@ def _fit_curve(pts, u, weights, *, lam, closed, period, pad, dense):
         raise PathFitError(f"need at least {MIN_FIT_POINTS} distinct fixes along the path for the "
                            f"smoothing fit, got {len(uu)}")
     # An open curve runs from its first fix to its last (no extrapolation past them).
-    return _Curve(uu, pp, ww, lam, 0.0 if closed else float(uu[0]), period if closed else float(uu[-1]), dense)
+    return _Curve(uu, pp, ww, lam, 0.0 if closed else float(uu[0]), period if closed else float(uu[-1]), dense,
+                  penalty_order=penalty_order, knot_step=knot_step)
 
 
 def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float | str = AUTO,
@@ -558,12 +622,14 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         # the track (a jump along it, a swapped pair) is projected to its place instead of
         # being followed.
         b_round = b * (2.0, 1.5)[rounds] if rounds < 2 and not closed else b
-        lam = b_round ** 4 / step_med
+        order_m = settings.penalty_order
+        lam = b_round ** (2 * order_m) / step_med
         pad = min(0.5 * period, 12.0 * b + 10.0 * step_med)
         weights = _coverage_weights(u, step_med, closed=closed, period=period)
         try:
             curve = _fit_curve(fit_pts, u, weights, lam=lam, closed=closed, period=period, pad=pad,
-                               dense=dense)
+                               dense=dense, penalty_order=order_m,
+                               knot_step=min(settings.knot_step_per_bandwidth * b_round, max(step_med, 0.05)))
         except ValueError as exc:
             if isinstance(exc, PathFitError):
                 raise
@@ -617,8 +683,8 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
                        max_abs_curvature_1pm=float(np.max(np.abs(curvature))),
                        recorded_length_m=recorded_length, fitted_length_m=float(s[-1]),
                        noise_source=AUTO if auto else "stated", noise_estimated_m=float(estimated),
-                       bandwidth_m=float(b), heading_noise_rad=float(_C_HEADING * root / b ** 1.5),
-                       curvature_noise_1pm=float(_C_CURVATURE * root / b ** 2.5),
+                       bandwidth_m=float(b), heading_noise_rad=float(_C_NOISE[settings.penalty_order][0] * root / b ** 1.5),
+                       curvature_noise_1pm=float(_C_NOISE[settings.penalty_order][1] * root / b ** 2.5),
                        spacing_median_m=float(spacing_med), outliers=int(outliers),
                        repeated_fixes=int(repeated), out_of_order_fixes=order_fault,
                        stationary_fixes=int(stationary), gaps=int(gaps), largest_gap_m=float(largest_gap),
@@ -687,7 +753,8 @@ def elevation_report(report: FitReport, z_m: np.ndarray, *, length_m: float, col
         raise PathFitError(f"height: need at least 5 fixes at distinct places, got {len(su)}")
     steps = np.diff(su)
     step = float(np.median(steps))
-    b = max((_C_HEADING * noise * math.sqrt(step) / settings.grade_noise) ** (2.0 / 3.0),
+    # (A cubic smoothing spline, penalty order 2: the height profile has no turns to round off.)
+    b = max((_C_NOISE[2][0] * noise * math.sqrt(step) / settings.grade_noise) ** (2.0 / 3.0),
             settings.min_bandwidth_m, 0.5 * step)
     spline = make_smoothing_spline(su, zu[:, 0], w=w, lam=b ** 4 / step)
     knot_step = min(max(0.5 * b, 0.5), 5.0)

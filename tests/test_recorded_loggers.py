@@ -1,12 +1,14 @@
 """Recordings as real loggers write them (issue 21): unknown noise, uneven spacing, dropped,
 repeated and out-of-order fixes, jumps, a stationary start, altitude; and the refusals.
 
-The tracks here use seeds and shapes the conditioning was not tuned on (it was tuned on seeds
-5, 31, 32 and 41-43); the wide matrix is in the slow tests at the end.
+The conditioning was tuned on seeds 5, 31, 32, 41-43, then (penalty order 3, its pull
+constant) on the REPRESENTATIVE tracks (51-54) and the slow MATRIX (71-76); the slow HELD_OUT
+matrix (seeds 91-96, other radii, spacings and noises) was run only to check.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 
@@ -20,7 +22,8 @@ from rcvsim.path_csv import load_path_csv
 from rcvsim.path_fit import estimate_noise_m, fit_recorded_path
 from rcvsim.scenario import load_scenario
 from rcvsim.session import build_world
-from rcvsim.track_generator import TrackSpec, csv_text, recording, scenario_text, true_grade, write_track
+from rcvsim.geodesy import latlon_to_local_xy, local_xy_to_latlon
+from rcvsim.track_generator import ORIGIN_LAT_DEG, ORIGIN_LON_DEG, TrackSpec, csv_text, recording, scenario_text, true_grade, write_track
 
 
 def _wrap(a):
@@ -30,10 +33,14 @@ def _wrap(a):
 def _errors(path, truth):
     """(max |heading error| [rad], position rms [m]) of a fitted path against the truth, each
     fitted point matched to the closest true point within 15 m of arc length (a random chain
-    may cross itself)."""
+    may cross itself; round a loop, modulo its length)."""
     dist, idx = cKDTree(truth.points_xy).query(path.points_xy, k=64)
     s_true = truth.s_m[idx]
-    dist = np.where(np.abs(s_true - path.s_m[:, None]) > 15.0, np.inf, dist)
+    along = np.abs(s_true - path.s_m[:, None])
+    if path.fit.closed:
+        # A loop's fit may start a little before or after the true start.
+        along = np.minimum(along, truth.length_m - along)
+    dist = np.where(along > 15.0, np.inf, dist)
     best = np.argmin(dist, axis=1)
     rows = np.arange(len(best))
     assert np.all(np.isfinite(dist[rows, best]))
@@ -42,9 +49,21 @@ def _errors(path, truth):
 
 
 def _fit(spec: TrackSpec, tmp_path: pathlib.Path, **kwargs):
+    """The fitted path, its points in the truth's frame. A lat/lon recording is read with its
+    first row as the origin, which is a noisy fix (or a stationary one) and not the truth's
+    origin: left in, that fix's noise would shift the whole path and count as position error."""
     csv_path = tmp_path / f"{spec.name}.csv"
-    csv_path.write_text(csv_text(spec))
-    return load_path_csv(csv_path, columns=spec.fmt, spacing_m=0.05, **kwargs)
+    text = csv_text(spec)
+    csv_path.write_text(text)
+    path = load_path_csv(csv_path, columns=spec.fmt, spacing_m=0.05, **kwargs)
+    if spec.fmt != "latlon":
+        return path
+    header, first = text.splitlines()[:2]
+    row = dict(zip(header.split(","), first.split(",")))
+    lat, lon = local_xy_to_latlon(path.points_xy, origin_lat_deg=float(row["lat_deg"]),
+                                  origin_lon_deg=float(row["lon_deg"]))
+    truth_frame = latlon_to_local_xy(lat, lon, origin_lat_deg=ORIGIN_LAT_DEG, origin_lon_deg=ORIGIN_LON_DEG)
+    return dataclasses.replace(path, points_xy=truth_frame)
 
 
 def _check_acceptance(path, truth, noise_m: float) -> None:
@@ -63,15 +82,10 @@ REPRESENTATIVE = [
               noise_stated=False, **FAULTS),
     TrackSpec(shape="chicane", seed=52, radius_m=12.0, sample_spacing_m=1.0, noise_m=0.1, fmt="xy",
               noise_stated=False, jitter=0.2),
-    # Where the acceptance is not met yet (measured): heading error 0.031 rad against 0.03 on a
-    # random chain with every fault at 0.5 m / 5 cm; position rms 0.011 m against 0.010 m at
-    # 2 m / 1 cm with two 5 m gaps (the estimated noise is 0.014 m there, so the fit smooths more).
-    pytest.param(TrackSpec(shape="random", seed=53, radius_m=10.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy",
-                           noise_stated=False, **FAULTS),
-                 marks=pytest.mark.xfail(strict=True, reason="heading error 0.031 rad > 0.03 (issue 21)")),
-    pytest.param(TrackSpec(shape="sbend", seed=54, radius_m=14.0, sample_spacing_m=2.0, noise_m=0.01, fmt="latlon",
-                           noise_stated=False, gaps=2, gap_m=5.0),
-                 marks=pytest.mark.xfail(strict=True, reason="position rms 0.011 m > 0.010 m (issue 21)")),
+    TrackSpec(shape="random", seed=53, radius_m=10.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy",
+              noise_stated=False, **FAULTS),
+    TrackSpec(shape="sbend", seed=54, radius_m=14.0, sample_spacing_m=2.0, noise_m=0.01, fmt="latlon",
+              noise_stated=False, gaps=2, gap_m=5.0),
 ]
 
 
@@ -256,22 +270,48 @@ def _matrix_id(spec: TrackSpec) -> str:
     return f"{spec.name}-h{spec.sample_spacing_m:g}-n{spec.noise_m:g}"
 
 
-# Measured misses of the acceptance (10 of 72, all at >= 1 m spacing): heading error 0.053-0.067
-# rad against 0.05 at 2 m / 10 cm, 0.05 against 0.03 at 1 m / 5 cm with every fault, max |κ|
-# 0.021-0.038 1/m off against 0.019 allowed, position rms 0.022 m against 0.02. A global
-# bandwidth cannot both average 10 cm of noise over 2 m fixes and follow a 5 m clothoid.
-KNOWN_MISSES = {"hairpin-r10-s71-j-g-o-st-rep-h2-n0.02", "hairpin-r10-s71-h2-n0.1",
-                "hairpin-r10-s71-j-g-o-st-rep-h2-n0.1", "sbend-r10-s73-j-g-o-st-rep-h2-n0.1",
-                "mixed-r11-s74-h2-n0.1", "mixed-r11-s74-j-g-o-st-rep-h2-n0.1",
-                "random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st-rep-h2-n0.02",
-                "random-r10-s75-h2-n0.1", "loop-r13-s76-j-g-o-st-rep-h2-n0.1"}
+# Measured misses of the acceptance (4 of 72 with penalty order 3; 10 with the cubic smoothing
+# spline before): the one short tight turn of random seed 75 (R ~11 m, 5.5 m clothoids, a few
+# metres of arc) at 1-2 m spacing, and a loop's turn holding a 5 m gap that ends in an outlier.
+# Heading error 0.032 rad (0.03 allowed) at 1 m / 5 cm with every fault; 0.089 and 0.081 rad
+# (0.05) with max |κ| off by 0.026 and 0.023 1/m (0.019) at 2 m / 10 cm; the loop 0.123 rad,
+# 0.060 1/m off (0.018) and position rms 0.127 m (the outlier after the gap is not found).
+# docs/recorded_conditioning.md gives the bound for turns this short.
+KNOWN_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-h2-n0.1",
+                "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r13-s76-j-g-o-st-rep-h2-n0.1"}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("spec", [pytest.param(s, marks=pytest.mark.xfail(reason="measured miss, issue 21"))
+@pytest.mark.parametrize("spec", [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason="measured miss, issue 21"))
                                   if _matrix_id(s) in KNOWN_MISSES else s for s in MATRIX],
                          ids=lambda s: _matrix_id(s) if isinstance(s, TrackSpec) else None)
 def test_acceptance_matrix(tmp_path, spec):
+    path = _fit(spec, tmp_path)
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
+# Held out: seeds, radii and spacing/noise pairs never looked at while the conditioning was
+# tuned (tuning used seeds 5, 31, 32, 41-43, the matrix above (71-76) and REPRESENTATIVE (51-54)).
+HELD_OUT = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spacing, noise_m=noise,
+                      fmt="xy", noise_stated=False, **faults)
+            for seed, (shape, radius) in zip((91, 92, 93, 94, 95, 96),
+                                             (("random", 12.0), ("loop", 10.0), ("mixed", 14.0), ("hairpin", 13.0),
+                                              ("sbend", 12.0), ("chicane", 10.0)))
+            for spacing, noise in ((0.2, 0.02), (0.3, 0.08), (0.7, 0.04), (1.5, 0.07), (2.0, 0.05), (1.0, 0.1))
+            for faults in ({}, FAULTS)]
+
+# Measured on the held-out matrix (4 of 72; 9 with the cubic smoothing spline): heading error
+# 0.034-0.036 rad (0.03 allowed) in the R 10 m turns of loop seed 92 at 1.5-2 m spacing, and
+# 0.031 rad on mixed seed 93 at 1.5 m / 7 cm; max |κ| and position rms hold on all 72.
+HELD_OUT_MISSES = {"loop-r10-s92-j-g-o-st-rep-h1.5-n0.07", "loop-r10-s92-h2-n0.05",
+                   "loop-r10-s92-j-g-o-st-rep-h2-n0.05", "mixed-r14-s93-h1.5-n0.07"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason="measured miss, issue 21"))
+                                  if _matrix_id(s) in HELD_OUT_MISSES else s for s in HELD_OUT],
+                         ids=lambda s: _matrix_id(s) if isinstance(s, TrackSpec) else None)
+def test_acceptance_held_out_matrix(tmp_path, spec):
     path = _fit(spec, tmp_path)
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
 
