@@ -1,4 +1,4 @@
-"""Command line: `python -m rcvsim list | run | reproduce | road | gap | sweep | bench`.
+"""Command line: `python -m rcvsim list | run | reproduce | road | gap | sweep | identify | bench`.
 
 Exit codes: 0 when the work ran and its files are written (whatever the simulated outcome),
 2 for bad input (one line on stderr), 128 + signum for a signal during a run's start-up or while
@@ -97,6 +97,15 @@ def _build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--address", help="--engine ray: a running cluster, e.g. ray://head:10001 "
                                           "(default: start a local Ray)")
     sweep.add_argument("--quiet", action="store_true", help="no progress output and no closing line")
+    ident = sub.add_parser("identify", help="fit the MPC's vehicle model to traces or to manoeuvres run on a plant "
+                                            "(docs/identify.md)")
+    ident.add_argument("traces", nargs="*", metavar="RUN_DIR|LOG.csv", help="traces to fit (docs/identify.md)")
+    ident.add_argument("--check", dest="checks", action="append", default=[], metavar="RUN_DIR|LOG.csv",
+                       help="a held-out trace (repeatable; default: the last trace, or a single trace's last 30 %%)")
+    ident.add_argument("--plant", choices=PLANT_NAMES, help="run the excitation manoeuvres on this plant and fit")
+    ident.add_argument("--manoeuvres", type=FilePath, help="manoeuvre file (default scenarios/identify/manoeuvres.yaml)")
+    ident.add_argument("--no-dead-time", dest="dead_time", action="store_false", help="hold the dead times at 0")
+    ident.add_argument("--out", type=FilePath, required=True, help="output directory (model.yaml, report.md)")
     bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
     bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
     bench.add_argument("--out", type=FilePath, help="also write the results as JSON (bench.json)")
@@ -140,6 +149,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_gap(args)
         if args.command == "sweep":
             return _cmd_sweep(args)
+        if args.command == "identify":
+            from rcvsim.identify.command import run_identify
+
+            run_identify(inputs=args.traces, checks=args.checks, plant=args.plant, out_dir=args.out,
+                         manoeuvres=args.manoeuvres, fit_dead_time=args.dead_time,
+                         command="python -m rcvsim " + " ".join(argv if argv is not None else sys.argv[1:]))
+            print(f"wrote {args.out}/ (model.yaml, report.md)")
+            return EXIT_OK
         if args.command == "bench":
             from rcvsim.bench import run_bench
 
