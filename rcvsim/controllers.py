@@ -42,8 +42,12 @@ def make_controller(name: str | object, *, scenario: Scenario, params: VehiclePa
                                    path=reference_path(path, speed_profile), speed_mps=scenario.speed_mps)
     model, steering = name.split("-")
     printed = scenario.equations == "printed"
+    identified = scenario.vehicle_model
+    if identified is not None:   # mpc.model: the MPC predicts with the identified values; the plant keeps params
+        params = identified.apply(params)
     try:
         return MpcController(model=model, steering=steering, params=params,
+                             lag_params=None if identified is None else identified.lag_params(),
                              config=scenario.controller_config(name), path=reference_path(path, speed_profile),
                              speed_mps=scenario.speed_mps,
                              # The printed equations divide by m + mj; prediction and plant then agree.

@@ -49,7 +49,7 @@ _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanle
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
              "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "kinematic_point",
-             "delay_compensation", "actuator_model", "failure_streak_max")
+             "delay_compensation", "actuator_model", "failure_streak_max", "model")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model")
 # Table 4.1 plus the network-RTK bound on X and Y.
@@ -158,6 +158,8 @@ class Scenario:
     # False: duration_s was not stated; the run's limit then follows from the path's length and
     # speed profile (rcvsim.session.default_duration_s), and duration_s is only the budget check's.
     duration_stated: bool = True
+    # mpc.model: the identified vehicle model the MPCs predict with (rcvsim.identify.model_file), or None.
+    vehicle_model: Any = None
 
     def tuning_source(self, name: str) -> str:
         """'scenario', 'default' (assets/rcv/tuning.yaml) or 'baselines' for pure pursuit/Stanley."""
@@ -363,6 +365,10 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
     }
     common["compensated_delay_s"] = _compensated_delay_s(common["delay_compensation"], noise,
                                                          where=mpc_f.at("delay_compensation"))
+    vehicle_model = _vehicle_model(mpc_f, source, overrides=overrides)
+    if vehicle_model is not None and common["delay_compensation"] != "none":
+        # The identified dead time is the car's: the MPC predicts through it too (model_file's docstring).
+        common["compensated_delay_s"] += vehicle_model.dead_time_front_s
     # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
     common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
     if common["hc"] > common["hp"]:
@@ -423,10 +429,23 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
         speed_profile=speed_profile, default_tuned=default_tuned,
-        estimator=estimator, overrides=overrides)
+        estimator=estimator, overrides=overrides, vehicle_model=vehicle_model)
     # What the vehicle can do and the other stated ranges (docs/bounds.md).
     check_scenario_bounds(scenario)
     return scenario
+
+
+def _vehicle_model(mpc_f: Fields, source: FilePath, *, overrides: tuple[str, ...]):
+    """mpc.model read (None if absent): a path given by `--set mpc.model=...` is relative to the
+    current directory, one in the file relative to the file."""
+    if not mpc_f.has("model"):
+        return None
+    from rcvsim.identify.model_file import load_vehicle_model
+
+    name = mpc_f.string("model")
+    from_override = any(text.partition("=")[0].strip() == "mpc.model" for text in overrides)
+    path = FilePath(name) if from_override or FilePath(name).is_absolute() else source.parent / name
+    return load_vehicle_model(path, where=mpc_f.at("model"))
 
 
 def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str) -> MpcConfig:

@@ -1,0 +1,200 @@
+"""rcvsim.identify: the fit recovers a changed bicycle plant, the model file loads into the MPCs,
+a car's log goes through `identify` in one command, bad input is one line (issue 27)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from mpc.models import DynamicBicycle
+from mpc.params import load_params_file, load_vehicle_params
+from rcvsim.cli import main
+from rcvsim.identify.fit import fit_lateral, fit_resistance, simulate_lateral
+from rcvsim.identify.manoeuvres import Manoeuvre, load_manoeuvres, run_manoeuvres
+from rcvsim.identify.model_file import load_vehicle_model
+from rcvsim.identify.records import Record, read_record, write_log_csv
+from rcvsim.scenario import load_scenario
+
+PARAMS = load_vehicle_params()
+# The bicycle plant divides by m + mj (625 kg), the MPC's model by m (600 kg); the fit holds the
+# model's mass, so the stiffnesses and Jz it finds are the plant's scaled by 600 / 625 (the same
+# v̇y and ṙ: fit.py's docstring).
+MASS_RATIO = PARAMS.mass_kg / PARAMS.thesis_mass_kg
+# Short manoeuvres (fit) and one held out: enough to excite both axles at two speeds.
+SHORT = (Manoeuvre(name="step", kind="step_steer", role="fit", speed_mps=10.0, duration_s=8.0, amplitude_rad=0.02,
+                   period_s=2.0),
+         Manoeuvre(name="sweep", kind="sine_sweep", role="fit", speed_mps=13.0, duration_s=10.0, amplitude_rad=0.012,
+                   f0_hz=0.3, f1_hz=2.5),
+         Manoeuvre(name="anti", kind="anti_phase", role="fit", speed_mps=9.0, duration_s=8.0, amplitude_rad=0.01,
+                   f0_hz=0.3, f1_hz=2.0),
+         Manoeuvre(name="multi", kind="multisine", role="check", speed_mps=11.0, duration_s=8.0, amplitude_rad=0.015))
+
+
+def test_simulation_is_the_mpc_model():
+    """simulate_lateral steps vy, r as DynamicBicycle.step does (numba's atan2 may differ from
+    numpy's in the last bit: 1e-12 relative over 300 steps)."""
+    rng = np.random.default_rng(3)
+    n = 300
+    t = np.arange(n) * 0.03
+    vx = 10.0 + 2.0 * np.sin(0.5 * t)
+    df = 0.02 * np.sin(2.0 * t) + 0.005 * rng.standard_normal(n)
+    dr = 0.01 * np.sin(3.0 * t)
+    rec = Record(name="x", time_s=t, vx_mps=vx, yaw_rate_radps=np.full(n, 0.01), steer_front_rad=df,
+                 steer_rear_rad=dr, ax_mps2=np.zeros(n), vy_mps=np.full(n, 0.02))
+    vy, r, _ = simulate_lateral(rec, params=PARAMS)
+    model = DynamicBicycle(params=PARAMS, four_wheel_steering=True)
+    z = np.array([vx[0], 0.0, 0.0, 0.0, 0.02, 0.01])
+    for k in range(n - 1):
+        assert vy[k] == pytest.approx(z[4], rel=1e-12, abs=1e-15)
+        assert r[k] == pytest.approx(z[5], rel=1e-12, abs=1e-15)
+        z = model.step(z, np.array([0.0, df[k], dr[k]]), ts_s=0.03)
+        z[0] = vx[k + 1]
+
+
+@pytest.fixture(scope="module")
+def changed_runs(tmp_path_factory):
+    """The 'real car': the bicycle plant with Cf +30 %, Cr -30 %, Jz +30 %."""
+    true = PARAMS.replace(cornering_stiffness_front_npr=1.3 * PARAMS.cornering_stiffness_front_npr,
+                          cornering_stiffness_rear_npr=0.7 * PARAMS.cornering_stiffness_rear_npr,
+                          yaw_inertia_kgm2=1.3 * PARAMS.yaw_inertia_kgm2)
+    out = tmp_path_factory.mktemp("identify")
+    return true, run_manoeuvres(SHORT, plant="bicycle", params=true, out_dir=out)
+
+
+def test_bicycle_changed_by_30_percent_is_recovered_within_3_percent(changed_runs):
+    true, runs = changed_runs
+    records = [read_record(p) for p in runs["fit"]]
+    fit = fit_lateral(records, params=PARAMS)
+    for name in ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2"):
+        expected = getattr(true, name) * MASS_RATIO
+        # Acceptance is 3 %; the plant is the model (Euler at 0.03 s), so the fit is exact to
+        # least_squares' tolerance (1e-12): 1e-6 leaves room for any machine's rounding.
+        assert fit.values[name] == pytest.approx(expected, rel=1e-6), name
+        assert fit.std[name] < 1e-3 * expected
+    for name in ("steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "dead_time_rear_s"):
+        assert fit.values[name] == pytest.approx(0.0, abs=1e-6), name   # the bicycle has neither
+    resistance = fit_resistance(records, params=PARAMS, lateral=fit)
+    assert resistance.values["rolling_resistance_coeff"] == pytest.approx(true.rolling_resistance_coeff, rel=1e-6)
+    assert resistance.values["drag_coefficient"] == pytest.approx(true.drag_coefficient * MASS_RATIO, rel=1e-6)
+
+
+def test_the_other_sign_of_change_is_recovered(tmp_path):
+    """Cf -30 %, Cr +30 %, Jz -30 %, with a 2WS-only fit (rear lag tied to the front's)."""
+    true = PARAMS.replace(cornering_stiffness_front_npr=0.7 * PARAMS.cornering_stiffness_front_npr,
+                          cornering_stiffness_rear_npr=1.3 * PARAMS.cornering_stiffness_rear_npr,
+                          yaw_inertia_kgm2=0.7 * PARAMS.yaw_inertia_kgm2)
+    runs = run_manoeuvres(SHORT[:2], plant="bicycle", params=true, out_dir=tmp_path)
+    fit = fit_lateral([read_record(p) for p in runs["fit"]], params=PARAMS)
+    assert fit.rear_tied
+    for name in ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2"):
+        assert fit.values[name] == pytest.approx(getattr(true, name) * MASS_RATIO, rel=1e-6), name
+
+
+def test_a_car_log_goes_through_identify_in_one_command(changed_runs, tmp_path, capsys):
+    """Runs exported to the log form without sideslip (the fit then uses r and ay) -> identify
+    -> model.yaml that a scenario loads with --set mpc.model=."""
+    _, runs = changed_runs
+    logs = []
+    for run in runs["fit"] + runs["check"]:
+        path = tmp_path / f"{run.name}.csv"
+        write_log_csv(read_record(run), path, sideslip=False)
+        logs.append(str(path))
+    out = tmp_path / "model"
+    assert main(["identify", *logs[:-1], "--check", logs[-1], "--out", str(out)]) == 0
+    model = load_vehicle_model(out / "model.yaml")
+    assert (out / "report.md").is_file() and (out / "heldout.png").is_file()
+    # Without vy, and with the bicycle's ay the Euler step's (one step off an accelerometer's),
+    # the fit is close but not exact: within 10 % here.
+    assert model.vehicle["cornering_stiffness_front_npr"] == pytest.approx(65000 * MASS_RATIO, rel=0.1)
+    scenario = load_scenario("sturn", overrides=[f"mpc.model={out / 'model.yaml'}"])
+    assert scenario.vehicle_model.vehicle == model.vehicle
+
+
+def test_model_file_feeds_the_mpc_and_its_delay(tmp_path, changed_runs):
+    _, runs = changed_runs
+    out = tmp_path / "m"
+    assert main(["identify", str(runs["fit"][0]), "--out", str(out)]) == 0   # one trace: split in time
+    data = yaml.safe_load((out / "model.yaml").read_text())
+    data["actuator"]["dead_time_front_s"] = 0.06
+    (out / "model.yaml").write_text(yaml.safe_dump(data))
+    scenario = load_scenario("sturn", overrides=[f"mpc.model={out / 'model.yaml'}", "mpc.delay_compensation=predict"])
+    assert scenario.controller_config("dynamic-2ws").compensated_delay_s == pytest.approx(0.06)
+    from rcvsim.controllers import make_controller
+    from rcvsim.world import make_path
+
+    controller = make_controller("dynamic-2ws", scenario=scenario, params=PARAMS, path=make_path(scenario, PARAMS))
+    model = scenario.vehicle_model
+    assert controller._model.params.cornering_stiffness_front_npr == model.vehicle["cornering_stiffness_front_npr"]
+
+
+@pytest.mark.parametrize("content, message", [
+    ("time_s,speed_mps\n0,1\n", "column 'yaw_rate_radps' missing"),
+    ("time_s,speed_mps,yaw_rate_radps,lat_accel_mps2,steer_front_rad,steer_rear_rad,long_accel_mps2\n"
+     + "".join(f"{k * 0.03},10,0,0,0,0,0\n" for k in range(60)).replace("0.03,10", "0.03,abc", 1),
+     "row 3, column speed_mps: expected a number"),
+    ("time_s,speed_mps,yaw_rate_radps,lat_accel_mps2,steer_front_rad,steer_rear_rad,long_accel_mps2\n"
+     + "".join(f"{k * 0.03},10,0,0,{5 if k == 7 else 0},0,0\n" for k in range(60)),
+     "row 9, column steer_front_rad: must be in [-1, 1]"),
+    ("time_s,speed_mps,yaw_rate_radps,lat_accel_mps2,steer_front_rad,steer_rear_rad,long_accel_mps2\n"
+     + "".join(f"{0.03 * (k if k != 5 else 3)},10,0,0,0,0,0\n" for k in range(60)),
+     "time must increase strictly"),
+    ("time_s,speed_mps,yaw_rate_radps,lat_accel_mps2,steer_front_rad,steer_rear_rad,long_accel_mps2\n0,1,0,0,0,0,0\n",
+     "a fit needs at least 50"),
+])
+def test_bad_logs_are_one_line(tmp_path, capsys, content, message):
+    path = tmp_path / "log.csv"
+    path.write_text(content)
+    assert main(["identify", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_manoeuvre_and_model_files_are_one_line(tmp_path, capsys):
+    bad = tmp_path / "m.yaml"
+    bad.write_text("manoeuvres:\n  - {name: a, kind: zigzag, role: fit, speed_mps: 10, duration_s: 5, amplitude_rad: 0.01}\n")
+    assert main(["identify", "--plant", "bicycle", "--manoeuvres", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "manoeuvres[0].kind: unknown 'zigzag'; accepted: step_steer" in capsys.readouterr().err
+    model = tmp_path / "model.yaml"
+    model.write_text("kind: rcvsim-vehicle-model\nversion: 1\nvehicle: {mass_kg: 600}\n")
+    assert main(["run", "sturn", "--plant", "bicycle", "--set", f"mpc.model={model}"]) == 2
+    err = capsys.readouterr().err
+    assert "mpc.model" in err and "vehicle.cornering_stiffness_front_npr: missing" in err and err.count("\n") == 1
+
+
+def test_the_default_manoeuvres_cover_the_issue_kinds():
+    kinds = {m.kind for m in load_manoeuvres()}
+    assert {"step_steer", "sine_sweep", "steer_ramp", "in_phase", "anti_phase"} <= kinds
+    assert {m.role for m in load_manoeuvres()} == {"fit", "check"}
+
+
+def tyre_reference_axle_stiffness_npr() -> tuple[float, float]:
+    """The MuJoCo car's small-slip axle cornering stiffness at the static loads, from
+    params.yaml alone: each wheel's C_alpha(Fz) = C0 sin(2 atan(Fz / (c2 Fz0))) / sin(2 atan(1 / c2))
+    (rcvsim/plants/mujoco/tyre.py's docstring) with C0 = the axle's stiffness / 2 and Fz0 the
+    wheel's static load m g (l_other / L) / 2, evaluated at Fz = Fz0, summed over the axle."""
+    data = load_params_file()
+    v, tyre = data["vehicle"], data["mujoco"]["tyre"]
+    c2 = tyre["cornering_load_sensitivity"]
+    out = []
+    for stiffness, other in ((v["cornering_stiffness_front_npr"], v["lr_m"]),
+                             (v["cornering_stiffness_rear_npr"], v["lf_m"])):
+        fz0 = 0.5 * v["mass_kg"] * v["gravity_mps2"] * other / (v["lf_m"] + v["lr_m"])
+        wheel = 0.5 * stiffness * math.sin(2 * math.atan(fz0 / (c2 * fz0))) / math.sin(2 * math.atan(1 / c2))
+        out.append(2 * wheel)
+    return out[0], out[1]
+
+
+@pytest.mark.slow
+def test_mujoco_identified_stiffness_matches_the_tyre_model(tmp_path):
+    """Acceptance: Cf, Cr within 10 % of the tyre model's small-slip value at the static loads."""
+    out = tmp_path / "mj"
+    assert main(["identify", "--plant", "mujoco", "--out", str(out)]) == 0
+    model = load_vehicle_model(out / "model.yaml")
+    front, rear = tyre_reference_axle_stiffness_npr()
+    assert model.vehicle["cornering_stiffness_front_npr"] == pytest.approx(front, rel=0.10)
+    assert model.vehicle["cornering_stiffness_rear_npr"] == pytest.approx(rear, rel=0.10)
