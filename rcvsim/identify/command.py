@@ -22,6 +22,8 @@ from rcvsim.identify.records import Record, read_record
 from rcvsim.identify.report import write_report
 
 HOLDOUT_SPLIT = 0.7
+# Manoeuvres slow enough that the lateral response is near steady state.
+QUASI_STEADY_KINDS = ("step_steer", "steer_ramp")
 
 
 def split_in_time(record: Record) -> tuple[Record, Record]:
@@ -32,14 +34,22 @@ def split_in_time(record: Record) -> tuple[Record, Record]:
 
 def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], params: VehicleParams,
              out_dir: FilePath, command: str, fit_dead_time: bool = True, provenance: str = "",
+             quasi_steady_records: Sequence[Record] = (),
              log: Callable[[str], None] = lambda text: None) -> dict:
-    """Fit, write out_dir/model.yaml, report.md and its figures; return the summary."""
+    """Fit, write out_dir/model.yaml, report.md and its figures; return the summary.
+
+    quasi_steady_records: fitted records of slow manoeuvres (step steer, steering ramp), fitted
+    again on their own: the cornering stiffness as a steady-state quantity, reported beside the
+    joint fit's (which the model file holds: it predicts best, but takes up dynamics the model
+    lacks, e.g. roll, into Cf, Cr and Jz)."""
     lateral = fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time)
+    quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time) \
+        if quasi_steady_records else None
     resistance = fit_resistance(fit_records, params=params, lateral=lateral)
     theta = [lateral.values[n] for n in LATERAL_NAMES]
     held_out = rms_errors(check_records, params=params, theta=theta) if check_records else {}
     thesis_theta = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
-                    params.yaw_inertia_kgm2, 0.0, 0.0, 0.0, 0.0]
+                    params.yaw_inertia_kgm2, 0.0, 0.0, 0.0, 0.0, 0.0]
     held_out_thesis = rms_errors(check_records, params=params, theta=thesis_theta) if check_records else {}
     vehicle = {"mass_kg": params.mass_kg, **{n: lateral.values[n] for n in LATERAL_NAMES[:3]}}
     uncertainty = {n: lateral.std[n] for n in LATERAL_NAMES}
@@ -51,10 +61,15 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
                 "fitted": [r.name for r in fit_records], "held_out": [r.name for r in check_records],
                 "rms_fit": lateral.rms, "rms_held_out": held_out, "rms_held_out_parameter_file": held_out_thesis,
                 "rear_tied_to_front": lateral.rear_tied, "samples": lateral.samples}
+    if quasi is not None:
+        fit_info["quasi_steady"] = {"fitted": [r.name for r in quasi_steady_records],
+                                    **{n: quasi.values[n] for n in LATERAL_NAMES[:3]},
+                                    **{f"{n}_std": quasi.std[n] for n in LATERAL_NAMES[:3]}}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_vehicle_model(out_dir / "model.yaml", vehicle=vehicle, actuator=actuator, uncertainty=uncertainty,
                         fit=fit_info)
-    summary = {"lateral": lateral, "resistance": resistance, "held_out": held_out,
+    summary = {"lateral": lateral, "quasi_steady": quasi, "quasi_steady_names": [r.name for r in quasi_steady_records],
+               "resistance": resistance, "held_out": held_out,
                "held_out_parameter_file": held_out_thesis, "params": params}
     write_report(out_dir, summary=summary, fit_records=fit_records, check_records=check_records, command=command,
                  provenance=provenance)
@@ -78,7 +93,10 @@ def run_identify(*, inputs: Sequence[str], checks: Sequence[str], plant: str | N
         runs = run_manoeuvres(items, plant=plant, params=params, out_dir=out_dir, log=log)
         fit_records = [read_record(p) for p in runs["fit"]]
         check_records = [read_record(p) for p in runs["check"]]
+        slow = {m.name for m in items if m.role == "fit" and m.kind in QUASI_STEADY_KINDS}
+        quasi_records = [r for r in fit_records if r.name in slow]
     else:
+        quasi_records = []
         if manoeuvres is not None:
             raise ScenarioError("--manoeuvres: only with --plant")
         if not inputs:
@@ -91,4 +109,5 @@ def run_identify(*, inputs: Sequence[str], checks: Sequence[str], plant: str | N
         elif not check_records:
             check_records = [fit_records.pop()]
     return identify(fit_records=fit_records, check_records=check_records, params=params, out_dir=out_dir,
-                    command=command, fit_dead_time=fit_dead_time, provenance=provenance_line(command), log=log)
+                    command=command, fit_dead_time=fit_dead_time, provenance=provenance_line(command),
+                    quasi_steady_records=quasi_records, log=log)

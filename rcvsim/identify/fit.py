@@ -1,8 +1,11 @@
 """Output-error fit of the MPC's dynamic bicycle (mpc.models.DynamicBicycle) to measured traces.
 
-Lateral fit. The parameters theta = (Cf, Cr, Jz, tau_f, tau_r, d_f, d_r): the axles' cornering
-stiffness [N/rad], the yaw inertia [kg m^2], and per axle a first-order steering lag tau [s]
-after a dead time d [s] between the commanded angle and the angle the tyre works with. For a
+Lateral fit. The parameters theta = (Cf, Cr, Jz, tau_f, tau_r, d_f, d_r, sigma): the axles'
+cornering stiffness [N/rad], the yaw inertia [kg m^2], per axle a first-order steering lag tau
+[s] after a dead time d [s] between the commanded angle and the servo's, and the tyres' lateral
+relaxation length sigma [m] (both axles), modelled as mpc.lag_model models it: the
+force-producing slip follows the kinematic one with the time constant sigma / |vx|, and the
+force comes from its mean over the step (sigma = 0: the plain model's slip). For a
 trial theta each trace is simulated from its first measured vy, r with the measured speed vx as
 an input, stepping the dynamic model's vy and r rows exactly as the MPC does (forward Euler of
 DynamicBicycle.derivatives over each sample interval; tests/test_identify.py checks the two
@@ -47,12 +50,13 @@ from mpc.params import VehicleParams
 from rcvsim.identify.records import IdentifyInputError, Record
 
 LATERAL_NAMES = ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2",
-                 "steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "dead_time_rear_s")
+                 "steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "dead_time_rear_s",
+                 "relaxation_length_m")
 RESISTANCE_NAMES = ("rolling_resistance_coeff", "drag_coefficient")
 # Scales so least_squares works on numbers of order one.
-_SCALE = np.array([1e4, 1e4, 1e3, 0.01, 0.01, 0.01, 0.01])
-_LOWER = np.array([1e3, 1e3, 50.0, 0.0, 0.0, 0.0, 0.0])
-_UPPER = np.array([1e6, 1e6, 2e4, 0.5, 0.5, 0.5, 0.5])
+_SCALE = np.array([1e4, 1e4, 1e3, 0.01, 0.01, 0.01, 0.01, 0.1])
+_LOWER = np.array([1e3, 1e3, 50.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+_UPPER = np.array([1e6, 1e6, 2e4, 0.5, 0.5, 0.5, 0.5, 3.0])
 # Below this speed the linear tyre's slip angles blow up (vx in the denominator): such samples
 # are simulated (the state passes through them) but not fitted.
 FIT_SPEED_MIN_MPS = 3.0
@@ -121,8 +125,8 @@ def effective_steering(record: Record, *, lag_s: float, dead_time_s: float, rear
 
 
 def simulate_lateral(record: Record, *, params: VehicleParams, lag_front_s: float = 0.0, lag_rear_s: float = 0.0,
-                     dead_time_front_s: float = 0.0, dead_time_rear_s: float = 0.0
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     dead_time_front_s: float = 0.0, dead_time_rear_s: float = 0.0,
+                     relaxation_length_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(vy, r, ay), each (n,): the dynamic model's lateral response to the record's steering with
     its measured speed, from its first vy (0 if not measured) and r. ay[k] = v̇y + vx r at k.
 
@@ -136,20 +140,37 @@ def simulate_lateral(record: Record, *, params: VehicleParams, lag_front_s: floa
     vy_out, r_out, ay_out = np.empty(n), np.empty(n), np.empty(n)
     _simulate(record.time_s, record.vx_mps, df, dr, np.cos(df), np.cos(dr), params.mass_kg,
               params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr, params.lf_m, params.lr_m,
-              params.yaw_inertia_kgm2, vy0, float(record.yaw_rate_radps[0]), vy_out, r_out, ay_out)
+              params.yaw_inertia_kgm2, vy0, float(record.yaw_rate_radps[0]), float(relaxation_length_m),
+              vy_out, r_out, ay_out)
     return vy_out, r_out, ay_out
 
 
 @kernel
-def _simulate(t, vx, df, dr, cos_f, cos_r, m, cf, cr, lf, lr, jz, vy, r, vy_out, r_out, ay_out):
-    """The Euler loop of simulate_lateral, compiled (its atan2 is numba's: equal to numpy's to
-    the last bit or so, which an identification does not need to the bit)."""
+def _simulate(t, vx, df, dr, cos_f, cos_r, m, cf, cr, lf, lr, jz, vy, r, sigma, vy_out, r_out, ay_out):
+    """The Euler loop of simulate_lateral, compiled (its atan2 and exp are numba's: equal to
+    numpy's to the last bit or so, which an identification does not need to the bit)."""
     n = len(t)
+    alpha_f = math.atan2(vy + lf * r, vx[0]) - df[0]
+    alpha_r = math.atan2(vy - lr * r, vx[0]) - dr[0]
     for k in range(n):
         vy_out[k] = vy
         r_out[k] = r
-        force_f = -cf * (math.atan2(vy + lf * r, vx[k]) - df[k])
-        force_r = -cr * (math.atan2(vy - lr * r, vx[k]) - dr[k])
+        kin_f = math.atan2(vy + lf * r, vx[k]) - df[k]
+        kin_r = math.atan2(vy - lr * r, vx[k]) - dr[k]
+        h = t[k + 1] - t[k] if k < n - 1 else t[k] - t[k - 1]
+        if sigma > 0.0:
+            # mpc.lag_model's slip rows: the relaxed slip's mean over the step drives the force.
+            x = h * abs(vx[k]) / sigma
+            decay = math.exp(-x)
+            mean = (1.0 - decay) / x if x > 1e-8 else 1.0 - 0.5 * x
+            slip_f = kin_f + mean * (alpha_f - kin_f)
+            slip_r = kin_r + mean * (alpha_r - kin_r)
+            alpha_f = kin_f + decay * (alpha_f - kin_f)
+            alpha_r = kin_r + decay * (alpha_r - kin_r)
+        else:
+            slip_f, slip_r = kin_f, kin_r
+        force_f = -cf * slip_f
+        force_r = -cr * slip_r
         vy_dot = (force_f * cos_f[k] + force_r * cos_r[k]) / m - r * vx[k]
         r_dot = (lf * force_f * cos_f[k] - lr * force_r * cos_r[k]) / jz
         ay_out[k] = vy_dot + vx[k] * r
@@ -176,7 +197,8 @@ def predicted(record: Record, *, params: VehicleParams, theta: Sequence[float]) 
     """The model's vy, r, ay for a record at theta (LATERAL_NAMES order)."""
     theta = np.asarray(theta, dtype=float)
     vy, r, ay = simulate_lateral(record, params=_with_lateral(params, theta), lag_front_s=theta[3],
-                                 lag_rear_s=theta[4], dead_time_front_s=theta[5], dead_time_rear_s=theta[6])
+                                 lag_rear_s=theta[4], dead_time_front_s=theta[5], dead_time_rear_s=theta[6],
+                                 relaxation_length_m=theta[7])
     return {"vy_mps": vy, "yaw_rate_radps": r, "ay_mps2": ay}
 
 
@@ -223,7 +245,8 @@ def rms_errors(records: Sequence[Record], *, params: VehicleParams, theta: Seque
     return {name: math.sqrt(s / n) for name, (s, n) in sums.items() if n}
 
 
-def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_time: bool = True) -> LateralFit:
+def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_time: bool = True,
+                fit_relaxation: bool = True) -> LateralFit:
     """Fit LATERAL_NAMES to records (see the module docstring); params gives mass, lf, lr and the start."""
     if not records:
         raise IdentifyInputError("identify: no traces to fit")
@@ -232,9 +255,10 @@ def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_ti
         raise IdentifyInputError(f"identify: {fitted} samples at or above {FIT_SPEED_MIN_MPS:g} m/s; a fit needs 50")
     rear_excited = any(float(np.sqrt(np.mean(r.steer_rear_rad ** 2))) >= REAR_EXCITATION_MIN_RAD for r in records)
     # Free parameters (indices into theta); the rest are held or tied.
-    free = [0, 1, 2, 3] + ([4] if rear_excited else []) + (([5] + ([6] if rear_excited else [])) if fit_dead_time else [])
+    free = ([0, 1, 2, 3] + ([4] if rear_excited else []) + (([5] + ([6] if rear_excited else [])) if fit_dead_time else [])
+            + ([7] if fit_relaxation else []))
     start = np.array([params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
-                      params.yaw_inertia_kgm2, 0.02, 0.02, 0.0, 0.0])
+                      params.yaw_inertia_kgm2, 0.02, 0.02, 0.0, 0.0, 0.2 if fit_relaxation else 0.0])
     if not fit_dead_time:
         start[5:] = 0.0
     scales = _channel_scales(records)

@@ -16,14 +16,15 @@ Form (docs/identify.md):
       steer_lag_rear_s: ...
       dead_time_front_s: ...
       dead_time_rear_s: ...
+      relaxation_length_m: ...     # the tyres' lateral relaxation length [m], both axles
     uncertainty: {...}             # one standard deviation per identified value (information)
     fit: {...}                     # traces, held-out errors, provenance (information)
 
 How an MPC uses it: the `vehicle:` values replace the parameter file's in the MPC's prediction
 model (the plant keeps its own). The actuator values are used only where the scenario asks for
-them: with `mpc.actuator_model: lag` the lag model's servo time constant is the front axle's
-steer_lag (the fitted lag already holds the tyre's relaxation, so the lag model's relaxation
-length is RELAXATION_ABSORBED_M, a slip that follows at once); with `mpc.delay_compensation:
+them: with `mpc.actuator_model: lag` the lag model (mpc.lag_model) takes the front axle's
+steer_lag as its servo time constant and relaxation_length_m as its relaxation length (the fit
+models both as the lag model does); with `mpc.delay_compensation:
 predict` the compensated delay adds the front axle's dead time to the scenario's latency and
 actuation delay.
 """
@@ -48,11 +49,13 @@ VERSION = 1
 VEHICLE_KEYS = ("mass_kg", "cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2",
                 "rolling_resistance_coeff", "drag_coefficient")
 REQUIRED_VEHICLE_KEYS = VEHICLE_KEYS[:4]
-ACTUATOR_KEYS = ("steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "dead_time_rear_s")
-# A relaxation this short makes the lag model's slip follow the kinematic one within a step at
-# any speed the MPC drives (Ts vx / sigma >= 30 at 1 m/s, Ts 0.03 s).
-RELAXATION_ABSORBED_M = 1e-3
+ACTUATOR_KEYS = ("steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "dead_time_rear_s",
+                 "relaxation_length_m")
+# A fitted relaxation of 0 is this in the lag model (which needs a positive one): the slip then
+# follows the kinematic one within a step at any speed the MPC drives (Ts vx / sigma >= 30 at 1 m/s).
+RELAXATION_SHORTEST_M = 1e-3
 ACTUATOR_MAX_S = 1.0
+RELAXATION_MAX_M = 3.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +69,7 @@ class VehicleModel:
     steer_lag_rear_s: float
     dead_time_front_s: float
     dead_time_rear_s: float
+    relaxation_length_m: float
 
     def apply(self, params: VehicleParams) -> VehicleParams:
         """params with the file's vehicle values."""
@@ -74,7 +78,7 @@ class VehicleModel:
     def lag_params(self) -> LagParams:
         """The lag model's parameters (module docstring); a lag of 0 is the shortest positive one."""
         return LagParams(steer_servo_time_constant_s=max(self.steer_lag_front_s, 1e-4),
-                         lateral_relaxation_length_m=RELAXATION_ABSORBED_M)
+                         lateral_relaxation_length_m=max(self.relaxation_length_m, RELAXATION_SHORTEST_M))
 
 
 def load_vehicle_model(path: FilePath, *, where: str = "mpc.model") -> VehicleModel:
@@ -99,7 +103,8 @@ def load_vehicle_model(path: FilePath, *, where: str = "mpc.model") -> VehicleMo
             if key in REQUIRED_VEHICLE_KEYS or v.has(key):
                 vehicle[key] = v.number(key, positive=True)
         a = top.section("actuator", accepted=ACTUATOR_KEYS)
-        actuator = {key: a.number(key, minimum=0.0, maximum=ACTUATOR_MAX_S) for key in ACTUATOR_KEYS}
+        actuator = {key: a.number(key, minimum=0.0, maximum=ACTUATOR_MAX_S if key.endswith("_s") else RELAXATION_MAX_M)
+                    for key in ACTUATOR_KEYS}
     except ScenarioError as exc:
         raise ScenarioError(f"{where}: {shown}: {exc}") from None
     return VehicleModel(source=path, vehicle=vehicle, **actuator)

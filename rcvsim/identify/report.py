@@ -36,6 +36,13 @@ def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Reco
     else:
         lines.append("| rolling_resistance_coeff, drag_coefficient | not fitted (no commanded ax or no speed "
                      "variation) | | |")
+    quasi = summary.get("quasi_steady")
+    if quasi is not None:
+        lines += ["", f"Fitted on the slow manoeuvres alone ({', '.join(summary['quasi_steady_names'])}: "
+                  "near steady state), the stiffnesses as steady-state quantities:", "",
+                  "| parameter | quasi-steady fit | ± 1 σ |", "| --- | --- | --- |"]
+        for name in LATERAL_NAMES[:3]:
+            lines.append(f"| {name} | {quasi.values[name]:.5g} | {quasi.std[name]:.2g} |")
     if lateral.rear_tied:
         lines += ["", "The rear axle was not steered: its lag and dead time are held equal to the front's."]
     lines += ["", "σ: from the Jacobian at the optimum scaled by the residual variance; the residuals are "
@@ -62,7 +69,7 @@ def _plot(path: FilePath, records: Sequence[Record], summary: dict) -> None:
     theta = [summary["lateral"].values[n] for n in LATERAL_NAMES]
     params = summary["params"]
     base = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr, params.yaw_inertia_kgm2,
-            0.0, 0.0, 0.0, 0.0]
+            0.0, 0.0, 0.0, 0.0, 0.0]
     fig, axes = plt.subplots(len(records), 1, figsize=(9, 2.6 * len(records)), squeeze=False)
     for ax, rec in zip(axes[:, 0], records):
         pred = predicted(rec, params=params, theta=theta)
