@@ -12,7 +12,7 @@ LATEST_PY := $(LATEST)/bin/python
 # The generated documents, by the target that regenerates each (docs/README.md lists them).
 # They run two at a time (one core each); docs-bench runs after them, alone, since it times.
 DOCS := docs-reproduction docs-delays-bicycle docs-delays-mujoco docs-recorded-tracks docs-recorded-loggers \
-        docs-conditioning docs-opendrive docs-estimation docs-studies docs-bounds docs-headline
+        docs-conditioning docs-opendrive docs-estimation docs-studies docs-bounds docs-headline docs-identify
 STUDIES := sturn_noisy_seeds friction_map uturn_sharpness_bicycle uturn_sharpness_mujoco
 
 .PHONY: run test test-slow test-latest lock reproduce bench studies estimation docs $(DOCS) docs-bench clean
@@ -94,6 +94,14 @@ docs-recorded-loggers: $(TEST_STAMP)
 
 docs-conditioning: $(TEST_STAMP)
 	$(PY) tools/conditioning_comparison.py
+
+# Issue 27: identify the model on the MuJoCo car (its manoeuvre traces are not kept), then the
+# MPCs with it against the thesis's parameters.
+docs-identify: $(TEST_STAMP)
+	rm -rf docs/identify/mujoco
+	$(PY) -m rcvsim identify --plant mujoco --out docs/identify/mujoco
+	rm -rf docs/identify/mujoco/runs
+	OMP_NUM_THREADS=1 $(PY) tools/identified_gap.py --model docs/identify/mujoco/model.yaml --out docs/identified_gap.md
 
 docs-opendrive: $(TEST_STAMP)
 	OMP_NUM_THREADS=1 $(PY) tools/opendrive_runs.py
