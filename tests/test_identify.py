@@ -34,13 +34,16 @@ SHORT = (Manoeuvre(name="step", kind="step_steer", role="fit", speed_mps=10.0, d
          Manoeuvre(name="multi", kind="multisine", role="check", speed_mps=11.0, duration_s=8.0, amplitude_rad=0.015))
 
 
-def test_simulation_is_the_mpc_model():
-    """simulate_lateral steps vy, r as DynamicBicycle.step does (numba's atan2 may differ from
-    numpy's in the last bit: 1e-12 relative over 300 steps)."""
+# One Euler step a period: the same to rounding (numba's atan2 may differ from numpy's in the
+# last bit). Several sub-steps (1.5 m/s): the fit holds the measured vx over a period's
+# sub-steps, where DynamicBicycle.step lets its vx row move it (~0.3 % here), so 1e-2.
+@pytest.mark.parametrize("base_speed_mps, rel", [(10.0, 1e-9), (1.5, 1e-2)])
+def test_simulation_is_the_mpc_model(base_speed_mps, rel):
+    """simulate_lateral steps vy, r as DynamicBicycle.step does, over 300 steps."""
     rng = np.random.default_rng(3)
     n = 300
     t = np.arange(n) * 0.03
-    vx = 10.0 + 2.0 * np.sin(0.5 * t)
+    vx = base_speed_mps * (1.0 + 0.2 * np.sin(0.5 * t))
     df = 0.02 * np.sin(2.0 * t) + 0.005 * rng.standard_normal(n)
     dr = 0.01 * np.sin(3.0 * t)
     rec = Record(name="x", time_s=t, vx_mps=vx, yaw_rate_radps=np.full(n, 0.01), steer_front_rad=df,
@@ -48,11 +51,15 @@ def test_simulation_is_the_mpc_model():
     vy, r, _ = simulate_lateral(rec, params=PARAMS)
     model = DynamicBicycle(params=PARAMS, four_wheel_steering=True)
     z = np.array([vx[0], 0.0, 0.0, 0.0, 0.02, 0.01])
-    for k in range(n - 1):
-        assert vy[k] == pytest.approx(z[4], rel=1e-12, abs=1e-15)
-        assert r[k] == pytest.approx(z[5], rel=1e-12, abs=1e-15)
+    states = []
+    for k in range(n):
+        states.append(z.copy())
         z = model.step(z, np.array([0.0, df[k], dr[k]]), ts_s=0.03)
-        z[0] = vx[k + 1]
+        z[0] = vx[(k + 1) % n]
+    states = np.array(states)
+    # Relative to each signal's largest value (both cross zero).
+    assert np.max(np.abs(vy - states[:, 4])) <= rel * np.max(np.abs(states[:, 4]))
+    assert np.max(np.abs(r - states[:, 5])) <= rel * np.max(np.abs(states[:, 5]))
 
 
 @pytest.fixture(scope="module")

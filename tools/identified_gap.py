@@ -1,5 +1,6 @@
 """The gap closed, measured (issue 27): the MPCs on the MuJoCo car with the thesis's parameters,
-with the thesis's parameters and the lag model, and with the identified model (mpc.model), on
+with the thesis's parameters and the lag model, and with the identified model (mpc.model) without
+and with the lag model (which then takes the identified servo lag and relaxation length), on
 the s-turn and generated check tracks; horizon prediction error of lateral position and the
 deviation ε.
 
@@ -32,7 +33,8 @@ from rcvsim.scenario import CONTROLLER_NAMES, load_scenario
 from rcvsim.session import simulate
 from rcvsim.track_generator import CHECK_TRACKS, scenario_text, write_track
 
-VARIANTS = {"thesis": (), "thesis + lag model": ("mpc.actuator_model=lag",), "identified": ("mpc.model={model}",)}
+VARIANTS = {"thesis": (), "thesis + lag model": ("mpc.actuator_model=lag",), "identified": ("mpc.model={model}",),
+            "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
 
 
 def horizon_lateral_error_m(trace) -> float:
@@ -96,7 +98,9 @@ def main(argv=None) -> int:
              f"and the generated check tracks {', '.join(args.tracks)} at {args.speed:g} m/s with the speed profile "
              "(no tuning was done on them). Every run on the MuJoCo car with the default tunings.", "",
              "The kinematic MPCs' plain model has no cornering stiffness or inertia: `mpc.model` changes them only "
-             "through the lag model or the delay compensation, so their *identified* rows equal *thesis*.", "",
+             "through the lag model or the delay compensation, so their *identified* rows equal *thesis*. "
+             "*identified + lag model*: the identified values, and the lag model with the identified servo "
+             "lag and relaxation length.", "",
              "| road | MPC | prediction | status | horizon lateral error [m] | max ε [m] | rms ε [m] |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:

@@ -46,6 +46,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from mpc.compiled import kernel
+from mpc.models import MIN_LINEARISATION_SPEED_MPS
 from mpc.params import VehicleParams
 from rcvsim.identify.records import IdentifyInputError, Record
 
@@ -148,35 +149,45 @@ def simulate_lateral(record: Record, *, params: VehicleParams, lag_front_s: floa
 @kernel
 def _simulate(t, vx, df, dr, cos_f, cos_r, m, cf, cr, lf, lr, jz, vy, r, sigma, vy_out, r_out, ay_out):
     """The Euler loop of simulate_lateral, compiled (its atan2 and exp are numba's: equal to
-    numpy's to the last bit or so, which an identification does not need to the bit)."""
+    numpy's to the last bit or so, which an identification does not need to the bit). Each
+    interval is split into DynamicBicycle.substeps' sub-steps (one from ~5 m/s up), as the MPC's
+    model splits its period, so the simulation stays stable through a start from rest."""
     n = len(t)
+    c_sum = cf + cr
+    c_yaw = cf * lf * lf + cr * lr * lr
     alpha_f = math.atan2(vy + lf * r, vx[0]) - df[0]
     alpha_r = math.atan2(vy - lr * r, vx[0]) - dr[0]
     for k in range(n):
         vy_out[k] = vy
         r_out[k] = r
-        kin_f = math.atan2(vy + lf * r, vx[k]) - df[k]
-        kin_r = math.atan2(vy - lr * r, vx[k]) - dr[k]
-        h = t[k + 1] - t[k] if k < n - 1 else t[k] - t[k - 1]
-        if sigma > 0.0:
-            # mpc.lag_model's slip rows: the relaxed slip's mean over the step drives the force.
-            x = h * abs(vx[k]) / sigma
-            decay = math.exp(-x)
-            mean = (1.0 - decay) / x if x > 1e-8 else 1.0 - 0.5 * x
-            slip_f = kin_f + mean * (alpha_f - kin_f)
-            slip_r = kin_r + mean * (alpha_r - kin_r)
-            alpha_f = kin_f + decay * (alpha_f - kin_f)
-            alpha_r = kin_r + decay * (alpha_r - kin_r)
-        else:
-            slip_f, slip_r = kin_f, kin_r
-        force_f = -cf * slip_f
-        force_r = -cr * slip_r
-        vy_dot = (force_f * cos_f[k] + force_r * cos_r[k]) / m - r * vx[k]
-        r_dot = (lf * force_f * cos_f[k] - lr * force_r * cos_r[k]) / jz
-        ay_out[k] = vy_dot + vx[k] * r
-        if k < n - 1:
-            vy = vy + (t[k + 1] - t[k]) * vy_dot
-            r = r + (t[k + 1] - t[k]) * r_dot
+        interval = t[k + 1] - t[k] if k < n - 1 else t[k] - t[k - 1]
+        speed = max(abs(vx[k]), MIN_LINEARISATION_SPEED_MPS)
+        tau = min(m * speed / c_sum, jz * speed / c_yaw)
+        substeps = max(math.ceil(interval / tau - 1e-9), 1)
+        h = interval / substeps
+        for i in range(substeps):
+            kin_f = math.atan2(vy + lf * r, vx[k]) - df[k]
+            kin_r = math.atan2(vy - lr * r, vx[k]) - dr[k]
+            if sigma > 0.0:
+                # mpc.lag_model's slip rows: the relaxed slip's mean over the step drives the force.
+                x = h * abs(vx[k]) / sigma
+                decay = math.exp(-x)
+                mean = (1.0 - decay) / x if x > 1e-8 else 1.0 - 0.5 * x
+                slip_f = kin_f + mean * (alpha_f - kin_f)
+                slip_r = kin_r + mean * (alpha_r - kin_r)
+                alpha_f = kin_f + decay * (alpha_f - kin_f)
+                alpha_r = kin_r + decay * (alpha_r - kin_r)
+            else:
+                slip_f, slip_r = kin_f, kin_r
+            force_f = -cf * slip_f
+            force_r = -cr * slip_r
+            vy_dot = (force_f * cos_f[k] + force_r * cos_r[k]) / m - r * vx[k]
+            r_dot = (lf * force_f * cos_f[k] - lr * force_r * cos_r[k]) / jz
+            if i == 0:
+                ay_out[k] = vy_dot + vx[k] * r
+            if k < n - 1:
+                vy = vy + h * vy_dot
+                r = r + h * r_dot
 
 
 def _with_lateral(params: VehicleParams, theta: np.ndarray) -> VehicleParams:

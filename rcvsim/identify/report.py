@@ -6,8 +6,10 @@ from __future__ import annotations
 from pathlib import Path as FilePath
 from typing import Sequence
 
+import numpy as np
+
 from rcvsim.files import write_text_atomic
-from rcvsim.identify.fit import LATERAL_NAMES, predicted
+from rcvsim.identify.fit import FIT_SPEED_MIN_MPS, LATERAL_NAMES, predicted
 from rcvsim.identify.records import Record
 
 _UNITS = {"vy_mps": "m/s", "yaw_rate_radps": "rad/s", "ay_mps2": "m/s²"}
@@ -74,9 +76,12 @@ def _plot(path: FilePath, records: Sequence[Record], summary: dict) -> None:
     for ax, rec in zip(axes[:, 0], records):
         pred = predicted(rec, params=params, theta=theta)
         ref = predicted(rec, params=params, theta=base)
-        ax.plot(rec.time_s, rec.yaw_rate_radps, "k", lw=1.2, label="measured")
-        ax.plot(rec.time_s, pred["yaw_rate_radps"], "C0--", lw=1.0, label="identified model")
-        ax.plot(rec.time_s, ref["yaw_rate_radps"], "C3:", lw=1.0, label="parameter file's model")
+        # The samples the errors are taken over (the start from rest is simulated, not compared).
+        shown = rec.vx_mps >= FIT_SPEED_MIN_MPS
+        t = np.where(shown, rec.time_s, np.nan)
+        ax.plot(t, rec.yaw_rate_radps, "k", lw=1.2, label="measured")
+        ax.plot(t, pred["yaw_rate_radps"], "C0--", lw=1.0, label="identified model")
+        ax.plot(t, ref["yaw_rate_radps"], "C3:", lw=1.0, label="parameter file's model")
         ax.set_title(rec.name, fontsize=9)
         ax.set_ylabel("r [rad/s]")
         ax.grid(alpha=0.3)
