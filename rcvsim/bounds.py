@@ -126,9 +126,11 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
         "gnss_heading_rad": Bound(("noise.gnss.heading_sigma_rad",), 0.0, 0.5, sigma_why),
         "gnss_velocity_mps": Bound(("noise.gnss.velocity_sigma_mps", "noise.wheels.speed_sigma_mps"), 0.0, 5.0,
                                    sigma_why),
-        "imu_yaw_rate_radps": Bound(("noise.imu.yaw_rate_sigma_radps", "noise.imu.yaw_rate_bias_sigma_radps"),
+        "imu_yaw_rate_radps": Bound(("noise.imu.yaw_rate_sigma_radps", "noise.imu.yaw_rate_bias_sigma_radps",
+                                     "noise.imu.yaw_rate_bias_walk_radps_per_sqrt_s"),
                                     0.0, 1.0, sigma_why),
-        "imu_accel_mps2": Bound(("noise.imu.accel_sigma_mps2", "noise.imu.accel_bias_sigma_mps2"), 0.0, 5.0,
+        "imu_accel_mps2": Bound(("noise.imu.accel_sigma_mps2", "noise.imu.accel_bias_sigma_mps2",
+                                 "noise.imu.accel_bias_walk_mps2_per_sqrt_s"), 0.0, 5.0,
                                 sigma_why),
         "width_m": Bound(("road.width_m",), 0.0, 50.0, "twice a six-lane motorway", min_exclusive=True),
         "shoulder_m": Bound(("road.shoulder_m",), 0.0, 20.0, "a run-off area, not a second road"),
@@ -205,7 +207,10 @@ def _values(scenario) -> Iterator[tuple[str, str, float]]:
             ("imu_yaw_rate_radps", "imu.yaw_rate_sigma_radps", channels.imu.yaw_rate_sigma_radps),
             ("imu_yaw_rate_radps", "imu.yaw_rate_bias_sigma_radps", channels.imu.yaw_rate_bias_sigma_radps),
             ("imu_accel_mps2", "imu.accel_sigma_mps2", channels.imu.accel_sigma_mps2),
-            ("imu_accel_mps2", "imu.accel_bias_sigma_mps2", channels.imu.accel_bias_sigma_mps2)):
+            ("imu_accel_mps2", "imu.accel_bias_sigma_mps2", channels.imu.accel_bias_sigma_mps2),
+            ("imu_yaw_rate_radps", "imu.yaw_rate_bias_walk_radps_per_sqrt_s",
+             channels.imu.yaw_rate_bias_walk_radps_per_sqrt_s),
+            ("imu_accel_mps2", "imu.accel_bias_walk_mps2_per_sqrt_s", channels.imu.accel_bias_walk_mps2_per_sqrt_s)):
         yield bound, f"noise.{key}", value
     for key in ("width_m", "shoulder_m", "friction"):
         yield key, f"road.{key}", getattr(scenario.road, key)

@@ -85,7 +85,8 @@ class ClosedLoop:
         self._dead_time = DeadTime(delay_s=scenario.noise.actuation_delay_s, ts_s=ts_s)
         # estimator: ekf: the car's channels and the EKF replace the thesis's sensors for the
         # controller (self.sensors then draws nothing); `estimate` is the EKF's latest output.
-        self.estimation = (Estimation(scenario.noise.channels, rng=rng, ts_s=ts_s, params=params)
+        self.estimation = (Estimation(scenario.noise.channels, rng=rng, ts_s=ts_s, params=params,
+                                      surface=road.surface, plant_name=getattr(plant, "name", ""))
                            if scenario.estimator == "ekf" else None)
         self.estimate: Estimate | None = None
         self._estimation_row: dict = {}

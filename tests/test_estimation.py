@@ -48,9 +48,11 @@ def _numeric_jacobian(f, s: np.ndarray, *, step: float = 1e-6) -> np.ndarray:
     return np.array(columns).T
 
 
-def test_propagation_jacobian_matches_finite_differences():
+@pytest.mark.parametrize("options", [{}, {"horizontal": (0.995, 0.998)},
+                                     {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37}])
+def test_propagation_jacobian_matches_finite_differences(options):
     s = _state()
-    kwargs = dict(ax_mps2=1.3, ay_mps2=-2.1, dt_s=0.05)
+    kwargs = dict(ax_mps2=1.3, ay_mps2=-2.1, dt_s=0.05, **options)
     analytic = model.propagate_jacobian(s, **kwargs)
     numeric = _numeric_jacobian(lambda z: model.propagate(z, **kwargs), s)
     np.testing.assert_allclose(analytic, numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
@@ -63,12 +65,23 @@ def test_input_jacobian_matches_finite_differences():
     np.testing.assert_allclose(model.input_jacobian(s, dt_s=0.05), numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
 
 
-@pytest.mark.parametrize("name", ["position", "heading", "world_velocity", "gyro", "wheel"])
+def test_gyro_input_jacobian_matches_finite_differences():
+    s = _state(6)
+    kwargs = dict(ax_mps2=0.7, ay_mps2=-0.4, dt_s=0.05, horizontal=(0.99, 0.98))
+    numeric = _numeric_jacobian(lambda u: model.propagate(s, gyro_end_radps=u[0], **kwargs), np.array([0.21]))
+    analytic = model.propagate_with_jacobians(s, gyro_end_radps=0.21, **kwargs)[2][:, 2:]
+    np.testing.assert_allclose(analytic, numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
+
+
+@pytest.mark.parametrize("name", ["position", "heading", "world_velocity", "sloped_velocity", "gyro", "wheel"])
 def test_measurement_jacobians_match_finite_differences(name):
     s = _state(11)
     if name == "wheel":
         def h_of(z):
             return model.wheel_speed(z, x_m=1.1, y_m=-0.75, steer_rad=0.2)
+    elif name == "sloped_velocity":
+        def h_of(z):
+            return model.world_velocity(z, horizontal=(0.99, 0.995))
     else:
         h_of = getattr(model, name)
     analytic = h_of(s)[1]
@@ -250,8 +263,10 @@ def test_nees_band_is_the_chi_square_interval_of_the_mean():
      "start leaves it none), got 0"),
     ("noise.latency_s=0.1", "--set noise.latency_s=0.1: noise.latency_s: not used with estimator: ekf (its GNSS has "
                             "noise.gnss.latency_s); leave it 0"),
-    ("noise.imu.gyro=1", "--set noise.imu.gyro=1: noise.imu.gyro: unknown key; accepted: yaw_rate_sigma_radps, "
-                         "accel_sigma_mps2, yaw_rate_bias_sigma_radps, accel_bias_sigma_mps2"),
+    ("noise.imu.gyro=1", "--set noise.imu.gyro=1: noise.imu.gyro: unknown key; accepted: model, "
+                         "yaw_rate_sigma_radps, accel_sigma_mps2, yaw_rate_bias_sigma_radps, accel_bias_sigma_mps2, "
+                         "yaw_rate_bias_walk_radps_per_sqrt_s, accel_bias_walk_mps2_per_sqrt_s, lever_arm_m"),
+    ("noise.imu.model=exact", "--set noise.imu.model=exact: noise.imu.model: unknown 'exact'; accepted: ideal, real"),
 ])
 def test_bad_estimation_settings_are_one_line_errors(override, message):
     with pytest.raises(ScenarioError) as info:

@@ -9,15 +9,25 @@ at both ends; gravity compensated: a flat-road IMU). Wheel speeds: the MuJoCo wh
 times the nominal radius, or on a plant without wheels (the bicycle) the CoG velocity carried to
 each wheel and projected on its heading (rcvsim.estimation.model.wheel_speed).
 A GNSS epoch is the first step at or after each tick of rate_hz (so the mean rate is exact);
-its fix (position, dual-antenna heading, Doppler velocity in the world frame) reaches the
+its fix (position, dual-antenna heading, Doppler velocity: horizontal, world frame; a 3D body's
+vx, vy projected by the cosines of the plant's grade and bank) reaches the
 filter latency_s later, at the first step at or after that time, tagged with the step it was
 sampled at. No epoch inside an outage window. At step 0 the car stands still, so the first
 epoch's fix is handed over at once (the receiver has had it for longer than its latency).
 
+The `real` IMU (noise.imu.model, issue 23) reads instead the specific force at its mounting
+point: the same mean kinematic acceleration of the CoG, plus the lever arm's terms (centripetal
+-r^2 l and tangential r_dot x l, planar: the yaw rate's), plus g times the world's up axis in body
+axes, averaged over both ends of the step (specific_force_mps2). The up axis is the plant's own
+(MuJoCo: the chassis's attitude, suspension roll and pitch included) or, for a plant whose body
+lies in the road (the bicycle), the road's from grade and bank (road_up_body). Its biases start
+at the turn-on draw and walk: each step after the first adds N(0, walk^2 dt) to each.
+
 Errors: Gaussian with the channel's sigma, the GNSS position also uniform within +-rtk_m, the
 IMU's turn-on biases drawn once at the start. Draw order is fixed: the biases, then per step the
 gyro, the accelerometer (2), the wheels (4), and at an epoch position (2), RTK (2), heading,
-velocity (2), so a seed gives the same run every time. With noise.enabled false nothing is
+velocity (2), so a seed gives the same run every time; the `real` IMU draws its three bias steps
+first in each step after the first (the ideal IMU draws nothing more, so its runs stay as they were). With noise.enabled false nothing is
 drawn and every channel is exact.
 """
 
@@ -56,10 +66,35 @@ class Readings:
     fixes: tuple[GnssFix, ...] = ()     # delivered at this step (sampled earlier)
 
 
+def road_up_body(*, grade_rad: float, bank_rad: float) -> tuple[float, float, float]:
+    """The world's up axis in body axes for a body lying in the road (rcvsim's RoadFeel signs:
+    grade > 0 rises ahead, bank > 0 falls to the left): (sin grade, -sin bank cos grade,
+    cos bank cos grade), the road's pitch then roll."""
+    cg = math.cos(grade_rad)
+    return (math.sin(grade_rad), -math.sin(bank_rad) * cg, math.cos(bank_rad) * cg)
+
+
+def specific_force_mps2(*, accel_cog_mps2: tuple[float, float], up_body: tuple[float, float, float],
+                        yaw_rate_radps: float, yaw_accel_radps2: float, lever_arm_m: tuple[float, float],
+                        gravity_mps2: float) -> tuple[float, float]:
+    """(fx, fy) [m/s^2], what an accelerometer at lever_arm_m (body x, y from the CoG) reads: the
+    CoG's kinematic acceleration in body axes accel_cog_mps2 (v_dot - r vy, vy_dot + r vx), the
+    rigid body's w x (w x l) + alpha x l with w = r about the body's z axis, and g times the
+    world's up axis (a resting accelerometer reads +g upwards)."""
+    lx, ly = lever_arm_m
+    r2 = yaw_rate_radps * yaw_rate_radps
+    fx = accel_cog_mps2[0] - r2 * lx - yaw_accel_radps2 * ly + gravity_mps2 * up_body[0]
+    fy = accel_cog_mps2[1] - r2 * ly + yaw_accel_radps2 * lx + gravity_mps2 * up_body[1]
+    return fx, fy
+
+
 class CarSensors:
     def __init__(self, channels: ChannelSpec, *, rng: np.random.Generator, ts_s: float,
-                 wheel_positions_m: tuple[tuple[float, float], ...], wheel_radius_m: float) -> None:
+                 wheel_positions_m: tuple[tuple[float, float], ...], wheel_radius_m: float,
+                 gravity_mps2: float = 9.81) -> None:
         self._spec = channels
+        self._gravity_mps2 = gravity_mps2
+        self._previous_up: tuple[float, float, float] | None = None
         self._rng = rng
         self._ts_s = ts_s
         self._wheels = wheel_positions_m
@@ -77,21 +112,43 @@ class CarSensors:
         self._step = 0
 
     def read(self, state: VehicleState, *, steer_front_rad: float, steer_rear_rad: float,
-             spins_radps: tuple[float, ...] = ()) -> Readings:
+             spins_radps: tuple[float, ...] = (), grade_rad: float = 0.0, bank_rad: float = 0.0,
+             up_body: tuple[float, float, float] | None = None) -> Readings:
         """The readings of the true `state` at this step; spins_radps: the wheels' spin rates
-        (FL, FR, RL, RR), empty for a plant without wheels."""
+        (FL, FR, RL, RR), empty for a plant without wheels; grade, bank and up_body: the
+        plant's (PlantObservation), read by the `real` IMU only."""
         k, spec, rng = self._step, self._spec, self._rng
         on = spec.enabled
         imu = spec.imu
         previous = self._previous
+        if imu.real:
+            up = up_body if up_body is not None else road_up_body(grade_rad=grade_rad, bank_rad=bank_rad)
+            if on and previous is not None:
+                # The bias instability: one random-walk step a period, before this step's noise.
+                walk = rng.normal(0.0, [imu.yaw_rate_bias_walk_radps_per_sqrt_s, imu.accel_bias_walk_mps2_per_sqrt_s,
+                                        imu.accel_bias_walk_mps2_per_sqrt_s]) * math.sqrt(self._ts_s)
+                self.biases = tuple(float(b + w) for b, w in zip(self.biases, walk))
         if previous is None:
             ax = ay = 0.0
+            if imu.real:
+                # At rest at step 0: gravity alone.
+                ax, ay = self._gravity_mps2 * up[0], self._gravity_mps2 * up[1]
         else:
             dt = self._ts_s
             ax = ((state.vx_mps - previous.vx_mps) / dt
                   - 0.5 * (state.yaw_rate_radps * state.vy_mps + previous.yaw_rate_radps * previous.vy_mps))
             ay = ((state.vy_mps - previous.vy_mps) / dt
                   + 0.5 * (state.yaw_rate_radps * state.vx_mps + previous.yaw_rate_radps * previous.vx_mps))
+            if imu.real:
+                before = self._previous_up
+                mean_up = tuple(0.5 * (a + b) for a, b in zip(up, before))
+                mean_r2 = 0.5 * (state.yaw_rate_radps ** 2 + previous.yaw_rate_radps ** 2)
+                ax, ay = specific_force_mps2(
+                    accel_cog_mps2=(ax, ay), up_body=mean_up, yaw_rate_radps=math.sqrt(mean_r2),
+                    yaw_accel_radps2=(state.yaw_rate_radps - previous.yaw_rate_radps) / dt,
+                    lever_arm_m=imu.lever_arm_m, gravity_mps2=self._gravity_mps2)
+        if imu.real:
+            self._previous_up = up
         gyro = state.yaw_rate_radps
         if spins_radps and all(math.isfinite(w) for w in spins_radps):
             wheels = [w * self._radius_m for w in spins_radps]
@@ -109,7 +166,9 @@ class CarSensors:
             wheels = list(np.asarray(wheels) + rng.normal(0.0, spec.wheels.speed_sigma_mps, size=4))
         fixes = []
         if self._epoch(k) and not spec.gnss.in_outage(k * self._ts_s):
-            fix = self._fix(state, k)
+            # A 3D body's vx, vy run along the road (its up axis given); a planar plant's are horizontal.
+            slope = (grade_rad, bank_rad) if up_body is not None else (0.0, 0.0)
+            fix = self._fix(state, k, slope=slope)
             if k == 0:
                 fixes.append(fix)
             else:
@@ -128,11 +187,14 @@ class CarSensors:
         rate_ts = self._spec.gnss.rate_hz * self._ts_s
         return math.floor(k * rate_ts + WHOLE_TOLERANCE) > math.floor((k - 1) * rate_ts + WHOLE_TOLERANCE)
 
-    def _fix(self, state: VehicleState, k: int) -> GnssFix:
+    def _fix(self, state: VehicleState, k: int, *, slope: tuple[float, float]) -> GnssFix:
+        """slope: (grade, bank) the body's velocity is tilted by; the Doppler velocity is horizontal."""
         g = self._spec.gnss
         x, y, psi = state.x_m, state.y_m, state.yaw_rad
         c, s = math.cos(psi), math.sin(psi)
-        vel = [state.vx_mps * c - state.vy_mps * s, state.vx_mps * s + state.vy_mps * c]
+        hx = state.vx_mps * math.cos(slope[0]) if slope[0] else state.vx_mps
+        hy = state.vy_mps * math.cos(slope[1]) if slope[1] else state.vy_mps
+        vel = [hx * c - hy * s, hx * s + hy * c]
         if self._spec.enabled:
             rng = self._rng
             noise = rng.normal(0.0, g.position_sigma_m, size=2)

@@ -8,6 +8,10 @@ mean of M independent NEES values, chi2(0.025 / 0.975; 6 M) / M, here with M = t
 successive steps are correlated, so that band is narrower than the mean's true spread and
 serves as a strict reference, the fraction of steps in the per-step band as the robust one.
 docs/estimation.md applies the band across runs (M = runs), as Bar-Shalom's Monte Carlo test.
+
+NIS of each update kind (GNSS position, heading, velocity, gyro, the four wheels): the innovation
+against its predicted covariance, chi-square with the measurement's dof for a consistent filter;
+`nis_<kind>_mean` over the run's updates with `nis_<kind>_mean_band` the same interval for its M.
 """
 
 from __future__ import annotations
@@ -18,11 +22,15 @@ import numpy as np
 
 from rcvsim.estimation.model import STATE_NAMES
 
+# The dof of one step's NIS of each update kind (rcvsim.estimation.loop's nis_ columns).
+NIS_DOF = {"position": 2, "heading": 1, "velocity": 2, "gyro": 1, "wheel": 4}
+
 NEES_DOF = 6
 _OUT = STATE_NAMES[:NEES_DOF]
 ESTIMATION_METRIC_NAMES = (
     *(f"est_rms_error_{n}" for n in _OUT), *(f"est_max_error_{n}" for n in _OUT),
     "nees_mean", "nees_fraction_in_band", "raw_heading_rms_error_rad", "heading_error_ratio",
+    *(f"nis_{kind}_mean" for kind in NIS_DOF),
 )
 
 
@@ -59,6 +67,12 @@ def estimation_metrics(columns: dict[str, np.ndarray], *, ts_s: float) -> dict:
     out["nees_fraction_in_band"] = (float(np.mean((values >= step_low) & (values <= step_high)))
                                     if len(values) else math.nan)
     out["nees_mean_band"] = list(nees_band(dof=NEES_DOF, samples=len(values))) if len(values) else None
+    for kind, dof in NIS_DOF.items():
+        column = columns.get(f"nis_{kind}")
+        got = column[np.isfinite(column)] if column is not None else np.zeros(0)
+        out[f"nis_{kind}_dof"] = dof
+        out[f"nis_{kind}_mean"] = float(np.mean(got)) if len(got) else math.nan
+        out[f"nis_{kind}_mean_band"] = list(nees_band(dof=dof, samples=len(got))) if len(got) else None
     out["raw_heading_rms_error_rad"] = _raw_heading_rms(columns, ts_s=ts_s)
     raw, est = out["raw_heading_rms_error_rad"], out["est_rms_error_yaw_rad"]
     out["heading_error_ratio"] = raw / est if est > 0 and math.isfinite(raw) else math.nan

@@ -17,6 +17,17 @@ uniform's rtk^2/3) plus what its measurement model leaves out: nothing for GNSS 
 which measure states; the wheel-speed model's error for the wheels. With noise off the sensor
 variances are 0, floored at R_FLOOR so each update stays a division by a positive number; GNSS
 and gyro updates then take their readings whole.
+The road (issue 23): the filter looks up the map's grade and bank at its own pose before each
+step's propagation (`surface`, the road the run drives; kept with the step, so re-propagation
+after a late fix uses the same numbers). vx and vy run along the road, GNSS positions and
+velocities are horizontal: the model projects with cos(grade) and cos(bank) (model.propagate).
+With the `real` IMU it also takes gravity out of the specific force with the map's attitude
+(channels.road_up_body), and the lever arm's terms with its own yaw rate (the tangential term
+from the change of its posterior yaw rate over the step before); the body's roll and pitch on the
+suspension it does not know: EkfTuning.body_attitude_sigma_rad covers them as accelerometer noise.
+With the real IMU the biases walk: Q adds the configured walk densities.
+NIS: each update's innovation' S^-1 innovation, kept per step and kind (Estimate.nis).
+
 Q: the accelerometer's noise through the input Jacobian, a random walk on the yaw rate (the
 model has no steering dynamics), slow random walks on the biases, and small model-error noises
 on position, heading and velocity (EkfTuning).
@@ -32,7 +43,7 @@ import numpy as np
 
 from mpc.types import VehicleState
 from rcvsim.estimation import model
-from rcvsim.estimation.channels import GnssFix, Readings
+from rcvsim.estimation.channels import GnssFix, Readings, road_up_body
 from rcvsim.estimation.config import ChannelSpec
 
 R_FLOOR = 1e-14
@@ -76,6 +87,25 @@ class EkfTuning:
     # (the same run): 2.3e-4 rad rms a 0.03 s step, i.e. 1.3e-3 rad/sqrt(s). With noise off it
     # keeps P of psi above zero, so a GNSS heading fix still corrects psi.
     heading_density: float = 0.0013
+    # The real IMU only: the chassis's roll and pitch on its suspension, which the map's attitude
+    # leaves out, as a spread of the attitude [rad]: g times it is added to the accelerometer's
+    # noise. See docs/estimation.md "The real IMU" for the MuJoCo car's.
+    body_attitude_sigma_rad: float = 0.002
+    # The chassis's pitch and roll on its suspension as g times the angle per unit of ax and ay
+    # (the accelerometer reads (1 + gain) times the kinematic acceleration). Measured on the
+    # MuJoCo car (sturn, noise off, dynamic-4ws, real IMU): the reading less the kinematic
+    # acceleration, the map's gravity and the lever arm, fitted on ax and ay: 0.038 and 0.033,
+    # residuals 0.007 and 0.001 m/s^2 rms (the x one with a 0.03 m/s^2 offset the ax bias takes).
+    # A plant without a suspension (the bicycle) has 0: Estimation takes BODY_GAINS by plant.
+    body_pitch_gain: float = 0.0
+    body_roll_gain: float = 0.0
+    # Whether the plant's vx, vy run along the road's slope (a 3D body: MuJoCo) or are already
+    # horizontal (the bicycle integrates its pose with them on any road, eq 4.1-4.3).
+    along_slope_velocity: bool = False
+
+
+# What the filter knows of each plant's car (EkfTuning's fields); a plant not named: the defaults.
+PLANT_TUNING = {"mujoco": {"body_pitch_gain": 0.038, "body_roll_gain": 0.033, "along_slope_velocity": True}}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,16 +116,24 @@ class Estimate:
     covariance: np.ndarray          # (6, 6) over x, y, psi, vx, vy, r (model.OUTPUT order)
     full_state: np.ndarray          # (10,), biases and wheel slip included (rcvsim.estimation.model)
     full_covariance: np.ndarray     # (10, 10)
+    # NIS of this step's updates by kind (gyro, wheel: the four summed) with their dof; the
+    # GNSS kinds are those of the fix delivered at this step (sampled earlier), if any.
+    nis: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
 class _Step:
     k: int
     accel: tuple[float, float]      # the accelerometer's input into this step
+    gyro: float                     # the gyro's reading at this step (the end of the interval)
     # In update order: the GNSS fix sampled at this step first (at most one: one epoch a step),
     # position, heading, velocity, so the heading is fixed before the heading-dependent velocity
     # is used; then the gyro and the wheels.
     measurements: list
+    # The map's (cos grade, cos bank) and up axis in body axes at the pose this step starts from.
+    horizontal: tuple[float, float] = (1.0, 1.0)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    nis: dict = dataclasses.field(default_factory=dict)   # kind -> (sum of NIS, dof), latest filtering
     prior: np.ndarray | None = None   # None: not propagated yet (the newest step, see Ekf.step)
     prior_cov: np.ndarray | None = None
     post: np.ndarray | None = None
@@ -104,8 +142,13 @@ class _Step:
 
 class Ekf:
     def __init__(self, channels: ChannelSpec, *, ts_s: float, wheel_positions_m: tuple[tuple[float, float], ...],
-                 latency_steps: int, tuning: EkfTuning = EkfTuning()) -> None:
+                 latency_steps: int, tuning: EkfTuning = EkfTuning(), surface=None,
+                 gravity_mps2: float = 9.81) -> None:
+        """surface: the road's (rcvsim.road.surface: feel(x_m, y_m, yaw_rad)), None for a flat road."""
         self._spec = channels
+        self._surface = surface
+        self._gravity_mps2 = gravity_mps2
+        self._real = channels.imu.real
         self._ts_s = ts_s
         self._wheels = wheel_positions_m
         self._tuning = tuning
@@ -121,8 +164,11 @@ class Ekf:
         self._r_heading = var(g.heading_sigma_rad)
         self._r_velocity = var(g.velocity_sigma_mps)
         self._r_gyro = var(imu.yaw_rate_sigma_radps)
+        self._gyro_input_var = imu.yaw_rate_sigma_radps ** 2 if on else 0.0
         self._r_wheel = var(w.speed_sigma_mps)
         self._accel_var = imu.accel_sigma_mps2 ** 2 if on else 0.0
+        if self._real:
+            self._accel_var += (gravity_mps2 * tuning.body_attitude_sigma_rad) ** 2
         bias_sigma = (imu.yaw_rate_bias_sigma_radps, imu.accel_bias_sigma_mps2, imu.accel_bias_sigma_mps2)
         self._bias_var = np.array([s * s for s in bias_sigma]) if on else np.zeros(3)
         drift = tuning.bias_drift_fraction
@@ -134,6 +180,10 @@ class Ekf:
         self._q_diagonal[model.R] = tuning.yaw_accel_density ** 2 * ts_s
         self._q_diagonal[model.PSI] = tuning.heading_density ** 2 * ts_s
         self._q_diagonal[model.B_R:model.K_W] = self._bias_var * drift * drift * ts_s
+        if on:
+            walks = (imu.yaw_rate_bias_walk_radps_per_sqrt_s, imu.accel_bias_walk_mps2_per_sqrt_s,
+                     imu.accel_bias_walk_mps2_per_sqrt_s)
+            self._q_diagonal[model.B_R:model.K_W] += np.array([w * w for w in walks]) * ts_s
         self._q_diagonal[model.K_W] = tuning.wheel_slip_density ** 2 * ts_s
 
     def step(self, readings: Readings) -> Estimate:
@@ -141,11 +191,15 @@ class Ekf:
         if not self._steps:
             prior, prior_cov = self._initial(readings)
             # The initial state is made from this step's readings.
-            current = _Step(k=readings.step, accel=accel, measurements=[], prior=prior, prior_cov=prior_cov)
+            current = _Step(k=readings.step, accel=accel, gyro=readings.yaw_rate_radps, measurements=[],
+                            prior=prior, prior_cov=prior_cov)
+            current.horizontal, current.up = self._road(prior)
         else:
             # Its prior comes in _refilter, once, from the posterior before it as it stands
             # after a late fix has been filtered in.
-            current = _Step(k=readings.step, accel=accel, measurements=self._imu_measurements(readings))
+            current = _Step(k=readings.step, accel=accel, gyro=readings.yaw_rate_radps,
+                            measurements=self._imu_measurements(readings))
+            current.horizontal, current.up = self._road(self._steps[-1].post)
         self._steps.append(current)
         first = len(self._steps) - 1
         for fix in readings.fixes:
@@ -155,10 +209,26 @@ class Ekf:
             if index < 0:
                 self.stale_fixes += 1
                 continue
-            self._steps[index].measurements[:0] = self._gnss_measurements(fix)
+            self._steps[index].measurements[:0] = self._gnss_measurements(fix, self._steps[index].horizontal)
             first = min(first, index)
         self._refilter(first)
-        return self._estimate(current)
+        nis = {kind: value for kind, value in current.nis.items() if kind in ("gyro", "wheel")}
+        for fix in readings.fixes:
+            index = fix.sample_step - self._steps[0].k
+            if 0 <= index < len(self._steps):
+                nis.update({kind: value for kind, value in self._steps[index].nis.items()
+                            if kind in ("position", "heading", "velocity")})
+        return self._estimate(current, nis)
+
+    def _road(self, s: np.ndarray) -> tuple[tuple[float, float], tuple[float, float, float]]:
+        """The map's (cos grade, cos bank) and up axis in body axes at the pose of s."""
+        if self._surface is None:
+            return (1.0, 1.0), (0.0, 0.0, 1.0)
+        feel = self._surface.feel(x_m=float(s[model.X]), y_m=float(s[model.Y]), yaw_rad=float(s[model.PSI]))
+        horizontal = ((math.cos(feel.grade_rad), math.cos(feel.bank_rad)) if self._tuning.along_slope_velocity
+                      else (1.0, 1.0))
+        return (horizontal,
+                road_up_body(grade_rad=feel.grade_rad, bank_rad=feel.bank_rad))
 
     # -- the filter ------------------------------------------------------------------------
 
@@ -168,17 +238,39 @@ class Ekf:
             step = steps[i]
             if i > first or step.prior is None:
                 before = steps[i - 1]
-                step.prior, step.prior_cov = self._propagate(before.post, before.post_cov, step.accel)
+                # The yaw acceleration of the step before (the lever arm's tangential term).
+                yaw_accel = ((before.post[model.R] - steps[i - 2].post[model.R]) / self._ts_s
+                             if i >= 2 and steps[i - 2].post is not None else 0.0)
+                step.prior, step.prior_cov = self._propagate(before.post, before.post_cov, step,
+                                                             yaw_accel_radps2=yaw_accel)
             s, p = step.prior.copy(), step.prior_cov.copy()
+            step.nis = {}
             for kind, z, h_of, r in step.measurements:
-                s, p = _update(s, p, z=z, h_of=h_of, r=r, angle=kind == "heading")
+                s, p, nis = _update(s, p, z=z, h_of=h_of, r=r, angle=kind == "heading")
+                total, dof = step.nis.get(kind, (0.0, 0))
+                step.nis[kind] = (total + nis, dof + len(z))
             step.post, step.post_cov = s, p
 
-    def _propagate(self, s: np.ndarray, p: np.ndarray, accel: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    def _propagate(self, s: np.ndarray, p: np.ndarray, step: _Step, *,
+                   yaw_accel_radps2: float) -> tuple[np.ndarray, np.ndarray]:
         dt = self._ts_s
-        ax, ay = accel
-        out, jac, g = model.propagate_with_jacobians(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt)
-        q = self._accel_var * (g @ g.T)
+        ax, ay = step.accel
+        if self._real:
+            # The CoG's kinematic acceleration from the specific force at the IMU: gravity by the
+            # map's attitude, the lever arm's terms by the filter's yaw rate (the biases: model).
+            g = self._gravity_mps2
+            lx, ly = self._spec.imu.lever_arm_m
+            r = float(s[model.R])
+            ax += r * r * lx + yaw_accel_radps2 * ly - g * step.up[0]
+            ay += r * r * ly - yaw_accel_radps2 * lx - g * step.up[1]
+            # The body's pitch and roll on the suspension: proportional to ax and ay.
+            t = self._tuning
+            ax /= 1.0 + t.body_pitch_gain
+            ay /= 1.0 + t.body_roll_gain
+        out, jac, g = model.propagate_with_jacobians(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt, horizontal=step.horizontal,
+                                                     gyro_end_radps=step.gyro)
+        accel_in = g[:, :2]
+        q = self._accel_var * (accel_in @ accel_in.T) + self._gyro_input_var * np.outer(g[:, 2], g[:, 2])
         q[np.diag_indices(model.STATE_SIZE)] += self._q_diagonal
         cov = jac @ p @ jac.T + q
         return out, 0.5 * (cov + cov.T)
@@ -209,13 +301,14 @@ class Ekf:
 
     # -- measurements ------------------------------------------------------------------------
 
-    def _gnss_measurements(self, fix: GnssFix) -> list:
+    def _gnss_measurements(self, fix: GnssFix, horizontal: tuple[float, float]) -> list:
         out = [("position", np.array(fix.position_m), model.position, self._r_position * np.eye(2))]
         if fix.heading_rad is not None:
             out.append(("heading", np.array([fix.heading_rad]), model.heading, np.array([[self._r_heading]])))
         if fix.velocity_mps is not None:
-            out.append(("velocity", np.array(fix.velocity_mps), model.world_velocity,
-                        self._r_velocity * np.eye(2)))
+            def velocity(s, horizontal=horizontal):
+                return model.world_velocity(s, horizontal=horizontal)
+            out.append(("velocity", np.array(fix.velocity_mps), velocity, self._r_velocity * np.eye(2)))
         return out
 
     def _imu_measurements(self, readings: Readings) -> list:
@@ -234,25 +327,28 @@ class Ekf:
         model_sigma = t.wheel_model_sigma_mps + t.wheel_model_speed_fraction * abs(speed_mps)
         return self._r_wheel + model_sigma * model_sigma
 
-    def _estimate(self, step: _Step) -> Estimate:
+    def _estimate(self, step: _Step, nis: dict) -> Estimate:
         s, p = step.post, step.post_cov
         idx = list(model.OUTPUT)
         state = VehicleState(x_m=float(s[model.X]), y_m=float(s[model.Y]), yaw_rad=float(s[model.PSI]),
                              vx_mps=float(s[model.VX]), vy_mps=float(s[model.VY]),
                              yaw_rate_radps=float(s[model.R]))
         return Estimate(state=state, covariance=p[np.ix_(idx, idx)].copy(), full_state=s.copy(),
-                        full_covariance=p.copy())
+                        full_covariance=p.copy(), nis=nis)
 
 
 def _update(s: np.ndarray, p: np.ndarray, *, z: np.ndarray, h_of, r: np.ndarray,
-            angle: bool) -> tuple[np.ndarray, np.ndarray]:
+            angle: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """The Joseph-form update: (state, covariance, NIS of the innovation)."""
     predicted, h = h_of(s)
     innovation = z - predicted
     if angle:
         innovation = np.array([math.remainder(float(v), 2.0 * math.pi) for v in innovation])
     ph = p @ h.T
-    gain = np.linalg.solve(h @ ph + r, ph.T).T
+    cov = h @ ph + r
+    gain = np.linalg.solve(cov, ph.T).T
+    nis = float(innovation @ np.linalg.solve(cov, innovation))
     s = s + gain @ innovation
     a = np.eye(len(s)) - gain @ h
     p = a @ p @ a.T + gain @ r @ gain.T
-    return s, 0.5 * (p + p.T)
+    return s, 0.5 * (p + p.T), nis

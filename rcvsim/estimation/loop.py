@@ -4,6 +4,7 @@ deviations, the raw channels and the NEES of each step (ESTIMATION_COLUMNS)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,11 +13,14 @@ from mpc.params import VehicleParams
 from mpc.types import VehicleState
 from rcvsim.estimation import model
 from rcvsim.estimation.channels import CarSensors
-from rcvsim.estimation.ekf import Ekf, Estimate
+from rcvsim.estimation.ekf import PLANT_TUNING, Ekf, EkfTuning, Estimate
 from rcvsim.estimation.config import ChannelSpec
+from rcvsim.estimation.consistency import NIS_DOF
 from rcvsim.plants.base import PlantObservation
 
 _OUT = model.STATE_NAMES[:6]
+# The filter's update kinds (rcvsim.estimation.ekf) and the dof of one step's NIS of each.
+NIS_KINDS = tuple(NIS_DOF)
 WHEEL_COLUMNS = ("wheel_speed_fl_mps", "wheel_speed_fr_mps", "wheel_speed_rl_mps", "wheel_speed_rr_mps")
 ESTIMATION_COLUMNS = (
     *(f"est_{n}" for n in _OUT),
@@ -25,6 +29,7 @@ ESTIMATION_COLUMNS = (
     "est_yaw_rate_bias_radps", "est_ax_bias_mps2", "est_ay_bias_mps2", "est_wheel_slip",
     "true_yaw_rate_bias_radps", "true_ax_bias_mps2", "true_ay_bias_mps2",
     "nees",                              # (truth - estimate)' P^-1 (truth - estimate) over the 6 outputs
+    *(f"nis_{kind}" for kind in NIS_KINDS),   # the updates' NIS this step (GNSS: the fix delivered), or NaN
     "gnss_sample_time_s", "gnss_x_m", "gnss_y_m", "gnss_yaw_rad",   # the fix delivered this step, or NaN
     "imu_yaw_rate_radps", "imu_ax_mps2", "imu_ay_mps2",
     *WHEEL_COLUMNS,
@@ -33,11 +38,14 @@ ESTIMATION_COLUMNS = (
 
 class Estimation:
     def __init__(self, channels: ChannelSpec, *, rng: np.random.Generator, ts_s: float,
-                 params: VehicleParams) -> None:
+                 params: VehicleParams, surface=None, plant_name: str = "") -> None:
+        """surface: the road's (its map, which the filter reads grade and bank from); None: flat."""
         wheels = model.wheel_positions_m(lf_m=params.lf_m, lr_m=params.lr_m, track_width_m=params.track_width_m)
         self.sensors = CarSensors(channels, rng=rng, ts_s=ts_s, wheel_positions_m=wheels,
-                                  wheel_radius_m=params.wheel_radius_m)
-        self.ekf = Ekf(channels, ts_s=ts_s, wheel_positions_m=wheels, latency_steps=self.sensors.latency_steps)
+                                  wheel_radius_m=params.wheel_radius_m, gravity_mps2=params.gravity_mps2)
+        tuning = dataclasses.replace(EkfTuning(), **PLANT_TUNING.get(plant_name, {}))
+        self.ekf = Ekf(channels, ts_s=ts_s, wheel_positions_m=wheels, latency_steps=self.sensors.latency_steps,
+                       surface=surface, gravity_mps2=params.gravity_mps2, tuning=tuning)
         self._ts_s = ts_s
         self._held_fix = None
 
@@ -47,7 +55,9 @@ class Estimation:
         true = observation.state
         readings = self.sensors.read(true, steer_front_rad=observation.applied.steer_front_rad,
                                      steer_rear_rad=observation.applied.steer_rear_rad,
-                                     spins_radps=tuple(w.spin_radps for w in observation.wheels))
+                                     spins_radps=tuple(w.spin_radps for w in observation.wheels),
+                                     grade_rad=observation.grade_rad, bank_rad=observation.bank_rad,
+                                     up_body=observation.up_body)
         estimate = self.ekf.step(readings)
         fix = readings.fixes[-1] if readings.fixes else None
         if fix is not None:
@@ -95,6 +105,10 @@ def _row(estimate: Estimate, *, true: VehicleState, biases, fix, ts_s: float) ->
                 "est_ay_bias_mps2": float(b[2]), "est_wheel_slip": float(b[3]), "true_yaw_rate_bias_radps": biases[0],
                 "true_ax_bias_mps2": biases[1], "true_ay_bias_mps2": biases[2],
                 "nees": nees(estimate, true)})
+    for kind in NIS_KINDS:
+        value = estimate.nis.get(kind)
+        # Only a whole update counts (a fix without heading has no heading NIS).
+        row[f"nis_{kind}"] = value[0] if value is not None and value[1] == NIS_DOF[kind] else math.nan
     if fix is None:
         row.update({"gnss_sample_time_s": math.nan, "gnss_x_m": math.nan, "gnss_y_m": math.nan,
                     "gnss_yaw_rad": math.nan})

@@ -28,67 +28,93 @@ STATE_NAMES = ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps",
                "yaw_rate_bias_radps", "ax_bias_mps2", "ay_bias_mps2", "wheel_slip")
 
 
-def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float,
-                             dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One step of dt_s with the accelerometer's mean specific force over the step: the state
-    propagated (10,), d propagate / d s (10, 10) and d propagate / d (ax, ay) (10, 2), which share
-    the step's accelerations and midpoint (the filter needs all three every step)."""
-    psi, vx, vy, r = s[PSI], s[VX], s[VY], s[R]
-    ax = ax_mps2 - s[B_AX] + r * vy
-    ay = ay_mps2 - s[B_AY] - r * vx
-    psi_m = psi + 0.5 * dt_s * r
+def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
+                             horizontal: tuple[float, float] = (1.0, 1.0),
+                             gyro_end_radps: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One step of dt_s with the accelerometer's mean specific force over the step (gravity
+    removed): the state propagated (10,), d propagate / d s (10, 10) and d propagate / d (ax, ay,
+    gyro) (10, 3), which share the step's accelerations and midpoint (the filter needs all three
+    every step). horizontal: (cos grade, cos bank): vx and vy run along the road's slope, x and y
+    are horizontal (a GNSS fix's), so the pose moves by vx cos(grade) and vy cos(bank).
+
+    The yaw rate over the step: with gyro_end_radps (the gyro's reading at the step's end) the
+    mean of the state's r and the bias-corrected reading, as a strapdown integrator turns by the
+    rates it measured over the interval; without it r (the step's start: the rotation the step
+    ends with is then missing, O(r_dot dt^2) per step in psi and in the r x v terms)."""
+    cx, cy = horizontal
+    psi, vx, vy = s[PSI], s[VX], s[VY]
+    if gyro_end_radps is None:
+        rm, w_r, w_b, w_g = s[R], 1.0, 0.0, 0.0
+    else:
+        rm, w_r, w_b, w_g = 0.5 * (s[R] + gyro_end_radps - s[B_R]), 0.5, -0.5, 0.5
+    ax = ax_mps2 - s[B_AX] + rm * vy
+    ay = ay_mps2 - s[B_AY] - rm * vx
+    psi_m = psi + 0.5 * dt_s * rm
     vx_m, vy_m = vx + 0.5 * dt_s * ax, vy + 0.5 * dt_s * ay
     c, sn = math.cos(psi_m), math.sin(psi_m)
+    # The horizontal velocity's body components; cx = cy = 1 (a flat road) leaves every number as
+    # it was without them.
+    hx_m, hy_m = cx * vx_m, cy * vy_m
     out = s.copy()
-    out[X] += dt_s * (vx_m * c - vy_m * sn)
-    out[Y] += dt_s * (vx_m * sn + vy_m * c)
-    out[PSI] = psi + dt_s * r
+    out[X] += dt_s * (hx_m * c - hy_m * sn)
+    out[Y] += dt_s * (hx_m * sn + hy_m * c)
+    out[PSI] = psi + dt_s * rm
     out[VX] = vx + dt_s * ax
     out[VY] = vy + dt_s * ay
 
+    # Derivatives over the state and, in the last entry, over the step's yaw rate rm.
     n = STATE_SIZE
-    # Rows of d(ax)/ds and d(ay)/ds (the accelerations of the step).
-    d_ax = np.zeros(n)
-    d_ax[R], d_ax[VY], d_ax[B_AX] = vy, r, -1.0
-    d_ay = np.zeros(n)
-    d_ay[R], d_ay[VX], d_ay[B_AY] = -vx, -r, -1.0
+    m = n + 1
+    d_ax = np.zeros(m)
+    d_ax[n], d_ax[VY], d_ax[B_AX] = vy, rm, -1.0
+    d_ay = np.zeros(m)
+    d_ay[n], d_ay[VX], d_ay[B_AY] = -vx, -rm, -1.0
     d_vx_m = 0.5 * dt_s * d_ax
     d_vx_m[VX] += 1.0
     d_vy_m = 0.5 * dt_s * d_ay
     d_vy_m[VY] += 1.0
-    d_psi_m = np.zeros(n)
-    d_psi_m[PSI], d_psi_m[R] = 1.0, 0.5 * dt_s
-    jac = np.eye(n)
-    jac[X] += dt_s * (c * d_vx_m - sn * d_vy_m - (vx_m * sn + vy_m * c) * d_psi_m)
-    jac[Y] += dt_s * (sn * d_vx_m + c * d_vy_m + (vx_m * c - vy_m * sn) * d_psi_m)
-    jac[PSI, R] += dt_s
-    jac[VX] += dt_s * d_ax
-    jac[VY] += dt_s * d_ay
+    d_psi_m = np.zeros(m)
+    d_psi_m[PSI], d_psi_m[n] = 1.0, 0.5 * dt_s
+    ext = np.eye(n, m)
+    ext[X] += dt_s * (cx * c * d_vx_m - cy * sn * d_vy_m - (hx_m * sn + hy_m * c) * d_psi_m)
+    ext[Y] += dt_s * (cx * sn * d_vx_m + cy * c * d_vy_m + (hx_m * c - hy_m * sn) * d_psi_m)
+    ext[PSI, n] += dt_s
+    ext[VX] += dt_s * d_ax
+    ext[VY] += dt_s * d_ay
+    jac = ext[:, :n].copy()
+    jac[:, R] += w_r * ext[:, n]
+    jac[:, B_R] += w_b * ext[:, n]
 
-    # How the accelerometer's noise enters.
+    # How the accelerometer's and the gyro's noise enter.
     half = 0.5 * dt_s * dt_s
-    input_jac = np.zeros((n, 2))
-    input_jac[X] = half * c, -half * sn
-    input_jac[Y] = half * sn, half * c
+    input_jac = np.zeros((n, 3))
+    input_jac[X, :2] = half * cx * c, -half * cy * sn
+    input_jac[Y, :2] = half * cx * sn, half * cy * c
     input_jac[VX, 0] = dt_s
     input_jac[VY, 1] = dt_s
+    input_jac[:, 2] = w_g * ext[:, n]
     return out, jac, input_jac
 
 
-def propagate(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float) -> np.ndarray:
-    """s (10,) one step of dt_s on, with the accelerometer's mean specific force over the step."""
-    return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s)[0]
+def propagate(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
+              horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None) -> np.ndarray:
+    """s (10,) one step of dt_s on, with the accelerometer's mean specific force over the step
+    (horizontal, gyro_end_radps: as propagate_with_jacobians)."""
+    return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s, horizontal=horizontal,
+                                    gyro_end_radps=gyro_end_radps)[0]
 
 
-def propagate_jacobian(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float) -> np.ndarray:
+def propagate_jacobian(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
+                       horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None) -> np.ndarray:
     """d propagate / d s, (10, 10)."""
-    return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s)[1]
+    return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s, horizontal=horizontal,
+                                    gyro_end_radps=gyro_end_radps)[1]
 
 
 def input_jacobian(s: np.ndarray, *, dt_s: float) -> np.ndarray:
     """d propagate / d (ax, ay) of the accelerometer, (10, 2): how its noise enters (the same
     for any specific force)."""
-    return propagate_with_jacobians(s, ax_mps2=0.0, ay_mps2=0.0, dt_s=dt_s)[2]
+    return propagate_with_jacobians(s, ax_mps2=0.0, ay_mps2=0.0, dt_s=dt_s)[2][:, :2]
 
 
 def position(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,13 +129,15 @@ def heading(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s[[PSI]].copy(), h
 
 
-def world_velocity(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    psi, vx, vy = s[PSI], s[VX], s[VY]
+def world_velocity(s: np.ndarray, *, horizontal: tuple[float, float] = (1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """The GNSS Doppler velocity: horizontal, world frame; horizontal as in propagate."""
+    cx, cy = horizontal
+    psi, vx, vy = s[PSI], cx * s[VX], cy * s[VY]
     c, sn = math.cos(psi), math.sin(psi)
     value = np.array([vx * c - vy * sn, vx * sn + vy * c])
     h = np.zeros((2, STATE_SIZE))
-    h[0, PSI], h[0, VX], h[0, VY] = -value[1], c, -sn
-    h[1, PSI], h[1, VX], h[1, VY] = value[0], sn, c
+    h[0, PSI], h[0, VX], h[0, VY] = -value[1], cx * c, -cy * sn
+    h[1, PSI], h[1, VX], h[1, VY] = value[0], cx * sn, cy * c
     return value, h
 
 

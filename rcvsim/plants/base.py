@@ -39,7 +39,9 @@ class PlantObservation:
 
     ay_mps2 is the true lateral acceleration of the CoG in the vehicle frame (kinematic,
     gravity excluded); vy_dot_mps2 is d(vy)/dt, the thesis's "ay". `applied` is the steering
-    and ax the actuators actually achieved (a plant may lag or saturate).
+    and ax the actuators actually achieved (a plant may lag or saturate). up_body is the world's
+    up axis in body axes (x forward, y left, z up), i.e. the body's roll and pitch on the road
+    included; None for a plant whose body lies in the road plane (then grade and bank give it).
     """
 
     time_s: float
@@ -52,6 +54,7 @@ class PlantObservation:
     status: PlantStatus = PlantStatus.OK
     status_reason: str = ""
     wheels: tuple[WheelObservation, ...] = ()
+    up_body: tuple[float, float, float] | None = None
 
 
 class Plant(Protocol):

@@ -583,6 +583,8 @@ class MujocoPlant:
             status=self._status,
             status_reason=self._status_reason,
             wheels=wheels,
+            # Row 2 of the body-to-world rotation: the world's z axis in body axes.
+            up_body=(float(rot[2, 0]), float(rot[2, 1]), float(rot[2, 2])),
         )
 
     def _road_feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> tuple[float, float]:
