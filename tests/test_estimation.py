@@ -49,7 +49,8 @@ def _numeric_jacobian(f, s: np.ndarray, *, step: float = 1e-6) -> np.ndarray:
 
 
 @pytest.mark.parametrize("options", [{}, {"horizontal": (0.995, 0.998)},
-                                     {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37}])
+                                     {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37},
+                                     {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37, "midpoint": False}])
 def test_propagation_jacobian_matches_finite_differences(options):
     s = _state()
     kwargs = dict(ax_mps2=1.3, ay_mps2=-2.1, dt_s=0.05, **options)
@@ -180,24 +181,28 @@ def test_without_noise_the_estimate_is_the_truth():
         assert np.max(error) < 1e-6, name
 
 
-@pytest.mark.parametrize("plant", ["bicycle", "mujoco"])
-def test_with_noise_off_and_the_default_gnss_the_filter_follows_the_car(plant):
+@pytest.mark.parametrize("plant,ratio", [("bicycle", 1.1), ("mujoco", 1.3)])
+def test_with_noise_off_and_the_default_gnss_the_filter_follows_the_car(plant, ratio):
     """Noise off, GNSS at its default 10 Hz with 0.1 s latency: the channels are exact but their
-    models are not (one slip for four wheels, the heading turned by the gyro's rate at the start
-    of each period), and a filter that took them as exact lost the car on MuJoCo (vx error rms
-    583 m/s, off the road at 9 s). Measured over these 20 s: rms errors vx <= 0.3 mm/s, vy 2.3 /
-    13 mm/s, heading <= 1.1 mrad, position 3 / 0.7 mm (bicycle / MuJoCo); ε 0.0026 -> 0.0081 m
-    on the bicycle (the filter's midpoint propagation against the plant's forward Euler between
-    fixes 0.1 s old) and 0.053 -> 0.082 m on MuJoCo. Issue 23 asks for 10 %; this pins the repair."""
+    models are not (one slip for four wheels), and a filter that took them as exact lost the car
+    on MuJoCo (vx error rms 583 m/s, off the road at 9 s). Between fixes the filter dead-reckons
+    4-7 steps; it now moves the pose as the plant does (issue 23): the bicycle by one forward
+    Euler step a period (before, a midpoint filter against the plant's Euler: 1-2 mm a step in
+    the turns, ε 0.0026 -> 0.0081 m), the MuJoCo car continuously, turning by the gyro's mean
+    rate over the step (before, its rate at the start). Measured over these 20 s: ε 0.002585 ->
+    0.002588 m on the bicycle (+0.1 %, errors <= 4e-6 m/s, 3e-7 m), 0.0533 -> 0.0648 m on MuJoCo
+    (+21.5 %: heading error rms 1.4e-4 rad, position 0.6 mm, vx 2.6e-4 m/s; the whole s-turn
+    gives 0.0610 -> 0.0648, +6 %). Issue 23 asks for 10 %: the bicycle meets it here, MuJoCo
+    over the whole run but not over these 20 s (docs/estimation.md)."""
     runs = {}
     for estimator in ("none", "ekf"):
         scenario = load_scenario("sturn", overrides=[f"estimator={estimator}", "noise.enabled=false", "duration_s=20"])
         runs[estimator] = simulate(scenario=scenario, controller="dynamic-4ws", plant=plant)
     ekf = runs["ekf"].metrics
     assert runs["ekf"].status == runs["none"].status == "timeout"      # on the road at 20 s, both
-    assert ekf["est_rms_error_vx_mps"] < 0.01 and ekf["est_rms_error_vy_mps"] < 0.05
-    assert ekf["est_rms_error_yaw_rad"] < 0.005 and ekf["est_rms_error_x_m"] < 0.01
-    assert ekf["max_deviation_m"] < 2.0 * runs["none"].metrics["max_deviation_m"] + 0.01
+    assert ekf["est_rms_error_vx_mps"] < 0.001 and ekf["est_rms_error_vy_mps"] < 0.001
+    assert ekf["est_rms_error_yaw_rad"] < 0.0005 and ekf["est_rms_error_x_m"] < 0.002
+    assert ekf["max_deviation_m"] <= ratio * runs["none"].metrics["max_deviation_m"]
 
 
 def test_through_a_two_second_gnss_outage_the_filter_dead_reckons_and_its_covariance_grows(tmp_path):

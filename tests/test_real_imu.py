@@ -99,22 +99,22 @@ def test_real_imu_keys_parse_and_short_form():
     assert scenario.noise.channels.imu.accel_bias_sigma_mps2 == REAL_IMU.accel_bias_sigma_mps2
 
 
-def test_the_filter_with_the_map_stays_near_consistency_where_the_planar_one_breaks(monkeypatch):
+def test_the_filter_with_the_map_is_consistent_on_a_bicycle_run_where_the_planar_one_breaks(monkeypatch):
     """banked_sturn's first 20 s on the bicycle (the flat straight, then the 4 % rise and the
     superelevated first curve), noise on, the real IMU, seed 5 (no tuning seed). With the map's
-    grade and bank the filter takes gravity out of the specific force: average NEES 22.9 (a
-    consistent filter's is 6; on the bicycle the estimate's vx lags the truth by ~0.04 m/s while
-    the car accelerates from rest, with the ideal IMU too: NEES 15.6 on sturn_noisy, see
-    docs/estimation.md), the GNSS position's NIS 2.26 (2 dof) and the heading 5.4x better than
-    the raw GNSS heading. The same filter on a flat map (the planar filter of issue 15) reads
-    the road's g components as acceleration: NEES 1727, NIS 27.5, heading 0.31x. Bounds: a
-    factor ~1.3 around the measured numbers (another machine's floats move them by far less)."""
+    grade and bank the filter takes gravity out of the specific force: average NEES 4.66 over
+    the 667 steps (a consistent filter's is 6; one run's steps are correlated, so its mean
+    spreads far wider than the band of 667 independent values, [5.6, 6.5]), the GNSS position's
+    NIS 1.99 (2 dof), the heading 5.5x better than the raw GNSS heading. The same filter on a flat
+    map (the planar filter of issue 15) reads the road's g components as acceleration: NEES
+    1675, NIS 26.3, heading 0.30x. Bounds: the chi-square spread of one run's mean, and for the
+    planar filter a factor ~1.5 below its numbers."""
     scenario = load_scenario("banked_sturn", overrides=["estimator=ekf", "noise.enabled=true", "noise.imu=real",
                                                         "duration_s=20"])
     result = simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle", seed=5)
     m = result.metrics
-    assert m["nees_mean"] < 30.0, m["nees_mean"]
-    assert 1.5 < m["nis_position_mean"] < 3.0, m["nis_position_mean"]
+    assert 2.0 < m["nees_mean"] < 10.0, m["nees_mean"]
+    assert 1.5 < m["nis_position_mean"] < 2.5, m["nis_position_mean"]
     low, high = m["nis_position_mean_band"]
     assert low < 2.0 < high and m["nis_position_dof"] == 2
     assert m["heading_error_ratio"] > 4.0

@@ -102,10 +102,16 @@ class EkfTuning:
     # Whether the plant's vx, vy run along the road's slope (a 3D body: MuJoCo) or are already
     # horizontal (the bicycle integrates its pose with them on any road, eq 4.1-4.3).
     along_slope_velocity: bool = False
+    # How the plant moves its pose within a control period: True, continuously (the filter takes
+    # the step's midpoint, model.propagate); False, by one forward Euler step from the period's
+    # start, which the bicycle plant does (its pose error against a midpoint filter, 1-2 mm a
+    # step in a 4 m/s^2 turn, was the noise-off run's epsilon 0.0051 -> 0.0149 m).
+    midpoint_propagation: bool = True
 
 
 # What the filter knows of each plant's car (EkfTuning's fields); a plant not named: the defaults.
-PLANT_TUNING = {"mujoco": {"body_pitch_gain": 0.038, "body_roll_gain": 0.033, "along_slope_velocity": True}}
+PLANT_TUNING = {"mujoco": {"body_pitch_gain": 0.038, "body_roll_gain": 0.033, "along_slope_velocity": True},
+                "bicycle": {"midpoint_propagation": False}}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -268,7 +274,8 @@ class Ekf:
             ax /= 1.0 + t.body_pitch_gain
             ay /= 1.0 + t.body_roll_gain
         out, jac, g = model.propagate_with_jacobians(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt, horizontal=step.horizontal,
-                                                     gyro_end_radps=step.gyro)
+                                                     gyro_end_radps=step.gyro,
+                                                     midpoint=self._tuning.midpoint_propagation)
         accel_in = g[:, :2]
         q = self._accel_var * (accel_in @ accel_in.T) + self._gyro_input_var * np.outer(g[:, 2], g[:, 2])
         q[np.diag_indices(model.STATE_SIZE)] += self._q_diagonal

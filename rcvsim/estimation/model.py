@@ -30,7 +30,8 @@ STATE_NAMES = ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps",
 
 def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
                              horizontal: tuple[float, float] = (1.0, 1.0),
-                             gyro_end_radps: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                             gyro_end_radps: float | None = None,
+                             midpoint: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One step of dt_s with the accelerometer's mean specific force over the step (gravity
     removed): the state propagated (10,), d propagate / d s (10, 10) and d propagate / d (ax, ay,
     gyro) (10, 3), which share the step's accelerations and midpoint (the filter needs all three
@@ -40,7 +41,11 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
     The yaw rate over the step: with gyro_end_radps (the gyro's reading at the step's end) the
     mean of the state's r and the bias-corrected reading, as a strapdown integrator turns by the
     rates it measured over the interval; without it r (the step's start: the rotation the step
-    ends with is then missing, O(r_dot dt^2) per step in psi and in the r x v terms)."""
+    ends with is then missing, O(r_dot dt^2) per step in psi and in the r x v terms).
+
+    midpoint False: the pose by forward Euler from the step's start (heading, velocity and yaw
+    rate of the start), as a discrete plant that moves that way (the bicycle: one Euler step a
+    control period) does; the velocities' r x v terms still take the step's mean yaw rate."""
     cx, cy = horizontal
     psi, vx, vy = s[PSI], s[VX], s[VY]
     if gyro_end_radps is None:
@@ -49,8 +54,9 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
         rm, w_r, w_b, w_g = 0.5 * (s[R] + gyro_end_radps - s[B_R]), 0.5, -0.5, 0.5
     ax = ax_mps2 - s[B_AX] + rm * vy
     ay = ay_mps2 - s[B_AY] - rm * vx
-    psi_m = psi + 0.5 * dt_s * rm
-    vx_m, vy_m = vx + 0.5 * dt_s * ax, vy + 0.5 * dt_s * ay
+    h = 0.5 if midpoint else 0.0
+    psi_m = psi + h * dt_s * rm
+    vx_m, vy_m = vx + h * dt_s * ax, vy + h * dt_s * ay
     c, sn = math.cos(psi_m), math.sin(psi_m)
     # The horizontal velocity's body components; cx = cy = 1 (a flat road) leaves every number as
     # it was without them.
@@ -58,7 +64,7 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
     out = s.copy()
     out[X] += dt_s * (hx_m * c - hy_m * sn)
     out[Y] += dt_s * (hx_m * sn + hy_m * c)
-    out[PSI] = psi + dt_s * rm
+    out[PSI] = psi + dt_s * (rm if midpoint else s[R])
     out[VX] = vx + dt_s * ax
     out[VY] = vy + dt_s * ay
 
@@ -69,24 +75,27 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
     d_ax[n], d_ax[VY], d_ax[B_AX] = vy, rm, -1.0
     d_ay = np.zeros(m)
     d_ay[n], d_ay[VX], d_ay[B_AY] = -vx, -rm, -1.0
-    d_vx_m = 0.5 * dt_s * d_ax
+    d_vx_m = h * dt_s * d_ax
     d_vx_m[VX] += 1.0
-    d_vy_m = 0.5 * dt_s * d_ay
+    d_vy_m = h * dt_s * d_ay
     d_vy_m[VY] += 1.0
     d_psi_m = np.zeros(m)
-    d_psi_m[PSI], d_psi_m[n] = 1.0, 0.5 * dt_s
+    d_psi_m[PSI], d_psi_m[n] = 1.0, h * dt_s
     ext = np.eye(n, m)
     ext[X] += dt_s * (cx * c * d_vx_m - cy * sn * d_vy_m - (hx_m * sn + hy_m * c) * d_psi_m)
     ext[Y] += dt_s * (cx * sn * d_vx_m + cy * c * d_vy_m + (hx_m * c - hy_m * sn) * d_psi_m)
-    ext[PSI, n] += dt_s
+    if midpoint:
+        ext[PSI, n] += dt_s
     ext[VX] += dt_s * d_ax
     ext[VY] += dt_s * d_ay
     jac = ext[:, :n].copy()
     jac[:, R] += w_r * ext[:, n]
     jac[:, B_R] += w_b * ext[:, n]
+    if not midpoint:
+        jac[PSI, R] += dt_s
 
     # How the accelerometer's and the gyro's noise enter.
-    half = 0.5 * dt_s * dt_s
+    half = h * dt_s * dt_s
     input_jac = np.zeros((n, 3))
     input_jac[X, :2] = half * cx * c, -half * cy * sn
     input_jac[Y, :2] = half * cx * sn, half * cy * c
@@ -97,18 +106,20 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
 
 
 def propagate(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
-              horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None) -> np.ndarray:
+              horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None,
+              midpoint: bool = True) -> np.ndarray:
     """s (10,) one step of dt_s on, with the accelerometer's mean specific force over the step
-    (horizontal, gyro_end_radps: as propagate_with_jacobians)."""
+    (horizontal, gyro_end_radps, midpoint: as propagate_with_jacobians)."""
     return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s, horizontal=horizontal,
-                                    gyro_end_radps=gyro_end_radps)[0]
+                                    gyro_end_radps=gyro_end_radps, midpoint=midpoint)[0]
 
 
 def propagate_jacobian(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
-                       horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None) -> np.ndarray:
+                       horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None,
+                       midpoint: bool = True) -> np.ndarray:
     """d propagate / d s, (10, 10)."""
     return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s, horizontal=horizontal,
-                                    gyro_end_radps=gyro_end_radps)[1]
+                                    gyro_end_radps=gyro_end_radps, midpoint=midpoint)[1]
 
 
 def input_jacobian(s: np.ndarray, *, dt_s: float) -> np.ndarray:
