@@ -12,7 +12,7 @@ LATEST_PY := $(LATEST)/bin/python
 # The generated documents, by the target that regenerates each (docs/README.md lists them).
 # They run two at a time (one core each); docs-bench runs after them, alone, since it times.
 DOCS := docs-reproduction docs-delays-bicycle docs-delays-mujoco docs-recorded-tracks docs-recorded-loggers \
-        docs-conditioning docs-opendrive docs-estimation docs-studies docs-bounds docs-headline
+        docs-conditioning docs-opendrive docs-estimation docs-estimation-real docs-studies docs-bounds docs-headline
 STUDIES := sturn_noisy_seeds friction_map uturn_sharpness_bicycle uturn_sharpness_mujoco
 
 .PHONY: run test test-slow test-latest lock reproduce bench studies estimation docs $(DOCS) docs-bench clean
@@ -103,6 +103,17 @@ docs-estimation: $(TEST_STAMP)
 	rm -rf runs/docs/sturn_noisy_ekf
 	OMP_NUM_THREADS=1 $(PY) -m rcvsim sweep scenarios/sweeps/sturn_noisy_ekf.yaml --out runs/docs/sturn_noisy_ekf --workers 1 --quiet
 	$(PY) tools/estimation_table.py --sweep runs/docs/sturn_noisy_ekf
+
+# Issue 23: the EKF with the real IMU on sturn_noisy, banked_sturn and the downhill u-turn (MuJoCo,
+# 20 seeds each, 240 runs: ~2.5 h at one worker), from scratch, then docs/estimation_real_imu.md.
+REAL_IMU_SWEEPS := sturn_noisy banked_sturn downhill_uturn
+docs-estimation-real: $(TEST_STAMP)
+	for sweep in $(REAL_IMU_SWEEPS); do \
+	  rm -rf runs/docs/real_imu_$$sweep && \
+	  OMP_NUM_THREADS=1 $(PY) -m rcvsim sweep scenarios/sweeps/real_imu_$$sweep.yaml --out runs/docs/real_imu_$$sweep --workers 1 --quiet || exit 1; \
+	done
+	git rev-parse --short=12 HEAD > runs/docs/real_imu_COMMIT
+	$(PY) tools/estimation_real_table.py
 
 # The studies from scratch, their tables and figures copied into docs/studies/<name>/.
 docs-studies: $(TEST_STAMP)
