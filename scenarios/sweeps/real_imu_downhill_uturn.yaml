@@ -6,7 +6,7 @@
 # and tools/estimation_table.py --real writes docs/estimation_real_imu.md.
 scenario: downhill_uturn
 plant: mujoco
-set: {mpc.actuator_model: lag, noise.imu: real, speed_profile.kind: limit}
+set: {mpc.actuator_model: lag, noise.imu: real, noise.enabled: true, speed_profile.kind: limit}
 axes:
   seed: {start: 40, stop: 59, step: 1}
   estimator: [none, ekf]
