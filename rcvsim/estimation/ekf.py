@@ -91,11 +91,13 @@ class EkfTuning:
     # leaves out, as a spread of the attitude [rad]: g times it is added to the accelerometer's
     # noise. See docs/estimation.md "The real IMU" for the MuJoCo car's.
     body_attitude_sigma_rad: float = 0.002
-    # The chassis's pitch and roll on its suspension as g times the angle per unit of ax and ay
-    # (the accelerometer reads (1 + gain) times the kinematic acceleration). Measured on the
-    # MuJoCo car (sturn, noise off, dynamic-4ws, real IMU): the reading less the kinematic
-    # acceleration, the map's gravity and the lever arm, fitted on ax and ay: 0.038 and 0.033,
-    # residuals 0.007 and 0.001 m/s^2 rms (the x one with a 0.03 m/s^2 offset the ax bias takes).
+    # The chassis's pitch and roll on its suspension as g times the angle per unit of the specific
+    # force in the road's frame (the accelerometer reads (1 + gain) times it). Measured on the
+    # MuJoCo car (sturn, noise off, dynamic-4ws, real IMU): the reading less the lever arm and
+    # the road-frame specific force (kinematic acceleration plus the map's gravity), fitted on
+    # the latter: 0.038 and 0.033, residuals 0.007 and 0.001 m/s^2 rms (the x one with a
+    # 0.03 m/s^2 offset the ax bias takes). On banked_sturn the same fit gives 0.039 and 0.037,
+    # residuals 0.009 and 0.006 m/s^2; a gain on the kinematic part alone left 0.015 and 0.013.
     # A plant without a suspension (the bicycle) has 0: Estimation takes BODY_GAINS by plant.
     body_pitch_gain: float = 0.0
     body_roll_gain: float = 0.0
@@ -267,12 +269,14 @@ class Ekf:
             g = self._gravity_mps2
             lx, ly = self._spec.imu.lever_arm_m
             r = float(s[model.R])
-            ax += r * r * lx + yaw_accel_radps2 * ly - g * step.up[0]
-            ay += r * r * ly - yaw_accel_radps2 * lx - g * step.up[1]
-            # The body's pitch and roll on the suspension: proportional to ax and ay.
+            ax += r * r * lx + yaw_accel_radps2 * ly
+            ay += r * r * ly - yaw_accel_radps2 * lx
+            # The body's pitch and roll on the suspension follow the specific force in the road's
+            # frame (the load transfer: the bank's and grade's g components as much as the
+            # acceleration), and add their own g components in proportion to it.
             t = self._tuning
-            ax /= 1.0 + t.body_pitch_gain
-            ay /= 1.0 + t.body_roll_gain
+            ax = ax / (1.0 + t.body_pitch_gain) - g * step.up[0]
+            ay = ay / (1.0 + t.body_roll_gain) - g * step.up[1]
         out, jac, g = model.propagate_with_jacobians(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt, horizontal=step.horizontal,
                                                      gyro_end_radps=step.gyro,
                                                      midpoint=self._tuning.midpoint_propagation)
