@@ -24,7 +24,8 @@ velocities are horizontal: the model projects with cos(grade) and cos(bank) (mod
 With the `real` IMU it also takes gravity out of the specific force with the map's attitude
 (channels.road_up_body), and the lever arm's terms with its own yaw rate (the tangential term
 from the change of its posterior yaw rate over the step before); the body's roll and pitch on the
-suspension it does not know: EkfTuning.body_attitude_sigma_rad covers them as accelerometer noise.
+suspension as gains on the road-frame specific force (EkfTuning.body_roll_gain, body_pitch_gain,
+by plant: PLANT_TUNING), what they leave as accelerometer noise (body_attitude_sigma_rad).
 With the real IMU the biases walk: Q adds the configured walk densities.
 NIS: each update's innovation' S^-1 innovation, kept per step and kind (Estimate.nis).
 
@@ -98,7 +99,7 @@ class EkfTuning:
     # the latter: 0.038 and 0.033, residuals 0.007 and 0.001 m/s^2 rms (the x one with a
     # 0.03 m/s^2 offset the ax bias takes). On banked_sturn the same fit gives 0.039 and 0.037,
     # residuals 0.009 and 0.006 m/s^2; a gain on the kinematic part alone left 0.015 and 0.013.
-    # A plant without a suspension (the bicycle) has 0: Estimation takes BODY_GAINS by plant.
+    # A plant without a suspension (the bicycle) has 0: Estimation takes them by plant (PLANT_TUNING).
     body_pitch_gain: float = 0.0
     body_roll_gain: float = 0.0
     # Whether the plant's vx, vy run along the road's slope (a 3D body: MuJoCo) or are already
