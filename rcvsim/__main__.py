@@ -2,20 +2,19 @@ import os
 import signal
 import sys
 
-from rcvsim.signals import HANDLED, Interrupted, exit_code, raise_interrupted, route_signals_to_main_thread
+from rcvsim.signals import HANDLED, PendingSignal, route_signals_to_main_thread
 
-# A signal while the (slow) imports run is one line and exit 128 + signum, not a traceback.
+# A signal while the (slow) imports run is recorded, never raised inside them (a library that
+# catches BaseException on import would swallow it); main() honours it at its first safe point:
+# one line and exit 128 + signum (rcvsim.signals).
+_pending = PendingSignal()
 for _sig in HANDLED:
-    signal.signal(_sig, raise_interrupted)
+    signal.signal(_sig, _pending.record)
 route_signals_to_main_thread()
-try:
-    from rcvsim.cli import main
-except Interrupted as _exc:
-    print(f"error: interrupted by {_exc} during start-up; nothing was written", file=sys.stderr)
-    sys.exit(exit_code(_exc.signum))
+from rcvsim.cli import main  # noqa: E402 - after the handlers, on purpose
 
 try:
-    sys.exit(main())
+    sys.exit(main(pending=_pending))
 except BrokenPipeError:
     # The reader of stdout went away (`python -m rcvsim list | head`): stop quietly, and keep
     # Python's own flush at exit from raising the same error again.

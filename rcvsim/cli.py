@@ -20,7 +20,7 @@ from mpc.params import ParameterError
 from rcvsim.config import ScenarioError
 from rcvsim.files import OutputError
 from rcvsim.numbers import cut, one_line
-from rcvsim.signals import Interrupted, RunSignals, exit_code, raise_interrupted
+from rcvsim.signals import Interrupted, PendingSignal, RunSignals, StepInterrupted, exit_code
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -108,19 +108,23 @@ class OutputUnavailable(Exception):
     """An output the user asked for cannot be made on this machine (e.g. no OpenGL)."""
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = None) -> int:
+    """pending: the start-up handler `python -m rcvsim` installed before its imports; a signal it
+    recorded ends the command here (one line, 128 + signum), later ones as the command says."""
     try:
         args = _build_parser().parse_args(argv)
-        if args.command != "run":
+        if args.command == "run":
+            return _cmd_run(args, pending=pending)
+        if pending is not None:
             # Only `run` defers signals (rcvsim.signals); in the others SIGINT and SIGTERM are
             # Ctrl-C (KeyboardInterrupt), replacing the start-up handler `python -m rcvsim` set.
             for sig in (signal.SIGINT, signal.SIGTERM):
-                if signal.getsignal(sig) is raise_interrupted:
+                if signal.getsignal(sig) == pending.record:
                     signal.signal(sig, signal.default_int_handler)
+            if pending.received is not None:
+                raise Interrupted(pending.received)
         if args.command == "list":
             return _cmd_list()
-        if args.command == "run":
-            return _cmd_run(args)
         if args.command == "reproduce":
             from rcvsim.reproduce import run_reproduction
 
@@ -368,8 +372,20 @@ def _cmd_sweep(args) -> int:
 
     if args.address and args.engine != "ray":
         raise BadInput("--address: only with --engine ray")
+    from rcvsim.out_lock import lock_out
+
     spec = load_sweep_spec(args.spec)
     workers = args.workers or os.cpu_count() or 1
+    # One sweep at a time in an --out (rcvsim.out_lock); the lock lives as long as this command.
+    out_lock = None
+    try:
+        if not args.out.exists():
+            args.out.mkdir(parents=True, exist_ok=True)
+        is_dir = args.out.is_dir()
+    except (OSError, ValueError):
+        is_dir = False       # the sweep's own preparation says why, in one line
+    if is_dir:
+        out_lock = lock_out(args.out, what="sweep")
     received: list[int] = []
 
     def stop(signum, frame) -> None:
@@ -400,6 +416,8 @@ def _cmd_sweep(args) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     bar.close()
+    if out_lock is not None:
+        out_lock.release()
     if not args.quiet:
         counts: dict[str, int] = {}
         for row in report["rows"]:
@@ -410,45 +428,72 @@ def _cmd_sweep(args) -> int:
     return EXIT_OK
 
 
-def _cmd_run(args) -> int:
+def _cmd_run(args, *, pending: PendingSignal | None = None) -> int:
     signals = RunSignals()
     with signals.installed():
-        return _run_with_signals(args, signals)
+        if pending is not None and signals.received is None:
+            signals.received = pending.received    # a signal during the imports
+        signals.checkpoint()
+        try:
+            return _run_with_signals(args, signals)
+        except StepInterrupted:
+            # A plug-in's start-up wait (rcvsim.plugin_process) abandoned for a signal.
+            signals.checkpoint()
+            raise
 
 
 def _run_with_signals(args, signals: RunSignals) -> int:
     """Start-up, run, write (rcvsim.signals says what a signal does in each phase)."""
     from rcvsim.controllers import is_builtin
+    from rcvsim.out_lock import lock_out
     from rcvsim.progress import ProgressBar
     from rcvsim.scenario import load_scenario
     from rcvsim.session import build_world, default_run_dir, observer_finisher, prepare_run_dir, write_run
 
     if args.seed is not None and args.seed < 0:
         raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
+    signals.checkpoint()
     scenario = load_scenario(args.scenario, overrides=args.overrides)
+    signals.checkpoint()
     controller = args.controller or scenario.default_controller
     builtin = is_builtin(controller)
     plant = args.plant or scenario.default_plant
     # Build everything that can reject the input before the run directory exists.
     setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
+
+    def setup_progress(fraction: float) -> None:
+        signals.checkpoint()      # each report of the set-up is a safe point for a signal
+        setup_bar.update(fraction)
     try:
-        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_bar.update)
+        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_progress,
+                            stop_requested=signals.stop_requested)
     finally:
         setup_bar.close()
+    try:
+        signals.checkpoint()
+    except Interrupted:
+        world.close()
+        raise
     # What exists now (the modules, the world) lives until the process ends: the garbage
     # collector need not walk it again in every full collection of the run nor at exit.
     gc.freeze()
     if not builtin:
         controller = world.controller.name      # the plug-in's name, in files and the summary
-    run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
-                              overwrite=args.overwrite)
     observers: list = []
+    run_dir = out_lock = None
     try:
+        run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
+                                  overwrite=args.overwrite)
+        out_lock = lock_out(run_dir, what="run")
         observers = _make_observers(args, world=world, run_dir=run_dir, controller=controller)
         bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
+        signals.checkpoint()
         signals.phase = signals.RUNNING
     except BaseException:
         signals.phase = signals.WRITING
+        world.close()
+        if out_lock is None:      # no directory, or another command's
+            raise
         for observer in observers:
             observer.abort()
         _remove_if_empty(run_dir)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 from mpc.baselines import BASELINE_NAMES, GeometricController
 from mpc.controller import ConfigError, Controller, MpcController
 from mpc.params import VehicleParams
@@ -28,13 +30,14 @@ def is_builtin(controller: object) -> bool:
 
 
 def make_controller(name: str | object, *, scenario: Scenario, params: VehicleParams, path: Path,
-                    speed_profile: SpeedProfile | None = None) -> Controller:
+                    speed_profile: SpeedProfile | None = None,
+                    stop_requested: Callable[[], bool] | None = None) -> Controller:
     """The named controller on `path`, following `speed_profile` if it varies (else the
     scenario's constant speed). A plug-in (`module:Name`, `file.py:Name`, a class, factory or
     object; rcvsim.plugins) is constructed, probed at the start pose and wrapped."""
     if not is_builtin(name):
         return make_plugin(name, scenario=scenario, params=params, path=reference_path(path, speed_profile),
-                           start=start_state(scenario, path))
+                           start=start_state(scenario, path), stop_requested=stop_requested)
     if name not in ALL_CONTROLLER_NAMES:
         raise ScenarioError(f"controller: unknown {name!r}; accepted: {', '.join(ALL_CONTROLLER_NAMES)}")
     if name in BASELINE_NAMES:

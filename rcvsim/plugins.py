@@ -44,7 +44,7 @@ import sysconfig
 import time
 import traceback
 from pathlib import Path as FilePath
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -94,7 +94,7 @@ def load_factory(spec: str) -> Any:
             module = importlib.import_module(where)
         except ModuleNotFoundError as exc:
             raise PluginError(f"controller {_spec(spec)}: module not found: {exc.name or where}") from None
-        except (Exception, SystemExit) as exc:  # noqa: BLE001 - the user's module may raise anything on import
+        except PLUGIN_RAISES as exc:  # noqa: BLE001 - the user's module may raise anything on import
             raise PluginError(f"controller {_spec(spec)}: importing {where} raised "
                               f"{_one_line(exc, located=True)}") from None
     if not hasattr(module, attribute):
@@ -123,7 +123,7 @@ def _module_from_file(spec: str, file: FilePath):
     sys.modules[name] = module       # dataclasses and pickling look the module up by name
     try:
         loader_spec.loader.exec_module(module)
-    except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plug-in's sys.exit() is its failure, not the CLI's
+    except PLUGIN_RAISES as exc:  # noqa: BLE001 - a plug-in's sys.exit() is its failure, not the CLI's
         del sys.modules[name]
         raise PluginError(f"controller {_spec(spec)}: importing {_spec(str(file))} raised "
                           f"{_one_line(exc, located=True)}") from None
@@ -131,9 +131,47 @@ def _module_from_file(spec: str, file: FilePath):
 
 
 def make_plugin(controller: Any, *, scenario: Scenario, params: VehicleParams, path: ReferencePath,
-                start: VehicleState, label: str | None = None) -> "PluginController":
+                start: VehicleState, label: str | None = None,
+                stop_requested: Callable[[], bool] | None = None) -> "PluginController":
     """A plug-in (a spec string, a class/factory, or an object with reset/step) constructed,
-    probed and wrapped; PluginError names what is wrong."""
+    probed and wrapped; PluginError names what is wrong.
+
+    A spec string runs in a child process under the scenario's controller_deadline (rcvsim.deadline,
+    rcvsim.plugin_process) unless the deadline is disabled; a class, factory or object (the Python
+    API) runs in this process. stop_requested: polled while waiting for the child (the CLI's
+    signal handlers set it); True abandons the call with rcvsim.signals.StepInterrupted."""
+    ts_s = scenario.baselines.ts_s
+    deadline = scenario.controller_deadline
+    config = PluginConfig(ts_s=ts_s, ax_max_mps2=scenario.baselines.ax_max_mps2,
+                          steer_max_rad=params.steer_max_rad, steer_rate_max_radps=params.steer_rate_max_radps)
+    if isinstance(controller, str) and deadline.enabled:
+        from rcvsim.plugin_process import RemotePlugin
+
+        label = label or controller
+        remote = RemotePlugin(controller, scenario=scenario, params=params, path=path,
+                              hard_limit_s=deadline.hard_limit_s, stop_requested=stop_requested)
+        wrapped = PluginController(remote, name=remote.name[:_NAME_CHARS_MAX], config=config)
+        try:
+            wrapped.probe(start, where=f"controller {_spec(label)}")
+        except BaseException:
+            wrapped.close()
+            raise
+        return wrapped
+    controller, name = construct(controller, scenario=scenario, params=params, path=path, label=label)
+    wrapped = PluginController(controller, name=name[:_NAME_CHARS_MAX], config=config)
+    wrapped.probe(start, where=f"controller {_spec(label or name)}")
+    return wrapped
+
+
+# What a plug-in's own code may raise that is its failure, not the process's: sys.exit() and a
+# KeyboardInterrupt it raises itself (the CLI's signals never raise inside a run, rcvsim.signals).
+PLUGIN_RAISES = (Exception, SystemExit, KeyboardInterrupt)
+
+
+def construct(controller: Any, *, scenario: Scenario, params: VehicleParams, path: ReferencePath,
+              label: str | None = None) -> tuple[Any, str]:
+    """(the object with reset/step, its name) for a spec, class, factory or object; PluginError
+    (one line) when it cannot be loaded or constructed or lacks reset/step."""
     ts_s = scenario.baselines.ts_s
     if isinstance(controller, str):
         label = label or controller
@@ -149,20 +187,31 @@ def make_plugin(controller: Any, *, scenario: Scenario, params: VehicleParams, p
         try:
             controller = factory(scenario=scenario, params=params, path=path, speed_mps=scenario.speed_mps,
                                  ts_s=ts_s)
-        except Exception as exc:  # noqa: BLE001
+        except PLUGIN_RAISES as exc:  # noqa: BLE001
             raise PluginError(f"controller {shown}: constructing it raised {_one_line(exc, located=True)}") from None
     for method in ("reset", "step"):
         if not callable(getattr(controller, method, None)):
             raise PluginError(f"controller {shown}: does not satisfy the Controller protocol "
                               f"(no {method}() method)")
-    config = PluginConfig(ts_s=ts_s, ax_max_mps2=scenario.baselines.ax_max_mps2,
-                          steer_max_rad=params.steer_max_rad, steer_rate_max_radps=params.steer_rate_max_radps)
     name = getattr(controller, "name", None)
     if not isinstance(name, str) or not name.strip():
         name = label.rpartition(SEPARATOR)[2] or label
-    wrapped = PluginController(controller, name=name[:_NAME_CHARS_MAX], config=config)
-    wrapped.probe(start, where=f"controller {shown}")
-    return wrapped
+    return controller, name
+
+
+class PluginFailure(Exception):
+    """A plug-in call that failed where the testbed can say how (rcvsim.plugin_process): `line`
+    is the one-line reason, `details` a traceback or '' and `fatal` True when the plug-in can
+    never be called again (its process was stopped or died)."""
+
+    def __init__(self, line: str, *, details: str = "", fatal: bool = False, raised: bool = False,
+                 located: str = "") -> None:
+        super().__init__(line)
+        self.line = line
+        self.located = located   # line with where in the user's code it was raised
+        self.details = details
+        self.fatal = fatal
+        self.raised = raised     # the plug-in's code raised (as opposed to: returned a bad value)
 
 
 class PluginController:
@@ -178,6 +227,8 @@ class PluginController:
                                config.steer_rate_max_radps * config.ts_s)
         self._u_prev = (0.0, 0.0, 0.0)
         self._failure = ""
+        # A failure no reset clears (the plug-in's process is gone): set by probe or a call.
+        self._fatal = ""
         self.failure_traceback = ""
         self.clipped_steps = 0
         self.clip_counts = dict.fromkeys(CLIP_LIMITS, 0)
@@ -187,25 +238,57 @@ class PluginController:
         return self._config
 
     def probe(self, start: VehicleState, *, where: str) -> None:
-        """reset, one step at `start`, reset: a plug-in that cannot step fails here, with one line."""
+        """reset, one step at `start`, reset: a plug-in that cannot step fails here, with one line.
+        A plug-in past its hard limit (or whose process died) does not: the run then starts with
+        its driving ended and ends `controller_failed` with the reason, as it would later."""
         try:
             self.inner.reset()
             out = self.inner.step(start, time_s=0.0)
-        except Exception as exc:  # noqa: BLE001
+        except PluginFailure as exc:
+            if exc.fatal:
+                self._fatal = f"{exc.line} (probing it at the start pose)"
+                return
+            if exc.raised:
+                raise PluginError(f"{where}: probing it at the start pose raised {exc.located or exc.line}") from None
+            raise PluginError(f"{where}: {exc.line}") from None
+        except PLUGIN_RAISES as exc:  # noqa: BLE001
             raise PluginError(f"{where}: probing it at the start pose raised "
                               f"{_one_line(exc, located=True)}") from None
-        problem = _problem(out)
+        _, problem = normalized_step(out)
         if problem:
             raise PluginError(f"{where}: {problem}")
         self.reset()
 
     def reset(self) -> None:
-        self.inner.reset()
         self._u_prev = (0.0, 0.0, 0.0)
-        self._failure = ""
+        self._failure = self._fatal
         self.failure_traceback = ""
         self.clipped_steps = 0
         self.clip_counts = dict.fromkeys(CLIP_LIMITS, 0)
+        if self._fatal:
+            return
+        try:
+            self.inner.reset()
+        except PluginFailure as exc:
+            self._fail(f"plug-in reset raised {exc.line}" if exc.raised else f"plug-in {exc.line}",
+                       details=exc.details, fatal=exc.fatal, time_s=0.0)
+        except PLUGIN_RAISES as exc:  # noqa: BLE001 - the run records it instead of dying with it
+            self._fail(f"plug-in reset raised {_one_line(exc)}", details=user_traceback(exc), time_s=0.0)
+
+    def close(self) -> None:
+        """End the plug-in's process, if it has one (idempotent)."""
+        close = getattr(self.inner, "close", None)
+        if callable(close) and hasattr(self.inner, "hard_limit_s"):
+            close()
+
+    def _fail(self, reason: str, *, details: str, time_s: float, fatal: bool = False) -> None:
+        self._failure = reason
+        if fatal:
+            self._fatal = reason
+        # The whole traceback, for the user to debug with: the run prints it, writes it to
+        # controller_error.txt and puts it on RunResult.controller_error.
+        if details:
+            self.failure_traceback = f"at t = {time_s:.2f} s: {details}"
 
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()
@@ -213,18 +296,17 @@ class PluginController:
             return self._braking(start)
         try:
             out = self.inner.step(measured, time_s=time_s)
-        except Exception as exc:  # noqa: BLE001 - the run records it instead of dying with it
-            self._failure = f"plug-in step raised {_one_line(exc)}"
-            # The whole traceback, for the user to debug with: the run prints it, writes it to
-            # controller_error.txt and puts it on RunResult.controller_error.
-            self.failure_traceback = f"at t = {time_s:.2f} s: {traceback.format_exc()}"
+        except PluginFailure as exc:
+            self._fail(f"plug-in {exc.line}" if not exc.raised else f"plug-in step raised {exc.line}",
+                       details=exc.details, fatal=exc.fatal, time_s=time_s)
             return self._braking(start)
-        problem = _problem(out)
+        except PLUGIN_RAISES as exc:  # noqa: BLE001 - the run records it instead of dying with it
+            self._fail(f"plug-in step raised {_one_line(exc)}", details=user_traceback(exc), time_s=time_s)
+            return self._braking(start)
+        step, problem = normalized_step(out)
         if problem:
             self._failure = f"plug-in {problem}"
             return self._braking(start)
-        step = out if isinstance(out, ControllerStep) else ControllerStep(
-            command=out, solver_status=NO_QP, solve_time_s=0.0, step_time_s=0.0)
         command = step.command
         u = (float(command.ax_mps2), float(command.steer_front_rad), float(command.steer_rear_rad))
         clipped = self._clip(u)
@@ -278,18 +360,101 @@ class PluginController:
                               failure_reason=self._failure)
 
 
-def _problem(out: Any) -> str:
-    """What is wrong with a step's return value, or ''."""
+# Rows a plug-in's predicted_states / reference_states / reference_inputs may hold (the trace
+# keeps their x, y per step): far beyond any horizon, short of a memory problem.
+ARRAY_ROWS_MAX = 10_000
+_INPUT_COLUMNS_MAX = 3     # ax, steer_front, steer_rear
+_TEXT_CHARS_MAX = 200
+
+
+def normalized_step(out: Any) -> tuple[ControllerStep | None, str]:
+    """(the step as a ControllerStep of plain types, '') or (None, what is wrong): a bare Command
+    becomes a ControllerStep; every field of a ControllerStep is checked, since the run writes
+    each into the trace (see mpc.controller.ControllerStep for the fields)."""
     command = out.command if isinstance(out, ControllerStep) else out
     if not isinstance(command, Command):
         got = type(command).__name__ if isinstance(out, ControllerStep) else type(out).__name__
-        return f"step returned {got}, expected a ControllerStep or a Command"
+        return None, f"step returned {got}, expected a ControllerStep or a Command"
+    values = []
     for field in ("ax_mps2", "steer_front_rad", "steer_rear_rad"):
         value = getattr(command, field)
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-                or not math.isfinite(value):
-            return f"step returned a command with {field} = {cut(repr(value))}, expected a finite number"
-    return ""
+        if not _is_number(value) or not math.isfinite(value):
+            return None, f"step returned a command with {field} = {cut(repr(value))}, expected a finite number"
+        values.append(float(value))
+    command = Command(ax_mps2=values[0], steer_front_rad=values[1], steer_rear_rad=values[2])
+    if not isinstance(out, ControllerStep):
+        return ControllerStep(command=command, solver_status=NO_QP, solve_time_s=0.0, step_time_s=0.0), ""
+    fields: dict[str, Any] = {"command": command}
+    for field in ("solve_time_s", "step_time_s"):
+        value = getattr(out, field)
+        if not _is_number(value) or not math.isfinite(value) or value < 0:
+            return None, _bad(field, value, "a finite number of seconds >= 0")
+        fields[field] = float(value)
+    for field in ("qp_iterations", "reference_index"):
+        value = getattr(out, field)
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 0:
+            return None, _bad(field, value, "an integer >= 0")
+        fields[field] = int(value)
+    for field in ("fallback", "stopping"):
+        value = getattr(out, field)
+        if not isinstance(value, (bool, np.bool_)):
+            return None, _bad(field, value, "true or false")
+        fields[field] = bool(value)
+    for field in ("solver_status", "failure_reason"):
+        value = getattr(out, field)
+        if not isinstance(value, str):
+            return None, _bad(field, value, "a string")
+        fields[field] = cut(" ".join(value.split()), limit=_TEXT_CHARS_MAX)
+    names = out.state_names
+    if not isinstance(names, (tuple, list)) or not all(isinstance(n, str) for n in names) \
+            or len(names) > ARRAY_ROWS_MAX:
+        return None, _bad("state_names", names, "a tuple of state names (strings)")
+    fields["state_names"] = tuple(names)
+    for field in ("predicted_states", "reference_states", "reference_inputs"):
+        value = getattr(out, field)
+        columns = (f"{len(names)} columns (one per state_names entry)" if field != "reference_inputs"
+                   else f"at most {_INPUT_COLUMNS_MAX} columns (ax, steer_front, steer_rear)")
+        allowed = f"an empty array or a 2-D array of numbers with at most {ARRAY_ROWS_MAX} rows and {columns}"
+        array = _numeric_array(value)
+        if array is None:
+            return None, _bad(field, value, allowed)
+        if array.size == 0:
+            fields[field] = np.empty((0, 0))
+            continue
+        width_ok = (array.shape[1] == len(names) if field != "reference_inputs"
+                    else array.shape[1] <= _INPUT_COLUMNS_MAX)
+        if array.ndim != 2 or array.shape[0] > ARRAY_ROWS_MAX or not width_ok:
+            return None, f"step returned {field} of shape {array.shape}, expected {allowed}"
+        fields[field] = array
+    return ControllerStep(**fields), ""
+
+
+def _numeric_array(value: Any) -> np.ndarray | None:
+    """value as a float array (any shape), or None when it is not an array of real numbers."""
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        array = np.asarray(value)
+    except (ValueError, TypeError):    # ragged nesting
+        return None
+    if array.dtype.kind not in "biuf" or array.ndim > 2 or (array.ndim < 2 and array.size):
+        return None
+    return np.asarray(array, dtype=float).reshape(array.shape if array.ndim == 2 else (0, 0))
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.floating, np.integer))
+
+
+def _bad(field: str, value: Any, allowed: str) -> str:
+    return f"step returned {field} = {cut(repr(value), limit=60)} ({type(value).__name__}), expected {allowed}"
+
+
+def user_traceback(exc: BaseException) -> str:
+    """The traceback of an exception a plug-in's method raised, from the plug-in's frame on (the
+    testbed's call into it is left out: the same text in-process and in rcvsim.plugin_process)."""
+    tb = exc.__traceback__.tb_next if exc.__traceback__ is not None else None
+    return "".join(traceback.format_exception(type(exc), exc, tb))
 
 
 def _spec(text: str) -> str:

@@ -36,6 +36,7 @@ from rcvsim.plants.base import Plant, PlantObservation, PlantStatus
 from rcvsim.road.road import Road
 from rcvsim.scenario import Scenario
 from rcvsim.sensors import Sensors
+from rcvsim.signals import StepInterrupted
 from rcvsim.trace import Trace
 from rcvsim.world import start_state
 
@@ -252,28 +253,50 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
     """
     loop = ClosedLoop(scenario=scenario, plant=plant, road=road, params=params, ts_s=controller.config.ts_s,
                       seed=seed, observers=observers)
-    controller.reset()
-    loop.start()
+    deadline = scenario.controller_deadline
+    budget_s = deadline.budget_s(loop.ts_s) if deadline.enabled else math.inf
+    misses, worst_s, steps = 0, 0.0, 0
     blas = single_threaded_blas()   # restored when the loop ends, however it ends
     wall_start = time.perf_counter()
     try:
+        controller.reset()
+        loop.start()
         for _ in range(loop.max_steps):
             if loop.check_end(stop_requested):
                 break
-            step = controller.step(loop.measure(), time_s=loop.time_s)
+            measured = loop.measure()
+            # Wall-clock time of the step as the loop sees it (a plug-in's includes the pipe).
+            started = time.perf_counter()
+            step = controller.step(measured, time_s=loop.time_s)
+            took_s = time.perf_counter() - started
+            steps += 1
+            worst_s = max(worst_s, took_s)
+            misses += took_s > budget_s
             if loop.apply(step):
                 break
             if progress is not None:
                 progress(min(loop.projection.s_m / loop.path.length_m, 1.0))
         else:
             loop.time_limit_reached()
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, StepInterrupted):
         loop.status, loop.reason = "interrupted", "interrupted by the user"
     finally:
         blas.restore_original_limits()
     metrics = loop.metrics(wall_time_s=time.perf_counter() - wall_start)
+    metrics.update(deadline_metrics(enabled=deadline.enabled, budget_s=budget_s, misses=misses,
+                                    worst_s=worst_s if steps else None,
+                                    hard_limit_s=getattr(getattr(controller, "inner", None), "hard_limit_s", None)))
     return RunResult(trace=loop.trace, metrics=metrics, status=loop.status, status_reason=loop.reason,
                      controller_error=getattr(controller, "failure_traceback", ""))
+
+
+def deadline_metrics(*, enabled: bool, budget_s: float, misses: int, worst_s: float | None,
+                     hard_limit_s: float | None) -> dict:
+    """metrics.json's deadline keys (rcvsim.deadline): the budget [s] and the steps over it
+    (None when the deadline is disabled), the slowest step's wall-clock time [s] (None without a
+    step) and the hard limit [s] of a plug-in in its own process (None in-process)."""
+    return {"deadline_budget_s": budget_s if enabled else None, "deadline_misses": misses if enabled else None,
+            "worst_step_time_s": worst_s, "deadline_hard_limit_s": hard_limit_s}
 
 
 def _xy(states: np.ndarray, names: tuple[str, ...]) -> np.ndarray:

@@ -20,6 +20,7 @@ from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX,
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
+from rcvsim.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.bounds import check_scenario_bounds
 from rcvsim.config import Fields, ScenarioError, check_number
@@ -41,7 +42,7 @@ SEGMENT_TYPES = ("straight", "arc", "clothoid")
 
 _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
              "duration_s", "equations", "start", "mpc", "controllers", "baselines", "plant", "notes",
-             "speed_profile", "estimator")
+             "speed_profile", "estimator", "controller_deadline")
 _SPEED_PROFILE_KEYS = ("kind", "lateral_accel_max_mps2", "accel_max_mps2", "decel_max_mps2")
 _CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "closed")
 _OPENDRIVE_KEYS = ("file", "road", "lane")
@@ -158,6 +159,8 @@ class Scenario:
     # False: duration_s was not stated; the run's limit then follows from the path's length and
     # speed profile (rcvsim.session.default_duration_s), and duration_s is only the budget check's.
     duration_stated: bool = True
+    # The controller's wall-clock budget and a plug-in's hard limit (rcvsim.deadline).
+    controller_deadline: DeadlineSpec = DeadlineSpec()
 
     def tuning_source(self, name: str) -> str:
         """'scenario', 'default' (assets/rcv/tuning.yaml) or 'baselines' for pure pursuit/Stanley."""
@@ -423,7 +426,9 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         default_controller=default_controller, default_plant=default_plant,
         controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
         speed_profile=speed_profile, default_tuned=default_tuned,
-        estimator=estimator, overrides=overrides)
+        estimator=estimator, overrides=overrides,
+        controller_deadline=parse_deadline(top.section("controller_deadline", accepted=DEADLINE_KEYS, default={}),
+                                           ts_s=common["ts_s"]))
     # What the vehicle can do and the other stated ranges (docs/bounds.md).
     check_scenario_bounds(scenario)
     return scenario

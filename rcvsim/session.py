@@ -107,7 +107,7 @@ class World:
                                      observers=tuple(observers), progress=progress,
                                      stop_requested=stop_requested)
         finally:
-            self.plant.close()
+            self.close()
         result.metrics.update(friction_budget(path=self.path, road=self.road, speed_mps=self.scenario.speed_mps,
                                               gravity_mps2=self.params.gravity_mps2, profile=self.speed_profile))
         if self.path.fit is not None:
@@ -115,12 +115,25 @@ class World:
         result.metrics.update(lane_metrics(result.trace, road=self.road, params=self.params))
         return result
 
+    def close(self) -> None:
+        """Close the plant and end a plug-in's process (rcvsim.plugin_process); idempotent. run()
+        calls it; a caller that builds a world and does not run it calls it."""
+        try:
+            self.plant.close()
+        finally:
+            close = getattr(self.controller, "close", None)
+            if callable(close):
+                close()
+
 
 def build_world(*, scenario: Scenario, controller: str | object, plant: str,
                 params: VehicleParams | None = None,
-                progress: Callable[[float], None] | None = None) -> World:
+                progress: Callable[[float], None] | None = None,
+                stop_requested: Callable[[], bool] | None = None) -> World:
     """progress: called with the fraction of the set-up done (a long MuJoCo road takes seconds).
-    controller: a built-in name or a plug-in (rcvsim.plugins: a spec, class, factory or object)."""
+    controller: a built-in name or a plug-in (rcvsim.plugins: a spec, class, factory or object).
+    stop_requested: polled while a plug-in's process starts (rcvsim.plugin_process); True
+    abandons the set-up with rcvsim.signals.StepInterrupted."""
     check_run_budget(scenario=scenario, controller=controller, plant=plant,
                      ts_s=None if is_builtin(controller) else scenario.baselines.ts_s)
     params = params or load_vehicle_params()
@@ -134,9 +147,16 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     profile = make_speed_profile(scenario, path, road, params)
     if not scenario.duration_stated:
         scenario = dataclasses.replace(scenario, duration_s=default_duration_s(path, profile))
-    ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile)
+    ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile,
+                           stop_requested=stop_requested)
     warnings += _gnss_rate_warnings(scenario, ts_s=ctrl.config.ts_s)
-    plant_obj = make_plant(plant, scenario=scenario, road=road, params=params, progress=progress)
+    try:
+        plant_obj = make_plant(plant, scenario=scenario, road=road, params=params, progress=progress)
+    except BaseException:
+        close = getattr(ctrl, "close", None)    # a plug-in's process must not outlive the set-up
+        if callable(close):
+            close()
+        raise
     return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj,
                  speed_profile=profile, warnings=tuple(warnings))
 

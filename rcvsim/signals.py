@@ -1,8 +1,11 @@
 """What SIGINT and SIGTERM do to one `rcvsim run`, by phase.
 
-* start-up (loading, building the world): the signal raises Interrupted, which the CLI turns
-  into one line and exit code 128 + signal number (130 for SIGINT, 143 for SIGTERM); nothing
-  is written (an empty run directory is removed).
+* start-up (the imports, loading, building the world): the signal is recorded, never raised
+  where it lands (a library's import that catches BaseException, trimesh's, swallowed it, and
+  one raised inside `import mujoco` became its ImportError); at the next safe point (after
+  the imports, after loading, each set-up progress report, before the run starts) it raises
+  Interrupted, which the CLI turns into one line and exit code 128 + signal number (130 for
+  SIGINT, 143 for SIGTERM); nothing is written (an empty run directory is removed).
 * running: the first signal only sets a flag; the runner polls it before every step and ends
   the run `interrupted`, whose files are then written as for any finished run (exit 0).
 * writing: signals are recorded, never raised, so every file is completed (metrics.json last);
@@ -35,15 +38,39 @@ class Interrupted(BaseException):
         self.signum = signum
 
 
+class StepInterrupted(BaseException):
+    """A wait for a plug-in's answer (rcvsim.plugin_process) abandoned because a stop was
+    requested; the run then ends `interrupted` (or, during start-up, the command exits
+    128 + signum). A BaseException so no `except Exception` in between takes it."""
+
+
+class PendingSignal:
+    """The handler `python -m rcvsim` installs before it imports anything heavy: it records the
+    first signal; the command honours it at its first safe point (rcvsim.cli.main)."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+
+    def record(self, signum, frame) -> None:
+        if self.received is None:
+            self.received = signum
+
+
 class RunSignals:
     STARTUP, RUNNING, WRITING = "start-up", "running", "writing"
 
-    def __init__(self) -> None:
+    def __init__(self, *, received: int | None = None) -> None:
         self.phase = self.STARTUP
-        self.received: int | None = None    # first signal after start-up
+        self.received: int | None = received    # the first signal, in any phase
 
     def stop_requested(self) -> bool:
         return self.received is not None
+
+    def checkpoint(self) -> None:
+        """A safe point of start-up: a signal received so far raises Interrupted here."""
+        if self.phase == self.STARTUP and self.received is not None:
+            self.phase = self.WRITING     # nothing more may raise while start-up unwinds
+            raise Interrupted(self.received)
 
     @contextlib.contextmanager
     def installed(self) -> Iterator["RunSignals"]:
@@ -55,9 +82,6 @@ class RunSignals:
                 signal.signal(sig, handler)
 
     def _handle(self, signum, frame) -> None:
-        if self.phase == self.STARTUP:
-            self.phase = self.WRITING     # nothing more may raise while start-up unwinds
-            raise Interrupted(signum)
         if self.received is None:
             self.received = signum
 
@@ -79,11 +103,6 @@ def route_signals_to_main_thread() -> None:
             _thread.interrupt_main(signal.sigwait(HANDLED))
 
     threading.Thread(target=watch, name="rcvsim-signals", daemon=True).start()
-
-
-def raise_interrupted(signum, frame) -> None:
-    """Start-up handler (`python -m rcvsim` installs it before importing anything heavy)."""
-    raise Interrupted(signum)
 
 
 def exit_code(signum: int) -> int:

@@ -58,7 +58,7 @@ def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: 
     # pools, the signal watcher) is copied half-way as with fork.
     pool = futures.ProcessPoolExecutor(max_workers=min(workers, len(combinations)),
                                        mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=init_worker)
+                                       initializer=init_worker, initargs=(os.getpid(),))
     queue = list(reversed(combinations))
     window = 2 * workers            # a few queued rows per worker; the rest wait in the parent
     pending: dict[futures.Future, Combination] = {}

@@ -16,11 +16,16 @@ BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREAD
             "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
 
 
-def init_worker() -> None:
+def init_worker(parent_pid: int | None = None) -> None:
     """Pool initializer. SIGINT stays blocked in every thread: Ctrl-C on a terminal reaches the
     whole process group, and the parent decides what an interruption does (it kills the workers;
     no C library's own handler, e.g. OSQP's, may turn it into a wrong row). SIGTERM and SIGKILL
-    end a worker at once."""
+    end a worker at once. parent_pid: the sweep's process; the worker ends when it is gone
+    (rcvsim.orphans: a SIGKILLed sweep runs no clean-up of its own)."""
+    if parent_pid is not None:
+        from rcvsim.orphans import die_with_parent
+
+        die_with_parent(parent_pid=parent_pid)
     os.environ.update(BLAS_ENV)
     signal.pthread_sigmask(signal.SIG_SETMASK, {signal.SIGINT})
     signal.signal(signal.SIGTERM, signal.SIG_DFL)

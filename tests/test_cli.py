@@ -21,7 +21,8 @@ from rcvsim.trace import COLUMNS, read_trace_csv
 
 REPO = Path(__file__).resolve().parent.parent
 # Metrics that measure the machine, not the simulation.
-TIMING_KEYS = {"solve_time_ms", "qp_solve_time_ms", "realtime_factor", "wall_time_s"}
+TIMING_KEYS = {"solve_time_ms", "qp_solve_time_ms", "realtime_factor", "wall_time_s", "deadline_misses",
+               "worst_step_time_s"}
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
