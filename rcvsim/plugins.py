@@ -246,7 +246,7 @@ class PluginController:
             out = self.inner.step(start, time_s=0.0)
         except PluginFailure as exc:
             if exc.fatal:
-                self._fatal = f"{exc.line} (probing it at the start pose)"
+                self._fatal = f"plug-in {exc.line} (probing it at the start pose)"
                 return
             if exc.raised:
                 raise PluginError(f"{where}: probing it at the start pose raised {exc.located or exc.line}") from None

@@ -386,3 +386,52 @@ metrics: [max_deviation_m]
     bad = _write(tmp_path / "bad.yaml", spec_path.read_text().replace(":Controller", ":Missing"))
     with pytest.raises(ScenarioError, match=r"^bad\.yaml: axes\.controller\[1\]: controller .*: .* has no attribute 'Missing'$"):
         load_sweep_spec(bad)
+
+
+def test_a_sigkilled_sweeps_workers_end_and_the_same_command_finishes_it(reference, tmp_path, processes_in_group):
+    spec_path, table, _ = reference
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    command = [sys.executable, "-m", "rcvsim", "sweep", str(spec_path), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 90
+        while len(list((out / "rows").glob("*.json"))) < 5 if (out / "rows").is_dir() else True:
+            assert time.monotonic() < deadline and proc.poll() is None, "the sweep ended before it could be killed"
+            time.sleep(0.02)
+        assert len(processes_in_group(proc.pid)) > 1          # its workers are running
+        proc.kill()
+        proc.communicate()
+        killed = time.monotonic()
+        while processes_in_group(proc.pid) and time.monotonic() - killed < 5.0:
+            time.sleep(0.05)
+        assert processes_in_group(proc.pid) == [], "a worker outlived its SIGKILLed sweep by 5 s"
+    finally:
+        proc.kill()
+        proc.wait()
+    done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    assert _table(out) == table
+
+
+def test_a_second_sweep_into_a_held_out_is_one_line_and_exit_2(reference, tmp_path, capsys):
+    from rcvsim.out_lock import lock_out
+
+    spec_path, _, _ = reference
+    out = tmp_path / "held"
+    out.mkdir()
+    with lock_out(out, what="sweep"):         # as another sweep holds it
+        assert main(["sweep", str(spec_path), "--out", str(out), "--quiet"]) == 2
+        assert capsys.readouterr().err == (f"error: --out {out}: another rcvsim command is writing into it; wait "
+                                           f"for it to end or use another --out\n")
+        assert list(out.iterdir()) == []
+        run_out = tmp_path / "run"
+        run_out.mkdir()
+        with lock_out(run_out, what="run"):
+            assert main(["run", "sturn", "--plant", "bicycle", "--quiet", "--set", "duration_s=0.5",
+                         "--overwrite", "--out", str(run_out)]) == 2
+        assert capsys.readouterr().err == (f"error: --out {run_out}: another rcvsim command is writing into it; "
+                                           f"wait for it to end or use another --out\n")
+        assert run_out.is_dir() and list(run_out.iterdir()) == []
+    assert main(["sweep", str(spec_path), "--out", str(out), "--quiet"]) == 0     # free again

@@ -1,0 +1,74 @@
+"""Signals at every moment of `run`'s start-up (issue 24): recorded, never raised inside an
+import or a library, and honoured at the next safe point with the documented line and exit."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import rcvsim.session
+from rcvsim.cli import main
+from rcvsim.signals import PendingSignal
+
+REPO = Path(__file__).resolve().parent.parent
+SHORT = ("--plant", "bicycle", "--quiet", "--set", "duration_s=0.5")
+STARTUP_LINE = "error: interrupted by {} during start-up; nothing was written\n"
+
+
+def test_a_signal_a_library_would_swallow_is_not_lost(tmp_path, monkeypatch, capsys):
+    """trimesh imports its optional modules under `except BaseException`: a signal raised inside
+    such an import was swallowed (14 of 108 runs ended `completed`) or broke the import."""
+    original = rcvsim.session.build_world
+
+    def build(**kwargs):
+        try:                          # a library's guarded import
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+        except BaseException:  # noqa: BLE001 - what the library does
+            pass
+        return original(**kwargs)
+
+    monkeypatch.setattr(rcvsim.session, "build_world", build)
+    out = tmp_path / "run"
+    assert main(["run", "sturn", *SHORT, "--out", str(out)]) == 143
+    assert capsys.readouterr().err == STARTUP_LINE.format("SIGTERM")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", [["run", "sturn", *SHORT], ["list"]])
+def test_a_signal_during_the_imports_ends_any_command_with_one_line(tmp_path, capsys, command):
+    pending = PendingSignal()
+    pending.record(signal.SIGINT, None)          # as python -m rcvsim's handler while importing
+    before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
+    assert main(command + (["--out", str(tmp_path / "r")] if command[0] == "run" else []), pending=pending) == 130
+    assert capsys.readouterr().err == STARTUP_LINE.format("SIGINT")
+    assert not (tmp_path / "r").exists()
+    signal.signal(signal.SIGINT, before[0])
+    signal.signal(signal.SIGTERM, before[1])
+
+
+@pytest.mark.parametrize("delay_s", [0.8, 2.0, 3.5])
+def test_sigterm_at_any_moment_gives_a_documented_outcome(tmp_path, delay_s):
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "rcvsim", "run", "sturn", *SHORT[:3], "--out", str(out)],
+                            env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err
+    metrics = out / "metrics.json"
+    status = json.loads(metrics.read_text())["status"] if metrics.exists() else None
+    # -SIGTERM: the signal came before Python ran rcvsim's first line (interpreter start-up and
+    # site's .pth files: 0.3-0.5 s on a loaded machine), the default action, as docs/cli.md says.
+    outcomes = {(143, STARTUP_LINE.format("SIGTERM"), None), (0, "", "interrupted"), (-signal.SIGTERM, "", None)}
+    if status is not None and err.startswith("error: interrupted by SIGTERM after the run"):
+        outcomes.add((143, err, status))                   # while the files were written
+    assert (proc.returncode, err, status) in outcomes, (proc.returncode, err, status)
