@@ -438,8 +438,7 @@ def _cmd_run(args, *, pending: PendingSignal | None = None) -> int:
             return _run_with_signals(args, signals)
         except StepInterrupted:
             # A plug-in's start-up wait (rcvsim.plugin_process) abandoned for a signal.
-            signals.checkpoint()
-            raise
+            raise Interrupted(signals.received or signal.SIGTERM) from None
 
 
 def _run_with_signals(args, signals: RunSignals) -> int:

@@ -86,7 +86,7 @@ def test_a_mistyped_set_key_is_blamed_on_the_set(tmp_path, capsys):
     assert capsys.readouterr().err == (
         "error: --set speed_mp=8: speed_mp: unknown key; accepted: name, description, path, surface, road, "
         "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
-        "speed_profile, estimator\n")
+        "speed_profile, estimator, controller_deadline\n")
 
 
 def test_road_says_what_it_wrote(tmp_path, capsys):

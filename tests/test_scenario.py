@@ -51,7 +51,7 @@ BAD = [
     pytest.param("badkey", lambda d: d.update(speed=5),
                  "badkey.yaml: speed: unknown key; accepted: name, description, path, surface, road, "
                  "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
-                 "speed_profile, estimator",
+                 "speed_profile, estimator, controller_deadline",
                  id="unknown-top-key"),
     pytest.param("nested", lambda d: d["controllers"]["kinematic-2ws"].update(qq=[1]),
                  "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
@@ -175,7 +175,7 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
     ("mpc={hp: 0}", "--set mpc={hp: 0}: mpc.hp: must be >= 1, got 0"),
     ("nosuch_key=1", "--set nosuch_key=1: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
                      "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
-                     "speed_profile, estimator"),
+                     "speed_profile, estimator, controller_deadline"),
 ])
 def test_bad_overrides_fail_with_exact_message(override, expected, tmp_path):
     assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected
