@@ -19,6 +19,7 @@ from typing import Any, Iterator
 
 from mpc.params import VehicleLimits, load_vehicle_limits
 from rcvsim.config import ScenarioError
+from rcvsim.deadline import BUDGET_PERIODS_MAX, HARD_LIMIT_MAX_S
 
 DEFAULT_FRICTION = 0.9
 MAX_HORIZON = 100
@@ -152,6 +153,10 @@ RELATIVE_BOUNDS = (
     ("mpc.failure_streak_max", "1", "hp", "see above"),
     ("start.lateral_offset_m", "-(road.width_m / 2 + road.shoulder_m)",
      "road.width_m / 2 + road.shoulder_m (exclusive)", "the car starts on the road"),
+    ("controller_deadline.budget_periods", "> 0", f"{BUDGET_PERIODS_MAX:g}", "a budget of more periods is no real-time budget "
+     "(rcvsim/deadline.py)"),
+    ("controller_deadline.hard_limit_s", "budget_periods x mpc.ts_s", f"{HARD_LIMIT_MAX_S:g}", "a step may not take longer than "
+     "the run gives it; an hour is a typo"),
 )
 
 
