@@ -98,11 +98,32 @@ def test_sigterm_during_start_up_is_one_line_and_exit_143(tmp_path, monkeypatch,
     assert not out.exists()
 
 
+def _wait_for_handler(pid: int, signum: int, *, timeout_s: float = 60.0) -> None:
+    """Until process pid catches signum (Linux: its SigCgt mask in /proc), so a signal sent
+    next meets rcvsim's handler, not the default action of an interpreter still starting up
+    (a fixed 0.15 s sleep was too short on a loaded machine). Elsewhere: a 0.15 s sleep."""
+    status = Path(f"/proc/{pid}/status")
+    if not status.exists():
+        time.sleep(0.15)
+        return
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            caught = next(int(line.split()[1], 16) for line in status.read_text().splitlines()
+                          if line.startswith("SigCgt:"))
+        except (OSError, StopIteration):
+            caught = 0
+        if caught & (1 << (signum - 1)):
+            return
+        time.sleep(0.002)
+    raise AssertionError(f"process {pid} installed no handler for signal {signum} within {timeout_s:g} s")
+
+
 def test_sigterm_while_importing_is_one_line_and_exit_143(tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     proc = subprocess.Popen([sys.executable, "-m", "rcvsim", "run", "uturn", *SHORT, "--out", str(tmp_path / "r")],
                             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    time.sleep(0.15)    # python is importing numpy/scipy: the handler of rcvsim/__main__.py is in place
+    _wait_for_handler(proc.pid, signal.SIGTERM)   # then python is importing numpy/scipy/mujoco
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143
