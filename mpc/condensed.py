@@ -197,6 +197,19 @@ class QpBuilder:
         self._phi = self._phi_blocks.reshape(hp * nz, nz)
         self._gamma = self._gamma_blocks.reshape(hp * nz, n)
 
+    def set_weights(self, *, q_diag: np.ndarray, p_diag: np.ndarray, r_diag: np.ndarray) -> None:
+        """Replace the weights (a speed schedule, mpc.schedule) for the following builds.
+
+        q_diag, p_diag (nz,), r_diag (nu,), with zeros exactly where the builder's first
+        weights had them (the costed rows are fixed when the builder is made)."""
+        weights = np.concatenate([np.tile(np.asarray(q_diag, dtype=float), self._hp - 1),
+                                  np.asarray(p_diag, dtype=float)])
+        costed = weights if self._costed is None else weights[self._costed]
+        if len(costed) != len(self._weights) or not np.all(costed != 0.0):
+            raise ValueError("set_weights: the weights must be zero exactly where the first ones were")
+        self._weights[:, 0] = costed
+        self._r_term[:] = 2.0 * np.tile(np.asarray(r_diag, dtype=float), self._hc)
+
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray) -> CondensedQp:
         """This step's QP from a (hp, nz, nz), b (hp, nz, nu), z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""

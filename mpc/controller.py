@@ -17,6 +17,7 @@ from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimat
 from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import ReferenceGenerator, ReferencePath
+from mpc.schedule import ScheduleError, WeightSchedule
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
 from mpc.types import Command, VehicleState
 
@@ -145,6 +146,12 @@ class MpcConfig:
     mpc.kinematic_lag and MpcController).
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
+    schedule: q, p and r by speed (mpc.schedule.WeightSchedule, evaluated at the measured
+        |vx| every period); None: q, p, r at every speed.
+    rear_counter_phase_fade_mps: (full, none) with rear_steer_reference "counter_phase": the
+        counter-phase reference in full up to |vx| = full, blended linearly into the zero-rear
+        reference by |vx| = none and zero beyond (the rear axle helps in tight, slow corners and
+        only unsettles the car at speed); None: counter-phase at every speed.
     """
 
     q: tuple[float, ...]
@@ -171,6 +178,8 @@ class MpcConfig:
     compensated_delay_s: float = 0.0
     actuator_model: str = "none"
     failure_streak_max: int | None = None
+    schedule: WeightSchedule | None = None
+    rear_counter_phase_fade_mps: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
@@ -218,6 +227,23 @@ class MpcConfig:
                 continue
             if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in values):
                 raise ConfigError(f"controller.{name}: weights must be positive numbers, got {list(values)}")
+        fade = self.rear_counter_phase_fade_mps
+        if fade is not None:
+            if self.rear_steer_reference != "counter_phase":
+                raise ConfigError("controller.rear_counter_phase_fade_mps: only used with rear_steer_reference "
+                                  "counter_phase")
+            if (not isinstance(fade, tuple) or len(fade) != 2
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                               for v in fade) or not 0.0 <= fade[0] < fade[1]):
+                raise ConfigError(f"controller.rear_counter_phase_fade_mps: expected two speeds [full, none] "
+                                  f"with 0 <= full < none, got {fade!r}")
+        if self.schedule is not None:
+            if not isinstance(self.schedule, WeightSchedule):
+                raise ConfigError(f"controller.schedule: expected a WeightSchedule, got {self.schedule!r}")
+            try:
+                self.schedule.check_sizes(q=len(self.q), r=len(self.r))
+            except ScheduleError as exc:
+                raise ConfigError(f"controller.{exc}") from None
 
 
 MODEL_KINDS = ("kinematic", "dynamic")
@@ -321,6 +347,12 @@ class MpcController:
         rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
         self._u_max = np.asarray(u_max)
         self._rate_max_step = np.asarray(rate_max) * config.ts_s
+        # Weights by speed: the physical states' rows of each breakpoint, zeros for lag states.
+        self._schedule = None
+        if config.schedule is not None:
+            tables = config.schedule.tables(q=config.q, p=config.p, r=config.r)
+            self._schedule = dataclasses.replace(
+                tables, q=np.pad(tables.q, ((0, 0), (0, n_lag))), p=np.pad(tables.p, ((0, 0), (0, n_lag))))
         self._qp_builder = QpBuilder(hp=config.hp, hc=config.hc, q_diag=self._q, p_diag=self._p, r_diag=self._r,
                                      u_min=-self._u_max, u_max=self._u_max,
                                      rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
@@ -329,6 +361,14 @@ class MpcController:
             speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
             rear_steer_reference=config.rear_steer_reference,
             differences=config.reference_differences)
+        # The zero-rear reference the counter-phase one fades into with speed (same points: only
+        # the steering and the slip states differ, so the blend is linear in the angles).
+        self._zero_rear_reference = None
+        if four_ws and config.rear_counter_phase_fade_mps is not None:
+            self._zero_rear_reference = ReferenceGenerator(
+                path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
+                speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=True,
+                rear_steer_reference="zero", differences=config.reference_differences)
         self._vx_column = self._model.state_names.index("vx_mps")
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)
@@ -376,6 +416,8 @@ class MpcController:
         self._failure_reason = ""          # non-empty once the controller has given up
         self._last_exception = ""
         self._reference.reset()
+        if self._zero_rear_reference is not None:
+            self._zero_rear_reference.reset()
         self._sent.reset()
         if self._lag_estimator is not None:
             self._lag_estimator.reset()
@@ -401,6 +443,8 @@ class MpcController:
                                             ts_s=cfg.ts_s)
             measured = vehicle_state(self._model, z_ahead, like=measured)
         ref = self._reference.generate(measured)
+        if self._zero_rear_reference is not None:
+            ref = self._faded_rear_reference(ref, measured)
         if self._lag_estimator is not None:
             # Lag references first: they depend on speed and inputs, not on the point, and the
             # step reports the CoG's references.
@@ -471,6 +515,19 @@ class MpcController:
             state_names=self._model.state_names, predicted_states=predicted,
             reference_states=cog_reference_states, reference_inputs=ref.inputs)
 
+    def _faded_rear_reference(self, ref, measured: VehicleState):
+        """The counter-phase reference blended into the zero-rear one at the measured speed
+        (config.rear_counter_phase_fade_mps)."""
+        full, none = self._config.rear_counter_phase_fade_mps
+        share = min(max((none - abs(measured.vx_mps)) / (none - full), 0.0), 1.0)
+        zero = self._zero_rear_reference.generate(measured)
+        if share == 1.0:
+            return ref
+        if share == 0.0:
+            return zero
+        return dataclasses.replace(ref, states=share * ref.states + (1.0 - share) * zero.states,
+                                   inputs=share * ref.inputs + (1.0 - share) * zero.inputs)
+
     def _solve(self, ref, z_error: np.ndarray):
         """(solution, qp, status name) of this step's QP; never raises for what the numbers do.
 
@@ -479,6 +536,9 @@ class MpcController:
         with a NaN/inf x is reported as non_finite, so it counts as a failure too.
         """
         cfg = self._config
+        if self._schedule is not None:
+            q, p, r = self._schedule.at(float(z_error[self._vx_column] + ref.states[0, self._vx_column]))
+            self._qp_builder.set_weights(q_diag=q, p_diag=p, r_diag=r)
         try:
             with np.errstate(all="ignore"):
                 a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)

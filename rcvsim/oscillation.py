@@ -10,6 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
+# Issue 22's measure of a path follower's steering cycle: the largest sinusoid of the steering
+# error (command minus the reference's steering) in this band after the first curve (a loop near
+# instability cycles at 0.5-2 Hz; from 0.25 Hz it needs 8 s of signal) must stay within the limit.
+STEERING_OSC_BAND_HZ = (0.25, 3.0)
+STEERING_OSC_LIMIT_RAD = 0.02
+
 # Zero padding of the periodogram: the peak of a sinusoid between bins is found to within
 # 1/8 of a bin, where the Hann window's scalloping loss is < 1 % (it is 15 % half-way).
 _PADDING = 8

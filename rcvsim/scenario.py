@@ -19,6 +19,7 @@ from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX,
                             MpcConfig)
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES
+from mpc.schedule import ScheduleError, schedule_from_mapping
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.bounds import check_scenario_bounds
@@ -51,7 +52,8 @@ _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_r
              "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "kinematic_point",
              "delay_compensation", "actuator_model", "failure_streak_max")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
-                "ax_rate_max_mps3", "kinematic_point", "actuator_model")
+                "ax_rate_max_mps3", "kinematic_point", "actuator_model", "rear_steer_reference",
+                "rear_counter_phase_fade_mps", "schedule")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
@@ -388,7 +390,8 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         tuning = scenario_tunings[ctrl_name] if from_scenario else defaults[ctrl_name]
         where = f"controllers.{ctrl_name}" if from_scenario else f"{DEFAULT_TUNING_FILE.name}: {ctrl_name}"
         controllers[ctrl_name] = _parse_tuning(ctrl_name, tuning, where=where, common=common,
-                                                  equations=equations)
+                                                  equations=equations,
+                                                  rear_reference_stated=mpc_f.has("rear_steer_reference"))
     default_tuned = frozenset(n for n in CONTROLLER_NAMES if n not in scenario_tunings)
     b = top.section("baselines", accepted=_BASELINE_KEYS, default={})
     baseline_defaults = BaselineConfig()
@@ -429,7 +432,8 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
     return scenario
 
 
-def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str) -> MpcConfig:
+def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str,
+                  rear_reference_stated: bool = False) -> MpcConfig:
     t = Fields(tuning, where, accepted=_TUNING_KEYS)
     settings = dict(common)
     if t.has("hp"):
@@ -447,6 +451,28 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
         settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
     if t.has("actuator_model"):
         settings["actuator_model"] = t.string("actuator_model", choices=ACTUATOR_MODELS)
+    if t.has("rear_steer_reference"):
+        if not name.endswith("4ws"):
+            raise ScenarioError(f"{t.at('rear_steer_reference')}: only used by the 4WS MPCs")
+        choice = t.string("rear_steer_reference", choices=("zero", "counter_phase"))
+        # A scenario's (or --set's) mpc.rear_steer_reference wins over a tuning's.
+        if not rear_reference_stated:
+            settings["rear_steer_reference"] = choice
+    if t.has("rear_counter_phase_fade_mps"):
+        if not name.endswith("4ws"):
+            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: only used by the 4WS MPCs")
+        fade = t.numbers("rear_counter_phase_fade_mps")
+        if len(fade) != 2 or not 0.0 <= fade[0] < fade[1]:
+            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: expected two speeds [full, none] "
+                                f"in m/s with 0 <= full < none, got {list(fade)}")
+        # Only where the reference is counter-phase (a stated mpc.rear_steer_reference: zero wins).
+        if settings.get("rear_steer_reference") == "counter_phase":
+            settings["rear_counter_phase_fade_mps"] = fade
+    if t.has("schedule"):
+        try:
+            settings["schedule"] = schedule_from_mapping(t.raw("schedule"), where=t.at("schedule"))
+        except ScheduleError as exc:
+            raise ScenarioError(str(exc)) from None
     lag_key = t.at("actuator_model") if t.has("actuator_model") else "mpc.actuator_model"
     if settings["actuator_model"] == "lag":
         if equations == "printed":

@@ -136,6 +136,8 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
         scenario = dataclasses.replace(scenario, duration_s=default_duration_s(path, profile))
     ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile)
     warnings += _gnss_rate_warnings(scenario, ts_s=ctrl.config.ts_s)
+    warnings += model_validity_warnings(controller=controller, path=path, profile=profile,
+                                        friction=scenario.road.friction, gravity_mps2=params.gravity_mps2)
     plant_obj = make_plant(plant, scenario=scenario, road=road, params=params, progress=progress)
     return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj,
                  speed_profile=profile, warnings=tuple(warnings))
@@ -154,6 +156,33 @@ def default_duration_s(path, profile) -> float:
     ds = np.diff(path.s_m)
     travel = float(np.sum(ds / (0.5 * (speed[1:] + speed[:-1])))) if len(ds) else 0.0
     return DURATION_MARGIN * travel + DURATION_START_S
+
+
+# A kinematic bicycle assumes the tyres roll where they point (no slip angle); that holds while
+# the lateral acceleration is a small share of what friction gives, the tyres in their linear
+# range with slip angles of a degree or two (the usual bound for kinematic path-tracking models
+# is ~0.5 mu g; beyond it the yaw response lags the steering, which the kinematic model ignores).
+KINEMATIC_VALID_FRICTION_SHARE = 0.5
+
+
+def model_validity_warnings(*, controller, path, profile, friction: float, gravity_mps2: float) -> list[str]:
+    """One line for a kinematic MPC whose reference (profile speed^2 x path curvature) asks more
+    lateral acceleration than the kinematic model holds to (KINEMATIC_VALID_FRICTION_SHARE of
+    mu g), naming the speed it holds to at the tightest turn; [] otherwise."""
+    if not (isinstance(controller, str) and controller.startswith("kinematic-")):
+        return []
+    kappa = np.abs(np.asarray(path.curvature_1pm, dtype=float))
+    speed = np.asarray(profile.speed_mps, dtype=float)
+    asked = speed ** 2 * kappa
+    valid_mps2 = KINEMATIC_VALID_FRICTION_SHARE * friction * gravity_mps2
+    worst = int(np.argmax(asked))
+    if not asked[worst] > valid_mps2:
+        return []
+    valid_speed = float(np.sqrt(valid_mps2 / kappa[worst]))
+    return [f"controller {controller}: the kinematic model holds to ay {valid_mps2:.2g} m/s² "
+            f"({KINEMATIC_VALID_FRICTION_SHARE:g} μg), i.e. to {valid_speed:.1f} m/s in this path's tightest turn "
+            f"(R {1.0 / kappa[worst]:.1f} m at s = {float(path.s_m[worst]):.0f} m), where the reference asks "
+            f"{asked[worst]:.2g} m/s² at {speed[worst]:.1f} m/s; a dynamic MPC models the tyres there"]
 
 
 def _gnss_rate_warnings(scenario: Scenario, *, ts_s: float) -> list[str]:

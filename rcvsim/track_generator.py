@@ -8,7 +8,9 @@ inverse of the thesis's eq 4.12-4.15). The true centre line is returned too, so 
 compare what the import recovers with what was recorded.
 
 Shapes: `hairpin` (R 10-15 m), `chicane`, `sbend`, `loop` (closed), `mixed` (a hairpin, a
-chicane and a bend, like a handling course) and `random` (a seeded chain of segments).
+chicane and a bend, like a handling course), `random` (a seeded chain of segments), `urban`
+(a seeded town course of 90-degree corners, radius_m to radius_m + 4 m, as at street junctions)
+and `highway` (seeded gentle bends of radius_m to 2 radius_m with long clothoids, e.g. R 200-400 m).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from rcvsim.files import write_text_atomic
 from rcvsim.geodesy import local_xy_to_latlon
 from rcvsim.path import Arc, Clothoid, Path, Straight, build_path
 
-SHAPES = ("hairpin", "chicane", "sbend", "loop", "mixed", "random")
+SHAPES = ("hairpin", "chicane", "sbend", "loop", "mixed", "random", "urban", "highway")
 FORMATS = ("xy", "latlon")
 ORIGIN_LAT_DEG = 59.2000
 ORIGIN_LON_DEG = 17.6300
@@ -124,6 +126,32 @@ LOGGER_TRACKS = (
 )
 
 
+# The 4WS and speed-envelope tracks (issue 22, tools/four_wheel_steering.py): an urban course
+# of 90-degree corners at R 8-12 m (the RCV's front steering reaches R 8.2 m at its 0.24 rad
+# limit) and a highway of R 200-400 m. The defaults were chosen on the *_TUNING seeds and are
+# judged on the *_CHECK seeds.
+URBAN_TUNING = (TrackSpec(shape="urban", seed=1, radius_m=8.0, sample_spacing_m=0.2, noise_m=0.02, fmt="xy"),)
+HIGHWAY_TUNING = tuple(TrackSpec(shape="highway", seed=s, radius_m=200.0, sample_spacing_m=1.0, noise_m=0.02, fmt="xy")
+                       for s in (1, 2))
+URBAN_CHECK = (
+    TrackSpec(shape="urban", seed=11, radius_m=8.0, sample_spacing_m=0.2, noise_m=0.02, fmt="latlon"),
+    TrackSpec(shape="urban", seed=12, radius_m=10.0, sample_spacing_m=0.3, noise_m=0.03, fmt="xy"),
+    TrackSpec(shape="urban", seed=13, radius_m=12.0, sample_spacing_m=0.25, noise_m=0.02, fmt="latlon"),
+)
+# Where the rear axle cannot help: wide corners at speed.
+URBAN_WIDE_CHECK = TrackSpec(shape="urban", seed=14, radius_m=30.0, sample_spacing_m=0.5, noise_m=0.02, fmt="xy")
+HIGHWAY_CHECK = tuple(TrackSpec(shape="highway", seed=s, radius_m=200.0, sample_spacing_m=1.0, noise_m=0.02,
+                                fmt=fmt) for s, fmt in ((11, "latlon"), (12, "xy")))
+
+
+def first_bend_end_m(spec: TrackSpec) -> float:
+    """Arc length [m] where the track's first bend ends (every shape starts with a straight
+    and a clothoid-arc-clothoid bend): 'after the first curve' for an oscillation measure."""
+    segments = track_segments(spec)[:4]
+    return float(sum(seg.length_m if hasattr(seg, "length_m") else seg.radius_m * abs(seg.angle_rad)
+                     for seg in segments))
+
+
 # What a default must hold on every one of these tracks (issue 8): max deviation [m] of the
 # MPCs per plant, besides completing in the lane; tools/recorded_tracks.py and the slow tests.
 DEVIATION_LIMIT_M = {"bicycle": 0.2, "mujoco": 0.3}
@@ -160,6 +188,27 @@ def track_segments(spec: TrackSpec) -> list:
         return [Straight(40.0), *_bend(r, math.pi, 0.5 * r), Straight(25.0),
                 *_bend(25.0, 0.5, 5.0), *_bend(25.0, -0.5, 5.0), Straight(20.0),
                 *_bend(20.0, -math.pi / 2, 6.0), Straight(30.0)]
+    if spec.shape == "urban":
+        # Six 90-degree corners, left or right at random, at radius_m to radius_m + 4 m with short
+        # clothoids (a street junction's kerb), 15-30 m of street between them.
+        segments = [Straight(30.0)]
+        for _ in range(6):
+            radius = float(rng.uniform(r, r + 4.0))
+            sign = 1.0 if rng.random() < 0.5 else -1.0
+            segments += [*_bend(radius, sign * math.pi / 2, 0.3 * radius), Straight(float(rng.uniform(15.0, 30.0)))]
+        segments.append(Straight(20.0))
+        return segments
+    if spec.shape == "highway":
+        # Four bends of radius_m to 2 radius_m turning 0.15-0.4 rad each way at random, eased in
+        # and out over 80 m (a motorway's clothoid), 80-200 m of straight between them.
+        segments = [Straight(150.0)]
+        for _ in range(4):
+            radius = float(rng.uniform(r, 2.0 * r))
+            angle = float(rng.uniform(0.15, 0.4)) * (1.0 if rng.random() < 0.5 else -1.0)
+            transition = min(80.0, 0.45 * abs(angle) * radius)
+            segments += [*_bend(radius, angle, transition), Straight(float(rng.uniform(80.0, 200.0)))]
+        segments.append(Straight(100.0))
+        return segments
     segments: list = [Straight(30.0)]
     for _ in range(5):
         radius = float(rng.uniform(max(r, 8.0), 60.0))

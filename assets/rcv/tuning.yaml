@@ -2,27 +2,91 @@
 # controller itself (a scenario's `controllers:` entry replaces the default for that
 # controller; the thesis's scenarios keep their own tunings, so `reproduce` never moves).
 #
-# Chosen for recorded roads and speeds nobody tuned for (2-15 m/s, hairpins down to R 10 m)
-# on tracks made by rcvsim.track_generator, then checked on other generated tracks
-# (docs/recorded_tracks.md, tools/recorded_tracks.py). The steering rate limit is the
-# vehicle's own (params.yaml vehicle.steer_rate_max_radps): the thesis's 0.12 rad/s, chosen for
-# 50 kph, cannot follow a hairpin at 5-10 m/s.
+# Chosen for recorded roads and speeds nobody tuned for (2-25 m/s, hairpins down to R 10 m,
+# urban corners of R 8 m) on tracks made by rcvsim.track_generator (TUNING_TRACKS,
+# URBAN_TUNING, HIGHWAY_TUNING), then checked on other generated tracks (CHECK_TRACKS,
+# URBAN_CHECK, HIGHWAY_CHECK: docs/recorded_tracks.md, tools/recorded_tracks.py;
+# docs/four_wheel_steering.md, tools/four_wheel_steering.py). The steering rate limit is the
+# vehicle's own (params.yaml vehicle.steer_rate_max_radps, front and rear): the thesis's
+# 0.12 rad/s, chosen for 50 kph, cannot follow a hairpin at 5-10 m/s.
 # Weights: q on [vx, psi, X, Y] (+ [vy, r] for the dynamic models), r on [ax, delta_f]
 # (+ delta_r for 4WS); p = q unless given.
 # ax_rate_max_mps3: 2.5 m/s^3 (the thesis's 0.9 is too slow to follow a speed profile: the car
 # still enters a 12 m hairpin at 10.4 m/s when the profile asks 7.1). kinematic_point:
 # rear_axle, where a kinematic bicycle's heading really points: with the CoG the kinematic
 # MPCs fall into a growing steering cycle on a straight at 10 m/s (max ε 0.24 against 0.05).
-# The kinematic MPCs weigh position and heading less and steering more than the dynamic ones:
-# their model turns the heading with the steering at once, and on the MuJoCo car (yaw inertia,
-# tyre relaxation, servo lag) the thesis-like q [1, 100, 100, 100], r [1, 1] cycles and leaves a
-# 12 m hairpin course at 10 m/s (ε 4-5 m); q [1, 30, 10, 10], r [1, 20] keeps ε <= 0.2 m
-# (r [1, 10] still cycles after the hairpin of the mixed course).
+#
+# actuator_model: lag (all four; mpc.lag_model, mpc.kinematic_lag): the MPCs predict the
+# steering servo's lag and the tyres' relaxation of the car the MJCF is made from. Without it
+# the MuJoCo car cycles: the kinematic MPCs left the road at 15 m/s on the chicane and from
+# 17-21 m/s on a highway, and even the dynamic MPCs hold a 35 mrad steering cycle at 25 m/s
+# there (13 mrad with the lag model). On the bicycle plant (no lags) it costs a little in
+# tight corners (dynamic-2ws ε 0.24 -> 0.39 m on the tuning urban R 8 m course at 5 m/s).
+# It cannot yet be combined with mpc.delay_compensation: predict (issue 22
+# item 4); a scenario's mpc.actuator_model: none, or its own tuning, turns it off.
+#
+# schedule (mpc.schedule): q, p, r by the measured speed, linear between breakpoints, held
+# beyond. The kinematic MPCs weigh position and heading less and steering more than the
+# dynamic ones around 6-10 m/s: their model turns the heading with the steering at once, and on
+# the MuJoCo car the thesis-like q [1, 100, 100, 100], r [1, 1] cycles and leaves a 12 m
+# hairpin course at 10 m/s (ε 4-5 m); q [1, 30, 10, 10], r [1, 20] keeps ε <= 0.2 m. At 2 m/s
+# that is too loose (ε 0.31 m on the tuning hairpin, the horizon sees only 1.4 m of road):
+# X, Y weigh 100 there (ε 0.04 m). Above 10 m/s the heading and the steering weigh more, to
+# q_psi 100 and r_delta 100 at 20 m/s: at 25 m/s r_delta 20 let the bicycle plant cycle out of
+# the lane (ε 3.3 m, 206 mrad at 0.64 Hz), and on MuJoCo at 15 m/s r_delta 100 takes the
+# chicane where 20 left the lane (ε 0.14 against 1.9 m).
+#
+# Four-wheel steering: rear_steer_reference counter_phase (δr = -δf of the path's curvature,
+# mpc.reference), so in an R 8 m corner each axle steers ~Lκ/2 = 0.125 rad instead of the
+# front alone at its 0.24 rad limit (L / tan 0.24 = 8.2 m): on the tuning urban course at 5 m/s
+# max ε 0.29 -> 0.07 m (kinematic), 0.24 -> 0.05 m (dynamic). The rear weight stays 1000 so
+# the rear follows that reference and does not join the feedback: with 10 the dynamic-4ws
+# cycles on MuJoCo (138 mrad). The counter-phase reference fades into zero rear steering
+# between 6 and 12 m/s (rear_counter_phase_fade_mps) and the rear weight rises to 10000 at
+# 20 m/s: in wide corners and at speed the rear axle does not help (on R 30 m at 10 m/s the
+# full counter-phase doubled dynamic-4ws's ε to 0.061 m) and should stay calm (max |δr| at
+# over 12 m/s on the highway 0.03 -> 0.01 rad).
 controllers:
-  kinematic-2ws: {q: [1, 30, 10, 10], r: [1, 20], steer_rate_max_radps: 0.8, ax_rate_max_mps3: 2.5,
-                  kinematic_point: rear_axle}
-  dynamic-2ws:   {q: [1, 100, 100, 100, 10, 0.1], r: [1, 1], steer_rate_max_radps: 0.8, ax_rate_max_mps3: 2.5}
-  kinematic-4ws: {q: [1, 30, 10, 10], r: [1, 20, 1000], steer_rate_max_radps: 0.8, ax_rate_max_mps3: 2.5,
-                  kinematic_point: rear_axle}
-  dynamic-4ws:   {q: [1, 100, 100, 100, 10, 0.1], r: [1, 1, 1000], steer_rate_max_radps: 0.8,
-                  ax_rate_max_mps3: 2.5}
+  kinematic-2ws:
+    q: [1, 30, 10, 10]
+    r: [1, 20]
+    steer_rate_max_radps: 0.8
+    ax_rate_max_mps3: 2.5
+    kinematic_point: rear_axle
+    actuator_model: lag
+    schedule:
+      - {speed_mps: 2, q: [1, 30, 100, 100]}
+      - {speed_mps: 6}
+      - {speed_mps: 10}
+      - {speed_mps: 20, q: [1, 100, 10, 10], r: [1, 100]}
+  dynamic-2ws:
+    q: [1, 100, 100, 100, 10, 0.1]
+    r: [1, 1]
+    steer_rate_max_radps: 0.8
+    ax_rate_max_mps3: 2.5
+    actuator_model: lag
+  kinematic-4ws:
+    q: [1, 30, 10, 10]
+    r: [1, 20, 1000]
+    steer_rate_max_radps: 0.8
+    ax_rate_max_mps3: 2.5
+    kinematic_point: rear_axle
+    actuator_model: lag
+    rear_steer_reference: counter_phase
+    rear_counter_phase_fade_mps: [6, 12]
+    schedule:
+      - {speed_mps: 2, q: [1, 30, 100, 100]}
+      - {speed_mps: 6}
+      - {speed_mps: 10}
+      - {speed_mps: 20, q: [1, 100, 10, 10], r: [1, 100, 10000]}
+  dynamic-4ws:
+    q: [1, 100, 100, 100, 10, 0.1]
+    r: [1, 1, 1000]
+    steer_rate_max_radps: 0.8
+    ax_rate_max_mps3: 2.5
+    actuator_model: lag
+    rear_steer_reference: counter_phase
+    rear_counter_phase_fade_mps: [6, 12]
+    schedule:
+      - {speed_mps: 10}
+      - {speed_mps: 20, r: [1, 1, 10000]}
