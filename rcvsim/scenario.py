@@ -390,8 +390,8 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         tuning = scenario_tunings[ctrl_name] if from_scenario else defaults[ctrl_name]
         where = f"controllers.{ctrl_name}" if from_scenario else f"{DEFAULT_TUNING_FILE.name}: {ctrl_name}"
         controllers[ctrl_name] = _parse_tuning(ctrl_name, tuning, where=where, common=common,
-                                                  equations=equations,
-                                                  rear_reference_stated=mpc_f.has("rear_steer_reference"))
+                                                  equations=equations, default_tuning=not from_scenario,
+                                                  mpc_stated=frozenset(k for k in _MPC_KEYS if mpc_f.has(k)))
     default_tuned = frozenset(n for n in CONTROLLER_NAMES if n not in scenario_tunings)
     b = top.section("baselines", accepted=_BASELINE_KEYS, default={})
     baseline_defaults = BaselineConfig()
@@ -433,7 +433,11 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
 
 
 def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str,
-                  rear_reference_stated: bool = False) -> MpcConfig:
+                  mpc_stated: frozenset[str] = frozenset(), default_tuning: bool = False) -> MpcConfig:
+    """One MPC's MpcConfig from its tuning mapping on top of the scenario's `mpc:` settings
+    (common). mpc_stated: the `mpc:` keys the scenario (or --set) states; a stated
+    mpc.rear_steer_reference wins over a tuning's, a stated mpc.actuator_model over a default
+    tuning's (default_tuning: it comes from assets/rcv/tuning.yaml)."""
     t = Fields(tuning, where, accepted=_TUNING_KEYS)
     settings = dict(common)
     if t.has("hp"):
@@ -450,13 +454,19 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
             raise ScenarioError(f"{t.at('kinematic_point')}: only used by the kinematic MPCs")
         settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
     if t.has("actuator_model"):
-        settings["actuator_model"] = t.string("actuator_model", choices=ACTUATOR_MODELS)
+        model = t.string("actuator_model", choices=ACTUATOR_MODELS)
+        # A default tuning's lag model yields to a stated mpc.actuator_model, and (until the two
+        # can be combined) to a stated mpc.delay_compensation: predict; a scenario's own tuning
+        # says what it means.
+        if not (default_tuning and ("actuator_model" in mpc_stated or (
+                model == "lag" and settings.get("delay_compensation") == "predict"))):
+            settings["actuator_model"] = model
     if t.has("rear_steer_reference"):
         if not name.endswith("4ws"):
             raise ScenarioError(f"{t.at('rear_steer_reference')}: only used by the 4WS MPCs")
         choice = t.string("rear_steer_reference", choices=("zero", "counter_phase"))
         # A scenario's (or --set's) mpc.rear_steer_reference wins over a tuning's.
-        if not rear_reference_stated:
+        if "rear_steer_reference" not in mpc_stated:
             settings["rear_steer_reference"] = choice
     if t.has("rear_counter_phase_fade_mps"):
         if not name.endswith("4ws"):

@@ -56,7 +56,7 @@ BAD = [
     pytest.param("nested", lambda d: d["controllers"]["kinematic-2ws"].update(qq=[1]),
                  "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
                  "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s, ax_rate_max_mps3, "
-                 "kinematic_point, actuator_model",
+                 "kinematic_point, actuator_model, rear_steer_reference, rear_counter_phase_fade_mps, schedule",
                  id="unknown-tuning-key"),
     pytest.param("negative", lambda d: d.update(speed_mps=-3),
                  "negative.yaml: speed_mps: must be > 0, got -3", id="negative-speed"),
@@ -317,10 +317,20 @@ def test_actuator_model_defaults_to_none_and_lag_applies_to_every_mpc(tmp_path):
     assert lagged.controller_config("dynamic-4ws").actuator_model == "lag"
     one = load_scenario(str(path), overrides=["controllers.dynamic-4ws.actuator_model=lag"])
     assert one.controller_config("dynamic-4ws").actuator_model == "lag"
-    # Every registered scenario keeps the thesis's models.
+    # Every registered scenario keeps the thesis's models in its own tunings; the default
+    # tunings (assets/rcv/tuning.yaml) predict the lags, unless mpc.actuator_model is stated.
     for name in scenario_names():
         scenario = load_scenario(name)
-        assert {scenario.controller_config(n).actuator_model for n in scenario.controllers} == {"none"}
+        own = [n for n in scenario.controllers if scenario.tuning_source(n) == "scenario"]
+        assert {scenario.controller_config(n).actuator_model for n in own} <= {"none"}
+        assert {scenario.controller_config(n).actuator_model for n in scenario.controllers
+                if n not in own} <= {"lag"}
+    assert plain.controller_config("dynamic-2ws").actuator_model == "lag"       # a default tuning
+    assert load_scenario(str(path), overrides=["mpc.actuator_model=none"]).controller_config(
+        "dynamic-2ws").actuator_model == "none"
+    # ... which yields to delay compensation until the two can be combined.
+    assert load_scenario(str(path), overrides=["mpc.delay_compensation=predict"]).controller_config(
+        "dynamic-2ws").actuator_model == "none"
 
 
 @pytest.mark.parametrize("override,expected", [

@@ -22,8 +22,8 @@
 # 17-21 m/s on a highway, and even the dynamic MPCs hold a 35 mrad steering cycle at 25 m/s
 # there (13 mrad with the lag model). On the bicycle plant (no lags) it costs a little in
 # tight corners (dynamic-2ws ε 0.24 -> 0.39 m on the tuning urban R 8 m course at 5 m/s).
-# It cannot yet be combined with mpc.delay_compensation: predict (issue 22
-# item 4); a scenario's mpc.actuator_model: none, or its own tuning, turns it off.
+# A stated mpc.actuator_model (scenario or --set) wins over it, and it yields to a stated
+# mpc.delay_compensation: predict, which it cannot be combined with yet (issue 22 item 4).
 #
 # schedule (mpc.schedule): q, p, r by the measured speed, linear between breakpoints, held
 # beyond. The kinematic MPCs weigh position and heading less and steering more than the
