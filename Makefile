@@ -12,7 +12,7 @@ LATEST_PY := $(LATEST)/bin/python
 # The generated documents, by the target that regenerates each (docs/README.md lists them).
 # They run two at a time (one core each); docs-bench runs after them, alone, since it times.
 DOCS := docs-reproduction docs-delays-bicycle docs-delays-mujoco docs-recorded-tracks docs-recorded-loggers \
-        docs-conditioning docs-opendrive docs-estimation docs-studies docs-bounds docs-headline
+        docs-conditioning docs-opendrive docs-estimation docs-studies docs-bounds docs-headline docs-four-wheel-steering
 STUDIES := sturn_noisy_seeds friction_map uturn_sharpness_bicycle uturn_sharpness_mujoco
 
 .PHONY: run test test-slow test-latest lock reproduce bench studies estimation docs $(DOCS) docs-bench clean
@@ -88,6 +88,9 @@ docs-delays-mujoco: $(TEST_STAMP)
 
 docs-recorded-tracks: $(TEST_STAMP)
 	$(PY) tools/recorded_tracks.py --tracks tuning check --workers 1
+
+docs-four-wheel-steering: $(TEST_STAMP)
+	$(PY) tools/four_wheel_steering.py --workers 1
 
 docs-recorded-loggers: $(TEST_STAMP)
 	$(PY) tools/recorded_tracks.py --tracks loggers --speeds 5 10 --workers 1 --out docs/recorded_tracks_loggers.md

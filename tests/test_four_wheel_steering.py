@@ -72,9 +72,13 @@ def _highway(plant, controller, tmp_path):
     assert float(np.max(trace.column("vx_mps"))) > 23.0     # it really drove fast
 
 
-@pytest.mark.parametrize("controller", ["kinematic-2ws", "kinematic-4ws"])
-def test_kinematic_mpcs_hold_25_mps_on_a_highway_on_the_bicycle_plant(controller, tmp_path):
-    _highway("bicycle", controller, tmp_path)
+def test_kinematic_2ws_holds_25_mps_on_a_highway_on_the_bicycle_plant(tmp_path):
+    _highway("bicycle", "kinematic-2ws", tmp_path)
+
+
+@pytest.mark.slow
+def test_kinematic_4ws_holds_25_mps_on_a_highway_on_the_bicycle_plant(tmp_path):
+    _highway("bicycle", "kinematic-4ws", tmp_path)
 
 
 @pytest.mark.slow
