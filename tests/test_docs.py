@@ -17,10 +17,10 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 GENERATED_MARKDOWN = ("reproduction.md", "real_vehicle_delays.md", "real_vehicle_delays_mujoco.md",
                       "recorded_tracks.md", "recorded_tracks_loggers.md", "recorded_conditioning.md",
-                      "opendrive_runs.md", "estimation_table.md", "bench.md",
+                      "opendrive_runs.md", "estimation_table.md", "bench.md", "four_wheel_steering.md",
                       *sorted(str(p.relative_to(DOCS)) for p in DOCS.glob("studies/*/summary.md")))
 GENERATED_JSON = ("reproduction.json", "real_vehicle_delays.json", "real_vehicle_delays_mujoco.json",
-                  "recorded_tracks.json", "recorded_tracks_loggers.json", "bench.json")
+                  "recorded_tracks.json", "recorded_tracks_loggers.json", "bench.json", "four_wheel_steering.json")
 _LINE = re.compile(re.escape(PROVENANCE_PREFIX) + r"(?P<command>[^`]+)` from commit (?P<commit>\S+) on ")
 
 
