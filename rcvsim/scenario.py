@@ -19,6 +19,7 @@ from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX,
                             MpcConfig, check_rate_table)
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
+from mpc.schedule import ScheduleError, schedule_from_mapping
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
 from rcvsim.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
@@ -54,7 +55,8 @@ _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_r
              "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_rate_by_speed",
              "steer_rate_by_curvature", "steer_offset_time_constant_s", "model")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
-                "ax_rate_max_mps3", "kinematic_point", "actuator_model")
+                "ax_rate_max_mps3", "kinematic_point", "actuator_model", "rear_steer_reference",
+                "rear_counter_phase_fade_mps", "schedule")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
@@ -416,7 +418,8 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         tuning = scenario_tunings[ctrl_name] if from_scenario else defaults[ctrl_name]
         where = f"controllers.{ctrl_name}" if from_scenario else f"{DEFAULT_TUNING_FILE.name}: {ctrl_name}"
         controllers[ctrl_name] = _parse_tuning(ctrl_name, tuning, where=where, common=common,
-                                                  equations=equations)
+                                                  equations=equations, default_tuning=not from_scenario,
+                                                  mpc_stated=frozenset(k for k in _MPC_KEYS if mpc_f.has(k)))
     default_tuned = frozenset(n for n in CONTROLLER_NAMES if n not in scenario_tunings)
     b = top.section("baselines", accepted=_BASELINE_KEYS, default={})
     baseline_defaults = BaselineConfig()
@@ -472,7 +475,12 @@ def _vehicle_model(mpc_f: Fields, source: FilePath, *, overrides: tuple[str, ...
     return load_vehicle_model(path, where=mpc_f.at("model"))
 
 
-def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str) -> MpcConfig:
+def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, Any], equations: str,
+                  mpc_stated: frozenset[str] = frozenset(), default_tuning: bool = False) -> MpcConfig:
+    """One MPC's MpcConfig from its tuning mapping on top of the scenario's `mpc:` settings
+    (common). mpc_stated: the `mpc:` keys the scenario (or --set) states; a stated
+    mpc.rear_steer_reference wins over a tuning's, a stated mpc.actuator_model over a default
+    tuning's (default_tuning: it comes from assets/rcv/tuning.yaml)."""
     t = Fields(tuning, where, accepted=_TUNING_KEYS)
     settings = dict(common)
     if t.has("hp"):
@@ -489,7 +497,33 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
             raise ScenarioError(f"{t.at('kinematic_point')}: only used by the kinematic MPCs")
         settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
     if t.has("actuator_model"):
-        settings["actuator_model"] = t.string("actuator_model", choices=ACTUATOR_MODELS)
+        model = t.string("actuator_model", choices=ACTUATOR_MODELS)
+        # A default tuning's lag model yields to a stated mpc.actuator_model (it combines with
+        # delay compensation); a scenario's own tuning says what it means.
+        if not (default_tuning and "actuator_model" in mpc_stated):
+            settings["actuator_model"] = model
+    if t.has("rear_steer_reference"):
+        if not name.endswith("4ws"):
+            raise ScenarioError(f"{t.at('rear_steer_reference')}: only used by the 4WS MPCs")
+        choice = t.string("rear_steer_reference", choices=("zero", "counter_phase"))
+        # A scenario's (or --set's) mpc.rear_steer_reference wins over a tuning's.
+        if "rear_steer_reference" not in mpc_stated:
+            settings["rear_steer_reference"] = choice
+    if t.has("rear_counter_phase_fade_mps"):
+        if not name.endswith("4ws"):
+            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: only used by the 4WS MPCs")
+        fade = t.numbers("rear_counter_phase_fade_mps")
+        if len(fade) != 2 or not 0.0 <= fade[0] < fade[1]:
+            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: expected two speeds [full, none] "
+                                f"in m/s with 0 <= full < none, got {list(fade)}")
+        # Only where the reference is counter-phase (a stated mpc.rear_steer_reference: zero wins).
+        if settings.get("rear_steer_reference") == "counter_phase":
+            settings["rear_counter_phase_fade_mps"] = fade
+    if t.has("schedule"):
+        try:
+            settings["schedule"] = schedule_from_mapping(t.raw("schedule"), where=t.at("schedule"))
+        except ScheduleError as exc:
+            raise ScenarioError(str(exc)) from None
     lag_key = t.at("actuator_model") if t.has("actuator_model") else "mpc.actuator_model"
     if settings["actuator_model"] == "lag":
         if equations == "printed":
