@@ -145,6 +145,7 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
         # The path and road builders name the file; a field a --set put there is the --set's.
         raise ScenarioError(scenario.blamed(str(exc))) from None
     profile = make_speed_profile(scenario, path, road, params)
+    scenario = _without_absent_lags(scenario, plant=plant)
     if not scenario.duration_stated:
         scenario = dataclasses.replace(scenario, duration_s=default_duration_s(path, profile))
     ctrl = make_controller(controller, scenario=scenario, params=params, path=path, speed_profile=profile,
@@ -161,6 +162,24 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
         raise
     return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj,
                  speed_profile=profile, warnings=tuple(warnings))
+
+
+def _without_absent_lags(scenario: Scenario, *, plant: str) -> Scenario:
+    """The default tunings predict the MuJoCo car's steering servo and tyre relaxation
+    (assets/rcv/tuning.yaml: actuator_model lag). The bicycle plant has neither, and a model of a
+    lag the plant does not have drove dynamic-2ws into a rate-limit steering cycle there (24 mrad
+    steps from 3.7 to 7.5 m/s on an R 20 m arc); so on the bicycle plant a default-tuned dynamic
+    MPC predicts no lag, unless the scenario states mpc.actuator_model. The kinematic MPCs keep
+    it: their model has no lateral dynamics, and the lag stands in for the bicycle's too (without
+    it kinematic-2ws leaves the lane at 25 m/s)."""
+    mpc_section = scenario.raw.get("mpc") if isinstance(scenario.raw, dict) else None
+    if plant != "bicycle" or (isinstance(mpc_section, dict) and "actuator_model" in mpc_section):
+        return scenario
+    controllers = {name: (dataclasses.replace(config, actuator_model="none")
+                          if name in scenario.default_tuned and name.startswith("dynamic")
+                          and config.actuator_model == "lag" else config)
+                   for name, config in scenario.controllers.items()}
+    return dataclasses.replace(scenario, controllers=controllers)
 
 
 # The default time limit: this many times the profile's travel time, plus a start allowance.

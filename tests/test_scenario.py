@@ -330,9 +330,10 @@ def test_actuator_model_defaults_to_none_and_lag_applies_to_every_mpc(tmp_path):
     assert plain.controller_config("dynamic-2ws").actuator_model == "lag"       # a default tuning
     assert load_scenario(str(path), overrides=["mpc.actuator_model=none"]).controller_config(
         "dynamic-2ws").actuator_model == "none"
-    # ... which yields to delay compensation until the two can be combined.
-    assert load_scenario(str(path), overrides=["mpc.delay_compensation=predict"]).controller_config(
-        "dynamic-2ws").actuator_model == "none"
+    # ... and combines with delay compensation (the lag states are predicted through the delay).
+    compensated = load_scenario(str(path), overrides=["mpc.delay_compensation=predict"])
+    assert compensated.controller_config("dynamic-2ws").actuator_model == "lag"
+    assert compensated.controller_config("dynamic-2ws").delay_compensation == "predict"
 
 
 @pytest.mark.parametrize("override,expected", [
@@ -349,3 +350,18 @@ def test_lag_model_needs_the_corrected_equations(tmp_path):
                                                   d["controllers"].update({"dynamic-4ws": dict(_DYNAMIC_TUNING)})))
     assert _message(path, overrides=["mpc.actuator_model=lag"]) == (
         "--set mpc.actuator_model=lag: mpc.actuator_model: 'lag' needs the corrected equations (equations: corrected)")
+
+
+def test_on_the_bicycle_plant_a_default_tuned_dynamic_mpc_predicts_no_lag(tmp_path):
+    """The default tunings predict the MuJoCo car's lags; the bicycle plant has none, and there
+    the lag model drove dynamic-2ws into a rate-limit cycle (rcvsim.session._without_absent_lags)."""
+    from rcvsim.session import build_world
+
+    path = tmp_path / "plain.yaml"
+    path.write_text("path: {segments: [{type: straight, length_m: 30}]}\nspeed_mps: 5\n")
+    for name, expected in (("dynamic-2ws", "none"), ("dynamic-4ws", "none"), ("kinematic-2ws", "lag")):
+        world = build_world(scenario=load_scenario(str(path)), controller=name, plant="bicycle")
+        assert world.controller.config.actuator_model == expected, name
+    stated = build_world(scenario=load_scenario(str(path), overrides=["mpc.actuator_model=lag"]),
+                         controller="dynamic-2ws", plant="bicycle")
+    assert stated.controller.config.actuator_model == "lag"

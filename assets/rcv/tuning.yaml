@@ -20,8 +20,12 @@
 # steering servo's lag and the tyres' relaxation of the car the MJCF is made from. Without it
 # the MuJoCo car cycles: the kinematic MPCs left the road at 15 m/s on the chicane and from
 # 17-21 m/s on a highway, and even the dynamic MPCs hold a 35 mrad steering cycle at 25 m/s
-# there (13 mrad with the lag model). On the bicycle plant (no lags) it costs a little in
-# tight corners (dynamic-2ws ε 0.24 -> 0.39 m on the tuning urban R 8 m course at 5 m/s).
+# there (13 mrad with the lag model). The bicycle plant has no lags: there a default-tuned
+# dynamic MPC predicts none (rcvsim.session), since predicting them cost ε in tight corners
+# (dynamic-2ws 0.24 -> 0.39 m on the tuning urban R 8 m course at 5 m/s) and drove dynamic-2ws
+# into a rate-limit steering cycle on an R 20 m arc from 3.7 to 7.5 m/s (24 mrad steps); the
+# kinematic MPCs keep it (their model has no lateral dynamics; without it kinematic-2ws
+# leaves the lane at 25 m/s on the bicycle plant too).
 # A stated mpc.actuator_model (scenario or --set) wins over it; with a stated
 # mpc.delay_compensation: predict the lag states are predicted through the delay too.
 #
@@ -32,9 +36,11 @@
 # hairpin course at 10 m/s (ε 4-5 m); q [1, 30, 10, 10], r [1, 20] keeps ε <= 0.2 m. At 2 m/s
 # that is too loose (ε 0.31 m on the tuning hairpin, the horizon sees only 1.4 m of road):
 # X, Y weigh 100 there (ε 0.04 m). Above 10 m/s the heading and the steering weigh more, to
-# q_psi 100 and r_delta 100 at 20 m/s: at 25 m/s r_delta 20 let the bicycle plant cycle out of
+# q_psi 100 and r_delta 200 at 20 m/s: at 25 m/s r_delta 20 let the bicycle plant cycle out of
 # the lane (ε 3.3 m, 206 mrad at 0.64 Hz), and on MuJoCo at 15 m/s r_delta 100 takes the
-# chicane where 20 left the lane (ε 0.14 against 1.9 m).
+# chicane where 20 left the lane (ε 0.14 against 1.9 m). With the interpolated reference
+# r_delta 100 still left a 20 mrad cycle at 25 m/s on the tuning highways (bicycle,
+# kinematic-2ws: 20.1 / 17.1 mrad, ε 0.25 m); 200 gives 15.4 / 14.2 mrad, ε 0.21 / 0.14 m.
 #
 # Four-wheel steering: rear_steer_reference counter_phase (δr = -δf of the path's curvature,
 # mpc.reference), so in an R 8 m corner each axle steers ~Lκ/2 = 0.125 rad instead of the
@@ -58,7 +64,7 @@ controllers:
       - {speed_mps: 2, q: [1, 30, 100, 100]}
       - {speed_mps: 6}
       - {speed_mps: 10}
-      - {speed_mps: 20, q: [1, 100, 10, 10], r: [1, 100]}
+      - {speed_mps: 20, q: [1, 100, 10, 10], r: [1, 200]}
   dynamic-2ws:
     q: [1, 100, 100, 100, 10, 0.1]
     r: [1, 1]
@@ -78,7 +84,7 @@ controllers:
       - {speed_mps: 2, q: [1, 30, 100, 100]}
       - {speed_mps: 6}
       - {speed_mps: 10}
-      - {speed_mps: 20, q: [1, 100, 10, 10], r: [1, 100, 10000]}
+      - {speed_mps: 20, q: [1, 100, 10, 10], r: [1, 200, 10000]}
   dynamic-4ws:
     q: [1, 100, 100, 100, 10, 0.1]
     r: [1, 1, 1000]
