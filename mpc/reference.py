@@ -278,15 +278,20 @@ class ReferenceGenerator:
             beyond_m = np.maximum(wanted - last, 0) * path.spacing_m
             end_heading = path.heading_rad[last]
             xy += beyond_m[:, None] * np.array([math.cos(end_heading), math.sin(end_heading)])
-        np.arctan(inputs[:, 1], out=inputs[:, 1])                           # eq 4.5, 4.6
+        self._steering_inputs(inputs)
+        distance = float(np.hypot(xy[0, 0] - measured.x_m, xy[0, 1] - measured.y_m))
+        return Reference(states=states, inputs=inputs, indices=indices, closest_index=n,
+                         zeta=zeta, distance_m=distance, step_points=float(zeta))
+
+    def _steering_inputs(self, inputs: np.ndarray) -> None:
+        """In place: inputs[:, 1] from tan to the front angle (eq 4.5, 4.6) and the rear column
+        (4WS) counter-phase or zero."""
+        np.arctan(inputs[:, 1], out=inputs[:, 1])
         if self._four_wheel_steering:
             if self._counter_phase:
                 np.negative(inputs[:, 1], out=inputs[:, 2])
             else:
                 inputs[:, 2] = 0.0
-        distance = float(np.hypot(xy[0, 0] - measured.x_m, xy[0, 1] - measured.y_m))
-        return Reference(states=states, inputs=inputs, indices=indices, closest_index=n,
-                         zeta=zeta, distance_m=distance, step_points=float(zeta))
 
     def _generate_interpolated(self, measured: VehicleState, n: int) -> Reference:
         """The references at fractional steps of vx Ts along the path from the car's
@@ -329,12 +334,7 @@ class ReferenceGenerator:
         # fill_references reads the profiles at `indices`: here they are already per row.
         fill_references(heading, offset, self._speed_mps, speed_profile, accel_profile, self._steps,
                         points, curvature, self._wheelbase_m, self._counter_phase, states, inputs)
-        np.arctan(inputs[:, 1], out=inputs[:, 1])                           # eq 4.5, 4.6
-        if self._four_wheel_steering:
-            if self._counter_phase:
-                np.negative(inputs[:, 1], out=inputs[:, 2])
-            else:
-                inputs[:, 2] = 0.0
+        self._steering_inputs(inputs)
         indices = np.clip((s0 + step * self._steps).astype(np.int64), 0, len(path) - 1)
         distance = float(np.hypot(points[0, 0] - measured.x_m, points[0, 1] - measured.y_m))
         return Reference(states=states, inputs=inputs, indices=indices, closest_index=n, zeta=0,

@@ -281,10 +281,15 @@ KNOWN_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-h2-n0.1"
                 "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r13-s76-j-g-o-st-rep-h2-n0.1"}
 
 
+def _with_misses(specs: list[TrackSpec], misses: set[str]) -> list:
+    """specs as pytest params, the measured misses as strict xfails (a fixed one must be removed)."""
+    return [pytest.param(s, id=_matrix_id(s),
+                         marks=[pytest.mark.xfail(strict=True, reason="measured miss, issue 21")]
+                         if _matrix_id(s) in misses else []) for s in specs]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("spec", [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason="measured miss, issue 21"))
-                                  if _matrix_id(s) in KNOWN_MISSES else s for s in MATRIX],
-                         ids=lambda s: _matrix_id(s) if isinstance(s, TrackSpec) else None)
+@pytest.mark.parametrize("spec", _with_misses(MATRIX, KNOWN_MISSES))
 def test_acceptance_matrix(tmp_path, spec):
     path = _fit(spec, tmp_path)
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
@@ -308,9 +313,7 @@ HELD_OUT_MISSES = {"loop-r10-s92-j-g-o-st-rep-h1.5-n0.07", "loop-r10-s92-h2-n0.0
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("spec", [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason="measured miss, issue 21"))
-                                  if _matrix_id(s) in HELD_OUT_MISSES else s for s in HELD_OUT],
-                         ids=lambda s: _matrix_id(s) if isinstance(s, TrackSpec) else None)
+@pytest.mark.parametrize("spec", _with_misses(HELD_OUT, HELD_OUT_MISSES))
 def test_acceptance_held_out_matrix(tmp_path, spec):
     path = _fit(spec, tmp_path)
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
