@@ -33,7 +33,9 @@ from rcvsim.scenario import CONTROLLER_NAMES, load_scenario
 from rcvsim.session import simulate
 from rcvsim.track_generator import CHECK_TRACKS, scenario_text, write_track
 
-VARIANTS = {"thesis": (), "thesis + lag model": ("mpc.actuator_model=lag",), "identified": ("mpc.model={model}",),
+# The plain variants state actuator_model none: the default tunings predict the lags themselves.
+VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.actuator_model=lag",),
+            "identified": ("mpc.model={model}", "mpc.actuator_model=none"),
             "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
 
 
