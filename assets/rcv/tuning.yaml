@@ -33,7 +33,10 @@
 # beyond. The kinematic MPCs weigh position and heading less and steering more than the
 # dynamic ones around 6-10 m/s: their model turns the heading with the steering at once, and on
 # the MuJoCo car the thesis-like q [1, 100, 100, 100], r [1, 1] cycles and leaves a 12 m
-# hairpin course at 10 m/s (ε 4-5 m); q [1, 30, 10, 10], r [1, 20] keeps ε <= 0.2 m. At 2 m/s
+# hairpin course at 10 m/s (ε 4-5 m); q [1, 30, 10, 10], r [1, 20] keeps ε <= 0.2 m. With the
+# lag model X, Y can weigh 60 from 6 to 10 m/s (kinematic-2ws on the tuning hairpin-r12-s1 and
+# mixed-r12-s3 at 10 m/s: ε 0.22 -> 0.13 m on the bicycle plant, 0.24 -> 0.14 m on MuJoCo; on
+# the check tracks at 10 m/s at most 0.17 / 0.18 m, 0.255 m before). At 2 m/s
 # that is too loose (ε 0.31 m on the tuning hairpin, the horizon sees only 1.4 m of road):
 # X, Y weigh 100 there (ε 0.04 m). Above 10 m/s the heading and the steering weigh more, to
 # q_psi 100 and r_delta 200 at 20 m/s: at 25 m/s r_delta 20 let the bicycle plant cycle out of
@@ -62,8 +65,8 @@ controllers:
     actuator_model: lag
     schedule:
       - {speed_mps: 2, q: [1, 30, 100, 100]}
-      - {speed_mps: 6}
-      - {speed_mps: 10}
+      - {speed_mps: 6, q: [1, 30, 60, 60]}
+      - {speed_mps: 10, q: [1, 30, 60, 60]}
       - {speed_mps: 20, q: [1, 100, 10, 10], r: [1, 200]}
   dynamic-2ws:
     q: [1, 100, 100, 100, 10, 0.1]
