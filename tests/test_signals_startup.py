@@ -20,6 +20,7 @@ from rcvsim.signals import PendingSignal
 REPO = Path(__file__).resolve().parent.parent
 SHORT = ("--plant", "bicycle", "--quiet", "--set", "duration_s=0.5")
 STARTUP_LINE = "error: interrupted by {} during start-up; nothing was written\n"
+ENDED_LINE = "error: interrupted by {} as the command ended; its output is complete\n"
 
 
 def test_a_signal_a_library_would_swallow_is_not_lost(tmp_path, monkeypatch, capsys):
@@ -61,8 +62,16 @@ def test_sigterm_at_any_moment_gives_a_documented_outcome(tmp_path, delay_s):
     proc = subprocess.Popen([sys.executable, "-m", "rcvsim", "run", "sturn", *SHORT[:3], "--out", str(out)],
                             env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay_s)
+    # On a quiet machine the short run may be over before the last delay: then the signal meets
+    # no process and the run's own outcome stands (on a loaded one it lands mid-run).
+    ended_before = proc.poll() is not None
+    sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
+    # A signal that meets a process already past its end (its files written, the interpreter
+    # exiting, or a zombie not yet reaped) cannot change its outcome: it is gone within moments.
+    # A lost signal, the bug this guards, let a run go on for seconds after it.
+    ended_before = ended_before or time.monotonic() - sent < 0.3
     assert "Traceback" not in err
     metrics = out / "metrics.json"
     status = json.loads(metrics.read_text())["status"] if metrics.exists() else None
@@ -71,4 +80,10 @@ def test_sigterm_at_any_moment_gives_a_documented_outcome(tmp_path, delay_s):
     outcomes = {(143, STARTUP_LINE.format("SIGTERM"), None), (0, "", "interrupted"), (-signal.SIGTERM, "", None)}
     if status is not None and err.startswith("error: interrupted by SIGTERM after the run"):
         outcomes.add((143, err, status))                   # while the files were written
+    if status is not None:
+        # As the command ended (after its last look at the signals), then during the interpreter's
+        # shutdown, where the default action ends it (rcvsim/__main__.py).
+        outcomes |= {(143, ENDED_LINE.format("SIGTERM"), status), (-signal.SIGTERM, "", status)}
+    if ended_before:
+        outcomes.add((0, "", "completed"))
     assert (proc.returncode, err, status) in outcomes, (proc.returncode, err, status)
