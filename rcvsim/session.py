@@ -121,9 +121,14 @@ class World:
         try:
             self.plant.close()
         finally:
-            close = getattr(self.controller, "close", None)
-            if callable(close):
-                close()
+            _close_controller(self.controller)
+
+
+def _close_controller(controller) -> None:
+    """End a plug-in's process (rcvsim.plugin_process); built-in controllers have nothing to close."""
+    close = getattr(controller, "close", None)
+    if callable(close):
+        close()
 
 
 def build_world(*, scenario: Scenario, controller: str | object, plant: str,
@@ -156,9 +161,7 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     try:
         plant_obj = make_plant(plant, scenario=scenario, road=road, params=params, progress=progress)
     except BaseException:
-        close = getattr(ctrl, "close", None)    # a plug-in's process must not outlive the set-up
-        if callable(close):
-            close()
+        _close_controller(ctrl)    # a plug-in's process must not outlive the set-up
         raise
     return World(scenario=scenario, params=params, path=path, road=road, controller=ctrl, plant=plant_obj,
                  speed_profile=profile, warnings=tuple(warnings))

@@ -241,9 +241,10 @@ class _SimpleRecords:
         return np.stack([x, y, h + curv * u, curv])
 
 
-def _simple_or_each(records: Sequence[Record], u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(x, y, heading) of each record at its own u (one value per record)."""
-    simple = _SimpleRecords(records)
+def _simple_or_each(records: Sequence[Record], simple: _SimpleRecords,
+                    u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y, heading) of each record at its own u (one value per record); simple: the
+    records' _SimpleRecords."""
     out = np.empty((4, len(records)))
     at = np.nonzero(simple.is_simple)[0]
     out[:, at] = simple.evaluate(at, u[at])
@@ -275,8 +276,9 @@ class PlanView:
                 raise GeometryError(f"planView/geometry[{i}]/{exc}") from None
         # Each record's pose at its start and its end, without heading offsets, in one batch:
         # a road of 100 000 records spent most of its set-up in two calls per record.
-        starts = _simple_or_each(raw, np.zeros(len(raw)))
-        ends = _simple_or_each(raw, np.array([g.length_m for g in geometries]))
+        simple = _SimpleRecords(raw)
+        starts = _simple_or_each(raw, simple, np.zeros(len(raw)))
+        ends = _simple_or_each(raw, simple, simple.length_m)
         records: list[Record] = []
         offset = 0.0
         for i, g in enumerate(geometries):
