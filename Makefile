@@ -141,7 +141,7 @@ docs-headline: $(TEST_STAMP)
 	$(PY) tools/headline_figure.py
 
 docs-bounds: $(TEST_STAMP)
-	$(PY) -m rcvsim.bounds > docs/bounds.md.tmp && mv docs/bounds.md.tmp docs/bounds.md
+	$(PY) -m rcvsim.inputs.bounds > docs/bounds.md.tmp && mv docs/bounds.md.tmp docs/bounds.md
 
 docs-bench: $(TEST_STAMP)
 	$(PY) -m rcvsim bench --out docs/bench.json

@@ -173,7 +173,7 @@ def load_lag_params(path: Path | str = DEFAULT_PARAMS_PATH) -> LagParams:
 
 @dataclasses.dataclass(frozen=True)
 class VehicleLimits:
-    """What the vehicle can do, for bounding what a scenario may ask (rcvsim.bounds).
+    """What the vehicle can do, for bounding what a scenario may ask (rcvsim.inputs.bounds).
 
     motor_ax_max_mps2: all four in-wheel motors at full torque over the wheel radius and the
     mass; physics_timestep_s: the MuJoCo model's physics step.

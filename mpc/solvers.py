@@ -115,7 +115,7 @@ def _sigint_held() -> Iterator[None]:
     at most max_iter iterations), so the caller's policy (e.g. the CLI's) applies. Only this
     thread is masked: a process-directed SIGINT can still reach OSQP through a thread that does
     not block it (`python -m rcvsim` blocks SIGINT in every thread and takes it with a watcher,
-    rcvsim.signals.route_signals_to_main_thread).
+    rcvsim.util.signals.route_signals_to_main_thread).
     """
     if not hasattr(signal, "pthread_sigmask"):
         yield

@@ -20,11 +20,11 @@ _EXPORTS = {
     "rerun_recorder": "rcvsim.api",
     "video_recorder": "rcvsim.api",
     "controller_name": "rcvsim.api",
-    "Scenario": "rcvsim.scenario",
-    "ScenarioError": "rcvsim.config",
-    "World": "rcvsim.session",
-    "RunResult": "rcvsim.runner",
-    "Trace": "rcvsim.trace",
+    "Scenario": "rcvsim.inputs.scenario",
+    "ScenarioError": "rcvsim.util.config",
+    "World": "rcvsim.pipeline.session",
+    "RunResult": "rcvsim.loop.runner",
+    "Trace": "rcvsim.loop.trace",
     "Controller": "mpc.controller",
     "ControllerStep": "mpc.controller",
     "Command": "mpc.types",
@@ -42,11 +42,11 @@ if TYPE_CHECKING:
     from mpc.types import Command, VehicleState
     from rcvsim.api import (build_world, controller_name, load_scenario, rerun_recorder, run, video_recorder,
                             write_run_dir)
-    from rcvsim.config import ScenarioError
-    from rcvsim.runner import RunResult
-    from rcvsim.scenario import Scenario
-    from rcvsim.session import World
-    from rcvsim.trace import Trace
+    from rcvsim.util.config import ScenarioError
+    from rcvsim.loop.runner import RunResult
+    from rcvsim.inputs.scenario import Scenario
+    from rcvsim.pipeline.session import World
+    from rcvsim.loop.trace import Trace
 
 
 def __getattr__(name: str) -> Any:

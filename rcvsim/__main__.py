@@ -2,11 +2,11 @@ import os
 import signal
 import sys
 
-from rcvsim.signals import HANDLED, PendingSignal, exit_code, route_signals_to_main_thread
+from rcvsim.util.signals import HANDLED, PendingSignal, exit_code, route_signals_to_main_thread
 
 # A signal while the (slow) imports run is recorded, never raised inside them (a library that
 # catches BaseException on import would swallow it); main() honours it at its first safe point:
-# one line and exit 128 + signum (rcvsim.signals).
+# one line and exit 128 + signum (rcvsim.util.signals).
 _pending = PendingSignal()
 for _sig in HANDLED:
     signal.signal(_sig, _pending.record)

@@ -1,7 +1,7 @@
 """The public Python API: scenarios, worlds, runs, run directories and recorders.
 
-Thin wrappers over rcvsim.scenario, rcvsim.session and rcvsim.review: the one simulation loop
-is rcvsim.runner's, whether a run starts here, on the command line or in rcvsim.gym_env.
+Thin wrappers over rcvsim.inputs.scenario, rcvsim.pipeline.session and rcvsim.review: the one simulation loop
+is rcvsim.loop.runner's, whether a run starts here, on the command line or in rcvsim.gym_env.
 Exported at the package's top level (`rcvsim.run`, `rcvsim.load_scenario`, ...); README
 "Python API" has a runnable example. Errors in user input are ScenarioError (one line).
 """
@@ -15,14 +15,14 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from mpc.params import VehicleParams
-from rcvsim.config import ScenarioError
-from rcvsim.runner import RunResult, StepObserver
-from rcvsim.scenario import Scenario, load_scenario as _load_named, scenario_from_mapping
-from rcvsim.session import World, build_world as _build_world, observer_finisher, prepare_run_dir, write_run
+from rcvsim.util.config import ScenarioError
+from rcvsim.loop.runner import RunResult, StepObserver
+from rcvsim.inputs.scenario import Scenario, load_scenario as _load_named, scenario_from_mapping
+from rcvsim.pipeline.session import World, build_world as _build_world, observer_finisher, prepare_run_dir, write_run
 
 # A controller: a built-in name ("dynamic-2ws", see `python -m rcvsim list`), a plug-in spec
 # ("pkg.mod:Name", "file.py:Name"), a class or factory taking the plug-in keywords, or an object
-# with reset() and step() (rcvsim.plugins says what each gets and must return).
+# with reset() and step() (rcvsim.loop.plugins says what each gets and must return).
 ControllerLike = Any
 
 

@@ -2,7 +2,7 @@
 
 Exit codes: 0 when the work ran and its files are written (whatever the simulated outcome),
 2 for bad input (one line on stderr), 128 + signum for a signal during a run's start-up or while
-its files are written (rcvsim.signals), 1 for anything else (an output that cannot be written
+its files are written (rcvsim.util.signals), 1 for anything else (an output that cannot be written
 is one line naming the file).
 """
 
@@ -17,10 +17,10 @@ from pathlib import Path as FilePath
 from typing import Sequence
 
 from mpc.params import ParameterError
-from rcvsim.config import ScenarioError
-from rcvsim.files import OutputError
-from rcvsim.numbers import cut, one_line
-from rcvsim.signals import Interrupted, PendingSignal, RunSignals, StepInterrupted, exit_code
+from rcvsim.util.config import ScenarioError
+from rcvsim.util.files import OutputError
+from rcvsim.util.numbers import cut, one_line
+from rcvsim.util.signals import Interrupted, PendingSignal, RunSignals, StepInterrupted, exit_code
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -35,7 +35,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from rcvsim.scenario import CONTROLLER_NAMES, PLANT_NAMES
+    from rcvsim.inputs.scenario import CONTROLLER_NAMES, PLANT_NAMES
 
     parser = _Parser(prog="rcvsim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, required=True)
@@ -87,7 +87,7 @@ def _build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario value for every run, e.g. duration_s=20 (repeatable)")
     gap.add_argument("--quiet", action="store_true", help="no progress output")
-    sweep = sub.add_parser("sweep", help="run every combination of a spec's axes (rcvsim.sweep_spec)")
+    sweep = sub.add_parser("sweep", help="run every combination of a spec's axes (rcvsim.studies.sweep.spec)")
     sweep.add_argument("spec", type=FilePath, help="sweep spec (YAML)")
     sweep.add_argument("--out", type=FilePath, required=True,
                        help="output directory; the same --out again runs only the missing rows")
@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
         if args.command == "run":
             return _cmd_run(args, pending=pending)
         if pending is not None:
-            # Only `run` defers signals (rcvsim.signals); in the others SIGINT and SIGTERM are
+            # Only `run` defers signals (rcvsim.util.signals); in the others SIGINT and SIGTERM are
             # Ctrl-C (KeyboardInterrupt), replacing the start-up handler `python -m rcvsim` set.
             for sig in (signal.SIGINT, signal.SIGTERM):
                 if signal.getsignal(sig) == pending.record:
@@ -135,9 +135,9 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
         if args.command == "list":
             return _cmd_list()
         if args.command == "reproduce":
-            from rcvsim.reproduce import run_reproduction
+            from rcvsim.studies.reproduce import run_reproduction
 
-            from rcvsim.sweep_engines import EngineError
+            from rcvsim.studies.sweep.engines import EngineError
 
             if args.address and args.engine != "ray":
                 raise BadInput("--address: only with --engine ray")
@@ -154,7 +154,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
         if args.command == "sweep":
             return _cmd_sweep(args)
         if args.command == "identify":
-            from rcvsim.identify.command import run_identify
+            from rcvsim.studies.identify.command import run_identify
 
             run_identify(inputs=args.traces, checks=args.checks, plant=args.plant, out_dir=args.out,
                          manoeuvres=args.manoeuvres, fit_dead_time=args.dead_time,
@@ -162,7 +162,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
             print(f"wrote {args.out}/ (model.yaml, report.md)")
             return EXIT_OK
         if args.command == "bench":
-            from rcvsim.bench import run_bench
+            from rcvsim.studies.bench import run_bench
 
             plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
             run_bench(out=args.out, plants=plants, quick=args.quick)
@@ -189,7 +189,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
 
 
 def _error(message) -> None:
-    """Print `error: <message>` as one line (rcvsim.numbers.one_line)."""
+    """Print `error: <message>` as one line (rcvsim.util.numbers.one_line)."""
     print(one_line(f"error: {message}"), file=sys.stderr)
 
 
@@ -197,8 +197,8 @@ def _cmd_road(args) -> int:
     from mpc.params import load_vehicle_params
     from rcvsim.road.collision import PlaneCollision, build_collision
     from rcvsim.road.mesh import EXPORT_SUFFIXES, build_road_mesh, export_road_mesh
-    from rcvsim.scenario import load_scenario
-    from rcvsim.world import make_path, make_road
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.loop.world import make_path, make_road
 
     if args.out is None and args.centreline is None:
         raise BadInput("road: give --out MESH, --centreline FILE.csv or both")
@@ -260,9 +260,9 @@ def _size(file: FilePath) -> str:
 
 
 def _cmd_list() -> int:
-    from rcvsim.controllers import DESCRIPTIONS as CONTROLLERS
+    from rcvsim.loop.controllers import DESCRIPTIONS as CONTROLLERS
     from rcvsim.plants.registry import DESCRIPTIONS as PLANTS
-    from rcvsim.scenario import load_scenario, scenario_names
+    from rcvsim.inputs.scenario import load_scenario, scenario_names
 
     print("scenarios:")
     for name in scenario_names():
@@ -294,9 +294,9 @@ def _flag_message(text: str, flags: dict[str, str]) -> str:
 
 
 def _controller_arg(text: str) -> str:
-    """A built-in controller's name or a plug-in spec (rcvsim.plugins; loaded by build_world)."""
-    from rcvsim.plugins import is_plugin_spec
-    from rcvsim.scenario import ALL_CONTROLLER_NAMES
+    """A built-in controller's name or a plug-in spec (rcvsim.loop.plugins; loaded by build_world)."""
+    from rcvsim.loop.plugin_load import is_plugin_spec
+    from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES
 
     if text in ALL_CONTROLLER_NAMES or is_plugin_spec(text):
         return text
@@ -362,9 +362,9 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
 def _cmd_gap(args) -> int:
     import datetime
 
-    from rcvsim.gap import run_gap
-    from rcvsim.scenario import load_scenario
-    from rcvsim.session import prepare_run_dir
+    from rcvsim.studies.gap import run_gap
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.pipeline.session import prepare_run_dir
 
     scenario = load_scenario(args.scenario, overrides=args.overrides)   # bad input fails before any work
     for name in args.controllers:
@@ -383,17 +383,17 @@ def _cmd_sweep(args) -> int:
     with 128 + signum."""
     import os
 
-    from rcvsim.sweep import SweepProgress, run_sweep
-    from rcvsim.sweep_engines import EngineError
-    from rcvsim.sweep_spec import load_sweep_spec
+    from rcvsim.studies.sweep.run import SweepProgress, run_sweep
+    from rcvsim.studies.sweep.engines import EngineError
+    from rcvsim.studies.sweep.spec import load_sweep_spec
 
     if args.address and args.engine != "ray":
         raise BadInput("--address: only with --engine ray")
-    from rcvsim.out_lock import lock_out
+    from rcvsim.util.out_lock import lock_out
 
     spec = load_sweep_spec(args.spec)
     workers = args.workers or os.cpu_count() or 1
-    # One sweep at a time in an --out (rcvsim.out_lock); the lock lives as long as this command.
+    # One sweep at a time in an --out (rcvsim.util.out_lock); the lock lives as long as this command.
     out_lock = None
     try:
         if not args.out.exists():
@@ -412,7 +412,7 @@ def _cmd_sweep(args) -> int:
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     # Children (pool workers, Ray's processes) inherit this thread's signal mask: unblocked, so
     # the sweep's own kill and Ray's shutdown reach them (under `python -m rcvsim` the main
-    # thread blocks both, rcvsim.signals).
+    # thread blocks both, rcvsim.util.signals).
     mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
     bar = SweepProgress(enabled=not args.quiet)
     try:
@@ -454,17 +454,17 @@ def _cmd_run(args, *, pending: PendingSignal | None = None) -> int:
         try:
             return _run_with_signals(args, signals)
         except StepInterrupted:
-            # A plug-in's start-up wait (rcvsim.plugin_process) abandoned for a signal.
+            # A plug-in's start-up wait (rcvsim.loop.plugin_process) abandoned for a signal.
             raise Interrupted(signals.received or signal.SIGTERM) from None
 
 
 def _run_with_signals(args, signals: RunSignals) -> int:
-    """Start-up, run, write (rcvsim.signals says what a signal does in each phase)."""
-    from rcvsim.controllers import is_builtin
-    from rcvsim.out_lock import lock_out
-    from rcvsim.progress import ProgressBar
-    from rcvsim.scenario import load_scenario
-    from rcvsim.session import build_world, default_run_dir, observer_finisher, prepare_run_dir, write_run
+    """Start-up, run, write (rcvsim.util.signals says what a signal does in each phase)."""
+    from rcvsim.loop.controllers import is_builtin
+    from rcvsim.util.out_lock import lock_out
+    from rcvsim.util.progress import ProgressBar
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.pipeline.session import build_world, default_run_dir, observer_finisher, prepare_run_dir, write_run
 
     if args.seed is not None and args.seed < 0:
         raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
@@ -577,7 +577,7 @@ def friction_finding(m: dict, *, speed_mps: float, plant: str, controller: str =
     need = (f"at a constant {speed_mps:g} m/s this path needs {m['required_lateral_accel_mps2']:.2f} m/s² of "
             f"lateral acceleration, more than any tyre on this road gives (μg = {m['friction_limit_mps2']:.2f} m/s²)")
     if m["status"] in ("off_road", "diverged") or m.get("left_lane"):
-        from rcvsim.scenario import CONTROLLER_NAMES
+        from rcvsim.inputs.scenario import CONTROLLER_NAMES
 
         blind = ("the MPC's bicycle model with its linear tyres cannot know it" if controller in CONTROLLER_NAMES
                  else "the controller holds the speed anyway")
@@ -590,7 +590,7 @@ def friction_finding(m: dict, *, speed_mps: float, plant: str, controller: str =
 
 
 def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
-    from rcvsim.metrics import CAPTURE_DEVIATION_M, CAPTURE_HOLD_S
+    from rcvsim.loop.metrics import CAPTURE_DEVIATION_M, CAPTURE_HOLD_S
 
     lane = (f"; LEFT ITS LANE at t = {m['left_lane_time_s']:.2f} s (ε > {m['lane_limit_m']:.2f} m)"
             if m.get("left_lane") else "")

@@ -12,7 +12,7 @@ a run: the agent's action takes the place of the controller's step.
 Action (physical units, float32 Box within the vehicle's limits): [ax_mps2, steer_front_rad]
 (steering="2ws") or [ax_mps2, steer_front_rad, steer_rear_rad] ("4ws"); |ax| <= the scenario's
 mpc.ax_max_mps2, |steer| <= steer_max_rad. Every action passes the plug-in contract
-(rcvsim.plugins): the steering change is also clipped to steer_rate_max_radps * ts_s per
+(rcvsim.loop.plugins): the steering change is also clipped to steer_rate_max_radps * ts_s per
 period, and a non-finite action brakes the car to a stop (`controller_failed`). For actions in
 [-1, 1]: gymnasium.wrappers.RescaleAction(env, -1.0, 1.0).
 
@@ -52,10 +52,10 @@ from gymnasium import spaces
 
 from mpc.types import Command, VehicleState
 from rcvsim.api import build_world, load_scenario
-from rcvsim.bounds import PREVIEW_M_MAX, PREVIEW_POINTS_MAX
-from rcvsim.controllers import make_controller
-from rcvsim.runner import ClosedLoop, RunResult
-from rcvsim.scenario import Scenario
+from rcvsim.inputs.bounds import PREVIEW_M_MAX, PREVIEW_POINTS_MAX
+from rcvsim.loop.controllers import make_controller
+from rcvsim.loop.runner import ClosedLoop, RunResult
+from rcvsim.inputs.scenario import Scenario
 
 ENV_ID = "rcvsim/PathFollowing-v0"
 STEERINGS = ("2ws", "4ws")

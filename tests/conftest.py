@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpc.params import VehicleParams, load_vehicle_params
-from rcvsim.path import Projection
+from rcvsim.paths.path import Projection
 from rcvsim.road.surface import FlatSurface
 
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import rcvsim
-from rcvsim.scenario import load_scenario as load_named
-from rcvsim.session import simulate
-from rcvsim.trace import COLUMNS
+from rcvsim.inputs.scenario import load_scenario as load_named
+from rcvsim.pipeline.session import simulate
+from rcvsim.loop.trace import COLUMNS
 
 REPO = Path(__file__).resolve().parent.parent
 

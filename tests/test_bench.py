@@ -7,7 +7,7 @@ import importlib.util
 
 import numpy as np
 
-from rcvsim.bench import PARTS, compare_backends, recorded_states, replay
+from rcvsim.studies.bench import PARTS, compare_backends, recorded_states, replay
 
 
 def test_replayed_step_parts_and_the_backends_on_the_same_problems():
@@ -34,7 +34,7 @@ def test_replayed_step_parts_and_the_backends_on_the_same_problems():
 
 
 def test_opendrive_import_section_builds_the_road_it_times():
-    from rcvsim.bench import opendrive_import
+    from rcvsim.studies.bench import opendrive_import
 
     out = opendrive_import(length_km=0.5)
     # 500 m at 0.01 m spacing, the lane centre of a road that curves both ways: about as long.
@@ -44,7 +44,7 @@ def test_opendrive_import_section_builds_the_road_it_times():
 
 
 def test_closed_loop_rows_repeat_each_case_and_report_the_median_and_range(monkeypatch):
-    import rcvsim.bench as bench
+    import rcvsim.studies.bench as bench
 
     factors = iter([10.0, 20.0, 30.0, 12.0, 18.0, 40.0])
     calls = []
@@ -66,7 +66,7 @@ def test_closed_loop_rows_repeat_each_case_and_report_the_median_and_range(monke
 
 
 def test_a_lag_case_is_compared_with_its_plain_run_repeat_by_repeat(monkeypatch):
-    import rcvsim.bench as bench
+    import rcvsim.studies.bench as bench
 
     steps = iter([0.2, 0.24, 0.4, 0.44, 0.2, 0.26])     # plain, lag, plain, lag, ... (mujoco, daqp)
     monkeypatch.setattr(bench, "CASES", (("downhill_uturn", "dynamic-4ws", "mujoco", "daqp", "none"),
@@ -83,7 +83,7 @@ def test_a_lag_case_is_compared_with_its_plain_run_repeat_by_repeat(monkeypatch)
 
 
 def test_step_parts_report_the_median_of_their_rounds(monkeypatch):
-    import rcvsim.bench as bench
+    import rcvsim.studies.bench as bench
 
     medians = iter([0.3, 0.2, 0.9] * 8)   # three rounds of the 8 MPC/backend pairs, one at a time
 
@@ -101,7 +101,7 @@ def test_step_parts_report_the_median_of_their_rounds(monkeypatch):
 
 
 def test_the_closed_loop_output_labels_its_columns(monkeypatch, capsys):
-    import rcvsim.bench as bench
+    import rcvsim.studies.bench as bench
 
     def once(*case):
         return {"status": "completed", "simulated_time_s": 1.0, "wall_time_s": 0.1, "realtime_factor": 10.0,
@@ -119,7 +119,7 @@ def test_the_closed_loop_output_labels_its_columns(monkeypatch, capsys):
 
 
 def test_a_horizon_timed_out_of_order_is_said_with_what_the_sweep_measures():
-    import rcvsim.bench as bench
+    import rcvsim.studies.bench as bench
 
     rows = [{"hp": hp, "step_median_ms": ms, "step_median_min_ms": low, "step_median_max_ms": high}
             for hp, ms, low, high in ((5, 0.29, 0.2, 0.31), (12, 0.23, 0.22, 0.4), (24, 0.38, 0.37, 0.39))]
@@ -136,7 +136,7 @@ def test_a_horizon_timed_out_of_order_is_said_with_what_the_sweep_measures():
 
 
 def test_a_horizon_slower_in_every_replay_is_not_called_noise():
-    import rcvsim.bench as bench
+    import rcvsim.studies.bench as bench
 
     rows = [{"hp": 5, "step_median_ms": 0.5, "step_median_min_ms": 0.45, "step_median_max_ms": 0.55},
             {"hp": 12, "step_median_ms": 0.3, "step_median_min_ms": 0.28, "step_median_max_ms": 0.32}]
@@ -146,7 +146,7 @@ def test_a_horizon_slower_in_every_replay_is_not_called_noise():
 
 
 def test_the_step_parts_say_what_rest_is(monkeypatch, capsys):
-    import rcvsim.bench as bench
+    import rcvsim.studies.bench as bench
 
     parts = {f"{p}_median_ms": 0.01 for p in (*bench.PARTS, "rest")}
     monkeypatch.setattr(bench, "replay", lambda **kwargs: {**parts, "step_median_ms": 0.1, "step_p95_ms": 0.2,

@@ -10,7 +10,7 @@ import pytest
 from mpc.models import DynamicBicycle
 from mpc.types import Command, RoadFeel, VehicleState
 from rcvsim.plants.base import PlantStatus
-from rcvsim.path import Straight, build_path
+from rcvsim.paths.path import Straight, build_path
 from rcvsim.plants.bicycle import BicyclePlant
 from rcvsim.road.road import Road
 from rcvsim.road.surface import FlatSurface, InclinedPlane

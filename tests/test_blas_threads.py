@@ -6,8 +6,8 @@ from __future__ import annotations
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import mpc.controller
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
 
 
 def _blas_threads() -> list[int]:

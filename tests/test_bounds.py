@@ -1,4 +1,4 @@
-"""Scenario bounds (rcvsim.bounds): the vehicle's limits from params.yaml, the documented
+"""Scenario bounds (rcvsim.inputs.bounds): the vehicle's limits from params.yaml, the documented
 table (docs/bounds.md) equal to the code's, every row enforced with its exact message."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 
 from mpc.params import load_vehicle_limits
-from rcvsim.bounds import bounds_markdown, scenario_bounds
-from rcvsim.config import ScenarioError
-from rcvsim.numbers import cut
-from rcvsim.scenario import SCENARIO_DIR, load_scenario, scenario_names
+from rcvsim.inputs.bounds import bounds_markdown, scenario_bounds
+from rcvsim.util.config import ScenarioError
+from rcvsim.util.numbers import cut
+from rcvsim.inputs.scenario import SCENARIO_DIR, load_scenario, scenario_names
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "bounds.md"
 CONTROLLER = "dynamic-4ws"   # tuned in sturn.yaml

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from rcvsim.cli import main
-from rcvsim.scenario import scenario_names
-from rcvsim.trace import COLUMNS, read_trace_csv
+from rcvsim.inputs.scenario import scenario_names
+from rcvsim.loop.trace import COLUMNS, read_trace_csv
 
 REPO = Path(__file__).resolve().parent.parent
 # Metrics that measure the machine, not the simulation.
@@ -277,7 +277,7 @@ def test_bad_video_size_exits_2(tmp_path, capsys):
 
 
 def test_deviation_after_capture_ignores_the_initial_offset():
-    from rcvsim.metrics import max_deviation_after_capture_m
+    from rcvsim.loop.metrics import max_deviation_after_capture_m
 
     # ts 1 s, so capture needs 2 consecutive samples below 0.1 m: the first crossing (0.05 at
     # index 3) is not yet captured; from index 5 on it is, and the later 0.3 counts.

@@ -166,8 +166,8 @@ def _interpreted(monkeypatch) -> int:
 
 
 def _trace_bits(scenario: str, controller: str, plant: str, overrides: list[str]) -> dict[str, np.ndarray]:
-    from rcvsim.scenario import load_scenario
-    from rcvsim.session import simulate
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.pipeline.session import simulate
 
     result = simulate(scenario=load_scenario(scenario, overrides=overrides), controller=controller, plant=plant)
     return {name: np.asarray(column) for name, column in result.trace.arrays().items()

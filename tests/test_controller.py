@@ -17,8 +17,8 @@ from mpc.controller import ConfigError, MpcConfig, MpcController
 from mpc.reference import ReferencePath
 from mpc.solvers import QpSolution, QpStatus
 from mpc.types import VehicleState
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
 
 TUNINGS = {  # the thesis's u-turn tunings (docs/design.md table)
     "kinematic-2ws": ((1, 2000, 100, 100), (1, 1)),

@@ -1,4 +1,4 @@
-"""The controller deadline (rcvsim.deadline, rcvsim.plugin_process): a plug-in in its own process
+"""The controller deadline (rcvsim.inputs.deadline, rcvsim.loop.plugin_process): a plug-in in its own process
 held to a hard limit, SIGTERM ending a run whatever the plug-in does, a plug-in's SystemExit /
 KeyboardInterrupt / bad ControllerStep fields as its own one-line failure, deadline misses in
 metrics.json, and no process left behind."""
@@ -20,10 +20,10 @@ import pytest
 from mpc.controller import ControllerStep
 from mpc.types import Command
 from rcvsim.cli import main
-from rcvsim.config import ScenarioError
-from rcvsim.plugins import normalized_step
-from rcvsim.scenario import load_scenario
-from rcvsim.session import build_world
+from rcvsim.util.config import ScenarioError
+from rcvsim.loop.plugin_load import normalized_step
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import build_world
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = ("--plant", "bicycle", "--quiet", "--set", "duration_s=2")
@@ -141,7 +141,7 @@ def plugin(tmp_path_factory) -> Path:
 
 
 def _plugin_processes() -> list[int]:
-    """Live children of this process running rcvsim.plugin_process."""
+    """Live children of this process running rcvsim.loop.plugin_process."""
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -152,7 +152,7 @@ def _plugin_processes() -> list[int]:
         except OSError:
             continue
         state, ppid = stat[stat.rindex(")") + 2:].split()[:2]
-        if state != "Z" and int(ppid) == os.getpid() and b"rcvsim.plugin_process" in command:
+        if state != "Z" and int(ppid) == os.getpid() and b"rcvsim.loop.plugin_process" in command:
             found.append(int(entry.name))
     return found
 
@@ -227,7 +227,7 @@ def test_a_plugins_exit_interrupt_or_bad_step_is_its_one_line_failure(plugin, na
 
 def test_a_plugins_sys_exit_and_interrupt_on_the_python_api_in_process(plugin, tmp_path):
     """With the deadline off the plug-in runs in this process: its SystemExit is still its failure."""
-    from rcvsim.plugins import load_factory
+    from rcvsim.loop.plugin_load import load_factory
 
     scenario = load_scenario("sturn", overrides=["duration_s=2", "controller_deadline.enabled=false"])
     for name, said in (("Exits", "SystemExit: 3"), ("Interrupts", "KeyboardInterrupt")):

@@ -10,8 +10,8 @@ from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, wh
 from mpc.models import DynamicBicycle, KinematicBicycle
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
 
 TS_S = 0.05
 

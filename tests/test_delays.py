@@ -1,4 +1,4 @@
-"""Sensor latency (rcvsim.sensors) and actuation dead time (rcvsim.dead_time), alone and in the loop."""
+"""Sensor latency (rcvsim.loop.sensors) and actuation dead time (rcvsim.loop.dead_time), alone and in the loop."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from mpc.types import Command, VehicleState
-from rcvsim.config import ScenarioError
-from rcvsim.dead_time import DeadTime
-from rcvsim.scenario import NoiseSpec, load_scenario
-from rcvsim.sensors import CHANNELS, Sensors
-from rcvsim.session import build_world, simulate
-from rcvsim.world import start_state
+from rcvsim.util.config import ScenarioError
+from rcvsim.loop.dead_time import DeadTime
+from rcvsim.inputs.scenario import NoiseSpec, load_scenario
+from rcvsim.loop.sensors import CHANNELS, Sensors
+from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.loop.world import start_state
 
 TS_S = 0.03
 

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
-from rcvsim.sweep import run_sweep
-from rcvsim.sweep_spec import load_sweep_spec
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
+from rcvsim.studies.sweep.run import run_sweep
+from rcvsim.studies.sweep.spec import load_sweep_spec
 
 # Wall-clock columns differ between any two runs; everything else must not.
 TIMING_COLUMNS = {"solve_time_ms", "step_time_ms"}

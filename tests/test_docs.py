@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rcvsim.provenance import PROVENANCE_PREFIX
+from rcvsim.util.provenance import PROVENANCE_PREFIX
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -86,7 +86,7 @@ def test_no_file_cites_a_design_document_outside_the_repository():
 def test_a_document_being_regenerated_does_not_mark_the_commit_changed(tmp_path, monkeypatch):
     """make docs writes document after document; the ones written first must not make the later
     ones name "+changes": only the code can."""
-    import rcvsim.provenance as provenance
+    import rcvsim.util.provenance as provenance
 
     def git(*args):
         subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)

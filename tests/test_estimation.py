@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 
 from mpc.types import VehicleState
-from rcvsim.config import ScenarioError
+from rcvsim.util.config import ScenarioError
 from rcvsim.estimation import model
 from rcvsim.estimation.channels import CarSensors
 from rcvsim.estimation.config import ChannelSpec, GnssSpec
 from rcvsim.estimation.consistency import nees_band
 from rcvsim.estimation.ekf import Ekf
-from rcvsim.estimation.loop import ESTIMATION_COLUMNS
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
-from rcvsim.trace import COLUMNS, read_trace_csv
+from rcvsim.loop.estimation import ESTIMATION_COLUMNS
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
+from rcvsim.loop.trace import COLUMNS, read_trace_csv
 
 TS_S = 0.03
 WHEELS = model.wheel_positions_m(lf_m=1.1, lr_m=0.9, track_width_m=1.5)
@@ -305,7 +305,7 @@ def test_rerun_recording_carries_the_estimate_and_its_ellipse(tmp_path):
     rerun_chunk = pytest.importorskip("rerun.chunk")
     from mpc.params import load_vehicle_params
     from rcvsim.review.recording import RerunRecorder, estimation_series_paths
-    from rcvsim.world import make_path, make_road
+    from rcvsim.loop.world import make_path, make_road
 
     scenario = load_scenario("sturn_noisy", overrides=["estimator=ekf", "duration_s=2"])
     params = load_vehicle_params()
@@ -344,8 +344,8 @@ def test_the_ekf_keeps_the_dynamic_mpc_on_the_noisy_s_turn_on_mujoco():
 
 
 def test_a_gnss_faster_than_the_control_rate_is_said_not_silently_slowed():
-    from rcvsim.scenario import load_scenario
-    from rcvsim.session import build_world
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.pipeline.session import build_world
 
     def warnings(rate_hz: float, estimator: str = "ekf") -> list[str]:
         scenario = load_scenario("sturn_noisy", overrides=[f"estimator={estimator}", f"noise.gnss.rate_hz={rate_hz}"])

@@ -7,7 +7,7 @@ import pytest
 
 import rcvsim
 from rcvsim.cli import _print_summary, friction_finding
-from rcvsim.plots import summary_figure
+from rcvsim.review.plots import summary_figure
 
 HEADLINE_FINDING = (
     "this is the expected finding, not a fault: at a constant 13.89 m/s this path needs 10.46 m/s² of lateral "

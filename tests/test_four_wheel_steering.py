@@ -1,5 +1,5 @@
 """Issue 22 with the default tunings, on generated tracks they were not chosen on
-(rcvsim.track_generator URBAN_CHECK, HIGHWAY_CHECK):
+(rcvsim.paths.track_generator URBAN_CHECK, HIGHWAY_CHECK):
 
 * 4WS that earns its axle: on an urban course of 90-degree corners at R 8-12 m at 5 m/s each
   4WS MPC's max ε is at least 25 % below its 2WS twin's, with the rear steering within 0.24 rad.
@@ -18,11 +18,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rcvsim.oscillation import STEERING_OSC_BAND_HZ as OSC_BAND_HZ, STEERING_OSC_LIMIT_RAD as OSC_LIMIT_RAD
-from rcvsim.oscillation import dominant_oscillation
-from rcvsim.scenario import load_scenario
-from rcvsim.session import model_validity_warnings, simulate
-from rcvsim.track_generator import HIGHWAY_CHECK, URBAN_CHECK, first_bend_end_m, scenario_text, write_track
+from rcvsim.review.oscillation import STEERING_OSC_BAND_HZ as OSC_BAND_HZ, STEERING_OSC_LIMIT_RAD as OSC_LIMIT_RAD
+from rcvsim.review.oscillation import dominant_oscillation
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import model_validity_warnings, simulate
+from rcvsim.paths.track_generator import HIGHWAY_CHECK, URBAN_CHECK, first_bend_end_m, scenario_text, write_track
 
 GAIN_MIN = 0.25      # issue 22: the 4WS MPC's max ε at least 25 % below its 2WS twin's
 
@@ -88,10 +88,10 @@ def test_every_mpc_holds_25_mps_on_a_highway_on_mujoco(controller, tmp_path):
 
 
 def test_a_kinematic_mpc_beyond_its_model_is_warned_of_in_one_line():
-    from rcvsim.scenario import load_scenario as load
-    from rcvsim.world import make_path
+    from rcvsim.inputs.scenario import load_scenario as load
+    from rcvsim.loop.world import make_path
     from mpc.params import load_vehicle_params
-    from rcvsim.speed_profile import constant_profile
+    from rcvsim.paths.speed_profile import constant_profile
 
     scenario = load("uturn")          # R 18.4 m at 13.89 m/s, constant speed: 10.5 m/s²
     params = load_vehicle_params()

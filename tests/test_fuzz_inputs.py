@@ -25,9 +25,9 @@ import numpy as np
 import pytest
 
 from mpc.params import load_vehicle_limits
-from rcvsim.bounds import scenario_bounds
+from rcvsim.inputs.bounds import scenario_bounds
 from rcvsim.cli import main
-from rcvsim.scenario import SCENARIO_DIR
+from rcvsim.inputs.scenario import SCENARIO_DIR
 
 SEED = 20260610
 UTURN = (SCENARIO_DIR / "uturn.yaml").read_text()

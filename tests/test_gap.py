@@ -1,13 +1,13 @@
-"""rcvsim.gap's verdicts and attributions (issue 22 item 6), on made-up rows, and the reading of
+"""rcvsim.studies.gap's verdicts and attributions (issue 22 item 6), on made-up rows, and the reading of
 downhill_uturn, whose hairpin needs 10.46 m/s² at 13.89 m/s against μg = 8.83 m/s²."""
 
 from __future__ import annotations
 
 import pytest
 
-from rcvsim.gap import (AT_LIMIT_SHARE, SAME_PATH_M, VARIANTS, effects, has_delay, path_verdict, reading,
+from rcvsim.studies.gap import (AT_LIMIT_SHARE, SAME_PATH_M, VARIANTS, effects, has_delay, path_verdict, reading,
                         run_friction_verdict)
-from rcvsim.scenario import load_scenario
+from rcvsim.inputs.scenario import load_scenario
 
 _METRIC_VALUES = {"max_deviation_m": 0.05, "rms_deviation_m": 0.01, "max_deviation_after_capture_m": 0.05,
                   "max_abs_ay_mps2": 5.0, "rms_steer_rate_front_radps": 0.02, "rms_steer_rate_rear_radps": None}
@@ -70,7 +70,7 @@ def test_delay_variants_run_only_with_a_delay():
 @pytest.mark.slow
 def test_gap_downhill_uturn_says_beyond_friction_and_blames_no_model(tmp_path):
     """Issue 22's acceptance, on one MPC (the statement is the path's, not an MPC's)."""
-    from rcvsim.gap import run_gap
+    from rcvsim.studies.gap import run_gap
 
     report = run_gap(scenario_name="downhill_uturn", out_dir=tmp_path, controllers=["dynamic-2ws"])
     path = report["path"]

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rcvsim.geodesy import (GeodesyError, latlon_to_local_xy, local_xy_to_latlon,
+from rcvsim.paths.geodesy import (GeodesyError, latlon_to_local_xy, local_xy_to_latlon,
                             radii_of_curvature_m)
 
 A_M = 6378137.0

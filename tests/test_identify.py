@@ -1,4 +1,4 @@
-"""rcvsim.identify: the fit recovers a changed bicycle plant, the model file loads into the MPCs,
+"""rcvsim.studies.identify: the fit recovers a changed bicycle plant, the model file loads into the MPCs,
 a car's log goes through `identify` in one command, bad input is one line (issue 27)."""
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import yaml
 from mpc.models import DynamicBicycle
 from mpc.params import load_params_file, load_vehicle_params
 from rcvsim.cli import main
-from rcvsim.identify.fit import fit_lateral, fit_resistance, simulate_lateral
-from rcvsim.identify.manoeuvres import Manoeuvre, load_manoeuvres, run_manoeuvres
-from rcvsim.identify.model_file import load_vehicle_model
-from rcvsim.identify.records import Record, read_record, write_log_csv
-from rcvsim.scenario import load_scenario
+from rcvsim.studies.identify.fit import fit_lateral, fit_resistance, simulate_lateral
+from rcvsim.studies.identify.manoeuvres import Manoeuvre, load_manoeuvres, run_manoeuvres
+from rcvsim.inputs.model_file import load_vehicle_model
+from rcvsim.studies.identify.records import Record, read_record, write_log_csv
+from rcvsim.inputs.scenario import load_scenario
 
 PARAMS = load_vehicle_params()
 # The bicycle plant divides by m + mj (625 kg), the MPC's model by m (600 kg); the fit holds the
@@ -131,8 +131,8 @@ def test_model_file_feeds_the_mpc_and_its_delay(tmp_path, changed_runs):
     (out / "model.yaml").write_text(yaml.safe_dump(data))
     scenario = load_scenario("sturn", overrides=[f"mpc.model={out / 'model.yaml'}", "mpc.delay_compensation=predict"])
     assert scenario.controller_config("dynamic-2ws").compensated_delay_s == pytest.approx(0.06)
-    from rcvsim.controllers import make_controller
-    from rcvsim.world import make_path
+    from rcvsim.loop.controllers import make_controller
+    from rcvsim.loop.world import make_path
 
     controller = make_controller("dynamic-2ws", scenario=scenario, params=PARAMS, path=make_path(scenario, PARAMS))
     model = scenario.vehicle_model

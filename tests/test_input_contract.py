@@ -11,13 +11,13 @@ import pytest
 from mpc.condensed import QP_BYTES_MAX, build_qp, condensed_qp_bytes
 from mpc.params import ParameterError, load_vehicle_params
 from mpc.strict_yaml import MAX_DEPTH, MAX_EXPANDED_NODES, YamlError, load_yaml_text, read_yaml_file
-from rcvsim.budgets import CONTROL_STEPS_MAX
-from rcvsim.config import ScenarioError
-from rcvsim.numbers import SHOWN_CHARS_MAX, shown
-from rcvsim.path import PATH_POINTS_MAX, PathError, Straight, build_path
-from rcvsim.path_csv import CsvPathError, load_path_csv
-from rcvsim.scenario import SCENARIO_DIR, load_scenario
-from rcvsim.session import build_world
+from rcvsim.loop.budgets import CONTROL_STEPS_MAX
+from rcvsim.util.config import ScenarioError
+from rcvsim.util.numbers import SHOWN_CHARS_MAX, shown
+from rcvsim.paths.path import PATH_POINTS_MAX, PathError, Straight, build_path
+from rcvsim.paths.path_csv import CsvPathError, load_path_csv
+from rcvsim.inputs.scenario import SCENARIO_DIR, load_scenario
+from rcvsim.pipeline.session import build_world
 
 UTURN = (SCENARIO_DIR / "uturn.yaml").read_text()
 
@@ -145,11 +145,11 @@ def test_csv_rejects_underscores_and_reports_poles_in_one_line(tmp_path):
 
 
 def test_csv_size_is_capped_before_reading(tmp_path, monkeypatch):
-    import rcvsim.path_csv
+    import rcvsim.paths.path_csv
 
     path = tmp_path / "p.csv"
     path.write_text("x,y\n0,0\n1,0\n")
-    monkeypatch.setattr(rcvsim.path_csv, "CSV_BYTES_MAX", 8)
+    monkeypatch.setattr(rcvsim.paths.path_csv, "CSV_BYTES_MAX", 8)
     with pytest.raises(CsvPathError) as info:
         load_path_csv(path, columns="xy", spacing_m=0.1)
     assert str(info.value) == f"{path}: 12 bytes, over the budget of 8 bytes; thin the recording (fewer rows)"
@@ -239,7 +239,7 @@ def test_condensed_qp_estimate_bounds_the_arrays_it_allocates(rng):
 
 def test_a_symbolic_link_loop_is_one_line_for_a_scenario_and_its_data_file(tmp_path):
     """pathlib raises RuntimeError on a link that leads back to itself (issue 24: a traceback)."""
-    from rcvsim.scenario import load_scenario
+    from rcvsim.inputs.scenario import load_scenario
 
     loop = tmp_path / "loop.yaml"
     loop.symlink_to(loop)

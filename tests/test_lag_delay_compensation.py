@@ -19,8 +19,8 @@ from mpc.controller import MpcConfig, MpcController
 from mpc.delay import vehicle_state
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
 
 TS_S = 0.05
 TUNINGS = {"kinematic-2ws": ((1, 10, 10, 10), (1, 5)), "kinematic-4ws": ((1, 10, 10, 10), (1, 5, 50)),

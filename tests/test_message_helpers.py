@@ -1,5 +1,5 @@
-"""The shared helpers behind error lines and JSON outputs (rcvsim.numbers.one_line,
-rcvsim.files.jsonable)."""
+"""The shared helpers behind error lines and JSON outputs (rcvsim.util.numbers.one_line,
+rcvsim.util.files.jsonable)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from rcvsim.files import jsonable
-from rcvsim.numbers import MESSAGE_CHARS_MAX, one_line
+from rcvsim.util.files import jsonable
+from rcvsim.util.numbers import MESSAGE_CHARS_MAX, one_line
 
 
 def test_one_line_joins_whitespace_and_cuts_with_an_ellipsis():

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mpc.types import Command, VehicleState
-from rcvsim.path import Straight, build_path
+from rcvsim.paths.path import Straight, build_path
 from rcvsim.plants.base import PlantStatus
 from rcvsim.plants.mujoco import model as mjmodel
 from rcvsim.plants.mujoco.params import load_mujoco_params

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mpc.types import Command, VehicleState
-from rcvsim.path import Arc, Straight, build_path
+from rcvsim.paths.path import Arc, Straight, build_path
 from rcvsim.plants.base import PlantObservation, PlantStatus
 from rcvsim.plants.mujoco import model as mjmodel
 from rcvsim.plants.mujoco.actuation import ActuationError
@@ -239,7 +239,7 @@ def test_banked_curve_on_prism_chain_road_drives_cleanly(params):
 
 
 def test_make_mujoco_plant_reads_scenario_options(params):
-    from rcvsim.config import ScenarioError
+    from rcvsim.util.config import ScenarioError
     from rcvsim.plants.mujoco.plant import make_mujoco_plant
 
     plant = make_mujoco_plant(road=straight_road(friction=0.9), params=params,
@@ -263,8 +263,8 @@ def test_reset_forgets_the_previous_command(plant):
 def test_car_starts_on_a_prism_chain_road_with_all_wheels_down():
     """banked_sturn is not planar: the road is a prism chain. The car starts at the path's first
     point, its rear axle 0.9 m before it; all four wheels must touch the road from the start."""
-    from rcvsim.scenario import load_scenario
-    from rcvsim.session import simulate
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.pipeline.session import simulate
 
     scenario = load_scenario("banked_sturn", overrides=["duration_s=3"])
     result = simulate(scenario=scenario, controller="dynamic-4ws", plant="mujoco")

@@ -19,16 +19,16 @@ import yaml
 
 from mpc.params import load_vehicle_params
 from rcvsim.cli import main
-from rcvsim.config import ScenarioError
+from rcvsim.util.config import ScenarioError
 from rcvsim.opendrive import ChainError, OpenDriveError, OpenDriveSurface, load_opendrive_path
 from rcvsim.opendrive.geometry import Record
 from rcvsim.opendrive.parse import read_opendrive
 from rcvsim.opendrive.records import Arc, Lane, LaneSection, Line, Link, RoadRecord
 from rcvsim.opendrive.write import constant, opendrive_xml, plan_view, vertical_curves
 from rcvsim.road.centreline import COLUMNS
-from rcvsim.scenario import load_scenario, scenario_from_mapping
-from rcvsim.session import build_world
-from rcvsim.world import make_path, make_road
+from rcvsim.inputs.scenario import load_scenario, scenario_from_mapping
+from rcvsim.pipeline.session import build_world
+from rcvsim.loop.world import make_path, make_road
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 DATA = ROOT / "scenarios" / "data"

@@ -1,4 +1,4 @@
-"""rcvsim.oscillation against sinusoids of known amplitude and frequency."""
+"""rcvsim.review.oscillation against sinusoids of known amplitude and frequency."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rcvsim.oscillation import dominant_oscillation
+from rcvsim.review.oscillation import dominant_oscillation
 
 TS_S = 0.05
 

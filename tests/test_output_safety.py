@@ -16,11 +16,11 @@ from pathlib import Path
 
 import pytest
 
-import rcvsim.files
-import rcvsim.session
+import rcvsim.util.files
+import rcvsim.pipeline.session
 from mpc.solvers import _sigint_held
 from rcvsim.cli import main
-from rcvsim.session import run_name_slug
+from rcvsim.pipeline.session import run_name_slug
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = ["--plant", "bicycle", "--quiet", "--set", "duration_s=0.6"]
@@ -56,7 +56,7 @@ def test_scenario_name_cannot_place_the_run_outside_runs(tmp_path, monkeypatch, 
 
 def _signal_while_writing(monkeypatch, signals: list[signal.Signals], at: str = "trace.csv"):
     """Send `signals` to this process while `at` is being written."""
-    original = rcvsim.files.write_bytes_atomic
+    original = rcvsim.util.files.write_bytes_atomic
 
     def write(path, data):
         if Path(path).name == at:
@@ -64,7 +64,7 @@ def _signal_while_writing(monkeypatch, signals: list[signal.Signals], at: str = 
                 os.kill(os.getpid(), sig)
         original(path, data)
 
-    monkeypatch.setattr(rcvsim.files, "write_bytes_atomic", write)
+    monkeypatch.setattr(rcvsim.util.files, "write_bytes_atomic", write)
 
 
 @pytest.mark.parametrize(("signals", "code"), [
@@ -85,13 +85,13 @@ def test_signals_while_writing_are_deferred_until_every_file_is_complete(tmp_pat
 
 
 def test_sigterm_during_start_up_is_one_line_and_exit_143(tmp_path, monkeypatch, capsys):
-    original = rcvsim.session.build_world
+    original = rcvsim.pipeline.session.build_world
 
     def build(**kwargs):
         os.kill(os.getpid(), signal.SIGTERM)
         return original(**kwargs)
 
-    monkeypatch.setattr(rcvsim.session, "build_world", build)
+    monkeypatch.setattr(rcvsim.pipeline.session, "build_world", build)
     out = tmp_path / "run"
     assert main(["run", "uturn", *SHORT, "--out", str(out)]) == 143
     assert capsys.readouterr().err == "error: interrupted by SIGTERM during start-up; nothing was written\n"
@@ -138,7 +138,7 @@ def _fail_replace(monkeypatch, name: str, code: int) -> None:
             raise OSError(code, os.strerror(code))
         original(src, dst)
 
-    monkeypatch.setattr(rcvsim.files.os, "replace", replace)
+    monkeypatch.setattr(rcvsim.util.files.os, "replace", replace)
 
 
 def test_full_disk_is_one_line_naming_the_file_and_leaves_no_temporary(tmp_path, monkeypatch, capsys):
@@ -170,7 +170,7 @@ def test_full_tmpfs_is_one_line(tmp_path, capsys):
 
 
 def test_run_directory_deleted_during_the_run(tmp_path, monkeypatch, capsys):
-    original = rcvsim.session.World.run
+    original = rcvsim.pipeline.session.World.run
     out = tmp_path / "run"
 
     def run_then_delete(self, **kwargs):
@@ -178,7 +178,7 @@ def test_run_directory_deleted_during_the_run(tmp_path, monkeypatch, capsys):
         shutil.rmtree(out)
         return result
 
-    monkeypatch.setattr(rcvsim.session.World, "run", run_then_delete)
+    monkeypatch.setattr(rcvsim.pipeline.session.World, "run", run_then_delete)
     assert main(["run", "uturn", *SHORT, "--out", str(out)]) == 1
     assert capsys.readouterr().err == (f"error: {out}: the run directory vanished during the run; trace.csv and "
                                        f"metrics.json were not written\n")
@@ -186,13 +186,13 @@ def test_run_directory_deleted_during_the_run(tmp_path, monkeypatch, capsys):
 
 
 def test_figure_that_cannot_be_drawn_is_a_warning_not_a_lost_run(tmp_path, monkeypatch, capsys):
-    import rcvsim.plots
+    import rcvsim.review.plots
     import rcvsim.review.figures
 
     def overflowing(*args, **kwargs):
         raise ValueError("Axis limits cannot be NaN or Inf")
 
-    monkeypatch.setattr(rcvsim.plots, "write_summary_plot", overflowing)
+    monkeypatch.setattr(rcvsim.review.plots, "write_summary_plot", overflowing)
     monkeypatch.setattr(rcvsim.review.figures, "write_thesis_figures", overflowing)
     out = tmp_path / "run"
     assert main(["run", "uturn", *SHORT, "--out", str(out)]) == 0
@@ -213,10 +213,10 @@ def test_long_out_name_is_one_line_and_creates_nothing(tmp_path, capsys):
 
 def test_atomic_writes_leave_the_previous_file_on_failure(tmp_path, monkeypatch):
     target = tmp_path / "metrics.json"
-    rcvsim.files.write_json_atomic(target, {"a": 1})
+    rcvsim.util.files.write_json_atomic(target, {"a": 1})
     _fail_replace(monkeypatch, "metrics.json", errno.EIO)
-    with pytest.raises(rcvsim.files.OutputError, match=r"metrics.json: not written \(Input/output error\)$"):
-        rcvsim.files.write_json_atomic(target, {"a": 2})
+    with pytest.raises(rcvsim.util.files.OutputError, match=r"metrics.json: not written \(Input/output error\)$"):
+        rcvsim.util.files.write_json_atomic(target, {"a": 2})
     assert json.loads(target.read_text()) == {"a": 1} and _files(tmp_path) == {"metrics.json"}
 
 
@@ -234,9 +234,9 @@ def test_a_published_file_is_on_the_disk_before_its_rename_and_the_rename_after(
         events.append(("replace", Path(dst).name))
         real_replace(src, dst)
 
-    monkeypatch.setattr(rcvsim.files.os, "fsync", fsync)
-    monkeypatch.setattr(rcvsim.files.os, "replace", replace)
-    rcvsim.files.write_json_atomic(tmp_path / "metrics.json", {"a": 1})
+    monkeypatch.setattr(rcvsim.util.files.os, "fsync", fsync)
+    monkeypatch.setattr(rcvsim.util.files.os, "replace", replace)
+    rcvsim.util.files.write_json_atomic(tmp_path / "metrics.json", {"a": 1})
     assert events == [("fsync", "file"), ("replace", "metrics.json"), ("fsync", "dir")]
     assert json.loads((tmp_path / "metrics.json").read_text()) == {"a": 1}
 
@@ -299,7 +299,7 @@ def test_recording_that_cannot_be_moved_in_place_leaves_no_partial_file(tmp_path
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(src), None, str(dst))
         original(src, dst)
 
-    monkeypatch.setattr(rcvsim.files.os, "replace", replace)
+    monkeypatch.setattr(rcvsim.util.files.os, "replace", replace)
     out = tmp_path / "run"
     assert main(["run", "uturn", *SHORT, "--rerun", "--out", str(out)]) == 1
     assert capsys.readouterr().err == (f"error: {out}/run.rrd: not written (No space left on device); "
@@ -310,9 +310,9 @@ def test_recording_that_cannot_be_moved_in_place_leaves_no_partial_file(tmp_path
 def test_two_sigints_mid_run_end_it_interrupted_without_a_traceback(tmp_path, monkeypatch, capsys):
     """The second Ctrl-C, right after the first, is only recorded: the run ends `interrupted`
     at the next step and its files are written (exit 0)."""
-    import rcvsim.runner
+    import rcvsim.loop.runner
 
-    class InterruptedSensors(rcvsim.runner.Sensors):
+    class InterruptedSensors(rcvsim.loop.runner.Sensors):
         calls = 0
 
         def measure(self, state):
@@ -322,7 +322,7 @@ def test_two_sigints_mid_run_end_it_interrupted_without_a_traceback(tmp_path, mo
                 os.kill(os.getpid(), signal.SIGINT)
             return super().measure(state)
 
-    monkeypatch.setattr(rcvsim.runner, "Sensors", InterruptedSensors)
+    monkeypatch.setattr(rcvsim.loop.runner, "Sensors", InterruptedSensors)
     out = tmp_path / "run"
     assert main(["run", "uturn", *SHORT, "--out", str(out)]) == 0
     assert capsys.readouterr().err == ""

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.special import fresnel
 
-from rcvsim.path import (Arc, Clothoid, Path, PathError, Straight, build_path,
+from rcvsim.paths.path import (Arc, Clothoid, Path, PathError, Straight, build_path,
                          path_from_points, uturn_radius_m, uturn_segments)
 
 
@@ -160,7 +160,7 @@ def test_hinted_projection_returns_the_numbers_of_the_vectorised_search(uturn_pa
         local = uturn_path.project(*p, hint_index=hint)
         segs = np.arange(max(hint - 3, 0), min(hint + 3, uturn_path.num_points - 1))
         s, lat, dist, idx = uturn_path._best_on_segments(np.asarray([p], dtype=float), segs[np.newaxis, :])
-        # The compiled hinted search (rcvsim.path_projection) finds the same foot to the bit.
+        # The compiled hinted search (rcvsim.paths.path_projection) finds the same foot to the bit.
         assert (local.s_m, local.lateral_offset_m, local.distance_m, local.index) == (s[0], lat[0], dist[0], idx[0])
         assert type(local.index) is int
 

@@ -6,10 +6,10 @@ import pathlib
 import numpy as np
 import pytest
 
-from rcvsim.geodesy import local_xy_to_latlon
-from rcvsim.path import Arc, Straight, build_path
-from rcvsim.path_csv import CsvPathError, average_headings_rad, load_path_csv
-from rcvsim.track_generator import TrackSpec, csv_text, record
+from rcvsim.paths.geodesy import local_xy_to_latlon
+from rcvsim.paths.path import Arc, Straight, build_path
+from rcvsim.paths.path_csv import CsvPathError, average_headings_rad, load_path_csv
+from rcvsim.paths.track_generator import TrackSpec, csv_text, record
 
 TRACK = pathlib.Path(__file__).resolve().parent.parent / "scenarios" / "data" / "rcv_track.csv"
 

@@ -76,7 +76,7 @@ def test_polished_tight_osqp_commands_match_the_exact_recording(case):
 
 @pytest.mark.parametrize("case", CASES)
 def test_default_osqp_solves_every_qp_within_the_limits(case, params):
-    from rcvsim.scenario import load_scenario
+    from rcvsim.inputs.scenario import load_scenario
 
     commands, result = RECORDER.record(case, "osqp")
     assert set(result.trace.column("solver_status")) == {"solved"}
@@ -96,7 +96,7 @@ def test_the_default_backend_is_daqp_for_configs_and_scenarios():
     """DAQP is the default (issue 11: exact, faster, and it solved the hard QPs OSQP gave up on);
     a scenario that names no solver gets the same backend as a bare MpcConfig."""
     from mpc.controller import MpcConfig
-    from rcvsim.scenario import load_scenario
+    from rcvsim.inputs.scenario import load_scenario
 
     assert MpcConfig(q=(1.0,) * 4, r=(1.0,) * 2).solver == "daqp"
     scenario = load_scenario("sturn")

@@ -1,4 +1,4 @@
-"""Plug-in controllers (rcvsim.plugins): loading from `module:Name` / `file.py:Name`, one-line
+"""Plug-in controllers (rcvsim.loop.plugins): loading from `module:Name` / `file.py:Name`, one-line
 errors with exit 2, the command contract (clipping to the vehicle's limits, a non-finite
 command ends the run `controller_failed`), and the example in examples/ on the command line
 with figures, Rerun and video."""
@@ -19,10 +19,11 @@ from mpc.controller import ControllerStep
 from mpc.params import load_vehicle_params
 from mpc.types import Command, VehicleState
 from rcvsim.cli import main
-from rcvsim.plugins import PluginConfig, PluginController, PluginError, load_factory, make_plugin
-from rcvsim.scenario import load_scenario
-from rcvsim.session import build_world
-from rcvsim.world import make_path, reference_path, start_state
+from rcvsim.loop.plugin_load import PluginError, load_factory
+from rcvsim.loop.plugins import PluginConfig, PluginController, make_plugin
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import build_world
+from rcvsim.loop.world import make_path, reference_path, start_state
 
 REPO = Path(__file__).resolve().parent.parent
 EXAMPLE = REPO / "examples" / "my_controller.py"

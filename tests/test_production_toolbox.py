@@ -12,8 +12,8 @@ from mpc.controller import ConfigError, MpcConfig, MpcController
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.api import load_scenario as load_scenario_mapping
-from rcvsim.scenario import ScenarioError, load_scenario
-from rcvsim.session import simulate
+from rcvsim.inputs.scenario import ScenarioError, load_scenario
+from rcvsim.pipeline.session import simulate
 
 Q_DYN, R_2WS = (1, 100, 100, 100, 10, 0.1), (1, 1)
 

@@ -13,8 +13,8 @@ from mpc.types import VehicleState
 from rcvsim.estimation import ekf, model
 from rcvsim.estimation.channels import CarSensors, road_up_body, specific_force_mps2
 from rcvsim.estimation.config import REAL_IMU, ChannelSpec, ImuSpec
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
 
 TS_S = 0.03
 G = 9.81

@@ -17,13 +17,13 @@ import pytest
 from scipy.spatial import cKDTree
 
 from rcvsim.cli import main
-from rcvsim.path import Arc, Straight, build_path
-from rcvsim.path_csv import load_path_csv
-from rcvsim.path_fit import estimate_noise_m, fit_recorded_path
-from rcvsim.scenario import load_scenario
-from rcvsim.session import build_world
-from rcvsim.geodesy import latlon_to_local_xy, local_xy_to_latlon
-from rcvsim.track_generator import ORIGIN_LAT_DEG, ORIGIN_LON_DEG, TrackSpec, csv_text, recording, scenario_text, true_grade, write_track
+from rcvsim.paths.path import Arc, Straight, build_path
+from rcvsim.paths.path_csv import load_path_csv
+from rcvsim.paths.path_fit import estimate_noise_m, fit_recorded_path
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import build_world
+from rcvsim.paths.geodesy import latlon_to_local_xy, local_xy_to_latlon
+from rcvsim.paths.track_generator import ORIGIN_LAT_DEG, ORIGIN_LON_DEG, TrackSpec, csv_text, recording, scenario_text, true_grade, write_track
 
 
 def _wrap(a):
@@ -427,7 +427,7 @@ def test_a_scenario_states_the_noise_only_when_asked():
     ({"x": "x", "y": "y", "time": "when"}, "{f}: column 'when' not in header 'x,y,t'"),
 ])
 def test_height_and_time_columns_are_checked_in_one_line(tmp_path, columns, message):
-    from rcvsim.path_csv import CsvPathError
+    from rcvsim.paths.path_csv import CsvPathError
 
     csv_path = tmp_path / "p.csv"
     csv_path.write_text("x,y,t\n" + "\n".join(f"{i},{0.1 * i},{i}" for i in range(10)) + "\n")
@@ -437,7 +437,7 @@ def test_height_and_time_columns_are_checked_in_one_line(tmp_path, columns, mess
 
 
 def test_a_time_that_is_not_a_time_names_the_row(tmp_path):
-    from rcvsim.path_csv import CsvPathError
+    from rcvsim.paths.path_csv import CsvPathError
 
     csv_path = tmp_path / "p.csv"
     csv_path.write_text("x,y,time\n0,0,0\n1,0,1\n2,0,noon\n")

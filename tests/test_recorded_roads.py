@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 
 from rcvsim.cli import main
-from rcvsim.config import ScenarioError
-from rcvsim.metrics import lane_metrics
-from rcvsim.path import Arc, Straight, build_path
+from rcvsim.util.config import ScenarioError
+from rcvsim.loop.metrics import lane_metrics
+from rcvsim.paths.path import Arc, Straight, build_path
 from rcvsim.road.surface import InclinedPlane
-from rcvsim.scenario import load_scenario
-from rcvsim.session import build_world, simulate
-from rcvsim.speed_profile import limit_profile
-from rcvsim.track_generator import TrackSpec, record, scenario_text, write_track
-from rcvsim.trace import Trace
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.paths.speed_profile import limit_profile
+from rcvsim.paths.track_generator import TrackSpec, record, scenario_text, write_track
+from rcvsim.loop.trace import Trace
 
 HAIRPIN = TrackSpec(shape="hairpin", seed=1, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025)
 
@@ -135,7 +135,7 @@ class _Road:
 
 def _trace(deviation_m):
     trace = Trace()
-    from rcvsim.trace import COLUMNS
+    from rcvsim.loop.trace import COLUMNS
 
     for k, d in enumerate(deviation_m):
         row = {name: 0.0 for name in COLUMNS}

@@ -17,7 +17,7 @@ from mpc.controller import ConfigError, MpcConfig
 from mpc.reference import ReferenceGenerator, ReferencePath, start_chord_m
 from mpc.types import VehicleState
 from rcvsim.api import load_scenario
-from rcvsim.session import simulate
+from rcvsim.pipeline.session import simulate
 
 TS_S = 0.03
 WHEELBASE_M = 1.9

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-import rcvsim.reproduce as reproduce
+import rcvsim.studies.reproduce as reproduce
 from rcvsim.cli import main
 
 ROW_KEYS = {"test", "controller", "plant", "max_deviation_m", "max_abs_vy_dot_mps2", "max_abs_ay_mps2",
@@ -79,7 +79,7 @@ def test_cells_run_on_the_sweep_engine_give_the_table_s_numbers(assert_recorded_
     deterministic run, so the numbers are those of docs/reproduction.json (bicycle s-turn)."""
     from pathlib import Path
 
-    from rcvsim.sweep_engines import run_rows
+    from rcvsim.studies.sweep.engines import run_rows
 
     table = json.loads((Path(__file__).resolve().parent.parent / "docs" / "reproduction.json").read_text())
     expected = {(r["test"], r["controller"], r["plant"]): r for r in table["rows"]}

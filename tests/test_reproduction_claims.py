@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from rcvsim.reproduce import run_reproduction
+from rcvsim.studies.reproduce import run_reproduction
 
 pytestmark = pytest.mark.slow
 

@@ -15,9 +15,9 @@ import pytest
 from mpc.params import load_vehicle_params
 from rcvsim.review.recording import RecordingError, RerunRecorder, series_paths
 from rcvsim.road.mesh import build_road_mesh
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
-from rcvsim.world import make_path, make_road
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
+from rcvsim.loop.world import make_path, make_road
 
 rerun_chunk = pytest.importorskip("rerun.chunk")
 # Short lead-in so the 6 s run turns: yaw and steering are then non-zero and checkable.
@@ -248,8 +248,8 @@ def _wait_listening(port: int, *, timeout_s: float = 10.0) -> None:
 
 def test_mujoco_plant_recording_uses_the_simulated_bodies(tmp_path):
     mujoco_plant = pytest.importorskip("rcvsim.plants.mujoco.plant")
-    from rcvsim.controllers import make_controller
-    from rcvsim.runner import run_closed_loop
+    from rcvsim.loop.controllers import make_controller
+    from rcvsim.loop.runner import run_closed_loop
 
     scenario = load_scenario("uturn", overrides=["duration_s=0.6"])
     params = load_vehicle_params()

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from mpc.params import load_vehicle_params
-from rcvsim.controllers import make_controller
+from rcvsim.loop.controllers import make_controller
 from rcvsim.review.video import VideoError, VideoRecorder, VideoUnavailable
-from rcvsim.runner import run_closed_loop
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
-from rcvsim.world import make_path, make_road
+from rcvsim.loop.runner import run_closed_loop
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
+from rcvsim.loop.world import make_path, make_road
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
 TS_S = 0.03
@@ -111,8 +111,8 @@ def test_a_plain_run_imports_no_rendering_or_recording(tmp_path):
     code = (
         "import sys\n"
         "import rcvsim.cli\n"
-        "from rcvsim.scenario import load_scenario\n"
-        "from rcvsim.session import simulate\n"
+        "from rcvsim.inputs.scenario import load_scenario\n"
+        "from rcvsim.pipeline.session import simulate\n"
         "simulate(scenario=load_scenario('uturn', overrides=['duration_s=0.3']), controller='dynamic-4ws',"
         " plant='bicycle')\n"
         "heavy = ['rcvsim.review.video', 'rcvsim.review.recording', 'rerun', 'imageio_ffmpeg', 'mujoco.egl']\n"

@@ -24,7 +24,7 @@ import pytest
 import yaml
 
 import rcvsim.road.budget as budget
-from rcvsim.path import Arc, Clothoid, Straight, build_path
+from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 from rcvsim.road import PathProfileSurface, Road
 from rcvsim.road.budget import RoadBudgetError
 from rcvsim.road.collision import build_collision
@@ -36,8 +36,8 @@ from rcvsim.road.mjcf import (
     wheel_surface_offsets,
     wheel_surface_stations,
 )
-from rcvsim.scenario import load_scenario
-from rcvsim.session import build_world
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import build_world
 
 ROOT = Path(__file__).resolve().parent.parent
 S_CURVE = [Straight(60.0), Clothoid(40.0, 1.0 / 60.0), Arc(60.0, 0.8), Clothoid(40.0, 0.0),
@@ -144,7 +144,7 @@ def test_budgets_refuse_with_one_line(s_curve_road, monkeypatch):
 def test_a_scenario_beyond_a_budget_is_one_scenario_error(monkeypatch):
     import rcvsim.road.mjcf as mjcf
     monkeypatch.setattr(mjcf, "MAX_MESH_VERTICES", 1_000)
-    from rcvsim.config import ScenarioError
+    from rcvsim.util.config import ScenarioError
     scenario = load_scenario("banked_sturn", overrides=["plant.mujoco.visual_road=false"])
     with pytest.raises(ScenarioError, match=r"^banked_sturn\.yaml: road: the road needs [\d,]+ wheel-surface mesh "
                                             r"vertices .*; shorten the path, .* or use the bicycle plant$"):
@@ -152,7 +152,7 @@ def test_a_scenario_beyond_a_budget_is_one_scenario_error(monkeypatch):
 
 
 def test_a_road_wider_than_its_turns_is_one_scenario_error():
-    from rcvsim.config import ScenarioError
+    from rcvsim.util.config import ScenarioError
     scenario = load_scenario("uturn", overrides=["road.width_m=40"])
     with pytest.raises(ScenarioError) as info:
         build_world(scenario=scenario, controller="dynamic-4ws", plant="mujoco")
@@ -194,8 +194,8 @@ def long_road_scenario(length_m: float) -> dict:
 
 _MEASURE = """
 import json, resource, sys
-from rcvsim.scenario import load_scenario
-from rcvsim.session import build_world
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import build_world
 world = build_world(scenario=load_scenario(sys.argv[1]), controller="dynamic-4ws", plant="mujoco")
 model = world.plant._model
 result = world.run()

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from rcvsim.path import Arc, Clothoid, Straight, build_path
+from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 from rcvsim.road import FlatSurface, InclinedPlane, PathProfileSurface, Road
 from rcvsim.road.collision import (
     PlaneCollision,

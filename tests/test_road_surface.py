@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpc.types import RoadFeel
-from rcvsim.path import Arc, Straight, build_path
+from rcvsim.paths.path import Arc, Straight, build_path
 from rcvsim.road import (FlatSurface, InclinedPlane, PathProfileSurface, Road, RoadError,
                          RoadSurface, SurfaceConfigError, surface_from_config)
 
@@ -201,7 +201,7 @@ def test_road_run_off_past_end_of_curved_path():
     ({"width_m": 0.0}, "width_m: must be > 0, got 0.0"),
     ({"shoulder_m": -1.0}, "shoulder_m: must be >= 0, got -1.0"),
     ({"friction": "dry"}, "friction: expected a number, got 'dry'"),
-    ({"centreline": None}, "centreline: expected a rcvsim.path.Path, got NoneType"),
+    ({"centreline": None}, "centreline: expected a rcvsim.paths.path.Path, got NoneType"),
 ])
 def test_road_errors(straight, kwargs, message):
     args = {"centreline": straight, "surface": FlatSurface(), **kwargs}

@@ -14,9 +14,9 @@ import pytest
 import mpc.controller as controller_module
 from mpc.controller import STOP_SPEED_MPS, MpcConfig, MpcController
 from mpc.solvers import QpSolution, QpStatus
-from rcvsim.scenario import load_scenario
-from rcvsim.session import build_world, simulate
-from rcvsim.world import reference_path
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.loop.world import reference_path
 
 CONTROLLER = "dynamic-4ws"
 FAULTS = ("status", "nan", "exception")

@@ -1,4 +1,4 @@
-"""Scenario loading (rcvsim.scenario): exact error messages for bad keys, values and files;
+"""Scenario loading (rcvsim.inputs.scenario): exact error messages for bad keys, values and files;
 the registered scenarios carry the thesis's settings (docs/design.md table); --set overrides."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from mpc.params import ParameterError, VehicleParams, load_params_file, load_vehicle_params
-from rcvsim.config import ScenarioError
-from rcvsim.scenario import (CONTROLLER_NAMES, DEFAULT_CONTROLLER, SCENARIO_DIR, default_tunings, load_scenario,
+from rcvsim.util.config import ScenarioError
+from rcvsim.inputs.scenario import (CONTROLLER_NAMES, DEFAULT_CONTROLLER, SCENARIO_DIR, default_tunings, load_scenario,
                              scenario_names)
 
 BASE = {
@@ -354,8 +354,8 @@ def test_lag_model_needs_the_corrected_equations(tmp_path):
 
 def test_on_the_bicycle_plant_a_default_tuned_dynamic_mpc_predicts_no_lag(tmp_path):
     """The default tunings predict the MuJoCo car's lags; the bicycle plant has none, and there
-    the lag model drove dynamic-2ws into a rate-limit cycle (rcvsim.session._without_absent_lags)."""
-    from rcvsim.session import build_world
+    the lag model drove dynamic-2ws into a rate-limit cycle (rcvsim.pipeline.session._without_absent_lags)."""
+    from rcvsim.pipeline.session import build_world
 
     path = tmp_path / "plain.yaml"
     path.write_text("path: {segments: [{type: straight, length_m: 30}]}\nspeed_mps: 5\n")

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-import rcvsim.session
+import rcvsim.pipeline.session
 from rcvsim.cli import main
-from rcvsim.signals import PendingSignal
+from rcvsim.util.signals import PendingSignal
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = ("--plant", "bicycle", "--quiet", "--set", "duration_s=0.5")
@@ -26,7 +26,7 @@ ENDED_LINE = "error: interrupted by {} as the command ended; its output is compl
 def test_a_signal_a_library_would_swallow_is_not_lost(tmp_path, monkeypatch, capsys):
     """trimesh imports its optional modules under `except BaseException`: a signal raised inside
     such an import was swallowed (14 of 108 runs ended `completed`) or broke the import."""
-    original = rcvsim.session.build_world
+    original = rcvsim.pipeline.session.build_world
 
     def build(**kwargs):
         try:                          # a library's guarded import
@@ -36,7 +36,7 @@ def test_a_signal_a_library_would_swallow_is_not_lost(tmp_path, monkeypatch, cap
             pass
         return original(**kwargs)
 
-    monkeypatch.setattr(rcvsim.session, "build_world", build)
+    monkeypatch.setattr(rcvsim.pipeline.session, "build_world", build)
     out = tmp_path / "run"
     assert main(["run", "sturn", *SHORT, "--out", str(out)]) == 143
     assert capsys.readouterr().err == STARTUP_LINE.format("SIGTERM")

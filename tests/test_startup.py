@@ -32,8 +32,8 @@ def test_list_imports_no_heavy_module():
 def test_a_bicycle_run_with_its_files_imports_no_heavy_module(tmp_path):
     code = (
         "from pathlib import Path\n"
-        "from rcvsim.scenario import load_scenario\n"
-        "from rcvsim.session import build_world, write_run\n"
+        "from rcvsim.inputs.scenario import load_scenario\n"
+        "from rcvsim.pipeline.session import build_world, write_run\n"
         "scenario = load_scenario('sturn', overrides=['duration_s=0.3'])\n"
         "world = build_world(scenario=scenario, controller='dynamic-4ws', plant='bicycle')\n"
         "result = world.run()\n"
@@ -49,8 +49,8 @@ def test_an_ekf_run_draws_its_estimation_figure_without_pyplot(tmp_path):
     # scipy.ndimage along; the estimation figure, like the others, is a bare Figure.
     code = (
         "from pathlib import Path\n"
-        "from rcvsim.scenario import load_scenario\n"
-        "from rcvsim.session import build_world, write_run\n"
+        "from rcvsim.inputs.scenario import load_scenario\n"
+        "from rcvsim.pipeline.session import build_world, write_run\n"
         "scenario = load_scenario('sturn_noisy', overrides=['duration_s=0.3', 'estimator=ekf'])\n"
         "world = build_world(scenario=scenario, controller='dynamic-4ws', plant='bicycle')\n"
         "result = world.run()\n"

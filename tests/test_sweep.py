@@ -18,12 +18,12 @@ from pathlib import Path
 import pytest
 
 from rcvsim.cli import main
-from rcvsim.config import ScenarioError
-from rcvsim.scenario import load_scenario
-from rcvsim.sweep import SweepProgress, run_sweep
+from rcvsim.util.config import ScenarioError
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.studies.sweep.run import SweepProgress, run_sweep
 from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
-from rcvsim.sweep_spec import METRIC_NAMES, load_sweep_spec
-from rcvsim.sweep_worker import init_worker, run_row
+from rcvsim.studies.sweep.spec import METRIC_NAMES, load_sweep_spec
+from rcvsim.studies.sweep.worker import init_worker, run_row
 
 REPO = Path(__file__).resolve().parent.parent
 # One second of the noisy s-turn on the bicycle: ~0.1 s a row. speed -1 is rejected by the
@@ -200,7 +200,7 @@ def test_a_row_that_raises_is_an_error_row(monkeypatch, reference):
 
     def explode(_, *, run_root):
         raise RuntimeError("solver\nexploded")
-    monkeypatch.setattr("rcvsim.sweep_worker._simulate", explode)
+    monkeypatch.setattr("rcvsim.studies.sweep.worker._simulate", explode)
     row = run_row(combination)
     assert (row["index"], row["status"], row["error"], row["metrics"]) == (
         1, "error", "RuntimeError: solver exploded", {})
@@ -390,7 +390,7 @@ write_runs: true
 
 
 def test_a_lost_worker_stops_the_sweep_and_a_restart_finishes_it(reference, tmp_path):
-    from rcvsim.sweep_engines import EngineError
+    from rcvsim.studies.sweep.engines import EngineError
 
     spec_path, table, _ = reference
     spec = load_sweep_spec(spec_path)
@@ -475,7 +475,7 @@ def test_a_sigkilled_sweeps_workers_end_and_the_same_command_finishes_it(referen
 
 
 def test_a_second_sweep_into_a_held_out_is_one_line_and_exit_2(reference, tmp_path, capsys):
-    from rcvsim.out_lock import lock_out
+    from rcvsim.util.out_lock import lock_out
 
     spec_path, _, _ = reference
     out = tmp_path / "held"

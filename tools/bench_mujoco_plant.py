@@ -16,7 +16,7 @@ import time
 
 from mpc.params import load_vehicle_params
 from mpc.types import Command, VehicleState
-from rcvsim.path import Arc, Clothoid, Straight, build_path
+from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 from rcvsim.plants.mujoco.plant import MujocoPlant
 from rcvsim.road.road import Road
 from rcvsim.road.surface import FlatSurface, InclinedPlane, PathProfileSurface

@@ -1,6 +1,6 @@
 """Regenerate docs/recorded_conditioning.md: how the recorded-path conditionings compare.
 
-Three fits of the same generated recordings (rcvsim.track_generator), scored against the
+Three fits of the same generated recordings (rcvsim.paths.track_generator), scored against the
 true centre line: max |κ| (against the true max), the largest heading error (ends included)
 and the position rms.
 
@@ -9,9 +9,9 @@ and the position rms.
   moving average, with the noise the scenario stated (0.025 m when it stated none).
 * `gcv`: cubic smoothing splines x(u), y(u) in the same arc-length re-parametrisation as
   `spline`, lambda chosen by generalised cross-validation (no noise needed).
-* `spline-m2`: rcvsim.path_fit with penalty order 2 (a cubic smoothing spline penalising
+* `spline-m2`: rcvsim.paths.path_fit with penalty order 2 (a cubic smoothing spline penalising
   curvature; the conditioning as issue 21 first built it).
-* `spline`: rcvsim.path_fit as it is (penalty order 3: the rate of change of curvature; noise
+* `spline`: rcvsim.paths.path_fit as it is (penalty order 3: the rate of change of curvature; noise
   auto, bandwidth bounding heading and curvature noise and the pull in tight turns).
 
 Then both acceptance matrices of tests/test_recorded_loggers.py (the tuning one, seeds 71-76,
@@ -31,11 +31,11 @@ import numpy as np
 from scipy.interpolate import make_smoothing_spline, splev, splprep
 from scipy.spatial import cKDTree
 
-from rcvsim.files import write_text_atomic
-from rcvsim.path import Path, chord_lengths_m, dedupe_points, uniform_grid
-from rcvsim.path_fit import FitSettings, PathFitError, fit_recorded_path
-from rcvsim.provenance import provenance_line
-from rcvsim.track_generator import TrackSpec, recording
+from rcvsim.util.files import write_text_atomic
+from rcvsim.paths.path import Path, chord_lengths_m, dedupe_points, uniform_grid
+from rcvsim.paths.path_fit import FitSettings, PathFitError, fit_recorded_path
+from rcvsim.util.provenance import provenance_line
+from rcvsim.paths.track_generator import TrackSpec, recording
 
 FAULTS = dict(jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, stationary_fixes=30, repeats=3, swaps=3)
 
@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Recorded paths: the conditionings compared", "",
              provenance_line("python tools/conditioning_comparison.py"), "",
              "Each row is one generated recording "
-             "(`rcvsim.track_generator`, seeds not used for tuning), fitted four ways (see the tool's docstring): "
+             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted four ways (see the tool's docstring): "
              "`fitpack` is the conditioning before issue 21 with the noise the scenario would have used, `gcv` "
              "chooses the smoothing by cross-validation, `spline-m2` is the cubic smoothing spline (penalty on "
              "curvature) with the bandwidth rule, `spline` the current one (penalty on the rate of change of "

@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from rcvsim.estimation.consistency import NEES_DOF, NIS_DOF, nees_band
-from rcvsim.provenance import provenance_line
-from rcvsim.sweep_spec import load_sweep_spec
+from rcvsim.util.provenance import provenance_line
+from rcvsim.studies.sweep.spec import load_sweep_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("sturn_noisy", "banked_sturn", "downhill_uturn")

@@ -1,7 +1,7 @@
 """Regenerate docs/four_wheel_steering.md: 2WS against 4WS per radius and speed, and the 2-25 m/s envelope.
 
 Issue 22 with the default tunings (assets/rcv/tuning.yaml), on generated tracks the defaults
-were not chosen on (rcvsim.track_generator URBAN_CHECK, URBAN_WIDE_CHECK, HIGHWAY_CHECK and
+were not chosen on (rcvsim.paths.track_generator URBAN_CHECK, URBAN_WIDE_CHECK, HIGHWAY_CHECK and
 the CHECK_TRACKS' random-r10-s23), both plants:
 
 * Corners: urban courses of 90-degree corners at R 8-12 m, 10-14 m and 12-16 m at 4 and 6 m/s,
@@ -11,7 +11,7 @@ the CHECK_TRACKS' random-r10-s23), both plants:
 * Envelope: all four MPCs on a highway of R 200-400 m at 15, 20 and 25 m/s and on a check track
   (random-r10-s23) at 2, 5, 10 and 15 m/s: completed in the lane, max ε, and the steering
   oscillation after the first curve (the largest sinusoid of δf - δf_ref in OSC_BAND_HZ,
-  rcvsim.oscillation).
+  rcvsim.review.oscillation).
 
 Usage: python tools/four_wheel_steering.py [--out docs/four_wheel_steering.md] [--plants bicycle mujoco]
        [--workers 2]
@@ -30,11 +30,11 @@ import tempfile
 
 import numpy as np
 
-from rcvsim.files import write_text_atomic
-from rcvsim.oscillation import STEERING_OSC_BAND_HZ, STEERING_OSC_LIMIT_RAD, dominant_oscillation
-from rcvsim.provenance import provenance, provenance_line
-from rcvsim.scenario import CONTROLLER_NAMES, load_scenario
-from rcvsim.track_generator import (CHECK_TRACKS, HIGHWAY_CHECK, URBAN_CHECK, URBAN_WIDE_CHECK, first_bend_end_m,
+from rcvsim.util.files import write_text_atomic
+from rcvsim.review.oscillation import STEERING_OSC_BAND_HZ, STEERING_OSC_LIMIT_RAD, dominant_oscillation
+from rcvsim.util.provenance import provenance, provenance_line
+from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
+from rcvsim.paths.track_generator import (CHECK_TRACKS, HIGHWAY_CHECK, URBAN_CHECK, URBAN_WIDE_CHECK, first_bend_end_m,
                                     scenario_text, write_track)
 
 OSC_BAND_HZ = STEERING_OSC_BAND_HZ
@@ -50,7 +50,7 @@ ENVELOPE = ([(HIGHWAY_CHECK[0], v) for v in (15.0, 20.0, 25.0)] + [(HIGHWAY_CHEC
 
 
 def _run_one(job: dict) -> dict:
-    from rcvsim.session import simulate
+    from rcvsim.pipeline.session import simulate
 
     scenario = load_scenario(job["scenario"])
     result = simulate(scenario=scenario, controller=job["controller"], plant=job["plant"])
@@ -70,7 +70,7 @@ def _run_one(job: dict) -> dict:
 
 
 def _radii(spec) -> str:
-    """The track's range of corner radii [m] (rcvsim.track_generator: urban r to r + 4, highway r to 2 r)."""
+    """The track's range of corner radii [m] (rcvsim.paths.track_generator: urban r to r + 4, highway r to 2 r)."""
     high = {"urban": spec.radius_m + 4.0, "highway": 2.0 * spec.radius_m}.get(spec.shape, spec.radius_m)
     return f"{spec.radius_m:g}-{high:g}"
 
@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Four-wheel steering and the 2-25 m/s envelope (default tunings)", "",
              provenance_line(command), "",
              "Every run: the default tunings of `assets/rcv/tuning.yaml` (its header says why each choice), a "
-             "generated GNSS recording (`rcvsim.track_generator`) run from a scenario that gives only the path and "
+             "generated GNSS recording (`rcvsim.paths.track_generator`) run from a scenario that gives only the path and "
              "the top speed, `speed_profile: {kind: limit}`. None of these tracks was used to choose the "
              "defaults (those were chosen on `urban-r8-s1`, `highway-r200-s1`, `highway-r200-s2` and the "
              "recorded-tracks tuning set, docs/recorded_tracks.md).", "",
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
              *_corner_table(rows, CALM), "",
              "## Every MPC from 2 to 25 m/s", "",
              f"The oscillation column is the largest sinusoid of δf − δf_ref in {OSC_BAND_HZ[0]:g}-{OSC_BAND_HZ[1]:g} Hz "
-             "after the first bend (rcvsim.oscillation); 'holds': completed, never left the lane, oscillation "
+             "after the first bend (rcvsim.review.oscillation); 'holds': completed, never left the lane, oscillation "
              f"≤ {1e3 * OSC_LIMIT_RAD:.0f} mrad. The check tracks at 2-15 m/s with every controller are in "
              "docs/recorded_tracks.md.", "",
              *_envelope_table(envelope), ""]

@@ -19,9 +19,9 @@ matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 
 import rcvsim  # noqa: E402
-from rcvsim.files import save_figure_atomic  # noqa: E402
-from rcvsim.plots import road_edges  # noqa: E402
-from rcvsim.provenance import provenance_line  # noqa: E402
+from rcvsim.util.files import save_figure_atomic  # noqa: E402
+from rcvsim.review.plots import road_edges  # noqa: E402
+from rcvsim.util.provenance import provenance_line  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = "python tools/headline_figure.py"

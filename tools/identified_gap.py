@@ -9,7 +9,7 @@ deviation ε.
 
 The model is identified on the manoeuvres of scenarios/identify/manoeuvres.yaml (straight road,
 open-loop steering), none of which is one of these roads. The check tracks are
-rcvsim.track_generator.CHECK_TRACKS (seeds 21-24), on which no identification or tuning was done.
+rcvsim.paths.track_generator.CHECK_TRACKS (seeds 21-24), on which no identification or tuning was done.
 
 Horizon prediction error of lateral position: at each step k, the MPC's predicted CoG position
 i steps ahead against the true position at step k + i, its component across the true heading
@@ -27,11 +27,11 @@ import tempfile
 
 import numpy as np
 
-from rcvsim.files import write_text_atomic
-from rcvsim.provenance import provenance_line
-from rcvsim.scenario import CONTROLLER_NAMES, load_scenario
-from rcvsim.session import simulate
-from rcvsim.track_generator import CHECK_TRACKS, scenario_text, write_track
+from rcvsim.util.files import write_text_atomic
+from rcvsim.util.provenance import provenance_line
+from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
+from rcvsim.pipeline.session import simulate
+from rcvsim.paths.track_generator import CHECK_TRACKS, scenario_text, write_track
 
 # The plain variants state actuator_model none: the default tunings predict the lags themselves.
 VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.actuator_model=lag",),
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=pathlib.Path, required=True)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--tracks", nargs="*", default=["sbend-21", "hairpin-24"],
-                        help="check tracks by shape-seed (rcvsim.track_generator.CHECK_TRACKS)")
+                        help="check tracks by shape-seed (rcvsim.paths.track_generator.CHECK_TRACKS)")
     parser.add_argument("--speed", type=float, default=10.0, help="check tracks' top speed [m/s]")
     args = parser.parse_args(argv)
     command = ("python tools/identified_gap.py --model " + str(args.model) + " --out " + str(args.out)

@@ -18,8 +18,8 @@ import pathlib
 
 import numpy as np
 
-from rcvsim.geodesy import local_xy_to_latlon
-from rcvsim.path import Arc, Clothoid, Straight, build_path
+from rcvsim.paths.geodesy import local_xy_to_latlon
+from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 
 ORIGIN_LAT_DEG = 59.2000    # near the DRIVELAB Test Track, Sodertalje
 ORIGIN_LON_DEG = 17.6300

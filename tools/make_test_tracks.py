@@ -1,4 +1,4 @@
-"""Write synthetic GNSS recordings of test tracks (rcvsim.track_generator) with a scenario each.
+"""Write synthetic GNSS recordings of test tracks (rcvsim.paths.track_generator) with a scenario each.
 
 Hairpins (R 10-15 m), chicanes, S-bends, closed loops, mixed courses and seeded random chains;
 lat/lon or X/Y; sampling 0.1-0.5 m; noise 1-5 cm; seeded, so the same arguments write the same
@@ -21,7 +21,7 @@ import argparse
 import pathlib
 import sys
 
-from rcvsim.track_generator import FORMATS, SHAPES, TrackError, TrackSpec, scenario_text, write_track
+from rcvsim.paths.track_generator import FORMATS, SHAPES, TrackError, TrackSpec, scenario_text, write_track
 
 
 def main(argv: list[str] | None = None) -> int:

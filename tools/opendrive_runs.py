@@ -2,7 +2,7 @@
 
     OMP_NUM_THREADS=1 .venv/bin/python tools/opendrive_runs.py [--out docs/opendrive_runs.md]
 
-~3 min, one run at a time (rcvsim.opendrive.runs); docs/opendrive.md says what the columns are.
+~3 min, one run at a time (rcvsim.studies.opendrive_runs); docs/opendrive.md says what the columns are.
 Exits 1 when a run misses the limits below.
 """
 
@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rcvsim.files import write_text_atomic
-from rcvsim.opendrive.runs import DEVIATION_LIMIT_M, FEEL_LIMIT_PCT, opendrive_runs
-from rcvsim.provenance import provenance_line
+from rcvsim.util.files import write_text_atomic
+from rcvsim.studies.opendrive_runs import DEVIATION_LIMIT_M, FEEL_LIMIT_PCT, opendrive_runs
+from rcvsim.util.provenance import provenance_line
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = "python tools/opendrive_runs.py"

@@ -10,7 +10,7 @@ Measured over the run after the start-up approach (path s >= WINDOW_START_M: pas
 bend, which the 3 m approach takes at both speeds) to the end:
   eps      max deviation (the thesis's ε of Table 4.4 leaves out the approach too);
   osc      the largest sinusoid of the steering error δf - δf_ref in 0.1-2 Hz, mrad, and its
-           frequency (rcvsim.oscillation): a loop near instability oscillates there, while the
+           frequency (rcvsim.review.oscillation): a loop near instability oscillates there, while the
            sensor-noise chatter is broadband;
   rate     rms δf rate, rad/s (mostly that chatter);
   ay       max |true ay| over the whole run (Table 4.4's ay covers the entire test).
@@ -30,11 +30,11 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 
-from rcvsim.files import write_json_atomic, write_text_atomic
-from rcvsim.oscillation import dominant_oscillation
-from rcvsim.provenance import provenance, provenance_line
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.util.files import write_json_atomic, write_text_atomic
+from rcvsim.review.oscillation import dominant_oscillation
+from rcvsim.util.provenance import provenance, provenance_line
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
 
 SCENARIOS = {"10 kph": "rcv_track_10kph", "15 kph": "rcv_track_15kph"}
 THESIS_EPS_M = {"10 kph": 0.50, "15 kph": 1.20}     # Table 4.4

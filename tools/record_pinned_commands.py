@@ -17,8 +17,8 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from rcvsim.scenario import load_scenario
-from rcvsim.session import simulate
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.pipeline.session import simulate
 
 STEPS = 200
 TS_S = 0.03

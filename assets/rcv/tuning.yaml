@@ -3,7 +3,7 @@
 # controller; the thesis's scenarios keep their own tunings, so `reproduce` never moves).
 #
 # Chosen for recorded roads and speeds nobody tuned for (2-25 m/s, hairpins down to R 10 m,
-# urban corners of R 8 m) on tracks made by rcvsim.track_generator (TUNING_TRACKS,
+# urban corners of R 8 m) on tracks made by rcvsim.paths.track_generator (TUNING_TRACKS,
 # URBAN_TUNING, HIGHWAY_TUNING), then checked on other generated tracks (CHECK_TRACKS,
 # URBAN_CHECK, HIGHWAY_CHECK: docs/recorded_tracks.md, tools/recorded_tracks.py;
 # docs/four_wheel_steering.md, tools/four_wheel_steering.py). The steering rate limit is the
@@ -21,7 +21,7 @@
 # the MuJoCo car cycles: the kinematic MPCs left the road at 15 m/s on the chicane and from
 # 17-21 m/s on a highway, and even the dynamic MPCs hold a 35 mrad steering cycle at 25 m/s
 # there (13 mrad with the lag model). The bicycle plant has no lags: there a default-tuned
-# dynamic MPC predicts none (rcvsim.session), since predicting them cost ε in tight corners
+# dynamic MPC predicts none (rcvsim.pipeline.session), since predicting them cost ε in tight corners
 # (dynamic-2ws 0.24 -> 0.39 m on the tuning urban R 8 m course at 5 m/s) and drove dynamic-2ws
 # into a rate-limit steering cycle on an R 20 m arc from 3.7 to 7.5 m/s (24 mrad steps); the
 # kinematic MPCs keep it (their model has no lateral dynamics; without it kinematic-2ws

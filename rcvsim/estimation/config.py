@@ -32,9 +32,9 @@ walk (a random walk from the turn-on value). `real` changes the defaults of the 
 REAL_IMU's (docs/estimation.md gives each number's class of sensor); a key given still wins.
 
 These channels exist only for `estimator: ekf`; with `estimator: none` the thesis's channels
-(noise.sigma, noise.rtk_m, noise.latency_s; rcvsim.sensors) feed the controller as before.
+(noise.sigma, noise.rtk_m, noise.latency_s; rcvsim.loop.sensors) feed the controller as before.
 Values not in Table 4.1 are typical automotive figures (docs/estimation.md states why); their
-ranges are rcvsim.bounds's (docs/bounds.md).
+ranges are rcvsim.inputs.bounds's (docs/bounds.md).
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from rcvsim.config import Fields, ScenarioError
-from rcvsim.numbers import shown
+from rcvsim.util.config import Fields, ScenarioError
+from rcvsim.util.numbers import shown
 
 ESTIMATORS = ("none", "ekf")
 _GNSS_KEYS = ("rate_hz", "latency_s", "position_sigma_m", "rtk_m", "heading", "heading_sigma_rad",
@@ -132,7 +132,7 @@ def parse_channels(noise: Fields, *, enabled: bool) -> ChannelSpec:
     """noise.gnss, noise.imu and noise.wheels of an already opened `noise:` section."""
     g = noise.section("gnss", accepted=_GNSS_KEYS, default={})
     defaults = GnssSpec()
-    # The ranges of these values are rcvsim.bounds's (docs/bounds.md), checked on the parsed scenario;
+    # The ranges of these values are rcvsim.inputs.bounds's (docs/bounds.md), checked on the parsed scenario;
     # only the RTK's uniform draw needs a bound here (beyond ~1e308 it overflows).
     gnss = GnssSpec(
         rate_hz=g.number("rate_hz", defaults.rate_hz, positive=True),

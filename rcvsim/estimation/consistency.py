@@ -22,7 +22,7 @@ import numpy as np
 
 from rcvsim.estimation.model import STATE_NAMES
 
-# The dof of one step's NIS of each update kind (rcvsim.estimation.loop's nis_ columns).
+# The dof of one step's NIS of each update kind (rcvsim.loop.estimation's nis_ columns).
 NIS_DOF = {"position": 2, "heading": 1, "velocity": 2, "gyro": 1, "wheel": 4}
 
 NEES_DOF = 6

@@ -18,7 +18,7 @@ import numpy as np
 
 from rcvsim.opendrive.chain import Chain, ChainError
 from rcvsim.opendrive.parse import OpenDriveError, read_opendrive
-from rcvsim.path import Path, check_point_budget, uniform_grid
+from rcvsim.paths.path import Path, check_point_budget, uniform_grid
 
 # The lane centre must stay this far inside the reference line's centre of curvature.
 _FOLD_MARGIN = 0.05

@@ -16,7 +16,7 @@ import math
 import pathlib
 import xml.etree.ElementTree as ET
 
-from rcvsim.numbers import cut, shown
+from rcvsim.util.numbers import cut, shown
 from rcvsim.opendrive.records import (Arc, Cubic, Geometry, Lane, LaneSection, Line, Link, OpenDriveFile,
                                       ParamPoly3, Poly3, RoadRecord, Spiral)
 from rcvsim.opendrive.value_bounds import check_road_profiles

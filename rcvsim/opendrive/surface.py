@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from rcvsim.opendrive.lane_path import OpenDriveImport
-from rcvsim.path import Path
+from rcvsim.paths.path import Path
 from rcvsim.road.mesh import centre_line_at
 from rcvsim.road.surface import GradientSurface, slopes_along
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from rcvsim.config import Fields
+from rcvsim.util.config import Fields
 
 BICYCLE_OPTIONS = ("step_s", "switch_speed_mps", "steer_offset_rad")
 # A front wheel misaligned by more than this is a broken car, not an offset to estimate.

@@ -5,11 +5,11 @@ from __future__ import annotations
 from typing import Callable
 
 from mpc.params import VehicleParams
-from rcvsim.config import ScenarioError
+from rcvsim.util.config import ScenarioError
 from rcvsim.plants.base import Plant
 from rcvsim.plants.options import plant_kwargs
 from rcvsim.road.road import Road
-from rcvsim.scenario import PLANT_NAMES, Scenario
+from rcvsim.inputs.scenario import PLANT_NAMES, Scenario
 
 DESCRIPTIONS = {
     "bicycle": "the thesis's simulator: kinematic below 5 m/s (side slip at the dynamic model's equilibrium), dynamic bicycle with road forces above",

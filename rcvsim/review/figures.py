@@ -19,8 +19,8 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from rcvsim.files import save_figure_atomic  # noqa: E402
-from rcvsim.trace import COLUMNS, Trace  # noqa: E402
+from rcvsim.util.files import save_figure_atomic  # noqa: E402
+from rcvsim.loop.trace import COLUMNS, Trace  # noqa: E402
 
 COMFORT_LIMIT_MPS2 = 1.47     # thesis §4.6: the passenger-comfort bound drawn on the ay figures
 VY_DOT_LABEL = "v̇y (thesis 'ay')"

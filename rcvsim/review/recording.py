@@ -34,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mpc.params import VehicleParams
-from rcvsim.files import publish
+from rcvsim.util.files import publish
 from rcvsim.review.car_geometry import (
     CORNERS,
     CarGeometry,
@@ -43,7 +43,7 @@ from rcvsim.review.car_geometry import (
     poses_from_mujoco,
     poses_from_state,
 )
-from rcvsim.trace import COLUMNS, Trace
+from rcvsim.loop.trace import COLUMNS, Trace
 
 APPLICATION_ID = "rcvsim"
 TIMELINE = "sim_time"

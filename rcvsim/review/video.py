@@ -24,7 +24,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from mpc.params import VehicleParams
-from rcvsim.files import publish
+from rcvsim.util.files import publish
 from rcvsim.review.car_geometry import chassis_pose_on_surface
 
 DEFAULT_WIDTH_PX = 640

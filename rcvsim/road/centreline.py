@@ -13,7 +13,7 @@ import pathlib
 
 import numpy as np
 
-from rcvsim.files import write_text_atomic
+from rcvsim.util.files import write_text_atomic
 from rcvsim.road.mesh import defined_along_centreline
 from rcvsim.road.surface import normal_from_gradient, slopes_along
 

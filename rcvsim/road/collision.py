@@ -65,7 +65,7 @@ import dataclasses
 
 import numpy as np
 
-from rcvsim.numbers import real_number
+from rcvsim.util.numbers import real_number
 from rcvsim.road.budget import MAX_COLLISION_CANDIDATES, MAX_PRISMS, check_budget
 from rcvsim.road.mesh import (
     check_offsets_fit_path,

@@ -20,8 +20,8 @@ import pathlib
 import numpy as np
 import trimesh
 
-from rcvsim.files import write_bytes_atomic
-from rcvsim.numbers import real_number
+from rcvsim.util.files import write_bytes_atomic
+from rcvsim.util.numbers import real_number
 from rcvsim.road.surface import normal_from_gradient
 
 EXPORT_SUFFIXES = (".obj", ".ply", ".stl", ".glb")

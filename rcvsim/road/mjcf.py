@@ -137,7 +137,7 @@ def add_road_to_spec(
         sections, so heights are continuous, unlike the hull tops of a prism chain, which step
         by up to ~1 mm at seams).
     progress: called with the fraction (0-1) of the work done after each part (a long road
-        takes seconds: rcvsim.progress.ProgressBar.update).
+        takes seconds: rcvsim.util.progress.ProgressBar.update).
     Geom and asset names start with name_prefix. One road per spec (one "road" class).
     """
     report = progress or (lambda fraction: None)

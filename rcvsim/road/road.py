@@ -5,8 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from rcvsim.numbers import real_number
-from rcvsim.path import Path, Projection
+from rcvsim.util.numbers import real_number
+from rcvsim.paths.path import Path, Projection
 from rcvsim.road.surface import RoadSurface
 
 
@@ -31,7 +31,7 @@ class Road:
 
     def __post_init__(self) -> None:
         if not isinstance(self.centreline, Path):
-            raise RoadError(f"centreline: expected a rcvsim.path.Path, got "
+            raise RoadError(f"centreline: expected a rcvsim.paths.path.Path, got "
                             f"{type(self.centreline).__name__}")
         for name, positive in (("width_m", True), ("shoulder_m", False), ("friction", True)):
             value = real_number(getattr(self, name), name=name, error=RoadError,

@@ -15,8 +15,8 @@ from typing import Mapping, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from mpc.types import RoadFeel
-from rcvsim.numbers import real_number
-from rcvsim.path import Path
+from rcvsim.util.numbers import real_number
+from rcvsim.paths.path import Path
 
 # Central-difference step for gradients of surfaces without a closed form. Heights are
 # piecewise quadratic in s and linear across, so the truncation error is negligible; the step
@@ -192,7 +192,7 @@ class PathProfileSurface(GradientSurface):
     def __init__(self, *, path: Path, grade_profile: Sequence[tuple[float, float]],
                  cross_slope_profile: Sequence[tuple[float, float]]) -> None:
         if not isinstance(path, Path):
-            raise SurfaceConfigError(f"path: expected a rcvsim.path.Path, got "
+            raise SurfaceConfigError(f"path: expected a rcvsim.paths.path.Path, got "
                                      f"{type(path).__name__}")
         self.path = path
         self._grade_s, self._grade_v = _knots(grade_profile, name="grade")
@@ -300,18 +300,12 @@ def surface_from_config(config: Mapping, *, path: Path) -> RoadSurface:
 
     {type: flat} | {type: inclined_plane, grade: 0.1, downhill_heading_rad: 0.0,
     [origin_xy_m: [x, y]]} | {type: profile, [grade: [[s, g], ...]], [cross_slope: [[s, c],
-    ...]]} (profiles default to [[0, 0]]) | {type: opendrive} (the OpenDriveSurface of a path
-    read from an OpenDRIVE file).
+    ...]]} (profiles default to [[0, 0]]). {type: opendrive}, the surface of a path read from
+    an OpenDRIVE file, is built a floor up (rcvsim.loop.world), where rcvsim.opendrive is known.
     """
     if not isinstance(config, Mapping):
         raise SurfaceConfigError(f"surface: expected a mapping with a 'type', got {config!r}")
     kind = config.get("type")
-    if kind == "opendrive":
-        # Imported here: rcvsim.opendrive builds on this module. Its one key is checked by the
-        # scenario (rcvsim.scenario), which also requires path.opendrive.
-        from rcvsim.opendrive import OpenDriveSurface
-
-        return OpenDriveSurface(path=path)
     if kind not in _ACCEPTED_KEYS:
         raise SurfaceConfigError(f"surface.type: unknown surface type {kind!r}; accepted: "
                                  f"{', '.join(_ACCEPTED_KEYS)}")

@@ -1,5 +1,5 @@
 description: >
-  Excitation manoeuvres of `rcvsim identify --plant bicycle|mujoco` (rcvsim.identify.manoeuvres).
+  Excitation manoeuvres of `rcvsim identify --plant bicycle|mujoco` (rcvsim.studies.identify.manoeuvres).
   role fit: fitted; role check: held out and only predicted. Amplitudes keep the lateral
   acceleration below ~2 m/s^2 (small slip, the linear tyre's range); speeds 8-14 m/s so the
   speed dependence of the lateral modes is seen.

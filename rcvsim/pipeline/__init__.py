@@ -1,0 +1,1 @@
+"""One scenario run end to end: the world built, the loop run, the run directory written."""

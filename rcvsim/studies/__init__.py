@@ -1,0 +1,2 @@
+"""Studies built on many runs: the thesis reproduction, the model-plant gap, benchmarks, sweeps,
+system identification and the OpenDRIVE example runs."""

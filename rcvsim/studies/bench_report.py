@@ -1,0 +1,105 @@
+"""docs/bench.md: the figures of one `python -m rcvsim bench` invocation as tables.
+
+Written beside bench.json by `bench --out`, with the provenance line that names the command, the
+commit, the machine and the versions; BENCHMARKS.md discusses them. Every figure here is read
+from the results of the same invocation, so ratios are to a baseline measured in that run.
+"""
+
+from __future__ import annotations
+
+from rcvsim.util.provenance import provenance_line
+
+
+def render_markdown(results: dict, *, command: str) -> str:
+    """The report of one bench invocation (run_bench's results) as Markdown."""
+    lines = ["# Benchmark: one invocation", "", provenance_line(command), "",
+             "Times in ms unless marked; each closed-loop case runs "
+             f"{_repeats(results)} times in turn with the others and reports the median and range; "
+             "the baseline is the first case, measured in the same invocation. 'Step' is the whole "
+             "controller step (reference, linearise, condense, build, solve); 'rest' is the step "
+             "minus those parts (state conversion, clipping, bookkeeping).", ""]
+    lines += _closed_loop(results.get("closed_loop", []))
+    lines += _step_parts(results.get("step_parts_hp24_hc19", {}))
+    lines += _horizons(results.get("horizon_sweep"))
+    lines += _backends(results.get("backends_same_problems"))
+    lines += _whole_run(results.get("whole_run"), results.get("opendrive_import"))
+    lines.append(f"The whole invocation took {results.get('bench_wall_s', float('nan')):.0f} s.")
+    return "\n".join(lines) + "\n"
+
+
+def _repeats(results: dict) -> int:
+    rows = results.get("closed_loop") or [{}]
+    return int(rows[0].get("repeats", 1))
+
+
+def _closed_loop(rows: list[dict]) -> list[str]:
+    if not rows:
+        return []
+    out = ["## Closed loop (downhill_uturn, dynamic-4ws, Hp 24 / Hc 19)", "",
+           "| plant | QP solver | actuator model | real time (median [min, max]) | vs baseline | "
+           "step median | step p95 | QP median | outcome |", "|" + " --- |" * 9]
+    for r in rows:
+        out.append(f"| {r['plant']} | {r['solver']} | {r['actuator_model']} | {r['realtime_factor']:.1f}x "
+                   f"[{r.get('realtime_factor_min', r['realtime_factor']):.1f}, "
+                   f"{r.get('realtime_factor_max', r['realtime_factor']):.1f}] | {r['speed_vs_baseline']:.2f} | "
+                   f"{r['step_median_ms']:.3f} | {r['step_p95_ms']:.3f} | {r['qp_median_ms']:.3f} | {r['status']} |")
+    return out + [""]
+
+
+_PARTS = ("reference", "linearise", "condense", "build", "solve", "rest")
+
+
+def _step_parts(parts: dict) -> list[str]:
+    if not parts:
+        return []
+    out = ["## The step in parts (replayed states, Hp 24 / Hc 19)", "",
+           "| controller / solver | " + " | ".join(_PARTS) + " | step median | p99 | max |",
+           "|" + " --- |" * (len(_PARTS) + 4)]
+    for name, p in parts.items():
+        cells = [f"{p[f'{part}_median_ms']:.3f}" for part in _PARTS]
+        out.append(f"| {name} | " + " | ".join(cells) +
+                   f" | {p['step_median_ms']:.3f} | {p['step_p99_ms']:.3f} | {p['step_max_ms']:.3f} |")
+    return out + [""]
+
+
+def _horizons(sweep: dict | None) -> list[str]:
+    if not sweep:
+        return []
+    solvers = [key for key, value in sweep.items() if isinstance(value, list)]
+    out = [f"## The step against the horizon ({sweep.get('controller', '')})", "",
+           "| solver | " + " | ".join(f"Hp {r['hp']} / Hc {r['hc']}" for r in sweep[solvers[0]]) + " |",
+           "|" + " --- |" * (1 + len(sweep[solvers[0]]))]
+    for solver in solvers:
+        out.append(f"| {solver} | " + " | ".join(f"{r['step_median_ms']:.3f}" for r in sweep[solver]) + " |")
+    return out + ["", "Step medians; each horizon replays the same states, in increasing order.", ""]
+
+
+def _backends(backends: dict | None) -> list[str]:
+    if not backends:
+        return []
+    out = [f"## The backends on the same {backends['problems']} QPs", "",
+           f"OSQP solve median {backends['osqp_solve_median_ms']:.3f} (p95 {backends['osqp_solve_p95_ms']:.3f}, "
+           f"{backends['osqp_unsolved']} unsolved); DAQP {backends['daqp_solve_median_ms']:.3f} "
+           f"(p95 {backends['daqp_solve_p95_ms']:.3f}, {backends['daqp_unsolved']} unsolved); largest "
+           f"first-move difference {backends['max_abs_du0_osqp_vs_daqp']:.1e}."]
+    cvxpy = backends.get("cvxpy")
+    if cvxpy:
+        out.append(f"cvxpy ({cvxpy['solver']}, {cvxpy['steps']} QPs): compiled once "
+                   f"{cvxpy['compiled_once_step_median_ms']:.2f}, rebuilt {cvxpy['rebuilt_step_median_ms']:.2f} a "
+                   f"step; rcvsim's whole step is {cvxpy['speedup_vs_compiled_once']:.0f}x and "
+                   f"{cvxpy['speedup_vs_rebuilt']:.0f}x faster.")
+    return out + [""]
+
+
+def _whole_run(run: dict | None, opendrive: dict | None) -> list[str]:
+    out = []
+    if run:
+        out += ["## Whole commands", "",
+                f"`{run['command']}`: {run['total_wall_s']:.2f} s = imports {run['imports_s']:.2f} + loop "
+                f"{run['loop_s']:.2f} + set-up and output {run['setup_and_output_s']:.2f}."]
+    if opendrive:
+        out.append(f"A {opendrive['length_km']:g} km OpenDRIVE road ({opendrive['path_points']} path points): "
+                   f"read and lane path {opendrive['read_and_lane_path_s']:.2f} s, surface and speed profile "
+                   f"{opendrive['surface_and_speed_profile_s']:.2f} s, MuJoCo road {opendrive['mujoco_road_s']:.2f} s, "
+                   f"total {opendrive['total_s']:.2f} s.")
+    return out + [""] if out else []

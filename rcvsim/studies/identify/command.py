@@ -1,0 +1,113 @@
+"""`python -m rcvsim identify`: run the manoeuvres (or read given traces), fit, write model.yaml and a report.
+
+Held-out data: with --plant the manoeuvres whose role is `check` are held out; with given
+traces, --check TRACE names the held-out ones, and a single trace without --check is split in
+time (the first HOLDOUT_SPLIT fitted, the rest checked, simulated from its own first sample).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path as FilePath
+from typing import Callable, Sequence
+
+import numpy as np
+
+from mpc.params import VehicleParams, load_vehicle_params
+from rcvsim.util.config import ScenarioError
+from rcvsim.studies.identify.fit import LATERAL_NAMES, fit_lateral, fit_resistance, predicted, rms_errors
+from rcvsim.studies.identify.manoeuvres import DEFAULT_MANOEUVRES, load_manoeuvres, run_manoeuvres
+from rcvsim.inputs.model_file import write_vehicle_model
+from rcvsim.studies.identify.records import Record, read_record
+from rcvsim.studies.identify.report import write_report
+
+HOLDOUT_SPLIT = 0.7
+# Manoeuvres slow enough that the lateral response is near steady state.
+QUASI_STEADY_KINDS = ("step_steer", "steer_ramp")
+
+
+def split_in_time(record: Record) -> tuple[Record, Record]:
+    cut_at = int(len(record) * HOLDOUT_SPLIT)
+    return (record.sliced(0, cut_at, name=f"{record.name}[fit]"),
+            record.sliced(cut_at, len(record), name=f"{record.name}[check]"))
+
+
+def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], params: VehicleParams,
+             out_dir: FilePath, command: str, fit_dead_time: bool = True, provenance: str = "",
+             quasi_steady_records: Sequence[Record] = (),
+             log: Callable[[str], None] = lambda text: None) -> dict:
+    """Fit, write out_dir/model.yaml, report.md and its figures; return the summary.
+
+    quasi_steady_records: fitted records of slow manoeuvres (step steer, steering ramp), fitted
+    again on their own: the cornering stiffness as a steady-state quantity, reported beside the
+    joint fit's (which the model file holds: it predicts best, but takes up dynamics the model
+    lacks, e.g. roll, into Cf, Cr and Jz)."""
+    lateral = fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time)
+    quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time) \
+        if quasi_steady_records else None
+    resistance = fit_resistance(fit_records, params=params, lateral=lateral)
+    theta = [lateral.values[n] for n in LATERAL_NAMES]
+    held_out = rms_errors(check_records, params=params, theta=theta) if check_records else {}
+    thesis_theta = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
+                    params.yaw_inertia_kgm2, 0.0, 0.0, 0.0, 0.0, 0.0]
+    held_out_thesis = rms_errors(check_records, params=params, theta=thesis_theta) if check_records else {}
+    vehicle = {"mass_kg": params.mass_kg, **{n: lateral.values[n] for n in LATERAL_NAMES[:3]}}
+    uncertainty = {n: lateral.std[n] for n in LATERAL_NAMES}
+    if resistance is not None:
+        vehicle.update(resistance.values)
+        uncertainty.update(resistance.std)
+    actuator = {n: lateral.values[n] for n in LATERAL_NAMES[3:]}
+    fit_info = {"command": command, "provenance": provenance,
+                "fitted": [r.name for r in fit_records], "held_out": [r.name for r in check_records],
+                "rms_fit": lateral.rms, "rms_held_out": held_out, "rms_held_out_parameter_file": held_out_thesis,
+                "rear_tied_to_front": lateral.rear_tied, "samples": lateral.samples}
+    if quasi is not None:
+        fit_info["quasi_steady"] = {"fitted": [r.name for r in quasi_steady_records],
+                                    **{n: quasi.values[n] for n in LATERAL_NAMES[:3]},
+                                    **{f"{n}_std": quasi.std[n] for n in LATERAL_NAMES[:3]}}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_vehicle_model(out_dir / "model.yaml", vehicle=vehicle, actuator=actuator, uncertainty=uncertainty,
+                        fit=fit_info)
+    summary = {"lateral": lateral, "quasi_steady": quasi, "quasi_steady_names": [r.name for r in quasi_steady_records],
+               "resistance": resistance, "held_out": held_out,
+               "held_out_parameter_file": held_out_thesis, "params": params}
+    write_report(out_dir, summary=summary, fit_records=fit_records, check_records=check_records, command=command,
+                 provenance=provenance)
+    for name in LATERAL_NAMES:
+        log(f"  {name}: {lateral.values[name]:.6g} ± {lateral.std[name]:.2g}")
+    return summary
+
+
+def run_identify(*, inputs: Sequence[str], checks: Sequence[str], plant: str | None, out_dir: FilePath,
+                 manoeuvres: FilePath | None, fit_dead_time: bool, command: str,
+                 log: Callable[[str], None] = print) -> dict:
+    """The CLI's work (bad input raises ScenarioError before anything is written)."""
+    from rcvsim.util.provenance import provenance_line
+
+    params = load_vehicle_params()
+    if plant is not None:
+        if inputs or checks:
+            raise ScenarioError("identify: give traces or --plant, not both")
+        items = load_manoeuvres(manoeuvres or DEFAULT_MANOEUVRES)
+        log(f"identify: {len(items)} manoeuvres on the {plant} plant")
+        runs = run_manoeuvres(items, plant=plant, params=params, out_dir=out_dir, log=log)
+        fit_records = [read_record(p) for p in runs["fit"]]
+        check_records = [read_record(p) for p in runs["check"]]
+        slow = {m.name for m in items if m.role == "fit" and m.kind in QUASI_STEADY_KINDS}
+        quasi_records = [r for r in fit_records if r.name in slow]
+    else:
+        quasi_records = []
+        if manoeuvres is not None:
+            raise ScenarioError("--manoeuvres: only with --plant")
+        if not inputs:
+            raise ScenarioError("identify: give one or more RUN_DIR|LOG.csv, or --plant bicycle|mujoco")
+        fit_records = [read_record(FilePath(p)) for p in inputs]
+        check_records = [read_record(FilePath(p)) for p in checks]
+        if not check_records and len(fit_records) == 1:
+            fit, check = split_in_time(fit_records[0])
+            fit_records, check_records = [fit], [check]
+        elif not check_records:
+            check_records = [fit_records.pop()]
+    return identify(fit_records=fit_records, check_records=check_records, params=params, out_dir=out_dir,
+                    command=command, fit_dead_time=fit_dead_time, provenance=provenance_line(command),
+                    quasi_steady_records=quasi_records, log=log)

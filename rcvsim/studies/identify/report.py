@@ -1,0 +1,92 @@
+"""The identification's report: report.md (parameters with uncertainty, errors on fitted and
+held-out data) and heldout.png (measured against predicted on the held-out traces)."""
+
+from __future__ import annotations
+
+from pathlib import Path as FilePath
+from typing import Sequence
+
+import numpy as np
+
+from rcvsim.util.files import write_text_atomic
+from rcvsim.studies.identify.fit import FIT_SPEED_MIN_MPS, LATERAL_NAMES, predicted
+from rcvsim.studies.identify.records import Record
+
+_UNITS = {"vy_mps": "m/s", "yaw_rate_radps": "rad/s", "ay_mps2": "m/s²"}
+
+
+def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Record],
+                 check_records: Sequence[Record], command: str, provenance: str) -> None:
+    lateral, resistance, params = summary["lateral"], summary["resistance"], summary["params"]
+    lines = ["# Identified vehicle model", "", provenance, "",
+             f"Command: `{command}`. Model file: model.yaml (docs/identify.md). Mass held at "
+             f"{params.mass_kg:g} kg (not identifiable from lateral data).", "",
+             f"Fitted on: {', '.join(r.name for r in fit_records)}.",
+             f"Held out: {', '.join(r.name for r in check_records) or 'none'}.", "",
+             "| parameter | identified | ± 1 σ | parameter file |", "| --- | --- | --- | --- |"]
+    file_values = {"cornering_stiffness_front_npr": params.cornering_stiffness_front_npr,
+                   "cornering_stiffness_rear_npr": params.cornering_stiffness_rear_npr,
+                   "yaw_inertia_kgm2": params.yaw_inertia_kgm2,
+                   "rolling_resistance_coeff": params.rolling_resistance_coeff,
+                   "drag_coefficient": params.drag_coefficient}
+    for name in LATERAL_NAMES:
+        lines.append(f"| {name} | {lateral.values[name]:.5g} | {lateral.std[name]:.2g} | "
+                     f"{file_values.get(name, 0.0):.5g} |")
+    if resistance is not None:
+        for name, value in resistance.values.items():
+            lines.append(f"| {name} | {value:.4g} | {resistance.std[name]:.2g} | {file_values[name]:.4g} |")
+    else:
+        lines.append("| rolling_resistance_coeff, drag_coefficient | not fitted (no commanded ax or no speed "
+                     "variation) | | |")
+    quasi = summary.get("quasi_steady")
+    if quasi is not None:
+        lines += ["", f"Fitted on the slow manoeuvres alone ({', '.join(summary['quasi_steady_names'])}: "
+                  "near steady state), the stiffnesses as steady-state quantities:", "",
+                  "| parameter | quasi-steady fit | ± 1 σ |", "| --- | --- | --- |"]
+        for name in LATERAL_NAMES[:3]:
+            lines.append(f"| {name} | {quasi.values[name]:.5g} | {quasi.std[name]:.2g} |")
+    if lateral.rear_tied:
+        lines += ["", "The rear axle was not steered: its lag and dead time are held equal to the front's."]
+    lines += ["", "σ: from the Jacobian at the optimum scaled by the residual variance; the residuals are "
+              "correlated in time, so it is a lower bound.", "",
+              "| rms error | fitted data | held out | held out, parameter file's model |", "| --- | --- | --- | --- |"]
+    for name in ("vy_mps", "yaw_rate_radps", "ay_mps2"):
+        if name in lateral.rms or name in summary["held_out"]:
+            fit = lateral.rms.get(name, float("nan"))
+            held = summary["held_out"].get(name, float("nan"))
+            base = summary["held_out_parameter_file"].get(name, float("nan"))
+            lines.append(f"| {name} [{_UNITS[name]}] | {fit:.4g} | {held:.4g} | {base:.4g} |")
+    if check_records:
+        _plot(out_dir / "heldout.png", check_records, summary)
+        lines += ["", "![measured and predicted yaw rate on the held-out traces](heldout.png)"]
+    write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")
+
+
+def _plot(path: FilePath, records: Sequence[Record], summary: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    theta = [summary["lateral"].values[n] for n in LATERAL_NAMES]
+    params = summary["params"]
+    base = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr, params.yaw_inertia_kgm2,
+            0.0, 0.0, 0.0, 0.0, 0.0]
+    fig, axes = plt.subplots(len(records), 1, figsize=(9, 2.6 * len(records)), squeeze=False)
+    for ax, rec in zip(axes[:, 0], records):
+        pred = predicted(rec, params=params, theta=theta)
+        ref = predicted(rec, params=params, theta=base)
+        # The samples the errors are taken over (the start from rest is simulated, not compared).
+        shown = rec.vx_mps >= FIT_SPEED_MIN_MPS
+        t = np.where(shown, rec.time_s, np.nan)
+        ax.plot(t, rec.yaw_rate_radps, "k", lw=1.2, label="measured")
+        ax.plot(t, pred["yaw_rate_radps"], "C0--", lw=1.0, label="identified model")
+        ax.plot(t, ref["yaw_rate_radps"], "C3:", lw=1.0, label="parameter file's model")
+        ax.set_title(rec.name, fontsize=9)
+        ax.set_ylabel("r [rad/s]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

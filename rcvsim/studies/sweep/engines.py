@@ -1,0 +1,141 @@
+"""Where sweep rows run: a local process pool or Ray. An engine only decides that; every row is
+rcvsim.studies.sweep.worker.run_row, and results come back to the caller's `on_result` in the parent
+process (which alone writes files), in completion order.
+
+On an interruption (KeyboardInterrupt in the parent: Ctrl-C, or SIGTERM as the sweep command
+maps it) the running rows are abandoned: local workers are killed, Ray tasks cancelled. Their
+rows were never written, so a restart runs them again.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as futures
+import multiprocessing
+import os
+import signal
+import threading
+from typing import Callable, Sequence
+
+from rcvsim.studies.sweep.spec import Combination
+from rcvsim.studies.sweep.worker import BLAS_ENV, init_worker, run_row
+from rcvsim.util.locations import PROJECT_DIR
+
+ENGINES = ("local", "ray")
+# How long the parent waits for a result before it looks at signals and progress again: the
+# main thread must not block in a lock, where a signal handed over by rcvsim.util.signals' watcher
+# thread would wait for the next result.
+POLL_S = 0.2
+
+
+class EngineError(Exception):
+    """The engine lost rows (a worker died, Ray is missing or unreachable); one line."""
+
+
+OnResult = Callable[[dict], None]
+Task = Callable[..., dict]
+
+
+def run_rows(engine: str, combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
+             address: str | None = None, run_root: str | None = None, task: Task = run_row) -> None:
+    """run_root: passed to every task call (where run directories go; None: none written).
+
+    task: what runs one item, task(item, run_root) -> dict, a module-level function (workers
+    import it); items have an `index`. Sweeps run run_row; `reproduce` its table cells."""
+    if not combinations:
+        return
+    if engine == "local":
+        _run_local(combinations, workers=workers, on_result=on_result, run_root=run_root, task=task)
+    elif engine == "ray":
+        _run_ray(combinations, workers=workers, on_result=on_result, address=address, run_root=run_root,
+                 task=task)
+    else:
+        raise ValueError(f"engine: unknown {engine!r}; accepted: {', '.join(ENGINES)}")
+
+
+def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
+               run_root: str | None, task: Task) -> None:
+    # spawn: a fresh interpreter per worker, so no lock or thread state of the parent (BLAS
+    # pools, the signal watcher) is copied half-way as with fork.
+    pool = futures.ProcessPoolExecutor(max_workers=min(workers, len(combinations)),
+                                       mp_context=multiprocessing.get_context("spawn"),
+                                       initializer=init_worker, initargs=(os.getpid(),))
+    queue = list(reversed(combinations))
+    window = 2 * workers            # a few queued rows per worker; the rest wait in the parent
+    pending: dict[futures.Future, Combination] = {}
+    try:
+        while queue or pending:
+            while queue and len(pending) < window:
+                combination = queue.pop()
+                pending[pool.submit(task, combination, run_root)] = combination
+            done, _ = futures.wait(pending, timeout=POLL_S, return_when=futures.FIRST_COMPLETED)
+            for future in sorted(done, key=lambda f: pending[f].index):
+                combination = pending.pop(future)
+                try:
+                    row = future.result()
+                except futures.process.BrokenProcessPool:
+                    raise EngineError(f"a worker process died while running row {combination.index} "
+                                      f"(killed, or out of memory)") from None
+                on_result(row)
+    except BaseException:
+        _kill_workers()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _kill_workers() -> None:
+    """SIGKILL the pool's processes (they block SIGINT, see init_worker); they hold no files.
+    multiprocessing lists every child it started in this process: during a sweep only the pool's."""
+    for process in multiprocessing.active_children():
+        process.kill()
+    for process in multiprocessing.active_children():
+        process.join(timeout=5)
+
+
+def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
+             address: str | None, run_root: str | None, task: Task) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise EngineError("--engine ray: Ray is not installed (pip install -e '.[ray]')") from None
+    env = dict(BLAS_ENV)
+    # A local Ray starts its workers from this interpreter; they must import this rcvsim, also
+    # when it is not installed (a checkout on PYTHONPATH). A cluster needs rcvsim installed.
+    package_root = str(PROJECT_DIR)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH", "")) if p)
+    # ray.init installs its own C-level SIGTERM handler (it logs a stack and exits 1); the
+    # caller's handlers come back afterwards, so SIGTERM stops a Ray sweep as a local one.
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                 log_to_driver=False, configure_logging=False, runtime_env={"env_vars": env})
+    except Exception as exc:  # noqa: BLE001 - Ray raises several kinds for a missing cluster
+        raise EngineError(f"--engine ray: cannot start or reach Ray ({' '.join(str(exc).split())[:200]})") from None
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            for sig, handler in handlers.items():
+                if handler is not None:
+                    signal.signal(sig, handler)
+    remote = ray.remote(num_cpus=1, max_retries=0)(task)
+    queue = list(reversed(combinations))
+    window = 2 * workers
+    pending: dict = {}
+    try:
+        while queue or pending:
+            while queue and len(pending) < window:
+                combination = queue.pop()
+                pending[remote.remote(combination, run_root)] = combination
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_S)
+            for ref in done:
+                combination = pending.pop(ref)
+                try:
+                    row = ray.get(ref)
+                except ray.exceptions.RayError as exc:
+                    raise EngineError(f"Ray lost row {combination.index} ({type(exc).__name__})") from None
+                on_result(row)
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        ray.shutdown()

@@ -1,0 +1,83 @@
+"""One sweep row in a worker process: the same path as `rcvsim run`, returning a plain dict.
+
+The module imports only the standard library at the top, so `init_worker` (a pool's
+initializer) sets the BLAS thread counts before numpy or any BLAS is loaded: on a machine with
+N cores, N workers with N BLAS threads each would oversubscribe it N-fold.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+# Every BLAS/OpenMP runtime numpy, scipy, OSQP or MuJoCo may load reads one of these.
+BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+            "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+
+
+def init_worker(parent_pid: int | None = None) -> None:
+    """Pool initializer. SIGINT stays blocked in every thread: Ctrl-C on a terminal reaches the
+    whole process group, and the parent decides what an interruption does (it kills the workers;
+    no C library's own handler, e.g. OSQP's, may turn it into a wrong row). SIGTERM and SIGKILL
+    end a worker at once. parent_pid: the sweep's process; the worker ends when it is gone
+    (rcvsim.util.orphans: a SIGKILLed sweep runs no clean-up of its own)."""
+    if parent_pid is not None:
+        from rcvsim.util.orphans import die_with_parent
+
+        die_with_parent(parent_pid=parent_pid)
+    os.environ.update(BLAS_ENV)
+    signal.pthread_sigmask(signal.SIG_SETMASK, {signal.SIGINT})
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def run_row(combination, run_root: str | None = None) -> dict:
+    """Run one combination; never raises an Exception: a rejected input or a failing run is a
+    row with status "error" and a one-line message.
+
+    run_root: when given, the run's directory is written as `rcvsim run --out` writes it, to
+    run_root/NNNNNN/ (the combination's index), replacing what an interrupted attempt left.
+    Returns {"index", "status", "error", "wall_time_s", "metrics"} with metrics as in the run's
+    metrics.json (scenario, controller, plant, seed included), {} for an error row.
+    """
+    start = time.perf_counter()
+    try:
+        metrics = _simulate(combination, run_root=run_root)
+        status, error = metrics["status"], ""
+    except Exception as exc:  # noqa: BLE001 - every failure of one row is that row's, not the sweep's
+        metrics, status, error = {}, "error", row_error(exc)
+    return {"index": combination.index, "status": status, "error": error,
+            "wall_time_s": time.perf_counter() - start, "metrics": metrics}
+
+
+def _simulate(combination, *, run_root: str | None) -> dict:
+    from pathlib import Path
+
+    from rcvsim.util.files import jsonable
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.pipeline.session import build_world, prepare_run_dir, run_metrics, write_run
+
+    scenario = load_scenario(combination.scenario, overrides=combination.overrides)
+    world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
+    result = world.run(seed=combination.seed)
+    if run_root is not None:
+        run_dir = Path(run_root) / f"{combination.index:06d}"
+        if run_dir.is_symlink():   # the sweep owns --out: a link there must not send the run elsewhere
+            run_dir.unlink()
+        run_dir = prepare_run_dir(run_dir, overwrite=True)
+        write_run(result, run_dir, scenario=scenario, controller=combination.controller,
+                  plant=combination.plant, seed=combination.seed, path_xy=world.road.centreline.points_xy)
+    return jsonable(run_metrics(result, scenario=scenario, controller=combination.controller,
+                                plant=combination.plant, seed=combination.seed))
+
+
+def row_error(exc: BaseException) -> str:
+    """The message users see for `rcvsim run`'s bad input (ScenarioError, ParameterError) as it
+    is; anything else prefixed with its class; one line, at most MESSAGE_CHARS_MAX characters."""
+    from mpc.params import ParameterError
+    from rcvsim.util.config import ScenarioError
+    from rcvsim.util.numbers import one_line
+
+    text = str(exc) if isinstance(exc, (ScenarioError, ParameterError)) else f"{type(exc).__name__}: {exc}"
+    return one_line(text) or one_line(type(exc).__name__)
+
