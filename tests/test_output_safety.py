@@ -241,6 +241,17 @@ def test_a_published_file_is_on_the_disk_before_its_rename_and_the_rename_after(
     assert json.loads((tmp_path / "metrics.json").read_text()) == {"a": 1}
 
 
+def test_a_failed_publish_leaves_no_partial_file(tmp_path, monkeypatch):
+    """A recording's or video's finish publishes its partial file; when the rename fails the
+    partial file goes too, and the error is the caller's to report."""
+    partial, target = tmp_path / ".video.mp4.partial", tmp_path / "video.mp4"
+    partial.write_bytes(b"frames")
+    _fail_replace(monkeypatch, "video.mp4", errno.ENOSPC)
+    with pytest.raises(OSError, match="No space left"):
+        rcvsim.util.files.publish(partial, target)
+    assert _files(tmp_path) == set()
+
+
 def test_sigint_is_held_during_an_osqp_solve():
     """OSQP swallows SIGINT and prints 'Solver interrupted'; blocked during the solve, the
     signal reaches Python's handler only after it."""

@@ -245,11 +245,7 @@ class RerunRecorder:
                                  f"within {FLUSH_TIMEOUT_S:g} s ({exc})")
         rec.disconnect()
         if self._partial is not None and self._path is not None:
-            try:
-                publish(self._partial, self._path)
-            except OSError:   # no partial file may outlive a failed finish
-                self._partial.unlink(missing_ok=True)
-                raise
+            publish(self._partial, self._path)
         return self._path
 
     def abort(self) -> None:

@@ -259,11 +259,7 @@ class VideoRecorder:
             return None
         self._writer.close()
         self._writer = None
-        try:
-            publish(self._partial, self._path)
-        except OSError:   # no partial file may outlive a failed finish
-            self._partial.unlink(missing_ok=True)
-            raise
+        publish(self._partial, self._path)
         return self._path
 
     def abort(self) -> None:

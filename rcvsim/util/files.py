@@ -49,10 +49,15 @@ def write_bytes_atomic(path: FilePath, data: bytes) -> None:
 def publish(partial: FilePath, path: FilePath) -> None:
     """Move a complete file written at `partial` (another name in the same directory) to `path`,
     durably: the data is on the disk before the rename, and the rename before this returns.
-    OSError propagates (the caller decides what an unpublished file means)."""
-    with open(partial, "rb") as handle:
-        os.fsync(handle.fileno())
-    os.replace(partial, path)
+    OSError propagates (the caller decides what an unpublished file means), once the partial
+    file is removed: no partial file outlives a failed publish."""
+    try:
+        with open(partial, "rb") as handle:
+            os.fsync(handle.fileno())
+        os.replace(partial, path)
+    except OSError:
+        FilePath(partial).unlink(missing_ok=True)
+        raise
     _fsync_directory(FilePath(path).parent)
 
 
