@@ -22,6 +22,17 @@ _ROWS = 6
 # Order of the constants array (DynamicBicycle._jacobian_constants).
 CONSTANT_NAMES = ("mass_kg", "cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "lf_m", "lr_m",
                   "yaw_inertia_kgm2", "drag_slope_nspm", "wheelbase_m", "drag_force_nps2pm2", "rolling_force_n")
+# Each constant's index in that array, by name (module-level ints: numba compiles them in as literals).
+_MASS = CONSTANT_NAMES.index("mass_kg")
+_CF = CONSTANT_NAMES.index("cornering_stiffness_front_npr")
+_CR = CONSTANT_NAMES.index("cornering_stiffness_rear_npr")
+_LF = CONSTANT_NAMES.index("lf_m")
+_LR = CONSTANT_NAMES.index("lr_m")
+_JZ = CONSTANT_NAMES.index("yaw_inertia_kgm2")
+_DRAG_SLOPE = CONSTANT_NAMES.index("drag_slope_nspm")
+_WHEELBASE = CONSTANT_NAMES.index("wheelbase_m")
+_DRAG_FORCE = CONSTANT_NAMES.index("drag_force_nps2pm2")
+_ROLLING_FORCE = CONSTANT_NAMES.index("rolling_force_n")
 
 
 @kernel
@@ -62,8 +73,9 @@ def _fill(z, u, sines, cosines, tangents, slip_directions, constants, four_wheel
     Each entry is DynamicBicycle's expression, operation for operation (the tyre force
     F = -C (atan2(w, vx) - delta) and its partials through w = vy +- l r and vx).
     """
-    m, cf, cr, lf, lr, jz, drag_k, wheelbase = (constants[0], constants[1], constants[2], constants[3],
-                                                constants[4], constants[5], constants[6], constants[7])
+    m, cf, cr, lf, lr, jz = (constants[_MASS], constants[_CF], constants[_CR], constants[_LF], constants[_LR],
+                             constants[_JZ])
+    drag_k, wheelbase = constants[_DRAG_SLOPE], constants[_WHEELBASE]
     a[...] = 0.0
     b[...] = 0.0
     for k in range(z.shape[0]):
@@ -122,9 +134,9 @@ def _fill_derivatives(z, u, sines, cosines, tangents, slip_directions, constants
                       four_wheel_steering, printed_heading, out):
     """out (n, 6): f(z, u) with the road's slope and bank forces, DynamicBicycle.derivatives'
     expressions operation for operation."""
-    m, cf, cr, lf, lr, jz, wheelbase = (constants[0], constants[1], constants[2], constants[3], constants[4],
-                                        constants[5], constants[7])
-    drag_k, rolling_k = constants[8], constants[9]
+    m, cf, cr, lf, lr, jz = (constants[_MASS], constants[_CF], constants[_CR], constants[_LF], constants[_LR],
+                             constants[_JZ])
+    wheelbase, drag_k, rolling_k = constants[_WHEELBASE], constants[_DRAG_FORCE], constants[_ROLLING_FORCE]
     for k in range(z.shape[0]):
         vx, vy, yaw_rate = z[k, 0], z[k, 4], z[k, 5]
         force_f = -cf * (slip_directions[0, k] - u[k, 1])
@@ -149,7 +161,7 @@ def _transcendentals(z2: np.ndarray, u2: np.ndarray, *, constants: np.ndarray, f
     """(min |vx|, sines, cosines, tangents, slip directions) of flat z (n, 6), u (n, nu): the
     numpy part of the derivatives and Jacobians."""
     work = np.empty((_ROWS, len(z2)))
-    lowest_speed = _prepare(z2, u2, constants[3], constants[4], four_wheel_steering, work)
+    lowest_speed = _prepare(z2, u2, constants[_LF], constants[_LR], four_wheel_steering, work)
     angles = work[_ANGLES]
     sines, cosines = np.sin(angles), np.cos(angles)
     tangents = np.tan(angles[1:]) if printed_heading else sines

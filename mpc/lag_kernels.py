@@ -21,6 +21,17 @@ SERIES_BELOW = 1e-3
 CONSTANT_NAMES = ("mass_kg", "cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "lf_m", "lr_m",
                   "yaw_inertia_kgm2", "drag_slope_nspm", "servo_factor", "servo_mean_weight",
                   "relaxation_length_m")
+# Each constant's index in that array, by name (module-level ints: numba compiles them in as literals).
+_MASS = CONSTANT_NAMES.index("mass_kg")
+_CF = CONSTANT_NAMES.index("cornering_stiffness_front_npr")
+_CR = CONSTANT_NAMES.index("cornering_stiffness_rear_npr")
+_LF = CONSTANT_NAMES.index("lf_m")
+_LR = CONSTANT_NAMES.index("lr_m")
+_JZ = CONSTANT_NAMES.index("yaw_inertia_kgm2")
+_DRAG_SLOPE = CONSTANT_NAMES.index("drag_slope_nspm")
+_SERVO_FACTOR = CONSTANT_NAMES.index("servo_factor")
+_SERVO_MEAN_WEIGHT = CONSTANT_NAMES.index("servo_mean_weight")
+_RELAXATION_LENGTH = CONSTANT_NAMES.index("relaxation_length_m")
 
 
 @kernel
@@ -67,9 +78,10 @@ def _prepare(z, lf, lr, i_df, four_wheel_steering, ts_s, sigma, work):
 def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, decays, constants,
           i_df, i_af, four_wheel_steering, ts_s, a, b):
     """a (n, nz, nz), b (n, nz, nu): the one-step Jacobians (entries not written stay 0)."""
-    m, cf, cr, lf, lr, jz, drag_k, servo, c, sigma = (constants[0], constants[1], constants[2], constants[3],
-                                                      constants[4], constants[5], constants[6], constants[7],
-                                                      constants[8], constants[9])
+    m, cf, cr, lf, lr, jz = (constants[_MASS], constants[_CF], constants[_CR], constants[_LF], constants[_LR],
+                             constants[_JZ])
+    drag_k, servo, c = constants[_DRAG_SLOPE], constants[_SERVO_FACTOR], constants[_SERVO_MEAN_WEIGHT]
+    sigma = constants[_RELAXATION_LENGTH]
     i_ar = i_af + 1
     a[...] = 0.0
     b[...] = 0.0
@@ -181,7 +193,8 @@ def lag_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, i_df: 
     batch, z2, u2 = flat_points(z, u)
     n = len(z2)
     work = np.empty((7, n))
-    _prepare(z2, constants[3], constants[4], i_df, four_wheel_steering, ts_s, constants[9], work)
+    _prepare(z2, constants[_LF], constants[_LR], i_df, four_wheel_steering, ts_s, constants[_RELAXATION_LENGTH],
+             work)
     angles, minus_x = work[0:3], work[6]
     sines, cosines = np.sin(angles), np.cos(angles)
     slip_directions = np.arctan2(work[3:5], work[5])
