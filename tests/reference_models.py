@@ -6,7 +6,7 @@ tyres and the road forces of eq 4.8-4.11, with the corrections of docs/design.md
 printed heading relation), the lag-aware dynamic bicycle (mpc.lag_model's module docstring)
 and the lag-aware kinematic bicycle (mpc.kinematic_lag's module docstring). One line per
 equation, and every Jacobian differentiated by hand: each model's partials are built as
-gradient rows (..., n_states + n_inputs) of its intermediate quantities (slip angles, tyre
+gradient rows (n, n_states + n_inputs) of its intermediate quantities (slip angles, tyre
 forces, the steady yaw rate), chained the way the equations chain, not entry by entry as the
 kernels fill them. Nothing here is a finite difference; the test module checks these
 Jacobians against central differences of this module's own f as well.
