@@ -1,6 +1,7 @@
 """The compiled kernels (mpc.compiled): their settings, and numpy's semantics where the
-arithmetic has no number to give. Their values are checked against finite differences in
-test_models, test_lag_model and test_kinematic_lag."""
+arithmetic has no number to give. Their values are checked against an independent numpy
+reference written from the equations in test_kernel_reference (tests/reference_models.py), and
+against finite differences in test_models, test_lag_model and test_kinematic_lag."""
 
 from __future__ import annotations
 
