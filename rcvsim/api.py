@@ -18,7 +18,8 @@ from mpc.params import VehicleParams
 from rcvsim.util.config import ScenarioError
 from rcvsim.loop.runner import RunResult, StepObserver
 from rcvsim.inputs.scenario import Scenario, load_scenario as _load_named, scenario_from_mapping
-from rcvsim.pipeline.session import World, build_world as _build_world, observer_finisher, prepare_run_dir, write_run
+from rcvsim.pipeline.run import write_outputs
+from rcvsim.pipeline.session import World, build_world as _build_world, prepare_run_dir
 
 # A controller: a built-in name ("dynamic-2ws", see `python -m rcvsim list`), a plug-in spec
 # ("pkg.mod:Name", "file.py:Name"), a class or factory taking the plug-in keywords, or an object
@@ -75,9 +76,7 @@ def write_run_dir(result: RunResult, run_dir: str | os.PathLike, *, world: World
     figures, and each observer's file, finished here); returns the names written. A non-empty
     directory is refused unless overwrite."""
     directory = prepare_run_dir(FilePath(run_dir), overwrite=overwrite)
-    written, _ = write_run(result, directory, scenario=world.scenario, controller=controller_name(world),
-                           plant=world.plant.name, seed=seed, path_xy=world.road.centreline.points_xy,
-                           before_metrics=[observer_finisher(o, result) for o in observers])
+    written, _ = write_outputs(result, directory, world=world, seed=seed, observers=observers)
     return written
 
 

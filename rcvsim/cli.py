@@ -461,10 +461,10 @@ def _cmd_run(args, *, pending: PendingSignal | None = None) -> int:
 def _run_with_signals(args, signals: RunSignals) -> int:
     """Start-up, run, write (rcvsim.util.signals says what a signal does in each phase)."""
     from rcvsim.loop.controllers import is_builtin
-    from rcvsim.util.out_lock import lock_out
     from rcvsim.util.progress import ProgressBar
     from rcvsim.inputs.scenario import load_scenario
-    from rcvsim.pipeline.session import build_world, default_run_dir, observer_finisher, prepare_run_dir, write_run
+    from rcvsim.pipeline.run import run_and_write
+    from rcvsim.pipeline.session import build_world, default_run_dir
 
     if args.seed is not None and args.seed < 0:
         raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
@@ -495,56 +495,29 @@ def _run_with_signals(args, signals: RunSignals) -> int:
     gc.freeze()
     if not builtin:
         controller = world.controller.name      # the plug-in's name, in files and the summary
-    observers: list = []
-    run_dir = out_lock = None
-    try:
-        run_dir = prepare_run_dir(args.out or default_run_dir(scenario, controller, plant),
-                                  overwrite=args.overwrite)
-        out_lock = lock_out(run_dir, what="run")
-        observers = _make_observers(args, world=world, run_dir=run_dir, controller=controller)
-        bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
+    bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
+
+    def before_run(observers) -> None:
         signals.checkpoint()
         signals.phase = signals.RUNNING
-    except BaseException:
-        signals.phase = signals.WRITING
-        world.close()
-        if out_lock is None:      # no directory, or another command's
-            raise
+        for warning in world.warnings:
+            print(f"warning: {warning}", file=sys.stderr)
         for observer in observers:
-            observer.abort()
-        _remove_if_empty(run_dir)
-        raise
-    for warning in world.warnings:
-        print(f"warning: {warning}", file=sys.stderr)
-    for observer in observers:
-        for note in getattr(observer, "startup_notes", ()):
-            print(f"note: {note}", file=sys.stderr, flush=True)
-    try:
-        result = world.run(seed=args.seed, progress=bar.update, observers=observers,
-                           stop_requested=signals.stop_requested)
-    except BaseException:
-        signals.phase = signals.WRITING
-        for observer in observers:
-            observer.abort()
-        _remove_if_empty(run_dir)
-        raise
-    finally:
+            for note in getattr(observer, "startup_notes", ()):
+                print(f"note: {note}", file=sys.stderr, flush=True)
+
+    def after_run() -> None:
         bar.close()
-    signals.phase = signals.WRITING
-    try:
-        written, warnings = write_run(result, run_dir, scenario=scenario, controller=controller, plant=plant,
-                                      seed=args.seed, path_xy=world.road.centreline.points_xy,
-                                      before_metrics=[observer_finisher(o, result) for o in observers])
-    except BaseException:
-        for observer in observers:
-            observer.abort()
-        raise
-    for observer in observers:
-        warnings.extend(getattr(observer, "warnings", ()))
-    clipping = getattr(world.controller, "clipping_summary", None)
-    if clipping is not None and clipping(len(result.trace)):
-        warnings.append(f"controller {controller}: {clipping(len(result.trace))}")
-    for warning in warnings:
+        signals.phase = signals.WRITING
+
+    run = run_and_write(world=world, run_dir=args.out or default_run_dir(scenario, controller, plant),
+                        overwrite=args.overwrite, seed=args.seed, controller=controller, lock=True,
+                        observers=lambda run_dir: _make_observers(args, world=world, run_dir=run_dir,
+                                                                  controller=controller),
+                        progress=bar.update, stop_requested=signals.stop_requested,
+                        before_run=before_run, after_run=after_run)
+    result, run_dir = run.result, run.run_dir
+    for warning in run.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if result.controller_error:
         # The plug-in's own traceback: the one-line reason in the summary says what, this says where.
@@ -552,20 +525,12 @@ def _run_with_signals(args, signals: RunSignals) -> int:
               f"(the car was braked to a stop; this traceback is also in {run_dir}/controller_error.txt)",
               file=sys.stderr)
     _print_summary(result.metrics, scenario=scenario, controller=controller, plant=plant)
-    print(f"  wrote {run_dir}/ ({', '.join(written)})")
+    print(f"  wrote {run_dir}/ ({', '.join(run.written)})")
     if signals.received is not None and result.status != "interrupted":
         name = signal.Signals(signals.received).name
         _error(f"interrupted by {name} after the run; its files are complete in {run_dir}/")
         return exit_code(signals.received)
     return EXIT_OK
-
-
-def _remove_if_empty(run_dir: FilePath) -> None:
-    try:
-        if run_dir.is_dir() and not any(run_dir.iterdir()):
-            run_dir.rmdir()
-    except OSError:
-        pass
 
 
 def friction_finding(m: dict, *, speed_mps: float, plant: str, controller: str = "dynamic-4ws") -> str:

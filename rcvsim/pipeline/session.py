@@ -340,22 +340,6 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
     return written, notes
 
 
-def observer_finisher(observer, result: RunResult) -> Callable[[], str | None]:
-    """A before-metrics writer (write_run) that closes one recorder (Rerun, video) and returns
-    the name it wrote."""
-    def finish() -> str | None:
-        try:
-            if type(observer).__name__ == "RerunRecorder":
-                target = observer.finish(result.trace, result.metrics)
-            else:
-                target = observer.finish()
-        except OSError as exc:   # os.replace names the destination second
-            target = exc.filename2 or exc.filename or type(observer).__name__
-            raise OutputError(f"{target}: not written ({exc.strerror or exc.__class__.__name__})") from None
-        return None if target is None else str(target)
-    return finish
-
-
 def _drawn(notes: list[str], name: str, draw: Callable[[], object]) -> bool:
     """Run a figure writer; a drawing failure becomes a note, a write failure stays an error.
     Numerical warnings while drawing (overflowing axis limits) are the failure's, not news."""

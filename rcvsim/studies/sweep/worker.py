@@ -55,19 +55,20 @@ def _simulate(combination, *, run_root: str | None) -> dict:
 
     from rcvsim.util.files import jsonable
     from rcvsim.inputs.scenario import load_scenario
-    from rcvsim.pipeline.session import build_world, prepare_run_dir, run_metrics, write_run
+    from rcvsim.pipeline.run import run_and_write
+    from rcvsim.pipeline.session import build_world, run_metrics
 
     scenario = load_scenario(combination.scenario, overrides=combination.overrides)
     world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
-    result = world.run(seed=combination.seed)
+    run_dir = None
     if run_root is not None:
         run_dir = Path(run_root) / f"{combination.index:06d}"
         if run_dir.is_symlink():   # the sweep owns --out: a link there must not send the run elsewhere
             run_dir.unlink()
-        run_dir = prepare_run_dir(run_dir, overwrite=True)
-        write_run(result, run_dir, scenario=scenario, controller=combination.controller,
-                  plant=combination.plant, seed=combination.seed, path_xy=world.road.centreline.points_xy)
-    return jsonable(run_metrics(result, scenario=scenario, controller=combination.controller,
+    # The spec's controller string names the row (a plug-in spec stays as written), as in the table.
+    run = run_and_write(world=world, run_dir=run_dir, overwrite=True, seed=combination.seed,
+                        controller=combination.controller)
+    return jsonable(run_metrics(run.result, scenario=scenario, controller=combination.controller,
                                 plant=combination.plant, seed=combination.seed))
 
 
