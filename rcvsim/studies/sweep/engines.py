@@ -14,7 +14,7 @@ import multiprocessing
 import os
 import signal
 import threading
-from typing import Callable, Sequence
+from typing import Callable, Hashable, Iterable, Protocol, Sequence
 
 from rcvsim.studies.sweep.spec import Combination
 from rcvsim.studies.sweep.worker import BLAS_ENV, init_worker, run_row
@@ -52,6 +52,63 @@ def run_rows(engine: str, combinations: Sequence[Combination], *, workers: int, 
         raise ValueError(f"engine: unknown {engine!r}; accepted: {', '.join(ENGINES)}")
 
 
+class _Backend(Protocol):
+    """What differs between the engines: how one item is submitted and waited for."""
+
+    def submit(self, item: Combination) -> Hashable:
+        """Start one item; returns its handle."""
+
+    def wait(self, handles: list) -> Iterable:
+        """The handles finished within POLL_S (maybe none)."""
+
+    def result(self, handle, item: Combination) -> dict:
+        """A finished item's row; EngineError when the engine lost it."""
+
+    def abandon(self, handles: list) -> None:
+        """Stop the running items (an interruption or a lost row ends the loop)."""
+
+
+def _drive(backend: _Backend, combinations: Sequence[Combination], *, workers: int, on_result: OnResult) -> None:
+    """The one engine loop: keep a few items per worker submitted (the rest wait here), hand
+    each finished row to on_result (several finished at once: in index order), and on any
+    exception (KeyboardInterrupt included) abandon what is still running."""
+    queue = list(reversed(combinations))
+    window = 2 * workers            # a few queued rows per worker; the rest wait in the parent
+    pending: dict = {}
+    try:
+        while queue or pending:
+            while queue and len(pending) < window:
+                combination = queue.pop()
+                pending[backend.submit(combination)] = combination
+            for handle in sorted(backend.wait(list(pending)), key=lambda h: pending[h].index):
+                on_result(backend.result(handle, pending.pop(handle)))
+    except BaseException:
+        backend.abandon(list(pending))
+        raise
+
+
+class _Pool:
+    def __init__(self, pool: futures.ProcessPoolExecutor, task: Task, run_root: str | None) -> None:
+        self._pool, self._task, self._run_root = pool, task, run_root
+
+    def submit(self, item: Combination) -> futures.Future:
+        return self._pool.submit(self._task, item, self._run_root)
+
+    def wait(self, handles: list) -> set:
+        return futures.wait(handles, timeout=POLL_S, return_when=futures.FIRST_COMPLETED)[0]
+
+    def result(self, handle: futures.Future, item: Combination) -> dict:
+        try:
+            return handle.result()
+        except futures.process.BrokenProcessPool:
+            raise EngineError(f"a worker process died while running row {item.index} "
+                              f"(killed, or out of memory)") from None
+
+    def abandon(self, handles: list) -> None:
+        _kill_workers()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
                run_root: str | None, task: Task) -> None:
     # spawn: a fresh interpreter per worker, so no lock or thread state of the parent (BLAS
@@ -59,27 +116,7 @@ def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: 
     pool = futures.ProcessPoolExecutor(max_workers=min(workers, len(combinations)),
                                        mp_context=multiprocessing.get_context("spawn"),
                                        initializer=init_worker, initargs=(os.getpid(),))
-    queue = list(reversed(combinations))
-    window = 2 * workers            # a few queued rows per worker; the rest wait in the parent
-    pending: dict[futures.Future, Combination] = {}
-    try:
-        while queue or pending:
-            while queue and len(pending) < window:
-                combination = queue.pop()
-                pending[pool.submit(task, combination, run_root)] = combination
-            done, _ = futures.wait(pending, timeout=POLL_S, return_when=futures.FIRST_COMPLETED)
-            for future in sorted(done, key=lambda f: pending[f].index):
-                combination = pending.pop(future)
-                try:
-                    row = future.result()
-                except futures.process.BrokenProcessPool:
-                    raise EngineError(f"a worker process died while running row {combination.index} "
-                                      f"(killed, or out of memory)") from None
-                on_result(row)
-    except BaseException:
-        _kill_workers()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
+    _drive(_Pool(pool, task, run_root), combinations, workers=workers, on_result=on_result)
     pool.shutdown(wait=True)
 
 
@@ -90,6 +127,28 @@ def _kill_workers() -> None:
         process.kill()
     for process in multiprocessing.active_children():
         process.join(timeout=5)
+
+
+class _Ray:
+    def __init__(self, ray, task: Task, run_root: str | None) -> None:
+        self._ray, self._run_root = ray, run_root
+        self._remote = ray.remote(num_cpus=1, max_retries=0)(task)
+
+    def submit(self, item: Combination):
+        return self._remote.remote(item, self._run_root)
+
+    def wait(self, handles: list) -> list:
+        return self._ray.wait(handles, num_returns=1, timeout=POLL_S)[0]
+
+    def result(self, handle, item: Combination) -> dict:
+        try:
+            return self._ray.get(handle)
+        except self._ray.exceptions.RayError as exc:
+            raise EngineError(f"Ray lost row {item.index} ({type(exc).__name__})") from None
+
+    def abandon(self, handles: list) -> None:
+        for ref in handles:
+            self._ray.cancel(ref, force=True)
 
 
 def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
@@ -116,26 +175,7 @@ def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: On
             for sig, handler in handlers.items():
                 if handler is not None:
                     signal.signal(sig, handler)
-    remote = ray.remote(num_cpus=1, max_retries=0)(task)
-    queue = list(reversed(combinations))
-    window = 2 * workers
-    pending: dict = {}
     try:
-        while queue or pending:
-            while queue and len(pending) < window:
-                combination = queue.pop()
-                pending[remote.remote(combination, run_root)] = combination
-            done, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_S)
-            for ref in done:
-                combination = pending.pop(ref)
-                try:
-                    row = ray.get(ref)
-                except ray.exceptions.RayError as exc:
-                    raise EngineError(f"Ray lost row {combination.index} ({type(exc).__name__})") from None
-                on_result(row)
-    except BaseException:
-        for ref in pending:
-            ray.cancel(ref, force=True)
-        raise
+        _drive(_Ray(ray, task, run_root), combinations, workers=workers, on_result=on_result)
     finally:
         ray.shutdown()
