@@ -1,4 +1,5 @@
-"""One run from names to files: build the world, run the loop, write the run directory."""
+"""One run from names to files: build the world, run the loop, write the run directory
+(rcvsim.pipeline.run.run_and_write puts these steps in their one order)."""
 
 from __future__ import annotations
 
