@@ -1,4 +1,5 @@
-"""One run from names to files: build the world, run the loop, write the run directory."""
+"""One run from names to files: build the world, run the loop, write the run directory
+(rcvsim.pipeline.run.run_and_write puts these steps in their one order)."""
 
 from __future__ import annotations
 
@@ -338,22 +339,6 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
     write_json_atomic(run_dir / "metrics.json", jsonable(metrics))
     written.insert(0, "metrics.json")
     return written, notes
-
-
-def observer_finisher(observer, result: RunResult) -> Callable[[], str | None]:
-    """A before-metrics writer (write_run) that closes one recorder (Rerun, video) and returns
-    the name it wrote."""
-    def finish() -> str | None:
-        try:
-            if type(observer).__name__ == "RerunRecorder":
-                target = observer.finish(result.trace, result.metrics)
-            else:
-                target = observer.finish()
-        except OSError as exc:   # os.replace names the destination second
-            target = exc.filename2 or exc.filename or type(observer).__name__
-            raise OutputError(f"{target}: not written ({exc.strerror or exc.__class__.__name__})") from None
-        return None if target is None else str(target)
-    return finish
 
 
 def _drawn(notes: list[str], name: str, draw: Callable[[], object]) -> bool:
