@@ -6,8 +6,9 @@ Importing this module registers `rcvsim/PathFollowing-v0`:
     env = gymnasium.make("rcvsim/PathFollowing-v0", scenario="sturn", plant="mujoco")
 
 It drives the World that `rcvsim.run` builds (same path, road, speed profile, plant) through
-the runner's own ClosedLoop (same sensors, dead time, trace, end conditions), so an episode is
-a run: the agent's action takes the place of the controller's step.
+the runner's own ClosedLoop: each env.step is one ClosedLoop.period, the period `rcvsim.run`
+repeats (same sensors, dead time, trace, end conditions), so an episode is a run: the agent's
+action takes the place of the controller's step.
 
 Action (physical units, float32 Box within the vehicle's limits): [ax_mps2, steer_front_rad]
 (steering="2ws") or [ax_mps2, steer_front_rad, steer_rear_rad] ("4ws"); |ax| <= the scenario's
@@ -158,9 +159,9 @@ class PathFollowingEnv(gymnasium.Env):
         self._controller.reset()
         self._last_steer_rad = 0.0
         self._spin_rad = 0.0
-        self._loop.start()
-        self._ended = self._loop.check_end()
-        self._loop.measure()
+        self._ended = self._loop.begin()
+        if self._ended:
+            self._loop.measure()   # the observation (the run itself ends unmeasured)
         return self._observe(), self._info()
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -172,22 +173,20 @@ class PathFollowingEnv(gymnasium.Env):
         loop = self._loop
         self._port.command = Command(ax_mps2=float(a[0]), steer_front_rad=float(a[1]),
                                      steer_rear_rad=float(a[2]) if len(a) > 2 else 0.0)
-        step = self._controller.step(loop.measured, time_s=loop.time_s)
         s_before = loop.projection.s_m
-        terminated = truncated = False
-        if loop.apply(step):
-            terminated = True
-        elif loop.k >= loop.max_steps:
-            loop.time_limit_reached()
-            truncated = True
+        # The run's own period, with the plug-in contract around the port as its controller.
+        self._ended = loop.period(self._controller)
+        step = loop.last_step
+        # Only the time limit ends a run `timeout` (every other end sets its own status).
+        truncated = self._ended and loop.status == "timeout"
+        terminated = self._ended and not truncated
+        if self._ended:
             true = loop.observation.state
-            if math.isfinite(true.x_m) and math.isfinite(true.y_m):   # (the runner stops here unprojected)
+            # The run ends unprojected at its time limit and unmeasured at any end.
+            if truncated and math.isfinite(true.x_m) and math.isfinite(true.y_m):
                 loop.projection = loop.path.project(true.x_m, true.y_m, hint_index=loop.projection.index)
-        else:
-            terminated = loop.check_end()
-        self._ended = terminated or truncated
+            loop.measure()
         self._spin_rad += loop.observation.state.vx_mps * self._ts_s / self.world.params.wheel_radius_m
-        loop.measure()
         reward = self._reward(progress_m=loop.projection.s_m - s_before,
                               steer_change_rad=step.command.steer_front_rad - self._last_steer_rad)
         self._last_steer_rad = step.command.steer_front_rad

@@ -67,19 +67,37 @@ class RunResult:
 
 
 class ClosedLoop:
-    """The loop's state between control periods, one step at a time: run_closed_loop drives it
-    with a controller, rcvsim.gym with an agent's actions. Per period: `check_end()` (the
-    plant's status, the end of the path, the user), `measure()`, the controller's step,
-    `apply(step)` (trace row, observers, safe stop, the command held on the plant)."""
+    """The loop's state between control periods, one period at a time: `begin()`, then
+    `period(controller)` until one returns True. run_closed_loop drives it with the scenario's
+    controller, rcvsim.gym with a plug-in wrapper whose step returns the agent's action; both
+    call the same two methods, so an episode is a run.
+
+    A period (`period`): the controller's step on the measured state (timed against the
+    scenario's controller_deadline), `apply(step)` (trace row, observers, stall and safe-stop
+    checks, the command held on the plant through the dead time), then the next period's
+    `check_end()` (the plant's status, the end of the path, the user) and `measure()`; after
+    max_steps periods the time limit. progress (the fraction of the path, of the period's start)
+    is reported after each period whose apply did not end the run; stop_requested is polled
+    before each period."""
 
     def __init__(self, *, scenario: Scenario, plant: Plant, road: Road, params: VehicleParams, ts_s: float,
-                 seed: int | None = None, observers: tuple[StepObserver, ...] = ()) -> None:
+                 seed: int | None = None, observers: tuple[StepObserver, ...] = (),
+                 progress: Callable[[float], None] | None = None,
+                 stop_requested: Callable[[], bool] | None = None) -> None:
         self.scenario = scenario
         self.plant = plant
         self.path: Path = road.centreline
         self.params = params
         self.ts_s = ts_s
         self.observers = observers
+        self._report_progress = progress
+        self._stop_requested = stop_requested
+        deadline = scenario.controller_deadline
+        self.budget_s = deadline.budget_s(ts_s) if deadline.enabled else math.inf
+        # The controller's steps: how many, how many over budget_s, the slowest [s].
+        self.steps = self.deadline_misses = 0
+        self.worst_step_s = 0.0
+        self.last_step: ControllerStep | None = None
         self.max_steps = int(math.ceil(scenario.duration_s / ts_s))
         rng = np.random.default_rng(scenario.seed if seed is None else seed)
         self.sensors = Sensors(scenario.noise, rng=rng, ts_s=ts_s)
@@ -108,10 +126,40 @@ class ClosedLoop:
     def time_s(self) -> float:
         return self.k * self.ts_s
 
-    def start(self) -> None:
+    def begin(self) -> bool:
+        """The plant at the scenario's start pose, projected and measured; True (status and
+        reason set) if the run ends before its first period."""
         self.observation = self.plant.reset(initial_state=start_state(self.scenario, self.path))
+        if self.check_end():
+            return True
+        self.measure()
+        return False
 
-    def check_end(self, stop_requested: Callable[[], bool] | None = None) -> bool:
+    def period(self, controller: Controller) -> bool:
+        """One control period from the measured state (the class docstring); True when the run
+        has ended (status and reason set). The step taken is `last_step`."""
+        s_m = self.projection.s_m
+        # Wall-clock time of the step as the loop sees it (a plug-in's includes the pipe).
+        started = time.perf_counter()
+        step = controller.step(self.measured, time_s=self.time_s)
+        took_s = time.perf_counter() - started
+        self.steps += 1
+        self.worst_step_s = max(self.worst_step_s, took_s)
+        self.deadline_misses += took_s > self.budget_s
+        self.last_step = step
+        if self.apply(step):
+            return True
+        if self._report_progress is not None:
+            self._report_progress(min(s_m / self.path.length_m, 1.0))
+        if self.k >= self.max_steps:
+            self._time_limit_reached()
+            return True
+        if self.check_end():
+            return True
+        self.measure()
+        return False
+
+    def check_end(self) -> bool:
         """Project the true state on the path; True (status and reason set) if the run ends here."""
         observation = self.observation
         true = observation.state
@@ -125,7 +173,7 @@ class ClosedLoop:
         if self._stop_from_vx_mps is None and projection.s_m >= self.path.length_m - END_TOLERANCE_M:
             self.status, self.reason = "completed", "reached the end of the path"
             return True
-        if stop_requested is not None and stop_requested():
+        if self._stop_requested is not None and self._stop_requested():
             self.status, self.reason = "interrupted", "interrupted by the user"
             return True
         return False
@@ -227,7 +275,7 @@ class ClosedLoop:
                        f"(t = {t:.1f} s): the reference asks at least {lowest_ref:.1f} m/s, the car {motion}")
         return True
 
-    def time_limit_reached(self) -> None:
+    def _time_limit_reached(self) -> None:
         """The loop ran max_steps periods: status timeout (with the safe stop's reason, if any)."""
         if self.failure_reason:
             self.reason += f" while braking to a stop ({self.failure_reason})"
@@ -253,39 +301,21 @@ def run_closed_loop(*, scenario: Scenario, controller: Controller, plant: Plant,
     signal handlers set it instead of raising, so no interrupt can land outside the loop).
     """
     loop = ClosedLoop(scenario=scenario, plant=plant, road=road, params=params, ts_s=controller.config.ts_s,
-                      seed=seed, observers=observers)
-    deadline = scenario.controller_deadline
-    budget_s = deadline.budget_s(loop.ts_s) if deadline.enabled else math.inf
-    misses, worst_s, steps = 0, 0.0, 0
+                      seed=seed, observers=observers, progress=progress, stop_requested=stop_requested)
     blas = single_threaded_blas()   # restored when the loop ends, however it ends
     wall_start = time.perf_counter()
     try:
         controller.reset()
-        loop.start()
-        for _ in range(loop.max_steps):
-            if loop.check_end(stop_requested):
-                break
-            measured = loop.measure()
-            # Wall-clock time of the step as the loop sees it (a plug-in's includes the pipe).
-            started = time.perf_counter()
-            step = controller.step(measured, time_s=loop.time_s)
-            took_s = time.perf_counter() - started
-            steps += 1
-            worst_s = max(worst_s, took_s)
-            misses += took_s > budget_s
-            if loop.apply(step):
-                break
-            if progress is not None:
-                progress(min(loop.projection.s_m / loop.path.length_m, 1.0))
-        else:
-            loop.time_limit_reached()
+        ended = loop.begin()
+        while not ended:
+            ended = loop.period(controller)
     except (KeyboardInterrupt, StepInterrupted):
         loop.status, loop.reason = "interrupted", "interrupted by the user"
     finally:
         blas.restore_original_limits()
     metrics = loop.metrics(wall_time_s=time.perf_counter() - wall_start)
-    metrics.update(deadline_metrics(enabled=deadline.enabled, budget_s=budget_s, misses=misses,
-                                    worst_s=worst_s if steps else None,
+    metrics.update(deadline_metrics(enabled=scenario.controller_deadline.enabled, budget_s=loop.budget_s,
+                                    misses=loop.deadline_misses, worst_s=loop.worst_step_s if loop.steps else None,
                                     hard_limit_s=getattr(getattr(controller, "inner", None), "hard_limit_s", None)))
     return RunResult(trace=loop.trace, metrics=metrics, status=loop.status, status_reason=loop.reason,
                      controller_error=getattr(controller, "failure_traceback", ""))
