@@ -52,7 +52,10 @@ def clip_to_limits(u: np.ndarray, *, u_prev: np.ndarray, u_max: np.ndarray,
     """Clip u to |u| <= u_max and |u - u_prev| <= rate_max_per_step, elementwise (nu,).
 
     np.minimum(np.maximum(u, lo), hi) with lo = max(-u_max, u_prev - rate), hi = min(u_max,
-    u_prev + rate), to the bit, in one compiled call (mpc.compiled).
+    u_prev + rate), to the bit, in one compiled call (mpc.compiled). The one command clipper:
+    the MPC, the baselines and the plug-in wrapper (rcvsim.loop.plugins, through which the
+    Gymnasium env's actions pass) hold their commands to the limits with it; an infinite rate
+    limits the angle alone.
     """
     out = np.empty(len(u))
     _clipped(np.asarray(u, dtype=float), np.asarray(u_prev, dtype=float), np.asarray(u_max, dtype=float),
@@ -579,9 +582,6 @@ class MpcController:
             return -math.inf
         return -max(measured.vx_mps, 0.0) / self._config.ts_s
 
-    def _clip(self, u: np.ndarray) -> np.ndarray:
-        return clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
-
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()
         cfg = self._config
@@ -671,7 +671,7 @@ class MpcController:
         if cfg.stop_hold_speed_mps is not None and abs(measured.vx_mps) < cfg.stop_hold_speed_mps:
             u = u.copy()
             u[1:] = self._u_prev[1:]
-        u = self._clip(u)
+        u = clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
         if not self._failure_reason:   # a safe stop brakes within the rate limits and ends at rest
             u[0] = max(u[0], self._no_reverse_floor(measured,
                                                     reference_speed_mps=float(ref.states[0, self._vx_column])))
@@ -683,7 +683,9 @@ class MpcController:
         if cfg.steer_offset_time_constant_s is not None:
             self._estimate_steer_offset(raw_measured, ref)
             # The MPC plans the wheels' angle; the servo is sent that less the offset.
-            steer_front = min(max(steer_front - self._steer_offset_rad, -float(self._u_max[1])), float(self._u_max[1]))
+            # Held to the angle limit only: the rate limit bound the planned angle above.
+            steer_front = float(clip_to_limits(np.array([steer_front - self._steer_offset_rad]), u_prev=np.zeros(1),
+                                               u_max=self._u_max[1:2], rate_max_per_step=np.array([math.inf]))[0])
             self._last_sent_front_rad = steer_front
         command = Command(ax_mps2=float(u[0]), steer_front_rad=steer_front,
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)

@@ -39,8 +39,9 @@ import math
 import time
 from typing import Any, Callable
 
+import numpy as np
 
-from mpc.controller import STOPPING_STATUS, ControllerStep
+from mpc.controller import STOPPING_STATUS, ControllerStep, clip_to_limits
 from mpc.params import VehicleParams
 from mpc.reference import ReferencePath
 from mpc.types import Command, VehicleState
@@ -103,10 +104,10 @@ class PluginController:
         self.inner = inner
         self.name = name
         self._config = config
-        self._u_max = (config.ax_max_mps2, config.steer_max_rad, config.steer_max_rad)
+        self._u_max = np.array([config.ax_max_mps2, config.steer_max_rad, config.steer_max_rad], dtype=float)
         # ax has no rate limit of the vehicle's; only the steering's slew is physical.
-        self._rate_max_step = (math.inf, config.steer_rate_max_radps * config.ts_s,
-                               config.steer_rate_max_radps * config.ts_s)
+        self._rate_max_step = np.array([math.inf, config.steer_rate_max_radps * config.ts_s,
+                                        config.steer_rate_max_radps * config.ts_s])
         self._u_prev = (0.0, 0.0, 0.0)
         self._failure = ""
         # A failure no reset clears (the plug-in's process is gone): set by probe or a call.
@@ -207,11 +208,12 @@ class PluginController:
         met = set()
         if clipped[0] != u[0]:
             met.add("ax")
+        angle_limited = clip_to_limits(np.array(u), u_prev=np.zeros(3), u_max=self._u_max,
+                                       rate_max_per_step=np.full(3, math.inf))
         for k in (1, 2):
-            angle_limited = min(max(u[k], -self._u_max[k]), self._u_max[k])
-            if angle_limited != u[k]:
+            if angle_limited[k] != u[k]:
                 met.add("steering angle")
-            if clipped[k] != angle_limited:
+            if clipped[k] != angle_limited[k]:
                 met.add("steering rate")
         for limit in met:
             self.clip_counts[limit] += 1
@@ -227,16 +229,16 @@ class PluginController:
         return f"{self.clipped_steps} of {steps} commands clipped to the vehicle's limits: {met}"
 
     def _clip(self, u: tuple[float, float, float]) -> tuple[float, ...]:
-        """mpc.controller.clip_to_limits on floats against the previous command: this runs every
-        period of every env step (rcvsim.gym)."""
-        return tuple(min(max(value, -limit, prev - rate), limit, prev + rate)
-                     for value, prev, limit, rate in zip(u, self._u_prev, self._u_max, self._rate_max_step))
+        """u (ax, front, rear) held to the limits against the previous command, by the one
+        clipper the MPC and the baselines use (mpc.controller.clip_to_limits), as floats."""
+        clipped = clip_to_limits(np.array(u, dtype=float), u_prev=np.array(self._u_prev, dtype=float),
+                                 u_max=self._u_max, rate_max_per_step=self._rate_max_step)
+        return tuple(float(v) for v in clipped)
 
     def _braking(self, start: float) -> ControllerStep:
         u = self._clip((-float(self._config.ax_max_mps2), self._u_prev[1], self._u_prev[2]))
-        self._u_prev = tuple(float(v) for v in u)
-        return ControllerStep(command=Command(ax_mps2=float(u[0]), steer_front_rad=float(u[1]),
-                                              steer_rear_rad=float(u[2])),
+        self._u_prev = u
+        return ControllerStep(command=Command(ax_mps2=u[0], steer_front_rad=u[1], steer_rear_rad=u[2]),
                               solver_status=STOPPING_STATUS, solve_time_s=0.0,
                               step_time_s=time.perf_counter() - start, stopping=True,
                               failure_reason=self._failure)
