@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from mpc.controller import ConfigError, ControllerStep, check_positive_fields, clip_to_limits
+from mpc.controller import ConfigError, ControllerStep, MpcConfig, check_positive_fields, clip_to_limits
 from mpc.params import VehicleParams
 from mpc.reference import PathCursor, ReferencePath
 from mpc.types import Command, VehicleState
@@ -35,19 +35,20 @@ class BaselineConfig:
 
     lookahead_time_s, lookahead_min_m: pure pursuit's look-ahead; stanley_gain,
     stanley_softening_mps: Stanley's cross-track gain and low-speed softening; speed_gain_1ps:
-    ax = speed_gain (v_ref - vx).
+    ax = speed_gain (v_ref - vx). The period and the limits default to the MPC's (MpcConfig's
+    fields' defaults).
     """
 
-    ts_s: float = 0.03
+    ts_s: float = MpcConfig.ts_s
     lookahead_time_s: float = 0.8
     lookahead_min_m: float = 4.0
     stanley_gain: float = 1.0
     stanley_softening_mps: float = 1.0
     speed_gain_1ps: float = 1.0
-    ax_max_mps2: float = 2.45
-    ax_rate_max_mps3: float = 0.9
-    steer_max_rad: float = 0.24
-    steer_rate_max_radps: float = 0.8
+    ax_max_mps2: float = MpcConfig.ax_max_mps2
+    ax_rate_max_mps3: float = MpcConfig.ax_rate_max_mps3
+    steer_max_rad: float = MpcConfig.steer_max_rad
+    steer_rate_max_radps: float = MpcConfig.steer_rate_max_radps
 
     def __post_init__(self) -> None:
         check_positive_fields(self, [field.name for field in dataclasses.fields(self)])

@@ -146,7 +146,7 @@ def parse_channels(noise: Fields, *, enabled: bool) -> ChannelSpec:
         outages_s=_outages(g.raw("outage", []), where=g.at("outage")))
     imu = _imu(noise)
     w = noise.section("wheels", accepted=_WHEEL_KEYS, default={})
-    wheels = WheelSpeedSpec(speed_sigma_mps=w.number("speed_sigma_mps", WheelSpeedSpec().speed_sigma_mps,
+    wheels = WheelSpeedSpec(speed_sigma_mps=w.number("speed_sigma_mps", WheelSpeedSpec.speed_sigma_mps,
                                                      minimum=0.0))
     return ChannelSpec(enabled=enabled, gnss=gnss, imu=imu, wheels=wheels)
 
@@ -156,7 +156,7 @@ def _imu(noise: Fields) -> ImuSpec:
     if isinstance(raw, str):
         raw = {"model": raw}   # `imu: real`
     i = Fields(raw, noise.at("imu"), accepted=_IMU_KEYS)
-    kind = i.string("model", "ideal", choices=IMU_MODELS)
+    kind = i.string("model", ImuSpec.model, choices=IMU_MODELS)
     defaults = REAL_IMU if kind == "real" else ImuSpec()
     values = {key: i.number(key, getattr(defaults, key), minimum=0.0) for key in _IMU_NUMBER_KEYS}
     lever = i.numbers("lever_arm_m", defaults.lever_arm_m)

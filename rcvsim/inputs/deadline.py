@@ -40,9 +40,11 @@ class DeadlineSpec:
 def parse_deadline(fields: Fields, *, ts_s: float) -> DeadlineSpec:
     """The validated `controller_deadline:` section (fields: its Fields, {} when absent)."""
     spec = DeadlineSpec(
-        enabled=fields.boolean("enabled", True),
-        budget_periods=fields.number("budget_periods", 1.0, positive=True, maximum=BUDGET_PERIODS_MAX),
-        hard_limit_s=fields.number("hard_limit_s", 10.0, positive=True, maximum=HARD_LIMIT_MAX_S))
+        enabled=fields.boolean("enabled", DeadlineSpec.enabled),
+        budget_periods=fields.number("budget_periods", DeadlineSpec.budget_periods, positive=True,
+                                     maximum=BUDGET_PERIODS_MAX),
+        hard_limit_s=fields.number("hard_limit_s", DeadlineSpec.hard_limit_s, positive=True,
+                                   maximum=HARD_LIMIT_MAX_S))
     if spec.hard_limit_s < spec.budget_s(ts_s):
         raise ScenarioError(f"{fields.at('hard_limit_s')}: must be at least the budget (budget_periods x mpc.ts_s "
                             f"= {spec.budget_s(ts_s):g} s), got {spec.hard_limit_s:g}")

@@ -20,7 +20,7 @@ from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX,
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.schedule import ScheduleError, schedule_from_mapping
-from mpc.solvers import DEFAULT_SOLVER, SOLVERS, OsqpSettings
+from mpc.solvers import SOLVERS
 from rcvsim.inputs.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.inputs.bounds import check_scenario_bounds
@@ -29,6 +29,7 @@ from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, 
 from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
 from rcvsim.paths.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
 from rcvsim.paths.speed_profile import KINDS as SPEED_PROFILE_KINDS, SpeedProfileSpec
+from rcvsim.road.road import Road
 from rcvsim.util.locations import ASSETS_DIR, SCENARIO_DIR
 
 # Default tunings of the four MPCs, used where a scenario gives none (see the file's notes).
@@ -63,6 +64,8 @@ THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.01
 THESIS_RTK_M = 0.025
 # Sensor latency and actuation dead time: a car's are 0.02-0.2 s; a value beyond 1 s is a typo.
 DELAY_MAX_S = 1.0
+# Each channel's sensor latency unless the scenario states one (NoiseSpec and its parser).
+NO_LATENCY_S = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +79,8 @@ class NoiseSpec:
     enabled: bool = False
     sigma: Mapping[str, float] = dataclasses.field(default_factory=lambda: dict(THESIS_NOISE_SIGMA))
     rtk_m: float = THESIS_RTK_M
-    latency_s: Mapping[str, float] = dataclasses.field(default_factory=lambda: dict.fromkeys(THESIS_NOISE_SIGMA, 0.0))
+    latency_s: Mapping[str, float] = dataclasses.field(
+        default_factory=lambda: dict.fromkeys(THESIS_NOISE_SIGMA, NO_LATENCY_S))
     actuation_delay_s: float = 0.0
     # The car's channels that `estimator: ekf` fuses (rcvsim.estimation.config); unused otherwise.
     channels: ChannelSpec = ChannelSpec()
@@ -108,9 +112,11 @@ class PathSpec:
 
 @dataclasses.dataclass(frozen=True)
 class RoadSpec:
-    width_m: float = 7.0
-    shoulder_m: float = 1.5
-    friction: float = 0.9
+    """The scenario's `road:` section; its defaults are rcvsim.road.road.Road's."""
+
+    width_m: float = Road.width_m
+    shoulder_m: float = Road.shoulder_m
+    friction: float = Road.friction
 
 
 @dataclasses.dataclass(frozen=True)
@@ -343,34 +349,38 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
             raise ScenarioError("surface.type: opendrive needs path.opendrive (the surface comes from the file)")
         Fields(surface, "surface", accepted=("type",))
     road_f = top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={})
-    road = RoadSpec(width_m=road_f.number("width_m", 7.0, positive=True),
-                    shoulder_m=road_f.number("shoulder_m", 1.5, minimum=0.0),
-                    friction=road_f.number("friction", 0.9, positive=True))
+    # Every default below is its dataclass's own (RoadSpec.width_m is the field's default), so
+    # each is stated once, where the field is.
+    road = RoadSpec(width_m=road_f.number("width_m", RoadSpec.width_m, positive=True),
+                    shoulder_m=road_f.number("shoulder_m", RoadSpec.shoulder_m, minimum=0.0),
+                    friction=road_f.number("friction", RoadSpec.friction, positive=True))
     speed = top.number("speed_mps", positive=True)
     seed = top.integer("seed", 0, minimum=0)
-    noise = _parse_noise(top.raw("noise", {"enabled": False}))
+    noise = _parse_noise(top.raw("noise", {}))
     duration = top.number("duration_s", 120.0, positive=True)
     equations = top.string("equations", "corrected", choices=("corrected", "printed"))
     start = top.section("start", accepted=("lateral_offset_m", "heading_offset_rad"), default={})
     mpc_f = top.section("mpc", accepted=_MPC_KEYS, default={})
     common = {
-        "ts_s": mpc_f.number("ts_s", 0.03, positive=True),
-        "hp": mpc_f.integer("hp", 24, minimum=1),
-        "ax_max_mps2": mpc_f.number("ax_max_mps2", 2.45, positive=True),
-        "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", 0.9, positive=True),
-        "steer_max_rad": mpc_f.number("steer_max_rad", 0.24, positive=True),
-        "solver": mpc_f.string("solver", DEFAULT_SOLVER, choices=SOLVERS),
-        "osqp_eps": mpc_f.number("osqp_eps", OsqpSettings.eps_abs, minimum=OSQP_EPS_MIN, maximum=OSQP_EPS_MAX),
-        "osqp_polish": mpc_f.boolean("osqp_polish", OsqpSettings.polishing),
-        "rear_steer_reference": mpc_f.string("rear_steer_reference", "zero",
+        "ts_s": mpc_f.number("ts_s", MpcConfig.ts_s, positive=True),
+        "hp": mpc_f.integer("hp", MpcConfig.hp, minimum=1),
+        "ax_max_mps2": mpc_f.number("ax_max_mps2", MpcConfig.ax_max_mps2, positive=True),
+        "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", MpcConfig.ax_rate_max_mps3, positive=True),
+        "steer_max_rad": mpc_f.number("steer_max_rad", MpcConfig.steer_max_rad, positive=True),
+        "solver": mpc_f.string("solver", MpcConfig.solver, choices=SOLVERS),
+        "osqp_eps": mpc_f.number("osqp_eps", MpcConfig.osqp_eps, minimum=OSQP_EPS_MIN, maximum=OSQP_EPS_MAX),
+        "osqp_polish": mpc_f.boolean("osqp_polish", MpcConfig.osqp_polish),
+        "rear_steer_reference": mpc_f.string("rear_steer_reference", MpcConfig.rear_steer_reference,
                                              choices=("zero", "counter_phase")),
-        "reference_differences": mpc_f.string("reference_differences", "horizon", choices=DIFFERENCES),
+        "reference_differences": mpc_f.string("reference_differences", MpcConfig.reference_differences,
+                                              choices=DIFFERENCES),
         # The thesis's scenarios (scenarios/*.yaml) say "thesis", so the reproduction keeps eq 4.7.
-        "reference_step": mpc_f.string("reference_step", "interpolated", choices=REFERENCE_STEPS),
-        "kinematic_point": mpc_f.string("kinematic_point", "cog", choices=KINEMATIC_POINTS),
-        "delay_compensation": mpc_f.string("delay_compensation", "none", choices=DELAY_COMPENSATIONS),
+        "reference_step": mpc_f.string("reference_step", MpcConfig.reference_step, choices=REFERENCE_STEPS),
+        "kinematic_point": mpc_f.string("kinematic_point", MpcConfig.kinematic_point, choices=KINEMATIC_POINTS),
+        "delay_compensation": mpc_f.string("delay_compensation", MpcConfig.delay_compensation,
+                                           choices=DELAY_COMPENSATIONS),
         # "none" everywhere by default: the thesis's scenarios must not move (README).
-        "actuator_model": mpc_f.string("actuator_model", "none", choices=ACTUATOR_MODELS),
+        "actuator_model": mpc_f.string("actuator_model", MpcConfig.actuator_model, choices=ACTUATOR_MODELS),
     }
     common["compensated_delay_s"] = _compensated_delay_s(common["delay_compensation"], noise,
                                                          where=mpc_f.at("delay_compensation"))
@@ -379,7 +389,7 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         # The identified dead time is the car's: the MPC predicts through it too (model_file's docstring).
         common["compensated_delay_s"] += vehicle_model.dead_time_front_s
     # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
-    common["hc"] = mpc_f.integer("hc", min(19, common["hp"]), minimum=1)
+    common["hc"] = mpc_f.integer("hc", min(MpcConfig.hc, common["hp"]), minimum=1)
     if common["hc"] > common["hp"]:
         raise ScenarioError(f"mpc.hc: must satisfy 1 <= hc <= hp ({common['hp']}), got {common['hc']}")
     # Failed QP steps in a row before the MPC brakes to a stop; default hc (its plan runs out).
@@ -440,7 +450,7 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         plant_options[plant_name] = dict(options)
     default_controller = next(iter(scenario_tunings), DEFAULT_CONTROLLER)
     speed_profile = _parse_speed_profile(top.section("speed_profile", accepted=_SPEED_PROFILE_KEYS, default={}))
-    estimator = parse_estimator(top.raw("estimator", "none"))
+    estimator = parse_estimator(top.raw("estimator", Scenario.estimator))
     if estimator != "none" and any(v > 0.0 for v in noise.latency_s.values()):
         raise ScenarioError(f"noise.latency_s: not used with estimator: {estimator} (its GNSS has "
                             f"noise.gnss.latency_s); leave it 0")
@@ -556,7 +566,7 @@ def default_tunings() -> dict[str, Mapping[str, Any]]:
 
 
 def _parse_speed_profile(f: Fields) -> SpeedProfileSpec:
-    kind = f.string("kind", "constant", choices=SPEED_PROFILE_KINDS)
+    kind = f.string("kind", SpeedProfileSpec.kind, choices=SPEED_PROFILE_KINDS)
     limits = {key: f.number(key, positive=True, maximum=50.0) if f.has(key) else None
               for key in _SPEED_PROFILE_KEYS[1:]}
     if kind == "constant" and any(v is not None for v in limits.values()):
@@ -614,17 +624,18 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
     c = f.section("csv", accepted=_CSV_KEYS)
     csv_file = _data_file(c, source)
     try:
-        columns = CsvColumns.parse(c.raw("columns", "xy"), where=c.at("columns"))
+        columns = (CsvColumns.parse(c.raw("columns"), where=c.at("columns")) if c.has("columns")
+                   else PathSpec.csv_columns)
     except CsvPathError as exc:
         raise ScenarioError(str(exc)) from None
-    conditioning = c.string("conditioning", "spline", choices=CONDITIONINGS)
+    conditioning = c.string("conditioning", PathSpec.csv_conditioning, choices=CONDITIONINGS)
     if conditioning == "spline" and c.has("heading_window"):
         raise ScenarioError("path.csv.heading_window: only used with conditioning: thesis "
                             "(the spline fit takes its smoothing from noise_m)")
     if conditioning == "thesis" and (c.has("noise_m") or c.has("closed")):
         given = "noise_m" if c.has("noise_m") else "closed"
         raise ScenarioError(f"path.csv.{given}: only used with conditioning: spline")
-    window = c.integer("heading_window", 1, minimum=1)
+    window = c.integer("heading_window", PathSpec.heading_window, minimum=1)
     if window % 2 == 0:
         raise ScenarioError(f"path.csv.heading_window: must be odd, got {window}")
     closed_text = c.raw("closed", "auto")
@@ -639,7 +650,7 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
 def _csv_noise(c: Fields) -> float | str:
     """path.csv.noise_m: auto (the default: estimated from the recording) or a stated noise std
     per coordinate in (0, 5] m."""
-    if c.raw("noise_m", "auto") == "auto":
+    if c.raw("noise_m", PathSpec.csv_noise_m) == "auto":
         return "auto"
     if isinstance(c.raw("noise_m"), str):
         raise ScenarioError(f"{c.at('noise_m')}: expected auto or a number of metres, got {shown(c.raw('noise_m'))}")
@@ -676,18 +687,19 @@ def _parse_noise(raw: Any) -> NoiseSpec:
     sigma_raw = f.raw("sigma", {})
     s = Fields(sigma_raw, "noise.sigma", accepted=tuple(THESIS_NOISE_SIGMA))
     sigma = {k: s.number(k, v, minimum=0.0) for k, v in THESIS_NOISE_SIGMA.items()}
-    latency_raw = f.raw("latency_s", 0.0)
+    latency_raw = f.raw("latency_s", NO_LATENCY_S)
     if isinstance(latency_raw, Mapping):
         lat = Fields(latency_raw, "noise.latency_s", accepted=tuple(THESIS_NOISE_SIGMA))
-        latency = {k: lat.number(k, 0.0, minimum=0.0, maximum=DELAY_MAX_S) for k in THESIS_NOISE_SIGMA}
+        latency = {k: lat.number(k, NO_LATENCY_S, minimum=0.0, maximum=DELAY_MAX_S) for k in THESIS_NOISE_SIGMA}
     else:
         figure = check_number(latency_raw, f.at("latency_s"), minimum=0.0, maximum=DELAY_MAX_S)
         latency = dict.fromkeys(THESIS_NOISE_SIGMA, figure)
-    enabled = f.boolean("enabled", False)
+    enabled = f.boolean("enabled", NoiseSpec.enabled)
     return NoiseSpec(enabled=enabled, sigma=sigma, channels=parse_channels(f, enabled=enabled),
                      # A uniform draw over more than ~1e308 overflows; 1 km is already meaningless.
-                     rtk_m=f.number("rtk_m", THESIS_RTK_M, minimum=0.0, maximum=1000.0), latency_s=latency,
-                     actuation_delay_s=f.number("actuation_delay_s", 0.0, minimum=0.0, maximum=DELAY_MAX_S))
+                     rtk_m=f.number("rtk_m", NoiseSpec.rtk_m, minimum=0.0, maximum=1000.0), latency_s=latency,
+                     actuation_delay_s=f.number("actuation_delay_s", NoiseSpec.actuation_delay_s, minimum=0.0,
+                                                maximum=DELAY_MAX_S))
 
 
 def _compensated_delay_s(mode: str, noise: NoiseSpec, *, where: str) -> float:
