@@ -176,7 +176,32 @@ def build_collision(
 
     if road.surface.is_planar:
         return _plane_collision(road)
+    return _prism_chain_collision(
+        road,
+        station_m=station_m,
+        thickness_m=thickness_m,
+        lateral_samples=lateral_samples,
+        lateral_strips=lateral_strips,
+        max_error_m=max_error_m,
+        max_station_m=max_station_m,
+        max_sagitta_m=max_sagitta_m,
+        adaptive=adaptive,
+    )
 
+
+def _prism_chain_collision(
+    road,
+    *,
+    station_m: float,
+    thickness_m: float,
+    lateral_samples: int,
+    lateral_strips: int,
+    max_error_m: float,
+    max_station_m: float,
+    max_sagitta_m: float,
+    adaptive: bool,
+) -> PrismChainCollision:
+    """The prism chain of a non-planar road; the arguments are build_collision's, checked."""
     # Chords on curves cut inside the outer edge by up to max_sagitta_m; widening the section
     # by as much keeps the full paved width and shoulders covered.
     half_width = road_half_width_m(road) + max_sagitta_m
@@ -189,38 +214,14 @@ def build_collision(
                  needed=int(np.ceil(length / station_m)) * (1 if adaptive else _FIXED_ESTIMATE_SPLIT) + 1,
                  budget=MAX_COLLISION_CANDIDATES, detail=f"{length / 1e3:.1f} km at {station_m:g} m")
     if adaptive:
-        s_m = road_stations(road, station_m=station_m)
-        samples = _sample(road, s_m=s_m, offsets_m=offsets, strip_columns=strip_columns)
-        # Where even one candidate step is too coarse (fast change of cross slope, grade on a
-        # tight curve), subdivide it; the twist error is proportional to the step length. The
-        # pieces are 4x finer than needed so the greedy merge can land close to the limit.
-        step_error = _step_twists(samples)
-        split = np.where(
-            step_error > max_error_m,
-            np.clip(np.ceil(_REFINE_OVERSAMPLING * step_error / max_error_m), 1, _MAX_STEP_SPLIT),
-            1,
-        ).astype(int)
-        if np.any(split > 1):
-            check_budget(what="prism-chain candidate sections", needed=int(np.sum(split)) + 1,
-                         budget=MAX_COLLISION_CANDIDATES, detail="after refining steep changes of the surface")
-            pieces = [
-                np.linspace(s_m[k], s_m[k + 1], split[k] + 1)[:-1] for k in range(split.shape[0])
-            ]
-            s_m = np.concatenate(pieces + [s_m[-1:]])
-            samples = _sample(road, s_m=s_m, offsets_m=offsets, strip_columns=strip_columns)
-        boundaries, errors = _adaptive_boundaries(
-            samples,
-            max_error_m=max_error_m,
-            max_length_m=max_station_m,
-            max_sagitta_m=max_sagitta_m,
+        samples, boundaries, errors = _adaptive_sections(
+            road, station_m=station_m, offsets_m=offsets, strip_columns=strip_columns,
+            max_error_m=max_error_m, max_station_m=max_station_m, max_sagitta_m=max_sagitta_m,
         )
     else:
-        # Fixed prisms of station_m; samples in between (every quarter) only feed the estimate.
-        stations = road_stations(road, station_m=station_m)
-        s_m = np.linspace(stations[0], stations[-1], _FIXED_ESTIMATE_SPLIT * (stations.shape[0] - 1) + 1)
-        samples = _sample(road, s_m=s_m, offsets_m=offsets, strip_columns=strip_columns)
-        boundaries = np.arange(0, s_m.shape[0], _FIXED_ESTIMATE_SPLIT)
-        errors = [_span_error(samples, i, j)[0] for i, j in zip(boundaries[:-1], boundaries[1:])]
+        samples, boundaries, errors = _fixed_sections(
+            road, station_m=station_m, offsets_m=offsets, strip_columns=strip_columns
+        )
 
     # The cross-section term does not shrink with the prism length, nor with more samples (a
     # sagging section's upper hull is the chord of its end points): it is reported, not fixed.
@@ -231,15 +232,9 @@ def build_collision(
     ]
     check_budget(what="collision prisms", needed=(len(boundaries) - 1) * int(lateral_strips), budget=MAX_PRISMS,
                  detail=f"{len(boundaries) - 1:,} sections x {lateral_strips} strips")
-    tops = samples.points[boundaries]  # (S+1, C, 3)
-    prisms = []
-    for columns in strip_columns:
-        strip_tops = tops[:, columns]  # (S+1, n, 3)
-        top_pairs = np.concatenate([strip_tops[:-1], strip_tops[1:]], axis=1)  # (S, 2n, 3)
-        bottoms = top_pairs - np.array([0.0, 0.0, thickness_m])
-        prisms.append(np.concatenate([top_pairs, bottoms], axis=1))  # (S, 4n, 3)
-    vertices = np.stack(prisms, axis=1).reshape(-1, 4 * n, 3)
-    vertices.setflags(write=False)
+    vertices = _prism_vertices(
+        samples.points[boundaries], strip_columns=strip_columns, thickness_m=thickness_m
+    )
     stations = samples.s_m[boundaries].copy()
     stations.setflags(write=False)
     return PrismChainCollision(
@@ -249,6 +244,84 @@ def build_collision(
         thickness_m=thickness_m,
         max_error_estimate_m=float(np.max(errors, initial=0.0)),
     )
+
+
+def _adaptive_sections(
+    road,
+    *,
+    station_m: float,
+    offsets_m: np.ndarray,
+    strip_columns: list,
+    max_error_m: float,
+    max_station_m: float,
+    max_sagitta_m: float,
+) -> tuple[_Samples, np.ndarray, list[float]]:
+    """Adaptive station boundaries: candidates station_m apart, refined, merged greedily.
+
+    Returns the samples at the candidates, the candidate indices of the boundaries (S+1,) and
+    each section's ruled-surface plus twist error estimate (S,), metres.
+    """
+    s_m = road_stations(road, station_m=station_m)
+    samples = _sample(road, s_m=s_m, offsets_m=offsets_m, strip_columns=strip_columns)
+    refined_s_m = _refined_stations(samples, max_error_m=max_error_m)
+    if refined_s_m is not None:
+        samples = _sample(road, s_m=refined_s_m, offsets_m=offsets_m, strip_columns=strip_columns)
+    boundaries, errors = _adaptive_boundaries(
+        samples,
+        max_error_m=max_error_m,
+        max_length_m=max_station_m,
+        max_sagitta_m=max_sagitta_m,
+    )
+    return samples, boundaries, errors
+
+
+def _refined_stations(samples: _Samples, *, max_error_m: float) -> np.ndarray | None:
+    """The candidate stations with each too coarse step subdivided; None if no step is."""
+    # Where even one candidate step is too coarse (fast change of cross slope, grade on a
+    # tight curve), subdivide it; the twist error is proportional to the step length. The
+    # pieces are 4x finer than needed so the greedy merge can land close to the limit.
+    s_m = samples.s_m
+    step_error = _step_twists(samples)
+    split = np.where(
+        step_error > max_error_m,
+        np.clip(np.ceil(_REFINE_OVERSAMPLING * step_error / max_error_m), 1, _MAX_STEP_SPLIT),
+        1,
+    ).astype(int)
+    if not np.any(split > 1):
+        return None
+    check_budget(what="prism-chain candidate sections", needed=int(np.sum(split)) + 1,
+                 budget=MAX_COLLISION_CANDIDATES, detail="after refining steep changes of the surface")
+    pieces = [
+        np.linspace(s_m[k], s_m[k + 1], split[k] + 1)[:-1] for k in range(split.shape[0])
+    ]
+    return np.concatenate(pieces + [s_m[-1:]])
+
+
+def _fixed_sections(
+    road, *, station_m: float, offsets_m: np.ndarray, strip_columns: list
+) -> tuple[_Samples, np.ndarray, list[float]]:
+    """Fixed prisms of station_m: the samples, boundary indices (S+1,) and errors (S,), metres."""
+    # Samples in between (every quarter) only feed the estimate.
+    stations = road_stations(road, station_m=station_m)
+    s_m = np.linspace(stations[0], stations[-1], _FIXED_ESTIMATE_SPLIT * (stations.shape[0] - 1) + 1)
+    samples = _sample(road, s_m=s_m, offsets_m=offsets_m, strip_columns=strip_columns)
+    boundaries = np.arange(0, s_m.shape[0], _FIXED_ESTIMATE_SPLIT)
+    errors = [_span_error(samples, i, j)[0] for i, j in zip(boundaries[:-1], boundaries[1:])]
+    return samples, boundaries, errors
+
+
+def _prism_vertices(tops: np.ndarray, *, strip_columns: list, thickness_m: float) -> np.ndarray:
+    """PrismChainCollision.vertices_m (P, 4n, 3), read-only, from the boundary sections (S+1, C, 3)."""
+    n = strip_columns[0].shape[0]
+    prisms = []
+    for columns in strip_columns:
+        strip_tops = tops[:, columns]  # (S+1, n, 3)
+        top_pairs = np.concatenate([strip_tops[:-1], strip_tops[1:]], axis=1)  # (S, 2n, 3)
+        bottoms = top_pairs - np.array([0.0, 0.0, thickness_m])
+        prisms.append(np.concatenate([top_pairs, bottoms], axis=1))  # (S, 4n, 3)
+    vertices = np.stack(prisms, axis=1).reshape(-1, 4 * n, 3)
+    vertices.setflags(write=False)
+    return vertices
 
 
 @dataclasses.dataclass(frozen=True)
