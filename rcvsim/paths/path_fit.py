@@ -551,6 +551,51 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
     if not auto and not (isinstance(noise_m, (int, float)) and not isinstance(noise_m, bool)
                          and noise_m > 0.0 and np.isfinite(noise_m)):
         raise PathFitError(f"noise_m: must be a positive number or auto, got {noise_m!r}")
+    fixes = _clean_fixes(pts, spacing_m=spacing_m, stated_noise_m=None if auto else float(noise_m),
+                         heading_rad=heading_rad, rows=rows, repeated_fixes=repeated_fixes, settings=settings)
+    noise = fixes.estimated_noise_m if auto else float(noise_m)
+    if closed is None:
+        closed = is_closed_loop(fixes.pts, tolerance_m=closure_tolerance_m(fixes.pts, noise_m=noise))
+    fit_pts, fit_rows, fit_noise, fit_estimated = _fit_input(fixes, noise_m=noise, closed=closed)
+    n_out = int(np.ceil(max(fixes.recorded_length_m, spacing_m) / spacing_m))
+    fit = _fit_spline(fit_pts, fit_rows, closed=closed, noise_m=fit_noise, estimated_noise_m=fit_estimated,
+                      dense=max(min(n_out * _ARC_LENGTH_OVERSAMPLING, n_out + _ARC_LENGTH_SAMPLES_MAX), 256),
+                      settings=settings)
+    points, s, heading, curvature, step = _sample_fit(fit.curve, spacing_m=spacing_m, closed=closed)
+    if fixes.recorded_heading is not None:
+        heading = _recorded_heading_on_fit(fixes.pts, np.unwrap(fixes.recorded_heading), points)
+    report = _fit_report(fixes, fit, noise_m=noise, auto=auto, closed=closed, estimated_noise_m=fit_estimated,
+                         s_m=s, curvature_1pm=curvature, out_of_order_fixes=out_of_order_fixes, settings=settings)
+    try:
+        path = Path(points_xy=points, s_m=s, heading_rad=heading, curvature_1pm=curvature, spacing_m=step,
+                    fit=report)
+    except PathError as exc:
+        raise PathFitError(str(exc)) from None
+    return path, report
+
+
+@dataclasses.dataclass(frozen=True)
+class _CleanFixes:
+    """The recorded fixes after the faults are handled (M of them, in driving order).
+
+    pts (M, 2) [m], rows (M,) file rows, recorded_heading (M,) [rad] or None,
+    estimated_noise_m [m]; outliers, repeated and stationary: fixes dropped or merged;
+    recorded_length_m: chord length of pts [m].
+    """
+
+    pts: np.ndarray
+    rows: np.ndarray
+    recorded_heading: np.ndarray | None
+    estimated_noise_m: float
+    outliers: int
+    repeated: int
+    stationary: int
+    recorded_length_m: float
+
+
+def _clean_fixes(pts: np.ndarray, *, spacing_m: float, stated_noise_m: float | None, heading_rad, rows,
+                 repeated_fixes: int, settings: FitSettings) -> _CleanFixes:
+    """Drop repeated fixes and jumps, merge a stationary start or end, estimate the noise."""
     row_numbers = np.arange(1, len(pts) + 1) if rows is None else np.asarray(rows)
     keep = dedupe_points(pts) if len(pts) >= 2 else np.arange(len(pts))
     repeated = int(repeated_fixes) + (len(pts) - len(keep))
@@ -566,7 +611,7 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
     estimated = estimate_noise_m(pts, settings=settings)
     # Jumps are judged against the larger of the estimated and the stated noise, so a stated
     # noise cannot make ordinary scatter look like jumps.
-    judged = max(estimated, 0.0 if auto else float(noise_m))
+    judged = max(estimated, 0.0 if stated_noise_m is None else stated_noise_m)
     good = _drop_jumps(pts, judged, settings)
     outliers = len(pts) - len(good)
     pts, row_numbers = pts[good], row_numbers[good]
@@ -581,15 +626,22 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         check_point_budget(length_m=recorded_length, spacing_m=spacing_m)
     except PathError as exc:
         raise PathFitError(str(exc)) from None
-    noise = estimated if auto else float(noise_m)
-    if closed is None:
-        closed = is_closed_loop(pts, tolerance_m=closure_tolerance_m(pts, noise_m=noise))
-    fit_pts, fit_rows, fit_noise, fit_estimated = pts, row_numbers, noise, estimated
+    return _CleanFixes(pts, row_numbers, recorded_heading, estimated, outliers, repeated, stationary,
+                       recorded_length)
+
+
+def _fit_input(fixes: _CleanFixes, *, noise_m: float, closed: bool):
+    """The fixes the spline is fitted to: (K, 2) points, (K,) rows, their noise and its estimate [m].
+
+    Averaged in groups beyond MAX_FIT_POINTS (the noise shrinks by sqrt(group)); a loop's
+    repeat of its first fix dropped.
+    """
+    fit_pts, fit_rows, fit_noise, fit_estimated = fixes.pts, fixes.rows, noise_m, fixes.estimated_noise_m
     if len(fit_pts) > MAX_FIT_POINTS:
         group = int(np.ceil(len(fit_pts) / MAX_FIT_POINTS))
         fit_pts = _group_average(fit_pts, group)
         fit_rows = fit_rows[::group][: len(fit_pts)]
-        fit_noise, fit_estimated = noise / np.sqrt(group), estimated / np.sqrt(group)
+        fit_noise, fit_estimated = noise_m / np.sqrt(group), fixes.estimated_noise_m / np.sqrt(group)
     if closed:
         # A recording that ends where it started repeats its first fix (plus noise): drop the
         # fixes closer to the start than half a step, the periodic fit closes the curve.
@@ -598,42 +650,37 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         while end > MIN_FIT_POINTS and np.hypot(*(fit_pts[end - 1] - fit_pts[0])) < half_step:
             end -= 1
         fit_pts, fit_rows = fit_pts[:end], fit_rows[:end]
+    return fit_pts, fit_rows, fit_noise, fit_estimated
 
-    u = _initial_parameter(fit_pts, max(fit_noise, fit_estimated))
-    weights = np.ones(len(fit_pts))
-    n_out = int(np.ceil(max(recorded_length, spacing_m) / spacing_m))
-    dense = max(min(n_out * _ARC_LENGTH_OVERSAMPLING, n_out + _ARC_LENGTH_SAMPLES_MAX), 256)
+
+@dataclasses.dataclass(frozen=True)
+class _SplineFit:
+    """The last round of the fit: the curve, each kept fix's foot parameter and arc length
+    (K,), the kept fixes (K, 2) and rows (K,), the bandwidth b and the median fix step [m],
+    and the fixes dropped for lying far from the fit."""
+
+    curve: _Curve
+    foot: np.ndarray
+    s_fix: np.ndarray
+    pts: np.ndarray
+    rows: np.ndarray
+    bandwidth_m: float
+    step_median_m: float
+    far_outliers: int
+
+
+def _fit_spline(fit_pts: np.ndarray, fit_rows: np.ndarray, *, closed: bool, noise_m: float,
+                estimated_noise_m: float, dense: int, settings: FitSettings) -> _SplineFit:
+    """Fit, project every fix onto the fit, re-parametrise by its arc length, refit."""
+    u = _initial_parameter(fit_pts, max(noise_m, estimated_noise_m))
     curve = None
+    far_outliers = 0
     for rounds in range(settings.reparametrisations + 1):
-        if closed:
-            closing = float(np.hypot(*(fit_pts[-1] - fit_pts[0])))
-            period = float(u[-1] if curve is None else curve.length) + (closing if curve is None else 0.0)
-        else:
-            period = float(np.max(u))
-        order = np.argsort(u, kind="stable")
-        steps = np.diff(u[order])
-        step_med = float(np.median(steps[steps > 1e-9])) if np.any(steps > 1e-9) else 1.0
-        b = bandwidth_m(fit_noise, step_med, settings)
-        if curve is not None:
-            # Bounded below: a kink in a first fit (a jump not yet dropped) must not talk the
-            # smoothing out of its noise bound.
-            b = max(min(b, _bias_bandwidth_m(curve, fit_noise, settings)), 0.6 * b)
-        # Coarse to fine: the first fits are stiffer (2 b, 1.5 b), so a fix placed wrongly along
-        # the track (a jump along it, a swapped pair) is projected to its place instead of
-        # being followed.
-        b_round = b * (2.0, 1.5)[rounds] if rounds < 2 and not closed else b
-        order_m = settings.penalty_order
-        lam = b_round ** (2 * order_m) / step_med
+        period, step_med, b, b_round = _round_bandwidth(u, fit_pts, curve, rounds=rounds, closed=closed,
+                                                        noise_m=noise_m, settings=settings)
         pad = min(0.5 * period, 12.0 * b + 10.0 * step_med)
-        weights = _coverage_weights(u, step_med, closed=closed, period=period)
-        try:
-            curve = _fit_curve(fit_pts, u, weights, lam=lam, closed=closed, period=period, pad=pad,
-                               dense=dense, penalty_order=order_m,
-                               knot_step=min(settings.knot_step_per_bandwidth * b_round, max(step_med, 0.05)))
-        except ValueError as exc:
-            if isinstance(exc, PathFitError):
-                raise
-            raise PathFitError(f"smoothing fit failed ({exc})") from None
+        curve = _fit_round(fit_pts, u, closed=closed, period=period, pad=pad, step_med=step_med,
+                           round_bandwidth_m=b_round, dense=dense, settings=settings)
         lo, hi = (-pad, period + pad) if closed else (float(curve.u[0]), float(curve.u[-1]))
         foot = curve.project(fit_pts, np.clip(u, lo, hi), lo, hi, max_step=2.0 * b)
         if closed:
@@ -644,14 +691,57 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         residual = np.hypot(*(curve.spline(foot) - fit_pts).T)
         # After a fit at the final bandwidth (a stiffer one cuts tight turns by decimetres): a
         # fix far from it (a jump the neighbourhood test could not see) is dropped too.
-        far_limit = max(settings.outlier_sigmas * fit_estimated, settings.residual_floor_m)
+        far_limit = max(settings.outlier_sigmas * estimated_noise_m, settings.residual_floor_m)
         far = residual > far_limit
         if b_round == b and np.any(far) and len(fit_pts) - int(np.sum(far)) >= MIN_FIT_POINTS:
-            outliers += int(np.sum(far))
+            far_outliers += int(np.sum(far))
             fit_pts, fit_rows, s_fix = fit_pts[~far], fit_rows[~far], s_fix[~far]
-            weights = weights[~far]
         u = s_fix
-    spacing_med = step_med
+    return _SplineFit(curve, foot, s_fix, fit_pts, fit_rows, b, step_med, far_outliers)
+
+
+def _round_bandwidth(u: np.ndarray, fit_pts: np.ndarray, curve: _Curve | None, *, rounds: int, closed: bool,
+                     noise_m: float, settings: FitSettings) -> tuple[float, float, float, float]:
+    """One round's period of u, median fix step, bandwidth b and the round's own bandwidth [m]."""
+    if closed:
+        closing = float(np.hypot(*(fit_pts[-1] - fit_pts[0])))
+        period = float(u[-1] if curve is None else curve.length) + (closing if curve is None else 0.0)
+    else:
+        period = float(np.max(u))
+    order = np.argsort(u, kind="stable")
+    steps = np.diff(u[order])
+    step_med = float(np.median(steps[steps > 1e-9])) if np.any(steps > 1e-9) else 1.0
+    b = bandwidth_m(noise_m, step_med, settings)
+    if curve is not None:
+        # Bounded below: a kink in a first fit (a jump not yet dropped) must not talk the
+        # smoothing out of its noise bound.
+        b = max(min(b, _bias_bandwidth_m(curve, noise_m, settings)), 0.6 * b)
+    # Coarse to fine: the first fits are stiffer (2 b, 1.5 b), so a fix placed wrongly along
+    # the track (a jump along it, a swapped pair) is projected to its place instead of
+    # being followed.
+    b_round = b * (2.0, 1.5)[rounds] if rounds < 2 and not closed else b
+    return period, step_med, b, b_round
+
+
+def _fit_round(fit_pts: np.ndarray, u: np.ndarray, *, closed: bool, period: float, pad: float, step_med: float,
+               round_bandwidth_m: float, dense: int, settings: FitSettings) -> _Curve:
+    """The penalised spline through fit_pts at parameters u, smoothed to round_bandwidth_m."""
+    order_m = settings.penalty_order
+    lam = round_bandwidth_m ** (2 * order_m) / step_med
+    weights = _coverage_weights(u, step_med, closed=closed, period=period)
+    try:
+        return _fit_curve(fit_pts, u, weights, lam=lam, closed=closed, period=period, pad=pad,
+                          dense=dense, penalty_order=order_m,
+                          knot_step=min(settings.knot_step_per_bandwidth * round_bandwidth_m, max(step_med, 0.05)))
+    except ValueError as exc:
+        if isinstance(exc, PathFitError):
+            raise
+        raise PathFitError(f"smoothing fit failed ({exc})") from None
+
+
+def _sample_fit(curve: _Curve, *, spacing_m: float, closed: bool):
+    """The fitted curve every spacing_m: points (M, 2) [m], s (M,) [m], heading (M,) [rad],
+    curvature (M,) [1/m] and the grid's actual spacing [m]."""
     length = curve.length
     if not (np.isfinite(length) and length > 0.0):
         raise PathFitError("smoothing fit degenerated to a point")
@@ -670,31 +760,32 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
         # The loop's last sample would coincide with its first; end one spacing short so a car
         # at the start projects onto s = 0, not onto the end.
         points, s, heading, curvature = points[:-1], s[:-1], heading[:-1], curvature[:-1]
-    if recorded_heading is not None:
-        heading = _recorded_heading_on_fit(pts, np.unwrap(recorded_heading), points)
-    residual = np.hypot(*(curve.spline(foot) - fit_pts).T)
-    gaps, largest_gap = _gaps(s_fix, spacing_med, settings, closed=closed, length_m=length)
-    order_fault = int(out_of_order_fixes) + int(np.sum(np.diff(s_fix) < -max(3.0 * fit_estimated, 0.5 * spacing_med)))
-    root = fit_estimated * math.sqrt(spacing_med)
-    peak = int(np.argmax(np.abs(curvature)))
-    report = FitReport(method="spline", noise_m=float(noise), closed=bool(closed), points=int(len(pts)),
-                       residual_rms_m=float(np.sqrt(np.mean(residual ** 2))),
-                       residual_max_m=float(np.max(residual)),
-                       max_abs_curvature_1pm=float(np.max(np.abs(curvature))),
-                       recorded_length_m=recorded_length, fitted_length_m=float(s[-1]),
-                       noise_source=AUTO if auto else "stated", noise_estimated_m=float(estimated),
-                       bandwidth_m=float(b), heading_noise_rad=float(_C_NOISE[settings.penalty_order][0] * root / b ** 1.5),
-                       curvature_noise_1pm=float(_C_NOISE[settings.penalty_order][1] * root / b ** 2.5),
-                       spacing_median_m=float(spacing_med), outliers=int(outliers),
-                       repeated_fixes=int(repeated), out_of_order_fixes=order_fault,
-                       stationary_fixes=int(stationary), gaps=int(gaps), largest_gap_m=float(largest_gap),
-                       max_curvature_s_m=float(s[peak]), row_s_m=s_fix, rows=np.asarray(fit_rows))
-    try:
-        path = Path(points_xy=points, s_m=s, heading_rad=heading, curvature_1pm=curvature, spacing_m=step,
-                    fit=report)
-    except PathError as exc:
-        raise PathFitError(str(exc)) from None
-    return path, report
+    return points, s, heading, curvature, step
+
+
+def _fit_report(fixes: _CleanFixes, fit: _SplineFit, *, noise_m: float, auto: bool, closed: bool,
+                estimated_noise_m: float, s_m: np.ndarray, curvature_1pm: np.ndarray, out_of_order_fixes: int,
+                settings: FitSettings) -> FitReport:
+    """What the fit did and how well it follows the fixes."""
+    curve, s_fix, spacing_med, b = fit.curve, fit.s_fix, fit.step_median_m, fit.bandwidth_m
+    residual = np.hypot(*(curve.spline(fit.foot) - fit.pts).T)
+    gaps, largest_gap = _gaps(s_fix, spacing_med, settings, closed=closed, length_m=curve.length)
+    order_fault = int(out_of_order_fixes) + int(np.sum(np.diff(s_fix) < -max(3.0 * estimated_noise_m,
+                                                                              0.5 * spacing_med)))
+    root = estimated_noise_m * math.sqrt(spacing_med)
+    peak = int(np.argmax(np.abs(curvature_1pm)))
+    return FitReport(method="spline", noise_m=float(noise_m), closed=bool(closed), points=int(len(fixes.pts)),
+                     residual_rms_m=float(np.sqrt(np.mean(residual ** 2))),
+                     residual_max_m=float(np.max(residual)),
+                     max_abs_curvature_1pm=float(np.max(np.abs(curvature_1pm))),
+                     recorded_length_m=fixes.recorded_length_m, fitted_length_m=float(s_m[-1]),
+                     noise_source=AUTO if auto else "stated", noise_estimated_m=float(fixes.estimated_noise_m),
+                     bandwidth_m=float(b), heading_noise_rad=float(_C_NOISE[settings.penalty_order][0] * root / b ** 1.5),
+                     curvature_noise_1pm=float(_C_NOISE[settings.penalty_order][1] * root / b ** 2.5),
+                     spacing_median_m=float(spacing_med), outliers=int(fixes.outliers + fit.far_outliers),
+                     repeated_fixes=int(fixes.repeated), out_of_order_fixes=order_fault,
+                     stationary_fixes=int(fixes.stationary), gaps=int(gaps), largest_gap_m=float(largest_gap),
+                     max_curvature_s_m=float(s_m[peak]), row_s_m=s_fix, rows=np.asarray(fit.rows))
 
 
 def _gaps(s_fix, spacing_med, settings, *, closed, length_m):
