@@ -193,6 +193,9 @@ class MujocoPlant:
         self._deflection_m: list[float | None] = [None] * 4   # last sub-step's, None off the road
         self._last_normals: list[list[float]] = [[0.0, 0.0, 1.0] for _ in range(4)]
         self._last_points: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
+        # Per-sub-step hand-over between the wheel passes of _substep (written before read).
+        self._contact_frames: list[tuple[float, ...]] = [(0.0,) * 13] * 4
+        self._tyre_force: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
         self._warning_base = [0] * len(_WARNING_NAMES)
         self._torque_nm = 0.0
         self._last: PlantObservation | None = None
@@ -394,10 +397,14 @@ class MujocoPlant:
     # ---- physics --------------------------------------------------------------------------
 
     def _substep(self) -> None:
-        # Plain floats throughout: for 4 wheels, numpy's per-call overhead would dominate.
-        m, d, v = self._model, self._data, self._vehicle
+        """One MuJoCo step of dt: the commands, then the wheel and drag wrenches, then the physics.
+
+        The wheel forces come in three passes over the four wheels (ray casts, tyres, wrench
+        assembly), each a method of plain-float loops: for 4 wheels, numpy's per-call overhead
+        would dominate, and the passes are the units a compiled version would replace.
+        """
+        m, d = self._model, self._data
         dt = self._dt
-        radius = v.wheel_radius_m
         d.ctrl[self._steer_ctrl] = self._slew.advance(dt)
         d.ctrl[self._motor_ctrl] = self._torque_nm
         mujoco.mj_step1(m, d)
@@ -406,18 +413,28 @@ class MujocoPlant:
         xmat = d.xmat.tolist()
         xpos = d.xpos.tolist()
         cvel_all = d.cvel.tolist()
+        com = d.subtree_com[self._chassis].tolist()
+        self._cast_wheel_contacts(xmat, xpos)
+        self._step_tyres(cvel_all, com)
+        self._assemble_wheel_wrenches(xpos)
+        d.xfrc_applied[self._wheel_body] = self._wheel_wrench
+        d.qfrc_applied[self._spin_dof] = self._rolling_torque
+        d.xfrc_applied[self._chassis] = self._drag_wrench(xmat, xpos, cvel_all, com)
+
+        mujoco.mj_step2(m, d)
+
+        no_contact = self._no_contact_s
+        for w in range(4):
+            no_contact[w] = 0.0 if self._in_contact[w] else no_contact[w] + dt
+
+    def _cast_wheel_contacts(self, xmat: list, xpos: list) -> None:
+        """Ray-cast each wheel onto the road: sets _in_contact, the contact point and the tyre
+        frame in _contact_frames (height [m], point (3) [m], normal, tyre x, tyre y (3 each)).
+
+        xmat (nbody, 9) and xpos (nbody, 3): this sub-step's body rotations and positions."""
+        radius = self._vehicle.wheel_radius_m
         knuckles, wheel_bodies = self._knuckle_ids, self._wheel_body_ids
-        stiffness = self._mj.tyre.vertical_stiffness_npm
-        damping = self._mj.tyre.vertical_damping_nspm
-        cx, cy, cz = d.subtree_com[self._chassis].tolist()
-        spin = d.qvel[self._spin_dof].tolist()
-        loads = self._normal_load
-        tyre = self._tyre
-        mu = self._friction
-        fr = v.rolling_resistance_coeff
-        blend = self._mj.tyre.rolling_resistance_blend_mps
-        wrench = self._wheel_wrench
-        rolling_torque = self._rolling_torque
+        frames = self._contact_frames
         for w in range(4):
             r = xmat[knuckles[w]]
             ax_, ay_, az_ = r[1], r[4], r[7]  # spin axis: knuckle y
@@ -431,11 +448,30 @@ class MujocoPlant:
                 nx, ny, nz = r[2], r[5], r[8]
                 px, py, pz = centre[0] - radius * nx, centre[1] - radius * ny, centre[2] - radius * nz
             self._in_contact[w] = in_contact
+            self._last_points[w] = (px, py, pz)
             # Tyre x = spin axis x normal (heading on the road), tyre y = normal x tyre x.
             lx, ly, lz = ay_ * nz - az_ * ny, az_ * nx - ax_ * nz, ax_ * ny - ay_ * nx
             norm = math.sqrt(lx * lx + ly * ly + lz * lz)
             lx, ly, lz = lx / norm, ly / norm, lz / norm
             tx, ty, tz = ny * lz - nz * ly, nz * lx - nx * lz, nx * ly - ny * lx
+            frames[w] = (height, px, py, pz, nx, ny, nz, lx, ly, lz, tx, ty, tz)
+
+    def _step_tyres(self, cvel_all: list, com: list) -> None:
+        """Each wheel's radial load (into _normal_load [N]) and tyre forces along tyre x and y
+        (into _tyre_force with the rolling speed: Fx, Fy [N], spin x radius [m/s]).
+
+        cvel_all (nbody, 6): body velocities about com, the root subtree's CoM (3) [m]."""
+        dt = self._dt
+        radius = self._vehicle.wheel_radius_m
+        stiffness = self._mj.tyre.vertical_stiffness_npm
+        damping = self._mj.tyre.vertical_damping_nspm
+        knuckles, frames, loads = self._knuckle_ids, self._contact_frames, self._normal_load
+        cx, cy, cz = com
+        spin = self._data.qvel[self._spin_dof].tolist()
+        tyre, mu = self._tyre, self._friction
+        for w in range(4):
+            height, px, py, pz, nx, ny, nz, lx, ly, lz, tx, ty, tz = frames[w]
+            in_contact = self._in_contact[w]
             # Velocity of the contact point moving with the knuckle (cvel is about the root's
             # subtree CoM).
             wx, wy, wz, vx0, vy0, vz0 = cvel_all[knuckles[w]]
@@ -463,23 +499,39 @@ class MujocoPlant:
             fx, fy = tyre.step_wheel(w, vx_mps=v_long, vy_mps=v_lat, rolling_speed_mps=rolling,
                                      normal_load_n=load, in_contact=in_contact,
                                      road_friction=mu, dt_s=dt)
+            self._tyre_force[w] = (fx, fy, rolling)
+
+    def _assemble_wheel_wrenches(self, xpos: list) -> None:
+        """Each wheel's world force and moment about its centre (into _wheel_wrench, N and N m)
+        and its rolling-resistance torque (into _rolling_torque, N m); xpos (nbody, 3) [m]."""
+        radius = self._vehicle.wheel_radius_m
+        fr = self._vehicle.rolling_resistance_coeff
+        blend = self._mj.tyre.rolling_resistance_blend_mps
+        wheel_bodies, frames, loads = self._wheel_body_ids, self._contact_frames, self._normal_load
+        wrench, rolling_torque = self._wheel_wrench, self._rolling_torque
+        for w in range(4):
+            _, px, py, pz, nx, ny, nz, lx, ly, lz, tx, ty, tz = frames[w]
+            fx, fy, rolling = self._tyre_force[w]
+            load = loads[w]
             fwx = fx * lx + fy * tx + load * nx
             fwy = fx * ly + fy * ty + load * ny
             fwz = fx * lz + fy * tz + load * nz
             # Moment about the wheel CoM (= wheel centre) of the force at the contact point.
+            centre = xpos[wheel_bodies[w]]
             ox, oy, oz = px - centre[0], py - centre[1], pz - centre[2]
-            self._last_points[w] = (px, py, pz)
             row = wrench[w]
             row[0], row[1], row[2] = fwx, fwy, fwz
             row[3], row[4], row[5] = oy * fwz - oz * fwy, oz * fwx - ox * fwz, ox * fwy - oy * fwx
             rolling_torque[w] = rolling_resistance_torque_nm(
                 normal_load_n=load, rolling_speed_mps=rolling, coefficient=fr,
                 wheel_radius_m=radius, blend_mps=blend)
-        d.xfrc_applied[self._wheel_body] = wrench
-        d.qfrc_applied[self._spin_dof] = rolling_torque
 
+    def _drag_wrench(self, xmat: list, xpos: list, cvel_all: list, com: list) -> tuple:
+        """The chassis's aerodynamic drag as an xfrc_applied row: force (3) [N] at the CoG and
+        its moment about the chassis CoM (3) [N m]."""
         # Aerodynamic drag at the CoG (still air): Fa = 0.5 rho Cd Af vx |vx| along body -x.
         c = self._chassis
+        cx, cy, cz = com
         rot = xmat[c]
         bx, by, bz = rot[0], rot[3], rot[6]
         gx, gy, gz = xpos[c]
@@ -489,15 +541,9 @@ class MujocoPlant:
                    + (vz0 + wx * ry - wy * rx) * bz)
         f = -self._drag_coeff * speed_x * abs(speed_x)
         dx, dy, dz = f * bx, f * by, f * bz
-        ix, iy, iz = d.xipos[c].tolist()
+        ix, iy, iz = self._data.xipos[c].tolist()
         ox, oy, oz = gx - ix, gy - iy, gz - iz
-        d.xfrc_applied[c] = (dx, dy, dz, oy * dz - oz * dy, oz * dx - ox * dz, ox * dy - oy * dx)
-
-        mujoco.mj_step2(m, d)
-
-        no_contact = self._no_contact_s
-        for w in range(4):
-            no_contact[w] = 0.0 if self._in_contact[w] else no_contact[w] + dt
+        return (dx, dy, dz, oy * dz - oz * dy, oz * dx - ox * dz, ox * dy - oy * dx)
 
     def _road_under(self, centre: list[float]) -> tuple[bool, float, float, float, float]:
         """(found, nx, ny, nz, height) of the road below a wheel centre: the upward unit normal
