@@ -125,6 +125,13 @@ class ControllerStep:
 
 
 class Controller(Protocol):
+    """What the loop drives: an MPC of this package, a baseline or a plug-in.
+
+    reset() before a run; step(measured, time_s=...) once a control period with the measured
+    (or estimated) VehicleState, returning the ControllerStep whose command the plant holds for
+    the period.
+    """
+
     name: str
 
     def reset(self) -> None:

@@ -21,6 +21,8 @@ from mpc.compiled import kernel
 
 
 class QpStatus(enum.Enum):
+    """The outcome of one QP solve; only SOLVED with a finite x is used as it stands."""
+
     SOLVED = "solved"
     SOLVED_INACCURATE = "solved_inaccurate"
     MAX_ITERATIONS = "max_iterations"
@@ -34,6 +36,9 @@ class QpStatus(enum.Enum):
 
 @dataclasses.dataclass(frozen=True)
 class QpSolution:
+    """One solve: x (n,) the stacked input increments (None without a solution), the status,
+    the backend's iteration count and its solve time [s]."""
+
     x: np.ndarray | None
     status: QpStatus
     iterations: int
@@ -50,6 +55,8 @@ class UnknownSolverError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class OsqpSettings:
+    """OSQP's absolute and relative tolerances, iteration limit and polishing (OsqpBackend)."""
+
     eps_abs: float = 1e-5
     eps_rel: float = 1e-5
     max_iter: int = 10000

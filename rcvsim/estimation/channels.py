@@ -46,6 +46,12 @@ from rcvsim.estimation.config import ChannelSpec
 
 @dataclasses.dataclass(frozen=True)
 class GnssFix:
+    """One GNSS epoch: sampled at control step sample_step, delivered latency later.
+
+    position_m: world (X, Y) of the antenna [m]; heading_rad: dual-antenna heading, None
+    without one; velocity_mps: world (vX, vY) [m/s], None when the velocity is not used.
+    """
+
     sample_step: int
     position_m: tuple[float, float]
     heading_rad: float | None          # None: no dual antenna
@@ -89,6 +95,14 @@ def specific_force_mps2(*, accel_cog_mps2: tuple[float, float], up_body: tuple[f
 
 
 class CarSensors:
+    """The car's sensor channels of a run with the EKF: GNSS, IMU (ideal or real) and the four
+    wheel speeds, with their noise, turn-on biases and bias walks drawn from rng.
+
+    `read(state, ...)` turns the true VehicleState of a control step into its Readings;
+    GNSS fixes are held back latency_steps periods and dropped in outages. biases: the
+    yaw-rate [rad/s] and accelerometer x, y [m/s^2] biases as they stand.
+    """
+
     def __init__(self, channels: ChannelSpec, *, rng: np.random.Generator, ts_s: float,
                  wheel_positions_m: tuple[tuple[float, float], ...], wheel_radius_m: float,
                  gravity_mps2: float = 9.81) -> None:

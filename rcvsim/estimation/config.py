@@ -58,6 +58,10 @@ CHANNEL_KEYS = ("gnss", "imu", "wheels")
 
 @dataclasses.dataclass(frozen=True)
 class GnssSpec:
+    """The GNSS receiver: fix rate [Hz], latency [s], position noise sigma [m] plus a uniform
+    RTK error of +-rtk_m, the optional dual-antenna heading and velocity with their sigmas,
+    and outage windows [s]."""
+
     rate_hz: float = 10.0
     latency_s: float = 0.1
     position_sigma_m: float = 0.015
@@ -74,6 +78,11 @@ class GnssSpec:
 
 @dataclasses.dataclass(frozen=True)
 class ImuSpec:
+    """The IMU: model "ideal" (a yaw-rate gyro and an accelerometer of the CoG's kinematic
+    acceleration) or "real" (specific force at lever_arm_m, gravity included); white-noise
+    sigmas, turn-on bias sigmas and bias-walk densities, each field in its unit. REAL_IMU holds
+    the real model's defaults."""
+
     model: str = "ideal"                # IMU_MODELS
     yaw_rate_sigma_radps: float = 0.018
     accel_sigma_mps2: float = 0.05
@@ -115,6 +124,8 @@ REAL_IMU = ImuSpec(
 
 @dataclasses.dataclass(frozen=True)
 class WheelSpeedSpec:
+    """The four wheel-speed sensors: white noise of each reading [m/s]."""
+
     speed_sigma_mps: float = 0.05
 
 

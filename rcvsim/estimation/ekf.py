@@ -56,6 +56,13 @@ INITIAL_VY_SIGMA_MPS = 0.01
 
 @dataclasses.dataclass(frozen=True)
 class EkfTuning:
+    """The filter's own noise model: what it assumes beyond the sensors' configured noise.
+
+    Densities are white-noise spectral densities (a random walk of density q grows by
+    q sqrt(t)); each field's unit and where its value was measured are beside it. The plant
+    picks the body gains and the propagation form (PLANT_TUNING, by plant name).
+    """
+
     # Yaw acceleration as white noise [rad/s^2 per sqrt(Hz)]. The s-turn at 50 kph needs ~0.13 rad/s^2
     # from its curvature ramps; the dynamic MPCs' corrections on the MuJoCo car more. Tuned on
     # sturn_noisy (seeds 1-3, 7; docs/estimation.md): 0.05 fits dynamic-2ws (NEES of r ~1 a dof)
@@ -150,6 +157,21 @@ class _Step:
 
 
 class Ekf:
+    """The extended Kalman filter of the module docstring, one control step at a time.
+
+    State (10,) in rcvsim.estimation.model's order: x, y [m, world], psi [rad], vx, vy [m/s,
+    body, along the road's slope on a 3D body], r [rad/s], the yaw-rate bias [rad/s], the
+    accelerometer's x and y biases [m/s^2] and the wheels' common slip k_w [1]; P (10, 10).
+    `step(readings)` takes step k's Readings (accelerometer, gyro, wheel speeds, and GNSS fixes
+    that may have been sampled up to latency_steps earlier) and returns the Estimate: the
+    VehicleState the controllers get with its (6, 6) covariance over x, y, psi, vx, vy, r, the
+    full state and covariance, and the step's NIS by kind. The first step's state is made from
+    its readings. `stale_fixes` counts fixes older than the buffer (dropped).
+
+    channels: which sensors and their noise (rcvsim.estimation.config); ts_s: the control
+    period [s]; wheel_positions_m: (x, y) of each wheel in body axes [m], order FL, FR, RL, RR.
+    """
+
     def __init__(self, channels: ChannelSpec, *, ts_s: float, wheel_positions_m: tuple[tuple[float, float], ...],
                  latency_steps: int, tuning: EkfTuning = EkfTuning(), surface=None,
                  gravity_mps2: float = 9.81) -> None:

@@ -17,6 +17,14 @@ from mpc.types import Command
 
 
 class DeadTime:
+    """The actuation delay: a command issued at t_k takes effect delay_s later.
+
+    Each period `segments(command)` issues a command and returns what the plant holds over the
+    coming period ts_s: one (command, duration_s) for a delay of whole periods, else the older
+    command for the fraction of the period and then the newer one. Commands before the first
+    are zero.
+    """
+
     def __init__(self, *, delay_s: float, ts_s: float) -> None:
         # Whole-rounded: float rounding of delay_s / ts_s must not split a period into a 1e-16 s piece.
         periods = whole_rounded_periods(delay_s=delay_s, ts_s=ts_s)

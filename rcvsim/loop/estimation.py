@@ -37,6 +37,14 @@ ESTIMATION_COLUMNS = (
 
 
 class Estimation:
+    """The estimator in the loop (scenario `estimator: ekf`): the car's sensors and the EKF.
+
+    `measure(observation)` reads the sensors on the plant's true observation, steps the EKF
+    and returns the estimate the controller gets, the raw measurement (the last GNSS fix held)
+    for the trace's meas_ columns, and the step's estimation columns. The EKF's tuning is
+    picked by plant_name (rcvsim.estimation.ekf.PLANT_TUNING).
+    """
+
     def __init__(self, channels: ChannelSpec, *, rng: np.random.Generator, ts_s: float,
                  params: VehicleParams, surface=None, plant_name: str = "") -> None:
         """surface: the road's (its map, which the filter reads grade and bank from); None: flat."""

@@ -58,6 +58,11 @@ class StepObserver(Protocol):
 
 @dataclasses.dataclass
 class RunResult:
+    """What one closed-loop run gives: the trace (one row a control period), the metrics
+    (metrics.json's keys, docs/cli.md), the status (one of rcvsim.loop.metrics.STATUSES:
+    completed, off_road, diverged, timeout, stalled, interrupted, controller_failed) and a
+    sentence saying why the run ended."""
+
     trace: Trace
     metrics: dict
     status: str

@@ -26,6 +26,14 @@ CHANNELS = ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps")
 
 
 class Sensors:
+    """The thesis's measurement of the state (scenario `noise:`), without an estimator.
+
+    `measure(state)` returns the VehicleState the controller sees: each channel plus Gaussian
+    noise of its sigma (and a uniform RTK error of +-rtk_m on x and y) when noise is enabled,
+    then delayed by its latency_s (linear interpolation between control periods when the
+    latency is not whole).
+    """
+
     def __init__(self, noise: NoiseSpec, *, rng: np.random.Generator, ts_s: float) -> None:
         self._noise = noise
         self._rng = rng

@@ -15,6 +15,9 @@ from mpc.types import Command, VehicleState
 
 
 class PlantStatus(enum.Enum):
+    """How the plant stands: OK, OFF_ROAD (left the road, lost a wheel's contact too long or
+    rolled over) or DIVERGED (the physics failed); a plant stops stepping after either."""
+
     OK = "ok"
     OFF_ROAD = "off_road"
     DIVERGED = "diverged"
@@ -58,7 +61,15 @@ class PlantObservation:
 
 
 class Plant(Protocol):
-    """A simulated vehicle on a road."""
+    """A simulated vehicle on a road.
+
+    The loop calls reset once, then advance once (or, with a fractional actuation delay, twice)
+    per control period. Observations are PlantObservations (ground truth: pose in world X, Y
+    [m] and yaw [rad], body-frame velocities [m/s], yaw rate [rad/s], accelerations [m/s^2],
+    the applied command, wheels FL, FR, RL, RR, the road's grade and bank, the status).
+    Implementations: rcvsim.plants.bicycle.BicyclePlant and
+    rcvsim.plants.mujoco.plant.MujocoPlant; rcvsim.plants.registry makes them by name.
+    """
 
     name: str
 

@@ -47,6 +47,15 @@ NEWTON_MIN_SPEED_MPS = 0.1
 
 
 class BicyclePlant:
+    """The thesis's simulator (the module docstring): the dynamic bicycle of eq 4.2 above
+    switch_speed_mps [m/s], its quasi-steady equilibrium below, forward Euler at step_s [s]
+    (default: one step per advance, i.e. the control period). State z (6,): vx [m/s], yaw
+    [rad], X, Y [m], vy [m/s], yaw rate [rad/s]; mass_kg: the model mass (default the thesis's
+    m + mj). Steering (plus steer_offset_rad in front) and ax act as commanded, with no
+    actuator lag; the road gives bank and slope forces and the off-road check. Implements
+    rcvsim.plants.base.Plant.
+    """
+
     name = "bicycle"
 
     def __init__(self, *, params: VehicleParams, road, step_s: float | None = None,

@@ -3,7 +3,8 @@
 One physics sub-step (timestep_s):
   1. slew the steering set-points, set the motor torques (zero-order hold of the command);
   2. mj_step1: kinematics, collisions, velocities of the current state;
-  3. per wheel: the road under the wheel centre by a vertical ray cast onto the road's wheel
+  3. per wheel (the passes _cast_wheel_contacts, _step_tyres, _assemble_wheel_wrenches): the
+     road under the wheel centre by a vertical ray cast onto the road's wheel
      surface (rcvsim.road.mjcf, wheel_surface: the exact plane, or a triangulated surface mesh
      with 0.1 m sections), giving the face normal and the centre's distance from the face; the
      normal load from the tyre's radial spring and damper on that deflection
@@ -112,7 +113,16 @@ def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
 
 
 class MujocoPlant:
-    """The RCV on a road in MuJoCo; implements rcvsim.plants.base.Plant."""
+    """The RCV on a road in MuJoCo; implements rcvsim.plants.base.Plant.
+
+    advance(command, duration_s) holds the command over physics sub-steps of
+    MujocoParams.timestep_s (the module docstring lists one) until the plant's time reaches the
+    run's target time to within half a sub-step: steering angles slewed to the
+    commanded ones at steer_rate_max_radps, ax turned into the four in-wheel motor torques.
+    Per-wheel state of the last sub-step, order FL, FR, RL, RR: contact, normal load [N],
+    contact point and world force (tyre_forces()), slips (the observation's wheels). The
+    road, friction (peak mu, default road.friction) and timestep are fixed at construction.
+    """
 
     name = "mujoco"
 

@@ -81,6 +81,12 @@ class Figure:
 
 @dataclasses.dataclass(frozen=True)
 class SweepSpec:
+    """A sweep file, validated: a base scenario with its overrides, the axes (name, values)
+    whose product is the rows, the metrics and group_by of the summary, its figures, and the
+    default controller and plant. combinations() lists the rows in their fixed order; a
+    restart checks scenario_text and input_files against the rows already written.
+    """
+
     source: FilePath
     scenario: str                    # as given to load_scenario
     scenario_text: str               # the scenario file's content, part of the fingerprint
