@@ -102,3 +102,163 @@ def test_a_document_being_regenerated_does_not_mark_the_commit_changed(tmp_path,
     assert not provenance.commit().endswith("+changes")
     (tmp_path / "code.py").write_text("x = 2\n")
     assert provenance.commit().endswith("+changes")
+
+
+# ---- what the written documents cite exists ------------------------------------------------
+
+_GENERATED = {*GENERATED_MARKDOWN, "bounds.md"}
+WRITTEN = (ROOT / "README.md", *sorted(p for p in DOCS.glob("*.md") if p.name not in _GENERATED))
+# A path into the repository: a file (with its extension) or a folder (with its slash). Globs
+# (real_imu_*.yaml, uturn_sharpness_{bicycle,mujoco}.yaml) and placeholders (NAME.yaml) are
+# patterns, not paths; rcvsim/PathFollowing-v0 (a Gymnasium id) has neither ending.
+_CITED_PATH = re.compile(r"(?<![\w/.-])(?:rcvsim|mpc|tests|tools|assets|scenarios)/[\w./*{},-]*(?:\.\w+|/)")
+_PLACEHOLDERS = ("NAME", "FILE")
+_DOTTED = re.compile(r"(?<![\w./-])(?:rcvsim|mpc)(?:\.[A-Za-z_]\w*)+")
+
+
+def _scenario_keys_accepted(section: str) -> tuple[str, ...]:
+    """The keys a scenario accepts under section, as its refusal of an unknown key lists them."""
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.util.config import ScenarioError
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("sturn", overrides=[f"{section}.not_a_key=1"])
+    return tuple(key.strip() for key in str(info.value).partition("accepted: ")[2].split(","))
+
+
+def _resolves(dotted: str) -> bool:
+    """rcvsim.x.y / mpc.x.y names a module or an attribute of one."""
+    import importlib
+
+    parts = dotted.split(".")
+    for stop in range(len(parts), 0, -1):
+        try:
+            target = importlib.import_module(".".join(parts[:stop]))
+        except ModuleNotFoundError:
+            continue
+        for name in parts[stop:]:
+            if not hasattr(target, name):
+                return False
+            target = getattr(target, name)
+        return True
+    return False
+
+
+@pytest.mark.parametrize("document", WRITTEN, ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_cited_source_path_exists(document):
+    text = document.read_text(encoding="utf-8")
+    missing = sorted({path for path in _CITED_PATH.findall(text)
+                      if not any(c in path for c in "*{") and not any(p in path for p in _PLACEHOLDERS)
+                      and not (ROOT / path).exists()})
+    assert missing == [], f"{document.name} cites paths that do not exist: {', '.join(missing)}"
+
+
+@pytest.mark.parametrize("document", WRITTEN, ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_cited_dotted_name_resolves(document):
+    """rcvsim.x.y names a module or attribute; mpc.x is one of the package's or a scenario's
+    `mpc:` key (mpc.hp, mpc.actuator_model, ...)."""
+    mpc_keys = set(_scenario_keys_accepted("mpc"))
+    text = document.read_text(encoding="utf-8")
+    stale = sorted({name for name in _DOTTED.findall(text)
+                    if not _resolves(name) and not (name.count(".") == 1 and name[4:] in mpc_keys)})
+    assert stale == [], f"{document.name} cites names that resolve to nothing: {', '.join(stale)}"
+
+
+# ---- docs/controllers.md: its option tables and defaults are the code's ---------------------
+
+CONTROLLERS_PAGE = DOCS / "controllers.md"
+_MINIMAL_SCENARIO = """\
+name: minimal
+path:
+  segments: [{type: straight, length_m: 50.0}]
+speed_mps: 5.0
+"""
+_MINIMAL_TUNINGS = """\
+controllers:
+  kinematic-2ws: {q: [1, 1, 1, 1], r: [1, 1], steer_rate_max_radps: 0.5}
+  dynamic-2ws: {q: [1, 1, 1, 1, 1, 1], r: [1, 1], steer_rate_max_radps: 0.5}
+  kinematic-4ws: {q: [1, 1, 1, 1], r: [1, 1, 1], steer_rate_max_radps: 0.5}
+  dynamic-4ws: {q: [1, 1, 1, 1, 1, 1], r: [1, 1, 1], steer_rate_max_radps: 0.5}
+"""
+
+
+def _cells(line: str) -> list[str]:
+    """A Markdown table row's cells (a \\| inside a cell is a character, not a border)."""
+    return [cell.strip() for cell in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
+
+
+def _page_rows(prefix: str) -> dict[str, list[str]]:
+    """The rows of docs/controllers.md's tables whose first cell names keys under prefix, as
+    {key: the row's other cells}."""
+    rows = {}
+    for line in CONTROLLERS_PAGE.read_text(encoding="utf-8").splitlines():
+        cells = _cells(line)
+        if line.startswith("|") and cells[0].startswith(f"`{prefix}"):
+            for key in re.findall(r"`(?:" + re.escape(prefix) + r")?\.?([a-z_0-9]+)`", cells[0]):
+                rows[key] = cells[1:]
+    return rows
+
+
+def _documented(cell: str):
+    """A table cell's value: its first `literal` read as YAML, 'unset' as None."""
+    import yaml
+
+    if cell == "unset":
+        return None
+    literal = re.match(r"`([^`]+)`", cell)
+    assert literal, f"docs/controllers.md: a default cell without a `value`: {cell!r}"
+    return yaml.safe_load(literal.group(1))
+
+
+def _plain(value):
+    """Tuples as lists, for comparing with YAML."""
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _load(tmp_path, text: str):
+    from rcvsim.inputs.scenario import load_scenario
+
+    path = tmp_path / "minimal.yaml"
+    path.write_text(text)
+    return load_scenario(str(path))
+
+
+def test_controllers_page_lists_every_option_a_scenario_accepts():
+    assert set(_page_rows("mpc.")) == set(_scenario_keys_accepted("mpc"))
+    assert set(_page_rows("controllers.<name>")) == set(_scenario_keys_accepted("controllers.dynamic-4ws"))
+    assert set(_page_rows("baselines.")) == set(_scenario_keys_accepted("baselines"))
+
+
+def test_controllers_page_defaults_are_the_codes(tmp_path):
+    """What the page calls the default is what a scenario that does not set the key gets."""
+    scenario = _load(tmp_path, _MINIMAL_SCENARIO + _MINIMAL_TUNINGS)
+    for key, (default, _) in _page_rows("mpc.").items():
+        for name, config in scenario.controllers.items():
+            code = scenario.vehicle_model if key == "model" else getattr(config, key)
+            assert _plain(code) == _documented(default), f"mpc.{key} of {name}: the code gives {code!r}"
+    for key, (default, _) in _page_rows("baselines.").items():
+        code = getattr(scenario.baselines, key)
+        assert code == _documented(default), f"baselines.{key}: the code gives {code!r}"
+
+
+def test_controllers_page_default_tunings_are_the_tuning_files(tmp_path):
+    scenario = _load(tmp_path, _MINIMAL_SCENARIO)
+    lines = CONTROLLERS_PAGE.read_text(encoding="utf-8").splitlines()
+    header_at = next(i for i, line in enumerate(lines) if line.startswith("| controller |"))
+    columns = [cell.strip("`") for cell in _cells(lines[header_at])]
+    checked = set()
+    for line in lines[header_at + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = _cells(line)
+        config = scenario.controllers[cells[0]]
+        for column, cell in zip(columns[1:], cells[1:]):
+            if column.startswith("schedule"):
+                code = None if config.schedule is None else [b.speed_mps for b in config.schedule.breakpoints]
+            else:
+                code = _plain(getattr(config, column))
+            assert code == _documented(cell), f"{cells[0]} {column}: the code gives {code!r}"
+        checked.add(cells[0])
+    assert checked == set(scenario.controllers)
