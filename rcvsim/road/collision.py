@@ -202,13 +202,8 @@ def _prism_chain_collision(
     adaptive: bool,
 ) -> PrismChainCollision:
     """The prism chain of a non-planar road; the arguments are build_collision's, checked."""
-    # Chords on curves cut inside the outer edge by up to max_sagitta_m; widening the section
-    # by as much keeps the full paved width and shoulders covered.
-    half_width = road_half_width_m(road) + max_sagitta_m
-    check_offsets_fit_path(road, half_width_m=half_width)
-    n = lateral_samples
-    offsets = np.linspace(-half_width, half_width, lateral_strips * (n - 1) + 1)
-    strip_columns = [j * (n - 1) + np.arange(n) for j in range(lateral_strips)]
+    offsets, strip_columns = _cross_section(road, lateral_samples=lateral_samples,
+                                            lateral_strips=lateral_strips, max_sagitta_m=max_sagitta_m)
     length = road.centreline.length_m + 2.0 * run_off_m(road)
     check_budget(what="prism-chain candidate sections",
                  needed=int(np.ceil(length / station_m)) * (1 if adaptive else _FIXED_ESTIMATE_SPLIT) + 1,
@@ -244,6 +239,19 @@ def _prism_chain_collision(
         thickness_m=thickness_m,
         max_error_estimate_m=float(np.max(errors, initial=0.0)),
     )
+
+
+def _cross_section(road, *, lateral_samples: int, lateral_strips: int,
+                   max_sagitta_m: float) -> tuple[np.ndarray, list]:
+    """The cross-section's lateral offsets (C,) [m] and each strip's columns into them."""
+    # Chords on curves cut inside the outer edge by up to max_sagitta_m; widening the section
+    # by as much keeps the full paved width and shoulders covered.
+    half_width = road_half_width_m(road) + max_sagitta_m
+    check_offsets_fit_path(road, half_width_m=half_width)
+    n = lateral_samples
+    offsets = np.linspace(-half_width, half_width, lateral_strips * (n - 1) + 1)
+    strip_columns = [j * (n - 1) + np.arange(n) for j in range(lateral_strips)]
+    return offsets, strip_columns
 
 
 def _adaptive_sections(
