@@ -262,3 +262,9 @@ def test_controllers_page_default_tunings_are_the_tuning_files(tmp_path):
             assert code == _documented(cell), f"{cells[0]} {column}: the code gives {code!r}"
         checked.add(cells[0])
     assert checked == set(scenario.controllers)
+
+
+def test_every_document_is_listed_in_the_docs_index():
+    index = (DOCS / "README.md").read_text(encoding="utf-8")
+    unlisted = [p.name for p in sorted(DOCS.glob("*.md")) if p.name != "README.md" and p.name not in index]
+    assert unlisted == [], f"docs/README.md does not list {', '.join(unlisted)}"
