@@ -12,6 +12,7 @@ import numpy as np
 
 from mpc.compiled import kernel
 from mpc.condensed import QP_BYTES_MAX, QpBuilder, condensed_qp_bytes, constraint_matrix
+from mpc.errors import MpcInputError
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
 from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
@@ -60,7 +61,7 @@ def clip_to_limits(u: np.ndarray, *, u_prev: np.ndarray, u_max: np.ndarray,
     return out
 
 
-class ConfigError(ValueError):
+class ConfigError(MpcInputError):
     """A controller configuration value is invalid; the message names the field."""
 
 

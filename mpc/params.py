@@ -7,10 +7,11 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
+from mpc.errors import MpcInputError
 from mpc.strict_yaml import YamlError, read_yaml_file
 
 
-class ParameterError(ValueError):
+class ParameterError(MpcInputError):
     """A parameter file or mapping is malformed; the message names the field."""
 
 

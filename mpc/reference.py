@@ -37,14 +37,16 @@ import math
 
 import numpy as np
 
+from mpc.errors import MpcInputError
 from mpc.reference_kernels import (chords, closest_index, fill_references, fractional_position,
                                    sample_mean_headings, sample_positions, sample_values, unwrapped_curvature, unwrapped_headings_curvature,
                                    unwrapped_in_place)
 from mpc.types import VehicleState
 
 
-class ReferenceError(ValueError):
-    """The reference path or generator settings are invalid."""
+# Not `ReferenceError`: that is a Python builtin (a dead weak reference), which this would shadow.
+class ReferencePathError(MpcInputError):
+    """The reference path or generator settings are invalid; str(error) is one line naming the field."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -72,11 +74,11 @@ class ReferencePath:
         """Build from points; headings from atan2 of successive points unless given."""
         points = np.asarray(points_xy, dtype=float)
         if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
-            raise ReferenceError(f"points_xy: expected shape (N >= 2, 2), got {points.shape}")
+            raise ReferencePathError(f"points_xy: expected shape (N >= 2, 2), got {points.shape}")
         if not np.all(np.isfinite(points)):
-            raise ReferenceError("points_xy: contains NaN or infinite values")
+            raise ReferencePathError("points_xy: contains NaN or infinite values")
         if not (spacing_m > 0.0 and math.isfinite(spacing_m)):
-            raise ReferenceError(f"spacing_m: must be positive, got {spacing_m!r}")
+            raise ReferencePathError(f"spacing_m: must be positive, got {spacing_m!r}")
         if heading_rad is None:
             deltas = np.diff(points, axis=0)
             segment_heading = np.unwrap(np.arctan2(deltas[:, 1], deltas[:, 0]))
@@ -84,7 +86,7 @@ class ReferencePath:
         else:
             heading = np.unwrap(np.asarray(heading_rad, dtype=float))
             if heading.shape != (len(points),):
-                raise ReferenceError(
+                raise ReferencePathError(
                     f"heading_rad: expected shape ({len(points)},), got {heading.shape}")
         step = np.append(np.diff(heading), 0.0)
         profile = []
@@ -92,12 +94,12 @@ class ReferencePath:
             if values is not None:
                 values = np.asarray(values, dtype=float)
                 if values.shape != (len(points),) or not np.all(np.isfinite(values)):
-                    raise ReferenceError(f"{name}: expected ({len(points)},) finite values, got shape {values.shape}")
+                    raise ReferencePathError(f"{name}: expected ({len(points)},) finite values, got shape {values.shape}")
             profile.append(values)
         if (profile[0] is None) != (profile[1] is None):
-            raise ReferenceError("speed_mps, accel_mps2: give both or neither")
+            raise ReferencePathError("speed_mps, accel_mps2: give both or neither")
         if profile[0] is not None and np.any(profile[0] < 0.0):
-            raise ReferenceError("speed_mps: must be >= 0 everywhere")
+            raise ReferencePathError("speed_mps: must be >= 0 everywhere")
         return cls(points_xy=points, spacing_m=float(spacing_m), heading_rad=heading,
                    heading_step_rad=step, speed_mps=profile[0], accel_mps2=profile[1])
 
@@ -185,15 +187,15 @@ class ReferenceGenerator:
                  rear_steer_reference: str = "zero", differences: str = "horizon",
                  step: str = "interpolated", search_window_m: float = 10.0) -> None:
         if horizon < 1:
-            raise ReferenceError(f"horizon: must be >= 1, got {horizon}")
+            raise ReferencePathError(f"horizon: must be >= 1, got {horizon}")
         if rear_steer_reference not in ("zero", "counter_phase"):
-            raise ReferenceError(
+            raise ReferencePathError(
                 f"rear_steer_reference: unknown {rear_steer_reference!r}; accepted: zero, counter_phase")
         if differences not in DIFFERENCES:
-            raise ReferenceError(
+            raise ReferencePathError(
                 f"differences: unknown {differences!r}; accepted: {', '.join(DIFFERENCES)}")
         if step not in REFERENCE_STEPS:
-            raise ReferenceError(f"step: unknown {step!r}; accepted: {', '.join(REFERENCE_STEPS)}")
+            raise ReferencePathError(f"step: unknown {step!r}; accepted: {', '.join(REFERENCE_STEPS)}")
         self._differences = differences
         self._interpolated = step == "interpolated"
         # The interpolated references' tangent: the segments' headings (unwrapped), linear

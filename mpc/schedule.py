@@ -26,11 +26,13 @@ import math
 
 import numpy as np
 
+from mpc.errors import MpcInputError
+
 # A breakpoint beyond this speed is no road car's (and no track's of this testbed).
 SCHEDULE_SPEED_MAX_MPS = 60.0
 
 
-class ScheduleError(ValueError):
+class ScheduleError(MpcInputError):
     """A schedule is malformed; the message names the breakpoint and the field."""
 
 

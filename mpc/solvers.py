@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mpc.compiled import kernel
+from mpc.errors import MpcInputError
 
 
 class QpStatus(enum.Enum):
@@ -44,8 +45,8 @@ class QpSolution:
         return self.status is QpStatus.SOLVED and self.x is not None and bool(np.isfinite(self.x).all())
 
 
-class UnknownSolverError(ValueError):
-    pass
+class UnknownSolverError(MpcInputError):
+    """A QP solver name that is not known or not installed; str(error) is one line."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -26,6 +26,8 @@ from typing import Any
 
 import yaml
 
+from mpc.errors import MpcInputError
+
 MAX_DEPTH = 64
 # A scenario is a few hundred values; 100 000 is far beyond any and still small to walk.
 MAX_EXPANDED_NODES = 100_000
@@ -36,7 +38,7 @@ MAX_FILE_BYTES = 1 << 20   # scenario and parameter files are a few kB
 _FLOAT_1_2 = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
 
 
-class YamlError(ValueError):
+class YamlError(MpcInputError):
     """A YAML text or file is unusable; str(error) is one line `<where>: <problem>[ at line N]`,
     `problem` the part after `where`."""
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc.reference import ReferenceError, ReferenceGenerator, ReferencePath
+from mpc.reference import ReferenceGenerator, ReferencePath, ReferencePathError
 from mpc.types import VehicleState
 
 TS_S = 0.03
@@ -142,7 +142,7 @@ def test_horizon_differences_turn_a_curvature_step_into_a_two_sample_ramp(start_
 
 def test_unknown_differences_is_rejected():
     path = ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=1.0)
-    with pytest.raises(ReferenceError, match=r"^differences: unknown 'centre'; accepted: horizon, path$"):
+    with pytest.raises(ReferencePathError, match=r"^differences: unknown 'centre'; accepted: horizon, path$"):
         ReferenceGenerator(path, wheelbase_m=2.0, ts_s=0.03, horizon=5, speed_mps=1.0, dynamic=False,
                            four_wheel_steering=False, differences="centre")
 
@@ -190,13 +190,13 @@ def test_windowed_search_matches_brute_force_on_a_long_path(rng):
 
 
 def test_bad_paths_are_rejected():
-    with pytest.raises(ReferenceError, match=r"^points_xy: expected shape \(N >= 2, 2\), got \(1, 2\)$"):
+    with pytest.raises(ReferencePathError, match=r"^points_xy: expected shape \(N >= 2, 2\), got \(1, 2\)$"):
         ReferencePath.from_points(np.zeros((1, 2)), spacing_m=0.01)
-    with pytest.raises(ReferenceError, match=r"^points_xy: contains NaN or infinite values$"):
+    with pytest.raises(ReferencePathError, match=r"^points_xy: contains NaN or infinite values$"):
         ReferencePath.from_points(np.array([[0.0, 0.0], [np.nan, 1.0]]), spacing_m=0.01)
-    with pytest.raises(ReferenceError, match=r"^spacing_m: must be positive, got 0\.0$"):
+    with pytest.raises(ReferencePathError, match=r"^spacing_m: must be positive, got 0\.0$"):
         ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=0.0)
     path = ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=1.0)
-    with pytest.raises(ReferenceError, match=r"^rear_steer_reference: unknown 'in_phase'; accepted: zero, counter_phase$"):
+    with pytest.raises(ReferencePathError, match=r"^rear_steer_reference: unknown 'in_phase'; accepted: zero, counter_phase$"):
         ReferenceGenerator(path, wheelbase_m=2.0, ts_s=0.03, horizon=5, speed_mps=1.0, dynamic=False,
                            four_wheel_steering=True, rear_steer_reference="in_phase")
