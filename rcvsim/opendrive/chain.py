@@ -18,9 +18,10 @@ from rcvsim.opendrive.geometry import GAP_TOLERANCE_M, HEADING_TOLERANCE_RAD, Ge
 from rcvsim.opendrive.lanes import LaneError, RoadLanes
 from rcvsim.opendrive.profiles import PiecewiseCubic, record_groups
 from rcvsim.opendrive.records import OpenDriveFile, RoadRecord
+from rcvsim.util.errors import InputError
 
 
-class ChainError(ValueError):
+class ChainError(InputError):
     """The roads or lane cannot be chained; one line naming the file and road."""
 
 

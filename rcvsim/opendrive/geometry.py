@@ -25,6 +25,7 @@ from scipy.special import fresnel
 
 from rcvsim.opendrive.profiles import record_groups
 from rcvsim.opendrive.records import Arc, Geometry, Line, ParamPoly3, Poly3, Spiral
+from rcvsim.util.errors import InputError
 
 # A record may start this far from where the previous one ends (position, heading). Tools
 # write 6-17 significant digits; a larger gap is a broken file, not rounding.
@@ -42,7 +43,7 @@ _TABLE_MIN = 16
 _NEWTON_STEPS = 4
 
 
-class GeometryError(ValueError):
+class GeometryError(InputError):
     """The plan view is inconsistent; the message names the record (the caller adds file/road)."""
 
 

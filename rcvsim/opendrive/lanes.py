@@ -12,9 +12,10 @@ import numpy as np
 
 from rcvsim.opendrive.profiles import PiecewiseCubic, record_groups
 from rcvsim.opendrive.records import RoadRecord
+from rcvsim.util.errors import InputError
 
 
-class LaneError(ValueError):
+class LaneError(InputError):
     """A lane cannot be used; the message names the lane section (the caller adds file/road)."""
 
 

@@ -16,6 +16,7 @@ import math
 import pathlib
 import xml.etree.ElementTree as ET
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import cut, shown
 from rcvsim.opendrive.records import (Arc, Cubic, Geometry, Lane, LaneSection, Line, Link, OpenDriveFile,
                                       ParamPoly3, Poly3, RoadRecord, Spiral)
@@ -27,7 +28,7 @@ P_RANGES = ("arcLength", "normalized")
 _READ_ROAD_CHILDREN = ("link", "planView", "elevationProfile", "lateralProfile", "lanes")
 
 
-class OpenDriveError(ValueError):
+class OpenDriveError(InputError):
     """An OpenDRIVE file cannot be used; str(error) is one line naming file, road and element."""
 
 

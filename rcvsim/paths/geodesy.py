@@ -13,11 +13,13 @@ import math
 
 import numpy as np
 
+from rcvsim.util.errors import InputError
+
 WGS84_SEMI_MAJOR_AXIS_M = 6378137.0
 WGS84_FLATTENING = 1.0 / 298.257223563
 
 
-class GeodesyError(ValueError):
+class GeodesyError(InputError):
     """Invalid geodetic input; the message names the argument."""
 
 

@@ -16,6 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import real_number
 from rcvsim.paths.path_projection import project_in_window
 
@@ -32,7 +33,7 @@ PATH_POINTS_MAX = 5_000_000
 QUAD_NODES_MAX = 20_000_000
 
 
-class PathError(ValueError):
+class PathError(InputError):
     """A path or segment definition is invalid; the message names the field."""
 
 

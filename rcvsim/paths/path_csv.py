@@ -31,6 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from rcvsim.paths.geodesy import GeodesyError, latlon_to_local_xy
+from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import shown
 from rcvsim.paths.path import Path, PathError, chord_lengths_m, dedupe_points, path_from_points, vertex_headings_rad
 from rcvsim.paths.path_fit import FitReport, PathFitError, elevation_report, fit_recorded_path
@@ -64,7 +65,7 @@ _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 CSV_BYTES_MAX = 64 << 20
 
 
-class CsvPathError(ValueError):
+class CsvPathError(InputError):
     """A path CSV file cannot be used; the message names the file and the problem."""
 
 

@@ -75,6 +75,7 @@ import math
 import numpy as np
 
 from rcvsim.paths.path import Path, PathError, check_point_budget, chord_lengths_m, dedupe_points, uniform_grid
+from rcvsim.util.errors import InputError
 
 # The smoothing needs at least this many distinct fixes.
 MIN_FIT_POINTS = 7
@@ -100,7 +101,7 @@ _MAD_TO_SIGMA = 1.4826
 AUTO = "auto"
 
 
-class PathFitError(ValueError):
+class PathFitError(InputError):
     """A recorded path cannot be fitted or driven; the message names the problem."""
 
 

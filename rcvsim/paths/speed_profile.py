@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from rcvsim.paths.path import Path
+from rcvsim.util.errors import InputError
 
 KINDS = ("constant", "limit")
 # Defaults of kind "limit", as shares of what the road and the controller allow. Half of the
@@ -38,7 +39,7 @@ CURVATURE_WINDOW_M = 2.0
 _FEEL_STEP_M = 0.25
 
 
-class SpeedProfileError(ValueError):
+class SpeedProfileError(InputError):
     """Invalid speed-profile settings; the message names the field."""
 
 

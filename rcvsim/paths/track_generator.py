@@ -21,6 +21,7 @@ import pathlib
 
 import numpy as np
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.files import write_text_atomic
 from rcvsim.paths.geodesy import local_xy_to_latlon
 from rcvsim.paths.path import Arc, Clothoid, Path, Straight, build_path
@@ -31,7 +32,7 @@ ORIGIN_LAT_DEG = 59.2000
 ORIGIN_LON_DEG = 17.6300
 
 
-class TrackError(ValueError):
+class TrackError(InputError):
     """Invalid track settings; the message names the field."""
 
 

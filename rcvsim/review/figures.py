@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.files import save_figure_atomic  # noqa: E402
 from rcvsim.loop.trace import COLUMNS, Trace  # noqa: E402
 
@@ -31,7 +32,7 @@ _FIGSIZE_IN = (6.4, 4.0)
 _MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.91}
 
 
-class FigureError(ValueError):
+class FigureError(InputError):
     """Bad input for a figure writer; the message names the field."""
 
 

@@ -34,6 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mpc.params import VehicleParams
+from rcvsim.util.errors import InputError
 from rcvsim.util.files import publish
 from rcvsim.review.car_geometry import (
     CORNERS,
@@ -65,7 +66,7 @@ ESTIMATED_STATES = (("x_m", "X [m]"), ("y_m", "Y [m]"), ("yaw_rad", "ψ [rad]"),
                     ("vy_mps", "vy [m/s]"), ("yaw_rate_radps", "r [rad/s]"))
 
 
-class RecordingError(ValueError):
+class RecordingError(InputError):
     """Bad argument for a RerunRecorder; the message names the argument."""
 
 

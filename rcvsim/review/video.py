@@ -24,6 +24,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from mpc.params import VehicleParams
+from rcvsim.util.errors import InputError
 from rcvsim.util.files import publish
 from rcvsim.review.car_geometry import chassis_pose_on_surface
 
@@ -36,7 +37,7 @@ _TOP_VIEW_DISTANCE_M = 45.0
 _CHASE_CAMERA = "chase"
 
 
-class VideoError(ValueError):
+class VideoError(InputError):
     """Bad argument for a VideoRecorder; the message names the argument."""
 
 

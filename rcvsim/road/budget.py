@@ -12,6 +12,8 @@ beyond them the build is refused with a line that says what to change.
 
 from __future__ import annotations
 
+from rcvsim.util.errors import InputError
+
 MAX_ROAD_SAMPLES = 2_000_000        # coarse samples along the road (1 m apart: 2000 km)
 MAX_MESH_VERTICES = 1_000_000       # wheel-surface or visual mesh vertices, each
 MAX_PRISMS = 20_000                 # collision prisms (MuJoCo's per-step cost grows with them)
@@ -21,7 +23,7 @@ _WHAT_TO_CHANGE = ("shorten the path, make its surface profile smoother (cross-s
                    "need sections ~0.1 m apart) or use the bicycle plant")
 
 
-class RoadBudgetError(ValueError):
+class RoadBudgetError(InputError):
     """A road is larger than a stated budget; the message says what to change."""
 
 

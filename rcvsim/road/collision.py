@@ -65,6 +65,7 @@ import dataclasses
 
 import numpy as np
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import real_number
 from rcvsim.road.budget import MAX_COLLISION_CANDIDATES, MAX_PRISMS, check_budget
 from rcvsim.road.mesh import (
@@ -84,7 +85,7 @@ _REFINE_OVERSAMPLING = 4.0
 _FIXED_ESTIMATE_SPLIT = 4
 
 
-class RoadCollisionError(ValueError):
+class RoadCollisionError(InputError):
     """Bad argument for building a road collision representation."""
 
 

@@ -20,6 +20,7 @@ import pathlib
 import numpy as np
 import trimesh
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.files import write_bytes_atomic
 from rcvsim.util.numbers import real_number
 from rcvsim.road.surface import normal_from_gradient
@@ -36,7 +37,7 @@ CENTRE_LINE_WIDTH_M = 0.12
 RUN_OFF_EXTRA_M = 3.0
 
 
-class RoadMeshError(ValueError):
+class RoadMeshError(InputError):
     """Bad argument for building or exporting a road mesh."""
 
 

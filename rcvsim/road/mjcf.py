@@ -36,6 +36,7 @@ from rcvsim.road.collision import (
 )
 from rcvsim.road.mesh import build_road_mesh, build_surface_grid, lateral_step_m, road_half_width_m, road_mesh_columns
 from rcvsim.road.stations import adaptive_stations
+from rcvsim.util.errors import InputError
 
 ROAD_CLASS = "road"
 ROAD_CONTYPE = 1
@@ -67,7 +68,7 @@ _TORSIONAL_FRICTION = 0.005
 _ROLLING_FRICTION = 0.0001
 
 
-class RoadSpecError(ValueError):
+class RoadSpecError(InputError):
     """Bad argument for adding a road to a MuJoCo spec."""
 
 

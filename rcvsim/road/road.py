@@ -5,12 +5,13 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import real_number
 from rcvsim.paths.path import Path, Projection
 from rcvsim.road.surface import RoadSurface
 
 
-class RoadError(ValueError):
+class RoadError(InputError):
     """A road definition is invalid; the message names the field."""
 
 

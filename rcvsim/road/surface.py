@@ -15,6 +15,7 @@ from typing import Mapping, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from mpc.types import RoadFeel
+from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import real_number
 from rcvsim.paths.path import Path
 
@@ -25,7 +26,7 @@ _FD_STEP_M = 0.05
 _GRADE_MAX = 1.0
 
 
-class SurfaceConfigError(ValueError):
+class SurfaceConfigError(InputError):
     """A surface definition is invalid; the message names the field and what is allowed."""
 
 

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
+from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import cut, real_number, shown
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario file, override or value is invalid; str(error) is a one-line message."""
 
 

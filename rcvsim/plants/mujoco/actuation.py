@@ -12,9 +12,10 @@ from __future__ import annotations
 import math
 
 from mpc.types import Command
+from rcvsim.util.errors import InputError
 
 
-class ActuationError(ValueError):
+class ActuationError(InputError):
     """A command that cannot be applied (non-finite values)."""
 
 

@@ -56,13 +56,14 @@ from rcvsim.plants.mujoco.params import MujocoParams, load_mujoco_params
 from rcvsim.plants.mujoco.tyre import TyreModel, rolling_resistance_torque_nm
 from rcvsim.plants.options import MUJOCO_OPTIONS, plant_kwargs
 from rcvsim.road.mjcf import add_road_to_spec, wheel_surface_geomgroup
+from rcvsim.util.errors import InputError
 
 
 _ROAD_CHECK_PERIOD_S = 0.1
 _DOWN = np.array([0.0, 0.0, -1.0])
 
 
-class MujocoPlantError(ValueError):
+class MujocoPlantError(InputError):
     """Bad constructor or call argument for MujocoPlant."""
 
 

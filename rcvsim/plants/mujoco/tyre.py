@@ -37,12 +37,13 @@ import math
 from typing import Sequence
 
 from rcvsim.plants.mujoco.params import TyreParams
+from rcvsim.util.errors import InputError
 
 
 _AIRBORNE_RELAX_SPEED_MPS = 1.0
 
 
-class TyreInputError(ValueError):
+class TyreInputError(InputError):
     """Bad calibration input for the tyre model."""
 
 
