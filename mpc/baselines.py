@@ -48,9 +48,12 @@ class BaselineConfig:
     ax_rate_max_mps3: float = 0.9
     steer_max_rad: float = 0.24
     steer_rate_max_radps: float = 0.8
+    # Not a field: what the errors call this configuration (`<where>.ts_s: ...`; the scenario's
+    # `baselines`), so no caller rewrites their text.
+    where: dataclasses.InitVar[str] = "controller"
 
-    def __post_init__(self) -> None:
-        check_positive_fields(self, [field.name for field in dataclasses.fields(self)])
+    def __post_init__(self, where: str) -> None:
+        check_positive_fields(self, [field.name for field in dataclasses.fields(self)], where=where)
 
 
 class GeometricController:

@@ -65,13 +65,14 @@ class ConfigError(MpcInputError):
     """A controller configuration value is invalid; the message names the field."""
 
 
-def check_positive_fields(config, names) -> None:
-    """Raise ConfigError naming the first field of `names` that is not a positive finite number."""
+def check_positive_fields(config, names, *, where: str = "controller") -> None:
+    """Raise ConfigError naming the first field of `names` that is not a positive finite number
+    (as `<where>.<name>`)."""
     for name in names:
         value = getattr(config, name)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                 or value <= 0:
-            raise ConfigError(f"controller.{name}: must be a positive number, got {value!r}")
+            raise ConfigError(f"{where}.{name}: must be a positive number, got {value!r}")
 
 
 def check_rate_table(table, *, where: str, column: str) -> None:
@@ -250,78 +251,81 @@ class MpcConfig:
     steer_offset_time_constant_s: float | None = None
     schedule: WeightSchedule | None = None
     rear_counter_phase_fade_mps: tuple[float, float] | None = None
+    # Not a field: what the errors call this configuration, `<where>.<field>: <problem>` (the
+    # scenario passes `controllers.kinematic-2ws`, say), so no caller rewrites their text.
+    where: dataclasses.InitVar[str] = "controller"
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, where: str) -> None:
         check_positive_fields(self, ("ts_s", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad",
-                                     "steer_rate_max_radps"))
+                                     "steer_rate_max_radps"), where=where)
         if self.rear_steer_rate_max_radps is not None and not self.rear_steer_rate_max_radps > 0:
-            raise ConfigError(f"controller.rear_steer_rate_max_radps: must be a positive number, "
+            raise ConfigError(f"{where}.rear_steer_rate_max_radps: must be a positive number, "
                               f"got {self.rear_steer_rate_max_radps!r}")
         eps = self.osqp_eps
         if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not OSQP_EPS_MIN <= eps <= OSQP_EPS_MAX:
-            raise ConfigError(f"controller.osqp_eps: must be a number in [{OSQP_EPS_MIN:g}, {OSQP_EPS_MAX:g}], "
+            raise ConfigError(f"{where}.osqp_eps: must be a number in [{OSQP_EPS_MIN:g}, {OSQP_EPS_MAX:g}], "
                               f"got {eps!r}")
         if not isinstance(self.osqp_polish, bool):
-            raise ConfigError(f"controller.osqp_polish: expected true or false, got {self.osqp_polish!r}")
+            raise ConfigError(f"{where}.osqp_polish: expected true or false, got {self.osqp_polish!r}")
         if self.kinematic_point not in KINEMATIC_POINTS:
-            raise ConfigError(f"controller.kinematic_point: unknown {self.kinematic_point!r}; "
+            raise ConfigError(f"{where}.kinematic_point: unknown {self.kinematic_point!r}; "
                               f"accepted: {', '.join(KINEMATIC_POINTS)}")
         if self.reference_step not in REFERENCE_STEPS:
-            raise ConfigError(f"controller.reference_step: unknown {self.reference_step!r}; "
+            raise ConfigError(f"{where}.reference_step: unknown {self.reference_step!r}; "
                               f"accepted: {', '.join(REFERENCE_STEPS)}")
         if self.delay_compensation not in DELAY_COMPENSATIONS:
-            raise ConfigError(f"controller.delay_compensation: unknown {self.delay_compensation!r}; "
+            raise ConfigError(f"{where}.delay_compensation: unknown {self.delay_compensation!r}; "
                               f"accepted: {', '.join(DELAY_COMPENSATIONS)}")
         delay = self.compensated_delay_s
         if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not math.isfinite(delay) \
                 or not 0.0 <= delay <= COMPENSATED_DELAY_MAX_S:
-            raise ConfigError(f"controller.compensated_delay_s: must be a number in [0, "
+            raise ConfigError(f"{where}.compensated_delay_s: must be a number in [0, "
                               f"{COMPENSATED_DELAY_MAX_S:g}] s, got {delay!r}")
         if self.actuator_model not in ACTUATOR_MODELS:
-            raise ConfigError(f"controller.actuator_model: unknown {self.actuator_model!r}; "
+            raise ConfigError(f"{where}.actuator_model: unknown {self.actuator_model!r}; "
                               f"accepted: {', '.join(ACTUATOR_MODELS)}")
         if not (isinstance(self.hp, int) and self.hp >= 1):
-            raise ConfigError(f"controller.hp: must be an integer >= 1, got {self.hp!r}")
+            raise ConfigError(f"{where}.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
-            raise ConfigError(f"controller.hc: must be an integer with 1 <= hc <= hp ({self.hp}), got {self.hc!r}")
+            raise ConfigError(f"{where}.hc: must be an integer with 1 <= hc <= hp ({self.hp}), got {self.hc!r}")
         streak = self.failure_streak_max
         if streak is not None and (isinstance(streak, bool) or not isinstance(streak, int)
                                    or not 1 <= streak <= self.hp):
-            raise ConfigError(f"controller.failure_streak_max: must be an integer with "
+            raise ConfigError(f"{where}.failure_streak_max: must be an integer with "
                               f"1 <= failure_streak_max <= hp ({self.hp}), got {streak!r}")
         for name in TOOLBOX_FIELDS:
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
                                       or not math.isfinite(value) or value <= 0):
-                raise ConfigError(f"controller.{name}: must be a positive number or null (off), got {value!r}")
+                raise ConfigError(f"{where}.{name}: must be a positive number or null (off), got {value!r}")
         if self.command_filter_hz is not None and self.command_filter_hz * self.ts_s > 0.5:
-            raise ConfigError(f"controller.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
+            raise ConfigError(f"{where}.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
                               f"{0.5 / self.ts_s:g} Hz, got {self.command_filter_hz!r}")
         for name, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
-            check_rate_table(getattr(self, name), where=f"controller.{name}", column=column)
+            check_rate_table(getattr(self, name), where=f"{where}.{name}", column=column)
         for name in ("q", "r", "p"):
             values = getattr(self, name)
             if values is None:
                 continue
             if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in values):
-                raise ConfigError(f"controller.{name}: weights must be positive numbers, got {list(values)}")
+                raise ConfigError(f"{where}.{name}: weights must be positive numbers, got {list(values)}")
         fade = self.rear_counter_phase_fade_mps
         if fade is not None:
             if self.rear_steer_reference != "counter_phase":
-                raise ConfigError("controller.rear_counter_phase_fade_mps: only used with rear_steer_reference "
+                raise ConfigError(f"{where}.rear_counter_phase_fade_mps: only used with rear_steer_reference "
                                   "counter_phase")
             if (not isinstance(fade, tuple) or len(fade) != 2
                     or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                                for v in fade) or not 0.0 <= fade[0] < fade[1]):
-                raise ConfigError(f"controller.rear_counter_phase_fade_mps: expected two speeds [full, none] "
+                raise ConfigError(f"{where}.rear_counter_phase_fade_mps: expected two speeds [full, none] "
                                   f"with 0 <= full < none, got {fade!r}")
         if self.schedule is not None:
             if not isinstance(self.schedule, WeightSchedule):
-                raise ConfigError(f"controller.schedule: expected a WeightSchedule, got {self.schedule!r}")
+                raise ConfigError(f"{where}.schedule: expected a WeightSchedule, got {self.schedule!r}")
             try:
-                self.schedule.check_sizes(q=len(self.q), r=len(self.r))
+                self.schedule.check_sizes(q=len(self.q), r=len(self.r), where=f"{where}.schedule")
             except ScheduleError as exc:
-                raise ConfigError(f"controller.{exc}") from None
+                raise ConfigError(str(exc)) from None   # the configuration's error, its line as it is
 
 
 MODEL_KINDS = ("kinematic", "dynamic")
@@ -377,7 +381,10 @@ class MpcController:
 
     def __init__(self, *, model: str, steering: str, params: VehicleParams, config: MpcConfig,
                  path: ReferencePath, speed_mps: float, model_mass_kg: float | None = None,
-                 printed_heading: bool = False, lag_params: LagParams | None = None) -> None:
+                 printed_heading: bool = False, lag_params: LagParams | None = None,
+                 where: str = "controller") -> None:
+        # where: what the errors call the configuration (`<where>.hp: ...`), as in MpcConfig;
+        # model and steering are arguments, not configuration fields.
         if model not in MODEL_KINDS:
             raise ConfigError(f"controller model: unknown {model!r}; accepted: {', '.join(MODEL_KINDS)}")
         if steering not in STEERING_KINDS:
@@ -390,7 +397,7 @@ class MpcController:
         self._lag_estimator: LagStateEstimator | None = None
         if config.actuator_model == "lag":
             if printed_heading:
-                raise ConfigError("controller.actuator_model: 'lag' needs the corrected equations "
+                raise ConfigError(f"{where}.actuator_model: 'lag' needs the corrected equations "
                                   "(equations: corrected)")
             lag = lag_params or load_lag_params()
             if model == "kinematic":
@@ -414,7 +421,7 @@ class MpcController:
         n_lag = nz - n_weighted
         qp_bytes = condensed_qp_bytes(hp=config.hp, hc=config.hc, nz=nz, nu=nu)
         if qp_bytes > QP_BYTES_MAX:   # refuse before anything of that size is allocated
-            raise ConfigError(f"controller.hp: the condensed QP of hp {config.hp}, hc {config.hc} needs "
+            raise ConfigError(f"{where}.hp: the condensed QP of hp {config.hp}, hc {config.hc} needs "
                               f"~{qp_bytes / 2**20:.4g} MiB, over the budget of {QP_BYTES_MAX / 2**20:.4g} MiB; "
                               f"lower hp or hc")
         p = config.q if config.p is None else config.p
@@ -422,7 +429,7 @@ class MpcController:
         for label, values, names in (("q", config.q, weighted), ("p", p, weighted),
                                      ("r", config.r, self._model.input_names)):
             if len(values) != len(names):
-                raise ConfigError(f"controller.{label}: {self.name} needs {len(names)} weights "
+                raise ConfigError(f"{where}.{label}: {self.name} needs {len(names)} weights "
                                   f"({', '.join(names)}), got {len(values)}")
         self._q = np.concatenate([np.asarray(config.q, dtype=float), np.zeros(n_lag)])
         self._p = np.concatenate([np.asarray(p, dtype=float), np.zeros(n_lag)])

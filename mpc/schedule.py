@@ -62,35 +62,39 @@ class WeightSchedule:
     """Breakpoints at strictly increasing speeds in [0, SCHEDULE_SPEED_MAX_MPS] m/s."""
 
     breakpoints: tuple[Breakpoint, ...]
+    # Not a field: what the errors call the schedule (`<where>[i].speed_mps: ...`), e.g. the
+    # scenario's `controllers.kinematic-2ws.schedule`, so no caller rewrites their text.
+    where: dataclasses.InitVar[str] = "schedule"
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, where: str) -> None:
         if not isinstance(self.breakpoints, tuple) or not self.breakpoints:
-            raise ScheduleError("schedule: expected a list of at least one breakpoint")
+            raise ScheduleError(f"{where}: expected a list of at least one breakpoint")
         previous = -math.inf
         checked = []
         for i, bp in enumerate(self.breakpoints):
-            where = f"schedule[{i}]"
+            at = f"{where}[{i}]"
             if not isinstance(bp, Breakpoint):
-                raise ScheduleError(f"{where}: expected a breakpoint, got {bp!r}")
+                raise ScheduleError(f"{at}: expected a breakpoint, got {bp!r}")
             v = bp.speed_mps
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or not 0.0 <= v <= SCHEDULE_SPEED_MAX_MPS:
-                raise ScheduleError(f"{where}.speed_mps: must be a number in [0, {SCHEDULE_SPEED_MAX_MPS:g}] m/s, "
+                raise ScheduleError(f"{at}.speed_mps: must be a number in [0, {SCHEDULE_SPEED_MAX_MPS:g}] m/s, "
                                     f"got {v!r}")
             if v <= previous:
-                raise ScheduleError(f"{where}.speed_mps: must be above the previous breakpoint's "
+                raise ScheduleError(f"{at}.speed_mps: must be above the previous breakpoint's "
                                     f"({previous:g} m/s), got {v:g}")
             previous = float(v)
-            checked.append(Breakpoint(speed_mps=float(v), q=_weights(bp.q, where=f"{where}.q"),
-                                      p=_weights(bp.p, where=f"{where}.p"), r=_weights(bp.r, where=f"{where}.r")))
+            checked.append(Breakpoint(speed_mps=float(v), q=_weights(bp.q, where=f"{at}.q"),
+                                      p=_weights(bp.p, where=f"{at}.p"), r=_weights(bp.r, where=f"{at}.r")))
         object.__setattr__(self, "breakpoints", tuple(checked))
 
-    def check_sizes(self, *, q: int, r: int) -> None:
-        """ScheduleError naming the first breakpoint whose q, p or r has not q / q / r weights."""
+    def check_sizes(self, *, q: int, r: int, where: str = "schedule") -> None:
+        """ScheduleError naming the first breakpoint whose q, p or r has not q / q / r weights
+        (as `<where>[i].q`)."""
         for i, bp in enumerate(self.breakpoints):
             for label, values, size in (("q", bp.q, q), ("p", bp.p, q), ("r", bp.r, r)):
                 if values is not None and len(values) != size:
-                    raise ScheduleError(f"schedule[{i}].{label}: expected {size} weights, got {len(values)}")
+                    raise ScheduleError(f"{where}[{i}].{label}: expected {size} weights, got {len(values)}")
 
     def tables(self, *, q: tuple[float, ...], p: tuple[float, ...] | None,
                r: tuple[float, ...]) -> "ScheduleTables":
@@ -140,10 +144,7 @@ def schedule_from_mapping(entries, *, where: str) -> WeightSchedule:
         if "speed_mps" not in entry:
             raise ScheduleError(f"{at}.speed_mps: missing")
         points.append(Breakpoint(speed_mps=entry["speed_mps"], q=entry.get("q"), p=entry.get("p"), r=entry.get("r")))
-    try:
-        return WeightSchedule(breakpoints=tuple(points))
-    except ScheduleError as exc:
-        raise ScheduleError(str(exc).replace("schedule", where, 1)) from None
+    return WeightSchedule(breakpoints=tuple(points), where=where)
 
 
 __all__ = ["Breakpoint", "ScheduleError", "ScheduleTables", "WeightSchedule", "SCHEDULE_SPEED_MAX_MPS",

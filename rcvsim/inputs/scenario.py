@@ -427,9 +427,10 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         baselines = BaselineConfig(
             ts_s=common["ts_s"], ax_max_mps2=common["ax_max_mps2"],
             ax_rate_max_mps3=common["ax_rate_max_mps3"], steer_max_rad=common["steer_max_rad"],
-            **{key: b.number(key, getattr(baseline_defaults, key), positive=True) for key in _BASELINE_KEYS})
+            **{key: b.number(key, getattr(baseline_defaults, key), positive=True) for key in _BASELINE_KEYS},
+            where="baselines")
     except ConfigError as exc:
-        raise ScenarioError(str(exc).replace("controller.", "baselines.", 1)) from None
+        raise ScenarioError(str(exc)) from None
     plant_f = top.section("plant", accepted=("default", "bicycle", "mujoco"), default={})
     default_plant = plant_f.string("default", "mujoco", choices=PLANT_NAMES)
     plant_options = {}
@@ -535,9 +536,9 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
             steer_rate_max_radps=t.number("steer_rate_max_radps", positive=True),
             rear_steer_rate_max_radps=t.number("rear_steer_rate_max_radps", None, positive=True)
             if t.has("rear_steer_rate_max_radps") else None,
-            **settings)
+            **settings, where=where)
     except ConfigError as exc:
-        raise ScenarioError(str(exc).replace("controller.", f"{where}.", 1)) from None
+        raise ScenarioError(str(exc)) from None
     _check_weight_count(name, config, where=where)
     return config
 

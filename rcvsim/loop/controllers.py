@@ -56,6 +56,6 @@ def make_controller(name: str | object, *, scenario: Scenario, params: VehiclePa
                              speed_mps=scenario.speed_mps,
                              # The printed equations divide by m + mj; prediction and plant then agree.
                              model_mass_kg=params.thesis_mass_kg if printed else None,
-                             printed_heading=printed)
+                             printed_heading=printed, where=f"controllers.{name}")
     except ConfigError as exc:
-        raise ScenarioError(scenario.blamed(str(exc).replace('controller.', f'controllers.{name}.', 1))) from None
+        raise ScenarioError(scenario.blamed(str(exc))) from None
