@@ -16,8 +16,8 @@ import sys
 from pathlib import Path as FilePath
 from typing import Sequence
 
-from mpc.params import ParameterError
 from rcvsim.util.config import ScenarioError
+from rcvsim.util.errors import INPUT_ERRORS, InputError
 from rcvsim.util.files import OutputError
 from rcvsim.util.numbers import cut, one_line
 from rcvsim.util.signals import Interrupted, PendingSignal, RunSignals, StepInterrupted, exit_code
@@ -26,7 +26,10 @@ EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
 class BadInput(Exception):
-    pass
+    """A command-line argument is wrong; str(error) is the user's line (exit 2, as an InputError).
+
+    Not an InputError: that is a ValueError, and argparse turns a ValueError raised by an
+    argument's type= function into its own message."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -167,7 +170,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
             plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
             run_bench(out=args.out, plants=plants, quick=args.quick)
             return EXIT_OK
-    except (BadInput, ScenarioError, ParameterError) as exc:
+    except (BadInput, *INPUT_ERRORS) as exc:   # rcvsim's and the mpc package's input errors
         _error(exc)
         return EXIT_BAD_INPUT
     except (OutputUnavailable, OutputError) as exc:
@@ -226,14 +229,10 @@ def _cmd_road(args) -> int:
               f"curvature, grade, bank)")
         if args.out is None:
             return EXIT_OK
-    from rcvsim.road.budget import RoadBudgetError
-    from rcvsim.road.collision import RoadCollisionError
-    from rcvsim.road.mesh import RoadMeshError
-
     try:
         mesh = build_road_mesh(road)
         collision = build_collision(road)
-    except (RoadMeshError, RoadCollisionError, RoadBudgetError) as exc:
+    except InputError as exc:   # the mesh's, the collision's and the budget's (RoadMeshError, ...)
         raise BadInput(f"{scenario.source.name}: road: {exc}") from None
     try:
         written = export_road_mesh(mesh, args.out)

@@ -12,11 +12,12 @@ from mpc.params import VehicleParams, load_vehicle_params
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.util.config import ScenarioError
-from rcvsim.paths.path import Arc, Clothoid, Path, PathError, Straight, build_path, uturn_radius_m, uturn_segments
-from rcvsim.paths.path_csv import CsvPathError, load_path_csv
+from rcvsim.util.errors import InputError
+from rcvsim.paths.path import Arc, Clothoid, Path, Straight, build_path, uturn_radius_m, uturn_segments
+from rcvsim.paths.path_csv import load_path_csv
 from rcvsim.paths.path_fit import PathFitError, check_drivable, min_turn_radius_m
-from rcvsim.road.road import Road, RoadError
-from rcvsim.road.surface import PathProfileSurface, SurfaceConfigError, surface_from_config
+from rcvsim.road.road import Road
+from rcvsim.road.surface import PathProfileSurface, surface_from_config
 from rcvsim.inputs.scenario import Scenario
 from rcvsim.paths.speed_profile import SpeedProfile, SpeedProfileError, make_speed_profile as make_profile
 
@@ -46,10 +47,10 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
                         for s in spec.segments]
         return build_path(segments, start_xy_m=spec.start_xy_m, start_heading_rad=spec.start_heading_rad,
                           spacing_m=spec.spacing_m)
-    except (PathError, CsvPathError) as exc:
-        raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
-    except PathFitError as exc:
+    except PathFitError as exc:   # the recording's fit: the file is named (a CsvPathError names it itself)
         raise ScenarioError(f"{scenario.source.name}: path.csv: {spec.csv_file.name}: {exc}") from None
+    except InputError as exc:     # the path builders' and the recording reader's (PathError, CsvPathError)
+        raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
 
 
 def car_min_turn_radius_m(params: VehicleParams) -> float:
@@ -61,13 +62,13 @@ def car_min_turn_radius_m(params: VehicleParams) -> float:
 
 def _opendrive_path(scenario: Scenario) -> Path:
     # Imported here: the reader (and the mesh helpers its surface uses) only for OpenDRIVE roads.
-    from rcvsim.opendrive import ChainError, OpenDriveError, load_opendrive_path
+    from rcvsim.opendrive import load_opendrive_path
 
     spec = scenario.path
     try:
         return load_opendrive_path(spec.opendrive_file, road_ids=spec.opendrive_roads, lane=spec.opendrive_lane,
                                    spacing_m=spec.spacing_m)
-    except (OpenDriveError, ChainError, PathError) as exc:
+    except InputError as exc:   # the reader's (OpenDriveError, ChainError) and the path's (PathError)
         raise ScenarioError(f"{scenario.source.name}: path.opendrive: {exc}") from None
 
 
@@ -126,7 +127,7 @@ def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = No
         surface = _recorded_surface(scenario, path) or _configured_surface(scenario.surface, path=path)
         return Road(centreline=path, surface=surface, width_m=scenario.road.width_m,
                     shoulder_m=shoulder, friction=scenario.road.friction)
-    except (SurfaceConfigError, RoadError) as exc:
+    except InputError as exc:   # the surface's (SurfaceConfigError) and the road's (RoadError)
         text = str(exc)
         raise ScenarioError(f"{scenario.source.name}: {text if text.startswith('surface') else 'road.' + text}") from None
 
