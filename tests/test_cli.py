@@ -68,6 +68,10 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(args, expected, tmp_pa
       "steer_rate_max_radps: 0.1}}"],
      "error: --set controllers={kinematic-2ws: {q: [1, 1, 1], r: [1, 1], steer_…: "
      "controllers.kinematic-2ws.q: expected 4 weights, got 3"),
+    # An mpc error (the MpcConfig's ConfigError) whose line names the scenario's place.
+    (["--set", "controllers.kinematic-2ws.schedule=[{speed_mps: 1, q: [1, 2]}]"],
+     "error: --set controllers.kinematic-2ws.schedule=[{speed_mps: 1, q: [1, 2]…: "
+     "controllers.kinematic-2ws.schedule[0].q: expected 4 weights, got 2"),
     (["--set", "start.lateral_offset_m=-5"],
      "error: --set start.lateral_offset_m=-5: start.lateral_offset_m: must put the car on the road, |offset| < 5 m "
      "(road.width_m / 2 + road.shoulder_m), got -5"),
