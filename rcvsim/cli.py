@@ -16,7 +16,6 @@ import sys
 from pathlib import Path as FilePath
 from typing import Sequence
 
-from rcvsim.util.config import ScenarioError
 from rcvsim.util.errors import INPUT_ERRORS, InputError
 from rcvsim.util.files import OutputError
 from rcvsim.util.numbers import cut, one_line
@@ -208,13 +207,11 @@ def _cmd_road(args) -> int:
     if args.out is not None and args.out.suffix.lower() not in EXPORT_SUFFIXES:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
-    try:
-        path = make_path(scenario, load_vehicle_params())
-        # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
-        warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
-        road = make_road(scenario, path, warnings=warnings)
-    except ScenarioError as exc:
-        raise ScenarioError(scenario.blamed(str(exc))) from None   # a --set's field is the --set's
+    # Their errors name the file, or the --set that put the field there.
+    path = make_path(scenario, load_vehicle_params())
+    # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
+    warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
+    road = make_road(scenario, path, warnings=warnings)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if args.centreline is not None:

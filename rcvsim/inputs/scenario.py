@@ -183,11 +183,7 @@ class Scenario:
 
     def blamed(self, message: str) -> str:
         """`message` ('field: problem') prefixed with the `--set` that put the field there, else
-        with the scenario file's name. A message already prefixed with the file's name (the
-        path and road builders') is re-blamed the same way."""
-        prefix = f"{self.source.name}: "
-        if message.startswith(prefix):
-            message = message[len(prefix):]
+        with the scenario file's name: the line a builder of the scenario's world raises."""
         return _blamed(ScenarioError(message), source_name=self.source.name, overrides=self.overrides)
 
 

@@ -48,9 +48,9 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
         return build_path(segments, start_xy_m=spec.start_xy_m, start_heading_rad=spec.start_heading_rad,
                           spacing_m=spec.spacing_m)
     except PathFitError as exc:   # the recording's fit: the file is named (a CsvPathError names it itself)
-        raise ScenarioError(f"{scenario.source.name}: path.csv: {spec.csv_file.name}: {exc}") from None
+        raise ScenarioError(scenario.blamed(f"path.csv: {spec.csv_file.name}: {exc}")) from None
     except InputError as exc:     # the path builders' and the recording reader's (PathError, CsvPathError)
-        raise ScenarioError(f"{scenario.source.name}: path: {exc}") from None
+        raise ScenarioError(scenario.blamed(f"path: {exc}")) from None
 
 
 def car_min_turn_radius_m(params: VehicleParams) -> float:
@@ -69,7 +69,7 @@ def _opendrive_path(scenario: Scenario) -> Path:
         return load_opendrive_path(spec.opendrive_file, road_ids=spec.opendrive_roads, lane=spec.opendrive_lane,
                                    spacing_m=spec.spacing_m)
     except InputError as exc:   # the reader's (OpenDriveError, ChainError) and the path's (PathError)
-        raise ScenarioError(f"{scenario.source.name}: path.opendrive: {exc}") from None
+        raise ScenarioError(scenario.blamed(f"path.opendrive: {exc}")) from None
 
 
 # A cross-section must end this far inside the tightest turn's centre of curvature.
@@ -101,9 +101,9 @@ def fitting_shoulder_m(scenario: Scenario, path: Path) -> tuple[float, str | Non
                      f"than the RCV turns (R {car_radius:.2f} m)")
         else:
             hint += f"; a paved width below {2.0 * (radius - _CURVE_CLEARANCE_M):.2f} m fits"
-        raise ScenarioError(f"{scenario.source.name}: road.width_m: half the paved width ({half_paved:g} m) "
-                            f"must be less than the tightest turn radius of the path ({radius:.2f} m) "
-                            f"minus {_CURVE_CLEARANCE_M:g} m{hint}")
+        raise ScenarioError(scenario.blamed(f"road.width_m: half the paved width ({half_paved:g} m) "
+                                            f"must be less than the tightest turn radius of the path "
+                                            f"({radius:.2f} m) minus {_CURVE_CLEARANCE_M:g} m{hint}"))
     if scenario.road.shoulder_m <= room:
         return scenario.road.shoulder_m, None
     return room, (f"road.shoulder_m: narrowed from {scenario.road.shoulder_m:g} m to {room:.2f} m, "
@@ -129,7 +129,7 @@ def make_road(scenario: Scenario, path: Path, *, warnings: list[str] | None = No
                     shoulder_m=shoulder, friction=scenario.road.friction)
     except InputError as exc:   # the surface's (SurfaceConfigError) and the road's (RoadError)
         text = str(exc)
-        raise ScenarioError(f"{scenario.source.name}: {text if text.startswith('surface') else 'road.' + text}") from None
+        raise ScenarioError(scenario.blamed(text if text.startswith("surface") else f"road.{text}")) from None
 
 
 def _configured_surface(config, *, path: Path):
@@ -159,8 +159,8 @@ def _with_file_width(scenario: Scenario, path: Path) -> Scenario:
         return scenario
     width = path.fit.paved_width_m
     if not width > 0.0:
-        raise ScenarioError(f"{scenario.source.name}: road.width_m: lane {path.fit.lane_id} is at the edge of "
-                            f"the road in {path.fit.file_name}; set road.width_m")
+        raise ScenarioError(scenario.blamed(f"road.width_m: lane {path.fit.lane_id} is at the edge of "
+                                            f"the road in {path.fit.file_name}; set road.width_m"))
     return dataclasses.replace(scenario, road=dataclasses.replace(scenario.road, width_m=width))
 
 

@@ -142,13 +142,10 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     check_run_budget(scenario=scenario, controller=controller, plant=plant,
                      ts_s=None if is_builtin(controller) else scenario.baselines.ts_s)
     params = params or load_vehicle_params()
-    try:
-        path = make_path(scenario, params)
-        warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
-        road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
-    except ScenarioError as exc:
-        # The path and road builders name the file; a field a --set put there is the --set's.
-        raise ScenarioError(scenario.blamed(str(exc))) from None
+    # The path and road builders' errors name the file, or the --set that put the field there.
+    path = make_path(scenario, params)
+    warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
+    road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
     profile = make_speed_profile(scenario, path, road, params)
     scenario = _without_absent_lags(scenario, plant=plant)
     if not scenario.duration_stated:
