@@ -283,12 +283,6 @@ def _video_size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def _flag_message(text: str, flags: dict[str, str]) -> str:
-    """Name the command-line flag instead of the library argument a message starts with."""
-    field, sep, rest = text.partition(":")
-    return f"{flags[field]}:{rest}" if sep and field in flags else text
-
-
 def _controller_arg(text: str) -> str:
     """A built-in controller's name or a plug-in spec (rcvsim.loop.plugins; loaded by build_world)."""
     from rcvsim.loop.plugin_load import is_plugin_spec
@@ -326,31 +320,30 @@ def _make_observers(args, *, world, run_dir: FilePath, controller: str) -> list:
 
 def _add_observers(args, observers: list, *, world, run_dir: FilePath, controller: str) -> None:
     if args.rerun is not None or args.rerun_connect:
-        from rcvsim.review.recording import RecordingError, RerunRecorder
+        from rcvsim.review.recording import RerunRecorder
 
         rrd = None
         if args.rerun is not None:
             rrd = run_dir / "run.rrd" if args.rerun is True else args.rerun
-        try:
-            observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
-                                           connect=args.rerun_connect,
-                                           scenario_text=world.scenario.source.read_text(),
-                                           estimation=world.scenario.estimator != "none"))
-        except RecordingError as exc:
-            raise BadInput(_flag_message(str(exc), {"connect": "--rerun-connect", "path": "--rerun"})) from None
+        # A RecordingError (an InputError: exit 2) names the flag itself.
+        observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
+                                       connect=args.rerun_connect,
+                                       scenario_text=world.scenario.source.read_text(),
+                                       estimation=world.scenario.estimator != "none",
+                                       labels={"connect": "--rerun-connect", "path": "--rerun"}))
     if args.video is not None:
-        from rcvsim.review.video import VideoError, VideoRecorder, VideoUnavailable
+        from rcvsim.review.video import VideoRecorder, VideoUnavailable
 
         width, height = args.video_size
         try:
+            # A VideoError (an InputError: exit 2) names the flag itself.
             observers.append(VideoRecorder(road=world.road, params=world.params,
                                            path=run_dir / "run.mp4" if args.video is True else args.video,
                                            ts_s=world.controller.config.ts_s,
                                            width_px=width, height_px=height, fps=args.video_fps,
-                                           top_view=args.video_top))
-        except VideoError as exc:
-            raise BadInput(_flag_message(str(exc), {"path": "--video", "width_px": "--video-size",
-                                                    "height_px": "--video-size", "fps": "--video-fps"})) from None
+                                           top_view=args.video_top,
+                                           labels={"path": "--video", "width_px": "--video-size",
+                                                   "height_px": "--video-size", "fps": "--video-fps"}))
         except VideoUnavailable as exc:
             raise OutputUnavailable(str(exc)) from None
 

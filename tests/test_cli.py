@@ -311,6 +311,8 @@ def test_unknown_mujoco_gl_exits_2_without_traceback(tmp_path):
 @pytest.mark.parametrize(("args", "expected"), [
     (["--video", "/nonexistent/x.mp4"], "error: --video: directory '/nonexistent' does not exist\n"),
     (["--rerun", "/nonexistent/x.rrd"], "error: --rerun: directory '/nonexistent' does not exist\n"),
+    (["--rerun", "x.txt"], "error: --rerun: must end in .rrd, got 'x.txt'\n"),
+    (["--video", "x.avi"], "error: --video: must end in .mp4, got 'x.avi'\n"),
     (["--video", "--video-size", "641x480"], "error: --video-size: must be even (H.264 yuv420p), got 641\n"),
     (["--video-fps", "0"], "error: rcvsim run: argument --video-fps: must lie in 1..240, got 0\n"),
 ])

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path as FilePath
+from typing import Mapping
 
 import numpy as np
 import rerun as rr
@@ -128,24 +129,29 @@ class RerunRecorder:
     road: rcvsim.road.Road; params: the vehicle (sizes the car when the MuJoCo model is not
     available); path: .rrd file to write; connect: gRPC URL of a running viewer
     (e.g. "rerun+http://127.0.0.1:9876/proxy"); at least one of the two. scenario_text: shown
-    as a text panel (e.g. the scenario YAML).
+    as a text panel (e.g. the scenario YAML). labels: the caller's names for `path` and
+    `connect` in error messages (the command line's flags, {"path": "--rerun"}); default the
+    argument names.
     """
 
     def __init__(self, *, road, params: VehicleParams, path: FilePath | None = None,
-                 connect: str | None = None, scenario_text: str, estimation: bool = False) -> None:
+                 connect: str | None = None, scenario_text: str, estimation: bool = False,
+                 labels: Mapping[str, str] | None = None) -> None:
+        name = dict(labels or {})
+        path_name, connect_name = name.get("path", "path"), name.get("connect", "connect")
         if path is None and connect is None:
             raise RecordingError("path/connect: give an .rrd path, a viewer address, or both")
         if connect is not None and (not isinstance(connect, str) or not connect.strip()):
-            raise RecordingError(f"connect: expected a viewer URL such as "
+            raise RecordingError(f"{connect_name}: expected a viewer URL such as "
                                  f"rerun+http://127.0.0.1:9876/proxy, got {connect!r}")
         self._path = FilePath(path) if path is not None else None
         self._connect = connect
         self.warnings: list[str] = []      # one-line messages for the user (e.g. viewer unreachable)
         if self._path is not None:
             if self._path.suffix != ".rrd":
-                raise RecordingError(f"path: must end in .rrd, got {str(self._path)!r}")
+                raise RecordingError(f"{path_name}: must end in .rrd, got {str(self._path)!r}")
             if not self._path.parent.is_dir():
-                raise RecordingError(f"path: directory {str(self._path.parent)!r} does not exist")
+                raise RecordingError(f"{path_name}: directory {str(self._path.parent)!r} does not exist")
         self._road = road
         self._estimation = estimation
         self._geometry: CarGeometry = car_geometry(params)
@@ -161,7 +167,7 @@ class RerunRecorder:
             try:
                 sinks.append(rr.GrpcSink(connect))
             except RuntimeError as exc:   # rerun rejects a malformed address here
-                raise RecordingError(f"connect: {exc}") from None
+                raise RecordingError(f"{connect_name}: {exc}") from None
         self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._t0: float | None = None
         self._trail: list[np.ndarray] = []

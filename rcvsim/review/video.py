@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path as FilePath
+from typing import Mapping
 
 import numpy as np
 
@@ -196,22 +197,27 @@ class VideoRecorder:
     road: rcvsim.road.Road; params: the vehicle; path: the .mp4 to write; ts_s: the control
     period (frames are held over each step); width_px/height_px: frame size (even);
     fps: frames per simulated second; top_view: add a top-down inset following the car.
+    labels: the caller's names for the arguments in error messages (the command line's flags,
+    {"path": "--video", "fps": "--video-fps"}); default the argument names.
     """
 
     def __init__(self, *, road, params: VehicleParams, path: FilePath, ts_s: float,
                  width_px: int = DEFAULT_WIDTH_PX, height_px: int = DEFAULT_HEIGHT_PX,
-                 fps: float = DEFAULT_FPS, top_view: bool = False) -> None:
-        self._width = _check_positive_int("width_px", width_px, even=True)
-        self._height = _check_positive_int("height_px", height_px, even=True)
+                 fps: float = DEFAULT_FPS, top_view: bool = False,
+                 labels: Mapping[str, str] | None = None) -> None:
+        name = dict(labels or {})
+        self._width = _check_positive_int(name.get("width_px", "width_px"), width_px, even=True)
+        self._height = _check_positive_int(name.get("height_px", "height_px"), height_px, even=True)
         if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 1.0 <= fps <= 240.0:
-            raise VideoError(f"fps: must be a number in [1, 240], got {fps!r}")
+            raise VideoError(f"{name.get('fps', 'fps')}: must be a number in [1, 240], got {fps!r}")
         if isinstance(ts_s, bool) or not isinstance(ts_s, (int, float)) or not 0.0 < ts_s <= 1.0:
             raise VideoError(f"ts_s: must be a control period in (0, 1] s, got {ts_s!r}")
         self._path = FilePath(path)
+        path_name = name.get("path", "path")
         if self._path.suffix != ".mp4":
-            raise VideoError(f"path: must end in .mp4, got {str(self._path)!r}")
+            raise VideoError(f"{path_name}: must end in .mp4, got {str(self._path)!r}")
         if not self._path.parent.is_dir():
-            raise VideoError(f"path: directory {str(self._path.parent)!r} does not exist")
+            raise VideoError(f"{path_name}: directory {str(self._path.parent)!r} does not exist")
         self._partial = self._path.with_name(f".{self._path.name}.partial.mp4")
         self._fps = float(fps)
         self._ts = float(ts_s)
