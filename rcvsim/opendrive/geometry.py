@@ -156,7 +156,8 @@ class _Cubic2D:
 class Record:
     """One geometry record ready for evaluation at u in [0, length_m] from its start."""
 
-    def __init__(self, geometry: Geometry, *, hdg_offset_rad: float = 0.0) -> None:
+    def __init__(self, geometry: Geometry, *, hdg_offset_rad: float = 0.0, where: str | None = None) -> None:
+        # where: the record's place in error messages (planView/geometry[i]); its kind follows.
         self.g = geometry
         self.hdg_offset_rad = hdg_offset_rad     # 2 pi multiples keeping headings unwrapped
         shape = geometry.shape
@@ -169,7 +170,8 @@ class Record:
             self._curve = _Cubic2D(shape.u, shape.v, p_end=p_end, length_m=geometry.length_m)
         problem = self._curve.degenerate() if self._curve is not None else None
         if problem is not None:
-            raise GeometryError(f"{geometry.kind}: {problem}")
+            at = geometry.kind if where is None else f"{where}/{geometry.kind}"
+            raise GeometryError(f"{at}: {problem}")
 
     def evaluate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, heading, curvature) at u (M,), u within [0, length_m]."""
@@ -269,12 +271,7 @@ class PlanView:
     """A road's reference line: s in [0, length_m] -> position, heading (unwrapped), curvature."""
 
     def __init__(self, geometries: tuple[Geometry, ...], *, length_m: float) -> None:
-        raw = []
-        for i, g in enumerate(geometries):
-            try:
-                raw.append(Record(g))
-            except GeometryError as exc:
-                raise GeometryError(f"planView/geometry[{i}]/{exc}") from None
+        raw = [Record(g, where=f"planView/geometry[{i}]") for i, g in enumerate(geometries)]
         # Each record's pose at its start and its end, without heading offsets, in one batch:
         # a road of 100 000 records spent most of its set-up in two calls per record.
         simple = _SimpleRecords(raw)

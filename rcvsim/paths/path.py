@@ -417,6 +417,7 @@ class _Piece:
     curvature0_1pm: float
     curvature1_1pm: float   # curvature at the end (== curvature0 except for clothoids)
     kind: str               # "line", "arc", "clothoid"
+    where: str              # its place in error messages, segments[i]
 
     def heading(self, u: np.ndarray) -> np.ndarray:
         dk = (self.curvature1_1pm - self.curvature0_1pm) / self.length_m
@@ -448,7 +449,7 @@ class _Piece:
         sub_max = min(_QUAD_SUB_LEN_MAX_M, _QUAD_SUB_TURN_MAX_RAD / k_max)
         sub_intervals = float(np.max(gaps, initial=0.0)) / sub_max
         if sub_intervals * len(gaps) * len(_GAUSS_NODES) > QUAD_NODES_MAX:
-            raise PathError(f"clothoid: {self.length_m:.4g} m turning to curvature {self.curvature1_1pm:.4g} 1/m "
+            raise PathError(f"{self.where}.clothoid: {self.length_m:.4g} m turning to curvature {self.curvature1_1pm:.4g} 1/m "
                             f"needs {sub_intervals * len(gaps) * len(_GAUSS_NODES):.3g} quadrature nodes, over "
                             f"the budget of {QUAD_NODES_MAX:.3g}; shorten it or lower |curvature_end_1pm|")
         n_sub = max(1, int(math.ceil(sub_intervals)))
@@ -489,27 +490,24 @@ def build_path(segments: Sequence[Segment], *, start_xy_m: Sequence[float] = (0.
         where = f"segments[{i}]"
         if isinstance(seg, Straight):
             length = _check_number(seg.length_m, name=f"{where}.length_m", positive=True)
-            piece = _Piece(s0, length, x0, y0, heading, 0.0, 0.0, "line")
+            piece = _Piece(s0, length, x0, y0, heading, 0.0, 0.0, "line", where)
         elif isinstance(seg, Arc):
             radius = _check_number(seg.radius_m, name=f"{where}.radius_m", positive=True)
             angle = _check_number(seg.angle_rad, name=f"{where}.angle_rad")
             if angle == 0.0:
                 raise PathError(f"{where}.angle_rad: must be non-zero, got {seg.angle_rad!r}")
             k = math.copysign(1.0 / radius, angle)
-            piece = _Piece(s0, radius * abs(angle), x0, y0, heading, k, k, "arc")
+            piece = _Piece(s0, radius * abs(angle), x0, y0, heading, k, k, "arc", where)
         elif isinstance(seg, Clothoid):
             length = _check_number(seg.length_m, name=f"{where}.length_m", positive=True)
             k1 = _check_number(seg.curvature_end_1pm, name=f"{where}.curvature_end_1pm")
-            piece = _Piece(s0, length, x0, y0, heading, curvature, k1, "clothoid")
+            piece = _Piece(s0, length, x0, y0, heading, curvature, k1, "clothoid", where)
         else:
             raise PathError(f"{where}: expected Straight, Arc or Clothoid, got "
                             f"{type(seg).__name__}")
         check_point_budget(length_m=s0 + piece.length_m, spacing_m=spacing)
         pieces.append(piece)
-        try:
-            end_xy = piece.position(np.array([piece.length_m]))[0]
-        except PathError as exc:
-            raise PathError(f"{where}.{exc}") from None
+        end_xy = piece.position(np.array([piece.length_m]))[0]
         x0, y0 = float(end_xy[0]), float(end_xy[1])
         heading = float(piece.heading(np.array(piece.length_m)))
         curvature = piece.curvature1_1pm
@@ -526,10 +524,7 @@ def build_path(segments: Sequence[Segment], *, start_xy_m: Sequence[float] = (0.
         if sel.size == 0:
             continue
         u = np.clip(s[sel] - piece.s0_m, 0.0, piece.length_m)
-        try:
-            points[sel] = piece.position(u)
-        except PathError as exc:
-            raise PathError(f"segments[{j}].{exc}") from None
+        points[sel] = piece.position(u)
         headings[sel] = piece.heading(u)
         curvatures[sel] = piece.curvature(u)
     # The last point is the analytic end state (avoids round-off in s[-1] - s0).

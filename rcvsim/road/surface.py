@@ -89,6 +89,12 @@ def _number(value, *, name: str) -> float:
     return real_number(value, name=name, error=SurfaceConfigError)
 
 
+def _at(where: str | None, name: str) -> str:
+    """A field's name in error messages: `<where>.<name>` (the scenario's `surface.grade`), or
+    the bare argument name for a surface built in code."""
+    return name if where is None else f"{where}.{name}"
+
+
 class FlatSurface:
     """The horizontal plane z = 0."""
 
@@ -117,18 +123,20 @@ class InclinedPlane:
     is_planar = True
 
     def __init__(self, *, grade: float, downhill_heading_rad: float,
-                 origin_xy_m: Sequence[float] = (0.0, 0.0)) -> None:
-        self.grade = _number(grade, name="grade")
+                 origin_xy_m: Sequence[float] = (0.0, 0.0), where: str | None = None) -> None:
+        # where: the surface's place in error messages (the scenario's `surface`).
+        self.grade = _number(grade, name=_at(where, "grade"))
         if not 0.0 <= self.grade <= _GRADE_MAX:
-            raise SurfaceConfigError(f"grade: must be in [0, {_GRADE_MAX:g}] (rise/run), "
+            raise SurfaceConfigError(f"{_at(where, 'grade')}: must be in [0, {_GRADE_MAX:g}] (rise/run), "
                                      f"got {grade!r}")
-        self.downhill_heading_rad = _number(downhill_heading_rad, name="downhill_heading_rad")
+        self.downhill_heading_rad = _number(downhill_heading_rad, name=_at(where, "downhill_heading_rad"))
         try:
             ox, oy = origin_xy_m
         except (TypeError, ValueError):
-            raise SurfaceConfigError(f"origin_xy_m: expected two numbers, got "
+            raise SurfaceConfigError(f"{_at(where, 'origin_xy_m')}: expected two numbers, got "
                                      f"{origin_xy_m!r}") from None
-        self.origin_xy_m = (_number(ox, name="origin_xy_m"), _number(oy, name="origin_xy_m"))
+        self.origin_xy_m = (_number(ox, name=_at(where, "origin_xy_m")),
+                            _number(oy, name=_at(where, "origin_xy_m")))
         self._dx = math.cos(self.downhill_heading_rad)
         self._dy = math.sin(self.downhill_heading_rad)
         # Gradient of h: constant.
@@ -191,13 +199,14 @@ class PathProfileSurface(GradientSurface):
     is_planar = False
 
     def __init__(self, *, path: Path, grade_profile: Sequence[tuple[float, float]],
-                 cross_slope_profile: Sequence[tuple[float, float]]) -> None:
+                 cross_slope_profile: Sequence[tuple[float, float]], where: str | None = None) -> None:
+        # where: the surface's place in error messages (the scenario's `surface`).
         if not isinstance(path, Path):
-            raise SurfaceConfigError(f"path: expected a rcvsim.paths.path.Path, got "
+            raise SurfaceConfigError(f"{_at(where, 'path')}: expected a rcvsim.paths.path.Path, got "
                                      f"{type(path).__name__}")
         self.path = path
-        self._grade_s, self._grade_v = _knots(grade_profile, name="grade")
-        self._cross_s, self._cross_v = _knots(cross_slope_profile, name="cross_slope")
+        self._grade_s, self._grade_v = _knots(grade_profile, name=_at(where, "grade"))
+        self._cross_s, self._cross_v = _knots(cross_slope_profile, name=_at(where, "cross_slope"))
         self.is_planar = bool(np.all(self._grade_v == 0.0) and np.all(self._cross_v == 0.0))
         # Cumulative integral of grade at its knots (from the first knot).
         g, s = self._grade_v, self._grade_s
@@ -315,19 +324,13 @@ def surface_from_config(config: Mapping, *, path: Path) -> RoadSurface:
     if unknown:
         raise SurfaceConfigError(f"surface.{unknown[0]}: unknown key for type {kind}; accepted: "
                                  f"{', '.join(accepted)}")
-    try:
-        if kind == "flat":
-            return FlatSurface()
-        if kind == "inclined_plane":
-            for key in ("grade", "downhill_heading_rad"):
-                if key not in config:
-                    raise SurfaceConfigError(f"{key}: missing (required for type "
-                                             f"inclined_plane)")
-            return InclinedPlane(grade=config["grade"],
-                                 downhill_heading_rad=config["downhill_heading_rad"],
-                                 origin_xy_m=config.get("origin_xy_m", (0.0, 0.0)))
-        return PathProfileSurface(path=path,
-                                  grade_profile=config.get("grade", [[0.0, 0.0]]),
-                                  cross_slope_profile=config.get("cross_slope", [[0.0, 0.0]]))
-    except SurfaceConfigError as exc:
-        raise SurfaceConfigError(f"surface.{exc}") from None
+    if kind == "flat":
+        return FlatSurface()
+    if kind == "inclined_plane":
+        for key in ("grade", "downhill_heading_rad"):
+            if key not in config:
+                raise SurfaceConfigError(f"surface.{key}: missing (required for type inclined_plane)")
+        return InclinedPlane(grade=config["grade"], downhill_heading_rad=config["downhill_heading_rad"],
+                             origin_xy_m=config.get("origin_xy_m", (0.0, 0.0)), where="surface")
+    return PathProfileSurface(path=path, grade_profile=config.get("grade", [[0.0, 0.0]]),
+                              cross_slope_profile=config.get("cross_slope", [[0.0, 0.0]]), where="surface")
