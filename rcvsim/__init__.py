@@ -22,6 +22,8 @@ _EXPORTS = {
     "controller_name": "rcvsim.api",
     "Scenario": "rcvsim.inputs.scenario",
     "ScenarioError": "rcvsim.util.config",
+    "InputError": "rcvsim.util.errors",
+    "MpcInputError": "mpc.errors",
     "World": "rcvsim.pipeline.session",
     "RunResult": "rcvsim.loop.runner",
     "Trace": "rcvsim.loop.trace",
@@ -37,12 +39,14 @@ __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:
     from mpc.controller import Controller, ControllerStep
+    from mpc.errors import MpcInputError
     from mpc.params import VehicleParams
     from mpc.reference import ReferencePath
     from mpc.types import Command, VehicleState
     from rcvsim.api import (build_world, controller_name, load_scenario, rerun_recorder, run, video_recorder,
                             write_run_dir)
     from rcvsim.util.config import ScenarioError
+    from rcvsim.util.errors import InputError
     from rcvsim.loop.runner import RunResult
     from rcvsim.inputs.scenario import Scenario
     from rcvsim.pipeline.session import World

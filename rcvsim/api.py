@@ -3,7 +3,9 @@
 Thin wrappers over rcvsim.inputs.scenario, rcvsim.pipeline.session and rcvsim.review: the one simulation loop
 is rcvsim.loop.runner's, whether a run starts here, on the command line or in rcvsim.gym_env.
 Exported at the package's top level (`rcvsim.run`, `rcvsim.load_scenario`, ...); README
-"Python API" has a runnable example. Errors in user input are ScenarioError (one line).
+"Python API" has a runnable example. Errors in user input are InputError (rcvsim.util.errors;
+ScenarioError for the scenario's) or the mpc package's MpcInputError, ValueErrors whose str is
+one line.
 """
 
 from __future__ import annotations

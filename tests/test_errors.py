@@ -81,6 +81,8 @@ def test_the_bases_keep_value_error_and_stay_apart():
     # mpc imports nothing of rcvsim; neither base is the other's.
     assert not issubclass(InputError, MpcInputError) and not issubclass(MpcInputError, InputError)
     assert INPUT_ERRORS == (InputError, MpcInputError)
+    # The public API names both (docs/api.md).
+    assert rcvsim.InputError is InputError and rcvsim.MpcInputError is MpcInputError
 
 
 def test_output_and_engine_errors_are_not_input_errors():
