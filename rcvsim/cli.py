@@ -16,8 +16,7 @@ import sys
 from pathlib import Path as FilePath
 from typing import Sequence
 
-from mpc.params import ParameterError
-from rcvsim.util.config import ScenarioError
+from rcvsim.util.errors import INPUT_ERRORS, InputError
 from rcvsim.util.files import OutputError
 from rcvsim.util.numbers import cut, one_line
 from rcvsim.util.signals import Interrupted, PendingSignal, RunSignals, StepInterrupted, exit_code
@@ -26,7 +25,10 @@ EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
 class BadInput(Exception):
-    pass
+    """A command-line argument is wrong; str(error) is the user's line (exit 2, as an InputError).
+
+    Not an InputError: that is a ValueError, and argparse turns a ValueError raised by an
+    argument's type= function into its own message."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -167,7 +169,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
             plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
             run_bench(out=args.out, plants=plants, quick=args.quick)
             return EXIT_OK
-    except (BadInput, ScenarioError, ParameterError) as exc:
+    except (BadInput, *INPUT_ERRORS) as exc:   # rcvsim's and the mpc package's input errors
         _error(exc)
         return EXIT_BAD_INPUT
     except (OutputUnavailable, OutputError) as exc:
@@ -205,13 +207,11 @@ def _cmd_road(args) -> int:
     if args.out is not None and args.out.suffix.lower() not in EXPORT_SUFFIXES:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
-    try:
-        path = make_path(scenario, load_vehicle_params())
-        # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
-        warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
-        road = make_road(scenario, path, warnings=warnings)
-    except ScenarioError as exc:
-        raise ScenarioError(scenario.blamed(str(exc))) from None   # a --set's field is the --set's
+    # Their errors name the file, or the --set that put the field there.
+    path = make_path(scenario, load_vehicle_params())
+    # What the path's reader noted (an OpenDRIVE file's elements it does not read, ...).
+    warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
+    road = make_road(scenario, path, warnings=warnings)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if args.centreline is not None:
@@ -226,14 +226,10 @@ def _cmd_road(args) -> int:
               f"curvature, grade, bank)")
         if args.out is None:
             return EXIT_OK
-    from rcvsim.road.budget import RoadBudgetError
-    from rcvsim.road.collision import RoadCollisionError
-    from rcvsim.road.mesh import RoadMeshError
-
     try:
         mesh = build_road_mesh(road)
         collision = build_collision(road)
-    except (RoadMeshError, RoadCollisionError, RoadBudgetError) as exc:
+    except InputError as exc:   # the mesh's, the collision's and the budget's (RoadMeshError, ...)
         raise BadInput(f"{scenario.source.name}: road: {exc}") from None
     try:
         written = export_road_mesh(mesh, args.out)
@@ -287,12 +283,6 @@ def _video_size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def _flag_message(text: str, flags: dict[str, str]) -> str:
-    """Name the command-line flag instead of the library argument a message starts with."""
-    field, sep, rest = text.partition(":")
-    return f"{flags[field]}:{rest}" if sep and field in flags else text
-
-
 def _controller_arg(text: str) -> str:
     """A built-in controller's name or a plug-in spec (rcvsim.loop.plugins; loaded by build_world)."""
     from rcvsim.loop.plugin_load import is_plugin_spec
@@ -330,31 +320,30 @@ def _make_observers(args, *, world, run_dir: FilePath, controller: str) -> list:
 
 def _add_observers(args, observers: list, *, world, run_dir: FilePath, controller: str) -> None:
     if args.rerun is not None or args.rerun_connect:
-        from rcvsim.review.recording import RecordingError, RerunRecorder
+        from rcvsim.review.recording import RerunRecorder
 
         rrd = None
         if args.rerun is not None:
             rrd = run_dir / "run.rrd" if args.rerun is True else args.rerun
-        try:
-            observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
-                                           connect=args.rerun_connect,
-                                           scenario_text=world.scenario.source.read_text(),
-                                           estimation=world.scenario.estimator != "none"))
-        except RecordingError as exc:
-            raise BadInput(_flag_message(str(exc), {"connect": "--rerun-connect", "path": "--rerun"})) from None
+        # A RecordingError (an InputError: exit 2) names the flag itself.
+        observers.append(RerunRecorder(road=world.road, params=world.params, path=rrd,
+                                       connect=args.rerun_connect,
+                                       scenario_text=world.scenario.source.read_text(),
+                                       estimation=world.scenario.estimator != "none",
+                                       labels={"connect": "--rerun-connect", "path": "--rerun"}))
     if args.video is not None:
-        from rcvsim.review.video import VideoError, VideoRecorder, VideoUnavailable
+        from rcvsim.review.video import VideoRecorder, VideoUnavailable
 
         width, height = args.video_size
         try:
+            # A VideoError (an InputError: exit 2) names the flag itself.
             observers.append(VideoRecorder(road=world.road, params=world.params,
                                            path=run_dir / "run.mp4" if args.video is True else args.video,
                                            ts_s=world.controller.config.ts_s,
                                            width_px=width, height_px=height, fps=args.video_fps,
-                                           top_view=args.video_top))
-        except VideoError as exc:
-            raise BadInput(_flag_message(str(exc), {"path": "--video", "width_px": "--video-size",
-                                                    "height_px": "--video-size", "fps": "--video-fps"})) from None
+                                           top_view=args.video_top,
+                                           labels={"path": "--video", "width_px": "--video-size",
+                                                   "height_px": "--video-size", "fps": "--video-fps"}))
         except VideoUnavailable as exc:
             raise OutputUnavailable(str(exc)) from None
 
