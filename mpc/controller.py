@@ -12,8 +12,8 @@ import numpy as np
 
 from mpc.compiled import kernel
 from mpc.condensed import QP_BYTES_MAX, QpBuilder, condensed_qp_bytes, constraint_matrix
-from mpc.errors import MpcInputError
 from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, vehicle_state
+from mpc.errors import MpcInputError
 from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
 from mpc.models import make_model

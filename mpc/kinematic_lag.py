@@ -65,8 +65,8 @@ import math
 
 import numpy as np
 
-from mpc.models import KINEMATIC_STATES, KinematicPoint, SteeredBicycle
 from mpc.lag_model import LagStates, exponential_factors, servo_coefficients, servo_state_names
+from mpc.models import KINEMATIC_STATES, KinematicPoint, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
 
 # Fraction of the critical speed above which T_yaw and the understeer factor are held (module docstring).

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from mpc.errors import MpcInputError
 from mpc.strict_yaml import YamlError, read_yaml_file
@@ -81,7 +82,7 @@ class VehicleParams:
         return self.mass_kg + self.unsprung_mass_kg
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, where: str = "vehicle") -> "VehicleParams":
+    def from_mapping(cls, data: Mapping[str, Any], *, where: str = "vehicle") -> VehicleParams:
         if not isinstance(data, Mapping):
             raise ParameterError(f"{where}: expected a mapping of parameter names to numbers")
         names = [f.name for f in dataclasses.fields(cls)]
@@ -94,7 +95,7 @@ class VehicleParams:
             raise ParameterError(f"{where}.{missing[0]}: missing parameter")
         return cls(**{n: data[n] for n in names})
 
-    def replace(self, **changes: float) -> "VehicleParams":
+    def replace(self, **changes: float) -> VehicleParams:
         return dataclasses.replace(self, **changes)
 
 

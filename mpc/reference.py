@@ -38,9 +38,18 @@ import math
 import numpy as np
 
 from mpc.errors import MpcInputError
-from mpc.reference_kernels import (chords, closest_index, fill_references, fractional_position,
-                                   sample_mean_headings, sample_positions, sample_values, unwrapped_curvature, unwrapped_headings_curvature,
-                                   unwrapped_in_place)
+from mpc.reference_kernels import (
+    chords,
+    closest_index,
+    fill_references,
+    fractional_position,
+    sample_mean_headings,
+    sample_positions,
+    sample_values,
+    unwrapped_curvature,
+    unwrapped_headings_curvature,
+    unwrapped_in_place,
+)
 from mpc.types import VehicleState
 
 
@@ -70,7 +79,7 @@ class ReferencePath:
     @classmethod
     def from_points(cls, points_xy: np.ndarray, *, spacing_m: float,
                     heading_rad: np.ndarray | None = None, speed_mps: np.ndarray | None = None,
-                    accel_mps2: np.ndarray | None = None) -> "ReferencePath":
+                    accel_mps2: np.ndarray | None = None) -> ReferencePath:
         """Build from points; headings from atan2 of successive points unless given."""
         points = np.asarray(points_xy, dtype=float)
         if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
@@ -94,7 +103,8 @@ class ReferencePath:
             if values is not None:
                 values = np.asarray(values, dtype=float)
                 if values.shape != (len(points),) or not np.all(np.isfinite(values)):
-                    raise ReferencePathError(f"{name}: expected ({len(points)},) finite values, got shape {values.shape}")
+                    raise ReferencePathError(f"{name}: expected ({len(points)},) finite values, "
+                                             f"got shape {values.shape}")
             profile.append(values)
         if (profile[0] is None) != (profile[1] is None):
             raise ReferencePathError("speed_mps, accel_mps2: give both or neither")

@@ -97,7 +97,7 @@ class WeightSchedule:
                     raise ScheduleError(f"{where}[{i}].{label}: expected {size} weights, got {len(values)}")
 
     def tables(self, *, q: tuple[float, ...], p: tuple[float, ...] | None,
-               r: tuple[float, ...]) -> "ScheduleTables":
+               r: tuple[float, ...]) -> ScheduleTables:
         """The breakpoints as arrays, the tuning's q, p (None: q, also where scheduled) and r
         filling what a breakpoint does not give."""
         speeds = np.array([bp.speed_mps for bp in self.breakpoints])

@@ -12,7 +12,7 @@ import dataclasses
 import enum
 import signal
 import time
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import scipy.sparse as sp

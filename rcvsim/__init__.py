@@ -43,14 +43,21 @@ if TYPE_CHECKING:
     from mpc.params import VehicleParams
     from mpc.reference import ReferencePath
     from mpc.types import Command, VehicleState
-    from rcvsim.api import (build_world, controller_name, load_scenario, rerun_recorder, run, video_recorder,
-                            write_run_dir)
+    from rcvsim.api import (
+        build_world,
+        controller_name,
+        load_scenario,
+        rerun_recorder,
+        run,
+        video_recorder,
+        write_run_dir,
+    )
+    from rcvsim.inputs.scenario import Scenario
+    from rcvsim.loop.runner import RunResult
+    from rcvsim.loop.trace import Trace
+    from rcvsim.pipeline.session import World
     from rcvsim.util.config import ScenarioError
     from rcvsim.util.errors import InputError
-    from rcvsim.loop.runner import RunResult
-    from rcvsim.inputs.scenario import Scenario
-    from rcvsim.pipeline.session import World
-    from rcvsim.loop.trace import Trace
 
 
 def __getattr__(name: str) -> Any:

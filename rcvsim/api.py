@@ -11,17 +11,20 @@ one line.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path as FilePath
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import yaml
 
 from mpc.params import VehicleParams
-from rcvsim.util.config import ScenarioError
+from rcvsim.inputs.scenario import Scenario, scenario_from_mapping
+from rcvsim.inputs.scenario import load_scenario as _load_named
 from rcvsim.loop.runner import RunResult, StepObserver
-from rcvsim.inputs.scenario import Scenario, load_scenario as _load_named, scenario_from_mapping
 from rcvsim.pipeline.run import write_outputs
-from rcvsim.pipeline.session import World, build_world as _build_world, prepare_run_dir
+from rcvsim.pipeline.session import World, prepare_run_dir
+from rcvsim.pipeline.session import build_world as _build_world
+from rcvsim.util.config import ScenarioError
 
 # A controller: a built-in name ("dynamic-2ws", see `python -m rcvsim list`), a plug-in spec
 # ("pkg.mod:Name", "file.py:Name"), a class or factory taking the plug-in keywords, or an object

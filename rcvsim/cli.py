@@ -13,8 +13,8 @@ import gc
 import math
 import signal
 import sys
+from collections.abc import Sequence
 from pathlib import Path as FilePath
-from typing import Sequence
 
 from rcvsim.util.errors import INPUT_ERRORS, InputError
 from rcvsim.util.files import OutputError
@@ -49,7 +49,8 @@ def _build_parser() -> argparse.ArgumentParser:
                           "package.module:Name or path/to/file.py:Name (README \"Your own controller\")")
     run.add_argument("--plant", choices=PLANT_NAMES, help="default: the scenario's (mujoco)")
     run.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
-    run.add_argument("--out", type=FilePath, help="run directory (default runs/<scenario>-<controller>-<plant>-<time>/)")
+    run.add_argument("--out", type=FilePath,
+                     help="run directory (default runs/<scenario>-<controller>-<plant>-<time>/)")
     run.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out directory")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario value, e.g. speed_mps=8 or mpc.hp=10 (repeatable)")
@@ -80,7 +81,8 @@ def _build_parser() -> argparse.ArgumentParser:
     road.add_argument("--centreline", type=FilePath, metavar="FILE.csv",
                       help="also (or instead) write s, x, y, z, heading, curvature, grade, bank at the path spacing")
     road.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    gap = sub.add_parser("gap", help="run a scenario's MPCs on both plants with each prediction variant (lag model, delay compensation), with a friction verdict")
+    gap = sub.add_parser("gap", help="run a scenario's MPCs on both plants with each prediction variant "
+                                     "(lag model, delay compensation), with a friction verdict")
     gap.add_argument("scenario", help="scenario name (see `list`) or path to a YAML file")
     gap.add_argument("--controller", dest="controllers", action="append", default=[], choices=CONTROLLER_NAMES,
                      help="only this MPC (repeatable; default: every MPC the scenario tunes)")
@@ -105,7 +107,8 @@ def _build_parser() -> argparse.ArgumentParser:
     ident.add_argument("--check", dest="checks", action="append", default=[], metavar="RUN_DIR|LOG.csv",
                        help="a held-out trace (repeatable; default: the last trace, or a single trace's last 30 %%)")
     ident.add_argument("--plant", choices=PLANT_NAMES, help="run the excitation manoeuvres on this plant and fit")
-    ident.add_argument("--manoeuvres", type=FilePath, help="manoeuvre file (default scenarios/identify/manoeuvres.yaml)")
+    ident.add_argument("--manoeuvres", type=FilePath,
+                       help="manoeuvre file (default scenarios/identify/manoeuvres.yaml)")
     ident.add_argument("--no-dead-time", dest="dead_time", action="store_false", help="hold the dead times at 0")
     ident.add_argument("--out", type=FilePath, required=True, help="output directory (model.yaml, report.md)")
     bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
@@ -138,7 +141,6 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
             return _cmd_list()
         if args.command == "reproduce":
             from rcvsim.studies.reproduce import run_reproduction
-
             from rcvsim.studies.sweep.engines import EngineError
 
             if args.address and args.engine != "ray":
@@ -197,10 +199,10 @@ def _error(message) -> None:
 
 def _cmd_road(args) -> int:
     from mpc.params import load_vehicle_params
-    from rcvsim.road.collision import PlaneCollision, build_collision
-    from rcvsim.road.mesh import EXPORT_SUFFIXES, build_road_mesh, export_road_mesh
     from rcvsim.inputs.scenario import load_scenario
     from rcvsim.loop.world import make_path, make_road
+    from rcvsim.road.collision import PlaneCollision, build_collision
+    from rcvsim.road.mesh import EXPORT_SUFFIXES, build_road_mesh, export_road_mesh
 
     if args.out is None and args.centreline is None:
         raise BadInput("road: give --out MESH, --centreline FILE.csv or both")
@@ -256,9 +258,9 @@ def _size(file: FilePath) -> str:
 
 
 def _cmd_list() -> int:
+    from rcvsim.inputs.scenario import load_scenario, scenario_names
     from rcvsim.loop.controllers import DESCRIPTIONS as CONTROLLERS
     from rcvsim.plants.registry import DESCRIPTIONS as PLANTS
-    from rcvsim.inputs.scenario import load_scenario, scenario_names
 
     print("scenarios:")
     for name in scenario_names():
@@ -285,8 +287,8 @@ def _video_size(text: str) -> tuple[int, int]:
 
 def _controller_arg(text: str) -> str:
     """A built-in controller's name or a plug-in spec (rcvsim.loop.plugins; loaded by build_world)."""
-    from rcvsim.loop.plugin_load import is_plugin_spec
     from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES
+    from rcvsim.loop.plugin_load import is_plugin_spec
 
     if text in ALL_CONTROLLER_NAMES or is_plugin_spec(text):
         return text
@@ -351,9 +353,9 @@ def _add_observers(args, observers: list, *, world, run_dir: FilePath, controlle
 def _cmd_gap(args) -> int:
     import datetime
 
-    from rcvsim.studies.gap import run_gap
     from rcvsim.inputs.scenario import load_scenario
     from rcvsim.pipeline.session import prepare_run_dir
+    from rcvsim.studies.gap import run_gap
 
     scenario = load_scenario(args.scenario, overrides=args.overrides)   # bad input fails before any work
     for name in args.controllers:
@@ -372,8 +374,8 @@ def _cmd_sweep(args) -> int:
     with 128 + signum."""
     import os
 
-    from rcvsim.studies.sweep.run import SweepProgress, run_sweep
     from rcvsim.studies.sweep.engines import EngineError
+    from rcvsim.studies.sweep.run import SweepProgress, run_sweep
     from rcvsim.studies.sweep.spec import load_sweep_spec
 
     if args.address and args.engine != "ray":
@@ -449,11 +451,11 @@ def _cmd_run(args, *, pending: PendingSignal | None = None) -> int:
 
 def _run_with_signals(args, signals: RunSignals) -> int:
     """Start-up, run, write (rcvsim.util.signals says what a signal does in each phase)."""
-    from rcvsim.loop.controllers import is_builtin
-    from rcvsim.util.progress import ProgressBar
     from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.loop.controllers import is_builtin
     from rcvsim.pipeline.run import run_and_write
     from rcvsim.pipeline.session import build_world, default_run_dir
+    from rcvsim.util.progress import ProgressBar
 
     if args.seed is not None and args.seed < 0:
         raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
@@ -591,7 +593,8 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
         verdict = ("beyond the friction limit" if m["profile_beyond_friction_limit"]
                    else "within the friction limit")
         print(f"  speed profile        limit: needs {m['profile_required_lateral_accel_mps2']:.2f} m/s² lateral "
-              f"(cap {m['profile_lateral_accel_max_mps2']:.2f}), slowest {m['profile_min_speed_mps']:.2f} m/s: {verdict}")
+              f"(cap {m['profile_lateral_accel_max_mps2']:.2f}), slowest {m['profile_min_speed_mps']:.2f} m/s: "
+              f"{verdict}")
     if "any_tyre_saturated" in m:
         worst = max(m["tyre_saturated_fraction"].values())
         print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "

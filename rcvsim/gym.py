@@ -45,7 +45,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -54,9 +55,9 @@ from gymnasium import spaces
 from mpc.types import Command, VehicleState
 from rcvsim.api import build_world, load_scenario
 from rcvsim.inputs.bounds import PREVIEW_M_MAX, PREVIEW_POINTS_MAX
+from rcvsim.inputs.scenario import Scenario
 from rcvsim.loop.controllers import make_controller
 from rcvsim.loop.runner import ClosedLoop, RunResult
-from rcvsim.inputs.scenario import Scenario
 
 ENV_ID = "rcvsim/PathFollowing-v0"
 STEERINGS = ("2ws", "4ws")

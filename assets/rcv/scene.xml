@@ -6,7 +6,8 @@
     <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6"/>
   </visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.3 0.3 0.32" rgb2="0.35 0.35 0.37" width="512" height="512"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.3 0.3 0.32" rgb2="0.35 0.35 0.37"
+             width="512" height="512"/>
     <material name="grid" texture="grid" texrepeat="20 20" reflectance="0"/>
   </asset>
   <worldbody>

@@ -27,7 +27,8 @@ Errors: Gaussian with the channel's sigma, the GNSS position also uniform within
 IMU's turn-on biases drawn once at the start. Draw order is fixed: the biases, then per step the
 gyro, the accelerometer (2), the wheels (4), and at an epoch position (2), RTK (2), heading,
 velocity (2), so a seed gives the same run every time; the `real` IMU draws its three bias steps
-first in each step after the first (the ideal IMU draws nothing more, so its runs stay as they were). With noise.enabled false nothing is
+first in each step after the first (the ideal IMU draws nothing more, so its runs stay as they were). With
+noise.enabled false nothing is
 drawn and every channel is exact.
 """
 

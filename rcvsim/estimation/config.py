@@ -204,5 +204,5 @@ def parse_estimator(raw: Any) -> str:
     return raw
 
 
-__all__ = ["ChannelSpec", "GnssSpec", "ImuSpec", "REAL_IMU", "IMU_MODELS", "WheelSpeedSpec", "parse_channels", "parse_estimator",
-           "ESTIMATORS"]
+__all__ = ["ChannelSpec", "GnssSpec", "ImuSpec", "REAL_IMU", "IMU_MODELS", "WheelSpeedSpec", "parse_channels",
+           "parse_estimator", "ESTIMATORS"]

@@ -41,7 +41,7 @@ def wrapped_error_rad(error_rad: np.ndarray) -> np.ndarray:
 
 def nees_band(*, dof: int, samples: int, probability: float = 0.95) -> tuple[float, float]:
     """The two-sided interval holding the mean of `samples` chi-square(dof) values with that probability."""
-    from scipy.stats import chi2   # scipy only when a run has an estimator
+    from scipy.stats import chi2  # scipy only when a run has an estimator
 
     tail = 0.5 * (1.0 - probability)
     n = dof * samples

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 from mpc.params import VehicleLimits, load_vehicle_limits
-from rcvsim.util.config import ScenarioError
 from rcvsim.inputs.deadline import BUDGET_PERIODS_MAX, HARD_LIMIT_MAX_S
+from rcvsim.util.config import ScenarioError
 
 DEFAULT_FRICTION = 0.9
 MAX_HORIZON = 100
@@ -160,10 +161,10 @@ RELATIVE_BOUNDS = (
     ("mpc.failure_streak_max", "1", "hp", "see above"),
     ("start.lateral_offset_m", "-(road.width_m / 2 + road.shoulder_m)",
      "road.width_m / 2 + road.shoulder_m (exclusive)", "the car starts on the road"),
-    ("controller_deadline.budget_periods", "> 0", f"{BUDGET_PERIODS_MAX:g}", "a budget of more periods is no real-time budget "
-     "(rcvsim/inputs/deadline.py)"),
-    ("controller_deadline.hard_limit_s", "budget_periods x mpc.ts_s", f"{HARD_LIMIT_MAX_S:g}", "a step may not take longer than "
-     "the run gives it; an hour is a typo"),
+    ("controller_deadline.budget_periods", "> 0", f"{BUDGET_PERIODS_MAX:g}",
+     "a budget of more periods is no real-time budget (rcvsim/inputs/deadline.py)"),
+    ("controller_deadline.hard_limit_s", "budget_periods x mpc.ts_s", f"{HARD_LIMIT_MAX_S:g}",
+     "a step may not take longer than the run gives it; an hour is a typo"),
 )
 
 
@@ -180,7 +181,7 @@ def _values(scenario) -> Iterator[tuple[str, str, float]]:
     """(bound key, field as the user wrote it, value) for every bounded value of a scenario."""
     yield "speed_mps", "speed_mps", scenario.speed_mps
     for name, cfg in scenario.controllers.items():
-        def where(key: str) -> str:
+        def where(key: str, name: str = name) -> str:
             return f"controllers.{name}.{key}" if _raw_has(scenario, "controllers", name, key) else f"mpc.{key}"
 
         for key in ("ts_s", "hp", "hc"):
@@ -274,8 +275,8 @@ def bounds_markdown(limits: VehicleLimits | None = None) -> str:
 
 def _other_inputs() -> list[str]:
     """The rows of the inputs that are not scenario fields: OpenDRIVE files, sweep axes, the env."""
-    from rcvsim.opendrive.parse import CURVATURE_ABS_MAX_1PM, NUMBER_ABS_MAX   # noqa: PLC0415 - they import scenario
-    from rcvsim.opendrive.value_bounds import PROFILE_BOUNDS   # noqa: PLC0415
+    from rcvsim.opendrive.parse import CURVATURE_ABS_MAX_1PM, NUMBER_ABS_MAX  # noqa: PLC0415 - they import scenario
+    from rcvsim.opendrive.value_bounds import PROFILE_BOUNDS  # noqa: PLC0415
 
     return ["", "Other inputs:", "", "| input | range | why |", "| --- | --- | --- |",
             f"| an OpenDRIVE file's numbers (positions, lengths, coefficients) | within ±{NUMBER_ABS_MAX:g} | "
@@ -284,8 +285,8 @@ def _other_inputs() -> list[str]:
             "the car turns no tighter than 4 m |",
             *(f"| an OpenDRIVE road's {b.what} (the cubic's extremes over each record) | {b.low:g} to {b.high:g} | "
               f"{b.why} |" for b in PROFILE_BOUNDS),
-            f"| a sweep axis's generated numbers (range, linspace, uniform, integers) | within ±{AXIS_NUMBER_ABS_MAX:g} | "
-            "no scenario field takes more; beyond, the generators overflow |",
+            "| a sweep axis's generated numbers (range, linspace, uniform, integers) | "
+            f"within ±{AXIS_NUMBER_ABS_MAX:g} | no scenario field takes more; beyond, the generators overflow |",
             f"| a sweep axis's values | at most {AXIS_VALUES_MAX} | a sweep of more is a typo |",
             f"| a sweep `integers` draw's span | at most {INTEGER_SPAN_MAX} integers | drawn from a list held in "
             "memory |",

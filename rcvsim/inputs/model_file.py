@@ -33,8 +33,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path as FilePath
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 

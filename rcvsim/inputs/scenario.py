@@ -11,26 +11,35 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Mapping, Sequence
 from pathlib import Path as FilePath
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from mpc.baselines import BASELINE_NAMES, BaselineConfig
-from mpc.controller import (DELAY_COMPENSATIONS, KINEMATIC_POINTS, OSQP_EPS_MAX, OSQP_EPS_MIN, ConfigError,
-                            MpcConfig, check_rate_table)
+from mpc.controller import (
+    DELAY_COMPENSATIONS,
+    KINEMATIC_POINTS,
+    OSQP_EPS_MAX,
+    OSQP_EPS_MIN,
+    ConfigError,
+    MpcConfig,
+    check_rate_table,
+)
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.schedule import ScheduleError, schedule_from_mapping
 from mpc.solvers import SOLVERS
-from rcvsim.inputs.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
-from rcvsim.inputs.bounds import check_scenario_bounds
-from rcvsim.util.config import Fields, ScenarioError, check_number
 from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, parse_estimator
-from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
+from rcvsim.inputs.bounds import check_scenario_bounds
+from rcvsim.inputs.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
 from rcvsim.paths.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
-from rcvsim.paths.speed_profile import KINDS as SPEED_PROFILE_KINDS, SpeedProfileSpec
+from rcvsim.paths.speed_profile import KINDS as SPEED_PROFILE_KINDS
+from rcvsim.paths.speed_profile import SpeedProfileSpec
 from rcvsim.road.road import Road
+from rcvsim.util.config import Fields, ScenarioError, check_number
 from rcvsim.util.locations import ASSETS_DIR, SCENARIO_DIR
+from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
 
 # Default tunings of the four MPCs, used where a scenario gives none (see the file's notes).
 DEFAULT_TUNING_FILE = ASSETS_DIR / "rcv" / "tuning.yaml"

@@ -1,16 +1,17 @@
 """Budgets a run must fit before anything that scales with the input is allocated.
 
 Each check compares an estimate computed from the validated scenario with a stated limit and
-raises a one-line ScenarioError that says what to change (docs/opendrive_roads.md, "Input rules and budgets"). The path's own
+raises a one-line ScenarioError that says what to change (docs/opendrive_roads.md, "Input rules and budgets"). The
+path's own
 budget (points, clothoid quadrature) is checked where the path is built (rcvsim.paths.path), the
 condensed QP's memory where the controller is built (mpc.condensed).
 """
 
 from __future__ import annotations
 
-from rcvsim.util.config import ScenarioError
-from rcvsim.plants.options import physics_step_s, plant_kwargs
 from rcvsim.inputs.scenario import Scenario
+from rcvsim.plants.options import physics_step_s, plant_kwargs
+from rcvsim.util.config import ScenarioError
 
 # A control step keeps a trace row, a prediction and a reference (~5 KB): 2e5 steps is ~1 GB
 # and ~1.7 h simulated at the thesis's 30 ms.

@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from mpc.baselines import BASELINE_NAMES, GeometricController
 from mpc.controller import ConfigError, Controller, MpcController
 from mpc.params import VehicleParams
-from rcvsim.util.config import ScenarioError
-from rcvsim.paths.path import Path
+from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, Scenario
 from rcvsim.loop.plugin_load import is_plugin_spec
 from rcvsim.loop.plugins import make_plugin
-from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, Scenario
-from rcvsim.paths.speed_profile import SpeedProfile
 from rcvsim.loop.world import reference_path, start_state
+from rcvsim.paths.path import Path
+from rcvsim.paths.speed_profile import SpeedProfile
+from rcvsim.util.config import ScenarioError
 
 DESCRIPTIONS = {
     "kinematic-2ws": "LTV MPC, kinematic bicycle prediction model, front-wheel steering",

@@ -13,9 +13,9 @@ from mpc.params import VehicleParams
 from mpc.types import VehicleState
 from rcvsim.estimation import model
 from rcvsim.estimation.channels import CarSensors
-from rcvsim.estimation.ekf import PLANT_TUNING, Ekf, EkfTuning, Estimate
 from rcvsim.estimation.config import ChannelSpec
 from rcvsim.estimation.consistency import NIS_DOF
+from rcvsim.estimation.ekf import PLANT_TUNING, Ekf, EkfTuning, Estimate
 from rcvsim.plants.base import PlantObservation
 
 _OUT = model.STATE_NAMES[:6]

@@ -24,8 +24,8 @@ from mpc.reference import ReferencePath
 from mpc.types import Command
 from rcvsim.inputs.scenario import Scenario
 from rcvsim.util.config import ScenarioError
-from rcvsim.util.numbers import PATH_CHARS_MAX, cut
 from rcvsim.util.locations import PACKAGE_DIR, PROJECT_DIR
+from rcvsim.util.numbers import PATH_CHARS_MAX, cut
 
 SEPARATOR = ":"
 
@@ -69,8 +69,8 @@ def _module_from_file(spec: str, file: FilePath):
     if not found:
         raise PluginError(f"controller {spec_shown(spec)}: file not found: {spec_shown(str(file))}")
     if file.suffix != ".py":
-        raise PluginError(f"controller {spec_shown(spec)}: {spec_shown(str(file))} is not a Python file; a plug-in is a "
-                          f"module (.py) or an importable module name, then :ClassName")
+        raise PluginError(f"controller {spec_shown(spec)}: {spec_shown(str(file))} is not a Python file; "
+                          "a plug-in is a module (.py) or an importable module name, then :ClassName")
     # A name of its own per file, so two plug-ins called controller.py never share a module.
     digest = hashlib.sha1(str(file.resolve()).encode()).hexdigest()[:12]
     name = f"rcvsim_plugin_{digest}"

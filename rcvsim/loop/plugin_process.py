@@ -34,14 +34,22 @@ import struct
 import subprocess
 import sys
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from mpc.controller import ControllerStep
 from mpc.types import Command
-from rcvsim.loop.plugin_load import (PLUGIN_RAISES, PluginError, PluginFailure, construct, normalized_step, one_line,
-                                     user_traceback)
+from rcvsim.loop.plugin_load import (
+    PLUGIN_RAISES,
+    PluginError,
+    PluginFailure,
+    construct,
+    normalized_step,
+    one_line,
+    user_traceback,
+)
 from rcvsim.util.locations import PROJECT_DIR
 
 # How often the parent looks at stop_requested while it waits for the child.

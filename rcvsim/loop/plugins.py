@@ -37,7 +37,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -46,8 +47,16 @@ from mpc.params import VehicleParams
 from mpc.reference import ReferencePath
 from mpc.types import Command, VehicleState
 from rcvsim.inputs.scenario import Scenario
-from rcvsim.loop.plugin_load import (PLUGIN_RAISES, PluginError, PluginFailure, construct, normalized_step, one_line,
-                                     spec_shown, user_traceback)
+from rcvsim.loop.plugin_load import (
+    PLUGIN_RAISES,
+    PluginError,
+    PluginFailure,
+    construct,
+    normalized_step,
+    one_line,
+    spec_shown,
+    user_traceback,
+)
 
 # The limits a plug-in's command is clipped to, in the order the run's warning lists them.
 CLIP_LIMITS = ("ax", "steering angle", "steering rate")
@@ -66,7 +75,7 @@ class PluginConfig:
 
 def make_plugin(controller: Any, *, scenario: Scenario, params: VehicleParams, path: ReferencePath,
                 start: VehicleState, label: str | None = None,
-                stop_requested: Callable[[], bool] | None = None) -> "PluginController":
+                stop_requested: Callable[[], bool] | None = None) -> PluginController:
     """A plug-in (a spec string, a class/factory, or an object with reset/step) constructed,
     probed and wrapped; PluginError names what is wrong.
 

@@ -18,27 +18,28 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
 from mpc.controller import STOP_SPEED_MPS, Controller, ControllerStep
-from mpc.types import VehicleState
 from mpc.params import VehicleParams
-from rcvsim.util.blas_threads import single_threaded_blas
-from rcvsim.loop.dead_time import DeadTime
+from mpc.types import VehicleState
 from rcvsim.estimation.consistency import estimation_metrics
 from rcvsim.estimation.ekf import Estimate
+from rcvsim.inputs.scenario import Scenario
+from rcvsim.loop.dead_time import DeadTime
 from rcvsim.loop.estimation import ESTIMATION_COLUMNS, Estimation
 from rcvsim.loop.metrics import compute_metrics
+from rcvsim.loop.sensors import Sensors
+from rcvsim.loop.trace import Trace
+from rcvsim.loop.world import start_state
 from rcvsim.paths.path import Path, Projection
 from rcvsim.plants.base import Plant, PlantObservation, PlantStatus
 from rcvsim.road.road import Road
-from rcvsim.inputs.scenario import Scenario
-from rcvsim.loop.sensors import Sensors
+from rcvsim.util.blas_threads import single_threaded_blas
 from rcvsim.util.signals import StepInterrupted
-from rcvsim.loop.trace import Trace
-from rcvsim.loop.world import start_state
 
 END_TOLERANCE_M = 0.5
 # A car that gains less than STALL_PROGRESS_M along the path in STALL_WINDOW_S while its

@@ -4,22 +4,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
 from mpc.params import VehicleParams, load_vehicle_params
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
-from rcvsim.util.config import ScenarioError
-from rcvsim.util.errors import InputError
+from rcvsim.inputs.scenario import Scenario
 from rcvsim.paths.path import Arc, Clothoid, Path, Straight, build_path, uturn_radius_m, uturn_segments
 from rcvsim.paths.path_csv import load_path_csv
 from rcvsim.paths.path_fit import PathFitError, check_drivable, min_turn_radius_m
+from rcvsim.paths.speed_profile import SpeedProfile, SpeedProfileError
+from rcvsim.paths.speed_profile import make_speed_profile as make_profile
 from rcvsim.road.road import Road
 from rcvsim.road.surface import PathProfileSurface, surface_from_config
-from rcvsim.inputs.scenario import Scenario
-from rcvsim.paths.speed_profile import SpeedProfile, SpeedProfileError, make_speed_profile as make_profile
+from rcvsim.util.config import ScenarioError
+from rcvsim.util.errors import InputError
 
 _SEGMENT_TYPES = {"straight": Straight, "arc": Arc, "clothoid": Clothoid}
 
@@ -95,7 +96,8 @@ def fitting_shoulder_m(scenario: Scenario, path: Path) -> tuple[float, str | Non
         if radius < car_radius:
             # No width fits a turn the car cannot drive: it is the path that is wrong there.
             peak = int(np.argmax(np.abs(path.curvature_1pm)))
-            row = path.fit.row_at(float(path.s_m[peak])) if path.fit is not None and hasattr(path.fit, "row_at") else None
+            fitted = path.fit is not None and hasattr(path.fit, "row_at")
+            row = path.fit.row_at(float(path.s_m[peak])) if fitted else None
             hint += (f"; the path's radius, not the width, is the cause: R {radius:.2f} m at s "
                      f"{path.s_m[peak]:.1f} m{f' (near recorded row {row})' if row is not None else ''} is tighter "
                      f"than the RCV turns (R {car_radius:.2f} m)")
@@ -136,7 +138,7 @@ def _configured_surface(config, *, path: Path):
     """The scenario's `surface:`: an OpenDRIVE road's own (its one key is checked by the scenario,
     which also requires path.opendrive), else rcvsim.road.surface's."""
     if isinstance(config, Mapping) and config.get("type") == "opendrive":
-        from rcvsim.opendrive import OpenDriveSurface   # noqa: PLC0415 - only OpenDRIVE roads need the reader
+        from rcvsim.opendrive import OpenDriveSurface  # noqa: PLC0415 - only OpenDRIVE roads need the reader
 
         return OpenDriveSurface(path=path)
     return surface_from_config(config, path=path)

@@ -30,8 +30,10 @@ LANE_WIDTH_M = 3.5
 def _lanes(*, shoulder: tuple[Cubic, ...] | None = None) -> tuple[LaneSection, ...]:
     shoulder = shoulder or (constant(0.0, 1.0),)
     return (LaneSection(s_m=0.0, lanes=(
-        Lane(id=-2, type="shoulder", widths=shoulder), Lane(id=-1, type="driving", widths=(constant(0.0, LANE_WIDTH_M),)),
-        Lane(id=1, type="driving", widths=(constant(0.0, LANE_WIDTH_M),)), Lane(id=2, type="shoulder", widths=(constant(0.0, 1.0),)))),)
+        Lane(id=-2, type="shoulder", widths=shoulder),
+        Lane(id=-1, type="driving", widths=(constant(0.0, LANE_WIDTH_M),)),
+        Lane(id=1, type="driving", widths=(constant(0.0, LANE_WIDTH_M),)),
+        Lane(id=2, type="shoulder", widths=(constant(0.0, 1.0),)))),)
 
 
 def hermite_cubic(*, end_xy: tuple[float, float], end_hdg_rad: float, tangent_m: float):

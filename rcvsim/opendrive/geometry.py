@@ -18,7 +18,7 @@ GAP_TOLERANCE_M and HEADING_TOLERANCE_RAD) and that the records cover the road's
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.special import fresnel

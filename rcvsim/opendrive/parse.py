@@ -16,11 +16,23 @@ import math
 import pathlib
 import xml.etree.ElementTree as ET
 
+from rcvsim.opendrive.records import (
+    Arc,
+    Cubic,
+    Geometry,
+    Lane,
+    LaneSection,
+    Line,
+    Link,
+    OpenDriveFile,
+    ParamPoly3,
+    Poly3,
+    RoadRecord,
+    Spiral,
+)
+from rcvsim.opendrive.value_bounds import check_road_profiles
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import cut, shown
-from rcvsim.opendrive.records import (Arc, Cubic, Geometry, Lane, LaneSection, Line, Link, OpenDriveFile,
-                                      ParamPoly3, Poly3, RoadRecord, Spiral)
-from rcvsim.opendrive.value_bounds import check_road_profiles
 
 # A 5 km road with lanes and profiles is ~0.1 MB; CARLA's largest town maps are ~30 MB.
 XODR_BYTES_MAX = 256 << 20
@@ -38,7 +50,7 @@ class _Where:
     def __init__(self, file_name: str, road_id: str | None = None, element: str = "") -> None:
         self.file_name, self.road_id, self.element = file_name, road_id, element
 
-    def at(self, element: str) -> "_Where":
+    def at(self, element: str) -> _Where:
         return _Where(self.file_name, self.road_id, f"{self.element}/{element}" if self.element else element)
 
     def error(self, problem: str) -> OpenDriveError:

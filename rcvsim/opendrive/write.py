@@ -10,7 +10,7 @@ deliberate faults.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -67,7 +67,8 @@ def road_xml(road: RoadRecord, *, extra: str = "") -> str:
     """One <road> element; extra: raw XML appended inside it (e.g. objects a reader ignores)."""
     lines = [f'  <road {_attrs(name="", length=road.length_m, id=road.id, junction="-1")}>']
     if road.predecessor or road.successor:
-        lines.append(f"    <link>{_link_xml('predecessor', road.predecessor)}{_link_xml('successor', road.successor)}</link>")
+        links = _link_xml("predecessor", road.predecessor) + _link_xml("successor", road.successor)
+        lines.append(f"    <link>{links}</link>")
     lines.append("    <planView>")
     for g in road.geometries:
         lines.append(f"      <geometry {_attrs(s=g.s_m, x=g.x_m, y=g.y_m, hdg=g.hdg_rad, length=g.length_m)}>"

@@ -11,14 +11,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from rcvsim.paths.path_projection import project_in_window
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import real_number
-from rcvsim.paths.path_projection import project_in_window
 
 _SPACING_MAX_M = 10.0
 # Gauss-Legendre nodes per quadrature sub-interval; with sub-intervals of at most 0.25 m and
@@ -26,7 +27,8 @@ _SPACING_MAX_M = 10.0
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _QUAD_SUB_LEN_MAX_M = 0.25
 _QUAD_SUB_TURN_MAX_RAD = 0.05
-# Budgets, checked before anything is allocated (docs/opendrive_roads.md, "Input rules and budgets"). A path point costs ~100
+# Budgets, checked before anything is allocated (docs/opendrive_roads.md, "Input rules and budgets"). A path point
+# costs ~100
 # bytes across the path, its k-d tree and the road built on it: 5e6 points (50 km at 1 cm) is
 # ~0.5 GB. Clothoid quadrature nodes are 8-byte floats in a few arrays of that many.
 PATH_POINTS_MAX = 5_000_000
@@ -449,7 +451,8 @@ class _Piece:
         sub_max = min(_QUAD_SUB_LEN_MAX_M, _QUAD_SUB_TURN_MAX_RAD / k_max)
         sub_intervals = float(np.max(gaps, initial=0.0)) / sub_max
         if sub_intervals * len(gaps) * len(_GAUSS_NODES) > QUAD_NODES_MAX:
-            raise PathError(f"{self.where}.clothoid: {self.length_m:.4g} m turning to curvature {self.curvature1_1pm:.4g} 1/m "
+            raise PathError(f"{self.where}.clothoid: {self.length_m:.4g} m turning to curvature "
+                            f"{self.curvature1_1pm:.4g} 1/m "
                             f"needs {sub_intervals * len(gaps) * len(_GAUSS_NODES):.3g} quadrature nodes, over "
                             f"the budget of {QUAD_NODES_MAX:.3g}; shorten it or lower |curvature_end_1pm|")
         n_sub = max(1, int(math.ceil(sub_intervals)))

@@ -26,15 +26,16 @@ import math
 import pathlib
 import re
 import stat
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from rcvsim.paths.geodesy import GeodesyError, latlon_to_local_xy
-from rcvsim.util.errors import InputError
-from rcvsim.util.numbers import shown
 from rcvsim.paths.path import Path, PathError, chord_lengths_m, dedupe_points, path_from_points, vertex_headings_rad
 from rcvsim.paths.path_fit import FitReport, PathFitError, elevation_report, fit_recorded_path
+from rcvsim.util.errors import InputError
+from rcvsim.util.numbers import shown
 
 CONDITIONINGS = ("spline", "thesis")
 COLUMN_KINDS = ("xy", "latlon")
@@ -90,7 +91,7 @@ class CsvColumns:
     time: str | None = None
 
     @classmethod
-    def parse(cls, value: Any, *, where: str = "columns") -> "CsvColumns":
+    def parse(cls, value: Any, *, where: str = "columns") -> CsvColumns:
         """From `xy`, `latlon` or a mapping {x: NAME, y: NAME} / {lat: NAME, lon: NAME} with
         optional z: NAME (height, m), time: NAME, heading: NAME, heading_unit: rad|deg,
         heading_convention: enu|compass."""
@@ -209,7 +210,7 @@ def _parse_time(text: str, *, path: pathlib.Path, line_no: int, name: str) -> fl
         raise CsvPathError(f"{path}: row {line_no}: {shown(text)} in column {name} is neither seconds nor an "
                            f"ISO 8601 date-time") from None
     if stamp.tzinfo is None:
-        stamp = stamp.replace(tzinfo=datetime.timezone.utc)
+        stamp = stamp.replace(tzinfo=datetime.UTC)
     return stamp.timestamp()
 
 

@@ -360,7 +360,7 @@ def bandwidth_m(noise_m: float, spacing_m: float, settings: FitSettings = DEFAUL
     return max(b_heading, b_curvature, settings.min_bandwidth_m, 0.5 * spacing_m)
 
 
-def _bias_bandwidth_m(curve: "_Curve", noise_m: float, settings: FitSettings) -> float:
+def _bias_bandwidth_m(curve: _Curve, noise_m: float, settings: FitSettings) -> float:
     """Largest bandwidth whose position bias in the tightest turn of the previous fit stays
     within settings.bias_noise_ratio noise sigmas. A smoothing spline pulls a circle of radius
     R inward by ~ b^4 / R^3 (its equivalent kernel's fourth moment), which at sparse, noisy
@@ -378,7 +378,8 @@ def _bias_bandwidth_m(curve: "_Curve", noise_m: float, settings: FitSettings) ->
     k = float(np.max(median_filter(kappa, size=width, mode="nearest")))
     if k <= 0.0:
         return math.inf
-    return max((settings.bias_noise_ratio * noise_m / (_C_BIAS[settings.penalty_order] * k ** 3)) ** 0.25, settings.min_bandwidth_m)
+    bandwidth_m = (settings.bias_noise_ratio * noise_m / (_C_BIAS[settings.penalty_order] * k ** 3)) ** 0.25
+    return max(bandwidth_m, settings.min_bandwidth_m)
 
 
 def _coverage_weights(u: np.ndarray, step_m: float, *, closed: bool, period: float) -> np.ndarray:

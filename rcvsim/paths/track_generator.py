@@ -21,10 +21,10 @@ import pathlib
 
 import numpy as np
 
-from rcvsim.util.errors import InputError
-from rcvsim.util.files import write_text_atomic
 from rcvsim.paths.geodesy import local_xy_to_latlon
 from rcvsim.paths.path import Arc, Clothoid, Path, Straight, build_path
+from rcvsim.util.errors import InputError
+from rcvsim.util.files import write_text_atomic
 
 SHAPES = ("hairpin", "chicane", "sbend", "loop", "mixed", "random", "urban", "highway")
 FORMATS = ("xy", "latlon")

@@ -11,8 +11,8 @@ too), and a directory another command holds is never touched.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
-from typing import Callable, Sequence
 
 from rcvsim.loop.runner import RunResult, StepObserver
 from rcvsim.pipeline.session import World, prepare_run_dir, write_run

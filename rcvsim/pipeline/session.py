@@ -7,28 +7,27 @@ import dataclasses
 import datetime
 import re
 import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
-from typing import Callable, Sequence
 
 import numpy as np
 
 from mpc.controller import Controller
 from mpc.params import VehicleParams, load_vehicle_params
+from rcvsim.inputs.scenario import Scenario
 from rcvsim.loop.budgets import check_run_budget
-from rcvsim.util.config import ScenarioError
 from rcvsim.loop.controllers import is_builtin, make_controller
-from rcvsim.util.files import OutputError, jsonable, write_json_atomic, write_text_atomic
-from rcvsim.util.numbers import PATH_CHARS_MAX, cut
+from rcvsim.loop.metrics import lane_metrics
+from rcvsim.loop.runner import RunResult, StepObserver, run_closed_loop
+from rcvsim.loop.world import make_path, make_road, make_speed_profile
 from rcvsim.paths.path import Path
+from rcvsim.paths.speed_profile import SpeedProfile
 from rcvsim.plants.base import Plant
 from rcvsim.plants.registry import make_plant
 from rcvsim.road.road import Road
-from rcvsim.loop.runner import RunResult, StepObserver, run_closed_loop
-from rcvsim.inputs.scenario import Scenario
-from rcvsim.loop.metrics import lane_metrics
-from rcvsim.paths.speed_profile import SpeedProfile
-from rcvsim.loop.world import make_path, make_road, make_speed_profile
-
+from rcvsim.util.config import ScenarioError
+from rcvsim.util.files import OutputError, jsonable, write_json_atomic, write_text_atomic
+from rcvsim.util.numbers import PATH_CHARS_MAX, cut
 
 RUN_NAME_CHARS_MAX = 64
 # A plug-in's traceback when its step raised (RunResult.controller_error).

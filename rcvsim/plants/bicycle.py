@@ -1,9 +1,10 @@
 """The thesis's own simulator (§4.6) as a plant.
 
-Below `switch_speed_mps` (5 m/s) the vehicle follows a kinematic model (eq 4.1, with the side
-slip of the CoG, see below), above it the dynamic model with bank and slope forces (eq 4.2,
-4.8-4.11, corrected as in docs/design.md), both forward Euler at `step_s`, held for each control period. step_s defaults to the control period:
-the thesis simulated its discrete models at Ts (its v̇y values are reproduced only that way). Mass is m + mj as printed in eq 4.2.
+Below `switch_speed_mps` (5 m/s) the vehicle follows a kinematic model (eq 4.1, with the side slip
+of the CoG, see below), above it the dynamic model with bank and slope forces (eq 4.2, 4.8-4.11,
+corrected as in docs/design.md), both forward Euler at `step_s`, held for each control period.
+step_s defaults to the control period: the thesis simulated its discrete models at Ts (its v̇y
+values are reproduced only that way). Mass is m + mj as printed in eq 4.2.
 
 steer_offset_rad: the front wheels stand this much left of what is commanded (a misaligned
 steering, for the MPCs' steering-offset estimation, mpc.steer_offset_time_constant_s); 0 by

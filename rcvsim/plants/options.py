@@ -6,7 +6,8 @@ here, without importing MuJoCo, and the plants receive keyword arguments.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from rcvsim.util.config import Fields
 
@@ -15,7 +16,8 @@ BICYCLE_OPTIONS = ("step_s", "switch_speed_mps", "steer_offset_rad")
 STEER_OFFSET_MAX_RAD = 0.05
 MUJOCO_OPTIONS = ("timestep_s", "friction", "visual_road")
 # A physics step below 0.1 ms buys no accuracy for a car and multiplies the work: 1e-9 s would
-# be 3e7 sub-steps per control period (docs/opendrive_roads.md, "Input rules and budgets"). The upper bound is the plant's own.
+# be 3e7 sub-steps per control period (docs/opendrive_roads.md, "Input rules and budgets"). The upper bound is the
+# plant's own.
 PHYSICS_STEP_MIN_S = 1e-4
 
 

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from mpc.params import VehicleParams
-from rcvsim.util.config import ScenarioError
+from rcvsim.inputs.scenario import PLANT_NAMES, Scenario
 from rcvsim.plants.base import Plant
 from rcvsim.plants.options import plant_kwargs
 from rcvsim.road.road import Road
-from rcvsim.inputs.scenario import PLANT_NAMES, Scenario
+from rcvsim.util.config import ScenarioError
 
 DESCRIPTIONS = {
-    "bicycle": "the thesis's simulator: kinematic below 5 m/s (side slip at the dynamic model's equilibrium), dynamic bicycle with road forces above",
+    "bicycle": ("the thesis's simulator: kinematic below 5 m/s (side slip at the dynamic model's equilibrium), "
+                "dynamic bicycle with road forces above"),
     "mujoco": "MuJoCo RCV: sprung chassis, suspension, steering servos, in-wheel motors, friction-limited tyres",
 }
 

@@ -19,8 +19,8 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from rcvsim.estimation.consistency import NEES_DOF, nees_band, wrapped_error_rad  # noqa: E402
-from rcvsim.util.files import save_figure_atomic  # noqa: E402
 from rcvsim.loop.trace import Trace  # noqa: E402
+from rcvsim.util.files import save_figure_atomic  # noqa: E402
 
 _PANELS = (("x_m", "x", "m"), ("y_m", "y", "m"), ("yaw_rad", "ψ", "rad"), ("vx_mps", "vx", "m/s"),
            ("vy_mps", "vy", "m/s"), ("yaw_rate_radps", "r", "rad/s"))

@@ -10,8 +10,9 @@ docs/design.md); the lateral-acceleration figure shows both, labelled so.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path as FilePath
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import matplotlib
 
@@ -19,9 +20,9 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from rcvsim.loop.trace import COLUMNS, Trace  # noqa: E402
 from rcvsim.util.errors import InputError
 from rcvsim.util.files import save_figure_atomic  # noqa: E402
-from rcvsim.loop.trace import COLUMNS, Trace  # noqa: E402
 
 COMFORT_LIMIT_MPS2 = 1.47     # thesis §4.6: the passenger-comfort bound drawn on the ay figures
 VY_DOT_LABEL = "v̇y (thesis 'ay')"
@@ -75,7 +76,9 @@ def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str,
         ax.plot(centre[:, 0], centre[:, 1], color="0.7", lw=3.0, label="centre line")
     ax.plot(col("ref_x_m"), col("ref_y_m"), "k--", lw=1.0, label="[Xr, Yr]")
     ax.plot(col("x_m"), col("y_m"), "C0", lw=1.5, label="[X, Y]")
-    ax.set_xlabel("X [m]"); ax.set_ylabel("Y [m]"); ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
     _finish_axes(ax)
     save(fig, "fig4_05_path.png")
 
@@ -84,13 +87,15 @@ def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str,
     ax.plot(t, col("vy_dot_mps2"), "C1", label=VY_DOT_LABEL)
     for sign in (1.0, -1.0):
         ax.axhline(sign * COMFORT_LIMIT_MPS2, color="k", ls=":", lw=1.0)
-    ax.set_xlabel("t [s]"); ax.set_ylabel("[m/s²]")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[m/s²]")
     _finish_axes(ax)
     save(fig, "fig4_06_lateral_acceleration.png")
 
     fig, ax = _new(f"Deviation ε — {tag}")
     ax.plot(t, col("deviation_m"), "C3", label="ε")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("ε [m]")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("ε [m]")
     _finish_axes(ax)
     save(fig, "fig4_07_deviation.png")
 
@@ -98,7 +103,8 @@ def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str,
     ax.plot(t, col("cmd_ax_mps2"), "C0", label="ax (commanded)")
     if "ref_ax_mps2" in COLUMNS:    # the reference input ax_r is recorded only by newer traces
         ax.plot(t, col("ref_ax_mps2"), "k--", lw=1.0, label="ax_r")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("ax [m/s²]")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("ax [m/s²]")
     _finish_axes(ax)
     save(fig, "fig4_08_ax.png")
 
@@ -110,7 +116,8 @@ def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str,
     if np.any(np.abs(np.nan_to_num(rear)) > 1e-9) or np.any(np.abs(np.nan_to_num(rear_ref)) > 1e-9):
         ax.plot(t, rear, "C2", label="δr")
         ax.plot(t, rear_ref, "C2--", lw=1.0, label="δr_r")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("[rad]")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[rad]")
     _finish_axes(ax)
     save(fig, "fig4_09_steering.png")
 
@@ -120,7 +127,8 @@ def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str,
         unwrap = _unwrap if column == "yaw_rad" else (lambda values: values)
         ax.plot(t, unwrap(col(column)), "C0", label=label)
         ax.plot(t, unwrap(col(ref_column)), "k--", lw=1.0, label=f"{label}_r")
-        ax.set_xlabel("t [s]"); ax.set_ylabel(f"{label} [{unit}]")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{label} [{unit}]")
         _finish_axes(ax)
         save(fig, name)
     return written

@@ -13,17 +13,16 @@ from __future__ import annotations
 import math
 from pathlib import Path as FilePath
 
-import numpy as np
-
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from rcvsim.util.files import save_figure_atomic  # noqa: E402
-from rcvsim.review.figures import COMFORT_LIMIT_MPS2  # noqa: E402
 from rcvsim.loop.trace import Trace  # noqa: E402
+from rcvsim.review.figures import COMFORT_LIMIT_MPS2  # noqa: E402
+from rcvsim.util.files import save_figure_atomic  # noqa: E402
 
 # Margins and gaps (figure fractions) with room for the tick labels, axis labels, the twin
 # axis's label on the right and the two-line suptitle at 12 x 8 in.
@@ -62,7 +61,10 @@ def summary_figure(trace: Trace, *, scenario, controller: str, plant: str, metri
     # The lane limit only where the run came near it: a 2.65 m line would flatten a 5 cm track.
     if lane is not None and math.isfinite(lane) and peak > 0.5 * lane:
         ax.axhline(lane, color="k", ls="--", lw=1, label=f"lane limit {lane:.2f} m")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("ε [m]"); ax.legend(loc="upper left"); ax.grid(alpha=0.3)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("ε [m]")
+    ax.legend(loc="upper left")
+    ax.grid(alpha=0.3)
     ax = axes[1, 0]
     ax.plot(t, trace.column("ay_mps2"), "C0", label="true ay")
     ax.plot(t, trace.column("vy_dot_mps2"), "C1", label="v̇y (thesis 'ay')")
@@ -74,7 +76,10 @@ def summary_figure(trace: Trace, *, scenario, controller: str, plant: str, metri
         for sign in (1, -1):
             ax.axhline(sign * friction, color="C3", ls="--", lw=1,
                        label=f"±μg {friction:.2f} m/s² (tyre grip)" if sign > 0 else None)
-    ax.set_xlabel("t [s]"); ax.set_ylabel("[m/s²]"); ax.legend(loc="upper left", fontsize=8); ax.grid(alpha=0.3)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[m/s²]")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3)
     ax = axes[1, 1]
     ax.plot(t, trace.column("applied_steer_front_rad"), "C0", label="δf")
     ax.plot(t, trace.column("ref_steer_front_rad"), "C0--", lw=1, label="δf ref")
@@ -82,7 +87,9 @@ def summary_figure(trace: Trace, *, scenario, controller: str, plant: str, metri
     ax2 = ax.twinx()
     ax2.plot(t, trace.column("cmd_ax_mps2"), "C4", lw=1, label="ax command (right axis)")
     ax2.set_ylabel("ax [m/s²]")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("steering [rad]"); ax.grid(alpha=0.3)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("steering [rad]")
+    ax.grid(alpha=0.3)
     # One legend for both axes: the twin axis's line would otherwise be unlabelled.
     handles, labels = ax.get_legend_handles_labels()
     handles2, labels2 = ax2.get_legend_handles_labels()
@@ -122,7 +129,9 @@ def _path_panel(ax, trace: Trace, *, scenario, metrics: dict, path_xy: np.ndarra
     events = _events(trace, metrics)
     for (ex, ey), label, marker, colour in events:
         ax.plot([ex], [ey], marker=marker, color=colour, ms=10, ls="none", label=label)
-    ax.set_xlabel("X [m]"); ax.set_ylabel("Y [m]"); ax.grid(alpha=0.3)
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.grid(alpha=0.3)
     driven = np.column_stack([x, y])
     if events:
         # Zoomed on where the run went wrong: the driven points within _ZOOM_RADIUS_M of the
@@ -136,7 +145,8 @@ def _path_panel(ax, trace: Trace, *, scenario, metrics: dict, path_xy: np.ndarra
         ax.legend(loc="lower right", fontsize=8)
         return
     window = _fit_to_box(ax, window, margin_m=_ZOOM_MARGIN_M)
-    ax.set_xlim(window[0], window[1]); ax.set_ylim(window[2], window[3])
+    ax.set_xlim(window[0], window[1])
+    ax.set_ylim(window[2], window[3])
     ax.set_aspect("equal", adjustable="box")
     shown = [driven] + ([path_xy] if path_xy is not None else [])
     corners = _emptiest_corners(np.vstack(shown), window)
@@ -149,7 +159,8 @@ def _path_panel(ax, trace: Trace, *, scenario, metrics: dict, path_xy: np.ndarra
         inset.add_patch(Rectangle((window[0], window[2]), window[1] - window[0], window[3] - window[2],
                                   fill=False, color="C3", lw=1))
         inset.set_aspect("equal", adjustable="datalim")
-        inset.set_xticks([]); inset.set_yticks([])
+        inset.set_xticks([])
+        inset.set_yticks([])
         inset.set_title("whole run (red: this view)", fontsize=7)
         corners = corners[1:]
     ax.legend(loc=_LEGEND_AT[corners[0]], fontsize=7, framealpha=0.9)

@@ -27,16 +27,15 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path as FilePath
-from typing import Mapping
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
 from mpc.params import VehicleParams
-from rcvsim.util.errors import InputError
-from rcvsim.util.files import publish
+from rcvsim.loop.trace import COLUMNS, Trace
 from rcvsim.review.car_geometry import (
     CORNERS,
     CarGeometry,
@@ -45,7 +44,8 @@ from rcvsim.review.car_geometry import (
     poses_from_mujoco,
     poses_from_state,
 )
-from rcvsim.loop.trace import COLUMNS, Trace
+from rcvsim.util.errors import InputError
+from rcvsim.util.files import publish
 
 APPLICATION_ID = "rcvsim"
 TIMELINE = "sim_time"

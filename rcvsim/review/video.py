@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path as FilePath
-from typing import Mapping
 
 import numpy as np
 
 from mpc.params import VehicleParams
+from rcvsim.review.car_geometry import chassis_pose_on_surface
 from rcvsim.util.errors import InputError
 from rcvsim.util.files import publish
-from rcvsim.review.car_geometry import chassis_pose_on_surface
 
 DEFAULT_WIDTH_PX = 640
 DEFAULT_HEIGHT_PX = 480
@@ -73,7 +73,7 @@ def _gl_context(width: int, height: int):
         context.rcvsim_platform = backend
     except VideoUnavailable:
         raise
-    except Exception as exc:  # the GL bindings raise ImportError, OSError, RuntimeError or their own
+    except Exception as exc:  # noqa: BLE001 - the GL bindings raise ImportError, OSError, RuntimeError or their own
         first_line = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise VideoUnavailable(f"video: no OpenGL platform (MUJOCO_GL={backend}: {first_line}); {hint}") from None
     return context
@@ -138,7 +138,7 @@ class FrameRenderer:
         if self._context is not None:
             try:
                 self._context.free()
-            except Exception:  # freeing a context at shutdown is best effort
+            except Exception:  # noqa: BLE001 - freeing a context at shutdown is best effort
                 pass
             self._context = None
 
@@ -278,7 +278,7 @@ class VideoRecorder:
         if self._writer is not None:
             try:
                 self._writer.close()
-            except Exception:  # a broken ffmpeg pipe must not hide the original failure
+            except Exception:  # noqa: BLE001 - a broken ffmpeg pipe must not hide the original failure
                 pass
             self._writer = None
         if self._partial.exists():

@@ -13,9 +13,9 @@ import pathlib
 
 import numpy as np
 
-from rcvsim.util.files import write_text_atomic
 from rcvsim.road.mesh import defined_along_centreline
 from rcvsim.road.surface import normal_from_gradient, slopes_along
+from rcvsim.util.files import write_text_atomic
 
 COLUMNS = ("s_m", "x_m", "y_m", "z_m", "heading_rad", "curvature_1pm", "grade_rad", "bank_rad")
 

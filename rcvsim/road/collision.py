@@ -65,8 +65,6 @@ import dataclasses
 
 import numpy as np
 
-from rcvsim.util.errors import InputError
-from rcvsim.util.numbers import real_number
 from rcvsim.road.budget import MAX_COLLISION_CANDIDATES, MAX_PRISMS, check_budget
 from rcvsim.road.mesh import (
     check_offsets_fit_path,
@@ -75,7 +73,8 @@ from rcvsim.road.mesh import (
     run_off_m,
     sample_road_points_and_normals,
 )
-
+from rcvsim.util.errors import InputError
+from rcvsim.util.numbers import real_number
 
 # Finest subdivision of one candidate step when refining (station_m / 32), and how much finer
 # than the error requires the refined candidates are.

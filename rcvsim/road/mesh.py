@@ -20,10 +20,10 @@ import pathlib
 import numpy as np
 import trimesh
 
+from rcvsim.road.surface import normal_from_gradient
 from rcvsim.util.errors import InputError
 from rcvsim.util.files import write_bytes_atomic
 from rcvsim.util.numbers import real_number
-from rcvsim.road.surface import normal_from_gradient
 
 EXPORT_SUFFIXES = (".obj", ".ply", ".stl", ".glb")
 

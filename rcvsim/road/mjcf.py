@@ -21,7 +21,7 @@ Contact conventions (what the vehicle model can rely on):
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import mujoco
 import numpy as np

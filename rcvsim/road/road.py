@@ -5,10 +5,10 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from rcvsim.util.errors import InputError
-from rcvsim.util.numbers import real_number
 from rcvsim.paths.path import Path, Projection
 from rcvsim.road.surface import RoadSurface
+from rcvsim.util.errors import InputError
+from rcvsim.util.numbers import real_number
 
 
 class RoadError(InputError):

@@ -10,14 +10,15 @@ Sign conventions (ISO 8855, world Z up):
 from __future__ import annotations
 
 import math
-from typing import Mapping, Protocol, Sequence, runtime_checkable
+from collections.abc import Mapping, Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from mpc.types import RoadFeel
+from rcvsim.paths.path import Path
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import real_number
-from rcvsim.paths.path import Path
 
 # Central-difference step for gradients of surfaces without a closed form. Heights are
 # piecewise quadratic in s and linear across, so the truncation error is negligible; the step

@@ -8,9 +8,10 @@ machine where absolute times do not:
   real-time factor (simulated seconds per wall-clock second, one core), and that factor's range. The
   baseline is the first case, `downhill_uturn` · dynamic-4ws · bicycle with OSQP. The lag-aware
   cases (mpc.actuator_model lag) report `step_vs_plain`, lag over plain step medians.
-* step parts: the states of one closed-loop run replayed through each MPC at Hp 24 / Hc 19
-  with each backend (three rounds in turn, medians reported; one with --quick), the step split into reference, linearise, condense (Phi, Gamma), build
-  (H, f, bounds), solve (the backend's update and solve) and the rest.
+* step parts: the states of one closed-loop run replayed through each MPC at Hp 24 / Hc 19 with each
+  backend (three rounds in turn, medians reported; one with --quick), the step split into reference,
+  linearise, condense (Phi, Gamma), build (H, f, bounds), solve (the backend's update and solve) and
+  the rest.
 * horizon: the dynamic-4ws step from Hp 5 to 60 with Hc = Hp - 5 (at least 1) and the fitted
   exponent of the median over Hp 12-60.
 * backends: the QPs of one replay solved by every backend, their answers compared, and the
@@ -39,12 +40,12 @@ import numpy as np
 
 from mpc.condensed import constraint_matrix
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, make_backend
-from rcvsim.util.blas_threads import single_threaded_blas
-from rcvsim.studies.bench_report import render_markdown
-from rcvsim.util.files import write_json_atomic, write_text_atomic
-from rcvsim.util.provenance import machine, package_versions, provenance
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.studies.bench_report import render_markdown
+from rcvsim.util.blas_threads import single_threaded_blas
+from rcvsim.util.files import write_json_atomic, write_text_atomic
+from rcvsim.util.provenance import machine, package_versions, provenance
 
 CASES = (   # scenario, controller, plant, QP solver, actuator model
     ("downhill_uturn", "dynamic-4ws", "bicycle", "osqp", "none"),
@@ -232,10 +233,10 @@ def step_parts(*, states, repeats: int = 1) -> dict[str, dict]:
     figure is its median over the rounds (a round slowed by load elsewhere moves one of them)."""
     rounds = [{f"{controller}/{solver}": replay(controller=controller, solver=solver, states=states)
                for controller in MPC_NAMES for solver in SOLVERS} for _ in range(repeats)]
-    print(f"step parts, the states of one run replayed through each MPC: median ms of the whole step = "
-          f"reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), solve "
-          f"(the QP backend), rest (the rest of the step: the predicted states the recording draws, the "
-          f"command's limits, bookkeeping)")
+    print("step parts, the states of one run replayed through each MPC: median ms of the whole step = "
+          "reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), solve "
+          "(the QP backend), rest (the rest of the step: the predicted states the recording draws, the "
+          "command's limits, bookkeeping)")
     out = {}
     for name, first in rounds[0].items():
         r = {key: float(np.median([round_[name][key] for round_ in rounds])) if isinstance(value, float) else value
@@ -424,7 +425,8 @@ def whole_run() -> dict:
     """Wall time of `python -m rcvsim run sturn --plant bicycle` and of its imports alone."""
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import rcvsim.cli, rcvsim.pipeline.session, rcvsim.review.plots"], check=True, env=env)
+    subprocess.run([sys.executable, "-c", "import rcvsim.cli, rcvsim.pipeline.session, rcvsim.review.plots"],
+                   check=True, env=env)
     import_s = time.perf_counter() - start
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = FilePath(tmp) / "run"
@@ -449,10 +451,10 @@ def opendrive_import(*, length_km: float = 5.0) -> dict:
     chain, wheel-surface and visual meshes, compile): what a run costs before its first step
     (issue 14's target: under 10 s for 5 km). Python's imports excluded."""
     from mpc.params import load_vehicle_params
+    from rcvsim.loop.world import make_path, make_road, make_speed_profile
     from rcvsim.opendrive.examples import long_road
     from rcvsim.opendrive.write import opendrive_xml
     from rcvsim.plants.registry import make_plant
-    from rcvsim.loop.world import make_path, make_road, make_speed_profile
 
     params = load_vehicle_params()
     with tempfile.TemporaryDirectory(prefix="rcvsim-odr-") as tmp:

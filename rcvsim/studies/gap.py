@@ -40,15 +40,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
-from typing import Callable, Sequence
 
 import numpy as np
 
-from rcvsim.util.files import jsonable, write_json_atomic, write_text_atomic
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, PLANT_NAMES, Scenario, load_scenario
-from rcvsim.pipeline.session import simulate
 from rcvsim.loop.trace import Trace
+from rcvsim.pipeline.session import simulate
+from rcvsim.util.files import jsonable, write_json_atomic, write_text_atomic
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,7 +105,8 @@ def has_delay(scenario: Scenario) -> bool:
 def path_verdict(metrics: dict, *, speed_mps: float) -> dict:
     """The path's friction verdict from a run's friction budget (rcvsim.pipeline.session.friction_budget):
     what the path asks at the speed the runs use (the profile's where there is one)."""
-    profiled = metrics.get("speed_profile", "constant") != "constant" and "profile_required_lateral_accel_mps2" in metrics
+    profiled = (metrics.get("speed_profile", "constant") != "constant"
+                and "profile_required_lateral_accel_mps2" in metrics)
     required = metrics["profile_required_lateral_accel_mps2"] if profiled else metrics["required_lateral_accel_mps2"]
     available = metrics["friction_limit_mps2"]
     return {"speed_mps": speed_mps, "speed_profile": profiled,
@@ -276,7 +277,8 @@ def render_markdown(report: dict) -> str:
     for r in report["rows"]:
         lines.append(f"| {r['controller']} | {r['plant']} | {r['variant']} | {r['status']} | "
                      f"{_fmt(r['path_covered_m'], 1)} | "
-                     f"{_fmt(r['max_deviation_m'])} | {_fmt(r['rms_deviation_m'])} | {_fmt(r['max_deviation_after_capture_m'])} | "
+                     f"{_fmt(r['max_deviation_m'])} | {_fmt(r['rms_deviation_m'])} | "
+                     f"{_fmt(r['max_deviation_after_capture_m'])} | "
                      f"{_fmt(r['max_abs_ay_mps2'], 2)} | {r['friction']} | "
                      f"{_fmt(r['rms_steer_rate_front_radps'], 4)} | {_fmt(r['rms_steer_rate_rear_radps'], 4)} |")
     lines += ["", "## What each change does", "",
@@ -292,7 +294,8 @@ def render_markdown(report: dict) -> str:
                          f"{_fmt(e['path_covered_m'][0], 1)} m and {_fmt(e['path_covered_m'][1], 1)} m of the path | "
                          f"{e['status'][0]} → {e['status'][1]} | | | | |")
             continue
-        lines.append(f"| {e['controller']} | {e['change']} | {e['attribution']} | {e['status'][0]} → {e['status'][1]} | "
+        lines.append(f"| {e['controller']} | {e['change']} | {e['attribution']} | "
+                     f"{e['status'][0]} → {e['status'][1]} | "
                      f"{_fmt(e['max_deviation_m'][0])} → {_fmt(e['max_deviation_m'][1])} | "
                      f"{_fmt(e['max_deviation_after_capture_m'][0])} → {_fmt(e['max_deviation_after_capture_m'][1])} | "
                      f"{_fmt(e['max_abs_ay_mps2'][0], 2)} → {_fmt(e['max_abs_ay_mps2'][1], 2)} | "

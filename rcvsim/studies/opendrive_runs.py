@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from rcvsim.opendrive.follow import FeelFollow, feel_follow
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, PLANT_NAMES, load_scenario
+from rcvsim.opendrive.follow import FeelFollow, feel_follow
 from rcvsim.pipeline.session import build_world
 
 EXAMPLE_SCENARIOS = ("opendrive_hill", "opendrive_geometry")

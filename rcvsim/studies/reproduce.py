@@ -11,16 +11,16 @@ the sharpest steering fraction p (step 0.01) for which max deviation <= 0.3 m an
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path as FilePath
-from typing import Callable
 
 from mpc.params import load_vehicle_params
+from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
+from rcvsim.paths.path import uturn_radius_m
+from rcvsim.pipeline.session import simulate
 from rcvsim.util.config import ScenarioError
 from rcvsim.util.files import write_json_atomic, write_text_atomic
-from rcvsim.paths.path import uturn_radius_m
 from rcvsim.util.provenance import provenance, provenance_line
-from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
-from rcvsim.pipeline.session import simulate
 
 DEVIATION_LIMIT_M = 0.3
 VY_DOT_LIMIT_MPS2 = 1.47
@@ -196,7 +196,8 @@ def _describe(row: dict) -> str:
             f"|v̇y| {row['max_abs_vy_dot_mps2']:.2f} m/s² (thesis 'ay' {row['thesis_ay_mps2']:.2f}), "
             f"true |ay| {row['max_abs_ay_mps2']:.2f} m/s², {row['status']}")
     if row["test"] == "uturn_search" and row["radius_m"] is not None:
-        text = f"R {row['radius_m']:.2f} m, p {row['steer_fraction']:.2f} (thesis R {row['thesis_radius_m']:.2f} m); " + text
+        text = (f"R {row['radius_m']:.2f} m, p {row['steer_fraction']:.2f} "
+                f"(thesis R {row['thesis_radius_m']:.2f} m); " + text)
     return text
 
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import cut, real_number, shown
@@ -72,7 +73,7 @@ class Fields:
             raise ScenarioError(f"{self.at(key)}: expected a list of numbers, got {shown(value)}")
         return tuple(check_number(v, f"{self.at(key)}[{i}]", positive=positive) for i, v in enumerate(value))
 
-    def section(self, key: str, *, accepted: Sequence[str], default: Any = ...) -> "Fields":
+    def section(self, key: str, *, accepted: Sequence[str], default: Any = ...) -> Fields:
         return Fields(self.raw(key, default), self.at(key), accepted=accepted)
 
 

@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-
 # Echoed user values and file names are cut here so every message stays one short line.
 SHOWN_CHARS_MAX = 60
 PATH_CHARS_MAX = 160

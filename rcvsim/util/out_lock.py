@@ -35,7 +35,7 @@ class OutLock:
         if fd is not None:
             os.close(fd)
 
-    def __enter__(self) -> "OutLock":
+    def __enter__(self) -> OutLock:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -15,6 +15,7 @@ import os
 import platform
 import subprocess
 from pathlib import Path
+
 from rcvsim.util.locations import PROJECT_DIR
 
 ROOT = PROJECT_DIR

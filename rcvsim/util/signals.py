@@ -25,7 +25,7 @@ import _thread
 import contextlib
 import signal
 import threading
-from typing import Iterator
+from collections.abc import Iterator
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
@@ -73,7 +73,7 @@ class RunSignals:
             raise Interrupted(self.received)
 
     @contextlib.contextmanager
-    def installed(self) -> Iterator["RunSignals"]:
+    def installed(self) -> Iterator[RunSignals]:
         previous = {sig: signal.signal(sig, self._handle) for sig in HANDLED}
         try:
             yield self

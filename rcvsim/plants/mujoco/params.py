@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from mpc.params import DEFAULT_PARAMS_PATH, ParameterError, load_params_file
 
@@ -80,7 +81,7 @@ class TyreParams:
                 f"mujoco.tyre.max_normalised_slip: must exceed 1 (the force peak), got {self.max_normalised_slip!r}")
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, where: str = "mujoco.tyre") -> "TyreParams":
+    def from_mapping(cls, data: Mapping[str, Any], *, where: str = "mujoco.tyre") -> TyreParams:
         return cls(**_strict_kwargs(cls, data, where=where))
 
 
@@ -131,12 +132,12 @@ class MujocoParams:
                 f"got {self.contact_timeconst_s!r}")
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, where: str = "mujoco") -> "MujocoParams":
+    def from_mapping(cls, data: Mapping[str, Any], *, where: str = "mujoco") -> MujocoParams:
         kwargs = _strict_kwargs(cls, data, where=where)
         kwargs["tyre"] = TyreParams.from_mapping(kwargs["tyre"], where=f"{where}.tyre")
         return cls(**kwargs)
 
-    def replace(self, **changes: Any) -> "MujocoParams":
+    def replace(self, **changes: Any) -> MujocoParams:
         return dataclasses.replace(self, **changes)
 
 

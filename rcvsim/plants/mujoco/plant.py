@@ -43,7 +43,8 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -58,7 +59,6 @@ from rcvsim.plants.mujoco.tyre import TyreModel, rolling_resistance_torque_nm
 from rcvsim.plants.options import MUJOCO_OPTIONS, plant_kwargs
 from rcvsim.road.mjcf import add_road_to_spec, wheel_surface_geomgroup
 from rcvsim.util.errors import InputError
-
 
 _ROAD_CHECK_PERIOD_S = 0.1
 _DOWN = np.array([0.0, 0.0, -1.0])

@@ -34,11 +34,10 @@ Model.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from rcvsim.plants.mujoco.params import TyreParams
 from rcvsim.util.errors import InputError
-
 
 _AIRBORNE_RELAX_SPEED_MPS = 1.0
 

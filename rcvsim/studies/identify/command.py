@@ -7,19 +7,16 @@ time (the first HOLDOUT_SPLIT fitted, the rest checked, simulated from its own f
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
-from typing import Callable, Sequence
-
-import numpy as np
 
 from mpc.params import VehicleParams, load_vehicle_params
-from rcvsim.util.config import ScenarioError
-from rcvsim.studies.identify.fit import LATERAL_NAMES, fit_lateral, fit_resistance, predicted, rms_errors
-from rcvsim.studies.identify.manoeuvres import DEFAULT_MANOEUVRES, load_manoeuvres, run_manoeuvres
 from rcvsim.inputs.model_file import write_vehicle_model
+from rcvsim.studies.identify.fit import LATERAL_NAMES, fit_lateral, fit_resistance, rms_errors
+from rcvsim.studies.identify.manoeuvres import DEFAULT_MANOEUVRES, load_manoeuvres, run_manoeuvres
 from rcvsim.studies.identify.records import Record, read_record
 from rcvsim.studies.identify.report import write_report
+from rcvsim.util.config import ScenarioError
 
 HOLDOUT_SPLIT = 0.7
 # Manoeuvres slow enough that the lateral response is near steady state.

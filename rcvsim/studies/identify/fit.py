@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -266,8 +266,8 @@ def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_ti
         raise IdentifyInputError(f"identify: {fitted} samples at or above {FIT_SPEED_MIN_MPS:g} m/s; a fit needs 50")
     rear_excited = any(float(np.sqrt(np.mean(r.steer_rear_rad ** 2))) >= REAR_EXCITATION_MIN_RAD for r in records)
     # Free parameters (indices into theta); the rest are held or tied.
-    free = ([0, 1, 2, 3] + ([4] if rear_excited else []) + (([5] + ([6] if rear_excited else [])) if fit_dead_time else [])
-            + ([7] if fit_relaxation else []))
+    dead_times = ([5] + ([6] if rear_excited else [])) if fit_dead_time else []
+    free = [0, 1, 2, 3] + ([4] if rear_excited else []) + dead_times + ([7] if fit_relaxation else [])
     start = np.array([params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
                       params.yaw_inertia_kgm2, 0.02, 0.02, 0.0, 0.0, 0.2 if fit_relaxation else 0.0])
     if not fit_dead_time:

@@ -26,8 +26,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -112,7 +112,8 @@ def load_manoeuvres(path: FilePath = DEFAULT_MANOEUVRES) -> tuple[Manoeuvre, ...
         for i, item in enumerate(raw):
             f = Fields(item, f"manoeuvres[{i}]", accepted=("name", "kind", "role", "speed_mps", "duration_s",
                                                           "amplitude_rad", "period_s", "f0_hz", "f1_hz"))
-            m = Manoeuvre(name=f.string("name"), kind=f.string("kind", choices=KINDS), role=f.string("role", choices=ROLES),
+            m = Manoeuvre(name=f.string("name"), kind=f.string("kind", choices=KINDS),
+                          role=f.string("role", choices=ROLES),
                           speed_mps=f.number("speed_mps", minimum=4.0, maximum=30.0),
                           duration_s=f.number("duration_s", positive=True, maximum=120.0),
                           amplitude_rad=f.number("amplitude_rad", positive=True, maximum=AMPLITUDE_MAX_RAD),
@@ -146,8 +147,8 @@ def run_manoeuvre(manoeuvre: Manoeuvre, *, plant: str, params: VehicleParams, ou
                   log: Callable[[str], None] = lambda text: None) -> FilePath:
     """Drive the manoeuvre on `plant` (bicycle or mujoco) with `params`; write out_dir/trace.csv
     (TRACE_COLUMNS) and manoeuvre.json. Returns out_dir."""
-    from rcvsim.plants.registry import make_plant
     from rcvsim.loop.world import make_path, make_road, start_state
+    from rcvsim.plants.registry import make_plant
 
     scenario = _scenario(manoeuvre)
     path = make_path(scenario, params)

@@ -68,7 +68,7 @@ class Record:
     def __len__(self) -> int:
         return len(self.time_s)
 
-    def sliced(self, start: int, stop: int, *, name: str) -> "Record":
+    def sliced(self, start: int, stop: int, *, name: str) -> Record:
         """Samples start..stop-1 as a Record called name."""
         changes = {f.name: (None if getattr(self, f.name) is None else getattr(self, f.name)[start:stop])
                    for f in dataclasses.fields(self) if f.name != "name"}

@@ -3,14 +3,14 @@ held-out data) and heldout.png (measured against predicted on the held-out trace
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path as FilePath
-from typing import Sequence
 
 import numpy as np
 
-from rcvsim.util.files import write_text_atomic
 from rcvsim.studies.identify.fit import FIT_SPEED_MIN_MPS, LATERAL_NAMES, predicted
 from rcvsim.studies.identify.records import Record
+from rcvsim.util.files import write_text_atomic
 
 _UNITS = {"vy_mps": "m/s", "yaw_rate_radps": "rad/s", "ay_mps2": "m/s²"}
 

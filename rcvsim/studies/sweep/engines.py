@@ -14,7 +14,8 @@ import multiprocessing
 import os
 import signal
 import threading
-from typing import Callable, Hashable, Iterable, Protocol, Sequence
+from collections.abc import Callable, Hashable, Iterable, Sequence
+from typing import Protocol
 
 from rcvsim.studies.sweep.spec import Combination
 from rcvsim.studies.sweep.worker import BLAS_ENV, init_worker, run_row

@@ -1,7 +1,8 @@
 """A sweep's summary: per group (the spec's group_by axes), the number of runs, the share that
 left the lane (metrics.json `left_lane`) and the share of each status (completed, off_road,
 diverged, timeout, interrupted, controller_failed, and error for a row that could not run),
-and mean, std (sample, n - 1), min and max of each listed metric over the runs that produced it; as summary.csv and summary.md. Figures (matplotlib, Agg): a metric's mean ± std
+and mean, std (sample, n - 1), min and max of each listed metric over the runs that produced it; as summary.csv and
+summary.md. Figures (matplotlib, Agg): a metric's mean ± std
 against one axis with one line per controller, and a metric's mean as a heat map over two axes
 with one panel per controller.
 """
@@ -9,16 +10,17 @@ with one panel per controller.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path as FilePath
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from rcvsim.util.files import save_figure_atomic, write_text_atomic
 from rcvsim.loop.metrics import STATUSES
-from rcvsim.util.provenance import provenance_line
-from rcvsim.studies.sweep.table import csv_text
 from rcvsim.studies.sweep.spec import Figure, SweepSpec
+from rcvsim.studies.sweep.table import csv_text
+from rcvsim.util.files import save_figure_atomic, write_text_atomic
+from rcvsim.util.provenance import provenance_line
 
 STATS = ("mean", "std", "min", "max")
 # Every run status (rcvsim.loop.metrics.STATUSES, then a row that could not run: error) has its own

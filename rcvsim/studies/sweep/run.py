@@ -22,16 +22,17 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
-from typing import Any, Callable, Sequence
+from typing import Any
 
-from rcvsim.util.config import ScenarioError
-from rcvsim.util.files import write_json_atomic, write_text_atomic
 from rcvsim.loop.metrics import STATUSES
-from rcvsim.util.numbers import PATH_CHARS_MAX, cut
 from rcvsim.studies.sweep.engines import run_rows
 from rcvsim.studies.sweep.spec import Combination, SweepSpec, file_digest
 from rcvsim.studies.sweep.table import csv_text, table_columns, table_rows
+from rcvsim.util.config import ScenarioError
+from rcvsim.util.files import write_json_atomic, write_text_atomic
+from rcvsim.util.numbers import PATH_CHARS_MAX, cut
 
 STATE_FILE = "sweep.json"
 # A row's status: a run's, or error (the row could not run).
@@ -126,7 +127,8 @@ def _input_digests(spec: SweepSpec, *, shown_out: str) -> dict[str, str]:
         try:
             digests[str(path)] = file_digest(path)
         except OSError as exc:
-            raise ScenarioError(f"--out {shown_out}: cannot read the sweep's input {cut(str(path), limit=PATH_CHARS_MAX)} "
+            raise ScenarioError(f"--out {shown_out}: cannot read the sweep's input "
+                                f"{cut(str(path), limit=PATH_CHARS_MAX)} "
                                 f"({exc.strerror or exc.__class__.__name__})") from None
     return digests
 

@@ -33,18 +33,19 @@ import itertools
 import json
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path as FilePath
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from mpc.strict_yaml import YamlError, read_yaml_file
-from rcvsim.util.config import Fields, ScenarioError, check_number
 from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
-from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
-from rcvsim.loop.plugin_load import PluginError, is_plugin_spec, load_factory
-from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario
 from rcvsim.inputs.bounds import AXIS_NUMBER_ABS_MAX, AXIS_VALUES_MAX, INTEGER_SPAN_MAX
+from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario
+from rcvsim.loop.plugin_load import PluginError, is_plugin_spec, load_factory
+from rcvsim.util.config import Fields, ScenarioError, check_number
+from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
 
 _TOP_KEYS = ("scenario", "plant", "controller", "set", "axes", "metrics", "group_by", "figures", "write_runs")
 SPECIAL_AXES = ("controller", "plant", "seed")
@@ -156,7 +157,8 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     if not scenario_name:
         raise ScenarioError("scenario: must not be empty")
     candidate = source.parent / scenario_name
-    if (scenario_name.endswith((".yaml", ".yml")) or "/" in scenario_name) and not FilePath(scenario_name).is_absolute():
+    a_file = scenario_name.endswith((".yaml", ".yml")) or "/" in scenario_name
+    if a_file and not FilePath(scenario_name).is_absolute():
         scenario_name = str(candidate)       # a path is read relative to the spec file
     base = _base_overrides(top)
     scenario = load_scenario(scenario_name, overrides=base)   # a bad base fails here, in one line

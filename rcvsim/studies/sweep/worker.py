@@ -53,10 +53,10 @@ def run_row(combination, run_root: str | None = None) -> dict:
 def _simulate(combination, *, run_root: str | None) -> dict:
     from pathlib import Path
 
-    from rcvsim.util.files import jsonable
     from rcvsim.inputs.scenario import load_scenario
     from rcvsim.pipeline.run import run_and_write
     from rcvsim.pipeline.session import build_world, run_metrics
+    from rcvsim.util.files import jsonable
 
     scenario = load_scenario(combination.scenario, overrides=combination.overrides)
     world = build_world(scenario=scenario, controller=combination.controller, plant=combination.plant)
