@@ -35,6 +35,7 @@ run: $(RUN_STAMP)
 	$(PY) -m rcvsim run downhill_uturn
 
 test: $(TEST_STAMP)
+	$(PY) -m ruff check --no-cache .
 	$(PY) -m pytest -q
 
 test-slow: $(TEST_STAMP)
