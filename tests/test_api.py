@@ -14,8 +14,8 @@ import pytest
 
 import rcvsim
 from rcvsim.inputs.scenario import load_scenario as load_named
-from rcvsim.pipeline.session import simulate
 from rcvsim.loop.trace import COLUMNS
+from rcvsim.pipeline.session import simulate
 
 REPO = Path(__file__).resolve().parent.parent
 

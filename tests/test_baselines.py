@@ -12,9 +12,9 @@ from mpc.controller import ConfigError
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.cli import main
-from rcvsim.util.config import ScenarioError
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.pipeline.session import simulate
+from rcvsim.util.config import ScenarioError
 
 
 def _straight(length_m: float = 200.0, spacing_m: float = 0.05) -> ReferencePath:

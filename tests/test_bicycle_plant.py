@@ -9,8 +9,8 @@ import pytest
 
 from mpc.models import DynamicBicycle
 from mpc.types import Command, RoadFeel, VehicleState
-from rcvsim.plants.base import PlantStatus
 from rcvsim.paths.path import Straight, build_path
+from rcvsim.plants.base import PlantStatus
 from rcvsim.plants.bicycle import BicyclePlant
 from rcvsim.road.road import Road
 from rcvsim.road.surface import FlatSurface, InclinedPlane

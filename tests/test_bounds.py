@@ -9,9 +9,9 @@ import pytest
 
 from mpc.params import load_vehicle_limits
 from rcvsim.inputs.bounds import bounds_markdown, scenario_bounds
+from rcvsim.inputs.scenario import SCENARIO_DIR, load_scenario, scenario_names
 from rcvsim.util.config import ScenarioError
 from rcvsim.util.numbers import cut
-from rcvsim.inputs.scenario import SCENARIO_DIR, load_scenario, scenario_names
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "bounds.md"
 CONTROLLER = "dynamic-4ws"   # tuned in sturn.yaml

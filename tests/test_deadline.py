@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -20,10 +19,10 @@ import pytest
 from mpc.controller import ControllerStep
 from mpc.types import Command
 from rcvsim.cli import main
-from rcvsim.util.config import ScenarioError
-from rcvsim.loop.plugin_load import normalized_step
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.loop.plugin_load import normalized_step
 from rcvsim.pipeline.session import build_world
+from rcvsim.util.config import ScenarioError
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = ("--plant", "bicycle", "--quiet", "--set", "duration_s=2")

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from mpc.types import Command, VehicleState
-from rcvsim.util.config import ScenarioError
-from rcvsim.loop.dead_time import DeadTime
 from rcvsim.inputs.scenario import NoiseSpec, load_scenario
+from rcvsim.loop.dead_time import DeadTime
 from rcvsim.loop.sensors import CHANNELS, Sensors
-from rcvsim.pipeline.session import build_world, simulate
 from rcvsim.loop.world import start_state
+from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
 

@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 
 from mpc.types import VehicleState
-from rcvsim.util.config import ScenarioError
 from rcvsim.estimation import model
 from rcvsim.estimation.channels import CarSensors
 from rcvsim.estimation.config import ChannelSpec, GnssSpec
 from rcvsim.estimation.consistency import nees_band
 from rcvsim.estimation.ekf import Ekf
-from rcvsim.loop.estimation import ESTIMATION_COLUMNS
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import simulate
+from rcvsim.loop.estimation import ESTIMATION_COLUMNS
 from rcvsim.loop.trace import COLUMNS, read_trace_csv
+from rcvsim.pipeline.session import simulate
+from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
 WHEELS = model.wheel_positions_m(lf_m=1.1, lr_m=0.9, track_width_m=1.5)
@@ -304,8 +304,8 @@ def test_ellipse_outline_is_the_covariance_contour():
 def test_rerun_recording_carries_the_estimate_and_its_ellipse(tmp_path):
     rerun_chunk = pytest.importorskip("rerun.chunk")
     from mpc.params import load_vehicle_params
-    from rcvsim.review.recording import RerunRecorder, estimation_series_paths
     from rcvsim.loop.world import make_path, make_road
+    from rcvsim.review.recording import RerunRecorder, estimation_series_paths
 
     scenario = load_scenario("sturn_noisy", overrides=["estimator=ekf", "duration_s=2"])
     params = load_vehicle_params()

@@ -18,11 +18,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rcvsim.review.oscillation import STEERING_OSC_BAND_HZ as OSC_BAND_HZ, STEERING_OSC_LIMIT_RAD as OSC_LIMIT_RAD
-from rcvsim.review.oscillation import dominant_oscillation
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import model_validity_warnings, simulate
 from rcvsim.paths.track_generator import HIGHWAY_CHECK, URBAN_CHECK, first_bend_end_m, scenario_text, write_track
+from rcvsim.pipeline.session import model_validity_warnings, simulate
+from rcvsim.review.oscillation import STEERING_OSC_BAND_HZ as OSC_BAND_HZ
+from rcvsim.review.oscillation import STEERING_OSC_LIMIT_RAD as OSC_LIMIT_RAD
+from rcvsim.review.oscillation import dominant_oscillation
 
 GAIN_MIN = 0.25      # issue 22: the 4WS MPC's max ε at least 25 % below its 2WS twin's
 
@@ -88,9 +89,9 @@ def test_every_mpc_holds_25_mps_on_a_highway_on_mujoco(controller, tmp_path):
 
 
 def test_a_kinematic_mpc_beyond_its_model_is_warned_of_in_one_line():
+    from mpc.params import load_vehicle_params
     from rcvsim.inputs.scenario import load_scenario as load
     from rcvsim.loop.world import make_path
-    from mpc.params import load_vehicle_params
     from rcvsim.paths.speed_profile import constant_profile
 
     scenario = load("uturn")          # R 18.4 m at 13.89 m/s, constant speed: 10.5 m/s²

@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 from mpc.params import load_vehicle_limits
-from rcvsim.inputs.bounds import scenario_bounds
 from rcvsim.cli import main
+from rcvsim.inputs.bounds import scenario_bounds
 from rcvsim.inputs.scenario import SCENARIO_DIR
 
 SEED = 20260610

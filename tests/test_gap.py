@@ -5,9 +5,17 @@ from __future__ import annotations
 
 import pytest
 
-from rcvsim.studies.gap import (AT_LIMIT_SHARE, SAME_PATH_M, VARIANTS, effects, has_delay, path_verdict, reading,
-                        run_friction_verdict)
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.studies.gap import (
+    AT_LIMIT_SHARE,
+    SAME_PATH_M,
+    VARIANTS,
+    effects,
+    has_delay,
+    path_verdict,
+    reading,
+    run_friction_verdict,
+)
 
 _METRIC_VALUES = {"max_deviation_m": 0.05, "rms_deviation_m": 0.01, "max_deviation_after_capture_m": 0.05,
                   "max_abs_ay_mps2": 5.0, "rms_steer_rate_front_radps": 0.02, "rms_steer_rate_rear_radps": None}

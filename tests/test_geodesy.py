@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rcvsim.paths.geodesy import (GeodesyError, latlon_to_local_xy, local_xy_to_latlon,
-                            radii_of_curvature_m)
+from rcvsim.paths.geodesy import GeodesyError, latlon_to_local_xy, local_xy_to_latlon, radii_of_curvature_m
 
 A_M = 6378137.0
 F = 1.0 / 298.257223563

@@ -4,7 +4,6 @@ a car's log goes through `identify` in one command, bad input is one line (issue
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,11 +12,11 @@ import yaml
 from mpc.models import DynamicBicycle
 from mpc.params import load_params_file, load_vehicle_params
 from rcvsim.cli import main
+from rcvsim.inputs.model_file import load_vehicle_model
+from rcvsim.inputs.scenario import load_scenario
 from rcvsim.studies.identify.fit import fit_lateral, fit_resistance, simulate_lateral
 from rcvsim.studies.identify.manoeuvres import Manoeuvre, load_manoeuvres, run_manoeuvres
-from rcvsim.inputs.model_file import load_vehicle_model
 from rcvsim.studies.identify.records import Record, read_record, write_log_csv
-from rcvsim.inputs.scenario import load_scenario
 
 PARAMS = load_vehicle_params()
 # The bicycle plant divides by m + mj (625 kg), the MPC's model by m (600 kg); the fit holds the

@@ -11,13 +11,13 @@ import pytest
 from mpc.condensed import QP_BYTES_MAX, build_qp, condensed_qp_bytes
 from mpc.params import ParameterError, load_vehicle_params
 from mpc.strict_yaml import MAX_DEPTH, MAX_EXPANDED_NODES, YamlError, load_yaml_text, read_yaml_file
+from rcvsim.inputs.scenario import SCENARIO_DIR, load_scenario
 from rcvsim.loop.budgets import CONTROL_STEPS_MAX
-from rcvsim.util.config import ScenarioError
-from rcvsim.util.numbers import SHOWN_CHARS_MAX, shown
 from rcvsim.paths.path import PATH_POINTS_MAX, PathError, Straight, build_path
 from rcvsim.paths.path_csv import CsvPathError, load_path_csv
-from rcvsim.inputs.scenario import SCENARIO_DIR, load_scenario
 from rcvsim.pipeline.session import build_world
+from rcvsim.util.config import ScenarioError
+from rcvsim.util.numbers import SHOWN_CHARS_MAX, shown
 
 UTURN = (SCENARIO_DIR / "uturn.yaml").read_text()
 

@@ -53,6 +53,7 @@ import math
 
 import numpy as np
 import pytest
+import reference_models as ref
 
 import mpc.lag_kernels
 from mpc.kinematic_lag import LaggedKinematicBicycle
@@ -60,7 +61,6 @@ from mpc.lag_model import LaggedDynamicBicycle
 from mpc.models import DynamicBicycle, KinematicBicycle
 from mpc.params import LagParams, load_lag_params, load_vehicle_params
 from mpc.types import RoadFeel
-import reference_models as ref
 
 STATES = 1000
 RTOL = 1e-12

@@ -8,8 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from mpc.kinematic_lag import (SPEED_CAP_FRACTION, KinematicLagStateEstimator, LaggedKinematicBicycle,
-                               steady_yaw_gain, yaw_time_constant_s)
+from mpc.kinematic_lag import (
+    SPEED_CAP_FRACTION,
+    KinematicLagStateEstimator,
+    LaggedKinematicBicycle,
+    steady_yaw_gain,
+    yaw_time_constant_s,
+)
 from mpc.params import load_lag_params, load_vehicle_params
 
 TS_S = 0.03

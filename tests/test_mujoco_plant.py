@@ -239,8 +239,8 @@ def test_banked_curve_on_prism_chain_road_drives_cleanly(params):
 
 
 def test_make_mujoco_plant_reads_scenario_options(params):
-    from rcvsim.util.config import ScenarioError
     from rcvsim.plants.mujoco.plant import make_mujoco_plant
+    from rcvsim.util.config import ScenarioError
 
     plant = make_mujoco_plant(road=straight_road(friction=0.9), params=params,
                               options={"timestep_s": 0.004, "friction": 0.5, "visual_road": False},

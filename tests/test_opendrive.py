@@ -19,16 +19,16 @@ import yaml
 
 from mpc.params import load_vehicle_params
 from rcvsim.cli import main
-from rcvsim.util.config import ScenarioError
+from rcvsim.inputs.scenario import load_scenario, scenario_from_mapping
+from rcvsim.loop.world import make_path, make_road
 from rcvsim.opendrive import ChainError, OpenDriveError, OpenDriveSurface, load_opendrive_path
 from rcvsim.opendrive.geometry import Record
 from rcvsim.opendrive.parse import read_opendrive
 from rcvsim.opendrive.records import Arc, Lane, LaneSection, Line, Link, RoadRecord
 from rcvsim.opendrive.write import constant, opendrive_xml, plan_view, vertical_curves
-from rcvsim.road.centreline import COLUMNS
-from rcvsim.inputs.scenario import load_scenario, scenario_from_mapping
 from rcvsim.pipeline.session import build_world
-from rcvsim.loop.world import make_path, make_road
+from rcvsim.road.centreline import COLUMNS
+from rcvsim.util.config import ScenarioError
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 DATA = ROOT / "scenarios" / "data"
@@ -341,6 +341,7 @@ def test_speed_profile_feel_on_path_is_feel_at_the_path_points():
 
 def test_mujoco_wheel_surface_follows_the_file_within_0_05_mm():
     import mujoco
+
     from rcvsim.road.mjcf import add_road_to_spec, wheel_surface_geomgroup
 
     scenario = load_scenario("opendrive_hill", overrides=["path.spacing_m=0.05"])

@@ -8,8 +8,8 @@ numbers (tools/opendrive_runs.py).
 
 import pytest
 
-from rcvsim.studies.opendrive_runs import DEVIATION_LIMIT_M, EXAMPLE_SCENARIOS, FEEL_LIMIT_PCT, drive
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, PLANT_NAMES
+from rcvsim.studies.opendrive_runs import DEVIATION_LIMIT_M, EXAMPLE_SCENARIOS, FEEL_LIMIT_PCT, drive
 
 
 @pytest.mark.slow

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-import rcvsim.util.files
 import rcvsim.pipeline.session
+import rcvsim.util.files
 from mpc.solvers import _sigint_held
 from rcvsim.cli import main
 from rcvsim.pipeline.session import run_name_slug
@@ -186,8 +186,8 @@ def test_run_directory_deleted_during_the_run(tmp_path, monkeypatch, capsys):
 
 
 def test_figure_that_cannot_be_drawn_is_a_warning_not_a_lost_run(tmp_path, monkeypatch, capsys):
-    import rcvsim.review.plots
     import rcvsim.review.figures
+    import rcvsim.review.plots
 
     def overflowing(*args, **kwargs):
         raise ValueError("Axis limits cannot be NaN or Inf")

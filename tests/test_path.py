@@ -7,8 +7,17 @@ import numpy as np
 import pytest
 from scipy.special import fresnel
 
-from rcvsim.paths.path import (Arc, Clothoid, Path, PathError, Straight, build_path,
-                         path_from_points, uturn_radius_m, uturn_segments)
+from rcvsim.paths.path import (
+    Arc,
+    Clothoid,
+    Path,
+    PathError,
+    Straight,
+    build_path,
+    path_from_points,
+    uturn_radius_m,
+    uturn_segments,
+)
 
 
 def _brute_force(path: Path, xy: np.ndarray):

@@ -19,11 +19,11 @@ from mpc.controller import ControllerStep
 from mpc.params import load_vehicle_params
 from mpc.types import Command, VehicleState
 from rcvsim.cli import main
+from rcvsim.inputs.scenario import load_scenario
 from rcvsim.loop.plugin_load import PluginError, load_factory
 from rcvsim.loop.plugins import PluginConfig, PluginController, make_plugin
-from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import build_world
 from rcvsim.loop.world import make_path, reference_path, start_state
+from rcvsim.pipeline.session import build_world
 
 REPO = Path(__file__).resolve().parent.parent
 EXAMPLE = REPO / "examples" / "my_controller.py"

@@ -17,13 +17,22 @@ import pytest
 from scipy.spatial import cKDTree
 
 from rcvsim.cli import main
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.paths.geodesy import latlon_to_local_xy, local_xy_to_latlon
 from rcvsim.paths.path import Arc, Straight, build_path
 from rcvsim.paths.path_csv import load_path_csv
 from rcvsim.paths.path_fit import estimate_noise_m, fit_recorded_path
-from rcvsim.inputs.scenario import load_scenario
+from rcvsim.paths.track_generator import (
+    ORIGIN_LAT_DEG,
+    ORIGIN_LON_DEG,
+    TrackSpec,
+    csv_text,
+    recording,
+    scenario_text,
+    true_grade,
+    write_track,
+)
 from rcvsim.pipeline.session import build_world
-from rcvsim.paths.geodesy import latlon_to_local_xy, local_xy_to_latlon
-from rcvsim.paths.track_generator import ORIGIN_LAT_DEG, ORIGIN_LON_DEG, TrackSpec, csv_text, recording, scenario_text, true_grade, write_track
 
 
 def _wrap(a):

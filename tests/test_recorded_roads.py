@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 
 from rcvsim.cli import main
-from rcvsim.util.config import ScenarioError
-from rcvsim.loop.metrics import lane_metrics
-from rcvsim.paths.path import Arc, Straight, build_path
-from rcvsim.road.surface import InclinedPlane
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.loop.metrics import lane_metrics
+from rcvsim.loop.trace import Trace
+from rcvsim.paths.path import Arc, Straight, build_path
 from rcvsim.paths.speed_profile import limit_profile
 from rcvsim.paths.track_generator import TrackSpec, record, scenario_text, write_track
-from rcvsim.loop.trace import Trace
+from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.road.surface import InclinedPlane
+from rcvsim.util.config import ScenarioError
 
 HAIRPIN = TrackSpec(shape="hairpin", seed=1, radius_m=12.0, sample_spacing_m=0.1, noise_m=0.025)
 

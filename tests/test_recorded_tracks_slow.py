@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import simulate
 from mpc.baselines import BASELINE_NAMES
+from rcvsim.inputs.scenario import load_scenario
 from rcvsim.paths.track_generator import CHECK_TRACKS, DEVIATION_LIMIT_M, LOGGER_TRACKS, scenario_text, write_track
+from rcvsim.pipeline.session import simulate
 
 pytestmark = pytest.mark.slow
 

@@ -8,10 +8,10 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from rcvsim.review.figures import FigureError, write_reproduction_figures, write_thesis_figures
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import simulate
 from rcvsim.loop.trace import Trace
+from rcvsim.pipeline.session import simulate
+from rcvsim.review.figures import FigureError, write_reproduction_figures, write_thesis_figures
 
 THESIS_FILES = [
     "fig4_05_path.png", "fig4_06_lateral_acceleration.png", "fig4_07_deviation.png",

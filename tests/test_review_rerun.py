@@ -13,11 +13,11 @@ import pyarrow as pa
 import pytest
 
 from mpc.params import load_vehicle_params
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.loop.world import make_path, make_road
+from rcvsim.pipeline.session import simulate
 from rcvsim.review.recording import RecordingError, RerunRecorder, series_paths
 from rcvsim.road.mesh import build_road_mesh
-from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import simulate
-from rcvsim.loop.world import make_path, make_road
 
 rerun_chunk = pytest.importorskip("rerun.chunk")
 # Short lead-in so the 6 s run turns: yaw and steering are then non-zero and checkable.

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from mpc.params import load_vehicle_params
-from rcvsim.loop.controllers import make_controller
-from rcvsim.review.video import VideoError, VideoRecorder, VideoUnavailable
-from rcvsim.loop.runner import run_closed_loop
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import simulate
+from rcvsim.loop.controllers import make_controller
+from rcvsim.loop.runner import run_closed_loop
 from rcvsim.loop.world import make_path, make_road
+from rcvsim.pipeline.session import simulate
+from rcvsim.review.video import VideoError, VideoRecorder, VideoUnavailable
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
 TS_S = 0.03

@@ -24,7 +24,9 @@ import pytest
 import yaml
 
 import rcvsim.road.budget as budget
+from rcvsim.inputs.scenario import load_scenario
 from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
+from rcvsim.pipeline.session import build_world
 from rcvsim.road import PathProfileSurface, Road
 from rcvsim.road.budget import RoadBudgetError
 from rcvsim.road.collision import build_collision
@@ -36,8 +38,6 @@ from rcvsim.road.mjcf import (
     wheel_surface_offsets,
     wheel_surface_stations,
 )
-from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import build_world
 
 ROOT = Path(__file__).resolve().parent.parent
 S_CURVE = [Straight(60.0), Clothoid(40.0, 1.0 / 60.0), Arc(60.0, 0.8), Clothoid(40.0, 0.0),

@@ -7,8 +7,16 @@ import pytest
 
 from mpc.types import RoadFeel
 from rcvsim.paths.path import Arc, Straight, build_path
-from rcvsim.road import (FlatSurface, InclinedPlane, PathProfileSurface, Road, RoadError,
-                         RoadSurface, SurfaceConfigError, surface_from_config)
+from rcvsim.road import (
+    FlatSurface,
+    InclinedPlane,
+    PathProfileSurface,
+    Road,
+    RoadError,
+    RoadSurface,
+    SurfaceConfigError,
+    surface_from_config,
+)
 
 ATAN01 = math.atan(0.1)
 

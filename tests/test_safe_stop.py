@@ -15,8 +15,8 @@ import mpc.controller as controller_module
 from mpc.controller import STOP_SPEED_MPS, MpcConfig, MpcController
 from mpc.solvers import QpSolution, QpStatus
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import build_world, simulate
 from rcvsim.loop.world import reference_path
+from rcvsim.pipeline.session import build_world, simulate
 
 CONTROLLER = "dynamic-4ws"
 FAULTS = ("status", "nan", "exception")

@@ -10,9 +10,15 @@ import pytest
 import yaml
 
 from mpc.params import ParameterError, VehicleParams, load_params_file, load_vehicle_params
+from rcvsim.inputs.scenario import (
+    CONTROLLER_NAMES,
+    DEFAULT_CONTROLLER,
+    SCENARIO_DIR,
+    default_tunings,
+    load_scenario,
+    scenario_names,
+)
 from rcvsim.util.config import ScenarioError
-from rcvsim.inputs.scenario import (CONTROLLER_NAMES, DEFAULT_CONTROLLER, SCENARIO_DIR, default_tunings, load_scenario,
-                             scenario_names)
 
 BASE = {
     "name": "tiny",

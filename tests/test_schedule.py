@@ -14,8 +14,8 @@ import yaml
 from mpc.condensed import QpBuilder
 from mpc.controller import ConfigError, MpcConfig
 from mpc.schedule import Breakpoint, ScheduleError, WeightSchedule, schedule_from_mapping
-from rcvsim.util.config import ScenarioError
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.util.config import ScenarioError
 
 Q, R = (1.0, 30.0, 10.0, 10.0), (1.0, 20.0)
 SCHEDULE = WeightSchedule(breakpoints=(Breakpoint(speed_mps=2.0, q=(1.0, 30.0, 100.0, 100.0)),

@@ -18,12 +18,12 @@ from pathlib import Path
 import pytest
 
 from rcvsim.cli import main
-from rcvsim.util.config import ScenarioError
+from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.studies.sweep.run import SweepProgress, run_sweep
-from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.studies.sweep.spec import METRIC_NAMES, load_sweep_spec
 from rcvsim.studies.sweep.worker import init_worker, run_row
+from rcvsim.util.config import ScenarioError
 
 REPO = Path(__file__).resolve().parent.parent
 # One second of the noisy s-turn on the bicycle: ~0.1 s a row. speed -1 is rejected by the

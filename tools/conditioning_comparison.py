@@ -31,11 +31,11 @@ import numpy as np
 from scipy.interpolate import make_smoothing_spline, splev, splprep
 from scipy.spatial import cKDTree
 
-from rcvsim.util.files import write_text_atomic
 from rcvsim.paths.path import Path, chord_lengths_m, dedupe_points, uniform_grid
 from rcvsim.paths.path_fit import FitSettings, PathFitError, fit_recorded_path
-from rcvsim.util.provenance import provenance_line
 from rcvsim.paths.track_generator import TrackSpec, recording
+from rcvsim.util.files import write_text_atomic
+from rcvsim.util.provenance import provenance_line
 
 FAULTS = dict(jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, stationary_fixes=30, repeats=3, swaps=3)
 

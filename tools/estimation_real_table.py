@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from rcvsim.estimation.consistency import NEES_DOF, NIS_DOF, nees_band
-from rcvsim.util.provenance import provenance_line
 from rcvsim.studies.sweep.spec import load_sweep_spec
+from rcvsim.util.provenance import provenance_line
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("sturn_noisy", "banked_sturn", "downhill_uturn")
@@ -150,7 +150,7 @@ def main() -> None:
             f"MuJoCo, `noise.imu: real`, `mpc.actuator_model: lag`; each MPC with a dynamic model without an estimator "
             f"(the thesis's noise model) and with the EKF. The rows were run from commit {rows_commit}. Seeds "
             f"finished (a sweep stopped early keeps whole seeds only): " + "; ".join(seeds_note) + ". Means over "
-            f"the seeds; the NEES and NIS bands are those of the mean of M runs' averages.", "",
+            "the seeds; the NEES and NIS bands are those of the mean of M runs' averages.", "",
             table(scenario_rows), "",
             "Average NIS of each update kind (GNSS position, heading, velocity at each fix; the gyro and the four "
             "wheels every step):", "", nis_table(scenario_rows), "",

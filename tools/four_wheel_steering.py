@@ -30,12 +30,19 @@ import tempfile
 
 import numpy as np
 
-from rcvsim.util.files import write_text_atomic
-from rcvsim.review.oscillation import STEERING_OSC_BAND_HZ, STEERING_OSC_LIMIT_RAD, dominant_oscillation
-from rcvsim.util.provenance import provenance, provenance_line
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
-from rcvsim.paths.track_generator import (CHECK_TRACKS, HIGHWAY_CHECK, URBAN_CHECK, URBAN_WIDE_CHECK, first_bend_end_m,
-                                    scenario_text, write_track)
+from rcvsim.paths.track_generator import (
+    CHECK_TRACKS,
+    HIGHWAY_CHECK,
+    URBAN_CHECK,
+    URBAN_WIDE_CHECK,
+    first_bend_end_m,
+    scenario_text,
+    write_track,
+)
+from rcvsim.review.oscillation import STEERING_OSC_BAND_HZ, STEERING_OSC_LIMIT_RAD, dominant_oscillation
+from rcvsim.util.files import write_text_atomic
+from rcvsim.util.provenance import provenance, provenance_line
 
 OSC_BAND_HZ = STEERING_OSC_BAND_HZ
 OSC_LIMIT_RAD = STEERING_OSC_LIMIT_RAD

@@ -19,8 +19,8 @@ matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 
 import rcvsim  # noqa: E402
-from rcvsim.util.files import save_figure_atomic  # noqa: E402
 from rcvsim.review.plots import road_edges  # noqa: E402
+from rcvsim.util.files import save_figure_atomic  # noqa: E402
 from rcvsim.util.provenance import provenance_line  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -27,11 +27,11 @@ import tempfile
 
 import numpy as np
 
+from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
+from rcvsim.paths.track_generator import CHECK_TRACKS, scenario_text, write_track
+from rcvsim.pipeline.session import simulate
 from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
-from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
-from rcvsim.pipeline.session import simulate
-from rcvsim.paths.track_generator import CHECK_TRACKS, scenario_text, write_track
 
 # The plain variants state actuator_model none: the default tunings predict the lags themselves.
 VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.actuator_model=lag",),

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rcvsim.util.files import write_text_atomic
 from rcvsim.studies.opendrive_runs import DEVIATION_LIMIT_M, FEEL_LIMIT_PCT, opendrive_runs
+from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
 
 ROOT = Path(__file__).resolve().parents[1]

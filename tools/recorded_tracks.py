@@ -22,11 +22,17 @@ import tempfile
 import time
 
 from mpc.baselines import BASELINE_NAMES
+from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, CONTROLLER_NAMES, load_scenario
+from rcvsim.paths.track_generator import (
+    CHECK_TRACKS,
+    DEVIATION_LIMIT_M,
+    LOGGER_TRACKS,
+    TUNING_TRACKS,
+    scenario_text,
+    write_track,
+)
 from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance, provenance_line
-from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, CONTROLLER_NAMES, load_scenario
-from rcvsim.paths.track_generator import (CHECK_TRACKS, DEVIATION_LIMIT_M, LOGGER_TRACKS, TUNING_TRACKS, scenario_text,
-                                    write_track)
 
 
 def _run_one(job: dict) -> dict:
