@@ -87,4 +87,4 @@ def test_the_package_exports_lazily():
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert done.stdout.split() == ["False", "False", "True"], done.stderr
     with pytest.raises(AttributeError, match="module 'rcvsim' has no attribute 'nope'"):
-        rcvsim.nope
+        _ = rcvsim.nope

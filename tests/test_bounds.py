@@ -68,7 +68,7 @@ def _blame(field: str, value: float) -> str:
 
 
 def _rows():
-    for key, bound in scenario_bounds(load_vehicle_limits()).items():
+    for bound in scenario_bounds(load_vehicle_limits()).values():
         for field in bound.fields:
             yield pytest.param(bound, field, id=field)
 

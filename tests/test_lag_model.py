@@ -63,8 +63,8 @@ def test_jacobians_match_central_differences(four_ws, params, lag, rng, central_
         u = np.array([rng.uniform(-2.45, 2.45), *rng.uniform(-0.24, 0.24, size=nu - 1)])
         a, b = model.jacobians(z, u, ts_s=TS_S)
         assert a.shape == (nz, nz) and b.shape == (nz, nu)
-        a_fd = central_difference(lambda zz: model.step(zz, u, ts_s=TS_S) - zz, z)
-        b_fd = central_difference(lambda uu: model.step(z, uu, ts_s=TS_S), u)
+        a_fd = central_difference(lambda zz, u=u: model.step(zz, u, ts_s=TS_S) - zz, z)
+        b_fd = central_difference(lambda uu, z=z: model.step(z, uu, ts_s=TS_S), u)
         np.testing.assert_allclose(a - np.eye(nz), a_fd, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(b, b_fd, rtol=RTOL, atol=ATOL)
     # Near standstill the slip's mean factor takes its series branch (Ts |vx| / sigma < 1e-3).

@@ -56,8 +56,8 @@ def test_jacobians_match_central_differences(spec, params, rng, central_differen
         # step(z) = z + Ts f(z) (asserted below), so A - I = Ts df/dz. Differencing Ts f rather
         # than step avoids the round-off of X, Y ~ 50 m swamping increments of ~1e-4.
         np.testing.assert_array_equal(model.step(z, u, ts_s=TS_S), z + TS_S * model.derivatives(z, u))
-        a_fd = central_difference(lambda zz: TS_S * model.derivatives(zz, u), z)
-        b_fd = central_difference(lambda uu: TS_S * model.derivatives(z, uu), u)
+        a_fd = central_difference(lambda zz, u=u: TS_S * model.derivatives(zz, u), z)
+        b_fd = central_difference(lambda uu, z=z: TS_S * model.derivatives(z, uu), u)
         np.testing.assert_allclose(a - np.eye(nz), a_fd, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(b, b_fd, rtol=RTOL, atol=ATOL)
 
@@ -71,8 +71,8 @@ def test_dynamic_jacobians_of_continuous_dynamics_on_a_banked_slope(four_ws, par
     for _ in range(10):
         z, u = _random_state(rng, 6), _random_input(rng, nu)
         a, b = model.jacobians(z, u, ts_s=TS_S)
-        fz = central_difference(lambda zz: model.derivatives(zz, u, feel=feel), z)
-        fu = central_difference(lambda uu: model.derivatives(z, uu, feel=feel), u)
+        fz = central_difference(lambda zz, u=u: model.derivatives(zz, u, feel=feel), z)
+        fu = central_difference(lambda uu, z=z: model.derivatives(z, uu, feel=feel), u)
         np.testing.assert_allclose((a - np.eye(6)) / TS_S, fz, rtol=RTOL, atol=ATOL / TS_S)
         np.testing.assert_allclose(b / TS_S, fu, rtol=RTOL, atol=ATOL / TS_S)
 

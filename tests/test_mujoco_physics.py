@@ -56,7 +56,7 @@ def test_steady_cornering_matches_linear_bicycle_yaw_rate_gain(params):
     plant = make_plant(params)
     obs = plant.reset(initial_state=VehicleState(0.0, 0.0, 0.0, vx_ref))
     rates, speeds, ays = [], [], []
-    for k in range(int(6.0 / TS)):
+    for _k in range(int(6.0 / TS)):
         obs = plant.advance(Command(speed_hold(vx_ref, obs), delta), duration_s=TS)
         if obs.time_s > 5.0:
             rates.append(obs.state.yaw_rate_radps)
@@ -82,7 +82,7 @@ def test_max_steady_lateral_acceleration_is_mu_g(params, friction):
     plant = make_plant(params, friction=friction)
     obs = plant.reset(initial_state=VehicleState(0.0, 0.0, 0.0, vx_ref))
     ays, saturated = [], 0
-    for k in range(int(ramp_s / TS)):
+    for _k in range(int(ramp_s / TS)):
         delta = params.steer_max_rad * min(1.0, obs.time_s / ramp_s)
         obs = plant.advance(Command(speed_hold(vx_ref, obs), delta), duration_s=TS)
         ays.append(obs.ay_mps2)

@@ -14,6 +14,11 @@ from rcvsim.paths.track_generator import TrackSpec, csv_text, record
 TRACK = pathlib.Path(__file__).resolve().parent.parent / "scenarios" / "data" / "rcv_track.csv"
 
 
+def _wrap_rad(angle_rad):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (angle_rad + math.pi) % (2 * math.pi) - math.pi
+
+
 def _write(tmp_path: pathlib.Path, text: str, name: str = "p.csv") -> pathlib.Path:
     path = tmp_path / name
     path.write_text(text)
@@ -71,9 +76,8 @@ def test_heading_window_reduces_noise_and_respects_wrap(tmp_path):
     csv_path = _write(tmp_path, "X,Y\n" + rows + "\n")
     raw = load_path_csv(csv_path, columns="xy", spacing_m=0.33, conditioning="thesis", heading_window=1)
     avg = load_path_csv(csv_path, columns="xy", spacing_m=0.33, conditioning="thesis", heading_window=13)
-    wrap = lambda a: (a + math.pi) % (2 * math.pi) - math.pi
-    err_raw = wrap(raw.heading_rad - math.pi)
-    err_avg = wrap(avg.heading_rad - math.pi)
+    err_raw = _wrap_rad(raw.heading_rad - math.pi)
+    err_avg = _wrap_rad(avg.heading_rad - math.pi)
     assert np.ptp(raw.heading_rad) < math.pi   # unwrapped: no 2 pi jumps
     # Vertex heading ~ (y[i+1] - y[i-1]) / 2h; the 13-sample mean telescopes to 4 samples
     # over 26 h: std ratio ~ (2 / 26) / (sqrt(2) / 2) ~ 0.11.
@@ -221,8 +225,7 @@ def test_column_mapping_and_recorded_heading(tmp_path):
     columns = {"x": "E", "y": "N", "heading": "hdg", "heading_unit": "deg", "heading_convention": "compass"}
     path = load_path_csv(csv_path, columns=columns, spacing_m=0.05)
     s_fit, _, _ = truth.project_many(path.points_xy)
-    wrap = lambda a: (a + math.pi) % (2 * math.pi) - math.pi
-    assert np.max(np.abs(wrap(path.heading_rad - truth.heading_at(s_fit)))) < 0.01
+    assert np.max(np.abs(_wrap_rad(path.heading_rad - truth.heading_at(s_fit)))) < 0.01
     assert path.fit.notes == ()
 
 

@@ -51,7 +51,7 @@ def test_a_steady_turn_reads_v_times_r_plus_the_lever_arm_term():
     lever = (0.4, 0.1)
     sensors = _sensors(ImuSpec(model="real", lever_arm_m=lever))
     psi = 0.0
-    for k in range(5):
+    for _k in range(5):
         state = VehicleState(x_m=0.0, y_m=0.0, yaw_rad=psi, vx_mps=v, vy_mps=0.0, yaw_rate_radps=r)
         reading = sensors.read(state, steer_front_rad=0.0, steer_rear_rad=0.0)
         psi += r * TS_S

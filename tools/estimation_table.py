@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-
 from rcvsim.estimation.consistency import NEES_DOF, nees_band
 from rcvsim.util.provenance import provenance_line
+
+ROOT = Path(__file__).resolve().parents[1]
 
 CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
 STATES = (("x_m", "x [m]"), ("y_m", "y [m]"), ("yaw_rad", "ψ [rad]"), ("vx_mps", "vx [m/s]"),

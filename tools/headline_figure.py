@@ -63,10 +63,14 @@ def main() -> int:
     path_ax.set_xlim(*_WINDOW_X_M)
     path_ax.set_ylim(-8.0, 48.0)
     path_ax.set_aspect("equal", adjustable="box")
-    path_ax.set_xlabel("X [m]"); path_ax.set_ylabel("Y [m]"); path_ax.grid(alpha=0.3)
+    path_ax.set_xlabel("X [m]")
+    path_ax.set_ylabel("Y [m]")
+    path_ax.grid(alpha=0.3)
     path_ax.legend(loc="upper left", fontsize=7)
-    accel_ax.set_xlabel("t [s]"); accel_ax.set_ylabel("true lateral acceleration ay [m/s²]")
-    accel_ax.grid(alpha=0.3); accel_ax.legend(loc="lower left", fontsize=7)
+    accel_ax.set_xlabel("t [s]")
+    accel_ax.set_ylabel("true lateral acceleration ay [m/s²]")
+    accel_ax.grid(alpha=0.3)
+    accel_ax.legend(loc="lower left", fontsize=7)
     required = 13.89 ** 2 / 18.45
     fig.suptitle("python -m rcvsim run downhill_uturn: the thesis's 50 km/h u-turn (R 18.45 m) asks "
                  f"~{required:.1f} m/s² of lateral acceleration, beyond μg {friction:.2f};\nthe bicycle-model MPC "

@@ -28,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parent.parent
-
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.pipeline.session import simulate
 from rcvsim.review.oscillation import dominant_oscillation
 from rcvsim.util.files import write_json_atomic, write_text_atomic
 from rcvsim.util.provenance import provenance, provenance_line
+
+REPO = Path(__file__).resolve().parent.parent
 
 SCENARIOS = {"10 kph": "rcv_track_10kph", "15 kph": "rcv_track_15kph"}
 THESIS_EPS_M = {"10 kph": 0.50, "15 kph": 1.20}     # Table 4.4
