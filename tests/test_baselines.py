@@ -83,8 +83,8 @@ def test_baseline_tuning_comes_from_the_scenario():
     assert scenario.controller_config("stanley").ts_s == 0.03
     with pytest.raises(ScenarioError) as err:
         load_scenario("sturn", overrides=["baselines.lookahead=3"])
-    assert str(err.value) == ("--set baselines.lookahead=3: baselines.lookahead: unknown key; accepted: lookahead_time_s, "
-                              "lookahead_min_m, stanley_gain, stanley_softening_mps, speed_gain_1ps, "
+    assert str(err.value) == ("--set baselines.lookahead=3: baselines.lookahead: unknown key; accepted: "
+                              "lookahead_time_s, lookahead_min_m, stanley_gain, stanley_softening_mps, speed_gain_1ps, "
                               "steer_rate_max_radps")
     with pytest.raises(ScenarioError) as err:
         load_scenario("sturn", overrides=["baselines.stanley_gain=0"])

@@ -157,5 +157,5 @@ def test_the_step_parts_say_what_rest_is(monkeypatch, capsys):
                         "reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), "
                         "solve (the QP backend), rest (the rest of the step: the predicted states the recording "
                         "draws, the command's limits, bookkeeping)")
-    assert lines[1] == ("  Hp 24 / Hc 19, kinematic-2ws · osqp: median 0.100 ms, p95 0.200, p99 0.300 = reference 0.010, "
-                        "linearise 0.010, condense 0.010, build 0.010, solve 0.010, rest 0.010")
+    assert lines[1] == ("  Hp 24 / Hc 19, kinematic-2ws · osqp: median 0.100 ms, p95 0.200, p99 0.300 = "
+                        "reference 0.010, linearise 0.010, condense 0.010, build 0.010, solve 0.010, rest 0.010")

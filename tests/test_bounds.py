@@ -101,20 +101,21 @@ def test_every_row_is_enforced_with_its_exact_message(bound, field):
 
 @pytest.mark.parametrize("override,expected", [
     ("controllers.dynamic-2ws.steer_rate_max_radps=5",
-     "--set controllers.dynamic-2ws.steer_rate_max_radps=5: controllers.dynamic-2ws.steer_rate_max_radps: must be <= 0.8 "
-     "(vehicle steer_rate_max_radps, params.yaml), got 5"),
-    ("mpc.steer_max_rad=0.3", "--set mpc.steer_max_rad=0.3: mpc.steer_max_rad: must be <= 0.24 (vehicle steer_max_rad, params.yaml), "
-                              "got 0.3"),
+     "--set controllers.dynamic-2ws.steer_rate_max_radps=5: controllers.dynamic-2ws.steer_rate_max_radps: "
+     "must be <= 0.8 (vehicle steer_rate_max_radps, params.yaml), got 5"),
+    ("mpc.steer_max_rad=0.3", "--set mpc.steer_max_rad=0.3: mpc.steer_max_rad: must be <= 0.24 (vehicle "
+                              "steer_max_rad, params.yaml), got 0.3"),
     ("controllers.dynamic-4ws.ts_s=5",
-     "--set controllers.dynamic-4ws.ts_s=5: controllers.dynamic-4ws.ts_s: must be <= 1 (the prediction models are forward Euler; at 1 s a "
-     "step spans 14 m at 50 kph), got 5"),
+     "--set controllers.dynamic-4ws.ts_s=5: controllers.dynamic-4ws.ts_s: must be <= 1 (the prediction models are "
+     "forward Euler; at 1 s a step spans 14 m at 50 kph), got 5"),
     ("mpc.ts_s=0.001", "--set mpc.ts_s=0.001: mpc.ts_s: must be >= 0.005 (one MuJoCo physics step, params.yaml "
                        "mujoco.timestep_s), got 0.001"),
     ("mpc.hp=200", "--set mpc.hp=200: mpc.hp: must be <= 100 (QP cost grows ~hp^3: dynamic-4ws median step 6 ms at "
                    "hp = hc = 50, 89 ms at 100, 0.5 s at 200), got 200"),
-    ("mpc.ax_max_mps2=7", "--set mpc.ax_max_mps2=7: mpc.ax_max_mps2: must be <= 6.66667 (vehicle motors: 4 x 300 N m / 0.3 m / "
-                          "600 kg = 6.67 m/s^2, params.yaml; also <= road.friction x g), got 7"),
-    ("road.width_m=1000000", "--set road.width_m=1000000: road.width_m: must be <= 50 (twice a six-lane motorway), got 1e+06"),
+    ("mpc.ax_max_mps2=7", "--set mpc.ax_max_mps2=7: mpc.ax_max_mps2: must be <= 6.66667 (vehicle motors: "
+                          "4 x 300 N m / 0.3 m / 600 kg = 6.67 m/s^2, params.yaml; also <= road.friction x g), got 7"),
+    ("road.width_m=1000000", "--set road.width_m=1000000: road.width_m: must be <= 50 (twice a six-lane motorway), "
+                             "got 1e+06"),
 ])
 def test_issue_10_examples(override, expected):
     assert _message([override]) == expected
@@ -122,8 +123,8 @@ def test_issue_10_examples(override, expected):
 
 def test_ax_limit_follows_the_road_friction():
     assert _message(["road.friction=0.2", "mpc.ax_max_mps2=2.45"]) == (
-        "--set mpc.ax_max_mps2=2.45: mpc.ax_max_mps2: must be <= 1.962 (road.friction 0.2 x g = 1.96 m/s^2, less than the "
-        "motors give), got 2.45")
+        "--set mpc.ax_max_mps2=2.45: mpc.ax_max_mps2: must be <= 1.962 (road.friction 0.2 x g = 1.96 m/s^2, "
+        "less than the motors give), got 2.45")
     load_scenario("sturn", overrides=["road.friction=0.3", "mpc.ax_max_mps2=2.45"])
 
 

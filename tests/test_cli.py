@@ -63,7 +63,8 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(args, expected, tmp_pa
     (["--set", "speed_mps=-1"], "error: --set speed_mps=-1: speed_mps: must be > 0, got -1"),
     (["--set", "mpc.solver=cvx"], "error: --set mpc.solver=cvx: mpc.solver: unknown 'cvx'; accepted: osqp, daqp"),
     (["--seed", "x"], "error: rcvsim run: argument --seed: invalid int value: 'x'"),
-    (["--plant", "lego"], "error: rcvsim run: argument --plant: invalid choice: 'lego' (choose from 'bicycle', 'mujoco')"),
+    (["--plant", "lego"], "error: rcvsim run: argument --plant: invalid choice: 'lego' "
+                          "(choose from 'bicycle', 'mujoco')"),
     (["--controller", "dynamic-4ws", "--set", "controllers={kinematic-2ws: {q: [1, 1, 1], r: [1, 1], "
       "steer_rate_max_radps: 0.1}}"],
      "error: --set controllers={kinematic-2ws: {q: [1, 1, 1], r: [1, 1], steer_…: "
@@ -126,7 +127,8 @@ def test_short_run_writes_metrics_trace_and_plot(short_run):
                 "max_abs_lat_jerk_mps3", "completed", "status", "realtime_factor", "qp_failures"):
         assert key in metrics, key
     assert set(metrics["solve_time_ms"]) == {"median", "p95", "max"}
-    assert 0.0 < metrics["solve_time_ms"]["median"] <= metrics["solve_time_ms"]["p95"] <= metrics["solve_time_ms"]["max"]
+    solve_time_ms = metrics["solve_time_ms"]
+    assert 0.0 < solve_time_ms["median"] <= solve_time_ms["p95"] <= solve_time_ms["max"]
     assert metrics["status"] == "timeout" and metrics["completed"] is False   # 2 s cannot finish the s-turn
     assert (metrics["scenario"], metrics["plant"]) == ("sturn", "bicycle")
     assert metrics["simulated_time_s"] == pytest.approx(2.0, abs=0.031)
@@ -175,7 +177,8 @@ def test_run_accepts_a_scenario_file_path(tmp_path, capsys):
     scenario.write_text("name: mine\n"
                         "path: {spacing_m: 0.05, segments: [{type: straight, length_m: 30.0}]}\n"
                         "speed_mps: 5.0\nduration_s: 30.0\n"
-                        "controllers: {kinematic-2ws: {q: [1, 100, 100, 100], r: [1, 1], steer_rate_max_radps: 0.12}}\n")
+                        "controllers: {kinematic-2ws: {q: [1, 100, 100, 100], r: [1, 1], "
+                        "steer_rate_max_radps: 0.12}}\n")
     out = tmp_path / "run"
     assert main(["run", str(scenario), "--plant", "bicycle", "--out", str(out), "--quiet"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())

@@ -332,7 +332,8 @@ def test_rear_axle_point_stops_the_kinematic_limit_cycle_on_the_corrected_bicycl
     deviation = {}
     for point in ("cog", "rear_axle"):
         scenario = load_scenario("sturn", overrides=[f"mpc.kinematic_point={point}"])
-        deviation[point] = simulate(scenario=scenario, controller="kinematic-2ws", plant="bicycle").metrics["max_deviation_m"]
+        run = simulate(scenario=scenario, controller="kinematic-2ws", plant="bicycle")
+        deviation[point] = run.metrics["max_deviation_m"]
     assert deviation["cog"] > 0.5 and deviation["rear_axle"] < 0.05
 
 

@@ -209,11 +209,13 @@ def test_a_plugin_stuck_in_its_first_step_fails_the_run_not_the_start_up(plugin)
     pytest.param("Interrupts", "plug-in step raised KeyboardInterrupt; braked", marks=pytest.mark.slow),
     pytest.param("Dies", "plug-in step: the plug-in's process ended (exit code 7); braked", marks=pytest.mark.slow),
     ("BadStepTime", "plug-in step returned step_time_s = 'x' (str), expected a finite number of seconds >= 0; "),
-    pytest.param("BadSolveTime", "plug-in step returned solve_time_s = None (NoneType), expected a finite number of seconds", marks=pytest.mark.slow),
-    pytest.param("BadPrediction", "plug-in step returned predicted_states of shape (5, 3), expected an empty array or a 2-D "
-                      "array of numbers with at most 10000 rows and 2 columns (one per state_names entry); ", marks=pytest.mark.slow),
-    pytest.param("BadReference", "plug-in step returned reference_states = array([0., 0., 0., 0.]) (ndarray), expected an "
-                     "empty array or a 2-D array", marks=pytest.mark.slow),
+    pytest.param("BadSolveTime", "plug-in step returned solve_time_s = None (NoneType), expected a finite number "
+                 "of seconds", marks=pytest.mark.slow),
+    pytest.param("BadPrediction", "plug-in step returned predicted_states of shape (5, 3), expected an empty array "
+                 "or a 2-D array of numbers with at most 10000 rows and 2 columns (one per state_names entry); ",
+                 marks=pytest.mark.slow),
+    pytest.param("BadReference", "plug-in step returned reference_states = array([0., 0., 0., 0.]) (ndarray), "
+                 "expected an empty array or a 2-D array", marks=pytest.mark.slow),
     ("BadInputs", "plug-in step returned reference_inputs = 'abc' (str), expected an empty array or a 2-D array "
                   "of numbers with at most 10000 rows and at most 3 columns (ax, steer_front, steer_rear); "),
 ])

@@ -93,9 +93,11 @@ def test_controller_plans_from_the_measured_state_stepped_through_its_sent_comma
 
 
 def test_bad_compensation_settings_fail_with_exact_message():
-    with pytest.raises(ConfigError, match=r"^controller\.delay_compensation: unknown 'smith'; accepted: none, predict$"):
+    with pytest.raises(ConfigError,
+                       match=r"^controller\.delay_compensation: unknown 'smith'; accepted: none, predict$"):
         MpcConfig(q=(1,) * 4, r=(1, 1), delay_compensation="smith")
-    with pytest.raises(ConfigError, match=r"^controller\.compensated_delay_s: must be a number in \[0, 2\] s, got -0\.1$"):
+    with pytest.raises(ConfigError,
+                       match=r"^controller\.compensated_delay_s: must be a number in \[0, 2\] s, got -0\.1$"):
         MpcConfig(q=(1,) * 4, r=(1, 1), compensated_delay_s=-0.1)
 
 

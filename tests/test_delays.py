@@ -145,12 +145,14 @@ def test_latency_figure_and_per_channel_mapping_load():
     ("noise.latency_s=1.5", "--set noise.latency_s=1.5: noise.latency_s: must be <= 1, got 1.5"),
     ("noise.latency_s=-0.1", "--set noise.latency_s=-0.1: noise.latency_s: must be >= 0, got -0.1"),
     ("noise.latency_s=fast", "--set noise.latency_s=fast: noise.latency_s: expected a number, got 'fast'"),
-    ("noise.latency_s={z_m: 0.1}", "--set noise.latency_s={z_m: 0.1}: noise.latency_s.z_m: unknown key; accepted: vx_mps, yaw_rad, "
-                                   "x_m, y_m, vy_mps, yaw_rate_radps"),
+    ("noise.latency_s={z_m: 0.1}", "--set noise.latency_s={z_m: 0.1}: noise.latency_s.z_m: unknown key; accepted: "
+                                   "vx_mps, yaw_rad, x_m, y_m, vy_mps, yaw_rate_radps"),
     ("noise.latency_s={x_m: 2}", "--set noise.latency_s={x_m: 2}: noise.latency_s.x_m: must be <= 1, got 2"),
-    ("noise.actuation_delay_s=-0.02", "--set noise.actuation_delay_s=-0.02: noise.actuation_delay_s: must be >= 0, got -0.02"),
+    ("noise.actuation_delay_s=-0.02", "--set noise.actuation_delay_s=-0.02: noise.actuation_delay_s: must be >= 0, "
+                                      "got -0.02"),
     ("noise.actuation_delay_s=3", "--set noise.actuation_delay_s=3: noise.actuation_delay_s: must be <= 1, got 3"),
-    ("mpc.delay_compensation=smith", "--set mpc.delay_compensation=smith: mpc.delay_compensation: unknown 'smith'; accepted: none, predict"),
+    ("mpc.delay_compensation=smith", "--set mpc.delay_compensation=smith: mpc.delay_compensation: unknown 'smith'; "
+                                     "accepted: none, predict"),
 ])
 def test_bad_delays_fail_with_exact_message(override, message):
     with pytest.raises(ScenarioError) as info:
@@ -161,8 +163,9 @@ def test_bad_delays_fail_with_exact_message(override, message):
 def test_compensation_needs_one_latency_for_all_channels():
     with pytest.raises(ScenarioError) as info:
         load_scenario("sturn", overrides=["noise.latency_s={x_m: 0.1}", "mpc.delay_compensation=predict"])
-    assert str(info.value) == ("--set mpc.delay_compensation=predict: mpc.delay_compensation: predict needs one noise.latency_s for every "
-                               "channel, got vx_mps 0, yaw_rad 0, x_m 0.1, y_m 0, vy_mps 0, yaw_rate_radps 0")
+    assert str(info.value) == ("--set mpc.delay_compensation=predict: mpc.delay_compensation: predict needs one "
+                               "noise.latency_s for every channel, got vx_mps 0, yaw_rad 0, x_m 0.1, y_m 0, vy_mps 0, "
+                               "yaw_rate_radps 0")
 
 
 def test_compensated_delay_is_latency_plus_dead_time():

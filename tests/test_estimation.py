@@ -260,9 +260,12 @@ def test_nees_band_is_the_chi_square_interval_of_the_mean():
     ("noise.gnss.rate_hz=0", "--set noise.gnss.rate_hz=0: noise.gnss.rate_hz: must be > 0, got 0"),
     ("noise.gnss.latency_s=2", "--set noise.gnss.latency_s=2: noise.gnss.latency_s: must be <= 1 (a receiver's fix is "
                                "20-200 ms old; beyond 1 s a typo), got 2"),
-    ("noise.imu.accel_sigma_mps2=-1", "--set noise.imu.accel_sigma_mps2=-1: noise.imu.accel_sigma_mps2: must be >= 0, got -1"),
-    ("noise.gnss.outage=3", "--set noise.gnss.outage=3: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
-    ("noise.gnss.outage=[{start_s: 1}]", "--set noise.gnss.outage=[{start_s: 1}]: noise.gnss.outage[0].duration_s: missing"),
+    ("noise.imu.accel_sigma_mps2=-1", "--set noise.imu.accel_sigma_mps2=-1: noise.imu.accel_sigma_mps2: must be >= 0, "
+                                      "got -1"),
+    ("noise.gnss.outage=3", "--set noise.gnss.outage=3: noise.gnss.outage: expected {start_s, duration_s} or a list "
+                            "of them"),
+    ("noise.gnss.outage=[{start_s: 1}]", "--set noise.gnss.outage=[{start_s: 1}]: noise.gnss.outage[0].duration_s: "
+                                         "missing"),
     ("noise.gnss.outage={start_s: 0, duration_s: 0.2}", "--set noise.gnss.outage={start_s: 0, duration_s: 0.2}: "
      "noise.gnss.outage.start_s: must be > 0: the filter starts from the first fix, at t = 0 (an outage from the "
      "start leaves it none), got 0"),

@@ -84,7 +84,8 @@ def test_gap_downhill_uturn_says_beyond_friction_and_blames_no_model(tmp_path):
     path = report["path"]
     assert path["beyond_friction"] and path["required_lateral_accel_mps2"] == pytest.approx(10.46, abs=0.01)
     assert path["friction_limit_mps2"] == pytest.approx(8.83, abs=0.01)
-    assert "the path is beyond friction" in report["reading"] and "nothing is attributed to the model" in report["reading"]
+    assert "the path is beyond friction" in report["reading"]
+    assert "nothing is attributed to the model" in report["reading"]
     assert all(e["attribution"] != "model-plant gap" for e in report["effects"])
     text = (tmp_path / "gap.md").read_text()
     assert text.splitlines()[2] == report["reading"]

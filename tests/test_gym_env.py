@@ -178,8 +178,9 @@ def test_rgb_array_render_draws_the_car(plant):
     ({"preview_points": 0}, "preview_points: must be an integer in [1, 1000], got 0"),
     ({"preview_m": 1e20}, "preview_m: must be a number in (0, 1000] m, got 1e+20"),
     ({"preview_m": float("nan")}, "preview_m: must be a number in (0, 1000] m, got nan"),
-    ({"reward_weights": {"deviation": 1.0}}, "reward_weights: expected a RewardWeights, got dict "
-                                             "(RewardWeights(deviation=..., lateral=..., steer_rate=..., failure=...))"),
+    ({"reward_weights": {"deviation": 1.0}},
+     "reward_weights: expected a RewardWeights, got dict "
+     "(RewardWeights(deviation=..., lateral=..., steer_rate=..., failure=...))"),
 ])
 def test_bad_env_options_are_one_line_errors_before_anything_is_built(kwargs, message):
     with pytest.raises(ValueError) as info:

@@ -163,7 +163,8 @@ def test_bad_logs_are_one_line(tmp_path, capsys, content, message):
 
 def test_bad_manoeuvre_and_model_files_are_one_line(tmp_path, capsys):
     bad = tmp_path / "m.yaml"
-    bad.write_text("manoeuvres:\n  - {name: a, kind: zigzag, role: fit, speed_mps: 10, duration_s: 5, amplitude_rad: 0.01}\n")
+    bad.write_text("manoeuvres:\n"
+                   "  - {name: a, kind: zigzag, role: fit, speed_mps: 10, duration_s: 5, amplitude_rad: 0.01}\n")
     assert main(["identify", "--plant", "bicycle", "--manoeuvres", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "manoeuvres[0].kind: unknown 'zigzag'; accepted: step_steer" in capsys.readouterr().err
     model = tmp_path / "model.yaml"

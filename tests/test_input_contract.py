@@ -78,7 +78,8 @@ def test_alias_bombs_and_recursive_aliases_are_refused_before_any_expansion(tmp_
     bomb += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 10)]
     path = tmp_path / "bomb.yaml"
     path.write_text("\n".join(bomb) + "\ndescription: *a9\n")   # 10^10 strings if expanded
-    assert _scenario_error(str(path)) == f"bomb.yaml: aliases expand it to more than {MAX_EXPANDED_NODES} values at line 5"
+    assert _scenario_error(str(path)) == (f"bomb.yaml: aliases expand it to more than {MAX_EXPANDED_NODES} values "
+                                          "at line 5")
     chain = ["a0: &a0 " + "[" * 40 + "]" * 40] + [f"a{i}: &a{i} [[*a{i - 1}]]" for i in range(1, 20)]
     assert _yaml_error("\n".join(chain) + "\n") == f"f.yaml: aliases nest it deeper than {MAX_DEPTH} levels at line 14"
 
@@ -173,16 +174,18 @@ def test_every_plants_options_are_checked_on_any_plant():
 
 
 @pytest.mark.parametrize(("override", "expected"), [
-    ("plant.mujoco.timestep_s=1e-9", "--set plant.mujoco.timestep_s=1e-9: plant.mujoco.timestep_s: must be >= 0.0001, got 1e-09"),
-    ("plant.bicycle.step_s=1e-9", "--set plant.bicycle.step_s=1e-9: plant.bicycle.step_s: must be >= 0.0001, got 1e-09"),
+    ("plant.mujoco.timestep_s=1e-9", "--set plant.mujoco.timestep_s=1e-9: plant.mujoco.timestep_s: must be >= 0.0001, "
+                                     "got 1e-09"),
+    ("plant.bicycle.step_s=1e-9", "--set plant.bicycle.step_s=1e-9: plant.bicycle.step_s: must be >= 0.0001, "
+                                  "got 1e-09"),
     ("plant.bicycle.step_s=0.05",
      "--set plant.bicycle.step_s=0.05: plant.bicycle.step_s: must be <= the control period ts_s = 0.03 s, got 0.05"),
     ("duration_s=1e308", "uturn.yaml: duration_s / ts_s = 1e+308 s / 0.03 s is inf control steps, over the "
                          "budget of 2e+05; lower duration_s or raise the controller's ts_s"),
     ("duration_s=1e7", "uturn.yaml: duration_s / ts_s = 1e+07 s / 0.03 s is 3.33e+08 control steps, over the "
                        "budget of 2e+05; lower duration_s or raise the controller's ts_s"),
-    ("path.spacing_m=1e-9", "--set path.spacing_m=1e-9: path: spacing_m: 150 m of path at 1e-09 m spacing is 1.5e+11 points, "
-                            "over the budget of 5e+06; raise spacing_m or shorten the path"),
+    ("path.spacing_m=1e-9", "--set path.spacing_m=1e-9: path: spacing_m: 150 m of path at 1e-09 m spacing is "
+                            "1.5e+11 points, over the budget of 5e+06; raise spacing_m or shorten the path"),
     ("noise.rtk_m=1e308", "--set noise.rtk_m=1e308: noise.rtk_m: must be <= 1000, got 1e+308"),
 ])
 def test_budgets_are_refused_before_work(override, expected):

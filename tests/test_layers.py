@@ -157,7 +157,8 @@ def test_no_import_goes_up_a_floor():
 def test_mpc_imports_nothing_of_rcvsim():
     graph = import_graph()
     assert {m: sorted(t for t in targets if t.startswith("rcvsim"))
-            for m, targets in graph.items() if m.startswith("mpc") and any(t.startswith("rcvsim") for t in targets)} == {}
+            for m, targets in graph.items()
+            if m.startswith("mpc") and any(t.startswith("rcvsim") for t in targets)} == {}
 
 
 def test_the_import_graph_has_no_cycle():

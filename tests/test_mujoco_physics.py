@@ -121,7 +121,8 @@ def test_free_rolling_on_10_percent_grade(params):
     v1, t1 = obs.state.vx_mps, obs.time_s
     measured = (v1 - v0) / (t1 - t0)
     v_mid = 0.5 * (v0 + v1)
-    force = (params.mass_kg * params.gravity_mps2 * (math.sin(theta) - params.rolling_resistance_coeff * math.cos(theta))
+    force = (params.mass_kg * params.gravity_mps2
+             * (math.sin(theta) - params.rolling_resistance_coeff * math.cos(theta))
              - 0.5 * params.air_density_kgpm3 * params.drag_coefficient * params.frontal_area_m2 * v_mid**2)
     assert measured == pytest.approx(force / params.mass_kg, rel=0.10)
     assert measured == pytest.approx(force / effective_mass_kg(params), rel=0.02)

@@ -215,7 +215,8 @@ def test_banked_curve_on_prism_chain_road_drives_cleanly(params):
         proj = path.project(s.x_m, s.y_m)
         heading_error = math.remainder(float(path.heading_at(proj.s_m)) - s.yaw_rad, 2 * math.pi)
         # Feed-forward curvature plus a simple lateral/heading correction.
-        delta = params.wheelbase_m * float(path.curvature_at(proj.s_m)) + 0.5 * heading_error - 0.1 * proj.lateral_offset_m
+        delta = (params.wheelbase_m * float(path.curvature_at(proj.s_m)) + 0.5 * heading_error
+                 - 0.1 * proj.lateral_offset_m)
         obs = plant.advance(Command(0.5 * (8.0 - s.vx_mps), delta), duration_s=TS)
         assert obs.status is PlantStatus.OK, obs.status_reason
         max_bank = max(max_bank, obs.bank_rad)
@@ -246,7 +247,9 @@ def test_make_mujoco_plant_reads_scenario_options(params):
                               options={"timestep_s": 0.004, "friction": 0.5, "visual_road": False},
                               where="test.yaml: plant.mujoco")
     assert plant.model.opt.timestep == 0.004 and plant.friction == 0.5
-    with pytest.raises(ScenarioError, match=r"^test.yaml: plant.mujoco.tyres: unknown key; accepted: timestep_s, friction, visual_road$"):
+    with pytest.raises(ScenarioError,
+                       match=r"^test.yaml: plant.mujoco.tyres: unknown key; "
+                             r"accepted: timestep_s, friction, visual_road$"):
         make_mujoco_plant(road=straight_road(), params=params, options={"tyres": 1}, where="test.yaml: plant.mujoco")
 
 

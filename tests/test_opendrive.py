@@ -95,8 +95,8 @@ def _chain_file(tmp_path, *, link_second=True, shift_m=0.0):
                        lane_offsets=(), lane_sections=_lanes(),
                        successor=Link("road", "20", "end") if link_second else Link("junction", "5", None))
     # Road 20 runs from the far end back to road 10's end: it is driven against its s.
-    geoms = plan_view([(Arc(-1.0 / 40.0), 40.0)], x_m=50.0 + 40.0 * math.sin(1.0) + shift_m, y_m=40.0 * (1 - math.cos(1.0)),
-                      hdg_rad=math.pi + 1.0)
+    geoms = plan_view([(Arc(-1.0 / 40.0), 40.0)], x_m=50.0 + 40.0 * math.sin(1.0) + shift_m,
+                      y_m=40.0 * (1 - math.cos(1.0)), hdg_rad=math.pi + 1.0)
     end = [float(v[0]) for v in Record(geoms[0]).evaluate(np.array([40.0]))]
     assert math.hypot(end[0] - 50.0 - shift_m, end[1]) < 1e-9
     z_end = 0.5 * 0.02 * 50.0
@@ -140,7 +140,8 @@ def test_the_surface_heights_gradients_and_signs():
     # On the 6 % rise (s 45-60, lane parallel to the reference line).
     feel = surface.feel(x_m=50.0, y_m=-1.75, yaw_rad=0.0)
     assert feel.grade_rad == pytest.approx(math.atan(0.06), abs=1e-12)
-    assert surface.height_m(np.array([50.0]), np.array([-1.75]))[0] == pytest.approx(chain.elevation(np.array([50.0]))[0][0])
+    assert (surface.height_m(np.array([50.0]), np.array([-1.75]))[0]
+            == pytest.approx(chain.elevation(np.array([50.0]))[0][0]))
     # Heights from the path's (s, n) equal those at the same world points; gradients are exact.
     rng = np.random.default_rng(3)
     s = rng.uniform(0.0, path.length_m, 200)
@@ -288,8 +289,8 @@ def test_unlinked_roads_and_junctions_are_one_line(tmp_path):
 def test_cli_exits_2_on_a_bad_road_id(tmp_path, capsys):
     argv = ["road", "opendrive_hill", "--set", "path.opendrive.road=5", "--centreline", str(tmp_path / "c.csv")]
     assert main(argv) == 2
-    assert capsys.readouterr().err == ("error: --set path.opendrive.road=5: path.opendrive: opendrive_hill.xodr: no road 5; "
-                                       "roads in the file: 1\n")
+    assert capsys.readouterr().err == ("error: --set path.opendrive.road=5: path.opendrive: opendrive_hill.xodr: "
+                                       "no road 5; roads in the file: 1\n")
     assert not (tmp_path / "c.csv").exists()
 
 

@@ -114,7 +114,8 @@ LATLON_NAMES = "lat: lat, lat_deg, latitude, latitude_deg; lon: lon, lon_deg, ln
     ("lat,lon\n59.3,18.0\n", {"columns": "xy"}, "{f}: no x column in header 'lat,lon' (it has lat and lon "
      "columns: columns: latlon?); accepted names: " + XY_NAMES + "; or map them with columns: {{x: NAME, y: NAME}}"),
     ("east,north\n1,2\n", {"columns": "latlon"}, "{f}: no lat column in header 'east,north' (it has x and y "
-     "columns: columns: xy?); accepted names: " + LATLON_NAMES + "; or map them with columns: {{lat: NAME, lon: NAME}}"),
+     "columns: columns: xy?); accepted names: " + LATLON_NAMES
+     + "; or map them with columns: {{lat: NAME, lon: NAME}}"),
     ("e,n\n1,2\n", {"columns": {"x": "e", "y": "north"}}, "{f}: column 'north' not in header 'e,n'"),
     # A file that is no CSV (a mistyped path, /etc/passwd) does not come back in the message (issue 24).
     ("root:x:0:0:root:/root:/bin/bash\nbin:x:1:1::/:\n", {}, "{f}: no x column in its first line, which is not a "
@@ -143,7 +144,8 @@ LATLON_NAMES = "lat: lat, lat_deg, latitude, latitude_deg; lon: lon, lon_deg, ln
      "{f}: latitude must lie in (-90, 90) and longitude in [-180, 180] degrees"),
     ("lat,lon\n90,2\n89,3\n", {"columns": "latlon"},
      "{f}: latitude must lie in (-90, 90) and longitude in [-180, 180] degrees"),
-    ("X,Y\n1,2\n2,3\n", {"spacing_m": -1.0, "conditioning": "thesis"}, "{f}: spacing_m: must be in (0, 10] m, got -1.0"),
+    ("X,Y\n1,2\n2,3\n", {"spacing_m": -1.0, "conditioning": "thesis"},
+     "{f}: spacing_m: must be in (0, 10] m, got -1.0"),
 ])
 def test_error_messages(tmp_path, text, kwargs, message):
     csv_path = tmp_path / "bad.csv"

@@ -54,7 +54,8 @@ def test_example_completes_the_sturn_with_figures_rerun_and_video(tmp_path, caps
 BAD_PLUGINS = {
     "module-not-found": ("no_such_pkg.ctrl:Controller", None,
                          "error: controller no_such_pkg.ctrl:Controller: module not found: no_such_pkg"),
-    "file-not-found": ("missing.py:Controller", None, "error: controller missing.py:Controller: file not found: missing.py"),
+    "file-not-found": ("missing.py:Controller", None,
+                       "error: controller missing.py:Controller: file not found: missing.py"),
     "attribute-missing": ("plug.py:Nope", "class Controller: pass\n",
                           "error: controller plug.py:Nope: plug.py has no attribute 'Nope'"),
     "not-callable": ("plug.py:X", "X = 3\n", "error: controller plug.py:X: X is not a class or function"),
@@ -107,7 +108,8 @@ BAD_PLUGINS = {
     "no-name": ("plug.py:", "", "error: controller plug.py:: expected MODULE:NAME or FILE.py:NAME"),
     # A plug-in's sys.exit() is its failure, not the CLI's exit code (issue 24).
     "import-exits": ("plug.py:C", "import sys\nsys.exit(3)\n",
-                     "error: controller plug.py:C: importing plug.py raised SystemExit: 3 (plug.py line 2 in <module>)"),
+                     "error: controller plug.py:C: importing plug.py raised SystemExit: 3 "
+                     "(plug.py line 2 in <module>)"),
 }
 
 

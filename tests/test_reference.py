@@ -197,6 +197,7 @@ def test_bad_paths_are_rejected():
     with pytest.raises(ReferencePathError, match=r"^spacing_m: must be positive, got 0\.0$"):
         ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=0.0)
     path = ReferencePath.from_points(np.array([[0.0, 0.0], [1.0, 0.0]]), spacing_m=1.0)
-    with pytest.raises(ReferencePathError, match=r"^rear_steer_reference: unknown 'in_phase'; accepted: zero, counter_phase$"):
+    with pytest.raises(ReferencePathError,
+                       match=r"^rear_steer_reference: unknown 'in_phase'; accepted: zero, counter_phase$"):
         ReferenceGenerator(path, wheelbase_m=2.0, ts_s=0.03, horizon=5, speed_mps=1.0, dynamic=False,
                            four_wheel_steering=True, rear_steer_reference="in_phase")

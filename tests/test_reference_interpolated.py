@@ -150,7 +150,8 @@ def test_no_speed_and_no_position_makes_the_reference_jump(dynamic):
 
 
 def test_reference_step_is_validated():
-    with pytest.raises(ConfigError, match=r"^controller.reference_step: unknown 'ceil'; accepted: thesis, interpolated$"):
+    with pytest.raises(ConfigError,
+                       match=r"^controller.reference_step: unknown 'ceil'; accepted: thesis, interpolated$"):
         MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_step="ceil")
 
 

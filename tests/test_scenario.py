@@ -343,9 +343,11 @@ def test_actuator_model_defaults_to_none_and_lag_applies_to_every_mpc(tmp_path):
 
 
 @pytest.mark.parametrize("override,expected", [
-    ("mpc.actuator_model=servo", "--set mpc.actuator_model=servo: mpc.actuator_model: unknown 'servo'; accepted: none, lag"),
+    ("mpc.actuator_model=servo", "--set mpc.actuator_model=servo: mpc.actuator_model: unknown 'servo'; "
+                                 "accepted: none, lag"),
     ("controllers.kinematic-2ws.actuator_model=servo",
-     "--set controllers.kinematic-2ws.actuator_model=servo: controllers.kinematic-2ws.actuator_model: unknown 'servo'; accepted: none, lag"),
+     "--set controllers.kinematic-2ws.actuator_model=servo: controllers.kinematic-2ws.actuator_model: "
+     "unknown 'servo'; accepted: none, lag"),
 ])
 def test_bad_actuator_models_fail_with_exact_message(override, expected, tmp_path):
     assert _message(_write(tmp_path, "tiny"), overrides=[override]) == expected

@@ -409,7 +409,8 @@ def test_a_lost_worker_stops_the_sweep_and_a_restart_finishes_it(reference, tmp_
 @pytest.mark.parametrize("args,expected", [
     (("--address", "127.0.0.1:6379"), "error: --address: only with --engine ray"),
     (("--workers", "0"), "error: rcvsim sweep: argument --workers: must lie in 1..240, got 0"),
-    (("--engine", "dask"), "error: rcvsim sweep: argument --engine: invalid choice: 'dask' (choose from 'local', 'ray')"),
+    (("--engine", "dask"), "error: rcvsim sweep: argument --engine: invalid choice: 'dask' "
+                           "(choose from 'local', 'ray')"),
 ], ids=["address-without-ray", "no-workers", "bad-engine"])
 def test_bad_sweep_flags_are_one_line_and_exit_2(args, expected, tmp_path, capsys):
     spec = _write(tmp_path / "s.yaml", "scenario: sturn\naxes: {seed: [1]}\nmetrics: [steps]\n")
@@ -443,7 +444,8 @@ metrics: [max_deviation_m]
     assert [row["status"] for row in rows] == ["timeout", "timeout"]
     assert rows[1]["controller"] == f"{example}:Controller" and rows[1]["error"] == ""
     bad = _write(tmp_path / "bad.yaml", spec_path.read_text().replace(":Controller", ":Missing"))
-    with pytest.raises(ScenarioError, match=r"^bad\.yaml: axes\.controller\[1\]: controller .*: .* has no attribute 'Missing'$"):
+    with pytest.raises(ScenarioError,
+                       match=r"^bad\.yaml: axes\.controller\[1\]: controller .*: .* has no attribute 'Missing'$"):
         load_sweep_spec(bad)
 
 
