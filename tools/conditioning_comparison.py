@@ -165,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Recorded paths: the conditionings compared", "",
              provenance_line("python tools/conditioning_comparison.py"), "",
              "Each row is one generated recording "
-             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted four ways (see the tool's docstring): "
+             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted four ways "
+             "(see the tool's docstring): "
              "`fitpack` is the conditioning before issue 21 with the noise the scenario would have used, `gcv` "
              "chooses the smoothing by cross-validation, `spline-m2` is the cubic smoothing spline (penalty on "
              "curvature) with the bandwidth rule, `spline` the current one (penalty on the rate of change of "

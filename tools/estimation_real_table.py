@@ -67,7 +67,8 @@ def table(scenario_rows: dict[str, list[dict]]) -> str:
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for scenario, rows in scenario_rows.items():
         for controller in CONTROLLERS:
-            none = [r for r in rows if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "none"]
+            none = [r for r in rows
+                    if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "none"]
             ekf = [r for r in rows if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "ekf"]
             if not ekf:
                 lines.append(f"| {scenario} | {controller} | 0 | – | – | – | – | – | – | – | – | – | – | – | – |")
@@ -93,7 +94,8 @@ def table(scenario_rows: dict[str, list[dict]]) -> str:
 
 def nis_table(scenario_rows: dict[str, list[dict]]) -> str:
     kinds = list(NIS_DOF)
-    lines = ["| scenario | controller | " + " | ".join(f"NIS {k} ({NIS_DOF[k]} dof): mean [band]" for k in kinds) + " |",
+    lines = ["| scenario | controller | "
+             + " | ".join(f"NIS {k} ({NIS_DOF[k]} dof): mean [band]" for k in kinds) + " |",
              "|---|---|" + "---|" * len(kinds)]
     for scenario, rows in scenario_rows.items():
         for controller in CONTROLLERS:
@@ -115,7 +117,8 @@ def nis_table(scenario_rows: dict[str, list[dict]]) -> str:
 def error_table(scenario_rows: dict[str, list[dict]]) -> str:
     states = (("x_m", "x [m]"), ("y_m", "y [m]"), ("yaw_rad", "ψ [rad]"), ("vx_mps", "vx [m/s]"),
               ("vy_mps", "vy [m/s]"), ("yaw_rate_radps", "r [rad/s]"))
-    lines = ["| scenario | controller | " + " | ".join(f"{label} rms" for _, label in states) + " | NEES in per-step band |",
+    lines = ["| scenario | controller | " + " | ".join(f"{label} rms" for _, label in states)
+             + " | NEES in per-step band |",
              "|---|---|" + "---|" * (len(states) + 1)]
     for scenario, rows in scenario_rows.items():
         for controller in CONTROLLERS:
@@ -138,7 +141,8 @@ def main() -> None:
     scenario_rows = {}
     seeds_note = []
     for scenario in SCENARIOS:
-        rows, total = _rows(args.runs / f"real_imu_{scenario}", ROOT / "scenarios" / "sweeps" / f"real_imu_{scenario}.yaml")
+        rows, total = _rows(args.runs / f"real_imu_{scenario}",
+                            ROOT / "scenarios" / "sweeps" / f"real_imu_{scenario}.yaml")
         scenario_rows[scenario] = rows
         seeds = sorted({int(r["settings"]["seed"]) for r in rows})
         seeds_note.append(f"{scenario}: {len(seeds)} of {total} seeds"
@@ -154,7 +158,8 @@ def main() -> None:
             table(scenario_rows), "",
             "Average NIS of each update kind (GNSS position, heading, velocity at each fix; the gyro and the four "
             "wheels every step):", "", nis_table(scenario_rows), "",
-            "EKF estimation error per state, mean over the seeds of each run's rms:", "", error_table(scenario_rows), ""]
+            "EKF estimation error per state, mean over the seeds of each run's rms:", "",
+            error_table(scenario_rows), ""]
     (args.out / "estimation_real_imu.md").write_text("\n".join(text))
     print(f"wrote {args.out / 'estimation_real_imu.md'}")
 

@@ -99,9 +99,11 @@ def _corner_table(rows: list[dict], cases) -> list[str]:
                 gain = 1.0 - four["max_deviation_m"] / two["max_deviation_m"]
                 flag = "" if _holds(two) and _holds(four) else " (a run did not hold)"
                 lines.append(f"| {spec.name} | {_radii(spec)} | {speed:g} | {plant} | {model} | "
-                             f"{two['max_deviation_m']:.3f} | {four['max_deviation_m']:.3f} | {100 * gain:.0f} %{flag} | "
+                             f"{two['max_deviation_m']:.3f} | {four['max_deviation_m']:.3f} | "
+                             f"{100 * gain:.0f} %{flag} | "
                              f"{four['rear_max_rad']:.3f} | {four['rear_rms_rad']:.4f} | "
-                             f"{100 * two['front_at_limit_share']:.0f} % / {100 * four['front_at_limit_share']:.0f} % |")
+                             f"{100 * two['front_at_limit_share']:.0f} % / "
+                             f"{100 * four['front_at_limit_share']:.0f} % |")
     return lines
 
 
@@ -152,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Four-wheel steering and the 2-25 m/s envelope (default tunings)", "",
              provenance_line(command), "",
              "Every run: the default tunings of `assets/rcv/tuning.yaml` (its header says why each choice), a "
-             "generated GNSS recording (`rcvsim.paths.track_generator`) run from a scenario that gives only the path and "
+             "generated GNSS recording (`rcvsim.paths.track_generator`) run from a scenario that gives only the "
+             "path and "
              "the top speed, `speed_profile: {kind: limit}`. None of these tracks was used to choose the "
              "defaults (those were chosen on `urban-r8-s1`, `highway-r200-s1`, `highway-r200-s2` and the "
              "recorded-tracks tuning set, docs/recorded_tracks.md).", "",
@@ -172,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
              "curvature, tiny at large radius, and its weight rises with speed).", "",
              *_corner_table(rows, CALM), "",
              "## Every MPC from 2 to 25 m/s", "",
-             f"The oscillation column is the largest sinusoid of δf − δf_ref in {OSC_BAND_HZ[0]:g}-{OSC_BAND_HZ[1]:g} Hz "
+             "The oscillation column is the largest sinusoid of δf − δf_ref in "
+             f"{OSC_BAND_HZ[0]:g}-{OSC_BAND_HZ[1]:g} Hz "
              "after the first bend (rcvsim.review.oscillation); 'holds': completed, never left the lane, oscillation "
              f"≤ {1e3 * OSC_LIMIT_RAD:.0f} mrad. The check tracks at 2-15 m/s with every controller are in "
              "docs/recorded_tracks.md.", "",

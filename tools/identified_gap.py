@@ -63,7 +63,8 @@ def _run(job: dict) -> dict:
     result = simulate(scenario=scenario, controller=job["controller"], plant="mujoco")
     m = result.metrics
     return {**{k: job[k] for k in ("road", "controller", "variant")}, "status": result.status,
-            "max_deviation_m": m.get("max_deviation_m", math.nan), "rms_deviation_m": m.get("rms_deviation_m", math.nan),
+            "max_deviation_m": m.get("max_deviation_m", math.nan),
+            "rms_deviation_m": m.get("rms_deviation_m", math.nan),
             "horizon_lateral_error_m": horizon_lateral_error_m(result.trace)}
 
 

@@ -45,7 +45,8 @@ def parse(text: str) -> dict[str, str]:
 
 def header(python: str) -> str:
     version, platform = subprocess.run(
-        [python, "-c", "import platform, sys; print(platform.python_version()); print(sys.platform, platform.machine())"],
+        [python, "-c",
+         "import platform, sys; print(platform.python_version()); print(sys.platform, platform.machine())"],
         check=True, capture_output=True, text=True).stdout.split("\n")[:2]
     today = datetime.date.today().isoformat()
     return (f"# Exact versions of every package the project installs (direct and transitive), used as\n"

@@ -122,7 +122,8 @@ def render(rows: list[dict], *, plant: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--plant", default="bicycle", choices=("bicycle", "mujoco"))
-    parser.add_argument("--out", type=Path, default=None, help="path without suffix (default docs/real_vehicle_delays[_PLANT])")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="path without suffix (default docs/real_vehicle_delays[_PLANT])")
     parser.add_argument("--hp", type=int, nargs="+", default=[5, 10, 20])
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
@@ -135,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
                 row = measure(speed=speed, hp=hp, delay=delay, plant=args.plant)
                 rows.append(row)
                 print(f"{delay.label:34s} Hp {hp:2d} {speed}: {row['status']:9s} ε {row['eps_m']:.2f} m, "
-                      f"osc {row['osc_mrad']:.0f} mrad @ {row['osc_hz']:.2f} Hz, rate {row['rms_steer_rate_radps']:.2f}, "
+                      f"osc {row['osc_mrad']:.0f} mrad @ {row['osc_hz']:.2f} Hz, "
+                      f"rate {row['rms_steer_rate_radps']:.2f}, "
                       f"ay {row['max_abs_ay_mps2']:.2f}", flush=True)
     write_json_atomic(out.with_suffix(".json"), {"provenance": provenance(command_for(args.plant)), "rows": rows})
     write_text_atomic(out.with_suffix(".md"), render(rows, plant=args.plant))
