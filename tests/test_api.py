@@ -14,8 +14,8 @@ import pytest
 
 import rcvsim
 from rcvsim.inputs.scenario import load_scenario as load_named
-from rcvsim.pipeline.session import simulate
 from rcvsim.loop.trace import COLUMNS
+from rcvsim.pipeline.session import simulate
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -87,4 +87,4 @@ def test_the_package_exports_lazily():
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert done.stdout.split() == ["False", "False", "True"], done.stderr
     with pytest.raises(AttributeError, match="module 'rcvsim' has no attribute 'nope'"):
-        rcvsim.nope
+        _ = rcvsim.nope

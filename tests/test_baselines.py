@@ -12,9 +12,9 @@ from mpc.controller import ConfigError
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.cli import main
-from rcvsim.util.config import ScenarioError
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.pipeline.session import simulate
+from rcvsim.util.config import ScenarioError
 
 
 def _straight(length_m: float = 200.0, spacing_m: float = 0.05) -> ReferencePath:
@@ -83,8 +83,8 @@ def test_baseline_tuning_comes_from_the_scenario():
     assert scenario.controller_config("stanley").ts_s == 0.03
     with pytest.raises(ScenarioError) as err:
         load_scenario("sturn", overrides=["baselines.lookahead=3"])
-    assert str(err.value) == ("--set baselines.lookahead=3: baselines.lookahead: unknown key; accepted: lookahead_time_s, "
-                              "lookahead_min_m, stanley_gain, stanley_softening_mps, speed_gain_1ps, "
+    assert str(err.value) == ("--set baselines.lookahead=3: baselines.lookahead: unknown key; accepted: "
+                              "lookahead_time_s, lookahead_min_m, stanley_gain, stanley_softening_mps, speed_gain_1ps, "
                               "steer_rate_max_radps")
     with pytest.raises(ScenarioError) as err:
         load_scenario("sturn", overrides=["baselines.stanley_gain=0"])

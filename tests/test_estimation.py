@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 
 from mpc.types import VehicleState
-from rcvsim.util.config import ScenarioError
 from rcvsim.estimation import model
 from rcvsim.estimation.channels import CarSensors
 from rcvsim.estimation.config import ChannelSpec, GnssSpec
 from rcvsim.estimation.consistency import nees_band
 from rcvsim.estimation.ekf import Ekf
-from rcvsim.loop.estimation import ESTIMATION_COLUMNS
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.pipeline.session import simulate
+from rcvsim.loop.estimation import ESTIMATION_COLUMNS
 from rcvsim.loop.trace import COLUMNS, read_trace_csv
+from rcvsim.pipeline.session import simulate
+from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
 WHEELS = model.wheel_positions_m(lf_m=1.1, lr_m=0.9, track_width_m=1.5)
@@ -260,9 +260,12 @@ def test_nees_band_is_the_chi_square_interval_of_the_mean():
     ("noise.gnss.rate_hz=0", "--set noise.gnss.rate_hz=0: noise.gnss.rate_hz: must be > 0, got 0"),
     ("noise.gnss.latency_s=2", "--set noise.gnss.latency_s=2: noise.gnss.latency_s: must be <= 1 (a receiver's fix is "
                                "20-200 ms old; beyond 1 s a typo), got 2"),
-    ("noise.imu.accel_sigma_mps2=-1", "--set noise.imu.accel_sigma_mps2=-1: noise.imu.accel_sigma_mps2: must be >= 0, got -1"),
-    ("noise.gnss.outage=3", "--set noise.gnss.outage=3: noise.gnss.outage: expected {start_s, duration_s} or a list of them"),
-    ("noise.gnss.outage=[{start_s: 1}]", "--set noise.gnss.outage=[{start_s: 1}]: noise.gnss.outage[0].duration_s: missing"),
+    ("noise.imu.accel_sigma_mps2=-1", "--set noise.imu.accel_sigma_mps2=-1: noise.imu.accel_sigma_mps2: must be >= 0, "
+                                      "got -1"),
+    ("noise.gnss.outage=3", "--set noise.gnss.outage=3: noise.gnss.outage: expected {start_s, duration_s} or a list "
+                            "of them"),
+    ("noise.gnss.outage=[{start_s: 1}]", "--set noise.gnss.outage=[{start_s: 1}]: noise.gnss.outage[0].duration_s: "
+                                         "missing"),
     ("noise.gnss.outage={start_s: 0, duration_s: 0.2}", "--set noise.gnss.outage={start_s: 0, duration_s: 0.2}: "
      "noise.gnss.outage.start_s: must be > 0: the filter starts from the first fix, at t = 0 (an outage from the "
      "start leaves it none), got 0"),
@@ -304,8 +307,8 @@ def test_ellipse_outline_is_the_covariance_contour():
 def test_rerun_recording_carries_the_estimate_and_its_ellipse(tmp_path):
     rerun_chunk = pytest.importorskip("rerun.chunk")
     from mpc.params import load_vehicle_params
-    from rcvsim.review.recording import RerunRecorder, estimation_series_paths
     from rcvsim.loop.world import make_path, make_road
+    from rcvsim.review.recording import RerunRecorder, estimation_series_paths
 
     scenario = load_scenario("sturn_noisy", overrides=["estimator=ekf", "duration_s=2"])
     params = load_vehicle_params()

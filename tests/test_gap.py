@@ -5,9 +5,17 @@ from __future__ import annotations
 
 import pytest
 
-from rcvsim.studies.gap import (AT_LIMIT_SHARE, SAME_PATH_M, VARIANTS, effects, has_delay, path_verdict, reading,
-                        run_friction_verdict)
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.studies.gap import (
+    AT_LIMIT_SHARE,
+    SAME_PATH_M,
+    VARIANTS,
+    effects,
+    has_delay,
+    path_verdict,
+    reading,
+    run_friction_verdict,
+)
 
 _METRIC_VALUES = {"max_deviation_m": 0.05, "rms_deviation_m": 0.01, "max_deviation_after_capture_m": 0.05,
                   "max_abs_ay_mps2": 5.0, "rms_steer_rate_front_radps": 0.02, "rms_steer_rate_rear_radps": None}
@@ -76,7 +84,8 @@ def test_gap_downhill_uturn_says_beyond_friction_and_blames_no_model(tmp_path):
     path = report["path"]
     assert path["beyond_friction"] and path["required_lateral_accel_mps2"] == pytest.approx(10.46, abs=0.01)
     assert path["friction_limit_mps2"] == pytest.approx(8.83, abs=0.01)
-    assert "the path is beyond friction" in report["reading"] and "nothing is attributed to the model" in report["reading"]
+    assert "the path is beyond friction" in report["reading"]
+    assert "nothing is attributed to the model" in report["reading"]
     assert all(e["attribution"] != "model-plant gap" for e in report["effects"])
     text = (tmp_path / "gap.md").read_text()
     assert text.splitlines()[2] == report["reading"]

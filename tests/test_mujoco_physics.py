@@ -56,7 +56,7 @@ def test_steady_cornering_matches_linear_bicycle_yaw_rate_gain(params):
     plant = make_plant(params)
     obs = plant.reset(initial_state=VehicleState(0.0, 0.0, 0.0, vx_ref))
     rates, speeds, ays = [], [], []
-    for k in range(int(6.0 / TS)):
+    for _k in range(int(6.0 / TS)):
         obs = plant.advance(Command(speed_hold(vx_ref, obs), delta), duration_s=TS)
         if obs.time_s > 5.0:
             rates.append(obs.state.yaw_rate_radps)
@@ -82,7 +82,7 @@ def test_max_steady_lateral_acceleration_is_mu_g(params, friction):
     plant = make_plant(params, friction=friction)
     obs = plant.reset(initial_state=VehicleState(0.0, 0.0, 0.0, vx_ref))
     ays, saturated = [], 0
-    for k in range(int(ramp_s / TS)):
+    for _k in range(int(ramp_s / TS)):
         delta = params.steer_max_rad * min(1.0, obs.time_s / ramp_s)
         obs = plant.advance(Command(speed_hold(vx_ref, obs), delta), duration_s=TS)
         ays.append(obs.ay_mps2)
@@ -121,7 +121,8 @@ def test_free_rolling_on_10_percent_grade(params):
     v1, t1 = obs.state.vx_mps, obs.time_s
     measured = (v1 - v0) / (t1 - t0)
     v_mid = 0.5 * (v0 + v1)
-    force = (params.mass_kg * params.gravity_mps2 * (math.sin(theta) - params.rolling_resistance_coeff * math.cos(theta))
+    force = (params.mass_kg * params.gravity_mps2
+             * (math.sin(theta) - params.rolling_resistance_coeff * math.cos(theta))
              - 0.5 * params.air_density_kgpm3 * params.drag_coefficient * params.frontal_area_m2 * v_mid**2)
     assert measured == pytest.approx(force / params.mass_kg, rel=0.10)
     assert measured == pytest.approx(force / effective_mass_kg(params), rel=0.02)

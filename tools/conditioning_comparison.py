@@ -31,11 +31,11 @@ import numpy as np
 from scipy.interpolate import make_smoothing_spline, splev, splprep
 from scipy.spatial import cKDTree
 
-from rcvsim.util.files import write_text_atomic
 from rcvsim.paths.path import Path, chord_lengths_m, dedupe_points, uniform_grid
 from rcvsim.paths.path_fit import FitSettings, PathFitError, fit_recorded_path
-from rcvsim.util.provenance import provenance_line
 from rcvsim.paths.track_generator import TrackSpec, recording
+from rcvsim.util.files import write_text_atomic
+from rcvsim.util.provenance import provenance_line
 
 FAULTS = dict(jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, stationary_fixes=30, repeats=3, swaps=3)
 
@@ -165,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Recorded paths: the conditionings compared", "",
              provenance_line("python tools/conditioning_comparison.py"), "",
              "Each row is one generated recording "
-             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted four ways (see the tool's docstring): "
+             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted four ways "
+             "(see the tool's docstring): "
              "`fitpack` is the conditioning before issue 21 with the noise the scenario would have used, `gcv` "
              "chooses the smoothing by cross-validation, `spline-m2` is the cubic smoothing spline (penalty on "
              "curvature) with the bandwidth rule, `spline` the current one (penalty on the rate of change of "
