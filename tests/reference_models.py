@@ -207,6 +207,21 @@ def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, car: Car, four_wheel_stee
     constant and the rolling resistance's sign(vx) has zero slope away from vx = 0."""
     nz = 6
     q = _dynamic_quantities(z, u, car=car, four_wheel_steering=four_wheel_steering)
+    rows = _body_rate_rows(q, z, car=car, nz=nz)
+    if printed_heading:
+        delta_f, delta_r, vx = q["delta_f"], q["delta_r"], q["vx"]
+        tan_diff = (np.tan(delta_f) - np.tan(delta_r))[:, None]
+        d_tan_diff = q["d_delta_f"] / np.cos(delta_f)[:, None] ** 2 - q["d_delta_r"] / np.cos(delta_r)[:, None] ** 2
+        psi_row = (q["d_vx"] * tan_diff + vx[:, None] * d_tan_diff) / car.wheelbase
+    else:
+        psi_row = q["d_r"]
+    return _split(np.stack([rows["vx"], psi_row, rows["x"], rows["y"], rows["vy"], rows["r"]], axis=1), nz)
+
+
+def _body_rate_rows(q: dict, z: np.ndarray, *, car: Car, nz: int) -> dict[str, np.ndarray]:
+    """Gradient rows (each (n, width)) of vx', X', Y', vy', r' of eq 4.2 from the quantities and
+    their gradients q; the plain and the lag-aware dynamic model share them (their heading rows
+    differ)."""
     vx, vy, r, psi = q["vx"], q["vy"], q["r"], z[:, 1]
     delta_f, delta_r, force_f, force_r = q["delta_f"], q["delta_r"], q["force_f"], q["force_r"]
     d_vx, d_vy, d_r = q["d_vx"], q["d_vy"], q["d_r"]
@@ -220,17 +235,11 @@ def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, car: Car, four_wheel_stee
     d_f_sin_f, d_r_sin_r = d_force_f * sf + ff * cf_ * d_delta_f, d_force_r * sr + fr_ * cr_ * d_delta_r
     d_f_cos_f, d_r_cos_r = d_force_f * cf_ - ff * sf * d_delta_f, d_force_r * cr_ - fr_ * sr * d_delta_r
     d_drag = car.rho * car.cd * car.area * np.abs(vx)[:, None] * d_vx      # d(0.5 rho cd A vx|vx|)
-    vx_row = d_ax + (-d_f_sin_f - d_r_sin_r - d_drag) / car.m + d_r * vy[:, None] + r[:, None] * d_vy
-    if printed_heading:
-        tan_diff = (np.tan(delta_f) - np.tan(delta_r))[:, None]
-        d_tan_diff = d_delta_f / cf_ ** 2 - d_delta_r / cr_ ** 2
-        psi_row = (d_vx * tan_diff + vx[:, None] * d_tan_diff) / car.wheelbase
-    else:
-        psi_row = d_r
     x_row, y_row = _position_rows(vx, vy, psi, d_vx, d_vy, d_psi)
-    vy_row = (d_f_cos_f + d_r_cos_r) / car.m - d_r * vx[:, None] - r[:, None] * d_vx
-    r_row = (car.lf * d_f_cos_f - car.lr * d_r_cos_r) / car.jz
-    return _split(np.stack([vx_row, psi_row, x_row, y_row, vy_row, r_row], axis=1), nz)
+    return {"vx": d_ax + (-d_f_sin_f - d_r_sin_r - d_drag) / car.m + d_r * vy[:, None] + r[:, None] * d_vy,
+            "x": x_row, "y": y_row,
+            "vy": (d_f_cos_f + d_r_cos_r) / car.m - d_r * vx[:, None] - r[:, None] * d_vx,
+            "r": (car.lf * d_f_cos_f - car.lr * d_r_cos_r) / car.jz}
 
 
 def dynamic_substeps(vx: np.ndarray, *, car: Car, ts_s: float) -> np.ndarray:
@@ -360,23 +369,9 @@ def lag_dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, car: Car, lag: LagPar
     nz = z.shape[1]
     q = _lag_dynamic_quantities(z, u, car=car, lag=lag, four_wheel_steering=four_wheel_steering, ts_s=ts_s,
                                 mean_factor_of=mean_factor_of)
-    vx, vy, r, psi = q["vx"], q["vy"], q["r"], z[:, 1]
-    delta_f, delta_r, force_f, force_r = q["delta_f"], q["delta_r"], q["force_f"], q["force_r"]
-    d_vx, d_vy, d_r = q["d_vx"], q["d_vy"], q["d_r"]
-    d_delta_f, d_delta_r, d_force_f, d_force_r = q["d_delta_f"], q["d_delta_r"], q["d_force_f"], q["d_force_r"]
-    n, width = d_vx.shape
-    d_psi, d_ax = _unit(n, width, 1), _unit(n, width, nz)
-    sf, cf_, sr, cr_ = (np.sin(delta_f)[:, None], np.cos(delta_f)[:, None], np.sin(delta_r)[:, None],
-                        np.cos(delta_r)[:, None])
-    ff, fr_ = force_f[:, None], force_r[:, None]
-    d_f_sin_f, d_r_sin_r = d_force_f * sf + ff * cf_ * d_delta_f, d_force_r * sr + fr_ * cr_ * d_delta_r
-    d_f_cos_f, d_r_cos_r = d_force_f * cf_ - ff * sf * d_delta_f, d_force_r * cr_ - fr_ * sr * d_delta_r
-    d_drag = car.rho * car.cd * car.area * np.abs(vx)[:, None] * d_vx
-    vx_dot = d_ax + (-d_f_sin_f - d_r_sin_r - d_drag) / car.m + d_r * vy[:, None] + r[:, None] * d_vy
-    x_dot, y_dot = _position_rows(vx, vy, psi, d_vx, d_vy, d_psi)
-    vy_dot = (d_f_cos_f + d_r_cos_r) / car.m - d_r * vx[:, None] - r[:, None] * d_vx
-    r_dot = (car.lf * d_f_cos_f - car.lr * d_r_cos_r) / car.jz
-    rates = np.stack([vx_dot, d_r, x_dot, y_dot, vy_dot, r_dot], axis=1)
+    rows = _body_rate_rows(q, z, car=car, nz=nz)
+    d_delta_f, d_delta_r, width = q["d_delta_f"], q["d_delta_r"], q["d_vx"].shape[1]
+    rates = np.stack([rows["vx"], q["d_r"], rows["x"], rows["y"], rows["vy"], rows["r"]], axis=1)
     physical = np.eye(6, width) + ts_s * rates       # z(k+1) = z + Ts f: I in the first six columns
     a_servo = q["a_servo"]
     servo_rows = [a_servo * d_delta_f + (1.0 - a_servo) * q["d_cmd_f"]]

@@ -44,8 +44,8 @@ from rcvsim.review.car_geometry import (
     poses_from_mujoco,
     poses_from_state,
 )
+from rcvsim.review.partial_file import PartialFile
 from rcvsim.util.errors import InputError
-from rcvsim.util.files import publish
 
 APPLICATION_ID = "rcvsim"
 TIMELINE = "sim_time"
@@ -159,10 +159,10 @@ class RerunRecorder:
         self._rec = rr.RecordingStream(APPLICATION_ID, make_default=False, make_thread_default=False)
         blueprint = self._blueprint()
         sinks = []
-        self._partial: FilePath | None = None
+        self._output = PartialFile(path=self._path, partial=None)
         if self._path is not None:
-            self._partial = self._path.with_name(f".{self._path.name}.partial")
-            sinks.append(rr.FileSink(str(self._partial)))
+            self._output.partial = self._path.with_name(f".{self._path.name}.partial")
+            sinks.append(rr.FileSink(str(self._output.partial)))
         if connect is not None:
             try:
                 sinks.append(rr.GrpcSink(connect))
@@ -173,7 +173,6 @@ class RerunRecorder:
         self._trail: list[np.ndarray] = []
         self._spin_rad = 0.0
         self._last_t = 0.0
-        self._finished = False
         self._log_static(scenario_text)
 
     @property
@@ -216,9 +215,7 @@ class RerunRecorder:
 
     def finish(self, trace: Trace, metrics: dict) -> FilePath | None:
         """Send every time series and the metrics, close the sinks, move the .rrd in place."""
-        if self._finished:
-            raise RecordingError("finish: already called")
-        self._finished = True
+        self._output.end_finish(error=RecordingError)
         rec = self._rec
         if self._trail:
             rec.set_time(TIMELINE, duration=self._last_t)
@@ -251,18 +248,14 @@ class RerunRecorder:
             self.warnings.append(f"rerun: viewer at {self._connect} did not receive the whole recording "
                                  f"within {FLUSH_TIMEOUT_S:g} s ({exc})")
         rec.disconnect()
-        if self._partial is not None and self._path is not None:
-            publish(self._partial, self._path)
-        return self._path
+        return self._output.publish()
 
     def abort(self) -> None:
         """Stop recording and remove the partial file (the run failed before `finish`)."""
-        if self._finished:
+        if not self._output.end_abort():
             return
-        self._finished = True
         self._rec.disconnect()
-        if self._partial is not None and self._partial.exists():
-            self._partial.unlink()
+        self._output.discard()
 
     # ---- helpers ---------------------------------------------------------------------------
 

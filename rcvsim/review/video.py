@@ -26,8 +26,8 @@ import numpy as np
 
 from mpc.params import VehicleParams
 from rcvsim.review.car_geometry import chassis_pose_on_surface
+from rcvsim.review.partial_file import PartialFile
 from rcvsim.util.errors import InputError
-from rcvsim.util.files import publish
 
 DEFAULT_WIDTH_PX = 640
 DEFAULT_HEIGHT_PX = 480
@@ -218,7 +218,7 @@ class VideoRecorder:
             raise VideoError(f"{path_name}: must end in .mp4, got {str(self._path)!r}")
         if not self._path.parent.is_dir():
             raise VideoError(f"{path_name}: directory {str(self._path.parent)!r} does not exist")
-        self._partial = self._path.with_name(f".{self._path.name}.partial.mp4")
+        self._output = PartialFile(path=self._path, partial=self._path.with_name(f".{self._path.name}.partial.mp4"))
         self._fps = float(fps)
         self._ts = float(ts_s)
         self._params = params
@@ -227,7 +227,6 @@ class VideoRecorder:
         self._spin_rad = 0.0
         self._last_t = 0.0
         self._writer = None
-        self._finished = False
         # Fail early (before a long run) when there is no OpenGL platform.
         self._frames = FrameRenderer(road=road, params=params, width_px=self._width, height_px=self._height,
                                      top_view=top_view)
@@ -258,22 +257,18 @@ class VideoRecorder:
 
     def finish(self) -> FilePath | None:
         """Close the MP4 and move it in place; returns its path (None if no frame was rendered)."""
-        if self._finished:
-            raise VideoError("finish: already called")
-        self._finished = True
+        self._output.end_finish(error=VideoError)
         self._frames.close()
         if self._writer is None:
             return None
         self._writer.close()
         self._writer = None
-        publish(self._partial, self._path)
-        return self._path
+        return self._output.publish()
 
     def abort(self) -> None:
         """Stop and remove the partial file (the run failed before `finish`)."""
-        if self._finished:
+        if not self._output.end_abort():
             return
-        self._finished = True
         self._frames.close()
         if self._writer is not None:
             try:
@@ -281,15 +276,14 @@ class VideoRecorder:
             except Exception:  # noqa: BLE001 - a broken ffmpeg pipe must not hide the original failure
                 pass
             self._writer = None
-        if self._partial.exists():
-            self._partial.unlink()
+        self._output.discard()
 
     def _write(self, frame: np.ndarray) -> None:
         if self._writer is None:
             import imageio_ffmpeg
 
             self._writer = imageio_ffmpeg.write_frames(
-                str(self._partial), (self._width, self._height), fps=self._fps, codec="libx264",
+                str(self._output.partial), (self._width, self._height), fps=self._fps, codec="libx264",
                 pix_fmt_in="rgb24", pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error")
             self._writer.send(None)
         self._writer.send(np.ascontiguousarray(frame).tobytes())
