@@ -23,13 +23,12 @@ axes, averaged over both ends of the step (specific_force_mps2). The up axis is 
 lies in the road (the bicycle), the road's from grade and bank (road_up_body). Its biases start
 at the turn-on draw and walk: each step after the first adds N(0, walk^2 dt) to each.
 
-Errors: Gaussian with the channel's sigma, the GNSS position also uniform within +-rtk_m, the
-IMU's turn-on biases drawn once at the start. Draw order is fixed: the biases, then per step the
-gyro, the accelerometer (2), the wheels (4), and at an epoch position (2), RTK (2), heading,
-velocity (2), so a seed gives the same run every time; the `real` IMU draws its three bias steps
-first in each step after the first (the ideal IMU draws nothing more, so its runs stay as they were). With
-noise.enabled false nothing is
-drawn and every channel is exact.
+Errors: Gaussian with the channel's sigma, the GNSS position also uniform within +-rtk_m, the IMU's
+turn-on biases drawn once at the start. Draw order is fixed: the biases, then per step the gyro, the
+accelerometer (2), the wheels (4), and at an epoch position (2), RTK (2), heading, velocity (2), so
+a seed gives the same run every time; the `real` IMU draws its three bias steps first in each step
+after the first (the ideal IMU draws nothing more, so its runs stay as they were). With
+noise.enabled false nothing is drawn and every channel is exact.
 """
 
 from __future__ import annotations

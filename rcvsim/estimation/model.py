@@ -1,14 +1,13 @@
 """The filter's vehicle model: planar kinematics with side slip, driven by the IMU.
 
-State s (10,): x, y [m], psi [rad] (world pose of the CoG), vx, vy [m/s] (body frame; vy free,
-the side slip a no-slip kinematic bicycle would force to lr r), r [rad/s], the IMU biases
-b_r [rad/s], b_ax, b_ay [m/s^2], and k_w, the wheels' common longitudinal slip (a driven tyre
-turns faster than it rolls: ~0.5-1 % under 2 m/s^2 on the MuJoCo car's tyres), a random walk. No tyre model: the
-accelerometer drives the velocities
-(v̇x = ax - b_ax + r vy, v̇y = ay - b_ay - r vx, the planar rigid-body kinematics), the yaw rate is a
-random walk that the gyro and the heading observe. One step of dt: the velocities by Euler,
-the pose at the interval's midpoint (heading psi + r dt/2, velocity half-way), which keeps the
-position's discretisation error at O(dt^3) per step.
+State s (10,): x, y [m], psi [rad] (world pose of the CoG), vx, vy [m/s] (body frame; vy free, the
+side slip a no-slip kinematic bicycle would force to lr r), r [rad/s], the IMU biases b_r [rad/s],
+b_ax, b_ay [m/s^2], and k_w, the wheels' common longitudinal slip (a driven tyre turns faster than
+it rolls: ~0.5-1 % under 2 m/s^2 on the MuJoCo car's tyres), a random walk. No tyre model: the
+accelerometer drives the velocities (v̇x = ax - b_ax + r vy, v̇y = ay - b_ay - r vx, the planar
+rigid-body kinematics), the yaw rate is a random walk that the gyro and the heading observe. One
+step of dt: the velocities by Euler, the pose at the interval's midpoint (heading psi + r dt/2,
+velocity half-way), which keeps the position's discretisation error at O(dt^3) per step.
 
 Measurements (each h(s) with its Jacobian H (m, 10)): GNSS position (x, y) at the CoG, GNSS
 heading psi, GNSS velocity in the world frame, the gyro r + b_r, and each wheel's speed

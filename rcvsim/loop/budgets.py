@@ -1,10 +1,9 @@
 """Budgets a run must fit before anything that scales with the input is allocated.
 
-Each check compares an estimate computed from the validated scenario with a stated limit and
-raises a one-line ScenarioError that says what to change (docs/opendrive_roads.md, "Input rules and budgets"). The
-path's own
-budget (points, clothoid quadrature) is checked where the path is built (rcvsim.paths.path), the
-condensed QP's memory where the controller is built (mpc.condensed).
+Each check compares an estimate computed from the validated scenario with a stated limit and raises
+a one-line ScenarioError that says what to change (docs/opendrive_roads.md, "Input rules and
+budgets"). The path's own budget (points, clothoid quadrature) is checked where the path is built
+(rcvsim.paths.path), the condensed QP's memory where the controller is built (mpc.condensed).
 """
 
 from __future__ import annotations

@@ -27,10 +27,10 @@ _SPACING_MAX_M = 10.0
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _QUAD_SUB_LEN_MAX_M = 0.25
 _QUAD_SUB_TURN_MAX_RAD = 0.05
-# Budgets, checked before anything is allocated (docs/opendrive_roads.md, "Input rules and budgets"). A path point
-# costs ~100
-# bytes across the path, its k-d tree and the road built on it: 5e6 points (50 km at 1 cm) is
-# ~0.5 GB. Clothoid quadrature nodes are 8-byte floats in a few arrays of that many.
+# Budgets, checked before anything is allocated (docs/opendrive_roads.md, "Input rules and
+# budgets"). A path point costs ~100 bytes across the path, its k-d tree and the road built on it:
+# 5e6 points (50 km at 1 cm) is ~0.5 GB. Clothoid quadrature nodes are 8-byte floats in a few arrays
+# of that many.
 PATH_POINTS_MAX = 5_000_000
 QUAD_NODES_MAX = 20_000_000
 

@@ -15,9 +15,9 @@ BICYCLE_OPTIONS = ("step_s", "switch_speed_mps", "steer_offset_rad")
 # A front wheel misaligned by more than this is a broken car, not an offset to estimate.
 STEER_OFFSET_MAX_RAD = 0.05
 MUJOCO_OPTIONS = ("timestep_s", "friction", "visual_road")
-# A physics step below 0.1 ms buys no accuracy for a car and multiplies the work: 1e-9 s would
-# be 3e7 sub-steps per control period (docs/opendrive_roads.md, "Input rules and budgets"). The upper bound is the
-# plant's own.
+# A physics step below 0.1 ms buys no accuracy for a car and multiplies the work: 1e-9 s would be
+# 3e7 sub-steps per control period (docs/opendrive_roads.md, "Input rules and budgets"). The upper
+# bound is the plant's own.
 PHYSICS_STEP_MIN_S = 1e-4
 
 

@@ -1,10 +1,9 @@
-"""A sweep's summary: per group (the spec's group_by axes), the number of runs, the share that
-left the lane (metrics.json `left_lane`) and the share of each status (completed, off_road,
-diverged, timeout, interrupted, controller_failed, and error for a row that could not run),
-and mean, std (sample, n - 1), min and max of each listed metric over the runs that produced it; as summary.csv and
-summary.md. Figures (matplotlib, Agg): a metric's mean ± std
-against one axis with one line per controller, and a metric's mean as a heat map over two axes
-with one panel per controller.
+"""A sweep's summary: per group (the spec's group_by axes), the number of runs, the share that left
+the lane (metrics.json `left_lane`) and the share of each status (completed, off_road, diverged,
+timeout, interrupted, controller_failed, and error for a row that could not run), and mean, std
+(sample, n - 1), min and max of each listed metric over the runs that produced it; as summary.csv
+and summary.md. Figures (matplotlib, Agg): a metric's mean ± std against one axis with one line per
+controller, and a metric's mean as a heat map over two axes with one panel per controller.
 """
 
 from __future__ import annotations
