@@ -339,11 +339,50 @@ def _yaml_kind(data: Any) -> str:
 
 
 def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> Scenario:
+    """The Scenario of one scenario mapping (after --set), read section by section in the order
+    the checks run: the first error a bad file has is the first one reported."""
     top = Fields(data, "", accepted=_TOP_KEYS)
     name = top.string("name", source.stem)
     description = top.string("description", "")
     path = _parse_path(top.section("path", accepted=("spacing_m", "start", "uturn", "segments", "csv", "opendrive")),
                        source)
+    surface = _parse_surface(top, path)
+    road = _parse_road(top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={}))
+    speed = top.number("speed_mps", positive=True)
+    seed = top.integer("seed", 0, minimum=0)
+    noise = _parse_noise(top.raw("noise", {}))
+    duration = top.number("duration_s", 120.0, positive=True)
+    equations = top.string("equations", "corrected", choices=("corrected", "printed"))
+    # Its keys are checked here; its offsets, which need the road, with the scenario's last fields.
+    start = top.section("start", accepted=("lateral_offset_m", "heading_offset_rad"), default={})
+    mpc_f = top.section("mpc", accepted=_MPC_KEYS, default={})
+    common, vehicle_model = _parse_mpc(mpc_f, noise, source, overrides=overrides)
+    controllers, default_tuned, default_controller = _parse_controllers(top.raw("controllers", None), common=common,
+                                                                        mpc_f=mpc_f, equations=equations)
+    baselines = _parse_baselines(top.section("baselines", accepted=_BASELINE_KEYS, default={}), common=common)
+    default_plant, plant_options = _parse_plant(top.section("plant", accepted=("default", *PLANT_NAMES), default={}))
+    speed_profile = _parse_speed_profile(top.section("speed_profile", accepted=_SPEED_PROFILE_KEYS, default={}))
+    estimator = _parse_estimator(top.raw("estimator", Scenario.estimator), noise)
+    scenario = Scenario(
+        name=name, description=description, source=source, path=path, surface=dict(surface),
+        road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
+        duration_stated=top.has("duration_s"),
+        equations=equations,
+        start_lateral_offset_m=_start_offset(start, road),
+        start_heading_offset_rad=start.number("heading_offset_rad", 0.0),
+        default_controller=default_controller, default_plant=default_plant,
+        controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
+        speed_profile=speed_profile, default_tuned=default_tuned,
+        estimator=estimator, overrides=overrides, vehicle_model=vehicle_model,
+        controller_deadline=parse_deadline(top.section("controller_deadline", accepted=DEADLINE_KEYS, default={}),
+                                           ts_s=common["ts_s"]))
+    # What the vehicle can do and the other stated ranges (docs/bounds.md).
+    check_scenario_bounds(scenario)
+    return scenario
+
+
+def _parse_surface(top: Fields, path: PathSpec) -> Mapping[str, Any]:
+    """The `surface:` mapping as given (its type checked; the surface builder reads the rest)."""
     # An OpenDRIVE road brings its own surface (elevation and superelevation); `surface:` overrides it.
     surface = top.raw("surface", {"type": "opendrive" if path.kind == "opendrive" else "flat"})
     if not isinstance(surface, Mapping) or surface.get("type") not in SURFACE_TYPES:
@@ -353,20 +392,45 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         if path.kind != "opendrive":
             raise ScenarioError("surface.type: opendrive needs path.opendrive (the surface comes from the file)")
         Fields(surface, "surface", accepted=("type",))
-    road_f = top.section("road", accepted=("width_m", "shoulder_m", "friction"), default={})
+    return surface
+
+
+def _parse_road(road_f: Fields) -> RoadSpec:
     # Every default below is its dataclass's own (RoadSpec.width_m is the field's default), so
     # each is stated once, where the field is.
-    road = RoadSpec(width_m=road_f.number("width_m", RoadSpec.width_m, positive=True),
+    return RoadSpec(width_m=road_f.number("width_m", RoadSpec.width_m, positive=True),
                     shoulder_m=road_f.number("shoulder_m", RoadSpec.shoulder_m, minimum=0.0),
                     friction=road_f.number("friction", RoadSpec.friction, positive=True))
-    speed = top.number("speed_mps", positive=True)
-    seed = top.integer("seed", 0, minimum=0)
-    noise = _parse_noise(top.raw("noise", {}))
-    duration = top.number("duration_s", 120.0, positive=True)
-    equations = top.string("equations", "corrected", choices=("corrected", "printed"))
-    start = top.section("start", accepted=("lateral_offset_m", "heading_offset_rad"), default={})
-    mpc_f = top.section("mpc", accepted=_MPC_KEYS, default={})
-    common = {
+
+
+def _parse_mpc(mpc_f: Fields, noise: NoiseSpec, source: FilePath, *,
+               overrides: tuple[str, ...]) -> tuple[dict[str, Any], Any]:
+    """(the `mpc:` settings every MPC shares, as MpcConfig keyword arguments; mpc.model's
+    vehicle model or None)."""
+    common = _mpc_choices(mpc_f)
+    common["compensated_delay_s"] = _compensated_delay_s(common["delay_compensation"], noise,
+                                                         where=mpc_f.at("delay_compensation"))
+    vehicle_model = _vehicle_model(mpc_f, source, overrides=overrides)
+    if vehicle_model is not None and common["delay_compensation"] != "none":
+        # The identified dead time is the car's: the MPC predicts through it too (model_file's docstring).
+        common["compensated_delay_s"] += vehicle_model.dead_time_front_s
+    # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
+    common["hc"] = mpc_f.integer("hc", min(MpcConfig.hc, common["hp"]), minimum=1)
+    if common["hc"] > common["hp"]:
+        raise ScenarioError(f"mpc.hc: must satisfy 1 <= hc <= hp ({common['hp']}), got {common['hc']}")
+    # Failed QP steps in a row before the MPC brakes to a stop; default hc (its plan runs out).
+    common["failure_streak_max"] = (mpc_f.integer("failure_streak_max", minimum=1)
+                                    if mpc_f.has("failure_streak_max") else None)
+    common.update(_mpc_toolbox(mpc_f, ts_s=common["ts_s"]))
+    if (common["failure_streak_max"] or 0) > common["hp"]:
+        raise ScenarioError(f"mpc.failure_streak_max: must satisfy 1 <= failure_streak_max <= hp "
+                            f"({common['hp']}), got {common['failure_streak_max']}")
+    return common, vehicle_model
+
+
+def _mpc_choices(mpc_f: Fields) -> dict[str, Any]:
+    """The `mpc:` numbers and choices read as they are, each with MpcConfig's default."""
+    return {
         "ts_s": mpc_f.number("ts_s", MpcConfig.ts_s, positive=True),
         "hp": mpc_f.integer("hp", MpcConfig.hp, minimum=1),
         "ax_max_mps2": mpc_f.number("ax_max_mps2", MpcConfig.ax_max_mps2, positive=True),
@@ -387,25 +451,17 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         # "none" everywhere by default: the thesis's scenarios must not move (README).
         "actuator_model": mpc_f.string("actuator_model", MpcConfig.actuator_model, choices=ACTUATOR_MODELS),
     }
-    common["compensated_delay_s"] = _compensated_delay_s(common["delay_compensation"], noise,
-                                                         where=mpc_f.at("delay_compensation"))
-    vehicle_model = _vehicle_model(mpc_f, source, overrides=overrides)
-    if vehicle_model is not None and common["delay_compensation"] != "none":
-        # The identified dead time is the car's: the MPC predicts through it too (model_file's docstring).
-        common["compensated_delay_s"] += vehicle_model.dead_time_front_s
-    # The thesis's Hc is 19 with Hp 24; a shorter Hp alone (e.g. --set mpc.hp=10) takes Hc = Hp.
-    common["hc"] = mpc_f.integer("hc", min(MpcConfig.hc, common["hp"]), minimum=1)
-    if common["hc"] > common["hp"]:
-        raise ScenarioError(f"mpc.hc: must satisfy 1 <= hc <= hp ({common['hp']}), got {common['hc']}")
-    # Failed QP steps in a row before the MPC brakes to a stop; default hc (its plan runs out).
-    common["failure_streak_max"] = (mpc_f.integer("failure_streak_max", minimum=1)
-                                    if mpc_f.has("failure_streak_max") else None)
-    # The production toolbox (docs/production_toolbox.md): each off unless given.
+
+
+def _mpc_toolbox(mpc_f: Fields, *, ts_s: float) -> dict[str, Any]:
+    """The production toolbox (docs/production_toolbox.md) and the steering-rate tables of `mpc:`,
+    each None (off) unless given; ts_s [s] the control period the command filter must respect."""
+    toolbox: dict[str, Any] = {}
     for key in ("command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_offset_time_constant_s"):
-        common[key] = mpc_f.number(key, positive=True) if mpc_f.has(key) else None
-    if common["command_filter_hz"] is not None and common["command_filter_hz"] * common["ts_s"] > 0.5:
+        toolbox[key] = mpc_f.number(key, positive=True) if mpc_f.has(key) else None
+    if toolbox["command_filter_hz"] is not None and toolbox["command_filter_hz"] * ts_s > 0.5:
         raise ScenarioError(f"mpc.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
-                            f"{0.5 / common['ts_s']:g} Hz, got {common['command_filter_hz']:g}")
+                            f"{0.5 / ts_s:g} Hz, got {toolbox['command_filter_hz']:g}")
     for key, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
         table = mpc_f.raw(key, None)
         if table is not None:
@@ -414,11 +470,14 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
             except ConfigError as exc:
                 raise ScenarioError(str(exc)) from None
             table = tuple((float(x), float(rate)) for x, rate in table)
-        common[key] = table
-    if (common["failure_streak_max"] or 0) > common["hp"]:
-        raise ScenarioError(f"mpc.failure_streak_max: must satisfy 1 <= failure_streak_max <= hp "
-                            f"({common['hp']}), got {common['failure_streak_max']}")
-    scenario_tunings = top.raw("controllers", None)
+        toolbox[key] = table
+    return toolbox
+
+
+def _parse_controllers(scenario_tunings: Any, *, common: Mapping[str, Any], mpc_f: Fields,
+                       equations: str) -> tuple[dict[str, MpcConfig], frozenset[str], str]:
+    """(name -> MpcConfig of every MPC, the scenario's tunings first and DEFAULT_TUNING_FILE's for
+    the others; the names tuned by default; the default controller) from `controllers:`."""
     if scenario_tunings is not None and (not isinstance(scenario_tunings, Mapping) or not scenario_tunings):
         raise ScenarioError(f"controllers: expected a mapping from controller names "
                             f"({', '.join(CONTROLLER_NAMES)}) to tunings")
@@ -427,26 +486,34 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         if ctrl_name not in CONTROLLER_NAMES:
             raise ScenarioError(f"controllers.{ctrl_name}: unknown controller; accepted: {', '.join(CONTROLLER_NAMES)}")
     defaults = default_tunings()
+    mpc_stated = frozenset(k for k in _MPC_KEYS if mpc_f.has(k))
     controllers = {}
     for ctrl_name in (*scenario_tunings, *(n for n in CONTROLLER_NAMES if n not in scenario_tunings)):
         from_scenario = ctrl_name in scenario_tunings
         tuning = scenario_tunings[ctrl_name] if from_scenario else defaults[ctrl_name]
         where = f"controllers.{ctrl_name}" if from_scenario else f"{DEFAULT_TUNING_FILE.name}: {ctrl_name}"
         controllers[ctrl_name] = _parse_tuning(ctrl_name, tuning, where=where, common=common,
-                                                  equations=equations, default_tuning=not from_scenario,
-                                                  mpc_stated=frozenset(k for k in _MPC_KEYS if mpc_f.has(k)))
+                                               equations=equations, default_tuning=not from_scenario,
+                                               mpc_stated=mpc_stated)
     default_tuned = frozenset(n for n in CONTROLLER_NAMES if n not in scenario_tunings)
-    b = top.section("baselines", accepted=_BASELINE_KEYS, default={})
+    return controllers, default_tuned, next(iter(scenario_tunings), DEFAULT_CONTROLLER)
+
+
+def _parse_baselines(b: Fields, *, common: Mapping[str, Any]) -> BaselineConfig:
+    """Pure pursuit's and Stanley's tuning (`baselines:`) with the MPCs' period and limits (common)."""
     baseline_defaults = BaselineConfig()
     try:
-        baselines = BaselineConfig(
+        return BaselineConfig(
             ts_s=common["ts_s"], ax_max_mps2=common["ax_max_mps2"],
             ax_rate_max_mps3=common["ax_rate_max_mps3"], steer_max_rad=common["steer_max_rad"],
             **{key: b.number(key, getattr(baseline_defaults, key), positive=True) for key in _BASELINE_KEYS},
             where="baselines")
     except ConfigError as exc:
         raise ScenarioError(str(exc)) from None
-    plant_f = top.section("plant", accepted=("default", "bicycle", "mujoco"), default={})
+
+
+def _parse_plant(plant_f: Fields) -> tuple[str, dict[str, dict[str, Any]]]:
+    """(the default plant; plant name -> its options as given, which the plant checks)."""
     default_plant = plant_f.string("default", "mujoco", choices=PLANT_NAMES)
     plant_options = {}
     for plant_name in PLANT_NAMES:
@@ -454,28 +521,15 @@ def _parse(data: dict, source: FilePath, *, overrides: tuple[str, ...] = ()) -> 
         if not isinstance(options, Mapping):
             raise ScenarioError(f"plant.{plant_name}: expected a mapping of plant options")
         plant_options[plant_name] = dict(options)
-    default_controller = next(iter(scenario_tunings), DEFAULT_CONTROLLER)
-    speed_profile = _parse_speed_profile(top.section("speed_profile", accepted=_SPEED_PROFILE_KEYS, default={}))
-    estimator = parse_estimator(top.raw("estimator", Scenario.estimator))
+    return default_plant, plant_options
+
+
+def _parse_estimator(raw: Any, noise: NoiseSpec) -> str:
+    estimator = parse_estimator(raw)
     if estimator != "none" and any(v > 0.0 for v in noise.latency_s.values()):
         raise ScenarioError(f"noise.latency_s: not used with estimator: {estimator} (its GNSS has "
                             f"noise.gnss.latency_s); leave it 0")
-    scenario = Scenario(
-        name=name, description=description, source=source, path=path, surface=dict(surface),
-        road=road, speed_mps=speed, seed=seed, noise=noise, duration_s=duration,
-        duration_stated=top.has("duration_s"),
-        equations=equations,
-        start_lateral_offset_m=_start_offset(start, road),
-        start_heading_offset_rad=start.number("heading_offset_rad", 0.0),
-        default_controller=default_controller, default_plant=default_plant,
-        controllers=controllers, baselines=baselines, plant_options=plant_options, raw=data,
-        speed_profile=speed_profile, default_tuned=default_tuned,
-        estimator=estimator, overrides=overrides, vehicle_model=vehicle_model,
-        controller_deadline=parse_deadline(top.section("controller_deadline", accepted=DEADLINE_KEYS, default={}),
-                                           ts_s=common["ts_s"]))
-    # What the vehicle can do and the other stated ranges (docs/bounds.md).
-    check_scenario_bounds(scenario)
-    return scenario
+    return estimator
 
 
 def _vehicle_model(mpc_f: Fields, source: FilePath, *, overrides: tuple[str, ...]):
