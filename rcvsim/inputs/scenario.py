@@ -552,43 +552,8 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
     mpc.rear_steer_reference wins over a tuning's, a stated mpc.actuator_model over a default
     tuning's (default_tuning: it comes from assets/rcv/tuning.yaml)."""
     t = Fields(tuning, where, accepted=_TUNING_KEYS)
-    settings = dict(common)
-    if t.has("hp"):
-        settings["hp"] = t.integer("hp", minimum=1)
-        settings["hc"] = min(settings["hc"], settings["hp"])
-    if t.has("hc"):
-        settings["hc"] = t.integer("hc", minimum=1)
-    if t.has("ts_s"):
-        settings["ts_s"] = t.number("ts_s", positive=True)
-    if t.has("ax_rate_max_mps3"):
-        settings["ax_rate_max_mps3"] = t.number("ax_rate_max_mps3", positive=True)
-    if t.has("kinematic_point"):
-        if not name.startswith("kinematic"):
-            raise ScenarioError(f"{t.at('kinematic_point')}: only used by the kinematic MPCs")
-        settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
-    if t.has("actuator_model"):
-        model = t.string("actuator_model", choices=ACTUATOR_MODELS)
-        # A default tuning's lag model yields to a stated mpc.actuator_model (it combines with
-        # delay compensation); a scenario's own tuning says what it means.
-        if not (default_tuning and "actuator_model" in mpc_stated):
-            settings["actuator_model"] = model
-    if t.has("rear_steer_reference"):
-        if not name.endswith("4ws"):
-            raise ScenarioError(f"{t.at('rear_steer_reference')}: only used by the 4WS MPCs")
-        choice = t.string("rear_steer_reference", choices=("zero", "counter_phase"))
-        # A scenario's (or --set's) mpc.rear_steer_reference wins over a tuning's.
-        if "rear_steer_reference" not in mpc_stated:
-            settings["rear_steer_reference"] = choice
-    if t.has("rear_counter_phase_fade_mps"):
-        if not name.endswith("4ws"):
-            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: only used by the 4WS MPCs")
-        fade = t.numbers("rear_counter_phase_fade_mps")
-        if len(fade) != 2 or not 0.0 <= fade[0] < fade[1]:
-            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: expected two speeds [full, none] "
-                                f"in m/s with 0 <= full < none, got {list(fade)}")
-        # Only where the reference is counter-phase (a stated mpc.rear_steer_reference: zero wins).
-        if settings.get("rear_steer_reference") == "counter_phase":
-            settings["rear_counter_phase_fade_mps"] = fade
+    settings = _tuning_settings(name, t, common=common, mpc_stated=mpc_stated, default_tuning=default_tuning)
+    settings.update(_tuning_rear_steer(name, t, reference=settings["rear_steer_reference"], mpc_stated=mpc_stated))
     if t.has("schedule"):
         try:
             settings["schedule"] = schedule_from_mapping(t.raw("schedule"), where=t.at("schedule"))
@@ -610,6 +575,57 @@ def _parse_tuning(name: str, tuning: Any, *, where: str, common: Mapping[str, An
         raise ScenarioError(str(exc)) from None
     _check_weight_count(name, config, where=where)
     return config
+
+
+def _tuning_settings(name: str, t: Fields, *, common: Mapping[str, Any], mpc_stated: frozenset[str],
+                     default_tuning: bool) -> dict[str, Any]:
+    """The `mpc:` settings (common) with what one tuning `t` states of the horizons, period,
+    ax rate, kinematic point and actuator model put in (see _parse_tuning)."""
+    settings = dict(common)
+    if t.has("hp"):
+        settings["hp"] = t.integer("hp", minimum=1)
+        settings["hc"] = min(settings["hc"], settings["hp"])
+    if t.has("hc"):
+        settings["hc"] = t.integer("hc", minimum=1)
+    if t.has("ts_s"):
+        settings["ts_s"] = t.number("ts_s", positive=True)
+    if t.has("ax_rate_max_mps3"):
+        settings["ax_rate_max_mps3"] = t.number("ax_rate_max_mps3", positive=True)
+    if t.has("kinematic_point"):
+        if not name.startswith("kinematic"):
+            raise ScenarioError(f"{t.at('kinematic_point')}: only used by the kinematic MPCs")
+        settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
+    if t.has("actuator_model"):
+        model = t.string("actuator_model", choices=ACTUATOR_MODELS)
+        # A default tuning's lag model yields to a stated mpc.actuator_model (it combines with
+        # delay compensation); a scenario's own tuning says what it means.
+        if not (default_tuning and "actuator_model" in mpc_stated):
+            settings["actuator_model"] = model
+    return settings
+
+
+def _tuning_rear_steer(name: str, t: Fields, *, reference: str, mpc_stated: frozenset[str]) -> dict[str, Any]:
+    """The rear-steer settings one 4WS tuning `t` states and that apply (rear_steer_reference,
+    rear_counter_phase_fade_mps); reference: the rear-steer reference before it."""
+    rear: dict[str, Any] = {}
+    if t.has("rear_steer_reference"):
+        if not name.endswith("4ws"):
+            raise ScenarioError(f"{t.at('rear_steer_reference')}: only used by the 4WS MPCs")
+        choice = t.string("rear_steer_reference", choices=("zero", "counter_phase"))
+        # A scenario's (or --set's) mpc.rear_steer_reference wins over a tuning's.
+        if "rear_steer_reference" not in mpc_stated:
+            rear["rear_steer_reference"] = choice
+    if t.has("rear_counter_phase_fade_mps"):
+        if not name.endswith("4ws"):
+            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: only used by the 4WS MPCs")
+        fade = t.numbers("rear_counter_phase_fade_mps")
+        if len(fade) != 2 or not 0.0 <= fade[0] < fade[1]:
+            raise ScenarioError(f"{t.at('rear_counter_phase_fade_mps')}: expected two speeds [full, none] "
+                                f"in m/s with 0 <= full < none, got {list(fade)}")
+        # Only where the reference is counter-phase (a stated mpc.rear_steer_reference: zero wins).
+        if rear.get("rear_steer_reference", reference) == "counter_phase":
+            rear["rear_counter_phase_fade_mps"] = fade
+    return rear
 
 
 def default_tunings() -> dict[str, Mapping[str, Any]]:
@@ -656,32 +672,44 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
     if kind == "opendrive":
         return _parse_opendrive(f, source, common)
     if kind == "uturn":
-        u = f.section("uturn", accepted=("steer_fraction", "lead_in_m", "lead_out_m", "transition_m", "turn"))
-        uturn = {"steer_fraction": u.number("steer_fraction", positive=True, maximum=1.0),
-                 "lead_in_m": u.number("lead_in_m", positive=True),
-                 "lead_out_m": u.number("lead_out_m", positive=True),
-                 "transition_m": u.number("transition_m", 0.0, minimum=0.0),
-                 "turn": u.string("turn", "left", choices=("left", "right"))}
-        return PathSpec(kind=kind, uturn=uturn, **common)
+        return PathSpec(kind=kind, uturn=_parse_uturn(f), **common)
     if kind == "segments":
-        raw = f.raw("segments")
-        if not isinstance(raw, list) or not raw:
-            raise ScenarioError("path.segments: expected a non-empty list of segments")
-        segments = []
-        for i, seg in enumerate(raw):
-            where = f"path.segments[{i}]"
-            if not isinstance(seg, Mapping) or seg.get("type") not in SEGMENT_TYPES:
-                kind_value = seg.get("type") if isinstance(seg, Mapping) else seg
-                raise ScenarioError(f"{where}.type: unknown {shown(kind_value)}; accepted: {', '.join(SEGMENT_TYPES)}")
-            accepted = {"straight": ("type", "length_m"), "arc": ("type", "radius_m", "angle_rad"),
-                        "clothoid": ("type", "length_m", "curvature_end_1pm")}[seg["type"]]
-            s = Fields(seg, where, accepted=accepted)
-            values = {"type": seg["type"]}
-            for key in accepted[1:]:
-                values[key] = s.number(key, positive=key in ("length_m", "radius_m"))
-            segments.append(values)
-        return PathSpec(kind=kind, segments=tuple(segments), **common)
-    c = f.section("csv", accepted=_CSV_KEYS)
+        return PathSpec(kind=kind, segments=_parse_segments(f.raw("segments")), **common)
+    return _parse_csv(f.section("csv", accepted=_CSV_KEYS), source, common)
+
+
+def _parse_uturn(f: Fields) -> dict[str, Any]:
+    """path.uturn's numbers and turn direction (f: the `path:` section)."""
+    u = f.section("uturn", accepted=("steer_fraction", "lead_in_m", "lead_out_m", "transition_m", "turn"))
+    return {"steer_fraction": u.number("steer_fraction", positive=True, maximum=1.0),
+            "lead_in_m": u.number("lead_in_m", positive=True),
+            "lead_out_m": u.number("lead_out_m", positive=True),
+            "transition_m": u.number("transition_m", 0.0, minimum=0.0),
+            "turn": u.string("turn", "left", choices=("left", "right"))}
+
+
+def _parse_segments(raw: Any) -> tuple[dict[str, Any], ...]:
+    """path.segments: each segment's type and its numbers."""
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError("path.segments: expected a non-empty list of segments")
+    segments = []
+    for i, seg in enumerate(raw):
+        where = f"path.segments[{i}]"
+        if not isinstance(seg, Mapping) or seg.get("type") not in SEGMENT_TYPES:
+            kind_value = seg.get("type") if isinstance(seg, Mapping) else seg
+            raise ScenarioError(f"{where}.type: unknown {shown(kind_value)}; accepted: {', '.join(SEGMENT_TYPES)}")
+        accepted = {"straight": ("type", "length_m"), "arc": ("type", "radius_m", "angle_rad"),
+                    "clothoid": ("type", "length_m", "curvature_end_1pm")}[seg["type"]]
+        s = Fields(seg, where, accepted=accepted)
+        values = {"type": seg["type"]}
+        for key in accepted[1:]:
+            values[key] = s.number(key, positive=key in ("length_m", "radius_m"))
+        segments.append(values)
+    return tuple(segments)
+
+
+def _parse_csv(c: Fields, source: FilePath, common: Mapping[str, Any]) -> PathSpec:
+    """A path from a recording (path.csv); common: the PathSpec fields every kind has."""
     csv_file = _data_file(c, source)
     try:
         columns = (CsvColumns.parse(c.raw("columns"), where=c.at("columns")) if c.has("columns")
@@ -701,7 +729,7 @@ def _parse_path(f: Fields, source: FilePath) -> PathSpec:
     closed_text = c.raw("closed", "auto")
     if closed_text not in ("auto", True, False):
         raise ScenarioError(f"path.csv.closed: expected auto, true or false, got {closed_text!r}")
-    return PathSpec(kind=kind, csv_file=csv_file, csv_columns=columns, csv_conditioning=conditioning,
+    return PathSpec(kind="csv", csv_file=csv_file, csv_columns=columns, csv_conditioning=conditioning,
                     csv_noise_m=_csv_noise(c),
                     csv_closed=None if closed_text == "auto" else closed_text,
                     heading_window=window, **common)
