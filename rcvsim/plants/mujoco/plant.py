@@ -113,6 +113,46 @@ def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
     return indices
 
 
+def _checked_mujoco_params(mujoco_params: MujocoParams | None, *, timestep_s: float | None) -> MujocoParams:
+    """mujoco_params (default: assets/rcv/params.yaml's) with timestep_s [s] in (0, 0.01] put in;
+    the contact time constant stays at least two sub-steps."""
+    mj = mujoco_params if mujoco_params is not None else load_mujoco_params()
+    if timestep_s is not None:
+        if isinstance(timestep_s, bool) or not isinstance(timestep_s, (int, float)) \
+                or not 0.0 < timestep_s <= 0.01:
+            raise MujocoPlantError(f"timestep_s: must be in (0, 0.01] s, got {timestep_s!r}")
+        mj = mj.replace(timestep_s=float(timestep_s),
+                        contact_timeconst_s=max(mj.contact_timeconst_s, 2.0 * float(timestep_s)))
+    return mj
+
+
+def _checked_friction(mu: Any) -> float:
+    """The peak friction mu if it is a number in (0, 2]."""
+    if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not 0.0 < mu <= 2.0:
+        raise MujocoPlantError(f"friction: must be in (0, 2], got {mu!r}")
+    return mu
+
+
+def _compile_model(road, params: VehicleParams, mj: MujocoParams, *, visual_road: bool,
+                   progress: Callable[[float], None] | None) -> mujoco.MjModel:
+    """The car and the road (rcvsim.road.Road) compiled into one MuJoCo model; progress as
+    MujocoPlant's (0.7 after the road parts, 1 after the compile)."""
+    spec = mjmodel.build_vehicle_spec(params, mj)
+    mjmodel.add_scene_extras(spec)
+    # The road keeps condim 3 so the body shell scrapes with friction after a rollover; the
+    # tyre spheres do not touch it (wheel contact is the plant's ray cast, see the module doc).
+    road_progress = None if progress is None else (lambda fraction: progress(0.7 * fraction))
+    add_road_to_spec(spec, road, condim=3, visual=visual_road, wheel_surface=True, progress=road_progress)
+    model = spec.compile()
+    if progress is not None:
+        progress(1.0)
+    for corner in mjmodel.CORNERS:
+        tyre_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, mjmodel.wheel_geom(corner))
+        model.geom_contype[tyre_geom] = 0
+        model.geom_conaffinity[tyre_geom] = 0
+    return model
+
+
 class MujocoPlant:
     """The RCV on a road in MuJoCo; implements rcvsim.plants.base.Plant.
 
@@ -147,74 +187,19 @@ class MujocoPlant:
         """
         if not isinstance(params, VehicleParams):
             raise MujocoPlantError(f"params: expected VehicleParams, got {type(params).__name__}")
-        mj = mujoco_params if mujoco_params is not None else load_mujoco_params()
-        if timestep_s is not None:
-            if isinstance(timestep_s, bool) or not isinstance(timestep_s, (int, float)) \
-                    or not 0.0 < timestep_s <= 0.01:
-                raise MujocoPlantError(f"timestep_s: must be in (0, 0.01] s, got {timestep_s!r}")
-            mj = mj.replace(timestep_s=float(timestep_s),
-                            contact_timeconst_s=max(mj.contact_timeconst_s, 2.0 * float(timestep_s)))
-        mu = road.friction if friction is None else friction
-        if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not 0.0 < mu <= 2.0:
-            raise MujocoPlantError(f"friction: must be in (0, 2], got {mu!r}")
+        mj = _checked_mujoco_params(mujoco_params, timestep_s=timestep_s)
+        mu = _checked_friction(road.friction if friction is None else friction)
         self._road = road
         self._vehicle = params
         self._mj = mj
         self._friction = float(mu)
         self._dt = mj.timestep_s
-
-        spec = mjmodel.build_vehicle_spec(params, mj)
-        mjmodel.add_scene_extras(spec)
-        # The road keeps condim 3 so the body shell scrapes with friction after a rollover; the
-        # tyre spheres do not touch it (wheel contact is the plant's ray cast, see the module doc).
-        road_progress = None if progress is None else (lambda fraction: progress(0.7 * fraction))
-        add_road_to_spec(spec, road, condim=3, visual=visual_road, wheel_surface=True, progress=road_progress)
-        self._model = spec.compile()
-        if progress is not None:
-            progress(1.0)
-        for corner in mjmodel.CORNERS:
-            tyre_geom = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_GEOM, mjmodel.wheel_geom(corner))
-            self._model.geom_contype[tyre_geom] = 0
-            self._model.geom_conaffinity[tyre_geom] = 0
+        self._model = _compile_model(road, params, mj, visual_road=visual_road, progress=progress)
         self._data = mujoco.MjData(self._model)
         self._warning_counts = self._data.warning.number   # a live view: read every sub-step
         self._init_indices()
-
-        corners = mjmodel.corner_layouts(params, mj)
-        axle_stiffness = [params.cornering_stiffness_front_npr] * 2 + [params.cornering_stiffness_rear_npr] * 2
-        self._tyre = TyreModel(
-            params=mj.tyre,
-            nominal_load_n=np.array([c.static_load_n for c in corners]),
-            cornering_stiffness_npr=0.5 * np.array(axle_stiffness),
-            wheel_radius_m=params.wheel_radius_m,
-            wheel_spin_inertia_kgm2=mj.wheel_spin_inertia_kgm2,
-            gravity_mps2=params.gravity_mps2,
-        )
-        self._slew = SteeringSlew(steer_max_rad=params.steer_max_rad,
-                                  steer_rate_max_radps=params.steer_rate_max_radps)
-        self._drag_coeff = 0.5 * params.air_density_kgpm3 * params.drag_coefficient * params.frontal_area_m2
-        self._normal_load = [0.0] * 4
-        self._in_contact = [False] * 4
-        self._no_contact_s = [0.0] * 4
-        self._wheel_wrench = [[0.0] * 6 for _ in range(4)]
-        self._rolling_torque = [0.0] * 4
-        self._ray_origin = np.zeros(3)
-        self._ray_normal = np.zeros(3)
-        self._road_groups = wheel_surface_geomgroup()
-        self._deflection_m: list[float | None] = [None] * 4   # last sub-step's, None off the road
-        self._last_normals: list[list[float]] = [[0.0, 0.0, 1.0] for _ in range(4)]
-        self._last_points: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
-        # Per-sub-step hand-over between the wheel passes of _substep (written before read).
-        self._contact_frames: list[tuple[float, ...]] = [(0.0,) * 13] * 4
-        self._tyre_force: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
-        self._warning_base = [0] * len(_WARNING_NAMES)
-        self._torque_nm = 0.0
-        self._last: PlantObservation | None = None
-        self._status = PlantStatus.OK
-        self._status_reason = ""
-        self._target_time_s = 0.0
-        self._next_road_check_s = 0.0
-        self._road_hint: int | None = None
+        self._init_wheel_models()
+        self._init_run_state()
 
     # ---- read-only views ------------------------------------------------------------------
 
@@ -285,6 +270,48 @@ class MujocoPlant:
         sensor = ident(obj.mjOBJ_SENSOR, mjmodel.ACCELEROMETER)
         self._acc_adr = int(m.sensor_adr[sensor])
 
+    def _init_wheel_models(self) -> None:
+        """The tyres, the steering slew and the drag coefficient of the vehicle and MuJoCo parameters."""
+        params, mj = self._vehicle, self._mj
+        corners = mjmodel.corner_layouts(params, mj)
+        axle_stiffness = [params.cornering_stiffness_front_npr] * 2 + [params.cornering_stiffness_rear_npr] * 2
+        self._tyre = TyreModel(
+            params=mj.tyre,
+            nominal_load_n=np.array([c.static_load_n for c in corners]),
+            cornering_stiffness_npr=0.5 * np.array(axle_stiffness),
+            wheel_radius_m=params.wheel_radius_m,
+            wheel_spin_inertia_kgm2=mj.wheel_spin_inertia_kgm2,
+            gravity_mps2=params.gravity_mps2,
+        )
+        self._slew = SteeringSlew(steer_max_rad=params.steer_max_rad,
+                                  steer_rate_max_radps=params.steer_rate_max_radps)
+        self._drag_coeff = 0.5 * params.air_density_kgpm3 * params.drag_coefficient * params.frontal_area_m2
+
+    def _init_run_state(self) -> None:
+        """The per-wheel and per-run state the sub-steps carry (reset() sets it again)."""
+        self._normal_load = [0.0] * 4
+        self._in_contact = [False] * 4
+        self._no_contact_s = [0.0] * 4
+        self._wheel_wrench = [[0.0] * 6 for _ in range(4)]
+        self._rolling_torque = [0.0] * 4
+        self._ray_origin = np.zeros(3)
+        self._ray_normal = np.zeros(3)
+        self._road_groups = wheel_surface_geomgroup()
+        self._deflection_m: list[float | None] = [None] * 4   # last sub-step's, None off the road
+        self._last_normals: list[list[float]] = [[0.0, 0.0, 1.0] for _ in range(4)]
+        self._last_points: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
+        # Per-sub-step hand-over between the wheel passes of _substep (written before read).
+        self._contact_frames: list[tuple[float, ...]] = [(0.0,) * 13] * 4
+        self._tyre_force: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
+        self._warning_base = [0] * len(_WARNING_NAMES)
+        self._torque_nm = 0.0
+        self._last: PlantObservation | None = None
+        self._status = PlantStatus.OK
+        self._status_reason = ""
+        self._target_time_s = 0.0
+        self._next_road_check_s = 0.0
+        self._road_hint: int | None = None
+
     # ---- Plant protocol -------------------------------------------------------------------
 
     def reset(self, *, initial_state: VehicleState) -> PlantObservation:
@@ -301,8 +328,24 @@ class MujocoPlant:
         for field in ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps"):
             if not math.isfinite(getattr(s, field)):
                 raise MujocoPlantError(f"initial_state.{field}: must be finite, got {getattr(s, field)!r}")
-        m, d, v = self._model, self._data, self._vehicle
-        mujoco.mj_resetData(m, d)
+        mujoco.mj_resetData(self._model, self._data)
+        normal = self._place_on_surface(s)
+        self._clear_run_state()
+        mujoco.mj_forward(self._model, self._data)
+        self._settle(normal)
+        self._start_moving(s, normal)
+        self._last = self._observe()
+        # A settle that blew up (e.g. a start pose inside road geometry) is reported, not raised.
+        self._warning_base[:] = [0] * len(_WARNING_NAMES)
+        if not self._healthy():
+            self._last = dataclasses.replace(self._last, status=self._status, status_reason=self._status_reason)
+        self._warning_base[:] = self._data.warning.number.tolist()[:len(_WARNING_NAMES)]
+        return self._last
+
+    def _place_on_surface(self, s: VehicleState) -> np.ndarray:
+        """Put the chassis on the surface's tangent plane at (s.x_m, s.y_m) facing s.yaw_rad,
+        5 mm above ride height; the surface's unit normal there (world, shape (3,))."""
+        d, v = self._data, self._vehicle
         normal = np.asarray(self._road.surface.normal(s.x_m, s.y_m), dtype=float).reshape(3)
         normal /= np.linalg.norm(normal)
         height = float(np.asarray(self._road.surface.height_m(s.x_m, s.y_m)).reshape(()))
@@ -318,10 +361,14 @@ class MujocoPlant:
         q0 = self._root_qpos
         d.qpos[q0:q0 + 3] = origin
         d.qpos[q0 + 3:q0 + 7] = quat
+        return normal
+
+    def _clear_run_state(self) -> None:
+        """Tyres, steering, command and status as at the start of a run."""
         self._tyre.reset()
         self._slew.reset()
         self._torque_nm = 0.0
-        d.ctrl[:] = 0.0
+        self._data.ctrl[:] = 0.0
         self._normal_load[:] = [0.0] * 4
         self._deflection_m[:] = [None] * 4
         self._no_contact_s[:] = [0.0] * 4
@@ -329,9 +376,11 @@ class MujocoPlant:
         self._status_reason = ""
         self._next_road_check_s = 0.0
         self._road_hint = None
-        mujoco.mj_forward(m, d)
 
-        dof = self._root_dof
+    def _settle(self, normal: np.ndarray) -> None:
+        """settle_time_s of zero command, held in x, y and yaw: after every sub-step the velocity
+        along the surface (unit normal `normal`), the yaw rate and the wheel spin are zeroed."""
+        d, dof = self._data, self._root_dof
         for _ in range(int(round(self._mj.settle_time_s / self._dt))):
             self._substep()
             lin = d.qvel[dof:dof + 3]
@@ -339,6 +388,11 @@ class MujocoPlant:
             d.qvel[dof + 5] = 0.0  # free-joint angular velocity is in the body frame: z = yaw
             d.qvel[self._spin_dof] = 0.0
 
+    def _start_moving(self, s: VehicleState, normal: np.ndarray) -> None:
+        """The settled car moved back to (s.x_m, s.y_m) in the surface plane (unit normal
+        `normal`), given s's velocities (wheels at free rolling), time 0."""
+        m, d, v = self._model, self._data, self._vehicle
+        dof, q0 = self._root_dof, self._root_qpos
         # Restore X, Y exactly, moving in the surface plane.
         delta = np.array([s.x_m, s.y_m]) - d.qpos[q0:q0 + 2]
         d.qpos[q0:q0 + 2] += delta
@@ -356,13 +410,6 @@ class MujocoPlant:
         self._no_contact_s[:] = [0.0] * 4
         self._deflection_m[:] = [None] * 4   # the car moved: no deflection rate across the jump
         mujoco.mj_forward(m, d)
-        self._last = self._observe()
-        # A settle that blew up (e.g. a start pose inside road geometry) is reported, not raised.
-        self._warning_base[:] = [0] * len(_WARNING_NAMES)
-        if not self._healthy():
-            self._last = dataclasses.replace(self._last, status=self._status, status_reason=self._status_reason)
-        self._warning_base[:] = d.warning.number.tolist()[:len(_WARNING_NAMES)]
-        return self._last
 
     def advance(self, command: Command, *, duration_s: float) -> PlantObservation:
         """Hold command for duration_s; sub-steps run until the plant time reaches the target
