@@ -655,25 +655,8 @@ class MujocoPlant:
         # Accelerometer reads a - g in the body frame; add g back (g = (0, 0, -g) in world).
         ay = float(d.sensordata[self._acc_adr + 1]) - v.gravity_mps2 * float(rot[2, 1])
         grade_rad, bank_rad = self._road_feel(x_m=x_m, y_m=y_m, yaw_rad=yaw)
-        steer = d.qpos[self._steer_qpos]
-        applied_torque = d.actuator_force[self._motor_act]
-        applied = Command(
-            ax_mps2=float(np.sum(applied_torque)) / (v.wheel_radius_m * v.mass_kg),
-            steer_front_rad=float(0.5 * (steer[0] + steer[1])),
-            steer_rear_rad=float(0.5 * (steer[2] + steer[3])),
-        )
-        tyre = self._tyre
-        wheels = tuple(
-            WheelObservation(
-                name=corner,
-                slip_angle_rad=float(tyre.slip_angle_rad[i]),
-                slip_ratio=float(tyre.slip_ratio[i]),
-                normal_load_n=float(self._normal_load[i]),
-                in_contact=bool(self._in_contact[i]),
-                saturated=bool(tyre.saturated[i]),
-                spin_radps=float(d.qvel[self._spin_dof[i]]),
-            )
-            for i, corner in enumerate(mjmodel.CORNERS))
+        applied = self._applied_command()
+        wheels = self._wheel_observations()
         self._update_status(x_m=x_m, y_m=y_m, rot=rot)
         return PlantObservation(
             time_s=float(d.time),
@@ -690,6 +673,32 @@ class MujocoPlant:
             # Row 2 of the body-to-world rotation: the world's z axis in body axes.
             up_body=(float(rot[2, 0]), float(rot[2, 1]), float(rot[2, 2])),
         )
+
+    def _applied_command(self) -> Command:
+        """What the actuators apply now: ax from the four motor torques, each axle's mean steering angle."""
+        d, v = self._data, self._vehicle
+        steer = d.qpos[self._steer_qpos]
+        applied_torque = d.actuator_force[self._motor_act]
+        return Command(
+            ax_mps2=float(np.sum(applied_torque)) / (v.wheel_radius_m * v.mass_kg),
+            steer_front_rad=float(0.5 * (steer[0] + steer[1])),
+            steer_rear_rad=float(0.5 * (steer[2] + steer[3])),
+        )
+
+    def _wheel_observations(self) -> tuple[WheelObservation, ...]:
+        """Each wheel's slips, load, contact and spin of the last sub-step, order FL, FR, RL, RR."""
+        d, tyre = self._data, self._tyre
+        return tuple(
+            WheelObservation(
+                name=corner,
+                slip_angle_rad=float(tyre.slip_angle_rad[i]),
+                slip_ratio=float(tyre.slip_ratio[i]),
+                normal_load_n=float(self._normal_load[i]),
+                in_contact=bool(self._in_contact[i]),
+                saturated=bool(tyre.saturated[i]),
+                spin_radps=float(d.qvel[self._spin_dof[i]]),
+            )
+            for i, corner in enumerate(mjmodel.CORNERS))
 
     def _road_feel(self, *, x_m: float, y_m: float, yaw_rad: float) -> tuple[float, float]:
         """Grade and bank felt at the CoG pose.
