@@ -18,7 +18,8 @@ signed zeros and NaN.
 
 Settings: cache=True compiles a kernel once per change of its source (into __pycache__);
 error_model="numpy" makes 0/0 a NaN, as in numpy, not a ZeroDivisionError; no fastmath,
-which would let the compiler reorder or fuse (FMA) the operations.
+which would let the compiler reorder or fuse (FMA) the operations. A long kernel is split
+into named steps (`step`), which numba inlines into the kernels that call them.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ import numba
 _OPTIONS = dict(error_model="numpy", nogil=True)
 _cached = numba.njit(cache=True, **_OPTIONS)
 _uncached = numba.njit(cache=False, **_OPTIONS)
+_cached_step = numba.njit(cache=True, inline="always", **_OPTIONS)
+_uncached_step = numba.njit(cache=False, inline="always", **_OPTIONS)
 # numba's words when neither the package's __pycache__ nor the user's cache folder is writable
 # (an install owned by another user, a read-only home).
 _NO_LOCATOR = "no locator available"
@@ -39,8 +42,27 @@ _said_uncached: list[bool] = []
 def kernel(function):
     """numba.njit with the settings above; where no cache folder is writable, the kernel is
     compiled in every process instead (a few seconds at the first run's start), said once."""
+    return _compiled(function, cached=_cached, uncached=_uncached)
+
+
+def step(function):
+    """A kernel that is one named step of other kernels: numba inlines it into each kernel that
+    calls it (inline="always", in numba's own IR, before LLVM sees it). Inlining moves no
+    operation: the results are the same to the bit. Callable from Python too, like any kernel.
+
+    A step that writes into arrays it is handed is best straight-line code, the branches and
+    loops left to its caller: numba counts references to an array handed on, and its pruning
+    pass removes that counting only where no branch intervenes. Measured on the lag model's
+    Jacobian kernel (mpc.lag_kernels._fill, 24 points): its steps as plain kernels (called)
+    made it 1.3x slower, inlined but with branches inside 1.1x, inlined and straight-line
+    0.95-1.05x (as fast as written in one piece).
+    """
+    return _compiled(function, cached=_cached_step, uncached=_uncached_step)
+
+
+def _compiled(function, *, cached, uncached):
     try:
-        return _cached(function)
+        return cached(function)
     except RuntimeError as exc:
         if _NO_LOCATOR not in str(exc):
             raise
@@ -48,7 +70,7 @@ def kernel(function):
         _said_uncached.append(True)
         sys.stderr.write("note: no writable cache folder for the compiled MPC kernels (set NUMBA_CACHE_DIR to "
                          "one); they are compiled anew in each process\n")
-    return _uncached(function)
+    return uncached(function)
 
 
-__all__ = ["kernel"]
+__all__ = ["kernel", "step"]

@@ -8,9 +8,11 @@ the expression of the numpy code it replaced, operation for operation (see mpc.c
 
 from __future__ import annotations
 
+import collections
+
 import numpy as np
 
-from mpc.compiled import kernel
+from mpc.compiled import kernel, step
 from mpc.dynamic_kernels import flat_points, position_rows
 
 # Below this step-over-time-constant x the mean factor (1 - e^-x) / x loses its digits to
@@ -74,6 +76,105 @@ def _prepare(z, lf, lr, i_df, four_wheel_steering, ts_s, sigma, work):
         work[6, k] = -(ts_s * abs(vx) / sigma)
 
 
+# One axle at one linearisation point (a namedtuple: numba passes it as a struct). w: the slip
+# direction's numerator vy + lever r; inv_n: 1 / (vx^2 + w^2); kin: the kinematic slip (slip
+# direction minus the mean steering angle over the step); force: the tyre force at the mean
+# slip; rate_vx, rate_vy, rate_r: d(vx, vy, r)' / d mean slip; i_slip, i_steer, i_cmd: the
+# columns of its slip state, servo angle and steering command (-1 on a 2WS car's rear axle).
+_Axle = collections.namedtuple("_Axle", ("lever", "sin_steer", "cos_steer", "w", "inv_n", "kin", "alpha", "force",
+                                         "rate_vx", "rate_vy", "rate_r", "i_slip", "i_steer", "i_cmd"))
+
+# The steps that write into a_k, b_k are straight-line code (see mpc.compiled.step): whether an
+# axle is steered is decided by _fill, which calls _steered_axle_rows for the steered ones.
+
+
+@step
+def _axle(stiffness, lever, sin_steer, cos_steer, vx, w, slip_direction, steer, cmd, alpha, c, mean, m, jz,
+          i_slip, i_steer, i_cmd):
+    """One axle's _Axle; lever: lf front, -lr rear; c: the servo angle's weight in the mean
+    steering angle over the step; mean: the slip's mean factor; m, jz: mass and yaw inertia."""
+    inv_n = 1.0 / (vx ** 2 + w ** 2)
+    kin = slip_direction - (c * steer + (1.0 - c) * cmd)
+    force = -stiffness * (kin + mean * (alpha - kin))
+    return _Axle(lever, sin_steer, cos_steer, w, inv_n, kin, alpha, force, stiffness * sin_steer / m,
+                 -stiffness * cos_steer / m, -lever * stiffness * cos_steer / jz, i_slip, i_steer, i_cmd)
+
+
+@step
+def _body_rows(a_k, b_k, vx, vy, r, sin_yaw, cos_yaw, m, drag_k):
+    """The vehicle rows' (0-5) continuous-time partials that involve no tyre: drag, the
+    centripetal terms, heading and position, and the acceleration command."""
+    a_k[0, 0] = -(drag_k * abs(vx)) / m
+    a_k[0, 4] = r
+    a_k[0, 5] = vy
+    a_k[1, 5] = 1.0
+    position_rows(a_k, vx, vy, sin_yaw, cos_yaw)
+    a_k[4, 0] = -r
+    a_k[4, 5] = -vx
+    b_k[0, 0] = 1.0
+
+
+@step
+def _add_chain(a_k, col, axle, partial):
+    """Add to the rows vx, vy, r of column col: d rate / d mean slip times partial, the mean
+    slip's derivative by that column's state."""
+    a_k[0, col] += axle.rate_vx * partial
+    a_k[4, col] += axle.rate_vy * partial
+    a_k[5, col] += axle.rate_r * partial
+
+
+@step
+def _axle_rows(a_k, axle, vx, mean, d_mean, decay, d_decay):
+    """The axle's partials by vx, vy, r and its slip state: the vehicle rows' through its mean
+    slip (continuous-time), and its slip's row alpha+ = (1 - E) kin + E alpha, E = decay."""
+    keep = 1.0 - mean
+    d_vy = keep * vx * axle.inv_n
+    _add_chain(a_k, 0, axle, -keep * axle.w * axle.inv_n + (axle.alpha - axle.kin) * d_mean)
+    _add_chain(a_k, 4, axle, d_vy)
+    _add_chain(a_k, 5, axle, axle.lever * d_vy)
+    _add_chain(a_k, axle.i_slip, axle, mean)
+    relax = 1.0 - decay
+    row = axle.i_slip
+    a_k[row, 0] = -relax * axle.w * axle.inv_n + (axle.alpha - axle.kin) * d_decay
+    a_k[row, 4] = relax * vx * axle.inv_n
+    a_k[row, 5] = relax * axle.lever * vx * axle.inv_n
+    a_k[row, row] = decay
+
+
+@step
+def _steered_axle_rows(a_k, b_k, axle, m, jz, c, servo, mean, decay):
+    """A steered axle's partials by its servo angle and command: the vehicle rows' (the force
+    turning with the wheel, continuous-time, then through the mean slip), the servo's row
+    delta+ = a delta + (1 - a) command (a = servo) and the slip's row."""
+    i_steer, i_cmd, keep = axle.i_steer, axle.i_cmd, 1.0 - mean
+    a_k[0, i_steer] = -axle.force * axle.cos_steer / m
+    a_k[4, i_steer] = -axle.force * axle.sin_steer / m
+    a_k[5, i_steer] = -axle.lever * axle.force * axle.sin_steer / jz
+    _add_chain(a_k, i_steer, axle, -keep * c)
+    keep_cmd = -keep * (1.0 - c)
+    b_k[0, i_cmd] = axle.rate_vx * keep_cmd
+    b_k[4, i_cmd] = axle.rate_vy * keep_cmd
+    b_k[5, i_cmd] = axle.rate_r * keep_cmd
+    a_k[i_steer, i_steer] = servo
+    b_k[i_steer, i_cmd] = 1.0 - servo
+    relax = 1.0 - decay
+    a_k[axle.i_slip, i_steer] = -relax * c
+    b_k[axle.i_slip, i_cmd] = -relax * (1.0 - c)
+
+
+@step
+def _euler_rows(a, b, ts_s):
+    """The vehicle rows (0-5) of every point from continuous-time partials to one Euler step:
+    I + Ts A, Ts B."""
+    for k in range(a.shape[0]):
+        for i in range(6):
+            for j in range(a.shape[2]):
+                a[k, i, j] *= ts_s
+            for j in range(b.shape[2]):
+                b[k, i, j] *= ts_s
+            a[k, i, i] += 1.0
+
+
 @kernel
 def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, decays, constants,
           i_df, i_af, four_wheel_steering, ts_s, a, b):
@@ -81,109 +182,32 @@ def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, deca
     m, cf, cr, lf, lr, jz = (constants[_MASS], constants[_CF], constants[_CR], constants[_LF], constants[_LR],
                              constants[_JZ])
     drag_k, servo, c = constants[_DRAG_SLOPE], constants[_SERVO_FACTOR], constants[_SERVO_MEAN_WEIGHT]
-    sigma = constants[_RELAXATION_LENGTH]
-    i_ar = i_af + 1
+    dx_dvx_per_sign = ts_s / constants[_RELAXATION_LENGTH]
+    i_dr, i_cmd_r = (7, 2) if four_wheel_steering else (-1, -1)
     a[...] = 0.0
     b[...] = 0.0
-    front_cols = (0, 4, 5, i_af, i_df)
-    rear_cols = (0, 4, 5, i_ar, 7)
-    rows = (0, 4, 5)
-    rates = np.empty(3)
-    partials = np.empty(5)
     for k in range(z.shape[0]):
         vx, vy, r = z[k, 0], z[k, 4], z[k, 5]
-        delta_f, alpha_f, alpha_r, cmd_f = z[k, i_df], z[k, i_af], z[k, i_ar], u[k, 1]
-        delta_r = z[k, 7] if four_wheel_steering else 0.0
-        cmd_r = u[k, 2] if four_wheel_steering else 0.0
         a_k, b_k = a[k], b[k]
-        x = -minus_x[k]
-        dx_dvx = ts_s / sigma * _sign(vx)
+        # The slip's step factor E = e^-x and mean factor g(x), x = Ts |vx| / sigma, and their d / dvx.
         decay = decays[k]
-        mean, d_mean_dx = mean_factor(x, expm1_of_minus_x[k], decay)
-        d_decay = -dx_dvx * decay
-        d_mean = d_mean_dx * dx_dvx
-        wf, wr = vy + lf * r, vy - lr * r
-        inv_nf, inv_nr = 1.0 / (vx ** 2 + wf ** 2), 1.0 / (vx ** 2 + wr ** 2)
-        kin_f = slip_directions[0, k] - (c * delta_f + (1.0 - c) * cmd_f)
-        kin_r = slip_directions[1, k] - (c * delta_r + (1.0 - c) * cmd_r)
-        force_f = -cf * (kin_f + mean * (alpha_f - kin_f))
-        force_r = -cr * (kin_r + mean * (alpha_r - kin_r))
-        sy, sf, sr = sines[0, k], sines[1, k], sines[2, k]
-        cy, cosf, cosr = cosines[0, k], cosines[1, k], cosines[2, k]
-        drag_slope = drag_k * abs(vx)
-
-        # Vehicle rows, continuous-time partials (times Ts below): first the direct ones...
-        a_k[0, 0] = -drag_slope / m
-        a_k[0, 4] = r
-        a_k[0, 5] = vy
-        a_k[0, i_df] = -force_f * cosf / m
-        a_k[1, 5] = 1.0
-        position_rows(a_k, vx, vy, sy, cy)
-        a_k[4, 0] = -r
-        a_k[4, 5] = -vx
-        a_k[4, i_df] = -force_f * sf / m
-        a_k[5, i_df] = -lf * force_f * sf / jz
+        dx_dvx = dx_dvx_per_sign * _sign(vx)
+        mean, d_mean_dx = mean_factor(-minus_x[k], expm1_of_minus_x[k], decay)
+        d_mean, d_decay = d_mean_dx * dx_dvx, -dx_dvx * decay
+        front = _axle(cf, lf, sines[1, k], cosines[1, k], vx, vy + lf * r, slip_directions[0, k], z[k, i_df],
+                      u[k, 1], z[k, i_af], c, mean, m, jz, i_af, i_df, 1)
+        rear = _axle(cr, -lr, sines[2, k], cosines[2, k], vx, vy - lr * r, slip_directions[1, k],
+                     z[k, 7] if four_wheel_steering else 0.0, u[k, 2] if four_wheel_steering else 0.0,
+                     z[k, i_af + 1], c, mean, m, jz, i_af + 1, i_dr, i_cmd_r)
+        # Each entry's terms are added in the order of the expression this replaced: the body's,
+        # then the front axle's, then the rear's.
+        _body_rows(a_k, b_k, vx, vy, r, sines[0, k], cosines[0, k], m, drag_k)
+        _axle_rows(a_k, front, vx, mean, d_mean, decay, d_decay)
+        _steered_axle_rows(a_k, b_k, front, m, jz, c, servo, mean, decay)
+        _axle_rows(a_k, rear, vx, mean, d_mean, decay, d_decay)
         if four_wheel_steering:
-            a_k[0, 7] = -force_r * cosr / m
-            a_k[4, 7] = -force_r * sr / m
-            a_k[5, 7] = lr * force_r * sr / jz
-        b_k[0, 0] = 1.0
-        # ...then those through each axle's mean slip: d rate / d mean slip (rows vx, vy, r)
-        # times d mean slip / d(vx, vy, r, slip, steering) and / d command.
-        keep = 1.0 - mean
-        for axle in range(2):
-            if axle == 0:
-                cf_sin, cf_cos, lever_cos = cf * sf, -cf * cosf, -lf * cf * cosf
-                w, inv_n, lever, kin, alpha, cols, i_cmd = wf, inv_nf, lf, kin_f, alpha_f, front_cols, 1
-                n_cols = 5
-            else:
-                cf_sin, cf_cos, lever_cos = cr * sr, -cr * cosr, lr * cr * cosr
-                w, inv_n, lever, kin, alpha, cols = wr, inv_nr, -lr, kin_r, alpha_r, rear_cols
-                i_cmd = 2 if four_wheel_steering else -1
-                n_cols = 5 if four_wheel_steering else 4
-            rates[0] = cf_sin / m
-            rates[1] = cf_cos / m
-            rates[2] = lever_cos / jz
-            partials[0] = -keep * w * inv_n + (alpha - kin) * d_mean
-            partials[1] = keep * vx * inv_n
-            partials[2] = lever * partials[1]
-            partials[3] = mean
-            if i_cmd >= 0:
-                partials[4] = -keep * c
-                keep_cmd = -keep * (1.0 - c)
-                b_k[0, i_cmd] = rates[0] * keep_cmd
-                b_k[4, i_cmd] = rates[1] * keep_cmd
-                b_k[5, i_cmd] = rates[2] * keep_cmd
-            for i in range(3):
-                for j in range(n_cols):
-                    a_k[rows[i], cols[j]] += rates[i] * partials[j]
-        for i in range(6):
-            for j in range(a_k.shape[1]):
-                a_k[i, j] *= ts_s
-            for j in range(b_k.shape[1]):
-                b_k[i, j] *= ts_s
-            a_k[i, i] += 1.0
-
-        # Servo rows, then slip rows: alpha+ = (1 - E) k + E alpha.
-        relax = 1.0 - decay
-        a_k[i_df, i_df] = servo
-        b_k[i_df, 1] = 1.0 - servo
-        if four_wheel_steering:
-            a_k[7, 7] = servo
-            b_k[7, 2] = 1.0 - servo
-        for axle in range(2):
-            if axle == 0:
-                row, w, inv_n, lever, kin, alpha, i_steer, i_cmd = i_af, wf, inv_nf, lf, kin_f, alpha_f, i_df, 1
-            else:
-                row, w, inv_n, lever, kin, alpha = i_ar, wr, inv_nr, -lr, kin_r, alpha_r
-                i_steer, i_cmd = (7, 2) if four_wheel_steering else (-1, -1)
-            a_k[row, 0] = -relax * w * inv_n + (alpha - kin) * d_decay
-            a_k[row, 4] = relax * vx * inv_n
-            a_k[row, 5] = relax * lever * vx * inv_n
-            a_k[row, row] = decay
-            if i_steer >= 0:
-                a_k[row, i_steer] = -relax * c
-                b_k[row, i_cmd] = -relax * (1.0 - c)
+            _steered_axle_rows(a_k, b_k, rear, m, jz, c, servo, mean, decay)
+    _euler_rows(a, b, ts_s)
 
 
 def lag_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, i_df: int, i_af: int,
