@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpc.compiled import kernel
+from mpc.compiled import kernel, step
 
 # Rows of the work array: the angles whose sin/cos/tan are taken, then the slip directions'
 # numerators (vy + lf r, vy - lr r), then vx (their common denominator).
@@ -65,6 +65,42 @@ def position_rows(a_k, vx, vy, sin_yaw, cos_yaw):
     a_k[3, 4] = cos_yaw
 
 
+@step
+def _force_partials(stiffness, lever, vx, w):
+    """d F / d(vx, vy, r) of one axle's tyre force F = -C (atan2(w, vx) - delta), w = vy + lever r
+    (lever: lf front, -lr rear)."""
+    n = vx ** 2 + w ** 2
+    return stiffness * w / n, -stiffness * vx / n, -stiffness * lever * vx / n
+
+
+@step
+def _tyre_rows(a_k, vx, vy, yaw_rate, front, rear, sf, sr, cosf, cosr, m, lf, lr, jz, drag_k):
+    """The rows of vx, vy and r (0, 4, 5), columns vx, vy, r (the tyres' share, drag and the
+    centripetal terms); front, rear: _force_partials; sf, cosf (sr, cosr): the sine and cosine
+    of the front (rear) steering angle."""
+    dff_dvx, dff_dvy, dff_dr = front
+    dfr_dvx, dfr_dvy, dfr_dr = rear
+    a_k[0, 0] = (-sf * dff_dvx - sr * dfr_dvx - drag_k * abs(vx)) / m
+    a_k[0, 4] = (-sf * dff_dvy - sr * dfr_dvy) / m + yaw_rate
+    a_k[0, 5] = (-sf * dff_dr - sr * dfr_dr) / m + vy
+    a_k[4, 0] = (cosf * dff_dvx + cosr * dfr_dvx) / m - yaw_rate
+    a_k[4, 4] = (cosf * dff_dvy + cosr * dfr_dvy) / m
+    a_k[4, 5] = (cosf * dff_dr + cosr * dfr_dr) / m - vx
+    a_k[5, 0] = (lf * cosf * dff_dvx - lr * cosr * dfr_dvx) / jz
+    a_k[5, 4] = (lf * cosf * dff_dvy - lr * cosr * dfr_dvy) / jz
+    a_k[5, 5] = (lf * cosf * dff_dr - lr * cosr * dfr_dr) / jz
+
+
+@step
+def _steering_column(b_k, col, stiffness, lever, sin_steer, cos_steer, force, m, jz):
+    """The rows of vx, vy and r by one axle's steering angle (column col of b_k); lever: lf
+    front, -lr rear; force: the axle's tyre force."""
+    b_k[0, col] = (-stiffness * sin_steer - force * cos_steer) / m
+    turn = stiffness * cos_steer - force * sin_steer
+    b_k[4, col] = turn / m
+    b_k[5, col] = lever * turn / jz
+
+
 @kernel
 def _fill(z, u, sines, cosines, tangents, slip_directions, constants, four_wheel_steering, printed_heading,
           ts_s, a, b):
@@ -85,39 +121,19 @@ def _fill(z, u, sines, cosines, tangents, slip_directions, constants, four_wheel
         force_f = -cf * (slip_directions[0, k] - u[k, 1])
         force_r = -cr * (slip_directions[1, k] - (u[k, 2] if four_wheel_steering else 0.0))
         a_k, b_k = a[k], b[k]
-        wf = vy + lf * yaw_rate
-        wr = vy - lr * yaw_rate
-        vx2 = vx ** 2
-        nf = vx2 + wf ** 2
-        nr = vx2 + wr ** 2
-        dff_dvx, dff_dvy, dff_dr = cf * wf / nf, -cf * vx / nf, -cf * lf * vx / nf
-        dfr_dvx, dfr_dvy, dfr_dr = cr * wr / nr, -cr * vx / nr, cr * lr * vx / nr
-        a_k[0, 0] = (-sf * dff_dvx - sr * dfr_dvx - drag_k * abs(vx)) / m
-        a_k[0, 4] = (-sf * dff_dvy - sr * dfr_dvy) / m + yaw_rate
-        a_k[0, 5] = (-sf * dff_dr - sr * dfr_dr) / m + vy
+        front = _force_partials(cf, lf, vx, vy + lf * yaw_rate)
+        rear = _force_partials(cr, -lr, vx, vy - lr * yaw_rate)
+        _tyre_rows(a_k, vx, vy, yaw_rate, front, rear, sf, sr, cosf, cosr, m, lf, lr, jz, drag_k)
         if printed_heading:
             a_k[1, 0] = (tangents[0, k] - tangents[1, k]) / wheelbase
+            b_k[1, 1] = vx / (wheelbase * cosf ** 2)
         else:
             a_k[1, 5] = 1.0
         position_rows(a_k, vx, vy, sin_yaw, cos_yaw)
-        a_k[4, 0] = (cosf * dff_dvx + cosr * dfr_dvx) / m - yaw_rate
-        a_k[4, 4] = (cosf * dff_dvy + cosr * dfr_dvy) / m
-        a_k[4, 5] = (cosf * dff_dr + cosr * dfr_dr) / m - vx
-        a_k[5, 0] = (lf * cosf * dff_dvx - lr * cosr * dfr_dvx) / jz
-        a_k[5, 4] = (lf * cosf * dff_dvy - lr * cosr * dfr_dvy) / jz
-        a_k[5, 5] = (lf * cosf * dff_dr - lr * cosr * dfr_dr) / jz
         b_k[0, 0] = 1.0
-        b_k[0, 1] = (-cf * sf - force_f * cosf) / m
-        front = cf * cosf - force_f * sf
-        b_k[4, 1] = front / m
-        b_k[5, 1] = lf * front / jz
-        if printed_heading:
-            b_k[1, 1] = vx / (wheelbase * cosf ** 2)
+        _steering_column(b_k, 1, cf, lf, sf, cosf, force_f, m, jz)
         if four_wheel_steering:
-            b_k[0, 2] = (-cr * sr - force_r * cosr) / m
-            rear = cr * cosr - force_r * sr
-            b_k[4, 2] = rear / m
-            b_k[5, 2] = -lr * rear / jz
+            _steering_column(b_k, 2, cr, -lr, sr, cosr, force_r, m, jz)
             if printed_heading:
                 b_k[1, 2] = -vx / (wheelbase * cosr ** 2)
         if ts_s > 0.0:
