@@ -53,9 +53,10 @@ def step(function):
     A step that writes into arrays it is handed is best straight-line code, the branches and
     loops left to its caller: numba counts references to an array handed on, and its pruning
     pass removes that counting only where no branch intervenes. Measured on the lag model's
-    Jacobian kernel (mpc.lag_kernels._fill, 24 points): its steps as plain kernels (called)
-    made it 1.3x slower, inlined but with branches inside 1.1x, inlined and straight-line
-    0.95-1.05x (as fast as written in one piece).
+    Jacobian kernel (mpc.lag_kernels._fill, 24 points), against it written in one piece: its
+    steps as plain kernels (called) 1.3x the time, inlined with branches inside 1.1x, inlined
+    and straight-line 0.95x; a step holding the Euler loops made the dynamic bicycle's
+    Jacobian kernel 1.1-1.8x slower, so those loops stay in the kernels.
     """
     return _compiled(function, cached=_cached_step, uncached=_uncached_step)
 

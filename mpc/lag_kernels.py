@@ -162,19 +162,6 @@ def _steered_axle_rows(a_k, b_k, axle, m, jz, c, servo, mean, decay):
     b_k[axle.i_slip, i_cmd] = -relax * (1.0 - c)
 
 
-@step
-def _euler_rows(a, b, ts_s):
-    """The vehicle rows (0-5) of every point from continuous-time partials to one Euler step:
-    I + Ts A, Ts B."""
-    for k in range(a.shape[0]):
-        for i in range(6):
-            for j in range(a.shape[2]):
-                a[k, i, j] *= ts_s
-            for j in range(b.shape[2]):
-                b[k, i, j] *= ts_s
-            a[k, i, i] += 1.0
-
-
 @kernel
 def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, decays, constants,
           i_df, i_af, four_wheel_steering, ts_s, a, b):
@@ -207,7 +194,14 @@ def _fill(z, u, sines, cosines, slip_directions, minus_x, expm1_of_minus_x, deca
         _axle_rows(a_k, rear, vx, mean, d_mean, decay, d_decay)
         if four_wheel_steering:
             _steered_axle_rows(a_k, b_k, rear, m, jz, c, servo, mean, decay)
-    _euler_rows(a, b, ts_s)
+        # The vehicle rows (0-5) from continuous-time partials to one Euler step: I + Ts A, Ts B
+        # (here, not in a step: a step's loops over arrays it is handed cost, see mpc.compiled.step).
+        for i in range(6):
+            for j in range(a_k.shape[1]):
+                a_k[i, j] *= ts_s
+            for j in range(b_k.shape[1]):
+                b_k[i, j] *= ts_s
+            a_k[i, i] += 1.0
 
 
 def lag_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, i_df: int, i_af: int,
