@@ -50,7 +50,7 @@ from rcvsim.loop.plugin_load import (
     one_line,
     user_traceback,
 )
-from rcvsim.util.locations import PROJECT_DIR
+from rcvsim.util.locations import child_pythonpath
 
 # How often the parent looks at stop_requested while it waits for the child.
 WAIT_SLICE_S = 0.05
@@ -113,9 +113,8 @@ class RemotePlugin:
         # A fresh interpreter running this module (not multiprocessing's spawn, which would import
         # the caller's __main__ again: an API script without a main guard would run twice), on
         # the caller's sys.path (a plug-in module importable here is importable there).
-        package_root = str(PROJECT_DIR)
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH", "")) if p)
+        env["PYTHONPATH"] = child_pythonpath(env.get("PYTHONPATH"))
         # The child must get SIGTERM and SIGKILL (python -m rcvsim blocks the signals in the
         # main thread, rcvsim.util.signals, and a child inherits the mask).
         mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))

@@ -19,7 +19,7 @@ from typing import Protocol
 
 from rcvsim.studies.sweep.spec import Combination
 from rcvsim.studies.sweep.worker import BLAS_ENV, init_worker, run_row
-from rcvsim.util.locations import PROJECT_DIR
+from rcvsim.util.locations import child_pythonpath
 
 ENGINES = ("local", "ray")
 # How long the parent waits for a result before it looks at signals and progress again: the
@@ -161,8 +161,7 @@ def _run_ray(combinations: Sequence[Combination], *, workers: int, on_result: On
     env = dict(BLAS_ENV)
     # A local Ray starts its workers from this interpreter; they must import this rcvsim, also
     # when it is not installed (a checkout on PYTHONPATH). A cluster needs rcvsim installed.
-    package_root = str(PROJECT_DIR)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH", "")) if p)
+    env["PYTHONPATH"] = child_pythonpath(os.environ.get("PYTHONPATH"))
     # ray.init installs its own C-level SIGTERM handler (it logs a stack and exits 1); the
     # caller's handlers come back afterwards, so SIGTERM stops a Ray sweep as a local one.
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
