@@ -103,8 +103,9 @@ def write_outputs(result: RunResult, run_dir: FilePath, *, world: World, control
     for observer in observers:
         warnings.extend(getattr(observer, "warnings", ()))
     clipping = getattr(world.controller, "clipping_summary", None)
-    if clipping is not None and clipping(len(result.trace)):
-        warnings.append(f"controller {controller}: {clipping(len(result.trace))}")
+    summary = clipping(len(result.trace)) if clipping is not None else ""
+    if summary:
+        warnings.append(f"controller {controller}: {summary}")
     return written, warnings
 
 
