@@ -12,12 +12,14 @@ import mpc.controller
 import mpc.dynamic_kernels
 import mpc.lag_kernels
 import mpc.reference_kernels
-import mpc.solvers
+import mpc.solvers.daqp_backend
+import mpc.solvers.factor
 from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
 from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
-KERNEL_MODULES = (mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels, mpc.solvers, mpc.controller)
+KERNEL_MODULES = (mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels, mpc.solvers.daqp_backend,
+                  mpc.solvers.factor, mpc.controller)
 
 
 def _kernels():
@@ -139,12 +141,12 @@ def test_daqp_rows_and_warm_start_are_numpys():
     rng = np.random.default_rng(13)
     inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
     rows = np.empty((24, 12))
-    mpc.solvers._difference_rows(inverse, lag, rows)
+    mpc.solvers.daqp_backend._difference_rows(inverse, lag, rows)
     expected = np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]])
     assert _same_bits(rows, expected)
     lam = np.array([1e-300, -1e-300, 0.0, -0.0, np.nan, 2.0, -3.0])
     sense = np.full(7, 9, dtype=np.int32)
-    mpc.solvers._active_set(lam, sense)
+    mpc.solvers.daqp_backend._active_set(lam, sense)
     assert sense.tolist() == np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).tolist()
 
 

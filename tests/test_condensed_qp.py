@@ -261,7 +261,7 @@ def test_daqp_gives_no_usable_solution_for_a_hessian_it_cannot_factor(hessian):
 
 
 def test_unknown_solver_message():
-    with pytest.raises(UnknownSolverError, match=r"^solver: unknown 'cvx'; accepted: osqp, daqp$"):
+    with pytest.raises(UnknownSolverError, match=r"^solver: unknown 'cvx'; accepted: osqp, daqp, quadprog, proxqp$"):
         make_backend("cvx", constraint_matrix(hc=2, nu=2))
 
 

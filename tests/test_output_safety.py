@@ -18,7 +18,7 @@ import pytest
 
 import rcvsim.pipeline.session
 import rcvsim.util.files
-from mpc.solvers import _sigint_held
+from mpc.solvers.osqp_backend import _sigint_held
 from rcvsim.cli import main
 from rcvsim.pipeline.session import run_name_slug
 

@@ -28,7 +28,7 @@ from mpc.controller import (
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.schedule import ScheduleError, schedule_from_mapping
-from mpc.solvers import SOLVERS
+from mpc.solvers import ALL_SOLVERS
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, parse_estimator
 from rcvsim.inputs.bounds import check_scenario_bounds
@@ -436,7 +436,7 @@ def _mpc_choices(mpc_f: Fields) -> dict[str, Any]:
         "ax_max_mps2": mpc_f.number("ax_max_mps2", MpcConfig.ax_max_mps2, positive=True),
         "ax_rate_max_mps3": mpc_f.number("ax_rate_max_mps3", MpcConfig.ax_rate_max_mps3, positive=True),
         "steer_max_rad": mpc_f.number("steer_max_rad", MpcConfig.steer_max_rad, positive=True),
-        "solver": mpc_f.string("solver", MpcConfig.solver, choices=SOLVERS),
+        "solver": mpc_f.string("solver", MpcConfig.solver, choices=ALL_SOLVERS),
         "osqp_eps": mpc_f.number("osqp_eps", MpcConfig.osqp_eps, minimum=OSQP_EPS_MIN, maximum=OSQP_EPS_MAX),
         "osqp_polish": mpc_f.boolean("osqp_polish", MpcConfig.osqp_polish),
         "rear_steer_reference": mpc_f.string("rear_steer_reference", MpcConfig.rear_steer_reference,
