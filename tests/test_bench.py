@@ -7,7 +7,9 @@ import importlib.util
 
 import numpy as np
 
+from mpc.solvers import installed_solvers
 from rcvsim.studies.bench import PARTS, compare_backends, recorded_states, replay
+from rcvsim.studies.bench_report import render_markdown
 
 
 def test_replayed_step_parts_and_the_backends_on_the_same_problems():
@@ -21,10 +23,22 @@ def test_replayed_step_parts_and_the_backends_on_the_same_problems():
     h, f, lower, upper = problems[-1]
     assert h.shape == (57, 57) and f.shape == (57,) and lower.shape == upper.shape == (114,)
 
-    out = compare_backends(problems=problems, hc=19, nu=3, cvxpy_steps=2, rcvsim_step_ms=r["step_median_ms"])
+    out = compare_backends(problems=problems, hc=19, nu=3, cvxpy_steps=2, rcvsim_step_ms=r["step_median_ms"],
+                           repeats=2)
     assert out["pairs_compared"] == 50 and out["osqp_unsolved"] == out["daqp_unsolved"] == 0
     # OSQP stops at eps 1e-5 (scaled); DAQP is exact: their first inputs agree to ~1e-4.
     assert out["max_abs_du0_osqp_vs_daqp"] < 1e-3
+    assert out["backends"] == [*installed_solvers(), "daqp_cold", *(["proxqp_warm"] if "proxqp" in out["backends"]
+                                                                  else [])]
+    # Exact solvers (quadprog, DAQP from the empty active set) agree with DAQP to rounding
+    # (~1e-12 measured, H's condition ~1e4); ProxQP stops at residuals and gap 1e-9 (~1e-8).
+    tolerance = {"daqp_cold": 1e-9, "quadprog": 1e-9, "proxqp": 1e-6, "proxqp_warm": 1e-6}
+    for name in out["backends"]:
+        assert out[f"{name}_unsolved"] == 0 and out[f"{name}_solve_p95_ms"] >= out[f"{name}_solve_median_ms"] > 0.0
+        if name in tolerance:
+            assert out[f"{name}_pairs_vs_daqp"] == 50 and out[f"max_abs_du0_{name}_vs_daqp"] < tolerance[name]
+    table = render_markdown({"backends_same_problems": out}, command="bench")
+    assert all(f"| {name} | {out[f'{name}_solve_median_ms']:.3f} |" in table for name in out["backends"])
     if importlib.util.find_spec("cvxpy") is None:
         assert out["cvxpy"] is None
     else:

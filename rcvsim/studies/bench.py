@@ -39,7 +39,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from mpc.condensed import constraint_matrix
-from mpc.solvers import DEFAULT_SOLVER, SOLVERS, make_backend
+from mpc.solvers import DEFAULT_SOLVER, SOLVERS, DaqpBackend, ProxqpBackend, installed_solvers, make_backend
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.pipeline.session import build_world, simulate
 from rcvsim.studies.bench_report import render_markdown
@@ -66,7 +66,7 @@ QUICK_STATES = 300
 # machine can be slowed by a third by a burst of load elsewhere.
 CLOSED_LOOP_REPEATS = 3
 STEP_REPEATS = 3         # replays of the step-parts section, likewise
-PACKAGES = ("numpy", "scipy", "osqp", "daqp", "mujoco", "threadpoolctl", "cvxpy", "clarabel")
+PACKAGES = ("numpy", "scipy", "osqp", "daqp", "quadprog", "proxsuite", "mujoco", "threadpoolctl", "cvxpy", "clarabel")
 
 
 def machine_description() -> str:
@@ -320,14 +320,15 @@ def out_of_order_note(rows: list[dict], disorder: list[list[int]], *, repeats: i
 # ---- backends and cvxpy on identical problems ----------------------------------------------
 
 
-def _solve_all(backend, problems) -> tuple[list[np.ndarray | None], list[float]]:
-    xs, times = [], []
+def _solve_all(backend, problems) -> tuple[list[np.ndarray | None], list[float], list[int]]:
+    xs, times, iterations = [], [], []
     for h, f, lo, hi in problems:
         start = time.perf_counter()
         solution = backend.solve(h, f, lo, hi)
         times.append(time.perf_counter() - start)
         xs.append(solution.x if solution.ok else None)
-    return xs, times
+        iterations.append(solution.iterations)
+    return xs, times, iterations
 
 
 def _max_difference(xs, ys, *, nu: int) -> tuple[float, float, int]:
@@ -342,21 +343,51 @@ def _max_difference(xs, ys, *, nu: int) -> tuple[float, float, int]:
     return first, whole, pairs
 
 
-def compare_backends(*, problems, hc: int, nu: int, cvxpy_steps: int, rcvsim_step_ms: float) -> dict:
+def _backends_to_compare(a) -> dict:
+    """name -> a function making a fresh backend: every installed one, DAQP without its warm
+    start (daqp_cold: each QP from the empty active set), to show what the warm start saves,
+    and ProxQP with its warm start (proxqp_warm, not its default: mpc.solvers.ProxqpBackend)."""
+    installed = installed_solvers()
+    makers = {name: (lambda name=name: make_backend(name, a)) for name in installed}
+    makers["daqp_cold"] = lambda: DaqpBackend(a, warm_start=False)
+    if "proxqp" in installed:
+        makers["proxqp_warm"] = lambda: ProxqpBackend(a, warm_start=True)
+    return makers
+
+
+def compare_backends(*, problems, hc: int, nu: int, cvxpy_steps: int, rcvsim_step_ms: float,
+                     repeats: int = 3) -> dict:
+    """Every installed backend on the same QPs, in their order (each backend warm-starts from
+    its previous QP, as in the loop); `repeats` rounds with the backends in turn, a fresh
+    backend each round, so that a burst of load slows one round of several backends. Solve
+    median and p95 are medians over the rounds; the answers (the same every round) are
+    compared with DAQP's (max_abs_du0_<name>_vs_daqp, max_abs_dU_<name>_vs_daqp). load_average_1min:
+    the machine's load when the section started."""
     a = constraint_matrix(hc=hc, nu=nu)
-    out: dict = {"problems": len(problems), "controller": "dynamic-4ws", "hp": 24, "hc": hc}
-    answers = {}
-    for name in SOLVERS:
-        xs, times = _solve_all(make_backend(name, a), problems)
-        answers[name] = xs
-        out[f"{name}_solve_median_ms"] = 1e3 * float(np.median(times))
-        out[f"{name}_solve_p95_ms"] = 1e3 * float(np.percentile(times, 95))
-        out[f"{name}_unsolved"] = sum(x is None for x in xs)
-    du0, dx, pairs = _max_difference(answers["osqp"], answers["daqp"], nu=nu)
-    out.update({"max_abs_du0_osqp_vs_daqp": du0, "max_abs_dU_osqp_vs_daqp": dx, "pairs_compared": pairs})
-    print(f"backends on the same {len(problems)} QPs (dynamic-4ws, Hp 24 / Hc {hc}): "
-          + ", ".join(f"{name} solve median {out[f'{name}_solve_median_ms']:.3f} ms" for name in SOLVERS)
-          + f"; max |du(0)| OSQP vs DAQP {du0:.2e}, max |dU| {dx:.2e}")
+    makers = _backends_to_compare(a)
+    out: dict = {"problems": len(problems), "controller": "dynamic-4ws", "hp": 24, "hc": hc,
+                 "backends": list(makers), "repeats": repeats, "load_average_1min": os.getloadavg()[0]}
+    rounds = [{name: _solve_all(make(), problems) for name, make in makers.items()} for _ in range(repeats)]
+    answers = {name: rounds[0][name][0] for name in makers}
+    for name in makers:
+        times = [round_[name][1] for round_ in rounds]
+        out[f"{name}_solve_median_ms"] = 1e3 * float(np.median([np.median(t) for t in times]))
+        out[f"{name}_solve_p95_ms"] = 1e3 * float(np.median([np.percentile(t, 95) for t in times]))
+        out[f"{name}_unsolved"] = sum(x is None for x in answers[name])
+        out[f"{name}_iterations_median"] = float(np.median(rounds[0][name][2]))
+        if name != "daqp":
+            du0, dx, pairs = _max_difference(answers[name], answers["daqp"], nu=nu)
+            out.update({f"max_abs_du0_{name}_vs_daqp": du0, f"max_abs_dU_{name}_vs_daqp": dx,
+                        f"{name}_pairs_vs_daqp": pairs})
+    out["pairs_compared"] = out["osqp_pairs_vs_daqp"]
+    print(f"backends on the same {len(problems)} QPs (dynamic-4ws, Hp 24 / Hc {hc}; medians of {repeats} rounds, "
+          f"load {out['load_average_1min']:.1f}):")
+    for name in makers:
+        versus = ("" if name == "daqp" else f", max |du(0)| vs DAQP {out[f'max_abs_du0_{name}_vs_daqp']:.1e}, "
+                  f"max |dU| {out[f'max_abs_dU_{name}_vs_daqp']:.1e}")
+        print(f"  {name}: solve median {out[f'{name}_solve_median_ms']:.3f} ms, p95 {out[f'{name}_solve_p95_ms']:.3f}"
+              f", {out[f'{name}_unsolved']} unsolved, median {out[f'{name}_iterations_median']:.0f} iterations"
+              + versus)
     out.update(_cvxpy_section(problems=problems[:cvxpy_steps], a=a, daqp=answers["daqp"], nu=nu,
                               rcvsim_step_ms=rcvsim_step_ms))
     return out

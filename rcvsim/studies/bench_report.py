@@ -77,11 +77,23 @@ def _horizons(sweep: dict | None) -> list[str]:
 def _backends(backends: dict | None) -> list[str]:
     if not backends:
         return []
+    # Results written before the backends were listed compared OSQP and DAQP once, without the load.
+    names = backends.get("backends", ["osqp", "daqp"])
+    how = (f" (medians of {backends['repeats']} rounds in turn, machine load {backends['load_average_1min']:.1f})"
+           if "repeats" in backends else "")
     out = [f"## The backends on the same {backends['problems']} QPs", "",
-           f"OSQP solve median {backends['osqp_solve_median_ms']:.3f} (p95 {backends['osqp_solve_p95_ms']:.3f}, "
-           f"{backends['osqp_unsolved']} unsolved); DAQP {backends['daqp_solve_median_ms']:.3f} "
-           f"(p95 {backends['daqp_solve_p95_ms']:.3f}, {backends['daqp_unsolved']} unsolved); largest "
-           f"first-move difference {backends['max_abs_du0_osqp_vs_daqp']:.1e}."]
+           "Each backend solves the QPs in order, warm-started from the previous one where it can (daqp_cold: "
+           f"DAQP from the empty active set every time); differences are to DAQP's answers{how}.", "",
+           "| backend | solve median | solve p95 | unsolved | iterations (median) | max abs du(0) vs DAQP | "
+           "max abs dU vs DAQP |", "|" + " --- |" * 7]
+    for name in names:
+        versus = ("- | -" if name == "daqp" else
+                  f"{backends[f'max_abs_du0_{name}_vs_daqp']:.1e} | {backends[f'max_abs_dU_{name}_vs_daqp']:.1e}")
+        iterations = backends.get(f"{name}_iterations_median")
+        out.append(f"| {name} | {backends[f'{name}_solve_median_ms']:.3f} | {backends[f'{name}_solve_p95_ms']:.3f} | "
+                   f"{backends[f'{name}_unsolved']} | {'-' if iterations is None else f'{iterations:.0f}'} | "
+                   f"{versus} |")
+    out.append("")
     cvxpy = backends.get("cvxpy")
     if cvxpy:
         out.append(f"cvxpy ({cvxpy['solver']}, {cvxpy['steps']} QPs): compiled once "
