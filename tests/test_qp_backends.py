@@ -157,3 +157,19 @@ def test_a_known_solver_that_is_not_installed_says_how_to_install_it(monkeypatch
     assert str(error.value) == ("solver: 'proxqp' needs the package proxsuite, which is not installed: "
                                 "pip install proxsuite (pip install -e '.[qp]')")
     assert "proxqp" not in installed_solvers()
+
+
+def test_a_closed_loop_through_the_backend_commands_as_through_daqp(solver):
+    """The controller with mpc.solver set to the backend (the scenario field, the registry, the
+    controller's retries): 3 s of downhill_uturn on the bicycle plant give DAQP's commands, to
+    100x the backend's tolerance, a margin for the loop carrying one step's difference into
+    the next steps' states (the loop is stable; measured: 2e-12 for both backends)."""
+    from rcvsim.inputs.scenario import load_scenario  # noqa: PLC0415 - the loop, above mpc
+    from rcvsim.pipeline.session import simulate  # noqa: PLC0415
+
+    runs = {name: simulate(scenario=load_scenario("downhill_uturn", overrides=[f"mpc.solver={name}", "duration_s=3"]),
+                           controller="dynamic-4ws", plant="bicycle") for name in (solver, "daqp")}
+    assert runs[solver].status == runs["daqp"].status and runs[solver].metrics["qp_failures"] == 0
+    for column in ("cmd_ax_mps2", "cmd_steer_front_rad", "cmd_steer_rear_rad"):
+        np.testing.assert_allclose(runs[solver].trace.column(column), runs["daqp"].trace.column(column),
+                                   rtol=0, atol=100 * TOLERANCE[solver])
