@@ -173,3 +173,17 @@ def test_a_closed_loop_through_the_backend_commands_as_through_daqp(solver):
     for column in ("cmd_ax_mps2", "cmd_steer_front_rad", "cmd_steer_rear_rad"):
         np.testing.assert_allclose(runs[solver].trace.column(column), runs["daqp"].trace.column(column),
                                    rtol=0, atol=100 * TOLERANCE[solver])
+
+
+def test_the_command_line_names_the_missing_package_in_one_line(monkeypatch, tmp_path, capsys):
+    from rcvsim.cli import main  # noqa: PLC0415 - the command line, above mpc
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(registry.importlib.util, "find_spec",
+                        lambda name: None if name == "quadprog" else real(name))
+    assert main(["run", "sturn", "--plant", "bicycle", "--set", "mpc.solver=quadprog", "--out",
+                 str(tmp_path / "run"), "--quiet"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "\n" not in error and error.lower().startswith("error: ")
+    assert error.split(": ", 1)[1] == ("solver: 'quadprog' needs the package quadprog, which is not installed: "
+                                       "pip install quadprog (pip install -e '.[qp]')")
