@@ -21,6 +21,9 @@ machine where absolute times do not:
 * with the MuJoCo plant: a 5 km OpenDRIVE road read, its lane path, surface and speed profile
   built, and its MuJoCo road compiled (opendrive_import).
 
+Last, the goals (rcvsim/studies/bench_goals.py): each target read from the figures above, with
+its limit beside it and met / missed / not measured (a section --quick or --plant skipped).
+
 BLAS is held to one thread throughout (rcvsim.util.blas_threads), as in the closed loop.
 """
 
@@ -42,6 +45,7 @@ from mpc.condensed import constraint_matrix
 from mpc.solvers import DEFAULT_SOLVER, SOLVERS, make_backend
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.pipeline.session import build_world, simulate
+from rcvsim.studies.bench_goals import evaluate, goal_lines
 from rcvsim.studies.bench_report import render_markdown
 from rcvsim.util.blas_threads import single_threaded_blas
 from rcvsim.util.files import write_json_atomic, write_text_atomic
@@ -513,6 +517,9 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
     if "mujoco" in plants:
         results["opendrive_import"] = opendrive_import(length_km=5.0)
     results["bench_wall_s"] = time.perf_counter() - started
+    results["goals"] = evaluate(results)
+    print("goals, each read from this invocation's figures above:")
+    print("\n".join(goal_lines(results["goals"])))
     print(f"bench: {results['bench_wall_s']:.1f} s")
     if out is not None:
         command = (f"python -m rcvsim bench --out {out}" + (f" --plant {plants[0]}" if len(plants) == 1 else "")

@@ -18,6 +18,7 @@ def render_markdown(results: dict, *, command: str) -> str:
              "the baseline is the first case, measured in the same invocation. 'Step' is the whole "
              "controller step (reference, linearise, condense, build, solve); 'rest' is the step "
              "minus those parts (state conversion, clipping, bookkeeping).", ""]
+    lines += _goals(results.get("goals"))
     lines += _closed_loop(results.get("closed_loop", []))
     lines += _step_parts(results.get("step_parts_hp24_hc19", {}))
     lines += _horizons(results.get("horizon_sweep"))
@@ -25,6 +26,20 @@ def render_markdown(results: dict, *, command: str) -> str:
     lines += _whole_run(results.get("whole_run"), results.get("opendrive_import"))
     lines.append(f"The whole invocation took {results.get('bench_wall_s', float('nan')):.0f} s.")
     return "\n".join(lines) + "\n"
+
+
+def _goals(rows: list[dict] | None) -> list[str]:
+    if not rows:
+        return []
+    out = ["## Goals", "", "Each read from the sections below (rcvsim/studies/bench_goals.py names where).", "",
+           "| what | measured | goal | verdict |", "|" + " --- |" * 4]
+    for row in rows:
+        if row["measured"] is None:
+            out.append(f"| {row['name']} | not measured: {row['note']} | {row['goal']} | - |")
+        else:
+            measured = f"{row['measured']:.3g} {row['unit']}".rstrip()
+            out.append(f"| {row['name']} | {measured} | {row['goal']} | {'met' if row['met'] else '**missed**'} |")
+    return out + [""]
 
 
 def _repeats(results: dict) -> int:
