@@ -316,7 +316,7 @@ def test_rerun_recording_carries_the_estimate_and_its_ellipse(tmp_path):
     recorder = RerunRecorder(road=road, params=params, path=tmp_path / "run.rrd", scenario_text="x",
                              estimation=True)
     result = simulate(scenario=scenario, controller="dynamic-2ws", plant="bicycle", observers=[recorder])
-    written = recorder.finish(result.trace, result.metrics)
+    written = recorder.finish(trace=result.trace, metrics=result.metrics)
     reader = rerun_chunk.RrdReader(str(written))
     entities = {chunk.entity_path for chunk in reader.stream()}
     expected = {"/world/estimate/position", "/world/estimate/covariance", "/world/gnss/fix",

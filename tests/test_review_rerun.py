@@ -32,7 +32,7 @@ def recorded(tmp_path_factory):
     path = tmp_path_factory.mktemp("rrd") / "run.rrd"
     recorder = RerunRecorder(road=road, params=params, path=path, scenario_text="name: uturn\n")
     result = simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle", observers=[recorder])
-    written = recorder.finish(result.trace, result.metrics)
+    written = recorder.finish(trace=result.trace, metrics=result.metrics)
     return {"path": written, "trace": result.trace, "road": road, "chunks": _read(written)}
 
 
@@ -205,7 +205,7 @@ def test_streams_to_a_running_viewer(tmp_path, processes_in_group):
         recorder = RerunRecorder(road=road, params=params, path=tmp_path / "run.rrd",
                                  connect=f"rerun+http://127.0.0.1:{port}/proxy", scenario_text="")
         result = simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle", observers=[recorder])
-        assert recorder.finish(result.trace, result.metrics) == tmp_path / "run.rrd"
+        assert recorder.finish(trace=result.trace, metrics=result.metrics) == tmp_path / "run.rrd"
         assert recorder.warnings == []
     finally:
         _end_process_group(server, members=lambda: processes_in_group(server.pid))
@@ -264,7 +264,7 @@ def test_mujoco_plant_recording_uses_the_simulated_bodies(tmp_path):
         final_wheel_z = [pose.position_m[2] for pose in plant.wheel_poses()]
     finally:
         plant.close()
-    chunks = _read(recorder.finish(result.trace, result.metrics))
+    chunks = _read(recorder.finish(trace=result.trace, metrics=result.metrics))
     trace = result.trace
     times, translations = _column(chunks, "/world/car/chassis", "Transform3D:translation")
     assert len(times) == len(trace)
@@ -289,7 +289,7 @@ def test_unreachable_viewer_is_a_warning_and_the_file_is_still_written(tmp_path)
     recorder = RerunRecorder(road=road, params=params, path=tmp_path / "run.rrd",
                              connect=f"rerun+http://127.0.0.1:{port}/proxy", scenario_text="")
     result = simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle", observers=[recorder])
-    path = recorder.finish(result.trace, result.metrics)
+    path = recorder.finish(trace=result.trace, metrics=result.metrics)
     assert len(recorder.warnings) == 1
     assert recorder.warnings[0].startswith(f"rerun: viewer at rerun+http://127.0.0.1:{port}/proxy did not receive")
     times, _ = _column(_read(path), "/world/car/chassis", "Transform3D:translation")

@@ -44,7 +44,7 @@ def test_bicycle_video_frame_count_and_content(tmp_path):
     width, height, fps = 320, 240, 30
     video = _recorder(tmp_path, road, params, width_px=width, height_px=height, fps=fps, top_view=True)
     result = simulate(scenario=scenario, controller="dynamic-4ws", plant="bicycle", observers=[video])
-    path = video.finish()
+    path = video.finish(trace=result.trace, metrics=result.metrics)
     assert path == tmp_path / "run.mp4" and not list(tmp_path.glob(".*partial*"))
     simulated_s = len(result.trace) * TS_S
     assert simulated_s == pytest.approx(6.0)
@@ -74,7 +74,7 @@ def test_mujoco_plant_video(tmp_path):
                                  params=params, observers=(video,))
     finally:
         plant.close()
-    out = video.finish()
+    out = video.finish(trace=result.trace, metrics=result.metrics)
     n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(out))
     assert n_frames == round(len(result.trace) * TS_S * fps) == 30
     frames = _frames(out, width=width, height=height).astype(float)

@@ -19,6 +19,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
+from pathlib import Path as FilePath
 from typing import Protocol
 
 import numpy as np
@@ -55,6 +56,17 @@ class StepObserver(Protocol):
 
     def on_step(self, *, index: int, observation: PlantObservation, step: ControllerStep,
                 plant: Plant) -> None: ...
+
+
+class RunRecorder(StepObserver, Protocol):
+    """A StepObserver that writes an output of its own (the Rerun recording, the video): the run's
+    end finishes it (the trace and metrics in hand; a recorder uses what it needs of them and
+    returns the file it wrote, or None) or, when the run or its files fail, aborts it (no
+    partial output stays)."""
+
+    def finish(self, *, trace: Trace, metrics: dict) -> FilePath | None: ...
+
+    def abort(self) -> None: ...
 
 
 @dataclasses.dataclass

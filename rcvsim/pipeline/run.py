@@ -14,7 +14,7 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
 
-from rcvsim.loop.runner import RunResult, StepObserver
+from rcvsim.loop.runner import RunRecorder, RunResult
 from rcvsim.pipeline.session import World, prepare_run_dir, write_run
 from rcvsim.util.files import OutputError
 from rcvsim.util.out_lock import lock_out
@@ -33,10 +33,10 @@ class WrittenRun:
 
 def run_and_write(*, world: World, run_dir: FilePath | None, overwrite: bool, seed: int | None = None,
                   controller: str | None = None, lock: bool = False,
-                  observers: Callable[[FilePath], Sequence[StepObserver]] | None = None,
+                  observers: Callable[[FilePath], Sequence[RunRecorder]] | None = None,
                   progress: Callable[[float], None] | None = None,
                   stop_requested: Callable[[], bool] | None = None,
-                  before_run: Callable[[Sequence[StepObserver]], None] | None = None,
+                  before_run: Callable[[Sequence[RunRecorder]], None] | None = None,
                   after_run: Callable[[], None] | None = None) -> WrittenRun:
     """Run `world` once and write its run directory.
 
@@ -52,7 +52,7 @@ def run_and_write(*, world: World, run_dir: FilePath | None, overwrite: bool, se
     once when the run phase is left, normally or not, before any file is written or cleaned up.
     The world is closed whatever happens.
     """
-    made: Sequence[StepObserver] = ()
+    made: Sequence[RunRecorder] = ()
     out_lock, owned = None, False
     try:
         if run_dir is not None:
@@ -87,7 +87,7 @@ def run_and_write(*, world: World, run_dir: FilePath | None, overwrite: bool, se
 
 
 def write_outputs(result: RunResult, run_dir: FilePath, *, world: World, controller: str | None = None,
-                  seed: int | None = None, observers: Sequence[StepObserver] = ()) -> tuple[list[str], list[str]]:
+                  seed: int | None = None, observers: Sequence[RunRecorder] = ()) -> tuple[list[str], list[str]]:
     """Write a finished run of `world` into the existing run_dir (write_run's files, each
     observer finished before metrics.json); return (names written, warnings). On a failure the
     observers are aborted (no partial recording stays) and the error propagates.
@@ -109,11 +109,11 @@ def write_outputs(result: RunResult, run_dir: FilePath, *, world: World, control
     return written, warnings
 
 
-def _made(observers: Callable[[FilePath], Sequence[StepObserver]] | None, run_dir: FilePath) -> tuple:
+def _made(observers: Callable[[FilePath], Sequence[RunRecorder]] | None, run_dir: FilePath) -> tuple:
     return () if observers is None else tuple(observers(run_dir))
 
 
-def _abort(observers: Sequence[StepObserver]) -> None:
+def _abort(observers: Sequence[RunRecorder]) -> None:
     for observer in observers:
         observer.abort()
 
@@ -123,10 +123,7 @@ def _finisher(observer, result: RunResult) -> Callable[[], str | None]:
     the name it wrote."""
     def finish() -> str | None:
         try:
-            if type(observer).__name__ == "RerunRecorder":
-                target = observer.finish(result.trace, result.metrics)
-            else:
-                target = observer.finish()
+            target = observer.finish(trace=result.trace, metrics=result.metrics)
         except OSError as exc:   # os.replace names the destination second
             target = exc.filename2 or exc.filename or type(observer).__name__
             raise OutputError(f"{target}: not written ({exc.strerror or exc.__class__.__name__})") from None

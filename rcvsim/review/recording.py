@@ -213,7 +213,7 @@ class RerunRecorder:
 
     # ---- end of run ------------------------------------------------------------------------
 
-    def finish(self, trace: Trace, metrics: dict) -> FilePath | None:
+    def finish(self, *, trace: Trace, metrics: dict) -> FilePath | None:
         """Send every time series and the metrics, close the sinks, move the .rrd in place."""
         self._output.end_finish(error=RecordingError)
         rec = self._rec

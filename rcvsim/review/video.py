@@ -21,6 +21,7 @@ import math
 import os
 from collections.abc import Mapping
 from pathlib import Path as FilePath
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from mpc.params import VehicleParams
 from rcvsim.review.car_geometry import chassis_pose_on_surface
 from rcvsim.review.partial_file import PartialFile
 from rcvsim.util.errors import InputError
+
+if TYPE_CHECKING:
+    from rcvsim.loop.trace import Trace
 
 DEFAULT_WIDTH_PX = 640
 DEFAULT_HEIGHT_PX = 480
@@ -192,7 +196,7 @@ class FrameRenderer:
 
 
 class VideoRecorder:
-    """StepObserver writing an MP4 (H.264) of the run; call `finish()` after the run.
+    """A RunRecorder writing an MP4 (H.264) of the run: `finish(trace=, metrics=)` after the run.
 
     road: rcvsim.road.Road; params: the vehicle; path: the .mp4 to write; ts_s: the control
     period (frames are held over each step); width_px/height_px: frame size (even);
@@ -255,8 +259,9 @@ class VideoRecorder:
             self._write(frame)
             self._next_frame += 1
 
-    def finish(self) -> FilePath | None:
-        """Close the MP4 and move it in place; returns its path (None if no frame was rendered)."""
+    def finish(self, *, trace: Trace, metrics: dict) -> FilePath | None:
+        """Close the MP4 and move it in place; returns its path (None if no frame was rendered).
+        trace and metrics: not used (the frames were written as the run went; RunRecorder)."""
         self._output.end_finish(error=VideoError)
         self._frames.close()
         if self._writer is None:
