@@ -124,7 +124,7 @@ def covariance_ellipse_xy(*, centre_xy: tuple[float, float], sd_x: float, sd_y: 
 
 
 class RerunRecorder:
-    """StepObserver writing a Rerun recording; call `finish(trace, metrics)` after the run.
+    """A RunRecorder writing a Rerun recording: `finish(trace=, metrics=)` after the run.
 
     road: rcvsim.road.Road; params: the vehicle (sizes the car when the MuJoCo model is not
     available); path: .rrd file to write; connect: gRPC URL of a running viewer
