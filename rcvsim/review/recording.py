@@ -124,7 +124,7 @@ def covariance_ellipse_xy(*, centre_xy: tuple[float, float], sd_x: float, sd_y: 
 
 
 class RerunRecorder:
-    """StepObserver writing a Rerun recording; call `finish(trace, metrics)` after the run.
+    """A RunRecorder writing a Rerun recording: `finish(trace=, metrics=)` after the run.
 
     road: rcvsim.road.Road; params: the vehicle (sizes the car when the MuJoCo model is not
     available); path: .rrd file to write; connect: gRPC URL of a running viewer
@@ -213,7 +213,7 @@ class RerunRecorder:
 
     # ---- end of run ------------------------------------------------------------------------
 
-    def finish(self, trace: Trace, metrics: dict) -> FilePath | None:
+    def finish(self, *, trace: Trace, metrics: dict) -> FilePath | None:
         """Send every time series and the metrics, close the sinks, move the .rrd in place."""
         self._output.end_finish(error=RecordingError)
         rec = self._rec
