@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -302,6 +303,134 @@ class ExpertPolicy:
         command = self.controller.step(info["measured"], time_s=info["time_s"]).command
         values = [command.ax_mps2, command.steer_front_rad] + ([command.steer_rear_rad] if self._rear else [])
         return np.array(values, dtype=float)
+
+
+class ProportionalPolicy:
+    """A fixed policy on the observation alone, cheap enough that a loop driven by it measures
+    the env: steering = wheelbase x curvature (the kinematic feed-forward) - lateral_gain_radpm
+    e - heading_gain x heading error, ax = speed_gain_ps (v_ref - vx), both clipped to the
+    action space (rear steering 0). Its defaults complete sturn on both plants (max deviation
+    ~0.07 m on MuJoCo), well inside the steering rate limit of 0.12 rad/s."""
+
+    def __init__(self, env: gymnasium.Env, *, lateral_gain_radpm: float = 0.05, heading_gain: float = 1.0,
+                 speed_gain_ps: float = 1.0) -> None:
+        base: PathFollowingEnv = env.unwrapped
+        self._wheelbase_m = base.world.params.wheelbase_m
+        self._speed_at = _BASE_FEATURES + (base.observation_space.shape[0] - _BASE_FEATURES) // 2
+        self._gains = (lateral_gain_radpm, heading_gain, speed_gain_ps)
+        self._low, self._high = base.action_space.low, base.action_space.high
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        k_lateral, k_heading, k_speed = self._gains
+        action = np.zeros(self._low.shape, dtype=np.float32)
+        action[0] = k_speed * (observation[self._speed_at] - observation[2])
+        action[1] = (self._wheelbase_m * observation[_BASE_FEATURES] - k_lateral * observation[0]
+                     - k_heading * observation[1])
+        return np.clip(action, self._low, self._high)
+
+
+# The parts of an env step measure_env_speed times, each without the timed parts inside it.
+SPLIT_PARTS = ("physics", "projection", "loop", "contract", "observation", "reward", "info", "env_step",
+               "wrappers")
+
+
+def measure_env_speed(*, plant: str, steps: int = 1000, seed: int = 0, scenario: str | Scenario = "sturn") -> dict:
+    """The env's speed as a learner sees it: episodes of `scenario` on `plant` through
+    gymnasium.make (its default wrappers), driven by ProportionalPolicy (no controller cost),
+    `steps` env steps in all, resets included (episode k has seed seed + k); after a short
+    untimed warm-up (compiled kernels load on first use). Returns {"plant", "scenario", "steps",
+    "episodes", "statuses" (episode end status -> count), "steps_per_s" (wall), "cpu_steps_per_s"
+    (process time), "reset_ms" (mean), "split_us": {part: mean us per step}}. The split comes
+    from a second, instrumented pass (SPLIT_PARTS, each exclusive of the parts timed inside it):
+    physics = plant.advance; projection = Path.project (plant's road check, runner, measured
+    pose); loop = the rest of ClosedLoop.period (sensors, trace row, stall check, dead time);
+    contract = the plug-in contract's step (action clipping); observation, reward, info = the
+    env's; env_step = the rest of PathFollowingEnv.step (action checks); wrappers =
+    gymnasium.make's wrappers (PassiveEnvChecker, OrderEnforcing). Its timers add ~0.5 us a
+    timed call, so the split's sum exceeds 1e6 / steps_per_s a little."""
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps: must be an integer >= 1, got {steps!r}")
+    env = gymnasium.make(ENV_ID, scenario=scenario, plant=plant)
+    try:
+        policy = ProportionalPolicy(env)
+        _drive(env, policy, steps=min(steps, 50), seed=seed, split=None)     # warm-up
+        wall, cpu = time.perf_counter(), time.process_time()
+        statuses, resets_s = _drive(env, policy, steps=steps, seed=seed, split=None)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        split = _Split()
+        _drive(env, policy, steps=steps, seed=seed, split=split)
+    finally:
+        env.close()
+    return {"plant": plant, "scenario": env.unwrapped.scenario.name, "steps": steps, "episodes": len(resets_s),
+            "statuses": {s: statuses.count(s) for s in sorted(set(statuses))},
+            "steps_per_s": steps / wall, "cpu_steps_per_s": steps / cpu,
+            "reset_ms": 1e3 * sum(resets_s) / len(resets_s),
+            "split_us": {part: 1e6 * split.totals_s[part] / steps for part in SPLIT_PARTS}}
+
+
+def _drive(env: gymnasium.Env, policy: ProportionalPolicy, *, steps: int, seed: int,
+           split: _Split | None) -> tuple[list[str], list[float]]:
+    """`steps` env steps in episodes seeded seed, seed + 1, ...: (the ended episodes' statuses,
+    each reset's wall time [s]); with split, each step timed by part (measure_env_speed)."""
+    base: PathFollowingEnv = env.unwrapped
+    statuses, resets_s = [], []
+    episode = 0
+    while True:
+        started = time.perf_counter()
+        observation, _ = env.reset(seed=seed + episode)
+        resets_s.append(time.perf_counter() - started)
+        episode += 1
+        if split is not None:
+            split.attach(env, base)
+        try:
+            while steps > 0:
+                observation, _, terminated, truncated, info = env.step(policy(observation))
+                steps -= 1
+                if terminated or truncated:
+                    statuses.append(info["status"])
+                    break
+        finally:
+            if split is not None:
+                split.detach()
+        if steps == 0:
+            return statuses, resets_s
+
+
+class _Split:
+    """Exclusive wall time of named methods: each timed call's time less that of the timed
+    calls inside it. attach() shadows the methods on their instances, detach() removes them."""
+
+    def __init__(self) -> None:
+        self.totals_s = dict.fromkeys(SPLIT_PARTS, 0.0)
+        self._inner: list[float] = []
+        self._attached: list[tuple[object, str]] = []
+
+    def attach(self, env: gymnasium.Env, base: PathFollowingEnv) -> None:
+        for owner, name, part in ((env, "step", "wrappers"), (base, "step", "env_step"),
+                                  (base._loop, "period", "loop"), (base.world.plant, "advance", "physics"),
+                                  (base.world.path, "project", "projection"),
+                                  (base._controller, "step", "contract"), (base, "_observe", "observation"),
+                                  (base, "_reward", "reward"), (base, "_info", "info")):
+            vars(owner)[name] = self._timed(getattr(owner, name), part)   # vars(): Path is frozen
+            self._attached.append((owner, name))
+
+    def detach(self) -> None:
+        for owner, name in self._attached:
+            del vars(owner)[name]
+        self._attached.clear()
+
+    def _timed(self, method, part: str):
+        def timed(*args, **kwargs):
+            self._inner.append(0.0)
+            started = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                elapsed = time.perf_counter() - started
+                self.totals_s[part] += elapsed - self._inner.pop()
+                if self._inner:
+                    self._inner[-1] += elapsed
+        return timed
 
 
 gymnasium.register(id=ENV_ID, entry_point="rcvsim.gym:PathFollowingEnv")
