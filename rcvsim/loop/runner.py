@@ -33,6 +33,7 @@ from rcvsim.loop.dead_time import DeadTime
 from rcvsim.loop.estimation import ESTIMATION_COLUMNS, Estimation
 from rcvsim.loop.metrics import compute_metrics
 from rcvsim.loop.sensors import Sensors
+from rcvsim.loop.stall_window import StallWindow
 from rcvsim.loop.trace import Trace
 from rcvsim.loop.world import start_state
 from rcvsim.paths.path import Path, Projection
@@ -125,8 +126,8 @@ class ClosedLoop:
         self._hint: int | None = None
         self._stop_from_vx_mps: float | None = None   # true vx when the controller started stopping
         self.failure_reason = ""
-        # (time, path s, reference speed) of each step, for the stall test.
-        self._progress: list[tuple[float, float, float]] = []
+        # (time, path s, reference speed) of the last STALL_WINDOW_S of steps, for the stall test.
+        self._progress = StallWindow()
 
     @property
     def time_s(self) -> float:
@@ -263,18 +264,17 @@ class ClosedLoop:
         STALL_PROGRESS_M of path while the reference asked for more than STALL_REFERENCE_MPS
         throughout. A controller without a speed reference (NaN) is asked for the top speed."""
         ref = self.scenario.speed_mps if math.isnan(ref_vx_mps) else ref_vx_mps
-        self._progress.append((t, s_m, ref))
-        start = self._progress[0]
-        if t - start[0] < STALL_WINDOW_S:
-            return False
-        while len(self._progress) > 1 and t - self._progress[1][0] >= STALL_WINDOW_S:
-            self._progress.pop(0)
         window = self._progress
-        gained = s_m - min(p[1] for p in window)
-        lowest_ref = min(p[2] for p in window)
+        window.push(t_s=t, s_m=s_m, ref_mps=ref)
+        if t - window.time_s(0) < STALL_WINDOW_S:
+            return False
+        while len(window) > 1 and t - window.time_s(1) >= STALL_WINDOW_S:
+            window.drop_oldest()
+        gained = s_m - window.min_s_m
+        lowest_ref = window.min_ref_mps
         if gained >= STALL_PROGRESS_M or lowest_ref <= STALL_REFERENCE_MPS:
             return False
-        back = max(p[1] for p in window) - s_m
+        back = window.max_s_m - s_m
         motion = (f"rolled back {back:.1f} m" if back > STALL_PROGRESS_M else f"stood at {vx_mps:+.2f} m/s")
         self.status = "stalled"
         self.reason = (f"no progress for {STALL_WINDOW_S:g} s at s = {s_m:.1f} m of {self.path.length_m:.1f} m "
