@@ -144,7 +144,9 @@ class PathFollowingEnv(gymnasium.Env):
         path = self.world.path
         self._preview_steps = np.round(np.arange(preview_points) * (preview_m / preview_points)
                                        / path.spacing_m).astype(int)
-        self._speed_mps = np.asarray(self.world.speed_profile.speed_mps, dtype=float)
+        self._preview_table = _preview_table(path=path, speed_mps=self.world.speed_profile.speed_mps,
+                                             pad=int(self._preview_steps[-1]))
+        self._heading_rad = path.heading_rad.tolist()     # floats: one is read a step
         self._lateral_scale_mps2 = self.scenario.road.friction * self.world.params.gravity_mps2
         self._loop: ClosedLoop | None = None
         self._ended = False
@@ -237,28 +239,28 @@ class PathFollowingEnv(gymnasium.Env):
         loop = self._loop
         path = self.world.path
         m = loop.measured
-        obs = np.zeros(self.observation_space.shape, dtype=np.float64)
         if m is loop.observation.state:       # no noise or latency: the runner's projection is it
             foot = loop.projection
-        elif all(math.isfinite(v) for v in (m.x_m, m.y_m)):
+        elif math.isfinite(m.x_m) and math.isfinite(m.y_m):
             # Noise and latency move the measured pose centimetres to metres from the true one.
             foot = path.project(m.x_m, m.y_m, hint_index=loop.projection.index, window_m=_MEASURED_WINDOW_M)
         else:
             foot = None
+        applied = loop.observation.applied
         if foot is not None:
             index = foot.index
-            obs[0] = foot.lateral_offset_m
-            obs[1] = math.remainder(m.yaw_rad - float(path.heading_rad[index]), 2.0 * math.pi)
+            errors = (foot.lateral_offset_m, math.remainder(m.yaw_rad - self._heading_rad[index], 2.0 * math.pi))
         else:
-            index = loop.projection.index
-        obs[2:5] = (m.vx_mps, m.vy_mps, m.yaw_rate_radps)
-        obs[5:7] = (loop.observation.applied.steer_front_rad, loop.observation.applied.steer_rear_rad)
-        ahead = np.minimum(index + self._preview_steps, len(path.curvature_1pm) - 1)
-        n = len(ahead)
-        obs[_BASE_FEATURES:_BASE_FEATURES + n] = path.curvature_1pm[ahead]
-        obs[_BASE_FEATURES + n:] = self._speed_mps[ahead]
-        # A diverged plant's last state may be non-finite; the episode has ended then.
-        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+            index, errors = loop.projection.index, (0.0, 0.0)
+        base = (*errors, m.vx_mps, m.vy_mps, m.yaw_rate_radps, applied.steer_front_rad, applied.steer_rear_rad)
+        if not all(map(math.isfinite, base)):
+            # A diverged plant's last state may be non-finite; the episode has ended then.
+            base = tuple(v if math.isfinite(v) else 0.0 for v in base)
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        obs[:_BASE_FEATURES] = base
+        # The preview's rows past the path's end repeat its last point (the table's padding).
+        obs[_BASE_FEATURES:] = self._preview_table.take(index + self._preview_steps, axis=1).ravel()
+        return obs
 
     def _reward(self, *, progress_m: float, steer_change_rad: float) -> float:
         w = self._weights
@@ -278,6 +280,13 @@ class PathFollowingEnv(gymnasium.Env):
         if self._ended:
             info.update(status=loop.status, status_reason=loop.reason)
         return info
+
+
+def _preview_table(*, path, speed_mps: np.ndarray, pad: int) -> np.ndarray:
+    """(2, points + pad) float32: the path's curvature and the reference speed at each point,
+    the last point repeated pad times, so that every preview index index + steps is a column."""
+    rows = np.vstack([path.curvature_1pm, np.asarray(speed_mps, dtype=float)])
+    return np.pad(rows, ((0, 0), (0, pad)), mode="edge").astype(np.float32)
 
 
 class ExpertPolicy:
