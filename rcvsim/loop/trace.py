@@ -37,6 +37,7 @@ class Trace:
     def __init__(self, *, extra_columns: tuple[str, ...] = ()) -> None:
         # Columns beyond COLUMNS that every row carries (the estimator's, rcvsim.loop.estimation).
         self.columns = COLUMNS + tuple(extra_columns)
+        self._column_set = frozenset(self.columns)
         self._rows: list[dict[str, Any]] = []
         self.predictions: list[np.ndarray] = []
         self.references: list[np.ndarray] = []
@@ -45,9 +46,9 @@ class Trace:
 
     def append(self, row: dict[str, Any], *, prediction_xy: np.ndarray, reference_xy: np.ndarray,
                wheels: np.ndarray | None = None) -> None:
-        missing = set(self.columns) - set(row)
-        if missing:
-            raise KeyError(f"trace row lacks {sorted(missing)}")
+        # A subset test on the row's keys view: no set of the row built every period.
+        if not self._column_set <= row.keys():
+            raise KeyError(f"trace row lacks {sorted(self._column_set - row.keys())}")
         self._rows.append(row)
         self.predictions.append(prediction_xy)
         self.references.append(reference_xy)

@@ -43,6 +43,8 @@ from mpc.types import Command, RoadFeel, VehicleState
 from rcvsim.plants.base import PlantObservation, PlantStatus
 
 VX, YAW, X, Y, VY, YAW_RATE = range(6)   # dynamic state layout of mpc.models, private here
+# vy and r as a slice (they are neighbours): a view where a fancy index copied, ~3 us a Newton step.
+_LATERAL = slice(VY, YAW_RATE + 1)
 NEWTON_STEPS = 3                # from the linear solution: quadratic convergence, residual ~1e-12
 NEWTON_MIN_SPEED_MPS = 0.1
 
@@ -140,10 +142,9 @@ class BicyclePlant:
         if vx < NEWTON_MIN_SPEED_MPS:     # slip angles are 0/0 at rest; the linear values are ~0 there
             return out
         for _ in range(NEWTON_STEPS):     # the nonlinear model: atan slip angles, cos(delta) projections
-            residual = self._dynamic.derivatives(out, u, feel=feel)[[VY, YAW_RATE]]
+            residual = self._dynamic.derivatives(out, u, feel=feel)[_LATERAL]
             a, _ = self._dynamic.continuous_jacobians(out, u)
-            jacobian = a[[VY, YAW_RATE]][:, [VY, YAW_RATE]]
-            out[[VY, YAW_RATE]] -= np.linalg.solve(jacobian, residual)
+            out[_LATERAL] -= np.linalg.solve(a[_LATERAL, _LATERAL], residual)
         return out
 
     def _observe(self, applied: Command, *, vy_dot: float, ay: float, feel: RoadFeel) -> PlantObservation:
