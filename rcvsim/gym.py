@@ -39,6 +39,17 @@ ExpertPolicy uses). reset(seed=s) seeds the sensor noise with s (None: a seed dr
 env's generator), so the same seed gives the same episode. The episode's trace and metrics:
 env.unwrapped.result(). render_mode="rgb_array": env.render() returns the car's current
 frame from MuJoCo's renderer (chase camera, both plants; render_size_px=(width, height)).
+
+Vectorised: gymnasium.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync" | "async",
+**the env's keyword arguments). reset(seed=s) seeds copy i with s + i, so copy i's episode is
+the single env's with that seed; "sync" steps the copies in turn in this process (the
+copies' physics is not batched, so a vector entry point of our own would save only
+Gymnasium's ~1 us a copy), "async" one process a copy: it pays on several cores when a step
+costs more than the pipe (MuJoCo; the bicycle's ~70 us step is below it).
+
+Speed: measure_env_speed(plant=..., steps=..., seed=...) drives episodes with
+ProportionalPolicy (no controller cost) and splits the step into physics, projection, the
+loop's bookkeeping, the action contract, observation, reward, info and the wrappers.
 """
 
 from __future__ import annotations

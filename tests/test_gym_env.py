@@ -12,7 +12,15 @@ import pytest
 gymnasium = pytest.importorskip("gymnasium")
 
 import rcvsim  # noqa: E402
-from rcvsim.gym import ENV_ID, ExpertPolicy, PathFollowingEnv, RewardWeights  # noqa: E402
+from rcvsim.gym import (  # noqa: E402
+    ENV_ID,
+    SPLIT_PARTS,
+    ExpertPolicy,
+    PathFollowingEnv,
+    ProportionalPolicy,
+    RewardWeights,
+    measure_env_speed,
+)
 from rcvsim.review.video import VideoUnavailable  # noqa: E402
 
 # 20 m straight then a 15 m arc of radius 30 m: a few seconds of driving.
@@ -92,9 +100,9 @@ def test_a_random_policy_runs_to_the_end_of_an_episode():
     assert env.unwrapped.result().metrics["steps"] == steps
 
 
-def test_async_vector_env_with_two_copies_steps():
-    envs = gymnasium.vector.AsyncVectorEnv(
-        [lambda: gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=SHORT)] * 2)
+def test_make_vec_async_steps_two_copies():
+    envs = gymnasium.make_vec(ENV_ID, num_envs=2, vectorization_mode="async", scenario="sturn", plant="bicycle",
+                              overrides=SHORT)
     try:
         obs, _ = envs.reset(seed=[3, 4])
         assert obs.shape == (2, 27)
@@ -104,6 +112,59 @@ def test_async_vector_env_with_two_copies_steps():
         assert obs[0, 2] > 0.0 and obs[0, 0] > 0.0 > obs[1, 0]    # both moving, steered apart
     finally:
         envs.close()
+
+
+def test_make_vec_sync_copy_i_is_the_env_seeded_seed_plus_i():
+    overrides = NOISY + ("duration_s=0.5",)     # 17 periods: the copies end and are reset
+    envs = gymnasium.make_vec(ENV_ID, num_envs=2, vectorization_mode="sync", scenario="sturn", plant="bicycle",
+                              overrides=overrides)
+    singles = [gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=overrides) for _ in range(2)]
+    rng = np.random.default_rng(0)
+    actions = np.column_stack([rng.uniform(0.5, 2.0, 20), rng.uniform(-0.05, 0.05, 20)])
+    obs, _ = envs.reset(seed=5)
+    for i, single in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], single.reset(seed=5 + i)[0])
+    ended = [False, False]
+    for action in actions:
+        obs, reward, terminated, truncated, _ = envs.step(np.stack([action, -action]))
+        for i, single in enumerate(singles):
+            if ended[i]:
+                continue     # the vector env resets this copy on this step (next-step autoreset)
+            expected = single.step(action * (1 - 2 * i))
+            np.testing.assert_array_equal(obs[i], expected[0])
+            assert (reward[i], terminated[i], truncated[i]) == expected[1:4]
+            ended[i] = expected[2] or expected[3]
+    assert ended == [True, True]
+    envs.close()
+    for single in singles:
+        single.close()
+
+
+def test_the_proportional_policy_completes_a_short_course():
+    env = gymnasium.make(ENV_ID, scenario="sturn", plant="bicycle", overrides=SHORT)
+    policy = ProportionalPolicy(env)
+    obs, _ = env.reset(seed=0)
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            break
+    assert info["status"] == "completed"
+    assert env.unwrapped.result().metrics["max_deviation_m"] < 0.3
+    env.close()
+
+
+def test_measure_env_speed_reports_steps_and_every_part_of_the_step():
+    scenario = rcvsim.load_scenario("sturn", overrides=SHORT)
+    speed = measure_env_speed(plant="bicycle", steps=400, seed=2, scenario=scenario)
+    assert speed["plant"] == "bicycle" and speed["scenario"] == "sturn" and speed["steps"] == 400
+    # SHORT takes ~180 periods from rest (ax <= 2.45 m/s^2): the 400 steps end episodes and reset.
+    assert speed["episodes"] >= 2 and speed["statuses"].get("completed", 0) >= 1
+    assert speed["steps_per_s"] > 0.0 and speed["cpu_steps_per_s"] > 0.0 and speed["reset_ms"] > 0.0
+    assert set(speed["split_us"]) == set(SPLIT_PARTS)
+    assert all(math.isfinite(v) and v >= 0.0 for v in speed["split_us"].values())
+    assert speed["split_us"]["physics"] > 0.0 and speed["split_us"]["observation"] > 0.0
+    with pytest.raises(ValueError, match=r"^steps: must be an integer >= 1, got 0$"):
+        measure_env_speed(plant="bicycle", steps=0, seed=0)
 
 
 @pytest.mark.parametrize("plant,controller,overrides", [
