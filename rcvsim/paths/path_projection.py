@@ -27,16 +27,17 @@ def project_in_window(points_xy, s_m, segment_lengths_m, x_m, y_m, lo, hi):
     count = hi - lo + 1
     d2 = np.empty(count)
     nearest = np.inf
+    # The window's longest segment (lo .. hi - 1) in the same pass: a maximum, whatever the order.
+    longest = segment_lengths_m[lo]
     for k in range(count):
         dx = points_xy[lo + k, 0] - x_m
         dy = points_xy[lo + k, 1] - y_m
-        d2[k] = dx * dx + dy * dy
-        if d2[k] < nearest:
-            nearest = d2[k]
-    longest = segment_lengths_m[lo]
-    for k in range(lo + 1, hi):
-        if segment_lengths_m[k] > longest:
-            longest = segment_lengths_m[k]
+        d = dx * dx + dy * dy
+        d2[k] = d
+        if d < nearest:
+            nearest = d
+        if 0 < k < count - 1 and segment_lengths_m[lo + k] > longest:
+            longest = segment_lengths_m[lo + k]
     half_seg = 0.5 * longest * (1.0 + 1e-9) + 1e-12
     limit = nearest + half_seg ** 2
     last = hi - 1
