@@ -148,6 +148,13 @@ def normalized_step(out: Any) -> tuple[ControllerStep | None, str]:
     """(the step as a ControllerStep of plain types, '') or (None, what is wrong): a bare Command
     becomes a ControllerStep; every field of a ControllerStep is checked, since the run writes
     each into the trace (see mpc.controller.ControllerStep for the fields)."""
+    fields, problem = normalized_fields(out)
+    return (None, problem) if fields is None else (ControllerStep(**fields), "")
+
+
+def normalized_fields(out: Any) -> tuple[dict[str, Any] | None, str]:
+    """normalized_step's checked fields, before they become a ControllerStep (a caller that
+    changes some, as the plug-in wrapper the command, builds the step once)."""
     command = out.command if isinstance(out, ControllerStep) else out
     if not isinstance(command, Command):
         got = type(command).__name__ if isinstance(out, ControllerStep) else type(out).__name__
@@ -160,7 +167,7 @@ def normalized_step(out: Any) -> tuple[ControllerStep | None, str]:
         values.append(float(value))
     command = Command(ax_mps2=values[0], steer_front_rad=values[1], steer_rear_rad=values[2])
     if not isinstance(out, ControllerStep):
-        return ControllerStep(command=command, solver_status=NO_QP, solve_time_s=0.0, step_time_s=0.0), ""
+        return {"command": command, "solver_status": NO_QP, "solve_time_s": 0.0, "step_time_s": 0.0}, ""
     fields: dict[str, Any] = {"command": command}
     for field in ("solve_time_s", "step_time_s"):
         value = getattr(out, field)
@@ -203,7 +210,7 @@ def normalized_step(out: Any) -> tuple[ControllerStep | None, str]:
         if array.ndim != 2 or array.shape[0] > ARRAY_ROWS_MAX or not width_ok:
             return None, f"step returned {field} of shape {array.shape}, expected {allowed}"
         fields[field] = array
-    return ControllerStep(**fields), ""
+    return fields, ""
 
 
 def _numeric_array(value: Any) -> np.ndarray | None:

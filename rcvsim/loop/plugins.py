@@ -52,6 +52,7 @@ from rcvsim.loop.plugin_load import (
     PluginError,
     PluginFailure,
     construct,
+    normalized_fields,
     normalized_step,
     one_line,
     spec_shown,
@@ -195,20 +196,20 @@ class PluginController:
         except PLUGIN_RAISES as exc:  # noqa: BLE001 - the run records it instead of dying with it
             self._fail(f"plug-in step raised {one_line(exc)}", details=user_traceback(exc), time_s=time_s)
             return self._braking(start)
-        step, problem = normalized_step(out)
+        fields, problem = normalized_fields(out)
         if problem:
             self._failure = f"plug-in {problem}"
             return self._braking(start)
-        command = step.command
-        u = (float(command.ax_mps2), float(command.steer_front_rad), float(command.steer_rear_rad))
+        command = fields["command"]
+        u = (command.ax_mps2, command.steer_front_rad, command.steer_rear_rad)     # floats: normalized
         clipped = self._clip(u)
         self._u_prev = clipped
         if clipped != u:
             self._count_clipping(u, clipped)
             self.clipped_steps += 1
-            command = Command(ax_mps2=clipped[0], steer_front_rad=clipped[1], steer_rear_rad=clipped[2])
-        return dataclasses.replace(step, command=command,
-                                   step_time_s=max(step.step_time_s, time.perf_counter() - start))
+            fields["command"] = Command(ax_mps2=clipped[0], steer_front_rad=clipped[1], steer_rear_rad=clipped[2])
+        fields["step_time_s"] = max(fields["step_time_s"], time.perf_counter() - start)
+        return ControllerStep(**fields)
 
     def _count_clipping(self, u: tuple[float, float, float], clipped: tuple[float, ...]) -> None:
         """Which limits this step's command met (each counted once a step, front and rear
@@ -242,7 +243,7 @@ class PluginController:
         clipper the MPC and the baselines use (mpc.controller.clip_to_limits), as floats."""
         clipped = clip_to_limits(np.array(u, dtype=float), u_prev=np.array(self._u_prev, dtype=float),
                                  u_max=self._u_max, rate_max_per_step=self._rate_max_step)
-        return tuple(float(v) for v in clipped)
+        return tuple(clipped.tolist())
 
     def _braking(self, start: float) -> ControllerStep:
         u = self._clip((-float(self._config.ax_max_mps2), self._u_prev[1], self._u_prev[2]))
