@@ -360,14 +360,17 @@ def measure_env_speed(*, plant: str, steps: int = 1000, seed: int = 0, scenario:
     `steps` env steps in all, resets included (episode k has seed seed + k); after a short
     untimed warm-up (compiled kernels load on first use). Returns {"plant", "scenario", "steps",
     "episodes", "statuses" (episode end status -> count), "steps_per_s" (wall), "cpu_steps_per_s"
-    (process time), "reset_ms" (mean), "split_us": {part: mean us per step}}. The split comes
+    (process time), "reset_ms" (mean), "split_us": {part: mean us per step}, "split_share": {part: its fraction
+    of the step}}. The split comes
     from a second, instrumented pass (SPLIT_PARTS, each exclusive of the parts timed inside it):
     physics = plant.advance; projection = Path.project (plant's road check, runner, measured
     pose); loop = the rest of ClosedLoop.period (sensors, trace row, stall check, dead time);
     contract = the plug-in contract's step (action clipping); observation, reward, info = the
     env's; env_step = the rest of PathFollowingEnv.step (action checks); wrappers =
     gymnasium.make's wrappers (PassiveEnvChecker, OrderEnforcing). Its timers add ~0.5 us a
-    timed call, so the split's sum exceeds 1e6 / steps_per_s a little."""
+    timed call, so the split's sum exceeds 1e6 / steps_per_s a little. The split is wall time
+    (a CPU-time clock costs ~0.4 us a reading here, as much as a small part): on a loaded machine
+    the shares, times 1e6 / cpu_steps_per_s, are the steadier figure."""
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps: must be an integer >= 1, got {steps!r}")
     env = gymnasium.make(ENV_ID, scenario=scenario, plant=plant)
@@ -379,13 +382,15 @@ def measure_env_speed(*, plant: str, steps: int = 1000, seed: int = 0, scenario:
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         split = _Split()
         _drive(env, policy, steps=steps, seed=seed, split=split)
+        total_s = sum(split.totals_s.values())
     finally:
         env.close()
     return {"plant": plant, "scenario": env.unwrapped.scenario.name, "steps": steps, "episodes": len(resets_s),
             "statuses": {s: statuses.count(s) for s in sorted(set(statuses))},
             "steps_per_s": steps / wall, "cpu_steps_per_s": steps / cpu,
             "reset_ms": 1e3 * sum(resets_s) / len(resets_s),
-            "split_us": {part: 1e6 * split.totals_s[part] / steps for part in SPLIT_PARTS}}
+            "split_us": {part: 1e6 * split.totals_s[part] / steps for part in SPLIT_PARTS},
+            "split_share": {part: split.totals_s[part] / total_s for part in SPLIT_PARTS}}
 
 
 def _drive(env: gymnasium.Env, policy: ProportionalPolicy, *, steps: int, seed: int,

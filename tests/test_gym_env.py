@@ -163,6 +163,8 @@ def test_measure_env_speed_reports_steps_and_every_part_of_the_step():
     assert set(speed["split_us"]) == set(SPLIT_PARTS)
     assert all(math.isfinite(v) and v >= 0.0 for v in speed["split_us"].values())
     assert speed["split_us"]["physics"] > 0.0 and speed["split_us"]["observation"] > 0.0
+    assert set(speed["split_share"]) == set(SPLIT_PARTS)
+    assert sum(speed["split_share"].values()) == pytest.approx(1.0, rel=1e-9)    # float sums of 9 shares
     with pytest.raises(ValueError, match=r"^steps: must be an integer >= 1, got 0$"):
         measure_env_speed(plant="bicycle", steps=0, seed=0)
 
