@@ -42,10 +42,11 @@ frame from MuJoCo's renderer (chase camera, both plants; render_size_px=(width, 
 
 Vectorised: gymnasium.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync" | "async",
 **the env's keyword arguments). reset(seed=s) seeds copy i with s + i, so copy i's episode is
-the single env's with that seed; "sync" steps the copies in turn in this process (the
-copies' physics is not batched, so a vector entry point of our own would save only
-Gymnasium's ~1 us a copy), "async" one process a copy: it pays on several cores when a step
-costs more than the pipe (MuJoCo; the bicycle's ~70 us step is below it).
+the single env's with that seed. "sync" steps the copies in turn in this process: its own
+work (batching observations, merging infos) is ~5-10 us a copy, and the copies' physics cannot
+be batched (one MuJoCo model each, a Python step of the bicycle each), so there is no vector
+entry point of our own. "async" runs one process a copy: it pays only with idle cores and a
+step long against the pipe's round trip (BENCHMARKS.md: on a busy 2-core machine it did not).
 
 Speed: measure_env_speed(plant=..., steps=..., seed=...) drives episodes with
 ProportionalPolicy (no controller cost) and splits the step into physics, projection, the
