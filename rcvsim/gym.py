@@ -40,13 +40,14 @@ env's generator), so the same seed gives the same episode. The episode's trace a
 env.unwrapped.result(). render_mode="rgb_array": env.render() returns the car's current
 frame from MuJoCo's renderer (chase camera, both plants; render_size_px=(width, height)).
 
-Vectorised: gymnasium.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync" | "async",
-**the env's keyword arguments). reset(seed=s) seeds copy i with s + i, so copy i's episode is
-the single env's with that seed. "sync" steps the copies in turn in this process: its own
-work (batching observations, merging infos) is ~5-10 us a copy, and the copies' physics cannot
-be batched (one MuJoCo model each, a Python step of the bicycle each), so there is no vector
-entry point of our own. "async" runs one process a copy: it pays only with idle cores and a
-step long against the pipe's round trip (BENCHMARKS.md: on a busy 2-core machine it did not).
+Vectorised: gymnasium.make_vec(ENV_ID, num_envs=n, **the env's keyword arguments) gives a
+PathFollowingVectorEnv: the copies stepped in turn in this process, with what SyncVectorEnv
+("sync") gives step for step (next-step autoreset; reset(seed=s) seeds copy i with s + i, so
+copy i's episode is the single env's with that seed) for ~11 us a copy less (SyncVectorEnv's
+generic batching, copying and per-copy wrappers; BENCHMARKS.md). The copies' physics is not
+batched (one MuJoCo model each, a Python step of the bicycle each). vectorization_mode="async"
+runs one process a copy: it pays only with idle cores and a step long against the pipe's round
+trip (BENCHMARKS.md: on a busy 2-core machine it did not).
 
 Speed: measure_env_speed(plant=..., steps=..., seed=...) drives episodes with
 ProportionalPolicy (no controller cost) and splits the step into physics, projection, the
@@ -326,6 +327,63 @@ class ExpertPolicy:
         return np.array(values, dtype=float)
 
 
+class PathFollowingVectorEnv(gymnasium.vector.VectorEnv):
+    """num_envs PathFollowingEnvs (each with the keyword arguments given) stepped in turn in this
+    process: gymnasium.make_vec(ENV_ID, num_envs=n) (vectorization_mode "vector_entry_point",
+    the default for this env). It gives what "sync" (SyncVectorEnv) gives, step for step: batched
+    observations, rewards, flags and Gymnasium's vector infos (a "_key" mask for each key), the
+    next-step autoreset (the step after a copy's episode ends resets it, reward 0), copy i
+    seeded s + i by reset(seed=s), but without SyncVectorEnv's generic batching and copying
+    and the per-copy wrappers (BENCHMARKS.md)."""
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, *, num_envs: int = 1, **kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs: must be an integer >= 1, got {num_envs!r}")
+        self.envs = [PathFollowingEnv(**kwargs) for _ in range(num_envs)]
+        self.num_envs = num_envs
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
+        self._ended = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict | None = None) -> tuple[np.ndarray, dict]:
+        seeds = ([None] * self.num_envs if seed is None else [seed + i for i in range(self.num_envs)]
+                 if isinstance(seed, int) else list(seed))
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
+        obs = np.empty((self.num_envs, *self.single_observation_space.shape), dtype=np.float32)
+        infos: dict[str, Any] = {}
+        for i, (env, copy_seed) in enumerate(zip(self.envs, seeds)):
+            obs[i], info = env.reset(seed=copy_seed, options=options)
+            infos = self._add_info(infos, info, i)
+        self._ended[:] = False
+        return obs, infos
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        actions = np.asarray(actions)
+        n = self.num_envs
+        obs = np.empty((n, *self.single_observation_space.shape), dtype=np.float32)
+        rewards = np.zeros(n)
+        terminated, truncated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        infos: dict[str, Any] = {}
+        for i, env in enumerate(self.envs):
+            if self._ended[i]:
+                obs[i], info = env.reset()
+            else:
+                obs[i], rewards[i], terminated[i], truncated[i], info = env.step(actions[i])
+            infos = self._add_info(infos, info, i)
+        self._ended = terminated | truncated
+        return obs, rewards, terminated, truncated, infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
+
+
 class ProportionalPolicy:
     """A fixed policy on the observation alone, cheap enough that a loop driven by it measures
     the env: steering = wheelbase x curvature (the kinematic feed-forward) - lateral_gain_radpm
@@ -459,4 +517,5 @@ class _Split:
         return timed
 
 
-gymnasium.register(id=ENV_ID, entry_point="rcvsim.gym:PathFollowingEnv")
+gymnasium.register(id=ENV_ID, entry_point="rcvsim.gym:PathFollowingEnv",
+                   vector_entry_point="rcvsim.gym:PathFollowingVectorEnv")

@@ -17,6 +17,7 @@ from rcvsim.gym import (  # noqa: E402
     SPLIT_PARTS,
     ExpertPolicy,
     PathFollowingEnv,
+    PathFollowingVectorEnv,
     ProportionalPolicy,
     RewardWeights,
     measure_env_speed,
@@ -138,6 +139,33 @@ def test_make_vec_sync_copy_i_is_the_env_seeded_seed_plus_i():
     envs.close()
     for single in singles:
         single.close()
+
+
+def test_the_vector_entry_point_gives_what_sync_vector_env_gives():
+    overrides = NOISY + ("duration_s=0.5",)     # 17 periods: the copies end and are reset
+    ours = gymnasium.make_vec(ENV_ID, num_envs=3, scenario="sturn", plant="bicycle", overrides=overrides)
+    sync = gymnasium.make_vec(ENV_ID, num_envs=3, vectorization_mode="sync", scenario="sturn", plant="bicycle",
+                              overrides=overrides)
+    assert isinstance(ours.unwrapped, PathFollowingVectorEnv)
+    assert ours.observation_space == sync.observation_space and ours.action_space == sync.action_space
+    rng = np.random.default_rng(1)
+    outputs = [(ours.reset(seed=9), sync.reset(seed=9))]
+    for _ in range(40):     # past two episode ends and resets of every copy
+        actions = np.column_stack([rng.uniform(0.5, 2.0, 3), rng.uniform(-0.05, 0.05, 3)])
+        outputs.append((ours.step(actions), sync.step(actions)))
+    for mine, theirs in outputs:
+        for a, b in zip(mine[:-1], theirs[:-1]):     # observations, rewards, terminated, truncated
+            assert a.dtype == b.dtype
+            np.testing.assert_array_equal(a, b)
+        assert mine[-1].keys() == theirs[-1].keys()
+        for key, value in mine[-1].items():
+            assert value.dtype == theirs[-1][key].dtype, key
+            np.testing.assert_array_equal(value, theirs[-1][key], err_msg=key)
+    assert any(step[0][2].any() or step[0][3].any() for step in outputs[1:])
+    ours.close()
+    sync.close()
+    with pytest.raises(ValueError, match=r"^num_envs: must be an integer >= 1, got 0$"):
+        PathFollowingVectorEnv(num_envs=0, plant="bicycle")
 
 
 def test_the_proportional_policy_completes_a_short_course():
