@@ -419,17 +419,19 @@ def measure_env_speed(*, plant: str, steps: int = 1000, seed: int = 0, scenario:
     `steps` env steps in all, resets included (episode k has seed seed + k); after a short
     untimed warm-up (compiled kernels load on first use). Returns {"plant", "scenario", "steps",
     "episodes", "statuses" (episode end status -> count), "steps_per_s" (wall), "cpu_steps_per_s"
-    (process time), "reset_ms" (mean), "split_us": {part: mean us per step}, "split_share": {part: its fraction
-    of the step}}. The split comes
-    from a second, instrumented pass (SPLIT_PARTS, each exclusive of the parts timed inside it):
-    physics = plant.advance; projection = Path.project (plant's road check, runner, measured
-    pose); loop = the rest of ClosedLoop.period (sensors, trace row, stall check, dead time);
-    contract = the plug-in contract's step (action clipping); observation, reward, info = the
-    env's; env_step = the rest of PathFollowingEnv.step (action checks); wrappers =
-    gymnasium.make's wrappers (PassiveEnvChecker, OrderEnforcing). Its timers add ~0.5 us a
-    timed call, so the split's sum exceeds 1e6 / steps_per_s a little. The split is wall time
-    (a CPU-time clock costs ~0.4 us a reading here, as much as a small part): on a loaded machine
-    the shares, times 1e6 / cpu_steps_per_s, are the steadier figure."""
+    (process time), "reset_ms" (mean), "split_us": {part: mean us per step}, "split_share":
+    {part: its fraction of the step}}.
+
+    The split comes from a second, instrumented pass (SPLIT_PARTS, each exclusive of the parts
+    timed inside it): physics = plant.advance (without its road check's projection); projection
+    = Path.project (the plant's road check, the runner's, the measured pose's); loop = the rest
+    of ClosedLoop.period (sensors, trace row, stall test, dead time); contract = the plug-in
+    contract's step (action checks and clipping); observation, reward, info = the env's;
+    env_step = the rest of PathFollowingEnv.step; wrappers = gymnasium.make's wrappers
+    (PassiveEnvChecker, OrderEnforcing). Its timers add ~0.5 us a timed call, so the split's sum
+    exceeds 1e6 / steps_per_s a little. The split is wall time (a CPU-time clock costs ~0.4 us a
+    reading, as much as a small part): on a loaded machine the shares times 1e6 /
+    cpu_steps_per_s are the steadier figure."""
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps: must be an integer >= 1, got {steps!r}")
     env = gymnasium.make(ENV_ID, scenario=scenario, plant=plant)
