@@ -39,12 +39,26 @@ ExpertPolicy uses). reset(seed=s) seeds the sensor noise with s (None: a seed dr
 env's generator), so the same seed gives the same episode. The episode's trace and metrics:
 env.unwrapped.result(). render_mode="rgb_array": env.render() returns the car's current
 frame from MuJoCo's renderer (chase camera, both plants; render_size_px=(width, height)).
+
+Vectorised: gymnasium.make_vec(ENV_ID, num_envs=n, **the env's keyword arguments) gives a
+PathFollowingVectorEnv: the copies stepped in turn in this process, with what SyncVectorEnv
+("sync") gives step for step (next-step autoreset; reset(seed=s) seeds copy i with s + i, so
+copy i's episode is the single env's with that seed) for ~11 us a copy less (SyncVectorEnv's
+generic batching, copying and per-copy wrappers; BENCHMARKS.md). The copies' physics is not
+batched (one MuJoCo model each, a Python step of the bicycle each). vectorization_mode="async"
+runs one process a copy: it pays only with idle cores and a step long against the pipe's round
+trip (BENCHMARKS.md: on a busy 2-core machine it did not).
+
+Speed: measure_env_speed(plant=..., steps=..., seed=...) drives episodes with
+ProportionalPolicy (no controller cost) and splits the step into physics, projection, the
+loop's bookkeeping, the action contract, observation, reward, info and the wrappers.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -143,7 +157,9 @@ class PathFollowingEnv(gymnasium.Env):
         path = self.world.path
         self._preview_steps = np.round(np.arange(preview_points) * (preview_m / preview_points)
                                        / path.spacing_m).astype(int)
-        self._speed_mps = np.asarray(self.world.speed_profile.speed_mps, dtype=float)
+        self._preview_table = _preview_table(path=path, speed_mps=self.world.speed_profile.speed_mps,
+                                             pad=int(self._preview_steps[-1]))
+        self._heading_rad = path.heading_rad.tolist()     # floats: one is read a step
         self._lateral_scale_mps2 = self.scenario.road.friction * self.world.params.gravity_mps2
         self._loop: ClosedLoop | None = None
         self._ended = False
@@ -236,28 +252,28 @@ class PathFollowingEnv(gymnasium.Env):
         loop = self._loop
         path = self.world.path
         m = loop.measured
-        obs = np.zeros(self.observation_space.shape, dtype=np.float64)
         if m is loop.observation.state:       # no noise or latency: the runner's projection is it
             foot = loop.projection
-        elif all(math.isfinite(v) for v in (m.x_m, m.y_m)):
+        elif math.isfinite(m.x_m) and math.isfinite(m.y_m):
             # Noise and latency move the measured pose centimetres to metres from the true one.
             foot = path.project(m.x_m, m.y_m, hint_index=loop.projection.index, window_m=_MEASURED_WINDOW_M)
         else:
             foot = None
+        applied = loop.observation.applied
         if foot is not None:
             index = foot.index
-            obs[0] = foot.lateral_offset_m
-            obs[1] = math.remainder(m.yaw_rad - float(path.heading_rad[index]), 2.0 * math.pi)
+            errors = (foot.lateral_offset_m, math.remainder(m.yaw_rad - self._heading_rad[index], 2.0 * math.pi))
         else:
-            index = loop.projection.index
-        obs[2:5] = (m.vx_mps, m.vy_mps, m.yaw_rate_radps)
-        obs[5:7] = (loop.observation.applied.steer_front_rad, loop.observation.applied.steer_rear_rad)
-        ahead = np.minimum(index + self._preview_steps, len(path.curvature_1pm) - 1)
-        n = len(ahead)
-        obs[_BASE_FEATURES:_BASE_FEATURES + n] = path.curvature_1pm[ahead]
-        obs[_BASE_FEATURES + n:] = self._speed_mps[ahead]
-        # A diverged plant's last state may be non-finite; the episode has ended then.
-        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+            index, errors = loop.projection.index, (0.0, 0.0)
+        base = (*errors, m.vx_mps, m.vy_mps, m.yaw_rate_radps, applied.steer_front_rad, applied.steer_rear_rad)
+        if not all(map(math.isfinite, base)):
+            # A diverged plant's last state may be non-finite; the episode has ended then.
+            base = tuple(v if math.isfinite(v) else 0.0 for v in base)
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        obs[:_BASE_FEATURES] = base
+        # The preview's rows past the path's end repeat its last point (the table's padding).
+        obs[_BASE_FEATURES:] = self._preview_table.take(index + self._preview_steps, axis=1).ravel()
+        return obs
 
     def _reward(self, *, progress_m: float, steer_change_rad: float) -> float:
         w = self._weights
@@ -277,6 +293,13 @@ class PathFollowingEnv(gymnasium.Env):
         if self._ended:
             info.update(status=loop.status, status_reason=loop.reason)
         return info
+
+
+def _preview_table(*, path, speed_mps: np.ndarray, pad: int) -> np.ndarray:
+    """(2, points + pad) float32: the path's curvature and the reference speed at each point,
+    the last point repeated pad times, so that every preview index index + steps is a column."""
+    rows = np.vstack([path.curvature_1pm, np.asarray(speed_mps, dtype=float)])
+    return np.pad(rows, ((0, 0), (0, pad)), mode="edge").astype(np.float32)
 
 
 class ExpertPolicy:
@@ -304,4 +327,197 @@ class ExpertPolicy:
         return np.array(values, dtype=float)
 
 
-gymnasium.register(id=ENV_ID, entry_point="rcvsim.gym:PathFollowingEnv")
+class PathFollowingVectorEnv(gymnasium.vector.VectorEnv):
+    """num_envs PathFollowingEnvs (each with the keyword arguments given) stepped in turn in this
+    process: gymnasium.make_vec(ENV_ID, num_envs=n) (vectorization_mode "vector_entry_point",
+    the default for this env). It gives what "sync" (SyncVectorEnv) gives, step for step: batched
+    observations, rewards, flags and Gymnasium's vector infos (a "_key" mask for each key), the
+    next-step autoreset (the step after a copy's episode ends resets it, reward 0), copy i
+    seeded s + i by reset(seed=s), but without SyncVectorEnv's generic batching and copying
+    and the per-copy wrappers (BENCHMARKS.md)."""
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, *, num_envs: int = 1, **kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs: must be an integer >= 1, got {num_envs!r}")
+        self.envs = [PathFollowingEnv(**kwargs) for _ in range(num_envs)]
+        self.num_envs = num_envs
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
+        self._ended = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict | None = None) -> tuple[np.ndarray, dict]:
+        seeds = ([None] * self.num_envs if seed is None else [seed + i for i in range(self.num_envs)]
+                 if isinstance(seed, int) else list(seed))
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
+        obs = np.empty((self.num_envs, *self.single_observation_space.shape), dtype=np.float32)
+        infos: dict[str, Any] = {}
+        for i, (env, copy_seed) in enumerate(zip(self.envs, seeds)):
+            obs[i], info = env.reset(seed=copy_seed, options=options)
+            infos = self._add_info(infos, info, i)
+        self._ended[:] = False
+        return obs, infos
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        actions = np.asarray(actions)
+        n = self.num_envs
+        obs = np.empty((n, *self.single_observation_space.shape), dtype=np.float32)
+        rewards = np.zeros(n)
+        terminated, truncated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        infos: dict[str, Any] = {}
+        for i, env in enumerate(self.envs):
+            if self._ended[i]:
+                obs[i], info = env.reset()
+            else:
+                obs[i], rewards[i], terminated[i], truncated[i], info = env.step(actions[i])
+            infos = self._add_info(infos, info, i)
+        self._ended = terminated | truncated
+        return obs, rewards, terminated, truncated, infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
+
+
+class ProportionalPolicy:
+    """A fixed policy on the observation alone, cheap enough that a loop driven by it measures
+    the env: steering = wheelbase x curvature (the kinematic feed-forward) - lateral_gain_radpm
+    e - heading_gain x heading error, ax = speed_gain_ps (v_ref - vx), both clipped to the
+    action space (rear steering 0). Its defaults complete sturn on both plants (max deviation
+    ~0.07 m on MuJoCo), well inside the steering rate limit of 0.12 rad/s."""
+
+    def __init__(self, env: gymnasium.Env, *, lateral_gain_radpm: float = 0.05, heading_gain: float = 1.0,
+                 speed_gain_ps: float = 1.0) -> None:
+        base: PathFollowingEnv = env.unwrapped
+        self._wheelbase_m = base.world.params.wheelbase_m
+        self._speed_at = _BASE_FEATURES + (base.observation_space.shape[0] - _BASE_FEATURES) // 2
+        self._gains = (lateral_gain_radpm, heading_gain, speed_gain_ps)
+        self._low, self._high = base.action_space.low, base.action_space.high
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        k_lateral, k_heading, k_speed = self._gains
+        action = np.zeros(self._low.shape, dtype=np.float32)
+        action[0] = k_speed * (observation[self._speed_at] - observation[2])
+        action[1] = (self._wheelbase_m * observation[_BASE_FEATURES] - k_lateral * observation[0]
+                     - k_heading * observation[1])
+        return np.clip(action, self._low, self._high)
+
+
+# The parts of an env step measure_env_speed times, each without the timed parts inside it.
+SPLIT_PARTS = ("physics", "projection", "loop", "contract", "observation", "reward", "info", "env_step",
+               "wrappers")
+
+
+def measure_env_speed(*, plant: str, steps: int = 1000, seed: int = 0, scenario: str | Scenario = "sturn") -> dict:
+    """The env's speed as a learner sees it: episodes of `scenario` on `plant` through
+    gymnasium.make (its default wrappers), driven by ProportionalPolicy (no controller cost),
+    `steps` env steps in all, resets included (episode k has seed seed + k); after a short
+    untimed warm-up (compiled kernels load on first use). Returns {"plant", "scenario", "steps",
+    "episodes", "statuses" (episode end status -> count), "steps_per_s" (wall), "cpu_steps_per_s"
+    (process time), "reset_ms" (mean), "split_us": {part: mean us per step}, "split_share":
+    {part: its fraction of the step}}.
+
+    The split comes from a second, instrumented pass (SPLIT_PARTS, each exclusive of the parts
+    timed inside it): physics = plant.advance (without its road check's projection); projection
+    = Path.project (the plant's road check, the runner's, the measured pose's); loop = the rest
+    of ClosedLoop.period (sensors, trace row, stall test, dead time); contract = the plug-in
+    contract's step (action checks and clipping); observation, reward, info = the env's;
+    env_step = the rest of PathFollowingEnv.step; wrappers = gymnasium.make's wrappers
+    (PassiveEnvChecker, OrderEnforcing). Its timers add ~0.5 us a timed call, so the split's sum
+    exceeds 1e6 / steps_per_s a little. The split is wall time (a CPU-time clock costs ~0.4 us a
+    reading, as much as a small part): on a loaded machine the shares times 1e6 /
+    cpu_steps_per_s are the steadier figure."""
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps: must be an integer >= 1, got {steps!r}")
+    env = gymnasium.make(ENV_ID, scenario=scenario, plant=plant)
+    try:
+        policy = ProportionalPolicy(env)
+        _drive(env, policy, steps=min(steps, 50), seed=seed, split=None)     # warm-up
+        wall, cpu = time.perf_counter(), time.process_time()
+        statuses, resets_s = _drive(env, policy, steps=steps, seed=seed, split=None)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        split = _Split()
+        _drive(env, policy, steps=steps, seed=seed, split=split)
+        total_s = sum(split.totals_s.values())
+    finally:
+        env.close()
+    return {"plant": plant, "scenario": env.unwrapped.scenario.name, "steps": steps, "episodes": len(resets_s),
+            "statuses": {s: statuses.count(s) for s in sorted(set(statuses))},
+            "steps_per_s": steps / wall, "cpu_steps_per_s": steps / cpu,
+            "reset_ms": 1e3 * sum(resets_s) / len(resets_s),
+            "split_us": {part: 1e6 * split.totals_s[part] / steps for part in SPLIT_PARTS},
+            "split_share": {part: split.totals_s[part] / total_s for part in SPLIT_PARTS}}
+
+
+def _drive(env: gymnasium.Env, policy: ProportionalPolicy, *, steps: int, seed: int,
+           split: _Split | None) -> tuple[list[str], list[float]]:
+    """`steps` env steps in episodes seeded seed, seed + 1, ...: (the ended episodes' statuses,
+    each reset's wall time [s]); with split, each step timed by part (measure_env_speed)."""
+    base: PathFollowingEnv = env.unwrapped
+    statuses, resets_s = [], []
+    episode = 0
+    while True:
+        started = time.perf_counter()
+        observation, _ = env.reset(seed=seed + episode)
+        resets_s.append(time.perf_counter() - started)
+        episode += 1
+        if split is not None:
+            split.attach(env, base)
+        try:
+            while steps > 0:
+                observation, _, terminated, truncated, info = env.step(policy(observation))
+                steps -= 1
+                if terminated or truncated:
+                    statuses.append(info["status"])
+                    break
+        finally:
+            if split is not None:
+                split.detach()
+        if steps == 0:
+            return statuses, resets_s
+
+
+class _Split:
+    """Exclusive wall time of named methods: each timed call's time less that of the timed
+    calls inside it. attach() shadows the methods on their instances, detach() removes them."""
+
+    def __init__(self) -> None:
+        self.totals_s = dict.fromkeys(SPLIT_PARTS, 0.0)
+        self._inner: list[float] = []
+        self._attached: list[tuple[object, str]] = []
+
+    def attach(self, env: gymnasium.Env, base: PathFollowingEnv) -> None:
+        for owner, name, part in ((env, "step", "wrappers"), (base, "step", "env_step"),
+                                  (base._loop, "period", "loop"), (base.world.plant, "advance", "physics"),
+                                  (base.world.path, "project", "projection"),
+                                  (base._controller, "step", "contract"), (base, "_observe", "observation"),
+                                  (base, "_reward", "reward"), (base, "_info", "info")):
+            vars(owner)[name] = self._timed(getattr(owner, name), part)   # vars(): Path is frozen
+            self._attached.append((owner, name))
+
+    def detach(self) -> None:
+        for owner, name in self._attached:
+            del vars(owner)[name]
+        self._attached.clear()
+
+    def _timed(self, method, part: str):
+        def timed(*args, **kwargs):
+            self._inner.append(0.0)
+            started = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                elapsed = time.perf_counter() - started
+                self.totals_s[part] += elapsed - self._inner.pop()
+                if self._inner:
+                    self._inner[-1] += elapsed
+        return timed
+
+
+gymnasium.register(id=ENV_ID, entry_point="rcvsim.gym:PathFollowingEnv",
+                   vector_entry_point="rcvsim.gym:PathFollowingVectorEnv")
