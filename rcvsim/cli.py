@@ -122,6 +122,16 @@ class OutputUnavailable(Exception):
     """An output the user asked for cannot be made on this machine (e.g. no OpenGL)."""
 
 
+def _env_speed_measure():
+    """rcvsim.gym.measure_env_speed for bench, or None without the gym extra (the env lives
+    above rcvsim.studies, so bench is handed it rather than importing it)."""
+    try:
+        from rcvsim.gym import measure_env_speed
+    except ImportError:   # gymnasium is the gym extra, not a dependency
+        return None
+    return measure_env_speed
+
+
 def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = None) -> int:
     """pending: the start-up handler `python -m rcvsim` installed before its imports; a signal it
     recorded ends the command here (one line, 128 + signum), later ones as the command says."""
@@ -169,7 +179,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
             from rcvsim.studies.bench import run_bench
 
             plants = ("bicycle", "mujoco") if args.plant == "both" else (args.plant,)
-            run_bench(out=args.out, plants=plants, quick=args.quick)
+            run_bench(out=args.out, plants=plants, quick=args.quick, env_speed=_env_speed_measure())
             return EXIT_OK
     except (BadInput, *INPUT_ERRORS) as exc:   # rcvsim's and the mpc package's input errors
         _error(exc)

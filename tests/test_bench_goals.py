@@ -59,3 +59,22 @@ def test_the_markdown_report_carries_the_goal_table():
     text = render_markdown({"goals": evaluate(results)}, command="python -m rcvsim bench --out x.json")
     assert "## Goals" in text and "| step growth exponent over Hp 12-60 | 1.3 | ≤ 1.2 | **missed** |" in text
     assert "| Gymnasium env, MuJoCo plant | 900 steps/s | ≥ 1000 steps/s | **missed** |" in text
+
+
+def test_the_env_section_takes_medians_over_rounds_and_says_why_it_was_skipped():
+    from rcvsim.studies.bench import env_speed_section
+
+    rates = iter([100.0, 10.0, 300.0, 30.0, 200.0, 20.0])     # bicycle, mujoco, bicycle, ...
+
+    def measure(*, plant, steps, seed):
+        return {"scenario": "sturn", "steps_per_s": next(rates), "cpu_steps_per_s": 1.0, "episodes": 1,
+                "statuses": {"completed": 1}, "split_share": {"physics": 0.8, "observation": 0.2}}
+
+    out = env_speed_section(measure=measure, plants=("bicycle", "mujoco"), repeats=3, steps=5)
+    assert out["bicycle"]["steps_per_s"] == 200.0 and out["mujoco"]["steps_per_s"] == 20.0
+    assert (out["mujoco"]["steps_per_s_min"], out["mujoco"]["steps_per_s_max"]) == (10.0, 30.0)
+    assert "| mujoco | 20 [10, 30] | 1 | 80% | 20% |" in render_markdown({"env_speed": out}, command="bench")
+    skipped = env_speed_section(measure=None, plants=("bicycle",), repeats=1)
+    assert "gymnasium not installed" in skipped["skipped"]
+    rows = _by_name(evaluate({"env_speed": skipped}))
+    assert "gymnasium not installed" in rows["Gymnasium env, bicycle plant"]["note"]

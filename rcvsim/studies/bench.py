@@ -17,6 +17,8 @@ machine where absolute times do not:
 * backends: the QPs of one replay solved by every backend, their answers compared, and the
   same QPs through cvxpy (compiled once with Parameters, and rebuilt every step as tutorials
   do) when cvxpy is installed (`pip install -e '.[bench]'`).
+* the Gymnasium env (when the gym extra is installed): steps/s of `rcvsim/PathFollowing-v0` on
+  each plant with a proportional policy (rcvsim.gym.measure_env_speed, handed in by the CLI).
 * a whole `python -m rcvsim run sturn --plant bicycle` split into start-up, loop and output.
 * with the MuJoCo plant: a 5 km OpenDRIVE road read, its lane path, surface and speed profile
   built, and its MuJoCo road compiled (opendrive_import).
@@ -37,6 +39,7 @@ import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -69,6 +72,8 @@ QUICK_STATES = 300
 # Whole closed-loop runs per case (the median is reported): one run of this shared 2-core
 # machine can be slowed by a third by a burst of load elsewhere.
 CLOSED_LOOP_REPEATS = 3
+ENV_REPEATS = 3          # env measurements per plant, plants in turn
+ENV_STEPS = 1000
 STEP_REPEATS = 3         # replays of the step-parts section, likewise
 PACKAGES = ("numpy", "scipy", "osqp", "daqp", "quadprog", "proxsuite", "mujoco", "threadpoolctl", "cvxpy", "clarabel")
 
@@ -453,6 +458,35 @@ def _cvxpy_section(*, problems, a, daqp, nu: int, rcvsim_step_ms: float) -> dict
     return out
 
 
+# ---- the Gymnasium env ---------------------------------------------------------------------
+
+
+def env_speed_section(*, measure: Callable[..., dict] | None, plants: tuple[str, ...], repeats: int,
+                      steps: int = ENV_STEPS) -> dict:
+    """Env steps/s on each plant (measure: rcvsim.gym.measure_env_speed), `repeats` rounds with
+    the plants in turn; each plant's figures are the medians over the rounds, with the range."""
+    if measure is None:
+        print("env: gymnasium not installed, section skipped (pip install -e '.[gym]')")
+        return {"skipped": "gymnasium not installed (pip install -e '.[gym]')"}
+    rounds = [{plant: measure(plant=plant, steps=steps, seed=0) for plant in plants} for _ in range(repeats)]
+    out: dict = {"scenario": rounds[0][plants[0]]["scenario"], "steps": steps, "repeats": repeats}
+    for plant in plants:
+        runs = [round_[plant] for round_ in rounds]
+        rates = [run["steps_per_s"] for run in runs]
+        out[plant] = {"steps_per_s": float(np.median(rates)), "steps_per_s_min": min(rates),
+                      "steps_per_s_max": max(rates),
+                      "cpu_steps_per_s": float(np.median([run["cpu_steps_per_s"] for run in runs])),
+                      "episodes": runs[0]["episodes"], "statuses": runs[0]["statuses"],
+                      "split_share": {part: float(np.median([run["split_share"][part] for run in runs]))
+                                      for part in runs[0]["split_share"]}}
+        shares = sorted(out[plant]["split_share"].items(), key=lambda item: -item[1])[:3]
+        print(f"Gymnasium env, {out['scenario']} on {plant} ({steps} steps with a proportional policy, resets "
+              f"included, median of {repeats}): {out[plant]['steps_per_s']:.0f} steps/s "
+              f"[{min(rates):.0f}, {max(rates):.0f}]; largest parts "
+              + ", ".join(f"{part} {share:.0%}" for part, share in shares))
+    return out
+
+
 # ---- a whole run from the command line -----------------------------------------------------
 
 
@@ -519,8 +553,9 @@ def opendrive_import(*, length_km: float = 5.0) -> dict:
 
 
 def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mujoco"),
-              quick: bool = False) -> dict:
-    """Every section in order; the JSON (out) has one key a section, times in ms unless _s."""
+              quick: bool = False, env_speed: Callable[..., dict] | None = None) -> dict:
+    """Every section in order; the JSON (out) has one key a section, times in ms unless _s.
+    env_speed: rcvsim.gym.measure_env_speed (None: the env section says why it was skipped)."""
     machine = machine_description()
     print(f"machine: {machine}")
     versions = package_versions(PACKAGES)
@@ -544,6 +579,7 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
         results["backends_same_problems"] = compare_backends(problems=problems, hc=19, nu=3,
                                                              cvxpy_steps=30 if quick else 150,
                                                              rcvsim_step_ms=default_step_ms)
+        results["env_speed"] = env_speed_section(measure=env_speed, plants=plants, repeats=ENV_REPEATS)
     results["whole_run"] = whole_run()
     if "mujoco" in plants:
         results["opendrive_import"] = opendrive_import(length_km=5.0)

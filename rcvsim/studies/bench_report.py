@@ -23,6 +23,7 @@ def render_markdown(results: dict, *, command: str) -> str:
     lines += _step_parts(results.get("step_parts_hp24_hc19", {}))
     lines += _horizons(results.get("horizon_sweep"))
     lines += _backends(results.get("backends_same_problems"))
+    lines += _env(results.get("env_speed"))
     lines += _whole_run(results.get("whole_run"), results.get("opendrive_import"))
     lines.append(f"The whole invocation took {results.get('bench_wall_s', float('nan')):.0f} s.")
     return "\n".join(lines) + "\n"
@@ -116,6 +117,22 @@ def _backends(backends: dict | None) -> list[str]:
                    f"step; rcvsim's whole step is {cvxpy['speedup_vs_compiled_once']:.0f}x and "
                    f"{cvxpy['speedup_vs_rebuilt']:.0f}x faster.")
     return out + [""]
+
+
+def _env(env: dict | None) -> list[str]:
+    plants = [key for key, value in (env or {}).items() if isinstance(value, dict) and "steps_per_s" in value]
+    if not plants:
+        return []
+    parts = list(env[plants[0]]["split_share"])
+    out = [f"## The Gymnasium env ({env['scenario']}, {env['steps']} steps with a proportional policy, resets "
+           f"included; median of {env['repeats']})", "",
+           "| plant | steps/s [min, max] | CPU steps/s | " + " | ".join(parts) + " |",
+           "|" + " --- |" * (3 + len(parts))]
+    for plant in plants:
+        e = env[plant]
+        out.append(f"| {plant} | {e['steps_per_s']:.0f} [{e['steps_per_s_min']:.0f}, {e['steps_per_s_max']:.0f}] | "
+                   f"{e['cpu_steps_per_s']:.0f} | " + " | ".join(f"{e['split_share'][p]:.0%}" for p in parts) + " |")
+    return out + ["", "The parts are shares of an env step (rcvsim.gym.measure_env_speed names them).", ""]
 
 
 def _whole_run(run: dict | None, opendrive: dict | None) -> list[str]:
