@@ -61,7 +61,7 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(args, expected, tmp_pa
 
 @pytest.mark.parametrize("args,expected", [
     (["--set", "speed_mps=-1"], "error: --set speed_mps=-1: speed_mps: must be > 0, got -1"),
-    (["--set", "mpc.solver=cvx"], "error: --set mpc.solver=cvx: mpc.solver: unknown 'cvx'; accepted: osqp, daqp"),
+    (["--set", "mpc.solver=cvx"], "error: --set mpc.solver=cvx: mpc.solver: unknown 'cvx'; accepted: osqp, daqp, quadprog, proxqp"),
     (["--seed", "x"], "error: rcvsim run: argument --seed: invalid int value: 'x'"),
     (["--plant", "lego"], "error: rcvsim run: argument --plant: invalid choice: 'lego' "
                           "(choose from 'bicycle', 'mujoco')"),
