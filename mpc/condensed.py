@@ -19,20 +19,19 @@ import dataclasses
 import numpy as np
 import scipy.sparse as sp
 
-from mpc.compiled import kernel
+from mpc.compiled import kernel, step
 
-# The dense matrices of one step (Phi, Gamma and its weighted copy, H and the solver's copy of
-# its pattern) must fit in this many bytes; checked before any of them is allocated.
+# The dense matrices of one step (Phi, Gamma, H and the solver's working copies of H's size)
+# must fit in this many bytes; checked before any of them is allocated.
 QP_BYTES_MAX = 512 << 20
 
 
 def condensed_qp_bytes(*, hp: int, hc: int, nz: int, nu: int) -> int:
-    """Estimated peak bytes of one step's condensed QP: QpBuilder's propagation buffer
-    (hp (nz + nu), nz + hc nu) and [A B] (hp nz, nz + nu), Phi (hp nz, nz), Gamma and its
-    weighted copy and a working row block (3 x (hp nz, hc nu)), H plus the backend's index
-    arrays of its upper triangle (~4 x (hc nu)^2), all 8-byte numbers."""
+    """Estimated peak bytes of one step's condensed QP: QpBuilder's Phi (hp nz, nz) and Gamma
+    (hp nz, hc nu), H plus the backend's arrays of its size (DAQP's factor, its inverse and the
+    constraint rows; OSQP's index arrays of H's upper triangle; ~4 x (hc nu)^2), all 8-byte numbers."""
     n = hc * nu
-    return 8 * (hp * (nz + nu) * (nz + n) + hp * nz * (nz + nu) + hp * nz * nz + 3 * hp * nz * n + 4 * n * n)
+    return 8 * (hp * nz * nz + hp * nz * n + 4 * n * n)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,50 +55,189 @@ def condense_prediction(a: np.ndarray, b: np.ndarray, *, hc: int) -> tuple[np.nd
     hp, nz, nu = b.shape
     if not 1 <= hc <= hp:
         raise ValueError(f"hc: must satisfy 1 <= hc <= hp ({hp}), got {hc}")
-    phi = np.empty((hp, nz, nz))
-    gamma = np.zeros((hp, nz, hc * nu))
-    phi[0] = a[0]
-    gamma[0, :, :nu] = b[0]
-    for i in range(1, hp):
-        np.matmul(a[i], phi[i - 1], out=phi[i])
-        j = min(i, hc - 1)
-        # Row block i depends on inputs 0..j only; the later columns stay zero.
-        width = (j + 1) * nu
-        gamma[i, :, :width] = a[i] @ gamma[i - 1, :, :width]
-        gamma[i, :, j * nu:width] += b[i]
+    phi, gamma = np.empty((hp, nz, nz)), np.zeros((hp, nz, hc * nu))
+    _propagate(np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), phi, gamma)
     return phi.reshape(hp * nz, nz), gamma.reshape(hp * nz, hc * nu)
 
 
-# Stages of Gamma's rows taken together in one product of H (see _hessian_chunks), from a
-# control horizon of HESSIAN_CHUNK_MIN_HC on; below it one product over all rows costs less
-# (measured on one core, dynamic 4WS: the H, f and bounds step at Hp 24 / Hc 19 40.7 us in one
-# product, 43.4 in chunks; Hp 32: 90 -> 76 us, Hp 48: 258 -> 198, Hp 60: 514 -> 345).
-HESSIAN_CHUNK_STAGES = 8
-HESSIAN_CHUNK_MIN_HC = 25
+@kernel
+def _propagate(a, b, phi, gamma):
+    """Phi and Gamma by stages, in place: phi (hp, nz, nz), gamma (hp, nz, hc nu) row blocks.
 
-
-def _hessian_chunks(*, hp: int, hc: int, nz: int, nu: int, costed_rows: np.ndarray,
-                    chunk_stages: int | None) -> list[tuple[int, int, int]]:
-    """(first row, end row, columns) of the row chunks of the costed Gamma whose products make H.
-
-    The first chunk holds the stages from hc - 1 on (every input block, the full width) and
-    starts H; the others hold chunk_stages earlier stages each and reach only the input
-    blocks up to their last stage's. Row numbers count the costed rows (costed_rows: their
-    indices among the hp nz rows).
+    Block i = A_i (block i-1), plus B_i on input block min(i, hc - 1). Gamma is block lower
+    triangular: block i reaches input blocks 0..min(i, hc - 1) only, and only those columns
+    are written (the others are zero from the buffer's allocation and stay so): ~half of
+    the products a full-width one would do. Each sum runs over k = 0..nz-1 in order, one
+    product at a time (no FMA: mpc.compiled), as the kernel's Python source does.
     """
-    def first_row(stage: int) -> int:
-        return int(np.searchsorted(costed_rows, stage * nz))
+    hp, nz, nu = b.shape
+    hc = gamma.shape[2] // nu
+    for r in range(nz):
+        for c in range(nz):
+            phi[0, r, c] = a[0, r, c]
+        for c in range(nu):
+            gamma[0, r, c] = b[0, r, c]
+    for i in range(1, hp):
+        reach = (min(i - 1, hc - 1) + 1) * nu     # the columns block i-1 reaches
+        block = min(i, hc - 1) * nu               # the first column of B_i's input block
+        before, here = gamma[i - 1], gamma[i]
+        for r in range(nz):
+            for c in range(nz):
+                total = 0.0
+                for k in range(nz):
+                    total += a[i, r, k] * phi[i - 1, k, c]
+                phi[i, r, c] = total
+            row = here[r]
+            for c in range(reach):
+                row[c] = 0.0
+            for k in range(nz):   # row r of A_i times block i-1, a row of it at a time
+                factor, source = a[i, r, k], before[k]
+                for c in range(reach):
+                    row[c] += factor * source[c]
+            if block == reach:    # a new input block: A_i times its zeros, plus B_i
+                for c in range(nu):
+                    row[block + c] = b[i, r, c]
+            else:
+                for c in range(nu):
+                    row[block + c] += b[i, r, c]
 
-    n_rows, n = len(costed_rows), hc * nu
-    if chunk_stages is None:
-        return [(0, n_rows, n)]
-    chunks = [(first_row(hc - 1), n_rows, n)]
-    stop = hc - 1
-    while stop > 0:
-        start = max(stop - chunk_stages, 0)
-        chunks.append((first_row(start), first_row(stop), stop * nu))   # stage stop - 1 reaches block stop - 1
-        stop = start
-    return chunks
+
+@kernel
+def _hessian_gradient(a, b, phi, gamma, weights, r_term, z0, hessian, gradient):
+    """H = 2 (Gamma' W Gamma + Rbar) and f = 2 Gamma' W Phi z0 by a backward recursion, O(Hp^2).
+
+    weights (hp, nz): the diagonal W_i of the state after stage i (q, the last p); r_term (n,)
+    = 2 Rbar's diagonal; H (n, n) and f (n,) are written. With G(i, j) Gamma's block (i, j)
+    (the state after stage i, input block j) and P_i = sum_{t >= i} Phi(t, i)' W_t Phi(t, i)
+    the cost-to-go of a state error after stage i (P_{hp-1} = W_{hp-1}, P_{i-1} = W_{i-1} +
+    A_i' P_i A_i), an input block l < hc - 1 acts through B_l at stage l alone, and every
+    earlier one reaches the state after stage l as G(l, j), so H's block (j, l) / 2 =
+    G(l, j)' P_l B_l for j <= l: Gamma's row block l against one nz x nu product, O(l) per
+    block column in place of O(hp l). The last input block is held to the horizon's end:
+    V = sum_{t >= hc-1} Phi(t, hc-1)' W_t G(t, hc-1) (backwards, like P) gives its column
+    G(hc-1, j)' V, and its own block is summed stage by stage. f likewise, with
+    lam_i = sum_{t >= i} Phi(t, i)' W_t (Phi z0)_t. H's lower triangle is computed and mirrored
+    (H is symmetric to the bit).
+    """
+    hp, nz, nu = b.shape
+    n = gamma.shape[2]
+    hc = n // nu
+    last = (hc - 1) * nu
+    free = np.empty((hp, nz))           # Phi z0: the state errors without input errors
+    for i in range(hp):
+        for r in range(nz):
+            total = 0.0
+            for k in range(nz):
+                total += phi[i, r, k] * z0[k]
+            free[i, r] = total
+    cost_to_go = np.zeros((nz, nz))     # P_i
+    product = np.empty((nz, nz))        # P_i A_i
+    lam, lam_next = np.empty(nz), np.empty(nz)
+    held, held_next = np.empty((nz, nu)), np.empty((nz, nu))   # V_i
+    acting = np.empty((nz, nu))         # P_l B_l
+    for k in range(nz):
+        cost_to_go[k, k] = weights[hp - 1, k]
+        lam[k] = weights[hp - 1, k] * free[hp - 1, k]
+    for i in range(hp - 1, -1, -1):
+        if i >= hc - 1:
+            _held_stage(a, gamma, weights, free, i, last, held, held_next, hessian, gradient)
+        if i == hc - 1:
+            _rows_from(gamma[i], held, last, last, hessian)   # its own block: _held_stage's
+        if i < hc - 1:
+            for k in range(nz):
+                for c in range(nu):
+                    total = 0.0
+                    for m in range(nz):
+                        total += cost_to_go[k, m] * b[i, m, c]
+                    acting[k, c] = total
+            _rows_from(gamma[i], acting, i * nu, (i + 1) * nu, hessian)
+            for c in range(nu):
+                total = 0.0
+                for k in range(nz):
+                    total += b[i, k, c] * lam[k]
+                gradient[i * nu + c] = total
+        if i > 0:
+            _cost_to_go_before(a[i], weights[i - 1], free[i - 1], cost_to_go, product, lam, lam_next)
+    for r in range(n):
+        for c in range(r):
+            hessian[r, c] *= 2.0
+            hessian[c, r] = hessian[r, c]
+        hessian[r, r] = 2.0 * hessian[r, r] + r_term[r]
+        gradient[r] *= 2.0
+
+
+@step
+def _rows_from(gamma_block, acting, first, width, hessian):
+    """H's rows first..first+nu-1, columns 0..width-1, halved: (acting' Gamma's row block)[:, :width],
+    a row of Gamma at a time (the loop over columns runs unit-stride)."""
+    nz, nu = acting.shape
+    for c in range(nu):
+        row = hessian[first + c]
+        for j in range(width):
+            row[j] = 0.0
+        for k in range(nz):
+            factor, source = acting[k, c], gamma_block[k]
+            for j in range(width):
+                row[j] += factor * source[j]
+
+
+@step
+def _held_stage(a, gamma, weights, free, i, last, held, held_next, hessian, gradient):
+    """Stage i >= hc - 1 of the held last input block: V_i = W_i G(i, hc-1) + A_{i+1}' V_{i+1}
+    into held, and its block of H and f summed with this stage's W_i G(i, hc-1) terms (the
+    first call, i = hp - 1, starts them)."""
+    hp, nz = weights.shape
+    nu = held.shape[1]
+    block = gamma[i]
+    for k in range(nz):
+        for c in range(nu):
+            total = weights[i, k] * block[k, last + c]
+            if i < hp - 1:
+                for m in range(nz):
+                    total += a[i + 1, m, k] * held[m, c]
+            held_next[k, c] = total
+    for k in range(nz):
+        for c in range(nu):
+            held[k, c] = held_next[k, c]
+    for c in range(nu):
+        total = 0.0 if i == hp - 1 else gradient[last + c]
+        for k in range(nz):
+            total += block[k, last + c] * weights[i, k] * free[i, k]
+        gradient[last + c] = total
+        for d in range(c + 1):
+            total = 0.0 if i == hp - 1 else hessian[last + c, last + d]
+            for k in range(nz):
+                total += block[k, last + c] * weights[i, k] * block[k, last + d]
+            hessian[last + c, last + d] = total
+
+
+@step
+def _cost_to_go_before(a_i, weights_before, free_before, cost_to_go, product, lam, lam_next):
+    """P_{i-1} = W_{i-1} + A_i' P_i A_i and lam_{i-1} = W_{i-1} z_{i-1} + A_i' lam_i, in place.
+
+    P is symmetric: its upper triangle is computed and mirrored; each sum in order of k."""
+    nz = a_i.shape[0]
+    for r in range(nz):
+        for c in range(nz):
+            total = 0.0
+            for k in range(nz):
+                total += cost_to_go[r, k] * a_i[k, c]
+            product[r, c] = total
+    for r in range(nz):
+        total = 0.0
+        for k in range(nz):
+            total += a_i[k, r] * lam[k]
+        lam_next[r] = weights_before[r] * free_before[r] + total
+        for c in range(r, nz):
+            total = 0.0
+            for k in range(nz):
+                total += a_i[k, r] * product[k, c]
+            cost_to_go[r, c] = total
+        cost_to_go[r, r] += weights_before[r]
+    for r in range(nz):
+        lam[r] = lam_next[r]
+        for c in range(r):
+            cost_to_go[r, c] = cost_to_go[c, r]
 
 
 def rate_matrix(*, hc: int, nu: int) -> sp.csc_matrix:
@@ -146,8 +284,10 @@ def _input_error_bounds(u_ref, u_prev, u_min, u_max, rate_min, rate_max, bound_l
 
 class QpBuilder:
     """build_qp for one controller: what does not change between steps (the weights, the
-    rows that carry cost, the R diagonal, the input limits) is computed once, and every array
-    of a step is written into buffers allocated once.
+    R diagonal, the input limits) is set once, and every array of a step is written into
+    buffers allocated once, by compiled kernels (mpc.compiled): Phi and Gamma by stages
+    (_propagate), H and f by a backward recursion over the stages (_hessian_gradient, O(Hp^2)
+    where Gamma' W Gamma is O(Hp^3)), the bounds (_input_error_bounds).
 
     The arrays of the CondensedQp returned by build are those buffers: they hold until the
     next call of build (the controller uses them within the step; backends copy what they keep).
@@ -157,37 +297,19 @@ class QpBuilder:
     def __init__(self, *, hp: int, hc: int, q_diag: np.ndarray, p_diag: np.ndarray, r_diag: np.ndarray,
                  u_min: np.ndarray, u_max: np.ndarray, rate_min_per_step: np.ndarray,
                  rate_max_per_step: np.ndarray) -> None:
-        q_diag, p_diag, r_diag = (np.asarray(v, dtype=float) for v in (q_diag, p_diag, r_diag))
         nz, nu = len(q_diag), len(r_diag)
         n = hc * nu
         self._hp, self._hc, self._nz, self._nu = hp, hc, nz, nu
-        weights = np.concatenate([np.tile(q_diag, hp - 1), p_diag])
-        # Rows of states without weight (e.g. a lag model's augmented states) add nothing to the cost.
-        self._costed = None if np.all(weights != 0.0) else np.flatnonzero(weights)
-        costed_weights = weights if self._costed is None else weights[self._costed]
-        self._weights = costed_weights[:, None]
-        costed_rows = np.arange(hp * nz) if self._costed is None else self._costed
-        self._hessian_chunks = _hessian_chunks(
-            hp=hp, hc=hc, nz=nz, nu=nu, costed_rows=costed_rows,
-            chunk_stages=HESSIAN_CHUNK_STAGES if hc >= HESSIAN_CHUNK_MIN_HC else None)
-        self._r_term = 2.0 * np.tile(r_diag, hc)
+        self._weights = np.empty((hp, nz))     # W_i of the state after stage i: q, the last p
+        self._r_term = np.empty(n)
+        self.set_weights(q_diag=q_diag, p_diag=p_diag, r_diag=r_diag)
         self._u_min, self._u_max = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
         self._rate_min = np.array(rate_min_per_step, dtype=float)
         self._rate_max = np.array(rate_max_per_step, dtype=float)
-        # Stage i's row block [Phi_i  Gamma_i] is [A_i  B_i] @ [[Phi_{i-1}  Gamma_{i-1}]; S_i],
-        # S_i (nu, nz + n) the constant selector of the input block B_i acts on (min(i, hc-1)):
-        # one matmul a stage, B included. Block i-1 carries S_i in its last nu rows.
-        self._ab = np.empty((hp, nz, nz + nu))
-        self._stacked = np.zeros((hp, nz + nu, nz + n))
-        for i in range(1, hp):
-            block = nz + min(i, hc - 1) * nu
-            self._stacked[i - 1, nz:, block:block + nu] = np.eye(nu)
-        self._stages = list(zip(self._ab[1:], self._stacked[:-1], self._stacked[1:, :nz]))
         self._phi_blocks = np.empty((hp, nz, nz))
-        self._gamma_blocks = np.empty((hp, nz, n))
-        self._weighted_gamma = np.empty((len(costed_weights), n))
+        self._gamma_blocks = np.zeros((hp, nz, n))   # the zeros above the block diagonal stay
         self._hessian = np.empty((n, n))
-        self._hessian_diagonal = self._hessian.reshape(-1)[:: n + 1]   # a view: H's diagonal
+        self._gradient = np.empty(n)
         self._lower = np.empty(2 * n)
         self._upper = np.empty(2 * n)
         # Views made once: the bound rows by input step; indexing costs as much as a 6 x 6
@@ -196,6 +318,7 @@ class QpBuilder:
                             self._lower[n:].reshape(hc, nu), self._upper[n:].reshape(hc, nu))
         self._phi = self._phi_blocks.reshape(hp * nz, nz)
         self._gamma = self._gamma_blocks.reshape(hp * nz, n)
+        self._a = self._b = None    # the last propagate's A and B (assemble and predict use them)
 
     def set_rate_limits(self, *, rate_min_per_step: np.ndarray, rate_max_per_step: np.ndarray) -> None:
         """New rate limits (nu,) for the following builds (a rate limit scheduled by speed)."""
@@ -203,17 +326,15 @@ class QpBuilder:
         self._rate_max[...] = rate_max_per_step
 
     def set_weights(self, *, q_diag: np.ndarray, p_diag: np.ndarray, r_diag: np.ndarray) -> None:
-        """Replace the weights (a speed schedule, mpc.schedule) for the following builds.
-
-        q_diag, p_diag (nz,), r_diag (nu,), with zeros exactly where the builder's first
-        weights had them (the costed rows are fixed when the builder is made)."""
-        weights = np.concatenate([np.tile(np.asarray(q_diag, dtype=float), self._hp - 1),
-                                  np.asarray(p_diag, dtype=float)])
-        costed = weights if self._costed is None else weights[self._costed]
-        if len(costed) != len(self._weights) or not np.all(costed != 0.0):
-            raise ValueError("set_weights: the weights must be zero exactly where the first ones were")
-        self._weights[:, 0] = costed
-        self._r_term[:] = 2.0 * np.tile(np.asarray(r_diag, dtype=float), self._hc)
+        """Replace the weights (a speed schedule, mpc.schedule) for the following builds:
+        q_diag, p_diag (nz,), r_diag (nu,) as the builder's first ones."""
+        q_diag, p_diag, r_diag = (np.asarray(v, dtype=float) for v in (q_diag, p_diag, r_diag))
+        if q_diag.shape != (self._nz,) or p_diag.shape != (self._nz,) or r_diag.shape != (self._nu,):
+            raise ValueError(f"set_weights: expected q_diag, p_diag of shape ({self._nz},) and r_diag of "
+                             f"shape ({self._nu},), got {q_diag.shape}, {p_diag.shape}, {r_diag.shape}")
+        self._weights[:-1] = q_diag
+        self._weights[-1] = p_diag
+        self._r_term[:] = 2.0 * np.tile(r_diag, self._hc)
 
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray) -> CondensedQp:
@@ -222,42 +343,23 @@ class QpBuilder:
         return self.assemble(phi=phi, gamma=gamma, z0_error=z0_error, u_ref=u_ref, u_prev=u_prev)
 
     def propagate(self, *, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Phi (hp*nz, nz) and Gamma (hp*nz, hc*nu), views of this builder's buffer."""
+        """Phi (hp*nz, nz) and Gamma (hp*nz, hc*nu), views of this builder's buffers."""
         hp, nz, nu = self._hp, self._nz, self._nu
         if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
             raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
-        stacked, ab = self._stacked, self._ab
-        ab[:, :, :nz] = a
-        ab[:, :, nz:] = b
-        stacked[0, :nz, :nz] = a[0]
-        stacked[0, :nz, nz:nz + nu] = b[0]
-        # Row block i depends on inputs 0..min(i, hc-1) only; the later columns are a @ 0 = 0.
-        for ab_i, previous, here in self._stages:
-            np.matmul(ab_i, previous, out=here)
-        self._phi_blocks[...] = stacked[:, :nz, :nz]
-        self._gamma_blocks[...] = stacked[:, :nz, nz:]
+        self._a, self._b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
+        _propagate(self._a, self._b, self._phi_blocks, self._gamma_blocks)
         return self._phi, self._gamma
 
     def assemble(self, *, phi: np.ndarray, gamma: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
                  u_prev: np.ndarray) -> CondensedQp:
-        """H, f and the bounds from propagate's Phi, Gamma; z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
-        if self._costed is None:
-            cost_gamma, cost_phi = gamma, phi
-        else:
-            cost_gamma, cost_phi = gamma.take(self._costed, axis=0), phi.take(self._costed, axis=0)
-        weighted_gamma = np.multiply(self._weights, cost_gamma, out=self._weighted_gamma)
-        hessian = self._hessian
-        # Gamma is block lower triangular: the rows of stage i reach input blocks 0..min(i, hc-1)
-        # only, so each chunk of rows adds to the top-left corner of H its columns span.
-        (full_from, _, _), *partial = self._hessian_chunks
-        np.matmul(cost_gamma[full_from:].T, weighted_gamma[full_from:], out=hessian)
-        for start, stop, width in partial:
-            hessian[:width, :width] += cost_gamma[start:stop, :width].T @ weighted_gamma[start:stop, :width]
-        hessian *= 2.0
-        self._hessian_diagonal += self._r_term
-        gradient = 2.0 * (weighted_gamma.T @ (cost_phi @ z0_error))
-
+        """H, f and the bounds from propagate's Phi, Gamma (this builder's: the recursion runs on
+        the A, B they were made from); z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
+        if phi is not self._phi or gamma is not self._gamma:
+            raise ValueError("assemble: phi and gamma must be this builder's, from its propagate")
+        _hessian_gradient(self._a, self._b, self._phi_blocks, self._gamma_blocks, self._weights, self._r_term,
+                          np.asarray(z0_error, dtype=float), self._hessian, self._gradient)
         _input_error_bounds(u_ref, u_prev, self._u_min, self._u_max, self._rate_min, self._rate_max,
                             *self._bound_rows)
-        return CondensedQp(hessian=hessian, gradient=gradient, lower=self._lower, upper=self._upper, phi=phi,
-                           gamma=gamma)
+        return CondensedQp(hessian=self._hessian, gradient=self._gradient, lower=self._lower, upper=self._upper,
+                           phi=phi, gamma=gamma)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mpc.condensed
 import mpc.controller
 import mpc.dynamic_kernels
 import mpc.lag_kernels
@@ -17,7 +18,8 @@ from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
 from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
-KERNEL_MODULES = (mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels, mpc.solvers, mpc.controller)
+KERNEL_MODULES = (mpc.condensed, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels, mpc.solvers,
+                  mpc.controller)
 
 
 def _kernels():

@@ -79,8 +79,7 @@ def _bounds_kwargs(nu):
 @pytest.mark.parametrize("hp,hc,unweighted", [(12, 8, 0), (40, 35, 0), (60, 26, 0), (60, 55, 2), (12, 8, 2)])
 def test_qp_cost_equals_the_summed_cost(hp, hc, unweighted, rng):
     """1/2 U'HU + f'U + J(0) == J(U) for random U, with Q on steps 1..hp-1 and P on step hp;
-    from hc 25 on H is summed over row chunks (mpc.condensed.HESSIAN_CHUNK_MIN_HC), and the
-    last `unweighted` states carry no weight (a lag model's states: those rows are left out)."""
+    the last `unweighted` states carry no weight (a lag model's states)."""
     nz, nu = 6, 3
     a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
     q, p, r = rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nu)
@@ -96,6 +95,48 @@ def test_qp_cost_equals_the_summed_cost(hp, hc, unweighted, rng):
         x = u_seq.ravel()
         direct = _direct_cost(a, b, z0, u_seq, hc=hc, q=q, p=p, r=r)
         assert 0.5 * x @ qp.hessian @ x + qp.gradient @ x + zero_cost == pytest.approx(direct, rel=1e-10)
+
+
+def _numpy_qp(a, b, z0, *, hc, q, p, r):
+    """Phi, Gamma, H and f in plain numpy from their definitions: Gamma's columns are the
+    model stepped forward from each unit input error, H = 2 (Gamma' W Gamma + Rbar)."""
+    hp, nz, nu = b.shape
+    n = hc * nu
+    phi = np.stack([_step_forward(a, 0.0 * b, e, np.zeros((hc, nu)), hc=hc).ravel() for e in np.eye(nz)], axis=1)
+    gamma = np.stack([_step_forward(a, b, np.zeros(nz), e.reshape(hc, nu), hc=hc).ravel() for e in np.eye(n)],
+                     axis=1)
+    weights = np.concatenate([np.tile(q, hp - 1), p])
+    hessian = 2.0 * (gamma.T @ (weights[:, None] * gamma) + np.diag(np.tile(r, hc)))
+    gradient = 2.0 * gamma.T @ (weights * (phi @ z0))
+    # What rounding may move, per entry: the sums of |terms| (|Gamma|' W |Gamma| for H).
+    scale_h = 2.0 * (np.abs(gamma).T @ (weights[:, None] * np.abs(gamma)) + np.diag(np.tile(r, hc)))
+    scale_f = 2.0 * np.abs(gamma).T @ (weights * (np.abs(phi) @ np.abs(z0)))
+    return phi, gamma, hessian, gradient, scale_h, scale_f
+
+
+@pytest.mark.parametrize("hp,hc,unweighted", [(24, 19, 0), (60, 55, 0), (10, 1, 0), (7, 7, 0), (12, 8, 2),
+                                              (2, 1, 0), (1, 1, 0)])
+def test_compiled_condensing_equals_the_numpy_definitions(hp, hc, unweighted, rng):
+    """mpc.condensed's kernels (Phi, Gamma by stages; H, f by the backward recursion over the
+    cost-to-go) against _numpy_qp. Tolerance: both sum the same products in other orders and
+    groupings (the recursion through P_i = W_i + A' P_{i+1} A, ~hp nz terms a product chain),
+    so an entry may differ by a few hundred roundings of the sum of its |terms|; 1e-13 of
+    that sum (~450 eps) bounds it. A changed formula moves entries by their own size."""
+    nz, nu = 6, 3
+    a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
+    q, p, r = rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nu)
+    q[nz - unweighted:], p[nz - unweighted:] = 0.0, 0.0
+    z0 = rng.standard_normal(nz)
+    kw = _bounds_kwargs(nu)
+    kw["u_ref"] = np.zeros((hp, nu))
+    qp = build_qp(a=a, b=b, z0_error=z0, hc=hc, q_diag=q, p_diag=p, r_diag=r, **kw)
+    phi, gamma, hessian, gradient, scale_h, scale_f = _numpy_qp(a, b, z0, hc=hc, q=q, p=p, r=r)
+    phi_scale = np.abs(phi).max()
+    np.testing.assert_allclose(qp.phi, phi, rtol=0, atol=1e-13 * phi_scale)
+    np.testing.assert_allclose(qp.gamma, gamma, rtol=0, atol=1e-13 * np.abs(gamma).max())
+    assert np.all(np.abs(qp.hessian - hessian) <= 1e-13 * scale_h)
+    assert np.all(np.abs(qp.gradient - gradient) <= 1e-13 * scale_f)
+    np.testing.assert_array_equal(qp.hessian, qp.hessian.T)   # mirrored: symmetric to the bit
 
 
 def test_constraint_rows_are_the_input_and_rate_limits(rng):

@@ -206,7 +206,7 @@ def test_condensed_qp_beyond_its_budget_is_refused_before_allocation(monkeypatch
     with pytest.raises(ScenarioError) as info:
         build_world(scenario=load_scenario("uturn"), controller="dynamic-4ws", plant="bicycle")
     assert str(info.value) == ("uturn.yaml: controllers.dynamic-4ws.hp: the condensed QP of hp 24, hc 19 needs "
-                               "~0.4073 MiB, over the budget of 0.0625 MiB; lower hp or hc")
+                               "~0.1684 MiB, over the budget of 0.0625 MiB; lower hp or hc")
     assert condensed_qp_bytes(hp=10**6, hc=19, nz=6, nu=3) > QP_BYTES_MAX   # the mpc.hp=1000000
 
 
@@ -235,7 +235,7 @@ def test_condensed_qp_estimate_bounds_the_arrays_it_allocates(rng):
                       r_diag=np.ones(nu), u_ref=np.zeros((hp, nu)), u_prev=np.zeros(nu),
                       u_min=-np.ones(nu), u_max=np.ones(nu), rate_min_per_step=-np.ones(nu),
                       rate_max_per_step=np.ones(nu))
-        built = qp.phi.nbytes + 2 * qp.gamma.nbytes + qp.hessian.nbytes
+        built = qp.phi.nbytes + qp.gamma.nbytes + qp.hessian.nbytes
         estimate = condensed_qp_bytes(hp=hp, hc=hc, nz=nz, nu=nu)
         assert built <= estimate <= 4 * built
 
