@@ -240,6 +240,31 @@ def _cost_to_go_before(a_i, weights_before, free_before, cost_to_go, product, la
             cost_to_go[r, c] = cost_to_go[c, r]
 
 
+@kernel
+def _predicted(a, b, z0, x, reference, out):
+    """out[i + 1] = reference[i + 1] + z~(i + 1), the error model stepped from z~(0) = z0 with
+    the input errors x (hc nu,), held after hc: z~(i+1) = A_i z~(i) + B_i u~(min(i, hc-1)).
+    Z = Phi z0 + Gamma x row by row in O(hp nz (nz + nu)) where the products are O(hp^2).
+    out[0] is left as it is."""
+    hp, nz, nu = b.shape
+    hc = x.shape[0] // nu
+    error, stepped = np.empty(nz), np.empty(nz)
+    for r in range(nz):
+        error[r] = z0[r]
+    for i in range(hp):
+        first = min(i, hc - 1) * nu
+        for r in range(nz):
+            total = 0.0
+            for k in range(nz):
+                total += a[i, r, k] * error[k]
+            for c in range(nu):
+                total += b[i, r, c] * x[first + c]
+            stepped[r] = total
+        for r in range(nz):
+            error[r] = stepped[r]
+            out[i + 1, r] = reference[i + 1, r] + stepped[r]
+
+
 def rate_matrix(*, hc: int, nu: int) -> sp.csc_matrix:
     """D of eq 2.21 as differences: row j gives u~(j) - u~(j-1), row 0 gives u~(0)."""
     n = hc * nu
@@ -363,3 +388,10 @@ class QpBuilder:
                             *self._bound_rows)
         return CondensedQp(hessian=self._hessian, gradient=self._gradient, lower=self._lower, upper=self._upper,
                            phi=phi, gamma=gamma)
+
+    def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:
+        """The states a solution x (hc nu,) of the last build predicts, into out[1:] (hp + 1, nz):
+        reference_states[1:] plus Phi z0_error + Gamma x (by stepping the last propagate's A, B);
+        out[0] is left to the caller."""
+        _predicted(self._a, self._b, np.asarray(z0_error, dtype=float), np.asarray(x, dtype=float),
+                   reference_states, out)

@@ -647,7 +647,7 @@ class MpcController:
             u = self._braking_input(measured, ref)
         else:
             z_error = z_now - ref.states[0]
-            solution, qp, status = self._solve(ref, z_error)
+            solution, status = self._solve(ref, z_error)
             iterations, solve_time_s = solution.iterations, solution.solve_time_s
             if status == QpStatus.SOLVED.value:
                 u_error = solution.x.reshape(cfg.hc, nu)
@@ -657,8 +657,7 @@ class MpcController:
                 u = self._plan[0]
                 predicted = np.empty((cfg.hp + 1, len(z_now)))
                 predicted[0] = z_now
-                np.add(ref.states[1:], (qp.phi @ z_error + qp.gamma @ solution.x).reshape(cfg.hp, -1),
-                       out=predicted[1:])
+                self._qp_builder.predict(z0_error=z_error, x=solution.x, reference_states=ref.states, out=predicted)
                 if self._point_behind_cog_m:
                     predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
             else:
@@ -726,7 +725,7 @@ class MpcController:
                                    inputs=share * ref.inputs + (1.0 - share) * zero.inputs)
 
     def _solve(self, ref, z_error: np.ndarray):
-        """(solution, qp, status name) of this step's QP; never raises for what the numbers do.
+        """(solution, status name) of this step's QP; never raises for what the numbers do.
 
         A backend exception (OSQP raises on, e.g., a non-convex P from extreme settings) is a
         failed step; the backend is rebuilt so the next step starts clean. A "solved" status
@@ -745,12 +744,12 @@ class MpcController:
             self._backend = self._make_backend()
             self._last_exception = f"{type(exc).__name__}: {exc}"[:100]
             failed = QpSolution(x=None, status=QpStatus.BACKEND_ERROR, iterations=0, solve_time_s=0.0)
-            return failed, None, QpStatus.BACKEND_ERROR.value
+            return failed, QpStatus.BACKEND_ERROR.value
         if solution.ok:
-            return solution, qp, QpStatus.SOLVED.value
+            return solution, QpStatus.SOLVED.value
         if solution.status is QpStatus.SOLVED:
-            return solution, qp, QpStatus.NON_FINITE.value
-        return solution, qp, solution.status.value
+            return solution, QpStatus.NON_FINITE.value
+        return solution, solution.status.value
 
     def _braking_input(self, measured: VehicleState, ref) -> np.ndarray:
         """The safe-stop target (nu,) before the rate limits: full braking against vx and the

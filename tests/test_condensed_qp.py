@@ -18,7 +18,7 @@ import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
-from mpc.condensed import build_qp, condense_prediction, constraint_matrix
+from mpc.condensed import QpBuilder, build_qp, condense_prediction, constraint_matrix
 from mpc.models import make_model
 from mpc.solvers import OsqpBackend, OsqpSettings, QpStatus, UnknownSolverError, make_backend
 
@@ -137,6 +137,28 @@ def test_compiled_condensing_equals_the_numpy_definitions(hp, hc, unweighted, rn
     assert np.all(np.abs(qp.hessian - hessian) <= 1e-13 * scale_h)
     assert np.all(np.abs(qp.gradient - gradient) <= 1e-13 * scale_f)
     np.testing.assert_array_equal(qp.hessian, qp.hessian.T)   # mirrored: symmetric to the bit
+
+
+@pytest.mark.parametrize("hp,hc", [(24, 19), (10, 1), (7, 7)])
+def test_predicted_states_are_the_reference_plus_phi_z0_plus_gamma_x(hp, hc, rng):
+    """QpBuilder.predict (the error model stepped by a kernel) against reference + Phi z0 +
+    Gamma x in plain numpy (_numpy_qp). Tolerance: the same terms summed in another grouping
+    (stage by stage against whole rows of Gamma), so 1e-13 of the sum of the |terms| (~450
+    eps) bounds the difference; a wrong stage or input block moves entries by their size."""
+    nz, nu = 6, 3
+    a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
+    z0, x = rng.standard_normal(nz), rng.standard_normal(hc * nu)
+    reference = rng.standard_normal((hp + 1, nz))
+    limits = {key: value for key, value in _bounds_kwargs(nu).items() if key not in ("u_ref", "u_prev")}
+    builder = QpBuilder(hp=hp, hc=hc, q_diag=np.ones(nz), p_diag=np.ones(nz), r_diag=np.ones(nu), **limits)
+    builder.build(a=a, b=b, z0_error=z0, u_ref=np.zeros((hp, nu)), u_prev=np.zeros(nu))
+    out = np.full((hp + 1, nz), 7.0)
+    builder.predict(z0_error=z0, x=x, reference_states=reference, out=out)
+    phi, gamma, *_ = _numpy_qp(a, b, z0, hc=hc, q=np.ones(nz), p=np.ones(nz), r=np.ones(nu))
+    expected = reference[1:] + (phi @ z0 + gamma @ x).reshape(hp, nz)
+    scale = np.abs(reference[1:]) + (np.abs(phi) @ np.abs(z0) + np.abs(gamma) @ np.abs(x)).reshape(hp, nz)
+    assert np.all(np.abs(out[1:] - expected) <= 1e-13 * scale)
+    np.testing.assert_array_equal(out[0], 7.0)
 
 
 def test_constraint_rows_are_the_input_and_rate_limits(rng):
