@@ -56,22 +56,52 @@ def condense_prediction(a: np.ndarray, b: np.ndarray, *, hc: int) -> tuple[np.nd
     if not 1 <= hc <= hp:
         raise ValueError(f"hc: must satisfy 1 <= hc <= hp ({hp}), got {hc}")
     phi, gamma = np.empty((hp, nz, nz)), np.zeros((hp, nz, hc * nu))
-    _propagate(np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), phi, gamma)
+    entries, counts = np.empty((hp, nz * nz), dtype=np.int64), np.empty(hp, dtype=np.int64)
+    _propagate(np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), entries, counts, phi,
+               gamma)
     return phi.reshape(hp * nz, nz), gamma.reshape(hp * nz, hc * nu)
 
 
+@step
+def _pattern(a, b, entries, counts):
+    """The entries of each A_i the products use, as flat indices r nz + k in row-major order:
+    entries[i, :counts[i]]. With A and B finite, only the non-zero ones: a zero entry adds
+    +-0 to a sum, which moves no sum (but the sign of a zero one), and the Jacobians are
+    mostly zeros (dynamic bicycle: 12-15 of 36). With a non-finite entry anywhere, every
+    entry, so NaN and inf spread through the products as they do in numpy's."""
+    hp, nz, nu = b.shape
+    finite = True
+    for i in range(hp):
+        for r in range(nz):
+            for k in range(nz):
+                finite = finite and np.isfinite(a[i, r, k])
+            for c in range(nu):
+                finite = finite and np.isfinite(b[i, r, c])
+    for i in range(hp):
+        count = 0
+        for r in range(nz):
+            for k in range(nz):
+                if not finite or a[i, r, k] != 0.0:
+                    entries[i, count] = r * nz + k
+                    count += 1
+        counts[i] = count
+
+
 @kernel
-def _propagate(a, b, phi, gamma):
-    """Phi and Gamma by stages, in place: phi (hp, nz, nz), gamma (hp, nz, hc nu) row blocks.
+def _propagate(a, b, entries, counts, phi, gamma):
+    """Phi and Gamma by stages, in place: phi (hp, nz, nz), gamma (hp, nz, hc nu) row blocks;
+    entries, counts (hp, nz^2), (hp,) are written with _pattern's entries of A, which the
+    other kernels of a build take from here.
 
     Block i = A_i (block i-1), plus B_i on input block min(i, hc - 1). Gamma is block lower
     triangular: block i reaches input blocks 0..min(i, hc - 1) only, and only those columns
     are written (the others are zero from the buffer's allocation and stay so): ~half of
-    the products a full-width one would do. Each sum runs over k = 0..nz-1 in order, one
+    the products a full-width one would do. Each sum runs over k in increasing order, one
     product at a time (no FMA: mpc.compiled), as the kernel's Python source does.
     """
     hp, nz, nu = b.shape
     hc = gamma.shape[2] // nu
+    _pattern(a, b, entries, counts)
     for r in range(nz):
         for c in range(nz):
             phi[0, r, c] = a[0, r, c]
@@ -83,31 +113,32 @@ def _propagate(a, b, phi, gamma):
         before, here = gamma[i - 1], gamma[i]
         for r in range(nz):
             for c in range(nz):
-                total = 0.0
-                for k in range(nz):
-                    total += a[i, r, k] * phi[i - 1, k, c]
-                phi[i, r, c] = total
-            row = here[r]
+                phi[i, r, c] = 0.0
             for c in range(reach):
-                row[c] = 0.0
-            for k in range(nz):   # row r of A_i times block i-1, a row of it at a time
-                factor, source = a[i, r, k], before[k]
-                for c in range(reach):
-                    row[c] += factor * source[c]
+                here[r, c] = 0.0
+        for e in range(counts[i]):   # row r of A_i times block i-1, a row of it at a time
+            r, k = entries[i, e] // nz, entries[i, e] % nz
+            factor, row, source = a[i, r, k], here[r], before[k]
+            for c in range(nz):
+                phi[i, r, c] += factor * phi[i - 1, k, c]
+            for c in range(reach):
+                row[c] += factor * source[c]
+        for r in range(nz):
             if block == reach:    # a new input block: A_i times its zeros, plus B_i
                 for c in range(nu):
-                    row[block + c] = b[i, r, c]
+                    here[r, block + c] = b[i, r, c]
             else:
                 for c in range(nu):
-                    row[block + c] += b[i, r, c]
+                    here[r, block + c] += b[i, r, c]
 
 
 @kernel
-def _hessian_gradient(a, b, phi, gamma, weights, r_term, z0, hessian, gradient):
+def _hessian_gradient(a, b, entries, counts, phi, gamma, weights, r_term, z0, hessian, gradient):
     """H = 2 (Gamma' W Gamma + Rbar) and f = 2 Gamma' W Phi z0 by a backward recursion, O(Hp^2).
 
-    weights (hp, nz): the diagonal W_i of the state after stage i (q, the last p); r_term (n,)
-    = 2 Rbar's diagonal; H (n, n) and f (n,) are written. With G(i, j) Gamma's block (i, j)
+    entries, counts: _propagate's (the entries of A the products use); weights (hp, nz): the
+    diagonal W_i of the state after stage i (q, the last p); r_term (n,) = 2 Rbar's diagonal;
+    H (n, n) and f (n,) are written. With G(i, j) Gamma's block (i, j)
     (the state after stage i, input block j) and P_i = sum_{t >= i} Phi(t, i)' W_t Phi(t, i)
     the cost-to-go of a state error after stage i (P_{hp-1} = W_{hp-1}, P_{i-1} = W_{i-1} +
     A_i' P_i A_i), an input block l < hc - 1 acts through B_l at stage l alone, and every
@@ -140,7 +171,7 @@ def _hessian_gradient(a, b, phi, gamma, weights, r_term, z0, hessian, gradient):
         lam[k] = weights[hp - 1, k] * free[hp - 1, k]
     for i in range(hp - 1, -1, -1):
         if i >= hc - 1:
-            _held_stage(a, gamma, weights, free, i, last, held, held_next, hessian, gradient)
+            _held_stage(a, entries, counts, gamma, weights, free, i, last, held, held_next, hessian, gradient)
         if i == hc - 1:
             _rows_from(gamma[i], held, last, last, hessian)   # its own block: _held_stage's
         if i < hc - 1:
@@ -157,7 +188,8 @@ def _hessian_gradient(a, b, phi, gamma, weights, r_term, z0, hessian, gradient):
                     total += b[i, k, c] * lam[k]
                 gradient[i * nu + c] = total
         if i > 0:
-            _cost_to_go_before(a[i], weights[i - 1], free[i - 1], cost_to_go, product, lam, lam_next)
+            _cost_to_go_before(a[i], entries[i], counts[i], weights[i - 1], free[i - 1], cost_to_go, product, lam,
+                               lam_next)
     for r in range(n):
         for c in range(r):
             hessian[r, c] *= 2.0
@@ -182,7 +214,7 @@ def _rows_from(gamma_block, acting, first, width, hessian):
 
 
 @step
-def _held_stage(a, gamma, weights, free, i, last, held, held_next, hessian, gradient):
+def _held_stage(a, entries, counts, gamma, weights, free, i, last, held, held_next, hessian, gradient):
     """Stage i >= hc - 1 of the held last input block: V_i = W_i G(i, hc-1) + A_{i+1}' V_{i+1}
     into held, and its block of H and f summed with this stage's W_i G(i, hc-1) terms (the
     first call, i = hp - 1, starts them)."""
@@ -191,11 +223,13 @@ def _held_stage(a, gamma, weights, free, i, last, held, held_next, hessian, grad
     block = gamma[i]
     for k in range(nz):
         for c in range(nu):
-            total = weights[i, k] * block[k, last + c]
-            if i < hp - 1:
-                for m in range(nz):
-                    total += a[i + 1, m, k] * held[m, c]
-            held_next[k, c] = total
+            held_next[k, c] = weights[i, k] * block[k, last + c]
+    if i < hp - 1:
+        for e in range(counts[i + 1]):
+            m, k = entries[i + 1, e] // nz, entries[i + 1, e] % nz
+            factor = a[i + 1, m, k]
+            for c in range(nu):
+                held_next[k, c] += factor * held[m, c]
     for k in range(nz):
         for c in range(nu):
             held[k, c] = held_next[k, c]
@@ -212,40 +246,43 @@ def _held_stage(a, gamma, weights, free, i, last, held, held_next, hessian, grad
 
 
 @step
-def _cost_to_go_before(a_i, weights_before, free_before, cost_to_go, product, lam, lam_next):
-    """P_{i-1} = W_{i-1} + A_i' P_i A_i and lam_{i-1} = W_{i-1} z_{i-1} + A_i' lam_i, in place.
+def _cost_to_go_before(a_i, entries_i, count, weights_before, free_before, cost_to_go, product, lam, lam_next):
+    """P_{i-1} = W_{i-1} + A_i' P_i A_i and lam_{i-1} = W_{i-1} z_{i-1} + A_i' lam_i, in place,
+    over the entries of A_i (entries_i[:count], _pattern).
 
     P is symmetric: its upper triangle is computed and mirrored; each sum in order of k."""
     nz = a_i.shape[0]
     for r in range(nz):
+        lam_next[r] = 0.0
         for c in range(nz):
-            total = 0.0
-            for k in range(nz):
-                total += cost_to_go[r, k] * a_i[k, c]
-            product[r, c] = total
+            product[r, c] = 0.0
+    for e in range(count):          # P_i A_i, column c from A_i's entries (k, c)
+        k, c = entries_i[e] // nz, entries_i[e] % nz
+        factor = a_i[k, c]
+        for m in range(nz):
+            product[m, c] += cost_to_go[m, k] * factor
     for r in range(nz):
-        total = 0.0
-        for k in range(nz):
-            total += a_i[k, r] * lam[k]
-        lam_next[r] = weights_before[r] * free_before[r] + total
         for c in range(r, nz):
-            total = 0.0
-            for k in range(nz):
-                total += a_i[k, r] * product[k, c]
-            cost_to_go[r, c] = total
-        cost_to_go[r, r] += weights_before[r]
+            cost_to_go[r, c] = 0.0
+    for e in range(count):          # A_i' (P_i A_i): row r from A_i's entries (m, r)
+        m, r = entries_i[e] // nz, entries_i[e] % nz
+        factor = a_i[m, r]
+        for c in range(r, nz):
+            cost_to_go[r, c] += factor * product[m, c]
+        lam_next[r] += factor * lam[m]
     for r in range(nz):
-        lam[r] = lam_next[r]
+        cost_to_go[r, r] += weights_before[r]
+        lam[r] = weights_before[r] * free_before[r] + lam_next[r]
         for c in range(r):
             cost_to_go[r, c] = cost_to_go[c, r]
 
 
 @kernel
-def _predicted(a, b, z0, x, reference, out):
+def _predicted(a, b, entries, counts, z0, x, reference, out):
     """out[i + 1] = reference[i + 1] + z~(i + 1), the error model stepped from z~(0) = z0 with
-    the input errors x (hc nu,), held after hc: z~(i+1) = A_i z~(i) + B_i u~(min(i, hc-1)).
-    Z = Phi z0 + Gamma x row by row in O(hp nz (nz + nu)) where the products are O(hp^2).
-    out[0] is left as it is."""
+    the input errors x (hc nu,), held after hc: z~(i+1) = A_i z~(i) + B_i u~(min(i, hc-1)),
+    over _propagate's entries of A. Z = Phi z0 + Gamma x row by row in O(hp nz (nz + nu))
+    where the products are O(hp^2). out[0] is left as it is."""
     hp, nz, nu = b.shape
     hc = x.shape[0] // nu
     error, stepped = np.empty(nz), np.empty(nz)
@@ -254,12 +291,13 @@ def _predicted(a, b, z0, x, reference, out):
     for i in range(hp):
         first = min(i, hc - 1) * nu
         for r in range(nz):
-            total = 0.0
-            for k in range(nz):
-                total += a[i, r, k] * error[k]
+            stepped[r] = 0.0
+        for e in range(counts[i]):
+            r, k = entries[i, e] // nz, entries[i, e] % nz
+            stepped[r] += a[i, r, k] * error[k]
+        for r in range(nz):
             for c in range(nu):
-                total += b[i, r, c] * x[first + c]
-            stepped[r] = total
+                stepped[r] += b[i, r, c] * x[first + c]
         for r in range(nz):
             error[r] = stepped[r]
             out[i + 1, r] = reference[i + 1, r] + stepped[r]
@@ -331,6 +369,8 @@ class QpBuilder:
         self._u_min, self._u_max = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
         self._rate_min = np.array(rate_min_per_step, dtype=float)
         self._rate_max = np.array(rate_max_per_step, dtype=float)
+        self._entries = np.empty((hp, nz * nz), dtype=np.int64)   # the entries of A used (_pattern)
+        self._counts = np.empty(hp, dtype=np.int64)
         self._phi_blocks = np.empty((hp, nz, nz))
         self._gamma_blocks = np.zeros((hp, nz, n))   # the zeros above the block diagonal stay
         self._hessian = np.empty((n, n))
@@ -373,7 +413,7 @@ class QpBuilder:
         if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
             raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
         self._a, self._b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
-        _propagate(self._a, self._b, self._phi_blocks, self._gamma_blocks)
+        _propagate(self._a, self._b, self._entries, self._counts, self._phi_blocks, self._gamma_blocks)
         return self._phi, self._gamma
 
     def assemble(self, *, phi: np.ndarray, gamma: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
@@ -382,8 +422,9 @@ class QpBuilder:
         the A, B they were made from); z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
         if phi is not self._phi or gamma is not self._gamma:
             raise ValueError("assemble: phi and gamma must be this builder's, from its propagate")
-        _hessian_gradient(self._a, self._b, self._phi_blocks, self._gamma_blocks, self._weights, self._r_term,
-                          np.asarray(z0_error, dtype=float), self._hessian, self._gradient)
+        _hessian_gradient(self._a, self._b, self._entries, self._counts, self._phi_blocks, self._gamma_blocks,
+                          self._weights, self._r_term, np.asarray(z0_error, dtype=float), self._hessian,
+                          self._gradient)
         _input_error_bounds(u_ref, u_prev, self._u_min, self._u_max, self._rate_min, self._rate_max,
                             *self._bound_rows)
         return CondensedQp(hessian=self._hessian, gradient=self._gradient, lower=self._lower, upper=self._upper,
@@ -393,5 +434,5 @@ class QpBuilder:
         """The states a solution x (hc nu,) of the last build predicts, into out[1:] (hp + 1, nz):
         reference_states[1:] plus Phi z0_error + Gamma x (by stepping the last propagate's A, B);
         out[0] is left to the caller."""
-        _predicted(self._a, self._b, np.asarray(z0_error, dtype=float), np.asarray(x, dtype=float),
-                   reference_states, out)
+        _predicted(self._a, self._b, self._entries, self._counts, np.asarray(z0_error, dtype=float),
+                   np.asarray(x, dtype=float), reference_states, out)

@@ -99,31 +99,43 @@ def test_qp_cost_equals_the_summed_cost(hp, hc, unweighted, rng):
 
 def _numpy_qp(a, b, z0, *, hc, q, p, r):
     """Phi, Gamma, H and f in plain numpy from their definitions: Gamma's columns are the
-    model stepped forward from each unit input error, H = 2 (Gamma' W Gamma + Rbar)."""
+    model stepped forward from each unit input error, H = 2 (Gamma' W Gamma + Rbar); and the
+    scales of H and f that rounding may move, below."""
     hp, nz, nu = b.shape
     n = hc * nu
-    phi = np.stack([_step_forward(a, 0.0 * b, e, np.zeros((hc, nu)), hc=hc).ravel() for e in np.eye(nz)], axis=1)
-    gamma = np.stack([_step_forward(a, b, np.zeros(nz), e.reshape(hc, nu), hc=hc).ravel() for e in np.eye(n)],
-                     axis=1)
+
+    def condensed(a, b):
+        phi = np.stack([_step_forward(a, 0.0 * b, e, np.zeros((hc, nu)), hc=hc).ravel() for e in np.eye(nz)], axis=1)
+        gamma = np.stack([_step_forward(a, b, np.zeros(nz), e.reshape(hc, nu), hc=hc).ravel() for e in np.eye(n)],
+                         axis=1)
+        return phi, gamma
+
+    phi, gamma = condensed(a, b)
     weights = np.concatenate([np.tile(q, hp - 1), p])
     hessian = 2.0 * (gamma.T @ (weights[:, None] * gamma) + np.diag(np.tile(r, hc)))
     gradient = 2.0 * gamma.T @ (weights * (phi @ z0))
-    # What rounding may move, per entry: the sums of |terms| (|Gamma|' W |Gamma| for H).
-    scale_h = 2.0 * (np.abs(gamma).T @ (weights[:, None] * np.abs(gamma)) + np.diag(np.tile(r, hc)))
-    scale_f = 2.0 * np.abs(gamma).T @ (weights * (np.abs(phi) @ np.abs(z0)))
+    # What rounding may move an entry by, in whatever order and grouping the products are
+    # summed: a few hundred eps of the sum of the |terms| of all its products, which is the
+    # same definitions evaluated with |A|, |B|, |z0|.
+    phi_abs, gamma_abs = condensed(np.abs(a), np.abs(b))
+    scale_h = 2.0 * (gamma_abs.T @ (weights[:, None] * gamma_abs) + np.diag(np.tile(r, hc)))
+    scale_f = 2.0 * gamma_abs.T @ (weights * (phi_abs @ np.abs(z0)))
     return phi, gamma, hessian, gradient, scale_h, scale_f
 
 
-@pytest.mark.parametrize("hp,hc,unweighted", [(24, 19, 0), (60, 55, 0), (10, 1, 0), (7, 7, 0), (12, 8, 2),
-                                              (2, 1, 0), (1, 1, 0)])
-def test_compiled_condensing_equals_the_numpy_definitions(hp, hc, unweighted, rng):
+@pytest.mark.parametrize("hp,hc,unweighted,zeros", [(24, 19, 0, 0.0), (60, 55, 0, 0.0), (10, 1, 0, 0.0),
+                                                    (7, 7, 0, 0.0), (12, 8, 2, 0.0), (2, 1, 0, 0.0), (1, 1, 0, 0.0),
+                                                    (24, 19, 0, 0.6), (12, 8, 2, 0.6)])
+def test_compiled_condensing_equals_the_numpy_definitions(hp, hc, unweighted, zeros, rng):
     """mpc.condensed's kernels (Phi, Gamma by stages; H, f by the backward recursion over the
     cost-to-go) against _numpy_qp. Tolerance: both sum the same products in other orders and
     groupings (the recursion through P_i = W_i + A' P_{i+1} A, ~hp nz terms a product chain),
     so an entry may differ by a few hundred roundings of the sum of its |terms|; 1e-13 of
-    that sum (~450 eps) bounds it. A changed formula moves entries by their own size."""
+    that sum (~450 eps) bounds it. A changed formula moves entries by their own size.
+    `zeros`: that share of A's entries set to zero, as in the Jacobians (the kernels skip them)."""
     nz, nu = 6, 3
     a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
+    a[rng.uniform(size=a.shape) < zeros] = 0.0
     q, p, r = rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nu)
     q[nz - unweighted:], p[nz - unweighted:] = 0.0, 0.0
     z0 = rng.standard_normal(nz)
@@ -131,8 +143,7 @@ def test_compiled_condensing_equals_the_numpy_definitions(hp, hc, unweighted, rn
     kw["u_ref"] = np.zeros((hp, nu))
     qp = build_qp(a=a, b=b, z0_error=z0, hc=hc, q_diag=q, p_diag=p, r_diag=r, **kw)
     phi, gamma, hessian, gradient, scale_h, scale_f = _numpy_qp(a, b, z0, hc=hc, q=q, p=p, r=r)
-    phi_scale = np.abs(phi).max()
-    np.testing.assert_allclose(qp.phi, phi, rtol=0, atol=1e-13 * phi_scale)
+    np.testing.assert_allclose(qp.phi, phi, rtol=0, atol=1e-13 * np.abs(phi).max())
     np.testing.assert_allclose(qp.gamma, gamma, rtol=0, atol=1e-13 * np.abs(gamma).max())
     assert np.all(np.abs(qp.hessian - hessian) <= 1e-13 * scale_h)
     assert np.all(np.abs(qp.gradient - gradient) <= 1e-13 * scale_f)
@@ -159,6 +170,31 @@ def test_predicted_states_are_the_reference_plus_phi_z0_plus_gamma_x(hp, hc, rng
     scale = np.abs(reference[1:]) + (np.abs(phi) @ np.abs(z0) + np.abs(gamma) @ np.abs(x)).reshape(hp, nz)
     assert np.all(np.abs(out[1:] - expected) <= 1e-13 * scale)
     np.testing.assert_array_equal(out[0], 7.0)
+
+
+def test_a_non_finite_jacobian_fails_the_qp_as_numpy_products_would(rng):
+    """The kernels skip A's zero entries only while A and B are finite: with a NaN in one A_i
+    (a Jacobian at rest, 0/0), 0 * NaN is NaN in their products as in numpy's, so the NaN
+    spreads through Gamma's later rows (within where stepping the model with numpy makes it
+    NaN: an input block's first stage is B_i itself, not A_i 0 + B_i), H carries NaN and the
+    QP fails, as the numpy definitions' H would make it."""
+    hp, hc, nz, nu = 12, 8, 6, 3
+    a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
+    a[rng.uniform(size=a.shape) < 0.6] = 0.0
+    a[4, 4, 0] = np.nan
+    kw = _bounds_kwargs(nu)
+    kw["u_ref"] = np.zeros((hp, nu))
+    ones = np.ones(nz)
+    with np.errstate(invalid="ignore"):
+        qp = build_qp(a=a, b=b, z0_error=rng.standard_normal(nz), hc=hc, q_diag=ones, p_diag=ones,
+                      r_diag=np.ones(nu), **kw)
+        _, gamma, hessian, *_ = _numpy_qp(a, b, np.zeros(nz), hc=hc, q=ones, p=ones, r=np.ones(nu))
+    nan = np.isnan(qp.gamma)
+    assert np.all(np.isnan(gamma)[nan]) and nan[5 * nz:].sum() > nan.size // 4   # from stage 5 on, widely
+    assert np.isnan(qp.hessian).any() and np.isnan(hessian).any()
+    solution = make_backend("daqp", constraint_matrix(hc=hc, nu=nu)).solve(qp.hessian, qp.gradient, qp.lower,
+                                                                           qp.upper)
+    assert not solution.ok
 
 
 def test_constraint_rows_are_the_input_and_rate_limits(rng):
