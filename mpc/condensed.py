@@ -352,7 +352,7 @@ class QpBuilder:
     (_propagate), H and f by a backward recursion over the stages (_hessian_gradient, O(Hp^2)
     where Gamma' W Gamma is O(Hp^3)), the bounds (_input_error_bounds).
 
-    The arrays of the CondensedQp returned by build are those buffers: they hold until the
+    The CondensedQp returned by build is one object whose arrays are those buffers: they hold until the
     next call of build (the controller uses them within the step; backends copy what they keep).
     q_diag, p_diag (nz,), r_diag (nu,); u_min, u_max, rate_*_per_step (nu,), rates times Ts.
     """
@@ -384,6 +384,9 @@ class QpBuilder:
         self._phi = self._phi_blocks.reshape(hp * nz, nz)
         self._gamma = self._gamma_blocks.reshape(hp * nz, n)
         self._a = self._b = None    # the last propagate's A and B (assemble and predict use them)
+        # What build returns: the same buffers every step, so one object.
+        self._qp = CondensedQp(hessian=self._hessian, gradient=self._gradient, lower=self._lower, upper=self._upper,
+                               phi=self._phi, gamma=self._gamma)
 
     def set_rate_limits(self, *, rate_min_per_step: np.ndarray, rate_max_per_step: np.ndarray) -> None:
         """New rate limits (nu,) for the following builds (a rate limit scheduled by speed)."""
@@ -427,8 +430,7 @@ class QpBuilder:
                           self._gradient)
         _input_error_bounds(u_ref, u_prev, self._u_min, self._u_max, self._rate_min, self._rate_max,
                             *self._bound_rows)
-        return CondensedQp(hessian=self._hessian, gradient=self._gradient, lower=self._lower, upper=self._upper,
-                           phi=phi, gamma=gamma)
+        return self._qp
 
     def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:
         """The states a solution x (hc nu,) of the last build predicts, into out[1:] (hp + 1, nz):
