@@ -43,6 +43,7 @@ from mpc.reference_kernels import (
     closest_index,
     fill_references,
     fractional_position,
+    sample_indices,
     sample_mean_headings,
     sample_positions,
     sample_values,
@@ -347,7 +348,8 @@ class ReferenceGenerator:
         fill_references(heading, offset, self._speed_mps, speed_profile, accel_profile, self._steps,
                         points, curvature, self._wheelbase_m, self._counter_phase, states, inputs)
         self._steering_inputs(inputs)
-        indices = np.clip((s0 + step * self._steps).astype(np.int64), 0, len(path) - 1)
+        indices = np.empty(rows, dtype=np.int64)
+        sample_indices(s0, step, len(path) - 1, indices)
         distance = float(np.hypot(points[0, 0] - measured.x_m, points[0, 1] - measured.y_m))
         return Reference(states=states, inputs=inputs, indices=indices, closest_index=n, zeta=0,
                          distance_m=distance, step_points=step)

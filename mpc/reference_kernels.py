@@ -176,6 +176,22 @@ def sample_values(values, s0, step, offset, out):
             out[k] = values[i] + (s - i) * (values[i + 1] - values[i])
 
 
+# 2^63: from here on numpy's float -> int64 cast overflows (to INT64_MIN on x86-64, which the
+# clip makes 0; positions that far are 1e12 times the longest path allowed).
+_INT64_END = 9.223372036854775808e18
+
+
+@kernel
+def sample_indices(s0, step, last, out):
+    """np.clip((s0 + step * np.arange(len(out))).astype(np.int64), 0, last) into out (rows,):
+    the path points at or behind the sampled positions. The cast truncates toward zero as
+    astype does; a NaN, a negative or an overflowing position gives 0, as astype's INT64_MIN
+    (x86-64) then the clip do. One call in place of numpy's four (np.clip alone costs ~3 us)."""
+    for k in range(out.shape[0]):
+        s = s0 + step * k
+        out[k] = min(np.int64(s), last) if 0.0 < s < _INT64_END else 0
+
+
 @kernel
 def unwrapped_headings_curvature(heading, heading_ahead, length_m, curvature):
     """Unwrap heading (rows,) in place, each within pi of the one before, and heading_ahead

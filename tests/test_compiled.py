@@ -137,6 +137,19 @@ def test_the_window_search_slides_and_picks_as_the_numpy_search_did():
         assert mpc.reference_kernels.closest_index(points, x, y, last, window) == expected
 
 
+def test_sampled_indices_are_numpys_cast_and_clip():
+    """mpc.reference_kernels.sample_indices against the numpy expression it replaced, exactly
+    (integers): fractional, negative, NaN and past-the-end positions. (Not beyond 2^63: there
+    numpy's cast is the CPU's, INT64_MIN on x86-64 and INT64_MAX on ARM.)"""
+    cases = [(3.7, 0.45), (0.0, 1.0), (-2.3, 0.5), (95.2, 1.5), (np.nan, 1.0), (2.0, np.inf), (-0.4, 0.1)]
+    for s0, step in cases:
+        out = np.empty(25, dtype=np.int64)
+        mpc.reference_kernels.sample_indices(s0, step, 99, out)
+        with np.errstate(invalid="ignore"):
+            expected = np.clip((s0 + step * np.arange(25)).astype(np.int64), 0, 99)
+        np.testing.assert_array_equal(out, expected, err_msg=f"{s0}, {step}")
+
+
 def test_daqp_rows_and_warm_start_are_numpys():
     rng = np.random.default_rng(13)
     inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
