@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mpc.condensed
 import mpc.controller
 import mpc.dynamic_kernels
 import mpc.lag_kernels
@@ -18,8 +19,8 @@ from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
 from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
-KERNEL_MODULES = (mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels, mpc.solvers.daqp_backend,
-                  mpc.solvers.factor, mpc.controller)
+KERNEL_MODULES = (mpc.condensed, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels,
+                  mpc.solvers.daqp_backend, mpc.solvers.factor, mpc.controller)
 
 
 def _kernels():
@@ -135,6 +136,19 @@ def test_the_window_search_slides_and_picks_as_the_numpy_search_did():
         window = int(rng.choice([4, 40, 1000]))
         expected = _windowed_argmin(points, x, y, last, window)
         assert mpc.reference_kernels.closest_index(points, x, y, last, window) == expected
+
+
+def test_sampled_indices_are_numpys_cast_and_clip():
+    """mpc.reference_kernels.sample_indices against the numpy expression it replaced, exactly
+    (integers): fractional, negative, NaN and past-the-end positions. (Not beyond 2^63: there
+    numpy's cast is the CPU's, INT64_MIN on x86-64 and INT64_MAX on ARM.)"""
+    cases = [(3.7, 0.45), (0.0, 1.0), (-2.3, 0.5), (95.2, 1.5), (np.nan, 1.0), (2.0, np.inf), (-0.4, 0.1)]
+    for s0, step in cases:
+        out = np.empty(25, dtype=np.int64)
+        mpc.reference_kernels.sample_indices(s0, step, 99, out)
+        with np.errstate(invalid="ignore"):
+            expected = np.clip((s0 + step * np.arange(25)).astype(np.int64), 0, 99)
+        np.testing.assert_array_equal(out, expected, err_msg=f"{s0}, {step}")
 
 
 def test_daqp_rows_and_warm_start_are_numpys():
