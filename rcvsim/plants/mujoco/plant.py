@@ -3,8 +3,9 @@
 One physics sub-step (timestep_s):
   1. slew the steering set-points, set the motor torques (zero-order hold of the command);
   2. mj_step1: kinematics, collisions, velocities of the current state;
-  3. per wheel (the passes _cast_wheel_contacts, _step_tyres, _assemble_wheel_wrenches): the
-     road under the wheel centre by a vertical ray cast onto the road's wheel
+  3. per wheel (the ray casts in _cast_rays, the rest of 3 and 4 in one compiled call,
+     wheel_kernels.wheel_and_drag_wrenches): the road under the wheel centre by a vertical
+     ray cast onto the road's wheel
      surface (rcvsim.road.mjcf, wheel_surface: the exact plane, or a triangulated surface mesh
      with 0.1 m sections), giving the face normal and the centre's distance from the face; the
      normal load from the tyre's radial spring and damper on that deflection
@@ -53,9 +54,10 @@ from mpc.params import VehicleParams
 from mpc.types import Command, VehicleState
 from rcvsim.plants.base import PlantObservation, PlantStatus, WheelObservation
 from rcvsim.plants.mujoco import model as mjmodel
+from rcvsim.plants.mujoco import wheel_kernels as kernels
 from rcvsim.plants.mujoco.actuation import SteeringSlew, check_command, wheel_torque_nm
 from rcvsim.plants.mujoco.params import MujocoParams, load_mujoco_params
-from rcvsim.plants.mujoco.tyre import TyreModel, rolling_resistance_torque_nm
+from rcvsim.plants.mujoco.tyre import TyreModel
 from rcvsim.plants.options import MUJOCO_OPTIONS, plant_kwargs
 from rcvsim.road.mjcf import add_road_to_spec, wheel_surface_geomgroup
 from rcvsim.util.errors import InputError
@@ -229,8 +231,7 @@ class MujocoPlant:
     def tyre_forces(self) -> tuple[TyreForce, ...]:
         """Tyre forces of the last sub-step in world coordinates, order FL, FR, RL, RR."""
         return tuple(
-            TyreForce(name=corner, point_m=np.array(self._last_points[w]),
-                      force_n=np.array(self._wheel_wrench[w][0:3]))
+            TyreForce(name=corner, point_m=self._contact_point[w].copy(), force_n=self._wheel_force[w].copy())
             for w, corner in enumerate(mjmodel.CORNERS))
 
     # ---- setup ----------------------------------------------------------------------------
@@ -252,8 +253,6 @@ class MujocoPlant:
         corners = mjmodel.CORNERS
         self._knuckle = np.array([ident(obj.mjOBJ_BODY, mjmodel.knuckle_body(c)) for c in corners])
         self._wheel_body = np.array([ident(obj.mjOBJ_BODY, mjmodel.wheel_body(c)) for c in corners])
-        self._knuckle_ids = self._knuckle.tolist()       # plain ints for the per-sub-step lists
-        self._wheel_body_ids = self._wheel_body.tolist()
         spin = [ident(obj.mjOBJ_JOINT, mjmodel.spin_joint(c)) for c in corners]
         steer = [ident(obj.mjOBJ_JOINT, mjmodel.steer_joint(c)) for c in corners]
         susp = [ident(obj.mjOBJ_JOINT, mjmodel.suspension_joint(c)) for c in corners]
@@ -269,6 +268,10 @@ class MujocoPlant:
         self._motor_ctrl = _as_slice(self._motor_act)
         sensor = ident(obj.mjOBJ_SENSOR, mjmodel.ACCELEROMETER)
         self._acc_adr = int(m.sensor_adr[sensor])
+        self._wheel_ids = np.zeros((3, 4), dtype=np.int64)   # rows as wheel_kernels.IDS_*
+        self._wheel_ids[kernels.IDS_KNUCKLE] = self._knuckle
+        self._wheel_ids[kernels.IDS_WHEEL] = self._wheel_body
+        self._wheel_ids[kernels.IDS_SPIN_DOF] = self._spin_dof
 
     def _init_wheel_models(self) -> None:
         """The tyres, the steering slew and the drag coefficient of the vehicle and MuJoCo parameters."""
@@ -285,24 +288,34 @@ class MujocoPlant:
         )
         self._slew = SteeringSlew(steer_max_rad=params.steer_max_rad,
                                   steer_rate_max_radps=params.steer_rate_max_radps)
-        self._drag_coeff = 0.5 * params.air_density_kgpm3 * params.drag_coefficient * params.frontal_area_m2
+        constants = np.zeros(kernels.N_CONSTANTS)
+        constants[kernels.CONST_RADIUS] = params.wheel_radius_m
+        constants[kernels.CONST_VERTICAL_STIFFNESS] = mj.tyre.vertical_stiffness_npm
+        constants[kernels.CONST_VERTICAL_DAMPING] = mj.tyre.vertical_damping_nspm
+        constants[kernels.CONST_DT] = self._dt
+        constants[kernels.CONST_FRICTION] = self._friction
+        constants[kernels.CONST_ROLLING_COEFF] = params.rolling_resistance_coeff
+        constants[kernels.CONST_ROLLING_BLEND] = mj.tyre.rolling_resistance_blend_mps
+        constants[kernels.CONST_DRAG_COEFF] = (0.5 * params.air_density_kgpm3 * params.drag_coefficient
+                                               * params.frontal_area_m2)
+        self._kernel_constants = constants
 
     def _init_run_state(self) -> None:
-        """The per-wheel and per-run state the sub-steps carry (reset() sets it again)."""
-        self._normal_load = [0.0] * 4
-        self._in_contact = [False] * 4
-        self._no_contact_s = [0.0] * 4
-        self._wheel_wrench = [[0.0] * 6 for _ in range(4)]
-        self._rolling_torque = [0.0] * 4
-        self._ray_origin = np.zeros(3)
-        self._ray_normal = np.zeros(3)
+        """The per-wheel and per-run state the sub-steps carry (reset() sets it again): the
+        arrays wheel_kernels.wheel_and_drag_wrenches reads and writes, in its units."""
+        self._normal_load = np.zeros(4)
+        self._in_contact = np.zeros(4, dtype=np.bool_)
+        self._no_contact_s = np.zeros(4)
+        self._deflection_m = np.full(4, np.nan)   # last sub-step's radial deflection, NaN off the road
+        self._last_normals = np.tile([0.0, 0.0, 1.0], (4, 1))
+        self._contact_point = np.zeros((4, 3))
+        self._wheel_force = np.zeros((4, 3))
+        # The ray casts' origins, distances and normals (rows as views: one mj_ray per row).
+        self._ray_origins = np.zeros((4, 3))
+        self._ray_distance = np.zeros(4)
+        self._ray_normals = np.zeros((4, 3))
+        self._ray_rows = [(self._ray_origins[w], self._ray_normals[w]) for w in range(4)]
         self._road_groups = wheel_surface_geomgroup()
-        self._deflection_m: list[float | None] = [None] * 4   # last sub-step's, None off the road
-        self._last_normals: list[list[float]] = [[0.0, 0.0, 1.0] for _ in range(4)]
-        self._last_points: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
-        # Per-sub-step hand-over between the wheel passes of _substep (written before read).
-        self._contact_frames: list[tuple[float, ...]] = [(0.0,) * 13] * 4
-        self._tyre_force: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
         self._warning_base = [0] * len(_WARNING_NAMES)
         self._torque_nm = 0.0
         self._last: PlantObservation | None = None
@@ -369,9 +382,9 @@ class MujocoPlant:
         self._slew.reset()
         self._torque_nm = 0.0
         self._data.ctrl[:] = 0.0
-        self._normal_load[:] = [0.0] * 4
-        self._deflection_m[:] = [None] * 4
-        self._no_contact_s[:] = [0.0] * 4
+        self._normal_load[:] = 0.0
+        self._deflection_m[:] = np.nan
+        self._no_contact_s[:] = 0.0
         self._status = PlantStatus.OK
         self._status_reason = ""
         self._next_road_check_s = 0.0
@@ -407,8 +420,8 @@ class MujocoPlant:
             d.qvel[self._spin_dof[i]] = (s.vx_mps - s.yaw_rate_radps * y_i) / v.wheel_radius_m
         d.time = 0.0
         self._target_time_s = 0.0
-        self._no_contact_s[:] = [0.0] * 4
-        self._deflection_m[:] = [None] * 4   # the car moved: no deflection rate across the jump
+        self._no_contact_s[:] = 0.0
+        self._deflection_m[:] = np.nan   # the car moved: no deflection rate across the jump
         mujoco.mj_forward(m, d)
 
     def advance(self, command: Command, *, duration_s: float) -> PlantObservation:
@@ -457,169 +470,34 @@ class MujocoPlant:
     def _substep(self) -> None:
         """One MuJoCo step of dt: the commands, then the wheel and drag wrenches, then the physics.
 
-        The wheel forces come in three passes over the four wheels (ray casts, tyres, wrench
-        assembly), each a method of plain-float loops: for 4 wheels, numpy's per-call overhead
-        would dominate, and the passes are the units a compiled version would replace.
+        The wheel forces: the four ray casts (_cast_rays), then one compiled call
+        (wheel_kernels.wheel_and_drag_wrenches) for the contact frames, loads, tyres and wrenches
+        on MuJoCo's arrays; for 4 wheels, Python's float loops cost more than MuJoCo's step.
         """
         m, d = self._model, self._data
         dt = self._dt
         d.ctrl[self._steer_ctrl] = self._slew.advance(dt)
         d.ctrl[self._motor_ctrl] = self._torque_nm
         mujoco.mj_step1(m, d)
-
-        # Whole arrays to lists once (10 bodies): cheaper than a fancy index per body set.
-        xmat = d.xmat.tolist()
-        xpos = d.xpos.tolist()
-        cvel_all = d.cvel.tolist()
-        com = d.subtree_com[self._chassis].tolist()
-        self._cast_wheel_contacts(xmat, xpos)
-        self._step_tyres(cvel_all, com)
-        self._assemble_wheel_wrenches(xpos)
-        d.xfrc_applied[self._wheel_body] = self._wheel_wrench
-        d.qfrc_applied[self._spin_dof] = self._rolling_torque
-        d.xfrc_applied[self._chassis] = self._drag_wrench(xmat, xpos, cvel_all, com)
-
+        self._cast_rays()
+        tyre = self._tyre
+        kernels.wheel_and_drag_wrenches(
+            d.xmat, d.xpos, d.xipos, d.cvel, d.subtree_com, d.qvel, self._ray_distance, self._ray_normals,
+            self._wheel_ids, self._chassis, self._kernel_constants, tyre.coefficients, tyre.state, tyre.saturated,
+            self._in_contact, self._normal_load, self._deflection_m, self._no_contact_s, self._contact_point,
+            self._last_normals, self._wheel_force, d.xfrc_applied, d.qfrc_applied)
         mujoco.mj_step2(m, d)
 
-        no_contact = self._no_contact_s
-        for w in range(4):
-            no_contact[w] = 0.0 if self._in_contact[w] else no_contact[w] + dt
-
-    def _cast_wheel_contacts(self, xmat: list, xpos: list) -> None:
-        """Ray-cast each wheel onto the road: sets _in_contact, the contact point and the tyre
-        frame in _contact_frames (height [m], point (3) [m], normal, tyre x, tyre y (3 each)).
-
-        xmat (nbody, 9) and xpos (nbody, 3): this sub-step's body rotations and positions."""
-        radius = self._vehicle.wheel_radius_m
-        knuckles, wheel_bodies = self._knuckle_ids, self._wheel_body_ids
-        frames = self._contact_frames
-        for w in range(4):
-            r = xmat[knuckles[w]]
-            ax_, ay_, az_ = r[1], r[4], r[7]  # spin axis: knuckle y
-            centre = xpos[wheel_bodies[w]]
-            found, nx, ny, nz, height = self._road_under(centre)
-            in_contact = found and height < radius
-            if in_contact:
-                px, py, pz = centre[0] - height * nx, centre[1] - height * ny, centre[2] - height * nz
-                self._last_normals[w] = [nx, ny, nz]
-            else:
-                nx, ny, nz = r[2], r[5], r[8]
-                px, py, pz = centre[0] - radius * nx, centre[1] - radius * ny, centre[2] - radius * nz
-            self._in_contact[w] = in_contact
-            self._last_points[w] = (px, py, pz)
-            # Tyre x = spin axis x normal (heading on the road), tyre y = normal x tyre x.
-            lx, ly, lz = ay_ * nz - az_ * ny, az_ * nx - ax_ * nz, ax_ * ny - ay_ * nx
-            norm = math.sqrt(lx * lx + ly * ly + lz * lz)
-            lx, ly, lz = lx / norm, ly / norm, lz / norm
-            tx, ty, tz = ny * lz - nz * ly, nz * lx - nx * lz, nx * ly - ny * lx
-            frames[w] = (height, px, py, pz, nx, ny, nz, lx, ly, lz, tx, ty, tz)
-
-    def _step_tyres(self, cvel_all: list, com: list) -> None:
-        """Each wheel's radial load (into _normal_load [N]) and tyre forces along tyre x and y
-        (into _tyre_force with the rolling speed: Fx, Fy [N], spin x radius [m/s]).
-
-        cvel_all (nbody, 6): body velocities about com, the root subtree's CoM (3) [m]."""
-        dt = self._dt
-        radius = self._vehicle.wheel_radius_m
-        stiffness = self._mj.tyre.vertical_stiffness_npm
-        damping = self._mj.tyre.vertical_damping_nspm
-        knuckles, frames, loads = self._knuckle_ids, self._contact_frames, self._normal_load
-        cx, cy, cz = com
-        spin = self._data.qvel[self._spin_dof].tolist()
-        tyre, mu = self._tyre, self._friction
-        for w in range(4):
-            height, px, py, pz, nx, ny, nz, lx, ly, lz, tx, ty, tz = frames[w]
-            in_contact = self._in_contact[w]
-            # Velocity of the contact point moving with the knuckle (cvel is about the root's
-            # subtree CoM).
-            wx, wy, wz, vx0, vy0, vz0 = cvel_all[knuckles[w]]
-            rx, ry, rz = px - cx, py - cy, pz - cz
-            velx = vx0 + wy * rz - wz * ry
-            vely = vy0 + wz * rx - wx * rz
-            velz = vz0 + wx * ry - wy * rx
-            v_long = velx * lx + vely * ly + velz * lz
-            v_lat = velx * tx + vely * ty + velz * tz
-            rolling = spin[w] * radius
-            load = 0.0
-            if in_contact:
-                # Radial spring and damper, pushing only. The damper takes the deflection's rate
-                # from successive sub-steps, not the centre's speed along the face normal: at a
-                # prism seam that normal tilts by ~0.015 rad for one sub-step, which at 14 m/s
-                # would read as ~0.2 m/s of vertical speed.
-                deflection = radius - height
-                previous = self._deflection_m[w]
-                rate = 0.0 if previous is None else (deflection - previous) / dt
-                self._deflection_m[w] = deflection
-                load = max(stiffness * deflection + damping * rate, 0.0)
-            else:
-                self._deflection_m[w] = None
-            loads[w] = load
-            fx, fy = tyre.step_wheel(w, vx_mps=v_long, vy_mps=v_lat, rolling_speed_mps=rolling,
-                                     normal_load_n=load, in_contact=in_contact,
-                                     road_friction=mu, dt_s=dt)
-            self._tyre_force[w] = (fx, fy, rolling)
-
-    def _assemble_wheel_wrenches(self, xpos: list) -> None:
-        """Each wheel's world force and moment about its centre (into _wheel_wrench, N and N m)
-        and its rolling-resistance torque (into _rolling_torque, N m); xpos (nbody, 3) [m]."""
-        radius = self._vehicle.wheel_radius_m
-        fr = self._vehicle.rolling_resistance_coeff
-        blend = self._mj.tyre.rolling_resistance_blend_mps
-        wheel_bodies, frames, loads = self._wheel_body_ids, self._contact_frames, self._normal_load
-        wrench, rolling_torque = self._wheel_wrench, self._rolling_torque
-        for w in range(4):
-            _, px, py, pz, nx, ny, nz, lx, ly, lz, tx, ty, tz = frames[w]
-            fx, fy, rolling = self._tyre_force[w]
-            load = loads[w]
-            fwx = fx * lx + fy * tx + load * nx
-            fwy = fx * ly + fy * ty + load * ny
-            fwz = fx * lz + fy * tz + load * nz
-            # Moment about the wheel CoM (= wheel centre) of the force at the contact point.
-            centre = xpos[wheel_bodies[w]]
-            ox, oy, oz = px - centre[0], py - centre[1], pz - centre[2]
-            row = wrench[w]
-            row[0], row[1], row[2] = fwx, fwy, fwz
-            row[3], row[4], row[5] = oy * fwz - oz * fwy, oz * fwx - ox * fwz, ox * fwy - oy * fwx
-            rolling_torque[w] = rolling_resistance_torque_nm(
-                normal_load_n=load, rolling_speed_mps=rolling, coefficient=fr,
-                wheel_radius_m=radius, blend_mps=blend)
-
-    def _drag_wrench(self, xmat: list, xpos: list, cvel_all: list, com: list) -> tuple:
-        """The chassis's aerodynamic drag as an xfrc_applied row: force (3) [N] at the CoG and
-        its moment about the chassis CoM (3) [N m]."""
-        # Aerodynamic drag at the CoG (still air): Fa = 0.5 rho Cd Af vx |vx| along body -x.
-        c = self._chassis
-        cx, cy, cz = com
-        rot = xmat[c]
-        bx, by, bz = rot[0], rot[3], rot[6]
-        gx, gy, gz = xpos[c]
-        wx, wy, wz, vx0, vy0, vz0 = cvel_all[c]
-        rx, ry, rz = gx - cx, gy - cy, gz - cz
-        speed_x = ((vx0 + wy * rz - wz * ry) * bx + (vy0 + wz * rx - wx * rz) * by
-                   + (vz0 + wx * ry - wy * rx) * bz)
-        f = -self._drag_coeff * speed_x * abs(speed_x)
-        dx, dy, dz = f * bx, f * by, f * bz
-        ix, iy, iz = self._data.xipos[c].tolist()
-        ox, oy, oz = gx - ix, gy - iy, gz - iz
-        return (dx, dy, dz, oy * dz - oz * dy, oz * dx - ox * dz, ox * dy - oy * dx)
-
-    def _road_under(self, centre: list[float]) -> tuple[bool, float, float, float, float]:
-        """(found, nx, ny, nz, height) of the road below a wheel centre: the upward unit normal
-        of the face a vertical ray hits and the centre's distance from that face's plane; found
-        is False off the road geometry. The ray starts one radius above the centre, so a
-        deflected tyre still sees the road."""
+    def _cast_rays(self) -> None:
+        """The road below each wheel centre: a vertical ray from one radius above the centre (so
+        a deflected tyre still sees the road) onto the road's wheel surface; its distance
+        (< 0: off the road geometry) and the normal of the face it hits, into _ray_distance
+        and _ray_normals."""
         m, d = self._model, self._data
-        origin, groups = self._ray_origin, self._road_groups
-        lift = self._vehicle.wheel_radius_m
-        cx, cy, cz = centre
-        origin[0], origin[1], origin[2] = cx, cy, cz + lift
-        dist = mujoco.mj_ray(m, d, origin, _DOWN, groups, 1, -1, None, self._ray_normal)
-        if dist < 0.0:
-            return False, 0.0, 0.0, 1.0, 0.0
-        nx, ny, nz = self._ray_normal.tolist()
-        if nz < 0.0:
-            nx, ny, nz = -nx, -ny, -nz
-        return True, nx, ny, nz, (dist - lift) * nz
+        kernels.ray_origins(d.xpos, self._wheel_ids, self._vehicle.wheel_radius_m, self._ray_origins)
+        groups, distance = self._road_groups, self._ray_distance
+        for w, (origin, normal) in enumerate(self._ray_rows):
+            distance[w] = mujoco.mj_ray(m, d, origin, _DOWN, groups, 1, -1, None, normal)
 
     def _healthy(self, *, check_state: bool = True) -> bool:
         """False (and status DIVERGED) after a new MuJoCo warning or, with check_state, on a
@@ -708,7 +586,7 @@ class MujocoPlant:
         projects onto the path, ~1 ms per call, too slow for every control step).
         """
         surface = self._road.surface
-        normals = [n for n, touching in zip(self._last_normals, self._in_contact) if touching]
+        normals = [n for n, touching in zip(self._last_normals.tolist(), self._in_contact.tolist()) if touching]
         if surface.is_planar or not normals:
             feel = surface.feel(x_m=x_m, y_m=y_m, yaw_rad=yaw_rad)
             return feel.grade_rad, feel.bank_rad

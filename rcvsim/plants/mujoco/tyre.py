@@ -1,9 +1,12 @@
 """Combined-slip Magic Formula tyre with relaxation-length (deflection) dynamics.
 
 One model object holds the n wheels of a car, each calibrated at its own static load; the
-per-wheel methods work on plain floats because they run four times per physics sub-step (small
-numpy arrays cost ~1 us per operation, far more than the arithmetic). No MuJoCo here: the plant
-feeds in contact-patch velocities and normal loads and applies the returned forces.
+per-wheel step (advance_tyre, compiled with numba: it runs four times per physics sub-step, where
+Python's float arithmetic cost ~5 us per wheel) works on a wheel's row of the model's arrays, and
+the plant's compiled sub-step (rcvsim.plants.mujoco.wheel_kernels) runs it for its four wheels.
+The calibration queries (steady_force, cornering_stiffness_npr, ...) stay plain Python. No
+MuJoCo here: the plant feeds in contact-patch velocities and normal loads and applies the
+returned forces.
 
 Sign conventions (per wheel, tyre frame on the road surface): x along the wheel heading, y to
 the wheel's left. slip_ratio kappa > 0 when the wheel turns faster than it rolls (drive force
@@ -36,10 +39,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+
+from mpc.compiled import step
 from rcvsim.plants.mujoco.params import TyreParams
 from rcvsim.util.errors import InputError
 
 _AIRBORNE_RELAX_SPEED_MPS = 1.0
+
+# Columns of TyreModel.coefficients (one row per wheel: its calibration, then the shared constants).
+(COEF_NOMINAL_LOAD, COEF_C_ALPHA0, COEF_DAMP_X, COEF_DAMP_Y, COEF_SHAPE_B, COEF_SHAPE_C, COEF_BC, COEF_C2,
+ COEF_C_ALPHA_NORM, COEF_K_KAPPA, COEF_P_MU, COEF_SIGMA_X, COEF_SIGMA_Y, COEF_S_MAX, COEF_LOW_SPEED) = range(15)
+# Columns of TyreModel.state (one row per wheel).
+STATE_DEFLECTION_X, STATE_DEFLECTION_Y, STATE_FX, STATE_FY, STATE_SLIP_RATIO, STATE_SLIP_ANGLE = range(6)
 
 
 class TyreInputError(InputError):
@@ -93,20 +105,25 @@ class TyreModel:
         self._damp_x = tuple(
             2.0 * zeta * math.sqrt(self._k_kappa * f / self._sigma_x * wheel_spin_inertia_kgm2 / wheel_radius_m**2)
             for f in fz0)
-        self.deflection_x_m = [0.0] * self.n
-        self.deflection_y_m = [0.0] * self.n
-        # Outputs of the last step_wheel per wheel.
-        self.fx_n = [0.0] * self.n
-        self.fy_n = [0.0] * self.n
-        self.slip_ratio = [0.0] * self.n
-        self.slip_angle_rad = [0.0] * self.n
-        self.saturated = [False] * self.n
+        # What the compiled step (advance_tyre) reads: per wheel, columns COEF_*.
+        shared = [self.shape_b, self.shape_c, self._bc, self._c2, self._c_alpha_norm, self._k_kappa, self._p_mu,
+                  self._sigma_x, self._sigma_y, self._s_max, self._v_low]
+        self.coefficients = np.array([[f, c, dx, dy, *shared] for f, c, dx, dy in
+                                      zip(fz0, c_alpha0, self._damp_x, self._damp_y)], dtype=np.float64)
+        # Per-wheel state the step advances (columns STATE_*: deflections [m], then the outputs of
+        # the last step: forces [N], slip ratio, slip angle [rad]), and the saturation flags.
+        self.state = np.zeros((self.n, 6))
+        self.saturated = np.zeros(self.n, dtype=np.bool_)
+        self.deflection_x_m = self.state[:, STATE_DEFLECTION_X]
+        self.deflection_y_m = self.state[:, STATE_DEFLECTION_Y]
+        self.fx_n = self.state[:, STATE_FX]
+        self.fy_n = self.state[:, STATE_FY]
+        self.slip_ratio = self.state[:, STATE_SLIP_RATIO]
+        self.slip_angle_rad = self.state[:, STATE_SLIP_ANGLE]
 
     def reset(self) -> None:
-        for values in (self.deflection_x_m, self.deflection_y_m, self.fx_n, self.fy_n,
-                       self.slip_ratio, self.slip_angle_rad):
-            values[:] = [0.0] * self.n
-        self.saturated[:] = [False] * self.n
+        self.state[:] = 0.0
+        self.saturated[:] = False
 
     def cornering_stiffness_npr(self, wheel: int, normal_load_n: float) -> float:
         """C_alpha of wheel at the given load (N/rad)."""
@@ -167,75 +184,102 @@ class TyreModel:
 
         vx_mps, vy_mps: velocity of the contact point moving with the (non-spinning) knuckle,
         along the tyre's x and y; rolling_speed_mps: spin rate times wheel radius. The slips,
-        forces and saturation flag are also kept in the per-wheel output lists.
+        forces and saturation flag are also kept in the per-wheel output arrays. The plant's
+        sub-step kernel runs the same compiled step (advance_tyre) for its four wheels.
         """
-        speed = abs(vx_mps)
-        if not in_contact:
-            # An airborne tyre makes no force; its deflection relaxes as if rolling at >= 1 m/s
-            # (not at once: a wheel skipping over a seam for one sub-step keeps its slip).
-            decay = math.exp(-max(speed, _AIRBORNE_RELAX_SPEED_MPS) * dt_s / self._sigma_y)
-            self.deflection_x_m[wheel] *= decay
-            self.deflection_y_m[wheel] *= decay
-            self.fx_n[wheel] = self.fy_n[wheel] = 0.0
-            self.slip_ratio[wheel] = self.deflection_x_m[wheel] / self._sigma_x
-            self.slip_angle_rad[wheel] = math.atan(self.deflection_y_m[wheel] / self._sigma_y)
-            self.saturated[wheel] = False
-            return 0.0, 0.0
-        slip_x = vx_mps - rolling_speed_mps  # longitudinal sliding velocity of the patch
-        z_x = speed * dt_s / self._sigma_x
-        z_y = speed * dt_s / self._sigma_y
-        # Exact update for inputs held over dt: u e^-z - v_slip dt (1 - e^-z) / z.
-        gain_x = -math.expm1(-z_x) / z_x * dt_s if z_x > 1e-9 else dt_s
-        gain_y = -math.expm1(-z_y) / z_y * dt_s if z_y > 1e-9 else dt_s
-        u_x = self.deflection_x_m[wheel] * math.exp(-z_x) - slip_x * gain_x
-        u_y = self.deflection_y_m[wheel] * math.exp(-z_y) - vy_mps * gain_y
-
-        fz = max(normal_load_n, 0.0)
-        # friction_coefficient, _peak_slips and cornering_stiffness_npr written out: the same
-        # operations in the same order (so the same numbers) without four calls per wheel per
-        # sub-step. fz >= 0 and fz_safe > 0 already, so their max(., 0) are left out.
-        fz0 = self.nominal_load_n[wheel]
-        mu = road_friction * max(1.0 + self._p_mu * ((fz - fz0) / fz0), 0.1)
-        f_max = mu * fz
-        fz_safe = max(fz, 1e-3 * fz0)
-        f_peak = mu * fz_safe * self._bc
-        kappa_pk = f_peak / (self._k_kappa * fz_safe)
-        alpha_pk = f_peak / (self.cornering_stiffness0_npr[wheel]
-                             * math.sin(2.0 * math.atan(fz_safe / (self._c2 * fz0)))
-                             / self._c_alpha_norm)
-        sx = u_x / (self._sigma_x * kappa_pk)
-        sy = u_y / (self._sigma_y * alpha_pk)
-        s = math.hypot(sx, sy)
-        if s > self._s_max:
-            # Sliding: cap the deflection so there is no wind-up to unwind later.
-            scale = self._s_max / s
-            u_x *= scale
-            u_y *= scale
-            sx *= scale
-            sy *= scale
-            s = self._s_max
-        self.deflection_x_m[wheel] = u_x
-        self.deflection_y_m[wheel] = u_y
-        # _per_slip written out.
-        per_slip = f_max * self._bc if s < 1e-12 else f_max * math.sin(self.shape_c * math.atan(self.shape_b * s)) / s
-        fx = per_slip * sx
-        fy = per_slip * sy
-        blend = 1.0 - speed / self._v_low
-        if blend > 0.0:
-            fx -= self._damp_x[wheel] * blend * slip_x
-            fy -= self._damp_y[wheel] * blend * vy_mps
-        magnitude = math.hypot(fx, fy)
-        if magnitude > f_max:
-            cap = f_max / magnitude
-            fx *= cap
-            fy *= cap
-            magnitude = f_max
-        self.fx_n[wheel] = fx
-        self.fy_n[wheel] = fy
-        self.slip_ratio[wheel] = u_x / self._sigma_x
-        self.slip_angle_rad[wheel] = math.atan(u_y / self._sigma_y)
-        self.saturated[wheel] = f_max > 0.0 and (s >= 1.0 or magnitude >= 0.95 * f_max)
+        # float()/bool(): one compiled specialisation whatever numbers the caller passes.
+        fx, fy = advance_tyre(self.coefficients, self.state, self.saturated, int(wheel), float(vx_mps),
+                              float(vy_mps), float(rolling_speed_mps), float(normal_load_n),
+                              bool(in_contact), float(road_friction), float(dt_s))
         return fx, fy
+
+
+@step
+def advance_tyre(coefficients, state, saturated, wheel, vx_mps, vy_mps, rolling_speed_mps, normal_load_n,
+                 in_contact, road_friction, dt_s):
+    """TyreModel.step_wheel compiled: advance wheel's deflections over dt_s, write its forces,
+    slips and saturation flag into state[wheel] (columns STATE_*) and saturated[wheel], and
+    return (Fx, Fy) [N]. coefficients: TyreModel.coefficients (columns COEF_*).
+
+    The operations of the plain-Python step it replaced, in its order; max(a, b) written as
+    the comparison Python's max makes. tests/reference_substep.py keeps that step.
+    """
+    c = coefficients[wheel]
+    sigma_x, sigma_y = c[COEF_SIGMA_X], c[COEF_SIGMA_Y]
+    speed = abs(vx_mps)
+    if not in_contact:
+        # An airborne tyre makes no force; its deflection relaxes as if rolling at >= 1 m/s
+        # (not at once: a wheel skipping over a seam for one sub-step keeps its slip).
+        relax = _AIRBORNE_RELAX_SPEED_MPS if _AIRBORNE_RELAX_SPEED_MPS > speed else speed
+        decay = math.exp(-relax * dt_s / sigma_y)
+        state[wheel, STATE_DEFLECTION_X] *= decay
+        state[wheel, STATE_DEFLECTION_Y] *= decay
+        state[wheel, STATE_FX] = 0.0
+        state[wheel, STATE_FY] = 0.0
+        state[wheel, STATE_SLIP_RATIO] = state[wheel, STATE_DEFLECTION_X] / sigma_x
+        state[wheel, STATE_SLIP_ANGLE] = math.atan(state[wheel, STATE_DEFLECTION_Y] / sigma_y)
+        saturated[wheel] = False
+        return 0.0, 0.0
+    slip_x = vx_mps - rolling_speed_mps  # longitudinal sliding velocity of the patch
+    z_x = speed * dt_s / sigma_x
+    z_y = speed * dt_s / sigma_y
+    # Exact update for inputs held over dt: u e^-z - v_slip dt (1 - e^-z) / z.
+    gain_x = -math.expm1(-z_x) / z_x * dt_s if z_x > 1e-9 else dt_s
+    gain_y = -math.expm1(-z_y) / z_y * dt_s if z_y > 1e-9 else dt_s
+    u_x = state[wheel, STATE_DEFLECTION_X] * math.exp(-z_x) - slip_x * gain_x
+    u_y = state[wheel, STATE_DEFLECTION_Y] * math.exp(-z_y) - vy_mps * gain_y
+
+    fz = 0.0 if 0.0 > normal_load_n else normal_load_n
+    # friction_coefficient, _peak_slips and cornering_stiffness_npr written out: the same
+    # operations in the same order. fz >= 0 and fz_safe > 0 already, so their max(., 0) are left out.
+    fz0 = c[COEF_NOMINAL_LOAD]
+    mu_scale = 1.0 + c[COEF_P_MU] * ((fz - fz0) / fz0)
+    mu = road_friction * (0.1 if 0.1 > mu_scale else mu_scale)
+    f_max = mu * fz
+    fz_floor = 1e-3 * fz0
+    fz_safe = fz_floor if fz_floor > fz else fz
+    bc = c[COEF_BC]
+    f_peak = mu * fz_safe * bc
+    kappa_pk = f_peak / (c[COEF_K_KAPPA] * fz_safe)
+    alpha_pk = f_peak / (c[COEF_C_ALPHA0] * math.sin(2.0 * math.atan(fz_safe / (c[COEF_C2] * fz0)))
+                         / c[COEF_C_ALPHA_NORM])
+    sx = u_x / (sigma_x * kappa_pk)
+    sy = u_y / (sigma_y * alpha_pk)
+    s = math.hypot(sx, sy)
+    s_max = c[COEF_S_MAX]
+    if s > s_max:
+        # Sliding: cap the deflection so there is no wind-up to unwind later.
+        scale = s_max / s
+        u_x *= scale
+        u_y *= scale
+        sx *= scale
+        sy *= scale
+        s = s_max
+    state[wheel, STATE_DEFLECTION_X] = u_x
+    state[wheel, STATE_DEFLECTION_Y] = u_y
+    # _per_slip written out.
+    if s < 1e-12:
+        per_slip = f_max * bc
+    else:
+        per_slip = f_max * math.sin(c[COEF_SHAPE_C] * math.atan(c[COEF_SHAPE_B] * s)) / s
+    fx = per_slip * sx
+    fy = per_slip * sy
+    blend = 1.0 - speed / c[COEF_LOW_SPEED]
+    if blend > 0.0:
+        fx -= c[COEF_DAMP_X] * blend * slip_x
+        fy -= c[COEF_DAMP_Y] * blend * vy_mps
+    magnitude = math.hypot(fx, fy)
+    if magnitude > f_max:
+        cap = f_max / magnitude
+        fx *= cap
+        fy *= cap
+        magnitude = f_max
+    state[wheel, STATE_FX] = fx
+    state[wheel, STATE_FY] = fy
+    state[wheel, STATE_SLIP_RATIO] = u_x / sigma_x
+    state[wheel, STATE_SLIP_ANGLE] = math.atan(u_y / sigma_y)
+    saturated[wheel] = f_max > 0.0 and (s >= 1.0 or magnitude >= 0.95 * f_max)
+    return fx, fy
 
 
 def rolling_resistance_torque_nm(
