@@ -39,7 +39,7 @@ from rcvsim.plants.mujoco.params import load_mujoco_params
 from rcvsim.plants.mujoco.plant import MujocoPlant
 from rcvsim.plants.mujoco.tyre import TyreModel
 from rcvsim.road.road import Road
-from rcvsim.road.surface import PathProfileSurface
+from rcvsim.road.surface import FlatSurface, PathProfileSurface
 
 TOLERANCE = 1e-12
 FLAG_MARGIN = 1e-12
@@ -296,14 +296,21 @@ def test_a_plant_runs_the_kernel_on_its_own_arrays_as_the_python_substep(params,
     kernel.normal, kernel.force = plant._last_normals, plant._wheel_force
     counts = {"substeps": 0, "saturated": 0}
 
+    down, normal = np.array([0.0, 0.0, -1.0]), np.zeros(3)
+
     def checked(xmat, xpos, xipos, cvel, subtree_com, qvel, ray_distance_m, ray_normal, *state, xfrc, qfrc):
         arrays = dict(xmat=xmat, xpos=xpos, xipos=xipos, cvel=cvel, subtree_com=subtree_com, qvel=qvel,
                       ray_distance_m=ray_distance_m, ray_normal=ray_normal)
+        # The plant's rays (mj_rayMesh on the one wheel-surface mesh) are mj_ray's, to the bit.
+        for w in range(4):
+            assert mujoco.mj_ray(plant.model, plant.data, plant._ray_origins[w], down, plant._road_groups, 1, -1,
+                                 None, normal) == ray_distance_m[w] and np.array_equal(normal, ray_normal[w])
         assert state[0] is kernel.ids and state[1] == kernel.chassis and state[2] is kernel.constants
         _compare_substep(kernel, wheels, arrays, check=_close, xfrc=xfrc, qfrc=qfrc)
         counts["substeps"] += 1
         counts["saturated"] += int(np.sum(plant.tyre.saturated))
 
+    assert plant._road_mesh is not None
     monkeypatch.setattr(kernels, "wheel_and_drag_wrenches",
                         lambda *args: checked(*args[:-2], xfrc=args[-2], qfrc=args[-1]))
     start = path.point_at(2.0)
@@ -325,3 +332,12 @@ def test_the_kernels_are_cached_with_numpy_errors_and_no_fastmath():
     for value in found:
         assert value.stats.cache_path is not None
         assert value.targetoptions.get("error_model") == "numpy" and not value.targetoptions.get("fastmath")
+
+
+def test_a_planar_road_keeps_mj_ray(params):
+    """Planes are mj_ray's targets whatever their group (the road's collision plane too), so a
+    planar road's rays stay mj_ray over the wheel-surface group."""
+    path = build_path([Straight(50.0)], spacing_m=1.0)
+    plant = MujocoPlant(road=Road(centreline=path, surface=FlatSurface(), width_m=10.0), params=params,
+                        visual_road=False)
+    assert plant._road_mesh is None

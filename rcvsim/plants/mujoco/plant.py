@@ -115,6 +115,27 @@ def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
     return indices
 
 
+def _only_ray_target_mesh(model: mujoco.MjModel, groups: np.ndarray) -> int | None:
+    """The geom id if the only geom mj_ray(groups, flg_static=1, no body excluded) can hit is
+    one mesh (the wheel surface of every non-planar road), else None.
+
+    mj_ray tests every geom that is visible (rgba or material alpha > 0) and either a plane or
+    height field (whatever its group) or in a group set in groups, and for a mesh calls
+    mj_rayMesh: with one such geom, mj_rayMesh on it gives mj_ray's distance and normal
+    without mj_ray's pass over all geoms (~900 on a prism-chain road: 1.8 -> 0.7 us a ray).
+    """
+    types = model.geom_type
+    alpha = model.geom_rgba[:, 3].copy()
+    has_material = model.geom_matid >= 0
+    alpha[has_material] = model.mat_rgba[model.geom_matid[has_material], 3]
+    in_group = groups[np.clip(model.geom_group, 0, len(groups) - 1)] != 0
+    always = (types == mujoco.mjtGeom.mjGEOM_PLANE) | (types == mujoco.mjtGeom.mjGEOM_HFIELD)
+    targets = np.flatnonzero((alpha != 0) & (in_group | always))
+    if len(targets) == 1 and types[targets[0]] == mujoco.mjtGeom.mjGEOM_MESH:
+        return int(targets[0])
+    return None
+
+
 def _checked_mujoco_params(mujoco_params: MujocoParams | None, *, timestep_s: float | None) -> MujocoParams:
     """mujoco_params (default: assets/rcv/params.yaml's) with timestep_s [s] in (0, 0.01] put in;
     the contact time constant stays at least two sub-steps."""
@@ -316,6 +337,7 @@ class MujocoPlant:
         self._ray_normals = np.zeros((4, 3))
         self._ray_rows = [(self._ray_origins[w], self._ray_normals[w]) for w in range(4)]
         self._road_groups = wheel_surface_geomgroup()
+        self._road_mesh = _only_ray_target_mesh(self._model, self._road_groups)
         self._warning_base = [0] * len(_WARNING_NAMES)
         self._torque_nm = 0.0
         self._last: PlantObservation | None = None
@@ -495,9 +517,13 @@ class MujocoPlant:
         and _ray_normals."""
         m, d = self._model, self._data
         kernels.ray_origins(d.xpos, self._wheel_ids, self._vehicle.wheel_radius_m, self._ray_origins)
-        groups, distance = self._road_groups, self._ray_distance
-        for w, (origin, normal) in enumerate(self._ray_rows):
-            distance[w] = mujoco.mj_ray(m, d, origin, _DOWN, groups, 1, -1, None, normal)
+        groups, distance, mesh = self._road_groups, self._ray_distance, self._road_mesh
+        if mesh is None:
+            for w, (origin, normal) in enumerate(self._ray_rows):
+                distance[w] = mujoco.mj_ray(m, d, origin, _DOWN, groups, 1, -1, None, normal)
+        else:
+            for w, (origin, normal) in enumerate(self._ray_rows):
+                distance[w] = mujoco.mj_rayMesh(m, d, mesh, origin, _DOWN, normal)
 
     def _healthy(self, *, check_state: bool = True) -> bool:
         """False (and status DIVERGED) after a new MuJoCo warning or, with check_state, on a
