@@ -2,7 +2,8 @@
 
 One model object holds the n wheels of a car, each calibrated at its own static load; the
 per-wheel step (advance_tyre, compiled with numba: it runs four times per physics sub-step, where
-Python's float arithmetic cost ~5 us per wheel) works on a wheel's row of the model's arrays, and
+its Python floats cost ~1.5 us a wheel, the compiled step ~0.1-0.2 us) works on a wheel's row of
+the model's arrays, and
 the plant's compiled sub-step (rcvsim.plants.mujoco.wheel_kernels) runs it for its four wheels.
 The calibration queries (steady_force, cornering_stiffness_npr, ...) stay plain Python. No
 MuJoCo here: the plant feeds in contact-patch velocities and normal loads and applies the

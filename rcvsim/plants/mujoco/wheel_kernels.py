@@ -1,12 +1,12 @@
 """The MujocoPlant's per-sub-step wheel and drag forces as compiled kernels (numba).
 
 Between mj_step1 and mj_step2 the plant needs, per wheel, the tyre frame on the road, the
-radial load, the tyre forces and the wrench they make, and the chassis's aero drag: ~60 us of
-Python float arithmetic per sub-step, more than MuJoCo's own step (tools/bench_mujoco_plant.py
-splits it). Here that is one call on MuJoCo's arrays (xmat, xpos, xipos, cvel, subtree_com,
-qvel), writing xfrc_applied and qfrc_applied rows in place. Only the four ray casts stay with
-the plant (mujoco.mj_ray, one origin each; mj_multiRay casts from a single origin); ray_origins
-gives them their origins.
+radial load, the tyre forces and the wrench they make, and the chassis's aero drag: as Python
+floats ~50 us per sub-step, more than MuJoCo's own step (BENCHMARKS.md, issue 26). Here that is
+one call on MuJoCo's arrays (xmat, xpos, xipos, cvel, subtree_com, qvel), ~2 us plus ~1.5 us of
+dispatch, writing xfrc_applied and qfrc_applied rows in place. Only the four ray casts stay
+with the plant (one C call each from four origins; mj_multiRay casts from a single origin);
+ray_origins gives them their origins.
 
 The operations are those of the plain-Python passes they replaced (kept as the reference in
 tests/reference_substep.py), in the same order, so only the transcendental functions (exp,
