@@ -259,3 +259,12 @@ class ReferenceWheels:
         ix, iy, iz = xipos_chassis
         ox, oy, oz = gx - ix, gy - iy, gz - iz
         return (dx, dy, dz, oy * dz - oz * dy, oz * dx - ox * dz, ox * dy - oy * dx)
+
+
+def slew_setpoints(setpoint_rad: list, target_rad: list, *, steer_rate_max_radps: float, dt_s: float) -> list:
+    """SteeringSlew.advance as it was: the set-points moved toward the targets by at most
+    rate * dt (in place), returned."""
+    step = steer_rate_max_radps * dt_s
+    for i, target in enumerate(target_rad):
+        setpoint_rad[i] += min(max(target - setpoint_rad[i], -step), step)
+    return setpoint_rad

@@ -30,6 +30,7 @@ import pytest
 import reference_substep as ref
 from numba.core.registry import CPUDispatcher
 
+import rcvsim.plants.mujoco.actuation as actuation
 import rcvsim.plants.mujoco.tyre as tyre_module
 import rcvsim.plants.mujoco.wheel_kernels as kernels
 from mpc.types import Command, VehicleState
@@ -326,9 +327,9 @@ def test_a_plant_runs_the_kernel_on_its_own_arrays_as_the_python_substep(params,
 
 
 def test_the_kernels_are_cached_with_numpy_errors_and_no_fastmath():
-    found = {id(value): value for module in (tyre_module, kernels) for value in vars(module).values()
+    found = {id(value): value for module in (tyre_module, kernels, actuation) for value in vars(module).values()
              if isinstance(value, CPUDispatcher)}.values()
-    assert len(found) == 5
+    assert len(found) == 6
     for value in found:
         assert value.stats.cache_path is not None
         assert value.targetoptions.get("error_model") == "numpy" and not value.targetoptions.get("fastmath")
@@ -341,3 +342,21 @@ def test_a_planar_road_keeps_mj_ray(params):
     plant = MujocoPlant(road=Road(centreline=path, surface=FlatSurface(), width_m=10.0), params=params,
                         visual_road=False)
     assert plant._road_mesh is None
+
+
+def test_the_compiled_slew_is_the_python_slew_to_the_bit():
+    """Only IEEE arithmetic and comparisons: equal to the bit, ties (a target exactly a step
+    away), signed zeros and an infinite target included; the controls written where told."""
+    rng = np.random.default_rng(30)
+    values = np.concatenate([rng.normal(0.0, 0.2, 200), [0.0, -0.0, 0.01, -0.01, np.inf]])
+    slew = actuation.SteeringSlew(steer_max_rad=0.24, steer_rate_max_radps=2.0)
+    steer, motor = np.array([5, 2, 7, 0], dtype=np.int64), np.array([1, 3, 4, 6], dtype=np.int64)
+    ctrl = np.zeros(8)
+    for _ in range(2000):
+        setpoint, target = rng.choice(values, 4), rng.choice(values, 4)
+        dt = float(rng.choice([0.005, 0.01 / 2.0, 0.0]))
+        slew.setpoint_rad[:], slew._target_rad[:] = setpoint, target
+        expected = ref.slew_setpoints(setpoint.tolist(), target.tolist(), steer_rate_max_radps=2.0, dt_s=dt)
+        slew.advance_into(ctrl, dt_s=dt, steer_actuators=steer, motor_actuators=motor, torque_nm=-3.5)
+        assert _same_bits(slew.setpoint_rad, expected) and _same_bits(ctrl[steer], expected)
+        assert ctrl[motor].tolist() == [-3.5] * 4

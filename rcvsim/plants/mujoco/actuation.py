@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from mpc.compiled import kernel
 from mpc.types import Command
 from rcvsim.util.errors import InputError
 
@@ -29,14 +32,15 @@ def check_command(command: Command) -> None:
 class SteeringSlew:
     """Per-corner steering set-points (FL, FR, RL, RR), rate- and angle-limited.
 
-    Plain floats: this runs every physics sub-step.
+    advance_into runs every physics sub-step: one compiled call (slew_into) that also writes
+    the actuators' controls.
     """
 
     def __init__(self, *, steer_max_rad: float, steer_rate_max_radps: float) -> None:
         self.steer_max_rad = steer_max_rad
         self.steer_rate_max_radps = steer_rate_max_radps
-        self.setpoint_rad = [0.0] * 4
-        self._target_rad = [0.0] * 4
+        self.setpoint_rad = np.zeros(4)
+        self._target_rad = np.zeros(4)
 
     def _clip(self, angle: float) -> float:
         return min(max(angle, -self.steer_max_rad), self.steer_max_rad)
@@ -51,13 +55,25 @@ class SteeringSlew:
         front, rear = self._clip(command.steer_front_rad), self._clip(command.steer_rear_rad)
         self._target_rad[:] = [front, front, rear, rear]
 
-    def advance(self, dt_s: float) -> list[float]:
-        """Move the set-points toward the target by at most rate * dt; returns them (4 floats)."""
-        step = self.steer_rate_max_radps * dt_s
-        setpoint = self.setpoint_rad
-        for i, target in enumerate(self._target_rad):
-            setpoint[i] += min(max(target - setpoint[i], -step), step)
-        return setpoint
+    def advance_into(self, ctrl: np.ndarray, *, dt_s: float, steer_actuators: np.ndarray,
+                     motor_actuators: np.ndarray, torque_nm: float) -> None:
+        """Move the set-points toward the target by at most rate * dt and write them into
+        ctrl[steer_actuators] (int64, FL, FR, RL, RR), torque_nm into ctrl[motor_actuators]."""
+        slew_into(self.setpoint_rad, self._target_rad, self.steer_rate_max_radps * dt_s, ctrl, steer_actuators,
+                  motor_actuators, torque_nm)
+
+
+@kernel
+def slew_into(setpoint_rad, target_rad, step_rad, ctrl, steer_actuators, motor_actuators, torque_nm):
+    """SteeringSlew.advance_into's arithmetic: setpoint += min(max(target - setpoint, -step),
+    step) with Python's min and max written as their comparisons, so the same numbers as the
+    Python loop it replaced."""
+    for i in range(4):
+        change = target_rad[i] - setpoint_rad[i]
+        lower = -step_rad if -step_rad > change else change      # max(change, -step)
+        setpoint_rad[i] += step_rad if step_rad < lower else lower  # min(., step)
+        ctrl[steer_actuators[i]] = setpoint_rad[i]
+        ctrl[motor_actuators[i]] = torque_nm
 
 
 def wheel_torque_nm(*, ax_mps2: float, mass_kg: float, wheel_radius_m: float, torque_max_nm: float) -> float:

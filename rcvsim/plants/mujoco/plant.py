@@ -108,13 +108,6 @@ def _ignore_warning_text(text: str) -> None:
     pass
 
 
-def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
-    start = int(indices[0])
-    if np.array_equal(indices, np.arange(start, start + len(indices))):
-        return slice(start, start + len(indices))
-    return indices
-
-
 def _only_ray_target_mesh(model: mujoco.MjModel, groups: np.ndarray) -> int | None:
     """The geom id if the only geom mj_ray(groups, flg_static=1, no body excluded) can hit is
     one mesh (the wheel surface of every non-planar road), else None.
@@ -284,9 +277,6 @@ class MujocoPlant:
         self._susp_qpos = np.array([m.jnt_qposadr[j] for j in susp])
         self._steer_act = np.array([ident(obj.mjOBJ_ACTUATOR, mjmodel.steer_actuator(c)) for c in corners])
         self._motor_act = np.array([ident(obj.mjOBJ_ACTUATOR, mjmodel.motor_actuator(c)) for c in corners])
-        # Slices when the actuators are contiguous (they are, see model.py): cheaper per sub-step.
-        self._steer_ctrl = _as_slice(self._steer_act)
-        self._motor_ctrl = _as_slice(self._motor_act)
         sensor = ident(obj.mjOBJ_SENSOR, mjmodel.ACCELEROMETER)
         self._acc_adr = int(m.sensor_adr[sensor])
         self._wheel_ids = np.zeros((3, 4), dtype=np.int64)   # rows as wheel_kernels.IDS_*
@@ -498,8 +488,8 @@ class MujocoPlant:
         """
         m, d = self._model, self._data
         dt = self._dt
-        d.ctrl[self._steer_ctrl] = self._slew.advance(dt)
-        d.ctrl[self._motor_ctrl] = self._torque_nm
+        self._slew.advance_into(d.ctrl, dt_s=dt, steer_actuators=self._steer_act, motor_actuators=self._motor_act,
+                                torque_nm=self._torque_nm)
         mujoco.mj_step1(m, d)
         self._cast_rays()
         tyre = self._tyre
