@@ -292,5 +292,16 @@ def rolling_resistance_torque_nm(
     Applied as a moment on the wheel (as the offset normal force acts), so the ground force
     -fr Fz that decelerates the car arises through the tyre, as on a real free-rolling wheel.
     """
-    sign = max(-1.0, min(1.0, rolling_speed_mps / blend_mps))
-    return -coefficient * max(normal_load_n, 0.0) * wheel_radius_m * sign
+    return rolling_resistance_torque(float(normal_load_n), float(rolling_speed_mps), float(coefficient),
+                                     float(wheel_radius_m), float(blend_mps))
+
+
+@step
+def rolling_resistance_torque(normal_load_n, rolling_speed_mps, coefficient, wheel_radius_m, blend_mps):
+    """rolling_resistance_torque_nm compiled, positional (the plant's sub-step kernel calls it):
+    -fr max(Fz, 0) r max(-1, min(1, v / blend)), Python's min and max written as their comparisons."""
+    ratio = rolling_speed_mps / blend_mps
+    upper = ratio if ratio < 1.0 else 1.0
+    sign = upper if upper > -1.0 else -1.0
+    load = 0.0 if 0.0 > normal_load_n else normal_load_n
+    return -coefficient * load * wheel_radius_m * sign

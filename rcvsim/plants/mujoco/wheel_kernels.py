@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 
 from mpc.compiled import kernel, step
-from rcvsim.plants.mujoco.tyre import STATE_FX, STATE_FY, advance_tyre
+from rcvsim.plants.mujoco.tyre import STATE_FX, STATE_FY, advance_tyre, rolling_resistance_torque
 
 IDS_KNUCKLE, IDS_WHEEL, IDS_SPIN_DOF = range(3)
 (CONST_RADIUS, CONST_VERTICAL_STIFFNESS, CONST_VERTICAL_DAMPING, CONST_DT, CONST_FRICTION,
@@ -144,12 +144,8 @@ def _wheel_wrench(w, xmat, xpos, cvel, cx, cy, cz, qvel, ray_distance_m, ray_nor
     xfrc_applied[b, 3] = oy * fwz - oz * fwy
     xfrc_applied[b, 4] = oz * fwx - ox * fwz
     xfrc_applied[b, 5] = ox * fwy - oy * fwx
-    # Rolling resistance (tyre.rolling_resistance_torque_nm written out): -fr Fz r sign(v), the
-    # sign smoothed over the blend speed.
-    ratio = rolling / constants[CONST_ROLLING_BLEND]
-    upper = ratio if ratio < 1.0 else 1.0          # Python's min(1, ratio)
-    sign = upper if upper > -1.0 else -1.0         # Python's max(-1, upper)
-    qfrc_applied[wheel_ids[IDS_SPIN_DOF, w]] = -constants[CONST_ROLLING_COEFF] * load * radius * sign
+    qfrc_applied[wheel_ids[IDS_SPIN_DOF, w]] = rolling_resistance_torque(
+        load, rolling, constants[CONST_ROLLING_COEFF], radius, constants[CONST_ROLLING_BLEND])
 
 
 @step
