@@ -144,6 +144,22 @@ def test_project_matches_brute_force_on_random_points(uturn_path):
         assert abs(uturn_path.s_m[proj.index] - proj.s_m) <= 0.5 * uturn_path.spacing_m + 1e-12
 
 
+def test_the_direct_global_search_gives_the_kd_tree_search_s_numbers(uturn_path, monkeypatch):
+    """Few points on a short path look at every segment (no scipy.spatial import for a run's one
+    global projection); both searches end in the same per-segment arithmetic on a candidate set
+    holding the nearest segment, so their answers are the same to the bit (random points: no
+    exact tie between two segments)."""
+    import rcvsim.paths.path as path_module
+
+    rng = np.random.default_rng(11)
+    xy = np.concatenate([uturn_path.point_at(rng.uniform(0, uturn_path.length_m, 20)) + rng.normal(0.0, 2.0, (20, 2)),
+                         rng.uniform([-5, -5], [50, 45], (10, 2))])
+    direct = [uturn_path._project_finite(p[np.newaxis, :]) for p in xy]
+    monkeypatch.setattr(path_module, "_DIRECT_PAIRS_MAX", 0)
+    tree = [uturn_path._project_finite(p[np.newaxis, :]) for p in xy]
+    assert [[a.tolist() for a in d] for d in direct] == [[a.tolist() for a in t] for t in tree]
+
+
 def test_windowed_projection_equals_global_near_hint(uturn_path):
     rng = np.random.default_rng(3)
     for s0 in rng.uniform(0.0, uturn_path.length_m, 100):

@@ -15,13 +15,15 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from rcvsim.paths.path_projection import project_in_window
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import real_number
 
 _SPACING_MAX_M = 10.0
+# A global projection of M points on a path of N segments looks at all M x N point-segment pairs
+# up to this many (a few MB of temporaries); beyond, a KD-tree of the vertices narrows them down.
+_DIRECT_PAIRS_MAX = 1 << 18
 # Gauss-Legendre nodes per quadrature sub-interval; with sub-intervals of at most 0.25 m and
 # 0.05 rad of heading change the clothoid position error is far below 1e-12 m per step.
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
@@ -138,7 +140,11 @@ class Path:
         return int(self.s_m.shape[0])
 
     @functools.cached_property
-    def _kdtree(self) -> cKDTree:
+    def _kdtree(self):
+        # scipy.spatial costs ~0.1 s to import (qhull, distance, special, linalg): only a global
+        # projection far from the last one builds the tree, and a run that never does skips it.
+        from scipy.spatial import cKDTree  # noqa: PLC0415
+
         return cKDTree(self.points_xy)
 
     @functools.cached_property
@@ -302,7 +308,8 @@ class Path:
         return self._project_finite(pts)
 
     def _project_finite(self, pts: np.ndarray):
-        """Exact global nearest: KD-tree on vertices, refinement on their adjacent segments.
+        """Exact global nearest: every segment for a few points on a short path; otherwise a
+        KD-tree on vertices, refinement on their adjacent segments.
 
         Certificate: a segment at distance d from p has an endpoint within
         sqrt(d^2 + (h/2)^2) of p (h = the longest segment), so once every vertex inside
@@ -310,6 +317,10 @@ class Path:
         otherwise the search widens (more neighbours, finally a ball query).
         """
         n = self.num_points
+        if len(pts) * (n - 1) <= _DIRECT_PAIRS_MAX:
+            # Every segment looked at: exact without a tree, and a run's one global projection
+            # (its start) imports no scipy.spatial (~0.1 s).
+            return self._best_on_segments(pts, np.broadcast_to(np.arange(n - 1), (len(pts), n - 1)))
         half_seg = 0.5 * float(np.max(self._segment_lengths_m)) * (1.0 + 1e-9) + 1e-12
         s = np.empty(len(pts))
         lat, dist, idx = np.empty_like(s), np.empty_like(s), np.empty(len(pts), dtype=int)
