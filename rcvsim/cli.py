@@ -382,18 +382,27 @@ def _cmd_gap(args) -> int:
 def _cmd_sweep(args) -> int:
     """SIGINT and SIGTERM stop the sweep (the finished rows stay; the same command finishes it)
     with 128 + signum."""
+    import contextlib
     import os
 
-    from rcvsim.studies.sweep.engines import EngineError
-    from rcvsim.studies.sweep.run import SweepProgress, run_sweep
-    from rcvsim.studies.sweep.spec import load_sweep_spec
+    from rcvsim.studies.sweep.engines import LocalPool
 
     if args.address and args.engine != "ray":
         raise BadInput("--address: only with --engine ray")
+    workers = args.workers or os.cpu_count() or 1
+    # The local workers start now and import what a row runs while this process reads the spec.
+    with LocalPool(workers=workers) if args.engine == "local" else contextlib.nullcontext() as pool:
+        return _sweep_with(args, workers=workers, pool=pool)
+
+
+def _sweep_with(args, *, workers: int, pool) -> int:
+    """The sweep command once its local workers (pool, or None for Ray) are starting."""
+    from rcvsim.studies.sweep.engines import EngineError
+    from rcvsim.studies.sweep.run import SweepProgress, run_sweep
+    from rcvsim.studies.sweep.spec import load_sweep_spec
     from rcvsim.util.out_lock import lock_out
 
     spec = load_sweep_spec(args.spec)
-    workers = args.workers or os.cpu_count() or 1
     # One sweep at a time in an --out (rcvsim.util.out_lock); the lock lives as long as this command.
     out_lock = None
     try:
@@ -418,7 +427,7 @@ def _cmd_sweep(args) -> int:
     bar = SweepProgress(enabled=not args.quiet)
     try:
         report = run_sweep(spec, out_dir=args.out, engine=args.engine, workers=workers,
-                           address=args.address, progress=bar.update)
+                           address=args.address, progress=bar.update, pool=pool)
     except KeyboardInterrupt:
         bar.close()
         name = signal.Signals(received[0]).name if received else "SIGINT"

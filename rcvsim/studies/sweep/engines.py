@@ -5,12 +5,16 @@ process (which alone writes files), in completion order.
 On an interruption (KeyboardInterrupt in the parent: Ctrl-C, or SIGTERM as the sweep command
 maps it) the running rows are abandoned: local workers are killed, Ray tasks cancelled. Their
 rows were never written, so a restart runs them again.
+
+The local engine's workers start before the rows are known when the caller gives a LocalPool
+(the sweep command starts one first thing): each imports what a row runs (init_worker) while the
+parent still reads the spec, and the parent kills them, idle, once every row is in (a worker's
+own exit, its interpreter's teardown, took 0.4-0.65 s).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as futures
-import multiprocessing
 import os
 import signal
 import threading
@@ -20,6 +24,7 @@ from typing import Protocol
 from rcvsim.studies.sweep.spec import Combination
 from rcvsim.studies.sweep.worker import BLAS_ENV, init_worker, run_row
 from rcvsim.util.locations import child_pythonpath
+from rcvsim.util.workers import start_pool, stop_pool
 
 ENGINES = ("local", "ray")
 # How long the parent waits for a result before it looks at signals and progress again: the
@@ -37,15 +42,19 @@ Task = Callable[..., dict]
 
 
 def run_rows(engine: str, combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
-             address: str | None = None, run_root: str | None = None, task: Task = run_row) -> None:
+             address: str | None = None, run_root: str | None = None, task: Task = run_row,
+             pool: LocalPool | None = None) -> None:
     """run_root: passed to every task call (where run directories go; None: none written).
 
     task: what runs one item, task(item, run_root) -> dict, a module-level function (workers
-    import it); items have an `index`. Sweeps run run_row; `reproduce` its table cells."""
+    import it); items have an `index`. Sweeps run run_row; `reproduce` its table cells.
+    pool: the local engine's workers, already started (LocalPool); None: started here."""
     if not combinations:
         return
     if engine == "local":
-        _run_local(combinations, workers=workers, on_result=on_result, run_root=run_root, task=task)
+        pool = pool or LocalPool(workers=min(workers, len(combinations)))
+        _drive(_Pool(pool.executor, task, run_root), combinations, workers=workers, on_result=on_result)
+        pool.close()
     elif engine == "ray":
         _run_ray(combinations, workers=workers, on_result=on_result, address=address, run_root=run_root,
                  task=task)
@@ -106,28 +115,27 @@ class _Pool:
                               f"(killed, or out of memory)") from None
 
     def abandon(self, handles: list) -> None:
-        _kill_workers()
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        stop_pool(self._pool)
 
 
-def _run_local(combinations: Sequence[Combination], *, workers: int, on_result: OnResult,
-               run_root: str | None, task: Task) -> None:
-    # spawn: a fresh interpreter per worker, so no lock or thread state of the parent (BLAS
-    # pools, the signal watcher) is copied half-way as with fork.
-    pool = futures.ProcessPoolExecutor(max_workers=min(workers, len(combinations)),
-                                       mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=init_worker, initargs=(os.getpid(),))
-    _drive(_Pool(pool, task, run_root), combinations, workers=workers, on_result=on_result)
-    pool.shutdown(wait=True)
+class LocalPool:
+    """The local engine's process pool with its `workers` processes started at once
+    (rcvsim.util.workers.start_pool; a context manager: close() on leaving). Each worker starts
+    importing what a row runs (init_worker) as it is made, so the caller's own set-up (reading
+    the spec) and the workers' overlap."""
 
+    def __init__(self, *, workers: int) -> None:
+        self.executor = start_pool(workers=workers, initializer=init_worker, initargs=(os.getpid(),))
 
-def _kill_workers() -> None:
-    """SIGKILL the pool's processes (they block SIGINT, see init_worker); they hold no files.
-    multiprocessing lists every child it started in this process: during a sweep only the pool's."""
-    for process in multiprocessing.active_children():
-        process.kill()
-    for process in multiprocessing.active_children():
-        process.join(timeout=5)
+    def close(self) -> None:
+        """Stop the workers (rcvsim.util.workers.stop_pool); idempotent."""
+        stop_pool(self.executor)
+
+    def __enter__(self) -> LocalPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 class _Ray:

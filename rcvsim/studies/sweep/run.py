@@ -27,7 +27,7 @@ from pathlib import Path as FilePath
 from typing import Any
 
 from rcvsim.loop.metrics import STATUSES
-from rcvsim.studies.sweep.engines import run_rows
+from rcvsim.studies.sweep.engines import LocalPool, run_rows
 from rcvsim.studies.sweep.spec import Combination, SweepSpec, file_digest
 from rcvsim.studies.sweep.table import csv_text, table_columns, table_rows
 from rcvsim.util.config import ScenarioError
@@ -43,10 +43,12 @@ RESULTS_FILE = "results.csv"
 
 
 def run_sweep(spec: SweepSpec, *, out_dir: FilePath, engine: str = "local", workers: int = 1,
-              address: str | None = None, progress: Callable[[dict], None] | None = None) -> dict:
+              address: str | None = None, progress: Callable[[dict], None] | None = None,
+              pool: LocalPool | None = None) -> dict:
     """Run the missing rows of `spec` into out_dir and write the table and summary.
 
     progress: called with {"done", "failed", "running", "total", "left_s"} after each row.
+    pool: the local engine's workers, started before the spec was read (None: started here).
     Returns {"rows": [row records in index order], "ran": rows run now, "written": file names}.
     """
     combinations = spec.combinations()
@@ -76,7 +78,8 @@ def run_sweep(spec: SweepSpec, *, out_dir: FilePath, engine: str = "local", work
                       "left_s": elapsed / ran * left if ran else float("nan")})
 
     run_root = str(out_dir / RUNS_DIR) if spec.write_runs else None
-    run_rows(engine, missing, workers=workers, on_result=on_result, address=address, run_root=run_root)
+    run_rows(engine, missing, workers=workers, on_result=on_result, address=address, run_root=run_root,
+             pool=pool)
     rows = [finished[c.index] for c in combinations]
     lines = table_rows(rows, spec=spec)
     write_text_atomic(out_dir / RESULTS_FILE, csv_text(table_columns(spec), lines))

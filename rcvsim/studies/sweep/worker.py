@@ -1,34 +1,34 @@
 """One sweep row in a worker process: the same path as `rcvsim run`, returning a plain dict.
 
-The module imports only the standard library at the top, so `init_worker` (a pool's
-initializer) sets the BLAS thread counts before numpy or any BLAS is loaded: on a machine with
-N cores, N workers with N BLAS threads each would oversubscribe it N-fold.
+The module imports only the standard library and rcvsim.util.workers at the top, so
+`init_worker` (a pool's initializer) sets the BLAS thread counts before numpy or any BLAS is
+loaded: on a machine with N cores, N workers with N BLAS threads each would oversubscribe it
+N-fold. It then imports what
+a row runs (ROW_MODULES), so a worker pays the imports once, before its first row and while the
+sweep's own process still reads the spec (rcvsim.studies.sweep.engines.LocalPool).
 """
 
 from __future__ import annotations
 
-import os
-import signal
+import importlib
 import time
 
-# Every BLAS/OpenMP runtime numpy, scipy, OSQP or MuJoCo may load reads one of these.
-BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-            "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+from rcvsim.util.workers import BLAS_ENV, prepare_worker
+
+# What _simulate imports: about 0.6 s of a worker's start, most of a short row's cost on its first.
+ROW_MODULES = ("rcvsim.inputs.scenario", "rcvsim.pipeline.run", "rcvsim.pipeline.session", "rcvsim.util.files")
+__all__ = ["BLAS_ENV", "ROW_MODULES", "init_worker", "row_error", "run_row"]
 
 
 def init_worker(parent_pid: int | None = None) -> None:
-    """Pool initializer. SIGINT stays blocked in every thread: Ctrl-C on a terminal reaches the
-    whole process group, and the parent decides what an interruption does (it kills the workers;
-    no C library's own handler, e.g. OSQP's, may turn it into a wrong row). SIGTERM and SIGKILL
-    end a worker at once. parent_pid: the sweep's process; the worker ends when it is gone
-    (rcvsim.util.orphans: a SIGKILLed sweep runs no clean-up of its own)."""
-    if parent_pid is not None:
-        from rcvsim.util.orphans import die_with_parent
-
-        die_with_parent(parent_pid=parent_pid)
-    os.environ.update(BLAS_ENV)
-    signal.pthread_sigmask(signal.SIG_SETMASK, {signal.SIGINT})
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    """Pool initializer: rcvsim.util.workers.prepare_worker (SIGINT blocked, SIGTERM ends the
+    worker at once, one BLAS thread, the worker ends with parent_pid), then ROW_MODULES."""
+    prepare_worker(parent_pid=parent_pid)
+    for name in ROW_MODULES:
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001 - a broken install is each row's one-line error, as without this
+            break
 
 
 def run_row(combination, run_root: str | None = None) -> dict:
