@@ -390,8 +390,12 @@ def _cmd_sweep(args) -> int:
     if args.address and args.engine != "ray":
         raise BadInput("--address: only with --engine ray")
     workers = args.workers or os.cpu_count() or 1
-    # The local workers start now and import what a row runs while this process reads the spec.
-    with LocalPool(workers=workers) if args.engine == "local" else contextlib.nullcontext() as pool:
+    # The local workers start now and import what a row runs while this process reads the spec;
+    # at most one a core before the rows are known (a 4-row spec needs no 64 interpreters; the
+    # pool starts the rest as rows come).
+    started = min(workers, os.cpu_count() or 1)
+    with (LocalPool(workers=workers, started=started) if args.engine == "local"
+          else contextlib.nullcontext()) as pool:
         return _sweep_with(args, workers=workers, pool=pool)
 
 

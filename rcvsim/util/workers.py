@@ -32,9 +32,11 @@ def prepare_worker(*, parent_pid: int | None) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def start_pool(*, workers: int, initializer, initargs: tuple = ()) -> futures.ProcessPoolExecutor:
-    """A spawn process pool with its `workers` processes started now (each runs `initializer`
-    as it starts, e.g. its imports, while the caller goes on with its own set-up).
+def start_pool(*, workers: int, initializer, initargs: tuple = (),
+               started: int | None = None) -> futures.ProcessPoolExecutor:
+    """A spawn process pool of up to `workers` processes, `started` of them (default all) started
+    now: each runs `initializer` as it starts, e.g. its imports, while the caller goes on with
+    its own set-up; the executor starts the others as items come while none is idle.
 
     spawn: a fresh interpreter per worker, so no lock or thread state of the parent (BLAS pools,
     the signal watcher) is copied half-way as with fork. Started from the calling thread, which
@@ -46,8 +48,8 @@ def start_pool(*, workers: int, initializer, initargs: tuple = ()) -> futures.Pr
     mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
     try:
         # The executor starts a worker for each item submitted while none is idle, up to its
-        # max_workers: these items start them all now.
-        for _ in range(workers):
+        # max_workers: these items start `started` of them now.
+        for _ in range(workers if started is None else min(started, workers)):
             pool.submit(os.getpid)
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)

@@ -124,8 +124,10 @@ class LocalPool:
     importing what a row runs (init_worker) as it is made, so the caller's own set-up (reading
     the spec) and the workers' overlap."""
 
-    def __init__(self, *, workers: int) -> None:
-        self.executor = start_pool(workers=workers, initializer=init_worker, initargs=(os.getpid(),))
+    def __init__(self, *, workers: int, started: int | None = None) -> None:
+        """started: how many workers start now (default all; rcvsim.util.workers.start_pool)."""
+        self.executor = start_pool(workers=workers, initializer=init_worker, initargs=(os.getpid(),),
+                                   started=started)
 
     def close(self) -> None:
         """Stop the workers (rcvsim.util.workers.stop_pool); idempotent."""
