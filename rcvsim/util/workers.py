@@ -1,4 +1,4 @@
-"""Worker processes of rcvsim (a sweep's pool, a run's figure processes): how a pool is started
+"""Worker processes of rcvsim (a sweep's local pool): how a pool is started
 and stopped, and what a worker sets first.
 
 Standard library only, so a worker's set-up runs before numpy or any BLAS is loaded: on a
