@@ -47,7 +47,7 @@ def test_a_missing_section_is_not_measured_with_the_reason():
     rows = _by_name(evaluate(results))
     cvxpy = rows["whole step vs cvxpy compiled once"]
     assert cvxpy["measured"] is None and cvxpy["met"] is None and "cvxpy not installed" in cvxpy["note"]
-    assert "--quick" in rows["sweep of short runs, 2 workers vs 1"]["note"]
+    assert "sweep scaling not measured" in rows["sweep of short runs, 2 workers vs 1"]["note"]
     assert "mujoco plant not benchmarked" in rows["MuJoCo closed loop, downhill_uturn, dynamic-4ws"]["note"]
     lines = goal_lines(list(rows.values()))
     assert any(line.endswith("MISSED") and "step median" in line for line in lines)
@@ -78,3 +78,11 @@ def test_the_env_section_takes_medians_over_rounds_and_says_why_it_was_skipped()
     assert "gymnasium not installed" in skipped["skipped"]
     rows = _by_name(evaluate({"env_speed": skipped}))
     assert "gymnasium not installed" in rows["Gymnasium env, bicycle plant"]["note"]
+
+
+def test_the_sweep_line_names_both_worker_counts_and_the_load():
+    sweep = {"runs": 18, "median_s": {"1": 5.0, "2": 3.0}, "speedup": 5.0 / 3.0, "load_average": [0.5, 1.5]}
+    run = {"command": "python -m rcvsim run sturn --plant bicycle", "total_wall_s": 1.5, "imports_s": 0.5,
+           "loop_s": 0.5, "setup_and_output_s": 0.5}
+    text = render_markdown({"whole_run": run, "sweep_scaling": sweep}, command="bench")
+    assert "--workers 1 5.00 s, --workers 2 3.00 s: 1.67x (load average 0.5 before, 1.5 after)" in text

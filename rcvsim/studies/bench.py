@@ -20,6 +20,7 @@ machine where absolute times do not:
 * the Gymnasium env (when the gym extra is installed): steps/s of `rcvsim/PathFollowing-v0` on
   each plant with a proportional policy (rcvsim.gym.measure_env_speed, handed in by the CLI).
 * a whole `python -m rcvsim run sturn --plant bicycle` split into start-up, loop and output.
+* an 18-row sweep of short runs as `python -m rcvsim sweep` with 1 and 2 local workers in turn.
 * with the MuJoCo plant: a 5 km OpenDRIVE road read, its lane path, surface and speed profile
   built, and its MuJoCo road compiled (opendrive_import).
 
@@ -50,6 +51,7 @@ from rcvsim.inputs.scenario import load_scenario
 from rcvsim.pipeline.session import build_world, simulate
 from rcvsim.studies.bench_goals import evaluate, goal_lines
 from rcvsim.studies.bench_report import render_markdown
+from rcvsim.studies.sweep_scaling import measure_sweep_scaling
 from rcvsim.util.blas_threads import single_threaded_blas
 from rcvsim.util.files import write_json_atomic, write_text_atomic
 from rcvsim.util.provenance import machine, package_versions, provenance
@@ -74,6 +76,8 @@ QUICK_STATES = 300
 CLOSED_LOOP_REPEATS = 3
 ENV_REPEATS = 3          # env measurements per plant, plants in turn
 ENV_STEPS = 1000
+SWEEP_ROWS = 18
+SWEEP_REPEATS = 3
 STEP_REPEATS = 3         # replays of the step-parts section, likewise
 PACKAGES = ("numpy", "scipy", "osqp", "daqp", "quadprog", "proxsuite", "mujoco", "threadpoolctl", "cvxpy", "clarabel")
 
@@ -511,6 +515,20 @@ def whole_run() -> dict:
     return out
 
 
+def sweep_scaling(*, repeats: int) -> dict:
+    """An 18-row sweep of whole s-turn runs on the bicycle plant as `python -m rcvsim sweep`,
+    --workers 1 and 2 in turn `repeats` times (rcvsim.studies.sweep_scaling): the speed-up of
+    the medians, with the machine's load before and after."""
+    out = measure_sweep_scaling(runs=SWEEP_ROWS, repeats=repeats)
+    out["wall_s"] = {str(n): times for n, times in out["wall_s"].items()}     # JSON keys
+    out["median_s"] = {str(n): s for n, s in out["median_s"].items()}
+    print(f"sweep of {SWEEP_ROWS} s-turn runs (bicycle), the whole command: --workers 1 {out['median_s']['1']:.2f} s, "
+          f"--workers 2 {out['median_s']['2']:.2f} s ({'median of ' + str(repeats) if repeats > 1 else 'once'}): "
+          f"{out['speedup']:.2f}x; load average {out['load_average'][0]:.1f} before, "
+          f"{out['load_average'][1]:.1f} after")
+    return out
+
+
 # ---- a long OpenDRIVE road: import and MuJoCo road build ------------------------------------
 
 
@@ -581,6 +599,7 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
                                                              rcvsim_step_ms=default_step_ms)
         results["env_speed"] = env_speed_section(measure=env_speed, plants=plants, repeats=ENV_REPEATS)
     results["whole_run"] = whole_run()
+    results["sweep_scaling"] = sweep_scaling(repeats=1 if quick else SWEEP_REPEATS)
     if "mujoco" in plants:
         results["opendrive_import"] = opendrive_import(length_km=5.0)
     results["bench_wall_s"] = time.perf_counter() - started

@@ -101,7 +101,7 @@ def _whole_run(results: dict) -> float:
 
 
 def _sweep(results: dict) -> float:
-    return _section(results, "sweep_scaling", "sweep scaling not measured (skipped with --quick)")["speedup"]
+    return _section(results, "sweep_scaling", "sweep scaling not measured")["speedup"]
 
 
 GOALS = (

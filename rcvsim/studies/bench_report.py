@@ -24,7 +24,7 @@ def render_markdown(results: dict, *, command: str) -> str:
     lines += _horizons(results.get("horizon_sweep"))
     lines += _backends(results.get("backends_same_problems"))
     lines += _env(results.get("env_speed"))
-    lines += _whole_run(results.get("whole_run"), results.get("opendrive_import"))
+    lines += _whole_run(results.get("whole_run"), results.get("opendrive_import"), results.get("sweep_scaling"))
     lines.append(f"The whole invocation took {results.get('bench_wall_s', float('nan')):.0f} s.")
     return "\n".join(lines) + "\n"
 
@@ -135,12 +135,17 @@ def _env(env: dict | None) -> list[str]:
     return out + ["", "The parts are shares of an env step (rcvsim.gym.measure_env_speed names them).", ""]
 
 
-def _whole_run(run: dict | None, opendrive: dict | None) -> list[str]:
+def _whole_run(run: dict | None, opendrive: dict | None, sweep: dict | None = None) -> list[str]:
     out = []
     if run:
         out += ["## Whole commands", "",
                 f"`{run['command']}`: {run['total_wall_s']:.2f} s = imports {run['imports_s']:.2f} + loop "
                 f"{run['loop_s']:.2f} + set-up and output {run['setup_and_output_s']:.2f}."]
+    if sweep:
+        out.append(f"An {sweep['runs']}-row sweep of short runs (`python -m rcvsim sweep`, whole command): "
+                   f"--workers 1 {sweep['median_s']['1']:.2f} s, --workers 2 {sweep['median_s']['2']:.2f} s: "
+                   f"{sweep['speedup']:.2f}x (load average {sweep['load_average'][0]:.1f} before, "
+                   f"{sweep['load_average'][1]:.1f} after).")
     if opendrive:
         out.append(f"A {opendrive['length_km']:g} km OpenDRIVE road ({opendrive['path_points']} path points): "
                    f"read and lane path {opendrive['read_and_lane_path_s']:.2f} s, surface and speed profile "
