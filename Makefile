@@ -59,6 +59,7 @@ reproduce: $(TEST_STAMP)
 	$(PY) -m rcvsim reproduce --plant both
 
 bench: $(TEST_STAMP)
+	$(PIP_LOCKED) -e '.[bench]'
 	$(PY) -m rcvsim bench
 
 # The built-in studies (docs/studies.md); a stopped one resumes where it stopped.
@@ -144,7 +145,9 @@ docs-headline: $(TEST_STAMP)
 docs-bounds: $(TEST_STAMP)
 	$(PY) -m rcvsim.inputs.bounds > docs/bounds.md.tmp && mv docs/bounds.md.tmp docs/bounds.md
 
+# With the bench extra (cvxpy, pinned in the lock), so the cvxpy goals are measured.
 docs-bench: $(TEST_STAMP)
+	$(PIP_LOCKED) -e '.[bench]'
 	$(PY) -m rcvsim bench --out docs/bench.json
 
 clean:

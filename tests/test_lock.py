@@ -27,7 +27,7 @@ PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
 def _requirements() -> list[Requirement]:
     names = list(PROJECT["dependencies"])
-    for extra in ("test", "gym", "ray", "qp"):
+    for extra in ("test", "gym", "ray", "qp", "bench"):
         names += PROJECT["optional-dependencies"][extra]
     return [Requirement(text) for text in names]
 
