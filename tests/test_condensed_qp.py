@@ -76,18 +76,26 @@ def _bounds_kwargs(nu):
                 rate_min_per_step=-np.ones(nu), rate_max_per_step=np.ones(nu))
 
 
-@pytest.mark.parametrize("hp,hc,unweighted", [(12, 8, 0), (40, 35, 0), (60, 26, 0), (60, 55, 2), (12, 8, 2)])
-def test_qp_cost_equals_the_summed_cost(hp, hc, unweighted, rng):
-    """1/2 U'HU + f'U + J(0) == J(U) for random U, with Q on steps 1..hp-1 and P on step hp;
-    the last `unweighted` states carry no weight (a lag model's states)."""
+def _random_qp(rng, *, hp: int, hc: int, unweighted: int, zeros: float = 0.0):
+    """A random LTV error model (nz 6, nu 3; that share of A's entries zero), weights with the
+    last `unweighted` states unweighted, z0, and build_qp's QP of it: (a, b, z0, q, p, r, qp)."""
     nz, nu = 6, 3
     a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
+    a[rng.uniform(size=a.shape) < zeros] = 0.0
     q, p, r = rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nu)
     q[nz - unweighted:], p[nz - unweighted:] = 0.0, 0.0
     z0 = rng.standard_normal(nz)
     kw = _bounds_kwargs(nu)
     kw["u_ref"] = np.zeros((hp, nu))
-    qp = build_qp(a=a, b=b, z0_error=z0, hc=hc, q_diag=q, p_diag=p, r_diag=r, **kw)
+    return a, b, z0, q, p, r, build_qp(a=a, b=b, z0_error=z0, hc=hc, q_diag=q, p_diag=p, r_diag=r, **kw)
+
+
+@pytest.mark.parametrize("hp,hc,unweighted", [(12, 8, 0), (40, 35, 0), (60, 26, 0), (60, 55, 2), (12, 8, 2)])
+def test_qp_cost_equals_the_summed_cost(hp, hc, unweighted, rng):
+    """1/2 U'HU + f'U + J(0) == J(U) for random U, with Q on steps 1..hp-1 and P on step hp;
+    the last `unweighted` states carry no weight (a lag model's states)."""
+    nu = 3
+    a, b, z0, q, p, r, qp = _random_qp(rng, hp=hp, hc=hc, unweighted=unweighted)
     np.testing.assert_allclose(qp.hessian, qp.hessian.T, rtol=0, atol=1e-12 * np.abs(qp.hessian).max())
     zero_cost = _direct_cost(a, b, z0, np.zeros((hc, nu)), hc=hc, q=q, p=p, r=r)
     for _ in range(5):
@@ -133,15 +141,7 @@ def test_compiled_condensing_equals_the_numpy_definitions(hp, hc, unweighted, ze
     so an entry may differ by a few hundred roundings of the sum of its |terms|; 1e-13 of
     that sum (~450 eps) bounds it. A changed formula moves entries by their own size.
     `zeros`: that share of A's entries set to zero, as in the Jacobians (the kernels skip them)."""
-    nz, nu = 6, 3
-    a, b = _random_ltv(rng, hp=hp, nz=nz, nu=nu)
-    a[rng.uniform(size=a.shape) < zeros] = 0.0
-    q, p, r = rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nz), rng.uniform(0.1, 10.0, nu)
-    q[nz - unweighted:], p[nz - unweighted:] = 0.0, 0.0
-    z0 = rng.standard_normal(nz)
-    kw = _bounds_kwargs(nu)
-    kw["u_ref"] = np.zeros((hp, nu))
-    qp = build_qp(a=a, b=b, z0_error=z0, hc=hc, q_diag=q, p_diag=p, r_diag=r, **kw)
+    a, b, z0, q, p, r, qp = _random_qp(rng, hp=hp, hc=hc, unweighted=unweighted, zeros=zeros)
     phi, gamma, hessian, gradient, scale_h, scale_f = _numpy_qp(a, b, z0, hc=hc, q=q, p=p, r=r)
     np.testing.assert_allclose(qp.phi, phi, rtol=0, atol=1e-13 * np.abs(phi).max())
     np.testing.assert_allclose(qp.gamma, gamma, rtol=0, atol=1e-13 * np.abs(gamma).max())
