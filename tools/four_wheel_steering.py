@@ -125,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("docs/four_wheel_steering.md"))
     parser.add_argument("--plants", nargs="+", default=["bicycle", "mujoco"], choices=["bicycle", "mujoco"])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 when a run misses its acceptance (without it the document records the "
+                             "misses and the command succeeds, so `make docs` regenerates every document)")
     args = parser.parse_args(argv)
     parts = {"corners": CORNERS, "calm": CALM, "envelope": ENVELOPE}
     with tempfile.TemporaryDirectory(prefix="rcvsim-4ws-") as tmp:
@@ -188,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     held = corner_ok == len(gains) and all(_holds(r) for r in envelope)
     print(f"wrote {args.out} (4WS gain >= {100 * GAIN_MIN:.0f} %: {corner_ok}/{len(gains)}; envelope holds: "
           f"{sum(_holds(r) for r in envelope)}/{len(envelope)})")
-    return 0 if held else 1
+    return 1 if args.check and not held else 0
 
 
 if __name__ == "__main__":

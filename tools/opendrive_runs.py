@@ -22,6 +22,9 @@ COMMAND = "python tools/opendrive_runs.py"
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "opendrive_runs.md")
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 when a run misses its acceptance (without it the document records the "
+                             "misses and the command succeeds, so `make docs` regenerates every document)")
     args = parser.parse_args()
     lines = ["| scenario | plant | controller | status | max ε [m] | rms ε [m] | grade error [%] | "
              "bank error [%] | max grade [%] | max bank [%] |",
@@ -49,7 +52,7 @@ def main() -> int:
             *lines, "", summary, ""]
     write_text_atomic(args.out, "\n".join(text))
     print(f"wrote {args.out}: {summary}")
-    return 0 if len(held) == len(runs) else 1
+    return 1 if args.check and len(held) < len(runs) else 0
 
 
 if __name__ == "__main__":

@@ -80,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tracks", nargs="+", default=["tuning", "check", "loggers"],
                         choices=["tuning", "check", "loggers"])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 when a run misses its acceptance (without it the document records the "
+                             "misses and the command succeeds, so `make docs` regenerates every document)")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     args = parser.parse_args(argv)
     sets = {"tuning": TUNING_TRACKS, "check": CHECK_TRACKS, "loggers": LOGGER_TRACKS}
@@ -137,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     write_text_atomic(args.out.with_suffix(".json"),
                       json.dumps({"provenance": provenance(command), "rows": rows}, indent=1))
     print(f"wrote {args.out} ({holding}/{len(rows)} hold)")
-    return 0 if holding == len(rows) else 1
+    return 1 if args.check and holding < len(rows) else 0
 
 
 if __name__ == "__main__":
