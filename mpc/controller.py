@@ -21,6 +21,7 @@ from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.schedule import ScheduleError, WeightSchedule
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
+from mpc.solvers.solution import all_finite
 from mpc.types import Command, VehicleState
 
 
@@ -448,8 +449,8 @@ class MpcController:
         rear_rate = config.rear_steer_rate_max_radps or config.steer_rate_max_radps
         u_max = [config.ax_max_mps2, steer_max] + ([steer_max] if four_ws else [])
         rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
-        self._u_max = np.asarray(u_max)
-        self._rate_max_step = np.asarray(rate_max) * config.ts_s
+        self._u_max = np.asarray(u_max, dtype=float)
+        self._rate_max_step = np.asarray(rate_max, dtype=float) * config.ts_s
         self._rate_max_base = self._rate_max_step.copy()
         # Which inputs a scheduled steering rate limit applies to (the rear unless it has its own).
         self._scheduled_inputs = [1] + ([2] if four_ws and config.rear_steer_rate_max_radps is None else [])
@@ -676,7 +677,7 @@ class MpcController:
                 else:
                     fallback = True
                     u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
-        if not np.isfinite(u).all():
+        if not all_finite(u):
             u = self._u_prev.copy()
         if self._filter_keep is not None and not self._failure_reason:
             # First-order low-pass on the steering (ax has its own rate limit).
@@ -685,7 +686,9 @@ class MpcController:
         if cfg.stop_hold_speed_mps is not None and abs(measured.vx_mps) < cfg.stop_hold_speed_mps:
             u = u.copy()
             u[1:] = self._u_prev[1:]
-        u = clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
+        clipped = np.empty(nu)     # clip_to_limits, its arrays known to be float (nu,) here
+        _clipped(u, self._u_prev, self._u_max, self._rate_max_step, clipped)
+        u = clipped
         if not self._failure_reason:   # a safe stop brakes within the rate limits and ends at rest
             u[0] = max(u[0], self._no_reverse_floor(measured,
                                                     reference_speed_mps=float(ref.states[0, self._vx_column])))

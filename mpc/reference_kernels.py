@@ -18,14 +18,21 @@ from mpc.compiled import kernel
 @kernel
 def _argmin_squared_distance(points, lo, hi, x_m, y_m):
     """lo + np.argmin of the squared distances of points[lo:hi] to (x, y): the first minimum,
-    or the first NaN if there is one (as np.argmin)."""
-    best_index, best = lo, np.inf
-    for k in range(lo, hi):
-        d2 = (points[k, 0] - x_m) ** 2 + (points[k, 1] - y_m) ** 2
-        if np.isnan(d2):
-            return k
-        if d2 < best or k == lo:
+    or the first NaN if there is one (as np.argmin); hi > lo.
+
+    The NaN test comes after the comparison, which a NaN fails: one well-predicted branch a
+    point where testing first took two (the search runs over ~1000 points a step)."""
+    dx, dy = points[lo, 0] - x_m, points[lo, 1] - y_m
+    best_index, best = lo, dx * dx + dy * dy
+    if np.isnan(best):
+        return lo
+    for k in range(lo + 1, hi):
+        dx, dy = points[k, 0] - x_m, points[k, 1] - y_m
+        d2 = dx * dx + dy * dy
+        if d2 < best:
             best_index, best = k, d2
+        elif np.isnan(d2):
+            return k
     return best_index
 
 

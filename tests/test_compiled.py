@@ -164,6 +164,31 @@ def test_daqp_rows_and_warm_start_are_numpys():
     assert sense.tolist() == np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).tolist()
 
 
+def test_daqp_linear_term_and_solution_are_numpys_products_to_rounding():
+    """The least-distance linear term R^-T f and x = R^-1 v (mpc.solvers.daqp_backend) against
+    numpy's products. The kernels sum in order, numpy's BLAS in blocks and with FMA: each entry
+    of a sum of n products may differ by the rounding of the partial sums, at most
+    n eps sum_k |a_k b_k| (the standard bound for recursive summation), which the tolerance is."""
+    rng = np.random.default_rng(17)
+    n, lag = 12, 3
+    inverse, gradient, v = np.triu(rng.normal(size=(n, n))), rng.normal(size=n), rng.normal(size=n)
+    rows, linear, x = np.empty((2 * n, n)), np.empty(n), np.empty(n)
+    mpc.solvers.daqp_backend._difference_rows_and_linear_term(inverse, lag, gradient, rows, linear)
+    assert _same_bits(rows, np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]]))
+    bound = n * np.finfo(float).eps * (np.abs(inverse.T) @ np.abs(gradient))
+    assert np.all(np.abs(linear - inverse.T @ gradient) <= bound)
+    mpc.solvers.daqp_backend._upper_times(inverse, v, x)
+    assert np.all(np.abs(x - inverse @ v) <= n * np.finfo(float).eps * (np.abs(inverse) @ np.abs(v)))
+
+
+def test_all_finite_is_numpys():
+    from mpc.solvers.solution import all_finite
+
+    for x in ([], [1.0, -0.0], [1.0, np.nan], [np.inf, 0.0], [-np.inf], [1e308, 1e308]):
+        x = np.array(x, dtype=float)
+        assert all_finite(x) == bool(np.isfinite(x).all()), x
+
+
 def _interpreted(monkeypatch) -> int:
     """Replace every compiled kernel, wherever mpc and rcvsim modules hold one, by its Python
     source (numba's py_func): the same code run by the interpreter, in IEEE doubles."""

@@ -73,15 +73,20 @@ class DaqpBackend:
         if inverse is None:
             return None, QpStatus.NUMERICAL_ERROR, 0
         n, rows, lag = self._n, self._rows, self._difference_lag
+        linear = np.empty(n)
         if lag is None:
             rows[:n] = inverse
             np.matmul(self._general, inverse, out=rows[n:])
+            np.matmul(inverse.T, gradient, out=linear)
         else:
-            _difference_rows(inverse, lag, rows)
-        v, _, exitflag, info = self._daqp.solve(self._identity, inverse.T @ gradient, rows, upper, lower,
-                                                self._sense)
+            _difference_rows_and_linear_term(inverse, lag, gradient, rows, linear)
+        v, _, exitflag, info = self._daqp.solve(self._identity, linear, rows, upper, lower, self._sense)
         status = self._keep_active_set(exitflag, info)
-        return (None if v is None else inverse @ np.asarray(v)), status, int(info.get("iterations", 0))
+        if v is None:
+            return None, status, int(info.get("iterations", 0))
+        x = np.empty(n)
+        _upper_times(inverse, np.asarray(v, dtype=float), x)
+        return x, status, int(info.get("iterations", 0))
 
     def _solve_as_given(self, hessian, gradient, lower, upper):
         x, _, exitflag, info = self._daqp.solve(np.ascontiguousarray(hessian), np.ascontiguousarray(gradient),
@@ -111,6 +116,32 @@ def _difference_rows(inverse, lag, rows):
     for i in range(n):
         for j in range(n):
             rows[n + i, j] = inverse[i, j] if i < lag else inverse[i, j] - inverse[i - lag, j]
+
+
+@kernel
+def _difference_rows_and_linear_term(inverse, lag, gradient, rows, linear):
+    """_difference_rows and the least-distance linear term linear = R^-T f in one call (each
+    call from Python costs ~0.5 us, as much as the arithmetic): linear[j] = sum_i R^-1[i, j] f[i]
+    over i <= j (R^-1 is upper triangular; the zeros below would add only +-0), in order of i."""
+    _difference_rows(inverse, lag, rows)
+    n = inverse.shape[0]
+    for j in range(n):
+        linear[j] = 0.0
+    for i in range(n):
+        factor = gradient[i]
+        for j in range(i, n):
+            linear[j] += inverse[i, j] * factor
+
+
+@kernel
+def _upper_times(upper, v, out):
+    """out = upper @ v for an upper triangular upper (x = R^-1 v): row i sums j >= i in order."""
+    n = upper.shape[0]
+    for i in range(n):
+        total = 0.0
+        for j in range(i, n):
+            total += upper[i, j] * v[j]
+        out[i] = total
 
 
 @kernel

@@ -8,7 +8,17 @@ import enum
 
 import numpy as np
 
+from mpc.compiled import kernel
 from mpc.errors import MpcInputError
+
+
+@kernel
+def all_finite(x):
+    """np.isfinite(x).all() of a 1-d array, in one compiled call (numpy's takes two, ~2 us)."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    return True
 
 
 class QpStatus(enum.Enum):
@@ -37,7 +47,7 @@ class QpSolution:
 
     @property
     def ok(self) -> bool:
-        return self.status is QpStatus.SOLVED and self.x is not None and bool(np.isfinite(self.x).all())
+        return self.status is QpStatus.SOLVED and self.x is not None and all_finite(self.x)
 
 
 class UnknownSolverError(MpcInputError):
