@@ -253,7 +253,7 @@ class ReferenceGenerator:
             return self._generate_interpolated(measured, n)
         zeta = max(int(math.ceil(measured.vx_mps * self._ts_s / path.spacing_m)), 1)
         last = len(path) - 1
-        wanted = n + zeta * self._steps
+        wanted = n + zeta * self._steps if n + zeta * self._horizon > last else None   # past the end
         points = None
 
         if self._differences == "horizon":
@@ -269,14 +269,14 @@ class ReferenceGenerator:
             if chord_zeta == zeta:   # the chords' first hp + 1 points are the selected ones
                 indices, points = chord_indices[: self._horizon + 1], chord_points[: self._horizon + 1]
             else:
-                indices = np.minimum(wanted, last)
+                indices = np.minimum(n + zeta * self._steps, last)
         else:
-            indices = np.minimum(wanted, last)
+            indices = np.minimum(n + zeta * self._steps, last)
             heading = path.heading_rad[indices]
             # Beyond the path's end the heading step is zero: the references hold straight on.
             curvature = path.heading_step_rad[indices] / path.spacing_m
         # Unwrap the references onto the measured heading so errors lie in (-pi, pi].
-        offset = 2.0 * math.pi * round((measured.yaw_rad - heading[0]) / (2.0 * math.pi))
+        offset = 2.0 * math.pi * round((measured.yaw_rad - float(heading[0])) / (2.0 * math.pi))
         if points is None:
             points = path.points_xy[indices]
         # Fresh arrays every step: the runner's trace keeps views of them.
@@ -285,7 +285,7 @@ class ReferenceGenerator:
         fill_references(heading, offset, self._speed_mps, self._speed_profile, self._accel_profile, indices,
                         points, curvature, self._wheelbase_m, self._counter_phase, states, inputs)
         xy = states[:, 2:4]
-        if wanted[-1] > last:
+        if wanted is not None:
             # Past the path's end the references hold straight on (as the heading does), so a
             # car reaching the end is not asked to stop on its last point.
             beyond_m = np.maximum(wanted - last, 0) * path.spacing_m

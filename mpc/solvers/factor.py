@@ -14,7 +14,7 @@ def inverse_factor(hessian: np.ndarray) -> np.ndarray | None:
     factor = upper_factor(hessian)
     if factor is None:
         return None
-    inverse, info = lapack.dtrtri(factor, lower=0)
+    inverse, info = lapack.dtrtri(factor, lower=0, overwrite_c=1)   # factor is ours: no copy
     return inverse if info == 0 else None
 
 
