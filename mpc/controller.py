@@ -155,6 +155,7 @@ class _Unsolved:
 
 
 _UNSOLVED = _Unsolved()
+_SOLVED = QpStatus.SOLVED.value
 
 KINEMATIC_POINTS = ("cog", "rear_axle")
 DELAY_COMPENSATIONS = ("none", "predict")
@@ -427,6 +428,7 @@ class MpcController:
         self._config = config
         self._wheelbase_m = params.wheelbase_m
         nz, nu = len(self._model.state_names), len(self._model.input_names)
+        self._nu = nu
         # The weights cover the physical states; lag states (if any) follow with weight 0.
         n_weighted = self._model.n_physical if self._lag_estimator else nz
         n_lag = nz - n_weighted
@@ -635,8 +637,8 @@ class MpcController:
             z_now = self._lag_estimator.augmented(z_measured)
         else:
             z_now = z_measured
-        nu = len(self._model.input_names)
-        predicted = np.empty((0, len(z_now)))
+        nu = self._nu
+        predicted = None     # (0, nz) unless a QP was solved
         fallback = False
         iterations, solve_time_s = 0, 0.0
         if not self._failure_reason and cfg.safety_cutoff_m is not None and ref.distance_m > cfg.safety_cutoff_m:
@@ -650,7 +652,7 @@ class MpcController:
             z_error = z_now - ref.states[0]
             solution, status = self._solve(ref, z_error)
             iterations, solve_time_s = solution.iterations, solution.solve_time_s
-            if status == QpStatus.SOLVED.value:
+            if status == _SOLVED:
                 u_error = solution.x.reshape(cfg.hc, nu)
                 self._plan = u_error + ref.inputs[: cfg.hc]
                 self._plan_age = 0
@@ -704,6 +706,8 @@ class MpcController:
             steer_front = float(clip_to_limits(np.array([steer_front - self._steer_offset_rad]), u_prev=np.zeros(1),
                                                u_max=self._u_max[1:2], rate_max_per_step=np.array([math.inf]))[0])
             self._last_sent_front_rad = steer_front
+        if predicted is None:
+            predicted = np.empty((0, len(z_now)))
         command = Command(ax_mps2=float(u[0]), steer_front_rad=steer_front,
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(
