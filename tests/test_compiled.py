@@ -155,7 +155,7 @@ def test_daqp_rows_and_warm_start_are_numpys():
     rng = np.random.default_rng(13)
     inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
     rows = np.empty((24, 12))
-    mpc.solvers.daqp_backend._difference_rows(inverse, lag, rows)
+    mpc.solvers.daqp_backend._difference_rows_and_linear_term(inverse, lag, np.zeros(12), rows, np.empty(12))
     expected = np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]])
     assert _same_bits(rows, expected)
     lam = np.array([1e-300, -1e-300, 0.0, -0.0, np.nan, 2.0, -3.0])
@@ -173,7 +173,7 @@ def test_daqp_linear_term_and_solution_are_numpys_products_to_rounding():
     n, lag = 12, 3
     inverse, gradient, v = np.triu(rng.normal(size=(n, n))), rng.normal(size=n), rng.normal(size=n)
     rows, linear, x = np.empty((2 * n, n)), np.empty(n), np.empty(n)
-    mpc.solvers.daqp_backend._difference_rows_and_linear_term(inverse, lag, gradient, rows, linear)
+    mpc.solvers.daqp_backend._difference_rows_and_linear_term(np.asfortranarray(inverse), lag, gradient, rows, linear)
     assert _same_bits(rows, np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]]))
     bound = n * np.finfo(float).eps * (np.abs(inverse.T) @ np.abs(gradient))
     assert np.all(np.abs(linear - inverse.T @ gradient) <= bound)

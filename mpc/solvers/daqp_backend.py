@@ -106,31 +106,23 @@ class DaqpBackend:
 
 
 @kernel
-def _difference_rows(inverse, lag, rows):
-    """rows = [R^-1; D R^-1] for D the difference matrix of lag k: R^-1's first k rows, then
-    row j minus row j - k (the same subtractions as numpy's)."""
-    n = inverse.shape[0]
-    for i in range(n):
-        for j in range(n):
-            rows[i, j] = inverse[i, j]
-    for i in range(n):
-        for j in range(n):
-            rows[n + i, j] = inverse[i, j] if i < lag else inverse[i, j] - inverse[i - lag, j]
-
-
-@kernel
 def _difference_rows_and_linear_term(inverse, lag, gradient, rows, linear):
-    """_difference_rows and the least-distance linear term linear = R^-T f in one call (each
-    call from Python costs ~0.5 us, as much as the arithmetic): linear[j] = sum_i R^-1[i, j] f[i]
-    over i <= j (R^-1 is upper triangular; the zeros below would add only +-0), in order of i."""
-    _difference_rows(inverse, lag, rows)
+    """rows = [R^-1; D R^-1] for D the difference matrix of lag k (R^-1's first k rows, then
+    row j minus row j - k, the same subtractions as numpy's), and the least-distance linear term
+    linear = R^-T f, in one call (a call from Python costs ~0.5 us, as much as the arithmetic).
+    linear[j] = sum_i R^-1[i, j] f[i] over i <= j (R^-1 is upper triangular: the zeros below
+    would add only +-0), in order of i. The loops run down R^-1's columns: LAPACK's dtrtri
+    returns it in column-major order, and reading it along rows was 1.5x the time."""
     n = inverse.shape[0]
     for j in range(n):
-        linear[j] = 0.0
-    for i in range(n):
-        factor = gradient[i]
-        for j in range(i, n):
-            linear[j] += inverse[i, j] * factor
+        total = 0.0
+        for i in range(n):
+            value = inverse[i, j]
+            rows[i, j] = value
+            rows[n + i, j] = value if i < lag else value - inverse[i - lag, j]
+            if i <= j:
+                total += value * gradient[i]
+        linear[j] = total
 
 
 @kernel
