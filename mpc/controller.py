@@ -21,6 +21,7 @@ from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.schedule import ScheduleError, WeightSchedule
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
+from mpc.solvers.solution import all_finite
 from mpc.types import Command, VehicleState
 
 
@@ -154,6 +155,7 @@ class _Unsolved:
 
 
 _UNSOLVED = _Unsolved()
+_SOLVED = QpStatus.SOLVED.value
 
 KINEMATIC_POINTS = ("cog", "rear_axle")
 DELAY_COMPENSATIONS = ("none", "predict")
@@ -426,6 +428,7 @@ class MpcController:
         self._config = config
         self._wheelbase_m = params.wheelbase_m
         nz, nu = len(self._model.state_names), len(self._model.input_names)
+        self._nu = nu
         # The weights cover the physical states; lag states (if any) follow with weight 0.
         n_weighted = self._model.n_physical if self._lag_estimator else nz
         n_lag = nz - n_weighted
@@ -448,8 +451,8 @@ class MpcController:
         rear_rate = config.rear_steer_rate_max_radps or config.steer_rate_max_radps
         u_max = [config.ax_max_mps2, steer_max] + ([steer_max] if four_ws else [])
         rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
-        self._u_max = np.asarray(u_max)
-        self._rate_max_step = np.asarray(rate_max) * config.ts_s
+        self._u_max = np.asarray(u_max, dtype=float)
+        self._rate_max_step = np.asarray(rate_max, dtype=float) * config.ts_s
         self._rate_max_base = self._rate_max_step.copy()
         # Which inputs a scheduled steering rate limit applies to (the rear unless it has its own).
         self._scheduled_inputs = [1] + ([2] if four_ws and config.rear_steer_rate_max_radps is None else [])
@@ -634,8 +637,8 @@ class MpcController:
             z_now = self._lag_estimator.augmented(z_measured)
         else:
             z_now = z_measured
-        nu = len(self._model.input_names)
-        predicted = np.empty((0, len(z_now)))
+        nu = self._nu
+        predicted = None     # (0, nz) unless a QP was solved
         fallback = False
         iterations, solve_time_s = 0, 0.0
         if not self._failure_reason and cfg.safety_cutoff_m is not None and ref.distance_m > cfg.safety_cutoff_m:
@@ -649,7 +652,7 @@ class MpcController:
             z_error = z_now - ref.states[0]
             solution, status = self._solve(ref, z_error)
             iterations, solve_time_s = solution.iterations, solution.solve_time_s
-            if status == QpStatus.SOLVED.value:
+            if status == _SOLVED:
                 u_error = solution.x.reshape(cfg.hc, nu)
                 self._plan = u_error + ref.inputs[: cfg.hc]
                 self._plan_age = 0
@@ -676,7 +679,7 @@ class MpcController:
                 else:
                     fallback = True
                     u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
-        if not np.isfinite(u).all():
+        if not all_finite(u):
             u = self._u_prev.copy()
         if self._filter_keep is not None and not self._failure_reason:
             # First-order low-pass on the steering (ax has its own rate limit).
@@ -685,7 +688,9 @@ class MpcController:
         if cfg.stop_hold_speed_mps is not None and abs(measured.vx_mps) < cfg.stop_hold_speed_mps:
             u = u.copy()
             u[1:] = self._u_prev[1:]
-        u = clip_to_limits(u, u_prev=self._u_prev, u_max=self._u_max, rate_max_per_step=self._rate_max_step)
+        clipped = np.empty(nu)     # clip_to_limits, its arrays known to be float (nu,) here
+        _clipped(u, self._u_prev, self._u_max, self._rate_max_step, clipped)
+        u = clipped
         if not self._failure_reason:   # a safe stop brakes within the rate limits and ends at rest
             u[0] = max(u[0], self._no_reverse_floor(measured,
                                                     reference_speed_mps=float(ref.states[0, self._vx_column])))
@@ -701,6 +706,8 @@ class MpcController:
             steer_front = float(clip_to_limits(np.array([steer_front - self._steer_offset_rad]), u_prev=np.zeros(1),
                                                u_max=self._u_max[1:2], rate_max_per_step=np.array([math.inf]))[0])
             self._last_sent_front_rad = steer_front
+        if predicted is None:
+            predicted = np.empty((0, len(z_now)))
         command = Command(ax_mps2=float(u[0]), steer_front_rad=steer_front,
                           steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
         return ControllerStep(

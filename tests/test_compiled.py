@@ -155,13 +155,38 @@ def test_daqp_rows_and_warm_start_are_numpys():
     rng = np.random.default_rng(13)
     inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
     rows = np.empty((24, 12))
-    mpc.solvers.daqp_backend._difference_rows(inverse, lag, rows)
+    mpc.solvers.daqp_backend._difference_rows_and_linear_term(inverse, lag, np.zeros(12), rows, np.empty(12))
     expected = np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]])
     assert _same_bits(rows, expected)
     lam = np.array([1e-300, -1e-300, 0.0, -0.0, np.nan, 2.0, -3.0])
     sense = np.full(7, 9, dtype=np.int32)
     mpc.solvers.daqp_backend._active_set(lam, sense)
     assert sense.tolist() == np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).tolist()
+
+
+def test_daqp_linear_term_and_solution_are_numpys_products_to_rounding():
+    """The least-distance linear term R^-T f and x = R^-1 v (mpc.solvers.daqp_backend) against
+    numpy's products. The kernels sum in order, numpy's BLAS in blocks and with FMA: each entry
+    of a sum of n products may differ by the rounding of the partial sums, at most
+    n eps sum_k |a_k b_k| (the standard bound for recursive summation), which the tolerance is."""
+    rng = np.random.default_rng(17)
+    n, lag = 12, 3
+    inverse, gradient, v = np.triu(rng.normal(size=(n, n))), rng.normal(size=n), rng.normal(size=n)
+    rows, linear, x = np.empty((2 * n, n)), np.empty(n), np.empty(n)
+    mpc.solvers.daqp_backend._difference_rows_and_linear_term(np.asfortranarray(inverse), lag, gradient, rows, linear)
+    assert _same_bits(rows, np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]]))
+    bound = n * np.finfo(float).eps * (np.abs(inverse.T) @ np.abs(gradient))
+    assert np.all(np.abs(linear - inverse.T @ gradient) <= bound)
+    mpc.solvers.daqp_backend._upper_times(inverse, v, x)
+    assert np.all(np.abs(x - inverse @ v) <= n * np.finfo(float).eps * (np.abs(inverse) @ np.abs(v)))
+
+
+def test_all_finite_is_numpys():
+    from mpc.solvers.solution import all_finite
+
+    for x in ([], [1.0, -0.0], [1.0, np.nan], [np.inf, 0.0], [-np.inf], [1e308, 1e308]):
+        x = np.array(x, dtype=float)
+        assert all_finite(x) == bool(np.isfinite(x).all()), x
 
 
 def _interpreted(monkeypatch) -> int:

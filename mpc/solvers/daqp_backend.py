@@ -73,15 +73,20 @@ class DaqpBackend:
         if inverse is None:
             return None, QpStatus.NUMERICAL_ERROR, 0
         n, rows, lag = self._n, self._rows, self._difference_lag
+        linear = np.empty(n)
         if lag is None:
             rows[:n] = inverse
             np.matmul(self._general, inverse, out=rows[n:])
+            np.matmul(inverse.T, gradient, out=linear)
         else:
-            _difference_rows(inverse, lag, rows)
-        v, _, exitflag, info = self._daqp.solve(self._identity, inverse.T @ gradient, rows, upper, lower,
-                                                self._sense)
+            _difference_rows_and_linear_term(inverse, lag, gradient, rows, linear)
+        v, _, exitflag, info = self._daqp.solve(self._identity, linear, rows, upper, lower, self._sense)
         status = self._keep_active_set(exitflag, info)
-        return (None if v is None else inverse @ np.asarray(v)), status, int(info.get("iterations", 0))
+        if v is None:
+            return None, status, int(info.get("iterations", 0))
+        x = np.empty(n)
+        _upper_times(inverse, np.asarray(v, dtype=float), x)
+        return x, status, int(info.get("iterations", 0))
 
     def _solve_as_given(self, hessian, gradient, lower, upper):
         x, _, exitflag, info = self._daqp.solve(np.ascontiguousarray(hessian), np.ascontiguousarray(gradient),
@@ -101,16 +106,34 @@ class DaqpBackend:
 
 
 @kernel
-def _difference_rows(inverse, lag, rows):
-    """rows = [R^-1; D R^-1] for D the difference matrix of lag k: R^-1's first k rows, then
-    row j minus row j - k (the same subtractions as numpy's)."""
+def _difference_rows_and_linear_term(inverse, lag, gradient, rows, linear):
+    """rows = [R^-1; D R^-1] for D the difference matrix of lag k (R^-1's first k rows, then
+    row j minus row j - k, the same subtractions as numpy's), and the least-distance linear term
+    linear = R^-T f, in one call (a call from Python costs ~0.5 us, as much as the arithmetic).
+    linear[j] = sum_i R^-1[i, j] f[i] over i <= j (R^-1 is upper triangular: the zeros below
+    would add only +-0), in order of i. The loops run down R^-1's columns: LAPACK's dtrtri
+    returns it in column-major order, and reading it along rows was 1.5x the time."""
     n = inverse.shape[0]
+    for j in range(n):
+        total = 0.0
+        for i in range(n):
+            value = inverse[i, j]
+            rows[i, j] = value
+            rows[n + i, j] = value if i < lag else value - inverse[i - lag, j]
+            if i <= j:
+                total += value * gradient[i]
+        linear[j] = total
+
+
+@kernel
+def _upper_times(upper, v, out):
+    """out = upper @ v for an upper triangular upper (x = R^-1 v): row i sums j >= i in order."""
+    n = upper.shape[0]
     for i in range(n):
-        for j in range(n):
-            rows[i, j] = inverse[i, j]
-    for i in range(n):
-        for j in range(n):
-            rows[n + i, j] = inverse[i, j] if i < lag else inverse[i, j] - inverse[i - lag, j]
+        total = 0.0
+        for j in range(i, n):
+            total += upper[i, j] * v[j]
+        out[i] = total
 
 
 @kernel
