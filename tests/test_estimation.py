@@ -50,7 +50,9 @@ def _numeric_jacobian(f, s: np.ndarray, *, step: float = 1e-6) -> np.ndarray:
 
 @pytest.mark.parametrize("options", [{}, {"horizontal": (0.995, 0.998)},
                                      {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37},
-                                     {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37, "midpoint": False}])
+                                     {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37, "midpoint": False},
+                                     {"horizontal": (0.99, 0.997), "lead_s": 0.0025},
+                                     {"horizontal": (0.99, 0.997), "gyro_end_radps": 0.37, "lead_s": 0.0025}])
 def test_propagation_jacobian_matches_finite_differences(options):
     s = _state()
     kwargs = dict(ax_mps2=1.3, ay_mps2=-2.1, dt_s=0.05, **options)
@@ -66,12 +68,49 @@ def test_input_jacobian_matches_finite_differences():
     np.testing.assert_allclose(model.input_jacobian(s, dt_s=0.05), numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
 
 
-def test_gyro_input_jacobian_matches_finite_differences():
+@pytest.mark.parametrize("lead_s", [0.0, 0.0025])
+def test_gyro_input_jacobian_matches_finite_differences(lead_s):
     s = _state(6)
-    kwargs = dict(ax_mps2=0.7, ay_mps2=-0.4, dt_s=0.05, horizontal=(0.99, 0.98))
+    kwargs = dict(ax_mps2=0.7, ay_mps2=-0.4, dt_s=0.05, horizontal=(0.99, 0.98), lead_s=lead_s)
     numeric = _numeric_jacobian(lambda u: model.propagate(s, gyro_end_radps=u[0], **kwargs), np.array([0.21]))
     analytic = model.propagate_with_jacobians(s, gyro_end_radps=0.21, **kwargs)[2][:, 2:]
     np.testing.assert_allclose(analytic, numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
+
+
+def test_accelerometer_input_jacobian_with_the_integrator_lead_matches_finite_differences():
+    s = _state(7)
+    kwargs = dict(dt_s=0.05, horizontal=(0.99, 0.98), gyro_end_radps=0.21, lead_s=0.0025)
+    numeric = _numeric_jacobian(lambda u: model.propagate(s, ax_mps2=u[0], ay_mps2=u[1], **kwargs),
+                                np.array([0.7, -0.4]))
+    analytic = model.propagate_with_jacobians(s, ax_mps2=0.7, ay_mps2=-0.4, **kwargs)[2][:, :2]
+    np.testing.assert_allclose(analytic, numeric, rtol=0.0, atol=JACOBIAN_TOLERANCE)
+
+
+def test_the_integrator_lead_gives_a_semi_implicit_euler_plant_s_pose():
+    """A plant stepped by semi-implicit Euler sub-steps of h (each moves the pose with its end
+    velocity and yaw rate: MuJoCo's) along a straight line with constant acceleration, and
+    turning with constant yaw acceleration: the period's pose is the trapezoid plus h/2 times the
+    change of the rates, exactly. propagate with lead_s = h/2 gives it to rounding (1e-12 on
+    O(1) numbers); without the lead it is off by h/2 a T in x and h/2 alpha T in psi."""
+    h, n = 0.005, 6
+    period = n * h
+    a, alpha = 2.0, 0.8
+    psi, v, r = 0.0, 10.0, 0.1
+    for _ in range(n):
+        v, r = v + h * a, r + h * alpha
+        psi += h * r
+    s = np.zeros(model.STATE_SIZE)
+    s[model.VX], s[model.R] = 10.0, 0.1
+    lead = model.propagate(s, ax_mps2=a, ay_mps2=0.0, dt_s=period, gyro_end_radps=r, lead_s=0.5 * h)
+    assert lead[model.PSI] == pytest.approx(psi, abs=1e-12)
+    assert lead[model.VX] == pytest.approx(v, abs=1e-12)
+    straight = s.copy()
+    straight[model.R] = 0.0
+    line = model.propagate(straight, ax_mps2=a, ay_mps2=0.0, dt_s=period, gyro_end_radps=0.0, lead_s=0.5 * h)
+    x_line = sum(h * (10.0 + (i + 1) * h * a) for i in range(n))
+    assert line[model.X] == pytest.approx(x_line, abs=1e-12)
+    plain = model.propagate(straight, ax_mps2=a, ay_mps2=0.0, dt_s=period, gyro_end_radps=0.0)
+    assert x_line - plain[model.X] == pytest.approx(0.5 * h * a * period, abs=1e-12)
 
 
 @pytest.mark.parametrize("name", ["position", "heading", "world_velocity", "sloped_velocity", "gyro", "wheel"])

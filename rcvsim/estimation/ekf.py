@@ -117,6 +117,14 @@ class EkfTuning:
     # start, which the bicycle plant does (its pose error against a midpoint filter, 1-2 mm a
     # step in a 4 m/s^2 turn, was the noise-off run's epsilon 0.0051 -> 0.0149 m).
     midpoint_propagation: bool = True
+    # How far the plant's pose runs ahead of the trapezoid of its rates [s] (model.propagate's
+    # lead_s): half the physics sub-step of a plant integrated by semi-implicit Euler sub-steps
+    # (MuJoCo), 0 for the bicycle. Set from the plant (Estimation: the plant's integrator_lead_s).
+    # Measured on the MuJoCo car (sturn, noise off, dynamic-4ws with the lag model, 20 s): the
+    # filter's one-step pose error from the true state, 1.1e-4 m and 5.4e-6 rad rms without it,
+    # 1.1e-5 m and 9e-7 rad with it; it was most of the noise-off run's epsilon above the
+    # estimator-free run's (docs/estimation.md, "Noise off").
+    integrator_lead_s: float = 0.0
 
 
 # What the filter knows of each plant's car (EkfTuning's fields); a plant not named: the defaults.
@@ -302,7 +310,8 @@ class Ekf:
             ay = ay / (1.0 + t.body_roll_gain) - g * step.up[1]
         out, jac, g = model.propagate_with_jacobians(s, ax_mps2=ax, ay_mps2=ay, dt_s=dt, horizontal=step.horizontal,
                                                      gyro_end_radps=step.gyro,
-                                                     midpoint=self._tuning.midpoint_propagation)
+                                                     midpoint=self._tuning.midpoint_propagation,
+                                                     lead_s=self._tuning.integrator_lead_s)
         accel_in = g[:, :2]
         q = self._accel_var * (accel_in @ accel_in.T) + self._gyro_input_var * np.outer(g[:, 2], g[:, 2])
         q[np.diag_indices(model.STATE_SIZE)] += self._q_diagonal

@@ -31,7 +31,8 @@ STATE_NAMES = ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps",
 def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
                              horizontal: tuple[float, float] = (1.0, 1.0),
                              gyro_end_radps: float | None = None,
-                             midpoint: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                             midpoint: bool = True,
+                             lead_s: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One step of dt_s with the accelerometer's mean specific force over the step (gravity
     removed): the state propagated (10,), d propagate / d s (10, 10) and d propagate / d (ax, ay,
     gyro) (10, 3), which share the step's accelerations and midpoint (the filter needs all three
@@ -45,7 +46,13 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
 
     midpoint False: the pose by forward Euler from the step's start (heading, velocity and yaw
     rate of the start), as a discrete plant that moves that way (the bicycle: one Euler step a
-    control period) does; the velocities' r x v terms still take the step's mean yaw rate."""
+    control period) does; the velocities' r x v terms still take the step's mean yaw rate.
+
+    lead_s: how far the plant's pose runs ahead of the rates' trapezoid. A plant integrated by
+    semi-implicit Euler sub-steps of h (MuJoCo: each sub-step moves the pose with its end
+    velocity) moves by the trapezoid plus h/2 times the step's change of the world velocity and
+    of the yaw rate (the sum over the sub-steps, exactly); the pose gets lead_s times those
+    changes (integrator_lead)."""
     cx, cy = horizontal
     psi, vx, vy = s[PSI], s[VX], s[VY]
     if gyro_end_radps is None:
@@ -88,6 +95,10 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
         ext[PSI, n] += dt_s
     ext[VX] += dt_s * d_ax
     ext[VY] += dt_s * d_ay
+    lead_in = np.zeros((n, 2))
+    if lead_s:
+        lead_in = integrator_lead(out, ext, s0=s, d_ax=d_ax, d_ay=d_ay, dt_s=dt_s, rm=rm, horizontal=horizontal,
+                                  gyro=gyro_end_radps is not None, lead_s=lead_s)
     jac = ext[:, :n].copy()
     jac[:, R] += w_r * ext[:, n]
     jac[:, B_R] += w_b * ext[:, n]
@@ -101,25 +112,63 @@ def propagate_with_jacobians(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, d
     input_jac[Y, :2] = half * cx * sn, half * cy * c
     input_jac[VX, 0] = dt_s
     input_jac[VY, 1] = dt_s
+    input_jac[:, :2] += lead_in
     input_jac[:, 2] = w_g * ext[:, n]
     return out, jac, input_jac
 
 
+def integrator_lead(out: np.ndarray, ext: np.ndarray, *, s0: np.ndarray, d_ax: np.ndarray, d_ay: np.ndarray,
+                    dt_s: float, rm: float, horizontal: tuple[float, float], gyro: bool,
+                    lead_s: float) -> np.ndarray:
+    """Adds to out (in place) lead_s times the step's change of the horizontal world velocity
+    (to x, y) and of the yaw rate (to psi: the bias-corrected gyro at the end less the state's r
+    at the start, 2 (rm - r); nothing without the gyro), and its derivatives to ext (the rows of
+    propagate_with_jacobians, over the state and the step's yaw rate rm); returns the x, y rows'
+    derivatives over the accelerometer input (ax, ay), (10, 2). The end velocity and heading are
+    the step's: v + dt a, psi + dt rm."""
+    n = STATE_SIZE
+    cx, cy = horizontal
+    psi, vx, vy = s0[PSI], s0[VX], s0[VY]
+    psi_e, vx_e, vy_e = psi + dt_s * rm, out[VX], out[VY]
+    c0, sn0, ce, se = math.cos(psi), math.sin(psi), math.cos(psi_e), math.sin(psi_e)
+    w0 = (cx * vx * c0 - cy * vy * sn0, cx * vx * sn0 + cy * vy * c0)
+    we = (cx * vx_e * ce - cy * vy_e * se, cx * vx_e * se + cy * vy_e * ce)
+    out[X] += lead_s * (we[0] - w0[0])
+    out[Y] += lead_s * (we[1] - w0[1])
+    d_vx_e, d_vy_e = dt_s * d_ax, dt_s * d_ay
+    d_vx_e[VX] += 1.0
+    d_vy_e[VY] += 1.0
+    d_psi_e = np.zeros(n + 1)
+    d_psi_e[PSI], d_psi_e[n] = 1.0, dt_s
+    ext[X] += lead_s * (cx * ce * d_vx_e - cy * se * d_vy_e - we[1] * d_psi_e)
+    ext[Y] += lead_s * (cx * se * d_vx_e + cy * ce * d_vy_e + we[0] * d_psi_e)
+    ext[X, [VX, VY, PSI]] -= lead_s * np.array([cx * c0, -cy * sn0, -w0[1]])
+    ext[Y, [VX, VY, PSI]] -= lead_s * np.array([cx * sn0, cy * c0, w0[0]])
+    if gyro:
+        out[PSI] += 2.0 * lead_s * (rm - s0[R])
+        ext[PSI, n] += 2.0 * lead_s
+        ext[PSI, R] -= 2.0 * lead_s
+    lead_in = np.zeros((n, 2))
+    lead_in[X] = lead_s * dt_s * np.array([cx * ce, -cy * se])
+    lead_in[Y] = lead_s * dt_s * np.array([cx * se, cy * ce])
+    return lead_in
+
+
 def propagate(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
               horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None,
-              midpoint: bool = True) -> np.ndarray:
+              midpoint: bool = True, lead_s: float = 0.0) -> np.ndarray:
     """s (10,) one step of dt_s on, with the accelerometer's mean specific force over the step
-    (horizontal, gyro_end_radps, midpoint: as propagate_with_jacobians)."""
+    (horizontal, gyro_end_radps, midpoint, lead_s: as propagate_with_jacobians)."""
     return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s, horizontal=horizontal,
-                                    gyro_end_radps=gyro_end_radps, midpoint=midpoint)[0]
+                                    gyro_end_radps=gyro_end_radps, midpoint=midpoint, lead_s=lead_s)[0]
 
 
 def propagate_jacobian(s: np.ndarray, *, ax_mps2: float, ay_mps2: float, dt_s: float,
                        horizontal: tuple[float, float] = (1.0, 1.0), gyro_end_radps: float | None = None,
-                       midpoint: bool = True) -> np.ndarray:
+                       midpoint: bool = True, lead_s: float = 0.0) -> np.ndarray:
     """d propagate / d s, (10, 10)."""
     return propagate_with_jacobians(s, ax_mps2=ax_mps2, ay_mps2=ay_mps2, dt_s=dt_s, horizontal=horizontal,
-                                    gyro_end_radps=gyro_end_radps, midpoint=midpoint)[1]
+                                    gyro_end_radps=gyro_end_radps, midpoint=midpoint, lead_s=lead_s)[1]
 
 
 def input_jacobian(s: np.ndarray, *, dt_s: float) -> np.ndarray:

@@ -46,12 +46,15 @@ class Estimation:
     """
 
     def __init__(self, channels: ChannelSpec, *, rng: np.random.Generator, ts_s: float,
-                 params: VehicleParams, surface=None, plant_name: str = "") -> None:
-        """surface: the road's (its map, which the filter reads grade and bank from); None: flat."""
+                 params: VehicleParams, surface=None, plant_name: str = "",
+                 integrator_lead_s: float = 0.0) -> None:
+        """surface: the road's (its map, which the filter reads grade and bank from); None: flat.
+        integrator_lead_s: the plant's (EkfTuning.integrator_lead_s)."""
         wheels = model.wheel_positions_m(lf_m=params.lf_m, lr_m=params.lr_m, track_width_m=params.track_width_m)
         self.sensors = CarSensors(channels, rng=rng, ts_s=ts_s, wheel_positions_m=wheels,
                                   wheel_radius_m=params.wheel_radius_m, gravity_mps2=params.gravity_mps2)
-        tuning = dataclasses.replace(EkfTuning(), **PLANT_TUNING.get(plant_name, {}))
+        tuning = dataclasses.replace(EkfTuning(), **PLANT_TUNING.get(plant_name, {}),
+                                     integrator_lead_s=integrator_lead_s)
         self.ekf = Ekf(channels, ts_s=ts_s, wheel_positions_m=wheels, latency_steps=self.sensors.latency_steps,
                        surface=surface, gravity_mps2=params.gravity_mps2, tuning=tuning)
         self._ts_s = ts_s

@@ -124,7 +124,8 @@ class ClosedLoop:
         # estimator: ekf: the car's channels and the EKF replace the thesis's sensors for the
         # controller (self.sensors then draws nothing); `estimate` is the EKF's latest output.
         self.estimation = (Estimation(scenario.noise.channels, rng=rng, ts_s=ts_s, params=params,
-                                      surface=road.surface, plant_name=getattr(plant, "name", ""))
+                                      surface=road.surface, plant_name=getattr(plant, "name", ""),
+                                      integrator_lead_s=getattr(plant, "integrator_lead_s", 0.0))
                            if scenario.estimator == "ekf" else None)
         self.estimate: Estimate | None = None
         self._estimation_row: dict = {}

@@ -232,6 +232,15 @@ class MujocoPlant:
         return self._friction
 
     @property
+    def integrator_lead_s(self) -> float:
+        """How far the pose's advance over a control period runs ahead of the trapezoid of the
+        velocities sampled at its ends [s]: MuJoCo's (semi-)implicit Euler moves the position by
+        each sub-step's end velocity, so a period of sub-steps h moves by the sub-steps'
+        trapezoid plus h/2 times the period's velocity change (the same for the yaw). The EKF
+        propagates the pose so (rcvsim.estimation.model.propagate's lead_s)."""
+        return 0.5 * self._mj.timestep_s
+
+    @property
     def tyre(self) -> TyreModel:
         return self._tyre
 
