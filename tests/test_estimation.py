@@ -20,6 +20,7 @@ from rcvsim.inputs.scenario import load_scenario
 from rcvsim.loop.estimation import ESTIMATION_COLUMNS
 from rcvsim.loop.trace import COLUMNS, read_trace_csv
 from rcvsim.pipeline.session import simulate
+from rcvsim.studies import noise_off
 from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
@@ -220,28 +221,55 @@ def test_without_noise_the_estimate_is_the_truth():
         assert np.max(error) < 1e-6, name
 
 
-@pytest.mark.parametrize("plant,ratio", [("bicycle", 1.1), ("mujoco", 1.3)])
-def test_with_noise_off_and_the_default_gnss_the_filter_follows_the_car(plant, ratio):
+# One run's ε on MuJoCo spreads with the loop's chaos (rcvsim.studies.noise_off): over 32 runs
+# with speed_mps perturbed by k 3e-14, 0.053-0.066 m without the EKF and 0.053-0.066 m with it, so
+# one run against one run may differ by up to 0.066 / 0.053 = 1.25x whatever the filter does.
+SINGLE_RUN_SPREAD = 1.3
+
+
+@pytest.mark.parametrize("plant,overrides,ratio", [
+    ("bicycle", (), 1.1),                                     # not chaotic: the issue's 10 %
+    ("mujoco", ("mpc.actuator_model=lag",), 1.1),             # not chaotic (every k the same ε)
+    ("mujoco", (), SINGLE_RUN_SPREAD),                        # chaotic: the 10 % is the slow test's
+])
+def test_with_noise_off_and_the_default_gnss_the_filter_follows_the_car(plant, overrides, ratio):
     """Noise off, GNSS at its default 10 Hz with 0.1 s latency: the channels are exact but their
     models are not (one slip for four wheels), and a filter that took them as exact lost the car
     on MuJoCo (vx error rms 583 m/s, off the road at 9 s). Between fixes the filter dead-reckons
-    4-7 steps; it now moves the pose as the plant does (issue 23): the bicycle by one forward
-    Euler step a period (before, a midpoint filter against the plant's Euler: 1-2 mm a step in
-    the turns, ε 0.0026 -> 0.0081 m), the MuJoCo car continuously, turning by the gyro's mean
-    rate over the step (before, its rate at the start). Measured over these 20 s: ε 0.002585 ->
-    0.002588 m on the bicycle (+0.1 %, errors <= 4e-6 m/s, 3e-7 m), 0.0533 -> 0.0648 m on MuJoCo
-    (+21.5 %: heading error rms 1.4e-4 rad, position 0.6 mm, vx 2.6e-4 m/s; the whole s-turn
-    gives 0.0610 -> 0.0648, +6 %). Issue 23 asks for 10 %: the bicycle meets it here, MuJoCo
-    over the whole run but not over these 20 s (docs/estimation.md)."""
+    4-7 steps; it moves the pose as the plant does (issue 23): the bicycle by one forward Euler
+    step a period (before, a midpoint filter against the plant's Euler: ε 0.0026 -> 0.0081 m),
+    the MuJoCo car by the trapezoid of its rates plus its integrator's lead (half a physics
+    sub-step times the period's change of velocity and yaw rate; before, ε +12 % with the lag
+    model, heading error rms 1.45e-4 rad and position 0.6 mm without it). Measured over these
+    20 s: bicycle ε 0.002585 -> 0.002588 m (errors <= 5e-6 m/s, 3e-7 m); MuJoCo with the lag
+    model 0.011369 -> 0.011490 m (+1.1 %; position error rms 6e-5 m, heading 2.2e-6 rad),
+    without it heading 3.8e-5 rad, position 8.5e-5 m, vx 2.6e-4 m/s. The error bounds are 2.6x
+    (heading) and 3.5x (position) above these and below what the filter gave without the lead."""
     runs = {}
     for estimator in ("none", "ekf"):
-        scenario = load_scenario("sturn", overrides=[f"estimator={estimator}", "noise.enabled=false", "duration_s=20"])
+        scenario = load_scenario("sturn", overrides=[f"estimator={estimator}", "noise.enabled=false", "duration_s=20",
+                                                     *overrides])
         runs[estimator] = simulate(scenario=scenario, controller="dynamic-4ws", plant=plant)
     ekf = runs["ekf"].metrics
     assert runs["ekf"].status == runs["none"].status == "timeout"      # on the road at 20 s, both
     assert ekf["est_rms_error_vx_mps"] < 0.001 and ekf["est_rms_error_vy_mps"] < 0.001
-    assert ekf["est_rms_error_yaw_rad"] < 0.0005 and ekf["est_rms_error_x_m"] < 0.002
+    assert ekf["est_rms_error_yaw_rad"] < 1e-4
+    assert ekf["est_rms_error_x_m"] < 3e-4 and ekf["est_rms_error_y_m"] < 3e-4
     assert ekf["max_deviation_m"] <= ratio * runs["none"].metrics["max_deviation_m"]
+
+
+@pytest.mark.slow
+def test_with_noise_off_the_ekf_s_mean_deviation_on_mujoco_is_within_ten_percent():
+    """Issue 23: with noise off, ε with the EKF within 10 % of the run without it. On MuJoCo one
+    run is a draw of the loop's chaos (SINGLE_RUN_SPREAD), so the means of 8 runs each, speed_mps
+    perturbed by k 3e-14 (rcvsim.studies.noise_off), are compared. Measured (`python
+    tools/noise_off_gap.py --runs 32`): without the EKF 0.0605 m mean, sd 0.0044; with it 0.0599,
+    sd 0.0045; ratio 0.99 (before the integrator lead 1.06, the whole s-turn 1.10). The bound is
+    the issue's 10 %: the ratio of two 8-run means spreads by ~4 % (one pair's ratio ~10 %), so a
+    machine whose rounding draws other runs stays below it but for a ~3-sigma draw."""
+    none = np.mean(noise_off.max_deviations(plant="mujoco", estimator="none", runs=8))
+    with_ekf = np.mean(noise_off.max_deviations(plant="mujoco", estimator="ekf", runs=8))
+    assert with_ekf <= 1.1 * none, (with_ekf, none)
 
 
 def test_through_a_two_second_gnss_outage_the_filter_dead_reckons_and_its_covariance_grows(tmp_path):
