@@ -20,6 +20,7 @@ from rcvsim.inputs.scenario import load_scenario
 from rcvsim.loop.estimation import ESTIMATION_COLUMNS
 from rcvsim.loop.trace import COLUMNS, read_trace_csv
 from rcvsim.pipeline.session import simulate
+from rcvsim.plants.mujoco.params import load_mujoco_params
 from rcvsim.studies import noise_off
 from rcvsim.util.config import ScenarioError
 
@@ -256,6 +257,18 @@ def test_with_noise_off_and_the_default_gnss_the_filter_follows_the_car(plant, o
     assert ekf["est_rms_error_yaw_rad"] < 1e-4
     assert ekf["est_rms_error_x_m"] < 3e-4 and ekf["est_rms_error_y_m"] < 3e-4
     assert ekf["max_deviation_m"] <= ratio * runs["none"].metrics["max_deviation_m"]
+
+
+def test_the_integrator_lead_is_what_the_mujoco_car_s_pose_does_over_a_period():
+    """From the true state, one period of the filter's model against MuJoCo's next true state
+    (noise off, the lag model's run, exact readings): measured 1.1e-4 / 1.0e-4 m and 5.3e-6 rad
+    rms without the lead, 1.1e-5 / 5.8e-6 m and 7.6e-7 rad with the plant's (docs/estimation.md).
+    Bounds: a factor ~3 from each side."""
+    lead_s = 0.5 * load_mujoco_params().timestep_s          # MujocoPlant.integrator_lead_s
+    without = noise_off.one_step_pose_errors(plant="mujoco", lead_s=0.0, overrides=("mpc.actuator_model=lag",))
+    with_lead = noise_off.one_step_pose_errors(plant="mujoco", lead_s=lead_s, overrides=("mpc.actuator_model=lag",))
+    assert min(without[:2]) > 3e-5 and without[2] > 2e-6
+    assert max(with_lead[:2]) < 3e-5 and with_lead[2] < 2e-6
 
 
 @pytest.mark.slow

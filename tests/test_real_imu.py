@@ -1,6 +1,6 @@
 """The real IMU of issue 23 (noise.imu.model: real) and the filter on 3D roads: the specific
 force against analytic cases, the biases' random walk, the filter's consistency on a short
-bicycle run, and the noise-off pin on both plants."""
+bicycle run (the noise-off pin on both plants is in tests/test_estimation.py)."""
 
 from __future__ import annotations
 

@@ -120,10 +120,10 @@ class EkfTuning:
     # How far the plant's pose runs ahead of the trapezoid of its rates [s] (model.propagate's
     # lead_s): half the physics sub-step of a plant integrated by semi-implicit Euler sub-steps
     # (MuJoCo), 0 for the bicycle. Set from the plant (Estimation: the plant's integrator_lead_s).
-    # Measured on the MuJoCo car (sturn, noise off, dynamic-4ws with the lag model, 20 s): the
-    # filter's one-step pose error from the true state, 1.1e-4 m and 5.4e-6 rad rms without it,
-    # 1.1e-5 m and 9e-7 rad with it; it was most of the noise-off run's epsilon above the
-    # estimator-free run's (docs/estimation.md, "Noise off").
+    # Measured on the MuJoCo car (sturn, noise off, dynamic-4ws with the lag model, 20 s;
+    # tools/noise_off_gap.py --one-step): the filter's one-step pose error from the true state,
+    # 1.1e-4 m and 5.3e-6 rad rms without it, 1.1e-5 m and 7.6e-7 rad with it; it was most of the
+    # noise-off run's epsilon above the estimator-free run's (docs/estimation.md, "Noise off").
     integrator_lead_s: float = 0.0
 
 
