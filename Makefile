@@ -119,7 +119,7 @@ docs-estimation: $(TEST_STAMP)
 	$(PY) tools/estimation_table.py --sweep runs/docs/sturn_noisy_ekf
 
 # Issue 23: the EKF with the real IMU on sturn_noisy, banked_sturn and the downhill u-turn (MuJoCo,
-# 20 seeds each, 240 runs: ~2.5 h at one worker), from scratch, then docs/estimation_real_imu.md.
+# 20 seeds each, 240 runs at one worker), from scratch, then docs/estimation_real_imu.md.
 REAL_IMU_SWEEPS := sturn_noisy banked_sturn downhill_uturn
 docs-estimation-real: $(TEST_STAMP)
 	for sweep in $(REAL_IMU_SWEEPS); do \
