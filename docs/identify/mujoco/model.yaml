@@ -12,24 +12,24 @@ vehicle:
 actuator:
   steer_lag_front_s: 0.0577827
   steer_lag_rear_s: 0.0398734
-  dead_time_front_s: 5.63477e-44
+  dead_time_front_s: 4.50046e-43
   dead_time_rear_s: 0.0173544
   relaxation_length_m: 0.300788
 uncertainty:
   cornering_stiffness_front_npr: 202.455
   cornering_stiffness_rear_npr: 132.427
   yaw_inertia_kgm2: 3.22874
-  steer_lag_front_s: 0.00105941
-  steer_lag_rear_s: 0.000863061
-  dead_time_front_s: 0.000818855
-  dead_time_rear_s: 0.000853695
-  relaxation_length_m: 0.00349199
+  steer_lag_front_s: 0.00105942
+  steer_lag_rear_s: 0.000863065
+  dead_time_front_s: 0.000818857
+  dead_time_rear_s: 0.00085369
+  relaxation_length_m: 0.00349202
   rolling_resistance_coeff: 4.38333e-05
   drag_coefficient: 0.00164795
 fit:
   command: python -m rcvsim identify --plant mujoco --out docs/identify/mujoco
   provenance: _Made by `python -m rcvsim identify --plant mujoco --out docs/identify/mujoco`
-    from commit 6403d64df33d on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
+    from commit cc854303b755 on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
     4.0.1, numpy 2.4.6, scipy 1.17.1, osqp 1.1.3, daqp 0.11.0, numba 0.68.1). Regenerate
     with `make docs`; do not edit._
   fitted:
