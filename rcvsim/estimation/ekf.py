@@ -90,10 +90,13 @@ class EkfTuning:
     # filter lost the car (vx error rms 583 m/s on the s-turn).
     wheel_model_sigma_mps: float = 0.005
     wheel_model_speed_fraction: float = 0.0015
-    # The heading's model error [rad per sqrt(s)]: the filter turns psi by the gyro's rate at
-    # the start of each period, the chassis by its mean rate over it. Measured on the MuJoCo car
-    # (the same run): 2.3e-4 rad rms a 0.03 s step, i.e. 1.3e-3 rad/sqrt(s). With noise off it
-    # keeps P of psi above zero, so a GNSS heading fix still corrects psi.
+    # The heading's model error [rad per sqrt(s)]. Set when the filter turned psi by the gyro's
+    # rate at the start of each period and the chassis by its mean rate over it: 2.3e-4 rad rms
+    # a 0.03 s step on the MuJoCo car (the same run), i.e. 1.3e-3 rad/sqrt(s). With the gyro's
+    # mean rate and the integrator lead the one-step error is ~1e-5 rad (`python
+    # tools/noise_off_gap.py --one-step`), so this is now generous; it is kept because the study
+    # tables were made with it. With noise off it keeps P of psi above zero, so a GNSS heading
+    # fix still corrects psi.
     heading_density: float = 0.0013
     # The real IMU only: the chassis's roll and pitch on its suspension, which the map's attitude
     # leaves out, as a spread of the attitude [rad]: g times it is added to the accelerometer's
