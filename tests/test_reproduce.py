@@ -105,3 +105,26 @@ def test_reproduce_on_two_workers_gives_the_committed_bicycle_table(tmp_path, as
         # The sensor-noise row follows near-ties of DAQP's active set, which the BLAS kernel's
         # rounding can tip: measured 1.6e-5 relative between an Intel Xeon and an AMD EPYC.
         assert_recorded_row(row, want, rtol=1e-3 if row["test"] == "sturn_noisy" else None)
+
+
+def test_the_table_lists_each_printed_cell_that_moved_against_the_one_it_replaces():
+    """render_markdown with the previous reproduction.json: the main table is unchanged, and
+    each printed cell that differs is listed old -> new under the previous table's commit."""
+    import json
+    from pathlib import Path
+
+    from rcvsim.studies.reproduce import render_markdown
+
+    table = json.loads((Path(__file__).parents[1] / "docs" / "reproduction.json").read_text())
+    rows = table["rows"]
+    same = render_markdown(rows, command="c", previous=table)
+    assert same.startswith(render_markdown(rows, command="c"))
+    assert same.endswith("## What moved against the table this one replaced "
+                         f"(commit {table['provenance']['commit']})\n\nNo printed cell moved.\n")
+    older = json.loads(json.dumps(table))
+    cell = next(r for r in older["rows"] if r["test"] == "sturn" and r["plant"] == "bicycle")
+    cell["max_deviation_m"] += 0.01
+    text = render_markdown(rows, command="c", previous=older)
+    moved = [line for line in text.splitlines() if line.startswith("* ")]
+    assert len(moved) == 1 and moved[0].startswith(f"* sturn · {cell['controller']} · bicycle: ε ")
+    assert "1 printed cells moved" in text

@@ -11,6 +11,7 @@ the sharpest steering fraction p (step 0.01) for which max deviation <= 0.3 m an
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Callable
 from pathlib import Path as FilePath
 
@@ -182,13 +183,25 @@ def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False, work
         run_rows(engine, jobs, workers=workers, on_result=collect, address=address, task=run_cell_job)
         rows = [finished[job.index] for job in jobs]
     command = f"python -m rcvsim reproduce --plant {plant} --out {out_dir}"
+    previous = _previous_table(out_dir / "reproduction.json")
     write_json_atomic(out_dir / "reproduction.json", {"provenance": provenance(command), "rows": rows})
-    write_text_atomic(out_dir / "reproduction.md", render_markdown(rows, command=command))
+    write_text_atomic(out_dir / "reproduction.md", render_markdown(rows, command=command, previous=previous))
     from rcvsim.review.figures import write_reproduction_figures  # matplotlib only when writing
 
     write_reproduction_figures(rows, out_dir)
     log(f"wrote {out_dir}/reproduction.json and reproduction.md")
     return rows
+
+
+def _previous_table(path: FilePath) -> dict | None:
+    """The table this run replaces ({"provenance", "rows"}), None if there is none or it is not one."""
+    try:
+        table = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(table, dict) or not isinstance(table.get("rows"), list):
+        return None
+    return table
 
 
 def _describe(row: dict) -> str:
@@ -201,8 +214,9 @@ def _describe(row: dict) -> str:
     return text
 
 
-def render_markdown(rows: list[dict], *, command: str) -> str:
-    """docs/reproduction.md from the rows; command: what made them (its provenance line)."""
+def render_markdown(rows: list[dict], *, command: str, previous: dict | None = None) -> str:
+    """docs/reproduction.md from the rows; command: what made them (its provenance line);
+    previous: the table they replace (reproduction.json's content), whose moved cells are listed."""
     plants = sorted({r["plant"] for r in rows}, key=lambda p: ("bicycle", "mujoco").index(p))
     by = {(r["test"], r["controller"], r["plant"]): r for r in rows}
     lines = ["# Reproduction of thesis Tables 4.2 and 4.3", "", provenance_line(command), "",
@@ -218,21 +232,7 @@ def render_markdown(rows: list[dict], *, command: str) -> str:
                 thesis_text = f"R {thesis[3]:.2f} m (p {thesis[2]:.2f}), ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f}"
             else:
                 thesis_text = f"ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f}"
-            cells = []
-            for plant in plants:
-                r = by.get((test, controller, plant))
-                if r is None:
-                    cells.append("—")
-                    continue
-                text = (f"ε {r['max_deviation_m']:.3f}, v̇y {r['max_abs_vy_dot_mps2']:.2f}, "
-                        f"ay {r['max_abs_ay_mps2']:.2f}")
-                if test == "uturn_search" and r["radius_m"] is not None:
-                    text = f"R {r['radius_m']:.2f} m (p {r['steer_fraction']:.2f}), " + text
-                elif test == "uturn_search":
-                    text = f"no p >= {COARSE_STEP_CENTI / 100:.2f} passes; at p {COARSE_STEP_CENTI / 100:.2f}: " + text
-                if r["status"] != "completed":
-                    text += f" **{r['status']}**"
-                cells.append(text)
+            cells = [_cell_text(by.get((test, controller, plant))) for plant in plants]
             lines.append(f"| {test} | {controller} | {thesis_text} | " + " | ".join(cells) + " |")
     lines += ["", "## U-turn at the thesis's p", "",
               "The search above may stop at another p than the thesis's; at the thesis's own p the "
@@ -240,19 +240,60 @@ def render_markdown(rows: list[dict], *, command: str) -> str:
               "| controller | p | thesis | " + " | ".join(plants) + " |", "|" + " --- |" * (3 + len(plants))]
     for controller in CONTROLLER_NAMES:
         thesis = THESIS["uturn_search"][controller]
-        cells = []
-        for plant in plants:
-            r = by.get(("uturn_search", controller, plant))
-            if r is None or r.get("thesis_p_max_deviation_m") is None:
-                cells.append("—")
-                continue
-            text = f"ε {r['thesis_p_max_deviation_m']:.3f}, v̇y {r['thesis_p_max_abs_vy_dot_mps2']:.2f}"
-            if r["thesis_p_status"] != "completed":
-                text += f" **{r['thesis_p_status']}**"
-            cells.append(text)
+        cells = [_thesis_p_text(by.get(("uturn_search", controller, plant))) for plant in plants]
         lines.append(f"| {controller} | {thesis[2]:.2f} | ε {thesis[0]:.2f}, v̇y {thesis[1]:.2f} | "
                      + " | ".join(cells) + " |")
     lines += ["", "Why cells differ from the thesis, which change moved which cell each time this table changed "
               "(its section \"What moved\"), and the real vehicle with delays (Table 4.4, claim 5): "
               "[reproduction_notes.md](reproduction_notes.md)."]
+    if previous is not None:
+        lines += _moved_section(rows, previous)
     return "\n".join(lines) + "\n"
+
+
+def _cell_text(r: dict | None) -> str:
+    """A cell of the main table as printed ("—" for a cell not run)."""
+    if r is None:
+        return "—"
+    text = f"ε {r['max_deviation_m']:.3f}, v̇y {r['max_abs_vy_dot_mps2']:.2f}, ay {r['max_abs_ay_mps2']:.2f}"
+    if r["test"] == "uturn_search" and r["radius_m"] is not None:
+        text = f"R {r['radius_m']:.2f} m (p {r['steer_fraction']:.2f}), " + text
+    elif r["test"] == "uturn_search":
+        text = f"no p >= {COARSE_STEP_CENTI / 100:.2f} passes; at p {COARSE_STEP_CENTI / 100:.2f}: " + text
+    if r["status"] != "completed":
+        text += f" **{r['status']}**"
+    return text
+
+
+def _thesis_p_text(r: dict | None) -> str:
+    """A cell of the u-turn at the thesis's p as printed."""
+    if r is None or r.get("thesis_p_max_deviation_m") is None:
+        return "—"
+    text = f"ε {r['thesis_p_max_deviation_m']:.3f}, v̇y {r['thesis_p_max_abs_vy_dot_mps2']:.2f}"
+    if r["thesis_p_status"] != "completed":
+        text += f" **{r['thesis_p_status']}**"
+    return text
+
+
+def _moved_section(rows: list[dict], previous: dict) -> list[str]:
+    """The printed cells that differ from the previous table's, old -> new, and where the reason
+    is written (the notes' entry for the commit that made this table)."""
+    old = {(r.get("test"), r.get("controller"), r.get("plant")): r for r in previous["rows"] if isinstance(r, dict)}
+    commit = (previous.get("provenance") or {}).get("commit", "unknown")
+    moved = []
+    for r in rows:
+        before = old.get((r["test"], r["controller"], r["plant"]))
+        for what, render in (("", _cell_text), (" at the thesis's p", _thesis_p_text)):
+            try:
+                was = render(before)
+            except (KeyError, TypeError):   # a row of an older layout: shown as not comparable
+                was = "(not comparable)"
+            now = render(r)
+            if was != now:
+                moved.append(f"* {r['test']} · {r['controller']} · {r['plant']}{what}: {was} -> {now}")
+    lines = ["", f"## What moved against the table this one replaced (commit {commit})", ""]
+    if not moved:
+        return lines + ["No printed cell moved."]
+    return lines + [f"{len(moved)} printed cells moved; which change moved them and why: "
+                    "[reproduction_notes.md](reproduction_notes.md), the section \"What moved\", the entry "
+                    "for the commit this table names above.", "", *moved]
