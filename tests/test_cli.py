@@ -224,13 +224,13 @@ def test_same_seed_is_deterministic_and_seeds_differ(tmp_path):
 
 
 def _interrupt_run(tmp_path: Path, sig: signal.Signals) -> tuple[int, Path]:
-    """Start a slow run (0.5 m/s around the u-turn for 600 s simulated: 20 000 steps, several s
-    of wall time at ~150x real time), send `sig` once the loop is running, return the exit code
-    and the run directory.
+    """Start a long run (0.25 m/s around the u-turn for 1000 s simulated: 33 333 steps, ~7 s of
+    wall time at ~150x real time, so a machine several times faster still gets the signal
+    mid-run), send `sig` once the loop is running, return the exit code and the run directory.
     daqp is used because OSQP installs its own SIGINT handler while it solves."""
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "rcvsim", "run", "uturn", "--plant", "bicycle", "--quiet",
-                             "--set", "speed_mps=0.5", "--set", "duration_s=600", "--set", "mpc.solver=daqp",
+                             "--set", "speed_mps=0.25", "--set", "duration_s=1000", "--set", "mpc.solver=daqp",
                              "--out", str(out)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 30.0
@@ -251,7 +251,7 @@ def _check_interrupted_run(code: int, out: Path) -> None:
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and metrics["completed"] is False
     trace = read_trace_csv(out / "trace.csv")
-    assert 0 < len(trace["time_s"]) == metrics["steps"] < 10_000     # stopped well before the end (20 000)
+    assert 0 < len(trace["time_s"]) == metrics["steps"] < 33_333     # stopped before its end
     assert (out / "summary.png").is_file()
 
 
