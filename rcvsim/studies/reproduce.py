@@ -295,5 +295,5 @@ def _moved_section(rows: list[dict], previous: dict) -> list[str]:
     if not moved:
         return lines + ["No printed cell moved."]
     return lines + [f"{len(moved)} printed cells moved; which change moved them and why: "
-                    "[reproduction_notes.md](reproduction_notes.md), the section \"What moved\", the entry "
-                    "for the commit this table names above.", "", *moved]
+                    "[reproduction_notes.md](reproduction_notes.md), the section \"What moved\", its entry "
+                    f"against commit {commit}.", "", *moved]
