@@ -152,6 +152,32 @@ def test_logger_faults_are_counted(tmp_path):
     assert metrics["path_noise_estimated_m"] == pytest.approx(0.02, rel=0.3)
 
 
+def test_a_jump_at_a_gaps_edge_is_dropped_and_no_real_fix_with_it():
+    """The fix after a 6 m gap in an R 13 m turn jumps 2.2 m back into the gap and 1.6 m
+    across (2 m spacing, 10 cm noise): both jump tests before the fit pass it (it lies between
+    its neighbours, and a cubic across the gap is not trusted below 1 m), and it pulls the fit
+    most of the way to itself (leverage ~0.8), so only the leverage-scaled miss sees it."""
+    truth = build_path([Straight(40.0), Arc(13.0, 3.0), Straight(40.0)], spacing_m=0.01)
+    s = np.arange(0.0, truth.length_m, 2.0)
+    s = s[(s < 58.0) | (s > 62.0)]
+    edge = int(np.searchsorted(s, 62.0))
+    heading = float(truth.heading_at(s[edge:edge + 1])[0])
+    jump = -2.2 * np.array([math.cos(heading), math.sin(heading)]) + 1.6 * np.array([-math.sin(heading),
+                                                                                      math.cos(heading)])
+    caught = 0
+    for seed in range(6):
+        xy = truth.point_at(s) + np.random.default_rng(seed).normal(0.0, 0.1, (len(s), 2))
+        xy[edge] += jump
+        _, report = fit_recorded_path(xy, spacing_m=0.05)
+        kept = set(report.rows.tolist())
+        # Never a real fix (rows are 1-based here)...
+        assert kept | {edge + 1} == set(range(1, len(s) + 1))
+        caught += (edge + 1) not in kept
+    # ...and the jump in 4 of the 6 noise draws (the other two estimate 10-12 cm noise, which
+    # puts the limit, 8 sigmas, near the jump's scaled miss; unscaled, 0 of 6 were caught).
+    assert caught >= 4
+
+
 def test_the_time_column_orders_the_rows(tmp_path):
     spec = TrackSpec(shape="sbend", seed=58, sample_spacing_m=0.3, noise_m=0.02, fmt="xy")
     lines = csv_text(spec).splitlines()
@@ -279,15 +305,15 @@ def _matrix_id(spec: TrackSpec) -> str:
     return f"{spec.name}-h{spec.sample_spacing_m:g}-n{spec.noise_m:g}"
 
 
-# Measured misses of the acceptance (4 of 72 with penalty order 3; 10 with the cubic smoothing
+# Measured misses of the acceptance (3 of 72 with penalty order 3; 10 with the cubic smoothing
 # spline before): the one short tight turn of random seed 75 (R ~11 m, 5.5 m clothoids, a few
-# metres of arc) at 1-2 m spacing, and a loop's turn holding a 5 m gap that ends in an outlier.
-# Heading error 0.032 rad (0.03 allowed) at 1 m / 5 cm with every fault; 0.089 and 0.081 rad
-# (0.05) with max |κ| off by 0.026 and 0.023 1/m (0.019) at 2 m / 10 cm; the loop 0.123 rad,
-# 0.060 1/m off (0.018) and position rms 0.127 m (the outlier after the gap is not found).
-# docs/recorded_conditioning.md gives the bound for turns this short.
+# metres of arc) at 1-2 m spacing. Heading error 0.032 rad (0.03 allowed) at 1 m / 5 cm with
+# every fault; 0.089 and 0.081 rad (0.05) with max |κ| off by 0.026 and 0.023 1/m (0.019) at
+# 2 m / 10 cm. docs/recorded_conditioning.md gives the bound for turns this short. (The loop's
+# turn holding a 5 m gap that ends in a jump, a miss until the fit's outlier test scaled each
+# miss by its leverage, now passes.)
 KNOWN_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-h2-n0.1",
-                "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r13-s76-j-g-o-st-rep-h2-n0.1"}
+                "random-r10-s75-j-g-o-st-rep-h2-n0.1"}
 
 
 def _with_misses(specs: list[TrackSpec], misses: set[str]) -> list:

@@ -16,7 +16,9 @@ level nobody states. The conditioning here is built for that:
    max(8 noise sigmas, 1 m), or which lie beyond the median of their three neighbours on
    either side along it by more than max(1 m, 1.5 median steps); they are dropped (largest
    first, one per neighbourhood, until none is left), and again after the fit when further
-   than max(8 sigmas, 5 cm) from it. A run of fixes within 5 sigmas of the first (or last)
+   than max(8 sigmas, 5 cm) from it, the miss scaled by 1 / sqrt(1 - leverage) so that a
+   jump alone at a gap's edge, which pulls the fit most of the way to itself, is seen too
+   (`_far_from_fit`). A run of fixes within 5 sigmas of the first (or last)
    ones, longer than moving at the median spacing allows, is a stationary start (end) and
    becomes one fix.
 3. **The fit**: x(u) and y(u) are cubic B-splines (knots a quarter bandwidth apart, at most
@@ -114,7 +116,7 @@ class FitSettings:
     outlier_sigmas, outlier_floor_m: a fix further than max(outlier_sigmas x noise,
     2 x outlier_floor_m) across, or 1.5 median steps along, from what its neighbours predict
     is a jump and dropped before the fit; after it, a fix further than max(outlier_sigmas x
-    noise, residual_floor_m) from the fit.
+    noise, residual_floor_m) from the fit (its miss scaled by 1 / sqrt(1 - its leverage)).
     noise_window_m: span of the neighbourhood each fix is predicted from (at least 3 fixes on
     either side). gap_factor: a step this many median spacings long is counted as a gap.
     """
@@ -442,12 +444,15 @@ class _Curve:
     """x(u), y(u) smoothing splines and the arc-length table of the part [u0, u1]."""
 
     def __init__(self, u, xy, w, lam, u0, u1, dense, penalty_order=2, knot_step=1.0):
+        # influence(u): the columns L^-1 b(u) that give the fixes' leverages (None: not available).
+        self.influence = None
         if penalty_order == 2:
             from scipy.interpolate import make_smoothing_spline  # noqa: PLC0415  (~75 ms import)
 
             self.spline = make_smoothing_spline(u, xy, w=w, lam=lam)
         else:
-            self.spline = _penalised_bspline(u, xy, w, lam=lam, penalty_order=penalty_order, knot_step=knot_step)
+            self.spline, self.influence = _penalised_bspline(u, xy, w, lam=lam, penalty_order=penalty_order,
+                                                            knot_step=knot_step)
         self.d1 = self.spline.derivative(1)
         self.d2 = self.spline.derivative(2)
         self.u = np.linspace(u0, u1, dense + 1)
@@ -476,7 +481,7 @@ def _penalised_bspline(u, xy, w, *, lam, penalty_order, knot_step, degree=3, nat
     coefficients: Eilers and Marx's P-spline). u sorted, (N,) ; xy (N, 2)."""
     import scipy.sparse as sparse  # noqa: PLC0415
     from scipy.interpolate import BSpline  # noqa: PLC0415
-    from scipy.linalg import solveh_banded  # noqa: PLC0415
+    from scipy.linalg import cho_solve_banded, cholesky_banded, solve_banded  # noqa: PLC0415
 
     u0, u1 = float(u[0]), float(u[-1])
     n_int = max(int(math.ceil((u1 - u0) / knot_step)), 1)
@@ -508,8 +513,17 @@ def _penalised_bspline(u, xy, w, *, lam, penalty_order, knot_step, degree=3, nat
     banded = np.zeros((band + 1, n_coef))
     lower = (system.row >= system.col) & (system.row - system.col <= band)
     np.add.at(banded, (system.row[lower] - system.col[lower], system.col[lower]), system.data[lower])
-    coef = solveh_banded(banded, design.T @ (w[:, None] * xy), lower=True)
-    return BSpline(t, coef, degree, extrapolate=True)
+    factor = cholesky_banded(banded, lower=True)
+    coef = cho_solve_banded((factor, True), design.T @ (w[:, None] * xy))
+
+    def influence(u_at):
+        # L^-1 b_i for each parameter (columns), b_i its row of the design matrix and L L' the
+        # system: fix i's leverage is w_i |L^-1 b_i|^2 and fix j's pull on fix i's fitted
+        # value w_j (L^-1 b_i).(L^-1 b_j).
+        rows = BSpline.design_matrix(np.clip(u_at, u0, u1), t, degree).toarray().T
+        return solve_banded((band, 0), factor, rows)
+
+    return BSpline(t, coef, degree, extrapolate=True), influence
 
 
 def _fit_curve(pts, u, weights, *, lam, closed, period, pad, dense, penalty_order=2, knot_step=1.0):
@@ -690,16 +704,71 @@ def _fit_spline(fit_pts: np.ndarray, fit_rows: np.ndarray, *, closed: bool, nois
         s_fix = curve.s_of_u(foot)
         if rounds == settings.reparametrisations:
             break
-        residual = np.hypot(*(curve.spline(foot) - fit_pts).T)
         # After a fit at the final bandwidth (a stiffer one cuts tight turns by decimetres): a
         # fix far from it (a jump the neighbourhood test could not see) is dropped too.
-        far_limit = max(settings.outlier_sigmas * estimated_noise_m, settings.residual_floor_m)
-        far = residual > far_limit
+        far = _far_from_fit(curve, fit_pts, u, foot, closed=closed, period=period, step_med=step_med,
+                            noise_m=estimated_noise_m, settings=settings)
         if b_round == b and np.any(far) and len(fit_pts) - int(np.sum(far)) >= MIN_FIT_POINTS:
             far_outliers += int(np.sum(far))
             fit_pts, fit_rows, s_fix = fit_pts[~far], fit_rows[~far], s_fix[~far]
         u = s_fix
     return _SplineFit(curve, foot, s_fix, fit_pts, fit_rows, b, step_med, far_outliers)
+
+
+def _far_from_fit(curve: _Curve, fit_pts: np.ndarray, u: np.ndarray, foot: np.ndarray, *, closed: bool,
+                  period: float, step_med: float, noise_m: float, settings: FitSettings) -> np.ndarray:
+    """(K,) True for the fixes to drop as lying far from the fit: the miss across it, r_i,
+    scaled by 1 / sqrt(1 - H_ii) (H_ii the fix's leverage, the share of its fitted value it
+    sets itself: the scaled miss's std is the noise), beyond max(outlier_sigmas noise,
+    residual_floor_m).
+
+    A fix alone at a gap's edge pulls the fit most of the way to itself (H_ii 0.5-0.9 at 2 m
+    spacing), so a jump there leaves a small miss that passes an unscaled test, and its pull
+    moves the fit off its good neighbours, even across the gap. So the flagged fixes are
+    dropped one at a time, the one furthest from what the others predict (r_i / (1 - H_ii))
+    first, each drop updating the others' misses and leverages exactly (the fit is linear in
+    the fixes: a rank-one downdate); a neighbour that was only pulled is then within the limit.
+    """
+    residual = np.hypot(*(curve.spline(foot) - fit_pts).T)
+    limit = max(settings.outlier_sigmas * noise_m, settings.residual_floor_m)
+    if curve.influence is None:
+        return residual > limit
+    weights = _coverage_weights(u, step_med, closed=closed, period=period)
+    # Below a quarter of the limit a fix would need H_ii > 0.94 to count: the leverage is
+    # worked out only for the others (a banded solve each, in chunks to bound the memory).
+    candidates = np.flatnonzero(residual > 0.25 * limit)
+    lev = np.zeros(len(residual))
+    for chunk in np.array_split(candidates, max(len(candidates) // 64, 1)):
+        if chunk.size:
+            lev[chunk] = weights[chunk] * np.sum(curve.influence(u[chunk]) ** 2, axis=0)
+    lev = np.clip(lev, 0.0, 1.0 - 1e-6)
+    flagged = np.flatnonzero(residual / np.sqrt(1.0 - lev) > limit)
+    drop = np.zeros(len(residual), dtype=bool)
+    if flagged.size == 0:
+        return drop
+    flagged = flagged[np.argsort(-residual[flagged] / (1.0 - lev[flagged]))][:256]
+    g = curve.influence(u[flagged])
+    w = weights[flagged]
+    q = g.T @ g                                   # q[i, j] = b_i' A^-1 b_j
+    miss = fit_pts[flagged] - curve.spline(u[flagged])
+    tangent = curve.d1(u[flagged])
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.hypot(*tangent.T)[:, None]
+    alive = np.ones(len(flagged), dtype=bool)
+    for _ in range(len(flagged)):
+        h_diag = np.clip(w * np.diag(q), 0.0, 1.0 - 1e-6)
+        across = np.abs(np.einsum("ni,ni->n", miss, normal))
+        over = alive & (across / np.sqrt(1.0 - h_diag) > limit)
+        if not np.any(over):
+            break
+        d = int(np.flatnonzero(over)[np.argmax((across / (1.0 - h_diag))[over])])
+        drop[flagged[d]], alive[d] = True, False
+        # Without fix d: e_j += H_jd e_d / (1 - H_dd), H_jd = w_d q_jd; A^-1 gains
+        # w_d A^-1 b_d b_d' A^-1 / (1 - H_dd) (Sherman-Morrison).
+        scale = w[d] / (1.0 - h_diag[d])
+        miss = miss + scale * q[:, d:d + 1] * miss[d]
+        q = q + scale * np.outer(q[:, d], q[d, :])
+        w = np.where(alive, w, 0.0)
+    return drop
 
 
 def _round_bandwidth(u: np.ndarray, fit_pts: np.ndarray, curve: _Curve | None, *, rounds: int, closed: bool,
