@@ -31,9 +31,9 @@ import numpy as np
 from scipy.interpolate import make_smoothing_spline, splev, splprep
 from scipy.spatial import cKDTree
 
-from rcvsim.paths.path import Path, chord_lengths_m, dedupe_points, uniform_grid
+from rcvsim.paths.path import Arc, Clothoid, Path, Straight, build_path, chord_lengths_m, dedupe_points, uniform_grid
 from rcvsim.paths.path_fit import FitSettings, PathFitError, fit_recorded_path
-from rcvsim.paths.track_generator import TrackSpec, recording
+from rcvsim.paths.track_generator import TrackSpec, recording, track_segments
 from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
 
@@ -158,6 +158,96 @@ def _score(path: Path, truth: Path) -> tuple[float, float, float, float]:
             float(np.sqrt(np.mean(d ** 2))))
 
 
+def _tightest_bend(spec: TrackSpec) -> tuple[float, float, float, float, float]:
+    """(radius, clothoid in, arc, clothoid out, straight before) [m] of spec's tightest turn."""
+    segments = track_segments(spec)
+    i = min((k for k, seg in enumerate(segments) if isinstance(seg, Arc)), key=lambda k: segments[k].radius_m)
+    arc = segments[i]
+    before = segments[i - 2].length_m if isinstance(segments[i - 2], Straight) else 20.0
+    return arc.radius_m, segments[i - 1].length_m, arc.radius_m * abs(arc.angle_rad), segments[i + 1].length_m, before
+
+
+def _bend_points(theta: np.ndarray, s_fix: np.ndarray) -> tuple[np.ndarray, Path]:
+    offset, heading, start, clothoid_in, kappa, arc, clothoid_out = theta
+    segments = [Straight(start), Clothoid(clothoid_in, kappa), Arc(1.0 / kappa, kappa * arc),
+                Clothoid(clothoid_out, 0.0), Straight(200.0)]
+    path = build_path(segments, spacing_m=0.005, start_heading_rad=heading)
+    xy = path.point_at(s_fix)
+    xy[:, 1] += offset
+    return xy, path
+
+
+def bend_bound(spec: TrackSpec, *, spacing_m: float, noise_m: float) -> tuple[float, float]:
+    """Cramér-Rao bound for spec's tightest turn sampled every spacing_m with noise_m per
+    coordinate: the std of its peak curvature [1/m] and the largest std of heading along it [rad],
+    for any unbiased estimator that knows the road is straight, clothoid, arc, clothoid, straight
+    (7 parameters: offset, heading, where the turn starts, both clothoid lengths, the peak
+    curvature, the arc length) and even where along the road each fix was taken. The mean over
+    four phases of the fixes against the turn."""
+    radius, clothoid_in, arc, clothoid_out, before = _tightest_bend(spec)
+    theta0 = np.array([0.0, 0.0, before, clothoid_in, 1.0 / radius, arc, clothoid_out])
+    steps = np.array([1e-4, 1e-5, 1e-4, 1e-4, 1e-6, 1e-4, 1e-4])
+    turn = clothoid_in + arc + clothoid_out
+    s_eval = np.linspace(before - 3.0, before + turn + 3.0, 121)
+    kappa_std, heading_std = [], []
+    for phase in np.linspace(0.0, spacing_m, 4, endpoint=False):
+        s_fix = np.arange(phase, before + turn + 25.0, spacing_m)
+        jac, dheading = [], []
+        for k, d in enumerate(steps):
+            up, down = theta0.copy(), theta0.copy()
+            up[k] += d
+            down[k] -= d
+            (xy_up, path_up), (xy_down, path_down) = _bend_points(up, s_fix), _bend_points(down, s_fix)
+            jac.append(((xy_up - xy_down) / (2.0 * d)).ravel())
+            dheading.append((path_up.heading_at(s_eval) - path_down.heading_at(s_eval)) / (2.0 * d))
+        jac_m, dh = np.array(jac).T, np.array(dheading).T
+        cov = np.linalg.inv(jac_m.T @ jac_m) * noise_m ** 2
+        kappa_std.append(math.sqrt(cov[4, 4]))
+        heading_std.append(float(np.max(np.sqrt(np.einsum("ni,ij,nj->n", dh, cov, dh)))))
+    return float(np.mean(kappa_std)), float(np.mean(heading_std))
+
+
+# (matrix, spec of the turn, spacing, noise): the remaining misses' conditions.
+_BOUND_CASES = (("tuning", TrackSpec(shape="random", seed=75, radius_m=10.0), 2.0, 0.10),
+                ("tuning", TrackSpec(shape="random", seed=75, radius_m=10.0), 1.0, 0.05),
+                ("held-out", TrackSpec(shape="loop", seed=92, radius_m=10.0), 2.0, 0.05),
+                ("held-out", TrackSpec(shape="loop", seed=92, radius_m=10.0), 1.5, 0.07))
+
+
+def bound_section() -> list[str]:
+    lines = ["## What the fixes allow: a Cramér-Rao bound", "",
+             "The std of the peak curvature and the largest std of heading along the tightest turn that any "
+             "unbiased estimator has at best (`bend_bound`), even one told that the road is straight, "
+             "clothoid, arc, clothoid, straight and where along it each fix was taken (7 unknowns), against "
+             "what the acceptance allows (10 % + 0.01 1/m of the peak; 0.03 rad, 0.05 at 10 cm):", "",
+             "| matrix | turn | spacing / noise | peak κ 1/m | κ std bound 1/m | allowed | heading std bound rad "
+             "| allowed |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for which, spec, spacing, noise in _BOUND_CASES:
+        radius, clothoid_in, arc, clothoid_out, _ = _tightest_bend(spec)
+        kappa_std, heading_std = bend_bound(spec, spacing_m=spacing, noise_m=noise)
+        lines.append(f"| {which} | {spec.shape} seed {spec.seed}: R {radius:.1f} m, clothoids {clothoid_in:.1f} / "
+                     f"{clothoid_out:.1f} m, arc {arc:.1f} m | {spacing:g} m / {100 * noise:g} cm | {1 / radius:.4f} | "
+                     f"{kappa_std:.4f} | {0.1 / radius + 0.01:.4f} | {heading_std:.4f} | "
+                     f"{0.05 if noise >= 0.1 else 0.03:g} |")
+    lines += ["", "Seed 75's short turn at 2 m / 10 cm cannot be met reliably by any unbiased estimator: the "
+              "bound on its peak curvature is about twice "
+              "the error allowed (so even that estimator lands within it about a third of the time, P(|Z| < "
+              "0.45)) and the heading std bound exceeds the 0.05 rad allowed; its peak (3.3 m of arc) holds one "
+              "or two fixes, and the clothoid lengths and the peak trade off against each other in what the fixes "
+              "show. Only knowing more than the data (say, that clothoids are R / 2 long, as the generator makes "
+              "them) would beat it, which a real road does not promise. At 1 m / 5 cm the bounds (0.015 1/m, "
+              "0.025 rad at the worst point) sit just below the limits: an estimator reaching them would still "
+              "miss the 0.03 rad somewhere in the turn in a fair share of noise draws. The held-out loop's R 10 "
+              "m turns are another matter: the bound is 0.012-0.014 rad, and the spline's miss there (0.034-0.036 "
+              "rad) is bias, not noise: its 5 m clothoids are ~2.4 bandwidths long and the fit rounds the corners "
+              "of the curvature profile (measured once over 30-40 noise draws at 2 m / 5 cm, not remade here: "
+              "0.027 rad bias, 0.007 rad noise std; the best single bandwidth, 0.85 b, still over 0.03 rad in "
+              "37 % of draws). A fit of "
+              "curvature against arc length (lines, clothoids and arcs as the model) could meet those; it is "
+              "not built.", ""]
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("docs/recorded_conditioning.md"))
@@ -229,17 +319,20 @@ def main(argv: list[str] | None = None) -> int:
               "The acceptance matrices decide between the penalty orders: penalising curvature (`spline-m2`) "
               "pulls a turn inward by ~5 b^4 κ^3, so in R 10 m turns the bandwidth b has to stay small and "
               "the noise of 1-2 m fixes passes into heading and curvature; penalising its rate of change "
-              "(`spline`) leaves arcs and clothoids nearly unpulled and averages more fixes. It holds 68 of "
-              "72 on both matrices against 62 and 63, on the held-out one too. Also tried and dropped "
-              "(measured on the tuning matrix and the four recordings of REPRESENTATIVE in the tests): a "
-              "bandwidth varying along the road for `spline-m2` (data weights from a local pull against noise "
-              "trade-off): 9-13 misses of 76 against 12, no better. The remaining misses are turns of R 10-13 "
-              "m at 1.5-2 m spacing (heading 0.031-0.036 rad against 0.03), and one short turn (R 11 m, "
-              "5.6 m clothoids, 3 m of arc) at 2 m / 10 cm: its peak curvature region spans ~4 m, two fixes; "
-              "a curvature from three fixes 2 m apart with 10 cm noise has a std of ~0.06 1/m (2 x 0.1 x "
-              "sqrt(1.5) / 2^2), against 0.019 1/m allowed, so no local smoother resolves it; a fit of the "
-              "whole bend as clothoid-arc-clothoid (pooling the fixes of the straights and clothoids) could, "
-              "and is not built. The smoothing rule (rather than `gcv`) is kept because it also works from "
+              "(`spline`) leaves arcs and clothoids nearly unpulled and averages more fixes, and holds more of "
+              "both matrices. The after-fit outlier test scales each fix's miss by 1 / sqrt(1 - its leverage) "
+              "and drops one flagged fix at a time (exact rank-one downdates of the others): a jump alone at a "
+              "gap's edge pulls the fit most of the way to itself and was missed unscaled (the tuning loop at "
+              "2 m / 10 cm, 0.123 rad and 0.060 1/m off; now 0.034 rad, 0.006 1/m). Also tried and dropped "
+              "(measured on the tuning matrix; the held-out one only checked): a bandwidth varying along the "
+              "road for `spline-m2` (data weights from a local pull against noise trade-off): 9-13 misses of "
+              "76 against 12, no better; for `spline`, a heading-aware bandwidth (the b minimising the heading "
+              "bias beside a clothoid's end, 0.14 K b^2 with K the change of slope of curvature, plus z heading "
+              "noise stds): 69 of 72 at z = 2.5 (no pass changed), 67 at z = 1, 47 at z = 0.5 (the constant, "
+              "measured on clothoids over 4 b long, is 0.4-1.6 on clothoids 2-3 b long, where the misses "
+              "are); and every bandwidth x 0.9 (65 of 72) or x 1.1 (69, the same misses).", ""]
+    lines += bound_section()
+    lines += ["The smoothing rule (rather than `gcv`) is kept because it also works from "
               "a stated noise without a cliff (a scenario may state one), because it says what noise it "
               "leaves in heading and curvature (the drivability check refuses a fit whose curvature is "
               "dominated by noise from that), and because it does not assume independent errors, where "

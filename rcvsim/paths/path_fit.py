@@ -46,20 +46,28 @@ level nobody states. The conditioning here is built for that:
    FITPACK's knot placement (the method before issue 21) went from 51 to 188 knots when its
    smoothing budget ran out and folded the curve.
 
-Where it falls short of issue 21's acceptance (tests/test_recorded_loggers.py, slow): 4 of
-the 72 tuning-matrix recordings and 4 of the 72 held-out ones, all at 1-2 m spacing: the
-heading error reaches 0.031-0.036 rad (0.03 allowed) in R 10 m turns, and a turn of
-11 m radius with 5.6 m clothoids and 3 m of arc sampled every 2 m with 10 cm noise comes out
-with 0.08-0.09 rad and its peak curvature 0.023-0.026 1/m low. Such a turn holds two or three
-fixes: a curvature from three fixes 2 m apart has a noise std of ~0.06 1/m, so no local
-smoother resolves it; only a fit of the whole bend as a clothoid-arc-clothoid model would.
+Where it falls short of issue 21's acceptance (tests/test_recorded_loggers.py, slow): 3 of
+the 72 tuning-matrix recordings and 4 of the 72 held-out ones, all at 1-2 m spacing. A turn
+of 11 m radius with 5.6 m clothoids and 3 m of arc sampled every 2 m with 10 cm noise comes
+out with 0.08-0.09 rad and its peak curvature 0.023-0.026 1/m low, and 0.032 rad at 1 m / 5 cm:
+the Cramer-Rao bound for that turn, even for an estimator told it is straight-clothoid-arc-
+clothoid-straight, is 0.043 1/m and 0.072 rad (std) at 2 m / 10 cm, against 0.019 1/m and
+0.05 rad allowed, and 0.015 1/m and 0.025 rad at 1 m / 5 cm (docs/recorded_conditioning.md,
+`bend_bound` in tools/conditioning_comparison.py). The held-out misses, 0.034-0.036 rad in
+the R 10 m turns of a loop with 5 m clothoids (and 0.031 rad on a mixed course), are not
+bound by the noise (0.012-0.014 rad there): they are the fit's rounding of the curvature
+profile's corners (~0.027 rad bias at 2 m spacing, clothoids ~2.4 b long), which only a model
+of curvature against arc length would avoid. A bandwidth minimising heading bias plus noise
+(the bias 0.14 K b^2 beside a clothoid's end) did not help on the tuning matrix (69 of 72 at
+best, 47-67 when it bit harder): the constant is 0.4-1.6, not 0.14, for clothoids 2-3 b long.
 
 What was compared (docs/recorded_conditioning.md, tools/conditioning_comparison.py): the
 previous FITPACK splprep (quintic, s = 2 m, chord-of-a-moving-average parameter), cubic
 smoothing splines (penalty order 2) with lambda from GCV and from this bandwidth rule in this
 module's parametrisation, and this rule with penalty order 3. FITPACK folded on six of eight
 recordings. Order 3 against order 2 on the acceptance matrices: 4 against 10 misses of 72 on
-the tuning matrix, 4 against 9 on the held-out one. A bandwidth varying along the road (by
+the tuning matrix, 4 against 9 on the held-out one (before the leverage-scaled outlier test,
+which took the tuning matrix to 3). A bandwidth varying along the road (by
 weights, from a local pull/noise trade-off) was tried on the order-2 spline and did not
 help (9-13 misses of 76 against 12).
 
