@@ -178,6 +178,30 @@ def test_a_jump_at_a_gaps_edge_is_dropped_and_no_real_fix_with_it():
     assert caught >= 4
 
 
+def test_the_leverage_is_each_fixs_share_of_its_own_fitted_value():
+    """The outlier test's leverages and pulls (w_j b_i' A^-1 b_j, from truncated solves with the
+    fit's factor) against the fit itself: the penalised spline is linear in the fixes, so
+    moving fix j by 1 m moves fix i's fitted value by exactly that pull."""
+    from rcvsim.paths.path_fit import _overlaps, _penalised_bspline
+
+    rng = np.random.default_rng(3)
+    u = np.sort(np.concatenate([rng.uniform(0.0, 18.0, 30), rng.uniform(24.0, 40.0, 30)]))   # a 6 m gap
+    xy = rng.normal(0.0, 1.0, (len(u), 2))
+    w = rng.uniform(0.5, 2.0, len(u))
+    fit = dict(lam=2.5 ** 6 / 0.6, penalty_order=3, knot_step=0.4)
+    spline, influence = _penalised_bspline(u, xy, w, **fit)
+    picked = np.array([0, 5, 29, 30, 45, 59])        # the ends, both edges of the gap
+    pull = _overlaps(influence(u[picked])) * w[picked][None, :]
+    for col, j in enumerate(picked):
+        moved = xy.copy()
+        moved[j, 0] += 1.0
+        shifted, _ = _penalised_bspline(u, moved, w, **fit)
+        # Round-off of two solves of a system whose penalty is ~1e5 its data term, and the
+        # solves' stop at 1e-9 of the column: 1e-6 absolute on shares of 0-1.
+        np.testing.assert_allclose(shifted(u[picked])[:, 0] - spline(u[picked])[:, 0], pull[:, col], atol=1e-6)
+    assert np.all((np.diag(pull) > 0.0) & (np.diag(pull) < 1.0))
+
+
 def test_the_time_column_orders_the_rows(tmp_path):
     spec = TrackSpec(shape="sbend", seed=58, sample_spacing_m=0.3, noise_m=0.02, fmt="xy")
     lines = csv_text(spec).splitlines()

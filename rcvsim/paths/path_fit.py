@@ -452,7 +452,7 @@ class _Curve:
     """x(u), y(u) smoothing splines and the arc-length table of the part [u0, u1]."""
 
     def __init__(self, u, xy, w, lam, u0, u1, dense, penalty_order=2, knot_step=1.0):
-        # influence(u): the columns L^-1 b(u) that give the fixes' leverages (None: not available).
+        # influence(u): the fixes' columns of L^-1 (L L' the system), for their leverages (None: not available).
         self.influence = None
         if penalty_order == 2:
             from scipy.interpolate import make_smoothing_spline  # noqa: PLC0415  (~75 ms import)
@@ -525,11 +525,28 @@ def _penalised_bspline(u, xy, w, *, lam, penalty_order, knot_step, degree=3, nat
     coef = cho_solve_banded((factor, True), design.T @ (w[:, None] * xy))
 
     def influence(u_at):
-        # L^-1 b_i for each parameter (columns), b_i its row of the design matrix and L L' the
-        # system: fix i's leverage is w_i |L^-1 b_i|^2 and fix j's pull on fix i's fitted
-        # value w_j (L^-1 b_i).(L^-1 b_j).
-        rows = BSpline.design_matrix(np.clip(u_at, u0, u1), t, degree).toarray().T
-        return solve_banded((band, 0), factor, rows)
+        # For each parameter u_i, (j0, z): z = L^-1 b_i from coefficient j0 on (zero before),
+        # b_i its row of the design matrix and L L' the system, so fix i's leverage is
+        # w_i |z_i|^2 and fix j's pull on fix i's fitted value w_j z_i.z_j. L is lower
+        # triangular, so z's first entries need only the factor from j0 on; they fade with
+        # distance (as the fit's kernel), and the solve stops where they have faded to 1e-9.
+        design = BSpline.design_matrix(np.clip(u_at, u0, u1), t, degree).tocsr()
+        out = []
+        for k in range(len(u_at)):
+            cols = design.indices[design.indptr[k]:design.indptr[k + 1]]
+            vals = design.data[design.indptr[k]:design.indptr[k + 1]]
+            j0 = int(cols.min())
+            span = 256
+            while True:
+                j1 = min(j0 + span, n_coef)
+                rhs = np.zeros(j1 - j0)
+                rhs[cols - j0] = vals
+                z = solve_banded((band, 0), factor[:, j0:j1], rhs)
+                if j1 == n_coef or abs(z[-1]) <= 1e-9 * float(np.max(np.abs(z))):
+                    break
+                span *= 4
+            out.append((j0, z))
+        return out
 
     return BSpline(t, coef, degree, extrapolate=True), influence
 
@@ -743,21 +760,22 @@ def _far_from_fit(curve: _Curve, fit_pts: np.ndarray, u: np.ndarray, foot: np.nd
         return residual > limit
     weights = _coverage_weights(u, step_med, closed=closed, period=period)
     # Below a quarter of the limit a fix would need H_ii > 0.94 to count: the leverage is
-    # worked out only for the others (a banded solve each, in chunks to bound the memory).
+    # worked out only for the others (a short banded solve each), at most 128 a round, those
+    # with the largest miss x weight first (the leverage grows with the track a fix stands
+    # for; in a dense recording nearly all of them are noise at H_ii ~ 0.05).
     candidates = np.flatnonzero(residual > 0.25 * limit)
+    candidates = candidates[np.argsort(-(residual * weights)[candidates], kind="stable")][:128]
     lev = np.zeros(len(residual))
-    for chunk in np.array_split(candidates, max(len(candidates) // 64, 1)):
-        if chunk.size:
-            lev[chunk] = weights[chunk] * np.sum(curve.influence(u[chunk]) ** 2, axis=0)
+    if candidates.size:
+        lev[candidates] = weights[candidates] * np.array([z @ z for _, z in curve.influence(u[candidates])])
     lev = np.clip(lev, 0.0, 1.0 - 1e-6)
     flagged = np.flatnonzero(residual / np.sqrt(1.0 - lev) > limit)
     drop = np.zeros(len(residual), dtype=bool)
     if flagged.size == 0:
         return drop
-    flagged = flagged[np.argsort(-residual[flagged] / (1.0 - lev[flagged]))][:256]
-    g = curve.influence(u[flagged])
+    flagged = flagged[np.argsort(-residual[flagged] / (1.0 - lev[flagged]))][:64]
+    q = _overlaps(curve.influence(u[flagged]))    # q[i, j] = b_i' A^-1 b_j
     w = weights[flagged]
-    q = g.T @ g                                   # q[i, j] = b_i' A^-1 b_j
     miss = fit_pts[flagged] - curve.spline(u[flagged])
     tangent = curve.d1(u[flagged])
     normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.hypot(*tangent.T)[:, None]
@@ -777,6 +795,17 @@ def _far_from_fit(curve: _Curve, fit_pts: np.ndarray, u: np.ndarray, foot: np.nd
         q = q + scale * np.outer(q[:, d], q[d, :])
         w = np.where(alive, w, 0.0)
     return drop
+
+
+def _overlaps(columns: list) -> np.ndarray:
+    """(k, k) dot products of sparse columns given as (first index, values)."""
+    q = np.zeros((len(columns), len(columns)))
+    for i, (a0, za) in enumerate(columns):
+        for j, (b0, zb) in enumerate(columns[: i + 1]):
+            lo, hi = max(a0, b0), min(a0 + len(za), b0 + len(zb))
+            if hi > lo:
+                q[i, j] = q[j, i] = float(za[lo - a0:hi - a0] @ zb[lo - b0:hi - b0])
+    return q
 
 
 def _round_bandwidth(u: np.ndarray, fit_pts: np.ndarray, curve: _Curve | None, *, rounds: int, closed: bool,
