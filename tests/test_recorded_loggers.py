@@ -366,7 +366,9 @@ HELD_OUT = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=
 
 # Measured on the held-out matrix (4 of 72; 9 with the cubic smoothing spline): heading error
 # 0.034-0.036 rad (0.03 allowed) in the R 10 m turns of loop seed 92 at 1.5-2 m spacing, and
-# 0.031 rad on mixed seed 93 at 1.5 m / 7 cm; max |κ| and position rms hold on all 72.
+# 0.031 rad on mixed seed 93 at 1.5 m / 7 cm; max |κ| and position rms hold on all 72. The
+# loop's are the fit's bias at its 5 m clothoids (~0.027 rad), not the noise: the Cramér-Rao
+# bound there is 0.012-0.014 rad (docs/recorded_conditioning.md).
 HELD_OUT_MISSES = {"loop-r10-s92-j-g-o-st-rep-h1.5-n0.07", "loop-r10-s92-h2-n0.05",
                    "loop-r10-s92-j-g-o-st-rep-h2-n0.05", "mixed-r14-s93-h1.5-n0.07"}
 
