@@ -152,6 +152,56 @@ def test_logger_faults_are_counted(tmp_path):
     assert metrics["path_noise_estimated_m"] == pytest.approx(0.02, rel=0.3)
 
 
+def test_a_jump_at_a_gaps_edge_is_dropped_and_no_real_fix_with_it():
+    """The fix after a 6 m gap in an R 13 m turn jumps 2.2 m back into the gap and 1.6 m
+    across (2 m spacing, 10 cm noise): both jump tests before the fit pass it (it lies between
+    its neighbours, and a cubic across the gap is not trusted below 1 m), and it pulls the fit
+    most of the way to itself (leverage ~0.8), so only the leverage-scaled miss sees it."""
+    truth = build_path([Straight(40.0), Arc(13.0, 3.0), Straight(40.0)], spacing_m=0.01)
+    s = np.arange(0.0, truth.length_m, 2.0)
+    s = s[(s < 58.0) | (s > 62.0)]
+    edge = int(np.searchsorted(s, 62.0))
+    heading = float(truth.heading_at(s[edge:edge + 1])[0])
+    jump = -2.2 * np.array([math.cos(heading), math.sin(heading)]) + 1.6 * np.array([-math.sin(heading),
+                                                                                      math.cos(heading)])
+    caught = 0
+    for seed in range(6):
+        xy = truth.point_at(s) + np.random.default_rng(seed).normal(0.0, 0.1, (len(s), 2))
+        xy[edge] += jump
+        _, report = fit_recorded_path(xy, spacing_m=0.05)
+        kept = set(report.rows.tolist())
+        # Never a real fix (rows are 1-based here)...
+        assert kept | {edge + 1} == set(range(1, len(s) + 1))
+        caught += (edge + 1) not in kept
+    # ...and the jump in 4 of the 6 noise draws (the other two estimate 10-12 cm noise, which
+    # puts the limit, 8 sigmas, near the jump's scaled miss; unscaled, 0 of 6 were caught).
+    assert caught >= 4
+
+
+def test_the_leverage_is_each_fixs_share_of_its_own_fitted_value():
+    """The outlier test's leverages and pulls (w_j b_i' A^-1 b_j, from truncated solves with the
+    fit's factor) against the fit itself: the penalised spline is linear in the fixes, so
+    moving fix j by 1 m moves fix i's fitted value by exactly that pull."""
+    from rcvsim.paths.path_fit import _overlaps, _penalised_bspline
+
+    rng = np.random.default_rng(3)
+    u = np.sort(np.concatenate([rng.uniform(0.0, 18.0, 30), rng.uniform(24.0, 40.0, 30)]))   # a 6 m gap
+    xy = rng.normal(0.0, 1.0, (len(u), 2))
+    w = rng.uniform(0.5, 2.0, len(u))
+    fit = dict(lam=2.5 ** 6 / 0.6, penalty_order=3, knot_step=0.4)
+    spline, influence = _penalised_bspline(u, xy, w, **fit)
+    picked = np.array([0, 5, 29, 30, 45, 59])        # the ends, both edges of the gap
+    pull = _overlaps(influence(u[picked])) * w[picked][None, :]
+    for col, j in enumerate(picked):
+        moved = xy.copy()
+        moved[j, 0] += 1.0
+        shifted, _ = _penalised_bspline(u, moved, w, **fit)
+        # Round-off of two solves of a system whose penalty is ~1e5 its data term, and the
+        # solves' stop at 1e-9 of the column: 1e-6 absolute on shares of 0-1.
+        np.testing.assert_allclose(shifted(u[picked])[:, 0] - spline(u[picked])[:, 0], pull[:, col], atol=1e-6)
+    assert np.all((np.diag(pull) > 0.0) & (np.diag(pull) < 1.0))
+
+
 def test_the_time_column_orders_the_rows(tmp_path):
     spec = TrackSpec(shape="sbend", seed=58, sample_spacing_m=0.3, noise_m=0.02, fmt="xy")
     lines = csv_text(spec).splitlines()
@@ -279,15 +329,15 @@ def _matrix_id(spec: TrackSpec) -> str:
     return f"{spec.name}-h{spec.sample_spacing_m:g}-n{spec.noise_m:g}"
 
 
-# Measured misses of the acceptance (4 of 72 with penalty order 3; 10 with the cubic smoothing
+# Measured misses of the acceptance (3 of 72 with penalty order 3; 10 with the cubic smoothing
 # spline before): the one short tight turn of random seed 75 (R ~11 m, 5.5 m clothoids, a few
-# metres of arc) at 1-2 m spacing, and a loop's turn holding a 5 m gap that ends in an outlier.
-# Heading error 0.032 rad (0.03 allowed) at 1 m / 5 cm with every fault; 0.089 and 0.081 rad
-# (0.05) with max |κ| off by 0.026 and 0.023 1/m (0.019) at 2 m / 10 cm; the loop 0.123 rad,
-# 0.060 1/m off (0.018) and position rms 0.127 m (the outlier after the gap is not found).
-# docs/recorded_conditioning.md gives the bound for turns this short.
+# metres of arc) at 1-2 m spacing. Heading error 0.032 rad (0.03 allowed) at 1 m / 5 cm with
+# every fault; 0.089 and 0.081 rad (0.05) with max |κ| off by 0.026 and 0.023 1/m (0.019) at
+# 2 m / 10 cm. docs/recorded_conditioning.md gives the bound for turns this short. (The loop's
+# turn holding a 5 m gap that ends in a jump, a miss until the fit's outlier test scaled each
+# miss by its leverage, now passes.)
 KNOWN_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-h2-n0.1",
-                "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r13-s76-j-g-o-st-rep-h2-n0.1"}
+                "random-r10-s75-j-g-o-st-rep-h2-n0.1"}
 
 
 def _with_misses(specs: list[TrackSpec], misses: set[str]) -> list:
@@ -316,7 +366,9 @@ HELD_OUT = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=
 
 # Measured on the held-out matrix (4 of 72; 9 with the cubic smoothing spline): heading error
 # 0.034-0.036 rad (0.03 allowed) in the R 10 m turns of loop seed 92 at 1.5-2 m spacing, and
-# 0.031 rad on mixed seed 93 at 1.5 m / 7 cm; max |κ| and position rms hold on all 72.
+# 0.031 rad on mixed seed 93 at 1.5 m / 7 cm; max |κ| and position rms hold on all 72. The
+# loop's are the fit's bias at its 5 m clothoids (~0.027 rad), not the noise: the Cramér-Rao
+# bound there is 0.012-0.014 rad (docs/recorded_conditioning.md).
 HELD_OUT_MISSES = {"loop-r10-s92-j-g-o-st-rep-h1.5-n0.07", "loop-r10-s92-h2-n0.05",
                    "loop-r10-s92-j-g-o-st-rep-h2-n0.05", "mixed-r14-s93-h1.5-n0.07"}
 

@@ -16,7 +16,9 @@ level nobody states. The conditioning here is built for that:
    max(8 noise sigmas, 1 m), or which lie beyond the median of their three neighbours on
    either side along it by more than max(1 m, 1.5 median steps); they are dropped (largest
    first, one per neighbourhood, until none is left), and again after the fit when further
-   than max(8 sigmas, 5 cm) from it. A run of fixes within 5 sigmas of the first (or last)
+   than max(8 sigmas, 5 cm) from it, the miss scaled by 1 / sqrt(1 - leverage) so that a
+   jump alone at a gap's edge, which pulls the fit most of the way to itself, is seen too
+   (`_far_from_fit`). A run of fixes within 5 sigmas of the first (or last)
    ones, longer than moving at the median spacing allows, is a stationary start (end) and
    becomes one fix.
 3. **The fit**: x(u) and y(u) are cubic B-splines (knots a quarter bandwidth apart, at most
@@ -44,20 +46,28 @@ level nobody states. The conditioning here is built for that:
    FITPACK's knot placement (the method before issue 21) went from 51 to 188 knots when its
    smoothing budget ran out and folded the curve.
 
-Where it falls short of issue 21's acceptance (tests/test_recorded_loggers.py, slow): 4 of
-the 72 tuning-matrix recordings and 4 of the 72 held-out ones, all at 1-2 m spacing: the
-heading error reaches 0.031-0.036 rad (0.03 allowed) in R 10 m turns, and a turn of
-11 m radius with 5.6 m clothoids and 3 m of arc sampled every 2 m with 10 cm noise comes out
-with 0.08-0.09 rad and its peak curvature 0.023-0.026 1/m low. Such a turn holds two or three
-fixes: a curvature from three fixes 2 m apart has a noise std of ~0.06 1/m, so no local
-smoother resolves it; only a fit of the whole bend as a clothoid-arc-clothoid model would.
+Where it falls short of issue 21's acceptance (tests/test_recorded_loggers.py, slow): 3 of
+the 72 tuning-matrix recordings and 4 of the 72 held-out ones, all at 1-2 m spacing. A turn
+of 11 m radius with 5.6 m clothoids and 3 m of arc sampled every 2 m with 10 cm noise comes
+out with 0.08-0.09 rad and its peak curvature 0.023-0.026 1/m low, and 0.032 rad at 1 m / 5 cm:
+the Cramer-Rao bound for that turn, even for an estimator told it is straight-clothoid-arc-
+clothoid-straight, is 0.043 1/m and 0.072 rad (std) at 2 m / 10 cm, against 0.019 1/m and
+0.05 rad allowed, and 0.015 1/m and 0.025 rad at 1 m / 5 cm (docs/recorded_conditioning.md,
+`bend_bound` in tools/conditioning_comparison.py). The held-out misses, 0.034-0.036 rad in
+the R 10 m turns of a loop with 5 m clothoids (and 0.031 rad on a mixed course), are not
+bound by the noise (0.012-0.014 rad there): they are the fit's rounding of the curvature
+profile's corners (~0.027 rad bias at 2 m spacing, clothoids ~2.4 b long), which only a model
+of curvature against arc length would avoid. A bandwidth minimising heading bias plus noise
+(the bias 0.14 K b^2 beside a clothoid's end) did not help on the tuning matrix (69 of 72 at
+best, 47-67 when it bit harder): the constant is 0.4-1.6, not 0.14, for clothoids 2-3 b long.
 
 What was compared (docs/recorded_conditioning.md, tools/conditioning_comparison.py): the
 previous FITPACK splprep (quintic, s = 2 m, chord-of-a-moving-average parameter), cubic
 smoothing splines (penalty order 2) with lambda from GCV and from this bandwidth rule in this
 module's parametrisation, and this rule with penalty order 3. FITPACK folded on six of eight
 recordings. Order 3 against order 2 on the acceptance matrices: 4 against 10 misses of 72 on
-the tuning matrix, 4 against 9 on the held-out one. A bandwidth varying along the road (by
+the tuning matrix, 4 against 9 on the held-out one (before the leverage-scaled outlier test,
+which took the tuning matrix to 3). A bandwidth varying along the road (by
 weights, from a local pull/noise trade-off) was tried on the order-2 spline and did not
 help (9-13 misses of 76 against 12).
 
@@ -114,7 +124,7 @@ class FitSettings:
     outlier_sigmas, outlier_floor_m: a fix further than max(outlier_sigmas x noise,
     2 x outlier_floor_m) across, or 1.5 median steps along, from what its neighbours predict
     is a jump and dropped before the fit; after it, a fix further than max(outlier_sigmas x
-    noise, residual_floor_m) from the fit.
+    noise, residual_floor_m) from the fit (its miss scaled by 1 / sqrt(1 - its leverage)).
     noise_window_m: span of the neighbourhood each fix is predicted from (at least 3 fixes on
     either side). gap_factor: a step this many median spacings long is counted as a gap.
     """
@@ -442,12 +452,15 @@ class _Curve:
     """x(u), y(u) smoothing splines and the arc-length table of the part [u0, u1]."""
 
     def __init__(self, u, xy, w, lam, u0, u1, dense, penalty_order=2, knot_step=1.0):
+        # influence(u): the fixes' columns of L^-1 (L L' the system), for their leverages (None: not available).
+        self.influence = None
         if penalty_order == 2:
             from scipy.interpolate import make_smoothing_spline  # noqa: PLC0415  (~75 ms import)
 
             self.spline = make_smoothing_spline(u, xy, w=w, lam=lam)
         else:
-            self.spline = _penalised_bspline(u, xy, w, lam=lam, penalty_order=penalty_order, knot_step=knot_step)
+            self.spline, self.influence = _penalised_bspline(u, xy, w, lam=lam, penalty_order=penalty_order,
+                                                            knot_step=knot_step)
         self.d1 = self.spline.derivative(1)
         self.d2 = self.spline.derivative(2)
         self.u = np.linspace(u0, u1, dense + 1)
@@ -476,7 +489,7 @@ def _penalised_bspline(u, xy, w, *, lam, penalty_order, knot_step, degree=3, nat
     coefficients: Eilers and Marx's P-spline). u sorted, (N,) ; xy (N, 2)."""
     import scipy.sparse as sparse  # noqa: PLC0415
     from scipy.interpolate import BSpline  # noqa: PLC0415
-    from scipy.linalg import solveh_banded  # noqa: PLC0415
+    from scipy.linalg import cho_solve_banded, cholesky_banded, solve_banded  # noqa: PLC0415
 
     u0, u1 = float(u[0]), float(u[-1])
     n_int = max(int(math.ceil((u1 - u0) / knot_step)), 1)
@@ -508,8 +521,34 @@ def _penalised_bspline(u, xy, w, *, lam, penalty_order, knot_step, degree=3, nat
     banded = np.zeros((band + 1, n_coef))
     lower = (system.row >= system.col) & (system.row - system.col <= band)
     np.add.at(banded, (system.row[lower] - system.col[lower], system.col[lower]), system.data[lower])
-    coef = solveh_banded(banded, design.T @ (w[:, None] * xy), lower=True)
-    return BSpline(t, coef, degree, extrapolate=True)
+    factor = cholesky_banded(banded, lower=True)
+    coef = cho_solve_banded((factor, True), design.T @ (w[:, None] * xy))
+
+    def influence(u_at):
+        # For each parameter u_i, (j0, z): z = L^-1 b_i from coefficient j0 on (zero before),
+        # b_i its row of the design matrix and L L' the system, so fix i's leverage is
+        # w_i |z_i|^2 and fix j's pull on fix i's fitted value w_j z_i.z_j. L is lower
+        # triangular, so z's first entries need only the factor from j0 on; they fade with
+        # distance (as the fit's kernel), and the solve stops where they have faded to 1e-9.
+        design = BSpline.design_matrix(np.clip(u_at, u0, u1), t, degree).tocsr()
+        out = []
+        for k in range(len(u_at)):
+            cols = design.indices[design.indptr[k]:design.indptr[k + 1]]
+            vals = design.data[design.indptr[k]:design.indptr[k + 1]]
+            j0 = int(cols.min())
+            span = 256
+            while True:
+                j1 = min(j0 + span, n_coef)
+                rhs = np.zeros(j1 - j0)
+                rhs[cols - j0] = vals
+                z = solve_banded((band, 0), factor[:, j0:j1], rhs)
+                if j1 == n_coef or abs(z[-1]) <= 1e-9 * float(np.max(np.abs(z))):
+                    break
+                span *= 4
+            out.append((j0, z))
+        return out
+
+    return BSpline(t, coef, degree, extrapolate=True), influence
 
 
 def _fit_curve(pts, u, weights, *, lam, closed, period, pad, dense, penalty_order=2, knot_step=1.0):
@@ -690,16 +729,83 @@ def _fit_spline(fit_pts: np.ndarray, fit_rows: np.ndarray, *, closed: bool, nois
         s_fix = curve.s_of_u(foot)
         if rounds == settings.reparametrisations:
             break
-        residual = np.hypot(*(curve.spline(foot) - fit_pts).T)
         # After a fit at the final bandwidth (a stiffer one cuts tight turns by decimetres): a
         # fix far from it (a jump the neighbourhood test could not see) is dropped too.
-        far_limit = max(settings.outlier_sigmas * estimated_noise_m, settings.residual_floor_m)
-        far = residual > far_limit
+        far = _far_from_fit(curve, fit_pts, u, foot, closed=closed, period=period, step_med=step_med,
+                            noise_m=estimated_noise_m, settings=settings)
         if b_round == b and np.any(far) and len(fit_pts) - int(np.sum(far)) >= MIN_FIT_POINTS:
             far_outliers += int(np.sum(far))
             fit_pts, fit_rows, s_fix = fit_pts[~far], fit_rows[~far], s_fix[~far]
         u = s_fix
     return _SplineFit(curve, foot, s_fix, fit_pts, fit_rows, b, step_med, far_outliers)
+
+
+def _far_from_fit(curve: _Curve, fit_pts: np.ndarray, u: np.ndarray, foot: np.ndarray, *, closed: bool,
+                  period: float, step_med: float, noise_m: float, settings: FitSettings) -> np.ndarray:
+    """(K,) True for the fixes to drop as lying far from the fit: the miss across it, r_i,
+    scaled by 1 / sqrt(1 - H_ii) (H_ii the fix's leverage, the share of its fitted value it
+    sets itself: the scaled miss's std is the noise), beyond max(outlier_sigmas noise,
+    residual_floor_m).
+
+    A fix alone at a gap's edge pulls the fit most of the way to itself (H_ii 0.5-0.9 at 2 m
+    spacing), so a jump there leaves a small miss that passes an unscaled test, and its pull
+    moves the fit off its good neighbours, even across the gap. So the flagged fixes are
+    dropped one at a time, the one furthest from what the others predict (r_i / (1 - H_ii))
+    first, each drop updating the others' misses and leverages exactly (the fit is linear in
+    the fixes: a rank-one downdate); a neighbour that was only pulled is then within the limit.
+    """
+    residual = np.hypot(*(curve.spline(foot) - fit_pts).T)
+    limit = max(settings.outlier_sigmas * noise_m, settings.residual_floor_m)
+    if curve.influence is None:
+        return residual > limit
+    weights = _coverage_weights(u, step_med, closed=closed, period=period)
+    # Below a quarter of the limit a fix would need H_ii > 0.94 to count: the leverage is
+    # worked out only for the others (a short banded solve each), at most 128 a round, those
+    # with the largest miss x weight first (the leverage grows with the track a fix stands
+    # for; in a dense recording nearly all of them are noise at H_ii ~ 0.05).
+    candidates = np.flatnonzero(residual > 0.25 * limit)
+    candidates = candidates[np.argsort(-(residual * weights)[candidates], kind="stable")][:128]
+    lev = np.zeros(len(residual))
+    if candidates.size:
+        lev[candidates] = weights[candidates] * np.array([z @ z for _, z in curve.influence(u[candidates])])
+    lev = np.clip(lev, 0.0, 1.0 - 1e-6)
+    flagged = np.flatnonzero(residual / np.sqrt(1.0 - lev) > limit)
+    drop = np.zeros(len(residual), dtype=bool)
+    if flagged.size == 0:
+        return drop
+    flagged = flagged[np.argsort(-residual[flagged] / (1.0 - lev[flagged]))][:64]
+    q = _overlaps(curve.influence(u[flagged]))    # q[i, j] = b_i' A^-1 b_j
+    w = weights[flagged]
+    miss = fit_pts[flagged] - curve.spline(u[flagged])
+    tangent = curve.d1(u[flagged])
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.hypot(*tangent.T)[:, None]
+    alive = np.ones(len(flagged), dtype=bool)
+    for _ in range(len(flagged)):
+        h_diag = np.clip(w * np.diag(q), 0.0, 1.0 - 1e-6)
+        across = np.abs(np.einsum("ni,ni->n", miss, normal))
+        over = alive & (across / np.sqrt(1.0 - h_diag) > limit)
+        if not np.any(over):
+            break
+        d = int(np.flatnonzero(over)[np.argmax((across / (1.0 - h_diag))[over])])
+        drop[flagged[d]], alive[d] = True, False
+        # Without fix d: e_j += H_jd e_d / (1 - H_dd), H_jd = w_d q_jd; A^-1 gains
+        # w_d A^-1 b_d b_d' A^-1 / (1 - H_dd) (Sherman-Morrison).
+        scale = w[d] / (1.0 - h_diag[d])
+        miss = miss + scale * q[:, d:d + 1] * miss[d]
+        q = q + scale * np.outer(q[:, d], q[d, :])
+        w = np.where(alive, w, 0.0)
+    return drop
+
+
+def _overlaps(columns: list) -> np.ndarray:
+    """(k, k) dot products of sparse columns given as (first index, values)."""
+    q = np.zeros((len(columns), len(columns)))
+    for i, (a0, za) in enumerate(columns):
+        for j, (b0, zb) in enumerate(columns[: i + 1]):
+            lo, hi = max(a0, b0), min(a0 + len(za), b0 + len(zb))
+            if hi > lo:
+                q[i, j] = q[j, i] = float(za[lo - a0:hi - a0] @ zb[lo - b0:hi - b0])
+    return q
 
 
 def _round_bandwidth(u: np.ndarray, fit_pts: np.ndarray, curve: _Curve | None, *, rounds: int, closed: bool,
