@@ -199,13 +199,14 @@ def tyre_reference_axle_stiffness_npr() -> tuple[float, float]:
 
 @pytest.mark.slow
 def test_mujoco_identified_stiffness_matches_the_tyre_model(tmp_path):
-    """Acceptance: Cf, Cr within 10 % of the tyre model's small-slip value at the static loads.
-    Met by the quasi-steady fit (step steer and steering ramp: steady-state quantities); the
-    joint fit over every manoeuvre, which the model file holds, puts Cf ~20 % lower (the
-    session report of issue 27), so it is not what this checks."""
+    """Acceptance: the model file's Cf, Cr within 10 % of the tyre model's small-slip value at the
+    static loads. They come from the fit's first stage (step steer and steering ramp: steady-state
+    quantities); a joint fit over every manoeuvre put Cf ~20 % lower (docs/identify.md)."""
     out = tmp_path / "mj"
     assert main(["identify", "--plant", "mujoco", "--out", str(out)]) == 0
-    quasi = yaml.safe_load((out / "model.yaml").read_text())["fit"]["quasi_steady"]
+    data = yaml.safe_load((out / "model.yaml").read_text())
+    vehicle, quasi = data["vehicle"], data["fit"]["quasi_steady"]
     front, rear = tyre_reference_axle_stiffness_npr()
-    assert quasi["cornering_stiffness_front_npr"] == pytest.approx(front, rel=0.10)
-    assert quasi["cornering_stiffness_rear_npr"] == pytest.approx(rear, rel=0.10)
+    assert vehicle["cornering_stiffness_front_npr"] == pytest.approx(front, rel=0.10)
+    assert vehicle["cornering_stiffness_rear_npr"] == pytest.approx(rear, rel=0.10)
+    assert vehicle["cornering_stiffness_front_npr"] == quasi["cornering_stiffness_front_npr"]

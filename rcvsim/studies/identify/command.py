@@ -7,6 +7,7 @@ time (the first HOLDOUT_SPLIT fitted, the rest checked, simulated from its own f
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
 
@@ -21,6 +22,7 @@ from rcvsim.util.config import ScenarioError
 HOLDOUT_SPLIT = 0.7
 # Manoeuvres slow enough that the lateral response is near steady state.
 QUASI_STEADY_KINDS = ("step_steer", "steer_ramp")
+STIFFNESS_NAMES = LATERAL_NAMES[:2]
 
 
 def split_in_time(record: Record) -> tuple[Record, Record]:
@@ -35,13 +37,20 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
              log: Callable[[str], None] = lambda text: None) -> dict:
     """Fit, write out_dir/model.yaml, report.md and its figures; return the summary.
 
-    quasi_steady_records: fitted records of slow manoeuvres (step steer, steering ramp), fitted
-    again on their own: the cornering stiffness as a steady-state quantity, reported beside the
-    joint fit's (which the model file holds: it predicts best, but takes up dynamics the model
-    lacks, e.g. roll, into Cf, Cr and Jz)."""
-    lateral = fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time)
+    quasi_steady_records: fitted records of slow manoeuvres (step steer, steering ramp). Given,
+    the fit has two stages: Cf, Cr from these alone (near steady state, where the stiffness is
+    what a tyre's small-slip stiffness is), then Jz, the lags, dead times and relaxation length
+    from every fitted record with Cf, Cr held. A joint fit of all at once takes dynamics the
+    model lacks (on the MuJoCo car roll and its load transfer) into Cf and Jz: Cf 20 % low there
+    while predicting the held-out traces no better (docs/identify.md). Without them (a car's
+    logs) everything is fitted jointly."""
     quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time) \
         if quasi_steady_records else None
+    held = {n: quasi.values[n] for n in STIFFNESS_NAMES} if quasi is not None else {}
+    lateral = fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time, held=held)
+    if quasi is not None:
+        # The held stiffnesses' uncertainty is the stage that fitted them.
+        lateral = dataclasses.replace(lateral, std={**lateral.std, **{n: quasi.std[n] for n in STIFFNESS_NAMES}})
     resistance = fit_resistance(fit_records, params=params, lateral=lateral)
     theta = [lateral.values[n] for n in LATERAL_NAMES]
     held_out = rms_errors(check_records, params=params, theta=theta) if check_records else {}
@@ -57,7 +66,8 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
     fit_info = {"command": command, "provenance": provenance,
                 "fitted": [r.name for r in fit_records], "held_out": [r.name for r in check_records],
                 "rms_fit": lateral.rms, "rms_held_out": held_out, "rms_held_out_parameter_file": held_out_thesis,
-                "rear_tied_to_front": lateral.rear_tied, "samples": lateral.samples}
+                "rear_tied_to_front": lateral.rear_tied, "samples": lateral.samples,
+                "stiffness_held_from_quasi_steady": quasi is not None}
     if quasi is not None:
         fit_info["quasi_steady"] = {"fitted": [r.name for r in quasi_steady_records],
                                     **{n: quasi.values[n] for n in LATERAL_NAMES[:3]},

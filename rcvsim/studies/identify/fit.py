@@ -257,8 +257,13 @@ def rms_errors(records: Sequence[Record], *, params: VehicleParams, theta: Seque
 
 
 def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_time: bool = True,
-                fit_relaxation: bool = True) -> LateralFit:
-    """Fit LATERAL_NAMES to records (see the module docstring); params gives mass, lf, lr and the start."""
+                fit_relaxation: bool = True, held: dict[str, float] | None = None) -> LateralFit:
+    """Fit LATERAL_NAMES to records (see the module docstring); params gives mass, lf, lr and the start.
+    held: parameters (LATERAL_NAMES) held at the given values, not fitted (their std is 0)."""
+    held = held or {}
+    unknown = sorted(set(held) - set(LATERAL_NAMES))
+    if unknown:
+        raise IdentifyInputError(f"identify: held parameters {unknown}: not among {list(LATERAL_NAMES)}")
     if not records:
         raise IdentifyInputError("identify: no traces to fit")
     fitted = sum(int(_fitted_mask(r).sum()) for r in records)
@@ -271,7 +276,10 @@ def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_ti
     start = np.array([params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
                       params.yaw_inertia_kgm2, 0.02, 0.02, 0.0, 0.0, 0.2 if fit_relaxation else 0.0])
     if not fit_dead_time:
-        start[5:] = 0.0
+        start[5:7] = 0.0
+    for name, value in held.items():
+        start[LATERAL_NAMES.index(name)] = value
+    free = [i for i in free if LATERAL_NAMES[i] not in held]
     scales = _channel_scales(records)
 
     def full(x: np.ndarray) -> np.ndarray:

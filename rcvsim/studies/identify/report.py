@@ -40,8 +40,9 @@ def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Reco
                      "variation) | | |")
     quasi = summary.get("quasi_steady")
     if quasi is not None:
-        lines += ["", f"Fitted on the slow manoeuvres alone ({', '.join(summary['quasi_steady_names'])}: "
-                  "near steady state), the stiffnesses as steady-state quantities:", "",
+        lines += ["", f"Stage 1, the slow manoeuvres alone ({', '.join(summary['quasi_steady_names'])}: "
+                  "near steady state): the stiffnesses as steady-state quantities. The model's Cf, Cr are "
+                  "these; stage 2 fitted the rest on every fitted manoeuvre with them held.", "",
                   "| parameter | quasi-steady fit | ± 1 σ |", "| --- | --- | --- |"]
         for name in LATERAL_NAMES[:3]:
             lines.append(f"| {name} | {quasi.values[name]:.5g} | {quasi.std[name]:.2g} |")
