@@ -11,10 +11,17 @@ The model is identified on the manoeuvres of scenarios/identify/manoeuvres.yaml 
 open-loop steering), none of which is one of these roads. The check tracks are
 rcvsim.paths.track_generator.CHECK_TRACKS (seeds 21-24), on which no identification or tuning was done.
 
-Horizon prediction error of lateral position: at each step k, the MPC's predicted CoG position
-i steps ahead against the true position at step k + i, its component across the true heading
-there; reported as the rms over k and i = 1..Hp (steps whose horizon runs past the run's end
-are left out).
+Two horizon errors of lateral position, each at every step k the predicted CoG position i steps
+ahead against the true position at step k + i, its component across the true heading there,
+reported as the rms over k and i = 1..Hp (steps whose horizon runs past the run's end, or whose
+QP failed, are left out):
+
+* plan: the MPC's prediction as planned at k (under the inputs it planned then, through the
+  QP's linearisation). The inputs actually sent at k+1, k+2, ... are re-planned, so this error
+  is partly the re-planning's, which no model can remove.
+* model: the MPC's own prediction model (controller.model, nonlinear, with its lag states)
+  stepped from the state the MPC planned from at k under the commands actually sent at k ..
+  k + Hp - 1: the error of the model alone, what an identified model can close.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ import numpy as np
 
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
 from rcvsim.paths.track_generator import CHECK_TRACKS, scenario_text, write_track
-from rcvsim.pipeline.session import simulate
+from rcvsim.pipeline.session import build_world
 from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
 
@@ -39,12 +46,47 @@ VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.
             "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
 
 
-def horizon_lateral_error_m(trace) -> float:
-    """rms lateral error of the predicted positions over the horizon (module docstring)."""
+class PlanStarts:
+    """A StepObserver keeping each step's first predicted state (the model state the MPC planned
+    from, its X, Y at the CoG), None where the QP failed."""
+
+    def __init__(self) -> None:
+        self.states: list[np.ndarray | None] = []
+
+    def on_step(self, *, index, observation, step, plant) -> None:
+        self.states.append(step.predicted_states[0].copy() if len(step.predicted_states) else None)
+
+
+def replayed_predictions(trace, *, starts: list, model, ts_s: float, hp: int) -> list[np.ndarray]:
+    """Per step k, (hp + 1, 2) CoG X, Y of `model` stepped from starts[k] under the commands the
+    trace records as sent at k .. k + hp - 1 (empty where starts[k] is None or the run ends first)."""
+    names = model.input_names
+    sent = np.column_stack([trace.column({"ax_mps2": "cmd_ax_mps2", "steer_front_rad": "cmd_steer_front_rad",
+                                          "steer_rear_rad": "cmd_steer_rear_rad"}[n]) for n in names])
+    back = getattr(model, "point_behind_cog_m", 0.0)
+    ix, iy = model.state_names.index("x_m"), model.state_names.index("y_m")
+    out = []
+    for k, start in enumerate(starts):
+        if start is None or k + hp >= len(sent):
+            out.append(np.empty((0, 2)))
+            continue
+        z = model.moved_along_heading(start[None, :], distance_m=-back)[0] if back else start
+        rows = [start[[ix, iy]]]
+        for i in range(hp):
+            z = model.step(z, sent[k + i], ts_s=ts_s)
+            at_cog = model.moved_along_heading(z[None, :], distance_m=back)[0] if back else z
+            rows.append(at_cog[[ix, iy]])
+        out.append(np.array(rows))
+    return out
+
+
+def horizon_lateral_error_m(trace, predictions=None) -> float:
+    """rms lateral error of the predicted positions over the horizon (module docstring);
+    predictions: per step (hp + 1, 2) X, Y, the trace's (the plan) unless given."""
     x, y, yaw = trace.column("x_m"), trace.column("y_m"), trace.column("yaw_rad")
     errors = []
     n = len(x)
-    for k, prediction in enumerate(trace.predictions):
+    for k, prediction in enumerate(trace.predictions if predictions is None else predictions):
         if len(prediction) < 2 or k + len(prediction) - 1 >= n:
             continue
         steps = np.arange(1, len(prediction))
@@ -60,12 +102,18 @@ def horizon_lateral_error_m(trace) -> float:
 def _run(job: dict) -> dict:
     overrides = [o.format(model=job["model"]) for o in VARIANTS[job["variant"]]] + job["extra"]
     scenario = load_scenario(job["scenario"], overrides=overrides)
-    result = simulate(scenario=scenario, controller=job["controller"], plant="mujoco")
+    world = build_world(scenario=scenario, controller=job["controller"], plant="mujoco")
+    starts = PlanStarts()
+    result = world.run(seed=None, observers=[starts])
     m = result.metrics
+    config = world.controller.config
+    replayed = replayed_predictions(result.trace, starts=starts.states, model=world.controller.model,
+                                    ts_s=config.ts_s, hp=config.hp)
     return {**{k: job[k] for k in ("road", "controller", "variant")}, "status": result.status,
             "max_deviation_m": m.get("max_deviation_m", math.nan),
             "rms_deviation_m": m.get("rms_deviation_m", math.nan),
-            "horizon_lateral_error_m": horizon_lateral_error_m(result.trace)}
+            "plan_lateral_error_m": horizon_lateral_error_m(result.trace),
+            "model_lateral_error_m": horizon_lateral_error_m(result.trace, replayed)}
 
 
 def main(argv=None) -> int:
@@ -104,21 +152,29 @@ def main(argv=None) -> int:
              "through the lag model or the delay compensation, so their *identified* rows equal *thesis*. "
              "*identified + lag model*: the identified values, and the lag model with the identified servo "
              "lag and relaxation length.", "",
-             "| road | MPC | prediction | status | horizon lateral error [m] | max ε [m] | rms ε [m] |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "Horizon lateral error (rms over the steps and the horizon): *model*, the MPC's prediction model "
+             "stepped from the state it planned from under the commands actually sent, the error an "
+             "identified model can close; *plan*, the plan made at each step against what followed, which "
+             "also charges the model for the later re-planning (the measure of the previous version of "
+             "this page). The issue's acceptance is on the model error.", "",
+             "| road | MPC | prediction | status | horizon lateral error, model [m] | plan [m] | max ε [m] "
+             "| rms ε [m] |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lines.append(f"| {r['road']} | {r['controller']} | {r['variant']} | {r['status']} | "
-                     f"{r['horizon_lateral_error_m']:.4f} | {r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |")
+                     f"{r['model_lateral_error_m']:.4f} | {r['plan_lateral_error_m']:.4f} | "
+                     f"{r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |")
     lines += ["", "Change against the thesis's parameters (negative: better):", "",
-              "| road | MPC | prediction | horizon lateral error | max ε |", "| --- | --- | --- | --- | --- |"]
+              "| road | MPC | prediction | horizon lateral error, model | plan | max ε |",
+              "| --- | --- | --- | --- | --- | --- |"]
     index = {(r["road"], r["controller"], r["variant"]): r for r in rows}
     for (road, c, v), r in index.items():
         if v == "thesis":
             continue
         base = index[(road, c, "thesis")]
-        lines.append(f"| {road} | {c} | {v} | "
-                     f"{100 * (r['horizon_lateral_error_m'] / base['horizon_lateral_error_m'] - 1):+.0f} % | "
-                     f"{100 * (r['max_deviation_m'] / base['max_deviation_m'] - 1):+.0f} % |")
+        change = [f"{100 * (r[key] / base[key] - 1):+.0f} %" for key in
+                  ("model_lateral_error_m", "plan_lateral_error_m", "max_deviation_m")]
+        lines.append(f"| {road} | {c} | {v} | " + " | ".join(change) + " |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(args.out, "\n".join(lines) + "\n")
     print(f"wrote {args.out}")
