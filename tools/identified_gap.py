@@ -22,6 +22,9 @@ QP failed, are left out):
 * model: the MPC's own prediction model (controller.model, nonlinear, with its lag states)
   stepped from the state the MPC planned from at k under the commands actually sent at k ..
   k + Hp - 1: the error of the model alone, what an identified model can close.
+* model, fine steps: the same, each period split into FINE_SUBSTEPS Euler sub-steps: the
+  model's equations without the error of the MPC's discretisation (one forward-Euler step per
+  period from ~5 m/s up, whose X, Y move along the heading at the period's start).
 """
 
 from __future__ import annotations
@@ -44,6 +47,28 @@ from rcvsim.util.provenance import provenance_line
 VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.actuator_model=lag",),
             "identified": ("mpc.model={model}", "mpc.actuator_model=none"),
             "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
+
+
+# Sub-steps per period of the "fine steps" replay: 10 leaves ~1/10 of one Euler step's error.
+FINE_SUBSTEPS = 10
+
+
+class FinerSteps:
+    """A prediction model stepped in `substeps` equal sub-steps of each period (each its own
+    model.step: the lag model's exact servo rows stay exact)."""
+
+    def __init__(self, model, *, substeps: int) -> None:
+        self.model, self.substeps = model, substeps
+        self.input_names, self.state_names = model.input_names, model.state_names
+        self.point_behind_cog_m = getattr(model, "point_behind_cog_m", 0.0)
+
+    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
+        return self.model.moved_along_heading(states, distance_m=distance_m)
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
+        for _ in range(self.substeps):
+            z = self.model.step(z, u, ts_s=ts_s / self.substeps)
+        return z
 
 
 class PlanStarts:
@@ -107,13 +132,16 @@ def _run(job: dict) -> dict:
     result = world.run(seed=None, observers=[starts])
     m = result.metrics
     config = world.controller.config
-    replayed = replayed_predictions(result.trace, starts=starts.states, model=world.controller.model,
-                                    ts_s=config.ts_s, hp=config.hp)
+    model = world.controller.model
+    replayed = replayed_predictions(result.trace, starts=starts.states, model=model, ts_s=config.ts_s, hp=config.hp)
+    fine = replayed_predictions(result.trace, starts=starts.states, model=FinerSteps(model, substeps=FINE_SUBSTEPS),
+                                ts_s=config.ts_s, hp=config.hp)
     return {**{k: job[k] for k in ("road", "controller", "variant")}, "status": result.status,
             "max_deviation_m": m.get("max_deviation_m", math.nan),
             "rms_deviation_m": m.get("rms_deviation_m", math.nan),
             "plan_lateral_error_m": horizon_lateral_error_m(result.trace),
-            "model_lateral_error_m": horizon_lateral_error_m(result.trace, replayed)}
+            "model_lateral_error_m": horizon_lateral_error_m(result.trace, replayed),
+            "fine_lateral_error_m": horizon_lateral_error_m(result.trace, fine)}
 
 
 def main(argv=None) -> int:
@@ -156,24 +184,29 @@ def main(argv=None) -> int:
              "stepped from the state it planned from under the commands actually sent, the error an "
              "identified model can close; *plan*, the plan made at each step against what followed, which "
              "also charges the model for the later re-planning (the measure of the previous version of "
-             "this page). The issue's acceptance is on the model error.", "",
-             "| road | MPC | prediction | status | horizon lateral error, model [m] | plan [m] | max ε [m] "
-             "| rms ε [m] |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "this page). The issue's acceptance is on the model error. *fine steps*: the model error with each "
+             f"period split into {FINE_SUBSTEPS} Euler sub-steps, i.e. without the error of the MPC's one "
+             "forward-Euler step per period (its X, Y move along the heading at the period's start, so in a "
+             "turn the prediction lags the car by about vx r Ts / 2 of lateral speed); what remains is the "
+             "model's equations and parameters.", "",
+             "| road | MPC | prediction | status | horizon lateral error, model [m] | fine steps [m] | plan [m] "
+             "| max ε [m] | rms ε [m] |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lines.append(f"| {r['road']} | {r['controller']} | {r['variant']} | {r['status']} | "
-                     f"{r['model_lateral_error_m']:.4f} | {r['plan_lateral_error_m']:.4f} | "
-                     f"{r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |")
-    lines += ["", "Change against the thesis's parameters (negative: better):", "",
-              "| road | MPC | prediction | horizon lateral error, model | plan | max ε |",
-              "| --- | --- | --- | --- | --- | --- |"]
+                     f"{r['model_lateral_error_m']:.4f} | {r['fine_lateral_error_m']:.4f} | "
+                     f"{r['plan_lateral_error_m']:.4f} | {r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |")
+    lines += ["", "Change against the thesis's parameters (negative: better; fine steps against the thesis's "
+              "model error as the MPC predicts, i.e. what a model that also removes the discretisation error "
+              "would gain):", "",
+              "| road | MPC | prediction | horizon lateral error, model | fine steps | plan | max ε |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
     index = {(r["road"], r["controller"], r["variant"]): r for r in rows}
     for (road, c, v), r in index.items():
-        if v == "thesis":
-            continue
         base = index[(road, c, "thesis")]
-        change = [f"{100 * (r[key] / base[key] - 1):+.0f} %" for key in
-                  ("model_lateral_error_m", "plan_lateral_error_m", "max_deviation_m")]
+        pairs = (("model_lateral_error_m", "model_lateral_error_m"), ("fine_lateral_error_m", "model_lateral_error_m"),
+                 ("plan_lateral_error_m", "plan_lateral_error_m"), ("max_deviation_m", "max_deviation_m"))
+        change = [f"{100 * (r[key] / base[against] - 1):+.0f} %" for key, against in pairs]
         lines.append(f"| {road} | {c} | {v} | " + " | ".join(change) + " |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(args.out, "\n".join(lines) + "\n")
