@@ -110,6 +110,9 @@ def _build_parser() -> argparse.ArgumentParser:
     ident.add_argument("--manoeuvres", type=FilePath,
                        help="manoeuvre file (default scenarios/identify/manoeuvres.yaml)")
     ident.add_argument("--no-dead-time", dest="dead_time", action="store_false", help="hold the dead times at 0")
+    ident.add_argument("--refine", type=int, metavar="N",
+                       help="the fit's Euler sub-steps per MPC sub-step (default 1 with --plant bicycle, whose "
+                            "plant is the MPC's discrete model; else 10, for a continuous car)")
     ident.add_argument("--out", type=FilePath, required=True, help="output directory (model.yaml, report.md)")
     bench = sub.add_parser("bench", help="measure closed-loop speed (BENCHMARKS.md)")
     bench.add_argument("--plant", choices=PLANT_NAMES + ("both",), default="both")
@@ -171,7 +174,7 @@ def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = N
             from rcvsim.studies.identify.command import run_identify
 
             run_identify(inputs=args.traces, checks=args.checks, plant=args.plant, out_dir=args.out,
-                         manoeuvres=args.manoeuvres, fit_dead_time=args.dead_time,
+                         manoeuvres=args.manoeuvres, fit_dead_time=args.dead_time, refine=args.refine,
                          command="python -m rcvsim " + " ".join(argv if argv is not None else sys.argv[1:]))
             print(f"wrote {args.out}/ (model.yaml, report.md)")
             return EXIT_OK

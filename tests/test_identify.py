@@ -111,7 +111,9 @@ def test_a_car_log_goes_through_identify_in_one_command(changed_runs, tmp_path, 
         write_log_csv(read_record(run), path, sideslip=False)
         logs.append(str(path))
     out = tmp_path / "model"
-    assert main(["identify", *logs[:-1], "--check", logs[-1], "--out", str(out)]) == 0
+    # --refine 1: this "car" is the bicycle plant, forward Euler at the control period, i.e. the
+    # MPC's discrete model (a log of a continuous car takes the default).
+    assert main(["identify", *logs[:-1], "--check", logs[-1], "--refine", "1", "--out", str(out)]) == 0
     model = load_vehicle_model(out / "model.yaml")
     assert (out / "report.md").is_file() and (out / "heldout.png").is_file()
     # Without vy, and with the bicycle's ay the Euler step's (one step off an accelerometer's),
@@ -159,6 +161,24 @@ def test_bad_logs_are_one_line(tmp_path, capsys, content, message):
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
     assert not (tmp_path / "o").exists()
+
+
+def test_refine_out_of_range_is_one_line(tmp_path, capsys):
+    assert main(["identify", "--plant", "bicycle", "--refine", "0", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--refine" in err and "1..100" in err and err.count("\n") == 1
+
+
+def test_continuous_refinement_converges_to_the_continuous_model():
+    """refine 10 and 40 agree far better than 1 and 10: the refined simulation is the continuous
+    model's (up to about a tenth of one Euler step's error), which the fit on a continuous car needs."""
+    n = 400
+    t = np.arange(n) * 0.03
+    rec = Record(name="x", time_s=t, vx_mps=np.full(n, 10.0), yaw_rate_radps=np.zeros(n),
+                 steer_front_rad=0.02 * np.sin(4.0 * t), steer_rear_rad=np.zeros(n), ax_mps2=np.zeros(n),
+                 vy_mps=np.zeros(n))
+    r = {k: simulate_lateral(rec, params=PARAMS, refine=k)[1] for k in (1, 10, 40)}
+    assert np.max(np.abs(r[10] - r[40])) < 0.2 * np.max(np.abs(r[1] - r[40]))
 
 
 def test_bad_manoeuvre_and_model_files_are_one_line(tmp_path, capsys):

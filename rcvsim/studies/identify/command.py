@@ -13,7 +13,7 @@ from pathlib import Path as FilePath
 
 from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.inputs.model_file import write_vehicle_model
-from rcvsim.studies.identify.fit import LATERAL_NAMES, fit_lateral, fit_resistance, rms_errors
+from rcvsim.studies.identify.fit import CONTINUOUS_REFINE, LATERAL_NAMES, fit_lateral, fit_resistance, rms_errors
 from rcvsim.studies.identify.manoeuvres import DEFAULT_MANOEUVRES, load_manoeuvres, run_manoeuvres
 from rcvsim.studies.identify.records import Record, read_record
 from rcvsim.studies.identify.report import write_report
@@ -33,7 +33,7 @@ def split_in_time(record: Record) -> tuple[Record, Record]:
 
 def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], params: VehicleParams,
              out_dir: FilePath, command: str, fit_dead_time: bool = True, provenance: str = "",
-             quasi_steady_records: Sequence[Record] = (),
+             quasi_steady_records: Sequence[Record] = (), refine: int = CONTINUOUS_REFINE,
              log: Callable[[str], None] = lambda text: None) -> dict:
     """Fit, write out_dir/model.yaml, report.md and its figures; return the summary.
 
@@ -43,20 +43,23 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
     from every fitted record with Cf, Cr held. A joint fit of all at once takes dynamics the
     model lacks (on the MuJoCo car roll and its load transfer) into Cf and Jz: Cf 20 % low there
     while predicting the held-out traces no better (docs/identify.md). Without them (a car's
-    logs) everything is fitted jointly."""
-    quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time) \
+    logs) everything is fitted jointly. refine: the fit's simulation sub-steps per MPC sub-step
+    (rcvsim.studies.identify.fit: 1 for data from the MPC's own discrete model, the bicycle plant;
+    CONTINUOUS_REFINE for a continuous car)."""
+    quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time, refine=refine) \
         if quasi_steady_records else None
     held = {n: quasi.values[n] for n in STIFFNESS_NAMES} if quasi is not None else {}
-    lateral = fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time, held=held)
+    lateral = fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time, held=held, refine=refine)
     if quasi is not None:
         # The held stiffnesses' uncertainty is the stage that fitted them.
         lateral = dataclasses.replace(lateral, std={**lateral.std, **{n: quasi.std[n] for n in STIFFNESS_NAMES}})
     resistance = fit_resistance(fit_records, params=params, lateral=lateral)
     theta = [lateral.values[n] for n in LATERAL_NAMES]
-    held_out = rms_errors(check_records, params=params, theta=theta) if check_records else {}
+    held_out = rms_errors(check_records, params=params, theta=theta, refine=refine) if check_records else {}
     thesis_theta = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
                     params.yaw_inertia_kgm2, 0.0, 0.0, 0.0, 0.0, 0.0]
-    held_out_thesis = rms_errors(check_records, params=params, theta=thesis_theta) if check_records else {}
+    held_out_thesis = rms_errors(check_records, params=params, theta=thesis_theta,
+                                 refine=refine) if check_records else {}
     vehicle = {"mass_kg": params.mass_kg, **{n: lateral.values[n] for n in LATERAL_NAMES[:3]}}
     uncertainty = {n: lateral.std[n] for n in LATERAL_NAMES}
     if resistance is not None:
@@ -67,7 +70,7 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
                 "fitted": [r.name for r in fit_records], "held_out": [r.name for r in check_records],
                 "rms_fit": lateral.rms, "rms_held_out": held_out, "rms_held_out_parameter_file": held_out_thesis,
                 "rear_tied_to_front": lateral.rear_tied, "samples": lateral.samples,
-                "stiffness_held_from_quasi_steady": quasi is not None}
+                "stiffness_held_from_quasi_steady": quasi is not None, "simulation_refine": refine}
     if quasi is not None:
         fit_info["quasi_steady"] = {"fitted": [r.name for r in quasi_steady_records],
                                     **{n: quasi.values[n] for n in LATERAL_NAMES[:3]},
@@ -86,9 +89,14 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
 
 
 def run_identify(*, inputs: Sequence[str], checks: Sequence[str], plant: str | None, out_dir: FilePath,
-                 manoeuvres: FilePath | None, fit_dead_time: bool, command: str,
+                 manoeuvres: FilePath | None, fit_dead_time: bool, command: str, refine: int | None = None,
                  log: Callable[[str], None] = print) -> dict:
-    """The CLI's work (bad input raises ScenarioError before anything is written)."""
+    """The CLI's work (bad input raises ScenarioError before anything is written). refine None:
+    1 with --plant bicycle (the plant is the MPC's discrete model), else CONTINUOUS_REFINE."""
+    if refine is None:
+        refine = 1 if plant == "bicycle" else CONTINUOUS_REFINE
+    if not 1 <= refine <= 100:
+        raise ScenarioError(f"--refine: {refine} sub-steps; allowed 1..100")
     from rcvsim.util.provenance import provenance_line
 
     params = load_vehicle_params()
@@ -117,4 +125,4 @@ def run_identify(*, inputs: Sequence[str], checks: Sequence[str], plant: str | N
             check_records = [fit_records.pop()]
     return identify(fit_records=fit_records, check_records=check_records, params=params, out_dir=out_dir,
                     command=command, fit_dead_time=fit_dead_time, provenance=provenance_line(command),
-                    quasi_steady_records=quasi_records, log=log)
+                    quasi_steady_records=quasi_records, refine=refine, log=log)

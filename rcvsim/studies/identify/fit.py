@@ -7,9 +7,18 @@ relaxation length sigma [m] (both axles), modelled as mpc.lag_model models it: t
 force-producing slip follows the kinematic one with the time constant sigma / |vx|, and the
 force comes from its mean over the step (sigma = 0: the plain model's slip). For a
 trial theta each trace is simulated from its first measured vy, r with the measured speed vx as
-an input, stepping the dynamic model's vy and r rows exactly as the MPC does (forward Euler of
-DynamicBicycle.derivatives over each sample interval; tests/test_identify.py checks the two
-agree to rounding). The steering the model sees over step k is the command delayed by d
+an input, by forward Euler of the dynamic model's vy and r rows (DynamicBicycle.derivatives) in
+`refine` times the MPC's sub-steps over each sample interval. refine = 1 steps exactly as the
+MPC does (tests/test_identify.py checks the two agree to rounding): right for a plant that is
+itself that discrete model (the bicycle plant, forward Euler at the control period). A car, or
+the MuJoCo car, is continuous: with one Euler step a period (at 10 m/s the lateral mode's time
+constant m vx / (Cf + Cr) is 0.06 s, twice the period) the model responds faster than the
+continuous one, and the fit makes up for it with lag and inertia that are not there (on the
+MuJoCo car with roll stiffened and no relaxation, refine 1 found a steering lag of 0.054 s and
+Jz 1053 kg m^2, refine 10 0.035 s and 1126 against the servo's 0.027 and the MJCF's 1181).
+Fitted with CONTINUOUS_REFINE, the parameters are the continuous model's.
+
+The steering the model sees over step k is the command delayed by d
 (linear interpolation between samples, so the residual is continuous in d) and passed through
 the lag; like mpc.lag_model's servo, the step uses the lag's mean over the step,
 c x_k + (1 - c) u_k with c = (tau / dt)(1 - exp(-dt / tau)), so tau = 0 is the plain model and
@@ -64,6 +73,9 @@ FIT_SPEED_MIN_MPS = 3.0
 # The resistance fit starts higher: the bicycle plant has no resistance below its 5 m/s switch speed.
 RESISTANCE_SPEED_MIN_MPS = 5.5
 REAR_EXCITATION_MIN_RAD = 1e-3
+# Sub-steps of the fit's simulation per MPC sub-step for continuous data: 10 leaves about a
+# tenth of one Euler step's error.
+CONTINUOUS_REFINE = 10
 # least_squares stops when the relative change of the cost or of theta is below this.
 FIT_TOLERANCE = 1e-12
 
@@ -73,7 +85,8 @@ class LateralFit:
     """values, std: LATERAL_NAMES -> the estimate and its standard deviation (SI units);
     rms: per channel the rms error of the simulated response on the fitted data
     (vy_mps, yaw_rate_radps, ay_mps2); samples: residual samples; rear_tied: True if the rear
-    lag and dead time were held equal to the front's."""
+    lag and dead time were held equal to the front's; refine: the simulation's sub-steps per
+    MPC sub-step (module docstring)."""
 
     values: dict[str, float]
     std: dict[str, float]
@@ -81,6 +94,7 @@ class LateralFit:
     samples: int
     rear_tied: bool
     iterations: int
+    refine: int = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,9 +141,11 @@ def effective_steering(record: Record, *, lag_s: float, dead_time_s: float, rear
 
 def simulate_lateral(record: Record, *, params: VehicleParams, lag_front_s: float = 0.0, lag_rear_s: float = 0.0,
                      dead_time_front_s: float = 0.0, dead_time_rear_s: float = 0.0,
-                     relaxation_length_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     relaxation_length_m: float = 0.0,
+                     refine: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(vy, r, ay), each (n,): the dynamic model's lateral response to the record's steering with
     its measured speed, from its first vy (0 if not measured) and r. ay[k] = v̇y + vx r at k.
+    refine: Euler sub-steps per MPC sub-step (module docstring).
 
     The vy and r rows of mpc.dynamic_kernels' derivatives, written out for a scalar loop (the
     kernels take batches): F = -C (atan2(vy +- l r, vx) - delta), v̇y = (Ff cos df + Fr cos dr) / m
@@ -142,16 +158,17 @@ def simulate_lateral(record: Record, *, params: VehicleParams, lag_front_s: floa
     _simulate(record.time_s, record.vx_mps, df, dr, np.cos(df), np.cos(dr), params.mass_kg,
               params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr, params.lf_m, params.lr_m,
               params.yaw_inertia_kgm2, vy0, float(record.yaw_rate_radps[0]), float(relaxation_length_m),
-              vy_out, r_out, ay_out)
+              int(refine), vy_out, r_out, ay_out)
     return vy_out, r_out, ay_out
 
 
 @kernel
-def _simulate(t, vx, df, dr, cos_f, cos_r, m, cf, cr, lf, lr, jz, vy, r, sigma, vy_out, r_out, ay_out):
+def _simulate(t, vx, df, dr, cos_f, cos_r, m, cf, cr, lf, lr, jz, vy, r, sigma, refine, vy_out, r_out, ay_out):
     """The Euler loop of simulate_lateral, compiled (its atan2 and exp are numba's: equal to
     numpy's to the last bit or so, which an identification does not need to the bit). Each
     interval is split into DynamicBicycle.substeps' sub-steps (one from ~5 m/s up), as the MPC's
-    model splits its period, so the simulation stays stable through a start from rest."""
+    model splits its period, so the simulation stays stable through a start from rest; refine
+    times as many for continuous data."""
     n = len(t)
     c_sum = cf + cr
     c_yaw = cf * lf * lf + cr * lr * lr
@@ -163,7 +180,7 @@ def _simulate(t, vx, df, dr, cos_f, cos_r, m, cf, cr, lf, lr, jz, vy, r, sigma, 
         interval = t[k + 1] - t[k] if k < n - 1 else t[k] - t[k - 1]
         speed = max(abs(vx[k]), MIN_LINEARISATION_SPEED_MPS)
         tau = min(m * speed / c_sum, jz * speed / c_yaw)
-        substeps = max(math.ceil(interval / tau - 1e-9), 1)
+        substeps = max(math.ceil(interval / tau - 1e-9), 1) * refine
         h = interval / substeps
         for i in range(substeps):
             kin_f = math.atan2(vy + lf * r, vx[k]) - df[k]
@@ -204,12 +221,13 @@ def channels(record: Record) -> tuple[str, ...]:
     return ("yaw_rate_radps", "ay_mps2")
 
 
-def predicted(record: Record, *, params: VehicleParams, theta: Sequence[float]) -> dict[str, np.ndarray]:
+def predicted(record: Record, *, params: VehicleParams, theta: Sequence[float],
+              refine: int = 1) -> dict[str, np.ndarray]:
     """The model's vy, r, ay for a record at theta (LATERAL_NAMES order)."""
     theta = np.asarray(theta, dtype=float)
     vy, r, ay = simulate_lateral(record, params=_with_lateral(params, theta), lag_front_s=theta[3],
                                  lag_rear_s=theta[4], dead_time_front_s=theta[5], dead_time_rear_s=theta[6],
-                                 relaxation_length_m=theta[7])
+                                 relaxation_length_m=theta[7], refine=refine)
     return {"vy_mps": vy, "yaw_rate_radps": r, "ay_mps2": ay}
 
 
@@ -229,21 +247,22 @@ def _channel_scales(records: Sequence[Record]) -> dict[str, float]:
 
 
 def _residuals(records: Sequence[Record], *, params: VehicleParams, theta: np.ndarray,
-               scales: dict[str, float]) -> np.ndarray:
+               scales: dict[str, float], refine: int) -> np.ndarray:
     out = []
     for rec in records:
-        pred = predicted(rec, params=params, theta=theta)
+        pred = predicted(rec, params=params, theta=theta, refine=refine)
         mask = _fitted_mask(rec)
         for name in channels(rec):
             out.append((pred[name][mask] - getattr(rec, name)[mask]) / scales[name])
     return np.concatenate(out)
 
 
-def rms_errors(records: Sequence[Record], *, params: VehicleParams, theta: Sequence[float]) -> dict[str, float]:
+def rms_errors(records: Sequence[Record], *, params: VehicleParams, theta: Sequence[float],
+               refine: int = 1) -> dict[str, float]:
     """Per measured channel the rms of model minus measurement over the records' fitted samples."""
     sums: dict[str, list[float]] = {}
     for rec in records:
-        pred = predicted(rec, params=params, theta=theta)
+        pred = predicted(rec, params=params, theta=theta, refine=refine)
         mask = _fitted_mask(rec)
         for name in ("vy_mps", "yaw_rate_radps", "ay_mps2"):
             measured = getattr(rec, name)
@@ -257,9 +276,12 @@ def rms_errors(records: Sequence[Record], *, params: VehicleParams, theta: Seque
 
 
 def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_time: bool = True,
-                fit_relaxation: bool = True, held: dict[str, float] | None = None) -> LateralFit:
+                fit_relaxation: bool = True, held: dict[str, float] | None = None,
+                refine: int = 1) -> LateralFit:
     """Fit LATERAL_NAMES to records (see the module docstring); params gives mass, lf, lr and the start.
-    held: parameters (LATERAL_NAMES) held at the given values, not fitted (their std is 0)."""
+    held: parameters (LATERAL_NAMES) held at the given values, not fitted (their std is 0).
+    refine: the simulation's sub-steps per MPC sub-step (1: the MPC's discrete model;
+    CONTINUOUS_REFINE: a continuous car's)."""
     held = held or {}
     unknown = sorted(set(held) - set(LATERAL_NAMES))
     if unknown:
@@ -290,7 +312,7 @@ def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_ti
         return theta
 
     def residual(x: np.ndarray) -> np.ndarray:
-        return _residuals(records, params=params, theta=full(x), scales=scales)
+        return _residuals(records, params=params, theta=full(x), scales=scales, refine=refine)
 
     x0 = start[free] / _SCALE[free]
     lower, upper = _LOWER[free] / _SCALE[free], _UPPER[free] / _SCALE[free]
@@ -312,8 +334,8 @@ def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_ti
     if not rear_excited:
         std[4], std[6] = std[3], std[5]
     return LateralFit(values=dict(zip(LATERAL_NAMES, map(float, theta))), std=dict(zip(LATERAL_NAMES, map(float, std))),
-                      rms=rms_errors(records, params=params, theta=theta), samples=len(result.fun),
-                      rear_tied=not rear_excited, iterations=int(result.nfev))
+                      rms=rms_errors(records, params=params, theta=theta, refine=refine), samples=len(result.fun),
+                      rear_tied=not rear_excited, iterations=int(result.nfev), refine=refine)
 
 
 def fit_resistance(records: Sequence[Record], *, params: VehicleParams, lateral: LateralFit) -> ResistanceFit | None:
@@ -327,7 +349,7 @@ def fit_resistance(records: Sequence[Record], *, params: VehicleParams, lateral:
     m = params.mass_kg
     rows, rhs = [], []
     for rec in usable:
-        pred = predicted(rec, params=params, theta=theta)
+        pred = predicted(rec, params=params, theta=theta, refine=lateral.refine)
         vy = rec.vy_mps if rec.vy_mps is not None else pred["vy_mps"]
         r = rec.yaw_rate_radps
         df = effective_steering(rec, lag_s=theta[3], dead_time_s=theta[5], rear=False)

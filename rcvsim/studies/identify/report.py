@@ -75,8 +75,9 @@ def _plot(path: FilePath, records: Sequence[Record], summary: dict) -> None:
             0.0, 0.0, 0.0, 0.0, 0.0]
     fig, axes = plt.subplots(len(records), 1, figsize=(9, 2.6 * len(records)), squeeze=False)
     for ax, rec in zip(axes[:, 0], records):
-        pred = predicted(rec, params=params, theta=theta)
-        ref = predicted(rec, params=params, theta=base)
+        refine = summary["lateral"].refine
+        pred = predicted(rec, params=params, theta=theta, refine=refine)
+        ref = predicted(rec, params=params, theta=base, refine=refine)
         # The samples the errors are taken over (the start from rest is simulated, not compared).
         shown = rec.vx_mps >= FIT_SPEED_MIN_MPS
         t = np.where(shown, rec.time_s, np.nan)
