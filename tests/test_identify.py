@@ -14,6 +14,7 @@ from mpc.params import load_params_file, load_vehicle_params
 from rcvsim.cli import main
 from rcvsim.inputs.model_file import load_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.studies.identify.command import identify
 from rcvsim.studies.identify.fit import fit_lateral, fit_resistance, simulate_lateral
 from rcvsim.studies.identify.manoeuvres import Manoeuvre, load_manoeuvres, run_manoeuvres
 from rcvsim.studies.identify.records import Record, read_record, write_log_csv
@@ -87,6 +88,24 @@ def test_bicycle_changed_by_30_percent_is_recovered_within_3_percent(changed_run
     resistance = fit_resistance(records, params=PARAMS, lateral=fit)
     assert resistance.values["rolling_resistance_coeff"] == pytest.approx(true.rolling_resistance_coeff, rel=1e-6)
     assert resistance.values["drag_coefficient"] == pytest.approx(true.drag_coefficient * MASS_RATIO, rel=1e-6)
+
+
+def test_the_two_stage_fit_recovers_the_changed_bicycle(changed_runs, tmp_path):
+    """identify() as `--plant bicycle` runs it: Cf, Cr from the step steer alone, then the rest
+    with them held (refine 1: the plant is the MPC's discrete model). Exact as the joint fit."""
+    true, runs = changed_runs
+    records = [read_record(p) for p in runs["fit"]]
+    summary = identify(fit_records=records, check_records=[read_record(p) for p in runs["check"]], params=PARAMS,
+                       out_dir=tmp_path / "m", command="test", refine=1,
+                       quasi_steady_records=[r for r in records if r.name == "step"])
+    lateral = summary["lateral"]
+    for name in ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2"):
+        # As above: the plant is the model, so exact to least_squares' tolerance.
+        assert lateral.values[name] == pytest.approx(getattr(true, name) * MASS_RATIO, rel=1e-6), name
+    assert lateral.values["cornering_stiffness_front_npr"] == summary["quasi_steady"].values[
+        "cornering_stiffness_front_npr"]
+    written = yaml.safe_load((tmp_path / "m" / "model.yaml").read_text())
+    assert written["fit"]["stiffness_held_from_quasi_steady"] and written["fit"]["simulation_refine"] == 1
 
 
 def test_the_other_sign_of_change_is_recovered(tmp_path):
