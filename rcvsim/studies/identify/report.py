@@ -18,9 +18,11 @@ _UNITS = {"vy_mps": "m/s", "yaw_rate_radps": "rad/s", "ay_mps2": "m/s²"}
 def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Record],
                  check_records: Sequence[Record], command: str, provenance: str) -> None:
     lateral, resistance, params = summary["lateral"], summary["resistance"], summary["params"]
+    discretisation = "the MPC's own discrete model" if lateral.refine == 1 else "the continuous model"
     lines = ["# Identified vehicle model", "", provenance, "",
              f"Command: `{command}`. Model file: model.yaml (docs/identify.md). Mass held at "
              f"{params.mass_kg:g} kg (not identifiable from lateral data).", "",
+             f"Simulated with {lateral.refine} Euler sub-step(s) per MPC sub-step (`--refine`: {discretisation}).",
              f"Fitted on: {', '.join(r.name for r in fit_records)}.",
              f"Held out: {', '.join(r.name for r in check_records) or 'none'}.", "",
              "| parameter | identified | ± 1 σ | parameter file |", "| --- | --- | --- | --- |"]
