@@ -144,16 +144,22 @@ def _scenario(manoeuvre: Manoeuvre):
 
 
 def run_manoeuvre(manoeuvre: Manoeuvre, *, plant: str, params: VehicleParams, out_dir: FilePath,
-                  log: Callable[[str], None] = lambda text: None) -> FilePath:
+                  log: Callable[[str], None] = lambda text: None, mujoco_params=None) -> FilePath:
     """Drive the manoeuvre on `plant` (bicycle or mujoco) with `params`; write out_dir/trace.csv
-    (TRACE_COLUMNS) and manoeuvre.json. Returns out_dir."""
+    (TRACE_COLUMNS) and manoeuvre.json. Returns out_dir. mujoco_params: a changed MuJoCo car
+    (rcvsim.plants.mujoco.params.MujocoParams; tools/identify_attribution.py), else params.yaml's."""
     from rcvsim.loop.world import make_path, make_road, start_state
     from rcvsim.plants.registry import make_plant
 
     scenario = _scenario(manoeuvre)
     path = make_path(scenario, params)
     road = make_road(scenario, path, surface_mesh=plant == "mujoco")
-    plant_obj = make_plant(plant, scenario=scenario, road=road, params=params)
+    if mujoco_params is not None and plant == "mujoco":
+        from rcvsim.plants.mujoco.plant import MujocoPlant
+
+        plant_obj = MujocoPlant(road=road, params=params, mujoco_params=mujoco_params)
+    else:
+        plant_obj = make_plant(plant, scenario=scenario, road=road, params=params)
     observation = plant_obj.reset(initial_state=start_state(scenario, path))
     accel_time = manoeuvre.speed_mps / START_AX_MPS2
     excitation_start = accel_time + SETTLE_S
