@@ -4,32 +4,32 @@ kind: rcvsim-vehicle-model
 version: 1
 vehicle:
   mass_kg: 600.0
-  cornering_stiffness_front_npr: 49038.6
-  cornering_stiffness_rear_npr: 50084.5
-  yaw_inertia_kgm2: 928.781
-  rolling_resistance_coeff: 0.019053
-  drag_coefficient: 1.23875
+  cornering_stiffness_front_npr: 48980.2
+  cornering_stiffness_rear_npr: 50171.9
+  yaw_inertia_kgm2: 985.559
+  rolling_resistance_coeff: 0.0190718
+  drag_coefficient: 1.23544
 actuator:
-  steer_lag_front_s: 0.0743677
-  steer_lag_rear_s: 0.0407278
-  dead_time_front_s: 1.08066e-43
-  dead_time_rear_s: 0.0199604
-  relaxation_length_m: 0.283664
+  steer_lag_front_s: 0.050669
+  steer_lag_rear_s: 0.0250942
+  dead_time_front_s: 2.21067e-42
+  dead_time_rear_s: 0.0211177
+  relaxation_length_m: 0.403431
 uncertainty:
-  cornering_stiffness_front_npr: 162.543
-  cornering_stiffness_rear_npr: 54.9219
-  yaw_inertia_kgm2: 3.04247
-  steer_lag_front_s: 0.00078824
-  steer_lag_rear_s: 0.000821237
-  dead_time_front_s: 0.00067321
-  dead_time_rear_s: 0.000854413
-  relaxation_length_m: 0.00372807
-  rolling_resistance_coeff: 4.41027e-05
-  drag_coefficient: 0.00165808
+  cornering_stiffness_front_npr: 153.766
+  cornering_stiffness_rear_npr: 52.7607
+  yaw_inertia_kgm2: 2.85637
+  steer_lag_front_s: 0.000854591
+  steer_lag_rear_s: 0.000842732
+  dead_time_front_s: 0.000819012
+  dead_time_rear_s: 0.000907969
+  relaxation_length_m: 0.00344904
+  rolling_resistance_coeff: 4.47262e-05
+  drag_coefficient: 0.00168152
 fit:
   command: python -m rcvsim identify --plant mujoco --out docs/identify/mujoco
   provenance: _Made by `python -m rcvsim identify --plant mujoco --out docs/identify/mujoco`
-    from commit 4c629a66931a on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
+    from commit 2f3cfcea6ba0 on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
     4.0.1, numpy 2.4.6, scipy 1.17.1, osqp 1.1.3, daqp 0.11.0, numba 0.68.1). Regenerate
     with `make docs`; do not edit._
   fitted:
@@ -42,27 +42,28 @@ fit:
   - multisine_12
   - step_steer_13
   rms_fit:
-    vy_mps: 0.00515196
-    yaw_rate_radps: 0.00277054
-    ay_mps2: 0.122689
+    vy_mps: 0.00485153
+    yaw_rate_radps: 0.00269915
+    ay_mps2: 0.0741796
   rms_held_out:
-    vy_mps: 0.00260255
-    yaw_rate_radps: 0.00174209
-    ay_mps2: 0.0537777
+    vy_mps: 0.00228996
+    yaw_rate_radps: 0.00176429
+    ay_mps2: 0.0279917
   rms_held_out_parameter_file:
-    vy_mps: 0.0121312
-    yaw_rate_radps: 0.00853216
-    ay_mps2: 0.176904
+    vy_mps: 0.0103791
+    yaw_rate_radps: 0.00750162
+    ay_mps2: 0.182013
   rear_tied_to_front: false
   samples: 7954
   stiffness_held_from_quasi_steady: true
+  simulation_refine: 10
   quasi_steady:
     fitted:
     - step_steer_10
     - steer_ramp_8
-    cornering_stiffness_front_npr: 49038.6
-    cornering_stiffness_rear_npr: 50084.5
-    yaw_inertia_kgm2: 915.688
-    cornering_stiffness_front_npr_std: 162.543
-    cornering_stiffness_rear_npr_std: 54.9219
-    yaw_inertia_kgm2_std: 3.9073
+    cornering_stiffness_front_npr: 48980.2
+    cornering_stiffness_rear_npr: 50171.9
+    yaw_inertia_kgm2: 994.112
+    cornering_stiffness_front_npr_std: 153.766
+    cornering_stiffness_rear_npr_std: 52.7607
+    yaw_inertia_kgm2_std: 3.6223
