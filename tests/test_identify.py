@@ -14,6 +14,7 @@ from mpc.params import load_params_file, load_vehicle_params
 from rcvsim.cli import main
 from rcvsim.inputs.model_file import load_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.studies.identify.command import identify
 from rcvsim.studies.identify.fit import fit_lateral, fit_resistance, simulate_lateral
 from rcvsim.studies.identify.manoeuvres import Manoeuvre, load_manoeuvres, run_manoeuvres
 from rcvsim.studies.identify.records import Record, read_record, write_log_csv
@@ -89,6 +90,24 @@ def test_bicycle_changed_by_30_percent_is_recovered_within_3_percent(changed_run
     assert resistance.values["drag_coefficient"] == pytest.approx(true.drag_coefficient * MASS_RATIO, rel=1e-6)
 
 
+def test_the_two_stage_fit_recovers_the_changed_bicycle(changed_runs, tmp_path):
+    """identify() as `--plant bicycle` runs it: Cf, Cr from the step steer alone, then the rest
+    with them held (refine 1: the plant is the MPC's discrete model). Exact as the joint fit."""
+    true, runs = changed_runs
+    records = [read_record(p) for p in runs["fit"]]
+    summary = identify(fit_records=records, check_records=[read_record(p) for p in runs["check"]], params=PARAMS,
+                       out_dir=tmp_path / "m", command="test", refine=1,
+                       quasi_steady_records=[r for r in records if r.name == "step"])
+    lateral = summary["lateral"]
+    for name in ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2"):
+        # As above: the plant is the model, so exact to least_squares' tolerance.
+        assert lateral.values[name] == pytest.approx(getattr(true, name) * MASS_RATIO, rel=1e-6), name
+    assert lateral.values["cornering_stiffness_front_npr"] == summary["quasi_steady"].values[
+        "cornering_stiffness_front_npr"]
+    written = yaml.safe_load((tmp_path / "m" / "model.yaml").read_text())
+    assert written["fit"]["stiffness_held_from_quasi_steady"] and written["fit"]["simulation_refine"] == 1
+
+
 def test_the_other_sign_of_change_is_recovered(tmp_path):
     """Cf -30 %, Cr +30 %, Jz -30 %, with a 2WS-only fit (rear lag tied to the front's)."""
     true = PARAMS.replace(cornering_stiffness_front_npr=0.7 * PARAMS.cornering_stiffness_front_npr,
@@ -111,7 +130,9 @@ def test_a_car_log_goes_through_identify_in_one_command(changed_runs, tmp_path, 
         write_log_csv(read_record(run), path, sideslip=False)
         logs.append(str(path))
     out = tmp_path / "model"
-    assert main(["identify", *logs[:-1], "--check", logs[-1], "--out", str(out)]) == 0
+    # --refine 1: this "car" is the bicycle plant, forward Euler at the control period, i.e. the
+    # MPC's discrete model (a log of a continuous car takes the default).
+    assert main(["identify", *logs[:-1], "--check", logs[-1], "--refine", "1", "--out", str(out)]) == 0
     model = load_vehicle_model(out / "model.yaml")
     assert (out / "report.md").is_file() and (out / "heldout.png").is_file()
     # Without vy, and with the bicycle's ay the Euler step's (one step off an accelerometer's),
@@ -161,6 +182,24 @@ def test_bad_logs_are_one_line(tmp_path, capsys, content, message):
     assert not (tmp_path / "o").exists()
 
 
+def test_refine_out_of_range_is_one_line(tmp_path, capsys):
+    assert main(["identify", "--plant", "bicycle", "--refine", "0", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--refine" in err and "1..100" in err and err.count("\n") == 1
+
+
+def test_continuous_refinement_converges_to_the_continuous_model():
+    """refine 10 and 40 agree far better than 1 and 10: the refined simulation is the continuous
+    model's (up to about a tenth of one Euler step's error), which the fit on a continuous car needs."""
+    n = 400
+    t = np.arange(n) * 0.03
+    rec = Record(name="x", time_s=t, vx_mps=np.full(n, 10.0), yaw_rate_radps=np.zeros(n),
+                 steer_front_rad=0.02 * np.sin(4.0 * t), steer_rear_rad=np.zeros(n), ax_mps2=np.zeros(n),
+                 vy_mps=np.zeros(n))
+    r = {k: simulate_lateral(rec, params=PARAMS, refine=k)[1] for k in (1, 10, 40)}
+    assert np.max(np.abs(r[10] - r[40])) < 0.2 * np.max(np.abs(r[1] - r[40]))
+
+
 def test_bad_manoeuvre_and_model_files_are_one_line(tmp_path, capsys):
     bad = tmp_path / "m.yaml"
     bad.write_text("manoeuvres:\n"
@@ -199,13 +238,14 @@ def tyre_reference_axle_stiffness_npr() -> tuple[float, float]:
 
 @pytest.mark.slow
 def test_mujoco_identified_stiffness_matches_the_tyre_model(tmp_path):
-    """Acceptance: Cf, Cr within 10 % of the tyre model's small-slip value at the static loads.
-    Met by the quasi-steady fit (step steer and steering ramp: steady-state quantities); the
-    joint fit over every manoeuvre, which the model file holds, puts Cf ~20 % lower (the
-    session report of issue 27), so it is not what this checks."""
+    """Acceptance: the model file's Cf, Cr within 10 % of the tyre model's small-slip value at the
+    static loads. They come from the fit's first stage (step steer and steering ramp: steady-state
+    quantities); a joint fit over every manoeuvre put Cf ~20 % lower (docs/identify.md)."""
     out = tmp_path / "mj"
     assert main(["identify", "--plant", "mujoco", "--out", str(out)]) == 0
-    quasi = yaml.safe_load((out / "model.yaml").read_text())["fit"]["quasi_steady"]
+    data = yaml.safe_load((out / "model.yaml").read_text())
+    vehicle, quasi = data["vehicle"], data["fit"]["quasi_steady"]
     front, rear = tyre_reference_axle_stiffness_npr()
-    assert quasi["cornering_stiffness_front_npr"] == pytest.approx(front, rel=0.10)
-    assert quasi["cornering_stiffness_rear_npr"] == pytest.approx(rear, rel=0.10)
+    assert vehicle["cornering_stiffness_front_npr"] == pytest.approx(front, rel=0.10)
+    assert vehicle["cornering_stiffness_rear_npr"] == pytest.approx(rear, rel=0.10)
+    assert vehicle["cornering_stiffness_front_npr"] == quasi["cornering_stiffness_front_npr"]

@@ -18,9 +18,11 @@ _UNITS = {"vy_mps": "m/s", "yaw_rate_radps": "rad/s", "ay_mps2": "m/s²"}
 def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Record],
                  check_records: Sequence[Record], command: str, provenance: str) -> None:
     lateral, resistance, params = summary["lateral"], summary["resistance"], summary["params"]
+    discretisation = "the MPC's own discrete model" if lateral.refine == 1 else "the continuous model"
     lines = ["# Identified vehicle model", "", provenance, "",
              f"Command: `{command}`. Model file: model.yaml (docs/identify.md). Mass held at "
              f"{params.mass_kg:g} kg (not identifiable from lateral data).", "",
+             f"Simulated with {lateral.refine} Euler sub-step(s) per MPC sub-step (`--refine`: {discretisation}).",
              f"Fitted on: {', '.join(r.name for r in fit_records)}.",
              f"Held out: {', '.join(r.name for r in check_records) or 'none'}.", "",
              "| parameter | identified | ± 1 σ | parameter file |", "| --- | --- | --- | --- |"]
@@ -40,8 +42,9 @@ def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Reco
                      "variation) | | |")
     quasi = summary.get("quasi_steady")
     if quasi is not None:
-        lines += ["", f"Fitted on the slow manoeuvres alone ({', '.join(summary['quasi_steady_names'])}: "
-                  "near steady state), the stiffnesses as steady-state quantities:", "",
+        lines += ["", f"Stage 1, the slow manoeuvres alone ({', '.join(summary['quasi_steady_names'])}: "
+                  "near steady state): the stiffnesses as steady-state quantities. The model's Cf, Cr are "
+                  "these; stage 2 fitted the rest on every fitted manoeuvre with them held.", "",
                   "| parameter | quasi-steady fit | ± 1 σ |", "| --- | --- | --- |"]
         for name in LATERAL_NAMES[:3]:
             lines.append(f"| {name} | {quasi.values[name]:.5g} | {quasi.std[name]:.2g} |")
@@ -74,8 +77,9 @@ def _plot(path: FilePath, records: Sequence[Record], summary: dict) -> None:
             0.0, 0.0, 0.0, 0.0, 0.0]
     fig, axes = plt.subplots(len(records), 1, figsize=(9, 2.6 * len(records)), squeeze=False)
     for ax, rec in zip(axes[:, 0], records):
-        pred = predicted(rec, params=params, theta=theta)
-        ref = predicted(rec, params=params, theta=base)
+        refine = summary["lateral"].refine
+        pred = predicted(rec, params=params, theta=theta, refine=refine)
+        ref = predicted(rec, params=params, theta=base, refine=refine)
         # The samples the errors are taken over (the start from rest is simulated, not compared).
         shown = rec.vx_mps >= FIT_SPEED_MIN_MPS
         t = np.where(shown, rec.time_s, np.nan)
