@@ -18,8 +18,8 @@ from pathlib import Path as FilePath
 
 from rcvsim.util.errors import INPUT_ERRORS, InputError
 from rcvsim.util.files import OutputError
-from rcvsim.util.numbers import cut, one_line
 from rcvsim.util.signals import Interrupted, PendingSignal, RunSignals, StepInterrupted, exit_code
+from rcvsim.util.text import cut, one_line
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -37,7 +37,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from rcvsim.inputs.scenario import CONTROLLER_NAMES, PLANT_NAMES
+    from rcvsim.inputs.names import CONTROLLER_NAMES, PLANT_NAMES
 
     parser = _Parser(prog="rcvsim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, required=True)
@@ -390,12 +390,9 @@ def _cmd_sweep(args) -> int:
     if args.address and args.engine != "ray":
         raise BadInput("--address: only with --engine ray")
     workers = args.workers or os.cpu_count() or 1
-    # The local workers start now and import what a row runs while this process reads the spec;
-    # at most one a core before the rows are known (a 4-row spec needs no 64 interpreters; the
-    # pool starts the rest as rows come).
-    started = min(workers, os.cpu_count() or 1)
-    with (LocalPool(workers=workers, started=started) if args.engine == "local"
-          else contextlib.nullcontext()) as pool:
+    # The local pool's fork server starts now and imports what a row runs while this process
+    # reads the spec; the workers are forked from it as rows come (a 4-row spec makes 4 at most).
+    with (LocalPool(workers=workers) if args.engine == "local" else contextlib.nullcontext()) as pool:
         return _sweep_with(args, workers=workers, pool=pool)
 
 
@@ -407,6 +404,9 @@ def _sweep_with(args, *, workers: int, pool) -> int:
     from rcvsim.util.out_lock import lock_out
 
     spec = load_sweep_spec(args.spec)
+    # The modules and the spec live until the process ends: the garbage collector need not walk
+    # them in the collections while rows come in nor at exit (that teardown cost ~0.07 s).
+    gc.freeze()
     # One sweep at a time in an --out (rcvsim.util.out_lock); the lock lives as long as this command.
     out_lock = None
     try:

@@ -129,8 +129,9 @@ def no_process_outlives_the_suite():
     (tests start subprocesses in it unless they give them a session of their own) whose parent
     is pytest, or init (an orphan: its parent, a test's child, ended without it), was left
     behind by a test. It is killed and reported. Pytest's ancestors and the other commands of
-    its pipeline share the group but have other parents; multiprocessing's resource tracker is
-    pytest's child by design and ends when pytest does (at the end of its pipe)."""
+    its pipeline share the group but have other parents; multiprocessing's resource tracker and
+    the local pool's fork server are pytest's children by design and end when pytest does (at
+    the end of their pipes), but a worker forked by the server (its child) is a stray."""
     import os
     import signal
     import time
@@ -139,8 +140,13 @@ def no_process_outlives_the_suite():
     ancestors, group, pytest_pid = _ancestors(), os.getpgrp(), os.getpid()
 
     def strays():
-        return [(pid, cmd) for pid, cmd in _processes(lambda pgrp, ppid: pgrp == group and ppid in (pytest_pid, 1))
-                if pid not in ancestors and "multiprocessing.resource_tracker" not in cmd]
+        pytest_children = _processes(lambda pgrp, ppid: pgrp == group and ppid == pytest_pid)
+        servers = {pid for pid, cmd in pytest_children if "multiprocessing.forkserver" in cmd}
+        orphans = _processes(lambda pgrp, ppid: pgrp == group and ppid == 1)
+        # A fork server's workers are forks of it (the same command line): known by their parent.
+        workers = _processes(lambda pgrp, ppid: ppid in servers)
+        return [(pid, cmd) for pid, cmd in pytest_children + orphans
+                if pid not in ancestors and not (pid in servers or "multiprocessing.resource_tracker" in cmd)] + workers
 
     deadline = time.monotonic() + 5.0   # a child that is exiting gets a moment to finish
     while strays() and time.monotonic() < deadline:

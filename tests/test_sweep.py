@@ -3,7 +3,6 @@ count, failing rows recorded, and a sweep killed with SIGTERM finished by a rest
 
 from __future__ import annotations
 
-import concurrent.futures as futures
 import csv
 import io
 import json
@@ -20,9 +19,10 @@ import pytest
 from rcvsim.cli import main
 from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.studies.sweep.engines import LocalPool
 from rcvsim.studies.sweep.run import SweepProgress, run_sweep
 from rcvsim.studies.sweep.spec import METRIC_NAMES, load_sweep_spec
-from rcvsim.studies.sweep.worker import init_worker, run_row
+from rcvsim.studies.sweep.worker import run_row
 from rcvsim.util.config import ScenarioError
 
 REPO = Path(__file__).resolve().parent.parent
@@ -209,11 +209,11 @@ def test_a_row_that_raises_is_an_error_row(monkeypatch, reference):
 def test_workers_run_blas_on_one_thread(monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "4")
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
-    with futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                                     initializer=init_worker) as pool:
-        seen = pool.submit(os.getenv, "OMP_NUM_THREADS").result(), \
-            pool.submit(os.getenv, "OPENBLAS_NUM_THREADS").result()
+    with LocalPool(workers=1) as pool:
+        seen = pool.executor.submit(os.getenv, "OMP_NUM_THREADS").result(), \
+            pool.executor.submit(os.getenv, "OPENBLAS_NUM_THREADS").result()
     assert seen == ("1", "1")
+    assert os.environ["OMP_NUM_THREADS"] == "4"      # the caller's own environment is left as it was
 
 
 def test_generated_axes(tmp_path):

@@ -33,6 +33,7 @@ from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, parse_estimator
 from rcvsim.inputs.bounds import check_scenario_bounds
 from rcvsim.inputs.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
+from rcvsim.inputs.names import CONTROLLER_NAMES, PLANT_NAMES
 from rcvsim.paths.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
 from rcvsim.paths.speed_profile import KINDS as SPEED_PROFILE_KINDS
 from rcvsim.paths.speed_profile import SpeedProfileSpec
@@ -45,9 +46,7 @@ from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
 DEFAULT_TUNING_FILE = ASSETS_DIR / "rcv" / "tuning.yaml"
 # The controller a scenario without a `controllers:` section runs by default.
 DEFAULT_CONTROLLER = "dynamic-2ws"
-CONTROLLER_NAMES = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
 ALL_CONTROLLER_NAMES = CONTROLLER_NAMES + BASELINE_NAMES
-PLANT_NAMES = ("bicycle", "mujoco")
 SURFACE_TYPES = ("flat", "inclined_plane", "profile", "opendrive")
 SEGMENT_TYPES = ("straight", "arc", "clothoid")
 

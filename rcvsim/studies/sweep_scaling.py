@@ -18,9 +18,9 @@ import tempfile
 import time
 from pathlib import Path as FilePath
 
-from rcvsim.studies.sweep.worker import BLAS_ENV
 from rcvsim.util.config import ScenarioError
 from rcvsim.util.locations import child_pythonpath
+from rcvsim.util.workers import BLAS_ENV
 
 
 def scaling_spec(*, runs: int, scenario: str = "sturn", plant: str = "bicycle",

@@ -1,11 +1,15 @@
 """A child process that ends when its parent does (sweep workers, plug-in processes).
 
 A SIGKILLed parent runs no clean-up: without this its pool workers run on (issue 24 saw three
-alive 60 s after). Two mechanisms, both set up first thing in the child:
+alive 60 s after). A sweep's workers are forked by a fork server (rcvsim.util.workers), so
+their parent is not the sweep: each watches a lifeline, a pipe whose only writer the sweep
+holds, whose read end reports end-of-file when the sweep's file descriptors close, however it
+ends (die_when_closed). A plug-in's process is the caller's child; two mechanisms, both set up
+first thing in it (die_with_parent):
 
 * Linux: prctl(PR_SET_PDEATHSIG, SIGKILL), the kernel kills the child when the thread that
-  started it ends (the parent's main thread, which starts every pool worker and plug-in
-  process here and lives until the command ends);
+  started it ends (the parent's main thread, which starts every plug-in process here and
+  lives until the command ends);
 * everywhere: a daemon thread that polls os.getppid() every POLL_S and calls os._exit when the
   parent has changed (the child was re-parented to init or a subreaper). It also covers a
   parent that died between the fork and the prctl call.
@@ -44,6 +48,20 @@ def die_with_parent(*, parent_pid: int) -> None:
                 os._exit(ORPHAN_EXIT_CODE)
 
     threading.Thread(target=poll, name="rcvsim-parent-watch", daemon=True).start()
+
+
+def die_when_closed(*, reader) -> None:
+    """Make this process end (os._exit) when every writer of `reader`, a multiprocessing
+    Connection nothing is sent on, is closed. Returns at once (the watcher is a daemon thread)."""
+
+    def watch() -> None:
+        try:
+            reader.recv_bytes()
+        except (EOFError, OSError):
+            pass
+        os._exit(ORPHAN_EXIT_CODE)
+
+    threading.Thread(target=watch, name="rcvsim-lifeline", daemon=True).start()
 
 
 def _set_pdeathsig() -> None:

@@ -8,60 +8,95 @@ machine with N cores, N workers with N BLAS threads each would oversubscribe it 
 from __future__ import annotations
 
 import concurrent.futures as futures
+import contextlib
 import multiprocessing
 import os
 import signal
+from collections.abc import Callable, Iterator
+from multiprocessing import forkserver
 
 # Every BLAS/OpenMP runtime numpy, scipy, OSQP or MuJoCo may load reads one of these.
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
             "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
 
 
-def prepare_worker(*, parent_pid: int | None) -> None:
+def prepare_worker(*, lifeline=None) -> None:
     """SIGINT stays blocked in every thread: Ctrl-C on a terminal reaches the whole process
     group, and the parent decides what an interruption does (it kills the workers; no C
     library's own handler, e.g. OSQP's, may turn it into a wrong result). SIGTERM and SIGKILL
-    end a worker at once. parent_pid: the worker ends when that process is gone
-    (rcvsim.util.orphans: a SIGKILLed parent runs no clean-up of its own)."""
-    if parent_pid is not None:
-        from rcvsim.util.orphans import die_with_parent
+    end a worker at once. lifeline: the read end of a pipe whose writer only the parent holds;
+    the worker ends when it closes (rcvsim.util.orphans: a SIGKILLed parent runs no clean-up)."""
+    if lifeline is not None:
+        from rcvsim.util.orphans import die_when_closed
 
-        die_with_parent(parent_pid=parent_pid)
+        die_when_closed(reader=lifeline)
     os.environ.update(BLAS_ENV)
     signal.pthread_sigmask(signal.SIG_SETMASK, {signal.SIGINT})
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def start_pool(*, workers: int, initializer, initargs: tuple = (),
-               started: int | None = None) -> futures.ProcessPoolExecutor:
-    """A spawn process pool of up to `workers` processes, `started` of them (default all) started
-    now: each runs `initializer` as it starts, e.g. its imports, while the caller goes on with
-    its own set-up; the executor starts the others as items come while none is idle.
+class WorkerPool:
+    """A process pool of up to `workers` processes forked from multiprocessing's fork server,
+    which starts at once and imports `preload` (with the BLAS thread counts set) while the
+    caller goes on with its own set-up. The executor (`executor`) starts a worker for each item
+    submitted while none is idle; each runs prepare_worker, then initializer(*initargs). A fork
+    of an interpreter that has done the imports costs milliseconds, where a spawned interpreter
+    paid them again in every worker (0.3-0.4 s: on a 2-core machine, the second worker's share
+    of a short sweep).
 
-    spawn: a fresh interpreter per worker, so no lock or thread state of the parent (BLAS pools,
-    the signal watcher) is copied half-way as with fork. Started from the calling thread, which
-    must live as long as the workers (rcvsim.util.orphans), with SIGINT and SIGTERM unblocked:
-    the children inherit the mask, and under `python -m rcvsim` the main thread blocks both
-    (rcvsim.util.signals), so a kill or Ray's shutdown would not reach them."""
-    pool = futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=initializer, initargs=initargs)
-    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
+    The fork server is a fresh interpreter (spawned) and single-threaded, so no lock or thread
+    state of the caller (BLAS pools, the signal watcher) is copied half-way into a worker as a
+    fork of the caller would. It starts with SIGINT and SIGTERM unblocked: children inherit the
+    mask, and under `python -m rcvsim` the main thread blocks both (rcvsim.util.signals).
+    multiprocessing keeps one server a process: a later pool reuses it and the first's imports.
+
+    The workers are the server's children, not the caller's: each watches a lifeline pipe to
+    the caller (prepare_worker) to end with it."""
+
+    def __init__(self, *, workers: int, initializer: Callable[..., None], initargs: tuple = (),
+                 preload: tuple[str, ...] = ()) -> None:
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(list(preload))
+        mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
+        try:
+            with _environment(BLAS_ENV):     # the server imports numpy with them; its forks inherit them
+                forkserver.ensure_running()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        self._lifeline_reader, self._lifeline = context.Pipe(duplex=False)
+        self.executor = futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_start_worker,
+            initargs=(self._lifeline_reader, initializer, initargs))
+
+    def stop(self) -> None:
+        """Stop the pool at once, its running items abandoned; idempotent. SIGKILLs this
+        process's multiprocessing children (the workers block SIGINT, prepare_worker; they hold
+        no files between items): an idle worker's own exit, its interpreter's teardown, took
+        0.4-0.65 s."""
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for process in multiprocessing.active_children():
+            process.kill()
+        for process in multiprocessing.active_children():
+            process.join(timeout=5)
+        self._lifeline.close()
+        self._lifeline_reader.close()
+
+
+def _start_worker(lifeline, initializer: Callable[..., None], initargs: tuple) -> None:
+    prepare_worker(lifeline=lifeline)
+    initializer(*initargs)
+
+
+@contextlib.contextmanager
+def _environment(values: dict[str, str]) -> Iterator[None]:
+    """os.environ with `values` set, for a child started inside; restored afterwards."""
+    saved = {name: os.environ.get(name) for name in values}
+    os.environ.update(values)
     try:
-        # The executor starts a worker for each item submitted while none is idle, up to its
-        # max_workers: these items start `started` of them now.
-        for _ in range(workers if started is None else min(started, workers)):
-            pool.submit(os.getpid)
+        yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-    return pool
-
-
-def stop_pool(pool: futures.ProcessPoolExecutor) -> None:
-    """Stop a pool at once, its running items abandoned; idempotent. SIGKILLs this process's
-    multiprocessing children (the workers block SIGINT, prepare_worker; they hold no files
-    between items): an idle worker's own exit, its interpreter's teardown, took 0.4-0.65 s."""
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in multiprocessing.active_children():
-        process.kill()
-    for process in multiprocessing.active_children():
-        process.join(timeout=5)
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value

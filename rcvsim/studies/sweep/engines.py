@@ -6,10 +6,10 @@ On an interruption (KeyboardInterrupt in the parent: Ctrl-C, or SIGTERM as the s
 maps it) the running rows are abandoned: local workers are killed, Ray tasks cancelled. Their
 rows were never written, so a restart runs them again.
 
-The local engine's workers start before the rows are known when the caller gives a LocalPool
-(the sweep command starts one first thing): each imports what a row runs (init_worker) while the
-parent still reads the spec, and the parent kills them, idle, once every row is in (a worker's
-own exit, its interpreter's teardown, took 0.4-0.65 s).
+The local engine's fork server starts before the rows are known when the caller gives a
+LocalPool (the sweep command starts one first thing): it imports what a row runs while the
+parent still reads the spec, the workers are its forks, and the parent kills them, idle, once
+every row is in (a worker's own exit, its interpreter's teardown, took 0.4-0.65 s).
 """
 
 from __future__ import annotations
@@ -19,18 +19,22 @@ import os
 import signal
 import threading
 from collections.abc import Callable, Hashable, Iterable, Sequence
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
-from rcvsim.studies.sweep.spec import Combination
-from rcvsim.studies.sweep.worker import BLAS_ENV, init_worker, run_row
+from rcvsim.studies.sweep.worker import import_row_modules, run_row
 from rcvsim.util.locations import child_pythonpath
-from rcvsim.util.workers import start_pool, stop_pool
+from rcvsim.util.workers import BLAS_ENV, WorkerPool
+
+if TYPE_CHECKING:   # the sweep command imports this module before its workers start: nothing heavy
+    from rcvsim.studies.sweep.spec import Combination
 
 ENGINES = ("local", "ray")
 # How long the parent waits for a result before it looks at signals and progress again: the
 # main thread must not block in a lock, where a signal handed over by rcvsim.util.signals' watcher
 # thread would wait for the next result.
 POLL_S = 0.2
+# What the local pool's fork server imports before it forks a worker.
+PRELOAD = "rcvsim.studies.sweep.preload"
 
 
 class EngineError(Exception):
@@ -53,7 +57,7 @@ def run_rows(engine: str, combinations: Sequence[Combination], *, workers: int, 
         return
     if engine == "local":
         pool = pool or LocalPool(workers=min(workers, len(combinations)))
-        _drive(_Pool(pool.executor, task, run_root), combinations, workers=workers, on_result=on_result)
+        _drive(_Pool(pool, task, run_root), combinations, workers=workers, on_result=on_result)
         pool.close()
     elif engine == "ray":
         _run_ray(combinations, workers=workers, on_result=on_result, address=address, run_root=run_root,
@@ -98,11 +102,11 @@ def _drive(backend: _Backend, combinations: Sequence[Combination], *, workers: i
 
 
 class _Pool:
-    def __init__(self, pool: futures.ProcessPoolExecutor, task: Task, run_root: str | None) -> None:
+    def __init__(self, pool: LocalPool, task: Task, run_root: str | None) -> None:
         self._pool, self._task, self._run_root = pool, task, run_root
 
     def submit(self, item: Combination) -> futures.Future:
-        return self._pool.submit(self._task, item, self._run_root)
+        return self._pool.executor.submit(self._task, item, self._run_root)
 
     def wait(self, handles: list) -> set:
         return futures.wait(handles, timeout=POLL_S, return_when=futures.FIRST_COMPLETED)[0]
@@ -115,23 +119,22 @@ class _Pool:
                               f"(killed, or out of memory)") from None
 
     def abandon(self, handles: list) -> None:
-        stop_pool(self._pool)
+        self._pool.close()
 
 
 class LocalPool:
-    """The local engine's process pool with its `workers` processes started at once
-    (rcvsim.util.workers.start_pool; a context manager: close() on leaving). Each worker starts
-    importing what a row runs (init_worker) as it is made, so the caller's own set-up (reading
-    the spec) and the workers' overlap."""
+    """The local engine's process pool (rcvsim.util.workers.WorkerPool; a context manager:
+    close() on leaving): its fork server starts at once and imports what a row runs
+    (rcvsim.studies.sweep.preload) while the caller reads the spec; the workers are forked from
+    it as rows are submitted."""
 
-    def __init__(self, *, workers: int, started: int | None = None) -> None:
-        """started: how many workers start now (default all; rcvsim.util.workers.start_pool)."""
-        self.executor = start_pool(workers=workers, initializer=init_worker, initargs=(os.getpid(),),
-                                   started=started)
+    def __init__(self, *, workers: int) -> None:
+        self._pool = WorkerPool(workers=workers, initializer=import_row_modules, preload=(PRELOAD,))
+        self.executor = self._pool.executor
 
     def close(self) -> None:
-        """Stop the workers (rcvsim.util.workers.stop_pool); idempotent."""
-        stop_pool(self.executor)
+        """Stop the workers (rcvsim.util.workers.WorkerPool.stop); idempotent."""
+        self._pool.stop()
 
     def __enter__(self) -> LocalPool:
         return self

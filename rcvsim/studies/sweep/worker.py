@@ -1,11 +1,9 @@
 """One sweep row in a worker process: the same path as `rcvsim run`, returning a plain dict.
 
-The module imports only the standard library and rcvsim.util.workers at the top, so
-`init_worker` (a pool's initializer) sets the BLAS thread counts before numpy or any BLAS is
-loaded: on a machine with N cores, N workers with N BLAS threads each would oversubscribe it
-N-fold. It then imports what
-a row runs (ROW_MODULES), so a worker pays the imports once, before its first row and while the
-sweep's own process still reads the spec (rcvsim.studies.sweep.engines.LocalPool).
+The module imports only the standard library at the top: the local pool's fork server imports
+what a row runs (ROW_MODULES, by rcvsim.studies.sweep.preload) once the BLAS thread counts are
+set (rcvsim.util.workers.WorkerPool), while the sweep's own process still reads the spec, and
+every worker is a fork of it that has them (rcvsim.studies.sweep.engines.LocalPool).
 """
 
 from __future__ import annotations
@@ -13,17 +11,13 @@ from __future__ import annotations
 import importlib
 import time
 
-from rcvsim.util.workers import BLAS_ENV, prepare_worker
-
-# What _simulate imports: about 0.6 s of a worker's start, most of a short row's cost on its first.
+# What _simulate imports: about 0.3 s of an interpreter's start, most of a short row's cost on its first.
 ROW_MODULES = ("rcvsim.inputs.scenario", "rcvsim.pipeline.run", "rcvsim.pipeline.session", "rcvsim.util.files")
-__all__ = ["BLAS_ENV", "ROW_MODULES", "init_worker", "row_error", "run_row"]
+__all__ = ["ROW_MODULES", "import_row_modules", "row_error", "run_row"]
 
 
-def init_worker(parent_pid: int | None = None) -> None:
-    """Pool initializer: rcvsim.util.workers.prepare_worker (SIGINT blocked, SIGTERM ends the
-    worker at once, one BLAS thread, the worker ends with parent_pid), then ROW_MODULES."""
-    prepare_worker(parent_pid=parent_pid)
+def import_row_modules() -> None:
+    """Import ROW_MODULES; one that fails is left to each row to report (its one-line error)."""
     for name in ROW_MODULES:
         try:
             importlib.import_module(name)
