@@ -156,10 +156,10 @@ def test_bad_calibration_is_rejected(mj):
 @pytest.mark.parametrize("load_n", [0.5, 900.0, 1500.0, 2600.0])
 @pytest.mark.parametrize("wheel", [0, 3])
 def test_step_wheel_forces_are_the_steady_forces_of_its_slips(tyre, wheel, load_n):
-    """step_wheel writes the stiffness, friction and peak-slip formulas out (it runs for every
-    wheel every sub-step); at speed, with no low-speed damping, its force is the steady force of
-    the slips it reports, which steady_force computes through the helper methods: equal to
-    rounding (1e-12), at a floored load (0.5 N < 1e-3 Fz0) too."""
+    """step_wheel and steady_force call the same compiled formulas, but step_wheel reaches the
+    normalised slips from the deflections (u / (sigma kappa_pk)) and steady_force from the slips
+    it reports (kappa / kappa_pk): at speed, with no low-speed damping, the step's force is the
+    steady force of its slips, equal to rounding (1e-12), at a floored load (0.5 N < 1e-3 Fz0) too."""
     rng = np.random.default_rng(wheel)
     for _ in range(20):
         tyre.reset()

@@ -329,7 +329,8 @@ def test_a_plant_runs_the_kernel_on_its_own_arrays_as_the_python_substep(params,
 def test_the_kernels_are_cached_with_numpy_errors_and_no_fastmath():
     found = {id(value): value for module in (tyre_module, kernels, actuation) for value in vars(module).values()
              if isinstance(value, CPUDispatcher)}.values()
-    assert len(found) == 7
+    # The tyre's 7 (its step, rolling resistance, 5 formulas), wheel_kernels' 4, actuation's 1.
+    assert len(found) == 12
     for value in found:
         assert value.stats.cache_path is not None
         assert value.targetoptions.get("error_model") == "numpy" and not value.targetoptions.get("fastmath")

@@ -5,7 +5,8 @@ per-wheel step (advance_tyre, compiled with numba: it runs four times per physic
 its Python floats cost ~1.5 us a wheel, the compiled step ~0.1-0.2 us) works on a wheel's row of
 the model's arrays, and
 the plant's compiled sub-step (rcvsim.plants.mujoco.wheel_kernels) runs it for its four wheels.
-The calibration queries (steady_force, cornering_stiffness_npr, ...) stay plain Python. No
+The calibration queries (steady_force, cornering_stiffness_npr, ...) call the same compiled
+formulas (friction_coefficient, cornering_stiffness, peak_slips, force_per_slip). No
 MuJoCo here: the plant feeds in contact-patch velocities and normal loads and applies the
 returned forces.
 
@@ -128,33 +129,25 @@ class TyreModel:
 
     def cornering_stiffness_npr(self, wheel: int, normal_load_n: float) -> float:
         """C_alpha of wheel at the given load (N/rad)."""
-        fz = max(normal_load_n, 0.0)
-        return (self.cornering_stiffness0_npr[wheel]
-                * math.sin(2.0 * math.atan(fz / (self._c2 * self.nominal_load_n[wheel])))
-                / self._c_alpha_norm)
+        return cornering_stiffness(max(float(normal_load_n), 0.0), *self._stiffness_row(wheel))
 
     def longitudinal_stiffness_n(self, normal_load_n: float) -> float:
         """C_kappa (N per unit slip ratio) at the given load."""
-        return self._k_kappa * max(normal_load_n, 0.0)
+        return longitudinal_stiffness(max(float(normal_load_n), 0.0), self._k_kappa)
 
     def friction_coefficient(self, wheel: int, normal_load_n: float, road_friction: float) -> float:
         """Load-sensitive peak friction coefficient of wheel."""
-        fz0 = self.nominal_load_n[wheel]
-        dfz = (max(normal_load_n, 0.0) - fz0) / fz0
-        return road_friction * max(1.0 + self._p_mu * dfz, 0.1)
+        return friction_coefficient(max(float(normal_load_n), 0.0), self.nominal_load_n[wheel], self._p_mu,
+                                    float(road_friction))
 
     def _peak_slips(self, wheel: int, fz: float, mu: float) -> tuple[float, float]:
-        # Floor the load so the peak slips stay finite as a wheel unloads (the force -> 0 anyway).
-        fz_safe = max(fz, 1e-3 * self.nominal_load_n[wheel])
-        f_peak = mu * fz_safe * self._bc
-        return (f_peak / self.longitudinal_stiffness_n(fz_safe),
-                f_peak / self.cornering_stiffness_npr(wheel, fz_safe))
+        """(kappa_pk, alpha_pk) of wheel at load fz >= 0 and friction coefficient mu."""
+        return peak_slips(float(fz), float(mu), self._bc, self._k_kappa, *self._stiffness_row(wheel))
 
-    def _per_slip(self, s: float, f_max: float) -> float:
-        """|F| / s of the Magic Formula; finite at s -> 0 (limit f_max B C)."""
-        if s < 1e-12:
-            return f_max * self._bc
-        return f_max * math.sin(self.shape_c * math.atan(self.shape_b * s)) / s
+    def _stiffness_row(self, wheel: int) -> tuple[float, float, float, float]:
+        """The arguments after the load of the compiled cornering_stiffness for wheel. (float():
+        one compiled specialisation of each formula whatever numbers the caller passes.)"""
+        return self.nominal_load_n[wheel], self.cornering_stiffness0_npr[wheel], self._c2, self._c_alpha_norm
 
     def steady_force(
         self, wheel: int, *, slip_ratio: float, tan_slip_angle: float, normal_load_n: float,
@@ -166,7 +159,7 @@ class TyreModel:
         kappa_pk, alpha_pk = self._peak_slips(wheel, fz, mu)
         sx = slip_ratio / kappa_pk
         sy = tan_slip_angle / alpha_pk
-        per_slip = self._per_slip(math.hypot(sx, sy), mu * fz)
+        per_slip = force_per_slip(math.hypot(sx, sy), mu * fz, self.shape_b, self.shape_c, self._bc)
         return per_slip * sx, per_slip * sy
 
     def step_wheel(
@@ -203,7 +196,8 @@ def advance_tyre(coefficients, state, saturated, wheel, vx_mps, vy_mps, rolling_
     return (Fx, Fy) [N]. coefficients: TyreModel.coefficients (columns COEF_*).
 
     The operations of the plain-Python step it replaced, in its order; max(a, b) written as
-    the comparison Python's max makes. tests/reference_substep.py keeps that step.
+    the comparison Python's max makes. tests/reference_substep.py keeps that step. The
+    friction, stiffness and Magic-Formula steps below are the ones TyreModel's queries call.
     """
     c = coefficients[wheel]
     sigma_x, sigma_y = c[COEF_SIGMA_X], c[COEF_SIGMA_Y]
@@ -231,19 +225,12 @@ def advance_tyre(coefficients, state, saturated, wheel, vx_mps, vy_mps, rolling_
     u_y = state[wheel, STATE_DEFLECTION_Y] * math.exp(-z_y) - vy_mps * gain_y
 
     fz = 0.0 if 0.0 > normal_load_n else normal_load_n
-    # friction_coefficient, _peak_slips and cornering_stiffness_npr written out: the same
-    # operations in the same order. fz >= 0 and fz_safe > 0 already, so their max(., 0) are left out.
     fz0 = c[COEF_NOMINAL_LOAD]
-    mu_scale = 1.0 + c[COEF_P_MU] * ((fz - fz0) / fz0)
-    mu = road_friction * (0.1 if 0.1 > mu_scale else mu_scale)
+    mu = friction_coefficient(fz, fz0, c[COEF_P_MU], road_friction)
     f_max = mu * fz
-    fz_floor = 1e-3 * fz0
-    fz_safe = fz_floor if fz_floor > fz else fz
     bc = c[COEF_BC]
-    f_peak = mu * fz_safe * bc
-    kappa_pk = f_peak / (c[COEF_K_KAPPA] * fz_safe)
-    alpha_pk = f_peak / (c[COEF_C_ALPHA0] * math.sin(2.0 * math.atan(fz_safe / (c[COEF_C2] * fz0)))
-                         / c[COEF_C_ALPHA_NORM])
+    kappa_pk, alpha_pk = peak_slips(fz, mu, bc, c[COEF_K_KAPPA], fz0, c[COEF_C_ALPHA0], c[COEF_C2],
+                                    c[COEF_C_ALPHA_NORM])
     sx = u_x / (sigma_x * kappa_pk)
     sy = u_y / (sigma_y * alpha_pk)
     s = math.hypot(sx, sy)
@@ -258,11 +245,7 @@ def advance_tyre(coefficients, state, saturated, wheel, vx_mps, vy_mps, rolling_
         s = s_max
     state[wheel, STATE_DEFLECTION_X] = u_x
     state[wheel, STATE_DEFLECTION_Y] = u_y
-    # _per_slip written out.
-    if s < 1e-12:
-        per_slip = f_max * bc
-    else:
-        per_slip = f_max * math.sin(c[COEF_SHAPE_C] * math.atan(c[COEF_SHAPE_B] * s)) / s
+    per_slip = force_per_slip(s, f_max, c[COEF_SHAPE_B], c[COEF_SHAPE_C], bc)
     fx = per_slip * sx
     fy = per_slip * sy
     blend = 1.0 - speed / c[COEF_LOW_SPEED]
@@ -281,6 +264,47 @@ def advance_tyre(coefficients, state, saturated, wheel, vx_mps, vy_mps, rolling_
     state[wheel, STATE_SLIP_ANGLE] = math.atan(u_y / sigma_y)
     saturated[wheel] = f_max > 0.0 and (s >= 1.0 or magnitude >= 0.95 * f_max)
     return fx, fy
+
+
+# The Magic Formula's pieces, compiled: advance_tyre inlines them (mpc.compiled.step) and the
+# calibration queries of TyreModel call them, so each formula is written once. A load fz here
+# is >= 0 (the callers clamp it); Python's max(a, b) is written as the comparison it makes.
+@step
+def friction_coefficient(fz, fz0, p_mu, road_friction):
+    """mu_road max(1 + p (Fz - Fz0) / Fz0, 0.1): the load-sensitive peak friction coefficient."""
+    mu_scale = 1.0 + p_mu * ((fz - fz0) / fz0)
+    return road_friction * (0.1 if 0.1 > mu_scale else mu_scale)
+
+
+@step
+def cornering_stiffness(fz, fz0, c_alpha0, c2, c_alpha_norm):
+    """C_alpha(Fz) = C_alpha0 sin(2 atan(Fz / (c2 Fz0))) / sin(2 atan(1 / c2)) [N/rad]."""
+    return c_alpha0 * math.sin(2.0 * math.atan(fz / (c2 * fz0))) / c_alpha_norm
+
+
+@step
+def longitudinal_stiffness(fz, k_kappa):
+    """C_kappa(Fz) = k_kappa Fz [N per unit slip ratio]."""
+    return k_kappa * fz
+
+
+@step
+def peak_slips(fz, mu, bc, k_kappa, fz0, c_alpha0, c2, c_alpha_norm):
+    """(kappa_pk, alpha_pk) = mu Fz B C / (C_kappa, C_alpha), the load floored at 1e-3 Fz0 so they
+    stay finite as a wheel unloads (the force goes to 0 anyway)."""
+    fz_floor = 1e-3 * fz0
+    fz_safe = fz_floor if fz_floor > fz else fz
+    f_peak = mu * fz_safe * bc
+    return (f_peak / longitudinal_stiffness(fz_safe, k_kappa),
+            f_peak / cornering_stiffness(fz_safe, fz0, c_alpha0, c2, c_alpha_norm))
+
+
+@step
+def force_per_slip(s, f_max, shape_b, shape_c, bc):
+    """|F| / s of the Magic Formula, f_max sin(C atan(B s)) / s; finite at s -> 0 (f_max B C)."""
+    if s < 1e-12:
+        return f_max * bc
+    return f_max * math.sin(shape_c * math.atan(shape_b * s)) / s
 
 
 def rolling_resistance_torque_nm(
