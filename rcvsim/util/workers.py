@@ -48,7 +48,8 @@ class WorkerPool:
     state of the caller (BLAS pools, the signal watcher) is copied half-way into a worker as a
     fork of the caller would. It starts with SIGINT and SIGTERM unblocked: children inherit the
     mask, and under `python -m rcvsim` the main thread blocks both (rcvsim.util.signals).
-    multiprocessing keeps one server a process: a later pool reuses it and the first's imports.
+    multiprocessing keeps one server a process: a later pool reuses it and the first's imports,
+    and it lives, idle, until the process ends (as multiprocessing's resource tracker does).
 
     The workers are the server's children, not the caller's: each watches a lifeline pipe to
     the caller (prepare_worker) to end with it."""
