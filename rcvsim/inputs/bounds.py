@@ -31,6 +31,9 @@ SAME_REASON = "same reason"   # why_min of a range whose two ends have one reaso
 # points asked 16 GB, 1e20 m overflowed the path index).
 PREVIEW_POINTS_MAX = 1000
 PREVIEW_M_MAX = 1000.0
+# The reward's terms are about 1 a period (the progress term at most 1): a weight of 1e6 already
+# drowns the progress a million times; one of 1e308 made the reward -inf.
+REWARD_WEIGHT_MAX = 1e6
 # A sweep spec's axes (rcvsim.studies.sweep.spec): more values than AXIS_VALUES_MAX is a typo; a
 # generated axis's numbers stay within AXIS_NUMBER_ABS_MAX: no scenario field takes a value beyond
 # 1e12 (the bounds table's widest is 1e8), and beyond it the generators overflow (a step of
@@ -277,6 +280,7 @@ def _other_inputs() -> list[str]:
     """The rows of the inputs that are not scenario fields: OpenDRIVE files, sweep axes, the env."""
     from rcvsim.opendrive.parse import CURVATURE_ABS_MAX_1PM, NUMBER_ABS_MAX  # noqa: PLC0415 - they import scenario
     from rcvsim.opendrive.value_bounds import PROFILE_BOUNDS  # noqa: PLC0415
+    from rcvsim.paths.path_csv import HEADING_ABS_MAX_RAD, TIME_ABS_MAX_S  # noqa: PLC0415
 
     return ["", "Other inputs:", "", "| input | range | why |", "| --- | --- | --- |",
             f"| an OpenDRIVE file's numbers (positions, lengths, coefficients) | within ±{NUMBER_ABS_MAX:g} | "
@@ -285,6 +289,10 @@ def _other_inputs() -> list[str]:
             "the car turns no tighter than 4 m |",
             *(f"| an OpenDRIVE road's {b.what} (the cubic's extremes over each record) | {b.low:g} to {b.high:g} | "
               f"{b.why} |" for b in PROFILE_BOUNDS),
+            f"| a recorded path's time column (seconds) | within ±{TIME_ABS_MAX_S:g} s | the epoch seconds of "
+            "year 9999 are 2.5e11; beyond is no time |",
+            f"| a recorded path's heading column | within ±{HEADING_ABS_MAX_RAD:g} rad | 1600 turns unwrapped; beyond, "
+            "its sine and cosine keep no digit of the angle |",
             "| a sweep axis's generated numbers (range, linspace, uniform, integers) | "
             f"within ±{AXIS_NUMBER_ABS_MAX:g} | no scenario field takes more; beyond, the generators overflow |",
             f"| a sweep axis's values | at most {AXIS_VALUES_MAX} | a sweep of more is a typo |",
@@ -293,7 +301,8 @@ def _other_inputs() -> list[str]:
             f"| the Gymnasium env's `preview_points` | 1 to {PREVIEW_POINTS_MAX} | an observation of "
             f"{7 + 2 * PREVIEW_POINTS_MAX} values |",
             f"| the Gymnasium env's `preview_m` | > 0 to {PREVIEW_M_MAX:g} m | 70 s ahead at 50 kph |",
-            "| the Gymnasium env's `reward_weights` | each finite and >= 0 | a RewardWeights |"]
+            f"| the Gymnasium env's `reward_weights` | each 0 to {REWARD_WEIGHT_MAX:g} | a RewardWeights; the reward's "
+            "terms are about 1 a period |"]
 
 
 if __name__ == "__main__":

@@ -60,6 +60,12 @@ HEIGHT_ALIASES = tuple(n + suffix for n in ("z", "alt", "altitude", "height", "e
 TIME_ALIASES = ("t", "t_s", "time", "time_s", "timestamp", "gps_time", "utc", "datetime")
 # A plain decimal or exponent number: Python's float() would also take '2_6', 'inf', 'nan'.
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+# A time stamp's seconds: the epoch seconds of year 9999 are 2.5e11 (datetime's last year); a
+# value beyond is no time, and one of 1e308 or 1e400 (inf) put its row last in the path.
+TIME_ABS_MAX_S = 1e12
+# A recorded heading may be unwrapped over many laps; 1e4 rad is 1600 turns. Beyond, sin and cos
+# of it keep no digit of the angle (a heading of 1e300 was accepted as noise).
+HEADING_ABS_MAX_RAD = 1e4
 
 
 # A recorded row is ~20 bytes and costs ~200 bytes while parsed: 64 MiB is ~3e6 rows, ~0.7 GB.
@@ -116,12 +122,21 @@ class CsvColumns:
                 if not isinstance(value[key], str) or not value[key].strip():
                     raise CsvPathError(f"{where}.{key}: expected a column name, got {value[key]!r}")
                 names[key] = value[key].strip()
+        taken: dict[str, str] = {}      # header names match without case (_find_column)
+        for key, name in names.items():
+            if name.lower() in taken:
+                raise CsvPathError(f"{where}.{key}: column {shown(name)} is {where}.{taken[name.lower()]} already; "
+                                   f"each key names its own column")
+            taken[name.lower()] = key
         unit = value.get("heading_unit", "rad")
         convention = value.get("heading_convention", "enu")
         for key, got, accepted in (("heading_unit", unit, HEADING_UNITS),
                                    ("heading_convention", convention, HEADING_CONVENTIONS)):
             if got not in accepted:
                 raise CsvPathError(f"{where}.{key}: unknown {got!r}; accepted: {', '.join(accepted)}")
+        for key in ("heading_unit", "heading_convention"):
+            if key in value and "heading" not in value:
+                raise CsvPathError(f"{where}.{key}: only with heading: NAME (the column it describes)")
         a, b = KIND_AXES[kinds[0]]
         return cls(kind=kinds[0], first=names[a], second=names[b], heading=names.get("heading"),
                    heading_unit=unit, heading_convention=convention, z=names.get("z"), time=names.get("time"))
@@ -203,7 +218,11 @@ def _parse_time(text: str, *, path: pathlib.Path, line_no: int, name: str) -> fl
     """Seconds: a plain number, or an ISO 8601 date-time (seconds since the epoch, UTC if it
     names no zone)."""
     if _NUMBER.fullmatch(text):
-        return float(text)
+        seconds = float(text)
+        if not abs(seconds) <= TIME_ABS_MAX_S:
+            raise CsvPathError(f"{path}: row {line_no}: time {shown(text)} in column {name} is beyond "
+                               f"+-{TIME_ABS_MAX_S:g} s (seconds or an ISO 8601 date-time)")
+        return seconds
     try:
         stamp = datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
     except ValueError:
@@ -351,6 +370,10 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
     if xy.shape[0] < 2 or keep.size < 2:
         raise CsvPathError(f"{path}: fewer than 2 distinct points")
     heading_enu = None if recorded_heading is None else _heading_to_enu_rad(recorded_heading, spec)
+    if heading_enu is not None and heading_enu.size and not np.max(np.abs(heading_enu)) <= HEADING_ABS_MAX_RAD:
+        worst = int(np.argmax(np.abs(heading_enu)))
+        raise CsvPathError(f"{path}: row {int(table.rows[worst])}: heading {shown(float(recorded_heading[worst]))} "
+                           f"{spec.heading_unit} in column {spec.heading} is beyond +-{HEADING_ABS_MAX_RAD:g} rad")
     try:
         if conditioning == "spline":
             order, out_of_order, repeated = _time_order(table, xy)
