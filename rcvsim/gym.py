@@ -68,10 +68,11 @@ from gymnasium import spaces
 
 from mpc.types import Command, VehicleState
 from rcvsim.api import build_world, load_scenario
-from rcvsim.inputs.bounds import PREVIEW_M_MAX, PREVIEW_POINTS_MAX
+from rcvsim.inputs.bounds import PREVIEW_M_MAX, PREVIEW_POINTS_MAX, REWARD_WEIGHT_MAX
 from rcvsim.inputs.scenario import Scenario
 from rcvsim.loop.controllers import make_controller
 from rcvsim.loop.runner import ClosedLoop, RunResult
+from rcvsim.review.video import frame_size_px
 
 ENV_ID = "rcvsim/PathFollowing-v0"
 STEERINGS = ("2ws", "4ws")
@@ -83,7 +84,7 @@ _MEASURED_WINDOW_M = 5.0
 
 @dataclasses.dataclass(frozen=True)
 class RewardWeights:
-    """The reward's weights (module docstring): each a finite number >= 0."""
+    """The reward's weights (module docstring): each a number in [0, REWARD_WEIGHT_MAX]."""
 
     deviation: float = 1.0
     lateral: float = 0.1
@@ -93,9 +94,9 @@ class RewardWeights:
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-                    or value < 0.0:
-                raise ValueError(f"reward_weights.{field.name}: must be a finite number >= 0, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= REWARD_WEIGHT_MAX:
+                raise ValueError(f"reward_weights.{field.name}: must be a number in [0, {REWARD_WEIGHT_MAX:g}], "
+                                 f"got {value!r}")
 
 
 class _ActionPort:
@@ -127,7 +128,7 @@ class PathFollowingEnv(gymnasium.Env):
             raise ValueError(f"render_mode: unknown {render_mode!r}; accepted: None, "
                              f"{', '.join(self.metadata['render_modes'])}")
         self.render_mode = render_mode
-        self._render_size_px = render_size_px
+        self._render_size_px = frame_size_px(render_size_px, name="render_size_px")   # before anything is built
         self._renderer = None
         if steering not in STEERINGS:
             raise ValueError(f"steering: unknown {steering!r}; accepted: {', '.join(STEERINGS)}")

@@ -272,6 +272,12 @@ def test_rgb_array_render_draws_the_car(plant):
     ({"reward_weights": {"deviation": 1.0}},
      "reward_weights: expected a RewardWeights, got dict "
      "(RewardWeights(deviation=..., lateral=..., steer_rate=..., failure=...))"),
+    ({"render_size_px": (0, 0)}, "render_size_px[0]: must be an integer in [16, 4096], got 0"),
+    ({"render_size_px": (10**6, 480)}, "render_size_px[0]: must be an integer in [16, 4096], got 1000000"),
+    ({"render_size_px": (640, -1)}, "render_size_px[1]: must be an integer in [16, 4096], got -1"),
+    ({"render_size_px": (641, 480)}, "render_size_px[0]: must be even (H.264 yuv420p), got 641"),
+    ({"render_size_px": "big"}, "render_size_px: expected (width, height) in pixels, got 'big'"),
+    ({"render_size_px": (640,)}, "render_size_px: expected (width, height) in pixels, got (640,)"),
 ])
 def test_bad_env_options_are_one_line_errors_before_anything_is_built(kwargs, message):
     with pytest.raises(ValueError) as info:
@@ -279,7 +285,8 @@ def test_bad_env_options_are_one_line_errors_before_anything_is_built(kwargs, me
     assert str(info.value) == message
 
 
-@pytest.mark.parametrize("field,value", [("deviation", float("nan")), ("failure", -1.0), ("lateral", float("inf"))])
-def test_reward_weights_must_be_finite_and_not_negative(field, value):
-    with pytest.raises(ValueError, match=rf"^reward_weights\.{field}: must be a finite number >= 0, got "):
+@pytest.mark.parametrize("field,value", [("deviation", float("nan")), ("failure", -1.0), ("lateral", float("inf")),
+                                         ("deviation", 1e308), ("steer_rate", 1.0000001e6)])
+def test_reward_weights_must_lie_within_their_bound(field, value):
+    with pytest.raises(ValueError, match=rf"^reward_weights\.{field}: must be a number in \[0, 1e\+06\], got "):
         RewardWeights(**{field: value})

@@ -29,6 +29,7 @@ from mpc.params import VehicleParams
 from rcvsim.review.car_geometry import chassis_pose_on_surface
 from rcvsim.review.partial_file import PartialFile
 from rcvsim.util.errors import InputError
+from rcvsim.util.numbers import shown
 
 if TYPE_CHECKING:
     from rcvsim.loop.trace import Trace
@@ -56,6 +57,14 @@ def _check_positive_int(name: str, value, *, even: bool) -> int:
     if even and value % 2:
         raise VideoError(f"{name}: must be even (H.264 yuv420p), got {value!r}")
     return int(value)
+
+
+def frame_size_px(size, *, name: str) -> tuple[int, int]:
+    """(width, height) of a frame, each an even integer in [16, _MAX_SIDE_PX]; VideoError naming `name`."""
+    if isinstance(size, (str, bytes)) or not isinstance(size, (tuple, list)) or len(size) != 2:
+        raise VideoError(f"{name}: expected (width, height) in pixels, got {shown(size)}")
+    return (_check_positive_int(f"{name}[0]", size[0], even=True),
+            _check_positive_int(f"{name}[1]", size[1], even=True))
 
 
 def _gl_context(width: int, height: int):
