@@ -297,7 +297,7 @@ def load_scenario(name_or_path: str, *, overrides: Sequence[str] = ()) -> Scenar
     try:
         return _parse(data, source, overrides=tuple(overrides))
     except ScenarioError as exc:
-        raise ScenarioError(_blamed(exc, source_name=source.name, overrides=overrides)) from None
+        raise type(exc)(_blamed(exc, source_name=source.name, overrides=overrides)) from None
 
 
 def scenario_from_mapping(data: Mapping[str, Any], *, source_name: str, overrides: Sequence[str] = ()) -> Scenario:
@@ -313,7 +313,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source_name: str, override
     try:
         return _parse(data, source, overrides=tuple(overrides))
     except ScenarioError as exc:
-        raise ScenarioError(_blamed(exc, source_name=cut(source_name), overrides=overrides)) from None
+        raise type(exc)(_blamed(exc, source_name=cut(source_name), overrides=overrides)) from None
 
 
 def _blamed(exc: ScenarioError, *, source_name: str, overrides: Sequence[str]) -> str:

@@ -13,6 +13,10 @@ class ScenarioError(InputError):
     """A scenario file, override or value is invalid; str(error) is a one-line message."""
 
 
+class UnknownKeyError(ScenarioError):
+    """A mapping holds a key its section does not have (a typo, or a key of another section)."""
+
+
 class Fields:
     """Reads one mapping; call `done()` to reject keys nobody asked for."""
 
@@ -21,7 +25,7 @@ class Fields:
             raise ScenarioError(f"{where}: expected a mapping with keys {', '.join(accepted)}")
         unknown = [k for k in data if k not in accepted]
         if unknown:
-            raise ScenarioError(f"{_join(where, cut(str(unknown[0])))}: unknown key; accepted: {', '.join(accepted)}")
+            raise UnknownKeyError(f"{_join(where, cut(str(unknown[0])))}: unknown key; accepted: {', '.join(accepted)}")
         self._data = data
         self.where = where
 

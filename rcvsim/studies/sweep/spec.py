@@ -44,7 +44,7 @@ from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.inputs.bounds import AXIS_NUMBER_ABS_MAX, AXIS_VALUES_MAX, INTEGER_SPAN_MAX
 from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario
 from rcvsim.loop.plugin_load import PluginError, is_plugin_spec, load_factory
-from rcvsim.util.config import Fields, ScenarioError, check_number
+from rcvsim.util.config import Fields, ScenarioError, UnknownKeyError, check_number
 from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
 
 _TOP_KEYS = ("scenario", "plant", "controller", "set", "axes", "metrics", "group_by", "figures", "write_runs")
@@ -167,6 +167,7 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     if not isinstance(axes_raw, dict) or not axes_raw:
         raise ScenarioError(f"axes: expected a mapping of axis names to values, got {shown(axes_raw)}")
     axes = tuple((_axis_name(key), _axis_values(key, value)) for key, value in axes_raw.items())
+    _check_axis_keys(scenario_name, base=base, axes=axes)
     total = math.prod(len(v) for _, v in axes)
     if total > COMBINATIONS_MAX:
         raise ScenarioError(f"axes: {total} combinations; at most {COMBINATIONS_MAX}")
@@ -187,6 +188,23 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
                      axes=axes, metrics=metrics, group_by=group_by, figures=figures,
                      controller=controller, plant=plant, write_runs=top.boolean("write_runs", False),
                      input_files=input_files)
+
+
+def _check_axis_keys(scenario_name: str, *, base: tuple[str, ...],
+                     axes: tuple[tuple[str, tuple[Any, ...]], ...]) -> None:
+    """Each `--set` axis names a key the scenario has (one load with the axis's first value): a
+    key it lacks fails every row. Any other error may be that value's or its combination's with
+    the other axes: that row's own error, recorded in the table (a sweep over a range that leaves
+    the field's bounds records those rows as errors, tests/test_sweep.py)."""
+    for name, values in axes:
+        if name in SPECIAL_AXES:
+            continue
+        try:
+            load_scenario(scenario_name, overrides=base + (override_text(name, values[0]),))
+        except UnknownKeyError as exc:
+            raise ScenarioError(f"axes.{name}: {exc}") from None
+        except ScenarioError:
+            pass
 
 
 def _input_files(scenario_name: str, *, base: tuple[str, ...], scenario, controller: str,
