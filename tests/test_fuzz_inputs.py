@@ -284,15 +284,49 @@ def _recorded_road_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[
     return cases
 
 
+def _campaign_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]:
+    """What tools/fuzz_campaign.py found on the CLI after issue 24's first pass, each accepted: a
+    recording's time column of 1e308 or 1e400 (inf), a heading column of 1e300, one column mapped
+    twice, a heading unit without a heading column; a sweep axis of an unknown key (every row ran
+    as an error row, exit 0)."""
+    rows = [(0.1 * i, 0.5 * i, 0.0) for i in range(120)]
+    cases = []
+    for column, value in (("t", "1e308"), ("t", "1e400"), ("t", "-1.0000001e12"), ("h", "1e300"), ("h", "-1e5"),
+                          ("h", "1e400")):
+        at = int(rng.integers(len(rows)))
+        lines = [f"{t:.2f},{x:.2f},{y:.2f},0.0" for t, x, y in rows]
+        cells = lines[at].split(",")
+        cells[0 if column == "t" else 3] = value
+        lines[at] = ",".join(cells)
+        name = f"campaign_{column}_{value}.csv"
+        (tmp_path / name).write_text("t,x,y,h\n" + "\n".join(lines) + "\n")
+        mapping = "{x: x, y: y, time: t}" if column == "t" else "{x: x, y: y, heading: h}"
+        cases.append(["run", str(_csv_scenario(tmp_path, name, columns=mapping))])
+    track = "".join(f"{t:.2f},{x:.2f},{y:.2f},0\n" for t, x, y in rows)
+    (tmp_path / "campaign_track.csv").write_text("t,x,y,h\n" + track)
+    for mapping in ("{x: x, y: x}", "{x: X, y: x}", "{x: x, y: y, heading: x}", "{x: x, y: y, time: y}",
+                    "{x: x, y: y, heading_unit: deg}", "{x: x, y: y, heading_convention: compass}"):
+        cases.append(["run", str(_csv_scenario(tmp_path, "campaign_track.csv", columns=mapping))])
+    # Sweep axes that name no scenario key (a value beyond its field's range is that row's error).
+    for axes in ("{bogus.key: [1]}", "{mpc.bogus: [1, 2]}", "{seed: [1], road.bogus: [true]}",
+                 "{noise.gnss.bogus: [1]}", "{controller_deadline.bogus_s: [1]}"):
+        spec = tmp_path / f"campaign_sweep_{len(cases)}.yaml"
+        spec.write_text(f"scenario: uturn\nplant: bicycle\naxes: {axes}\nmetrics: [max_deviation_m]\n")
+        cases.append(["sweep", str(spec), "--quiet"])
+    return cases
+
+
 def malformed_inputs(tmp_path: Path, *, seed: int) -> list[list[str]]:
     rng = np.random.default_rng(seed)
     cases = (_field_cases(rng) + _structure_cases(tmp_path, rng) + _raw_file_cases(tmp_path, rng)
              + _set_text_cases(rng) + _csv_cases(tmp_path, rng) + _flag_cases(tmp_path, rng)
-             + _bound_cases(rng) + _recorded_road_cases(tmp_path, rng))
+             + _bound_cases(rng) + _recorded_road_cases(tmp_path, rng) + _campaign_cases(tmp_path, rng))
     return cases
 
 
 def _with_run_flags(argv: list[str], out: Path) -> list[str]:
+    if argv[:1] == ["sweep"]:
+        return [*argv, "--out", str(out)]
     if argv[:1] != ["run"] or len(argv) < 2:
         return argv
     return argv[:2] + ["--plant", "bicycle", "--quiet", "--set", "duration_s=0.3", "--out", str(out)] + argv[2:] \
