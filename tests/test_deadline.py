@@ -277,7 +277,11 @@ def test_normalized_step_checks_every_field():
     for field, value, said in [
         ("step_time_s", -1.0, "step_time_s = -1.0 (float), expected a finite number of seconds >= 0"),
         ("step_time_s", True, "step_time_s = True (bool)"),
-        ("qp_iterations", 1.5, "qp_iterations = 1.5 (float), expected an integer >= 0"),
+        ("qp_iterations", 1.5, "qp_iterations = 1.5 (float), expected an integer in [0, 1000000000]"),
+        # Beyond int64 it was a struct.error traceback in the plug-in's process (issue 24 campaign).
+        ("qp_iterations", 10**400, "qp_iterations = 1000000000000000000000000000000"),
+        ("reference_index", 10**12, "reference_index = 1000000000000 (int), expected an integer in [0, 1000000000]"),
+        ("reference_index", -5, "reference_index = -5 (int), expected an integer in [0, 1000000000]"),
         ("fallback", "no", "fallback = 'no' (str), expected true or false"),
         ("solver_status", 3, "solver_status = 3 (int), expected a string"),
         ("state_names", "x_m", "state_names = 'x_m' (str), expected a tuple of state names (strings)"),

@@ -86,9 +86,11 @@ def _module_from_file(spec: str, file: FilePath):
     return module
 
 
-# What a plug-in's own code may raise that is its failure, not the process's: sys.exit() and a
-# KeyboardInterrupt it raises itself (the CLI's signals never raise inside a run, rcvsim.util.signals).
-PLUGIN_RAISES = (Exception, SystemExit, KeyboardInterrupt)
+# What a plug-in's own code may raise that is its failure, not the process's: sys.exit(), and a
+# KeyboardInterrupt or GeneratorExit it raises itself (the CLI's signals never raise inside a run,
+# rcvsim.util.signals; their start-up interrupt is none of these, so it still ends the command; a
+# GeneratorExit from step was a traceback in the plug-in's process).
+PLUGIN_RAISES = (Exception, SystemExit, KeyboardInterrupt, GeneratorExit)
 
 
 def construct(controller: Any, *, scenario: Scenario, params: VehicleParams, path: ReferencePath,
@@ -140,6 +142,9 @@ class PluginFailure(Exception):
 # Rows a plug-in's predicted_states / reference_states / reference_inputs may hold (the trace
 # keeps their x, y per step): far beyond any horizon, short of a memory problem.
 ARRAY_ROWS_MAX = 10_000
+# qp_iterations and reference_index travel as int64 from the plug-in's process (10**400 was a
+# struct.error traceback there); no QP iterates, and no path has points, beyond 10**9.
+COUNT_MAX = 10**9
 _INPUT_COLUMNS_MAX = 3     # ax, steer_front, steer_rear
 _TEXT_CHARS_MAX = 200
 
@@ -176,8 +181,9 @@ def normalized_fields(out: Any) -> tuple[dict[str, Any] | None, str]:
         fields[field] = float(value)
     for field in ("qp_iterations", "reference_index"):
         value = getattr(out, field)
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 0:
-            return None, _bad(field, value, "an integer >= 0")
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
+                or not 0 <= value <= COUNT_MAX:
+            return None, _bad(field, value, f"an integer in [0, {COUNT_MAX}]")
         fields[field] = int(value)
     for field in ("fallback", "stopping"):
         value = getattr(out, field)
