@@ -496,3 +496,20 @@ def test_a_second_sweep_into_a_held_out_is_one_line_and_exit_2(reference, tmp_pa
                                            f"wait for it to end or use another --out\n")
         assert run_out.is_dir() and list(run_out.iterdir()) == []
     assert main(["sweep", str(spec_path), "--out", str(out), "--quiet"]) == 0     # free again
+
+
+def test_a_pool_broken_before_a_row_starts_is_one_line():
+    """A worker that dies as it starts (issue 24 campaign: a user who could not run the pool's
+    Python) broke the pool before submit returned: a BrokenProcessPool traceback, now one line."""
+    import types
+    from concurrent.futures.process import BrokenProcessPool
+
+    from rcvsim.studies.sweep.engines import EngineError, _Pool
+
+    class Broken:
+        def submit(self, *args):
+            raise BrokenProcessPool("A child process terminated abruptly")
+
+    with pytest.raises(EngineError, match=r"^a worker process died before row 3 started \(killed, out of memory, "
+                                          r"or it could not start Python\)$"):
+        _Pool(Broken(), None, None).submit(types.SimpleNamespace(index=3))

@@ -102,7 +102,13 @@ class _Pool:
         self._pool, self._task, self._run_root = pool, task, run_root
 
     def submit(self, item: Combination) -> futures.Future:
-        return self._pool.submit(self._task, item, self._run_root)
+        try:
+            return self._pool.submit(self._task, item, self._run_root)
+        except futures.process.BrokenProcessPool:
+            # A worker that died starting (it could not run Python, was killed) breaks the pool
+            # before any row is handed to it: the same one line as a worker that dies in a row.
+            raise EngineError(f"a worker process died before row {item.index} started (killed, out of "
+                              f"memory, or it could not start Python)") from None
 
     def wait(self, handles: list) -> set:
         return futures.wait(handles, timeout=POLL_S, return_when=futures.FIRST_COMPLETED)[0]
