@@ -372,3 +372,25 @@ def test_road_command_says_once_what_the_file_has_that_is_not_read(tmp_path, cap
     assert main(argv) == 0
     assert capsys.readouterr().err == ("warning: opendrive_geometry.xodr: not read: objects (1), signals (1), "
                                        "lane/roadMark (2), controller (1)\n")
+
+
+def test_a_file_is_parsed_in_one_feed(tmp_path, monkeypatch):
+    """Expat rescans a token that spans its input blocks: ET.parse's 64 KiB blocks made a 60 MB
+    comment cost 47 s (issue 24 campaign); the whole file in one feed is linear."""
+    import xml.etree.ElementTree as ET
+
+    from rcvsim.opendrive.parse import read_opendrive
+
+    feeds = []
+
+    class Counting(ET.XMLParser):
+        def feed(self, data):
+            feeds.append(len(data))
+            return super().feed(data)
+
+    text = HILL.read_text()
+    path = tmp_path / "commented.xodr"
+    path.write_text(text.replace("<lanes>", "<lanes><!--" + "x" * (1 << 20) + "-->", 1))
+    monkeypatch.setattr(ET, "XMLParser", Counting)
+    assert list(read_opendrive(path).roads) == ["1"]
+    assert feeds == [path.stat().st_size]

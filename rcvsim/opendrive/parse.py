@@ -250,7 +250,9 @@ def read_opendrive(path: pathlib.Path) -> OpenDriveFile:
         size = path.stat().st_size
         if size > XODR_BYTES_MAX:
             raise OpenDriveError(f"{name}: {size:,} bytes, above the limit of {XODR_BYTES_MAX:,}")
-        root = ET.parse(path).getroot()
+        # One feed of the whole file: expat (2.5) rescans a token that spans its input blocks, so
+        # ET.parse's 64 KiB blocks cost O(n^2) in a long comment or text (60 MB: 47 s, here 0.4 s).
+        root = ET.fromstring(path.read_bytes())
     except FileNotFoundError:
         raise OpenDriveError(f"{name}: file not found") from None
     except OSError as exc:
