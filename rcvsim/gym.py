@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -73,6 +74,7 @@ from rcvsim.inputs.scenario import Scenario
 from rcvsim.loop.controllers import make_controller
 from rcvsim.loop.runner import ClosedLoop, RunResult
 from rcvsim.review.video import frame_size_px
+from rcvsim.util.numbers import shown
 
 ENV_ID = "rcvsim/PathFollowing-v0"
 STEERINGS = ("2ws", "4ws")
@@ -141,6 +143,8 @@ class PathFollowingEnv(gymnasium.Env):
         if not isinstance(reward_weights, RewardWeights):
             raise ValueError(f"reward_weights: expected a RewardWeights, got {type(reward_weights).__name__} "
                              f"(RewardWeights(deviation=..., lateral=..., steer_rate=..., failure=...))")
+        if not isinstance(scenario, (str, os.PathLike, Scenario)):
+            raise ValueError(f"scenario: expected a name, a YAML path or a Scenario, got {type(scenario).__name__}")
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides=overrides)
         self._port = _ActionPort()
         self.world = build_world(self.scenario, controller=self._port, plant=plant)
@@ -170,6 +174,9 @@ class PathFollowingEnv(gymnasium.Env):
     # ---- Gymnasium interface -----------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            # Gymnasium's own check raises its gymnasium.error.Error; this is the env's one line.
+            raise ValueError(f"seed: must be None or an integer >= 0, got {shown(seed)}")
         super().reset(seed=seed)
         noise_seed = seed if seed is not None else int(self.np_random.integers(2 ** 31))
         self._loop = ClosedLoop(scenario=self.scenario, plant=self.world.plant, road=self.world.road,

@@ -278,6 +278,7 @@ def test_rgb_array_render_draws_the_car(plant):
     ({"render_size_px": (641, 480)}, "render_size_px[0]: must be even (H.264 yuv420p), got 641"),
     ({"render_size_px": "big"}, "render_size_px: expected (width, height) in pixels, got 'big'"),
     ({"render_size_px": (640,)}, "render_size_px: expected (width, height) in pixels, got (640,)"),
+    ({"scenario": b"uturn"}, "scenario: expected a name, a YAML path or a Scenario, got bytes"),
 ])
 def test_bad_env_options_are_one_line_errors_before_anything_is_built(kwargs, message):
     with pytest.raises(ValueError) as info:
@@ -290,3 +291,12 @@ def test_bad_env_options_are_one_line_errors_before_anything_is_built(kwargs, me
 def test_reward_weights_must_lie_within_their_bound(field, value):
     with pytest.raises(ValueError, match=rf"^reward_weights\.{field}: must be a number in \[0, 1e\+06\], got "):
         RewardWeights(**{field: value})
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "x", [1], True, float("nan")])
+def test_a_bad_reset_seed_is_the_envs_one_line(seed):
+    """Gymnasium's own check raised its gymnasium.error.Error (issue 24 campaign)."""
+    env = PathFollowingEnv(plant="bicycle", scenario="uturn", overrides=["duration_s=0.3"])
+    with pytest.raises(ValueError, match=r"^seed: must be None or an integer >= 0, got "):
+        env.reset(seed=seed)
+    env.close()
