@@ -24,7 +24,10 @@ into named steps (`step`), which numba inlines into the kernels that call them.
 
 from __future__ import annotations
 
+import os
+import stat
 import sys
+import tempfile
 
 import numba
 
@@ -34,7 +37,8 @@ _uncached = numba.njit(cache=False, **_OPTIONS)
 _cached_step = numba.njit(cache=True, inline="always", **_OPTIONS)
 _uncached_step = numba.njit(cache=False, inline="always", **_OPTIONS)
 # numba's words when neither the package's __pycache__ nor the user's cache folder is writable
-# (an install owned by another user, a read-only home).
+# (an install owned by another user, a read-only home): then a folder of the user's own in the
+# temporary directory, else no cache at all (said once).
 _NO_LOCATOR = "no locator available"
 _said_uncached: list[bool] = []
 
@@ -67,11 +71,33 @@ def _compiled(function, *, cached, uncached):
     except RuntimeError as exc:
         if _NO_LOCATOR not in str(exc):
             raise
+    if not numba.config.CACHE_DIR and _use_temporary_cache():
+        try:
+            return cached(function)
+        except RuntimeError as exc:
+            if _NO_LOCATOR not in str(exc):
+                raise
     if not _said_uncached:
         _said_uncached.append(True)
         sys.stderr.write("note: no writable cache folder for the compiled MPC kernels (set NUMBA_CACHE_DIR to "
                          "one); they are compiled anew in each process\n")
     return uncached(function)
+
+
+def _use_temporary_cache() -> bool:
+    """Point numba's cache at a folder of this user's own in the temporary directory (a
+    read-only install whose user has no writable home): True when it is there. A folder that is
+    not this user's, or open to others, is not used: numba loads pickled code from its cache."""
+    folder = os.path.join(tempfile.gettempdir(), f"mpc-numba-cache-{os.getuid()}")
+    try:
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+        info = os.lstat(folder)
+    except OSError:
+        return False
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o077:
+        return False
+    numba.config.CACHE_DIR = folder
+    return True
 
 
 __all__ = ["kernel", "step"]

@@ -5,6 +5,7 @@ against finite differences in test_models, test_lag_model and test_kinematic_lag
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -259,6 +260,7 @@ def test_without_a_writable_cache_folder_the_kernels_compile_uncached_and_say_so
 
     monkeypatch.setattr(compiled, "_cached", refuse)
     monkeypatch.setattr(compiled, "_said_uncached", [])
+    monkeypatch.setattr(numba.config, "CACHE_DIR", "")     # the fallback sets it: undone after the test
 
     def twice(x):
         return 2.0 * x
@@ -269,3 +271,34 @@ def test_without_a_writable_cache_folder_the_kernels_compile_uncached_and_say_so
     assert compiled.kernel(twice)(1.5) == 3.0 and compiled.kernel(thrice)(1.5) == 4.5
     assert capsys.readouterr().err == ("note: no writable cache folder for the compiled MPC kernels (set "
                                        "NUMBA_CACHE_DIR to one); they are compiled anew in each process\n")
+
+
+def test_without_a_cache_folder_the_kernels_cache_in_a_temporary_folder_of_the_users_own(monkeypatch, capsys,
+                                                                                         tmp_path):
+    """Where only the temporary directory is writable (issue 24 campaign: a user without a
+    writable home got the note above on every command, a second line beside each error)."""
+    import os
+
+    import mpc.compiled as compiled
+
+    def locate(function):
+        if not numba.config.CACHE_DIR:
+            raise RuntimeError(f"cannot cache function {function.__name__!r}: no locator available for file 'x.py'")
+        return numba.njit(cache=False)(function)
+
+    monkeypatch.setattr(compiled, "_cached", locate)
+    monkeypatch.setattr(compiled, "_said_uncached", [])
+    monkeypatch.setattr(numba.config, "CACHE_DIR", "")
+    monkeypatch.setattr(compiled.tempfile, "gettempdir", lambda: str(tmp_path))
+
+    def twice(x):
+        return 2.0 * x
+
+    assert compiled.kernel(twice)(1.5) == 3.0 and capsys.readouterr().err == ""
+    folder = tmp_path / f"mpc-numba-cache-{os.getuid()}"
+    assert numba.config.CACHE_DIR == str(folder) and folder.stat().st_mode & 0o777 == 0o700
+    # A folder others may write into is not used: numba loads pickled code from its cache.
+    numba.config.CACHE_DIR = ""
+    folder.chmod(0o777)
+    assert compiled.kernel(twice)(1.5) == 3.0 and numba.config.CACHE_DIR == ""
+    assert capsys.readouterr().err.startswith("note: no writable cache folder")
