@@ -79,6 +79,16 @@ class Interrupts(Base):
         raise KeyboardInterrupt
 
 
+class RaisesBase(Base):
+    def late(self, time_s):
+        raise BaseException("bare")
+
+
+class RaisesGeneratorExit(Base):
+    def late(self, time_s):
+        raise GeneratorExit
+
+
 class Dies(Base):
     def late(self, time_s):
         import os
@@ -123,6 +133,11 @@ class BadReference(Base):
 class BadInputs(Base):
     def late(self, time_s):
         return _late_step(reference_inputs="abc")
+
+
+class QpIterationsHuge(Base):
+    def late(self, time_s):
+        return _late_step(qp_iterations=10**400)
 
 
 class Full(Base):
@@ -206,6 +221,10 @@ def test_a_plugin_stuck_in_its_first_step_fails_the_run_not_the_start_up(plugin)
 
 @pytest.mark.parametrize(("name", "reason"), [
     ("Exits", "plug-in step raised SystemExit: 3; braked"),
+    # Each was a traceback of the plug-in's process (issue 24 campaign).
+    ("RaisesBase", "plug-in step raised BaseException: bare; braked"),
+    pytest.param("RaisesGeneratorExit", "plug-in step raised GeneratorExit; braked", marks=pytest.mark.slow),
+    ("QpIterationsHuge", "plug-in step returned qp_iterations = 1000000000000"),
     pytest.param("Interrupts", "plug-in step raised KeyboardInterrupt; braked", marks=pytest.mark.slow),
     pytest.param("Dies", "plug-in step: the plug-in's process ended (exit code 7); braked", marks=pytest.mark.slow),
     ("BadStepTime", "plug-in step returned step_time_s = 'x' (str), expected a finite number of seconds >= 0; "),

@@ -42,7 +42,6 @@ import numpy as np
 from mpc.controller import ControllerStep
 from mpc.types import Command
 from rcvsim.loop.plugin_load import (
-    PLUGIN_RAISES,
     PluginError,
     PluginFailure,
     construct,
@@ -251,7 +250,7 @@ def serve(conn, parent_pid: int) -> None:
     except PluginError as exc:
         send(b"E", str(exc).encode())
         return
-    except PLUGIN_RAISES as exc:  # noqa: BLE001 - e.g. the scenario cannot be unpickled here
+    except BaseException as exc:  # noqa: BLE001 - e.g. the scenario cannot be unpickled here
         send(b"E", f"controller {spec}: loading it raised {one_line(exc)}".encode())
         return
     send(b"R", name.encode())
@@ -267,7 +266,9 @@ def serve(conn, parent_pid: int) -> None:
                 continue
             t, *state = _STATE.unpack(message[1:])
             out = controller.step(VehicleState(*state), time_s=t)
-        except PLUGIN_RAISES as exc:  # noqa: BLE001 - the plug-in's failure, reported, not the process's
+        # This process runs nothing but the plug-in: whatever it raises (a bare BaseException
+        # too) is its failure, reported, not a traceback of this process.
+        except BaseException as exc:  # noqa: BLE001 - the plug-in's failure, reported, not the process's
             send(b"x", pickle.dumps((one_line(exc), one_line(exc, located=True), user_traceback(exc))))
             continue
         step, problem = normalized_step(out)
