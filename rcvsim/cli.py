@@ -534,10 +534,11 @@ def _run_with_signals(args, signals: RunSignals) -> int:
     for warning in run.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if result.controller_error:
-        # The plug-in's own traceback: the one-line reason in the summary says what, this says where.
-        print(f"controller {controller}: its step raised {result.controller_error.rstrip()}\n"
-              f"(the car was braked to a stop; this traceback is also in {run_dir}/controller_error.txt)",
-              file=sys.stderr)
+        # The plug-in's own traceback is in the file: its last line (the exception) says what, the
+        # file says where; a traceback on stderr read as the CLI's own crash (issue 24 campaign).
+        said = "".join(c if c.isprintable() else "?" for c in result.controller_error.strip().splitlines()[-1])
+        print(f"warning: controller {cut(controller)}: its step raised {one_line(said, limit=160)}; the car was "
+              f"braked to a stop; its traceback is in {run_dir}/controller_error.txt", file=sys.stderr)
     _print_summary(result.metrics, scenario=scenario, controller=controller, plant=plant)
     print(f"  wrote {run_dir}/ ({', '.join(run.written)})")
     if signals.received is not None and result.status != "interrupted":

@@ -235,8 +235,9 @@ def test_a_step_that_raises_leaves_its_traceback_on_stderr_in_the_run_dir_and_on
     assert saved.startswith("at t = 0.51 s: Traceback (most recent call last):\n")
     assert f'File "{plugin}", line 8, in step' in saved and f'File "{plugin}", line 11, in gain' in saved
     assert saved.endswith("ZeroDivisionError: division by zero\n")
-    assert err.startswith(f"controller Fragile: its step raised {saved.rstrip()}\n(the car was braked to a stop; "
-                          f"this traceback is also in {out}/controller_error.txt)\n")
+    assert err.startswith(f"warning: controller Fragile: its step raised ZeroDivisionError: division by zero; the car "
+                          f"was braked to a stop; its traceback is in {out}/controller_error.txt\n")
+    assert "Traceback" not in err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status_reason"].startswith("plug-in step raised ZeroDivisionError: division by zero;")
     # The API: the same traceback on the result.
