@@ -122,6 +122,16 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
                         "OSQP solves the s-turn at q or r of 1e8 or 1e-6; far beyond, the QP's "
                         "condition number nears double precision and every solve fails",
                         why_min=SAME_REASON),
+        # The production toolbox (docs/production_toolbox.md), each off unless set; 1e308 was accepted.
+        "stop_hold_speed_mps": Bound(("mpc.stop_hold_speed_mps",), 0.0, 60.0,
+                                     "the speed_mps bound: a higher hold speed holds the steering always",
+                                     min_exclusive=True),
+        "safety_cutoff_m": Bound(("mpc.safety_cutoff_m",), 0.0, 1000.0,
+                                 "a car 1 km from its reference is lost; beyond, the cut-off never acts",
+                                 min_exclusive=True),
+        "steer_offset_time_constant_s": Bound(("mpc.steer_offset_time_constant_s",), 0.0, 3600.0,
+                                              "an hour; a longer filter estimates nothing within a run",
+                                              min_exclusive=True),
         "sigma_vx_mps": Bound(("noise.sigma.vx_mps", "noise.sigma.vy_mps"), 0.0, 5.0, sigma_why),
         "sigma_yaw_rad": Bound(("noise.sigma.yaw_rad",), 0.0, 0.5, sigma_why),
         "sigma_xy_m": Bound(("noise.sigma.x_m", "noise.sigma.y_m"), 0.0, 10.0,
@@ -129,8 +139,8 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
         "sigma_yaw_rate_radps": Bound(("noise.sigma.yaw_rate_radps",), 0.0, 1.0, sigma_why),
         "rtk_m": Bound(("noise.rtk_m",), 0.0, 10.0, "a GNSS fix without corrections is off by 1-5 m"),
         # The estimator's channels (rcvsim.estimation.config).
-        "gnss_rate_hz": Bound(("noise.gnss.rate_hz",), 0.0, 100.0, "GNSS receivers deliver 1-100 Hz",
-                              min_exclusive=True),
+        "gnss_rate_hz": Bound(("noise.gnss.rate_hz",), 0.1, 100.0, "GNSS receivers deliver 1-100 Hz",
+                              why_min="a fix every 10 s; below, the EKF positions by dead reckoning alone"),
         "gnss_latency_s": Bound(("noise.gnss.latency_s",), 0.0, 1.0,
                                 "a receiver's fix is 20-200 ms old; beyond 1 s a typo"),
         "gnss_xy_m": Bound(("noise.gnss.position_sigma_m", "noise.gnss.rtk_m"), 0.0, 10.0,
@@ -200,6 +210,9 @@ def _values(scenario) -> Iterator[tuple[str, str, float]]:
         for label in ("q", "r", "p"):
             for i, weight in enumerate(getattr(cfg, label) or ()):
                 yield "weight", f"controllers.{name}.{label}[{i}]", weight
+        for key in ("stop_hold_speed_mps", "safety_cutoff_m", "steer_offset_time_constant_s"):
+            if getattr(cfg, key) is not None:
+                yield key, f"mpc.{key}", getattr(cfg, key)
     yield "steer_rate_max_radps", "baselines.steer_rate_max_radps", scenario.baselines.steer_rate_max_radps
     b = scenario.baselines
     for bound, key in (("lookahead_time_s", "lookahead_time_s"), ("lookahead_min_m", "lookahead_min_m"),
