@@ -287,8 +287,8 @@ def _recorded_road_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[
 def _campaign_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]:
     """What tools/fuzz_campaign.py found on the CLI after issue 24's first pass, each accepted: a
     recording's time column of 1e308 or 1e400 (inf), a heading column of 1e300, one column mapped
-    twice, a heading unit without a heading column; a sweep axis of an unknown key (every row ran
-    as an error row, exit 0)."""
+    twice, a heading unit without a heading column; an OpenDRIVE record starting at s < 0; a sweep
+    axis of an unknown key (every row ran as an error row, exit 0)."""
     rows = [(0.1 * i, 0.5 * i, 0.0) for i in range(120)]
     cases = []
     for column, value in (("t", "1e308"), ("t", "1e400"), ("t", "-1.0000001e12"), ("h", "1e300"), ("h", "-1e5"),
@@ -307,6 +307,16 @@ def _campaign_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]
     for mapping in ("{x: x, y: x}", "{x: X, y: x}", "{x: x, y: y, heading: x}", "{x: x, y: y, time: y}",
                     "{x: x, y: y, heading_unit: deg}", "{x: x, y: y, heading_convention: compass}"):
         cases.append(["run", str(_csv_scenario(tmp_path, "campaign_track.csv", columns=mapping))])
+    # OpenDRIVE records that start before their road or lane section (s, sOffset < 0).
+    hill = (SCENARIO_DIR / "data" / "opendrive_hill.xodr").read_text()
+    uturn_line = "  uturn: {steer_fraction: 0.45, lead_in_m: 150.0, lead_out_m: 60.0}\n"
+    for name, old, new in (("elevation", '<elevation s="0.0"', '<elevation s="-1"'),
+                           ("width", '<width sOffset="0.0"', '<width sOffset="-5"'),
+                           ("superelevation", '<superelevation s="0.0"', '<superelevation s="-1e-3"')):
+        (tmp_path / f"campaign_{name}.xodr").write_text(hill.replace(old, new, 1))
+        scenario = tmp_path / f"campaign_{name}.yaml"
+        scenario.write_text(UTURN.replace(uturn_line, f"  opendrive: {{file: campaign_{name}.xodr, road: 1}}\n"))
+        cases.append(["run", str(scenario)])
     # Sweep axes that name no scenario key (a value beyond its field's range is that row's error).
     for axes in ("{bogus.key: [1]}", "{mpc.bogus: [1, 2]}", "{seed: [1], road.bogus: [true]}",
                  "{noise.gnss.bogus: [1]}", "{controller_deadline.bogus_s: [1]}"):

@@ -96,7 +96,10 @@ def _text(node: ET.Element, name: str, where: _Where, default: str | None = None
 
 
 def _cubic(node: ET.Element, where: _Where, *, s_name: str = "s", s_base: float = 0.0) -> Cubic:
-    return Cubic(s_m=s_base + _number(node, s_name, where), a=_number(node, "a", where),
+    start = _number(node, s_name, where)
+    if start < 0.0:   # the standard's s and sOffset count from the road's or lane section's start
+        raise where.error(f"attribute '{s_name}' must be >= 0, got {start:g}")
+    return Cubic(s_m=s_base + start, a=_number(node, "a", where),
                  b=_number(node, "b", where), c=_number(node, "c", where), d=_number(node, "d", where))
 
 
