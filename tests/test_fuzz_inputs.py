@@ -288,7 +288,8 @@ def _campaign_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]
     """What tools/fuzz_campaign.py found on the CLI after issue 24's first pass, each accepted: a
     recording's time column of 1e308 or 1e400 (inf), a heading column of 1e300, one column mapped
     twice, a heading unit without a heading column; an OpenDRIVE record starting at s < 0; a sweep
-    axis of an unknown key (every row ran as an error row, exit 0)."""
+    axis of an unknown key or a base `set:` beyond the run budget (every row ran as an error row,
+    exit 0)."""
     rows = [(0.1 * i, 0.5 * i, 0.0) for i in range(120)]
     cases = []
     for column, value in (("t", "1e308"), ("t", "1e400"), ("t", "-1.0000001e12"), ("h", "1e300"), ("h", "-1e5"),
@@ -322,6 +323,11 @@ def _campaign_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]
                  "{noise.gnss.bogus: [1]}", "{controller_deadline.bogus_s: [1]}"):
         spec = tmp_path / f"campaign_sweep_{len(cases)}.yaml"
         spec.write_text(f"scenario: uturn\nplant: bicycle\naxes: {axes}\nmetrics: [max_deviation_m]\n")
+        cases.append(["sweep", str(spec), "--quiet"])
+    for base in ("{duration_s: 1e308}", "{duration_s: 1e7}", "{plant.bicycle.step_s: 0.05}"):
+        spec = tmp_path / f"campaign_sweep_{len(cases)}.yaml"
+        spec.write_text(f"scenario: uturn\nplant: bicycle\nset: {base}\naxes: {{seed: [1, 2]}}\n"
+                        f"metrics: [max_deviation_m]\n")
         cases.append(["sweep", str(spec), "--quiet"])
     return cases
 

@@ -43,6 +43,7 @@ from mpc.strict_yaml import YamlError, read_yaml_file
 from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.inputs.bounds import AXIS_NUMBER_ABS_MAX, AXIS_VALUES_MAX, INTEGER_SPAN_MAX
 from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario
+from rcvsim.loop.budgets import check_run_budget
 from rcvsim.loop.plugin_load import PluginError, is_plugin_spec, load_factory
 from rcvsim.util.config import Fields, ScenarioError, UnknownKeyError, check_number
 from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
@@ -178,6 +179,7 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     controller = top.string("controller", scenario.default_controller)
     _check_controller(controller, top.at("controller"))
     plant = top.string("plant", scenario.default_plant, choices=PLANT_NAMES)
+    _check_base_budget(scenario, controller=controller, plant=plant, axes=axes)
     # The estimation metrics exist in runs with `estimator: ekf` only (empty cells otherwise).
     metrics = _names(top, "metrics", choices=METRIC_NAMES + ESTIMATION_METRIC_NAMES, what="metric")
     group_by = _names(top, "group_by", choices=names, what="axis",
@@ -188,6 +190,21 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
                      axes=axes, metrics=metrics, group_by=group_by, figures=figures,
                      controller=controller, plant=plant, write_runs=top.boolean("write_runs", False),
                      input_files=input_files)
+
+
+def _check_base_budget(scenario, *, controller: str, plant: str,
+                       axes: tuple[tuple[str, tuple[Any, ...]], ...]) -> None:
+    """The base scenario fits the run budget (rcvsim.loop.budgets) with each controller and plant
+    the sweep runs, unless an axis sets what it depends on (the duration, a control period, a
+    plant option): else every row is the same error row (`set: {duration_s: 1e308}`)."""
+    names = dict(axes)
+    if any(n.startswith(("duration_s", "mpc.", "controllers.", "plant.")) for n in names):
+        return
+    for name in names.get("controller", (controller,)):
+        if is_plugin_spec(name):
+            continue    # its control period is known only once it is built
+        for plant_name in names.get("plant", (plant,)):
+            check_run_budget(scenario=scenario, controller=name, plant=plant_name)
 
 
 def _check_axis_keys(scenario_name: str, *, base: tuple[str, ...],
