@@ -218,6 +218,9 @@ def _cmd_road(args) -> int:
         raise BadInput("road: give --out MESH, --centreline FILE.csv or both")
     if args.out is not None and args.out.suffix.lower() not in EXPORT_SUFFIXES:
         raise BadInput(f"--out {args.out}: the suffix must be one of {', '.join(EXPORT_SUFFIXES)}")
+    for flag, target in (("--out", args.out), ("--centreline", args.centreline)):
+        if target is not None and target.is_dir():   # a file is written there: not a run directory
+            raise BadInput(f"{flag} {cut(str(target))}: is a directory; give the file to write")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     # Their errors name the file, or the --set that put the field there.
     path = make_path(scenario, load_vehicle_params())

@@ -285,11 +285,11 @@ def _recorded_road_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[
 
 
 def _campaign_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]:
-    """What tools/fuzz_campaign.py found on the CLI after issue 24's first pass, each accepted: a
+    """What tools/fuzz_campaign.py found on the CLI after issue 24's first pass: accepted were a
     recording's time column of 1e308 or 1e400 (inf), a heading column of 1e300, one column mapped
-    twice, a heading unit without a heading column; an OpenDRIVE record starting at s < 0; a sweep
-    axis of an unknown key or a base `set:` beyond the run budget (every row ran as an error row,
-    exit 0)."""
+    twice, a heading unit without a heading column, an OpenDRIVE record starting at s < 0, and
+    sweeps whose every row was the same error row (exit 0): an axis of an unknown key, a base
+    `set:` beyond the run budget; `road` told to write a file where a directory is was exit 1."""
     rows = [(0.1 * i, 0.5 * i, 0.0) for i in range(120)]
     cases = []
     for column, value in (("t", "1e308"), ("t", "1e400"), ("t", "-1.0000001e12"), ("h", "1e300"), ("h", "-1e5"),
@@ -324,6 +324,11 @@ def _campaign_cases(tmp_path: Path, rng: np.random.Generator) -> list[list[str]]
         spec = tmp_path / f"campaign_sweep_{len(cases)}.yaml"
         spec.write_text(f"scenario: uturn\nplant: bicycle\naxes: {axes}\nmetrics: [max_deviation_m]\n")
         cases.append(["sweep", str(spec), "--quiet"])
+    # `road` writing its files where a directory is (exit 1, "not written (Is a directory)").
+    (tmp_path / "campaign_dir.csv").mkdir()
+    (tmp_path / "campaign_dir.obj").mkdir()
+    cases += [["road", "uturn", "--centreline", str(tmp_path / "campaign_dir.csv")],
+              ["road", "uturn", "--out", str(tmp_path / "campaign_dir.obj")]]
     for base in ("{duration_s: 1e308}", "{duration_s: 1e7}", "{plant.bicycle.step_s: 0.05}"):
         spec = tmp_path / f"campaign_sweep_{len(cases)}.yaml"
         spec.write_text(f"scenario: uturn\nplant: bicycle\nset: {base}\naxes: {{seed: [1, 2]}}\n"
