@@ -32,9 +32,11 @@ def main() -> None:
         # The shares are steadier than the wall-time split under load; scaled to the CPU step time.
         split = {part: 1e6 / cpu * statistics.median(r["split_share"][part] for r in results) for part in SPLIT_PARTS}
         shown = ", ".join(f"{part} {value:.1f}" for part, value in split.items())
-        print(f"{args.scenario} {plant}: {wall:.0f} steps/s wall, {cpu:.0f} CPU (median of {len(results)}: "
-              f"{[round(r['steps_per_s']) for r in results]}); CPU us a step (median shares): {shown}; "
-              f"statuses {results[0]['statuses']}")
+        print(
+            f"{args.scenario} {plant}: {wall:.0f} steps/s wall, {cpu:.0f} CPU (median of {len(results)}: "
+            f"{[round(r['steps_per_s']) for r in results]}); CPU us a step (median shares): {shown}; "
+            f"statuses {results[0]['statuses']}"
+        )
 
 
 if __name__ == "__main__":

@@ -24,14 +24,28 @@ from rcvsim.road.surface import FlatSurface, InclinedPlane, PathProfileSurface
 
 def roads() -> dict[str, Road]:
     straight = build_path([Straight(2000.0)], start_xy_m=(-100.0, 0.0), spacing_m=1.0)
-    s_curve = build_path([Straight(20.0), Clothoid(40.0, 1 / 40.0), Arc(40.0, 0.8), Clothoid(40.0, -1 / 40.0),
-                          Arc(40.0, -0.8), Clothoid(40.0, 0.0), Straight(300.0)], spacing_m=0.1)
-    banked = PathProfileSurface(path=s_curve, grade_profile=[(0.0, 0.0), (100.0, 0.04), (300.0, 0.0)],
-                                cross_slope_profile=[(0.0, 0.0), (60.0, 0.05), (140.0, -0.05), (220.0, 0.0)])
+    s_curve = build_path(
+        [
+            Straight(20.0),
+            Clothoid(40.0, 1 / 40.0),
+            Arc(40.0, 0.8),
+            Clothoid(40.0, -1 / 40.0),
+            Arc(40.0, -0.8),
+            Clothoid(40.0, 0.0),
+            Straight(300.0),
+        ],
+        spacing_m=0.1,
+    )
+    banked = PathProfileSurface(
+        path=s_curve,
+        grade_profile=[(0.0, 0.0), (100.0, 0.04), (300.0, 0.0)],
+        cross_slope_profile=[(0.0, 0.0), (60.0, 0.05), (140.0, -0.05), (220.0, 0.0)],
+    )
     return {
         "flat plane": Road(centreline=straight, surface=FlatSurface(), width_m=400.0),
-        "10 % inclined plane": Road(centreline=straight, surface=InclinedPlane(grade=0.1, downhill_heading_rad=0.0),
-                                    width_m=400.0),
+        "10 % inclined plane": Road(
+            centreline=straight, surface=InclinedPlane(grade=0.1, downhill_heading_rad=0.0), width_m=400.0
+        ),
         "banked s-curve (prism chain)": Road(centreline=s_curve, surface=banked, width_m=20.0),
     }
 
@@ -41,8 +55,9 @@ def bench(road: Road, *, seconds: float, ts: float) -> tuple[float, int, str]:
     plant = MujocoPlant(road=road, params=params, visual_road=False)
     path = road.centreline
     start_xy = path.point_at(5.0)
-    obs = plant.reset(initial_state=VehicleState(float(start_xy[0]), float(start_xy[1]),
-                                                 float(path.heading_at(5.0)), 10.0))
+    obs = plant.reset(
+        initial_state=VehicleState(float(start_xy[0]), float(start_xy[1]), float(path.heading_at(5.0)), 10.0)
+    )
     steps = int(round(seconds / ts))
     hint = None
     start = time.perf_counter()
@@ -51,8 +66,9 @@ def bench(road: Road, *, seconds: float, ts: float) -> tuple[float, int, str]:
         proj = path.project(s.x_m, s.y_m, hint_index=hint)
         hint = proj.index
         heading_error = math.remainder(float(path.heading_at(proj.s_m)) - s.yaw_rad, 2.0 * math.pi)
-        delta = (params.wheelbase_m * float(path.curvature_at(proj.s_m)) + 0.5 * heading_error
-                 - 0.1 * proj.lateral_offset_m)
+        delta = (
+            params.wheelbase_m * float(path.curvature_at(proj.s_m)) + 0.5 * heading_error - 0.1 * proj.lateral_offset_m
+        )
         obs = plant.advance(Command(0.5 * (10.0 - s.vx_mps), delta), duration_s=ts)
         if obs.status.value != "ok" or proj.s_m > path.length_m - 10.0:
             break
@@ -68,8 +84,9 @@ def main() -> None:
     args = parser.parse_args()
     for name, road in roads().items():
         factor, ngeom, outcome = bench(road, seconds=args.seconds, ts=args.ts)
-        print(f"{name:30s} {factor:6.1f} sim-s per wall-s ({1000.0 / factor:5.1f} ms per sim-s, "
-              f"{ngeom} geoms): {outcome}")
+        print(
+            f"{name:30s} {factor:6.1f} sim-s per wall-s ({1000.0 / factor:5.1f} ms per sim-s, {ngeom} geoms): {outcome}"
+        )
 
 
 if __name__ == "__main__":

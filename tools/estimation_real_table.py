@@ -61,14 +61,17 @@ def _metric(row: dict, name: str) -> float:
 
 
 def table(scenario_rows: dict[str, list[dict]]) -> str:
-    lines = ["| scenario | controller | seeds | completed: none | completed: EKF | mean max ε none [m] "
-             "| mean max ε EKF [m] | EKF / none | average NEES | 95 % band (M runs) | within "
-             "| ψ rms EKF [rad] | ψ rms raw GNSS [rad] | raw / EKF | raw / EKF, worst run |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| scenario | controller | seeds | completed: none | completed: EKF | mean max ε none [m] "
+        "| mean max ε EKF [m] | EKF / none | average NEES | 95 % band (M runs) | within "
+        "| ψ rms EKF [rad] | ψ rms raw GNSS [rad] | raw / EKF | raw / EKF, worst run |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for scenario, rows in scenario_rows.items():
         for controller in CONTROLLERS:
-            none = [r for r in rows
-                    if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "none"]
+            none = [
+                r for r in rows if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "none"
+            ]
             ekf = [r for r in rows if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "ekf"]
             if not ekf:
                 lines.append(f"| {scenario} | {controller} | 0 | – | – | – | – | – | – | – | – | – | – | – | – |")
@@ -85,18 +88,21 @@ def table(scenario_rows: dict[str, list[dict]]) -> str:
             psi_raw = _mean(_metric(r, "raw_heading_rms_error_rad") for r in ekf)
             ratios = [v for v in (_metric(r, "heading_error_ratio") for r in ekf) if math.isfinite(v)]
             worst = min(ratios, default=math.nan)
-            lines.append(f"| {scenario} | {controller} | {len(ekf)} | {done_none}/{len(none)} | {done_ekf}/{len(ekf)} "
-                         f"| {_fmt(eps_none)} | {_fmt(eps_ekf)} | {_fmt(eps_ekf / eps_none, 2)} | {_fmt(average)} "
-                         f"| [{_fmt(low)}, {_fmt(high)}] | {within} | {_fmt(psi_ekf, 2)} | {_fmt(psi_raw, 2)} "
-                         f"| {_fmt(psi_raw / psi_ekf, 2)} | {_fmt(worst, 2)} |")
+            lines.append(
+                f"| {scenario} | {controller} | {len(ekf)} | {done_none}/{len(none)} | {done_ekf}/{len(ekf)} "
+                f"| {_fmt(eps_none)} | {_fmt(eps_ekf)} | {_fmt(eps_ekf / eps_none, 2)} | {_fmt(average)} "
+                f"| [{_fmt(low)}, {_fmt(high)}] | {within} | {_fmt(psi_ekf, 2)} | {_fmt(psi_raw, 2)} "
+                f"| {_fmt(psi_raw / psi_ekf, 2)} | {_fmt(worst, 2)} |"
+            )
     return "\n".join(lines)
 
 
 def nis_table(scenario_rows: dict[str, list[dict]]) -> str:
     kinds = list(NIS_DOF)
-    lines = ["| scenario | controller | "
-             + " | ".join(f"NIS {k} ({NIS_DOF[k]} dof): mean [band]" for k in kinds) + " |",
-             "|---|---|" + "---|" * len(kinds)]
+    lines = [
+        "| scenario | controller | " + " | ".join(f"NIS {k} ({NIS_DOF[k]} dof): mean [band]" for k in kinds) + " |",
+        "|---|---|" + "---|" * len(kinds),
+    ]
     for scenario, rows in scenario_rows.items():
         for controller in CONTROLLERS:
             ekf = [r for r in rows if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "ekf"]
@@ -115,11 +121,18 @@ def nis_table(scenario_rows: dict[str, list[dict]]) -> str:
 
 
 def error_table(scenario_rows: dict[str, list[dict]]) -> str:
-    states = (("x_m", "x [m]"), ("y_m", "y [m]"), ("yaw_rad", "ψ [rad]"), ("vx_mps", "vx [m/s]"),
-              ("vy_mps", "vy [m/s]"), ("yaw_rate_radps", "r [rad/s]"))
-    lines = ["| scenario | controller | " + " | ".join(f"{label} rms" for _, label in states)
-             + " | NEES in per-step band |",
-             "|---|---|" + "---|" * (len(states) + 1)]
+    states = (
+        ("x_m", "x [m]"),
+        ("y_m", "y [m]"),
+        ("yaw_rad", "ψ [rad]"),
+        ("vx_mps", "vx [m/s]"),
+        ("vy_mps", "vy [m/s]"),
+        ("yaw_rate_radps", "r [rad/s]"),
+    )
+    lines = [
+        "| scenario | controller | " + " | ".join(f"{label} rms" for _, label in states) + " | NEES in per-step band |",
+        "|---|---|" + "---|" * (len(states) + 1),
+    ]
     for scenario, rows in scenario_rows.items():
         for controller in CONTROLLERS:
             ekf = [r for r in rows if r["settings"]["controller"] == controller and r["settings"]["estimator"] == "ekf"]
@@ -135,31 +148,45 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=Path, default=ROOT / "runs" / "docs")
     parser.add_argument("--out", type=Path, default=ROOT / "docs")
-    parser.add_argument("--command", default="make docs-estimation-real",
-                        help="the command named in the document's provenance line")
+    parser.add_argument(
+        "--command", default="make docs-estimation-real", help="the command named in the document's provenance line"
+    )
     args = parser.parse_args()
     scenario_rows = {}
     seeds_note = []
     for scenario in SCENARIOS:
-        rows, total = _rows(args.runs / f"real_imu_{scenario}",
-                            ROOT / "scenarios" / "sweeps" / f"real_imu_{scenario}.yaml")
+        rows, total = _rows(
+            args.runs / f"real_imu_{scenario}", ROOT / "scenarios" / "sweeps" / f"real_imu_{scenario}.yaml"
+        )
         scenario_rows[scenario] = rows
         seeds = sorted({int(r["settings"]["seed"]) for r in rows})
-        seeds_note.append(f"{scenario}: {len(seeds)} of {total} seeds"
-                          + (f" ({', '.join(str(s) for s in seeds)})" if seeds else ""))
+        seeds_note.append(
+            f"{scenario}: {len(seeds)} of {total} seeds" + (f" ({', '.join(str(s) for s in seeds)})" if seeds else "")
+        )
     commit_file = args.runs / "real_imu_COMMIT"
     rows_commit = commit_file.read_text().strip() if commit_file.exists() else "unknown"
-    text = ["# The EKF with the real IMU on the 3D-road scenarios (issue 23)", "",
-            provenance_line(args.command), "",
-            f"MuJoCo, `noise.imu: real`, `mpc.actuator_model: lag`; each MPC with a dynamic model without an estimator "
-            f"(the thesis's noise model) and with the EKF. The rows were run from commit {rows_commit}. Seeds "
-            f"finished (a sweep stopped early keeps whole seeds only): " + "; ".join(seeds_note) + ". Means over "
-            "the seeds; the NEES and NIS bands are those of the mean of M runs' averages.", "",
-            table(scenario_rows), "",
-            "Average NIS of each update kind (GNSS position, heading, velocity at each fix; the gyro and the four "
-            "wheels every step):", "", nis_table(scenario_rows), "",
-            "EKF estimation error per state, mean over the seeds of each run's rms:", "",
-            error_table(scenario_rows), ""]
+    text = [
+        "# The EKF with the real IMU on the 3D-road scenarios (issue 23)",
+        "",
+        provenance_line(args.command),
+        "",
+        f"MuJoCo, `noise.imu: real`, `mpc.actuator_model: lag`; each MPC with a dynamic model without an estimator "
+        f"(the thesis's noise model) and with the EKF. The rows were run from commit {rows_commit}. Seeds "
+        f"finished (a sweep stopped early keeps whole seeds only): " + "; ".join(seeds_note) + ". Means over "
+        "the seeds; the NEES and NIS bands are those of the mean of M runs' averages.",
+        "",
+        table(scenario_rows),
+        "",
+        "Average NIS of each update kind (GNSS position, heading, velocity at each fix; the gyro and the four "
+        "wheels every step):",
+        "",
+        nis_table(scenario_rows),
+        "",
+        "EKF estimation error per state, mean over the seeds of each run's rms:",
+        "",
+        error_table(scenario_rows),
+        "",
+    ]
     (args.out / "estimation_real_imu.md").write_text("\n".join(text))
     print(f"wrote {args.out / 'estimation_real_imu.md'}")
 

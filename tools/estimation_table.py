@@ -28,8 +28,14 @@ from rcvsim.util.provenance import provenance_line
 ROOT = Path(__file__).resolve().parents[1]
 
 CONTROLLERS = ("kinematic-2ws", "dynamic-2ws", "kinematic-4ws", "dynamic-4ws")
-STATES = (("x_m", "x [m]"), ("y_m", "y [m]"), ("yaw_rad", "ψ [rad]"), ("vx_mps", "vx [m/s]"),
-          ("vy_mps", "vy [m/s]"), ("yaw_rate_radps", "r [rad/s]"))
+STATES = (
+    ("x_m", "x [m]"),
+    ("y_m", "y [m]"),
+    ("yaw_rad", "ψ [rad]"),
+    ("vx_mps", "vx [m/s]"),
+    ("vy_mps", "vy [m/s]"),
+    ("yaw_rate_radps", "r [rad/s]"),
+)
 COPIED = ("results.csv", "summary.csv", "summary.md", "max_deviation_m_vs_estimator.png")
 
 
@@ -52,10 +58,12 @@ def _fmt(value: float, digits: int = 3) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| controller | seeds | completed: none | completed: EKF | mean max ε none [m] | mean max ε EKF [m] "
-             "| EKF / none | average NEES (EKF) | 95 % band (M runs) | within | ψ rms EKF [rad] | ψ rms raw GNSS [rad] "
-             "| raw / EKF | raw / EKF, worst run |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| controller | seeds | completed: none | completed: EKF | mean max ε none [m] | mean max ε EKF [m] "
+        "| EKF / none | average NEES (EKF) | 95 % band (M runs) | within | ψ rms EKF [rad] | ψ rms raw GNSS [rad] "
+        "| raw / EKF | raw / EKF, worst run |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for controller in CONTROLLERS:
         none = [r for r in rows if r["controller"] == controller and r["estimator"] == "none"]
         ekf = [r for r in rows if r["controller"] == controller and r["estimator"] == "ekf"]
@@ -74,16 +82,20 @@ def table(rows: list[dict]) -> str:
         psi_raw = _mean(_number(r["raw_heading_rms_error_rad"]) for r in ekf)
         ratios = [_number(r["heading_error_ratio"]) for r in ekf]
         worst = min((v for v in ratios if math.isfinite(v)), default=math.nan)
-        lines.append(f"| {controller} | {len(ekf)} | {done_none}/{len(none)} | {done_ekf}/{len(ekf)} "
-                     f"| {_fmt(eps_none)} | {_fmt(eps_ekf)} | {_fmt(eps_ekf / eps_none, 2)} | {_fmt(average)} "
-                     f"| [{_fmt(low)}, {_fmt(high)}] | {within} | {_fmt(psi_ekf, 2)} | {_fmt(psi_raw, 2)} "
-                     f"| {_fmt(psi_raw / psi_ekf, 2)} | {_fmt(worst, 2)} |")
+        lines.append(
+            f"| {controller} | {len(ekf)} | {done_none}/{len(none)} | {done_ekf}/{len(ekf)} "
+            f"| {_fmt(eps_none)} | {_fmt(eps_ekf)} | {_fmt(eps_ekf / eps_none, 2)} | {_fmt(average)} "
+            f"| [{_fmt(low)}, {_fmt(high)}] | {within} | {_fmt(psi_ekf, 2)} | {_fmt(psi_raw, 2)} "
+            f"| {_fmt(psi_raw / psi_ekf, 2)} | {_fmt(worst, 2)} |"
+        )
     return "\n".join(lines)
 
 
 def error_table(rows: list[dict]) -> str:
-    lines = ["| controller | " + " | ".join(f"{label} rms / max" for _, label in STATES) + " | NEES in per-step band |",
-             "|---|" + "---|" * (len(STATES) + 1)]
+    lines = [
+        "| controller | " + " | ".join(f"{label} rms / max" for _, label in STATES) + " | NEES in per-step band |",
+        "|---|" + "---|" * (len(STATES) + 1),
+    ]
     for controller in CONTROLLERS:
         ekf = [r for r in rows if r["controller"] == controller and r["estimator"] == "ekf"]
         if not ekf:
@@ -105,13 +117,23 @@ def main() -> None:
     args = parser.parse_args()
     rows = _rows(args.sweep / "results.csv")
     seeds = sorted({int(r["seed"]) for r in rows})
-    text = ["# The EKF against the raw measurements on the noisy s-turn", "",
-            provenance_line("make estimation"), "",
-            f"sturn_noisy on MuJoCo, seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), each MPC without an "
-            f"estimator and with the EKF ({len(rows)} runs). Means over the seeds; the NEES band is that of "
-            f"the mean of M = {len(seeds)} runs' average NEES ({NEES_DOF} dof).", "",
-            table(rows), "", "EKF estimation error per state, mean over the seeds of each run's rms and max "
-            "(the whole run, off-road departures included):", "", error_table(rows), ""]
+    text = [
+        "# The EKF against the raw measurements on the noisy s-turn",
+        "",
+        provenance_line("make estimation"),
+        "",
+        f"sturn_noisy on MuJoCo, seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), each MPC without an "
+        f"estimator and with the EKF ({len(rows)} runs). Means over the seeds; the NEES band is that of "
+        f"the mean of M = {len(seeds)} runs' average NEES ({NEES_DOF} dof).",
+        "",
+        table(rows),
+        "",
+        "EKF estimation error per state, mean over the seeds of each run's rms and max "
+        "(the whole run, off-road departures included):",
+        "",
+        error_table(rows),
+        "",
+    ]
     (args.out / "estimation_table.md").write_text("\n".join(text))
     study = args.out / "studies" / "sturn_noisy_ekf"
     study.mkdir(parents=True, exist_ok=True)

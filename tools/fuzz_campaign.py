@@ -5,7 +5,8 @@
 Every case runs `python -m rcvsim ...` (or, for the Gymnasium env, a short Python snippet) as
 a subprocess with a timeout, in its own temporary directory holding the files it needs, and is
 classified: `reject` (exit 2, one line `error: ...` of at most 310 characters), `run` (exit 0),
-`controller_failed` (a plug-in's run that ended so), or a defect: traceback, hang, silent
+`controller_failed` (a plug-in's run that ended so), `error_rows` (a sweep that recorded a
+combination it could not run as an error row, as documented), or a defect: traceback, hang, silent
 (an input that must be refused was run), plugin_exit (the exit code a plug-in chose, 37),
 echo (a marker written in a file's body came back on stdout/stderr), outside (a file appeared
 in the case's directory outside --out), messy (exit 2 but not one line) or crash (any other
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import collections
 import concurrent.futures
+import csv
 import json
 import os
 import shutil
@@ -93,6 +95,8 @@ def _classify(case: Case, rc: int | None, out: str, err: str, new_files: set[str
         status = _run_status(root / "out")
         if status == "controller_failed":
             return "controller_failed"
+        if _error_rows(root / "out"):
+            return "error_rows"  # a sweep records a combination it could not run (docs/studies.md)
         return "silent" if case.expect == "reject" else "run"
     return "crash"
 
@@ -102,6 +106,14 @@ def _run_status(out: Path) -> str | None:
         return json.loads((out / "metrics.json").read_text()).get("status")
     except (OSError, ValueError, AttributeError):
         return None
+
+
+def _error_rows(out: Path) -> bool:
+    """A finished sweep's table has a row of status `error` (its error column names the field)."""
+    try:
+        return any(row.get("status") == "error" for row in csv.DictReader((out / "results.csv").open()))
+    except OSError:
+        return False
 
 
 def run_case(case: Case, *, scratch: Path, code: Path) -> dict:

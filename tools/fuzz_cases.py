@@ -886,6 +886,7 @@ def sweep_cases(rng: np.random.Generator) -> list[Case]:
             label,
             ("sweep", "spec.yaml", "--out", "{out}", "--workers", "1", "--quiet"),
             (("spec.yaml", text), *common),
+            "any" if "seed: 9999" in label else "reject",  # numpy draws from any seed >= 0
             timeout_s=90.0,
         )
         for label, text in specs

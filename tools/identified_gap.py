@@ -34,9 +34,12 @@ from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
 
 # The plain variants state actuator_model none: the default tunings predict the lags themselves.
-VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.actuator_model=lag",),
-            "identified": ("mpc.model={model}", "mpc.actuator_model=none"),
-            "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
+VARIANTS = {
+    "thesis": ("mpc.actuator_model=none",),
+    "thesis + lag model": ("mpc.actuator_model=lag",),
+    "identified": ("mpc.model={model}", "mpc.actuator_model=none"),
+    "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag"),
+}
 
 
 def horizon_lateral_error_m(trace) -> float:
@@ -54,7 +57,7 @@ def horizon_lateral_error_m(trace) -> float:
     if not errors:
         return math.nan
     e = np.concatenate(errors)
-    return float(np.sqrt(np.mean(e ** 2)))
+    return float(np.sqrt(np.mean(e**2)))
 
 
 def _run(job: dict) -> dict:
@@ -62,10 +65,13 @@ def _run(job: dict) -> dict:
     scenario = load_scenario(job["scenario"], overrides=overrides)
     result = simulate(scenario=scenario, controller=job["controller"], plant="mujoco")
     m = result.metrics
-    return {**{k: job[k] for k in ("road", "controller", "variant")}, "status": result.status,
-            "max_deviation_m": m.get("max_deviation_m", math.nan),
-            "rms_deviation_m": m.get("rms_deviation_m", math.nan),
-            "horizon_lateral_error_m": horizon_lateral_error_m(result.trace)}
+    return {
+        **{k: job[k] for k in ("road", "controller", "variant")},
+        "status": result.status,
+        "max_deviation_m": m.get("max_deviation_m", math.nan),
+        "rms_deviation_m": m.get("rms_deviation_m", math.nan),
+        "horizon_lateral_error_m": horizon_lateral_error_m(result.trace),
+    }
 
 
 def main(argv=None) -> int:
@@ -73,14 +79,25 @@ def main(argv=None) -> int:
     parser.add_argument("--model", type=pathlib.Path, required=True)
     parser.add_argument("--out", type=pathlib.Path, required=True)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--tracks", nargs="*", default=["sbend-21", "hairpin-24"],
-                        help="check tracks by shape-seed (rcvsim.paths.track_generator.CHECK_TRACKS)")
+    parser.add_argument(
+        "--tracks",
+        nargs="*",
+        default=["sbend-21", "hairpin-24"],
+        help="check tracks by shape-seed (rcvsim.paths.track_generator.CHECK_TRACKS)",
+    )
     parser.add_argument("--speed", type=float, default=10.0, help="check tracks' top speed [m/s]")
     args = parser.parse_args(argv)
-    command = ("python tools/identified_gap.py --model " + str(args.model) + " --out " + str(args.out)
-               + " --tracks " + " ".join(args.tracks) + f" --speed {args.speed:g}")
+    command = (
+        "python tools/identified_gap.py --model "
+        + str(args.model)
+        + " --out "
+        + str(args.out)
+        + " --tracks "
+        + " ".join(args.tracks)
+        + f" --speed {args.speed:g}"
+    )
     model = str(args.model.resolve())
-    load_scenario("sturn", overrides=[f"mpc.model={model}"])     # a bad model file fails here, in one line
+    load_scenario("sturn", overrides=[f"mpc.model={model}"])  # a bad model file fails here, in one line
     specs = {f"{s.shape}-{s.seed}": s for s in CHECK_TRACKS}
     with tempfile.TemporaryDirectory(prefix="rcvsim-idgap-") as tmp:
         roads = {"sturn": "sturn"}
@@ -90,35 +107,54 @@ def main(argv=None) -> int:
             scenario = pathlib.Path(tmp) / f"{spec.name}.yaml"
             scenario.write_text(scenario_text(spec, csv_name=csv_path.name, speed_mps=args.speed))
             roads[name] = str(scenario)
-        jobs = [{"road": road, "scenario": path, "controller": c, "variant": v, "model": model, "extra": []}
-                for road, path in roads.items() for c in CONTROLLER_NAMES for v in VARIANTS]
+        jobs = [
+            {"road": road, "scenario": path, "controller": c, "variant": v, "model": model, "extra": []}
+            for road, path in roads.items()
+            for c in CONTROLLER_NAMES
+            for v in VARIANTS
+        ]
         with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
             rows = list(pool.map(_run, jobs))
-    lines = ["# The gap closed: identified model against the thesis's parameters (MuJoCo)", "",
-             provenance_line(command), "",
-             f"Model: `{args.model}` (identified by `python -m rcvsim identify --plant mujoco` on the manoeuvres of "
-             "scenarios/identify/manoeuvres.yaml; none of these roads was used). Roads: the thesis s-turn at 13.89 m/s "
-             f"and the generated check tracks {', '.join(args.tracks)} at {args.speed:g} m/s with the speed profile "
-             "(no tuning was done on them). Every run on the MuJoCo car with the default tunings.", "",
-             "The kinematic MPCs' plain model has no cornering stiffness or inertia: `mpc.model` changes them only "
-             "through the lag model or the delay compensation, so their *identified* rows equal *thesis*. "
-             "*identified + lag model*: the identified values, and the lag model with the identified servo "
-             "lag and relaxation length.", "",
-             "| road | MPC | prediction | status | horizon lateral error [m] | max ε [m] | rms ε [m] |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "# The gap closed: identified model against the thesis's parameters (MuJoCo)",
+        "",
+        provenance_line(command),
+        "",
+        f"Model: `{args.model}` (identified by `python -m rcvsim identify --plant mujoco` on the manoeuvres of "
+        "scenarios/identify/manoeuvres.yaml; none of these roads was used). Roads: the thesis s-turn at 13.89 m/s "
+        f"and the generated check tracks {', '.join(args.tracks)} at {args.speed:g} m/s with the speed profile "
+        "(no tuning was done on them). Every run on the MuJoCo car with the default tunings.",
+        "",
+        "The kinematic MPCs' plain model has no cornering stiffness or inertia: `mpc.model` changes them only "
+        "through the lag model or the delay compensation, so their *identified* rows equal *thesis*. "
+        "*identified + lag model*: the identified values, and the lag model with the identified servo "
+        "lag and relaxation length.",
+        "",
+        "| road | MPC | prediction | status | horizon lateral error [m] | max ε [m] | rms ε [m] |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for r in rows:
-        lines.append(f"| {r['road']} | {r['controller']} | {r['variant']} | {r['status']} | "
-                     f"{r['horizon_lateral_error_m']:.4f} | {r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |")
-    lines += ["", "Change against the thesis's parameters (negative: better):", "",
-              "| road | MPC | prediction | horizon lateral error | max ε |", "| --- | --- | --- | --- | --- |"]
+        lines.append(
+            f"| {r['road']} | {r['controller']} | {r['variant']} | {r['status']} | "
+            f"{r['horizon_lateral_error_m']:.4f} | {r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |"
+        )
+    lines += [
+        "",
+        "Change against the thesis's parameters (negative: better):",
+        "",
+        "| road | MPC | prediction | horizon lateral error | max ε |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     index = {(r["road"], r["controller"], r["variant"]): r for r in rows}
     for (road, c, v), r in index.items():
         if v == "thesis":
             continue
         base = index[(road, c, "thesis")]
-        lines.append(f"| {road} | {c} | {v} | "
-                     f"{100 * (r['horizon_lateral_error_m'] / base['horizon_lateral_error_m'] - 1):+.0f} % | "
-                     f"{100 * (r['max_deviation_m'] / base['max_deviation_m'] - 1):+.0f} % |")
+        lines.append(
+            f"| {road} | {c} | {v} | "
+            f"{100 * (r['horizon_lateral_error_m'] / base['horizon_lateral_error_m'] - 1):+.0f} % | "
+            f"{100 * (r['max_deviation_m'] / base['max_deviation_m'] - 1):+.0f} % |"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(args.out, "\n".join(lines) + "\n")
     print(f"wrote {args.out}")

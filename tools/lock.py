@@ -24,8 +24,9 @@ DEFAULT_LOCK = ROOT / "requirements" / "lock.txt"
 
 def installed(python: str) -> dict[str, str]:
     """{normalised name: version} of what the venv of `python` has, the project itself left out."""
-    text = subprocess.run([python, "-m", "pip", "freeze", "--all", "--exclude-editable"], check=True,
-                          capture_output=True, text=True).stdout
+    text = subprocess.run(
+        [python, "-m", "pip", "freeze", "--all", "--exclude-editable"], check=True, capture_output=True, text=True
+    ).stdout
     return parse(text)
 
 
@@ -45,13 +46,21 @@ def parse(text: str) -> dict[str, str]:
 
 def header(python: str) -> str:
     version, platform = subprocess.run(
-        [python, "-c",
-         "import platform, sys; print(platform.python_version()); print(sys.platform, platform.machine())"],
-        check=True, capture_output=True, text=True).stdout.split("\n")[:2]
+        [
+            python,
+            "-c",
+            "import platform, sys; print(platform.python_version()); print(sys.platform, platform.machine())",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split("\n")[:2]
     today = datetime.date.today().isoformat()
-    return (f"# Exact versions of every package the project installs (direct and transitive), used as\n"
-            f"# pip constraints by `make run` and `make test`. Written by `make lock` (tools/lock.py)\n"
-            f"# after the fast suite passed with them. Python {version}, {platform}, {today}.\n")
+    return (
+        f"# Exact versions of every package the project installs (direct and transitive), used as\n"
+        f"# pip constraints by `make run` and `make test`. Written by `make lock` (tools/lock.py)\n"
+        f"# after the fast suite passed with them. Python {version}, {platform}, {today}.\n"
+    )
 
 
 def write(python: str, out: Path) -> None:
@@ -66,8 +75,11 @@ def write(python: str, out: Path) -> None:
 
 def diff(python: str, lock: Path) -> None:
     locked, now = parse(lock.read_text()), installed(python)
-    changed = [(name, locked.get(name, "-"), now.get(name, "-")) for name in sorted(set(locked) | set(now))
-               if locked.get(name) != now.get(name)]
+    changed = [
+        (name, locked.get(name, "-"), now.get(name, "-"))
+        for name in sorted(set(locked) | set(now))
+        if locked.get(name) != now.get(name)
+    ]
     if not changed:
         print(f"lock: the newest allowed versions are the locked ones ({lock.name})")
     for name, was, is_now in changed:

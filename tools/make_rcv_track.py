@@ -21,12 +21,12 @@ import numpy as np
 from rcvsim.paths.geodesy import local_xy_to_latlon
 from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 
-ORIGIN_LAT_DEG = 59.2000    # near the DRIVELAB Test Track, Sodertalje
+ORIGIN_LAT_DEG = 59.2000  # near the DRIVELAB Test Track, Sodertalje
 ORIGIN_LON_DEG = 17.6300
 SEED = 20150601
 RATE_HZ = 10.0
 MEAN_SPEED_MPS = 12.0 / 3.6
-SPEED_VARIATION = 0.10      # +-10 % over a 20 s period: a human holding a speed
+SPEED_VARIATION = 0.10  # +-10 % over a 20 s period: a human holding a speed
 NOISE_SIGMA_M = 0.01
 BEND_RADIUS_M = 22.0
 TRANSITION_M = 6.0
@@ -34,8 +34,7 @@ TRANSITION_M = 6.0
 
 def track_segments() -> list:
     quarter = 0.5 * math.pi - TRANSITION_M / BEND_RADIUS_M
-    bend = [Clothoid(TRANSITION_M, 1.0 / BEND_RADIUS_M), Arc(BEND_RADIUS_M, quarter),
-            Clothoid(TRANSITION_M, 0.0)]
+    bend = [Clothoid(TRANSITION_M, 1.0 / BEND_RADIUS_M), Arc(BEND_RADIUS_M, quarter), Clothoid(TRANSITION_M, 0.0)]
     return [Straight(5.0), *bend, Straight(12.0), *bend, Straight(62.0)]
 
 
@@ -59,8 +58,7 @@ def sample_track(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 
 def write_csv(out: pathlib.Path) -> int:
     times, xy = sample_track(np.random.default_rng(SEED))
-    lat, lon = local_xy_to_latlon(xy, origin_lat_deg=ORIGIN_LAT_DEG,
-                                  origin_lon_deg=ORIGIN_LON_DEG)
+    lat, lon = local_xy_to_latlon(xy, origin_lat_deg=ORIGIN_LAT_DEG, origin_lon_deg=ORIGIN_LON_DEG)
     lines = ["time_s,lat,lon"]
     lines += [f"{t:.2f},{a:.9f},{b:.9f}" for t, a, b in zip(times, lat, lon)]
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -48,18 +48,31 @@ def main(argv: list[str] | None = None) -> int:
     for shape in args.shape:
         for seed in args.seed:
             try:
-                spec = TrackSpec(shape=shape, seed=seed, radius_m=args.radius_m, sample_spacing_m=args.sampling_m,
-                                 noise_m=args.noise_m, fmt=args.format, jitter=args.jitter, gaps=args.gaps,
-                                 gap_m=args.gap_m if args.gaps else 0.0, repeats=args.repeats, swaps=args.swaps,
-                                 outlier_fraction=args.outliers, outlier_m=args.outlier_m,
-                                 stationary_fixes=args.stationary, grade_max=args.grade,
-                                 noise_stated=not args.noise_unstated)
+                spec = TrackSpec(
+                    shape=shape,
+                    seed=seed,
+                    radius_m=args.radius_m,
+                    sample_spacing_m=args.sampling_m,
+                    noise_m=args.noise_m,
+                    fmt=args.format,
+                    jitter=args.jitter,
+                    gaps=args.gaps,
+                    gap_m=args.gap_m if args.gaps else 0.0,
+                    repeats=args.repeats,
+                    swaps=args.swaps,
+                    outlier_fraction=args.outliers,
+                    outlier_m=args.outlier_m,
+                    stationary_fixes=args.stationary,
+                    grade_max=args.grade,
+                    noise_stated=not args.noise_unstated,
+                )
             except TrackError as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
             csv_path = write_track(spec, args.out / f"{spec.name}.csv")
             (args.out / f"{spec.name}.yaml").write_text(
-                scenario_text(spec, csv_name=csv_path.name, speed_mps=args.speed_mps))
+                scenario_text(spec, csv_name=csv_path.name, speed_mps=args.speed_mps)
+            )
             print(f"wrote {csv_path} and {spec.name}.yaml")
     return 0
 

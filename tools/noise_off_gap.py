@@ -28,18 +28,28 @@ def main() -> None:
     args = parser.parse_args()
     if args.one_step:
         for lead in (0.0, args.lead_s):
-            x, y, psi = one_step_pose_errors(plant=args.plant, lead_s=lead, duration_s=args.duration_s,
-                                             overrides=tuple(args.overrides))
+            x, y, psi = one_step_pose_errors(
+                plant=args.plant, lead_s=lead, duration_s=args.duration_s, overrides=tuple(args.overrides)
+            )
             print(f"lead {lead} s: one-step rms error x {x:.2e} m, y {y:.2e} m, psi {psi:.2e} rad")
         return
     means = {}
     for estimator in ("none", "ekf"):
-        eps = np.array(max_deviations(plant=args.plant, estimator=estimator, runs=args.runs,
-                                      duration_s=args.duration_s, overrides=tuple(args.overrides)))
+        eps = np.array(
+            max_deviations(
+                plant=args.plant,
+                estimator=estimator,
+                runs=args.runs,
+                duration_s=args.duration_s,
+                overrides=tuple(args.overrides),
+            )
+        )
         means[estimator] = eps.mean()
         spread = eps.std(ddof=1) if len(eps) > 1 else 0.0
-        print(f"estimator {estimator}: mean {eps.mean():.5f} m, sd {spread:.5f}, "
-              f"min {eps.min():.5f}, max {eps.max():.5f} ({len(eps)} runs)")
+        print(
+            f"estimator {estimator}: mean {eps.mean():.5f} m, sd {spread:.5f}, "
+            f"min {eps.min():.5f}, max {eps.max():.5f} ({len(eps)} runs)"
+        )
     print(f"ratio of the means (ekf / none): {means['ekf'] / means['none']:.4f}")
 
 

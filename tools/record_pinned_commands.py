@@ -51,8 +51,9 @@ def record(case: str, solver: str, *, steps: int = STEPS, overrides: tuple[str, 
     overrides: more scenario overrides (e.g. OSQP's tolerance), after the case's own.
     """
     scenario_name, controller, case_overrides = CASES[case]
-    scenario = load_scenario(scenario_name, overrides=[*case_overrides, f"mpc.solver={solver}", *overrides,
-                                                       f"duration_s={steps * TS_S:.6f}"])
+    scenario = load_scenario(
+        scenario_name, overrides=[*case_overrides, f"mpc.solver={solver}", *overrides, f"duration_s={steps * TS_S:.6f}"]
+    )
     recorder = CommandRecorder()
     result = simulate(scenario=scenario, controller=controller, plant="bicycle", observers=(recorder,))
     return np.asarray(recorder.commands[:steps]), result
