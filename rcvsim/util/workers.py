@@ -65,3 +65,7 @@ def stop_pool(pool: futures.ProcessPoolExecutor) -> None:
         process.kill()
     for process in multiprocessing.active_children():
         process.join(timeout=5)
+    # Its workers gone, the executor's manager thread ends at once: waiting for it here keeps
+    # the interpreter's exit hook from waking it through a pipe it is closing (issue 24 campaign:
+    # an "OSError: Bad file descriptor" traceback after a spec refused with the pool started).
+    pool.shutdown(wait=True)
