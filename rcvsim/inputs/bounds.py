@@ -31,6 +31,9 @@ SAME_REASON = "same reason"   # why_min of a range whose two ends have one reaso
 # points asked 16 GB, 1e20 m overflowed the path index).
 PREVIEW_POINTS_MAX = 1000
 PREVIEW_M_MAX = 1000.0
+# The reward's terms are about 1 a period (the progress term at most 1): a weight of 1e6 already
+# drowns the progress a million times; one of 1e308 made the reward -inf.
+REWARD_WEIGHT_MAX = 1e6
 # A sweep spec's axes (rcvsim.studies.sweep.spec): more values than AXIS_VALUES_MAX is a typo; a
 # generated axis's numbers stay within AXIS_NUMBER_ABS_MAX: no scenario field takes a value beyond
 # 1e12 (the bounds table's widest is 1e8), and beyond it the generators overflow (a step of
@@ -119,6 +122,16 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
                         "OSQP solves the s-turn at q or r of 1e8 or 1e-6; far beyond, the QP's "
                         "condition number nears double precision and every solve fails",
                         why_min=SAME_REASON),
+        # The production toolbox (docs/production_toolbox.md), each off unless set; 1e308 was accepted.
+        "stop_hold_speed_mps": Bound(("mpc.stop_hold_speed_mps",), 0.0, 60.0,
+                                     "the speed_mps bound: a higher hold speed holds the steering always",
+                                     min_exclusive=True),
+        "safety_cutoff_m": Bound(("mpc.safety_cutoff_m",), 0.0, 1000.0,
+                                 "a car 1 km from its reference is lost; beyond, the cut-off never acts",
+                                 min_exclusive=True),
+        "steer_offset_time_constant_s": Bound(("mpc.steer_offset_time_constant_s",), 0.0, 3600.0,
+                                              "an hour; a longer filter estimates nothing within a run",
+                                              min_exclusive=True),
         "sigma_vx_mps": Bound(("noise.sigma.vx_mps", "noise.sigma.vy_mps"), 0.0, 5.0, sigma_why),
         "sigma_yaw_rad": Bound(("noise.sigma.yaw_rad",), 0.0, 0.5, sigma_why),
         "sigma_xy_m": Bound(("noise.sigma.x_m", "noise.sigma.y_m"), 0.0, 10.0,
@@ -126,8 +139,8 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
         "sigma_yaw_rate_radps": Bound(("noise.sigma.yaw_rate_radps",), 0.0, 1.0, sigma_why),
         "rtk_m": Bound(("noise.rtk_m",), 0.0, 10.0, "a GNSS fix without corrections is off by 1-5 m"),
         # The estimator's channels (rcvsim.estimation.config).
-        "gnss_rate_hz": Bound(("noise.gnss.rate_hz",), 0.0, 100.0, "GNSS receivers deliver 1-100 Hz",
-                              min_exclusive=True),
+        "gnss_rate_hz": Bound(("noise.gnss.rate_hz",), 0.1, 100.0, "GNSS receivers deliver 1-100 Hz",
+                              why_min="a fix every 10 s; below, the EKF positions by dead reckoning alone"),
         "gnss_latency_s": Bound(("noise.gnss.latency_s",), 0.0, 1.0,
                                 "a receiver's fix is 20-200 ms old; beyond 1 s a typo"),
         "gnss_xy_m": Bound(("noise.gnss.position_sigma_m", "noise.gnss.rtk_m"), 0.0, 10.0,
@@ -197,6 +210,9 @@ def _values(scenario) -> Iterator[tuple[str, str, float]]:
         for label in ("q", "r", "p"):
             for i, weight in enumerate(getattr(cfg, label) or ()):
                 yield "weight", f"controllers.{name}.{label}[{i}]", weight
+        for key in ("stop_hold_speed_mps", "safety_cutoff_m", "steer_offset_time_constant_s"):
+            if getattr(cfg, key) is not None:
+                yield key, f"mpc.{key}", getattr(cfg, key)
     yield "steer_rate_max_radps", "baselines.steer_rate_max_radps", scenario.baselines.steer_rate_max_radps
     b = scenario.baselines
     for bound, key in (("lookahead_time_s", "lookahead_time_s"), ("lookahead_min_m", "lookahead_min_m"),
@@ -277,6 +293,7 @@ def _other_inputs() -> list[str]:
     """The rows of the inputs that are not scenario fields: OpenDRIVE files, sweep axes, the env."""
     from rcvsim.opendrive.parse import CURVATURE_ABS_MAX_1PM, NUMBER_ABS_MAX  # noqa: PLC0415 - they import scenario
     from rcvsim.opendrive.value_bounds import PROFILE_BOUNDS  # noqa: PLC0415
+    from rcvsim.paths.path_csv import HEADING_ABS_MAX_RAD, TIME_ABS_MAX_S  # noqa: PLC0415
 
     return ["", "Other inputs:", "", "| input | range | why |", "| --- | --- | --- |",
             f"| an OpenDRIVE file's numbers (positions, lengths, coefficients) | within ±{NUMBER_ABS_MAX:g} | "
@@ -285,6 +302,10 @@ def _other_inputs() -> list[str]:
             "the car turns no tighter than 4 m |",
             *(f"| an OpenDRIVE road's {b.what} (the cubic's extremes over each record) | {b.low:g} to {b.high:g} | "
               f"{b.why} |" for b in PROFILE_BOUNDS),
+            f"| a recorded path's time column (seconds) | within ±{TIME_ABS_MAX_S:g} s | the epoch seconds of "
+            "year 9999 are 2.5e11; beyond is no time |",
+            f"| a recorded path's heading column | within ±{HEADING_ABS_MAX_RAD:g} rad | 1600 turns unwrapped; beyond, "
+            "its sine and cosine keep no digit of the angle |",
             "| a sweep axis's generated numbers (range, linspace, uniform, integers) | "
             f"within ±{AXIS_NUMBER_ABS_MAX:g} | no scenario field takes more; beyond, the generators overflow |",
             f"| a sweep axis's values | at most {AXIS_VALUES_MAX} | a sweep of more is a typo |",
@@ -293,7 +314,8 @@ def _other_inputs() -> list[str]:
             f"| the Gymnasium env's `preview_points` | 1 to {PREVIEW_POINTS_MAX} | an observation of "
             f"{7 + 2 * PREVIEW_POINTS_MAX} values |",
             f"| the Gymnasium env's `preview_m` | > 0 to {PREVIEW_M_MAX:g} m | 70 s ahead at 50 kph |",
-            "| the Gymnasium env's `reward_weights` | each finite and >= 0 | a RewardWeights |"]
+            f"| the Gymnasium env's `reward_weights` | each 0 to {REWARD_WEIGHT_MAX:g} | a RewardWeights; the reward's "
+            "terms are about 1 a period |"]
 
 
 if __name__ == "__main__":

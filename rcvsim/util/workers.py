@@ -79,6 +79,10 @@ class WorkerPool:
             process.kill()
         for process in multiprocessing.active_children():
             process.join(timeout=5)
+        # Its workers gone, the executor's manager thread ends at once: waiting for it here keeps
+        # the interpreter's exit hook from waking it through a pipe it is closing (issue 24 campaign:
+        # an "OSError: Bad file descriptor" traceback after a spec refused with the pool started).
+        self.executor.shutdown(wait=True)
         self._lifeline.close()
         self._lifeline_reader.close()
 

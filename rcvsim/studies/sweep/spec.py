@@ -43,8 +43,9 @@ from mpc.strict_yaml import YamlError, read_yaml_file
 from rcvsim.estimation.consistency import ESTIMATION_METRIC_NAMES
 from rcvsim.inputs.bounds import AXIS_NUMBER_ABS_MAX, AXIS_VALUES_MAX, INTEGER_SPAN_MAX
 from rcvsim.inputs.scenario import ALL_CONTROLLER_NAMES, PLANT_NAMES, load_scenario
+from rcvsim.loop.budgets import check_run_budget
 from rcvsim.loop.plugin_load import PluginError, is_plugin_spec, load_factory
-from rcvsim.util.config import Fields, ScenarioError, check_number
+from rcvsim.util.config import Fields, ScenarioError, UnknownKeyError, check_number
 from rcvsim.util.numbers import PATH_CHARS_MAX, cut, shown
 
 _TOP_KEYS = ("scenario", "plant", "controller", "set", "axes", "metrics", "group_by", "figures", "write_runs")
@@ -167,6 +168,7 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     if not isinstance(axes_raw, dict) or not axes_raw:
         raise ScenarioError(f"axes: expected a mapping of axis names to values, got {shown(axes_raw)}")
     axes = tuple((_axis_name(key), _axis_values(key, value)) for key, value in axes_raw.items())
+    _check_axis_keys(scenario_name, base=base, axes=axes)
     total = math.prod(len(v) for _, v in axes)
     if total > COMBINATIONS_MAX:
         raise ScenarioError(f"axes: {total} combinations; at most {COMBINATIONS_MAX}")
@@ -177,6 +179,7 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
     controller = top.string("controller", scenario.default_controller)
     _check_controller(controller, top.at("controller"))
     plant = top.string("plant", scenario.default_plant, choices=PLANT_NAMES)
+    _check_base_budget(scenario, controller=controller, plant=plant, axes=axes)
     # The estimation metrics exist in runs with `estimator: ekf` only (empty cells otherwise).
     metrics = _names(top, "metrics", choices=METRIC_NAMES + ESTIMATION_METRIC_NAMES, what="metric")
     group_by = _names(top, "group_by", choices=names, what="axis",
@@ -187,6 +190,38 @@ def _parse(data: Any, source: FilePath) -> SweepSpec:
                      axes=axes, metrics=metrics, group_by=group_by, figures=figures,
                      controller=controller, plant=plant, write_runs=top.boolean("write_runs", False),
                      input_files=input_files)
+
+
+def _check_base_budget(scenario, *, controller: str, plant: str,
+                       axes: tuple[tuple[str, tuple[Any, ...]], ...]) -> None:
+    """The base scenario fits the run budget (rcvsim.loop.budgets) with each controller and plant
+    the sweep runs, unless an axis sets what it depends on (the duration, a control period, a
+    plant option): else every row is the same error row (`set: {duration_s: 1e308}`)."""
+    names = dict(axes)
+    if any(n.startswith(("duration_s", "mpc.", "controllers.", "plant.")) for n in names):
+        return
+    for name in names.get("controller", (controller,)):
+        if is_plugin_spec(name):
+            continue    # its control period is known only once it is built
+        for plant_name in names.get("plant", (plant,)):
+            check_run_budget(scenario=scenario, controller=name, plant=plant_name)
+
+
+def _check_axis_keys(scenario_name: str, *, base: tuple[str, ...],
+                     axes: tuple[tuple[str, tuple[Any, ...]], ...]) -> None:
+    """Each `--set` axis names a key the scenario has (one load with the axis's first value): a
+    key it lacks fails every row. Any other error may be that value's or its combination's with
+    the other axes: that row's own error, recorded in the table (a sweep over a range that leaves
+    the field's bounds records those rows as errors, tests/test_sweep.py)."""
+    for name, values in axes:
+        if name in SPECIAL_AXES:
+            continue
+        try:
+            load_scenario(scenario_name, overrides=base + (override_text(name, values[0]),))
+        except UnknownKeyError as exc:
+            raise ScenarioError(f"axes.{name}: {exc}") from None
+        except ScenarioError:
+            pass
 
 
 def _input_files(scenario_name: str, *, base: tuple[str, ...], scenario, controller: str,
