@@ -506,10 +506,11 @@ def test_a_pool_broken_before_a_row_starts_is_one_line():
 
     from rcvsim.studies.sweep.engines import EngineError, _Pool
 
-    class Broken:
+    class BrokenExecutor:
         def submit(self, *args):
             raise BrokenProcessPool("A child process terminated abruptly")
 
+    broken = types.SimpleNamespace(executor=BrokenExecutor())
     with pytest.raises(EngineError, match=r"^a worker process died before row 3 started \(killed, out of memory, "
                                           r"or it could not start Python\)$"):
-        _Pool(Broken(), None, None).submit(types.SimpleNamespace(index=3))
+        _Pool(broken, None, None).submit(types.SimpleNamespace(index=3))
