@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mpc.compiled import kernel, step
+from mpc.condensed_factor import inverse_factor_by_stages
 
 # The dense matrices of one step (Phi, Gamma, H and the solver's working copies of H's size)
 # must fit in this many bytes; checked before any of them is allocated.
@@ -374,6 +375,7 @@ class QpBuilder:
         self._phi_blocks = np.empty((hp, nz, nz))
         self._gamma_blocks = np.zeros((hp, nz, n))   # the zeros above the block diagonal stay
         self._hessian = np.empty((n, n))
+        self._inverse_factor = np.empty((n, n))
         self._gradient = np.empty(n)
         self._lower = np.empty(2 * n)
         self._upper = np.empty(2 * n)
@@ -403,6 +405,7 @@ class QpBuilder:
         self._weights[:-1] = q_diag
         self._weights[-1] = p_diag
         self._r_term[:] = 2.0 * np.tile(r_diag, self._hc)
+        self._r_diag = r_diag.copy()
 
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray) -> CondensedQp:
@@ -431,6 +434,14 @@ class QpBuilder:
         _input_error_bounds(u_ref, u_prev, self._u_min, self._u_max, self._rate_min, self._rate_max,
                             *self._bound_rows)
         return self._qp
+
+    def inverse_factor(self) -> np.ndarray | None:
+        """G (n, n) with G^-T G^-1 = the last build's H, from its A, B by stages in O(Hp^2)
+        (mpc.condensed_factor), or None where that fails (a non-finite A or B, a stage not
+        positive definite): a backend then factors H itself. A buffer of this builder's, valid
+        until the next call."""
+        ok = inverse_factor_by_stages(self._a, self._b, self._weights, self._r_diag, self._inverse_factor)
+        return self._inverse_factor if ok else None
 
     def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:
         """The states a solution x (hc nu,) of the last build predicts, into out[1:] (hp + 1, nz):

@@ -150,7 +150,9 @@ class Controller(Protocol):
 class _Unsolved:
     """A QP backend that solves nothing (MpcController's kernel warm-up step)."""
 
-    def solve(self, hessian, gradient, lower, upper) -> QpSolution:
+    takes_inverse_factor = False
+
+    def solve(self, hessian, gradient, lower, upper, *, inverse_factor=None) -> QpSolution:
         return QpSolution(x=None, status=QpStatus.NUMERICAL_ERROR, iterations=0, solve_time_s=0.0)
 
 
@@ -746,7 +748,8 @@ class MpcController:
             with np.errstate(all="ignore"):
                 a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
                 qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
-                solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
+                factor = self._qp_builder.inverse_factor() if self._backend.takes_inverse_factor else None
+                solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper, inverse_factor=factor)
         except Exception as exc:  # noqa: BLE001 - whatever a third-party backend raises is a failed step
             self._backend = self._make_backend()
             self._last_exception = f"{type(exc).__name__}: {exc}"[:100]

@@ -153,9 +153,10 @@ def test_sampled_indices_are_numpys_cast_and_clip():
 
 def test_daqp_rows_and_warm_start_are_numpys():
     rng = np.random.default_rng(13)
-    inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
-    rows = np.empty((24, 12))
-    mpc.solvers.daqp_backend._difference_rows_and_linear_term(inverse, lag, np.zeros(12), rows, np.empty(12))
+    inverse, lag = rng.normal(size=(12, 12)), 3
+    rows, free, lower, upper = np.empty((24, 12)), np.empty(12), np.empty(24), np.empty(24)
+    mpc.solvers.daqp_backend._least_distance_problem(inverse, lag, np.zeros(12), np.zeros(24), np.zeros(24), rows,
+                                                     free, lower, upper)
     expected = np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]])
     assert _same_bits(rows, expected)
     lam = np.array([1e-300, -1e-300, 0.0, -0.0, np.nan, 2.0, -3.0])
@@ -164,21 +165,40 @@ def test_daqp_rows_and_warm_start_are_numpys():
     assert sense.tolist() == np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).tolist()
 
 
-def test_daqp_linear_term_and_solution_are_numpys_products_to_rounding():
-    """The least-distance linear term R^-T f and x = R^-1 v (mpc.solvers.daqp_backend) against
-    numpy's products. The kernels sum in order, numpy's BLAS in blocks and with FMA: each entry
-    of a sum of n products may differ by the rounding of the partial sums, at most
-    n eps sum_k |a_k b_k| (the standard bound for recursive summation), which the tolerance is."""
+def _sum_bound(matrix, vector):
+    """The rounding of a sum of n products summed in order against numpy's (BLAS: in blocks,
+    with FMA): each entry may differ by the rounding of the partial sums, at most
+    n eps sum_k |a_k b_k| (the standard bound for recursive summation)."""
+    return matrix.shape[1] * np.finfo(float).eps * (np.abs(matrix) @ np.abs(vector))
+
+
+def test_daqp_least_distance_problem_and_solution_are_numpys_products_to_rounding():
+    """The least-distance problem (mpc.solvers.daqp_backend) against numpy: G' f, the
+    unconstrained optimum -G (G' f) and the shifted bounds, and x = G w + free, for a G
+    neither triangular nor C-ordered (LAPACK's R^-1 is Fortran-ordered). Tolerance: _sum_bound,
+    the second product's taken with the first's bound carried through |G|."""
     rng = np.random.default_rng(17)
     n, lag = 12, 3
-    inverse, gradient, v = np.triu(rng.normal(size=(n, n))), rng.normal(size=n), rng.normal(size=n)
-    rows, linear, x = np.empty((2 * n, n)), np.empty(n), np.empty(n)
-    mpc.solvers.daqp_backend._difference_rows_and_linear_term(np.asfortranarray(inverse), lag, gradient, rows, linear)
+    inverse, gradient, w = rng.normal(size=(n, n)), rng.normal(size=n), rng.normal(size=n)
+    lower, upper = -rng.uniform(1, 2, 2 * n), rng.uniform(1, 2, 2 * n)
+    rows, free, shifted_lower, shifted_upper = np.empty((2 * n, n)), np.empty(n), np.empty(2 * n), np.empty(2 * n)
+    mpc.solvers.daqp_backend._least_distance_problem(np.asfortranarray(inverse), lag, gradient, lower, upper, rows,
+                                                     free, shifted_lower, shifted_upper)
     assert _same_bits(rows, np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]]))
-    bound = n * np.finfo(float).eps * (np.abs(inverse.T) @ np.abs(gradient))
-    assert np.all(np.abs(linear - inverse.T @ gradient) <= bound)
-    mpc.solvers.daqp_backend._upper_times(inverse, v, x)
-    assert np.all(np.abs(x - inverse @ v) <= n * np.finfo(float).eps * (np.abs(inverse) @ np.abs(v)))
+    linear = inverse.T @ gradient
+    linear_bound = _sum_bound(inverse.T, gradient)
+    free_bound = _sum_bound(inverse, linear) + np.abs(inverse) @ linear_bound
+    assert np.all(np.abs(free + inverse @ linear) <= free_bound)
+    difference = np.vstack([np.eye(n), np.eye(n) - np.eye(n, k=-lag)])
+    shift = difference @ free
+    # The bounds less the shift: one subtraction each (half an ulp of the result) on top of
+    # the shift's own rounding (two entries of free at most, each within free_bound).
+    slack = 2 * (np.abs(difference) @ free_bound) + np.finfo(float).eps * (np.abs(lower) + np.abs(shift))
+    assert np.all(np.abs(shifted_lower - (lower - shift)) <= slack)
+    assert np.all(np.abs(shifted_upper - (upper - shift)) <= slack + np.finfo(float).eps * np.abs(upper))
+    x = np.empty(n)
+    mpc.solvers.daqp_backend._times_plus(inverse, w, free, x)
+    assert np.all(np.abs(x - (inverse @ w + free)) <= _sum_bound(inverse, w) + np.finfo(float).eps * np.abs(x))
 
 
 def test_all_finite_is_numpys():

@@ -17,14 +17,17 @@ class DaqpBackend:
     """DAQP, a dual active-set solver: exact on small dense QPs, warm-started from the
     previous active set.
 
-    DAQP solves a dense QP as the least-distance problem min 1/2 |v|^2 with v = R x, H = R'R,
-    and its own setup of that (Cholesky factor, its inverse, A R^-1, in plain C loops) was
-    ~80 % of a call at Hp 24. The backend does the setup with LAPACK instead (R, R^-1) and
-    passes DAQP the least-distance problem itself: H = I, f_v = R^-T f, the constraint rows
-    A R^-1 with A = [I; A_general]; then x = R^-1 v. Same optimum and multipliers (the
-    constraints are the same rows in other coordinates), so the active set still warm-starts
-    the next call. When A_general is a difference matrix (u(j) - u(j-k), the rate rows), A R^-1
-    is a subtraction of R^-1's rows.
+    DAQP solves a dense QP as the least-distance problem min 1/2 |w|^2, and its own setup of
+    that (Cholesky factor, its inverse, A R^-1, in plain C loops) was ~80 % of a call at Hp 24.
+    The backend passes DAQP the least-distance problem itself, from any G with G^-T G^-1 = H:
+    the caller's (takes_inverse_factor: the controller hands mpc.condensed_factor's, made in
+    O(Hp^2) from the stages) or else R^-1 of LAPACK's Cholesky H = R'R. With x = G w + x_free
+    (x_free = -G G' f, the unconstrained optimum) the constraint rows are A G, A = [I; A_general],
+    and the bounds less A x_free; DAQP is given no H and no f (H = None: it forms nothing, where
+    an identity H still cost it a factorisation and A times its inverse). Same optimum and
+    multipliers (the constraints are the same rows in other coordinates, shifted), so the
+    active set still warm-starts the next call. When A_general is a difference matrix (u(j) -
+    u(j-k), the rate rows), A G is a subtraction of G's rows.
 
     A nearly singular H (condition ~1e15, e.g. weights 1e8 beside 1e-6) can make the
     least-distance rows too badly scaled for DAQP's absolute tolerances, or fail the
@@ -35,6 +38,7 @@ class DaqpBackend:
     starts every call from the empty set (bench measures what the warm start saves).
     """
 
+    takes_inverse_factor = True
     name = "daqp"
 
     def __init__(self, constraint_matrix: sp.csc_matrix, *, warm_start: bool = True) -> None:
@@ -54,38 +58,47 @@ class DaqpBackend:
         self._sense = np.zeros(a.shape[0], dtype=np.int32)
         # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: a
         # trivial QP, then the cold warm start again.
-        self._solve_least_distance(self._identity, np.zeros(n), np.full(a.shape[0], -1.0), np.full(a.shape[0], 1.0))
+        self._solve_least_distance(None, self._identity, np.zeros(n), np.full(a.shape[0], -1.0),
+                                   np.full(a.shape[0], 1.0))
         self._sense[:] = 0
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
-              upper: np.ndarray) -> QpSolution:
+              upper: np.ndarray, *, inverse_factor: np.ndarray | None = None) -> QpSolution:
+        """inverse_factor: a G (n, n) with G^-T G^-1 = hessian where the caller has one
+        (mpc.condensed_factor's, O(Hp^2)); otherwise G = R^-1 of LAPACK's Cholesky, O(n^3)."""
         start = time.perf_counter()
         upper, lower = np.ascontiguousarray(upper), np.ascontiguousarray(lower)
         warm_start = self._sense.copy()
-        x, status, iterations = self._solve_least_distance(hessian, gradient, lower, upper)
+        x, status, iterations = self._solve_least_distance(hessian if inverse_factor is None else None,
+                                                           inverse_factor, gradient, lower, upper)
         if status is not QpStatus.SOLVED:
             self._sense = warm_start
             x, status, iterations = self._solve_as_given(hessian, gradient, lower, upper)
         return QpSolution(x=x, status=status, iterations=iterations, solve_time_s=time.perf_counter() - start)
 
-    def _solve_least_distance(self, hessian, gradient, lower, upper):
-        inverse = inverse_factor(hessian)
+    def _solve_least_distance(self, hessian, inverse, gradient, lower, upper):
         if inverse is None:
-            return None, QpStatus.NUMERICAL_ERROR, 0
+            inverse = inverse_factor(hessian)
+            if inverse is None:
+                return None, QpStatus.NUMERICAL_ERROR, 0
         n, rows, lag = self._n, self._rows, self._difference_lag
-        linear = np.empty(n)
+        free, shifted_lower, shifted_upper = np.empty(n), np.empty(rows.shape[0]), np.empty(rows.shape[0])
         if lag is None:
+            linear = inverse.T @ gradient
+            np.negative(inverse @ linear, out=free)
             rows[:n] = inverse
             np.matmul(self._general, inverse, out=rows[n:])
-            np.matmul(inverse.T, gradient, out=linear)
+            shift = np.concatenate([free, self._general @ free])
+            np.subtract(lower, shift, out=shifted_lower)
+            np.subtract(upper, shift, out=shifted_upper)
         else:
-            _difference_rows_and_linear_term(inverse, lag, gradient, rows, linear)
-        v, _, exitflag, info = self._daqp.solve(self._identity, linear, rows, upper, lower, self._sense)
+            _least_distance_problem(inverse, lag, gradient, lower, upper, rows, free, shifted_lower, shifted_upper)
+        w, _, exitflag, info = self._daqp.solve(None, None, rows, shifted_upper, shifted_lower, self._sense)
         status = self._keep_active_set(exitflag, info)
-        if v is None:
+        if w is None:
             return None, status, int(info.get("iterations", 0))
         x = np.empty(n)
-        _upper_times(inverse, np.asarray(v, dtype=float), x)
+        _times_plus(inverse, np.asarray(w, dtype=float), free, x)
         return x, status, int(info.get("iterations", 0))
 
     def _solve_as_given(self, hessian, gradient, lower, upper):
@@ -106,34 +119,45 @@ class DaqpBackend:
 
 
 @kernel
-def _difference_rows_and_linear_term(inverse, lag, gradient, rows, linear):
-    """rows = [R^-1; D R^-1] for D the difference matrix of lag k (R^-1's first k rows, then
-    row j minus row j - k, the same subtractions as numpy's), and the least-distance linear term
-    linear = R^-T f, in one call (a call from Python costs ~0.5 us, as much as the arithmetic).
-    linear[j] = sum_i R^-1[i, j] f[i] over i <= j (R^-1 is upper triangular: the zeros below
-    would add only +-0), in order of i. The loops run down R^-1's columns: LAPACK's dtrtri
-    returns it in column-major order, and reading it along rows was 1.5x the time."""
+def _least_distance_problem(inverse, lag, gradient, lower, upper, rows, free, shifted_lower, shifted_upper):
+    """The least-distance problem of min 1/2 x'Hx + f'x s.t. lower <= [I; D] x <= upper, D the
+    difference matrix of lag k, for G = inverse (G^-T G^-1 = H), in one call (a call from
+    Python costs ~0.5 us, as much as the arithmetic here): with x = G w + free, free = -G G' f
+    the unconstrained optimum, it is min 1/2 |w|^2 s.t. shifted_lower <= rows w <=
+    shifted_upper, rows = [G; D G] (G's first k rows, then row j minus row j - k) and the
+    bounds less [free; D free]. Written: rows, free, shifted_*."""
     n = inverse.shape[0]
-    for j in range(n):
+    linear = np.zeros(n)                    # G' f, a row of G at a time (unit stride)
+    for i in range(n):
+        factor, source = gradient[i], inverse[i]
+        for j in range(n):
+            linear[j] += factor * source[j]
+    for i in range(n):
+        source, top, below = inverse[i], rows[i], rows[n + i]
         total = 0.0
-        for i in range(n):
-            value = inverse[i, j]
-            rows[i, j] = value
-            rows[n + i, j] = value if i < lag else value - inverse[i - lag, j]
-            if i <= j:
-                total += value * gradient[i]
-        linear[j] = total
+        for j in range(n):
+            value = source[j]
+            total += value * linear[j]
+            top[j] = value
+            below[j] = value if i < lag else value - inverse[i - lag, j]
+        free[i] = -total
+    for i in range(n):
+        rate = free[i] if i < lag else free[i] - free[i - lag]
+        shifted_lower[i] = lower[i] - free[i]
+        shifted_upper[i] = upper[i] - free[i]
+        shifted_lower[n + i] = lower[n + i] - rate
+        shifted_upper[n + i] = upper[n + i] - rate
 
 
 @kernel
-def _upper_times(upper, v, out):
-    """out = upper @ v for an upper triangular upper (x = R^-1 v): row i sums j >= i in order."""
-    n = upper.shape[0]
-    for i in range(n):
+def _times_plus(matrix, v, offset, out):
+    """out = matrix @ v + offset (x = G w + free), row i summing j in order."""
+    for i in range(matrix.shape[0]):
         total = 0.0
-        for j in range(i, n):
-            total += upper[i, j] * v[j]
-        out[i] = total
+        source = matrix[i]
+        for j in range(matrix.shape[1]):
+            total += source[j] * v[j]
+        out[i] = total + offset[i]
 
 
 @kernel

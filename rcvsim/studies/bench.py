@@ -216,11 +216,14 @@ def replay(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19,
     ctrl._model = _TimedModel(ctrl._model, times)
     ctrl._qp_builder.propagate = _timed(ctrl._qp_builder.propagate, times, "condense")
     ctrl._qp_builder.assemble = _timed(ctrl._qp_builder.assemble, times, "build")
+    # The least-distance factor the DAQP backend is handed (made by stages, where it used to
+    # factor H itself) is the solve's set-up: timed with it.
+    ctrl._qp_builder.inverse_factor = _timed(ctrl._qp_builder.inverse_factor, times, "solve")
     solve = ctrl._backend.solve
     if capture is not None:
-        def solve(hessian, gradient, lower, upper, _solve=solve):
+        def solve(hessian, gradient, lower, upper, *, inverse_factor=None, _solve=solve):
             capture.append((hessian.copy(), gradient.copy(), lower.copy(), upper.copy()))
-            return _solve(hessian, gradient, lower, upper)
+            return _solve(hessian, gradient, lower, upper, inverse_factor=inverse_factor)
     ctrl._backend.solve = _timed(solve, times, "solve")
     per_part = {part: [] for part in PARTS}
     whole, rest = [], []
