@@ -51,6 +51,17 @@ class CondensedQp:
     gamma: np.ndarray
 
 
+@dataclasses.dataclass(frozen=True)
+class LeastDistanceQp:
+    """CondensedQp's problem as a least-distance solver takes it: inverse_factor G (n, n) with
+    G^-T G^-1 = H, linear = G' f (n,), and the same lower/upper (2n,) for the rows [I; D]."""
+
+    inverse_factor: np.ndarray
+    linear: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
 def condense_prediction(a: np.ndarray, b: np.ndarray, *, hc: int) -> tuple[np.ndarray, np.ndarray]:
     """Phi (hp*nz, nz) and Gamma (hp*nz, hc*nu) from A (hp, nz, nz) and B (hp, nz, nu)."""
     hp, nz, nu = b.shape
@@ -346,6 +357,16 @@ def _input_error_bounds(u_ref, u_prev, u_min, u_max, rate_min, rate_max, bound_l
             rate_hi[j, i] = rate_max[i] - step
 
 
+@kernel
+def _least_distance_qp(a, b, entries, counts, weights, r_diag, z0, u_ref, u_prev, u_min, u_max, rate_min, rate_max,
+                       bound_lo, bound_hi, rate_lo, rate_hi, inverse, linear):
+    """QpBuilder.least_distance in one call: A's entries (_pattern, for predict), the bounds
+    (_input_error_bounds), G and G' f (inverse_factor_by_stages, whose result it returns)."""
+    _pattern(a, b, entries, counts)
+    _input_error_bounds(u_ref, u_prev, u_min, u_max, rate_min, rate_max, bound_lo, bound_hi, rate_lo, rate_hi)
+    return inverse_factor_by_stages(a, b, weights, r_diag, z0, inverse, linear)
+
+
 class QpBuilder:
     """build_qp for one controller: what does not change between steps (the weights, the
     R diagonal, the input limits) is set once, and every array of a step is written into
@@ -376,6 +397,7 @@ class QpBuilder:
         self._gamma_blocks = np.zeros((hp, nz, n))   # the zeros above the block diagonal stay
         self._hessian = np.empty((n, n))
         self._inverse_factor = np.empty((n, n))
+        self._linear = np.empty(n)
         self._gradient = np.empty(n)
         self._lower = np.empty(2 * n)
         self._upper = np.empty(2 * n)
@@ -389,6 +411,8 @@ class QpBuilder:
         # What build returns: the same buffers every step, so one object.
         self._qp = CondensedQp(hessian=self._hessian, gradient=self._gradient, lower=self._lower, upper=self._upper,
                                phi=self._phi, gamma=self._gamma)
+        self._least_distance_qp = LeastDistanceQp(inverse_factor=self._inverse_factor, linear=self._linear,
+                                                  lower=self._lower, upper=self._upper)
 
     def set_rate_limits(self, *, rate_min_per_step: np.ndarray, rate_max_per_step: np.ndarray) -> None:
         """New rate limits (nu,) for the following builds (a rate limit scheduled by speed)."""
@@ -435,13 +459,21 @@ class QpBuilder:
                             *self._bound_rows)
         return self._qp
 
-    def inverse_factor(self) -> np.ndarray | None:
-        """G (n, n) with G^-T G^-1 = the last build's H, from its A, B by stages in O(Hp^2)
-        (mpc.condensed_factor), or None where that fails (a non-finite A or B, a stage not
-        positive definite): a backend then factors H itself. A buffer of this builder's, valid
-        until the next call."""
-        ok = inverse_factor_by_stages(self._a, self._b, self._weights, self._r_diag, self._inverse_factor)
-        return self._inverse_factor if ok else None
+    def least_distance(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
+                       u_prev: np.ndarray) -> LeastDistanceQp | None:
+        """build's QP (the same arguments) in the form a least-distance solver takes, without
+        Phi, Gamma, H or f: G and G' f by stages in O(Hp^2) (mpc.condensed_factor), the bounds
+        as build's; one compiled call. None where the factor fails (a non-finite A or B, a
+        stage not positive definite): build's QP is then the one to solve. Its arrays are this
+        builder's buffers, valid until the next call; predict works after it as after build."""
+        hp, nz, nu = self._hp, self._nz, self._nu
+        if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
+            raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
+        self._a, self._b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
+        ok = _least_distance_qp(self._a, self._b, self._entries, self._counts, self._weights, self._r_diag,
+                                np.asarray(z0_error, dtype=float), u_ref, u_prev, self._u_min, self._u_max,
+                                self._rate_min, self._rate_max, *self._bound_rows, self._inverse_factor, self._linear)
+        return self._least_distance_qp if ok else None
 
     def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:
         """The states a solution x (hc nu,) of the last build predicts, into out[1:] (hp + 1, nz):

@@ -31,14 +31,20 @@ import numpy as np
 
 from mpc.compiled import kernel, step
 
-_HALF_ROOT = 1.0 / math.sqrt(2.0)   # G = G0 / sqrt(2): H is twice the cost's Hessian
+_ROOT = math.sqrt(2.0)              # G = G0 / sqrt(2): H is twice the cost's Hessian
+_HALF_ROOT = 1.0 / _ROOT
 
 
 @kernel
-def inverse_factor_by_stages(a, b, weights, r_diag, inverse):
+def inverse_factor_by_stages(a, b, weights, r_diag, z0, inverse, linear):
     """Write G (n, n), n = hc nu, with G^-T G^-1 = H = 2 (Gamma' W Gamma + Rbar) of
-    mpc.condensed; True, or False where A or B is not finite or a stage's Lam_j is not
-    positive definite (G is then not to be used).
+    mpc.condensed, and linear = G' f for its f = 2 Gamma' W Phi z0 (the least-distance
+    problem's linear term); True, or False where A or B is not finite or a stage's Lam_j is
+    not positive definite (G is then not to be used).
+
+    G' f without H or f: the recursion's completed squares hold for any z~(0), so the cost is
+    |F0 U + c|^2 + const with c_j = C_j K_j z_j (z_j = A_{j-1} ... A_0 z0, the states the
+    zero input error leaves), f = 2 F0' c and G' f = sqrt(2) c, O(hc nz (nz + nu)).
 
     a (hp, nz, nz), b (hp, nz, nu): the error model; weights (hp, nz): the diagonal W_i of the
     state after stage i (q, the last p); r_diag (nu,): R's diagonal (one input block's).
@@ -57,12 +63,14 @@ def inverse_factor_by_stages(a, b, weights, r_diag, inverse):
             return False
     gains = np.empty((hc, nu, nz))        # K_j
     roots = np.empty((hc, nu, nu))        # C_j^-1 / sqrt(2), upper triangular
+    factors = np.empty((hc, nu, nu))      # sqrt(2) C_j
     cost = np.empty((nz, nz))             # S: the cost-to-go of the state before a stage
     if not _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag, hc, cost,
-                       gains[hc - 1], roots[hc - 1]):
+                       gains[hc - 1], roots[hc - 1], factors[hc - 1]):
         return False
     pa, pb = np.empty((nz, nz)), np.empty((nz, nu))
     lam, cross = np.empty((nu, nu)), np.empty((nu, nz))
+    low, inv = np.empty((nu, nu)), np.empty((nu, nu))
     for j in range(hc - 2, -1, -1):
         for k in range(nz):
             cost[k, k] += weights[j, k]            # P = S_{j+1} + W_j
@@ -83,7 +91,7 @@ def inverse_factor_by_stages(a, b, weights, r_diag, inverse):
             factor = a[j, k, c]
             for r in range(nu):
                 cross[r, c] += pb[k, r] * factor
-        if not _gain(lam, cross, gains[j], roots[j]):
+        if not _gain(lam, cross, gains[j], roots[j], factors[j], low, inv):
             return False
         for r in range(nz):                        # S_j = A' P A - cross' K
             for c in range(nz):
@@ -98,7 +106,33 @@ def inverse_factor_by_stages(a, b, weights, r_diag, inverse):
                 cost[r, c] += factor * pa[k, c]
         _symmetric(cost)
     _closed_loop_columns(a, b, a_entries, a_counts, b_entries, b_counts, gains, roots, inverse)
+    _linear_term(a, a_entries, a_counts, gains, factors, z0, linear)
     return True
+
+
+@kernel
+def _linear_term(a, a_entries, a_counts, gains, factors, z0, linear):
+    """linear_j = sqrt(2) C_j K_j z_j with z_{j+1} = A_j z_j from z0 (inverse_factor_by_stages)."""
+    hc, nu, nz = gains.shape
+    state, stepped, gained = z0.copy(), np.empty(nz), np.empty(nu)
+    for j in range(hc):
+        for r in range(nu):
+            total = 0.0
+            for k in range(nz):
+                total += gains[j, r, k] * state[k]
+            gained[r] = total
+        for r in range(nu):
+            total = 0.0
+            for k in range(r, nu):
+                total += factors[j, r, k] * gained[k]
+            linear[j * nu + r] = total
+        for r in range(nz):
+            stepped[r] = 0.0
+        for e in range(a_counts[j]):
+            r, k = a_entries[j, e, 0], a_entries[j, e, 1]
+            stepped[r] += a[j, r, k] * state[k]
+        for r in range(nz):
+            state[r] = stepped[r]
 
 
 @step
@@ -142,11 +176,13 @@ def _symmetric(matrix):
 
 
 @kernel
-def _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag, hc, cost, gain, root):
+def _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag, hc, cost, gain, root,
+                stage_factor):
     """The last input block, held over stages hc-1..hp-1: their cost as a quadratic form
     [z; u]' [[Qzz, Qzu], [Qzu', Quu]] [z; u] in the state before stage hc-1 and the held input
     (summed backwards: [z; u] -> [A_i z + B_i u; u]), then its gain and root (_gain) from
-    Lam = Quu + R, and cost = S_{hc-1} = Qzz - Qzu K. False where Lam is not positive definite."""
+    Lam = Quu + R (stage_factor: _gain's factor), and cost = S_{hc-1} = Qzz - Qzu K. False where
+    Lam is not positive definite."""
     hp, nz, nu = b.shape
     qzz, qzu, quu = np.zeros((nz, nz)), np.zeros((nz, nu)), np.zeros((nu, nu))
     t_zz, t_zu = np.empty((nz, nz)), np.empty((nz, nu))
@@ -183,7 +219,7 @@ def _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag,
             lam[r, c] = quu[r, c] + (r_diag[r] if r == c else 0.0)
         for c in range(nz):
             cross[r, c] = qzu[c, r]
-    if not _gain(lam, cross, gain, root):
+    if not _gain(lam, cross, gain, root, stage_factor, np.empty((nu, nu)), np.empty((nu, nu))):
         return False
     for r in range(nz):
         for c in range(nz):
@@ -196,12 +232,16 @@ def _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag,
 
 
 @kernel
-def _gain(lam, cross, gain, root):
-    """Lam = L L' (Cholesky, L lower): root = L^-T / sqrt(2) (upper triangular; C = L' is the
-    stage's factor), gain = Lam^-1 cross (nu, nz). False where Lam is not positive definite or
-    not finite (a pivot not > 0)."""
+def _gain(lam, cross, gain, root, factor, low, inv):
+    """Lam = L L' (Cholesky, L lower): root = L^-T / sqrt(2) and factor = sqrt(2) L' (upper
+    triangular; C = L' is the stage's factor), gain = Lam^-1 cross (nu, nz). False where Lam is not positive definite or
+    not finite (a pivot not > 0). low, inv (nu, nu): scratch for L and L^-1 (an allocation a
+    stage cost as much as the stage's arithmetic)."""
     nu, nz = cross.shape
-    low = np.zeros((nu, nu))
+    for r in range(nu):
+        for c in range(nu):
+            low[r, c] = 0.0
+            inv[r, c] = 0.0
     for c in range(nu):
         pivot = lam[c, c]
         for k in range(c):
@@ -214,7 +254,7 @@ def _gain(lam, cross, gain, root):
             for k in range(c):
                 total -= low[r, k] * low[c, k]
             low[r, c] = total / low[c, c]
-    inv = np.zeros((nu, nu))                  # L^-1, lower, by forward substitution
+                                              # L^-1, lower, by forward substitution
     for c in range(nu):
         inv[c, c] = 1.0 / low[c, c]
         for r in range(c + 1, nu):
@@ -225,6 +265,7 @@ def _gain(lam, cross, gain, root):
     for r in range(nu):
         for c in range(nu):
             root[r, c] = inv[c, r] * _HALF_ROOT
+            factor[r, c] = low[c, r] * _ROOT
     for c in range(nz):
         for r in range(nu):                   # L^-1 cross
             total = 0.0

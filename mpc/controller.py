@@ -150,9 +150,9 @@ class Controller(Protocol):
 class _Unsolved:
     """A QP backend that solves nothing (MpcController's kernel warm-up step)."""
 
-    takes_inverse_factor = False
+    solves_least_distance = False
 
-    def solve(self, hessian, gradient, lower, upper, *, inverse_factor=None) -> QpSolution:
+    def solve(self, hessian, gradient, lower, upper) -> QpSolution:
         return QpSolution(x=None, status=QpStatus.NUMERICAL_ERROR, iterations=0, solve_time_s=0.0)
 
 
@@ -747,9 +747,19 @@ class MpcController:
         try:
             with np.errstate(all="ignore"):
                 a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
-                qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
-                factor = self._qp_builder.inverse_factor() if self._backend.takes_inverse_factor else None
-                solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper, inverse_factor=factor)
+                solution = None
+                if self._backend.solves_least_distance:
+                    # G and G' f by stages, no H (mpc.condensed_factor); where that fails or
+                    # does not solve, the QP from H and f (the backend's own factor and set-up).
+                    problem = self._qp_builder.least_distance(a=a, b=b, z0_error=z_error, u_ref=ref.inputs,
+                                                              u_prev=self._u_prev)
+                    if problem is not None:
+                        solution = self._backend.solve_least_distance(
+                            inverse_factor=problem.inverse_factor, linear=problem.linear, lower=problem.lower,
+                            upper=problem.upper)
+                if solution is None or solution.status is not QpStatus.SOLVED:
+                    qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
+                    solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
         except Exception as exc:  # noqa: BLE001 - whatever a third-party backend raises is a failed step
             self._backend = self._make_backend()
             self._last_exception = f"{type(exc).__name__}: {exc}"[:100]

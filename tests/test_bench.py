@@ -18,7 +18,9 @@ def test_replayed_step_parts_and_the_backends_on_the_same_problems():
     problems: list = []
     r = replay(controller="dynamic-4ws", solver="daqp", states=states, capture=problems)
     assert r["steps"] == 50 and r["fallbacks"] == 0 and len(problems) == 50
-    assert all(r[f"{part}_median_ms"] > 0.0 for part in PARTS) and r["rest_median_ms"] > 0.0
+    # DAQP's QP is built by stages (mpc.condensed_factor): no Phi, Gamma to condense.
+    assert r["condense_median_ms"] == 0.0
+    assert all(r[f"{part}_median_ms"] > 0.0 for part in PARTS if part != "condense") and r["rest_median_ms"] > 0.0
     assert sum(r[f"{part}_median_ms"] for part in PARTS) <= r["step_p99_ms"]
     h, f, lower, upper = problems[-1]
     assert h.shape == (57, 57) and f.shape == (57,) and lower.shape == upper.shape == (114,)
@@ -173,8 +175,9 @@ def test_the_step_parts_say_what_rest_is(monkeypatch, capsys):
     bench.step_parts(states=[], repeats=1)
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == ("step parts, the states of one run replayed through each MPC: median ms of the whole step = "
-                        "reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), "
-                        "solve (the QP backend), rest (the rest of the step: the predicted states the recording "
+                        "reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds; "
+                        "DAQP's: G, G' f, bounds by stages, no Φ, Γ, H, f), solve (the QP backend), "
+                        "rest (the rest of the step: the predicted states the recording "
                         "draws, the command's limits, bookkeeping)")
     assert lines[1] == ("  Hp 24 / Hc 19, kinematic-2ws · osqp: median 0.100 ms, p95 0.200, p99 0.300 = "
                         "reference 0.010, linearise 0.010, condense 0.010, build 0.010, solve 0.010, rest 0.010")

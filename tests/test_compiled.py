@@ -175,27 +175,25 @@ def _sum_bound(matrix, vector):
 def test_daqp_least_distance_problem_and_solution_are_numpys_products_to_rounding():
     """The least-distance problem (mpc.solvers.daqp_backend) against numpy: G' f, the
     unconstrained optimum -G (G' f) and the shifted bounds, and x = G w + free, for a G
-    neither triangular nor C-ordered (LAPACK's R^-1 is Fortran-ordered). Tolerance: _sum_bound,
-    the second product's taken with the first's bound carried through |G|."""
+    neither triangular nor C-ordered (LAPACK's R^-1 is Fortran-ordered). Tolerance: _sum_bound
+    for each product; the bounds less the shift, one subtraction each (half an ulp of the
+    result) on top of the shift's own (one subtraction of two entries of free)."""
     rng = np.random.default_rng(17)
     n, lag = 12, 3
     inverse, gradient, w = rng.normal(size=(n, n)), rng.normal(size=n), rng.normal(size=n)
     lower, upper = -rng.uniform(1, 2, 2 * n), rng.uniform(1, 2, 2 * n)
+    linear = np.empty(n)
+    mpc.solvers.daqp_backend._transposed_times(np.asfortranarray(inverse), gradient, linear)
+    assert np.all(np.abs(linear - inverse.T @ gradient) <= _sum_bound(inverse.T, gradient))
     rows, free, shifted_lower, shifted_upper = np.empty((2 * n, n)), np.empty(n), np.empty(2 * n), np.empty(2 * n)
-    mpc.solvers.daqp_backend._least_distance_problem(np.asfortranarray(inverse), lag, gradient, lower, upper, rows,
+    mpc.solvers.daqp_backend._least_distance_problem(np.asfortranarray(inverse), lag, linear, lower, upper, rows,
                                                      free, shifted_lower, shifted_upper)
     assert _same_bits(rows, np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]]))
-    linear = inverse.T @ gradient
-    linear_bound = _sum_bound(inverse.T, gradient)
-    free_bound = _sum_bound(inverse, linear) + np.abs(inverse) @ linear_bound
-    assert np.all(np.abs(free + inverse @ linear) <= free_bound)
-    difference = np.vstack([np.eye(n), np.eye(n) - np.eye(n, k=-lag)])
-    shift = difference @ free
-    # The bounds less the shift: one subtraction each (half an ulp of the result) on top of
-    # the shift's own rounding (two entries of free at most, each within free_bound).
-    slack = 2 * (np.abs(difference) @ free_bound) + np.finfo(float).eps * (np.abs(lower) + np.abs(shift))
-    assert np.all(np.abs(shifted_lower - (lower - shift)) <= slack)
-    assert np.all(np.abs(shifted_upper - (upper - shift)) <= slack + np.finfo(float).eps * np.abs(upper))
+    assert np.all(np.abs(free + inverse @ linear) <= _sum_bound(inverse, linear))
+    shift = np.vstack([np.eye(n), np.eye(n) - np.eye(n, k=-lag)]) @ free
+    for bound, shifted in ((lower, shifted_lower), (upper, shifted_upper)):
+        exact = bound - shift
+        assert np.all(np.abs(shifted - exact) <= np.finfo(float).eps * (np.abs(exact) + np.abs(shift)))
     x = np.empty(n)
     mpc.solvers.daqp_backend._times_plus(inverse, w, free, x)
     assert np.all(np.abs(x - (inverse @ w + free)) <= _sum_bound(inverse, w) + np.finfo(float).eps * np.abs(x))

@@ -50,15 +50,13 @@ class _FaultyBackend:
     def __init__(self, real, injector: _Injector) -> None:
         self._real, self._injector = real, injector
 
-    @property
-    def takes_inverse_factor(self) -> bool:
-        return self._real.takes_inverse_factor
+    solves_least_distance = False     # every QP through solve, where the faults are injected
 
-    def solve(self, hessian, gradient, lower, upper, *, inverse_factor=None):
+    def solve(self, hessian, gradient, lower, upper):
         kind = self._injector.fault()
         if kind == "exception":
             raise RuntimeError("injected backend fault")
-        solution = self._real.solve(hessian, gradient, lower, upper, inverse_factor=inverse_factor)
+        solution = self._real.solve(hessian, gradient, lower, upper)
         if kind == "status":
             return QpSolution(x=solution.x, status=QpStatus.MAX_ITERATIONS, iterations=solution.iterations,
                               solve_time_s=solution.solve_time_s)

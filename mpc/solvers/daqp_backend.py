@@ -20,8 +20,9 @@ class DaqpBackend:
     DAQP solves a dense QP as the least-distance problem min 1/2 |w|^2, and its own setup of
     that (Cholesky factor, its inverse, A R^-1, in plain C loops) was ~80 % of a call at Hp 24.
     The backend passes DAQP the least-distance problem itself, from any G with G^-T G^-1 = H:
-    the caller's (takes_inverse_factor: the controller hands mpc.condensed_factor's, made in
-    O(Hp^2) from the stages) or else R^-1 of LAPACK's Cholesky H = R'R. With x = G w + x_free
+    the caller's with linear = G' f (solve_least_distance: the controller hands
+    mpc.condensed.QpBuilder.least_distance's, made in O(Hp^2) from the stages, H and f never
+    formed) or else R^-1 of LAPACK's Cholesky H = R'R (solve). With x = G w + x_free
     (x_free = -G G' f, the unconstrained optimum) the constraint rows are A G, A = [I; A_general],
     and the bounds less A x_free; DAQP is given no H and no f (H = None: it forms nothing, where
     an identity H still cost it a factorisation and A times its inverse). Same optimum and
@@ -38,7 +39,7 @@ class DaqpBackend:
     starts every call from the empty set (bench measures what the warm start saves).
     """
 
-    takes_inverse_factor = True
+    solves_least_distance = True
     name = "daqp"
 
     def __init__(self, constraint_matrix: sp.csc_matrix, *, warm_start: bool = True) -> None:
@@ -58,33 +59,43 @@ class DaqpBackend:
         self._sense = np.zeros(a.shape[0], dtype=np.int32)
         # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: a
         # trivial QP, then the cold warm start again.
-        self._solve_least_distance(None, self._identity, np.zeros(n), np.full(a.shape[0], -1.0),
-                                   np.full(a.shape[0], 1.0))
+        self._solve_least_distance(self._identity, np.zeros(n), np.full(a.shape[0], -1.0), np.full(a.shape[0], 1.0))
         self._sense[:] = 0
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
-              upper: np.ndarray, *, inverse_factor: np.ndarray | None = None) -> QpSolution:
-        """inverse_factor: a G (n, n) with G^-T G^-1 = hessian where the caller has one
-        (mpc.condensed_factor's, O(Hp^2)); otherwise G = R^-1 of LAPACK's Cholesky, O(n^3)."""
+              upper: np.ndarray) -> QpSolution:
+        """G = R^-1 of LAPACK's Cholesky H = R'R (O(n^3)), the least-distance problem from it,
+        and DAQP's own set-up where that does not solve."""
         start = time.perf_counter()
         upper, lower = np.ascontiguousarray(upper), np.ascontiguousarray(lower)
         warm_start = self._sense.copy()
-        x, status, iterations = self._solve_least_distance(hessian if inverse_factor is None else None,
-                                                           inverse_factor, gradient, lower, upper)
+        x, status, iterations = None, QpStatus.NUMERICAL_ERROR, 0
+        inverse = inverse_factor(hessian)
+        if inverse is not None:
+            linear = np.empty(self._n)
+            _transposed_times(inverse, np.ascontiguousarray(gradient, dtype=float), linear)
+            x, status, iterations = self._solve_least_distance(inverse, linear, lower, upper)
         if status is not QpStatus.SOLVED:
             self._sense = warm_start
             x, status, iterations = self._solve_as_given(hessian, gradient, lower, upper)
         return QpSolution(x=x, status=status, iterations=iterations, solve_time_s=time.perf_counter() - start)
 
-    def _solve_least_distance(self, hessian, inverse, gradient, lower, upper):
-        if inverse is None:
-            inverse = inverse_factor(hessian)
-            if inverse is None:
-                return None, QpStatus.NUMERICAL_ERROR, 0
+    def solve_least_distance(self, *, inverse_factor: np.ndarray, linear: np.ndarray, lower: np.ndarray,
+                             upper: np.ndarray) -> QpSolution:
+        """The QP given as G (inverse_factor, G^-T G^-1 = H) and linear = G' f, H and f not
+        formed (mpc.condensed.QpBuilder.least_distance, O(Hp^2)). Not solved, the warm start is
+        kept for the caller's next attempt (solve, from H and f)."""
+        start = time.perf_counter()
+        warm_start = self._sense.copy()
+        x, status, iterations = self._solve_least_distance(inverse_factor, linear, lower, upper)
+        if status is not QpStatus.SOLVED:
+            self._sense = warm_start
+        return QpSolution(x=x, status=status, iterations=iterations, solve_time_s=time.perf_counter() - start)
+
+    def _solve_least_distance(self, inverse, linear, lower, upper):
         n, rows, lag = self._n, self._rows, self._difference_lag
         free, shifted_lower, shifted_upper = np.empty(n), np.empty(rows.shape[0]), np.empty(rows.shape[0])
         if lag is None:
-            linear = inverse.T @ gradient
             np.negative(inverse @ linear, out=free)
             rows[:n] = inverse
             np.matmul(self._general, inverse, out=rows[n:])
@@ -92,7 +103,7 @@ class DaqpBackend:
             np.subtract(lower, shift, out=shifted_lower)
             np.subtract(upper, shift, out=shifted_upper)
         else:
-            _least_distance_problem(inverse, lag, gradient, lower, upper, rows, free, shifted_lower, shifted_upper)
+            _least_distance_problem(inverse, lag, linear, lower, upper, rows, free, shifted_lower, shifted_upper)
         w, _, exitflag, info = self._daqp.solve(None, None, rows, shifted_upper, shifted_lower, self._sense)
         status = self._keep_active_set(exitflag, info)
         if w is None:
@@ -119,19 +130,14 @@ class DaqpBackend:
 
 
 @kernel
-def _least_distance_problem(inverse, lag, gradient, lower, upper, rows, free, shifted_lower, shifted_upper):
+def _least_distance_problem(inverse, lag, linear, lower, upper, rows, free, shifted_lower, shifted_upper):
     """The least-distance problem of min 1/2 x'Hx + f'x s.t. lower <= [I; D] x <= upper, D the
-    difference matrix of lag k, for G = inverse (G^-T G^-1 = H), in one call (a call from
-    Python costs ~0.5 us, as much as the arithmetic here): with x = G w + free, free = -G G' f
-    the unconstrained optimum, it is min 1/2 |w|^2 s.t. shifted_lower <= rows w <=
-    shifted_upper, rows = [G; D G] (G's first k rows, then row j minus row j - k) and the
+    difference matrix of lag k, for G = inverse (G^-T G^-1 = H) and linear = G' f, in one call
+    (a call from Python costs ~0.5 us, as much as the arithmetic here): with x = G w + free,
+    free = -G G' f the unconstrained optimum, it is min 1/2 |w|^2 s.t. shifted_lower <= rows w
+    <= shifted_upper, rows = [G; D G] (G's first k rows, then row j minus row j - k) and the
     bounds less [free; D free]. Written: rows, free, shifted_*."""
     n = inverse.shape[0]
-    linear = np.zeros(n)                    # G' f, a row of G at a time (unit stride)
-    for i in range(n):
-        factor, source = gradient[i], inverse[i]
-        for j in range(n):
-            linear[j] += factor * source[j]
     for i in range(n):
         source, top, below = inverse[i], rows[i], rows[n + i]
         total = 0.0
@@ -147,6 +153,18 @@ def _least_distance_problem(inverse, lag, gradient, lower, upper, rows, free, sh
         shifted_upper[i] = upper[i] - free[i]
         shifted_lower[n + i] = lower[n + i] - rate
         shifted_upper[n + i] = upper[n + i] - rate
+
+
+@kernel
+def _transposed_times(matrix, v, out):
+    """out = matrix' v (the linear term G' f), a row of matrix at a time (unit stride), each
+    sum in order of the row."""
+    for j in range(out.shape[0]):
+        out[j] = 0.0
+    for i in range(matrix.shape[0]):
+        factor, source = v[i], matrix[i]
+        for j in range(out.shape[0]):
+            out[j] += factor * source[j]
 
 
 @kernel

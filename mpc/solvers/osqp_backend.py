@@ -27,7 +27,7 @@ class OsqpSettings:
 class OsqpBackend:
     """OSQP 1.x, set up on the first call with the full upper-triangle pattern of H."""
 
-    takes_inverse_factor = False
+    solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "osqp"
 
     def __init__(self, constraint_matrix: sp.csc_matrix, *, settings: OsqpSettings = OsqpSettings()) -> None:
@@ -47,8 +47,7 @@ class OsqpBackend:
         self._solver = None
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
-              upper: np.ndarray, *, inverse_factor: np.ndarray | None = None) -> QpSolution:
-        """inverse_factor: not used (this backend takes H itself; see DaqpBackend)."""
+              upper: np.ndarray) -> QpSolution:
         values = hessian.reshape(-1).take(self._flat_upper)
         start = time.perf_counter()
         if self._solver is None:

@@ -37,7 +37,7 @@ class ProxqpBackend:
     unless asked for (bench measures it as proxqp_warm).
     """
 
-    takes_inverse_factor = False
+    solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "proxqp"
 
     def __init__(self, constraint_matrix: sp.csc_matrix, *, warm_start: bool = False) -> None:
@@ -54,8 +54,7 @@ class ProxqpBackend:
         self._qp = None
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
-              upper: np.ndarray, *, inverse_factor: np.ndarray | None = None) -> QpSolution:
-        """inverse_factor: not used (this backend takes H itself; see DaqpBackend)."""
+              upper: np.ndarray) -> QpSolution:
         start = time.perf_counter()
         if upper_factor(hessian) is None:
             # ProxQP would call a non-convex H's problem solved (a wrong x) and run a NaN or

@@ -21,7 +21,7 @@ class QuadprogBackend:
     H = R'R), the same factor the DAQP backend uses, which spares quadprog its own Cholesky.
     """
 
-    takes_inverse_factor = False
+    solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "quadprog"
 
     def __init__(self, constraint_matrix: sp.csc_matrix) -> None:
@@ -32,8 +32,7 @@ class QuadprogBackend:
         self._both = np.vstack([a, -a])     # rows for lower bounds, then for upper bounds
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
-              upper: np.ndarray, *, inverse_factor: np.ndarray | None = None) -> QpSolution:
-        """inverse_factor: not used (this backend takes H itself; see DaqpBackend)."""
+              upper: np.ndarray) -> QpSolution:
         start = time.perf_counter()
         x, status, iterations = self._solve(hessian, gradient, lower, upper)
         return QpSolution(x=x, status=status, iterations=iterations, solve_time_s=time.perf_counter() - start)

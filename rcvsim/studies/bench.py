@@ -216,14 +216,26 @@ def replay(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19,
     ctrl._model = _TimedModel(ctrl._model, times)
     ctrl._qp_builder.propagate = _timed(ctrl._qp_builder.propagate, times, "condense")
     ctrl._qp_builder.assemble = _timed(ctrl._qp_builder.assemble, times, "build")
-    # The least-distance factor the DAQP backend is handed (made by stages, where it used to
-    # factor H itself) is the solve's set-up: timed with it.
-    ctrl._qp_builder.inverse_factor = _timed(ctrl._qp_builder.inverse_factor, times, "solve")
-    solve = ctrl._backend.solve
+    # A least-distance backend (DAQP) is handed G and G' f made by stages, and neither Phi,
+    # Gamma, H nor f is formed: that build is "build", and "condense" is then zero.
+    least_distance = ctrl._qp_builder.least_distance
     if capture is not None:
-        def solve(hessian, gradient, lower, upper, *, inverse_factor=None, _solve=solve):
+        def least_distance(*, _least_distance=least_distance, _build=ctrl._qp_builder.build, **arguments):
+            # The same QP with H and f for the other backends and cvxpy (not timed: only
+            # the QPs of this replay are used).
+            before = dict(times)
+            qp = _build(**arguments)
+            times.update(before)     # its propagate and assemble are timed too: not counted twice
+            capture.append((qp.hessian.copy(), qp.gradient.copy(), qp.lower.copy(), qp.upper.copy()))
+            return _least_distance(**arguments)
+    ctrl._qp_builder.least_distance = _timed(least_distance, times, "build")
+    if ctrl._backend.solves_least_distance:
+        ctrl._backend.solve_least_distance = _timed(ctrl._backend.solve_least_distance, times, "solve")
+    solve = ctrl._backend.solve
+    if capture is not None and not ctrl._backend.solves_least_distance:
+        def solve(hessian, gradient, lower, upper, _solve=solve):
             capture.append((hessian.copy(), gradient.copy(), lower.copy(), upper.copy()))
-            return _solve(hessian, gradient, lower, upper, inverse_factor=inverse_factor)
+            return _solve(hessian, gradient, lower, upper)
     ctrl._backend.solve = _timed(solve, times, "solve")
     per_part = {part: [] for part in PARTS}
     whole, rest = [], []
@@ -250,8 +262,9 @@ def step_parts(*, states, repeats: int = 1) -> dict[str, dict]:
     rounds = [{f"{controller}/{solver}": replay(controller=controller, solver=solver, states=states)
                for controller in MPC_NAMES for solver in SOLVERS} for _ in range(repeats)]
     print("step parts, the states of one run replayed through each MPC: median ms of the whole step = "
-          "reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds), solve "
-          "(the QP backend), rest (the rest of the step: the predicted states the recording draws, the "
+          "reference (the tracked points), linearise (Jacobians), condense (Φ, Γ), build (H, f, bounds; "
+          "DAQP's: G, G' f, bounds by stages, no Φ, Γ, H, f), solve (the QP backend), "
+          "rest (the rest of the step: the predicted states the recording draws, the "
           "command's limits, bookkeeping)")
     out = {}
     for name, first in rounds[0].items():
