@@ -748,7 +748,7 @@ class MpcController:
             with np.errstate(all="ignore"):
                 a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
                 solution = None
-                if self._backend.solves_least_distance:
+                if getattr(self._backend, "solves_least_distance", False):   # a wrapped or plug-in one: H and f
                     # G and G' f by stages, no H (mpc.condensed_factor); where that fails or
                     # does not solve, the QP from H and f (the backend's own factor and set-up).
                     problem = self._qp_builder.least_distance(a=a, b=b, z0_error=z_error, u_ref=ref.inputs,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import mpc.condensed
+import mpc.condensed_factor
 import mpc.controller
 import mpc.dynamic_kernels
 import mpc.lag_kernels
@@ -19,7 +20,7 @@ from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
 from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
-KERNEL_MODULES = (mpc.condensed, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels,
+KERNEL_MODULES = (mpc.condensed, mpc.condensed_factor, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels,
                   mpc.solvers.daqp_backend, mpc.solvers.factor, mpc.controller)
 
 

@@ -229,10 +229,11 @@ def replay(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19,
             capture.append((qp.hessian.copy(), qp.gradient.copy(), qp.lower.copy(), qp.upper.copy()))
             return _least_distance(**arguments)
     ctrl._qp_builder.least_distance = _timed(least_distance, times, "build")
-    if ctrl._backend.solves_least_distance:
+    least_distance_backend = getattr(ctrl._backend, "solves_least_distance", False)
+    if least_distance_backend:
         ctrl._backend.solve_least_distance = _timed(ctrl._backend.solve_least_distance, times, "solve")
     solve = ctrl._backend.solve
-    if capture is not None and not ctrl._backend.solves_least_distance:
+    if capture is not None and not least_distance_backend:
         def solve(hessian, gradient, lower, upper, _solve=solve):
             capture.append((hessian.copy(), gradient.copy(), lower.copy(), upper.copy()))
             return _solve(hessian, gradient, lower, upper)
