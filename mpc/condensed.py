@@ -376,6 +376,9 @@ class QpBuilder:
 
     The CondensedQp returned by build is one object whose arrays are those buffers: they hold until the
     next call of build (the controller uses them within the step; backends copy what they keep).
+    least_distance gives the same QP to a least-distance solver (DAQP) without Phi, Gamma, H or
+    f: G with G^-T G^-1 = H and G' f by a Riccati recursion over the stages
+    (mpc.condensed_factor), O(Hp^2) where a Cholesky of H is O(n^3).
     q_diag, p_diag (nz,), r_diag (nu,); u_min, u_max, rate_*_per_step (nu,), rates times Ts.
     """
 
