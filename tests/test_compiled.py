@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import mpc.condensed
+import mpc.condensed_factor
 import mpc.controller
 import mpc.dynamic_kernels
 import mpc.lag_kernels
@@ -20,7 +21,7 @@ from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
 from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
-KERNEL_MODULES = (mpc.condensed, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels,
+KERNEL_MODULES = (mpc.condensed, mpc.condensed_factor, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels,
                   mpc.solvers.daqp_backend, mpc.solvers.factor, mpc.controller)
 
 
@@ -154,9 +155,10 @@ def test_sampled_indices_are_numpys_cast_and_clip():
 
 def test_daqp_rows_and_warm_start_are_numpys():
     rng = np.random.default_rng(13)
-    inverse, lag = np.triu(rng.normal(size=(12, 12))), 3
-    rows = np.empty((24, 12))
-    mpc.solvers.daqp_backend._difference_rows_and_linear_term(inverse, lag, np.zeros(12), rows, np.empty(12))
+    inverse, lag = rng.normal(size=(12, 12)), 3
+    rows, free, lower, upper = np.empty((24, 12)), np.empty(12), np.empty(24), np.empty(24)
+    mpc.solvers.daqp_backend._least_distance_problem(inverse, lag, np.zeros(12), np.zeros(24), np.zeros(24), rows,
+                                                     free, lower, upper)
     expected = np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]])
     assert _same_bits(rows, expected)
     lam = np.array([1e-300, -1e-300, 0.0, -0.0, np.nan, 2.0, -3.0])
@@ -165,21 +167,38 @@ def test_daqp_rows_and_warm_start_are_numpys():
     assert sense.tolist() == np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).tolist()
 
 
-def test_daqp_linear_term_and_solution_are_numpys_products_to_rounding():
-    """The least-distance linear term R^-T f and x = R^-1 v (mpc.solvers.daqp_backend) against
-    numpy's products. The kernels sum in order, numpy's BLAS in blocks and with FMA: each entry
-    of a sum of n products may differ by the rounding of the partial sums, at most
-    n eps sum_k |a_k b_k| (the standard bound for recursive summation), which the tolerance is."""
+def _sum_bound(matrix, vector):
+    """The rounding of a sum of n products summed in order against numpy's (BLAS: in blocks,
+    with FMA): each entry may differ by the rounding of the partial sums, at most
+    n eps sum_k |a_k b_k| (the standard bound for recursive summation)."""
+    return matrix.shape[1] * np.finfo(float).eps * (np.abs(matrix) @ np.abs(vector))
+
+
+def test_daqp_least_distance_problem_and_solution_are_numpys_products_to_rounding():
+    """The least-distance problem (mpc.solvers.daqp_backend) against numpy: G' f, the
+    unconstrained optimum -G (G' f) and the shifted bounds, and x = G w + free, for a G
+    neither triangular nor C-ordered (LAPACK's R^-1 is Fortran-ordered). Tolerance: _sum_bound
+    for each product; the bounds less the shift, one subtraction each (half an ulp of the
+    result) on top of the shift's own (one subtraction of two entries of free)."""
     rng = np.random.default_rng(17)
     n, lag = 12, 3
-    inverse, gradient, v = np.triu(rng.normal(size=(n, n))), rng.normal(size=n), rng.normal(size=n)
-    rows, linear, x = np.empty((2 * n, n)), np.empty(n), np.empty(n)
-    mpc.solvers.daqp_backend._difference_rows_and_linear_term(np.asfortranarray(inverse), lag, gradient, rows, linear)
+    inverse, gradient, w = rng.normal(size=(n, n)), rng.normal(size=n), rng.normal(size=n)
+    lower, upper = -rng.uniform(1, 2, 2 * n), rng.uniform(1, 2, 2 * n)
+    linear = np.empty(n)
+    mpc.solvers.daqp_backend._transposed_times(np.asfortranarray(inverse), gradient, linear)
+    assert np.all(np.abs(linear - inverse.T @ gradient) <= _sum_bound(inverse.T, gradient))
+    rows, free, shifted_lower, shifted_upper = np.empty((2 * n, n)), np.empty(n), np.empty(2 * n), np.empty(2 * n)
+    mpc.solvers.daqp_backend._least_distance_problem(np.asfortranarray(inverse), lag, linear, lower, upper, rows,
+                                                     free, shifted_lower, shifted_upper)
     assert _same_bits(rows, np.vstack([inverse, inverse[:lag], inverse[lag:] - inverse[:-lag]]))
-    bound = n * np.finfo(float).eps * (np.abs(inverse.T) @ np.abs(gradient))
-    assert np.all(np.abs(linear - inverse.T @ gradient) <= bound)
-    mpc.solvers.daqp_backend._upper_times(inverse, v, x)
-    assert np.all(np.abs(x - inverse @ v) <= n * np.finfo(float).eps * (np.abs(inverse) @ np.abs(v)))
+    assert np.all(np.abs(free + inverse @ linear) <= _sum_bound(inverse, linear))
+    shift = np.vstack([np.eye(n), np.eye(n) - np.eye(n, k=-lag)]) @ free
+    for bound, shifted in ((lower, shifted_lower), (upper, shifted_upper)):
+        exact = bound - shift
+        assert np.all(np.abs(shifted - exact) <= np.finfo(float).eps * (np.abs(exact) + np.abs(shift)))
+    x = np.empty(n)
+    mpc.solvers.daqp_backend._times_plus(inverse, w, free, x)
+    assert np.all(np.abs(x - (inverse @ w + free)) <= _sum_bound(inverse, w) + np.finfo(float).eps * np.abs(x))
 
 
 def test_all_finite_is_numpys():

@@ -50,6 +50,8 @@ class _FaultyBackend:
     def __init__(self, real, injector: _Injector) -> None:
         self._real, self._injector = real, injector
 
+    solves_least_distance = False     # every QP through solve, where the faults are injected
+
     def solve(self, hessian, gradient, lower, upper):
         kind = self._injector.fault()
         if kind == "exception":

@@ -27,6 +27,7 @@ class OsqpSettings:
 class OsqpBackend:
     """OSQP 1.x, set up on the first call with the full upper-triangle pattern of H."""
 
+    solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "osqp"
 
     def __init__(self, constraint_matrix: sp.csc_matrix, *, settings: OsqpSettings = OsqpSettings()) -> None:

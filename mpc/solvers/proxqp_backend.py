@@ -37,6 +37,7 @@ class ProxqpBackend:
     unless asked for (bench measures it as proxqp_warm).
     """
 
+    solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "proxqp"
 
     def __init__(self, constraint_matrix: sp.csc_matrix, *, warm_start: bool = False) -> None:

@@ -21,6 +21,7 @@ class QuadprogBackend:
     H = R'R), the same factor the DAQP backend uses, which spares quadprog its own Cholesky.
     """
 
+    solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "quadprog"
 
     def __init__(self, constraint_matrix: sp.csc_matrix) -> None:
