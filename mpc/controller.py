@@ -16,7 +16,7 @@ from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, ve
 from mpc.errors import MpcInputError
 from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
-from mpc.models import make_model
+from mpc.models import PREDICTION_SUBSTEPS_MAX, SubStepped, make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.schedule import ScheduleError, WeightSchedule
@@ -198,6 +198,10 @@ class MpcConfig:
     steering servo's lag and the tyres' relaxation are predicted, see mpc.lag_model,
     mpc.kinematic_lag and MpcController). The two combine: with both, the lag model's servo and
     slip (or yaw-rate) states are predicted through the delay with the physical ones.
+    prediction_substeps: the prediction model's steps a period (mpc.models.SubStepped): 1 is
+        the thesis's one forward-Euler step (the lag models' lag rows exact over it); n > 1
+        predicts with n steps of ts_s / n, the continuous model a fit with `rcvsim identify
+        --refine n` describes (an integer in [1, PREDICTION_SUBSTEPS_MAX]).
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
 
@@ -254,6 +258,7 @@ class MpcConfig:
     delay_compensation: str = "none"
     compensated_delay_s: float = 0.0
     actuator_model: str = "none"
+    prediction_substeps: int = 1
     failure_streak_max: int | None = None
     command_filter_hz: float | None = None
     stop_hold_speed_mps: float | None = None
@@ -296,6 +301,10 @@ class MpcConfig:
         if self.actuator_model not in ACTUATOR_MODELS:
             raise ConfigError(f"{where}.actuator_model: unknown {self.actuator_model!r}; "
                               f"accepted: {', '.join(ACTUATOR_MODELS)}")
+        n = self.prediction_substeps
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= PREDICTION_SUBSTEPS_MAX:
+            raise ConfigError(f"{where}.prediction_substeps: must be an integer in [1, {PREDICTION_SUBSTEPS_MAX}], "
+                              f"got {n!r}")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"{where}.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):
@@ -416,15 +425,18 @@ class MpcController:
                 self._model = LaggedKinematicBicycle(params=params, lag=lag,
                                                      four_wheel_steering=four_ws,
                                                      point_behind_cog_m=self._point_behind_cog_m)
-                self._lag_estimator = KinematicLagStateEstimator(self._model, ts_s=config.ts_s)
             else:
                 self._model = LaggedDynamicBicycle(params=params, lag=lag,
                                                    four_wheel_steering=four_ws, mass_kg=model_mass_kg)
-                self._lag_estimator = LagStateEstimator(self._model, ts_s=config.ts_s)
         else:
             self._model = make_model(model, params=params, four_wheel_steering=four_ws,
                                      mass_kg=model_mass_kg, printed_heading=printed_heading,
                                      point_behind_cog_m=self._point_behind_cog_m)
+        if config.prediction_substeps > 1:
+            self._model = SubStepped(model=self._model, prediction_substeps=config.prediction_substeps)
+        if config.actuator_model == "lag":
+            estimator = KinematicLagStateEstimator if model == "kinematic" else LagStateEstimator
+            self._lag_estimator = estimator(self._model, ts_s=config.ts_s)
         self._config = config
         self._wheelbase_m = params.wheelbase_m
         nz, nu = len(self._model.state_names), len(self._model.input_names)

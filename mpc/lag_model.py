@@ -248,8 +248,14 @@ class LagStateEstimator(LagStates):
     def advance(self, measured: np.ndarray, command: np.ndarray) -> None:
         """Move the estimate on by one control period in which `command` (nu,) was applied:
         LaggedDynamicBicycle.lag_step on plain floats (on one-element arrays numpy's per-call
-        overhead cost ~60 us a control step, a tenth of the plain MPC's whole step)."""
+        overhead cost ~60 us a control step, a tenth of the plain MPC's whole step). A model
+        predicted in sub-steps (mpc.models.SubStepped) moves the vehicle within the period, so
+        there its own step from the augmented state gives the lag states."""
         model = self._model
+        if model.prediction_substeps > 1:
+            z = model.step(self.augmented(measured), np.asarray(command, dtype=float), ts_s=self._ts_s)
+            self._lag_states = z[model.n_physical:]
+            return
         p, ts_s = model.params, self._ts_s
         vx, _, _, _, vy, r = measured.tolist()
         a, c = servo_coefficients(model.lag, ts_s=ts_s)

@@ -18,11 +18,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
+from typing import Any
 
 import numpy as np
 
 from mpc.dynamic_kernels import CONSTANT_NAMES, dynamic_derivatives, dynamic_jacobians
+from mpc.errors import MpcInputError
 from mpc.params import VehicleParams
 from mpc.types import RoadFeel, VehicleState
 
@@ -42,6 +45,9 @@ def _inputs(u: np.ndarray, four_wheel_steering: bool) -> tuple[np.ndarray, np.nd
 class SteeredBicycle:
     """What every bicycle prediction model derives from its fields: its inputs from
     `four_wheel_steering` and, for those with a `mass_kg` override, the mass it divides by."""
+
+    # One step a period, the thesis's discretisation (SubStepped predicts in more).
+    prediction_substeps = 1
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -253,12 +259,81 @@ def _substepped(a_c: np.ndarray, b_c: np.ndarray, *, substeps: np.ndarray,
         h = ts_s / n
         step_a = np.eye(nz) + h * flat_a[rows]
         step_b = h * flat_b[rows]
-        power, acc = np.broadcast_to(np.eye(nz), step_a.shape).copy(), np.zeros_like(step_b)
-        for _ in range(int(n)):
-            acc += power @ step_b
-            power = power @ step_a
-        out_a[rows], out_b[rows] = power, acc
+        out_a[rows], out_b[rows] = chained(itertools.repeat((step_a, step_b), int(n)))
     return out_a.reshape(a_c.shape), out_b.reshape(b_c.shape)
+
+
+def chained(latest_first) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of sub-steps z_(i+1) = A_i z_i + B_i u applied in turn, from their (A_i, B_i)
+    (..., nz, nz), (..., nz, nu) given latest first: A = A_(n-1) ... A_0 and
+    B = sum_i A_(n-1) ... A_(i+1) B_i. Right-multiplying from the latest keeps one running
+    product and, for a repeated (A_h, B_h), is the power sum (I + h Ac)^i h Bc term by term."""
+    steps = iter(latest_first)
+    step_a, step_b = next(steps)
+    power = np.broadcast_to(np.eye(step_a.shape[-1]), step_a.shape).copy()
+    acc = np.zeros_like(step_b)
+    while True:
+        acc += power @ step_b
+        power = power @ step_a
+        following = next(steps, None)
+        if following is None:
+            return power, acc
+        step_a, step_b = following
+
+
+@dataclasses.dataclass(frozen=True)
+class SubStepped:
+    """A prediction model predicted in `prediction_substeps` equal sub-steps of each period
+    (mpc.MpcConfig.prediction_substeps): its own step of Ts / n applied n times with the input
+    held, so a model identified as a continuous-time one (rcvsim identify's fit) is predicted
+    as one rather than by one forward-Euler step a period, whose X, Y move along the heading
+    at the period's start. jacobians are the exact derivatives of that step: the model's
+    own one-sub-step Jacobians at the sub-steps' states, chained (`chained`). Every other
+    attribute (states, inputs, references, parameters) is the model's."""
+
+    model: Any
+    prediction_substeps: int
+
+    def __post_init__(self) -> None:
+        n = self.prediction_substeps
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= PREDICTION_SUBSTEPS_MAX:
+            raise MpcInputError(f"prediction_substeps: must be an integer in [1, {PREDICTION_SUBSTEPS_MAX}], "
+                                f"got {n!r}")
+
+    def __getattr__(self, name: str):
+        # Only what the instance lacks comes here; dunders stay unforwarded (copy and pickle
+        # probe for them before the fields exist).
+        if name.startswith("__") or "model" not in self.__dict__:
+            raise AttributeError(name)
+        return getattr(self.__dict__["model"], name)
+
+    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, **road) -> np.ndarray:
+        """The model's step of ts_s / n, n times (road: its own keywords, e.g. feel)."""
+        h = ts_s / self.prediction_substeps
+        for _ in range(self.prediction_substeps):
+            z = self.model.step(z, u, ts_s=h, **road)
+        return z
+
+    def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A = d step / dz (..., nz, nz), B = d step / du (..., nz, nu): one batched call of
+        the model's jacobians at the n sub-steps' states (road forces are constant in z, u)."""
+        n, h = self.prediction_substeps, ts_s / self.prediction_substeps
+        if n == 1:
+            return self.model.jacobians(z, u, ts_s=ts_s)
+        batch = np.broadcast_shapes(z.shape[:-1], u.shape[:-1])
+        u_all = np.broadcast_to(u, (n,) + batch + u.shape[-1:])
+        states = np.empty((n,) + batch + z.shape[-1:])
+        states[0] = z
+        for i in range(1, n):
+            states[i] = self.model.step(states[i - 1], u_all[i - 1], ts_s=h)
+        a, b = self.model.jacobians(states, u_all, ts_s=h)
+        return chained(zip(a[::-1], b[::-1]))
+
+
+# More sub-steps than this add nothing a model resolves (at Ts = 0.03 s, 0.3 ms each) and cost
+# one Jacobian evaluation each; `rcvsim identify --refine` has the same bound, so every fit's
+# discretisation can be predicted.
+PREDICTION_SUBSTEPS_MAX = 100
 
 
 PredictionModel = KinematicBicycle | DynamicBicycle

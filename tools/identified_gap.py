@@ -22,9 +22,11 @@ QP failed, are left out):
 * model: the MPC's own prediction model (controller.model, nonlinear, with its lag states)
   stepped from the state the MPC planned from at k under the commands actually sent at k ..
   k + Hp - 1: the error of the model alone, what an identified model can close.
-* model, fine steps: the same, each period split into FINE_SUBSTEPS Euler sub-steps: the
-  model's equations without the error of the MPC's discretisation (one forward-Euler step per
-  period from ~5 m/s up, whose X, Y move along the heading at the period's start).
+* model, fine steps: the same, the model's one-period step split into FINE_SUBSTEPS sub-steps
+  (mpc.models.SubStepped): the model's equations without the error of the thesis's
+  discretisation (one forward-Euler step per period from ~5 m/s up, whose X, Y move along the
+  heading at the period's start). For an MPC predicting in FINE_SUBSTEPS sub-steps already
+  (mpc.prediction_substeps, the identified model's) it is its model error.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ import tempfile
 
 import numpy as np
 
+from mpc.models import SubStepped
+from rcvsim.inputs.model_file import load_vehicle_model
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
 from rcvsim.paths.track_generator import CHECK_TRACKS, scenario_text, write_track
 from rcvsim.pipeline.session import build_world
@@ -44,31 +48,18 @@ from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
 
 # The plain variants state actuator_model none: the default tunings predict the lags themselves.
+# The model file carries its fit's discretisation (10 sub-steps a period for the continuous fit),
+# so the identified rows predict in it; the thesis's parameters in the same sub-steps show how
+# much of the change is the discretisation's.
 VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.actuator_model=lag",),
+            "thesis, sub-steps": ("mpc.actuator_model=none", "mpc.prediction_substeps={substeps}"),
+            "thesis + lag model, sub-steps": ("mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}"),
             "identified": ("mpc.model={model}", "mpc.actuator_model=none"),
             "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
 
 
 # Sub-steps per period of the "fine steps" replay: 10 leaves ~1/10 of one Euler step's error.
 FINE_SUBSTEPS = 10
-
-
-class FinerSteps:
-    """A prediction model stepped in `substeps` equal sub-steps of each period (each its own
-    model.step: the lag model's exact servo rows stay exact)."""
-
-    def __init__(self, model, *, substeps: int) -> None:
-        self.model, self.substeps = model, substeps
-        self.input_names, self.state_names = model.input_names, model.state_names
-        self.point_behind_cog_m = getattr(model, "point_behind_cog_m", 0.0)
-
-    def moved_along_heading(self, states: np.ndarray, *, distance_m: float) -> np.ndarray:
-        return self.model.moved_along_heading(states, distance_m=distance_m)
-
-    def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
-        for _ in range(self.substeps):
-            z = self.model.step(z, u, ts_s=ts_s / self.substeps)
-        return z
 
 
 class PlanStarts:
@@ -125,7 +116,8 @@ def horizon_lateral_error_m(trace, predictions=None) -> float:
 
 
 def _run(job: dict) -> dict:
-    overrides = [o.format(model=job["model"]) for o in VARIANTS[job["variant"]]] + job["extra"]
+    overrides = [o.format(model=job["model"], substeps=job["substeps"])
+                 for o in VARIANTS[job["variant"]]] + job["extra"]
     scenario = load_scenario(job["scenario"], overrides=overrides)
     world = build_world(scenario=scenario, controller=job["controller"], plant="mujoco")
     starts = PlanStarts()
@@ -134,8 +126,10 @@ def _run(job: dict) -> dict:
     config = world.controller.config
     model = world.controller.model
     replayed = replayed_predictions(result.trace, starts=starts.states, model=model, ts_s=config.ts_s, hp=config.hp)
-    fine = replayed_predictions(result.trace, starts=starts.states, model=FinerSteps(model, substeps=FINE_SUBSTEPS),
-                                ts_s=config.ts_s, hp=config.hp)
+    # The model's own one-period step (a SubStepped MPC's inner model), in FINE_SUBSTEPS sub-steps.
+    one_period = model.model if isinstance(model, SubStepped) else model
+    fine = replayed_predictions(result.trace, starts=starts.states, model=SubStepped(
+        model=one_period, prediction_substeps=FINE_SUBSTEPS), ts_s=config.ts_s, hp=config.hp)
     return {**{k: job[k] for k in ("road", "controller", "variant")}, "status": result.status,
             "max_deviation_m": m.get("max_deviation_m", math.nan),
             "rms_deviation_m": m.get("rms_deviation_m", math.nan),
@@ -157,6 +151,7 @@ def main(argv=None) -> int:
                + " --tracks " + " ".join(args.tracks) + f" --speed {args.speed:g}")
     model = str(args.model.resolve())
     load_scenario("sturn", overrides=[f"mpc.model={model}"])     # a bad model file fails here, in one line
+    substeps = load_vehicle_model(args.model).prediction_substeps
     specs = {f"{s.shape}-{s.seed}": s for s in CHECK_TRACKS}
     with tempfile.TemporaryDirectory(prefix="rcvsim-idgap-") as tmp:
         roads = {"sturn": "sturn"}
@@ -166,7 +161,8 @@ def main(argv=None) -> int:
             scenario = pathlib.Path(tmp) / f"{spec.name}.yaml"
             scenario.write_text(scenario_text(spec, csv_name=csv_path.name, speed_mps=args.speed))
             roads[name] = str(scenario)
-        jobs = [{"road": road, "scenario": path, "controller": c, "variant": v, "model": model, "extra": []}
+        jobs = [{"road": road, "scenario": path, "controller": c, "variant": v, "model": model, "substeps": substeps,
+                 "extra": []}
                 for road, path in roads.items() for c in CONTROLLER_NAMES for v in VARIANTS]
         with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
             rows = list(pool.map(_run, jobs))
@@ -176,19 +172,25 @@ def main(argv=None) -> int:
              "scenarios/identify/manoeuvres.yaml; none of these roads was used). Roads: the thesis s-turn at 13.89 m/s "
              f"and the generated check tracks {', '.join(args.tracks)} at {args.speed:g} m/s with the speed profile "
              "(no tuning was done on them). Every run on the MuJoCo car with the default tunings.", "",
+             f"The model file says its fit simulated {substeps} sub-steps a control period, so the *identified* "
+             f"rows predict in {substeps} sub-steps (`mpc.prediction_substeps`, mpc.models.SubStepped; the "
+             "thesis's is one forward-Euler step); *thesis, sub-steps* are the thesis's parameters predicted in "
+             "the same sub-steps, so the change from *thesis* splits into the discretisation's "
+             "(*thesis, sub-steps*) and the parameters' (*identified* against it). "
              "The kinematic MPCs' plain model has no cornering stiffness or inertia: `mpc.model` changes them only "
-             "through the lag model or the delay compensation, so their *identified* rows equal *thesis*. "
-             "*identified + lag model*: the identified values, and the lag model with the identified servo "
-             "lag and relaxation length.", "",
+             "through the lag model or the delay compensation, so their *identified* rows equal *thesis, "
+             "sub-steps*. *identified + lag model*: the identified values, and the lag model with the identified "
+             "servo lag and relaxation length.", "",
              "Horizon lateral error (rms over the steps and the horizon): *model*, the MPC's prediction model "
              "stepped from the state it planned from under the commands actually sent, the error an "
              "identified model can close; *plan*, the plan made at each step against what followed, which "
              "also charges the model for the later re-planning (the measure of the previous version of "
-             "this page). The issue's acceptance is on the model error. *fine steps*: the model error with each "
-             f"period split into {FINE_SUBSTEPS} Euler sub-steps, i.e. without the error of the MPC's one "
-             "forward-Euler step per period (its X, Y move along the heading at the period's start, so in a "
+             "this page). The issue's acceptance is on the model error. *fine steps*: the model error with the "
+             f"model's one-period step split into {FINE_SUBSTEPS} sub-steps, i.e. without the error of the thesis's "
+             "one forward-Euler step per period (its X, Y move along the heading at the period's start, so in a "
              "turn the prediction lags the car by about vx r Ts / 2 of lateral speed); what remains is the "
-             "model's equations and parameters.", "",
+             f"model's equations and parameters. For rows predicting in {FINE_SUBSTEPS} sub-steps it is their "
+             "model error.", "",
              "| road | MPC | prediction | status | horizon lateral error, model [m] | fine steps [m] | plan [m] "
              "| max ε [m] | rms ε [m] |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -208,10 +210,35 @@ def main(argv=None) -> int:
                  ("plan_lateral_error_m", "plan_lateral_error_m"), ("max_deviation_m", "max_deviation_m"))
         change = [f"{100 * (r[key] / base[against] - 1):+.0f} %" for key, against in pairs]
         lines.append(f"| {road} | {c} | {v} | " + " | ".join(change) + " |")
+    lines += _acceptance_lines(index)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(args.out, "\n".join(lines) + "\n")
     print(f"wrote {args.out}")
     return 0
+
+
+def _acceptance_lines(index: dict) -> list[str]:
+    """Issue 27's acceptance per prediction, over every road and MPC: rows whose model error is at
+    least 50 % below the thesis's, rows whose max / rms ε is worse, and the mean changes."""
+    lines = ["", "Acceptance (issue 27: model error >= 50 % below the thesis's on every row; ε not worse "
+             "anywhere and >= 20 % better on average), per prediction over the rows above:", "",
+             "| prediction | rows | model error >= 50 % below | mean model error change | max ε worse "
+             "| mean max ε change | rms ε worse | mean rms ε change |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for variant in VARIANTS:
+        if variant == "thesis":
+            continue
+        pairs = [(r, index[(road, c, "thesis")]) for (road, c, v), r in index.items() if v == variant]
+
+        def changes(key, pairs=pairs):
+            return np.array([r[key] / base[key] - 1.0 for r, base in pairs])
+
+        model, max_eps, rms_eps = (changes(k) for k in ("model_lateral_error_m", "max_deviation_m",
+                                                        "rms_deviation_m"))
+        lines.append(f"| {variant} | {len(pairs)} | {int(np.sum(model <= -0.5))} | {100 * model.mean():+.0f} % | "
+                     f"{int(np.sum(max_eps > 0))} | {100 * max_eps.mean():+.0f} % | {int(np.sum(rms_eps > 0))} | "
+                     f"{100 * rms_eps.mean():+.0f} % |")
+    return lines
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ Form (docs/identify.md):
       dead_time_front_s: ...
       dead_time_rear_s: ...
       relaxation_length_m: ...     # the tyres' lateral relaxation length [m], both axles
+    discretisation:                # optional; how the fit simulated the model
+      prediction_substeps: 10      #   steps a control period (1 if absent: the thesis's one Euler step)
     uncertainty: {...}             # one standard deviation per identified value (information)
     fit: {...}                     # traces, held-out errors, provenance (information)
 
@@ -26,7 +28,10 @@ them: with `mpc.actuator_model: lag` the lag model (mpc.lag_model) takes the fro
 steer_lag as its servo time constant and relaxation_length_m as its relaxation length (the fit
 models both as the lag model does); with `mpc.delay_compensation:
 predict` the compensated delay adds the front axle's dead time to the scenario's latency and
-actuation delay.
+actuation delay. discretisation.prediction_substeps is the MPC's `mpc.prediction_substeps` unless
+the scenario states one: the model is predicted in the sub-steps its fit simulated (10, the
+continuous model, for `identify --refine 10`), not by one Euler step a period, which it was not
+fitted as.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from typing import Any
 
 import yaml
 
+from mpc.models import PREDICTION_SUBSTEPS_MAX
 from mpc.params import LagParams, VehicleParams
 from mpc.strict_yaml import YamlError, read_yaml_file
 from rcvsim.util.config import Fields, ScenarioError
@@ -71,6 +77,8 @@ class VehicleModel:
     dead_time_front_s: float
     dead_time_rear_s: float
     relaxation_length_m: float
+    # The steps a control period the fit simulated the model in (mpc.MpcConfig.prediction_substeps).
+    prediction_substeps: int = 1
 
     def apply(self, params: VehicleParams) -> VehicleParams:
         """params with the file's vehicle values."""
@@ -93,7 +101,8 @@ def load_vehicle_model(path: FilePath, *, where: str = "mpc.model") -> VehicleMo
     except YamlError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
     try:
-        top = Fields(data, "", accepted=("kind", "version", "vehicle", "actuator", "uncertainty", "fit"))
+        top = Fields(data, "", accepted=("kind", "version", "vehicle", "actuator", "discretisation", "uncertainty",
+                                         "fit"))
         top.string("kind", choices=(KIND,))
         version = top.integer("version", minimum=1)
         if version != VERSION:
@@ -106,14 +115,17 @@ def load_vehicle_model(path: FilePath, *, where: str = "mpc.model") -> VehicleMo
         a = top.section("actuator", accepted=ACTUATOR_KEYS)
         actuator = {key: a.number(key, minimum=0.0, maximum=ACTUATOR_MAX_S if key.endswith("_s") else RELAXATION_MAX_M)
                     for key in ACTUATOR_KEYS}
+        d = top.section("discretisation", accepted=("prediction_substeps",), default={})
+        substeps = d.integer("prediction_substeps", 1, minimum=1, maximum=PREDICTION_SUBSTEPS_MAX)
     except ScenarioError as exc:
         raise ScenarioError(f"{where}: {shown}: {exc}") from None
-    return VehicleModel(source=path, vehicle=vehicle, **actuator)
+    return VehicleModel(source=path, vehicle=vehicle, prediction_substeps=substeps, **actuator)
 
 
 def write_vehicle_model(path: FilePath, *, vehicle: Mapping[str, float], actuator: Mapping[str, float],
-                        uncertainty: Mapping[str, float], fit: Mapping[str, Any]) -> None:
-    """Write a model file (the form of the module docstring)."""
+                        prediction_substeps: int, uncertainty: Mapping[str, float], fit: Mapping[str, Any]) -> None:
+    """Write a model file (the form of the module docstring); prediction_substeps: the steps a
+    control period the fit simulated the model in."""
     def plain(value):
         if isinstance(value, Mapping):
             return {str(k): plain(v) for k, v in value.items()}
@@ -124,6 +136,7 @@ def write_vehicle_model(path: FilePath, *, vehicle: Mapping[str, float], actuato
         return value
 
     data = {"kind": KIND, "version": VERSION, "vehicle": plain(vehicle), "actuator": plain(actuator),
+            "discretisation": {"prediction_substeps": int(prediction_substeps)},
             "uncertainty": plain(uncertainty), "fit": plain(fit)}
     header = ("# Vehicle model identified by `rcvsim identify` (docs/identify.md). Load it into an MPC with\n"
               "# `mpc.model: FILE` in a scenario or `--set mpc.model=FILE`.\n")

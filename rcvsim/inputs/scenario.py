@@ -26,6 +26,7 @@ from mpc.controller import (
     check_rate_table,
 )
 from mpc.lag_model import ACTUATOR_MODELS
+from mpc.models import PREDICTION_SUBSTEPS_MAX
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.schedule import ScheduleError, schedule_from_mapping
 from mpc.solvers import ALL_SOLVERS
@@ -63,7 +64,7 @@ _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_r
              "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "reference_step",
              "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max",
              "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_rate_by_speed",
-             "steer_rate_by_curvature", "steer_offset_time_constant_s", "model")
+             "steer_rate_by_curvature", "steer_offset_time_constant_s", "model", "prediction_substeps")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "actuator_model", "rear_steer_reference",
                 "rear_counter_phase_fade_mps", "schedule")
@@ -411,6 +412,9 @@ def _parse_mpc(mpc_f: Fields, noise: NoiseSpec, source: FilePath, *,
     common["compensated_delay_s"] = _compensated_delay_s(common["delay_compensation"], noise,
                                                          where=mpc_f.at("delay_compensation"))
     vehicle_model = _vehicle_model(mpc_f, source, overrides=overrides)
+    if vehicle_model is not None and not mpc_f.has("prediction_substeps"):
+        # The model is predicted in the sub-steps its fit simulated (model_file's docstring).
+        common["prediction_substeps"] = vehicle_model.prediction_substeps
     if vehicle_model is not None and common["delay_compensation"] != "none":
         # The identified dead time is the car's: the MPC predicts through it too (model_file's docstring).
         common["compensated_delay_s"] += vehicle_model.dead_time_front_s
@@ -450,6 +454,8 @@ def _mpc_choices(mpc_f: Fields) -> dict[str, Any]:
                                            choices=DELAY_COMPENSATIONS),
         # "none" everywhere by default: the thesis's scenarios must not move (README).
         "actuator_model": mpc_f.string("actuator_model", MpcConfig.actuator_model, choices=ACTUATOR_MODELS),
+        "prediction_substeps": mpc_f.integer("prediction_substeps", MpcConfig.prediction_substeps, minimum=1,
+                                             maximum=PREDICTION_SUBSTEPS_MAX),
     }
 
 

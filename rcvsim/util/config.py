@@ -43,12 +43,15 @@ class Fields:
         return check_number(self.raw(key, default), self.at(key), minimum=minimum,
                             maximum=maximum, positive=positive)
 
-    def integer(self, key: str, default: Any = ..., *, minimum: int | None = None) -> int:
+    def integer(self, key: str, default: Any = ..., *, minimum: int | None = None,
+                maximum: int | None = None) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{self.at(key)}: expected an integer, got {shown(value)}")
         if minimum is not None and value < minimum:
             raise ScenarioError(f"{self.at(key)}: must be >= {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise ScenarioError(f"{self.at(key)}: must be <= {maximum}, got {value}")
         return value
 
     def string(self, key: str, default: Any = ..., *, choices: Sequence[str] | None = None) -> str:

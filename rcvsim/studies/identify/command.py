@@ -11,6 +11,7 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
 
+from mpc.models import PREDICTION_SUBSTEPS_MAX
 from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.inputs.model_file import write_vehicle_model
 from rcvsim.studies.identify.fit import CONTINUOUS_REFINE, LATERAL_NAMES, fit_lateral, fit_resistance, rms_errors
@@ -76,8 +77,10 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
                                     **{n: quasi.values[n] for n in LATERAL_NAMES[:3]},
                                     **{f"{n}_std": quasi.std[n] for n in LATERAL_NAMES[:3]}}
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_vehicle_model(out_dir / "model.yaml", vehicle=vehicle, actuator=actuator, uncertainty=uncertainty,
-                        fit=fit_info)
+    # The fit simulated `refine` steps a period from ~5 m/s up (fit.simulate_lateral), as the
+    # MPC predicts with prediction_substeps = refine (mpc.models.SubStepped).
+    write_vehicle_model(out_dir / "model.yaml", vehicle=vehicle, actuator=actuator, prediction_substeps=refine,
+                        uncertainty=uncertainty, fit=fit_info)
     summary = {"lateral": lateral, "quasi_steady": quasi, "quasi_steady_names": [r.name for r in quasi_steady_records],
                "resistance": resistance, "held_out": held_out,
                "held_out_parameter_file": held_out_thesis, "params": params}
@@ -95,8 +98,8 @@ def run_identify(*, inputs: Sequence[str], checks: Sequence[str], plant: str | N
     1 with --plant bicycle (the plant is the MPC's discrete model), else CONTINUOUS_REFINE."""
     if refine is None:
         refine = 1 if plant == "bicycle" else CONTINUOUS_REFINE
-    if not 1 <= refine <= 100:
-        raise ScenarioError(f"--refine: {refine} sub-steps; allowed 1..100")
+    if not 1 <= refine <= PREDICTION_SUBSTEPS_MAX:
+        raise ScenarioError(f"--refine: {refine} sub-steps; allowed 1..{PREDICTION_SUBSTEPS_MAX}")
     from rcvsim.util.provenance import provenance_line
 
     params = load_vehicle_params()
