@@ -16,7 +16,7 @@ from mpc.delay import CommandHistory, periods_spanned, predict_through_delay, ve
 from mpc.errors import MpcInputError
 from mpc.kinematic_lag import KinematicLagStateEstimator, LaggedKinematicBicycle
 from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimator
-from mpc.models import PREDICTION_SUBSTEPS_MAX, SubStepped, make_model
+from mpc.models import SubStepped, make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.schedule import ScheduleError, WeightSchedule
@@ -201,7 +201,7 @@ class MpcConfig:
     prediction_substeps: the prediction model's steps a period (mpc.models.SubStepped): 1 is
         the thesis's one forward-Euler step (the lag models' lag rows exact over it); n > 1
         predicts with n steps of ts_s / n, the continuous model a fit with `rcvsim identify
-        --refine n` describes (an integer in [1, PREDICTION_SUBSTEPS_MAX]).
+        --refine n` describes (an integer >= 1; a scenario's range: rcvsim.inputs.bounds).
     failure_streak_max: failed QP steps in a row after which the controller stops the car
         (1 <= failure_streak_max <= hp); None: hc, when the last good plan runs out.
 
@@ -302,9 +302,8 @@ class MpcConfig:
             raise ConfigError(f"{where}.actuator_model: unknown {self.actuator_model!r}; "
                               f"accepted: {', '.join(ACTUATOR_MODELS)}")
         n = self.prediction_substeps
-        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= PREDICTION_SUBSTEPS_MAX:
-            raise ConfigError(f"{where}.prediction_substeps: must be an integer in [1, {PREDICTION_SUBSTEPS_MAX}], "
-                              f"got {n!r}")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError(f"{where}.prediction_substeps: must be an integer >= 1, got {n!r}")
         if not (isinstance(self.hp, int) and self.hp >= 1):
             raise ConfigError(f"{where}.hp: must be an integer >= 1, got {self.hp!r}")
         if not (isinstance(self.hc, int) and 1 <= self.hc <= self.hp):

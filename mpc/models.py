@@ -296,9 +296,8 @@ class SubStepped:
 
     def __post_init__(self) -> None:
         n = self.prediction_substeps
-        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= PREDICTION_SUBSTEPS_MAX:
-            raise MpcInputError(f"prediction_substeps: must be an integer in [1, {PREDICTION_SUBSTEPS_MAX}], "
-                                f"got {n!r}")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise MpcInputError(f"prediction_substeps: must be an integer >= 1, got {n!r}")
 
     def __getattr__(self, name: str):
         # Only what the instance lacks comes here; dunders stay unforwarded (copy and pickle
@@ -330,10 +329,6 @@ class SubStepped:
         return chained(zip(a[::-1], b[::-1]))
 
 
-# More sub-steps than this add nothing a model resolves (at Ts = 0.03 s, 0.3 ms each) and cost
-# one Jacobian evaluation each; `rcvsim identify --refine` has the same bound, so every fit's
-# discretisation can be predicted.
-PREDICTION_SUBSTEPS_MAX = 100
 
 
 PredictionModel = KinematicBicycle | DynamicBicycle

@@ -14,10 +14,11 @@ import yaml
 from mpc.controller import ConfigError, MpcConfig, MpcController
 from mpc.kinematic_lag import LaggedKinematicBicycle
 from mpc.lag_model import LaggedDynamicBicycle, LagStateEstimator
-from mpc.models import PREDICTION_SUBSTEPS_MAX, SubStepped, chained, make_model
+from mpc.models import SubStepped, chained, make_model
 from mpc.params import load_lag_params
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
+from rcvsim.inputs.bounds import PREDICTION_SUBSTEPS_MAX
 from rcvsim.inputs.model_file import load_vehicle_model, write_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.util.config import ScenarioError
@@ -155,16 +156,16 @@ def test_the_mpc_plans_with_the_substepped_model(actuator_model, params):
         assert np.abs(steps[2].predicted_states - steps[1].predicted_states).max() > 1e-6
 
 
-@pytest.mark.parametrize("value", (0, PREDICTION_SUBSTEPS_MAX + 1, 2.5, True))
+@pytest.mark.parametrize("value", (0, -3, 2.5, True))
 def test_a_bad_substep_count_is_one_line(value):
-    with pytest.raises(ConfigError, match=rf"^controller\.prediction_substeps: must be an integer in "
-                                          rf"\[1, {PREDICTION_SUBSTEPS_MAX}\], got {value!r}$"):
+    with pytest.raises(ConfigError, match=rf"^controller\.prediction_substeps: must be an integer >= 1, "
+                                          rf"got {value!r}$"):
         MpcConfig(q=(1, 1, 1, 1), r=(1, 1), prediction_substeps=value)
 
 
 @pytest.mark.parametrize(("text", "problem"), (("0", "must be >= 1, got 0"),
                                                (str(PREDICTION_SUBSTEPS_MAX + 1),
-                                                f"must be <= {PREDICTION_SUBSTEPS_MAX}, got 101"),
+                                                f"must be <= {PREDICTION_SUBSTEPS_MAX} (0.3 ms each"),
                                                ("ten", "expected an integer, got 'ten'")))
 def test_a_bad_scenario_substep_count_is_one_line(text, problem):
     with pytest.raises(ScenarioError) as caught:

@@ -25,6 +25,9 @@ from rcvsim.util.config import ScenarioError
 DEFAULT_FRICTION = 0.9
 MAX_HORIZON = 100
 WEIGHT_MIN, WEIGHT_MAX = 1e-6, 1e8
+# mpc.prediction_substeps (and `rcvsim identify --refine`, whose fits the MPC predicts in as many):
+# at Ts = 0.03 s, 100 are 0.3 ms each, finer than any of the model's time constants (>= ~4 ms).
+PREDICTION_SUBSTEPS_MAX = 100
 SAME_REASON = "same reason"   # why_min of a range whose two ends have one reason
 # The Gymnasium environment's preview (rcvsim.gym): 1000 points make an observation of 2007
 # values, and 1 km ahead covers 70 s at 50 kph; beyond either the request is a typo (10**9
@@ -91,6 +94,9 @@ def scenario_bounds(limits: VehicleLimits, *, friction: float = DEFAULT_FRICTION
         "hc": Bound(("mpc.hc", "controllers.<c>.hc"), 1, MAX_HORIZON, "and hc <= hp", integer=True),
         "failure_streak_max": Bound(("mpc.failure_streak_max",), 1, MAX_HORIZON,
                                     "and <= hp: the plan covers at most hp steps", integer=True),
+        "prediction_substeps": Bound(("mpc.prediction_substeps",), 1, PREDICTION_SUBSTEPS_MAX,
+                                     "0.3 ms each at Ts = 0.03 s, finer than the models' fastest time constant; "
+                                     "each costs one Jacobian evaluation a stage", integer=True),
         "ax_max_mps2": Bound(("mpc.ax_max_mps2",), 0.0, ax_max, ax_why, min_exclusive=True),
         "ax_rate_max_mps3": Bound(("mpc.ax_rate_max_mps3",), 0.0, 50.0,
                                   "assumption: the in-wheel motors need >= 0.13 s to reach full torque",
@@ -188,6 +194,7 @@ def _values(scenario) -> Iterator[tuple[str, str, float]]:
             yield key, where(key), getattr(cfg, key)
         if cfg.failure_streak_max is not None:
             yield "failure_streak_max", "mpc.failure_streak_max", cfg.failure_streak_max
+        yield "prediction_substeps", "mpc.prediction_substeps", cfg.prediction_substeps
         for key in ("ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad"):
             yield key, f"mpc.{key}", getattr(cfg, key)
         yield "steer_rate_max_radps", f"controllers.{name}.steer_rate_max_radps", cfg.steer_rate_max_radps

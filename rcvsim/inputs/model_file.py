@@ -44,9 +44,9 @@ from typing import Any
 
 import yaml
 
-from mpc.models import PREDICTION_SUBSTEPS_MAX
 from mpc.params import LagParams, VehicleParams
 from mpc.strict_yaml import YamlError, read_yaml_file
+from rcvsim.inputs.bounds import PREDICTION_SUBSTEPS_MAX
 from rcvsim.util.config import Fields, ScenarioError
 from rcvsim.util.files import write_text_atomic
 from rcvsim.util.numbers import cut

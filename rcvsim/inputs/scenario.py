@@ -26,7 +26,6 @@ from mpc.controller import (
     check_rate_table,
 )
 from mpc.lag_model import ACTUATOR_MODELS
-from mpc.models import PREDICTION_SUBSTEPS_MAX
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.schedule import ScheduleError, schedule_from_mapping
 from mpc.solvers import ALL_SOLVERS
@@ -454,8 +453,7 @@ def _mpc_choices(mpc_f: Fields) -> dict[str, Any]:
                                            choices=DELAY_COMPENSATIONS),
         # "none" everywhere by default: the thesis's scenarios must not move (README).
         "actuator_model": mpc_f.string("actuator_model", MpcConfig.actuator_model, choices=ACTUATOR_MODELS),
-        "prediction_substeps": mpc_f.integer("prediction_substeps", MpcConfig.prediction_substeps, minimum=1,
-                                             maximum=PREDICTION_SUBSTEPS_MAX),
+        "prediction_substeps": mpc_f.integer("prediction_substeps", MpcConfig.prediction_substeps, minimum=1),
     }
 
 

@@ -11,8 +11,8 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
 
-from mpc.models import PREDICTION_SUBSTEPS_MAX
 from mpc.params import VehicleParams, load_vehicle_params
+from rcvsim.inputs.bounds import PREDICTION_SUBSTEPS_MAX
 from rcvsim.inputs.model_file import write_vehicle_model
 from rcvsim.studies.identify.fit import CONTINUOUS_REFINE, LATERAL_NAMES, fit_lateral, fit_resistance, rms_errors
 from rcvsim.studies.identify.manoeuvres import DEFAULT_MANOEUVRES, load_manoeuvres, run_manoeuvres
