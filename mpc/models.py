@@ -315,7 +315,9 @@ class SubStepped:
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz (..., nz, nz), B = d step / du (..., nz, nu): one batched call of
-        the model's jacobians at the n sub-steps' states (road forces are constant in z, u)."""
+        the model's jacobians at the n sub-steps' states. Road forces are constant in z and u,
+        so they drop out of each sub-step's Jacobians; the sub-steps' states are taken without
+        them, as the MPC linearises (a bank's few mm/s of vy over a period move A by ~1e-6)."""
         n, h = self.prediction_substeps, ts_s / self.prediction_substeps
         if n == 1:
             return self.model.jacobians(z, u, ts_s=ts_s)
@@ -327,8 +329,6 @@ class SubStepped:
             states[i] = self.model.step(states[i - 1], u_all[i - 1], ts_s=h)
         a, b = self.model.jacobians(states, u_all, ts_s=h)
         return chained(zip(a[::-1], b[::-1]))
-
-
 
 
 PredictionModel = KinematicBicycle | DynamicBicycle
