@@ -317,7 +317,7 @@ class SubStepped:
         """A = d step / dz (..., nz, nz), B = d step / du (..., nz, nu): one batched call of
         the model's jacobians at the n sub-steps' states. Road forces are constant in z and u,
         so they drop out of each sub-step's Jacobians; the sub-steps' states are taken without
-        them, as the MPC linearises (a bank's few mm/s of vy over a period move A by ~1e-6)."""
+        them, as the MPC linearises (without its road's feel)."""
         n, h = self.prediction_substeps, ts_s / self.prediction_substeps
         if n == 1:
             return self.model.jacobians(z, u, ts_s=ts_s)
