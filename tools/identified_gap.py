@@ -35,6 +35,7 @@ import argparse
 import concurrent.futures
 import math
 import pathlib
+import sys
 import tempfile
 
 import numpy as np
@@ -126,10 +127,14 @@ def _run(job: dict) -> dict:
     config = world.controller.config
     model = world.controller.model
     replayed = replayed_predictions(result.trace, starts=starts.states, model=model, ts_s=config.ts_s, hp=config.hp)
-    # The model's own one-period step (a SubStepped MPC's inner model), in FINE_SUBSTEPS sub-steps.
-    one_period = model.model if isinstance(model, SubStepped) else model
-    fine = replayed_predictions(result.trace, starts=starts.states, model=SubStepped(
-        model=one_period, prediction_substeps=FINE_SUBSTEPS), ts_s=config.ts_s, hp=config.hp)
+    # The model's own one-period step (a SubStepped MPC's inner model), in FINE_SUBSTEPS sub-steps:
+    # the MPC's model itself when it predicts in as many.
+    if config.prediction_substeps == FINE_SUBSTEPS:
+        fine = replayed
+    else:
+        one_period = model.model if isinstance(model, SubStepped) else model
+        fine = replayed_predictions(result.trace, starts=starts.states, model=SubStepped(
+            model=one_period, prediction_substeps=FINE_SUBSTEPS), ts_s=config.ts_s, hp=config.hp)
     return {**{k: job[k] for k in ("road", "controller", "variant")}, "status": result.status,
             "max_deviation_m": m.get("max_deviation_m", math.nan),
             "rms_deviation_m": m.get("rms_deviation_m", math.nan),
@@ -165,7 +170,10 @@ def main(argv=None) -> int:
                  "extra": []}
                 for road, path in roads.items() for c in CONTROLLER_NAMES for v in VARIANTS]
         with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
-            rows = list(pool.map(_run, jobs))
+            futures = [pool.submit(_run, job) for job in jobs]
+            for done, _ in enumerate(concurrent.futures.as_completed(futures), start=1):
+                print(f"{done}/{len(jobs)} runs done", file=sys.stderr, flush=True)
+            rows = [f.result() for f in futures]
     lines = ["# The gap closed: identified model against the thesis's parameters (MuJoCo)", "",
              provenance_line(command), "",
              f"Model: `{args.model}` (identified by `python -m rcvsim identify --plant mujoco` on the manoeuvres of "
