@@ -20,6 +20,7 @@ from mpc.models import make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.schedule import ScheduleError, WeightSchedule
+from mpc.side_slip import REFERENCE_SIDE_SLIPS, with_side_slip
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
 from mpc.solvers.solution import all_finite
 from mpc.types import Command, VehicleState
@@ -191,6 +192,13 @@ class MpcConfig:
     projection; no speed makes the reference jump) or "thesis" (every zeta-th point, eq 4.7,
     zeta = ceil(vx Ts / spacing); the thesis's scenarios use it), see mpc.reference.
     kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
+    reference_side_slip: "none" (the thesis's dynamic references: vy = 0, heading along the
+    path) or "steady" (the linear bicycle's steady side slip on the reference's curvature: vy =
+    vx beta, heading = tangent - beta, mpc.side_slip); the kinematic models, which have no
+    side slip, ignore it (as the dynamic ones ignore kinematic_point).
+    reference_side_slip_fade_mps: (full, none) with reference_side_slip "steady": the side slip
+    in full up to the measured |vx| = full, scaled linearly to none by |vx| = none and left out
+    beyond; None: in full at every speed. Why: mpc.side_slip.
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
@@ -245,6 +253,8 @@ class MpcConfig:
     reference_differences: str = "horizon"
     reference_step: str = "interpolated"
     kinematic_point: str = "cog"
+    reference_side_slip: str = "none"
+    reference_side_slip_fade_mps: tuple[float, float] | None = None
     solver: str = DEFAULT_SOLVER
     # OSQP's eps_abs and eps_rel (its stopping tolerance), and its polishing (a solve of the
     # detected active set's KKT system, which makes a tight-tolerance answer exact); DAQP,
@@ -282,6 +292,9 @@ class MpcConfig:
         if self.kinematic_point not in KINEMATIC_POINTS:
             raise ConfigError(f"{where}.kinematic_point: unknown {self.kinematic_point!r}; "
                               f"accepted: {', '.join(KINEMATIC_POINTS)}")
+        if self.reference_side_slip not in REFERENCE_SIDE_SLIPS:
+            raise ConfigError(f"{where}.reference_side_slip: unknown {self.reference_side_slip!r}; "
+                              f"accepted: {', '.join(REFERENCE_SIDE_SLIPS)}")
         if self.reference_step not in REFERENCE_STEPS:
             raise ConfigError(f"{where}.reference_step: unknown {self.reference_step!r}; "
                               f"accepted: {', '.join(REFERENCE_STEPS)}")
@@ -321,15 +334,17 @@ class MpcConfig:
                 continue
             if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in values):
                 raise ConfigError(f"{where}.{name}: weights must be positive numbers, got {list(values)}")
-        fade = self.rear_counter_phase_fade_mps
-        if fade is not None:
-            if self.rear_steer_reference != "counter_phase":
-                raise ConfigError(f"{where}.rear_counter_phase_fade_mps: only used with rear_steer_reference "
-                                  "counter_phase")
-            if (not isinstance(fade, tuple) or len(fade) != 2
-                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                               for v in fade) or not 0.0 <= fade[0] < fade[1]):
-                raise ConfigError(f"{where}.rear_counter_phase_fade_mps: expected two speeds [full, none] "
+        if self.rear_counter_phase_fade_mps is not None and self.rear_steer_reference != "counter_phase":
+            raise ConfigError(f"{where}.rear_counter_phase_fade_mps: only used with rear_steer_reference "
+                              "counter_phase")
+        if self.reference_side_slip_fade_mps is not None and self.reference_side_slip != "steady":
+            raise ConfigError(f"{where}.reference_side_slip_fade_mps: only used with reference_side_slip steady")
+        for name in ("rear_counter_phase_fade_mps", "reference_side_slip_fade_mps"):
+            fade = getattr(self, name)
+            if fade is not None and (not isinstance(fade, tuple) or len(fade) != 2
+                                     or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                and math.isfinite(v) for v in fade) or not 0.0 <= fade[0] < fade[1]):
+                raise ConfigError(f"{where}.{name}: expected two speeds [full, none] "
                                   f"with 0 <= full < none, got {fade!r}")
         if self.schedule is not None:
             if not isinstance(self.schedule, WeightSchedule):
@@ -415,7 +430,8 @@ class MpcController:
             if model == "kinematic":
                 self._model = LaggedKinematicBicycle(params=params, lag=lag,
                                                      four_wheel_steering=four_ws,
-                                                     point_behind_cog_m=self._point_behind_cog_m)
+                                                     point_behind_cog_m=self._point_behind_cog_m,
+                                                     side_slip=config.reference_side_slip == "steady")
                 self._lag_estimator = KinematicLagStateEstimator(self._model, ts_s=config.ts_s)
             else:
                 self._model = LaggedDynamicBicycle(params=params, lag=lag,
@@ -426,6 +442,9 @@ class MpcController:
                                      mass_kg=model_mass_kg, printed_heading=printed_heading,
                                      point_behind_cog_m=self._point_behind_cog_m)
         self._config = config
+        # A kinematic model has no side slip unless its lag model gives it one (mpc.kinematic_lag).
+        self._side_slip = config.reference_side_slip == "steady" and (model == "dynamic"
+                                                                       or config.actuator_model == "lag")
         self._wheelbase_m = params.wheelbase_m
         nz, nu = len(self._model.state_names), len(self._model.input_names)
         self._nu = nu
@@ -619,6 +638,11 @@ class MpcController:
         ref = self._reference.generate(measured)
         if self._zero_rear_reference is not None:
             ref = self._faded_rear_reference(ref, measured)
+        share = self._side_slip_share(measured) if self._side_slip else 0.0
+        if share > 0.0:
+            ref = dataclasses.replace(ref, states=with_side_slip(
+                ref.states, ref.inputs, params=self._model.params, mass_kg=self._model.model_mass_kg,
+                dynamic=self._model.kind == "dynamic", share=share))
         if self._lag_estimator is not None:
             # Lag references first: they depend on speed and inputs, not on the point, and the
             # step reports the CoG's references.
@@ -717,6 +741,15 @@ class MpcController:
             qp_iterations=iterations, reference_index=ref.closest_index,
             state_names=self._model.state_names, predicted_states=predicted,
             reference_states=cog_reference_states, reference_inputs=ref.inputs)
+
+    def _side_slip_share(self, measured: VehicleState) -> float:
+        """How much of the steady side slip the references take at the measured speed
+        (config.reference_side_slip_fade_mps)."""
+        fade = self._config.reference_side_slip_fade_mps
+        if fade is None:
+            return 1.0
+        full, none = fade
+        return min(max((none - abs(measured.vx_mps)) / (none - full), 0.0), 1.0)
 
     def _faded_rear_reference(self, ref, measured: VehicleState):
         """The counter-phase reference blended into the zero-rear one at the measured speed

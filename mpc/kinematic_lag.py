@@ -130,8 +130,21 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     lag: LagParams
     four_wheel_steering: bool = False
     point_behind_cog_m: float = 0.0
+    # True: the point moves at the linear bicycle's steady side slip of the model's yaw rate
+    # (lateral_speed_coefficients), not along the heading (MpcConfig.reference_side_slip).
+    side_slip: bool = False
 
     kind = "kinematic"
+
+    def lateral_speed_coefficients(self, vx: np.ndarray):
+        """(w_r, dw_r/dvx, w_d): with side_slip, the point's lateral speed w = w_r r + w_d vx
+        delta_r in the body frame. The linear bicycle in steady cornering (mpc.side_slip) has
+        vy = (lr - m lf vx^2 / (Cr L)) kappa vx + vx delta_r at the CoG, kappa = r / vx; b
+        behind it, w = vy - b r."""
+        p = self.params
+        slip_per_speed = p.mass_kg * p.lf_m / (p.cornering_stiffness_rear_npr * p.wheelbase_m)
+        return (p.lr_m - self.point_behind_cog_m - slip_per_speed * vx, -slip_per_speed + 0.0 * vx,
+                1.0 if self.four_wheel_steering else 0.0)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -172,13 +185,38 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         gain, _ = steady_yaw_gain(self.params, vx)
         steady = gain * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
                          - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
-        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)),
-                   z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw),
+        if self.side_slip:
+            w_r, _, w_d = self.lateral_speed_coefficients(vx)
+            lateral = w_r * r + w_d * vx * delta_r
+            x_next = z[..., 2] + ts_s * (vx * np.cos(yaw) - lateral * np.sin(yaw))
+            y_next = z[..., 3] + ts_s * (vx * np.sin(yaw) + lateral * np.cos(yaw))
+        else:
+            x_next, y_next = z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw)
+        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)), x_next, y_next,
                    a * delta_f + (1.0 - a) * cmd_f]
         if self.four_wheel_steering:
             columns.append(a * delta_r + (1.0 - a) * cmd_r)
         columns.append(steady + decay * (r - steady))
         return np.stack(columns, axis=-1)
+
+    def _side_slip_position_rows(self, a: np.ndarray, z: np.ndarray, *, ts_s: float) -> None:
+        """In place: the X, Y rows of A with side_slip, the point's velocity (vx, w) in the body
+        frame turned by the heading (w of lateral_speed_coefficients)."""
+        vx, yaw, r = z[..., 0], z[..., 1], z[..., self._i_r]
+        delta_r = z[..., 5] if self.four_wheel_steering else np.zeros_like(vx)
+        w_r, dw_r, w_d = self.lateral_speed_coefficients(vx)
+        lateral = w_r * r + w_d * vx * delta_r
+        d_lateral_dvx = dw_r * r + w_d * delta_r
+        cos, sin = np.cos(yaw), np.sin(yaw)
+        a[..., 2, 0] = ts_s * (cos - d_lateral_dvx * sin)
+        a[..., 2, 1] = -ts_s * (vx * sin + lateral * cos)
+        a[..., 3, 0] = ts_s * (sin + d_lateral_dvx * cos)
+        a[..., 3, 1] = ts_s * (vx * cos - lateral * sin)
+        a[..., 2, self._i_r] = -ts_s * w_r * sin
+        a[..., 3, self._i_r] = ts_s * w_r * cos
+        if self.four_wheel_steering:
+            a[..., 2, 5] = -ts_s * w_d * vx * sin
+            a[..., 3, 5] = ts_s * w_d * vx * cos
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
@@ -202,10 +240,13 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         b = np.zeros(batch + (nz, nu))
         a[..., 0, 0] = 1.0
         b[..., 0, 0] = ts_s
-        a[..., 2, 0] = ts_s * np.cos(yaw)
-        a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
-        a[..., 3, 0] = ts_s * np.sin(yaw)
-        a[..., 3, 1] = ts_s * vx * np.cos(yaw)
+        if self.side_slip:
+            self._side_slip_position_rows(a, z, ts_s=ts_s)
+        else:
+            a[..., 2, 0] = ts_s * np.cos(yaw)
+            a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
+            a[..., 3, 0] = ts_s * np.sin(yaw)
+            a[..., 3, 1] = ts_s * vx * np.cos(yaw)
         a[..., 2, 2] = a[..., 3, 3] = 1.0
         a[..., 4, 4] = servo
         b[..., 4, 1] = 1.0 - servo

@@ -45,11 +45,14 @@ def _finite_difference(model, z, u, *, eps=1e-6):
     return a, b
 
 
+@pytest.mark.parametrize("side_slip,point_behind_cog_m", [(False, 0.0), (True, 0.0), (True, 0.9)])
 @pytest.mark.parametrize("four_ws", [False, True])
-def test_jacobians_match_finite_differences(params, lag, four_ws):
+def test_jacobians_match_finite_differences(params, lag, four_ws, side_slip, point_behind_cog_m):
     """Speeds from creeping (series branch of the mean factor) over 50 kph to above the
-    critical-speed cap (held time constant) and in reverse."""
-    model = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=four_ws)
+    critical-speed cap (held time constant) and in reverse; with the steady side slip
+    (mpc.side_slip) at the CoG and at the rear axle."""
+    model = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=four_ws, side_slip=side_slip,
+                                   point_behind_cog_m=point_behind_cog_m)
     nz, nu = len(model.state_names), len(model.input_names)
     rng = np.random.default_rng(3)
     speeds = np.array([0.004, 0.5, 5.0, 13.89, 39.0, -4.0])

@@ -106,17 +106,22 @@ def test_the_real_cars_delays_on_the_bicycle_plant(controller):
         assert _real_delays_uncompensated("sturn", "bicycle", controller)["status"] == "off_road"
 
 
-# Measured on MuJoCo (ε max, m): sturn 0.015 / 0.015 / 0.010 / 0.016 and downhill_uturn with the
-# limit profile 0.159 / 0.118 / 0.143 / 0.100 (kinematic-2ws, dynamic-2ws, kinematic-4ws,
-# dynamic-4ws). Issue 22 asks <= 0.15 m; kinematic-2ws on the downhill u-turn misses by 9 mm
-# (0.121 m there without any delay), hence its own bound.
-MUJOCO_BOUND_M = {("downhill_uturn", "kinematic-2ws"): 0.17}
+# Measured on MuJoCo (ε max, m; kinematic-2ws, kinematic-4ws, dynamic-2ws, dynamic-4ws), with
+# the thesis's references: sturn 0.015 / 0.010 / 0.015 / 0.016, downhill_uturn with the limit
+# profile 0.159 / 0.143 / 0.118 / 0.100. The downhill turn's ε sat in the arc, the car inside it
+# with its heading outward: those references ask the CoG to move along the heading (vy = 0, or
+# a kinematic model's point without slip), which a cornering car does not, and the prediction
+# through the delay carried the same error (kinematic-2ws 0.121 m there without the delays).
+# With the steady side slip (mpc.side_slip): sturn 0.014 / 0.028 / 0.036 / 0.028, downhill
+# 0.019 / 0.029 / 0.037 / 0.032. Issue 22 asks <= 0.15 m.
+MUJOCO_BOUND_M = {("downhill_uturn", "kinematic-2ws", "none"): 0.17}
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("side_slip", ["none", "steady"])
 @pytest.mark.parametrize("name", ["sturn", "downhill_uturn"])
 @pytest.mark.parametrize("controller", list(TUNINGS))
-def test_the_real_cars_delays_on_mujoco(name, controller):
-    metrics = _real_delays(name, "mujoco", controller)
+def test_the_real_cars_delays_on_mujoco(name, controller, side_slip):
+    metrics = _real_delays(name, "mujoco", controller, f"mpc.reference_side_slip={side_slip}")
     assert metrics["status"] == "completed"
-    assert metrics["max_deviation_m"] <= MUJOCO_BOUND_M.get((name, controller), 0.15)
+    assert metrics["max_deviation_m"] <= MUJOCO_BOUND_M.get((name, controller, side_slip), 0.15)

@@ -62,7 +62,8 @@ BAD = [
     pytest.param("nested", lambda d: d["controllers"]["kinematic-2ws"].update(qq=[1]),
                  "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
                  "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s, ax_rate_max_mps3, "
-                 "kinematic_point, actuator_model, rear_steer_reference, rear_counter_phase_fade_mps, schedule",
+                 "kinematic_point, reference_side_slip, actuator_model, rear_steer_reference, "
+                 "rear_counter_phase_fade_mps, reference_side_slip_fade_mps, schedule",
                  id="unknown-tuning-key"),
     pytest.param("negative", lambda d: d.update(speed_mps=-3),
                  "negative.yaml: speed_mps: must be > 0, got -3", id="negative-speed"),

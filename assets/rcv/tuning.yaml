@@ -29,6 +29,15 @@
 # A stated mpc.actuator_model (scenario or --set) wins over it; with a stated
 # mpc.delay_compensation: predict the lag states are predicted through the delay too.
 #
+# reference_side_slip: steady (the dynamic MPCs; mpc.side_slip): the references take the linear
+# bicycle's steady side slip on the path's curvature (vy = vx beta, heading = tangent - beta).
+# With the thesis's vy = 0 and tangent heading, which a cornering car cannot both hold, the MPC
+# held the MuJoCo car inside tight corners: dynamic-2ws 0.30 m on the check hairpin-r10-s24 at
+# 5 m/s, 0.25 m on the tuning hairpin-r12-s1; with it 0.017 / 0.017 m, and on the tuning tracks
+# max ε 0.25 -> 0.075 m (MuJoCo), 0.099 -> 0.091 m (bicycle) over 2-15 m/s. dynamic-4ws gains
+# less (its counter-phase rear already cancels most of the slip): 0.094 -> 0.089 / 0.110 ->
+# 0.102 m. The kinematic defaults keep none: their model is the rear axle's, which slips little.
+#
 # schedule (mpc.schedule): q, p, r by the measured speed, linear between breakpoints, held
 # beyond. The kinematic MPCs weigh position and heading less and steering more than the
 # dynamic ones around 6-10 m/s: their model turns the heading with the steering at once, and on
@@ -74,6 +83,8 @@ controllers:
     steer_rate_max_radps: 0.8
     ax_rate_max_mps3: 2.5
     actuator_model: lag
+    reference_side_slip: steady
+    reference_side_slip_fade_mps: [6, 12]
   kinematic-4ws:
     q: [1, 30, 10, 10]
     r: [1, 20, 1000]
@@ -94,6 +105,8 @@ controllers:
     steer_rate_max_radps: 0.8
     ax_rate_max_mps3: 2.5
     actuator_model: lag
+    reference_side_slip: steady
+    reference_side_slip_fade_mps: [6, 12]
     rear_steer_reference: counter_phase
     rear_counter_phase_fade_mps: [6, 12]
     schedule:

@@ -28,6 +28,7 @@ from mpc.controller import (
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
 from mpc.schedule import ScheduleError, schedule_from_mapping
+from mpc.side_slip import REFERENCE_SIDE_SLIPS
 from mpc.solvers import ALL_SOLVERS
 from mpc.strict_yaml import YamlError, load_yaml_text, read_yaml_file
 from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, parse_estimator
@@ -61,12 +62,12 @@ _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanle
                   "speed_gain_1ps", "steer_rate_max_radps")
 _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_rad", "solver",
              "osqp_eps", "osqp_polish", "rear_steer_reference", "reference_differences", "reference_step",
-             "kinematic_point", "delay_compensation", "actuator_model", "failure_streak_max",
+             "kinematic_point", "reference_side_slip", "delay_compensation", "actuator_model", "failure_streak_max",
              "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_rate_by_speed",
              "steer_rate_by_curvature", "steer_offset_time_constant_s", "model")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
-                "ax_rate_max_mps3", "kinematic_point", "actuator_model", "rear_steer_reference",
-                "rear_counter_phase_fade_mps", "schedule")
+                "ax_rate_max_mps3", "kinematic_point", "reference_side_slip", "actuator_model", "rear_steer_reference",
+                "rear_counter_phase_fade_mps", "reference_side_slip_fade_mps", "schedule")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
@@ -446,6 +447,8 @@ def _mpc_choices(mpc_f: Fields) -> dict[str, Any]:
         # The thesis's scenarios (scenarios/*.yaml) say "thesis", so the reproduction keeps eq 4.7.
         "reference_step": mpc_f.string("reference_step", MpcConfig.reference_step, choices=REFERENCE_STEPS),
         "kinematic_point": mpc_f.string("kinematic_point", MpcConfig.kinematic_point, choices=KINEMATIC_POINTS),
+        "reference_side_slip": mpc_f.string("reference_side_slip", MpcConfig.reference_side_slip,
+                                            choices=REFERENCE_SIDE_SLIPS),
         "delay_compensation": mpc_f.string("delay_compensation", MpcConfig.delay_compensation,
                                            choices=DELAY_COMPENSATIONS),
         # "none" everywhere by default: the thesis's scenarios must not move (README).
@@ -595,6 +598,18 @@ def _tuning_settings(name: str, t: Fields, *, common: Mapping[str, Any], mpc_sta
         if not name.startswith("kinematic"):
             raise ScenarioError(f"{t.at('kinematic_point')}: only used by the kinematic MPCs")
         settings["kinematic_point"] = t.string("kinematic_point", choices=KINEMATIC_POINTS)
+    if t.has("reference_side_slip"):
+        # A scenario's (or --set's) mpc.reference_side_slip wins over a tuning's.
+        if "reference_side_slip" not in mpc_stated:
+            settings["reference_side_slip"] = t.string("reference_side_slip", choices=REFERENCE_SIDE_SLIPS)
+    if t.has("reference_side_slip_fade_mps"):
+        fade = t.numbers("reference_side_slip_fade_mps")
+        if len(fade) != 2 or not 0.0 <= fade[0] < fade[1]:
+            raise ScenarioError(f"{t.at('reference_side_slip_fade_mps')}: expected two speeds [full, none] "
+                                f"in m/s with 0 <= full < none, got {list(fade)}")
+        # Only where the side slip is steady (a stated mpc.reference_side_slip: none wins).
+        if settings["reference_side_slip"] == "steady":
+            settings["reference_side_slip_fade_mps"] = fade
     if t.has("actuator_model"):
         model = t.string("actuator_model", choices=ACTUATOR_MODELS)
         # A default tuning's lag model yields to a stated mpc.actuator_model (it combines with

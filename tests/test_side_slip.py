@@ -1,0 +1,154 @@
+"""The steady side slip in the references (mpc.side_slip, MpcConfig.reference_side_slip): the
+formula against the linear bicycle's steady state, the references it makes, and what it does
+in a tight corner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpc.controller import MpcConfig, MpcController
+from mpc.delay import vehicle_state
+from mpc.models import DynamicBicycle
+from mpc.reference import ReferencePath
+from mpc.side_slip import steady_side_slip_rad, with_side_slip
+from mpc.types import VehicleState
+
+TS_S = 0.05
+
+
+def _linear_bicycle_steady_state(params, *, speed_mps: float, front_rad: float, rear_rad: float):
+    """(vy, r) of the linear dynamic bicycle (eq 4.2, small angles) held at the two steering
+    angles: -A^-1 B u of its state space in (vy, r), independent of mpc.side_slip's closed form."""
+    p = params
+    cf, cr, lf, lr, m, jz = (p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr, p.lf_m, p.lr_m,
+                             p.mass_kg, p.yaw_inertia_kgm2)
+    v = speed_mps
+    a = np.array([[-(cf + cr) / (m * v), -(cf * lf - cr * lr) / (m * v) - v],
+                  [-(cf * lf - cr * lr) / (jz * v), -(cf * lf ** 2 + cr * lr ** 2) / (jz * v)]])
+    b = np.array([[cf / m, cr / m], [cf * lf / jz, -cr * lr / jz]])
+    return -np.linalg.solve(a, b @ np.array([front_rad, rear_rad]))
+
+
+@pytest.mark.parametrize("speed_mps", [2.0, 5.0, 10.0, 13.89, 25.0])
+@pytest.mark.parametrize("rear_rad", [0.0, -0.03])
+def test_the_steady_side_slip_is_the_linear_bicycles(params, speed_mps, rear_rad):
+    """Both sides are the same algebra of the same model: equal to rounding (rtol 1e-9 covers
+    the solve's rounding at condition numbers ~1e3)."""
+    vy, r = _linear_bicycle_steady_state(params, speed_mps=speed_mps, front_rad=0.05, rear_rad=rear_rad)
+    beta = steady_side_slip_rad(params=params, mass_kg=params.mass_kg, vx_mps=speed_mps,
+                                curvature_1pm=r / speed_mps, rear_steer_rad=rear_rad)
+    np.testing.assert_allclose(beta, vy / speed_mps, rtol=1e-9, atol=1e-15)
+
+
+def test_references_take_the_heading_less_beta_and_vy_for_a_dynamic_model(params):
+    """An R 10 m arc at 5 m/s (tan delta_f = L kappa): every row's heading turns by -beta and vy
+    becomes vx beta; a kinematic model's references (no vy) get the heading only."""
+    rows = 4
+    kappa = 0.1
+    states = np.zeros((rows, 6))
+    states[:, 0] = 5.0
+    states[:, 1] = 0.3
+    states[:, 5] = 5.0 * kappa
+    inputs = np.zeros((rows - 1, 2))
+    inputs[:, 1] = np.arctan(params.wheelbase_m * kappa)
+    beta = float(steady_side_slip_rad(params=params, mass_kg=params.mass_kg, vx_mps=5.0, curvature_1pm=kappa))
+    assert 0.07 < beta < 0.08          # lr kappa = 0.09 less the tyres' 0.016
+    out = with_side_slip(states, inputs, params=params, mass_kg=params.mass_kg, dynamic=True)
+    np.testing.assert_allclose(out[:, 1], 0.3 - beta, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out[:, 4], 5.0 * beta, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(np.delete(out, [1, 4], axis=1), np.delete(states, [1, 4], axis=1))
+    kinematic = with_side_slip(states[:, :4], inputs, params=params, mass_kg=params.mass_kg, dynamic=False)
+    np.testing.assert_allclose(kinematic[:, 1], 0.3 - beta, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(kinematic[:, [0, 2, 3]], states[:, [0, 2, 3]])
+
+
+def _corner(spacing_m: float = 0.05) -> ReferencePath:
+    """20 m straight, then a left arc of R 10 m over 2.5 rad (centre (20, 10))."""
+    straight = np.arange(0.0, 20.0, spacing_m)
+    theta = np.arange(0.0, 2.5, spacing_m / 10.0)
+    arc = np.stack([20.0 + 10.0 * np.sin(theta), 10.0 * (1.0 - np.cos(theta))], axis=-1)
+    return ReferencePath.from_points(np.vstack([np.stack([straight, 0 * straight], axis=-1), arc]),
+                                     spacing_m=spacing_m)
+
+
+def _offset_in_the_corner(params, side_slip: str) -> float:
+    """Max |distance from the arc| over its last 0.6 rad (the entry's transient gone),
+    dynamic-2ws with the linear dynamic bicycle as the plant at 5 m/s (the hairpin where the
+    MuJoCo car sat 0.30 m inside)."""
+    config = MpcConfig(q=(1, 100, 100, 100, 10, 0.1), r=(1, 1), ts_s=TS_S, hp=20, hc=15, solver="daqp",
+                       reference_side_slip=side_slip)
+    ctrl = MpcController(model="dynamic", steering="2ws", params=params, config=config, path=_corner(),
+                         speed_mps=5.0)
+    plant = DynamicBicycle(params=params)
+    like = VehicleState(x_m=0.0, y_m=0.0, yaw_rad=0.0, vx_mps=5.0, vy_mps=0.0, yaw_rate_radps=0.0)
+    z = plant.state_vector(like)
+    offsets = []
+    for k in range(int(42.0 / 5.0 / TS_S)):
+        step = ctrl.step(vehicle_state(plant, z, like=like), time_s=k * TS_S)
+        assert step.solver_status == "solved"
+        c = step.command
+        z = plant.step(z, np.array([c.ax_mps2, c.steer_front_rad]), ts_s=TS_S)
+        angle = np.arctan2(z[2] - 20.0, 10.0 - z[3])
+        if 1.8 < angle < 2.4:
+            offsets.append(abs(np.hypot(z[2] - 20.0, z[3] - 10.0) - 10.0))
+    assert len(offsets) > 10             # the car got into the arc's second half
+    return max(offsets)
+
+
+def test_in_a_tight_corner_the_steady_side_slip_takes_the_offset_away(params):
+    """Measured: 0.140 m with the thesis's references (vy = 0 and the tangent heading cannot both
+    hold on the arc), 0.014 m with the steady side slip, the plant's own to its small-angle
+    approximation (the plant's slip angles are atan2s and its forces turn with cos delta)."""
+    plain = _offset_in_the_corner(params, "none")
+    steady = _offset_in_the_corner(params, "steady")
+    assert plain > 0.1
+    assert steady < 0.2 * plain
+
+
+
+def _controller(params, **config):
+    return MpcController(model="dynamic", steering="2ws", params=params, path=_corner(), speed_mps=5.0,
+                         config=MpcConfig(q=(1, 100, 100, 100, 10, 0.1), r=(1, 1), solver="daqp", **config))
+
+
+@pytest.mark.parametrize("speed_mps,share", [(2.0, 1.0), (6.0, 1.0), (9.0, 0.5), (12.0, 0.0), (20.0, 0.0)])
+def test_the_fade_scales_the_side_slip_with_speed(params, speed_mps, share):
+    """reference_side_slip_fade_mps (6, 12): whole to 6 m/s, half at 9, none from 12; the
+    step's reference vy on the arc is share x the whole one's."""
+    at = VehicleState(x_m=25.0, y_m=10.0 * (1 - np.cos(0.5)), yaw_rad=0.5, vx_mps=speed_mps, vy_mps=0.0,
+                      yaw_rate_radps=0.0)
+    whole = _controller(params, reference_side_slip="steady").step(at, time_s=0.0)
+    faded = _controller(params, reference_side_slip="steady", reference_side_slip_fade_mps=(6.0, 12.0)).step(
+        at, time_s=0.0)
+    assert abs(whole.reference_states[0, 4]) > 0.01
+    np.testing.assert_allclose(faded.reference_states[0, 4], share * whole.reference_states[0, 4], rtol=1e-12,
+                               atol=1e-15)
+
+
+def test_a_fade_without_the_steady_side_slip_is_refused():
+    from mpc.controller import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^controller\.reference_side_slip_fade_mps: only used with "
+                                          r"reference_side_slip steady$"):
+        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_side_slip_fade_mps=(6.0, 12.0))
+    with pytest.raises(ConfigError, match=r"^controller\.reference_side_slip_fade_mps: expected two speeds"):
+        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_side_slip="steady", reference_side_slip_fade_mps=(12.0, 6.0))
+
+
+_MINIMAL = "name: minimal\npath:\n  segments: [{type: straight, length_m: 50.0}]\nspeed_mps: 5.0\n"
+
+
+def test_the_dynamic_defaults_take_it_and_a_stated_mpc_setting_wins(tmp_path):
+    from rcvsim.inputs.scenario import load_scenario
+
+    path = tmp_path / "minimal.yaml"
+    path.write_text(_MINIMAL)
+    scenario = load_scenario(str(path))
+    for name in ("dynamic-2ws", "dynamic-4ws"):
+        config = scenario.controller_config(name)
+        assert (config.reference_side_slip, config.reference_side_slip_fade_mps) == ("steady", (6.0, 12.0))
+    assert scenario.controller_config("kinematic-2ws").reference_side_slip == "none"
+    stated = load_scenario(str(path), overrides=["mpc.reference_side_slip=none"])
+    config = stated.controller_config("dynamic-2ws")
+    assert (config.reference_side_slip, config.reference_side_slip_fade_mps) == ("none", None)
