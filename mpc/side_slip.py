@@ -16,7 +16,10 @@ so with r = vx kappa
 
 and the references become vy = vx beta, heading = tangent - beta. It is largest in tight
 corners at low speed (lr kappa: 0.09 rad on R 10 m at rest) and changes sign above
-sqrt(lr Cr L / (m lf)) (11.7 m/s for the RCV).
+sqrt(lr Cr L / (m lf)) (11.7 m/s for the RCV). Above that the tyre term, which grows as vx^2,
+dominates (3.2 m x kappa at 25 m/s): there it cost more than it gave on the highways, so the
+default tunings fade it out with speed (MpcConfig.reference_side_slip_fade_mps,
+assets/rcv/tuning.yaml).
 """
 
 from __future__ import annotations

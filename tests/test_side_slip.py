@@ -131,7 +131,7 @@ def test_a_fade_without_the_steady_side_slip_is_refused():
 
     with pytest.raises(ConfigError, match=r"^controller\.reference_side_slip_fade_mps: only used with "
                                           r"reference_side_slip steady$"):
-        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_side_slip_fade_mps=(6.0, 12.0))
+        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_side_slip_fade_mps=(10.0, 15.0))
     with pytest.raises(ConfigError, match=r"^controller\.reference_side_slip_fade_mps: expected two speeds"):
         MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_side_slip="steady", reference_side_slip_fade_mps=(12.0, 6.0))
 
@@ -147,7 +147,7 @@ def test_the_dynamic_defaults_take_it_and_a_stated_mpc_setting_wins(tmp_path):
     scenario = load_scenario(str(path))
     for name in ("dynamic-2ws", "dynamic-4ws"):
         config = scenario.controller_config(name)
-        assert (config.reference_side_slip, config.reference_side_slip_fade_mps) == ("steady", (6.0, 12.0))
+        assert (config.reference_side_slip, config.reference_side_slip_fade_mps) == ("steady", (10.0, 15.0))
     assert scenario.controller_config("kinematic-2ws").reference_side_slip == "none"
     stated = load_scenario(str(path), overrides=["mpc.reference_side_slip=none"])
     config = stated.controller_config("dynamic-2ws")
