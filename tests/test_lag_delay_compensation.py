@@ -108,20 +108,22 @@ def test_the_real_cars_delays_on_the_bicycle_plant(controller):
 
 # Measured on MuJoCo (ε max, m; kinematic-2ws, kinematic-4ws, dynamic-2ws, dynamic-4ws), with
 # the thesis's references: sturn 0.015 / 0.010 / 0.015 / 0.016, downhill_uturn with the limit
-# profile 0.159 / 0.143 / 0.118 / 0.100. The downhill turn's ε sat in the arc, the car inside it
-# with its heading outward: those references ask the CoG to move along the heading (vy = 0, or
-# a kinematic model's point without slip), which a cornering car does not, and the prediction
-# through the delay carried the same error (kinematic-2ws 0.121 m there without the delays).
-# With the steady side slip (mpc.side_slip): sturn 0.014 / 0.028 / 0.036 / 0.028, downhill
-# 0.019 / 0.029 / 0.037 / 0.032. Issue 22 asks <= 0.15 m.
-MUJOCO_BOUND_M = {("downhill_uturn", "kinematic-2ws", "none"): 0.17}
+# profile 0.159 / 0.143 / 0.118 / 0.100, each from a start exactly on the path. The downhill
+# turn's ε sat in the arc, the car inside it with its heading outward: those references ask
+# the CoG to move along the heading (vy = 0, or a kinematic model's point without slip), which a
+# cornering car does not, and the prediction through the delay put the car 0.027 m outside where
+# it was (kinematic-2ws). Off that exact start (1e-6 to 1e-2 m) kinematic-2ws leaves the road
+# on the downhill straight (8 of 8 starts; its CoG model has no lateral velocity at all), and on
+# the s-turn its ε grows to 0.029-0.079 m. With the steady side slip (mpc.side_slip), from
+# 1e-3 m off: sturn 0.014 / 0.028 / 0.036 / 0.028, downhill 0.019 / 0.029 / 0.037 / 0.032 (the
+# same from 0 and -1e-4 m). Issue 22 asks <= 0.15 m.
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("side_slip", ["none", "steady"])
 @pytest.mark.parametrize("name", ["sturn", "downhill_uturn"])
 @pytest.mark.parametrize("controller", list(TUNINGS))
-def test_the_real_cars_delays_on_mujoco(name, controller, side_slip):
-    metrics = _real_delays(name, "mujoco", controller, f"mpc.reference_side_slip={side_slip}")
+def test_the_real_cars_delays_on_mujoco(name, controller):
+    metrics = _real_delays(name, "mujoco", controller, "mpc.reference_side_slip=steady",
+                           "start.lateral_offset_m=0.001")
     assert metrics["status"] == "completed"
-    assert metrics["max_deviation_m"] <= MUJOCO_BOUND_M.get((name, controller, side_slip), 0.15)
+    assert metrics["max_deviation_m"] <= 0.15

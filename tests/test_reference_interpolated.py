@@ -172,8 +172,9 @@ def test_a_ramp_through_5_mps_moves_the_front_steering_smoothly(controller):
     t, vx, steer = _ramp_steering(controller, "interpolated")
     after = t[1:] >= 3.0
     assert vx[-1] > 7.5
-    # Issue 22's acceptance: no step over 10 mrad after 3 s (measured 0.86 mrad kinematic-2ws,
-    # 0.27 mrad dynamic-2ws; the thesis's zeta gave 24 mrad, the rate limit, at the crossings).
+    # Issue 22's acceptance: no step over 10 mrad after 3 s (measured 0.98 mrad kinematic-2ws,
+    # 0.46 mrad dynamic-2ws with the default steady side slip, 0.27 without; the thesis's zeta
+    # gave 24 mrad, the rate limit, at the crossings).
     assert 1e3 * np.max(np.abs(np.diff(steer))[after]) <= 10.0
 
 
