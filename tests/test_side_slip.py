@@ -152,3 +152,24 @@ def test_the_dynamic_defaults_take_it_and_a_stated_mpc_setting_wins(tmp_path):
     stated = load_scenario(str(path), overrides=["mpc.reference_side_slip=none"])
     config = stated.controller_config("dynamic-2ws")
     assert (config.reference_side_slip, config.reference_side_slip_fade_mps) == ("none", None)
+
+
+@pytest.mark.slow
+def test_the_check_hairpin_at_5_mps_on_mujoco(tmp_path):
+    """The one miss of docs/recorded_tracks.md before the side slip: dynamic-2ws on the check
+    track hairpin-r10-s24 at 5 m/s, ε 0.307 m against the MuJoCo limit of 0.3 m, steady through
+    the arc (0.306-0.308 m for top speeds 4.99-5.01 m/s and start offsets up to 5 cm: not chaos).
+    With the default steady side slip 0.017 m (0.0173-0.0174 m over the same set)."""
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.paths.track_generator import CHECK_TRACKS, DEVIATION_LIMIT_M, scenario_text, write_track
+    from rcvsim.pipeline.session import simulate
+
+    spec = next(s for s in CHECK_TRACKS if s.name == "hairpin-r10-s24")
+    csv_path = write_track(spec, tmp_path / f"{spec.name}.csv")
+    source = tmp_path / f"{spec.name}.yaml"
+    source.write_text(scenario_text(spec, csv_name=csv_path.name, speed_mps=5.0))
+    runs = {slip: simulate(scenario=load_scenario(str(source), overrides=[f"mpc.reference_side_slip={slip}"]),
+                           controller="dynamic-2ws", plant="mujoco").metrics for slip in ("steady", "none")}
+    assert runs["steady"]["status"] == "completed" and not runs["steady"]["left_lane"]
+    assert runs["steady"]["max_deviation_m"] <= DEVIATION_LIMIT_M["mujoco"] / 3
+    assert runs["none"]["max_deviation_m"] > 2 * DEVIATION_LIMIT_M["mujoco"] / 3
