@@ -194,8 +194,9 @@ class MpcConfig:
     kinematic_point: the body point a kinematic model's X, Y describe, see MpcController.
     reference_side_slip: "none" (the thesis's dynamic references: vy = 0, heading along the
     path) or "steady" (the linear bicycle's steady side slip on the reference's curvature: vy =
-    vx beta, heading = tangent - beta, mpc.side_slip); the kinematic models, which have no
-    side slip, ignore it (as the dynamic ones ignore kinematic_point).
+    vx beta, heading = tangent - beta, mpc.side_slip). A kinematic model with actuator_model
+    "lag" takes it too (its point then moves at that slip of its own yaw rate,
+    mpc.kinematic_lag); the plain kinematic models, which have no yaw-rate state, ignore it.
     reference_side_slip_fade_mps: (full, none) with reference_side_slip "steady": the side slip
     in full up to the measured |vx| = full, scaled linearly to none by |vx| = none and left out
     beyond; None: in full at every speed. Why: mpc.side_slip.
