@@ -198,8 +198,9 @@ class MpcConfig:
     "lag" takes it too (its point then moves at that slip of its own yaw rate,
     mpc.kinematic_lag); the plain kinematic models, which have no yaw-rate state, ignore it.
     reference_side_slip_fade_mps: (full, none) with reference_side_slip "steady": the side slip
-    in full up to the measured |vx| = full, scaled linearly to none by |vx| = none and left out
-    beyond; None: in full at every speed. Why: mpc.side_slip.
+    of each reference row in full up to the row's reference speed |vx| = full, scaled linearly
+    to none by |vx| = none and left out beyond; None: in full at every speed. Why:
+    mpc.side_slip.
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
@@ -639,8 +640,8 @@ class MpcController:
         ref = self._reference.generate(measured)
         if self._zero_rear_reference is not None:
             ref = self._faded_rear_reference(ref, measured)
-        share = self._side_slip_share(measured) if self._side_slip else 0.0
-        if share > 0.0:
+        share = self._side_slip_share(ref.states[:, self._vx_column]) if self._side_slip else 0.0
+        if np.any(share > 0.0):
             ref = dataclasses.replace(ref, states=with_side_slip(
                 ref.states, ref.inputs, params=self._model.params, mass_kg=self._model.model_mass_kg,
                 dynamic=self._model.kind == "dynamic", share=share))
@@ -743,14 +744,16 @@ class MpcController:
             state_names=self._model.state_names, predicted_states=predicted,
             reference_states=cog_reference_states, reference_inputs=ref.inputs)
 
-    def _side_slip_share(self, measured: VehicleState) -> float:
-        """How much of the steady side slip the references take at the measured speed
-        (config.reference_side_slip_fade_mps)."""
+    def _side_slip_share(self, reference_speed_mps: np.ndarray):
+        """How much of the steady side slip each reference row takes at its speed
+        (config.reference_side_slip_fade_mps): the row's own speed, at which its beta is
+        evaluated, not the measured one (in a start from rest the reference already asks the top
+        speed, where beta's tyre term is large)."""
         fade = self._config.reference_side_slip_fade_mps
         if fade is None:
             return 1.0
         full, none = fade
-        return min(max((none - abs(measured.vx_mps)) / (none - full), 0.0), 1.0)
+        return np.clip((none - np.abs(reference_speed_mps)) / (none - full), 0.0, 1.0)
 
     def _faded_rear_reference(self, ref, measured: VehicleState):
         """The counter-phase reference blended into the zero-rear one at the measured speed

@@ -44,12 +44,12 @@ def steady_side_slip_rad(*, params: VehicleParams, mass_kg: float, vx_mps: np.nd
 
 
 def with_side_slip(states: np.ndarray, inputs: np.ndarray, *, params: VehicleParams, mass_kg: float,
-                   dynamic: bool, share: float = 1.0) -> np.ndarray:
+                   dynamic: bool, share: np.ndarray | float = 1.0) -> np.ndarray:
     """References (hp + 1, nz) with the steady side slip (module docstring): the heading less
     beta, and for a dynamic model (states [vx, psi, X, Y, vy, r, ...]) vy = vx beta. Each row's
     kappa = (tan delta_f - tan delta_r) / L and delta_r come from the reference inputs (hp, nu;
-    the last row takes the last input's; delta_r = 0 for 2WS). share (0-1) scales beta (the
-    fade with speed, MpcConfig.reference_side_slip_fade_mps)."""
+    the last row takes the last input's; delta_r = 0 for 2WS). share (0-1, one for all rows or
+    (hp + 1,)) scales beta (the fade with speed, MpcConfig.reference_side_slip_fade_mps)."""
     steer = np.vstack([inputs[:, 1:], inputs[-1:, 1:]])
     rear = steer[:, 1] if steer.shape[1] > 1 else np.zeros(len(steer))
     curvature = (np.tan(steer[:, 0]) - np.tan(rear)) / params.wheelbase_m

@@ -107,20 +107,21 @@ def test_in_a_tight_corner_the_steady_side_slip_takes_the_offset_away(params):
 
 
 
-def _controller(params, **config):
-    return MpcController(model="dynamic", steering="2ws", params=params, path=_corner(), speed_mps=5.0,
+def _controller(params, *, speed_mps: float, **config):
+    return MpcController(model="dynamic", steering="2ws", params=params, path=_corner(), speed_mps=speed_mps,
                          config=MpcConfig(q=(1, 100, 100, 100, 10, 0.1), r=(1, 1), solver="daqp", **config))
 
 
 @pytest.mark.parametrize("speed_mps,share", [(2.0, 1.0), (6.0, 1.0), (9.0, 0.5), (12.0, 0.0), (20.0, 0.0)])
-def test_the_fade_scales_the_side_slip_with_speed(params, speed_mps, share):
-    """reference_side_slip_fade_mps (6, 12): whole to 6 m/s, half at 9, none from 12; the
-    step's reference vy on the arc is share x the whole one's."""
-    at = VehicleState(x_m=25.0, y_m=10.0 * (1 - np.cos(0.5)), yaw_rad=0.5, vx_mps=speed_mps, vy_mps=0.0,
+def test_the_fade_scales_the_side_slip_with_the_reference_speed(params, speed_mps, share):
+    """reference_side_slip_fade_mps (6, 12): whole to 6 m/s, half at 9, none from 12 of the
+    reference's speed, whatever the car's (here 3 m/s); the step's reference vy on the arc is
+    share x the whole one's."""
+    at = VehicleState(x_m=25.0, y_m=10.0 * (1 - np.cos(0.5)), yaw_rad=0.5, vx_mps=3.0, vy_mps=0.0,
                       yaw_rate_radps=0.0)
-    whole = _controller(params, reference_side_slip="steady").step(at, time_s=0.0)
-    faded = _controller(params, reference_side_slip="steady", reference_side_slip_fade_mps=(6.0, 12.0)).step(
-        at, time_s=0.0)
+    whole = _controller(params, speed_mps=speed_mps, reference_side_slip="steady").step(at, time_s=0.0)
+    faded = _controller(params, speed_mps=speed_mps, reference_side_slip="steady",
+                        reference_side_slip_fade_mps=(6.0, 12.0)).step(at, time_s=0.0)
     assert abs(whole.reference_states[0, 4]) > 0.01
     np.testing.assert_allclose(faded.reference_states[0, 4], share * whole.reference_states[0, 4], rtol=1e-12,
                                atol=1e-15)
