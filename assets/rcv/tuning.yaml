@@ -33,14 +33,16 @@
 # bicycle's steady side slip on the path's curvature (vy = vx beta, heading = tangent - beta).
 # With the thesis's vy = 0 and tangent heading, which a cornering car cannot both hold, the MPC
 # held the MuJoCo car inside tight corners: dynamic-2ws 0.30 m on the check hairpin-r10-s24 at
-# 5 m/s (0.017 m with it), and on the tuning tracks at 10-15 m/s max ε 0.191 -> 0.082 m
-# (MuJoCo). reference_side_slip_fade_mps [10, 15]: whole up to 10 m/s, none from 15 m/s. Whole
-# at every speed it cost on the highways (tuning and check, 20-25 m/s): dynamic-2ws ε 0.06 ->
-# 0.16 m on the bicycle plant and a 25 mrad steering cycle at 25 m/s on MuJoCo, where beta's
-# tyre term (m lf vx^2 kappa / (Cr L), 3.2 m x kappa at 25 m/s against lr = 0.9 m) dominates.
-# On the tuning tracks at 10 and 15 m/s the fade [10, 15] gave the same ε as the whole slip
-# (max 0.082 / 0.080 m MuJoCo, 0.091 / 0.091 m bicycle, dynamic-2ws); [6, 12] 0.085 / 0.091 m.
-# The kinematic defaults keep none (with it kinematic-4ws lost 0.01-0.06 m at 10-15 m/s).
+# 5 m/s (0.017 m with it); on the tuning tracks at 2-15 m/s max ε 0.250 -> 0.079 m (MuJoCo),
+# 0.099 -> 0.083 m (bicycle). reference_side_slip_fade_mps [10, 15]: each reference row's beta
+# whole up to a reference speed of 10 m/s, none from 15 m/s. Whole at every speed it cost on
+# the highways (20-25 m/s): dynamic-2ws ε 0.06 -> 0.16 m on the bicycle plant and a 25 mrad
+# steering cycle at 25 m/s on MuJoCo, where beta's tyre term (m lf vx^2 kappa / (Cr L),
+# 3.2 m x kappa at 25 m/s against lr = 0.9 m) dominates; with the fade the highway runs are
+# those without it. Chosen on the tuning tracks at 10 and 15 m/s (dynamic-2ws max ε, MuJoCo /
+# bicycle, with the fade by the measured speed): whole 0.080 / 0.091 m, [10, 15] 0.082 / 0.091,
+# [6, 12] 0.085 / 0.091, none 0.191 / 0.099. The kinematic defaults keep none (with it
+# kinematic-4ws lost 0.01-0.06 m at 10-15 m/s on the tracks).
 #
 # schedule (mpc.schedule): q, p, r by the measured speed, linear between breakpoints, held
 # beyond. The kinematic MPCs weigh position and heading less and steering more than the
