@@ -29,6 +29,21 @@
 # A stated mpc.actuator_model (scenario or --set) wins over it; with a stated
 # mpc.delay_compensation: predict the lag states are predicted through the delay too.
 #
+# reference_side_slip: steady (the dynamic MPCs; mpc.side_slip): the references take the linear
+# bicycle's steady side slip on the path's curvature (vy = vx beta, heading = tangent - beta).
+# With the thesis's vy = 0 and tangent heading, which a cornering car cannot both hold, the MPC
+# held the MuJoCo car inside tight corners: dynamic-2ws 0.30 m on the check hairpin-r10-s24 at
+# 5 m/s (0.017 m with it); on the tuning tracks at 2-15 m/s max ε 0.250 -> 0.079 m (MuJoCo),
+# 0.099 -> 0.083 m (bicycle). reference_side_slip_fade_mps [10, 15]: each reference row's beta
+# whole up to a reference speed of 10 m/s, none from 15 m/s. Whole at every speed it cost on
+# the highways (20-25 m/s): dynamic-2ws ε 0.06 -> 0.16 m on the bicycle plant and a 25 mrad
+# steering cycle at 25 m/s on MuJoCo, where beta's tyre term (m lf vx^2 kappa / (Cr L),
+# 3.2 m x kappa at 25 m/s against lr = 0.9 m) dominates; with the fade the highway runs are
+# those without it. Chosen on the tuning tracks at 10 and 15 m/s (dynamic-2ws max ε, MuJoCo /
+# bicycle, with the fade by the measured speed): whole 0.080 / 0.091 m, [10, 15] 0.082 / 0.091,
+# [6, 12] 0.085 / 0.091, none 0.191 / 0.099. The kinematic defaults keep none (with it
+# kinematic-4ws lost 0.01-0.06 m at 10-15 m/s on the tracks).
+#
 # schedule (mpc.schedule): q, p, r by the measured speed, linear between breakpoints, held
 # beyond. The kinematic MPCs weigh position and heading less and steering more than the
 # dynamic ones around 6-10 m/s: their model turns the heading with the steering at once, and on
@@ -74,6 +89,8 @@ controllers:
     steer_rate_max_radps: 0.8
     ax_rate_max_mps3: 2.5
     actuator_model: lag
+    reference_side_slip: steady
+    reference_side_slip_fade_mps: [10, 15]
   kinematic-4ws:
     q: [1, 30, 10, 10]
     r: [1, 20, 1000]
@@ -94,6 +111,8 @@ controllers:
     steer_rate_max_radps: 0.8
     ax_rate_max_mps3: 2.5
     actuator_model: lag
+    reference_side_slip: steady
+    reference_side_slip_fade_mps: [10, 15]
     rear_steer_reference: counter_phase
     rear_counter_phase_fade_mps: [6, 12]
     schedule:
