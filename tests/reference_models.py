@@ -504,3 +504,16 @@ def lag_kinematic_jacobians(z: np.ndarray, u: np.ndarray, *, car: Car, lag: LagP
         rows.append(a_servo * q["d_delta_r"] + (1.0 - a_servo) * q["d_cmd_r"])
     rows.append(d_steady + d_decay * (r - steady)[:, None] + decay[:, None] * (d_r - d_steady))
     return _split(np.stack(rows, axis=1), nz)
+
+
+def linear_lateral_state_space(params: VehicleParams, *, speed_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A (2, 2), B (2, 2)) of the linear dynamic bicycle (eq 4.2, small angles) in the states
+    (vy, r) and the inputs (front, rear steering angle) at a constant speed."""
+    p = params
+    cf, cr, lf, lr, m, jz = (p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr, p.lf_m, p.lr_m,
+                             p.mass_kg, p.yaw_inertia_kgm2)
+    v = speed_mps
+    a = np.array([[-(cf + cr) / (m * v), -(cf * lf - cr * lr) / (m * v) - v],
+                  [-(cf * lf - cr * lr) / (jz * v), -(cf * lf ** 2 + cr * lr ** 2) / (jz * v)]])
+    b = np.array([[cf / m, cr / m], [cf * lf / jz, -cr * lr / jz]])
+    return a, b

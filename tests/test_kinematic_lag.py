@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import reference_models as ref
 
 from mpc.kinematic_lag import (
     SPEED_CAP_FRACTION,
@@ -69,13 +70,8 @@ def _dynamic_bicycle_transfer_at_zero(params, speed_mps: float) -> tuple[float, 
     """(G(0), -G'(0) / G(0)) of the linear dynamic bicycle's steering-to-yaw-rate
     G(s) = C (sI - A)^-1 B, from its state-space matrices (states vy, r), independently of the
     closed forms."""
-    p = params
-    cf, cr, lf, lr, m, jz = (p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr, p.lf_m, p.lr_m,
-                             p.mass_kg, p.yaw_inertia_kgm2)
-    v = speed_mps
-    a = np.array([[-(cf + cr) / (m * v), -(cf * lf - cr * lr) / (m * v) - v],
-                  [-(cf * lf - cr * lr) / (jz * v), -(cf * lf ** 2 + cr * lr ** 2) / (jz * v)]])
-    b = np.array([cf / m, cf * lf / jz])
+    a, inputs = ref.linear_lateral_state_space(params, speed_mps=speed_mps)
+    b = inputs[:, 0]
     c = np.array([0.0, 1.0])
     inv = np.linalg.inv(a)
     gain = -c @ inv @ b            # G(0)

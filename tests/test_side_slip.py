@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import reference_models as ref
 
 from mpc.controller import MpcConfig, MpcController
 from mpc.delay import vehicle_state
@@ -20,13 +21,7 @@ TS_S = 0.05
 def _linear_bicycle_steady_state(params, *, speed_mps: float, front_rad: float, rear_rad: float):
     """(vy, r) of the linear dynamic bicycle (eq 4.2, small angles) held at the two steering
     angles: -A^-1 B u of its state space in (vy, r), independent of mpc.side_slip's closed form."""
-    p = params
-    cf, cr, lf, lr, m, jz = (p.cornering_stiffness_front_npr, p.cornering_stiffness_rear_npr, p.lf_m, p.lr_m,
-                             p.mass_kg, p.yaw_inertia_kgm2)
-    v = speed_mps
-    a = np.array([[-(cf + cr) / (m * v), -(cf * lf - cr * lr) / (m * v) - v],
-                  [-(cf * lf - cr * lr) / (jz * v), -(cf * lf ** 2 + cr * lr ** 2) / (jz * v)]])
-    b = np.array([[cf / m, cr / m], [cf * lf / jz, -cr * lr / jz]])
+    a, b = ref.linear_lateral_state_space(params, speed_mps=speed_mps)
     return -np.linalg.solve(a, b @ np.array([front_rad, rear_rad]))
 
 
