@@ -51,6 +51,7 @@ OSC_LIMIT_RAD = STEERING_OSC_LIMIT_RAD
 GAIN_MIN = 0.25
 RANDOM_CHECK = next(t for t in CHECK_TRACKS if t.shape == "random")
 CORNERS = [(spec, speed) for spec in URBAN_CHECK for speed in (4.0, 6.0)]
+TIGHT_RADIUS_M = 8.0   # the smallest urban course's radius: its corners are R 8-12 m
 CALM = [(URBAN_WIDE_CHECK, 10.0), (HIGHWAY_CHECK[0], 20.0)]
 ENVELOPE = ([(HIGHWAY_CHECK[0], v) for v in (15.0, 20.0, 25.0)] + [(HIGHWAY_CHECK[1], 25.0)]
             + [(RANDOM_CHECK, v) for v in (2.0, 5.0, 10.0, 15.0)])
@@ -149,11 +150,14 @@ def main(argv: list[str] | None = None) -> int:
     for r4 in (r for r in corners if r["controller"].endswith("4ws")):
         r2 = next(r for r in corners if r["track"] == r4["track"] and r["speed"] == r4["speed"]
                   and r["plant"] == r4["plant"] and r["controller"] == r4["controller"].replace("4ws", "2ws"))
-        gains.append(1.0 - r4["max_deviation_m"] / r2["max_deviation_m"])
+        gains.append((r4["radius_m"], 1.0 - r4["max_deviation_m"] / r2["max_deviation_m"]))
     envelope = [r for r in rows if r["part"] == "envelope"]
     command = " ".join(["python tools/four_wheel_steering.py",
                         *map(shlex.quote, sys.argv[1:] if argv is None else argv)])
-    corner_ok = sum(g >= GAIN_MIN for g in gains)
+    corner_ok = sum(g >= GAIN_MIN for _, g in gains)
+    # Issue 22's line covers the R 8-12 m course alone: its tally is given apart from the wider ones.
+    tight = [g for radius_m, g in gains if radius_m <= TIGHT_RADIUS_M]
+    gains = [g for _, g in gains]
     lines = ["# Four-wheel steering and the 2-25 m/s envelope (default tunings)", "",
              provenance_line(command), "",
              "Every run: the default tunings of `assets/rcv/tuning.yaml` (its header says why each choice), a "
@@ -165,7 +169,9 @@ def main(argv: list[str] | None = None) -> int:
              f"**Corners**: the 4WS MPC's max ε is ≥ {100 * GAIN_MIN:.0f} % below its 2WS twin's in {corner_ok} of "
              f"{len(gains)} model × plant × track × speed cases on the R 8-16 m urban courses (the smallest gain "
              f"{100 * min(gains):.0f} %, the largest {100 * max(gains):.0f} %); rear steering within its 0.24 rad "
-             f"limit everywhere (max {max(r['rear_max_rad'] for r in rows):.3f} rad). "
+             f"limit everywhere (max {max(r['rear_max_rad'] for r in rows):.3f} rad). On the R 8-12 m course "
+             f"alone (corners at and just above the front steering's limit): {sum(g >= GAIN_MIN for g in tight)} of "
+             f"{len(tight)} (the smallest gain {100 * min(tight):.0f} %). "
              f"**Envelope**: {sum(_holds(r) for r in envelope)} of {len(envelope)} runs complete in the lane with "
              f"no steering oscillation above {1e3 * OSC_LIMIT_RAD:.0f} mrad after the first curve.", "",
              "## 2WS against 4WS in tight corners", "",
