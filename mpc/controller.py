@@ -653,11 +653,12 @@ class MpcController:
         ref = self._reference.generate(measured)
         if self._zero_rear_reference is not None:
             ref = self._faded_rear_reference(ref, measured)
-        share = self._side_slip_share(ref.states[:, self._vx_column]) if self._side_slip else 0.0
-        if np.any(share > 0.0):
-            ref = dataclasses.replace(ref, states=with_side_slip(
-                ref.states, ref.inputs, params=self._model.params, mass_kg=self._model.model_mass_kg,
-                dynamic=self._model.kind == "dynamic", share=share))
+        if self._side_slip:   # tested first: np.any costs ~2 us a step, the side slip's or not
+            share = self._side_slip_share(ref.states[:, self._vx_column])
+            if np.any(share > 0.0):
+                ref = dataclasses.replace(ref, states=with_side_slip(
+                    ref.states, ref.inputs, params=self._model.params, mass_kg=self._model.model_mass_kg,
+                    dynamic=self._model.kind == "dynamic", share=share))
         if self._lag_estimator is not None:
             # Lag references first: they depend on speed and inputs, not on the point, and the
             # step reports the CoG's references.
@@ -814,7 +815,7 @@ class MpcController:
             failed = QpSolution(x=None, status=QpStatus.BACKEND_ERROR, iterations=0, solve_time_s=0.0)
             return failed, QpStatus.BACKEND_ERROR.value
         if solution.ok:
-            return solution, QpStatus.SOLVED.value
+            return solution, _SOLVED
         if solution.status is QpStatus.SOLVED:
             return solution, QpStatus.NON_FINITE.value
         return solution, solution.status.value
