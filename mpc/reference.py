@@ -284,25 +284,25 @@ class ReferenceGenerator:
         inputs = np.empty((self._horizon, 3 if self._four_wheel_steering else 2))
         fill_references(heading, offset, self._speed_mps, self._speed_profile, self._accel_profile, indices,
                         points, curvature, self._wheelbase_m, self._counter_phase, states, inputs)
-        xy = states[:, 2:4]
         if wanted is not None:
             # Past the path's end the references hold straight on (as the heading does), so a
             # car reaching the end is not asked to stop on its last point.
             beyond_m = np.maximum(wanted - last, 0) * path.spacing_m
             end_heading = path.heading_rad[last]
-            xy += beyond_m[:, None] * np.array([math.cos(end_heading), math.sin(end_heading)])
+            states[:, 2:4] += beyond_m[:, None] * np.array([math.cos(end_heading), math.sin(end_heading)])
         self._steering_inputs(inputs)
-        distance = float(np.hypot(xy[0, 0] - measured.x_m, xy[0, 1] - measured.y_m))
+        distance = float(np.hypot(states[0, 2] - measured.x_m, states[0, 3] - measured.y_m))
         return Reference(states=states, inputs=inputs, indices=indices, closest_index=n,
                          zeta=zeta, distance_m=distance, step_points=float(zeta))
 
     def _steering_inputs(self, inputs: np.ndarray) -> None:
         """In place: inputs[:, 1] from tan to the front angle (eq 4.5, 4.6) and the rear column
         (4WS) counter-phase or zero."""
-        np.arctan(inputs[:, 1], out=inputs[:, 1])
+        front = inputs[:, 1]
+        np.arctan(front, out=front)
         if self._four_wheel_steering:
             if self._counter_phase:
-                np.negative(inputs[:, 1], out=inputs[:, 2])
+                np.negative(front, out=inputs[:, 2])
             else:
                 inputs[:, 2] = 0.0
 

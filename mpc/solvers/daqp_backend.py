@@ -57,6 +57,10 @@ class DaqpBackend:
         self._identity = np.eye(n)
         self._rows = np.empty((a.shape[0], n))     # A R^-1, rewritten every call
         self._sense = np.zeros(a.shape[0], dtype=np.int32)
+        # The least-distance problem's free optimum and shifted bounds, rewritten every call
+        # (x, which the caller keeps, is fresh).
+        self._free = np.empty(n)
+        self._shifted_lower, self._shifted_upper = np.empty(a.shape[0]), np.empty(a.shape[0])
         # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: a
         # trivial QP, then the cold warm start again.
         self._solve_least_distance(self._identity, np.zeros(n), np.full(a.shape[0], -1.0), np.full(a.shape[0], 1.0))
@@ -94,7 +98,7 @@ class DaqpBackend:
 
     def _solve_least_distance(self, inverse, linear, lower, upper):
         n, rows, lag = self._n, self._rows, self._difference_lag
-        free, shifted_lower, shifted_upper = np.empty(n), np.empty(rows.shape[0]), np.empty(rows.shape[0])
+        free, shifted_lower, shifted_upper = self._free, self._shifted_lower, self._shifted_upper
         if lag is None:
             np.negative(inverse @ linear, out=free)
             rows[:n] = inverse
