@@ -653,12 +653,12 @@ class MpcController:
         ref = self._reference.generate(measured)
         if self._zero_rear_reference is not None:
             ref = self._faded_rear_reference(ref, measured)
-        if self._side_slip:   # tested first: np.any costs ~2 us a step, the side slip's or not
-            share = self._side_slip_share(ref.states[:, self._vx_column])
-            if np.any(share > 0.0):
-                ref = dataclasses.replace(ref, states=with_side_slip(
-                    ref.states, ref.inputs, params=self._model.params, mass_kg=self._model.model_mass_kg,
-                    dynamic=self._model.kind == "dynamic", share=share))
+        if self._side_slip:
+            slipped = with_side_slip(ref.states, ref.inputs, params=self._model.params,
+                                     mass_kg=self._model.model_mass_kg, dynamic=self._model.kind == "dynamic",
+                                     fade_mps=cfg.reference_side_slip_fade_mps, speed_column=self._vx_column)
+            if slipped is not None:
+                ref = dataclasses.replace(ref, states=slipped)
         if self._lag_estimator is not None:
             # Lag references first: they depend on speed and inputs, not on the point, and the
             # step reports the CoG's references.
@@ -757,17 +757,6 @@ class MpcController:
             qp_iterations=iterations, reference_index=ref.closest_index,
             state_names=self._model.state_names, predicted_states=predicted,
             reference_states=cog_reference_states, reference_inputs=ref.inputs)
-
-    def _side_slip_share(self, reference_speed_mps: np.ndarray):
-        """How much of the steady side slip each reference row takes at its speed
-        (config.reference_side_slip_fade_mps): the row's own speed, at which its beta is
-        evaluated, not the measured one (in a start from rest the reference already asks the top
-        speed, where beta's tyre term is large)."""
-        fade = self._config.reference_side_slip_fade_mps
-        if fade is None:
-            return 1.0
-        full, none = fade
-        return np.clip((none - np.abs(reference_speed_mps)) / (none - full), 0.0, 1.0)
 
     def _faded_rear_reference(self, ref, measured: VehicleState):
         """The counter-phase reference blended into the zero-rear one at the measured speed

@@ -28,39 +28,76 @@ from __future__ import annotations
 
 import numpy as np
 
+from mpc.compiled import kernel
 from mpc.params import VehicleParams
 
 REFERENCE_SIDE_SLIPS = ("none", "steady")
+
+
+def _understeer_term(params: VehicleParams, mass_kg: float) -> float:
+    """m lf / (Cr L), the factor of vx^2 kappa in beta."""
+    return mass_kg * params.lf_m / (params.cornering_stiffness_rear_npr * params.wheelbase_m)
 
 
 def steady_side_slip_rad(*, params: VehicleParams, mass_kg: float, vx_mps: np.ndarray, curvature_1pm: np.ndarray,
                          rear_steer_rad: np.ndarray | float = 0.0) -> np.ndarray:
     """beta (any shape, like vx_mps) of the module docstring; rear_steer_rad the rear axle's
     steering (0 for 2WS)."""
-    p = params
-    understeer_term = mass_kg * p.lf_m / (p.cornering_stiffness_rear_npr * p.wheelbase_m)
+    understeer_term = _understeer_term(params, mass_kg)
     vx = np.asarray(vx_mps, dtype=float)
-    return (p.lr_m - understeer_term * vx * vx) * np.asarray(curvature_1pm, dtype=float) + rear_steer_rad
+    return (params.lr_m - understeer_term * vx * vx) * np.asarray(curvature_1pm, dtype=float) + rear_steer_rad
 
 
 def with_side_slip(states: np.ndarray, inputs: np.ndarray, *, params: VehicleParams, mass_kg: float,
-                   dynamic: bool, share: np.ndarray | float = 1.0) -> np.ndarray:
-    """References (hp + 1, nz) with the steady side slip (module docstring): the heading less
-    beta, and for a dynamic model (states [vx, psi, X, Y, vy, r, ...]) vy = vx beta. Each row's
-    kappa = (tan delta_f - tan delta_r) / L and delta_r come from the reference inputs (hp, nu;
-    the last row takes the last input's; delta_r = 0 for 2WS). share (0-1, one for all rows or
-    (hp + 1,)) scales beta (the fade with speed, MpcConfig.reference_side_slip_fade_mps)."""
-    steer = np.vstack([inputs[:, 1:], inputs[-1:, 1:]])
-    rear = steer[:, 1] if steer.shape[1] > 1 else np.zeros(len(steer))
-    curvature = (np.tan(steer[:, 0]) - np.tan(rear)) / params.wheelbase_m
-    vx = states[:, 0]
-    beta = steady_side_slip_rad(params=params, mass_kg=mass_kg, vx_mps=vx, curvature_1pm=curvature,
-                                rear_steer_rad=rear) * share
-    out = np.array(states, dtype=float)
-    out[:, 1] -= beta
-    if dynamic:
-        out[:, 4] = vx * beta
-    return out
+                   dynamic: bool, fade_mps: tuple[float, float] | None = None,
+                   speed_column: int = 0) -> np.ndarray | None:
+    """References (hp + 1, nz) with the steady side slip (module docstring), a new array: the
+    heading less beta, and for a dynamic model (states [vx, psi, X, Y, vy, r, ...]) vy = vx beta.
+    Each row's kappa = (tan delta_f - tan delta_r) / L and delta_r come from the reference inputs
+    (hp, nu; the last row takes the last input's; delta_r = 0 for 2WS). fade_mps (full, none):
+    each row's beta in full up to its |states[:, speed_column]| = full, scaled linearly to none
+    by none (MpcConfig.reference_side_slip_fade_mps; the row's own speed, at which its beta is
+    evaluated, not the measured one: in a start from rest the reference already asks the top
+    speed, where beta's tyre term is large); None: in full. None is returned where no
+    row takes any (the references stand). tan is numpy's, the rest one compiled call
+    (mpc.compiled: ~15 small numpy calls, ~15 us a step, before)."""
+    full_mps, none_mps = (0.0, 0.0) if fade_mps is None else fade_mps
+    out = np.empty_like(states, dtype=float)
+    taken = _with_side_slip(np.asarray(states, dtype=float), inputs, np.tan(inputs[:, 1:]), params.lr_m,
+                            _understeer_term(params, mass_kg), params.wheelbase_m, fade_mps is not None,
+                            float(full_mps), float(none_mps), speed_column, dynamic, out)
+    return out if taken else None
+
+
+@kernel
+def _with_side_slip(states, inputs, tangents, lr_m, understeer_term, wheelbase_m, faded, full_mps, none_mps,
+                    speed_column, dynamic, out):
+    """with_side_slip's rows into out, each in the order of its numpy expression (the share
+    np.clip's, NaN kept); whether any row's share is > 0."""
+    last = inputs.shape[0] - 1
+    four_wheel_steering = tangents.shape[1] > 1
+    taken = False
+    for k in range(states.shape[0]):
+        i = k if k < last else last
+        rear = inputs[i, 2] if four_wheel_steering else 0.0
+        tangent_rear = tangents[i, 1] if four_wheel_steering else 0.0
+        curvature = (tangents[i, 0] - tangent_rear) / wheelbase_m
+        vx = states[k, 0]
+        share = 1.0
+        if faded:
+            share = (none_mps - abs(states[k, speed_column])) / (none_mps - full_mps)
+            if share < 0.0:
+                share = 0.0
+            elif share > 1.0:
+                share = 1.0
+        taken = taken or share > 0.0
+        beta = ((lr_m - understeer_term * vx * vx) * curvature + rear) * share
+        for j in range(states.shape[1]):
+            out[k, j] = states[k, j]
+        out[k, 1] = states[k, 1] - beta
+        if dynamic:
+            out[k, 4] = vx * beta
+    return taken
 
 
 __all__ = ["REFERENCE_SIDE_SLIPS", "steady_side_slip_rad", "with_side_slip"]

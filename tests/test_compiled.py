@@ -15,6 +15,7 @@ import mpc.controller
 import mpc.dynamic_kernels
 import mpc.lag_kernels
 import mpc.reference_kernels
+import mpc.side_slip
 import mpc.solvers.daqp_backend
 import mpc.solvers.factor
 from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
@@ -22,7 +23,7 @@ from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
 KERNEL_MODULES = (mpc.condensed, mpc.condensed_factor, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels,
-                  mpc.solvers.daqp_backend, mpc.solvers.factor, mpc.controller)
+                  mpc.side_slip, mpc.solvers.daqp_backend, mpc.solvers.factor, mpc.controller)
 
 
 def _kernels():

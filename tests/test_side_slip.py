@@ -58,6 +58,57 @@ def test_references_take_the_heading_less_beta_and_vy_for_a_dynamic_model(params
     np.testing.assert_array_equal(kinematic[:, [0, 2, 3]], states[:, [0, 2, 3]])
 
 
+def _numpy_side_slip(states, inputs, *, params, mass_kg, dynamic, fade_mps, speed_column):
+    """with_side_slip in plain numpy (the compiled kernel's reference): the share clipped by
+    np.clip, the last row taking the last input's steering; None where no row takes any."""
+    if fade_mps is None:
+        share = 1.0
+    else:
+        full, none = fade_mps
+        share = np.clip((none - np.abs(states[:, speed_column])) / (none - full), 0.0, 1.0)
+    if not np.any(share > 0.0):
+        return None
+    steer = np.vstack([inputs[:, 1:], inputs[-1:, 1:]])
+    rear = steer[:, 1] if steer.shape[1] > 1 else np.zeros(len(steer))
+    curvature = (np.tan(steer[:, 0]) - np.tan(rear)) / params.wheelbase_m
+    vx = states[:, 0]
+    beta = steady_side_slip_rad(params=params, mass_kg=mass_kg, vx_mps=vx, curvature_1pm=curvature,
+                                rear_steer_rad=rear) * share
+    out = np.array(states, dtype=float)
+    out[:, 1] -= beta
+    if dynamic:
+        out[:, 4] = vx * beta
+    return out
+
+
+@pytest.mark.parametrize("nu", [2, 3])
+@pytest.mark.parametrize("dynamic", [True, False])
+@pytest.mark.parametrize("fade_mps", [None, (10.0, 15.0)])
+@pytest.mark.parametrize("top_speed_mps", [20.0, 40.0])
+def test_the_compiled_side_slip_is_the_numpy_expressions(params, nu, dynamic, fade_mps, top_speed_mps):
+    """Random references with speeds either side of the fade (from 20 to 40 m/s no row takes
+    any: None from both), NaN and signed zeros among them. Equal to the bit: the kernel does
+    only IEEE + - * / and comparisons in the numpy expressions' order, and tan is numpy's on
+    both sides (mpc.compiled), so nothing may round differently."""
+    rng = np.random.default_rng(nu + 2 * dynamic + (fade_mps is None) * 4 + int(top_speed_mps))
+    rows = 25
+    states = rng.normal(size=(rows, 6 if dynamic else 4))
+    states[:, 0] = rng.uniform(top_speed_mps - 20.0, top_speed_mps, rows) * rng.choice([-1.0, 1.0], rows)
+    states[3, 0], states[4, 0] = 0.0, -0.0
+    states[5, 1] = np.nan
+    inputs = rng.uniform(-0.3, 0.3, size=(rows - 1, nu))
+    inputs[2, 1:] = -0.0
+    arguments = dict(params=params, mass_kg=params.mass_kg, dynamic=dynamic, fade_mps=fade_mps, speed_column=0)
+    expected = _numpy_side_slip(states, inputs, **arguments)
+    got = with_side_slip(states, inputs, **arguments)
+    if expected is None:
+        assert got is None and fade_mps is not None and top_speed_mps == 40.0
+    else:
+        np.testing.assert_array_equal(got, expected)
+        assert np.array_equal(np.signbit(got), np.signbit(expected))
+        assert got is not states
+
+
 def _corner(spacing_m: float = 0.05) -> ReferencePath:
     """20 m straight, then a left arc of R 10 m over 2.5 rad (centre (20, 10))."""
     straight = np.arange(0.0, 20.0, spacing_m)
