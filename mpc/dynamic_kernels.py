@@ -225,4 +225,6 @@ def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, fo
     a, b = np.empty((n, 6, 6)), np.empty((n, 6, nu))
     _fill(z2, u2, sines, cosines, tangents, slip_directions, constants, four_wheel_steering, printed_heading,
           ts_s if discretised else 0.0, a, b)
+    if len(batch) == 1:   # the MPC's horizon: already in shape (a reshape costs ~0.2 us)
+        return a, b, discretised
     return a.reshape(batch + (6, 6)), b.reshape(batch + (6, nu)), discretised

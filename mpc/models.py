@@ -230,13 +230,18 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
         tau = np.minimum(self.model_mass_kg * speed / c, p.yaw_inertia_kgm2 * speed / c_yaw)
         return np.maximum(np.ceil(ts_s / tau - 1e-9), 1).astype(int)
 
+    @functools.cached_property
+    def _substep_stiffness(self) -> tuple[float, float]:
+        """substeps' (Cf + Cr, Cf lf^2 + Cr lr^2), once (_substeps_at runs every MPC step)."""
+        p = self.params
+        return (p.cornering_stiffness_front_npr + p.cornering_stiffness_rear_npr,
+                p.cornering_stiffness_front_npr * p.lf_m ** 2 + p.cornering_stiffness_rear_npr * p.lr_m ** 2)
+
     def _substeps_at(self, speed_mps: float, *, ts_s: float) -> int:
         """substeps for one speed >= 0 in Python floats (the same operations, the same count)."""
-        p = self.params
-        c = p.cornering_stiffness_front_npr + p.cornering_stiffness_rear_npr
-        c_yaw = p.cornering_stiffness_front_npr * p.lf_m ** 2 + p.cornering_stiffness_rear_npr * p.lr_m ** 2
+        c, c_yaw = self._substep_stiffness
         speed = max(speed_mps, MIN_LINEARISATION_SPEED_MPS)
-        tau = min(self.model_mass_kg * speed / c, p.yaw_inertia_kgm2 * speed / c_yaw)
+        tau = min(self.model_mass_kg * speed / c, self.params.yaw_inertia_kgm2 * speed / c_yaw)
         return max(math.ceil(ts_s / tau - 1e-9), 1)
 
 
