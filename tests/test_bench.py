@@ -181,3 +181,15 @@ def test_the_step_parts_say_what_rest_is(monkeypatch, capsys):
                         "draws, the command's limits, bookkeeping)")
     assert lines[1] == ("  Hp 24 / Hc 19, kinematic-2ws · osqp: median 0.100 ms, p95 0.200, p99 0.300 = "
                         "reference 0.010, linearise 0.010, condense 0.010, build 0.010, solve 0.010, rest 0.010")
+
+
+def test_the_horizon_table_lists_solvers_only_and_says_a_horizon_out_of_order():
+    """A solver's "_out_of_order" pairs are not a row of the table (they broke its rendering once
+    a short horizon timed slower); its note follows the table."""
+    rows = [{"hp": hp, "hc": max(hp - 5, 1), "step_median_ms": ms} for hp, ms in ((5, 0.046), (8, 0.045), (12, 0.05))]
+    sweep = {"controller": "dynamic-4ws", "repeats": 3, "daqp": rows, "daqp_out_of_order": [[5, 8]],
+             "daqp_out_of_order_note": "Hp 5 timed slower than Hp 8", "daqp_exponent_hp12_60": 1.0}
+    table = render_markdown({"horizon_sweep": sweep}, command="bench")
+    assert "| daqp | 0.046 | 0.045 | 0.050 |" in table
+    assert "daqp_out_of_order |" not in table
+    assert "daqp: Hp 5 timed slower than Hp 8" in table

@@ -313,7 +313,8 @@ def horizon_sweep(*, states, horizons, repeats: int = 1) -> dict:
               + ", ".join(f"Hp {row['hp']} {row['step_median_ms']:.3f} ms" for row in rows)
               + f"; step ~ Hp^{exponent:.2f} over Hp {FIT_HP_MIN}-{max(horizons)}")
         if disorder:
-            print(f"    {out_of_order_note(rows, disorder, repeats=repeats)}")
+            out[f"{solver}_out_of_order_note"] = out_of_order_note(rows, disorder, repeats=repeats)
+            print(f"    {out[f'{solver}_out_of_order_note']}")
     return out
 
 

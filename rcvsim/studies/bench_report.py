@@ -81,13 +81,17 @@ def _step_parts(parts: dict) -> list[str]:
 def _horizons(sweep: dict | None) -> list[str]:
     if not sweep:
         return []
-    solvers = [key for key, value in sweep.items() if isinstance(value, list)]
+    # A solver's rows are dicts; its "_out_of_order" list holds [shorter Hp, longer Hp] pairs.
+    solvers = [key for key, value in sweep.items() if isinstance(value, list) and value and isinstance(value[0], dict)]
     out = [f"## The step against the horizon ({sweep.get('controller', '')})", "",
            "| solver | " + " | ".join(f"Hp {r['hp']} / Hc {r['hc']}" for r in sweep[solvers[0]]) + " |",
            "|" + " --- |" * (1 + len(sweep[solvers[0]]))]
     for solver in solvers:
         out.append(f"| {solver} | " + " | ".join(f"{r['step_median_ms']:.3f}" for r in sweep[solver]) + " |")
-    return out + ["", "Step medians; each horizon replays the same states, in increasing order.", ""]
+    notes = [f"{solver}: {sweep[f'{solver}_out_of_order_note']}" for solver in solvers
+             if sweep.get(f"{solver}_out_of_order_note")]
+    return out + ["", "Step medians; each horizon replays the same states, in increasing order.",
+                  *(["", *notes] if notes else []), ""]
 
 
 def _backends(backends: dict | None) -> list[str]:
