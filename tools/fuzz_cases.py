@@ -1079,24 +1079,19 @@ def plugin_cases(rng: np.random.Generator) -> list[Case]:
     }
     cases = []
     files = lambda src: (("p.py", src), ("m.txt", f"{MARKER}\n"))  # noqa: E731
+    def plugin_run(label: str, source: str, *, expect: str, timeout_s: float,
+                   setting: str | None = "controller_deadline.hard_limit_s=2") -> Case:
+        sets = ("--set", setting) if setting else ()
+        return _run("plugin", label, "--controller", "p.py:C", *sets, files=files(source), expect=expect,
+                    timeout_s=timeout_s)
+
     for label, body in steps.items():
         for when in ("at once", "late"):
             if when == "late" and label.startswith(("returns None", "predicted huge", "print lots", "status long")):
                 continue
             step = body if when == "at once" else _late(body.replace("\n        ", "\n            "))
-            cases.append(
-                _run(
-                    "plugin",
-                    f"step {label} {when}",
-                    "--controller",
-                    "p.py:C",
-                    "--set",
-                    "controller_deadline.hard_limit_s=2",
-                    files=files(_plugin_source(step=step)),
-                    expect="any",
-                    timeout_s=60.0,
-                )
-            )
+            cases.append(plugin_run(f"step {label} {when}", _plugin_source(step=step), expect="any",
+                                    timeout_s=60.0))
     for label, init in (
         ("init sys.exit", "sys.exit(37)"),
         ("init raises", "raise RuntimeError(open('m.txt').read())"),
@@ -1105,38 +1100,16 @@ def plugin_cases(rng: np.random.Generator) -> list[Case]:
         ("init os._exit", "os._exit(37)"),
         ("init MemoryError", "raise MemoryError"),
     ):
-        cases.append(
-            _run(
-                "plugin",
-                label,
-                "--controller",
-                "p.py:C",
-                "--set",
-                "controller_deadline.hard_limit_s=2",
-                files=files(_plugin_source(init=init)),
-                expect="reject",
-                timeout_s=120.0,  # loading and constructing get at least 60 s (CONSTRUCT_LIMIT_MIN_S)
-            )
-        )
+        cases.append(plugin_run(label, _plugin_source(init=init), expect="reject",
+                                timeout_s=120.0))  # loading and constructing get at least 60 s (CONSTRUCT_LIMIT_MIN_S)
     for label, reset in (
         ("reset sys.exit", "sys.exit(37)"),
         ("reset sleeps", "time.sleep(10**6)"),
         ("reset KeyboardInterrupt", "raise KeyboardInterrupt"),
         ("reset os._exit", "os._exit(37)"),
     ):
-        cases.append(
-            _run(
-                "plugin",
-                label,
-                "--controller",
-                "p.py:C",
-                "--set",
-                "controller_deadline.hard_limit_s=2",
-                files=files(_plugin_source(reset=reset)),
-                expect="any",
-                timeout_s=60.0,
-            )
-        )
+        cases.append(plugin_run(label, _plugin_source(reset=reset), expect="any",
+                                timeout_s=60.0))
     for label, top in (
         ("import sys.exit", "sys.exit(37)"),
         ("import raises", "raise ImportError(open('m.txt').read())"),
@@ -1146,19 +1119,8 @@ def plugin_cases(rng: np.random.Generator) -> list[Case]:
         ("import syntax", "def ("),
         ("import writes outside (its own doing)", "open('../fz_outside_marker', 'w').write('x')"),
     ):
-        cases.append(
-            _run(
-                "plugin",
-                label,
-                "--controller",
-                "p.py:C",
-                "--set",
-                "controller_deadline.hard_limit_s=2",
-                files=files(_plugin_source(top=top)),
-                expect="any" if "outside" in label else "reject",
-                timeout_s=120.0,
-            )
-        )
+        cases.append(plugin_run(label, _plugin_source(top=top), expect="any" if "outside" in label else "reject",
+                                timeout_s=120.0))
     for label, name in (
         ("name int", "5"),
         ("name slash", "'../../evil'"),
@@ -1167,17 +1129,8 @@ def plugin_cases(rng: np.random.Generator) -> list[Case]:
         ("name newline", "'a\\nb'"),
         ("name None", "None"),
     ):
-        cases.append(
-            _run(
-                "plugin",
-                label,
-                "--controller",
-                "p.py:C",
-                files=files(_plugin_source(name=name)),
-                expect="any",
-                timeout_s=60.0,
-            )
-        )
+        cases.append(plugin_run(label, _plugin_source(name=name), expect="any",
+                                timeout_s=60.0, setting=None))
     specs = (
         "p.py:Nope",
         "p.py:",
@@ -1208,19 +1161,8 @@ def plugin_cases(rng: np.random.Generator) -> list[Case]:
             ("\u00e9.py", _plugin_source(top="sys.exit(37)")),
         )
         cases.append(_run("plugin", f"spec {spec}", "--controller", spec, files=fs, timeout_s=30.0))
-    cases.append(
-        _run(
-            "plugin",
-            "deadline off sleeps",
-            "--controller",
-            "p.py:C",
-            "--set",
-            "controller_deadline.enabled=false",
-            files=files(_plugin_source(step=_late("return " + cmd))),
-            expect="any",
-            timeout_s=60.0,
-        )
-    )
+    cases.append(plugin_run("deadline off sleeps", _plugin_source(step=_late("return " + cmd)), expect="any",
+                            timeout_s=60.0, setting="controller_deadline.enabled=false"))
     return cases
 
 
