@@ -133,7 +133,8 @@ def test_csv_rejects_underscores_and_reports_poles_in_one_line(tmp_path):
     path.write_text("x,y\n0,0\n2_6,1\n")
     with pytest.raises(CsvPathError) as info:
         load_path_csv(path, columns="xy", spacing_m=0.1)
-    assert str(info.value) == f"{path}: row 3: non-numeric value '2_6' in column x"
+    assert str(info.value) == (f"{path}: row 3: column x is not a decimal number (a value of 3 characters, not shown)"
+                                "; accepted: numbers such as 12.5, -3 or 4.1e-2")
     path.write_text("lat,lon\n90,18\n89.9,18\n")
     with pytest.raises(CsvPathError) as info:
         load_path_csv(path, columns="latlon", spacing_m=0.1)

@@ -208,7 +208,8 @@ def _replace_in(tmp_path, old, new, name="opendrive_geometry.xodr"):
      "s.yaml: path.opendrive: bad.xodr: road 7: planView/geometry[3]: starts at heading 1.120000 rad, "
      "geometry[2] (arc) ends at 1.111111 rad; the tolerance is 0.001 rad"),
     (lambda tmp: _replace_in(tmp, '<laneSection s="0.0">', '<laneSection s="zero">'),
-     "s.yaml: path.opendrive: bad.xodr: road 7: lanes/laneSection[0]: attribute 's' is not a number: 'zero'"),
+     "s.yaml: path.opendrive: bad.xodr: road 7: lanes/laneSection[0]: attribute 's' is not a number (a value of "
+     "4 characters, not shown)"),
     (lambda tmp: {"file": "opendrive_hill.xodr", "road": [1, 7]},
      "s.yaml: path.opendrive: opendrive_hill.xodr: no road 7; roads in the file: 1"),
     (lambda tmp: {"file": "opendrive_hill.xodr", "road": 1, "lane": 1.5},

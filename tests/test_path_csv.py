@@ -99,6 +99,7 @@ def test_rcv_track_data_file():
 
 
 XY_NAMES = "x: x, x_m, east, east_m, easting, easting_m; y: y, y_m, north, north_m, northing, northing_m"
+NOT_A_NUMBER = "; accepted: numbers such as 12.5, -3 or 4.1e-2"
 LATLON_NAMES = "lat: lat, lat_deg, latitude, latitude_deg; lon: lon, lon_deg, lng, long, longitude, longitude_deg"
 
 
@@ -123,9 +124,12 @@ LATLON_NAMES = "lat: lat, lat_deg, latitude, latitude_deg; lon: lon, lon_deg, ln
      "{{x: NAME, y: NAME}}"),
     ("PATH=/usr/bin\x00HOME=/root\n1,2\n", {}, "{f}: no x column in its first line, which is not a CSV header of "
      "column names (not shown); accepted names: " + XY_NAMES + "; or map them with columns: {{x: NAME, y: NAME}}"),
-    ("X,Y\n1,2\n3,abc\n", {}, "{f}: row 3: non-numeric value 'abc' in column Y"),
-    ("X,Y\n1,2\n3\n", {}, "{f}: row 3: non-numeric value '' in column Y"),
-    ("X,Y\n1,2\n2_6,2\n", {}, "{f}: row 3: non-numeric value '2_6' in column X"),
+    ("X,Y\n1,2\n3,abc\n", {}, "{f}: row 3: column Y is not a decimal number (a value of 3 characters, not shown)"
+     + NOT_A_NUMBER),
+    ("X,Y\n1,2\n3\n", {}, "{f}: row 3: column Y is not a decimal number (an empty value)"
+     + NOT_A_NUMBER),
+    ("X,Y\n1,2\n2_6,2\n", {}, "{f}: row 3: column X is not a decimal number (a value of 3 characters, not shown)"
+     + NOT_A_NUMBER),
     ("X,Y\n1,2\nnan,2\n", {}, "{f}: row 3: non-finite value 'nan' in column X"),
     ("X,Y\n1,2\n1,2\n", {}, "{f}: fewer than 2 distinct points"),
     ("X,Y\n1,2\n", {}, "{f}: fewer than 2 distinct points"),

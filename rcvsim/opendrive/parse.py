@@ -33,6 +33,7 @@ from rcvsim.opendrive.records import (
 from rcvsim.opendrive.value_bounds import check_road_profiles
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import cut, shown
+from rcvsim.util.text import unshown_value
 
 # A 5 km road with lanes and profiles is ~0.1 MB; CARLA's largest town maps are ~30 MB.
 XODR_BYTES_MAX = 256 << 20
@@ -80,7 +81,7 @@ def _number(node: ET.Element, name: str, where: _Where, default: float | None = 
     try:
         value = float(text)
     except ValueError:
-        raise where.error(f"attribute '{name}' is not a number: {shown(text)}") from None
+        raise where.error(f"attribute '{name}' is not a number ({unshown_value(text)})") from None
     if not math.isfinite(value):
         raise where.error(f"attribute '{name}' must be finite, got {shown(text)}")
     if abs(value) > abs_max:

@@ -36,6 +36,7 @@ from rcvsim.paths.path import Path, PathError, chord_lengths_m, dedupe_points, p
 from rcvsim.paths.path_fit import FitReport, PathFitError, elevation_report, fit_recorded_path
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import shown
+from rcvsim.util.text import unshown_value
 
 CONDITIONINGS = ("spline", "thesis")
 COLUMN_KINDS = ("xy", "latlon")
@@ -183,7 +184,10 @@ def _find_column(header: list[str], name: str | None, axis: str, *, path: pathli
 def _parse_value(text: str, *, path: pathlib.Path, line_no: int, name: str) -> float:
     if not _NUMBER.fullmatch(text):
         kind = "non-finite" if text.lower().lstrip("+-") in ("nan", "inf", "infinity") else "non-numeric"
-        raise CsvPathError(f"{path}: row {line_no}: {kind} value {shown(text)} in column {name}")
+        if kind == "non-finite":
+            raise CsvPathError(f"{path}: row {line_no}: non-finite value {shown(text)} in column {name}")
+        raise CsvPathError(f"{path}: row {line_no}: column {name} is not a decimal number ({unshown_value(text)}); "
+                           f"accepted: numbers such as 12.5, -3 or 4.1e-2")
     value = float(text)
     if not math.isfinite(value):
         raise CsvPathError(f"{path}: row {line_no}: non-finite value {shown(text)} in column {name}")

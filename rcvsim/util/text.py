@@ -20,6 +20,12 @@ def shown(value: Any) -> str:
     return cut(text)
 
 
+def unshown_value(text: str) -> str:
+    """What a message says of a value read from a user's file instead of quoting it (a file's
+    contents are not echoed: the path may name a file the message's reader should not see)."""
+    return "an empty value" if not text.strip() else f"a value of {len(text)} characters, not shown"
+
+
 def cut(text: str, *, limit: int = SHOWN_CHARS_MAX) -> str:
     """text cut to `limit` characters (with an ellipsis), line breaks escaped."""
     text = text if len(text) <= limit else text[:limit] + "…"
