@@ -128,3 +128,25 @@ def test_the_table_lists_each_printed_cell_that_moved_against_the_one_it_replace
     moved = [line for line in text.splitlines() if line.startswith("* ")]
     assert len(moved) == 1 and moved[0].startswith(f"* sturn · {cell['controller']} · bicycle: ε ")
     assert "1 printed cells moved" in text
+
+
+def test_the_moved_cells_come_with_the_notes_entry_that_says_which_change_and_why():
+    """The lead paragraph of reproduction_notes.md's entry for the replaced table's commit is
+    quoted beside the moved cells; without an entry the section says where one belongs."""
+    import json
+    from pathlib import Path
+
+    from rcvsim.studies.reproduce import render_markdown
+
+    table = json.loads((Path(__file__).parents[1] / "docs" / "reproduction.json").read_text())
+    older = json.loads(json.dumps(table))
+    older["provenance"]["commit"] = "abc123"
+    next(r for r in older["rows"] if r["plant"] == "bicycle")["max_deviation_m"] += 0.01
+    notes = ("* What moved against commit abc123 (the X change), and why: **rounding.**\n"
+             "  No status moved.\n  - MuJoCo, a cell: 0.1 -> 0.2\n* What moved against commit def456: other.\n")
+    text = render_markdown(table["rows"], command="c", previous=older, notes=notes)
+    assert ("Which change moved them and why ([reproduction_notes.md](reproduction_notes.md), its entry against "
+            "commit abc123): What moved against commit abc123 (the X change), and why: **rounding.** "
+            "No status moved.\n") in text
+    bare = render_markdown(table["rows"], command="c", previous=older, notes=None)
+    assert "reproduction_notes.md has no entry against commit abc123 yet" in bare

@@ -185,7 +185,10 @@ def run_reproduction(*, plant: str, out_dir: FilePath, quiet: bool = False, work
     command = f"python -m rcvsim reproduce --plant {plant} --out {out_dir}"
     previous = _previous_table(out_dir / "reproduction.json")
     write_json_atomic(out_dir / "reproduction.json", {"provenance": provenance(command), "rows": rows})
-    write_text_atomic(out_dir / "reproduction.md", render_markdown(rows, command=command, previous=previous))
+    notes_path = out_dir / "reproduction_notes.md"
+    notes = notes_path.read_text(encoding="utf-8") if notes_path.is_file() else None
+    write_text_atomic(out_dir / "reproduction.md", render_markdown(rows, command=command, previous=previous,
+                                                                    notes=notes))
     from rcvsim.review.figures import write_reproduction_figures  # matplotlib only when writing
 
     write_reproduction_figures(rows, out_dir)
@@ -214,9 +217,11 @@ def _describe(row: dict) -> str:
     return text
 
 
-def render_markdown(rows: list[dict], *, command: str, previous: dict | None = None) -> str:
+def render_markdown(rows: list[dict], *, command: str, previous: dict | None = None,
+                    notes: str | None = None) -> str:
     """docs/reproduction.md from the rows; command: what made them (its provenance line);
-    previous: the table they replace (reproduction.json's content), whose moved cells are listed."""
+    previous: the table they replace (reproduction.json's content), whose moved cells are listed;
+    notes: reproduction_notes.md's text, whose entry for the previous table says why they moved."""
     plants = sorted({r["plant"] for r in rows}, key=lambda p: ("bicycle", "mujoco").index(p))
     by = {(r["test"], r["controller"], r["plant"]): r for r in rows}
     lines = ["# Reproduction of thesis Tables 4.2 and 4.3", "", provenance_line(command), "",
@@ -247,7 +252,7 @@ def render_markdown(rows: list[dict], *, command: str, previous: dict | None = N
               "(its section \"What moved\"), and the real vehicle with delays (Table 4.4, claim 5): "
               "[reproduction_notes.md](reproduction_notes.md)."]
     if previous is not None:
-        lines += _moved_section(rows, previous)
+        lines += _moved_section(rows, previous, notes=notes)
     return "\n".join(lines) + "\n"
 
 
@@ -275,9 +280,10 @@ def _thesis_p_text(r: dict | None) -> str:
     return text
 
 
-def _moved_section(rows: list[dict], previous: dict) -> list[str]:
-    """The printed cells that differ from the previous table's, old -> new, and where the reason
-    is written (the notes' entry for the commit that made this table)."""
+def _moved_section(rows: list[dict], previous: dict, *, notes: str | None) -> list[str]:
+    """The printed cells that differ from the previous table's, old -> new, and which change
+    moved them and why: the lead of the notes' entry for the commit that made the previous table
+    (written by hand, as no table can tell a cause), quoted here."""
     old = {(r.get("test"), r.get("controller"), r.get("plant")): r for r in previous["rows"] if isinstance(r, dict)}
     commit = (previous.get("provenance") or {}).get("commit", "unknown")
     moved = []
@@ -294,6 +300,26 @@ def _moved_section(rows: list[dict], previous: dict) -> list[str]:
     lines = ["", f"## What moved against the table this one replaced (commit {commit})", ""]
     if not moved:
         return lines + ["No printed cell moved."]
-    return lines + [f"{len(moved)} printed cells moved; which change moved them and why: "
-                    "[reproduction_notes.md](reproduction_notes.md), the section \"What moved\", its entry "
-                    f"against commit {commit}.", "", *moved]
+    lead = _notes_entry_lead(notes, commit=commit)
+    why = (f"Which change moved them and why ([reproduction_notes.md](reproduction_notes.md), its entry against "
+           f"commit {commit}): {lead}" if lead else
+           f"reproduction_notes.md has no entry against commit {commit} yet: which change moved them and why "
+           "belongs there, in the section \"What moved\".")
+    return lines + [f"{len(moved)} printed cells moved.", "", why, "", *moved]
+
+
+def _notes_entry_lead(notes: str | None, *, commit: str) -> str | None:
+    """The first paragraph of the notes' bullet "* What moved against commit <commit>", on one
+    line (its sub-bullets, the cells with their numbers, are listed here anyway)."""
+    if not notes:
+        return None
+    lines = notes.splitlines()
+    start = next((i for i, line in enumerate(lines) if line.startswith(f"* What moved against commit {commit}")), None)
+    if start is None:
+        return None
+    lead = [lines[start][2:]]
+    for line in lines[start + 1:]:
+        if not line.startswith("  ") or line.lstrip().startswith("- "):
+            break
+        lead.append(line.strip())
+    return " ".join(lead)
