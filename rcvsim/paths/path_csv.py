@@ -33,7 +33,15 @@ import numpy as np
 
 from rcvsim.paths.geodesy import GeodesyError, latlon_to_local_xy
 from rcvsim.paths.path import Path, PathError, chord_lengths_m, dedupe_points, path_from_points, vertex_headings_rad
-from rcvsim.paths.path_fit import FitReport, PathFitError, elevation_report, fit_recorded_path
+from rcvsim.paths.path_fit import (
+    DEFAULT_SETTINGS,
+    REFINEMENTS,
+    FitReport,
+    FitSettings,
+    PathFitError,
+    elevation_report,
+    fit_recorded_path,
+)
 from rcvsim.util.errors import InputError
 from rcvsim.util.numbers import shown
 from rcvsim.util.text import unshown_value
@@ -335,9 +343,16 @@ def _heading_to_enu_rad(heading: np.ndarray, columns: CsvColumns) -> np.ndarray:
     return 0.5 * math.pi - rad if columns.heading_convention == "compass" else rad
 
 
+def _fit_settings(path: pathlib.Path, refine: str) -> FitSettings:
+    if refine not in REFINEMENTS:
+        raise CsvPathError(f"{path}: refine must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
+    return DEFAULT_SETTINGS if refine == DEFAULT_SETTINGS.refinement else dataclasses.replace(DEFAULT_SETTINGS,
+                                                                                             refinement=refine)
+
+
 def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, spacing_m: float,
                   conditioning: str = "spline", noise_m: float | str = "auto", heading_window: int = 1,
-                  closed: bool | None = None) -> Path:
+                  closed: bool | None = None, refine: str = "none") -> Path:
     """Read a recorded path, condition it and resample it to spacing_m.
 
     The returned Path's `fit` is the FitReport (method, residuals, max curvature, notes such
@@ -384,7 +399,8 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
             fitted, report = fit_recorded_path(xy[order], spacing_m=spacing_m, noise_m=noise_m, closed=closed,
                                                heading_rad=None if heading_enu is None else heading_enu[order],
                                                rows=table.rows[order], repeated_fixes=repeated,
-                                               out_of_order_fixes=out_of_order)
+                                               out_of_order_fixes=out_of_order,
+                                               settings=_fit_settings(path, refine))
             if table.z is not None:
                 z_of_row = dict(zip(table.rows.tolist(), table.z.tolist()))
                 report = elevation_report(report, np.array([z_of_row[r] for r in report.rows.tolist()]),

@@ -109,6 +109,8 @@ _C_BIAS = {2: 5.0, 3: 1.0}
 _MAD_TO_SIGMA = 1.4826
 
 AUTO = "auto"
+# What follows the spline fit: nothing, or a fit of curvature against arc length.
+REFINEMENTS = ("none", "curvature")
 
 
 class PathFitError(InputError):
@@ -148,10 +150,15 @@ class FitSettings:
     grade_noise: float = 0.002
     # Floor of an estimated noise (a perfectly clean recording still has round-off).
     noise_floor_m: float = 0.001
+    # After the spline: "curvature" refits the road as a curvature profile against arc length
+    # (rcvsim.paths.curvature_fit), "none" keeps the spline.
+    refinement: str = "none"
 
     def __post_init__(self) -> None:
         if self.penalty_order not in _C_NOISE:
             raise ValueError(f"penalty_order: must be one of {sorted(_C_NOISE)}, got {self.penalty_order!r}")
+        if self.refinement not in REFINEMENTS:
+            raise ValueError(f"refinement: must be one of {', '.join(REFINEMENTS)}, got {self.refinement!r}")
 
 
 DEFAULT_SETTINGS = FitSettings()
@@ -196,6 +203,7 @@ class FitReport:
     gaps: int = 0
     largest_gap_m: float = 0.0
     max_curvature_s_m: float = 0.0
+    refinement: str = "none"
     total_climb_m: float | None = None
     max_grade: float | None = None
     elevation_noise_m: float | None = None
@@ -225,7 +233,7 @@ class FitReport:
                "path_fixes": self.points, "path_outliers_dropped": self.outliers,
                "path_repeated_fixes": self.repeated_fixes, "path_out_of_order_fixes": self.out_of_order_fixes,
                "path_stationary_fixes": self.stationary_fixes, "path_gaps": self.gaps,
-               "path_largest_gap_m": self.largest_gap_m}
+               "path_largest_gap_m": self.largest_gap_m, "path_fit_refinement": self.refinement}
         if self.total_climb_m is not None:
             out.update(path_total_climb_m=self.total_climb_m, path_max_grade=self.max_grade,
                        path_elevation_noise_m=self.elevation_noise_m, path_height_column=self.height_column)
@@ -603,10 +611,16 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
                       dense=max(min(n_out * _ARC_LENGTH_OVERSAMPLING, n_out + _ARC_LENGTH_SAMPLES_MAX), 256),
                       settings=settings)
     points, s, heading, curvature, step = _sample_fit(fit.curve, spacing_m=spacing_m, closed=closed)
+    refined = None
+    if settings.refinement == "curvature":
+        refined = _refine(fit, closed=closed, noise_m=fit_noise, settings=settings)
+        points, s, heading, curvature, step = refined.sample(spacing_m=spacing_m)
     if fixes.recorded_heading is not None:
         heading = _recorded_heading_on_fit(fixes.pts, np.unwrap(fixes.recorded_heading), points)
     report = _fit_report(fixes, fit, noise_m=noise, auto=auto, closed=closed, estimated_noise_m=fit_estimated,
                          s_m=s, curvature_1pm=curvature, out_of_order_fixes=out_of_order_fixes, settings=settings)
+    if refined is not None:
+        report = _refined_report(report, refined, estimated_noise_m=fit_estimated)
     try:
         path = Path(points_xy=points, s_m=s, heading_rad=heading, curvature_1pm=curvature, spacing_m=step,
                     fit=report)
@@ -738,6 +752,39 @@ def _fit_spline(fit_pts: np.ndarray, fit_rows: np.ndarray, *, closed: bool, nois
             fit_pts, fit_rows, s_fix = fit_pts[~far], fit_rows[~far], s_fix[~far]
         u = s_fix
     return _SplineFit(curve, foot, s_fix, fit_pts, fit_rows, b, step_med, far_outliers)
+
+
+def _refine(fit: _SplineFit, *, closed: bool, noise_m: float, settings: FitSettings):
+    """The spline's road refitted as a curvature profile against arc length, from the spline."""
+    from rcvsim.paths.curvature_fit import refine_curvature  # noqa: PLC0415
+
+    curve = fit.curve
+
+    def initial(s_m):
+        u = np.interp(s_m, curve.arc, curve.u)
+        d1, d2 = curve.d1(u), curve.d2(u)
+        speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
+        return (curve.spline(u), np.arctan2(d1[:, 1], d1[:, 0]),
+                (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3)
+
+    weights = _coverage_weights(fit.s_fix, fit.step_median_m, closed=closed, period=curve.length)
+    return refine_curvature(pts=fit.pts, s_fix_m=fit.s_fix, weights=weights, length_m=curve.length, closed=closed,
+                            initial=initial, noise_m=noise_m, spacing_median_m=fit.step_median_m,
+                            bandwidth_m=fit.bandwidth_m)
+
+
+def _refined_report(report: FitReport, refined, *, estimated_noise_m: float) -> FitReport:
+    """The report of the spline fit with the refinement's curve, residuals and bandwidth."""
+    from rcvsim.paths.curvature_fit import C_NOISE  # noqa: PLC0415
+
+    root = estimated_noise_m * math.sqrt(report.spacing_median_m)
+    b = refined.bandwidth_m
+    return dataclasses.replace(
+        report, refinement="curvature",
+        residual_rms_m=float(np.sqrt(np.mean(refined.foot_distance_m ** 2))),
+        residual_max_m=float(np.max(refined.foot_distance_m)), bandwidth_m=float(b),
+        heading_noise_rad=float(C_NOISE[0] * root / b ** 1.5), curvature_noise_1pm=float(C_NOISE[1] * root / b ** 2.5),
+        row_s_m=refined.s_fix_m)
 
 
 def _far_from_fit(curve: _Curve, fit_pts: np.ndarray, u: np.ndarray, foot: np.ndarray, *, closed: bool,
