@@ -35,7 +35,7 @@ from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, 
 from rcvsim.inputs.bounds import check_scenario_bounds
 from rcvsim.inputs.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
 from rcvsim.inputs.names import CONTROLLER_NAMES, PLANT_NAMES
-from rcvsim.paths.path_csv import CONDITIONINGS, CsvColumns, CsvPathError
+from rcvsim.paths.path_csv import CONDITIONINGS, REFINEMENTS, CsvColumns, CsvPathError
 from rcvsim.paths.speed_profile import KINDS as SPEED_PROFILE_KINDS
 from rcvsim.paths.speed_profile import SpeedProfileSpec
 from rcvsim.road.road import Road
@@ -55,7 +55,7 @@ _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "see
              "duration_s", "equations", "start", "mpc", "controllers", "baselines", "plant", "notes",
              "speed_profile", "estimator", "controller_deadline")
 _SPEED_PROFILE_KEYS = ("kind", "lateral_accel_max_mps2", "accel_max_mps2", "decel_max_mps2")
-_CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "closed")
+_CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "closed", "refine")
 _OPENDRIVE_KEYS = ("file", "road", "lane")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",
                   "speed_gain_1ps", "steer_rate_max_radps")
@@ -113,6 +113,7 @@ class PathSpec:
     csv_conditioning: str = "spline"
     csv_noise_m: float | str = "auto"   # a number [m] or "auto" (estimated from the recording)
     csv_closed: bool | None = None       # None: detect a closed loop
+    csv_refine: str = "none"             # after the spline: "none" or "curvature" (rcvsim.paths.curvature_fit)
     heading_window: int = 1
     opendrive_file: FilePath | None = None
     opendrive_roads: tuple[str, ...] = ()   # road ids, driven in this order
@@ -738,8 +739,8 @@ def _parse_csv(c: Fields, source: FilePath, common: Mapping[str, Any]) -> PathSp
     if conditioning == "spline" and c.has("heading_window"):
         raise ScenarioError("path.csv.heading_window: only used with conditioning: thesis "
                             "(the spline fit takes its smoothing from noise_m)")
-    if conditioning == "thesis" and (c.has("noise_m") or c.has("closed")):
-        given = "noise_m" if c.has("noise_m") else "closed"
+    if conditioning == "thesis" and (c.has("noise_m") or c.has("closed") or c.has("refine")):
+        given = next(key for key in ("noise_m", "closed", "refine") if c.has(key))
         raise ScenarioError(f"path.csv.{given}: only used with conditioning: spline")
     window = c.integer("heading_window", PathSpec.heading_window, minimum=1)
     if window % 2 == 0:
@@ -749,6 +750,7 @@ def _parse_csv(c: Fields, source: FilePath, common: Mapping[str, Any]) -> PathSp
         raise ScenarioError(f"path.csv.closed: expected auto, true or false, got {closed_text!r}")
     return PathSpec(kind="csv", csv_file=csv_file, csv_columns=columns, csv_conditioning=conditioning,
                     csv_noise_m=_csv_noise(c),
+                    csv_refine=c.string("refine", PathSpec.csv_refine, choices=REFINEMENTS),
                     csv_closed=None if closed_text == "auto" else closed_text,
                     heading_window=window, **common)
 

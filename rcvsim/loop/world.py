@@ -33,7 +33,8 @@ def make_path(scenario: Scenario, params: VehicleParams) -> Path:
         if spec.kind == "csv":
             path = load_path_csv(spec.csv_file, columns=spec.csv_columns, spacing_m=spec.spacing_m,
                                  conditioning=spec.csv_conditioning, noise_m=spec.csv_noise_m,
-                                 closed=spec.csv_closed, heading_window=spec.heading_window)
+                                 closed=spec.csv_closed, heading_window=spec.heading_window,
+                                 refine=spec.csv_refine)
             # Nothing drives on a fit the car cannot turn through, or one made of noise.
             check_drivable(path, min_radius_m=car_min_turn_radius_m(params), what="the RCV")
             return path

@@ -257,7 +257,11 @@ def _jacobian(problem: _Problem, state: _State, shot: _Shot, s: np.ndarray):
     scale = np.sqrt(problem.weights) / problem.noise_m
     j, c, d = place.seg, place.cell, place.d
     m1, kn, n = SEGMENT_KNOTS + 1, layout.knots, len(s)
-    dk = np.einsum("ni,nik->nk", nrm, shot.dpoints[j, c]) + (d * np.cos(theta - half))[:, None] * layout.local_theta[c]
+    # d theta(half way into the cell)/d knots, exact for the linear kappa of the cell.
+    basis0, basis1 = layout.local_kappa[c], layout.local_kappa[c + 1]
+    d_half = (layout.local_theta[c] + (0.5 * d)[:, None] * basis0
+              + (0.125 * d * d / layout.cell)[:, None] * (basis1 - basis0))
+    dk = np.einsum("ni,nik->nk", nrm, shot.dpoints[j, c]) + (d * np.cos(theta - half))[:, None] * d_half
     knots = layout.knot_index()
     rows = [np.repeat(np.arange(n), m1), np.repeat(np.arange(n), 3)]
     cols = [knots[j].ravel(), (kn + 3 * j[:, None] + np.arange(3)[None, :]).ravel()]
