@@ -49,7 +49,7 @@ def test_a_bare_csv_path_gets_path_spec_defaults(tmp_path):
     (tmp_path / "track.csv").write_text("x,y\n" + "".join(f"{i},0\n" for i in range(60)))
     data = {**BARE, "path": {"csv": {"file": "track.csv"}}}
     path = scenario_from_mapping(data, source_name=str(tmp_path / "bare.yaml")).path
-    for name in ("csv_columns", "csv_conditioning", "csv_noise_m", "csv_closed", "heading_window"):
+    for name in ("csv_columns", "csv_conditioning", "csv_noise_m", "csv_closed", "csv_refine", "heading_window"):
         assert getattr(path, name) == _field_default(PathSpec, name), name
 
 

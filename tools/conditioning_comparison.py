@@ -13,10 +13,13 @@ and the position rms.
   curvature; the conditioning as issue 21 first built it).
 * `spline`: rcvsim.paths.path_fit as it is (penalty order 3: the rate of change of curvature; noise
   auto, bandwidth bounding heading and curvature noise and the pull in tight turns).
+* `curvature`: `spline` refined as a curvature profile against arc length
+  (rcvsim.paths.curvature_fit, `refine: curvature`; kappa piecewise linear, lambda * integral of
+  kappa''^2 at the spline's bandwidth).
 
 Then both acceptance matrices of tests/test_recorded_loggers.py (the tuning one, seeds 71-76,
 and the held-out one, seeds 91-96; 72 recordings each, noise not stated), scored with issue
-21's acceptance for `spline-m2` and `spline`.
+21's acceptance for `spline-m2`, `spline` and `curvature`.
 
 Usage: python tools/conditioning_comparison.py [--out docs/recorded_conditioning.md]
 """
@@ -242,10 +245,30 @@ def bound_section() -> list[str]:
               "rad) is bias, not noise: its 5 m clothoids are ~2.4 bandwidths long and the fit rounds the corners "
               "of the curvature profile (measured once over 30-40 noise draws at 2 m / 5 cm, not remade here: "
               "0.027 rad bias, 0.007 rad noise std; the best single bandwidth, 0.85 b, still over 0.03 rad in "
-              "37 % of draws). A fit of "
-              "curvature against arc length (lines, clothoids and arcs as the model) could meet those; it is "
-              "not built.", ""]
+              "37 % of draws). A model told the road's form (lines, clothoids and arcs, few of them) could meet "
+              "those; the curvature refinement above, a smoother of the curvature profile, does not (its "
+              "`curvature` rows).", ""]
     return lines
+
+
+def curvature_section() -> list[str]:
+    """Prose on the curvature refinement; its numbers are the rows `curvature` above."""
+    return ["## The curvature refinement", "",
+            "`curvature` refits `spline`'s road as heading theta0 + integral kappa and position P0 + integral "
+            "(cos, sin), kappa piecewise linear on knots a quarter bandwidth apart, each fix's place along the "
+            "road re-projected at every Gauss-Newton step (an orthogonal-distance fit), with lambda * integral "
+            "kappa''^2 as the prior: lines, arcs and clothoids cost nothing, only the corners of the curvature "
+            "profile do. Its rows above compare it with `spline` on the same recordings and matrices. It is "
+            "opt-in (`refine: curvature`), not the default: the corners of the profile are still rounded over "
+            "about a bandwidth, as the spline rounds them (the bias beside a clothoid's end grows as K b^2 for "
+            "both penalties, K the change in the slope of curvature), so the held-out loop's misses remain, "
+            "and the fit costs about twice the spline's time. Tried on the tuning matrix and dropped: the "
+            "bandwidth from the noise bounds alone (with this prior's measured noise constants) instead of the "
+            "spline's, which also holds the pull in tight turns (fewer passes: the turns are rounded more), "
+            "the same scaled by 0.85 and 0.7 (more noise in heading and curvature, fewer passes), and a "
+            "Huber or an l1 (total-variation) penalty on the knots' second differences by reweighting, so "
+            "that a real corner costs less than noise (no better with noise, fewer passes, several times "
+            "slower).", ""]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -256,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
              provenance_line("python tools/conditioning_comparison.py"), "",
              "Each row is one generated recording "
              "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted four ways "
-             "(see the tool's docstring): "
+             "(see the tool's docstring; `curvature` is `spline` refined, opt-in): "
              "`fitpack` is the conditioning before issue 21 with the noise the scenario would have used, `gcv` "
              "chooses the smoothing by cross-validation, `spline-m2` is the cubic smoothing spline (penalty on "
              "curvature) with the bandwidth rule, `spline` the current one (penalty on the rate of change of "
@@ -280,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         fits["gcv"] = _gcv(xy, 0.05)
         fits["spline-m2"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(penalty_order=2))[0]
         fits["spline"] = fit_recorded_path(xy, spacing_m=0.05)[0]
+        fits["curvature"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(refinement="curvature"))[0]
         for name, path in fits.items():
             if isinstance(path, str):
                 lines.append(f"| {label} | {true_k:.3f} | {name} | failed: {path} | | | |")
@@ -294,11 +318,13 @@ def main(argv: list[str] | None = None) -> int:
               "measures are within their limits; the worst column gives each measure's largest share of its "
               "limit (1 = at the limit).", "",
               "| matrix | fit | hold | worst max \\|κ\\| error / limit | worst heading error / limit "
-              "| worst position rms / noise | misses |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+              "| worst position rms / noise | sum of heading error / limit | sum of max \\|κ\\| error / limit "
+              "| misses |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for which in ("tuning", "held-out"):
         specs = acceptance_matrix(which)
-        for name, settings in (("spline-m2", FitSettings(penalty_order=2)), ("spline", FitSettings())):
+        for name, settings in (("spline-m2", FitSettings(penalty_order=2)), ("spline", FitSettings()),
+                               ("curvature", FitSettings(refinement="curvature"))):
             shares, misses = [], []
             for spec in specs:
                 rec = recording(spec)
@@ -309,8 +335,10 @@ def main(argv: list[str] | None = None) -> int:
                 if max(share) > 1.0:
                     misses.append(f"{spec.name} {spec.sample_spacing_m:g} m / {100 * spec.noise_m:g} cm")
             worst = np.max(np.array(shares), axis=0)
+            total = np.sum(np.array(shares), axis=0)
             lines.append(f"| {which} | {name} | {len(specs) - len(misses)} of {len(specs)} | {worst[0]:.2f} | "
-                         f"{worst[1]:.2f} | {worst[2]:.2f} | {'; '.join(misses) or 'none'} |")
+                         f"{worst[1]:.2f} | {worst[2]:.2f} | {total[1]:.2f} | {total[0]:.2f} | "
+                         f"{'; '.join(misses) or 'none'} |")
     lines += ["", "What the tables say: the gain over `fitpack` comes from the parametrisation (the arc length "
               "of the previous fit, not the chord of the fixes) and the fault handling (jumps, stationary ends, "
               "the time column), which `gcv` and `spline-m2` share here. On the eight recordings `gcv`, "
@@ -331,6 +359,7 @@ def main(argv: list[str] | None = None) -> int:
               "noise stds): 69 of 72 at z = 2.5 (no pass changed), 67 at z = 1, 47 at z = 0.5 (the constant, "
               "measured on clothoids over 4 b long, is 0.4-1.6 on clothoids 2-3 b long, where the misses "
               "are); and every bandwidth x 0.9 (65 of 72) or x 1.1 (69, the same misses).", ""]
+    lines += curvature_section()
     lines += bound_section()
     lines += ["The smoothing rule (rather than `gcv`) is kept because it also works from "
               "a stated noise without a cliff (a scenario may state one), because it says what noise it "

@@ -35,7 +35,7 @@ from rcvsim.estimation.config import CHANNEL_KEYS, ChannelSpec, parse_channels, 
 from rcvsim.inputs.bounds import check_scenario_bounds
 from rcvsim.inputs.deadline import DEADLINE_KEYS, DeadlineSpec, parse_deadline
 from rcvsim.inputs.names import CONTROLLER_NAMES, PLANT_NAMES
-from rcvsim.paths.path_csv import CONDITIONINGS, REFINEMENTS, CsvColumns, CsvPathError
+from rcvsim.paths.path_csv import CONDITIONINGS, DEFAULT_REFINEMENT, REFINEMENTS, CsvColumns, CsvPathError
 from rcvsim.paths.speed_profile import KINDS as SPEED_PROFILE_KINDS
 from rcvsim.paths.speed_profile import SpeedProfileSpec
 from rcvsim.road.road import Road
@@ -113,7 +113,7 @@ class PathSpec:
     csv_conditioning: str = "spline"
     csv_noise_m: float | str = "auto"   # a number [m] or "auto" (estimated from the recording)
     csv_closed: bool | None = None       # None: detect a closed loop
-    csv_refine: str = "none"             # after the spline: "none" or "curvature" (rcvsim.paths.curvature_fit)
+    csv_refine: str = DEFAULT_REFINEMENT  # after the spline: "none" or "curvature" (rcvsim.paths.curvature_fit)
     heading_window: int = 1
     opendrive_file: FilePath | None = None
     opendrive_roads: tuple[str, ...] = ()   # road ids, driven in this order

@@ -47,6 +47,8 @@ from rcvsim.util.numbers import shown
 from rcvsim.util.text import unshown_value
 
 CONDITIONINGS = ("spline", "thesis")
+# What follows the spline fit by default (path_fit.FitSettings.refinement).
+DEFAULT_REFINEMENT = DEFAULT_SETTINGS.refinement
 COLUMN_KINDS = ("xy", "latlon")
 HEADING_UNITS = ("rad", "deg")
 # enu: counter-clockwise from east (the path's own heading); compass: clockwise from north.
@@ -346,13 +348,13 @@ def _heading_to_enu_rad(heading: np.ndarray, columns: CsvColumns) -> np.ndarray:
 def _fit_settings(path: pathlib.Path, refine: str) -> FitSettings:
     if refine not in REFINEMENTS:
         raise CsvPathError(f"{path}: refine must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
-    return DEFAULT_SETTINGS if refine == DEFAULT_SETTINGS.refinement else dataclasses.replace(DEFAULT_SETTINGS,
-                                                                                             refinement=refine)
+    return DEFAULT_SETTINGS if refine == DEFAULT_REFINEMENT else dataclasses.replace(DEFAULT_SETTINGS,
+                                                                                     refinement=refine)
 
 
 def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, spacing_m: float,
                   conditioning: str = "spline", noise_m: float | str = "auto", heading_window: int = 1,
-                  closed: bool | None = None, refine: str = "none") -> Path:
+                  closed: bool | None = None, refine: str = DEFAULT_REFINEMENT) -> Path:
     """Read a recorded path, condition it and resample it to spacing_m.
 
     The returned Path's `fit` is the FitReport (method, residuals, max curvature, notes such
@@ -362,7 +364,8 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
     row) or a mapping naming the columns (see CsvColumns.parse). Other columns are ignored.
     conditioning: "spline" (noise_m: position noise std per coordinate [m], or "auto" to
     estimate it; closed: None detects a loop; fixes are ordered by a time column when there is
-    one; a height column makes the report's grade profile) or "thesis" (heading_window: odd
+    one; a height column makes the report's grade profile; refine: "none" or "curvature", a
+    refit of curvature against arc length, rcvsim.paths.curvature_fit) or "thesis" (heading_window: odd
     number of samples averaged per heading, 1 = none, 13 in the thesis; file order, flat).
     """
     path = pathlib.Path(path)

@@ -56,8 +56,11 @@ clothoid-straight, is 0.043 1/m and 0.072 rad (std) at 2 m / 10 cm, against 0.01
 `bend_bound` in tools/conditioning_comparison.py). The held-out misses, 0.034-0.036 rad in
 the R 10 m turns of a loop with 5 m clothoids (and 0.031 rad on a mixed course), are not
 bound by the noise (0.012-0.014 rad there): they are the fit's rounding of the curvature
-profile's corners (~0.027 rad bias at 2 m spacing, clothoids ~2.4 b long), which only a model
-of curvature against arc length would avoid. A bandwidth minimising heading bias plus noise
+profile's corners (~0.027 rad bias at 2 m spacing, clothoids ~2.4 b long). The refinement
+`FitSettings.refinement` "curvature" (rcvsim.paths.curvature_fit: curvature against arc length,
+a penalty on kappa'') rounds them too (the bias grows as K b^2 for both) and is opt-in: on the
+tuning matrix it gains one recording (seed 75 at 1 m / 5 cm) and loses none, on the held-out
+one it holds the same 68, at about twice the fit's time. A bandwidth minimising heading bias plus noise
 (the bias 0.14 K b^2 beside a clothoid's end) did not help on the tuning matrix (69 of 72 at
 best, 47-67 when it bit harder): the constant is 0.4-1.6, not 0.14, for clothoids 2-3 b long.
 
