@@ -1,6 +1,6 @@
 """Regenerate docs/recorded_conditioning.md: how the recorded-path conditionings compare.
 
-Three fits of the same generated recordings (rcvsim.paths.track_generator), scored against the
+Five fits of the same generated recordings (rcvsim.paths.track_generator), scored against the
 true centre line: max |κ| (against the true max), the largest heading error (ends included)
 and the position rms.
 
@@ -278,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Recorded paths: the conditionings compared", "",
              provenance_line("python tools/conditioning_comparison.py"), "",
              "Each row is one generated recording "
-             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted four ways "
+             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted five ways "
              "(see the tool's docstring; `curvature` is `spline` refined, opt-in): "
              "`fitpack` is the conditioning before issue 21 with the noise the scenario would have used, `gcv` "
              "chooses the smoothing by cross-validation, `spline-m2` is the cubic smoothing spline (penalty on "
