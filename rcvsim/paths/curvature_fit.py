@@ -14,8 +14,12 @@ orthogonal-distance one and jitter or gaps along the track do not count), plus l
 integral of kappa''^2 (the second differences of the knot values): lines, arcs and clothoids
 cost nothing, only the corners of the profile do. Linearised about a straight road the normal
 offset y has y'' = kappa, so the smoother is one of penalty order 4 in position, bandwidth
-b = (lambda h)^(1/8) (h the median fix step); b is set from the noise as the spline's is, the
-smallest that keeps the noise-induced heading and curvature error std within the same bounds.
+b = (lambda h)^(1/8) (h the median fix step); b is the spline's own (from the estimated noise,
+bounding heading and curvature noise and the pull in tight turns): its noise constants
+(C_NOISE) are the spline's within 10 %. A bandwidth from the noise bounds alone rounded the
+tight turns more (docs/recorded_conditioning.md). The corners are still rounded over about a
+bandwidth (the heading bias beside a clothoid's end grows as K b^2, K the change in the slope
+of curvature, as for the spline), which is why this stage is opt-in.
 
 The integral is shot in segments of `SEGMENT_KNOTS` knots (each with its own start pose, tied to
 the previous segment's end by stiff residuals): every fix then depends on its own segment's
