@@ -15,7 +15,7 @@ from rcvsim.cli import main
 from rcvsim.inputs.model_file import load_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.studies.identify.command import identify
-from rcvsim.studies.identify.fit import fit_lateral, fit_resistance, simulate_lateral
+from rcvsim.studies.identify.fit import FIT_SPEED_MIN_MPS, fit_lateral, fit_resistance, simulate_lateral
 from rcvsim.studies.identify.manoeuvres import Manoeuvre, load_manoeuvres, run_manoeuvres
 from rcvsim.studies.identify.records import Record, read_record, write_log_csv
 
@@ -76,6 +76,10 @@ def test_bicycle_changed_by_30_percent_is_recovered_within_3_percent(changed_run
     true, runs = changed_runs
     records = [read_record(p) for p in runs["fit"]]
     fit = fit_lateral(records, params=PARAMS)
+    # The roll-aware fit (fit_roll's default): the bicycle's traces record its roll, 0, so the roll
+    # is not modelled and its parameters stay those of no roll.
+    assert all(np.all(r.roll_rad == 0.0) for r in records) and not fit.rolls
+    assert fit.values["roll_gradient_radpmps2"] == 0.0 and fit.values["roll_arm_m"] == 0.0
     for name in ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2"):
         expected = getattr(true, name) * MASS_RATIO
         # Acceptance is 3 %; the plant is the model (Euler at 0.03 s), so the fit is exact to
@@ -236,16 +240,49 @@ def tyre_reference_axle_stiffness_npr() -> tuple[float, float]:
     return out[0], out[1]
 
 
+@pytest.fixture(scope="module")
+def mujoco_identified(tmp_path_factory):
+    """`identify --plant mujoco`'s output directory (run once for the slow tests)."""
+    out = tmp_path_factory.mktemp("identify-mujoco") / "mj"
+    assert main(["identify", "--plant", "mujoco", "--out", str(out)]) == 0
+    return out
+
+
 @pytest.mark.slow
-def test_mujoco_identified_stiffness_matches_the_tyre_model(tmp_path):
+def test_mujoco_identified_stiffness_matches_the_tyre_model(mujoco_identified):
     """Acceptance: the model file's Cf, Cr within 10 % of the tyre model's small-slip value at the
     static loads. They come from the fit's first stage (step steer and steering ramp: steady-state
     quantities); a joint fit over every manoeuvre put Cf ~20 % lower (docs/identify.md)."""
-    out = tmp_path / "mj"
-    assert main(["identify", "--plant", "mujoco", "--out", str(out)]) == 0
-    data = yaml.safe_load((out / "model.yaml").read_text())
+    data = yaml.safe_load((mujoco_identified / "model.yaml").read_text())
     vehicle, quasi = data["vehicle"], data["fit"]["quasi_steady"]
     front, rear = tyre_reference_axle_stiffness_npr()
     assert vehicle["cornering_stiffness_front_npr"] == pytest.approx(front, rel=0.10)
     assert vehicle["cornering_stiffness_rear_npr"] == pytest.approx(rear, rel=0.10)
     assert vehicle["cornering_stiffness_front_npr"] == quasi["cornering_stiffness_front_npr"]
+
+
+# Acceptance: within 20 % (issue 27). Also asserted: the yaw-roll fit's Jz within 5 % of the
+# MJCF's (the planar fit's is 17 % low; the yaw-roll fit's is within 1 % of it on the car as built
+# and with its roll stiffened, docs/identify.md; 5 % leaves room for another machine's rounding).
+LAG_TOLERANCE = 0.20
+YAW_INERTIA_TOLERANCE = 0.05
+
+
+@pytest.mark.slow
+def test_mujoco_identified_steering_lag_matches_the_servo_and_relaxation(mujoco_identified):
+    """Acceptance: the yaw-roll fit's steering lag at each fitted manoeuvre's speed, dead time d
+    plus first-order lag tau plus the relaxation's sigma / vx (a delay d followed by a lag tau
+    has the mean delay d + tau), within 20 % of the car's: its servo's time constant plus its
+    tyre's relaxation length over the same speed (params.yaml's mujoco section). The planar fit's
+    (model.yaml's actuator: roll-less equivalents) is not this: it also stands for the body's roll
+    (docs/identify.md)."""
+    data = yaml.safe_load((mujoco_identified / "model.yaml").read_text())
+    roll = data["roll_model"]
+    mujoco = load_params_file()["mujoco"]
+    servo_s, sigma_m = mujoco["steer_servo_time_constant_s"], mujoco["tyre"]["lateral_relaxation_length_m"]
+    for name in data["fit"]["fitted"]:
+        record = read_record(mujoco_identified / "runs" / name)
+        vx = float(np.mean(record.vx_mps[record.vx_mps >= FIT_SPEED_MIN_MPS]))
+        identified = roll["dead_time_front_s"] + roll["steer_lag_front_s"] + roll["relaxation_length_m"] / vx
+        assert identified == pytest.approx(servo_s + sigma_m / vx, rel=LAG_TOLERANCE), name
+    assert roll["yaw_inertia_kgm2"] == pytest.approx(PARAMS.yaw_inertia_kgm2, rel=YAW_INERTIA_TOLERANCE)

@@ -19,6 +19,20 @@ Form (docs/identify.md):
       relaxation_length_m: ...     # the tyres' lateral relaxation length [m], both axles
     discretisation:                # optional; how the fit simulated the model
       prediction_substeps: 10      #   steps a control period (1 if absent: the thesis's one Euler step)
+    roll_model:                    # optional; the yaw-roll fit (rcvsim.studies.identify.yaw_roll)
+      yaw_inertia_kgm2: ...        #   the car's own Jz, servo lags, dead times and relaxation,
+      steer_lag_front_s: ...       #   which the roll-less vehicle/actuator values above also
+      steer_lag_rear_s: ...        #   stand for the roll in (the roll's equivalents)
+      dead_time_front_s: ...
+      dead_time_rear_s: ...
+      relaxation_length_m: ...
+      roll_arm_m: ...              #   the CoG's height above the roll axis
+      roll_frequency_hz: ...       #   the roll mode's natural frequency
+      roll_damping_ratio: ...
+      roll_gradient_radpmps2: ...  #   steady roll per lateral acceleration
+      roll_stiffness_nmprad: ...   #   optional (physical, from the four above and the mass)
+      roll_damping_nmsprad: ...    #   optional
+      roll_inertia_kgm2: ...       #   optional; about the CoG
     uncertainty: {...}             # one standard deviation per identified value (information)
     fit: {...}                     # traces, held-out errors, provenance (information)
 
@@ -31,7 +45,9 @@ predict` the compensated delay adds the front axle's dead time to the scenario's
 actuation delay. discretisation.prediction_substeps is the MPC's `mpc.prediction_substeps` unless
 the scenario states one: the model is predicted in the sub-steps its fit simulated (10, the
 continuous model, for `identify --refine 10`), not by one Euler step a period, which it was not
-fitted as.
+fitted as. roll_model is information the MPC does not use (its models have no roll): the
+physical values of a car that rolls, beside the roll-less equivalents it predicts with
+(docs/identify.md says which predicts the MPC's horizon better).
 """
 
 from __future__ import annotations
@@ -63,6 +79,14 @@ ACTUATOR_KEYS = ("steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "
 RELAXATION_SHORTEST_M = 1e-3
 ACTUATOR_MAX_S = 1.0
 RELAXATION_MAX_M = 3.0
+# roll_model's keys and each one's upper bound (in the same units; every value >= 0); the last
+# three are optional.
+ROLL_MODEL_BOUNDS = {"yaw_inertia_kgm2": 1e5, "steer_lag_front_s": ACTUATOR_MAX_S, "steer_lag_rear_s": ACTUATOR_MAX_S,
+                     "dead_time_front_s": ACTUATOR_MAX_S, "dead_time_rear_s": ACTUATOR_MAX_S,
+                     "relaxation_length_m": RELAXATION_MAX_M, "roll_arm_m": 5.0, "roll_frequency_hz": 50.0,
+                     "roll_damping_ratio": 10.0, "roll_gradient_radpmps2": 1.0, "roll_stiffness_nmprad": 1e8,
+                     "roll_damping_nmsprad": 1e7, "roll_inertia_kgm2": 1e5}
+ROLL_MODEL_OPTIONAL = ("roll_stiffness_nmprad", "roll_damping_nmsprad", "roll_inertia_kgm2")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +103,8 @@ class VehicleModel:
     relaxation_length_m: float
     # The steps a control period the fit simulated the model in (mpc.MpcConfig.prediction_substeps).
     prediction_substeps: int = 1
+    # The yaw-roll fit's values (ROLL_MODEL_BOUNDS' keys), None if the file has none.
+    roll_model: Mapping[str, float] | None = None
 
     def apply(self, params: VehicleParams) -> VehicleParams:
         """params with the file's vehicle values."""
@@ -101,8 +127,8 @@ def load_vehicle_model(path: FilePath, *, where: str = "mpc.model") -> VehicleMo
     except YamlError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
     try:
-        top = Fields(data, "", accepted=("kind", "version", "vehicle", "actuator", "discretisation", "uncertainty",
-                                         "fit"))
+        top = Fields(data, "", accepted=("kind", "version", "vehicle", "actuator", "discretisation", "roll_model",
+                                         "uncertainty", "fit"))
         top.string("kind", choices=(KIND,))
         version = top.integer("version", minimum=1)
         if version != VERSION:
@@ -117,15 +143,24 @@ def load_vehicle_model(path: FilePath, *, where: str = "mpc.model") -> VehicleMo
                     for key in ACTUATOR_KEYS}
         d = top.section("discretisation", accepted=("prediction_substeps",), default={})
         substeps = d.integer("prediction_substeps", 1, minimum=1, maximum=PREDICTION_SUBSTEPS_MAX)
+        roll_model = _roll_model(top) if top.has("roll_model") else None
     except ScenarioError as exc:
         raise ScenarioError(f"{where}: {shown}: {exc}") from None
-    return VehicleModel(source=path, vehicle=vehicle, prediction_substeps=substeps, **actuator)
+    return VehicleModel(source=path, vehicle=vehicle, prediction_substeps=substeps, roll_model=roll_model,
+                        **actuator)
+
+
+def _roll_model(top: Fields) -> dict[str, float]:
+    r = top.section("roll_model", accepted=tuple(ROLL_MODEL_BOUNDS))
+    return {key: r.number(key, minimum=0.0, maximum=high) for key, high in ROLL_MODEL_BOUNDS.items()
+            if key not in ROLL_MODEL_OPTIONAL or r.has(key)}
 
 
 def write_vehicle_model(path: FilePath, *, vehicle: Mapping[str, float], actuator: Mapping[str, float],
-                        prediction_substeps: int, uncertainty: Mapping[str, float], fit: Mapping[str, Any]) -> None:
+                        prediction_substeps: int, uncertainty: Mapping[str, float], fit: Mapping[str, Any],
+                        roll_model: Mapping[str, float] | None = None) -> None:
     """Write a model file (the form of the module docstring); prediction_substeps: the steps a
-    control period the fit simulated the model in."""
+    control period the fit simulated the model in; roll_model: the yaw-roll fit's section, if any."""
     def plain(value):
         if isinstance(value, Mapping):
             return {str(k): plain(v) for k, v in value.items()}
@@ -137,6 +172,7 @@ def write_vehicle_model(path: FilePath, *, vehicle: Mapping[str, float], actuato
 
     data = {"kind": KIND, "version": VERSION, "vehicle": plain(vehicle), "actuator": plain(actuator),
             "discretisation": {"prediction_substeps": int(prediction_substeps)},
+            **({"roll_model": plain(roll_model)} if roll_model is not None else {}),
             "uncertainty": plain(uncertainty), "fit": plain(fit)}
     header = ("# Vehicle model identified by `rcvsim identify` (docs/identify.md). Load it into an MPC with\n"
               "# `mpc.model: FILE` in a scenario or `--set mpc.model=FILE`.\n")

@@ -14,16 +14,36 @@ from pathlib import Path as FilePath
 from mpc.params import VehicleParams, load_vehicle_params
 from rcvsim.inputs.bounds import PREDICTION_SUBSTEPS_MAX
 from rcvsim.inputs.model_file import write_vehicle_model
-from rcvsim.studies.identify.fit import CONTINUOUS_REFINE, LATERAL_NAMES, fit_lateral, fit_resistance, rms_errors
+from rcvsim.studies.identify.fit import (
+    CONTINUOUS_REFINE,
+    FIT_NAMES,
+    LATERAL_NAMES,
+    LateralFit,
+    fit_lateral,
+    fit_resistance,
+    rms_errors,
+    rolls,
+)
 from rcvsim.studies.identify.manoeuvres import DEFAULT_MANOEUVRES, load_manoeuvres, run_manoeuvres
 from rcvsim.studies.identify.records import Record, read_record
 from rcvsim.studies.identify.report import write_report
+from rcvsim.studies.identify.yaw_roll import ROLL_NAMES, physical_roll
 from rcvsim.util.config import ScenarioError
 
 HOLDOUT_SPLIT = 0.7
 # Manoeuvres slow enough that the lateral response is near steady state.
 QUASI_STEADY_KINDS = ("step_steer", "steer_ramp")
 STIFFNESS_NAMES = LATERAL_NAMES[:2]
+# What the yaw-roll fit identifies besides Cf, Cr, written to model.yaml's roll_model section.
+ROLL_MODEL_NAMES = LATERAL_NAMES[2:] + ROLL_NAMES
+
+
+def roll_model_section(fit: LateralFit, *, params: VehicleParams) -> dict[str, float]:
+    """model.yaml's roll_model: the yaw-roll fit's Jz, lags, dead times, relaxation and roll, with
+    the physical roll stiffness, damping and inertia they mean (yaw_roll.physical_roll)."""
+    return {**{n: fit.values[n] for n in ROLL_MODEL_NAMES},
+            **physical_roll(**{n: fit.values[n] for n in ROLL_NAMES}, mass_kg=params.mass_kg,
+                            gravity_mps2=params.gravity_mps2)}
 
 
 def split_in_time(record: Record) -> tuple[Record, Record]:
@@ -46,17 +66,27 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
     while predicting the held-out traces no better (docs/identify.md). Without them (a car's
     logs) everything is fitted jointly. refine: the fit's simulation sub-steps per MPC sub-step
     (rcvsim.studies.identify.fit: 1 for data from the MPC's own discrete model, the bicycle plant;
-    CONTINUOUS_REFINE for a continuous car)."""
-    quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time, refine=refine) \
-        if quasi_steady_records else None
+    CONTINUOUS_REFINE for a continuous car).
+
+    Roll: when the traces measure the body's roll (fit.rolls), the last stage is fitted twice:
+    planar (the MPC's model, which has no roll: its Jz and lags then also stand for the roll,
+    the roll-less equivalents) and with the yaw-roll model (yaw_roll: the car's own Jz, servo lag
+    and relaxation, and its roll). The MPC predicts with the planar values (vehicle, actuator):
+    they predict its horizon better than the physical ones (docs/identify.md); the yaw-roll
+    fit is model.yaml's roll_model section. Stage 1 is planar either way: in steady state the
+    roll changes nothing lateral."""
+    quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time, refine=refine,
+                        fit_roll=False) if quasi_steady_records else None
     held = {n: quasi.values[n] for n in STIFFNESS_NAMES} if quasi is not None else {}
-    lateral = fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time, held=held, refine=refine)
-    if quasi is not None:
-        # The held stiffnesses' uncertainty is the stage that fitted them.
-        lateral = dataclasses.replace(lateral, std={**lateral.std, **{n: quasi.std[n] for n in STIFFNESS_NAMES}})
+    lateral = _with_stiffness_std(fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time, held=held,
+                                              refine=refine, fit_roll=False), quasi)
+    roll = _with_stiffness_std(fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time, held=held,
+                                           refine=refine), quasi) if rolls(fit_records) else None
     resistance = fit_resistance(fit_records, params=params, lateral=lateral)
     theta = [lateral.values[n] for n in LATERAL_NAMES]
     held_out = rms_errors(check_records, params=params, theta=theta, refine=refine) if check_records else {}
+    held_out_roll = rms_errors(check_records, params=params, theta=[roll.values[n] for n in FIT_NAMES],
+                               refine=refine) if check_records and roll is not None else {}
     thesis_theta = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
                     params.yaw_inertia_kgm2, 0.0, 0.0, 0.0, 0.0, 0.0]
     held_out_thesis = rms_errors(check_records, params=params, theta=thesis_theta,
@@ -72,6 +102,9 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
                 "rms_fit": lateral.rms, "rms_held_out": held_out, "rms_held_out_parameter_file": held_out_thesis,
                 "rear_tied_to_front": lateral.rear_tied, "samples": lateral.samples,
                 "stiffness_held_from_quasi_steady": quasi is not None, "simulation_refine": refine}
+    if roll is not None:
+        fit_info["roll_model"] = {"rms_fit": roll.rms, "rms_held_out": held_out_roll,
+                                  "uncertainty": {n: roll.std[n] for n in ROLL_MODEL_NAMES}}
     if quasi is not None:
         fit_info["quasi_steady"] = {"fitted": [r.name for r in quasi_steady_records],
                                     **{n: quasi.values[n] for n in LATERAL_NAMES[:3]},
@@ -80,15 +113,25 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
     # The fit simulated `refine` steps a period from ~5 m/s up (fit.simulate_lateral), as the
     # MPC predicts with prediction_substeps = refine (mpc.models.SubStepped).
     write_vehicle_model(out_dir / "model.yaml", vehicle=vehicle, actuator=actuator, prediction_substeps=refine,
-                        uncertainty=uncertainty, fit=fit_info)
+                        uncertainty=uncertainty, fit=fit_info,
+                        roll_model=roll_model_section(roll, params=params) if roll is not None else None)
     summary = {"lateral": lateral, "quasi_steady": quasi, "quasi_steady_names": [r.name for r in quasi_steady_records],
-               "resistance": resistance, "held_out": held_out,
+               "roll": roll, "held_out_roll": held_out_roll, "resistance": resistance, "held_out": held_out,
                "held_out_parameter_file": held_out_thesis, "params": params}
     write_report(out_dir, summary=summary, fit_records=fit_records, check_records=check_records, command=command,
                  provenance=provenance)
     for name in LATERAL_NAMES:
         log(f"  {name}: {lateral.values[name]:.6g} ± {lateral.std[name]:.2g}")
+    for name in ROLL_MODEL_NAMES if roll is not None else ():
+        log(f"  roll model {name}: {roll.values[name]:.6g} ± {roll.std[name]:.2g}")
     return summary
+
+
+def _with_stiffness_std(fit: LateralFit, quasi: LateralFit | None) -> LateralFit:
+    """fit with the held stiffnesses' uncertainty taken from the stage that fitted them."""
+    if quasi is None:
+        return fit
+    return dataclasses.replace(fit, std={**fit.std, **{n: quasi.std[n] for n in STIFFNESS_NAMES}})
 
 
 def run_identify(*, inputs: Sequence[str], checks: Sequence[str], plant: str | None, out_dir: FilePath,

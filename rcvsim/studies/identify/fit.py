@@ -1,13 +1,15 @@
 """Output-error fit of the MPC's dynamic bicycle (mpc.models.DynamicBicycle) to measured traces.
 
-Lateral fit. The parameters theta = (Cf, Cr, Jz, tau_f, tau_r, d_f, d_r, sigma): the axles'
-cornering stiffness [N/rad], the yaw inertia [kg m^2], per axle a first-order steering lag tau
+Lateral fit. The parameters theta = (Cf, Cr, Jz, tau_f, tau_r, d_f, d_r, sigma) (LATERAL_NAMES;
+with roll, FIT_NAMES: below): the axles' cornering stiffness [N/rad], the yaw inertia [kg m^2],
+per axle a first-order steering lag tau
 [s] after a dead time d [s] between the commanded angle and the servo's, and the tyres' lateral
 relaxation length sigma [m] (both axles), modelled as mpc.lag_model models it: the
 force-producing slip follows the kinematic one with the time constant sigma / |vx|, and the
 force comes from its mean over the step (sigma = 0: the plain model's slip). For a
 trial theta each trace is simulated from its first measured vy, r with the measured speed vx as
-an input, by forward Euler of the dynamic model's vy and r rows (DynamicBicycle.derivatives) in
+an input, by forward Euler of the dynamic model's vy and r rows (DynamicBicycle.derivatives;
+the loop is yaw_roll.simulate's) in
 `refine` times the MPC's sub-steps over each sample interval. refine = 1 steps exactly as the
 MPC does (tests/test_identify.py checks the two agree to rounding): right for a plant that is
 itself that discrete model (the bicycle plant, forward Euler at the control period). A car, or
@@ -26,6 +28,16 @@ not one step late. Residuals: the simulated vy and r against the measured ones, 
 not measured the model's ay = v̇y + vx r against the measured ay; each channel divided by its
 standard deviation over the fitted data. scipy.optimize.least_squares (trust region reflective,
 bounds keep every parameter physical) minimises them.
+
+Roll (rcvsim.studies.identify.yaw_roll). When the traces measure the body's roll (its angle,
+or its rate as a car's gyro gives it) and it is there (rolls()), the model can be the yaw-roll
+one: theta then goes on with (h, f, zeta, G), the roll arm, the roll mode's frequency and
+damping ratio and the roll gradient, and the measured roll channel is one more residual
+(divided by its spread like the others). The roll angle and ay pin f, zeta and G (the roll
+mode driven by the lateral acceleration); h is what the roll does to the slip angles (the
+contact patches move at vy + h p), seen in vy and r. Without roll in the traces (the bicycle
+plant's roll is 0) or with fit_roll=False the roll parameters are NO_ROLL, held: the planar
+model, as the MPC's is.
 
 Mass is not identifiable from lateral data: scaling Cf, Cr, Jz and m by one factor leaves v̇y
 and ṙ unchanged. It is therefore held at the model's mass (params.mass_kg, what the MPC divides
@@ -55,18 +67,28 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from mpc.compiled import kernel
-from mpc.models import MIN_LINEARISATION_SPEED_MPS
 from mpc.params import VehicleParams
 from rcvsim.studies.identify.records import IdentifyInputError, Record
+from rcvsim.studies.identify.yaw_roll import ROLL_NAMES, simulate
 
 LATERAL_NAMES = ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2",
                  "steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "dead_time_rear_s",
                  "relaxation_length_m")
+# theta: the planar parameters, then the roll's (rcvsim.studies.identify.yaw_roll).
+FIT_NAMES = LATERAL_NAMES + ROLL_NAMES
+# The roll parameters of a planar model (gradient 0: no roll; frequency and damping then unused).
+NO_ROLL = np.array([0.0, 1.0, 0.5, 0.0])
 RESISTANCE_NAMES = ("rolling_resistance_coeff", "drag_coefficient")
 # Scales so least_squares works on numbers of order one.
-_SCALE = np.array([1e4, 1e4, 1e3, 0.01, 0.01, 0.01, 0.01, 0.1])
-_LOWER = np.array([1e3, 1e3, 50.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-_UPPER = np.array([1e6, 1e6, 2e4, 0.5, 0.5, 0.5, 0.5, 3.0])
+_SCALE = np.array([1e4, 1e4, 1e3, 0.01, 0.01, 0.01, 0.01, 0.1, 0.1, 1.0, 0.1, 1e-3])
+_LOWER = np.array([1e3, 1e3, 50.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.01, 0.0])
+_UPPER = np.array([1e6, 1e6, 2e4, 0.5, 0.5, 0.5, 0.5, 3.0, 3.0, 20.0, 5.0, 0.1])
+# The measured roll's rms below which a trace is taken as not rolling (the bicycle plant's is 0):
+# roll is then not modelled. 1e-4 rad is ~1 % of the MuJoCo car's roll at 2 m/s^2.
+ROLL_EXCITATION_MIN_RAD = 1e-4
+ROLL_RATE_EXCITATION_MIN_RADPS = 1e-3
+# Roll start values: a roll mode of a passenger car (1-3 Hz, damping 0.2-0.5), the CoG ~0.5 m up.
+ROLL_START = np.array([0.4, 2.0, 0.4])
 # Below this speed the linear tyre's slip angles blow up (vx in the denominator): such samples
 # are simulated (the state passes through them) but not fitted.
 FIT_SPEED_MIN_MPS = 3.0
@@ -82,11 +104,13 @@ FIT_TOLERANCE = 1e-12
 
 @dataclasses.dataclass(frozen=True)
 class LateralFit:
-    """values, std: LATERAL_NAMES -> the estimate and its standard deviation (SI units);
+    """values, std: FIT_NAMES -> the estimate and its standard deviation (SI units);
     rms: per channel the rms error of the simulated response on the fitted data
-    (vy_mps, yaw_rate_radps, ay_mps2); samples: residual samples; rear_tied: True if the rear
-    lag and dead time were held equal to the front's; refine: the simulation's sub-steps per
-    MPC sub-step (module docstring)."""
+    (vy_mps, yaw_rate_radps, ay_mps2, roll_rad, roll_rate_radps where measured); samples:
+    residual samples; rear_tied: True if the rear lag and dead time were held equal to the
+    front's; refine: the simulation's sub-steps per MPC sub-step (module docstring); rolls:
+    True if the roll was modelled (the yaw-roll model, its parameters fitted), False for the
+    planar model (roll parameters NO_ROLL, std 0)."""
 
     values: dict[str, float]
     std: dict[str, float]
@@ -95,6 +119,7 @@ class LateralFit:
     rear_tied: bool
     iterations: int
     refine: int = 1
+    rolls: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,66 +170,36 @@ def simulate_lateral(record: Record, *, params: VehicleParams, lag_front_s: floa
                      refine: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(vy, r, ay), each (n,): the dynamic model's lateral response to the record's steering with
     its measured speed, from its first vy (0 if not measured) and r. ay[k] = v̇y + vx r at k.
-    refine: Euler sub-steps per MPC sub-step (module docstring).
-
-    The vy and r rows of mpc.dynamic_kernels' derivatives, written out for a scalar loop (the
-    kernels take batches): F = -C (atan2(vy +- l r, vx) - delta), v̇y = (Ff cos df + Fr cos dr) / m
+    refine: Euler sub-steps per MPC sub-step (module docstring). The planar case of
+    yaw_roll.simulate (no roll), whose vy and r rows are mpc.dynamic_kernels' derivatives
+    written out for a scalar loop: F = -C (atan2(vy +- l r, vx) - delta), v̇y = (Ff cos df + Fr cos dr) / m
     - vx r, ṙ = (lf Ff cos df - lr Fr cos dr) / Jz."""
-    df = effective_steering(record, lag_s=lag_front_s, dead_time_s=dead_time_front_s, rear=False)
-    dr = effective_steering(record, lag_s=lag_rear_s, dead_time_s=dead_time_rear_s, rear=True)
-    vy0 = float(record.vy_mps[0]) if record.vy_mps is not None else 0.0
+    theta = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr, params.yaw_inertia_kgm2,
+             lag_front_s, lag_rear_s, dead_time_front_s, dead_time_rear_s, relaxation_length_m]
+    out = predicted(record, params=params, theta=theta, refine=refine)
+    return out["vy_mps"], out["yaw_rate_radps"], out["ay_mps2"]
+
+
+def _first(values: np.ndarray | None) -> float:
+    return float(values[0]) if values is not None else 0.0
+
+
+def predicted(record: Record, *, params: VehicleParams, theta: Sequence[float],
+              refine: int = 1) -> dict[str, np.ndarray]:
+    """The model's vy, r, ay, roll angle and roll rate for a record at theta (FIT_NAMES order;
+    LATERAL_NAMES alone: no roll), from the record's first measured values (0 where not measured)."""
+    theta = np.concatenate([np.asarray(theta, dtype=float), NO_ROLL[len(theta) - len(LATERAL_NAMES):]])
+    df = effective_steering(record, lag_s=theta[3], dead_time_s=theta[5], rear=False)
+    dr = effective_steering(record, lag_s=theta[4], dead_time_s=theta[6], rear=True)
     n = len(record.time_s)
-    vy_out, r_out, ay_out = np.empty(n), np.empty(n), np.empty(n)
-    _simulate(record.time_s, record.vx_mps, df, dr, np.cos(df), np.cos(dr), params.mass_kg,
-              params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr, params.lf_m, params.lr_m,
-              params.yaw_inertia_kgm2, vy0, float(record.yaw_rate_radps[0]), float(relaxation_length_m),
-              int(refine), vy_out, r_out, ay_out)
-    return vy_out, r_out, ay_out
-
-
-@kernel
-def _simulate(t, vx, df, dr, cos_f, cos_r, m, cf, cr, lf, lr, jz, vy, r, sigma, refine, vy_out, r_out, ay_out):
-    """The Euler loop of simulate_lateral, compiled (its atan2 and exp are numba's: equal to
-    numpy's to the last bit or so, which an identification does not need to the bit). Each
-    interval is split into DynamicBicycle.substeps' sub-steps (one from ~5 m/s up), as the MPC's
-    model splits its period, so the simulation stays stable through a start from rest; refine
-    times as many for continuous data."""
-    n = len(t)
-    c_sum = cf + cr
-    c_yaw = cf * lf * lf + cr * lr * lr
-    alpha_f = math.atan2(vy + lf * r, vx[0]) - df[0]
-    alpha_r = math.atan2(vy - lr * r, vx[0]) - dr[0]
-    for k in range(n):
-        vy_out[k] = vy
-        r_out[k] = r
-        interval = t[k + 1] - t[k] if k < n - 1 else t[k] - t[k - 1]
-        speed = max(abs(vx[k]), MIN_LINEARISATION_SPEED_MPS)
-        tau = min(m * speed / c_sum, jz * speed / c_yaw)
-        substeps = max(math.ceil(interval / tau - 1e-9), 1) * refine
-        h = interval / substeps
-        for i in range(substeps):
-            kin_f = math.atan2(vy + lf * r, vx[k]) - df[k]
-            kin_r = math.atan2(vy - lr * r, vx[k]) - dr[k]
-            if sigma > 0.0:
-                # mpc.lag_model's slip rows: the relaxed slip's mean over the step drives the force.
-                x = h * abs(vx[k]) / sigma
-                decay = math.exp(-x)
-                mean = (1.0 - decay) / x if x > 1e-8 else 1.0 - 0.5 * x
-                slip_f = kin_f + mean * (alpha_f - kin_f)
-                slip_r = kin_r + mean * (alpha_r - kin_r)
-                alpha_f = kin_f + decay * (alpha_f - kin_f)
-                alpha_r = kin_r + decay * (alpha_r - kin_r)
-            else:
-                slip_f, slip_r = kin_f, kin_r
-            force_f = -cf * slip_f
-            force_r = -cr * slip_r
-            vy_dot = (force_f * cos_f[k] + force_r * cos_r[k]) / m - r * vx[k]
-            r_dot = (lf * force_f * cos_f[k] - lr * force_r * cos_r[k]) / jz
-            if i == 0:
-                ay_out[k] = vy_dot + vx[k] * r
-            if k < n - 1:
-                vy = vy + h * vy_dot
-                r = r + h * r_dot
+    out = {name: np.empty(n) for name in ("vy_mps", "yaw_rate_radps", "ay_mps2", "roll_rad", "roll_rate_radps")}
+    simulate(record.time_s, record.vx_mps, df, dr, np.cos(df), np.cos(dr), params.mass_kg, float(theta[0]),
+             float(theta[1]), params.lf_m, params.lr_m, float(theta[2]), _first(record.vy_mps),
+             float(record.yaw_rate_radps[0]), float(theta[7]), int(refine), float(theta[8]),
+             2.0 * math.pi * float(theta[9]), float(theta[10]), float(theta[11]), _first(record.roll_rad),
+             _first(record.roll_rate_radps), out["vy_mps"], out["yaw_rate_radps"], out["ay_mps2"], out["roll_rad"],
+             out["roll_rate_radps"])
+    return out
 
 
 def _with_lateral(params: VehicleParams, theta: np.ndarray) -> VehicleParams:
@@ -212,34 +207,50 @@ def _with_lateral(params: VehicleParams, theta: np.ndarray) -> VehicleParams:
                           yaw_inertia_kgm2=float(theta[2]))
 
 
-def channels(record: Record) -> tuple[str, ...]:
-    """The measured channels a record's residual compares: vy and r, or r and ay without vy."""
+def roll_channel(record: Record) -> str | None:
+    """The measured roll channel a roll fit compares: the angle, else the rate (a gyro), else None."""
+    if record.roll_rad is not None:
+        return "roll_rad"
+    return "roll_rate_radps" if record.roll_rate_radps is not None else None
+
+
+def rolls(records: Sequence[Record]) -> bool:
+    """True if some record measures roll that is there (above ROLL_EXCITATION_MIN_RAD, or its rate
+    above ROLL_RATE_EXCITATION_MIN_RADPS): only then can the roll parameters be identified."""
+    for rec in records:
+        name = roll_channel(rec)
+        if name is not None:
+            limit = ROLL_EXCITATION_MIN_RAD if name == "roll_rad" else ROLL_RATE_EXCITATION_MIN_RADPS
+            if float(np.sqrt(np.mean(getattr(rec, name) ** 2))) >= limit:
+                return True
+    return False
+
+
+def channels(record: Record, *, roll: bool = False) -> tuple[str, ...]:
+    """The measured channels a record's residual compares: vy and r, or r and ay without vy; with
+    roll, also the measured roll channel (roll_channel)."""
     if record.vy_mps is not None:
-        return ("vy_mps", "yaw_rate_radps")
-    if record.ay_mps2 is None:
+        planar = ("vy_mps", "yaw_rate_radps")
+    elif record.ay_mps2 is None:
         raise IdentifyInputError(f"{record.name}: needs lateral acceleration or sideslip (vy) besides the yaw rate")
-    return ("yaw_rate_radps", "ay_mps2")
+    else:
+        planar = ("yaw_rate_radps", "ay_mps2")
+    extra = roll_channel(record) if roll else None
+    return planar + ((extra,) if extra is not None else ())
 
 
-def predicted(record: Record, *, params: VehicleParams, theta: Sequence[float],
-              refine: int = 1) -> dict[str, np.ndarray]:
-    """The model's vy, r, ay for a record at theta (LATERAL_NAMES order)."""
-    theta = np.asarray(theta, dtype=float)
-    vy, r, ay = simulate_lateral(record, params=_with_lateral(params, theta), lag_front_s=theta[3],
-                                 lag_rear_s=theta[4], dead_time_front_s=theta[5], dead_time_rear_s=theta[6],
-                                 relaxation_length_m=theta[7], refine=refine)
-    return {"vy_mps": vy, "yaw_rate_radps": r, "ay_mps2": ay}
+_ALL_CHANNELS = ("vy_mps", "yaw_rate_radps", "ay_mps2", "roll_rad", "roll_rate_radps")
 
 
 def _fitted_mask(record: Record) -> np.ndarray:
     return record.vx_mps >= FIT_SPEED_MIN_MPS
 
 
-def _channel_scales(records: Sequence[Record]) -> dict[str, float]:
+def _channel_scales(records: Sequence[Record], *, roll: bool) -> dict[str, float]:
     scales = {}
-    for name in ("vy_mps", "yaw_rate_radps", "ay_mps2"):
+    for name in _ALL_CHANNELS:
         parts = [getattr(rec, name)[_fitted_mask(rec)] for rec in records
-                 if name in channels(rec) and getattr(rec, name) is not None]
+                 if name in channels(rec, roll=roll) and getattr(rec, name) is not None]
         if parts:
             spread = float(np.std(np.concatenate(parts)))
             scales[name] = spread if spread > 0.0 else 1.0
@@ -247,24 +258,25 @@ def _channel_scales(records: Sequence[Record]) -> dict[str, float]:
 
 
 def _residuals(records: Sequence[Record], *, params: VehicleParams, theta: np.ndarray,
-               scales: dict[str, float], refine: int) -> np.ndarray:
+               scales: dict[str, float], refine: int, roll: bool) -> np.ndarray:
     out = []
     for rec in records:
         pred = predicted(rec, params=params, theta=theta, refine=refine)
         mask = _fitted_mask(rec)
-        for name in channels(rec):
+        for name in channels(rec, roll=roll):
             out.append((pred[name][mask] - getattr(rec, name)[mask]) / scales[name])
     return np.concatenate(out)
 
 
 def rms_errors(records: Sequence[Record], *, params: VehicleParams, theta: Sequence[float],
                refine: int = 1) -> dict[str, float]:
-    """Per measured channel the rms of model minus measurement over the records' fitted samples."""
+    """Per measured channel the rms of model minus measurement over the records' fitted samples
+    (a planar theta's roll is 0, so its roll error is the measured roll's rms)."""
     sums: dict[str, list[float]] = {}
     for rec in records:
         pred = predicted(rec, params=params, theta=theta, refine=refine)
         mask = _fitted_mask(rec)
-        for name in ("vy_mps", "yaw_rate_radps", "ay_mps2"):
+        for name in _ALL_CHANNELS:
             measured = getattr(rec, name)
             if measured is None:
                 continue
@@ -275,34 +287,50 @@ def rms_errors(records: Sequence[Record], *, params: VehicleParams, theta: Seque
     return {name: math.sqrt(s / n) for name, (s, n) in sums.items() if n}
 
 
+def _roll_gradient_start(records: Sequence[Record]) -> float:
+    """Least squares of the measured roll angle on ay (the steady-state roll gradient), for the
+    fit's start; a passenger car's 0.003 rad per m/s^2 (~1.7 deg/g) without roll angles."""
+    pairs = [(rec.roll_rad[_fitted_mask(rec)], rec.ay_mps2[_fitted_mask(rec)]) for rec in records
+             if rec.roll_rad is not None and rec.ay_mps2 is not None]
+    if not pairs:
+        return 3e-3
+    roll, ay = (np.concatenate(p) for p in zip(*pairs))
+    gradient = float(roll @ ay) / max(float(ay @ ay), 1e-12)
+    return float(np.clip(gradient, 1e-5, 0.5 * _UPPER[11]))
+
+
 def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_time: bool = True,
                 fit_relaxation: bool = True, held: dict[str, float] | None = None,
-                refine: int = 1) -> LateralFit:
-    """Fit LATERAL_NAMES to records (see the module docstring); params gives mass, lf, lr and the start.
-    held: parameters (LATERAL_NAMES) held at the given values, not fitted (their std is 0).
+                refine: int = 1, fit_roll: bool = True) -> LateralFit:
+    """Fit FIT_NAMES to records (see the module docstring); params gives mass, lf, lr and the start.
+    held: parameters (FIT_NAMES) held at the given values, not fitted (their std is 0).
     refine: the simulation's sub-steps per MPC sub-step (1: the MPC's discrete model;
-    CONTINUOUS_REFINE: a continuous car's)."""
+    CONTINUOUS_REFINE: a continuous car's). fit_roll: model the roll (yaw_roll) when the records
+    measure roll that is there (rolls()); else, or with False, the planar model."""
     held = held or {}
-    unknown = sorted(set(held) - set(LATERAL_NAMES))
+    unknown = sorted(set(held) - set(FIT_NAMES))
     if unknown:
-        raise IdentifyInputError(f"identify: held parameters {unknown}: not among {list(LATERAL_NAMES)}")
+        raise IdentifyInputError(f"identify: held parameters {unknown}: not among {list(FIT_NAMES)}")
     if not records:
         raise IdentifyInputError("identify: no traces to fit")
     fitted = sum(int(_fitted_mask(r).sum()) for r in records)
     if fitted < 50:
         raise IdentifyInputError(f"identify: {fitted} samples at or above {FIT_SPEED_MIN_MPS:g} m/s; a fit needs 50")
     rear_excited = any(float(np.sqrt(np.mean(r.steer_rear_rad ** 2))) >= REAR_EXCITATION_MIN_RAD for r in records)
+    roll = fit_roll and rolls(records)
     # Free parameters (indices into theta); the rest are held or tied.
     dead_times = ([5] + ([6] if rear_excited else [])) if fit_dead_time else []
-    free = [0, 1, 2, 3] + ([4] if rear_excited else []) + dead_times + ([7] if fit_relaxation else [])
-    start = np.array([params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
-                      params.yaw_inertia_kgm2, 0.02, 0.02, 0.0, 0.0, 0.2 if fit_relaxation else 0.0])
+    free = ([0, 1, 2, 3] + ([4] if rear_excited else []) + dead_times + ([7] if fit_relaxation else [])
+            + ([8, 9, 10, 11] if roll else []))
+    start = np.concatenate([[params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
+                             params.yaw_inertia_kgm2, 0.02, 0.02, 0.0, 0.0, 0.2 if fit_relaxation else 0.0],
+                            np.append(ROLL_START, _roll_gradient_start(records)) if roll else NO_ROLL])
     if not fit_dead_time:
         start[5:7] = 0.0
     for name, value in held.items():
-        start[LATERAL_NAMES.index(name)] = value
-    free = [i for i in free if LATERAL_NAMES[i] not in held]
-    scales = _channel_scales(records)
+        start[FIT_NAMES.index(name)] = value
+    free = [i for i in free if FIT_NAMES[i] not in held]
+    scales = _channel_scales(records, roll=roll)
 
     def full(x: np.ndarray) -> np.ndarray:
         theta = start.copy()
@@ -312,12 +340,11 @@ def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_ti
         return theta
 
     def residual(x: np.ndarray) -> np.ndarray:
-        return _residuals(records, params=params, theta=full(x), scales=scales, refine=refine)
+        return _residuals(records, params=params, theta=full(x), scales=scales, refine=refine, roll=roll)
 
     x0 = start[free] / _SCALE[free]
     lower, upper = _LOWER[free] / _SCALE[free], _UPPER[free] / _SCALE[free]
     x0 = np.clip(x0, lower, upper)
-    # A dead time starts inside its bounds' interior so the trust region can move it either way.
     result = least_squares(residual, x0, bounds=(lower, upper), method="trf", x_scale="jac",
                            ftol=FIT_TOLERANCE, xtol=FIT_TOLERANCE, gtol=FIT_TOLERANCE, max_nfev=200)
     theta = full(result.x)
@@ -329,13 +356,13 @@ def fit_lateral(records: Sequence[Record], *, params: VehicleParams, fit_dead_ti
         std_free = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * _SCALE[free]
     except np.linalg.LinAlgError:
         std_free = np.full(len(free), np.inf)
-    std = np.zeros(len(LATERAL_NAMES))
+    std = np.zeros(len(FIT_NAMES))
     std[free] = std_free
     if not rear_excited:
         std[4], std[6] = std[3], std[5]
-    return LateralFit(values=dict(zip(LATERAL_NAMES, map(float, theta))), std=dict(zip(LATERAL_NAMES, map(float, std))),
+    return LateralFit(values=dict(zip(FIT_NAMES, map(float, theta))), std=dict(zip(FIT_NAMES, map(float, std))),
                       rms=rms_errors(records, params=params, theta=theta, refine=refine), samples=len(result.fun),
-                      rear_tied=not rear_excited, iterations=int(result.nfev), refine=refine)
+                      rear_tied=not rear_excited, iterations=int(result.nfev), refine=refine, rolls=roll)
 
 
 def fit_resistance(records: Sequence[Record], *, params: VehicleParams, lateral: LateralFit) -> ResistanceFit | None:
@@ -344,7 +371,7 @@ def fit_resistance(records: Sequence[Record], *, params: VehicleParams, lateral:
     usable = [r for r in records if r.ax_cmd_mps2 is not None]
     if not usable:
         return None
-    theta = [lateral.values[n] for n in LATERAL_NAMES]
+    theta = [lateral.values[n] for n in FIT_NAMES]
     fitted_params = _with_lateral(params, np.array(theta))
     m = params.mass_kg
     rows, rhs = [], []

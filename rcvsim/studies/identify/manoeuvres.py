@@ -53,7 +53,7 @@ AMPLITUDE_MAX_RAD = 0.1
 ROAD_LENGTH_MARGIN_M = 60.0
 TRACE_COLUMNS = ("time_s", "x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps", "ay_mps2",
                  "cmd_ax_mps2", "cmd_steer_front_rad", "cmd_steer_rear_rad",
-                 "applied_steer_front_rad", "applied_steer_rear_rad")
+                 "applied_steer_front_rad", "applied_steer_rear_rad", "roll_rad")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,6 +143,14 @@ def _scenario(manoeuvre: Manoeuvre):
         "duration_s": accel_time + SETTLE_S + manoeuvre.duration_s}, source_name="identify-manoeuvre.yaml")
 
 
+def roll_rad(observation) -> float:
+    """The body's roll angle [rad] (positive: left side up, as a left turn rolls it) from the
+    observation's up axis in body axes; 0 for a plant whose body lies in the road plane (the
+    bicycle). On the manoeuvres' flat road it is the roll relative to the road."""
+    up = observation.up_body
+    return 0.0 if up is None else math.atan2(up[1], up[2])
+
+
 def run_manoeuvre(manoeuvre: Manoeuvre, *, plant: str, params: VehicleParams, out_dir: FilePath,
                   log: Callable[[str], None] = lambda text: None, mujoco_params=None) -> FilePath:
     """Drive the manoeuvre on `plant` (bicycle or mujoco) with `params`; write out_dir/trace.csv
@@ -178,7 +186,7 @@ def run_manoeuvre(manoeuvre: Manoeuvre, *, plant: str, params: VehicleParams, ou
         nxt = plant_obj.advance(command, duration_s=TS_S)
         rows.append((t, s.x_m, s.y_m, s.yaw_rad, s.vx_mps, s.vy_mps, s.yaw_rate_radps, nxt.ay_mps2, ax,
                      command.steer_front_rad, command.steer_rear_rad,
-                     nxt.applied.steer_front_rad, nxt.applied.steer_rear_rad))
+                     nxt.applied.steer_front_rad, nxt.applied.steer_rear_rad, roll_rad(observation)))
         observation = nxt
         if nxt.status.value != "ok":
             raise ScenarioError(f"manoeuvre {manoeuvre.name}: the {plant} plant stopped at {t:.2f} s: "

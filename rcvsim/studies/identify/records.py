@@ -5,7 +5,10 @@ A Record holds, per sample k at time t_k (SI units, angles in radians, body fram
 speed vx, yaw rate r, lateral acceleration ay (None if not logged), lateral velocity vy (None
 if neither logged nor derivable from a sideslip angle), the commanded steering angles front and
 rear (held from t_k to t_k+1, as a controller's command is), the commanded longitudinal
-acceleration ax_cmd (None if not logged) and the measured one ax.
+acceleration ax_cmd (None if not logged) and the measured one ax; the body's roll angle
+(positive: left side up; None if not recorded: identify's manoeuvre traces record it) and roll
+rate (None if not logged: a car's IMU gyro about its x axis). Without either the fit's model is
+planar (rcvsim.studies.identify.yaw_roll).
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ LOG_COLUMNS = {
     "long_accel_mps2": "measured longitudinal acceleration [m/s^2]",
     "cmd_ax_mps2": "optional: commanded longitudinal acceleration [m/s^2] (needed for the resistance fit)",
     "sideslip_rad": "optional: sideslip angle beta at the CoG [rad] (vy = vx tan beta)",
+    "roll_rate_radps": "optional: body roll rate about its x axis [rad/s], positive raising the left side "
+                       "(fits the roll; rcvsim.studies.identify.yaw_roll)",
     "gnss_x_m": "optional: GNSS east [m] (read and checked, not used by the fit)",
     "gnss_y_m": "optional: GNSS north [m] (read and checked, not used by the fit)",
 }
@@ -39,10 +44,12 @@ REQUIRED_LOG_COLUMNS = tuple(list(LOG_COLUMNS)[:7])
 # trace.csv columns a run directory must have.
 TRACE_COLUMNS = ("time_s", "vx_mps", "vy_mps", "yaw_rate_radps", "ay_mps2", "cmd_ax_mps2",
                  "cmd_steer_front_rad", "cmd_steer_rear_rad")
+# ... and may have (identify's manoeuvre traces do; `rcvsim run`'s do not).
+TRACE_OPTIONAL_COLUMNS = ("roll_rad",)
 # Beyond these a value is a unit mix-up, not a car (|steer| in degrees, speed in km/h is fine).
 _RANGES = {"speed_mps": (-100.0, 100.0), "yaw_rate_radps": (-10.0, 10.0), "lat_accel_mps2": (-50.0, 50.0),
            "steer_front_rad": (-1.0, 1.0), "steer_rear_rad": (-1.0, 1.0), "long_accel_mps2": (-50.0, 50.0),
-           "cmd_ax_mps2": (-50.0, 50.0), "sideslip_rad": (-1.0, 1.0)}
+           "cmd_ax_mps2": (-50.0, 50.0), "sideslip_rad": (-1.0, 1.0), "roll_rate_radps": (-5.0, 5.0)}
 MIN_SAMPLES = 50
 
 
@@ -64,6 +71,8 @@ class Record:
     ay_mps2: np.ndarray | None = None
     vy_mps: np.ndarray | None = None
     ax_cmd_mps2: np.ndarray | None = None
+    roll_rad: np.ndarray | None = None
+    roll_rate_radps: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.time_s)
@@ -139,12 +148,12 @@ def _columns(path: FilePath, *, required: tuple[str, ...], optional: tuple[str, 
 
 
 def _read_trace(path: FilePath, *, name: str) -> Record:
-    c = _columns(path, required=TRACE_COLUMNS, optional=())
+    c = _columns(path, required=TRACE_COLUMNS, optional=TRACE_OPTIONAL_COLUMNS)
     vx = c["vx_mps"]
     return Record(name=name, time_s=c["time_s"], vx_mps=vx, yaw_rate_radps=c["yaw_rate_radps"],
                   steer_front_rad=c["cmd_steer_front_rad"], steer_rear_rad=c["cmd_steer_rear_rad"],
                   ax_mps2=_forward_difference(c["time_s"], vx), ay_mps2=c["ay_mps2"], vy_mps=c["vy_mps"],
-                  ax_cmd_mps2=c["cmd_ax_mps2"])
+                  ax_cmd_mps2=c["cmd_ax_mps2"], roll_rad=c.get("roll_rad"))
 
 
 def _forward_difference(time_s: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -172,12 +181,14 @@ def read_log_csv(path: FilePath) -> Record:
     return Record(name=FilePath(path).stem, time_s=c["time_s"], vx_mps=vx, yaw_rate_radps=c["yaw_rate_radps"],
                   steer_front_rad=c["steer_front_rad"], steer_rear_rad=c["steer_rear_rad"],
                   ax_mps2=c["long_accel_mps2"], ay_mps2=c["lat_accel_mps2"], vy_mps=vy,
-                  ax_cmd_mps2=c.get("cmd_ax_mps2"))
+                  ax_cmd_mps2=c.get("cmd_ax_mps2"), roll_rate_radps=c.get("roll_rate_radps"))
 
 
 def write_log_csv(record: Record, path: FilePath, *, sideslip: bool = True) -> None:
     """record in the LOG_COLUMNS form (how a run is exported as a car's log); sideslip=False
-    leaves the sideslip column out, as a car without a slip sensor would."""
+    leaves the sideslip column out, as a car without a slip sensor would. A recorded roll angle
+    is exported as the roll rate a gyro would give (its central difference, np.gradient: at the
+    manoeuvres' 33 Hz it is ~2 % low at the MuJoCo car's ~3 Hz roll mode, with no phase error)."""
     columns = ["time_s", "speed_mps", "yaw_rate_radps", "lat_accel_mps2", "steer_front_rad", "steer_rear_rad",
                "long_accel_mps2"]
     data = [record.time_s, record.vx_mps, record.yaw_rate_radps, record.ay_mps2, record.steer_front_rad,
@@ -188,6 +199,10 @@ def write_log_csv(record: Record, path: FilePath, *, sideslip: bool = True) -> N
     if sideslip and record.vy_mps is not None:
         columns.append("sideslip_rad")
         data.append(np.arctan2(record.vy_mps, record.vx_mps))
+    if record.roll_rad is not None or record.roll_rate_radps is not None:
+        columns.append("roll_rate_radps")
+        data.append(record.roll_rate_radps if record.roll_rate_radps is not None
+                    else np.gradient(record.roll_rad, record.time_s))
     lines = [",".join(columns)]
     for row in zip(*data):
         lines.append(",".join(f"{v:.9g}" for v in row))

@@ -1,5 +1,6 @@
 """The identification's report: report.md (parameters with uncertainty, errors on fitted and
-held-out data) and heldout.png (measured against predicted on the held-out traces)."""
+held-out data, the yaw-roll fit's where the traces have roll) and heldout.png (measured against
+predicted on the held-out traces)."""
 
 from __future__ import annotations
 
@@ -8,11 +9,13 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from rcvsim.studies.identify.fit import FIT_SPEED_MIN_MPS, LATERAL_NAMES, predicted
+from rcvsim.studies.identify.fit import FIT_NAMES, FIT_SPEED_MIN_MPS, LATERAL_NAMES, predicted
 from rcvsim.studies.identify.records import Record
+from rcvsim.studies.identify.yaw_roll import ROLL_NAMES, physical_roll
 from rcvsim.util.files import write_text_atomic
 
-_UNITS = {"vy_mps": "m/s", "yaw_rate_radps": "rad/s", "ay_mps2": "m/s²"}
+_UNITS = {"vy_mps": "m/s", "yaw_rate_radps": "rad/s", "ay_mps2": "m/s²", "roll_rad": "rad",
+          "roll_rate_radps": "rad/s"}
 
 
 def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Record],
@@ -59,10 +62,40 @@ def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Reco
             held = summary["held_out"].get(name, float("nan"))
             base = summary["held_out_parameter_file"].get(name, float("nan"))
             lines.append(f"| {name} [{_UNITS[name]}] | {fit:.4g} | {held:.4g} | {base:.4g} |")
+    if summary.get("roll") is not None:
+        lines += _roll_lines(summary)
     if check_records:
         _plot(out_dir / "heldout.png", check_records, summary)
         lines += ["", "![measured and predicted yaw rate on the held-out traces](heldout.png)"]
     write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")
+
+
+def _roll_lines(summary: dict) -> list[str]:
+    """The yaw-roll fit (model.yaml's roll_model) beside the planar one, and both's errors."""
+    roll, lateral, params = summary["roll"], summary["lateral"], summary["params"]
+    lines = ["", "## With the body's roll (the yaw-roll model, model.yaml `roll_model`)", "",
+             "The traces measure the body's roll, so the last stage was also fitted with the yaw-roll model "
+             "(rcvsim.studies.identify.yaw_roll; docs/identify.md), Cf and Cr held as above. Its Jz, lags and "
+             "relaxation are the car's own; the planar fit's (the table above, what the MPC predicts with) also "
+             "stand for the roll the MPC's model lacks.", "",
+             "| parameter | yaw-roll fit | ± 1 σ | planar fit (the MPC's) |", "| --- | --- | --- | --- |"]
+    for name in LATERAL_NAMES[2:] + ROLL_NAMES:
+        planar = f"{lateral.values[name]:.5g}" if name in LATERAL_NAMES else "—"
+        lines.append(f"| {name} | {roll.values[name]:.5g} | {roll.std[name]:.2g} | {planar} |")
+    physical = physical_roll(**{n: roll.values[n] for n in ROLL_NAMES}, mass_kg=params.mass_kg,
+                             gravity_mps2=params.gravity_mps2)
+    for name, value in physical.items():
+        lines.append(f"| {name} (from the four above and m {params.mass_kg:g} kg) | {value:.5g} | | — |")
+    lines += ["", "| rms error | yaw-roll, fitted | yaw-roll, held out | planar, fitted | planar, held out |",
+              "| --- | --- | --- | --- | --- |"]
+    for name in _UNITS:
+        if name in roll.rms:
+            cells = (roll.rms.get(name), summary["held_out_roll"].get(name), lateral.rms.get(name),
+                     summary["held_out"].get(name))
+            lines.append(f"| {name} [{_UNITS[name]}] | " + " | ".join(
+                "—" if c is None else f"{c:.4g}" for c in cells) + " |")
+    lines += ["", "(The planar model's roll is 0: its roll error is the measured roll's rms.)"]
+    return lines
 
 
 def _plot(path: FilePath, records: Sequence[Record], summary: dict) -> None:
@@ -85,6 +118,10 @@ def _plot(path: FilePath, records: Sequence[Record], summary: dict) -> None:
         t = np.where(shown, rec.time_s, np.nan)
         ax.plot(t, rec.yaw_rate_radps, "k", lw=1.2, label="measured")
         ax.plot(t, pred["yaw_rate_radps"], "C0--", lw=1.0, label="identified model")
+        if summary.get("roll") is not None:
+            rolled = predicted(rec, params=params, theta=[summary["roll"].values[n] for n in FIT_NAMES],
+                               refine=refine)
+            ax.plot(t, rolled["yaw_rate_radps"], "C2-.", lw=1.0, label="identified yaw-roll model")
         ax.plot(t, ref["yaw_rate_radps"], "C3:", lw=1.0, label="parameter file's model")
         ax.set_title(rec.name, fontsize=9)
         ax.set_ylabel("r [rad/s]")

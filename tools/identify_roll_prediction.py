@@ -1,0 +1,80 @@
+"""Which identified values the MPC predicts better with (docs/identify.md): the planar fit's
+roll-less equivalents (model.yaml's vehicle and actuator, which also stand for the body's roll)
+or the yaw-roll fit's physical Jz, servo lag and relaxation (its roll_model section), in an MPC
+whose model has no roll. Every MPC with the lag model on the MuJoCo car on the s-turn (the check
+tracks are for checking, not for choosing); the horizon model error as tools/identified_gap.py
+measures it (the MPC's prediction model stepped from the state it planned from under the
+commands sent) and the deviation. Prints a markdown table.
+
+    python tools/identify_roll_prediction.py --model docs/identify/mujoco/model.yaml [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import math
+import pathlib
+import tempfile
+
+import yaml
+from identified_gap import PlanStarts, horizon_lateral_error_m, replayed_predictions
+
+from rcvsim.inputs.model_file import ACTUATOR_KEYS, load_vehicle_model
+from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
+from rcvsim.pipeline.session import build_world
+from rcvsim.util.provenance import provenance_line
+
+SCENARIO = "sturn"
+VALUES = ("roll-less equivalent", "physical (yaw-roll fit)")
+
+
+def physical_model_file(source: pathlib.Path, target: pathlib.Path) -> pathlib.Path:
+    """source with its vehicle Jz and actuator replaced by its roll_model's values."""
+    data = yaml.safe_load(source.read_text())
+    roll = data["roll_model"]
+    data["vehicle"]["yaw_inertia_kgm2"] = roll["yaw_inertia_kgm2"]
+    data["actuator"] = {key: roll[key] for key in ACTUATOR_KEYS}
+    target.write_text(yaml.safe_dump(data, sort_keys=False))
+    return target
+
+
+def run(job: dict) -> dict:
+    scenario = load_scenario(SCENARIO, overrides=[f"mpc.model={job['model']}", "mpc.actuator_model=lag"])
+    world = build_world(scenario=scenario, controller=job["controller"], plant="mujoco")
+    starts = PlanStarts()
+    result = world.run(seed=None, observers=[starts])
+    config = world.controller.config
+    replayed = replayed_predictions(result.trace, starts=starts.states, model=world.controller.model,
+                                    ts_s=config.ts_s, hp=config.hp)
+    return {**job, "status": result.status, "model_lateral_error_m": horizon_lateral_error_m(result.trace, replayed),
+            "max_deviation_m": result.metrics.get("max_deviation_m", math.nan),
+            "rms_deviation_m": result.metrics.get("rms_deviation_m", math.nan)}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=pathlib.Path, required=True)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    if load_vehicle_model(args.model).roll_model is None:
+        raise SystemExit(f"{args.model}: has no roll_model section (its traces had no roll)")
+    with tempfile.TemporaryDirectory(prefix="rcvsim-rollpred-") as tmp:
+        files = {VALUES[0]: str(args.model.resolve()),
+                 VALUES[1]: str(physical_model_file(args.model, pathlib.Path(tmp) / "physical.yaml"))}
+        jobs = [{"controller": c, "values": v, "model": f} for c in CONTROLLER_NAMES for v, f in files.items()]
+        with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
+            rows = list(pool.map(run, jobs))
+    print(provenance_line(f"python tools/identify_roll_prediction.py --model {args.model}"))
+    print()
+    print("| MPC (lag model, s-turn, MuJoCo) | values | status | horizon lateral error, model [m] | max ε [m] "
+          "| rms ε [m] |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        print(f"| {r['controller']} | {r['values']} | {r['status']} | {r['model_lateral_error_m']:.4f} | "
+              f"{r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
