@@ -274,10 +274,10 @@ def test_mujoco_identified_steering_lag_matches_the_servo_and_relaxation(mujoco_
     plus first-order lag tau plus the relaxation's sigma / vx (a delay d followed by a lag tau
     has the mean delay d + tau), within 20 % of the car's: its servo's time constant plus its
     tyre's relaxation length over the same speed (params.yaml's mujoco section). The planar fit's
-    (model.yaml's actuator: roll-less equivalents) is not this: it also stands for the body's roll
-    (docs/identify.md)."""
+    (roll_model.roll_less_equivalent) is not this: it also stands for the body's roll, +26 to
+    +35 % (docs/identify.md)."""
     data = yaml.safe_load((mujoco_identified / "model.yaml").read_text())
-    roll = data["roll_model"]
+    roll = data["roll_model"]["physical"]
     mujoco = load_params_file()["mujoco"]
     servo_s, sigma_m = mujoco["steer_servo_time_constant_s"], mujoco["tyre"]["lateral_relaxation_length_m"]
     for name in data["fit"]["fitted"]:

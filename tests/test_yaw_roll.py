@@ -11,6 +11,7 @@ import pytest
 
 from mpc.params import load_vehicle_params
 from rcvsim.cli import main
+from rcvsim.inputs.model_file import load_vehicle_model, write_vehicle_model
 from rcvsim.studies.identify.fit import FIT_NAMES, fit_lateral, predicted
 from rcvsim.studies.identify.records import Record
 from rcvsim.studies.identify.yaw_roll import ROLL_STEP_MAX, physical_roll, simulate
@@ -148,3 +149,26 @@ def test_a_bad_roll_model_section_is_one_line(tmp_path, capsys):
     assert main(["run", "sturn", "--plant", "bicycle", "--set", f"mpc.model={model}"]) == 2
     err = capsys.readouterr().err
     assert "mpc.model" in err and "roll_model" in err and "roll_camber" in err and err.count("\n") == 1, err
+
+
+def test_the_roll_model_section_round_trips_and_old_files_load(tmp_path):
+    """write_vehicle_model's roll_model is what load_vehicle_model reads; a file without it (as
+    written before it existed) loads with roll_model None."""
+    sets = {"yaw_inertia_kgm2": 1181.0, "steer_lag_front_s": 0.025, "steer_lag_rear_s": 0.028,
+            "dead_time_front_s": 0.005, "dead_time_rear_s": 0.0, "relaxation_length_m": 0.37}
+    section = {"mpc_values": "physical", "physical": sets, "roll_less_equivalent": {**sets, "yaw_inertia_kgm2": 986.0},
+               "roll": {"roll_arm_m": 0.5, "roll_frequency_hz": 2.9, "roll_damping_ratio": 0.19,
+                        "roll_gradient_radpmps2": 0.0034}}
+    vehicle = {"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0, "cornering_stiffness_rear_npr": 50000.0,
+               "yaw_inertia_kgm2": 1181.0}
+    actuator = {k: v for k, v in sets.items() if k != "yaw_inertia_kgm2"}
+    for name, roll in (("new", section), ("old", None)):
+        path = tmp_path / f"{name}.yaml"
+        write_vehicle_model(path, vehicle=vehicle, actuator=actuator, prediction_substeps=10, uncertainty={}, fit={},
+                            roll_model=roll)
+        model = load_vehicle_model(path)
+        if roll is None:
+            assert model.roll_model is None
+        else:
+            assert model.roll_model.mpc_values == "physical" and model.roll_model.roll == section["roll"]
+            assert model.roll_model.roll_less_equivalent["yaw_inertia_kgm2"] == 986.0

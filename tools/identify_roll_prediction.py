@@ -1,10 +1,10 @@
 """Which identified values the MPC predicts better with (docs/identify.md): the planar fit's
-roll-less equivalents (model.yaml's vehicle and actuator, which also stand for the body's roll)
-or the yaw-roll fit's physical Jz, servo lag and relaxation (its roll_model section), in an MPC
-whose model has no roll. Every MPC with the lag model on the MuJoCo car on the s-turn (the check
-tracks are for checking, not for choosing); the horizon model error as tools/identified_gap.py
-measures it (the MPC's prediction model stepped from the state it planned from under the
-commands sent) and the deviation. Prints a markdown table.
+roll-less equivalents (which also stand for the body's roll) or the yaw-roll fit's physical Jz,
+servo lag and relaxation (model.yaml's roll_model sets), in an MPC whose model has no roll.
+Every MPC with the lag model on the MuJoCo car on the s-turn (the check tracks are for
+checking, not for choosing); the horizon model error as tools/identified_gap.py measures it (the
+MPC's prediction model stepped from the state it planned from under the commands sent) and the
+deviation. Prints a markdown table.
 
     python tools/identify_roll_prediction.py --model docs/identify/mujoco/model.yaml [--workers 2]
 """
@@ -20,21 +20,21 @@ import tempfile
 import yaml
 from identified_gap import PlanStarts, horizon_lateral_error_m, replayed_predictions
 
-from rcvsim.inputs.model_file import ACTUATOR_KEYS, load_vehicle_model
+from rcvsim.inputs.model_file import ACTUATOR_KEYS, ROLL_VALUE_SETS, load_vehicle_model
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
 from rcvsim.pipeline.session import build_world
 from rcvsim.util.provenance import provenance_line
 
 SCENARIO = "sturn"
-VALUES = ("roll-less equivalent", "physical (yaw-roll fit)")
 
 
-def physical_model_file(source: pathlib.Path, target: pathlib.Path) -> pathlib.Path:
-    """source with its vehicle Jz and actuator replaced by its roll_model's values."""
+def model_file_with(source: pathlib.Path, target: pathlib.Path, *, values: str) -> pathlib.Path:
+    """source with its vehicle Jz and actuator those of its roll_model's set `values`."""
     data = yaml.safe_load(source.read_text())
-    roll = data["roll_model"]
-    data["vehicle"]["yaw_inertia_kgm2"] = roll["yaw_inertia_kgm2"]
-    data["actuator"] = {key: roll[key] for key in ACTUATOR_KEYS}
+    chosen = data["roll_model"][values]
+    data["vehicle"]["yaw_inertia_kgm2"] = chosen["yaw_inertia_kgm2"]
+    data["actuator"] = {key: chosen[key] for key in ACTUATOR_KEYS}
+    data["roll_model"]["mpc_values"] = values
     target.write_text(yaml.safe_dump(data, sort_keys=False))
     return target
 
@@ -60,8 +60,8 @@ def main(argv=None) -> int:
     if load_vehicle_model(args.model).roll_model is None:
         raise SystemExit(f"{args.model}: has no roll_model section (its traces had no roll)")
     with tempfile.TemporaryDirectory(prefix="rcvsim-rollpred-") as tmp:
-        files = {VALUES[0]: str(args.model.resolve()),
-                 VALUES[1]: str(physical_model_file(args.model, pathlib.Path(tmp) / "physical.yaml"))}
+        files = {v: str(model_file_with(args.model, pathlib.Path(tmp) / f"{v}.yaml", values=v))
+                 for v in ROLL_VALUE_SETS}
         jobs = [{"controller": c, "values": v, "model": f} for c in CONTROLLER_NAMES for v, f in files.items()]
         with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
             rows = list(pool.map(run, jobs))
@@ -71,8 +71,8 @@ def main(argv=None) -> int:
           "| rms ε [m] |")
     print("| --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        print(f"| {r['controller']} | {r['values']} | {r['status']} | {r['model_lateral_error_m']:.4f} | "
-              f"{r['max_deviation_m']:.4f} | {r['rms_deviation_m']:.4f} |")
+        print(f"| {r['controller']} | {r['values']} | {r['status']} | {r['model_lateral_error_m']:.5f} | "
+              f"{r['max_deviation_m']:.5f} | {r['rms_deviation_m']:.5f} |")
     return 0
 
 

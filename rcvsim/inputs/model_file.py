@@ -19,20 +19,21 @@ Form (docs/identify.md):
       relaxation_length_m: ...     # the tyres' lateral relaxation length [m], both axles
     discretisation:                # optional; how the fit simulated the model
       prediction_substeps: 10      #   steps a control period (1 if absent: the thesis's one Euler step)
-    roll_model:                    # optional; the yaw-roll fit (rcvsim.studies.identify.yaw_roll)
-      yaw_inertia_kgm2: ...        #   the car's own Jz, servo lags, dead times and relaxation,
-      steer_lag_front_s: ...       #   which the roll-less vehicle/actuator values above also
-      steer_lag_rear_s: ...        #   stand for the roll in (the roll's equivalents)
-      dead_time_front_s: ...
-      dead_time_rear_s: ...
-      relaxation_length_m: ...
-      roll_arm_m: ...              #   the CoG's height above the roll axis
-      roll_frequency_hz: ...       #   the roll mode's natural frequency
-      roll_damping_ratio: ...
-      roll_gradient_radpmps2: ...  #   steady roll per lateral acceleration
-      roll_stiffness_nmprad: ...   #   optional (physical, from the four above and the mass)
-      roll_damping_nmsprad: ...    #   optional
-      roll_inertia_kgm2: ...       #   optional; about the CoG
+    roll_model:                    # optional; written when the traces had the body's roll
+      mpc_values: physical         #   which of the two below vehicle.yaw_inertia_kgm2 and actuator hold
+      physical:                    #   the yaw-roll fit (rcvsim.studies.identify.yaw_roll): the car's
+        yaw_inertia_kgm2: ...      #   own Jz, servo lags, dead times, relaxation
+        steer_lag_front_s: ...     #   (and steer_lag_rear_s, dead_time_front_s, dead_time_rear_s,
+        ...                        #   relaxation_length_m)
+      roll_less_equivalent: {...}  #   the planar fit's (same keys): they also stand for the roll
+      roll:                        #   the yaw-roll fit's roll
+        roll_arm_m: ...            #     the CoG's height above the roll axis
+        roll_frequency_hz: ...     #     the roll mode's natural frequency
+        roll_damping_ratio: ...
+        roll_gradient_radpmps2: ...  #   steady roll per lateral acceleration
+        roll_stiffness_nmprad: ...   #   optional (from the four above and the mass)
+        roll_damping_nmsprad: ...    #   optional
+        roll_inertia_kgm2: ...       #   optional; about the CoG
     uncertainty: {...}             # one standard deviation per identified value (information)
     fit: {...}                     # traces, held-out errors, provenance (information)
 
@@ -45,9 +46,9 @@ predict` the compensated delay adds the front axle's dead time to the scenario's
 actuation delay. discretisation.prediction_substeps is the MPC's `mpc.prediction_substeps` unless
 the scenario states one: the model is predicted in the sub-steps its fit simulated (10, the
 continuous model, for `identify --refine 10`), not by one Euler step a period, which it was not
-fitted as. roll_model is information the MPC does not use (its models have no roll): the
-physical values of a car that rolls, beside the roll-less equivalents it predicts with
-(docs/identify.md says which predicts the MPC's horizon better).
+fitted as. roll_model is information: the MPC's models have no roll, and it predicts with the
+vehicle and actuator values, which are one of roll_model's two sets (mpc_values says which;
+docs/identify.md says why).
 """
 
 from __future__ import annotations
@@ -79,14 +80,26 @@ ACTUATOR_KEYS = ("steer_lag_front_s", "steer_lag_rear_s", "dead_time_front_s", "
 RELAXATION_SHORTEST_M = 1e-3
 ACTUATOR_MAX_S = 1.0
 RELAXATION_MAX_M = 3.0
-# roll_model's keys and each one's upper bound (in the same units; every value >= 0); the last
-# three are optional.
-ROLL_MODEL_BOUNDS = {"yaw_inertia_kgm2": 1e5, "steer_lag_front_s": ACTUATOR_MAX_S, "steer_lag_rear_s": ACTUATOR_MAX_S,
-                     "dead_time_front_s": ACTUATOR_MAX_S, "dead_time_rear_s": ACTUATOR_MAX_S,
-                     "relaxation_length_m": RELAXATION_MAX_M, "roll_arm_m": 5.0, "roll_frequency_hz": 50.0,
-                     "roll_damping_ratio": 10.0, "roll_gradient_radpmps2": 1.0, "roll_stiffness_nmprad": 1e8,
-                     "roll_damping_nmsprad": 1e7, "roll_inertia_kgm2": 1e5}
-ROLL_MODEL_OPTIONAL = ("roll_stiffness_nmprad", "roll_damping_nmsprad", "roll_inertia_kgm2")
+# roll_model: its two sets of the values a roll changes (physical, roll_less_equivalent), and
+# the roll's keys with each one's upper bound (same units; every value >= 0; the last three optional).
+ROLL_VALUE_SETS = ("physical", "roll_less_equivalent")
+ROLL_SET_KEYS = ("yaw_inertia_kgm2",) + ACTUATOR_KEYS
+YAW_INERTIA_MAX_KGM2 = 1e5
+ROLL_BOUNDS = {"roll_arm_m": 5.0, "roll_frequency_hz": 50.0, "roll_damping_ratio": 10.0,
+               "roll_gradient_radpmps2": 1.0, "roll_stiffness_nmprad": 1e8, "roll_damping_nmsprad": 1e7,
+               "roll_inertia_kgm2": 1e5}
+ROLL_OPTIONAL = ("roll_stiffness_nmprad", "roll_damping_nmsprad", "roll_inertia_kgm2")
+
+
+@dataclasses.dataclass(frozen=True)
+class RollModel:
+    """model.yaml's roll_model (module docstring): which set the MPC predicts with, the two sets
+    (ROLL_SET_KEYS each) and the roll (ROLL_BOUNDS' keys)."""
+
+    mpc_values: str
+    physical: Mapping[str, float]
+    roll_less_equivalent: Mapping[str, float]
+    roll: Mapping[str, float]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,8 +116,8 @@ class VehicleModel:
     relaxation_length_m: float
     # The steps a control period the fit simulated the model in (mpc.MpcConfig.prediction_substeps).
     prediction_substeps: int = 1
-    # The yaw-roll fit's values (ROLL_MODEL_BOUNDS' keys), None if the file has none.
-    roll_model: Mapping[str, float] | None = None
+    # The file's roll_model section, None if it has none.
+    roll_model: RollModel | None = None
 
     def apply(self, params: VehicleParams) -> VehicleParams:
         """params with the file's vehicle values."""
@@ -150,15 +163,23 @@ def load_vehicle_model(path: FilePath, *, where: str = "mpc.model") -> VehicleMo
                         **actuator)
 
 
-def _roll_model(top: Fields) -> dict[str, float]:
-    r = top.section("roll_model", accepted=tuple(ROLL_MODEL_BOUNDS))
-    return {key: r.number(key, minimum=0.0, maximum=high) for key, high in ROLL_MODEL_BOUNDS.items()
-            if key not in ROLL_MODEL_OPTIONAL or r.has(key)}
+def _roll_model(top: Fields) -> RollModel:
+    r = top.section("roll_model", accepted=("mpc_values",) + ROLL_VALUE_SETS + ("roll",))
+    sets = {}
+    for name in ROLL_VALUE_SETS:
+        values = r.section(name, accepted=ROLL_SET_KEYS)
+        sets[name] = {key: values.number(key, minimum=0.0, maximum=YAW_INERTIA_MAX_KGM2 if key == "yaw_inertia_kgm2"
+                                         else ACTUATOR_MAX_S if key.endswith("_s") else RELAXATION_MAX_M)
+                      for key in ROLL_SET_KEYS}
+    roll = r.section("roll", accepted=tuple(ROLL_BOUNDS))
+    return RollModel(mpc_values=r.string("mpc_values", choices=ROLL_VALUE_SETS), **sets,
+                     roll={key: roll.number(key, minimum=0.0, maximum=high) for key, high in ROLL_BOUNDS.items()
+                           if key not in ROLL_OPTIONAL or roll.has(key)})
 
 
 def write_vehicle_model(path: FilePath, *, vehicle: Mapping[str, float], actuator: Mapping[str, float],
                         prediction_substeps: int, uncertainty: Mapping[str, float], fit: Mapping[str, Any],
-                        roll_model: Mapping[str, float] | None = None) -> None:
+                        roll_model: Mapping[str, Any] | None = None) -> None:
     """Write a model file (the form of the module docstring); prediction_substeps: the steps a
     control period the fit simulated the model in; roll_model: the yaw-roll fit's section, if any."""
     def plain(value):

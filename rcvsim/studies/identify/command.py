@@ -18,6 +18,7 @@ from rcvsim.studies.identify.fit import (
     CONTINUOUS_REFINE,
     FIT_NAMES,
     LATERAL_NAMES,
+    NO_ROLL,
     LateralFit,
     fit_lateral,
     fit_resistance,
@@ -34,16 +35,38 @@ HOLDOUT_SPLIT = 0.7
 # Manoeuvres slow enough that the lateral response is near steady state.
 QUASI_STEADY_KINDS = ("step_steer", "steer_ramp")
 STIFFNESS_NAMES = LATERAL_NAMES[:2]
-# What the yaw-roll fit identifies besides Cf, Cr, written to model.yaml's roll_model section.
+# What the yaw-roll fit identifies besides Cf, Cr, and what of it the roll changes (model.yaml's
+# roll_model sets: the same names as in vehicle and actuator).
 ROLL_MODEL_NAMES = LATERAL_NAMES[2:] + ROLL_NAMES
+ROLL_SET_NAMES = LATERAL_NAMES[2:]
+# Where the traces roll, the Jz and lags the MPC (which has no roll) predicts with: the yaw-roll
+# fit's physical ones or the planar fit's roll-less equivalents (model.yaml roll_model.mpc_values).
+# The physical ones: on the MuJoCo car they predict the horizon of every MPC on the s-turn a
+# little better (docs/identify.md, tools/identify_roll_prediction.py).
+MPC_VALUES = "physical"
 
 
-def roll_model_section(fit: LateralFit, *, params: VehicleParams) -> dict[str, float]:
-    """model.yaml's roll_model: the yaw-roll fit's Jz, lags, dead times, relaxation and roll, with
-    the physical roll stiffness, damping and inertia they mean (yaw_roll.physical_roll)."""
-    return {**{n: fit.values[n] for n in ROLL_MODEL_NAMES},
-            **physical_roll(**{n: fit.values[n] for n in ROLL_NAMES}, mass_kg=params.mass_kg,
-                            gravity_mps2=params.gravity_mps2)}
+def roll_model_section(*, roll: LateralFit, planar: LateralFit, params: VehicleParams) -> dict:
+    """model.yaml's roll_model (rcvsim.inputs.model_file): the two sets, and the roll with the
+    physical roll stiffness, damping and inertia it means (yaw_roll.physical_roll)."""
+    return {"mpc_values": MPC_VALUES,
+            "physical": {n: roll.values[n] for n in ROLL_SET_NAMES},
+            "roll_less_equivalent": {n: planar.values[n] for n in ROLL_SET_NAMES},
+            "roll": {**{n: roll.values[n] for n in ROLL_NAMES},
+                     **physical_roll(**{n: roll.values[n] for n in ROLL_NAMES}, mass_kg=params.mass_kg,
+                                     gravity_mps2=params.gravity_mps2)}}
+
+
+def _for_the_mpc(*, planar: LateralFit, roll: LateralFit | None, records: Sequence[Record],
+                 params: VehicleParams) -> LateralFit:
+    """The values the MPC predicts with, as a planar fit: planar's, or (MPC_VALUES physical, and
+    the traces rolled) roll's without its roll, with the planar model's errors on records."""
+    if roll is None or MPC_VALUES != "physical":
+        return planar
+    theta = [roll.values[n] for n in LATERAL_NAMES]
+    values = {**roll.values, **dict(zip(ROLL_NAMES, map(float, NO_ROLL)))}
+    return dataclasses.replace(roll, values=values, std={**roll.std, **dict.fromkeys(ROLL_NAMES, 0.0)}, rolls=False,
+                               rms=rms_errors(records, params=params, theta=theta, refine=roll.refine))
 
 
 def split_in_time(record: Record) -> tuple[Record, Record]:
@@ -71,10 +94,9 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
     Roll: when the traces measure the body's roll (fit.rolls), the last stage is fitted twice:
     planar (the MPC's model, which has no roll: its Jz and lags then also stand for the roll,
     the roll-less equivalents) and with the yaw-roll model (yaw_roll: the car's own Jz, servo lag
-    and relaxation, and its roll). The MPC predicts with the planar values (vehicle, actuator):
-    they predict its horizon better than the physical ones (docs/identify.md); the yaw-roll
-    fit is model.yaml's roll_model section. Stage 1 is planar either way: in steady state the
-    roll changes nothing lateral."""
+    and relaxation, and its roll). model.yaml's roll_model has both; vehicle and actuator hold
+    the set MPC_VALUES names. Stage 1 is planar either way: in steady state the roll changes
+    nothing lateral."""
     quasi = fit_lateral(quasi_steady_records, params=params, fit_dead_time=fit_dead_time, refine=refine,
                         fit_roll=False) if quasi_steady_records else None
     held = {n: quasi.values[n] for n in STIFFNESS_NAMES} if quasi is not None else {}
@@ -82,9 +104,13 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
                                               refine=refine, fit_roll=False), quasi)
     roll = _with_stiffness_std(fit_lateral(fit_records, params=params, fit_dead_time=fit_dead_time, held=held,
                                            refine=refine), quasi) if rolls(fit_records) else None
-    resistance = fit_resistance(fit_records, params=params, lateral=lateral)
+    planar = lateral
+    lateral = _for_the_mpc(planar=planar, roll=roll, records=fit_records, params=params)
+    resistance = fit_resistance(fit_records, params=params, lateral=planar)
     theta = [lateral.values[n] for n in LATERAL_NAMES]
     held_out = rms_errors(check_records, params=params, theta=theta, refine=refine) if check_records else {}
+    held_out_planar = rms_errors(check_records, params=params, theta=[planar.values[n] for n in LATERAL_NAMES],
+                                 refine=refine) if check_records else {}
     held_out_roll = rms_errors(check_records, params=params, theta=[roll.values[n] for n in FIT_NAMES],
                                refine=refine) if check_records and roll is not None else {}
     thesis_theta = [params.cornering_stiffness_front_npr, params.cornering_stiffness_rear_npr,
@@ -104,7 +130,9 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
                 "stiffness_held_from_quasi_steady": quasi is not None, "simulation_refine": refine}
     if roll is not None:
         fit_info["roll_model"] = {"rms_fit": roll.rms, "rms_held_out": held_out_roll,
-                                  "uncertainty": {n: roll.std[n] for n in ROLL_MODEL_NAMES}}
+                                  "uncertainty": {n: roll.std[n] for n in ROLL_MODEL_NAMES},
+                                  "roll_less_equivalent": {"rms_fit": planar.rms, "rms_held_out": held_out_planar,
+                                                           "uncertainty": {n: planar.std[n] for n in ROLL_SET_NAMES}}}
     if quasi is not None:
         fit_info["quasi_steady"] = {"fitted": [r.name for r in quasi_steady_records],
                                     **{n: quasi.values[n] for n in LATERAL_NAMES[:3]},
@@ -114,9 +142,11 @@ def identify(*, fit_records: Sequence[Record], check_records: Sequence[Record], 
     # MPC predicts with prediction_substeps = refine (mpc.models.SubStepped).
     write_vehicle_model(out_dir / "model.yaml", vehicle=vehicle, actuator=actuator, prediction_substeps=refine,
                         uncertainty=uncertainty, fit=fit_info,
-                        roll_model=roll_model_section(roll, params=params) if roll is not None else None)
+                        roll_model=roll_model_section(roll=roll, planar=planar, params=params)
+                        if roll is not None else None)
     summary = {"lateral": lateral, "quasi_steady": quasi, "quasi_steady_names": [r.name for r in quasi_steady_records],
-               "roll": roll, "held_out_roll": held_out_roll, "resistance": resistance, "held_out": held_out,
+               "roll": roll, "held_out_roll": held_out_roll, "planar": planar, "held_out_planar": held_out_planar,
+               "resistance": resistance, "held_out": held_out,
                "held_out_parameter_file": held_out_thesis, "params": params}
     write_report(out_dir, summary=summary, fit_records=fit_records, check_records=check_records, command=command,
                  provenance=provenance)

@@ -71,30 +71,32 @@ def write_report(out_dir: FilePath, *, summary: dict, fit_records: Sequence[Reco
 
 
 def _roll_lines(summary: dict) -> list[str]:
-    """The yaw-roll fit (model.yaml's roll_model) beside the planar one, and both's errors."""
-    roll, lateral, params = summary["roll"], summary["lateral"], summary["params"]
-    lines = ["", "## With the body's roll (the yaw-roll model, model.yaml `roll_model`)", "",
-             "The traces measure the body's roll, so the last stage was also fitted with the yaw-roll model "
-             "(rcvsim.studies.identify.yaw_roll; docs/identify.md), Cf and Cr held as above. Its Jz, lags and "
-             "relaxation are the car's own; the planar fit's (the table above, what the MPC predicts with) also "
-             "stand for the roll the MPC's model lacks.", "",
-             "| parameter | yaw-roll fit | ± 1 σ | planar fit (the MPC's) |", "| --- | --- | --- | --- |"]
+    """The yaw-roll fit and the planar one (model.yaml's roll_model sets), and their errors."""
+    roll, planar, params = summary["roll"], summary["planar"], summary["params"]
+    mpc = "the physical values" if summary["lateral"] is not planar else "the roll-less equivalents"
+    lines = ["", "## With the body's roll (model.yaml `roll_model`)", "",
+             "The traces measure the body's roll, so the last stage was fitted twice, Cf and Cr held as above: "
+             "with the yaw-roll model (rcvsim.studies.identify.yaw_roll; docs/identify.md), whose Jz, lags and "
+             "relaxation are the car's own (*physical*), and with the planar model the MPC has, whose values also "
+             f"stand for the roll (*roll-less equivalent*). The MPC predicts with {mpc} (the table above).", "",
+             "| parameter | physical (yaw-roll fit) | ± 1 σ | roll-less equivalent (planar fit) | ± 1 σ |",
+             "| --- | --- | --- | --- | --- |"]
     for name in LATERAL_NAMES[2:] + ROLL_NAMES:
-        planar = f"{lateral.values[name]:.5g}" if name in LATERAL_NAMES else "—"
-        lines.append(f"| {name} | {roll.values[name]:.5g} | {roll.std[name]:.2g} | {planar} |")
+        other = (f"{planar.values[name]:.5g} | {planar.std[name]:.2g}" if name in LATERAL_NAMES else "— | ")
+        lines.append(f"| {name} | {roll.values[name]:.5g} | {roll.std[name]:.2g} | {other} |")
     physical = physical_roll(**{n: roll.values[n] for n in ROLL_NAMES}, mass_kg=params.mass_kg,
                              gravity_mps2=params.gravity_mps2)
     for name, value in physical.items():
-        lines.append(f"| {name} (from the four above and m {params.mass_kg:g} kg) | {value:.5g} | | — |")
-    lines += ["", "| rms error | yaw-roll, fitted | yaw-roll, held out | planar, fitted | planar, held out |",
+        lines.append(f"| {name} (from the four above and m {params.mass_kg:g} kg) | {value:.5g} | | — | |")
+    lines += ["", "| rms error | yaw-roll, fitted | yaw-roll, held out | planar fit, fitted | planar fit, held out |",
               "| --- | --- | --- | --- | --- |"]
     for name in _UNITS:
         if name in roll.rms:
-            cells = (roll.rms.get(name), summary["held_out_roll"].get(name), lateral.rms.get(name),
-                     summary["held_out"].get(name))
+            cells = (roll.rms.get(name), summary["held_out_roll"].get(name), planar.rms.get(name),
+                     summary["held_out_planar"].get(name))
             lines.append(f"| {name} [{_UNITS[name]}] | " + " | ".join(
                 "—" if c is None else f"{c:.4g}" for c in cells) + " |")
-    lines += ["", "(The planar model's roll is 0: its roll error is the measured roll's rms.)"]
+    lines += ["", "(A planar model's roll is 0: its roll error is the measured roll's rms.)"]
     return lines
 
 
