@@ -19,6 +19,8 @@ The car starts at rest on a straight flat road, accelerates to the speed (ax = 1
 settles for SETTLE_S before the excitation. A slow heading and lateral correction on the front
 steering (HOLD_* gains, time constants of seconds) keeps it on the road; it is part of the
 recorded command, so the fit sees exactly what was sent. Speed is held by a proportional ax.
+The trace also records the body's roll angle (roll_rad; 0 on the bicycle, whose body does not
+roll), which the fit's yaw-roll model uses (rcvsim.studies.identify.yaw_roll).
 """
 
 from __future__ import annotations
