@@ -115,6 +115,21 @@ def test_a_rolling_car_is_recovered(roll_rate_only):
     assert planar.values["steer_lag_front_s"] + planar.values["dead_time_front_s"] > 0.035
 
 
+def test_a_log_from_rest_with_a_noisy_gyro_stays_at_rest():
+    """A car log starts at rest (vx 0) with a gyro's noise on the roll rate: the model starts
+    without roll there (fit.predicted), else h p / vx would be a ±90° slip angle at once."""
+    t = np.arange(400) * 0.03
+    n = len(t)
+    vx = np.minimum(1.5 * t, 10.0)
+    rate = 1e-6 * np.random.default_rng(5).standard_normal(n)
+    rec = Record(name="log", time_s=t, vx_mps=vx, yaw_rate_radps=np.zeros(n), steer_front_rad=0.02 * (t > 8.0),
+                 steer_rear_rad=np.zeros(n), ax_mps2=np.zeros(n), ay_mps2=np.zeros(n), roll_rate_radps=rate)
+    out = predicted(rec, params=PARAMS, theta=list(TRUE.values()), refine=10)
+    assert np.all(out["vy_mps"][t <= 8.0] == 0.0) and np.all(out["roll_rad"][t <= 8.0] == 0.0)
+    # After the 0.02 rad step at 10 m/s: the steady lateral acceleration is ~2 m/s^2, vy a few cm/s.
+    assert np.max(np.abs(out["vy_mps"])) < 0.2 and 0.5 < np.max(out["ay_mps2"]) < 5.0
+
+
 def test_physical_roll_inverts_the_ratios():
     """k, c, Jx of a car -> (f, zeta, G) by their definitions -> back."""
     m, g, h, k, c, jx = PARAMS.mass_kg, PARAMS.gravity_mps2, 0.45, 100000.0, 2000.0, 300.0

@@ -187,18 +187,21 @@ def _first(values: np.ndarray | None) -> float:
 def predicted(record: Record, *, params: VehicleParams, theta: Sequence[float],
               refine: int = 1) -> dict[str, np.ndarray]:
     """The model's vy, r, ay, roll angle and roll rate for a record at theta (FIT_NAMES order;
-    LATERAL_NAMES alone: no roll), from the record's first measured values (0 where not measured)."""
+    LATERAL_NAMES alone: no roll), from the record's first measured values (0 where not measured).
+    A record that starts below FIT_SPEED_MIN_MPS (from rest) starts without roll: there the
+    contact patches' lateral speed h p over vx ~ 0 would turn a gyro's noise into ±90° slip."""
     theta = np.concatenate([np.asarray(theta, dtype=float), NO_ROLL[len(theta) - len(LATERAL_NAMES):]])
     df = effective_steering(record, lag_s=theta[3], dead_time_s=theta[5], rear=False)
     dr = effective_steering(record, lag_s=theta[4], dead_time_s=theta[6], rear=True)
     n = len(record.time_s)
     out = {name: np.empty(n) for name in ("vy_mps", "yaw_rate_radps", "ay_mps2", "roll_rad", "roll_rate_radps")}
+    moving = record.vx_mps[0] >= FIT_SPEED_MIN_MPS
+    roll0, rate0 = (_first(record.roll_rad), _first(record.roll_rate_radps)) if moving else (0.0, 0.0)
     simulate(record.time_s, record.vx_mps, df, dr, np.cos(df), np.cos(dr), params.mass_kg, float(theta[0]),
              float(theta[1]), params.lf_m, params.lr_m, float(theta[2]), _first(record.vy_mps),
              float(record.yaw_rate_radps[0]), float(theta[7]), int(refine), float(theta[8]),
-             2.0 * math.pi * float(theta[9]), float(theta[10]), float(theta[11]), _first(record.roll_rad),
-             _first(record.roll_rate_radps), out["vy_mps"], out["yaw_rate_radps"], out["ay_mps2"], out["roll_rad"],
-             out["roll_rate_radps"])
+             2.0 * math.pi * float(theta[9]), float(theta[10]), float(theta[11]), roll0, rate0,
+             out["vy_mps"], out["yaw_rate_radps"], out["ay_mps2"], out["roll_rad"], out["roll_rate_radps"])
     return out
 
 
