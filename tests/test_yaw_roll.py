@@ -169,14 +169,15 @@ def test_a_bad_roll_model_section_is_one_line(tmp_path, capsys):
 def test_the_roll_model_section_round_trips_and_old_files_load(tmp_path):
     """write_vehicle_model's roll_model is what load_vehicle_model reads; a file without it (as
     written before it existed) loads with roll_model None."""
-    sets = {"yaw_inertia_kgm2": 1181.0, "steer_lag_front_s": 0.025, "steer_lag_rear_s": 0.028,
+    sets = {"cornering_stiffness_front_npr": 49000.0, "cornering_stiffness_rear_npr": 50000.0,
+            "yaw_inertia_kgm2": 1181.0, "steer_lag_front_s": 0.025, "steer_lag_rear_s": 0.028,
             "dead_time_front_s": 0.005, "dead_time_rear_s": 0.0, "relaxation_length_m": 0.37}
     section = {"mpc_values": "physical", "physical": sets, "roll_less_equivalent": {**sets, "yaw_inertia_kgm2": 986.0},
                "roll": {"roll_arm_m": 0.5, "roll_frequency_hz": 2.9, "roll_damping_ratio": 0.19,
                         "roll_gradient_radpmps2": 0.0034}}
     vehicle = {"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0, "cornering_stiffness_rear_npr": 50000.0,
                "yaw_inertia_kgm2": 1181.0}
-    actuator = {k: v for k, v in sets.items() if k != "yaw_inertia_kgm2"}
+    actuator = {k: v for k, v in sets.items() if k not in vehicle}
     for name, roll in (("new", section), ("old", None)):
         path = tmp_path / f"{name}.yaml"
         write_vehicle_model(path, vehicle=vehicle, actuator=actuator, prediction_substeps=10, uncertainty={}, fit={},

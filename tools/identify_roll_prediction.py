@@ -20,7 +20,7 @@ import tempfile
 import yaml
 from identified_gap import PlanStarts, horizon_lateral_error_m, replayed_predictions
 
-from rcvsim.inputs.model_file import ACTUATOR_KEYS, ROLL_VALUE_SETS, load_vehicle_model
+from rcvsim.inputs.model_file import ACTUATOR_KEYS, ROLL_VALUE_SETS, VEHICLE_KEYS, load_vehicle_model
 from rcvsim.inputs.scenario import CONTROLLER_NAMES, load_scenario
 from rcvsim.pipeline.session import build_world
 from rcvsim.util.provenance import provenance_line
@@ -29,10 +29,11 @@ SCENARIO = "sturn"
 
 
 def model_file_with(source: pathlib.Path, target: pathlib.Path, *, values: str) -> pathlib.Path:
-    """source with its vehicle Jz and actuator those of its roll_model's set `values`."""
+    """source with its vehicle Cf, Cr, Jz and actuator those of its roll_model's set `values`."""
     data = yaml.safe_load(source.read_text())
     chosen = data["roll_model"][values]
-    data["vehicle"]["yaw_inertia_kgm2"] = chosen["yaw_inertia_kgm2"]
+    for key in VEHICLE_KEYS[1:4]:
+        data["vehicle"][key] = chosen[key]
     data["actuator"] = {key: chosen[key] for key in ACTUATOR_KEYS}
     data["roll_model"]["mpc_values"] = values
     target.write_text(yaml.safe_dump(data, sort_keys=False))

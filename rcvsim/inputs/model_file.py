@@ -20,11 +20,12 @@ Form (docs/identify.md):
     discretisation:                # optional; how the fit simulated the model
       prediction_substeps: 10      #   steps a control period (1 if absent: the thesis's one Euler step)
     roll_model:                    # optional; written when the traces had the body's roll
-      mpc_values: physical         #   which of the two below vehicle.yaw_inertia_kgm2 and actuator hold
+      mpc_values: physical         #   which of the two below vehicle's Cf, Cr, Jz and actuator hold
       physical:                    #   the yaw-roll fit (rcvsim.studies.identify.yaw_roll): the car's
-        yaw_inertia_kgm2: ...      #   own Jz, servo lags, dead times, relaxation
-        steer_lag_front_s: ...     #   (and steer_lag_rear_s, dead_time_front_s, dead_time_rear_s,
-        ...                        #   relaxation_length_m)
+        cornering_stiffness_front_npr: ...   # own Cf, Cr (with stage 1, both sets' are its),
+        cornering_stiffness_rear_npr: ...    # Jz, servo lags, dead times, relaxation
+        yaw_inertia_kgm2: ...      #   (and steer_lag_front_s, steer_lag_rear_s, dead_time_front_s,
+        ...                        #   dead_time_rear_s, relaxation_length_m)
       roll_less_equivalent: {...}  #   the planar fit's (same keys): they also stand for the roll
       roll:                        #   the yaw-roll fit's roll
         roll_arm_m: ...            #     the CoG's height above the roll axis
@@ -83,8 +84,10 @@ RELAXATION_MAX_M = 3.0
 # roll_model: its two sets of the values a roll changes (physical, roll_less_equivalent), and
 # the roll's keys with each one's upper bound (same units; every value >= 0; the last three optional).
 ROLL_VALUE_SETS = ("physical", "roll_less_equivalent")
-ROLL_SET_KEYS = ("yaw_inertia_kgm2",) + ACTUATOR_KEYS
-YAW_INERTIA_MAX_KGM2 = 1e5
+ROLL_SET_KEYS = ("cornering_stiffness_front_npr", "cornering_stiffness_rear_npr", "yaw_inertia_kgm2") + ACTUATOR_KEYS
+# Upper bounds of a set's vehicle values (far above any car's).
+ROLL_SET_VEHICLE_MAX = {"cornering_stiffness_front_npr": 1e7, "cornering_stiffness_rear_npr": 1e7,
+                        "yaw_inertia_kgm2": 1e5}
 ROLL_BOUNDS = {"roll_arm_m": 5.0, "roll_frequency_hz": 50.0, "roll_damping_ratio": 10.0,
                "roll_gradient_radpmps2": 1.0, "roll_stiffness_nmprad": 1e8, "roll_damping_nmsprad": 1e7,
                "roll_inertia_kgm2": 1e5}
@@ -168,9 +171,8 @@ def _roll_model(top: Fields) -> RollModel:
     sets = {}
     for name in ROLL_VALUE_SETS:
         values = r.section(name, accepted=ROLL_SET_KEYS)
-        sets[name] = {key: values.number(key, minimum=0.0, maximum=YAW_INERTIA_MAX_KGM2 if key == "yaw_inertia_kgm2"
-                                         else ACTUATOR_MAX_S if key.endswith("_s") else RELAXATION_MAX_M)
-                      for key in ROLL_SET_KEYS}
+        sets[name] = {key: values.number(key, minimum=0.0, maximum=ROLL_SET_VEHICLE_MAX.get(
+                          key, ACTUATOR_MAX_S if key.endswith("_s") else RELAXATION_MAX_M)) for key in ROLL_SET_KEYS}
     roll = r.section("roll", accepted=tuple(ROLL_BOUNDS))
     return RollModel(mpc_values=r.string("mpc_values", choices=ROLL_VALUE_SETS), **sets,
                      roll={key: roll.number(key, minimum=0.0, maximum=high) for key, high in ROLL_BOUNDS.items()

@@ -35,10 +35,10 @@ HOLDOUT_SPLIT = 0.7
 # Manoeuvres slow enough that the lateral response is near steady state.
 QUASI_STEADY_KINDS = ("step_steer", "steer_ramp")
 STIFFNESS_NAMES = LATERAL_NAMES[:2]
-# What the yaw-roll fit identifies besides Cf, Cr, and what of it the roll changes (model.yaml's
-# roll_model sets: the same names as in vehicle and actuator).
+# What the yaw-roll fit identifies besides Cf, Cr, and model.yaml's roll_model sets (the same
+# names as in vehicle and actuator; with stage 1 both sets' Cf, Cr are its).
 ROLL_MODEL_NAMES = LATERAL_NAMES[2:] + ROLL_NAMES
-ROLL_SET_NAMES = LATERAL_NAMES[2:]
+ROLL_SET_NAMES = LATERAL_NAMES
 # Where the traces roll, the Jz and lags the MPC (which has no roll) predicts with: the yaw-roll
 # fit's physical ones or the planar fit's roll-less equivalents (model.yaml roll_model.mpc_values).
 # The physical ones: on the MuJoCo car they predict the horizon of every MPC on the s-turn a
