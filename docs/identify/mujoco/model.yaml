@@ -20,6 +20,8 @@ discretisation:
 roll_model:
   mpc_values: physical
   physical:
+    cornering_stiffness_front_npr: 48980.2
+    cornering_stiffness_rear_npr: 50171.9
     yaw_inertia_kgm2: 1185.64
     steer_lag_front_s: 0.0244534
     steer_lag_rear_s: 0.0278399
@@ -27,6 +29,8 @@ roll_model:
     dead_time_rear_s: 3.49737e-19
     relaxation_length_m: 0.3661
   roll_less_equivalent:
+    cornering_stiffness_front_npr: 48980.2
+    cornering_stiffness_rear_npr: 50171.9
     yaw_inertia_kgm2: 985.559
     steer_lag_front_s: 0.050669
     steer_lag_rear_s: 0.0250942
@@ -55,7 +59,7 @@ uncertainty:
 fit:
   command: python -m rcvsim identify --plant mujoco --out docs/identify/mujoco
   provenance: _Made by `python -m rcvsim identify --plant mujoco --out docs/identify/mujoco`
-    from commit 997969fb590d on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
+    from commit 712075e5e783 on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
     4.0.1, numpy 2.4.6, scipy 1.17.1, osqp 1.1.3, daqp 0.11.0, numba 0.68.1). Regenerate
     with `make docs`; do not edit._
   fitted:
@@ -120,6 +124,8 @@ fit:
         ay_mps2: 0.0279917
         roll_rad: 0.00133195
       uncertainty:
+        cornering_stiffness_front_npr: 153.766
+        cornering_stiffness_rear_npr: 52.7607
         yaw_inertia_kgm2: 2.85637
         steer_lag_front_s: 0.000854591
         steer_lag_rear_s: 0.000842732
