@@ -18,12 +18,15 @@ import mpc.reference_kernels
 import mpc.side_slip
 import mpc.solvers.daqp_backend
 import mpc.solvers.factor
+import rcvsim.studies.identify.fit
+import rcvsim.studies.identify.yaw_roll
 from mpc.lag_model import LaggedDynamicBicycle, exponential_factors
 from mpc.models import DynamicBicycle
 from mpc.params import load_lag_params, load_vehicle_params
 
 KERNEL_MODULES = (mpc.condensed, mpc.condensed_factor, mpc.dynamic_kernels, mpc.lag_kernels, mpc.reference_kernels,
-                  mpc.side_slip, mpc.solvers.daqp_backend, mpc.solvers.factor, mpc.controller)
+                  mpc.side_slip, mpc.solvers.daqp_backend, mpc.solvers.factor, mpc.controller,
+                  rcvsim.studies.identify.fit, rcvsim.studies.identify.yaw_roll)
 
 
 def _kernels():
