@@ -20,7 +20,7 @@ from mpc.models import SubStepped, make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
 from mpc.schedule import ScheduleError, WeightSchedule
-from mpc.side_slip import REFERENCE_SIDE_SLIPS, with_side_slip
+from mpc.side_slip import PREDICTION_SIDE_SLIPS, REFERENCE_SIDE_SLIPS, with_side_slip
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
 from mpc.solvers.solution import all_finite
 from mpc.types import Command, VehicleState
@@ -203,6 +203,13 @@ class MpcConfig:
     of each reference row in full up to the row's reference speed |vx| = full, scaled linearly
     to none by |vx| = none and left out beyond; None: in full at every speed. Why:
     mpc.side_slip.
+    prediction_side_slip: "none" or "steady": a kinematic model with actuator_model "lag"
+    predicts its point moving at the linear bicycle's steady side slip of its own yaw rate
+    (mpc.kinematic_lag.LaggedKinematicBicycle.side_slip: of the rear axle vx delta_r - m lf vx^2
+    r / (Cr L)), the references left as they are; reference_side_slip "steady" implies it.
+    Without it a 4WS kinematic model's rear axle moves along the heading, not along its steered
+    wheels. The plain kinematic models and the dynamic ones (which have vy) ignore it. Unset
+    with mpc.model (rcvsim.inputs.model_file), a scenario's MPCs take "steady".
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
@@ -263,6 +270,7 @@ class MpcConfig:
     kinematic_point: str = "cog"
     reference_side_slip: str = "none"
     reference_side_slip_fade_mps: tuple[float, float] | None = None
+    prediction_side_slip: str = "none"
     solver: str = DEFAULT_SOLVER
     # OSQP's eps_abs and eps_rel (its stopping tolerance), and its polishing (a solve of the
     # detected active set's KKT system, which makes a tight-tolerance answer exact); DAQP,
@@ -304,6 +312,9 @@ class MpcConfig:
         if self.reference_side_slip not in REFERENCE_SIDE_SLIPS:
             raise ConfigError(f"{where}.reference_side_slip: unknown {self.reference_side_slip!r}; "
                               f"accepted: {', '.join(REFERENCE_SIDE_SLIPS)}")
+        if self.prediction_side_slip not in PREDICTION_SIDE_SLIPS:
+            raise ConfigError(f"{where}.prediction_side_slip: unknown {self.prediction_side_slip!r}; "
+                              f"accepted: {', '.join(PREDICTION_SIDE_SLIPS)}")
         if self.reference_step not in REFERENCE_STEPS:
             raise ConfigError(f"{where}.reference_step: unknown {self.reference_step!r}; "
                               f"accepted: {', '.join(REFERENCE_STEPS)}")
@@ -443,7 +454,8 @@ class MpcController:
                 self._model = LaggedKinematicBicycle(params=params, lag=lag,
                                                      four_wheel_steering=four_ws,
                                                      point_behind_cog_m=self._point_behind_cog_m,
-                                                     side_slip=config.reference_side_slip == "steady")
+                                                     side_slip="steady" in (config.reference_side_slip,
+                                                                            config.prediction_side_slip))
             else:
                 self._model = LaggedDynamicBicycle(params=params, lag=lag,
                                                    four_wheel_steering=four_ws, mass_kg=model_mass_kg)

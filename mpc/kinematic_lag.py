@@ -68,6 +68,7 @@ import numpy as np
 from mpc.lag_model import LagStates, exponential_factors, servo_coefficients, servo_state_names
 from mpc.models import KINEMATIC_STATES, KinematicPoint, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
+from mpc.side_slip import understeer_term
 
 # Fraction of the critical speed above which T_yaw and the understeer factor are held (module docstring).
 SPEED_CAP_FRACTION = 0.9
@@ -131,7 +132,9 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     four_wheel_steering: bool = False
     point_behind_cog_m: float = 0.0
     # True: the point moves at the linear bicycle's steady side slip of the model's yaw rate
-    # (lateral_speed_coefficients), not along the heading (MpcConfig.reference_side_slip).
+    # (lateral_speed_coefficients), not along the heading (MpcConfig.reference_side_slip or
+    # prediction_side_slip "steady"). Of a 4WS car's rear axle that is first of all its rear
+    # wheels' direction, vx delta_r sideways, which the plain geometry leaves out.
     side_slip: bool = False
 
     kind = "kinematic"
@@ -139,11 +142,13 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     def lateral_speed_coefficients(self, vx: np.ndarray):
         """(w_r, dw_r/dvx, w_d): with side_slip, the point's lateral speed w = w_r r + w_d vx
         delta_r in the body frame. The linear bicycle in steady cornering (mpc.side_slip) has
-        vy = (lr - m lf vx^2 / (Cr L)) kappa vx + vx delta_r at the CoG, kappa = r / vx; b
-        behind it, w = vy - b r."""
+        vy = vx beta = (lr - m lf vx^2 / (Cr L)) kappa vx + vx delta_r at the CoG, kappa = r / vx;
+        b behind it, w = vy - b r: w_r = lr - b - m lf vx^2 / (Cr L). At the rear axle (b = lr)
+        that is vx delta_r - m lf vx^2 r / (Cr L): the rear wheels' direction and their tyres'
+        slip angle m lf vx r / (Cr L), which vanishes with speed."""
         p = self.params
-        slip_per_speed = p.mass_kg * p.lf_m / (p.cornering_stiffness_rear_npr * p.wheelbase_m)
-        return (p.lr_m - self.point_behind_cog_m - slip_per_speed * vx, -slip_per_speed + 0.0 * vx,
+        term = understeer_term(p, p.mass_kg)
+        return (p.lr_m - self.point_behind_cog_m - term * vx * vx, -2.0 * term * vx,
                 1.0 if self.four_wheel_steering else 0.0)
 
     @property

@@ -32,10 +32,13 @@ from mpc.compiled import kernel
 from mpc.params import VehicleParams
 
 REFERENCE_SIDE_SLIPS = ("none", "steady")
+# MpcConfig.prediction_side_slip's choices: the same two, for the kinematic lag model's point.
+PREDICTION_SIDE_SLIPS = REFERENCE_SIDE_SLIPS
 
 
-def _understeer_term(params: VehicleParams, mass_kg: float) -> float:
-    """m lf / (Cr L), the factor of vx^2 kappa in beta."""
+def understeer_term(params: VehicleParams, mass_kg: float) -> float:
+    """m lf / (Cr L), the factor of vx^2 kappa in beta (and of vx r in the rear axle's slip,
+    mpc.kinematic_lag.LaggedKinematicBicycle.lateral_speed_coefficients)."""
     return mass_kg * params.lf_m / (params.cornering_stiffness_rear_npr * params.wheelbase_m)
 
 
@@ -43,9 +46,9 @@ def steady_side_slip_rad(*, params: VehicleParams, mass_kg: float, vx_mps: np.nd
                          rear_steer_rad: np.ndarray | float = 0.0) -> np.ndarray:
     """beta (any shape, like vx_mps) of the module docstring; rear_steer_rad the rear axle's
     steering (0 for 2WS)."""
-    understeer_term = _understeer_term(params, mass_kg)
+    term = understeer_term(params, mass_kg)
     vx = np.asarray(vx_mps, dtype=float)
-    return (params.lr_m - understeer_term * vx * vx) * np.asarray(curvature_1pm, dtype=float) + rear_steer_rad
+    return (params.lr_m - term * vx * vx) * np.asarray(curvature_1pm, dtype=float) + rear_steer_rad
 
 
 def with_side_slip(states: np.ndarray, inputs: np.ndarray, *, params: VehicleParams, mass_kg: float,
@@ -64,7 +67,7 @@ def with_side_slip(states: np.ndarray, inputs: np.ndarray, *, params: VehiclePar
     full_mps, none_mps = (0.0, 0.0) if fade_mps is None else fade_mps
     out = np.empty_like(states, dtype=float)
     taken = _with_side_slip(np.asarray(states, dtype=float), inputs, np.tan(inputs[:, 1:]), params.lr_m,
-                            _understeer_term(params, mass_kg), params.wheelbase_m, fade_mps is not None,
+                            understeer_term(params, mass_kg), params.wheelbase_m, fade_mps is not None,
                             float(full_mps), float(none_mps), speed_column, dynamic, out)
     return out if taken else None
 
@@ -100,4 +103,5 @@ def _with_side_slip(states, inputs, tangents, lr_m, understeer_term, wheelbase_m
     return taken
 
 
-__all__ = ["REFERENCE_SIDE_SLIPS", "steady_side_slip_rad", "with_side_slip"]
+__all__ = ["PREDICTION_SIDE_SLIPS", "REFERENCE_SIDE_SLIPS", "steady_side_slip_rad", "understeer_term",
+           "with_side_slip"]

@@ -31,7 +31,11 @@ predict` the compensated delay adds the front axle's dead time to the scenario's
 actuation delay. discretisation.prediction_substeps is the MPC's `mpc.prediction_substeps` unless
 the scenario states one: the model is predicted in the sub-steps its fit simulated (10, the
 continuous model, for `identify --refine 10`), not by one Euler step a period, which it was not
-fitted as.
+fitted as. Likewise `mpc.prediction_side_slip` is "steady" unless the scenario states it: a
+kinematic lag model then predicts its point moving at the identified car's steady side slip
+(the linear bicycle's with the file's Cf, Cr and mass, mpc.kinematic_lag), as the fitted model
+slips; without it a 4WS kinematic model's rear axle moves along the heading, which on the
+check tracks left its horizon error at 0.13-0.16 m (docs/identify.md).
 """
 
 from __future__ import annotations

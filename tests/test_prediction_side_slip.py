@@ -1,0 +1,131 @@
+"""The kinematic lag model's point moving at the linear bicycle's steady side slip
+(mpc.kinematic_lag.LaggedKinematicBicycle.side_slip, MpcConfig.prediction_side_slip): its lateral
+speed against the linear bicycle's steady state, what it adds to a step, today's model without
+it, and the option's checks and its path from a model file written by `rcvsim identify`."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import reference_models as ref
+
+from mpc.controller import ConfigError, MpcConfig, MpcController
+from mpc.kinematic_lag import LaggedKinematicBicycle
+from mpc.params import load_lag_params, load_vehicle_params
+from mpc.reference import ReferencePath
+from mpc.types import VehicleState
+from rcvsim.inputs.model_file import write_vehicle_model
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.util.config import ScenarioError
+
+TS_S = 0.03
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_vehicle_params()
+
+
+@pytest.fixture(scope="module")
+def lag():
+    return load_lag_params()
+
+
+@pytest.mark.parametrize("speed_mps", (2.0, 10.0, 25.0))
+@pytest.mark.parametrize("point_behind_cog_m", (0.0, 0.9))
+@pytest.mark.parametrize("rear_rad", (0.0, -0.03, 0.02))
+def test_the_points_lateral_speed_is_the_linear_bicycles_steady_state(params, lag, speed_mps, point_behind_cog_m,
+                                                                      rear_rad):
+    """Steady (vy, r) = -A^-1 B delta of the linear bicycle's state space (tests/reference_models,
+    independent of mpc.side_slip's closed form): the model's w_r r + w_d vx delta_r is vy - b r.
+    Both are the same linear algebra, so they agree to rounding (rtol 1e-9 for ~10 operations on
+    numbers of order 1e5). A tyre term linear in vx (k vx r) instead of k vx^2 r misses by
+    ~(1 - 1/vx) of it and fails at 10 and 25 m/s; without vx delta_r the rear steering cases fail."""
+    a, b = ref.linear_lateral_state_space(params, speed_mps=speed_mps)
+    vy, r = -np.linalg.solve(a, b @ np.array([0.04, rear_rad]))
+    model = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=True, side_slip=True,
+                                   point_behind_cog_m=point_behind_cog_m)
+    w_r, _, w_d = model.lateral_speed_coefficients(np.array(speed_mps))
+    np.testing.assert_allclose(w_r * r + w_d * speed_mps * rear_rad, vy - point_behind_cog_m * r, rtol=1e-9,
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("four_ws", (False, True))
+def test_a_step_moves_the_rear_axle_sideways_by_its_steady_slip(params, lag, four_ws):
+    """At the rear axle the step adds Ts (vx delta_r - m lf vx^2 r / (Cr L)) across the heading to
+    the plain model's X, Y and leaves every other state as it is (the same expressions, so to
+    rounding of X, Y ~ 1e-15 m). The tyre term falls with vx^2: at 0.01 m/s a 2WS step is the
+    plain one to 1e-8 m (8e-3 m at 10 m/s)."""
+    plain = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=four_ws, point_behind_cog_m=params.lr_m)
+    slipping = dataclasses.replace(plain, side_slip=True)
+    nz = len(plain.state_names)
+    term = params.mass_kg * params.lf_m / (params.cornering_stiffness_rear_npr * params.wheelbase_m)
+    for vx in (10.0, 0.01):
+        z = np.zeros(nz)
+        z[:4] = [vx, 0.7, 3.0, -2.0]
+        z[4] = 0.05
+        if four_ws:
+            z[5] = -0.02
+        z[-1] = 0.4
+        u = np.array([0.3, 0.06, -0.03] if four_ws else [0.3, 0.06])
+        delta_r = z[5] if four_ws else 0.0
+        w = vx * delta_r - term * vx * vx * z[-1]
+        moved = slipping.step(z, u, ts_s=TS_S) - plain.step(z, u, ts_s=TS_S)
+        np.testing.assert_allclose(moved[2:4], TS_S * w * np.array([-math.sin(0.7), math.cos(0.7)]), atol=1e-12)
+        assert np.all(moved[[0, 1] + list(range(4, nz))] == 0.0)
+        if not four_ws:
+            assert (np.abs(moved).max() < 1e-8) == (vx < 1.0)
+
+
+def _straight_path() -> ReferencePath:
+    x = np.arange(0.0, 200.0, 0.05)
+    return ReferencePath.from_points(np.stack([x, np.zeros_like(x)], axis=-1), spacing_m=0.05)
+
+
+def test_without_the_option_the_controller_is_todays_and_with_it_the_model_slips(params):
+    """prediction_side_slip none (the default) is today's controller to the bit; steady gives the
+    kinematic lag model the side slip (and plans differently), the references unchanged."""
+    def controller(**slip):
+        config = MpcConfig(q=(1, 30, 10, 10), r=(1, 20, 1000), actuator_model="lag", kinematic_point="rear_axle",
+                           rear_steer_reference="counter_phase", **slip)
+        return MpcController(model="kinematic", steering="4ws", params=params, config=config,
+                             path=_straight_path(), speed_mps=10.0)
+
+    default, none, steady = controller(), controller(prediction_side_slip="none"), controller(
+        prediction_side_slip="steady")
+    assert not default.model.side_slip and steady.model.side_slip
+    for k in range(4):
+        state = VehicleState(x_m=20.0 + 0.3 * k, y_m=0.3, yaw_rad=0.03, vx_mps=10.0)
+        steps = [c.step(state, time_s=k * TS_S) for c in (default, none, steady)]
+        assert steps[0].command == steps[1].command
+        np.testing.assert_array_equal(steps[0].predicted_states, steps[1].predicted_states)
+        np.testing.assert_array_equal(steps[0].reference_states, steps[2].reference_states)
+        assert steps[2].solver_status == "solved"
+        assert np.abs(steps[2].predicted_states - steps[1].predicted_states).max() > 1e-6
+
+
+def test_a_bad_prediction_side_slip_is_one_line():
+    with pytest.raises(ConfigError, match=r"^controller\.prediction_side_slip: unknown 'tyres'; "
+                                          r"accepted: none, steady$"):
+        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), prediction_side_slip="tyres")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario("sturn", overrides=["mpc.prediction_side_slip=tyres"])
+    message = str(caught.value)
+    assert "mpc.prediction_side_slip: " in message and "steady" in message and "\n" not in message
+
+
+def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path):
+    path = tmp_path / "model.yaml"
+    write_vehicle_model(path, vehicle={"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0,
+                                       "cornering_stiffness_rear_npr": 50000.0, "yaw_inertia_kgm2": 990.0},
+                        actuator={"steer_lag_front_s": 0.05, "steer_lag_rear_s": 0.05, "dead_time_front_s": 0.0,
+                                  "dead_time_rear_s": 0.0, "relaxation_length_m": 0.4},
+                        prediction_substeps=1, uncertainty={}, fit={})
+    loaded = load_scenario("sturn", overrides=[f"mpc.model={path}"])
+    assert {c.prediction_side_slip for c in loaded.controllers.values()} == {"steady"}
+    stated = load_scenario("sturn", overrides=[f"mpc.model={path}", "mpc.prediction_side_slip=none"])
+    assert {c.prediction_side_slip for c in stated.controllers.values()} == {"none"}
+    assert {c.prediction_side_slip for c in load_scenario("sturn").controllers.values()} == {"none"}
