@@ -16,7 +16,8 @@ so with r = vx kappa
 
 and the references become vy = vx beta, heading = tangent - beta (a kinematic lag model's
 references take the heading only; its point moves at the same slip of its own yaw rate,
-mpc.kinematic_lag.LaggedKinematicBicycle.side_slip). It is largest in tight
+mpc.kinematic_lag.LaggedKinematicBicycle.side_slip, which MpcConfig.prediction_side_slip asks
+for without the references' change). It is largest in tight
 corners at low speed (lr kappa: 0.09 rad on R 10 m at rest) and changes sign above
 sqrt(lr Cr L / (m lf)) (11.7 m/s for the RCV). Above that the tyre term, which grows as vx^2,
 dominates (3.2 m x kappa at 25 m/s): there it cost more than it gave on the highways, so the

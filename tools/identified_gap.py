@@ -55,8 +55,13 @@ from rcvsim.util.provenance import provenance_line
 VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.actuator_model=lag",),
             "thesis, sub-steps": ("mpc.actuator_model=none", "mpc.prediction_substeps={substeps}"),
             "thesis + lag model, sub-steps": ("mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}"),
+            "thesis + lag model, sub-steps, side slip": ("mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}",
+                                                         "mpc.prediction_side_slip=steady"),
             "identified": ("mpc.model={model}", "mpc.actuator_model=none"),
             "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
+# mpc.prediction_side_slip acts on the kinematic lag model only (the others ignore it): the variant
+# that states it runs for the kinematic MPCs.
+KINEMATIC_ONLY = ("thesis + lag model, sub-steps, side slip",)
 
 
 # Sub-steps per period of the "fine steps" replay: 10 leaves ~1/10 of one Euler step's error.
@@ -168,7 +173,8 @@ def main(argv=None) -> int:
             roads[name] = str(scenario)
         jobs = [{"road": road, "scenario": path, "controller": c, "variant": v, "model": model, "substeps": substeps,
                  "extra": []}
-                for road, path in roads.items() for c in CONTROLLER_NAMES for v in VARIANTS]
+                for road, path in roads.items() for c in CONTROLLER_NAMES for v in VARIANTS
+                if c.startswith("kinematic") or v not in KINEMATIC_ONLY]
         with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
             futures = [pool.submit(_run, job) for job in jobs]
             for done, _ in enumerate(concurrent.futures.as_completed(futures), start=1):
@@ -188,7 +194,12 @@ def main(argv=None) -> int:
              "The kinematic MPCs' plain model has no cornering stiffness or inertia: `mpc.model` changes them only "
              "through the lag model or the delay compensation, so their *identified* rows equal *thesis, "
              "sub-steps*. *identified + lag model*: the identified values, and the lag model with the identified "
-             "servo lag and relaxation length.", "",
+             "servo lag and relaxation length; a model file also sets `mpc.prediction_side_slip: steady`, so the "
+             "kinematic lag model's point moves at the linear bicycle's steady side slip with the identified "
+             "Cf, Cr (of the rear axle vx δr − m lf vx² r / (Cr L); without it a 4WS kinematic model's rear "
+             "axle moves along the heading). *thesis + lag model, sub-steps, side slip* (kinematic MPCs only) "
+             "is that with the thesis's parameters: against it, *identified + lag model* is the parameters' "
+             "share.", "",
              "Horizon lateral error (rms over the steps and the horizon): *model*, the MPC's prediction model "
              "stepped from the state it planned from under the commands actually sent, the error an "
              "identified model can close; *plan*, the plan made at each step against what followed, which "

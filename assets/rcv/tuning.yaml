@@ -42,7 +42,8 @@
 # those without it. Chosen on the tuning tracks at 10 and 15 m/s (dynamic-2ws max ε, MuJoCo /
 # bicycle, with the fade by the measured speed): whole 0.080 / 0.091 m, [10, 15] 0.082 / 0.091,
 # [6, 12] 0.085 / 0.091, none 0.191 / 0.099. The kinematic defaults keep none (with it
-# kinematic-4ws lost 0.01-0.06 m at 10-15 m/s on the tracks).
+# kinematic-4ws lost 0.01-0.06 m at 10-15 m/s on the tracks; measured when the kinematic lag
+# model's tyre slip was m lf vx r / (Cr L), 1/vx of the steady bicycle's, since corrected).
 #
 # schedule (mpc.schedule): q, p, r by the measured speed, linear between breakpoints, held
 # beyond. The kinematic MPCs weigh position and heading less and steering more than the
