@@ -50,6 +50,11 @@ continuous model, for `identify --refine 10`), not by one Euler step a period, w
 fitted as. roll_model is information: the MPC's models have no roll, and it predicts with the
 vehicle and actuator values, which are one of roll_model's two sets (mpc_values says which;
 docs/identify.md says why).
+As with prediction_substeps, `mpc.prediction_side_slip` is "steady" unless the scenario
+states it: a kinematic lag model then predicts its point moving at the identified car's steady side slip
+(the linear bicycle's with the file's Cf, Cr and mass, mpc.kinematic_lag), as the fitted model
+slips; without it a 4WS kinematic model's rear axle moves along the heading, which on the
+check tracks left its horizon error at 0.13-0.16 m (docs/identify.md).
 """
 
 from __future__ import annotations
