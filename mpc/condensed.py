@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mpc.compiled import kernel, step
-from mpc.condensed_factor import inverse_factor_by_stages
+from mpc.condensed_factor import factor_in_scratch, scratch_sizes
 
 # The dense matrices of one step (Phi, Gamma, H and the solver's working copies of H's size)
 # must fit in this many bytes; checked before any of them is allocated.
@@ -345,26 +345,32 @@ def build_qp(*, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, hc: int,
 
 
 @kernel
-def _input_error_bounds(u_ref, u_prev, u_min, u_max, rate_min, rate_max, bound_lo, bound_hi, rate_lo, rate_hi):
-    """The bounds on the input errors u~(j) = u(j) - u_r(j), (hc, nu) each: u_min - u_r(j) and
-    u_max - u_r(j), and the rate limits less u_r(j) - u_r(j-1), with u_r(-1) = u_prev."""
+def _input_error_bounds(u_ref, u_prev, limits, lower, upper):
+    """The bounds on the input errors u~(j) = u(j) - u_r(j) into lower, upper (2 hc nu,): first
+    u_min - u_r(j) and u_max - u_r(j), then the rate limits less u_r(j) - u_r(j-1), with
+    u_r(-1) = u_prev; limits (4, nu): the rows u_min, u_max, rate_min, rate_max."""
+    nu = limits.shape[1]
+    n = lower.shape[0] // 2
+    bound_lo, bound_hi = lower[:n].reshape((n // nu, nu)), upper[:n].reshape((n // nu, nu))
+    rate_lo, rate_hi = lower[n:].reshape((n // nu, nu)), upper[n:].reshape((n // nu, nu))
     for j in range(bound_lo.shape[0]):
-        for i in range(bound_lo.shape[1]):
-            bound_lo[j, i] = u_min[i] - u_ref[j, i]
-            bound_hi[j, i] = u_max[i] - u_ref[j, i]
+        for i in range(nu):
+            bound_lo[j, i] = limits[0, i] - u_ref[j, i]
+            bound_hi[j, i] = limits[1, i] - u_ref[j, i]
             step = u_ref[j, i] - (u_prev[i] if j == 0 else u_ref[j - 1, i])
-            rate_lo[j, i] = rate_min[i] - step
-            rate_hi[j, i] = rate_max[i] - step
+            rate_lo[j, i] = limits[2, i] - step
+            rate_hi[j, i] = limits[3, i] - step
 
 
 @kernel
-def _least_distance_qp(a, b, entries, counts, weights, r_diag, z0, u_ref, u_prev, u_min, u_max, rate_min, rate_max,
-                       bound_lo, bound_hi, rate_lo, rate_hi, inverse, linear):
+def _least_distance_qp(a, b, entries, counts, weights, r_diag, z0, u_ref, u_prev, limits, lower, upper, inverse,
+                       linear, floats, ints):
     """QpBuilder.least_distance in one call: A's entries (_pattern, for predict), the bounds
-    (_input_error_bounds), G and G' f (inverse_factor_by_stages, whose result it returns)."""
+    (_input_error_bounds), G and G' f (factor_in_scratch in the builder's scratch floats and
+    ints, whose result it returns)."""
     _pattern(a, b, entries, counts)
-    _input_error_bounds(u_ref, u_prev, u_min, u_max, rate_min, rate_max, bound_lo, bound_hi, rate_lo, rate_hi)
-    return inverse_factor_by_stages(a, b, weights, r_diag, z0, inverse, linear)
+    _input_error_bounds(u_ref, u_prev, limits, lower, upper)
+    return factor_in_scratch(a, b, weights, r_diag, z0, inverse, linear, floats, ints)
 
 
 class QpBuilder:
@@ -391,9 +397,9 @@ class QpBuilder:
         self._weights = np.empty((hp, nz))     # W_i of the state after stage i: q, the last p
         self._r_term = np.empty(n)
         self.set_weights(q_diag=q_diag, p_diag=p_diag, r_diag=r_diag)
-        self._u_min, self._u_max = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
-        self._rate_min = np.array(rate_min_per_step, dtype=float)
-        self._rate_max = np.array(rate_max_per_step, dtype=float)
+        # The rows u_min, u_max, rate_min, rate_max: one array, one argument of a kernel (each
+        # argument costs ~0.1 us a call).
+        self._limits = np.array([u_min, u_max, rate_min_per_step, rate_max_per_step], dtype=float)
         self._entries = np.empty((hp, nz * nz), dtype=np.int64)   # the entries of A used (_pattern)
         self._counts = np.empty(hp, dtype=np.int64)
         self._phi_blocks = np.empty((hp, nz, nz))
@@ -404,10 +410,9 @@ class QpBuilder:
         self._gradient = np.empty(n)
         self._lower = np.empty(2 * n)
         self._upper = np.empty(2 * n)
-        # Views made once: the bound rows by input step; indexing costs as much as a 6 x 6
-        # product here.
-        self._bound_rows = (self._lower[:n].reshape(hc, nu), self._upper[:n].reshape(hc, nu),
-                            self._lower[n:].reshape(hc, nu), self._upper[n:].reshape(hc, nu))
+        # least_distance's working arrays (mpc.condensed_factor.factor_in_scratch), kept.
+        floats, ints = scratch_sizes(hp, hc, nz, nu)
+        self._scratch = np.empty(floats), np.empty(ints, dtype=np.int64)
         self._phi = self._phi_blocks.reshape(hp * nz, nz)
         self._gamma = self._gamma_blocks.reshape(hp * nz, n)
         self._a = self._b = None    # the last propagate's A and B (assemble and predict use them)
@@ -419,8 +424,8 @@ class QpBuilder:
 
     def set_rate_limits(self, *, rate_min_per_step: np.ndarray, rate_max_per_step: np.ndarray) -> None:
         """New rate limits (nu,) for the following builds (a rate limit scheduled by speed)."""
-        self._rate_min[...] = rate_min_per_step
-        self._rate_max[...] = rate_max_per_step
+        self._limits[2] = rate_min_per_step
+        self._limits[3] = rate_max_per_step
 
     def set_weights(self, *, q_diag: np.ndarray, p_diag: np.ndarray, r_diag: np.ndarray) -> None:
         """Replace the weights (a speed schedule, mpc.schedule) for the following builds:
@@ -458,8 +463,7 @@ class QpBuilder:
         _hessian_gradient(self._a, self._b, self._entries, self._counts, self._phi_blocks, self._gamma_blocks,
                           self._weights, self._r_term, np.asarray(z0_error, dtype=float), self._hessian,
                           self._gradient)
-        _input_error_bounds(u_ref, u_prev, self._u_min, self._u_max, self._rate_min, self._rate_max,
-                            *self._bound_rows)
+        _input_error_bounds(u_ref, u_prev, self._limits, self._lower, self._upper)
         return self._qp
 
     def least_distance(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
@@ -474,8 +478,8 @@ class QpBuilder:
             raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
         self._a, self._b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
         ok = _least_distance_qp(self._a, self._b, self._entries, self._counts, self._weights, self._r_diag,
-                                np.asarray(z0_error, dtype=float), u_ref, u_prev, self._u_min, self._u_max,
-                                self._rate_min, self._rate_max, *self._bound_rows, self._inverse_factor, self._linear)
+                                np.asarray(z0_error, dtype=float), u_ref, u_prev, self._limits, self._lower,
+                                self._upper, self._inverse_factor, self._linear, *self._scratch)
         return self._least_distance_qp if ok else None
 
     def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:
