@@ -8,7 +8,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from mpc.compiled import kernel
+from mpc.compiled import kernel, step
 from mpc.solvers.factor import inverse_factor
 from mpc.solvers.solution import QpSolution, QpStatus
 
@@ -72,15 +72,13 @@ class DaqpBackend:
         and DAQP's own set-up where that does not solve."""
         start = time.perf_counter()
         upper, lower = np.ascontiguousarray(upper), np.ascontiguousarray(lower)
-        warm_start = self._sense.copy()
         x, status, iterations = None, QpStatus.NUMERICAL_ERROR, 0
         inverse = inverse_factor(hessian)
         if inverse is not None:
             linear = np.empty(self._n)
             _transposed_times(inverse, np.ascontiguousarray(gradient, dtype=float), linear)
             x, status, iterations = self._solve_least_distance(inverse, linear, lower, upper)
-        if status is not QpStatus.SOLVED:
-            self._sense = warm_start
+        if status is not QpStatus.SOLVED:   # from the same warm start (_solve_least_distance kept it)
             x, status, iterations = self._solve_as_given(hessian, gradient, lower, upper)
         return QpSolution(x=x, status=status, iterations=iterations, solve_time_s=time.perf_counter() - start)
 
@@ -90,13 +88,13 @@ class DaqpBackend:
         formed (mpc.condensed.QpBuilder.least_distance, O(Hp^2)). Not solved, the warm start is
         kept for the caller's next attempt (solve, from H and f)."""
         start = time.perf_counter()
-        warm_start = self._sense.copy()
         x, status, iterations = self._solve_least_distance(inverse_factor, linear, lower, upper)
-        if status is not QpStatus.SOLVED:
-            self._sense = warm_start
         return QpSolution(x=x, status=status, iterations=iterations, solve_time_s=time.perf_counter() - start)
 
     def _solve_least_distance(self, inverse, linear, lower, upper):
+        """(x, status, iterations) of the least-distance problem of G = inverse, G' f = linear;
+        solved, the active set is the next warm start (_keep_active_set), else the warm start
+        is left as it was (for the caller's next attempt)."""
         n, rows, lag = self._n, self._rows, self._difference_lag
         free, shifted_lower, shifted_upper = self._free, self._shifted_lower, self._shifted_upper
         if lag is None:
@@ -109,12 +107,21 @@ class DaqpBackend:
         else:
             _least_distance_problem(inverse, lag, linear, lower, upper, rows, free, shifted_lower, shifted_upper)
         w, _, exitflag, info = self._daqp.solve(None, None, rows, shifted_upper, shifted_lower, self._sense)
-        status = self._keep_active_set(exitflag, info)
+        iterations = int(info.get("iterations", 0))
+        status = _DAQP_STATUS.get(int(exitflag), QpStatus.NUMERICAL_ERROR)
+        if w is not None and self._warm_start and status is QpStatus.SOLVED:
+            # The usual step: x and the next warm start in one compiled call (_keep_active_set's).
+            x = np.empty(n)
+            _solution_and_active_set(inverse, np.asarray(w, dtype=float), free, np.asarray(info["lam"], dtype=float),
+                                     x, self._sense)
+            return x, status, iterations
+        if status is QpStatus.SOLVED:
+            status = self._keep_active_set(exitflag, info)
         if w is None:
-            return None, status, int(info.get("iterations", 0))
+            return None, status, iterations
         x = np.empty(n)
         _times_plus(inverse, np.asarray(w, dtype=float), free, x)
-        return x, status, int(info.get("iterations", 0))
+        return x, status, iterations
 
     def _solve_as_given(self, hessian, gradient, lower, upper):
         x, _, exitflag, info = self._daqp.solve(np.ascontiguousarray(hessian), np.ascontiguousarray(gradient),
@@ -171,7 +178,7 @@ def _transposed_times(matrix, v, out):
             out[j] += factor * source[j]
 
 
-@kernel
+@step
 def _times_plus(matrix, v, offset, out):
     """out = matrix @ v + offset (x = G w + free), row i summing j in order."""
     for i in range(matrix.shape[0]):
@@ -182,13 +189,21 @@ def _times_plus(matrix, v, offset, out):
         out[i] = total + offset[i]
 
 
-@kernel
+@step
 def _active_set(multipliers, sense):
     """DAQP's warm start from the multipliers: 1 for an active upper bound (lam > 0), 3 for an
     active lower bound (lam < 0), 0 for an inactive or NaN one; written into sense."""
     for i in range(multipliers.shape[0]):
         lam = multipliers[i]
         sense[i] = 1 if lam > 0.0 else (3 if lam < 0.0 else 0)
+
+
+@kernel
+def _solution_and_active_set(inverse, w, free, multipliers, x, sense):
+    """x = inverse @ w + free (_times_plus) and the warm start from the multipliers into sense
+    (_active_set), in one call (each call from Python costs ~0.5 us)."""
+    _times_plus(inverse, w, free, x)
+    _active_set(multipliers, sense)
 
 
 def _difference_lag(general: np.ndarray) -> int | None:
