@@ -231,6 +231,12 @@ class ReferenceGenerator:
         self._counter_phase = rear_steer_reference == "counter_phase"
         self._cursor = PathCursor(path, search_window_m=search_window_m)
         self._steps = np.arange(horizon + 1)
+        self._last = len(path) - 1
+        # _chord_references' scratch (its points, chords, headings and curvature feed the
+        # references, which are fresh arrays): made once, not every step.
+        count = horizon + 3
+        self._chord_points, self._chord_xy = np.empty((count, 2)), np.empty((2, count - 1))
+        self._chord_heading, self._chord_curvature = np.empty(count - 1), np.empty(horizon + 1)
         empty = np.empty(0)
         self._speed_profile = empty if path.speed_mps is None else path.speed_mps
         self._accel_profile = empty if path.accel_mps2 is None else path.accel_mps2
@@ -252,7 +258,7 @@ class ReferenceGenerator:
         if self._interpolated:
             return self._generate_interpolated(measured, n)
         zeta = max(int(math.ceil(measured.vx_mps * self._ts_s / path.spacing_m)), 1)
-        last = len(path) - 1
+        last = self._last
         wanted = n + zeta * self._steps if n + zeta * self._horizon > last else None   # past the end
         points = None
 
@@ -297,14 +303,11 @@ class ReferenceGenerator:
 
     def _steering_inputs(self, inputs: np.ndarray) -> None:
         """In place: inputs[:, 1] from tan to the front angle (eq 4.5, 4.6) and the rear column
-        (4WS) counter-phase or zero."""
+        (4WS) counter-phase (fill_references has zeroed it for the zero-rear reference)."""
         front = inputs[:, 1]
         np.arctan(front, out=front)
-        if self._four_wheel_steering:
-            if self._counter_phase:
-                np.negative(front, out=inputs[:, 2])
-            else:
-                inputs[:, 2] = 0.0
+        if self._four_wheel_steering and self._counter_phase:
+            np.negative(front, out=inputs[:, 2])
 
     def _generate_interpolated(self, measured: VehicleState, n: int) -> Reference:
         """The references at fractional steps of vx Ts along the path from the car's
@@ -362,14 +365,13 @@ class ReferenceGenerator:
         point than the horizon is selected so that the last row has a chord.
         """
         path = self._path
-        last = len(path) - 1
-        count = self._horizon + 3
-        indices, points, chord = np.empty(count, dtype=np.int64), np.empty((count, 2)), np.empty((2, count - 1))
+        last = self._last
+        indices, points, chord = np.empty(self._horizon + 3, dtype=np.int64), self._chord_points, self._chord_xy
         chords(path.points_xy, n, zeta, last, indices, points, chord)
-        heading = np.arctan2(chord[1], chord[0])
+        heading = np.arctan2(chord[1], chord[0], out=self._chord_heading)
         if indices[-1] < last:
             # Every chord spans zeta spacings: the arc lengths are one number.
-            curvature = np.empty(self._horizon + 1)
+            curvature = self._chord_curvature
             if not unwrapped_curvature(heading, zeta * path.spacing_m, self._horizon + 1, curvature):
                 heading = np.unwrap(heading)
                 curvature = (heading[1:] - heading[:-1]) / (zeta * path.spacing_m)

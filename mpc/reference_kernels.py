@@ -97,7 +97,8 @@ def unwrapped_curvature(heading, length_m, rows, curvature):
 def fill_references(heading, offset_rad, speed_mps, speed_profile, accel_profile, indices, points,
                     curvature, wheelbase_m, counter_phase, states, inputs):
     """The state references states (rows, 4 or 6) and the inputs' acceleration and pre-atan
-    steering (L kappa, or L kappa / 2 counter-phase) in inputs[:, :2] (hp, nu).
+    steering (L kappa, or L kappa / 2 counter-phase) in inputs[:, :2] (hp, nu); a rear column
+    (nu = 3) is zeroed (the zero-rear reference; a counter-phase one is written after the atan).
 
     speed_profile / accel_profile: the path's profile (empty: the constant speed_mps, 0 m/s^2).
     """
@@ -115,6 +116,8 @@ def fill_references(heading, offset_rad, speed_mps, speed_profile, accel_profile
         inputs[k, 0] = accel_profile[indices[k]] if profiled else 0.0
         steering = wheelbase_m * curvature[k]
         inputs[k, 1] = steering / 2.0 if counter_phase else steering
+        if inputs.shape[1] == 3:
+            inputs[k, 2] = 0.0
 
 
 # The interpolated reference (mpc.reference, reference_step "interpolated"): positions, values
