@@ -738,7 +738,8 @@ class MpcController:
         self._sent.push(u)
         if self._lag_estimator is not None:
             self._lag_estimator.advance(z_measured, u)
-        steer_front = float(u[1])
+        sent = u.tolist()    # the command's floats, in one call
+        steer_front = sent[1]
         if cfg.steer_offset_time_constant_s is not None:
             self._estimate_steer_offset(raw_measured, ref)
             # The MPC plans the wheels' angle; the servo is sent that less the offset.
@@ -748,8 +749,7 @@ class MpcController:
             self._last_sent_front_rad = steer_front
         if predicted is None:
             predicted = np.empty((0, len(z_now)))
-        command = Command(ax_mps2=float(u[0]), steer_front_rad=steer_front,
-                          steer_rear_rad=float(u[2]) if nu == 3 else 0.0)
+        command = Command(ax_mps2=sent[0], steer_front_rad=steer_front, steer_rear_rad=sent[2] if nu == 3 else 0.0)
         return ControllerStep(
             command=command, solver_status=status, solve_time_s=solve_time_s,
             step_time_s=time.perf_counter() - start, fallback=fallback,
@@ -778,26 +778,11 @@ class MpcController:
         failed step; the backend is rebuilt so the next step starts clean. A "solved" status
         with a NaN/inf x is reported as non_finite, so it counts as a failure too.
         """
-        cfg = self._config
         if self._schedule is not None:
             q, p, r = self._schedule.at(float(z_error[self._vx_column] + ref.states[0, self._vx_column]))
             self._qp_builder.set_weights(q_diag=q, p_diag=p, r_diag=r)
         try:
-            with np.errstate(all="ignore"):
-                a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=cfg.ts_s)
-                solution = None
-                if getattr(self._backend, "solves_least_distance", False):   # a wrapped or plug-in one: H and f
-                    # G and G' f by stages, no H (mpc.condensed_factor); where that fails or
-                    # does not solve, the QP from H and f (the backend's own factor and set-up).
-                    problem = self._qp_builder.least_distance(a=a, b=b, z0_error=z_error, u_ref=ref.inputs,
-                                                              u_prev=self._u_prev)
-                    if problem is not None:
-                        solution = self._backend.solve_least_distance(
-                            inverse_factor=problem.inverse_factor, linear=problem.linear, lower=problem.lower,
-                            upper=problem.upper)
-                if solution is None or solution.status is not QpStatus.SOLVED:
-                    qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
-                    solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
+            solution = self._solution(ref, z_error)
         except Exception as exc:  # noqa: BLE001 - whatever a third-party backend raises is a failed step
             self._backend = self._make_backend()
             self._last_exception = f"{type(exc).__name__}: {exc}"[:100]
@@ -808,6 +793,27 @@ class MpcController:
         if solution.status is QpStatus.SOLVED:
             return solution, QpStatus.NON_FINITE.value
         return solution, solution.status.value
+
+    # numpy's warnings off: what non-finite numbers do is the step's status (_solve), not a warning.
+    # As a decorator, np.errstate makes no object a step (~0.4 us against a `with` block).
+    @np.errstate(all="ignore")
+    def _solution(self, ref, z_error: np.ndarray) -> QpSolution:
+        """The backend's solution of this step's QP (_solve)."""
+        a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=self._config.ts_s)
+        solution = None
+        if getattr(self._backend, "solves_least_distance", False):   # a wrapped or plug-in one: H and f
+            # G and G' f by stages, no H (mpc.condensed_factor); where that fails or
+            # does not solve, the QP from H and f (the backend's own factor and set-up).
+            problem = self._qp_builder.least_distance(a=a, b=b, z0_error=z_error, u_ref=ref.inputs,
+                                                      u_prev=self._u_prev)
+            if problem is not None:
+                solution = self._backend.solve_least_distance(
+                    inverse_factor=problem.inverse_factor, linear=problem.linear, lower=problem.lower,
+                    upper=problem.upper)
+        if solution is None or solution.status is not QpStatus.SOLVED:
+            qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
+            solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
+        return solution
 
     def _braking_input(self, measured: VehicleState, ref) -> np.ndarray:
         """The safe-stop target (nu,) before the rate limits: full braking against vx and the
