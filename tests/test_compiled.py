@@ -200,6 +200,13 @@ def test_daqp_least_distance_problem_and_solution_are_numpys_products_to_roundin
     x = np.empty(n)
     mpc.solvers.daqp_backend._times_plus(inverse, w, free, x)
     assert np.all(np.abs(x - (inverse @ w + free)) <= _sum_bound(inverse, w) + np.finfo(float).eps * np.abs(x))
+    # The solved step's one call: _times_plus and _active_set, the same bits.
+    lam, sense, fused = rng.normal(size=2 * n), np.full(2 * n, 9, dtype=np.int32), np.empty(n)
+    lam[::5] = 0.0
+    mpc.solvers.daqp_backend._solution_and_active_set(inverse, w, free, lam, fused, sense)
+    expected_sense = np.full(2 * n, 9, dtype=np.int32)
+    mpc.solvers.daqp_backend._active_set(lam, expected_sense)
+    assert _same_bits(fused, x) and sense.tolist() == expected_sense.tolist()
 
 
 def test_all_finite_is_numpys():
