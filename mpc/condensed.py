@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mpc.compiled import kernel, step
-from mpc.condensed_factor import factor_in_scratch, scratch_sizes
+from mpc.condensed_factor import inverse_factor_by_stages
 
 # The dense matrices of one step (Phi, Gamma, H and the solver's working copies of H's size)
 # must fit in this many bytes; checked before any of them is allocated.
@@ -348,29 +348,28 @@ def build_qp(*, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, hc: int,
 def _input_error_bounds(u_ref, u_prev, limits, lower, upper):
     """The bounds on the input errors u~(j) = u(j) - u_r(j) into lower, upper (2 hc nu,): first
     u_min - u_r(j) and u_max - u_r(j), then the rate limits less u_r(j) - u_r(j-1), with
-    u_r(-1) = u_prev; limits (4, nu): the rows u_min, u_max, rate_min, rate_max."""
+    u_r(-1) = u_prev; limits (4, nu): the rows u_min, u_max, rate_min, rate_max. Indexed flat
+    (row j nu + i): a reshape in a kernel costs ~0.07 us, as much as the loop."""
     nu = limits.shape[1]
     n = lower.shape[0] // 2
-    bound_lo, bound_hi = lower[:n].reshape((n // nu, nu)), upper[:n].reshape((n // nu, nu))
-    rate_lo, rate_hi = lower[n:].reshape((n // nu, nu)), upper[n:].reshape((n // nu, nu))
-    for j in range(bound_lo.shape[0]):
+    for j in range(n // nu):
         for i in range(nu):
-            bound_lo[j, i] = limits[0, i] - u_ref[j, i]
-            bound_hi[j, i] = limits[1, i] - u_ref[j, i]
+            at = j * nu + i
+            lower[at] = limits[0, i] - u_ref[j, i]
+            upper[at] = limits[1, i] - u_ref[j, i]
             step = u_ref[j, i] - (u_prev[i] if j == 0 else u_ref[j - 1, i])
-            rate_lo[j, i] = limits[2, i] - step
-            rate_hi[j, i] = limits[3, i] - step
+            lower[n + at] = limits[2, i] - step
+            upper[n + at] = limits[3, i] - step
 
 
 @kernel
 def _least_distance_qp(a, b, entries, counts, weights, r_diag, z0, u_ref, u_prev, limits, lower, upper, inverse,
-                       linear, floats, ints):
+                       linear):
     """QpBuilder.least_distance in one call: A's entries (_pattern, for predict), the bounds
-    (_input_error_bounds), G and G' f (factor_in_scratch in the builder's scratch floats and
-    ints, whose result it returns)."""
+    (_input_error_bounds), G and G' f (inverse_factor_by_stages, whose result it returns)."""
     _pattern(a, b, entries, counts)
     _input_error_bounds(u_ref, u_prev, limits, lower, upper)
-    return factor_in_scratch(a, b, weights, r_diag, z0, inverse, linear, floats, ints)
+    return inverse_factor_by_stages(a, b, weights, r_diag, z0, inverse, linear)
 
 
 class QpBuilder:
@@ -410,9 +409,6 @@ class QpBuilder:
         self._gradient = np.empty(n)
         self._lower = np.empty(2 * n)
         self._upper = np.empty(2 * n)
-        # least_distance's working arrays (mpc.condensed_factor.factor_in_scratch), kept.
-        floats, ints = scratch_sizes(hp, hc, nz, nu)
-        self._scratch = np.empty(floats), np.empty(ints, dtype=np.int64)
         self._phi = self._phi_blocks.reshape(hp * nz, nz)
         self._gamma = self._gamma_blocks.reshape(hp * nz, n)
         self._a = self._b = None    # the last propagate's A and B (assemble and predict use them)
@@ -479,7 +475,7 @@ class QpBuilder:
         self._a, self._b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
         ok = _least_distance_qp(self._a, self._b, self._entries, self._counts, self._weights, self._r_diag,
                                 np.asarray(z0_error, dtype=float), u_ref, u_prev, self._limits, self._lower,
-                                self._upper, self._inverse_factor, self._linear, *self._scratch)
+                                self._upper, self._inverse_factor, self._linear)
         return self._least_distance_qp if ok else None
 
     def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:

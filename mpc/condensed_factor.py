@@ -48,76 +48,29 @@ def inverse_factor_by_stages(a, b, weights, r_diag, z0, inverse, linear):
 
     a (hp, nz, nz), b (hp, nz, nu): the error model; weights (hp, nz): the diagonal W_i of the
     state after stage i (q, the last p); r_diag (nu,): R's diagonal (one input block's).
-    Its working arrays are allocated here; factor_in_scratch takes them from its caller (an
-    MPC step's mpc.condensed.QpBuilder keeps them: ~30 allocations a step cost ~1.5 us).
+    The products run over the non-zero entries of A_i and B_i (as (row, column) pairs: an
+    integer division a use cost as much as the product); with A and B finite, a zero entry
+    would add only +-0.
     """
     hp, nz, nu = b.shape
-    floats, ints = scratch_sizes(hp, inverse.shape[0] // nu, nz, nu)
-    return factor_in_scratch(a, b, weights, r_diag, z0, inverse, linear, np.empty(floats),
-                             np.empty(ints, dtype=np.int64))
-
-
-@kernel
-def scratch_sizes(hp, hc, nz, nu):
-    """(floats, ints): the lengths of factor_in_scratch's working arrays (_scratch_views)."""
-    floats = hc * nu * (nz + 2 * nu) + 4 * nz * nz + 3 * nz * nu + 4 * nu * nu + nu * nz + 2 * nz * hc * nu \
-        + 2 * nz + nu
-    return floats, hp * (2 * nz * (nz + nu) + 2)
-
-
-@step
-def _taken(scratch, at, rows, columns):
-    """(the (rows, columns) view of scratch from at, the offset after it)."""
-    return scratch[at:at + rows * columns].reshape((rows, columns)), at + rows * columns
-
-
-@step
-def _scratch_views(floats, ints, hp, hc, nz, nu):
-    """The working arrays of factor_in_scratch, views of floats and ints (scratch_sizes long):
-    their values on entry do not matter (each is written before it is read)."""
-    gains, at = _taken(floats, 0, hc * nu, nz)
-    roots, at = _taken(floats, at, hc * nu, nu)
-    factors, at = _taken(floats, at, hc * nu, nu)
-    cost, at = _taken(floats, at, nz, nz)
-    pa, at = _taken(floats, at, nz, nz)
-    pb, at = _taken(floats, at, nz, nu)
-    lam, at = _taken(floats, at, nu, nu)
-    cross, at = _taken(floats, at, nu, nz)
-    low, at = _taken(floats, at, nu, nu)
-    inv, at = _taken(floats, at, nu, nu)
-    qzz, at = _taken(floats, at, nz, nz)
-    qzu, at = _taken(floats, at, nz, nu)
-    quu, at = _taken(floats, at, nu, nu)
-    t_zz, at = _taken(floats, at, nz, nz)
-    t_zu, at = _taken(floats, at, nz, nu)
-    columns, at = _taken(floats, at, nz, hc * nu)
-    carried, at = _taken(floats, at, nz, hc * nu)
-    vectors = floats[at:at + 2 * nz + nu]      # _linear_term's state, stepped, gained
-    a_entries, at = _taken(ints, 0, hp * nz * nz, 2)
-    b_entries, at = _taken(ints, at, hp * nz * nu, 2)
-    return (gains.reshape((hc, nu, nz)), roots.reshape((hc, nu, nu)), factors.reshape((hc, nu, nu)), cost, pa,
-            pb, lam, cross, low, inv, (qzz, qzu, quu, t_zz, t_zu), columns, carried, vectors,
-            a_entries.reshape((hp, nz * nz, 2)), ints[at:at + hp], b_entries.reshape((hp, nz * nu, 2)),
-            ints[at + hp:at + 2 * hp])
-
-
-@kernel
-def factor_in_scratch(a, b, weights, r_diag, z0, inverse, linear, floats, ints):
-    """inverse_factor_by_stages with its working arrays in floats and ints (scratch_sizes long)."""
-    hp, nz, nu = b.shape
     hc = inverse.shape[0] // nu
-    (gains, roots, factors, cost, pa, pb, lam, cross, low, inv, held, columns, carried, vectors, a_entries,
-     a_counts, b_entries, b_counts) = _scratch_views(floats, ints, hp, hc, nz, nu)
+    a_entries, a_counts = np.empty((hp, nz * nz, 2), dtype=np.int64), np.empty(hp, dtype=np.int64)
+    b_entries, b_counts = np.empty((hp, nz * nu, 2), dtype=np.int64), np.empty(hp, dtype=np.int64)
     for i in range(hp):
         a_counts[i] = _nonzeros(a[i], a_entries[i])
         b_counts[i] = _nonzeros(b[i], b_entries[i])
         if a_counts[i] < 0 or b_counts[i] < 0:
             return False
-    # gains K_j, roots C_j^-1 / sqrt(2) (upper triangular), factors sqrt(2) C_j; cost S: the
-    # cost-to-go of the state before a stage.
+    gains = np.empty((hc, nu, nz))        # K_j
+    roots = np.empty((hc, nu, nu))        # C_j^-1 / sqrt(2), upper triangular
+    factors = np.empty((hc, nu, nu))      # sqrt(2) C_j
+    cost = np.empty((nz, nz))             # S: the cost-to-go of the state before a stage
     if not _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag, hc, cost,
-                       gains[hc - 1], roots[hc - 1], factors[hc - 1], held, lam, cross, low, inv):
+                       gains[hc - 1], roots[hc - 1], factors[hc - 1]):
         return False
+    pa, pb = np.empty((nz, nz)), np.empty((nz, nu))
+    lam, cross = np.empty((nu, nu)), np.empty((nu, nz))
+    low, inv = np.empty((nu, nu)), np.empty((nu, nu))
     for j in range(hc - 2, -1, -1):
         for k in range(nz):
             cost[k, k] += weights[j, k]            # P = S_{j+1} + W_j
@@ -152,19 +105,16 @@ def factor_in_scratch(a, b, weights, r_diag, z0, inverse, linear, floats, ints):
             for c in range(nz):
                 cost[r, c] += factor * pa[k, c]
         _symmetric(cost)
-    _closed_loop_columns(a, b, a_entries, a_counts, b_entries, b_counts, gains, roots, inverse, columns, carried)
-    _linear_term(a, a_entries, a_counts, gains, factors, z0, linear, vectors)
+    _closed_loop_columns(a, b, a_entries, a_counts, b_entries, b_counts, gains, roots, inverse)
+    _linear_term(a, a_entries, a_counts, gains, factors, z0, linear)
     return True
 
 
 @kernel
-def _linear_term(a, a_entries, a_counts, gains, factors, z0, linear, vectors):
-    """linear_j = sqrt(2) C_j K_j z_j with z_{j+1} = A_j z_j from z0 (inverse_factor_by_stages);
-    vectors (2 nz + nu,): scratch."""
+def _linear_term(a, a_entries, a_counts, gains, factors, z0, linear):
+    """linear_j = sqrt(2) C_j K_j z_j with z_{j+1} = A_j z_j from z0 (inverse_factor_by_stages)."""
     hc, nu, nz = gains.shape
-    state, stepped, gained = vectors[:nz], vectors[nz:2 * nz], vectors[2 * nz:]
-    for k in range(nz):
-        state[k] = z0[k]
+    state, stepped, gained = z0.copy(), np.empty(nz), np.empty(nu)
     for j in range(hc):
         for r in range(nu):
             total = 0.0
@@ -227,18 +177,15 @@ def _symmetric(matrix):
 
 @kernel
 def _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag, hc, cost, gain, root,
-                stage_factor, held, lam, cross, low, inv):
+                stage_factor):
     """The last input block, held over stages hc-1..hp-1: their cost as a quadratic form
     [z; u]' [[Qzz, Qzu], [Qzu', Quu]] [z; u] in the state before stage hc-1 and the held input
     (summed backwards: [z; u] -> [A_i z + B_i u; u]), then its gain and root (_gain) from
     Lam = Quu + R (stage_factor: _gain's factor), and cost = S_{hc-1} = Qzz - Qzu K. False where
-    Lam is not positive definite. held: the scratch (Qzz, Qzu, Quu, and Qzz A, Qzz B + Qzu);
-    lam, cross, low, inv: scratch for _gain."""
+    Lam is not positive definite."""
     hp, nz, nu = b.shape
-    qzz, qzu, quu, t_zz, t_zu = held
-    qzz[...] = 0.0
-    qzu[...] = 0.0
-    quu[...] = 0.0
+    qzz, qzu, quu = np.zeros((nz, nz)), np.zeros((nz, nu)), np.zeros((nu, nu))
+    t_zz, t_zu = np.empty((nz, nz)), np.empty((nz, nu))
     for i in range(hp - 1, hc - 2, -1):
         for k in range(nz):
             qzz[k, k] += weights[i, k]
@@ -266,12 +213,13 @@ def _held_block(a, b, a_entries, a_counts, b_entries, b_counts, weights, r_diag,
                 qzu[r, c] += factor * t_zu[k, c]
         _symmetric(qzz)
         _symmetric(quu)
+    lam, cross = np.empty((nu, nu)), np.empty((nu, nz))
     for r in range(nu):
         for c in range(nu):
             lam[r, c] = quu[r, c] + (r_diag[r] if r == c else 0.0)
         for c in range(nz):
             cross[r, c] = qzu[c, r]
-    if not _gain(lam, cross, gain, root, stage_factor, low, inv):
+    if not _gain(lam, cross, gain, root, stage_factor, np.empty((nu, nu)), np.empty((nu, nu))):
         return False
     for r in range(nz):
         for c in range(nz):
@@ -333,13 +281,13 @@ def _gain(lam, cross, gain, root, factor, low, inv):
 
 
 @kernel
-def _closed_loop_columns(a, b, a_entries, a_counts, b_entries, b_counts, gains, roots, inverse, columns, carried):
+def _closed_loop_columns(a, b, a_entries, a_counts, b_entries, b_counts, gains, roots, inverse):
     """G's row blocks in order: block i = [-K_i X_i, root_i, 0] with X_i (nz, i nu) the columns
     Phi_cl(i, j+1) B_j root_j, j < i, carried forward by X_{i+1} = [A_i X_i + B_i (-K_i X_i),
-    B_i root_i] (-K_i X_i is block i's first columns), a row at a time (unit stride);
-    columns, carried (nz, n): scratch (X_i and X_{i+1}, each written before it is read)."""
+    B_i root_i] (-K_i X_i is block i's first columns), a row at a time (unit stride)."""
     hc, nu, nz = gains.shape
     n = hc * nu
+    columns, carried = np.zeros((nz, n)), np.zeros((nz, n))
     for i in range(hc):
         reach = i * nu
         block = inverse[reach:reach + nu]

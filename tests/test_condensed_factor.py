@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from mpc.condensed import QpBuilder, constraint_matrix
-from mpc.condensed_factor import factor_in_scratch, inverse_factor_by_stages, scratch_sizes
+from mpc.condensed_factor import inverse_factor_by_stages
 from mpc.solvers import make_backend
 
 EPS = np.finfo(float).eps
@@ -126,22 +126,3 @@ def test_daqp_given_the_factor_solves_as_it_does_from_the_hessian(hp, hc, rng):
         tolerance = hc * nu * EPS * np.linalg.cond(qp.hessian) * np.abs(second.x).max()
         assert np.abs(first.x - second.x).max() <= tolerance
     assert active > 0       # the limits bind: the warm starts and shifted bounds are exercised
-
-
-@pytest.mark.parametrize("hp,hc,nz,nu", [(24, 19, 6, 3), (10, 1, 4, 2), (7, 7, 6, 3)])
-def test_factor_in_scratch_ignores_what_its_scratch_held(hp, hc, nz, nu, rng):
-    """QpBuilder's kept scratch (factor_in_scratch) against fresh arrays (inverse_factor_by_stages):
-    the same operations on the same numbers, so the same bits, whatever the scratch held before
-    (NaN, or a previous factor's numbers)."""
-    weights, r_diag = rng.uniform(0.1, 10.0, (hp, nz)), rng.uniform(0.1, 10.0, nu)
-    floats, ints = scratch_sizes(hp, hc, nz, nu)
-    scratch = np.full(floats, np.nan), np.full(ints, -7, dtype=np.int64)
-    for _ in range(3):
-        a, b = _ltv(rng, hp=hp, nz=nz, nu=nu)
-        z0 = rng.standard_normal(nz)
-        fresh = np.empty((hc * nu, hc * nu)), np.empty(hc * nu)
-        kept = np.full((hc * nu, hc * nu), np.nan), np.full(hc * nu, np.nan)
-        assert inverse_factor_by_stages(a, b, weights, r_diag, z0, *fresh)
-        assert factor_in_scratch(a, b, weights, r_diag, z0, *kept, *scratch)
-        for got, expected in zip(kept, fresh):
-            assert got.tobytes() == expected.tobytes()
