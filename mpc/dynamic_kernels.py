@@ -188,6 +188,8 @@ def flat_points(z: np.ndarray, u: np.ndarray) -> tuple[tuple[int, ...], np.ndarr
     """(batch, z (n, nz), u (n, nu)): z (..., nz) and u (..., nu) broadcast against each other
     over their batch dimensions and flattened, as the kernels take them."""
     batch = z.shape[:-1]
+    if len(batch) == 1 and u.shape[:-1] == batch:   # the MPC's horizon: already flat (a reshape costs ~0.15 us)
+        return batch, z, u
     if u.shape[:-1] != batch:
         batch = np.broadcast_shapes(batch, u.shape[:-1])
         z, u = np.broadcast_to(z, batch + z.shape[-1:]), np.broadcast_to(u, batch + u.shape[-1:])
