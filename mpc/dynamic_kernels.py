@@ -214,7 +214,7 @@ def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, fo
     """(A, B, discretised) at z (..., 6), u (..., nu); A (..., 6, 6), B (..., 6, nu).
 
     ts_s None: the continuous Jacobians. Otherwise the one-step Euler I + Ts A, Ts B, unless
-    substeps_of(min |vx|) says more than one sub-step: then the continuous ones are returned
+    substeps_of(min |vx|, ts_s=ts_s) says more than one sub-step: then the continuous ones are returned
     and discretised is False (the caller sub-steps them).
     constants: CONSTANT_NAMES' values.
     """
@@ -223,7 +223,7 @@ def dynamic_jacobians(z: np.ndarray, u: np.ndarray, *, constants: np.ndarray, fo
     n = len(z2)
     lowest_speed, sines, cosines, tangents, slip_directions = _transcendentals(
         z2, u2, constants=constants, four_wheel_steering=four_wheel_steering, printed_heading=printed_heading)
-    discretised = ts_s is not None and substeps_of(lowest_speed) == 1
+    discretised = ts_s is not None and substeps_of(lowest_speed, ts_s=ts_s) == 1
     a, b = np.empty((n, 6, 6)), np.empty((n, 6, nu))
     _fill(z2, u2, sines, cosines, tangents, slip_directions, constants, four_wheel_steering, printed_heading,
           ts_s if discretised else 0.0, a, b)

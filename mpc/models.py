@@ -185,7 +185,7 @@ class DynamicBicycle(DynamicPoint, SteeredBicycle):
         a, b, discretised = dynamic_jacobians(
             z, u, constants=self._jacobian_constants, four_wheel_steering=self.four_wheel_steering,
             printed_heading=self.printed_heading, ts_s=ts_s,
-            substeps_of=functools.partial(self._substeps_at, ts_s=ts_s))
+            substeps_of=self._substeps_at)
         if discretised:
             return a, b
         return _substepped(a, b, substeps=self.substeps(z[..., 0], ts_s=ts_s), ts_s=ts_s)
