@@ -14,7 +14,7 @@ route_signals_to_main_thread()
 from rcvsim.cli import main  # noqa: E402 - after the handlers, on purpose
 
 try:
-    _code = main(pending=_pending)
+    _code = main(pending=_pending, own_process=True)
     # From here a signal ends the process by its default action: the start-up handler would
     # only record it, and nothing honours it any more (a SIGTERM as a run ended was lost: exit 0).
     for _sig in HANDLED:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import gc
 import math
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -135,13 +136,17 @@ def _env_speed_measure():
     return measure_env_speed
 
 
-def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = None,
+         own_process: bool = False) -> int:
     """pending: the start-up handler `python -m rcvsim` installed before its imports; a signal it
-    recorded ends the command here (one line, 128 + signum), later ones as the command says."""
+    recorded ends the command here (one line, 128 + signum), later ones as the command says.
+    own_process: the process ends with the command (`python -m rcvsim`), so `run` may draw its
+    figures in worker processes whose fork server stays until the process ends; a caller that
+    lives on (a test, a notebook) has them drawn in its own process."""
     try:
         args = _build_parser().parse_args(argv)
         if args.command == "run":
-            return _cmd_run(args, pending=pending)
+            return _cmd_run(args, pending=pending, own_process=own_process)
         if pending is not None:
             # Only `run` defers signals (rcvsim.util.signals); in the others SIGINT and SIGTERM are
             # Ctrl-C (KeyboardInterrupt), replacing the start-up handler `python -m rcvsim` set.
@@ -465,20 +470,37 @@ def _sweep_with(args, *, workers: int, pool) -> int:
     return EXIT_OK
 
 
-def _cmd_run(args, *, pending: PendingSignal | None = None) -> int:
+def _cmd_run(args, *, pending: PendingSignal | None = None, own_process: bool = False) -> int:
     signals = RunSignals()
     with signals.installed():
         if pending is not None and signals.received is None:
             signals.received = pending.received    # a signal during the imports
         signals.checkpoint()
+        # Before the imports below: the pool's fork server imports matplotlib alongside them.
+        figures = _figure_pool() if own_process else None
         try:
-            return _run_with_signals(args, signals)
+            return _run_with_signals(args, signals, figure_executor=None if figures is None else figures.executor)
         except StepInterrupted:
             # A plug-in's start-up wait (rcvsim.loop.plugin_process) abandoned for a signal.
             raise Interrupted(signals.received or signal.SIGTERM) from None
+        finally:
+            if figures is not None:
+                figures.stop()
 
 
-def _run_with_signals(args, signals: RunSignals) -> int:
+def _figure_pool():
+    """The workers that draw a run's figures (rcvsim.review.run_figures), or None on one core,
+    where a worker only adds its start to the drawing."""
+    from rcvsim.review.run_figures import FIGURE_WORKERS_MAX, PRELOAD, import_figure_modules
+    from rcvsim.util.workers import WorkerPool
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    if cores < 2:
+        return None
+    return WorkerPool(workers=min(cores, FIGURE_WORKERS_MAX), initializer=import_figure_modules, preload=PRELOAD)
+
+
+def _run_with_signals(args, signals: RunSignals, *, figure_executor=None) -> int:
     """Start-up, run, write (rcvsim.util.signals says what a signal does in each phase)."""
     from rcvsim.inputs.scenario import load_scenario
     from rcvsim.loop.controllers import is_builtin
@@ -535,7 +557,7 @@ def _run_with_signals(args, signals: RunSignals) -> int:
                         observers=lambda run_dir: _make_observers(args, world=world, run_dir=run_dir,
                                                                   controller=controller),
                         progress=bar.update, stop_requested=signals.stop_requested,
-                        before_run=before_run, after_run=after_run)
+                        before_run=before_run, after_run=after_run, figure_executor=figure_executor)
     result, run_dir = run.result, run.run_dir
     for warning in run.warnings:
         print(f"warning: {warning}", file=sys.stderr)

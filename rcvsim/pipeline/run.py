@@ -13,11 +13,15 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
+from typing import TYPE_CHECKING
 
 from rcvsim.loop.runner import RunRecorder, RunResult
 from rcvsim.pipeline.session import World, prepare_run_dir, write_run
 from rcvsim.util.files import OutputError
 from rcvsim.util.out_lock import lock_out
+
+if TYPE_CHECKING:
+    import concurrent.futures
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,7 +41,8 @@ def run_and_write(*, world: World, run_dir: FilePath | None, overwrite: bool, se
                   progress: Callable[[float], None] | None = None,
                   stop_requested: Callable[[], bool] | None = None,
                   before_run: Callable[[Sequence[RunRecorder]], None] | None = None,
-                  after_run: Callable[[], None] | None = None) -> WrittenRun:
+                  after_run: Callable[[], None] | None = None,
+                  figure_executor: concurrent.futures.Executor | None = None) -> WrittenRun:
     """Run `world` once and write its run directory.
 
     run_dir: where the files go (created; refused when non-empty unless overwrite); None runs
@@ -50,7 +55,8 @@ def run_and_write(*, world: World, run_dir: FilePath | None, overwrite: bool, se
     before_run: called with the recorders once the directory is ready, right before the run;
     it may raise to abandon the run (everything made so far is cleaned up). after_run: called
     once when the run phase is left, normally or not, before any file is written or cleaned up.
-    The world is closed whatever happens.
+    figure_executor: draws the figures in its workers (write_run). The world is closed whatever
+    happens.
     """
     made: Sequence[RunRecorder] = ()
     out_lock, owned = None, False
@@ -79,7 +85,7 @@ def run_and_write(*, world: World, run_dir: FilePath | None, overwrite: bool, se
         return WrittenRun(result=result, run_dir=None)
     try:
         written, warnings = write_outputs(result, run_dir, world=world, controller=controller, seed=seed,
-                                          observers=made)
+                                          observers=made, figure_executor=figure_executor)
     finally:
         if out_lock is not None:
             out_lock.release()
@@ -87,16 +93,19 @@ def run_and_write(*, world: World, run_dir: FilePath | None, overwrite: bool, se
 
 
 def write_outputs(result: RunResult, run_dir: FilePath, *, world: World, controller: str | None = None,
-                  seed: int | None = None, observers: Sequence[RunRecorder] = ()) -> tuple[list[str], list[str]]:
+                  seed: int | None = None, observers: Sequence[RunRecorder] = (),
+                  figure_executor: concurrent.futures.Executor | None = None) -> tuple[list[str], list[str]]:
     """Write a finished run of `world` into the existing run_dir (write_run's files, each
     observer finished before metrics.json); return (names written, warnings). On a failure the
     observers are aborted (no partial recording stays) and the error propagates.
-    controller: the name in the files (None: the world controller's own)."""
+    controller: the name in the files (None: the world controller's own). figure_executor: as for
+    write_run."""
     controller = world.controller.name if controller is None else controller
     try:
         written, warnings = write_run(result, run_dir, scenario=world.scenario, controller=controller,
                                       plant=world.plant.name, seed=seed, path_xy=world.road.centreline.points_xy,
-                                      before_metrics=[_finisher(o, result) for o in observers])
+                                      before_metrics=[_finisher(o, result) for o in observers],
+                                      figure_executor=figure_executor)
     except BaseException:
         _abort(observers)
         raise

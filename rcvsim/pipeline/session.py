@@ -6,9 +6,9 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import re
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,10 +24,14 @@ from rcvsim.paths.path import Path
 from rcvsim.paths.speed_profile import SpeedProfile
 from rcvsim.plants.base import Plant
 from rcvsim.plants.registry import make_plant
+from rcvsim.review.run_figures import RoadFacts, RunFigureData, ScenarioFacts, draw_jobs, run_figure_jobs
 from rcvsim.road.road import Road
 from rcvsim.util.config import ScenarioError
 from rcvsim.util.files import OutputError, jsonable, write_json_atomic, write_text_atomic
 from rcvsim.util.numbers import PATH_CHARS_MAX, cut
+
+if TYPE_CHECKING:
+    import concurrent.futures
 
 RUN_NAME_CHARS_MAX = 64
 # A plug-in's traceback when its step raised (RunResult.controller_error).
@@ -261,7 +265,8 @@ def friction_budget(*, path, road, speed_mps: float, gravity_mps2: float,
 
 def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, controller: str, plant: str,
               seed: int | None, path_xy: np.ndarray | None = None,
-              before_metrics: Sequence[Callable[[], str | None]] = ()) -> tuple[list[str], list[str]]:
+              before_metrics: Sequence[Callable[[], str | None]] = (),
+              figure_executor: concurrent.futures.Executor | None = None) -> tuple[list[str], list[str]]:
     """Write a finished run into run_dir; return (names written, warnings).
 
     Order: trace.csv, summary.png, fig4_*.png, estimation.png (with an estimator),
@@ -269,7 +274,10 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
     each returns the name it wrote or None), then metrics.json LAST, so a metrics.json on disk
     means every other file is complete. Each file is atomic (rcvsim.util.files). A figure that
     cannot be drawn (e.g. coordinates that overflow the plot) is a warning, never a lost run;
-    a file that cannot be written is an OutputError naming it.
+    a file that cannot be written is an OutputError naming it. figure_executor: the figures are
+    drawn in its workers, side by side (rcvsim.review.run_figures; `rcvsim run`), in any order,
+    all ended before the next file; a file that cannot be written may then leave other figures
+    beside it.
     """
     if not run_dir.is_dir():
         raise OutputError(f"{cut(str(run_dir), limit=PATH_CHARS_MAX)}: the run directory vanished during the "
@@ -284,7 +292,8 @@ def write_run(result: RunResult, run_dir: FilePath, *, scenario: Scenario, contr
                           f"({exc.strerror})") from None
     try:
         return _write_files(result, run_dir, metrics=metrics, scenario=scenario, controller=controller,
-                            plant=plant, path_xy=path_xy, before_metrics=before_metrics)
+                            plant=plant, path_xy=path_xy, before_metrics=before_metrics,
+                            figure_executor=figure_executor)
     except OutputError as exc:
         raise OutputError(f"{exc}; metrics.json not written: the run directory is incomplete") from None
 
@@ -300,31 +309,18 @@ def run_metrics(result: RunResult, *, scenario: Scenario, controller: str, plant
 
 
 def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenario: Scenario, controller: str,
-                 plant: str, path_xy, before_metrics) -> tuple[list[str], list[str]]:
+                 plant: str, path_xy, before_metrics, figure_executor) -> tuple[list[str], list[str]]:
     written, notes = ["trace.csv"], []
     result.trace.write_csv(run_dir / "trace.csv")
-    from rcvsim.review.plots import write_summary_plot  # matplotlib is imported only when writing
-
-    if _drawn(notes, "summary.png", lambda: write_summary_plot(
-            result.trace, run_dir / "summary.png", scenario=scenario, controller=controller,
-            plant=plant, metrics=metrics, path_xy=path_xy)):
-        written.append("summary.png")
-    if len(result.trace):
-        from rcvsim.review.figures import write_thesis_figures
-
-        if _drawn(notes, "fig4_*.png", lambda: write_thesis_figures(
-                result.trace, run_dir, scenario_name=scenario.name, controller=controller, plant=plant,
-                path_xy=path_xy)):
-            written.append("fig4_*.png")
-        if "est_x_m" in result.trace.columns:
-            from rcvsim.review.estimation_figure import write_estimation_figure
-
-            if _drawn(notes, "estimation.png", lambda: write_estimation_figure(
-                    result.trace, run_dir / "estimation.png", tag=f"{scenario.name} · {controller} · {plant}")):
-                written.append("estimation.png")
-    else:   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
+    facts = ScenarioFacts(name=scenario.name, speed_mps=scenario.speed_mps,
+                          road=RoadFacts(width_m=scenario.road.width_m))
+    data = RunFigureData(trace=result.trace.finished(), run_dir=run_dir, scenario=facts, controller=controller,
+                         plant=plant, metrics=metrics, path_xy=path_xy)
+    drawn, notes = draw_jobs(run_figure_jobs(data), executor=figure_executor)
+    written += drawn
+    if not len(result.trace):   # the plant ended the run at reset (e.g. a start pose it cannot settle in)
         notes.append(f"no figures: the run ended before its first step ({result.status}: "
-                        f"{result.status_reason})")
+                     f"{result.status_reason})")
     if result.controller_error:
         write_text_atomic(run_dir / CONTROLLER_ERROR_FILE, result.controller_error)
         written.append(CONTROLLER_ERROR_FILE)
@@ -335,19 +331,3 @@ def _write_files(result: RunResult, run_dir: FilePath, *, metrics: dict, scenari
     write_json_atomic(run_dir / "metrics.json", jsonable(metrics))
     written.insert(0, "metrics.json")
     return written, notes
-
-
-def _drawn(notes: list[str], name: str, draw: Callable[[], object]) -> bool:
-    """Run a figure writer; a drawing failure becomes a note, a write failure stays an error.
-    Numerical warnings while drawing (overflowing axis limits) are the failure's, not news."""
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            draw()
-    except OutputError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - matplotlib raises many kinds on absurd data
-        notes.append(f"{name}: not drawn ({exc.__class__.__name__}: {cut(str(exc))})")
-        return False
-    return True
-

@@ -9,8 +9,9 @@ docs/design.md); the lateral-acceleration figure shows both, labelled so.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path as FilePath
 from typing import Any
 
@@ -20,7 +21,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from rcvsim.loop.trace import COLUMNS, Trace  # noqa: E402
+from rcvsim.loop.trace import COLUMNS, Trace, TraceColumns  # noqa: E402
 from rcvsim.util.errors import InputError
 from rcvsim.util.files import save_figure_atomic  # noqa: E402
 
@@ -45,93 +46,130 @@ _STATE_FIGURES = (   # title, trace column, reference column, symbol, unit, file
 )
 
 
-def write_thesis_figures(trace: Trace, out_dir: FilePath, *, scenario_name: str, controller: str,
-                         plant: str, path_xy: np.ndarray | None = None) -> list[FilePath]:
+def write_thesis_figures(trace: Trace | TraceColumns, out_dir: FilePath, *, scenario_name: str, controller: str,
+                         plant: str, path_xy: np.ndarray | None = None,
+                         names: Collection[str] | None = None) -> list[FilePath]:
     """Write the nine run figures of thesis Figures 4.5-4.13 into out_dir; return their paths.
 
     path_xy: optional (N, 2) centre line of the road, drawn under the path figure; [Xr, Yr]
     there are the reference points the MPC tracked at each step (trace ref_x_m, ref_y_m).
 
-    Files (in the thesis's order): fig4_05_path.png, fig4_06_lateral_acceleration.png,
+    Files (in the thesis's order, THESIS_FIGURES): fig4_05_path.png, fig4_06_lateral_acceleration.png,
     fig4_07_deviation.png, fig4_08_ax.png, fig4_09_steering.png, fig4_10_vx.png,
-    fig4_11_heading.png, fig4_12_vy.png, fig4_13_yaw_rate.png. An empty trace raises FigureError.
+    fig4_11_heading.png, fig4_12_vy.png, fig4_13_yaw_rate.png. names: only these of them (None:
+    all; a figure worker draws some, rcvsim.review.run_figures). An empty trace raises FigureError.
     """
     if len(trace) == 0:
         raise FigureError("trace: has no rows; nothing to plot")
+    unknown = sorted(set(names or ()) - set(THESIS_FIGURES))
+    if unknown:
+        raise FigureError(f"names: {unknown[0]!r} is not a run figure; the figures are {', '.join(THESIS_FIGURES)}")
     centre = None if path_xy is None else np.asarray(path_xy, dtype=float)
     if centre is not None and (centre.ndim != 2 or centre.shape[1] != 2):
         raise FigureError(f"path_xy: expected an (N, 2) array of X, Y, got shape {centre.shape}")
     out_dir = FilePath(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    tag = f"{scenario_name} · {controller} · {plant}"
-    t = trace.column("time_s")
-    col = trace.column
-    written: list[FilePath] = []
+    run = _RunData(col=trace.column, t=trace.column("time_s"), tag=f"{scenario_name} · {controller} · {plant}",
+                   centre=centre)
+    return [_save(draw(run), out_dir / name) for name, draw in THESIS_FIGURES.items()
+            if names is None or name in names]
 
-    def save(fig, name: str) -> None:
-        written.append(_save(fig, out_dir / name))
 
-    fig, ax = _new(f"Driven path [X, Y] over the reference [Xr, Yr] — {tag}")
-    if centre is not None:
-        ax.plot(centre[:, 0], centre[:, 1], color="0.7", lw=3.0, label="centre line")
-    ax.plot(col("ref_x_m"), col("ref_y_m"), "k--", lw=1.0, label="[Xr, Yr]")
-    ax.plot(col("x_m"), col("y_m"), "C0", lw=1.5, label="[X, Y]")
+@dataclasses.dataclass(frozen=True)
+class _RunData:
+    """What a thesis figure is drawn from: the trace's columns, its time axis, the title's tag
+    (scenario · controller · plant) and the road's centre line (or None)."""
+
+    col: Callable[[str], np.ndarray]
+    t: np.ndarray
+    tag: str
+    centre: np.ndarray | None
+
+
+def _path(run: _RunData) -> Figure:
+    fig, ax = _new(f"Driven path [X, Y] over the reference [Xr, Yr] — {run.tag}")
+    if run.centre is not None:
+        ax.plot(run.centre[:, 0], run.centre[:, 1], color="0.7", lw=3.0, label="centre line")
+    ax.plot(run.col("ref_x_m"), run.col("ref_y_m"), "k--", lw=1.0, label="[Xr, Yr]")
+    ax.plot(run.col("x_m"), run.col("y_m"), "C0", lw=1.5, label="[X, Y]")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     ax.set_aspect("equal", adjustable="datalim")
     _finish_axes(ax)
-    save(fig, "fig4_05_path.png")
+    return fig
 
-    fig, ax = _new(f"Lateral acceleration — {tag}")
-    ax.plot(t, col("ay_mps2"), "C0", label="ay (true)")
-    ax.plot(t, col("vy_dot_mps2"), "C1", label=VY_DOT_LABEL)
+
+def _lateral_acceleration(run: _RunData) -> Figure:
+    fig, ax = _new(f"Lateral acceleration — {run.tag}")
+    ax.plot(run.t, run.col("ay_mps2"), "C0", label="ay (true)")
+    ax.plot(run.t, run.col("vy_dot_mps2"), "C1", label=VY_DOT_LABEL)
     for sign in (1.0, -1.0):
         ax.axhline(sign * COMFORT_LIMIT_MPS2, color="k", ls=":", lw=1.0)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("[m/s²]")
     _finish_axes(ax)
-    save(fig, "fig4_06_lateral_acceleration.png")
+    return fig
 
-    fig, ax = _new(f"Deviation ε — {tag}")
-    ax.plot(t, col("deviation_m"), "C3", label="ε")
+
+def _deviation(run: _RunData) -> Figure:
+    fig, ax = _new(f"Deviation ε — {run.tag}")
+    ax.plot(run.t, run.col("deviation_m"), "C3", label="ε")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("ε [m]")
     _finish_axes(ax)
-    save(fig, "fig4_07_deviation.png")
+    return fig
 
-    fig, ax = _new(f"Longitudinal acceleration ax with reference — {tag}")
-    ax.plot(t, col("cmd_ax_mps2"), "C0", label="ax (commanded)")
+
+def _longitudinal_acceleration(run: _RunData) -> Figure:
+    fig, ax = _new(f"Longitudinal acceleration ax with reference — {run.tag}")
+    ax.plot(run.t, run.col("cmd_ax_mps2"), "C0", label="ax (commanded)")
     if "ref_ax_mps2" in COLUMNS:    # the reference input ax_r is recorded only by newer traces
-        ax.plot(t, col("ref_ax_mps2"), "k--", lw=1.0, label="ax_r")
+        ax.plot(run.t, run.col("ref_ax_mps2"), "k--", lw=1.0, label="ax_r")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("ax [m/s²]")
     _finish_axes(ax)
-    save(fig, "fig4_08_ax.png")
+    return fig
 
-    fig, ax = _new(f"Steering angles with references — {tag}")
-    ax.plot(t, col("applied_steer_front_rad"), "C0", label="δf")
-    ax.plot(t, col("ref_steer_front_rad"), "C0--", lw=1.0, label="δf_r")
-    rear = col("applied_steer_rear_rad")
-    rear_ref = col("ref_steer_rear_rad")
+
+def _steering(run: _RunData) -> Figure:
+    fig, ax = _new(f"Steering angles with references — {run.tag}")
+    ax.plot(run.t, run.col("applied_steer_front_rad"), "C0", label="δf")
+    ax.plot(run.t, run.col("ref_steer_front_rad"), "C0--", lw=1.0, label="δf_r")
+    rear = run.col("applied_steer_rear_rad")
+    rear_ref = run.col("ref_steer_rear_rad")
     if np.any(np.abs(np.nan_to_num(rear)) > 1e-9) or np.any(np.abs(np.nan_to_num(rear_ref)) > 1e-9):
-        ax.plot(t, rear, "C2", label="δr")
-        ax.plot(t, rear_ref, "C2--", lw=1.0, label="δr_r")
+        ax.plot(run.t, rear, "C2", label="δr")
+        ax.plot(run.t, rear_ref, "C2--", lw=1.0, label="δr_r")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("[rad]")
     _finish_axes(ax)
-    save(fig, "fig4_09_steering.png")
+    return fig
 
-    # Thesis Figures 4.10-4.13: each state against its reference.
-    for title, column, ref_column, label, unit, name in _STATE_FIGURES:
-        fig, ax = _new(f"{title} with reference — {tag}")
+
+def _state(title: str, column: str, ref_column: str, label: str, unit: str) -> Callable[[_RunData], Figure]:
+    """Thesis Figures 4.10-4.13: a state against its reference."""
+    def draw(run: _RunData) -> Figure:
+        fig, ax = _new(f"{title} with reference — {run.tag}")
         unwrap = _unwrap if column == "yaw_rad" else (lambda values: values)
-        ax.plot(t, unwrap(col(column)), "C0", label=label)
-        ax.plot(t, unwrap(col(ref_column)), "k--", lw=1.0, label=f"{label}_r")
+        ax.plot(run.t, unwrap(run.col(column)), "C0", label=label)
+        ax.plot(run.t, unwrap(run.col(ref_column)), "k--", lw=1.0, label=f"{label}_r")
         ax.set_xlabel("t [s]")
         ax.set_ylabel(f"{label} [{unit}]")
         _finish_axes(ax)
-        save(fig, name)
-    return written
+        return fig
+    return draw
+
+
+# The run figures by file name, in the thesis's order.
+THESIS_FIGURES: dict[str, Callable[[_RunData], Figure]] = {
+    "fig4_05_path.png": _path,
+    "fig4_06_lateral_acceleration.png": _lateral_acceleration,
+    "fig4_07_deviation.png": _deviation,
+    "fig4_08_ax.png": _longitudinal_acceleration,
+    "fig4_09_steering.png": _steering,
+    **{name: _state(title, column, ref_column, label, unit)
+       for title, column, ref_column, label, unit, name in _STATE_FIGURES},
+}
 
 
 _REQUIRED_ROW_KEYS = ("test", "controller", "plant", "max_deviation_m", "max_abs_vy_dot_mps2",
