@@ -13,7 +13,10 @@ import time
 
 # What _simulate imports: about 0.3 s of an interpreter's start, most of a short row's cost on its first.
 ROW_MODULES = ("rcvsim.inputs.scenario", "rcvsim.pipeline.run", "rcvsim.pipeline.session", "rcvsim.util.files")
-__all__ = ["ROW_MODULES", "import_row_modules", "row_error", "run_row"]
+# What warm_up runs: the default controller's first steps on the bicycle plant (its kernels are
+# the MPC's, whatever the plant), long enough that every kernel of a step has run.
+WARM_UP_SCENARIO, WARM_UP_OVERRIDES = "sturn", ("duration_s=0.2",)
+__all__ = ["ROW_MODULES", "WARM_UP_SCENARIO", "import_row_modules", "row_error", "run_row", "warm_up"]
 
 
 def import_row_modules() -> None:
@@ -23,6 +26,23 @@ def import_row_modules() -> None:
             importlib.import_module(name)
         except Exception:  # noqa: BLE001 - a broken install is each row's one-line error, as without this
             break
+
+
+def warm_up() -> None:
+    """Run WARM_UP_SCENARIO's default controller for a few steps, writing nothing, so that the
+    compiled kernels it loads from numba's cache (numba's own registries, then each kernel: ~0.2 s,
+    a short row's first-row cost) are loaded once in the fork server and every worker forked from
+    it has them: the second worker no longer pays them again. A row of another controller still
+    loads its own kernels, on top of the shared ones (reference, condensing, QP). A failure is
+    left to the rows to report (each its one-line error)."""
+    try:
+        from rcvsim.inputs.scenario import load_scenario
+        from rcvsim.pipeline.session import build_world
+
+        scenario = load_scenario(WARM_UP_SCENARIO, overrides=list(WARM_UP_OVERRIDES))
+        build_world(scenario=scenario, controller=scenario.default_controller, plant="bicycle").run(seed=None)
+    except Exception:  # noqa: BLE001 - a broken install is each row's one-line error, as without this
+        pass
 
 
 def run_row(combination, run_root: str | None = None) -> dict:
