@@ -9,7 +9,6 @@ is one line naming the file).
 from __future__ import annotations
 
 import argparse
-import gc
 import math
 import os
 import signal
@@ -409,15 +408,17 @@ def _cmd_sweep(args) -> int:
 
 def _sweep_with(args, *, workers: int, pool) -> int:
     """The sweep command once its local workers (pool, or None for Ray) are starting."""
-    from rcvsim.studies.sweep.engines import EngineError
-    from rcvsim.studies.sweep.run import SweepProgress, run_sweep
-    from rcvsim.studies.sweep.spec import load_sweep_spec
-    from rcvsim.util.out_lock import lock_out
+    from rcvsim.util.collector import long_lived
 
-    spec = load_sweep_spec(args.spec)
     # The modules and the spec live until the process ends: the garbage collector need not walk
-    # them in the collections while rows come in nor at exit (that teardown cost ~0.07 s).
-    gc.freeze()
+    # them while they are made, in the collections while rows come in, nor at exit (~0.07 s).
+    with long_lived():
+        from rcvsim.studies.sweep.engines import EngineError
+        from rcvsim.studies.sweep.run import SweepProgress, run_sweep
+        from rcvsim.studies.sweep.spec import load_sweep_spec
+        from rcvsim.util.out_lock import lock_out
+
+        spec = load_sweep_spec(args.spec)
     # One sweep at a time in an --out (rcvsim.util.out_lock); the lock lives as long as this command.
     out_lock = None
     try:
@@ -502,39 +503,15 @@ def _figure_pool():
 
 def _run_with_signals(args, signals: RunSignals, *, figure_executor=None) -> int:
     """Start-up, run, write (rcvsim.util.signals says what a signal does in each phase)."""
-    from rcvsim.inputs.scenario import load_scenario
-    from rcvsim.loop.controllers import is_builtin
+    from rcvsim.util.collector import long_lived
+
+    # What the start-up makes (the modules, the world) lives until the process ends.
+    with long_lived():
+        scenario, world, controller, plant, builtin = _start_up(args, signals)
     from rcvsim.pipeline.run import run_and_write
-    from rcvsim.pipeline.session import build_world, default_run_dir
+    from rcvsim.pipeline.session import default_run_dir
     from rcvsim.util.progress import ProgressBar
 
-    if args.seed is not None and args.seed < 0:
-        raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
-    signals.checkpoint()
-    scenario = load_scenario(args.scenario, overrides=args.overrides)
-    signals.checkpoint()
-    controller = args.controller or scenario.default_controller
-    builtin = is_builtin(controller)
-    plant = args.plant or scenario.default_plant
-    # Build everything that can reject the input before the run directory exists.
-    setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
-
-    def setup_progress(fraction: float) -> None:
-        signals.checkpoint()      # each report of the set-up is a safe point for a signal
-        setup_bar.update(fraction)
-    try:
-        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_progress,
-                            stop_requested=signals.stop_requested)
-    finally:
-        setup_bar.close()
-    try:
-        signals.checkpoint()
-    except Interrupted:
-        world.close()
-        raise
-    # What exists now (the modules, the world) lives until the process ends: the garbage
-    # collector need not walk it again in every full collection of the run nor at exit.
-    gc.freeze()
     if not builtin:
         controller = world.controller.name      # the plug-in's name, in files and the summary
     bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
@@ -574,6 +551,39 @@ def _run_with_signals(args, signals: RunSignals, *, figure_executor=None) -> int
         _error(f"interrupted by {name} after the run; its files are complete in {run_dir}/")
         return exit_code(signals.received)
     return EXIT_OK
+
+
+def _start_up(args, signals: RunSignals):
+    """The scenario read and its world built, everything that can reject the input, before the
+    run directory exists; returns (scenario, world, controller, plant, builtin)."""
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.loop.controllers import is_builtin
+    from rcvsim.pipeline.session import build_world
+    from rcvsim.util.progress import ProgressBar
+
+    if args.seed is not None and args.seed < 0:
+        raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
+    signals.checkpoint()
+    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    signals.checkpoint()
+    controller = args.controller or scenario.default_controller
+    plant = args.plant or scenario.default_plant
+    setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
+
+    def setup_progress(fraction: float) -> None:
+        signals.checkpoint()      # each report of the set-up is a safe point for a signal
+        setup_bar.update(fraction)
+    try:
+        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_progress,
+                            stop_requested=signals.stop_requested)
+    finally:
+        setup_bar.close()
+    try:
+        signals.checkpoint()
+    except Interrupted:
+        world.close()
+        raise
+    return scenario, world, controller, plant, is_builtin(controller)
 
 
 def friction_finding(m: dict, *, speed_mps: float, plant: str, controller: str = "dynamic-4ws") -> str:

@@ -3,14 +3,13 @@ a worker: matplotlib and the run's figure writers, once, while `rcvsim run` goes
 imports and its run. An import that fails (a broken install) must not end the server: the
 figures then fail to draw in the workers, each a note, as they would in the command."""
 
-import gc
-
 from rcvsim.review.run_figures import import_figure_modules
+from rcvsim.util.collector import long_lived
 
-try:
-    import_figure_modules()
-except Exception:  # noqa: BLE001 - each job then says so (rcvsim.review.run_figures.draw)
-    pass
-# What the imports made lives as long as the server and its forks: a worker's collections need
-# not walk it.
-gc.freeze()
+# What the imports made lives as long as the server and its forks: the collector need not walk it
+# while it is made nor in a worker's collections.
+with long_lived():
+    try:
+        import_figure_modules()
+    except Exception:  # noqa: BLE001 - each job then says so (rcvsim.review.run_figures.draw)
+        pass
