@@ -492,13 +492,13 @@ def _cmd_run(args, *, pending: PendingSignal | None = None, own_process: bool = 
 def _figure_pool():
     """The workers that draw a run's figures (rcvsim.review.run_figures), or None on one core,
     where a worker only adds its start to the drawing."""
-    from rcvsim.review.run_figures import FIGURE_WORKERS_MAX, PRELOAD, import_figure_modules
+    from rcvsim.review.run_figures import FIGURE_WORKERS_MAX, PRELOAD, start_figure_worker
     from rcvsim.util.workers import WorkerPool
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     if cores < 2:
         return None
-    return WorkerPool(workers=min(cores, FIGURE_WORKERS_MAX), initializer=import_figure_modules, preload=PRELOAD)
+    return WorkerPool(workers=min(cores, FIGURE_WORKERS_MAX), initializer=start_figure_worker, preload=PRELOAD)
 
 
 def _run_with_signals(args, signals: RunSignals, *, figure_executor=None) -> int:

@@ -33,7 +33,7 @@ def run():
 
 @pytest.fixture(scope="module")
 def pool():
-    pool = WorkerPool(workers=2, initializer=run_figures.import_figure_modules, preload=run_figures.PRELOAD)
+    pool = WorkerPool(workers=2, initializer=run_figures.start_figure_worker, preload=run_figures.PRELOAD)
     yield pool.executor
     pool.stop()
 

@@ -74,9 +74,20 @@ class FigureJob:
 
 
 def import_figure_modules() -> None:
-    """A figure worker's initializer: the writers (the fork server has them already)."""
+    """The writers, and matplotlib with them (the figure pool's fork server imports them first)."""
     import rcvsim.review.figures  # noqa: F401
     import rcvsim.review.plots  # noqa: F401
+
+
+def start_figure_worker() -> None:
+    """A figure worker's initializer: the writers (the fork server has them already), and the
+    cyclic garbage collector off. A worker draws one run's figures and is then killed
+    (WorkerPool.stop): the cycles the figures leave (their artists: ~47 000 objects, ~7 MB for
+    the s-turn's ten) go with it, where the collector ran ~17 times a figure to find them."""
+    import gc
+
+    import_figure_modules()
+    gc.disable()
 
 
 def run_figure_jobs(data: RunFigureData) -> list[FigureJob]:
