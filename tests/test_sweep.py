@@ -24,6 +24,7 @@ from rcvsim.studies.sweep.run import SweepProgress, run_sweep
 from rcvsim.studies.sweep.spec import METRIC_NAMES, load_sweep_spec
 from rcvsim.studies.sweep.worker import run_row
 from rcvsim.util.config import ScenarioError
+from rcvsim.util.locations import child_pythonpath
 
 REPO = Path(__file__).resolve().parent.parent
 # One second of the noisy s-turn on the bicycle: ~0.1 s a row. speed -1 is rejected by the
@@ -514,3 +515,19 @@ def test_a_pool_broken_before_a_row_starts_is_one_line():
     with pytest.raises(EngineError, match=r"^a worker process died before row 3 started \(killed, out of memory, "
                                           r"or it could not start Python\)$"):
         _Pool(broken, None, None).submit(types.SimpleNamespace(index=3))
+
+
+def test_the_fork_servers_warm_up_loads_the_kernels_a_row_runs():
+    """What the preload runs before any worker is forked (rcvsim.studies.sweep.worker.warm_up):
+    afterwards the default controller's kernels are loaded, so a worker forked then loads none of
+    them again. A fresh interpreter: this process has loaded them already."""
+    code = ("from rcvsim.studies.sweep.worker import warm_up\n"
+            "import mpc.condensed, mpc.reference_kernels, rcvsim.paths.path_projection\n"
+            "kernels = (mpc.reference_kernels.closest_index, mpc.condensed._hessian_gradient,\n"
+            "           rcvsim.paths.path_projection.project_in_window)\n"
+            "assert not any(k.signatures for k in kernels)\n"
+            "warm_up()\n"
+            "print(all(k.signatures for k in kernels))\n")
+    env = dict(os.environ, PYTHONPATH=child_pythonpath(os.environ.get("PYTHONPATH")))
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert (done.returncode, done.stdout) == (0, "True\n"), done.stderr[-2000:]
