@@ -490,13 +490,16 @@ def _cmd_run(args, *, pending: PendingSignal | None = None, own_process: bool = 
 
 
 def _figure_pool():
-    """The workers that draw a run's figures (rcvsim.review.run_figures), or None on one core,
-    where a worker only adds its start to the drawing."""
+    """The workers that draw a run's figures (rcvsim.review.run_figures), or None where no core is
+    free (one core, or the last minute's load average within half a core of the cores): the
+    pool's processes (its fork server, an interpreter importing numpy and matplotlib again, and
+    multiprocessing's resource tracker) cost ~0.2 s CPU, which only a free core turns into time
+    saved; on a busy machine the figures drawn here cost the command less."""
     from rcvsim.review.run_figures import FIGURE_WORKERS_MAX, PRELOAD, start_figure_worker
     from rcvsim.util.workers import WorkerPool
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    if cores < 2:
+    if cores < 2 or os.getloadavg()[0] > cores - 0.5:
         return None
     return WorkerPool(workers=min(cores, FIGURE_WORKERS_MAX), initializer=start_figure_worker, preload=PRELOAD)
 
