@@ -85,7 +85,7 @@ def test_a_file_that_cannot_be_written_is_raised_once_every_job_has_ended(run, p
     assert len(names) == 10        # the other nine figures, and the directory in the way
 
 
-def test_python_m_rcvsim_run_draws_in_workers_the_files_main_draws(tmp_path):
+def test_python_m_rcvsim_run_writes_the_figures_main_writes(tmp_path):
     args = ["run", "uturn", "--plant", "bicycle", "--quiet", "--set", "duration_s=0.6"]
     env = dict(os.environ, PYTHONPATH=child_pythonpath(os.environ.get("PYTHONPATH")))
     done = subprocess.run([sys.executable, "-m", "rcvsim", *args, "--out", str(tmp_path / "m")], cwd=REPO, env=env,
