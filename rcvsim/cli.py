@@ -499,7 +499,8 @@ def _figure_pool():
     from rcvsim.util.workers import WorkerPool
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    if cores < 2 or os.getloadavg()[0] > cores - 0.5:
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
+    if cores < 2 or load > cores - 0.5:
         return None
     return WorkerPool(workers=min(cores, FIGURE_WORKERS_MAX), initializer=start_figure_worker, preload=PRELOAD)
 
