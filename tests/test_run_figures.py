@@ -96,3 +96,21 @@ def test_python_m_rcvsim_run_writes_the_figures_main_writes(tmp_path):
     assert main([*args, "--out", str(tmp_path / "main")]) == 0
     png = {name: data for name, data in _bytes(tmp_path / "main").items() if name.endswith(".png")}
     assert len(png) == 10 and {n: d for n, d in _bytes(tmp_path / "m").items() if n.endswith(".png")} == png
+
+
+def test_figure_workers_only_where_a_core_is_free(monkeypatch):
+    """On a busy machine the pool's processes cost more than they save: no pool."""
+    import rcvsim.cli
+
+    monkeypatch.setattr(rcvsim.cli.os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(rcvsim.cli.os, "getloadavg", lambda: (1.6, 0.0, 0.0))
+    assert rcvsim.cli._figure_pool() is None
+    monkeypatch.setattr(rcvsim.cli.os, "sched_getaffinity", lambda pid: {0})
+    monkeypatch.setattr(rcvsim.cli.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert rcvsim.cli._figure_pool() is None
+    monkeypatch.setattr(rcvsim.cli.os, "sched_getaffinity", lambda pid: {0, 1})
+    pool = rcvsim.cli._figure_pool()
+    try:
+        assert isinstance(pool, WorkerPool)
+    finally:
+        pool.stop()
