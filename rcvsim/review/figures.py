@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from rcvsim.loop.trace import COLUMNS, Trace, TraceColumns  # noqa: E402
+from rcvsim.review.run_figures import THESIS_FILES  # noqa: E402
 from rcvsim.util.errors import InputError
 from rcvsim.util.files import save_figure_atomic  # noqa: E402
 
@@ -38,11 +39,11 @@ class FigureError(InputError):
     """Bad input for a figure writer; the message names the field."""
 
 
-_STATE_FIGURES = (   # title, trace column, reference column, symbol, unit, file
-    ("Longitudinal velocity vx", "vx_mps", "ref_vx_mps", "vx", "m/s", "fig4_10_vx.png"),
-    ("Heading ψ", "yaw_rad", "ref_yaw_rad", "ψ", "rad", "fig4_11_heading.png"),
-    ("Lateral velocity vy", "vy_mps", "ref_vy_mps", "vy", "m/s", "fig4_12_vy.png"),
-    ("Yaw rate ψ̇", "yaw_rate_radps", "ref_yaw_rate_radps", "ψ̇", "rad/s", "fig4_13_yaw_rate.png"),
+_STATE_FIGURES = (   # title, trace column, reference column, symbol, unit (fig4_10 to fig4_13)
+    ("Longitudinal velocity vx", "vx_mps", "ref_vx_mps", "vx", "m/s"),
+    ("Heading ψ", "yaw_rad", "ref_yaw_rad", "ψ", "rad"),
+    ("Lateral velocity vy", "vy_mps", "ref_vy_mps", "vy", "m/s"),
+    ("Yaw rate ψ̇", "yaw_rate_radps", "ref_yaw_rate_radps", "ψ̇", "rad/s"),
 )
 
 
@@ -161,15 +162,9 @@ def _state(title: str, column: str, ref_column: str, label: str, unit: str) -> C
 
 
 # The run figures by file name, in the thesis's order.
-THESIS_FIGURES: dict[str, Callable[[_RunData], Figure]] = {
-    "fig4_05_path.png": _path,
-    "fig4_06_lateral_acceleration.png": _lateral_acceleration,
-    "fig4_07_deviation.png": _deviation,
-    "fig4_08_ax.png": _longitudinal_acceleration,
-    "fig4_09_steering.png": _steering,
-    **{name: _state(title, column, ref_column, label, unit)
-       for title, column, ref_column, label, unit, name in _STATE_FIGURES},
-}
+THESIS_FIGURES: dict[str, Callable[[_RunData], Figure]] = dict(zip(THESIS_FILES, (
+    _path, _lateral_acceleration, _deviation, _longitudinal_acceleration, _steering,
+    *(_state(*figure) for figure in _STATE_FIGURES)), strict=True))
 
 
 _REQUIRED_ROW_KEYS = ("test", "controller", "plant", "max_deviation_m", "max_abs_vy_dot_mps2",

@@ -35,6 +35,11 @@ PRELOAD = ("rcvsim.review.figure_server",)
 # Beyond three workers the summary (a third of the drawing) decides the time.
 FIGURE_WORKERS_MAX = 3
 SUMMARY, THESIS, ESTIMATION = "summary.png", "fig4_*.png", "estimation.png"
+# The nine thesis figures' files in the thesis's order (rcvsim.review.figures.THESIS_FIGURES
+# draws them): named here, where reading them imports no matplotlib.
+THESIS_FILES = ("fig4_05_path.png", "fig4_06_lateral_acceleration.png", "fig4_07_deviation.png", "fig4_08_ax.png",
+                "fig4_09_steering.png", "fig4_10_vx.png", "fig4_11_heading.png", "fig4_12_vy.png",
+                "fig4_13_yaw_rate.png")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,11 +98,9 @@ def start_figure_worker() -> None:
 def run_figure_jobs(data: RunFigureData) -> list[FigureJob]:
     """The summary, then the nine thesis figures and, with an estimator's columns, estimation.png
     (an empty trace: the summary only)."""
-    from rcvsim.review.figures import THESIS_FIGURES  # matplotlib is imported only when writing
-
     jobs = [FigureJob(name=SUMMARY, figure=SUMMARY, data=data)]
     if len(data.trace):
-        jobs += [FigureJob(name=THESIS, figure=figure, data=data) for figure in THESIS_FIGURES]
+        jobs += [FigureJob(name=THESIS, figure=figure, data=data) for figure in THESIS_FILES]
         if "est_x_m" in data.trace.columns:
             jobs.append(FigureJob(name=ESTIMATION, figure=ESTIMATION, data=data))
     return jobs
