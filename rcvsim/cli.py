@@ -493,8 +493,9 @@ def _figure_pool():
     """The workers that draw a run's figures (rcvsim.review.run_figures), or None where no core is
     free (one core, or the last minute's load average within half a core of the cores): the
     pool's processes (its fork server, an interpreter importing numpy and matplotlib again, and
-    multiprocessing's resource tracker) cost ~0.2 s CPU, which only a free core turns into time
-    saved; on a busy machine the figures drawn here cost the command less."""
+    multiprocessing's resource tracker) cost CPU: +2-4 % of the s-turn's command where a core was
+    free (0.6-0.7 s less wall), +13 % on a busy machine, where the figures drawn here cost the
+    command less."""
     from rcvsim.review.run_figures import FIGURE_WORKERS_MAX, PRELOAD, start_figure_worker
     from rcvsim.util.workers import WorkerPool
 
