@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from rcvsim.loop.trace import COLUMNS, Trace, TraceColumns  # noqa: E402
-from rcvsim.review.run_figures import THESIS_FILES  # noqa: E402
+from rcvsim.review.figure_files import THESIS_FILES  # noqa: E402
 from rcvsim.util.errors import InputError
 from rcvsim.util.files import save_figure_atomic  # noqa: E402
 

@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
 from typing import TYPE_CHECKING
 
+from rcvsim.review.figure_files import THESIS_FILES
 from rcvsim.util.files import OutputError
 from rcvsim.util.text import cut
 
@@ -35,11 +36,6 @@ PRELOAD = ("rcvsim.review.figure_server",)
 # Beyond three workers the summary (a third of the drawing) decides the time.
 FIGURE_WORKERS_MAX = 3
 SUMMARY, THESIS, ESTIMATION = "summary.png", "fig4_*.png", "estimation.png"
-# The nine thesis figures' files in the thesis's order (rcvsim.review.figures.THESIS_FIGURES
-# draws them): named here, where reading them imports no matplotlib.
-THESIS_FILES = ("fig4_05_path.png", "fig4_06_lateral_acceleration.png", "fig4_07_deviation.png", "fig4_08_ax.png",
-                "fig4_09_steering.png", "fig4_10_vx.png", "fig4_11_heading.png", "fig4_12_vy.png",
-                "fig4_13_yaw_rate.png")
 
 
 @dataclasses.dataclass(frozen=True)
