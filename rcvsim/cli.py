@@ -490,18 +490,18 @@ def _cmd_run(args, *, pending: PendingSignal | None = None, own_process: bool = 
 
 
 def _figure_pool():
-    """The workers that draw a run's figures (rcvsim.review.run_figures), or None where no core is
-    free (one core, or the last minute's load average within half a core of the cores): the
-    pool's processes (its fork server, an interpreter importing numpy and matplotlib again, and
-    multiprocessing's resource tracker) cost CPU: +2-4 % of the s-turn's command where a core was
-    free (0.6-0.7 s less wall), +13 % on a busy machine, where the figures drawn here cost the
-    command less."""
+    """The workers that draw a run's figures (rcvsim.review.run_figures), or None on one core or
+    where the last minute's load average is above the cores: the pool's processes (its fork
+    server, an interpreter importing numpy and matplotlib again, and multiprocessing's resource
+    tracker) cost CPU. On 2 cores, the s-turn's command with them was 0.6-0.7 s faster at a load
+    of 1.3-2.3 (+2-4 % CPU), even at 2.5-2.9 (+7 % CPU), slower at 7-10 (+13 % CPU), where the
+    figures drawn here cost the command less."""
     from rcvsim.review.run_figures import FIGURE_WORKERS_MAX, PRELOAD, start_figure_worker
     from rcvsim.util.workers import WorkerPool
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
-    if cores < 2 or load > cores - 0.5:
+    if cores < 2 or load > cores:
         return None
     return WorkerPool(workers=min(cores, FIGURE_WORKERS_MAX), initializer=start_figure_worker, preload=PRELOAD)
 

@@ -103,12 +103,13 @@ def test_figure_workers_only_where_a_core_is_free(monkeypatch):
     import rcvsim.cli
 
     monkeypatch.setattr(rcvsim.cli.os, "sched_getaffinity", lambda pid: {0, 1})
-    monkeypatch.setattr(rcvsim.cli.os, "getloadavg", lambda: (1.6, 0.0, 0.0))
+    monkeypatch.setattr(rcvsim.cli.os, "getloadavg", lambda: (2.1, 0.0, 0.0))
     assert rcvsim.cli._figure_pool() is None
     monkeypatch.setattr(rcvsim.cli.os, "sched_getaffinity", lambda pid: {0})
     monkeypatch.setattr(rcvsim.cli.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
     assert rcvsim.cli._figure_pool() is None
     monkeypatch.setattr(rcvsim.cli.os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(rcvsim.cli.os, "getloadavg", lambda: (1.9, 0.0, 0.0))
     pool = rcvsim.cli._figure_pool()
     try:
         assert isinstance(pool, WorkerPool)
