@@ -9,8 +9,8 @@ is one line naming the file).
 from __future__ import annotations
 
 import argparse
-import gc
 import math
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -135,13 +135,17 @@ def _env_speed_measure():
     return measure_env_speed
 
 
-def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, pending: PendingSignal | None = None,
+         own_process: bool = False) -> int:
     """pending: the start-up handler `python -m rcvsim` installed before its imports; a signal it
-    recorded ends the command here (one line, 128 + signum), later ones as the command says."""
+    recorded ends the command here (one line, 128 + signum), later ones as the command says.
+    own_process: the process ends with the command (`python -m rcvsim`), so `run` may draw its
+    figures in worker processes whose fork server stays until the process ends; a caller that
+    lives on (a test, a notebook) has them drawn in its own process."""
     try:
         args = _build_parser().parse_args(argv)
         if args.command == "run":
-            return _cmd_run(args, pending=pending)
+            return _cmd_run(args, pending=pending, own_process=own_process)
         if pending is not None:
             # Only `run` defers signals (rcvsim.util.signals); in the others SIGINT and SIGTERM are
             # Ctrl-C (KeyboardInterrupt), replacing the start-up handler `python -m rcvsim` set.
@@ -404,15 +408,17 @@ def _cmd_sweep(args) -> int:
 
 def _sweep_with(args, *, workers: int, pool) -> int:
     """The sweep command once its local workers (pool, or None for Ray) are starting."""
-    from rcvsim.studies.sweep.engines import EngineError
-    from rcvsim.studies.sweep.run import SweepProgress, run_sweep
-    from rcvsim.studies.sweep.spec import load_sweep_spec
-    from rcvsim.util.out_lock import lock_out
+    from rcvsim.util.collector import long_lived
 
-    spec = load_sweep_spec(args.spec)
     # The modules and the spec live until the process ends: the garbage collector need not walk
-    # them in the collections while rows come in nor at exit (that teardown cost ~0.07 s).
-    gc.freeze()
+    # them while they are made, in the collections while rows come in, nor at exit (~0.07 s).
+    with long_lived():
+        from rcvsim.studies.sweep.engines import EngineError
+        from rcvsim.studies.sweep.run import SweepProgress, run_sweep
+        from rcvsim.studies.sweep.spec import load_sweep_spec
+        from rcvsim.util.out_lock import lock_out
+
+        spec = load_sweep_spec(args.spec)
     # One sweep at a time in an --out (rcvsim.util.out_lock); the lock lives as long as this command.
     out_lock = None
     try:
@@ -465,54 +471,52 @@ def _sweep_with(args, *, workers: int, pool) -> int:
     return EXIT_OK
 
 
-def _cmd_run(args, *, pending: PendingSignal | None = None) -> int:
+def _cmd_run(args, *, pending: PendingSignal | None = None, own_process: bool = False) -> int:
     signals = RunSignals()
     with signals.installed():
         if pending is not None and signals.received is None:
             signals.received = pending.received    # a signal during the imports
         signals.checkpoint()
+        # Before the imports below: the pool's fork server imports matplotlib alongside them.
+        figures = _figure_pool() if own_process else None
         try:
-            return _run_with_signals(args, signals)
+            return _run_with_signals(args, signals, figure_executor=None if figures is None else figures.executor)
         except StepInterrupted:
             # A plug-in's start-up wait (rcvsim.loop.plugin_process) abandoned for a signal.
             raise Interrupted(signals.received or signal.SIGTERM) from None
+        finally:
+            if figures is not None:
+                figures.stop()
 
 
-def _run_with_signals(args, signals: RunSignals) -> int:
+def _figure_pool():
+    """The workers that draw a run's figures (rcvsim.review.run_figures), or None on one core or
+    where the last minute's load average is above the cores: the pool's processes (its fork
+    server, an interpreter importing numpy and matplotlib again, and multiprocessing's resource
+    tracker) cost CPU. On 2 cores, the s-turn's command with them was 0.6-0.7 s faster at a load
+    of 1.3-2.3 (+2-4 % CPU), even at 2.5-2.9 (+7 % CPU), slower at 7-10 (+13 % CPU), where the
+    figures drawn here cost the command less."""
+    from rcvsim.review.run_figures import FIGURE_WORKERS_MAX, PRELOAD, start_figure_worker
+    from rcvsim.util.workers import WorkerPool
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
+    if cores < 2 or load > cores:
+        return None
+    return WorkerPool(workers=min(cores, FIGURE_WORKERS_MAX), initializer=start_figure_worker, preload=PRELOAD)
+
+
+def _run_with_signals(args, signals: RunSignals, *, figure_executor=None) -> int:
     """Start-up, run, write (rcvsim.util.signals says what a signal does in each phase)."""
-    from rcvsim.inputs.scenario import load_scenario
-    from rcvsim.loop.controllers import is_builtin
+    from rcvsim.util.collector import long_lived
+
+    # What the start-up makes (the modules, the world) lives until the process ends.
+    with long_lived():
+        scenario, world, controller, plant, builtin = _start_up(args, signals)
     from rcvsim.pipeline.run import run_and_write
-    from rcvsim.pipeline.session import build_world, default_run_dir
+    from rcvsim.pipeline.session import default_run_dir
     from rcvsim.util.progress import ProgressBar
 
-    if args.seed is not None and args.seed < 0:
-        raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
-    signals.checkpoint()
-    scenario = load_scenario(args.scenario, overrides=args.overrides)
-    signals.checkpoint()
-    controller = args.controller or scenario.default_controller
-    builtin = is_builtin(controller)
-    plant = args.plant or scenario.default_plant
-    # Build everything that can reject the input before the run directory exists.
-    setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
-
-    def setup_progress(fraction: float) -> None:
-        signals.checkpoint()      # each report of the set-up is a safe point for a signal
-        setup_bar.update(fraction)
-    try:
-        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_progress,
-                            stop_requested=signals.stop_requested)
-    finally:
-        setup_bar.close()
-    try:
-        signals.checkpoint()
-    except Interrupted:
-        world.close()
-        raise
-    # What exists now (the modules, the world) lives until the process ends: the garbage
-    # collector need not walk it again in every full collection of the run nor at exit.
-    gc.freeze()
     if not builtin:
         controller = world.controller.name      # the plug-in's name, in files and the summary
     bar = ProgressBar(label=f"{scenario.name} {controller} {plant}", enabled=not args.quiet)
@@ -535,7 +539,7 @@ def _run_with_signals(args, signals: RunSignals) -> int:
                         observers=lambda run_dir: _make_observers(args, world=world, run_dir=run_dir,
                                                                   controller=controller),
                         progress=bar.update, stop_requested=signals.stop_requested,
-                        before_run=before_run, after_run=after_run)
+                        before_run=before_run, after_run=after_run, figure_executor=figure_executor)
     result, run_dir = run.result, run.run_dir
     for warning in run.warnings:
         print(f"warning: {warning}", file=sys.stderr)
@@ -552,6 +556,39 @@ def _run_with_signals(args, signals: RunSignals) -> int:
         _error(f"interrupted by {name} after the run; its files are complete in {run_dir}/")
         return exit_code(signals.received)
     return EXIT_OK
+
+
+def _start_up(args, signals: RunSignals):
+    """The scenario read and its world built, everything that can reject the input, before the
+    run directory exists; returns (scenario, world, controller, plant, builtin)."""
+    from rcvsim.inputs.scenario import load_scenario
+    from rcvsim.loop.controllers import is_builtin
+    from rcvsim.pipeline.session import build_world
+    from rcvsim.util.progress import ProgressBar
+
+    if args.seed is not None and args.seed < 0:
+        raise BadInput(f"--seed: must be a non-negative integer, got {args.seed}")
+    signals.checkpoint()
+    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    signals.checkpoint()
+    controller = args.controller or scenario.default_controller
+    plant = args.plant or scenario.default_plant
+    setup_bar = ProgressBar(label=f"{scenario.name} {plant} set-up", enabled=not args.quiet)
+
+    def setup_progress(fraction: float) -> None:
+        signals.checkpoint()      # each report of the set-up is a safe point for a signal
+        setup_bar.update(fraction)
+    try:
+        world = build_world(scenario=scenario, controller=controller, plant=plant, progress=setup_progress,
+                            stop_requested=signals.stop_requested)
+    finally:
+        setup_bar.close()
+    try:
+        signals.checkpoint()
+    except Interrupted:
+        world.close()
+        raise
+    return scenario, world, controller, plant, is_builtin(controller)
 
 
 def friction_finding(m: dict, *, speed_mps: float, plant: str, controller: str = "dynamic-4ws") -> str:
