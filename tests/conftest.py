@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpc.params import VehicleParams, load_vehicle_params
+from mpc.params import LagParams, VehicleParams, load_lag_params, load_vehicle_params
 from rcvsim.paths.path import Projection
 from rcvsim.road.surface import FlatSurface
 
@@ -24,6 +24,12 @@ class OpenRoad:
 def params() -> VehicleParams:
     """The RCV parameters of assets/rcv/params.yaml (Table 3.1 plus stated assumptions)."""
     return load_vehicle_params()
+
+
+@pytest.fixture(scope="session")
+def lag() -> LagParams:
+    """The lag model's servo and tyre-relaxation values of assets/rcv (mpc.params.load_lag_params)."""
+    return load_lag_params()
 
 
 @pytest.fixture

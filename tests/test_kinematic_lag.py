@@ -16,19 +16,8 @@ from mpc.kinematic_lag import (
     steady_yaw_gain,
     yaw_time_constant_s,
 )
-from mpc.params import load_lag_params, load_vehicle_params
 
 TS_S = 0.03
-
-
-@pytest.fixture(scope="module")
-def params():
-    return load_vehicle_params()
-
-
-@pytest.fixture(scope="module")
-def lag():
-    return load_lag_params()
 
 
 def _finite_difference(model, z, u, *, eps=1e-6):

@@ -20,11 +20,6 @@ RTOL = 1e-6
 ATOL = 1e-9
 
 
-@pytest.fixture(scope="module")
-def lag() -> LagParams:
-    return load_lag_params()
-
-
 def _random_state(rng: np.random.Generator, four_ws: bool) -> np.ndarray:
     # X, Y near the origin: nothing depends on them, and step - z at X ~ 50 m loses ~1e-14 m to
     # round-off, which the 1e-6 relative steps would turn into ~1e-9 of Jacobian error.

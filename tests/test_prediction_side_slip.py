@@ -14,7 +14,6 @@ import reference_models as ref
 
 from mpc.controller import ConfigError, MpcConfig, MpcController
 from mpc.kinematic_lag import LaggedKinematicBicycle
-from mpc.params import load_lag_params, load_vehicle_params
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.inputs.model_file import write_vehicle_model
@@ -22,16 +21,6 @@ from rcvsim.inputs.scenario import load_scenario
 from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
-
-
-@pytest.fixture(scope="module")
-def params():
-    return load_vehicle_params()
-
-
-@pytest.fixture(scope="module")
-def lag():
-    return load_lag_params()
 
 
 @pytest.mark.parametrize("speed_mps", (2.0, 10.0, 25.0))
