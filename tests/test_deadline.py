@@ -386,7 +386,8 @@ def test_sigterm_while_the_plugin_is_probed_is_one_line_and_exit_143(plugin, tmp
     out = tmp_path / "run"
     proc = _launch(plugin, "SleepsAtOnce", out, "--set", "controller_deadline.hard_limit_s=600")
     try:
-        _wait_for(lambda: len(processes_in_group(proc.pid)) > 1, timeout_s=120, proc=proc)   # its process runs
+        _wait_for(lambda: any("rcvsim.loop.plugin_process" in command for _, command in processes_in_group(proc.pid)),
+                  timeout_s=120, proc=proc)   # its process runs (run's figure server may be there before it)
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
@@ -405,7 +406,10 @@ def test_the_plugins_process_dies_with_a_killed_run(plugin, tmp_path, processes_
     proc = _launch(plugin, "Sleeps", out, "--set", "controller_deadline.hard_limit_s=600")
     try:
         _wait_for(out.exists, timeout_s=120, proc=proc)
-        assert len(processes_in_group(proc.pid)) == 2
+        # The run, its plug-in's process and, where a core is free, run's figure server and its
+        # resource tracker (rcvsim.review.figure_server): every one of them must go with the run.
+        commands = [command for _, command in processes_in_group(proc.pid)]
+        assert sum("rcvsim.loop.plugin_process" in command for command in commands) == 1, commands
         proc.kill()
         proc.wait()
         deadline = time.monotonic() + 5.0
