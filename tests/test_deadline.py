@@ -406,7 +406,7 @@ def test_the_plugins_process_dies_with_a_killed_run(plugin, tmp_path, processes_
     proc = _launch(plugin, "Sleeps", out, "--set", "controller_deadline.hard_limit_s=600")
     try:
         _wait_for(out.exists, timeout_s=120, proc=proc)
-        # The run, its plug-in's process and, where a core is free, run's figure server and its
+        # The run, its plug-in's process and, below a load of the cores, run's figure server and its
         # resource tracker (rcvsim.review.figure_server): every one of them must go with the run.
         commands = [command for _, command in processes_in_group(proc.pid)]
         assert sum("rcvsim.loop.plugin_process" in command for command in commands) == 1, commands
