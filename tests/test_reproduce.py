@@ -120,7 +120,13 @@ def test_the_table_lists_each_printed_cell_that_moved_against_the_one_it_replace
     same = render_markdown(rows, command="c", previous=table)
     assert same.startswith(render_markdown(rows, command="c"))
     assert same.endswith("## What moved against the table this one replaced "
-                         f"(commit {table['provenance']['commit']})\n\nNo printed cell moved.\n")
+                         f"(commit {table['provenance']['commit']})\n\nNo cell moved, printed or not: every row "
+                         "of reproduction.json equals the replaced table's.\n")
+    digits = json.loads(json.dumps(table))
+    next(r for r in digits["rows"] if r["test"] == "sturn" and r["plant"] == "bicycle")["max_deviation_m"] += 1e-9
+    unprinted = render_markdown(rows, command="c", previous=digits)
+    assert ("No printed cell moved; 1 rows moved in digits the table does not print (reproduction.json).\n\n"
+            f"reproduction_notes.md has no entry against commit {table['provenance']['commit']} yet") in unprinted
     older = json.loads(json.dumps(table))
     cell = next(r for r in older["rows"] if r["test"] == "sturn" and r["plant"] == "bicycle")
     cell["max_deviation_m"] += 0.01

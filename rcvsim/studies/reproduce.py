@@ -298,14 +298,20 @@ def _moved_section(rows: list[dict], previous: dict, *, notes: str | None) -> li
             if was != now:
                 moved.append(f"* {r['test']} · {r['controller']} · {r['plant']}{what}: {was} -> {now}")
     lines = ["", f"## What moved against the table this one replaced (commit {commit})", ""]
-    if not moved:
-        return lines + ["No printed cell moved."]
     lead = _notes_entry_lead(notes, commit=commit)
     why = (f"Which change moved them and why ([reproduction_notes.md](reproduction_notes.md), its entry against "
            f"commit {commit}): {lead}" if lead else
            f"reproduction_notes.md has no entry against commit {commit} yet: which change moved them and why "
            "belongs there, in the section \"What moved\".")
-    return lines + [f"{len(moved)} printed cells moved.", "", why, "", *moved]
+    if moved:
+        return lines + [f"{len(moved)} printed cells moved.", "", why, "", *moved]
+    # No printed cell moved: say whether the digits the table does not print did (reproduction.json).
+    unprinted = sum(old.get((r["test"], r["controller"], r["plant"])) != r for r in rows)
+    if unprinted == 0 and len(old) == len(rows):
+        return lines + ["No cell moved, printed or not: every row of reproduction.json equals the replaced "
+                        "table's."] + (["", why] if lead else [])
+    return lines + [f"No printed cell moved; {unprinted} rows moved in digits the table does not print "
+                    "(reproduction.json).", "", why]
 
 
 def _notes_entry_lead(notes: str | None, *, commit: str) -> str | None:
