@@ -183,6 +183,12 @@ OFFSET_MAX_RAD = 0.05
 STOPPING_STATUS = "stopping"
 
 
+def _one_of(label: str, value: object, choices: tuple[str, ...]) -> None:
+    """ConfigError "<label>: unknown 'x'; accepted: a, b" unless value is one of choices."""
+    if value not in choices:
+        raise ConfigError(f"{label}: unknown {value!r}; accepted: {', '.join(choices)}")
+
+
 @dataclasses.dataclass(frozen=True)
 class MpcConfig:
     """Tuning and limits of one MPC. Rates are per second; q, p, r are diagonals.
@@ -306,29 +312,17 @@ class MpcConfig:
                               f"got {eps!r}")
         if not isinstance(self.osqp_polish, bool):
             raise ConfigError(f"{where}.osqp_polish: expected true or false, got {self.osqp_polish!r}")
-        if self.kinematic_point not in KINEMATIC_POINTS:
-            raise ConfigError(f"{where}.kinematic_point: unknown {self.kinematic_point!r}; "
-                              f"accepted: {', '.join(KINEMATIC_POINTS)}")
-        if self.reference_side_slip not in REFERENCE_SIDE_SLIPS:
-            raise ConfigError(f"{where}.reference_side_slip: unknown {self.reference_side_slip!r}; "
-                              f"accepted: {', '.join(REFERENCE_SIDE_SLIPS)}")
-        if self.prediction_side_slip not in PREDICTION_SIDE_SLIPS:
-            raise ConfigError(f"{where}.prediction_side_slip: unknown {self.prediction_side_slip!r}; "
-                              f"accepted: {', '.join(PREDICTION_SIDE_SLIPS)}")
-        if self.reference_step not in REFERENCE_STEPS:
-            raise ConfigError(f"{where}.reference_step: unknown {self.reference_step!r}; "
-                              f"accepted: {', '.join(REFERENCE_STEPS)}")
-        if self.delay_compensation not in DELAY_COMPENSATIONS:
-            raise ConfigError(f"{where}.delay_compensation: unknown {self.delay_compensation!r}; "
-                              f"accepted: {', '.join(DELAY_COMPENSATIONS)}")
+        _one_of(f"{where}.kinematic_point", self.kinematic_point, KINEMATIC_POINTS)
+        _one_of(f"{where}.reference_side_slip", self.reference_side_slip, REFERENCE_SIDE_SLIPS)
+        _one_of(f"{where}.prediction_side_slip", self.prediction_side_slip, PREDICTION_SIDE_SLIPS)
+        _one_of(f"{where}.reference_step", self.reference_step, REFERENCE_STEPS)
+        _one_of(f"{where}.delay_compensation", self.delay_compensation, DELAY_COMPENSATIONS)
         delay = self.compensated_delay_s
         if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not math.isfinite(delay) \
                 or not 0.0 <= delay <= COMPENSATED_DELAY_MAX_S:
             raise ConfigError(f"{where}.compensated_delay_s: must be a number in [0, "
                               f"{COMPENSATED_DELAY_MAX_S:g}] s, got {delay!r}")
-        if self.actuator_model not in ACTUATOR_MODELS:
-            raise ConfigError(f"{where}.actuator_model: unknown {self.actuator_model!r}; "
-                              f"accepted: {', '.join(ACTUATOR_MODELS)}")
+        _one_of(f"{where}.actuator_model", self.actuator_model, ACTUATOR_MODELS)
         n = self.prediction_substeps
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ConfigError(f"{where}.prediction_substeps: must be an integer >= 1, got {n!r}")
@@ -435,10 +429,8 @@ class MpcController:
                  where: str = "controller") -> None:
         # where: what the errors call the configuration (`<where>.hp: ...`), as in MpcConfig;
         # model and steering are arguments, not configuration fields.
-        if model not in MODEL_KINDS:
-            raise ConfigError(f"controller model: unknown {model!r}; accepted: {', '.join(MODEL_KINDS)}")
-        if steering not in STEERING_KINDS:
-            raise ConfigError(f"controller steering: unknown {steering!r}; accepted: {', '.join(STEERING_KINDS)}")
+        _one_of("controller model", model, MODEL_KINDS)
+        _one_of("controller steering", steering, STEERING_KINDS)
         self.name = f"{model}-{steering}"
         four_ws = steering == "4ws"
         # Body point of the model's X, Y, metres behind the CoG (0 for dynamic models).
