@@ -154,5 +154,12 @@ def test_the_moved_cells_come_with_the_notes_entry_that_says_which_change_and_wh
     assert ("Which change moved them and why ([reproduction_notes.md](reproduction_notes.md), its entry against "
             "commit abc123): What moved against commit abc123 (the X change), and why: **rounding.** "
             "No status moved.\n") in text
+    unmoved = json.loads(json.dumps(table))
+    unmoved["provenance"]["commit"] = "abc123"
+    still = render_markdown(table["rows"], command="c", previous=unmoved, notes=notes)
+    assert still.endswith("No cell moved, printed or not: every row of reproduction.json equals the replaced "
+                          "table's.\n\nWhy ([reproduction_notes.md](reproduction_notes.md), its entry against "
+                          "commit abc123): What moved against commit abc123 (the X change), and why: **rounding.** "
+                          "No status moved.\n")
     bare = render_markdown(table["rows"], command="c", previous=older, notes=None)
     assert "reproduction_notes.md has no entry against commit abc123 yet" in bare

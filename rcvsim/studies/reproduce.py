@@ -308,8 +308,10 @@ def _moved_section(rows: list[dict], previous: dict, *, notes: str | None) -> li
     # No printed cell moved: say whether the digits the table does not print did (reproduction.json).
     unprinted = sum(old.get((r["test"], r["controller"], r["plant"])) != r for r in rows)
     if unprinted == 0 and len(old) == len(rows):
+        still = (f"Why ([reproduction_notes.md](reproduction_notes.md), its entry against commit {commit}): "
+                 f"{lead}")
         return lines + ["No cell moved, printed or not: every row of reproduction.json equals the replaced "
-                        "table's."] + (["", why] if lead else [])
+                        "table's."] + (["", still] if lead else [])
     return lines + [f"No printed cell moved; {unprinted} rows moved in digits the table does not print "
                     "(reproduction.json).", "", why]
 
