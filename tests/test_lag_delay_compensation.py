@@ -119,24 +119,26 @@ def test_the_real_cars_delays_on_the_bicycle_plant(controller):
 # same from 0 and -1e-4 m). Issue 22 asks <= 0.15 m.
 
 
-# Broken since the kinematic lag model's side slip got its tyre term right (m lf vx^2 r / (Cr L),
-# it had been m lf vx r / (Cr L), 1/vx of it; merge 3fac191): kinematic-2ws with the lag model,
-# the delays' compensation and the steady side slip then grows a lateral oscillation once at
-# 13.9 m/s (yaw rate +-0.1 at 12 s to +-0.7 rad/s at 17 s on the s-turn) and leaves the road,
-# the s-turn at 18.6 s, the downhill turn at 14.8 s. Without the slip in its model it completes
-# (s-turn 0.079 m); with the slip and no delays too (0.036 m). The kinematic-2ws figures in the
-# comment above were measured with the term 1/vx too small, so issue 22's acceptance for this
-# MPC was met by that error; its tuning (chosen for the model without slip) is to be chosen again.
-_SLIP_REGRESSION = pytest.mark.xfail(strict=True, reason="kinematic-2ws with the corrected side slip and the "
-                                     "delays' compensation oscillates off the road at 13.9 m/s")
+# Since stop 35 kinematic-2ws states its point at the rear axle instead. With the steady side slip (its
+# tyre term m lf vx^2 r / (Cr L) right since merge 3fac191; it had been 1/vx of it, which is how
+# stop 33 measured 0.019 / 0.014 m) the thesis-tuned kinematic-2ws with the measurement's 0.10 s
+# latency grows a lateral oscillation (yaw rate +-0.1 at 12 s to +-0.7 rad/s at 17 s on the
+# s-turn) and leaves the road, the s-turn at 18.6 s, the downhill turn at 14.8 s; at 10-12 m/s
+# on the s-turn too; with the dead time alone, or no delay, it completes (0.049 / 0.036 m).
+# Without the slip, its CoG point leaves the downhill road (its CoG model has no lateral
+# velocity at all) while the rear axle, which is where a 2WS car moves along its heading,
+# holds: measured sturn 0.039 m, downhill 0.079 m (the CoG point: sturn 0.079 m, downhill off
+# the road). The 4WS and
+# dynamic MPCs keep the steady side slip: their rear axle steers, or their model has vy.
+KINEMATIC_2WS_POINT = "mpc.kinematic_point=rear_axle"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["sturn", "downhill_uturn"])
-@pytest.mark.parametrize("controller", [pytest.param(c, marks=_SLIP_REGRESSION) if c == "kinematic-2ws" else c
-                                        for c in TUNINGS])
+@pytest.mark.parametrize("controller", list(TUNINGS))
 def test_the_real_cars_delays_on_mujoco(name, controller):
-    metrics = _real_delays(name, "mujoco", controller, "mpc.reference_side_slip=steady",
-                           "start.lateral_offset_m=0.001")
+    options = ([KINEMATIC_2WS_POINT] if controller == "kinematic-2ws"
+               else ["mpc.reference_side_slip=steady"])
+    metrics = _real_delays(name, "mujoco", controller, *options, "start.lateral_offset_m=0.001")
     assert metrics["status"] == "completed"
     assert metrics["max_deviation_m"] <= 0.15
