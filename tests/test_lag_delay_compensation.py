@@ -115,8 +115,8 @@ def test_the_real_cars_delays_on_the_bicycle_plant(controller):
 # it was (kinematic-2ws). Off that exact start (1e-6 to 1e-2 m) kinematic-2ws leaves the road
 # on the downhill straight (8 of 8 starts; its CoG model has no lateral velocity at all), and on
 # the s-turn its ε grows to 0.029-0.079 m. With the steady side slip (mpc.side_slip), from
-# 1e-3 m off: sturn 0.014 / 0.028 / 0.036 / 0.028, downhill 0.019 / 0.029 / 0.037 / 0.032 (the
-# same from 0 and -1e-4 m). Issue 22 asks <= 0.15 m.
+# 1e-3 m off (f4740f3; kinematic-4ws, dynamic-2ws, dynamic-4ws): sturn 0.023 / 0.036 / 0.028,
+# downhill 0.031 / 0.037 / 0.032. Issue 22 asks <= 0.15 m.
 
 
 # Since stop 35 kinematic-2ws states its point at the rear axle instead. With the steady side slip (its
