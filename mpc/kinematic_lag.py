@@ -48,7 +48,20 @@ and the understeer factor are held at their values there.
 
 State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y] (measured, weighted by
 the tuning: ``n_physical`` = 4), then the actual steering angle of each steered axle (delta_f,
-and delta_r for 4WS), then the model's yaw rate r. KinematicLagStateEstimator supplies the last
+and delta_r for 4WS), then the model's yaw rate r, and with ``side_slip`` the lag q of the
+point's lateral speed w = c r + q (LaggedKinematicBicycle.lateral_speed_lag).
+
+Side slip (``side_slip``, MpcConfig.prediction_side_slip): the point moves sideways at the
+linear bicycle's lateral speed, steady w_r r + vx delta_r (lateral_speed_coefficients), but in
+a transient as the linear bicycle's rear tyre lets it, w = c r + q with c = Jz / (m lf) - b and
+q a first-order lag with T_w = m lf vx / (Cr L) (exact for the linear bicycle given r). The
+steady slip at once, as before, had the wrong sign at the ~1.6 Hz of the delayed loop's cycle
+above 11.7 m/s: the CoG's vy starts into the turn (the front force) and only later goes
+outward. Measured with the thesis-tuned kinematic-2ws, real delays (0.10 s latency, 0.05 s dead
+time) and their compensation, on MuJoCo sturn (13.89 m/s, 1e-3 m off): steady at once off the
+road (yaw-rate cycle growing to +-0.7 rad/s), with the lag 0.006 m (no slip: 0.079 m). On the
+recorded MuJoCo run the lag's w from the measured yaw rate has correlation 0.92 with vy (the
+steady slip at once 0.39). KinematicLagStateEstimator supplies the last
 ones from the commands, not from the car's yaw-rate sensor: r here is the state of a first-order
 stand-in for the car's second-order yaw / side-slip response, and the measured yaw rate is not
 that state (it carries the fast mode and the zero the equivalent lag averages out). Set from the
@@ -131,10 +144,11 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     lag: LagParams
     four_wheel_steering: bool = False
     point_behind_cog_m: float = 0.0
-    # True: the point moves at the linear bicycle's steady side slip of the model's yaw rate
-    # (lateral_speed_coefficients), not along the heading (MpcConfig.reference_side_slip or
-    # prediction_side_slip "steady"). Of a 4WS car's rear axle that is first of all its rear
-    # wheels' direction, vx delta_r sideways, which the plain geometry leaves out.
+    # True: the point moves at the linear bicycle's side slip of the model's yaw rate (steady:
+    # lateral_speed_coefficients; in a transient: lateral_speed_lag, one more state), not along
+    # the heading (MpcConfig.reference_side_slip or prediction_side_slip "steady"). Of a 4WS
+    # car's rear axle that is first of all its rear wheels' direction, vx delta_r sideways, which
+    # the plain geometry leaves out.
     side_slip: bool = False
 
     kind = "kinematic"
@@ -152,8 +166,66 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
                 1.0 if self.four_wheel_steering else 0.0)
 
     @property
+    def transient_lateral_coefficient_m(self) -> float:
+        """c = Jz / (m lf) - b: the point's lateral speed per unit yaw rate at the first instant of
+        a steering change (the transfer function w / r at high frequency), before the rear tyre's
+        force has built (lateral_speed_lag). Positive: in a transient the point first moves into
+        the turn, whatever the steady slip's sign; zero at the front axle's centre of percussion."""
+        p = self.params
+        return p.yaw_inertia_kgm2 / (p.mass_kg * p.lf_m) - self.point_behind_cog_m
+
+    def _slip_response(self, vx: np.ndarray, ts_s: float):
+        """(E, dE/dvx, g, dg/dvx) of the lateral speed's lag, time constant T_w = m lf |vx| /
+        (Cr L) (lateral_speed_lag); at rest T_w = 0: E = g = 0, the steady slip at once."""
+        term = understeer_term(self.params, self.params.mass_kg)
+        speed = np.abs(np.asarray(vx, dtype=float))
+        moving = speed > 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = np.where(moving, ts_s / (term * np.where(moving, speed, 1.0)), 1.0)
+            dx_dvx = np.where(moving, -x / np.where(moving, vx, 1.0), 0.0)
+        factors = exponential_factors(x, dx_dvx=dx_dvx)
+        return tuple(np.where(moving, f, 0.0) for f in factors)
+
+    def lateral_speed_lag(self, z: np.ndarray, ts_s: float):
+        """(w, q+, and their derivatives by (vx, r, delta_r, q)) of the point's lateral speed over
+        a step, w = c r + q (c: transient_lateral_coefficient_m, q: the state lateral_speed_lag_mps).
+
+        The linear bicycle's rear axle moves sideways at w_ra = vx (delta_r - Fr / Cr) (its slip
+        angle), and the two equations of motion give the rear force from the CoG's lateral
+        acceleration and the yaw acceleration, Fr = (m lf (vy' + vx r) - Jz r') / L. With vy =
+        w_ra + lr r that is, exactly and for any inputs (2WS or 4WS),
+
+            T_w w_ra' + w_ra = vx delta_r - m lf vx^2 r / (Cr L) + vx (Jz - m lf lr) r' / (Cr L),
+
+        T_w = m lf vx / (Cr L): the steady slip (lateral_speed_coefficients) through a first-order
+        lag, plus a term in r' that, written as w = c r + q, leaves q a first-order lag of
+        (w_r - c) r + w_d vx delta_r with T_w and no derivative (at the point b behind the CoG,
+        w = w_ra + (lr - b) r). So in a transient the point first moves with c r, into the turn,
+        and only after T_w (0.09 s at 13.89 m/s) at its steady slip, outward above 11.7 m/s. The
+        steady slip at once (the model before, its limit T_w -> 0) has the wrong sign there at the
+        ~1.6 Hz of a delayed loop's cycle; see the module docstring. Over the step q's target is
+        held from the step's start, q+ exact for it, w from q's mean over the step."""
+        vx, r = z[..., 0], z[..., self._i_r]
+        delta_r = z[..., 5] if self.four_wheel_steering else np.zeros_like(vx)
+        q = z[..., self._i_r + 1]
+        w_r, dw_r, w_d = self.lateral_speed_coefficients(vx)
+        c = self.transient_lateral_coefficient_m
+        target = (w_r - c) * r + w_d * vx * delta_r
+        d_target = (dw_r * r + w_d * delta_r, w_r - c, w_d * vx)   # by vx, r, delta_r
+        decay, d_decay, mean, d_mean = self._slip_response(vx, ts_s)
+        lateral = c * r + target + mean * (q - target)
+        q_next = target + decay * (q - target)
+        d_lateral = ((1.0 - mean) * d_target[0] + d_mean * (q - target), c + (1.0 - mean) * d_target[1],
+                     (1.0 - mean) * d_target[2], mean)
+        d_q_next = ((1.0 - decay) * d_target[0] + d_decay * (q - target), (1.0 - decay) * d_target[1],
+                    (1.0 - decay) * d_target[2], decay)
+        return lateral, q_next, d_lateral, d_q_next
+
+    @property
     def state_names(self) -> tuple[str, ...]:
-        return KINEMATIC_STATES + servo_state_names(four_wheel_steering=self.four_wheel_steering) + ("yaw_rate_radps",)
+        slip = ("lateral_speed_lag_mps",) if self.side_slip else ()
+        return (KINEMATIC_STATES + servo_state_names(four_wheel_steering=self.four_wheel_steering)
+                + ("yaw_rate_radps",) + slip)
 
     @property
     def n_physical(self) -> int:
@@ -191,8 +263,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         steady = gain * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
                          - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
         if self.side_slip:
-            w_r, _, w_d = self.lateral_speed_coefficients(vx)
-            lateral = w_r * r + w_d * vx * delta_r
+            lateral, q_next, _, _ = self.lateral_speed_lag(z, ts_s)
             x_next = z[..., 2] + ts_s * (vx * np.cos(yaw) - lateral * np.sin(yaw))
             y_next = z[..., 3] + ts_s * (vx * np.sin(yaw) + lateral * np.cos(yaw))
         else:
@@ -202,26 +273,27 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         if self.four_wheel_steering:
             columns.append(a * delta_r + (1.0 - a) * cmd_r)
         columns.append(steady + decay * (r - steady))
+        if self.side_slip:
+            columns.append(q_next)
         return np.stack(columns, axis=-1)
 
-    def _side_slip_position_rows(self, a: np.ndarray, z: np.ndarray, *, ts_s: float) -> None:
-        """In place: the X, Y rows of A with side_slip, the point's velocity (vx, w) in the body
-        frame turned by the heading (w of lateral_speed_coefficients)."""
-        vx, yaw, r = z[..., 0], z[..., 1], z[..., self._i_r]
-        delta_r = z[..., 5] if self.four_wheel_steering else np.zeros_like(vx)
-        w_r, dw_r, w_d = self.lateral_speed_coefficients(vx)
-        lateral = w_r * r + w_d * vx * delta_r
-        d_lateral_dvx = dw_r * r + w_d * delta_r
+    def _side_slip_rows(self, a: np.ndarray, z: np.ndarray, *, ts_s: float) -> None:
+        """In place: with side_slip, the X, Y rows of A (the point's velocity (vx, w) in the body
+        frame turned by the heading) and the lateral speed lag's row (lateral_speed_lag)."""
+        vx, yaw = z[..., 0], z[..., 1]
+        lateral, _, d_lateral, d_q_next = self.lateral_speed_lag(z, ts_s)
         cos, sin = np.cos(yaw), np.sin(yaw)
-        a[..., 2, 0] = ts_s * (cos - d_lateral_dvx * sin)
+        i_r, i_q = self._i_r, self._i_r + 1
+        a[..., 2, 0] = ts_s * (cos - d_lateral[0] * sin)
         a[..., 2, 1] = -ts_s * (vx * sin + lateral * cos)
-        a[..., 3, 0] = ts_s * (sin + d_lateral_dvx * cos)
+        a[..., 3, 0] = ts_s * (sin + d_lateral[0] * cos)
         a[..., 3, 1] = ts_s * (vx * cos - lateral * sin)
-        a[..., 2, self._i_r] = -ts_s * w_r * sin
-        a[..., 3, self._i_r] = ts_s * w_r * cos
-        if self.four_wheel_steering:
-            a[..., 2, 5] = -ts_s * w_d * vx * sin
-            a[..., 3, 5] = ts_s * w_d * vx * cos
+        columns = ((i_r, 1), (i_q, 3)) + (((5, 2),) if self.four_wheel_steering else ())
+        for column, which in columns:
+            a[..., 2, column] = -ts_s * d_lateral[which] * sin
+            a[..., 3, column] = ts_s * d_lateral[which] * cos
+            a[..., i_q, column] = d_q_next[which]
+        a[..., i_q, 0] = d_q_next[0]
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
@@ -246,7 +318,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         a[..., 0, 0] = 1.0
         b[..., 0, 0] = ts_s
         if self.side_slip:
-            self._side_slip_position_rows(a, z, ts_s=ts_s)
+            self._side_slip_rows(a, z, ts_s=ts_s)
         else:
             a[..., 2, 0] = ts_s * np.cos(yaw)
             a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
@@ -277,16 +349,20 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
 
         Each row's lag states are their steady state under that row's inputs: the servo at the
         steering reference, the yaw rate at G(vx) (tan df - tan dr) / L (the last row takes the
-        last inputs).
+        last inputs), with side_slip the lateral speed lag at (w_r - c) r + w_d vx delta_r.
         """
         n, n_steer = len(states), inputs.shape[1] - 1
-        out = np.empty((n, 4 + n_steer + 1))
+        out = np.empty((n, len(self.state_names)))
         out[:, :4] = states
         out[:-1, 4:4 + n_steer] = inputs[:, 1:]
         out[-1, 4:4 + n_steer] = inputs[-1, 1:]
         rear = out[:, 5] if self.four_wheel_steering else 0.0
         gain, _ = steady_yaw_gain(self.params, states[:, 0])
-        out[:, -1] = gain * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
+        out[:, self._i_r] = gain * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
+        if self.side_slip:
+            w_r, _, w_d = self.lateral_speed_coefficients(states[:, 0])
+            out[:, -1] = ((w_r - self.transient_lateral_coefficient_m) * out[:, self._i_r]
+                          + w_d * states[:, 0] * rear)
         return out
 
 

@@ -15,8 +15,9 @@ so with r = vx kappa
     beta = vy / vx = lr kappa + delta_r - m lf vx^2 kappa / (Cr L),
 
 and the references become vy = vx beta, heading = tangent - beta (a kinematic lag model's
-references take the heading only; its point moves at the same slip of its own yaw rate,
-mpc.kinematic_lag.LaggedKinematicBicycle.side_slip, which MpcConfig.prediction_side_slip asks
+references take the heading only; its point moves at the same slip of its own yaw rate, reached
+through the rear tyre's build-up, mpc.kinematic_lag.LaggedKinematicBicycle.side_slip, which
+MpcConfig.prediction_side_slip asks
 for without the references' change). It is largest in tight
 corners at low speed (lr kappa: 0.09 rad on R 10 m at rest) and changes sign above
 sqrt(lr Cr L / (m lf)) (11.7 m/s for the RCV). Above that the tyre term, which grows as vx^2,

@@ -1,7 +1,7 @@
-"""The kinematic lag model's point moving at the linear bicycle's steady side slip
+"""The kinematic lag model's point moving at the linear bicycle's side slip
 (mpc.kinematic_lag.LaggedKinematicBicycle.side_slip, MpcConfig.prediction_side_slip): its lateral
-speed against the linear bicycle's steady state, what it adds to a step, today's model without
-it, and the option's checks and its path from a model file written by `rcvsim identify`."""
+speed against the linear bicycle's steady state and its transient, what it adds to a step, today's
+model without it, and the option's checks and its path from a model file written by `rcvsim identify`."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 import reference_models as ref
+import scipy.linalg
 
 from mpc.controller import ConfigError, MpcConfig, MpcController
 from mpc.kinematic_lag import LaggedKinematicBicycle
@@ -43,15 +44,18 @@ def test_the_points_lateral_speed_is_the_linear_bicycles_steady_state(params, la
 
 
 @pytest.mark.parametrize("four_ws", (False, True))
-def test_a_step_moves_the_rear_axle_sideways_by_its_steady_slip(params, lag, four_ws):
-    """At the rear axle the step adds Ts (vx delta_r - m lf vx^2 r / (Cr L)) across the heading to
-    the plain model's X, Y and leaves every other state as it is (the same expressions, so to
-    rounding of X, Y ~ 1e-15 m). The tyre term falls with vx^2: at 0.01 m/s a 2WS step is the
-    plain one to 1e-8 m (8e-3 m at 10 m/s)."""
+def test_a_step_at_the_steady_lag_moves_the_rear_axle_sideways_by_its_steady_slip(params, lag, four_ws):
+    """With the lag state at its steady value for the step's yaw rate (q = (w_r - c) r + w_d vx
+    delta_r, as reference_states gives it) the step adds Ts (vx delta_r - m lf vx^2 r / (Cr L))
+    across the heading to the plain model's X, Y at the rear axle and leaves every state they share
+    as it is (the same expressions, so to rounding of X, Y ~ 1e-15 m). The tyre term falls with
+    vx^2: at 0.01 m/s a 2WS step is the plain one to 1e-8 m (8e-3 m at 10 m/s)."""
     plain = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=four_ws, point_behind_cog_m=params.lr_m)
     slipping = dataclasses.replace(plain, side_slip=True)
     nz = len(plain.state_names)
+    assert slipping.state_names == plain.state_names + ("lateral_speed_lag_mps",)
     term = params.mass_kg * params.lf_m / (params.cornering_stiffness_rear_npr * params.wheelbase_m)
+    c = slipping.transient_lateral_coefficient_m
     for vx in (10.0, 0.01):
         z = np.zeros(nz)
         z[:4] = [vx, 0.7, 3.0, -2.0]
@@ -62,11 +66,64 @@ def test_a_step_moves_the_rear_axle_sideways_by_its_steady_slip(params, lag, fou
         u = np.array([0.3, 0.06, -0.03] if four_ws else [0.3, 0.06])
         delta_r = z[5] if four_ws else 0.0
         w = vx * delta_r - term * vx * vx * z[-1]
-        moved = slipping.step(z, u, ts_s=TS_S) - plain.step(z, u, ts_s=TS_S)
+        z_slip = np.append(z, w - c * z[-1])
+        stepped = slipping.step(z_slip, u, ts_s=TS_S)
+        moved = stepped[:nz] - plain.step(z, u, ts_s=TS_S)
         np.testing.assert_allclose(moved[2:4], TS_S * w * np.array([-math.sin(0.7), math.cos(0.7)]), atol=1e-12)
         assert np.all(moved[[0, 1] + list(range(4, nz))] == 0.0)
         if not four_ws:
             assert (np.abs(moved).max() < 1e-8) == (vx < 1.0)
+
+
+def _linear_bicycle_step_response(params, *, speed_mps, steer_rad, dt_s, n):
+    """(vy, r) (n,) of the linear bicycle (tests/reference_models) after a step of the steering
+    (front, rear) at t = 0 from straight running, exact at the instants k dt (matrix exponential
+    of the state space with the held input)."""
+    a, b = ref.linear_lateral_state_space(params, speed_mps=speed_mps)
+    augmented = np.zeros((3, 3))
+    augmented[:2, :2], augmented[:2, 2] = a * dt_s, b @ np.asarray(steer_rad) * dt_s
+    transition = scipy.linalg.expm(augmented)
+    x = np.array([0.0, 0.0, 1.0])
+    out = np.empty((n, 2))
+    for k in range(n):
+        out[k] = x[:2]
+        x = transition @ x
+    return out[:, 0], out[:, 1]
+
+
+@pytest.mark.parametrize("speed_mps", (5.0, 13.89, 25.0))
+@pytest.mark.parametrize("point_behind_cog_m", (0.0, 0.9))
+@pytest.mark.parametrize("steer_rad", ((0.02, 0.0), (0.02, -0.01), (0.0, 0.01)))
+def test_the_lateral_speed_follows_the_linear_bicycles_transient(params, lag, speed_mps, point_behind_cog_m,
+                                                                 steer_rad):
+    """Driven by the linear bicycle's own yaw rate after a steering step, the model's lateral
+    speed lag (LaggedKinematicBicycle.lateral_speed_lag, w = c r + q) gives the bicycle's vy - b r
+    over the whole transient, not only in the steady state: the relation is exact for the linear
+    bicycle, so what is left is the step's holding of q's target over dt = 1e-4 s, ~dt / T_w
+    (T_w >= 0.033 s here) of the range, against which 1 % of max |w| is ample.
+
+    This is the mechanism of issue 22: the steady slip at once (w_r r + vx delta_r, the model
+    before) misses by a large part of the range, and above 11.7 m/s the CoG's vy starts with the
+    opposite sign to its steady value (front steering: into the turn at once, outward later)."""
+    dt_s, n = 1e-4, 6000
+    vy, r = _linear_bicycle_step_response(params, speed_mps=speed_mps, steer_rad=steer_rad, dt_s=dt_s, n=n)
+    true_w = vy - point_behind_cog_m * r
+    model = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=True, side_slip=True,
+                                   point_behind_cog_m=point_behind_cog_m)
+    z = np.zeros(len(model.state_names))
+    z[0], z[5] = speed_mps, steer_rad[1]
+    w = np.empty(n)
+    for k in range(n):
+        z[model.state_names.index("yaw_rate_radps")] = r[k]
+        w[k] = model.transient_lateral_coefficient_m * r[k] + z[-1]
+        z[-1] = model.lateral_speed_lag(z, dt_s)[1]
+    scale = np.abs(true_w).max()
+    np.testing.assert_allclose(w, true_w, atol=0.01 * scale)
+    w_r, _, w_d = model.lateral_speed_coefficients(np.array(speed_mps))
+    at_once = w_r * r + w_d * speed_mps * steer_rad[1]
+    assert np.abs(at_once - true_w).max() > 0.2 * scale
+    if speed_mps > 11.7 and point_behind_cog_m == 0.0 and steer_rad == (0.02, 0.0):
+        assert vy[100] > 0.0 > vy[-1] and at_once[100] < 0.0
 
 
 def _straight_path() -> ReferencePath:
@@ -76,7 +133,8 @@ def _straight_path() -> ReferencePath:
 
 def test_without_the_option_the_controller_is_todays_and_with_it_the_model_slips(params):
     """prediction_side_slip none (the default) is today's controller to the bit; steady gives the
-    kinematic lag model the side slip (and plans differently), the references unchanged."""
+    kinematic lag model the side slip (and plans differently), the references unchanged but for
+    the slip's own lag state."""
     def controller(**slip):
         config = MpcConfig(q=(1, 30, 10, 10), r=(1, 20, 1000), actuator_model="lag", kinematic_point="rear_axle",
                            rear_steer_reference="counter_phase", **slip)
@@ -91,9 +149,10 @@ def test_without_the_option_the_controller_is_todays_and_with_it_the_model_slips
         steps = [c.step(state, time_s=k * TS_S) for c in (default, none, steady)]
         assert steps[0].command == steps[1].command
         np.testing.assert_array_equal(steps[0].predicted_states, steps[1].predicted_states)
-        np.testing.assert_array_equal(steps[0].reference_states, steps[2].reference_states)
+        # The slipping model's one more state (its lateral speed lag) has its steady reference last.
+        np.testing.assert_array_equal(steps[0].reference_states, steps[2].reference_states[:, :-1])
         assert steps[2].solver_status == "solved"
-        assert np.abs(steps[2].predicted_states - steps[1].predicted_states).max() > 1e-6
+        assert np.abs(steps[2].predicted_states[:, :-1] - steps[1].predicted_states).max() > 1e-6
 
 
 def test_a_bad_prediction_side_slip_is_one_line():
