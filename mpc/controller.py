@@ -212,8 +212,9 @@ class MpcConfig:
     prediction_side_slip: "none" or "steady": a kinematic model with actuator_model "lag"
     predicts its point moving at the linear bicycle's side slip of its own yaw rate
     (mpc.kinematic_lag.LaggedKinematicBicycle.side_slip: steady, of the rear axle vx delta_r -
-    m lf vx^2 r / (Cr L), reached through the rear tyre's build-up, lateral_speed_lag), the
-    references left as they are; reference_side_slip "steady" implies it.
+    m lf vx^2 r / (Cr L); its yaw rate and lateral speed then step as the linear bicycle,
+    mpc.lateral_bicycle), the references left as they are; reference_side_slip "steady"
+    implies it.
     Without it a 4WS kinematic model's rear axle moves along the heading, not along its steered
     wheels. The plain kinematic models and the dynamic ones (which have vy) ignore it. Unset
     with mpc.model (rcvsim.inputs.model_file), a scenario's MPCs take "steady".

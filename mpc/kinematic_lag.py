@@ -8,7 +8,8 @@ kinematic MPC, planning for an instant response, feeds back as a growing ~0.5-1 
 steering / yaw-rate oscillation on the s-turn (it leaves the road by t = 20 s).
 
 This model keeps the kinematic bicycle's geometry (no slip at the reference point: X, Y move
-along the heading) and adds, with every number from params.yaml:
+along the heading; with side_slip they do not, see Side slip below) and adds, with every number
+from params.yaml:
 
 * servo: delta+ = a delta + (1 - a) delta_cmd, a = exp(-Ts / tau), exact for a command held
   over the step (tau = mujoco.steer_servo_time_constant_s, as mpc.lag_model);
@@ -48,20 +49,8 @@ and the understeer factor are held at their values there.
 
 State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y] (measured, weighted by
 the tuning: ``n_physical`` = 4), then the actual steering angle of each steered axle (delta_f,
-and delta_r for 4WS), then the model's yaw rate r, and with ``side_slip`` the lag q of the
-point's lateral speed w = c r + q (LaggedKinematicBicycle.lateral_speed_lag).
-
-Side slip (``side_slip``, MpcConfig.prediction_side_slip): the point moves sideways at the
-linear bicycle's lateral speed, steady w_r r + vx delta_r (lateral_speed_coefficients), but in
-a transient as the linear bicycle's rear tyre lets it, w = c r + q with c = Jz / (m lf) - b and
-q a first-order lag with T_w = m lf vx / (Cr L) (exact for the linear bicycle given r). The
-steady slip at once, as before, had the wrong sign at the ~1.6 Hz of the delayed loop's cycle
-above 11.7 m/s: the CoG's vy starts into the turn (the front force) and only later goes
-outward. Measured with the thesis-tuned kinematic-2ws, real delays (0.10 s latency, 0.05 s dead
-time) and their compensation, on MuJoCo sturn (13.89 m/s, 1e-3 m off): steady at once off the
-road (yaw-rate cycle growing to +-0.7 rad/s), with the lag 0.006 m (no slip: 0.079 m). On the
-recorded MuJoCo run the lag's w from the measured yaw rate has correlation 0.92 with vy (the
-steady slip at once 0.39). KinematicLagStateEstimator supplies the last
+and delta_r for 4WS), then the model's yaw rate r, and with ``side_slip`` the lateral speed lag
+q = w - c r of the point's lateral speed w (below). KinematicLagStateEstimator supplies the last
 ones from the commands, not from the car's yaw-rate sensor: r here is the state of a first-order
 stand-in for the car's second-order yaw / side-slip response, and the measured yaw rate is not
 that state (it carries the fast mode and the zero the equivalent lag averages out). Set from the
@@ -69,6 +58,31 @@ measurement (measured with the kinematic gain G = v), the thesis-tuned kinematic
 MuJoCo s-turn keeps a ~1 Hz steering cycle (rms steering rate 0.083 rad/s, max deviation
 0.095 m); with the model's own r it does not (0.032 rad/s, 0.008 m; with G as above 0.022 rad/s,
 0.008 m; the lag-aware dynamic-2ws MPC: 0.014 rad/s, 0.011 m).
+
+Side slip (``side_slip``, MpcConfig.prediction_side_slip): the point moves sideways at the
+linear bicycle's lateral speed w, steady w_r r + vx delta_r (lateral_speed_coefficients). In a
+transient the linear bicycle's rear axle moves at w_ra = vx (delta_r - Fr / Cr), and its
+equations of motion give Fr = (m lf (vy' + vx r) - Jz r') / L, so exactly, for any inputs,
+
+    T_w w_ra' + w_ra = vx delta_r - m lf vx^2 r / (Cr L) + vx (Jz - m lf lr) r' / (Cr L),
+
+T_w = m lf vx / (Cr L): w = c r + q with c = Jz / (m lf) - b (transient_lateral_coefficient_m)
+and q a first-order lag of (w_r - c) r + vx delta_r. So the CoG first moves into the turn with
+c r (the front force) and only after T_w (0.09 s at 13.89 m/s) at its steady slip, outward above
+11.7 m/s; at the ~1.6 Hz of a delayed loop's cycle the steady slip at once (the model before)
+had the wrong sign. With that state the model has the linear bicycle's two lateral states, and
+there its yaw rate and q step as the linear bicycle itself (mpc.lateral_bicycle, backward Euler
+from the servo angles' means; heading and position from the means of the step's start and end),
+not as the first-order stand-in: that stand-in's yaw rate lacks the high-frequency response the
+tyre forces give (0.71 of the linear bicycle's amplitude at 1.5 Hz, 10 m/s; 0.80 at 13.89). The
+tyres' relaxation (sigma / vx, 0.03-0.04 s) is not in this path.
+
+Measured with the thesis-tuned kinematic-2ws (CoG point), real delays (0.10 s latency, 0.05 s
+dead time) and their compensation on MuJoCo, 1e-3 m off the path (max deviation): steady slip
+at once, first-order yaw: sturn off the road at 10-13.89 m/s (yaw-rate cycle growing to +-0.7
+rad/s), downhill_uturn off; with the lag q only: sturn 13.89 m/s 0.006 m but 10-12 m/s and
+downhill still off (as without any slip); as the linear bicycle: sturn 0.030 / 0.028 / 0.019 /
+0.007 m at 8 / 10 / 12 / 13.89 m/s, downhill 0.097 m (the same from 0, -1e-3 and 1e-2 m).
 """
 
 from __future__ import annotations
@@ -79,6 +93,7 @@ import math
 import numpy as np
 
 from mpc.lag_model import LagStates, exponential_factors, servo_coefficients, servo_state_names
+from mpc.lateral_bicycle import implicit_lateral_step
 from mpc.models import KINEMATIC_STATES, KinematicPoint, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
 from mpc.side_slip import understeer_term
@@ -144,11 +159,11 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     lag: LagParams
     four_wheel_steering: bool = False
     point_behind_cog_m: float = 0.0
-    # True: the point moves at the linear bicycle's side slip of the model's yaw rate (steady:
-    # lateral_speed_coefficients; in a transient: lateral_speed_lag, one more state), not along
-    # the heading (MpcConfig.reference_side_slip or prediction_side_slip "steady"). Of a 4WS
-    # car's rear axle that is first of all its rear wheels' direction, vx delta_r sideways, which
-    # the plain geometry leaves out.
+    # True: the point moves at the linear bicycle's side slip (steady: lateral_speed_coefficients),
+    # not along the heading, and the yaw rate and the one more state, the lateral speed lag, step
+    # as the linear bicycle (module docstring; MpcConfig.reference_side_slip or prediction_side_slip
+    # "steady"). Of a 4WS car's rear axle that is first of all its rear wheels' direction, vx
+    # delta_r sideways, which the plain geometry leaves out.
     side_slip: bool = False
 
     kind = "kinematic"
@@ -168,58 +183,12 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     @property
     def transient_lateral_coefficient_m(self) -> float:
         """c = Jz / (m lf) - b: the point's lateral speed per unit yaw rate at the first instant of
-        a steering change (the transfer function w / r at high frequency), before the rear tyre's
-        force has built (lateral_speed_lag). Positive: in a transient the point first moves into
-        the turn, whatever the steady slip's sign; zero at the front axle's centre of percussion."""
+        a steering change (the linear bicycle's w / r at high frequency), before the rear tyre's
+        force has built; the state lateral_speed_lag_mps is q = w - c r (module docstring).
+        Positive: in a transient the point first moves into the turn, whatever the steady slip's
+        sign; zero at the front axle's centre of percussion."""
         p = self.params
         return p.yaw_inertia_kgm2 / (p.mass_kg * p.lf_m) - self.point_behind_cog_m
-
-    def _slip_response(self, vx: np.ndarray, ts_s: float):
-        """(E, dE/dvx, g, dg/dvx) of the lateral speed's lag, time constant T_w = m lf |vx| /
-        (Cr L) (lateral_speed_lag); at rest T_w = 0: E = g = 0, the steady slip at once."""
-        term = understeer_term(self.params, self.params.mass_kg)
-        speed = np.abs(np.asarray(vx, dtype=float))
-        moving = speed > 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = np.where(moving, ts_s / (term * np.where(moving, speed, 1.0)), 1.0)
-            dx_dvx = np.where(moving, -x / np.where(moving, vx, 1.0), 0.0)
-        factors = exponential_factors(x, dx_dvx=dx_dvx)
-        return tuple(np.where(moving, f, 0.0) for f in factors)
-
-    def lateral_speed_lag(self, z: np.ndarray, ts_s: float):
-        """(w, q+, and their derivatives by (vx, r, delta_r, q)) of the point's lateral speed over
-        a step, w = c r + q (c: transient_lateral_coefficient_m, q: the state lateral_speed_lag_mps).
-
-        The linear bicycle's rear axle moves sideways at w_ra = vx (delta_r - Fr / Cr) (its slip
-        angle), and the two equations of motion give the rear force from the CoG's lateral
-        acceleration and the yaw acceleration, Fr = (m lf (vy' + vx r) - Jz r') / L. With vy =
-        w_ra + lr r that is, exactly and for any inputs (2WS or 4WS),
-
-            T_w w_ra' + w_ra = vx delta_r - m lf vx^2 r / (Cr L) + vx (Jz - m lf lr) r' / (Cr L),
-
-        T_w = m lf vx / (Cr L): the steady slip (lateral_speed_coefficients) through a first-order
-        lag, plus a term in r' that, written as w = c r + q, leaves q a first-order lag of
-        (w_r - c) r + w_d vx delta_r with T_w and no derivative (at the point b behind the CoG,
-        w = w_ra + (lr - b) r). So in a transient the point first moves with c r, into the turn,
-        and only after T_w (0.09 s at 13.89 m/s) at its steady slip, outward above 11.7 m/s. The
-        steady slip at once (the model before, its limit T_w -> 0) has the wrong sign there at the
-        ~1.6 Hz of a delayed loop's cycle; see the module docstring. Over the step q's target is
-        held from the step's start, q+ exact for it, w from q's mean over the step."""
-        vx, r = z[..., 0], z[..., self._i_r]
-        delta_r = z[..., 5] if self.four_wheel_steering else np.zeros_like(vx)
-        q = z[..., self._i_r + 1]
-        w_r, dw_r, w_d = self.lateral_speed_coefficients(vx)
-        c = self.transient_lateral_coefficient_m
-        target = (w_r - c) * r + w_d * vx * delta_r
-        d_target = (dw_r * r + w_d * delta_r, w_r - c, w_d * vx)   # by vx, r, delta_r
-        decay, d_decay, mean, d_mean = self._slip_response(vx, ts_s)
-        lateral = c * r + target + mean * (q - target)
-        q_next = target + decay * (q - target)
-        d_lateral = ((1.0 - mean) * d_target[0] + d_mean * (q - target), c + (1.0 - mean) * d_target[1],
-                     (1.0 - mean) * d_target[2], mean)
-        d_q_next = ((1.0 - decay) * d_target[0] + d_decay * (q - target), (1.0 - decay) * d_target[1],
-                    (1.0 - decay) * d_target[2], decay)
-        return lateral, q_next, d_lateral, d_q_next
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -256,47 +225,86 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
 
     def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
         """z(k+1) from z(k) (..., nz) and u(k) (..., nu)."""
+        if self.side_slip:
+            return self._slipping(z, u, ts_s=ts_s, jacobians=False)[0]
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         a, c = servo_coefficients(self.lag, ts_s=ts_s)
         decay, _, mean, _ = self._response(vx, ts_s)
         gain, _ = steady_yaw_gain(self.params, vx)
         steady = gain * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
                          - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
-        if self.side_slip:
-            lateral, q_next, _, _ = self.lateral_speed_lag(z, ts_s)
-            x_next = z[..., 2] + ts_s * (vx * np.cos(yaw) - lateral * np.sin(yaw))
-            y_next = z[..., 3] + ts_s * (vx * np.sin(yaw) + lateral * np.cos(yaw))
-        else:
-            x_next, y_next = z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw)
-        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)), x_next, y_next,
+        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)),
+                   z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw),
                    a * delta_f + (1.0 - a) * cmd_f]
         if self.four_wheel_steering:
             columns.append(a * delta_r + (1.0 - a) * cmd_r)
         columns.append(steady + decay * (r - steady))
-        if self.side_slip:
-            columns.append(q_next)
         return np.stack(columns, axis=-1)
 
-    def _side_slip_rows(self, a: np.ndarray, z: np.ndarray, *, ts_s: float) -> None:
-        """In place: with side_slip, the X, Y rows of A (the point's velocity (vx, w) in the body
-        frame turned by the heading) and the lateral speed lag's row (lateral_speed_lag)."""
-        vx, yaw = z[..., 0], z[..., 1]
-        lateral, _, d_lateral, d_q_next = self.lateral_speed_lag(z, ts_s)
+    def _slipping(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, jacobians: bool):
+        """(z+, A, B) with side_slip (A, B None unless jacobians): the yaw rate and the lateral
+        speed lag q = vy - (c + b) r step as the linear bicycle (mpc.lateral_bicycle, from the
+        servo angles' means over the step); heading and the point's position from the means of
+        the step's start and end yaw rate and lateral speed w = q + c r."""
+        vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
+        a_servo, c_servo = servo_coefficients(self.lag, ts_s=ts_s)
+        c = self.transient_lateral_coefficient_m
+        k = c + self.point_behind_cog_m
+        i_r = self._i_r
+        q = z[..., i_r + 1]
+        mean_f = c_servo * delta_f + (1.0 - c_servo) * cmd_f
+        mean_r = c_servo * delta_r + (1.0 - c_servo) * cmd_r
+        x_start = np.stack([q + k * r, r], axis=-1)
+        steer_tan = np.stack([np.tan(mean_f), np.tan(mean_r)], axis=-1)
+        x_end, dx_dvx, dx_dx, dx_du = implicit_lateral_step(self.params, vx=vx, x=x_start, steer_tan=steer_tan,
+                                                            ts_s=ts_s)
+        r_end, q_end = x_end[..., 1], x_end[..., 0] - k * x_end[..., 1]
+        yaw_rate = 0.5 * (r + r_end)
+        lateral = 0.5 * (q + c * r + q_end + c * r_end)
         cos, sin = np.cos(yaw), np.sin(yaw)
-        i_r, i_q = self._i_r, self._i_r + 1
-        a[..., 2, 0] = ts_s * (cos - d_lateral[0] * sin)
-        a[..., 2, 1] = -ts_s * (vx * sin + lateral * cos)
-        a[..., 3, 0] = ts_s * (sin + d_lateral[0] * cos)
-        a[..., 3, 1] = ts_s * (vx * cos - lateral * sin)
-        columns = ((i_r, 1), (i_q, 3)) + (((5, 2),) if self.four_wheel_steering else ())
-        for column, which in columns:
-            a[..., 2, column] = -ts_s * d_lateral[which] * sin
-            a[..., 3, column] = ts_s * d_lateral[which] * cos
-            a[..., i_q, column] = d_q_next[which]
-        a[..., i_q, 0] = d_q_next[0]
+        columns = [vx + ts_s * u[..., 0], yaw + ts_s * yaw_rate,
+                   z[..., 2] + ts_s * (vx * cos - lateral * sin), z[..., 3] + ts_s * (vx * sin + lateral * cos),
+                   a_servo * delta_f + (1.0 - a_servo) * cmd_f]
+        if self.four_wheel_steering:
+            columns.append(a_servo * delta_r + (1.0 - a_servo) * cmd_r)
+        columns += [r_end, q_end]
+        z_next = np.stack(columns, axis=-1)
+        if not jacobians:
+            return z_next, None, None
+        nz, nu = z.shape[-1], u.shape[-1]
+        # d x_end / d (z, u): through vx, x_start = (q + k r, r) and the servo means' tangents.
+        d_end = np.zeros(z.shape[:-1] + (2, nz + nu))
+        d_end[..., :, 0] = dx_dvx
+        d_end[..., :, i_r] = k * dx_dx[..., :, 0] + dx_dx[..., :, 1]
+        d_end[..., :, i_r + 1] = dx_dx[..., :, 0]
+        axles = [(0, 4, nz + 1, mean_f)] + ([(1, 5, nz + 2, mean_r)] if self.four_wheel_steering else [])
+        for column, i_delta, i_cmd, mean in axles:
+            d_tan = dx_du[..., :, column] / np.cos(mean)[..., None] ** 2
+            d_end[..., :, i_delta] = c_servo * d_tan
+            d_end[..., :, i_cmd] = (1.0 - c_servo) * d_tan
+        d_r_end, d_q_end = d_end[..., 1, :], d_end[..., 0, :] - k * d_end[..., 1, :]
+        unit = np.eye(nz + nu)
+        d_yaw_rate = 0.5 * (unit[i_r] + d_r_end)
+        d_lateral = 0.5 * (unit[i_r + 1] + c * unit[i_r] + d_q_end + c * d_r_end)
+        d_vx, d_yaw = unit[0], unit[1]
+        rows = [d_vx + ts_s * np.broadcast_to(unit[nz], d_end.shape[:-2] + (nz + nu,)),
+                d_yaw + ts_s * d_yaw_rate,
+                unit[2] + ts_s * (cos[..., None] * d_vx - (vx * sin)[..., None] * d_yaw - sin[..., None] * d_lateral
+                                  - (lateral * cos)[..., None] * d_yaw),
+                unit[3] + ts_s * (sin[..., None] * d_vx + (vx * cos)[..., None] * d_yaw + cos[..., None] * d_lateral
+                                  - (lateral * sin)[..., None] * d_yaw),
+                a_servo * unit[4] + (1.0 - a_servo) * unit[nz + 1]]
+        if self.four_wheel_steering:
+            rows.append(a_servo * unit[5] + (1.0 - a_servo) * unit[nz + 2])
+        rows += [d_r_end, d_q_end]
+        jac = np.stack([np.broadcast_to(row, d_end.shape[:-2] + (nz + nu,)) for row in rows], axis=-2)
+        return z_next, jac[..., :nz], jac[..., nz:]
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
+        if self.side_slip:
+            _, a, b = self._slipping(z, u, ts_s=ts_s, jacobians=True)
+            return a, b
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         wheelbase = self.params.wheelbase_m
         servo, c = servo_coefficients(self.lag, ts_s=ts_s)
@@ -317,13 +325,10 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         b = np.zeros(batch + (nz, nu))
         a[..., 0, 0] = 1.0
         b[..., 0, 0] = ts_s
-        if self.side_slip:
-            self._side_slip_rows(a, z, ts_s=ts_s)
-        else:
-            a[..., 2, 0] = ts_s * np.cos(yaw)
-            a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
-            a[..., 3, 0] = ts_s * np.sin(yaw)
-            a[..., 3, 1] = ts_s * vx * np.cos(yaw)
+        a[..., 2, 0] = ts_s * np.cos(yaw)
+        a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
+        a[..., 3, 0] = ts_s * np.sin(yaw)
+        a[..., 3, 1] = ts_s * vx * np.cos(yaw)
         a[..., 2, 2] = a[..., 3, 3] = 1.0
         a[..., 4, 4] = servo
         b[..., 4, 1] = 1.0 - servo
@@ -362,7 +367,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         if self.side_slip:
             w_r, _, w_d = self.lateral_speed_coefficients(states[:, 0])
             out[:, -1] = ((w_r - self.transient_lateral_coefficient_m) * out[:, self._i_r]
-                          + w_d * states[:, 0] * rear)
+                          + w_d * states[:, 0] * np.tan(rear))
         return out
 
 

@@ -144,17 +144,17 @@ def test_the_real_cars_delays_on_mujoco(name, controller):
     assert metrics["max_deviation_m"] <= 0.15
 
 
-# Issue 22's case itself: the CoG point with the side slip. The steady slip at once (the model
-# before stop 35's lateral speed lag) left the s-turn with a yaw-rate cycle growing to +-0.7
-# rad/s; with the lag, measured 0.006 m from 0, +-1e-3 m and 0.010 m from 1e-2 m. Its downhill
-# turn still leaves the road from 1e-3 m off (0.105 m from 0), as does the CoG point without the
-# slip: there the speed falls through 8-12 m/s, where the first-order yaw-rate stand-in's
-# missing high-frequency gain (0.71 of the linear bicycle's at 1.5 Hz, 10 m/s) is what the
-# delayed loop cannot take; the rear axle without slip, above, holds there.
+# Issue 22's case itself: the CoG point with the side slip (mpc.kinematic_lag, Side slip). The
+# steady slip of a first-order yaw rate at once (the model before stop 35) left the s-turn with a
+# yaw-rate cycle growing to +-0.7 rad/s, and the downhill road; with the lateral speed lag alone
+# the s-turn held (0.006 m) but the downhill turn, whose speed falls through 8-12 m/s, did not
+# (nor does the CoG point without the slip). With the linear bicycle's yaw rate and lateral
+# speed, measured: sturn 0.007 m, downhill 0.097 m, from each of these starts.
 @pytest.mark.slow
 @pytest.mark.parametrize("offset_m", [0.001, -0.001, 0.01])
-def test_the_cog_point_with_the_side_slip_keeps_the_s_turn_with_the_real_delays(offset_m):
-    metrics = _real_delays("sturn", "mujoco", "kinematic-2ws", "mpc.prediction_side_slip=steady",
+@pytest.mark.parametrize("name", ["sturn", "downhill_uturn"])
+def test_the_cog_point_with_the_side_slip_keeps_the_road_with_the_real_delays(name, offset_m):
+    metrics = _real_delays(name, "mujoco", "kinematic-2ws", "mpc.prediction_side_slip=steady",
                            f"start.lateral_offset_m={offset_m}")
     assert metrics["status"] == "completed"
     assert metrics["max_deviation_m"] <= 0.15

@@ -44,33 +44,30 @@ def test_the_points_lateral_speed_is_the_linear_bicycles_steady_state(params, la
 
 
 @pytest.mark.parametrize("four_ws", (False, True))
-def test_a_step_at_the_steady_lag_moves_the_rear_axle_sideways_by_its_steady_slip(params, lag, four_ws):
-    """With the lag state at its steady value for the step's yaw rate (q = (w_r - c) r + w_d vx
-    delta_r, as reference_states gives it) the step adds Ts (vx delta_r - m lf vx^2 r / (Cr L))
-    across the heading to the plain model's X, Y at the rear axle and leaves every state they share
-    as it is (the same expressions, so to rounding of X, Y ~ 1e-15 m). The tyre term falls with
-    vx^2: at 0.01 m/s a 2WS step is the plain one to 1e-8 m (8e-3 m at 10 m/s)."""
+def test_in_steady_cornering_a_step_moves_the_rear_axle_sideways_by_its_steady_slip(params, lag, four_ws):
+    """At the steady state of the command (servo at it, yaw rate and lateral speed lag at
+    reference_states' values) the step keeps the yaw rate and the lag and adds Ts (vx delta_r -
+    m lf vx^2 r / (Cr L)) across the heading to the plain model's X, Y at the rear axle, every
+    state they share as it is (the linear bicycle's steady state is the closed form's, so to
+    rounding: 1e-12 on numbers of order 1 to 10). The tyre term falls with vx^2: at 0.01 m/s a
+    2WS step is the plain one to 1e-8 m (8e-3 m at 10 m/s)."""
     plain = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=four_ws, point_behind_cog_m=params.lr_m)
     slipping = dataclasses.replace(plain, side_slip=True)
     nz = len(plain.state_names)
     assert slipping.state_names == plain.state_names + ("lateral_speed_lag_mps",)
     term = params.mass_kg * params.lf_m / (params.cornering_stiffness_rear_npr * params.wheelbase_m)
-    c = slipping.transient_lateral_coefficient_m
+    u = np.array([0.3, 0.06, -0.03] if four_ws else [0.3, 0.06])
     for vx in (10.0, 0.01):
-        z = np.zeros(nz)
-        z[:4] = [vx, 0.7, 3.0, -2.0]
-        z[4] = 0.05
-        if four_ws:
-            z[5] = -0.02
-        z[-1] = 0.4
-        u = np.array([0.3, 0.06, -0.03] if four_ws else [0.3, 0.06])
-        delta_r = z[5] if four_ws else 0.0
-        w = vx * delta_r - term * vx * vx * z[-1]
-        z_slip = np.append(z, w - c * z[-1])
-        stepped = slipping.step(z_slip, u, ts_s=TS_S)
-        moved = stepped[:nz] - plain.step(z, u, ts_s=TS_S)
+        states = np.array([[vx, 0.7, 3.0, -2.0]] * 2)
+        z = slipping.reference_states(states, u[None, :])[0]
+        assert np.allclose(z[:nz], plain.reference_states(states, u[None, :])[0], rtol=0.0, atol=0.0)
+        delta_r = u[2] if four_ws else 0.0
+        w = vx * math.tan(delta_r) - term * vx * vx * z[nz - 1]
+        stepped = slipping.step(z, u, ts_s=TS_S)
+        np.testing.assert_allclose(stepped[nz - 1:], z[nz - 1:], rtol=1e-12, atol=1e-14)
+        moved = stepped[:nz] - plain.step(z[:nz], u, ts_s=TS_S)
         np.testing.assert_allclose(moved[2:4], TS_S * w * np.array([-math.sin(0.7), math.cos(0.7)]), atol=1e-12)
-        assert np.all(moved[[0, 1] + list(range(4, nz))] == 0.0)
+        np.testing.assert_allclose(moved[[0, 1] + list(range(4, nz))], 0.0, atol=1e-14)
         if not four_ws:
             assert (np.abs(moved).max() < 1e-8) == (vx < 1.0)
 
@@ -91,39 +88,52 @@ def _linear_bicycle_step_response(params, *, speed_mps, steer_rad, dt_s, n):
     return out[:, 0], out[:, 1]
 
 
+def _model_step_response(model, *, speed_mps, steer_rad, dt_s, n):
+    """(w, r) (n,) of the model under the same step, its servo already at the command (so the
+    linear bicycle's input is the command), in steps of dt_s."""
+    z = np.zeros(len(model.state_names))
+    z[0] = speed_mps
+    u = np.array([0.0, *steer_rad])
+    z[4:6] = steer_rad
+    i_r = model.state_names.index("yaw_rate_radps")
+    w, r = np.empty(n), np.empty(n)
+    for k in range(n):
+        r[k] = z[i_r]
+        w[k] = model.transient_lateral_coefficient_m * z[i_r] + z[-1] if model.side_slip else 0.0
+        z = model.step(z, u, ts_s=dt_s)
+        z[0] = speed_mps
+    return w, r
+
+
 @pytest.mark.parametrize("speed_mps", (5.0, 13.89, 25.0))
 @pytest.mark.parametrize("point_behind_cog_m", (0.0, 0.9))
 @pytest.mark.parametrize("steer_rad", ((0.02, 0.0), (0.02, -0.01), (0.0, 0.01)))
-def test_the_lateral_speed_follows_the_linear_bicycles_transient(params, lag, speed_mps, point_behind_cog_m,
-                                                                 steer_rad):
-    """Driven by the linear bicycle's own yaw rate after a steering step, the model's lateral
-    speed lag (LaggedKinematicBicycle.lateral_speed_lag, w = c r + q) gives the bicycle's vy - b r
-    over the whole transient, not only in the steady state: the relation is exact for the linear
-    bicycle, so what is left is the step's holding of q's target over dt = 1e-4 s, ~dt / T_w
-    (T_w >= 0.033 s here) of the range, against which 1 % of max |w| is ample.
+def test_yaw_rate_and_lateral_speed_follow_the_linear_bicycles_transient(params, lag, speed_mps, point_behind_cog_m,
+                                                                         steer_rad):
+    """After a steering step the slipping model's yaw rate and its point's lateral speed w = c r +
+    q are the linear bicycle's r and vy - b r over the whole transient, not only in the steady
+    state (mpc.lateral_bicycle): what is left is backward Euler's first-order error over dt =
+    1e-4 s, ~dt / tau of the range for the fastest mode tau >= 0.006 s here, against which 2 % of
+    max |w| and |r| is ample (tan of 0.02 rad differs from it by 1.3e-4 of it).
 
-    This is the mechanism of issue 22: the steady slip at once (w_r r + vx delta_r, the model
-    before) misses by a large part of the range, and above 11.7 m/s the CoG's vy starts with the
+    This is the mechanism of issue 22: the steady slip of a first-order yaw rate at once (the
+    model before) misses a large part of both, and above 11.7 m/s the CoG's vy starts with the
     opposite sign to its steady value (front steering: into the turn at once, outward later)."""
     dt_s, n = 1e-4, 6000
     vy, r = _linear_bicycle_step_response(params, speed_mps=speed_mps, steer_rad=steer_rad, dt_s=dt_s, n=n)
     true_w = vy - point_behind_cog_m * r
     model = LaggedKinematicBicycle(params=params, lag=lag, four_wheel_steering=True, side_slip=True,
                                    point_behind_cog_m=point_behind_cog_m)
-    z = np.zeros(len(model.state_names))
-    z[0], z[5] = speed_mps, steer_rad[1]
-    w = np.empty(n)
-    for k in range(n):
-        z[model.state_names.index("yaw_rate_radps")] = r[k]
-        w[k] = model.transient_lateral_coefficient_m * r[k] + z[-1]
-        z[-1] = model.lateral_speed_lag(z, dt_s)[1]
-    scale = np.abs(true_w).max()
-    np.testing.assert_allclose(w, true_w, atol=0.01 * scale)
+    w_model, r_model = _model_step_response(model, speed_mps=speed_mps, steer_rad=steer_rad, dt_s=dt_s, n=n)
+    np.testing.assert_allclose(w_model, true_w, atol=0.02 * np.abs(true_w).max())
+    np.testing.assert_allclose(r_model, r, atol=0.02 * np.abs(r).max())
+    first_order = dataclasses.replace(model, side_slip=False)
+    _, r_first_order = _model_step_response(first_order, speed_mps=speed_mps, steer_rad=steer_rad, dt_s=dt_s, n=n)
     w_r, _, w_d = model.lateral_speed_coefficients(np.array(speed_mps))
-    at_once = w_r * r + w_d * speed_mps * steer_rad[1]
-    assert np.abs(at_once - true_w).max() > 0.2 * scale
+    at_once = w_r * r_first_order + w_d * speed_mps * steer_rad[1]
+    assert np.abs(at_once - true_w).max() > 0.2 * np.abs(true_w).max()
     if speed_mps > 11.7 and point_behind_cog_m == 0.0 and steer_rad == (0.02, 0.0):
-        assert vy[100] > 0.0 > vy[-1] and at_once[100] < 0.0
+        assert vy[300] > 0.0 > vy[-1] and at_once[300] < 0.0
 
 
 def _straight_path() -> ReferencePath:
