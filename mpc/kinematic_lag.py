@@ -8,7 +8,8 @@ kinematic MPC, planning for an instant response, feeds back as a growing ~0.5-1 
 steering / yaw-rate oscillation on the s-turn (it leaves the road by t = 20 s).
 
 This model keeps the kinematic bicycle's geometry (no slip at the reference point: X, Y move
-along the heading) and adds, with every number from params.yaml:
+along the heading; with side_slip they do not, see Side slip below) and adds, with every number
+from params.yaml:
 
 * servo: delta+ = a delta + (1 - a) delta_cmd, a = exp(-Ts / tau), exact for a command held
   over the step (tau = mujoco.steer_servo_time_constant_s, as mpc.lag_model);
@@ -48,7 +49,8 @@ and the understeer factor are held at their values there.
 
 State (``state_names``): the kinematic bicycle's four [vx, psi, X, Y] (measured, weighted by
 the tuning: ``n_physical`` = 4), then the actual steering angle of each steered axle (delta_f,
-and delta_r for 4WS), then the model's yaw rate r. KinematicLagStateEstimator supplies the last
+and delta_r for 4WS), then the model's yaw rate r, and with ``side_slip`` the lateral speed lag
+q = w - c r of the point's lateral speed w (below). KinematicLagStateEstimator supplies the last
 ones from the commands, not from the car's yaw-rate sensor: r here is the state of a first-order
 stand-in for the car's second-order yaw / side-slip response, and the measured yaw rate is not
 that state (it carries the fast mode and the zero the equivalent lag averages out). Set from the
@@ -56,6 +58,31 @@ measurement (measured with the kinematic gain G = v), the thesis-tuned kinematic
 MuJoCo s-turn keeps a ~1 Hz steering cycle (rms steering rate 0.083 rad/s, max deviation
 0.095 m); with the model's own r it does not (0.032 rad/s, 0.008 m; with G as above 0.022 rad/s,
 0.008 m; the lag-aware dynamic-2ws MPC: 0.014 rad/s, 0.011 m).
+
+Side slip (``side_slip``, MpcConfig.prediction_side_slip): the point moves sideways at the
+linear bicycle's lateral speed w, steady w_r r + vx delta_r (lateral_speed_coefficients). In a
+transient the linear bicycle's rear axle moves at w_ra = vx (delta_r - Fr / Cr), and its
+equations of motion give Fr = (m lf (vy' + vx r) - Jz r') / L, so exactly, for any inputs,
+
+    T_w w_ra' + w_ra = vx delta_r - m lf vx^2 r / (Cr L) + vx (Jz - m lf lr) r' / (Cr L),
+
+T_w = m lf vx / (Cr L): w = c r + q with c = Jz / (m lf) - b (transient_lateral_coefficient_m)
+and q a first-order lag of (w_r - c) r + vx delta_r. So the CoG first moves into the turn with
+c r (the front force) and only after T_w (0.09 s at 13.89 m/s) at its steady slip, outward above
+11.7 m/s; at the ~1.6 Hz of a delayed loop's cycle the steady slip at once (the model before)
+had the wrong sign. With that state the model has the linear bicycle's two lateral states, and
+there its yaw rate and q step as the linear bicycle itself (mpc.lateral_bicycle, backward Euler
+from the servo angles' means; heading and position from the means of the step's start and end),
+not as the first-order stand-in: that stand-in's yaw rate lacks the high-frequency response the
+tyre forces give (0.71 of the linear bicycle's amplitude at 1.5 Hz, 10 m/s; 0.80 at 13.89). The
+tyres' relaxation (sigma / vx, 0.03-0.04 s) is not in this path.
+
+Measured with the thesis-tuned kinematic-2ws (CoG point), real delays (0.10 s latency, 0.05 s
+dead time) and their compensation on MuJoCo, 1e-3 m off the path (max deviation): steady slip
+at once, first-order yaw: sturn off the road at 10-13.89 m/s (yaw-rate cycle growing to +-0.7
+rad/s), downhill_uturn off; with the lag q only: sturn 13.89 m/s 0.006 m but 10-12 m/s and
+downhill still off (as without any slip); as the linear bicycle: sturn 0.030 / 0.028 / 0.019 /
+0.007 m at 8 / 10 / 12 / 13.89 m/s, downhill 0.097 m (the same from 0, -1e-3 and 1e-2 m).
 """
 
 from __future__ import annotations
@@ -66,6 +93,7 @@ import math
 import numpy as np
 
 from mpc.lag_model import LagStates, exponential_factors, servo_coefficients, servo_state_names
+from mpc.lateral_bicycle import implicit_lateral_step
 from mpc.models import KINEMATIC_STATES, KinematicPoint, SteeredBicycle
 from mpc.params import LagParams, VehicleParams
 from mpc.side_slip import understeer_term
@@ -131,10 +159,11 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     lag: LagParams
     four_wheel_steering: bool = False
     point_behind_cog_m: float = 0.0
-    # True: the point moves at the linear bicycle's steady side slip of the model's yaw rate
-    # (lateral_speed_coefficients), not along the heading (MpcConfig.reference_side_slip or
-    # prediction_side_slip "steady"). Of a 4WS car's rear axle that is first of all its rear
-    # wheels' direction, vx delta_r sideways, which the plain geometry leaves out.
+    # True: the point moves at the linear bicycle's side slip (steady: lateral_speed_coefficients),
+    # not along the heading, and the yaw rate and the one more state, the lateral speed lag, step
+    # as the linear bicycle (module docstring; MpcConfig.reference_side_slip or prediction_side_slip
+    # "steady"). Of a 4WS car's rear axle that is first of all its rear wheels' direction, vx
+    # delta_r sideways, which the plain geometry leaves out.
     side_slip: bool = False
 
     kind = "kinematic"
@@ -152,8 +181,20 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
                 1.0 if self.four_wheel_steering else 0.0)
 
     @property
+    def transient_lateral_coefficient_m(self) -> float:
+        """c = Jz / (m lf) - b: the point's lateral speed per unit yaw rate at the first instant of
+        a steering change (the linear bicycle's w / r at high frequency), before the rear tyre's
+        force has built; the state lateral_speed_lag_mps is q = w - c r (module docstring).
+        Positive: in a transient the point first moves into the turn, whatever the steady slip's
+        sign; zero at the front axle's centre of percussion."""
+        p = self.params
+        return p.yaw_inertia_kgm2 / (p.mass_kg * p.lf_m) - self.point_behind_cog_m
+
+    @property
     def state_names(self) -> tuple[str, ...]:
-        return KINEMATIC_STATES + servo_state_names(four_wheel_steering=self.four_wheel_steering) + ("yaw_rate_radps",)
+        slip = ("lateral_speed_lag_mps",) if self.side_slip else ()
+        return (KINEMATIC_STATES + servo_state_names(four_wheel_steering=self.four_wheel_steering)
+                + ("yaw_rate_radps",) + slip)
 
     @property
     def n_physical(self) -> int:
@@ -184,47 +225,86 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
 
     def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
         """z(k+1) from z(k) (..., nz) and u(k) (..., nu)."""
+        if self.side_slip:
+            return self._slipping(z, u, ts_s=ts_s, jacobians=False)[0]
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         a, c = servo_coefficients(self.lag, ts_s=ts_s)
         decay, _, mean, _ = self._response(vx, ts_s)
         gain, _ = steady_yaw_gain(self.params, vx)
         steady = gain * (np.tan(c * delta_f + (1.0 - c) * cmd_f)
                          - np.tan(c * delta_r + (1.0 - c) * cmd_r)) / self.params.wheelbase_m
-        if self.side_slip:
-            w_r, _, w_d = self.lateral_speed_coefficients(vx)
-            lateral = w_r * r + w_d * vx * delta_r
-            x_next = z[..., 2] + ts_s * (vx * np.cos(yaw) - lateral * np.sin(yaw))
-            y_next = z[..., 3] + ts_s * (vx * np.sin(yaw) + lateral * np.cos(yaw))
-        else:
-            x_next, y_next = z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw)
-        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)), x_next, y_next,
+        columns = [vx + ts_s * u[..., 0], yaw + ts_s * (steady + mean * (r - steady)),
+                   z[..., 2] + ts_s * vx * np.cos(yaw), z[..., 3] + ts_s * vx * np.sin(yaw),
                    a * delta_f + (1.0 - a) * cmd_f]
         if self.four_wheel_steering:
             columns.append(a * delta_r + (1.0 - a) * cmd_r)
         columns.append(steady + decay * (r - steady))
         return np.stack(columns, axis=-1)
 
-    def _side_slip_position_rows(self, a: np.ndarray, z: np.ndarray, *, ts_s: float) -> None:
-        """In place: the X, Y rows of A with side_slip, the point's velocity (vx, w) in the body
-        frame turned by the heading (w of lateral_speed_coefficients)."""
-        vx, yaw, r = z[..., 0], z[..., 1], z[..., self._i_r]
-        delta_r = z[..., 5] if self.four_wheel_steering else np.zeros_like(vx)
-        w_r, dw_r, w_d = self.lateral_speed_coefficients(vx)
-        lateral = w_r * r + w_d * vx * delta_r
-        d_lateral_dvx = dw_r * r + w_d * delta_r
+    def _slipping(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, jacobians: bool):
+        """(z+, A, B) with side_slip (A, B None unless jacobians): the yaw rate and the lateral
+        speed lag q = vy - (c + b) r step as the linear bicycle (mpc.lateral_bicycle, from the
+        servo angles' means over the step); heading and the point's position from the means of
+        the step's start and end yaw rate and lateral speed w = q + c r."""
+        vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
+        a_servo, c_servo = servo_coefficients(self.lag, ts_s=ts_s)
+        c = self.transient_lateral_coefficient_m
+        k = c + self.point_behind_cog_m
+        i_r = self._i_r
+        q = z[..., i_r + 1]
+        mean_f = c_servo * delta_f + (1.0 - c_servo) * cmd_f
+        mean_r = c_servo * delta_r + (1.0 - c_servo) * cmd_r
+        x_start = np.stack([q + k * r, r], axis=-1)
+        steer_tan = np.stack([np.tan(mean_f), np.tan(mean_r)], axis=-1)
+        x_end, dx_dvx, dx_dx, dx_du = implicit_lateral_step(self.params, vx=vx, x=x_start, steer_tan=steer_tan,
+                                                            ts_s=ts_s)
+        r_end, q_end = x_end[..., 1], x_end[..., 0] - k * x_end[..., 1]
+        yaw_rate = 0.5 * (r + r_end)
+        lateral = 0.5 * (q + c * r + q_end + c * r_end)
         cos, sin = np.cos(yaw), np.sin(yaw)
-        a[..., 2, 0] = ts_s * (cos - d_lateral_dvx * sin)
-        a[..., 2, 1] = -ts_s * (vx * sin + lateral * cos)
-        a[..., 3, 0] = ts_s * (sin + d_lateral_dvx * cos)
-        a[..., 3, 1] = ts_s * (vx * cos - lateral * sin)
-        a[..., 2, self._i_r] = -ts_s * w_r * sin
-        a[..., 3, self._i_r] = ts_s * w_r * cos
+        columns = [vx + ts_s * u[..., 0], yaw + ts_s * yaw_rate,
+                   z[..., 2] + ts_s * (vx * cos - lateral * sin), z[..., 3] + ts_s * (vx * sin + lateral * cos),
+                   a_servo * delta_f + (1.0 - a_servo) * cmd_f]
         if self.four_wheel_steering:
-            a[..., 2, 5] = -ts_s * w_d * vx * sin
-            a[..., 3, 5] = ts_s * w_d * vx * cos
+            columns.append(a_servo * delta_r + (1.0 - a_servo) * cmd_r)
+        columns += [r_end, q_end]
+        z_next = np.stack(columns, axis=-1)
+        if not jacobians:
+            return z_next, None, None
+        nz, nu = z.shape[-1], u.shape[-1]
+        # d x_end / d (z, u): through vx, x_start = (q + k r, r) and the servo means' tangents.
+        d_end = np.zeros(z.shape[:-1] + (2, nz + nu))
+        d_end[..., :, 0] = dx_dvx
+        d_end[..., :, i_r] = k * dx_dx[..., :, 0] + dx_dx[..., :, 1]
+        d_end[..., :, i_r + 1] = dx_dx[..., :, 0]
+        axles = [(0, 4, nz + 1, mean_f)] + ([(1, 5, nz + 2, mean_r)] if self.four_wheel_steering else [])
+        for column, i_delta, i_cmd, mean in axles:
+            d_tan = dx_du[..., :, column] / np.cos(mean)[..., None] ** 2
+            d_end[..., :, i_delta] = c_servo * d_tan
+            d_end[..., :, i_cmd] = (1.0 - c_servo) * d_tan
+        d_r_end, d_q_end = d_end[..., 1, :], d_end[..., 0, :] - k * d_end[..., 1, :]
+        unit = np.eye(nz + nu)
+        d_yaw_rate = 0.5 * (unit[i_r] + d_r_end)
+        d_lateral = 0.5 * (unit[i_r + 1] + c * unit[i_r] + d_q_end + c * d_r_end)
+        d_vx, d_yaw = unit[0], unit[1]
+        rows = [d_vx + ts_s * np.broadcast_to(unit[nz], d_end.shape[:-2] + (nz + nu,)),
+                d_yaw + ts_s * d_yaw_rate,
+                unit[2] + ts_s * (cos[..., None] * d_vx - (vx * sin)[..., None] * d_yaw - sin[..., None] * d_lateral
+                                  - (lateral * cos)[..., None] * d_yaw),
+                unit[3] + ts_s * (sin[..., None] * d_vx + (vx * cos)[..., None] * d_yaw + cos[..., None] * d_lateral
+                                  - (lateral * sin)[..., None] * d_yaw),
+                a_servo * unit[4] + (1.0 - a_servo) * unit[nz + 1]]
+        if self.four_wheel_steering:
+            rows.append(a_servo * unit[5] + (1.0 - a_servo) * unit[nz + 2])
+        rows += [d_r_end, d_q_end]
+        jac = np.stack([np.broadcast_to(row, d_end.shape[:-2] + (nz + nu,)) for row in rows], axis=-2)
+        return z_next, jac[..., :nz], jac[..., nz:]
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
+        if self.side_slip:
+            _, a, b = self._slipping(z, u, ts_s=ts_s, jacobians=True)
+            return a, b
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         wheelbase = self.params.wheelbase_m
         servo, c = servo_coefficients(self.lag, ts_s=ts_s)
@@ -245,13 +325,10 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         b = np.zeros(batch + (nz, nu))
         a[..., 0, 0] = 1.0
         b[..., 0, 0] = ts_s
-        if self.side_slip:
-            self._side_slip_position_rows(a, z, ts_s=ts_s)
-        else:
-            a[..., 2, 0] = ts_s * np.cos(yaw)
-            a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
-            a[..., 3, 0] = ts_s * np.sin(yaw)
-            a[..., 3, 1] = ts_s * vx * np.cos(yaw)
+        a[..., 2, 0] = ts_s * np.cos(yaw)
+        a[..., 2, 1] = -ts_s * vx * np.sin(yaw)
+        a[..., 3, 0] = ts_s * np.sin(yaw)
+        a[..., 3, 1] = ts_s * vx * np.cos(yaw)
         a[..., 2, 2] = a[..., 3, 3] = 1.0
         a[..., 4, 4] = servo
         b[..., 4, 1] = 1.0 - servo
@@ -277,16 +354,20 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
 
         Each row's lag states are their steady state under that row's inputs: the servo at the
         steering reference, the yaw rate at G(vx) (tan df - tan dr) / L (the last row takes the
-        last inputs).
+        last inputs), with side_slip the lateral speed lag at (w_r - c) r + w_d vx delta_r.
         """
         n, n_steer = len(states), inputs.shape[1] - 1
-        out = np.empty((n, 4 + n_steer + 1))
+        out = np.empty((n, len(self.state_names)))
         out[:, :4] = states
         out[:-1, 4:4 + n_steer] = inputs[:, 1:]
         out[-1, 4:4 + n_steer] = inputs[-1, 1:]
         rear = out[:, 5] if self.four_wheel_steering else 0.0
         gain, _ = steady_yaw_gain(self.params, states[:, 0])
-        out[:, -1] = gain * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
+        out[:, self._i_r] = gain * (np.tan(out[:, 4]) - np.tan(rear)) / self.params.wheelbase_m
+        if self.side_slip:
+            w_r, _, w_d = self.lateral_speed_coefficients(states[:, 0])
+            out[:, -1] = ((w_r - self.transient_lateral_coefficient_m) * out[:, self._i_r]
+                          + w_d * states[:, 0] * np.tan(rear))
         return out
 
 
