@@ -115,31 +115,19 @@ def test_the_real_cars_delays_on_the_bicycle_plant(controller):
 # it was (kinematic-2ws). Off that exact start (1e-6 to 1e-2 m) kinematic-2ws leaves the road
 # on the downhill straight (8 of 8 starts; its CoG model has no lateral velocity at all), and on
 # the s-turn its ε grows to 0.029-0.079 m. With the steady side slip (mpc.side_slip), from
-# 1e-3 m off (f4740f3; kinematic-4ws, dynamic-2ws, dynamic-4ws): sturn 0.023 / 0.036 / 0.028,
-# downhill 0.031 / 0.037 / 0.032. Issue 22 asks <= 0.15 m.
-
-
-# Since stop 35 kinematic-2ws states its point at the rear axle instead. With the steady side slip (its
-# tyre term m lf vx^2 r / (Cr L) right since merge 3fac191; it had been 1/vx of it, which is how
-# stop 33 measured 0.019 / 0.014 m) the thesis-tuned kinematic-2ws with the measurement's 0.10 s
-# latency grows a lateral oscillation (yaw rate +-0.1 at 12 s to +-0.7 rad/s at 17 s on the
-# s-turn) and leaves the road, the s-turn at 18.6 s, the downhill turn at 14.8 s; at 10-12 m/s
-# on the s-turn too; with the dead time alone, or no delay, it completes (0.049 / 0.036 m).
-# Without the slip, its CoG point leaves the downhill road (its CoG model has no lateral
-# velocity at all) while the rear axle, which is where a 2WS car moves along its heading,
-# holds: measured sturn 0.039 m, downhill 0.079 m (the CoG point: sturn 0.079 m, downhill off
-# the road). The 4WS and
-# dynamic MPCs keep the steady side slip: their rear axle steers, or their model has vy.
-KINEMATIC_2WS_POINT = "mpc.kinematic_point=rear_axle"
+# 1e-3 m off (measured after merge s35-slip; kinematic-2ws, kinematic-4ws, dynamic-2ws,
+# dynamic-4ws): sturn 0.028 / 0.019 / 0.036 / 0.028, downhill 0.029 / 0.030 / 0.037 / 0.032.
+# Issue 22 asks <= 0.15 m. (Between merges 3fac191 and s35-slip, the kinematic lag model's steady
+# slip at once, with its tyre term m lf vx^2 r / (Cr L) right, left both roads with kinematic-2ws:
+# see the test below.)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["sturn", "downhill_uturn"])
 @pytest.mark.parametrize("controller", list(TUNINGS))
 def test_the_real_cars_delays_on_mujoco(name, controller):
-    options = ([KINEMATIC_2WS_POINT] if controller == "kinematic-2ws"
-               else ["mpc.reference_side_slip=steady"])
-    metrics = _real_delays(name, "mujoco", controller, *options, "start.lateral_offset_m=0.001")
+    metrics = _real_delays(name, "mujoco", controller, "mpc.reference_side_slip=steady",
+                           "start.lateral_offset_m=0.001")
     assert metrics["status"] == "completed"
     assert metrics["max_deviation_m"] <= 0.15
 
