@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.sparse as sp
 
 from mpc.compiled import kernel, step
 from mpc.condensed_factor import inverse_factor_by_stages
@@ -315,15 +314,16 @@ def _predicted(a, b, entries, counts, z0, x, reference, out):
             out[i + 1, r] = reference[i + 1, r] + stepped[r]
 
 
-def rate_matrix(*, hc: int, nu: int) -> sp.csc_matrix:
+def rate_matrix(*, hc: int, nu: int) -> np.ndarray:
     """D of eq 2.21 as differences: row j gives u~(j) - u~(j-1), row 0 gives u~(0)."""
     n = hc * nu
-    return sp.csc_matrix(sp.eye(n) - sp.eye(n, k=-nu))
+    return np.eye(n) - np.eye(n, k=-nu)
 
 
-def constraint_matrix(*, hc: int, nu: int) -> sp.csc_matrix:
-    """[I; D]: input bounds then input rates, shape (2 hc nu, hc nu)."""
-    return sp.csc_matrix(sp.vstack([sp.eye(hc * nu), rate_matrix(hc=hc, nu=nu)]))
+def constraint_matrix(*, hc: int, nu: int) -> np.ndarray:
+    """[I; D]: input bounds then input rates, shape (2 hc nu, hc nu). Dense: the dense backends
+    take it as it is, and OSQP makes its sparse copy (mpc.solvers.rows)."""
+    return np.vstack([np.eye(hc * nu), rate_matrix(hc=hc, nu=nu)])
 
 
 def build_qp(*, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, hc: int,

@@ -187,3 +187,25 @@ def test_the_command_line_names_the_missing_package_in_one_line(monkeypatch, tmp
     assert "\n" not in error and error.lower().startswith("error: ")
     assert error.split(": ", 1)[1] == ("solver: 'quadprog' needs the package quadprog, which is not installed: "
                                        "pip install quadprog (pip install -e '.[qp]')")
+
+
+@pytest.mark.parametrize("rows", [np.ones((1, 2)), np.vstack([np.eye(2), np.ones((1, 2))])[[1, 0, 2]]])
+def test_daqp_refuses_rows_that_are_not_identity_then_general(rows):
+    # The least-distance form needs A = [I; A_general] (mpc.solvers.rows.general_rows): fewer
+    # rows than columns, or the identity's rows reordered, is refused when the backend is made.
+    with pytest.raises(ValueError, match="daqp backend expects the constraint matrix"):
+        make_backend("daqp", rows)
+
+
+def test_a_sparse_constraint_matrix_gives_the_dense_ones_answer():
+    import scipy.sparse as sp
+
+    hc, nu = 3, 2
+    rows = constraint_matrix(hc=hc, nu=nu)
+    hessian = np.diag(np.arange(1.0, hc * nu + 1))
+    gradient, lower, upper = np.linspace(-3, 3, hc * nu), -0.5 * np.ones(2 * hc * nu), 0.5 * np.ones(2 * hc * nu)
+    for solver in installed_solvers():
+        dense = make_backend(solver, rows).solve(hessian, gradient, lower, upper)
+        sparse = make_backend(solver, sp.csc_matrix(rows)).solve(hessian, gradient, lower, upper)
+        # Same matrix, same arithmetic: bit for bit (one process).
+        assert dense.ok and sparse.ok and np.array_equal(dense.x, sparse.x), solver

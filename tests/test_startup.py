@@ -59,3 +59,20 @@ def test_an_ekf_run_draws_its_estimation_figure_without_pyplot(tmp_path):
         "assert 'estimation.png' in written, written\n"
     )
     assert "matplotlib.pyplot" not in _imported(code)
+
+
+def test_a_daqp_run_and_a_sweep_spec_import_no_scipy_sparse():
+    # OSQP alone takes its constraint matrix sparse (mpc.solvers.rows): the sweep's own process,
+    # which reads the spec, and a row on the default backend (DAQP) do without scipy.sparse.
+    code = (
+        "import sys\n"
+        "from rcvsim.inputs.scenario import load_scenario\n"
+        "from rcvsim.pipeline.session import build_world\n"
+        "from rcvsim.studies.sweep.spec import load_sweep_spec\n"
+        "scenario = load_scenario('sturn', overrides=['duration_s=0.3', 'mpc.solver=daqp'])\n"
+        "build_world(scenario=scenario, controller='dynamic-4ws', plant='bicycle').run()\n"
+        "print('scipy.sparse' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-800:]
+    assert done.stdout.strip().splitlines()[-1] == "False"

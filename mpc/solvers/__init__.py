@@ -1,6 +1,6 @@
 """QP solver backends with one interface: set up once, update and warm-start each step.
 
-A backend solves min 1/2 x'Hx + f'x s.t. lower <= A x <= upper for a fixed sparse A and a
+A backend solves min 1/2 x'Hx + f'x s.t. lower <= A x <= upper for a fixed A and a
 dense H whose values (not sparsity) change every call. Every solve returns a QpSolution whose
 status must be checked: an unsolved problem's x is not to be used. One module a backend
 (osqp_backend, daqp_backend, quadprog_backend, proxqp_backend), each importing its solver's

@@ -6,10 +6,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.sparse as sp
 
 from mpc.compiled import kernel, step
 from mpc.solvers.factor import inverse_factor
+from mpc.solvers.rows import general_rows
 from mpc.solvers.solution import QpSolution, QpStatus
 
 
@@ -42,28 +42,26 @@ class DaqpBackend:
     solves_least_distance = True
     name = "daqp"
 
-    def __init__(self, constraint_matrix: sp.csc_matrix, *, warm_start: bool = True) -> None:
+    def __init__(self, constraint_matrix: np.ndarray, *, warm_start: bool = True) -> None:
         import daqp  # noqa: PLC0415
 
         self._daqp = daqp
         self._warm_start = warm_start
-        a = sp.csr_matrix(constraint_matrix)
-        n = a.shape[1]
-        if a.shape[0] < n or (a[:n] != sp.eye(n)).nnz:
-            raise ValueError("daqp backend expects the constraint matrix [I; A_general]")
-        self._general = np.ascontiguousarray(a[n:].toarray())
+        self._general = general_rows(constraint_matrix, backend="daqp")
+        n = self._general.shape[1]
+        rows = n + self._general.shape[0]
         self._n = n
         self._difference_lag = _difference_lag(self._general)
         self._identity = np.eye(n)
-        self._rows = np.empty((a.shape[0], n))     # A R^-1, rewritten every call
-        self._sense = np.zeros(a.shape[0], dtype=np.int32)
+        self._rows = np.empty((rows, n))     # A R^-1, rewritten every call
+        self._sense = np.zeros(rows, dtype=np.int32)
         # The least-distance problem's free optimum and shifted bounds, rewritten every call
         # (x, which the caller keeps, is fresh).
         self._free = np.empty(n)
-        self._shifted_lower, self._shifted_upper = np.empty(a.shape[0]), np.empty(a.shape[0])
+        self._shifted_lower, self._shifted_upper = np.empty(rows), np.empty(rows)
         # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: a
         # trivial QP, then the cold warm start again.
-        self._solve_least_distance(self._identity, np.zeros(n), np.full(a.shape[0], -1.0), np.full(a.shape[0], 1.0))
+        self._solve_least_distance(self._identity, np.zeros(n), np.full(rows, -1.0), np.full(rows, 1.0))
         self._sense[:] = 0
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,

@@ -9,7 +9,6 @@ import time
 from collections.abc import Iterator
 
 import numpy as np
-import scipy.sparse as sp
 
 from mpc.solvers.solution import QpSolution, QpStatus
 
@@ -30,10 +29,14 @@ class OsqpBackend:
     solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "osqp"
 
-    def __init__(self, constraint_matrix: sp.csc_matrix, *, settings: OsqpSettings = OsqpSettings()) -> None:
+    def __init__(self, constraint_matrix: np.ndarray, *, settings: OsqpSettings = OsqpSettings()) -> None:
+        # OSQP alone takes A (and P) sparse: a controller with another backend imports no
+        # scipy.sparse (mpc.solvers.rows says what that saves).
         import osqp  # noqa: PLC0415 - imported lazily so other backends need not install it
+        import scipy.sparse as sp  # noqa: PLC0415
 
         self._osqp = osqp
+        self._csc_matrix = sp.csc_matrix
         self._a = sp.csc_matrix(constraint_matrix)
         n = self._a.shape[1]
         cols, rows = np.meshgrid(np.arange(n), np.arange(n))
@@ -52,7 +55,7 @@ class OsqpBackend:
         start = time.perf_counter()
         if self._solver is None:
             n = len(gradient)
-            p = sp.csc_matrix((values, self._rows, self._indptr), shape=(n, n))
+            p = self._csc_matrix((values, self._rows, self._indptr), shape=(n, n))
             self._solver = self._osqp.OSQP()
             s = self._settings
             self._solver.setup(p, gradient, self._a, lower, upper, verbose=False,

@@ -6,9 +6,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.sparse as sp
 
 from mpc.solvers.factor import upper_factor
+from mpc.solvers.rows import general_rows
 from mpc.solvers.solution import QpSolution, QpStatus
 
 # ProxQP stops when the primal and dual residuals and the duality gap are below EPS_ABS
@@ -40,16 +40,12 @@ class ProxqpBackend:
     solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "proxqp"
 
-    def __init__(self, constraint_matrix: sp.csc_matrix, *, warm_start: bool = False) -> None:
+    def __init__(self, constraint_matrix: np.ndarray, *, warm_start: bool = False) -> None:
         from proxsuite import proxqp  # noqa: PLC0415 - an optional backend (the qp extra)
 
-        a = sp.csr_matrix(constraint_matrix)
-        n = a.shape[1]
-        if a.shape[0] < n or (a[:n] != sp.eye(n)).nnz:
-            raise ValueError("proxqp backend expects the constraint matrix [I; A_general]")
         self._proxqp = proxqp
-        self._n = n
-        self._general = np.ascontiguousarray(a[n:].toarray())
+        self._general = general_rows(constraint_matrix, backend="proxqp")
+        self._n = self._general.shape[1]
         self._warm_start = warm_start
         self._qp = None
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.sparse as sp
 
 from mpc.solvers.factor import inverse_factor
+from mpc.solvers.rows import dense_rows
 from mpc.solvers.solution import QpSolution, QpStatus
 
 
@@ -24,11 +24,11 @@ class QuadprogBackend:
     solves_least_distance = False    # takes H and f (DaqpBackend.solve_least_distance)
     name = "quadprog"
 
-    def __init__(self, constraint_matrix: sp.csc_matrix) -> None:
+    def __init__(self, constraint_matrix: np.ndarray) -> None:
         import quadprog  # noqa: PLC0415 - an optional backend (the qp extra)
 
         self._solve_qp = quadprog.solve_qp
-        a = np.asarray(sp.csr_matrix(constraint_matrix).toarray())
+        a = dense_rows(constraint_matrix)
         self._both = np.vstack([a, -a])     # rows for lower bounds, then for upper bounds
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 
-import scipy.sparse as sp
+import numpy as np
 
 from mpc.solvers.daqp_backend import DaqpBackend
 from mpc.solvers.osqp_backend import OsqpBackend, OsqpSettings
@@ -31,9 +31,11 @@ def installed_solvers() -> tuple[str, ...]:
     return tuple(name for name in ALL_SOLVERS if importlib.util.find_spec(_MODULES[name]) is not None)
 
 
-def make_backend(name: str, constraint_matrix: sp.csc_matrix, *, osqp_settings: OsqpSettings | None = None):
+def make_backend(name: str, constraint_matrix: np.ndarray, *, osqp_settings: OsqpSettings | None = None):
     """Backend by name; raises UnknownSolverError listing the accepted names, or saying how to
     install a known one whose package is missing.
+
+    constraint_matrix: A, dense (mpc.condensed.constraint_matrix) or scipy.sparse (mpc.solvers.rows).
 
     osqp_settings: OSQP's stopping tolerances and iteration cap (OsqpSettings() unless given;
     ignored by the others).

@@ -431,7 +431,7 @@ def _cvxpy_section(*, problems, a, daqp, nu: int, rcvsim_step_ms: float) -> dict
         print("cvxpy: not installed, section skipped (pip install -e '.[bench]')")
         return {"cvxpy": None}
     n, m = a.shape[1], a.shape[0]
-    a_dense = a.toarray()
+    a_dense = np.asarray(a)
     # Compiled once: 1/2 x'Hx = 1/2 |C x|^2 with C the Cholesky factor, a Parameter (DPP).
     x = cp.Variable(n)
     factor, gradient = cp.Parameter((n, n)), cp.Parameter(n)
