@@ -531,3 +531,28 @@ def test_the_fork_servers_warm_up_loads_the_kernels_a_row_runs():
     env = dict(os.environ, PYTHONPATH=child_pythonpath(os.environ.get("PYTHONPATH")))
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert (done.returncode, done.stdout) == (0, "True\n"), done.stderr[-2000:]
+
+
+_END_WITHOUT_TEARDOWN = (
+    "import atexit, os, sys\n"
+    "from rcvsim.util.workers import FORK_SERVER_MARK, end_without_teardown\n"
+    "atexit.register(print, 'teardown ran')\n"
+    "end_without_teardown()\n"
+    "print('mark' if FORK_SERVER_MARK in os.environ else 'no mark')\n"
+    "raise SystemExit(3)\n"
+)
+
+
+@pytest.mark.parametrize("marked", [False, True])
+def test_only_a_marked_fork_server_ends_without_its_teardown(marked):
+    # Unmarked (a test importing every module, a preload imported by hand): the process ends as
+    # it would, its exit code and atexit handlers kept. Marked (the server WorkerPool starts):
+    # the mark is gone from its environment (its forks do not inherit it), what it printed is
+    # flushed, and it ends at once with 0, the earlier handlers not run.
+    env = {key: value for key, value in os.environ.items() if key != "RCVSIM_FORK_SERVER"}
+    if marked:
+        env["RCVSIM_FORK_SERVER"] = "1"
+    done = subprocess.run([sys.executable, "-c", _END_WITHOUT_TEARDOWN], env=env, capture_output=True, text=True,
+                          timeout=60)
+    assert done.stdout.split() == (["no", "mark"] if marked else ["no", "mark", "teardown", "ran"]), done.stderr
+    assert done.returncode == (0 if marked else 3)

@@ -5,6 +5,7 @@ figures then fail to draw in the workers, each a note, as they would in the comm
 
 from rcvsim.review.run_figures import import_figure_modules
 from rcvsim.util.collector import long_lived
+from rcvsim.util.workers import end_without_teardown
 
 # What the imports made lives as long as the server and its forks: the collector need not walk it
 # while it is made nor in a worker's collections.
@@ -13,3 +14,4 @@ with long_lived():
         import_figure_modules()
     except Exception:  # noqa: BLE001 - each job then says so (rcvsim.review.run_figures.draw)
         pass
+end_without_teardown()     # at its exit: no teardown, it holds the caller's stdout and stderr

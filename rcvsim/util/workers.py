@@ -7,17 +7,22 @@ machine with N cores, N workers with N BLAS threads each would oversubscribe it 
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures as futures
 import contextlib
 import multiprocessing
 import os
 import signal
+import sys
 from collections.abc import Callable, Iterator
 from multiprocessing import forkserver
 
 # Every BLAS/OpenMP runtime numpy, scipy, OSQP or MuJoCo may load reads one of these.
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
             "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+# In the environment a WorkerPool starts its fork server with, and nowhere else: the mark that
+# the process importing a preload module is that server (end_without_teardown).
+FORK_SERVER_MARK = "RCVSIM_FORK_SERVER"
 
 
 def prepare_worker(*, lifeline=None) -> None:
@@ -60,7 +65,8 @@ class WorkerPool:
         context.set_forkserver_preload(list(preload))
         mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
         try:
-            with _environment(BLAS_ENV):     # the server imports numpy with them; its forks inherit them
+            # The server imports numpy with the BLAS counts (its forks inherit them) and the mark.
+            with _environment({**BLAS_ENV, FORK_SERVER_MARK: "1"}):
                 forkserver.ensure_running()
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, mask)
@@ -85,6 +91,26 @@ class WorkerPool:
         self.executor.shutdown(wait=True)
         self._lifeline.close()
         self._lifeline_reader.close()
+
+
+def end_without_teardown() -> None:
+    """Called by a fork server's preload (rcvsim.studies.sweep.preload, rcvsim.review.figure_server):
+    once its caller is gone, the server ends at once (os._exit) instead of tearing its interpreter
+    down, ~0.05 s with the preload frozen, during which it still held the caller's stdout and
+    stderr (inherited): a reader of them (a pipe, `$(...)`, bench timing a whole sweep command)
+    waited for it. The server writes no file and holds nothing to release; the caller ends its
+    workers (WorkerPool.stop), which end by os._exit as multiprocessing's children do.
+
+    Only in a server WorkerPool started (FORK_SERVER_MARK set): anywhere else (a test importing
+    every module) nothing. The mark is removed, so the server's forks do not inherit it."""
+    if os.environ.pop(FORK_SERVER_MARK, None) == "1":
+        atexit.register(_exit_at_once)
+
+
+def _exit_at_once() -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _start_worker(lifeline, initializer: Callable[..., None], initargs: tuple) -> None:

@@ -7,6 +7,7 @@ import gc
 
 from rcvsim.studies.sweep.worker import import_row_modules, warm_up
 from rcvsim.util.collector import long_lived
+from rcvsim.util.workers import end_without_teardown
 
 # What the imports and the warm-up made lives as long as the server and its forks: the garbage
 # collector need not walk it while it is made, in a worker's collections, nor at the server's
@@ -17,3 +18,4 @@ with long_lived():
     import_row_modules()
     warm_up()
     gc.collect()
+end_without_teardown()     # at its exit: no teardown, it holds the caller's stdout and stderr
