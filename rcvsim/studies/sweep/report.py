@@ -85,9 +85,9 @@ def _fmt(value: Any, digits: int = 4) -> str:
     return str(value)
 
 
-def summary_markdown(summary: Sequence[dict], *, spec: SweepSpec, total: int, command: str) -> str:
-    """summary.md; command: the sweep's command line (its provenance line)."""
-    lines = [f"# Sweep of {FilePath(spec.scenario).name}", "", provenance_line(command), "",
+def summary_markdown(summary: Sequence[dict], *, spec: SweepSpec, total: int, provenance: str) -> str:
+    """summary.md; provenance: its provenance line (sweep_provenance)."""
+    lines = [f"# Sweep of {FilePath(spec.scenario).name}", "", provenance, "",
              f"{total} runs; axes: {', '.join(f'{n} ({len(v)})' for n, v in spec.axes)}; "
              f"grouped by {', '.join(spec.group_by) or 'nothing (one group)'}. "
              f"Per status the share of the group's runs (the status columns add up to 100 %; "
@@ -107,13 +107,21 @@ def summary_markdown(summary: Sequence[dict], *, spec: SweepSpec, total: int, co
     return "\n".join(lines) + "\n"
 
 
-def write_report(lines: Sequence[dict], *, spec: SweepSpec, out_dir: FilePath) -> list[str]:
+def sweep_provenance(*, spec: SweepSpec, out_dir: FilePath) -> str:
+    """summary.md's provenance line: the sweep's command line, the commit (two git calls), the
+    versions. run_sweep makes it before the rows, while the workers' fork server still imports,
+    not after the last row, where the whole command waited for git."""
+    return provenance_line(f"python -m rcvsim sweep {_shown_path(spec.source)} --out {_shown_path(out_dir)}")
+
+
+def write_report(lines: Sequence[dict], *, spec: SweepSpec, out_dir: FilePath, provenance: str) -> list[str]:
     """Write summary.csv, summary.md and the spec's figures from the table's lines
-    (rcvsim.studies.sweep.table.table_rows, one a row); return the names written."""
+    (rcvsim.studies.sweep.table.table_rows, one a row); return the names written.
+    provenance: summary.md's provenance line (sweep_provenance)."""
     summary = summarise(lines, spec=spec)
     write_text_atomic(out_dir / "summary.csv", summary_csv(summary, spec=spec))
-    command = f"python -m rcvsim sweep {_shown_path(spec.source)} --out {_shown_path(out_dir)}"
-    write_text_atomic(out_dir / "summary.md", summary_markdown(summary, spec=spec, total=len(lines), command=command))
+    write_text_atomic(out_dir / "summary.md",
+                      summary_markdown(summary, spec=spec, total=len(lines), provenance=provenance))
     written = ["summary.csv", "summary.md"]
     for figure in spec.figures:
         name = (f"heat_{figure.metric}_{figure.x}_{figure.y}.png" if figure.y

@@ -78,14 +78,15 @@ def run_sweep(spec: SweepSpec, *, out_dir: FilePath, engine: str = "local", work
                       "left_s": elapsed / ran * left if ran else float("nan")})
 
     run_root = str(out_dir / RUNS_DIR) if spec.write_runs else None
+    from rcvsim.studies.sweep.report import sweep_provenance, write_report
+
+    provenance = sweep_provenance(spec=spec, out_dir=out_dir)    # before the rows: off the command's tail
     run_rows(engine, missing, workers=workers, on_result=on_result, address=address, run_root=run_root,
              pool=pool)
     rows = [finished[c.index] for c in combinations]
     lines = table_rows(rows, spec=spec)
     write_text_atomic(out_dir / RESULTS_FILE, csv_text(table_columns(spec), lines))
-    from rcvsim.studies.sweep.report import write_report
-
-    written = [RESULTS_FILE, *write_report(lines, spec=spec, out_dir=out_dir)]
+    written = [RESULTS_FILE, *write_report(lines, spec=spec, out_dir=out_dir, provenance=provenance)]
     return {"rows": rows, "ran": len(missing), "written": written}
 
 
