@@ -25,8 +25,7 @@ def test_replayed_step_parts_and_the_backends_on_the_same_problems():
     h, f, lower, upper = problems[-1]
     assert h.shape == (57, 57) and f.shape == (57,) and lower.shape == upper.shape == (114,)
 
-    out = compare_backends(problems=problems, hc=19, nu=3, cvxpy_steps=2, rcvsim_step_ms=r["step_median_ms"],
-                           repeats=2)
+    out = compare_backends(problems=problems, states=states, hc=19, nu=3, cvxpy_steps=2, repeats=2)
     assert out["pairs_compared"] == 50 and out["osqp_unsolved"] == out["daqp_unsolved"] == 0
     # OSQP stops at eps 1e-5 (scaled); DAQP is exact: their first inputs agree to ~1e-4.
     assert out["max_abs_du0_osqp_vs_daqp"] < 1e-3
@@ -51,7 +50,12 @@ def test_replayed_step_parts_and_the_backends_on_the_same_problems():
     else:
         c = out["cvxpy"]
         assert c["steps"] == 2 and c["max_abs_du0_compiled_vs_daqp"] < 1e-3 and c["max_abs_du0_rebuilt_vs_daqp"] < 1e-3
-        assert np.isclose(c["speedup_vs_rebuilt"] * r["step_median_ms"], c["rebuilt_step_median_ms"])
+        # Each speedup is the median of the rounds' ratios, rcvsim's step timed in each round.
+        rounds = c["rounds_ms"]
+        assert c["repeats"] == 2 and all(len(rounds[key]) == 2 for key in ("rcvsim", "compiled", "rebuilt"))
+        assert np.isclose(c["speedup_vs_rebuilt"], np.median(np.divide(rounds["rebuilt"], rounds["rcvsim"])))
+        assert np.isclose(c["rcvsim_step_median_ms"], np.median(rounds["rcvsim"]))
+        assert f"{c['speedup_vs_rebuilt']:.0f}x faster" in table
 
 
 def test_opendrive_import_section_builds_the_road_it_times():

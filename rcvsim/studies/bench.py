@@ -16,7 +16,9 @@ machine where absolute times do not:
   exponent of the median over Hp 12-60.
 * backends: the QPs of one replay solved by every backend, their answers compared, and the
   same QPs through cvxpy (compiled once with Parameters, and rebuilt every step as tutorials
-  do) when cvxpy is installed (`pip install -e '.[bench]'`).
+  do) when cvxpy is installed (`pip install -e '.[bench]'`), in rounds in turn with rcvsim's
+  whole step replayed over the states those QPs came from (the speedups: medians of the rounds'
+  ratios).
 * the Gymnasium env (when the gym extra is installed): steps/s of `rcvsim/PathFollowing-v0` on
   each plant with a proportional policy (rcvsim.gym.measure_env_speed, handed in by the CLI).
 * a whole `python -m rcvsim run sturn --plant bicycle` split into start-up, loop and output.
@@ -386,14 +388,14 @@ def _backends_to_compare(a) -> dict:
     return makers
 
 
-def compare_backends(*, problems, hc: int, nu: int, cvxpy_steps: int, rcvsim_step_ms: float,
-                     repeats: int = 3) -> dict:
+def compare_backends(*, problems, states, hc: int, nu: int, cvxpy_steps: int, repeats: int = 3) -> dict:
     """Every installed backend on the same QPs, in their order (each backend warm-starts from
     its previous QP, as in the loop); `repeats` rounds with the backends in turn, a fresh
     backend each round, so that a burst of load slows one round of several backends. Solve
     median and p95 are medians over the rounds; the answers (the same every round) are
     compared with DAQP's (max_abs_du0_<name>_vs_daqp, max_abs_dU_<name>_vs_daqp). load_average_1min:
-    the machine's load when the section started."""
+    the machine's load when the section started. states: the replayed states whose QPs
+    `problems` are (replay's capture), for rcvsim's own step against cvxpy's (_cvxpy_section)."""
     a = constraint_matrix(hc=hc, nu=nu)
     makers = _backends_to_compare(a)
     out: dict = {"problems": len(problems), "controller": "dynamic-4ws", "hp": 24, "hc": hc,
@@ -419,65 +421,98 @@ def compare_backends(*, problems, hc: int, nu: int, cvxpy_steps: int, rcvsim_ste
         print(f"  {name}: solve median {out[f'{name}_solve_median_ms']:.3f} ms, p95 {out[f'{name}_solve_p95_ms']:.3f}"
               f", {out[f'{name}_unsolved']} unsolved, median {out[f'{name}_iterations_median']:.0f} iterations"
               + versus)
-    out.update(_cvxpy_section(problems=problems[:cvxpy_steps], a=a, daqp=answers["daqp"], nu=nu,
-                              rcvsim_step_ms=rcvsim_step_ms))
+    out.update(_cvxpy_section(problems=problems[:cvxpy_steps], states=states[:cvxpy_steps], a=a,
+                              daqp=answers["daqp"], nu=nu, repeats=repeats))
     return out
 
 
-def _cvxpy_section(*, problems, a, daqp, nu: int, rcvsim_step_ms: float) -> dict:
+def _cvxpy_section(*, problems, states, a, daqp, nu: int, repeats: int) -> dict:
+    """cvxpy on the QPs, compiled once and rebuilt each step (in turn, QP by QP), against rcvsim's
+    whole step (dynamic-4ws, DEFAULT_SOLVER) replayed over the states those QPs came from:
+    `repeats` rounds of [rcvsim's replay, cvxpy on every QP], each speedup the median of the
+    rounds' ratios. Measured in turn, so a change of the machine's load falls on both sides of
+    a ratio (rcvsim's step was the step-parts section's, timed a minute before cvxpy, over all
+    the states), and on the same QPs."""
     try:
         import cvxpy as cp  # noqa: PLC0415 - a benchmark extra, not a dependency
     except ImportError:
         print("cvxpy: not installed, section skipped (pip install -e '.[bench]')")
         return {"cvxpy": None}
-    n, m = a.shape[1], a.shape[0]
-    a_dense = np.asarray(a)
-    # Compiled once: 1/2 x'Hx = 1/2 |C x|^2 with C the Cholesky factor, a Parameter (DPP).
-    x = cp.Variable(n)
-    factor, gradient = cp.Parameter((n, n)), cp.Parameter(n)
-    lower, upper = cp.Parameter(m), cp.Parameter(m)
-    compiled = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(factor @ x) + gradient @ x),
-                          [a_dense @ x >= lower, a_dense @ x <= upper])
-    compiled_x, compiled_t, rebuilt_x, rebuilt_t = [], [], [], []
-    # The same solver both ways, cvxpy's own pick for a QP; its "may be inaccurate" warnings
-    # are counted instead of printed.
-    solver = cp.OSQP if cp.OSQP in cp.installed_solvers() else None
+    qps = _CvxpyQps(cp, np.asarray(a))
+    rounds: dict[str, list] = {"rcvsim": [], "compiled": [], "rebuilt": []}
     inaccurate = 0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for h, f, lo, hi in problems:
-            start = time.perf_counter()
-            factor.value = np.linalg.cholesky(h).T
-            gradient.value, lower.value, upper.value = f, lo, hi
-            compiled.solve(solver=solver)
-            compiled_t.append(time.perf_counter() - start)
-            compiled_x.append(None if x.value is None else np.array(x.value))
-            start = time.perf_counter()
-            xr = cp.Variable(n)
-            rebuilt = cp.Problem(cp.Minimize(0.5 * cp.quad_form(xr, cp.psd_wrap(h)) + f @ xr),
-                                 [a_dense @ xr >= lo, a_dense @ xr <= hi])
-            rebuilt.solve(solver=solver)
-            rebuilt_t.append(time.perf_counter() - start)
-            rebuilt_x.append(None if xr.value is None else np.array(xr.value))
-            inaccurate += (compiled.status != cp.OPTIMAL) + (rebuilt.status != cp.OPTIMAL)
-    solver_name = compiled.solver_stats.solver_name
-    compiled_ms = 1e3 * float(np.median(compiled_t))
-    rebuilt_ms = 1e3 * float(np.median(rebuilt_t))
+    for _ in range(repeats):
+        rounds["rcvsim"].append(replay(controller="dynamic-4ws", solver=DEFAULT_SOLVER,
+                                       states=states)["step_median_ms"])
+        compiled_t, rebuilt_t, compiled_x, rebuilt_x, not_optimal = qps.round(problems)
+        rounds["compiled"].append(1e3 * float(np.median(compiled_t)))
+        rounds["rebuilt"].append(1e3 * float(np.median(rebuilt_t)))
+        inaccurate += not_optimal
+    step_ms, compiled_ms, rebuilt_ms = (float(np.median(rounds[key])) for key in ("rcvsim", "compiled", "rebuilt"))
     du0_c, dx_c, _ = _max_difference(compiled_x, daqp, nu=nu)
     du0_r, dx_r, _ = _max_difference(rebuilt_x, daqp, nu=nu)
-    out = {"cvxpy": {"solver": solver_name, "steps": len(problems), "not_optimal": inaccurate,
-                     "compiled_once_step_median_ms": compiled_ms, "rebuilt_step_median_ms": rebuilt_ms,
-                     "max_abs_du0_compiled_vs_daqp": du0_c, "max_abs_du0_rebuilt_vs_daqp": du0_r,
-                     "max_abs_dU_compiled_vs_daqp": dx_c, "max_abs_dU_rebuilt_vs_daqp": dx_r,
-                     "rcvsim_step_median_ms": rcvsim_step_ms,
-                     "speedup_vs_compiled_once": compiled_ms / rcvsim_step_ms,
-                     "speedup_vs_rebuilt": rebuilt_ms / rcvsim_step_ms}}
-    c = out["cvxpy"]
-    print(f"cvxpy ({solver_name}) on {len(problems)} of the same QPs: compiled once {compiled_ms:.2f} ms a step, "
-          f"rebuilt {rebuilt_ms:.2f} ms; rcvsim's whole step (default backend) {rcvsim_step_ms:.3f} ms: "
-          f"{c['speedup_vs_compiled_once']:.0f}x and {c['speedup_vs_rebuilt']:.0f}x faster; "
+    c = {"solver": qps.solver_name, "steps": len(problems), "repeats": repeats, "not_optimal": inaccurate,
+         "compiled_once_step_median_ms": compiled_ms, "rebuilt_step_median_ms": rebuilt_ms,
+         "max_abs_du0_compiled_vs_daqp": du0_c, "max_abs_du0_rebuilt_vs_daqp": du0_r,
+         "max_abs_dU_compiled_vs_daqp": dx_c, "max_abs_dU_rebuilt_vs_daqp": dx_r,
+         "rcvsim_step_median_ms": step_ms, "rounds_ms": rounds,
+         "speedup_vs_compiled_once": _median_ratio(rounds["compiled"], rounds["rcvsim"]),
+         "speedup_vs_rebuilt": _median_ratio(rounds["rebuilt"], rounds["rcvsim"])}
+    print(f"cvxpy ({c['solver']}) on {len(problems)} of the same QPs, {repeats} rounds in turn with rcvsim's whole "
+          f"step (dynamic-4ws, {DEFAULT_SOLVER}) over the states they came from: compiled once {compiled_ms:.2f} ms a "
+          f"step, rebuilt {rebuilt_ms:.2f} ms, rcvsim {step_ms:.3f} ms: {c['speedup_vs_compiled_once']:.0f}x and "
+          f"{c['speedup_vs_rebuilt']:.0f}x faster (medians of the rounds' ratios); "
           f"max |du(0)| vs DAQP {du0_c:.1e} / {du0_r:.1e}")
-    return out
+    return {"cvxpy": c}
+
+
+class _CvxpyQps:
+    """The QPs min 1/2 x'Hx + f'x s.t. lower <= A x <= upper through cvxpy, both ways a user writes
+    them: compiled once (1/2 x'Hx = 1/2 |C x|^2 with C the Cholesky factor a Parameter, DPP) and
+    rebuilt every step (a new Problem, as tutorials do). The same solver both ways, cvxpy's own
+    pick for a QP (OSQP); its "may be inaccurate" warnings are counted instead of printed."""
+
+    def __init__(self, cp, a: np.ndarray) -> None:
+        self._cp, self._a = cp, a
+        m, n = a.shape
+        self._x = cp.Variable(n)
+        self._factor, self._gradient = cp.Parameter((n, n)), cp.Parameter(n)
+        self._lower, self._upper = cp.Parameter(m), cp.Parameter(m)
+        cost = 0.5 * cp.sum_squares(self._factor @ self._x) + self._gradient @ self._x
+        self._compiled = cp.Problem(cp.Minimize(cost), [a @ self._x >= self._lower, a @ self._x <= self._upper])
+        self._solver = cp.OSQP if cp.OSQP in cp.installed_solvers() else None
+
+    @property
+    def solver_name(self) -> str:
+        return self._compiled.solver_stats.solver_name
+
+    def round(self, problems):
+        """(compiled times, rebuilt times, compiled x, rebuilt x, how many not optimal), each QP
+        solved compiled, then rebuilt; times in s, x None where cvxpy gave none."""
+        cp, a = self._cp, self._a
+        compiled_t, rebuilt_t, compiled_x, rebuilt_x, not_optimal = [], [], [], [], 0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for h, f, lo, hi in problems:
+                start = time.perf_counter()
+                self._factor.value = np.linalg.cholesky(h).T
+                self._gradient.value, self._lower.value, self._upper.value = f, lo, hi
+                self._compiled.solve(solver=self._solver)
+                compiled_t.append(time.perf_counter() - start)
+                compiled_x.append(None if self._x.value is None else np.array(self._x.value))
+                start = time.perf_counter()
+                xr = cp.Variable(a.shape[1])
+                rebuilt = cp.Problem(cp.Minimize(0.5 * cp.quad_form(xr, cp.psd_wrap(h)) + f @ xr),
+                                     [a @ xr >= lo, a @ xr <= hi])
+                rebuilt.solve(solver=self._solver)
+                rebuilt_t.append(time.perf_counter() - start)
+                rebuilt_x.append(None if xr.value is None else np.array(xr.value))
+                not_optimal += (self._compiled.status != cp.OPTIMAL) + (rebuilt.status != cp.OPTIMAL)
+        return compiled_t, rebuilt_t, compiled_x, rebuilt_x, not_optimal
+
+
+def _median_ratio(numerators, denominators) -> float:
+    return float(np.median([a / b for a, b in zip(numerators, denominators)]))
 
 
 # ---- the Gymnasium env ---------------------------------------------------------------------
@@ -611,10 +646,8 @@ def run_bench(*, out: FilePath | None, plants: tuple[str, ...] = ("bicycle", "mu
                                                  repeats=1 if quick else STEP_REPEATS)
         problems: list = []
         replay(controller="dynamic-4ws", solver="daqp", states=states, capture=problems)
-        default_step_ms = parts[f"dynamic-4ws/{DEFAULT_SOLVER}"]["step_median_ms"]
-        results["backends_same_problems"] = compare_backends(problems=problems, hc=19, nu=3,
-                                                             cvxpy_steps=30 if quick else 150,
-                                                             rcvsim_step_ms=default_step_ms)
+        results["backends_same_problems"] = compare_backends(problems=problems, states=states, hc=19, nu=3,
+                                                             cvxpy_steps=30 if quick else 150)
         results["env_speed"] = env_speed_section(measure=env_speed, plants=plants, repeats=ENV_REPEATS)
     results["whole_run"] = whole_run()
     results["sweep_scaling"] = sweep_scaling(repeats=1 if quick else SWEEP_REPEATS)

@@ -118,8 +118,10 @@ def _backends(backends: dict | None) -> list[str]:
     if cvxpy:
         out.append(f"cvxpy ({cvxpy['solver']}, {cvxpy['steps']} QPs): compiled once "
                    f"{cvxpy['compiled_once_step_median_ms']:.2f}, rebuilt {cvxpy['rebuilt_step_median_ms']:.2f} a "
-                   f"step; rcvsim's whole step is {cvxpy['speedup_vs_compiled_once']:.0f}x and "
-                   f"{cvxpy['speedup_vs_rebuilt']:.0f}x faster.")
+                   f"step; rcvsim's whole step over the states those QPs came from "
+                   f"{cvxpy['rcvsim_step_median_ms']:.3f}, in turn with cvxpy ({cvxpy['repeats']} rounds): "
+                   f"{cvxpy['speedup_vs_compiled_once']:.0f}x and {cvxpy['speedup_vs_rebuilt']:.0f}x faster "
+                   f"(medians of the rounds' ratios).")
     return out + [""]
 
 
