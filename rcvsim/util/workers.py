@@ -108,8 +108,10 @@ def end_without_teardown() -> None:
 
 
 def _exit_at_once() -> None:
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        # A closed or broken stream (its reader gone) must not keep the server from ending.
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            stream.flush()
     os._exit(0)
 
 
