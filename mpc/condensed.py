@@ -436,10 +436,15 @@ class QpBuilder:
         self._r_diag = r_diag.copy()
 
     def build(self, *, a: np.ndarray, b: np.ndarray, z0_error: np.ndarray, u_ref: np.ndarray,
-              u_prev: np.ndarray) -> CondensedQp:
-        """This step's QP from a (hp, nz, nz), b (hp, nz, nu), z0_error (nz,), u_ref (hp, nu), u_prev (nu,)."""
+              u_prev: np.ndarray, drift: np.ndarray | None = None) -> CondensedQp:
+        """This step's QP from a (hp, nz, nz), b (hp, nz, nu), z0_error (nz,), u_ref (hp, nu), u_prev (nu,).
+        drift (hp, nz): an affine error model's free response D (mpc.residual), Z = Phi z0 +
+        Gamma U + D: f gains 2 Gamma' W D (H does not change); None: the thesis's error model."""
         phi, gamma = self.propagate(a=a, b=b)
-        return self.assemble(phi=phi, gamma=gamma, z0_error=z0_error, u_ref=u_ref, u_prev=u_prev)
+        qp = self.assemble(phi=phi, gamma=gamma, z0_error=z0_error, u_ref=u_ref, u_prev=u_prev)
+        if drift is not None:
+            self._gradient += 2.0 * (self._gamma.T @ (self._weights.reshape(-1) * np.reshape(drift, -1)))
+        return qp
 
     def propagate(self, *, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Phi (hp*nz, nz) and Gamma (hp*nz, hc*nu), views of this builder's buffers."""
@@ -478,9 +483,12 @@ class QpBuilder:
                                 self._upper, self._inverse_factor, self._linear)
         return self._least_distance_qp if ok else None
 
-    def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:
+    def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray,
+                drift: np.ndarray | None = None) -> None:
         """The states a solution x (hc nu,) of the last build predicts, into out[1:] (hp + 1, nz):
-        reference_states[1:] plus Phi z0_error + Gamma x (by stepping the last propagate's A, B);
-        out[0] is left to the caller."""
+        reference_states[1:] plus Phi z0_error + Gamma x (by stepping the last propagate's A, B),
+        plus the build's drift D (hp, nz) where it had one; out[0] is left to the caller."""
         _predicted(self._a, self._b, self._entries, self._counts, np.asarray(z0_error, dtype=float),
                    np.asarray(x, dtype=float), reference_states, out)
+        if drift is not None:
+            out[1:] += drift

@@ -19,6 +19,7 @@ from mpc.lag_model import ACTUATOR_MODELS, LaggedDynamicBicycle, LagStateEstimat
 from mpc.models import SubStepped, make_model
 from mpc.params import LagParams, VehicleParams, load_lag_params
 from mpc.reference import REFERENCE_STEPS, ReferenceGenerator, ReferencePath
+from mpc.residual import REFERENCE_RESIDUALS, across_path_residual, free_response
 from mpc.schedule import ScheduleError, WeightSchedule
 from mpc.side_slip import PREDICTION_SIDE_SLIPS, REFERENCE_SIDE_SLIPS, with_side_slip
 from mpc.solvers import DEFAULT_SOLVER, OsqpSettings, QpSolution, QpStatus, make_backend
@@ -216,6 +217,11 @@ class MpcConfig:
     Without it a 4WS kinematic model's rear axle moves along the heading, not along its steered
     wheels. The plain kinematic models and the dynamic ones (which have vy) ignore it. Unset
     with mpc.model (rcvsim.inputs.model_file), a scenario's MPCs take "steady".
+    reference_residual: "none" (the thesis's error model, which takes the reference for a
+    trajectory of the prediction model) or "across_path" (the model's residual on the
+    reference rows, but for their speed and their progress along the path, enters the QP's
+    error model: the QP then predicts with its model, mpc.residual). Unset with mpc.model, a
+    scenario's MPCs take "across_path".
     delay_compensation: "predict" steps the measured state through compensated_delay_s (the
     known sensor latency + actuation dead time) with the prediction model and the commands sent
     in that time before the reference and the QP are built (mpc.delay); "none" ignores delays.
@@ -277,6 +283,7 @@ class MpcConfig:
     reference_side_slip: str = "none"
     reference_side_slip_fade_mps: tuple[float, float] | None = None
     prediction_side_slip: str = "none"
+    reference_residual: str = "none"
     solver: str = DEFAULT_SOLVER
     # OSQP's eps_abs and eps_rel (its stopping tolerance), and its polishing (a solve of the
     # detected active set's KKT system, which makes a tight-tolerance answer exact); DAQP,
@@ -315,6 +322,7 @@ class MpcConfig:
         _one_of(f"{where}.kinematic_point", self.kinematic_point, KINEMATIC_POINTS)
         _one_of(f"{where}.reference_side_slip", self.reference_side_slip, REFERENCE_SIDE_SLIPS)
         _one_of(f"{where}.prediction_side_slip", self.prediction_side_slip, PREDICTION_SIDE_SLIPS)
+        _one_of(f"{where}.reference_residual", self.reference_residual, REFERENCE_RESIDUALS)
         _one_of(f"{where}.reference_step", self.reference_step, REFERENCE_STEPS)
         _one_of(f"{where}.delay_compensation", self.delay_compensation, DELAY_COMPENSATIONS)
         delay = self.compensated_delay_s
@@ -563,6 +571,7 @@ class MpcController:
         """Everything of a previous run but the QP backend: plan, streaks, references, delays."""
         nu = len(self._model.input_names)
         self._u_prev = np.zeros(nu)
+        self._drift: np.ndarray | None = None   # the last QP's free-response drift (mpc.residual)
         self._plan: np.ndarray | None = None     # (hc, nu) absolute inputs of the last good plan
         self._plan_age = 0
         self.fallback_count = 0
@@ -704,7 +713,8 @@ class MpcController:
                 u = self._plan[0]
                 predicted = np.empty((cfg.hp + 1, len(z_now)))
                 predicted[0] = z_now
-                self._qp_builder.predict(z0_error=z_error, x=solution.x, reference_states=ref.states, out=predicted)
+                self._qp_builder.predict(z0_error=z_error, x=solution.x, reference_states=ref.states, out=predicted,
+                                         drift=self._drift)
                 if self._point_behind_cog_m:
                     predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
             else:
@@ -804,6 +814,14 @@ class MpcController:
     def _solution(self, ref, z_error: np.ndarray) -> QpSolution:
         """The backend's solution of this step's QP (_solve)."""
         a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=self._config.ts_s)
+        self._drift = None
+        if self._config.reference_residual == "across_path":
+            # The least-distance form's linear term has no drift: the QP from H and f (mpc.residual).
+            self._drift = free_response(a, across_path_residual(self._model, ref.states, ref.inputs,
+                                                                ts_s=self._config.ts_s))
+            qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev,
+                                        drift=self._drift)
+            return self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
         solution = None
         if getattr(self._backend, "solves_least_distance", False):   # a wrapped or plug-in one: H and f
             # G and G' f by stages, no H (mpc.condensed_factor); where that fails or

@@ -57,6 +57,11 @@ VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.
             "thesis + lag model, sub-steps": ("mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}"),
             "thesis + lag model, sub-steps, side slip": ("mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}",
                                                          "mpc.prediction_side_slip=steady"),
+            # What a model file sets (mpc.prediction_substeps, prediction_side_slip, reference_residual)
+            # with the thesis's parameters: against it, identified + lag model is the parameters' share.
+            "thesis + lag model, sub-steps, side slip, residual": (
+                "mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}", "mpc.prediction_side_slip=steady",
+                "mpc.reference_residual=across_path"),
             "identified": ("mpc.model={model}", "mpc.actuator_model=none"),
             "identified + lag model": ("mpc.model={model}", "mpc.actuator_model=lag")}
 # mpc.prediction_side_slip acts on the kinematic lag model only (the others ignore it): the variant
@@ -198,8 +203,12 @@ def main(argv=None) -> int:
              "kinematic lag model's point moves at the linear bicycle's steady side slip with the identified "
              "Cf, Cr (of the rear axle vx δr − m lf vx² r / (Cr L); without it a 4WS kinematic model's rear "
              "axle moves along the heading). *thesis + lag model, sub-steps, side slip* (kinematic MPCs only) "
-             "is that with the thesis's parameters: against it, *identified + lag model* is the parameters' "
-             "share.", "",
+             "is that with the thesis's parameters. A model file also sets `mpc.reference_residual: across_path` "
+             "(mpc.residual): the QP's error model takes in the model's residual on the reference rows (but for "
+             "their speed and their progress along the path), so the plan predicts with the model rather than as "
+             "if the reference were the model's trajectory, which it is not where the curvature changes. *thesis + "
+             "lag model, sub-steps, side slip, residual* is all that the file sets, with the thesis's parameters: "
+             "against it, *identified + lag model* is the parameters' share.", "",
              "Horizon lateral error (rms over the steps and the horizon): *model*, the MPC's prediction model "
              "stepped from the state it planned from under the commands actually sent, the error an "
              "identified model can close; *plan*, the plan made at each step against what followed, which "

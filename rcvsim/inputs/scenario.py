@@ -27,6 +27,7 @@ from mpc.controller import (
 )
 from mpc.lag_model import ACTUATOR_MODELS
 from mpc.reference import DIFFERENCES, REFERENCE_STEPS
+from mpc.residual import REFERENCE_RESIDUALS
 from mpc.schedule import ScheduleError, schedule_from_mapping
 from mpc.side_slip import PREDICTION_SIDE_SLIPS, REFERENCE_SIDE_SLIPS
 from mpc.solvers import ALL_SOLVERS
@@ -64,7 +65,7 @@ _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_r
              "kinematic_point", "reference_side_slip", "delay_compensation", "actuator_model", "failure_streak_max",
              "command_filter_hz", "stop_hold_speed_mps", "safety_cutoff_m", "steer_rate_by_speed",
              "steer_rate_by_curvature", "steer_offset_time_constant_s", "model", "prediction_substeps",
-             "prediction_side_slip")
+             "prediction_side_slip", "reference_residual")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "reference_side_slip", "actuator_model", "rear_steer_reference",
                 "rear_counter_phase_fade_mps", "reference_side_slip_fade_mps", "schedule")
@@ -419,6 +420,10 @@ def _parse_mpc(mpc_f: Fields, noise: NoiseSpec, source: FilePath, *,
     if vehicle_model is not None and not mpc_f.has("prediction_side_slip"):
         # The kinematic lag model predicts the identified car's steady side slip (model_file's docstring).
         common["prediction_side_slip"] = "steady"
+    if vehicle_model is not None and not mpc_f.has("reference_residual"):
+        # The QP predicts with the identified model, not as if the reference were its trajectory
+        # (model_file's docstring).
+        common["reference_residual"] = "across_path"
     if vehicle_model is not None and common["delay_compensation"] != "none":
         # The identified dead time is the car's: the MPC predicts through it too (model_file's docstring).
         common["compensated_delay_s"] += vehicle_model.dead_time_front_s
@@ -458,6 +463,8 @@ def _mpc_choices(mpc_f: Fields) -> dict[str, Any]:
                                             choices=REFERENCE_SIDE_SLIPS),
         "prediction_side_slip": mpc_f.string("prediction_side_slip", MpcConfig.prediction_side_slip,
                                              choices=PREDICTION_SIDE_SLIPS),
+        "reference_residual": mpc_f.string("reference_residual", MpcConfig.reference_residual,
+                                           choices=REFERENCE_RESIDUALS),
         "delay_compensation": mpc_f.string("delay_compensation", MpcConfig.delay_compensation,
                                            choices=DELAY_COMPENSATIONS),
         # "none" everywhere by default: the thesis's scenarios must not move (README).

@@ -1,0 +1,214 @@
+"""The reference's residual under the prediction model in the QP's error model
+(mpc.residual, MpcConfig.reference_residual): the residual of a reference that is the model's
+trajectory, what is left out along the path, the free response, the QP's gradient and
+prediction with it, the controller's plan against its model, the option's default (the thesis's
+error model) and its path from a model file."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc.condensed import QpBuilder, condense_prediction
+from mpc.controller import ConfigError, MpcConfig, MpcController
+from mpc.lag_model import LaggedDynamicBicycle
+from mpc.models import DynamicBicycle, SubStepped
+from mpc.reference import ReferencePath
+from mpc.residual import across_path_residual, free_response
+from mpc.types import VehicleState
+from rcvsim.inputs.model_file import write_vehicle_model
+from rcvsim.inputs.scenario import load_scenario
+from rcvsim.util.config import ScenarioError
+
+TS_S = 0.03
+HP = 24
+
+
+def _trajectory(model, *, z0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+    rows = [z0]
+    for u in inputs:
+        rows.append(model.step(rows[-1], u, ts_s=TS_S))
+    return np.array(rows)
+
+
+def _turning_inputs(nu: int) -> np.ndarray:
+    """A steering ramp into a turn at constant ax: (HP, nu)."""
+    inputs = np.zeros((HP, nu))
+    inputs[:, 0] = 0.5
+    inputs[:, 1] = np.linspace(0.0, 0.15, HP)
+    return inputs
+
+
+@pytest.mark.parametrize("lagged", (False, True))
+def test_a_reference_the_model_drives_has_no_residual(params, lag, lagged):
+    """Rows made by stepping the model under the rows' inputs: the residual is the model's step
+    less itself, 0 to rounding (values of order 10 m: atol 1e-12)."""
+    model = (LaggedDynamicBicycle(params=params, lag=lag, four_wheel_steering=False) if lagged
+             else DynamicBicycle(params=params, four_wheel_steering=False))
+    model = SubStepped(model=model, prediction_substeps=10)
+    inputs = _turning_inputs(2)
+    z0 = np.zeros(len(model.state_names))
+    z0[[0, 1, 2, 3]] = [8.0, 0.4, 3.0, -1.0]
+    states = _trajectory(model, z0=z0, inputs=inputs)
+    np.testing.assert_allclose(across_path_residual(model, states, inputs, ts_s=TS_S), 0.0, atol=1e-12)
+
+
+def test_the_residual_keeps_what_is_across_the_path_and_drops_the_speed_and_the_progress(params):
+    """Rows off the model's trajectory (perturbed by up to 5 cm, 0.02 rad, 0.5 m/s and 0.05 m/s
+    of vy, r): the residual is the model's step less the next row, with its speed and its position
+    along the chord (row i to i + 1) taken out: no part along the chord (rounding of 1e-13 m),
+    the across part and every other state the raw residual's (to rounding); at rest (rows on one
+    point) the row's heading stands for the chord."""
+    model = DynamicBicycle(params=params, four_wheel_steering=False)
+    inputs = _turning_inputs(2)
+    generator = np.random.default_rng(7)
+    states = _trajectory(model, z0=np.array([8.0, 0.4, 3.0, -1.0, 0.0, 0.0]), inputs=inputs)
+    states += generator.uniform(-1.0, 1.0, states.shape) * np.array([0.5, 0.02, 0.05, 0.05, 0.05, 0.05])
+    raw = np.array([model.step(states[i], inputs[i], ts_s=TS_S) for i in range(HP)]) - states[1:]
+    chord = np.diff(states[:, 2:4], axis=0)
+    unit = chord / np.hypot(chord[:, :1], chord[:, 1:])
+    normal = np.stack([-unit[:, 1], unit[:, 0]], axis=-1)
+    residual = across_path_residual(model, states, inputs, ts_s=TS_S)
+    np.testing.assert_allclose(np.sum(residual[:, 2:4] * unit, axis=1), 0.0, atol=1e-13)
+    np.testing.assert_allclose(np.sum(residual[:, 2:4] * normal, axis=1), np.sum(raw[:, 2:4] * normal, axis=1),
+                               rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(residual[:, [1, 4, 5]], raw[:, [1, 4, 5]], rtol=1e-12, atol=1e-13)
+    assert np.all(residual[:, 0] == 0.0) and np.all(raw[:, 0] != 0.0)
+    at_rest = np.tile(np.array([0.0, 0.3, 3.0, -1.0, 0.0, 0.0]), (HP + 1, 1))
+    residual = across_path_residual(model, at_rest, np.zeros((HP, 2)), ts_s=TS_S)
+    assert np.all(np.isfinite(residual))
+    np.testing.assert_allclose(residual[:, 2] * math.cos(0.3) + residual[:, 3] * math.sin(0.3), 0.0, atol=1e-15)
+
+
+def test_the_free_response_steps_the_residual_through_the_error_model():
+    """D_i = A_i D_(i-1) + d_i against its sum form D_i = sum_j A_i ... A_(j+1) d_j (products of
+    ~24 6x6 matrices of order 1: rtol 1e-12)."""
+    generator = np.random.default_rng(3)
+    a = np.eye(6) + 0.05 * generator.standard_normal((HP, 6, 6))
+    d = generator.standard_normal((HP, 6))
+    expected = np.zeros((HP, 6))
+    for i in range(HP):
+        for j in range(i + 1):
+            product = np.eye(6)
+            for t in range(j + 1, i + 1):
+                product = a[t] @ product
+            expected[i] += product @ d[j]
+    np.testing.assert_allclose(free_response(a, d), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_the_qp_with_a_drift_is_the_dense_qp_of_the_affine_error_model():
+    """f = 2 Gamma' W (Phi z0 + D) with H unchanged, and the prediction Phi z0 + Gamma x + D,
+    against dense numpy (rtol 1e-10: sums of ~150 products of order 1e2)."""
+    generator = np.random.default_rng(5)
+    hc, nz, nu = 19, 6, 2
+    a = np.eye(nz) + 0.03 * generator.standard_normal((HP, nz, nz))
+    b = 0.1 * generator.standard_normal((HP, nz, nu))
+    q = np.array([1.0, 100.0, 100.0, 100.0, 10.0, 0.1])
+    builder = QpBuilder(hp=HP, hc=hc, q_diag=q, p_diag=q, r_diag=np.ones(nu), u_min=-np.ones(nu),
+                        u_max=np.ones(nu), rate_min_per_step=-np.ones(nu), rate_max_per_step=np.ones(nu))
+    z0 = generator.standard_normal(nz)
+    drift = 0.01 * generator.standard_normal((HP, nz))
+    u_ref, u_prev = np.zeros((HP, nu)), np.zeros(nu)
+    plain = builder.build(a=a, b=b, z0_error=z0, u_ref=u_ref, u_prev=u_prev)
+    hessian, gradient = plain.hessian.copy(), plain.gradient.copy()
+    drifting = builder.build(a=a, b=b, z0_error=z0, u_ref=u_ref, u_prev=u_prev, drift=drift)
+    phi, gamma = condense_prediction(a, b, hc=hc)
+    weights = np.tile(q, HP)
+    np.testing.assert_array_equal(drifting.hessian, hessian)
+    np.testing.assert_allclose(gradient, 2.0 * gamma.T @ (weights * (phi @ z0)), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(drifting.gradient, 2.0 * gamma.T @ (weights * (phi @ z0 + drift.reshape(-1))),
+                               rtol=1e-10, atol=1e-10)
+    x = generator.standard_normal(hc * nu)
+    reference = generator.standard_normal((HP + 1, nz))
+    out = np.zeros((HP + 1, nz))
+    builder.predict(z0_error=z0, x=x, reference_states=reference, out=out, drift=drift)
+    np.testing.assert_allclose(out[1:], reference[1:] + (phi @ z0 + gamma @ x).reshape(HP, nz) + drift,
+                               rtol=1e-10, atol=1e-10)
+
+
+def _hairpin_path() -> ReferencePath:
+    """A straight of 30 m into an R 10 m left turn, 0.05 m apart."""
+    straight = np.stack([np.arange(0.0, 30.0, 0.05), np.zeros(600)], axis=-1)
+    angle = np.arange(0.0, math.pi, 0.005)
+    turn = np.stack([30.0 + 10.0 * np.sin(angle), 10.0 - 10.0 * np.cos(angle)], axis=-1)
+    return ReferencePath.from_points(np.concatenate([straight, turn[1:]]), spacing_m=0.05)
+
+
+def _across_hairpin_m(xy: np.ndarray) -> np.ndarray:
+    """Signed distance to _hairpin_path's line, + to the left (inside the turn)."""
+    from_centre = np.hypot(xy[:, 0] - 30.0, xy[:, 1] - 10.0)
+    return np.where(xy[:, 0] < 30.0, xy[:, 1], 10.0 - from_centre)
+
+
+def _controller(params, lag, **residual):
+    config = MpcConfig(q=(1, 100, 100, 100, 10, 0.1), r=(1, 1), actuator_model="lag", reference_side_slip="steady",
+                       prediction_substeps=10, **residual)
+    return MpcController(model="dynamic", steering="2ws", params=params, config=config, path=_hairpin_path(),
+                         speed_mps=6.0, lag_params=lag)
+
+
+def test_the_plan_predicts_the_model_across_the_path_at_a_corners_entry(params, lag):
+    """At a corner's entry (the car on the path, heading along it, 1.5 m before an R 10 m turn at
+    6 m/s) the QP's predicted positions across the path against the model's stepped under the
+    plan's inputs: the thesis's error model predicts the reference's steady turn from its first
+    row and misses the model by 0.062 m over the horizon; with the residual 0.024 m, the rest
+    being the progress along the path, which the residual leaves out (the model loses ~0.3 m/s
+    to its resistance over the horizon, the plan none, so it turns in ~0.1 m later). Bounds
+    with ~25 % margin: DAQP solves exactly, what differs is rounding."""
+    state = VehicleState(x_m=28.5, y_m=0.0, yaw_rad=0.0, vx_mps=6.0)
+    misses = {}
+    for residual in ("none", "across_path"):
+        controller = _controller(params, lag, reference_residual=residual)
+        step = controller.step(state, time_s=0.0)
+        assert step.solver_status == "solved"
+        plan = controller._plan   # noqa: SLF001 - the inputs the prediction was made with
+        model = controller.model
+        z = step.predicted_states[0]
+        stepped = [z]
+        for i in range(HP):
+            z = model.step(z, plan[min(i, len(plan) - 1)], ts_s=TS_S)
+            stepped.append(z)
+        misses[residual] = float(np.abs(_across_hairpin_m(step.predicted_states[:, 2:4])
+                                        - _across_hairpin_m(np.array(stepped)[:, 2:4])).max())
+    assert misses["across_path"] < 0.03
+    assert misses["none"] > 2.0 * misses["across_path"]
+
+
+def test_without_the_option_the_controller_is_todays(params, lag):
+    """reference_residual none (the default) is today's controller to the bit; across_path plans
+    differently at a corner's entry."""
+    default, none, residual = (_controller(params, lag), _controller(params, lag, reference_residual="none"),
+                               _controller(params, lag, reference_residual="across_path"))
+    for k in range(4):
+        state = VehicleState(x_m=27.0 + 0.2 * k, y_m=0.02, yaw_rad=0.01, vx_mps=6.0)
+        steps = [c.step(state, time_s=k * TS_S) for c in (default, none, residual)]
+        assert steps[0].command == steps[1].command
+        np.testing.assert_array_equal(steps[0].predicted_states, steps[1].predicted_states)
+        assert steps[2].solver_status == "solved"
+    assert steps[2].command != steps[1].command
+
+
+def test_a_bad_reference_residual_is_one_line():
+    with pytest.raises(ConfigError, match=r"^controller\.reference_residual: unknown 'all'; "
+                                          r"accepted: none, across_path$"):
+        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_residual="all")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario("sturn", overrides=["mpc.reference_residual=all"])
+    message = str(caught.value)
+    assert "mpc.reference_residual: " in message and "across_path" in message and "\n" not in message
+
+
+def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path):
+    path = tmp_path / "model.yaml"
+    write_vehicle_model(path, vehicle={"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0,
+                                       "cornering_stiffness_rear_npr": 50000.0, "yaw_inertia_kgm2": 990.0},
+                        actuator={"steer_lag_front_s": 0.05, "steer_lag_rear_s": 0.05, "dead_time_front_s": 0.0,
+                                  "dead_time_rear_s": 0.0, "relaxation_length_m": 0.4},
+                        prediction_substeps=1, uncertainty={}, fit={})
+    loaded = load_scenario("sturn", overrides=[f"mpc.model={path}"])
+    assert {c.reference_residual for c in loaded.controllers.values()} == {"across_path"}
+    stated = load_scenario("sturn", overrides=[f"mpc.model={path}", "mpc.reference_residual=none"])
+    assert {c.reference_residual for c in stated.controllers.values()} == {"none"}
+    assert {c.reference_residual for c in load_scenario("sturn").controllers.values()} == {"none"}
