@@ -20,6 +20,7 @@ from mpc.residual import across_path_residual, free_response
 from mpc.types import VehicleState
 from rcvsim.inputs.model_file import write_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
+from rcvsim.paths.track_generator import CHECK_TRACKS, scenario_text, write_track
 from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
@@ -207,8 +208,18 @@ def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path):
                         actuator={"steer_lag_front_s": 0.05, "steer_lag_rear_s": 0.05, "dead_time_front_s": 0.0,
                                   "dead_time_rear_s": 0.0, "relaxation_length_m": 0.4},
                         prediction_substeps=1, uncertainty={}, fit={})
-    loaded = load_scenario("sturn", overrides=[f"mpc.model={path}"])
-    assert {c.reference_residual for c in loaded.controllers.values()} == {"across_path"}
-    stated = load_scenario("sturn", overrides=[f"mpc.model={path}", "mpc.reference_residual=none"])
-    assert {c.reference_residual for c in stated.controllers.values()} == {"none"}
-    assert {c.reference_residual for c in load_scenario("sturn").controllers.values()} == {"none"}
+    # The s-turn's own tunings have no steady side slip; a generated track's scenario takes the
+    # default tunings, whose dynamic MPCs have it.
+    track = tmp_path / "track.yaml"
+    spec = CHECK_TRACKS[0]
+    write_track(spec, tmp_path / "track.csv")
+    track.write_text(scenario_text(spec, csv_name="track.csv", speed_mps=10.0))
+    loaded = load_scenario(str(track), overrides=[f"mpc.model={path}"])
+    assert {n: c.reference_residual for n, c in loaded.controllers.items()} == {
+        "kinematic-2ws": "none", "dynamic-2ws": "across_path", "kinematic-4ws": "none", "dynamic-4ws": "across_path"}
+    sturn = load_scenario("sturn", overrides=[f"mpc.model={path}"])
+    assert {c.reference_residual for c in sturn.controllers.values()} == {"none"}
+    for stated in ("none", "across_path"):
+        scenario = load_scenario(str(track), overrides=[f"mpc.model={path}", f"mpc.reference_residual={stated}"])
+        assert {c.reference_residual for c in scenario.controllers.values()} == {stated}
+    assert {c.reference_residual for c in load_scenario(str(track)).controllers.values()} == {"none"}
