@@ -58,7 +58,8 @@ VARIANTS = {"thesis": ("mpc.actuator_model=none",), "thesis + lag model": ("mpc.
             "thesis + lag model, sub-steps, side slip": ("mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}",
                                                          "mpc.prediction_side_slip=steady"),
             # What a model file sets (mpc.prediction_substeps, prediction_side_slip, reference_residual)
-            # with the thesis's parameters: against it, identified + lag model is the parameters' share.
+            # with the thesis's parameters, the residual stated for every MPC (the file: only where the
+            # references take the steady side slip).
             "thesis + lag model, sub-steps, side slip, residual": (
                 "mpc.actuator_model=lag", "mpc.prediction_substeps={substeps}", "mpc.prediction_side_slip=steady",
                 "mpc.reference_residual=across_path"),
@@ -207,8 +208,12 @@ def main(argv=None) -> int:
              "(mpc.residual): the QP's error model takes in the model's residual on the reference rows (but for "
              "their speed and their progress along the path), so the plan predicts with the model rather than as "
              "if the reference were the model's trajectory, which it is not where the curvature changes. *thesis + "
-             "lag model, sub-steps, side slip, residual* is all that the file sets, with the thesis's parameters: "
-             "against it, *identified + lag model* is the parameters' share.", "",
+             "lag model, sub-steps, side slip, residual* states it for every MPC with the thesis's parameters. A "
+             "model file sets it only for the MPCs whose references take the steady side slip (the dynamic default "
+             "tunings; not the s-turn's thesis tunings, nor the kinematic MPCs, whose tangent-heading references are "
+             "not the model's steady turn: docs/identify.md), so against the file's rows this one is the "
+             "parameters' share on the check tracks' dynamic rows and shows the residual where the file leaves it "
+             "out elsewhere.", "",
              "Horizon lateral error (rms over the steps and the horizon): *model*, the MPC's prediction model "
              "stepped from the state it planned from under the commands actually sent, the error an "
              "identified model can close; *plan*, the plan made at each step against what followed, which "
