@@ -24,7 +24,14 @@ again at the car's projection every period, and the speed is the speed weight's 
 Charged with that residual too, the MPC held the car at its current speed (hairpin-r10-s24,
 dynamic-2ws with the identified model: mean speed 5.6 against 7.0 m/s). So the residual's speed
 and its position along the row's chord (from row i to row i + 1) are left out; its position
-across the chord, heading, lateral speed, yaw rate and lag states are kept.
+across the chord, heading, lateral speed, yaw rate and lag states are kept. For the same reason
+the model is stepped at the speed the rows are laid out at (their chord's part along the row's
+heading, over Ts: a forward-Euler step's vx exactly), not at their speed column: in a start
+from rest that is the profile's top speed, at which the model's side slip and yaw respond as
+at speed, and the excess of its step along the path leaked across it wherever a row's heading
+is not quite its chord's (on the tuning tracks mixed-r12-s3 and chicane-r12-s2 at 10 m/s,
+MuJoCo, dynamic-2ws: max ε at the start 0.051 -> 0.047 and 0.0545 -> 0.0528 m, the other rows
+as they were).
 
 With the residual the free response (no input error) is Phi z~(0) + D, D_i = A_i D_(i-1) +
 d_i (free_response); mpc.condensed.QpBuilder takes D as `drift`.
@@ -42,14 +49,16 @@ _CHORD_SHORTEST_M = 1e-9
 
 def across_path_residual(model, states: np.ndarray, inputs: np.ndarray, *, ts_s: float) -> np.ndarray:
     """d (hp, nz) of the module docstring for the reference rows `states` (hp + 1, nz) and inputs
-    (hp, nu): the model's step from each row under its input less the next row, without the
-    speed and the position along the chord. The step is the model's own (sub-steps included),
-    without the road's feel, as the MPC linearises."""
+    (hp, nu): the model's step from each row, at its chord's speed, under its input less the
+    next row, without the speed and the position along the chord. The step is the model's own
+    (sub-steps included), without the road's feel, as the MPC linearises."""
     names = model.state_names
     ix, iy, ipsi, ivx = (names.index(n) for n in ("x_m", "y_m", "yaw_rad", "vx_mps"))
-    residual = model.step(states[:-1], inputs, ts_s=ts_s) - states[1:]
     chord = states[1:, [ix, iy]] - states[:-1, [ix, iy]]
     length = np.hypot(chord[:, 0], chord[:, 1])
+    rows = states[:-1].copy()
+    rows[:, ivx] = (chord[:, 0] * np.cos(states[:-1, ipsi]) + chord[:, 1] * np.sin(states[:-1, ipsi])) / ts_s
+    residual = model.step(rows, inputs, ts_s=ts_s) - states[1:]
     at_rest = length < _CHORD_SHORTEST_M
     heading = states[1:, ipsi]
     along_x = np.where(at_rest, np.cos(heading), chord[:, 0] / np.where(at_rest, 1.0, length))

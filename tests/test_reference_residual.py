@@ -42,33 +42,50 @@ def _turning_inputs(nu: int) -> np.ndarray:
     return inputs
 
 
+def test_a_reference_the_model_drives_has_no_residual(params):
+    """Rows made by stepping the thesis's model (one forward-Euler step a period above ~5 m/s)
+    under the rows' inputs: the residual is the model's step less itself (the rows' chord speed
+    along their heading is their vx exactly, for Euler), 0 to rounding (values of order 10 m:
+    atol 1e-12)."""
+    model = DynamicBicycle(params=params, four_wheel_steering=False)
+    inputs = _turning_inputs(2)
+    states = _trajectory(model, z0=np.array([8.0, 0.4, 3.0, -1.0, 0.0, 0.0]), inputs=inputs)
+    np.testing.assert_allclose(across_path_residual(model, states, inputs, ts_s=TS_S), 0.0, atol=1e-12)
+
+
 @pytest.mark.parametrize("lagged", (False, True))
-def test_a_reference_the_model_drives_has_no_residual(params, lag, lagged):
-    """Rows made by stepping the model under the rows' inputs: the residual is the model's step
-    less itself, 0 to rounding (values of order 10 m: atol 1e-12)."""
-    model = (LaggedDynamicBicycle(params=params, lag=lag, four_wheel_steering=False) if lagged
+def test_a_reference_the_sub_stepped_model_drives_has_a_residual_of_its_turn_within_the_period(params, lag, lagged):
+    """The same with the model in 10 sub-steps (and the lag model): the chord's speed along the
+    row's heading is its mean speed along the heading the period turns through (r Ts up to
+    0.02 rad here), a little short of vx, and the slip and yaw rate answer that speed: the
+    residual stays below 3e-4 in every state (measured at most 4e-6 m, 1.3e-6 rad, 3.5e-5 m/s
+    of vy and 9.3e-5 rad/s of r; a row stepped at its speed column instead is 0 in these)."""
+    inner = (LaggedDynamicBicycle(params=params, lag=lag, four_wheel_steering=False) if lagged
              else DynamicBicycle(params=params, four_wheel_steering=False))
-    model = SubStepped(model=model, prediction_substeps=10)
+    model = SubStepped(model=inner, prediction_substeps=10)
     inputs = _turning_inputs(2)
     z0 = np.zeros(len(model.state_names))
     z0[[0, 1, 2, 3]] = [8.0, 0.4, 3.0, -1.0]
     states = _trajectory(model, z0=z0, inputs=inputs)
-    np.testing.assert_allclose(across_path_residual(model, states, inputs, ts_s=TS_S), 0.0, atol=1e-12)
+    assert np.abs(across_path_residual(model, states, inputs, ts_s=TS_S)).max() < 3e-4
 
 
 def test_the_residual_keeps_what_is_across_the_path_and_drops_the_speed_and_the_progress(params):
     """Rows off the model's trajectory (perturbed by up to 5 cm, 0.02 rad, 0.5 m/s and 0.05 m/s
-    of vy, r): the residual is the model's step less the next row, with its speed and its position
-    along the chord (row i to i + 1) taken out: no part along the chord (rounding of 1e-13 m),
-    the across part and every other state the raw residual's (to rounding); at rest (rows on one
-    point) the row's heading stands for the chord."""
+    of vy, r): the residual is the model's step (at the row's chord speed along its heading) less
+    the next row, with its speed and its position along the chord (row i to i + 1) taken out:
+    no part along the chord (rounding of 1e-13 m), the across part and every other state the raw
+    residual's (to rounding); at rest (rows on one point) the row's heading stands for the chord."""
     model = DynamicBicycle(params=params, four_wheel_steering=False)
     inputs = _turning_inputs(2)
     generator = np.random.default_rng(7)
     states = _trajectory(model, z0=np.array([8.0, 0.4, 3.0, -1.0, 0.0, 0.0]), inputs=inputs)
     states += generator.uniform(-1.0, 1.0, states.shape) * np.array([0.5, 0.02, 0.05, 0.05, 0.05, 0.05])
-    raw = np.array([model.step(states[i], inputs[i], ts_s=TS_S) for i in range(HP)]) - states[1:]
     chord = np.diff(states[:, 2:4], axis=0)
+    # The model stepped from each row at its chord's speed along its heading (module docstring).
+    from_rows = states[:-1].copy()
+    from_rows[:, 0] = (chord[:, 0] * np.cos(states[:-1, 1]) + chord[:, 1] * np.sin(states[:-1, 1])) / TS_S
+    raw = np.array([model.step(from_rows[i], inputs[i], ts_s=TS_S) for i in range(HP)]) - states[1:]
     unit = chord / np.hypot(chord[:, :1], chord[:, 1:])
     normal = np.stack([-unit[:, 1], unit[:, 0]], axis=-1)
     residual = across_path_residual(model, states, inputs, ts_s=TS_S)
