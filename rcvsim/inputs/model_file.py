@@ -63,7 +63,7 @@ without it the identified model, 85 % better at predicting the horizon, left the
 12 % better and cut a check hairpin's entry further than the thesis's model. Where the
 references are not the model's steady turn (the kinematic defaults: tangent heading, while a
 4WS kinematic model's rear axle slips at vx delta_r) the residual also charges that steady
-mismatch: on the tuning tracks it cost kinematic-4ws 0.023 -> 0.058 m (docs/identify.md), so
+mismatch: on the tuning tracks it cost kinematic-4ws 0.023 -> 0.061 m (docs/identify.md), so
 there the file leaves it to the scenario.
 """
 
