@@ -171,10 +171,10 @@ def test_the_plan_predicts_the_model_across_the_path_at_a_corners_entry(params, 
     """At a corner's entry (the car on the path, heading along it, 1.5 m before an R 10 m turn at
     6 m/s) the QP's predicted positions across the path against the model's stepped under the
     plan's inputs: the thesis's error model predicts the reference's steady turn from its first
-    row and misses the model by 0.062 m over the horizon; with the residual 0.024 m, the rest
+    row and misses the model by 0.062 m over the horizon; with the residual 0.014 m, the rest
     being the progress along the path, which the residual leaves out (the model loses ~0.3 m/s
     to its resistance over the horizon, the plan none, so it turns in ~0.1 m later). Bounds
-    with ~25 % margin: DAQP solves exactly, what differs is rounding."""
+    with ~30 % margin: DAQP solves exactly, what differs is rounding."""
     state = VehicleState(x_m=28.5, y_m=0.0, yaw_rad=0.0, vx_mps=6.0)
     misses = {}
     for residual in ("none", "across_path"):
@@ -190,8 +190,8 @@ def test_the_plan_predicts_the_model_across_the_path_at_a_corners_entry(params, 
             stepped.append(z)
         misses[residual] = float(np.abs(_across_hairpin_m(step.predicted_states[:, 2:4])
                                         - _across_hairpin_m(np.array(stepped)[:, 2:4])).max())
-    assert misses["across_path"] < 0.03
-    assert misses["none"] > 2.0 * misses["across_path"]
+    assert misses["across_path"] < 0.02
+    assert misses["none"] > 3.0 * misses["across_path"]
 
 
 def test_without_the_option_the_controller_is_todays(params, lag):
