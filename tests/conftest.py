@@ -32,6 +32,25 @@ def lag() -> LagParams:
     return load_lag_params()
 
 
+def _write_small_model_file(path, **discretisation):
+    """A model file (rcvsim.inputs.model_file) of the RCV's mass with stiffnesses, inertia and
+    lags a little off the thesis's, as `rcvsim identify` would write one; returns path."""
+    from rcvsim.inputs.model_file import write_vehicle_model
+
+    write_vehicle_model(path, vehicle={"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0,
+                                       "cornering_stiffness_rear_npr": 50000.0, "yaw_inertia_kgm2": 990.0},
+                        actuator={"steer_lag_front_s": 0.05, "steer_lag_rear_s": 0.05, "dead_time_front_s": 0.0,
+                                  "dead_time_rear_s": 0.0, "relaxation_length_m": 0.4},
+                        uncertainty={}, fit={}, **discretisation)
+    return path
+
+
+@pytest.fixture(scope="session")
+def write_small_model_file():
+    """write_small_model_file(path, **discretisation) -> path (_write_small_model_file)."""
+    return _write_small_model_file
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     """A fixed-seed generator, fresh per test, so each test's random draws are reproducible."""

@@ -269,9 +269,13 @@ def test_bad_config_values_are_rejected():
         MpcConfig(q=(1, 1, 1, 1), r=(1, 0))
 
 
-def test_bad_kinematic_point_is_rejected():
-    with pytest.raises(ConfigError, match=r"^controller\.kinematic_point: unknown 'front'; accepted: cog, rear_axle$"):
-        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), kinematic_point="front")
+@pytest.mark.parametrize("option,value,accepted", [("kinematic_point", "front", "cog, rear_axle"),
+                                                    ("prediction_side_slip", "tyres", "none, steady"),
+                                                    ("reference_residual", "all", "none, across_path")])
+def test_an_unknown_choice_is_one_line(option, value, accepted):
+    with pytest.raises(ConfigError) as caught:
+        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), **{option: value})
+    assert str(caught.value) == f"controller.{option}: unknown '{value}'; accepted: {accepted}"
 
 
 @pytest.mark.parametrize("point,behind_m", [("cog", 0.0), ("rear_axle", 0.9)])

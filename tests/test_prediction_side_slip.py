@@ -13,13 +13,11 @@ import pytest
 import reference_models as ref
 import scipy.linalg
 
-from mpc.controller import ConfigError, MpcConfig, MpcController
+from mpc.controller import MpcConfig, MpcController
 from mpc.kinematic_lag import LaggedKinematicBicycle
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
-from rcvsim.inputs.model_file import write_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
 
@@ -165,23 +163,8 @@ def test_without_the_option_the_controller_is_todays_and_with_it_the_model_slips
         assert np.abs(steps[2].predicted_states[:, :-1] - steps[1].predicted_states).max() > 1e-6
 
 
-def test_a_bad_prediction_side_slip_is_one_line():
-    with pytest.raises(ConfigError, match=r"^controller\.prediction_side_slip: unknown 'tyres'; "
-                                          r"accepted: none, steady$"):
-        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), prediction_side_slip="tyres")
-    with pytest.raises(ScenarioError) as caught:
-        load_scenario("sturn", overrides=["mpc.prediction_side_slip=tyres"])
-    message = str(caught.value)
-    assert "mpc.prediction_side_slip: " in message and "steady" in message and "\n" not in message
-
-
-def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path):
-    path = tmp_path / "model.yaml"
-    write_vehicle_model(path, vehicle={"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0,
-                                       "cornering_stiffness_rear_npr": 50000.0, "yaw_inertia_kgm2": 990.0},
-                        actuator={"steer_lag_front_s": 0.05, "steer_lag_rear_s": 0.05, "dead_time_front_s": 0.0,
-                                  "dead_time_rear_s": 0.0, "relaxation_length_m": 0.4},
-                        prediction_substeps=1, uncertainty={}, fit={})
+def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path, write_small_model_file):
+    path = write_small_model_file(tmp_path / "model.yaml", prediction_substeps=1)
     loaded = load_scenario("sturn", overrides=[f"mpc.model={path}"])
     assert {c.prediction_side_slip for c in loaded.controllers.values()} == {"steady"}
     stated = load_scenario("sturn", overrides=[f"mpc.model={path}", "mpc.prediction_side_slip=none"])

@@ -19,7 +19,7 @@ from mpc.params import load_lag_params
 from mpc.reference import ReferencePath
 from mpc.types import VehicleState
 from rcvsim.inputs.bounds import PREDICTION_SUBSTEPS_MAX
-from rcvsim.inputs.model_file import load_vehicle_model, write_vehicle_model
+from rcvsim.inputs.model_file import load_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.util.config import ScenarioError
 
@@ -174,17 +174,8 @@ def test_a_bad_scenario_substep_count_is_one_line(text, problem):
     assert "mpc.prediction_substeps: " + problem in message and "\n" not in message
 
 
-def _model_file(path, **discretisation):
-    write_vehicle_model(path, vehicle={"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0,
-                                       "cornering_stiffness_rear_npr": 50000.0, "yaw_inertia_kgm2": 990.0},
-                        actuator={"steer_lag_front_s": 0.05, "steer_lag_rear_s": 0.05, "dead_time_front_s": 0.0,
-                                  "dead_time_rear_s": 0.0, "relaxation_length_m": 0.4},
-                        uncertainty={}, fit={}, **discretisation)
-    return path
-
-
-def test_a_model_file_carries_its_fits_substeps_to_the_mpc(tmp_path):
-    path = _model_file(tmp_path / "model.yaml", prediction_substeps=10)
+def test_a_model_file_carries_its_fits_substeps_to_the_mpc(tmp_path, write_small_model_file):
+    path = write_small_model_file(tmp_path / "model.yaml", prediction_substeps=10)
     assert yaml.safe_load(path.read_text())["discretisation"] == {"prediction_substeps": 10}
     assert load_vehicle_model(path).prediction_substeps == 10
     scenario = load_scenario("sturn", overrides=[f"mpc.model={path}"])
@@ -194,8 +185,8 @@ def test_a_model_file_carries_its_fits_substeps_to_the_mpc(tmp_path):
     assert {c.prediction_substeps for c in load_scenario("sturn").controllers.values()} == {1}
 
 
-def test_a_model_file_without_a_discretisation_is_the_thesis_step(tmp_path):
-    path = _model_file(tmp_path / "model.yaml", prediction_substeps=3)
+def test_a_model_file_without_a_discretisation_is_the_thesis_step(tmp_path, write_small_model_file):
+    path = write_small_model_file(tmp_path / "model.yaml", prediction_substeps=3)
     data = yaml.safe_load(path.read_text())
     del data["discretisation"]
     path.write_text(yaml.safe_dump(data))

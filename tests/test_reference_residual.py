@@ -12,16 +12,14 @@ import numpy as np
 import pytest
 
 from mpc.condensed import QpBuilder, condense_prediction
-from mpc.controller import ConfigError, MpcConfig, MpcController
+from mpc.controller import MpcConfig, MpcController
 from mpc.lag_model import LaggedDynamicBicycle
 from mpc.models import DynamicBicycle, SubStepped
 from mpc.reference import ReferencePath
 from mpc.residual import across_path_residual, free_response
 from mpc.types import VehicleState
-from rcvsim.inputs.model_file import write_vehicle_model
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.paths.track_generator import CHECK_TRACKS, scenario_text, write_track
-from rcvsim.util.config import ScenarioError
 
 TS_S = 0.03
 HP = 24
@@ -208,23 +206,8 @@ def test_without_the_option_the_controller_is_todays(params, lag):
     assert steps[2].command != steps[1].command
 
 
-def test_a_bad_reference_residual_is_one_line():
-    with pytest.raises(ConfigError, match=r"^controller\.reference_residual: unknown 'all'; "
-                                          r"accepted: none, across_path$"):
-        MpcConfig(q=(1, 1, 1, 1), r=(1, 1), reference_residual="all")
-    with pytest.raises(ScenarioError) as caught:
-        load_scenario("sturn", overrides=["mpc.reference_residual=all"])
-    message = str(caught.value)
-    assert "mpc.reference_residual: " in message and "across_path" in message and "\n" not in message
-
-
-def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path):
-    path = tmp_path / "model.yaml"
-    write_vehicle_model(path, vehicle={"mass_kg": 600.0, "cornering_stiffness_front_npr": 49000.0,
-                                       "cornering_stiffness_rear_npr": 50000.0, "yaw_inertia_kgm2": 990.0},
-                        actuator={"steer_lag_front_s": 0.05, "steer_lag_rear_s": 0.05, "dead_time_front_s": 0.0,
-                                  "dead_time_rear_s": 0.0, "relaxation_length_m": 0.4},
-                        prediction_substeps=1, uncertainty={}, fit={})
+def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path, write_small_model_file):
+    path = write_small_model_file(tmp_path / "model.yaml", prediction_substeps=1)
     # The s-turn's own tunings have no steady side slip; a generated track's scenario takes the
     # default tunings, whose dynamic MPCs have it.
     track = tmp_path / "track.yaml"

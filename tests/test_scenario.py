@@ -182,6 +182,10 @@ def test_overrides_apply_to_the_raw_yaml(tmp_path):
     ("mpc={hp: 0}", "--set mpc={hp: 0}: mpc.hp: must be >= 1, got 0"),
     ("mpc.reference_step=ceil",
      "--set mpc.reference_step=ceil: mpc.reference_step: unknown 'ceil'; accepted: thesis, interpolated"),
+    ("mpc.prediction_side_slip=tyres",
+     "--set mpc.prediction_side_slip=tyres: mpc.prediction_side_slip: unknown 'tyres'; accepted: none, steady"),
+    ("mpc.reference_residual=all",
+     "--set mpc.reference_residual=all: mpc.reference_residual: unknown 'all'; accepted: none, across_path"),
     ("nosuch_key=1", "--set nosuch_key=1: nosuch_key: unknown key; accepted: name, description, path, surface, road, "
                      "speed_mps, seed, noise, duration_s, equations, start, mpc, controllers, baselines, plant, notes, "
                      "speed_profile, estimator, controller_deadline"),
