@@ -108,6 +108,8 @@ docs-identify: $(TEST_STAMP)
 	$(PY) -m rcvsim identify --plant mujoco --out docs/identify/mujoco
 	rm -rf docs/identify/mujoco/runs
 	OMP_NUM_THREADS=1 $(PY) tools/identified_gap.py --model docs/identify/mujoco/model.yaml --out docs/identified_gap.md
+	OMP_NUM_THREADS=1 $(PY) tools/identify_roll_prediction.py --model docs/identify/mujoco/model.yaml \
+	  --out docs/identify_roll_prediction.md
 
 docs-opendrive: $(TEST_STAMP)
 	OMP_NUM_THREADS=1 $(PY) tools/opendrive_runs.py

@@ -18,7 +18,8 @@ DOCS = ROOT / "docs"
 GENERATED_MARKDOWN = ("reproduction.md", "real_vehicle_delays.md", "real_vehicle_delays_mujoco.md",
                       "recorded_tracks.md", "recorded_tracks_loggers.md", "recorded_conditioning.md",
                       "opendrive_runs.md", "estimation_table.md", "estimation_real_imu.md", "bench.md",
-                      "identified_gap.md", "identify/mujoco/report.md", "four_wheel_steering.md",
+                      "identified_gap.md", "identify_roll_prediction.md", "identify/mujoco/report.md",
+                      "four_wheel_steering.md",
                       *sorted(str(p.relative_to(DOCS)) for p in DOCS.glob("studies/*/summary.md")))
 GENERATED_JSON = ("reproduction.json", "real_vehicle_delays.json", "real_vehicle_delays_mujoco.json",
                   "recorded_tracks.json", "recorded_tracks_loggers.json", "bench.json", "four_wheel_steering.json")
@@ -48,6 +49,16 @@ def test_generated_markdown_names_its_command_and_a_clean_commit_of_this_history
     commit = found[0]["commit"]
     assert not commit.endswith("+changes"), f"docs/{name}: made from uncommitted changes ({commit})"
     assert _in_history(commit), f"docs/{name}: commit {commit} is not in this history"
+
+
+def test_a_provenance_line_heads_a_generated_document_only():
+    """A table pasted from a tool's output, its provenance line with it, claims `make docs`
+    remakes it where nothing does (docs/identify.md carried one until stop 35)."""
+    pasted = [f"{path.relative_to(ROOT)}:{number}" for path in _documents()
+              for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1)
+              if _LINE.match(line) and (number > 6 or str(path.relative_to(DOCS)) not in GENERATED_MARKDOWN
+                                        if path.is_relative_to(DOCS) else True)]
+    assert not pasted, f"provenance lines outside a generated document's head: {pasted}"
 
 
 @needs_git

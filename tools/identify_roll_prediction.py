@@ -4,9 +4,10 @@ servo lag and relaxation (model.yaml's roll_model sets), in an MPC whose model h
 Every MPC with the lag model on the MuJoCo car on the s-turn (the check tracks are for
 checking, not for choosing); the horizon model error as tools/identified_gap.py measures it (the
 MPC's prediction model stepped from the state it planned from under the commands sent) and the
-deviation. Prints a markdown table.
+deviation. Writes a markdown page (docs/identify_roll_prediction.md; `make docs-identify`).
 
-    python tools/identify_roll_prediction.py --model docs/identify/mujoco/model.yaml [--workers 2]
+    python tools/identify_roll_prediction.py --model docs/identify/mujoco/model.yaml \
+        --out docs/identify_roll_prediction.md [--workers 2]
 """
 
 from __future__ import annotations
@@ -53,9 +54,34 @@ def run(job: dict) -> dict:
             "rms_deviation_m": result.metrics.get("rms_deviation_m", math.nan)}
 
 
+def page(rows: list[dict], *, command: str) -> str:
+    """The markdown page: provenance, the table, and per MPC which set predicted better."""
+    lines = ["# Which identified values the MPC predicts with (MuJoCo, s-turn)", "",
+             provenance_line(command), "",
+             "Every MPC with its lag model on the MuJoCo car on the s-turn, once with the yaw-roll fit's "
+             "physical values and once with the planar fit's roll-less equivalents (model.yaml's "
+             "`roll_model` sets; docs/identify.md says why this choice exists). Horizon lateral error as "
+             "tools/identified_gap.py measures it (the MPC's model stepped from the state it planned from "
+             "under the commands sent).", "",
+             "| MPC (lag model, s-turn, MuJoCo) | values | status | horizon lateral error, model [m] | max ε [m] "
+             "| rms ε [m] |", "| --- | --- | --- | --- | --- | --- |"]
+    lines += [f"| {r['controller']} | {r['values']} | {r['status']} | {r['model_lateral_error_m']:.5f} | "
+              f"{r['max_deviation_m']:.5f} | {r['rms_deviation_m']:.5f} |" for r in rows]
+    better = {}
+    for r in rows:
+        best = better.get(r["controller"])
+        if best is None or r["model_lateral_error_m"] < best["model_lateral_error_m"]:
+            better[r["controller"]] = r
+    lower = [c for c, r in better.items() if r["values"] == "physical"]
+    lines += ["", f"Lower model error with the physical set: {len(lower)} of {len(better)} MPCs"
+              + (f" ({', '.join(lower)})." if lower else ".")]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=pathlib.Path, required=True)
+    parser.add_argument("--out", type=pathlib.Path, required=True)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
     if load_vehicle_model(args.model).roll_model is None:
@@ -66,14 +92,9 @@ def main(argv=None) -> int:
         jobs = [{"controller": c, "values": v, "model": f} for c in CONTROLLER_NAMES for v, f in files.items()]
         with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
             rows = list(pool.map(run, jobs))
-    print(provenance_line(f"python tools/identify_roll_prediction.py --model {args.model}"))
-    print()
-    print("| MPC (lag model, s-turn, MuJoCo) | values | status | horizon lateral error, model [m] | max ε [m] "
-          "| rms ε [m] |")
-    print("| --- | --- | --- | --- | --- | --- |")
-    for r in rows:
-        print(f"| {r['controller']} | {r['values']} | {r['status']} | {r['model_lateral_error_m']:.5f} | "
-              f"{r['max_deviation_m']:.5f} | {r['rms_deviation_m']:.5f} |")
+    args.out.write_text(page(rows, command=f"python tools/identify_roll_prediction.py --model {args.model} "
+                                           f"--out {args.out}"), encoding="utf-8")
+    print(f"wrote {args.out}")
     return 0
 
 
