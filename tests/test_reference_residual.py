@@ -208,17 +208,18 @@ def test_without_the_option_the_controller_is_todays(params, lag):
 
 def test_a_model_file_turns_it_on_unless_the_scenario_says(tmp_path, write_small_model_file):
     path = write_small_model_file(tmp_path / "model.yaml", prediction_substeps=1)
-    # The s-turn's own tunings have no steady side slip; a generated track's scenario takes the
-    # default tunings, whose dynamic MPCs have it.
+    # Every MPC, whether its references take the steady side slip (a generated track's dynamic
+    # default tunings) or not (the s-turn's own tunings, the kinematic defaults).
     track = tmp_path / "track.yaml"
     spec = CHECK_TRACKS[0]
     write_track(spec, tmp_path / "track.csv")
     track.write_text(scenario_text(spec, csv_name="track.csv", speed_mps=10.0))
     loaded = load_scenario(str(track), overrides=[f"mpc.model={path}"])
     assert {n: c.reference_residual for n, c in loaded.controllers.items()} == {
-        "kinematic-2ws": "none", "dynamic-2ws": "across_path", "kinematic-4ws": "none", "dynamic-4ws": "across_path"}
+        "kinematic-2ws": "across_path", "dynamic-2ws": "across_path", "kinematic-4ws": "across_path",
+        "dynamic-4ws": "across_path"}
     sturn = load_scenario("sturn", overrides=[f"mpc.model={path}"])
-    assert {c.reference_residual for c in sturn.controllers.values()} == {"none"}
+    assert {c.reference_residual for c in sturn.controllers.values()} == {"across_path"}
     for stated in ("none", "across_path"):
         scenario = load_scenario(str(track), overrides=[f"mpc.model={path}", f"mpc.reference_residual={stated}"])
         assert {c.reference_residual for c in scenario.controllers.values()} == {stated}

@@ -208,12 +208,8 @@ def main(argv=None) -> int:
              "(mpc.residual): the QP's error model takes in the model's residual on the reference rows (but for "
              "their speed and their progress along the path), so the plan predicts with the model rather than as "
              "if the reference were the model's trajectory, which it is not where the curvature changes. *thesis + "
-             "lag model, sub-steps, side slip, residual* states it for every MPC with the thesis's parameters. A "
-             "model file sets it only for the MPCs whose references take the steady side slip (the dynamic default "
-             "tunings; not the s-turn's thesis tunings, nor the kinematic MPCs, whose tangent-heading references are "
-             "not the model's steady turn: docs/identify.md), so against the file's rows this one is the "
-             "parameters' share on the check tracks' dynamic rows and shows the residual where the file leaves it "
-             "out elsewhere.", "",
+             "lag model, sub-steps, side slip, residual* with the thesis's parameters: against the *identified + lag "
+             "model* rows, which have every setting a model file makes, it is the parameters' share.", "",
              "Horizon lateral error (rms over the steps and the horizon): *model*, the MPC's prediction model "
              "stepped from the state it planned from under the commands actually sent, the error an "
              "identified model can close; *plan*, the plan made at each step against what followed, which "

@@ -55,16 +55,16 @@ states it: a kinematic lag model then predicts its point moving at the identifie
 (the linear bicycle's with the file's Cf, Cr and mass, mpc.kinematic_lag), as the fitted model
 slips; without it a 4WS kinematic model's rear axle moves along the heading, which on the
 check tracks left its horizon error at 0.13-0.16 m (docs/identify.md).
-`mpc.reference_residual` likewise is "across_path" unless the scenario states it, for the MPCs
-whose references take the steady side slip (`reference_side_slip: steady`, the dynamic default
-tunings): the QP then predicts the reference with the identified model (mpc.residual) instead of
-taking the reference for the model's trajectory, which it is not where the curvature changes;
-without it the identified model, 85 % better at predicting the horizon, left the plans only
-12 % better and cut a check hairpin's entry further than the thesis's model. Where the
-references are not the model's steady turn (the kinematic defaults: tangent heading, while a
-4WS kinematic model's rear axle slips at vx delta_r) the residual also charges that steady
-mismatch: on the tuning tracks it cost kinematic-4ws 0.023 -> 0.061 m (docs/identify.md), so
-there the file leaves it to the scenario.
+`mpc.reference_residual` likewise is "across_path" unless the scenario states it: the QP then
+predicts the reference with the identified model (mpc.residual) instead of taking the reference
+for the model's trajectory, which it is not where the curvature changes; without it the
+identified model, 85 % better at predicting the horizon, left the plans only 12 % better and cut
+a check hairpin's entry further than the thesis's model. Chosen on the tuning tracks (10 m/s,
+MuJoCo, docs/identify.md): first for the dynamic MPCs only, since with the kinematic lag model's
+steady slip put in at once it cost kinematic-4ws 0.023 -> 0.061 m; with that slip built up as
+the linear bicycle's (stop 35) it lowers every kinematic row's max ε too (kinematic-4ws
+0.032 / 0.036 / 0.037 -> 0.020 / 0.022 / 0.021 m, kinematic-2ws 0.115 / 0.064 / 0.109 ->
+0.058 / 0.028 / 0.058 m), so the file sets it for every MPC.
 """
 
 from __future__ import annotations

@@ -421,8 +421,8 @@ def _parse_mpc(mpc_f: Fields, noise: NoiseSpec, source: FilePath, *,
         # The kinematic lag model predicts the identified car's steady side slip (model_file's docstring).
         common["prediction_side_slip"] = "steady"
     if vehicle_model is not None and not mpc_f.has("reference_residual"):
-        # The QP predicts with the identified model, not as if the reference were its trajectory,
-        # where the references take the steady side slip (model_file's docstring, _tuning_settings).
+        # The QP predicts with the identified model, not as if the reference were its trajectory
+        # (model_file's docstring).
         common["reference_residual"] = "across_path"
     if vehicle_model is not None and common["delay_compensation"] != "none":
         # The identified dead time is the car's: the MPC predicts through it too (model_file's docstring).
@@ -633,10 +633,6 @@ def _tuning_settings(name: str, t: Fields, *, common: Mapping[str, Any], mpc_sta
         # delay compensation); a scenario's own tuning says what it means.
         if not (default_tuning and "actuator_model" in mpc_stated):
             settings["actuator_model"] = model
-    if "reference_residual" not in mpc_stated and settings["reference_side_slip"] != "steady":
-        # A model file's residual only where the references are the model's steady turn
-        # (model_file's docstring); a stated mpc.reference_residual applies to every MPC.
-        settings["reference_residual"] = "none"
     return settings
 
 
