@@ -6,19 +6,19 @@ vehicle:
   mass_kg: 600.0
   cornering_stiffness_front_npr: 48980.2
   cornering_stiffness_rear_npr: 50171.9
-  yaw_inertia_kgm2: 985.559
+  yaw_inertia_kgm2: 1185.64
   rolling_resistance_coeff: 0.0190718
   drag_coefficient: 1.23544
 actuator:
-  steer_lag_front_s: 0.050669
-  steer_lag_rear_s: 0.0250942
-  dead_time_front_s: 2.21067e-42
-  dead_time_rear_s: 0.0211177
-  relaxation_length_m: 0.403431
+  steer_lag_front_s: 0.0244534
+  steer_lag_rear_s: 0.0278399
+  dead_time_front_s: 0.0055498
+  dead_time_rear_s: 3.49737e-19
+  relaxation_length_m: 0.3661
 discretisation:
   prediction_substeps: 10
 roll_model:
-  mpc_values: roll_less_equivalent
+  mpc_values: physical
   physical:
     cornering_stiffness_front_npr: 48980.2
     cornering_stiffness_rear_npr: 50171.9
@@ -26,7 +26,7 @@ roll_model:
     steer_lag_front_s: 0.0244534
     steer_lag_rear_s: 0.0278399
     dead_time_front_s: 0.0055498
-    dead_time_rear_s: 4.34109e-25
+    dead_time_rear_s: 3.49737e-19
     relaxation_length_m: 0.3661
   roll_less_equivalent:
     cornering_stiffness_front_npr: 48980.2
@@ -48,18 +48,18 @@ roll_model:
 uncertainty:
   cornering_stiffness_front_npr: 153.766
   cornering_stiffness_rear_npr: 52.7607
-  yaw_inertia_kgm2: 2.85637
-  steer_lag_front_s: 0.000854591
-  steer_lag_rear_s: 0.000842732
-  dead_time_front_s: 0.000819012
-  dead_time_rear_s: 0.000907969
-  relaxation_length_m: 0.00344904
+  yaw_inertia_kgm2: 0.462179
+  steer_lag_front_s: 0.000241011
+  steer_lag_rear_s: 0.000348994
+  dead_time_front_s: 0.000227148
+  dead_time_rear_s: 0.000345352
+  relaxation_length_m: 0.000467181
   rolling_resistance_coeff: 4.47262e-05
   drag_coefficient: 0.00168152
 fit:
   command: python -m rcvsim identify --plant mujoco --out docs/identify/mujoco
   provenance: _Made by `python -m rcvsim identify --plant mujoco --out docs/identify/mujoco`
-    from commit 6e227c227a91 on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
+    from commit 3fac191806ba on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
     4.0.1, numpy 2.4.6, scipy 1.17.1, osqp 1.1.3, daqp 0.11.0, numba 0.68.1). Regenerate
     with `make docs`; do not edit._
   fitted:
@@ -72,14 +72,14 @@ fit:
   - multisine_12
   - step_steer_13
   rms_fit:
-    vy_mps: 0.00485153
-    yaw_rate_radps: 0.00269915
-    ay_mps2: 0.0741796
+    vy_mps: 0.00960193
+    yaw_rate_radps: 0.000662465
+    ay_mps2: 0.126446
     roll_rad: 0.00202865
   rms_held_out:
-    vy_mps: 0.00228996
-    yaw_rate_radps: 0.00176429
-    ay_mps2: 0.0279917
+    vy_mps: 0.00477464
+    yaw_rate_radps: 0.000498097
+    ay_mps2: 0.0527579
     roll_rad: 0.00133195
   rms_held_out_parameter_file:
     vy_mps: 0.0103791
@@ -87,7 +87,7 @@ fit:
     ay_mps2: 0.182013
     roll_rad: 0.00133195
   rear_tied_to_front: false
-  samples: 7954
+  samples: 11931
   stiffness_held_from_quasi_steady: true
   simulation_refine: 10
   roll_model:
@@ -108,9 +108,9 @@ fit:
       dead_time_front_s: 0.000227148
       dead_time_rear_s: 0.000345352
       relaxation_length_m: 0.000467181
-      roll_arm_m: 0.000841061
+      roll_arm_m: 0.00084106
       roll_frequency_hz: 0.00105109
-      roll_damping_ratio: 0.000288025
+      roll_damping_ratio: 0.000288024
       roll_gradient_radpmps2: 1.50935e-06
     roll_less_equivalent:
       rms_fit:
