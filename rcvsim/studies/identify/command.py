@@ -41,10 +41,10 @@ ROLL_MODEL_NAMES = LATERAL_NAMES[2:] + ROLL_NAMES
 ROLL_SET_NAMES = LATERAL_NAMES
 # Where the traces roll, the Jz and lags the MPC (which has no roll) predicts with: the yaw-roll
 # fit's physical ones or the planar fit's roll-less equivalents (model.yaml roll_model.mpc_values).
-# The roll-less ones: they predict the s-turn's horizon better for three of the four MPCs (the
-# physical ones did before stop 35's kinematic slip and reference residual; docs/identify.md,
-# docs/identify_roll_prediction.md).
-MPC_VALUES = "roll_less_equivalent"
+# The physical ones: chosen when they predicted the s-turn's horizon better for three of the four
+# MPCs; since stop 35's kinematic slip and reference residual the roll-less ones do, by 2-15 %,
+# and the choice is open (docs/identify.md, docs/identify_roll_prediction.md).
+MPC_VALUES = "physical"
 
 
 def roll_model_section(*, roll: LateralFit, planar: LateralFit, params: VehicleParams) -> dict:
