@@ -412,6 +412,7 @@ class QpBuilder:
         self._phi = self._phi_blocks.reshape(hp * nz, nz)
         self._gamma = self._gamma_blocks.reshape(hp * nz, n)
         self._a = self._b = None    # the last propagate's A and B (assemble and predict use them)
+        self._drift = None          # the last build's drift D (predict adds it), None without one
         # What build returns: the same buffers every step, so one object.
         self._qp = CondensedQp(hessian=self._hessian, gradient=self._gradient, lower=self._lower, upper=self._upper,
                                phi=self._phi, gamma=self._gamma)
@@ -442,6 +443,7 @@ class QpBuilder:
         Gamma U + D: f gains 2 Gamma' W D (H does not change); None: the thesis's error model."""
         phi, gamma = self.propagate(a=a, b=b)
         qp = self.assemble(phi=phi, gamma=gamma, z0_error=z0_error, u_ref=u_ref, u_prev=u_prev)
+        self._drift = drift
         if drift is not None:
             self._gradient += 2.0 * (self._gamma.T @ (self._weights.reshape(-1) * np.reshape(drift, -1)))
         return qp
@@ -478,17 +480,17 @@ class QpBuilder:
         if a.shape != (hp, nz, nz) or b.shape != (hp, nz, nu):
             raise ValueError(f"a, b: expected shapes {(hp, nz, nz)}, {(hp, nz, nu)}, got {a.shape}, {b.shape}")
         self._a, self._b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
+        self._drift = None      # its linear term has none (mpc.residual: a drift's QP is build's)
         ok = _least_distance_qp(self._a, self._b, self._entries, self._counts, self._weights, self._r_diag,
                                 np.asarray(z0_error, dtype=float), u_ref, u_prev, self._limits, self._lower,
                                 self._upper, self._inverse_factor, self._linear)
         return self._least_distance_qp if ok else None
 
-    def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray,
-                drift: np.ndarray | None = None) -> None:
+    def predict(self, *, z0_error: np.ndarray, x: np.ndarray, reference_states: np.ndarray, out: np.ndarray) -> None:
         """The states a solution x (hc nu,) of the last build predicts, into out[1:] (hp + 1, nz):
         reference_states[1:] plus Phi z0_error + Gamma x (by stepping the last propagate's A, B),
-        plus the build's drift D (hp, nz) where it had one; out[0] is left to the caller."""
+        plus the last build's drift D (hp, nz) where it had one; out[0] is left to the caller."""
         _predicted(self._a, self._b, self._entries, self._counts, np.asarray(z0_error, dtype=float),
                    np.asarray(x, dtype=float), reference_states, out)
-        if drift is not None:
-            out[1:] += drift
+        if self._drift is not None:
+            out[1:] += self._drift

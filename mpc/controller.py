@@ -573,7 +573,6 @@ class MpcController:
         """Everything of a previous run but the QP backend: plan, streaks, references, delays."""
         nu = len(self._model.input_names)
         self._u_prev = np.zeros(nu)
-        self._drift: np.ndarray | None = None   # the last QP's free-response drift (mpc.residual)
         self._plan: np.ndarray | None = None     # (hc, nu) absolute inputs of the last good plan
         self._plan_age = 0
         self.fallback_count = 0
@@ -715,8 +714,7 @@ class MpcController:
                 u = self._plan[0]
                 predicted = np.empty((cfg.hp + 1, len(z_now)))
                 predicted[0] = z_now
-                self._qp_builder.predict(z0_error=z_error, x=solution.x, reference_states=ref.states, out=predicted,
-                                         drift=self._drift)
+                self._qp_builder.predict(z0_error=z_error, x=solution.x, reference_states=ref.states, out=predicted)
                 if self._point_behind_cog_m:
                     predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
             else:
@@ -816,16 +814,13 @@ class MpcController:
     def _solution(self, ref, z_error: np.ndarray) -> QpSolution:
         """The backend's solution of this step's QP (_solve)."""
         a, b = self._model.jacobians(ref.states[:-1], ref.inputs, ts_s=self._config.ts_s)
-        self._drift = None
+        drift = None
         if self._config.reference_residual == "across_path":
-            # The least-distance form's linear term has no drift: the QP from H and f (mpc.residual).
-            self._drift = free_response(a, across_path_residual(self._model, ref.states, ref.inputs,
-                                                                ts_s=self._config.ts_s))
-            qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev,
-                                        drift=self._drift)
-            return self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
+            drift = free_response(a, across_path_residual(self._model, ref.states, ref.inputs, ts_s=self._config.ts_s))
         solution = None
-        if getattr(self._backend, "solves_least_distance", False):   # a wrapped or plug-in one: H and f
+        # With a drift the QP from H and f: the least-distance form's linear term has none (mpc.residual);
+        # so too a backend without solve_least_distance (a wrapped or plug-in one).
+        if drift is None and getattr(self._backend, "solves_least_distance", False):
             # G and G' f by stages, no H (mpc.condensed_factor); where that fails or
             # does not solve, the QP from H and f (the backend's own factor and set-up).
             problem = self._qp_builder.least_distance(a=a, b=b, z0_error=z_error, u_ref=ref.inputs,
@@ -835,7 +830,8 @@ class MpcController:
                     inverse_factor=problem.inverse_factor, linear=problem.linear, lower=problem.lower,
                     upper=problem.upper)
         if solution is None or solution.status is not QpStatus.SOLVED:
-            qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev)
+            qp = self._qp_builder.build(a=a, b=b, z0_error=z_error, u_ref=ref.inputs, u_prev=self._u_prev,
+                                        drift=drift)
             solution = self._backend.solve(qp.hessian, qp.gradient, qp.lower, qp.upper)
         return solution
 

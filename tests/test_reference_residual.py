@@ -139,8 +139,12 @@ def test_the_qp_with_a_drift_is_the_dense_qp_of_the_affine_error_model():
     x = generator.standard_normal(hc * nu)
     reference = generator.standard_normal((HP + 1, nz))
     out = np.zeros((HP + 1, nz))
-    builder.predict(z0_error=z0, x=x, reference_states=reference, out=out, drift=drift)
+    builder.predict(z0_error=z0, x=x, reference_states=reference, out=out)      # the last build's drift
     np.testing.assert_allclose(out[1:], reference[1:] + (phi @ z0 + gamma @ x).reshape(HP, nz) + drift,
+                               rtol=1e-10, atol=1e-10)
+    builder.build(a=a, b=b, z0_error=z0, u_ref=u_ref, u_prev=u_prev)
+    builder.predict(z0_error=z0, x=x, reference_states=reference, out=out)      # a build without one
+    np.testing.assert_allclose(out[1:], reference[1:] + (phi @ z0 + gamma @ x).reshape(HP, nz),
                                rtol=1e-10, atol=1e-10)
 
 
