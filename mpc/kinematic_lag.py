@@ -150,6 +150,22 @@ def steady_yaw_gain(params: VehicleParams, speed_mps):
 
 
 @dataclasses.dataclass(frozen=True)
+class _SlipParts:
+    """What LaggedKinematicBicycle._slipping's step leaves for its Jacobians (each (...,) as
+    the batch, dx_* (..., 2, ·) of the linear bicycle's end state (q + k r, r))."""
+
+    vx: np.ndarray
+    lateral: np.ndarray
+    cos: np.ndarray
+    sin: np.ndarray
+    mean_f: np.ndarray
+    mean_r: np.ndarray
+    dx_dvx: np.ndarray
+    dx_dx: np.ndarray
+    dx_du: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
 class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     """KinematicBicycle plus servo and yaw-rate states; see the module docstring. Its measured
     states (state_vector) are the kinematic bicycle's; the lag states come from
@@ -226,7 +242,7 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
     def step(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> np.ndarray:
         """z(k+1) from z(k) (..., nz) and u(k) (..., nu)."""
         if self.side_slip:
-            return self._slipping(z, u, ts_s=ts_s, jacobians=False)[0]
+            return self._slipping(z, u, ts_s=ts_s)[0]
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         a, c = servo_coefficients(self.lag, ts_s=ts_s)
         decay, _, mean, _ = self._response(vx, ts_s)
@@ -241,17 +257,16 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         columns.append(steady + decay * (r - steady))
         return np.stack(columns, axis=-1)
 
-    def _slipping(self, z: np.ndarray, u: np.ndarray, *, ts_s: float, jacobians: bool):
-        """(z+, A, B) with side_slip (A, B None unless jacobians): the yaw rate and the lateral
-        speed lag q = vy - (c + b) r step as the linear bicycle (mpc.lateral_bicycle, from the
-        servo angles' means over the step); heading and the point's position from the means of
-        the step's start and end yaw rate and lateral speed w = q + c r."""
+    def _slipping(self, z: np.ndarray, u: np.ndarray, *, ts_s: float):
+        """(z+, the step's parts for _slipping_jacobians) with side_slip: the yaw rate and the
+        lateral speed lag q = vy - (c + b) r step as the linear bicycle (mpc.lateral_bicycle,
+        from the servo angles' means over the step); heading and the point's position from the
+        means of the step's start and end yaw rate and lateral speed w = q + c r."""
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         a_servo, c_servo = servo_coefficients(self.lag, ts_s=ts_s)
         c = self.transient_lateral_coefficient_m
         k = c + self.point_behind_cog_m
-        i_r = self._i_r
-        q = z[..., i_r + 1]
+        q = z[..., self._i_r + 1]
         mean_f = c_servo * delta_f + (1.0 - c_servo) * cmd_f
         mean_r = c_servo * delta_r + (1.0 - c_servo) * cmd_r
         x_start = np.stack([q + k * r, r], axis=-1)
@@ -268,18 +283,25 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         if self.four_wheel_steering:
             columns.append(a_servo * delta_r + (1.0 - a_servo) * cmd_r)
         columns += [r_end, q_end]
-        z_next = np.stack(columns, axis=-1)
-        if not jacobians:
-            return z_next, None, None
-        nz, nu = z.shape[-1], u.shape[-1]
+        parts = _SlipParts(vx=vx, lateral=lateral, cos=cos, sin=sin, mean_f=mean_f, mean_r=mean_r,
+                           dx_dvx=dx_dvx, dx_dx=dx_dx, dx_du=dx_du)
+        return np.stack(columns, axis=-1), parts
+
+    def _slipping_jacobians(self, parts: _SlipParts, *, nz: int, nu: int, ts_s: float):
+        """(A, B) of _slipping's step from its parts: the chain rule through x_end (the linear
+        bicycle's implicit step) into the heading, the position and the two slip states."""
+        a_servo, c_servo = servo_coefficients(self.lag, ts_s=ts_s)
+        c = self.transient_lateral_coefficient_m
+        k = c + self.point_behind_cog_m
+        i_r, p = self._i_r, parts
         # d x_end / d (z, u): through vx, x_start = (q + k r, r) and the servo means' tangents.
-        d_end = np.zeros(z.shape[:-1] + (2, nz + nu))
-        d_end[..., :, 0] = dx_dvx
-        d_end[..., :, i_r] = k * dx_dx[..., :, 0] + dx_dx[..., :, 1]
-        d_end[..., :, i_r + 1] = dx_dx[..., :, 0]
-        axles = [(0, 4, nz + 1, mean_f)] + ([(1, 5, nz + 2, mean_r)] if self.four_wheel_steering else [])
+        d_end = np.zeros(p.vx.shape + (2, nz + nu))
+        d_end[..., :, 0] = p.dx_dvx
+        d_end[..., :, i_r] = k * p.dx_dx[..., :, 0] + p.dx_dx[..., :, 1]
+        d_end[..., :, i_r + 1] = p.dx_dx[..., :, 0]
+        axles = [(0, 4, nz + 1, p.mean_f)] + ([(1, 5, nz + 2, p.mean_r)] if self.four_wheel_steering else [])
         for column, i_delta, i_cmd, mean in axles:
-            d_tan = dx_du[..., :, column] / np.cos(mean)[..., None] ** 2
+            d_tan = p.dx_du[..., :, column] / np.cos(mean)[..., None] ** 2
             d_end[..., :, i_delta] = c_servo * d_tan
             d_end[..., :, i_cmd] = (1.0 - c_servo) * d_tan
         d_r_end, d_q_end = d_end[..., 1, :], d_end[..., 0, :] - k * d_end[..., 1, :]
@@ -287,24 +309,25 @@ class LaggedKinematicBicycle(KinematicPoint, SteeredBicycle):
         d_yaw_rate = 0.5 * (unit[i_r] + d_r_end)
         d_lateral = 0.5 * (unit[i_r + 1] + c * unit[i_r] + d_q_end + c * d_r_end)
         d_vx, d_yaw = unit[0], unit[1]
+        cos, sin = p.cos[..., None], p.sin[..., None]
         rows = [d_vx + ts_s * np.broadcast_to(unit[nz], d_end.shape[:-2] + (nz + nu,)),
                 d_yaw + ts_s * d_yaw_rate,
-                unit[2] + ts_s * (cos[..., None] * d_vx - (vx * sin)[..., None] * d_yaw - sin[..., None] * d_lateral
-                                  - (lateral * cos)[..., None] * d_yaw),
-                unit[3] + ts_s * (sin[..., None] * d_vx + (vx * cos)[..., None] * d_yaw + cos[..., None] * d_lateral
-                                  - (lateral * sin)[..., None] * d_yaw),
+                unit[2] + ts_s * (cos * d_vx - (p.vx[..., None] * sin) * d_yaw - sin * d_lateral
+                                  - (p.lateral[..., None] * cos) * d_yaw),
+                unit[3] + ts_s * (sin * d_vx + (p.vx[..., None] * cos) * d_yaw + cos * d_lateral
+                                  - (p.lateral[..., None] * sin) * d_yaw),
                 a_servo * unit[4] + (1.0 - a_servo) * unit[nz + 1]]
         if self.four_wheel_steering:
             rows.append(a_servo * unit[5] + (1.0 - a_servo) * unit[nz + 2])
         rows += [d_r_end, d_q_end]
         jac = np.stack([np.broadcast_to(row, d_end.shape[:-2] + (nz + nu,)) for row in rows], axis=-2)
-        return z_next, jac[..., :nz], jac[..., nz:]
+        return jac[..., :nz], jac[..., nz:]
 
     def jacobians(self, z: np.ndarray, u: np.ndarray, *, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
         """A = d step / dz, shape (..., nz, nz); B = d step / du, shape (..., nz, nu)."""
         if self.side_slip:
-            _, a, b = self._slipping(z, u, ts_s=ts_s, jacobians=True)
-            return a, b
+            _, parts = self._slipping(z, u, ts_s=ts_s)
+            return self._slipping_jacobians(parts, nz=z.shape[-1], nu=u.shape[-1], ts_s=ts_s)
         vx, yaw, r, delta_f, delta_r, cmd_f, cmd_r = self._unpack(z, u)
         wheelbase = self.params.wheelbase_m
         servo, c = servo_coefficients(self.lag, ts_s=ts_s)
