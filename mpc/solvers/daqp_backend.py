@@ -3,6 +3,7 @@ its least-distance form and warm-started from the previous active set."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -29,6 +30,12 @@ class DaqpBackend:
     multipliers (the constraints are the same rows in other coordinates, shifted), so the
     active set still warm-starts the next call. When A_general is a difference matrix (u(j) -
     u(j-k), the rate rows), A G is a subtraction of G's rows.
+
+    Where the previous call's active set is this one's optimal set too (two thirds of the
+    bench's steps), DAQP is not called: the equality-constrained problem on that set is
+    solved from its rows alone and taken where it meets the optimality conditions with no
+    tolerance ("the warm start's own optimum" below), leaving the same active set; x is
+    DAQP's to rounding (~1e-12 on the bench's QPs). Elsewhere DAQP, as before.
 
     A nearly singular H (condition ~1e15, e.g. weights 1e8 beside 1e-6) can make the
     least-distance rows too badly scaled for DAQP's absolute tolerances, or fail the
@@ -59,10 +66,15 @@ class DaqpBackend:
         # (x, which the caller keeps, is fresh).
         self._free = np.empty(n)
         self._shifted_lower, self._shifted_upper = np.empty(rows), np.empty(rows)
-        # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: a
-        # trivial QP, then the cold warm start again.
-        self._solve_least_distance(self._identity, np.zeros(n), np.full(rows, -1.0), np.full(rows, 1.0))
-        self._sense[:] = 0
+        self._warm = _WarmWork(n)
+        # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: two
+        # trivial QPs, the first's free optimum feasible (the warm start's own optimum), the
+        # second's not (DAQP's), then the cold warm start again.
+        for first_lower in (-1.0, 0.5):
+            lower = np.full(rows, -1.0)
+            lower[0] = first_lower
+            self._solve_least_distance(self._identity, np.zeros(n), lower, np.full(rows, 1.0))
+            self._sense[:] = 0
 
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
               upper: np.ndarray) -> QpSolution:
@@ -102,6 +114,14 @@ class DaqpBackend:
             shift = np.concatenate([free, self._general @ free])
             np.subtract(lower, shift, out=shifted_lower)
             np.subtract(upper, shift, out=shifted_upper)
+        elif self._warm_start:
+            # The warm start's own optimum where it is the optimum: then x as DAQP's after its
+            # one iteration to rounding, the same active set kept (the section below).
+            warm, x = self._warm, np.empty(n)
+            if _warm_optimum_or_problem(inverse, lag, linear, lower, upper, self._sense, rows, free, shifted_lower,
+                                        shifted_upper, x, warm.active, warm.rows_t, warm.gram, warm.mu, warm.norm,
+                                        warm.w):
+                return x, QpStatus.SOLVED, 1
         else:
             _least_distance_problem(inverse, lag, linear, lower, upper, rows, free, shifted_lower, shifted_upper)
         w, _, exitflag, info = self._daqp.solve(None, None, rows, shifted_upper, shifted_lower, self._sense)
@@ -146,15 +166,20 @@ def _least_distance_problem(inverse, lag, linear, lower, upper, rows, free, shif
     free = -G G' f the unconstrained optimum, it is min 1/2 |w|^2 s.t. shifted_lower <= rows w
     <= shifted_upper, rows = [G; D G] (G's first k rows, then row j minus row j - k) and the
     bounds less [free; D free]. Written: rows, free, shifted_*."""
+    _free_and_bounds(inverse, lag, linear, lower, upper, free, shifted_lower, shifted_upper)
+    _least_distance_rows(inverse, lag, rows)
+
+
+@step
+def _free_and_bounds(inverse, lag, linear, lower, upper, free, shifted_lower, shifted_upper):
+    """_least_distance_problem's free optimum and shifted bounds: free[i] = -sum_j G_ij (G' f)_j
+    in order of j, each bound less its row of [free; D free]."""
     n = inverse.shape[0]
     for i in range(n):
-        source, top, below = inverse[i], rows[i], rows[n + i]
+        source = inverse[i]
         total = 0.0
         for j in range(n):
-            value = source[j]
-            total += value * linear[j]
-            top[j] = value
-            below[j] = value if i < lag else value - inverse[i - lag, j]
+            total += source[j] * linear[j]
         free[i] = -total
     for i in range(n):
         rate = free[i] if i < lag else free[i] - free[i - lag]
@@ -162,6 +187,18 @@ def _least_distance_problem(inverse, lag, linear, lower, upper, rows, free, shif
         shifted_upper[i] = upper[i] - free[i]
         shifted_lower[n + i] = lower[n + i] - rate
         shifted_upper[n + i] = upper[n + i] - rate
+
+
+@step
+def _least_distance_rows(inverse, lag, rows):
+    """_least_distance_problem's rows [G; D G]."""
+    n = inverse.shape[0]
+    for i in range(n):
+        source, top, below = inverse[i], rows[i], rows[n + i]
+        for j in range(n):
+            value = source[j]
+            top[j] = value
+            below[j] = value if i < lag else value - inverse[i - lag, j]
 
 
 @kernel
@@ -202,6 +239,198 @@ def _solution_and_active_set(inverse, w, free, multipliers, x, sense):
     (_active_set), in one call (each call from Python costs ~0.5 us)."""
     _times_plus(inverse, w, free, x)
     _active_set(multipliers, sense)
+
+
+# ---- the warm start's own optimum ----------------------------------------------------------
+#
+# DAQP's least-distance problem solved on the previous call's
+# active set alone, taken where it satisfies the optimality conditions with no tolerance.
+#
+# In the closed loop the previous step's active set is usually this step's too (on the
+# bench's 935 QPs, 626 times: DAQP then ends after its first iteration), and a DAQP call then
+# spends most of its ~20 us on its set-up (copying the 2n rows, normalising them, factorising
+# the active ones; BENCHMARKS.md). With the active set S known, the least-distance problem
+# min 1/2 |w|^2 s.t. lower <= M w <= upper, M = [G; D G], is the equality-constrained one
+# M_S w = b_S (b_S each row's bound it is active at), whose solution is w = M_S' mu with
+# (M_S M_S') mu = b_S: a Gram matrix of |S| rows and a Cholesky factor, made here from the
+# active rows alone (each is a row of G or a difference of two), not from all 2n.
+#
+# It is the QP's optimum exactly where the KKT conditions hold: every other row within its
+# bounds, and each multiplier lam = -mu of the sign its bound needs (lam > 0 at an upper bound,
+# < 0 at a lower one; DAQP's convention, _active_set). They are checked
+# here with no tolerance (DAQP accepts a row up to 1e-6 outside its bound), so wherever this
+# accepts, DAQP from the same warm start ends at the same active set, and its x differs from
+# this one by the rounding of the two factorisations (the same linear system). A set that is
+# nearly dependent or a multiplier near zero is left to DAQP (WARM_PIVOT_MIN_SHARE,
+# WARM_MULTIPLIER_MIN), as is anything not finite (the comparisons fail on NaN).
+
+# A row of the active set whose part outside the span of the rows before it is at most this
+# share of its squared length is left to DAQP: nearly dependent rows are DAQP's to drop (its
+# pivot tolerance is 1e-6 on the rows it has normalised).
+WARM_PIVOT_MIN_SHARE = 1e-6
+# A multiplier whose size on DAQP's normalised row (|lam| |row|) is at most this is left to
+# DAQP: its sign, which is the next warm start's bit, could be rounding's. (DAQP's dual
+# tolerance is 1e-12; on the bench's QPs the smallest such multiplier is 1e-5.)
+WARM_MULTIPLIER_MIN = 1e-9
+
+
+class _WarmWork:
+    """The buffers of _warm_optimum for n variables, made once per backend."""
+
+    def __init__(self, n: int) -> None:
+        self.active = np.empty(n, dtype=np.int64)
+        self.rows_t = np.empty((n, n))      # the active rows as columns: row k holds their k-th entries
+        self.gram = np.empty((n, n))        # M_S M_S', then its Cholesky factor (lower triangle)
+        self.mu = np.empty(n)
+        self.norm = np.empty(n)
+        self.w = np.empty(n)
+
+
+@kernel
+def _warm_optimum_or_problem(inverse, lag, linear, lower, upper, sense, rows, free, shifted_lower, shifted_upper, x,
+                             active, rows_t, gram, mu, norm, w):
+    """_least_distance_problem's free optimum and shifted bounds, then True with x the warm
+    start's optimum where it is the optimum (_warm_optimum), else False with rows made too
+    (DAQP's to solve): one call either way. active ... w: _WarmWork's buffers."""
+    _free_and_bounds(inverse, lag, linear, lower, upper, free, shifted_lower, shifted_upper)
+    if _warm_optimum(inverse, lag, sense, lower, upper, free, shifted_lower, shifted_upper, x,
+                     active, rows_t, gram, mu, norm, w):
+        return True
+    _least_distance_rows(inverse, lag, rows)
+    return False
+
+
+@step
+def _warm_optimum(inverse, lag, sense, lower, upper, free, shifted_lower, shifted_upper, x,
+                  active, rows_t, gram, mu, norm, w):
+    """True and x = G w + free, the optimum, where the active set of sense (DAQP's: 1 active at
+    the upper bound, 3 at the lower, 0 inactive) is the optimal one (the section's comment);
+    False (x then undefined) where it is not or may not be. Rows [G; D G] of lag `lag`, G =
+    inverse (n, n); shifted_*: the bounds of M w (bounds less [free; D free]); lower, upper:
+    those of [I; D] x. The rest: _WarmWork's buffers."""
+    m = _active_rows(sense, active, inverse.shape[0])
+    if m < 0:
+        return False
+    _gather(inverse, lag, sense, active, m, shifted_lower, shifted_upper, rows_t, mu)
+    _gram(rows_t, m, gram)
+    if not _cholesky(gram, m, norm):
+        return False
+    _solve_factored(gram, m, mu)
+    for a in range(m):
+        # lam = -mu must be > 0 at an upper bound (sense 1), < 0 at a lower one (3).
+        signed = -mu[a] if sense[active[a]] == 1 else mu[a]
+        if not signed * norm[a] > WARM_MULTIPLIER_MIN:
+            return False
+    _times_plus_transposed(rows_t, mu, m, w)
+    _times_plus(inverse, w, free, x)
+    return _inactive_within_bounds(x, lag, sense, lower, upper)
+
+
+@step
+def _active_rows(sense, active, n):
+    """How many rows sense marks active (their indices into active), or -1 where a mark is not
+    DAQP's 0, 1 or 3 or more than n rows are active (dependent)."""
+    m = 0
+    for r in range(sense.shape[0]):
+        mark = sense[r]
+        if mark == 0:
+            continue
+        if (mark != 1 and mark != 3) or m == n:
+            return -1
+        active[m] = r
+        m += 1
+    return m
+
+
+@step
+def _gather(inverse, lag, sense, active, m, shifted_lower, shifted_upper, rows_t, target):
+    """The active rows of [G; D G] into rows_t's columns (a rate row's: G's row j minus row
+    j - lag, as _least_distance_rows), and each one's bound into target."""
+    n = inverse.shape[0]
+    for a in range(m):
+        r = active[a]
+        i = r if r < n else r - n
+        if r < n or i < lag:
+            for k in range(n):
+                rows_t[k, a] = inverse[i, k]
+        else:
+            for k in range(n):
+                rows_t[k, a] = inverse[i, k] - inverse[i - lag, k]
+        target[a] = shifted_lower[r] if sense[r] == 3 else shifted_upper[r]
+
+
+@step
+def _gram(rows_t, m, gram):
+    """The lower triangle of M_S M_S', each entry summed over k in order, by rank-one updates
+    (the loop over b carries no sum, so it need not wait on one)."""
+    for a in range(m):
+        for b in range(a + 1):
+            gram[a, b] = 0.0
+    for k in range(rows_t.shape[0]):
+        column = rows_t[k]
+        for a in range(m):
+            factor, target = column[a], gram[a]
+            for b in range(a + 1):
+                target[b] += factor * column[b]
+
+
+@step
+def _cholesky(gram, m, norm):
+    """gram's lower triangle into its Cholesky factor L (L L' = gram), norm[a] = |row a|; False
+    where a pivot is not above WARM_PIVOT_MIN_SHARE of its row's squared length (or not finite)."""
+    for a in range(m):
+        for b in range(a + 1):
+            total = gram[a, b]
+            for c in range(b):
+                total -= gram[a, c] * gram[b, c]
+            if b < a:
+                gram[a, b] = total / gram[b, b]
+                continue
+            norm[a] = math.sqrt(gram[a, a])
+            if not total > WARM_PIVOT_MIN_SHARE * gram[a, a]:
+                return False
+            gram[a, a] = math.sqrt(total)
+    return True
+
+
+@step
+def _solve_factored(factor, m, v):
+    """v = (L L')^-1 v for the Cholesky factor L in factor's lower triangle."""
+    for a in range(m):
+        total = v[a]
+        for c in range(a):
+            total -= factor[a, c] * v[c]
+        v[a] = total / factor[a, a]
+    for a in range(m - 1, -1, -1):
+        total = v[a]
+        for c in range(a + 1, m):
+            total -= factor[c, a] * v[c]
+        v[a] = total / factor[a, a]
+
+
+@step
+def _times_plus_transposed(rows_t, mu, m, w):
+    """w = M_S' mu, each entry summed over the active rows in order."""
+    for k in range(rows_t.shape[0]):
+        column = rows_t[k]
+        total = 0.0
+        for a in range(m):
+            total += column[a] * mu[a]
+        w[k] = total
+
+
+@step
+def _inactive_within_bounds(x, lag, sense, lower, upper):
+    """Whether every row of [I; D] x that sense marks inactive is within its bounds (NaN is not)."""
+    n = x.shape[0]
+    for i in range(n):
+        if sense[i] == 0 and not (lower[i] <= x[i] <= upper[i]):
+            return False
+    for i in range(n):
+        rate = x[i] if i < lag else x[i] - x[i - lag]
+        if sense[n + i] == 0 and not (lower[n + i] <= rate <= upper[n + i]):
+            return False
+    return True
 
 
 def _difference_lag(general: np.ndarray) -> int | None:
