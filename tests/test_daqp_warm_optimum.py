@@ -58,11 +58,9 @@ def _kernel(inverse, lag, linear, lower, upper, sense):
     """(taken, x, rows): the kernel's answer and the rows it leaves where it does not take one."""
     n = inverse.shape[0]
     work = daqp_backend._WarmWork(n)
-    rows, free, x = np.full((2 * n, n), np.nan), np.empty(n), np.empty(n)
-    shifted_lower, shifted_upper = np.empty(2 * n), np.empty(2 * n)
-    taken = daqp_backend._warm_optimum_or_problem(inverse, lag, linear, lower, upper, sense, rows, free,
-                                                  shifted_lower, shifted_upper, x, work.active, work.rows_t,
-                                                  work.gram, work.mu, work.norm, work.w)
+    rows, x = np.full((2 * n, n), np.nan), np.empty(n)
+    taken = daqp_backend._warm_optimum_or_problem(inverse, lag, linear, lower, upper, sense, rows, x, work.vectors,
+                                                  work.squares, work.active, work.extent)
     return taken, x, rows
 
 

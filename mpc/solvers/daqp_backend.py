@@ -64,9 +64,10 @@ class DaqpBackend:
         self._sense = np.zeros(rows, dtype=np.int32)
         # The least-distance problem's free optimum and shifted bounds, rewritten every call
         # (x, which the caller keeps, is fresh).
-        self._free = np.empty(n)
-        self._shifted_lower, self._shifted_upper = np.empty(rows), np.empty(rows)
         self._warm = _WarmWork(n)
+        vectors = self._warm.vectors
+        self._free = vectors[_FREE, :n]
+        self._shifted_lower, self._shifted_upper = vectors[_SHIFTED_LOWER], vectors[_SHIFTED_UPPER]
         # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: two
         # trivial QPs, the first's free optimum feasible (the warm start's own optimum), the
         # second's not (DAQP's), then the cold warm start again.
@@ -118,9 +119,8 @@ class DaqpBackend:
             # The warm start's own optimum where it is the optimum: then x as DAQP's after its
             # one iteration to rounding, the same active set kept (the section below).
             warm, x = self._warm, np.empty(n)
-            if _warm_optimum_or_problem(inverse, lag, linear, lower, upper, self._sense, rows, free, shifted_lower,
-                                        shifted_upper, x, warm.active, warm.rows_t, warm.gram, warm.mu, warm.norm,
-                                        warm.w):
+            if _warm_optimum_or_problem(inverse, lag, linear, lower, upper, self._sense, rows, x, warm.vectors,
+                                        warm.squares, warm.active, warm.extent):
                 return x, QpStatus.SOLVED, 1
         else:
             _least_distance_problem(inverse, lag, linear, lower, upper, rows, free, shifted_lower, shifted_upper)
@@ -275,54 +275,62 @@ WARM_MULTIPLIER_MIN = 1e-9
 
 
 class _WarmWork:
-    """The buffers of _warm_optimum for n variables, made once per backend."""
+    """The buffers of _warm_optimum_or_problem for n variables, made once per backend: vectors
+    (VECTORS, 2n) and squares (2, n, n), each row a buffer (one argument each: a kernel call
+    from Python costs ~0.05 us an array), and the active rows' indices."""
 
     def __init__(self, n: int) -> None:
+        self.vectors = np.empty((_VECTORS, 2 * n))
+        self.squares = np.empty((2, n, n))
         self.active = np.empty(n, dtype=np.int64)
-        self.rows_t = np.empty((n, n))      # the active rows as columns: row k holds their k-th entries
-        self.gram = np.empty((n, n))        # M_S M_S', then its Cholesky factor (lower triangle)
-        self.mu = np.empty(n)
-        self.norm = np.empty(n)
-        self.w = np.empty(n)
+        self.extent = np.empty(n, dtype=np.int64)
+
+
+# The rows of _WarmWork.vectors: the free optimum, the shifted bounds (the backend's own, handed
+# to DAQP), then _warm_optimum's multipliers, row norms, reciprocal pivots and w.
+_FREE, _SHIFTED_LOWER, _SHIFTED_UPPER, _MU, _NORM, _RECIPROCAL, _W, _VECTORS = range(8)
 
 
 @kernel
-def _warm_optimum_or_problem(inverse, lag, linear, lower, upper, sense, rows, free, shifted_lower, shifted_upper, x,
-                             active, rows_t, gram, mu, norm, w):
-    """_least_distance_problem's free optimum and shifted bounds, then True with x the warm
-    start's optimum where it is the optimum (_warm_optimum), else False with rows made too
-    (DAQP's to solve): one call either way. active ... w: _WarmWork's buffers."""
+def _warm_optimum_or_problem(inverse, lag, linear, lower, upper, sense, rows, x, vectors, squares, active, extent):
+    """_least_distance_problem's free optimum and shifted bounds (into vectors' rows _FREE,
+    _SHIFTED_*), then True with x the warm start's optimum where it is the optimum
+    (_warm_optimum), else False with rows made too (DAQP's to solve): one call either way.
+    vectors, squares, active, extent: _WarmWork's."""
+    n = inverse.shape[0]
+    free, shifted_lower, shifted_upper = vectors[_FREE, :n], vectors[_SHIFTED_LOWER], vectors[_SHIFTED_UPPER]
     _free_and_bounds(inverse, lag, linear, lower, upper, free, shifted_lower, shifted_upper)
-    if _warm_optimum(inverse, lag, sense, lower, upper, free, shifted_lower, shifted_upper, x,
-                     active, rows_t, gram, mu, norm, w):
+    if _warm_optimum(inverse, lag, sense, lower, upper, x, vectors, squares[0], squares[1], active, extent):
         return True
     _least_distance_rows(inverse, lag, rows)
     return False
 
 
 @step
-def _warm_optimum(inverse, lag, sense, lower, upper, free, shifted_lower, shifted_upper, x,
-                  active, rows_t, gram, mu, norm, w):
+def _warm_optimum(inverse, lag, sense, lower, upper, x, vectors, active_rows, factor, active, extent):
     """True and x = G w + free, the optimum, where the active set of sense (DAQP's: 1 active at
     the upper bound, 3 at the lower, 0 inactive) is the optimal one (the section's comment);
     False (x then undefined) where it is not or may not be. Rows [G; D G] of lag `lag`, G =
-    inverse (n, n); shifted_*: the bounds of M w (bounds less [free; D free]); lower, upper:
-    those of [I; D] x. The rest: _WarmWork's buffers."""
-    m = _active_rows(sense, active, inverse.shape[0])
+    inverse (n, n); lower, upper: the bounds of [I; D] x; vectors' rows _FREE and _SHIFTED_*
+    made. active_rows, factor: (n, n) buffers for the active rows and their Gram matrix's
+    Cholesky factor."""
+    n = inverse.shape[0]
+    mu, norm, reciprocal, w = vectors[_MU, :n], vectors[_NORM, :n], vectors[_RECIPROCAL, :n], vectors[_W, :n]
+    m = _active_rows(sense, active, n)
     if m < 0:
         return False
-    _gather(inverse, lag, sense, active, m, shifted_lower, shifted_upper, rows_t, mu)
-    _gram(rows_t, m, gram)
-    if not _cholesky(gram, m, norm):
+    _row_extents(inverse, extent)
+    _gather(inverse, lag, sense, active, m, vectors[_SHIFTED_LOWER], vectors[_SHIFTED_UPPER], active_rows, mu)
+    if not _gram_factor(active_rows, m, active, extent, lag, factor, norm, reciprocal):
         return False
-    _solve_factored(gram, m, mu)
+    _solve_factored(factor, m, reciprocal, mu)
     for a in range(m):
         # lam = -mu must be > 0 at an upper bound (sense 1), < 0 at a lower one (3).
         signed = -mu[a] if sense[active[a]] == 1 else mu[a]
         if not signed * norm[a] > WARM_MULTIPLIER_MIN:
             return False
-    _times_plus_transposed(rows_t, mu, m, w)
-    _times_plus(inverse, w, free, x)
+    _transposed_times_active(active_rows, mu, m, w)
+    _times_plus_extents(inverse, extent, w, vectors[_FREE, :n], x)
     return _inactive_within_bounds(x, lag, sense, lower, upper)
 
 
@@ -343,80 +351,128 @@ def _active_rows(sense, active, n):
 
 
 @step
-def _gather(inverse, lag, sense, active, m, shifted_lower, shifted_upper, rows_t, target):
-    """The active rows of [G; D G] into rows_t's columns (a rate row's: G's row j minus row
-    j - lag, as _least_distance_rows), and each one's bound into target."""
+def _row_extents(inverse, extent):
+    """extent[i]: 1 + the column of row i's last nonzero entry (0 for a zero row). G by stages
+    is block lower triangular (mpc.condensed_factor): its rows' sums need only their extents
+    (a zero product added to a finite sum leaves it as it is)."""
+    n = inverse.shape[1]
+    for i in range(inverse.shape[0]):
+        end = n
+        while end > 0 and inverse[i, end - 1] == 0.0:
+            end -= 1
+        extent[i] = end
+
+
+@step
+def _gather(inverse, lag, sense, active, m, shifted_lower, shifted_upper, active_rows, target):
+    """The active rows of [G; D G] into active_rows (a rate row's: G's row j minus row j - lag,
+    as _least_distance_rows), and each one's bound into target."""
     n = inverse.shape[0]
     for a in range(m):
         r = active[a]
         i = r if r < n else r - n
+        row = active_rows[a]
         if r < n or i < lag:
             for k in range(n):
-                rows_t[k, a] = inverse[i, k]
+                row[k] = inverse[i, k]
         else:
             for k in range(n):
-                rows_t[k, a] = inverse[i, k] - inverse[i - lag, k]
+                row[k] = inverse[i, k] - inverse[i - lag, k]
         target[a] = shifted_lower[r] if sense[r] == 3 else shifted_upper[r]
 
 
 @step
-def _gram(rows_t, m, gram):
-    """The lower triangle of M_S M_S', each entry summed over k in order, by rank-one updates
-    (the loop over b carries no sum, so it need not wait on one)."""
+def _gram_factor(active_rows, m, active, extent, lag, factor, norm, reciprocal):
+    """The Cholesky factor L of the active rows' Gram matrix M_S M_S' (L L' = M_S M_S', in
+    factor's lower triangle; _gram), reciprocal[a] = 1 / L_aa, norm[a] = |row a|; False where
+    a pivot is not above WARM_PIVOT_MIN_SHARE of its row's squared length (or not finite)."""
+    _gram(active_rows, m, active, extent, lag, factor)
     for a in range(m):
+        squared = factor[a, a]
+        norm[a] = math.sqrt(squared)
         for b in range(a + 1):
-            gram[a, b] = 0.0
-    for k in range(rows_t.shape[0]):
-        column = rows_t[k]
-        for a in range(m):
-            factor, target = column[a], gram[a]
-            for b in range(a + 1):
-                target[b] += factor * column[b]
-
-
-@step
-def _cholesky(gram, m, norm):
-    """gram's lower triangle into its Cholesky factor L (L L' = gram), norm[a] = |row a|; False
-    where a pivot is not above WARM_PIVOT_MIN_SHARE of its row's squared length (or not finite)."""
-    for a in range(m):
-        for b in range(a + 1):
-            total = gram[a, b]
+            total = factor[a, b]
             for c in range(b):
-                total -= gram[a, c] * gram[b, c]
+                total -= factor[a, c] * factor[b, c]
             if b < a:
-                gram[a, b] = total / gram[b, b]
-                continue
-            norm[a] = math.sqrt(gram[a, a])
-            if not total > WARM_PIVOT_MIN_SHARE * gram[a, a]:
+                factor[a, b] = total * reciprocal[b]
+            elif total > WARM_PIVOT_MIN_SHARE * squared:
+                pivot = math.sqrt(total)
+                factor[a, a] = pivot
+                reciprocal[a] = 1.0 / pivot
+            else:
                 return False
-            gram[a, a] = math.sqrt(total)
     return True
 
 
 @step
-def _solve_factored(factor, m, v):
-    """v = (L L')^-1 v for the Cholesky factor L in factor's lower triangle."""
+def _gram(active_rows, m, active, extent, lag, gram):
+    """The lower triangle of M_S M_S': entry (a, b) summed in order over the columns row a may
+    fill (its extent, _row_extents), four entries of a row at a time (four sums in flight: each
+    addition waits on the one before it in its own sum only)."""
+    n = active_rows.shape[1]
+    for a in range(m):
+        source = active_rows[a]
+        r = active[a]
+        i = r if r < n else r - n
+        reach = extent[i] if r < n or i < lag else max(extent[i], extent[i - lag])
+        b = 0
+        while b + 4 <= a + 1:
+            first, second, third, fourth = active_rows[b], active_rows[b + 1], active_rows[b + 2], active_rows[b + 3]
+            t0 = t1 = t2 = t3 = 0.0
+            for k in range(reach):
+                value = source[k]
+                t0 += value * first[k]
+                t1 += value * second[k]
+                t2 += value * third[k]
+                t3 += value * fourth[k]
+            gram[a, b], gram[a, b + 1], gram[a, b + 2], gram[a, b + 3] = t0, t1, t2, t3
+            b += 4
+        while b <= a:
+            other = active_rows[b]
+            total = 0.0
+            for k in range(reach):
+                total += source[k] * other[k]
+            gram[a, b] = total
+            b += 1
+
+
+@step
+def _solve_factored(factor, m, reciprocal, v):
+    """v = (L L')^-1 v for the Cholesky factor L in factor's lower triangle (reciprocal: 1 / its
+    diagonal)."""
     for a in range(m):
         total = v[a]
         for c in range(a):
             total -= factor[a, c] * v[c]
-        v[a] = total / factor[a, a]
+        v[a] = total * reciprocal[a]
     for a in range(m - 1, -1, -1):
         total = v[a]
         for c in range(a + 1, m):
             total -= factor[c, a] * v[c]
-        v[a] = total / factor[a, a]
+        v[a] = total * reciprocal[a]
 
 
 @step
-def _times_plus_transposed(rows_t, mu, m, w):
-    """w = M_S' mu, each entry summed over the active rows in order."""
-    for k in range(rows_t.shape[0]):
-        column = rows_t[k]
+def _transposed_times_active(active_rows, mu, m, w):
+    """w = M_S' mu, a row of M_S at a time (the loop over columns carries no sum)."""
+    for k in range(w.shape[0]):
+        w[k] = 0.0
+    for a in range(m):
+        factor, row = mu[a], active_rows[a]
+        for k in range(w.shape[0]):
+            w[k] += factor * row[k]
+
+
+@step
+def _times_plus_extents(matrix, extent, v, offset, out):
+    """out = matrix @ v + offset, row i summing its extent's columns in order (_row_extents)."""
+    for i in range(matrix.shape[0]):
         total = 0.0
-        for a in range(m):
-            total += column[a] * mu[a]
-        w[k] = total
+        source = matrix[i]
+        for j in range(extent[i]):
+            total += source[j] * v[j]
+        out[i] = total + offset[i]
 
 
 @step
