@@ -64,12 +64,20 @@ def _kernel(inverse, lag, linear, lower, upper, sense):
     return taken, x, rows
 
 
-def _optimal_problem(rng, active, signs):
+def _factor(rng, shape):
+    """A well-conditioned G: "upper" triangular (LAPACK's R^-1: every row reaches the last
+    column) or "lower" (as G by stages, block lower triangular: row i ends at column i, so the
+    kernel's sums stop at each row's extent)."""
+    part = np.triu if shape == "upper" else np.tril
+    return part(rng.standard_normal((N, N)), 1 if shape == "upper" else -1) * 0.3 + np.diag(rng.uniform(0.5, 1.5, N))
+
+
+def _optimal_problem(rng, active, signs, shape="upper"):
     """A QP whose optimal active set is `active` (row indices of [I; D]) with multipliers of
     `signs` (+1: at its upper bound, -1: at its lower one, 0: a zero multiplier at its upper
-    bound): G, linear, lower, upper and the sense marking that set."""
+    bound): G (_factor's shape), linear, lower, upper and the sense marking that set."""
     n = N
-    inverse = np.triu(rng.standard_normal((n, n)), 1) * 0.3 + np.diag(rng.uniform(0.5, 1.5, n))
+    inverse = _factor(rng, shape)
     rows = _rows(inverse, LAG)
     lam = np.asarray(signs, dtype=float) * rng.uniform(0.5, 2.0, len(active))
     w = -rows[active].T @ lam
@@ -88,10 +96,11 @@ def _optimal_problem(rng, active, signs):
     return inverse, linear, lower, upper, sense
 
 
+@pytest.mark.parametrize("shape", ["upper", "lower"])
 @pytest.mark.parametrize("active, signs", [([], []), ([0], [1]), ([3, 20], [-1, 1]),
                                            ([1, 5, 9, 19, 22, 30], [1, -1, 1, -1, -1, 1])])
-def test_the_optimal_warm_set_gives_numpys_equality_solution(rng, active, signs):
-    inverse, linear, lower, upper, sense = _optimal_problem(rng, active, signs)
+def test_the_optimal_warm_set_gives_numpys_equality_solution(rng, active, signs, shape):
+    inverse, linear, lower, upper, sense = _optimal_problem(rng, active, signs, shape)
     optimal, expected, cond = _reference(inverse, LAG, linear, lower, upper, sense)
     assert optimal and cond < 1e4
     taken, x, rows = _kernel(inverse, LAG, linear, lower, upper, sense)
@@ -151,7 +160,8 @@ def _daqp_alone(inverse, lag, linear, lower, upper, sense):
     return inverse @ np.asarray(w) + free, np.where(lam > 0, 1, np.where(lam < 0, 3, 0)).astype(np.int32)
 
 
-def test_the_backend_answers_as_daqp_alone_along_a_sequence(rng, monkeypatch):
+@pytest.mark.parametrize("shape", ["upper", "lower"])
+def test_the_backend_answers_as_daqp_alone_along_a_sequence(rng, monkeypatch, shape):
     """As in the loop: one backend along a drifting sequence (the warm set mostly right, at
     times wrong), with some rate rows held to a single value (lower == upper) and, at times, a
     row's bound set to the last optimum's value on it (a zero multiplier, or a row exactly at
@@ -166,7 +176,7 @@ def test_the_backend_answers_as_daqp_alone_along_a_sequence(rng, monkeypatch):
 
     monkeypatch.setattr(daqp_backend, "_warm_optimum_or_problem", spy)
     backend = make_backend("daqp", constraint_matrix(hc=N // LAG, nu=LAG))
-    base = np.triu(rng.standard_normal((N, N)), 1) * 0.3 + np.diag(rng.uniform(0.5, 1.5, N))
+    base = _factor(rng, shape)
     lower = np.concatenate([-np.ones(N), -0.3 * np.ones(N)])
     upper = np.concatenate([np.ones(N), 0.3 * np.ones(N)])
     lower[N + 9] = upper[N + 9] = 0.1
