@@ -6,9 +6,10 @@ from __future__ import annotations
 import importlib.util
 
 import numpy as np
+import pytest
 
 from mpc.solvers import installed_solvers
-from rcvsim.studies.bench import PARTS, compare_backends, recorded_states, replay
+from rcvsim.studies.bench import PARTS, compare_backends, recorded_states, replay, whole_step
 from rcvsim.studies.bench_report import render_markdown
 
 
@@ -24,6 +25,8 @@ def test_replayed_step_parts_and_the_backends_on_the_same_problems():
     assert sum(r[f"{part}_median_ms"] for part in PARTS) <= r["step_p99_ms"]
     h, f, lower, upper = problems[-1]
     assert h.shape == (57, 57) and f.shape == (57,) and lower.shape == upper.shape == (114,)
+    bare = whole_step(controller="dynamic-4ws", solver="daqp", states=states)
+    assert bare["steps"] == 50 and bare["fallbacks"] == 0 and bare["step_p99_ms"] >= bare["step_median_ms"] > 0.0
 
     out = compare_backends(problems=problems, states=states, hc=19, nu=3, cvxpy_steps=2, repeats=2)
     assert out["pairs_compared"] == 50 and out["osqp_unsolved"] == out["daqp_unsolved"] == 0
@@ -105,6 +108,31 @@ def test_a_lag_case_is_compared_with_its_plain_run_repeat_by_repeat(monkeypatch)
     plain, lag = bench.closed_loop_rows(plants=("mujoco",), quick=False, repeats=3)
     # Ratios 1.2, 1.1, 1.3: median 1.2 (the ratio of the medians would be 0.26 / 0.2 = 1.3).
     assert abs(lag["step_vs_plain"] - 1.2) < 1e-12 and "step_vs_plain" not in plain
+
+
+def test_the_cvxpy_ratios_time_rcvsims_step_bare(monkeypatch):
+    """rcvsim's side of the cvxpy ratios is whole_step's, round by round (replay's part timers
+    would add ~5 % to it); each speedup the median of the rounds' ratios."""
+    pytest.importorskip("cvxpy")
+    import rcvsim.studies.bench as bench
+
+    class Qps:
+        solver_name = "OSQP"
+
+        def __init__(self, cp, a) -> None:
+            pass
+
+        def round(self, problems):
+            return [0.004], [0.005], [None], [None], 0
+
+    steps = iter([0.05, 0.04])
+    monkeypatch.setattr(bench, "_CvxpyQps", Qps)
+    monkeypatch.setattr(bench, "replay", lambda **_: pytest.fail("the part timers are not part of the step"))
+    monkeypatch.setattr(bench, "whole_step", lambda **_: {"step_median_ms": next(steps)})
+    c = bench._cvxpy_section(problems=[None], states=[None], a=np.zeros((2, 1)), daqp=[None], nu=1,
+                             repeats=2)["cvxpy"]
+    assert c["rounds_ms"]["rcvsim"] == [0.05, 0.04] and c["rcvsim_step_median_ms"] == 0.045
+    assert np.isclose(c["speedup_vs_rebuilt"], np.median([5.0 / 0.05, 5.0 / 0.04]))
 
 
 def test_step_parts_report_the_median_of_their_rounds(monkeypatch):

@@ -208,9 +208,7 @@ def replay(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19,
 
     capture: if given, each step's QP (H, f, lower, upper) is appended as copies.
     """
-    scenario = load_scenario(SCENARIO, overrides=[f"mpc.solver={solver}", f"mpc.hp={hp}", f"mpc.hc={hc}"])
-    ctrl = build_world(scenario=scenario, controller=controller, plant="bicycle").controller
-    ctrl.reset()
+    ctrl = _replay_controller(controller=controller, solver=solver, hp=hp, hc=hc)
     times = dict.fromkeys(PARTS, 0.0)
     # The step's parts are timed by wrapping the objects it calls (private to the controller:
     # this is a measurement, not an interface).
@@ -257,6 +255,25 @@ def replay(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19,
     result["steps"] = len(states)
     result["fallbacks"] = ctrl.fallback_count
     return result
+
+
+def whole_step(*, controller: str, solver: str, states, hp: int = 24, hc: int = 19) -> dict:
+    """The states through one MPC as replay does, each step timed whole (its own step_time_s)
+    with nothing wrapped around the calls inside it: replay's part timers add ~5 % to the step
+    (0.0592 against 0.0564 ms, BENCHMARKS.md), so this is the step as the loop runs it; ms."""
+    ctrl = _replay_controller(controller=controller, solver=solver, hp=hp, hc=hc)
+    ts_s = ctrl.config.ts_s
+    whole = [ctrl.step(state, time_s=k * ts_s).step_time_s for k, state in enumerate(states)]
+    return {**{f"step_{key}": value for key, value in _ms(whole).items()}, "steps": len(states),
+            "fallbacks": ctrl.fallback_count}
+
+
+def _replay_controller(*, controller: str, solver: str, hp: int, hc: int):
+    """The MPC of the bench's scenario on the bicycle plant, reset (its real backend made)."""
+    scenario = load_scenario(SCENARIO, overrides=[f"mpc.solver={solver}", f"mpc.hp={hp}", f"mpc.hc={hc}"])
+    ctrl = build_world(scenario=scenario, controller=controller, plant="bicycle").controller
+    ctrl.reset()
+    return ctrl
 
 
 def step_parts(*, states, repeats: int = 1) -> dict[str, dict]:
@@ -432,7 +449,9 @@ def _cvxpy_section(*, problems, states, a, daqp, nu: int, repeats: int) -> dict:
     `repeats` rounds of [rcvsim's replay, cvxpy on every QP], each speedup the median of the
     rounds' ratios. Measured in turn, so a change of the machine's load falls on both sides of
     a ratio (rcvsim's step was the step-parts section's, timed a minute before cvxpy, over all
-    the states), and on the same QPs."""
+    the states), and on the same QPs. rcvsim's step is timed bare (whole_step), as cvxpy's
+    solve is: replay's part timers, which the step-parts section keeps for its breakdown, would
+    add ~5 % to the step. That is a correction of the measurement, not a faster step."""
     try:
         import cvxpy as cp  # noqa: PLC0415 - a benchmark extra, not a dependency
     except ImportError:
@@ -442,8 +461,8 @@ def _cvxpy_section(*, problems, states, a, daqp, nu: int, repeats: int) -> dict:
     rounds: dict[str, list] = {"rcvsim": [], "compiled": [], "rebuilt": []}
     inaccurate = 0
     for _ in range(repeats):
-        rounds["rcvsim"].append(replay(controller="dynamic-4ws", solver=DEFAULT_SOLVER,
-                                       states=states)["step_median_ms"])
+        rounds["rcvsim"].append(whole_step(controller="dynamic-4ws", solver=DEFAULT_SOLVER,
+                                           states=states)["step_median_ms"])
         compiled_t, rebuilt_t, compiled_x, rebuilt_x, not_optimal = qps.round(problems)
         rounds["compiled"].append(1e3 * float(np.median(compiled_t)))
         rounds["rebuilt"].append(1e3 * float(np.median(rebuilt_t)))
