@@ -57,7 +57,7 @@ def _reference(inverse, lag, linear, lower, upper, sense):
 def _kernel(inverse, lag, linear, lower, upper, sense):
     """(taken, x, rows): the kernel's answer and the rows it leaves where it does not take one."""
     n = inverse.shape[0]
-    work = daqp_backend._WarmWork(n)
+    work = daqp_backend._WarmWork(n, rows=2 * n)
     rows, x = np.full((2 * n, n), np.nan), np.empty(n)
     taken = daqp_backend._warm_optimum_or_problem(inverse, lag, linear, lower, upper, sense, rows, x, work.vectors,
                                                   work.squares, work.active, work.extent)

@@ -64,10 +64,10 @@ class DaqpBackend:
         self._sense = np.zeros(rows, dtype=np.int32)
         # The least-distance problem's free optimum and shifted bounds, rewritten every call
         # (x, which the caller keeps, is fresh).
-        self._warm = _WarmWork(n)
+        self._warm = _WarmWork(n, rows=rows)
         vectors = self._warm.vectors
         self._free = vectors[_FREE, :n]
-        self._shifted_lower, self._shifted_upper = vectors[_SHIFTED_LOWER], vectors[_SHIFTED_UPPER]
+        self._shifted_lower, self._shifted_upper = vectors[_SHIFTED_LOWER, :rows], vectors[_SHIFTED_UPPER, :rows]
         # Load the compiled kernels (mpc.compiled) now, not in the first solve's timing: two
         # trivial QPs, the first's free optimum feasible (the warm start's own optimum), the
         # second's not (DAQP's), then the cold warm start again.
@@ -275,12 +275,13 @@ WARM_MULTIPLIER_MIN = 1e-9
 
 
 class _WarmWork:
-    """The buffers of _warm_optimum_or_problem for n variables, made once per backend: vectors
-    (VECTORS, 2n) and squares (2, n, n), each row a buffer (one argument each: a kernel call
-    from Python costs ~0.05 us an array), and the active rows' indices."""
+    """The buffers of _warm_optimum_or_problem for n variables and `rows` rows (2n unless
+    DaqpBackend's rows are not [I; D]), made once per backend: vectors (_VECTORS, rows) and
+    squares (2, n, n), each row a buffer (one argument for them all: a kernel call from Python
+    costs ~0.05 us an array), the active rows' indices and the rows' extents."""
 
-    def __init__(self, n: int) -> None:
-        self.vectors = np.empty((_VECTORS, 2 * n))
+    def __init__(self, n: int, *, rows: int) -> None:
+        self.vectors = np.empty((_VECTORS, max(rows, n)))
         self.squares = np.empty((2, n, n))
         self.active = np.empty(n, dtype=np.int64)
         self.extent = np.empty(n, dtype=np.int64)
@@ -298,7 +299,8 @@ def _warm_optimum_or_problem(inverse, lag, linear, lower, upper, sense, rows, x,
     (_warm_optimum), else False with rows made too (DAQP's to solve): one call either way.
     vectors, squares, active, extent: _WarmWork's."""
     n = inverse.shape[0]
-    free, shifted_lower, shifted_upper = vectors[_FREE, :n], vectors[_SHIFTED_LOWER], vectors[_SHIFTED_UPPER]
+    free = vectors[_FREE, :n]
+    shifted_lower, shifted_upper = vectors[_SHIFTED_LOWER, :2 * n], vectors[_SHIFTED_UPPER, :2 * n]
     _free_and_bounds(inverse, lag, linear, lower, upper, free, shifted_lower, shifted_upper)
     if _warm_optimum(inverse, lag, sense, lower, upper, x, vectors, squares[0], squares[1], active, extent):
         return True
@@ -320,7 +322,8 @@ def _warm_optimum(inverse, lag, sense, lower, upper, x, vectors, active_rows, fa
     if m < 0:
         return False
     _row_extents(inverse, extent)
-    _gather(inverse, lag, sense, active, m, vectors[_SHIFTED_LOWER], vectors[_SHIFTED_UPPER], active_rows, mu)
+    _gather(inverse, lag, sense, active, m, vectors[_SHIFTED_LOWER, :2 * n], vectors[_SHIFTED_UPPER, :2 * n],
+            active_rows, mu)
     if not _gram_factor(active_rows, m, active, extent, lag, factor, norm, reciprocal):
         return False
     _solve_factored(factor, m, reciprocal, mu)
