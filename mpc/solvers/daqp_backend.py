@@ -116,8 +116,8 @@ class DaqpBackend:
             np.subtract(lower, shift, out=shifted_lower)
             np.subtract(upper, shift, out=shifted_upper)
         elif self._warm_start:
-            # The warm start's own optimum where it is the optimum: then x as DAQP's after its
-            # one iteration to rounding, the same active set kept (the section below).
+            # The warm start's own optimum where it is the optimum (the section below): x is
+            # then DAQP's to rounding, and the warm start stays as DAQP would leave it.
             warm, x = self._warm, np.empty(n)
             if _warm_optimum_or_problem(inverse, lag, linear, lower, upper, self._sense, rows, x, warm.vectors,
                                         warm.squares, warm.active, warm.extent):
@@ -243,8 +243,8 @@ def _solution_and_active_set(inverse, w, free, multipliers, x, sense):
 
 # ---- the warm start's own optimum ----------------------------------------------------------
 #
-# DAQP's least-distance problem solved on the previous call's
-# active set alone, taken where it satisfies the optimality conditions with no tolerance.
+# DAQP's least-distance problem solved on the previous call's active set alone, taken where it
+# satisfies the optimality conditions with no tolerance.
 #
 # In the closed loop the previous step's active set is usually this step's too (on the
 # bench's 935 QPs, 626 times: DAQP then ends after its first iteration), and a DAQP call then
@@ -257,12 +257,12 @@ def _solution_and_active_set(inverse, w, free, multipliers, x, sense):
 #
 # It is the QP's optimum exactly where the KKT conditions hold: every other row within its
 # bounds, and each multiplier lam = -mu of the sign its bound needs (lam > 0 at an upper bound,
-# < 0 at a lower one; DAQP's convention, _active_set). They are checked
-# here with no tolerance (DAQP accepts a row up to 1e-6 outside its bound), so wherever this
-# accepts, DAQP from the same warm start ends at the same active set, and its x differs from
-# this one by the rounding of the two factorisations (the same linear system). A set that is
-# nearly dependent or a multiplier near zero is left to DAQP (WARM_PIVOT_MIN_SHARE,
-# WARM_MULTIPLIER_MIN), as is anything not finite (the comparisons fail on NaN).
+# < 0 at a lower one; DAQP's convention, _active_set). They are checked here with no tolerance
+# (DAQP accepts a row up to 1e-6 outside its bound), so wherever this accepts, DAQP from the
+# same warm start ends at the same active set, and its x differs from this one by the rounding
+# of the two factorisations (the same linear system). A set that is nearly dependent or a
+# multiplier near zero is left to DAQP (WARM_PIVOT_MIN_SHARE, WARM_MULTIPLIER_MIN), as is
+# anything not finite (the comparisons fail on NaN).
 
 # A row of the active set whose part outside the span of the rows before it is at most this
 # share of its squared length is left to DAQP: nearly dependent rows are DAQP's to drop (its
@@ -276,7 +276,7 @@ WARM_MULTIPLIER_MIN = 1e-9
 
 class _WarmWork:
     """The buffers of _warm_optimum_or_problem for n variables and `rows` rows (2n unless
-    DaqpBackend's rows are not [I; D]), made once per backend: vectors (_VECTORS, rows) and
+    DaqpBackend's rows are not [I; D]), made once per backend: vectors (_VECTORS, max(rows, n)) and
     squares (2, n, n), each row a buffer (one argument for them all: a kernel call from Python
     costs ~0.05 us an array), the active rows' indices and the rows' extents."""
 
