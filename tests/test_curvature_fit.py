@@ -14,6 +14,7 @@ from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 from rcvsim.paths.path_fit import FitSettings, fit_recorded_path
 
 CURVATURE = FitSettings(refinement="curvature")
+SPLINE = FitSettings(refinement="none")
 
 
 def _heading_error_rad(path, truth) -> float:
@@ -30,7 +31,7 @@ def test_the_refinement_lowers_the_heading_bias_of_a_clothoid_arc_turn(offset_m)
     truth = build_path([Straight(30.0), Clothoid(5.0, 0.1), Arc(10.0, 1.5), Clothoid(5.0, 0.0), Straight(30.0)],
                        spacing_m=0.01)
     xy = truth.point_at(np.arange(offset_m, truth.length_m, 2.0))
-    spline, _ = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05)
+    spline, _ = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=SPLINE)
     refined, report = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=CURVATURE)
     assert report.refinement == "curvature" and report.as_metrics()["path_fit_refinement"] == "curvature"
     # Deterministic fits: the margins (~0.002 rad each side) are far above round-off.
@@ -80,8 +81,9 @@ def test_the_jacobian_matches_finite_differences():
     rng = np.random.default_rng(0)
     for closed in (False, True):
         layout = curvature_fit._layout(s_lo=0.0 if closed else -2.0, s_hi=62.0, closed=closed, knot_step_m=0.5)
-        state = curvature_fit._State(rng.normal(0.0, 0.05, layout.knots), rng.normal(0.0, 0.3, layout.segments),
-                                     rng.normal(0.0, 1.0, (layout.segments, 2)))
+        kappa = rng.normal(0.0, 0.05, layout.knots)
+        state = curvature_fit._State(kappa, rng.normal(0.0, 0.3, layout.segments),
+                                     rng.normal(0.0, 1.0, (layout.segments, 2)), kappa)
         s = np.sort(rng.uniform(0.0, 60.0, 50))
         shot = curvature_fit._shoot(layout, state, with_jacobian=True)
         _, _, on_curve, _ = curvature_fit._evaluate(layout, shot, curvature_fit._place(layout, s))
@@ -94,7 +96,8 @@ def test_the_jacobian_matches_finite_differences():
         for k in range(jac.shape[1]):
             delta = np.zeros(jac.shape[1])
             delta[k] = 1e-6
-            ahead, behind = (curvature_fit._step(state, delta, sign) for sign in (1.0, -1.0))
+            values = curvature_fit.KnotValues()
+            ahead, behind = (curvature_fit._step(state, delta, sign, values) for sign in (1.0, -1.0))
             numeric[:, k] = (curvature_fit._residuals(problem, ahead, curvature_fit._shoot(layout, ahead,
                                                                                            with_jacobian=False), s)
                              - curvature_fit._residuals(problem, behind, curvature_fit._shoot(layout, behind,

@@ -21,6 +21,10 @@ tight turns more (docs/recorded_conditioning.md). The corners are still rounded 
 bandwidth (the heading bias beside a clothoid's end grows as K b^2, K the change in the slope
 of curvature, as for the spline), which is why this stage is opt-in.
 
+The knot values are the unknowns of a profile (`KnotValues`); rcvsim.paths.knot_fit gives them
+as few free knots instead (its own parameters, their Jacobian and prior) and reuses this
+module's integration, shooting, projection and Gauss-Newton (`gauss_newton`).
+
 The integral is shot in segments of `SEGMENT_KNOTS` knots (each with its own start pose, tied to
 the previous segment's end by stiff residuals): every fix then depends on its own segment's
 knots only, the Jacobian is sparse and the normal equations are solved by a sparse LU. A
@@ -104,6 +108,36 @@ class _State:
     kappa: np.ndarray    # (knots,)
     theta0: np.ndarray   # (segments,)
     p0: np.ndarray       # (segments, 2)
+    params: np.ndarray   # the profile's parameters (`KnotValues`: kappa itself)
+
+
+class KnotValues:
+    """The profile's parameters are the knot values themselves (this module's smoother);
+    rcvsim.paths.knot_fit parametrises them by a few free knots instead. A profile gives the
+    knot values of its parameters, d(knot values)/d(parameters) (None: the identity), the
+    parameters moved by a step (None: the step leaves the profile's domain), the share of
+    each parameter's own curvature added to the normal equations (Levenberg-Marquardt) and
+    a prior of its own."""
+
+    def kappa(self, params: np.ndarray) -> np.ndarray:
+        return params
+
+    def chain(self, params: np.ndarray):
+        return None
+
+    def moved(self, params: np.ndarray, delta: np.ndarray) -> np.ndarray | None:
+        return params + delta
+
+    def damping(self, params: np.ndarray) -> np.ndarray | None:
+        return None
+
+    def prior(self, params: np.ndarray):
+        """The profile's own prior as (residuals, their sparse Jacobian), or None (this
+        module's prior on kappa'' is in `_residuals`, as lambda is the problem's)."""
+        return None
+
+
+_KNOT_VALUES = KnotValues()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -354,62 +388,118 @@ def refine_curvature(*, pts: np.ndarray, s_fix_m: np.ndarray, weights: np.ndarra
     s = np.asarray(s_fix_m, dtype=float).copy()
     pts = np.asarray(pts, dtype=float)
     problem = _Problem(layout, pts, np.asarray(weights, dtype=float), noise_m, lam, turns, lo, hi)
-    state, s, iterations = _gauss_newton(problem, state, s)
+    state, s, iterations, _ = gauss_newton(problem, state, s)
+    return finished_fit(problem, state, s, length_m=length_m, bandwidth_m=b, iterations=iterations)
+
+
+def finished_fit(problem: _Problem, state: _State, s: np.ndarray, *, length_m: float, bandwidth_m: float,
+                 iterations: int) -> CurvatureFit:
+    """The fit of a converged state: the fixes' last feet and distances from the curve."""
+    layout, pts = problem.layout, problem.pts
     shot = _shoot(layout, state, with_jacobian=False)
-    s = _project(layout, shot, pts, s, lo, hi)
+    s = _project(layout, shot, pts, s, problem.lo, problem.hi)
     _, _, p, _ = _evaluate(layout, shot, _place(layout, s))
     dist = np.hypot(*(pts - p).T)
-    s_lo, s_hi = (0.0, length_m) if closed else (float(np.min(s)), float(np.max(s)))
-    return CurvatureFit(layout, shot, s_lo, s_hi, s - s_lo if not closed else s, dist, b, layout.knot_step,
-                        iterations)
+    s_lo, s_hi = (0.0, length_m) if layout.closed else (float(np.min(s)), float(np.max(s)))
+    return CurvatureFit(layout, shot, s_lo, s_hi, s - s_lo if not layout.closed else s, dist, bandwidth_m,
+                        layout.knot_step, iterations)
 
 
-def _gauss_newton(problem: _Problem, state: _State, s: np.ndarray):
+def gauss_newton(problem: _Problem, state: _State, s: np.ndarray, *, profile=None,
+                 max_iterations: int = MAX_ITERATIONS):
     """Gauss-Newton steps (halved while they do not lower the cost), each fix re-projected
-    onto the curve before its distance is taken."""
+    onto the curve before its distance is taken; the profile's parameters (`KnotValues` when
+    None) are the unknowns with the segments' start poses. Returns the state, the feet, the
+    iterations and whether it converged (the last step's gain below GAIN_TOLERANCE, or no
+    step lowering the cost)."""
+    profile = _KNOT_VALUES if profile is None else profile
     layout, pts, lo, hi = problem.layout, problem.pts, problem.lo, problem.hi
     shot = _shoot(layout, state, with_jacobian=True)
     s = _project(layout, shot, pts, s, lo, hi)
-    res = _residuals(problem, state, shot, s)
+    res = profile_residuals(problem, state, shot, s, profile=profile)
     cost = float(res @ res)
-    iterations = 0
-    while iterations < MAX_ITERATIONS:
+    iterations, converged = 0, False
+    while iterations < max_iterations and not converged:
         iterations += 1
-        delta = _solve(_jacobian(problem, state, shot, s), res)
+        jac = profile_jacobian(problem, state, shot, s, profile=profile)
+        delta = _solve(jac, res, profile.damping(state.params))
         for scale in (1.0, 0.5, 0.25, 0.125):
             # From the spline's fit a full step nearly always lowers the cost; halvings guard.
-            trial = _step(state, delta, scale)
+            trial = _step(state, delta, scale, profile)
+            if trial is None:
+                continue
             trial_shot = _shoot(layout, trial, with_jacobian=False)
             s_trial = _project(layout, trial_shot, pts, s, lo, hi)
-            res_trial = _residuals(problem, trial, trial_shot, s_trial)
+            res_trial = profile_residuals(problem, trial, trial_shot, s_trial, profile=profile)
             if float(res_trial @ res_trial) <= cost:
                 break
         else:
+            # No step along the Gauss-Newton direction lowers the cost: a minimum as far as
+            # the linearisation sees.
+            converged = True
             break
         gain = cost - float(res_trial @ res_trial)
         state, s, res, cost = trial, s_trial, res_trial, float(res_trial @ res_trial)
-        if gain <= GAIN_TOLERANCE * cost:
-            break
+        converged = gain <= GAIN_TOLERANCE * cost
         shot = _shoot(layout, state, with_jacobian=True)
-    return state, s, iterations
+    return state, s, iterations, converged
 
 
-def _solve(jac, res) -> np.ndarray:
+def profile_residuals(problem: _Problem, state: _State, shot: _Shot, s: np.ndarray, *, profile) -> np.ndarray:
+    """`_residuals` and the profile's own prior's (none for `KnotValues`)."""
+    res = _residuals(problem, state, shot, s)
+    prior = profile.prior(state.params)
+    return res if prior is None else np.concatenate([res, prior[0]])
+
+
+def profile_jacobian(problem: _Problem, state: _State, shot: _Shot, s: np.ndarray, *, profile):
+    """`_jacobian` with the profile's parameters for columns in place of the knot values, and
+    the rows of the profile's prior."""
+    import scipy.sparse as sparse  # noqa: PLC0415
+
+    jac = _jacobian(problem, state, shot, s)
+    chain = profile.chain(state.params)
+    if chain is None:
+        return jac
+    kn = problem.layout.knots
+    jac = sparse.hstack([jac[:, :kn] @ chain, jac[:, kn:]]).tocsr()
+    prior = profile.prior(state.params)
+    if prior is None:
+        return jac
+    poses = sparse.csr_matrix((prior[1].shape[0], jac.shape[1] - prior[1].shape[1]))
+    return sparse.vstack([jac, sparse.hstack([prior[1], poses])]).tocsr()
+
+
+def data_cost(problem: _Problem, state: _State, s: np.ndarray) -> float:
+    """The fixes' share of the cost: their squared distances across the curve in noise
+    sigmas, by coverage (the first rows of `_residuals`)."""
+    shot = _shoot(problem.layout, state, with_jacobian=False)
+    res = _residuals(problem, state, shot, s)[: len(s)]
+    return float(res @ res)
+
+
+def _solve(jac, res, damping=None) -> np.ndarray:
     import scipy.sparse as sparse  # noqa: PLC0415
     from scipy.sparse.linalg import spsolve  # noqa: PLC0415
 
     normal = (jac.T @ jac).tocsc()
+    diagonal = normal.diagonal()
     # A whisper of damping keeps a segment with no fixes (a long gap) regular.
-    normal = normal + sparse.identity(normal.shape[0], format="csc") * (1e-12 * float(normal.diagonal().max()))
-    return -spsolve(normal, jac.T @ res)
+    extra = np.full(normal.shape[0], 1e-12 * float(diagonal.max()))
+    if damping is not None:
+        extra[: len(damping)] += damping * diagonal[: len(damping)]
+    return -spsolve(normal + sparse.diags(extra, format="csc"), jac.T @ res)
 
 
-def _step(state: _State, delta: np.ndarray, scale: float) -> _State:
-    kn = len(state.kappa)
+def _step(state: _State, delta: np.ndarray, scale: float, profile) -> _State | None:
+    p = len(state.params)
     d = delta.reshape(-1)
-    poses = d[kn:].reshape(-1, 3)
-    return _State(state.kappa + scale * d[:kn], state.theta0 + scale * poses[:, 0],
-                  state.p0 + scale * poses[:, 1:])
+    params = profile.moved(state.params, scale * d[:p])
+    if params is None:
+        return None
+    poses = d[p:].reshape(-1, 3)
+    return _State(profile.kappa(params), state.theta0 + scale * poses[:, 0], state.p0 + scale * poses[:, 1:],
+                  params)
 
 
 def _initial_state(layout: _Layout, initial, *, length_m: float, closed: bool) -> tuple[_State, int]:
@@ -430,4 +520,5 @@ def _initial_state(layout: _Layout, initial, *, length_m: float, closed: bool) -
     if closed:
         _, ends_heading, _ = initial(np.linspace(0.0, length_m, 2001))
         turns = int(round(float(np.unwrap(ends_heading)[-1] - ends_heading[0]) / (2.0 * math.pi)))
-    return _State(np.asarray(kappa, float), heading, points), turns
+    kappa = np.asarray(kappa, float)
+    return _State(kappa, heading, points, kappa), turns
