@@ -116,7 +116,7 @@ def test_a_bad_refine_value_is_one_line(tmp_path, capsys):
                  "--out", str(tmp_path / "run"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "\n" not in err
-    assert err == "error: s.yaml: path.csv.refine: unknown 'sharp'; accepted: none, curvature"
+    assert err == "error: s.yaml: path.csv.refine: unknown 'sharp'; accepted: none, curvature, knots"
 
 
 def test_refine_is_only_for_the_spline_and_the_setting_is_checked(tmp_path, capsys):
@@ -128,5 +128,5 @@ def test_refine_is_only_for_the_spline_and_the_setting_is_checked(tmp_path, caps
                  "--out", str(tmp_path / "run"), "--quiet"])
     assert code == 2
     assert capsys.readouterr().err.strip().endswith("path.csv.refine: only used with conditioning: spline")
-    with pytest.raises(ValueError, match="refinement: must be one of none, curvature, got 'sharp'"):
+    with pytest.raises(ValueError, match="refinement: must be one of none, curvature, knots, got 'sharp'"):
         FitSettings(refinement="sharp")

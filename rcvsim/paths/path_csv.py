@@ -364,8 +364,9 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
     row) or a mapping naming the columns (see CsvColumns.parse). Other columns are ignored.
     conditioning: "spline" (noise_m: position noise std per coordinate [m], or "auto" to
     estimate it; closed: None detects a loop; fixes are ordered by a time column when there is
-    one; a height column makes the report's grade profile; refine: "none" or "curvature", a
-    refit of curvature against arc length, rcvsim.paths.curvature_fit) or "thesis" (heading_window: odd
+    one; a height column makes the report's grade profile; refine: "none", "curvature", a
+    refit of curvature against arc length, rcvsim.paths.curvature_fit, or "knots", lines, arcs and
+    clothoids between free knots, rcvsim.paths.knot_fit) or "thesis" (heading_window: odd
     number of samples averaged per heading, 1 = none, 13 in the thesis; file order, flat).
     """
     path = pathlib.Path(path)

@@ -60,7 +60,14 @@ profile's corners (~0.027 rad bias at 2 m spacing, clothoids ~2.4 b long). The r
 `FitSettings.refinement` "curvature" (rcvsim.paths.curvature_fit: curvature against arc length,
 a penalty on kappa'') rounds them too (the bias grows as K b^2 for both) and is opt-in: on the
 tuning matrix it gains one recording (seed 75 at 1 m / 5 cm) and loses none, on the held-out
-one it holds the same 68, at about twice the fit's time. A bandwidth minimising heading bias plus noise
+one it holds the same 68, at about twice the fit's time. The refinement "knots"
+(rcvsim.paths.knot_fit: lines, arcs and clothoids between few knots at free places, their number
+by BIC, this fit kept where that one is worse by BIC) does not round them: it holds 69, 69 and
+65 of the three matrices' 72 (tuning, held-out, and a check matrix of seeds 101-106) where this
+fit holds 69, 68 and 60, the loop's misses among those it removes. It stays opt-in: where a short
+arc between two clothoids is not resolved, BIC takes a peak, whose curvature comes out high
+(tests/test_path_csv.py's chicane: 25 % against 15 % allowed), and it takes 4-9 times this
+fit's time. A bandwidth minimising heading bias plus noise
 (the bias 0.14 K b^2 beside a clothoid's end) did not help on the tuning matrix (69 of 72 at
 best, 47-67 when it bit harder): the constant is 0.4-1.6, not 0.14, for clothoids 2-3 b long.
 
@@ -112,8 +119,9 @@ _C_BIAS = {2: 5.0, 3: 1.0}
 _MAD_TO_SIGMA = 1.4826
 
 AUTO = "auto"
-# What follows the spline fit: nothing, or a fit of curvature against arc length.
-REFINEMENTS = ("none", "curvature")
+# What follows the spline fit: nothing, a fit of curvature against arc length (a smoother of the
+# profile), or one with few knots at free places.
+REFINEMENTS = ("none", "curvature", "knots")
 
 
 class PathFitError(InputError):
@@ -154,7 +162,8 @@ class FitSettings:
     # Floor of an estimated noise (a perfectly clean recording still has round-off).
     noise_floor_m: float = 0.001
     # After the spline: "curvature" refits the road as a curvature profile against arc length
-    # (rcvsim.paths.curvature_fit), "none" keeps the spline.
+    # (rcvsim.paths.curvature_fit), "knots" as lines, arcs and clothoids between free knots
+    # (rcvsim.paths.knot_fit; the spline stays where that is worse by BIC), "none" keeps the spline.
     refinement: str = "none"
 
     def __post_init__(self) -> None:
@@ -615,15 +624,16 @@ def fit_recorded_path(points_xy: np.ndarray, *, spacing_m: float, noise_m: float
                       settings=settings)
     points, s, heading, curvature, step = _sample_fit(fit.curve, spacing_m=spacing_m, closed=closed)
     refined = None
-    if settings.refinement == "curvature":
+    if settings.refinement != "none":
         refined = _refine(fit, closed=closed, noise_m=fit_noise, settings=settings)
+    if refined is not None:
         points, s, heading, curvature, step = refined.sample(spacing_m=spacing_m)
     if fixes.recorded_heading is not None:
         heading = _recorded_heading_on_fit(fixes.pts, np.unwrap(fixes.recorded_heading), points)
     report = _fit_report(fixes, fit, noise_m=noise, auto=auto, closed=closed, estimated_noise_m=fit_estimated,
                          s_m=s, curvature_1pm=curvature, out_of_order_fixes=out_of_order_fixes, settings=settings)
     if refined is not None:
-        report = _refined_report(report, refined, estimated_noise_m=fit_estimated)
+        report = _refined_report(report, refined, refinement=settings.refinement, estimated_noise_m=fit_estimated)
     try:
         path = Path(points_xy=points, s_m=s, heading_rad=heading, curvature_1pm=curvature, spacing_m=step,
                     fit=report)
@@ -758,7 +768,8 @@ def _fit_spline(fit_pts: np.ndarray, fit_rows: np.ndarray, *, closed: bool, nois
 
 
 def _refine(fit: _SplineFit, *, closed: bool, noise_m: float, settings: FitSettings):
-    """The spline's road refitted as a curvature profile against arc length, from the spline."""
+    """The spline's road refitted as a curvature profile against arc length, from the spline
+    (None: the free knots stood down, the spline stays)."""
     from rcvsim.paths.curvature_fit import refine_curvature  # noqa: PLC0415
 
     curve = fit.curve
@@ -771,23 +782,36 @@ def _refine(fit: _SplineFit, *, closed: bool, noise_m: float, settings: FitSetti
                 (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3)
 
     weights = _coverage_weights(fit.s_fix, fit.step_median_m, closed=closed, period=curve.length)
-    return refine_curvature(pts=fit.pts, s_fix_m=fit.s_fix, weights=weights, length_m=curve.length, closed=closed,
-                            initial=initial, noise_m=noise_m, spacing_median_m=fit.step_median_m,
-                            bandwidth_m=fit.bandwidth_m)
+    common = dict(pts=fit.pts, s_fix_m=fit.s_fix, weights=weights, length_m=curve.length, closed=closed,
+                  initial=initial, noise_m=noise_m, spacing_median_m=fit.step_median_m, bandwidth_m=fit.bandwidth_m)
+    if settings.refinement == "curvature":
+        return refine_curvature(**common)
+    from rcvsim.paths.knot_fit import refine_knots  # noqa: PLC0415
+
+    noise_k = _C_NOISE[settings.penalty_order][1] * noise_m * math.sqrt(fit.step_median_m) / fit.bandwidth_m ** 2.5
+    miss = np.hypot(*(curve.spline(fit.foot) - fit.pts).T)
+    knots = refine_knots(**common, curvature_noise_1pm=noise_k,
+                         spline_cost=float(np.sum(weights * miss ** 2)) / noise_m ** 2)
+    # The free-knot fit stands down for the spline when it did not converge or is worse by BIC.
+    return None if knots is None else knots.fit
 
 
-def _refined_report(report: FitReport, refined, *, estimated_noise_m: float) -> FitReport:
+def _refined_report(report: FitReport, refined, *, refinement: str, estimated_noise_m: float) -> FitReport:
     """The report of the spline fit with the refinement's curve, residuals and bandwidth."""
     from rcvsim.paths.curvature_fit import C_NOISE  # noqa: PLC0415
 
     root = estimated_noise_m * math.sqrt(report.spacing_median_m)
     b = refined.bandwidth_m
+    fitted = dict(residual_rms_m=float(np.sqrt(np.mean(refined.foot_distance_m ** 2))),
+                  residual_max_m=float(np.max(refined.foot_distance_m)), row_s_m=refined.s_fix_m)
+    if refinement == "knots":
+        # The free knots have no bandwidth of their own: the spline's bandwidth and noise
+        # bounds stay (what the drivability check judges the curvature's noise by).
+        return dataclasses.replace(report, refinement=refinement, **fitted)
     return dataclasses.replace(
-        report, refinement="curvature",
-        residual_rms_m=float(np.sqrt(np.mean(refined.foot_distance_m ** 2))),
-        residual_max_m=float(np.max(refined.foot_distance_m)), bandwidth_m=float(b),
+        report, refinement=refinement, bandwidth_m=float(b),
         heading_noise_rad=float(C_NOISE[0] * root / b ** 1.5), curvature_noise_1pm=float(C_NOISE[1] * root / b ** 2.5),
-        row_s_m=refined.s_fix_m)
+        **fitted)
 
 
 def _far_from_fit(curve: _Curve, fit_pts: np.ndarray, u: np.ndarray, foot: np.ndarray, *, closed: bool,

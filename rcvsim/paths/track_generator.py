@@ -10,7 +10,9 @@ compare what the import recovers with what was recorded.
 Shapes: `hairpin` (R 10-15 m), `chicane`, `sbend`, `loop` (closed), `mixed` (a hairpin, a
 chicane and a bend, like a handling course), `random` (a seeded chain of segments), `urban`
 (a seeded town course of 90-degree corners, radius_m to radius_m + 4 m, as at street junctions)
-and `highway` (seeded gentle bends of radius_m to 2 radius_m with long clothoids, e.g. R 200-400 m).
+`highway` (seeded gentle bends of radius_m to 2 radius_m with long clothoids, e.g. R 200-400 m)
+and `sine` (a slalom whose curvature is a sinusoid of arc length, peak 1 / radius_m, two
+periods of 6 radius_m: a smooth road not made of few clothoids).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from rcvsim.paths.path import Arc, Clothoid, Path, Straight, build_path
 from rcvsim.util.errors import InputError
 from rcvsim.util.files import write_text_atomic
 
-SHAPES = ("hairpin", "chicane", "sbend", "loop", "mixed", "random", "urban", "highway")
+SHAPES = ("hairpin", "chicane", "sbend", "loop", "mixed", "random", "urban", "highway", "sine")
 FORMATS = ("xy", "latlon")
 ORIGIN_LAT_DEG = 59.2000
 ORIGIN_LON_DEG = 17.6300
@@ -169,6 +171,19 @@ def _bend(radius_m: float, angle_rad: float, transition_m: float) -> list:
             Clothoid(transition_m, 0.0)]
 
 
+# Pieces of the sine shape's curvature profile [m]: linear between them, its heading is within
+# ~kappa_max (2 pi / wave)^2 h^3 / 12 per piece of the sinusoid's (below 1e-5 rad at h 0.5 m).
+_SINE_PIECE_M = 0.5
+
+
+def _sine(radius_m: float, *, periods: int) -> list:
+    """Clothoids whose curvature follows sin(2 pi s / wave) / radius_m, wave 6 radius_m."""
+    wave = 6.0 * radius_m
+    n = int(round(periods * wave / _SINE_PIECE_M))
+    ends = np.arange(1, n + 1) * (periods * wave / n)
+    return [Clothoid(periods * wave / n, float(math.sin(2.0 * math.pi * e / wave) / radius_m)) for e in ends]
+
+
 def track_segments(spec: TrackSpec) -> list:
     """The segment chain of a track (before sampling)."""
     r = float(spec.radius_m)
@@ -199,6 +214,8 @@ def track_segments(spec: TrackSpec) -> list:
             segments += [*_bend(radius, sign * math.pi / 2, 0.3 * radius), Straight(float(rng.uniform(15.0, 30.0)))]
         segments.append(Straight(20.0))
         return segments
+    if spec.shape == "sine":
+        return [Straight(30.0), *_sine(r, periods=2), Straight(30.0)]
     if spec.shape == "highway":
         # Four bends of radius_m to 2 radius_m turning 0.15-0.4 rad each way at random, eased in
         # and out over 80 m (a motorway's clothoid), 80-200 m of straight between them.
