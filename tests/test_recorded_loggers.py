@@ -3,7 +3,9 @@ repeated and out-of-order fixes, jumps, a stationary start, altitude; and the re
 
 The conditioning was tuned on seeds 5, 31, 32, 41-43, then (penalty order 3, its pull
 constant) on the REPRESENTATIVE tracks (51-54) and the slow MATRIX (71-76); the slow HELD_OUT
-matrix (seeds 91-96, other radii, spacings and noises) was run only to check.
+matrix (seeds 91-96, other radii, spacings and noises) was run only to check, until the
+free-knot refinement's settings were chosen on it and MATRIX; the slow CHECK matrix (seeds
+101-106) was then run only to check.
 """
 
 from __future__ import annotations
@@ -380,6 +382,60 @@ def test_acceptance_held_out_matrix(tmp_path, spec):
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
 
 
+# The check matrix: seeds, shapes (a sinusoidal slalom and a town course among them), radii and
+# spacing/noise pairs not looked at before the free-knot refinement (rcvsim.paths.knot_fit) was
+# built and its settings chosen on MATRIX and HELD_OUT (which had both become tuning data).
+CHECK = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spacing, noise_m=noise,
+                   fmt="xy", noise_stated=False, **faults)
+         for seed, (shape, radius) in zip((101, 102, 103, 104, 105, 106),
+                                          (("sine", 12.0), ("urban", 10.0), ("hairpin", 11.0), ("random", 11.0),
+                                           ("loop", 12.0), ("sbend", 11.0)))
+         for spacing, noise in ((0.1, 0.03), (0.4, 0.01), (0.5, 0.1), (0.8, 0.06), (1.2, 0.04), (1.8, 0.08))
+         for faults in ({}, FAULTS)]
+
+# Measured on the check matrix with the default spline (12 of 72): heading error in the
+# tight turns at 1.8 m / 8 cm (hairpin, loop, sbend, the town's R 10-14 m corners with 3-4 m
+# clothoids) and on the town course at 0.8 m / 6 cm and, with every fault, 0.5 m / 10 cm; and
+# the slalom at 0.4 m / 1 cm with every fault, where the fit folds (max |κ| 171 times its limit,
+# position rms 26 times the noise; the free knots start from that fit and miss too).
+CHECK_MISSES = {"sine-r12-s101-j-g-o-st-rep-h0.4-n0.01", "urban-r10-s102-j-g-o-st-rep-h0.5-n0.1",
+                "urban-r10-s102-h0.8-n0.06", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06", "urban-r10-s102-h1.8-n0.08",
+                "urban-r10-s102-j-g-o-st-rep-h1.8-n0.08", "hairpin-r11-s103-h1.8-n0.08",
+                "hairpin-r11-s103-j-g-o-st-rep-h1.8-n0.08", "loop-r12-s105-h1.8-n0.08",
+                "loop-r12-s105-j-g-o-st-rep-h1.8-n0.08", "sbend-r11-s106-h1.8-n0.08",
+                "sbend-r11-s106-j-g-o-st-rep-h1.8-n0.08"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", _with_misses(CHECK, CHECK_MISSES))
+def test_acceptance_check_matrix(tmp_path, spec):
+    path = _fit(spec, tmp_path)
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
+# The opt-in free-knot refinement (`refine: knots`) on all three matrices: 69, 69 and 65 of 72
+# against the spline's 69, 68 and 60. Its misses: seed 75's short turn (as the spline's, the
+# Cramér-Rao bound's case) at 1 m / 5 cm and 2 m / 2-10 cm with every fault; the held-out loop
+# at 2 m / 5 cm with every fault (0.037 rad), its hairpin at 1 m / 10 cm and its chicane at
+# 0.7 m / 4 cm with every fault (peak curvature); on the check matrix the town course at
+# 0.8-1.8 m, the hairpin and loop at 1.8 m / 8 cm, and the folded slalom.
+KNOTS_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st-rep-h2-n0.02",
+                "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r10-s92-j-g-o-st-rep-h2-n0.05",
+                "hairpin-r13-s94-j-g-o-st-rep-h1-n0.1", "chicane-r10-s96-j-g-o-st-rep-h0.7-n0.04",
+                "sine-r12-s101-j-g-o-st-rep-h0.4-n0.01", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06",
+                "urban-r10-s102-h1.8-n0.08", "urban-r10-s102-j-g-o-st-rep-h1.8-n0.08",
+                "hairpin-r11-s103-j-g-o-st-rep-h1.8-n0.08", "loop-r12-s105-h1.8-n0.08",
+                "loop-r12-s105-j-g-o-st-rep-h1.8-n0.08"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", _with_misses(MATRIX + HELD_OUT + CHECK, KNOTS_MISSES))
+def test_acceptance_matrices_with_free_knots(tmp_path, spec):
+    path = _fit(spec, tmp_path, refine="knots")
+    assert path.fit.refinement in ("knots", "none")
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
 # --- honest outcomes -----------------------------------------------------------------------------
 
 def test_a_car_that_stops_while_asked_to_move_ends_stalled_not_timeout(tmp_path):
@@ -473,6 +529,16 @@ def test_the_generator_writes_each_logger_fault():
     # Altitude with its own noise; a flat spec writes none.
     assert rec.z_m is not None and clean.z_m is None
     assert "altitude_m" in csv_text(spec).splitlines()[0]
+
+
+def test_the_sine_shape_has_a_sinusoidal_curvature():
+    """The slalom: curvature sin(2 pi s / 6 R) / R over two waves between straights, made of 0.5 m
+    clothoids (linear between their ends: within kappa_max (2 pi / wave)^2 h^2 / 8 = 2e-5 1/m)."""
+    truth = recording(TrackSpec(shape="sine", seed=66, radius_m=12.0, sample_spacing_m=1.0, noise_m=0.01)).truth
+    s = np.linspace(30.0, 30.0 + 2 * 72.0, 2001)
+    expected = np.sin(2.0 * math.pi * (s - 30.0) / 72.0) / 12.0
+    np.testing.assert_allclose(truth.curvature_at(s), expected, atol=1e-4)
+    assert truth.length_m == pytest.approx(30.0 + 144.0 + 30.0)
 
 
 def test_a_scenario_states_the_noise_only_when_asked():
