@@ -16,10 +16,14 @@ and the position rms.
 * `curvature`: `spline` refined as a curvature profile against arc length
   (rcvsim.paths.curvature_fit, `refine: curvature`; kappa piecewise linear, lambda * integral of
   kappa''^2 at the spline's bandwidth).
+* `knots`: `spline` refined as a few lines, arcs and clothoids, kappa piecewise linear between
+  free knots (rcvsim.paths.knot_fit, `refine: knots`; the knots' places fitted, their number by
+  BIC, the spline kept where that fit is worse by BIC).
 
-Then both acceptance matrices of tests/test_recorded_loggers.py (the tuning one, seeds 71-76,
-and the held-out one, seeds 91-96; 72 recordings each, noise not stated), scored with issue
-21's acceptance for `spline-m2`, `spline` and `curvature`.
+Then the three acceptance matrices of tests/test_recorded_loggers.py (the tuning one, seeds
+71-76, the held-out one, seeds 91-96, and the check one, seeds 101-106; 72 recordings each,
+noise not stated), scored with issue 21's acceptance for `spline-m2`, `spline`, `curvature`
+and `knots`.
 
 Usage: python tools/conditioning_comparison.py [--out docs/recorded_conditioning.md]
 """
@@ -66,13 +70,16 @@ CASES = (
 )
 
 
-# The acceptance matrices, as in tests/test_recorded_loggers.py (MATRIX, HELD_OUT).
+# The acceptance matrices, as in tests/test_recorded_loggers.py (MATRIX, HELD_OUT, CHECK).
 _PAIRS = {"tuning": ((0.1, 0.01), (0.1, 0.1), (0.5, 0.03), (1.0, 0.05), (2.0, 0.02), (2.0, 0.1)),
-          "held-out": ((0.2, 0.02), (0.3, 0.08), (0.7, 0.04), (1.5, 0.07), (2.0, 0.05), (1.0, 0.1))}
+          "held-out": ((0.2, 0.02), (0.3, 0.08), (0.7, 0.04), (1.5, 0.07), (2.0, 0.05), (1.0, 0.1)),
+          "check": ((0.1, 0.03), (0.4, 0.01), (0.5, 0.1), (0.8, 0.06), (1.2, 0.04), (1.8, 0.08))}
 _SHAPES = {"tuning": ((71, "hairpin", 10.0), (72, "chicane", 12.0), (73, "sbend", 10.0), (74, "mixed", 11.0),
                       (75, "random", 10.0), (76, "loop", 13.0)),
            "held-out": ((91, "random", 12.0), (92, "loop", 10.0), (93, "mixed", 14.0), (94, "hairpin", 13.0),
-                        (95, "sbend", 12.0), (96, "chicane", 10.0))}
+                        (95, "sbend", 12.0), (96, "chicane", 10.0)),
+           "check": ((101, "sine", 12.0), (102, "urban", 10.0), (103, "hairpin", 11.0), (104, "random", 11.0),
+                     (105, "loop", 12.0), (106, "sbend", 11.0))}
 
 
 def acceptance_matrix(which: str) -> list[TrackSpec]:
@@ -247,7 +254,8 @@ def bound_section() -> list[str]:
               "0.027 rad bias, 0.007 rad noise std; the best single bandwidth, 0.85 b, still over 0.03 rad in "
               "37 % of draws). A model told the road's form (lines, clothoids and arcs, few of them) could meet "
               "those; the curvature refinement above, a smoother of the curvature profile, does not (its "
-              "`curvature` rows).", ""]
+              "`curvature` rows); the free knots, which are that model, meet them in most noise draws (their "
+              "section above).", ""]
     return lines
 
 
@@ -271,6 +279,44 @@ def curvature_section() -> list[str]:
             "slower).", ""]
 
 
+def knots_section() -> list[str]:
+    """Prose on the free-knot refinement; its numbers are the rows `knots` above, and the noise
+    draws measured once (not remade here)."""
+    return ["## The free-knot refinement", "",
+            "`knots` refits `spline`'s road as what roads are built from: kappa piecewise linear and "
+            "continuous between a few knots whose places are unknowns, integrated to heading and position "
+            "with the curvature refinement's machinery (shooting segments, orthogonal distances, natural "
+            "ends). It starts from the spline's curvature profile cut into linear pieces (Douglas-Peucker "
+            "to 1.5 of the spline's curvature noise stds), fits values and places by Gauss-Newton, and drops "
+            "knots by backward elimination (each knot's removal scored by its Wald statistic against 2 log n, "
+            "no two neighbours a round), keeping the round of least BIC (the noise from the fit's own misses); "
+            "where that BIC is above the spline's (its parameters 0.34 L / b, the sum of its leverages "
+            "measured) or the fit does not converge, the spline stays. A weak prior, 0.1 of the spline's own "
+            "weight on the integral of kappa'^2 (zero on lines and arcs, dearer for a short clothoid than a "
+            "long one), holds the knots where the fixes cannot place them (a gap in a turn, one or two fixes "
+            "on a clothoid): without it the tuning and held-out matrices held 67 and 62 of 72, against the "
+            "spline's 69 and 68 (shares 0.05-0.5 tried; 0.1 kept, 0.15 held 68 and 70). The knots' places "
+            "need no damping (one relative to their columns' diagonal, which the segment ties make ~1e7 "
+            "times their data curvature, froze them). Tried and dropped: several coarser starts as further "
+            "candidates (2-24 noise stds, each fitted, least BIC kept: 5 of the held-out loop's 12 held, "
+            "against 9), the design rule A >= R / 3 as a bound on clothoid lengths (the starts violate it and "
+            "the fit stalls), and dropping one knot or a quarter of them a round (slower, and no better on "
+            "the chicane below).", "",
+            "Over noise draws (seeds 200-207 of each shape at 0.5 m / 3 cm, 1 m / 5 cm, 1.5 m / 7 cm and "
+            "2 m / 5 cm, noise not stated; measured once with this code by a script outside the tool, not "
+            "remade here) the free knots hold 200 of 224 recordings, the spline 143 and `curvature` 153: "
+            "R 10 m hairpins 32 of 32 against 16 (at 1.5 m / 7 cm 8 of 8 against 0), with every fault 28 "
+            "against 15; the R 10 m loop 29 against 15 (at 2 m / 5 cm 8 against 2, median heading error "
+            "0.61 of the limit against 1.07), with every fault 24 against 14; R 12 m mixed courses with "
+            "every fault 29 against 25; R 18 m S-bends with every fault 30 against 31 and random chains 28 "
+            "against 27. It is opt-in, not the default: "
+            "tests/test_path_csv.py's chicane (R 24 m arcs of 8 m, 0.5 m / 5 cm) comes out with a peak "
+            "curvature 25 % high (0.052 against 0.042 1/m; the spline 0.047, 13 %; the test allows 15 %): "
+            "the fixes do not tell a short arc between two clothoids from a peak, and BIC takes the peak "
+            "(fewer knots). It also takes 4-9 times the spline's time (0.1-0.45 s for 250-2300 fixes; the "
+            "spline 0.03-0.1 s), most of it in the rounds of Gauss-Newton between removals.", ""]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("docs/recorded_conditioning.md"))
@@ -278,8 +324,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Recorded paths: the conditionings compared", "",
              provenance_line("python tools/conditioning_comparison.py"), "",
              "Each row is one generated recording "
-             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted five ways "
-             "(see the tool's docstring; `curvature` is `spline` refined, opt-in): "
+             "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted six ways "
+             "(see the tool's docstring; `curvature` and `knots` are `spline` refined, opt-in): "
              "`fitpack` is the conditioning before issue 21 with the noise the scenario would have used, `gcv` "
              "chooses the smoothing by cross-validation, `spline-m2` is the cubic smoothing spline (penalty on "
              "curvature) with the bandwidth rule, `spline` the current one (penalty on the rate of change of "
@@ -304,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
         fits["spline-m2"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(penalty_order=2))[0]
         fits["spline"] = fit_recorded_path(xy, spacing_m=0.05)[0]
         fits["curvature"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(refinement="curvature"))[0]
+        fits["knots"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(refinement="knots"))[0]
         for name, path in fits.items():
             if isinstance(path, str):
                 lines.append(f"| {label} | {true_k:.3f} | {name} | failed: {path} | | | |")
@@ -311,20 +358,24 @@ def main(argv: list[str] | None = None) -> int:
             kmax, k_rms, heading, rms = _score(path, truth)
             lines.append(f"| {label} | {true_k:.3f} | {name} | {kmax:.3f} | {k_rms:.4f} | {heading:.3f} | {rms:.3f} |")
     lines += ["", "## The acceptance matrices", "",
-              "Issue 21's acceptance on the two matrices of tests/test_recorded_loggers.py (6 shapes x 6 "
+              "Issue 21's acceptance on the three matrices of tests/test_recorded_loggers.py (6 shapes x 6 "
               "spacing/noise pairs x without / with every logger fault, noise not stated). `tuning` (seeds "
               "71-76) is where penalty order 3 and its pull constant were chosen; `held-out` (seeds 91-96, "
-              "other radii, spacings and noises) was only run to check. A recording holds when all three "
+              "other radii, spacings and noises) was only run to check until the free knots' settings were "
+              "chosen on it and `tuning`; `check` (seeds 101-106: a sinusoidal slalom, a town course, a "
+              "hairpin, a random chain, a loop and an S-bend at other radii, spacings and noises) was then "
+              "only run to check. A recording holds when all three "
               "measures are within their limits; the worst column gives each measure's largest share of its "
               "limit (1 = at the limit).", "",
               "| matrix | fit | hold | worst max \\|κ\\| error / limit | worst heading error / limit "
               "| worst position rms / noise | sum of heading error / limit | sum of max \\|κ\\| error / limit "
               "| misses |",
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for which in ("tuning", "held-out"):
+    for which in ("tuning", "held-out", "check"):
         specs = acceptance_matrix(which)
         for name, settings in (("spline-m2", FitSettings(penalty_order=2)), ("spline", FitSettings()),
-                               ("curvature", FitSettings(refinement="curvature"))):
+                               ("curvature", FitSettings(refinement="curvature")),
+                               ("knots", FitSettings(refinement="knots"))):
             shares, misses = [], []
             for spec in specs:
                 rec = recording(spec)
@@ -360,6 +411,7 @@ def main(argv: list[str] | None = None) -> int:
               "measured on clothoids over 4 b long, is 0.4-1.6 on clothoids 2-3 b long, where the misses "
               "are); and every bandwidth x 0.9 (65 of 72) or x 1.1 (69, the same misses).", ""]
     lines += curvature_section()
+    lines += knots_section()
     lines += bound_section()
     lines += ["The smoothing rule (rather than `gcv`) is kept because it also works from "
               "a stated noise without a cliff (a scenario may state one), because it says what noise it "
