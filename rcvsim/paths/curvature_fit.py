@@ -406,12 +406,12 @@ def finished_fit(problem: _Problem, state: _State, s: np.ndarray, *, length_m: f
 
 
 def gauss_newton(problem: _Problem, state: _State, s: np.ndarray, *, profile=None,
-                 max_iterations: int = MAX_ITERATIONS):
+                 max_iterations: int = MAX_ITERATIONS, gain_floor: float = 0.0):
     """Gauss-Newton steps (halved while they do not lower the cost), each fix re-projected
     onto the curve before its distance is taken; the profile's parameters (`KnotValues` when
     None) are the unknowns with the segments' start poses. Returns the state, the feet, the
-    iterations and whether it converged (the last step's gain below GAIN_TOLERANCE, or no
-    step lowering the cost)."""
+    iterations and whether it converged (the last step's gain below GAIN_TOLERANCE of the
+    cost or gain_floor, or no step lowering the cost)."""
     profile = _KNOT_VALUES if profile is None else profile
     layout, pts, lo, hi = problem.layout, problem.pts, problem.lo, problem.hi
     shot = _shoot(layout, state, with_jacobian=True)
@@ -440,7 +440,7 @@ def gauss_newton(problem: _Problem, state: _State, s: np.ndarray, *, profile=Non
             break
         gain = cost - float(res_trial @ res_trial)
         state, s, res, cost = trial, s_trial, res_trial, float(res_trial @ res_trial)
-        converged = gain <= GAIN_TOLERANCE * cost
+        converged = gain <= max(GAIN_TOLERANCE * cost, gain_floor)
         shot = _shoot(layout, state, with_jacobian=True)
     return state, s, iterations, converged
 

@@ -33,12 +33,13 @@ few knots whose places are free: the corners are unknowns, not smoothed.
 
 What it gives (docs/recorded_conditioning.md, tools/conditioning_comparison.py): on the three
 acceptance matrices of tests/test_recorded_loggers.py it holds 69, 69 and 65 of 72 where the
-spline holds 69, 68 and 60, and over 8-12 noise draws of R 10 m hairpins and loops at 1.5-2 m
-spacing it holds about three times as many. It is not the default: where the fixes cannot
-tell a short arc between two clothoids from a peak, BIC picks the peak (fewer knots) and the
-peak curvature comes out high (a chicane of R 24 m arcs 8 m long at 0.5 m / 5 cm: 0.052 1/m
-against 0.042, the spline 0.047; tests/test_path_csv.py allows 15 %), and it takes ~4-9 times
-the spline's time.
+spline holds 69, 68 and 60, and over 8 noise draws each of seven shapes at four spacing/noise
+pairs 200 of 224 against 143 (R 10 m hairpins and loops at 1.5-2 m: 56 of 64 against 9, with
+every fault 37 against 11). It is not the default: where the fixes cannot tell a short arc
+between two clothoids from a peak, BIC picks the peak (fewer knots; the true corners cost 10
+parameters for 5 of cost there) and the peak curvature comes out high (a chicane of R 24 m
+arcs 8 m long at 0.5 m / 5 cm: 0.052 1/m against 0.042, the spline 0.047;
+tests/test_path_csv.py allows 15 %), and it takes 3.6-7.6 times the spline's time.
 """
 
 from __future__ import annotations
@@ -52,6 +53,11 @@ from rcvsim.paths import curvature_fit as cf
 
 # The dense grid carrying the profile: a corner is rounded over one step (a heading error of
 # ~K h^2 / 8 beside it, K the change of slope of curvature: 3e-4 rad at h 0.5 m, K 0.01 1/m^2).
+# A quarter bandwidth apart (as the curvature refinement's knots), at most 0.5 m: 0.5 m always
+# held the same recordings of the matrices in 0.6-0.75 of the time, but the noisy oval of
+# tests/test_knot_fit.py (1 m / 3 cm, b 1.25 m) came out 0.022 rad off instead of 0.011 (its
+# first clothoid 3.2 m long instead of 6): the knots' places sit on a cost that is flat at
+# this noise, and the grid moves them.
 GRID_STEP_M = 0.5
 GRID_STEP_PER_BANDWIDTH = 0.25
 # Douglas-Peucker tolerance, in the spline's curvature noise stds: the first, fine, knot set
@@ -77,6 +83,10 @@ _HELD_DAMPING = 1e8
 # each round of the knots' removal, and for the fit chosen.
 ROUND_ITERATIONS = 5
 MAX_ITERATIONS = 30
+# The chosen fit has converged when a step gains less than this (in noise variances: a
+# hundredth of one fix's); the relative 1e-5 of curvature_fit made the knots' places creep for
+# 30 steps and the fit fall back to the spline (random seed 75 at 1 m / 5 cm).
+GAIN_FLOOR = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
@@ -271,7 +281,7 @@ def _backward(problem, state, s, profile: FreeKnots):
             break
         state = _without(state, drop, profile)
     state, s, iterations, converged = cf.gauss_newton(problem, best[1], best[2], profile=profile,
-                                                      max_iterations=MAX_ITERATIONS)
+                                                      max_iterations=MAX_ITERATIONS, gain_floor=GAIN_FLOOR)
     if not converged:
         return None, history
     cost = cf.data_cost(problem, state, s)
@@ -358,8 +368,12 @@ def _params(profile: FreeKnots, grid: np.ndarray, kappa: np.ndarray, corners: np
     the pieces to kappa at the grid, then the free places."""
     places = grid[corners]
     free = places[1:] if closed else places[1:-1]
+    from scipy.sparse.linalg import spsolve  # noqa: PLC0415
+
     m = len(corners)
     start = np.concatenate([kappa[corners], free])
-    chain = profile.chain(start)[:, :m].toarray()
-    values = np.linalg.lstsq(chain, kappa, rcond=None)[0]
-    return np.concatenate([values, free])
+    chain = profile.chain(start)[:, :m].tocsc()
+    # The normal equations of the hat functions (banded: each grid point has two; a dense
+    # least-squares solve took 0.6 s for 186 knots on a 3300-point grid).
+    values = spsolve((chain.T @ chain).tocsc(), chain.T @ kappa)
+    return np.concatenate([np.atleast_1d(values), free])
