@@ -313,8 +313,10 @@ def knots_section() -> list[str]:
             "tests/test_path_csv.py's chicane (R 24 m arcs of 8 m, 0.5 m / 5 cm) comes out with a peak "
             "curvature 25 % high (0.052 against 0.042 1/m; the spline 0.047, 13 %; the test allows 15 %): "
             "the fixes do not tell a short arc between two clothoids from a peak, and BIC takes the peak "
-            "(fewer knots). It also takes 4-9 times the spline's time (0.1-0.45 s for 250-2300 fixes; the "
-            "spline 0.03-0.1 s), most of it in the rounds of Gauss-Newton between removals.", ""]
+            "(fewer knots; there the true corners would cost 10 parameters more for 5 less cost). It also "
+            "takes 3.6-7.6 times the spline's time (0.13-0.72 s for 67-2276 fixes against 0.035-0.12 s, "
+            "interleaved medians of 7 on a loaded machine), most of it in the rounds of Gauss-Newton "
+            "between removals.", ""]
 
 
 def main(argv: list[str] | None = None) -> int:

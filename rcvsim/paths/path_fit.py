@@ -66,7 +66,7 @@ by BIC, this fit kept where that one is worse by BIC) does not round them: it ho
 65 of the three matrices' 72 (tuning, held-out, and a check matrix of seeds 101-106) where this
 fit holds 69, 68 and 60, the loop's misses among those it removes. It stays opt-in: where a short
 arc between two clothoids is not resolved, BIC takes a peak, whose curvature comes out high
-(tests/test_path_csv.py's chicane: 25 % against 15 % allowed), and it takes 4-9 times this
+(tests/test_path_csv.py's chicane: 25 % against 15 % allowed), and it takes 3.6-7.6 times this
 fit's time. A bandwidth minimising heading bias plus noise
 (the bias 0.14 K b^2 beside a clothoid's end) did not help on the tuning matrix (69 of 72 at
 best, 47-67 when it bit harder): the constant is 0.4-1.6, not 0.14, for clothoids 2-3 b long.
