@@ -416,8 +416,9 @@ def test_acceptance_check_matrix(tmp_path, spec):
 # The opt-in free-knot refinement (`refine: knots`) on all three matrices: 69, 69 and 65 of 72
 # against the spline's 69, 68 and 60. Its misses: seed 75's short turn (as the spline's, the
 # Cramér-Rao bound's case) at 1 m / 5 cm and 2 m / 2-10 cm with every fault; the held-out loop
-# at 2 m / 5 cm with every fault (0.037 rad), its hairpin at 1 m / 10 cm and its chicane at
-# 0.7 m / 4 cm with every fault (peak curvature); on the check matrix the town course at
+# at 2 m / 5 cm with every fault (0.037 rad), its hairpin at 1 m / 10 cm (peak curvature 1.5 and
+# heading 1.1 times their limits) and its chicane at 0.7 m / 4 cm (peak curvature 1.1), both with
+# every fault; on the check matrix the town course at
 # 0.8-1.8 m, the hairpin and loop at 1.8 m / 8 cm, and the folded slalom.
 KNOTS_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st-rep-h2-n0.02",
                 "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r10-s92-j-g-o-st-rep-h2-n0.05",
