@@ -107,6 +107,22 @@ def test_unstated_noise_fits_within_the_acceptance(tmp_path, spec):
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
 
 
+# Jumps with a part along the track, among fixes of 0.5-1 cm: each recording folded before a
+# fix beyond all its neighbours along the track was judged where they end (rcvsim.paths.path_fit
+# _loo_misses; max |κ| 415 and 1068 times its limit, heading 1.2 and 2.3 rad). Found on the
+# check matrix's slalom; these two are of a later draw of 120 (seeds 400-459, 500-559: 3 folds
+# before, none after), not used to choose anything.
+@pytest.mark.parametrize("shape, seed, spacing_m, noise_m, jump_m", [("random", 506, 0.37, 0.01, 2.7),
+                                                                   ("mixed", 544, 0.78, 0.006, 4.6)])
+def test_a_jump_beyond_its_neighbours_along_the_track_does_not_fold_the_fit(tmp_path, shape, seed, spacing_m,
+                                                                            noise_m, jump_m):
+    spec = TrackSpec(shape=shape, seed=seed, radius_m=12.0, sample_spacing_m=spacing_m, noise_m=noise_m, fmt="xy",
+                     noise_stated=False, jitter=0.2, outlier_fraction=0.02, outlier_m=jump_m, swaps=2, repeats=2)
+    path = _fit(spec, tmp_path)
+    assert path.fit.outliers >= 1
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
 @pytest.mark.parametrize("spacing_m, noise_m", [(0.1, 0.01), (0.3, 0.05), (2.0, 0.1)])
 def test_noise_estimate_ignores_curvature_jitter_and_jumps(spacing_m, noise_m):
     spec = TrackSpec(shape="mixed", seed=55, radius_m=10.0, sample_spacing_m=spacing_m, noise_m=noise_m,
@@ -393,12 +409,12 @@ CHECK = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spa
          for spacing, noise in ((0.1, 0.03), (0.4, 0.01), (0.5, 0.1), (0.8, 0.06), (1.2, 0.04), (1.8, 0.08))
          for faults in ({}, FAULTS)]
 
-# Measured on the check matrix with the default spline (12 of 72): heading error in the
+# Measured on the check matrix with the default spline (11 of 72): heading error in the
 # tight turns at 1.8 m / 8 cm (hairpin, loop, sbend, the town's R 10-14 m corners with 3-4 m
-# clothoids) and on the town course at 0.8 m / 6 cm and, with every fault, 0.5 m / 10 cm; and
-# the slalom at 0.4 m / 1 cm with every fault, where the fit folds (max |κ| 171 times its limit,
-# position rms 26 times the noise; the free knots start from that fit and miss too).
-CHECK_MISSES = {"sine-r12-s101-j-g-o-st-rep-h0.4-n0.01", "urban-r10-s102-j-g-o-st-rep-h0.5-n0.1",
+# clothoids) and on the town course at 0.8 m / 6 cm and, with every fault, 0.5 m / 10 cm. (The
+# slalom at 0.4 m / 1 cm with every fault folded, max |κ| 171 times its limit, until a jump
+# beyond its neighbours along the track was judged where they end: 11 misses since, of 72.)
+CHECK_MISSES = {"urban-r10-s102-j-g-o-st-rep-h0.5-n0.1",
                 "urban-r10-s102-h0.8-n0.06", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06", "urban-r10-s102-h1.8-n0.08",
                 "urban-r10-s102-j-g-o-st-rep-h1.8-n0.08", "hairpin-r11-s103-h1.8-n0.08",
                 "hairpin-r11-s103-j-g-o-st-rep-h1.8-n0.08", "loop-r12-s105-h1.8-n0.08",
@@ -413,20 +429,18 @@ def test_acceptance_check_matrix(tmp_path, spec):
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
 
 
-# The opt-in free-knot refinement (`refine: knots`) on all three matrices: 69, 69 and 65 of 72
-# against the spline's 69, 68 and 60. Its misses: seed 75's short turn (as the spline's, the
+# The opt-in free-knot refinement (`refine: knots`) on all three matrices: 69, 70 and 67 of 72
+# against the spline's 69, 68 and 61. Its misses: seed 75's short turn (as the spline's, the
 # Cramér-Rao bound's case) at 1 m / 5 cm and 2 m / 2-10 cm with every fault; the held-out loop
-# at 2 m / 5 cm with every fault (0.037 rad), its hairpin at 1 m / 10 cm (peak curvature 1.5 and
-# heading 1.1 times their limits) and its chicane at 0.7 m / 4 cm (peak curvature 1.1), both with
-# every fault; on the check matrix the town course at
-# 0.8-1.8 m, the hairpin and loop at 1.8 m / 8 cm, and the folded slalom.
+# at 2 m / 5 cm (0.037 rad) and chicane at 0.7 m / 4 cm (peak curvature 1.1 times its limit),
+# both with every fault; on the check matrix the town course at 0.8-1.8 m, the hairpin and the
+# loop at 1.8 m / 8 cm. (The held-out hairpin at 1 m / 10 cm and the check loop at 1.8 m / 8 cm,
+# both with every fault, and the folded slalom missed until the jump test above was mended.)
 KNOTS_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st-rep-h2-n0.02",
                 "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r10-s92-j-g-o-st-rep-h2-n0.05",
-                "hairpin-r13-s94-j-g-o-st-rep-h1-n0.1", "chicane-r10-s96-j-g-o-st-rep-h0.7-n0.04",
-                "sine-r12-s101-j-g-o-st-rep-h0.4-n0.01", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06",
+                "chicane-r10-s96-j-g-o-st-rep-h0.7-n0.04", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06",
                 "urban-r10-s102-h1.8-n0.08", "urban-r10-s102-j-g-o-st-rep-h1.8-n0.08",
-                "hairpin-r11-s103-j-g-o-st-rep-h1.8-n0.08", "loop-r12-s105-h1.8-n0.08",
-                "loop-r12-s105-j-g-o-st-rep-h1.8-n0.08"}
+                "hairpin-r11-s103-j-g-o-st-rep-h1.8-n0.08", "loop-r12-s105-h1.8-n0.08"}
 
 
 @pytest.mark.slow

@@ -32,8 +32,8 @@ few knots whose places are free: the corners are unknowns, not smoothed.
   above the spline's (the spline's cost, its parameters `SPLINE_DOF_PER_BANDWIDTH` L / b).
 
 What it gives (docs/recorded_conditioning.md, tools/conditioning_comparison.py): on the three
-acceptance matrices of tests/test_recorded_loggers.py it holds 69, 69 and 65 of 72 where the
-spline holds 69, 68 and 60, and over 8 noise draws each of seven shapes at four spacing/noise
+acceptance matrices of tests/test_recorded_loggers.py it holds as many recordings as the
+spline or more (each matrix's count in that document), and over 8 noise draws each of seven shapes at four spacing/noise
 pairs 200 of 224 against 143 (R 10 m hairpins and loops at 1.5-2 m: 56 of 64 against 9, with
 every fault 37 against 11). It is not the default: where the fixes cannot tell a short arc
 between two clothoids from a peak, BIC picks the peak (fewer knots; the true corners cost 10

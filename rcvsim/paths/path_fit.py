@@ -62,9 +62,9 @@ a penalty on kappa'') rounds them too (the bias grows as K b^2 for both) and is 
 tuning matrix it gains one recording (seed 75 at 1 m / 5 cm) and loses none, on the held-out
 one it holds the same 68, at about twice the fit's time. The refinement "knots"
 (rcvsim.paths.knot_fit: lines, arcs and clothoids between few knots at free places, their number
-by BIC, this fit kept where that one is worse by BIC) does not round them: it holds 69, 69 and
-65 of the three matrices' 72 (tuning, held-out, and a check matrix of seeds 101-106) where this
-fit holds 69, 68 and 60, the loop's misses among those it removes. It stays opt-in: where a short
+by BIC, this fit kept where that one is worse by BIC) does not round them: it holds more of
+the three matrices (tuning, held-out, and a check matrix of seeds 101-106) than this fit,
+the loop's misses among those it removes (docs/recorded_conditioning.md counts them). It stays opt-in: where a short
 arc between two clothoids is not resolved, BIC takes a peak, whose curvature comes out high
 (tests/test_path_csv.py's chicane: 25 % against 15 % allowed), and it takes 3.6-7.6 times this
 fit's time. A bandwidth minimising heading bias plus noise
@@ -303,10 +303,17 @@ def _loo_misses(points_xy: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarra
     gram = np.einsum("nki,nkj->nij", design, design) + 1e-9 * np.eye(4)
     rhs = np.einsum("nki,nk->ni", design, ys)
     coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
-    # The fix sits at u = 0 in its own frame: the prediction is the constant term.
-    miss = -coef[:, 0]
     inv = np.linalg.inv(gram)
-    variance = 1.0 + inv[:, 0, 0]
+    # The fix sits at u = 0 in its own frame. An interior fix beyond all its neighbours along
+    # the track (a jump with a part along it) is judged where the neighbours end, not by the
+    # cubic extrapolated to it: there the prediction's variance grows as u^6 and would
+    # excuse the jump itself (a 2.4 m jump among 1 cm fixes scored 0.58 m against the 1 m
+    # pre-fit limit and folded the fit). The ends keep their one-sided windows' extrapolation.
+    interior = centre == idx
+    at = np.where(interior, np.clip(0.0, np.min(u, axis=1), np.max(u, axis=1)), 0.0)
+    powers = np.stack([np.ones_like(at), at, at * at, at * at * at], axis=-1)           # (n, 4)
+    miss = -np.einsum("ni,ni->n", powers, coef)
+    variance = 1.0 + np.einsum("ni,nij,nj->n", powers, inv, powers)
     return miss, variance, np.stack([tx, ty], axis=1)
 
 
