@@ -650,20 +650,51 @@ class MpcController:
 
     def step(self, measured: VehicleState, *, time_s: float) -> ControllerStep:
         start = time.perf_counter()
+        raw_measured = measured
+        measured, lag_ahead = self._state_after_delay(measured)
+        ref, cog_reference_states = self._step_reference(measured)
+        if self._scheduled:
+            self._schedule_rate_limits(measured, ref)
+        z_measured, z_now = self._states_now(measured, lag_ahead)
+        u, status, predicted, fallback, iterations, solve_time_s = self._planned_input(measured, ref, z_now,
+                                                                                       time_s=time_s)
+        u = self._shaped_input(u, measured, ref)
+        self._u_prev = u
+        self._sent.push(u)
+        if self._lag_estimator is not None:
+            self._lag_estimator.advance(z_measured, u)
+        command = self._command(u, raw_measured, ref)
+        if predicted is None:
+            predicted = np.empty((0, len(z_now)))
+        return ControllerStep(
+            command=command, solver_status=status, solve_time_s=solve_time_s,
+            step_time_s=time.perf_counter() - start, fallback=fallback,
+            stopping=bool(self._failure_reason), failure_reason=self._failure_reason,
+            qp_iterations=iterations, reference_index=ref.closest_index,
+            state_names=self._model.state_names, predicted_states=predicted,
+            reference_states=cog_reference_states, reference_inputs=ref.inputs)
+
+    def _state_after_delay(self, measured: VehicleState):
+        """(the state the new command will meet, its lag states or None): the measured one
+        stepped through the commands still in flight (mpc.delay), or as measured without a delay."""
+        if not len(self._sent):
+            return measured, None
         cfg = self._config
         lag_ahead = None
-        raw_measured = measured
-        if len(self._sent):
-            # Plan from the state the new command will meet, not the one measured (mpc.delay).
-            z_then = self._model.state_vector(measured)
-            if self._lag_estimator is not None:
-                z_then = np.concatenate([z_then, self._lag_at_measurement(z_then)])
-            z_ahead = predict_through_delay(self._model, z_then, inputs=self._sent.recent(),
-                                            delay_s=cfg.compensated_delay_s, ts_s=cfg.ts_s)
-            if self._lag_estimator is not None:
-                n_physical = self._model.n_physical
-                z_ahead, lag_ahead = z_ahead[:n_physical], z_ahead[n_physical:]
-            measured = vehicle_state(self._model, z_ahead, like=measured)
+        z_then = self._model.state_vector(measured)
+        if self._lag_estimator is not None:
+            z_then = np.concatenate([z_then, self._lag_at_measurement(z_then)])
+        z_ahead = predict_through_delay(self._model, z_then, inputs=self._sent.recent(),
+                                        delay_s=cfg.compensated_delay_s, ts_s=cfg.ts_s)
+        if self._lag_estimator is not None:
+            n_physical = self._model.n_physical
+            z_ahead, lag_ahead = z_ahead[:n_physical], z_ahead[n_physical:]
+        return vehicle_state(self._model, z_ahead, like=measured), lag_ahead
+
+    def _step_reference(self, measured: VehicleState):
+        """(this step's reference at the model's point, its states at the CoG): the generator's,
+        faded to zero rear steering, with the side slip and the lag states where configured."""
+        cfg = self._config
         ref = self._reference.generate(measured)
         if self._zero_rear_reference is not None:
             ref = self._faded_rear_reference(ref, measured)
@@ -681,96 +712,93 @@ class MpcController:
         if self._point_behind_cog_m:
             ref = dataclasses.replace(ref, states=self._model.moved_along_heading(
                 ref.states, distance_m=-self._point_behind_cog_m))
-        if self._scheduled:
-            self._schedule_rate_limits(measured, ref)
+        return ref, cog_reference_states
+
+    def _states_now(self, measured: VehicleState, lag_ahead):
+        """(the model's state vector of measured, the QP's initial state: with the lag states
+        where the model has them, those through the delay where it was predicted)."""
         z_measured = self._model.state_vector(measured)
-        if self._lag_estimator is not None:
-            if lag_ahead is not None:
-                self._lag_estimator.set_lag_states(lag_ahead)
-                self._lag_history.append(lag_ahead)
-            z_now = self._lag_estimator.augmented(z_measured)
-        else:
-            z_now = z_measured
-        nu = self._nu
-        predicted = None     # (0, nz) unless a QP was solved
-        fallback = False
-        iterations, solve_time_s = 0, 0.0
+        if self._lag_estimator is None:
+            return z_measured, z_measured
+        if lag_ahead is not None:
+            self._lag_estimator.set_lag_states(lag_ahead)
+            self._lag_history.append(lag_ahead)
+        return z_measured, self._lag_estimator.augmented(z_measured)
+
+    def _planned_input(self, measured: VehicleState, ref, z_now: np.ndarray, *, time_s: float):
+        """(u (nu,) before shaping, status, predicted states (hp + 1, nz) or None, fallback,
+        QP iterations, solve time [s]): the QP's first input, else the last plan's or the safe
+        stop's (the class docstring)."""
+        cfg = self._config
         if not self._failure_reason and cfg.safety_cutoff_m is not None and ref.distance_m > cfg.safety_cutoff_m:
             self._failure_reason = (f"{ref.distance_m:.2f} m from the reference at t = {time_s:.2f} s, over "
                                     f"safety_cutoff_m {cfg.safety_cutoff_m:g} m")
         if self._failure_reason:
-            status = STOPPING_STATUS
             self._plan_age += 1
-            u = self._braking_input(measured, ref)
-        else:
-            z_error = z_now - ref.states[0]
-            solution, status = self._solve(ref, z_error)
-            iterations, solve_time_s = solution.iterations, solution.solve_time_s
-            if status == _SOLVED:
-                u_error = solution.x.reshape(cfg.hc, nu)
-                self._plan = u_error + ref.inputs[: cfg.hc]
-                self._plan_age = 0
-                self._streak = 0
-                u = self._plan[0]
-                predicted = np.empty((cfg.hp + 1, len(z_now)))
-                predicted[0] = z_now
-                self._qp_builder.predict(z0_error=z_error, x=solution.x, reference_states=ref.states, out=predicted)
-                if self._point_behind_cog_m:
-                    predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
-            else:
-                self.fallback_count += 1
-                self._plan_age += 1
-                if self._streak == 0:
-                    self._streak_start_s = time_s
-                self._streak += 1
-                if self._streak >= self._streak_max:
-                    last_status = (f"{status}, {self._last_exception}" if status == QpStatus.BACKEND_ERROR.value
-                                   else status)
-                    self._failure_reason = (f"{self._streak} failed QP steps in a row from "
-                                            f"t = {self._streak_start_s:.2f} s (last solver status "
-                                            f"{last_status})")
-                    u = self._braking_input(measured, ref)
-                else:
-                    fallback = True
-                    u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, cfg.hc - 1)]
+            return self._braking_input(measured, ref), STOPPING_STATUS, None, False, 0, 0.0
+        z_error = z_now - ref.states[0]
+        solution, status = self._solve(ref, z_error)
+        if status != _SOLVED:
+            u, fallback = self._after_failed_qp(status, measured, ref, time_s=time_s)
+            return u, status, None, fallback, solution.iterations, solution.solve_time_s
+        self._plan = solution.x.reshape(cfg.hc, self._nu) + ref.inputs[: cfg.hc]
+        self._plan_age = 0
+        self._streak = 0
+        predicted = np.empty((cfg.hp + 1, len(z_now)))
+        predicted[0] = z_now
+        self._qp_builder.predict(z0_error=z_error, x=solution.x, reference_states=ref.states, out=predicted)
+        if self._point_behind_cog_m:
+            predicted = self._model.moved_along_heading(predicted, distance_m=self._point_behind_cog_m)
+        return self._plan[0], status, predicted, False, solution.iterations, solution.solve_time_s
+
+    def _after_failed_qp(self, status: str, measured: VehicleState, ref, *, time_s: float):
+        """(u, fallback) after a QP that did not solve: the last plan's input for this step, or
+        the safe stop once failure_streak_max have failed in a row."""
+        self.fallback_count += 1
+        self._plan_age += 1
+        if self._streak == 0:
+            self._streak_start_s = time_s
+        self._streak += 1
+        if self._streak < self._streak_max:
+            u = self._u_prev.copy() if self._plan is None else self._plan[min(self._plan_age, self._config.hc - 1)]
+            return u, True
+        last_status = f"{status}, {self._last_exception}" if status == QpStatus.BACKEND_ERROR.value else status
+        self._failure_reason = (f"{self._streak} failed QP steps in a row from t = {self._streak_start_s:.2f} s "
+                                f"(last solver status {last_status})")
+        return self._braking_input(measured, ref), False
+
+    def _shaped_input(self, u: np.ndarray, measured: VehicleState, ref) -> np.ndarray:
+        """u as sent: finite, low-passed and held where configured, within the angle and rate
+        limits, and not braking into reverse while the reference moves."""
         if not all_finite(u):
             u = self._u_prev.copy()
         if self._filter_keep is not None and not self._failure_reason:
             # First-order low-pass on the steering (ax has its own rate limit).
             u = u.copy()
             u[1:] = self._filter_keep * self._u_prev[1:] + (1.0 - self._filter_keep) * u[1:]
-        if cfg.stop_hold_speed_mps is not None and abs(measured.vx_mps) < cfg.stop_hold_speed_mps:
+        if self._config.stop_hold_speed_mps is not None and abs(measured.vx_mps) < self._config.stop_hold_speed_mps:
             u = u.copy()
             u[1:] = self._u_prev[1:]
-        clipped = np.empty(nu)     # clip_to_limits, its arrays known to be float (nu,) here
+        clipped = np.empty(self._nu)     # clip_to_limits, its arrays known to be float (nu,) here
         _clipped(u, self._u_prev, self._u_max, self._rate_max_step, clipped)
-        u = clipped
         if not self._failure_reason:   # a safe stop brakes within the rate limits and ends at rest
-            u[0] = max(u[0], self._no_reverse_floor(measured,
-                                                    reference_speed_mps=float(ref.states[0, self._vx_column])))
-        self._u_prev = u
-        self._sent.push(u)
-        if self._lag_estimator is not None:
-            self._lag_estimator.advance(z_measured, u)
+            clipped[0] = max(clipped[0], self._no_reverse_floor(
+                measured, reference_speed_mps=float(ref.states[0, self._vx_column])))
+        return clipped
+
+    def _command(self, u: np.ndarray, raw_measured: VehicleState, ref) -> Command:
+        """The Command of u (nu,); the front servo is sent the planned wheel angle less the
+        steering-offset estimate where that is on."""
         sent = u.tolist()    # the command's floats, in one call
         steer_front = sent[1]
-        if cfg.steer_offset_time_constant_s is not None:
+        if self._config.steer_offset_time_constant_s is not None:
             self._estimate_steer_offset(raw_measured, ref)
             # The MPC plans the wheels' angle; the servo is sent that less the offset.
             # Held to the angle limit only: the rate limit bound the planned angle above.
             steer_front = float(clip_to_limits(np.array([steer_front - self._steer_offset_rad]), u_prev=np.zeros(1),
                                                u_max=self._u_max[1:2], rate_max_per_step=np.array([math.inf]))[0])
             self._last_sent_front_rad = steer_front
-        if predicted is None:
-            predicted = np.empty((0, len(z_now)))
-        command = Command(ax_mps2=sent[0], steer_front_rad=steer_front, steer_rear_rad=sent[2] if nu == 3 else 0.0)
-        return ControllerStep(
-            command=command, solver_status=status, solve_time_s=solve_time_s,
-            step_time_s=time.perf_counter() - start, fallback=fallback,
-            stopping=bool(self._failure_reason), failure_reason=self._failure_reason,
-            qp_iterations=iterations, reference_index=ref.closest_index,
-            state_names=self._model.state_names, predicted_states=predicted,
-            reference_states=cog_reference_states, reference_inputs=ref.inputs)
+        return Command(ax_mps2=sent[0], steer_front_rad=steer_front, steer_rear_rad=sent[2] if self._nu == 3 else 0.0)
 
     def _faded_rear_reference(self, ref, measured: VehicleState):
         """The counter-phase reference blended into the zero-rear one at the measured speed
