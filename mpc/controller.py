@@ -446,27 +446,11 @@ class MpcController:
         # Body point of the model's X, Y, metres behind the CoG (0 for dynamic models).
         self._point_behind_cog_m = (params.lr_m if model == "kinematic" and config.kinematic_point == "rear_axle"
                                     else 0.0)
+        self._model = self._prediction_model(model, four_ws=four_ws, params=params, config=config,
+                                             point_behind_cog_m=self._point_behind_cog_m,
+                                             model_mass_kg=model_mass_kg, printed_heading=printed_heading,
+                                             lag_params=lag_params, where=where)
         self._lag_estimator: LagStateEstimator | None = None
-        if config.actuator_model == "lag":
-            if printed_heading:
-                raise ConfigError(f"{where}.actuator_model: 'lag' needs the corrected equations "
-                                  "(equations: corrected)")
-            lag = lag_params or load_lag_params()
-            if model == "kinematic":
-                self._model = LaggedKinematicBicycle(params=params, lag=lag,
-                                                     four_wheel_steering=four_ws,
-                                                     point_behind_cog_m=self._point_behind_cog_m,
-                                                     side_slip="steady" in (config.reference_side_slip,
-                                                                            config.prediction_side_slip))
-            else:
-                self._model = LaggedDynamicBicycle(params=params, lag=lag,
-                                                   four_wheel_steering=four_ws, mass_kg=model_mass_kg)
-        else:
-            self._model = make_model(model, params=params, four_wheel_steering=four_ws,
-                                     mass_kg=model_mass_kg, printed_heading=printed_heading,
-                                     point_behind_cog_m=self._point_behind_cog_m)
-        if config.prediction_substeps > 1:
-            self._model = SubStepped(model=self._model, prediction_substeps=config.prediction_substeps)
         if config.actuator_model == "lag":
             estimator = KinematicLagStateEstimator if model == "kinematic" else LagStateEstimator
             self._lag_estimator = estimator(self._model, ts_s=config.ts_s)
@@ -477,34 +461,13 @@ class MpcController:
         self._wheelbase_m = params.wheelbase_m
         nz, nu = len(self._model.state_names), len(self._model.input_names)
         self._nu = nu
-        # The weights cover the physical states; lag states (if any) follow with weight 0.
-        n_weighted = self._model.n_physical if self._lag_estimator else nz
-        n_lag = nz - n_weighted
         qp_bytes = condensed_qp_bytes(hp=config.hp, hc=config.hc, nz=nz, nu=nu)
         if qp_bytes > QP_BYTES_MAX:   # refuse before anything of that size is allocated
             raise ConfigError(f"{where}.hp: the condensed QP of hp {config.hp}, hc {config.hc} needs "
                               f"~{qp_bytes / 2**20:.4g} MiB, over the budget of {QP_BYTES_MAX / 2**20:.4g} MiB; "
                               f"lower hp or hc")
-        p = config.q if config.p is None else config.p
-        weighted = self._model.state_names[:n_weighted]
-        for label, values, names in (("q", config.q, weighted), ("p", p, weighted),
-                                     ("r", config.r, self._model.input_names)):
-            if len(values) != len(names):
-                raise ConfigError(f"{where}.{label}: {self.name} needs {len(names)} weights "
-                                  f"({', '.join(names)}), got {len(values)}")
-        self._q = np.concatenate([np.asarray(config.q, dtype=float), np.zeros(n_lag)])
-        self._p = np.concatenate([np.asarray(p, dtype=float), np.zeros(n_lag)])
-        self._r = np.asarray(config.r, dtype=float)
-        steer_max = min(config.steer_max_rad, params.steer_max_rad)
-        rear_rate = config.rear_steer_rate_max_radps or config.steer_rate_max_radps
-        u_max = [config.ax_max_mps2, steer_max] + ([steer_max] if four_ws else [])
-        rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
-        self._u_max = np.asarray(u_max, dtype=float)
-        self._rate_max_step = np.asarray(rate_max, dtype=float) * config.ts_s
-        self._rate_max_base = self._rate_max_step.copy()
-        # Which inputs a scheduled steering rate limit applies to (the rear unless it has its own).
-        self._scheduled_inputs = [1] + ([2] if four_ws and config.rear_steer_rate_max_radps is None else [])
-        self._scheduled = config.steer_rate_by_speed is not None or config.steer_rate_by_curvature is not None
+        n_lag = self._set_weights(config, nz=nz, where=where)
+        self._set_limits(config, steer_max_rad=params.steer_max_rad, four_ws=four_ws)
         # Weights by speed: the physical states' rows of each breakpoint, zeros for lag states.
         self._schedule = None
         if config.schedule is not None:
@@ -514,20 +477,17 @@ class MpcController:
         self._qp_builder = QpBuilder(hp=config.hp, hc=config.hc, q_diag=self._q, p_diag=self._p, r_diag=self._r,
                                      u_min=-self._u_max, u_max=self._u_max,
                                      rate_min_per_step=-self._rate_max_step, rate_max_per_step=self._rate_max_step)
-        self._reference = ReferenceGenerator(
-            path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
-            speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=four_ws,
-            rear_steer_reference=config.rear_steer_reference,
-            differences=config.reference_differences, step=config.reference_step)
+        def reference(rear_steer_reference: str) -> ReferenceGenerator:
+            return ReferenceGenerator(
+                path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp, speed_mps=speed_mps,
+                dynamic=model == "dynamic", four_wheel_steering=four_ws, rear_steer_reference=rear_steer_reference,
+                differences=config.reference_differences, step=config.reference_step)
+
+        self._reference = reference(config.rear_steer_reference)
         # The zero-rear reference the counter-phase one fades into with speed (same points: only
         # the steering and the slip states differ, so the blend is linear in the angles).
-        self._zero_rear_reference = None
-        if four_ws and config.rear_counter_phase_fade_mps is not None:
-            self._zero_rear_reference = ReferenceGenerator(
-                path, wheelbase_m=params.wheelbase_m, ts_s=config.ts_s, horizon=config.hp,
-                speed_mps=speed_mps, dynamic=model == "dynamic", four_wheel_steering=True,
-                rear_steer_reference="zero", differences=config.reference_differences,
-                step=config.reference_step)
+        self._zero_rear_reference = (reference("zero") if four_ws and config.rear_counter_phase_fade_mps is not None
+                                     else None)
         self._vx_column = self._model.state_names.index("vx_mps")
         self._backend_name = config.solver
         self._a_constraints = constraint_matrix(hc=config.hc, nu=nu)
@@ -551,6 +511,61 @@ class MpcController:
         self.step(VehicleState(x_m=float(start_xy[0]), y_m=float(start_xy[1]), yaw_rad=float(path.heading_rad[0]),
                                vx_mps=float(speed_mps)), time_s=0.0)
         self.reset()
+
+    @staticmethod
+    def _prediction_model(model: str, *, four_ws: bool, params: VehicleParams, config: MpcConfig,
+                          point_behind_cog_m: float, model_mass_kg: float | None, printed_heading: bool,
+                          lag_params: LagParams | None, where: str):
+        """The prediction model of the configuration: plain, or with the actuators' lag, at
+        point_behind_cog_m; sub-stepped where prediction_substeps > 1."""
+        if config.actuator_model != "lag":
+            prediction = make_model(model, params=params, four_wheel_steering=four_ws, mass_kg=model_mass_kg,
+                                    printed_heading=printed_heading, point_behind_cog_m=point_behind_cog_m)
+        elif printed_heading:
+            raise ConfigError(f"{where}.actuator_model: 'lag' needs the corrected equations (equations: corrected)")
+        elif model == "kinematic":
+            prediction = LaggedKinematicBicycle(
+                params=params, lag=lag_params or load_lag_params(), four_wheel_steering=four_ws,
+                point_behind_cog_m=point_behind_cog_m,
+                side_slip="steady" in (config.reference_side_slip, config.prediction_side_slip))
+        else:
+            prediction = LaggedDynamicBicycle(params=params, lag=lag_params or load_lag_params(),
+                                              four_wheel_steering=four_ws, mass_kg=model_mass_kg)
+        if config.prediction_substeps > 1:
+            prediction = SubStepped(model=prediction, prediction_substeps=config.prediction_substeps)
+        return prediction
+
+    def _set_limits(self, config: MpcConfig, *, steer_max_rad: float, four_ws: bool) -> None:
+        """The inputs' amplitude limits and rate limits per period (the steering angle held to
+        the vehicle's too), and which inputs a scheduled steering rate limit applies to (the
+        rear unless it has its own)."""
+        steer_max = min(config.steer_max_rad, steer_max_rad)
+        rear_rate = config.rear_steer_rate_max_radps or config.steer_rate_max_radps
+        u_max = [config.ax_max_mps2, steer_max] + ([steer_max] if four_ws else [])
+        rate_max = [config.ax_rate_max_mps3, config.steer_rate_max_radps] + ([rear_rate] if four_ws else [])
+        self._u_max = np.asarray(u_max, dtype=float)
+        self._rate_max_step = np.asarray(rate_max, dtype=float) * config.ts_s
+        self._rate_max_base = self._rate_max_step.copy()
+        self._scheduled_inputs = [1] + ([2] if four_ws and config.rear_steer_rate_max_radps is None else [])
+        self._scheduled = config.steer_rate_by_speed is not None or config.steer_rate_by_curvature is not None
+
+    def _set_weights(self, config: MpcConfig, *, nz: int, where: str) -> int:
+        """q, p and r checked against the model's states and inputs and kept as arrays; the
+        weights cover the physical states, lag states (if any) follow with weight 0. Returns
+        how many lag states there are."""
+        n_weighted = self._model.n_physical if self._lag_estimator else nz
+        p = config.q if config.p is None else config.p
+        weighted = self._model.state_names[:n_weighted]
+        for label, values, names in (("q", config.q, weighted), ("p", p, weighted),
+                                     ("r", config.r, self._model.input_names)):
+            if len(values) != len(names):
+                raise ConfigError(f"{where}.{label}: {self.name} needs {len(names)} weights "
+                                  f"({', '.join(names)}), got {len(values)}")
+        n_lag = nz - n_weighted
+        self._q = np.concatenate([np.asarray(config.q, dtype=float), np.zeros(n_lag)])
+        self._p = np.concatenate([np.asarray(p, dtype=float), np.zeros(n_lag)])
+        self._r = np.asarray(config.r, dtype=float)
+        return n_lag
 
     @property
     def model(self):
