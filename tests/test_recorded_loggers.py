@@ -429,13 +429,17 @@ def test_acceptance_check_matrix(tmp_path, spec):
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
 
 
-# The opt-in free-knot refinement (`refine: knots`) on all three matrices: 69, 70 and 67 of 72
-# against the spline's 69, 68 and 61. Its misses: seed 75's short turn (as the spline's, the
-# Cramér-Rao bound's case) at 1 m / 5 cm and 2 m / 2-10 cm with every fault; the held-out loop
-# at 2 m / 5 cm (0.037 rad) and chicane at 0.7 m / 4 cm (peak curvature 1.1 times its limit),
-# both with every fault; on the check matrix the town course at 0.8-1.8 m, the hairpin and the
-# loop at 1.8 m / 8 cm. (The held-out hairpin at 1 m / 10 cm and the check loop at 1.8 m / 8 cm,
-# both with every fault, and the folded slalom missed until the jump test above was mended.)
+# The opt-in free-knot refinement (`refine: knots`) on all three matrices, read from CSV as a
+# user's are: 69, 70 and 67 of 72 against the spline's 69, 68 and 61 (the strict xfails keep
+# these counts; docs/recorded_conditioning.md fits the same recordings in memory, where the CSV's
+# rounding of the fixes does not flip two borderline ones: the held-out loop at 2 m / 5 cm holds
+# there and the check loop at 1.8 m / 8 cm with every fault misses). Its misses here: seed
+# 75's short turn (as the spline's, the Cramér-Rao bound's case) at 1 m / 5 cm and 2 m / 2-10 cm
+# with every fault; the held-out loop at 2 m / 5 cm (0.037 rad) and chicane at 0.7 m / 4 cm
+# (peak curvature 1.1 times its limit), both with every fault; on the check matrix the town
+# course at 0.8-1.8 m, the hairpin and the loop at 1.8 m / 8 cm. (The held-out hairpin at 1 m /
+# 10 cm and the check loop at 1.8 m / 8 cm, both with every fault, and the folded slalom missed
+# until the jump test above was mended.)
 KNOTS_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st-rep-h2-n0.02",
                 "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r10-s92-j-g-o-st-rep-h2-n0.05",
                 "chicane-r10-s96-j-g-o-st-rep-h0.7-n0.04", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06",
