@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from path_errors import heading_error_rad
 
 from rcvsim.cli import main
 from rcvsim.paths import curvature_fit
@@ -15,12 +16,6 @@ from rcvsim.paths.path_fit import FitSettings, fit_recorded_path
 
 CURVATURE = FitSettings(refinement="curvature")
 SPLINE = FitSettings(refinement="none")
-
-
-def _heading_error_rad(path, truth) -> float:
-    s_true, _, _ = truth.project_many(path.points_xy)
-    error = (path.heading_rad - truth.heading_at(s_true) + math.pi) % (2.0 * math.pi) - math.pi
-    return float(np.max(np.abs(error)))
 
 
 @pytest.mark.parametrize("offset_m", [0.0, 0.7])
@@ -35,8 +30,8 @@ def test_the_refinement_lowers_the_heading_bias_of_a_clothoid_arc_turn(offset_m)
     refined, report = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=CURVATURE)
     assert report.refinement == "curvature" and report.as_metrics()["path_fit_refinement"] == "curvature"
     # Deterministic fits: the margins (~0.002 rad each side) are far above round-off.
-    assert _heading_error_rad(spline, truth) > 0.038
-    assert _heading_error_rad(refined, truth) < 0.037
+    assert heading_error_rad(spline, truth) > 0.038
+    assert heading_error_rad(refined, truth) < 0.037
 
 
 def test_a_noise_free_circle_is_recovered_and_the_loop_closes():
@@ -70,7 +65,7 @@ def test_a_noisy_loop_of_lines_arcs_and_clothoids_closes():
     assert np.hypot(*(path.points_xy[0] - path.points_xy[-1])) == pytest.approx(step, rel=0.01)
     seam_turn = path.heading_rad[0] + 2.0 * math.pi - path.heading_rad[-1]
     assert abs(seam_turn - step * path.curvature_1pm[-1]) < 1e-3
-    assert _heading_error_rad(path, truth) < 0.03
+    assert heading_error_rad(path, truth) < 0.03
 
 
 def test_the_jacobian_matches_finite_differences():

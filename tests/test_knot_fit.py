@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from path_errors import heading_error_rad
 
 from rcvsim.paths.knot_fit import FreeKnots, douglas_peucker
 from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
@@ -15,12 +16,6 @@ from rcvsim.paths.track_generator import TrackSpec, recording
 
 KNOTS = FitSettings(refinement="knots")
 SPLINE = FitSettings(refinement="none")
-
-
-def _heading_error_rad(path, truth) -> float:
-    s_true, _, _ = truth.project_many(path.points_xy)
-    error = (path.heading_rad - truth.heading_at(s_true) + math.pi) % (2.0 * math.pi) - math.pi
-    return float(np.max(np.abs(error)))
 
 
 def _profile(closed: bool, slope_weight: float = 0.0):
@@ -78,8 +73,8 @@ def test_the_free_knots_lower_the_heading_bias_of_a_clothoid_arc_turn(offset_m):
     spline, _ = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=SPLINE)
     knots, report = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=KNOTS)
     assert report.refinement == "knots" and report.as_metrics()["path_fit_refinement"] == "knots"
-    assert _heading_error_rad(spline, truth) > 0.038
-    assert _heading_error_rad(knots, truth) < 0.03
+    assert heading_error_rad(spline, truth) > 0.038
+    assert heading_error_rad(knots, truth) < 0.03
     assert report.max_abs_curvature_1pm == pytest.approx(0.1, abs=0.01)
 
 
@@ -96,7 +91,7 @@ def test_a_noisy_loop_of_lines_arcs_and_clothoids_closes():
     seam_turn = path.heading_rad[0] + 2.0 * math.pi - path.heading_rad[-1]
     assert abs(seam_turn - step * path.curvature_1pm[-1]) < 1e-3
     # Measured 0.0105 rad (the spline 0.019).
-    assert _heading_error_rad(path, truth) < 0.015
+    assert heading_error_rad(path, truth) < 0.015
 
 
 @pytest.mark.parametrize("spacing_m, noise_m", [(0.1, 0.03), (0.5, 0.1), (1.2, 0.04)])
@@ -107,7 +102,7 @@ def test_a_sinusoidal_road_is_no_worse_than_with_the_spline(spacing_m, noise_m):
                               fmt="xy"))
     spline, _ = fit_recorded_path(rec.xy, spacing_m=0.05, settings=SPLINE)
     knots, _ = fit_recorded_path(rec.xy, spacing_m=0.05, settings=KNOTS)
-    assert _heading_error_rad(knots, rec.truth) <= _heading_error_rad(spline, rec.truth)
+    assert heading_error_rad(knots, rec.truth) <= heading_error_rad(spline, rec.truth)
 
 
 def test_the_spline_stays_where_the_knots_are_worse_by_their_own_criterion():
