@@ -19,19 +19,23 @@ SPLINE = FitSettings(refinement="none")
 
 
 @pytest.mark.parametrize("offset_m", [0.0, 0.7])
-def test_the_refinement_lowers_the_heading_bias_of_a_clothoid_arc_turn(offset_m):
+@pytest.mark.parametrize("refinement, heading_max_rad", [("curvature", 0.037), ("knots", 0.03)])
+def test_the_refinements_lower_the_heading_bias_of_a_clothoid_arc_turn(offset_m, refinement, heading_max_rad):
     """Noise-free fixes every 2 m on an R 10 m turn with 5 m clothoids, smoothed for a stated
-    5 cm: what is left is the fit's bias, the corners of the curvature profile rounded
-    (measured: spline 0.039-0.040 rad, refined 0.035-0.036 rad)."""
+    5 cm: what is left is the fit's bias. The spline rounds the corners of the curvature profile
+    (measured 0.039-0.040 rad), the curvature refinement less (0.035-0.036 rad), the free knots
+    do not (0.023-0.026 rad, what is left being their prior's share on the clothoids).
+    Deterministic fits: the margins (0.002-0.004 rad) are far above round-off."""
     truth = build_path([Straight(30.0), Clothoid(5.0, 0.1), Arc(10.0, 1.5), Clothoid(5.0, 0.0), Straight(30.0)],
                        spacing_m=0.01)
     xy = truth.point_at(np.arange(offset_m, truth.length_m, 2.0))
     spline, _ = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=SPLINE)
-    refined, report = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=CURVATURE)
-    assert report.refinement == "curvature" and report.as_metrics()["path_fit_refinement"] == "curvature"
-    # Deterministic fits: the margins (~0.002 rad each side) are far above round-off.
+    refined, report = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05,
+                                        settings=FitSettings(refinement=refinement))
+    assert report.refinement == refinement and report.as_metrics()["path_fit_refinement"] == refinement
     assert heading_error_rad(spline, truth) > 0.038
-    assert heading_error_rad(refined, truth) < 0.037
+    assert heading_error_rad(refined, truth) < heading_max_rad
+    assert report.max_abs_curvature_1pm == pytest.approx(0.1, abs=0.01)
 
 
 def test_a_noise_free_circle_is_recovered_and_the_loop_closes():
@@ -53,19 +57,21 @@ def test_a_noise_free_circle_is_recovered_and_the_loop_closes():
     assert path.heading_rad[-1] + step / radius - path.heading_rad[0] == pytest.approx(2.0 * math.pi, abs=1e-3)
 
 
-def test_a_noisy_loop_of_lines_arcs_and_clothoids_closes():
+@pytest.mark.parametrize("refinement, heading_max_rad", [("curvature", 0.03), ("knots", 0.015)])
+def test_a_noisy_loop_of_lines_arcs_and_clothoids_closes(refinement, heading_max_rad):
+    """Measured heading error: the free knots 0.0105 rad (the spline 0.019)."""
     rng = np.random.default_rng(4)
     oval = [Straight(40.0), Clothoid(6.0, 1 / 12.0), Arc(12.0, math.pi - 0.5), Clothoid(6.0, 0.0)] * 2
     truth = build_path(oval, spacing_m=0.01)
     xy = truth.point_at(np.arange(0.0, truth.length_m - 0.5, 1.0)) + rng.normal(0.0, 0.03, (int(truth.length_m), 2))
-    path, report = fit_recorded_path(xy, spacing_m=0.05, settings=CURVATURE)
-    assert report.closed
+    path, report = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(refinement=refinement))
+    assert report.closed and report.refinement == refinement
     step = path.s_m[1]
     # The seam is as smooth as anywhere: position and heading continue across it.
     assert np.hypot(*(path.points_xy[0] - path.points_xy[-1])) == pytest.approx(step, rel=0.01)
     seam_turn = path.heading_rad[0] + 2.0 * math.pi - path.heading_rad[-1]
     assert abs(seam_turn - step * path.curvature_1pm[-1]) < 1e-3
-    assert heading_error_rad(path, truth) < 0.03
+    assert heading_error_rad(path, truth) < heading_max_rad
 
 
 def test_the_jacobian_matches_finite_differences():

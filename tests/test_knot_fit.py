@@ -3,14 +3,11 @@ clothoids with few knots at free places."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from path_errors import heading_error_rad
 
 from rcvsim.paths.knot_fit import FreeKnots, douglas_peucker
-from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 from rcvsim.paths.path_fit import FitSettings, fit_recorded_path
 from rcvsim.paths.track_generator import TrackSpec, recording
 
@@ -59,39 +56,6 @@ def test_douglas_peucker_keeps_the_corners_of_a_piecewise_linear_profile():
     kappa = np.interp(s, [0.0, 20.0, 25.0, 40.0, 45.0, 60.0], [0.0, 0.0, 0.1, 0.1, 0.0, 0.0])
     corners = douglas_peucker(s, kappa, 1e-6)
     np.testing.assert_array_equal(s[corners], [0.0, 20.0, 25.0, 40.0, 45.0, 60.0])
-
-
-@pytest.mark.parametrize("offset_m", [0.0, 0.7])
-def test_the_free_knots_lower_the_heading_bias_of_a_clothoid_arc_turn(offset_m):
-    """Noise-free fixes every 2 m on an R 10 m turn with 5 m clothoids, a stated 5 cm: the
-    spline rounds the corners of the curvature profile (0.039-0.040 rad measured), the knots
-    do not (0.023-0.026 rad measured, what is left being the prior's share on the clothoids).
-    Deterministic fits: margins of ~0.004 rad against round-off."""
-    truth = build_path([Straight(30.0), Clothoid(5.0, 0.1), Arc(10.0, 1.5), Clothoid(5.0, 0.0), Straight(30.0)],
-                       spacing_m=0.01)
-    xy = truth.point_at(np.arange(offset_m, truth.length_m, 2.0))
-    spline, _ = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=SPLINE)
-    knots, report = fit_recorded_path(xy, spacing_m=0.05, noise_m=0.05, settings=KNOTS)
-    assert report.refinement == "knots" and report.as_metrics()["path_fit_refinement"] == "knots"
-    assert heading_error_rad(spline, truth) > 0.038
-    assert heading_error_rad(knots, truth) < 0.03
-    assert report.max_abs_curvature_1pm == pytest.approx(0.1, abs=0.01)
-
-
-def test_a_noisy_loop_of_lines_arcs_and_clothoids_closes():
-    rng = np.random.default_rng(4)
-    oval = [Straight(40.0), Clothoid(6.0, 1 / 12.0), Arc(12.0, math.pi - 0.5), Clothoid(6.0, 0.0)] * 2
-    truth = build_path(oval, spacing_m=0.01)
-    xy = truth.point_at(np.arange(0.0, truth.length_m - 0.5, 1.0)) + rng.normal(0.0, 0.03, (int(truth.length_m), 2))
-    path, report = fit_recorded_path(xy, spacing_m=0.05, settings=KNOTS)
-    assert report.closed and report.refinement == "knots"
-    step = path.s_m[1]
-    # The seam is as smooth as anywhere: position and heading continue across it.
-    assert np.hypot(*(path.points_xy[0] - path.points_xy[-1])) == pytest.approx(step, rel=0.01)
-    seam_turn = path.heading_rad[0] + 2.0 * math.pi - path.heading_rad[-1]
-    assert abs(seam_turn - step * path.curvature_1pm[-1]) < 1e-3
-    # Measured 0.0105 rad (the spline 0.019).
-    assert heading_error_rad(path, truth) < 0.015
 
 
 @pytest.mark.parametrize("spacing_m, noise_m", [(0.1, 0.03), (0.5, 0.1), (1.2, 0.04)])
