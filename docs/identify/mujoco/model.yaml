@@ -59,7 +59,7 @@ uncertainty:
 fit:
   command: python -m rcvsim identify --plant mujoco --out docs/identify/mujoco
   provenance: _Made by `python -m rcvsim identify --plant mujoco --out docs/identify/mujoco`
-    from commit 3fac191806ba on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
+    from commit 574c8e96e75e on 2026-12-24 (AMD EPYC, 2 cores; Python 3.11.7; mujoco
     4.0.1, numpy 2.4.6, scipy 1.17.1, osqp 1.1.3, daqp 0.11.0, numba 0.68.1). Regenerate
     with `make docs`; do not edit._
   fitted:
