@@ -357,6 +357,16 @@ def _wait_for(condition, *, timeout_s: float, proc: subprocess.Popen) -> None:
         time.sleep(0.05)
 
 
+def _left_behind(pgid: int, processes_in_group, *, timeout_s: float = 5.0) -> list:
+    """The processes of the run's group still alive timeout_s after it ended (polled: on a loaded
+    machine its figure server and resource tracker take a moment to exit; one that was left
+    behind stays)."""
+    deadline = time.monotonic() + timeout_s
+    while processes_in_group(pgid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return processes_in_group(pgid)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
 def test_a_signal_ends_a_run_whose_plugin_sleeps(plugin, tmp_path, processes_in_group, sig):
     out = tmp_path / "run"
@@ -378,8 +388,7 @@ def test_a_signal_ends_a_run_whose_plugin_sleeps(plugin, tmp_path, processes_in_
     # The run ends at once (the wait looks at the signal every 50 ms); writing its figures takes
     # the rest, a few seconds on a loaded machine.
     assert took < 30
-    time.sleep(0.2)
-    assert processes_in_group(proc.pid) == []
+    assert _left_behind(proc.pid, processes_in_group) == []
 
 
 def test_sigterm_while_the_plugin_is_probed_is_one_line_and_exit_143(plugin, tmp_path, processes_in_group):
@@ -397,8 +406,7 @@ def test_sigterm_while_the_plugin_is_probed_is_one_line_and_exit_143(plugin, tmp
     assert proc.returncode == 143
     assert err == "error: interrupted by SIGTERM during start-up; nothing was written\n"
     assert not out.exists()
-    time.sleep(0.2)
-    assert processes_in_group(proc.pid) == []
+    assert _left_behind(proc.pid, processes_in_group) == []
 
 
 def test_the_plugins_process_dies_with_a_killed_run(plugin, tmp_path, processes_in_group):
@@ -412,10 +420,7 @@ def test_the_plugins_process_dies_with_a_killed_run(plugin, tmp_path, processes_
         assert sum("rcvsim.loop.plugin_process" in command for command in commands) == 1, commands
         proc.kill()
         proc.wait()
-        deadline = time.monotonic() + 5.0
-        while processes_in_group(proc.pid) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert processes_in_group(proc.pid) == []
+        assert _left_behind(proc.pid, processes_in_group) == []
     finally:
         proc.kill()
         proc.wait()
