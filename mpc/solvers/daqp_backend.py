@@ -192,13 +192,22 @@ def _free_and_bounds(inverse, lag, linear, lower, upper, free, shifted_lower, sh
 @step
 def _least_distance_rows(inverse, lag, rows):
     """_least_distance_problem's rows [G; D G]."""
+    for r in range(2 * inverse.shape[0]):
+        _least_distance_row(inverse, lag, r, rows[r])
+
+
+@step
+def _least_distance_row(inverse, lag, r, out):
+    """Row r of [G; D G] into out: G's row r, or for a rate row (r >= n) G's row j = r - n less
+    its row j - lag (G's row j itself for j < lag)."""
     n = inverse.shape[0]
-    for i in range(n):
-        source, top, below = inverse[i], rows[i], rows[n + i]
-        for j in range(n):
-            value = source[j]
-            top[j] = value
-            below[j] = value if i < lag else value - inverse[i - lag, j]
+    i = r if r < n else r - n
+    if r < n or i < lag:
+        for k in range(n):
+            out[k] = inverse[i, k]
+    else:
+        for k in range(n):
+            out[k] = inverse[i, k] - inverse[i - lag, k]
 
 
 @kernel
@@ -368,19 +377,11 @@ def _row_extents(inverse, extent):
 
 @step
 def _gather(inverse, lag, sense, active, m, shifted_lower, shifted_upper, active_rows, target):
-    """The active rows of [G; D G] into active_rows (a rate row's: G's row j minus row j - lag,
-    as _least_distance_rows), and each one's bound into target."""
-    n = inverse.shape[0]
+    """The active rows of [G; D G] into active_rows (_least_distance_row), and each one's bound
+    into target."""
     for a in range(m):
         r = active[a]
-        i = r if r < n else r - n
-        row = active_rows[a]
-        if r < n or i < lag:
-            for k in range(n):
-                row[k] = inverse[i, k]
-        else:
-            for k in range(n):
-                row[k] = inverse[i, k] - inverse[i - lag, k]
+        _least_distance_row(inverse, lag, r, active_rows[a])
         target[a] = shifted_lower[r] if sense[r] == 3 else shifted_upper[r]
 
 
