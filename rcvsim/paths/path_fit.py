@@ -397,6 +397,14 @@ def bandwidth_m(noise_m: float, spacing_m: float, settings: FitSettings = DEFAUL
     return max(b_heading, b_curvature, settings.min_bandwidth_m, 0.5 * spacing_m)
 
 
+def _noise_left(noise_m: float, *, spacing_m: float, bandwidth_m: float, settings: FitSettings) -> tuple[float, float]:
+    """(heading std [rad], curvature std [1/m]) the fit of bandwidth bandwidth_m leaves of
+    noise_m per coordinate at a median spacing of spacing_m (bandwidth_m's bounds, inverted)."""
+    root = noise_m * math.sqrt(spacing_m)
+    c_heading, c_curvature = _C_NOISE[settings.penalty_order]
+    return float(c_heading * root / bandwidth_m ** 1.5), float(c_curvature * root / bandwidth_m ** 2.5)
+
+
 def _bias_bandwidth_m(curve: _Curve, noise_m: float, settings: FitSettings) -> float:
     """Largest bandwidth whose position bias in the tightest turn of the previous fit stays
     within settings.bias_noise_ratio noise sigmas. A smoothing spline pulls a circle of radius
@@ -742,6 +750,7 @@ class _SplineFit:
     bandwidth_m: float
     step_median_m: float
     far_outliers: int
+    miss_m: np.ndarray     # (K,) each fix's distance from its foot on the curve [m]
 
 
 def _fit_spline(fit_pts: np.ndarray, fit_rows: np.ndarray, *, closed: bool, noise_m: float,
@@ -771,7 +780,8 @@ def _fit_spline(fit_pts: np.ndarray, fit_rows: np.ndarray, *, closed: bool, nois
             far_outliers += int(np.sum(far))
             fit_pts, fit_rows, s_fix = fit_pts[~far], fit_rows[~far], s_fix[~far]
         u = s_fix
-    return _SplineFit(curve, foot, s_fix, fit_pts, fit_rows, b, step_med, far_outliers)
+    miss = np.hypot(*(curve.spline(foot) - fit_pts).T)
+    return _SplineFit(curve, foot, s_fix, fit_pts, fit_rows, b, step_med, far_outliers, miss)
 
 
 def _refine(fit: _SplineFit, *, closed: bool, noise_m: float, settings: FitSettings):
@@ -795,10 +805,9 @@ def _refine(fit: _SplineFit, *, closed: bool, noise_m: float, settings: FitSetti
         return refine_curvature(**common)
     from rcvsim.paths.knot_fit import refine_knots  # noqa: PLC0415
 
-    noise_k = _C_NOISE[settings.penalty_order][1] * noise_m * math.sqrt(fit.step_median_m) / fit.bandwidth_m ** 2.5
-    miss = np.hypot(*(curve.spline(fit.foot) - fit.pts).T)
+    _, noise_k = _noise_left(noise_m, spacing_m=fit.step_median_m, bandwidth_m=fit.bandwidth_m, settings=settings)
     knots = refine_knots(**common, curvature_noise_1pm=noise_k,
-                         spline_cost=float(np.sum(weights * miss ** 2)) / noise_m ** 2)
+                         spline_cost=float(np.sum(weights * fit.miss_m ** 2)) / noise_m ** 2)
     # The free-knot fit stands down for the spline when it did not converge or is worse by BIC.
     return None if knots is None else knots.fit
 
@@ -957,11 +966,12 @@ def _fit_report(fixes: _CleanFixes, fit: _SplineFit, *, noise_m: float, auto: bo
                 settings: FitSettings) -> FitReport:
     """What the fit did and how well it follows the fixes."""
     curve, s_fix, spacing_med, b = fit.curve, fit.s_fix, fit.step_median_m, fit.bandwidth_m
-    residual = np.hypot(*(curve.spline(fit.foot) - fit.pts).T)
+    residual = fit.miss_m
     gaps, largest_gap = _gaps(s_fix, spacing_med, settings, closed=closed, length_m=curve.length)
     order_fault = int(out_of_order_fixes) + int(np.sum(np.diff(s_fix) < -max(3.0 * estimated_noise_m,
                                                                               0.5 * spacing_med)))
-    root = estimated_noise_m * math.sqrt(spacing_med)
+    heading_noise, curvature_noise = _noise_left(estimated_noise_m, spacing_m=spacing_med, bandwidth_m=b,
+                                                 settings=settings)
     peak = int(np.argmax(np.abs(curvature_1pm)))
     return FitReport(method="spline", noise_m=float(noise_m), closed=bool(closed), points=int(len(fixes.pts)),
                      residual_rms_m=float(np.sqrt(np.mean(residual ** 2))),
@@ -970,8 +980,7 @@ def _fit_report(fixes: _CleanFixes, fit: _SplineFit, *, noise_m: float, auto: bo
                      recorded_length_m=fixes.recorded_length_m, fitted_length_m=float(s_m[-1]),
                      noise_source=AUTO if auto else "stated", noise_estimated_m=float(fixes.estimated_noise_m),
                      bandwidth_m=float(b),
-                     heading_noise_rad=float(_C_NOISE[settings.penalty_order][0] * root / b ** 1.5),
-                     curvature_noise_1pm=float(_C_NOISE[settings.penalty_order][1] * root / b ** 2.5),
+                     heading_noise_rad=heading_noise, curvature_noise_1pm=curvature_noise,
                      spacing_median_m=float(spacing_med), outliers=int(fixes.outliers + fit.far_outliers),
                      repeated_fixes=int(fixes.repeated), out_of_order_fixes=order_fault,
                      stationary_fixes=int(fixes.stationary), gaps=int(gaps), largest_gap_m=float(largest_gap),
