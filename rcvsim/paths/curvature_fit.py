@@ -479,16 +479,23 @@ def data_cost(problem: _Problem, state: _State, s: np.ndarray) -> float:
 
 
 def _solve(jac, res, damping=None) -> np.ndarray:
-    import scipy.sparse as sparse  # noqa: PLC0415
     from scipy.sparse.linalg import spsolve  # noqa: PLC0415
+
+    return -spsolve(normal_matrix(jac, damping), jac.T @ res)
+
+
+def normal_matrix(jac, damping=None):
+    """J'J (CSC) with a whisper of damping on its diagonal, which keeps a segment with no fixes
+    (a long gap) regular, plus damping (a share of the diagonal, for the leading columns) where
+    given (Levenberg-Marquardt)."""
+    import scipy.sparse as sparse  # noqa: PLC0415
 
     normal = (jac.T @ jac).tocsc()
     diagonal = normal.diagonal()
-    # A whisper of damping keeps a segment with no fixes (a long gap) regular.
     extra = np.full(normal.shape[0], 1e-12 * float(diagonal.max()))
     if damping is not None:
         extra[: len(damping)] += damping * diagonal[: len(damping)]
-    return -spsolve(normal + sparse.diags(extra, format="csc"), jac.T @ res)
+    return normal + sparse.diags(extra, format="csc")
 
 
 def _step(state: _State, delta: np.ndarray, scale: float, profile) -> _State | None:

@@ -104,9 +104,13 @@ class FreeKnots:
     place_damping: float
     slope_weight: float = 0.0
 
+    def values(self, params: np.ndarray) -> int:
+        """How many knot values params holds (the rest are the free places)."""
+        return (len(params) + (2 if not self.closed else 1)) // 2
+
     def split(self, params: np.ndarray):
         """Places and values of every knot, a loop's first repeated one period on."""
-        m = (len(params) + (2 if not self.closed else 1)) // 2
+        m = self.values(params)
         v, free = params[:m], params[m:]
         if self.closed:
             return np.concatenate([[self.lo], free, [self.hi]]), np.concatenate([v, v[:1]]), m
@@ -185,7 +189,7 @@ class FreeKnots:
         return res, jac
 
     def damping(self, params: np.ndarray) -> np.ndarray:
-        m = (len(params) + (2 if not self.closed else 1)) // 2
+        m = self.values(params)
         return np.concatenate([np.zeros(m), np.full(len(params) - m, self.place_damping)])
 
 
@@ -307,9 +311,7 @@ def _removable(problem, state, s, profile: FreeKnots, *, threshold: float) -> np
     from scipy.sparse.linalg import splu  # noqa: PLC0415
 
     shot = cf._shoot(problem.layout, state, with_jacobian=True)
-    jac = cf.profile_jacobian(problem, state, shot, s, profile=profile)
-    normal = (jac.T @ jac).tocsc()
-    normal = normal + 1e-12 * float(normal.diagonal().max()) * _identity(normal.shape[0])
+    normal = cf.normal_matrix(cf.profile_jacobian(problem, state, shot, s, profile=profile))
     t, v, m = profile.split(state.params)
     inner = np.arange(1, m) if profile.closed else np.arange(1, m - 1)
     if not inner.size:
@@ -336,12 +338,6 @@ def _removable(problem, state, s, profile: FreeKnots, *, threshold: float) -> np
         if all(abs(int(inner[col]) - k) > 1 for k in taken):
             taken.append(int(inner[col]))
     return np.array(sorted(taken), dtype=int)
-
-
-def _identity(n: int):
-    import scipy.sparse as sparse  # noqa: PLC0415
-
-    return sparse.identity(n, format="csc")
 
 
 def _without(state, drop: np.ndarray, profile: FreeKnots):
