@@ -25,9 +25,11 @@ from rcvsim.paths.path import Arc, Straight, build_path
 from rcvsim.paths.path_csv import load_path_csv
 from rcvsim.paths.path_fit import estimate_noise_m, fit_recorded_path
 from rcvsim.paths.track_generator import (
+    EVERY_FAULT,
     ORIGIN_LAT_DEG,
     ORIGIN_LON_DEG,
     TrackSpec,
+    acceptance_matrix,
     csv_text,
     recording,
     scenario_text,
@@ -85,16 +87,15 @@ def _check_acceptance(path, truth, noise_m: float) -> None:
     assert position_rms < noise_m
 
 
-FAULTS = dict(jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, stationary_fixes=30, repeats=3, swaps=3)
 
 # A handful of representative recordings: sparse and dense, 1-10 cm, with and without faults.
 REPRESENTATIVE = [
     TrackSpec(shape="hairpin", seed=51, radius_m=10.0, sample_spacing_m=0.1, noise_m=0.03, fmt="latlon",
-              noise_stated=False, **FAULTS),
+              noise_stated=False, **EVERY_FAULT),
     TrackSpec(shape="chicane", seed=52, radius_m=12.0, sample_spacing_m=1.0, noise_m=0.1, fmt="xy",
               noise_stated=False, jitter=0.2),
     TrackSpec(shape="random", seed=53, radius_m=10.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy",
-              noise_stated=False, **FAULTS),
+              noise_stated=False, **EVERY_FAULT),
     TrackSpec(shape="sbend", seed=54, radius_m=14.0, sample_spacing_m=2.0, noise_m=0.01, fmt="latlon",
               noise_stated=False, gaps=2, gap_m=5.0),
 ]
@@ -334,13 +335,7 @@ def test_a_mapped_height_column_and_no_height_flat(tmp_path):
 
 # --- the wide matrix ---------------------------------------------------------------------------
 
-MATRIX = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spacing, noise_m=noise,
-                    fmt="xy", noise_stated=False, **faults)
-          for seed, (shape, radius) in zip((71, 72, 73, 74, 75, 76),
-                                           (("hairpin", 10.0), ("chicane", 12.0), ("sbend", 10.0),
-                                            ("mixed", 11.0), ("random", 10.0), ("loop", 13.0)))
-          for spacing, noise in ((0.1, 0.01), (0.1, 0.1), (0.5, 0.03), (1.0, 0.05), (2.0, 0.02), (2.0, 0.1))
-          for faults in ({}, FAULTS)]
+MATRIX = acceptance_matrix("tuning")
 
 
 def _matrix_id(spec: TrackSpec) -> str:
@@ -374,13 +369,7 @@ def test_acceptance_matrix(tmp_path, spec):
 
 # Held out: seeds, radii and spacing/noise pairs never looked at while the conditioning was
 # tuned (tuning used seeds 5, 31, 32, 41-43, the matrix above (71-76) and REPRESENTATIVE (51-54)).
-HELD_OUT = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spacing, noise_m=noise,
-                      fmt="xy", noise_stated=False, **faults)
-            for seed, (shape, radius) in zip((91, 92, 93, 94, 95, 96),
-                                             (("random", 12.0), ("loop", 10.0), ("mixed", 14.0), ("hairpin", 13.0),
-                                              ("sbend", 12.0), ("chicane", 10.0)))
-            for spacing, noise in ((0.2, 0.02), (0.3, 0.08), (0.7, 0.04), (1.5, 0.07), (2.0, 0.05), (1.0, 0.1))
-            for faults in ({}, FAULTS)]
+HELD_OUT = acceptance_matrix("held-out")
 
 # Measured on the held-out matrix (4 of 72; 9 with the cubic smoothing spline): heading error
 # 0.034-0.036 rad (0.03 allowed) in the R 10 m turns of loop seed 92 at 1.5-2 m spacing, and
@@ -401,13 +390,7 @@ def test_acceptance_held_out_matrix(tmp_path, spec):
 # The check matrix: seeds, shapes (a sinusoidal slalom and a town course among them), radii and
 # spacing/noise pairs not looked at before the free-knot refinement (rcvsim.paths.knot_fit) was
 # built and its settings chosen on MATRIX and HELD_OUT (which had both become tuning data).
-CHECK = [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spacing, noise_m=noise,
-                   fmt="xy", noise_stated=False, **faults)
-         for seed, (shape, radius) in zip((101, 102, 103, 104, 105, 106),
-                                          (("sine", 12.0), ("urban", 10.0), ("hairpin", 11.0), ("random", 11.0),
-                                           ("loop", 12.0), ("sbend", 11.0)))
-         for spacing, noise in ((0.1, 0.03), (0.4, 0.01), (0.5, 0.1), (0.8, 0.06), (1.2, 0.04), (1.8, 0.08))
-         for faults in ({}, FAULTS)]
+CHECK = acceptance_matrix("check")
 
 # Measured on the check matrix with the default spline (11 of 72): heading error in the
 # tight turns at 1.8 m / 8 cm (hairpin, loop, sbend, the town's R 10-14 m corners with 3-4 m
@@ -590,3 +573,10 @@ def test_a_time_that_is_not_a_time_names_the_row(tmp_path):
     with pytest.raises(CsvPathError) as info:
         load_path_csv(csv_path, columns="xy", spacing_m=0.1)
     assert str(info.value) == f"{csv_path}: row 4: 'noon' in column time is neither seconds nor an ISO 8601 date-time"
+
+
+def test_an_unknown_acceptance_matrix_is_refused_in_one_line():
+    from rcvsim.paths.track_generator import TrackError
+
+    with pytest.raises(TrackError, match=r"^which: unknown 'held_out'; accepted: tuning, held-out, check$"):
+        acceptance_matrix("held_out")

@@ -40,11 +40,9 @@ from scipy.spatial import cKDTree
 
 from rcvsim.paths.path import Arc, Clothoid, Path, Straight, build_path, chord_lengths_m, dedupe_points, uniform_grid
 from rcvsim.paths.path_fit import FitSettings, PathFitError, fit_recorded_path
-from rcvsim.paths.track_generator import TrackSpec, recording, track_segments
+from rcvsim.paths.track_generator import EVERY_FAULT, TrackSpec, acceptance_matrix, recording, track_segments
 from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
-
-FAULTS = dict(jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, stationary_fixes=30, repeats=3, swaps=3)
 
 # (label, spec, noise the old default would have used)
 CASES = (
@@ -65,27 +63,9 @@ CASES = (
                                                                  sample_spacing_m=0.05, noise_m=0.05, fmt="xy"),
      0.025),
     ("hairpin 0.2 m, 2 cm, every logger fault", TrackSpec(shape="hairpin", seed=86, radius_m=10.0,
-                                                          sample_spacing_m=0.2, noise_m=0.02, fmt="xy", **FAULTS),
+                                                          sample_spacing_m=0.2, noise_m=0.02, fmt="xy", **EVERY_FAULT),
      0.025),
 )
-
-
-# The acceptance matrices, as in tests/test_recorded_loggers.py (MATRIX, HELD_OUT, CHECK).
-_PAIRS = {"tuning": ((0.1, 0.01), (0.1, 0.1), (0.5, 0.03), (1.0, 0.05), (2.0, 0.02), (2.0, 0.1)),
-          "held-out": ((0.2, 0.02), (0.3, 0.08), (0.7, 0.04), (1.5, 0.07), (2.0, 0.05), (1.0, 0.1)),
-          "check": ((0.1, 0.03), (0.4, 0.01), (0.5, 0.1), (0.8, 0.06), (1.2, 0.04), (1.8, 0.08))}
-_SHAPES = {"tuning": ((71, "hairpin", 10.0), (72, "chicane", 12.0), (73, "sbend", 10.0), (74, "mixed", 11.0),
-                      (75, "random", 10.0), (76, "loop", 13.0)),
-           "held-out": ((91, "random", 12.0), (92, "loop", 10.0), (93, "mixed", 14.0), (94, "hairpin", 13.0),
-                        (95, "sbend", 12.0), (96, "chicane", 10.0)),
-           "check": ((101, "sine", 12.0), (102, "urban", 10.0), (103, "hairpin", 11.0), (104, "random", 11.0),
-                     (105, "loop", 12.0), (106, "sbend", 11.0))}
-
-
-def acceptance_matrix(which: str) -> list[TrackSpec]:
-    return [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=h, noise_m=noise, fmt="xy",
-                      noise_stated=False, **faults)
-            for seed, shape, radius in _SHAPES[which] for h, noise in _PAIRS[which] for faults in ({}, FAULTS)]
 
 
 def _acceptance(path: Path, truth: Path, noise_m: float, *, closed: bool) -> tuple[float, float, float]:

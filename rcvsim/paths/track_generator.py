@@ -129,6 +129,39 @@ LOGGER_TRACKS = (
 )
 
 
+# Every logger fault at once (issue 21): jitter of +-20 % of the spacing, two 5 m gaps, 1 % jumps,
+# a stationary start of 30 fixes, 3 repeated and 3 swapped rows.
+EVERY_FAULT = dict(jitter=0.2, gaps=2, gap_m=5.0, outlier_fraction=0.01, stationary_fixes=30, repeats=3, swaps=3)
+
+# Issue 21's acceptance matrices (tests/test_recorded_loggers.py, tools/conditioning_comparison.py):
+# six shapes (seed, shape, tightest radius [m]) x six (spacing [m], noise [m]) pairs x without and
+# with EVERY_FAULT, noise not stated. "tuning" chose the conditioning, "held-out" was run only to
+# check until the free knots were chosen on it too, "check" only to check since.
+ACCEPTANCE_SHAPES = {
+    "tuning": ((71, "hairpin", 10.0), (72, "chicane", 12.0), (73, "sbend", 10.0), (74, "mixed", 11.0),
+               (75, "random", 10.0), (76, "loop", 13.0)),
+    "held-out": ((91, "random", 12.0), (92, "loop", 10.0), (93, "mixed", 14.0), (94, "hairpin", 13.0),
+                 (95, "sbend", 12.0), (96, "chicane", 10.0)),
+    "check": ((101, "sine", 12.0), (102, "urban", 10.0), (103, "hairpin", 11.0), (104, "random", 11.0),
+              (105, "loop", 12.0), (106, "sbend", 11.0)),
+}
+ACCEPTANCE_PAIRS = {
+    "tuning": ((0.1, 0.01), (0.1, 0.1), (0.5, 0.03), (1.0, 0.05), (2.0, 0.02), (2.0, 0.1)),
+    "held-out": ((0.2, 0.02), (0.3, 0.08), (0.7, 0.04), (1.5, 0.07), (2.0, 0.05), (1.0, 0.1)),
+    "check": ((0.1, 0.03), (0.4, 0.01), (0.5, 0.1), (0.8, 0.06), (1.2, 0.04), (1.8, 0.08)),
+}
+
+
+def acceptance_matrix(which: str) -> list[TrackSpec]:
+    """The 72 recordings of one acceptance matrix ("tuning", "held-out" or "check"), in the
+    order shape, pair, faults."""
+    if which not in ACCEPTANCE_SHAPES:
+        raise TrackError(f"which: unknown {which!r}; accepted: {', '.join(ACCEPTANCE_SHAPES)}")
+    return [TrackSpec(shape=shape, seed=seed, radius_m=radius, sample_spacing_m=spacing, noise_m=noise, fmt="xy",
+                      noise_stated=False, **faults)
+            for seed, shape, radius in ACCEPTANCE_SHAPES[which] for spacing, noise in ACCEPTANCE_PAIRS[which]
+            for faults in ({}, EVERY_FAULT)]
+
 # The 4WS and speed-envelope tracks (issue 22, tools/four_wheel_steering.py): an urban course
 # of 90-degree corners at R 8-12 m (the RCV's front steering reaches R 8.2 m at its 0.24 rad
 # limit) and a highway of R 200-400 m. The defaults were chosen on the *_TUNING seeds and are
