@@ -13,9 +13,12 @@ from rcvsim.util.workers import end_without_teardown
 # collector need not walk it while it is made, in a worker's collections, nor at the server's
 # exit, which comes after the sweep's own (the server holds the sweep's stdout and stderr until
 # then: with the warm-up's kernels not frozen its exit took 0.10-0.12 s, frozen 0.05 s). The
-# warm-up's world is garbage once it has run: collected before the rest is frozen.
+# warm-up's world is garbage once it has run: collected before the rest is frozen, by a collection
+# that walks only what the warm-up made (the imports are frozen first: walking them too took
+# 0.065 s of the server's start, on every sweep's critical path, against 0.035 s).
 with long_lived():
     import_row_modules()
+    gc.freeze()
     warm_up()
     gc.collect()
 end_without_teardown()     # at its exit: no teardown, it holds the caller's stdout and stderr
