@@ -81,8 +81,10 @@ def test_the_env_section_takes_medians_over_rounds_and_says_why_it_was_skipped()
 
 
 def test_the_sweep_line_names_both_worker_counts_and_the_load():
-    sweep = {"runs": 18, "median_s": {"1": 5.0, "2": 3.0}, "speedup": 5.0 / 3.0, "load_average": [0.5, 1.5]}
+    sweep = {"runs": 18, "median_s": {"1": 5.0, "2": 3.0}, "speedup": 5.0 / 3.0, "machine_speedup": 1.9,
+             "load_average": [0.5, 1.5]}
     run = {"command": "python -m rcvsim run sturn --plant bicycle", "total_wall_s": 1.5, "imports_s": 0.5,
            "loop_s": 0.5, "setup_and_output_s": 0.5}
     text = render_markdown({"whole_run": run, "sweep_scaling": sweep}, command="bench")
-    assert "--workers 1 5.00 s, --workers 2 3.00 s: 1.67x (load average 0.5 before, 1.5 after)" in text
+    assert ("--workers 1 5.00 s, --workers 2 3.00 s: 1.67x; the machine's own, a loop of Python in 2 processes "
+            "against 1 beside each pair, 1.90x (load average 0.5 before, 1.5 after)") in text

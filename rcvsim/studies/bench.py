@@ -594,10 +594,11 @@ def sweep_scaling(*, repeats: int) -> dict:
     out = measure_sweep_scaling(runs=SWEEP_ROWS, repeats=repeats)
     out["wall_s"] = {str(n): times for n, times in out["wall_s"].items()}     # JSON keys
     out["median_s"] = {str(n): s for n, s in out["median_s"].items()}
+    out["machine_wall_s"] = {str(n): times for n, times in out["machine_wall_s"].items()}
     print(f"sweep of {SWEEP_ROWS} s-turn runs (bicycle), the whole command: --workers 1 {out['median_s']['1']:.2f} s, "
           f"--workers 2 {out['median_s']['2']:.2f} s ({'median of ' + str(repeats) if repeats > 1 else 'once'}): "
-          f"{out['speedup']:.2f}x; load average {out['load_average'][0]:.1f} before, "
-          f"{out['load_average'][1]:.1f} after")
+          f"{out['speedup']:.2f}x; the machine's own 2 processes vs 1 beside them {out['machine_speedup']:.2f}x; "
+          f"load average {out['load_average'][0]:.1f} before, {out['load_average'][1]:.1f} after")
     return out
 
 

@@ -150,8 +150,9 @@ def _whole_run(run: dict | None, opendrive: dict | None, sweep: dict | None = No
     if sweep:
         out.append(f"An {sweep['runs']}-row sweep of short runs (`python -m rcvsim sweep`, whole command): "
                    f"--workers 1 {sweep['median_s']['1']:.2f} s, --workers 2 {sweep['median_s']['2']:.2f} s: "
-                   f"{sweep['speedup']:.2f}x (load average {sweep['load_average'][0]:.1f} before, "
-                   f"{sweep['load_average'][1]:.1f} after).")
+                   f"{sweep['speedup']:.2f}x; the machine's own, a loop of Python in 2 processes against 1 "
+                   f"beside each pair, {sweep['machine_speedup']:.2f}x (load average "
+                   f"{sweep['load_average'][0]:.1f} before, {sweep['load_average'][1]:.1f} after).")
     if opendrive:
         out.append(f"A {opendrive['length_km']:g} km OpenDRIVE road ({opendrive['path_points']} path points): "
                    f"read and lane path {opendrive['read_and_lane_path_s']:.2f} s, surface and speed profile "
