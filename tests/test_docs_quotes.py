@@ -89,7 +89,7 @@ QUOTES = (
     Quote("Hp 5 does not oscillate on either plant (ε {0.09} / {0.15} m at 15 kph)",
           tuple(_hp5_15kph(plant=p, delay=CAR) for p in ("bicycle", "mujoco"))),
     Quote("at 15 kph Hp 10 from 0.05 s (ε {0.98} m, {215} mrad), Hp 20 growing from 0.05 s ({103} mrad at 0.05 s, "
-          "{156} at 0.10 s, against {53} without delay; Hp 5 {12} and {17})",
+          "{156} at 0.10 s, against {53} without delay; Hp 5: {12} and {17})",
           (_delays(plant="bicycle", delay=_latency(0.05), hp=10, speed="15 kph", field="eps_m"),
            _delays(plant="bicycle", delay=_latency(0.05), hp=10, speed="15 kph", field="osc_mrad"),
            *(_delays(plant="bicycle", delay=_latency(s), hp=20, speed="15 kph", field="osc_mrad")
