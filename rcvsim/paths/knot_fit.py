@@ -39,8 +39,10 @@ every fault 37 against 11), which is why it is the default (issue 21, stop 37). 
 weakness: where the fixes cannot tell a short arc between two clothoids from a peak, BIC picks
 the peak (fewer knots; the true corners cost 10 parameters for 5 of cost there) and the peak
 curvature comes out high (a chicane of R 24 m arcs 8 m long at 0.5 m / 5 cm: 0.052 1/m against
-0.042, the spline 0.047; inside issue 21's 10 % + 0.01 1/m, tests/test_path_csv.py). Its cost:
-3.6-7.6 times the spline's time, once per loaded road.
+0.042, the spline 0.047; inside issue 21's 10 % + 0.01 1/m, tests/test_path_csv.py). Its cost,
+once per loaded road: over the 216 recordings of the three matrices a median 3.9 times the
+spline's time (90 % below 6.9, at most 14 times); most on dense, clean recordings (5500 fixes
+at 0.1 m / 1 cm: 3-5 s against 0.24-0.45 s), where the start has many knots to remove.
 """
 
 from __future__ import annotations
