@@ -107,8 +107,9 @@ def _fitpack(points_xy: np.ndarray, noise_m: float, spacing_m: float) -> Path:
 
 
 def _gcv(points_xy: np.ndarray, spacing_m: float) -> Path:
-    # The spline fit's own re-parametrised arc length, refitted with lambda from GCV per axis.
-    path, report = fit_recorded_path(points_xy, spacing_m=spacing_m)
+    # The spline fit's own re-parametrised arc length (the spline alone's, not the default
+    # free knots'), refitted with lambda from GCV per axis.
+    path, report = fit_recorded_path(points_xy, spacing_m=spacing_m, settings=SPLINE)
     s = np.asarray(report.row_s_m)
     order = np.argsort(s, kind="stable")
     s = s[order]
