@@ -301,10 +301,11 @@ def knots_section() -> list[str]:
             "10 % + 0.01 1/m): "
             "the fixes do not tell a short arc between two clothoids from a peak, and BIC takes the peak "
             "(fewer knots; there the true corners would cost 10 parameters more for 5 less cost). Its cost: "
-            "over the 216 recordings of the three matrices a median 3.9 times the spline's time (90 % "
-            "below 6.9, at most 14; interleaved medians of 3 on a loaded 2-core machine, measured once, "
-            "not remade here), most on dense clean recordings (5500 fixes at 0.1 m / 1 cm: 3-5 s against "
-            "0.24-0.45 s), where the start has many knots to remove; most of it in the rounds of "
+            "over the 216 recordings of the three matrices a median 3.6 times the spline's time (90 % "
+            "below 5.1, at most 9.9; 0.13-0.43 s for 80 % of them against 0.04-0.12 s; interleaved medians "
+            "of 3 on an otherwise idle 2-core machine, measured once, not remade here), the longest on dense "
+            "clean recordings (5500 fixes at 0.1 m / 1 cm: 1.6 s against 0.19 s), where the start has many "
+            "knots to remove; most of it in the rounds of "
             "Gauss-Newton between removals and the Wald statistics' solves.", ""]
 
 

@@ -40,9 +40,9 @@ weakness: where the fixes cannot tell a short arc between two clothoids from a p
 the peak (fewer knots; the true corners cost 10 parameters for 5 of cost there) and the peak
 curvature comes out high (a chicane of R 24 m arcs 8 m long at 0.5 m / 5 cm: 0.052 1/m against
 0.042, the spline 0.047; inside issue 21's 10 % + 0.01 1/m, tests/test_path_csv.py). Its cost,
-once per loaded road: over the 216 recordings of the three matrices a median 3.9 times the
-spline's time (90 % below 6.9, at most 14 times); most on dense, clean recordings (5500 fixes
-at 0.1 m / 1 cm: 3-5 s against 0.24-0.45 s), where the start has many knots to remove.
+once per loaded road: over the 216 recordings of the three matrices a median 3.6 times the
+spline's time (90 % below 5.1, at most 9.9 times); the longest on dense, clean recordings
+(5500 fixes at 0.1 m / 1 cm: 1.6 s against 0.19 s), where the start has many knots to remove.
 """
 
 from __future__ import annotations

@@ -65,8 +65,8 @@ one it holds the same 68, at about twice the fit's time. The refinement "knots",
 by BIC, this fit kept where that one is worse by BIC) does not round them: it holds at least as
 many of the three matrices (tuning, held-out, and a check matrix of seeds 101-106) as this fit,
 69, 70 and 67 of 72 against 69, 68 and 61, the loop's misses among those it removes
-(docs/recorded_conditioning.md counts them). It costs a median 3.9 times this fit's time (at
-most 14; 3-5 s for 5500 fixes at 1 cm), and where a short arc between two clothoids is not
+(docs/recorded_conditioning.md counts them). It costs a median 3.6 times this fit's time (at
+most 9.9; 1.6 s for 5500 fixes at 1 cm), and where a short arc between two clothoids is not
 resolved BIC takes a peak, whose curvature comes out high (tests/test_path_csv.py's chicane:
 25 % against the spline's 13 %, inside issue 21's 10 % + 0.01 1/m). "none" keeps this fit
 alone. A bandwidth minimising heading bias plus noise
