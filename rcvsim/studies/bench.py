@@ -592,9 +592,8 @@ def sweep_scaling(*, repeats: int) -> dict:
     --workers 1 and 2 in turn `repeats` times (rcvsim.studies.sweep_scaling): the speed-up of
     the medians, with the machine's load before and after."""
     out = measure_sweep_scaling(runs=SWEEP_ROWS, repeats=repeats)
-    out["wall_s"] = {str(n): times for n, times in out["wall_s"].items()}     # JSON keys
-    out["median_s"] = {str(n): s for n, s in out["median_s"].items()}
-    out["machine_wall_s"] = {str(n): times for n, times in out["machine_wall_s"].items()}
+    for key in ("wall_s", "median_s", "machine_wall_s"):
+        out[key] = {str(n): value for n, value in out[key].items()}     # JSON keys
     print(f"sweep of {SWEEP_ROWS} s-turn runs (bicycle), the whole command: --workers 1 {out['median_s']['1']:.2f} s, "
           f"--workers 2 {out['median_s']['2']:.2f} s ({'median of ' + str(repeats) if repeats > 1 else 'once'}): "
           f"{out['speedup']:.2f}x; the machine's own 2 processes vs 1 beside them {out['machine_speedup']:.2f}x; "
