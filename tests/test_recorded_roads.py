@@ -42,7 +42,7 @@ def _arc_course(radius_m: float = 20.0):
 def test_limit_profile_holds_the_lateral_limit_in_a_steady_arc_and_the_ramps_between():
     path = _arc_course()
     profile = limit_profile(path, top_speed_mps=15.0, lateral_accel_max_mps2=4.0, accel_max_mps2=1.5,
-                            decel_max_mps2=2.0, gravity_mps2=9.81)
+                            decel_max_mps2=2.0, jerk_max_mps3=math.inf, gravity_mps2=9.81)
     on_arc = (path.s_m > 70.0) & (path.s_m < 60.0 + 20.0 * math.pi - 10.0)
     # Mid-arc: v = sqrt(a_lat R) = sqrt(80) = 8.94 m/s; never more than the cap anywhere.
     assert profile.speed_mps[on_arc] == pytest.approx(math.sqrt(4.0 * 20.0), rel=1e-6)
@@ -56,11 +56,11 @@ def test_limit_profile_holds_the_lateral_limit_in_a_steady_arc_and_the_ramps_bet
 def test_limit_profile_counts_bank_and_grade():
     path = _arc_course()
     flat = limit_profile(path, top_speed_mps=15.0, lateral_accel_max_mps2=4.0, accel_max_mps2=1.5,
-                         decel_max_mps2=2.0, gravity_mps2=9.81)
+                         decel_max_mps2=2.0, jerk_max_mps3=math.inf, gravity_mps2=9.81)
     # A plane falling 10 % toward +Y: in the left u-turn (centre at +Y) the bank leans into the
     # curve where the car heads east... and grade costs the braking going downhill.
     tilted = limit_profile(path, top_speed_mps=15.0, lateral_accel_max_mps2=4.0, accel_max_mps2=1.5,
-                           decel_max_mps2=2.0, gravity_mps2=9.81,
+                           decel_max_mps2=2.0, jerk_max_mps3=math.inf, gravity_mps2=9.81,
                            surface=InclinedPlane(grade=0.10, downhill_heading_rad=0.0))
     # Downhill along +X before the turn: braking has 2.0 - g sin(atan 0.1) = 1.02 m/s² left, so
     # the car must start braking earlier (lower speed further from the curve).

@@ -55,7 +55,7 @@ SEGMENT_TYPES = ("straight", "arc", "clothoid")
 _TOP_KEYS = ("name", "description", "path", "surface", "road", "speed_mps", "seed", "noise",
              "duration_s", "equations", "start", "mpc", "controllers", "baselines", "plant", "notes",
              "speed_profile", "estimator", "controller_deadline")
-_SPEED_PROFILE_KEYS = ("kind", "lateral_accel_max_mps2", "accel_max_mps2", "decel_max_mps2")
+_SPEED_PROFILE_KEYS = ("kind", "lateral_accel_max_mps2", "accel_max_mps2", "decel_max_mps2", "jerk_max_mps3")
 _CSV_KEYS = ("file", "columns", "conditioning", "noise_m", "heading_window", "closed", "refine")
 _OPENDRIVE_KEYS = ("file", "road", "lane")
 _BASELINE_KEYS = ("lookahead_time_s", "lookahead_min_m", "stanley_gain", "stanley_softening_mps",

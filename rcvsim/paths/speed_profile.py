@@ -7,7 +7,10 @@ changes within stated acceleration and deceleration limits:
 
 * lateral: the tyres must give v^2 kappa - g sin(bank) (left positive; a bank falling toward
   the inside of the turn helps), within lateral_accel_max * cos(bank) cos(grade);
-* longitudinal: accelerating uphill and braking downhill cost g sin(grade) of the ax budget.
+* longitudinal: accelerating uphill and braking downhill cost g sin(grade) of the ax budget;
+* jerk: the acceleration changes by at most jerk_max_mps3 a second (rcvsim.paths.jerk_limit),
+  by default a share of the driving controller's |dax/dt| limit: a profile that switches from
+  full acceleration to full braking at once asks what that limit forbids.
 
 The profile is computed once from the road and handed to the controllers as data (docs/design.md):
 speed and its rate of change along the path, one value per path point.
@@ -20,6 +23,7 @@ import math
 
 import numpy as np
 
+from rcvsim.paths.jerk_limit import JerkLimitError, jerk_limited_speed
 from rcvsim.paths.path import Path
 from rcvsim.util.errors import InputError
 
@@ -31,6 +35,7 @@ KINDS = ("constant", "limit")
 LATERAL_FRICTION_SHARE = 0.5
 ACCEL_SHARE = 0.6     # of the controller's |ax| limit, for speeding up
 DECEL_SHARE = 0.6     # of the controller's |ax| limit, for braking
+JERK_SHARE = 0.6      # of the controller's |dax/dt| limit, for changing between them
 # Never below this, whatever the curvature: a profile of zero would stop the car on the path.
 MIN_SPEED_MPS = 1.0
 # Curvature is taken as the largest within this distance either side of a point, so the speed
@@ -51,6 +56,7 @@ class SpeedProfileSpec:
     lateral_accel_max_mps2: float | None = None
     accel_max_mps2: float | None = None
     decel_max_mps2: float | None = None
+    jerk_max_mps3: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -61,7 +67,8 @@ class SpeedProfileSpec:
 class SpeedProfile:
     """speed_mps, accel_mps2: (N,) over the path's points; accel = v dv/ds.
 
-    lateral_accel_max_mps2 etc.: the limits it was computed with (NaN for kind constant).
+    lateral_accel_max_mps2 etc.: the limits it was computed with (NaN for kind constant;
+    jerk_max_mps3 inf when unlimited).
     """
 
     kind: str
@@ -71,6 +78,7 @@ class SpeedProfile:
     lateral_accel_max_mps2: float
     accel_max_mps2: float
     decel_max_mps2: float
+    jerk_max_mps3: float
 
     @property
     def min_speed_mps(self) -> float:
@@ -83,7 +91,8 @@ class SpeedProfile:
     def as_metrics(self, path: Path) -> dict:
         return {"speed_profile": self.kind, "profile_min_speed_mps": self.min_speed_mps,
                 "profile_required_lateral_accel_mps2": self.required_lateral_accel_mps2(path),
-                "profile_lateral_accel_max_mps2": self.lateral_accel_max_mps2}
+                "profile_lateral_accel_max_mps2": self.lateral_accel_max_mps2,
+                "profile_jerk_max_mps3": self.jerk_max_mps3}
 
 
 def _windowed_max(values: np.ndarray, *, half_width: int) -> np.ndarray:
@@ -118,19 +127,22 @@ def constant_profile(path: Path, *, speed_mps: float) -> SpeedProfile:
     n = path.num_points
     return SpeedProfile(kind="constant", top_speed_mps=float(speed_mps), speed_mps=np.full(n, float(speed_mps)),
                         accel_mps2=np.zeros(n), lateral_accel_max_mps2=math.nan,
-                        accel_max_mps2=math.nan, decel_max_mps2=math.nan)
+                        accel_max_mps2=math.nan, decel_max_mps2=math.nan, jerk_max_mps3=math.nan)
 
 
 def limit_profile(path: Path, *, top_speed_mps: float, lateral_accel_max_mps2: float,
-                  accel_max_mps2: float, decel_max_mps2: float, gravity_mps2: float,
-                  surface=None) -> SpeedProfile:
-    """Forward-backward pass over the path; see the module docstring. The car is taken to be
-    at the top speed (or the curve limit) at the start: a start from rest is the controllers'
-    business (they ramp the speed within their own ax limits)."""
+                  accel_max_mps2: float, decel_max_mps2: float, jerk_max_mps3: float,
+                  gravity_mps2: float, surface=None) -> SpeedProfile:
+    """Forward-backward pass over the path, then the jerk limit (math.inf: none); see the
+    module docstring. The car is taken to be at the top speed (or the curve limit) at the
+    start: a start from rest is the controllers' business (they ramp the speed within their
+    own ax limits)."""
     for name, value in (("top_speed_mps", top_speed_mps), ("lateral_accel_max_mps2", lateral_accel_max_mps2),
                         ("accel_max_mps2", accel_max_mps2), ("decel_max_mps2", decel_max_mps2)):
         if not (math.isfinite(value) and value > 0.0):
             raise SpeedProfileError(f"speed_profile.{name}: must be a positive number, got {value!r}")
+    if not jerk_max_mps3 > 0.0:
+        raise SpeedProfileError(f"speed_profile.jerk_max_mps3: must be a positive number, got {jerk_max_mps3!r}")
     g = gravity_mps2
     grade, bank = _road_angles(path, surface)
     half = int(round(CURVATURE_WINDOW_M / path.spacing_m))
@@ -152,20 +164,29 @@ def limit_profile(path: Path, *, top_speed_mps: float, lateral_accel_max_mps2: f
         v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2.0 * accel[i - 1] * ds))
     for i in range(len(v) - 2, -1, -1):                          # backward: braking
         v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * decel[i] * ds))
+    try:
+        v = jerk_limited_speed(s_m=path.s_m, speed_cap_mps=v, accel_max_mps2=accel, decel_max_mps2=decel,
+                               jerk_max_mps3=jerk_max_mps3, min_speed_mps=MIN_SPEED_MPS)
+    except JerkLimitError as exc:
+        raise SpeedProfileError(str(exc)) from None
     dv2 = np.gradient(v ** 2, ds)
     return SpeedProfile(kind="limit", top_speed_mps=float(top_speed_mps), speed_mps=v,
                         accel_mps2=0.5 * dv2, lateral_accel_max_mps2=float(lateral_accel_max_mps2),
-                        accel_max_mps2=float(accel_max_mps2), decel_max_mps2=float(decel_max_mps2))
+                        accel_max_mps2=float(accel_max_mps2), decel_max_mps2=float(decel_max_mps2),
+                        jerk_max_mps3=float(jerk_max_mps3))
 
 
 def make_speed_profile(spec: SpeedProfileSpec, *, path: Path, top_speed_mps: float, friction: float,
-                       gravity_mps2: float, ax_max_mps2: float, surface=None) -> SpeedProfile:
-    """The scenario's profile, with the defaults above filled in."""
+                       gravity_mps2: float, ax_max_mps2: float, ax_rate_max_mps3: float,
+                       surface=None) -> SpeedProfile:
+    """The scenario's profile, with the defaults above filled in: shares of the road's friction
+    and of the driving controller's ax_max_mps2 and ax_rate_max_mps3."""
     if spec.kind == "constant":
         return constant_profile(path, speed_mps=top_speed_mps)
     lateral = spec.lateral_accel_max_mps2 or LATERAL_FRICTION_SHARE * friction * gravity_mps2
     accel = spec.accel_max_mps2 or ACCEL_SHARE * ax_max_mps2
     decel = spec.decel_max_mps2 or DECEL_SHARE * ax_max_mps2
+    jerk = spec.jerk_max_mps3 or JERK_SHARE * ax_rate_max_mps3
     return limit_profile(path, top_speed_mps=top_speed_mps, lateral_accel_max_mps2=lateral,
-                         accel_max_mps2=accel, decel_max_mps2=decel, gravity_mps2=gravity_mps2,
-                         surface=surface)
+                         accel_max_mps2=accel, decel_max_mps2=decel, jerk_max_mps3=jerk,
+                         gravity_mps2=gravity_mps2, surface=surface)

@@ -150,7 +150,7 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     path = make_path(scenario, params)
     warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
     road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
-    profile = make_speed_profile(scenario, path, road, params)
+    profile = make_speed_profile(scenario, path, road, params, controller=controller)
     scenario = _without_absent_lags(scenario, plant=plant)
     if not scenario.duration_stated:
         scenario = dataclasses.replace(scenario, duration_s=default_duration_s(path, profile))
