@@ -168,9 +168,11 @@ def test_error_messages(tmp_path, text, kwargs, message):
 def test_spline_fit_recovers_the_recorded_geometry(tmp_path, shape, sampling_m, noise_m):
     spec = TrackSpec(shape=shape, seed=11, radius_m=12.0, sample_spacing_m=sampling_m, noise_m=noise_m, fmt="xy")
     _, truth = record(spec)
-    path = load_path_csv(_write(tmp_path, csv_text(spec)), columns="xy", spacing_m=0.05, noise_m=noise_m)
+    path = load_path_csv(_write(tmp_path, csv_text(spec)), columns="xy", spacing_m=0.05, noise_m=noise_m,
+                         refine="none")
     s, _, distance = truth.project_many(path.points_xy)
     true_kmax = float(np.max(np.abs(truth.curvature_1pm)))
+    # The spline alone (refine: none), not the default free knots (tested below).
     # Positions within ~2 noise sigmas, arc length within 0.3 % (the raw polyline is 1-7 % long),
     # curvature within 15 % of the tightest turn's at its peak, and rms within 6 % of it or
     # 0.008 1/m (sparse, noisy samples of a gentle chicane), against 0.03-0.11 1/m of noise left
@@ -186,6 +188,29 @@ def test_spline_fit_recovers_the_recorded_geometry(tmp_path, shape, sampling_m, 
     assert path.fit.residual_rms_m == pytest.approx(noise_m, rel=0.2)
     assert path.fit.method == "spline" and not path.fit.closed
 
+
+
+@pytest.mark.parametrize("shape, sampling_m, noise_m", [
+    ("hairpin", 0.1, 0.025), ("chicane", 0.5, 0.05), ("sbend", 0.1, 0.01), ("random", 0.2, 0.03)])
+def test_default_fit_recovers_the_recorded_geometry(tmp_path, shape, sampling_m, noise_m):
+    """The default conditioning (the spline refined by the free knots) on the spline test's
+    recordings, its peak within issue 21's own limit, 10 % + 0.01 1/m, not the spline's 15 %:
+    where the fixes do not resolve the chicane's short arcs (R 24 m, 8 m long, between clothoids;
+    0.5 m / 5 cm) BIC rightly takes the simpler peak, which comes out ~25 % high (0.0103 1/m
+    against 0.0142 allowed), while the spline rounds it to ~13 %."""
+    spec = TrackSpec(shape=shape, seed=11, radius_m=12.0, sample_spacing_m=sampling_m, noise_m=noise_m, fmt="xy")
+    _, truth = record(spec)
+    path = load_path_csv(_write(tmp_path, csv_text(spec)), columns="xy", spacing_m=0.05, noise_m=noise_m)
+    s, _, distance = truth.project_many(path.points_xy)
+    true_kmax = float(np.max(np.abs(truth.curvature_1pm)))
+    assert path.fit.refinement == "knots"
+    assert abs(path.fit.max_abs_curvature_1pm - true_kmax) <= 0.1 * true_kmax + 0.01
+    # The other bounds are the spline test's: positions, arc length, rms curvature, residual.
+    assert np.max(distance) < 2.0 * noise_m + 0.01
+    assert path.length_m == pytest.approx(truth.length_m, rel=3e-3)
+    k_error = path.curvature_1pm - truth.curvature_at(s)
+    assert np.sqrt(np.mean(k_error ** 2)) < max(0.06 * true_kmax, 0.008)
+    assert path.fit.residual_rms_m == pytest.approx(noise_m, rel=0.2)
 
 def test_noisy_recording_thesis_conditioning_keeps_the_noise_the_spline_removes(tmp_path):
     spec = TrackSpec(shape="mixed", seed=2, sample_spacing_m=0.1, noise_m=0.025)

@@ -342,14 +342,16 @@ def _matrix_id(spec: TrackSpec) -> str:
     return f"{spec.name}-h{spec.sample_spacing_m:g}-n{spec.noise_m:g}"
 
 
-# Measured misses of the acceptance (3 of 72 with penalty order 3; 10 with the cubic smoothing
+# The spline alone's (refine: none) measured misses, kept measured by
+# test_acceptance_matrices_with_the_spline_alone below (the default's are KNOTS_MISSES):
+# 3 of 72 with penalty order 3; 10 with the cubic smoothing
 # spline before): the one short tight turn of random seed 75 (R ~11 m, 5.5 m clothoids, a few
 # metres of arc) at 1-2 m spacing. Heading error 0.032 rad (0.03 allowed) at 1 m / 5 cm with
 # every fault; 0.089 and 0.081 rad (0.05) with max |κ| off by 0.026 and 0.023 1/m (0.019) at
 # 2 m / 10 cm. docs/recorded_conditioning.md gives the bound for turns this short. (The loop's
 # turn holding a 5 m gap that ends in a jump, a miss until the fit's outlier test scaled each
 # miss by its leverage, now passes.)
-KNOWN_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-h2-n0.1",
+SPLINE_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-h2-n0.1",
                 "random-r10-s75-j-g-o-st-rep-h2-n0.1"}
 
 
@@ -360,69 +362,17 @@ def _with_misses(specs: list[TrackSpec], misses: set[str]) -> list:
                          if _matrix_id(s) in misses else []) for s in specs]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("spec", _with_misses(MATRIX, KNOWN_MISSES))
-def test_acceptance_matrix(tmp_path, spec):
-    path = _fit(spec, tmp_path)
-    _check_acceptance(path, recording(spec).truth, spec.noise_m)
-
-
-# Held out: seeds, radii and spacing/noise pairs never looked at while the conditioning was
-# tuned (tuning used seeds 5, 31, 32, 41-43, the matrix above (71-76) and REPRESENTATIVE (51-54)).
-HELD_OUT = acceptance_matrix("held-out")
-
-# Measured on the held-out matrix (4 of 72; 9 with the cubic smoothing spline): heading error
-# 0.034-0.036 rad (0.03 allowed) in the R 10 m turns of loop seed 92 at 1.5-2 m spacing, and
-# 0.031 rad on mixed seed 93 at 1.5 m / 7 cm; max |κ| and position rms hold on all 72. The
-# loop's are the fit's bias at its 5 m clothoids (~0.027 rad), not the noise: the Cramér-Rao
-# bound there is 0.012-0.014 rad (docs/recorded_conditioning.md).
-HELD_OUT_MISSES = {"loop-r10-s92-j-g-o-st-rep-h1.5-n0.07", "loop-r10-s92-h2-n0.05",
-                   "loop-r10-s92-j-g-o-st-rep-h2-n0.05", "mixed-r14-s93-h1.5-n0.07"}
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("spec", _with_misses(HELD_OUT, HELD_OUT_MISSES))
-def test_acceptance_held_out_matrix(tmp_path, spec):
-    path = _fit(spec, tmp_path)
-    _check_acceptance(path, recording(spec).truth, spec.noise_m)
-
-
-# The check matrix: seeds, shapes (a sinusoidal slalom and a town course among them), radii and
-# spacing/noise pairs not looked at before the free-knot refinement (rcvsim.paths.knot_fit) was
-# built and its settings chosen on MATRIX and HELD_OUT (which had both become tuning data).
-CHECK = acceptance_matrix("check")
-
-# Measured on the check matrix with the default spline (11 of 72): heading error in the
-# tight turns at 1.8 m / 8 cm (hairpin, loop, sbend, the town's R 10-14 m corners with 3-4 m
-# clothoids) and on the town course at 0.8 m / 6 cm and, with every fault, 0.5 m / 10 cm. (The
-# slalom at 0.4 m / 1 cm with every fault folded, max |κ| 171 times its limit, until a jump
-# beyond its neighbours along the track was judged where they end: 11 misses since, of 72.)
-CHECK_MISSES = {"urban-r10-s102-j-g-o-st-rep-h0.5-n0.1",
-                "urban-r10-s102-h0.8-n0.06", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06", "urban-r10-s102-h1.8-n0.08",
-                "urban-r10-s102-j-g-o-st-rep-h1.8-n0.08", "hairpin-r11-s103-h1.8-n0.08",
-                "hairpin-r11-s103-j-g-o-st-rep-h1.8-n0.08", "loop-r12-s105-h1.8-n0.08",
-                "loop-r12-s105-j-g-o-st-rep-h1.8-n0.08", "sbend-r11-s106-h1.8-n0.08",
-                "sbend-r11-s106-j-g-o-st-rep-h1.8-n0.08"}
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("spec", _with_misses(CHECK, CHECK_MISSES))
-def test_acceptance_check_matrix(tmp_path, spec):
-    path = _fit(spec, tmp_path)
-    _check_acceptance(path, recording(spec).truth, spec.noise_m)
-
-
-# The opt-in free-knot refinement (`refine: knots`) on all three matrices, read from CSV as a
-# user's are: 69, 70 and 67 of 72 against the spline's 69, 68 and 61 (the strict xfails keep
-# these counts; docs/recorded_conditioning.md fits the same recordings in memory, where the CSV's
-# rounding of the fixes does not flip two borderline ones: the held-out loop at 2 m / 5 cm holds
-# there and the check loop at 1.8 m / 8 cm with every fault misses). Its misses here: seed
-# 75's short turn (as the spline's, the Cramér-Rao bound's case) at 1 m / 5 cm and 2 m / 2-10 cm
-# with every fault; the held-out loop at 2 m / 5 cm (0.037 rad) and chicane at 0.7 m / 4 cm
-# (peak curvature 1.1 times its limit), both with every fault; on the check matrix the town
-# course at 0.8-1.8 m, the hairpin and the loop at 1.8 m / 8 cm. (The held-out hairpin at 1 m /
-# 10 cm and the check loop at 1.8 m / 8 cm, both with every fault, and the folded slalom missed
-# until the jump test above was mended.)
+# The default fit, the free-knot refinement (`refine: knots`), on all three matrices (this test
+# and the two below), read from CSV as a user's are: 69, 70 and 67 of 72 against the spline's 69,
+# 68 and 61 (test_acceptance_matrices_with_the_spline_alone; the strict xfails keep these counts;
+# docs/recorded_conditioning.md fits the same recordings in memory, where the CSV's rounding of
+# the fixes does not flip two borderline ones: the held-out loop at 2 m / 5 cm holds there and the
+# check loop at 1.8 m / 8 cm with every fault misses). Its misses here: seed 75's short turn (as
+# the spline's, the Cramér-Rao bound's case) at 1 m / 5 cm and 2 m / 2-10 cm with every fault; the
+# held-out loop at 2 m / 5 cm (0.037 rad) and chicane at 0.7 m / 4 cm (peak curvature 1.1 times
+# its limit), both with every fault; on the check matrix the town course at 0.8-1.8 m, the hairpin
+# and the loop at 1.8 m / 8 cm. (The held-out hairpin at 1 m / 10 cm and the check loop at 1.8 m /
+# 8 cm, both with every fault, and the folded slalom missed until the jump test above was mended.)
 KNOTS_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st-rep-h2-n0.02",
                 "random-r10-s75-j-g-o-st-rep-h2-n0.1", "loop-r10-s92-j-g-o-st-rep-h2-n0.05",
                 "chicane-r10-s96-j-g-o-st-rep-h0.7-n0.04", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06",
@@ -431,10 +381,68 @@ KNOTS_MISSES = {"random-r10-s75-j-g-o-st-rep-h1-n0.05", "random-r10-s75-j-g-o-st
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("spec", _with_misses(MATRIX + HELD_OUT + CHECK, KNOTS_MISSES))
-def test_acceptance_matrices_with_free_knots(tmp_path, spec):
-    path = _fit(spec, tmp_path, refine="knots")
+@pytest.mark.parametrize("spec", _with_misses(MATRIX, KNOTS_MISSES))
+def test_acceptance_matrix(tmp_path, spec):
+    path = _fit(spec, tmp_path)
     assert path.fit.refinement in ("knots", "none")
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
+# Held out: seeds, radii and spacing/noise pairs never looked at while the conditioning was
+# tuned (tuning used seeds 5, 31, 32, 41-43, the matrix above (71-76) and REPRESENTATIVE (51-54)).
+HELD_OUT = acceptance_matrix("held-out")
+
+# The spline alone's measured misses on the held-out matrix (4 of 72; 9 with the cubic smoothing
+# spline): heading error 0.034-0.036 rad (0.03 allowed) in the R 10 m turns of loop seed 92 at
+# 1.5-2 m spacing, and 0.031 rad on mixed seed 93 at 1.5 m / 7 cm; max |κ| and position rms hold
+# on all 72. The loop's are the fit's bias at its 5 m clothoids (~0.027 rad), not the noise: the
+# Cramér-Rao bound there is 0.012-0.014 rad (docs/recorded_conditioning.md).
+SPLINE_HELD_OUT_MISSES = {"loop-r10-s92-j-g-o-st-rep-h1.5-n0.07", "loop-r10-s92-h2-n0.05",
+                   "loop-r10-s92-j-g-o-st-rep-h2-n0.05", "mixed-r14-s93-h1.5-n0.07"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", _with_misses(HELD_OUT, KNOTS_MISSES))
+def test_acceptance_held_out_matrix(tmp_path, spec):
+    path = _fit(spec, tmp_path)
+    assert path.fit.refinement in ("knots", "none")
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
+# The check matrix: seeds, shapes (a sinusoidal slalom and a town course among them), radii and
+# spacing/noise pairs not looked at before the free-knot refinement (rcvsim.paths.knot_fit) was
+# built and its settings chosen on MATRIX and HELD_OUT (which had both become tuning data).
+CHECK = acceptance_matrix("check")
+
+# The spline alone's measured misses on the check matrix (11 of 72): heading error in the
+# tight turns at 1.8 m / 8 cm (hairpin, loop, sbend, the town's R 10-14 m corners with 3-4 m
+# clothoids) and on the town course at 0.8 m / 6 cm and, with every fault, 0.5 m / 10 cm. (The
+# slalom at 0.4 m / 1 cm with every fault folded, max |κ| 171 times its limit, until a jump
+# beyond its neighbours along the track was judged where they end: 11 misses since, of 72.)
+SPLINE_CHECK_MISSES = {"urban-r10-s102-j-g-o-st-rep-h0.5-n0.1",
+                "urban-r10-s102-h0.8-n0.06", "urban-r10-s102-j-g-o-st-rep-h0.8-n0.06", "urban-r10-s102-h1.8-n0.08",
+                "urban-r10-s102-j-g-o-st-rep-h1.8-n0.08", "hairpin-r11-s103-h1.8-n0.08",
+                "hairpin-r11-s103-j-g-o-st-rep-h1.8-n0.08", "loop-r12-s105-h1.8-n0.08",
+                "loop-r12-s105-j-g-o-st-rep-h1.8-n0.08", "sbend-r11-s106-h1.8-n0.08",
+                "sbend-r11-s106-j-g-o-st-rep-h1.8-n0.08"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", _with_misses(CHECK, KNOTS_MISSES))
+def test_acceptance_check_matrix(tmp_path, spec):
+    path = _fit(spec, tmp_path)
+    assert path.fit.refinement in ("knots", "none")
+    _check_acceptance(path, recording(spec).truth, spec.noise_m)
+
+
+# The spline alone (`refine: none`, an option) stays measured on the same recordings, its
+# misses the strict xfails SPLINE_*MISSES, so neither fit's count can move unseen.
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", _with_misses(MATRIX + HELD_OUT + CHECK,
+                                              SPLINE_MISSES | SPLINE_HELD_OUT_MISSES | SPLINE_CHECK_MISSES))
+def test_acceptance_matrices_with_the_spline_alone(tmp_path, spec):
+    path = _fit(spec, tmp_path, refine="none")
+    assert path.fit.refinement == "none"
     _check_acceptance(path, recording(spec).truth, spec.noise_m)
 
 

@@ -11,14 +11,15 @@ and the position rms.
   `spline`, lambda chosen by generalised cross-validation (no noise needed).
 * `spline-m2`: rcvsim.paths.path_fit with penalty order 2 (a cubic smoothing spline penalising
   curvature; the conditioning as issue 21 first built it).
-* `spline`: rcvsim.paths.path_fit as it is (penalty order 3: the rate of change of curvature; noise
-  auto, bandwidth bounding heading and curvature noise and the pull in tight turns).
+* `spline`: rcvsim.paths.path_fit's spline alone (`refine: none`; penalty order 3: the rate of
+  change of curvature; noise auto, bandwidth bounding heading and curvature noise and the pull in
+  tight turns).
 * `curvature`: `spline` refined as a curvature profile against arc length
   (rcvsim.paths.curvature_fit, `refine: curvature`; kappa piecewise linear, lambda * integral of
   kappa''^2 at the spline's bandwidth).
-* `knots`: `spline` refined as a few lines, arcs and clothoids, kappa piecewise linear between
-  free knots (rcvsim.paths.knot_fit, `refine: knots`; the knots' places fitted, their number by
-  BIC, the spline kept where that fit is worse by BIC).
+* `knots` (the default): `spline` refined as a few lines, arcs and clothoids, kappa piecewise
+  linear between free knots (rcvsim.paths.knot_fit, `refine: knots`; the knots' places fitted,
+  their number by BIC, the spline kept where that fit is worse by BIC).
 
 Then the three acceptance matrices of tests/test_recorded_loggers.py (the tuning one, seeds
 71-76, the held-out one, seeds 91-96, and the check one, seeds 101-106; 72 recordings each,
@@ -44,6 +45,9 @@ from rcvsim.paths.track_generator import EVERY_FAULT, TrackSpec, acceptance_matr
 from rcvsim.util.files import write_text_atomic
 from rcvsim.util.provenance import provenance_line
 
+# The spline alone, with either penalty order (the default refines it with the free knots).
+SPLINE = FitSettings(refinement="none")
+SPLINE_M2 = FitSettings(penalty_order=2, refinement="none")
 # (label, spec, noise the old default would have used)
 CASES = (
     ("300 m course, 0.5 m, 5 cm, noise unstated", TrackSpec(shape="mixed", seed=81, radius_m=15.0,
@@ -103,8 +107,9 @@ def _fitpack(points_xy: np.ndarray, noise_m: float, spacing_m: float) -> Path:
 
 
 def _gcv(points_xy: np.ndarray, spacing_m: float) -> Path:
-    # The spline fit's own re-parametrised arc length, refitted with lambda from GCV per axis.
-    path, report = fit_recorded_path(points_xy, spacing_m=spacing_m)
+    # The spline fit's own re-parametrised arc length (the spline alone's, not the default
+    # free knots'), refitted with lambda from GCV per axis.
+    path, report = fit_recorded_path(points_xy, spacing_m=spacing_m, settings=SPLINE)
     s = np.asarray(report.row_s_m)
     order = np.argsort(s, kind="stable")
     s = s[order]
@@ -289,14 +294,19 @@ def knots_section() -> list[str]:
             "against 15; the R 10 m loop 29 against 15 (at 2 m / 5 cm 8 against 2, median heading error "
             "0.61 of the limit against 1.07), with every fault 24 against 14; R 12 m mixed courses with "
             "every fault 29 against 25; R 18 m S-bends with every fault 30 against 31 and random chains 28 "
-            "against 27. It is opt-in, not the default: "
-            "tests/test_path_csv.py's chicane (R 24 m arcs of 8 m, 0.5 m / 5 cm) comes out with a peak "
-            "curvature 25 % high (0.052 against 0.042 1/m; the spline 0.047, 13 %; the test allows 15 %): "
+            "against 27. That, and holding at least as many of each acceptance matrix as the spline (its rows "
+            "above), made it the default (`refine: knots`; `refine: none` keeps the spline alone). Its known "
+            "weakness: tests/test_path_csv.py's chicane (R 24 m arcs of 8 m, 0.5 m / 5 cm) comes out with a "
+            "peak curvature 25 % high (0.052 against 0.042 1/m; the spline 0.047, 13 %; inside issue 21's "
+            "10 % + 0.01 1/m): "
             "the fixes do not tell a short arc between two clothoids from a peak, and BIC takes the peak "
-            "(fewer knots; there the true corners would cost 10 parameters more for 5 less cost). It also "
-            "takes 3.6-7.6 times the spline's time (0.13-0.72 s for 67-2276 fixes against 0.035-0.12 s, "
-            "interleaved medians of 7 on a loaded machine), most of it in the rounds of Gauss-Newton "
-            "between removals.", ""]
+            "(fewer knots; there the true corners would cost 10 parameters more for 5 less cost). Its cost: "
+            "over the 216 recordings of the three matrices a median 3.6 times the spline's time (90 % "
+            "below 5.1, at most 9.9; 0.13-0.43 s for 80 % of them against 0.04-0.12 s; interleaved medians "
+            "of 3 on an otherwise idle 2-core machine, measured once, not remade here), the longest on dense "
+            "clean recordings (5500 fixes at 0.1 m / 1 cm: 1.6 s against 0.19 s), where the start has many "
+            "knots to remove; most of it in the rounds of "
+            "Gauss-Newton between removals and the Wald statistics' solves.", ""]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -307,10 +317,11 @@ def main(argv: list[str] | None = None) -> int:
              provenance_line("python tools/conditioning_comparison.py"), "",
              "Each row is one generated recording "
              "(`rcvsim.paths.track_generator`, seeds not used for tuning), fitted six ways "
-             "(see the tool's docstring; `curvature` and `knots` are `spline` refined, opt-in): "
+             "(see the tool's docstring; `curvature` and `knots` are `spline` refined, `knots` the default, "
+             "`curvature` an option; the `spline` rows are the spline alone, `refine: none`): "
              "`fitpack` is the conditioning before issue 21 with the noise the scenario would have used, `gcv` "
              "chooses the smoothing by cross-validation, `spline-m2` is the cubic smoothing spline (penalty on "
-             "curvature) with the bandwidth rule, `spline` the current one (penalty on the rate of change of "
+             "curvature) with the bandwidth rule, `spline` the current spline (penalty on the rate of change of "
              "curvature; noise estimated). "
              "max |κ| against the true max; κ error rms: against the true curvature along the path; heading "
              "error: the largest, ends included; position: rms distance to the true centre line.", "",
@@ -329,8 +340,8 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, PathFitError) as exc:
             fits["fitpack"] = str(exc)
         fits["gcv"] = _gcv(xy, 0.05)
-        fits["spline-m2"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(penalty_order=2))[0]
-        fits["spline"] = fit_recorded_path(xy, spacing_m=0.05)[0]
+        fits["spline-m2"] = fit_recorded_path(xy, spacing_m=0.05, settings=SPLINE_M2)[0]
+        fits["spline"] = fit_recorded_path(xy, spacing_m=0.05, settings=SPLINE)[0]
         fits["curvature"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(refinement="curvature"))[0]
         fits["knots"] = fit_recorded_path(xy, spacing_m=0.05, settings=FitSettings(refinement="knots"))[0]
         for name, path in fits.items():
@@ -355,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for which in ("tuning", "held-out", "check"):
         specs = acceptance_matrix(which)
-        for name, settings in (("spline-m2", FitSettings(penalty_order=2)), ("spline", FitSettings()),
+        for name, settings in (("spline-m2", SPLINE_M2), ("spline", SPLINE),
                                ("curvature", FitSettings(refinement="curvature")),
                                ("knots", FitSettings(refinement="knots"))):
             shares, misses = [], []

@@ -115,7 +115,8 @@ class PathSpec:
     csv_conditioning: str = "spline"
     csv_noise_m: float | str = "auto"   # a number [m] or "auto" (estimated from the recording)
     csv_closed: bool | None = None       # None: detect a closed loop
-    # After the spline: "none", "curvature" (rcvsim.paths.curvature_fit) or "knots" (rcvsim.paths.knot_fit).
+    # After the spline: "knots" (the default, rcvsim.paths.knot_fit), "none" or "curvature"
+    # (rcvsim.paths.curvature_fit).
     csv_refine: str = DEFAULT_REFINEMENT
     heading_window: int = 1
     opendrive_file: FilePath | None = None

@@ -1,5 +1,5 @@
 """A recorded road refitted as a few lines, arcs and clothoids: free knots (issue 21,
-`refine: knots`, opt-in).
+`refine: knots`, the default).
 
 Roads are built from lines, arcs and clothoids, so their curvature kappa(s) is piecewise linear
 and continuous in the arc length with few corners. The smoothers (rcvsim.paths.path_fit's
@@ -35,11 +35,14 @@ What it gives (docs/recorded_conditioning.md, tools/conditioning_comparison.py):
 acceptance matrices of tests/test_recorded_loggers.py it holds as many recordings as the
 spline or more (each matrix's count in that document), and over 8 noise draws each of seven shapes at four spacing/noise
 pairs 200 of 224 against 143 (R 10 m hairpins and loops at 1.5-2 m: 56 of 64 against 9, with
-every fault 37 against 11). It is not the default: where the fixes cannot tell a short arc
-between two clothoids from a peak, BIC picks the peak (fewer knots; the true corners cost 10
-parameters for 5 of cost there) and the peak curvature comes out high (a chicane of R 24 m
-arcs 8 m long at 0.5 m / 5 cm: 0.052 1/m against 0.042, the spline 0.047;
-tests/test_path_csv.py allows 15 %), and it takes 3.6-7.6 times the spline's time.
+every fault 37 against 11), which is why it is the default (issue 21, stop 37). Its known
+weakness: where the fixes cannot tell a short arc between two clothoids from a peak, BIC picks
+the peak (fewer knots; the true corners cost 10 parameters for 5 of cost there) and the peak
+curvature comes out high (a chicane of R 24 m arcs 8 m long at 0.5 m / 5 cm: 0.052 1/m against
+0.042, the spline 0.047; inside issue 21's 10 % + 0.01 1/m, tests/test_path_csv.py). Its cost,
+once per loaded road: over the 216 recordings of the three matrices a median 3.6 times the
+spline's time (90 % below 5.1, at most 9.9 times); the longest on dense, clean recordings
+(5500 fixes at 0.1 m / 1 cm: 1.6 s against 0.19 s), where the start has many knots to remove.
 """
 
 from __future__ import annotations

@@ -4,9 +4,11 @@ Columns are found by name (case-insensitive, common aliases accepted, see POSITI
 named explicitly with a mapping. Two conditionings:
 
 * "spline" (default): a smoothing-spline fit (rcvsim.paths.path_fit) with the position noise the
-  scenario states or, by default, estimated from the recording; heading, curvature and arc
-  length come from the fitted curve. A time column orders the fixes (rows logged out of order,
-  a fix repeated with its time dropped); a height column gives the road's grade profile.
+  scenario states or, by default, estimated from the recording, refined by default as few
+  lines, arcs and clothoids between free knots (`refine: knots`, rcvsim.paths.knot_fit; "none"
+  keeps the spline alone); heading, curvature and arc length come from the fitted curve. A
+  time column orders the fixes (rows logged out of order, a fix repeated with its time
+  dropped); a height column gives the road's grade profile.
 * "thesis": thesis section 4.7.2 — the heading of each recorded sample is averaged over a
   window of samples centred on it (13 on the RCV: six behind to six ahead); positions are the
   recorded ones. The window runs over the recorded samples (the rows of the file, after
@@ -364,9 +366,9 @@ def load_path_csv(path: pathlib.Path, *, columns: str | Mapping | CsvColumns, sp
     row) or a mapping naming the columns (see CsvColumns.parse). Other columns are ignored.
     conditioning: "spline" (noise_m: position noise std per coordinate [m], or "auto" to
     estimate it; closed: None detects a loop; fixes are ordered by a time column when there is
-    one; a height column makes the report's grade profile; refine: "none", "curvature", a
-    refit of curvature against arc length, rcvsim.paths.curvature_fit, or "knots", lines, arcs and
-    clothoids between free knots, rcvsim.paths.knot_fit) or "thesis" (heading_window: odd
+    one; a height column makes the report's grade profile; refine: "knots", the default, lines,
+    arcs and clothoids between free knots, rcvsim.paths.knot_fit, "none", the spline alone, or
+    "curvature", a refit of curvature against arc length, rcvsim.paths.curvature_fit) or "thesis" (heading_window: odd
     number of samples averaged per heading, 1 = none, 13 in the thesis; file order, flat).
     """
     path = pathlib.Path(path)

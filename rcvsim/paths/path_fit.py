@@ -58,16 +58,18 @@ the R 10 m turns of a loop with 5 m clothoids (and 0.031 rad on a mixed course),
 bound by the noise (0.012-0.014 rad there): they are the fit's rounding of the curvature
 profile's corners (~0.027 rad bias at 2 m spacing, clothoids ~2.4 b long). The refinement
 `FitSettings.refinement` "curvature" (rcvsim.paths.curvature_fit: curvature against arc length,
-a penalty on kappa'') rounds them too (the bias grows as K b^2 for both) and is opt-in: on the
+a penalty on kappa'') rounds them too (the bias grows as K b^2 for both) and is an option: on the
 tuning matrix it gains one recording (seed 75 at 1 m / 5 cm) and loses none, on the held-out
-one it holds the same 68, at about twice the fit's time. The refinement "knots"
+one it holds the same 68, at about twice the fit's time. The refinement "knots", the default
 (rcvsim.paths.knot_fit: lines, arcs and clothoids between few knots at free places, their number
-by BIC, this fit kept where that one is worse by BIC) does not round them: it holds more of
-the three matrices (tuning, held-out, and a check matrix of seeds 101-106) than this fit,
-the loop's misses among those it removes (docs/recorded_conditioning.md counts them). It stays opt-in: where a short
-arc between two clothoids is not resolved, BIC takes a peak, whose curvature comes out high
-(tests/test_path_csv.py's chicane: 25 % against 15 % allowed), and it takes 3.6-7.6 times this
-fit's time. A bandwidth minimising heading bias plus noise
+by BIC, this fit kept where that one is worse by BIC) does not round them: it holds at least as
+many of the three matrices (tuning, held-out, and a check matrix of seeds 101-106) as this fit,
+69, 70 and 67 of 72 against 69, 68 and 61, the loop's misses among those it removes
+(docs/recorded_conditioning.md counts them). It costs a median 3.6 times this fit's time (at
+most 9.9; 1.6 s for 5500 fixes at 1 cm), and where a short arc between two clothoids is not
+resolved BIC takes a peak, whose curvature comes out high (tests/test_path_csv.py's chicane:
+25 % against the spline's 13 %, inside issue 21's 10 % + 0.01 1/m). "none" keeps this fit
+alone. A bandwidth minimising heading bias plus noise
 (the bias 0.14 K b^2 beside a clothoid's end) did not help on the tuning matrix (69 of 72 at
 best, 47-67 when it bit harder): the constant is 0.4-1.6, not 0.14, for clothoids 2-3 b long.
 
@@ -120,7 +122,7 @@ _MAD_TO_SIGMA = 1.4826
 
 AUTO = "auto"
 # What follows the spline fit: nothing, a fit of curvature against arc length (a smoother of the
-# profile), or one with few knots at free places.
+# profile), or one with few knots at free places (the default, FitSettings.refinement).
 REFINEMENTS = ("none", "curvature", "knots")
 
 
@@ -161,10 +163,12 @@ class FitSettings:
     grade_noise: float = 0.002
     # Floor of an estimated noise (a perfectly clean recording still has round-off).
     noise_floor_m: float = 0.001
-    # After the spline: "curvature" refits the road as a curvature profile against arc length
-    # (rcvsim.paths.curvature_fit), "knots" as lines, arcs and clothoids between free knots
-    # (rcvsim.paths.knot_fit; the spline stays where that is worse by BIC), "none" keeps the spline.
-    refinement: str = "none"
+    # After the spline: "knots" (the default) refits the road as lines, arcs and clothoids
+    # between free knots (rcvsim.paths.knot_fit; the spline stays where that is worse by BIC),
+    # "curvature" as a curvature profile against arc length (rcvsim.paths.curvature_fit), "none"
+    # keeps the spline. Knots by default: it holds more of issue 21's acceptance matrices than
+    # the spline (module docstring), at a few times the spline's fit time.
+    refinement: str = "knots"
 
     def __post_init__(self) -> None:
         if self.penalty_order not in _C_NOISE:
