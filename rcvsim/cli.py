@@ -660,8 +660,8 @@ def _print_summary(m: dict, *, scenario, controller: str, plant: str) -> None:
         verdict = ("beyond the friction limit" if m["profile_beyond_friction_limit"]
                    else "within the friction limit")
         print(f"  speed profile        limit: needs {m['profile_required_lateral_accel_mps2']:.2f} m/s² lateral "
-              f"(cap {m['profile_lateral_accel_max_mps2']:.2f}), slowest {m['profile_min_speed_mps']:.2f} m/s: "
-              f"{verdict}")
+              f"(cap {m['profile_lateral_accel_max_mps2']:.2f}), slowest {m['profile_min_speed_mps']:.2f} m/s, "
+              f"jerk ≤ {m['profile_jerk_max_mps3']:.2f} m/s³: {verdict}")
     if "any_tyre_saturated" in m:
         worst = max(m["tyre_saturated_fraction"].values())
         print(f"  tyre saturation      {'yes' if m['any_tyre_saturated'] else 'no'} "

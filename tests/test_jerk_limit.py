@@ -4,12 +4,14 @@ driving controller's |dax/dt| limit."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
 
 from mpc.params import load_vehicle_params
+from rcvsim.cli import main
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.loop.world import make_path, make_road, make_speed_profile
 from rcvsim.paths.jerk_limit import GRID_STEP_M
@@ -112,3 +114,12 @@ def test_a_stated_jerk_is_checked_where_it_is_read():
         load_scenario("sturn", overrides=["speed_profile.kind=limit", "speed_profile.jerk_max_mps3=-1"])
     with pytest.raises(ScenarioError, match=r"speed_profile.jerk_max_mps3: only used with kind: limit"):
         load_scenario("sturn", overrides=["speed_profile.jerk_max_mps3=1"])
+
+
+def test_the_run_summary_and_metrics_name_the_profiles_jerk(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "sturn", "--plant", "bicycle", "--set", "speed_profile.kind=limit", "--set", "duration_s=2",
+                 "--set", "speed_profile.jerk_max_mps3=0.8", "--out", str(out)]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith("speed profile"))
+    assert ", jerk ≤ 0.80 m/s³: " in line
+    assert json.loads((out / "metrics.json").read_text())["profile_jerk_max_mps3"] == 0.8
