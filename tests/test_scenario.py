@@ -63,8 +63,11 @@ BAD = [
                  "nested.yaml: controllers.kinematic-2ws.qq: unknown key; accepted: q, r, p, "
                  "steer_rate_max_radps, rear_steer_rate_max_radps, hp, hc, ts_s, ax_rate_max_mps3, "
                  "kinematic_point, reference_side_slip, actuator_model, rear_steer_reference, "
-                 "rear_counter_phase_fade_mps, reference_side_slip_fade_mps, schedule",
+                 "rear_counter_phase_fade_mps, reference_side_slip_fade_mps, schedule, steer_rate_by_speed",
                  id="unknown-tuning-key"),
+    pytest.param("ratetable", lambda d: d["controllers"]["kinematic-2ws"].update(steer_rate_by_speed=[[0, -0.8]]),
+                 "ratetable.yaml: controllers.kinematic-2ws.steer_rate_by_speed: expected a list of [speed_mps, "
+                 "rate_radps] pairs, speed_mps >= 0 increasing, rates > 0, got [[0, -0.8]]", id="tuning-rate-table"),
     pytest.param("negative", lambda d: d.update(speed_mps=-3),
                  "negative.yaml: speed_mps: must be > 0, got -3", id="negative-speed"),
     pytest.param("text", lambda d: d.update(speed_mps="fast"),
@@ -378,3 +381,12 @@ def test_on_the_bicycle_plant_a_default_tuned_dynamic_mpc_predicts_no_lag(tmp_pa
     stated = build_world(scenario=load_scenario(str(path), overrides=["mpc.actuator_model=lag"]),
                          controller="dynamic-2ws", plant="bicycle")
     assert stated.controller.config.actuator_model == "lag"
+
+
+def test_a_tunings_steer_rate_table_applies_and_a_stated_mpc_table_wins(tmp_path):
+    table = [[15, 0.8], [25, 0.3]]
+    tuned = _write(tmp_path, "tuned", lambda d: d["controllers"]["kinematic-2ws"].update(steer_rate_by_speed=table))
+    assert load_scenario(str(tuned)).controllers["kinematic-2ws"].steer_rate_by_speed == ((15.0, 0.8), (25.0, 0.3))
+    stated = load_scenario(str(tuned), overrides=["mpc.steer_rate_by_speed=[[0, 0.5]]"])
+    assert stated.controllers["kinematic-2ws"].steer_rate_by_speed == ((0.0, 0.5),)
+    assert load_scenario(str(_write(tmp_path, "plain"))).controllers["kinematic-2ws"].steer_rate_by_speed is None

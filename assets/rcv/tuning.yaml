@@ -71,6 +71,19 @@
 # 20 m/s: in wide corners and at speed the rear axle does not help (on R 30 m at 10 m/s the
 # full counter-phase doubled dynamic-4ws's ε to 0.061 m) and should stay calm (max |δr| at
 # over 12 m/s on the highway 0.03 -> 0.01 rad).
+#
+# steer_rate_by_speed (the dynamic MPCs; mpc.steer_rate_by_speed, a stated one wins): the
+# steering rate limit falls from 0.8 rad/s at 15 m/s to 0.3 at 25 m/s. Their light steering
+# weight (r_delta 1) lets them answer the fitted road's curvature ripple (a few mrad of δf_ref
+# at 2-6 Hz at 25 m/s) with a 2-3 Hz steering cycle of 13-14 mrad on the MuJoCo car on the
+# tuning highways, and 20 mrad on a check highway (highway-r200-s11, docs/four_wheel_steering.md)
+# once the speed profile's jerk limit moved its speeds: at the 0.02 rad limit of that document.
+# Chosen on the tuning highways at 25 m/s (MuJoCo, dynamic-2ws / dynamic-4ws, s1 and s2): the
+# cycle 13.6 / 12.5 and 14.3 / 13.2 mrad -> 9.9 / 8.9 and 9.7 / 9.4, max ε 0.082 / 0.084 and
+# 0.087 / 0.126 m -> 0.100 / 0.088 and 0.088 / 0.126 (0.3 rad/s at 25 m/s; 0.5 left 10.9-12.2
+# mrad; from 20 m/s instead of 15 only 10.7-13.2). At 20 m/s it costs dynamic-2ws on MuJoCo ε
+# 0.052 -> 0.079 m (s1). The kinematic MPCs keep 0.8: the same table doubled their ε on the
+# bicycle plant (kinematic-2ws 0.215 -> 0.412 m at 25 m/s) for a smaller gain.
 controllers:
   kinematic-2ws:
     q: [1, 30, 10, 10]
@@ -92,6 +105,7 @@ controllers:
     actuator_model: lag
     reference_side_slip: steady
     reference_side_slip_fade_mps: [10, 15]
+    steer_rate_by_speed: [[15, 0.8], [25, 0.3]]
   kinematic-4ws:
     q: [1, 30, 10, 10]
     r: [1, 20, 1000]
@@ -114,6 +128,7 @@ controllers:
     actuator_model: lag
     reference_side_slip: steady
     reference_side_slip_fade_mps: [10, 15]
+    steer_rate_by_speed: [[15, 0.8], [25, 0.3]]
     rear_steer_reference: counter_phase
     rear_counter_phase_fade_mps: [6, 12]
     schedule:

@@ -68,7 +68,7 @@ _MPC_KEYS = ("ts_s", "hp", "hc", "ax_max_mps2", "ax_rate_max_mps3", "steer_max_r
              "prediction_side_slip", "reference_residual")
 _TUNING_KEYS = ("q", "r", "p", "steer_rate_max_radps", "rear_steer_rate_max_radps", "hp", "hc", "ts_s",
                 "ax_rate_max_mps3", "kinematic_point", "reference_side_slip", "actuator_model", "rear_steer_reference",
-                "rear_counter_phase_fade_mps", "reference_side_slip_fade_mps", "schedule")
+                "rear_counter_phase_fade_mps", "reference_side_slip_fade_mps", "schedule", "steer_rate_by_speed")
 # Table 4.1 plus the network-RTK bound on X and Y.
 THESIS_NOISE_SIGMA = {"vx_mps": 0.1, "yaw_rad": 0.018, "x_m": 0.015, "y_m": 0.015,
                       "vy_mps": 0.1, "yaw_rate_radps": 0.018}
@@ -485,15 +485,18 @@ def _mpc_toolbox(mpc_f: Fields, *, ts_s: float) -> dict[str, Any]:
         raise ScenarioError(f"mpc.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
                             f"{0.5 / ts_s:g} Hz, got {toolbox['command_filter_hz']:g}")
     for key, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
-        table = mpc_f.raw(key, None)
-        if table is not None:
-            try:
-                check_rate_table(table, where=mpc_f.at(key), column=column)
-            except ConfigError as exc:
-                raise ScenarioError(str(exc)) from None
-            table = tuple((float(x), float(rate)) for x, rate in table)
-        toolbox[key] = table
+        toolbox[key] = _rate_table(mpc_f, key, column=column) if mpc_f.raw(key, None) is not None else None
     return toolbox
+
+
+def _rate_table(f: Fields, key: str, *, column: str) -> tuple[tuple[float, float], ...]:
+    """A steering-rate table ([[column, rate_radps], ...]) of section f, checked."""
+    table = f.raw(key, None)
+    try:
+        check_rate_table(table, where=f.at(key), column=column)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
+    return tuple((float(x), float(rate)) for x, rate in table)
 
 
 def _parse_controllers(scenario_tunings: Any, *, common: Mapping[str, Any], mpc_f: Fields,
@@ -629,6 +632,9 @@ def _tuning_settings(name: str, t: Fields, *, common: Mapping[str, Any], mpc_sta
         # Only where the side slip is steady (a stated mpc.reference_side_slip: none wins).
         if settings["reference_side_slip"] == "steady":
             settings["reference_side_slip_fade_mps"] = fade
+    # A scenario's (or --set's) mpc.steer_rate_by_speed wins over a tuning's.
+    if t.has("steer_rate_by_speed") and "steer_rate_by_speed" not in mpc_stated:
+        settings["steer_rate_by_speed"] = _rate_table(t, "steer_rate_by_speed", column="speed_mps")
     if t.has("actuator_model"):
         model = t.string("actuator_model", choices=ACTUATOR_MODELS)
         # A default tuning's lag model yields to a stated mpc.actuator_model (it combines with
