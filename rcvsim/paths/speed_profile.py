@@ -12,7 +12,8 @@ changes within stated acceleration and deceleration limits:
   by default a share of the driving controller's |dax/dt| limit: a profile that switches from
   full acceleration to full braking at once asks what that limit forbids.
 
-The profile is computed once from the road and handed to the controllers as data (docs/design.md):
+The profile is computed once a run from the road and the driving controller's limits and handed
+to the controller as data (docs/design.md):
 speed and its rate of change along the path, one value per path point.
 """
 
