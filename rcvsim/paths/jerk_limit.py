@@ -7,7 +7,8 @@ the car arrives too fast and brakes late, and the lateral error peaks where the 
 (an S-bend's inflection at 10 m/s: max ε 0.044 m against 0.005 m at a constant speed).
 
 So the profile is re-solved as a linear programme in b = v^2 over a grid of at most GRID_STEP_M:
-maximise sum(b) subject to
+maximise a weighted sum of b (the travel time linearised at the cap, the curves' own speeds
+first: _weights) subject to
 
 * b <= the forward-backward profile's v^2 (the curvature cap and the acceleration ramps),
   b >= MIN_SPEED^2;
@@ -31,6 +32,8 @@ import numpy as np
 from rcvsim.util.errors import InputError
 
 GRID_STEP_M = 0.5
+# The curves' speeds outweigh the rest: with 100 the LP still gave up 0.1 % of an arc's exit
+# speed to start the next acceleration earlier.
 VALLEY_PRIORITY = 1e4
 
 
