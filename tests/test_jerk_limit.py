@@ -14,9 +14,11 @@ from mpc.params import load_vehicle_params
 from rcvsim.cli import main
 from rcvsim.inputs.scenario import load_scenario
 from rcvsim.loop.world import make_path, make_road, make_speed_profile
-from rcvsim.paths.jerk_limit import GRID_STEP_M
+from rcvsim.paths.jerk_limit import GRID_STEP_M, _grid
 from rcvsim.paths.path import Arc, Straight, build_path
+from rcvsim.paths.path_csv import load_path_csv
 from rcvsim.paths.speed_profile import JERK_SHARE, SpeedProfileError, limit_profile
+from rcvsim.paths.track_generator import TrackSpec, write_track
 from rcvsim.util.config import ScenarioError
 
 LIMITS = {"lateral_accel_max_mps2": 4.0, "accel_max_mps2": 1.5, "decel_max_mps2": 2.0, "gravity_mps2": 9.81}
@@ -123,3 +125,24 @@ def test_the_run_summary_and_metrics_name_the_profiles_jerk(tmp_path, capsys):
     line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith("speed profile"))
     assert ", jerk ≤ 0.80 m/s³: " in line
     assert json.loads((out / "metrics.json").read_text())["profile_jerk_max_mps3"] == 0.8
+
+
+def test_the_bounds_hold_on_a_recorded_road_with_its_fitted_curvature(tmp_path):
+    # A noisy logger's road (not the clean arcs above): the fitted curvature ripples, so the cap
+    # has many small valleys. On the solver's nodes the acceleration and its rate keep the
+    # limits (to HiGHS's 1e-7 feasibility on b, over 0.5 m cells), and nothing exceeds the cap.
+    spec = TrackSpec(shape="random", seed=7, radius_m=12.0, sample_spacing_m=0.5, noise_m=0.05, fmt="xy",
+                     noise_stated=False, jitter=0.2)
+    csv_path = write_track(spec, tmp_path / "road.csv")
+    path = load_path_csv(csv_path, columns="xy", spacing_m=0.05)
+    free = limit_profile(path, top_speed_mps=12.0, jerk_max_mps3=math.inf, **LIMITS)
+    held = limit_profile(path, top_speed_mps=12.0, jerk_max_mps3=1.5, **LIMITS)
+    assert np.all(held.speed_mps <= free.speed_mps + 1e-9)
+    nodes = _grid(path.s_m)
+    h = np.diff(path.s_m[nodes])
+    b = held.speed_mps[nodes] ** 2
+    accel = np.diff(b) / (2.0 * h)
+    assert np.min(accel) >= -2.0 - 1e-5 and np.max(accel) <= 1.5 + 1e-5
+    dt = 0.5 * (h[1:] + h[:-1]) / held.speed_mps[nodes][1:-1]
+    assert np.max(np.abs(np.diff(accel)) / dt) <= 1.5 + 1e-4
+    assert np.min(held.speed_mps) >= 1.0 - 1e-9
