@@ -485,13 +485,15 @@ def _mpc_toolbox(mpc_f: Fields, *, ts_s: float) -> dict[str, Any]:
         raise ScenarioError(f"mpc.command_filter_hz: must be at most the Nyquist rate 1 / (2 ts_s) = "
                             f"{0.5 / ts_s:g} Hz, got {toolbox['command_filter_hz']:g}")
     for key, column in (("steer_rate_by_speed", "speed_mps"), ("steer_rate_by_curvature", "curvature_1pm")):
-        toolbox[key] = _rate_table(mpc_f, key, column=column) if mpc_f.raw(key, None) is not None else None
+        toolbox[key] = _rate_table(mpc_f, key, column=column)
     return toolbox
 
 
-def _rate_table(f: Fields, key: str, *, column: str) -> tuple[tuple[float, float], ...]:
-    """A steering-rate table ([[column, rate_radps], ...]) of section f, checked."""
+def _rate_table(f: Fields, key: str, *, column: str) -> tuple[tuple[float, float], ...] | None:
+    """A steering-rate table ([[column, rate_radps], ...]) of section f, checked; None if absent."""
     table = f.raw(key, None)
+    if table is None:
+        return None
     try:
         check_rate_table(table, where=f.at(key), column=column)
     except ConfigError as exc:
@@ -633,8 +635,9 @@ def _tuning_settings(name: str, t: Fields, *, common: Mapping[str, Any], mpc_sta
         if settings["reference_side_slip"] == "steady":
             settings["reference_side_slip_fade_mps"] = fade
     # A scenario's (or --set's) mpc.steer_rate_by_speed wins over a tuning's.
-    if t.has("steer_rate_by_speed") and "steer_rate_by_speed" not in mpc_stated:
-        settings["steer_rate_by_speed"] = _rate_table(t, "steer_rate_by_speed", column="speed_mps")
+    table = _rate_table(t, "steer_rate_by_speed", column="speed_mps")
+    if table is not None and "steer_rate_by_speed" not in mpc_stated:
+        settings["steer_rate_by_speed"] = table
     if t.has("actuator_model"):
         model = t.string("actuator_model", choices=ACTUATOR_MODELS)
         # A default tuning's lag model yields to a stated mpc.actuator_model (it combines with
