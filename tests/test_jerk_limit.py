@@ -10,15 +10,14 @@ import math
 import numpy as np
 import pytest
 
-from mpc.params import load_vehicle_params
 from rcvsim.cli import main
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.loop.world import make_path, make_road, make_speed_profile
 from rcvsim.paths.jerk_limit import GRID_STEP_M, _grid
 from rcvsim.paths.path import Arc, Straight, build_path
 from rcvsim.paths.path_csv import load_path_csv
 from rcvsim.paths.speed_profile import JERK_SHARE, SpeedProfileError, limit_profile
 from rcvsim.paths.track_generator import TrackSpec, write_track
+from rcvsim.pipeline.session import build_world
 from rcvsim.util.config import ScenarioError
 
 LIMITS = {"lateral_accel_max_mps2": 4.0, "accel_max_mps2": 1.5, "decel_max_mps2": 2.0, "gravity_mps2": 9.81}
@@ -31,12 +30,14 @@ def _sbend(spacing_m: float):
                        Straight(60.0)], spacing_m=spacing_m)
 
 
-def _jerk_on_grid(path, speed_mps):
-    """|da/dt| between neighbouring cells of a path whose spacing is the solver's grid step:
-    a = (v[k+1]^2 - v[k]^2) / (2 h) per cell, dt = h / v at the node between two cells."""
-    h = path.spacing_m
-    accel = np.diff(speed_mps ** 2) / (2.0 * h)
-    return np.abs(np.diff(accel)) / (h / speed_mps[1:-1])
+def _rates_on_grid(path, speed_mps):
+    """(a per cell, |da/dt| per inner node) on the solver's nodes: a = (v[k+1]^2 - v[k]^2) / (2 h),
+    dt = the mean of the two cells' h / v at the node between them."""
+    nodes = _grid(path.s_m)
+    h = np.diff(path.s_m[nodes])
+    v = speed_mps[nodes]
+    accel = np.diff(v ** 2) / (2.0 * h)
+    return accel, np.abs(np.diff(accel)) / (0.5 * (h[1:] + h[:-1]) / v[1:-1])
 
 
 def test_jerk_limit_holds_every_bound_of_the_unlimited_profile_and_its_own():
@@ -46,9 +47,9 @@ def test_jerk_limit_holds_every_bound_of_the_unlimited_profile_and_its_own():
     assert np.all(held.speed_mps <= free.speed_mps + 1e-9)
     # The unlimited profile's swing between the bends is far above the limit; the new one holds
     # it to the LP's feasibility tolerance (HiGHS: 1e-7 on b, over cells of h = 0.5 m).
-    assert np.max(_jerk_on_grid(path, free.speed_mps)) > 10.0
-    assert np.max(_jerk_on_grid(path, held.speed_mps)) <= 1.5 + 1e-5
-    accel = np.diff(held.speed_mps ** 2) / (2.0 * path.spacing_m)
+    assert np.max(_rates_on_grid(path, free.speed_mps)[1]) > 10.0
+    accel, jerk = _rates_on_grid(path, held.speed_mps)
+    assert np.max(jerk) <= 1.5 + 1e-5
     assert np.min(accel) >= -2.0 - 1e-6 and np.max(accel) <= 1.5 + 1e-6
     # Mid-arc the tyre limit still sets the speed: sqrt(4 * 20) m/s.
     mid_arc = np.argmin(np.abs(path.s_m - (60.0 + 10.0 * math.pi)))
@@ -95,10 +96,11 @@ def test_a_jerk_that_is_not_positive_is_refused():
 
 
 def _profile(controller, overrides=()):
+    """(scenario, the speed profile build_world gives `controller` on sturn with kind limit)."""
     scenario = load_scenario("sturn", overrides=["speed_profile.kind=limit", *overrides])
-    params = load_vehicle_params()
-    path = make_path(scenario, params)
-    return scenario, make_speed_profile(scenario, path, make_road(scenario, path), params, controller=controller)
+    world = build_world(scenario=scenario, controller=controller, plant="bicycle")
+    world.close()
+    return scenario, world.speed_profile
 
 
 def test_the_default_jerk_is_a_share_of_the_driving_controllers_ax_rate_limit():
@@ -138,11 +140,7 @@ def test_the_bounds_hold_on_a_recorded_road_with_its_fitted_curvature(tmp_path):
     free = limit_profile(path, top_speed_mps=12.0, jerk_max_mps3=math.inf, **LIMITS)
     held = limit_profile(path, top_speed_mps=12.0, jerk_max_mps3=1.5, **LIMITS)
     assert np.all(held.speed_mps <= free.speed_mps + 1e-9)
-    nodes = _grid(path.s_m)
-    h = np.diff(path.s_m[nodes])
-    b = held.speed_mps[nodes] ** 2
-    accel = np.diff(b) / (2.0 * h)
+    accel, jerk = _rates_on_grid(path, held.speed_mps)
     assert np.min(accel) >= -2.0 - 1e-5 and np.max(accel) <= 1.5 + 1e-5
-    dt = 0.5 * (h[1:] + h[:-1]) / held.speed_mps[nodes][1:-1]
-    assert np.max(np.abs(np.diff(accel)) / dt) <= 1.5 + 1e-4
+    assert np.max(jerk) <= 1.5 + 1e-4
     assert np.min(held.speed_mps) >= 1.0 - 1e-9

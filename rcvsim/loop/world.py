@@ -168,18 +168,15 @@ def _with_file_width(scenario: Scenario, path: Path) -> Scenario:
 
 
 def make_speed_profile(scenario: Scenario, path: Path, road: Road, params: VehicleParams, *,
-                       controller: object) -> SpeedProfile:
+                       ax_rate_max_mps3: float) -> SpeedProfile:
     """The scenario's speed profile over the path (constant: the thesis's one speed).
 
-    controller: a built-in name, whose |dax/dt| limit bounds the profile's jerk, or a plug-in,
-    which gets the mpc: section's limits (those the baselines share)."""
-    known = isinstance(controller, str) and controller in scenario.controllers
-    ax_rate = (scenario.controllers[controller] if known else scenario.baselines).ax_rate_max_mps3
+    ax_rate_max_mps3: the driving controller's |dax/dt| limit, which bounds the profile's jerk."""
     try:
         return make_profile(scenario.speed_profile, path=path, top_speed_mps=scenario.speed_mps,
                             friction=scenario.road.friction, gravity_mps2=params.gravity_mps2,
                             # The mpc: section's |ax| limit, which the baselines share.
-                            ax_max_mps2=scenario.baselines.ax_max_mps2, ax_rate_max_mps3=ax_rate,
+                            ax_max_mps2=scenario.baselines.ax_max_mps2, ax_rate_max_mps3=ax_rate_max_mps3,
                             surface=road.surface)
     except SpeedProfileError as exc:
         raise ScenarioError(f"{scenario.source.name}: {exc}") from None

@@ -150,7 +150,9 @@ def build_world(*, scenario: Scenario, controller: str | object, plant: str,
     path = make_path(scenario, params)
     warnings: list[str] = list(path.fit.notes) if path.fit is not None else []
     road = make_road(scenario, path, warnings=warnings, surface_mesh=plant == "mujoco")
-    profile = make_speed_profile(scenario, path, road, params, controller=controller)
+    # A plug-in gets the mpc: section's limits, which the baselines share.
+    limits = scenario.controller_config(controller) if is_builtin(controller) else scenario.baselines
+    profile = make_speed_profile(scenario, path, road, params, ax_rate_max_mps3=limits.ax_rate_max_mps3)
     scenario = _without_absent_lags(scenario, plant=plant)
     if not scenario.duration_stated:
         scenario = dataclasses.replace(scenario, duration_s=default_duration_s(path, profile))

@@ -628,7 +628,8 @@ def opendrive_import(*, length_km: float = 5.0) -> dict:
         out["read_and_lane_path_s"] = time.perf_counter() - start
         mark = time.perf_counter()
         road = make_road(scenario, path)
-        make_speed_profile(scenario, path, road, params, controller="dynamic-4ws")
+        make_speed_profile(scenario, path, road, params,
+                           ax_rate_max_mps3=scenario.controllers["dynamic-4ws"].ax_rate_max_mps3)
         out["surface_and_speed_profile_s"] = time.perf_counter() - mark
         mark = time.perf_counter()
         plant = make_plant("mujoco", scenario=scenario, road=road, params=params)
