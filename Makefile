@@ -21,10 +21,15 @@ STUDIES := sturn_noisy_seeds friction_map uturn_sharpness_bicycle uturn_sharpnes
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
-# What running needs: the runtime dependencies only (no test extra, no Ray).
+# What running needs: the runtime dependencies only (no test extra, no Ray). The project's own
+# bytecode is compiled here, as pip compiles a wheel's at install and does not an editable
+# install's: where PYTHONDONTWRITEBYTECODE is set (containers, CI images) no process would ever
+# write it, and every one, a sweep's fork server included, compiled ~150 modules from source
+# (0.1 s of the server's start, measured in stop 39).
 $(RUN_STAMP): $(PY) pyproject.toml $(LOCK)
 	$(PIP_LOCKED) --upgrade pip
 	$(PIP_LOCKED) -e .
+	$(PY) -m compileall -q rcvsim mpc
 	touch $(RUN_STAMP)
 
 $(TEST_STAMP): $(RUN_STAMP)
