@@ -177,7 +177,7 @@ def make_speed_profile(scenario: Scenario, path: Path, road: Road, params: Vehic
                             friction=scenario.road.friction, gravity_mps2=params.gravity_mps2,
                             # The mpc: section's |ax| limit, which the baselines share.
                             ax_max_mps2=scenario.baselines.ax_max_mps2, ax_rate_max_mps3=ax_rate_max_mps3,
-                            surface=road.surface)
+                            start_speed_mps=start_state(scenario, path).vx_mps, surface=road.surface)
     except SpeedProfileError as exc:
         raise ScenarioError(f"{scenario.source.name}: {exc}") from None
 

@@ -8,6 +8,8 @@ changes within stated acceleration and deceleration limits:
 * lateral: the tyres must give v^2 kappa - g sin(bank) (left positive; a bank falling toward
   the inside of the turn helps), within lateral_accel_max * cos(bank) cos(grade);
 * longitudinal: accelerating uphill and braking downhill cost g sin(grade) of the ax budget;
+* start: from the car's speed at the path's start (a run's car starts at rest), speeding up
+  within the acceleration limit, so the car is not asked for the top speed at once;
 * jerk: the acceleration changes by at most jerk_max_mps3 a second (rcvsim.paths.jerk_limit),
   by default a share of the driving controller's |dax/dt| limit: a profile that switches from
   full acceleration to full braking at once asks what that limit forbids.
@@ -133,11 +135,13 @@ def constant_profile(path: Path, *, speed_mps: float) -> SpeedProfile:
 
 def limit_profile(path: Path, *, top_speed_mps: float, lateral_accel_max_mps2: float,
                   accel_max_mps2: float, decel_max_mps2: float, jerk_max_mps3: float,
-                  gravity_mps2: float, surface=None) -> SpeedProfile:
+                  gravity_mps2: float, start_speed_mps: float | None = None, surface=None) -> SpeedProfile:
     """Forward-backward pass over the path, then the jerk limit (math.inf: none); see the
-    module docstring. The car is taken to be at the top speed (or the curve limit) at the
-    start: a start from rest is the controllers' business (they ramp the speed within their
-    own ax limits)."""
+    module docstring. start_speed_mps: the car's speed at the path's start (a run's car starts
+    at rest), where the profile starts (at least MIN_SPEED_MPS) and from where it speeds up
+    within accel_max_mps2; None: the car is already at the top speed or the curve's there.
+    A profile at the top speed from the start had the car accelerate at its controller's full
+    |ax| and, its |dax/dt| limited, overshoot: 17.9 m/s against 16 on the downhill u-turn."""
     for name, value in (("top_speed_mps", top_speed_mps), ("lateral_accel_max_mps2", lateral_accel_max_mps2),
                         ("accel_max_mps2", accel_max_mps2), ("decel_max_mps2", decel_max_mps2)):
         if not (math.isfinite(value) and value > 0.0):
@@ -157,6 +161,10 @@ def limit_profile(path: Path, *, top_speed_mps: float, lateral_accel_max_mps2: f
     with np.errstate(divide="ignore"):
         v_curve = np.where(k_abs > 1e-9, np.sqrt(usable / np.maximum(k_abs, 1e-12)), np.inf)
     v = np.clip(v_curve, MIN_SPEED_MPS, top_speed_mps)
+    if start_speed_mps is not None:
+        if not (math.isfinite(start_speed_mps) and start_speed_mps >= 0.0):
+            raise SpeedProfileError(f"speed_profile: the start speed must be a number >= 0, got {start_speed_mps!r}")
+        v[0] = min(v[0], max(float(start_speed_mps), MIN_SPEED_MPS))
     uphill = g * np.sin(grade)
     accel = np.clip(accel_max_mps2 - np.maximum(uphill, 0.0), 0.1 * accel_max_mps2, accel_max_mps2)
     decel = np.clip(decel_max_mps2 - np.maximum(-uphill, 0.0), 0.1 * decel_max_mps2, decel_max_mps2)
@@ -179,9 +187,10 @@ def limit_profile(path: Path, *, top_speed_mps: float, lateral_accel_max_mps2: f
 
 def make_speed_profile(spec: SpeedProfileSpec, *, path: Path, top_speed_mps: float, friction: float,
                        gravity_mps2: float, ax_max_mps2: float, ax_rate_max_mps3: float,
-                       surface=None) -> SpeedProfile:
+                       start_speed_mps: float, surface=None) -> SpeedProfile:
     """The scenario's profile, with the defaults above filled in: shares of the road's friction
-    and of the driving controller's ax_max_mps2 and ax_rate_max_mps3."""
+    and of the driving controller's ax_max_mps2 and ax_rate_max_mps3; kind limit starts at
+    start_speed_mps (the car's)."""
     if spec.kind == "constant":
         return constant_profile(path, speed_mps=top_speed_mps)
     lateral = spec.lateral_accel_max_mps2 or LATERAL_FRICTION_SHARE * friction * gravity_mps2
@@ -190,4 +199,4 @@ def make_speed_profile(spec: SpeedProfileSpec, *, path: Path, top_speed_mps: flo
     jerk = spec.jerk_max_mps3 or JERK_SHARE * ax_rate_max_mps3
     return limit_profile(path, top_speed_mps=top_speed_mps, lateral_accel_max_mps2=lateral,
                          accel_max_mps2=accel, decel_max_mps2=decel, jerk_max_mps3=jerk,
-                         gravity_mps2=gravity_mps2, surface=surface)
+                         gravity_mps2=gravity_mps2, start_speed_mps=start_speed_mps, surface=surface)
