@@ -145,6 +145,7 @@ docs-studies: $(TEST_STAMP)
 	  cp runs/docs/$$study/results.csv runs/docs/$$study/summary.csv runs/docs/$$study/summary.md \
 	     runs/docs/$$study/*.png docs/studies/$$study/ || exit 1; \
 	done
+	$(PY) tools/friction_map_table.py
 
 docs-headline: $(TEST_STAMP)
 	$(PY) tools/headline_figure.py
