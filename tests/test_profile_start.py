@@ -43,6 +43,8 @@ def test_with_a_jerk_limit_the_start_stays_under_the_ramp():
     ramp = np.sqrt(MIN_SPEED_MPS ** 2 + 2.0 * LIMITS["accel_max_mps2"] * path.s_m)
     assert held.speed_mps[0] == pytest.approx(MIN_SPEED_MPS)
     assert np.all(held.speed_mps <= ramp + 1e-9)
+    # Its slowest speed is the arc's, sqrt(4 m/s^2 x 20 m), not the start's.
+    assert held.min_speed_mps == pytest.approx(math.sqrt(4.0 * 20.0), rel=1e-9)
     # The start moving: a car at 6 m/s starts the profile there.
     moving = limit_profile(path, top_speed_mps=15.0, jerk_max_mps3=1.5, start_speed_mps=6.0, **LIMITS)
     assert moving.speed_mps[0] == pytest.approx(6.0)
@@ -61,6 +63,7 @@ def test_a_run_starts_its_profile_at_rest_and_the_car_keeps_below_its_top():
     world = build_world(scenario=scenario, controller="dynamic-4ws", plant="bicycle")
     profile = world.speed_profile
     assert profile.speed_mps[0] == pytest.approx(MIN_SPEED_MPS)
+    assert profile.min_speed_mps > 5.0        # the turn's speed, not the start's
     metrics = world.run(seed=None).metrics
     assert metrics["status"] == "completed"
     # The car keeps to within 0.3 m/s of the profile's highest speed (14.0 m/s here).

@@ -120,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
              "speed, with `speed_profile: {kind: limit}` and the default tunings of `assets/rcv/tuning.yaml`. "
              "The default tunings were chosen on the *tuning* tracks and are checked on the *check* tracks. "
              "'holds' means: completed, never left the lane, max ε ≤ 0.2 m on the bicycle plant and "
-             "≤ 0.3 m on MuJoCo. 'slowest' is the profile's lowest speed.", "",
+             "≤ 0.3 m on MuJoCo. 'slowest' is the profile's lowest speed, its start from rest aside "
+             "(where the road's curves and grades hold it).", "",
              f"Overrides: {' '.join(args.overrides) or 'none'}. {holding} of {len(rows)} runs hold: "
              f"{'; '.join(per_speed)}.", ""]
     for set_name in args.tracks:
