@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rcvsim.inputs.scenario import load_scenario
-from rcvsim.paths.path import Arc, Straight, build_path
+from rcvsim.paths.path import Arc, Clothoid, Straight, build_path
 from rcvsim.paths.speed_profile import MIN_SPEED_MPS, SpeedProfileError, limit_profile
 from rcvsim.pipeline.session import build_world
 
@@ -48,6 +48,18 @@ def test_with_a_jerk_limit_the_start_stays_under_the_ramp():
     # The start moving: a car at 6 m/s starts the profile there.
     moving = limit_profile(path, top_speed_mps=15.0, jerk_max_mps3=1.5, start_speed_mps=6.0, **LIMITS)
     assert moving.speed_mps[0] == pytest.approx(6.0)
+
+
+def test_the_slowest_speed_is_the_profiles_own_past_its_start():
+    # A hairpin's V of clothoids under a low jerk; the summary's "slowest" is the profile's own
+    # lowest speed (where the jerk limit dips below the cap it is that dip), the start aside.
+    path = build_path([Straight(80.0), Clothoid(10.0, 1 / 12.0), Clothoid(10.0, 0.0), Straight(60.0)],
+                      spacing_m=0.1)
+    free = limit_profile(path, top_speed_mps=15.0, jerk_max_mps3=0.5, **LIMITS)
+    held = limit_profile(path, top_speed_mps=15.0, jerk_max_mps3=0.5, start_speed_mps=0.0, **LIMITS)
+    assert free.min_speed_mps == float(np.min(free.speed_mps))
+    assert held.min_speed_mps == float(np.min(held.speed_mps[path.s_m > 40.0]))
+    assert held.min_speed_mps == pytest.approx(free.min_speed_mps, rel=1e-6)
 
 
 def test_a_start_speed_that_is_not_a_speed_is_refused():

@@ -45,6 +45,9 @@ MIN_SPEED_MPS = 1.0
 # is already down when the front axle enters a curvature step.
 CURVATURE_WINDOW_M = 2.0
 _FEEL_STEP_M = 0.25
+# A fall of the speed between two path points that counts as slowing: far above the jerk
+# limit's solver noise (~1e-7 in v^2), far below a braking profile's fall (~1e-4 m/s a point).
+_SLOWING_MPS = 1e-6
 
 
 class SpeedProfileError(InputError):
@@ -70,20 +73,26 @@ class SpeedProfileSpec:
 class SpeedProfile:
     """speed_mps, accel_mps2: (N,) over the path's points; accel = v dv/ds.
 
-    min_speed_mps: the lowest speed the road's curves and grades ask for, its start from rest
-    aside (the summary's "slowest"). lateral_accel_max_mps2 etc.: the limits it was computed
-    with (NaN for kind constant; jerk_max_mps3 inf when unlimited).
+    lateral_accel_max_mps2 etc.: the limits it was computed with (NaN for kind constant;
+    jerk_max_mps3 inf when unlimited).
     """
 
     kind: str
     top_speed_mps: float
     speed_mps: np.ndarray
     accel_mps2: np.ndarray
-    min_speed_mps: float
     lateral_accel_max_mps2: float
     accel_max_mps2: float
     decel_max_mps2: float
     jerk_max_mps3: float
+
+    @property
+    def min_speed_mps(self) -> float:
+        """The lowest speed the profile asks for past its start (the summary's "slowest"): a
+        start from rest climbs until the profile first slows (for a curve or a grade), and the
+        minimum is taken from there; a profile that never slows, its last speed."""
+        slowing = np.flatnonzero(np.diff(self.speed_mps) < -_SLOWING_MPS)
+        return float(np.min(self.speed_mps[slowing[0] if slowing.size else -1:]))
 
     def required_lateral_accel_mps2(self, path: Path) -> float:
         """max v^2 |kappa| of this profile over the path."""
@@ -127,7 +136,7 @@ def _road_angles(path: Path, surface) -> tuple[np.ndarray, np.ndarray]:
 def constant_profile(path: Path, *, speed_mps: float) -> SpeedProfile:
     n = path.num_points
     return SpeedProfile(kind="constant", top_speed_mps=float(speed_mps), speed_mps=np.full(n, float(speed_mps)),
-                        accel_mps2=np.zeros(n), min_speed_mps=float(speed_mps), lateral_accel_max_mps2=math.nan,
+                        accel_mps2=np.zeros(n), lateral_accel_max_mps2=math.nan,
                         accel_max_mps2=math.nan, decel_max_mps2=math.nan, jerk_max_mps3=math.nan)
 
 
@@ -159,8 +168,6 @@ def limit_profile(path: Path, *, top_speed_mps: float, lateral_accel_max_mps2: f
     with np.errstate(divide="ignore"):
         v_curve = np.where(k_abs > 1e-9, np.sqrt(usable / np.maximum(k_abs, 1e-12)), np.inf)
     v = np.clip(v_curve, MIN_SPEED_MPS, top_speed_mps)
-    # The passes and the jerk limit (its VALLEY_PRIORITY) keep the cap's minimum: the road's slowest.
-    slowest = float(np.min(v))
     if start_speed_mps is not None:
         if not (math.isfinite(start_speed_mps) and start_speed_mps >= 0.0):
             raise SpeedProfileError(f"speed_profile: the start speed must be a number >= 0, got {start_speed_mps!r}")
@@ -180,8 +187,7 @@ def limit_profile(path: Path, *, top_speed_mps: float, lateral_accel_max_mps2: f
         raise SpeedProfileError(str(exc)) from None
     dv2 = np.gradient(v ** 2, ds)
     return SpeedProfile(kind="limit", top_speed_mps=float(top_speed_mps), speed_mps=v,
-                        accel_mps2=0.5 * dv2, min_speed_mps=slowest,
-                        lateral_accel_max_mps2=float(lateral_accel_max_mps2),
+                        accel_mps2=0.5 * dv2, lateral_accel_max_mps2=float(lateral_accel_max_mps2),
                         accel_max_mps2=float(accel_max_mps2), decel_max_mps2=float(decel_max_mps2),
                         jerk_max_mps3=float(jerk_max_mps3))
 
