@@ -19,7 +19,7 @@ GENERATED_MARKDOWN = ("reproduction.md", "real_vehicle_delays.md", "real_vehicle
                       "recorded_tracks.md", "recorded_tracks_loggers.md", "recorded_conditioning.md",
                       "opendrive_runs.md", "estimation_table.md", "estimation_real_imu.md", "bench.md",
                       "identified_gap.md", "identify_roll_prediction.md", "identify/mujoco/report.md",
-                      "four_wheel_steering.md",
+                      "four_wheel_steering.md", "studies/friction_map/outcomes.md",
                       *sorted(str(p.relative_to(DOCS)) for p in DOCS.glob("studies/*/summary.md")))
 GENERATED_JSON = ("reproduction.json", "real_vehicle_delays.json", "real_vehicle_delays_mujoco.json",
                   "recorded_tracks.json", "recorded_tracks_loggers.json", "bench.json", "four_wheel_steering.json")
