@@ -5,20 +5,14 @@ cell agrees."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 from pathlib import Path
+
+from tool_modules import load_tool
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _tool():
-    spec = importlib.util.spec_from_file_location("friction_map_table", ROOT / "tools" / "friction_map_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-TOOL = _tool()
+TOOL = load_tool("friction_map_table")
 
 
 def _row(controller, kind, speed, mu, status, eps=1.0):

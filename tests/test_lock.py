@@ -3,24 +3,17 @@ version its range allows (a lock outside the ranges would install what a library
 
 from __future__ import annotations
 
-import importlib.util
 import tomllib
 from pathlib import Path
 
 import pytest
 from packaging.requirements import Requirement
+from tool_modules import load_tool
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _lock_tool():
-    spec = importlib.util.spec_from_file_location("lock", ROOT / "tools" / "lock.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-LOCK = _lock_tool()
+LOCK = load_tool("lock")
 PINS = LOCK.parse((ROOT / "requirements" / "lock.txt").read_text())
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
