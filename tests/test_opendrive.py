@@ -9,13 +9,13 @@
   said once; bad input is one pinned line (exit 2 from the CLI).
 """
 
-import importlib.util
 import math
 import pathlib
 
 import numpy as np
 import pytest
 import yaml
+from tool_modules import load_tool
 
 from mpc.params import load_vehicle_params
 from rcvsim.cli import main
@@ -318,10 +318,7 @@ def test_cli_writes_the_centre_line_of_any_scenario(tmp_path, capsys):
 
 
 def test_example_files_are_what_the_generator_writes(tmp_path):
-    spec = importlib.util.spec_from_file_location("make_opendrive_examples",
-                                                  ROOT / "tools" / "make_opendrive_examples.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("make_opendrive_examples")
     assert tool.main(["--data", str(tmp_path)]) == 0
     assert tool.main(["--long", "0.6", "--out", str(tmp_path / "long.xodr")]) == 0
     for name in ("opendrive_hill.xodr", "opendrive_geometry.xodr"):

@@ -28,11 +28,11 @@ Instead, OSQP is checked two ways:
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path as FilePath
 
 import numpy as np
 import pytest
+from tool_modules import load_tool
 
 ROOT = FilePath(__file__).resolve().parents[1]
 PINNED = np.load(ROOT / "tests" / "data" / "pinned_commands.npz")
@@ -43,15 +43,7 @@ OSQP_DEFAULT_ATOL_RAD = 1e-2
 OSQP_LIMIT_SLACK = 1e-4
 
 
-def _recorder():
-    spec = importlib.util.spec_from_file_location("record_pinned_commands",
-                                                  ROOT / "tools" / "record_pinned_commands.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-RECORDER = _recorder()
+RECORDER = load_tool("record_pinned_commands")
 CASES = sorted(RECORDER.CASES)
 
 

@@ -9,19 +9,12 @@ the known delay removes most of it.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
+from tool_modules import load_tool
 
 pytestmark = pytest.mark.slow
 
-_TOOL = Path(__file__).resolve().parent.parent / "tools" / "real_vehicle_delays.py"
-_spec = importlib.util.spec_from_file_location("real_vehicle_delays", _TOOL)
-study = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault(_spec.name, study)      # dataclasses look their module up there
-_spec.loader.exec_module(study)
+study = load_tool("real_vehicle_delays")
 
 
 def _run(speed: str, hp: int, latency_s: float, *, dead_time_s: float = 0.0, compensation: str = "none") -> dict:

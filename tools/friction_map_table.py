@@ -13,7 +13,7 @@ import argparse
 import csv
 from pathlib import Path
 
-from rcvsim.util.provenance import provenance_line
+from rcvsim.util.provenance import PROVENANCE_PREFIX, provenance_line
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = "python tools/friction_map_table.py"
@@ -74,7 +74,8 @@ def main() -> None:
     with (args.study / "results.csv").open(newline="") as handle:
         rows = list(csv.DictReader(handle))
     summary = (args.study / "summary.md").read_text().splitlines()
-    sweep_provenance = next((ln.strip("_") for ln in summary if ln.startswith("_Made by")), "(no provenance line)")
+    sweep_provenance = next((ln.strip("_") for ln in summary if ln.startswith(PROVENANCE_PREFIX)),
+                            "(no provenance line)")
     (args.study / "outcomes.md").write_text(markdown(rows, sweep_provenance=sweep_provenance))
 
 
